@@ -1,0 +1,1 @@
+"""Action/environment layers: touch class -> emotion -> iCub LED face codes -> rendered face."""

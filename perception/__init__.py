@@ -1,0 +1,1 @@
+"""Sensation and perception layers: skin frames -> contacts -> Bayesian touch posterior -> decision."""

@@ -1,0 +1,72 @@
+"""Single source of truth for the constants every stage shares.
+
+Touch classes, features, thresholds and the paper's reported figures come from ``paper.md``;
+skin port sizes and triangle structure come from ``docs/icub.md`` section 1.
+"""
+from __future__ import annotations
+
+# --- touch classes (paper section II-C; K = 4) -------------------------------------------------
+TOUCH_CLASSES: tuple[str, ...] = ("hard", "soft", "caress", "pinch")
+N_CLASSES: int = len(TOUCH_CLASSES)
+
+# --- contact features ---------------------------------------------------------------------------
+#: Feature names in canonical order (a model over both uses exactly this order).
+FEATURES: tuple[str, ...] = ("pressure", "duration")
+FEATURE_UNITS: dict[str, str] = {
+    "pressure": "normalised (0..1 of the 255 full scale of a *_comp taxel)",
+    "duration": "s",
+}
+#: The paper's three feature sets (Fig. 8): name -> features used.
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    "duration": ("duration",),
+    "pressure": ("pressure",),
+    "both": ("pressure", "duration"),
+}
+
+# --- sequential decision ------------------------------------------------------------------------
+#: Belief thresholds of the paper, {0.0, 0.05, ..., 0.95, 0.99}.
+PAPER_THRESHOLDS: tuple[float, ...] = tuple(round(0.05 * i, 2) for i in range(20)) + (0.99,)
+#: Thresholds of the paper's real-robot experiment (III-B).
+ROBOT_THRESHOLDS: tuple[float, ...] = (0.3, 0.9)
+#: A trial that has not crossed the threshold after this many contacts ends as forced/undecided.
+DEFAULT_MAX_CONTACTS_PER_TRIAL: int = 20
+
+# --- the paper's reported figures ---------------------------------------------------------------
+PAPER_SIMULATED_ACCURACY_AT_099: dict[str, float] = {"duration": 0.5315, "pressure": 0.8720, "both": 0.95}
+PAPER_SIMULATED_ITERATIONS: int = 5000
+PAPER_ROBOT_ACCURACY: dict[float, float] = {0.3: 0.700, 0.9: 0.895}
+PAPER_TRIALS_PER_TOUCH: int = 20
+
+# --- iCub skin (docs/icub.md section 1) ---------------------------------------------------------
+#: Values per skin part on the port (12 per triangle slot, thermal pads and empty slots included).
+SKIN_PART_SIZES: dict[str, int] = {
+    "left_hand": 192,
+    "left_forearm": 384,
+    "left_upper_arm": 768,
+    "right_hand": 192,
+    "right_forearm": 384,
+    "right_upper_arm": 768,
+    "torso": 768,
+}
+#: Our part name -> the port suffix the robot uses (``/icub/skin/<suffix>_comp``).
+SKIN_PORT_SUFFIX: dict[str, str] = {
+    "left_hand": "left_hand",
+    "left_forearm": "left_forearm",
+    "left_upper_arm": "left_arm",
+    "right_hand": "right_hand",
+    "right_forearm": "right_forearm",
+    "right_upper_arm": "right_arm",
+    "torso": "torso",
+}
+#: The whole upper body, as in SPEC section 9 (2x192 + 2x384 + 2x768 + 768 = 3,456 values).
+UPPER_BODY_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
+TRIANGLE_SIZE: int = 12
+#: Offsets of the two thermal pads inside each 12-value triangle.
+THERMAL_PAD_OFFSETS: tuple[int, ...] = (6, 10)
+#: Full scale of a compensated (``*_comp``) taxel value: 0 = no touch, 255 = maximum.
+COMP_FULL_SCALE: float = 255.0
+#: Nominal publication rate of the ``*_comp`` ports (20 ms period).
+SKIN_RATE_HZ: float = 50.0
+
+#: Where the paper collected its training data.
+TRAINING_PART: str = "left_upper_arm"

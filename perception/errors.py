@@ -1,0 +1,18 @@
+"""Errors a user can cause and fix. The CLI prints them as one line and exits non-zero."""
+from __future__ import annotations
+
+
+class TouchEmotionError(Exception):
+    """Base of every error meant for the user (never shown as a traceback)."""
+
+
+class BadInputError(TouchEmotionError, ValueError):
+    """Input data that cannot be used: wrong frame length, NaN/inf, time going backwards, ..."""
+
+
+class ModelFileError(TouchEmotionError):
+    """A touch model file that is missing, corrupt, truncated or of another format version."""
+
+
+class ConfigError(TouchEmotionError):
+    """A configuration (mapping, protocol, CLI option) that is invalid."""

@@ -1,0 +1,1 @@
+"""Skin sources, participant protocol, session runner and the command-line interface."""

@@ -1,0 +1,65 @@
+"""The ``touch-emotion`` command line.
+
+Each subcommand is a module in ``sessions/commands/`` that defines ``NAME``, ``HELP``,
+``add_arguments(parser)`` and ``run(args) -> int``. Modules import their heavy dependencies inside
+``run`` so that ``--help`` and light commands start fast. Errors meant for the user
+(``TouchEmotionError``, missing files) are printed as one line, never as a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from perception.errors import TouchEmotionError
+
+from . import commands as _commands
+
+PROG = "touch-emotion"
+
+
+def _command_modules():
+    for info in sorted(pkgutil.iter_modules(_commands.__path__), key=lambda m: m.name):
+        if not info.name.startswith("_"):
+            yield importlib.import_module(f"{_commands.__name__}.{info.name}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="Bayesian perception of touch on the iCub skin controlling robot emotion; "
+        "every session recorded for Rerun/MCAP review.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for module in _command_modules():
+        p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def error(message: str, code: int = 2) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except TouchEmotionError as exc:
+        return error(str(exc))
+    except FileNotFoundError as exc:
+        return error(f"file not found: {exc.filename or exc}")
+    except (IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        return error(f"{exc.strerror}: {exc.filename}")
+    except KeyboardInterrupt:
+        return error("interrupted", 130)
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

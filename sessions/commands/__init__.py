@@ -1,0 +1,1 @@
+"""One module per ``touch-emotion`` subcommand (discovered by ``sessions.cli``)."""

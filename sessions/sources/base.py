@@ -1,0 +1,33 @@
+"""The one small interface every skin source implements."""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Protocol, runtime_checkable
+
+from perception.events import SkinFrame, StreamGap
+
+
+@runtime_checkable
+class SkinSource(Protocol):
+    """An iterator of skin frames with a clock, plus ``close()``.
+
+    Attributes:
+        parts: the skin parts this source streams (keys of ``constants.SKIN_PART_SIZES``).
+        rate_hz: nominal frame rate per part.
+        description: one line saying what the source is (recorded in the session metadata).
+
+    Iterating yields ``SkinFrame`` objects in source-time order (frames of several parts
+    interleaved) and, for live sources, ``StreamGap`` events where frames were lost. Iteration
+    ends when the source is exhausted or closed. ``clock()`` is the current source time in s
+    (what a time cap or a prompt is measured against).
+    """
+
+    parts: tuple[str, ...]
+    rate_hz: float
+    description: str
+
+    def __iter__(self) -> Iterator[SkinFrame | StreamGap]: ...
+
+    def clock(self) -> float: ...
+
+    def close(self) -> None: ...
