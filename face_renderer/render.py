@@ -1,0 +1,287 @@
+"""Draw the iCub's classic LED face from its hardware codes (OpenCV, anti-aliased, deterministic).
+
+Each bit of the eyebrow and mouth masks lights one LED segment drawn where that LED sits in the
+iCub_SIM face texture (``Mask.ppm``, 512 x 512, y down; docs/icub.md 4.5). The robot's left
+eyebrow (L) is on the right of the image, as a viewer facing the robot sees it. Unlit LEDs stay
+faintly visible behind the face cover. The eyes are the robot's dark eyeballs under eyelids that
+open as the ``eli`` value says (percent open, clamped to 0..100).
+
+Geometry is kept in texture units and scaled to the requested size, so any size from 64 px up
+gives the same face. Drawing is cheap (a few polylines on a cached background), and finished faces
+are cached per (code, size), so logging a face at every decision costs well under a millisecond.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from perception.errors import ConfigError
+
+from .expressions import EXPRESSIONS, Expression, FaceCode, find_expression, to_code
+
+MIN_SIZE: int = 64
+MAX_SIZE: int = 4096
+TEXTURE: float = 512.0  # geometry below is in the 512 x 512 texture of docs/icub.md 4.5
+
+# --- LED geometry (texture units) -----------------------------------------------------------------
+# Eyebrow bar centre lines, bit 0..3 (docs/icub.md 4.5 table, measured from Mask.ppm).
+LEFT_BROW: tuple[tuple[tuple[int, int], ...], ...] = (
+    ((308, 178), (342, 170), (377, 162), (411, 154), (446, 154)),
+    ((308, 140), (342, 137), (377, 134), (411, 136), (446, 138)),
+    ((308, 109), (342, 109), (377, 112), (411, 118), (446, 122)),
+    ((308, 88), (342, 84), (377, 82), (411, 87), (446, 92)),
+)
+RIGHT_BROW: tuple[tuple[tuple[int, int], ...], ...] = (
+    ((60, 151), (94, 152), (129, 158), (163, 167), (198, 174)),
+    ((60, 136), (94, 134), (129, 130), (163, 134), (198, 137)),
+    ((60, 120), (94, 114), (129, 110), (163, 106), (198, 106)),
+    ((60, 88), (94, 84), (129, 80), (163, 82), (198, 86)),
+)
+BROW_THICKNESS: float = 16.0
+
+
+def _mirror(points):
+    return tuple((508 - x, y) for x, y in points)  # the mouth is symmetric about x = 254
+
+
+# Mouth segments, bit 0..5: each a list of polylines (a dot is a one-point polyline).
+# Boxes from docs/icub.md 4.5: centre bar x 189-319 y 376-392; outline x 169-338 y 360-408;
+# corner dots at (176,365)/(332,365) and (176,403)/(332,403); diagonals centred at
+# (189,375)/(319,375) (upper) and (189,394)/(319,394) (lower), 29 x 17 px.
+_UP_DOT = ((176, 366),)
+_UP_DIAG = ((180, 370), (189, 376), (198, 381))
+_LOW_DIAG = ((180, 400), (189, 394), (198, 387))
+_LOW_DOT = ((176, 403),)
+_TOP_BAR = ((188, 371), (206, 364), (230, 361), (254, 360), (278, 361), (302, 364), (320, 371))
+_BOTTOM_BAR = ((188, 397), (206, 404), (230, 407), (254, 408), (278, 407), (302, 404), (320, 397))
+_SIDE_DOT = ((174, 384),)
+_CENTRE = ((198, 384), (254, 384), (310, 384))
+MOUTH: tuple[tuple[tuple[tuple[int, int], ...], ...], ...] = (
+    (_UP_DOT, _mirror(_UP_DOT)),                                   # 0x01 upper corner dots
+    (_UP_DIAG, _mirror(_UP_DIAG)),                                 # 0x02 upper diagonals
+    (_TOP_BAR, _BOTTOM_BAR, _SIDE_DOT, _mirror(_SIDE_DOT)),        # 0x04 open-mouth outline
+    (_CENTRE,),                                                    # 0x08 centre bar
+    (_LOW_DIAG, _mirror(_LOW_DIAG)),                               # 0x10 lower diagonals
+    (_LOW_DOT, _mirror(_LOW_DOT)),                                 # 0x20 lower corner dots
+)
+MOUTH_THICKNESS: float = 14.0
+
+# Eyeballs between brows and mouth, under each brow's centre.
+EYE_CENTRES: tuple[tuple[int, int], tuple[int, int]] = ((129, 252), (377, 252))
+EYE_RADIUS: float = 44.0
+#: Share of the closing done by the upper lid (the lower lid does the rest).
+UPPER_LID_SHARE: float = 0.7
+
+# --- colours (RGB) --------------------------------------------------------------------------------
+BACKDROP = (38, 42, 50)
+SHELL = (240, 234, 222)          # the white face cover
+SHELL_SHADE = (222, 214, 200)
+LED_ON = (236, 38, 40)
+LED_GLOW = (246, 186, 176)       # halo of a lit LED through the cover
+LED_OFF = (231, 222, 210)        # an unlit LED, faintly visible
+SOCKET = (70, 70, 76)
+EYEBALL = (26, 27, 32)
+IRIS = (62, 58, 66)
+HIGHLIGHT = (214, 220, 230)
+LID = (232, 225, 212)
+LID_EDGE = (150, 140, 128)
+
+_SHIFT = 4  # sub-pixel bits for cv2 drawing
+_ONE = 1 << _SHIFT
+
+
+def check_size(size: int) -> int:
+    """Validate an output size in pixels (square image)."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        raise ConfigError(f"face size must be an integer number of pixels, got {size!r}")
+    if not MIN_SIZE <= int(size) <= MAX_SIZE:
+        raise ConfigError(f"face size {size} px is out of range: {MIN_SIZE}..{MAX_SIZE} px")
+    return int(size)
+
+
+def _pts(points, scale: float) -> np.ndarray:
+    return np.round(np.asarray(points, dtype=np.float64) * scale * _ONE).astype(np.int32)
+
+
+def _stroke(img: np.ndarray, polylines, scale: float, thickness: float, colour) -> None:
+    t = max(1, int(round(thickness * scale)))
+    for line in polylines:
+        p = _pts(line, scale)
+        if len(p) == 1:
+            cv2.circle(img, tuple(int(v) for v in p[0]), int(round(t * 0.5 * _ONE)) + _ONE // 2,
+                       colour, -1, cv2.LINE_AA, _SHIFT)
+        else:
+            cv2.polylines(img, [p.reshape(-1, 1, 2)], False, colour, t, cv2.LINE_AA, _SHIFT)
+
+
+def _brow_lines(bit: int, left: bool):
+    return ((LEFT_BROW if left else RIGHT_BROW)[bit],)
+
+
+def _segments():
+    """Every LED segment as (part, bit, polylines, thickness)."""
+    for bit in range(4):
+        yield "reb", bit, _brow_lines(bit, False), BROW_THICKNESS
+        yield "leb", bit, _brow_lines(bit, True), BROW_THICKNESS
+    for bit, lines in enumerate(MOUTH):
+        yield "mou", bit, lines, MOUTH_THICKNESS
+
+
+@lru_cache(maxsize=8)
+def _background(size: int) -> np.ndarray:
+    """The face without eyes' lids or lit LEDs: backdrop, shell, eye sockets, unlit LEDs."""
+    s = size / TEXTURE
+    img = np.empty((size, size, 3), np.uint8)
+    img[:] = BACKDROP
+    c = (int(256 * s * _ONE), int(262 * s * _ONE))
+    cv2.ellipse(img, c, (int(254 * s * _ONE), int(262 * s * _ONE)), 0, 0, 360, SHELL_SHADE,
+                -1, cv2.LINE_AA, _SHIFT)
+    cv2.ellipse(img, (c[0], c[1] - int(6 * s * _ONE)), (int(244 * s * _ONE), int(250 * s * _ONE)),
+                0, 0, 360, SHELL, -1, cv2.LINE_AA, _SHIFT)
+    for ex, ey in EYE_CENTRES:
+        centre = (int(ex * s * _ONE), int(ey * s * _ONE))
+        cv2.circle(img, centre, int((EYE_RADIUS + 7) * s * _ONE), SOCKET, -1, cv2.LINE_AA, _SHIFT)
+    for _part, _bit, lines, thick in _segments():
+        _stroke(img, lines, s, thick, LED_OFF)
+    img.setflags(write=False)
+    return img
+
+
+def _lid_polygon(cx: float, cy: float, r: float, y_edge: float, upper: bool) -> np.ndarray:
+    """Closed polygon of the part of the eye circle above (upper) or below y_edge."""
+    h = np.clip((y_edge - cy) / r, -1.0, 1.0)
+    a0 = np.arcsin(h)  # angle (y down) where the chord meets the circle
+    if upper:
+        ang = np.linspace(np.pi - a0, 2 * np.pi + a0, 24)
+    else:
+        ang = np.linspace(a0, np.pi - a0, 24)
+    return np.stack([cx + r * np.cos(ang), cy + r * np.sin(ang)], axis=1)
+
+
+def _draw_eyes(img: np.ndarray, eli: int, s: float) -> None:
+    openness = min(max(eli, 0), 100) / 100.0
+    closed = 1.0 - openness
+    r = EYE_RADIUS
+    for ex, ey in EYE_CENTRES:
+        centre = (int(ex * s * _ONE), int(ey * s * _ONE))
+        cv2.circle(img, centre, int(r * s * _ONE), EYEBALL, -1, cv2.LINE_AA, _SHIFT)
+        cv2.circle(img, centre, int(r * 0.55 * s * _ONE), IRIS, -1, cv2.LINE_AA, _SHIFT)
+        cv2.circle(img, (int((ex - 14) * s * _ONE), int((ey - 14) * s * _ONE)),
+                   int(7 * s * _ONE), HIGHLIGHT, -1, cv2.LINE_AA, _SHIFT)
+        rr = r + 2  # lids cover the eyeball rim too
+        y_up = ey - rr + 2 * rr * closed * UPPER_LID_SHARE
+        y_low = ey + rr - 2 * rr * closed * (1 - UPPER_LID_SHARE)
+        for y_edge, upper in ((y_up, True), (y_low, False)):
+            if abs(y_edge - ey) >= rr - 0.5:  # this lid is fully open
+                continue
+            poly = _pts(_lid_polygon(ex, ey, rr, y_edge, upper), s)
+            cv2.fillPoly(img, [poly], LID, cv2.LINE_AA, _SHIFT)
+            edge = _pts(((ex - np.sqrt(max(rr**2 - (y_edge - ey) ** 2, 0.0)), y_edge),
+                         (ex + np.sqrt(max(rr**2 - (y_edge - ey) ** 2, 0.0)), y_edge)), s)
+            cv2.polylines(img, [edge.reshape(-1, 1, 2)], False, LID_EDGE,
+                          max(1, int(round(3 * s))), cv2.LINE_AA, _SHIFT)
+
+
+def lit_segments(code: FaceCode) -> list[tuple[str, int]]:
+    """The (part, bit) of every LED segment a code lights (bits without an LED light nothing)."""
+    return [(part, bit) for part, bit, _l, _t in _segments() if getattr(code, part) >> bit & 1]
+
+
+def _draw(code: FaceCode, size: int) -> np.ndarray:
+    s = size / TEXTURE
+    img = _background(size).copy()
+    _draw_eyes(img, code.eli, s)
+    lit = [(lines, thick) for part, bit, lines, thick in _segments() if getattr(code, part) >> bit & 1]
+    for lines, thick in lit:  # halos first so that no halo covers a neighbour's core
+        _stroke(img, lines, s, thick * 1.5, LED_GLOW)
+    for lines, thick in lit:
+        _stroke(img, lines, s, thick, LED_ON)
+    return img
+
+
+@lru_cache(maxsize=512)
+def _cached(code: FaceCode, size: int) -> np.ndarray:
+    img = _draw(code, size)
+    img.setflags(write=False)
+    return img
+
+
+def render_face(face: FaceCode | Expression | str, size: int = 256) -> np.ndarray:
+    """Render a face.
+
+    Args:
+        face: a ``FaceCode``, an ``Expression``, an expression/emotion name (``"hap"``,
+            ``"disgust"``) or a code string (``"leb=04,reb=01,mou=38,eli=38"``).
+        size: output width and height, px (64..4096).
+
+    Returns:
+        shape ``(size, size, 3)`` uint8 RGB, read-only (it is shared by the cache; copy to edit).
+        The same code and size always give identical bytes.
+    """
+    return _cached(to_code(face), check_size(size))
+
+
+@lru_cache(maxsize=512)
+def _cached_png(code: FaceCode, size: int) -> bytes:
+    return encode_png(_cached(code, size))
+
+
+def render_png(face: FaceCode | Expression | str, size: int = 256) -> bytes:
+    """The face of ``render_face`` as PNG bytes (deterministic)."""
+    return _cached_png(to_code(face), check_size(size))
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an ``(H, W, 3)`` uint8 RGB image."""
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:  # pragma: no cover - OpenCV failing on a valid uint8 image
+        raise ConfigError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def contact_sheet(faces=None, size: int = 256, columns: int = 3) -> np.ndarray:
+    """A labelled grid of faces.
+
+    Args:
+        faces: sequence of anything ``render_face`` takes; default every expression in the table.
+        size: size of each face, px.
+        columns: faces per row.
+
+    Returns:
+        shape ``(H, W, 3)`` uint8 RGB: each face with its name, emotion and code under it.
+    """
+    faces = list(EXPRESSIONS.values()) if faces is None else list(faces)
+    if not faces:
+        raise ConfigError("contact sheet needs at least one face")
+    size = check_size(size)
+    columns = max(1, min(int(columns), len(faces)))
+    rows = -(-len(faces) // columns)
+    pad = max(4, size // 24)
+    label_h = max(28, size // 5)
+    tile_w, tile_h = size + 2 * pad, size + label_h + pad
+    sheet = np.empty((rows * tile_h + pad, columns * tile_w, 3), np.uint8)
+    sheet[:] = (250, 250, 248)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for i, face in enumerate(faces):
+        code = to_code(face)
+        expr = face if isinstance(face, Expression) else find_expression(code)
+        r, c = divmod(i, columns)
+        x0, y0 = c * tile_w + pad, r * tile_h + pad
+        sheet[y0:y0 + size, x0:x0 + size] = render_face(code, size)
+        if expr is not None:
+            title = f"{expr.name}: {expr.emotion}" + ("" if expr.stock else " (custom)")
+        else:
+            title = "custom code"
+        lines = (title, str(code))
+        scales = (size / 380.0, size / 520.0)
+        y = y0 + size
+        for text, fs in zip(lines, scales):
+            thick = 2 if text is title and size >= 160 else 1
+            (tw, th), base = cv2.getTextSize(text, font, fs, thick)
+            y += th + base + pad // 2
+            cv2.putText(sheet, text, (x0 + (size - tw) // 2, y), font, fs, (30, 30, 34), thick,
+                        cv2.LINE_AA)
+    return sheet
