@@ -1,0 +1,330 @@
+"""Recorded skin streams from ``yarpdatadumper`` folders (docs/icub.md 3; docs/formats.md).
+
+A dumper folder holds ``data.log`` (one line per message: ``<seq> <stamp> [<stamp2>] v0 ... vN-1``)
+and ``info.log`` (``Type:``, ``Stamp: tx; | rx; | tx+rx;`` and ``[time] <port> [connected]`` lines).
+``<seq>`` is the sender's envelope count, ``-1`` when the sender set no envelope (skinManager's
+``_comp`` ports). Malformed lines are skipped and reported with file and line number; the rest of
+the recording stays usable.
+"""
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import os
+import re
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
+from perception.errors import BadInputError, ConfigError
+from perception.events import SkinFrame, StreamGap
+from sessions.yarp.ports import part_from_port
+
+log = logging.getLogger(__name__)
+
+_INFO_PORT_RE = re.compile(r"^\[(?P<time>[-0-9.eE+]+)\]\s+(?P<port>\S+)\s+\[(?P<what>[a-z]+)\]\s*$")
+
+
+@dataclass(frozen=True)
+class DumperIssue:
+    """A line of a dumper file that could not be used: ``<file>:<line>: <reason>``."""
+
+    file: str
+    line: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}: {self.reason}"
+
+
+@dataclass(frozen=True)
+class DumperInfo:
+    """What ``info.log`` says (all optional: a folder without ``info.log`` is still read).
+
+    Attributes:
+        type: the ``Type:`` value (``Bottle`` for a skin Vector).
+        stamp: ``tx``, ``rx`` or ``tx+rx`` (None when not stated).
+        port: the recorded port (from the first ``[connected]`` line), e.g. ``/icub/skin/left_arm_comp``.
+        connections: ``(time, port, "connected" | "disconnected")`` in file order.
+    """
+
+    type: str | None = None
+    stamp: str | None = None
+    port: str | None = None
+    connections: tuple[tuple[float, str, str], ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class DumperRecording:
+    """One dumper folder, parsed.
+
+    Attributes:
+        path: the folder.
+        part: skin part name.
+        seq: shape ``(T,)`` int64, the sender's envelope sequence per line (``-1`` = no envelope).
+        stamp: shape ``(T,)`` float64, the first stamp column, s since the Unix epoch (the sender
+            time with ``Stamp: tx``, else the receive time).
+        stamp_rx: shape ``(T,)`` float64, the receive stamp when the log has two (``tx+rx``), else None.
+        values: shape ``(T, n)`` float32, n = the part's port length.
+        line: shape ``(T,)`` int64, 1-based ``data.log`` line number of each frame.
+        info: the parsed ``info.log``.
+        issues: malformed lines that were skipped.
+    """
+
+    path: Path
+    part: str
+    seq: np.ndarray
+    stamp: np.ndarray
+    stamp_rx: np.ndarray | None
+    values: np.ndarray
+    line: np.ndarray
+    info: DumperInfo
+    issues: tuple[DumperIssue, ...] = field(default=())
+
+    def __len__(self) -> int:
+        return int(self.seq.shape[0])
+
+    @property
+    def has_envelope(self) -> bool:
+        """True when the lines carry the sender's sequence numbers (not ``-1``)."""
+        return bool(len(self) and np.all(self.seq >= 0))
+
+    @property
+    def t_receive(self) -> np.ndarray:
+        """Receive time per frame, s since the Unix epoch (``stamp_rx`` if logged, else ``stamp``)."""
+        return self.stamp_rx if self.stamp_rx is not None else self.stamp
+
+    @property
+    def rate_hz(self) -> float:
+        """Median frame rate of the recording (``SKIN_RATE_HZ`` when fewer than two frames)."""
+        if len(self) < 2:
+            return SKIN_RATE_HZ
+        dt = float(np.median(np.diff(self.stamp)))
+        return 1.0 / dt if dt > 0 else SKIN_RATE_HZ
+
+
+def read_info(path: str | os.PathLike) -> DumperInfo:
+    """Parse an ``info.log`` (unknown lines are ignored; they carry nothing we need)."""
+    kind = stamp = port = None
+    connections = []
+    for raw in Path(path).read_text(errors="replace").splitlines():
+        text = raw.strip()
+        if text.startswith("Type:"):
+            kind = text[5:].strip().rstrip(";").strip()
+        elif text.startswith("Stamp:"):
+            stamp = text[6:].strip().rstrip(";").strip()
+        elif m := _INFO_PORT_RE.match(text):
+            connections.append((float(m["time"]), m["port"], m["what"]))
+            port = port or m["port"]
+    return DumperInfo(type=kind, stamp=stamp, port=port, connections=tuple(connections))
+
+
+def _stamps_from_info(info: DumperInfo) -> int | None:
+    if info.stamp is None:
+        return None
+    if info.stamp in ("tx", "rx"):
+        return 1
+    if info.stamp in ("tx+rx", "rx+tx"):
+        return 2
+    raise BadInputError(f"info.log: unknown stamp kind {info.stamp!r} (expected tx, rx or tx+rx)")
+
+
+def _infer_layout(n_fields: int, part: str | None) -> tuple[int, int] | None:
+    """(stamps, values) for a line of ``n_fields`` fields, or None if no part size fits."""
+    sizes = [SKIN_PART_SIZES[part]] if part else sorted(set(SKIN_PART_SIZES.values()))
+    for n in sizes:
+        for stamps in (1, 2):
+            if n_fields == 1 + stamps + n:
+                return stamps, n
+    return None
+
+
+def _part_for_size(n: int, info: DumperInfo, path: Path) -> str:
+    candidates = [p for p, size in SKIN_PART_SIZES.items() if size == n]
+    if not candidates:
+        raise BadInputError(f"{path}: {n} values a line match no skin part ({SKIN_PART_SIZES})")
+    if len(candidates) > 1:
+        raise ConfigError(
+            f"{path}: {n} values a line could be {', '.join(candidates)}; say which part "
+            "(info.log names no port)"
+        )
+    return candidates[0]
+
+
+def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecording:
+    """Read a yarpdatadumper folder (or its ``data.log``) into arrays.
+
+    Args:
+        path: the dumper folder holding ``data.log`` (and usually ``info.log``), or ``data.log``.
+        part: skin part name; by default taken from the port in ``info.log``
+            (``/icub/skin/left_arm_comp`` -> ``left_upper_arm``), else from the line length when
+            that is unambiguous.
+
+    Returns:
+        a ``DumperRecording``; lines that cannot be parsed are skipped and listed in ``issues``
+        (``data.log:<line>: <reason>``).
+
+    Raises:
+        BadInputError: no ``data.log``, or not one usable line.
+        ConfigError: the part is unknown or cannot be told from the folder.
+    """
+    p = Path(path)
+    folder = p.parent if p.is_file() else p
+    data = p if p.is_file() else p / "data.log"
+    if not data.is_file():
+        raise BadInputError(f"{folder}: not a yarpdatadumper folder (no data.log)")
+    info_path = folder / "info.log"
+    info = read_info(info_path) if info_path.is_file() else DumperInfo()
+    if part is None and info.port:
+        part = part_from_port(info.port)
+    elif part is not None and part not in SKIN_PART_SIZES:
+        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+    stamps = _stamps_from_info(info)
+    n_values = SKIN_PART_SIZES[part] if part else None
+
+    seqs, t1, t2, rows, lines, issues = [], [], [], [], [], []
+    name = str(data)
+    with open(data, "r", errors="replace") as fh:
+        for number, raw in enumerate(fh, start=1):
+            fields = raw.split()
+            if not fields:
+                continue  # a blank line (e.g. the trailing newline of a killed dumper) carries nothing
+            if "(" in raw:
+                issues.append(DumperIssue(name, number, "nested list: not a skin vector (skin_events?)"))
+                continue
+            if stamps is None or n_values is None:
+                guess = _infer_layout(len(fields), part)
+                if guess is None:
+                    issues.append(DumperIssue(name, number, f"{len(fields)} fields fit no skin port length"))
+                    continue
+                stamps = stamps or guess[0]
+                if n_values is None:
+                    n_values = guess[1]
+                    part = _part_for_size(n_values, info, data)
+            expected = 1 + stamps + n_values
+            if len(fields) != expected:
+                issues.append(DumperIssue(
+                    name, number, f"expected {expected} fields (seq, {stamps} stamp(s), {n_values} values), got {len(fields)}"
+                ))
+                continue
+            try:
+                seq = int(fields[0])
+                ts = [float(x) for x in fields[1:1 + stamps]]
+                row = np.array(fields[1 + stamps:], dtype=np.float64)
+            except ValueError as exc:
+                issues.append(DumperIssue(name, number, f"not a number: {exc}"))
+                continue
+            if not all(math.isfinite(x) for x in ts) or not np.all(np.isfinite(row)):
+                issues.append(DumperIssue(name, number, "NaN or infinite value"))
+                continue
+            seqs.append(seq)
+            t1.append(ts[0])
+            t2.append(ts[-1])
+            rows.append(row)
+            lines.append(number)
+    if not rows:
+        detail = f" (first problem: {issues[0]})" if issues else ""
+        raise BadInputError(f"{data}: no usable skin frame{detail}")
+    for issue in issues[:10]:
+        log.warning("skipped %s", issue)
+    if len(issues) > 10:
+        log.warning("skipped %d more malformed lines in %s", len(issues) - 10, data)
+    return DumperRecording(
+        path=folder,
+        part=part,
+        seq=np.asarray(seqs, dtype=np.int64),
+        stamp=np.asarray(t1, dtype=np.float64),
+        stamp_rx=np.asarray(t2, dtype=np.float64) if stamps == 2 else None,
+        values=np.stack(rows).astype(np.float32),
+        line=np.asarray(lines, dtype=np.int64),
+        info=info,
+        issues=tuple(issues),
+    )
+
+
+def _frames_of(rec: DumperRecording, t0: float) -> Iterator[tuple[float, int, SkinFrame | StreamGap]]:
+    """Frames of one recording (and StreamGaps where the envelope count jumps), keyed by time."""
+    envelope = rec.has_envelope
+    t_rx = rec.t_receive
+    previous = None
+    for i in range(len(rec)):
+        t = float(rec.stamp[i] - t0)
+        seq = int(rec.seq[i]) if envelope else i  # no envelope: number the frames locally
+        if envelope and previous is not None and seq != previous + 1:
+            # lost or reordered messages: say so, never glue the two sides together
+            missing = seq - previous - 1
+            yield t, 0, StreamGap(rec.part, previous, seq, max(missing, 0), t,
+                                  "sequence gap" if missing > 0 else "sequence went backwards")
+        previous = seq
+        yield t, 1, SkinFrame(rec.part, seq, t, float(t_rx[i]), rec.values[i])
+
+
+class DumperSource:
+    """Replay one or more dumper folders (one per part) as a ``SkinSource``.
+
+    Frame times ``t`` are the logged stamps minus the earliest first stamp over all folders (so the
+    session clock starts at 0 and parts stay aligned); ``t_receive`` is the logged receive stamp.
+    ``seq`` is the sender's envelope count, or a local frame counter when the log has ``-1``.
+    Where the envelope count jumps, a ``StreamGap`` comes before the next frame.
+
+    Args:
+        paths: dumper folder(s) (or a single path).
+        parts: optional part names, one per folder (default: from each ``info.log``).
+        realtime: pace the replay at the recorded rate (``speed`` x); default as fast as possible.
+        speed: replay speed factor when ``realtime``.
+    """
+
+    def __init__(
+        self,
+        paths: str | os.PathLike | Sequence[str | os.PathLike],
+        parts: Sequence[str | None] | None = None,
+        realtime: bool = False,
+        speed: float = 1.0,
+    ) -> None:
+        if isinstance(paths, (str, os.PathLike)):
+            paths = [paths]
+        parts = list(parts) if parts is not None else [None] * len(paths)
+        if len(parts) != len(paths):
+            raise ConfigError(f"{len(paths)} dumper folders but {len(parts)} part names")
+        if speed <= 0:
+            raise ConfigError(f"replay speed must be > 0, got {speed}")
+        self.recordings = [read_dumper(p, part) for p, part in zip(paths, parts)]
+        names = [r.part for r in self.recordings]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"two dumper folders of the same part: {names}")
+        self.parts: tuple[str, ...] = tuple(names)
+        self.rate_hz: float = float(np.median([r.rate_hz for r in self.recordings]))
+        self.t0: float = float(min(r.stamp[0] for r in self.recordings))
+        self.issues: tuple[DumperIssue, ...] = tuple(i for r in self.recordings for i in r.issues)
+        frames = sum(len(r) for r in self.recordings)
+        self.description = (
+            f"yarpdatadumper replay of {', '.join(str(r.path) for r in self.recordings)} "
+            f"({frames} frames, {len(self.issues)} malformed lines skipped)"
+        )
+        self.realtime, self.speed = realtime, speed
+        self._clock = 0.0
+        self._closed = False
+
+    def __iter__(self) -> Iterator[SkinFrame | StreamGap]:
+        merged = heapq.merge(*(_frames_of(r, self.t0) for r in self.recordings), key=lambda x: (x[0], x[1]))
+        start = time.monotonic()
+        for t, _, event in merged:
+            if self._closed:
+                return
+            if self.realtime:
+                delay = t / self.speed - (time.monotonic() - start)
+                if delay > 0:
+                    time.sleep(delay)
+            self._clock = t
+            yield event
+
+    def clock(self) -> float:
+        return self._clock
+
+    def close(self) -> None:
+        self._closed = True

@@ -1,0 +1,559 @@
+"""The generic import format for labelled touch recordings from any tactile array (docs/formats.md).
+
+Two containers hold the same content:
+
+* ``.npz`` (``numpy.savez``): ``format`` = ``"touch-emotion-import"``, ``version`` = 1, ``frames``
+  (T, n), ``t`` (T,) s, ``part`` (an iCub part name) and/or ``positions`` (n, 2) taxel layout,
+  optional ``seq`` (T,), ``full_scale``, ``segment_start`` / ``segment_end`` (S,) s,
+  ``segment_label`` (S,) str, ``segment_trial`` (S,) int, ``metadata`` (JSON string).
+* ``.csv``: ``# key: value`` header lines (``format``, ``version``, ``part`` or ``n_taxels``,
+  ``full_scale``, ``metadata``), a column header ``t,[seq,]v0,...,v<n-1>``, one row per frame; the
+  labelled segments in a sidecar ``<stem>.segments.csv`` (``start,end,label[,trial]``), the taxel
+  layout (if any) in a sidecar ``<stem>.positions.csv`` (``x,y``, n rows).
+
+``load_recording`` validates and returns a ``LabelledRecording`` with values rescaled to the
+``*_comp`` scale (0 = no touch, 255 = ``full_scale``), so the iCub thresholds apply unchanged.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.errors import BadInputError, ConfigError
+from perception.events import SkinFrame
+
+FORMAT_NAME = "touch-emotion-import"
+FORMAT_VERSION = 1
+_NPZ_KEYS = {
+    "format", "version", "frames", "t", "seq", "part", "positions", "full_scale",
+    "segment_start", "segment_end", "segment_label", "segment_trial", "metadata",
+}
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One labelled stretch of a recording: a touch of class ``label`` from ``start`` to ``end`` (s).
+
+    ``trial`` groups segments into trials (the paper's repeated contacts of one instructed touch);
+    -1 when the recording has no trials.
+    """
+
+    start: float
+    end: float
+    label: str
+    trial: int = -1
+
+
+@dataclass(frozen=True, eq=False)
+class LabelledRecording:
+    """A touch recording with labelled segments, from any tactile array.
+
+    Attributes:
+        frames: shape ``(T, n)`` float32, taxel values on the ``*_comp`` scale (0 = no touch,
+            255 = the sensor's full scale).
+        t: shape ``(T,)`` float64, strictly increasing, s (recording clock).
+        seq: shape ``(T,)`` int64, frame sequence numbers (``arange(T)`` when not given).
+        part: iCub skin part name when the array is an iCub part (then n = its port length), else None.
+        positions: shape ``(n, 2)`` float32 taxel layout in layout units (about mm), or None.
+        segments: labelled segments in time order.
+        full_scale: the sensor value the file gave as full scale (rescaled to 255 in ``frames``).
+        metadata: free JSON metadata (sensor, rate, pseudonym, ...).
+        source: the file it was loaded from (None when built in memory).
+    """
+
+    frames: np.ndarray
+    t: np.ndarray
+    seq: np.ndarray
+    part: str | None = None
+    positions: np.ndarray | None = None
+    segments: tuple[Segment, ...] = ()
+    full_scale: float = COMP_FULL_SCALE
+    metadata: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+
+    @property
+    def n_taxels(self) -> int:
+        return int(self.frames.shape[1])
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """Segment labels in segment order."""
+        return tuple(s.label for s in self.segments)
+
+    @property
+    def rate_hz(self) -> float:
+        """Median frame rate (``SKIN_RATE_HZ`` with fewer than two frames)."""
+        if len(self.t) < 2:
+            return SKIN_RATE_HZ
+        return float(1.0 / np.median(np.diff(self.t)))
+
+    def segment_slice(self, segment: Segment) -> slice:
+        """Frame index range ``[i, j)`` with ``segment.start <= t < =segment.end``."""
+        i = int(np.searchsorted(self.t, segment.start, side="left"))
+        j = int(np.searchsorted(self.t, segment.end, side="right"))
+        return slice(i, j)
+
+    def segment_frames(self, segment: Segment) -> tuple[np.ndarray, np.ndarray]:
+        """``(frames (m, n) float32, t (m,))`` of one segment."""
+        sl = self.segment_slice(segment)
+        return self.frames[sl], self.t[sl]
+
+
+class _Problems:
+    """Collects validation problems (file: what is wrong) instead of stopping at the first."""
+
+    def __init__(self, name: str) -> None:
+        self.name, self.items = name, []
+
+    def add(self, text: str) -> None:
+        self.items.append(f"{self.name}: {text}")
+
+
+def _check_and_build(
+    probs: _Problems, frames, t, seq, part, positions, full_scale, seg_start, seg_end, seg_label,
+    seg_trial, metadata, source, allow_unknown_labels: bool,
+) -> LabelledRecording | None:
+    """Validate the raw arrays; return the recording when there is no problem."""
+    frames = np.asarray(frames) if frames is not None else None
+    if frames is None:
+        probs.add("missing 'frames' (T, n) array")
+        return None
+    if frames.ndim != 2 or frames.shape[0] < 1 or frames.shape[1] < 1:
+        probs.add(f"'frames' must be a (T, n) array with T, n >= 1, got shape {frames.shape}")
+        return None
+    if not (np.issubdtype(frames.dtype, np.floating) or np.issubdtype(frames.dtype, np.integer)):
+        probs.add(f"'frames' must be numeric, got dtype {frames.dtype}")
+        return None
+    T, n = frames.shape
+    frames = frames.astype(np.float64)
+    bad = ~np.isfinite(frames)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        probs.add(f"'frames' has {int(bad.sum())} NaN/inf values (first at frame {r}, taxel {c})")
+    if (frames < 0).any():
+        r, c = np.argwhere(frames < 0)[0]
+        probs.add(f"'frames' has negative values (first at frame {r}, taxel {c}: {frames[r, c]}); "
+                  "0 must mean no touch")
+    if t is None:
+        probs.add("missing 't' (T,) timestamps in s")
+    else:
+        t = np.asarray(t, dtype=np.float64).reshape(-1) if np.asarray(t).dtype.kind in "fiu" else None
+        if t is None:
+            probs.add("'t' must be numeric seconds")
+        elif t.shape[0] != T:
+            probs.add(f"'t' has {t.shape[0]} timestamps for {T} frames")
+        elif not np.all(np.isfinite(t)):
+            probs.add("'t' has NaN/inf timestamps")
+        elif T > 1 and not np.all(np.diff(t) > 0):
+            k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            probs.add(f"'t' must be strictly increasing (frame {k}: {t[k]} after {t[k - 1]})")
+    if seq is None:
+        seq = np.arange(T, dtype=np.int64)
+    else:
+        seq = np.asarray(seq)
+        if seq.dtype.kind not in "iu" or seq.shape != (T,):
+            probs.add(f"'seq' must be ({T},) integers, got {seq.dtype} {seq.shape}")
+        seq = seq.astype(np.int64, copy=False) if seq.dtype.kind in "iu" else seq
+    if part is not None:
+        part = str(part)
+        if part not in SKIN_PART_SIZES:
+            probs.add(f"unknown part {part!r} (known: {', '.join(SKIN_PART_SIZES)}); "
+                      "give 'positions' instead for a non-iCub array")
+            part = None
+        elif SKIN_PART_SIZES[part] != n:
+            probs.add(f"part {part} has {SKIN_PART_SIZES[part]} values a frame, 'frames' has {n}")
+    if positions is not None:
+        positions = np.asarray(positions)
+        if positions.shape != (n, 2) or positions.dtype.kind not in "fiu":
+            probs.add(f"'positions' must be ({n}, 2) numbers (one x, y per taxel), got {positions.dtype} {positions.shape}")
+            positions = None
+        elif not np.all(np.isfinite(positions)):
+            probs.add("'positions' has NaN/inf")
+    if full_scale is None:
+        full_scale = COMP_FULL_SCALE
+    try:
+        full_scale = float(np.asarray(full_scale).reshape(()))
+    except (TypeError, ValueError):
+        probs.add(f"'full_scale' must be one number, got {full_scale!r}")
+        full_scale = COMP_FULL_SCALE
+    if not (np.isfinite(full_scale) and full_scale > 0):
+        probs.add(f"'full_scale' must be > 0, got {full_scale}")
+        full_scale = COMP_FULL_SCALE
+    elif np.isfinite(frames).all() and frames.max(initial=0) > full_scale * (1 + 1e-6):
+        probs.add(f"'frames' exceeds full_scale {full_scale} (max {frames.max()})")
+
+    segments: list[Segment] = []
+    given = [x is not None for x in (seg_start, seg_end, seg_label)]
+    if any(given) and not all(given):
+        probs.add("segments need all of 'segment_start', 'segment_end' and 'segment_label'")
+    elif all(given):
+        s0 = np.asarray(seg_start).reshape(-1)
+        s1 = np.asarray(seg_end).reshape(-1)
+        lab = [str(x) for x in np.asarray(seg_label).reshape(-1)]
+        tr = np.full(len(lab), -1, dtype=np.int64) if seg_trial is None else np.asarray(seg_trial).reshape(-1)
+        if not (len(s0) == len(s1) == len(lab) == len(tr)):
+            probs.add(f"segment arrays differ in length: start {len(s0)}, end {len(s1)}, "
+                      f"label {len(lab)}, trial {len(tr)}")
+        elif s0.dtype.kind not in "fiu" or s1.dtype.kind not in "fiu" or tr.dtype.kind not in "iu":
+            probs.add("'segment_start'/'segment_end' must be numbers (s), 'segment_trial' integers")
+        else:
+            t_ok = t is not None and len(t) == T
+            for k, (a, b, name, trial) in enumerate(zip(s0, s1, lab, tr)):
+                where = f"segment {k} ({name!r}, {a}..{b} s)"
+                if not (np.isfinite(a) and np.isfinite(b) and b >= a):
+                    probs.add(f"{where}: end must be >= start, both finite")
+                    continue
+                if not name or (not allow_unknown_labels and name not in TOUCH_CLASSES):
+                    probs.add(f"{where}: label must be one of {', '.join(TOUCH_CLASSES)}")
+                if t_ok and (b < t[0] or a > t[-1]):
+                    probs.add(f"{where}: outside the recording ({t[0]}..{t[-1]} s)")
+                if segments and a < segments[-1].start:
+                    probs.add(f"{where}: segments must be in time order")
+                segments.append(Segment(float(a), float(b), name, int(trial)))
+    if isinstance(metadata, (bytes, np.ndarray, str)):
+        try:
+            text = metadata.item() if isinstance(metadata, np.ndarray) else metadata
+            text = text.decode() if isinstance(text, bytes) else str(text)
+            metadata = json.loads(text) if text.strip() else {}
+        except (ValueError, UnicodeDecodeError) as exc:
+            probs.add(f"'metadata' is not JSON: {exc}")
+            metadata = {}
+    if metadata is None:
+        metadata = {}
+    if not isinstance(metadata, dict):
+        probs.add("'metadata' must be a JSON object")
+        metadata = {}
+    if probs.items:
+        return None
+    values = (frames * (COMP_FULL_SCALE / full_scale)).astype(np.float32)
+    return LabelledRecording(
+        frames=values, t=t, seq=seq, part=part,
+        positions=None if positions is None else positions.astype(np.float32),
+        segments=tuple(segments), full_scale=full_scale, metadata=metadata, source=source,
+    )
+
+
+def _read_npz(path: Path, probs: _Problems, allow_unknown_labels: bool) -> LabelledRecording | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as exc:
+        probs.add(f"not a readable .npz file ({exc})")
+        return None
+    fmt = arrays.get("format")
+    if fmt is None or str(fmt) != FORMAT_NAME:
+        probs.add(f"'format' must be {FORMAT_NAME!r}, got {None if fmt is None else str(fmt)!r}")
+    version = arrays.get("version")
+    if version is None or version.dtype.kind not in "iu" or int(version) != FORMAT_VERSION:
+        probs.add(f"'version' must be {FORMAT_VERSION}, got {None if version is None else version.tolist()!r}")
+    unknown = sorted(set(arrays) - _NPZ_KEYS)
+    if unknown:
+        probs.add(f"unknown keys {unknown} (known: {sorted(_NPZ_KEYS)})")
+    if "part" not in arrays and "positions" not in arrays:
+        probs.add("give 'part' (an iCub skin part) or 'positions' (n, 2) taxel layout")
+    return _check_and_build(
+        probs, arrays.get("frames"), arrays.get("t"), arrays.get("seq"),
+        None if "part" not in arrays else str(arrays["part"]), arrays.get("positions"),
+        arrays.get("full_scale"), arrays.get("segment_start"), arrays.get("segment_end"),
+        arrays.get("segment_label"), arrays.get("segment_trial"), arrays.get("metadata"),
+        str(path), allow_unknown_labels,
+    )
+
+
+def sidecar(path: str | os.PathLike, kind: str) -> Path:
+    """``<stem>.segments.csv`` / ``<stem>.positions.csv`` beside a CSV recording."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.{kind}.csv")
+
+
+def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool) -> LabelledRecording | None:
+    header: dict[str, str] = {}
+    text = path.read_text(errors="replace")
+    body_lines = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        if line.startswith("#"):
+            key, sep, value = line[1:].partition(":")
+            if sep:
+                header[key.strip().lower()] = value.strip()
+        elif line.strip():
+            body_lines.append((number, line))
+    if header.get("format") != FORMAT_NAME:
+        probs.add(f"first lines must include '# format: {FORMAT_NAME}' (got {header.get('format')!r})")
+    if header.get("version") != str(FORMAT_VERSION):
+        probs.add(f"'# version: {FORMAT_VERSION}' missing or different (got {header.get('version')!r})")
+    if not body_lines:
+        probs.add("no column header and no frames")
+        return None
+    columns = [c.strip() for c in body_lines[0][1].split(",")]
+    if not columns or columns[0] != "t":
+        probs.add(f"line {body_lines[0][0]}: the column header must start with 't' (got {columns[0]!r})")
+        return None
+    has_seq = len(columns) > 1 and columns[1] == "seq"
+    value_cols = columns[2 if has_seq else 1:]
+    expected = [f"v{i}" for i in range(len(value_cols))]
+    if value_cols != expected:
+        probs.add(f"line {body_lines[0][0]}: value columns must be v0..v{len(value_cols) - 1} in order")
+        return None
+    n = len(value_cols)
+    rows, seqs, ts = [], [], []
+    for number, line in body_lines[1:]:
+        cells = line.split(",")
+        if len(cells) != len(columns):
+            probs.add(f"line {number}: {len(cells)} cells, expected {len(columns)}")
+            continue
+        try:
+            ts.append(float(cells[0]))
+            if has_seq:
+                seqs.append(int(cells[1]))
+            rows.append([float(c) for c in cells[len(columns) - n:]])
+        except ValueError as exc:
+            probs.add(f"line {number}: not a number ({exc})")
+    if probs.items:
+        return None
+    if not rows:
+        probs.add("no frames")
+        return None
+    n_taxels = header.get("n_taxels")
+    if n_taxels is not None and n_taxels != str(n):
+        probs.add(f"'# n_taxels: {n_taxels}' but {n} value columns")
+    part = header.get("part")
+    positions = None
+    pos_path = sidecar(path, "positions")
+    if pos_path.exists():
+        try:
+            positions = np.loadtxt(pos_path, delimiter=",", skiprows=1, ndmin=2)
+        except ValueError as exc:
+            probs.add(f"{pos_path.name}: not an x,y table ({exc})")
+    if part is None and positions is None:
+        probs.add(f"give '# part: <iCub part>' or a {pos_path.name} taxel layout")
+    seg = [None] * 4
+    seg_path = sidecar(path, "segments")
+    if seg_path.exists():
+        with open(seg_path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            fields = reader.fieldnames or []
+            if not {"start", "end", "label"} <= set(fields):
+                probs.add(f"{seg_path.name}: header must be start,end,label[,trial], got {','.join(fields)}")
+            else:
+                s0, s1, lab, tr = [], [], [], []
+                for k, row in enumerate(reader, start=2):
+                    try:
+                        s0.append(float(row["start"]))
+                        s1.append(float(row["end"]))
+                        lab.append((row["label"] or "").strip())
+                        tr.append(int(row["trial"]) if row.get("trial") not in (None, "") else -1)
+                    except (ValueError, TypeError) as exc:
+                        probs.add(f"{seg_path.name}: line {k}: {exc}")
+                seg = [np.asarray(s0, float), np.asarray(s1, float), np.asarray(lab, str), np.asarray(tr, np.int64)]
+    return _check_and_build(
+        probs, np.asarray(rows), np.asarray(ts), np.asarray(seqs, np.int64) if has_seq else None, part,
+        positions, header.get("full_scale"), *seg, header.get("metadata"), str(path), allow_unknown_labels,
+    )
+
+
+def validate(path: str | os.PathLike, allow_unknown_labels: bool = False) -> list[str]:
+    """Every problem of an import file (``.npz`` or ``.csv``), one line each; empty when valid."""
+    return _load(path, allow_unknown_labels)[1]
+
+
+def _load(path, allow_unknown_labels):
+    p = Path(path)
+    probs = _Problems(str(p))
+    if not p.is_file():
+        probs.add("no such file")
+        return None, probs.items
+    suffix = p.suffix.lower()
+    if suffix == ".npz":
+        rec = _read_npz(p, probs, allow_unknown_labels)
+    elif suffix == ".csv":
+        rec = _read_csv(p, probs, allow_unknown_labels)
+    else:
+        probs.add(f"unknown import file type {suffix!r} (expected .npz or .csv)")
+        rec = None
+    return rec, probs.items
+
+
+def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False) -> LabelledRecording:
+    """Load and validate an import file.
+
+    Raises:
+        BadInputError: the file is not valid; the message names the first problem and how many more.
+    """
+    rec, problems = _load(path, allow_unknown_labels)
+    if problems:
+        more = f" (and {len(problems) - 1} more problems; run 'touch-emotion import --check')" if len(problems) > 1 else ""
+        raise BadInputError(problems[0] + more)
+    assert rec is not None
+    return rec
+
+
+def make_recording(
+    frames, t, *, part: str | None = None, positions=None, seq=None, segments=(),
+    full_scale: float = COMP_FULL_SCALE, metadata: dict | None = None, allow_unknown_labels: bool = False,
+) -> LabelledRecording:
+    """Build a validated ``LabelledRecording`` in memory (``segments``: ``Segment`` or tuples)."""
+    segs = [s if isinstance(s, Segment) else Segment(*s) for s in segments]
+    probs = _Problems("recording")
+    if part is None and positions is None:
+        probs.add("give 'part' (an iCub skin part) or 'positions' (n, 2) taxel layout")
+    rec = _check_and_build(
+        probs, frames, t, seq, part, positions, full_scale,
+        np.array([s.start for s in segs], float) if segs else None,
+        np.array([s.end for s in segs], float) if segs else None,
+        np.array([s.label for s in segs], str) if segs else None,
+        np.array([s.trial for s in segs], np.int64) if segs else None,
+        metadata or {}, None, allow_unknown_labels,
+    )
+    if probs.items:
+        raise BadInputError("; ".join(probs.items))
+    return rec
+
+
+def save_npz(rec: LabelledRecording, path: str | os.PathLike) -> Path:
+    """Write ``rec`` as an import ``.npz`` (values stay on the 0..255 scale, ``full_scale`` 255)."""
+    arrays: dict[str, Any] = dict(
+        format=np.array(FORMAT_NAME), version=np.array(FORMAT_VERSION), frames=rec.frames,
+        t=rec.t, seq=rec.seq, full_scale=np.array(COMP_FULL_SCALE), metadata=np.array(json.dumps(rec.metadata)),
+    )
+    if rec.part is not None:
+        arrays["part"] = np.array(rec.part)
+    if rec.positions is not None:
+        arrays["positions"] = rec.positions
+    if rec.segments:
+        arrays["segment_start"] = np.array([s.start for s in rec.segments])
+        arrays["segment_end"] = np.array([s.end for s in rec.segments])
+        arrays["segment_label"] = np.array([s.label for s in rec.segments])
+        arrays["segment_trial"] = np.array([s.trial for s in rec.segments], np.int64)
+    p = Path(path)
+    with open(p, "wb") as fh:  # a file object keeps numpy from appending a second .npz
+        np.savez_compressed(fh, **arrays)
+    return p
+
+
+def save_csv(rec: LabelledRecording, path: str | os.PathLike) -> Path:
+    """Write ``rec`` as an import ``.csv`` plus its sidecars (segments, positions when present)."""
+    p = Path(path)
+    buf = io.StringIO()
+    buf.write(f"# format: {FORMAT_NAME}\n# version: {FORMAT_VERSION}\n")
+    if rec.part is not None:
+        buf.write(f"# part: {rec.part}\n")
+    buf.write(f"# n_taxels: {rec.n_taxels}\n# full_scale: {COMP_FULL_SCALE}\n")
+    buf.write(f"# metadata: {json.dumps(rec.metadata)}\n")
+    buf.write("t,seq," + ",".join(f"v{i}" for i in range(rec.n_taxels)) + "\n")
+    body = np.column_stack([rec.t, rec.seq, rec.frames.astype(np.float64)])
+    fmt = ["%.6f", "%d"] + ["%.9g"] * rec.n_taxels
+    np.savetxt(buf, body, fmt=fmt, delimiter=",")
+    p.write_text(buf.getvalue())
+    if rec.segments:
+        with open(sidecar(p, "segments"), "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["start", "end", "label", "trial"])
+            for s in rec.segments:
+                w.writerow([repr(s.start), repr(s.end), s.label, s.trial])
+    if rec.positions is not None:
+        np.savetxt(sidecar(p, "positions"), rec.positions, fmt="%.6g", delimiter=",", header="x,y", comments="")
+    return p
+
+
+def from_dumper(dump, segments=(), allow_unknown_labels: bool = False) -> LabelledRecording:
+    """A ``LabelledRecording`` from a ``sessions.sources.dumper.DumperRecording``.
+
+    Times become ``stamp - stamp[0]`` (the first stamp is kept as ``metadata["t0_unix"]``); the
+    sender's sequence numbers are kept when logged (a local count where the log has -1).
+    ``segments`` (``Segment`` or ``(start, end, label[, trial])``) are on that relative clock.
+    """
+    seq = dump.seq if dump.has_envelope else np.arange(len(dump), dtype=np.int64)
+    meta = {
+        "source": "yarpdatadumper", "folder": str(dump.path), "port": dump.info.port,
+        "stamp": dump.info.stamp, "t0_unix": float(dump.stamp[0]),
+        "malformed_lines": [str(i) for i in dump.issues],
+    }
+    return make_recording(
+        dump.values, dump.stamp - dump.stamp[0], part=dump.part, seq=seq, segments=segments,
+        metadata=meta, allow_unknown_labels=allow_unknown_labels,
+    )
+
+
+def read_segments_csv(path: str | os.PathLike) -> list[Segment]:
+    """Segments from a ``start,end,label[,trial]`` CSV (the CSV variant's sidecar)."""
+    out = []
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        if not {"start", "end", "label"} <= set(reader.fieldnames or []):
+            raise BadInputError(f"{path}: header must be start,end,label[,trial]")
+        for k, row in enumerate(reader, start=2):
+            try:
+                trial = int(row["trial"]) if row.get("trial") not in (None, "") else -1
+                out.append(Segment(float(row["start"]), float(row["end"]), row["label"].strip(), trial))
+            except (ValueError, TypeError, AttributeError) as exc:
+                raise BadInputError(f"{path}:{k}: {exc}") from None
+    return out
+
+
+class ImportSource:
+    """Replay an import file (or a ``LabelledRecording``) as a ``SkinSource`` of one part.
+
+    Args:
+        recording: path of an import file, or a loaded ``LabelledRecording``.
+        part: the iCub part to present the frames as (default: the recording's ``part``). A
+            non-iCub array can only be replayed as a part with the same number of values.
+        realtime: pace the replay by the recorded timestamps (``speed`` x); default as fast as possible.
+    """
+
+    def __init__(self, recording: LabelledRecording | str | os.PathLike, part: str | None = None,
+                 realtime: bool = False, speed: float = 1.0) -> None:
+        rec = recording if isinstance(recording, LabelledRecording) else load_recording(recording)
+        part = part or rec.part
+        if part is None:
+            raise ConfigError(
+                f"{rec.source or 'recording'}: a non-iCub array ({rec.n_taxels} taxels) needs a part to "
+                "replay as (sensation works on iCub parts)"
+            )
+        if part not in SKIN_PART_SIZES or SKIN_PART_SIZES[part] != rec.n_taxels:
+            raise ConfigError(
+                f"cannot replay {rec.n_taxels} taxels as part {part!r} "
+                f"({SKIN_PART_SIZES.get(part, 'unknown')} values)"
+            )
+        if speed <= 0:
+            raise ConfigError(f"replay speed must be > 0, got {speed}")
+        self.recording = rec
+        self.parts = (part,)
+        self.rate_hz = rec.rate_hz
+        self.description = (f"import replay of {rec.source or 'an in-memory recording'} "
+                            f"({len(rec.t)} frames, {len(rec.segments)} labelled segments)")
+        self.realtime, self.speed = realtime, speed
+        #: recording time of the first frame; frame times are ``rec.t - t0`` (segments: subtract it too)
+        self.t0 = float(rec.t[0])
+        self._clock = 0.0
+        self._closed = False
+
+    def __iter__(self) -> Iterator[SkinFrame]:
+        rec, part = self.recording, self.parts[0]
+        t0 = self.t0
+        start = time.monotonic()
+        for i in range(len(rec.t)):
+            if self._closed:
+                return
+            t = float(rec.t[i] - t0)
+            if self.realtime:
+                delay = t / self.speed - (time.monotonic() - start)
+                if delay > 0:
+                    time.sleep(delay)
+            self._clock = t
+            yield SkinFrame(part, int(rec.seq[i]), t, time.time(), rec.frames[i])
+
+    def clock(self) -> float:
+        return self._clock
+
+    def close(self) -> None:
+        self._closed = True
