@@ -1,0 +1,422 @@
+"""The session runner: source -> sensation -> touch model -> trial belief -> emotion controller -> face.
+
+Every event of every stage is handed to the recorder (``recorder.record(event)``) in the order it
+happens. The live protocol is the paper's (III-B):
+
+- the robot starts neutral (``EmotionController.start``) with flat knowledge (uniform prior);
+- within a trial the posterior after one contact is the prior of the next (``TrialBelief``);
+- while the max posterior stays at or below the threshold the face is unchanged;
+- above it a decision (MAP) selects the emotion, the trial ends, and the next trial starts from a
+  uniform prior after the protocol's inter-trial pause;
+- a trial that reaches the contact cap (``Protocol.max_contacts``) or the time cap
+  (``Protocol.max_trial_s`` of source time) ends forced/undecided and is recorded as such.
+
+Contacts are counted for a trial only when they start and end inside it; contacts during the
+inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
+sensation rejects becomes a ``BadFrame`` event and the session goes on.
+
+Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGTERM): an abort
+ends the session at once, discards the trial in progress (it is replayed by ``resume``), and
+closes the recorder with status ``aborted`` so the folder stays valid and resumable.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from face_renderer.events import FaceChange
+from perception.constants import TOUCH_CLASSES
+from perception.errors import BadInputError
+from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
+from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+from sessions.protocol import Protocol, TrialSpec
+
+_K = len(TOUCH_CLASSES)
+
+
+class SessionControl:
+    """Thread-safe pause / abort requests (from the keyboard thread or a signal handler)."""
+
+    def __init__(self) -> None:
+        self._abort = threading.Event()
+        self._pause = threading.Event()
+        self.abort_reason: str | None = None
+        self.abort_signal: int | None = None
+
+    def abort(self, reason: str = "aborted by the operator", signum: int | None = None) -> None:
+        if not self._abort.is_set():
+            self.abort_reason, self.abort_signal = reason, signum
+        self._abort.set()
+
+    def toggle_pause(self) -> None:
+        if self._pause.is_set():
+            self._pause.clear()
+        else:
+            self._pause.set()
+
+    def set_paused(self, paused: bool) -> None:
+        (self._pause.set if paused else self._pause.clear)()
+
+    @property
+    def aborted(self) -> bool:
+        return self._abort.is_set()
+
+    @property
+    def paused(self) -> bool:
+        return self._pause.is_set()
+
+    @contextlib.contextmanager
+    def signals(self):
+        """While inside, SIGINT and SIGTERM request an orderly abort instead of killing the process."""
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+
+        def handler(signum, _frame):
+            self.abort(f"aborted by {signal.Signals(signum).name}", signum)
+
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+class NullUI:
+    """The runner's view hooks; ``sessions.terminal.TerminalUI`` draws them, this one does nothing."""
+
+    def session_started(self, n_total: int, n_done: int, protocol: Protocol) -> None: ...
+    def trial_started(self, spec: TrialSpec, index: int) -> None: ...
+    def posterior(self, update: PosteriorUpdate) -> None: ...
+    def face(self, emotion: str) -> None: ...
+    def trial_ended(self, end: TrialEnd) -> None: ...
+    def paused(self, paused: bool) -> None: ...
+    def tick(self, t: float) -> None: ...
+    def close(self) -> None: ...
+
+
+def _contact_dict(c: Contact) -> dict[str, Any]:
+    return {
+        "index": int(c.index), "part": c.part, "pressure": float(c.pressure), "duration": float(c.duration),
+        "peak": float(c.peak), "area": int(c.area), "t_start": float(c.t_start), "t_end": float(c.t_end),
+        "truncated": bool(c.truncated),
+    }
+
+
+class Trial:
+    """One trial's evidence accumulation (the action layer's memory of the interaction).
+
+    Wraps ``perception.decision.TrialBelief``: the belief is reset to the uniform prior at the trial
+    start, each observed contact's posterior becomes the prior of the next, and the trial ends at a
+    decision, at the contact cap (inside ``TrialBelief``) or at the time cap (``check_time``).
+
+    Args:
+        spec: the planned trial.
+        belief: a ``TrialBelief`` (reset here).
+        t_start, seq_start: source time / frame sequence at the trial start.
+        max_trial_s: time cap, s of source time.
+    """
+
+    def __init__(self, spec: TrialSpec, belief, t_start: float, seq_start: int, max_trial_s: float):
+        self.spec = spec
+        self.belief = belief
+        self.belief.reset()
+        self.t_start, self.seq_start = float(t_start), int(seq_start)
+        self.max_trial_s = float(max_trial_s)
+        self.prior = np.full(_K, 1.0 / _K)
+        self.posteriors: list[np.ndarray] = []
+        self.contacts: list[Contact] = []
+        self.decision: Decision | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.contacts)
+
+    def observe(self, contact: Contact, log_likelihood: np.ndarray) -> tuple[PosteriorUpdate, Decision | None]:
+        """Fold one contact into the belief. Returns the update and, if the trial ended, its decision."""
+        if self.decision is not None:
+            raise RuntimeError("trial already ended")
+        ll = np.asarray(log_likelihood, dtype=np.float64)
+        posterior = np.asarray(self.belief.observe(ll), dtype=np.float64)
+        self.contacts.append(contact)
+        self.posteriors.append(posterior)
+        update = PosteriorUpdate(
+            trial=self.spec.trial, step=self.steps, contact_index=contact.index, t=contact.t_end,
+            log_likelihood=ll, prior=self.prior, posterior=posterior,
+        )
+        self.prior = posterior
+        if self.belief.done:  # decided (eq. 5) or forced at the contact cap
+            self.decision = self.belief.decision_event(self.spec.trial, contact.t_end)
+        return update, self.decision
+
+    def check_time(self, t: float) -> Decision | None:
+        """End the trial, forced, once ``max_trial_s`` of source time has passed since its start."""
+        if self.decision is None and t - self.t_start >= self.max_trial_s:
+            self.decision = self._decide(t, forced=True)
+            return self.decision
+        return None
+
+    def _decide(self, t: float, forced: bool) -> Decision:
+        post = self.prior  # the latest posterior (uniform when no contact came)
+        touch = None if forced else TOUCH_CLASSES[int(np.argmax(post))]
+        return Decision(
+            trial=self.spec.trial, t=float(t), touch=touch, confidence=float(np.max(post)),
+            contacts_used=self.steps, threshold=self.spec.threshold, forced=forced, posterior=post,
+        )
+
+    def end(self, emotion: str, seq_end: int) -> TrialEnd:
+        d = self.decision
+        assert d is not None
+        return TrialEnd(
+            trial=self.spec.trial, instructed=self.spec.instructed, decided=d.touch, emotion=emotion,
+            correct=(d.touch == self.spec.instructed) if self.spec.instructed is not None else None,
+            forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
+            t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
+            posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
+            contacts=tuple(_contact_dict(c) for c in self.contacts),
+        )
+
+
+@dataclass
+class RunStats:
+    """What one run of the runner measured (wall-clock figures, not part of the recording)."""
+
+    frames: int = 0
+    bad_frames: int = 0
+    gaps: int = 0
+    contacts: int = 0
+    wall_s: float = 0.0
+    t_first: float | None = None
+    t_last: float | None = None
+    last_seq: int = -1
+    #: seconds from taking the frame that ended a deciding contact to the face event being recorded
+    face_latency_s: list[float] = field(default_factory=list)
+    #: seconds from taking that frame to the Decision being recorded (also for unchanged faces)
+    decision_latency_s: list[float] = field(default_factory=list)
+    #: per frame, wall time after processing minus the frame's receive/emit time (realtime lag)
+    lag_s: list[float] = field(default_factory=list)
+    trials_completed: int = 0
+    status: str = "running"
+    abort_reason: str | None = None
+    abort_signal: int | None = None
+
+    @property
+    def source_s(self) -> float:
+        if self.t_first is None or self.t_last is None:
+            return 0.0
+        return self.t_last - self.t_first
+
+    def lag_summary(self) -> dict[str, float]:
+        if not self.lag_s:
+            return {}
+        lag = np.asarray(self.lag_s)
+        return {"p50_ms": float(np.percentile(lag, 50) * 1e3), "p99_ms": float(np.percentile(lag, 99) * 1e3),
+                "max_ms": float(lag.max() * 1e3)}
+
+
+class SessionRunner:
+    """Drives one segment of a session (a first run or a resume) to its end.
+
+    Args:
+        source: a ``SkinSource``; if it has ``instruct(touch, trial)`` (the simulated participant),
+            it is told the instructed touch at each trial start and ``None`` at each trial end.
+        trials: the trials still to run, in order (all of ``protocol.trials()`` for a new session).
+        protocol: the session's protocol (pause and caps).
+        recorder: anything with ``record(event)`` and ``close(status)`` (a ``SessionRecorder``).
+        model: a fitted ``TouchModel`` (``log_likelihood``, ``features``, ``classes``).
+        controller: an ``EmotionController``.
+        belief: a ``TrialBelief`` factory ``(threshold, max_contacts) -> TrialBelief``.
+        sensation: a ``Sensation`` over ``source.parts``.
+        session_start: the ``SessionStart`` event to record first.
+        control: pause/abort requests; ui: progress hooks (``NullUI`` by default).
+        n_total, n_done: trial counts of the whole session, for the progress display.
+    """
+
+    def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
+                 belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
+                 ui=None, n_total: int | None = None, n_done: int = 0):
+        self.source = source
+        self.trials = list(trials)
+        self.protocol = protocol
+        self.recorder = recorder
+        self.model = model
+        self.controller = controller
+        self.make_belief = belief
+        self.sensation = sensation
+        self.session_start = session_start
+        self.control = control or SessionControl()
+        self.ui = ui or NullUI()
+        self.n_total = n_total if n_total is not None else len(self.trials)
+        self.n_done = n_done
+        self.stats = RunStats()
+        self._features = tuple(model.features)
+        order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
+        self._order = None if order == list(range(_K)) else np.asarray(order)
+        self._beliefs: dict[float, Any] = {}
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _belief(self, threshold: float):
+        if threshold not in self._beliefs:
+            self._beliefs[threshold] = self.make_belief(threshold, self.protocol.max_contacts)
+        return self._beliefs[threshold]
+
+    def _log_likelihood(self, contact: Contact) -> np.ndarray:
+        ll = np.asarray(self.model.log_likelihood(contact.features(self._features)[None, :]))[0]
+        return ll if self._order is None else ll[self._order]
+
+    def _instruct(self, touch: str | None, trial: int | None) -> None:
+        instruct = getattr(self.source, "instruct", None)
+        if instruct is not None:
+            instruct(touch, trial)
+
+    def _now(self) -> float:
+        return float(self.source.clock())
+
+    # -- main loop ------------------------------------------------------------------------------
+    def run(self) -> RunStats:
+        rec, st = self.recorder, self.stats
+        wall0 = time.perf_counter()
+        rec.record(self.session_start)
+        self.ui.session_started(self.n_total, self.n_done, self.protocol)
+        pending = list(self.trials)
+        trial: Trial | None = None
+        next_start_t: float | None = None  # None: start the next trial at the next frame
+        status = "completed"
+        t, seq = self._now(), -1
+        face = self.controller.start(t)
+        rec.record(face)
+        self.ui.face(face.emotion)
+        was_paused = False
+        try:
+            it = iter(self.source)
+            while pending or trial is not None:
+                if self.control.aborted:
+                    status = "aborted"
+                    break
+                if self.control.paused:
+                    if not was_paused:
+                        was_paused = True
+                        rec.record(OperatorNote(t=t, text="session paused", author="system"))
+                        self.ui.paused(True)
+                    time.sleep(0.05)
+                    continue
+                if was_paused:
+                    was_paused = False
+                    rec.record(OperatorNote(t=t, text="session resumed", author="system"))
+                    self.ui.paused(False)
+                item = next(it, None)
+                if item is None:
+                    status = "source_ended"
+                    break
+                t_take = time.perf_counter()
+                if isinstance(item, StreamGap):
+                    st.gaps += 1
+                    rec.record(item)
+                    continue
+                frame: SkinFrame = item
+                t, seq = float(frame.t), int(frame.seq)
+                st.frames += 1
+                st.last_seq = seq
+                if st.t_first is None:
+                    st.t_first = t
+                st.t_last = t
+                rec.record(frame)
+                if trial is None and pending and (next_start_t is None or t >= next_start_t):
+                    trial = self._start_trial(pending.pop(0), t, seq)
+                try:
+                    contacts = self.sensation.update(frame)
+                except BadInputError as exc:
+                    st.bad_frames += 1
+                    rec.record(BadFrame(part=frame.part, seq=seq, t=t, reason=str(exc)))
+                    contacts = []
+                decision = None
+                for contact in contacts:
+                    st.contacts += 1
+                    rec.record(contact)
+                    if trial is None or trial.decision is not None or contact.t_start < trial.t_start:
+                        continue  # a touch finished during the pause, or begun before this trial
+                    update, decision = trial.observe(contact, self._log_likelihood(contact))
+                    rec.record(update)
+                    self.ui.posterior(update)
+                    if decision is not None:
+                        break
+                if trial is not None and decision is None:
+                    decision = trial.check_time(t)
+                if decision is not None:
+                    self._end_trial(trial, decision, seq, t_take)
+                    trial = None
+                    next_start_t = t + self.protocol.inter_trial_pause_s
+                if frame.t_receive:
+                    st.lag_s.append(time.time() - frame.t_receive)
+                self.ui.tick(t)
+        except BaseException as exc:
+            status = "aborted"
+            self.control.abort(f"aborted by an error: {type(exc).__name__}: {exc}")
+            raise
+        finally:
+            st.wall_s = time.perf_counter() - wall0
+            self._finish(status, trial, bool(pending), t, seq)
+        return st
+
+    def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> Trial:
+        trial = Trial(spec, self._belief(spec.threshold), t, seq, self.protocol.max_trial_s)
+        self.recorder.record(TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold,
+                                        t=t, seq=seq))
+        self._instruct(spec.instructed, spec.trial)
+        self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
+        return trial
+
+    def _end_trial(self, trial: Trial, decision: Decision, seq: int, t_take: float) -> None:
+        rec = self.recorder
+        rec.record(decision)
+        self.stats.decision_latency_s.append(time.perf_counter() - t_take)
+        face: FaceChange | None = None
+        if not decision.forced:
+            face = self.controller.on_decision(decision, decision.t)
+            if face is not None:
+                rec.record(face)
+                self.stats.face_latency_s.append(time.perf_counter() - t_take)
+                self.ui.face(face.emotion)
+        end = trial.end(self.controller.emotion, seq)
+        rec.record(end)
+        self.stats.trials_completed += 1
+        self._instruct(None, None)
+        self.ui.trial_ended(end)
+
+    def _finish(self, status: str, trial: Trial | None, unfinished: bool, t: float, seq: int) -> None:
+        st, rec = self.stats, self.recorder
+        try:
+            if status == "aborted":
+                st.abort_reason, st.abort_signal = self.control.abort_reason, self.control.abort_signal
+                text = st.abort_reason or "aborted"
+                if trial is not None:
+                    text += f"; trial {trial.spec.trial} in progress discarded (resume replays it)"
+                rec.record(OperatorNote(t=t, text=text, author="system"))
+            elif status == "source_ended":
+                if trial is not None or unfinished:
+                    rec.record(OperatorNote(t=t, text=f"source ended after {st.trials_completed} of "
+                                            f"{len(self.trials)} trials of this run", author="system"))
+                    status = "aborted"  # unfinished plan: leave it resumable
+                else:
+                    status = "completed"
+            elif status != "completed":
+                status = "aborted"
+            if status != "aborted":
+                for contact in self.sensation.flush():
+                    st.contacts += 1
+                    rec.record(contact)
+            rec.record(SessionEnd(t=t, t_wall=time.time(), status=status,
+                                  trials_completed=self.n_done + st.trials_completed))
+        finally:
+            st.status = status
+            try:
+                rec.close(status)
+            finally:
+                self.ui.close()

@@ -1,0 +1,280 @@
+"""Assembling a session: model, source, metadata, recorder and runner, for ``run`` and ``resume``.
+
+The commands stay thin; everything a session needs to be reproduced or resumed goes into its
+metadata (``session.json``): the protocol with its seed, the participant seed of the simulated
+source, thresholds, the model file and its SHA-256, software and rerun versions, and the source.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.errors import ConfigError, TouchEmotionError
+from sessions.events import SessionStart
+from sessions.protocol import Protocol, TrialSpec, folder_safe
+from sessions.runner import RunStats, SessionControl, SessionRunner
+
+#: Session folders and journal files named by the contract in docs/ARCHITECTURE.md.
+JOURNAL = "trials.jsonl"
+METADATA = "session.json"
+
+
+class SessionError(TouchEmotionError):
+    """A session folder that cannot be resumed (missing, completed, inconsistent)."""
+
+
+# --- pieces ---------------------------------------------------------------------------------------
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def load_model(path: str | Path | None):
+    """The touch model and its metadata entry (file, SHA-256, features, training hash).
+
+    Raises ``ModelFileError`` (one line) for a missing, corrupt or wrong-version file.
+    """
+    from perception.errors import ModelFileError
+    from perception.model import DEFAULT_MODEL_PATH, TouchModel, default_model
+
+    if path is None:
+        model, file = default_model(), Path(DEFAULT_MODEL_PATH)
+    else:
+        file = Path(path)
+        if not file.is_file():
+            raise ModelFileError(f"model file not found: {file}")
+        model = TouchModel.load(file)
+    missing = [c for c in TOUCH_CLASSES if c not in list(model.classes)]
+    if missing:
+        raise ModelFileError(f"model {file} has no class {missing[0]!r}")
+    info = {
+        "file": str(file.resolve()),
+        "sha256": file_sha256(file),
+        "features": list(model.features),
+        "training_hash": getattr(model, "training_hash", None),
+        "default": path is None,
+    }
+    return model, info
+
+
+def software_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    def version(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {
+        "touch-emotion": version("touch-emotion"),
+        "rerun-sdk": version("rerun-sdk"),
+        "mcap": version("mcap"),
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
+def derive_participant_seed(seed: int) -> int:
+    """The simulated participant's seed, derived from the session seed (recorded separately)."""
+    return int(np.random.SeedSequence([int(seed), 0x5EED]).generate_state(1)[0])
+
+
+def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
+    """A fresh ``<out>/<pseudonym>-<UTC time>`` folder name (suffixed if taken) and its session id."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    base = f"{folder_safe(pseudonym)}-{stamp}"
+    name, n = base, 1
+    while (out / name).exists():
+        n += 1
+        name = f"{base}-{n}"
+    return name, out / name
+
+
+def read_journal(session_dir: Path) -> list[dict[str, Any]]:
+    """Completed trials from ``trials.jsonl`` (a torn last line from a crash is ignored)."""
+    path = Path(session_dir) / JOURNAL
+    if not path.exists():
+        return []
+    out = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut by a crash: everything before it is intact
+    return out
+
+
+def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
+    """Per-threshold accuracy (forced count as not correct), accuracy among decided, forced counts."""
+    acc, acc_decided, forced, counts, contacts = {}, {}, {}, {}, {}
+    for th in thresholds:
+        rows = [r for r in trials if float(r["threshold"]) == float(th)]
+        key = f"{float(th):g}"
+        n = len(rows)
+        correct = sum(bool(r.get("correct")) for r in rows)
+        nf = sum(bool(r.get("forced")) for r in rows)
+        counts[key], forced[key] = n, nf
+        acc[key] = correct / n if n else None
+        acc_decided[key] = correct / (n - nf) if n - nf else None
+        contacts[key] = float(np.mean([r["contacts_used"] for r in rows])) if rows else None
+    return {"trials_per_threshold": counts, "accuracy": acc, "accuracy_decided": acc_decided,
+            "forced": forced, "mean_contacts": contacts}
+
+
+# --- sources --------------------------------------------------------------------------------------
+
+def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
+                  parts: tuple[str, ...] | None) -> dict[str, Any]:
+    """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it)."""
+    if spec == "simulated":
+        from sessions.sources.simulated import DEFAULT_PARTS
+
+        if not 0.0 <= wrong_rate <= 1.0:
+            raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
+        return {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
+                "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+    if spec.startswith("recorded:"):
+        path = spec.split(":", 1)[1]
+        if not path:
+            raise ConfigError("--source recorded:<path> needs a path")
+        return {"kind": "recorded", "path": str(Path(path).resolve()), "realtime": bool(realtime)}
+    raise ConfigError(f"unknown source {spec!r}; use simulated or recorded:<path>")
+
+
+def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
+    """Open the source a ``source_config`` describes, starting at source time ``t0``."""
+    kind = config.get("kind")
+    if kind == "simulated":
+        from sessions.sources.simulated import SimulatedParticipant
+
+        return SimulatedParticipant(parts=tuple(config["parts"]), seed=config["participant_seed"],
+                                    wrong_rate=config["wrong_rate"], realtime=config["realtime"],
+                                    t0=t0, seq0=seq0)
+    if kind == "recorded":
+        path = Path(config["path"])
+        if not path.exists():
+            raise ConfigError(f"recorded source not found: {path}")
+        if (path / METADATA).exists() or path.suffix == ".mcap":
+            from sessions.sources.session_replay import SessionReplaySource
+
+            return SessionReplaySource(path, realtime=config.get("realtime", False))
+        try:  # yarpdatadumper folders and import files belong to the recorded-streams issue
+            from sessions.sources.recorded import open_recorded  # type: ignore[import-not-found]
+        except ImportError:
+            raise ConfigError(f"{path} is not a recorded session (no {METADATA}) and no other "
+                              "recorded-source reader is installed") from None
+        return open_recorded(path, realtime=config.get("realtime", False))
+    raise SessionError(f"unknown source kind {kind!r} in the session metadata")
+
+
+# --- a run ---------------------------------------------------------------------------------------
+
+@dataclass
+class Outcome:
+    """What ``run_session`` returns to the command (the session folder holds the record)."""
+
+    session_dir: Path
+    session_id: str
+    status: str
+    stats: RunStats
+    trials: list[dict[str, Any]]
+    thresholds: tuple[float, ...]
+    n_planned: int
+    segment: int
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def as_json(self) -> dict[str, Any]:
+        s = self.summary
+        st = self.stats
+        out = {
+            "session_dir": str(self.session_dir), "session_id": self.session_id, "status": self.status,
+            "segment": self.segment, "trials": len(self.trials), "trials_planned": self.n_planned,
+            "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
+            "mean_contacts": s["mean_contacts"],
+            "paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()},
+            "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
+            "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
+            "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file()),
+        }
+        if st.lag_s and st.source_s > 0:
+            out["lag"] = st.lag_summary()
+            out["speed_x_realtime"] = round(st.source_s / st.wall_s, 3) if st.wall_s else None
+        if st.abort_reason:
+            out["abort_reason"] = st.abort_reason
+        return out
+
+
+def _open_recorder(session_dir: Path, metadata: dict[str, Any], model_info: dict[str, Any], viewer: bool):
+    from recorder import SessionRecorder
+
+    kwargs: dict[str, Any] = {}
+    if viewer:
+        kwargs["viewer"] = True
+    return SessionRecorder(session_dir, metadata, model=Path(model_info["file"]), **kwargs)
+
+
+def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
+            remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
+            resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None) -> Outcome:
+    """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly."""
+    from face_renderer.controller import EmotionController
+    from perception.decision import TrialBelief
+    from perception.sensation import Sensation
+
+    from sessions.terminal import KeyboardControl
+
+    controller = EmotionController(mapping)
+    sensation = Sensation(source.parts)
+    control = SessionControl()
+    start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
+    recorder = _open_recorder(session_dir, metadata, model_info, viewer)
+    runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
+                           belief=TrialBelief, sensation=sensation, session_start=start, control=control,
+                           ui=ui, n_total=protocol.n_trials, n_done=n_done)
+    try:
+        with control.signals(), KeyboardControl(control):
+            stats = runner.run()
+    finally:
+        source.close()
+    trials = read_journal(session_dir)
+    return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
+                   trials=trials, thresholds=protocol.thresholds, n_planned=protocol.n_trials, segment=segment,
+                   summary=summarise(trials, protocol.thresholds))
+
+
+def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
+                 model_info: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
+    return {
+        "participant": pseudonym,
+        "protocol": protocol.to_dict(),
+        "n_trials": protocol.n_trials,
+        "thresholds": list(protocol.thresholds),
+        "seeds": {"session": int(seed), "protocol": protocol.seed,
+                  "participant": source_cfg.get("participant_seed")},
+        "model": model_info,
+        "software": software_versions(),
+        "source": {**source_cfg, "description": getattr(source, "description", str(source)),
+                   "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
+        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": " ".join(argv if argv is not None else sys.argv),
+    }

@@ -1,0 +1,176 @@
+"""The default skin source: a simulated participant playing the instructed touch on the synthetic skin.
+
+The participant (a ``perception.synthetic.ParticipantProfile`` drawn from the participant seed:
+how hard and how long they press) waits, idle, until the runner tells them the instructed touch
+(``instruct(touch, trial)``, called at each trial start, and ``instruct(None, None)`` at each trial
+end). Then they react after a pause, and touch, again and again, until told to stop:
+
+- each touch is played on one part, picked at random among the touchable parts streamed (upper
+  arms, forearms, torso, as in the paper's experiment; hands only when nothing else is streamed);
+- with probability ``wrong_rate`` a touch is of another class than instructed (a participant's
+  mistake), otherwise it is the instructed class;
+- a touch is never cut: an instruction change takes effect at the next gap;
+- gaps (``REACTION_S`` before the first touch of a trial, ``GAP_S`` between touches) are uniform in
+  their ranges and scaled by the participant's tempo.
+
+Every part streams a frame every 1/50 s (idle parts: sensor noise and drift, from
+``perception.synthetic.SyntheticSkin``, one continuous stream per part). The random choices of a
+trial, and the noise of its frames, come from a generator seeded with (participant seed, trial
+number), so a resumed session plays its remaining trials exactly as an uninterrupted one would.
+
+``realtime=True`` paces the frames on the wall clock at 50 Hz (``t_receive`` is the frame's
+scheduled wall time, so a consumer's lag is ``time.time() - t_receive``); a consumer that stalls
+for longer than ``STALL_S`` (a paused session) re-bases the schedule instead of getting a burst.
+Otherwise frames come as fast as they are taken.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+
+from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.errors import ConfigError
+from perception.events import SkinFrame
+from perception.synthetic import ParticipantProfile, SyntheticSkin
+
+#: Parts streamed by default: the whole upper body.
+DEFAULT_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
+#: Parts a participant touches in the paper's experiment (torso, upper arms, forearms).
+TOUCHABLE_PARTS: tuple[str, ...] = ("left_upper_arm", "right_upper_arm", "left_forearm", "right_forearm", "torso")
+#: Reaction time from an instruction to the start of the first touch, s (uniform range, x tempo).
+REACTION_S: tuple[float, float] = (0.6, 1.4)
+#: Gap between the release of one touch and the start of the next, s (uniform range, x tempo).
+GAP_S: tuple[float, float] = (0.3, 0.9)
+#: Idle chunk while nothing is instructed, s.
+IDLE_CHUNK_S: float = 0.2
+#: A consumer that takes no frame for this long (wall clock) is taken to be paused (realtime only).
+STALL_S: float = 0.5
+
+
+class SimulatedParticipant:
+    """A simulated participant on the synthetic iCub skin (a ``SkinSource``).
+
+    Args:
+        parts: skin parts streamed (default the whole upper body, 3,456 values a frame tick).
+        seed: participant seed (profile, choices and noise all follow from it).
+        wrong_rate: probability in [0, 1] that a touch is of a class other than instructed.
+        realtime: pace at the 50 Hz wall clock instead of as fast as possible.
+        t0, seq0: source time (s) and frame sequence number of the first frame (a resumed session
+            continues the clock of the interrupted one).
+        profile: the participant's profile (default: sampled from ``seed``).
+    """
+
+    def __init__(self, parts: tuple[str, ...] = DEFAULT_PARTS, seed: int = 0, wrong_rate: float = 0.0,
+                 realtime: bool = False, t0: float = 0.0, seq0: int = 0,
+                 profile: ParticipantProfile | None = None, rate_hz: float = SKIN_RATE_HZ):
+        parts = tuple(parts)
+        if not parts:
+            raise ConfigError("the simulated participant needs at least one skin part")
+        for p in parts:
+            if p not in SKIN_PART_SIZES:
+                raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+        if not 0.0 <= float(wrong_rate) <= 1.0:
+            raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
+        self.parts = parts
+        self.rate_hz = float(rate_hz)
+        self.seed = int(seed)
+        self.wrong_rate = float(wrong_rate)
+        self.realtime = bool(realtime)
+        self.profile = profile or ParticipantProfile.sample(np.random.default_rng([self.seed, 0]))
+        self.touchable = tuple(p for p in parts if p in TOUCHABLE_PARTS) or parts
+        self._skins = {p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile)
+                       for i, p in enumerate(parts)}
+        for skin in self._skins.values():
+            skin.frames_emitted = int(seq0)  # drift continues where an interrupted session left it
+        self._tick = int(seq0)
+        self._t0 = float(t0) - int(seq0) / self.rate_hz
+        self._clock = float(t0)
+        self._touch: str | None = None
+        self._trial: int | None = None
+        self._rng = np.random.default_rng([self.seed, 2])
+        self._closed = False
+        self._pending_reaction = False
+        self._gap_due = False
+        self.played: list[tuple[int | None, str, str]] = []  # (trial, instructed, played) per touch
+        self.description = (
+            f"simulated participant (seed {self.seed}, gain {self.profile.gain:.2f}, tempo "
+            f"{self.profile.tempo:.2f}, wrong-touch rate {self.wrong_rate:g}) on the synthetic skin, "
+            f"{len(parts)} parts at {self.rate_hz:g} Hz, {'real time' if self.realtime else 'as fast as possible'}"
+        )
+
+    # -- SkinSource -----------------------------------------------------------------------------
+    def clock(self) -> float:
+        return self._clock
+
+    def close(self) -> None:
+        self._closed = True
+
+    def instruct(self, touch: str | None, trial: int | None = None) -> None:
+        """The instructed touch of the trial starting now (None: the trial ended, stop touching)."""
+        if touch is not None and touch not in TOUCH_CLASSES:
+            raise ConfigError(f"unknown touch {touch!r}; known touches: {', '.join(TOUCH_CLASSES)}")
+        self._touch, self._trial = touch, trial
+        if touch is not None:
+            seq = [self.seed, 3, int(trial or 0)]
+            self._rng = np.random.default_rng(seq)
+            for i, skin in enumerate(self._skins.values()):
+                skin.rng = np.random.default_rng(seq + [i])
+            self._pending_reaction = True
+
+    def __iter__(self) -> Iterator[SkinFrame]:
+        wall0, first = time.time(), self._tick  # re-based on the first frame
+        last_take = None
+        rate = self.rate_hz
+        while not self._closed:
+            chunk = self._next_chunk()  # part -> (T, n) float32
+            n = next(iter(chunk.values())).shape[0]
+            for i in range(n):
+                if self._closed:
+                    return
+                tick = self._tick
+                t = self._t0 + tick / rate
+                if self.realtime:
+                    now = time.time()
+                    if last_take is None or now - last_take > STALL_S:
+                        wall0, first = now, tick  # start, or the consumer paused: re-base
+                    due = wall0 + (tick - first) / rate
+                    if due > now:
+                        time.sleep(due - now)
+                    t_receive = due
+                else:
+                    t_receive = time.time()
+                self._clock = t
+                for part in self.parts:
+                    yield SkinFrame(part=part, seq=tick, t=t, t_receive=t_receive, values=chunk[part][i])
+                last_take = time.time()
+                self._tick += 1
+
+    # -- the participant's behaviour ------------------------------------------------------------
+    def _idle(self, seconds: float) -> dict[str, np.ndarray]:
+        n = max(1, int(round(seconds * self.rate_hz)))
+        return {p: s.idle(n) for p, s in self._skins.items()}
+
+    def _next_chunk(self) -> dict[str, np.ndarray]:
+        tempo = self.profile.tempo
+        if self._touch is None:
+            return self._idle(IDLE_CHUNK_S)
+        if self._pending_reaction:  # wait, then start touching
+            self._pending_reaction = False
+            self._gap_due = False
+            return self._idle(self._rng.uniform(*REACTION_S) * tempo)
+        if self._gap_due:
+            self._gap_due = False
+            return self._idle(self._rng.uniform(*GAP_S) * tempo)
+        rng = self._rng
+        played = self._touch
+        if self.wrong_rate > 0 and rng.random() < self.wrong_rate:
+            played = str(rng.choice([c for c in TOUCH_CLASSES if c != self._touch]))
+        part = self.touchable[int(rng.integers(len(self.touchable)))]
+        skin = self._skins[part]
+        frames = skin.touch(played, lead_in_s=0.0, lead_out_s=0.0)
+        out = {p: (frames if p == part else s.idle(len(frames))) for p, s in self._skins.items()}
+        self.played.append((self._trial, self._touch, played))
+        self._gap_due = True  # always a gap after a touch: the instruction may change in it
+        return out

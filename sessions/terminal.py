@@ -1,0 +1,201 @@
+"""The operator's terminal: progress, instructed touch, live posterior bars, current face emotion.
+
+``TerminalUI`` implements the runner's view hooks (``sessions.runner.NullUI``). On a terminal it
+draws a ``rich`` live panel, redrawn at most ``refresh_hz`` times a second so that an
+as-fast-as-possible session is not slowed by drawing; elsewhere (a pipe, a log file) it prints one
+line per trial; ``quiet`` prints nothing. ``KeyboardControl`` reads single keys from a terminal's
+stdin: ``p`` or space pauses / resumes, ``q`` aborts (SIGINT/SIGTERM abort too, see the runner).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import sys
+import threading
+import time
+
+from rich.console import Console, Group
+from rich.live import Live
+from rich.panel import Panel
+from rich.table import Table
+from rich.text import Text
+
+from perception.constants import TOUCH_CLASSES
+
+_BAR = 28
+
+
+def _bar(p: float, threshold: float) -> Text:
+    """A posterior bar with the threshold marked (``|``)."""
+    filled = int(round(p * _BAR))
+    mark = min(_BAR - 1, int(round(threshold * _BAR)))
+    text = Text()
+    for i in range(_BAR):
+        ch = "█" if i < filled else ("|" if i == mark else "·")
+        style = ("green" if p > threshold else "cyan") if i < filled else ("yellow" if i == mark else "grey37")
+        text.append(ch, style=style)
+    return text
+
+
+class TerminalUI:
+    """Progress display of a running session (see module docstring).
+
+    Args:
+        console: where to draw (default: a ``rich`` console on stderr, so ``--json`` keeps stdout clean).
+        quiet: draw nothing.
+        live: force the live panel on/off (default: on when the console is a terminal).
+        refresh_hz: redraws per second at most.
+        title: shown in the panel header (session id, participant).
+    """
+
+    def __init__(self, console: Console | None = None, quiet: bool = False, live: bool | None = None,
+                 refresh_hz: float = 8.0, title: str = ""):
+        self.console = console or Console(stderr=True)
+        self.quiet = quiet
+        self.live_mode = (self.console.is_terminal if live is None else live) and not quiet
+        self.period = 1.0 / refresh_hz
+        self.title = title
+        self.n_total = 0
+        self.index = 0
+        self.spec = None
+        self.probs = [1.0 / len(TOUCH_CLASSES)] * len(TOUCH_CLASSES)
+        self.step = 0
+        self.emotion = "neutral"
+        self.is_paused = False
+        self.scores: dict[float, list[int]] = {}  # threshold -> [correct, done, forced]
+        self.last = None
+        self._live: Live | None = None
+        self._drawn = 0.0
+
+    # -- runner hooks -----------------------------------------------------------------------
+    def session_started(self, n_total, n_done, protocol) -> None:
+        self.n_total, self.index = n_total, n_done
+        if self.live_mode:
+            self._live = Live(self._render(), console=self.console, auto_refresh=False, transient=False)
+            self._live.start()
+
+    def trial_started(self, spec, index) -> None:
+        self.spec, self.index, self.step = spec, index, 0
+        self.probs = [1.0 / len(TOUCH_CLASSES)] * len(TOUCH_CLASSES)
+        self._draw()
+
+    def posterior(self, update) -> None:
+        self.probs = [float(p) for p in update.posterior]
+        self.step = update.step
+        self._draw()
+
+    def face(self, emotion) -> None:
+        self.emotion = emotion
+
+    def trial_ended(self, end) -> None:
+        score = self.scores.setdefault(end.threshold, [0, 0, 0])
+        score[0] += bool(end.correct)
+        score[1] += 1
+        score[2] += bool(end.forced)
+        self.last = end
+        if self.quiet:
+            return
+        if self._live is None:
+            mark = "forced" if end.forced else ("ok" if end.correct else "wrong")
+            self.console.print(
+                f"trial {self.index}/{self.n_total}  threshold {end.threshold:g}  instructed {end.instructed}"
+                f"  decided {end.decided or '-'}  ({mark}, {end.contacts_used} contacts, "
+                f"confidence {end.confidence:.2f})  face {end.emotion}",
+                highlight=False,
+            )
+        self._draw(force=True)
+
+    def paused(self, paused) -> None:
+        self.is_paused = paused
+        if not self.quiet and self._live is None:
+            self.console.print("session paused (p to resume)" if paused else "session resumed")
+        self._draw(force=True)
+
+    def tick(self, t) -> None:
+        self._draw()
+
+    def close(self) -> None:
+        if self._live is not None:
+            self._live.update(self._render(), refresh=True)
+            self._live.stop()
+            self._live = None
+
+    # -- drawing ------------------------------------------------------------------------------
+    def _draw(self, force: bool = False) -> None:
+        if self._live is None:
+            return
+        now = time.monotonic()
+        if force or now - self._drawn >= self.period:
+            self._drawn = now
+            self._live.update(self._render(), refresh=True)
+
+    def _render(self):
+        spec = self.spec
+        head = Text(f"trial {self.index} of {self.n_total}", style="bold")
+        if spec is not None:
+            head.append(f"   threshold {spec.threshold:g}   contacts {self.step}")
+        if self.is_paused:
+            head.append("   PAUSED", style="bold yellow")
+        touch = Text("instructed touch: ")
+        touch.append((spec.instructed or "-").upper() if spec else "-", style="bold magenta")
+        bars = Table.grid(padding=(0, 1))
+        th = spec.threshold if spec else 1.0
+        for name, p in zip(TOUCH_CLASSES, self.probs):
+            bars.add_row(f"{name:>6}", _bar(p, th), f"{p:5.2f}")
+        face = Text("face: ")
+        face.append(self.emotion, style="bold")
+        score = Text()
+        for t, (ok, n, forced) in sorted(self.scores.items()):
+            score.append(f"{t:g}: {ok}/{n} correct, {forced} forced   ")
+        keys = Text("p / space: pause-resume   q or Ctrl-C: abort (resumable)", style="dim")
+        return Panel(Group(head, touch, bars, face, score, keys), title=self.title or "touch-emotion session")
+
+
+class KeyboardControl:
+    """Single-key control of a session from a terminal's stdin (no-op when stdin is not a terminal)."""
+
+    def __init__(self, control, stream=None):
+        self.control = control
+        self.stream = stream or sys.stdin
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._saved = None
+
+    def __enter__(self):
+        try:
+            fd = self.stream.fileno()
+            if not os.isatty(fd):
+                return self
+            import termios
+            import tty
+
+            self._saved = termios.tcgetattr(fd)
+            tty.setcbreak(fd)
+        except (OSError, ValueError, AttributeError, ImportError):
+            return self
+        self._thread = threading.Thread(target=self._loop, args=(fd,), daemon=True, name="keyboard")
+        self._thread.start()
+        return self
+
+    def _loop(self, fd: int) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([fd], [], [], 0.1)
+            if not ready:
+                continue
+            ch = os.read(fd, 1).decode(errors="ignore").lower()
+            if ch in ("p", " "):
+                self.control.toggle_pause()
+            elif ch == "q":
+                self.control.abort("aborted from the keyboard")
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        if self._saved is not None:
+            import termios
+
+            with contextlib.suppress(OSError):
+                termios.tcsetattr(self.stream.fileno(), termios.TCSADRAIN, self._saved)
+        return False
