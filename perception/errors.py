@@ -16,3 +16,7 @@ class ModelFileError(TouchEmotionError):
 
 class ConfigError(TouchEmotionError):
     """A configuration (mapping, protocol, CLI option) that is invalid."""
+
+
+class RecordingError(TouchEmotionError):
+    """A session that cannot be recorded or read: unwritable folder, full disk, folder in use, corrupt files."""
