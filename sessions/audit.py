@@ -1,0 +1,303 @@
+"""Audit of a recorded session: every misclassified and every forced/undecided trial, explained.
+
+For each such trial: instructed vs decided touch, emotion shown, final confidence, contacts used,
+each contact's features and the evidence it gave, the posterior trajectory, the trial's place on
+the Rerun timelines (``trial``, ``session_time``, ``frame``), and likely causes where the data
+shows them. Outputs: a text listing, CSV/JSON/Markdown tables and an audit ``.rrd`` that, opened
+next to the session's recording, puts the flagged trials in a log view the reviewer clicks to
+jump to, with the time panel set on the first of them.
+
+Which trials are listed: ``forced`` (or undecided) ones, and instructed ones with
+``decided != instructed``. A trial without an instructed touch has no ground truth and is only
+listed when forced.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import TOUCH_CLASSES
+
+from .reports.source import SessionData, load_session
+
+#: A contact whose two most likely classes differ by less than this (probability under the
+#: touch model with a flat prior) lies near a class boundary in feature space.
+BOUNDARY_MARGIN = 0.2
+#: A contact giving the wrongly decided class at least this probability pointed the wrong way.
+MISLEADING_PROBABILITY = 0.6
+
+
+@dataclass
+class Cause:
+    code: str  # near_boundary, misleading_contact, truncated_contact, bad_frames, stream_gap, cap_reached, quick_decision
+    text: str
+
+
+@dataclass
+class AuditedTrial:
+    """One flagged trial. Times are source seconds; ``frame_*`` are skin frame sequence numbers."""
+
+    trial: int
+    segment: int
+    kind: str  # "misclassified" or "forced"
+    threshold: float
+    instructed: str | None
+    decided: str | None
+    emotion: str | None
+    confidence: float
+    contacts_used: int
+    session_time_start: float
+    session_time_end: float
+    frame_start: int
+    frame_end: int
+    contacts: list[dict[str, Any]]
+    posteriors: list[list[float]]
+    causes: list[Cause] = field(default_factory=list)
+    bad_frames: int = 0
+    stream_gaps: int = 0
+
+    def row(self) -> dict[str, Any]:
+        """Flat row for CSV/Markdown (contacts and trajectory summarised)."""
+        return {
+            "trial": self.trial, "segment": self.segment, "kind": self.kind, "threshold": self.threshold,
+            "instructed": self.instructed, "decided": self.decided or "undecided", "emotion": self.emotion,
+            "confidence": self.confidence, "contacts_used": self.contacts_used,
+            "session_time": f"{self.session_time_start:.3f}-{self.session_time_end:.3f}",
+            "frames": f"{self.frame_start}-{self.frame_end}",
+            "bad_frames": self.bad_frames, "stream_gaps": self.stream_gaps,
+            "causes": "; ".join(c.text for c in self.causes),
+            "trajectory": " -> ".join(_short_posterior(p) for p in self.posteriors),
+        }
+
+
+@dataclass
+class AuditReport:
+    session_id: str
+    path: str
+    status: str
+    trials_total: int
+    audited: list[AuditedTrial]
+    notes: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"session_id": self.session_id, "path": self.path, "status": self.status,
+                "trials_total": self.trials_total, "audited_count": len(self.audited),
+                "classes": list(TOUCH_CLASSES), "notes": self.notes,
+                "trials": [asdict(a) for a in self.audited]}
+
+
+def _short_posterior(p) -> str:
+    k = int(np.argmax(p))
+    return f"{TOUCH_CLASSES[k]} {p[k]:.2f}"
+
+
+def is_flagged(r: dict) -> str | None:
+    """``"forced"``, ``"misclassified"`` or None for a journal record."""
+    if r.get("forced") or r.get("decided") is None:
+        return "forced"
+    if r.get("instructed") is not None and r.get("decided") != r.get("instructed"):
+        return "misclassified"
+    return None
+
+
+def contact_evidence(posteriors: np.ndarray) -> np.ndarray:
+    """Each contact's class probabilities under a flat prior, recovered from the trajectory.
+
+    The recursive update is post_t ∝ post_{t-1} · L_t with post_0 uniform, so the normalised
+    likelihood of contact t is post_t / post_{t-1}, renormalised. Rows where a prior entry
+    underflowed to 0 come back as NaN.
+
+    Args:
+        posteriors: shape (T, K), posterior after each contact.
+    Returns:
+        shape (T, K), rows summing to 1 (or NaN).
+    """
+    post = np.asarray(posteriors, dtype=np.float64)
+    if post.size == 0:
+        return post.reshape(0, len(TOUCH_CLASSES))
+    prior = np.vstack([np.full((1, post.shape[1]), 1.0 / post.shape[1]), post[:-1]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(prior > 0, post / prior, np.nan)
+        ev = ratio / ratio.sum(axis=1, keepdims=True)
+    ev[~np.isfinite(ev).all(axis=1)] = np.nan
+    return ev
+
+
+def _model_evidence(model, contacts: list[dict]) -> np.ndarray | None:
+    try:
+        X = np.array([[float(c[f]) for f in model.features] for c in contacts], dtype=np.float64)
+        p = np.asarray(model.predict_proba(X))
+        order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
+        return p[:, order]
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+
+
+def _events_in(reader, kind: str, t0: float, t1: float, s0: int, s1: int) -> list:
+    """Events of one kind during a trial (by frame sequence when present, else by time)."""
+    if reader is None or not hasattr(reader, "events"):
+        return []
+    try:
+        events = list(reader.events(kinds=[kind], start=t0, end=t1))
+    except TypeError:
+        events = [e for e in reader.events() if type(e).__name__ == kind]
+    except Exception:  # an unreadable MCAP must not stop the audit of the journal
+        return []
+    out = []
+    for e in events:
+        seq = getattr(e, "seq", None) if kind == "BadFrame" else getattr(e, "seq_after", None)
+        t = getattr(e, "t", None)
+        if seq is not None and s0 <= seq <= s1:
+            out.append(e)
+        elif seq is None and t is not None and t0 <= t <= t1:
+            out.append(e)
+    return out
+
+
+def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOUNDARY_MARGIN) -> AuditedTrial:
+    contacts = [dict(c) for c in (r.get("contacts") or [])]
+    posteriors = np.asarray(r.get("posteriors") or np.zeros((0, len(TOUCH_CLASSES))), dtype=np.float64)
+    ev = contact_evidence(posteriors)
+    if len(contacts) and (ev.shape[0] != len(contacts) or np.isnan(ev).any()) and model is not None:
+        ev_model = _model_evidence(model, contacts)
+        if ev_model is not None:
+            ev = ev_model
+    a = AuditedTrial(
+        trial=int(r["trial"]), segment=int(r.get("segment", 0)), kind=kind, threshold=float(r["threshold"]),
+        instructed=r.get("instructed"), decided=r.get("decided"), emotion=r.get("emotion"),
+        confidence=float(r.get("confidence", float("nan"))), contacts_used=int(r.get("contacts_used", len(contacts))),
+        session_time_start=float(r["t_start"]), session_time_end=float(r["t"]),
+        frame_start=int(r["seq_start"]), frame_end=int(r["seq_end"]),
+        contacts=contacts, posteriors=posteriors.tolist())
+    ins, dec = a.instructed, a.decided
+    for step, c in enumerate(contacts):
+        if step < ev.shape[0] and np.isfinite(ev[step]).all():
+            p = ev[step]
+            c["evidence"] = {cls: float(p[k]) for k, cls in enumerate(TOUCH_CLASSES)}
+            top = np.argsort(p)[::-1]
+            c["evidence_margin"] = float(p[top[0]] - p[top[1]])
+            feats = ", ".join(f"{f} {c[f]:.3g}" for f in ("pressure", "duration") if c.get(f) is not None)
+            if c["evidence_margin"] < margin:
+                a.causes.append(Cause("near_boundary",
+                                      f"contact {c.get('index')} ({feats}) lies near the {TOUCH_CLASSES[top[0]]}/"
+                                      f"{TOUCH_CLASSES[top[1]]} boundary (p {p[top[0]]:.2f} vs {p[top[1]]:.2f})"))
+            if kind == "misclassified" and dec in TOUCH_CLASSES and ins in TOUCH_CLASSES:
+                pd, pi = p[TOUCH_CLASSES.index(dec)], p[TOUCH_CLASSES.index(ins)]
+                if pd >= MISLEADING_PROBABILITY and pd > pi:
+                    a.causes.append(Cause("misleading_contact",
+                                          f"contact {c.get('index')} ({feats}) looks like {dec} "
+                                          f"(p {pd:.2f}, {ins} {pi:.2f})"))
+        if c.get("truncated"):
+            a.causes.append(Cause("truncated_contact",
+                                  f"contact {c.get('index')} was cut at the maximum contact length "
+                                  f"(duration {c.get('duration', float('nan')):.2f} s is a lower bound)"))
+    bad = _events_in(reader, "BadFrame", a.session_time_start, a.session_time_end, a.frame_start, a.frame_end)
+    gaps = _events_in(reader, "StreamGap", a.session_time_start, a.session_time_end, a.frame_start, a.frame_end)
+    a.bad_frames, a.stream_gaps = len(bad), int(sum(getattr(g, "missing", 0) for g in gaps))
+    if bad:
+        reasons = sorted({getattr(b, "reason", "?") for b in bad})
+        a.causes.append(Cause("bad_frames", f"{len(bad)} frame(s) rejected as bad input during the trial "
+                                            f"({'; '.join(reasons[:3])})"))
+    if gaps:
+        a.causes.append(Cause("stream_gap", f"{a.stream_gaps} frame(s) lost in {len(gaps)} stream gap(s) during the trial"))
+    if kind == "forced":
+        a.causes.append(Cause("cap_reached", f"{a.contacts_used} contact(s) without the posterior crossing "
+                                             f"{a.threshold:g} (final max {a.confidence:.2f})"))
+    elif a.contacts_used == 1 and a.threshold < 0.5:
+        a.causes.append(Cause("quick_decision", f"decided on a single contact at the low threshold {a.threshold:g}"))
+    return a
+
+
+def audit_session(session: str | Path | SessionData, model=None, margin: float = BOUNDARY_MARGIN) -> AuditReport:
+    """Audit a session folder (or an already loaded ``SessionData``)."""
+    s = session if isinstance(session, SessionData) else load_session(session)
+    if model is None:
+        from .export import load_model_for
+
+        model = load_model_for(s)
+    audited = []
+    for r in s.trials:
+        kind = is_flagged(r)
+        if kind:
+            audited.append(audit_trial(r, kind, s.reader, model, margin))
+    return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes))
+
+
+# --- writers ---------------------------------------------------------------------------------
+
+def contact_rows(rep: AuditReport) -> list[dict]:
+    rows = []
+    for a in rep.audited:
+        for step, c in enumerate(a.contacts, start=1):
+            row = {"trial": a.trial, "step": step, **{k: v for k, v in c.items() if k not in ("evidence", "centroid")}}
+            for cls in TOUCH_CLASSES:
+                row[f"evidence_{cls}"] = (c.get("evidence") or {}).get(cls)
+            if step - 1 < len(a.posteriors):
+                for k, cls in enumerate(TOUCH_CLASSES):
+                    row[f"posterior_{cls}"] = a.posteriors[step - 1][k]
+            rows.append(row)
+    return rows
+
+
+def to_report(rep: AuditReport):
+    from .reports.writers import Report
+
+    r = Report(f"Audit of session {rep.session_id}")
+    if rep.status != "completed":
+        r.warn(f"session status is {rep.status}: the audit covers the {rep.trials_total} trials in its journal")
+    for n in rep.notes:
+        r.warn(n)
+    n_mis = sum(a.kind == "misclassified" for a in rep.audited)
+    r.para(f"{len(rep.audited)} of {rep.trials_total} trials flagged: {n_mis} misclassified, "
+           f"{len(rep.audited) - n_mis} forced/undecided. Open the recording with the audit next to it: "
+           f"`touch-emotion review {rep.path} --audit`.")
+    r.table("Flagged trials", [a.row() for a in rep.audited])
+    for a in rep.audited:
+        r.heading(f"Trial {a.trial}: {a.kind}, instructed {a.instructed}, decided {a.decided or 'undecided'}")
+        r.para(f"threshold {a.threshold:g}, confidence {a.confidence:.3f}, emotion {a.emotion}, "
+               f"{a.contacts_used} contact(s); timelines: trial = {a.trial}, session_time = "
+               f"{a.session_time_start:.3f}..{a.session_time_end:.3f} s, frame = {a.frame_start}..{a.frame_end}")
+        for c in a.causes:
+            r.para(f"likely cause ({c.code}): {c.text}")
+        r.table(f"Trial {a.trial}: contacts and posterior after each",
+                [row for row in contact_rows(AuditReport(rep.session_id, rep.path, rep.status, 0, [a]))])
+    return r
+
+
+def write_audit(rep: AuditReport, csv: str | Path | None = None, json: str | Path | None = None,
+                markdown: str | Path | None = None) -> list[Path]:
+    from .reports.writers import write_csv, write_json, write_markdown
+
+    out = []
+    if csv:
+        p = Path(csv)
+        out.append(write_csv(p, [a.row() for a in rep.audited]))
+        out.append(write_csv(p.with_name(p.stem + "_contacts" + p.suffix), contact_rows(rep)))
+    if json:
+        out.append(write_json(json, rep.to_dict()))
+    if markdown:
+        out.append(write_markdown(markdown, to_report(rep)))
+    return out
+
+
+def format_listing(rep: AuditReport) -> str:
+    """The terminal listing: one block per flagged trial."""
+    lines = [f"session {rep.session_id} ({rep.status}): {len(rep.audited)} of {rep.trials_total} trials flagged"]
+    for a in rep.audited:
+        lines.append(f"trial {a.trial:>4} [{a.kind}] threshold {a.threshold:g}: instructed {a.instructed}, "
+                     f"decided {a.decided or 'undecided'}, emotion {a.emotion}, confidence {a.confidence:.3f}, "
+                     f"{a.contacts_used} contact(s)")
+        lines.append(f"      timelines: trial={a.trial}  session_time={a.session_time_start:.3f}..{a.session_time_end:.3f} s"
+                     f"  frame={a.frame_start}..{a.frame_end}")
+        for step, c in enumerate(a.contacts, start=1):
+            feats = "  ".join(f"{k}={c[k]:.3g}" if isinstance(c.get(k), float) else f"{k}={c.get(k)}"
+                              for k in ("index", "part", "pressure", "duration", "peak", "area", "truncated") if k in c)
+            post = a.posteriors[step - 1] if step - 1 < len(a.posteriors) else None
+            ptxt = " ".join(f"{cls}={post[k]:.2f}" for k, cls in enumerate(TOUCH_CLASSES)) if post else "-"
+            lines.append(f"      contact {step}: {feats}  | posterior {ptxt}")
+        for c in a.causes:
+            lines.append(f"      likely cause: {c.text}")
+    return "\n".join(lines)

@@ -1,0 +1,44 @@
+"""``touch-emotion export``: per-session and pooled summaries of recorded sessions."""
+from __future__ import annotations
+
+NAME = "export"
+HELP = ("Export recorded sessions: accuracy (Wilson CI) per threshold vs the paper, confusion matrices, "
+        "precision/recall, decision time, forced trials, per-participant tables, as CSV, JSON, Markdown, "
+        "HTML with plots and Parquet.")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("sessions", nargs="+", metavar="SESSION_DIR", help="session folder(s)")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output folder (default with one session: <session_dir>-export beside it)")
+    parser.add_argument("--format", action="append", metavar="LIST",
+                        help="comma-separated subset of csv,json,md,html,parquet (default: all)")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="processes for many sessions (default: one per core)")
+    parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from perception.errors import ConfigError
+    from sessions.export import export_sessions, parse_formats
+
+    if args.out is None:
+        if len(args.sessions) > 1:
+            raise ConfigError("--out is required when exporting several sessions")
+        src = Path(args.sessions[0]).resolve()
+        out = src.with_name(src.name + "-export")
+    else:
+        out = Path(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers must be at least 1")
+    manifest = export_sessions(args.sessions, out, parse_formats(args.format), workers=args.workers,
+                               pooled=False if args.no_pooled else None)
+    for s in manifest["sessions"]:
+        mark = "" if s["complete"] else f"  [{s['status'].upper()}: exported with the trials it holds]"
+        print(f"{s['session_id']}: {s['trials_in_journal']} trials -> {out / s['folder']}{mark}")
+    if "pooled" in manifest:
+        print(f"pooled ({len(manifest['sessions'])} sessions) -> {out / 'pooled'}")
+    print(f"manifest: {out / 'manifest.json'} ({manifest['seconds']:.1f} s)")
+    return 0

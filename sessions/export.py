@@ -1,0 +1,284 @@
+"""Export recorded sessions: per-session and pooled summaries in CSV, JSON, Markdown, HTML, Parquet.
+
+``export_sessions(paths, out)`` reads every session folder through the recorder's reader (in
+parallel over processes when there are several), writes each session's outputs to
+``<out>/<session_id>/`` and the pooled ones to ``<out>/pooled/``, one Parquet file of trials and
+one of contacts per session under ``<out>/parquet/{trials,contacts}/`` (a directory that
+pyarrow/polars/DuckDB read as one data set), and ``<out>/manifest.json`` listing what was written.
+An interrupted or aborted session is exported with the trials it holds and marked as such.
+"""
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
+from perception.errors import ConfigError
+
+from .reports import plots
+from .reports.source import SessionData, check_session_dir, load_session
+from .reports.stats import TrialArrays, summarise
+from .reports.tables import contacts_table, trials_table
+from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
+
+FORMATS = ("csv", "json", "md", "html", "parquet")
+#: Metadata keys copied into a summary's ``session`` block when present.
+METADATA_KEYS = ("protocol", "thresholds", "model_hash", "model", "features", "source", "seed", "seeds",
+                 "software", "versions", "started", "ended", "segments", "t_start_wall", "t_end_wall")
+
+ACCURACY_COLUMNS = ["threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "decided", "forced",
+                    "accuracy_decided", "paper_accuracy", "difference_vs_paper"]
+DECISION_COLUMNS = ["threshold", "class", "trials", "decided", "forced", "contacts_mean", "contacts_median",
+                    "contacts_max", "seconds_mean", "seconds_sd", "seconds_median", "seconds_max"]
+
+
+def parse_formats(spec: str | Sequence[str] | None) -> tuple[str, ...]:
+    if spec is None:
+        return FORMATS
+    items = spec.split(",") if isinstance(spec, str) else [s for x in spec for s in x.split(",")]
+    items = [s.strip().lower() for s in items if s.strip()]
+    items = ["md" if s == "markdown" else s for s in items]
+    bad = [s for s in items if s not in FORMATS]
+    if bad:
+        raise ConfigError(f"unknown export format {bad[0]!r} (choose from {', '.join(FORMATS)})")
+    return tuple(dict.fromkeys(items))
+
+
+def session_info(s: SessionData) -> dict[str, Any]:
+    """The ``session`` block of a summary: identity, status and the metadata a reader needs."""
+    info = {
+        "session_id": s.session_id,
+        "path": str(s.path),
+        "participant": s.participant,
+        "status": s.status,
+        "complete": s.complete,
+        "trials_in_journal": len(s.trials),
+        "notes": list(s.notes),
+    }
+    for k in METADATA_KEYS:
+        if k in s.metadata:
+            info[k] = s.metadata[k]
+    return info
+
+
+def _status_warning(status: str, n: int) -> str | None:
+    if status == "completed":
+        return None
+    what = {"interrupted": "was interrupted (the recorder did not close it)",
+            "aborted": "was aborted by the operator",
+            "running": "is still open (or its recorder died without closing it)"}.get(status, f"has status {status!r}")
+    return f"This session {what}; the figures cover the {n} trials it holds."
+
+
+def _model_ellipses(model) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Class means (K, 2) and covariances (K, 2, 2) over (pressure, duration), if the model has both."""
+    if model is None:
+        return None, None
+    try:
+        feats = list(model.features)
+        ix = [feats.index("pressure"), feats.index("duration")]
+    except (AttributeError, ValueError):
+        return None, None
+    order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
+    means = np.asarray(model.means_)[order][:, ix]
+    cov = np.asarray(model.covariances_)[order][:, ix][:, :, ix]
+    return means, cov
+
+
+def build_report(title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
+                 model=None, plots_enabled: bool = True) -> Report:
+    """The document shared by the Markdown and HTML writers."""
+    rep = Report(title)
+    for s in sessions:
+        w = _status_warning(s["status"], s["trials_in_journal"])
+        if w:
+            rep.warn(f"{s['session_id']}: {w}")
+        for n in s.get("notes", []):
+            rep.warn(f"{s['session_id']}: {n}")
+    c = summary["counts"]
+    rep.para(f"{c['trials']} trials ({c['instructed']} instructed, {c['decided']} decided, {c['forced']} forced "
+             f"to end undecided, {c['correct']} correct) from {len(sessions)} session(s). Accuracy counts a forced "
+             "trial as incorrect; intervals are 95 % Wilson score intervals. Paper (real iCub, both features): "
+             + ", ".join(f"{100 * v:.1f} % at {k:g}" for k, v in sorted(PAPER_ROBOT_ACCURACY.items())) + ".")
+    rep.table("Sessions", [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")}
+                           for s in sessions])
+    rep.heading("Accuracy per belief threshold")
+    rep.table("Accuracy", summary["accuracy"], ACCURACY_COLUMNS)
+    tr = TrialArrays.from_records(records)
+    if plots_enabled and len(tr):
+        rep.image("Accuracy vs belief threshold", plots.accuracy_png(summary["accuracy"]), "accuracy.png")
+    rep.heading("Confusion matrices")
+    for key, m in summary["confusion_matrices"].items():
+        counts, pct = np.array(m["counts"]), np.array(m["percent"], dtype=float)
+        rows = []
+        for i, cls in enumerate(m["rows"]):
+            row = {"instructed": cls}
+            for j, col in enumerate(m["columns"]):
+                p = pct[i, j]
+                row[col] = f"{counts[i, j]} ({p:.1f} %)" if np.isfinite(p) else str(counts[i, j])
+            rows.append(row)
+        rep.table(f"Threshold {key}: counts (row %)", rows, ["instructed"] + m["columns"])
+        if plots_enabled:
+            rep.image(f"Confusion matrix at threshold {key}", plots.confusion_png(counts, pct, m["threshold"]),
+                      f"confusion_{key}.png")
+    rep.heading("Precision and recall per class")
+    rep.table("Per class", summary["per_class"])
+    rep.heading("Decision time")
+    rep.table("Decision time (decided trials)", summary["decision_time"], DECISION_COLUMNS)
+    if plots_enabled and len(tr):
+        rep.image("Decision-time distributions",
+                  plots.decision_time_png(tr.threshold, tr.instructed, tr.forced,
+                                          tr.contacts_used.astype(float), tr.seconds), "decision_time.png")
+    rep.heading("Participants")
+    rep.table("Per participant", summary["participants"])
+    if plots_enabled:
+        pr, du, ins = [], [], []
+        for r in records:
+            k = TOUCH_CLASSES.index(r["instructed"]) if r.get("instructed") in TOUCH_CLASSES else -1
+            for ct in r.get("contacts") or []:
+                if ct.get("pressure") is not None and ct.get("duration") is not None:
+                    pr.append(float(ct["pressure"]))
+                    du.append(float(ct["duration"]))
+                    ins.append(k)
+        if pr:
+            means, cov = _model_ellipses(model)
+            rep.heading("Feature space")
+            rep.image("Contacts in feature space", plots.feature_space_png(
+                np.array(pr), np.array(du), np.array(ins), means, cov), "feature_space.png")
+    return rep
+
+
+def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
+                  formats: Sequence[str], model=None) -> list[str]:
+    """Write one summary in the requested formats into ``out``; returns the files written."""
+    written: list[Path] = []
+    if "json" in formats:
+        written.append(write_json(out / "summary.json", {"sessions": list(sessions), **summary}))
+    if "csv" in formats:
+        written.append(write_csv(out / "accuracy.csv", summary["accuracy"], ACCURACY_COLUMNS))
+        written.append(write_csv(out / "confusion.csv", summary["confusion"]))
+        written.append(write_csv(out / "per_class.csv", summary["per_class"]))
+        written.append(write_csv(out / "decision_time.csv", summary["decision_time"]))
+        written.append(write_csv(out / "participants.csv", summary["participants"]))
+        written.append(write_csv(out / "sessions.csv", [{k: v for k, v in s.items() if not isinstance(v, (dict, list))}
+                                                       for s in sessions]))
+    if "md" in formats or "html" in formats:
+        rep = build_report(title, summary, records, sessions, model)
+        if "md" in formats:
+            written.append(write_markdown(out / "report.md", rep))
+        if "html" in formats:
+            written.append(write_html(out / "report.html", rep))
+    return [str(p) for p in written]
+
+
+def load_model_for(s: SessionData):
+    """The touch model the session was recorded with, when the folder holds it (else None)."""
+    for name in ("model.json", "touch_model.json"):
+        p = s.path / name
+        if p.is_file():
+            from perception.model import TouchModel
+
+            return TouchModel.load(p)
+    return None
+
+
+@dataclass
+class SessionExport:
+    """What one worker sends back: the session block, its records and the files it wrote."""
+
+    info: dict[str, Any]
+    records: list[dict]
+    files: list[str]
+    seconds: float
+
+
+def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = FORMATS) -> SessionExport:
+    """Export one session into ``out_dir`` (created); safe to run in a worker process."""
+    t0 = time.perf_counter()
+    s = load_session(path, with_reader=False)
+    out = Path(out_dir)
+    info = session_info(s)
+    records = [dict(r, status=s.status) for r in s.trials]
+    summary = summarise(records)
+    model = load_model_for(s) if ("md" in formats or "html" in formats) else None
+    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model)
+    if "parquet" in formats:
+        root = out.parent / "parquet"
+        files.append(str(write_parquet(root / "trials" / f"{out.name}.parquet", trials_table(records, s.status))))
+        files.append(str(write_parquet(root / "contacts" / f"{out.name}.parquet", contacts_table(records))))
+    return SessionExport(info, records, files, time.perf_counter() - t0)
+
+
+def _unique_names(sessions: Sequence[Path]) -> list[str]:
+    """Output folder name per session: its session id (from session.json), de-duplicated."""
+    import json
+
+    names, seen = [], {}
+    for p in sessions:
+        try:
+            sid = str(json.loads((p / "session.json").read_text()).get("session_id") or p.name)
+        except (OSError, ValueError):
+            sid = p.name
+        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in sid) or "session"
+        n = seen.get(safe, 0)
+        seen[safe] = n + 1
+        names.append(safe if n == 0 else f"{safe}-{n + 1}")
+    return names
+
+
+def default_workers(n_sessions: int) -> int:
+    return max(1, min(n_sessions, os.cpu_count() or 1))
+
+
+def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Sequence[str] = FORMATS,
+                    workers: int | None = None, pooled: bool | None = None) -> dict[str, Any]:
+    """Export many sessions (in parallel over ``workers`` processes) plus a pooled summary.
+
+    Every path is checked before any work starts (a bad one stops the export with a one-line
+    error). ``pooled`` defaults to True when there is more than one session. Returns the
+    manifest written to ``<out>/manifest.json``.
+    """
+    t0 = time.perf_counter()
+    dirs = [check_session_dir(p).resolve() for p in paths]
+    if not dirs:
+        raise ConfigError("no session folder given")
+    out = Path(out).resolve()
+    for d in dirs:
+        if out == d or d in out.parents:
+            raise ConfigError(f"--out {out} is inside the session folder {d}; choose a folder outside it")
+    out.mkdir(parents=True, exist_ok=True)
+    names = _unique_names(dirs)
+    workers = default_workers(len(dirs)) if workers is None else max(1, int(workers))
+    jobs = [(d, out / n, tuple(formats)) for d, n in zip(dirs, names)]
+    if workers == 1 or len(dirs) == 1:
+        results = [export_one(*j) for j in jobs]
+    else:
+        import multiprocessing as mp
+
+        # forkserver: workers do not inherit the parent's threads (Rerun, BLAS) the way fork would
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["sessions.export"])
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(export_one, *j) for j in jobs]
+            results = [f.result() for f in futures]
+    pooled = len(dirs) > 1 if pooled is None else pooled
+    manifest: dict[str, Any] = {"out": str(out), "formats": list(formats), "workers": workers, "sessions": []}
+    for r, n in zip(results, names):
+        manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "path", "participant", "status",
+                                                                  "complete", "trials_in_journal")},
+                                     "folder": n, "files": r.files, "seconds": r.seconds})
+    if pooled:
+        records = [rec for r in results for rec in r.records]
+        summary = summarise(records)
+        manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(results)} sessions", summary,
+                                           records, [r.info for r in results], formats)
+    manifest["seconds"] = time.perf_counter() - t0
+    write_json(out / "manifest.json", manifest)
+    return manifest

@@ -1,0 +1,100 @@
+"""Constructed sessions for tests and benchmarks of review/audit/export (not a skin simulator).
+
+``trial_ends`` makes a plausible sequence of ``TrialEnd`` events: per trial an instructed touch,
+contacts with features, a recursive-Bayes posterior trajectory over noisy class likelihoods and
+a threshold decision (or a forced end at the contact cap). ``write_session`` records them with
+``recorder.SessionRecorder`` so the folder is a real session folder.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, N_CLASSES, ROBOT_THRESHOLDS, TOUCH_CLASSES
+from sessions.events import SessionEnd, SessionStart, TrialEnd, TrialStart
+
+EMOTIONS = {"hard": "anger", "soft": "shyness", "caress": "happiness", "pinch": "disgust"}
+#: Rough class centres (pressure 0..1, duration s) so feature-space plots look like touch data.
+CENTRES = {"hard": (0.7, 0.5), "soft": (0.25, 0.6), "caress": (0.2, 1.6), "pinch": (0.8, 0.2)}
+
+
+def trial_ends(trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: int = 0, evidence: float = 1.2,
+               max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, rate_hz: float = 50.0,
+               session_id: str = "s") -> list[tuple[TrialStart, TrialEnd]]:
+    """Trials in order, each a (TrialStart, TrialEnd) pair on one source clock and frame count."""
+    rng = np.random.default_rng(seed)
+    out = []
+    t, seq, n, cidx = 0.0, 0, 0, 0
+    for th in thresholds:
+        order = rng.permutation(np.repeat(np.arange(N_CLASSES), trials_per_touch))
+        for k in order:
+            n += 1
+            t += 1.0
+            seq += 50
+            start = TrialStart(trial=n, instructed=TOUCH_CLASSES[k], threshold=float(th), t=t, seq=seq)
+            post = np.full(N_CLASSES, 1.0 / N_CLASSES)
+            posts, contacts = [], []
+            t0, s0 = t, seq
+            decided = None
+            while len(posts) < max_contacts:
+                ll = rng.normal(0, 1.0, N_CLASSES)
+                ll[k] += evidence * rng.normal(1.0, 0.8)
+                post = post * np.exp(ll - ll.max())
+                post /= post.sum()
+                posts.append(post.copy())
+                p, d = CENTRES[TOUCH_CLASSES[k]]
+                dur = max(0.06, rng.normal(d, 0.15))
+                c_start = t + 0.3
+                t = c_start + dur + 0.2
+                seq += int(round((dur + 0.5) * rate_hz))
+                contacts.append({"index": cidx, "part": "left_forearm", "pressure": float(np.clip(rng.normal(p, 0.08), 0, 1)),
+                                 "duration": float(dur), "peak": float(np.clip(p + 0.1, 0, 1)), "area": int(rng.integers(3, 40)),
+                                 "t_start": c_start, "t_end": c_start + dur, "truncated": bool(dur > 2.5)})
+                cidx += 1
+                if post.max() > th:
+                    decided = TOUCH_CLASSES[int(post.argmax())]
+                    break
+            forced = decided is None
+            end = TrialEnd(trial=n, instructed=TOUCH_CLASSES[k], decided=decided,
+                           emotion=EMOTIONS[decided] if decided else "neutral",
+                           correct=(decided == TOUCH_CLASSES[k]) and not forced, forced=forced,
+                           confidence=float(post.max()), contacts_used=len(posts), threshold=float(th),
+                           t_start=t0, t=t, seq_start=s0, seq_end=seq, posteriors=np.array(posts),
+                           contacts=tuple(contacts))
+            out.append((start, end))
+    return out
+
+
+def write_session(session_dir: str | Path, trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: int = 0,
+                  participant: str = "P01", status: str = "completed", stop_after: int | None = None) -> Path:
+    """Record a constructed session into ``session_dir`` through the recorder.
+
+    ``stop_after`` trials, with ``status="interrupted"``, leaves the folder as a killed recorder
+    would (no close); otherwise the session is closed with ``status``.
+    """
+    from recorder import SessionRecorder
+
+    d = Path(session_dir)
+    sid = f"{participant}-{seed}"
+    meta = {"participant": participant, "protocol": {"trials_per_touch": trials_per_touch,
+                                                     "thresholds": list(thresholds), "seed": seed},
+            "source": "constructed (sessions.reports.generate)"}
+    pairs = trial_ends(trials_per_touch, thresholds, seed, session_id=sid)
+    if stop_after is not None:
+        pairs = pairs[:stop_after]
+    rec = SessionRecorder(d, meta)
+    rec.record(SessionStart(session_id=sid, t_wall=time.time(), metadata=meta))
+    for start, end in pairs:
+        rec.record(start)
+        rec.record(end)
+    if status == "interrupted":
+        rec_abandon = getattr(rec, "abandon", None)
+        if rec_abandon:
+            rec_abandon()
+        return d
+    rec.record(SessionEnd(t=pairs[-1][1].t if pairs else 0.0, t_wall=time.time(), status=status,
+                          trials_completed=len(pairs)))
+    rec.close(status)
+    return d

@@ -1,0 +1,157 @@
+"""PNG plots of a summary, drawn with matplotlib (Agg, no display, no global pyplot state).
+
+Each function returns PNG bytes. Colours per class are fixed so every plot of a report agrees.
+"""
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+
+from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
+
+CLASS_COLOURS = {"hard": "#d62728", "soft": "#1f77b4", "caress": "#2ca02c", "pinch": "#9467bd"}
+DPI = 90
+
+
+def _figure(w: float, h: float, left: float = 0.14, bottom: float = 0.15, right: float = 0.97,
+            top: float = 0.9, wspace: float = 0.3):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    # fixed margins: a layout engine (constrained/tight) costs an extra draw per figure
+    fig = Figure(figsize=(w, h), dpi=DPI)
+    fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top, wspace=wspace)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def confusion_png(counts: np.ndarray, percent: np.ndarray, threshold: float, title: str = "") -> bytes:
+    """Confusion matrix, shape (K, K+1) (rows instructed, last column undecided), as a heat map of %."""
+    fig = _figure(4.6, 3.8, left=0.17, bottom=0.14)
+    ax = fig.add_subplot()
+    pct = np.nan_to_num(np.asarray(percent, dtype=float))
+    ax.imshow(pct, cmap="Blues", vmin=0, vmax=100)
+    cols = list(TOUCH_CLASSES) + ["undec."]
+    ax.set_xticks(range(len(cols)), cols)
+    ax.set_yticks(range(len(TOUCH_CLASSES)), TOUCH_CLASSES)
+    ax.set_xlabel("decided")
+    ax.set_ylabel("instructed")
+    for i in range(pct.shape[0]):
+        for j in range(pct.shape[1]):
+            ax.text(j, i, f"{pct[i, j]:.0f}%\n({counts[i, j]})", ha="center", va="center", fontsize=7,
+                    color="white" if pct[i, j] > 60 else "black")
+    ax.set_title(title or f"Confusion at threshold {threshold:g}", fontsize=9)
+    return _png(fig)
+
+
+def accuracy_png(accuracy_rows: Sequence[dict], title: str = "Accuracy vs belief threshold") -> bytes:
+    """Accuracy per threshold with its Wilson interval, and the paper's real-robot figures."""
+    fig = _figure(4.8, 3.4)
+    ax = fig.add_subplot()
+    rows = [r for r in accuracy_rows if r["accuracy"] is not None]
+    if rows:
+        th = np.array([r["threshold"] for r in rows])
+        acc = 100 * np.array([r["accuracy"] for r in rows])
+        lo = 100 * np.array([r["ci_low"] for r in rows])
+        hi = 100 * np.array([r["ci_high"] for r in rows])
+        ax.errorbar(th, acc, yerr=[acc - lo, hi - acc], fmt="o-", capsize=4, label="this data (95 % Wilson CI)")
+    pth = sorted(PAPER_ROBOT_ACCURACY)
+    ax.plot(pth, [100 * PAPER_ROBOT_ACCURACY[t] for t in pth], "s--", color="grey", label="paper, real robot")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(0, 105)
+    ax.set_xlabel("belief threshold")
+    ax.set_ylabel("accuracy (%)")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    return _png(fig)
+
+
+def decision_time_png(thresholds: np.ndarray, instructed: np.ndarray, forced: np.ndarray,
+                      contacts: np.ndarray, seconds: np.ndarray) -> bytes:
+    """Distributions of decision time over decided trials: contacts (histogram) and seconds per class.
+
+    All inputs shape (N,): threshold, instructed class index (-1 none), forced flag, contacts used, s.
+    """
+    fig = _figure(7.6, 3.2, left=0.08, bottom=0.2)
+    ax_c, ax_s = fig.subplots(1, 2)
+    dec = ~np.asarray(forced, dtype=bool)
+    ths = sorted(set(np.asarray(thresholds)[dec].tolist()))
+    if ths:
+        top = int(max(1, np.max(contacts[dec])))
+        bins = np.arange(0.5, top + 1.5)
+        ax_c.hist([contacts[dec & (thresholds == t)] for t in ths], bins=bins,
+                  label=[f"θ={t:g}" for t in ths])
+        ax_c.legend(fontsize=7)
+        ax_c.xaxis.get_major_locator().set_params(integer=True)
+        data, labels, colours = [], [], []
+        for t in ths:
+            for k, cls in enumerate(TOUCH_CLASSES):
+                x = seconds[dec & (thresholds == t) & (instructed == k)]
+                if len(x):
+                    data.append(x)
+                    labels.append(f"{cls}\n{t:g}")
+                    colours.append(CLASS_COLOURS[cls])
+        if data:
+            bp = ax_s.boxplot(data, patch_artist=True)
+            ax_s.set_xticks(range(1, len(labels) + 1), labels, fontsize=6)
+            for patch, c in zip(bp["boxes"], colours):
+                patch.set_facecolor(c)
+                patch.set_alpha(0.5)
+    ax_c.set_xlabel("contacts to decision")
+    ax_c.set_ylabel("trials")
+    ax_s.set_ylabel("seconds to decision")
+    ax_c.set_title("Decision time (contacts)", fontsize=9)
+    ax_s.set_title("Decision time (s) per class and threshold", fontsize=9)
+    return _png(fig)
+
+
+def _ellipse(ax, mean: np.ndarray, cov: np.ndarray, colour: str, n_sd: float = 2.0) -> None:
+    from matplotlib.patches import Ellipse
+
+    vals, vecs = np.linalg.eigh(np.asarray(cov, dtype=float))
+    vals = np.clip(vals, 1e-12, None)
+    angle = np.degrees(np.arctan2(vecs[1, -1], vecs[0, -1]))
+    ax.add_patch(Ellipse(mean, 2 * n_sd * np.sqrt(vals[-1]), 2 * n_sd * np.sqrt(vals[0]), angle=angle,
+                         fill=False, edgecolor=colour, linewidth=1.5))
+
+
+def feature_space_png(pressure: np.ndarray, duration: np.ndarray, instructed: np.ndarray,
+                      means: np.ndarray | None = None, covariances: np.ndarray | None = None,
+                      title: str = "Contacts in feature space") -> bytes:
+    """Scatter of contacts (pressure, duration) coloured by instructed class, with 2-sd class ellipses.
+
+    Args:
+        pressure, duration, instructed: shape (M,); instructed is a class index (-1 none).
+        means, covariances: shapes (K, 2) and (K, 2, 2) in (pressure, duration) order, from the
+            touch model; when None the ellipses come from the contacts themselves.
+    """
+    fig = _figure(4.8, 3.8)
+    ax = fig.add_subplot()
+    for k, cls in enumerate(TOUCH_CLASSES):
+        m = instructed == k
+        c = CLASS_COLOURS[cls]
+        ax.scatter(pressure[m], duration[m], s=10, color=c, alpha=0.6, label=cls)
+        if means is not None and covariances is not None:
+            _ellipse(ax, means[k], covariances[k], c)
+        elif m.sum() >= 3:
+            _ellipse(ax, np.array([pressure[m].mean(), duration[m].mean()]),
+                     np.cov(np.vstack([pressure[m], duration[m]])), c)
+    other = instructed < 0
+    if other.any():
+        ax.scatter(pressure[other], duration[other], s=10, color="grey", alpha=0.5, label="not instructed")
+    ax.set_xlabel("pressure (normalised)")
+    ax.set_ylabel("duration (s)")
+    ax.legend(fontsize=7)
+    src = "model" if means is not None else "contacts"
+    ax.set_title(f"{title} (ellipses: 2 sd, {src})", fontsize=9)
+    ax.autoscale_view()
+    return _png(fig)

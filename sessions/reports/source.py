@@ -1,0 +1,140 @@
+"""Open a session folder for review, audit, export and replay.
+
+Everything downstream reads a session through ``load_session``, which goes through the recorder's
+``recorder.SessionReader`` (journal + MCAP + metadata), so it works on sessions recorded by any
+source and on interrupted ones. Folder problems (missing path, empty or foreign folder) raise
+``BadInputError`` with a one-line message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from perception.errors import BadInputError
+
+#: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
+SESSION_MARKERS = ("session.json", "trials.jsonl", "session.mcap", "session.rrd")
+#: Metadata keys that may hold the participant pseudonym, in order of preference.
+PARTICIPANT_KEYS = ("participant", "pseudonym", "participant_id", "subject")
+
+
+@dataclass
+class SessionData:
+    """A session folder, read.
+
+    Attributes:
+        path: the session folder.
+        session_id: id from the metadata (the folder name when the metadata has none).
+        status: ``completed`` / ``aborted`` / ``interrupted`` (or ``running`` while open).
+        metadata: ``session.json`` contents.
+        participant: pseudonym, or None when the metadata does not say.
+        trials: journal records in trial order, each with ``participant`` added.
+        notes: problems found while reading (e.g. a torn last journal line), one line each.
+        reader: the ``recorder.SessionReader`` (for events and frames), or None.
+    """
+
+    path: Path
+    session_id: str
+    status: str
+    metadata: dict[str, Any]
+    participant: str | None
+    trials: list[dict[str, Any]]
+    notes: list[str] = field(default_factory=list)
+    reader: Any = None
+
+    @property
+    def complete(self) -> bool:
+        return self.status == "completed"
+
+
+def check_session_dir(path: str | Path) -> Path:
+    """The folder as a Path, or a one-line ``BadInputError`` saying why it is not a session."""
+    p = Path(path)
+    if not p.exists():
+        raise BadInputError(f"no such session folder: {p}")
+    if not p.is_dir():
+        raise BadInputError(f"not a session folder (a file, not a directory): {p}")
+    names = {c.name for c in p.iterdir()}
+    if not names:
+        raise BadInputError(f"empty folder, not a recorded session: {p}")
+    if "session.json" not in names:
+        found = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
+        raise BadInputError(f"not a touch-emotion session folder (no session.json; found {found}): {p}")
+    return p
+
+
+def participant_of(metadata: dict[str, Any]) -> str | None:
+    for key in PARTICIPANT_KEYS:
+        v = metadata.get(key)
+        if isinstance(v, dict):  # e.g. {"participant": {"pseudonym": "P01", ...}}
+            v = v.get("pseudonym") or v.get("id")
+        if v:
+            return str(v)
+    return None
+
+
+def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
+    """Read a session folder through the recorder's reader."""
+    p = check_session_dir(path)
+    try:
+        from recorder import SessionReader  # the recorder owns the file formats
+    except ImportError:  # until recorder.SessionReader lands: the journal contract alone
+        SessionReader = _JournalOnlyReader
+
+    try:
+        reader = SessionReader(p)
+    except BadInputError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise BadInputError(f"cannot read session {p}: {exc}") from None
+    metadata = dict(reader.metadata)
+    participant = participant_of(metadata)
+    trials = []
+    for rec in reader.trials():
+        r = dict(rec)
+        r.setdefault("participant", participant)
+        trials.append(r)
+    trials.sort(key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
+    notes = [str(n) for n in getattr(reader, "notes", []) or []]
+    return SessionData(
+        path=p,
+        session_id=str(metadata.get("session_id") or p.name),
+        status=str(reader.status),
+        metadata=metadata,
+        participant=participant,
+        trials=trials,
+        notes=notes,
+        reader=reader if with_reader else None,
+    )
+
+
+class _JournalOnlyReader:
+    """Stand-in for ``recorder.SessionReader`` reading only session.json and trials.jsonl."""
+
+    def __init__(self, path: Path):
+        import json
+
+        self.path = Path(path)
+        try:
+            self.metadata = json.loads((self.path / "session.json").read_text())
+        except ValueError as exc:
+            raise BadInputError(f"corrupt session.json in {self.path}: {exc}") from None
+        self.status = self.metadata.get("status", "unknown")
+        if self.status == "running":
+            self.status = "interrupted"
+        self.notes: list[str] = []
+        self._trials = []
+        j = self.path / "trials.jsonl"
+        if j.exists():
+            lines = j.read_text().splitlines()
+            for i, line in enumerate(lines):
+                if not line.strip():
+                    continue
+                try:
+                    self._trials.append(json.loads(line))
+                except ValueError:
+                    self.notes.append(f"trials.jsonl line {i + 1} is torn or corrupt and was skipped")
+
+    def trials(self):
+        return list(self._trials)

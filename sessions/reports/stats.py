@@ -1,0 +1,272 @@
+"""Summary statistics of recorded trials.
+
+Input: trial records in the ``trials.jsonl`` format (see docs/ARCHITECTURE.md), optionally with a
+``participant`` key added by the loader. Output: plain rows (lists of dicts) ready for any writer.
+
+Conventions, stated once:
+- accuracy = correct / instructed trials; a forced (undecided) trial counts as incorrect, it is
+  never dropped silently. ``accuracy_decided`` gives the rate over decided trials only.
+- confusion matrices: rows = instructed class, columns = decided class plus ``undecided``.
+- decision time: over decided (not forced) trials, in contacts (``contacts_used``) and seconds
+  (``t - t_start``, source clock).
+- confidence intervals: Wilson score interval (scipy), 95 % unless told otherwise.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.constants import N_CLASSES, PAPER_ROBOT_ACCURACY, PAPER_TRIALS_PER_TOUCH, TOUCH_CLASSES
+
+UNDECIDED = "undecided"
+#: Thresholds are compared after rounding to this many decimals (0.3 vs 0.30000000000000004).
+THRESHOLD_DECIMALS = 6
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``k / n``; ``(nan, nan)`` when n == 0."""
+    if n == 0:
+        return float("nan"), float("nan")
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def _class_index(name: str | None) -> int:
+    if name is None:
+        return -1
+    try:
+        return TOUCH_CLASSES.index(name)
+    except ValueError:
+        return -2  # a label we do not know; kept apart from "none"
+
+
+@dataclass(frozen=True, eq=False)
+class TrialArrays:
+    """Columns of N trials (one row per journal line).
+
+    Attributes:
+        session_id, participant: shape (N,) object (str; participant may be None).
+        trial: (N,) int64 trial number. threshold: (N,) float64, rounded.
+        instructed, decided: (N,) int64 class index into ``TOUCH_CLASSES``; -1 = none
+            (not instructed / undecided), -2 = a label outside ``TOUCH_CLASSES``.
+        forced, correct: (N,) bool. confidence: (N,) float64.
+        contacts_used: (N,) int64. seconds: (N,) float64, ``t - t_start`` in s.
+    """
+
+    session_id: np.ndarray
+    participant: np.ndarray
+    trial: np.ndarray
+    threshold: np.ndarray
+    instructed: np.ndarray
+    decided: np.ndarray
+    forced: np.ndarray
+    correct: np.ndarray
+    confidence: np.ndarray
+    contacts_used: np.ndarray
+    seconds: np.ndarray
+
+    @classmethod
+    def from_records(cls, records: Iterable[dict]) -> "TrialArrays":
+        rows = list(records)
+        instructed = np.array([_class_index(r.get("instructed")) for r in rows], dtype=np.int64)
+        decided = np.array([_class_index(r.get("decided")) for r in rows], dtype=np.int64)
+        forced = np.array([bool(r.get("forced")) for r in rows], dtype=bool)
+        # correct is recomputed from the labels so a journal line and its numbers cannot disagree
+        correct = (instructed >= 0) & (decided == instructed) & ~forced
+        return cls(
+            session_id=np.array([r.get("session_id") for r in rows], dtype=object),
+            participant=np.array([r.get("participant") for r in rows], dtype=object),
+            trial=np.array([int(r["trial"]) for r in rows], dtype=np.int64),
+            threshold=np.round(np.array([float(r["threshold"]) for r in rows], dtype=np.float64),
+                               THRESHOLD_DECIMALS),
+            instructed=instructed,
+            decided=decided,
+            forced=forced,
+            correct=correct,
+            confidence=np.array([float(r.get("confidence", np.nan)) for r in rows], dtype=np.float64),
+            contacts_used=np.array([int(r.get("contacts_used", 0)) for r in rows], dtype=np.int64),
+            seconds=np.array([float(r["t"]) - float(r["t_start"]) for r in rows], dtype=np.float64),
+        )
+
+    def __len__(self) -> int:
+        return len(self.trial)
+
+    def subset(self, mask: np.ndarray) -> "TrialArrays":
+        return TrialArrays(**{k: v[mask] for k, v in self.__dict__.items()})
+
+    def thresholds(self) -> list[float]:
+        return sorted({float(t) for t in self.threshold})
+
+
+def _nan_to_none(x: float) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
+    """One row per threshold: trials, correct, accuracy with Wilson CI, forced, the paper's figure."""
+    rows = []
+    for th in tr.thresholds():
+        sel = tr.subset((tr.threshold == th) & (tr.instructed >= 0))
+        n, k = len(sel), int(sel.correct.sum())
+        n_dec = int((~sel.forced).sum())
+        lo, hi = wilson_interval(k, n, confidence)
+        paper = PAPER_ROBOT_ACCURACY.get(th)
+        acc = k / n if n else float("nan")
+        rows.append({
+            "threshold": th,
+            "trials": n,
+            "correct": k,
+            "accuracy": _nan_to_none(acc),
+            "ci_low": _nan_to_none(lo),
+            "ci_high": _nan_to_none(hi),
+            "ci_level": confidence,
+            "decided": n_dec,
+            "forced": n - n_dec,
+            "accuracy_decided": _nan_to_none(k / n_dec if n_dec else float("nan")),
+            "paper_accuracy": paper,
+            "paper_trials": PAPER_TRIALS_PER_TOUCH * N_CLASSES if paper is not None else None,
+            "difference_vs_paper": _nan_to_none(acc - paper) if paper is not None and n else None,
+        })
+    return rows
+
+
+def confusion_matrix(tr: TrialArrays, threshold: float) -> np.ndarray:
+    """Counts, shape (K, K + 1): rows instructed class, columns decided class then undecided."""
+    sel = tr.subset((tr.threshold == threshold) & (tr.instructed >= 0))
+    col = np.where(sel.forced | (sel.decided < 0), N_CLASSES, sel.decided)
+    counts = np.zeros((N_CLASSES, N_CLASSES + 1), dtype=np.int64)
+    np.add.at(counts, (sel.instructed, col), 1)
+    return counts
+
+
+def confusion_percent(counts: np.ndarray) -> np.ndarray:
+    """Row-normalised percentages of a confusion matrix (NaN for a class never instructed)."""
+    totals = counts.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(totals > 0, 100.0 * counts / totals, np.nan)
+
+
+def confusion_rows(tr: TrialArrays) -> list[dict]:
+    """Long-format confusion: threshold, instructed, decided, count, percent (of the instructed row)."""
+    cols = list(TOUCH_CLASSES) + [UNDECIDED]
+    rows = []
+    for th in tr.thresholds():
+        counts = confusion_matrix(tr, th)
+        pct = confusion_percent(counts)
+        for i, ins in enumerate(TOUCH_CLASSES):
+            for j, dec in enumerate(cols):
+                rows.append({"threshold": th, "instructed": ins, "decided": dec,
+                             "count": int(counts[i, j]), "percent": _nan_to_none(pct[i, j])})
+    return rows
+
+
+def per_class_rows(tr: TrialArrays) -> list[dict]:
+    """Precision and recall per class and threshold (forced trials count against recall)."""
+    rows = []
+    for th in tr.thresholds():
+        counts = confusion_matrix(tr, th)
+        for i, cls in enumerate(TOUCH_CLASSES):
+            tp = int(counts[i, i])
+            instructed = int(counts[i].sum())
+            decided_as = int(counts[:, i].sum())
+            rows.append({
+                "threshold": th, "class": cls, "instructed": instructed, "decided_as": decided_as,
+                "true_positive": tp, "forced": int(counts[i, N_CLASSES]),
+                "precision": tp / decided_as if decided_as else None,
+                "recall": tp / instructed if instructed else None,
+            })
+    return rows
+
+
+def _describe(x: np.ndarray, prefix: str) -> dict:
+    if len(x) == 0:
+        return {f"{prefix}_{s}": None for s in ("mean", "sd", "median", "min", "max")}
+    return {
+        f"{prefix}_mean": float(np.mean(x)),
+        f"{prefix}_sd": float(np.std(x, ddof=1)) if len(x) > 1 else 0.0,
+        f"{prefix}_median": float(np.median(x)),
+        f"{prefix}_min": float(np.min(x)),
+        f"{prefix}_max": float(np.max(x)),
+    }
+
+
+def decision_time_rows(tr: TrialArrays) -> list[dict]:
+    """Decision time per threshold and instructed class (and ``all``), decided trials only."""
+    rows = []
+    for th in tr.thresholds():
+        at = tr.subset(tr.threshold == th)
+        groups: list[tuple[str, np.ndarray]] = [(c, at.instructed == i) for i, c in enumerate(TOUCH_CLASSES)]
+        groups.append(("all", np.ones(len(at), dtype=bool)))
+        for name, mask in groups:
+            g = at.subset(mask)
+            dec = g.subset(~g.forced)
+            row = {"threshold": th, "class": name, "trials": len(g), "decided": len(dec),
+                   "forced": int(g.forced.sum())}
+            row.update(_describe(dec.contacts_used.astype(np.float64), "contacts"))
+            row.update(_describe(dec.seconds, "seconds"))
+            rows.append(row)
+    return rows
+
+
+def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
+    """Accuracy, forced trials and decision time per participant and threshold."""
+    rows = []
+    names = sorted({p for p in tr.participant if p is not None}) + ([None] if any(p is None for p in tr.participant) else [])
+    for p in names:
+        mine = tr.subset(np.array([q == p for q in tr.participant], dtype=bool))
+        for th in mine.thresholds():
+            g = mine.subset((mine.threshold == th) & (mine.instructed >= 0))
+            n, k = len(g), int(g.correct.sum())
+            lo, hi = wilson_interval(k, n, confidence)
+            dec = g.subset(~g.forced)
+            rows.append({
+                "participant": p if p is not None else "(unknown)",
+                "threshold": th,
+                "sessions": len(set(g.session_id)),
+                "trials": n, "correct": k,
+                "accuracy": k / n if n else None,
+                "ci_low": _nan_to_none(lo), "ci_high": _nan_to_none(hi),
+                "forced": int(g.forced.sum()),
+                "contacts_mean": float(dec.contacts_used.mean()) if len(dec) else None,
+                "seconds_mean": float(dec.seconds.mean()) if len(dec) else None,
+            })
+    return rows
+
+
+def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
+    """Every statistic of a set of trial records, as JSON-ready rows.
+
+    Returns a dict with ``counts`` (trials, instructed, forced, uninstructed, unknown labels),
+    ``accuracy``, ``per_class``, ``confusion`` (long rows), ``confusion_matrices`` (threshold ->
+    counts and percent, K x (K+1), rows instructed), ``decision_time`` and ``participants``.
+    """
+    tr = TrialArrays.from_records(records)
+    matrices = {}
+    for th in tr.thresholds():
+        counts = confusion_matrix(tr, th)
+        matrices[f"{th:g}"] = {"threshold": th, "rows": list(TOUCH_CLASSES),
+                               "columns": list(TOUCH_CLASSES) + [UNDECIDED],
+                               "counts": counts.tolist(),
+                               "percent": [[_nan_to_none(v) for v in r] for r in confusion_percent(counts)]}
+    return {
+        "counts": {
+            "trials": len(tr),
+            "instructed": int((tr.instructed >= 0).sum()),
+            "uninstructed": int((tr.instructed == -1).sum()),
+            "unknown_labels": int(((tr.instructed == -2) | (tr.decided == -2)).sum()),
+            "decided": int((~tr.forced).sum()),
+            "forced": int(tr.forced.sum()),
+            "correct": int(tr.correct.sum()),
+        },
+        "classes": list(TOUCH_CLASSES),
+        "accuracy": accuracy_rows(tr, confidence),
+        "per_class": per_class_rows(tr),
+        "confusion": confusion_rows(tr),
+        "confusion_matrices": matrices,
+        "decision_time": decision_time_rows(tr),
+        "participants": participant_rows(tr, confidence),
+    }

@@ -1,0 +1,212 @@
+"""Writers: CSV, JSON, Markdown, self-contained HTML (PNG plots as data URIs) and Parquet.
+
+A report is a small document model (``Report`` with a list of blocks) so that Markdown and HTML
+say exactly the same thing: headings, paragraphs, warnings, tables and images.
+"""
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .tables import columns_of, fmt
+
+
+@dataclass
+class Table:
+    title: str
+    rows: list[dict]
+    columns: list[str] | None = None
+    note: str = ""
+
+
+@dataclass
+class Image:
+    title: str
+    png: bytes
+    name: str  # file name when written beside a Markdown report
+
+
+@dataclass
+class Report:
+    """A report: ``blocks`` are ``("h2", str)``, ``("p", str)``, ``("warn", str)``, ``Table`` or ``Image``."""
+
+    title: str
+    blocks: list[Any] = field(default_factory=list)
+
+    def heading(self, text: str) -> None:
+        self.blocks.append(("h2", text))
+
+    def para(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def warn(self, text: str) -> None:
+        self.blocks.append(("warn", text))
+
+    def table(self, title: str, rows: list[dict], columns: list[str] | None = None, note: str = "") -> None:
+        self.blocks.append(Table(title, rows, columns, note))
+
+    def image(self, title: str, png: bytes, name: str) -> None:
+        self.blocks.append(Image(title, png, name))
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write through a temporary file and rename, so a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _json_default(o: Any):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _clean(o: Any) -> Any:
+    """NaN/inf -> None so the JSON is strict (RFC 8259) and loads in any language."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    p = Path(path)
+    _atomic_write(p, json.dumps(_clean(obj), indent=2, default=_json_default, allow_nan=False).encode())
+    return p
+
+
+def write_csv(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None) -> Path:
+    """Rows as CSV with a header; numbers at full precision (``repr``), None as an empty cell."""
+    import io
+
+    p = Path(path)
+    cols = columns_of(rows, columns)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+    _atomic_write(p, buf.getvalue().encode())
+    return p
+
+
+def write_parquet(path: str | Path, table) -> Path:
+    import pyarrow.parquet as pq
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
+    pq.write_table(table, tmp, compression="zstd")
+    os.replace(tmp, p)
+    return p
+
+
+def _md_escape(s: str) -> str:
+    return s.replace("|", "\\|")
+
+
+def to_markdown(report: Report, image_dir: str = "plots") -> str:
+    out = [f"# {report.title}", ""]
+    for b in report.blocks:
+        if isinstance(b, Table):
+            out += [f"### {b.title}", ""]
+            if b.note:
+                out += [b.note, ""]
+            if not b.rows:
+                out += ["(none)", ""]
+                continue
+            cols = columns_of(b.rows, b.columns) if b.columns is None else list(b.columns)
+            out.append("| " + " | ".join(cols) + " |")
+            out.append("|" + "|".join("---" for _ in cols) + "|")
+            for r in b.rows:
+                out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c)) for c in cols) + " |")
+            out.append("")
+        elif isinstance(b, Image):
+            out += [f"![{b.title}]({image_dir}/{b.name})", ""]
+        elif b[0] == "h2":
+            out += [f"## {b[1]}", ""]
+        elif b[0] == "warn":
+            out += [f"> **Warning:** {b[1]}", ""]
+        else:
+            out += [b[1], ""]
+    return "\n".join(out)
+
+
+def write_markdown(path: str | Path, report: Report, image_dir: str = "plots") -> Path:
+    """The report as Markdown, its images written as PNG files in ``image_dir`` beside it."""
+    p = Path(path)
+    for b in report.blocks:
+        if isinstance(b, Image):
+            _atomic_write(p.parent / image_dir / b.name, b.png)
+    _atomic_write(p, to_markdown(report, image_dir).encode())
+    return p
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;max-width:1100px;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}th{background:#f0f0f0}
+td:first-child,th:first-child{text-align:left}
+.warn{background:#fff3cd;border:1px solid #e0b000;padding:0.6em 1em;border-radius:4px}
+figure{display:inline-block;margin:0.5em 1em 1em 0}figcaption{font-size:0.85em;color:#555}
+img{max-width:100%}
+"""
+
+
+def to_html(report: Report) -> str:
+    """A self-contained HTML page: inline CSS, images as ``data:image/png;base64`` URIs, no scripts."""
+    e = html.escape
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           '<meta name="viewport" content="width=device-width, initial-scale=1">',
+           f"<title>{e(report.title)}</title><style>{_CSS}</style></head><body>",
+           f"<h1>{e(report.title)}</h1>"]
+    for b in report.blocks:
+        if isinstance(b, Table):
+            out.append(f"<h3>{e(b.title)}</h3>")
+            if b.note:
+                out.append(f"<p>{e(b.note)}</p>")
+            if not b.rows:
+                out.append("<p>(none)</p>")
+                continue
+            cols = columns_of(b.rows, b.columns) if b.columns is None else list(b.columns)
+            out.append("<table><thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in cols) + "</tr></thead><tbody>")
+            for r in b.rows:
+                out.append("<tr>" + "".join(f"<td>{e(fmt(r.get(c), c))}</td>" for c in cols) + "</tr>")
+            out.append("</tbody></table>")
+        elif isinstance(b, Image):
+            data = base64.b64encode(b.png).decode("ascii")
+            out.append(f'<figure><img alt="{e(b.title)}" src="data:image/png;base64,{data}">'
+                       f"<figcaption>{e(b.title)}</figcaption></figure>")
+        elif b[0] == "h2":
+            out.append(f"<h2>{e(b[1])}</h2>")
+        elif b[0] == "warn":
+            out.append(f'<p class="warn"><strong>Warning:</strong> {e(b[1])}</p>')
+        else:
+            out.append(f"<p>{e(b[1])}</p>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_html(path: str | Path, report: Report) -> Path:
+    p = Path(path)
+    _atomic_write(p, to_html(report).encode())
+    return p
