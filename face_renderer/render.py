@@ -105,28 +105,76 @@ def _pts(points, scale: float) -> np.ndarray:
     return np.round(np.asarray(points, dtype=np.float64) * scale * _ONE).astype(np.int32)
 
 
-def _stroke(img: np.ndarray, polylines, scale: float, thickness: float, colour) -> None:
-    t = max(1, int(round(thickness * scale)))
-    for line in polylines:
-        p = _pts(line, scale)
-        if len(p) == 1:
-            cv2.circle(img, tuple(int(v) for v in p[0]), int(round(t * 0.5 * _ONE)) + _ONE // 2,
-                       colour, -1, cv2.LINE_AA, _SHIFT)
-        else:
-            cv2.polylines(img, [p.reshape(-1, 1, 2)], False, colour, t, cv2.LINE_AA, _SHIFT)
+def _outline(points, width: float, cap_points: int = 8) -> np.ndarray:
+    """Closed outline (texture units) of a polyline stroked ``width`` wide with round caps.
 
+    One filled polygon per LED draws several times faster than OpenCV's thick anti-aliased
+    polylines (which draw a cap at every joint). A one-point "polyline" is a dot.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    r = width / 2.0
+    if len(p) == 1:
+        a = np.linspace(0.0, 2 * np.pi, 2 * cap_points + 2, endpoint=False)
+        return p[0] + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+    d = np.diff(p, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)  # segment normals
+    vn = np.vstack([n[:1], n[:-1] + n[1:], n[-1:]])  # miter direction at each vertex
+    vn /= np.linalg.norm(vn, axis=1, keepdims=True)
+    cos = np.concatenate([[1.0], np.sum(vn[1:-1] * n[1:], axis=1), [1.0]])
+    off = vn * (r / np.clip(cos, 0.5, 1.0))[:, None]
+    arc = np.linspace(0.0, np.pi, cap_points + 2)[1:-1]
 
-def _brow_lines(bit: int, left: bool):
-    return ((LEFT_BROW if left else RIGHT_BROW)[bit],)
+    def cap(centre, normal):
+        a = np.arctan2(normal[1], normal[0]) - arc
+        return centre + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+    return np.vstack([p + off, cap(p[-1], n[-1]), (p - off)[::-1], cap(p[0], -n[0])])
 
 
 def _segments():
     """Every LED segment as (part, bit, polylines, thickness)."""
     for bit in range(4):
-        yield "reb", bit, _brow_lines(bit, False), BROW_THICKNESS
-        yield "leb", bit, _brow_lines(bit, True), BROW_THICKNESS
+        yield "reb", bit, (RIGHT_BROW[bit],), BROW_THICKNESS
+        yield "leb", bit, (LEFT_BROW[bit],), BROW_THICKNESS
     for bit, lines in enumerate(MOUTH):
         yield "mou", bit, lines, MOUTH_THICKNESS
+
+
+#: (part, bit, core outlines, halo outlines) of every LED, in texture units.
+_LEDS = tuple(
+    (part, bit, tuple(_outline(l, thick) for l in lines), tuple(_outline(l, thick * 1.5) for l in lines))
+    for part, bit, lines, thick in _segments()
+)
+
+
+
+def _slices():
+    flat = [q for _p, _b, core, halo in _LEDS for q in core + halo]
+    ends = np.cumsum([len(q) for q in flat]).tolist()
+    spans = list(zip([0] + ends[:-1], ends))
+    out, i = [], 0
+    for part, bit, core, halo in _LEDS:
+        out.append((part, bit, spans[i:i + len(core)], spans[i + len(core):i + len(core) + len(halo)]))
+        i += len(core) + len(halo)
+    return np.concatenate(flat), tuple(out)
+
+
+#: every LED outline point in one array, and (start, end) rows of each polygon in it
+_LED_POINTS, _LED_SLICES = _slices()
+
+
+@lru_cache(maxsize=8)
+def _scaled_leds(size: int):
+    # scale every outline in one numpy call, then cut the result back into polygons
+    scaled = _pts(_LED_POINTS, size / TEXTURE)
+    return tuple((part, bit, [scaled[a:b] for a, b in core], [scaled[a:b] for a, b in halo])
+                 for part, bit, core, halo in _LED_SLICES)
+
+
+def _fill(img: np.ndarray, polys, colour) -> None:
+    for q in polys:
+        cv2.fillPoly(img, [q], colour, cv2.LINE_AA, _SHIFT)
 
 
 @lru_cache(maxsize=8)
@@ -134,7 +182,7 @@ def _background(size: int) -> np.ndarray:
     """The face without eyes' lids or lit LEDs: backdrop, shell, eye sockets, unlit LEDs."""
     s = size / TEXTURE
     img = np.empty((size, size, 3), np.uint8)
-    img[:] = BACKDROP
+    cv2.rectangle(img, (0, 0), (size - 1, size - 1), BACKDROP, -1)  # ~20x faster than img[:] = colour
     c = (int(256 * s * _ONE), int(262 * s * _ONE))
     cv2.ellipse(img, c, (int(254 * s * _ONE), int(262 * s * _ONE)), 0, 0, 360, SHELL_SHADE,
                 -1, cv2.LINE_AA, _SHIFT)
@@ -143,61 +191,71 @@ def _background(size: int) -> np.ndarray:
     for ex, ey in EYE_CENTRES:
         centre = (int(ex * s * _ONE), int(ey * s * _ONE))
         cv2.circle(img, centre, int((EYE_RADIUS + 7) * s * _ONE), SOCKET, -1, cv2.LINE_AA, _SHIFT)
-    for _part, _bit, lines, thick in _segments():
-        _stroke(img, lines, s, thick, LED_OFF)
+    for _part, _bit, core, _halo in _scaled_leds(size):
+        _fill(img, core, LED_OFF)
     img.setflags(write=False)
     return img
 
 
-def _lid_polygon(cx: float, cy: float, r: float, y_edge: float, upper: bool) -> np.ndarray:
-    """Closed polygon of the part of the eye circle above (upper) or below y_edge."""
-    h = np.clip((y_edge - cy) / r, -1.0, 1.0)
-    a0 = np.arcsin(h)  # angle (y down) where the chord meets the circle
-    if upper:
-        ang = np.linspace(np.pi - a0, 2 * np.pi + a0, 24)
-    else:
-        ang = np.linspace(a0, np.pi - a0, 24)
-    return np.stack([cx + r * np.cos(ang), cy + r * np.sin(ang)], axis=1)
+_LID_POINTS = 20
+_LID_T = np.linspace(0.0, 1.0, _LID_POINTS)
+
+
+@lru_cache(maxsize=128)
+def _lids(openness: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lid polygons and lid-rim bars (texture units) for an eyelid value ``openness`` % open.
+
+    Returns:
+        lids: shape ``(n, _LID_POINTS, 2)``, the part of each eye circle a lid covers;
+        rims: shape ``(n, 4, 2)``, a thin bar along each lid's edge. n is 0..4 (a lid that is
+        fully open is left out).
+    """
+    closed = 1.0 - openness / 100.0
+    rr = EYE_RADIUS + 2.0  # lids cover the eyeball rim too
+    edge_w = 3.0
+    lids, rims = [], []
+    for y_off, upper in ((-rr + 2 * rr * closed * UPPER_LID_SHARE, True),
+                         (rr - 2 * rr * closed * (1 - UPPER_LID_SHARE), False)):
+        if abs(y_off) >= rr - edge_w:
+            continue
+        a0 = np.arcsin(y_off / rr)  # angle (y down) where the lid edge meets the eye circle
+        ang = (np.pi - a0) + _LID_T * (np.pi + 2 * a0) if upper else a0 + _LID_T * (np.pi - 2 * a0)
+        arc = rr * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        half = rr * np.cos(a0)
+        bar = np.array([[-half, y_off - edge_w / 2], [half, y_off - edge_w / 2],
+                        [half, y_off + edge_w / 2], [-half, y_off + edge_w / 2]])
+        for cx, cy in EYE_CENTRES:
+            lids.append(arc + (cx, cy))
+            rims.append(bar + (cx, cy))
+    return np.array(lids).reshape(-1, _LID_POINTS, 2), np.array(rims).reshape(-1, 4, 2)
 
 
 def _draw_eyes(img: np.ndarray, eli: int, s: float) -> None:
-    openness = min(max(eli, 0), 100) / 100.0
-    closed = 1.0 - openness
     r = EYE_RADIUS
     for ex, ey in EYE_CENTRES:
-        centre = (int(ex * s * _ONE), int(ey * s * _ONE))
-        cv2.circle(img, centre, int(r * s * _ONE), EYEBALL, -1, cv2.LINE_AA, _SHIFT)
-        cv2.circle(img, centre, int(r * 0.55 * s * _ONE), IRIS, -1, cv2.LINE_AA, _SHIFT)
-        cv2.circle(img, (int((ex - 14) * s * _ONE), int((ey - 14) * s * _ONE)),
-                   int(7 * s * _ONE), HIGHLIGHT, -1, cv2.LINE_AA, _SHIFT)
-        rr = r + 2  # lids cover the eyeball rim too
-        y_up = ey - rr + 2 * rr * closed * UPPER_LID_SHARE
-        y_low = ey + rr - 2 * rr * closed * (1 - UPPER_LID_SHARE)
-        for y_edge, upper in ((y_up, True), (y_low, False)):
-            if abs(y_edge - ey) >= rr - 0.5:  # this lid is fully open
-                continue
-            poly = _pts(_lid_polygon(ex, ey, rr, y_edge, upper), s)
-            cv2.fillPoly(img, [poly], LID, cv2.LINE_AA, _SHIFT)
-            edge = _pts(((ex - np.sqrt(max(rr**2 - (y_edge - ey) ** 2, 0.0)), y_edge),
-                         (ex + np.sqrt(max(rr**2 - (y_edge - ey) ** 2, 0.0)), y_edge)), s)
-            cv2.polylines(img, [edge.reshape(-1, 1, 2)], False, LID_EDGE,
-                          max(1, int(round(3 * s))), cv2.LINE_AA, _SHIFT)
+        for radius, colour, dx in ((r, EYEBALL, 0), (r * 0.55, IRIS, 0), (7, HIGHLIGHT, -14)):
+            cv2.circle(img, (int((ex + dx) * s * _ONE), int((ey + dx) * s * _ONE)),
+                       int(radius * s * _ONE), colour, -1, cv2.LINE_AA, _SHIFT)
+    lids, rims = _lids(min(max(int(eli), 0), 100))
+    if len(lids):
+        _fill(img, list(_pts(lids, s)), LID)
+        _fill(img, list(_pts(rims, s)), LID_EDGE)
 
 
 def lit_segments(code: FaceCode) -> list[tuple[str, int]]:
     """The (part, bit) of every LED segment a code lights (bits without an LED light nothing)."""
-    return [(part, bit) for part, bit, _l, _t in _segments() if getattr(code, part) >> bit & 1]
+    return [(part, bit) for part, bit, _c, _h in _LEDS if getattr(code, part) >> bit & 1]
 
 
 def _draw(code: FaceCode, size: int) -> np.ndarray:
     s = size / TEXTURE
     img = _background(size).copy()
     _draw_eyes(img, code.eli, s)
-    lit = [(lines, thick) for part, bit, lines, thick in _segments() if getattr(code, part) >> bit & 1]
-    for lines, thick in lit:  # halos first so that no halo covers a neighbour's core
-        _stroke(img, lines, s, thick * 1.5, LED_GLOW)
-    for lines, thick in lit:
-        _stroke(img, lines, s, thick, LED_ON)
+    lit = [(core, halo) for part, bit, core, halo in _scaled_leds(size) if getattr(code, part) >> bit & 1]
+    for _core, halo in lit:  # halos first so that no halo covers a neighbour's core
+        _fill(img, halo, LED_GLOW)
+    for core, _halo in lit:
+        _fill(img, core, LED_ON)
     return img
 
 
@@ -233,10 +291,20 @@ def render_png(face: FaceCode | Expression | str, size: int = 256) -> bytes:
     return _cached_png(to_code(face), check_size(size))
 
 
+# No PNG row filter: the flat-coloured faces compress best without one, and encode ~3x faster.
+_PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 3, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+
+
+def clear_caches() -> None:
+    """Forget every cached drawing (so that the next render is a true first render)."""
+    for cache in (_background, _scaled_leds, _lids, _cached, _cached_png):
+        cache.cache_clear()
+
+
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an ``(H, W, 3)`` uint8 RGB image."""
     ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_PNG_COMPRESSION, 3])
+                           _PNG_PARAMS)
     if not ok:  # pragma: no cover - OpenCV failing on a valid uint8 image
         raise ConfigError("PNG encoding failed")
     return buf.tobytes()
