@@ -1,0 +1,238 @@
+"""Action layer, decision part: recursive Bayes over contacts and the threshold decision.
+
+Paper eq. 1-5 in log space (no underflow however many contacts):
+
+- eq. 2, prior: ``log P(c_k | x_0) = -log K`` (uniform);
+- eq. 1 and 4, update: ``log P(c_k | x_t) = log P(x_t | c_k) + log P(c_k | x_{t-1}) - logsumexp_k(...)``;
+- eq. 5, decision: as soon as ``max_k P(c_k | x_t) > threshold``, decide ``argmax_k`` (MAP).
+
+A trial that has not crossed the threshold after ``max_contacts`` contacts (default
+``constants.DEFAULT_MAX_CONTACTS_PER_TRIAL`` = 20) ends *forced*: undecided, reported separately
+and never counted as correct. A decision needs at least one contact (threshold 0.0 decides on the
+first contact).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import logsumexp
+
+from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, N_CLASSES, TOUCH_CLASSES
+from .errors import BadInputError, ConfigError
+from .events import Decision
+
+
+def uniform_log_prior(k: int = N_CLASSES) -> np.ndarray:
+    """Eq. 2: ``log(1/K)`` for every class, shape ``(K,)``."""
+    return np.full(k, -np.log(k))
+
+
+def update_posterior(log_prior: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
+    """One recursive Bayes step (eq. 1 with the normaliser of eq. 4), in log space.
+
+    Args:
+        log_prior: shape ``(..., K)``, log P(c_k | x_{t-1}).
+        log_likelihood: shape ``(..., K)``, log P(x_t | c_k).
+
+    Returns:
+        shape ``(..., K)``, log P(c_k | x_t) (its exp sums to 1 over the last axis).
+    """
+    joint = np.asarray(log_prior, dtype=np.float64) + np.asarray(log_likelihood, dtype=np.float64)
+    return joint - logsumexp(joint, axis=-1, keepdims=True)
+
+
+def _check_threshold(threshold: float) -> float:
+    threshold = float(threshold)
+    if not 0.0 <= threshold < 1.0:
+        raise ConfigError(f"belief threshold must be in [0, 1), got {threshold}")
+    return threshold
+
+
+class TrialBelief:
+    """The belief of one live trial: observe contacts' log-likelihoods until a decision.
+
+    Args:
+        threshold: belief threshold in [0, 1) (eq. 5).
+        max_contacts: cap on contacts per trial; reaching it without a decision ends the trial
+            forced/undecided.
+        classes: class names in likelihood order (default ``constants.TOUCH_CLASSES``).
+    """
+
+    def __init__(self, threshold: float, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                 classes: tuple[str, ...] = TOUCH_CLASSES) -> None:
+        self.threshold = _check_threshold(threshold)
+        if int(max_contacts) < 1:
+            raise ConfigError(f"max_contacts must be >= 1, got {max_contacts}")
+        self.max_contacts = int(max_contacts)
+        self.classes = tuple(classes)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the uniform prior (a new trial)."""
+        self.log_posterior = uniform_log_prior(len(self.classes))
+        self.n_contacts = 0
+        self.decided = False
+        self.forced = False
+
+    @property
+    def posterior(self) -> np.ndarray:
+        """Current P(c_k | x_t), shape ``(K,)``."""
+        return np.exp(self.log_posterior)
+
+    @property
+    def confidence(self) -> float:
+        return float(np.exp(self.log_posterior.max()))
+
+    @property
+    def done(self) -> bool:
+        return self.decided or self.forced
+
+    @property
+    def decision(self) -> str | None:
+        """The MAP class once decided; None while undecided or when forced."""
+        return self.classes[int(np.argmax(self.log_posterior))] if self.decided else None
+
+    def observe(self, log_likelihood) -> np.ndarray:
+        """Fold in one contact's log-likelihood vector (shape ``(K,)``); returns the posterior."""
+        if self.done:
+            raise BadInputError("trial already ended (decided or forced); call reset() for the next trial")
+        ll = np.asarray(log_likelihood, dtype=np.float64).reshape(-1)
+        if ll.shape != (len(self.classes),):
+            raise BadInputError(f"log-likelihood has shape {ll.shape}, expected ({len(self.classes)},)")
+        if np.isnan(ll).any() or np.isposinf(ll).any() or np.isneginf(ll).all():
+            raise BadInputError("log-likelihood holds NaN/+inf or is -inf for every class")
+        self.log_posterior = update_posterior(self.log_posterior, ll)
+        self.n_contacts += 1
+        if self.confidence > self.threshold:
+            self.decided = True
+        elif self.n_contacts >= self.max_contacts:
+            self.forced = True
+        return self.posterior
+
+    def decision_event(self, trial: int, t: float) -> Decision:
+        """The ``Decision`` event of an ended trial."""
+        if not self.done:
+            raise BadInputError("trial has not ended yet")
+        return Decision(trial=trial, t=float(t), touch=self.decision, confidence=self.confidence,
+                        contacts_used=self.n_contacts, threshold=self.threshold, forced=self.forced,
+                        posterior=self.posterior)
+
+
+@dataclass(frozen=True, eq=False)
+class TrialResults:
+    """Outcome of batched simulated trials (``run_trials``).
+
+    Attributes:
+        thresholds: shape ``(H,)``.
+        true: shape ``(H, N)`` int, the class drawn for each trial.
+        decided: shape ``(H, N)`` int, decided class, -1 for a forced (undecided) trial.
+        contacts: shape ``(H, N)`` int, contacts used (``max_contacts`` for a forced trial).
+        max_contacts: the cap in force.
+    """
+
+    thresholds: np.ndarray
+    true: np.ndarray
+    decided: np.ndarray
+    contacts: np.ndarray
+    max_contacts: int
+
+    @property
+    def forced(self) -> np.ndarray:
+        """Forced trials per threshold, shape ``(H,)``."""
+        return (self.decided < 0).sum(axis=1)
+
+    @property
+    def accuracy(self) -> np.ndarray:
+        """Correct / all trials per threshold (forced trials count as not correct), shape ``(H,)``."""
+        return (self.decided == self.true).mean(axis=1)
+
+    @property
+    def accuracy_decided(self) -> np.ndarray:
+        """Correct / decided trials per threshold (NaN when none decided), shape ``(H,)``."""
+        dec = self.decided >= 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return ((self.decided == self.true) & dec).sum(axis=1) / dec.sum(axis=1)
+
+    @property
+    def mean_contacts(self) -> np.ndarray:
+        """Mean contacts per trial (decided or forced), shape ``(H,)``."""
+        return self.contacts.mean(axis=1)
+
+    def contacts_histogram(self) -> np.ndarray:
+        """Shape ``(H, max_contacts)``: trials that ended after 1, 2, ... contacts."""
+        h = len(self.thresholds)
+        out = np.zeros((h, self.max_contacts), dtype=np.int64)
+        np.add.at(out, (np.repeat(np.arange(h), self.contacts.shape[1]), self.contacts.ravel() - 1), 1)
+        return out
+
+    def confusion(self, i: int, k: int = N_CLASSES) -> np.ndarray:
+        """Counts at threshold index ``i``, shape ``(K, K + 1)``: rows true, columns decided, last = forced."""
+        out = np.zeros((k, k + 1), dtype=np.int64)
+        dec = np.where(self.decided[i] < 0, k, self.decided[i])
+        np.add.at(out, (self.true[i], dec), 1)
+        return out
+
+
+def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_trials: int,
+               rng: np.random.Generator, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+               draws: np.ndarray | None = None, true: np.ndarray | None = None) -> TrialResults:
+    """Simulated trials, all at once: a class at random, then contacts of that class drawn (with
+    replacement) from a pool until a decision or the cap.
+
+    Args:
+        log_likelihoods: shape ``(M, K)``, log P(x_j | c_k) of every pool contact j.
+        labels: shape ``(M,)`` int, true class of each pool contact (every class present).
+        thresholds: shape ``(H,)`` belief thresholds.
+        n_trials: trials per threshold, N.
+        rng: random generator (used unless ``draws`` and ``true`` are given).
+        max_contacts: cap per trial, C.
+        draws, true: optional pre-drawn pool indices ``(H, N, C)`` and classes ``(H, N)``, to run
+            several feature sets on exactly the same contacts (see ``draw_trials``).
+
+    Returns a ``TrialResults``.
+    """
+    ll = np.asarray(log_likelihoods, dtype=np.float64)
+    thresholds = np.asarray([_check_threshold(t) for t in np.atleast_1d(thresholds)])
+    if draws is None or true is None:
+        true, draws = draw_trials(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
+    h, n, cap = draws.shape
+    k = ll.shape[1]
+    # Step through the contacts, updating only the trials still running: the work is proportional
+    # to the contacts actually used, not to the cap.
+    thr = np.repeat(thresholds, n)
+    flat_draws = draws.reshape(h * n, cap)
+    decided = np.full(h * n, -1, dtype=np.int64)
+    contacts = np.full(h * n, cap, dtype=np.int64)
+    live = np.arange(h * n)
+    log_post = np.full((h * n, k), -np.log(k))
+    for c in range(cap):
+        joint = log_post[live] + ll[flat_draws[live, c]]
+        top = joint.max(axis=1, keepdims=True)
+        joint -= top + np.log(np.exp(joint - top).sum(axis=1, keepdims=True))  # eq. 4 normaliser
+        log_post[live] = joint
+        crossed = np.exp(joint.max(axis=1)) > thr[live]  # eq. 5, the same test as TrialBelief
+        done = live[crossed]
+        decided[done] = joint[crossed].argmax(axis=1)
+        contacts[done] = c + 1
+        live = live[~crossed]
+        if len(live) == 0:
+            break
+    return TrialResults(thresholds=thresholds, true=np.asarray(true), decided=decided.reshape(h, n),
+                        contacts=contacts.reshape(h, n), max_contacts=cap)
+
+
+def draw_trials(labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.random.Generator,
+                max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int = N_CLASSES):
+    """Random trials: classes ``(H, N)`` uniform over K, pool indices ``(H, N, C)`` of that class."""
+    labels = np.asarray(labels)
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels, minlength=k)
+    if np.any(counts == 0):
+        missing = [TOUCH_CLASSES[i] if k == N_CLASSES else str(i) for i in np.flatnonzero(counts == 0)]
+        raise BadInputError(f"no test contacts for class(es) {', '.join(missing)}")
+    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    true = rng.integers(0, k, size=(n_thresholds, n_trials))
+    u = rng.random((n_thresholds, n_trials, max_contacts))
+    pick = first[true][..., None] + (u * counts[true][..., None]).astype(np.int64)
+    return true, order[pick]

@@ -1,0 +1,283 @@
+"""Perception layer: the touch model, one multivariate normal per class (paper eq. 3).
+
+``TouchModel`` is a scikit-learn style estimator: explicit constructor parameters, ``fit(X, y)``,
+``log_likelihood(X)`` / ``predict_proba(X)`` on arrays. Features are any subset of
+``constants.FEATURES`` (kept in canonical order). The model is saved as a versioned JSON file
+holding the feature names and units, per-class mean / covariance / count, the regularisation and a
+SHA-256 of the training data, so a recording can name exactly which model perceived it.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
+from .errors import BadInputError, ConfigError, ModelFileError
+
+MODEL_FORMAT = "touch-emotion/touch-model"
+MODEL_VERSION = 1
+DEFAULT_MODEL_PATH = Path(__file__).with_name("data") / "default_model.json"
+_LOG_2PI = float(np.log(2 * np.pi))
+
+
+def _canonical_features(features) -> tuple[str, ...]:
+    features = (features,) if isinstance(features, str) else tuple(features)
+    unknown = [f for f in features if f not in FEATURES]
+    if unknown or not features or len(set(features)) != len(features):
+        raise ConfigError(f"features must be a non-empty subset of {', '.join(FEATURES)}; got {', '.join(features) or 'none'}")
+    return tuple(f for f in FEATURES if f in features)
+
+
+def training_hash(X: np.ndarray, y, features) -> str:
+    """SHA-256 over the feature names, the training matrix (float64) and the labels."""
+    h = hashlib.sha256()
+    h.update(",".join(features).encode())
+    h.update(np.ascontiguousarray(X, dtype="<f8").tobytes())
+    h.update("\n".join(map(str, y)).encode())
+    return "sha256:" + h.hexdigest()
+
+
+class TouchModel:
+    """One multivariate normal per touch class over the chosen contact features.
+
+    Args:
+        features: names from ``constants.FEATURES`` (any order; stored in canonical order).
+        regularisation: added to each class covariance's diagonal as this fraction of the pooled
+            per-feature variance of the training data (plus an absolute floor of 1e-12), so a
+            degenerate class (one contact, identical contacts) still gives a positive definite
+            matrix. 1e-3 changes a healthy class covariance by about 0.1 %.
+
+    Attributes (after ``fit`` or ``load``):
+        classes: ``constants.TOUCH_CLASSES``; K = 4.
+        features: tuple of feature names, d = len(features).
+        means_: shape ``(K, d)``, per-class mean (units of ``constants.FEATURE_UNITS``).
+        covariances_: shape ``(K, d, d)``, regularised per-class covariance.
+        counts_: shape ``(K,)``, training contacts per class.
+        training_hash: ``"sha256:<hex>"`` of the training data (see ``training_hash``).
+    """
+
+    def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3) -> None:
+        self.features = _canonical_features(features)
+        if not (np.isfinite(regularisation) and regularisation >= 0):
+            raise ConfigError(f"regularisation must be >= 0, got {regularisation}")
+        self.regularisation = float(regularisation)
+        self.classes: tuple[str, ...] = TOUCH_CLASSES
+        self.means_: np.ndarray | None = None
+        self.covariances_: np.ndarray | None = None
+        self.counts_: np.ndarray | None = None
+        self.training_hash: str | None = None
+        self._chol: np.ndarray | None = None
+        self._logdet: np.ndarray | None = None
+
+    # --- fitting ----------------------------------------------------------------------------------
+    def fit(self, X, y) -> "TouchModel":
+        """Fit from labelled contacts.
+
+        Args:
+            X: shape ``(N, d)`` features in ``self.features`` order (or ``(N,)`` when d = 1).
+            y: shape ``(N,)`` class names from ``constants.TOUCH_CLASSES`` (or their indices).
+        """
+        X = self._check_X(X)
+        y = self._labels(y, len(X))
+        counts = np.bincount(y, minlength=len(self.classes))
+        empty = [c for c, n in zip(self.classes, counts) if n == 0]
+        if empty:
+            raise BadInputError(f"no training contacts for class(es) {', '.join(empty)}; every touch class needs at least one")
+        pooled_var = X.var(axis=0) if len(X) > 1 else np.ones(X.shape[1])
+        ridge = self.regularisation * np.where(pooled_var > 0, pooled_var, 1.0) + 1e-12
+        d = X.shape[1]
+        means = np.empty((len(self.classes), d))
+        covs = np.empty((len(self.classes), d, d))
+        for k in range(len(self.classes)):
+            Xk = X[y == k]
+            means[k] = Xk.mean(axis=0)
+            diff = Xk - means[k]
+            covs[k] = diff.T @ diff / len(Xk) + np.diag(ridge)  # ML covariance: works for one contact
+        self._set(means, covs, counts, training_hash(X, [self.classes[i] for i in y], self.features))
+        return self
+
+    def _set(self, means, covs, counts, thash) -> None:
+        try:
+            chol = np.linalg.cholesky(covs)
+        except np.linalg.LinAlgError as exc:
+            raise ModelFileError(f"touch model covariance is not positive definite ({exc})") from None
+        self.means_, self.covariances_ = np.asarray(means, float), np.asarray(covs, float)
+        self.counts_ = np.asarray(counts, dtype=np.int64)
+        self.training_hash = thash
+        self._chol = chol
+        self._logdet = 2 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+
+    # --- inference --------------------------------------------------------------------------------
+    def log_likelihood(self, X) -> np.ndarray:
+        """log P(x | c_k) (paper eq. 3), shape ``(N, K)`` for ``X`` of shape ``(N, d)``."""
+        self._require_fitted()
+        X = self._check_X(X)
+        diff = X[:, None, :] - self.means_[None, :, :]  # (N, K, d)
+        # solve L z = diff per class: Mahalanobis distance = |z|^2
+        z = np.linalg.solve(self._chol[None, :, :, :], diff[..., None])[..., 0]
+        maha = np.einsum("nkd,nkd->nk", z, z)
+        return -0.5 * (len(self.features) * _LOG_2PI + self._logdet[None, :] + maha)
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Posterior under a uniform prior (one contact), shape ``(N, K)``, rows sum to 1."""
+        ll = self.log_likelihood(X)
+        ll -= ll.max(axis=1, keepdims=True)
+        p = np.exp(ll)
+        return p / p.sum(axis=1, keepdims=True)
+
+    def predict(self, X) -> np.ndarray:
+        """MAP class names, shape ``(N,)``."""
+        return np.asarray(self.classes)[np.argmax(self.log_likelihood(X), axis=1)]
+
+    def contact_features(self, contact) -> np.ndarray:
+        """A ``Contact``'s features in this model's order, shape ``(1, d)``."""
+        return contact.features(self.features)[None, :]
+
+    def marginal(self, features) -> "TouchModel":
+        """The exact marginal model over a subset of this model's features."""
+        self._require_fitted()
+        features = _canonical_features(features)
+        missing = [f for f in features if f not in self.features]
+        if missing:
+            raise ConfigError(f"model has no feature(s) {', '.join(missing)} (it has {', '.join(self.features)})")
+        sel = [self.features.index(f) for f in features]
+        m = TouchModel(features, self.regularisation)
+        m._set(self.means_[:, sel], self.covariances_[:, sel][:, :, sel], self.counts_, self.training_hash)
+        return m
+
+    # --- persistence ------------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        self._require_fitted()
+        return {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "features": list(self.features),
+            "units": {f: FEATURE_UNITS[f] for f in self.features},
+            "classes": list(self.classes),
+            "regularisation": self.regularisation,
+            "training_hash": self.training_hash,
+            "per_class": {
+                c: {"mean": self.means_[k].tolist(), "covariance": self.covariances_[k].tolist(), "count": int(self.counts_[k])}
+                for k, c in enumerate(self.classes)
+            },
+        }
+
+    def save(self, path) -> Path:
+        """Write the model as JSON (atomically: a temporary file renamed over ``path``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def from_dict(cls, data, source: str = "model") -> "TouchModel":
+        def bad(msg: str) -> ModelFileError:
+            return ModelFileError(f"{source}: {msg}")
+
+        if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
+            raise bad(f"not a touch model file (expected format {MODEL_FORMAT!r})")
+        if data.get("version") != MODEL_VERSION:
+            raise bad(f"model format version {data.get('version')!r} is not supported (this software reads version {MODEL_VERSION})")
+        try:
+            features = tuple(data["features"])
+            classes = tuple(data["classes"])
+            per_class = data["per_class"]
+            reg = float(data.get("regularisation", 1e-3))
+            thash = data.get("training_hash")
+            if classes != TOUCH_CLASSES:
+                raise bad(f"classes {list(classes)} differ from {list(TOUCH_CLASSES)}")
+            model = cls(features, reg)
+            if model.features != features:
+                raise bad(f"features {list(features)} are not in canonical order {list(FEATURES)}")
+            d = len(features)
+            means = np.array([per_class[c]["mean"] for c in classes], dtype=float)
+            covs = np.array([per_class[c]["covariance"] for c in classes], dtype=float)
+            counts = np.array([per_class[c]["count"] for c in classes], dtype=np.int64)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as exc:
+            raise bad(f"missing or malformed field ({type(exc).__name__}: {exc})") from None
+        if means.shape != (len(classes), d) or covs.shape != (len(classes), d, d):
+            raise bad(f"mean/covariance shapes {means.shape}/{covs.shape} do not match {d} feature(s)")
+        if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covs))):
+            raise bad("mean or covariance holds NaN/inf")
+        if not np.allclose(covs, np.swapaxes(covs, 1, 2)):
+            raise bad("a covariance matrix is not symmetric")
+        try:
+            model._set(means, covs, counts, thash)
+        except ModelFileError as exc:
+            raise bad(str(exc)) from None
+        return model
+
+    @classmethod
+    def load(cls, path) -> "TouchModel":
+        """Read a model file; any problem is a ``ModelFileError`` with a one-line reason."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise ModelFileError(f"model file not found: {path}") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+            raise ModelFileError(f"cannot read model file {path}: {exc}") from None
+        if not text.strip():
+            raise ModelFileError(f"{path}: model file is empty")
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ModelFileError(f"{path}: model file is corrupt or truncated (JSON error at line {exc.lineno}: {exc.msg})") from None
+        return cls.from_dict(data, source=str(path))
+
+    # --- helpers ----------------------------------------------------------------------------------
+    def _require_fitted(self) -> None:
+        if self.means_ is None:
+            raise ConfigError("touch model is not fitted; call fit() or TouchModel.load()")
+
+    def _check_X(self, X) -> np.ndarray:
+        X = np.asarray(X, dtype=np.float64)
+        d = len(self.features)
+        if X.ndim == 1 and d == 1:
+            X = X[:, None]
+        if X.ndim != 2 or X.shape[1] != d:
+            raise BadInputError(f"features have shape {X.shape}, expected (N, {d}) for {', '.join(self.features)}")
+        if not np.all(np.isfinite(X)):
+            raise BadInputError("features hold NaN/inf values")
+        return X
+
+    def _labels(self, y, n: int) -> np.ndarray:
+        y = np.asarray(y)
+        if y.shape != (n,):
+            raise BadInputError(f"labels have shape {y.shape}, expected ({n},)")
+        if y.dtype.kind in "iu":
+            if n and (y.min() < 0 or y.max() >= len(self.classes)):
+                raise BadInputError(f"label indices must be in 0..{len(self.classes) - 1}")
+            return y.astype(np.int64)
+        lookup = {c: i for i, c in enumerate(self.classes)}
+        unknown = sorted({str(v) for v in y if str(v) not in lookup})
+        if unknown:
+            raise BadInputError(f"unknown touch label(s) {', '.join(unknown)}; known: {', '.join(self.classes)}")
+        return np.array([lookup[str(v)] for v in y], dtype=np.int64)
+
+    def __repr__(self) -> str:
+        state = f"counts={self.counts_.tolist()}" if self.counts_ is not None else "unfitted"
+        return f"TouchModel(features={self.features}, regularisation={self.regularisation}, {state})"
+
+
+@lru_cache(maxsize=1)
+def _default_model_cached(mtime: float) -> TouchModel:
+    return TouchModel.load(DEFAULT_MODEL_PATH)
+
+
+def default_model() -> TouchModel:
+    """The model shipped with the package (synthetic training sets, features pressure + duration)."""
+    try:
+        mtime = DEFAULT_MODEL_PATH.stat().st_mtime
+    except FileNotFoundError:
+        raise ModelFileError(f"the shipped default model is missing: {DEFAULT_MODEL_PATH}") from None
+    return _default_model_cached(mtime)

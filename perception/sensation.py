@@ -1,0 +1,337 @@
+"""Sensation layer: per-taxel normalisation and contact segmentation of ``*_comp`` skin frames.
+
+Normalisation (per taxel, only pressure taxels: thermal pads and absent slots are ignored via
+``perception.layout.taxel_layout(part).taxel``)::
+
+    x_i = max(0, v_i - deadband) / (255 - deadband)          in 0..1
+
+The ``*_comp`` stream is already baseline-compensated by the robot's skinManager; the dead band
+absorbs its residual drift and the sensor noise floor (a few raw units), so each taxel maps its
+own resting level to 0 and full scale to 1.
+
+Segmentation (one contact at a time per part, hysteresis on the part's activation
+``a = max_i x_i``):
+
+- a contact starts at the first frame with ``a > onset``;
+- it goes on while ``a > offset`` (``offset < onset``, so noise near a threshold cannot split it);
+- it ends at the last frame with ``a > offset``; a contact shorter than ``min_frames`` is dropped
+  (a spike), one that reaches ``max_frames`` is emitted at once with ``truncated=True`` and the
+  part then waits for release (``a <= offset``) before a new contact can start;
+- at the end of the stream (``flush``) an open contact of at least ``min_frames`` is emitted with
+  ``truncated=True`` (it was cut by the end of the data).
+
+Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset``):
+
+- ``pressure``: mean over the frames of the mean ``x`` of that frame's active taxels (0..1);
+- ``duration``: ``t_end - t_start + 1/rate`` (s), i.e. frames x frame period on a regular stream;
+- ``peak``: largest ``x`` of any taxel; ``area``: largest number of simultaneously active taxels;
+- ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units.
+
+``Sensation.update`` (one frame, for live use) and ``segment`` (whole arrays, vectorised over
+frames and taxels) share the feature code path on the same per-frame quantities, so they return
+the same contacts (a test proves it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ
+from .errors import BadInputError, ConfigError
+from .events import Contact, SkinFrame
+from .layout import taxel_layout
+
+
+@dataclass(frozen=True)
+class SensationParams:
+    """Parameters of normalisation and segmentation (defaults suit the iCub ``*_comp`` ports).
+
+    Attributes:
+        onset: normalised activation above which a contact starts (0.05 = about 13 raw units
+            above the dead band, a little below skinGui's display threshold of 15).
+        offset: normalised activation at or below which a contact ends (hysteresis, < onset).
+        deadband: raw units subtracted from every taxel before normalising (noise floor and
+            residual drift of the compensated stream).
+        min_frames: contacts shorter than this many frames are dropped (3 frames = 60 ms at 50 Hz).
+        max_frames: contacts are cut (``truncated=True``) at this many frames (500 = 10 s).
+        rate_hz: nominal frame rate, used for ``duration = t_end - t_start + 1/rate_hz``.
+        full_scale: full scale of a ``*_comp`` value; frames outside ``[0, full_scale]`` are rejected.
+    """
+
+    onset: float = 0.05
+    offset: float = 0.025
+    deadband: float = 2.0
+    min_frames: int = 3
+    max_frames: int = 500
+    rate_hz: float = SKIN_RATE_HZ
+    full_scale: float = COMP_FULL_SCALE
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.offset < self.onset < 1.0):
+            raise ConfigError(f"sensation thresholds need 0 <= offset < onset < 1, got offset={self.offset}, onset={self.onset}")
+        if not (0.0 <= self.deadband < self.full_scale):
+            raise ConfigError(f"sensation deadband must be in [0, {self.full_scale}), got {self.deadband}")
+        if not (1 <= self.min_frames <= self.max_frames):
+            raise ConfigError(f"sensation needs 1 <= min_frames <= max_frames, got {self.min_frames}, {self.max_frames}")
+        if not self.rate_hz > 0:
+            raise ConfigError(f"sensation rate_hz must be > 0, got {self.rate_hz}")
+
+    @property
+    def scale(self) -> float:
+        """Raw units per normalised unit."""
+        return self.full_scale - self.deadband
+
+    @property
+    def onset_raw(self) -> float:
+        """Onset threshold in raw (dead-band removed) units."""
+        return self.onset * self.scale
+
+    @property
+    def offset_raw(self) -> float:
+        return self.offset * self.scale
+
+
+def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams) -> None:
+    if values.ndim != 1 or values.shape[0] != n:
+        raise BadInputError(f"skin frame for {part} has shape {values.shape}, expected ({n},)")
+    lo, hi = values.min(), values.max()
+    if lo >= 0.0 and hi <= params.full_scale:  # also False for NaN
+        return
+    if not np.all(np.isfinite(values)):
+        bad = int(np.count_nonzero(~np.isfinite(values)))
+        raise BadInputError(f"skin frame for {part} has {bad} NaN/inf value(s)")
+    raise BadInputError(f"skin frame for {part} has values outside 0..{params.full_scale:g} (min {lo:g}, max {hi:g})")
+
+
+class _Accumulator:
+    """Per-frame quantities of one open contact (the same ones ``segment`` computes in bulk)."""
+
+    __slots__ = ("t", "seq", "frame_pressure", "peak", "area", "wsum", "wpos")
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.seq: list[int] = []
+        self.frame_pressure: list[float] = []
+        self.peak: list[float] = []
+        self.area: list[int] = []
+        self.wsum: list[float] = []
+        self.wpos: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _frame_quantities(x: np.ndarray, pos: np.ndarray, offset_raw: float):
+    """Per-frame contact quantities of ``x`` (F, m) raw dead-band-removed values.
+
+    Returns frame pressure (F,) raw, peak (F,), area (F,), weight sum (F,), weighted positions (F, 2).
+    """
+    active = x > offset_raw
+    w = np.where(active, x, 0.0)
+    area = active.sum(axis=1)
+    wsum = w.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frame_pressure = np.where(area > 0, wsum / np.maximum(area, 1), 0.0)
+    return frame_pressure, x.max(axis=1), area, wsum, w @ pos
+
+
+def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.ndarray, peak: np.ndarray,
+                  area: np.ndarray, wsum: np.ndarray, wpos: np.ndarray, truncated: bool,
+                  params: SensationParams) -> Contact:
+    total = float(np.sum(wsum))
+    centroid = (np.sum(wpos, axis=0) / total) if total > 0 else np.zeros(2)
+    return Contact(
+        part=part,
+        index=index,
+        t_start=float(t[0]),
+        t_end=float(t[-1]),
+        seq_start=int(seq[0]),
+        seq_end=int(seq[-1]),
+        pressure=float(np.mean(fp) / params.scale),
+        duration=float(t[-1] - t[0] + 1.0 / params.rate_hz),
+        peak=float(np.max(peak) / params.scale),
+        area=int(np.max(area)),
+        centroid=np.asarray(centroid, dtype=np.float64),
+        truncated=truncated,
+    )
+
+
+class _PartState:
+    __slots__ = ("part", "n", "idx", "pos", "last_t", "acc", "waiting_release")
+
+    def __init__(self, part: str) -> None:
+        layout = taxel_layout(part)
+        self.part = part
+        self.n = layout.size
+        self.idx = np.flatnonzero(layout.taxel)
+        self.pos = layout.positions[self.idx].astype(np.float64)
+        self.last_t = -np.inf
+        self.acc: _Accumulator | None = None
+        self.waiting_release = False
+
+
+class Sensation:
+    """Incremental sensation over one or more skin parts.
+
+    Args:
+        parts: skin part names (keys of ``constants.SKIN_PART_SIZES``).
+        params: normalisation and segmentation parameters.
+
+    ``update(frame)`` takes one ``SkinFrame`` and returns the contacts that ended with it (usually
+    none, at most one per part). A bad frame (unknown part, wrong length, NaN/inf, value out of
+    range, time not after the part's previous frame) raises ``BadInputError`` and leaves the state
+    unchanged, so the caller can record a ``BadFrame`` and go on. ``Contact.index`` numbers the
+    contacts over all parts in the order they are emitted.
+    """
+
+    def __init__(self, parts, params: SensationParams = SensationParams()) -> None:
+        parts = (parts,) if isinstance(parts, str) else tuple(parts)
+        if not parts:
+            raise ConfigError("sensation needs at least one skin part")
+        for part in parts:
+            if part not in SKIN_PART_SIZES:
+                raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+        self.parts = parts
+        self.params = params
+        self._state = {p: _PartState(p) for p in parts}
+        self._next_index = 0
+
+    @property
+    def contacts_emitted(self) -> int:
+        return self._next_index
+
+    def in_contact(self, part: str) -> bool:
+        """True while a contact is open on ``part``."""
+        return self._state[part].acc is not None
+
+    def update(self, frame: SkinFrame) -> list[Contact]:
+        """Process one frame; returns the contacts that ended with it."""
+        st = self._state.get(frame.part)
+        if st is None:
+            raise BadInputError(f"skin frame for part {frame.part!r}, which this sensation does not handle ({', '.join(self.parts)})")
+        values = frame.values
+        if not isinstance(values, np.ndarray):
+            values = np.asarray(values, dtype=np.float32)
+        params = self.params
+        t = frame.t
+        if not t > st.last_t:  # also rejects NaN
+            raise BadInputError(f"skin frame for {frame.part} at t={t} is not after the previous frame (t={st.last_t})")
+        _check_frame(values, st.n, frame.part, params)
+        # fast path: nothing above the dead band + onset anywhere on the port, no open contact
+        if st.acc is None and not st.waiting_release and values.max() - params.deadband <= params.onset_raw:
+            st.last_t = t
+            return []
+        x = values[st.idx].astype(np.float64) - params.deadband
+        np.maximum(x, 0.0, out=x)
+        a = x.max()
+        st.last_t = t
+        if st.waiting_release:
+            if a <= params.offset_raw:
+                st.waiting_release = False  # released; the next onset starts a new contact
+            return []
+        if st.acc is None:
+            if a <= params.onset_raw:
+                return []
+            st.acc = _Accumulator()
+        elif a <= params.offset_raw:
+            return self._close(st, truncated=False)
+        fp, peak, area, wsum, wpos = _frame_quantities(x[None, :], st.pos, params.offset_raw)
+        acc = st.acc
+        acc.t.append(float(t))
+        acc.seq.append(int(frame.seq))
+        acc.frame_pressure.append(float(fp[0]))
+        acc.peak.append(float(peak[0]))
+        acc.area.append(int(area[0]))
+        acc.wsum.append(float(wsum[0]))
+        acc.wpos.append(wpos[0])
+        if len(acc) >= params.max_frames:
+            out = self._close(st, truncated=True)
+            st.waiting_release = True
+            return out
+        return []
+
+    def flush(self) -> list[Contact]:
+        """End of stream: emit every open contact long enough (``truncated=True``), reset."""
+        out: list[Contact] = []
+        for part in self.parts:
+            st = self._state[part]
+            if st.acc is not None:
+                out += self._close(st, truncated=True)
+            st.waiting_release = False
+        return out
+
+    def _close(self, st: _PartState, truncated: bool) -> list[Contact]:
+        acc, st.acc = st.acc, None
+        if acc is None or len(acc) < self.params.min_frames:
+            return []
+        contact = _make_contact(
+            st.part, self._next_index, np.asarray(acc.t), np.asarray(acc.seq), np.asarray(acc.frame_pressure),
+            np.asarray(acc.peak), np.asarray(acc.area), np.asarray(acc.wsum), np.asarray(acc.wpos),
+            truncated, self.params,
+        )
+        self._next_index += 1
+        return [contact]
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) indices of the True runs of a 1-D bool array."""
+    d = np.diff(np.concatenate(([0], mask.view(np.int8), [0])))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParams = SensationParams(),
+            seq: np.ndarray | None = None, first_index: int = 0) -> list[Contact]:
+    """Batch segmentation of a whole recording of one part (same contacts as ``Sensation``).
+
+    Args:
+        values: shape ``(T, n)``, ``*_comp`` values (0..255) of ``part``.
+        t: shape ``(T,)``, strictly increasing source times, s.
+        part: skin part name.
+        params: sensation parameters.
+        seq: shape ``(T,)`` frame sequence numbers (default ``0..T-1``).
+        first_index: ``Contact.index`` of the first contact.
+
+    Returns the contacts in time order; the end of the arrays acts as ``Sensation.flush()``.
+    """
+    layout = taxel_layout(part)
+    values = np.asarray(values)
+    t = np.asarray(t, dtype=np.float64)
+    if values.ndim != 2 or values.shape[1] != layout.size:
+        raise BadInputError(f"skin values for {part} have shape {values.shape}, expected (T, {layout.size})")
+    if t.shape != (values.shape[0],):
+        raise BadInputError(f"times have shape {t.shape}, expected ({values.shape[0]},)")
+    seq = np.arange(len(t)) if seq is None else np.asarray(seq)
+    if len(t) == 0:
+        return []
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise BadInputError(f"times for {part} are not finite and strictly increasing")
+    if not np.all(np.isfinite(values)):
+        raise BadInputError(f"skin values for {part} have {int(np.count_nonzero(~np.isfinite(values)))} NaN/inf value(s)")
+    if values.min() < 0 or values.max() > params.full_scale:
+        raise BadInputError(f"skin values for {part} outside 0..{params.full_scale:g}")
+    idx = np.flatnonzero(layout.taxel)
+    pos = layout.positions[idx].astype(np.float64)
+    x = np.maximum(values[:, idx].astype(np.float64) - params.deadband, 0.0)
+    a = x.max(axis=1)
+    starts, ends = _runs(a > params.offset_raw)
+    above_onset = a > params.onset_raw
+    contacts: list[Contact] = []
+    index = first_index
+    for s0, e in zip(starts, ends):
+        # a contact starts at the first onset frame of a run of activity (no onset: noise)
+        cand = np.flatnonzero(above_onset[s0:e])
+        if len(cand) == 0:
+            continue
+        s = s0 + int(cand[0])
+        truncated = False
+        if e - s >= params.max_frames:
+            e, truncated = s + params.max_frames, True
+        elif e == len(a):
+            truncated = True  # cut by the end of the data (flush)
+        if e - s < params.min_frames:
+            continue
+        fp, peak, area, wsum, wpos = _frame_quantities(x[s:e], pos, params.offset_raw)
+        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wpos, truncated, params))
+        index += 1
+    return contacts

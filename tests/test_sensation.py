@@ -1,0 +1,173 @@
+import numpy as np
+import pytest
+
+from perception.constants import SKIN_PART_SIZES
+from perception.errors import BadInputError, ConfigError
+from perception.events import SkinFrame
+from perception.layout import taxel_layout
+from perception.sensation import Sensation, SensationParams, segment
+from perception.synthetic import ParticipantProfile, SyntheticSkin
+
+PART = "left_upper_arm"
+N = SKIN_PART_SIZES[PART]
+P = SensationParams()
+RATE = P.rate_hz
+
+
+def frames_with(spec, n_frames, part=PART):
+    """(T, n) frames: spec = list of (first, last_inclusive, taxel indices, raw value)."""
+    v = np.zeros((n_frames, SKIN_PART_SIZES[part]), np.float32)
+    for a, b, taxels, value in spec:
+        v[a:b + 1, taxels] = value
+    return v
+
+
+def run_incremental(values, part=PART, params=P, t=None):
+    s = Sensation([part], params)
+    t = np.arange(len(values)) / RATE if t is None else t
+    out = []
+    for k, row in enumerate(values):
+        out += s.update(SkinFrame(part, k, float(t[k]), 0.0, row))
+    return out + s.flush()
+
+
+def taxels(part=PART):
+    return np.flatnonzero(taxel_layout(part).taxel)
+
+
+def test_known_contact_features():
+    tx = taxels()[:3]
+    # frames 10..29 active: two taxels at 102 raw, one at 52 raw (dead band 2 -> 100 and 50)
+    v = frames_with([(10, 29, tx[:2], 102.0), (10, 29, tx[2:], 52.0)], 60)
+    (c,) = run_incremental(v)
+    scale = 255 - P.deadband
+    assert (c.seq_start, c.seq_end) == (10, 29)
+    assert c.t_start == pytest.approx(10 / RATE) and c.t_end == pytest.approx(29 / RATE)
+    assert c.duration == pytest.approx(20 / RATE)
+    assert c.pressure == pytest.approx((100 + 100 + 50) / 3 / scale)
+    assert c.peak == pytest.approx(100 / scale)
+    assert c.area == 3
+    pos = taxel_layout(PART).positions[tx].astype(float)
+    expected = (100 * pos[0] + 100 * pos[1] + 50 * pos[2]) / 250
+    np.testing.assert_allclose(c.centroid, expected, rtol=1e-9)
+    assert not c.truncated
+
+
+def test_hysteresis_keeps_one_contact_through_a_dip_between_thresholds():
+    tx = taxels()[:1]
+    on, mid = 2 + 0.08 * 253, 2 + 0.035 * 253  # above onset; between offset and onset
+    v = frames_with([(5, 14, tx, on), (15, 19, tx, mid), (20, 29, tx, on)], 50)
+    (c,) = run_incremental(v)
+    assert (c.seq_start, c.seq_end) == (5, 29)
+    # below offset in the dip: two contacts
+    low = 2 + 0.01 * 253
+    v = frames_with([(5, 14, tx, on), (15, 19, tx, low), (20, 29, tx, on)], 50)
+    assert [(c.seq_start, c.seq_end) for c in run_incremental(v)] == [(5, 14), (20, 29)]
+    # between offset and onset only: never starts a contact
+    assert run_incremental(frames_with([(5, 30, tx, mid)], 50)) == []
+
+
+def test_min_and_max_contact_length():
+    tx = taxels()[:2]
+    params = SensationParams(min_frames=4, max_frames=10)
+    short = frames_with([(5, 7, tx, 100.0)], 30)  # 3 frames < 4
+    assert run_incremental(short, params=params) == []
+    ok = frames_with([(5, 8, tx, 100.0)], 30)  # 4 frames
+    assert len(run_incremental(ok, params=params)) == 1
+    long = frames_with([(5, 30, tx, 100.0), (40, 45, tx, 100.0)], 60)
+    c1, c2 = run_incremental(long, params=params)
+    # cut at 10 frames, the rest of the press ignored until release, then a new contact
+    assert (c1.seq_start, c1.seq_end, c1.truncated) == (5, 14, True)
+    assert (c2.seq_start, c2.seq_end, c2.truncated) == (40, 45, False)
+
+
+def test_thermal_pads_and_absent_slots_are_ignored():
+    layout = taxel_layout(PART)
+    thermal = np.flatnonzero(layout.thermal)
+    absent = np.flatnonzero(~layout.taxel & ~layout.thermal)
+    assert len(absent) > 0
+    v = frames_with([(5, 30, thermal, 200.0), (5, 30, absent, 200.0)], 40)
+    assert run_incremental(v) == []
+    assert segment(v, np.arange(40) / RATE, PART) == []
+
+
+def test_contact_open_at_end_of_stream_is_flushed_as_truncated():
+    v = frames_with([(30, 39, taxels()[:2], 80.0)], 40)
+    (c,) = run_incremental(v)
+    assert c.truncated and c.seq_end == 39
+    (b,) = segment(v, np.arange(40) / RATE, PART)
+    assert b.truncated and b.seq_end == 39
+
+
+def test_incremental_equals_batch_on_synthetic_touches():
+    rng = np.random.default_rng(7)
+    skin = SyntheticSkin("left_forearm", rng, ParticipantProfile.sample(rng))
+    chunks = []
+    for kind in ["hard", "caress", "soft", "pinch", "hard", "caress", "pinch", "soft"]:
+        chunks += [skin.idle(int(rng.integers(10, 40))), skin.touch(kind)]
+    v = np.concatenate(chunks)
+    t = 3.0 + np.arange(len(v)) / RATE
+    inc = run_incremental(v, part="left_forearm", t=t)
+    bat = segment(v, t, "left_forearm")
+    assert len(inc) == len(bat) == 8
+    for a, b in zip(inc, bat):
+        assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated) == \
+               (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated)
+        assert a.pressure == pytest.approx(b.pressure, rel=1e-12)
+        assert a.duration == b.duration and a.peak == b.peak
+        np.testing.assert_allclose(a.centroid, b.centroid, rtol=1e-12)
+
+
+def test_contact_index_counts_over_parts():
+    s = Sensation(["left_upper_arm", "torso"])
+    got = []
+    for k in range(40):
+        for part in ("left_upper_arm", "torso"):
+            v = np.zeros(SKIN_PART_SIZES[part], np.float32)
+            if (part == "torso" and 5 <= k < 15) or (part == "left_upper_arm" and 10 <= k < 25):
+                v[taxels(part)[:3]] = 90.0
+            got += s.update(SkinFrame(part, k, k / RATE, 0.0, v))
+    assert [(c.part, c.index) for c in got] == [("torso", 0), ("left_upper_arm", 1)]
+
+
+@pytest.mark.parametrize("bad, message", [
+    (np.zeros(N - 1, np.float32), "shape"),
+    (np.full(N, np.nan, np.float32), "NaN/inf"),
+    (np.where(np.arange(N) == 3, np.inf, 0).astype(np.float32), "NaN/inf"),
+    (np.full(N, 300.0, np.float32), "outside"),
+    (np.full(N, -1.0, np.float32), "outside"),
+])
+def test_bad_frames_raise_and_leave_state_unchanged(bad, message):
+    tx = taxels()[:2]
+    good = frames_with([(2, 9, tx, 100.0)], 15)
+    s = Sensation([PART])
+    out = []
+    for k, row in enumerate(good):
+        if k == 5:
+            with pytest.raises(BadInputError, match=message):
+                s.update(SkinFrame(PART, 99, k / RATE, 0.0, bad))
+        out += s.update(SkinFrame(PART, k, k / RATE, 0.0, row))
+    assert [(c.seq_start, c.seq_end) for c in out] == [(2, 9)]
+
+
+def test_time_going_backwards_is_rejected():
+    s = Sensation([PART])
+    v = np.zeros(N, np.float32)
+    s.update(SkinFrame(PART, 0, 1.0, 0.0, v))
+    with pytest.raises(BadInputError, match="not after"):
+        s.update(SkinFrame(PART, 1, 0.5, 0.0, v))
+    with pytest.raises(BadInputError, match="not after"):
+        s.update(SkinFrame(PART, 1, float("nan"), 0.0, v))
+    s.update(SkinFrame(PART, 1, 1.02, 0.0, v))  # still usable
+    with pytest.raises(BadInputError, match="strictly increasing"):
+        segment(np.zeros((3, N), np.float32), np.array([0.0, 0.02, 0.01]), PART)
+
+
+def test_unknown_part_and_bad_params():
+    s = Sensation([PART])
+    with pytest.raises(BadInputError, match="does not handle"):
+        s.update(SkinFrame("torso", 0, 0.0, 0.0, np.zeros(768, np.float32)))
+    with pytest.raises(ConfigError):
+        SensationParams(onset=0.02, offset=0.03)
+    with pytest.raises(ConfigError):
+        Sensation(["left_tail"])
