@@ -244,6 +244,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from sessions.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
+    metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
@@ -277,4 +278,134 @@ def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: d
                    "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command": " ".join(argv if argv is not None else sys.argv),
+    }
+
+
+# --- printing --------------------------------------------------------------------------------------
+
+#: Exit codes of an aborted session (its folder is valid and resumable): SIGINT, SIGTERM, other.
+EXIT_ABORTED = {2: 130, 15: 143}
+EXIT_ABORTED_OTHER = 3
+
+
+def _size(path: Path) -> str:
+    n = path.stat().st_size
+    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
+
+
+def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
+    """Print the result (a table, or JSON on stdout) and return the command's exit code."""
+    st = outcome.stats
+    if as_json:
+        print(json.dumps(outcome.as_json(), indent=2))
+    else:
+        from rich.console import Console
+        from rich.table import Table
+
+        con = Console(highlight=False)
+        speed = f", {st.source_s / st.wall_s:.1f}x real time" if st.wall_s > 0 and st.source_s > 0 else ""
+        con.print(f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
+                  f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
+                  f"in {st.wall_s:.1f} s wall{speed}")
+        table = Table("threshold", "trials", "accuracy", "paper (iCub)", "forced", "accuracy of decided",
+                      "mean contacts")
+        s = outcome.summary
+        for th in outcome.thresholds:
+            k = f"{float(th):g}"
+            acc, dec, paper = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
+            pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+            mc = s["mean_contacts"][k]
+            table.add_row(k, str(s["trials_per_threshold"][k]), pct(acc), pct(paper), str(s["forced"][k]), pct(dec),
+                          "-" if mc is None else f"{mc:.2f}")
+        con.print(table)
+        if st.bad_frames or st.gaps:
+            con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
+        lag = st.lag_summary()
+        if lag and outcome.as_json().get("speed_x_realtime") is not None and st.wall_s and st.source_s / st.wall_s < 1.5:
+            con.print(f"real-time lag (frame due -> processed): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
+                      f"max {lag['max_ms']:.2f} ms")
+        files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir()) if p.is_file())
+        con.print(f"files: {outcome.session_dir}/  {files}")
+        rrd = outcome.session_dir / "session.rrd"
+        if rrd.exists():
+            con.print(f"review: rerun {rrd}")
+    if outcome.status == "completed":
+        return 0
+    print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
+          f"resume with: touch-emotion resume {outcome.session_dir}", file=sys.stderr)
+    return EXIT_ABORTED.get(st.abort_signal, EXIT_ABORTED_OTHER)
+
+
+# --- resume ----------------------------------------------------------------------------------------
+
+def _session_status(session_dir: Path, meta: dict[str, Any]) -> str:
+    try:
+        from recorder import SessionReader  # the reader knows "interrupted" (running, writer gone)
+
+        return str(SessionReader(session_dir).status)
+    except ImportError:
+        return str(meta.get("status", "unknown"))
+
+
+def _resume_clock(meta: dict[str, Any], trials: list[dict[str, Any]], rate_hz: float) -> tuple[float, int]:
+    """Source time and frame sequence to continue from: past everything the folder recorded."""
+    t_last = max([float(r.get("t", 0.0)) for r in trials] + [float(meta.get("t_end") or 0.0),
+                                                               float(meta.get("last_t") or 0.0)])
+    seq_last = max([int(r.get("seq_end", -1)) for r in trials] + [int(meta.get("last_seq") or -1)])
+    # one second of clock past the last known time, so segments never overlap on the timelines
+    t0 = t_last + 1.0
+    return t0, max(seq_last + 1, int(round(t0 * rate_hz)))
+
+
+def prepare_resume(session_dir: Path) -> dict[str, Any]:
+    """Everything ``execute`` needs to continue an interrupted or aborted session.
+
+    Raises ``SessionError`` for a folder that is not a session, a completed session, or one whose
+    model file changed since it started.
+    """
+    from perception.errors import ModelFileError
+
+    session_dir = Path(session_dir)
+    meta_path = session_dir / METADATA
+    if not meta_path.is_file():
+        raise SessionError(f"{session_dir} is not a session folder (no {METADATA})")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise SessionError(f"{meta_path} is unreadable: {exc}") from None
+    status = _session_status(session_dir, meta)
+    if status == "completed":
+        raise SessionError(f"session {session_dir} is already completed; nothing to resume")
+    if status == "running":
+        raise SessionError(f"session {session_dir} is still being recorded by another process")
+    for key in ("protocol", "model", "source", "participant"):
+        if key not in meta:
+            raise SessionError(f"{meta_path} has no {key!r}; it was not written by touch-emotion run")
+    protocol = Protocol.from_dict(meta["protocol"])
+    trials = read_journal(session_dir)
+    done = {int(r["trial"]) for r in trials}
+    plan = protocol.trials()
+    unknown = done - {s.trial for s in plan}
+    if unknown:
+        raise SessionError(f"the journal holds trials {sorted(unknown)} that the recorded protocol does not plan")
+    remaining = [s for s in plan if s.trial not in done]
+    model_info = dict(meta["model"])
+    model_file = Path(model_info["file"])
+    if not model_file.is_file():
+        raise ModelFileError(f"the session's model file is gone: {model_file}")
+    if file_sha256(model_file) != model_info.get("sha256"):
+        raise ModelFileError(f"the session's model file {model_file} changed since the session started "
+                             "(SHA-256 differs); resuming would mix two models")
+    model, _ = load_model(None if model_info.get("default") else model_file)
+    src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
+    if src_cfg.get("kind") == "simulated":
+        src_cfg["parts"] = list(meta["source"]["parts"])
+    t0, seq0 = _resume_clock(meta, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
+    segments = int(meta.get("segments", 1)) if isinstance(meta.get("segments"), int) else len(meta.get("segments") or [0])
+    return {
+        "session_dir": session_dir, "session_id": str(meta.get("session_id") or session_dir.name),
+        "metadata": {k: v for k, v in meta.items() if k not in ("status",)}, "protocol": protocol,
+        "remaining": remaining, "n_done": len(done), "model": model, "model_info": model_info,
+        "source_cfg": src_cfg, "t0": t0, "seq0": seq0, "segment": max(1, segments), "previous_status": status,
+        "mapping": meta.get("emotion_mapping"),
     }

@@ -1,0 +1,47 @@
+"""``touch-emotion resume <session-dir>``: continue an interrupted or aborted session."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "resume"
+HELP = ("continue an interrupted or aborted session with its remaining trials (same protocol, seeds and "
+        "model), appending a continuation segment to the same session folder")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("session_dir", metavar="SESSION_DIR", help="the session folder (holds session.json)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--viewer", action="store_true", help="also stream live to a Rerun viewer (needs a display)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from sessions import session as S
+    from sessions.commands.run import display_available
+    from sessions.terminal import TerminalUI
+
+    plan = S.prepare_resume(Path(args.session_dir))
+    viewer = args.viewer
+    if viewer and not display_available():
+        print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
+        viewer = False
+    if not args.quiet and not args.json:
+        print(f"resuming {plan['session_id']} ({plan['previous_status']}): {plan['n_done']} of "
+              f"{plan['protocol'].n_trials} trials done, {len(plan['remaining'])} to go", file=sys.stderr)
+    source = S.open_source(plan["source_cfg"], t0=plan["t0"], seq0=plan["seq0"])
+    try:
+        metadata = dict(plan["metadata"])
+        metadata["source"] = {**metadata.get("source", {}), "description": source.description}
+        ui = TerminalUI(quiet=args.quiet or args.json,
+                        title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)")
+        outcome = S.execute(session_dir=plan["session_dir"], session_id=plan["session_id"], metadata=metadata,
+                            protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
+                            model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
+                            segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"])
+    except BaseException:
+        source.close()
+        raise
+    return S.print_outcome(outcome, as_json=args.json)

@@ -1,0 +1,123 @@
+"""``touch-emotion run``: a participant session (default: the paper's 160 trials, simulated participant)."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+NAME = "run"
+HELP = ("run a participant session: instructed touches, Bayesian perception, the robot's face; "
+        "recorded to <out>/<session>/ (default: the paper's 160-trial protocol on a simulated participant)")
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("session")
+    g.add_argument("--participant", default="sim01", metavar="PSEUDONYM",
+                   help="participant pseudonym (never a real name or e-mail; default %(default)s)")
+    g.add_argument("--force-pseudonym", action="store_true",
+                   help="accept a pseudonym that looks like a full name or e-mail address")
+    g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>",
+                   help="skin source: the simulated participant (default) or a recorded session folder")
+    g.add_argument("--threshold", action="append", metavar="T",
+                   help="belief threshold, repeatable (default: the paper's 0.3 and 0.9)")
+    g.add_argument("--trials-per-touch", default=None, metavar="N",
+                   help="trials per touch type and threshold (default 20, the paper's)")
+    g.add_argument("--touches", default=None, metavar="LIST",
+                   help="instructed touch set, comma separated (default hard,soft,caress,pinch)")
+    g.add_argument("--order", default="randomised", metavar="randomised|blocked|counterbalanced",
+                   help="trial order within each threshold block (default %(default)s)")
+    g.add_argument("--participant-index", default="0", metavar="I",
+                   help="participant index for --order counterbalanced (default 0)")
+    g.add_argument("--seed", default=None, metavar="S",
+                   help="session seed: trial order and simulated participant (default: random, recorded)")
+    g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 1)")
+    g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
+    g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
+    g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
+    g.add_argument("--mapping", default=None, metavar="FILE", help="touch -> emotion mapping JSON file")
+    s = p.add_argument_group("simulated participant")
+    s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
+    s.add_argument("--wrong-rate", default="0", metavar="P",
+                   help="probability that a simulated touch is not the instructed one (default 0)")
+    s.add_argument("--parts", default=None, metavar="LIST",
+                   help="skin parts streamed, comma separated (default: the whole upper body)")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
+    o.add_argument("--quiet", action="store_true", help="no progress display")
+    o.add_argument("--viewer", action="store_true", help="also stream live to a Rerun viewer (needs a display)")
+    o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+
+def _number(value, name: str, kind=float):
+    from perception.errors import ConfigError
+
+    if value is None:
+        return None
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        what = "an integer" if kind is int else "a number"
+        raise ConfigError(f"{name} must be {what}, not {value!r}") from None
+
+
+def _list(value):
+    return None if value is None else tuple(x.strip() for x in value.split(",") if x.strip())
+
+
+def build_protocol(args):
+    from sessions.protocol import Protocol
+
+    kw = {}
+    if args.threshold:
+        kw["thresholds"] = tuple(_number(t, "--threshold") for t in args.threshold)
+    for opt, key, kind in (("trials_per_touch", "trials_per_touch", int), ("pause", "inter_trial_pause_s", float),
+                           ("max_contacts", "max_contacts", int), ("max_trial_s", "max_trial_s", float)):
+        v = _number(getattr(args, opt), "--" + opt.replace("_", "-"), kind)
+        if v is not None:
+            kw[key] = v
+    if args.touches is not None:
+        kw["touches"] = _list(args.touches)
+    return Protocol(order=args.order, seed=_number(args.seed, "--seed", int),
+                    participant_index=_number(args.participant_index, "--participant-index", int), **kw)
+
+
+def display_available() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
+
+
+def run(args) -> int:
+    from sessions.protocol import check_pseudonym
+    from sessions import session as S
+
+    pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
+    protocol = build_protocol(args)
+    if protocol.seed is None:
+        import secrets
+
+        protocol = type(protocol)(**{**protocol.to_dict(), "seed": secrets.randbits(31)})
+    seed = protocol.seed
+    wrong_rate = _number(args.wrong_rate, "--wrong-rate")
+    model, model_info = S.load_model(args.model)
+    src_cfg = S.source_config(args.source, participant_seed=S.derive_participant_seed(seed),
+                              realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts))
+    viewer = args.viewer
+    if viewer and not display_available():
+        print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
+        viewer = False
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    session_id, session_dir = S.new_session_dir(out, pseudonym)
+    source = S.open_source(src_cfg)
+    try:
+        metadata = S.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
+                                  source=source, model_info=model_info)
+        from sessions.terminal import TerminalUI
+
+        ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
+        outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
+                            remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
+                            source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping)
+    except BaseException:
+        source.close()
+        raise
+    return S.print_outcome(outcome, as_json=args.json)
