@@ -93,7 +93,7 @@ class ExperimentResult:
         return out
 
     # --- outputs ----------------------------------------------------------------------------------
-    def write(self, out_dir) -> list[Path]:
+    def write(self, out_dir, plots: bool = True) -> list[Path]:
         """Write ``experiment.json``, ``accuracy.csv``, ``confusion.csv``, ``contacts_distribution.csv``
         and PNG plots (``accuracy_vs_threshold.png``, ``confusion_<threshold>.png``) into ``out_dir``."""
         out = Path(out_dir)
@@ -126,7 +126,8 @@ class ExperimentResult:
                 for k, h in by_t.items():
                     w.writerow([fs, k] + h)
         written.append(out / "contacts_distribution.csv")
-        written += self._plots(out, data)
+        if plots:
+            written += self._plots(out, data)
         return written
 
     def _plots(self, out: Path, data: dict) -> list[Path]:
@@ -154,7 +155,7 @@ class ExperimentResult:
         plt.close(fig)
         for t in self.confusion_thresholds:
             k = threshold_key(t)
-            fig, axes = plt.subplots(1, len(self.results), figsize=(4.2 * len(self.results), 3.8), dpi=100)
+            fig, axes = plt.subplots(1, len(self.results), figsize=(4.2 * len(self.results), 4.3), dpi=100)
             for ax, (fs, by_t) in zip(np.atleast_1d(axes), data["confusion"].items()):
                 rate = np.array(by_t[k]["rate"])
                 ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")

@@ -81,11 +81,11 @@ class SyntheticParameters:
     #: the four touch types (paper Fig. 3): hard/soft differ in amplitude only, caress is long and
     #: moving, pinch is small, strong and short
     touch: dict = field(default_factory=lambda: {
-        "hard": TouchType(amplitude=120.0, amplitude_spread=0.22, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
+        "hard": TouchType(amplitude=95.0, amplitude_spread=0.25, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
                           press_s=0.80, press_spread=0.30, rise_s=0.12, fall_s=0.15, tremor=0.05),
-        "soft": TouchType(amplitude=46.0, amplitude_spread=0.22, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
+        "soft": TouchType(amplitude=50.0, amplitude_spread=0.20, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
                           press_s=0.80, press_spread=0.30, rise_s=0.12, fall_s=0.15, tremor=0.05),
-        "caress": TouchType(amplitude=40.0, amplitude_spread=0.22, radius_mm=8.0, radius_spread=0.15, edge_mm=2.5,
+        "caress": TouchType(amplitude=36.0, amplitude_spread=0.20, radius_mm=8.0, radius_spread=0.15, edge_mm=2.5,
                             press_s=2.40, press_spread=0.25, rise_s=0.25, fall_s=0.25, speed_mm_s=35.0, tremor=0.08),
         "pinch": TouchType(amplitude=235.0, amplitude_spread=0.10, radius_mm=4.0, radius_spread=0.15, edge_mm=1.0,
                            press_s=0.30, press_spread=0.25, rise_s=0.05, fall_s=0.05, tremor=0.03),

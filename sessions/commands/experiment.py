@@ -1,0 +1,95 @@
+"""``touch-emotion experiment``: the paper's simulated experiment (III-A, Fig. 8/9) on the synthetic sets."""
+from __future__ import annotations
+
+NAME = "experiment"
+HELP = ("the paper's simulated experiment: train on the synthetic training sets, run sequential trials "
+        "drawn from the test sets per threshold and feature set; accuracy, contacts per decision, confusion")
+
+
+def _floats(text: str) -> list[float]:
+    import argparse
+
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not values or any(not 0.0 <= v < 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"thresholds must be in [0, 1), got {text!r}")
+    return values
+
+
+def _feature_sets(text: str) -> list[str]:
+    import argparse
+
+    from perception.constants import FEATURE_SETS
+
+    names = [v for v in text.replace(" ", "").split(",") if v]
+    bad = [n for n in names if n not in FEATURE_SETS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown feature set(s) {', '.join(bad) or 'none'}; choose from {', '.join(FEATURE_SETS)}")
+    return names
+
+
+def add_arguments(parser) -> None:
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
+
+    parser.add_argument("--seed", type=int, default=0, help="seed of the trial draws (default 0)")
+    parser.add_argument("--iterations", type=int, default=PAPER_SIMULATED_ITERATIONS,
+                        help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)")
+    parser.add_argument("--thresholds", type=_floats, default=None,
+                        help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
+    parser.add_argument("--features", type=_feature_sets, default=None,
+                        help="comma-separated feature sets from duration, pressure, both (default: all three)")
+    parser.add_argument("--confusion-at", type=_floats, default=None,
+                        help="extra thresholds whose confusion matrices are reported (0.99 always is)")
+    parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                        help=f"cap on contacts per trial; a trial reaching it undecided is forced (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
+    parser.add_argument("--out", default="experiment-results",
+                        help="folder for experiment.json, CSV files and PNG plots (default ./experiment-results)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
+
+
+def run(args) -> int:
+    import json
+    import sys
+
+    from perception.constants import FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
+    from perception.errors import ConfigError
+    from perception.experiment import synthetic_experiment, threshold_key
+
+    if args.iterations < 1:
+        raise ConfigError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.max_contacts < 1:
+        raise ConfigError(f"--max-contacts must be >= 1, got {args.max_contacts}")
+    thresholds = args.thresholds or list(PAPER_THRESHOLDS)
+    confusion_at = sorted({0.99, *(args.confusion_at or [])})
+    result = synthetic_experiment(
+        feature_sets=tuple(args.features or FEATURE_SETS), thresholds=thresholds, iterations=args.iterations,
+        seed=args.seed, max_contacts=args.max_contacts, confusion_thresholds=tuple(confusion_at))
+    written = result.write(args.out, plots=not args.no_plots)
+    data = result.to_dict()
+    data["outputs"] = [str(p) for p in written]
+
+    log = sys.stderr if args.json else sys.stdout
+    info = result.info
+    print(f"Simulated touch experiment on SYNTHETIC iCub skin data ({info['n_train']} training contacts from 5 sets "
+          f"on the left upper arm, {info['n_test']} test contacts from 5 sets on other parts); "
+          f"{args.iterations} trials per threshold, seed {args.seed}, cap {args.max_contacts} contacts", file=log)
+    key = threshold_key(0.99)
+    print(f"{'feature set':<12}{'ours @0.99':>12}{'paper @0.99':>13}{'forced':>8}{'contacts/decision':>19}", file=log)
+    for fs in result.results:
+        paper = PAPER_SIMULATED_ACCURACY_AT_099.get(fs)
+        ours = data["accuracy"][fs].get(key)
+        if ours is None:
+            continue
+        print(f"{fs:<12}{100 * ours:>11.2f}%{'' if paper is None else f'{100 * paper:.2f}%':>13}"
+              f"{data['forced'][fs][key]:>8}{data['contacts_per_decision'][fs][key]:>19.2f}", file=log)
+    print("accuracy vs threshold (%):", file=log)
+    for fs in result.results:
+        print(f"  {fs:<10}" + " ".join(f"{threshold_key(t)}:{100 * a:.1f}" for t, a in zip(result.thresholds, result.results[fs].accuracy)), file=log)
+    t = info["timing"]
+    print(f"data {t['data_s']:.2f} s, trials {t['trials_s']:.2f} s; wrote {len(written)} files to {args.out}", file=log)
+    if args.json:
+        print(json.dumps(data))
+    return 0
