@@ -182,7 +182,7 @@ class EmotionController:
             return self.mapping[touch]
         except KeyError:
             raise BadInputError(
-                f"decision has unknown touch class {touch!r}; classes: {', '.join(TOUCH_CLASSES)}"
+                f"unknown touch class {touch!r}; classes: {', '.join(TOUCH_CLASSES)}"
             ) from None
 
     def start(self, t: float) -> FaceChange:

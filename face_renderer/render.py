@@ -12,6 +12,7 @@ are cached per (code, size), so logging a face at every decision costs well unde
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from functools import lru_cache
 
 import cv2
@@ -177,7 +178,7 @@ def _fill(img: np.ndarray, polys, colour) -> None:
         cv2.fillPoly(img, [q], colour, cv2.LINE_AA, _SHIFT)
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=4)
 def _background(size: int) -> np.ndarray:
     """The face without eyes' lids or lit LEDs: backdrop, shell, eye sockets, unlit LEDs."""
     s = size / TEXTURE
@@ -259,11 +260,40 @@ def _draw(code: FaceCode, size: int) -> np.ndarray:
     return img
 
 
-@lru_cache(maxsize=512)
+class _ImageCache:
+    """Least-recently-used cache of finished faces, bounded by bytes (a 4096 px face is 50 MB)."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._items: OrderedDict[tuple[FaceCode, int], np.ndarray] = OrderedDict()
+        self._bytes = 0
+
+    def get(self, code: FaceCode, size: int) -> np.ndarray:
+        key = (code, size)
+        img = self._items.get(key)
+        if img is not None:
+            self._items.move_to_end(key)
+            return img
+        img = _draw(code, size)
+        img.setflags(write=False)
+        if img.nbytes <= self.max_bytes:
+            self._items[key] = img
+            self._bytes += img.nbytes
+            while self._bytes > self.max_bytes:
+                self._bytes -= self._items.popitem(last=False)[1].nbytes
+        return img
+
+    def cache_clear(self) -> None:
+        self._items.clear()
+        self._bytes = 0
+
+
+#: ~160 faces of 256 px; every expression at a few sizes stays cached.
+_FACES = _ImageCache(max_bytes=32 * 1024 * 1024)
+
+
 def _cached(code: FaceCode, size: int) -> np.ndarray:
-    img = _draw(code, size)
-    img.setflags(write=False)
-    return img
+    return _FACES.get(code, size)
 
 
 def render_face(face: FaceCode | Expression | str, size: int = 256) -> np.ndarray:
@@ -281,7 +311,7 @@ def render_face(face: FaceCode | Expression | str, size: int = 256) -> np.ndarra
     return _cached(to_code(face), check_size(size))
 
 
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=256)
 def _cached_png(code: FaceCode, size: int) -> bytes:
     return encode_png(_cached(code, size))
 
@@ -297,7 +327,7 @@ _PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 3, cv2.IMWRITE_PNG_FILTER, cv2.IMWRI
 
 def clear_caches() -> None:
     """Forget every cached drawing (so that the next render is a true first render)."""
-    for cache in (_background, _scaled_leds, _lids, _cached, _cached_png):
+    for cache in (_background, _scaled_leds, _lids, _FACES, _cached_png):
         cache.cache_clear()
 
 

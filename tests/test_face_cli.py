@@ -36,6 +36,11 @@ def test_code_and_expression_with_size(tmp_path):
     assert r.returncode == 0, r.stderr
     assert np.array_equal(read_rgb(tmp_path / "code.png"), render_face("cun", 96))
     assert "set all cun" in r.stdout
+    mapping = tmp_path / "map.json"
+    mapping.write_text('{"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}')
+    r = run("--touch", "hard", "--mapping", str(mapping), "-o", "touch.png", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert np.array_equal(read_rgb(tmp_path / "touch.png"), render_face("anger", 256))
     r = run("--expression", "hap", "-o", "hap.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     # same code, same bytes, across processes
@@ -67,6 +72,7 @@ def test_all_writes_a_contact_sheet_of_every_expression(tmp_path):
     (["--emotion", "anger", "--code", "L01,R01,M38,S70"], "only one of"),
     ([], "say which face"),
     (["--expression", "hap", "-o", "no/such/dir/f.png"], "file not found"),
+    (["--touch", "caress", "--mapping", "hard=happiness"], "no emotion for touch soft"),
 ])
 def test_bad_arguments_give_one_line_error_and_nonzero_exit(tmp_path, args, needle):
     r = run(*args, cwd=tmp_path)

@@ -133,3 +133,16 @@ def test_contact_sheet_holds_every_expression():
     assert n_found == len(EXPRESSIONS)
     with pytest.raises(ConfigError):
         render.contact_sheet([], size=96)
+
+
+def test_face_cache_is_bounded_in_bytes_and_still_returns_the_right_faces():
+    one = render.render_face("hap", 64).nbytes
+    cache = render._ImageCache(max_bytes=2 * one)
+    names = ["hap", "sad", "ang", "hap"]
+    for name in names:
+        code = EXPRESSIONS[name].code
+        assert np.array_equal(cache.get(code, 64), render.render_face(code, 64))
+        assert cache._bytes <= 2 * one and len(cache._items) <= 2
+    huge = render._ImageCache(max_bytes=one - 1)  # an image larger than the budget is not kept
+    huge.get(EXPRESSIONS["hap"].code, 64)
+    assert not huge._items

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 
 NAME = "face"
-HELP = "render the iCub LED face of an emotion, expression or raw code to a PNG file"
+HELP = "render the iCub LED face of an emotion, expression, raw code or touch to a PNG file"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -12,6 +12,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--emotion", help="emotion name, e.g. disgust, happiness, neutral")
     parser.add_argument("--expression", help="expression name from the table, e.g. hap, dis")
     parser.add_argument("--code", help="raw LED codes, e.g. leb=04,reb=01,mou=38,eli=38 or L04,R01,M38,S38")
+    parser.add_argument("--touch", help="a touch class (hard, soft, caress, pinch): the face it maps to")
+    parser.add_argument("--mapping", help="touch -> emotion mapping for --touch: a JSON file or "
+                        "hard=happiness,soft=shyness,caress=disgust,pinch=anger (default the paper's)")
     parser.add_argument("--all", action="store_true", help="a labelled contact sheet of every expression")
     parser.add_argument("--size", default="256", help="face size in px (64..4096, default 256)")
     parser.add_argument("--columns", default="3", help="faces per row of the contact sheet (default 3)")
@@ -29,17 +32,21 @@ def _int(text: str, what: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     from face_renderer import expressions as ex
-    from face_renderer.controller import face_commands, raw_commands
+    from face_renderer.controller import EmotionController, face_commands, raw_commands
     from face_renderer.render import check_size, contact_sheet, encode_png, render_png
     from perception.errors import ConfigError
 
-    chosen = [o for o in ("emotion", "expression", "code") if getattr(args, o)]
+    chosen = [o for o in ("emotion", "expression", "code", "touch") if getattr(args, o)]
     if args.all and chosen:
         raise ConfigError(f"--all draws every expression; do not combine it with --{chosen[0]}")
     if len(chosen) > 1:
-        raise ConfigError(f"give only one of --emotion, --expression, --code (got {', '.join(chosen)})")
+        raise ConfigError(
+            f"give only one of --emotion, --expression, --code, --touch (got {', '.join(chosen)})")
     if not args.all and not chosen:
-        raise ConfigError("say which face: --emotion NAME, --expression NAME, --code CODES or --all")
+        raise ConfigError(
+            "say which face: --emotion NAME, --expression NAME, --code CODES, --touch CLASS or --all")
+    if args.mapping and not args.touch:
+        raise ConfigError("--mapping applies to --touch; give --touch CLASS too")
     size = check_size(_int(args.size, "--size"))
 
     if args.all:
@@ -52,7 +59,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out}: contact sheet of {len(ex.EXPRESSIONS)} expressions, {size} px each")
         return 0
 
-    if args.emotion:
+    if args.touch:
+        ctrl = EmotionController(mapping=args.mapping, size=size)
+        expr = ex.for_emotion(ctrl.emotion_for(args.touch))
+        code = expr.code
+    elif args.emotion:
         expr = ex.for_emotion(args.emotion)
         code = expr.code
     elif args.expression:
