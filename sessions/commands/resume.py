@@ -11,6 +11,8 @@ HELP = ("continue an interrupted or aborted session with its remaining trials (s
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("session_dir", metavar="SESSION_DIR", help="the session folder (holds session.json)")
+    p.add_argument("--pace", choices=("recorded", "realtime", "fast"), default="recorded",
+                   help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--viewer", action="store_true", help="also stream live to a Rerun viewer (needs a display)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
@@ -31,7 +33,10 @@ def run(args) -> int:
     if not args.quiet and not args.json:
         print(f"resuming {plan['session_id']} ({plan['previous_status']}): {plan['n_done']} of "
               f"{plan['protocol'].n_trials} trials done, {len(plan['remaining'])} to go", file=sys.stderr)
-    source = S.open_source(plan["source_cfg"], t0=plan["t0"], seq0=plan["seq0"])
+    src_cfg = dict(plan["source_cfg"])
+    if args.pace != "recorded":
+        src_cfg["realtime"] = args.pace == "realtime"
+    source = S.open_source(src_cfg, t0=plan["t0"], seq0=plan["seq0"])
     try:
         metadata = dict(plan["metadata"])
         metadata["source"] = {**metadata.get("source", {}), "description": source.description}

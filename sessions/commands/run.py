@@ -24,9 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="trials per touch type and threshold (default 20, the paper's)")
     g.add_argument("--touches", default=None, metavar="LIST",
                    help="instructed touch set, comma separated (default hard,soft,caress,pinch)")
-    g.add_argument("--order", default="randomised", metavar="randomised|blocked|counterbalanced",
-                   help="trial order within each threshold block (default %(default)s)")
-    g.add_argument("--participant-index", default="0", metavar="I",
+    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
+                   help="trial order within each threshold block (default randomised)")
+    g.add_argument("--participant-index", default=None, metavar="I",
                    help="participant index for --order counterbalanced (default 0)")
     g.add_argument("--seed", default=None, metavar="S",
                    help="session seed: trial order and simulated participant (default: random, recorded)")
@@ -64,10 +64,11 @@ def _list(value):
     return None if value is None else tuple(x.strip() for x in value.split(",") if x.strip())
 
 
-def build_protocol(args):
+def build_protocol(args, base: dict | None = None):
+    """The protocol from the options, over ``base`` (a recorded protocol) or the paper's default."""
     from sessions.protocol import Protocol
 
-    kw = {}
+    kw = dict(base or {})
     if args.threshold:
         kw["thresholds"] = tuple(_number(t, "--threshold") for t in args.threshold)
     for opt, key, kind in (("trials_per_touch", "trials_per_touch", int), ("pause", "inter_trial_pause_s", float),
@@ -77,8 +78,13 @@ def build_protocol(args):
             kw[key] = v
     if args.touches is not None:
         kw["touches"] = _list(args.touches)
-    return Protocol(order=args.order, seed=_number(args.seed, "--seed", int),
-                    participant_index=_number(args.participant_index, "--participant-index", int), **kw)
+    if args.order is not None:
+        kw["order"] = args.order
+    if args.seed is not None:
+        kw["seed"] = _number(args.seed, "--seed", int)
+    if args.participant_index is not None:
+        kw["participant_index"] = _number(args.participant_index, "--participant-index", int)
+    return Protocol.from_dict(kw) if base else Protocol(**kw)
 
 
 def display_available() -> bool:
@@ -90,15 +96,10 @@ def run(args) -> int:
     from sessions import session as S
 
     pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
-    protocol = build_protocol(args)
-    if protocol.seed is None:
-        import secrets
-
-        protocol = type(protocol)(**{**protocol.to_dict(), "seed": secrets.randbits(31)})
-    seed = protocol.seed
+    protocol = build_protocol(args).resolved()  # a drawn seed is recorded like a given one
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
     model, model_info = S.load_model(args.model)
-    src_cfg = S.source_config(args.source, participant_seed=S.derive_participant_seed(seed),
+    src_cfg = S.source_config(args.source, participant_seed=S.derive_participant_seed(protocol.seed),
                               realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts))
     viewer = args.viewer
     if viewer and not display_available():
@@ -108,6 +109,9 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     session_id, session_dir = S.new_session_dir(out, pseudonym)
     source = S.open_source(src_cfg)
+    if getattr(source, "recorded_protocol", None):  # a replay: the recorded plan, unless overridden
+        protocol = build_protocol(args, base=source.recorded_protocol).resolved()
+    seed = protocol.seed
     try:
         metadata = S.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                   source=source, model_info=model_info)

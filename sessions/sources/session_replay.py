@@ -1,0 +1,82 @@
+"""A recorded session as a skin source: its raw frames, read back from the session's MCAP segments.
+
+``touch-emotion run --source recorded:<session-dir>`` runs perception again over exactly the frames
+a participant produced, with this run's model and thresholds (the recorded protocol is reused
+unless told otherwise, so the instructed touches line up with the replayed trials). Frames come in
+recorded order through ``recorder.SessionReader.frames()``, which reads every segment of a resumed
+session and recovers what it can of a truncated file. ``realtime=True`` replays at the recorded
+pace (source-time differences, on the wall clock), otherwise as fast as possible.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from perception.constants import SKIN_RATE_HZ
+from perception.errors import ConfigError
+from perception.events import SkinFrame
+
+
+class SessionReplaySource:
+    """Replays the frames of a recorded session (a ``SkinSource``).
+
+    Args:
+        path: the session folder (holding ``session.json``) or one of its ``.mcap`` files.
+        realtime: replay at the recorded pace instead of as fast as possible.
+
+    Attributes:
+        recorded_metadata: the recorded ``session.json`` (its ``protocol`` is the replay's default).
+        recorded_trials: the recorded journal (completed trials), for comparison.
+    """
+
+    def __init__(self, path: str | Path, realtime: bool = False):
+        from recorder import SessionReader
+
+        path = Path(path)
+        folder = path.parent if path.suffix == ".mcap" else path
+        if not folder.is_dir():
+            raise ConfigError(f"recorded session not found: {folder}")
+        self.reader = SessionReader(folder)
+        self.recorded_metadata = dict(self.reader.metadata or {})
+        self.recorded_trials = list(self.reader.trials())
+        src = self.recorded_metadata.get("source") or {}
+        parts = src.get("parts") or self.recorded_metadata.get("parts")
+        if not parts:
+            raise ConfigError(f"{folder}: the session metadata does not list its skin parts")
+        self.parts = tuple(parts)
+        self.rate_hz = float(src.get("rate_hz", SKIN_RATE_HZ))
+        self.realtime = bool(realtime)
+        self.folder = folder
+        self._clock = 0.0
+        self._closed = False
+        self.description = (f"replay of recorded session {self.recorded_metadata.get('session_id', folder.name)} "
+                            f"({folder}), {'recorded pace' if realtime else 'as fast as possible'}")
+
+    @property
+    def recorded_protocol(self) -> dict | None:
+        return self.recorded_metadata.get("protocol")
+
+    def clock(self) -> float:
+        return self._clock
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __iter__(self) -> Iterator[SkinFrame]:
+        wall0 = t_first = None
+        for frame in self.reader.frames():
+            if self._closed:
+                return
+            if self.realtime:
+                if wall0 is None:
+                    wall0, t_first = time.time(), frame.t
+                due = wall0 + (frame.t - t_first)
+                delay = due - time.time()
+                if delay > 0:
+                    time.sleep(delay)
+                t_receive = due
+            else:
+                t_receive = time.time()
+            self._clock = float(frame.t)
+            yield SkinFrame(part=frame.part, seq=frame.seq, t=frame.t, t_receive=t_receive, values=frame.values)

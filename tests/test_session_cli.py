@@ -1,0 +1,190 @@
+"""``touch-emotion run`` / ``resume`` as real subprocesses, writing real session folders."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from perception.model import DEFAULT_MODEL_PATH
+from sessions.protocol import Protocol
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--parts", "left_upper_arm", "--quiet"]
+
+
+def cli(*args, cwd=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd or ROOT, timeout=timeout)
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "sessions", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def journal(folder):
+    path = Path(folder) / "trials.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def wait_for_trials(folder_parent, n, proc, timeout=40):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        dirs = [d for d in Path(folder_parent).iterdir() if d.is_dir()] if Path(folder_parent).exists() else []
+        if dirs and len(journal(dirs[0])) >= n:
+            return dirs[0]
+        time.sleep(0.1)
+    proc.kill()
+    raise AssertionError("no trial completed in time")
+
+
+def one_line_error(result, pattern):
+    assert result.returncode != 0
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("touch-emotion: error:") and pattern in lines[0], lines[0]
+
+
+def test_run_writes_a_complete_session_folder(tmp_path):
+    r = cli("run", "--trials-per-touch", 1, "--seed", 3, "--out", tmp_path, "--json", *SMALL)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    folder = Path(out["session_dir"])
+    assert folder.parent == tmp_path and out["status"] == "completed" and out["trials"] == 8
+    assert set(out["accuracy"]) == set(out["forced"]) == {"0.3", "0.9"}
+    assert all(0.0 <= v <= 1.0 for v in out["accuracy"].values())
+    for name in ("session.rrd", "session.mcap", "trials.jsonl", "session.json"):
+        assert (folder / name).stat().st_size > 0, name
+    plan = Protocol(trials_per_touch=1, seed=3).trials()
+    rows = journal(folder)
+    assert [(r["trial"], r["instructed"], r["threshold"]) for r in rows] == \
+        [(s.trial, s.instructed, s.threshold) for s in plan]
+    # the JSON accuracy is what the journal says
+    for th in ("0.3", "0.9"):
+        mine = [r for r in rows if f"{r['threshold']:g}" == th]
+        assert out["accuracy"][th] == pytest.approx(sum(bool(r["correct"]) for r in mine) / len(mine))
+        assert out["forced"][th] == sum(bool(r["forced"]) for r in mine)
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["status"] == "completed" and meta["participant"] == "sim01"
+    assert meta["protocol"]["seed"] == 3 and meta["seeds"]["participant"] is not None
+    assert meta["model"]["sha256"] and Path(meta["model"]["file"]) == DEFAULT_MODEL_PATH.resolve()
+    assert meta["software"]["rerun-sdk"].startswith("0.41")
+    assert "simulated participant" in meta["source"]["description"]
+
+
+def test_run_prints_accuracy_beside_the_paper(tmp_path):
+    r = cli("run", "--trials-per-touch", 1, "--seed", 4, "--out", tmp_path, *SMALL)
+    assert r.returncode == 0, r.stderr
+    assert "70.0 %" in r.stdout and "89.5 %" in r.stdout and "forced" in r.stdout
+    assert str(tmp_path) in r.stdout and "session.rrd" in r.stdout
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--trials-per-touch", "x"], "--trials-per-touch must be an integer"),
+    (["--order", "sideways"], "unknown order"),
+    (["--threshold", "1.5"], "outside [0, 1)"),
+    (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
+    (["--participant", "Jane Doe"], "looks like a full name"),
+    (["--participant", "jane.doe@example.org"], "e-mail"),
+    (["--source", "robot"], "unknown source"),
+    (["--wrong-rate", "2"], "wrong-touch rate"),
+    (["--parts", "left_tail"], "unknown skin part"),
+    (["--model", "no-such-model.json"], "not found"),
+])
+def test_bad_options_are_one_line_errors(tmp_path, args, pattern):
+    r = cli("run", "--out", tmp_path / "rec", *args)
+    one_line_error(r, pattern)
+    assert not (tmp_path / "rec").exists() or not any((tmp_path / "rec").iterdir())  # nothing recorded
+
+
+@pytest.mark.parametrize("content", ["{ not json", '{"format": "touch-emotion/touch-model", "version": 99}', ""])
+def test_unreadable_models_are_one_line_errors(tmp_path, content):
+    bad = tmp_path / "model.json"
+    if content:
+        bad.write_text(content)
+    else:  # a truncated copy of the shipped model
+        bad.write_text(DEFAULT_MODEL_PATH.read_text()[:200])
+    r = cli("run", "--model", bad, "--out", tmp_path / "rec", *SMALL)
+    one_line_error(r, "")
+    assert "model" in r.stderr.lower()
+
+
+def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_trials(tmp_path):
+    n = 8
+    proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.5, "--pause", 0, "--seed", 6,
+                 "--out", tmp_path, *SMALL)
+    folder = wait_for_trials(tmp_path, 2, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "touch-emotion resume" in err
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["status"] == "aborted"
+    done = journal(folder)
+    assert 2 <= len(done) < n and [r["trial"] for r in done] == list(range(1, len(done) + 1))
+    from recorder import SessionReader
+
+    reader = SessionReader(folder)
+    assert reader.status == "aborted" and len(list(reader.trials())) == len(done)
+
+    r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["status"] == "completed" and out["trials"] == n
+    rows = journal(folder)
+    assert sorted(r["trial"] for r in rows) == list(range(1, n + 1))  # none repeated, none lost
+    assert rows[:len(done)] == done  # completed trials untouched
+    assert {r["segment"] for r in rows[len(done):]} == {1}
+    plan = Protocol(trials_per_touch=2, thresholds=(0.5,), seed=6).trials()
+    assert [(r["trial"], r["instructed"]) for r in rows] == [(s.trial, s.instructed) for s in plan]
+    assert (folder / "session.resume-1.mcap").exists() and (folder / "session.resume-1.rrd").exists()
+    assert json.loads((folder / "session.json").read_text())["status"] == "completed"
+    one_line_error(cli("resume", folder), "already completed")
+
+
+def test_sigterm_aborts_cleanly(tmp_path):
+    proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.5, "--pause", 0, "--seed", 2,
+                 "--out", tmp_path, *SMALL)
+    folder = wait_for_trials(tmp_path, 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143, err
+    assert json.loads((folder / "session.json").read_text())["status"] == "aborted"
+
+
+def test_killed_session_is_resumable(tmp_path):
+    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 8,
+                 "--out", tmp_path, *SMALL)
+    folder = wait_for_trials(tmp_path, 1, proc)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    done = journal(folder)
+    r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    rows = journal(folder)
+    assert sorted(x["trial"] for x in rows) == [1, 2, 3, 4] and rows[:len(done)] == done
+
+
+def test_resume_refuses_what_is_not_a_session(tmp_path):
+    one_line_error(cli("resume", tmp_path), "not a session folder")
+
+
+def test_replaying_a_recorded_session_reproduces_its_decisions(tmp_path):
+    r = cli("run", "--trials-per-touch", 1, "--threshold", 0.9, "--seed", 5, "--out", tmp_path / "a", "--json", *SMALL)
+    assert r.returncode == 0, r.stderr
+    first = Path(json.loads(r.stdout)["session_dir"])
+    r = cli("run", "--source", f"recorded:{first}", "--out", tmp_path / "b", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    second = Path(json.loads(r.stdout)["session_dir"])
+    key = lambda rows: [(x["trial"], x["instructed"], x["decided"], x["contacts_used"]) for x in rows]  # noqa: E731
+    assert key(journal(second)) == key(journal(first))
+    meta = json.loads((second / "session.json").read_text())
+    assert "replay of recorded session" in meta["source"]["description"]
