@@ -301,3 +301,105 @@ def format_listing(rep: AuditReport) -> str:
         for c in a.causes:
             lines.append(f"      likely cause: {c.text}")
     return "\n".join(lines)
+
+
+# --- audit recording -------------------------------------------------------------------------
+
+AUDIT_ROOT = "/audit"
+
+
+def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
+    """(application id, recording id) of the session's .rrd, so the audit merges into it in the viewer."""
+    rrd = session_dir / "session.rrd"
+    if rrd.is_file():
+        try:
+            from rerun.chunk import RrdReader
+
+            for entry in RrdReader(str(rrd)).recordings():
+                return str(entry.application_id), str(entry.recording_id)
+        except Exception:  # a torn recording still gets an audit; ids then come from the metadata
+            pass
+    return "touch_emotion", fallback_id
+
+
+def audit_blueprint(first: AuditedTrial | None, session_time_offset: float = 0.0):
+    """Audit log and summary beside the posterior, feature space, face and session log."""
+    import rerun.blueprint as rrb
+    from rerun.blueprint.components import AbsoluteTimeRange
+
+    left = rrb.Vertical(
+        rrb.TextLogView(name="Audit: flagged trials (click to jump)", origin=f"{AUDIT_ROOT}/trials"),
+        rrb.TextDocumentView(name="Audit summary", origin=f"{AUDIT_ROOT}/summary"),
+        rrb.TimeSeriesView(name="Flagged trial (1 = inside)", origin=f"{AUDIT_ROOT}/flagged",
+                           axis_y=rrb.ScalarAxis(range=(0.0, 1.1))),
+        row_shares=[2, 2, 1],
+    )
+    middle = rrb.Vertical(
+        rrb.TimeSeriesView(name="Posterior", origin="/perception/posterior",
+                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0))),
+        rrb.Spatial2DView(name="Feature space", origin="/perception/feature_space"),
+        row_shares=[1, 1],
+    )
+    right = rrb.Vertical(
+        rrb.Spatial2DView(name="Face", origin="/environment/face"),
+        rrb.TextLogView(name="Session log", origin="/",
+                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"]),
+    )
+    panel = {"timeline": "session_time", "state": "expanded", "play_state": "paused"}
+    if first is not None:
+        lo = first.session_time_start - session_time_offset
+        hi = first.session_time_end - session_time_offset
+        panel["time_selection"] = AbsoluteTimeRange(min=int(lo * 1e9), max=int(max(hi, lo) * 1e9))
+    return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.3, 1.6, 1.1]),
+                         rrb.TimePanel(**panel), collapse_panels=False)
+
+
+def write_audit_rrd(rep: AuditReport, path: str | Path, session_time_offset: float = 0.0) -> Path:
+    """An .rrd with the same application and recording id as the session, holding ``/audit/**``.
+
+    Opened with the session (``touch-emotion review <dir> --audit``) the viewer merges both: the
+    audit log entries sit at each flagged trial's start on the ``trial``, ``session_time`` and
+    ``frame`` timelines, ``/audit/flagged`` is 1 while a flagged trial runs, and the blueprint
+    selects the first flagged trial on the time panel.
+    """
+    import rerun as rr
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
+    tmp = p.with_name(f".{p.name}.tmp")
+    rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
+    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
+                                                         session_time_offset))
+    rec.set_log_time_enabled(False)
+    from .reports.writers import to_markdown
+
+    rec.log(f"{AUDIT_ROOT}/summary", rr.TextDocument(to_markdown(to_report(rep)), media_type="text/markdown"),
+            static=True)
+    rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial"), static=True)
+    for a in rep.audited:
+        t0 = a.session_time_start - session_time_offset
+        t1 = a.session_time_end - session_time_offset
+        rec.set_time("trial", sequence=a.trial)
+        rec.set_time("frame", sequence=a.frame_start)
+        rec.set_time("session_time", duration=t0)
+        causes = "; ".join(c.text for c in a.causes) or "no cause identified from the data"
+        rec.log(f"{AUDIT_ROOT}/trials", rr.TextLog(
+            f"trial {a.trial} {a.kind}: instructed {a.instructed}, decided {a.decided or 'undecided'} "
+            f"(confidence {a.confidence:.2f}, {a.contacts_used} contact(s), threshold {a.threshold:g}); "
+            f"session_time {t0:.2f}-{t1:.2f} s, frames {a.frame_start}-{a.frame_end}; {causes}",
+            level=rr.TextLogLevel.WARN))
+        rec.log(f"{AUDIT_ROOT}/trials/meta", rr.AnyValues(trial=a.trial, kind=a.kind, instructed=a.instructed or "",
+                                                          decided=a.decided or "", confidence=a.confidence,
+                                                          causes=[c.code for c in a.causes] or [""]))
+        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
+        rec.set_time("frame", sequence=a.frame_end)
+        rec.set_time("session_time", duration=t1)
+        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
+        rec.set_time("session_time", duration=t1 + 1e-3)
+        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
+    rec.disconnect()
+    import os
+
+    os.replace(tmp, p)
+    return p
