@@ -1,0 +1,157 @@
+"""The session folder: file names, segments, ``session.json``, the writer lock and pre-flight checks.
+
+Layout (docs/ARCHITECTURE.md): ``session.json``, ``session.rrd``/``session.mcap`` (segment 0),
+``session.resume-<n>.rrd``/``.mcap`` (segment n), ``trials.jsonl``. A writer holds an exclusive
+``flock`` on ``.session.lock`` for as long as it records; a folder whose ``session.json`` says
+``running`` while nobody holds the lock was interrupted (the process died).
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+from typing import Any
+
+from perception.errors import RecordingError
+
+SESSION_JSON = "session.json"
+JOURNAL = "trials.jsonl"
+LOCK = ".session.lock"
+#: Refuse to start with less free space than this (an hour of whole-upper-body recording is ~1.5 GB).
+DEFAULT_MIN_FREE_BYTES = 512 * 1024 * 1024
+
+_SEGMENT_RE = re.compile(r"^session(?:\.resume-(\d+))?\.(rrd|mcap)$")
+
+
+def segment_name(index: int, ext: str) -> str:
+    """``session.<ext>`` for segment 0, ``session.resume-<n>.<ext>`` after."""
+    return f"session.{ext}" if index == 0 else f"session.resume-{index}.{ext}"
+
+
+def list_segments(folder: Path, ext: str) -> list[tuple[int, Path]]:
+    """Existing segment files with extension ``ext``, in segment order."""
+    out = []
+    if folder.is_dir():
+        for p in folder.iterdir():
+            m = _SEGMENT_RE.match(p.name)
+            if m and m.group(2) == ext:
+                out.append((int(m.group(1) or 0), p))
+    return sorted(out)
+
+
+def preflight(folder: Path, min_free_bytes: int) -> None:
+    """Create ``folder`` if needed and prove it is writable with enough free space.
+
+    Raises:
+        RecordingError: with a one-line reason, before anything of the session is written.
+    """
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise RecordingError(f"cannot create session folder {folder}: {e.strerror or e}") from None
+    if not folder.is_dir():
+        raise RecordingError(f"session folder {folder} is not a directory")
+    probe = folder / ".write-probe"
+    try:
+        with open(probe, "wb") as f:
+            f.write(b"\0" * 4096)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        reason = "disk full" if e.errno == errno.ENOSPC else (e.strerror or str(e))
+        raise RecordingError(f"session folder {folder} is not writable: {reason}") from None
+    finally:
+        try:
+            probe.unlink()
+        except OSError:
+            pass
+    free = shutil.disk_usage(folder).free
+    if free < min_free_bytes:
+        raise RecordingError(f"not enough free space in {folder}: {free / 1e6:.0f} MB free, "
+                             f"{min_free_bytes / 1e6:.0f} MB required")
+
+
+class WriterLock:
+    """Exclusive, non-blocking ``flock`` on the folder's lock file (released when the process dies)."""
+
+    def __init__(self, folder: Path):
+        self.path = folder / LOCK
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise RecordingError(f"session folder {self.path.parent} is being recorded by another process") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+def writer_alive(folder: Path) -> bool:
+    """True when a live process holds the folder's writer lock."""
+    path = folder / LOCK
+    if not path.exists():
+        return False
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def read_session_json(folder: Path) -> dict[str, Any] | None:
+    """``session.json`` as a dict, or None when absent."""
+    path = folder / SESSION_JSON
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise RecordingError(f"{path} is unreadable or corrupt: {e}") from None
+
+
+def write_session_json(folder: Path, data: dict[str, Any]) -> None:
+    """Atomically replace ``session.json`` (write, fsync, rename, fsync the folder)."""
+    path = folder / SESSION_JSON
+    tmp = folder / (SESSION_JSON + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=False, default=str)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(folder)
+
+
+def fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

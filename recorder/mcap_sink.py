@@ -1,0 +1,158 @@
+"""The MCAP side of the recorder: one ``session[.resume-n].mcap`` per segment.
+
+Chunks are bounded (``chunk_size``, default 256 KiB uncompressed, zstd) and closed at every trial
+end, so a killed process loses only the chunk in progress (never a completed trial). Metadata and
+attachments are written at open, outside chunks, so they survive a crash too.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import register_schema as register_protobuf_schema
+
+from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
+from perception.events import SkinFrame
+
+from . import schemas as S
+
+LOG_LEVEL = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "error": Log.ERROR}
+PROFILE = ""  # custom profile (not ros1/ros2)
+
+
+def to_ns(t: float) -> int:
+    """Seconds -> MCAP nanoseconds (non-finite or negative times clamp to 0)."""
+    if not math.isfinite(t) or t <= 0:
+        return 0
+    return int(round(t * 1e9))
+
+
+def _stamp(msg_ts, t: float) -> None:
+    ns = to_ns(t)
+    msg_ts.seconds, msg_ts.nanos = divmod(ns, 1_000_000_000)
+
+
+class McapSink:
+    """Writes events to one MCAP segment.
+
+    Args:
+        path: the ``.mcap`` file to create (overwritten).
+        parts: skin parts whose raw-frame channels are registered up front (others on first use).
+        metadata: session metadata, written as the MCAP metadata record ``session`` (values as JSON text).
+        recorder_info: written as the metadata record ``recorder``.
+        model_file: ``(name, bytes)`` of the touch model file, written as an attachment.
+        chunk_size: uncompressed chunk bound in bytes.
+    """
+
+    def __init__(self, path: Path, parts: tuple[str, ...], metadata: dict[str, Any], recorder_info: dict[str, Any],
+                 model_file: tuple[str, bytes] | None = None, chunk_size: int = 256 * 1024):
+        self.path = path
+        self._f = open(path, "wb")
+        self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
+        self._frame_schema = self._w.register_schema(S.SKIN_FRAME_SCHEMA_NAME, SchemaEncoding.Protobuf,
+                                                     S.skin_frame_descriptor_set())
+        self._frame_channels: dict[str, int] = {}
+        self._seq: dict[int, int] = {}
+        for part in parts:
+            self._frame_channel(part)
+        self._json_channels: dict[type, int] = {}
+        classes = json.dumps(list(TOUCH_CLASSES))
+        for cls, (topic, key) in S.JSON_TOPICS.items():
+            sid = self._w.register_schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
+                                          json.dumps(S.JSON_SCHEMAS[key]).encode())
+            self._json_channels[cls] = self._w.register_channel(topic, MessageEncoding.JSON, sid,
+                                                                metadata={"classes": classes})
+        self._face_channel = self._w.register_channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf,
+                                                      register_protobuf_schema(self._w, CompressedImage))
+        self._log_channel = self._w.register_channel(S.TOPIC_LOG, MessageEncoding.Protobuf,
+                                                     register_protobuf_schema(self._w, Log))
+        now = time.time_ns()
+        self._w.add_metadata("session", {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v))
+                                         for k, v in metadata.items()})
+        self._w.add_metadata("recorder", {k: str(v) for k, v in recorder_info.items()})
+        if model_file is not None:
+            name, data = model_file
+            self._w.add_attachment(create_time=now, log_time=now, name=name, media_type="application/json", data=data)
+        self._f.flush()
+        self.closed = False
+
+    # -- channels ---------------------------------------------------------------------------------
+    def _frame_channel(self, part: str) -> int:
+        ch = self._frame_channels.get(part)
+        if ch is None:
+            meta = {"part": part, "port_length": str(SKIN_PART_SIZES.get(part, "unknown"))}
+            ch = self._w.register_channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
+            self._frame_channels[part] = ch
+        return ch
+
+    def _next_seq(self, ch: int) -> int:
+        n = self._seq.get(ch, 0)
+        self._seq[ch] = n + 1
+        return n
+
+    # -- writing ----------------------------------------------------------------------------------
+    def frame(self, frame: SkinFrame, values: np.ndarray, flag: str = "") -> None:
+        """One raw frame, as received; ``flag`` says why it is suspect (empty when good)."""
+        part = frame.part if isinstance(frame.part, str) and frame.part else "unknown"
+        ch = self._frame_channel(part)
+        t = S._float(frame.t)
+        self._w.add_message(ch, log_time=to_ns(t), publish_time=to_ns(S._float(frame.t_receive)),
+                            sequence=self._next_seq(ch), data=S.encode_frame(frame, values, flag))
+
+    def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
+        """A JSON-encoded event; returns the MCAP sequence number used on its channel."""
+        ch = self._json_channels[type(event)]
+        d = S.event_dict(event)
+        if extra:
+            d.update(extra)
+        seq = self._next_seq(ch)
+        self._w.add_message(ch, log_time=to_ns(t), publish_time=to_ns(t_wall), sequence=seq, data=S.dumps(d))
+        return seq
+
+    def face_image(self, png: bytes, t: float, t_wall: float, sequence: int) -> None:
+        msg = CompressedImage(frame_id="face", format="png", data=bytes(png))
+        _stamp(msg.timestamp, t)
+        self._w.add_message(self._face_channel, log_time=to_ns(t), publish_time=to_ns(t_wall), sequence=sequence,
+                            data=msg.SerializeToString())
+
+    def log(self, text: str, level: str, name: str, t: float, t_wall: float) -> None:
+        msg = Log(level=LOG_LEVEL[level], message=text, name=name)
+        _stamp(msg.timestamp, t)
+        self._w.add_message(self._log_channel, log_time=to_ns(t), publish_time=to_ns(t_wall),
+                            sequence=self._next_seq(self._log_channel), data=msg.SerializeToString())
+
+    def checkpoint(self, fsync: bool = True) -> None:
+        """Close the chunk in progress and push it to disk (a trial boundary)."""
+        self._w.flush()
+        if fsync:
+            os.fsync(self._f.fileno())
+
+    def abandon(self) -> None:
+        """Close the file without the summary section (what a killed process leaves)."""
+        if not self.closed:
+            self.closed = True
+            self._f.close()
+
+    def close(self, summary: dict[str, Any] | None = None) -> None:
+        """Write the closing metadata, the summary section and the footer."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            if summary:
+                self._w.add_metadata("session_end", {k: str(v) for k, v in summary.items()})
+            self._w.finish()
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        finally:
+            self._f.close()

@@ -1,0 +1,518 @@
+"""The Rerun side of the recorder: one ``session[.resume-n].rrd`` per segment, plus an optional live viewer.
+
+Entity tree (docs/recording.md)::
+
+    /skin/<part>/taxels        Points2D on the part's layout: positions static, colours + radii per frame
+    /skin/<part>/outline       triangle outlines (static);  /skin/<part>/label  part name (static)
+    /skin/<part>/raw           Tensor (triangle x offset) of the raw port vector, every frame
+    /skin/<part>/activation    Scalars: peak normalised taxel value per frame (0..1)
+    /skin/<part>/bad_frames    TextLog + AnyValues of frames the recorder flagged (values as received)
+    /perception/contacts       AnyValues per contact (+ /pressure, /duration, /area series)
+    /perception/feature_space  contacts as points (x = pressure * scale, y = -duration) over the
+                               class Gaussians (1 and 2 sigma ellipses, static)
+    /perception/posterior/<class>, /perception/posterior/threshold   series
+    /perception/posterior_bar  BarChart of the posterior
+    /action/decision           TextLog + AnyValues (touch, confidence, contacts_used, instructed, correct, emotion)
+    /environment/face          EncodedImage (PNG) + AnyValues (emotion, LED codes, commands)
+    /protocol/trial            TextLog + AnyValues at trial start and end
+    /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
+
+Frames are batched per part and sent with ``send_columns`` (one chunk per batch); low-rate events go
+through ``log``. The file stream is the source of truth; a live viewer gets its own stream with the
+same recording id, fed by a worker thread through a bounded queue that drops (and counts) when the
+viewer is down or slow, so recording never waits on it.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import re
+import threading
+from datetime import timedelta
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.components as rrc
+import rerun.encodings as rre
+
+from face_renderer.events import FaceChange
+from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
+from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, StreamGap
+from perception.layout import taxel_layout
+from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+
+from . import style
+from .schemas import jsonable
+
+APPLICATION_ID = "touch_emotion"
+#: Rows of frames per ``send_columns`` chunk (per part); tensors must stay well below ~1000 rows per chunk.
+DEFAULT_FRAME_BATCH = 50
+#: Feature-space extent (pressure, duration s) drawn when there is no model to size it from.
+_DEFAULT_FEATURE_RANGE = (1.0, 2.0)
+
+Times = tuple[tuple[str, str, float], ...]
+
+
+def safe_name(s: Any) -> str:
+    """An entity-path-safe version of a part or class name."""
+    out = re.sub(r"[^A-Za-z0-9_\-]", "_", str(s))
+    return out or "unknown"
+
+
+# --- batched tensors ----------------------------------------------------------------------------
+_UNION_CODE = {np.dtype(np.uint8): 1, np.dtype(np.float32): 10}
+
+
+class _ArrowBatch:
+    def __init__(self, arr: pa.Array):
+        self._arr = arr
+
+    def as_arrow_array(self) -> pa.Array:
+        return self._arr
+
+
+def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.ComponentColumn:
+    """One ``Tensor`` per row of ``batch`` (N, *shape), built as an Arrow column.
+
+    ``rr.Tensor.columns`` cannot batch tensors (rerun-io/rerun#8361), so the TensorData struct column
+    is assembled directly with the exact union type the SDK itself produces.
+    """
+    n, shape = batch.shape[0], batch.shape[1:]
+    code = _UNION_CODE[batch.dtype]
+    proto = rrc.TensorDataBatch(rre.TensorData(array=np.zeros(shape, batch.dtype), dim_names=list(dim_names)))
+    st = proto.as_arrow_array().type
+    ut = st.field("buffer").type
+    per = int(np.prod(shape))
+    offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
+    shape_arr = pa.ListArray.from_arrays(offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()),
+                                         type=st.field("shape").type)
+    names_arr = pa.ListArray.from_arrays(offsets, pa.array(list(dim_names) * n, pa.string()),
+                                         type=st.field("names").type)
+    children = []
+    for i in range(ut.num_fields):
+        f = ut.field(i)
+        if i == code:
+            children.append(pa.ListArray.from_arrays(np.arange(0, (n + 1) * per, per, dtype=np.int32),
+                                                     pa.array(batch.reshape(-1)), type=f.type))
+        else:
+            children.append(pa.array([], f.type))
+    buf = pa.Array.from_buffers(ut, n, [None, pa.py_buffer(np.full(n, code, np.int8)),
+                                        pa.py_buffer(np.arange(n, dtype=np.int32))], children=children)
+    data = pa.StructArray.from_arrays([shape_arr, names_arr, buf], fields=list(st))
+    return rr.ComponentColumn(rr.Tensor.descriptor_data(), _ArrowBatch(data))
+
+
+# --- frame buffers ------------------------------------------------------------------------------
+class _PartBuffer:
+    """Pre-allocated rows of one part's frames waiting to be sent as one chunk."""
+
+    def __init__(self, part: str, capacity: int):
+        n = SKIN_PART_SIZES[part]
+        self.values = np.zeros((capacity, n), np.float32)
+        self.seq = np.zeros(capacity, np.int64)
+        self.t = np.zeros(capacity, np.float64)
+        self.t_receive = np.zeros(capacity, np.float64)
+        self.trial = np.zeros(capacity, np.int64)
+        self.count = 0
+
+    def full(self) -> bool:
+        return self.count == self.values.shape[0]
+
+
+# --- the sink -----------------------------------------------------------------------------------
+class RerunSink:
+    """Writes one segment's ``.rrd`` (and optionally streams to a live viewer).
+
+    Args:
+        path: ``.rrd`` file to create.
+        recording_id: Rerun recording id (the session id: every segment of a session shares it, so
+            the viewer merges them into one recording).
+        parts: skin parts to set up (static layout drawn up front; others on first frame).
+        metadata: session metadata, stored as recording properties.
+        model: touch model to draw in the feature space (duck-typed: ``classes``, ``features``,
+            ``means_`` (K, d), ``covariances_`` (K, d, d)); None draws no class Gaussians.
+        blueprint: default blueprint stored in the file.
+        viewer: None, a gRPC URL (``rerun+http://127.0.0.1:9876/proxy``) of a running viewer, or
+            ``"serve:<port>"`` to host a gRPC server on 127.0.0.1 that a viewer can connect to.
+        frame_batch: frames per part per chunk.
+    """
+
+    def __init__(self, path: Path, recording_id: str, parts: tuple[str, ...], metadata: dict[str, Any],
+                 model: Any = None, blueprint: Any = None, viewer: str | None = None,
+                 frame_batch: int = DEFAULT_FRAME_BATCH, recording_name: str | None = None):
+        self.path = path
+        self.frame_batch = int(frame_batch)
+        batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
+        self.rec.set_sinks(rr.FileSink(str(path)), default_blueprint=blueprint)
+        self._viewer: _ViewerRelay | None = None
+        if viewer:
+            self._viewer = _ViewerRelay(recording_id, viewer, blueprint, batcher)
+        self._buffers: dict[str, _PartBuffer] = {}
+        self._drawn_parts: set[str] = set()
+        self._feature_scale = 1.0
+        self.bad_frames = 0
+        self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
+        props = _flat_properties(metadata)
+        if props:
+            self._emit(lambda rec: rec.send_property("session", rr.AnyValues(**props)))
+        self._setup_static(parts, model)
+
+    # -- plumbing ---------------------------------------------------------------------------------
+    def _emit(self, fn: Callable[[rr.RecordingStream], None]) -> None:
+        fn(self.rec)
+        if self._viewer is not None:
+            self._viewer.submit(fn)
+
+    def _log(self, path: str, times: Times, *archetypes: Any, static: bool = False) -> None:
+        def fn(rec: rr.RecordingStream) -> None:
+            if static:
+                rec.log(path, *archetypes, static=True)
+                return
+            rec.reset_time()
+            for name, kind, value in times:
+                rec.set_time(name, **{kind: value})
+            rec.log(path, *archetypes)
+        self._emit(fn)
+
+    def _columns(self, path: str, indexes: list[Any], columns: Any) -> None:
+        self._emit(lambda rec: rec.send_columns(path, indexes=indexes, columns=columns))
+
+    # -- static drawing ---------------------------------------------------------------------------
+    def _setup_static(self, parts: tuple[str, ...], model: Any) -> None:
+        for part in parts:
+            self._draw_part(part)
+        for cls in TOUCH_CLASSES:
+            self._log(f"/perception/posterior/{cls}", (), rr.SeriesLines(names=cls, colors=style.class_color(cls),
+                                                                          widths=2.0), static=True)
+        self._log("/perception/posterior/threshold", (),
+                  rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0), static=True)
+        for name in ("pressure", "duration", "area"):
+            self._log(f"/perception/contacts/{name}", (), rr.SeriesPoints(names=name, marker_sizes=4.0), static=True)
+        self._draw_feature_space(model)
+
+    def _draw_part(self, part: str) -> None:
+        if part in self._drawn_parts or part not in SKIN_PART_SIZES:
+            return
+        self._drawn_parts.add(part)
+        layout = taxel_layout(part)
+        ox, oy = style.BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
+        base = f"/skin/{part}"
+        # flip the layout's y-up into the view's y-down and place the part on the body map
+        self._log(base, (), rr.Transform3D(translation=[ox, oy, 0.0], mat3x3=np.diag([1.0, -1.0, 1.0])), static=True)
+        self._log(f"{base}/taxels", (), rr.Points2D(layout.positions[layout.taxel]), static=True)
+        if len(layout.outlines):
+            strips = np.concatenate([layout.outlines, layout.outlines[:, :1]], axis=1)
+            self._log(f"{base}/outline", (), rr.LineStrips2D(strips, colors=(90, 90, 100), radii=0.25), static=True)
+        pos = layout.positions[layout.taxel]
+        top = float(pos[:, 1].max()) + 12.0
+        self._log(f"{base}/label", (), rr.Points2D([[float(pos[:, 0].mean()), top]], labels=[part.replace("_", " ")],
+                                                   radii=0.1, colors=(220, 220, 220), show_labels=True), static=True)
+        self._log(f"{base}/activation", (), rr.SeriesLines(names=part, widths=1.5), static=True)
+
+    def _draw_feature_space(self, model: Any) -> None:
+        means, covs, feats, classes = None, None, (), ()
+        if model is not None:
+            try:
+                feats = tuple(model.features)
+                classes = tuple(model.classes)
+                means = np.asarray(model.means_, dtype=float)
+                covs = np.asarray(model.covariances_, dtype=float)
+            except (AttributeError, TypeError, ValueError):
+                means = None
+        pi = feats.index("pressure") if "pressure" in feats else None
+        di = feats.index("duration") if "duration" in feats else None
+        pmax, dmax = _DEFAULT_FEATURE_RANGE
+        if means is not None:
+            sd = np.sqrt(np.maximum(np.einsum("kii->ki", covs.reshape(len(means), len(feats), len(feats))), 0))
+            if pi is not None:
+                pmax = max(0.2, float(np.max(means[:, pi] + 2.5 * sd[:, pi])))
+            if di is not None:
+                dmax = max(0.2, float(np.max(means[:, di] + 2.5 * sd[:, di])))
+        scale = dmax / pmax
+        self._feature_scale = scale
+        root = "/perception/feature_space"
+
+        def xy(p: np.ndarray, d: np.ndarray) -> np.ndarray:
+            return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
+
+        # axes with ticks
+        axes = [xy([0, pmax], [0, 0]), xy([0, 0], [0, dmax])]
+        self._log(f"{root}/axes", (), rr.LineStrips2D(axes, colors=(160, 160, 160), radii=0.004 * dmax), static=True)
+        pticks = _nice_ticks(pmax)
+        dticks = _nice_ticks(dmax)
+        tick_pos = np.concatenate([xy(pticks, np.full(len(pticks), -0.04 * dmax)),
+                                   xy(np.full(len(dticks), -0.06 * pmax), dticks)])
+        tick_lab = [f"{v:g}" for v in pticks] + [f"{v:g} s" for v in dticks]
+        self._log(f"{root}/ticks", (), rr.Points2D(tick_pos, labels=tick_lab, radii=0.002 * dmax,
+                                                   colors=(160, 160, 160), show_labels=True), static=True)
+        self._log(f"{root}/axis_labels", (), rr.Points2D(
+            np.concatenate([xy([pmax * 0.5], [-0.1 * dmax]), xy([-0.16 * pmax], [dmax * 1.04])]),
+            labels=["pressure (normalised)", "duration (s)"], radii=0.002 * dmax, colors=(200, 200, 200),
+            show_labels=True), static=True)
+        self._log(root, (), rr.AnyValues(x_scale=scale, x_feature="pressure", y_feature="duration (negated)"),
+                  static=True)
+        if means is None or (pi is None and di is None):
+            return
+        for k, cls in enumerate(classes):
+            strips = []
+            mean = means[k]
+            cov = covs[k]
+            if pi is not None and di is not None:
+                c2 = cov[np.ix_([pi, di], [pi, di])]
+                w, v = np.linalg.eigh(c2)
+                ang = np.linspace(0, 2 * np.pi, 73)
+                circle = np.stack([np.cos(ang), np.sin(ang)], -1)
+                for n_sd in (1.0, 2.0):
+                    pts = mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T
+                    strips.append(xy(pts[:, 0], pts[:, 1]))
+            elif pi is not None:  # pressure only: vertical bands at mean +- 1, 2 sd
+                s = math.sqrt(max(cov[pi, pi], 0))
+                for n_sd in (-2, -1, 1, 2):
+                    p = mean[pi] + n_sd * s
+                    strips.append(xy([p, p], [0, dmax]))
+            else:  # duration only: horizontal bands
+                s = math.sqrt(max(cov[di, di], 0))
+                for n_sd in (-2, -1, 1, 2):
+                    d = mean[di] + n_sd * s
+                    strips.append(xy([0, pmax], [d, d]))
+            color = style.class_color(cls)
+            centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
+            self._log(f"{root}/classes/{safe_name(cls)}", (),
+                      rr.LineStrips2D(strips, colors=color, radii=0.006 * dmax, labels=[cls] + [""] * (len(strips) - 1)),
+                      static=True)
+            self._log(f"{root}/classes/{safe_name(cls)}/mean", (),
+                      rr.Points2D(centre, colors=color, radii=0.012 * dmax, labels=[cls], show_labels=True),
+                      static=True)
+
+    # -- frames -----------------------------------------------------------------------------------
+    def frame(self, part: str, seq: int, t: float, t_receive: float, session_time: float, trial: int,
+              values: np.ndarray) -> None:
+        """Buffer one good frame (length checked by the caller); sends a chunk when the buffer fills."""
+        buf = self._buffers.get(part)
+        if buf is None:
+            self._draw_part(part)
+            buf = self._buffers[part] = _PartBuffer(part, self.frame_batch)
+        i = buf.count
+        buf.values[i] = values
+        buf.seq[i] = seq
+        buf.t[i] = session_time
+        buf.t_receive[i] = t_receive
+        buf.trial[i] = trial
+        buf.count = i + 1
+        if buf.full():
+            self._send_part(part, buf)
+
+    def flush_frames(self) -> None:
+        for part, buf in self._buffers.items():
+            if buf.count:
+                self._send_part(part, buf)
+
+    def _send_part(self, part: str, buf: _PartBuffer) -> None:
+        k = buf.count
+        layout = taxel_layout(part)
+        vals = buf.values[:k]
+        idx = [rr.TimeColumn("frame", sequence=buf.seq[:k].copy()),
+               rr.TimeColumn("session_time", duration=buf.t[:k].copy()),
+               rr.TimeColumn("wall_time", timestamp=buf.t_receive[:k].copy()),
+               rr.TimeColumn("trial", sequence=buf.trial[:k].copy())]
+        tax = vals[:, layout.taxel]
+        level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
+        n = tax.shape[1]
+        base = f"/skin/{part}"
+        self._columns(f"{base}/taxels", idx, rr.Points2D.columns(
+            colors=style.VALUE_RGBA[level].reshape(-1), radii=style.VALUE_RADIUS[level].reshape(-1)).partition([n] * k))
+        with np.errstate(invalid="ignore"):
+            u8 = vals.astype(np.uint8)
+        raw = u8 if np.array_equal(u8, vals) else vals.copy()
+        self._columns(f"{base}/raw", idx,
+                      [tensor_column(raw.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
+        self._columns(f"{base}/activation", idx, rr.Scalars.columns(scalars=tax.max(axis=1) / style.FULL_SCALE))
+        buf.count = 0
+
+    def bad_frame(self, part: str, seq: int, times: Times, values: np.ndarray, reason: str) -> None:
+        """A frame the recorder flagged: logged as text plus its values as received (never dropped)."""
+        self.bad_frames += 1
+        path = f"/skin/{safe_name(part)}/bad_frames"
+        vals = [float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1)]
+        self._log(path, times, rr.TextLog(f"bad frame seq {seq}: {reason}", level=rr.TextLogLevel.WARN),
+                  rr.AnyValues(seq=int(seq), count=len(vals), reason=reason, values=vals if vals else None))
+
+    # -- events -----------------------------------------------------------------------------------
+    def contact(self, c: Contact, times: Times, instructed: str | None) -> None:
+        self._log("/perception/contacts", times, rr.AnyValues(
+            part=c.part, index=int(c.index), pressure=float(c.pressure), duration=float(c.duration),
+            peak=float(c.peak), area=int(c.area), t_start=float(c.t_start), t_end=float(c.t_end),
+            truncated=bool(c.truncated)))
+        for name in ("pressure", "duration", "area"):
+            self._log(f"/perception/contacts/{name}", times, rr.Scalars(float(getattr(c, name))))
+        pos = [[float(c.pressure) * self._feature_scale, -float(c.duration)]]
+        self._log("/perception/feature_space/contacts", times, rr.Points2D(
+            pos, colors=style.class_color(instructed), radii=-5.0, labels=[f"#{c.index}"], show_labels=False))
+        if c.part in SKIN_PART_SIZES:
+            cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2]
+            if cen.size == 2 and np.all(np.isfinite(cen)):
+                self._log(f"/skin/{c.part}/contact", times, rr.Points2D(
+                    [cen], radii=-6.0, colors=(80, 220, 255), labels=[f"#{c.index} p={c.pressure:.2f} "
+                                                                      f"d={c.duration:.2f}s"], show_labels=True))
+
+    def trial_prior(self, times: Times, threshold: float) -> None:
+        """At a trial start: the uniform prior, so each trial's posterior curve starts from 1/K."""
+        k = len(TOUCH_CLASSES)
+        for cls in TOUCH_CLASSES:
+            self._log(f"/perception/posterior/{cls}", times, rr.Scalars(1.0 / k))
+        self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
+        self._log("/perception/posterior_bar", times, rr.BarChart(np.full(k, 1.0 / k)))
+
+    def posterior(self, u: PosteriorUpdate, times: Times, threshold: float | None) -> None:
+        post = np.asarray(u.posterior, dtype=float).reshape(-1)
+        for cls, p in zip(TOUCH_CLASSES, post):
+            self._log(f"/perception/posterior/{cls}", times, rr.Scalars(float(p)))
+        if threshold is not None:
+            self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
+        self._log("/perception/posterior_bar", times, rr.BarChart(post))
+
+    def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None) -> None:
+        if d.touch is None:
+            text = (f"trial {d.trial}: undecided after {d.contacts_used} contacts "
+                    f"(max p={d.confidence:.2f} < {d.threshold:g})")
+        else:
+            text = f"trial {d.trial}: decided {d.touch} (p={d.confidence:.2f}, {d.contacts_used} contacts)"
+        if instructed is not None:
+            text += f"; instructed {instructed}: " + ("correct" if correct else "WRONG")
+        level = rr.TextLogLevel.INFO if correct is not False else rr.TextLogLevel.WARN
+        self._log("/action/decision", times, rr.TextLog(text, level=level), rr.AnyValues(
+            trial=int(d.trial), touch=d.touch or "undecided", confidence=float(d.confidence),
+            contacts_used=int(d.contacts_used), threshold=float(d.threshold), forced=bool(d.forced),
+            instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))
+
+    def face(self, f: FaceChange, times: Times) -> None:
+        self._log("/environment/face", times, rr.EncodedImage(contents=bytes(f.png), media_type="image/png"),
+                  rr.AnyValues(emotion=f.emotion, expression=f.expression, leb=int(f.leb), reb=int(f.reb),
+                               mou=int(f.mou), eli=int(f.eli), commands=list(f.commands) or None))
+
+    def trial_start(self, e: TrialStart, times: Times) -> None:
+        self._log("/protocol/trial", times, rr.TextLog(
+            f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
+            level=rr.TextLogLevel.INFO), rr.AnyValues(trial=int(e.trial), phase="start",
+                                                      instructed=e.instructed or "none",
+                                                      threshold=float(e.threshold)))
+        self.trial_prior(times, e.threshold)
+
+    def trial_end(self, e: TrialEnd, times: Times) -> None:
+        outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"
+        ok = "" if e.correct is None else ("; correct" if e.correct else "; WRONG")
+        self._log("/protocol/trial", times, rr.TextLog(
+            f"trial {e.trial} end: {outcome} -> {e.emotion}{ok} ({e.contacts_used} contacts, "
+            f"{e.t - e.t_start:.2f} s)", level=rr.TextLogLevel.INFO if e.correct is not False else rr.TextLogLevel.WARN),
+            rr.AnyValues(trial=int(e.trial), phase="end", decided=e.decided or "undecided", emotion=e.emotion,
+                         correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced)))
+        self._log("/action/decision", times, rr.AnyValues(emotion=e.emotion))
+
+    def annotation(self, text: str, level: str, times: Times) -> None:
+        lv = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,
+              "debug": rr.TextLogLevel.DEBUG}[level]
+        self._log("/annotations", times, rr.TextLog(text, level=lv))
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    def checkpoint(self) -> None:
+        """Send every buffered frame and wait until the file has it (a trial boundary)."""
+        self.flush_frames()
+        self.rec.flush(timeout_sec=30.0)
+        if self._viewer is not None:
+            self._viewer.submit(lambda rec: rec.flush(timeout_sec=0.0))
+
+    def close(self) -> None:
+        self.flush_frames()
+        self.rec.flush(timeout_sec=60.0)
+        self.rec.disconnect()
+        if self._viewer is not None:
+            self._viewer.close()
+
+    @property
+    def viewer_dropped(self) -> int:
+        return self._viewer.dropped if self._viewer is not None else 0
+
+
+class _ViewerRelay:
+    """A second stream (same recording id) to a live viewer, driven by a worker thread.
+
+    ``submit`` never blocks: when the queue is full (viewer down or slow) the call is dropped and
+    counted. The file stream is unaffected either way.
+    """
+
+    def __init__(self, recording_id: str, viewer: str, blueprint: Any, batcher: Any, max_pending: int = 2000):
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
+        if viewer.startswith("serve:"):
+            port = int(viewer.split(":", 1)[1])
+            self.sink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port, server_memory_limit="512MiB")
+        else:
+            self.sink = rr.GrpcSink(viewer)
+        self.rec.set_sinks(self.sink, default_blueprint=blueprint)
+        self.dropped = 0
+        self._q: queue.Queue = queue.Queue(maxsize=max_pending)
+        self._thread = threading.Thread(target=self._run, name="rerun-viewer-relay", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable[[rr.RecordingStream], None]) -> None:
+        try:
+            self._q.put_nowait(fn)
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            fn = self._q.get()
+            if fn is None:
+                break
+            try:
+                fn(self.rec)
+            except Exception:  # a viewer problem must never reach the recording
+                self.dropped += 1
+
+    def close(self) -> None:
+        # hand the shutdown to the worker; a dead viewer can take seconds to give up, so do not wait
+        try:
+            self._q.put_nowait(None)
+        except queue.Full:
+            pass
+        threading.Thread(target=self._disconnect, daemon=True).start()
+
+    def _disconnect(self) -> None:
+        self._thread.join(timeout=10.0)
+        try:
+            self.rec.disconnect()
+        except Exception:
+            pass
+
+
+def _nice_ticks(vmax: float) -> np.ndarray:
+    step = 10 ** math.floor(math.log10(vmax / 4)) if vmax > 0 else 1.0
+    for m in (1, 2, 2.5, 5, 10):
+        if vmax / (step * m) <= 5:
+            step *= m
+            break
+    return np.arange(step, vmax + 1e-9, step)
+
+
+def _flat_properties(metadata: dict[str, Any]) -> dict[str, Any]:
+    """Metadata as AnyValues-friendly values: scalars and flat lists as is, anything nested as JSON text."""
+    import json
+
+    out: dict[str, Any] = {}
+    for k, v in jsonable(metadata).items():
+        key = safe_name(k)
+        if v is None:
+            continue
+        if isinstance(v, (str, int, float, bool)):
+            out[key] = v
+        elif isinstance(v, list) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            out[key] = [float(x) for x in v]
+        elif isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+            out[key] = v
+        else:
+            out[key] = json.dumps(v)
+    return out

@@ -1,0 +1,482 @@
+"""``SessionRecorder``: every event of a session to ``session.rrd``, ``session.mcap`` and ``trials.jsonl``.
+
+The recorder is the one consumer of the pipeline's typed events (``record(event)`` dispatches on
+the event's type). It checks the folder before anything starts, writes each frame to both files as
+received (flagging bad ones rather than dropping them), and makes each trial end a durable commit
+point: the MCAP chunk is closed and fsynced, the Rerun stream is flushed to its file, and only then
+is the trial's journal line appended and fsynced. A killed process therefore loses at most the
+trial in progress.
+
+Timelines: ``frame`` (the frame's sequence number; other events get the latest frame seen),
+``session_time`` (source time minus the session's time origin: 0 for a source clock that starts
+near 0, the first event's time for an epoch clock), ``wall_time`` (frames: receive time; other
+events: mapped from the source clock through the latest frame), ``trial`` (current trial number, 0
+before the first) and ``contact`` (contact index, on contact and posterior events).
+"""
+from __future__ import annotations
+
+import math
+import os
+import platform
+import tempfile
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from face_renderer.events import FaceChange
+from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
+from perception.errors import BadInputError, ConfigError, RecordingError
+from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
+from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+
+from . import folder as F
+from .blueprint import default_blueprint
+from .journal import TrialJournal, trial_record
+from .mcap_sink import McapSink
+from .rerun_sink import DEFAULT_FRAME_BATCH, RerunSink, safe_name
+from .schemas import SCHEMA_VERSION, jsonable
+
+STATUSES = ("completed", "aborted", "interrupted")
+#: A source time above this is taken as seconds since the Unix epoch (live clocks), not a session clock.
+EPOCH_CLOCK_THRESHOLD = 1e8
+
+
+class SessionRecorder:
+    """Records one session (or one resumed segment of it) into ``session_dir``.
+
+    Args:
+        session_dir: the session folder (created if missing).
+        metadata: JSON-serialisable session metadata (pseudonym, protocol, seeds, ...); merged with
+            ``SessionStart.metadata`` when that event arrives.
+        model: the touch model in use (duck-typed ``classes``, ``features``, ``means_``,
+            ``covariances_``; ``save(path)`` to attach its file to the MCAP), the path of a model
+            file (loaded with ``perception.model.TouchModel.load`` for drawing, attached as is), or None.
+        viewer: optional live viewer: a gRPC URL of a running viewer, ``True`` for the default
+            ``rerun+http://127.0.0.1:9876/proxy``, or ``"serve:<port>"`` to host a server on
+            127.0.0.1. It can never stall recording (see ``rerun_sink``).
+        session_id: session id (also the Rerun recording id); default ``metadata["session_id"]`` or
+            a new UUID. A resumed session keeps the id in ``session.json``.
+        parts: skin parts to lay out up front (frames of other known parts are accepted too).
+        resume: continue the session already in ``session_dir`` as a new segment
+            (``session.resume-<n>.rrd/.mcap``). Without it, a folder holding a session is refused.
+        model_file: path of the model file to attach (default: ``model.save`` into a temp file).
+        frame_batch: frames per part per Rerun chunk (latency of the live view, loss on a crash).
+        mcap_chunk_size: bound of an MCAP chunk in bytes (uncompressed).
+        min_free_bytes: refuse to start with less free disk space.
+        fsync: fsync the MCAP segment at each trial end (the journal is always fsynced).
+
+    Raises:
+        RecordingError: folder not writable, not enough space, in use, or holding another session.
+    """
+
+    def __init__(self, session_dir: str | os.PathLike, metadata: dict[str, Any] | None = None, model: Any = None,
+                 viewer: str | None = None, *, session_id: str | None = None,
+                 parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
+                 model_file: str | os.PathLike | None = None, frame_batch: int = DEFAULT_FRAME_BATCH,
+                 mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
+                 fsync: bool = True):
+        self.folder = Path(session_dir)
+        if isinstance(model, (str, os.PathLike)):
+            model_file = model_file or model
+            model = _load_model(Path(model))
+        if viewer is True:
+            viewer = "rerun+http://127.0.0.1:9876/proxy"
+        elif viewer is False:
+            viewer = None
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        unknown = [p for p in parts if p not in SKIN_PART_SIZES]
+        if unknown:
+            raise ConfigError(f"unknown skin part(s) {', '.join(unknown)}; known: {', '.join(SKIN_PART_SIZES)}")
+        F.preflight(self.folder, min_free_bytes)
+        self._lock = F.WriterLock(self.folder)
+        self._lock.acquire()
+        try:
+            self._open(session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size)
+        except BaseException:
+            self._lock.release()
+            raise
+        self._fsync = fsync
+        self.closed = False
+
+    # -- opening ----------------------------------------------------------------------------------
+    def _open(self, session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size) -> None:
+        existing = F.read_session_json(self.folder)
+        segs = {i for i, _ in F.list_segments(self.folder, "mcap")} | {i for i, _ in F.list_segments(self.folder, "rrd")}
+        if existing is None and not segs:
+            self.segment = 0
+            self.session_id = str(session_id or self.metadata.get("session_id") or uuid.uuid4().hex)
+            self._json: dict[str, Any] = {"session_id": self.session_id, "segments": [], "trials_completed": 0}
+            self._t_origin: float | None = None
+        else:
+            if not resume:
+                what = f"session {existing.get('session_id')} ({existing.get('status')})" if existing else "recordings"
+                raise RecordingError(f"{self.folder} already holds {what}; resume it or choose a new folder")
+            if existing is None:
+                raise RecordingError(f"{self.folder} has recordings but no session.json; cannot resume it")
+            if existing.get("status") == "completed":
+                raise RecordingError(f"session {existing.get('session_id')} in {self.folder} is completed; "
+                                     "record a new session in a new folder")
+            self.session_id = str(existing["session_id"])
+            if session_id is not None and str(session_id) != self.session_id:
+                raise RecordingError(f"{self.folder} holds session {self.session_id}, not {session_id}")
+            for seg in existing.get("segments", []):
+                if seg.get("status") == "running":  # its writer died (we hold the lock now)
+                    seg["status"] = "interrupted"
+            self.segment = max(segs | {len(existing.get("segments", [])) - 1}) + 1
+            self._json = existing
+            self._t_origin = existing.get("t_origin")
+            self.metadata = {**{k: v for k, v in existing.items() if k not in _RESERVED}, **self.metadata}
+        self.t_wall_start = time.time()
+        rrd = self.folder / F.segment_name(self.segment, "rrd")
+        mcap = self.folder / F.segment_name(self.segment, "mcap")
+        self._json.update({k: v for k, v in jsonable(self.metadata).items() if k not in _RESERVED})
+        self._json["status"] = "running"
+        self._json.setdefault("t_start_wall", self.t_wall_start)
+        self._json["t_end_wall"] = None
+        self._json["t_origin"] = self._t_origin
+        self._json["segments"].append({"index": self.segment, "rrd": rrd.name, "mcap": mcap.name, "status": "running",
+                                       "t_start_wall": self.t_wall_start, "t_end_wall": None, "trials": 0})
+        self._json["recorder"] = self._recorder_info(parts)
+        self._write_json()
+        self.stats: dict[str, int] = {"frames": 0, "bad_frames_flagged": 0, "trials": 0}
+        self._instructed: str | None = None
+        self._threshold: float | None = None
+        self._trial = 0
+        self._last_seq: int | None = None
+        self._last_frame_clock: tuple[float, float] | None = None  # (t, t_receive) of the latest good frame
+        self._last_t = 0.0
+        self._end_status: str | None = None
+        self._frame_trial = 0
+        attach = _model_file(model, model_file)
+        try:
+            self.mcap = McapSink(mcap, parts, self.metadata, {**self._json["recorder"], "segment": self.segment},
+                                 attach, chunk_size=mcap_chunk_size)
+            name = str(self.metadata.get("pseudonym") or self.metadata.get("participant") or "")
+            self.rerun = RerunSink(rrd, self.session_id, parts, self.metadata, model=model,
+                                   blueprint=default_blueprint(parts), viewer=viewer, frame_batch=frame_batch,
+                                   recording_name=f"{name} {self.session_id}".strip() +
+                                   (f" (resume {self.segment})" if self.segment else ""))
+            self.journal = TrialJournal(self.folder / F.JOURNAL)
+        except OSError as e:
+            raise RecordingError(f"cannot create the recordings in {self.folder}: {e.strerror or e}") from None
+
+    def _recorder_info(self, parts: tuple[str, ...]) -> dict[str, Any]:
+        import mcap
+        import rerun
+
+        return {"schema_version": SCHEMA_VERSION, "rerun_sdk": rerun.__version__,
+                "mcap": getattr(mcap, "__version__", "1.6.0"), "numpy": np.__version__,
+                "python": platform.python_version(), "parts": list(parts), "classes": list(TOUCH_CLASSES),
+                "time_origin_rule": f"t_origin = first event time if > {EPOCH_CLOCK_THRESHOLD:g} s else 0"}
+
+    def _write_json(self) -> None:
+        try:
+            F.write_session_json(self.folder, self._json)
+        except OSError as e:
+            raise RecordingError(f"cannot write {self.folder / F.SESSION_JSON}: {e.strerror or e}") from None
+
+    # -- time -------------------------------------------------------------------------------------
+    def _clock(self, t: float) -> float:
+        """A usable source time for ``t`` (non-finite -> the latest known time)."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            return self._last_t
+        if not math.isfinite(t):
+            return self._last_t
+        if self._t_origin is None:
+            self._t_origin = t if t > EPOCH_CLOCK_THRESHOLD else 0.0
+            self._json["t_origin"] = self._t_origin
+        self._last_t = t
+        return t
+
+    def _wall(self, t: float) -> float:
+        if self._last_frame_clock is not None:
+            ft, fw = self._last_frame_clock
+            return fw + (t - ft)
+        return time.time()
+
+    def _times(self, t: float, contact: int | None = None) -> tuple:
+        times = []
+        if self._last_seq is not None:
+            times.append(("frame", "sequence", self._last_seq))
+        times += [("session_time", "duration", t - (self._t_origin or 0.0)),
+                  ("wall_time", "timestamp", self._wall(t)), ("trial", "sequence", self._trial)]
+        if contact is not None:
+            times.append(("contact", "sequence", int(contact)))
+        return tuple(times)
+
+    # -- the one entry point ----------------------------------------------------------------------
+    def record(self, event: Any) -> None:
+        """Record one event of any pipeline type.
+
+        Raises:
+            BadInputError: ``event`` is not one of the event types (nothing is written).
+            RecordingError: the recording could not be written (e.g. disk full); what was written
+                before (every completed trial) stays readable.
+        """
+        if self.closed:
+            raise RecordingError(f"the recorder of {self.folder} is closed")
+        handler = _HANDLERS.get(type(event))
+        if handler is None:
+            raise BadInputError(f"cannot record a {type(event).__name__}: not a session event")
+        try:
+            handler(self, event)
+        except OSError as e:
+            reason = "disk full" if e.errno == 28 else (e.strerror or str(e))
+            raise RecordingError(f"recording to {self.folder} failed: {reason}; "
+                                 f"{self.stats['trials']} completed trials are safe") from None
+
+    # -- handlers ---------------------------------------------------------------------------------
+    def _on_frame(self, f: SkinFrame) -> None:
+        values, flag = _check_frame(f)
+        self.mcap.frame(f, values, flag)
+        self.stats["frames"] += 1
+        t = self._clock(f.t)
+        try:
+            seq = int(f.seq)
+        except (TypeError, ValueError, OverflowError):
+            seq, flag = -1, flag or "sequence number is not an integer"
+        if flag:
+            self.stats["bad_frames_flagged"] += 1
+            times = self._times(t)
+            self.rerun.bad_frame(str(f.part), seq, times, values, flag)
+            self.mcap.log(f"bad frame {f.part} seq {seq}: {flag}", "warning", "recorder", t, self._wall(t))
+            return
+        t_receive = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
+        self._last_seq = seq if self._last_seq is None else max(self._last_seq, seq)
+        self._last_frame_clock = (t, t_receive)
+        self.rerun.frame(f.part, seq, t, t_receive, t - (self._t_origin or 0.0), self._trial, values)
+
+    def _on_contact(self, c: Contact) -> None:
+        t = self._clock(c.t_end)
+        self.mcap.event(c, t, self._wall(t))
+        self.rerun.contact(c, self._times(t, contact=c.index), self._instructed)
+
+    def _on_posterior(self, u: PosteriorUpdate) -> None:
+        t = self._clock(u.t)
+        self.mcap.event(u, t, self._wall(t))
+        self.rerun.posterior(u, self._times(t, contact=u.contact_index), self._threshold)
+
+    def _on_decision(self, d: Decision) -> None:
+        t = self._clock(d.t)
+        instructed = self._instructed if d.trial == self._trial else None
+        correct = None if instructed is None else (not d.forced and d.touch == instructed)
+        self.mcap.event(d, t, self._wall(t), extra={"instructed": instructed, "correct": correct})
+        text = (f"trial {d.trial}: " + (f"decided {d.touch}" if d.touch else "undecided") +
+                f" p={d.confidence:.2f} after {d.contacts_used} contacts" +
+                ("" if instructed is None else f"; instructed {instructed}: {'correct' if correct else 'wrong'}"))
+        self.mcap.log(text, "info" if correct is not False else "warning", "decision", t, self._wall(t))
+        self.rerun.decision(d, self._times(t), instructed, correct)
+
+    def _on_face(self, f: FaceChange) -> None:
+        t = self._clock(f.t)
+        seq = self.mcap.event(f, t, self._wall(t))
+        self.mcap.face_image(f.png, t, self._wall(t), seq)
+        self.rerun.face(f, self._times(t))
+
+    def _on_trial_start(self, e: TrialStart) -> None:
+        t = self._clock(e.t)
+        self._trial, self._instructed, self._threshold = int(e.trial), e.instructed, float(e.threshold)
+        self.mcap.event(e, t, self._wall(t))
+        self.mcap.log(f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
+                      "info", "protocol", t, self._wall(t))
+        self.rerun.trial_start(e, self._times(t))
+
+    def _on_trial_end(self, e: TrialEnd) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, self._wall(t))
+        outcome = "undecided (forced)" if e.forced or e.decided is None else f"decided {e.decided}"
+        self.mcap.log(f"trial {e.trial} end: {outcome} -> {e.emotion}" +
+                      ("" if e.correct is None else ("; correct" if e.correct else "; wrong")),
+                      "info" if e.correct is not False else "warning", "protocol", t, self._wall(t))
+        self.rerun.trial_end(e, self._times(t))
+        # commit point: both recordings hold the trial before the journal says it is complete
+        self.mcap.checkpoint(fsync=self._fsync)
+        self.rerun.checkpoint()
+        self.journal.append(trial_record(e, self.session_id, self.segment, time.time()))
+        self.stats["trials"] += 1
+        self._json["last_t"], self._json["last_seq"] = self._last_t, self._last_seq
+        self._json["trials_completed"] = int(self._json.get("trials_completed", 0)) + 1
+        self._json["segments"][-1]["trials"] = self.stats["trials"]
+        self._write_json()
+
+    def _on_session_start(self, e: SessionStart) -> None:
+        t = self._clock(self._last_t)
+        if e.session_id and str(e.session_id) != self.session_id:
+            self._json["source_session_id"] = str(e.session_id)
+        self.metadata.update(e.metadata or {})
+        self._json.update({k: v for k, v in jsonable(e.metadata or {}).items() if k not in _RESERVED})
+        self._write_json()
+        self.mcap.event(e, t, e.t_wall)
+        text = f"session {self.session_id} " + ("resumed" if e.resumed or self.segment else "started")
+        self.mcap.log(text, "info", "protocol", t, e.t_wall)
+        self.rerun.annotation(text, "info", self._times(t))
+
+    def _on_session_end(self, e: SessionEnd) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, e.t_wall)
+        text = f"session {e.status} after {e.trials_completed} trials"
+        self.mcap.log(text, "info", "protocol", t, e.t_wall)
+        self.rerun.annotation(text, "info", self._times(t))
+        if e.status in STATUSES:
+            self._end_status = e.status
+
+    def _on_note(self, e: OperatorNote) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, self._wall(t))
+        self.mcap.log(e.text, "info", e.author, t, self._wall(t))
+        self.rerun.annotation(f"[{e.author}] {e.text}", "info", self._times(t))
+
+    def _on_gap(self, e: StreamGap) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, self._wall(t))
+        text = f"{e.reason} on {e.part}: {e.missing} frames missing between seq {e.seq_before} and {e.seq_after}"
+        self.mcap.log(text, "warning", "stream", t, self._wall(t))
+        self.rerun.annotation(text, "warning", self._times(t))
+
+    def _on_bad_frame(self, e: BadFrame) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, self._wall(t))
+        text = f"sensation rejected {e.part} seq {e.seq}: {e.reason}"
+        self.mcap.log(text, "warning", "sensation", t, self._wall(t))
+        self.rerun.annotation(text, "warning", self._times(t))
+
+    # -- closing ----------------------------------------------------------------------------------
+    def close(self, status: str | None = None) -> None:
+        """Finish both files and mark the session ``status`` (default: the ``SessionEnd``'s, else
+        ``completed``)."""
+        if self.closed:
+            return
+        status = status or self._end_status or "completed"
+        if status not in STATUSES:
+            raise ConfigError(f"unknown session status {status!r}; use one of {', '.join(STATUSES)}")
+        self.closed = True
+        errors = []
+        for fn in (lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
+                   self.rerun.close, self.journal.close):
+            try:
+                fn()
+            except Exception as e:  # close everything we can, then report
+                errors.append(e)
+        now = time.time()
+        self._json["status"] = status
+        self._json["t_end_wall"] = now
+        self._json["last_t"], self._json["last_seq"] = self._last_t, self._last_seq
+        seg = self._json["segments"][-1]
+        seg.update(status=status, t_end_wall=now, frames=self.stats["frames"],
+                   bad_frames_flagged=self.stats["bad_frames_flagged"],
+                   viewer_dropped=self.rerun.viewer_dropped)
+        try:
+            self._write_json()
+        finally:
+            self._lock.release()
+        if errors:
+            raise RecordingError(f"closing the recordings of {self.folder} failed: {errors[0]}")
+
+    def abandon(self) -> None:
+        """Stop without finishing, as a killed process would (for tests and tools).
+
+        The MCAP segment is left without its summary section and ``session.json`` still says
+        ``running``; the next open reports the session as interrupted.
+        """
+        if self.closed:
+            return
+        self.closed = True
+        for fn in (self.rerun.close, self.journal.close, self.mcap.abandon):
+            try:
+                fn()
+            except Exception:
+                pass
+        self._lock.release()
+
+    def __enter__(self) -> "SessionRecorder":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if not self.closed:
+            self.close("completed" if exc_type is None else "aborted")
+
+
+_RESERVED = {"session_id", "status", "segments", "trials_completed", "t_start_wall", "t_end_wall", "t_origin",
+             "recorder", "source_session_id", "last_t", "last_seq"}
+
+_HANDLERS = {
+    SkinFrame: SessionRecorder._on_frame,
+    Contact: SessionRecorder._on_contact,
+    PosteriorUpdate: SessionRecorder._on_posterior,
+    Decision: SessionRecorder._on_decision,
+    FaceChange: SessionRecorder._on_face,
+    TrialStart: SessionRecorder._on_trial_start,
+    TrialEnd: SessionRecorder._on_trial_end,
+    SessionStart: SessionRecorder._on_session_start,
+    SessionEnd: SessionRecorder._on_session_end,
+    OperatorNote: SessionRecorder._on_note,
+    StreamGap: SessionRecorder._on_gap,
+    BadFrame: SessionRecorder._on_bad_frame,
+}
+
+
+def _finite(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+def _check_frame(f: SkinFrame) -> tuple[np.ndarray, str]:
+    """The frame's values as float32 (as received) and why it is bad ("" when good)."""
+    try:
+        values = np.asarray(f.values, dtype=np.float32).reshape(-1)
+    except (TypeError, ValueError):
+        return np.zeros(0, np.float32), "values are not numeric"
+    n = SKIN_PART_SIZES.get(f.part) if isinstance(f.part, str) else None
+    if n is None:
+        return values, f"unknown skin part {f.part!r}"
+    if values.size != n:
+        return values, f"wrong length {values.size} (expected {n} for {f.part})"
+    lo, hi = values.min(), values.max()
+    if not (lo >= 0.0 and hi <= COMP_FULL_SCALE):  # NaN fails both comparisons
+        nonfinite = int(np.count_nonzero(~np.isfinite(values)))
+        finite = values[np.isfinite(values)]
+        out = int(np.count_nonzero((finite < 0) | (finite > COMP_FULL_SCALE)))
+        parts = []
+        if nonfinite:
+            parts.append(f"{nonfinite} non-finite values")
+        if out:
+            parts.append(f"{out} values outside 0..{COMP_FULL_SCALE:g}")
+        return values, ", ".join(parts)
+    if not _finite(f.t):
+        return values, "non-finite time"
+    return values, ""
+
+
+def _load_model(path: Path) -> Any:
+    """The model in a file, for drawing its Gaussians (None when it cannot be loaded here)."""
+    try:
+        from perception.model import TouchModel
+
+        return TouchModel.load(path)
+    except Exception:  # drawing is optional; the file is still attached
+        return None
+
+
+def _model_file(model: Any, model_file: str | os.PathLike | None) -> tuple[str, bytes] | None:
+    if model_file is not None:
+        p = Path(model_file)
+        try:
+            return p.name, p.read_bytes()
+        except OSError as e:
+            raise RecordingError(f"cannot read model file {p}: {e.strerror or e}") from None
+    if model is not None and hasattr(model, "save"):
+        with tempfile.TemporaryDirectory() as d:
+            p = Path(d) / "model.json"
+            try:
+                model.save(p)
+                return p.name, p.read_bytes()
+            except Exception:  # a model that cannot serialise itself is still recorded by its parameters
+                return None
+    return None

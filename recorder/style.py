@@ -1,0 +1,52 @@
+"""Colours and placement used to draw a session (one place, shared by the Rerun sink and blueprint)."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from perception.constants import COMP_FULL_SCALE
+
+#: Class colours (RGB) in the feature space, posterior plots and logs.
+CLASS_COLORS: dict[str, tuple[int, int, int]] = {
+    "hard": (230, 75, 60),
+    "soft": (90, 190, 110),
+    "caress": (80, 150, 240),
+    "pinch": (245, 180, 40),
+}
+UNKNOWN_COLOR = (200, 200, 200)
+THRESHOLD_COLOR = (150, 150, 150)
+
+
+def class_color(name: str | None) -> tuple[int, int, int]:
+    return CLASS_COLORS.get(name or "", UNKNOWN_COLOR)
+
+
+def _value_lut() -> tuple[np.ndarray, np.ndarray]:
+    """Per 8-bit value: packed RGBA colour (uint32) and point radius (layout units).
+
+    Inferno from its 20 % point up, so an idle taxel (0) is a visible dark purple dot rather than
+    black on the viewer's dark background; the radius grows with the square root of the value so a
+    light touch is already visible (taxel pitch is about 6.4 units).
+    """
+    frac = np.arange(256) / 255.0
+    idx = np.round(255 * (0.2 + 0.8 * frac)).astype(np.uint8)
+    rgb = cv2.applyColorMap(idx[:, None], cv2.COLORMAP_INFERNO)[:, 0, ::-1].astype(np.uint32)
+    rgba = (rgb[:, 0] << 24) | (rgb[:, 1] << 16) | (rgb[:, 2] << 8) | np.uint32(255)
+    radii = (1.4 + 2.2 * np.sqrt(frac)).astype(np.float32)
+    return rgba.astype(np.uint32), radii
+
+
+VALUE_RGBA, VALUE_RADIUS = _value_lut()
+FULL_SCALE = COMP_FULL_SCALE
+
+#: Where each part is drawn on the body map (robot facing the reviewer: its right arm on the left).
+#: part -> (x, y) offset on screen (y down) applied after flipping the layout's y axis (y up).
+BODY_MAP_OFFSETS: dict[str, tuple[float, float]] = {
+    "right_upper_arm": (-130.0, 109.0),
+    "right_forearm": (-130.0, 191.0),
+    "right_hand": (-160.0, 278.0),
+    "torso": (-68.5, 85.0),
+    "left_upper_arm": (130.0, 109.0),
+    "left_forearm": (130.0, 191.0),
+    "left_hand": (160.0, 278.0),
+}
