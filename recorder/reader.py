@@ -1,0 +1,389 @@
+"""``SessionReader``: a recorded session folder back as metadata, trials and typed events.
+
+Events come from the MCAP segments (``session.mcap``, ``session.resume-1.mcap``, ...) in segment
+order, each segment in time order (``log_time`` = source time). A segment that was not finished
+(the process was killed) is read chunk by chunk up to where it was cut; what was recovered is in
+``reader.recovery``. The journal ``trials.jsonl`` is the record of completed trials.
+
+Example::
+
+    r = SessionReader("sessions/P01-...")
+    r.status, r.metadata["participant"], len(r.trials())
+    for e in r.events(kinds=["Decision", "TrialEnd"]): ...
+    for f in r.frames(parts=["left_upper_arm"], start=10.0, end=20.0): ...
+    seq, t, values = r.frame_arrays("left_upper_arm")        # (N,), (N,), (N, 768)
+"""
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import NonSeekingReader, SeekingReader
+
+from face_renderer.events import FaceChange
+from perception.constants import SKIN_PART_SIZES
+from perception.errors import BadInputError, RecordingError
+from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
+from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+
+from . import folder as F
+from . import schemas as S
+from .mcap_sink import to_ns
+
+_MAGIC = b"\x89MCAP0\r\n"
+
+#: Accepted names of each event kind (case-insensitive), besides the class itself.
+KIND_NAMES: dict[str, type] = {}
+for _cls, _names in {
+    SkinFrame: ("frame", "frames", "skin"), Contact: ("contact", "contacts"),
+    PosteriorUpdate: ("posterior", "posteriors", "posterior_update"), Decision: ("decision", "decisions"),
+    FaceChange: ("face", "faces", "face_change"), TrialStart: ("trial_start",), TrialEnd: ("trial_end",),
+    SessionStart: ("session_start",), SessionEnd: ("session_end",), OperatorNote: ("note", "notes", "operator_note"),
+    StreamGap: ("gap", "gaps", "stream_gap"), BadFrame: ("bad_frame", "bad_frames"),
+}.items():
+    KIND_NAMES[_cls.__name__.lower()] = _cls
+    for _n in _names:
+        KIND_NAMES[_n] = _cls
+ALL_KINDS: tuple[type, ...] = tuple(dict.fromkeys(KIND_NAMES.values()))
+
+
+@dataclass
+class SegmentReport:
+    """What one MCAP segment holds.
+
+    Attributes:
+        index: segment number (0 = first run, n = n-th resume).
+        mcap: path of the MCAP file; ``rrd``: path of the .rrd (None when missing).
+        complete: True when the file has its summary and footer (closed normally).
+        messages: messages read (the summary's count for a complete file).
+        topics: messages per topic.
+        trials: TrialEnd messages in the segment.
+        t_first, t_last: first and last message time, s (None when empty).
+        error: why reading stopped early (truncated file), else "".
+        bytes: file size; ``rrd_bytes``: .rrd size.
+    """
+
+    index: int
+    mcap: Path
+    rrd: Path | None
+    complete: bool
+    messages: int = 0
+    topics: dict[str, int] = field(default_factory=dict)
+    trials: int = 0
+    t_first: float | None = None
+    t_last: float | None = None
+    error: str = ""
+    bytes: int = 0
+    rrd_bytes: int = 0
+
+
+@dataclass
+class RecoveryReport:
+    """Recovery of a session folder: per-segment MCAP reports plus the journal.
+
+    Attributes:
+        status: the session's status (``interrupted`` when its writer died).
+        segments: one ``SegmentReport`` per MCAP segment.
+        journal_trials: complete lines in ``trials.jsonl``; ``journal_bad_lines``: lines cut by a crash.
+        missing_in_mcap: journal trials whose TrialEnd is not in any MCAP segment (should be empty).
+    """
+
+    status: str
+    segments: list[SegmentReport]
+    journal_trials: int
+    journal_bad_lines: int
+    missing_in_mcap: list[int]
+
+    @property
+    def interrupted(self) -> bool:
+        return self.status == "interrupted" or any(not s.complete for s in self.segments)
+
+    @property
+    def messages(self) -> int:
+        return sum(s.messages for s in self.segments)
+
+    def summary(self) -> str:
+        """One line saying what was found and recovered."""
+        segs = []
+        for s in self.segments:
+            state = "complete" if s.complete else f"truncated ({s.error or 'no summary'})"
+            upto = f" up to t={s.t_last:.2f} s" if s.t_last is not None else ""
+            segs.append(f"{s.mcap.name}: {state}, {s.messages} messages, {s.trials} trials{upto}")
+        text = f"session {self.status}: {self.journal_trials} trials in the journal"
+        if self.journal_bad_lines:
+            text += f" ({self.journal_bad_lines} cut line(s) ignored)"
+        text += "; " + "; ".join(segs) if segs else "; no MCAP segment"
+        if self.missing_in_mcap:
+            text += f"; trials {self.missing_in_mcap} are in the journal but not in the MCAP"
+        return text
+
+
+class SessionReader:
+    """Reads a session folder written by ``SessionRecorder``.
+
+    Raises:
+        RecordingError: the folder holds no session (no ``session.json`` and no MCAP segment), or
+            its ``session.json`` is corrupt.
+    """
+
+    def __init__(self, session_dir: str | os.PathLike):
+        self.folder = Path(session_dir)
+        if not self.folder.is_dir():
+            raise RecordingError(f"session folder not found: {self.folder}")
+        self._json = F.read_session_json(self.folder)
+        rrds = dict(F.list_segments(self.folder, "rrd"))
+        self._segments = [(i, p, rrds.get(i)) for i, p in F.list_segments(self.folder, "mcap")]
+        if self._json is None and not self._segments:
+            raise RecordingError(f"{self.folder} is not a session folder (no session.json, no session.mcap)")
+        self._recovery: RecoveryReport | None = None
+        self._complete: dict[Path, bool] = {}
+
+    # -- session level ------------------------------------------------------------------------------
+    @property
+    def metadata(self) -> dict[str, Any]:
+        """``session.json`` (session metadata merged with the recorder's keys), or {} when absent."""
+        return dict(self._json or {})
+
+    @property
+    def session_id(self) -> str | None:
+        return (self._json or {}).get("session_id")
+
+    @property
+    def status(self) -> str:
+        """``running`` (a live writer holds the folder), ``completed``, ``aborted`` or ``interrupted``."""
+        status = (self._json or {}).get("status", "interrupted")
+        if status == "running":
+            return "running" if F.writer_alive(self.folder) else "interrupted"
+        return str(status)
+
+    @property
+    def segments(self) -> list[Path]:
+        """MCAP segment files in order."""
+        return [p for _, p, _ in self._segments]
+
+    @property
+    def rrd_segments(self) -> list[Path]:
+        return [r for _, _, r in self._segments if r is not None]
+
+    def trials(self) -> list[dict[str, Any]]:
+        """Completed trials from ``trials.jsonl``, in the order they ended (see docs/ARCHITECTURE.md)."""
+        return F_read_journal(self.folder)[0]
+
+    # -- events ---------------------------------------------------------------------------------------
+    def events(self, kinds: Iterable[type | str] | type | str | None = None, start: float | None = None,
+               end: float | None = None, parts: Iterable[str] | None = None,
+               topics: Iterable[str] | None = None) -> Iterator[Any]:
+        """Typed events in time order (segment by segment).
+
+        Args:
+            kinds: event classes or names (``"SkinFrame"``/``"frame"``, ``"Contact"``, ``"PosteriorUpdate"``,
+                ``"Decision"``, ``"FaceChange"``/``"face"``, ``"TrialStart"``, ``"TrialEnd"``, ``"SessionStart"``,
+                ``"SessionEnd"``, ``"OperatorNote"``, ``"StreamGap"``, ``"BadFrame"``); None = all.
+            start, end: source-time window in s, both inclusive (an event's time is its ``t``; a
+                contact's is ``t_end``); None = unbounded.
+            parts: only frames of these skin parts (other kinds are unaffected).
+            topics: explicit MCAP topics instead of ``kinds``.
+        """
+        selected = self._topics(kinds, parts) if topics is None else set(topics)
+        t0 = None if start is None else to_ns(start)
+        t1 = None if end is None else to_ns(end)
+        for _, path, _ in self._segments:
+            yield from self._segment_events(path, selected, t0, t1)
+
+    def frames(self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None,
+               flagged: bool = True) -> Iterator[SkinFrame]:
+        """Raw frames as recorded (``flagged=False`` skips the ones the recorder flagged as bad)."""
+        selected = self._topics([SkinFrame], parts)
+        t0 = None if start is None else to_ns(start)
+        t1 = None if end is None else to_ns(end)
+        for _, path, _ in self._segments:
+            for _, channel, message in self._iter(path, selected, t0, t1):
+                frame, flag = S.decode_frame(message.data)
+                if flagged or not flag:
+                    yield frame
+
+    def frame_arrays(self, part: str, start: float | None = None,
+                     end: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One part's good frames stacked: ``seq`` (N,) int64, ``t`` (N,) float64 s, ``values`` (N, n) float32."""
+        if part not in SKIN_PART_SIZES:
+            raise BadInputError(f"unknown skin part {part!r}")
+        seq, t, vals = [], [], []
+        for f in self.frames(parts=[part], start=start, end=end, flagged=False):
+            seq.append(f.seq)
+            t.append(f.t)
+            vals.append(f.values)
+        n = SKIN_PART_SIZES[part]
+        values = np.stack(vals) if vals else np.zeros((0, n), np.float32)
+        return np.asarray(seq, np.int64), np.asarray(t, np.float64), values
+
+    def topic_counts(self) -> dict[str, int]:
+        """Messages per topic over all segments (from the summaries, or by scanning a cut segment)."""
+        out: Counter = Counter()
+        for s in self.recovery.segments:
+            out.update(s.topics)
+        return dict(out)
+
+    # -- recovery -----------------------------------------------------------------------------------
+    @property
+    def recovery(self) -> RecoveryReport:
+        """What the folder holds and what could be recovered from a crashed session (computed once)."""
+        if self._recovery is None:
+            reports = [self._segment_report(i, p, r) for i, p, r in self._segments]
+            journal, bad = F_read_journal(self.folder)
+            mcap_trials: set[int] = set()
+            if any(not s.complete for s in reports) or journal:
+                for e in self.events(kinds=[TrialEnd]):
+                    mcap_trials.add(int(e.trial))
+            missing = sorted({int(t["trial"]) for t in journal if "trial" in t} - mcap_trials)
+            self._recovery = RecoveryReport(self.status, reports, len(journal), bad, missing)
+        return self._recovery
+
+    def _segment_report(self, index: int, path: Path, rrd: Path | None) -> SegmentReport:
+        rep = SegmentReport(index=index, mcap=path, rrd=rrd, complete=self._is_complete(path),
+                            bytes=path.stat().st_size, rrd_bytes=rrd.stat().st_size if rrd else 0)
+        counts: Counter = Counter()
+        t_first = t_last = None
+        if rep.complete:
+            with open(path, "rb") as fh:
+                summary = SeekingReader(fh).get_summary()
+            st = summary.statistics
+            counts.update({summary.channels[c].topic: n for c, n in st.channel_message_counts.items() if n})
+            if st.message_count:
+                t_first, t_last = st.message_start_time / 1e9, st.message_end_time / 1e9
+        else:
+            try:
+                with open(path, "rb") as fh:
+                    for _, channel, message in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                        counts[channel.topic] += 1
+                        lt = message.log_time
+                        t_first = lt if t_first is None else min(t_first, lt)
+                        t_last = lt if t_last is None else max(t_last, lt)
+            except Exception as e:  # the cut: everything before it is kept
+                rep.error = _short(e)
+            t_first = None if t_first is None else t_first / 1e9
+            t_last = None if t_last is None else t_last / 1e9
+        rep.topics = dict(counts)
+        rep.messages = sum(counts.values())
+        rep.trials = counts.get(S.TOPIC_TRIAL_END, 0)
+        rep.t_first, rep.t_last = t_first, t_last
+        return rep
+
+    # -- internals ----------------------------------------------------------------------------------
+    def _is_complete(self, path: Path) -> bool:
+        if path not in self._complete:
+            ok = False
+            try:
+                with open(path, "rb") as fh:
+                    fh.seek(0, os.SEEK_END)
+                    if fh.tell() >= 2 * len(_MAGIC):
+                        fh.seek(-len(_MAGIC), os.SEEK_END)
+                        if fh.read(len(_MAGIC)) == _MAGIC:
+                            fh.seek(0)
+                            ok = SeekingReader(fh).get_summary() is not None
+            except Exception:
+                ok = False
+            self._complete[path] = ok
+        return self._complete[path]
+
+    def _topics(self, kinds, parts) -> set[str]:
+        if kinds is None:
+            classes = set(ALL_KINDS)
+        else:
+            if isinstance(kinds, (str, type)):
+                kinds = [kinds]
+            classes = set()
+            for k in kinds:
+                if isinstance(k, type):
+                    if k not in ALL_KINDS:
+                        raise BadInputError(f"not an event kind: {k.__name__}")
+                    classes.add(k)
+                else:
+                    cls = KIND_NAMES.get(str(k).lower())
+                    if cls is None:
+                        raise BadInputError(f"unknown event kind {k!r}; use one of "
+                                            f"{', '.join(c.__name__ for c in ALL_KINDS)}")
+                    classes.add(cls)
+        topics = {S.JSON_TOPICS[c][0] for c in classes if c in S.JSON_TOPICS}
+        if FaceChange in classes:
+            topics.add(S.TOPIC_FACE_IMAGE)
+        if SkinFrame in classes:
+            wanted = set(parts) if parts is not None else None
+            for _, path, _ in self._segments:
+                topics |= {t for t in self._frame_topics(path) if wanted is None or t.split("/")[2] in wanted}
+        return topics
+
+    def _frame_topics(self, path: Path) -> set[str]:
+        if self._is_complete(path):
+            with open(path, "rb") as fh:
+                summary = SeekingReader(fh).get_summary()
+            return {c.topic for c in summary.channels.values() if c.topic.startswith("/skin/")}
+        # a cut file has no summary: every part that could be there
+        return {S.frame_topic(p) for p in SKIN_PART_SIZES} | {S.frame_topic("unknown")}
+
+    def _iter(self, path: Path, topics: set[str], t0: int | None, t1: int | None):
+        if not topics:
+            return
+        with open(path, "rb") as fh:
+            if self._is_complete(path):
+                yield from SeekingReader(fh).iter_messages(topics=sorted(topics), starting_at=t0, ending_at=t1)
+                return
+            try:
+                for item in NonSeekingReader(fh).iter_messages(topics=sorted(topics), log_time_order=False):
+                    lt = item[2].log_time
+                    if (t0 is None or lt >= t0) and (t1 is None or lt <= t1):
+                        yield item
+            except Exception:  # truncated: stop at the cut (reported by .recovery)
+                return
+
+    def _segment_events(self, path: Path, topics: set[str], t0: int | None, t1: int | None) -> Iterator[Any]:
+        faces: dict[int, dict[str, Any]] = {}
+        images: dict[int, bytes] = {}
+        for _, channel, message in self._iter(path, topics, t0, t1):
+            topic = channel.topic
+            if topic.startswith("/skin/"):
+                yield S.decode_frame(message.data)[0]
+            elif topic == S.TOPIC_FACE_INFO or topic == S.TOPIC_FACE_IMAGE:
+                seq = message.sequence
+                if topic == S.TOPIC_FACE_INFO:
+                    faces[seq] = json.loads(message.data)
+                else:
+                    images[seq] = _face_png(message.data)
+                if seq in faces and seq in images:
+                    png = images.pop(seq)
+                    yield S.event_from_dict(FaceChange, faces.pop(seq), image=_decode_png(png), png=png)
+            else:
+                cls = S.TOPIC_TO_CLASS.get(topic)
+                if cls is not None:
+                    yield S.event_from_dict(cls, json.loads(message.data))
+        for seq, d in faces.items():  # an image cut off by a crash: the face info is still an event
+            yield S.event_from_dict(FaceChange, d)
+
+
+def F_read_journal(folder: Path) -> tuple[list[dict[str, Any]], int]:
+    from .journal import read_journal
+
+    return read_journal(folder / F.JOURNAL)
+
+
+def _face_png(data: bytes) -> bytes:
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+
+    return CompressedImage.FromString(data).data
+
+
+def _decode_png(png: bytes) -> np.ndarray:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    return np.zeros((0, 0, 3), np.uint8) if img is None else img[:, :, ::-1].copy()
+
+
+def _short(e: Exception) -> str:
+    text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    return f"{type(e).__name__}: {text}"[:200] if text else type(e).__name__
