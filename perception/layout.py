@@ -99,9 +99,46 @@ def _tile_triangles(slots: range, columns: int) -> tuple[np.ndarray, np.ndarray,
     return centres, rot, outlines
 
 
-@lru_cache(maxsize=None)
+#: Layouts of non-iCub tactile arrays registered by name (``register_layout``).
+_ARRAY_LAYOUTS: dict[str, TaxelLayout] = {}
+
+
+def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_DISTANCE) -> TaxelLayout:
+    """Register the layout of a non-iCub tactile array, so ``taxel_layout(part)`` and
+    ``perception.sensation.segment`` work on it (every value is a pressure taxel, no thermal pads).
+
+    Args:
+        part: a name that is not an iCub part (e.g. ``"epi_head"``).
+        positions: shape ``(n, 2)`` taxel positions, layout units (about mm).
+        neighbour_distance: two taxels closer than this are neighbours.
+    """
+    if part in SKIN_PART_SIZES:
+        raise ConfigError(f"{part!r} is an iCub skin part; its layout is fixed")
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2 or len(pos) < 1 or not np.all(np.isfinite(pos)):
+        raise ConfigError(f"layout positions for {part!r} must be a finite (n, 2) array, got shape {pos.shape}")
+    n = len(pos)
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+    i, j = np.nonzero(np.triu(d < neighbour_distance, k=1))
+    layout = TaxelLayout(
+        part=part, positions=pos.astype(np.float32), taxel=np.ones(n, bool), thermal=np.zeros(n, bool),
+        triangle=np.zeros(n, np.int64), outlines=np.zeros((0, 3, 2), np.float32),
+        neighbours=np.stack([i, j], -1).astype(np.int64),
+    )
+    for arr in (layout.positions, layout.taxel, layout.thermal, layout.triangle, layout.outlines, layout.neighbours):
+        arr.setflags(write=False)
+    _ARRAY_LAYOUTS[part] = layout
+    return layout
+
+
 def taxel_layout(part: str) -> TaxelLayout:
-    """The layout of ``part`` (cached; the arrays are read-only)."""
+    """The layout of ``part``: an iCub part (cached; the arrays are read-only) or a registered array."""
+    registered = _ARRAY_LAYOUTS.get(part)
+    return registered if registered is not None else _icub_layout(part)
+
+
+@lru_cache(maxsize=None)
+def _icub_layout(part: str) -> TaxelLayout:
     kind = _part_kind(part)
     n = SKIN_PART_SIZES[part]
     positions = np.zeros((n, 2))

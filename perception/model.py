@@ -51,9 +51,11 @@ class TouchModel:
             per-feature variance of the training data (plus an absolute floor of 1e-12), so a
             degenerate class (one contact, identical contacts) still gives a positive definite
             matrix. 1e-3 changes a healthy class covariance by about 0.1 %.
+        classes: class names in likelihood column order (default ``constants.TOUCH_CLASSES``).
 
     Attributes (after ``fit`` or ``load``):
-        classes: ``constants.TOUCH_CLASSES``; K = 4.
+        classes: ``constants.TOUCH_CLASSES`` (K = 4) unless other ``classes`` were given (e.g. the
+            11 classes of a recorded data set, for evaluation; only the 4 touch types save/load).
         features: tuple of feature names, d = len(features).
         means_: shape ``(K, d)``, per-class mean (units of ``constants.FEATURE_UNITS``).
         covariances_: shape ``(K, d, d)``, regularised per-class covariance.
@@ -61,12 +63,15 @@ class TouchModel:
         training_hash: ``"sha256:<hex>"`` of the training data (see ``training_hash``).
     """
 
-    def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3) -> None:
+    def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3,
+                 classes: tuple[str, ...] = TOUCH_CLASSES) -> None:
         self.features = _canonical_features(features)
         if not (np.isfinite(regularisation) and regularisation >= 0):
             raise ConfigError(f"regularisation must be >= 0, got {regularisation}")
         self.regularisation = float(regularisation)
-        self.classes: tuple[str, ...] = TOUCH_CLASSES
+        self.classes: tuple[str, ...] = tuple(classes)
+        if len(self.classes) < 2 or len(set(self.classes)) != len(self.classes):
+            raise ConfigError(f"a touch model needs at least two distinct classes, got {list(self.classes)}")
         self.means_: np.ndarray | None = None
         self.covariances_: np.ndarray | None = None
         self.counts_: np.ndarray | None = None
@@ -146,7 +151,7 @@ class TouchModel:
         if missing:
             raise ConfigError(f"model has no feature(s) {', '.join(missing)} (it has {', '.join(self.features)})")
         sel = [self.features.index(f) for f in features]
-        m = TouchModel(features, self.regularisation)
+        m = TouchModel(features, self.regularisation, self.classes)
         m._set(self.means_[:, sel], self.covariances_[:, sel][:, :, sel], self.counts_, self.training_hash)
         return m
 
