@@ -38,7 +38,7 @@ ORDERS: tuple[str, ...] = ("randomised", "blocked", "counterbalanced")
 #: Documented time cap of a trial (source time, s): a participant who stops touching does not hang it.
 DEFAULT_MAX_TRIAL_S: float = 60.0
 #: Pause between the end of a trial and the next instruction (source time, s).
-DEFAULT_INTER_TRIAL_PAUSE_S: float = 1.0
+DEFAULT_INTER_TRIAL_PAUSE_S: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -214,7 +214,7 @@ class Outcome:
             "paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()},
             "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
             "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
-            "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file()),
+            "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
         }
         if st.lag_s and st.source_s > 0:
             out["lag"] = st.lag_summary()
@@ -224,13 +224,33 @@ class Outcome:
         return out
 
 
-def _open_recorder(session_dir: Path, metadata: dict[str, Any], model_info: dict[str, Any], viewer: bool):
+def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
+                   session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None):
     from recorder import SessionRecorder
 
-    kwargs: dict[str, Any] = {}
-    if viewer:
-        kwargs["viewer"] = True
-    return SessionRecorder(session_dir, metadata, model=Path(model_info["file"]), **kwargs)
+    return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
+                           session_id=session_id, parts=tuple(parts), resume=resume,
+                           model_file=model_info["file"])
+
+
+def start_viewer() -> str:
+    """Spawn a native Rerun viewer listening on 127.0.0.1 and return the gRPC URL to stream to.
+
+    The recorder streams to it through a non-blocking relay: a viewer that is slow, closed or never
+    came up cannot stall the recording.
+    """
+    import socket
+    import subprocess
+
+    from sessions.review import rerun_binary
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    subprocess.Popen([rerun_binary(), "--port", str(port), "--bind", "127.0.0.1"], stdin=subprocess.DEVNULL,
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    time.sleep(1.0)  # let it bind before the first batch; the relay copes if it is slower
+    return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
@@ -248,7 +268,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
-    recorder = _open_recorder(session_dir, metadata, model_info, viewer)
+    recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id, parts=source.parts,
+                              resume=resumed, viewer=start_viewer() if viewer else None)
     runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
                            belief=TrialBelief, sensation=sensation, session_start=start, control=control,
                            ui=ui, n_total=protocol.n_trials, n_done=n_done)
@@ -302,7 +323,7 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         from rich.console import Console
         from rich.table import Table
 
-        con = Console(highlight=False)
+        con = Console(highlight=False, soft_wrap=True)
         speed = f", {st.source_s / st.wall_s:.1f}x real time" if st.wall_s > 0 and st.source_s > 0 else ""
         con.print(f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
                   f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
@@ -324,7 +345,8 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         if lag and outcome.as_json().get("speed_x_realtime") is not None and st.wall_s and st.source_s / st.wall_s < 1.5:
             con.print(f"real-time lag (frame due -> processed): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
                       f"max {lag['max_ms']:.2f} ms")
-        files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir()) if p.is_file())
+        files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
+                          if p.is_file() and not p.name.startswith("."))
         con.print(f"files: {outcome.session_dir}/  {files}")
         rrd = outcome.session_dir / "session.rrd"
         if rrd.exists():

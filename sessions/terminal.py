@@ -102,7 +102,7 @@ class TerminalUI:
                 f"trial {self.index}/{self.n_total}  threshold {end.threshold:g}  instructed {end.instructed}"
                 f"  decided {end.decided or '-'}  ({mark}, {end.contacts_used} contacts, "
                 f"confidence {end.confidence:.2f})  face {end.emotion}",
-                highlight=False,
+                highlight=False, soft_wrap=True,
             )
         self._draw(force=True)
 

@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="participant index for --order counterbalanced (default 0)")
     g.add_argument("--seed", default=None, metavar="S",
                    help="session seed: trial order and simulated participant (default: random, recorded)")
-    g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 1)")
+    g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
     g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
     g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
