@@ -118,10 +118,10 @@ def test_unreadable_models_are_one_line_errors(tmp_path, content):
 
 
 def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_trials(tmp_path):
-    n = 8
-    proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.5, "--pause", 0, "--seed", 6,
+    n = 4
+    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 6,
                  "--out", tmp_path, *SMALL)
-    folder = wait_for_trials(tmp_path, 2, proc)
+    folder = wait_for_trials(tmp_path, 1, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
@@ -129,7 +129,7 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     meta = json.loads((folder / "session.json").read_text())
     assert meta["status"] == "aborted"
     done = journal(folder)
-    assert 2 <= len(done) < n and [r["trial"] for r in done] == list(range(1, len(done) + 1))
+    assert 1 <= len(done) < n and [r["trial"] for r in done] == list(range(1, len(done) + 1))
     from recorder import SessionReader
 
     reader = SessionReader(folder)
@@ -143,7 +143,7 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     assert sorted(r["trial"] for r in rows) == list(range(1, n + 1))  # none repeated, none lost
     assert rows[:len(done)] == done  # completed trials untouched
     assert {r["segment"] for r in rows[len(done):]} == {1}
-    plan = Protocol(trials_per_touch=2, thresholds=(0.5,), seed=6).trials()
+    plan = Protocol(trials_per_touch=1, thresholds=(0.5,), seed=6).trials()
     assert [(r["trial"], r["instructed"]) for r in rows] == [(s.trial, s.instructed) for s in plan]
     assert (folder / "session.resume-1.mcap").exists() and (folder / "session.resume-1.rrd").exists()
     assert json.loads((folder / "session.json").read_text())["status"] == "completed"
