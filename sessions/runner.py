@@ -217,8 +217,10 @@ class RunStats:
         if not self.lag_s:
             return {}
         lag = np.asarray(self.lag_s)
+        # backlog: lag still growing at the end means frames pile up faster than they are processed
+        tail = lag[-max(1, len(lag) // 10):]
         return {"p50_ms": float(np.percentile(lag, 50) * 1e3), "p99_ms": float(np.percentile(lag, 99) * 1e3),
-                "max_ms": float(lag.max() * 1e3)}
+                "max_ms": float(lag.max() * 1e3), "last_10pct_mean_ms": float(tail.mean() * 1e3)}
 
 
 class SessionRunner:
@@ -401,8 +403,9 @@ class SessionRunner:
                 rec.record(OperatorNote(t=t, text=text, author="system"))
             elif status == "source_ended":
                 if trial is not None or unfinished:
-                    rec.record(OperatorNote(t=t, text=f"source ended after {st.trials_completed} of "
-                                            f"{len(self.trials)} trials of this run", author="system"))
+                    st.abort_reason = (f"the source ended after {st.trials_completed} of {len(self.trials)} "
+                                       "trials of this run")
+                    rec.record(OperatorNote(t=t, text=st.abort_reason, author="system"))
                     status = "aborted"  # unfinished plan: leave it resumable
                 else:
                     status = "completed"

@@ -178,12 +178,19 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
             from sessions.sources.session_replay import SessionReplaySource
 
             return SessionReplaySource(path, realtime=config.get("realtime", False))
-        try:  # yarpdatadumper folders and import files belong to the recorded-streams issue
-            from sessions.sources.recorded import open_recorded  # type: ignore[import-not-found]
-        except ImportError:
-            raise ConfigError(f"{path} is not a recorded session (no {METADATA}) and no other "
-                              "recorded-source reader is installed") from None
-        return open_recorded(path, realtime=config.get("realtime", False))
+        realtime = bool(config.get("realtime", False))
+        if path.is_dir():  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
+            from sessions.sources.dumper import DumperSource
+
+            if (path / "data.log").exists():
+                return DumperSource(path, realtime=realtime)
+            subs = sorted(d for d in path.iterdir() if (d / "data.log").exists())
+            if subs:
+                return DumperSource(subs, realtime=realtime)
+            raise ConfigError(f"{path} is neither a session folder ({METADATA}) nor a yarpdatadumper folder (data.log)")
+        from sessions.sources.import_format import ImportSource
+
+        return ImportSource(path, realtime=realtime)
     raise SessionError(f"unknown source kind {kind!r} in the session metadata")
 
 
@@ -202,6 +209,7 @@ class Outcome:
     n_planned: int
     segment: int
     summary: dict[str, Any] = field(default_factory=dict)
+    realtime: bool = False
 
     def as_json(self) -> dict[str, Any]:
         s = self.summary
@@ -216,9 +224,9 @@ class Outcome:
             "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
             "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
         }
-        if st.lag_s and st.source_s > 0:
+        out["speed_x_realtime"] = round(st.source_s / st.wall_s, 3) if st.wall_s and st.source_s else None
+        if self.realtime and st.lag_s:
             out["lag"] = st.lag_summary()
-            out["speed_x_realtime"] = round(st.source_s / st.wall_s, 3) if st.wall_s else None
         if st.abort_reason:
             out["abort_reason"] = st.abort_reason
         return out
@@ -281,7 +289,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     trials = read_journal(session_dir)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
                    trials=trials, thresholds=protocol.thresholds, n_planned=protocol.n_trials, segment=segment,
-                   summary=summarise(trials, protocol.thresholds))
+                   summary=summarise(trials, protocol.thresholds), realtime=bool(getattr(source, "realtime", False)))
 
 
 def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
@@ -342,9 +350,10 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         if st.bad_frames or st.gaps:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
         lag = st.lag_summary()
-        if lag and outcome.as_json().get("speed_x_realtime") is not None and st.wall_s and st.source_s / st.wall_s < 1.5:
+        if lag and outcome.realtime:
             con.print(f"real-time lag (frame due -> processed): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
-                      f"max {lag['max_ms']:.2f} ms")
+                      f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
+                      f"(frame period {1e3 / SKIN_RATE_HZ:.0f} ms)")
         files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
                           if p.is_file() and not p.name.startswith("."))
         con.print(f"files: {outcome.session_dir}/  {files}")
