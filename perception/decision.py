@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, N_CLASSES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError
@@ -39,7 +38,9 @@ def update_posterior(log_prior: np.ndarray, log_likelihood: np.ndarray) -> np.nd
         shape ``(..., K)``, log P(c_k | x_t) (its exp sums to 1 over the last axis).
     """
     joint = np.asarray(log_prior, dtype=np.float64) + np.asarray(log_likelihood, dtype=np.float64)
-    return joint - logsumexp(joint, axis=-1, keepdims=True)
+    top = joint.max(axis=-1, keepdims=True)
+    # log-sum-exp with the max factored out (eq. 4): exact for large |log-likelihoods|
+    return joint - (top + np.log(np.exp(joint - top).sum(axis=-1, keepdims=True)))
 
 
 def _check_threshold(threshold: float) -> float:
@@ -174,6 +175,48 @@ class TrialResults:
         return out
 
 
+_TRIAL_BLOCK = 8192
+
+
+def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, by_step: np.ndarray,
+               thr: np.ndarray, decided: np.ndarray, contacts: np.ndarray) -> None:
+    """Trials of one block, stepping through contacts and carrying only the trials still running
+    (compacted), so the work is proportional to the contacts actually used, not to the cap.
+    With a uniform prior the recursive posterior (eq. 1-4) is the normalised cumulative
+    log-likelihood. ``pool_s``/``pool_map``: sum_k exp(ll_k - max) and argmax of each pool contact.
+    Writes ``decided`` and ``contacts`` in place."""
+    k, cap = ll_t.shape[0], by_step.shape[0]
+    # first contact: the posterior depends on the pool contact alone, so decide by table lookup
+    # (the same arithmetic as the general step below, on the pool instead of on the trials)
+    first = by_step[0]
+    crossed = thr * pool_s[first] < 1.0
+    ids = np.flatnonzero(crossed)
+    decided[ids] = pool_map[first[ids]]
+    contacts[ids] = 1
+    ids = np.flatnonzero(~crossed)
+    thr = thr[ids]
+    cum = np.take(ll_t, first[ids], axis=1)
+    for c in range(1, cap):
+        if len(ids) == 0:
+            break
+        cum += np.take(ll_t, by_step[c].take(ids), axis=1)
+        top = cum.max(axis=0)
+        # eq. 4 in log space: max posterior = exp(top - logsumexp) = 1 / sum_k exp(cum_k - top),
+        # so eq. 5 (max posterior > threshold) is  threshold * sum_k exp(cum_k - top) < 1
+        e = np.subtract(cum, top)
+        np.exp(e, out=e)
+        s = e.sum(axis=0)
+        s *= thr
+        crossed = s < 1.0
+        if not crossed.any():
+            continue
+        done = ids[crossed]
+        decided[done] = np.compress(crossed, cum, axis=1).argmax(axis=0)
+        contacts[done] = c + 1
+        keep = ~crossed
+        ids, cum, thr = ids[keep], np.compress(keep, cum, axis=1), thr[keep]
+
+
 def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_trials: int,
                rng: np.random.Generator, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
                draws: np.ndarray | None = None, true: np.ndarray | None = None) -> TrialResults:
@@ -198,26 +241,19 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
         true, draws = draw_trials(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
     h, n, cap = draws.shape
     k = ll.shape[1]
-    # Step through the contacts, updating only the trials still running: the work is proportional
-    # to the contacts actually used, not to the cap.
-    thr = np.repeat(thresholds, n)
-    flat_draws = draws.reshape(h * n, cap)
+    # (C, H*N): step c's draws contiguous (no copy for draws from draw_trials)
+    by_step = np.ascontiguousarray(np.moveaxis(draws, 2, 0)).reshape(cap, h * n)
+    thr_all = np.repeat(thresholds, n)
+    # classes on the first axis: every reduction over K is then an elementwise op on long rows
+    ll_t = np.ascontiguousarray(ll.T)  # (K, M)
+    pool_s = np.exp(ll_t - ll_t.max(axis=0)).sum(axis=0)
+    pool_map = ll_t.argmax(axis=0)
     decided = np.full(h * n, -1, dtype=np.int64)
     contacts = np.full(h * n, cap, dtype=np.int64)
-    live = np.arange(h * n)
-    log_post = np.full((h * n, k), -np.log(k))
-    for c in range(cap):
-        joint = log_post[live] + ll[flat_draws[live, c]]
-        top = joint.max(axis=1, keepdims=True)
-        joint -= top + np.log(np.exp(joint - top).sum(axis=1, keepdims=True))  # eq. 4 normaliser
-        log_post[live] = joint
-        crossed = np.exp(joint.max(axis=1)) > thr[live]  # eq. 5, the same test as TrialBelief
-        done = live[crossed]
-        decided[done] = joint[crossed].argmax(axis=1)
-        contacts[done] = c + 1
-        live = live[~crossed]
-        if len(live) == 0:
-            break
+    # blocks of trials small enough for the temporaries to stay in cache
+    for lo in range(0, h * n, _TRIAL_BLOCK):
+        _run_block(ll_t, pool_s, pool_map, by_step[:, lo:lo + _TRIAL_BLOCK], thr_all[lo:lo + _TRIAL_BLOCK],
+                   decided[lo:lo + _TRIAL_BLOCK], contacts[lo:lo + _TRIAL_BLOCK])
     return TrialResults(thresholds=thresholds, true=np.asarray(true), decided=decided.reshape(h, n),
                         contacts=contacts.reshape(h, n), max_contacts=cap)
 
@@ -233,6 +269,11 @@ def draw_trials(labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.ra
         raise BadInputError(f"no test contacts for class(es) {', '.join(missing)}")
     first = np.concatenate(([0], np.cumsum(counts)[:-1]))
     true = rng.integers(0, k, size=(n_thresholds, n_trials))
-    u = rng.random((n_thresholds, n_trials, max_contacts))
-    pick = first[true][..., None] + (u * counts[true][..., None]).astype(np.int64)
-    return true, order[pick]
+    # float32 uniforms are plenty to pick among a few thousand contacts (and twice as fast);
+    # drawn step-major (C, H, N) so that run_trials reads each step's draws contiguously
+    u = rng.random((max_contacts, n_thresholds, n_trials), dtype=np.float32)
+    n_c = counts.astype(np.int32)[true]
+    offset = (u * n_c).astype(np.int32)
+    np.minimum(offset, n_c - 1, out=offset)  # guard float32 rounding up to n_c
+    offset += first.astype(np.int32)[true]
+    return true, np.moveaxis(order.astype(np.int32)[offset], 0, 2)  # (H, N, C) view

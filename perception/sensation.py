@@ -312,8 +312,9 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
         raise BadInputError(f"skin values for {part} outside 0..{params.full_scale:g}")
     idx = np.flatnonzero(layout.taxel)
     pos = layout.positions[idx].astype(np.float64)
-    x = np.maximum(values[:, idx].astype(np.float64) - params.deadband, 0.0)
-    a = x.max(axis=1)
+    # activation from the raw dtype (float32 -> float64 is exact, so this equals update()'s test)
+    taxel_values = values[:, idx]
+    a = taxel_values.max(axis=1).astype(np.float64) - params.deadband
     starts, ends = _runs(a > params.offset_raw)
     above_onset = a > params.onset_raw
     contacts: list[Contact] = []
@@ -331,7 +332,8 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
             truncated = True  # cut by the end of the data (flush)
         if e - s < params.min_frames:
             continue
-        fp, peak, area, wsum, wpos = _frame_quantities(x[s:e], pos, params.offset_raw)
+        x = np.maximum(taxel_values[s:e].astype(np.float64) - params.deadband, 0.0)
+        fp, peak, area, wsum, wpos = _frame_quantities(x, pos, params.offset_raw)
         contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wpos, truncated, params))
         index += 1
     return contacts

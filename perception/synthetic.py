@@ -196,7 +196,7 @@ class SyntheticSkin:
         t_frames = len(clean)
         tt = (self.frames_emitted + np.arange(t_frames))[:, None] / self.params.rate_hz
         # float32 is plenty for values quantised to 8 bits, and twice as fast
-        noisy = np.sin(self._drift_w * tt + self._drift_phase).astype(np.float32)
+        noisy = np.sin((self._drift_w * tt + self._drift_phase).astype(np.float32))
         noisy *= self._drift_amp
         noisy += clean
         noisy += self.rng.standard_normal(clean.shape, dtype=np.float32) * np.float32(self.params.noise_sd)
