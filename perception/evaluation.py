@@ -1,0 +1,739 @@
+"""Evaluation of the sequential Bayesian perception on labelled recorded touches, against baselines.
+
+Protocol (one run, one set of folds for every method):
+
+- the touches are split by ``stratified_folds`` (stratified by native class, seeded) into k folds;
+  every contact belongs to the fold of its touch, so no touch is ever both trained and tested on;
+- **sequential** (the paper's III-A protocol on real data): per fold, one ``TouchModel`` per feature
+  set is fitted on the training folds' contacts; then, per belief threshold, trials draw a class
+  uniformly and contacts of that class from the *test fold* (with replacement, as the paper's
+  simulated experiment does) until the posterior crosses the threshold or the cap is reached
+  (forced = not correct). All feature sets see the same drawn contacts. Threshold 0.0 is the
+  single-contact decision on the same draws;
+- **single-contact baselines** on the same test contacts: the Gaussian model (one contact, i.e.
+  threshold 0, evaluated on every test contact), and scikit-learn's RBF SVM and logistic regression
+  on the same two features (standardised; ``class_weight="balanced"`` because the Gaussian's uniform
+  prior and the trials' uniform class draw are balanced too);
+- **reference**: the data set authors' setting, an RBF SVM (C = 100, gamma "scale", balanced
+  weights, inputs divided by the training data's global standard deviation) on all raw values of a
+  single touch (all-zero touches removed, as the authors did), on the native classes and, when a
+  mapping is used, on the mapped classes too.
+
+Accuracy is class-balanced everywhere (trials: uniform class draw; per-contact/touch methods: mean
+per-class recall), with a 95 % t-interval over the k folds (the spread of real test sets; the same
+kind of interval for every method). The JSON also gives Wilson intervals (over test units for the
+single-contact methods; over simulated trials, i.e. Monte Carlo precision only, for the sequential
+ones) and plain (unbalanced) accuracy.
+
+scikit-learn is a test/benchmark-only dependency, imported lazily by ``sklearn_baselines``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
+from .decision import TrialResults, draw_trials, run_trials
+from .errors import ConfigError
+from .experiment import threshold_key
+from .model import TouchModel
+
+#: Baseline names: Gaussian on one contact, sklearn on two features, authors' raw SVM.
+BASELINES: tuple[str, ...] = ("gaussian", "svm", "logreg", "raw-svm")
+SKLEARN_BASELINES: tuple[str, ...] = ("svm", "logreg", "raw-svm")
+#: The data set authors' reported validation accuracy (11 classes, RBF SVM, raw values, single touch).
+AUTHORS_RAW_SVM_ACCURACY: float = 0.89
+
+
+# ================================================================================================
+# folds, mappings, statistics
+# ================================================================================================
+def stratified_folds(labels, n_folds: int, seed: int = 0) -> np.ndarray:
+    """Seeded stratified k-fold assignment.
+
+    Args:
+        labels: shape ``(N,)`` class of each unit (any hashable values).
+        n_folds: k >= 2; every class needs at least k units.
+        seed: the same seed gives the same folds.
+
+    Returns shape ``(N,)`` int, the fold (0..k-1) of each unit: each class is shuffled and dealt
+    round-robin (continuing where the previous class stopped), so class counts per fold differ by at
+    most one and fold sizes by at most one.
+    """
+    labels = np.asarray(labels)
+    k = int(n_folds)
+    if k < 2:
+        raise ConfigError(f"cross-validation needs at least 2 folds, got {n_folds}")
+    classes, inverse, counts = np.unique(labels, return_inverse=True, return_counts=True)
+    if len(labels) == 0:
+        raise ConfigError("no units to split into folds")
+    if counts.min() < k:
+        c = classes[int(np.argmin(counts))]
+        raise ConfigError(f"class {c!r} has {counts.min()} unit(s), fewer than the {k} folds")
+    rng = np.random.default_rng(seed)
+    folds = np.empty(len(labels), dtype=np.int64)
+    start = 0
+    for ci in range(len(classes)):
+        members = rng.permutation(np.flatnonzero(inverse == ci))
+        folds[members] = (start + np.arange(len(members))) % k
+        start = (start + len(members)) % k
+    return folds
+
+
+def parse_mapping(text: str, native_classes, presets: dict[str, dict[str, str]] | None = None,
+                  targets=TOUCH_CLASSES) -> dict[str, str]:
+    """``"press:hard,pat:soft"`` (or a preset name) -> ``{native: target}``, validated."""
+    presets = presets or {}
+    if text in presets:
+        mapping = dict(presets[text])
+    else:
+        mapping = {}
+        for item in (s.strip() for s in text.split(",")):
+            if not item:
+                continue
+            native, sep, target = (s.strip() for s in item.partition(":"))
+            if not sep:
+                raise ConfigError(f"mapping item {item!r} must be native:target (e.g. press:hard)"
+                                  + (f", or a preset: {', '.join(presets)}" if presets else ""))
+            if native in mapping:
+                raise ConfigError(f"class {native!r} is mapped twice")
+            mapping[native] = target
+    bad_native = [n for n in mapping if n not in native_classes]
+    if bad_native:
+        raise ConfigError(f"unknown class(es) {', '.join(bad_native)} in mapping; known: {', '.join(native_classes)}")
+    bad_target = sorted({t for t in mapping.values() if t not in targets})
+    if bad_target:
+        raise ConfigError(f"unknown touch type(s) {', '.join(bad_target)} in mapping; known: {', '.join(targets)}")
+    if len(set(mapping.values())) < 2:
+        raise ConfigError("a mapping needs at least two touch types")
+    return mapping
+
+
+def resolve_classes(native_classes, mapping: dict[str, str] | None):
+    """The evaluated classes and the native -> evaluated index table.
+
+    ``mapping`` None means all native classes. Returns ``(classes, table)`` with ``table`` shape
+    ``(len(native_classes),)`` int, -1 for a native class left out. Mapped classes keep the order of
+    ``constants.TOUCH_CLASSES``.
+    """
+    native_classes = tuple(native_classes)
+    if mapping is None:
+        return native_classes, np.arange(len(native_classes))
+    classes = tuple(c for c in TOUCH_CLASSES if c in set(mapping.values()))
+    table = np.array([classes.index(mapping[n]) if n in mapping else -1 for n in native_classes])
+    return classes, table
+
+
+def fold_interval(values, level: float = 0.95) -> tuple[float, float]:
+    """Student-t interval of the mean of per-fold values (NaN when fewer than two folds)."""
+    from scipy import stats
+
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if len(v) < 2:
+        return float("nan"), float("nan")
+    half = stats.t.ppf(0.5 + level / 2, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
+    return float(max(0.0, v.mean() - half)), float(min(1.0, v.mean() + half))
+
+
+def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a proportion (NaN for n = 0)."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    from scipy import stats
+
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(level, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def confusion(y_true, y_pred, k: int) -> np.ndarray:
+    """Counts, shape ``(K, K + 1)``: rows true class, columns predicted, last column = undecided (-1)."""
+    out = np.zeros((k, k + 1), dtype=np.int64)
+    pred = np.where(np.asarray(y_pred) < 0, k, y_pred)
+    np.add.at(out, (np.asarray(y_true), pred), 1)
+    return out
+
+
+def balanced_accuracy(y_true, y_pred, k: int) -> float:
+    """Mean per-class recall over the classes present (undecided = wrong)."""
+    m = confusion(y_true, y_pred, k)
+    n = m.sum(axis=1)
+    present = n > 0
+    return float(np.mean(np.diagonal(m)[present] / n[present])) if present.any() else float("nan")
+
+
+def feature_ranges(X, y, classes, features=FEATURES) -> dict:
+    """Per-class percentiles (10, 25, 50, 75, 90) and counts of contact features.
+
+    ``X`` shape ``(N, d)`` in ``features`` order, ``y`` shape ``(N,)`` class indices.
+    """
+    X, y = np.asarray(X, float), np.asarray(y)
+    out = {}
+    for k, c in enumerate(classes):
+        m = y == k
+        out[c] = {"n": int(m.sum())}
+        for j, f in enumerate(features):
+            q = np.percentile(X[m, j], [10, 25, 50, 75, 90]) if m.any() else np.full(5, np.nan)
+            out[c][f] = dict(zip(("p10", "p25", "p50", "p75", "p90"), map(float, q)))
+    return out
+
+
+# ================================================================================================
+# results
+# ================================================================================================
+@dataclass(eq=False)
+class SingleResult:
+    """One single-decision method's predictions pooled over the folds.
+
+    Attributes:
+        name: method name (``gaussian``, ``svm``, ``logreg``, ``raw-svm``, ...).
+        description: one line for tables.
+        features: the inputs (feature names, or ``"raw"``).
+        unit: what one prediction is about (``"contact"`` or ``"touch"``).
+        classes: class names (length K).
+        y_true, y_pred: shape ``(U,)`` int, true and predicted class of each test unit.
+        fold: shape ``(U,)`` int, fold of each test unit.
+    """
+
+    name: str
+    description: str
+    features: tuple[str, ...]
+    unit: str
+    classes: tuple[str, ...]
+    y_true: np.ndarray
+    y_pred: np.ndarray
+    fold: np.ndarray
+
+    @property
+    def accuracy(self) -> float:
+        return balanced_accuracy(self.y_true, self.y_pred, len(self.classes))
+
+    @property
+    def plain_accuracy(self) -> float:
+        return float(np.mean(self.y_true == self.y_pred)) if len(self.y_true) else float("nan")
+
+    @property
+    def fold_accuracies(self) -> np.ndarray:
+        k = len(self.classes)
+        return np.array([balanced_accuracy(self.y_true[self.fold == f], self.y_pred[self.fold == f], k)
+                         for f in np.unique(self.fold)])
+
+    def to_dict(self) -> dict:
+        m = confusion(self.y_true, self.y_pred, len(self.classes))[:, :-1]
+        lo, hi = fold_interval(self.fold_accuracies)
+        n_ok = int(np.sum(self.y_true == self.y_pred))
+        return {
+            "description": self.description, "features": list(self.features), "unit": self.unit,
+            "classes": list(self.classes), "n_test": int(len(self.y_true)),
+            "accuracy": self.accuracy, "ci_folds": [lo, hi],
+            "fold_accuracies": self.fold_accuracies.tolist(),
+            "plain_accuracy": self.plain_accuracy, "ci_wilson_plain": list(wilson_interval(n_ok, len(self.y_true))),
+            "recall": dict(zip(self.classes, (np.diagonal(m) / np.maximum(m.sum(axis=1), 1)).round(6).tolist())),
+            "confusion": {"rows": "true class", "columns": list(self.classes), "counts": m.tolist()},
+        }
+
+
+@dataclass(eq=False)
+class EvaluationResult:
+    """Everything one evaluation run measured.
+
+    Attributes:
+        classes: evaluated class names (K).
+        thresholds: shape ``(H,)``.
+        sequential: feature set -> ``TrialResults`` pooled over folds (trials of fold f are columns
+            ``f * n .. (f + 1) * n``).
+        fold_accuracy: feature set -> shape ``(k, H)`` accuracy per fold and threshold.
+        single: method key -> ``SingleResult``.
+        settings: run settings (folds, seed, trials, mapping, data set, sensation parameters, ...).
+        confusion_thresholds: thresholds whose sequential confusion matrices are reported.
+        info: data summary (contacts per class, feature ranges, synthetic comparison), timings.
+        scatter: optional contact features for the features plot (not in ``to_dict``).
+    """
+
+    classes: tuple[str, ...]
+    thresholds: np.ndarray
+    sequential: dict[str, TrialResults]
+    fold_accuracy: dict[str, np.ndarray]
+    single: dict[str, SingleResult]
+    settings: dict
+    confusion_thresholds: tuple[float, ...]
+    info: dict = field(default_factory=dict)
+    #: optional ``{"X": (M, 2), "y": (M,), "classes": names}`` contact features for ``features.png``
+    scatter: dict | None = None
+
+    def _index(self, threshold: float) -> int:
+        i = np.flatnonzero(np.isclose(self.thresholds, threshold))
+        if len(i) == 0:
+            raise ConfigError(f"threshold {threshold} was not run")
+        return int(i[0])
+
+    def accuracy(self, feature_set: str, threshold: float) -> float:
+        return float(self.sequential[feature_set].accuracy[self._index(threshold)])
+
+    def summary_rows(self) -> list[dict]:
+        """The headline table: sequential at 0.0 / 0.99 (and 0.9) per feature set, then the baselines."""
+        rows = []
+        shown = [t for t in (0.0, 0.9, 0.99) if np.any(np.isclose(self.thresholds, t))]
+        for fs, r in self.sequential.items():
+            for t in shown:
+                i = self._index(t)
+                lo, hi = fold_interval(self.fold_accuracy[fs][:, i])
+                rows.append({
+                    "method": f"sequential Gaussian @{threshold_key(t)}" if t > 0 else "single contact (trials @0.0)",
+                    "features": fs, "unit": "trial", "classes": len(self.classes), "n_test": int(r.true.shape[1]),
+                    "accuracy": float(r.accuracy[i]), "ci_low": lo, "ci_high": hi,
+                    "contacts_per_decision": float(r.mean_contacts[i]), "forced": int(r.forced[i]),
+                })
+        for key, s in self.single.items():
+            lo, hi = fold_interval(s.fold_accuracies)
+            rows.append({"method": s.description, "features": "+".join(s.features), "unit": s.unit,
+                         "classes": len(s.classes), "n_test": int(len(s.y_true)), "accuracy": s.accuracy,
+                         "ci_low": lo, "ci_high": hi, "contacts_per_decision": 1.0 if s.unit == "contact" else float("nan"),
+                         "forced": 0})
+        return rows
+
+    def to_dict(self) -> dict:
+        keys = [threshold_key(t) for t in self.thresholds]
+        out: dict = {
+            "real_data": True, "settings": self.settings, "classes": list(self.classes),
+            "thresholds": [float(t) for t in self.thresholds], "summary": self.summary_rows(),
+            "sequential": {}, "baselines": {k: s.to_dict() for k, s in self.single.items()},
+            "authors_reported_raw_svm_accuracy_11_classes": AUTHORS_RAW_SVM_ACCURACY, "info": self.info,
+        }
+        k = len(self.classes)
+        for fs, r in self.sequential.items():
+            ci = [fold_interval(self.fold_accuracy[fs][:, i]) for i in range(len(keys))]
+            n = r.true.shape[1]
+            d = {
+                "features": list(FEATURE_SETS[fs]),
+                "accuracy": dict(zip(keys, map(float, r.accuracy))),
+                "ci_folds": {kk: list(c) for kk, c in zip(keys, ci)},
+                "ci_wilson_trials": {kk: list(wilson_interval(round(a * n), n)) for kk, a in zip(keys, r.accuracy)},
+                "fold_accuracy": {kk: self.fold_accuracy[fs][:, i].tolist() for i, kk in enumerate(keys)},
+                "accuracy_decided": {kk: (None if np.isnan(v) else float(v)) for kk, v in zip(keys, r.accuracy_decided)},
+                "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
+                "forced": dict(zip(keys, map(int, r.forced))),
+                "trials": int(n),
+                "contacts_distribution": {kk: h.tolist() for kk, h in zip(keys, r.contacts_histogram())},
+                "confusion": {},
+            }
+            for t in self.confusion_thresholds:
+                m = r.confusion(self._index(t), k)
+                d["confusion"][threshold_key(t)] = {
+                    "rows": "trial's true class, classes order", "columns": list(self.classes) + ["forced"],
+                    "counts": m.tolist(), "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
+                }
+            out["sequential"][fs] = d
+        return out
+
+    # --- text outputs -----------------------------------------------------------------------------
+    def table(self) -> str:
+        """The headline table as aligned text."""
+        lines = [f"{'method':<54}{'features':<18}{'unit':<8}{'K':>3}{'n':>7}{'accuracy':>10}{'95% CI (folds)':>17}{'contacts':>10}{'forced':>8}"]
+        for r in self.summary_rows():
+            cpd = "" if np.isnan(r["contacts_per_decision"]) else f"{r['contacts_per_decision']:.2f}"
+            ci = f"{100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f}"
+            lines.append(f"{r['method']:<54}{r['features']:<18}{r['unit']:<8}{r['classes']:>3}{r['n_test']:>7}"
+                         f"{100 * r['accuracy']:>9.1f}%{ci:>17}{cpd:>10}{r['forced']:>8}")
+        return "\n".join(lines)
+
+    def markdown(self) -> str:
+        s = self.settings
+        out = [f"# Evaluation on {s.get('dataset', 'recorded data')} (real touches)", "",
+               f"Classes ({len(self.classes)}): {', '.join(self.classes)}; mapping: {s.get('mapping_text', 'all classes')}.",
+               f"{s['folds']}-fold stratified cross-validation, seed {s['seed']}; {s['trials_per_threshold']} trials per "
+               f"threshold and feature set ({s['trials_per_fold']} per fold), cap {s['max_contacts']} contacts. "
+               "Accuracy is class-balanced; 95 % CI = t-interval over the folds.", "",
+               "| method | features | unit | K | n test | accuracy | 95 % CI | contacts/decision | forced |",
+               "|---|---|---|---|---|---|---|---|---|"]
+        for r in self.summary_rows():
+            cpd = "" if np.isnan(r["contacts_per_decision"]) else f"{r['contacts_per_decision']:.2f}"
+            out.append(f"| {r['method']} | {r['features']} | {r['unit']} | {r['classes']} | {r['n_test']} | "
+                       f"{100 * r['accuracy']:.1f} % | {100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f} | {cpd} | {r['forced']} |")
+        out += ["", "Accuracy (%) vs threshold:", "",
+                "| feature set | " + " | ".join(threshold_key(t) for t in self.thresholds) + " |",
+                "|---|" + "---|" * len(self.thresholds)]
+        for fs, r in self.sequential.items():
+            out.append(f"| {fs} | " + " | ".join(f"{100 * a:.1f}" for a in r.accuracy) + " |")
+        out += ["", "Contacts per decision vs threshold:", "",
+                "| feature set | " + " | ".join(threshold_key(t) for t in self.thresholds) + " |",
+                "|---|" + "---|" * len(self.thresholds)]
+        for fs, r in self.sequential.items():
+            out.append(f"| {fs} | " + " | ".join(f"{c:.2f}" for c in r.mean_contacts) + " |")
+        k = len(self.classes)
+        for fs, r in self.sequential.items():
+            for t in self.confusion_thresholds:
+                m = r.confusion(self._index(t), k)
+                rate = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
+                out += ["", f"Confusion, sequential {fs} @{threshold_key(t)} (% of trials; rows true):", "",
+                        "| true \\ decided | " + " | ".join(self.classes) + " | forced |", "|---|" + "---|" * (k + 1)]
+                for c, row in zip(self.classes, rate):
+                    out.append(f"| {c} | " + " | ".join(f"{100 * v:.1f}" for v in row) + " |")
+        return "\n".join(out) + "\n"
+
+    # --- files ------------------------------------------------------------------------------------
+    def write(self, out_dir, plots: bool = True) -> list[Path]:
+        """Write ``evaluation.json``, ``evaluation.md``, ``summary.csv``, ``accuracy.csv``,
+        ``baselines.csv``, ``confusion.csv``, ``contacts_distribution.csv`` and (with ``plots``)
+        ``accuracy_vs_threshold.png``, ``confusion_<threshold>.png``, ``confusion_baselines.png``,
+        ``features.png`` into ``out_dir``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        data = self.to_dict()
+        written = [out / "evaluation.json", out / "evaluation.md"]
+        written[0].write_text(json.dumps(data, indent=1) + "\n")
+        written[1].write_text(self.markdown())
+        rows = self.summary_rows()
+        with open(out / "summary.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        written.append(out / "summary.csv")
+        keys = [threshold_key(t) for t in self.thresholds]
+        with open(out / "accuracy.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["feature_set", "threshold", "accuracy", "ci_low", "ci_high", "accuracy_decided",
+                        "mean_contacts", "forced", "trials"])
+            for fs, d in data["sequential"].items():
+                for kk in keys:
+                    ad = d["accuracy_decided"][kk]
+                    w.writerow([fs, kk, f"{d['accuracy'][kk]:.6f}", f"{d['ci_folds'][kk][0]:.6f}", f"{d['ci_folds'][kk][1]:.6f}",
+                                "" if ad is None else f"{ad:.6f}", f"{d['contacts_per_decision'][kk]:.4f}",
+                                d["forced"][kk], d["trials"]])
+        written.append(out / "accuracy.csv")
+        with open(out / "baselines.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["method", "description", "features", "unit", "classes", "n_test", "accuracy", "ci_low",
+                        "ci_high", "plain_accuracy"])
+            for key, d in data["baselines"].items():
+                w.writerow([key, d["description"], "+".join(d["features"]), d["unit"], len(d["classes"]), d["n_test"],
+                            f"{d['accuracy']:.6f}", f"{d['ci_folds'][0]:.6f}", f"{d['ci_folds'][1]:.6f}",
+                            f"{d['plain_accuracy']:.6f}"])
+        written.append(out / "baselines.csv")
+        with open(out / "confusion.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["method", "threshold", "true", "predicted", "count"])
+            for fs, d in data["sequential"].items():
+                for kk, cm in d["confusion"].items():
+                    for c, row in zip(self.classes, cm["counts"]):
+                        for p, v in zip(cm["columns"], row):
+                            w.writerow([f"sequential-{fs}", kk, c, p, v])
+            for key, d in data["baselines"].items():
+                for c, row in zip(d["classes"], d["confusion"]["counts"]):
+                    for p, v in zip(d["classes"], row):
+                        w.writerow([key, "", c, p, v])
+        written.append(out / "confusion.csv")
+        with open(out / "contacts_distribution.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            cap = self.settings["max_contacts"]
+            w.writerow(["feature_set", "threshold"] + [f"n{i}" for i in range(1, cap + 1)])
+            for fs, d in data["sequential"].items():
+                for kk, h in d["contacts_distribution"].items():
+                    w.writerow([fs, kk] + h)
+        written.append(out / "contacts_distribution.csv")
+        if plots:
+            written += self._plots(out, data)
+        return written
+
+    def _plots(self, out: Path, data: dict) -> list[Path]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        paths: list[Path] = []
+        name = self.settings.get("dataset", "recorded data")
+        colours = {"duration": "tab:red", "pressure": "tab:purple", "both": "tab:green"}
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=100)
+        for fs, d in data["sequential"].items():
+            acc = np.array(list(d["accuracy"].values()))
+            ci = np.array(list(d["ci_folds"].values()))
+            ax.plot(self.thresholds, 100 * acc, "o-", ms=3, color=colours.get(fs), label=f"sequential, {fs}")
+            ax.fill_between(self.thresholds, 100 * ci[:, 0], 100 * ci[:, 1], color=colours.get(fs), alpha=0.15)
+            ax2.plot(self.thresholds, list(d["contacts_per_decision"].values()), "o-", ms=3, color=colours.get(fs), label=fs)
+        styles = {"svm": ("tab:blue", "--"), "logreg": ("tab:orange", "--"), "raw-svm": ("black", ":")}
+        for key, s in self.single.items():
+            if key in styles and len(s.classes) == len(self.classes):
+                ax.axhline(100 * s.accuracy, color=styles[key][0], ls=styles[key][1], lw=1.2, label=s.description)
+        ax.set_xlabel("belief threshold")
+        ax.set_ylabel("class-balanced accuracy (%)")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{name}: {len(self.classes)} classes, {self.settings['folds']}-fold CV\n(bands: 95 % CI over folds)", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7)
+        ax2.set_xlabel("belief threshold")
+        ax2.set_ylabel("contacts per decision")
+        ax2.set_title("Evidence used per decision", fontsize=10)
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(out / "accuracy_vs_threshold.png")
+        fig.savefig(paths[-1])
+        plt.close(fig)
+
+        def draw(ax, rate, cols, title):
+            ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
+            if rate.shape[0] <= 12:
+                for i in range(rate.shape[0]):
+                    for j in range(rate.shape[1]):
+                        ax.text(j, i, f"{100 * rate[i, j]:.0f}", ha="center", va="center", fontsize=7,
+                                color="white" if rate[i, j] > 0.6 else "black")
+            ax.set_xticks(range(len(cols)), cols, rotation=60, fontsize=7)
+            ax.set_yticks(range(rate.shape[0]), self.classes, fontsize=7)
+            ax.set_xlabel("decided")
+            ax.set_ylabel("true")
+            ax.set_title(title, fontsize=9)
+
+        size = 4.2 if len(self.classes) <= 4 else 5.5
+        for t in self.confusion_thresholds:
+            kk = threshold_key(t)
+            seq = data["sequential"]
+            fig, axes = plt.subplots(1, len(seq), figsize=(size * len(seq), size + 0.3), dpi=100)
+            for ax, (fs, d) in zip(np.atleast_1d(axes), seq.items()):
+                draw(ax, np.array(d["confusion"][kk]["rate"]), d["confusion"][kk]["columns"],
+                     f"{fs}: {100 * d['accuracy'][kk]:.1f} %")
+            fig.suptitle(f"{name}: sequential decisions at threshold {kk} (% of trials)", fontsize=10)
+            fig.tight_layout()
+            paths.append(out / f"confusion_{kk}.png")
+            fig.savefig(paths[-1])
+            plt.close(fig)
+        if self.single:
+            fig, axes = plt.subplots(1, len(self.single), figsize=(size * len(self.single), size + 0.3), dpi=100)
+            for ax, (key, s) in zip(np.atleast_1d(axes), self.single.items()):
+                m = confusion(s.y_true, s.y_pred, len(s.classes))[:, :-1]
+                rate = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
+                ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
+                if len(s.classes) <= 12:
+                    for i in range(rate.shape[0]):
+                        for j in range(rate.shape[1]):
+                            ax.text(j, i, f"{100 * rate[i, j]:.0f}", ha="center", va="center", fontsize=6,
+                                    color="white" if rate[i, j] > 0.6 else "black")
+                ax.set_xticks(range(len(s.classes)), s.classes, rotation=60, fontsize=7)
+                ax.set_yticks(range(len(s.classes)), s.classes, fontsize=7)
+                ax.set_title(f"{s.description}\n{100 * s.accuracy:.1f} % ({s.unit}s)", fontsize=8)
+            fig.suptitle(f"{name}: single-decision baselines (% of test units)", fontsize=10)
+            fig.tight_layout()
+            paths.append(out / "confusion_baselines.png")
+            fig.savefig(paths[-1])
+            plt.close(fig)
+        scatter = self.scatter
+        if scatter is not None:
+            paths.append(out / "features.png")
+            _features_plot(paths[-1], scatter, self.info.get("synthetic_ranges"), name)
+        return paths
+
+
+def _features_plot(path: Path, scatter: dict, synthetic: dict | None, name: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    X, y, classes = np.asarray(scatter["X"]), np.asarray(scatter["y"]), scatter["classes"]
+    fig, ax = plt.subplots(figsize=(7.5, 5), dpi=100)
+    cmap = plt.get_cmap("tab20" if len(classes) > 10 else "tab10")
+    for k, c in enumerate(classes):
+        m = y == k
+        ax.scatter(X[m, 1], X[m, 0], s=6, alpha=0.5, color=cmap(k), label=f"{c} (real)")
+    if synthetic:
+        for k, (c, r) in enumerate(synthetic.items()):
+            p, d = r["pressure"], r["duration"]
+            ax.errorbar([d["p50"]], [p["p50"]], xerr=[[d["p50"] - d["p10"]], [d["p90"] - d["p50"]]],
+                        yerr=[[p["p50"] - p["p10"]], [p["p90"] - p["p50"]]], fmt="s", ms=7, mfc="none",
+                        color="black", lw=1, capsize=2)
+            ax.annotate(f"iCub synthetic {c}", (d["p50"], p["p50"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("contact duration (s, log)")
+    ax.set_ylabel("contact pressure (fraction of sensor full scale)")
+    ax.set_title(f"{name}: contact features per class\n(squares: synthetic iCub sets, median and 10-90 %)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, ncol=2, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# ================================================================================================
+# the evaluation
+# ================================================================================================
+def _require_sklearn():
+    try:
+        import sklearn  # noqa: F401
+    except ImportError:
+        raise ConfigError("the svm, logreg and raw-svm baselines need scikit-learn (a test/benchmark dependency: "
+                          "pip install -e '.[test]'), or choose --baselines gaussian") from None
+
+
+def sklearn_feature_model(kind: str):
+    """A fresh scikit-learn classifier on standardised contact features (``svm`` or ``logreg``)."""
+    _require_sklearn()
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+    from sklearn.svm import SVC
+
+    if kind == "svm":
+        return make_pipeline(StandardScaler(), SVC(kernel="rbf", C=1.0, gamma="scale", class_weight="balanced"))
+    if kind == "logreg":
+        return make_pipeline(StandardScaler(), LogisticRegression(max_iter=2000, class_weight="balanced"))
+    raise ConfigError(f"unknown sklearn baseline {kind!r}")
+
+
+def raw_svm_predictions(raw, labels, folds) -> np.ndarray:
+    """The data set authors' setting per fold: RBF SVM (C = 100, gamma "scale", balanced weights) on
+    raw values divided by the training folds' global standard deviation.
+
+    Args:
+        raw: shape ``(N, D)`` raw values of single touches.
+        labels: shape ``(N,)`` int classes.
+        folds: shape ``(N,)`` int folds.
+
+    Returns shape ``(N,)`` predicted class of every unit (each predicted by the model that did not
+    train on its fold).
+    """
+    _require_sklearn()
+    from sklearn.svm import SVC
+
+    raw = np.asarray(raw, dtype=np.float64)
+    pred = np.empty(len(labels), dtype=np.int64)
+    for f in np.unique(folds):
+        tr, te = folds != f, folds == f
+        scale = raw[tr].std() or 1.0
+        mean = raw[tr].mean()
+        clf = SVC(kernel="rbf", C=100.0, gamma="scale", class_weight="balanced")
+        clf.fit((raw[tr] - mean) / scale, labels[tr])
+        pred[te] = clf.predict((raw[te] - mean) / scale)
+    return pred
+
+
+def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=tuple(FEATURE_SETS),
+             thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
+             max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
+             confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None) -> EvaluationResult:
+    """Cross-validated evaluation (module docstring) on segmented contacts.
+
+    Args:
+        contact_X: shape ``(M, 2)`` contact features in ``constants.FEATURES`` order.
+        contact_touch: shape ``(M,)`` int, the touch each contact belongs to.
+        touch_class: shape ``(N,)`` int, evaluated class of each touch (index into ``classes``),
+            -1 for a touch left out (a class the mapping does not use).
+        touch_fold: shape ``(N,)`` int, fold of each touch (``stratified_folds``).
+        classes: evaluated class names (K).
+        feature_sets: names from ``constants.FEATURE_SETS``.
+        thresholds: belief thresholds in [0, 1); 0.0 and the ``confusion_thresholds`` are added.
+        trials: trials per threshold and feature set, split evenly over the folds.
+        seed: seed of the trial draws (fold f uses ``default_rng([seed, f])``).
+        max_contacts: cap per trial.
+        baselines: names from ``BASELINES``.
+        raw: shape ``(N, D)`` raw values per touch, for ``raw-svm``.
+        raw_references: extra raw-svm runs as ``(key, description, labels (N,) int or -1, class names)``
+            (e.g. the native 11 classes), on the same folds.
+        settings: extra settings recorded in the result.
+    """
+    t_start = time.perf_counter()
+    X = np.asarray(contact_X, dtype=np.float64)
+    contact_touch = np.asarray(contact_touch, dtype=np.int64)
+    touch_class = np.asarray(touch_class, dtype=np.int64)
+    touch_fold = np.asarray(touch_fold, dtype=np.int64)
+    classes = tuple(classes)
+    k = len(classes)
+    unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
+    if unknown or not feature_sets:
+        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(FEATURE_SETS)}")
+    bad = [b for b in baselines if b not in BASELINES]
+    if bad:
+        raise ConfigError(f"unknown baseline(s) {', '.join(bad)}; known: {', '.join(BASELINES)}")
+    if any(b in SKLEARN_BASELINES for b in baselines):
+        _require_sklearn()
+    if int(trials) < 1 or int(max_contacts) < 1:
+        raise ConfigError(f"trials and max_contacts must be >= 1, got {trials}, {max_contacts}")
+    thresholds = np.asarray(sorted({round(float(t), 6) for t in (*thresholds, 0.0, *confusion_thresholds)}))
+    if thresholds.min() < 0 or thresholds.max() >= 1:
+        raise ConfigError("thresholds must be in [0, 1)")
+    folds = np.unique(touch_fold)
+    per_fold = max(1, int(trials) // len(folds))
+
+    c_class = touch_class[contact_touch]
+    c_fold = touch_fold[contact_touch]
+    used = c_class >= 0
+    cols = {fs: [FEATURES.index(f) for f in FEATURE_SETS[fs]] for fs in feature_sets}
+    parts: dict[str, list[TrialResults]] = {fs: [] for fs in feature_sets}
+    fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    single_pred: dict[str, list[np.ndarray]] = {}
+    y_true, y_fold = [], []
+    timing = {"fit_s": 0.0, "trials_s": 0.0, "sklearn_s": 0.0}
+    for f in folds:
+        tr, te = used & (c_fold != f), used & (c_fold == f)
+        ytr, yte = c_class[tr], c_class[te]
+        for name, y in (("training", ytr), ("test", yte)):
+            missing = [classes[i] for i in np.flatnonzero(np.bincount(y, minlength=k) == 0)]
+            if missing:
+                raise ConfigError(f"fold {f}: no {name} contacts of class(es) {', '.join(missing)}; use fewer folds")
+        y_true.append(yte)
+        y_fold.append(np.full(len(yte), f))
+        rng = np.random.default_rng([int(seed), int(f)])
+        true, draws = draw_trials(yte, len(thresholds), per_fold, rng, int(max_contacts), k)
+        for fs in feature_sets:
+            t0 = time.perf_counter()
+            model = TouchModel(FEATURE_SETS[fs], regularisation, classes).fit(X[tr][:, cols[fs]], ytr)
+            ll = model.log_likelihood(X[te][:, cols[fs]])
+            timing["fit_s"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            r = run_trials(ll, yte, thresholds, per_fold, rng, int(max_contacts), draws=draws, true=true)
+            timing["trials_s"] += time.perf_counter() - t0
+            parts[fs].append(r)
+            fold_acc[fs].append(r.accuracy)
+            if "gaussian" in baselines:
+                single_pred.setdefault(f"gaussian-{fs}", []).append(np.argmax(ll, axis=1))
+        t0 = time.perf_counter()
+        for kind in ("svm", "logreg"):
+            if kind in baselines:
+                clf = sklearn_feature_model(kind).fit(X[tr], ytr)
+                single_pred.setdefault(kind, []).append(np.asarray(clf.predict(X[te]), dtype=np.int64))
+        timing["sklearn_s"] += time.perf_counter() - t0
+
+    sequential = {}
+    for fs, rs in parts.items():
+        sequential[fs] = TrialResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs], axis=1),
+                                      decided=np.concatenate([r.decided for r in rs], axis=1),
+                                      contacts=np.concatenate([r.contacts for r in rs], axis=1),
+                                      max_contacts=int(max_contacts))
+    yt, yf = np.concatenate(y_true), np.concatenate(y_fold)
+    descriptions = {"svm": "SVM (RBF) on one contact", "logreg": "logistic regression on one contact"}
+    single: dict[str, SingleResult] = {}
+    for key, preds in single_pred.items():
+        if key.startswith("gaussian-"):
+            fs = key.removeprefix("gaussian-")
+            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)", FEATURE_SETS[fs],
+                                       "contact", classes, yt, np.concatenate(preds), yf)
+        else:
+            single[key] = SingleResult(key, descriptions[key], FEATURES, "contact", classes, yt, np.concatenate(preds), yf)
+    if "raw-svm" in baselines:
+        if raw is None:
+            raise ConfigError("the raw-svm baseline needs the raw values of the touches")
+        t0 = time.perf_counter()
+        runs = [("raw-svm", "RBF SVM on raw values of one touch", touch_class, classes), *raw_references]
+        for key, desc, labels, names in runs:
+            labels = np.asarray(labels)
+            nonzero = np.asarray(raw).reshape(len(raw), -1).any(axis=1)
+            sel = (labels >= 0) & nonzero  # the authors removed all-zero touches
+            pred = raw_svm_predictions(np.asarray(raw)[sel], labels[sel], touch_fold[sel])
+            single[key] = SingleResult(key, desc, ("raw",), "touch", tuple(names), labels[sel], pred, touch_fold[sel])
+        timing["raw_svm_s"] = time.perf_counter() - t0
+    timing["total_s"] = time.perf_counter() - t_start
+    run_settings = {
+        "folds": int(len(folds)), "seed": int(seed), "trials_per_threshold": per_fold * len(folds),
+        "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
+        "baselines": list(baselines), "regularisation": regularisation,
+        "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
+    }
+    run_settings.update(settings or {})
+    return EvaluationResult(classes=classes, thresholds=thresholds, sequential=sequential,
+                            fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()}, single=single,
+                            settings=run_settings, confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
+                            info={"timing": timing})

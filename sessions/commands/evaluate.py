@@ -1,0 +1,179 @@
+"""``touch-emotion evaluate``: the sequential Bayesian perception on real labelled touches, against baselines."""
+from __future__ import annotations
+
+NAME = "evaluate"
+HELP = ("evaluate the sequential Bayesian perception on a real labelled touch data set (epi-touch) with "
+        "stratified k-fold CV: accuracy vs threshold per feature set, contacts per decision, confusion, "
+        "single-contact Gaussian / SVM / logistic-regression baselines and the authors' raw-value SVM")
+
+DATASETS = ("epi-touch",)
+
+
+def _floats(text: str) -> list[float]:
+    import argparse
+
+    try:
+        values = [float(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not values or any(not 0.0 <= v < 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"thresholds must be in [0, 1), got {text!r}")
+    return values
+
+
+def _names(choices):
+    def parse(text: str) -> list[str]:
+        import argparse
+
+        names = [v for v in text.replace(" ", "").split(",") if v]
+        bad = [n for n in names if n not in choices]
+        if bad or not names:
+            raise argparse.ArgumentTypeError(f"unknown name(s) {', '.join(bad) or 'none'}; choose from {', '.join(choices)}")
+        return names
+    return parse
+
+
+def add_arguments(parser) -> None:
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
+
+    parser.add_argument("--dataset", choices=DATASETS, default="epi-touch", help="data set format (default epi-touch)")
+    parser.add_argument("--path", required=True, help="folder holding the data set (epi-touch: training_data_x.csv, training_data_y.csv)")
+    parser.add_argument("--mapping", default=None,
+                        help="native class -> touch type, 'press:hard,pat:soft,...', or a preset: default "
+                             "(press:hard,pat:soft,stroke:caress,pick:pinch) or readme (adds slap:hard,tap:soft)")
+    parser.add_argument("--classes", choices=("mapped", "all"), default="mapped",
+                        help="'all' evaluates the 11 native classes (no mapping); default: the mapped touch types")
+    parser.add_argument("--folds", type=int, default=5, help="stratified cross-validation folds (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
+    parser.add_argument("--thresholds", type=_floats, default=None,
+                        help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
+    parser.add_argument("--features", type=_names(tuple(FEATURE_SETS)), default=None,
+                        help="comma-separated feature sets from duration, pressure, both (default: all three)")
+    parser.add_argument("--baselines", type=_names(("gaussian", "svm", "logreg", "raw-svm")), default=None,
+                        help="comma-separated baselines from gaussian, svm, logreg, raw-svm (default: all; "
+                             "all but gaussian need scikit-learn)")
+    parser.add_argument("--trials", type=int, default=PAPER_SIMULATED_ITERATIONS,
+                        help=f"trials per threshold and feature set, split over the folds (default {PAPER_SIMULATED_ITERATIONS})")
+    parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                        help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
+    parser.add_argument("--out", default="evaluation-results",
+                        help="folder for evaluation.json/.md, CSV files and PNG plots (default ./evaluation-results)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--no-synthetic", action="store_true",
+                        help="skip the comparison with the synthetic iCub sets' feature ranges (saves about 6 s)")
+    parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
+
+
+def _ranges_text(ranges: dict, scale_note: str) -> list[str]:
+    lines = []
+    for c, r in ranges.items():
+        p, d = r["pressure"], r["duration"]
+        lines.append(f"  {c:<8} n={r['n']:<4} pressure {p['p50']:.3f} [{p['p10']:.3f}-{p['p90']:.3f}]  "
+                     f"duration {d['p50']:.2f} s [{d['p10']:.2f}-{d['p90']:.2f}]{scale_note}")
+    return lines
+
+
+def run(args) -> int:
+    import json
+    import sys
+    import time
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from perception.constants import FEATURE_SETS, PAPER_THRESHOLDS, TOUCH_CLASSES
+    from perception.errors import ConfigError
+    from perception.evaluation import BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes, stratified_folds
+    from sessions.datasets import epi_touch as epi
+
+    t0 = time.perf_counter()
+    if args.folds < 2:
+        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
+    if args.trials < 1 or args.max_contacts < 1:
+        raise ConfigError("--trials and --max-contacts must be >= 1")
+    if args.classes == "all" and args.mapping is not None:
+        raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
+    data = epi.read_epi_touch(args.path)
+    rec = epi.to_recording(data)
+    found = epi.touch_contacts(rec)
+    t_data = time.perf_counter() - t0
+
+    if args.classes == "all":
+        mapping, mapping_text = None, f"none (all {len(epi.EPI_CLASSES)} native classes)"
+    else:
+        mapping = parse_mapping(args.mapping or "default", epi.EPI_CLASSES, epi.MAPPINGS)
+        mapping_text = ", ".join(f"{n} -> {t}" for n, t in mapping.items())
+    classes, table = resolve_classes(epi.EPI_CLASSES, mapping)
+    touch_class = table[data.labels]
+    folds = stratified_folds(data.labels, args.folds, args.seed)
+    X = found.features()
+    raw_refs = []
+    if mapping is not None:
+        raw_refs.append(("raw-svm-11", f"RBF SVM on raw values, {len(epi.EPI_CLASSES)} classes (authors' setting)",
+                         data.labels, epi.EPI_CLASSES))
+    baselines = tuple(args.baselines or BASELINES)
+    feature_sets = tuple(args.features or FEATURE_SETS)
+    params = found.params
+    result = evaluate(
+        X, found.touch, touch_class, folds, classes, feature_sets=feature_sets,
+        thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
+        max_contacts=args.max_contacts, baselines=baselines, raw=data.raw, raw_references=raw_refs,
+        settings={"dataset": args.dataset, "path": str(args.path), "mapping": mapping, "mapping_text": mapping_text,
+                  "sensation": asdict(params), "sensor_full_scale": epi.EPI_FULL_SCALE, "rate_hz": epi.EPI_RATE_HZ,
+                  "gap_frames": epi.GAP_FRAMES, "layout": epi.EPI_PART})
+
+    # data summary: what the sensation stage found, per native class and per evaluated class
+    c_native = data.labels[found.touch]
+    per_class = {}
+    for k, c in enumerate(epi.EPI_CLASSES):
+        m = data.labels == k
+        per_class[c] = {"touches": int(m.sum()), "contacts": int(found.contacts_per_touch[m].sum()),
+                        "touches_without_contact": int(np.sum(found.contacts_per_touch[m] == 0)),
+                        "window_full": int(found.window_full[m].sum())}
+    used = touch_class[found.touch] >= 0
+    info = {
+        "n_touches": data.n_touches, "n_contacts": int(len(found.contacts)),
+        "clipped_values": rec.metadata["clipped_values"], "per_native_class": per_class,
+        "native_ranges": feature_ranges(X, c_native, epi.EPI_CLASSES),
+        "evaluated_ranges": feature_ranges(X[used], touch_class[found.touch][used], classes),
+        "pressure_unit": f"fraction of the sensor full scale ({epi.EPI_FULL_SCALE:g} sensor units)",
+    }
+    t1 = time.perf_counter()
+    if not args.no_synthetic:
+        from perception.synthetic import testing_set, training_set
+
+        syn_X = np.concatenate([training_set().X, testing_set().X])
+        syn_y = np.concatenate([training_set().y(), testing_set().y()])
+        info["synthetic_ranges"] = feature_ranges(syn_X, syn_y, TOUCH_CLASSES)
+        info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
+    info["timing"] = {"data_s": t_data, "synthetic_s": time.perf_counter() - t1, **result.info["timing"]}
+    result.info = info
+    result.scatter = {"X": X[used], "y": touch_class[found.touch][used], "classes": classes}
+    written = result.write(args.out, plots=not args.no_plots)
+    out = result.to_dict()
+    out["outputs"] = [str(p) for p in written]
+
+    log = sys.stderr if args.json else sys.stdout
+    s = result.settings
+    print(f"Evaluation on REAL touches: {args.dataset} ({data.n_touches} touches, {len(found.contacts)} contacts found by "
+          f"the sensation stage at {epi.EPI_RATE_HZ:.2f} Hz; {info['clipped_values']} values clipped at {epi.EPI_FULL_SCALE:g})", file=log)
+    print(f"classes ({len(classes)}): {', '.join(classes)}; mapping: {mapping_text}", file=log)
+    print(f"{s['folds']}-fold stratified CV, seed {s['seed']}; {s['trials_per_threshold']} trials per threshold and feature "
+          f"set, cap {s['max_contacts']}; accuracy class-balanced, 95% CI over folds", file=log)
+    print(result.table(), file=log)
+    print("sequential accuracy vs threshold (%):", file=log)
+    for fs, r in result.sequential.items():
+        print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
+    print("contact features per evaluated class (median [10-90 %]; pressure = fraction of full scale):", file=log)
+    for line in _ranges_text(info["evaluated_ranges"], ""):
+        print(line, file=log)
+    if "synthetic_ranges" in info:
+        print("synthetic iCub sets (perception.synthetic), same features:", file=log)
+        for line in _ranges_text(info["synthetic_ranges"], ""):
+            print(line, file=log)
+    tm = info["timing"]
+    print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s, synthetic {tm['synthetic_s']:.2f} s; "
+          f"wrote {len(written)} files to {args.out}", file=log)
+    if args.json:
+        print(json.dumps(out))
+    return 0

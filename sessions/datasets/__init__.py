@@ -1,0 +1,1 @@
+"""Importers of published labelled touch data sets into the generic labelled-recording form."""
