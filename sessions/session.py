@@ -261,6 +261,15 @@ def start_viewer() -> str:
     return f"rerun+http://127.0.0.1:{port}/proxy"
 
 
+def warm_faces(controller) -> None:
+    """Render every face the session can show before it starts, so no decision pays a first render."""
+    from face_renderer.render import render_face, render_png
+
+    for emotion in {"neutral", *controller.mapping.values()}:
+        render_face(emotion, controller.size)
+        render_png(emotion, controller.size)
+
+
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None) -> Outcome:
@@ -273,6 +282,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
 
     controller = EmotionController(mapping)
     metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
+    warm_faces(controller)
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)

@@ -188,3 +188,45 @@ def test_replaying_a_recorded_session_reproduces_its_decisions(tmp_path):
     assert key(journal(second)) == key(journal(first))
     meta = json.loads((second / "session.json").read_text())
     assert "replay of recorded session" in meta["source"]["description"]
+
+
+def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    argv = ["run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 3, "--out", tmp_path,
+            "--parts", "left_upper_arm"]
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", *map(str, argv)],
+                            stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, env={**os.environ, "COLUMNS": "120"})
+    os.close(slave)
+    seen = b""
+
+    def read_until(token, timeout=30):
+        nonlocal seen
+        deadline = time.time() + timeout
+        while token not in seen and time.time() < deadline:
+            ready, _, _ = select.select([master], [], [], 0.2)
+            if ready:
+                try:
+                    seen += os.read(master, 65536)
+                except OSError:
+                    break
+        return token in seen
+
+    try:
+        assert read_until(b"instructed touch"), seen[-2000:]  # the live panel is up
+        os.write(master, b"p")
+        assert read_until(b"PAUSED"), seen[-2000:]
+        os.write(master, b"p")
+        time.sleep(0.3)
+        os.write(master, b"q")
+        assert proc.wait(timeout=30) == 3
+        read_until(b"resume with")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        os.close(master)
+    assert b"resume with" in seen and b"Traceback" not in seen
+    (folder,) = [d for d in tmp_path.iterdir() if d.is_dir()]
+    assert json.loads((folder / "session.json").read_text())["status"] == "aborted"
