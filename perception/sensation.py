@@ -104,6 +104,10 @@ def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams)
     raise BadInputError(f"skin frame for {part} has values outside 0..{params.full_scale:g} (min {lo:g}, max {hi:g})")
 
 
+_max, _min = np.maximum.reduce, np.minimum.reduce
+_F32 = np.dtype(np.float32)
+
+
 class _Accumulator:
     """Per-frame quantities of one open contact (the same ones ``segment`` computes in bulk)."""
 
@@ -122,18 +126,23 @@ class _Accumulator:
         return len(self.t)
 
 
-def _frame_quantities(x: np.ndarray, pos: np.ndarray, offset_raw: float):
-    """Per-frame contact quantities of ``x`` (F, m) raw dead-band-removed values.
+def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params: SensationParams):
+    """Per-frame contact quantities of ``values`` (F, m) raw taxel values with activations ``a`` (F,).
 
-    Returns frame pressure (F,) raw, peak (F,), area (F,), weight sum (F,), weighted positions (F, 2).
+    A taxel is active when its raw value is above ``deadband + offset`` (compared in the values'
+    own dtype, as ``Sensation.update`` does). Returns frame pressure (F,) and weight sum (F,) in raw
+    dead-band-removed units, peak (F,), area (F,), weighted positions (F, 2).
     """
-    active = x > offset_raw
-    w = np.where(active, x, 0.0)
+    active = values > _active_level(params, values.dtype)
+    w = np.where(active, values.astype(np.float64) - params.deadband, 0.0)
     area = active.sum(axis=1)
     wsum = w.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frame_pressure = np.where(area > 0, wsum / np.maximum(area, 1), 0.0)
-    return frame_pressure, x.max(axis=1), area, wsum, w @ pos
+    frame_pressure = np.where(area > 0, wsum / np.maximum(area, 1), 0.0)
+    return frame_pressure, a, area, wsum, w @ pos
+
+
+def _active_level(params: SensationParams, dtype) -> np.generic:
+    return np.dtype(dtype).type(params.deadband + params.offset_raw)
 
 
 def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.ndarray, peak: np.ndarray,
@@ -158,12 +167,13 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.
 
 
 class _PartState:
-    __slots__ = ("part", "n", "idx", "pos", "last_t", "acc", "waiting_release")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "waiting_release")
 
     def __init__(self, part: str) -> None:
         layout = taxel_layout(part)
         self.part = part
         self.n = layout.size
+        self.shape = (layout.size,)
         self.idx = np.flatnonzero(layout.taxel)
         self.pos = layout.positions[self.idx].astype(np.float64)
         self.last_t = -np.inf
@@ -196,6 +206,10 @@ class Sensation:
         self.params = params
         self._state = {p: _PartState(p) for p in parts}
         self._next_index = 0
+        # hot-path constants (properties cost a call per frame)
+        self._full_scale = float(params.full_scale)
+        self._fast_level = float(params.deadband + params.onset_raw)
+        self._active32 = _active_level(params, np.float32)
 
     @property
     def contacts_emitted(self) -> int:
@@ -217,34 +231,42 @@ class Sensation:
         t = frame.t
         if not t > st.last_t:  # also rejects NaN
             raise BadInputError(f"skin frame for {frame.part} at t={t} is not after the previous frame (t={st.last_t})")
-        _check_frame(values, st.n, frame.part, params)
-        # fast path: nothing above the dead band + onset anywhere on the port, no open contact
-        if st.acc is None and not st.waiting_release and values.max() - params.deadband <= params.onset_raw:
+        if values.shape != st.shape:
+            raise BadInputError(f"skin frame for {frame.part} has shape {values.shape}, expected ({st.n},)")
+        hi = float(_max(values))
+        if not (hi <= self._full_scale and _min(values) >= 0.0):  # also catches NaN
+            _check_frame(values, st.n, frame.part, params)
+        acc = st.acc
+        # fast path (most frames): nothing above the onset anywhere on the port, no open contact
+        if hi <= self._fast_level and acc is None and not st.waiting_release:
             st.last_t = t
             return []
-        x = values[st.idx].astype(np.float64) - params.deadband
-        np.maximum(x, 0.0, out=x)
-        a = x.max()
+        xv = values.take(st.idx)
+        a = float(xv.max()) - params.deadband
         st.last_t = t
         if st.waiting_release:
             if a <= params.offset_raw:
                 st.waiting_release = False  # released; the next onset starts a new contact
             return []
-        if st.acc is None:
+        if acc is None:
             if a <= params.onset_raw:
                 return []
-            st.acc = _Accumulator()
+            acc = st.acc = _Accumulator()
         elif a <= params.offset_raw:
             return self._close(st, truncated=False)
-        fp, peak, area, wsum, wpos = _frame_quantities(x[None, :], st.pos, params.offset_raw)
-        acc = st.acc
+        # the same quantities as _frame_quantities, on the active taxels only (cheaper)
+        level = self._active32 if xv.dtype is _F32 else _active_level(params, xv.dtype)
+        act = (xv > level).nonzero()[0]
+        w = xv.take(act).astype(np.float64)
+        w -= params.deadband
+        wsum = float(w.sum())
         acc.t.append(float(t))
         acc.seq.append(int(frame.seq))
-        acc.frame_pressure.append(float(fp[0]))
-        acc.peak.append(float(peak[0]))
-        acc.area.append(int(area[0]))
-        acc.wsum.append(float(wsum[0]))
-        acc.wpos.append(wpos[0])
+        acc.frame_pressure.append(wsum / len(act) if len(act) else 0.0)
+        acc.peak.append(a)
+        acc.area.append(len(act))
+        acc.wsum.append(wsum)
+        acc.wpos.append(w @ st.pos.take(act, axis=0))
         if len(acc) >= params.max_frames:
             out = self._close(st, truncated=True)
             st.waiting_release = True
@@ -332,8 +354,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
             truncated = True  # cut by the end of the data (flush)
         if e - s < params.min_frames:
             continue
-        x = np.maximum(taxel_values[s:e].astype(np.float64) - params.deadband, 0.0)
-        fp, peak, area, wsum, wpos = _frame_quantities(x, pos, params.offset_raw)
+        fp, peak, area, wsum, wpos = _frame_quantities(taxel_values[s:e], a[s:e], pos, params)
         contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wpos, truncated, params))
         index += 1
     return contacts
