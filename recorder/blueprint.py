@@ -24,8 +24,7 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS) -> rrb.Blueprin
     """The reviewer layout for a session recording the skin ``parts``."""
     skin = rrb.Spatial2DView(name="Skin (taxel heat map)", origin="/skin",
                              contents=["+ /skin/**", "- /skin/*/raw", "- /skin/*/bad_frames",
-                                       "- /skin/*/activation"],
-                             background=(25, 25, 30))
+                                       "- /skin/*/activation"])
     raw_tabs = [rrb.TensorView(name=f"raw {p}", origin=f"/skin/{p}/raw") for p in parts]
     left = rrb.Vertical(
         rrb.Tabs(skin, *raw_tabs, active_tab=0),
@@ -35,7 +34,7 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS) -> rrb.Blueprin
     )
     middle = rrb.Vertical(
         rrb.Spatial2DView(name="Feature space: pressure x duration", origin="/perception/feature_space",
-                          time_ranges=_history_ranges(), background=(25, 25, 30)),
+                          time_ranges=_history_ranges()),
         rrb.TimeSeriesView(name="Posterior", origin="/perception/posterior",
                            axis_y=rrb.ScalarAxis(range=(0.0, 1.0)), plot_legend=rrb.Corner2D.LeftTop),
         rrb.BarChartView(name="Posterior now (hard, soft, caress, pinch)", origin="/perception/posterior_bar"),

@@ -21,7 +21,6 @@ from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
-from perception.events import SkinFrame
 
 from . import schemas as S
 
@@ -59,8 +58,8 @@ class McapSink:
         self._f = open(path, "wb")
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
-        self._frame_schema = self._w.register_schema(S.SKIN_FRAME_SCHEMA_NAME, SchemaEncoding.Protobuf,
-                                                     S.skin_frame_descriptor_set())
+        self._frame_schema = self._w.register_schema(S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf,
+                                                     S.skin_frames_descriptor_set())
         self._frame_channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
         for part in parts:
@@ -101,13 +100,13 @@ class McapSink:
         return n
 
     # -- writing ----------------------------------------------------------------------------------
-    def frame(self, frame: SkinFrame, values: np.ndarray, flag: str = "") -> None:
-        """One raw frame, as received; ``flag`` says why it is suspect (empty when good)."""
-        part = frame.part if isinstance(frame.part, str) and frame.part else "unknown"
+    def frames(self, part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray,
+               flag: str = "") -> None:
+        """A block of consecutive raw frames of one part, as received (``flag``: why a one-frame block is suspect)."""
+        part = part if isinstance(part, str) and part else "unknown"
         ch = self._frame_channel(part)
-        t = S._float(frame.t)
-        self._w.add_message(ch, log_time=to_ns(t), publish_time=to_ns(S._float(frame.t_receive)),
-                            sequence=self._next_seq(ch), data=S.encode_frame(frame, values, flag))
+        self._w.add_message(ch, log_time=to_ns(float(t[0])), publish_time=to_ns(float(t_receive[0])),
+                            sequence=self._next_seq(ch), data=S.encode_frames(part, seq, t, t_receive, values, flag))
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""

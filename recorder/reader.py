@@ -15,6 +15,7 @@ Example::
 """
 from __future__ import annotations
 
+import heapq
 import json
 import os
 from collections import Counter
@@ -191,36 +192,59 @@ class SessionReader:
             topics: explicit MCAP topics instead of ``kinds``.
         """
         selected = self._topics(kinds, parts) if topics is None else set(topics)
-        t0 = None if start is None else to_ns(start)
-        t1 = None if end is None else to_ns(end)
+        lo = None if start is None else to_ns(start)
+        hi = None if end is None else to_ns(end)
+        t0, t1 = self._window(start, end, frames=any(t.startswith("/skin/") for t in selected))
         for _, path, _ in self._segments:
-            yield from self._segment_events(path, selected, t0, t1)
+            for t_ns, event in self._segment_events(path, selected, t0, t1):
+                if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
+                    yield event
 
     def frames(self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None,
                flagged: bool = True) -> Iterator[SkinFrame]:
-        """Raw frames as recorded (``flagged=False`` skips the ones the recorder flagged as bad)."""
+        """Raw frames as recorded, in time order per segment (``flagged=False`` skips the frames
+        the recorder flagged as bad: wrong length, non-finite or out of range)."""
+        for part, seq, t, t_rec, values, flag in self.frame_blocks(parts, start, end):
+            if flagged or not flag:
+                yield from S.frames_of_block(part, seq, t, t_rec, values)
+
+    def frame_blocks(self, parts: Iterable[str] | None = None, start: float | None = None,
+                     end: float | None = None) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
+        """The recorded blocks as arrays: ``(part, seq (N,), t (N,), t_receive (N,), values (N, n), flag)``,
+        trimmed to the time window; the fastest way to the raw data."""
         selected = self._topics([SkinFrame], parts)
-        t0 = None if start is None else to_ns(start)
-        t1 = None if end is None else to_ns(end)
         for _, path, _ in self._segments:
-            for _, channel, message in self._iter(path, selected, t0, t1):
-                frame, flag = S.decode_frame(message.data)
-                if flagged or not flag:
-                    yield frame
+            for _, _, message in self._iter(path, selected, *self._window(start, end, frames=True)):
+                part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
+                if start is not None or end is not None:
+                    keep = np.ones(len(t), bool)
+                    if start is not None:
+                        keep &= t >= start
+                    if end is not None:
+                        keep &= t <= end
+                    if not keep.all():
+                        seq, t, t_rec, values = seq[keep], t[keep], t_rec[keep], values[keep]
+                if len(seq):
+                    yield part, seq, t, t_rec, values, flag
 
     def frame_arrays(self, part: str, start: float | None = None,
                      end: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One part's good frames stacked: ``seq`` (N,) int64, ``t`` (N,) float64 s, ``values`` (N, n) float32."""
         if part not in SKIN_PART_SIZES:
             raise BadInputError(f"unknown skin part {part!r}")
-        seq, t, vals = [], [], []
-        for f in self.frames(parts=[part], start=start, end=end, flagged=False):
-            seq.append(f.seq)
-            t.append(f.t)
-            vals.append(f.values)
         n = SKIN_PART_SIZES[part]
-        values = np.stack(vals) if vals else np.zeros((0, n), np.float32)
-        return np.asarray(seq, np.int64), np.asarray(t, np.float64), values
+        blocks = [(seq, t, v) for _, seq, t, _, v, flag in self.frame_blocks([part], start, end) if not flag]
+        if not blocks:
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n), np.float32)
+        return (np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks]),
+                np.concatenate([b[2] for b in blocks]))
+
+    @staticmethod
+    def _window(start: float | None, end: float | None, frames: bool = False) -> tuple[int | None, int | None]:
+        """MCAP log-time bounds (ns) of a source-time window; a frame block is logged at its first
+        frame, so frame reads start one block span earlier and are trimmed per frame."""
+        margin = S.BLOCK_MAX_SPAN_S if frames else 0.0
+        return (None if start is None else to_ns(start - margin)), (None if end is None else to_ns(end))
 
     def topic_counts(self) -> dict[str, int]:
         """Messages per topic over all segments (from the summaries, or by scanning a cut segment)."""
@@ -341,13 +365,24 @@ class SessionReader:
             except Exception:  # truncated: stop at the cut (reported by .recovery)
                 return
 
-    def _segment_events(self, path: Path, topics: set[str], t0: int | None, t1: int | None) -> Iterator[Any]:
+    def _segment_events(self, path: Path, topics: set[str], t0: int | None,
+                        t1: int | None) -> Iterator[tuple[int, Any]]:
+        """``(time ns, event)`` in time order: messages come in log-time order and a frame block
+        holds frames at or after its log time, so anything pending before a message's log time is final."""
         faces: dict[int, dict[str, Any]] = {}
         images: dict[int, bytes] = {}
+        pending: list[tuple[int, int, Any]] = []
+        order = 0
         for _, channel, message in self._iter(path, topics, t0, t1):
+            lt = message.log_time
+            while pending and pending[0][0] < lt:
+                item = heapq.heappop(pending)
+                yield item[0], item[2]
             topic = channel.topic
+            new: list[tuple[int, Any]] = []
             if topic.startswith("/skin/"):
-                yield S.decode_frame(message.data)[0]
+                part, seq, t, t_rec, values, _ = S.decode_frames(message.data)
+                new = [(to_ns(f.t), f) for f in S.frames_of_block(part, seq, t, t_rec, values)]
             elif topic == S.TOPIC_FACE_INFO or topic == S.TOPIC_FACE_IMAGE:
                 seq = message.sequence
                 if topic == S.TOPIC_FACE_INFO:
@@ -356,13 +391,20 @@ class SessionReader:
                     images[seq] = _face_png(message.data)
                 if seq in faces and seq in images:
                     png = images.pop(seq)
-                    yield S.event_from_dict(FaceChange, faces.pop(seq), image=_decode_png(png), png=png)
+                    new = [(lt, S.event_from_dict(FaceChange, faces.pop(seq), image=_decode_png(png), png=png))]
             else:
                 cls = S.TOPIC_TO_CLASS.get(topic)
                 if cls is not None:
-                    yield S.event_from_dict(cls, json.loads(message.data))
-        for seq, d in faces.items():  # an image cut off by a crash: the face info is still an event
-            yield S.event_from_dict(FaceChange, d)
+                    new = [(lt, S.event_from_dict(cls, json.loads(message.data)))]
+            for t_ns, e in new:
+                heapq.heappush(pending, (t_ns, order, e))
+                order += 1
+        for d in faces.values():  # an image cut off by a crash: the face info is still an event
+            heapq.heappush(pending, (to_ns(float(S.unfloat(d.get("t", 0.0)))), order, S.event_from_dict(FaceChange, d)))
+            order += 1
+        while pending:
+            item = heapq.heappop(pending)
+            yield item[0], item[2]
 
 
 def F_read_journal(folder: Path) -> tuple[list[dict[str, Any]], int]:

@@ -17,7 +17,8 @@ Entity tree (docs/recording.md)::
     /protocol/trial            TextLog + AnyValues at trial start and end
     /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
 
-Frames are batched per part and sent with ``send_columns`` (one chunk per batch); low-rate events go
+Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent with ``send_columns`` (one chunk
+per block and entity); low-rate events go
 through ``log``. The file stream is the source of truth; a live viewer gets its own stream with the
 same recording id, fed by a worker thread through a bounded queue that drops (and counts) when the
 viewer is down or slow, so recording never waits on it.
@@ -29,6 +30,7 @@ import queue
 import re
 import threading
 from datetime import timedelta
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
@@ -45,11 +47,10 @@ from perception.layout import taxel_layout
 from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 
 from . import style
+from .blocks import FrameBlock
 from .schemas import jsonable
 
 APPLICATION_ID = "touch_emotion"
-#: Rows of frames per ``send_columns`` chunk (per part); tensors must stay well below ~1000 rows per chunk.
-DEFAULT_FRAME_BATCH = 50
 #: Feature-space extent (pressure, duration s) drawn when there is no model to size it from.
 _DEFAULT_FEATURE_RANGE = (1.0, 2.0)
 
@@ -74,16 +75,22 @@ class _ArrowBatch:
         return self._arr
 
 
+@lru_cache(maxsize=64)
+def _tensor_type(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...]) -> pa.DataType:
+    """The Arrow TensorData struct type the SDK produces (built once per dtype and shape)."""
+    proto = rrc.TensorDataBatch(rre.TensorData(array=np.zeros(shape, dtype), dim_names=list(dim_names)))
+    return proto.as_arrow_array().type
+
+
 def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.ComponentColumn:
     """One ``Tensor`` per row of ``batch`` (N, *shape), built as an Arrow column.
 
     ``rr.Tensor.columns`` cannot batch tensors (rerun-io/rerun#8361), so the TensorData struct column
     is assembled directly with the exact union type the SDK itself produces.
     """
-    n, shape = batch.shape[0], batch.shape[1:]
+    n, shape = batch.shape[0], tuple(batch.shape[1:])
     code = _UNION_CODE[batch.dtype]
-    proto = rrc.TensorDataBatch(rre.TensorData(array=np.zeros(shape, batch.dtype), dim_names=list(dim_names)))
-    st = proto.as_arrow_array().type
+    st = _tensor_type(batch.dtype, shape, tuple(dim_names))
     ut = st.field("buffer").type
     per = int(np.prod(shape))
     offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
@@ -105,23 +112,6 @@ def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.Component
     return rr.ComponentColumn(rr.Tensor.descriptor_data(), _ArrowBatch(data))
 
 
-# --- frame buffers ------------------------------------------------------------------------------
-class _PartBuffer:
-    """Pre-allocated rows of one part's frames waiting to be sent as one chunk."""
-
-    def __init__(self, part: str, capacity: int):
-        n = SKIN_PART_SIZES[part]
-        self.values = np.zeros((capacity, n), np.float32)
-        self.seq = np.zeros(capacity, np.int64)
-        self.t = np.zeros(capacity, np.float64)
-        self.t_receive = np.zeros(capacity, np.float64)
-        self.trial = np.zeros(capacity, np.int64)
-        self.count = 0
-
-    def full(self) -> bool:
-        return self.count == self.values.shape[0]
-
-
 # --- the sink -----------------------------------------------------------------------------------
 class RerunSink:
     """Writes one segment's ``.rrd`` (and optionally streams to a live viewer).
@@ -137,21 +127,18 @@ class RerunSink:
         blueprint: default blueprint stored in the file.
         viewer: None, a gRPC URL (``rerun+http://127.0.0.1:9876/proxy``) of a running viewer, or
             ``"serve:<port>"`` to host a gRPC server on 127.0.0.1 that a viewer can connect to.
-        frame_batch: frames per part per chunk.
     """
 
     def __init__(self, path: Path, recording_id: str, parts: tuple[str, ...], metadata: dict[str, Any],
                  model: Any = None, blueprint: Any = None, viewer: str | None = None,
-                 frame_batch: int = DEFAULT_FRAME_BATCH, recording_name: str | None = None):
+                 recording_name: str | None = None):
         self.path = path
-        self.frame_batch = int(frame_batch)
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
         self.rec.set_sinks(rr.FileSink(str(path)), default_blueprint=blueprint)
         self._viewer: _ViewerRelay | None = None
         if viewer:
             self._viewer = _ViewerRelay(recording_id, viewer, blueprint, batcher)
-        self._buffers: dict[str, _PartBuffer] = {}
         self._drawn_parts: set[str] = set()
         self._feature_scale = 1.0
         self.bad_frames = 0
@@ -289,49 +276,35 @@ class RerunSink:
                       static=True)
 
     # -- frames -----------------------------------------------------------------------------------
-    def frame(self, part: str, seq: int, t: float, t_receive: float, session_time: float, trial: int,
-              values: np.ndarray) -> None:
-        """Buffer one good frame (length checked by the caller); sends a chunk when the buffer fills."""
-        buf = self._buffers.get(part)
-        if buf is None:
-            self._draw_part(part)
-            buf = self._buffers[part] = _PartBuffer(part, self.frame_batch)
-        i = buf.count
-        buf.values[i] = values
-        buf.seq[i] = seq
-        buf.t[i] = session_time
-        buf.t_receive[i] = t_receive
-        buf.trial[i] = trial
-        buf.count = i + 1
-        if buf.full():
-            self._send_part(part, buf)
-
-    def flush_frames(self) -> None:
-        for part, buf in self._buffers.items():
-            if buf.count:
-                self._send_part(part, buf)
-
-    def _send_part(self, part: str, buf: _PartBuffer) -> None:
-        k = buf.count
+    def frames(self, block: FrameBlock) -> None:
+        """Send one block of a part's good frames: heat map, raw tensor and activation, one chunk each."""
+        k = block.count
+        if k == 0:
+            return
+        part = block.part
+        self._draw_part(part)
         layout = taxel_layout(part)
-        vals = buf.values[:k]
-        idx = [rr.TimeColumn("frame", sequence=buf.seq[:k].copy()),
-               rr.TimeColumn("session_time", duration=buf.t[:k].copy()),
-               rr.TimeColumn("wall_time", timestamp=buf.t_receive[:k].copy()),
-               rr.TimeColumn("trial", sequence=buf.trial[:k].copy())]
+        vals = block.values[:k]
+        idx = [rr.TimeColumn("frame", sequence=block.seq[:k].copy()),
+               rr.TimeColumn("session_time", duration=block.session_time[:k].copy()),
+               rr.TimeColumn("wall_time", timestamp=block.t_receive[:k].copy()),
+               rr.TimeColumn("trial", sequence=block.trial[:k].copy())]
         tax = vals[:, layout.taxel]
         level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
-        n = tax.shape[1]
+        lengths = np.full(k, tax.shape[1], np.int32)
         base = f"/skin/{part}"
-        self._columns(f"{base}/taxels", idx, rr.Points2D.columns(
-            colors=style.VALUE_RGBA[level].reshape(-1), radii=style.VALUE_RADIUS[level].reshape(-1)).partition([n] * k))
+        # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
+        colors = rr.ComponentColumn(rr.Points2D.descriptor_colors(),
+                                    _ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
+        radii = rr.ComponentColumn(rr.Points2D.descriptor_radii(),
+                                   _ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
+        self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
         with np.errstate(invalid="ignore"):
             u8 = vals.astype(np.uint8)
-        raw = u8 if np.array_equal(u8, vals) else vals.copy()
+        raw = u8 if np.equal(u8, vals).all() else vals.copy()
         self._columns(f"{base}/raw", idx,
                       [tensor_column(raw.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
         self._columns(f"{base}/activation", idx, rr.Scalars.columns(scalars=tax.max(axis=1) / style.FULL_SCALE))
-        buf.count = 0
 
     def bad_frame(self, part: str, seq: int, times: Times, values: np.ndarray, reason: str) -> None:
         """A frame the recorder flagged: logged as text plus its values as received (never dropped)."""
@@ -419,14 +392,12 @@ class RerunSink:
 
     # -- lifecycle ------------------------------------------------------------------------------
     def checkpoint(self) -> None:
-        """Send every buffered frame and wait until the file has it (a trial boundary)."""
-        self.flush_frames()
+        """Wait until the file has everything sent so far (a trial boundary)."""
         self.rec.flush(timeout_sec=30.0)
         if self._viewer is not None:
             self._viewer.submit(lambda rec: rec.flush(timeout_sec=0.0))
 
     def close(self) -> None:
-        self.flush_frames()
         self.rec.flush(timeout_sec=60.0)
         self.rec.disconnect()
         if self._viewer is not None:

@@ -36,7 +36,9 @@ from . import folder as F
 from .blueprint import default_blueprint
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
-from .rerun_sink import DEFAULT_FRAME_BATCH, RerunSink, safe_name
+from .blocks import FrameBlock
+from .rerun_sink import RerunSink
+from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S
 from .schemas import SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
@@ -63,7 +65,9 @@ class SessionRecorder:
         resume: continue the session already in ``session_dir`` as a new segment
             (``session.resume-<n>.rrd/.mcap``). Without it, a folder holding a session is refused.
         model_file: path of the model file to attach (default: ``model.save`` into a temp file).
-        frame_batch: frames per part per Rerun chunk (latency of the live view, loss on a crash).
+        frame_batch: frames per part per block (one MCAP message and one Rerun chunk per entity;
+            at most 1 s of source time): the latency of a live view and what a crash can lose
+            of the trial in progress.
         mcap_chunk_size: bound of an MCAP chunk in bytes (uncompressed).
         min_free_bytes: refuse to start with less free disk space.
         fsync: fsync the MCAP segment at each trial end (the journal is always fsynced).
@@ -75,7 +79,7 @@ class SessionRecorder:
     def __init__(self, session_dir: str | os.PathLike, metadata: dict[str, Any] | None = None, model: Any = None,
                  viewer: str | None = None, *, session_id: str | None = None,
                  parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
-                 model_file: str | os.PathLike | None = None, frame_batch: int = DEFAULT_FRAME_BATCH,
+                 model_file: str | os.PathLike | None = None, frame_batch: int = BLOCK_MAX_FRAMES,
                  mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
                  fsync: bool = True):
         self.folder = Path(session_dir)
@@ -149,14 +153,15 @@ class SessionRecorder:
         self._last_frame_clock: tuple[float, float] | None = None  # (t, t_receive) of the latest good frame
         self._last_t = 0.0
         self._end_status: str | None = None
-        self._frame_trial = 0
+        self._blocks: dict[str, FrameBlock] = {}
+        self._block_frames = max(1, int(frame_batch))
         attach = _model_file(model, model_file)
         try:
             self.mcap = McapSink(mcap, parts, self.metadata, {**self._json["recorder"], "segment": self.segment},
                                  attach, chunk_size=mcap_chunk_size)
             name = str(self.metadata.get("pseudonym") or self.metadata.get("participant") or "")
             self.rerun = RerunSink(rrd, self.session_id, parts, self.metadata, model=model,
-                                   blueprint=default_blueprint(parts), viewer=viewer, frame_batch=frame_batch,
+                                   blueprint=default_blueprint(parts), viewer=viewer,
                                    recording_name=f"{name} {self.session_id}".strip() +
                                    (f" (resume {self.segment})" if self.segment else ""))
             self.journal = TrialJournal(self.folder / F.JOURNAL)
@@ -233,7 +238,6 @@ class SessionRecorder:
     # -- handlers ---------------------------------------------------------------------------------
     def _on_frame(self, f: SkinFrame) -> None:
         values, flag = _check_frame(f)
-        self.mcap.frame(f, values, flag)
         self.stats["frames"] += 1
         t = self._clock(f.t)
         try:
@@ -241,15 +245,37 @@ class SessionRecorder:
         except (TypeError, ValueError, OverflowError):
             seq, flag = -1, flag or "sequence number is not an integer"
         if flag:
+            # kept as received, in order: the part's pending block goes first, then a one-frame block
+            part = str(f.part)
+            if part in self._blocks:
+                self._flush_block(self._blocks[part])
             self.stats["bad_frames_flagged"] += 1
-            times = self._times(t)
-            self.rerun.bad_frame(str(f.part), seq, times, values, flag)
-            self.mcap.log(f"bad frame {f.part} seq {seq}: {flag}", "warning", "recorder", t, self._wall(t))
+            t_rec = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
+            self.mcap.frames(part, np.array([seq]), np.array([S_float(f.t)]), np.array([t_rec]),
+                             values.reshape(1, -1), flag)
+            self.rerun.bad_frame(part, seq, self._times(t), values, flag)
+            self.mcap.log(f"bad frame {part} seq {seq}: {flag}", "warning", "recorder", t, self._wall(t))
             return
         t_receive = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
         self._last_seq = seq if self._last_seq is None else max(self._last_seq, seq)
         self._last_frame_clock = (t, t_receive)
-        self.rerun.frame(f.part, seq, t, t_receive, t - (self._t_origin or 0.0), self._trial, values)
+        block = self._blocks.get(f.part)
+        if block is None:
+            block = self._blocks[f.part] = FrameBlock(f.part, self._block_frames)
+        block.add(seq, t, t - (self._t_origin or 0.0), t_receive, self._trial, values)
+        if block.full(BLOCK_MAX_SPAN_S):
+            self._flush_block(block)
+
+    def _flush_block(self, block: FrameBlock) -> None:
+        k = block.count
+        if k:
+            self.mcap.frames(block.part, block.seq[:k], block.t[:k], block.t_receive[:k], block.values[:k])
+            self.rerun.frames(block)
+            block.count = 0
+
+    def _flush_blocks(self) -> None:
+        for block in self._blocks.values():
+            self._flush_block(block)
 
     def _on_contact(self, c: Contact) -> None:
         t = self._clock(c.t_end)
@@ -295,14 +321,14 @@ class SessionRecorder:
                       "info" if e.correct is not False else "warning", "protocol", t, self._wall(t))
         self.rerun.trial_end(e, self._times(t))
         # commit point: both recordings hold the trial before the journal says it is complete
+        self._flush_blocks()
         self.mcap.checkpoint(fsync=self._fsync)
         self.rerun.checkpoint()
         self.journal.append(trial_record(e, self.session_id, self.segment, time.time()))
         self.stats["trials"] += 1
-        self._json["last_t"], self._json["last_seq"] = self._last_t, self._last_seq
         self._json["trials_completed"] = int(self._json.get("trials_completed", 0)) + 1
         self._json["segments"][-1]["trials"] = self.stats["trials"]
-        self._write_json()
+        # session.json is rewritten at open and close only: the journal is the per-trial record
 
     def _on_session_start(self, e: SessionStart) -> None:
         t = self._clock(self._last_t)
@@ -356,7 +382,7 @@ class SessionRecorder:
             raise ConfigError(f"unknown session status {status!r}; use one of {', '.join(STATUSES)}")
         self.closed = True
         errors = []
-        for fn in (lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
+        for fn in (self._flush_blocks, lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
                    self.rerun.close, self.journal.close):
             try:
                 fn()
@@ -418,6 +444,13 @@ _HANDLERS = {
     StreamGap: SessionRecorder._on_gap,
     BadFrame: SessionRecorder._on_bad_frame,
 }
+
+
+def S_float(x: Any) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _finite(x: Any) -> bool:

@@ -1,0 +1,39 @@
+"""Blocks of consecutive frames of one skin part: the unit both recordings receive frames in."""
+from __future__ import annotations
+
+import numpy as np
+
+from perception.constants import SKIN_PART_SIZES
+
+
+class FrameBlock:
+    """Pre-allocated rows of one part's good frames, waiting to be written as one block.
+
+    Attributes (valid up to ``count``): ``values`` (capacity, n) float32, ``seq`` int64, ``t``
+    (source time, s), ``session_time`` (s), ``t_receive`` (Unix s), ``trial`` int64.
+    """
+
+    def __init__(self, part: str, capacity: int):
+        n = SKIN_PART_SIZES[part]
+        self.part = part
+        self.values = np.zeros((capacity, n), np.float32)
+        self.seq = np.zeros(capacity, np.int64)
+        self.t = np.zeros(capacity, np.float64)
+        self.session_time = np.zeros(capacity, np.float64)
+        self.t_receive = np.zeros(capacity, np.float64)
+        self.trial = np.zeros(capacity, np.int64)
+        self.count = 0
+
+    def add(self, seq: int, t: float, session_time: float, t_receive: float, trial: int, values: np.ndarray) -> None:
+        i = self.count
+        self.values[i] = values
+        self.seq[i] = seq
+        self.t[i] = t
+        self.session_time[i] = session_time
+        self.t_receive[i] = t_receive
+        self.trial[i] = trial
+        self.count = i + 1
+
+    def full(self, max_span_s: float) -> bool:
+        k = self.count
+        return k == self.values.shape[0] or (k > 1 and self.t[k - 1] - self.t[0] >= max_span_s)
