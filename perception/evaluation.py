@@ -366,6 +366,29 @@ class EvaluationResult:
         for fs, r in self.sequential.items():
             out.append(f"| {fs} | " + " | ".join(f"{c:.2f}" for c in r.mean_contacts) + " |")
         k = len(self.classes)
+        out += ["", "Per-class recall (%; sequential: forced trials count as wrong):", "",
+                "| method | " + " | ".join(self.classes) + " |", "|---|" + "---|" * k]
+        for fs, r in self.sequential.items():
+            for t in self.confusion_thresholds:
+                m = r.confusion(self._index(t), k)
+                rec = np.diagonal(m[:, :k]) / np.maximum(m.sum(axis=1), 1)
+                out.append(f"| sequential {fs} @{threshold_key(t)} | " + " | ".join(f"{100 * v:.0f}" for v in rec) + " |")
+        for key, sr in self.single.items():
+            if tuple(sr.classes) == self.classes:
+                m = confusion(sr.y_true, sr.y_pred, k)
+                rec = np.diagonal(m[:, :k]) / np.maximum(m.sum(axis=1), 1)
+                out.append(f"| {sr.description} ({'+'.join(sr.features)}) | " + " | ".join(f"{100 * v:.0f}" for v in rec) + " |")
+        ranges = self.info.get("evaluated_ranges")
+        if ranges:
+            syn = self.info.get("synthetic_ranges") or {}
+            out += ["", "Contact features per class, median [10-90 %] (real data; synthetic iCub sets where the class exists):", "",
+                    "| class | contacts | pressure | duration (s) | synthetic pressure | synthetic duration (s) |", "|---|---|---|---|---|---|"]
+            for c, r in ranges.items():
+                def fmt(x, n):
+                    return f"{x['p50']:.{n}f} [{x['p10']:.{n}f}-{x['p90']:.{n}f}]"
+                sy = syn.get(c)
+                out.append(f"| {c} | {r['n']} | {fmt(r['pressure'], 3)} | {fmt(r['duration'], 2)} | "
+                           f"{fmt(sy['pressure'], 3) if sy else ''} | {fmt(sy['duration'], 2) if sy else ''} |")
         for fs, r in self.sequential.items():
             for t in self.confusion_thresholds:
                 m = r.confusion(self._index(t), k)
@@ -539,7 +562,7 @@ def _features_plot(path: Path, scatter: dict, synthetic: dict | None, name: str)
     cmap = plt.get_cmap("tab20" if len(classes) > 10 else "tab10")
     for k, c in enumerate(classes):
         m = y == k
-        ax.scatter(X[m, 1], X[m, 0], s=6, alpha=0.5, color=cmap(k), label=f"{c} (real)")
+        ax.scatter(X[m, 1], X[m, 0], s=6, alpha=0.5, color=cmap(k), label=scatter.get("labels", classes)[k])
     if synthetic:
         for k, (c, r) in enumerate(synthetic.items()):
             p, d = r["pressure"], r["duration"]

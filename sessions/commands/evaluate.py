@@ -148,7 +148,9 @@ def run(args) -> int:
         info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
     info["timing"] = {"data_s": t_data, "synthetic_s": time.perf_counter() - t1, **result.info["timing"]}
     result.info = info
-    result.scatter = {"X": X[used], "y": touch_class[found.touch][used], "classes": classes}
+    natives = {c: [n for n, i in zip(epi.EPI_CLASSES, table) if i >= 0 and classes[i] == c] for c in classes}
+    labels = [c if natives[c] == [c] else f"{c} (real: {', '.join(natives[c])})" for c in classes]
+    result.scatter = {"X": X[used], "y": touch_class[found.touch][used], "classes": classes, "labels": labels}
     written = result.write(args.out, plots=not args.no_plots)
     out = result.to_dict()
     out["outputs"] = [str(p) for p in written]
