@@ -34,8 +34,11 @@ Public API: ``ParticipantProfile`` (``.sample(rng)``), ``touch_frames``, ``idle_
 """
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -353,14 +356,74 @@ def label_contacts(contacts: list[Contact], touches: list, name: str = "") -> La
     return LabelledContacts(kept, np.array(labels), X, np.array([name] * len(kept)), len(touches) - len(seen), extra)
 
 
+_CONTACT_FIELDS = ("index", "t_start", "t_end", "seq_start", "seq_end", "pressure", "duration", "peak", "area", "truncated")
+
+
+def cache_dir() -> Path:
+    """Where segmented data sets are cached: ``$TOUCH_EMOTION_CACHE_DIR``, else the user cache."""
+    env = os.environ.get("TOUCH_EMOTION_CACHE_DIR")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "touch-emotion"
+
+
+def _cache_key(name: str) -> str:
+    """Changes whenever anything that shapes the data could change (code, numpy)."""
+    h = hashlib.sha256(f"{name}|{np.__version__}".encode())
+    here = Path(__file__).parent
+    for module in ("synthetic.py", "sensation.py", "layout.py", "constants.py", "events.py"):
+        h.update((here / module).read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _load_cached(path: Path, name: str) -> LabelledContacts | None:
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            z = {k: npz[k] for k in npz.files}  # each npz[k] access re-reads the archive
+        part = str(z["part"])
+        columns = {f: z[f].tolist() for f in _CONTACT_FIELDS}
+        contacts = [
+            Contact(part=part, centroid=z["centroid"][i].copy(), **{f: columns[f][i] for f in _CONTACT_FIELDS})
+            for i in range(len(columns["index"]))
+        ]
+        return LabelledContacts(contacts, z["labels"].astype(str), z["X"], np.array([name] * len(contacts)),
+                                int(z["missed"]), int(z["extra"]))
+    except (OSError, KeyError, ValueError, TypeError):
+        return None  # missing or damaged cache: regenerate
+
+
+def _save_cached(path: Path, d: LabelledContacts, part: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
+        arrays = {f: np.array([getattr(c, f) for c in d.contacts]) for f in _CONTACT_FIELDS}
+        np.savez(tmp, part=part, labels=d.labels.astype(str), X=d.X, missed=d.missed, extra=d.extra,
+                 centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2), **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache only costs time
+
+
 @lru_cache(maxsize=None)
 def dataset_contacts(name: str) -> LabelledContacts:
-    """The labelled contacts of data set ``name`` under the default sensation parameters (cached)."""
+    """The labelled contacts of data set ``name`` under the default sensation parameters.
+
+    Generating and segmenting a set takes a fraction of a second; the result is cached in memory
+    and on disk (``cache_dir()``, keyed by a hash of the generating code, so it never goes stale).
+    """
     from .sensation import segment
 
+    if name not in DATASETS:
+        raise ConfigError(f"unknown synthetic data set {name!r}; known: {', '.join(DATASETS)}")
+    path = cache_dir() / f"{name}-{_cache_key(name)}.npz"
+    cached = _load_cached(path, name)
+    if cached is not None:
+        return cached
     ds = make_dataset(name)
     contacts = segment(ds.frames, ds.t, ds.part)
-    return label_contacts(contacts, ds.touches, name)
+    result = label_contacts(contacts, ds.touches, name)
+    _save_cached(path, result, ds.part)
+    return result
 
 
 def _concat(names) -> LabelledContacts:
