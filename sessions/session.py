@@ -288,6 +288,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
     recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id, parts=source.parts,
                               resume=resumed, viewer=start_viewer() if viewer else None)
+    segment = int(getattr(recorder, "segment", segment))
     runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
                            belief=TrialBelief, sensation=sensation, session_start=start, control=control,
                            ui=ui, n_total=protocol.n_trials, n_done=n_done)
@@ -388,12 +389,24 @@ def _session_status(session_dir: Path, meta: dict[str, Any]) -> str:
         return str(meta.get("status", "unknown"))
 
 
-def _resume_clock(meta: dict[str, Any], trials: list[dict[str, Any]], rate_hz: float) -> tuple[float, int]:
+def _last_recorded_time(session_dir: Path) -> float:
+    """The latest source time in any MCAP segment (frames of a trial in progress included)."""
+    try:
+        from recorder import SessionReader
+
+        rep = SessionReader(session_dir).recovery
+        rep = rep() if callable(rep) else rep
+        ts = [s.t_last for s in rep.segments if s.t_last is not None]
+    except Exception:  # noqa: BLE001 - an unreadable segment: fall back on the journal
+        return 0.0
+    return max(ts, default=0.0)
+
+
+def _resume_clock(session_dir: Path, trials: list[dict[str, Any]], rate_hz: float) -> tuple[float, int]:
     """Source time and frame sequence to continue from: past everything the folder recorded."""
-    t_last = max([float(r.get("t", 0.0)) for r in trials] + [float(meta.get("t_end") or 0.0),
-                                                               float(meta.get("last_t") or 0.0)])
-    seq_last = max([int(r.get("seq_end", -1)) for r in trials] + [int(meta.get("last_seq") or -1)])
-    # one second of clock past the last known time, so segments never overlap on the timelines
+    t_last = max([float(r.get("t", 0.0)) for r in trials] + [_last_recorded_time(session_dir)])
+    seq_last = max([int(r.get("seq_end", -1)) for r in trials], default=-1)
+    # one second of clock past the last recorded time, so segments never overlap on the timelines
     t0 = t_last + 1.0
     return t0, max(seq_last + 1, int(round(t0 * rate_hz)))
 
@@ -441,7 +454,7 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
     if src_cfg.get("kind") == "simulated":
         src_cfg["parts"] = list(meta["source"]["parts"])
-    t0, seq0 = _resume_clock(meta, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
+    t0, seq0 = _resume_clock(session_dir, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
     segments = int(meta.get("segments", 1)) if isinstance(meta.get("segments"), int) else len(meta.get("segments") or [0])
     return {
         "session_dir": session_dir, "session_id": str(meta.get("session_id") or session_dir.name),

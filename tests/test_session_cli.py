@@ -146,6 +146,9 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     plan = Protocol(trials_per_touch=1, thresholds=(0.5,), seed=6).trials()
     assert [(r["trial"], r["instructed"]) for r in rows] == [(s.trial, s.instructed) for s in plan]
     assert (folder / "session.resume-1.mcap").exists() and (folder / "session.resume-1.rrd").exists()
+    seg0, seg1 = SessionReader(folder).recovery.segments
+    assert seg0.complete and seg1.complete
+    assert rows[len(done)]["t_start"] > seg0.t_last  # the source clock goes on: segments do not overlap
     assert json.loads((folder / "session.json").read_text())["status"] == "completed"
     one_line_error(cli("resume", folder), "already completed")
 
