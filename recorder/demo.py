@@ -147,6 +147,6 @@ def demo_session(n_trials: int = 4, parts: tuple[str, ...] = ("left_upper_arm",)
         yield TrialEnd(trial=trial, instructed=instructed, decided=decided, emotion=emotion,
                        correct=(decided == instructed) if not forced else False, forced=forced,
                        confidence=float(prior.max()), contacts_used=len(posteriors), threshold=threshold,
-                       t_start=t_start, t=t, seq_start=seq_start, seq_end=seq - 1,
+                       t_start=t_start, t=t - dt, seq_start=seq_start, seq_end=seq - 1,
                        posteriors=np.array(posteriors), contacts=tuple(contacts))
     yield SessionEnd(t=t, t_wall=t_wall0 + t, status="completed", trials_completed=n_trials)

@@ -76,14 +76,18 @@ class McapSink:
         self._log_channel = self._w.register_channel(S.TOPIC_LOG, MessageEncoding.Protobuf,
                                                      register_protobuf_schema(self._w, Log))
         now = time.time_ns()
-        self._w.add_metadata("session", {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v))
-                                         for k, v in metadata.items()})
+        self.metadata("session", metadata)
         self._w.add_metadata("recorder", {k: str(v) for k, v in recorder_info.items()})
         if model_file is not None:
             name, data = model_file
             self._w.add_attachment(create_time=now, log_time=now, name=name, media_type="application/json", data=data)
         self._f.flush()
         self.closed = False
+
+    def metadata(self, name: str, data: dict[str, Any]) -> None:
+        """A metadata record (values as text; non-strings as JSON)."""
+        self._w.add_metadata(name, {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v))
+                                    for k, v in data.items()})
 
     # -- channels ---------------------------------------------------------------------------------
     def _frame_channel(self, part: str) -> int:

@@ -52,6 +52,8 @@ for _cls, _names in {
     for _n in _names:
         KIND_NAMES[_n] = _cls
 ALL_KINDS: tuple[type, ...] = tuple(dict.fromkeys(KIND_NAMES.values()))
+#: Topic-set marker for "the raw frames of every part, whatever its name".
+ALL_FRAMES = "/skin/*/raw"
 
 
 @dataclass
@@ -195,6 +197,7 @@ class SessionReader:
         lo = None if start is None else to_ns(start)
         hi = None if end is None else to_ns(end)
         t0, t1 = self._window(start, end, frames=any(t.startswith("/skin/") for t in selected))
+        selected = set(selected)
         for _, path, _ in self._segments:
             for t_ns, event in self._segment_events(path, selected, t0, t1):
                 if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
@@ -337,30 +340,31 @@ class SessionReader:
         if FaceChange in classes:
             topics.add(S.TOPIC_FACE_IMAGE)
         if SkinFrame in classes:
-            wanted = set(parts) if parts is not None else None
-            for _, path, _ in self._segments:
-                topics |= {t for t in self._frame_topics(path) if wanted is None or t.split("/")[2] in wanted}
+            if parts is None:
+                topics.add(ALL_FRAMES)
+            else:
+                topics |= {S.frame_topic(p) for p in parts}
         return topics
-
-    def _frame_topics(self, path: Path) -> set[str]:
-        if self._is_complete(path):
-            with open(path, "rb") as fh:
-                summary = SeekingReader(fh).get_summary()
-            return {c.topic for c in summary.channels.values() if c.topic.startswith("/skin/")}
-        # a cut file has no summary: every part that could be there
-        return {S.frame_topic(p) for p in SKIN_PART_SIZES} | {S.frame_topic("unknown")}
 
     def _iter(self, path: Path, topics: set[str], t0: int | None, t1: int | None):
         if not topics:
             return
+        all_frames = ALL_FRAMES in topics
+
+        def wanted(topic: str) -> bool:
+            return topic in topics or (all_frames and topic.startswith("/skin/") and topic.endswith("/raw"))
+
         with open(path, "rb") as fh:
             if self._is_complete(path):
-                yield from SeekingReader(fh).iter_messages(topics=sorted(topics), starting_at=t0, ending_at=t1)
+                reader = SeekingReader(fh)
+                names = sorted(c.topic for c in reader.get_summary().channels.values() if wanted(c.topic))
+                if names:
+                    yield from reader.iter_messages(topics=names, starting_at=t0, ending_at=t1)
                 return
             try:
-                for item in NonSeekingReader(fh).iter_messages(topics=sorted(topics), log_time_order=False):
+                for item in NonSeekingReader(fh).iter_messages(log_time_order=False):
                     lt = item[2].log_time
-                    if (t0 is None or lt >= t0) and (t1 is None or lt <= t1):
+                    if wanted(item[1].topic) and (t0 is None or lt >= t0) and (t1 is None or lt <= t1):
                         yield item
             except Exception:  # truncated: stop at the cut (reported by .recovery)
                 return

@@ -143,10 +143,14 @@ class RerunSink:
         self._feature_scale = 1.0
         self.bad_frames = 0
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
+        self.properties(metadata)
+        self._setup_static(parts, model)
+
+    def properties(self, metadata: dict[str, Any]) -> None:
+        """Session metadata as the recording property ``session`` (a later call replaces it)."""
         props = _flat_properties(metadata)
         if props:
             self._emit(lambda rec: rec.send_property("session", rr.AnyValues(**props)))
-        self._setup_static(parts, model)
 
     # -- plumbing ---------------------------------------------------------------------------------
     def _emit(self, fn: Callable[[rr.RecordingStream], None]) -> None:

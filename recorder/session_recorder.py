@@ -337,6 +337,8 @@ class SessionRecorder:
         self.metadata.update(e.metadata or {})
         self._json.update({k: v for k, v in jsonable(e.metadata or {}).items() if k not in _RESERVED})
         self._write_json()
+        self.mcap.metadata("session_start", self.metadata)
+        self.rerun.properties(self.metadata)
         self.mcap.event(e, t, e.t_wall)
         text = f"session {self.session_id} " + ("resumed" if e.resumed or self.segment else "started")
         self.mcap.log(text, "info", "protocol", t, e.t_wall)
