@@ -109,3 +109,13 @@ def test_train_cli_writes_a_loadable_model(tmp_path):
     m = TouchModel.load(out)
     assert m.features == ("pressure",) and summary["training_hash"] == m.training_hash
     assert sum(summary["counts"].values()) == m.counts_.sum() == 500
+
+
+def test_shipped_default_model_is_the_one_train_makes(tmp_path):
+    from perception.model import default_model
+
+    out = tmp_path / "both.json"
+    summary = json.loads(cli("train", "--out", str(out), "--json").stdout)
+    assert summary["features"] == ["pressure", "duration"]
+    assert summary["training_hash"] == default_model().training_hash, \
+        "perception/data/default_model.json is stale: rerun `touch-emotion train --out perception/data/default_model.json`"

@@ -171,3 +171,13 @@ def test_unknown_part_and_bad_params():
         SensationParams(onset=0.02, offset=0.03)
     with pytest.raises(ConfigError):
         Sensation(["left_tail"])
+
+
+def test_float64_frames_give_the_same_contacts():
+    rng = np.random.default_rng(11)
+    skin = SyntheticSkin(PART, rng)
+    v = np.concatenate([skin.idle(20), skin.touch("hard"), skin.idle(10), skin.touch("pinch")])
+    a = run_incremental(v)
+    b = run_incremental(v.astype(np.float64))
+    assert [(c.seq_start, c.seq_end, c.pressure, c.area) for c in a] == [(c.seq_start, c.seq_end, c.pressure, c.area) for c in b]
+    assert len(a) == 2
