@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099,
+from .constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_SIMULATED_ACCURACY_AT_099,
                         PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
 from .decision import TrialResults, draw_trials, run_trials
 from .errors import ConfigError
@@ -192,8 +192,6 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
         seed: seed of the trial draws (the same draws for every feature set).
         confusion_thresholds: thresholds whose confusion matrices are kept (each must be run).
     """
-    from .constants import FEATURES
-
     unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
     if unknown or not feature_sets:
         raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(FEATURE_SETS)}")
