@@ -33,14 +33,15 @@ def test_fit_recovers_known_gaussians():
     assert m.counts_.tolist() == [4000] * 4
 
 
-def test_log_likelihood_matches_scipy_and_predict_proba_normalises():
-    from scipy.stats import multivariate_normal
-
+def test_log_likelihood_is_eq_3_and_predict_proba_normalises():
     X, y, *_ = gaussian_data(np.random.default_rng(1), 200)
     m = TouchModel().fit(X, y)
     ll = m.log_likelihood(X[:50])
-    for k in range(4):
-        np.testing.assert_allclose(ll[:, k], multivariate_normal(m.means_[k], m.covariances_[k]).logpdf(X[:50]), rtol=1e-10)
+    for k in range(4):  # eq. 3 written out: 1 / (2 pi |S|^1/2) exp(-1/2 (x - mu)^T S^-1 (x - mu))
+        diff = X[:50] - m.means_[k]
+        inv, det = np.linalg.inv(m.covariances_[k]), np.linalg.det(m.covariances_[k])
+        direct = np.exp(-0.5 * np.einsum("ni,ij,nj->n", diff, inv, diff)) / (2 * np.pi * np.sqrt(det))
+        np.testing.assert_allclose(np.exp(ll[:, k]), direct, rtol=1e-9)
     p = m.predict_proba(X[:50])
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
     assert (m.predict(X) == y).mean() > 0.9
