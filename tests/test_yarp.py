@@ -1,0 +1,250 @@
+"""The ``yarp`` source against REAL YARP 3.5.0: a real yarpserver on 127.0.0.1, publishers opened
+with the official bindings as BufferedPortVector (with an envelope), read by both backends."""
+import time
+
+import numpy as np
+import pytest
+
+from perception.errors import BadInputError, ConfigError
+from perception.events import SkinFrame, StreamGap
+from sessions.sources.base import SkinSource
+from sessions.yarp.client import PortNotFound, VectorReader, YarpError, query_port
+from sessions.yarp.config import find_name_server, parse_host_port
+from sessions.yarp.ports import part_from_port, skin_port
+from sessions.yarp.testing import YarpServer, expected_values, yarp_bin
+
+ARM = "/icub/skin/left_arm_comp"
+TORSO = "/icub/skin/torso_comp"
+
+
+def _yarp_missing_reason():
+    from sessions.sources.yarp_source import bindings_available
+
+    ok, why = bindings_available()
+    if not ok:
+        return f"official YARP bindings not importable ({why}); install ../shared/wheels and libace-7.0.8"
+    if yarp_bin("yarpserver") is None:
+        return "yarpserver binary not found in the yarp wheel"
+    return None
+
+
+@pytest.fixture(scope="module")
+def server():
+    reason = _yarp_missing_reason()
+    if reason:
+        print(f"SKIP real-YARP tests: {reason}")
+        pytest.skip(reason)
+    with YarpServer() as s:
+        yield s
+
+
+def _publisher(server, *args, port=ARM):
+    # --strict: the writer waits instead of dropping, so any gap a test sees is one it made
+    proc = server.helper("publish", "--port", port, "--strict", *args)
+    server.wait_registered(port)
+    return proc
+
+
+def _collect(source, n_frames, timeout=15.0):
+    """Iterate until n_frames frames (gaps kept), closing the source afterwards."""
+    events, frames = [], 0
+    deadline = time.monotonic() + timeout
+    for ev in source:
+        events.append(ev)
+        frames += isinstance(ev, SkinFrame)
+        if frames >= n_frames or time.monotonic() > deadline:
+            break
+    source.close()
+    return events
+
+
+# --- configuration and names (no YARP needed) ------------------------------------------------------
+
+def test_yarp_conf_discovery(tmp_path):
+    home = tmp_path / "yhome"
+    home.mkdir()
+    (home / "yarp.conf").write_text("10.0.0.5 10123 yarp\n")
+    assert str(find_name_server(env={"YARP_CONFIG_HOME": str(home)})) == "10.0.0.5:10123"
+    xdg = tmp_path / "xdg"
+    (xdg / "yarp").mkdir(parents=True)
+    (xdg / "yarp" / "yarp.conf").write_text("127.0.0.1 10000\n")
+    ns = find_name_server(env={"XDG_CONFIG_HOME": str(xdg)})
+    assert (ns.host, ns.port) == ("127.0.0.1", 10000) and ns.origin.endswith("yarp/yarp.conf")
+    (xdg / "yarp" / "_lab_ns.conf").write_text("127.0.0.2 10777 yarp\n")
+    assert find_name_server(env={"XDG_CONFIG_HOME": str(xdg), "YARP_NAMESPACE": "/lab/ns"}).port == 10777
+    (tmp_path / "h" / ".config" / "yarp").mkdir(parents=True)
+    with pytest.raises(ConfigError, match=r"yarp\.conf does not exist .*--yarp-server"):
+        find_name_server(env={"HOME": str(tmp_path / "h")})
+    assert find_name_server("127.0.0.1:10555", env={}).port == 10555
+    with pytest.raises(ConfigError, match="expected host:port"):
+        parse_host_port("localhost")
+
+
+def test_port_names():
+    assert part_from_port("/icub/skin/left_arm_comp") == "left_upper_arm"
+    assert part_from_port("/icubSim/skin/right_hand_comp") == "right_hand"
+    assert skin_port("torso") == "/icub/skin/torso_comp"
+    with pytest.raises(ConfigError, match="not a known skin port"):
+        part_from_port("/icub/skin/left_leg_upper_comp")
+
+
+def test_name_server_unreachable_is_a_clear_error():
+    from sessions.yarp.testing import free_port
+
+    with pytest.raises(YarpError, match="cannot reach the YARP name server at 127.0.0.1:"):
+        query_port(ARM, parse_host_port(f"127.0.0.1:{free_port()}"))
+
+
+# --- real YARP ------------------------------------------------------------------------------------
+
+def test_name_server_query_and_raw_reader(server):
+    ns = parse_host_port(server.address)
+    with pytest.raises(PortNotFound, match="not registered"):
+        query_port("/no/such/port", ns)
+    pub = _publisher(server, "--count", "0", "--rate", "200")
+    try:
+        addr = query_port(ARM, ns)
+        assert addr.host == "127.0.0.1" and addr.carrier == "tcp"
+        with VectorReader(addr) as reader:
+            msgs = [reader.read() for _ in range(5)]
+        for m in msgs:
+            assert m.values.shape == (768,) and m.seq is not None and m.time == pytest.approx(time.time(), abs=5)
+            np.testing.assert_array_equal(m.values, expected_values(m.seq, 768))
+        # a non-strict BufferedPort may drop a frame while a connection starts: increasing, not contiguous
+        assert all(b.seq > a.seq for a, b in zip(msgs, msgs[1:]))
+    finally:
+        server.stop(pub)
+
+
+@pytest.fixture(params=["python", "bindings"])
+def backend(request, server):
+    return request.param
+
+
+def _source(server, ports, backend, **kw):
+    from sessions.sources.yarp_source import YarpSource
+
+    statuses = []
+    src = YarpSource(ports, yarp_server=server.address, backend=backend, on_status=statuses.append,
+                     reconnect_initial=0.1, reconnect_max=0.5, **kw)
+    src.statuses = statuses
+    return src
+
+
+def test_reads_frames_with_values_and_envelopes(server, backend):
+    pub = _publisher(server, "--count", "0", "--rate", "100", "--start", "1000")
+    try:
+        src = _source(server, ARM, backend)
+        assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm",)
+        events = _collect(src, 30)
+    finally:
+        server.stop(pub)
+    frames = [e for e in events if isinstance(e, SkinFrame)]
+    assert len(frames) == 30 and not [e for e in events if isinstance(e, StreamGap)]
+    seqs = [f.seq for f in frames]
+    assert seqs == list(range(seqs[0], seqs[0] + 30)) and seqs[0] >= 1000
+    for f in frames:
+        assert f.part == "left_upper_arm" and f.values.dtype == np.float32 and f.values.shape == (768,)
+        np.testing.assert_array_equal(f.values, expected_values(f.seq, 768).astype(np.float32))
+        # envelope time (sender clock) kept beside the receive time
+        assert f.t != f.t_receive and abs(f.t_receive - f.t) < 1.0
+    assert all(b.t > a.t for a, b in zip(frames, frames[1:]))
+    assert any("connected" in s for s in src.statuses)
+
+
+def test_sequence_gap_counted_never_glued(server, backend):
+    pub = _publisher(server, "--count", "40", "--rate", "100", "--skip", "15:22", "--wait-reader")
+    try:
+        src = _source(server, ARM, backend)
+        events = _collect(src, 33)
+    finally:
+        server.stop(pub)
+    gaps = [e for e in events if isinstance(e, StreamGap)]
+    assert len(gaps) == 1
+    g = gaps[0]
+    assert (g.seq_before, g.seq_after, g.missing, g.reason) == (14, 22, 7, "sequence gap")
+    i = events.index(g)
+    assert events[i - 1].seq == 14 and events[i + 1].seq == 22
+    assert src.gaps == 1 and src.frames_lost == 7
+
+
+def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend):
+    pub = _publisher(server, "--count", "0", "--rate", "100", "--start", "0")
+    src = _source(server, ARM, backend)
+    events, restarted = [], None
+    try:
+        deadline = time.monotonic() + 25
+        for ev in src:
+            events.append(ev)
+            frames = [e for e in events if isinstance(e, SkinFrame)]
+            if restarted is None and len(frames) >= 10:
+                server.stop(pub)  # the robot's skin port goes away...
+                restarted = server.helper("publish", "--port", ARM, "--strict", "--count", "0", "--rate", "100", "--start", "500")
+            if isinstance(ev, SkinFrame) and ev.seq >= 505 or time.monotonic() > deadline:
+                break
+    finally:
+        src.close()
+        server.stop(pub)
+        if restarted is not None:
+            server.stop(restarted)
+    gaps = [e for e in events if isinstance(e, StreamGap)]
+    assert len(gaps) == 1, (src.statuses, gaps)
+    g = gaps[0]
+    assert g.reason == "connection lost" and g.seq_after >= 500 and 9 <= g.seq_before < 500
+    assert g.missing == g.seq_after - g.seq_before - 1
+    after = [e for e in events[events.index(g) + 1:] if isinstance(e, SkinFrame)]
+    assert after and after[0].seq == g.seq_after
+    np.testing.assert_array_equal(after[0].values, expected_values(after[0].seq, 768).astype(np.float32))
+    assert any(s.startswith("lost " + ARM) or "disconnected" in s for s in src.statuses), src.statuses
+
+
+def test_two_ports_interleaved(server, backend):
+    a = _publisher(server, "--count", "0", "--rate", "100", port=ARM)
+    b = _publisher(server, "--count", "0", "--rate", "100", "--start", "7", port=TORSO)
+    try:
+        src = _source(server, f"{ARM},{TORSO}", backend)
+        events, count = [], {}
+        deadline = time.monotonic() + 15
+        for ev in src:
+            events.append(ev)
+            count[ev.part] = count.get(ev.part, 0) + 1
+            if min(count.get("left_upper_arm", 0), count.get("torso", 0)) >= 10 or time.monotonic() > deadline:
+                break
+        src.close()
+    finally:
+        server.stop(a)
+        server.stop(b)
+    parts = {e.part for e in events if isinstance(e, SkinFrame)}
+    assert src.parts == ("left_upper_arm", "torso") and parts == {"left_upper_arm", "torso"}
+    for e in events:
+        np.testing.assert_array_equal(e.values, expected_values(e.seq, 768).astype(np.float32))
+
+
+def test_wrong_vector_length_is_a_clear_error(server, backend):
+    pub = _publisher(server, "--count", "0", "--rate", "100", "--size", "100")
+    try:
+        src = _source(server, ARM, backend)
+        with pytest.raises(BadInputError, match="sends 100 values a frame; skin part left_upper_arm has 768"):
+            _collect(src, 1)
+    finally:
+        server.stop(pub)
+
+
+def test_missing_port_at_start_gives_up_with_clear_error(server, backend):
+    src = _source(server, "/icubSim/skin/left_hand_comp", backend, connect_timeout=0.5)
+    with pytest.raises(PortNotFound, match="/icubSim/skin/left_hand_comp is not registered"):
+        _collect(src, 1)
+    assert any("retrying" in s for s in src.statuses)
+
+
+def test_yarp_conf_from_environment_python_backend(server, monkeypatch):
+    from sessions.sources.yarp_source import YarpSource
+
+    monkeypatch.setenv("YARP_CONFIG_HOME", str(server.home))
+    pub = _publisher(server, "--count", "0", "--rate", "100")
+    try:
+        src = YarpSource([ARM], backend="python", on_status=lambda s: None)
+        assert src.name_server.port == server.port and src.name_server.origin.endswith("yarp.conf")
+        assert len([e for e in _collect(src, 3) if isinstance(e, SkinFrame)]) == 3
+    finally:
+        server.stop(pub)
