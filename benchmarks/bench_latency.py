@@ -11,7 +11,9 @@ decisions), measured side by side:
 
 Decision latency = wall time from taking the frame whose arrival ends a contact (the contact that
 crosses the threshold) to the ``FaceChange`` event having been recorded (``RunStats.face_latency_s``;
-the issue's target is p99 < 5 ms). ``frame_ms`` (baseline) is the mean pipeline time of an ordinary
+the issue's target is p99 < 5 ms). ``face_ready`` is the same up to the ``FaceChange`` being
+computed, before the recorder sees it (the action path alone: what a face sink sending the command
+at once would add to); ``decision`` is up to the ``Decision`` being recorded. ``frame_ms`` (baseline) is the mean pipeline time of an ordinary
 frame in the same pass. Rates are frames/s (one frame = one part's vector) and multiples of real
 time (skin seconds / wall seconds; 7 parts x 50 Hz = 350 frames per skin second).
 
@@ -108,6 +110,8 @@ def main() -> None:
         ordinary = st.wall_s / max(st.frames, 1)
         return {"face_p50_ms": _pct(st.face_latency_s, 50), "face_p99_ms": _pct(st.face_latency_s, 99),
                 "face_max_ms": _pct(st.face_latency_s, 100), "face_events": len(st.face_latency_s),
+                "face_ready_p50_ms": _pct(st.face_ready_latency_s, 50),
+                "face_ready_p99_ms": _pct(st.face_ready_latency_s, 99),
                 "decision_p50_ms": _pct(st.decision_latency_s, 50), "decision_p99_ms": _pct(st.decision_latency_s, 99),
                 "decisions": len(st.decision_latency_s), "frame_ms": round(ordinary * 1e3, 4)}
 

@@ -198,6 +198,8 @@ class RunStats:
     last_seq: int = -1
     #: seconds from taking the frame that ended a deciding contact to the face event being recorded
     face_latency_s: list[float] = field(default_factory=list)
+    #: seconds from taking that frame to the FaceChange being computed (before it is recorded)
+    face_ready_latency_s: list[float] = field(default_factory=list)
     #: seconds from taking that frame to the Decision being recorded (also for unchanged faces)
     decision_latency_s: list[float] = field(default_factory=list)
     #: per frame, wall time after processing minus the frame's receive/emit time (realtime lag)
@@ -383,6 +385,7 @@ class SessionRunner:
         if not decision.forced:
             face = self.controller.on_decision(decision, decision.t)
             if face is not None:
+                self.stats.face_ready_latency_s.append(time.perf_counter() - t_take)
                 rec.record(face)
                 self.stats.face_latency_s.append(time.perf_counter() - t_take)
                 self.ui.face(face.emotion)
