@@ -16,9 +16,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet"]
 
 
-def cli(*args, cwd=None, timeout=120):
+def cli(*args, cwd=None, timeout=120, env=None):
     return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or ROOT, timeout=timeout)
+                          cwd=cwd or ROOT, timeout=timeout, env=env)
 
 
 def start(*args):
@@ -80,9 +80,11 @@ def test_run_writes_a_complete_session_folder(tmp_path):
     assert "simulated participant" in meta["source"]["description"]
 
 
-def test_run_prints_accuracy_beside_the_paper(tmp_path):
-    r = cli("run", "--trials-per-touch", 1, "--seed", 4, "--out", tmp_path, *SMALL)
+def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_display(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = cli("run", "--trials-per-touch", 1, "--seed", 4, "--out", tmp_path, "--viewer", *SMALL, env=env)
     assert r.returncode == 0, r.stderr
+    assert "no display, running headless" in r.stderr
     assert "70.0 %" in r.stdout and "89.5 %" in r.stdout and "forced" in r.stdout
     assert str(tmp_path) in r.stdout and "session.rrd" in r.stdout
 
@@ -98,6 +100,9 @@ def test_run_prints_accuracy_beside_the_paper(tmp_path):
     (["--wrong-rate", "2"], "wrong-touch rate"),
     (["--parts", "left_tail"], "unknown skin part"),
     (["--model", "no-such-model.json"], "not found"),
+    (["--seed"], "expected one argument"),
+    (["--seed", "1.5"], "--seed must be an integer"),
+    (["--max-trial-s", "0"], "time cap"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, args, pattern):
     r = cli("run", "--out", tmp_path / "rec", *args)

@@ -10,6 +10,10 @@ HELP = ("continue an interrupted or aborted session with its remaining trials (s
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    def one_line_error(message: str):  # a usage error is one line, not the whole usage text
+        p.exit(2, f"touch-emotion: error: {message} (see {p.prog} --help)\n")
+
+    p.error = one_line_error
     p.add_argument("session_dir", metavar="SESSION_DIR", help="the session folder (holds session.json)")
     p.add_argument("--pace", choices=("recorded", "realtime", "fast"), default="recorded",
                    help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible")

@@ -11,6 +11,10 @@ HELP = ("run a participant session: instructed touches, Bayesian perception, the
         "recorded to <out>/<session>/ (default: the paper's 160-trial protocol on a simulated participant)")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    def one_line_error(message: str):  # a usage error is one line, not the whole usage text
+        p.exit(2, f"touch-emotion: error: {message} (see {p.prog} --help)\n")
+
+    p.error = one_line_error
     g = p.add_argument_group("session")
     g.add_argument("--participant", default="sim01", metavar="PSEUDONYM",
                    help="participant pseudonym (never a real name or e-mail; default %(default)s)")
