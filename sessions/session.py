@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -241,11 +242,12 @@ def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_inf
                            model_file=model_info["file"])
 
 
-def start_viewer() -> str:
+def start_viewer() -> str | None:
     """Spawn a native Rerun viewer listening on 127.0.0.1 and return the gRPC URL to stream to.
 
-    The recorder streams to it through a non-blocking relay: a viewer that is slow, closed or never
-    came up cannot stall the recording.
+    The recorder streams to it through a non-blocking relay: a viewer that is slow or closed cannot
+    stall the recording. A viewer that cannot start at all (no usable display) gives a one-line
+    notice and None: the session runs headless, recorded as usual.
     """
     import socket
     import subprocess
@@ -255,10 +257,18 @@ def start_viewer() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    subprocess.Popen([rerun_binary(), "--port", str(port), "--bind", "127.0.0.1"], stdin=subprocess.DEVNULL,
-                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    time.sleep(1.0)  # let it bind before the first batch; the relay copes if it is slower
-    return f"rerun+http://127.0.0.1:{port}/proxy"
+    proc = subprocess.Popen([rerun_binary(), "--port", str(port), "--bind", "127.0.0.1"], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        proc.wait(timeout=1.5)
+    except subprocess.TimeoutExpired:
+        proc.stderr.close()
+        return f"rerun+http://127.0.0.1:{port}/proxy"  # still running: the window is up
+    lines = [x for x in proc.stderr.read().decode(errors="replace").splitlines() if x.strip()]
+    reason = re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).strip() if lines else f"exit code {proc.returncode}"
+    print(f"touch-emotion: the Rerun viewer could not start ({reason[:160]}); running headless "
+          "(the session is recorded as usual)", file=sys.stderr)
+    return None
 
 
 def warm_faces(controller) -> None:
