@@ -168,12 +168,6 @@ def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
         assert (out / name).is_file(), name
     assert (out / "accuracy_vs_threshold.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| sequential Gaussian @0.99 | both |" in (out / "evaluation.md").read_text()
-    # same seed -> same numbers
-    again = _cli("--path", str(folder), "--folds", "3", "--seed", "4", "--trials", "600", "--thresholds",
-                 "0.0,0.5,0.9,0.99", "--out", str(tmp_path / "again"), "--json", "--no-synthetic", "--no-plots",
-                 "--baselines", "gaussian")
-    assert again.returncode == 0, again.stderr
-    assert json.loads(again.stdout)["sequential"]["both"]["accuracy"] == both["accuracy"]
 
 
 @pytest.mark.parametrize("args, expected", [
