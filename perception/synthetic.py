@@ -234,7 +234,7 @@ class SyntheticSkin:
         f = rng.uniform(*p.tremor_hz)
         profile = profile * (1 + tt.tremor * np.sin(2 * np.pi * f * tau + rng.uniform(0, 2 * np.pi)))
         centre0 = self.pos[rng.integers(len(self.pos))] + rng.uniform(-p.position_jitter_mm, p.position_jitter_mm, 2)
-        centres = np.repeat(centre0[None, :], n_press, axis=0)
+        centres = centre0[None, :]  # a static footprint: one row, broadcast over the frames
         if tt.speed_mm_s > 0:
             angle = rng.uniform(-0.4, 0.4) + (np.pi if rng.random() < 0.5 else 0.0)
             path = centre0 + tau[:, None] * tt.speed_mm_s * np.array([np.cos(angle), np.sin(angle)])
@@ -242,7 +242,7 @@ class SyntheticSkin:
             rel = np.mod(path - self.lo, 2 * span)  # reflect at the part's edges
             centres = self.lo + np.where(rel > span, 2 * span - rel, rel)
         diff = self.pos[None, :, :] - centres[:, None, :]
-        d = np.sqrt(np.einsum("tmi,tmi->tm", diff, diff))  # (T, m) distance to the footprint centre
+        d = np.sqrt(np.einsum("tmi,tmi->tm", diff, diff))  # (T or 1, m) distance to the footprint centre
         footprint = 1.0 / (1.0 + np.exp(np.clip((d - radius) / tt.edge_mm, -50, 50)))
         clean = np.zeros((n_in + n_press + n_out, len(self.idx)), dtype=np.float32)
         clean[n_in:n_in + n_press] = amp * profile[:, None] * footprint
