@@ -526,8 +526,12 @@ class EvaluationResult:
             fig.savefig(paths[-1])
             plt.close(fig)
         if self.single:
-            fig, axes = plt.subplots(1, len(self.single), figsize=(size * len(self.single), size + 0.3), dpi=100)
-            for ax, (key, s) in zip(np.atleast_1d(axes), self.single.items()):
+            ncol = min(4, len(self.single))
+            nrow = -(-len(self.single) // ncol)
+            fig, axes = plt.subplots(nrow, ncol, figsize=(size * ncol, (size + 0.5) * nrow), dpi=100, squeeze=False)
+            for ax in axes.ravel()[len(self.single):]:
+                ax.axis("off")
+            for ax, (key, s) in zip(axes.ravel(), self.single.items()):
                 m = confusion(s.y_true, s.y_pred, len(s.classes))[:, :-1]
                 rate = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
                 ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
@@ -538,7 +542,8 @@ class EvaluationResult:
                                     color="white" if rate[i, j] > 0.6 else "black")
                 ax.set_xticks(range(len(s.classes)), s.classes, rotation=60, fontsize=7)
                 ax.set_yticks(range(len(s.classes)), s.classes, fontsize=7)
-                ax.set_title(f"{s.description}\n{100 * s.accuracy:.1f} % ({s.unit}s)", fontsize=8)
+                units = {"touch": "touches", "contact": "contacts"}.get(s.unit, s.unit)
+                ax.set_title(f"{s.description}\n[{'+'.join(s.features)}] {100 * s.accuracy:.1f} % of {len(s.y_true)} {units}", fontsize=8)
             fig.suptitle(f"{name}: single-decision baselines (% of test units)", fontsize=10)
             fig.tight_layout()
             paths.append(out / "confusion_baselines.png")

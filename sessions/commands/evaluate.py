@@ -81,7 +81,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from perception.constants import FEATURE_SETS, PAPER_THRESHOLDS, TOUCH_CLASSES
+    from perception.constants import FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
     from perception.errors import ConfigError
     from perception.evaluation import BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes, stratified_folds
     from sessions.datasets import epi_touch as epi
@@ -146,6 +146,18 @@ def run(args) -> int:
         syn_y = np.concatenate([training_set().y(), testing_set().y()])
         info["synthetic_ranges"] = feature_ranges(syn_X, syn_y, TOUCH_CLASSES)
         info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
+        if classes == TOUCH_CLASSES:
+            # transfer check: the shipped model (trained on the synthetic iCub sets) applied as is
+            from perception.evaluation import SingleResult
+            from perception.model import default_model
+
+            model = default_model()
+            ct = touch_class[found.touch]
+            keep = ct >= 0
+            pred = np.argmax(model.log_likelihood(X[keep][:, [FEATURES.index(f) for f in model.features]]), axis=1)
+            result.single["shipped-model"] = SingleResult(
+                "shipped-model", "shipped model (synthetic iCub), not retrained", model.features, "contact",
+                classes, ct[keep], pred, folds[found.touch][keep])
     info["timing"] = {"data_s": t_data, "synthetic_s": time.perf_counter() - t1, **result.info["timing"]}
     result.info = info
     natives = {c: [n for n, i in zip(epi.EPI_CLASSES, table) if i >= 0 and classes[i] == c] for c in classes}
