@@ -296,15 +296,18 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
-    recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id, parts=source.parts,
-                              resume=resumed, viewer=start_viewer() if viewer else None)
-    segment = int(getattr(recorder, "segment", segment))
-    runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
-                           belief=TrialBelief, sensation=sensation, session_start=start, control=control,
-                           ui=ui, n_total=protocol.n_trials, n_done=n_done)
+    viewer_url = start_viewer() if viewer else None
     try:
-        with control.signals(), KeyboardControl(control):
-            stats = runner.run()
+        # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
+        with control.signals():
+            recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
+                                      parts=source.parts, resume=resumed, viewer=viewer_url)
+            segment = int(getattr(recorder, "segment", segment))
+            runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
+                                   belief=TrialBelief, sensation=sensation, session_start=start, control=control,
+                                   ui=ui, n_total=protocol.n_trials, n_done=n_done)
+            with KeyboardControl(control):
+                stats = runner.run()
     finally:
         source.close()
     trials = read_journal(session_dir)
@@ -462,6 +465,9 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
                              "(SHA-256 differs); resuming would mix two models")
     model, _ = load_model(None if model_info.get("default") else model_file)
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
+    if src_cfg.get("kind") != "simulated":
+        raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a replay cannot "
+                           "continue where it stopped: run the replay again")
     if src_cfg.get("kind") == "simulated":
         src_cfg["parts"] = list(meta["source"]["parts"])
     t0, seq0 = _resume_clock(session_dir, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
