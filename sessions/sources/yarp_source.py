@@ -288,6 +288,7 @@ class YarpSource:
         self.on_status = on_status or (lambda text: print(f"yarp: {text}", file=sys.stderr, flush=True))
         self.description = (f"live YARP {', '.join(self.ports)} via {self.name_server} "
                             f"({'official bindings' if backend == 'bindings' else 'pure-Python tcp carrier'})")
+        self.realtime = True  # a live stream: frames come at the sender's pace
         self.status: str = "connecting"
         self.gaps = 0
         self.frames_lost = 0

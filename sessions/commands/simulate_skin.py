@@ -1,0 +1,162 @@
+"""``touch-emotion simulate-skin``: play the simulated participant as a live skin stream.
+
+So a live session can run across two processes on one machine::
+
+    touch-emotion simulate-skin --lsl sim-skin &                   # publisher
+    touch-emotion run --source lsl:sim-skin ...                     # session
+
+or, with the official YARP bindings importable and a yarpserver running::
+
+    touch-emotion simulate-skin --yarp /icub/skin/left_arm_comp,/icub/skin/torso_comp &
+    touch-emotion run --source yarp:/icub/skin/left_arm_comp,/icub/skin/torso_comp ...
+
+The publisher cannot see the session's instructions (another process), so the participant follows
+its own plan: ``--touch CLASS`` again and again, or by default the four touch classes in turn,
+``--every`` seconds each.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+NAME = "simulate-skin"
+HELP = "publish the simulated participant's skin frames live over LSL (--lsl NAME) or YARP (--yarp PORTS)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    out = parser.add_mutually_exclusive_group(required=True)
+    out.add_argument("--lsl", metavar="NAME", help="publish one LSL stream of this name (type Tactile)")
+    out.add_argument("--yarp", metavar="PORTS", help="publish YARP Vector ports, e.g. /icub/skin/left_arm_comp[,...] "
+                     "(one per part; needs the official yarp bindings and a running yarpserver)")
+    parser.add_argument("--parts", help="skin parts for --lsl, comma-separated (default the whole upper body)")
+    parser.add_argument("--touch", help="always play this touch (hard, soft, caress, pinch)")
+    parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
+    parser.add_argument("--wrong-rate", type=float, default=0.0, help="probability of a wrong touch (default 0)")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many s (default: until Ctrl-C)")
+    parser.add_argument("--wait", action="store_true", help="start playing once a reader is connected")
+
+
+def _plan(args):
+    """touch at source time t: a fixed class, or the classes in turn."""
+    from perception.constants import TOUCH_CLASSES
+    from perception.errors import ConfigError
+
+    if args.touch is not None and args.touch not in TOUCH_CLASSES:
+        raise ConfigError(f"unknown touch {args.touch!r}; known touches: {', '.join(TOUCH_CLASSES)}")
+    if args.every <= 0:
+        raise ConfigError(f"--every must be > 0, got {args.every}")
+    if args.touch:
+        return lambda t: (args.touch, 1)
+    return lambda t: (TOUCH_CLASSES[int(t // args.every) % len(TOUCH_CLASSES)], int(t // args.every) + 1)
+
+
+def ticks(frames, parts):
+    """Group a source's frames into ticks ``(seq, t, {part: values})``, one frame of each part.
+
+    A tick is handed on as soon as its last part arrives (not when the next tick starts), so a
+    real-time source is published without an extra period of delay.
+    """
+    current = {}
+    for f in frames:
+        current[f.part] = f.values
+        if len(current) == len(parts):
+            yield f.seq, f.t, current
+            current = {}
+
+
+class _YarpOutlet:
+    """One BufferedPortVector per part (official bindings), with an envelope (seq, time)."""
+
+    def __init__(self, spec: str) -> None:
+        from sessions.sources.yarp_source import bindings_available, resolve_ports
+        from sessions.yarp.ports import part_from_port
+        from perception.errors import ConfigError
+
+        ok, why = bindings_available()
+        if not ok:
+            raise ConfigError(f"--yarp needs the official YARP bindings ({why}); use --lsl instead")
+        import yarp
+
+        yarp.Network.init()
+        if not yarp.Network.checkNetwork(3.0):
+            raise ConfigError("no YARP name server reachable (start yarpserver; check 'yarp conf')")
+        self.yarp = yarp
+        self.ports = {}
+        for name in resolve_ports(spec):
+            port = yarp.BufferedPortVector()
+            if not port.open(name):
+                raise ConfigError(f"cannot open YARP port {name}")
+            self.ports[part_from_port(name)] = port
+        self.parts = tuple(self.ports)
+
+    def have_consumers(self) -> bool:
+        return any(p.getOutputCount() > 0 for p in self.ports.values())
+
+    def push(self, frames, seq: int) -> None:
+        import numpy as np
+
+        now = time.time()
+        for part, port in self.ports.items():
+            v = port.prepare()
+            values = np.asarray(frames[part], dtype=np.float64)
+            v.resize(len(values))
+            for i, x in enumerate(values.tolist()):
+                v[i] = x
+            port.setEnvelope(self.yarp.Stamp(int(seq), now))
+            port.write()
+
+    def close(self) -> None:
+        for port in self.ports.values():
+            port.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception.constants import SKIN_PART_SIZES
+    from perception.errors import ConfigError
+    from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
+
+    plan = _plan(args)
+    if args.lsl:
+        from sessions.sources.lsl_source import SkinOutlet
+
+        parts = tuple(p.strip() for p in args.parts.split(",")) if args.parts else DEFAULT_PARTS
+        outlet = SkinOutlet(args.lsl, parts)
+        where = f"LSL stream {args.lsl!r} ({sum(SKIN_PART_SIZES[p] for p in parts)} float32 channels)"
+    else:
+        if args.parts:
+            raise ConfigError("--parts is for --lsl; with --yarp the ports name the parts")
+        outlet = _YarpOutlet(args.yarp)
+        parts = outlet.parts
+        where = f"YARP ports {args.yarp}"
+    participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True)
+    print(f"simulate-skin: publishing {', '.join(parts)} as {where} at {participant.rate_hz:g} Hz; Ctrl-C to stop",
+          file=sys.stderr, flush=True)
+    if args.wait:
+        while not outlet.have_consumers():
+            time.sleep(0.05)
+    touch, trial = plan(0.0)
+    participant.instruct(touch, trial)
+    sent, start = 0, time.monotonic()
+    try:
+        for seq, t, frames in ticks(participant, parts):
+            now_touch, now_trial = plan(t)
+            if now_trial != trial:
+                touch, trial = now_touch, now_trial
+                participant.instruct(touch, trial)
+            if args.lsl:
+                outlet.push(frames)
+            else:
+                outlet.push(frames, seq)
+            sent += 1
+            if args.duration and time.monotonic() - start >= args.duration:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        participant.close()
+        if not args.lsl:
+            outlet.close()
+    print(f"simulate-skin: sent {sent} frames per part", file=sys.stderr)
+    return 0

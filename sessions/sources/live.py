@@ -1,0 +1,44 @@
+"""Live sources from a ``--source`` spec: ``lsl:<name>`` and ``yarp:<port>[,<port>...]``.
+
+For the session runner: ``live_source_config(spec)`` gives the JSON description kept in the
+session metadata (so ``resume`` can reopen the same stream) and ``open_live_source(config)``
+opens it. ``is_live_spec(spec)`` says whether a spec is one of these.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from perception.errors import ConfigError
+
+
+def is_live_spec(spec: str) -> bool:
+    return spec.startswith(("lsl:", "yarp:"))
+
+
+def live_source_config(spec: str, *, yarp_server: str | None = None, lsl_parts: tuple[str, ...] | None = None,
+                       yarp_backend: str = "auto") -> dict[str, Any]:
+    """``"lsl:sim-skin"`` -> ``{"kind": "lsl", "name": "sim-skin", ...}``; ``"yarp:/icub/skin/..."`` likewise."""
+    kind, _, rest = spec.partition(":")
+    if kind == "lsl":
+        if not rest:
+            raise ConfigError("--source lsl:<name> needs the LSL stream name")
+        return {"kind": "lsl", "name": rest, "parts": list(lsl_parts) if lsl_parts else None, "realtime": True}
+    if kind == "yarp":
+        from sessions.sources.yarp_source import resolve_ports
+
+        return {"kind": "yarp", "ports": resolve_ports(rest), "yarp_server": yarp_server,
+                "backend": yarp_backend, "realtime": True}
+    raise ConfigError(f"not a live source: {spec!r} (use lsl:<name> or yarp:<port>[,<port>...])")
+
+
+def open_live_source(config: dict[str, Any]):
+    """Open the source a ``live_source_config`` describes."""
+    if config.get("kind") == "lsl":
+        from sessions.sources.lsl_source import LslSource
+
+        return LslSource(name=config["name"], parts=config.get("parts"))
+    if config.get("kind") == "yarp":
+        from sessions.sources.yarp_source import YarpSource
+
+        return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"))
+    raise ConfigError(f"not a live source config: {config!r}")

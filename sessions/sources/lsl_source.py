@@ -1,0 +1,244 @@
+"""Live skin over Lab Streaming Layer: ``lsl`` source (``--source lsl:<name>``) and its outlet.
+
+A skin stream is an LSL stream of ``float32`` samples. One sample holds one frame of each part
+the stream carries, concatenated in order; the parts are named in the stream's description
+(``<desc><touch_emotion><parts><part><name>left_upper_arm</name><size>768</size></part>...``), as
+``SkinOutlet`` (and ``touch-emotion simulate-skin --lsl``) writes it. A stream from elsewhere
+without that description is read as the ``parts`` the caller names (sizes must add up).
+
+Time: LSL stamps a sample on the sender's ``local_clock``. The source asks the inlet for the
+clock offset to this machine (``time_correction``) at the start and every ``clock_update_s``, and
+gives ``SkinFrame.t = stamp + offset`` (this machine's LSL clock, s); the offsets used are kept in
+``clock_offsets`` (and the first in the description) so the session can record them.
+
+LSL has no sequence numbers: ``seq`` is a local count that skips over the frames missing where
+the stamps jump by more than 1.5 periods, and a ``StreamGap`` is emitted there. When no sample
+arrives for ``stall_s`` the source says so (``on_status``) and the inlet keeps trying to recover
+the stream (pylsl ``recover=True``); the gap is reported when samples come back.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+
+import numpy as np
+
+from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
+from perception.errors import BadInputError, ConfigError, TouchEmotionError
+from perception.events import SkinFrame, StreamGap
+
+#: LSL stream type of our skin streams.
+LSL_TYPE = "Tactile"
+
+
+class LslError(TouchEmotionError):
+    """An LSL stream that cannot be found or used."""
+
+
+def _check_parts(parts: Sequence[str]) -> tuple[str, ...]:
+    parts = tuple(parts)
+    if not parts:
+        raise ConfigError("an LSL skin stream needs at least one part")
+    for p in parts:
+        if p not in SKIN_PART_SIZES:
+            raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+    if len(set(parts)) != len(parts):
+        raise ConfigError(f"a part appears twice: {parts}")
+    return parts
+
+
+def stream_info(name: str, parts: Sequence[str], rate_hz: float = SKIN_RATE_HZ, source_id: str | None = None):
+    """A ``pylsl.StreamInfo`` for a skin stream of ``parts`` (float32, channels = the parts' sizes)."""
+    import pylsl
+
+    parts = _check_parts(parts)
+    n = sum(SKIN_PART_SIZES[p] for p in parts)
+    info = pylsl.StreamInfo(name, LSL_TYPE, n, float(rate_hz), pylsl.cf_float32, source_id or f"touch-emotion-{name}")
+    node = info.desc().append_child("touch_emotion").append_child("parts")
+    for p in parts:
+        child = node.append_child("part")
+        child.append_child_value("name", p)
+        child.append_child_value("size", str(SKIN_PART_SIZES[p]))
+    info.desc().append_child_value("unit", "iCub *_comp value (0 = no touch .. 255)")
+    return info
+
+
+def parts_of(info) -> tuple[str, ...] | None:
+    """The parts named in a stream's description, or None when it names none."""
+    node = info.desc().child("touch_emotion").child("parts")
+    if node.empty():
+        return None
+    parts, sizes = [], []
+    child = node.child("part")
+    while not child.empty():
+        parts.append(child.child_value("name"))
+        sizes.append(child.child_value("size"))
+        child = child.next_sibling("part")
+    for p, s in zip(parts, sizes):
+        if p not in SKIN_PART_SIZES or s != str(SKIN_PART_SIZES[p]):
+            raise BadInputError(f"LSL stream {info.name()!r} describes part {p!r} of size {s}, unknown here")
+    return tuple(parts)
+
+
+class SkinOutlet:
+    """Publishes skin frames as a live LSL stream (one sample = one frame of every part)."""
+
+    def __init__(self, name: str, parts: Sequence[str], rate_hz: float = SKIN_RATE_HZ) -> None:
+        import pylsl
+
+        self.parts = _check_parts(parts)
+        self.info = stream_info(name, self.parts, rate_hz)
+        self.outlet = pylsl.StreamOutlet(self.info, chunk_size=1, max_buffered=10)
+        self._local_clock = pylsl.local_clock
+
+    def have_consumers(self) -> bool:
+        return bool(self.outlet.have_consumers())
+
+    def push(self, frames: dict[str, np.ndarray], timestamp: float | None = None) -> None:
+        """Send one frame per part (``part -> (n,)`` values); ``timestamp`` on the LSL clock (default now)."""
+        sample = np.concatenate([np.asarray(frames[p], dtype=np.float32) for p in self.parts])
+        self.outlet.push_sample(sample, self._local_clock() if timestamp is None else timestamp)
+
+
+class LslSource:
+    """Live skin frames from an LSL stream, as a ``SkinSource``.
+
+    Args:
+        name: the stream's name (``--source lsl:<name>``); None to match by type only.
+        type: the stream's type (default ``"Tactile"`` when no name is given).
+        parts: the parts the stream carries, when its description does not say (sizes must add up
+            to its channel count).
+        resolve_timeout: how long to look for the stream, s.
+        stall_s: no sample for this long is reported as a stall, s.
+        clock_update_s: how often the clock offset is measured again, s.
+        on_status: called with status lines; default prints to stderr.
+    """
+
+    def __init__(self, name: str | None = None, type: str | None = None, parts: Sequence[str] | None = None,
+                 resolve_timeout: float = 10.0, stall_s: float = 1.0, clock_update_s: float = 5.0,
+                 on_status: Callable[[str], None] | None = None) -> None:
+        import pylsl
+
+        if name is None and type is None:
+            type = LSL_TYPE
+        preds = [f"name='{name}'"] if name else []
+        preds += [f"type='{type}'"] if type else []
+        for value in (name, type):
+            if value and "'" in value:
+                raise ConfigError(f"LSL stream name/type must not contain a quote: {value!r}")
+        self.on_status = on_status or (lambda text: print(f"lsl: {text}", file=sys.stderr, flush=True))
+        what = " and ".join(preds)
+        found = pylsl.resolve_bypred(" and ".join(preds), 1, resolve_timeout)
+        if not found:
+            raise LslError(f"no LSL stream with {what} found within {resolve_timeout:g} s "
+                           "(is the publisher running, e.g. 'touch-emotion simulate-skin --lsl <name>'?)")
+        self._inlet = pylsl.StreamInlet(found[0], max_buflen=60, recover=True)
+        try:
+            info = self._inlet.info(timeout=resolve_timeout)  # the full info, with the description
+        except Exception as exc:
+            raise LslError(f"LSL stream with {what} found but its description could not be read: {exc}") from None
+        if info.channel_format() != pylsl.cf_float32:
+            raise BadInputError(f"LSL stream {info.name()!r} sends channel format {info.channel_format()}, "
+                                "expected float32 (cf_float32)")
+        described = parts_of(info)
+        if described is not None and parts is not None and tuple(parts) != described:
+            raise ConfigError(f"LSL stream {info.name()!r} carries {described}, not {tuple(parts)}")
+        if described is None and parts is None:
+            raise ConfigError(f"LSL stream {info.name()!r} ({info.channel_count()} channels) does not name its "
+                              "skin parts; say which (e.g. --lsl-parts left_upper_arm)")
+        self.parts: tuple[str, ...] = _check_parts(described or parts)
+        sizes = [SKIN_PART_SIZES[p] for p in self.parts]
+        if sum(sizes) != info.channel_count():
+            raise BadInputError(f"LSL stream {info.name()!r} has {info.channel_count()} channels; parts "
+                                f"{', '.join(self.parts)} need {sum(sizes)}")
+        self._bounds = np.cumsum([0] + sizes)
+        self.stream_name = info.name()
+        self.rate_hz = float(info.nominal_srate()) or SKIN_RATE_HZ
+        self.stall_s, self.clock_update_s = stall_s, clock_update_s
+        self._inlet.open_stream(timeout=resolve_timeout)
+        self._pylsl = pylsl
+        self.clock_offsets: list[tuple[float, float]] = []  # (local LSL clock, offset added to stamps)
+        self._offset = self._measure_offset()
+        self.description = (
+            f"live LSL stream {self.stream_name!r} (type {info.type()}, {info.channel_count()} float32 "
+            f"channels = {', '.join(self.parts)}, {self.rate_hz:g} Hz, host {info.hostname()}, "
+            f"clock offset {self._offset * 1e3:+.3f} ms)"
+        )
+        self.realtime = True  # a live stream: frames come at the sender's pace
+        self.gaps = 0
+        self.frames_lost = 0
+        self._closed = False
+        self._clock: float | None = None
+        self._clock_mono = time.monotonic()
+
+    def _measure_offset(self) -> float:
+        try:
+            offset = float(self._inlet.time_correction(timeout=2.0))
+        except Exception as exc:  # pylsl.TimeoutError / LostError: keep the last offset
+            self.on_status(f"clock offset of {self.stream_name!r} not measured ({exc}); keeping the last")
+            return self.clock_offsets[-1][1] if self.clock_offsets else 0.0
+        self.clock_offsets.append((self._pylsl.local_clock(), offset))
+        return offset
+
+    @property
+    def clock_offset(self) -> float:
+        """The clock offset in use, s (added to the sender's stamps)."""
+        return self._offset
+
+    def clock(self) -> float:
+        if self._clock is None:
+            return self._pylsl.local_clock()
+        return self._clock + (time.monotonic() - self._clock_mono)
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __iter__(self) -> Iterator[SkinFrame | StreamGap]:
+        n = int(self._bounds[-1])
+        buf = np.zeros((64, n), dtype=np.float32)
+        period = 1.0 / self.rate_hz
+        seq, last_t = 0, None
+        stalled, last_sample = False, time.monotonic()
+        next_offset = time.monotonic() + self.clock_update_s
+        try:
+            while not self._closed:
+                _, stamps = self._inlet.pull_chunk(timeout=0.2, max_samples=len(buf), dest_obj=buf)
+                now = time.monotonic()
+                if not stamps:
+                    if not stalled and now - last_sample > self.stall_s:
+                        stalled = True
+                        self.on_status(f"no samples from LSL stream {self.stream_name!r} for {self.stall_s:g} s "
+                                       "(publisher stopped?); paused, waiting for it to come back")
+                    continue
+                if stalled:
+                    self.on_status(f"LSL stream {self.stream_name!r} is back")
+                if now > next_offset:
+                    self._offset = self._measure_offset()
+                    next_offset = now + self.clock_update_s
+                t_receive = time.time()
+                for k, stamp in enumerate(stamps):
+                    t = float(stamp) + self._offset
+                    if last_t is not None:
+                        missing = int(round((t - last_t) / period)) - 1
+                        if missing >= 1 and (t - last_t) > 1.5 * period or stalled:
+                            missing = max(missing, 0)
+                            reason = "connection lost" if stalled else "sequence gap"
+                            for part in self.parts:
+                                yield StreamGap(part, seq - 1, seq + missing, missing, t, reason)
+                            self.gaps += 1
+                            self.frames_lost += missing
+                            seq += missing
+                    stalled = False
+                    for i, part in enumerate(self.parts):
+                        values = buf[k, self._bounds[i]:self._bounds[i + 1]].copy()
+                        yield SkinFrame(part, seq, t, t_receive, values)
+                    last_t = t
+                    seq += 1
+                    self._clock, self._clock_mono = t, time.monotonic()
+                last_sample = now
+        finally:
+            try:
+                self._inlet.close_stream()
+            except Exception:
+                pass

@@ -1,0 +1,181 @@
+"""The ``lsl`` source with real pylsl outlets in subprocesses on this machine."""
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.errors import BadInputError, ConfigError
+from perception.events import SkinFrame, StreamGap
+from sessions.sources.base import SkinSource
+
+ROOT = Path(__file__).resolve().parents[1]
+pylsl = pytest.importorskip("pylsl")
+
+
+@pytest.fixture(scope="module")
+def lsl_env(tmp_path_factory):
+    """Discovery kept on this machine (liblsl reads LSLAPICFG at its first use)."""
+    cfg = tmp_path_factory.mktemp("lsl") / "lsl_api.cfg"
+    cfg.write_text("[ports]\nIPv6 = disable\n[multicast]\nResolveScope = machine\n")
+    os.environ.setdefault("LSLAPICFG", str(cfg))
+    return dict(os.environ, LSLAPICFG=str(cfg))
+
+
+def _spawn(env, argv):
+    return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, text=True)
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
+
+
+#: a scripted outlet: 768 channels of float32, value = frame index, stamps on the LSL clock at 50 Hz;
+#: frames in SKIP are left out (their time passes), and it pauses PAUSE s before frame PAUSE_AT.
+SCRIPT = textwrap.dedent("""
+    import sys, time, numpy as np, pylsl
+    name, n, skip, pause_at, pause, described = sys.argv[1], int(sys.argv[2]), sys.argv[3], int(sys.argv[4]), float(sys.argv[5]), sys.argv[6] == "1"
+    fmt = pylsl.cf_float32 if sys.argv[7] == "f" else pylsl.cf_int16
+    skip = set(range(*map(int, skip.split(":")))) if skip else set()
+    if described:
+        from sessions.sources.lsl_source import stream_info
+        info = stream_info(name, ["left_upper_arm"])
+    else:
+        info = pylsl.StreamInfo(name, "Tactile", 768, 50.0, fmt, name)
+    out = pylsl.StreamOutlet(info)
+    while not out.have_consumers():
+        time.sleep(0.01)
+    time.sleep(0.3)
+    t0 = pylsl.local_clock()
+    for k in range(n):
+        if k == pause_at:
+            time.sleep(pause)
+        due = t0 + k / 50.0 + (pause if k >= pause_at else 0.0)
+        while pylsl.local_clock() < due:
+            time.sleep(0.002)
+        if k in skip:
+            continue
+        out.push_sample(np.full(768, k, np.float32), due)  # stamped when sent, as a live sender does
+    time.sleep(1.0)
+""")
+
+
+def _outlet(env, name, n=60, skip="", pause_at=-1, pause=0.0, described=True, fmt="f"):
+    return _spawn(env, [sys.executable, "-c", SCRIPT, name, str(n), skip, str(pause_at), str(pause),
+                        "1" if described else "0", fmt])
+
+
+def _take(src, n_frames, timeout=15):
+    out, frames = [], 0
+    deadline = time.monotonic() + timeout
+    for ev in src:
+        out.append(ev)
+        frames += isinstance(ev, SkinFrame)
+        if frames >= n_frames or time.monotonic() > deadline:
+            break
+    src.close()
+    return out
+
+
+def test_simulate_skin_publisher_feeds_lsl_source(lsl_env):
+    from sessions.sources.lsl_source import LslSource
+
+    name = f"sim-{uuid.uuid4().hex[:8]}"
+    pub = _spawn(lsl_env, [sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name,
+                           "--parts", "left_upper_arm,torso", "--touch", "hard", "--duration", "20"])
+    try:
+        src = LslSource(name=name, resolve_timeout=10)
+        assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm", "torso") and src.rate_hz == 50.0
+        assert len(src.clock_offsets) == 1 and abs(src.clock_offset) < 0.05 and "clock offset" in src.description
+        events = _take(src, 2 * 150)
+    finally:
+        _stop(pub)
+    frames = [e for e in events if isinstance(e, SkinFrame)]
+    assert len(frames) == 300
+    arm = [f for f in frames if f.part == "left_upper_arm"]
+    torso = [f for f in frames if f.part == "torso"]
+    assert len(arm) == len(torso) == 150
+    assert all(f.values.shape == (768,) and f.values.dtype == np.float32 for f in frames)
+    assert [f.seq for f in arm] == list(range(arm[0].seq, arm[0].seq + 150))
+    dt = np.diff([f.t for f in arm])
+    assert np.all(dt > 0) and abs(np.median(dt) - 0.02) < 0.002  # the publisher's own 50 Hz stamps
+    # t is on this machine's LSL clock (stamp + offset), t_receive the wall clock
+    assert abs(arm[-1].t - pylsl.local_clock()) < 2.0 and abs(arm[-1].t_receive - time.time()) < 2.0
+    # the simulated participant touched within 3 s: some taxels well above the idle noise
+    assert max(f.values.max() for f in frames) > 20
+
+
+def test_timestamp_gap_counted_as_stream_gap(lsl_env):
+    from sessions.sources.lsl_source import LslSource
+
+    name = f"gap-{uuid.uuid4().hex[:8]}"
+    pub = _outlet(lsl_env, name, n=40, skip="10:16")
+    try:
+        events = _take(LslSource(name=name), 34)
+    finally:
+        _stop(pub)
+    gaps = [e for e in events if isinstance(e, StreamGap)]
+    assert len(gaps) == 1 and gaps[0].missing == 6 and gaps[0].reason == "sequence gap"
+    frames = [e for e in events if isinstance(e, SkinFrame)]
+    assert [int(f.values[0]) for f in frames[:12]] == list(range(10)) + [16, 17]
+    # seq skips over the missing frames: value k always has seq k (the source counts from the first)
+    assert all(f.seq == int(f.values[0]) for f in frames)
+
+
+def test_stall_reported_and_gap_after_it(lsl_env):
+    from sessions.sources.lsl_source import LslSource
+
+    name = f"stall-{uuid.uuid4().hex[:8]}"
+    pub = _outlet(lsl_env, name, n=30, pause_at=10, pause=1.0)
+    statuses = []
+    try:
+        events = _take(LslSource(name=name, stall_s=0.5, on_status=statuses.append), 30)
+    finally:
+        _stop(pub)
+    assert any("no samples from LSL stream" in s for s in statuses) and any("is back" in s for s in statuses)
+    gaps = [e for e in events if isinstance(e, StreamGap)]
+    assert len(gaps) == 1 and gaps[0].reason == "connection lost"
+    assert 45 <= gaps[0].missing <= 55  # 1 s of a 50 Hz stream, by the stamps
+
+
+def test_undescribed_stream_needs_parts_and_checks_format(lsl_env):
+    from sessions.sources.lsl_source import LslSource
+
+    name = f"plain-{uuid.uuid4().hex[:8]}"
+    pub = _outlet(lsl_env, name, n=20, described=False)
+    try:
+        with pytest.raises(ConfigError, match="does not name its skin parts"):
+            LslSource(name=name)
+        with pytest.raises(BadInputError, match="has 768 channels; parts left_hand need 192"):
+            LslSource(name=name, parts=["left_hand"])
+        frames = [e for e in _take(LslSource(name=name, parts=["torso"]), 5) if isinstance(e, SkinFrame)]
+        assert len(frames) == 5 and frames[0].part == "torso"
+    finally:
+        _stop(pub)
+    name = f"int-{uuid.uuid4().hex[:8]}"
+    pub = _outlet(lsl_env, name, n=20, described=False, fmt="i")
+    try:
+        with pytest.raises(BadInputError, match="expected float32"):
+            LslSource(name=name, parts=["torso"])
+    finally:
+        _stop(pub)
+
+
+def test_missing_stream_is_a_clear_error(lsl_env):
+    from sessions.sources.lsl_source import LslError, LslSource
+
+    with pytest.raises(LslError, match=r"no LSL stream with name='nobody-here' found within 0.5 s"):
+        LslSource(name="nobody-here", resolve_timeout=0.5)

@@ -1,0 +1,53 @@
+"""End to end across two processes: ``simulate-skin --lsl`` (a real pylsl outlet) feeds a live
+session (sensation -> model -> belief -> face -> recorder) through the ``lsl`` source."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytest.importorskip("pylsl")
+
+
+def test_live_lsl_session_end_to_end(tmp_path):
+    from recorder import SessionReader
+    from sessions import session as S
+    from sessions.protocol import Protocol
+    from sessions.sources.live import live_source_config, open_live_source
+
+    name = f"e2e-{uuid.uuid4().hex[:8]}"
+    env = dict(os.environ)
+    pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name, "--parts",
+                            "left_upper_arm", "--touch", "hard", "--duration", "60"],
+                           cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           start_new_session=True)
+    try:
+        cfg = live_source_config(f"lsl:{name}")
+        source = open_live_source(cfg)
+        protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
+                            inter_trial_pause_s=0.2, max_trial_s=15.0).resolved()
+        model, model_info = S.load_model(None)
+        session_id, session_dir = S.new_session_dir(tmp_path, "lsl01")
+        metadata = S.new_metadata(pseudonym="lsl01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
+                                  source=source, model_info=model_info, argv=["test"])
+        outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
+                            remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
+                            source=source, resumed=False, segment=0)
+    finally:
+        os.killpg(pub.pid, signal.SIGTERM)
+        pub.wait(10)
+    assert outcome.status == "completed" and len(outcome.trials) == 2
+    meta = json.loads((session_dir / "session.json").read_text())
+    assert meta["source"]["kind"] == "lsl" and "live LSL stream" in meta["source"]["description"]
+    assert "clock offset" in meta["source"]["description"]
+    # the frames of the live stream are in the recording, at 50 Hz on the LSL clock
+    seq, t, values = SessionReader(session_dir).frame_arrays("left_upper_arm")
+    assert len(t) >= 50 and values.shape[1] == 768 and (values.max() > 20)
+    assert abs(float((t[-1] - t[0]) / (len(t) - 1)) - 0.02) < 0.005
+    # the participant pressed hard, and the session decided at least one trial
+    assert any(tr["decided"] is not None for tr in outcome.trials)
