@@ -53,13 +53,15 @@ AUTHORS_RAW_SVM_ACCURACY: float = 0.89
 # ================================================================================================
 # folds, mappings, statistics
 # ================================================================================================
-def stratified_folds(labels, n_folds: int, seed: int = 0) -> np.ndarray:
+def stratified_folds(labels, n_folds: int, seed: int = 0, strict: bool = True) -> np.ndarray:
     """Seeded stratified k-fold assignment.
 
     Args:
         labels: shape ``(N,)`` class of each unit (any hashable values).
         n_folds: k >= 2; every class needs at least k units.
         seed: the same seed gives the same folds.
+        strict: raise ``ConfigError`` when a class has fewer than k units (otherwise such a class
+            is simply missing from some folds).
 
     Returns shape ``(N,)`` int, the fold (0..k-1) of each unit: each class is shuffled and dealt
     round-robin (continuing where the previous class stopped), so class counts per fold differ by at
@@ -72,7 +74,7 @@ def stratified_folds(labels, n_folds: int, seed: int = 0) -> np.ndarray:
     classes, inverse, counts = np.unique(labels, return_inverse=True, return_counts=True)
     if len(labels) == 0:
         raise ConfigError("no units to split into folds")
-    if counts.min() < k:
+    if strict and counts.min() < k:
         c = classes[int(np.argmin(counts))]
         raise ConfigError(f"class {c!r} has {counts.min()} unit(s), fewer than the {k} folds")
     rng = np.random.default_rng(seed)

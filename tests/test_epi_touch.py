@@ -201,3 +201,18 @@ def test_real_set_imports_with_durations_from_the_padding():
     np.testing.assert_allclose(durations[one], (active[one] - first) / epi.EPI_RATE_HZ, atol=1e-9)
     assert one.sum() > 900 and np.all(durations <= active / epi.EPI_RATE_HZ + 1e-9)
     assert np.flatnonzero(found.contacts_per_touch == 0).tolist() == np.flatnonzero(active == 0).tolist()
+
+
+def test_unmapped_class_with_few_touches_does_not_block_the_folds(tmp_path, capsys):
+    from sessions.cli import main
+
+    folder = generated_set(tmp_path / "gen", per_class=6)
+    raw = np.loadtxt(folder / epi.X_FILE, delimiter=",", dtype=np.int64)
+    y = np.loadtxt(folder / epi.Y_FILE, dtype=np.int64)
+    hold = np.zeros((1, 1200), dtype=np.int64); hold[0, :90] = 200   # one hold: not in the default mapping
+    write_set(folder, np.vstack([raw, hold]), np.append(y, 0))
+    common = ["evaluate", "--path", str(folder), "--folds", "3", "--trials", "60", "--thresholds", "0.5",
+              "--no-plots", "--no-synthetic", "--baselines", "gaussian"]
+    assert main(common + ["--out", str(tmp_path / "o1")]) == 0
+    assert main(common + ["--out", str(tmp_path / "o2"), "--classes", "all"]) == 2
+    assert "class 'hold' has 1 touch(es), fewer than the 3 folds" in capsys.readouterr().err

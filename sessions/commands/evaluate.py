@@ -105,7 +105,13 @@ def run(args) -> int:
         mapping_text = ", ".join(f"{n} -> {t}" for n, t in mapping.items())
     classes, table = resolve_classes(epi.EPI_CLASSES, mapping)
     touch_class = table[data.labels]
-    folds = stratified_folds(data.labels, args.folds, args.seed)
+    # folds over every touch (the 11-class reference uses them too); only the evaluated classes
+    # need a touch in every fold
+    folds = stratified_folds(data.labels, args.folds, args.seed, strict=False)
+    for k, c in enumerate(classes):
+        n = int(np.sum(touch_class == k))
+        if n < args.folds:
+            raise ConfigError(f"class {c!r} has {n} touch(es), fewer than the {args.folds} folds")
     X = found.features()
     raw_refs = []
     if mapping is not None:
