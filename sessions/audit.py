@@ -49,7 +49,9 @@ class AuditedTrial:
     emotion: str | None
     confidence: float
     contacts_used: int
-    session_time_start: float
+    t_start: float  # source time of the trial start / end, s
+    t_end: float
+    session_time_start: float  # the same on the Rerun session_time timeline (t - t_origin)
     session_time_end: float
     frame_start: int
     frame_end: int
@@ -81,6 +83,8 @@ class AuditReport:
     trials_total: int
     audited: list[AuditedTrial]
     notes: list[str] = field(default_factory=list)
+    #: source time at session_time 0 (``session.json["t_origin"]``); session_time = t - t_origin
+    t_origin: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {"session_id": self.session_id, "path": self.path, "status": self.status,
@@ -157,7 +161,8 @@ def _events_in(reader, kind: str, t0: float, t1: float, s0: int, s1: int) -> lis
     return out
 
 
-def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOUNDARY_MARGIN) -> AuditedTrial:
+def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOUNDARY_MARGIN,
+                t_origin: float = 0.0) -> AuditedTrial:
     contacts = [dict(c) for c in (r.get("contacts") or [])]
     posteriors = np.asarray(r.get("posteriors") or np.zeros((0, len(TOUCH_CLASSES))), dtype=np.float64)
     ev = contact_evidence(posteriors)
@@ -169,7 +174,8 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
         trial=int(r["trial"]), segment=int(r.get("segment", 0)), kind=kind, threshold=float(r["threshold"]),
         instructed=r.get("instructed"), decided=r.get("decided"), emotion=r.get("emotion"),
         confidence=float(r.get("confidence", float("nan"))), contacts_used=int(r.get("contacts_used", len(contacts))),
-        session_time_start=float(r["t_start"]), session_time_end=float(r["t"]),
+        t_start=float(r["t_start"]), t_end=float(r["t"]),
+        session_time_start=float(r["t_start"]) - t_origin, session_time_end=float(r["t"]) - t_origin,
         frame_start=int(r["seq_start"]), frame_end=int(r["seq_end"]),
         contacts=contacts, posteriors=posteriors.tolist())
     ins, dec = a.instructed, a.decided
@@ -194,8 +200,8 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
             a.causes.append(Cause("truncated_contact",
                                   f"contact {c.get('index')} was cut at the maximum contact length "
                                   f"(duration {c.get('duration', float('nan')):.2f} s is a lower bound)"))
-    bad = _events_in(reader, "BadFrame", a.session_time_start, a.session_time_end, a.frame_start, a.frame_end)
-    gaps = _events_in(reader, "StreamGap", a.session_time_start, a.session_time_end, a.frame_start, a.frame_end)
+    bad = _events_in(reader, "BadFrame", a.t_start, a.t_end, a.frame_start, a.frame_end)
+    gaps = _events_in(reader, "StreamGap", a.t_start, a.t_end, a.frame_start, a.frame_end)
     a.bad_frames, a.stream_gaps = len(bad), int(sum(getattr(g, "missing", 0) for g in gaps))
     if bad:
         reasons = sorted({getattr(b, "reason", "?") for b in bad})
@@ -218,12 +224,13 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
         from .export import load_model_for
 
         model = load_model_for(s)
+    origin = float(s.metadata.get("t_origin") or 0.0)
     audited = []
     for r in s.trials:
         kind = is_flagged(r)
         if kind:
-            audited.append(audit_trial(r, kind, s.reader, model, margin))
-    return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes))
+            audited.append(audit_trial(r, kind, s.reader, model, margin, origin))
+    return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes), origin)
 
 
 # --- writers ---------------------------------------------------------------------------------
@@ -322,7 +329,7 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     return "touch_emotion", fallback_id
 
 
-def audit_blueprint(first: AuditedTrial | None, session_time_offset: float = 0.0):
+def audit_blueprint(first: AuditedTrial | None):
     """Audit log and summary beside the posterior, feature space, face and session log."""
     import rerun.blueprint as rrb
     from rerun.blueprint.components import AbsoluteTimeRange
@@ -347,20 +354,22 @@ def audit_blueprint(first: AuditedTrial | None, session_time_offset: float = 0.0
     )
     panel = {"timeline": "session_time", "state": "expanded", "play_state": "paused"}
     if first is not None:
-        lo = first.session_time_start - session_time_offset
-        hi = first.session_time_end - session_time_offset
+        lo, hi = first.session_time_start, first.session_time_end
         panel["time_selection"] = AbsoluteTimeRange(min=int(lo * 1e9), max=int(max(hi, lo) * 1e9))
     return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.3, 1.6, 1.1]),
                          rrb.TimePanel(**panel), collapse_panels=False)
 
 
-def write_audit_rrd(rep: AuditReport, path: str | Path, session_time_offset: float = 0.0) -> Path:
-    """An .rrd with the same application and recording id as the session, holding ``/audit/**``.
+def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
+    """An .rrd focused on the flagged trials, with the session's application and recording id.
 
-    Opened with the session (``touch-emotion review <dir> --audit``) the viewer merges both: the
-    audit log entries sit at each flagged trial's start on the ``trial``, ``session_time`` and
-    ``frame`` timelines, ``/audit/flagged`` is 1 while a flagged trial runs, and the blueprint
-    selects the first flagged trial on the time panel.
+    It holds ``/audit/**``: a log entry at each flagged trial's start on the ``trial``,
+    ``session_time`` and ``frame`` timelines (click to jump), ``/audit/flagged`` = 1 while a
+    flagged trial runs, a Markdown summary, and a blueprint that shows them beside the posterior,
+    feature space, face and session log with the first flagged trial selected on the time panel.
+    With ``include_session`` (default) the session's recorded data follows in the same file (its
+    own blueprint left out, so the audit layout is the one the viewer applies): the file opens on
+    its own. Without it, open it together with the session's recording.
     """
     import rerun as rr
 
@@ -369,8 +378,7 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, session_time_offset: flo
     app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
     tmp = p.with_name(f".{p.name}.tmp")
     rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
-    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
-                                                         session_time_offset))
+    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None))
     rec.set_log_time_enabled(False)
     from .reports.writers import to_markdown
 
@@ -378,8 +386,7 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, session_time_offset: flo
             static=True)
     rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial"), static=True)
     for a in rep.audited:
-        t0 = a.session_time_start - session_time_offset
-        t1 = a.session_time_end - session_time_offset
+        t0, t1 = a.session_time_start, a.session_time_end
         rec.set_time("trial", sequence=a.trial)
         rec.set_time("frame", sequence=a.frame_start)
         rec.set_time("session_time", duration=t0)
@@ -398,6 +405,19 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, session_time_offset: flo
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
         rec.set_time("session_time", duration=t1 + 1e-3)
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
+    if include_session:
+        from rerun.chunk import RrdReader
+
+        from .review import session_recordings
+
+        rec.flush()  # the audit layer first in the file: a viewer streaming it shows the audit at once
+        rec.reset_time()
+        for seg in session_recordings(rep.path):
+            try:
+                rec.send_chunks(RrdReader(str(seg)).stream())  # the recording store only, no blueprint
+            except Exception as exc:  # a torn segment: keep the audit layer, say what was left out
+                rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(f"{seg.name} could not be copied: {exc}",
+                                                          level=rr.TextLogLevel.WARN), static=True)
     rec.disconnect()
     import os
 

@@ -2,8 +2,11 @@
 headless screenshot.
 
 The session's ``.rrd`` files (``session.rrd`` and any ``session.resume-<n>.rrd`` continuations,
-plus ``audit.rrd`` when asked) are opened together; the viewer applies the blueprint stored in the
-recording. We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python
+plus ``audit.rrd`` when asked) are streamed one after the other into the viewer's standard input
+(``rerun -``): one merged recording, shown with the last blueprint in the stream (the audit's
+when asked, else the session's). We stream rather than pass paths because rerun 0.41 loads file
+paths through its "Viewer catalog", which failed on our session recordings ("Data source
+finished without loading a recording") while the same bytes on stdin load fine. We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python
 wrapper, because a signal sent to the wrapper does not reach the binary (docs/rerun_mcap.md).
 Every server binds 127.0.0.1.
 
@@ -55,8 +58,10 @@ def _resume_number(p: Path) -> int:
     return int(m.group(1)) if m else 0
 
 
-def session_recordings(session_dir: str | Path, audit: bool = False) -> list[Path]:
-    """The session's .rrd files in segment order (plus ``audit.rrd`` when ``audit``)."""
+def session_recordings(session_dir: str | Path, audit: bool | str | Path = False) -> list[Path]:
+    """The .rrd files to stream: the session's segments in order; with ``audit`` (True:
+    ``<session_dir>/audit.rrd``; a path: that file) the audit recording, which holds the session's
+    data itself unless it was written annotations-only (then the segments are sent first)."""
     d = check_session_dir(session_dir)
     files = []
     if (d / "session.rrd").is_file():
@@ -66,11 +71,45 @@ def session_recordings(session_dir: str | Path, audit: bool = False) -> list[Pat
         raise ViewerError(f"no Rerun recording (session.rrd) in {d}; the MCAP copy opens with "
                           f"`rerun {d / 'session.mcap'}` or in Foxglove")
     if audit:
-        a = d / "audit.rrd"
+        a = d / "audit.rrd" if audit is True else Path(audit)
         if not a.is_file():
-            raise ViewerError(f"no audit recording in {d}; make it with `touch-emotion audit {d}`")
-        files.append(a)
+            raise ViewerError(f"no audit recording {a}; make it with `touch-emotion audit {d}`")
+        if _holds_session_data(a):
+            return [a]
+        files.append(a)  # last: the viewer applies the latest blueprint of an application id
     return files
+
+
+def _holds_session_data(audit_rrd: Path) -> bool:
+    """Whether an audit .rrd was written with the session's data inside (the default)."""
+    try:
+        from rerun.chunk import RrdReader
+
+        paths = RrdReader(str(audit_rrd)).store().schema().entity_paths()
+        return any(not str(p).startswith("/audit") and not str(p).startswith("/__") for p in paths)
+    except Exception:
+        return False
+
+
+def _feed(proc: subprocess.Popen, files: list[Path]) -> None:
+    """Write the recordings into the viewer's stdin one after the other, then close it."""
+    try:
+        for f in files:
+            with open(f, "rb") as fh:
+                shutil.copyfileobj(fh, proc.stdin, 1 << 20)
+    except BrokenPipeError:
+        pass  # the viewer went away; its exit status tells why
+    finally:
+        try:
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass
+
+
+def _feed_in_background(proc: subprocess.Popen, files: list[Path]) -> None:
+    import threading
+
+    threading.Thread(target=_feed, args=(proc, files), daemon=True).start()
 
 
 def has_display() -> bool:
@@ -88,7 +127,7 @@ def free_port() -> int:
 def alternatives(session_dir: Path, files: list[Path]) -> str:
     """What to run instead when no viewer can start here."""
     names = " ".join(str(f) for f in files)
-    return (f"on a machine with a display run `rerun {names}`; here run `touch-emotion review {session_dir} --web` "
+    return (f"on a machine with a display run `cat {names} | rerun -`; here run `touch-emotion review {session_dir} --web` "
             f"(open the printed URL, over ssh with -L for both ports) or `touch-emotion review {session_dir} "
             f"--screenshot shot.png` (needs `{MESA_HINT}`)")
 
@@ -99,9 +138,10 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
     files = session_recordings(d, audit)
     if not has_display():
         raise ViewerError("no display (DISPLAY/WAYLAND_DISPLAY unset): " + alternatives(d, files))
-    cmd = [rerun_binary(), *map(str, files), "--bind", "127.0.0.1", "--new"]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--new"]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
+    _feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
     try:
         proc.wait(timeout=wait_s)
     except subprocess.TimeoutExpired:
@@ -130,10 +170,11 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
     files = session_recordings(d, audit)
     grpc_port = grpc_port or free_port()
     web_port = web_port or free_port()
-    cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-           "--web-viewer-port", str(web_port), *map(str, files)]
+    cmd = [rerun_binary(), "-", "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
+           "--web-viewer-port", str(web_port)]
     # same process group as us: Ctrl-C or a signal to our group stops the server too
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    _feed_in_background(proc, files)
     deadline = time.monotonic() + timeout_s
     lines: list[str] = []
     while time.monotonic() < deadline:
@@ -152,7 +193,7 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
             return proc, web_url(web_port, grpc_port)
     stop(proc)
     raise ViewerError(f"the web viewer did not start ({lines[-1] if lines else 'no output'}); try "
-                      f"`{' '.join(cmd)}` to see why")
+                      f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}` to see why")
 
 
 def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
@@ -180,19 +221,29 @@ def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900",
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.exists():
         out.unlink()
-    cmd = [rerun_binary(), *map(str, files), "--headless", "--screenshot-to", str(out), "--window-size", size,
+    cmd = [rerun_binary(), "-", "--headless", "--screenshot-to", str(out), "--window-size", size,
            "--port", str(free_port()), "--bind", "127.0.0.1"]
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    _feed_in_background(proc, files)
+    chunks: list[bytes] = []
+    import threading
+
+    reader = threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True)
+    reader.start()
     try:
-        log, _ = proc.communicate(timeout=timeout_s)
+        proc.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         stop(proc)
-        raise ViewerError(f"the headless viewer took more than {timeout_s:.0f} s; try `{' '.join(cmd)}`") from None
+        raise ViewerError(f"the headless viewer took more than {timeout_s:.0f} s; try "
+                          f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`") from None
+    reader.join(timeout=5)
+    log = b"".join(chunks)
     text = _strip_ansi(log.decode(errors="replace"))
     if proc.returncode != 0 or not out.is_file():
         if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
             raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
                               f"then run again")
         last = [l for l in text.splitlines() if l.strip()][-1:] or [f"exit code {proc.returncode}"]
-        raise ViewerError(f"the headless viewer failed ({last[0]}); try `{' '.join(cmd)}`")
+        raise ViewerError(f"the headless viewer failed ({last[0]}); try `cat {' '.join(map(str, files))} | "
+                          f"{' '.join(cmd)}`")
     return out

@@ -14,6 +14,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--markdown", metavar="FILE", help="the audit as a Markdown report")
     parser.add_argument("--rrd", metavar="FILE", help="audit recording (default: <session_dir>/audit.rrd)")
     parser.add_argument("--no-rrd", action="store_true", help="do not write the audit recording")
+    parser.add_argument("--annotations-only", action="store_true",
+                        help="audit recording without a copy of the session's data (open it with the session)")
     parser.add_argument("--quiet", action="store_true", help="no listing on stdout")
 
 
@@ -33,5 +35,7 @@ def run(args) -> int:
         target = Path(args.rrd) if args.rrd else Path(rep.path) / "audit.rrd"
         if not args.rrd and not os.access(rep.path, os.W_OK):
             raise ConfigError(f"session folder {rep.path} is read-only; pass --rrd FILE or --no-rrd")
-        print(f"wrote {write_audit_rrd(rep, target)}  (view: touch-emotion review {rep.path} --audit)")
+        written = write_audit_rrd(rep, target, include_session=not args.annotations_only)
+        view = f"touch-emotion review {rep.path} --audit" + ("" if not args.rrd else f" {written}")
+        print(f"wrote {written}  (view: {view})")
     return 0

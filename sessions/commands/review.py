@@ -11,8 +11,9 @@ def add_arguments(parser) -> None:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL")
     mode.add_argument("--screenshot", metavar="PNG", help="render headless into this PNG and exit")
-    parser.add_argument("--audit", action="store_true",
-                        help="also open the session's audit.rrd (made by `touch-emotion audit`)")
+    parser.add_argument("--audit", nargs="?", const=True, default=False, metavar="RRD",
+                        help="also open the audit recording made by `touch-emotion audit` "
+                             "(default <session_dir>/audit.rrd)")
     parser.add_argument("--port", type=int, help="gRPC port for --web (default: a free one)")
     parser.add_argument("--web-port", type=int, help="HTTP port of the web viewer (default: a free one)")
     parser.add_argument("--size", default="1600x900", help="screenshot size WxH (default 1600x900)")

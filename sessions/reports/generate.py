@@ -98,3 +98,37 @@ def write_session(session_dir: str | Path, trials_per_touch: int = 20, threshold
                           trials_completed=len(pairs)))
     rec.close(status)
     return d
+
+
+#: A small protocol for tests: 2 trials per touch at 0.3 and 0.99, some wrong touches by the
+#: simulated participant (misclassified trials) and a cap of 2 contacts (forced trials).
+SMALL_RUN_ARGS = ("--trials-per-touch", "2", "--threshold", "0.3", "--threshold", "0.99", "--wrong-rate", "0.3",
+                  "--max-contacts", "2", "--parts", "left_forearm,torso")
+
+
+def run_cli(*args: str, timeout: float = 300.0):
+    """``touch-emotion <args>`` in a subprocess (the installed console entry point of this venv)."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "sessions", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def recorded_session(base: str | Path, name: str = "small", seed: int = 5, participant: str = "p08",
+                     extra: tuple[str, ...] = SMALL_RUN_ARGS) -> Path:
+    """A session recorded by ``touch-emotion run`` under ``base/name`` (reused if already there)."""
+    import json
+
+    parent = Path(base) / name
+    done = parent / "session_dir.txt"
+    if done.exists():
+        return Path(done.read_text().strip())
+    parent.mkdir(parents=True, exist_ok=True)
+    r = run_cli("run", "--out", str(parent), "--quiet", "--json", "--seed", str(seed), "--participant", participant,
+                *extra)
+    if r.returncode != 0:
+        raise RuntimeError(f"touch-emotion run failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+    session_dir = Path(json.loads(r.stdout)["session_dir"])
+    done.write_text(str(session_dir))
+    return session_dir

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perception.errors import BadInputError
+from perception.errors import BadInputError, TouchEmotionError
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
 SESSION_MARKERS = ("session.json", "trials.jsonl", "session.mcap", "session.rrd")
@@ -77,14 +77,11 @@ def participant_of(metadata: dict[str, Any]) -> str | None:
 def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
     """Read a session folder through the recorder's reader."""
     p = check_session_dir(path)
-    try:
-        from recorder import SessionReader  # the recorder owns the file formats
-    except ImportError:  # until recorder.SessionReader lands: the journal contract alone
-        SessionReader = _JournalOnlyReader
+    from recorder import SessionReader  # the recorder owns the file formats
 
     try:
         reader = SessionReader(p)
-    except BadInputError:
+    except TouchEmotionError:
         raise
     except (OSError, ValueError) as exc:
         raise BadInputError(f"cannot read session {p}: {exc}") from None
@@ -96,11 +93,18 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
         r.setdefault("participant", participant)
         trials.append(r)
     trials.sort(key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
-    notes = [str(n) for n in getattr(reader, "notes", []) or []]
+    status = str(reader.status)
+    notes = []
+    if status != "completed":
+        # what a crashed or aborted session still holds, in the recorder's own words
+        try:
+            notes.append(reader.recovery.summary())
+        except (TouchEmotionError, OSError, ValueError) as exc:
+            notes.append(f"recovery report unavailable: {exc}")
     return SessionData(
         path=p,
         session_id=str(metadata.get("session_id") or p.name),
-        status=str(reader.status),
+        status=status,
         metadata=metadata,
         participant=participant,
         trials=trials,
@@ -108,33 +112,3 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
         reader=reader if with_reader else None,
     )
 
-
-class _JournalOnlyReader:
-    """Stand-in for ``recorder.SessionReader`` reading only session.json and trials.jsonl."""
-
-    def __init__(self, path: Path):
-        import json
-
-        self.path = Path(path)
-        try:
-            self.metadata = json.loads((self.path / "session.json").read_text())
-        except ValueError as exc:
-            raise BadInputError(f"corrupt session.json in {self.path}: {exc}") from None
-        self.status = self.metadata.get("status", "unknown")
-        if self.status == "running":
-            self.status = "interrupted"
-        self.notes: list[str] = []
-        self._trials = []
-        j = self.path / "trials.jsonl"
-        if j.exists():
-            lines = j.read_text().splitlines()
-            for i, line in enumerate(lines):
-                if not line.strip():
-                    continue
-                try:
-                    self._trials.append(json.loads(line))
-                except ValueError:
-                    self.notes.append(f"trials.jsonl line {i + 1} is torn or corrupt and was skipped")
-
-    def trials(self):
-        return list(self._trials)
