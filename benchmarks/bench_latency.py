@@ -53,13 +53,14 @@ def _pass(protocol, seed, recorder_factory):
     from sessions.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 
-    from sessions.session import warm_faces
+    from sessions.session import warm_pipeline
 
     source = SimulatedParticipant(seed=seed)
     recorder = recorder_factory()
     controller = EmotionController()
-    warm_faces(controller)  # as sessions.session.execute does before a session starts
-    runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=default_model(),
+    model = default_model()
+    warm_pipeline(model, controller)  # as sessions.session.execute does before a session starts
+    runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model,
                            controller=controller, belief=TrialBelief, sensation=Sensation(source.parts),
                            session_start=SessionStart("bench", time.time(), {"participant": "bench"}))
     st = runner.run()

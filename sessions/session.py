@@ -280,6 +280,32 @@ def warm_faces(controller) -> None:
         render_png(emotion, controller.size)
 
 
+def warm_pipeline(model, controller) -> None:
+    """Pay every first-call cost (lazy imports, caches) before the session starts, not at a decision.
+
+    Runs a throwaway sensation over a short constructed contact, the model on its features, and
+    renders every face of the mapping; nothing of it is recorded.
+    """
+    from perception.events import SkinFrame
+    from perception.layout import taxel_layout
+    from perception.sensation import Sensation
+
+    part = "left_upper_arm"
+    sens = Sensation((part,))
+    values = np.zeros(taxel_layout(part).size, np.float32)
+    touched = values.copy()
+    touched[np.flatnonzero(taxel_layout(part).taxel)[:10]] = 120.0
+    contacts = []
+    for i in range(12):
+        frame = SkinFrame(part, i, i / SKIN_RATE_HZ, 0.0, touched if 2 <= i < 8 else values)
+        contacts += sens.update(frame)
+    contacts += sens.flush()
+    for c in contacts:
+        model.log_likelihood(c.features(tuple(model.features))[None, :])
+    model.log_likelihood(np.zeros((1, len(model.features))))
+    warm_faces(controller)
+
+
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None) -> Outcome:
@@ -292,7 +318,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
 
     controller = EmotionController(mapping)
     metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
-    warm_faces(controller)
+    warm_pipeline(model, controller)
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
