@@ -96,7 +96,8 @@ class _Reader(threading.Thread):
     def connect(self):
         raise NotImplementedError
 
-    def read(self, conn) -> tuple[np.ndarray, int | None, float | None] | None:
+    def read(self, conn) -> list[tuple[np.ndarray, int | None, float | None]]:
+        """The messages available now (at least one, blocking a while for it; [] on a timeout)."""
         raise NotImplementedError
 
     def disconnect(self, conn) -> None:
@@ -149,11 +150,12 @@ class _Reader(threading.Thread):
             delay = src.reconnect_initial
             try:
                 while not self.stop.is_set():
-                    msg = self.read(conn)
-                    if msg is None:
+                    msgs = self.read(conn)
+                    if not msgs:
                         continue  # read timeout: still connected, nothing sent
-                    values, seq, t_sender = msg
-                    if not self._put(_Item(self.port, values, seq, t_sender, time.time())):
+                    now = time.time()
+                    # a burst goes over as one list: one hand-over between threads, not one per frame
+                    if not self._put([_Item(self.port, values, seq, t_sender, now) for values, seq, t_sender in msgs]):
                         break
             except (ConnectionLost, YarpError) as exc:
                 if not self.stop.is_set():
@@ -173,8 +175,12 @@ class _PythonReader(_Reader):
         try:
             msg = conn.read()
         except TimeoutError:
-            return None
-        return msg.values.astype(np.float32), msg.seq, msg.time
+            return []
+        out = [(msg.values.astype(np.float32), msg.seq, msg.time)]
+        while conn.has_buffered_message() and len(out) < 64:
+            msg = conn.read()
+            out.append((msg.values.astype(np.float32), msg.seq, msg.time))
+        return out
 
     def disconnect(self, conn) -> None:
         conn.close()
@@ -205,19 +211,23 @@ class _BindingsReader(_Reader):
 
     def read(self, conn):
         p, stamp, _ = conn
-        v = p.read(False)
-        if v is None:
+        out = []
+        while len(out) < 64:
+            v = p.read(False)
+            if v is None:
+                break
+            n = v.size()
+            # view of the Vector's doubles (SWIG gives the data pointer), copied out as float32
+            values = np.ctypeslib.as_array((ctypes.c_double * n).from_address(int(v.data()))).astype(np.float32)
+            p.getEnvelope(stamp)
+            ok = stamp.isValid()
+            out.append((values, int(stamp.getCount()) if ok else None, float(stamp.getTime()) if ok else None))
+        if not out:
             # BufferedPort has no read timeout: poll, and treat "no input connection" as a drop
             if p.getInputCount() == 0:
                 raise ConnectionLost(f"{self.port} disconnected")
             self.stop.wait(0.002)
-            return None
-        n = v.size()
-        # zero-copy view of the Vector's doubles (SWIG gives the data pointer), copied to float32
-        values = np.ctypeslib.as_array((ctypes.c_double * n).from_address(int(v.data()))).astype(np.float32)
-        p.getEnvelope(stamp)
-        ok = stamp.isValid()
-        return values, (int(stamp.getCount()) if ok else None), (float(stamp.getTime()) if ok else None)
+        return out
 
     # A strict input port holds its connection's thread until each message is read, so closing it
     # from another thread deadlocks: the reader thread closes it, after making it drop-oldest and
@@ -335,49 +345,55 @@ class YarpSource:
         try:
             while not self._closed.is_set():
                 try:
-                    item = self._queue.get(timeout=0.2)
+                    got = self._queue.get(timeout=0.2)
                 except queue.Empty:
                     continue
-                if item.error is not None:
-                    raise item.error
-                part = self.parts[self.ports.index(item.port)]
-                if item.status is not None:
-                    if item.lost:
-                        dropped[item.port] = True
-                        self.status = "paused: " + item.status
-                    else:
-                        self.status = item.status
-                    self.on_status(item.status)
-                    continue
-                n, expected = int(item.values.shape[0]), SKIN_PART_SIZES[part]
-                if n != expected and item.port not in last:
-                    raise BadInputError(
-                        f"YARP port {item.port} sends {n} values a frame; skin part {part} has {expected} "
-                        "(wrong port for that part?)"
-                    )
-                envelope = item.seq is not None
-                t = item.t_sender if item.t_sender is not None else item.t_receive
-                prev = last.get(item.port)
-                if envelope:
-                    seq = item.seq
-                else:
-                    seq = local[item.port]
-                if prev is not None:
-                    gap = self._gap(part, prev, seq, t, envelope, dropped[item.port])
-                    if gap is not None:
-                        if not envelope:
-                            seq += gap.missing
-                            gap = StreamGap(part, gap.seq_before, seq, gap.missing, gap.t, gap.reason)
-                        self.gaps += 1
-                        self.frames_lost += gap.missing
-                        yield gap
-                dropped[item.port] = False
-                local[item.port] = seq + 1
-                last[item.port] = (seq, t, item.t_receive)
-                self._last_t, self._last_mono = t, time.monotonic()
-                yield SkinFrame(part, int(seq), float(t), float(item.t_receive), item.values)
+                for event in self._handle(got if isinstance(got, list) else [got], last, local, dropped):
+                    yield event
         finally:
             self.close()
+
+    def _handle(self, items, last, local, dropped):
+        """Frames and gaps for a batch of items from the reader threads."""
+        for item in items:
+            if item.error is not None:
+                raise item.error
+            part = self.parts[self.ports.index(item.port)]
+            if item.status is not None:
+                if item.lost:
+                    dropped[item.port] = True
+                    self.status = "paused: " + item.status
+                else:
+                    self.status = item.status
+                self.on_status(item.status)
+                continue
+            n, expected = int(item.values.shape[0]), SKIN_PART_SIZES[part]
+            if n != expected and item.port not in last:
+                raise BadInputError(
+                    f"YARP port {item.port} sends {n} values a frame; skin part {part} has {expected} "
+                    "(wrong port for that part?)"
+                )
+            envelope = item.seq is not None
+            t = item.t_sender if item.t_sender is not None else item.t_receive
+            prev = last.get(item.port)
+            if envelope:
+                seq = item.seq
+            else:
+                seq = local[item.port]
+            if prev is not None:
+                gap = self._gap(part, prev, seq, t, envelope, dropped[item.port])
+                if gap is not None:
+                    if not envelope:
+                        seq += gap.missing
+                        gap = StreamGap(part, gap.seq_before, seq, gap.missing, gap.t, gap.reason)
+                    self.gaps += 1
+                    self.frames_lost += gap.missing
+                    yield gap
+            dropped[item.port] = False
+            local[item.port] = seq + 1
+            last[item.port] = (seq, t, item.t_receive)
+            self._last_t, self._last_mono = t, time.monotonic()
+            yield SkinFrame(part, int(seq), float(t), float(item.t_receive), item.values)
 
     def _gap(self, part, prev, seq, t, envelope, dropped) -> StreamGap | None:
         """The gap between the previous frame and this one, or None when they are consecutive."""

@@ -132,7 +132,8 @@ class VectorReader:
         except OSError as exc:
             raise ConnectionLost(f"cannot connect to {address.name} at {address.host}:{address.port}: {exc.strerror or exc}") from None
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._buf = bytearray(1 << 16)
+        self._buf = bytearray(1 << 17)
+        self._pos = self._end = 0  # unread bytes are self._buf[_pos:_end]
         try:
             raw = name.encode() + b"\0"
             self._sock.sendall(TCP_MAGIC + struct.pack("<i", len(raw)) + raw)
@@ -148,26 +149,52 @@ class VectorReader:
             raise
 
     def _exact(self, n: int) -> memoryview:
-        """Exactly ``n`` bytes (a view into a reused buffer, valid until the next call)."""
-        if n > len(self._buf):
-            if n > _MAX_MESSAGE:
-                raise YarpError(f"{self.address.name}: message of {n} bytes is not a skin vector")
-            self._buf = bytearray(n)
-        view = memoryview(self._buf)[:n]
-        got = 0
-        while got < n:
+        """Exactly ``n`` bytes, as a view valid until the next call.
+
+        Reads go through one receive buffer, filled with as much as the socket has (one system
+        call per burst of messages rather than three per message).
+        """
+        if self._end - self._pos < n:
+            self._fill(n)
+        view = memoryview(self._buf)[self._pos:self._pos + n]
+        self._pos += n
+        return view
+
+    def _fill(self, n: int) -> None:
+        pending = self._end - self._pos
+        if n > _MAX_MESSAGE:
+            raise YarpError(f"{self.address.name}: message of {n} bytes is not a skin vector")
+        if len(self._buf) < max(n, 1 << 16) * 2:
+            grown = bytearray(max(n, 1 << 16) * 2)
+            grown[:pending] = self._buf[self._pos:self._end]
+            self._buf = grown
+        elif self._pos:
+            self._buf[:pending] = self._buf[self._pos:self._end]  # keep the unread tail at the front
+        self._pos, self._end = 0, pending
+        view = memoryview(self._buf)
+        while self._end < n:
             try:
-                k = self._sock.recv_into(view[got:], n - got)
+                k = self._sock.recv_into(view[self._end:])
             except TimeoutError:
-                if got:
+                if self._end:
                     raise ConnectionLost(f"{self.address.name}: stalled in the middle of a message") from None
                 raise
             except OSError as exc:
                 raise ConnectionLost(f"{self.address.name}: {exc.strerror or exc}") from None
             if k == 0:
                 raise ConnectionLost(f"{self.address.name} closed the connection")
-            got += k
-        return view
+            self._end += k
+
+    def has_buffered_message(self) -> bool:
+        """True when a whole message is already received, so ``read`` will not block."""
+        avail = self._end - self._pos
+        if avail < 18:
+            return False
+        nblocks = self._buf[self._pos + 8]
+        need = 18 + 4 * nblocks + 4
+        if avail < need:
+            return False
+        return avail >= need + sum(struct.unpack_from(f"<{nblocks}i", self._buf, self._pos + 18))
 
     def read(self) -> VectorMessage:
         """The next Vector message (blocks up to ``timeout``).
