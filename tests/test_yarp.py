@@ -248,3 +248,39 @@ def test_yarp_conf_from_environment_python_backend(server, monkeypatch):
         assert len([e for e in _collect(src, 3) if isinstance(e, SkinFrame)]) == 3
     finally:
         server.stop(pub)
+
+
+def test_simulate_skin_publishes_yarp_vector_ports(server):
+    """``touch-emotion simulate-skin --yarp`` (official bindings) read back by the pure-Python source."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from sessions.sources.yarp_source import YarpSource
+
+    ports = "/icubSim/skin/left_forearm_comp,/icubSim/skin/torso_comp"
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", ports, "--touch", "soft",
+                             "--duration", "20"], cwd=Path(__file__).resolve().parents[1], env=server.env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        server.wait_registered("/icubSim/skin/torso_comp")
+        src = YarpSource(ports, yarp_server=server.address, backend="python", on_status=lambda s: None)
+        events, count = [], {}
+        deadline = time.monotonic() + 15
+        for ev in src:
+            events.append(ev)
+            if isinstance(ev, SkinFrame):
+                count[ev.part] = count.get(ev.part, 0) + 1
+            if min(count.get("left_forearm", 0), count.get("torso", 0)) >= 100 or time.monotonic() > deadline:
+                break
+        src.close()
+    finally:
+        server.stop(proc)
+    frames = [e for e in events if isinstance(e, SkinFrame)]
+    assert {f.part for f in frames} == {"left_forearm", "torso"}
+    fore = [f for f in frames if f.part == "left_forearm"]
+    assert all(f.values.shape == (384,) for f in fore) and len(fore) >= 100
+    # the simulated participant's own frame numbers arrive as the envelope, at 50 Hz of envelope time
+    assert all(b.seq > a.seq for a, b in zip(fore, fore[1:]))
+    assert abs(np.median(np.diff([f.t for f in fore])) - 0.02) < 0.005
+    assert max(f.values.max() for f in frames) > 5  # the soft touches show up
