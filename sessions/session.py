@@ -154,12 +154,16 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
             raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
         return {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
                 "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+    from sessions.sources.live import is_live_spec, live_source_config
+
+    if is_live_spec(spec):  # lsl:<name>, yarp:<port>[,<port>...] (the live-sources module)
+        return live_source_config(spec)
     if spec.startswith("recorded:"):
         path = spec.split(":", 1)[1]
         if not path:
             raise ConfigError("--source recorded:<path> needs a path")
         return {"kind": "recorded", "path": str(Path(path).resolve()), "realtime": bool(realtime)}
-    raise ConfigError(f"unknown source {spec!r}; use simulated or recorded:<path>")
+    raise ConfigError(f"unknown source {spec!r}; use simulated, recorded:<path>, lsl:<name> or yarp:<port>")
 
 
 def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
@@ -192,6 +196,10 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
         from sessions.sources.import_format import ImportSource
 
         return ImportSource(path, realtime=realtime)
+    if kind in ("lsl", "yarp"):
+        from sessions.sources.live import open_live_source
+
+        return open_live_source(config)
     raise SessionError(f"unknown source kind {kind!r} in the session metadata")
 
 
@@ -339,7 +347,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     trials = read_journal(session_dir)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
                    trials=trials, thresholds=protocol.thresholds, n_planned=protocol.n_trials, segment=segment,
-                   summary=summarise(trials, protocol.thresholds), realtime=bool(getattr(source, "realtime", False)))
+                   summary=summarise(trials, protocol.thresholds), realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
 
 
 def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
@@ -491,7 +499,7 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
                              "(SHA-256 differs); resuming would mix two models")
     model, _ = load_model(None if model_info.get("default") else model_file)
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
-    if src_cfg.get("kind") != "simulated":
+    if src_cfg.get("kind") == "recorded":
         raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a replay cannot "
                            "continue where it stopped: run the replay again")
     if src_cfg.get("kind") == "simulated":

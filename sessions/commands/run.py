@@ -20,8 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="participant pseudonym (never a real name or e-mail; default %(default)s)")
     g.add_argument("--force-pseudonym", action="store_true",
                    help="accept a pseudonym that looks like a full name or e-mail address")
-    g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>",
-                   help="skin source: the simulated participant (default) or a recorded session folder")
+    g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>|lsl:<name>|yarp:<port>",
+                   help="skin source: the simulated participant (default), a recording (session folder, "
+                        "yarpdatadumper folder or import file), or a live LSL stream / iCub YARP ports")
     g.add_argument("--threshold", action="append", metavar="T",
                    help="belief threshold, repeatable (default: the paper's 0.3 and 0.9)")
     g.add_argument("--trials-per-touch", default=None, metavar="N",
