@@ -238,3 +238,18 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
     assert b"resume with" in seen and b"Traceback" not in seen
     (folder,) = [d for d in tmp_path.iterdir() if d.is_dir()]
     assert json.loads((folder / "session.json").read_text())["status"] == "aborted"
+
+
+DUMPER_SAMPLE = ROOT.parent / "shared" / "data" / "yarpdatadumper-sample"
+
+
+@pytest.mark.skipif(not (DUMPER_SAMPLE / "data.log").exists(), reason="no yarpdatadumper sample in ../shared/data")
+def test_run_over_a_real_yarpdatadumper_recording(tmp_path):
+    r = cli("run", "--source", f"recorded:{DUMPER_SAMPLE}", "--trials-per-touch", 1, "--threshold", 0.5,
+            "--out", tmp_path, "--json", "--quiet")
+    assert r.returncode in (0, 3), r.stderr  # 3: the recording ended before the protocol did
+    out = json.loads(r.stdout)
+    assert out["frames"] > 0 and out["trials"] >= 1
+    meta = json.loads((Path(out["session_dir"]) / "session.json").read_text())
+    assert meta["source"]["kind"] == "recorded" and meta["status"] in ("completed", "aborted")
+    assert len(journal(out["session_dir"])) == out["trials"]
