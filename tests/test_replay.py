@@ -1,0 +1,92 @@
+"""What-if replay over recorded raw frames."""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sessions.reports.generate import recorded_session, run_cli
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
+
+
+def journal(d: Path) -> list[dict]:
+    return [json.loads(x) for x in (d / "trials.jsonl").read_text().splitlines() if x.strip()]
+
+
+def digest(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_replay_at_the_recorded_threshold_reproduces_the_decisions(session, tmp_path):
+    out = tmp_path / "same"
+    r = run_cli("replay", str(session), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    rec = journal(session)
+    rep = [json.loads(x) for x in (out / "trials.jsonl").read_text().splitlines()]
+    assert len(rep) == len(rec)
+    assert any(x["forced"] for x in rec) and any(not x["forced"] for x in rec)
+    for a, b in zip(rec, rep):
+        assert (b["trial"], b["threshold"], b["instructed"]) == (a["trial"], a["threshold"], a["instructed"])
+        assert (b["decided"], b["forced"], b["contacts_used"]) == (a["decided"], a["forced"], a["contacts_used"])
+        assert b["contacts"] == a["contacts"]  # same contacts re-segmented from the raw frames
+        np.testing.assert_allclose(b["posteriors"], a["posteriors"], rtol=1e-12, atol=1e-300)
+        assert b["confidence"] == pytest.approx(a["confidence"], rel=1e-12)
+    man = json.loads((out / "replay.json").read_text())
+    assert man["at_recorded_threshold"] == {"trials": len(rec), "same_outcome": len(rec)}
+    assert "at the recorded threshold: %d of %d" % (len(rec), len(rec)) in r.stdout
+
+
+def test_what_if_thresholds_and_features_write_a_new_folder(session, tmp_path):
+    before = digest(session)
+    out = tmp_path / "whatif"
+    r = run_cli("replay", str(session), "--threshold", "0.05", "--threshold", "0.999", "--features", "pressure",
+                "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert digest(session) == before, "the original recording is never touched"
+    man = json.loads((out / "replay.json").read_text())
+    assert man["model"]["features"] == ["pressure"] and man["thresholds"] == [0.05, 0.999]
+    rows = [json.loads(x) for x in (out / "trials.jsonl").read_text().splitlines()]
+    n = len(journal(session))
+    assert len(rows) == 2 * n
+    low = [x for x in rows if x["threshold"] == 0.05]
+    high = [x for x in rows if x["threshold"] == 0.999]
+    # with a 0.05 threshold every trial that had a contact decides on its first one
+    assert all(x["contacts_used"] == 1 and not x["forced"] for x in low if x["contacts_available"])
+    assert all(x["ended_by"] in ("decision", "cap", "evidence_exhausted") for x in high)
+    summary = json.loads((out / "summary.json").read_text())
+    assert [a["threshold"] for a in summary["accuracy"]] == [0.05, 0.999]
+    for a in summary["accuracy"]:
+        sel = [x for x in rows if x["threshold"] == a["threshold"]]
+        assert a["correct"] == sum(x["decided"] == x["instructed"] and not x["forced"] for x in sel)
+        assert a["forced"] == sum(x["forced"] for x in sel)
+    with open(out / "comparison.csv", newline="") as f:
+        assert len(list(csv.DictReader(f))) == 2 * n
+    for name in ("report.html", "report.md", "accuracy.csv", "trials.parquet", "contacts.parquet"):
+        assert (out / name).is_file(), name
+
+
+def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x.txt").write_text("keep me")
+    cases = [
+        (["--out", str(busy)], "already exists and is not empty"),
+        (["--out", str(session / "replay")], "outside the session folder"),
+        (["--threshold", "1.5", "--out", str(tmp_path / "o1")], "threshold must be in [0, 1)"),
+        (["--features", "colour", "--out", str(tmp_path / "o2")], "unknown feature"),
+        (["--model", str(tmp_path / "none.json"), "--out", str(tmp_path / "o3")], "model file not found"),
+    ]
+    for args, words in cases:
+        r = run_cli("replay", str(session), *args)
+        assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+    assert (busy / "x.txt").read_text() == "keep me"
+    r = run_cli("replay", str(tmp_path / "nowhere"))
+    assert r.returncode == 2 and "no such session folder" in r.stderr

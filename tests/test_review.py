@@ -1,0 +1,104 @@
+"""Review in the Rerun viewer: headless screenshot, web viewer on 127.0.0.1, no-display guidance."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sessions.reports.generate import recorded_session, run_cli
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses listening on ``port`` (from /proc/net/tcp and tcp6)."""
+    out = []
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(name).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            addr, p = f[1].rsplit(":", 1)
+            if int(p, 16) == port and f[3] == "0A":  # LISTEN
+                out.append(addr)
+    return out
+
+
+def test_screenshot_renders_the_recording_headless(session, tmp_path):
+    from PIL import Image
+
+    png = tmp_path / "shot.png"
+    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "1000x600")
+    if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
+        pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
+    assert r.returncode == 0, r.stderr
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape[0] >= 600 and img.shape[1] >= 1000
+    # a rendered layout, not a blank or error page: many distinct colours (plots, face, taxels)
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 500
+
+
+def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session):
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "review", str(session), "--web"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not line.startswith("web viewer:"):
+            line = proc.stdout.readline()
+            if not line and proc.poll() is not None:
+                pytest.fail(f"review --web exited: {proc.stderr.read()}")
+        url = line.split(": ", 1)[1].strip()
+        assert url.startswith("http://127.0.0.1:")
+        web_port = int(url.split(":")[2].split("/")[0])
+        grpc_port = int(url.rsplit("%3A", 1)[1].split("%2F")[0])
+        with urllib.request.urlopen(url, timeout=10) as resp:
+            assert resp.status == 200
+            assert b"rerun" in resp.read().lower()
+        for port in (web_port, grpc_port):
+            addrs = _listening(port)
+            assert addrs and all(a in ("0100007F", "0000000000000000FFFF00000100007F") for a in addrs), addrs
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and (_listening(web_port) or _listening(grpc_port)):
+            time.sleep(0.2)
+        assert not _listening(web_port) and not _listening(grpc_port), "the server must stop with the command"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def test_without_a_display_it_says_what_to_run(session):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session)], capture_output=True, text=True,
+                       env=env, timeout=60)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "no display" in lines[0] and "--web" in lines[0] and "--screenshot" in lines[0]
+    assert f"{session / 'session.rrd'} | rerun -" in lines[0]
+
+
+def test_bad_input_gives_one_line_errors(session, tmp_path):
+    (tmp_path / "empty").mkdir()
+    for args, words in (([str(tmp_path / "nope")], "no such session folder"),
+                        ([str(tmp_path / "empty")], "empty folder"),
+                        ([str(session), "--audit", str(tmp_path / "none.rrd"), "--screenshot", str(tmp_path / "x.png")],
+                         "no audit recording"),
+                        ([str(session), "--screenshot", str(tmp_path / "x.png"), "--size", "big"], "--size")):
+        r = run_cli("review", *args)
+        assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
