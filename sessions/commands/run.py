@@ -110,7 +110,7 @@ def run(args) -> int:
     if viewer and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = False
-    out = Path(args.out)
+    out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     session_id, session_dir = S.new_session_dir(out, pseudonym)
     source = S.open_source(src_cfg)
