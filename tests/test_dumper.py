@@ -141,3 +141,18 @@ def test_without_info_log_part_from_length_or_error(tmp_path):
     (folder / "data.log").write_text("garbage line\n")
     with pytest.raises(BadInputError, match="no usable skin frame"):
         read_dumper(folder, part="torso")
+
+
+def test_fast_chunks_and_exact_fallback_agree_on_lines(tmp_path, monkeypatch):
+    """Clean chunks go through numpy's parser, a chunk with a bad line line by line: same result."""
+    import sessions.sources.dumper as dumper
+
+    monkeypatch.setattr(dumper, "_CHUNK_LINES", 3)
+    vals = np.arange(9 * 768, dtype=float).reshape(9, 768) % 251
+    folder = write_dump(tmp_path / "c", vals, seq=list(range(9)), stamps=7 + 0.02 * np.arange(9),
+                        extra=[(4, "4 7.080000 " + "nan " * 768), (7, "")])
+    rec = read_dumper(folder)
+    np.testing.assert_array_equal(rec.values, vals.astype(np.float32))
+    np.testing.assert_array_equal(rec.seq, np.arange(9))
+    assert [(i.line, i.reason) for i in rec.issues] == [(5, "NaN or infinite value")]
+    np.testing.assert_array_equal(rec.line, [1, 2, 3, 4, 6, 7, 9, 10, 11])

@@ -13,6 +13,7 @@ import logging
 import math
 import os
 import re
+import itertools
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -156,6 +157,82 @@ def _part_for_size(n: int, info: DumperInfo, path: Path) -> str:
     return candidates[0]
 
 
+#: lines parsed together by the fast path (bounded memory: about 12 MB of float64 for 768 values)
+_CHUNK_LINES = 2000
+
+
+class _Parser:
+    """Turns ``data.log`` lines into arrays; learns the layout (stamps, values) from the first good line."""
+
+    def __init__(self, name: str, data: Path, info: DumperInfo, part: str | None, stamps: int | None) -> None:
+        self.name, self.data, self.info, self.part = name, data, info, part
+        self.stamps = stamps
+        self.n_values = SKIN_PART_SIZES[part] if part else None
+        self.seq: list[np.ndarray] = []
+        self.t1: list[np.ndarray] = []
+        self.t2: list[np.ndarray] = []
+        self.values: list[np.ndarray] = []
+        self.lines: list[np.ndarray] = []
+        self.issues: list[DumperIssue] = []
+
+    def chunk(self, lines: list[str], first: int) -> None:
+        """Parse ``lines`` (numbered from ``first``): all at once with numpy's C parser when the
+        chunk is clean, else line by line so every bad line is found and named."""
+        if self.stamps is not None and self.n_values is not None and "(" not in "".join(lines):
+            numbers = [first + i for i, ln in enumerate(lines) if ln.strip()]
+            try:
+                a = np.loadtxt(lines, dtype=np.float64, ndmin=2, comments=None)
+            except ValueError:
+                a = None
+            if (a is not None and a.shape == (len(numbers), 1 + self.stamps + self.n_values)
+                    and np.isfinite(a).all() and np.array_equal(a[:, 0], np.round(a[:, 0]))):
+                self._add(a[:, 0].astype(np.int64), a[:, 1], a[:, self.stamps], a[:, 1 + self.stamps:], numbers)
+                return
+        for i, raw in enumerate(lines):
+            self.line(raw, first + i)
+
+    def _add(self, seq, t1, t2, values, numbers) -> None:
+        if len(numbers):
+            self.seq.append(np.asarray(seq, np.int64))
+            self.t1.append(np.asarray(t1, np.float64))
+            self.t2.append(np.asarray(t2, np.float64))
+            self.values.append(np.asarray(values, np.float32).reshape(len(numbers), -1))
+            self.lines.append(np.asarray(numbers, np.int64))
+
+    def _issue(self, number: int, reason: str) -> None:
+        self.issues.append(DumperIssue(self.name, number, reason))
+
+    def line(self, raw: str, number: int) -> None:
+        """The exact path: one line, token by token, with the reason when it is unusable."""
+        fields = raw.split()
+        if not fields:
+            return  # a blank line (e.g. the trailing newline of a killed dumper) carries nothing
+        if "(" in raw:
+            return self._issue(number, "nested list: not a skin vector (skin_events?)")
+        if self.stamps is None or self.n_values is None:
+            guess = _infer_layout(len(fields), self.part)
+            if guess is None:
+                return self._issue(number, f"{len(fields)} fields fit no skin port length")
+            self.stamps = self.stamps or guess[0]
+            if self.n_values is None:
+                self.n_values = guess[1]
+                self.part = _part_for_size(self.n_values, self.info, self.data)
+        stamps, n_values = self.stamps, self.n_values
+        expected = 1 + stamps + n_values
+        if len(fields) != expected:
+            return self._issue(number, f"expected {expected} fields (seq, {stamps} stamp(s), {n_values} values), "
+                                       f"got {len(fields)}")
+        try:
+            seq = int(fields[0])
+            ts = [float(x) for x in fields[1:1 + stamps]]
+            row = np.array(fields[1 + stamps:], dtype=np.float64)
+        except ValueError as exc:
+            return self._issue(number, f"not a number: {exc}")
+        if not all(math.isfinite(x) for x in ts) or not np.all(np.isfinite(row)):
+            return self._issue(number, "NaN or infinite value")
+        self._add([seq], [ts[0]], [ts[-1]], row[None, :], [number])
+
+
 def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecording:
     """Read a yarpdatadumper folder (or its ``data.log``) into arrays.
 
@@ -184,50 +261,14 @@ def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecor
         part = part_from_port(info.port)
     elif part is not None and part not in SKIN_PART_SIZES:
         raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
-    stamps = _stamps_from_info(info)
-    n_values = SKIN_PART_SIZES[part] if part else None
-
-    seqs, t1, t2, rows, lines, issues = [], [], [], [], [], []
-    name = str(data)
+    parser = _Parser(str(data), data, info, part, _stamps_from_info(info))
     with open(data, "r", errors="replace") as fh:
-        for number, raw in enumerate(fh, start=1):
-            fields = raw.split()
-            if not fields:
-                continue  # a blank line (e.g. the trailing newline of a killed dumper) carries nothing
-            if "(" in raw:
-                issues.append(DumperIssue(name, number, "nested list: not a skin vector (skin_events?)"))
-                continue
-            if stamps is None or n_values is None:
-                guess = _infer_layout(len(fields), part)
-                if guess is None:
-                    issues.append(DumperIssue(name, number, f"{len(fields)} fields fit no skin port length"))
-                    continue
-                stamps = stamps or guess[0]
-                if n_values is None:
-                    n_values = guess[1]
-                    part = _part_for_size(n_values, info, data)
-            expected = 1 + stamps + n_values
-            if len(fields) != expected:
-                issues.append(DumperIssue(
-                    name, number, f"expected {expected} fields (seq, {stamps} stamp(s), {n_values} values), got {len(fields)}"
-                ))
-                continue
-            try:
-                seq = int(fields[0])
-                ts = [float(x) for x in fields[1:1 + stamps]]
-                row = np.array(fields[1 + stamps:], dtype=np.float64)
-            except ValueError as exc:
-                issues.append(DumperIssue(name, number, f"not a number: {exc}"))
-                continue
-            if not all(math.isfinite(x) for x in ts) or not np.all(np.isfinite(row)):
-                issues.append(DumperIssue(name, number, "NaN or infinite value"))
-                continue
-            seqs.append(seq)
-            t1.append(ts[0])
-            t2.append(ts[-1])
-            rows.append(row)
-            lines.append(number)
-    if not rows:
+        first = 1
+        while chunk := list(itertools.islice(fh, _CHUNK_LINES)):
+            parser.chunk(chunk, first)
+            first += len(chunk)
+    issues = parser.issues
+    if not parser.seq:
         detail = f" (first problem: {issues[0]})" if issues else ""
         raise BadInputError(f"{data}: no usable skin frame{detail}")
     for issue in issues[:10]:
@@ -236,12 +277,12 @@ def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecor
         log.warning("skipped %d more malformed lines in %s", len(issues) - 10, data)
     return DumperRecording(
         path=folder,
-        part=part,
-        seq=np.asarray(seqs, dtype=np.int64),
-        stamp=np.asarray(t1, dtype=np.float64),
-        stamp_rx=np.asarray(t2, dtype=np.float64) if stamps == 2 else None,
-        values=np.stack(rows).astype(np.float32),
-        line=np.asarray(lines, dtype=np.int64),
+        part=parser.part,
+        seq=np.concatenate(parser.seq),
+        stamp=np.concatenate(parser.t1),
+        stamp_rx=np.concatenate(parser.t2) if parser.stamps == 2 else None,
+        values=np.concatenate(parser.values),
+        line=np.concatenate(parser.lines),
         info=info,
         issues=tuple(issues),
     )
