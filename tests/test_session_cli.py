@@ -158,14 +158,22 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     one_line_error(cli("resume", folder), "already completed")
 
 
-def test_sigterm_aborts_cleanly(tmp_path):
+def test_sigterm_aborts_cleanly_and_resume_refuses_a_changed_model(tmp_path):
+    model = tmp_path / "model.json"
+    model.write_text(DEFAULT_MODEL_PATH.read_text())
+    out = tmp_path / "rec"
     proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.5, "--pause", 0, "--seed", 2,
-                 "--out", tmp_path, *SMALL)
-    folder = wait_for_trials(tmp_path, 1, proc)
+                 "--model", model, "--out", out, *SMALL)
+    folder = wait_for_trials(out, 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
-    assert json.loads((folder / "session.json").read_text())["status"] == "aborted"
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["status"] == "aborted" and meta["model"]["file"] == str(model.resolve())
+    model.write_text(model.read_text() + " ")  # same model, different bytes: the hash no longer matches
+    one_line_error(cli("resume", folder), "changed since the session started")
+    model.unlink()
+    one_line_error(cli("resume", folder), "model file is gone")
 
 
 def test_killed_session_is_resumable(tmp_path):
