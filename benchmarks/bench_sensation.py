@@ -11,6 +11,9 @@ source delivers them. Measured in the same run, as frames per second and as a mu
 - ``baseline_python_loop``: the same hysteresis segmentation written as a per-taxel Python loop
   (timed on the first ``--loop-seconds`` s of the stream; rates are per frame, so comparable).
 
+All four are run interleaved ``--repeat`` times and the best kept; both wall-clock and process CPU
+time are reported (the machine this was written on is shared by several jobs).
+
     .venv/bin/python benchmarks/bench_sensation.py [--seconds 60] [--repeat 3]
 """
 from __future__ import annotations
@@ -73,7 +76,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="stream length per part, s")
     ap.add_argument("--loop-seconds", type=float, default=5.0, help="stream length for the Python-loop baseline, s")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
@@ -105,21 +108,26 @@ def main() -> None:
             np.copy(f.values)
         return 0
 
-    def best(fn):
-        times, result = [], None
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            result = fn()
-            times.append(time.perf_counter() - t0)
-        return min(times), result
+    def timed(fn):
+        w0, c0 = time.perf_counter(), time.process_time()
+        result = fn()
+        return time.perf_counter() - w0, time.process_time() - c0, result
 
-    sens_s, n_contacts = best(run_sensation)
-    pipe_s, _ = best(run_pipeline)
-    copy_s, _ = best(run_copy)
     loop_frames = frames[: int(args.loop_seconds * SKIN_RATE_HZ) * len(UPPER_BODY_PARTS)]
-    t0 = time.perf_counter()
-    python_loop_segmentation(loop_frames, SensationParams())
-    loop_s = time.perf_counter() - t0
+    runs = {"sensation": run_sensation, "pipeline": run_pipeline, "copy": run_copy,
+            "loop": lambda: python_loop_segmentation(loop_frames, SensationParams())}
+    wall = {k: [] for k in runs}
+    cpu = {k: [] for k in runs}
+    n_contacts = 0
+    for _ in range(args.repeat):  # interleaved, so that a busy moment on a shared machine hits all alike
+        for name, fn in runs.items():
+            w, c, result = timed(fn)
+            wall[name].append(w)
+            cpu[name].append(c)
+            if name == "sensation":
+                n_contacts = result
+    sens_s, pipe_s, copy_s, loop_s = (min(wall[k]) for k in ("sensation", "pipeline", "copy", "loop"))
+    sens_cpu, pipe_cpu, loop_cpu = (min(cpu[k]) for k in ("sensation", "pipeline", "loop"))
 
     fps = lambda secs, n=len(frames): n / secs  # noqa: E731
     print(json.dumps({
@@ -133,12 +141,18 @@ def main() -> None:
         "sensation_s": round(sens_s, 4),
         "sensation_frames_per_s": round(fps(sens_s)),
         "sensation_x_real_time": round(stream_s / sens_s, 1),
+        "sensation_cpu_s": round(sens_cpu, 4),
+        "sensation_x_real_time_cpu": round(stream_s / sens_cpu, 1),
         "pipeline_s": round(pipe_s, 4),
         "pipeline_x_real_time": round(stream_s / pipe_s, 1),
+        "pipeline_x_real_time_cpu": round(stream_s / pipe_cpu, 1),
         "baseline_copy_x_real_time": round(stream_s / copy_s, 1),
         "baseline_python_loop_frames_per_s": round(fps(loop_s, len(loop_frames))),
         "baseline_python_loop_x_real_time": round(len(loop_frames) / len(UPPER_BODY_PARTS) / SKIN_RATE_HZ / loop_s, 2),
         "speedup_vs_python_loop": round(fps(sens_s) / fps(loop_s, len(loop_frames)), 1),
+        "speedup_vs_python_loop_cpu": round(fps(sens_cpu) / fps(loop_cpu, len(loop_frames)), 1),
+        "repeats": args.repeat,
+        "note": "wall = best of interleaved repeats; *_cpu = process CPU time (less sensitive to other load on a shared machine)",
         "target_x_real_time": 200,
         "meets_target": bool(stream_s / sens_s >= 200),
     }, indent=1))

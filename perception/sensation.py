@@ -27,9 +27,9 @@ Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset
 - ``peak``: largest ``x`` of any taxel; ``area``: largest number of simultaneously active taxels;
 - ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units.
 
-``Sensation.update`` (one frame, for live use) and ``segment`` (whole arrays, vectorised over
-frames and taxels) share the feature code path on the same per-frame quantities, so they return
-the same contacts (a test proves it).
+``Sensation.update`` (one frame, for live use) keeps the pressure-taxel values of an open contact
+and computes its features when it closes, with the same function ``segment`` (whole arrays,
+vectorised over frames and taxels) uses, so the two return identical contacts (a test proves it).
 """
 from __future__ import annotations
 
@@ -105,22 +105,31 @@ def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams)
 
 
 _max, _min = np.maximum.reduce, np.minimum.reduce
-_F32 = np.dtype(np.float32)
+_UINT_VIEW = {np.dtype(np.float32): np.dtype(np.uint32), np.dtype(np.float64): np.dtype(np.uint64)}
+
+
+def _floor_bits(limit: float, ftype, utype):
+    """Bit pattern of the largest ``ftype`` value <= ``limit`` (limit >= 0)."""
+    v = ftype(limit)
+    if float(v) > limit:
+        v = np.nextafter(v, ftype(0))
+    return int(np.array(v, dtype=ftype).view(utype)[()])
 
 
 class _Accumulator:
-    """Per-frame quantities of one open contact (the same ones ``segment`` computes in bulk)."""
+    """The frames of one open contact: times, seqs, activations and the pressure-taxel values.
 
-    __slots__ = ("t", "seq", "frame_pressure", "peak", "area", "wsum", "wpos")
+    Features are computed when the contact closes, by ``_frame_quantities`` on the stacked frames:
+    the very function ``segment`` uses, so live and batch results are identical by construction.
+    """
+
+    __slots__ = ("t", "seq", "a", "values")
 
     def __init__(self) -> None:
         self.t: list[float] = []
         self.seq: list[int] = []
-        self.frame_pressure: list[float] = []
-        self.peak: list[float] = []
-        self.area: list[int] = []
-        self.wsum: list[float] = []
-        self.wpos: list[np.ndarray] = []
+        self.a: list[float] = []
+        self.values: list[np.ndarray] = []
 
     def __len__(self) -> int:
         return len(self.t)
@@ -209,7 +218,12 @@ class Sensation:
         # hot-path constants (properties cost a call per frame)
         self._full_scale = float(params.full_scale)
         self._fast_level = float(params.deadband + params.onset_raw)
-        self._active32 = _active_level(params, np.float32)
+        # the same limits as bit patterns, rounded down to the float type so that the integer
+        # comparison equals the float comparison exactly
+        self._limit_bits, self._fast_bits = {}, {}
+        for ftype, utype in ((np.float32, np.uint32), (np.float64, np.uint64)):
+            self._limit_bits[np.dtype(utype)] = _floor_bits(self._full_scale, ftype, utype)
+            self._fast_bits[np.dtype(utype)] = _floor_bits(self._fast_level, ftype, utype)
 
     @property
     def contacts_emitted(self) -> int:
@@ -233,12 +247,22 @@ class Sensation:
             raise BadInputError(f"skin frame for {frame.part} at t={t} is not after the previous frame (t={st.last_t})")
         if values.shape != st.shape:
             raise BadInputError(f"skin frame for {frame.part} has shape {values.shape}, expected ({st.n},)")
-        hi = float(_max(values))
-        if not (hi <= self._full_scale and _min(values) >= 0.0):  # also catches NaN
-            _check_frame(values, st.n, frame.part, params)
+        bits = _UINT_VIEW.get(values.dtype)
+        if bits is not None and values.flags.c_contiguous:
+            # One pass instead of min + max: as unsigned integers, non-negative IEEE floats keep
+            # their order, while negatives (sign bit), NaN and inf sort above 255.0's pattern.
+            hi_bits = int(_max(values.view(bits)))  # Python ints compare faster than numpy scalars
+            if hi_bits > self._limit_bits[bits]:
+                _check_frame(values, st.n, frame.part, params)  # raises (or passes a -0.0)
+            quiet = hi_bits <= self._fast_bits[bits]
+        else:
+            hi = float(_max(values))
+            if not (hi <= self._full_scale and _min(values) >= 0.0):  # also catches NaN
+                _check_frame(values, st.n, frame.part, params)
+            quiet = hi <= self._fast_level
         acc = st.acc
         # fast path (most frames): nothing above the onset anywhere on the port, no open contact
-        if hi <= self._fast_level and acc is None and not st.waiting_release:
+        if quiet and acc is None and not st.waiting_release:
             st.last_t = t
             return []
         xv = values.take(st.idx)
@@ -254,19 +278,10 @@ class Sensation:
             acc = st.acc = _Accumulator()
         elif a <= params.offset_raw:
             return self._close(st, truncated=False)
-        # the same quantities as _frame_quantities, on the active taxels only (cheaper)
-        level = self._active32 if xv.dtype is _F32 else _active_level(params, xv.dtype)
-        act = (xv > level).nonzero()[0]
-        w = xv.take(act).astype(np.float64)
-        w -= params.deadband
-        wsum = float(w.sum())
         acc.t.append(float(t))
         acc.seq.append(int(frame.seq))
-        acc.frame_pressure.append(wsum / len(act) if len(act) else 0.0)
-        acc.peak.append(a)
-        acc.area.append(len(act))
-        acc.wsum.append(wsum)
-        acc.wpos.append(w @ st.pos.take(act, axis=0))
+        acc.a.append(a)
+        acc.values.append(xv)  # a copy (take), safe if the source reuses its buffer
         if len(acc) >= params.max_frames:
             out = self._close(st, truncated=True)
             st.waiting_release = True
@@ -287,11 +302,9 @@ class Sensation:
         acc, st.acc = st.acc, None
         if acc is None or len(acc) < self.params.min_frames:
             return []
-        contact = _make_contact(
-            st.part, self._next_index, np.asarray(acc.t), np.asarray(acc.seq), np.asarray(acc.frame_pressure),
-            np.asarray(acc.peak), np.asarray(acc.area), np.asarray(acc.wsum), np.asarray(acc.wpos),
-            truncated, self.params,
-        )
+        fp, peak, area, wsum, wpos = _frame_quantities(np.stack(acc.values), np.asarray(acc.a), st.pos, self.params)
+        contact = _make_contact(st.part, self._next_index, np.asarray(acc.t), np.asarray(acc.seq), fp, peak,
+                                area, wsum, wpos, truncated, self.params)
         self._next_index += 1
         return [contact]
 

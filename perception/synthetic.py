@@ -205,6 +205,7 @@ class SyntheticSkin:
         noisy += self.rng.standard_normal(clean.shape, dtype=np.float32) * np.float32(self.params.noise_sd)
         np.rint(noisy, out=noisy)
         np.clip(noisy, 0.0, COMP_FULL_SCALE, out=noisy)
+        noisy += 0.0  # rint/clip leave -0.0 where noise rounded to zero; a port sends +0.0
         out = np.zeros((t_frames, self.n), dtype=np.float32)
         out[:, self.idx] = noisy
         self.frames_emitted += t_frames

@@ -113,9 +113,9 @@ def test_incremental_equals_batch_on_synthetic_touches():
     for a, b in zip(inc, bat):
         assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated) == \
                (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated)
-        assert a.pressure == pytest.approx(b.pressure, rel=1e-12)
-        assert a.duration == b.duration and a.peak == b.peak
-        np.testing.assert_allclose(a.centroid, b.centroid, rtol=1e-12)
+        # identical, not just close: live and batch compute features with the same code
+        assert (a.pressure, a.duration, a.peak) == (b.pressure, b.duration, b.peak)
+        np.testing.assert_array_equal(a.centroid, b.centroid)
 
 
 def test_contact_index_counts_over_parts():
@@ -181,3 +181,30 @@ def test_float64_frames_give_the_same_contacts():
     b = run_incremental(v.astype(np.float64))
     assert [(c.seq_start, c.seq_end, c.pressure, c.area) for c in a] == [(c.seq_start, c.seq_end, c.pressure, c.area) for c in b]
     assert len(a) == 2
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_range_limits_are_exact(dtype):
+    s = Sensation([PART])
+    ok = np.zeros(N, dtype)
+    ok[taxels()[0]] = 255.0
+    ok[taxels()[1]] = -0.0  # a negative zero is zero, in range
+    s.update(SkinFrame(PART, 0, 0.0, 0.0, ok))
+    for k, bad in enumerate([np.nextafter(dtype(255), dtype(300)), -np.finfo(dtype).tiny, -np.inf]):
+        v = np.zeros(N, dtype)
+        v[taxels()[2]] = bad
+        with pytest.raises(BadInputError, match="outside|NaN/inf"):
+            s.update(SkinFrame(PART, k + 1, 0.1 + k, 0.0, v))
+    # a strided (non-contiguous) frame takes the general path and is checked the same way
+    wide = np.zeros((N, 2), dtype)
+    wide[taxels()[3], 0] = 300.0
+    with pytest.raises(BadInputError, match="outside"):
+        s.update(SkinFrame(PART, 9, 10.0, 0.0, wide[:, 0]))
+
+
+def test_values_at_the_thresholds_segment_alike_live_and_batch():
+    onset_level = P.deadband + P.onset_raw  # not above the onset: no contact starts
+    tx = taxels()[:1]
+    for level, expected in [(onset_level, 0), (np.nextafter(np.float32(onset_level), np.float32(300)), 1)]:
+        v = frames_with([(5, 20, tx, level)], 30)
+        assert len(run_incremental(v)) == len(segment(v, np.arange(30) / RATE, PART)) == expected

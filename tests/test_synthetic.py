@@ -18,6 +18,7 @@ def test_touch_frames_look_like_a_comp_port(part):
         assert v.dtype == np.float32 and v.shape[1] == SKIN_PART_SIZES[part]
         assert v.min() >= 0 and v.max() <= COMP_FULL_SCALE
         np.testing.assert_array_equal(v, np.rint(v))  # 8-bit quantised
+        assert not np.signbit(v).any()  # no negative zeros
         assert np.all(v[:, ~layout.taxel] == 0)  # thermal pads and absent slots carry nothing
         # idle lead-in before the onset, idle tail after the release
         assert v[0].max() < 10 and v[-1].max() < 10 and v.max() > 20
