@@ -89,6 +89,71 @@ class SessionControl:
                 signal.signal(s, h)
 
 
+class FaceRelay:
+    """Sends each face to a face sink (e.g. ``sessions.face_sink.FaceSink``: the iCub's LED face) from a
+    worker thread, so a slow or missing robot face never stalls the skin processing.
+
+    Args:
+        sink: anything with ``send(commands)`` (and optionally ``close()``).
+        max_pending: faces waiting at most; when full, the oldest waiting face is dropped (only the
+            latest face matters to the participant) and counted.
+
+    ``problems()`` returns (and forgets) the one-line errors met since the last call; the runner
+    records them as operator notes, and the session goes on.
+    """
+
+    def __init__(self, sink, max_pending: int = 4):
+        import queue
+
+        self.sink = sink
+        self._q: queue.Queue = queue.Queue(maxsize=max_pending)
+        self._problems: list[str] = []
+        self._lock = threading.Lock()
+        self.sent = 0
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, name="face-sink", daemon=True)
+        self._thread.start()
+
+    def show(self, face: FaceChange) -> None:
+        import queue
+
+        while True:
+            try:
+                self._q.put_nowait(tuple(face.commands))
+                return
+            except queue.Full:
+                try:
+                    self._q.get_nowait()
+                    self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _run(self) -> None:
+        while True:
+            commands = self._q.get()
+            if commands is None:
+                return
+            try:
+                self.sink.send(commands)
+                self.sent += 1
+            except Exception as exc:  # noqa: BLE001 - a face problem must not end the session
+                with self._lock:
+                    self._problems.append(f"face not shown on the robot: {exc}")
+
+    def problems(self) -> list[str]:
+        with self._lock:
+            out, self._problems = self._problems, []
+        return out
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Let the faces already queued go out (for at most ``timeout`` s), then close the sink."""
+        self._q.put(None)
+        self._thread.join(timeout)
+        close = getattr(self.sink, "close", None)
+        if close is not None and not self._thread.is_alive():
+            close()
+
+
 class NullUI:
     """The runner's view hooks; ``sessions.terminal.TerminalUI`` draws them, this one does nothing."""
 
@@ -245,7 +310,7 @@ class SessionRunner:
 
     def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
-                 ui=None, n_total: int | None = None, n_done: int = 0):
+                 ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None):
         self.source = source
         self.trials = list(trials)
         self.protocol = protocol
@@ -260,6 +325,7 @@ class SessionRunner:
         self.n_total = n_total if n_total is not None else len(self.trials)
         self.n_done = n_done
         self.stats = RunStats()
+        self.face_relay = face_relay
         self._features = tuple(model.features)
         order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
         self._order = None if order == list(range(_K)) else np.asarray(order)
@@ -295,6 +361,7 @@ class SessionRunner:
         status = "completed"
         t, seq = self._now(), -1
         face = self.controller.start(t)
+        self._show(face)
         rec.record(face)
         self.ui.face(face.emotion)
         was_paused = False
@@ -333,6 +400,7 @@ class SessionRunner:
                 st.t_last = t
                 rec.record(frame)
                 if trial is None and pending and (next_start_t is None or t >= next_start_t):
+                    self._face_notes(t)
                     trial = self._start_trial(pending.pop(0), t, seq)
                 try:
                     contacts = self.sensation.update(frame)
@@ -369,6 +437,15 @@ class SessionRunner:
             self._finish(status, trial, bool(pending), t, seq)
         return st
 
+    def _show(self, face: FaceChange) -> None:
+        if self.face_relay is not None:
+            self.face_relay.show(face)
+
+    def _face_notes(self, t: float) -> None:
+        if self.face_relay is not None:
+            for text in self.face_relay.problems():
+                self.recorder.record(OperatorNote(t=t, text=text, author="face"))
+
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> Trial:
         trial = Trial(spec, self._belief(spec.threshold), t, seq, self.protocol.max_trial_s)
         self.recorder.record(TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold,
@@ -386,6 +463,7 @@ class SessionRunner:
             face = self.controller.on_decision(decision, decision.t)
             if face is not None:
                 self.stats.face_ready_latency_s.append(time.perf_counter() - t_take)
+                self._show(face)
                 rec.record(face)
                 self.stats.face_latency_s.append(time.perf_counter() - t_take)
                 self.ui.face(face.emotion)
@@ -398,6 +476,9 @@ class SessionRunner:
     def _finish(self, status: str, trial: Trial | None, unfinished: bool, t: float, seq: int) -> None:
         st, rec = self.stats, self.recorder
         try:
+            if self.face_relay is not None:
+                self.face_relay.close()
+                self._face_notes(t)
             if status == "aborted":
                 st.abort_reason, st.abort_signal = self.control.abort_reason, self.control.abort_signal
                 text = st.abort_reason or "aborted"

@@ -316,8 +316,15 @@ def warm_pipeline(model, controller) -> None:
 
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
-            resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None) -> Outcome:
-    """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly."""
+            resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None,
+            face_sink=None) -> Outcome:
+    """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
+
+    ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
+    from a worker thread (``sessions.runner.FaceRelay``).
+    """
+    from sessions.runner import FaceRelay
+
     from face_renderer.controller import EmotionController
     from perception.decision import TrialBelief
     from perception.sensation import Sensation
@@ -339,7 +346,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
             segment = int(getattr(recorder, "segment", segment))
             runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,
-                                   ui=ui, n_total=protocol.n_trials, n_done=n_done)
+                                   ui=ui, n_total=protocol.n_trials, n_done=n_done,
+                                   face_relay=FaceRelay(face_sink) if face_sink is not None else None)
             with KeyboardControl(control):
                 stats = runner.run()
     finally:

@@ -46,10 +46,15 @@ def run(args) -> int:
         metadata["source"] = {**metadata.get("source", {}), "description": source.description}
         ui = TerminalUI(quiet=args.quiet or args.json,
                         title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)")
+        from sessions.commands.run import open_face_sink
+
+        stored = metadata.get("face_sink") or {}
+        face_sink = open_face_sink(stored.get("port"), stored.get("yarp_server"))
         outcome = S.execute(session_dir=plan["session_dir"], session_id=plan["session_id"], metadata=metadata,
                             protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
                             model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
-                            segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"])
+                            segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
+                            face_sink=face_sink)
     except BaseException:
         source.close()
         raise

@@ -46,6 +46,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="probability that a simulated touch is not the instructed one (default 0)")
     s.add_argument("--parts", default=None, metavar="LIST",
                    help="skin parts streamed, comma separated (default: the whole upper body)")
+    f = p.add_argument_group("robot face")
+    f.add_argument("--face-port", default=None, metavar="PORT",
+                   help="also show each face on the robot: the emotionInterface RPC port "
+                        "(e.g. /icub/face/emotions/in, /icubSim/face/emotions/in); default: rendered image only")
+    f.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
+                   help="YARP name server for --face-port (default: from yarp.conf)")
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
     o.add_argument("--quiet", action="store_true", help="no progress display")
@@ -92,6 +98,15 @@ def build_protocol(args, base: dict | None = None):
     return Protocol.from_dict(kw) if base else Protocol(**kw)
 
 
+def open_face_sink(port: str | None, yarp_server: str | None):
+    """The robot's face over YARP (``sessions.face_sink.FaceSink``), or None without ``--face-port``."""
+    if not port:
+        return None
+    from sessions.face_sink import FaceSink
+
+    return FaceSink(port=port, yarp_server=yarp_server, attempts=2, retry_delay=0.2)
+
+
 def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
 
@@ -123,9 +138,13 @@ def run(args) -> int:
         from sessions.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
+        face_sink = open_face_sink(args.face_port, args.yarp_server)
+        if face_sink is not None:
+            metadata["face_sink"] = {"port": args.face_port, "yarp_server": args.yarp_server}
         outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                             remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
-                            source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping)
+                            source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping,
+                            face_sink=face_sink)
     except BaseException:
         source.close()
         raise
