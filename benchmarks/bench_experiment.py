@@ -10,7 +10,8 @@ Measures, in the same run and on the same contacts (the synthetic test sets):
 - ``live_loop_s`` (only with ``--live-loop``, it takes minutes): the same per-draw loop through the live API,
   ``perception.decision.TrialBelief.observe`` (numpy on K-vectors, input checks), as the session
   runner does for every contact.
-Prints JSON: times, ratio, targets (< 2 s, >= 50x) and the accuracies of both runs at 0.99.
+Prints JSON: wall-clock and process CPU times, ratios, targets (< 2 s, >= 50x) and the accuracies
+of both runs at 0.99 (the machine this was written on is shared; CPU time is the steadier figure).
 
     .venv/bin/python benchmarks/bench_experiment.py [--iterations 5000] [--repeat 3]
 """
@@ -88,30 +89,47 @@ def live_loop_experiment(train_X, train_y, test_X, test_y, thresholds, iteration
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, default=5000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--live-loop", action="store_true", help="also time the (slow) TrialBelief loop baseline")
+    ap.add_argument("--fresh-data", action="store_true",
+                    help="generate and segment the ten synthetic sets now (empty cache) to time that too")
     args = ap.parse_args()
 
+    if args.fresh_data:
+        import os
+        import tempfile
+
+        os.environ["TOUCH_EMOTION_CACHE_DIR"] = tempfile.mkdtemp(prefix="te-bench-cache-")
     t0 = time.perf_counter()
     train, test = training_set(), testing_set()
     data_s = time.perf_counter() - t0
     tX, ty, sX, sy = train.X, train.y(), test.X, test.y()
 
-    times = []
-    for r in range(args.repeat):
-        t0 = time.perf_counter()
-        res = run_experiment(tX, ty, sX, sy, iterations=args.iterations, seed=args.seed + r)
-        times.append(time.perf_counter() - t0)
-    t0 = time.perf_counter()
+    times, cpu_times = [], []
+
+    def vectorised_runs(n):
+        nonlocal res
+        for r in range(n):
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = run_experiment(tX, ty, sX, sy, iterations=args.iterations, seed=args.seed)
+            times.append(time.perf_counter() - t0)
+            cpu_times.append(time.process_time() - c0)
+
+    res = None
+    # half the vectorised runs before the loop, half after, so a busy spell on a shared machine
+    # does not favour one side
+    vectorised_runs((args.repeat + 1) // 2)
+    t0, c0 = time.perf_counter(), time.process_time()
     loop_acc = loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
-    loop_s = time.perf_counter() - t0
+    loop_s, loop_cpu = time.perf_counter() - t0, time.process_time() - c0
+    vectorised_runs(args.repeat // 2)
     live_s = live_acc = None
     if args.live_loop:
         t0 = time.perf_counter()
         live_acc = live_loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
         live_s = time.perf_counter() - t0
-    vec_s = min(times)
+    vec_s, vec_cpu = min(times), min(cpu_times)
     trials = args.iterations * len(PAPER_THRESHOLDS) * len(FEATURE_SETS)
     print(json.dumps({
         "benchmark": "experiment",
@@ -119,11 +137,15 @@ def main() -> None:
         "iterations": args.iterations,
         "thresholds": len(PAPER_THRESHOLDS),
         "feature_sets": list(FEATURE_SETS),
-        "data_generation_s": round(data_s, 3),
+        "data_s": round(data_s, 3),
+        "data_fresh": bool(args.fresh_data),  # False: the segmented sets may come from the disk cache
         "vectorised_s": round(vec_s, 4),
         "vectorised_runs_s": [round(t, 4) for t in times],
         "loop_s": round(loop_s, 3),
         "speedup": round(loop_s / vec_s, 1),
+        "vectorised_cpu_s": round(vec_cpu, 4),
+        "loop_cpu_s": round(loop_cpu, 3),
+        "speedup_cpu": round(loop_cpu / vec_cpu, 1),
         "live_loop_s": None if live_s is None else round(live_s, 3),
         "speedup_vs_live_loop": None if live_s is None else round(live_s / vec_s, 1),
         "target_s": 2.0,
