@@ -22,9 +22,11 @@ closes the recorder with status ``aborted`` so the folder stays valid and resuma
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import threading
 import time
+from array import array
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -167,6 +169,21 @@ class NullUI:
     def close(self) -> None: ...
 
 
+def _int_or(value, default: int) -> int:
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return default
+
+
+def _float_or(value, default: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) else default
+
+
 def _contact_dict(c: Contact) -> dict[str, Any]:
     return {
         "index": int(c.index), "part": c.part, "pressure": float(c.pressure), "duration": float(c.duration),
@@ -267,12 +284,21 @@ class RunStats:
     face_ready_latency_s: list[float] = field(default_factory=list)
     #: seconds from taking that frame to the Decision being recorded (also for unchanged faces)
     decision_latency_s: list[float] = field(default_factory=list)
-    #: per frame, wall time after processing minus the frame's receive/emit time (realtime lag)
-    lag_s: list[float] = field(default_factory=list)
+    #: per frame tick (one sequence number), wall time when its first frame was taken minus its
+    #: receive/emit time (realtime lag); 8 bytes a tick, about 1.4 MB per hour at 50 Hz
+    lag_s: array = field(default_factory=lambda: array("d"))
     trials_completed: int = 0
     status: str = "running"
     abort_reason: str | None = None
     abort_signal: int | None = None
+
+    def tick_lag(self, t_receive) -> None:
+        try:
+            lag = time.time() - float(t_receive)
+        except (TypeError, ValueError):
+            return
+        if np.isfinite(lag):
+            self.lag_s.append(lag)
 
     @property
     def source_s(self) -> float:
@@ -283,7 +309,7 @@ class RunStats:
     def lag_summary(self) -> dict[str, float]:
         if not self.lag_s:
             return {}
-        lag = np.asarray(self.lag_s)
+        lag = np.frombuffer(self.lag_s, dtype=np.float64) if len(self.lag_s) else np.zeros(0)
         # backlog: lag still growing at the end means frames pile up faster than they are processed
         tail = lag[-max(1, len(lag) // 10):]
         return {"p50_ms": float(np.percentile(lag, 50) * 1e3), "p99_ms": float(np.percentile(lag, 99) * 1e3),
@@ -392,22 +418,26 @@ class SessionRunner:
                     rec.record(item)
                     continue
                 frame: SkinFrame = item
-                t, seq = float(frame.t), int(frame.seq)
                 st.frames += 1
+                rec.record(frame)  # as received, bad or not (the recorder flags bad ones)
+                try:
+                    contacts = self.sensation.update(frame)
+                except BadInputError as exc:
+                    # rejected (wrong length, NaN, time going backwards, ...): noted, and it moves no clock
+                    st.bad_frames += 1
+                    rec.record(BadFrame(part=str(frame.part), seq=_int_or(frame.seq, -1),
+                                        t=_float_or(frame.t, float("nan")), reason=str(exc)))
+                    continue
+                t, seq = float(frame.t), _int_or(frame.seq, seq)
+                if seq != st.last_seq:
+                    st.tick_lag(frame.t_receive)
                 st.last_seq = seq
                 if st.t_first is None:
                     st.t_first = t
                 st.t_last = t
-                rec.record(frame)
                 if trial is None and pending and (next_start_t is None or t >= next_start_t):
                     self._face_notes(t)
                     trial = self._start_trial(pending.pop(0), t, seq)
-                try:
-                    contacts = self.sensation.update(frame)
-                except BadInputError as exc:
-                    st.bad_frames += 1
-                    rec.record(BadFrame(part=frame.part, seq=seq, t=t, reason=str(exc)))
-                    contacts = []
                 decision = None
                 for contact in contacts:
                     st.contacts += 1
@@ -425,8 +455,6 @@ class SessionRunner:
                     self._end_trial(trial, decision, seq, t_take)
                     trial = None
                     next_start_t = t + self.protocol.inter_trial_pause_s
-                if frame.t_receive:
-                    st.lag_s.append(time.time() - frame.t_receive)
                 self.ui.tick(t)
         except BaseException as exc:
             status = "aborted"

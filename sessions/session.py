@@ -417,7 +417,7 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
         lag = st.lag_summary()
         if lag and outcome.realtime:
-            con.print(f"real-time lag (frame due -> processed): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
+            con.print(f"real-time lag (frame due -> taken by the pipeline, per 50 Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
                       f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
                       f"(frame period {1e3 / SKIN_RATE_HZ:.0f} ms)")
         files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
