@@ -19,13 +19,22 @@ ROOT = Path(__file__).resolve().parents[1]
 pylsl = pytest.importorskip("pylsl")
 
 
+def lsl_config() -> str:
+    """An lsl_api.cfg keeping discovery on this machine, IPv4 only (also makes a failed resolve
+    return after its timeout instead of ~5 s); liblsl reads LSLAPICFG once, at its first use."""
+    import tempfile
+
+    path = Path(tempfile.gettempdir()) / "touch-emotion-test-lsl_api.cfg"
+    path.write_text("[ports]\nIPv6 = disable\n[multicast]\nResolveScope = machine\n")
+    return str(path)
+
+
+os.environ.setdefault("LSLAPICFG", lsl_config())  # before this process first uses liblsl
+
+
 @pytest.fixture(scope="module")
-def lsl_env(tmp_path_factory):
-    """Discovery kept on this machine (liblsl reads LSLAPICFG at its first use)."""
-    cfg = tmp_path_factory.mktemp("lsl") / "lsl_api.cfg"
-    cfg.write_text("[ports]\nIPv6 = disable\n[multicast]\nResolveScope = machine\n")
-    os.environ.setdefault("LSLAPICFG", str(cfg))
-    return dict(os.environ, LSLAPICFG=str(cfg))
+def lsl_env():
+    return dict(os.environ)
 
 
 def _spawn(env, argv):

@@ -12,6 +12,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 pytest.importorskip("pylsl")
+from tests.test_lsl import lsl_config  # noqa: E402
+
+os.environ.setdefault("LSLAPICFG", lsl_config())
 
 
 def test_live_lsl_session_end_to_end(tmp_path):

@@ -303,7 +303,8 @@ class YarpSource:
         self.gaps = 0
         self.frames_lost = 0
         self._queue: queue.Queue[_Item] = queue.Queue(maxsize=int(4 * rate_hz) * len(self.ports) + 16)
-        self._deadline = time.monotonic() + connect_timeout
+        self.connect_timeout = connect_timeout
+        self._deadline = float("inf")  # set when iteration starts the readers
         cls = _BindingsReader if backend == "bindings" else _PythonReader
         self._readers = [cls(self, p) for p in self.ports]
         self._closed = threading.Event()
@@ -336,6 +337,7 @@ class YarpSource:
         if self._started:
             raise ConfigError("a live YARP source can be iterated only once")
         self._started = True
+        self._deadline = time.monotonic() + self.connect_timeout
         for r in self._readers:
             r.start()
         # per port: last (seq, t, t_receive), a local counter, and whether a drop happened since
