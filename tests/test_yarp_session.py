@@ -1,0 +1,55 @@
+"""End to end across two processes over REAL YARP: ``simulate-skin --yarp`` (official bindings,
+BufferedPortVector with envelopes) feeds a live session through the pure-Python ``yarp`` source."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sessions.yarp.testing import YarpServer, yarp_bin
+
+ROOT = Path(__file__).resolve().parents[1]
+PORT = "/icub/skin/left_arm_comp"
+
+
+def test_live_yarp_session_end_to_end(tmp_path):
+    from sessions.sources.yarp_source import bindings_available
+
+    ok, why = bindings_available()
+    if not ok or yarp_bin("yarpserver") is None:
+        print(f"SKIP real-YARP session test: official YARP not available ({why})")
+        pytest.skip(f"official YARP not available ({why})")
+    from recorder import SessionReader
+    from sessions import session as S
+    from sessions.protocol import Protocol
+    from sessions.sources.live import live_source_config, open_live_source
+
+    with YarpServer() as server:
+        pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", PORT, "--touch", "hard",
+                                "--duration", "60"], cwd=ROOT, env=server.env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            server.wait_registered(PORT)
+            cfg = {**live_source_config(f"yarp:{PORT}", yarp_server=server.address), "backend": "python"}
+            source = open_live_source(cfg)
+            protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
+                                inter_trial_pause_s=0.2, max_trial_s=15.0).resolved()
+            model, model_info = S.load_model(None)
+            session_id, session_dir = S.new_session_dir(tmp_path, "yarp01")
+            metadata = S.new_metadata(pseudonym="yarp01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
+                                      source=source, model_info=model_info, argv=["test"])
+            outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
+                                protocol=protocol, remaining=protocol.trials(), n_done=0, model=model,
+                                model_info=model_info, source=source, resumed=False, segment=0)
+        finally:
+            server.stop(pub)
+    assert outcome.status == "completed" and len(outcome.trials) == 2
+    meta = json.loads((session_dir / "session.json").read_text())
+    assert meta["source"]["kind"] == "yarp" and meta["source"]["ports"] == [PORT]
+    assert "pure-Python tcp carrier" in meta["source"]["description"]
+    seq, t, values = SessionReader(session_dir).frame_arrays("left_upper_arm")
+    assert len(t) >= 50 and values.shape[1] == 768 and values.max() > 20
+    # the sender's envelope: its frame numbers and 50 Hz times
+    assert (seq[1:] > seq[:-1]).all() and abs(float((t[-1] - t[0]) / (seq[-1] - seq[0])) - 0.02) < 0.002
+    assert any(tr["decided"] is not None for tr in outcome.trials)
