@@ -48,6 +48,6 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS) -> rrb.Blueprin
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, middle, right, column_shares=[2.2, 1.6, 1.2]),
-        rrb.TimePanel(timeline="session_time", state="collapsed"),
+        rrb.TimePanel(timeline="session_time", state="collapsed", play_state="following"),
         collapse_panels=True,
     )
