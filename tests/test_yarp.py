@@ -259,8 +259,13 @@ def test_simulate_skin_publishes_yarp_vector_ports(server):
     from sessions.sources.yarp_source import YarpSource
 
     ports = "/icubSim/skin/left_forearm_comp,/icubSim/skin/torso_comp"
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "YARP_CONFIG_HOME"}  # the server only from --yarp-server
+    env["YARP_IP"] = "127.0.0.1"
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", ports, "--touch", "soft",
-                             "--duration", "20"], cwd=Path(__file__).resolve().parents[1], env=server.env,
+                             "--yarp-server", server.address, "--duration", "20"],
+                            cwd=Path(__file__).resolve().parents[1], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         server.wait_registered("/icubSim/skin/torso_comp")

@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--lsl", metavar="NAME", help="publish one LSL stream of this name (type Tactile)")
     out.add_argument("--yarp", metavar="PORTS", help="publish YARP Vector ports, e.g. /icub/skin/left_arm_comp[,...] "
                      "(one per part; needs the official yarp bindings and a running yarpserver)")
+    parser.add_argument("--yarp-server", metavar="HOST:PORT", help="YARP name server (default: from yarp.conf)")
     parser.add_argument("--parts", help="skin parts for --lsl, comma-separated (default the whole upper body)")
     parser.add_argument("--touch", help="always play this touch (hard, soft, caress, pinch)")
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
@@ -69,19 +70,24 @@ def ticks(frames, parts):
 class _YarpOutlet:
     """One BufferedPortVector per part (official bindings), with an envelope (seq, time)."""
 
-    def __init__(self, spec: str) -> None:
-        from sessions.sources.yarp_source import bindings_available, resolve_ports
-        from sessions.yarp.ports import part_from_port
+    def __init__(self, spec: str, yarp_server: str | None = None) -> None:
         from perception.errors import ConfigError
+        from sessions.sources.yarp_source import bindings_available, resolve_ports
+        from sessions.yarp.client import query_port
+        from sessions.yarp.config import find_name_server
+        from sessions.yarp.ports import part_from_port
 
         ok, why = bindings_available()
         if not ok:
             raise ConfigError(f"--yarp needs the official YARP bindings ({why}); use --lsl instead")
+        # without a reachable name server YARP opens "anonymous" ports nobody can find: refuse
+        ns = find_name_server(yarp_server)
+        query_port("/root", ns)
         import yarp
 
         yarp.Network.init()
-        if not yarp.Network.checkNetwork(3.0):
-            raise ConfigError("no YARP name server reachable (start yarpserver; check 'yarp conf')")
+        if yarp_server:
+            yarp.Network.setNameServerContact(yarp.Contact(ns.host, ns.port))
         self.yarp = yarp
         self.ports = {}
         for name in resolve_ports(spec):
@@ -127,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.parts:
             raise ConfigError("--parts is for --lsl; with --yarp the ports name the parts")
-        outlet = _YarpOutlet(args.yarp)
+        outlet = _YarpOutlet(args.yarp, args.yarp_server)
         parts = outlet.parts
         where = f"YARP ports {args.yarp}"
     participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True)
