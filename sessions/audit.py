@@ -140,16 +140,18 @@ def _model_evidence(model, contacts: list[dict]) -> np.ndarray | None:
         return None
 
 
+class EventsUnreadable(Exception):
+    """The MCAP events could not be read (the audit then relies on the journal alone)."""
+
+
 def _events_in(reader, kind: str, t0: float, t1: float, s0: int, s1: int) -> list:
     """Events of one kind during a trial (by frame sequence when present, else by time)."""
     if reader is None or not hasattr(reader, "events"):
         return []
     try:
         events = list(reader.events(kinds=[kind], start=t0, end=t1))
-    except TypeError:
-        events = [e for e in reader.events() if type(e).__name__ == kind]
-    except Exception:  # an unreadable MCAP must not stop the audit of the journal
-        return []
+    except Exception as exc:  # an unreadable MCAP must not stop the audit of the journal
+        raise EventsUnreadable(f"{type(exc).__name__}: {exc}") from None
     out = []
     for e in events:
         seq = getattr(e, "seq", None) if kind == "BadFrame" else getattr(e, "seq_after", None)
@@ -200,8 +202,13 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
             a.causes.append(Cause("truncated_contact",
                                   f"contact {c.get('index')} was cut at the maximum contact length "
                                   f"(duration {c.get('duration', float('nan')):.2f} s is a lower bound)"))
-    bad = _events_in(reader, "BadFrame", a.t_start, a.t_end, a.frame_start, a.frame_end)
-    gaps = _events_in(reader, "StreamGap", a.t_start, a.t_end, a.frame_start, a.frame_end)
+    try:
+        bad = _events_in(reader, "BadFrame", a.t_start, a.t_end, a.frame_start, a.frame_end)
+        gaps = _events_in(reader, "StreamGap", a.t_start, a.t_end, a.frame_start, a.frame_end)
+    except EventsUnreadable as exc:
+        bad, gaps = [], []
+        a.causes.append(Cause("events_unreadable", f"bad frames and stream gaps unknown: the MCAP could not be "
+                                                   f"read ({exc})"))
     a.bad_frames, a.stream_gaps = len(bad), int(sum(getattr(g, "missing", 0) for g in gaps))
     if bad:
         reasons = sorted({getattr(b, "reason", "?") for b in bad})

@@ -156,7 +156,7 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
 
 
 def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
-                  formats: Sequence[str], model=None) -> list[str]:
+                  formats: Sequence[str], model=None, plots_enabled: bool = True) -> list[str]:
     """Write one summary in the requested formats into ``out``; returns the files written."""
     written: list[Path] = []
     if "json" in formats:
@@ -170,7 +170,7 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
         written.append(write_csv(out / "sessions.csv", [{k: v for k, v in s.items() if not isinstance(v, (dict, list))}
                                                        for s in sessions]))
     if "md" in formats or "html" in formats:
-        rep = build_report(title, summary, records, sessions, model)
+        rep = build_report(title, summary, records, sessions, model, plots_enabled)
         if "md" in formats:
             written.append(write_markdown(out / "report.md", rep))
         if "html" in formats:
@@ -199,7 +199,8 @@ class SessionExport:
     seconds: float
 
 
-def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = FORMATS) -> SessionExport:
+def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = FORMATS,
+               plots_enabled: bool = True) -> SessionExport:
     """Export one session into ``out_dir`` (created); safe to run in a worker process."""
     t0 = time.perf_counter()
     s = load_session(path, with_reader=False)
@@ -207,8 +208,8 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     info = session_info(s)
     records = [dict(r, status=s.status) for r in s.trials]
     summary = summarise(records)
-    model = load_model_for(s) if ("md" in formats or "html" in formats) else None
-    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model)
+    model = load_model_for(s) if plots_enabled and ("md" in formats or "html" in formats) else None
+    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled)
     if "parquet" in formats:
         root = out.parent / "parquet"
         files.append(str(write_parquet(root / "trials" / f"{out.name}.parquet", trials_table(records, s.status))))
@@ -237,14 +238,20 @@ def default_workers(n_sessions: int) -> int:
     return max(1, min(n_sessions, os.cpu_count() or 1))
 
 
+PLOTS = ("all", "pooled", "none")
+
+
 def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Sequence[str] = FORMATS,
-                    workers: int | None = None, pooled: bool | None = None) -> dict[str, Any]:
+                    workers: int | None = None, pooled: bool | None = None, plots: str = "all") -> dict[str, Any]:
     """Export many sessions (in parallel over ``workers`` processes) plus a pooled summary.
 
     Every path is checked before any work starts (a bad one stops the export with a one-line
-    error). ``pooled`` defaults to True when there is more than one session. Returns the
-    manifest written to ``<out>/manifest.json``.
+    error). ``pooled`` defaults to True when there is more than one session. ``plots``: PNG plots
+    in every report (``all``), only in the pooled one (``pooled``; plotting dominates the time
+    per session) or ``none``. Returns the manifest written to ``<out>/manifest.json``.
     """
+    if plots not in PLOTS:
+        raise ConfigError(f"plots must be one of {', '.join(PLOTS)}, not {plots!r}")
     t0 = time.perf_counter()
     dirs = [check_session_dir(p).resolve() for p in paths]
     if not dirs:
@@ -256,7 +263,7 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
     out.mkdir(parents=True, exist_ok=True)
     names = _unique_names(dirs)
     workers = default_workers(len(dirs)) if workers is None else max(1, int(workers))
-    jobs = [(d, out / n, tuple(formats)) for d, n in zip(dirs, names)]
+    jobs = [(d, out / n, tuple(formats), plots == "all") for d, n in zip(dirs, names)]
     if workers == 1 or len(dirs) == 1:
         results = [export_one(*j) for j in jobs]
     else:
@@ -264,12 +271,15 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
 
         # forkserver: workers do not inherit the parent's threads (Rerun, BLAS) the way fork would
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["sessions.export"])
+        # preloaded once in the server, so each worker starts with them imported
+        ctx.set_forkserver_preload(["sessions.export", "matplotlib.figure", "matplotlib.backends.backend_agg",
+                                    "pyarrow.parquet", "scipy.stats", "recorder.reader"])
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futures = [pool.submit(export_one, *j) for j in jobs]
             results = [f.result() for f in futures]
     pooled = len(dirs) > 1 if pooled is None else pooled
-    manifest: dict[str, Any] = {"out": str(out), "formats": list(formats), "workers": workers, "sessions": []}
+    manifest: dict[str, Any] = {"out": str(out), "formats": list(formats), "workers": workers, "plots": plots,
+                                "sessions": []}
     for r, n in zip(results, names):
         manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "path", "participant", "status",
                                                                   "complete", "trials_in_journal")},
@@ -278,7 +288,8 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         records = [rec for r in results for rec in r.records]
         summary = summarise(records)
         manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(results)} sessions", summary,
-                                           records, [r.info for r in results], formats)
+                                           records, [r.info for r in results], formats,
+                                           plots_enabled=plots != "none")
     manifest["seconds"] = time.perf_counter() - t0
     write_json(out / "manifest.json", manifest)
     return manifest

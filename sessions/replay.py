@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, SKIN_PART_SIZES, TOUCH_CLASSES
-from perception.errors import BadInputError, ConfigError, ModelFileError
+from perception.errors import BadInputError, ConfigError, ModelFileError, TouchEmotionError
 
 from .reports.source import SessionData, load_session
 
@@ -138,15 +138,21 @@ def segment_frames(s: SessionData) -> tuple[list[EmittedContact], int, int]:
     sensation = sensation_for(s)
     out: list[EmittedContact] = []
     n, bad = 0, 0
-    for frame in reader.frames():
-        n += 1
-        try:
-            contacts = sensation.update(frame)
-        except BadInputError:
-            bad += 1  # the live run recorded a BadFrame and went on; so do we
-            continue
-        for c in contacts:
-            out.append(EmittedContact(c, int(frame.seq), float(frame.t)))
+    try:
+        for frame in reader.frames():
+            n += 1
+            try:
+                contacts = sensation.update(frame)
+            except BadInputError:
+                bad += 1  # the live run recorded a BadFrame and went on; so do we
+                continue
+            for c in contacts:
+                out.append(EmittedContact(c, int(frame.seq), float(frame.t)))
+    except TouchEmotionError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # a recording this reader cannot decode
+        raise BadInputError(f"{s.path}: cannot read the recorded frames after {n} frame(s) "
+                            f"({type(exc).__name__}: {exc})") from None
     if n == 0:
         raise BadInputError(f"{s.path}: the recording holds no skin frames to replay")
     return out, n, bad
@@ -303,8 +309,19 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    ended: dict[str, dict[str, int]] = {}
+    for r in records:
+        ended.setdefault(f"{r['threshold']:g}", {}).setdefault(r["ended_by"], 0)
+        ended[f"{r['threshold']:g}"][r["ended_by"]] += 1
+    manifest["ended_by"] = ended
+    notes = list(s.notes)
+    for th, counts in ended.items():
+        if counts.get("evidence_exhausted"):
+            notes.append(f"replay at {th}: {counts['evidence_exhausted']} trial(s) ran out of recorded contacts "
+                         "before crossing the threshold (the live trial would have needed more touches); they "
+                         "count as undecided")
     info = {"session_id": sid, "path": str(src), "participant": s.participant, "status": s.status,
-            "complete": s.complete, "trials_in_journal": len(s.trials), "notes": list(s.notes),
+            "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
             "replay": True}
     summary = summarise(records)
     files = write_outputs(out_dir, f"Replay of session {s.session_id}", summary, records, [info], formats, model)

@@ -16,6 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, metavar="N",
                         help="processes for many sessions (default: one per core)")
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
+    parser.add_argument("--plots", choices=("all", "pooled", "none"), default="all",
+                        help="PNG plots in every report, only the pooled one, or none (default all)")
 
 
 def run(args) -> int:
@@ -34,7 +36,7 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
     manifest = export_sessions(args.sessions, out, parse_formats(args.format), workers=args.workers,
-                               pooled=False if args.no_pooled else None)
+                               pooled=False if args.no_pooled else None, plots=args.plots)
     for s in manifest["sessions"]:
         mark = "" if s["complete"] else f"  [{s['status'].upper()}: exported with the trials it holds]"
         print(f"{s['session_id']}: {s['trials_in_journal']} trials -> {out / s['folder']}{mark}")

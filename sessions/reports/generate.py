@@ -69,11 +69,8 @@ def trial_ends(trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: in
 
 def write_session(session_dir: str | Path, trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: int = 0,
                   participant: str = "P01", status: str = "completed", stop_after: int | None = None) -> Path:
-    """Record a constructed session into ``session_dir`` through the recorder.
-
-    ``stop_after`` trials, with ``status="interrupted"``, leaves the folder as a killed recorder
-    would (no close); otherwise the session is closed with ``status``.
-    """
+    """Record a constructed session (no skin frames) into ``session_dir`` through the recorder,
+    closed with ``status`` after all trials or the first ``stop_after``."""
     from recorder import SessionRecorder
 
     d = Path(session_dir)
@@ -84,16 +81,11 @@ def write_session(session_dir: str | Path, trials_per_touch: int = 20, threshold
     pairs = trial_ends(trials_per_touch, thresholds, seed, session_id=sid)
     if stop_after is not None:
         pairs = pairs[:stop_after]
-    rec = SessionRecorder(d, meta)
+    rec = SessionRecorder(d, meta, session_id=sid, parts=("left_forearm",), fsync=False)
     rec.record(SessionStart(session_id=sid, t_wall=time.time(), metadata=meta))
     for start, end in pairs:
         rec.record(start)
         rec.record(end)
-    if status == "interrupted":
-        rec_abandon = getattr(rec, "abandon", None)
-        if rec_abandon:
-            rec_abandon()
-        return d
     rec.record(SessionEnd(t=pairs[-1][1].t if pairs else 0.0, t_wall=time.time(), status=status,
                           trials_completed=len(pairs)))
     rec.close(status)

@@ -92,25 +92,24 @@ def decision_time_png(thresholds: np.ndarray, instructed: np.ndarray, forced: np
                   label=[f"θ={t:g}" for t in ths])
         ax_c.legend(fontsize=7)
         ax_c.xaxis.get_major_locator().set_params(integer=True)
-        data, labels, colours = [], [], []
+        # seconds per class and threshold as jittered points with the median marked (a strip
+        # plot: cheaper to draw than box plots and shows every trial of a small session)
+        rng = np.random.default_rng(0)
+        labels, pos = [], 0
         for t in ths:
             for k, cls in enumerate(TOUCH_CLASSES):
                 x = seconds[dec & (thresholds == t) & (instructed == k)]
                 if len(x):
-                    data.append(x)
+                    ax_s.scatter(pos + rng.uniform(-0.25, 0.25, len(x)), x, s=8, color=CLASS_COLOURS[cls], alpha=0.6)
+                    ax_s.plot([pos - 0.35, pos + 0.35], [np.median(x)] * 2, color="black", linewidth=1.5)
                     labels.append(f"{cls}\n{t:g}")
-                    colours.append(CLASS_COLOURS[cls])
-        if data:
-            bp = ax_s.boxplot(data, patch_artist=True)
-            ax_s.set_xticks(range(1, len(labels) + 1), labels, fontsize=6)
-            for patch, c in zip(bp["boxes"], colours):
-                patch.set_facecolor(c)
-                patch.set_alpha(0.5)
+                    pos += 1
+        ax_s.set_xticks(range(len(labels)), labels, fontsize=6)
     ax_c.set_xlabel("contacts to decision")
     ax_c.set_ylabel("trials")
     ax_s.set_ylabel("seconds to decision")
     ax_c.set_title("Decision time (contacts)", fontsize=9)
-    ax_s.set_title("Decision time (s) per class and threshold", fontsize=9)
+    ax_s.set_title("Decision time (s) per class and threshold (bar: median)", fontsize=9)
     return _png(fig)
 
 
