@@ -108,21 +108,11 @@ def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
 
 
 def read_journal(session_dir: Path) -> list[dict[str, Any]]:
-    """Completed trials from ``trials.jsonl`` (a torn last line from a crash is ignored)."""
-    path = Path(session_dir) / JOURNAL
-    if not path.exists():
-        return []
-    out = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
-                break  # a line cut by a crash: everything before it is intact
-    return out
+    """Completed trials from ``trials.jsonl`` (the recorder's reader: a line cut by a crash is skipped)."""
+    from recorder.journal import read_journal as _read
+
+    trials, _bad = _read(Path(session_dir) / JOURNAL)
+    return trials
 
 
 def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
