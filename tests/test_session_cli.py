@@ -103,6 +103,7 @@ def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_displa
     (["--seed"], "expected one argument"),
     (["--seed", "1.5"], "--seed must be an integer"),
     (["--max-trial-s", "0"], "time cap"),
+    (["--participant-seed", "-3"], "--participant-seed must be >= 0"),
 ])
 def test_bad_options_are_one_line_errors(tmp_path, args, pattern):
     r = cli("run", "--out", tmp_path / "rec", *args)

@@ -42,6 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--mapping", default=None, metavar="FILE", help="touch -> emotion mapping JSON file")
     s = p.add_argument_group("simulated participant")
     s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
+    s.add_argument("--participant-seed", default=None, metavar="S",
+                   help="seed of the simulated participant (how hard / how long they touch, their choices); "
+                        "default: derived from --seed")
     s.add_argument("--wrong-rate", default="0", metavar="P",
                    help="probability that a simulated touch is not the instructed one (default 0)")
     s.add_argument("--parts", default=None, metavar="LIST",
@@ -119,7 +122,14 @@ def run(args) -> int:
     protocol = build_protocol(args).resolved()  # a drawn seed is recorded like a given one
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
     model, model_info = S.load_model(args.model)
-    src_cfg = S.source_config(args.source, participant_seed=S.derive_participant_seed(protocol.seed),
+    participant_seed = _number(args.participant_seed, "--participant-seed", int)
+    if participant_seed is not None and participant_seed < 0:
+        from perception.errors import ConfigError
+
+        raise ConfigError("--participant-seed must be >= 0")
+    if participant_seed is None:
+        participant_seed = S.derive_participant_seed(protocol.seed)
+    src_cfg = S.source_config(args.source, participant_seed=participant_seed,
                               realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts))
     viewer = args.viewer
     if viewer and not display_available():
