@@ -83,12 +83,9 @@ class _YarpOutlet:
         # without a reachable name server YARP opens "anonymous" ports nobody can find: refuse
         ns = find_name_server(yarp_server)
         query_port("/root", ns)
-        import yarp
+        from sessions.yarp.bindings import init_bindings
 
-        yarp.Network.init()
-        if yarp_server:
-            yarp.Network.setNameServerContact(yarp.Contact(ns.host, ns.port))
-        self.yarp = yarp
+        self.yarp = yarp = init_bindings(yarp_server)
         self.ports = {}
         for name in resolve_ports(spec):
             port = yarp.BufferedPortVector()
@@ -124,6 +121,12 @@ def run(args: argparse.Namespace) -> int:
     from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
 
     plan = _plan(args)
+    import signal
+
+    def _terminate(*_):  # SIGTERM ends the stream like Ctrl-C: ports closed (and unregistered) cleanly
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     if args.lsl:
         from sessions.sources.lsl_source import SkinOutlet
 

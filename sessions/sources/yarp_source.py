@@ -39,7 +39,7 @@ from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
-from sessions.yarp.config import NameServer, find_name_server, parse_host_port
+from sessions.yarp.config import NameServer, find_name_server
 from sessions.yarp.ports import part_from_port, skin_port
 
 _instance = itertools.count()
@@ -286,12 +286,9 @@ class YarpSource:
         self.backend = backend
         self.name_server: NameServer = find_name_server(yarp_server)
         if backend == "bindings":
-            import yarp
+            from sessions.yarp.bindings import init_bindings
 
-            yarp.Network.init()
-            if yarp_server:  # the bindings read yarp.conf by themselves; point them at the given server
-                ns = parse_host_port(yarp_server)
-                yarp.Network.setNameServerContact(yarp.Contact(ns.host, ns.port))
+            init_bindings(yarp_server)  # the bindings read yarp.conf by themselves unless told otherwise
         self.rate_hz = float(rate_hz)
         self.read_timeout = read_timeout
         self.reconnect_initial, self.reconnect_max = reconnect_initial, reconnect_max

@@ -1,0 +1,34 @@
+"""Starting the official YARP bindings against a given name server without touching the user's
+YARP configuration.
+
+``yarp.Network.setNameServerContact`` writes ``yarp_namespace.conf`` and a ``<namespace>.conf``
+into the YARP config folder (``~/.config/yarp`` by default), which would change which name server
+every later YARP program on the machine uses. With an explicit ``host:port`` we therefore point
+``YARP_CONFIG_HOME`` of this process at a private temporary folder first (removed at exit).
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from .config import parse_host_port
+
+
+def init_bindings(yarp_server: str | None = None):
+    """``import yarp``, ``Network.init()`` and, with ``yarp_server`` ("host:port"), use that name server."""
+    import yarp
+
+    if yarp_server:
+        ns = parse_host_port(yarp_server)
+        home = Path(tempfile.mkdtemp(prefix="touch-emotion-yarp-"))
+        atexit.register(shutil.rmtree, home, True)
+        (home / "yarp.conf").write_text(f"{ns.host} {ns.port} yarp\n")
+        os.environ["YARP_CONFIG_HOME"] = str(home)
+        yarp.Network.init()
+        yarp.Network.setNameServerContact(yarp.Contact(ns.host, ns.port))
+    else:
+        yarp.Network.init()
+    return yarp
