@@ -52,6 +52,7 @@ def test_round_trip_keeps_frames_times_segments(tmp_path, save):
     np.testing.assert_array_equal(back.seq, np.arange(50))
     assert back.labels == ("hard", "soft") and [s.trial for s in back.segments] == [1, 2]
     assert back.metadata == {"sensor": "test"}
+    assert back.taxel_positions.shape == (768, 2)  # the iCub part's layout
     frames, t = back.segment_frames(back.segments[0])
     assert len(frames) == 10 and frames[:, 24:30].min() >= 20
 
@@ -65,6 +66,7 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
                 segment_label=np.array(["pinch"]))
     rec = load_recording(path)
     assert rec.part is None and rec.positions.shape == (16, 2) and rec.full_scale == 1023.0
+    np.testing.assert_array_equal(rec.taxel_positions, pos.astype(np.float32))
     assert rec.frames.max() == pytest.approx(255.0)
     assert rec.segments == (Segment(0.02, 0.04, "pinch", -1),)
     with pytest.raises(ConfigError, match="needs a part"):

@@ -86,6 +86,17 @@ class LabelledRecording:
         return int(self.frames.shape[1])
 
     @property
+    def taxel_positions(self) -> np.ndarray | None:
+        """``(n, 2)`` taxel positions: the file's ``positions``, else the iCub part's layout, else None."""
+        if self.positions is not None:
+            return self.positions
+        if self.part is not None:
+            from perception.layout import taxel_layout
+
+            return taxel_layout(self.part).positions
+        return None
+
+    @property
     def labels(self) -> tuple[str, ...]:
         """Segment labels in segment order."""
         return tuple(s.label for s in self.segments)
