@@ -7,9 +7,14 @@ each part are in tabs behind the body map.
 """
 from __future__ import annotations
 
+from typing import Any
+
 import rerun.blueprint as rrb
+import rerun.blueprint.encodings as rrbe
 
 from perception.constants import UPPER_BODY_PARTS
+
+from . import style
 
 _TIMELINES = ("session_time", "frame", "wall_time", "trial", "contact")
 
@@ -20,34 +25,43 @@ def _history_ranges() -> list[rrb.VisibleTimeRange]:
                                  end=rrb.TimeRangeBoundary.cursor_relative()) for tl in _TIMELINES]
 
 
-def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS) -> rrb.Blueprint:
-    """The reviewer layout for a session recording the skin ``parts``."""
-    skin = rrb.Spatial2DView(name="Skin (taxel heat map)", origin="/skin",
-                             contents=["+ /skin/**", "- /skin/*/raw", "- /skin/*/bad_frames",
-                                       "- /skin/*/activation"])
+def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = None) -> rrb.Blueprint:
+    """The reviewer layout for a session recording the skin ``parts`` (``model`` sizes the feature space)."""
+    (x0, x1), (y0, y1) = style.body_map_bounds(parts)
+    skin = rrb.Spatial2DView(name="Skin (taxel heat map, contacts)", origin="/skin",
+                             contents=["+ /skin/**"] + [f"- /skin/{p}/raw" for p in parts],
+                             visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1]))
     raw_tabs = [rrb.TensorView(name=f"raw {p}", origin=f"/skin/{p}/raw") for p in parts]
     left = rrb.Vertical(
         rrb.Tabs(skin, *raw_tabs, active_tab=0),
-        rrb.TimeSeriesView(name="Activation (peak, 0..1)", origin="/skin", contents=["+ /skin/*/activation"],
+        rrb.TimeSeriesView(name="Activation (peak taxel, 0..1)", origin="/skin",
+                           contents=[f"+ /skin/{p}/activation" for p in parts],
                            axis_y=rrb.ScalarAxis(range=(0.0, 1.0)), plot_legend=rrb.Corner2D.LeftTop),
         row_shares=[3, 1],
     )
+    pmax, dmax, scale = style.feature_extent(model)
+    feature_bounds = rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
+                                        y_range=[-1.1 * dmax, 0.16 * dmax])
     middle = rrb.Vertical(
-        rrb.Spatial2DView(name="Feature space: pressure x duration", origin="/perception/feature_space",
-                          time_ranges=_history_ranges()),
-        rrb.TimeSeriesView(name="Posterior", origin="/perception/posterior",
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0)), plot_legend=rrb.Corner2D.LeftTop),
-        rrb.BarChartView(name="Posterior now (hard, soft, caress, pinch)", origin="/perception/posterior_bar"),
+        rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
+                          time_ranges=_history_ranges(), visual_bounds=feature_bounds),
+        rrb.TimeSeriesView(name="Posterior per class", origin="/perception/posterior",
+                           axis_y=rrb.ScalarAxis(range=(0.0, 1.02)), plot_legend=rrb.Corner2D.LeftTop),
+        rrb.BarChartView(name="Posterior now (0 hard, 1 soft, 2 caress, 3 pinch)", origin="/perception/posterior_bar"),
         row_shares=[3, 2, 1.4],
     )
+    log_columns = rrb.TextLogColumns(text_log_columns=[
+        rrbe.TextLogColumn(rrbe.TextLogColumnKind.LogLevel), rrbe.TextLogColumn(rrbe.TextLogColumnKind.Body)])
     right = rrb.Vertical(
-        rrb.Spatial2DView(name="Face", origin="/environment/face"),
-        rrb.TextLogView(name="Log: decisions, trials, notes", origin="/",
-                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"]),
+        rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
+        rrb.TextLogView(name="Log: decisions, trials, notes, warnings", origin="/",
+                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**"] +
+                                 [f"+ /skin/{p}/bad_frames" for p in parts],
+                        columns=log_columns),
         row_shares=[1, 2],
     )
     return rrb.Blueprint(
-        rrb.Horizontal(left, middle, right, column_shares=[2.2, 1.6, 1.2]),
+        rrb.Horizontal(left, middle, right, column_shares=[2.2, 1.6, 1.3]),
         rrb.TimePanel(timeline="session_time", state="collapsed", play_state="following"),
         collapse_panels=True,
     )

@@ -51,10 +51,9 @@ from .blocks import FrameBlock
 from .schemas import jsonable
 
 APPLICATION_ID = "touch_emotion"
-#: Feature-space extent (pressure, duration s) drawn when there is no model to size it from.
-_DEFAULT_FEATURE_RANGE = (1.0, 2.0)
 
 Times = tuple[tuple[str, str, float], ...]
+_BAR_COLOR = (170, 170, 190)
 
 
 def safe_name(s: Any) -> str:
@@ -210,20 +209,13 @@ class RerunSink:
             try:
                 feats = tuple(model.features)
                 classes = tuple(model.classes)
-                means = np.asarray(model.means_, dtype=float)
-                covs = np.asarray(model.covariances_, dtype=float)
+                means = np.asarray(model.means_, dtype=float).reshape(len(classes), len(feats))
+                covs = np.asarray(model.covariances_, dtype=float).reshape(len(classes), len(feats), len(feats))
             except (AttributeError, TypeError, ValueError):
                 means = None
         pi = feats.index("pressure") if "pressure" in feats else None
         di = feats.index("duration") if "duration" in feats else None
-        pmax, dmax = _DEFAULT_FEATURE_RANGE
-        if means is not None:
-            sd = np.sqrt(np.maximum(np.einsum("kii->ki", covs.reshape(len(means), len(feats), len(feats))), 0))
-            if pi is not None:
-                pmax = max(0.2, float(np.max(means[:, pi] + 2.5 * sd[:, pi])))
-            if di is not None:
-                dmax = max(0.2, float(np.max(means[:, di] + 2.5 * sd[:, di])))
-        scale = dmax / pmax
+        pmax, dmax, scale = style.feature_extent(model if means is not None else None)
         self._feature_scale = scale
         root = "/perception/feature_space"
 
@@ -342,7 +334,7 @@ class RerunSink:
         for cls in TOUCH_CLASSES:
             self._log(f"/perception/posterior/{cls}", times, rr.Scalars(1.0 / k))
         self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
-        self._log("/perception/posterior_bar", times, rr.BarChart(np.full(k, 1.0 / k)))
+        self._log("/perception/posterior_bar", times, rr.BarChart(np.full(k, 1.0 / k), color=_BAR_COLOR))
 
     def posterior(self, u: PosteriorUpdate, times: Times, threshold: float | None) -> None:
         post = np.asarray(u.posterior, dtype=float).reshape(-1)
@@ -350,7 +342,7 @@ class RerunSink:
             self._log(f"/perception/posterior/{cls}", times, rr.Scalars(float(p)))
         if threshold is not None:
             self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
-        self._log("/perception/posterior_bar", times, rr.BarChart(post))
+        self._log("/perception/posterior_bar", times, rr.BarChart(post, color=_BAR_COLOR))
 
     def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None) -> None:
         if d.touch is None:
@@ -378,6 +370,8 @@ class RerunSink:
                                                       instructed=e.instructed or "none",
                                                       threshold=float(e.threshold)))
         self.trial_prior(times, e.threshold)
+        for part in self._drawn_parts:  # contact markers show the current trial's contacts only
+            self._log(f"/skin/{part}/contact", times, rr.Clear(recursive=False))
 
     def trial_end(self, e: TrialEnd, times: Times) -> None:
         outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"

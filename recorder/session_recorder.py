@@ -161,7 +161,7 @@ class SessionRecorder:
                                  attach, chunk_size=mcap_chunk_size)
             name = str(self.metadata.get("pseudonym") or self.metadata.get("participant") or "")
             self.rerun = RerunSink(rrd, self.session_id, parts, self.metadata, model=model,
-                                   blueprint=default_blueprint(parts), viewer=viewer,
+                                   blueprint=default_blueprint(parts, model), viewer=viewer,
                                    recording_name=f"{name} {self.session_id}".strip() +
                                    (f" (resume {self.segment})" if self.segment else ""))
             self.journal = TrialJournal(self.folder / F.JOURNAL)

@@ -50,3 +50,46 @@ BODY_MAP_OFFSETS: dict[str, tuple[float, float]] = {
     "left_forearm": (130.0, 191.0),
     "left_hand": (160.0, 278.0),
 }
+
+#: Feature-space extent (pressure, duration s) drawn when there is no model to size it from.
+DEFAULT_FEATURE_RANGE = (1.0, 2.0)
+
+
+def feature_extent(model) -> tuple[float, float, float]:
+    """``(pressure max, duration max s, x scale)`` of the feature-space drawing.
+
+    The extent covers every class Gaussian of ``model`` to 2.5 sd (duck-typed ``features``,
+    ``means_``, ``covariances_``; None -> DEFAULT_FEATURE_RANGE). Pressure is drawn multiplied by
+    the scale so that both axes have the same length on screen.
+    """
+    pmax, dmax = DEFAULT_FEATURE_RANGE
+    try:
+        feats = tuple(model.features)
+        means = np.asarray(model.means_, dtype=float).reshape(-1, len(feats))
+        covs = np.asarray(model.covariances_, dtype=float).reshape(len(means), len(feats), len(feats))
+        sd = np.sqrt(np.maximum(np.einsum("kii->ki", covs), 0))
+        if "pressure" in feats:
+            i = feats.index("pressure")
+            pmax = max(0.2, float(np.max(means[:, i] + 2.5 * sd[:, i])))
+        if "duration" in feats:
+            i = feats.index("duration")
+            dmax = max(0.2, float(np.max(means[:, i] + 2.5 * sd[:, i])))
+    except (AttributeError, TypeError, ValueError):
+        pass
+    return pmax, dmax, dmax / pmax
+
+
+def body_map_bounds(parts) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Screen x and y ranges that frame the drawn ``parts`` (with room for the labels)."""
+    from perception.layout import taxel_layout
+
+    xs, ys = [], []
+    for part in parts:
+        lay = taxel_layout(part)
+        ox, oy = BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
+        pos = lay.positions[lay.taxel]
+        xs += [float(pos[:, 0].min()) + ox, float(pos[:, 0].max()) + ox]
+        ys += [-float(pos[:, 1].max()) + oy - 22.0, -float(pos[:, 1].min()) + oy]
+    if not xs:
+        return (-250.0, 250.0), (-30.0, 300.0)
+    return (min(xs) - 12.0, max(xs) + 12.0), (min(ys) - 6.0, max(ys) + 12.0)
