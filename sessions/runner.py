@@ -11,6 +11,11 @@ happens. The live protocol is the paper's (III-B):
 - a trial that reaches the contact cap (``Protocol.max_contacts``) or the time cap
   (``Protocol.max_trial_s`` of source time) ends forced/undecided and is recorded as such.
 
+Within one frame, perception and action are computed first (sensation, likelihood, belief,
+decision, emotion) and a changed face is handed at once to the robot's face sink (``FaceRelay``,
+non-blocking); then the frame's events are recorded in causal order (contact, posterior update,
+decision, face change, trial end), so the robot's face never waits for the recorder.
+
 Contacts are counted for a trial only when they start and end inside it; contacts during the
 inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
 sensation rejects becomes a ``BadFrame`` event and the session goes on.
@@ -280,7 +285,8 @@ class RunStats:
     last_seq: int = -1
     #: seconds from taking the frame that ended a deciding contact to the face event being recorded
     face_latency_s: list[float] = field(default_factory=list)
-    #: seconds from taking that frame to the FaceChange being computed (before it is recorded)
+    #: seconds from taking that frame to the FaceChange being computed and handed to the robot's face
+    #: sink (before any event of the frame is recorded)
     face_ready_latency_s: list[float] = field(default_factory=list)
     #: seconds from taking that frame to the Decision being recorded (also for unchanged faces)
     decision_latency_s: list[float] = field(default_factory=list)
@@ -438,21 +444,28 @@ class SessionRunner:
                 if trial is None and pending and (next_start_t is None or t >= next_start_t):
                     self._face_notes(t)
                     trial = self._start_trial(pending.pop(0), t, seq)
+                # perceive and act first (pure computation, well under a millisecond), so the robot's
+                # face is commanded before the recorder spends its time; then record in causal order
+                observed: list[tuple[Contact, PosteriorUpdate | None]] = []
                 decision = None
                 for contact in contacts:
                     st.contacts += 1
-                    rec.record(contact)
-                    if trial is None or trial.decision is not None or contact.t_start < trial.t_start:
-                        continue  # a touch finished during the pause, or begun before this trial
+                    if (trial is None or decision is not None or trial.decision is not None
+                            or contact.t_start < trial.t_start):
+                        observed.append((contact, None))  # finished in the pause, or begun before the trial
+                        continue
                     update, decision = trial.observe(contact, self._log_likelihood(contact))
-                    rec.record(update)
-                    self.ui.posterior(update)
-                    if decision is not None:
-                        break
+                    observed.append((contact, update))
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
+                face = self._act(decision, t_take) if decision is not None else None
+                for contact, update in observed:
+                    rec.record(contact)
+                    if update is not None:
+                        rec.record(update)
+                        self.ui.posterior(update)
                 if decision is not None:
-                    self._end_trial(trial, decision, seq, t_take)
+                    self._end_trial(trial, decision, face, seq, t_take)
                     trial = None
                     next_start_t = t + self.protocol.inter_trial_pause_s
                 self.ui.tick(t)
@@ -482,19 +495,24 @@ class SessionRunner:
         self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
         return trial
 
-    def _end_trial(self, trial: Trial, decision: Decision, seq: int, t_take: float) -> None:
+    def _act(self, decision: Decision, t_take: float) -> FaceChange | None:
+        """The action layer: the decision selects the emotion; a changed face goes to the robot at once."""
+        if decision.forced:
+            return None  # undecided: the face stays as it is
+        face = self.controller.on_decision(decision, decision.t)
+        if face is not None:
+            self._show(face)
+            self.stats.face_ready_latency_s.append(time.perf_counter() - t_take)
+        return face
+
+    def _end_trial(self, trial: Trial, decision: Decision, face: FaceChange | None, seq: int, t_take: float) -> None:
         rec = self.recorder
         rec.record(decision)
         self.stats.decision_latency_s.append(time.perf_counter() - t_take)
-        face: FaceChange | None = None
-        if not decision.forced:
-            face = self.controller.on_decision(decision, decision.t)
-            if face is not None:
-                self.stats.face_ready_latency_s.append(time.perf_counter() - t_take)
-                self._show(face)
-                rec.record(face)
-                self.stats.face_latency_s.append(time.perf_counter() - t_take)
-                self.ui.face(face.emotion)
+        if face is not None:
+            rec.record(face)
+            self.stats.face_latency_s.append(time.perf_counter() - t_take)
+            self.ui.face(face.emotion)
         end = trial.end(self.controller.emotion, seq)
         rec.record(end)
         self.stats.trials_completed += 1
