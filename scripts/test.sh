@@ -7,13 +7,25 @@ PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
 
-# Real YARP 3.5.0 (../shared/wheels) for the live-source tests; they skip with a reason where absent.
+# System packages the real-component tests use; each test skips with its reason where one is absent.
+#   libace-7.0.8         runtime of the real YARP 3.5.0 build in ../shared/wheels (live-source tests)
+#   chromium             headless browser that opens the exported HTML report
+#   mesa-vulkan-drivers  software Vulkan for the headless Rerun viewer screenshot
+APT_NEEDED=()
+for pkg in libace-7.0.8 chromium mesa-vulkan-drivers; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || APT_NEEDED+=("$pkg")
+done
+if [ "${#APT_NEEDED[@]}" -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  echo "installing system packages: ${APT_NEEDED[*]}" >&2
+  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${APT_NEEDED[@]}" >/dev/null; } \
+    || echo "warning: could not install ${APT_NEEDED[*]}; the tests that need them will skip" >&2
+fi
+
+# Real YARP 3.5.0 (official build, Python bindings and tools) for the live-source tests.
 WHEEL=$(ls ../shared/wheels/yarp_middleware-*.whl 2>/dev/null | head -n 1 || true)
 if [ -n "$WHEEL" ] && ! .venv/bin/python -c 'import yarp' 2>/dev/null; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    dpkg -s libace-7.0.8 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libace-7.0.8 >/dev/null; } || true
-  fi
-  .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps "$WHEEL" || true
+  .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps "$WHEEL" \
+    || echo "warning: could not install $WHEEL; the YARP tests will skip" >&2
 fi
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
 
