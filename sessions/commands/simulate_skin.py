@@ -97,17 +97,16 @@ class _YarpOutlet:
     def have_consumers(self) -> bool:
         return any(p.getOutputCount() > 0 for p in self.ports.values())
 
-    def push(self, frames, seq: int) -> None:
+    def push(self, frames, seq: int, stamp: float) -> None:
         import numpy as np
 
-        now = time.time()
         for part, port in self.ports.items():
             v = port.prepare()
             values = np.asarray(frames[part], dtype=np.float64)
             v.resize(len(values))
             for i, x in enumerate(values.tolist()):
                 v[i] = x
-            port.setEnvelope(self.yarp.Stamp(int(seq), now))
+            port.setEnvelope(self.yarp.Stamp(int(seq), float(stamp)))
             port.write()
 
     def close(self) -> None:
@@ -148,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     touch, trial = plan(0.0)
     participant.instruct(touch, trial)
     sent, start = 0, time.monotonic()
+    origin = None  # sender clock at source time 0 (LSL clock, or wall clock for YARP)
     try:
         for seq, t, frames in ticks(participant, parts):
             now_touch, now_trial = plan(t)
@@ -155,9 +155,15 @@ def run(args: argparse.Namespace) -> int:
                 touch, trial = now_touch, now_trial
                 participant.instruct(touch, trial)
             if args.lsl:
-                outlet.push(frames)
+                # stamp each frame with its sampling time (the simulated 50 Hz clock moved onto the LSL
+                # clock), as a device does: a late push then does not look like a lost frame
+                if origin is None:
+                    origin = outlet.now() - t
+                outlet.push(frames, origin + t)
             else:
-                outlet.push(frames, seq)
+                if origin is None:  # same for the YARP envelope time, on the wall clock
+                    origin = time.time() - t
+                outlet.push(frames, seq, origin + t)
             sent += 1
             if args.duration and time.monotonic() - start >= args.duration:
                 break

@@ -95,6 +95,10 @@ class SkinOutlet:
     def have_consumers(self) -> bool:
         return bool(self.outlet.have_consumers())
 
+    def now(self) -> float:
+        """The LSL clock (``pylsl.local_clock``), s."""
+        return self._local_clock()
+
     def push(self, frames: dict[str, np.ndarray], timestamp: float | None = None) -> None:
         """Send one frame per part (``part -> (n,)`` values); ``timestamp`` on the LSL clock (default now)."""
         sample = np.concatenate([np.asarray(frames[p], dtype=np.float32) for p in self.parts])
@@ -113,11 +117,13 @@ class LslSource:
         stall_s: no sample for this long is reported as a stall, s.
         clock_update_s: how often the clock offset is measured again, s.
         on_status: called with status lines; default prints to stderr.
+        gap_periods: stamps further apart than this many periods count as lost frames (raise it for
+            a sender that stamps at push time with a lot of jitter instead of at sampling time).
     """
 
     def __init__(self, name: str | None = None, type: str | None = None, parts: Sequence[str] | None = None,
                  resolve_timeout: float = 10.0, stall_s: float = 1.0, clock_update_s: float = 5.0,
-                 on_status: Callable[[str], None] | None = None) -> None:
+                 on_status: Callable[[str], None] | None = None, gap_periods: float = 1.5) -> None:
         import pylsl
 
         if name is None and type is None:
@@ -155,7 +161,7 @@ class LslSource:
         self._bounds = np.cumsum([0] + sizes)
         self.stream_name = info.name()
         self.rate_hz = float(info.nominal_srate()) or SKIN_RATE_HZ
-        self.stall_s, self.clock_update_s = stall_s, clock_update_s
+        self.stall_s, self.clock_update_s, self.gap_periods = stall_s, clock_update_s, float(gap_periods)
         self._inlet.open_stream(timeout=resolve_timeout)
         self._pylsl = pylsl
         self.clock_offsets: list[tuple[float, float]] = []  # (local LSL clock, offset added to stamps)
@@ -221,7 +227,7 @@ class LslSource:
                     t = float(stamp) + self._offset
                     if last_t is not None:
                         missing = int(round((t - last_t) / period)) - 1
-                        if missing >= 1 and (t - last_t) > 1.5 * period or stalled:
+                        if missing >= 1 and (t - last_t) > self.gap_periods * period or stalled:
                             missing = max(missing, 0)
                             reason = "connection lost" if stalled else "sequence gap"
                             for part in self.parts:
