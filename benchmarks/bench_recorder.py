@@ -9,7 +9,9 @@ public ``SessionRecorder.record``. Two sessions of the same length are recorded:
 
 Reported as JSON: recording speed as a multiple of real time (recording every event and closing
 the files; opening the recorder, which imports Rerun's blueprint module, is reported as ``open_s``), MB per hour of session for each file,
-the per-tick cost of ``record`` (the 7 frames of one 20 ms tick: p50/p99/max, ms), and, in the same
+CPU seconds used by the process per second of session (``x_realtime_per_cpu_second``: all threads,
+so it does not depend on what else the machine runs; the wall-clock figure does, and the load
+average is reported with it), the per-tick cost of ``record`` (the 7 frames of one 20 ms tick: p50/p99/max, ms), and, in the same
 run, the physical reference: writing the same raw float32 frame bytes to a file (one write per
 frame, fsync at the end) as a multiple of real time. The events are generated before timing.
 
@@ -71,6 +73,7 @@ def record(events: list, folder: Path) -> dict:
                           parts=UPPER_BODY_PARTS)
     t_open = time.perf_counter() - t0
     t1 = time.perf_counter()
+    cpu1 = time.process_time()
     tick_ms = []
     tick_start = time.perf_counter()
     last_seq = None
@@ -84,6 +87,7 @@ def record(events: list, folder: Path) -> dict:
     t_close = time.perf_counter()
     rec.close("completed")
     t2 = time.perf_counter()
+    cpu = time.process_time() - cpu1  # all threads of the process, Rerun's encoder/writer included
     elapsed = t2 - t1
     dur = session_seconds(events)
     rrd = sum(p.stat().st_size for p in folder.glob("*.rrd"))
@@ -93,6 +97,7 @@ def record(events: list, folder: Path) -> dict:
     return {
         "session_s": round(dur, 2), "frames": frames, "wall_s": round(elapsed, 3),
         "x_realtime": round(dur / elapsed, 1),
+        "cpu_s": round(cpu, 3), "x_realtime_per_cpu_second": round(dur / cpu, 1),
         "open_s": round(t_open, 3), "close_s": round(t2 - t_close, 3),
         "rrd_MB_per_hour": round(rrd / 1e6 * 3600 / dur, 1), "mcap_MB_per_hour": round(mcap / 1e6 * 3600 / dur, 1),
         "rrd_MB": round(rrd / 1e6, 2), "mcap_MB": round(mcap / 1e6, 2),
@@ -124,7 +129,8 @@ def main() -> int:
     base = Path(tempfile.mkdtemp(prefix="bench_recorder_")) if args.out is None else args.out
     base.mkdir(parents=True, exist_ok=True)
     result = {"parts": len(UPPER_BODY_PARTS), "values_per_tick": sum(SKIN_PART_SIZES.values()),
-              "rate_hz": SKIN_RATE_HZ, "target_x_realtime": 20}
+              "rate_hz": SKIN_RATE_HZ, "target_x_realtime": 20, "cpus": os.cpu_count(),
+              "load_average_before": [round(x, 2) for x in os.getloadavg()]}
     try:
         for name, gen in (("idle", idle_events), ("touched", touched_events)):
             events = gen(args.seconds)
@@ -140,6 +146,7 @@ def main() -> int:
     finally:
         if args.out is None:
             shutil.rmtree(base, ignore_errors=True)
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(json.dumps(result, indent=2))
     return 0
 

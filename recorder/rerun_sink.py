@@ -81,6 +81,27 @@ def _tensor_type(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, 
     return proto.as_arrow_array().type
 
 
+@lru_cache(maxsize=64)
+def _tensor_parts(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...],
+                  n: int) -> tuple[pa.DataType, pa.Array, pa.Array, list[pa.Array], pa.Buffer, pa.Buffer, np.ndarray]:
+    """Everything of an n-row tensor column that does not depend on the values (cached: n is
+    nearly always the block size)."""
+    st = _tensor_type(dtype, shape, dim_names)
+    ut = st.field("buffer").type
+    per = int(np.prod(shape))
+    offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
+    shape_arr = pa.ListArray.from_arrays(offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()),
+                                         type=st.field("shape").type)
+    names_arr = pa.ListArray.from_arrays(offsets, pa.array(list(dim_names) * n, pa.string()),
+                                         type=st.field("names").type)
+    empties = [pa.array([], ut.field(i).type) for i in range(ut.num_fields)]
+    code = _UNION_CODE[np.dtype(dtype)]
+    type_ids = pa.py_buffer(np.full(n, code, np.int8))
+    value_offsets = pa.py_buffer(np.arange(n, dtype=np.int32))
+    list_offsets = np.arange(0, (n + 1) * per, per, dtype=np.int32)
+    return st, shape_arr, names_arr, empties, type_ids, value_offsets, list_offsets
+
+
 def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.ComponentColumn:
     """One ``Tensor`` per row of ``batch`` (N, *shape), built as an Arrow column.
 
@@ -89,24 +110,12 @@ def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.Component
     """
     n, shape = batch.shape[0], tuple(batch.shape[1:])
     code = _UNION_CODE[batch.dtype]
-    st = _tensor_type(batch.dtype, shape, tuple(dim_names))
+    st, shape_arr, names_arr, empties, type_ids, value_offsets, list_offsets = _tensor_parts(
+        batch.dtype, shape, tuple(dim_names), n)
     ut = st.field("buffer").type
-    per = int(np.prod(shape))
-    offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
-    shape_arr = pa.ListArray.from_arrays(offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()),
-                                         type=st.field("shape").type)
-    names_arr = pa.ListArray.from_arrays(offsets, pa.array(list(dim_names) * n, pa.string()),
-                                         type=st.field("names").type)
-    children = []
-    for i in range(ut.num_fields):
-        f = ut.field(i)
-        if i == code:
-            children.append(pa.ListArray.from_arrays(np.arange(0, (n + 1) * per, per, dtype=np.int32),
-                                                     pa.array(batch.reshape(-1)), type=f.type))
-        else:
-            children.append(pa.array([], f.type))
-    buf = pa.Array.from_buffers(ut, n, [None, pa.py_buffer(np.full(n, code, np.int8)),
-                                        pa.py_buffer(np.arange(n, dtype=np.int32))], children=children)
+    children = list(empties)
+    children[code] = pa.ListArray.from_arrays(list_offsets, pa.array(batch.reshape(-1)), type=ut.field(code).type)
+    buf = pa.Array.from_buffers(ut, n, [None, type_ids, value_offsets], children=children)
     data = pa.StructArray.from_arrays([shape_arr, names_arr, buf], fields=list(st))
     return rr.ComponentColumn(rr.Tensor.descriptor_data(), _ArrowBatch(data))
 
