@@ -1,5 +1,4 @@
 """The generic import format: round trips, the validator's messages, replay, and the CLI."""
-import json
 import subprocess
 import sys
 from pathlib import Path
