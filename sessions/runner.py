@@ -13,8 +13,9 @@ happens. The live protocol is the paper's (III-B):
 
 Within one frame, perception and action are computed first (sensation, likelihood, belief,
 decision, emotion) and a changed face is handed at once to the robot's face sink (``FaceRelay``,
-non-blocking); then the frame's events are recorded in causal order (contact, posterior update,
-decision, face change, trial end), so the robot's face never waits for the recorder.
+non-blocking); then the frame and its events are recorded in causal order (frame, trial start,
+contact, posterior update, decision, face change, trial end), so the robot's face never waits for
+the recorder.
 
 Contacts are counted for a trial only when they start and end inside it; contacts during the
 inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
@@ -425,12 +426,13 @@ class SessionRunner:
                     continue
                 frame: SkinFrame = item
                 st.frames += 1
-                rec.record(frame)  # as received, bad or not (the recorder flags bad ones)
                 try:
                     contacts = self.sensation.update(frame)
                 except BadInputError as exc:
-                    # rejected (wrong length, NaN, time going backwards, ...): noted, and it moves no clock
+                    # rejected (wrong length, NaN, time going backwards, ...): recorded as received with
+                    # the reason, and it moves no clock
                     st.bad_frames += 1
+                    rec.record(frame)
                     rec.record(BadFrame(part=str(frame.part), seq=_int_or(frame.seq, -1),
                                         t=_float_or(frame.t, float("nan")), reason=str(exc)))
                     continue
@@ -441,9 +443,9 @@ class SessionRunner:
                 if st.t_first is None:
                     st.t_first = t
                 st.t_last = t
+                started = None
                 if trial is None and pending and (next_start_t is None or t >= next_start_t):
-                    self._face_notes(t)
-                    trial = self._start_trial(pending.pop(0), t, seq)
+                    trial, started = self._start_trial(pending.pop(0), t, seq)
                 # perceive and act first (pure computation, well under a millisecond), so the robot's
                 # face is commanded before the recorder spends its time; then record in causal order
                 observed: list[tuple[Contact, PosteriorUpdate | None]] = []
@@ -459,6 +461,10 @@ class SessionRunner:
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
                 face = self._act(decision, t_take) if decision is not None else None
+                rec.record(frame)
+                if started is not None:
+                    self._face_notes(t)
+                    rec.record(started)
                 for contact, update in observed:
                     rec.record(contact)
                     if update is not None:
@@ -487,13 +493,12 @@ class SessionRunner:
             for text in self.face_relay.problems():
                 self.recorder.record(OperatorNote(t=t, text=text, author="face"))
 
-    def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> Trial:
+    def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
+        """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""
         trial = Trial(spec, self._belief(spec.threshold), t, seq, self.protocol.max_trial_s)
-        self.recorder.record(TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold,
-                                        t=t, seq=seq))
         self._instruct(spec.instructed, spec.trial)
         self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
-        return trial
+        return trial, TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold, t=t, seq=seq)
 
     def _act(self, decision: Decision, t_take: float) -> FaceChange | None:
         """The action layer: the decision selects the emotion; a changed face goes to the robot at once."""
