@@ -1,5 +1,6 @@
 """The ``yarp`` source against REAL YARP 3.5.0: a real yarpserver on 127.0.0.1, publishers opened
 with the official bindings as BufferedPortVector (with an envelope), read by both backends."""
+import os
 import time
 
 import numpy as np
@@ -12,6 +13,8 @@ from sessions.yarp.client import PortNotFound, VectorReader, YarpError, query_po
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
 from sessions.yarp.testing import YarpServer, expected_values, yarp_bin
+
+os.environ.setdefault("YARP_IP", "127.0.0.1")  # ports the bindings open in this process: loopback only
 
 ARM = "/icub/skin/left_arm_comp"
 TORSO = "/icub/skin/torso_comp"

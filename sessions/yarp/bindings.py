@@ -27,6 +27,9 @@ def init_bindings(yarp_server: str | None = None):
         atexit.register(shutil.rmtree, home, True)
         (home / "yarp.conf").write_text(f"{ns.host} {ns.port} yarp\n")
         os.environ["YARP_CONFIG_HOME"] = str(home)
+        if ns.host in ("127.0.0.1", "localhost"):
+            # a name server on loopback means a one-machine setup: keep our ports on loopback too
+            os.environ.setdefault("YARP_IP", "127.0.0.1")
         yarp.Network.init()
         yarp.Network.setNameServerContact(yarp.Contact(ns.host, ns.port))
     else:
