@@ -78,6 +78,21 @@ def test_run_writes_a_complete_session_folder(tmp_path):
     assert meta["model"]["sha256"] and Path(meta["model"]["file"]) == DEFAULT_MODEL_PATH.resolve()
     assert meta["software"]["rerun-sdk"].startswith("0.41")
     assert "simulated participant" in meta["source"]["description"]
+    # every event of the pipeline is in the MCAP, read back as typed events
+    from collections import Counter
+
+    from recorder import SessionReader
+
+    kinds = Counter(type(e).__name__ for e in SessionReader(folder).events(
+        kinds=["TrialStart", "TrialEnd", "Decision", "PosteriorUpdate", "Contact", "FaceChange", "SessionStart",
+               "SessionEnd"]))
+    assert kinds["TrialStart"] == kinds["TrialEnd"] == kinds["Decision"] == 8
+    assert kinds["SessionStart"] == kinds["SessionEnd"] == 1
+    assert kinds["PosteriorUpdate"] == sum(r["contacts_used"] for r in rows) <= kinds["Contact"]
+    emotions = ["neutral"] + [r["emotion"] for r in rows]
+    assert kinds["FaceChange"] == 1 + sum(a != b for a, b in zip(emotions, emotions[1:]))  # changes only
+    frames = SessionReader(folder).frame_arrays("left_upper_arm")[0]
+    assert len(frames) == out["frames"]
 
 
 def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_display(tmp_path):
