@@ -138,16 +138,16 @@ def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
 
 
 def _kill_mid_session(parent: Path) -> Path:
-    """Start a real-time session, SIGKILL it once two trials are journalled; returns its folder."""
+    """Start a real-time session, SIGKILL it once a trial is journalled; returns its folder."""
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", "--out", str(parent), "--quiet", "--seed", "2",
-                             "--participant", "p10", "--trials-per-touch", "3", "--realtime", "--pause", "0.2",
+                             "--participant", "p10", "--trials-per-touch", "2", "--realtime", "--pause", "0.2",
                              "--parts", "left_forearm"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline:
             js = list(parent.glob("*/trials.jsonl"))
-            if js and len(js[0].read_text().splitlines()) >= 2:
+            if js and js[0].read_text().count("\n") >= 1:
                 break
             if proc.poll() is not None:
                 pytest.fail(f"session ended before it could be killed: {proc.stderr.read().decode()[-500:]}")
@@ -164,6 +164,7 @@ def _kill_mid_session(parent: Path) -> Path:
 def test_interrupted_session_is_exported_with_what_it_holds(tmp_path):
     d = _kill_mid_session(tmp_path / "rec")
     n = len(journal(d))
+    assert 1 <= n < 16
     out = tmp_path / "out"
     r = run_cli("export", str(d), "--out", str(out))
     assert r.returncode == 0, r.stderr

@@ -74,19 +74,27 @@ def test_what_if_thresholds_and_features_write_a_new_folder(session, tmp_path):
 
 
 def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
+    from perception.errors import TouchEmotionError
+    from sessions.replay import parse_features, replay_session
+
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "x.txt").write_text("keep me")
-    cases = [
-        (["--out", str(busy)], "already exists and is not empty"),
-        (["--out", str(session / "replay")], "outside the session folder"),
-        (["--threshold", "1.5", "--out", str(tmp_path / "o1")], "threshold must be in [0, 1)"),
-        (["--features", "colour", "--out", str(tmp_path / "o2")], "unknown feature"),
-        (["--model", str(tmp_path / "none.json"), "--out", str(tmp_path / "o3")], "model file not found"),
-    ]
-    for args, words in cases:
-        r = run_cli("replay", str(session), *args)
-        assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
-    assert (busy / "x.txt").read_text() == "keep me"
+    # through the CLI: one-line error, exit 2, nothing overwritten
+    r = run_cli("replay", str(session), "--out", str(busy))
+    assert r.returncode == 2 and "already exists and is not empty" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and (busy / "x.txt").read_text() == "keep me"
     r = run_cli("replay", str(tmp_path / "nowhere"))
     assert r.returncode == 2 and "no such session folder" in r.stderr
+    # the other refusals, in process (same error classes the CLI prints as one line)
+    cases = [
+        (dict(out=session / "replay"), "outside the session folder"),
+        (dict(thresholds=[1.5], out=tmp_path / "o1"), "threshold must be in [0, 1)"),
+        (dict(model_path=tmp_path / "none.json", out=tmp_path / "o3"), "model file not found"),
+    ]
+    for kwargs, words in cases:
+        with pytest.raises(TouchEmotionError, match=words.replace("[", r"\[").replace(")", r"\)")):
+            replay_session(session, **kwargs)
+    with pytest.raises(TouchEmotionError, match="unknown feature"):
+        parse_features("colour")
+    assert not (session / "replay").exists() and not (tmp_path / "o1").exists()

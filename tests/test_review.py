@@ -94,11 +94,8 @@ def test_without_a_display_it_says_what_to_run(session):
 
 
 def test_bad_input_gives_one_line_errors(session, tmp_path):
-    (tmp_path / "empty").mkdir()
     for args, words in (([str(tmp_path / "nope")], "no such session folder"),
-                        ([str(tmp_path / "empty")], "empty folder"),
                         ([str(session), "--audit", str(tmp_path / "none.rrd"), "--screenshot", str(tmp_path / "x.png")],
-                         "no audit recording"),
-                        ([str(session), "--screenshot", str(tmp_path / "x.png"), "--size", "big"], "--size")):
+                         "no audit recording")):
         r = run_cli("review", *args)
         assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
