@@ -306,10 +306,11 @@ def warm_pipeline(model, controller) -> None:
 
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
-            resumed: bool, segment: int, ui=None, viewer: bool = False, mapping=None,
+            resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
             face_sink=None) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
+    ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
     ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
     from a worker thread (``sessions.runner.FaceRelay``).
     """
@@ -327,7 +328,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
-    viewer_url = start_viewer() if viewer else None
+    # "spawn": start a native viewer here; any other value: the gRPC URL of a running viewer
+    viewer_url = start_viewer() if viewer == "spawn" else (viewer or None)
     try:
         # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
         with control.signals():

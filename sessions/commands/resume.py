@@ -18,7 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pace", choices=("recorded", "realtime", "fast"), default="recorded",
                    help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible")
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--viewer", action="store_true", help="also stream live to a Rerun viewer (needs a display)")
+    p.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
 
 
@@ -31,9 +33,9 @@ def run(args) -> int:
 
     plan = S.prepare_resume(Path(args.session_dir))
     viewer = args.viewer
-    if viewer and not display_available():
+    if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
-        viewer = False
+        viewer = None
     if not args.quiet and not args.json:
         print(f"resuming {plan['session_id']} ({plan['previous_status']}): {plan['n_done']} of "
               f"{plan['protocol'].n_trials} trials done, {len(plan['remaining'])} to go", file=sys.stderr)

@@ -58,7 +58,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
     o.add_argument("--quiet", action="store_true", help="no progress display")
-    o.add_argument("--viewer", action="store_true", help="also stream live to a Rerun viewer (needs a display)")
+    o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
 
 
@@ -132,9 +134,9 @@ def run(args) -> int:
     src_cfg = S.source_config(args.source, participant_seed=participant_seed,
                               realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts))
     viewer = args.viewer
-    if viewer and not display_available():
+    if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
-        viewer = False
+        viewer = None
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     session_id, session_dir = S.new_session_dir(out, pseudonym)
