@@ -422,7 +422,7 @@ class _ViewerRelay:
     counted. The file stream is unaffected either way.
     """
 
-    def __init__(self, recording_id: str, viewer: str, blueprint: Any, batcher: Any, max_pending: int = 2000):
+    def __init__(self, recording_id: str, viewer: str, blueprint: Any, batcher: Any, max_pending: int = 256):
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
         if viewer.startswith("serve:"):
             port = int(viewer.split(":", 1)[1])

@@ -109,6 +109,7 @@ class SessionRecorder:
     def _open(self, session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size) -> None:
         existing = F.read_session_json(self.folder)
         segs = {i for i, _ in F.list_segments(self.folder, "mcap")} | {i for i, _ in F.list_segments(self.folder, "rrd")}
+        previous = ""
         if existing is None and not segs:
             self.segment = 0
             self.session_id = str(session_id or self.metadata.get("session_id") or uuid.uuid4().hex)
@@ -126,6 +127,8 @@ class SessionRecorder:
             self.session_id = str(existing["session_id"])
             if session_id is not None and str(session_id) != self.session_id:
                 raise RecordingError(f"{self.folder} holds session {self.session_id}, not {session_id}")
+            prev_status = existing.get("status")
+            previous = self._recovery_summary("interrupted" if prev_status == "running" else str(prev_status))
             for seg in existing.get("segments", []):
                 if seg.get("status") == "running":  # its writer died (we hold the lock now)
                     seg["status"] = "interrupted"
@@ -167,6 +170,29 @@ class SessionRecorder:
             self.journal = TrialJournal(self.folder / F.JOURNAL)
         except OSError as e:
             raise RecordingError(f"cannot create the recordings in {self.folder}: {e.strerror or e}") from None
+        if self.segment:
+            self._note_recovery(previous)
+
+    def _recovery_summary(self, previous_status: str) -> str:
+        """What the earlier segments hold (read before this segment's files exist)."""
+        from .reader import SessionReader
+
+        try:
+            report = SessionReader(self.folder).recovery
+            report.status = previous_status  # we hold the lock now, so the reader would say "running"
+            return report.summary()
+        except Exception as e:  # the earlier segments are unreadable: say so and record on
+            return f"earlier segments could not be read: {e}"
+
+    def _note_recovery(self, summary: str) -> None:
+        """On resume: the recovery summary in session.json and at the start of the new segment."""
+        self._json["segments"][-1]["resumed_from"] = summary
+        self._write_json()
+        t = float(self._json.get("last_t") or 0.0)
+        text = f"resumed as segment {self.segment}: {summary}"
+        self.mcap.log(text, "info", "recorder", t, time.time())
+        self.rerun.annotation(text, "info", (("session_time", "duration", t - (self._t_origin or 0.0)),
+                                             ("wall_time", "timestamp", time.time()), ("trial", "sequence", 0)))
 
     def _recorder_info(self, parts: tuple[str, ...]) -> dict[str, Any]:
         import mcap

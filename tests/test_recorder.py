@@ -360,3 +360,18 @@ def test_a_viewer_that_is_down_does_not_stall_recording(tmp_path):
     assert rec.stats["frames"] == sum(isinstance(e, SkinFrame) for e in events)
     rows, _, _ = rrd_rows(tmp_path / "s" / "session.rrd")
     assert rows["/protocol/trial"] == 4
+
+
+def test_a_served_viewer_endpoint_listens_on_localhost_while_recording(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rec = SessionRecorder(tmp_path / "s", {}, parts=PARTS, viewer=f"serve:{port}")
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=10):
+            pass
+        for e in demo_session(n_trials=1, parts=PARTS, seed=5):
+            rec.record(e)
+    finally:
+        rec.close()
+    assert SessionReader(tmp_path / "s").trials()[0]["trial"] == 1

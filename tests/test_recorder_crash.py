@@ -119,6 +119,9 @@ def test_resume_writes_a_continuation_segment_and_the_reader_reads_all_segments(
     assert [p.name for p in r.segments] == ["session.mcap", "session.resume-1.mcap"]
     meta = json.loads((folder / "session.json").read_text())
     assert [s["status"] for s in meta["segments"]] == ["interrupted", "completed"]
+    assert meta["segments"][1]["resumed_from"].startswith("session interrupted: 3 trials in the journal")
+    notes = [e for e in r.events(kinds="OperatorNote")]  # the log line is in /log, not a note
+    assert all("resumed as segment" not in n.text for n in notes)
     assert meta["participant"] == "P-demo" and meta["resumed_by"] == "test"  # demo SessionStart metadata
     assert [(t["trial"], t["segment"]) for t in r.trials()] == [(1, 0), (2, 0), (3, 0), (4, 1), (5, 1)]
     assert [e.trial for e in r.events(kinds="TrialEnd")] == [1, 2, 3, 4, 5]
