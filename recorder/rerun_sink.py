@@ -148,6 +148,7 @@ class RerunSink:
         if viewer:
             self._viewer = _ViewerRelay(recording_id, viewer, blueprint, batcher)
         self._drawn_parts: set[str] = set()
+        self._marked_parts: set[str] = set()
         self._feature_scale = 1.0
         self.bad_frames = 0
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
@@ -309,7 +310,9 @@ class RerunSink:
         raw = u8 if np.equal(u8, vals).all() else vals.copy()
         self._columns(f"{base}/raw", idx,
                       [tensor_column(raw.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
-        self._columns(f"{base}/activation", idx, rr.Scalars.columns(scalars=tax.max(axis=1) / style.FULL_SCALE))
+        peak = rr.ComponentColumn(rr.Scalars.descriptor_scalars(),
+                                  _ArrowBatch(pa.array(tax.max(axis=1).astype(np.float64) / style.FULL_SCALE)))
+        self._columns(f"{base}/activation", idx, [peak])
 
     def bad_frame(self, part: str, seq: int, times: Times, values: np.ndarray, reason: str) -> None:
         """A frame the recorder flagged: logged as text plus its values as received (never dropped)."""
@@ -333,6 +336,7 @@ class RerunSink:
         if c.part in SKIN_PART_SIZES:
             cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2]
             if cen.size == 2 and np.all(np.isfinite(cen)):
+                self._marked_parts.add(c.part)
                 self._log(f"/skin/{c.part}/contact", times, rr.Points2D(
                     [cen], radii=-6.0, colors=(80, 220, 255), labels=[f"#{c.index} p={c.pressure:.2f} "
                                                                       f"d={c.duration:.2f}s"], show_labels=True))
@@ -379,8 +383,9 @@ class RerunSink:
                                                       instructed=e.instructed or "none",
                                                       threshold=float(e.threshold)))
         self.trial_prior(times, e.threshold)
-        for part in self._drawn_parts:  # contact markers show the current trial's contacts only
+        for part in sorted(self._marked_parts):  # contact markers show the current trial's contacts only
             self._log(f"/skin/{part}/contact", times, rr.Clear(recursive=False))
+        self._marked_parts.clear()
 
     def trial_end(self, e: TrialEnd, times: Times) -> None:
         outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"

@@ -21,6 +21,10 @@ def class_color(name: str | None) -> tuple[int, int, int]:
     return CLASS_COLORS.get(name or "", UNKNOWN_COLOR)
 
 
+#: Highest value drawn as "no touch" on the heat map (the raw values are recorded exactly regardless).
+NOISE_FLOOR = 4
+
+
 def _value_lut() -> tuple[np.ndarray, np.ndarray]:
     """Per 8-bit value: packed RGBA colour (uint32) and point radius (layout units).
 
@@ -28,7 +32,9 @@ def _value_lut() -> tuple[np.ndarray, np.ndarray]:
     black on the viewer's dark background; the radius grows with the square root of the value so a
     light touch is already visible (taxel pitch is about 6.4 units).
     """
-    frac = np.arange(256) / 255.0
+    # values up to NOISE_FLOOR (idle skin noise of the *_comp ports) draw as 0: the heat map does
+    # not flicker with noise, and rows of an idle part are identical, which Rerun's LZ4 packs well
+    frac = np.where(np.arange(256) <= NOISE_FLOOR, 0, np.arange(256)) / 255.0
     idx = np.round(255 * (0.2 + 0.8 * frac)).astype(np.uint8)
     rgb = cv2.applyColorMap(idx[:, None], cv2.COLORMAP_INFERNO)[:, 0, ::-1].astype(np.uint32)
     rgba = (rgb[:, 0] << 24) | (rgb[:, 1] << 16) | (rgb[:, 2] << 8) | np.uint32(255)
