@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -47,10 +48,27 @@ def test_screenshot_renders_the_recording_headless(session, tmp_path):
     img = np.asarray(Image.open(png).convert("RGB"))
     assert img.shape[0] >= 600 and img.shape[1] >= 1000
     # a rendered layout, not a blank or error page: many distinct colours (plots, face, taxels)
-    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 500
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 2000  # a failed load renders ~540
 
 
-def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session):
+def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
+    """A headless viewer connected to the served gRPC proxy renders the session (data is served)."""
+    from PIL import Image
+
+    from sessions.review import free_port, rerun_binary
+
+    png = tmp_path / "served.png"
+    r = subprocess.run([rerun_binary(), grpc_url, "--headless", "--screenshot-to", str(png), "--window-size",
+                        "1000x600", "--port", str(free_port()), "--bind", "127.0.0.1"],
+                       capture_output=True, text=True, timeout=120)
+    if r.returncode != 0 and "render context" in r.stdout + r.stderr:
+        return  # no Vulkan driver here: the HTTP and port checks above still ran
+    assert r.returncode == 0 and png.is_file(), (r.stdout + r.stderr)[-1000:]
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 2000  # a failed load renders ~540
+
+
+def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "review", str(session), "--web"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -70,6 +88,7 @@ def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session):
         for port in (web_port, grpc_port):
             addrs = _listening(port)
             assert addrs and all(a in ("0100007F", "0000000000000000FFFF00000100007F") for a in addrs), addrs
+        _served_recording_renders(urllib.parse.unquote(url.split("url=", 1)[1]), tmp_path)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0
         deadline = time.monotonic() + 10
