@@ -105,11 +105,13 @@ class McapSink:
 
     # -- writing ----------------------------------------------------------------------------------
     def frames(self, part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray,
-               flag: str = "") -> None:
-        """A block of consecutive raw frames of one part, as received (``flag``: why a one-frame block is suspect)."""
+               flag: str = "", log_t: float | None = None) -> None:
+        """A block of consecutive raw frames of one part, as received (``flag``: why a one-frame block
+        is suspect; ``log_t``: the MCAP time to file it at when its own time is unusable)."""
         part = part if isinstance(part, str) and part else "unknown"
         ch = self._frame_channel(part)
-        self._w.add_message(ch, log_time=to_ns(float(t[0])), publish_time=to_ns(float(t_receive[0])),
+        self._w.add_message(ch, log_time=to_ns(float(t[0]) if log_t is None else log_t),
+                            publish_time=to_ns(float(t_receive[0])),
                             sequence=self._next_seq(ch), data=S.encode_frames(part, seq, t, t_receive, values, flag))
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:

@@ -42,9 +42,9 @@ import rerun.encodings as rre
 
 from face_renderer.events import FaceChange
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, StreamGap
+from perception.events import Contact, Decision, PosteriorUpdate
 from perception.layout import taxel_layout
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+from sessions.events import TrialEnd, TrialStart
 
 from . import style
 from .blocks import FrameBlock

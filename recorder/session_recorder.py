@@ -33,13 +33,12 @@ from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, Skin
 from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 
 from . import folder as F
+from .blocks import FrameBlock
 from .blueprint import default_blueprint
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
-from .blocks import FrameBlock
 from .rerun_sink import RerunSink
-from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S
-from .schemas import SCHEMA_VERSION, jsonable
+from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S, SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
 #: A source time above this is taken as seconds since the Unix epoch (live clocks), not a session clock.
@@ -277,8 +276,8 @@ class SessionRecorder:
                 self._flush_block(self._blocks[part])
             self.stats["bad_frames_flagged"] += 1
             t_rec = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
-            self.mcap.frames(part, np.array([seq]), np.array([S_float(f.t)]), np.array([t_rec]),
-                             values.reshape(1, -1), flag)
+            self.mcap.frames(part, np.array([seq]), np.array([_float_or_nan(f.t)]), np.array([t_rec]),
+                             values.reshape(1, -1), flag, log_t=t)
             self.rerun.bad_frame(part, seq, self._times(t), values, flag)
             self.mcap.log(f"bad frame {part} seq {seq}: {flag}", "warning", "recorder", t, self._wall(t))
             return
@@ -474,7 +473,7 @@ _HANDLERS = {
 }
 
 
-def S_float(x: Any) -> float:
+def _float_or_nan(x: Any) -> float:
     try:
         return float(x)
     except (TypeError, ValueError):

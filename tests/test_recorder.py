@@ -23,7 +23,7 @@ from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, Skin
 from recorder import SessionReader, SessionRecorder
 from recorder import schemas as S
 from recorder.demo import DemoModel, demo_session
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+from sessions.events import TrialEnd
 
 PARTS = ("left_upper_arm", "torso")
 RERUN = Path(sys.executable).with_name("rerun")
