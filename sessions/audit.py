@@ -13,6 +13,7 @@ listed when forced.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -329,7 +330,10 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
         try:
             from rerun.chunk import RrdReader
 
-            for entry in RrdReader(str(rrd)).recordings():
+            with warnings.catch_warnings():  # a killed segment has no footer; the scan still works
+                warnings.simplefilter("ignore")
+                entries = RrdReader(str(rrd)).recordings()
+            for entry in entries:
                 return str(entry.application_id), str(entry.recording_id)
         except Exception:  # a torn recording still gets an audit; ids then come from the metadata
             pass
@@ -421,7 +425,9 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         rec.reset_time()
         for seg in session_recordings(rep.path):
             try:
-                rec.send_chunks(RrdReader(str(seg)).stream())  # the recording store only, no blueprint
+                with warnings.catch_warnings():  # footer-less (killed) segments are read by a full scan
+                    warnings.simplefilter("ignore")
+                    rec.send_chunks(RrdReader(str(seg)).stream())  # the recording store only, no blueprint
             except Exception as exc:  # a torn segment: keep the audit layer, say what was left out
                 rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(f"{seg.name} could not be copied: {exc}",
                                                           level=rr.TextLogLevel.WARN), static=True)

@@ -179,6 +179,21 @@ def test_interrupted_session_is_exported_with_what_it_holds(tmp_path):
     assert "was interrupted" in (folder / "report.md").read_text()
     assert "was interrupted" in (folder / "report.html").read_text()
 
+    # resumed: two segments (the first cut by the kill); export and replay read both
+    r = run_cli("resume", str(d), "--pace", "fast", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (d / "session.resume-1.mcap").is_file()
+    rows = journal(d)
+    assert {x["segment"] for x in rows} == {0, 1}
+    out2 = tmp_path / "out2"
+    assert run_cli("export", str(d), "--out", str(out2), "--format", "json").returncode == 0
+    s2 = json.loads((out2 / "manifest.json").read_text())["sessions"][0]
+    assert (s2["status"], s2["complete"], s2["trials_in_journal"]) == ("completed", True, len(rows))
+    r = run_cli("replay", str(d), "--out", str(tmp_path / "replay"), "--format", "json")
+    assert r.returncode == 0, r.stderr
+    same = json.loads((tmp_path / "replay" / "replay.json").read_text())["at_recorded_threshold"]
+    assert same == {"trials": len(rows), "same_outcome": len(rows)}
+
 
 def test_bad_folders_give_one_line_errors(tmp_path, session):
     empty = tmp_path / "empty"
