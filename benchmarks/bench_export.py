@@ -6,7 +6,10 @@ no skin frames), then exports them all with every format (CSV, JSON, Markdown, H
 Parquet) plus the pooled summary: once with one process, once with one process per core.
 Prints JSON: seconds per session for each, and the parallel/serial ratio.
 
-    .venv/bin/python benchmarks/bench_export.py [--sessions 100] [--workers N] [--work DIR]
+    .venv/bin/python benchmarks/bench_export.py [--sessions 100] [--workers N] [--work DIR] [--plots all]
+
+The machine's load average is printed too: on a shared machine the parallel figure depends on
+how many cores the other processes leave free.
 """
 from __future__ import annotations
 
@@ -37,6 +40,8 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=100)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--work", help="keep generated sessions here (reused on the next run)")
+    ap.add_argument("--plots", default="all", choices=("all", "pooled", "none"),
+                    help="PNG plots in every report (default), only the pooled one, or none")
     a = ap.parse_args()
 
     from sessions.export import export_sessions
@@ -54,7 +59,7 @@ def main() -> int:
         out = work / f"export_{label}"
         shutil.rmtree(out, ignore_errors=True)
         t = time.perf_counter()
-        man = export_sessions(paths, out, workers=workers)
+        man = export_sessions(paths, out, workers=workers, plots=a.plots)
         dt = time.perf_counter() - t
         results[label] = {"workers": workers, "seconds": round(dt, 3),
                           "seconds_per_session": round(dt / len(paths), 4),
@@ -66,7 +71,9 @@ def main() -> int:
         "sessions": len(paths),
         "trials_per_session": results["serial"]["trials"] // len(paths),
         "formats": ["csv", "json", "md", "html", "parquet"],
+        "plots": a.plots,
         "cpu_count": os.cpu_count(),
+        "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
         "generate_seconds": round(t_gen, 2),
         "serial": results["serial"],
         "parallel": results["parallel"],

@@ -179,14 +179,16 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
 
 
 def load_model_for(s: SessionData):
-    """The touch model the session was recorded with, when the folder holds it (else None)."""
-    for name in ("model.json", "touch_model.json"):
-        p = s.path / name
-        if p.is_file():
-            from perception.model import TouchModel
+    """The touch model the session was recorded with (attached to its MCAP, or the metadata's
+    file if its hash matches), or None when it is not available."""
+    from perception.errors import ModelFileError
 
-            return TouchModel.load(p)
-    return None
+    from .replay import session_model
+
+    try:
+        return session_model(s)[0]
+    except (ModelFileError, OSError, ValueError):
+        return None
 
 
 @dataclass
@@ -203,7 +205,7 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
                plots_enabled: bool = True) -> SessionExport:
     """Export one session into ``out_dir`` (created); safe to run in a worker process."""
     t0 = time.perf_counter()
-    s = load_session(path, with_reader=False)
+    s = load_session(path)
     out = Path(out_dir)
     info = session_info(s)
     records = [dict(r, status=s.status) for r in s.trials]
