@@ -29,13 +29,14 @@ def _value_lut() -> tuple[np.ndarray, np.ndarray]:
     """Per 8-bit value: packed RGBA colour (uint32) and point radius (layout units).
 
     Inferno from its 20 % point up, so an idle taxel (0) is a visible dark purple dot rather than
-    black on the viewer's dark background; the radius grows with the square root of the value so a
-    light touch is already visible (taxel pitch is about 6.4 units).
+    black on the viewer's dark background. Colour and radius follow the square root of the value:
+    human touches mostly give 20..100 of the 255 full scale, and a linear scale would draw them
+    nearly as dark as no touch (taxel pitch is about 6.4 units, the largest radius 3.6).
     """
     # values up to NOISE_FLOOR (idle skin noise of the *_comp ports) draw as 0: the heat map does
     # not flicker with noise, and rows of an idle part are identical, which Rerun's LZ4 packs well
     frac = np.where(np.arange(256) <= NOISE_FLOOR, 0, np.arange(256)) / 255.0
-    idx = np.round(255 * (0.2 + 0.8 * frac)).astype(np.uint8)
+    idx = np.round(255 * (0.2 + 0.8 * np.sqrt(frac))).astype(np.uint8)
     rgb = cv2.applyColorMap(idx[:, None], cv2.COLORMAP_INFERNO)[:, 0, ::-1].astype(np.uint32)
     rgba = (rgb[:, 0] << 24) | (rgb[:, 1] << 16) | (rgb[:, 2] << 8) | np.uint32(255)
     radii = (1.4 + 2.2 * np.sqrt(frac)).astype(np.float32)
