@@ -25,8 +25,16 @@ def _command_modules():
             yield importlib.import_module(f"{_commands.__name__}.{info.name}")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (plus where to find help)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        print(f"{self.prog}: error: {message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog=PROG,
         description="Bayesian perception of touch on the iCub skin controlling robot emotion; "
         "every session recorded for Rerun/MCAP review.",
