@@ -54,6 +54,12 @@ APPLICATION_ID = "touch_emotion"
 
 Times = tuple[tuple[str, str, float], ...]
 _BAR_COLOR = (170, 170, 190)
+#: The file sink keeps a manifest entry per chunk in memory for the footer (measured ~12 KB per
+#: chunk here: ~45 MB per 90 s of a touched whole-body session), so the stream is written without
+#: one and ``finalize_rrd`` adds it at close by compacting the file.
+WRITE_FOOTER = False
+#: Compact (and so add the footer to) a closed .rrd up to this size; larger ones stay as streamed.
+OPTIMIZE_MAX_BYTES = 256 * 1024 * 1024
 
 
 def safe_name(s: Any) -> str:
@@ -143,7 +149,7 @@ class RerunSink:
         self.path = path
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
-        self.rec.set_sinks(rr.FileSink(str(path)), default_blueprint=blueprint)
+        self.rec.set_sinks(rr.FileSink(str(path), write_footer=WRITE_FOOTER), default_blueprint=blueprint)
         self._viewer: _ViewerRelay | None = None
         if viewer:
             self._viewer = _ViewerRelay(recording_id, viewer, blueprint, batcher)
@@ -367,7 +373,7 @@ class RerunSink:
             text += f"; instructed {instructed}: " + ("correct" if correct else "WRONG")
         level = rr.TextLogLevel.INFO if correct is not False else rr.TextLogLevel.WARN
         self._log("/action/decision", times, rr.TextLog(text, level=level), rr.AnyValues(
-            trial=int(d.trial), touch=d.touch or "undecided", confidence=float(d.confidence),
+            touch=d.touch or "undecided", confidence=float(d.confidence),
             contacts_used=int(d.contacts_used), threshold=float(d.threshold), forced=bool(d.forced),
             instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))
 
@@ -379,7 +385,7 @@ class RerunSink:
     def trial_start(self, e: TrialStart, times: Times) -> None:
         self._log("/protocol/trial", times, rr.TextLog(
             f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
-            level=rr.TextLogLevel.INFO), rr.AnyValues(trial=int(e.trial), phase="start",
+            level=rr.TextLogLevel.INFO), rr.AnyValues(phase="start",
                                                       instructed=e.instructed or "none",
                                                       threshold=float(e.threshold)))
         self.trial_prior(times, e.threshold)
@@ -393,7 +399,7 @@ class RerunSink:
         self._log("/protocol/trial", times, rr.TextLog(
             f"trial {e.trial} end: {outcome} -> {e.emotion}{ok} ({e.contacts_used} contacts, "
             f"{e.t - e.t_start:.2f} s)", level=rr.TextLogLevel.INFO if e.correct is not False else rr.TextLogLevel.WARN),
-            rr.AnyValues(trial=int(e.trial), phase="end", decided=e.decided or "undecided", emotion=e.emotion,
+            rr.AnyValues(phase="end", decided=e.decided or "undecided", emotion=e.emotion,
                          correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced)))
         self._log("/action/decision", times, rr.AnyValues(emotion=e.emotion))
 
@@ -418,6 +424,42 @@ class RerunSink:
     @property
     def viewer_dropped(self) -> int:
         return self._viewer.dropped if self._viewer is not None else 0
+
+
+def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0) -> bool:
+    """Compact a closed ``.rrd`` with ``rerun rrd optimize`` (fewer, larger chunks and a footer).
+
+    Returns True when the file was replaced; on any failure (too large, tool error, timeout, full
+    disk) the streamed file stays as it is, which every reader and the viewer still open.
+    """
+    import os
+    import signal
+    import subprocess
+
+    try:
+        if not path.exists() or path.stat().st_size > max_bytes:
+            return False
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).with_name("rerun")
+        tmp = path.with_name(path.name + ".optimizing")
+        proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            ok = proc.wait(timeout=timeout_s) == 0
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            ok = False
+        if ok and tmp.exists() and tmp.stat().st_size > 0:
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+            return True
+        tmp.unlink(missing_ok=True)
+    except Exception:  # compaction is an optimisation; the streamed file is complete without it
+        pass
+    return False
 
 
 class _ViewerRelay:

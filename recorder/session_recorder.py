@@ -37,7 +37,7 @@ from .blocks import FrameBlock
 from .blueprint import default_blueprint
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
-from .rerun_sink import RerunSink
+from .rerun_sink import RerunSink, finalize_rrd
 from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S, SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
@@ -70,6 +70,8 @@ class SessionRecorder:
         mcap_chunk_size: bound of an MCAP chunk in bytes (uncompressed).
         min_free_bytes: refuse to start with less free disk space.
         fsync: fsync the MCAP segment at each trial end (the journal is always fsynced).
+        optimize_rrd: at close, compact the ``.rrd`` with ``rerun rrd optimize`` (adds the footer
+            the stream is written without; files over 256 MB are left as streamed).
 
     Raises:
         RecordingError: folder not writable, not enough space, in use, or holding another session.
@@ -80,7 +82,7 @@ class SessionRecorder:
                  parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
                  model_file: str | os.PathLike | None = None, frame_batch: int = BLOCK_MAX_FRAMES,
                  mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
-                 fsync: bool = True):
+                 fsync: bool = True, optimize_rrd: bool = True):
         self.folder = Path(session_dir)
         if isinstance(model, (str, os.PathLike)):
             model_file = model_file or model
@@ -102,6 +104,7 @@ class SessionRecorder:
             self._lock.release()
             raise
         self._fsync = fsync
+        self._optimize_rrd = optimize_rrd
         self.closed = False
 
     # -- opening ----------------------------------------------------------------------------------
@@ -415,12 +418,13 @@ class SessionRecorder:
                 fn()
             except Exception as e:  # close everything we can, then report
                 errors.append(e)
+        compacted = finalize_rrd(self.rerun.path) if self._optimize_rrd and not errors else False
         now = time.time()
         self._json["status"] = status
         self._json["t_end_wall"] = now
         self._json["last_t"], self._json["last_seq"] = self._last_t, self._last_seq
         seg = self._json["segments"][-1]
-        seg.update(status=status, t_end_wall=now, frames=self.stats["frames"],
+        seg.update(status=status, t_end_wall=now, frames=self.stats["frames"], rrd_compacted=compacted,
                    bad_frames_flagged=self.stats["bad_frames_flagged"],
                    viewer_dropped=self.rerun.viewer_dropped)
         try:

@@ -92,23 +92,39 @@ def kinds(events) -> Counter:
 
 
 # --- Rerun ----------------------------------------------------------------------------------------
-def rrd_rows(path: Path) -> tuple[dict[str, int], dict[str, set[str]], dict[str, set[str]]]:
-    """Temporal rows, timelines and component columns per entity, from the raw chunks."""
-    rows: dict[str, int] = defaultdict(int)
+INDEXES = {"rerun.controls.RowId", "frame", "session_time", "wall_time", "trial", "contact", "log_time"}
+
+
+def rrd_rows(path: Path, component: dict[str, str] | None = None):
+    """Temporal rows, timelines and component columns per entity, from the raw chunks.
+
+    Rows are counted on one component per entity (``component[entity]``, default the entity's
+    first archetype column), since a compacted file may hold an entity's components in separate
+    chunks."""
+    counts: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     timelines: dict[str, set[str]] = defaultdict(set)
     columns: dict[str, set[str]] = defaultdict(set)
     for c in RrdReader(str(path)).stream().to_chunks():
-        columns[c.entity_path] |= set(c.to_record_batch().schema.names)
+        rb = c.to_record_batch()
+        names = [n for n in rb.schema.names if n not in INDEXES]
+        columns[c.entity_path] |= set(names)
         if not c.is_static:
-            rows[c.entity_path] += c.num_rows
             timelines[c.entity_path] |= set(c.timeline_names)
+            for n in names:
+                counts[c.entity_path][n] += rb.num_rows - rb.column(n).null_count
+    rows: dict[str, int] = defaultdict(int)
+    for entity, per in counts.items():
+        key = (component or {}).get(entity) or next((n for n in sorted(per) if ":" in n), sorted(per)[0])
+        rows[entity] = per.get(key, 0)
     return rows, timelines, columns
 
 
 def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     folder, events, rec = session
     k = kinds(events)
-    rows, timelines, columns = rrd_rows(folder / "session.rrd")
+    rows, timelines, columns = rrd_rows(folder / "session.rrd", {
+        "/action/decision": "confidence",  # the decision rows; "emotion" rows come at each trial end
+        "/perception/contacts": "pressure"})
     for part in PARTS:
         n = sum(1 for e in events if good(e) and e.part == part)
         for leaf in ("taxels", "raw", "activation"):
@@ -123,7 +139,9 @@ def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     for cls in ("hard", "soft", "caress", "pinch"):  # one uniform prior per trial start + each update
         assert rows[f"/perception/posterior/{cls}"] == k["PosteriorUpdate"] + k["TrialStart"]
     assert rows["/perception/posterior_bar"] == k["PosteriorUpdate"] + k["TrialStart"]
-    assert rows["/action/decision"] == k["Decision"] + k["TrialEnd"]
+    assert rows["/action/decision"] == k["Decision"]
+    assert rrd_rows(folder / "session.rrd", {"/action/decision": "emotion"})[0]["/action/decision"] == k["TrialEnd"]
+    assert rrd_rows(folder / "session.rrd", {"/action/decision": "TextLog:text"})[0]["/action/decision"] == k["Decision"]
     assert rows["/environment/face"] == k["FaceChange"]
     assert "EncodedImage:blob" in columns["/environment/face"]
     assert rows["/protocol/trial"] == k["TrialStart"] + k["TrialEnd"]
