@@ -4,7 +4,14 @@
 ``SessionReader(session_dir)`` reads it back (metadata, status, trials, typed events, recovery).
 The folder layout, topics, schemas and entity tree are documented in docs/recording.md.
 """
-from .session_recorder import SessionRecorder
+import os as _os
+
+# The .rrd is streamed without a footer on purpose (see rerun_sink.WRITE_FOOTER); keep the SDK's
+# one-line warning about it off the terminal. Only takes effect if rerun is not imported yet, and
+# never overrides a RUST_LOG the user set.
+_os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+
+from .session_recorder import SessionRecorder  # noqa: E402
 
 __all__ = ["SessionRecorder", "SessionReader", "RecoveryReport"]
 
