@@ -279,6 +279,15 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futures = [pool.submit(export_one, *j) for j in jobs]
             results = [f.result() for f in futures]
+    # a re-export into the same folder must not leave another export's sessions in the Parquet
+    # data sets (a reader globbing parquet/trials/*.parquet would count them)
+    written = {Path(f).resolve() for r in results for f in r.files}
+    stale = []
+    for sub in ("trials", "contacts"):
+        for f in sorted((out / "parquet" / sub).glob("*.parquet")):
+            if f.resolve() not in written:
+                f.unlink()
+                stale.append(str(f))
     pooled = len(dirs) > 1 if pooled is None else pooled
     manifest: dict[str, Any] = {"out": str(out), "formats": list(formats), "workers": workers, "plots": plots,
                                 "sessions": []}
@@ -292,6 +301,8 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(results)} sessions", summary,
                                            records, [r.info for r in results], formats,
                                            plots_enabled=plots != "none")
+    if stale:
+        manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0
     write_json(out / "manifest.json", manifest)
     return manifest

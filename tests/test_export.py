@@ -135,6 +135,12 @@ def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
     assert a["counts"]["trials"] == len(rows)
     parts = {p["participant"] for p in a["participants"]}
     assert parts == {"p08", "p09"}
+    # exporting one session into the same folder leaves only its rows in the Parquet data set
+    import pyarrow.dataset as ds
+
+    export_sessions([session_b], tmp_path / "par", workers=1, formats=("parquet",))
+    ids = set(ds.dataset(tmp_path / "par" / "parquet" / "trials").to_table().column("session_id").to_pylist())
+    assert ids == {journal(session_b)[0]["session_id"]}
 
 
 def _kill_mid_session(parent: Path) -> Path:
