@@ -4,9 +4,10 @@ headless screenshot.
 The session's ``.rrd`` files (``session.rrd`` and any ``session.resume-<n>.rrd`` continuations,
 plus ``audit.rrd`` when asked) are streamed one after the other into the viewer's standard input
 (``rerun -``): one merged recording, shown with the last blueprint in the stream (the audit's
-when asked, else the session's). We stream rather than pass paths because rerun 0.41 loads file
-paths through its "Viewer catalog", which failed on our session recordings ("Data source
-finished without loading a recording") while the same bytes on stdin load fine. We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python
+when asked, else the session's). We stream rather than pass paths because rerun 0.41 loads file paths through
+its "Viewer catalog": on sessions recorded at 19:11 UTC that failed ("Data source finished without
+loading a recording"), on later ones it loads lazily and a headless screenshot catches every view
+still "Loading..."; the same bytes on stdin are in the views. We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python
 wrapper, because a signal sent to the wrapper does not reach the binary (docs/rerun_mcap.md).
 Every server binds 127.0.0.1.
 
