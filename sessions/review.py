@@ -1,14 +1,17 @@
 """Review a recorded session in the Rerun viewer: native (spawned), web (served on 127.0.0.1) or a
 headless screenshot.
 
-The session's ``.rrd`` files (``session.rrd`` and any ``session.resume-<n>.rrd`` continuations,
-plus ``audit.rrd`` when asked) are streamed one after the other into the viewer's standard input
-(``rerun -``): one merged recording, shown with the last blueprint in the stream (the audit's
-when asked, else the session's). We stream rather than pass paths because rerun 0.41 loads file paths through
-its "Viewer catalog": on sessions recorded at 19:11 UTC that failed ("Data source finished without
-loading a recording"), on later ones it loads lazily and a headless screenshot catches every view
-still "Loading..."; the same bytes on stdin are in the views. We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python
-wrapper, because a signal sent to the wrapper does not reach the binary (docs/rerun_mcap.md).
+The session's ``.rrd`` files (``session.rrd`` and any ``session.resume-<n>.rrd`` continuations)
+are streamed one after the other into the viewer's standard input (``rerun -``) and shown as one
+recording with its stored blueprint; ``--audit`` streams the audit recording instead (it holds the
+session's data and a blueprint focused on the flagged trials; an annotations-only audit file is
+streamed after the segments). We stream rather than pass paths because rerun 0.41 loads file paths
+through its "Viewer catalog": on sessions recorded at 19:11 UTC that failed ("Data source finished
+without loading a recording"); on later ones it loads lazily and a headless screenshot catches
+every view still "Loading...". The same bytes on stdin are in the views.
+
+We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python wrapper,
+because a signal sent to the wrapper does not reach the binary (docs/rerun_mcap.md).
 Every server binds 127.0.0.1.
 
 Headless screenshots need a Vulkan driver; on Debian/Ubuntu the software one is
