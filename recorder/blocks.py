@@ -13,9 +13,13 @@ class FrameBlock:
     (source time, s), ``session_time`` (s), ``t_receive`` (Unix s), ``trial`` int64.
     """
 
-    def __init__(self, part: str, capacity: int):
+    def __init__(self, part: str, capacity: int, first_limit: int | None = None):
         n = SKIN_PART_SIZES[part]
         self.part = part
+        # the first block of each part is cut shorter by a different amount, so the parts' blocks
+        # fall due on different frames and no single frame pays for writing all of them
+        self.first_limit = capacity if first_limit is None else max(1, min(capacity, first_limit))
+        self.limit = self.first_limit
         self.values = np.zeros((capacity, n), np.float32)
         self.seq = np.zeros(capacity, np.int64)
         self.t = np.zeros(capacity, np.float64)
@@ -36,4 +40,10 @@ class FrameBlock:
 
     def full(self, max_span_s: float) -> bool:
         k = self.count
-        return k == self.values.shape[0] or (k > 1 and self.t[k - 1] - self.t[0] >= max_span_s)
+        return k >= self.limit or (k > 1 and self.t[k - 1] - self.t[0] >= max_span_s)
+
+    def reset(self, restagger: bool = False) -> None:
+        """Empty the block (after it was written). The next block uses the full capacity, or the
+        staggered first length again after a flush of every part at once (a trial end)."""
+        self.count = 0
+        self.limit = self.first_limit if restagger else self.values.shape[0]

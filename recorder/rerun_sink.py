@@ -7,7 +7,7 @@ Entity tree (docs/recording.md)::
     /skin/<part>/raw           Tensor (triangle x offset) of the raw port vector, every frame
     /skin/<part>/activation    Scalars: peak normalised taxel value per frame (0..1)
     /skin/<part>/bad_frames    TextLog + AnyValues of frames the recorder flagged (values as received)
-    /perception/contacts       AnyValues per contact (+ /pressure, /duration, /area series)
+    /perception/contacts       AnyValues per contact (pressure, duration, peak, area, times, part, index)
     /perception/feature_space  contacts as points (x = pressure * scale, y = -duration) over the
                                class Gaussians (1 and 2 sigma ellipses, static)
     /perception/posterior/<class>, /perception/posterior/threshold   series
@@ -196,8 +196,6 @@ class RerunSink:
                                                                           widths=2.0), static=True)
         self._log("/perception/posterior/threshold", (),
                   rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0), static=True)
-        for name in ("pressure", "duration", "area"):
-            self._log(f"/perception/contacts/{name}", (), rr.SeriesPoints(names=name, marker_sizes=4.0), static=True)
         self._draw_feature_space(model)
 
     def _draw_part(self, part: str) -> None:
@@ -334,8 +332,6 @@ class RerunSink:
             part=c.part, index=int(c.index), pressure=float(c.pressure), duration=float(c.duration),
             peak=float(c.peak), area=int(c.area), t_start=float(c.t_start), t_end=float(c.t_end),
             truncated=bool(c.truncated)))
-        for name in ("pressure", "duration", "area"):
-            self._log(f"/perception/contacts/{name}", times, rr.Scalars(float(getattr(c, name))))
         pos = [[float(c.pressure) * self._feature_scale, -float(c.duration)]]
         self._log("/perception/feature_space/contacts", times, rr.Points2D(
             pos, colors=style.class_color(instructed), radii=-5.0, labels=[f"#{c.index}"], show_labels=False))
@@ -359,8 +355,6 @@ class RerunSink:
         post = np.asarray(u.posterior, dtype=float).reshape(-1)
         for cls, p in zip(TOUCH_CLASSES, post):
             self._log(f"/perception/posterior/{cls}", times, rr.Scalars(float(p)))
-        if threshold is not None:
-            self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
         self._log("/perception/posterior_bar", times, rr.BarChart(post, color=_BAR_COLOR))
 
     def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None) -> None:
@@ -402,6 +396,7 @@ class RerunSink:
             rr.AnyValues(phase="end", decided=e.decided or "undecided", emotion=e.emotion,
                          correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced)))
         self._log("/action/decision", times, rr.AnyValues(emotion=e.emotion))
+        self._log("/perception/posterior/threshold", times, rr.Scalars(float(e.threshold)))
 
     def annotation(self, text: str, level: str, times: Times) -> None:
         lv = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,

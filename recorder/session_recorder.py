@@ -289,21 +289,23 @@ class SessionRecorder:
         self._last_frame_clock = (t, t_receive)
         block = self._blocks.get(f.part)
         if block is None:
-            block = self._blocks[f.part] = FrameBlock(f.part, self._block_frames)
+            k = len(self._blocks)
+            stagger = self._block_frames - (k * self._block_frames) // max(1, len(SKIN_PART_SIZES))
+            block = self._blocks[f.part] = FrameBlock(f.part, self._block_frames, first_limit=stagger)
         block.add(seq, t, t - (self._t_origin or 0.0), t_receive, self._trial, values)
         if block.full(BLOCK_MAX_SPAN_S):
             self._flush_block(block)
 
-    def _flush_block(self, block: FrameBlock) -> None:
+    def _flush_block(self, block: FrameBlock, restagger: bool = False) -> None:
         k = block.count
         if k:
             self.mcap.frames(block.part, block.seq[:k], block.t[:k], block.t_receive[:k], block.values[:k])
             self.rerun.frames(block)
-            block.count = 0
+        block.reset(restagger)
 
     def _flush_blocks(self) -> None:
         for block in self._blocks.values():
-            self._flush_block(block)
+            self._flush_block(block, restagger=True)
 
     def _on_contact(self, c: Contact) -> None:
         t = self._clock(c.t_end)
