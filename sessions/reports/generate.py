@@ -15,18 +15,20 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, N_CLASSES, ROBOT_THRESHOLDS, TOUCH_CLASSES
 from sessions.events import SessionEnd, SessionStart, TrialEnd, TrialStart
 
-EMOTIONS = {"hard": "anger", "soft": "shyness", "caress": "happiness", "pinch": "disgust"}
 #: Rough class centres (pressure 0..1, duration s) so feature-space plots look like touch data.
 CENTRES = {"hard": (0.7, 0.5), "soft": (0.25, 0.6), "caress": (0.2, 1.6), "pinch": (0.8, 0.2)}
 
 
 def trial_ends(trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: int = 0, evidence: float = 1.2,
-               max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, rate_hz: float = 50.0,
-               session_id: str = "s") -> list[tuple[TrialStart, TrialEnd]]:
+               max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+               rate_hz: float = 50.0) -> list[tuple[TrialStart, TrialEnd]]:
     """Trials in order, each a (TrialStart, TrialEnd) pair on one source clock and frame count."""
+    from face_renderer.expressions import DEFAULT_TOUCH_TO_EMOTION, NEUTRAL
+
     rng = np.random.default_rng(seed)
     out = []
     t, seq, n, cidx = 0.0, 0, 0, 0
+    face = NEUTRAL  # the face stays as it is after an undecided trial
     for th in thresholds:
         order = rng.permutation(np.repeat(np.arange(N_CLASSES), trials_per_touch))
         for k in order:
@@ -57,8 +59,9 @@ def trial_ends(trials_per_touch: int = 20, thresholds=ROBOT_THRESHOLDS, seed: in
                     decided = TOUCH_CLASSES[int(post.argmax())]
                     break
             forced = decided is None
+            face = DEFAULT_TOUCH_TO_EMOTION[decided] if decided else face
             end = TrialEnd(trial=n, instructed=TOUCH_CLASSES[k], decided=decided,
-                           emotion=EMOTIONS[decided] if decided else "neutral",
+                           emotion=face,
                            correct=(decided == TOUCH_CLASSES[k]) and not forced, forced=forced,
                            confidence=float(post.max()), contacts_used=len(posts), threshold=float(th),
                            t_start=t0, t=t, seq_start=s0, seq_end=seq, posteriors=np.array(posts),
@@ -78,7 +81,7 @@ def write_session(session_dir: str | Path, trials_per_touch: int = 20, threshold
     meta = {"participant": participant, "protocol": {"trials_per_touch": trials_per_touch,
                                                      "thresholds": list(thresholds), "seed": seed},
             "source": "constructed (sessions.reports.generate)"}
-    pairs = trial_ends(trials_per_touch, thresholds, seed, session_id=sid)
+    pairs = trial_ends(trials_per_touch, thresholds, seed)
     if stop_after is not None:
         pairs = pairs[:stop_after]
     rec = SessionRecorder(d, meta, session_id=sid, parts=("left_forearm",), fsync=False)
