@@ -8,10 +8,12 @@ public ``SessionRecorder.record``. Two sessions of the same length are recorded:
   faces and a trial end (a durable checkpoint) every few seconds.
 
 Reported as JSON: recording speed as a multiple of real time (recording every event and closing
-the files; opening the recorder, which imports Rerun's blueprint module, is reported as ``open_s``), MB per hour of session for each file,
-CPU seconds used by the process per second of session (``x_realtime_per_cpu_second``: all threads,
-so it does not depend on what else the machine runs; the wall-clock figure does, and the load
-average is reported with it), the per-tick cost of ``record`` (the 7 frames of one 20 ms tick: p50/p99/max, ms), and, in the same
+the files, the .rrd compaction at close included; opening the recorder, which imports Rerun's
+blueprint module, is reported as ``open_s``); the same per CPU second of the process
+(``x_realtime_per_cpu_second``: all threads, Rerun's encoder included, so it depends less on what
+else the machine runs than the wall-clock figure; the load average is reported too); MB per hour
+of session for each file; the resident-memory growth while recording (``rss_growth_MB``); the
+cost of the ``record`` calls of one 20 ms tick of 7 frames (p50/p99/max, ms); and, in the same
 run, the physical reference: writing the same raw float32 frame bytes to a file (one write per
 frame, fsync at the end) as a multiple of real time. The events are generated before timing.
 
@@ -29,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -72,6 +75,7 @@ def record(events: list, folder: Path) -> dict:
     rec = SessionRecorder(folder, {"participant": "P-bench", "benchmark": True}, model=DemoModel(),
                           parts=UPPER_BODY_PARTS)
     t_open = time.perf_counter() - t0
+    rss0 = psutil.Process().memory_info().rss
     t1 = time.perf_counter()
     cpu1 = time.process_time()
     tick_ms = []
@@ -85,6 +89,7 @@ def record(events: list, folder: Path) -> dict:
             tick_start, last_seq = now, e.seq
         rec.record(e)
     t_close = time.perf_counter()
+    rss1 = psutil.Process().memory_info().rss
     rec.close("completed")
     t2 = time.perf_counter()
     cpu = time.process_time() - cpu1  # all threads of the process, Rerun's encoder/writer included
@@ -99,6 +104,7 @@ def record(events: list, folder: Path) -> dict:
         "x_realtime": round(dur / elapsed, 1),
         "cpu_s": round(cpu, 3), "x_realtime_per_cpu_second": round(dur / cpu, 1),
         "open_s": round(t_open, 3), "close_s": round(t2 - t_close, 3),
+        "rss_growth_MB": round((rss1 - rss0) / 1e6, 1),
         "rrd_MB_per_hour": round(rrd / 1e6 * 3600 / dur, 1), "mcap_MB_per_hour": round(mcap / 1e6 * 3600 / dur, 1),
         "rrd_MB": round(rrd / 1e6, 2), "mcap_MB": round(mcap / 1e6, 2),
         "tick_ms": {"p50": round(float(np.percentile(ticks, 50)), 3), "p99": round(float(np.percentile(ticks, 99)), 3),
