@@ -135,7 +135,7 @@ def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
 # --- sources --------------------------------------------------------------------------------------
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
-                  parts: tuple[str, ...] | None) -> dict[str, Any]:
+                  parts: tuple[str, ...] | None, yarp_server: str | None = None) -> dict[str, Any]:
     """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it)."""
     if spec == "simulated":
         from sessions.sources.simulated import DEFAULT_PARTS
@@ -147,7 +147,7 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
     from sessions.sources.live import is_live_spec, live_source_config
 
     if is_live_spec(spec):  # lsl:<name>, yarp:<port>[,<port>...] (the live-sources module)
-        return live_source_config(spec)
+        return live_source_config(spec, yarp_server=yarp_server)
     if spec.startswith("recorded:"):
         path = spec.split(":", 1)[1]
         if not path:

@@ -54,7 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also show each face on the robot: the emotionInterface RPC port "
                         "(e.g. /icub/face/emotions/in, /icubSim/face/emotions/in); default: rendered image only")
     f.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
-                   help="YARP name server for --face-port (default: from yarp.conf)")
+                   help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)")
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
     o.add_argument("--quiet", action="store_true", help="no progress display")
@@ -132,7 +132,8 @@ def run(args) -> int:
     if participant_seed is None:
         participant_seed = S.derive_participant_seed(protocol.seed)
     src_cfg = S.source_config(args.source, participant_seed=participant_seed,
-                              realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts))
+                              realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
+                              yarp_server=args.yarp_server)
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
