@@ -35,6 +35,7 @@ from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, S
 from perception.errors import BadInputError, ConfigError, ModelFileError, TouchEmotionError
 
 from .reports.source import SessionData, load_session
+from .session import file_sha256
 
 
 @dataclass
@@ -56,14 +57,6 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
         else:
             raise ConfigError(f"unknown feature {it!r} (choose from pressure, duration, both)")
     return tuple(out)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _attached_models(s: SessionData) -> list[tuple[str, bytes]]:
@@ -96,7 +89,7 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
         p = Path(model_path)
         if not p.is_file():
             raise ModelFileError(f"model file not found: {p}")
-        return TouchModel.load(p), {"file": str(p.resolve()), "sha256": _sha256(p), "recorded": False}
+        return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": False}
     info = s.metadata.get("model") or {}
     info = info if isinstance(info, dict) else {}
     want = info.get("sha256")
@@ -111,8 +104,8 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
                            "recorded": True}
     if info.get("file"):
         p = Path(info["file"])
-        if p.is_file() and (want is None or _sha256(p) == want):
-            return TouchModel.load(p), {"file": str(p.resolve()), "sha256": _sha256(p), "recorded": True}
+        if p.is_file() and (want is None or file_sha256(p) == want):
+            return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": True}
     raise ModelFileError(f"the session's model ({info.get('file') or 'not named in session.json'}"
                          f"{', sha256 ' + want[:12] if want else ''}) is neither attached nor on disk; pass --model FILE")
 

@@ -1,36 +1,14 @@
 """``touch-emotion evaluate``: the sequential Bayesian perception on real labelled touches, against baselines."""
 from __future__ import annotations
 
+from ._args import names, thresholds
+
 NAME = "evaluate"
 HELP = ("evaluate the sequential Bayesian perception on a real labelled touch data set (epi-touch) with "
         "stratified k-fold CV: accuracy vs threshold per feature set, contacts per decision, confusion, "
         "single-contact Gaussian / SVM / logistic-regression baselines and the authors' raw-value SVM")
 
 DATASETS = ("epi-touch",)
-
-
-def _floats(text: str) -> list[float]:
-    import argparse
-
-    try:
-        values = [float(v) for v in text.replace(" ", "").split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values or any(not 0.0 <= v < 1.0 for v in values):
-        raise argparse.ArgumentTypeError(f"thresholds must be in [0, 1), got {text!r}")
-    return values
-
-
-def _names(choices):
-    def parse(text: str) -> list[str]:
-        import argparse
-
-        names = [v for v in text.replace(" ", "").split(",") if v]
-        bad = [n for n in names if n not in choices]
-        if bad or not names:
-            raise argparse.ArgumentTypeError(f"unknown name(s) {', '.join(bad) or 'none'}; choose from {', '.join(choices)}")
-        return names
-    return parse
 
 
 def add_arguments(parser) -> None:
@@ -45,11 +23,11 @@ def add_arguments(parser) -> None:
                         help="'all' evaluates the 11 native classes (no mapping); default: the mapped touch types")
     parser.add_argument("--folds", type=int, default=5, help="stratified cross-validation folds (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
-    parser.add_argument("--thresholds", type=_floats, default=None,
+    parser.add_argument("--thresholds", type=thresholds, default=None,
                         help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
-    parser.add_argument("--features", type=_names(tuple(FEATURE_SETS)), default=None,
+    parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
                         help="comma-separated feature sets from duration, pressure, both (default: all three)")
-    parser.add_argument("--baselines", type=_names(("gaussian", "svm", "logreg", "raw-svm")), default=None,
+    parser.add_argument("--baselines", type=names(("gaussian", "svm", "logreg", "raw-svm"), "baseline"), default=None,
                         help="comma-separated baselines from gaussian, svm, logreg, raw-svm (default: all; "
                              "all but gaussian need scikit-learn)")
     parser.add_argument("--trials", type=int, default=PAPER_SIMULATED_ITERATIONS,

@@ -1,46 +1,24 @@
 """``touch-emotion experiment``: the paper's simulated experiment (III-A, Fig. 8/9) on the synthetic sets."""
 from __future__ import annotations
 
+from ._args import names, thresholds
+
 NAME = "experiment"
 HELP = ("the paper's simulated experiment: train on the synthetic training sets, run sequential trials "
         "drawn from the test sets per threshold and feature set; accuracy, contacts per decision, confusion")
 
 
-def _floats(text: str) -> list[float]:
-    import argparse
-
-    try:
-        values = [float(v) for v in text.replace(" ", "").split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values or any(not 0.0 <= v < 1.0 for v in values):
-        raise argparse.ArgumentTypeError(f"thresholds must be in [0, 1), got {text!r}")
-    return values
-
-
-def _feature_sets(text: str) -> list[str]:
-    import argparse
-
-    from perception.constants import FEATURE_SETS
-
-    names = [v for v in text.replace(" ", "").split(",") if v]
-    bad = [n for n in names if n not in FEATURE_SETS]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(f"unknown feature set(s) {', '.join(bad) or 'none'}; choose from {', '.join(FEATURE_SETS)}")
-    return names
-
-
 def add_arguments(parser) -> None:
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
 
     parser.add_argument("--seed", type=int, default=0, help="seed of the trial draws (default 0)")
     parser.add_argument("--iterations", type=int, default=PAPER_SIMULATED_ITERATIONS,
                         help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)")
-    parser.add_argument("--thresholds", type=_floats, default=None,
+    parser.add_argument("--thresholds", type=thresholds, default=None,
                         help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
-    parser.add_argument("--features", type=_feature_sets, default=None,
+    parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
                         help="comma-separated feature sets from duration, pressure, both (default: all three)")
-    parser.add_argument("--confusion-at", type=_floats, default=None,
+    parser.add_argument("--confusion-at", type=thresholds, default=None,
                         help="extra thresholds whose confusion matrices are reported (0.99 always is)")
     parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
                         help=f"cap on contacts per trial; a trial reaching it undecided is forced (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
