@@ -27,12 +27,20 @@ Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset
 - ``peak``: largest ``x`` of any taxel; ``area``: largest number of simultaneously active taxels;
 - ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units.
 
-``Sensation.update`` (one frame, for live use) keeps the pressure-taxel values of an open contact
-and computes its features when it closes, with the same function ``segment`` (whole arrays,
-vectorised over frames and taxels) uses, so the two return identical contacts (a test proves it).
+``Sensation.update`` (one frame, for live use) computes each frame's contact quantities (pressure,
+weight sum, weighted position, area, activation) as the frame arrives and keeps only those scalars,
+so closing a contact is a few sums over its frames (a 10 s caress on the torso took ~5 ms when the
+frames' values were kept and reduced at the close). ``segment`` (whole arrays) computes the same
+per-frame quantities vectorised over frames. Their sums have a fixed order, so one frame gives the
+same bits alone as in a stack: a frame's sums over its taxels are sequential (``cumsum``; numpy's
+pairwise ``sum`` groups terms by memory alignment and buffer boundaries, which differ between one
+row and a row of a stack: measured, about 1 frame in 100 differed in the last bit), and the sums
+over a contact's frames are exactly rounded (``math.fsum``). The two therefore return identical
+contacts (tests prove it, on long contacts too).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,22 +125,27 @@ def _floor_bits(limit: float, ftype, utype):
 
 
 class _Accumulator:
-    """The frames of one open contact: times, seqs, activations and the pressure-taxel values.
+    """The per-frame quantities of one open contact, in arrays of ``max_frames`` rows (reused).
 
-    Features are computed when the contact closes, by ``_frame_quantities`` on the stacked frames:
-    the very function ``segment`` uses, so live and batch results are identical by construction.
+    Row ``i`` holds frame ``i``'s time, seq, activation ``a`` and, from ``_frame_quantities``'s
+    definitions, pressure, area, weight sum and weighted x and y position sums.
     """
 
-    __slots__ = ("t", "seq", "a", "values")
+    __slots__ = ("count", "t", "seq", "a", "fp", "area", "wsum", "wx", "wy")
 
-    def __init__(self) -> None:
-        self.t: list[float] = []
-        self.seq: list[int] = []
-        self.a: list[float] = []
-        self.values: list[np.ndarray] = []
+    def __init__(self, capacity: int) -> None:
+        self.count = 0
+        self.t = np.zeros(capacity, np.float64)
+        self.seq = np.zeros(capacity, np.int64)
+        self.a = np.zeros(capacity, np.float64)
+        self.fp = np.zeros(capacity, np.float64)
+        self.area = np.zeros(capacity, np.int64)
+        self.wsum = np.zeros(capacity, np.float64)
+        self.wx = np.zeros(capacity, np.float64)
+        self.wy = np.zeros(capacity, np.float64)
 
     def __len__(self) -> int:
-        return len(self.t)
+        return self.count
 
 
 def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params: SensationParams):
@@ -140,14 +153,24 @@ def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params
 
     A taxel is active when its raw value is above ``deadband + offset`` (compared in the values'
     own dtype, as ``Sensation.update`` does). Returns frame pressure (F,) and weight sum (F,) in raw
-    dead-band-removed units, peak (F,), area (F,), weighted positions (F, 2).
+    dead-band-removed units, peak (F,), area (F,), weighted x and y position sums (F,) each. Each
+    sum runs along a frame's own row in sequence (``_row_sum``), as ``Sensation._frame_row`` does
+    for one frame.
     """
     active = values > _active_level(params, values.dtype)
     w = np.where(active, values.astype(np.float64) - params.deadband, 0.0)
     area = active.sum(axis=1)
-    wsum = w.sum(axis=1)
+    wsum = _row_sum(w)
     frame_pressure = np.where(area > 0, wsum / np.maximum(area, 1), 0.0)
-    return frame_pressure, a, area, wsum, w @ pos
+    return frame_pressure, a, area, wsum, _row_sum(w * pos[:, 0]), _row_sum(w * pos[:, 1])
+
+
+def _row_sum(x: np.ndarray) -> np.ndarray:
+    """Sum along the last axis, term after term (the order does not depend on the array's shape or
+    memory layout, unlike ``np.sum``'s)."""
+    if x.shape[-1] == 0:
+        return np.zeros(x.shape[:-1])
+    return np.cumsum(x, axis=-1)[..., -1]
 
 
 def _active_level(params: SensationParams, dtype) -> np.generic:
@@ -155,10 +178,10 @@ def _active_level(params: SensationParams, dtype) -> np.generic:
 
 
 def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.ndarray, peak: np.ndarray,
-                  area: np.ndarray, wsum: np.ndarray, wpos: np.ndarray, truncated: bool,
+                  area: np.ndarray, wsum: np.ndarray, wx: np.ndarray, wy: np.ndarray, truncated: bool,
                   params: SensationParams) -> Contact:
-    total = float(np.sum(wsum))
-    centroid = (np.sum(wpos, axis=0) / total) if total > 0 else np.zeros(2)
+    total = math.fsum(wsum)  # exactly rounded sums over the frames: independent of order and layout
+    centroid = (np.array([math.fsum(wx), math.fsum(wy)]) / total) if total > 0 else np.zeros(2)
     return Contact(
         part=part,
         index=index,
@@ -166,7 +189,7 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.
         t_end=float(t[-1]),
         seq_start=int(seq[0]),
         seq_end=int(seq[-1]),
-        pressure=float(np.mean(fp) / params.scale),
+        pressure=float(math.fsum(fp) / len(fp) / params.scale),
         duration=float(t[-1] - t[0] + 1.0 / params.rate_hz),
         peak=float(np.max(peak) / params.scale),
         area=int(np.max(area)),
@@ -176,7 +199,7 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.
 
 
 class _PartState:
-    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "waiting_release")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "px", "py", "last_t", "acc", "buffer", "waiting_release")
 
     def __init__(self, part: str) -> None:
         layout = taxel_layout(part)
@@ -185,8 +208,11 @@ class _PartState:
         self.shape = (layout.size,)
         self.idx = np.flatnonzero(layout.taxel)
         self.pos = layout.positions[self.idx].astype(np.float64)
+        self.px = np.ascontiguousarray(self.pos[:, 0])
+        self.py = np.ascontiguousarray(self.pos[:, 1])
         self.last_t = -np.inf
-        self.acc: _Accumulator | None = None
+        self.acc: _Accumulator | None = None  # the open contact (``buffer``), None between contacts
+        self.buffer: _Accumulator | None = None
         self.waiting_release = False
 
 
@@ -217,6 +243,7 @@ class Sensation:
         self._next_index = 0
         # hot-path constants (properties cost a call per frame)
         self._full_scale = float(params.full_scale)
+        self._active = {dt: _active_level(params, dt) for dt in (np.dtype(np.float32), np.dtype(np.float64))}
         self._fast_level = float(params.deadband + params.onset_raw)
         # the same limits as bit patterns, rounded down to the float type so that the integer
         # comparison equals the float comparison exactly
@@ -275,14 +302,14 @@ class Sensation:
         if acc is None:
             if a <= params.onset_raw:
                 return []
-            acc = st.acc = _Accumulator()
+            if st.buffer is None:
+                st.buffer = _Accumulator(params.max_frames)
+            acc = st.acc = st.buffer
+            acc.count = 0
         elif a <= params.offset_raw:
             return self._close(st, truncated=False)
-        acc.t.append(float(t))
-        acc.seq.append(int(frame.seq))
-        acc.a.append(a)
-        acc.values.append(xv)  # a copy (take), safe if the source reuses its buffer
-        if len(acc) >= params.max_frames:
+        self._frame_row(acc, st, xv, float(t), int(frame.seq), a)
+        if acc.count >= params.max_frames:
             out = self._close(st, truncated=True)
             st.waiting_release = True
             return out
@@ -298,13 +325,33 @@ class Sensation:
             st.waiting_release = False
         return out
 
+    def _frame_row(self, acc: _Accumulator, st: _PartState, xv: np.ndarray, t: float, seq: int, a: float) -> None:
+        """One frame's row of ``_frame_quantities`` (the same operations on one taxel row)."""
+        level = self._active.get(xv.dtype)
+        if level is None:
+            level = _active_level(self.params, xv.dtype)
+        active = xv > level
+        w = np.where(active, xv.astype(np.float64) - self.params.deadband, 0.0)
+        area = int(np.count_nonzero(active))
+        wsum = _row_sum(w)
+        i = acc.count
+        acc.t[i] = t
+        acc.seq[i] = seq
+        acc.a[i] = a
+        acc.area[i] = area
+        acc.wsum[i] = wsum
+        acc.fp[i] = wsum / area if area > 0 else 0.0
+        acc.wx[i] = _row_sum(w * st.px)
+        acc.wy[i] = _row_sum(w * st.py)
+        acc.count = i + 1
+
     def _close(self, st: _PartState, truncated: bool) -> list[Contact]:
         acc, st.acc = st.acc, None
-        if acc is None or len(acc) < self.params.min_frames:
+        if acc is None or acc.count < self.params.min_frames:
             return []
-        fp, peak, area, wsum, wpos = _frame_quantities(np.stack(acc.values), np.asarray(acc.a), st.pos, self.params)
-        contact = _make_contact(st.part, self._next_index, np.asarray(acc.t), np.asarray(acc.seq), fp, peak,
-                                area, wsum, wpos, truncated, self.params)
+        k = acc.count
+        contact = _make_contact(st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.fp[:k], acc.a[:k],
+                                acc.area[:k], acc.wsum[:k], acc.wx[:k], acc.wy[:k], truncated, self.params)
         self._next_index += 1
         return [contact]
 
@@ -367,7 +414,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
             truncated = True  # cut by the end of the data (flush)
         if e - s < params.min_frames:
             continue
-        fp, peak, area, wsum, wpos = _frame_quantities(taxel_values[s:e], a[s:e], pos, params)
-        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wpos, truncated, params))
+        fp, peak, area, wsum, wx, wy = _frame_quantities(taxel_values[s:e], a[s:e], pos, params)
+        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wx, wy, truncated, params))
         index += 1
     return contacts

@@ -1,7 +1,10 @@
 """The MCAP side of the recorder: one ``session[.resume-n].mcap`` per segment.
 
 Chunks are bounded (``chunk_size``, default 256 KiB uncompressed, zstd) and closed at every trial
-end, so a killed process loses only the chunk in progress (never a completed trial). Metadata and
+end, so a killed process loses only the chunk in progress (never a completed trial). A chunk is
+closed early, when a frame block brings it to 3/4 of the bound, so that compressing it (~1-2 ms
+for 256 KiB) falls on a frame block rather than on the contact, decision or face events that
+follow a deciding frame (the small events between two blocks never reach the bound). Metadata and
 attachments are written at open, outside chunks, so they survive a crash too.
 """
 from __future__ import annotations
@@ -26,6 +29,8 @@ from . import schemas as S
 
 LOG_LEVEL = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "error": Log.ERROR}
 PROFILE = ""  # custom profile (not ros1/ros2)
+#: Bytes a message record adds to a chunk besides its data (opcode, length, channel, sequence, times).
+_MESSAGE_OVERHEAD = 31
 
 
 def to_ns(t: float) -> int:
@@ -57,6 +62,8 @@ class McapSink:
         self.path = path
         self._f = open(path, "wb")
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._chunk_bytes = 0  # message bytes in the chunk in progress (as counted here)
+        self._early_close = (3 * chunk_size) // 4
         self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
         self._frame_schema = self._w.register_schema(S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf,
                                                      S.skin_frames_descriptor_set())
@@ -98,6 +105,10 @@ class McapSink:
             self._frame_channels[part] = ch
         return ch
 
+    def _add(self, ch: int, log_time: int, publish_time: int, sequence: int, data: bytes) -> None:
+        self._w.add_message(ch, log_time=log_time, publish_time=publish_time, sequence=sequence, data=data)
+        self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
+
     def _next_seq(self, ch: int) -> int:
         n = self._seq.get(ch, 0)
         self._seq[ch] = n + 1
@@ -110,9 +121,11 @@ class McapSink:
         is suspect; ``log_t``: the MCAP time to file it at when its own time is unusable)."""
         part = part if isinstance(part, str) and part else "unknown"
         ch = self._frame_channel(part)
-        self._w.add_message(ch, log_time=to_ns(float(t[0]) if log_t is None else log_t),
-                            publish_time=to_ns(float(t_receive[0])),
-                            sequence=self._next_seq(ch), data=S.encode_frames(part, seq, t, t_receive, values, flag))
+        self._add(ch, to_ns(float(t[0]) if log_t is None else log_t), to_ns(float(t_receive[0])),
+                  self._next_seq(ch), S.encode_frames(part, seq, t, t_receive, values, flag))
+        if self._chunk_bytes >= self._early_close:
+            self._w.flush()  # closes the chunk here, off the path of the events that follow
+            self._chunk_bytes = 0
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""
@@ -121,24 +134,24 @@ class McapSink:
         if extra:
             d.update(extra)
         seq = self._next_seq(ch)
-        self._w.add_message(ch, log_time=to_ns(t), publish_time=to_ns(t_wall), sequence=seq, data=S.dumps(d))
+        self._add(ch, to_ns(t), to_ns(t_wall), seq, S.dumps(d))
         return seq
 
     def face_image(self, png: bytes, t: float, t_wall: float, sequence: int) -> None:
         msg = CompressedImage(frame_id="face", format="png", data=bytes(png))
         _stamp(msg.timestamp, t)
-        self._w.add_message(self._face_channel, log_time=to_ns(t), publish_time=to_ns(t_wall), sequence=sequence,
-                            data=msg.SerializeToString())
+        self._add(self._face_channel, to_ns(t), to_ns(t_wall), sequence, msg.SerializeToString())
 
     def log(self, text: str, level: str, name: str, t: float, t_wall: float) -> None:
         msg = Log(level=LOG_LEVEL[level], message=text, name=name)
         _stamp(msg.timestamp, t)
-        self._w.add_message(self._log_channel, log_time=to_ns(t), publish_time=to_ns(t_wall),
-                            sequence=self._next_seq(self._log_channel), data=msg.SerializeToString())
+        self._add(self._log_channel, to_ns(t), to_ns(t_wall), self._next_seq(self._log_channel),
+                  msg.SerializeToString())
 
     def checkpoint(self, fsync: bool = True) -> None:
         """Close the chunk in progress and push it to disk (a trial boundary)."""
         self._w.flush()
+        self._chunk_bytes = 0
         if fsync:
             os.fsync(self._f.fileno())
 

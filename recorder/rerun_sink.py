@@ -46,6 +46,7 @@ from perception.events import Contact, Decision, PosteriorUpdate
 from perception.layout import taxel_layout
 from sessions.events import TrialEnd, TrialStart
 
+from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
 from .schemas import jsonable
@@ -182,6 +183,17 @@ class RerunSink:
             for name, kind, value in times:
                 rec.set_time(name, **{kind: value})
             rec.log(path, *archetypes)
+        self._emit(fn)
+
+    def _log_event(self, times: Times, entries: list[tuple[str, list[Any]]]) -> None:
+        """Several entities of one event at the same times: the timeline state is set once, and
+        each entity is one ``log`` of prebuilt rows (``rerun_rows``)."""
+        def fn(rec: rr.RecordingStream) -> None:
+            rec.reset_time()
+            for name, kind, value in times:
+                rec.set_time(name, **{kind: value})
+            for path, rows in entries:
+                rec.log(path, rows)
         self._emit(fn)
 
     def _columns(self, path: str, indexes: list[Any], columns: Any) -> None:
@@ -328,34 +340,37 @@ class RerunSink:
 
     # -- events -----------------------------------------------------------------------------------
     def contact(self, c: Contact, times: Times, instructed: str | None) -> None:
-        self._log("/perception/contacts", times, rr.AnyValues(
+        entries = [("/perception/contacts", R.any_values(
             part=c.part, index=int(c.index), pressure=float(c.pressure), duration=float(c.duration),
             peak=float(c.peak), area=int(c.area), t_start=float(c.t_start), t_end=float(c.t_end),
-            truncated=bool(c.truncated)))
-        pos = [[float(c.pressure) * self._feature_scale, -float(c.duration)]]
-        self._log("/perception/feature_space/contacts", times, rr.Points2D(
-            pos, colors=style.class_color(instructed), radii=-5.0, labels=[f"#{c.index}"], show_labels=False))
+            truncated=bool(c.truncated))),
+            ("/perception/feature_space/contacts", R.point2d(
+                float(c.pressure) * self._feature_scale, -float(c.duration), style.class_color(instructed), -5.0,
+                f"#{c.index}", False))]
         if c.part in SKIN_PART_SIZES:
             cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2]
             if cen.size == 2 and np.all(np.isfinite(cen)):
                 self._marked_parts.add(c.part)
-                self._log(f"/skin/{c.part}/contact", times, rr.Points2D(
-                    [cen], radii=-6.0, colors=(80, 220, 255), labels=[f"#{c.index} p={c.pressure:.2f} "
-                                                                      f"d={c.duration:.2f}s"], show_labels=True))
+                entries.append((f"/skin/{c.part}/contact", R.point2d(
+                    float(cen[0]), float(cen[1]), (80, 220, 255), -6.0,
+                    f"#{c.index} p={c.pressure:.2f} d={c.duration:.2f}s", True)))
+        self._log_event(times, entries)
+
+    def _posterior_rows(self, post: np.ndarray) -> list[tuple[str, list[Any]]]:
+        return [(f"/perception/posterior/{cls}", R.scalars(float(p))) for cls, p in zip(TOUCH_CLASSES, post)] + \
+            [("/perception/posterior_bar", R.bar_chart(post, _BAR_COLOR))]
 
     def trial_prior(self, times: Times, threshold: float) -> None:
         """At a trial start: the uniform prior, so each trial's posterior curve starts from 1/K."""
+        self._log_event(times, self._trial_prior_rows(threshold))
+
+    def _trial_prior_rows(self, threshold: float) -> list[tuple[str, list[Any]]]:
         k = len(TOUCH_CLASSES)
-        for cls in TOUCH_CLASSES:
-            self._log(f"/perception/posterior/{cls}", times, rr.Scalars(1.0 / k))
-        self._log("/perception/posterior/threshold", times, rr.Scalars(float(threshold)))
-        self._log("/perception/posterior_bar", times, rr.BarChart(np.full(k, 1.0 / k), color=_BAR_COLOR))
+        rows = self._posterior_rows(np.full(k, 1.0 / k))
+        return rows[:k] + [("/perception/posterior/threshold", R.scalars(float(threshold)))] + rows[k:]
 
     def posterior(self, u: PosteriorUpdate, times: Times, threshold: float | None) -> None:
-        post = np.asarray(u.posterior, dtype=float).reshape(-1)
-        for cls, p in zip(TOUCH_CLASSES, post):
-            self._log(f"/perception/posterior/{cls}", times, rr.Scalars(float(p)))
-        self._log("/perception/posterior_bar", times, rr.BarChart(post, color=_BAR_COLOR))
+        self._log_event(times, self._posterior_rows(np.asarray(u.posterior, dtype=float).reshape(-1)))
 
     def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None) -> None:
         if d.touch is None:
@@ -366,42 +381,44 @@ class RerunSink:
         if instructed is not None:
             text += f"; instructed {instructed}: " + ("correct" if correct else "WRONG")
         level = rr.TextLogLevel.INFO if correct is not False else rr.TextLogLevel.WARN
-        self._log("/action/decision", times, rr.TextLog(text, level=level), rr.AnyValues(
+        self._log_event(times, [("/action/decision", R.text_log(text, level) + R.any_values(
             touch=d.touch or "undecided", confidence=float(d.confidence),
             contacts_used=int(d.contacts_used), threshold=float(d.threshold), forced=bool(d.forced),
-            instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))
+            instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))])
 
     def face(self, f: FaceChange, times: Times) -> None:
-        self._log("/environment/face", times, rr.EncodedImage(contents=bytes(f.png), media_type="image/png"),
-                  rr.AnyValues(emotion=f.emotion, expression=f.expression, leb=int(f.leb), reb=int(f.reb),
-                               mou=int(f.mou), eli=int(f.eli), commands=list(f.commands) or None))
+        # the PNG the controller rendered, logged as is (no re-encoding)
+        self._log_event(times, [("/environment/face", R.encoded_image(bytes(f.png), "image/png") + R.any_values(
+            emotion=f.emotion, expression=f.expression, leb=int(f.leb), reb=int(f.reb), mou=int(f.mou),
+            eli=int(f.eli), commands=list(f.commands) or None))])
 
     def trial_start(self, e: TrialStart, times: Times) -> None:
-        self._log("/protocol/trial", times, rr.TextLog(
+        entries = [("/protocol/trial", R.text_log(
             f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
-            level=rr.TextLogLevel.INFO), rr.AnyValues(phase="start",
-                                                      instructed=e.instructed or "none",
-                                                      threshold=float(e.threshold)))
-        self.trial_prior(times, e.threshold)
+            rr.TextLogLevel.INFO) + R.any_values(phase="start", instructed=e.instructed or "none",
+                                                 threshold=float(e.threshold)))]
+        entries += self._trial_prior_rows(e.threshold)
         for part in sorted(self._marked_parts):  # contact markers show the current trial's contacts only
-            self._log(f"/skin/{part}/contact", times, rr.Clear(recursive=False))
+            entries.append((f"/skin/{part}/contact", R.sdk_rows(rr.Clear(recursive=False))))
         self._marked_parts.clear()
+        self._log_event(times, entries)
 
     def trial_end(self, e: TrialEnd, times: Times) -> None:
         outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"
         ok = "" if e.correct is None else ("; correct" if e.correct else "; WRONG")
-        self._log("/protocol/trial", times, rr.TextLog(
-            f"trial {e.trial} end: {outcome} -> {e.emotion}{ok} ({e.contacts_used} contacts, "
-            f"{e.t - e.t_start:.2f} s)", level=rr.TextLogLevel.INFO if e.correct is not False else rr.TextLogLevel.WARN),
-            rr.AnyValues(phase="end", decided=e.decided or "undecided", emotion=e.emotion,
-                         correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced)))
-        self._log("/action/decision", times, rr.AnyValues(emotion=e.emotion))
-        self._log("/perception/posterior/threshold", times, rr.Scalars(float(e.threshold)))
+        self._log_event(times, [
+            ("/protocol/trial", R.text_log(
+                f"trial {e.trial} end: {outcome} -> {e.emotion}{ok} ({e.contacts_used} contacts, "
+                f"{e.t - e.t_start:.2f} s)", rr.TextLogLevel.INFO if e.correct is not False else rr.TextLogLevel.WARN)
+             + R.any_values(phase="end", decided=e.decided or "undecided", emotion=e.emotion,
+                            correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced))),
+            ("/action/decision", R.any_values(emotion=e.emotion)),
+            ("/perception/posterior/threshold", R.scalars(float(e.threshold)))])
 
     def annotation(self, text: str, level: str, times: Times) -> None:
         lv = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,
               "debug": rr.TextLogLevel.DEBUG}[level]
-        self._log("/annotations", times, rr.TextLog(text, level=lv))
+        self._log_event(times, [("/annotations", R.text_log(text, lv))])
 
     # -- lifecycle ------------------------------------------------------------------------------
     def checkpoint(self) -> None:

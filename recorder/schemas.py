@@ -193,8 +193,39 @@ def unfloat(x: Any) -> Any:
     return x
 
 
+def _json_default(x: Any) -> Any:
+    """What ``jsonable`` makes of a value the json module cannot encode itself (numpy types, others)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    return str(x)
+
+
 def dumps(obj: dict[str, Any]) -> bytes:
+    """``obj`` as compact JSON text, as ``jsonable`` maps it (non-finite numbers as strings)."""
+    if _flat(obj):
+        try:  # one pass in the C encoder (the per-event path); the mapping below for a non-finite number
+            return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
+        except (ValueError, TypeError):
+            pass
     return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
+
+
+def _flat(obj: Any) -> bool:
+    """A dict with text keys and no dict inside (where the json module's key handling and
+    ``jsonable``'s could differ)."""
+    if not isinstance(obj, dict):
+        return False
+    for k, v in obj.items():
+        if not isinstance(k, str) or isinstance(v, dict) or (
+                isinstance(v, (list, tuple)) and any(isinstance(x, (dict, list, tuple)) for x in v)):
+            return False
+    return True
 
 
 # --- JSON Schemas -------------------------------------------------------------------------------

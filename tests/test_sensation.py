@@ -208,3 +208,26 @@ def test_values_at_the_thresholds_segment_alike_live_and_batch():
     for level, expected in [(onset_level, 0), (np.nextafter(np.float32(onset_level), np.float32(300)), 1)]:
         v = frames_with([(5, 20, tx, level)], 30)
         assert len(run_incremental(v)) == len(segment(v, np.arange(30) / RATE, PART)) == expected
+
+
+@pytest.mark.parametrize("part", ["torso", "left_forearm", "right_upper_arm", "left_hand"])
+def test_incremental_equals_batch_bit_for_bit_on_long_and_truncated_contacts(part):
+    # many touches (long caresses included) and a short max_frames so some contacts are cut:
+    # every feature, the centroid too, must be the same bits live and batch
+    rng = np.random.default_rng(11)
+    skin = SyntheticSkin(part, rng, ParticipantProfile.sample(rng))
+    chunks = []
+    for kind in ["caress", "hard", "soft", "pinch"] * 4:
+        chunks += [skin.idle(int(rng.integers(5, 30))), skin.touch(kind)]
+    v = np.concatenate(chunks)
+    t = 1.0 + np.arange(len(v)) / RATE
+    params = SensationParams(max_frames=120)
+    inc = run_incremental(v, part=part, t=t, params=params)
+    bat = segment(v, t, part, params)
+    assert len(inc) == len(bat) >= 16
+    assert any(c.truncated for c in bat) and max(c.seq_end - c.seq_start + 1 for c in bat) == 120
+    for a, b in zip(inc, bat):
+        assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated, a.pressure, a.duration,
+                a.peak) == (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated, b.pressure,
+                            b.duration, b.peak)
+        assert a.centroid.tobytes() == b.centroid.tobytes()

@@ -1,0 +1,186 @@
+"""One-row component batches for the recorder's low-rate events, built directly as Arrow arrays.
+
+The SDK's archetype constructors convert and check every value in Python: measured here 0.2-0.8 ms
+each for ``AnyValues`` (9 values), ``BarChart`` and ``Points2D``, and an event logs several of them,
+all on the path from the frame that ends a contact to the face being recorded. The recorder's
+events have a fixed layout, so these builders make the same arrays straight from the values, with
+the descriptors and Arrow types the SDK itself produces. Each builder is checked against the SDK on
+its first call (same descriptors, equal arrays; that call returns the SDK's rows) and falls back to
+the SDK for good if they differ, so the recorded data is the SDK's by construction.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any, Callable
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+
+
+class Row:
+    """A described component batch (what ``RecordingStream.log`` takes) around a prebuilt Arrow array."""
+
+    __slots__ = ("descriptor", "array")
+
+    def __init__(self, descriptor: Any, array: pa.Array):
+        self.descriptor = descriptor
+        self.array = array
+
+    def component_descriptor(self) -> Any:
+        return self.descriptor
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def sdk_rows(*archetypes: Any) -> list[Row]:
+    """The SDK's own component batches of ``archetypes``."""
+    return [Row(b.component_descriptor(), b.as_arrow_array()) for a in archetypes for b in a.as_component_batches()]
+
+
+def _key(d: Any) -> tuple:
+    return (d.archetype, d.component, d.component_type)
+
+
+def same_rows(a: list[Row], b: list[Row]) -> bool:
+    """Same components (in any order) with equal arrays of the same type."""
+    if len(a) != len(b):
+        return False
+    ref = {_key(r.descriptor): r.array for r in b}
+    for r in a:
+        other = ref.get(_key(r.descriptor))
+        if other is None or r.array.type != other.type or not r.array.equals(other):
+            return False
+    return True
+
+
+class Checked:
+    """``fast(*args)``, verified against ``sdk(*args)`` (an archetype) on the first call."""
+
+    def __init__(self, fast: Callable[..., list[Row]], sdk: Callable[..., Any]):
+        self.fast, self.sdk, self.ok = fast, sdk, None
+
+    def __call__(self, *args: Any) -> list[Row]:
+        if self.ok:
+            return self.fast(*args)
+        ref = sdk_rows(self.sdk(*args))
+        if self.ok is None:
+            try:
+                self.ok = same_rows(self.fast(*args), ref)
+            except Exception:  # a builder that cannot make these values: the SDK it is
+                self.ok = False
+        return ref
+
+
+# --- templates: descriptors and types as the SDK makes them ------------------------------------
+@lru_cache(maxsize=None)
+def _template(kind: str) -> dict[str, tuple[Any, pa.DataType]]:
+    arch = {
+        "scalars": lambda: rr.Scalars(0.5),
+        "text": lambda: rr.TextLog("x", level=rr.TextLogLevel.INFO),
+        "points": lambda: rr.Points2D([[0.0, 0.0]], colors=(1, 2, 3), radii=1.0, labels=["x"], show_labels=False),
+        "bar": lambda: rr.BarChart(np.full(4, 0.25), color=(1, 2, 3)),
+        "image": lambda: rr.EncodedImage(contents=b"x", media_type="image/png"),
+    }[kind]()
+    return {r.descriptor.component.split(":", 1)[1]: (r.descriptor, r.array.type) for r in sdk_rows(arch)}
+
+
+@lru_cache(maxsize=256)
+def color_u32(color: tuple[int, ...]) -> int:
+    """An RGB(A) colour as the SDK packs it (0xRRGGBBAA)."""
+    return int(rr.components.ColorBatch([color]).as_arrow_array()[0].as_py())
+
+
+def _one(kind: str, field: str, value: Any) -> Row:
+    d, t = _template(kind)[field]
+    return Row(d, pa.array([value], t))
+
+
+# --- fast builders ------------------------------------------------------------------------------
+def _scalars(x: float) -> list[Row]:
+    return [_one("scalars", "scalars", float(x))]
+
+
+def _text(text: str, level: Any) -> list[Row]:
+    return [_one("text", "text", text), _one("text", "level", str(getattr(level, "value", level)))]
+
+
+def _points(x: float, y: float, color: tuple[int, ...], radius: float, label: str, show: bool) -> list[Row]:
+    tpl = _template("points")
+    d, t = tpl["positions"]
+    pos = pa.FixedSizeListArray.from_arrays(pa.array(np.array([x, y], np.float32)), type=t)
+    return [Row(d, pos), _one("points", "radii", float(radius)), _one("points", "colors", color_u32(tuple(color))),
+            _one("points", "labels", label), _one("points", "show_labels", bool(show))]
+
+
+@lru_cache(maxsize=16)
+def _bar_parts(n: int) -> tuple[Any, pa.StructType, pa.Array, pa.Array, Any, list[pa.Array], list[pa.Buffer]]:
+    """Everything of an n-bar chart's TensorData row that does not depend on the values."""
+    d, st = _template("bar")["values"]
+    shape = pa.ListArray.from_arrays(pa.array([0, 1], pa.int32()), pa.array([n], pa.uint64()),
+                                     type=st.field("shape").type)
+    names = pa.nulls(1, st.field("names").type)
+    ut = st.field("buffer").type
+    empties = [pa.array([], ut.field(i).type) for i in range(ut.num_fields)]
+    buffers = [None, pa.py_buffer(np.array([_F64], np.int8)), pa.py_buffer(np.zeros(1, np.int32))]
+    return d, st, shape, names, ut, empties, buffers
+
+
+_F64 = 11  # the F64 member of the TensorBuffer union
+
+
+def _bar(values: np.ndarray, color: tuple[int, ...]) -> list[Row]:
+    v = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    d, st, shape, names, ut, empties, buffers = _bar_parts(v.size)
+    children = list(empties)
+    children[_F64] = pa.ListArray.from_arrays(pa.array([0, v.size], pa.int32()), pa.array(v),
+                                              type=ut.field(_F64).type)
+    buf = pa.Array.from_buffers(ut, 1, buffers, children=children)
+    tensor = pa.StructArray.from_arrays([shape, names, buf], fields=list(st))
+    return [Row(d, tensor), _one("bar", "color", color_u32(tuple(color)))]
+
+
+def _image(png: bytes, media_type: str) -> list[Row]:
+    d, t = _template("image")["blob"]
+    data = np.frombuffer(png, np.uint8)
+    blob = pa.ListArray.from_arrays(pa.array([0, data.size], pa.int32()), pa.array(data), type=t)
+    return [Row(d, blob), _one("image", "media_type", media_type)]
+
+
+scalars = Checked(_scalars, lambda x: rr.Scalars(float(x)))
+text_log = Checked(_text, lambda text, level: rr.TextLog(text, level=level))
+point2d = Checked(_points, lambda x, y, color, radius, label, show: rr.Points2D(
+    [[x, y]], colors=color, radii=radius, labels=[label], show_labels=show))
+bar_chart = Checked(_bar, lambda values, color: rr.BarChart(values, color=color))
+encoded_image = Checked(_image, lambda png, media_type: rr.EncodedImage(contents=png, media_type=media_type))
+
+# --- AnyValues ------------------------------------------------------------------------------------
+#: (name, Python type) -> (descriptor, Arrow type) for values the fast path makes exactly as the SDK
+#: does; None: always through the SDK (its type registry fixes each name's type process-wide at
+#: first use, so a value of another Python type, a None or a list goes through it as before).
+_ANY: dict[tuple[str, type], tuple[Any, pa.DataType] | None] = {}
+_NATURAL = {str: pa.string(), bool: pa.bool_(), int: pa.int64(), float: pa.float64()}
+
+
+def any_values(**values: Any) -> list[Row]:
+    """The rows of ``rr.AnyValues(**values)``."""
+    rows: list[Row] = []
+    slow: dict[str, Any] = {}
+    for name, v in values.items():
+        key = (name, type(v))
+        spec = _ANY.get(key, False)
+        if spec is False:  # first of its kind: the SDK converts it (and registers its type)
+            ref = sdk_rows(rr.AnyValues(**{name: v}))
+            natural = _NATURAL.get(type(v))
+            _ANY[key] = (ref[0].descriptor, natural) if (len(ref) == 1 and natural is not None and
+                                                         ref[0].array.type == natural and len(ref[0].array) == 1
+                                                         and ref[0].array.equals(pa.array([v], natural))) else None
+            rows += ref
+        elif spec is None:
+            slow[name] = v
+        else:
+            rows.append(Row(spec[0], pa.array([v], spec[1])))
+    if slow:
+        rows += sdk_rows(rr.AnyValues(**slow))
+    return rows
