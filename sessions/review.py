@@ -179,25 +179,31 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
     # same process group as us: Ctrl-C or a signal to our group stops the server too
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     _feed_in_background(proc, files)
-    deadline = time.monotonic() + timeout_s
-    lines: list[str] = []
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            if proc.poll() is not None:
-                break
-            continue
-        text = _strip_ansi(line.decode(errors="replace"))
-        lines.append(text)
-        if "Hosting a web-viewer" in text:
-            # keep draining the pipe so the server never blocks on a full stdout
-            import threading
+    # Readiness is both ports accepting connections, not a log line: the log level is the user's
+    # (RUST_LOG) and a blocking readline would outlive the deadline on a silent server.
+    import threading
+    from collections import deque
 
-            threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+    last_lines: deque[str] = deque(maxlen=5)
+    threading.Thread(target=lambda: [last_lines.append(_strip_ansi(b.decode(errors="replace"))) for b in proc.stdout],
+                     daemon=True).start()
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        if _accepts(web_port) and _accepts(grpc_port):
             return proc, web_url(web_port, grpc_port)
+        time.sleep(0.1)
     stop(proc)
-    raise ViewerError(f"the web viewer did not start ({lines[-1] if lines else 'no output'}); try "
+    why = next((line for line in reversed(last_lines) if line), "no output")
+    raise ViewerError(f"the web viewer did not start ({why}); try "
                       f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}` to see why")
+
+
+def _accepts(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
 
 
 def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
