@@ -2,9 +2,10 @@
 
 Chunks are bounded (``chunk_size``, default 256 KiB uncompressed, zstd) and closed at every trial
 end, so a killed process loses only the chunk in progress (never a completed trial). A chunk is
-closed early, when a frame block brings it to 3/4 of the bound, so that compressing it (~1-2 ms
-for 256 KiB) falls on a frame block rather than on the contact, decision or face events that
-follow a deciding frame (the small events between two blocks never reach the bound). Metadata and
+also closed early, by ``close_chunk_if_due`` once frame blocks have brought it to 3/4 of the bound:
+the recorder calls it on a frame of its choice, so that compressing the chunk (~1-2 ms for
+256 KiB) does not fall on the contact, decision or face events that follow a deciding frame (the
+small events between two frame blocks never reach the bound). Metadata and
 attachments are written at open, outside chunks, so they survive a crash too.
 """
 from __future__ import annotations
@@ -123,9 +124,7 @@ class McapSink:
         ch = self._frame_channel(part)
         self._add(ch, to_ns(float(t[0]) if log_t is None else log_t), to_ns(float(t_receive[0])),
                   self._next_seq(ch), S.encode_frames(part, seq, t, t_receive, values, flag))
-        if self._chunk_bytes >= self._early_close:
-            self._w.flush()  # closes the chunk here, off the path of the events that follow
-            self._chunk_bytes = 0
+
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""
@@ -147,6 +146,19 @@ class McapSink:
         _stamp(msg.timestamp, t)
         self._add(self._log_channel, to_ns(t), to_ns(t_wall), self._next_seq(self._log_channel),
                   msg.SerializeToString())
+
+    @property
+    def chunk_due(self) -> bool:
+        """The chunk in progress has reached 3/4 of its bound."""
+        return self._chunk_bytes >= self._early_close
+
+    def close_chunk_if_due(self) -> bool:
+        """Close the chunk in progress if it has reached 3/4 of its bound (True when closed)."""
+        if self._chunk_bytes < self._early_close:
+            return False
+        self._w.flush()
+        self._chunk_bytes = 0
+        return True
 
     def checkpoint(self, fsync: bool = True) -> None:
         """Close the chunk in progress and push it to disk (a trial boundary)."""

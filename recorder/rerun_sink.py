@@ -39,6 +39,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.components as rrc
 import rerun.encodings as rre
+import rerun_bindings
 
 from face_renderer.events import FaceChange
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
@@ -52,6 +53,10 @@ from .blocks import FrameBlock
 from .schemas import jsonable
 
 APPLICATION_ID = "touch_emotion"
+#: The SDK's own entry point under ``RecordingStream.log`` (rerun-sdk 0.41.0 is pinned): given
+#: prebuilt rows it does the same, without ~35 us of Python per call (an import, wrappers, checks
+#: the rows do not need). ``rec.log`` is used where it is missing or refuses a row.
+_LOG_ARROW_MSG = getattr(rerun_bindings, "log_arrow_msg", None)
 
 Times = tuple[tuple[str, str, float], ...]
 _BAR_COLOR = (170, 170, 190)
@@ -161,6 +166,7 @@ class RerunSink:
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
         self.properties(metadata)
         self._setup_static(parts, model)
+        _warm_rows()
 
     def properties(self, metadata: dict[str, Any]) -> None:
         """Session metadata as the recording property ``session`` (a later call replaces it)."""
@@ -192,7 +198,15 @@ class RerunSink:
             rec.reset_time()
             for name, kind, value in times:
                 rec.set_time(name, **{kind: value})
+            native = rec.to_native() if _LOG_ARROW_MSG is not None else None
             for path, rows in entries:
+                if native is not None:
+                    try:
+                        _LOG_ARROW_MSG(path, components={r.descriptor: r.array for r in rows}, static_=False,
+                                       recording=native)
+                        continue
+                    except Exception:  # let the SDK's own path log it (or report why not)
+                        pass
                 rec.log(path, rows)
         self._emit(fn)
 
@@ -300,35 +314,52 @@ class RerunSink:
     # -- frames -----------------------------------------------------------------------------------
     def frames(self, block: FrameBlock) -> None:
         """Send one block of a part's good frames: heat map, raw tensor and activation, one chunk each."""
+        for piece in self.frame_pieces(block):
+            piece()
+
+    def frame_pieces(self, block: FrameBlock) -> list[Callable[[], None]]:
+        """The sends of one block (heat map, raw tensor, activation) as three separate calls, on a
+        copy of the block's rows: the recorder spreads them over the next frames, so that no
+        single frame pays for the whole block (~1.4 ms) and the block can be reused at once."""
         k = block.count
         if k == 0:
-            return
+            return []
         part = block.part
         self._draw_part(part)
         layout = taxel_layout(part)
-        vals = block.values[:k]
+        vals = block.values[:k].copy()
         idx = [rr.TimeColumn("frame", sequence=block.seq[:k].copy()),
                rr.TimeColumn("session_time", duration=block.session_time[:k].copy()),
                rr.TimeColumn("wall_time", timestamp=block.t_receive[:k].copy()),
                rr.TimeColumn("trial", sequence=block.trial[:k].copy())]
-        tax = vals[:, layout.taxel]
-        level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
-        lengths = np.full(k, tax.shape[1], np.int32)
         base = f"/skin/{part}"
-        # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
-        colors = rr.ComponentColumn(rr.Points2D.descriptor_colors(),
-                                    _ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
-        radii = rr.ComponentColumn(rr.Points2D.descriptor_radii(),
-                                   _ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
-        self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
-        with np.errstate(invalid="ignore"):
-            u8 = vals.astype(np.uint8)
-        raw = u8 if np.equal(u8, vals).all() else vals.copy()
-        self._columns(f"{base}/raw", idx,
-                      [tensor_column(raw.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
-        peak = rr.ComponentColumn(rr.Scalars.descriptor_scalars(),
-                                  _ArrowBatch(pa.array(tax.max(axis=1).astype(np.float64) / style.FULL_SCALE)))
-        self._columns(f"{base}/activation", idx, [peak])
+        taxel_idx = np.flatnonzero(layout.taxel)
+
+        def taxels() -> None:
+            tax = vals.take(taxel_idx, axis=1)
+            level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
+            lengths = np.full(k, tax.shape[1], np.int32)
+            # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
+            colors = rr.ComponentColumn(rr.Points2D.descriptor_colors(),
+                                        _ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
+            radii = rr.ComponentColumn(rr.Points2D.descriptor_radii(),
+                                       _ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
+            self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
+
+        def raw() -> None:
+            with np.errstate(invalid="ignore"):
+                u8 = vals.astype(np.uint8)
+            data = u8 if np.equal(u8, vals).all() else vals
+            self._columns(f"{base}/raw", idx,
+                          [tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
+
+        def activation() -> None:
+            peak = vals.take(taxel_idx, axis=1).max(axis=1)
+            col = rr.ComponentColumn(rr.Scalars.descriptor_scalars(),
+                                     _ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE)))
+            self._columns(f"{base}/activation", idx, [col])
+
+        return [taxels, raw, activation]
 
     def bad_frame(self, part: str, seq: int, times: Times, values: np.ndarray, reason: str) -> None:
         """A frame the recorder flagged: logged as text plus its values as received (never dropped)."""
@@ -524,6 +555,19 @@ class _ViewerRelay:
             self.rec.disconnect()
         except Exception:
             pass
+
+
+def _warm_rows() -> None:
+    """Make each row builder check itself against the SDK now (once per process), not on the
+    first contact, decision or face of the session. AnyValues names are left to the first real
+    value: the SDK fixes a name's type at its first use."""
+    R.scalars(0.25)
+    R.text_log("warm-up", rr.TextLogLevel.INFO)
+    R.point2d(0.0, 0.0, style.class_color(None), -5.0, "#0", False)
+    R.bar_chart(np.full(len(TOUCH_CLASSES), 1.0 / len(TOUCH_CLASSES)), _BAR_COLOR)
+    R.encoded_image(b"\x89PNG", "image/png")
+    for cls in TOUCH_CLASSES:
+        R.color_u32(tuple(style.class_color(cls)))
 
 
 def _nice_ticks(vmax: float) -> np.ndarray:

@@ -15,6 +15,7 @@ before the first) and ``contact`` (contact index, on contact and posterior event
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 import platform
@@ -159,6 +160,8 @@ class SessionRecorder:
         self._last_t = 0.0
         self._end_status: str | None = None
         self._blocks: dict[str, FrameBlock] = {}
+        # sends of written frame blocks still to do, one per frame (see _flush_block)
+        self._deferred: collections.deque = collections.deque()
         self._block_frames = max(1, int(frame_batch))
         attach = _model_file(model, model_file)
         try:
@@ -265,6 +268,7 @@ class SessionRecorder:
 
     # -- handlers ---------------------------------------------------------------------------------
     def _on_frame(self, f: SkinFrame) -> None:
+        self._run_deferred()
         values, flag = _check_frame(f)
         self.stats["frames"] += 1
         t = self._clock(f.t)
@@ -297,15 +301,29 @@ class SessionRecorder:
             self._flush_block(block)
 
     def _flush_block(self, block: FrameBlock, restagger: bool = False) -> None:
+        """Write a part's block: the MCAP message now; its three Rerun sends (heat map, tensor,
+        activation) and a due MCAP chunk close are deferred to the following frames, one per
+        frame, so that a frame that happens to end a contact pays for at most one of them before
+        its contact, decision and face are recorded (a whole block cost ~1.5-3 ms on one frame)."""
         k = block.count
         if k:
             self.mcap.frames(block.part, block.seq[:k], block.t[:k], block.t_receive[:k], block.values[:k])
-            self.rerun.frames(block)
+            self._deferred.extend(self.rerun.frame_pieces(block))
+            if self.mcap.chunk_due:
+                self._deferred.append(self.mcap.close_chunk_if_due)
         block.reset(restagger)
+
+    def _run_deferred(self, all_of_them: bool = False) -> None:
+        """One deferred send (two when they pile up), or all of them (commit points, close)."""
+        q = self._deferred
+        n = len(q) if all_of_them else (2 if len(q) > 8 else 1)
+        for _ in range(min(n, len(q))):
+            q.popleft()()
 
     def _flush_blocks(self) -> None:
         for block in self._blocks.values():
             self._flush_block(block, restagger=True)
+        self._run_deferred(all_of_them=True)
 
     def _on_contact(self, c: Contact) -> None:
         t = self._clock(c.t_end)
