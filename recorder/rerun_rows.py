@@ -97,21 +97,29 @@ def _one(kind: str, field: str, value: Any) -> Row:
     return Row(d, pa.array([value], t))
 
 
+@lru_cache(maxsize=512)
+def _const(kind: str, field: str, value: Any) -> Row:
+    """``_one`` for a value that recurs (radii, colours, flags, levels): built once (Arrow arrays
+    are immutable, so one row can be logged any number of times)."""
+    return _one(kind, field, value)
+
+
 # --- fast builders ------------------------------------------------------------------------------
 def _scalars(x: float) -> list[Row]:
     return [_one("scalars", "scalars", float(x))]
 
 
 def _text(text: str, level: Any) -> list[Row]:
-    return [_one("text", "text", text), _one("text", "level", str(getattr(level, "value", level)))]
+    return [_one("text", "text", text), _const("text", "level", str(getattr(level, "value", level)))]
 
 
 def _points(x: float, y: float, color: tuple[int, ...], radius: float, label: str, show: bool) -> list[Row]:
     tpl = _template("points")
     d, t = tpl["positions"]
     pos = pa.FixedSizeListArray.from_arrays(pa.array(np.array([x, y], np.float32)), type=t)
-    return [Row(d, pos), _one("points", "radii", float(radius)), _one("points", "colors", color_u32(tuple(color))),
-            _one("points", "labels", label), _one("points", "show_labels", bool(show))]
+    return [Row(d, pos), _const("points", "radii", float(radius)),
+            _const("points", "colors", color_u32(tuple(color))), _one("points", "labels", label),
+            _const("points", "show_labels", bool(show))]
 
 
 @lru_cache(maxsize=16)
@@ -138,14 +146,14 @@ def _bar(values: np.ndarray, color: tuple[int, ...]) -> list[Row]:
                                               type=ut.field(_F64).type)
     buf = pa.Array.from_buffers(ut, 1, buffers, children=children)
     tensor = pa.StructArray.from_arrays([shape, names, buf], fields=list(st))
-    return [Row(d, tensor), _one("bar", "color", color_u32(tuple(color)))]
+    return [Row(d, tensor), _const("bar", "color", color_u32(tuple(color)))]
 
 
 def _image(png: bytes, media_type: str) -> list[Row]:
     d, t = _template("image")["blob"]
     data = np.frombuffer(png, np.uint8)
     blob = pa.ListArray.from_arrays(pa.array([0, data.size], pa.int32()), pa.array(data), type=t)
-    return [Row(d, blob), _one("image", "media_type", media_type)]
+    return [Row(d, blob), _const("image", "media_type", media_type)]
 
 
 scalars = Checked(_scalars, lambda x: rr.Scalars(float(x)))
@@ -160,7 +168,21 @@ encoded_image = Checked(_image, lambda png, media_type: rr.EncodedImage(contents
 #: does; None: always through the SDK (its type registry fixes each name's type process-wide at
 #: first use, so a value of another Python type, a None or a list goes through it as before).
 _ANY: dict[tuple[str, type], tuple[Any, pa.DataType] | None] = {}
-_NATURAL = {str: pa.string(), bool: pa.bool_(), int: pa.int64(), float: pa.float64()}
+_NATURAL = {str: pa.string(), bool: pa.bool_(), int: pa.int64(), float: pa.float64(), list: pa.string()}
+
+
+def _natural_array(v: Any, t: pa.DataType) -> pa.Array | None:
+    """``v`` as the SDK converts it for a name of type ``t`` (None: not a value the fast path takes)."""
+    if isinstance(v, list):  # a list is a batch of instances (only text lists here)
+        return pa.array(v, t) if v and all(type(x) is str for x in v) else None
+    if type(v) in (bool, str):
+        return _recurring(v, t)
+    return pa.array([v], t)
+
+
+@lru_cache(maxsize=1024)
+def _recurring(v: Any, t: pa.DataType) -> pa.Array:
+    return pa.array([v], t)
 
 
 def any_values(**values: Any) -> list[Row]:
@@ -173,14 +195,19 @@ def any_values(**values: Any) -> list[Row]:
         if spec is False:  # first of its kind: the SDK converts it (and registers its type)
             ref = sdk_rows(rr.AnyValues(**{name: v}))
             natural = _NATURAL.get(type(v))
-            _ANY[key] = (ref[0].descriptor, natural) if (len(ref) == 1 and natural is not None and
-                                                         ref[0].array.type == natural and len(ref[0].array) == 1
-                                                         and ref[0].array.equals(pa.array([v], natural))) else None
+            mine = _natural_array(v, natural) if natural is not None else None
+            _ANY[key] = (ref[0].descriptor, natural) if (len(ref) == 1 and mine is not None and
+                                                         ref[0].array.type == natural and
+                                                         ref[0].array.equals(mine)) else None
             rows += ref
         elif spec is None:
             slow[name] = v
         else:
-            rows.append(Row(spec[0], pa.array([v], spec[1])))
+            arr = _natural_array(v, spec[1])
+            if arr is None:
+                slow[name] = v
+            else:
+                rows.append(Row(spec[0], arr))
     if slow:
         rows += sdk_rows(rr.AnyValues(**slow))
     return rows
