@@ -16,6 +16,8 @@ computed, before the recorder sees it (the action path alone: what a face sink s
 at once would add to); ``decision`` is up to the ``Decision`` being recorded. ``frame_ms`` (baseline) is the mean pipeline time of an ordinary
 frame in the same pass. Rates are frames/s (one frame = one part's vector) and multiples of real
 time (skin seconds / wall seconds; 7 parts x 50 Hz = 350 frames per skin second).
+``recorder_event_ms`` (recorded pass) is the time of ``record(event)`` per event type
+(p50/p99/max): what the recorder adds to the path from the deciding frame to the face.
 
 Usage: ``.venv/bin/python benchmarks/bench_latency.py [--trials-per-touch 20] [--seed 1]``
 (default: the full 160-trial protocol; about a minute on one core).
@@ -30,6 +32,24 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+
+class _Timed:
+    """The real recorder, with the time of each non-frame ``record`` call kept per event type."""
+
+    def __init__(self, recorder):
+        self.recorder = recorder
+        self.times: dict[str, list[float]] = {}
+
+    def record(self, event):
+        if type(event).__name__ == "SkinFrame":
+            return self.recorder.record(event)
+        t0 = time.perf_counter()
+        self.recorder.record(event)
+        self.times.setdefault(type(event).__name__, []).append(time.perf_counter() - t0)
+
+    def close(self, status):
+        self.recorder.close(status)
 
 
 class _Drop:
@@ -89,7 +109,9 @@ def main() -> None:
 
         folder = Path(tmp) / "bench-session"
         meta = {"participant": "bench", "protocol": protocol.to_dict(), "model": model_info}
-        rec_stats, _ = _pass(protocol, args.seed, lambda: SessionRecorder(folder, meta, model=Path(model_info["file"])))
+        timed = []
+        rec_stats, _ = _pass(protocol, args.seed, lambda: timed.append(
+            _Timed(SessionRecorder(folder, meta, model=Path(model_info["file"])))) or timed[0])
         sizes = {p.name: p.stat().st_size for p in folder.iterdir() if p.is_file()}
     drop_stats, _ = _pass(protocol, args.seed, _Drop)
 
@@ -116,7 +138,9 @@ def main() -> None:
                 "decision_p50_ms": _pct(st.decision_latency_s, 50), "decision_p99_ms": _pct(st.decision_latency_s, 99),
                 "decisions": len(st.decision_latency_s), "frame_ms": round(ordinary * 1e3, 4)}
 
-    out["recorded"] = {**rates(rec_stats), **latency(rec_stats), "file_bytes": sizes}
+    out["recorded"] = {**rates(rec_stats), **latency(rec_stats), "file_bytes": sizes,
+                       "recorder_event_ms": {k: {"n": len(v), "p50": _pct(v, 50), "p99": _pct(v, 99), "max": _pct(v, 100)}
+                                             for k, v in sorted(timed[0].times.items())}}
     out["unrecorded"] = {**rates(drop_stats), **latency(drop_stats)}
     out["source_only"] = {"frames": n, "wall_s": round(src_wall, 3), "frames_per_s": round(n / src_wall, 1)}
     out["real_time_frames_per_s"] = len(UPPER_BODY_PARTS) * SKIN_RATE_HZ

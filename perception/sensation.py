@@ -27,16 +27,17 @@ Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset
 - ``peak``: largest ``x`` of any taxel; ``area``: largest number of simultaneously active taxels;
 - ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units.
 
-``Sensation.update`` (one frame, for live use) computes each frame's contact quantities (pressure,
-weight sum, weighted position, area, activation) as the frame arrives and keeps only those scalars,
-so closing a contact is a few sums over its frames (a 10 s caress on the torso took ~5 ms when the
-frames' values were kept and reduced at the close). ``segment`` (whole arrays) computes the same
-per-frame quantities vectorised over frames. Their sums have a fixed order, so one frame gives the
-same bits alone as in a stack: a frame's sums over its taxels are sequential (``cumsum``; numpy's
-pairwise ``sum`` groups terms by memory alignment and buffer boundaries, which differ between one
-row and a row of a stack: measured, about 1 frame in 100 differed in the last bit), and the sums
-over a contact's frames are exactly rounded (``math.fsum``). The two therefore return identical
-contacts (tests prove it, on long contacts too).
+``Sensation.update`` (one frame, for live use) keeps an open contact's pressure-taxel values only
+until ``_Accumulator.BLOCK`` of them are pending, then reduces them to per-frame quantities
+(pressure, weight sum, weighted position, area) with ``_frame_quantities``, the function
+``segment`` (whole arrays) uses; closing a contact reduces at most one pending block and sums the
+per-frame quantities (a 10 s caress on the torso took ~2-5 ms at the close when all its frames were
+reduced there). Every sum has a fixed order, so a frame gives the same bits in any stack of
+frames: a frame's sums over its taxels are sequential (``add.accumulate``; numpy's pairwise
+``sum`` groups terms by memory alignment and buffer boundaries, which differ between stacks:
+measured, about 1 frame in 100 differed in the last bit), and the sums over a contact's frames are
+exactly rounded (``math.fsum``). The two therefore return identical contacts (tests prove it, on
+long contacts too).
 """
 from __future__ import annotations
 
@@ -125,16 +126,19 @@ def _floor_bits(limit: float, ftype, utype):
 
 
 class _Accumulator:
-    """The per-frame quantities of one open contact, in arrays of ``max_frames`` rows (reused).
+    """One open contact: per-frame time, seq and activation, the pressure-taxel values still to
+    reduce (at most ``BLOCK``), and the per-frame quantities of the frames reduced so far, in arrays
+    of ``max_frames`` rows (reused from one contact to the next)."""
 
-    Row ``i`` holds frame ``i``'s time, seq, activation ``a`` and, from ``_frame_quantities``'s
-    definitions, pressure, area, weight sum and weighted x and y position sums.
-    """
+    #: frames reduced together (a vectorised block costs about what 2-3 single frames would)
+    BLOCK = 25
 
-    __slots__ = ("count", "t", "seq", "a", "fp", "area", "wsum", "wx", "wy")
+    __slots__ = ("count", "done", "pending", "t", "seq", "a", "fp", "area", "wsum", "wx", "wy")
 
     def __init__(self, capacity: int) -> None:
-        self.count = 0
+        self.count = 0  # frames in the contact
+        self.done = 0  # frames reduced
+        self.pending: list[np.ndarray] = []
         self.t = np.zeros(capacity, np.float64)
         self.seq = np.zeros(capacity, np.int64)
         self.a = np.zeros(capacity, np.float64)
@@ -147,6 +151,16 @@ class _Accumulator:
     def __len__(self) -> int:
         return self.count
 
+    def reduce(self, pos: np.ndarray, params: "SensationParams") -> None:
+        """Per-frame quantities of the pending frames (``_frame_quantities``, as ``segment``)."""
+        if not self.pending:
+            return
+        i, k = self.done, self.done + len(self.pending)
+        fp, _, area, wsum, wx, wy = _frame_quantities(np.stack(self.pending), self.a[i:k], pos, params)
+        self.fp[i:k], self.area[i:k], self.wsum[i:k], self.wx[i:k], self.wy[i:k] = fp, area, wsum, wx, wy
+        self.done = k
+        self.pending.clear()
+
 
 def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params: SensationParams):
     """Per-frame contact quantities of ``values`` (F, m) raw taxel values with activations ``a`` (F,).
@@ -154,8 +168,8 @@ def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params
     A taxel is active when its raw value is above ``deadband + offset`` (compared in the values'
     own dtype, as ``Sensation.update`` does). Returns frame pressure (F,) and weight sum (F,) in raw
     dead-band-removed units, peak (F,), area (F,), weighted x and y position sums (F,) each. Each
-    sum runs along a frame's own row in sequence (``_row_sum``), as ``Sensation._frame_row`` does
-    for one frame.
+    sum runs along a frame's own row in sequence (``_row_sum``), so a frame's results do not depend
+    on the other frames it is stacked with (``Sensation`` reduces blocks of an open contact).
     """
     active = values > _active_level(params, values.dtype)
     w = np.where(active, values.astype(np.float64) - params.deadband, 0.0)
@@ -170,7 +184,7 @@ def _row_sum(x: np.ndarray) -> np.ndarray:
     memory layout, unlike ``np.sum``'s)."""
     if x.shape[-1] == 0:
         return np.zeros(x.shape[:-1])
-    return np.cumsum(x, axis=-1)[..., -1]
+    return np.add.accumulate(x, axis=-1)[..., -1]  # = cumsum, with less call overhead
 
 
 def _active_level(params: SensationParams, dtype) -> np.generic:
@@ -199,7 +213,7 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.
 
 
 class _PartState:
-    __slots__ = ("part", "n", "shape", "idx", "pos", "px", "py", "last_t", "acc", "buffer", "waiting_release")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "buffer", "waiting_release")
 
     def __init__(self, part: str) -> None:
         layout = taxel_layout(part)
@@ -208,8 +222,6 @@ class _PartState:
         self.shape = (layout.size,)
         self.idx = np.flatnonzero(layout.taxel)
         self.pos = layout.positions[self.idx].astype(np.float64)
-        self.px = np.ascontiguousarray(self.pos[:, 0])
-        self.py = np.ascontiguousarray(self.pos[:, 1])
         self.last_t = -np.inf
         self.acc: _Accumulator | None = None  # the open contact (``buffer``), None between contacts
         self.buffer: _Accumulator | None = None
@@ -243,7 +255,6 @@ class Sensation:
         self._next_index = 0
         # hot-path constants (properties cost a call per frame)
         self._full_scale = float(params.full_scale)
-        self._active = {dt: _active_level(params, dt) for dt in (np.dtype(np.float32), np.dtype(np.float64))}
         self._fast_level = float(params.deadband + params.onset_raw)
         # the same limits as bit patterns, rounded down to the float type so that the integer
         # comparison equals the float comparison exactly
@@ -305,10 +316,18 @@ class Sensation:
             if st.buffer is None:
                 st.buffer = _Accumulator(params.max_frames)
             acc = st.acc = st.buffer
-            acc.count = 0
+            acc.count = acc.done = 0
+            acc.pending.clear()
         elif a <= params.offset_raw:
             return self._close(st, truncated=False)
-        self._frame_row(acc, st, xv, float(t), int(frame.seq), a)
+        i = acc.count
+        acc.t[i] = float(t)
+        acc.seq[i] = int(frame.seq)
+        acc.a[i] = a
+        acc.pending.append(xv)  # a copy (take), safe if the source reuses its buffer
+        acc.count = i + 1
+        if len(acc.pending) >= _Accumulator.BLOCK:
+            acc.reduce(st.pos, params)
         if acc.count >= params.max_frames:
             out = self._close(st, truncated=True)
             st.waiting_release = True
@@ -325,30 +344,11 @@ class Sensation:
             st.waiting_release = False
         return out
 
-    def _frame_row(self, acc: _Accumulator, st: _PartState, xv: np.ndarray, t: float, seq: int, a: float) -> None:
-        """One frame's row of ``_frame_quantities`` (the same operations on one taxel row)."""
-        level = self._active.get(xv.dtype)
-        if level is None:
-            level = _active_level(self.params, xv.dtype)
-        active = xv > level
-        w = np.where(active, xv.astype(np.float64) - self.params.deadband, 0.0)
-        area = int(np.count_nonzero(active))
-        wsum = _row_sum(w)
-        i = acc.count
-        acc.t[i] = t
-        acc.seq[i] = seq
-        acc.a[i] = a
-        acc.area[i] = area
-        acc.wsum[i] = wsum
-        acc.fp[i] = wsum / area if area > 0 else 0.0
-        acc.wx[i] = _row_sum(w * st.px)
-        acc.wy[i] = _row_sum(w * st.py)
-        acc.count = i + 1
-
     def _close(self, st: _PartState, truncated: bool) -> list[Contact]:
         acc, st.acc = st.acc, None
         if acc is None or acc.count < self.params.min_frames:
             return []
+        acc.reduce(st.pos, self.params)
         k = acc.count
         contact = _make_contact(st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.fp[:k], acc.a[:k],
                                 acc.area[:k], acc.wsum[:k], acc.wx[:k], acc.wy[:k], truncated, self.params)
