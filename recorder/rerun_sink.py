@@ -18,8 +18,9 @@ Entity tree (docs/recording.md)::
     /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
 
 Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent with ``send_columns`` (one chunk
-per block and entity); low-rate events go
-through ``log``. The file stream is the source of truth; a live viewer gets its own stream with the
+per block and entity; ``frame_pieces`` lets the recorder spread a block's three sends over the
+following frames); low-rate events are logged as prebuilt Arrow rows (``rerun_rows``: the SDK's
+own descriptors and types, checked against it), the timelines set once per event. The file stream is the source of truth; a live viewer gets its own stream with the
 same recording id, fed by a worker thread through a bounded queue that drops (and counts) when the
 viewer is down or slow, so recording never waits on it.
 """
