@@ -50,9 +50,15 @@ def same_rows(a: list[Row], b: list[Row]) -> bool:
     ref = {_key(r.descriptor): r.array for r in b}
     for r in a:
         other = ref.get(_key(r.descriptor))
-        if other is None or r.array.type != other.type or not r.array.equals(other):
+        if other is None or r.array.type != other.type or not (r.array.equals(other) or _same_values(r.array, other)):
             return False
     return True
+
+
+def _same_values(a: pa.Array, b: pa.Array) -> bool:
+    """Equal values, NaN included (``equals`` says NaN != NaN); ``repr`` of a float round-trips,
+    so equal texts mean equal numbers, the sign of zero too."""
+    return repr(a.to_pylist()) == repr(b.to_pylist())
 
 
 class Checked:
