@@ -253,8 +253,12 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
         os.write(master, b"p")
         time.sleep(0.3)
         os.write(master, b"q")
-        assert proc.wait(timeout=30) == 3
-        read_until(b"resume with")
+        # keep draining the terminal while waiting: a full pty buffer would block the child's last writes
+        deadline = time.time() + 30
+        while proc.poll() is None and time.time() < deadline:
+            read_until(b"\0never", timeout=0.2)
+        assert proc.wait(timeout=1) == 3
+        read_until(b"resume with", timeout=5)
     finally:
         if proc.poll() is None:
             proc.kill()
