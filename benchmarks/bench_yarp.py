@@ -24,6 +24,9 @@ import sys
 import time
 from pathlib import Path
 
+# the official bindings log port events on stdout, which must hold only the JSON result
+os.environ.setdefault("YARP_QUIET", "1")
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
