@@ -415,9 +415,10 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
                           if p.is_file() and not p.name.startswith("."))
         con.print(f"files: {outcome.session_dir}/  {files}")
-        rrd = outcome.session_dir / "session.rrd"
-        if rrd.exists():
-            con.print(f"review: rerun {rrd}")
+        if (outcome.session_dir / "session.rrd").exists():
+            # the review command streams the recording (with its blueprint) into the viewer
+            con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); "
+                      f"audit: touch-emotion audit {outcome.session_dir}")
     if outcome.status == "completed":
         return 0
     print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
