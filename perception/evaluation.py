@@ -40,7 +40,7 @@ import numpy as np
 from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
 from .decision import TrialResults, draw_trials, run_trials
 from .errors import ConfigError
-from .experiment import threshold_key
+from .experiment import threshold_key, write_contacts_distribution
 from .model import TouchModel
 
 #: Baseline names: Gaussian on one contact, sklearn on two features, authors' raw SVM.
@@ -453,14 +453,9 @@ class EvaluationResult:
                     for p, v in zip(d["classes"], row):
                         w.writerow([key, "", c, p, v])
         written.append(out / "confusion.csv")
-        with open(out / "contacts_distribution.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            cap = self.settings["max_contacts"]
-            w.writerow(["feature_set", "threshold"] + [f"n{i}" for i in range(1, cap + 1)])
-            for fs, d in data["sequential"].items():
-                for kk, h in d["contacts_distribution"].items():
-                    w.writerow([fs, kk] + h)
-        written.append(out / "contacts_distribution.csv")
+        written.append(write_contacts_distribution(
+            out / "contacts_distribution.csv",
+            {fs: d["contacts_distribution"] for fs, d in data["sequential"].items()}, self.settings["max_contacts"]))
         if plots:
             written += self._plots(out, data)
         return written

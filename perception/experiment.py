@@ -23,6 +23,20 @@ from .errors import ConfigError
 from .model import TouchModel
 
 
+def write_contacts_distribution(path: Path, by_feature_set: dict, max_contacts: int) -> Path:
+    """CSV of how many trials took 1..max_contacts contacts, one row per (feature set, threshold).
+
+    ``by_feature_set``: feature set -> threshold key -> histogram (list of ``max_contacts`` counts).
+    """
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["feature_set", "threshold"] + [f"n{i}" for i in range(1, max_contacts + 1)])
+        for fs, by_t in by_feature_set.items():
+            for k, h in by_t.items():
+                w.writerow([fs, k] + list(h))
+    return path
+
+
 def threshold_key(threshold: float) -> str:
     """JSON/CSV key of a threshold: ``"0.0"``, ``"0.05"``, ..., ``"0.99"``."""
     return repr(round(float(threshold), 6))
@@ -119,13 +133,8 @@ class ExperimentResult:
                     for c, row in zip(TOUCH_CLASSES, cm["counts"]):
                         w.writerow([fs, k, c] + row)
         written.append(out / "confusion.csv")
-        with open(out / "contacts_distribution.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["feature_set", "threshold"] + [f"n{i}" for i in range(1, self.max_contacts + 1)])
-            for fs, by_t in data["contacts_distribution"].items():
-                for k, h in by_t.items():
-                    w.writerow([fs, k] + h)
-        written.append(out / "contacts_distribution.csv")
+        written.append(write_contacts_distribution(out / "contacts_distribution.csv", data["contacts_distribution"],
+                                                   self.max_contacts))
         if plots:
             written += self._plots(out, data)
         return written
