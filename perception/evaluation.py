@@ -40,7 +40,7 @@ import numpy as np
 from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
 from .decision import TrialResults, draw_trials, run_trials
 from .errors import ConfigError
-from .experiment import threshold_key, write_contacts_distribution
+from .experiment import threshold_index, threshold_key, write_contacts_distribution
 from .model import TouchModel
 
 #: Baseline names: Gaussian on one contact, sklearn on two features, authors' raw SVM.
@@ -269,10 +269,7 @@ class EvaluationResult:
     scatter: dict | None = None
 
     def _index(self, threshold: float) -> int:
-        i = np.flatnonzero(np.isclose(self.thresholds, threshold))
-        if len(i) == 0:
-            raise ConfigError(f"threshold {threshold} was not run")
-        return int(i[0])
+        return threshold_index(self.thresholds, threshold)
 
     def accuracy(self, feature_set: str, threshold: float) -> float:
         return float(self.sequential[feature_set].accuracy[self._index(threshold)])

@@ -37,6 +37,14 @@ def write_contacts_distribution(path: Path, by_feature_set: dict, max_contacts: 
     return path
 
 
+def threshold_index(thresholds, threshold: float) -> int:
+    """Position of ``threshold`` in the run's ``thresholds`` (float-tolerant); ConfigError if it was not run."""
+    i = np.flatnonzero(np.isclose(thresholds, threshold))
+    if len(i) == 0:
+        raise ConfigError(f"threshold {threshold} was not run")
+    return int(i[0])
+
+
 def threshold_key(threshold: float) -> str:
     """JSON/CSV key of a threshold: ``"0.0"``, ``"0.05"``, ..., ``"0.99"``."""
     return repr(round(float(threshold), 6))
@@ -65,10 +73,7 @@ class ExperimentResult:
     info: dict = field(default_factory=dict)
 
     def _index(self, threshold: float) -> int:
-        i = np.flatnonzero(np.isclose(self.thresholds, threshold))
-        if len(i) == 0:
-            raise ConfigError(f"threshold {threshold} was not run")
-        return int(i[0])
+        return threshold_index(self.thresholds, threshold)
 
     def accuracy(self, feature_set: str, threshold: float) -> float:
         return float(self.results[feature_set].accuracy[self._index(threshold)])
