@@ -1,7 +1,7 @@
 """Benchmark: export of many recorded sessions, serial vs parallel, in the same run.
 
 Generates N sessions (default 100; 2 thresholds x 4 touches x 20 trials = 160 trials each, the
-paper's protocol) with the recorder from constructed trial events (sessions.reports.generate;
+paper's protocol) with the recorder from constructed trial events (fixtures.constructed_sessions;
 no skin frames), then exports them all with every format (CSV, JSON, Markdown, HTML with plots,
 Parquet) plus the pooled summary: once with one process, once with one process per core.
 Prints JSON: seconds per session for each, and the parallel/serial ratio.
@@ -24,10 +24,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures package
 
 
 def _make(args: tuple[str, int]) -> str:
-    from sessions.reports.generate import write_session
+    from fixtures.constructed_sessions import write_session
 
     path, seed = args
     if not (Path(path) / "session.json").exists():
@@ -44,7 +45,7 @@ def main() -> int:
                     help="PNG plots in every report (default), only the pooled one, or none")
     a = ap.parse_args()
 
-    from sessions.export import export_sessions
+    from sessions.analysis.export import export_sessions
 
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="bench_export_"))
     work.mkdir(parents=True, exist_ok=True)

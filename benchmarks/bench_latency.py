@@ -69,7 +69,7 @@ def _pass(protocol, seed, recorder_factory):
     from perception.decision import TrialBelief
     from perception.model import default_model
     from perception.sensation import Sensation
-    from sessions.events import SessionStart
+    from perception.events import SessionStart
     from sessions.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 

@@ -4,7 +4,7 @@ Every frame is recorded to both files (session.rrd and session.mcap) plus the jo
 public ``SessionRecorder.record``. Two sessions of the same length are recorded:
 
 * ``idle``: skin noise only (the ``*_comp`` convention: 0 plus occasional 1..3), no trials;
-* ``touched``: a constructed session (``recorder.demo``): touches, contacts, posteriors, decisions,
+* ``touched``: a constructed session (``fixtures.demo_session``): touches, contacts, posteriors, decisions,
   faces and a trial end (a durable checkpoint) every few seconds.
 
 Reported as JSON: recording speed as a multiple of real time (recording every event and closing
@@ -34,11 +34,12 @@ import numpy as np
 import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures package
 
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, UPPER_BODY_PARTS  # noqa: E402
 from perception.events import SkinFrame  # noqa: E402
 from recorder import SessionRecorder  # noqa: E402
-from recorder.demo import DemoModel, demo_session  # noqa: E402
+from fixtures.demo_session import DemoModel, demo_session  # noqa: E402
 
 
 def idle_events(seconds: float, seed: int = 0) -> list:

@@ -45,7 +45,7 @@ def main() -> None:
     from perception.decision import TrialBelief
     from perception.sensation import Sensation
     from recorder import SessionRecorder
-    from sessions.events import SessionStart
+    from perception.events import SessionStart
     from sessions.protocol import Protocol
     from sessions.runner import SessionControl, SessionRunner
     from sessions.session import load_model, warm_pipeline

@@ -15,9 +15,8 @@ from collections.abc import Mapping
 
 from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError, ConfigError
-from perception.events import Decision
+from perception.events import Decision, FaceChange
 
-from .events import FaceChange
 from .expressions import (
     DEFAULT_TOUCH_TO_EMOTION,
     EMOTIONS,

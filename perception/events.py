@@ -1,18 +1,77 @@
-"""Typed events of the sensation and perception layers.
+"""The one event vocabulary of touch-emotion: every stage emits these, the recorder consumes them.
 
-Every stage emits small frozen dataclasses; the recorder consumes them without the stages knowing
-its internals. Times are seconds. ``t`` is the source clock (the skin stream's own time base, starting
-near 0 for a simulated or replayed session); wall-clock time is kept only where stated.
+Small frozen dataclasses holding numpy arrays, one per thing that happens, in the paper's layer
+order: sensation (``SkinFrame``, ``StreamGap``, ``BadFrame``, ``Contact``), perception
+(``PosteriorUpdate``), action (``Decision``, ``FaceChange``) and the protocol around them
+(``SessionStart``, ``TrialStart``, ``TrialEnd``, ``OperatorNote``, ``SessionEnd``). This module
+imports nothing of the project but the constants, so every package can import it without a cycle.
+
+Times are seconds. ``t`` is the source clock (the skin stream's own time base, starting near 0 for a
+simulated or replayed session); wall-clock time is kept only where stated.
+
+Every event has a symmetric ``to_dict()`` / ``from_dict(d)``: ``to_dict`` gives plain Python values
+(lists for arrays; non-finite floats stay floats), ``from_dict`` accepts what ``to_dict`` gave or
+what a JSON reader gave back (non-finite numbers as the strings ``"NaN"``, ``"Infinity"``,
+``"-Infinity"``, see ``unfloat``) and ignores unknown keys. The JSON encoding itself (and its JSON
+Schemas) belongs to ``recorder.schemas``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
+from .constants import TOUCH_CLASSES
+
+_NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
+
+
+def unfloat(x: Any) -> Any:
+    """Non-finite numbers written as JSON strings ("NaN", "Infinity", "-Infinity") back to floats,
+    recursively through lists; any other value unchanged."""
+    if isinstance(x, list):
+        return [unfloat(v) for v in x]
+    if isinstance(x, str) and x in _NONFINITE:
+        return _NONFINITE[x]
+    return x
+
+
+def _plain(x: Any) -> Any:
+    """A field value as plain Python (arrays and numpy scalars to lists / Python numbers)."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, tuple):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _vector(x: Any) -> np.ndarray:
+    return np.asarray(unfloat(x), dtype=np.float64)
+
+
+class _Event:
+    """Default ``to_dict`` / ``from_dict``: every dataclass field under its own name."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def _decode(cls, d: dict[str, Any]) -> dict[str, Any]:
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]):
+        names = {f.name for f in fields(cls)}
+        d = cls._decode({k: unfloat(v) for k, v in d.items() if k in names})
+        return cls(**d)
+
 
 @dataclass(frozen=True, eq=False)
-class SkinFrame:
+class SkinFrame(_Event):
     """One frame of one skin part, as read from a ``*_comp`` port.
 
     Attributes:
@@ -30,9 +89,13 @@ class SkinFrame:
     t_receive: float
     values: np.ndarray
 
+    @classmethod
+    def _decode(cls, d):
+        return {**d, "values": np.asarray(d["values"], dtype=np.float32)}
+
 
 @dataclass(frozen=True, eq=False)
-class Contact:
+class Contact(_Event):
     """One segmented contact on one skin part, with its features (paper Fig. 5).
 
     Attributes:
@@ -67,9 +130,23 @@ class Contact:
         """The named features as a float64 vector of shape ``(len(names),)``."""
         return np.array([getattr(self, n) for n in names], dtype=np.float64)
 
+    def to_dict(self) -> dict[str, Any]:
+        return {"part": self.part, "index": int(self.index), "t_start": float(self.t_start),
+                "t_end": float(self.t_end), "seq_start": int(self.seq_start), "seq_end": int(self.seq_end),
+                "pressure": float(self.pressure), "duration": float(self.duration), "peak": float(self.peak),
+                "area": int(self.area),
+                "centroid": np.asarray(self.centroid, dtype=float).reshape(-1)[:2].tolist(),
+                "truncated": bool(self.truncated)}
+
+    @classmethod
+    def _decode(cls, d):
+        # journals written before contacts carried their frame numbers and centroid lack those keys
+        return {"seq_start": -1, "seq_end": -1, **d,
+                "centroid": _vector(d.get("centroid", [math.nan, math.nan]))}
+
 
 @dataclass(frozen=True, eq=False)
-class PosteriorUpdate:
+class PosteriorUpdate(_Event):
     """One recursive Bayes step (paper eq. 1-4) after one contact.
 
     Attributes:
@@ -90,9 +167,13 @@ class PosteriorUpdate:
     prior: np.ndarray
     posterior: np.ndarray
 
+    @classmethod
+    def _decode(cls, d):
+        return {**d, **{k: _vector(d[k]) for k in ("log_likelihood", "prior", "posterior")}}
+
 
 @dataclass(frozen=True, eq=False)
-class Decision:
+class Decision(_Event):
     """The end of a trial's evidence accumulation (paper eq. 5).
 
     Attributes:
@@ -115,9 +196,13 @@ class Decision:
     forced: bool
     posterior: np.ndarray
 
+    @classmethod
+    def _decode(cls, d):
+        return {**d, "posterior": _vector(d["posterior"])}
+
 
 @dataclass(frozen=True)
-class BadFrame:
+class BadFrame(_Event):
     """A frame that sensation rejected (wrong length, NaN/inf, time going backwards, out of range).
 
     Attributes:
@@ -134,7 +219,7 @@ class BadFrame:
 
 
 @dataclass(frozen=True)
-class StreamGap:
+class StreamGap(_Event):
     """Frames lost in a live stream (sequence gap or dropped connection).
 
     Attributes:
@@ -151,3 +236,151 @@ class StreamGap:
     missing: int
     t: float
     reason: str = field(default="sequence gap")
+
+
+@dataclass(frozen=True, eq=False)
+class FaceChange(_Event):
+    """The face shown by the robot changed (or was re-sent on request).
+
+    Attributes:
+        t: source time of the change, s.
+        trial: trial whose decision caused it (None for the start state or a re-send).
+        emotion: emotion name (e.g. ``"happiness"``, ``"neutral"``).
+        expression: expression name in the code table (e.g. ``"hap"``).
+        leb, reb, mou, eli: the iCub LED codes (left/right eyebrow, mouth masks; eyelid value), 0..255.
+        commands: the RPC strings for ``/icub/face/emotions/in`` that show this expression.
+        image: shape ``(H, W, 3)`` uint8 RGB rendering of the face.
+        png: the same image as PNG bytes.
+    """
+
+    t: float
+    trial: int | None
+    emotion: str
+    expression: str
+    leb: int
+    reb: int
+    mou: int
+    eli: int
+    commands: tuple[str, ...]
+    image: np.ndarray
+    png: bytes
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field but the image itself (``image``, ``png``), plus its ``width`` and ``height``."""
+        d = {f.name: _plain(getattr(self, f.name)) for f in fields(self) if f.name not in ("image", "png")}
+        shape = np.shape(self.image)
+        d["height"], d["width"] = (int(shape[0]), int(shape[1])) if len(shape) >= 2 else (0, 0)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], image: np.ndarray | None = None, png: bytes = b"") -> "FaceChange":
+        """The event of ``to_dict``'s object, with the image given apart (an empty one when absent)."""
+        names = {f.name for f in fields(cls)} - {"image", "png"}
+        d = {k: unfloat(v) for k, v in d.items() if k in names}
+        d["commands"] = tuple(d["commands"])
+        return cls(**d, image=image if image is not None else np.zeros((0, 0, 3), np.uint8), png=png)
+
+
+@dataclass(frozen=True, eq=False)
+class SessionStart(_Event):
+    """A session began (or was resumed).
+
+    Attributes:
+        session_id: unique id of the session (also the Rerun recording id).
+        t_wall: wall-clock start, s since the Unix epoch.
+        metadata: JSON-serialisable session metadata (pseudonym, protocol, seeds, thresholds,
+            model hash, software versions, source description). Never a real name.
+        resumed: True when this start continues an interrupted session.
+    """
+
+    session_id: str
+    t_wall: float
+    metadata: dict[str, Any]
+    resumed: bool = False
+
+
+@dataclass(frozen=True)
+class SessionEnd(_Event):
+    """A session ended. ``status`` is ``"completed"``, ``"aborted"`` or ``"interrupted"``."""
+
+    t: float
+    t_wall: float
+    status: str
+    trials_completed: int
+
+
+@dataclass(frozen=True)
+class TrialStart(_Event):
+    """A trial began: the operator was shown the instructed touch.
+
+    Attributes:
+        trial: trial number, 1-based, unique within the session.
+        instructed: the touch class the participant is asked to perform (None if not instructed).
+        threshold: belief threshold for this trial.
+        t: source time, s.
+        seq: skin frame sequence number at the start (the ``frame`` timeline).
+    """
+
+    trial: int
+    instructed: str | None
+    threshold: float
+    t: float
+    seq: int
+
+
+@dataclass(frozen=True, eq=False)
+class TrialEnd(_Event):
+    """A trial ended, with its outcome.
+
+    Attributes:
+        trial: trial number, 1-based.
+        instructed: instructed touch class (None if not instructed).
+        decided: decided touch class, None when forced/undecided.
+        emotion: emotion shown after the trial (unchanged face when undecided).
+        correct: instructed == decided (None when not instructed); False for a forced trial.
+        forced: the trial hit the contact/time cap without a decision.
+        confidence: max posterior at the end.
+        contacts_used: number of contacts observed in the trial.
+        threshold: belief threshold.
+        t_start, t: source times of the trial start and end, s.
+        seq_start, seq_end: skin frame sequence numbers of the trial start and end.
+        posteriors: shape ``(contacts_used, K)``, posterior after each contact.
+        contacts: the trial's contacts, in the order they were observed (``contacts_used`` of them).
+    """
+
+    trial: int
+    instructed: str | None
+    decided: str | None
+    emotion: str
+    correct: bool | None
+    forced: bool
+    confidence: float
+    contacts_used: int
+    threshold: float
+    t_start: float
+    t: float
+    seq_start: int
+    seq_end: int
+    posteriors: np.ndarray
+    contacts: tuple[Contact, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {f.name: _plain(getattr(self, f.name)) for f in fields(self) if f.name not in ("posteriors", "contacts")}
+        d["posteriors"] = (np.asarray(self.posteriors, dtype=float).reshape(-1, len(TOUCH_CLASSES)).tolist()
+                           if np.size(self.posteriors) else [])
+        d["contacts"] = [c.to_dict() for c in self.contacts]
+        return d
+
+    @classmethod
+    def _decode(cls, d):
+        return {**d, "posteriors": _vector(d.get("posteriors", [])).reshape(-1, len(TOUCH_CLASSES)),
+                "contacts": tuple(Contact.from_dict(c) for c in d.get("contacts", ()))}
+
+
+@dataclass(frozen=True)
+class OperatorNote(_Event):
+    """A free-text note by the operator (or the system, e.g. pause/resume), at source time ``t``."""
+
+    t: float
+    text: str
+    author: str = "operator"

@@ -3,6 +3,14 @@
 ``SessionRecorder(session_dir, metadata, model=None, viewer=None, ...)`` writes a session folder;
 ``SessionReader(session_dir)`` reads it back (metadata, status, trials, typed events, recovery).
 The folder layout, topics, schemas and entity tree are documented in docs/recording.md.
+
+Owns: the session folder and its files (``folder``, ``journal``), the Rerun and MCAP writers
+(``rerun_sink``, ``mcap_sink``, ``schemas``), the readers (``reader``) and the viewer tooling
+(``viewer``, ``screenshot``).
+
+May import: perception (constants, errors, events, layout) and face_renderer's events via
+perception.events. Nothing of sessions: the stages do not know the recorder, and the recorder
+knows the stages only through the events they emit.
 """
 import os as _os
 

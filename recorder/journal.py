@@ -6,14 +6,14 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sessions.events import TrialEnd
+from perception.events import TrialEnd, unfloat
 
-from .schemas import event_dict, jsonable, unfloat
+from .schemas import jsonable
 
 
 def trial_record(event: TrialEnd, session_id: str, segment: int, t_wall: float) -> dict[str, Any]:
     """The journal line of a trial: every ``TrialEnd`` field plus ``session_id``, ``segment``, ``t_wall``."""
-    d = jsonable(event_dict(event))
+    d = jsonable(event.to_dict())
     d.update(session_id=session_id, segment=segment, t_wall=t_wall)
     return d
 

@@ -27,11 +27,10 @@ from typing import Any
 import numpy as np
 from mcap.reader import NonSeekingReader, SeekingReader
 
-from face_renderer.events import FaceChange
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
+                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart, unfloat)
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 
 from . import folder as F
 from . import schemas as S
@@ -404,7 +403,7 @@ class SessionReader:
                 heapq.heappush(pending, (t_ns, order, e))
                 order += 1
         for d in faces.values():  # an image cut off by a crash: the face info is still an event
-            heapq.heappush(pending, (to_ns(float(S.unfloat(d.get("t", 0.0)))), order, S.event_from_dict(FaceChange, d)))
+            heapq.heappush(pending, (to_ns(float(unfloat(d.get("t", 0.0)))), order, S.event_from_dict(FaceChange, d)))
             order += 1
         while pending:
             item = heapq.heappop(pending)

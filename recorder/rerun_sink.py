@@ -42,11 +42,9 @@ import rerun.components as rrc
 import rerun.encodings as rre
 import rerun_bindings
 
-from face_renderer.events import FaceChange
+from perception.events import Contact, Decision, FaceChange, PosteriorUpdate, TrialEnd, TrialStart
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
-from perception.events import Contact, Decision, PosteriorUpdate
 from perception.layout import taxel_layout
-from sessions.events import TrialEnd, TrialStart
 
 from . import rerun_rows as R
 from . import style

@@ -17,16 +17,14 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import fields
 from typing import Any
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from face_renderer.events import FaceChange
 from perception.constants import TOUCH_CLASSES
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd, SessionStart,
+                               SkinFrame, StreamGap, TrialEnd, TrialStart, unfloat)
 
 SCHEMA_VERSION = 1
 
@@ -181,18 +179,6 @@ def jsonable(x: Any) -> Any:
     return str(x)
 
 
-_NONFINITE = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
-
-
-def unfloat(x: Any) -> Any:
-    """Inverse of the non-finite mapping of :func:`jsonable` (recursively, for numbers only)."""
-    if isinstance(x, list):
-        return [unfloat(v) for v in x]
-    if isinstance(x, str) and x in _NONFINITE:
-        return _NONFINITE[x]
-    return x
-
-
 def _json_default(x: Any) -> Any:
     """What ``jsonable`` makes of a value the json module cannot encode itself (numpy types, others)."""
     if isinstance(x, np.ndarray):
@@ -270,7 +256,8 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
                       "correct": {"type": ["boolean", "null"]}, "forced": _BOOL, "confidence": _NUM,
                       "contacts_used": _INT, "threshold": _NUM, "t_start": _NUM, "t": _NUM, "seq_start": _INT,
                       "seq_end": _INT, "posteriors": {"type": "array", "items": _VEC},
-                      "contacts": {"type": "array", "items": {"type": "object"}}}),
+                      "contacts": {"type": "array", "items": {"type": "object", "properties": _CONTACT_PROPS,
+                                                              "required": sorted(_CONTACT_PROPS)}}}),
     "SessionStart": _obj("touch_emotion.SessionStart", "A session began or was resumed",
                          {"session_id": _STR, "t_wall": _NUM, "metadata": {"type": "object"}, "resumed": _BOOL}),
     "SessionEnd": _obj("touch_emotion.SessionEnd", "A session ended",
@@ -302,51 +289,13 @@ TOPIC_TO_CLASS: dict[str, type] = {topic: cls for cls, (topic, _) in JSON_TOPICS
 
 
 # --- event <-> JSON dict ------------------------------------------------------------------------
-def contact_dict(c: Contact) -> dict[str, Any]:
-    return {"part": c.part, "index": c.index, "t_start": c.t_start, "t_end": c.t_end, "seq_start": c.seq_start,
-            "seq_end": c.seq_end, "pressure": c.pressure, "duration": c.duration, "peak": c.peak, "area": c.area,
-            "centroid": np.asarray(c.centroid, dtype=float).reshape(-1)[:2].tolist(), "truncated": bool(c.truncated)}
-
-
 def event_dict(event: Any) -> dict[str, Any]:
-    """The JSON object of a JSON-encoded event (all dataclass fields, arrays as lists)."""
-    if isinstance(event, Contact):
-        return contact_dict(event)
-    if isinstance(event, FaceChange):
-        d = {f.name: getattr(event, f.name) for f in fields(event) if f.name not in ("image", "png")}
-        d["commands"] = list(event.commands)
-        shape = np.shape(event.image)
-        d["height"], d["width"] = (int(shape[0]), int(shape[1])) if len(shape) >= 2 else (0, 0)
-        return d
-    if isinstance(event, TrialEnd):
-        d = {f.name: getattr(event, f.name) for f in fields(event)}
-        d["posteriors"] = np.asarray(event.posteriors, dtype=float).reshape(-1, len(TOUCH_CLASSES)).tolist() \
-            if np.size(event.posteriors) else []
-        d["contacts"] = [dict(c) for c in event.contacts]
-        return d
-    return {f.name: getattr(event, f.name) for f in fields(event)}
-
-
-def _arr(x: Any) -> np.ndarray:
-    return np.asarray(unfloat(x), dtype=np.float64)
+    """The JSON object of a JSON-encoded event: the event's own ``to_dict()``."""
+    return event.to_dict()
 
 
 def event_from_dict(cls: type, d: dict[str, Any], image: np.ndarray | None = None, png: bytes = b"") -> Any:
     """Rebuild an event of class ``cls`` from its JSON object (extra keys are ignored)."""
-    d = {k: unfloat(v) for k, v in d.items()}
-    if cls is Contact:
-        d["centroid"] = _arr(d["centroid"])
-    elif cls is PosteriorUpdate:
-        for k in ("log_likelihood", "prior", "posterior"):
-            d[k] = _arr(d[k])
-    elif cls is Decision:
-        d["posterior"] = _arr(d["posterior"])
-    elif cls is TrialEnd:
-        d["posteriors"] = _arr(d["posteriors"]).reshape(-1, len(TOUCH_CLASSES))
-        d["contacts"] = tuple({k: unfloat(v) for k, v in c.items()} for c in d["contacts"])
-    elif cls is FaceChange:
-        d["commands"] = tuple(d["commands"])
-        d["image"] = image if image is not None else np.zeros((0, 0, 3), np.uint8)
-        d["png"] = png
-    names = {f.name for f in fields(cls)}
-    return cls(**{k: v for k, v in d.items() if k in names})
+    if cls is FaceChange:
+        return FaceChange.from_dict(d, image=image, png=png)
+    return cls.from_dict(d)

@@ -20,20 +20,7 @@ from pathlib import Path
 
 from perception.errors import ConfigError
 
-
-def viewer_binary() -> Path:
-    import rerun_cli
-
-    path = Path(rerun_cli.__file__).with_name("rerun")
-    if not path.exists():
-        raise ConfigError(f"the rerun viewer binary is missing ({path})")
-    return path
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from .viewer import free_port, rerun_binary
 
 
 def screenshot(rrd: Path, out: Path, size: str = "1600x900", at: float | None = None, settle_s: float = 6.0,
@@ -52,8 +39,8 @@ def screenshot(rrd: Path, out: Path, size: str = "1600x900", at: float | None = 
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.exists():
         out.unlink()
-    port = _free_port()
-    cmd = [str(viewer_binary()), "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1"]
+    port = free_port()
+    cmd = [rerun_binary(), "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         client = None

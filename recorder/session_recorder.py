@@ -27,11 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from face_renderer.events import FaceChange
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
+                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
 from perception.errors import BadInputError, ConfigError, RecordingError
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 
 from . import folder as F
 from .blocks import FrameBlock

@@ -38,11 +38,10 @@ from typing import Any
 
 import numpy as np
 
-from face_renderer.events import FaceChange
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
+                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
 from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 from sessions.protocol import Protocol, TrialSpec
 
 _K = len(TOUCH_CLASSES)
@@ -190,14 +189,6 @@ def _float_or(value, default: float) -> float:
     return v if math.isfinite(v) else default
 
 
-def _contact_dict(c: Contact) -> dict[str, Any]:
-    return {
-        "index": int(c.index), "part": c.part, "pressure": float(c.pressure), "duration": float(c.duration),
-        "peak": float(c.peak), "area": int(c.area), "t_start": float(c.t_start), "t_end": float(c.t_end),
-        "truncated": bool(c.truncated),
-    }
-
-
 class Trial:
     """One trial's evidence accumulation (the action layer's memory of the interaction).
 
@@ -268,7 +259,7 @@ class Trial:
             forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
             t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
             posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
-            contacts=tuple(_contact_dict(c) for c in self.contacts),
+            contacts=tuple(self.contacts),
         )
 
 

@@ -6,7 +6,6 @@ source, thresholds, the model file and its SHA-256, software and rerun versions,
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 import re
@@ -21,7 +20,8 @@ import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.errors import ConfigError, TouchEmotionError
-from sessions.events import SessionStart
+from perception.events import SessionStart
+from recorder.folder import file_sha256
 from sessions.protocol import Protocol, TrialSpec, folder_safe
 from sessions.runner import RunStats, SessionControl, SessionRunner
 
@@ -35,14 +35,6 @@ class SessionError(TouchEmotionError):
 
 
 # --- pieces ---------------------------------------------------------------------------------------
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
 
 def load_model(path: str | Path | None):
     """The touch model and its metadata entry (file, SHA-256, features, training hash).
@@ -250,7 +242,7 @@ def start_viewer() -> str | None:
     import socket
     import subprocess
 
-    from sessions.review import rerun_binary
+    from recorder.viewer import rerun_binary
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

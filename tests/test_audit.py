@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sessions.reports.generate import recorded_session, run_cli
+from fixtures.constructed_sessions import recorded_session, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -83,16 +83,15 @@ def test_audit_recording_merges_into_the_session_and_marks_the_trials(session, t
 
 def test_causes_truncated_contact_bad_frames_and_boundary(tmp_path):
     """A session recorded with constructed events: the audit finds what the data shows."""
-    from perception.events import BadFrame
+    from perception.events import BadFrame, Contact, SessionEnd, SessionStart, TrialEnd, TrialStart
     from recorder import SessionRecorder
-    from sessions.events import SessionEnd, SessionStart, TrialEnd, TrialStart
 
     d = tmp_path / "constructed"
     meta = {"participant": "c01", "session_id": "c01-test"}
-    contact = {"index": 0, "part": "left_forearm", "pressure": 0.3, "duration": 10.0, "peak": 0.4, "area": 9,
-               "t_start": 1.0, "t_end": 11.0, "truncated": True}
-    near = {"index": 1, "part": "left_forearm", "pressure": 0.2, "duration": 0.5, "peak": 0.3, "area": 5,
-            "t_start": 13.0, "t_end": 13.5, "truncated": False}
+    contact = Contact.from_dict({"index": 0, "part": "left_forearm", "pressure": 0.3, "duration": 10.0, "peak": 0.4,
+                                 "area": 9, "t_start": 1.0, "t_end": 11.0, "truncated": True})
+    near = Contact.from_dict({"index": 1, "part": "left_forearm", "pressure": 0.2, "duration": 0.5, "peak": 0.3,
+                              "area": 5, "t_start": 13.0, "t_end": 13.5, "truncated": False})
     with SessionRecorder(d, meta, parts=("left_forearm",)) as rec:
         rec.record(SessionStart(session_id="c01-test", t_wall=time.time(), metadata=meta))
         rec.record(TrialStart(trial=1, instructed="soft", threshold=0.3, t=0.5, seq=25))
@@ -112,7 +111,7 @@ def test_causes_truncated_contact_bad_frames_and_boundary(tmp_path):
                             seq_start=700, seq_end=750, posteriors=np.zeros((0, 4)), contacts=()))
         rec.record(SessionEnd(t=15.0, t_wall=time.time(), status="completed", trials_completed=3))
         rec.close("completed")
-    from sessions.audit import audit_session
+    from sessions.analysis.audit import audit_session
 
     rep = audit_session(d)
     assert [a.trial for a in rep.audited] == [1, 2]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from perception.errors import BadInputError
-from sessions.datasets import epi_touch as epi
+from sessions.analysis.datasets import epi_touch as epi
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = Path("/work/shared/data/epi-touch")

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from perception.errors import ConfigError
-from perception.evaluation import (balanced_accuracy, evaluate, fold_interval, parse_mapping, resolve_classes,
+from sessions.analysis.evaluation import (balanced_accuracy, evaluate, fold_interval, parse_mapping, resolve_classes,
                                    stratified_folds, wilson_interval)
-from sessions.datasets.epi_touch import EPI_CLASSES, MAPPINGS
+from sessions.analysis.datasets.epi_touch import EPI_CLASSES, MAPPINGS
 
 
 def test_folds_are_stratified_seeded_disjoint_and_covering():

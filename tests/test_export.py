@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
-from sessions.reports.generate import recorded_session, run_cli
+from fixtures.constructed_sessions import recorded_session, run_cli
 
 CLASSES = list(TOUCH_CLASSES)
 
@@ -122,7 +122,7 @@ def test_exported_numbers_equal_the_journal(session, tmp_path):
 
 
 def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
-    from sessions.export import export_sessions
+    from sessions.analysis.export import export_sessions
 
     par = export_sessions([session, session_b], tmp_path / "par", workers=2, formats=("json", "csv"))
     ser = export_sessions([session, session_b], tmp_path / "ser", workers=1, formats=("json", "csv"))

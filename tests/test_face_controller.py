@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 
 from face_renderer import controller as fc
-from face_renderer.events import FaceChange
+from perception.events import Decision, FaceChange
 from face_renderer.expressions import EXPRESSIONS
 from face_renderer.render import render_face, render_png
 from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError, ConfigError
-from perception.events import Decision
 
 
 def decision(trial, touch, t=None):

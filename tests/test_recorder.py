@@ -16,14 +16,12 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from face_renderer.events import FaceChange
+from perception.events import BadFrame, Contact, Decision, FaceChange, PosteriorUpdate, SkinFrame, StreamGap, TrialEnd
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame, StreamGap
 from recorder import SessionReader, SessionRecorder
 from recorder import schemas as S
-from recorder.demo import DemoModel, demo_session
-from sessions.events import TrialEnd
+from fixtures.demo_session import DemoModel, demo_session
 
 PARTS = ("left_upper_arm", "torso")
 RERUN = Path(sys.executable).with_name("rerun")
@@ -262,7 +260,10 @@ def test_journal_holds_every_trial_end_field(session):
         for name in ("instructed", "decided", "emotion", "correct", "forced", "contacts_used", "seq_start", "seq_end"):
             assert line[name] == getattr(e, name), name
         np.testing.assert_allclose(line["posteriors"], e.posteriors)
-        assert line["contacts"][0]["pressure"] == pytest.approx(e.contacts[0]["pressure"])
+        assert line["contacts"] == [c.to_dict() for c in e.contacts]  # every contact field, exactly
+        back = TrialEnd.from_dict(line)  # and the journal line reads back as the event
+        assert [c.pressure for c in back.contacts] == [c.pressure for c in e.contacts]
+        np.testing.assert_array_equal(back.posteriors, e.posteriors)
         assert line["session_id"] == sid and line["segment"] == 0 and line["t_wall"] > 1e9
 
 

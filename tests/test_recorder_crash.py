@@ -17,16 +17,17 @@ from rerun.chunk import RrdReader
 
 from perception.errors import RecordingError
 from recorder import SessionReader, SessionRecorder
-from recorder.demo import demo_session
-from sessions.events import SessionEnd, TrialEnd, TrialStart
+from fixtures.demo_session import demo_session
+from perception.events import SessionEnd, TrialEnd, TrialStart
 
 PARTS = ("left_upper_arm", "torso")
 
 CHILD = textwrap.dedent("""
     import sys, time
+    sys.path.insert(0, sys.argv[2])  # tests/, for the fixtures package
     from recorder import SessionRecorder
-    from recorder.demo import demo_session
-    from sessions.events import TrialEnd, TrialStart
+    from fixtures.demo_session import demo_session
+    from perception.events import TrialEnd, TrialStart
     rec = SessionRecorder(sys.argv[1], {"participant": "P09"}, parts=("left_upper_arm", "torso"),
                           session_id="crash-test")
     in_trial_4 = 0
@@ -47,7 +48,7 @@ CHILD = textwrap.dedent("""
 @pytest.fixture(scope="module")
 def crashed(tmp_path_factory):
     folder = tmp_path_factory.mktemp("crash") / "session"
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(folder)], stdout=subprocess.PIPE, text=True,
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(folder), str(Path(__file__).parent)], stdout=subprocess.PIPE, text=True,
                             cwd=Path(__file__).resolve().parents[1])
     lines = []
     try:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sessions.reports.generate import recorded_session, run_cli
+from fixtures.constructed_sessions import recorded_session, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +75,7 @@ def test_what_if_thresholds_and_features_write_a_new_folder(session, tmp_path):
 
 def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
     from perception.errors import TouchEmotionError
-    from sessions.replay import parse_features, replay_session
+    from sessions.analysis.replay import parse_features, replay_session
 
     busy = tmp_path / "busy"
     busy.mkdir()

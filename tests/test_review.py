@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sessions.reports.generate import recorded_session, run_cli
+from fixtures.constructed_sessions import recorded_session, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
     """A headless viewer connected to the served gRPC proxy renders the session (data is served)."""
     from PIL import Image
 
-    from sessions.review import free_port, rerun_binary
+    from sessions.analysis.review import free_port, rerun_binary
 
     png = tmp_path / "served.png"
     r = subprocess.run([rerun_binary(), grpc_url, "--headless", "--screenshot-to", str(png), "--window-size",

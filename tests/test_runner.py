@@ -6,13 +6,12 @@ import pytest
 from scipy.special import softmax
 
 from face_renderer.controller import EmotionController
-from face_renderer.events import FaceChange
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
+                               SessionStart, SkinFrame, TrialEnd, TrialStart)
 from perception.constants import TOUCH_CLASSES
 from perception.decision import TrialBelief
-from perception.events import BadFrame, Contact, Decision, PosteriorUpdate, SkinFrame
 from perception.model import default_model
 from perception.sensation import Sensation
-from sessions.events import OperatorNote, SessionEnd, SessionStart, TrialEnd, TrialStart
 from sessions.protocol import Protocol, TrialSpec
 from sessions.runner import SessionControl, SessionRunner, Trial
 from sessions.sources.simulated import SimulatedParticipant

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from sessions.face_sink import DEFAULT_FACE_PORT
-from sessions.yarp.testing import YarpServer, yarp_bin
+from fixtures.yarp_server import YarpServer, yarp_bin
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +26,7 @@ def server():
 
 def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path):
     from recorder import SessionReader
-    from face_renderer.events import FaceChange
+    from perception.events import FaceChange
 
     log = tmp_path / "face.log"
     proc = server.helper("rpc-server", "--port", DEFAULT_FACE_PORT, "--log", str(log))
@@ -58,7 +58,7 @@ def test_a_missing_robot_face_is_noted_and_the_session_goes_on(server, tmp_path)
     out = json.loads(r.stdout)
     assert out["trials"] == 4 and "Traceback" not in r.stderr
     from recorder import SessionReader
-    from sessions.events import OperatorNote
+    from perception.events import OperatorNote
 
     notes = [n.text for n in SessionReader(out["session_dir"]).events(kinds=[OperatorNote])]
     assert any("face not shown on the robot" in n and "/nobody/face/in" in n for n in notes)

@@ -12,7 +12,7 @@ from sessions.sources.base import SkinSource
 from sessions.yarp.client import PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
-from sessions.yarp.testing import YarpServer, expected_values, yarp_bin
+from fixtures.yarp_server import YarpServer, expected_values, yarp_bin
 
 os.environ.setdefault("YARP_IP", "127.0.0.1")  # ports the bindings open in this process: loopback only
 
@@ -92,7 +92,7 @@ def test_port_names():
 
 
 def test_name_server_unreachable_is_a_clear_error():
-    from sessions.yarp.testing import free_port
+    from recorder.viewer import free_port
 
     with pytest.raises(YarpError, match="cannot reach the YARP name server at 127.0.0.1:"):
         query_port(ARM, parse_host_port(f"127.0.0.1:{free_port()}"))

@@ -5,7 +5,7 @@ import time
 import pytest
 
 from sessions.face_sink import DEFAULT_FACE_PORT, FaceSink, FaceSinkError
-from sessions.yarp.testing import YarpServer, yarp_bin
+from fixtures.yarp_server import YarpServer, yarp_bin
 
 
 @pytest.fixture(scope="module")

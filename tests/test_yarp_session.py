@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sessions.yarp.testing import YarpServer, yarp_bin
+from fixtures.yarp_server import YarpServer, yarp_bin
 
 ROOT = Path(__file__).resolve().parents[1]
 PORT = "/icub/skin/left_arm_comp"

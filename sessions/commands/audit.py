@@ -24,7 +24,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from perception.errors import ConfigError
-    from sessions.audit import audit_session, format_listing, write_audit, write_audit_rrd
+    from sessions.analysis.audit import audit_session, format_listing, write_audit, write_audit_rrd
 
     rep = audit_session(args.session)
     if not args.quiet:

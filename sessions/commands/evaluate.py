@@ -61,8 +61,8 @@ def run(args) -> int:
 
     from perception.constants import FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
     from perception.errors import ConfigError
-    from perception.evaluation import BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes, stratified_folds
-    from sessions.datasets import epi_touch as epi
+    from sessions.analysis.evaluation import BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes, stratified_folds
+    from sessions.analysis.datasets import epi_touch as epi
 
     t0 = time.perf_counter()
     if args.folds < 2:
@@ -132,7 +132,7 @@ def run(args) -> int:
         info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
         if classes == TOUCH_CLASSES:
             # transfer check: the shipped model (trained on the synthetic iCub sets) applied as is
-            from perception.evaluation import SingleResult
+            from sessions.analysis.evaluation import SingleResult
             from perception.model import default_model
 
             model = default_model()

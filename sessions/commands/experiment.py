@@ -34,7 +34,7 @@ def run(args) -> int:
 
     from perception.constants import FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
     from perception.errors import ConfigError
-    from perception.experiment import synthetic_experiment, threshold_key
+    from sessions.analysis.experiment import synthetic_experiment, threshold_key
 
     if args.iterations < 1:
         raise ConfigError(f"--iterations must be >= 1, got {args.iterations}")

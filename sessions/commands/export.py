@@ -24,7 +24,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from perception.errors import ConfigError
-    from sessions.export import export_sessions, parse_formats
+    from sessions.analysis.export import export_sessions, parse_formats
 
     if args.out is None:
         if len(args.sessions) > 1:

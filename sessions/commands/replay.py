@@ -21,8 +21,8 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from perception.errors import ConfigError
-    from sessions.export import parse_formats
-    from sessions.replay import parse_features, replay_session
+    from sessions.analysis.export import parse_formats
+    from sessions.analysis.replay import parse_features, replay_session
 
     thresholds = None
     if args.threshold:

@@ -22,7 +22,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     import time
 
-    from sessions import review
+    from sessions.analysis import review
 
     if args.screenshot:
         out = review.screenshot(args.session, args.screenshot, size=args.size, audit=args.audit)

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_SIMULATED_ACCURACY_AT_099,
+from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_SIMULATED_ACCURACY_AT_099,
                         PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
-from .decision import TrialResults, draw_trials, run_trials
-from .errors import ConfigError
-from .model import TouchModel
+from perception.decision import TrialResults, draw_trials, run_trials
+from perception.errors import ConfigError
+from perception.model import TouchModel
 
 
 def write_contacts_distribution(path: Path, by_feature_set: dict, max_contacts: int) -> Path:
@@ -233,7 +233,7 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
 
 def synthetic_experiment(**kwargs) -> ExperimentResult:
     """``run_experiment`` on the ten synthetic data sets (generated and segmented on first use)."""
-    from .synthetic import testing_set, training_set
+    from perception.synthetic import testing_set, training_set
 
     t0 = time.perf_counter()
     train, test = training_set(), testing_set()

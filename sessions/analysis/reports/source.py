@@ -7,11 +7,13 @@ source and on interrupted ones. Folder problems (missing path, empty or foreign 
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perception.errors import BadInputError, TouchEmotionError
+from perception.errors import BadInputError, ModelFileError, TouchEmotionError
+from recorder.folder import file_sha256
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
 SESSION_MARKERS = ("session.json", "trials.jsonl", "session.mcap", "session.rrd")
@@ -112,3 +114,53 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
         reader=reader if with_reader else None,
     )
 
+
+def _attached_models(s: SessionData) -> list[tuple[str, bytes]]:
+    """JSON attachments of the session's MCAP segments (the recorder attaches the model file)."""
+    from mcap.reader import make_reader
+
+    out = []
+    for seg in getattr(s.reader, "segments", []) or []:
+        try:
+            with open(seg, "rb") as f:
+                for a in make_reader(f).iter_attachments():
+                    if a.media_type == "application/json":
+                        out.append((a.name, bytes(a.data)))
+        except Exception:  # a cut segment may have lost its summary; the metadata path is the fallback
+            continue
+    return out
+
+
+def session_model(s: SessionData, model_path: str | Path | None = None):
+    """The model to replay with and a description of it.
+
+    With ``model_path``: that file. Otherwise the session's own model: the copy attached to its
+    MCAP, else the file named in the metadata, either checked against the recorded SHA-256.
+    """
+    import json
+
+    from perception.model import TouchModel
+
+    if model_path is not None:
+        p = Path(model_path)
+        if not p.is_file():
+            raise ModelFileError(f"model file not found: {p}")
+        return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": False}
+    info = s.metadata.get("model") or {}
+    info = info if isinstance(info, dict) else {}
+    want = info.get("sha256")
+    for name, data in _attached_models(s):
+        digest = hashlib.sha256(data).hexdigest()
+        if want is None or digest == want:
+            try:
+                model = TouchModel.from_dict(json.loads(data), source=f"{name} attached to the session MCAP")
+            except (ValueError, ModelFileError):
+                continue
+            return model, {"file": f"{name} (attached to {s.path.name}/session.mcap)", "sha256": digest,
+                           "recorded": True}
+    if info.get("file"):
+        p = Path(info["file"])
+        if p.is_file() and (want is None or file_sha256(p) == want):
+            return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": True}
+    raise ModelFileError(f"the session's model ({info.get('file') or 'not named in session.json'}"
+                         f"{', sha256 ' + want[:12] if want else ''}) is neither attached nor on disk; pass --model FILE")

@@ -32,29 +32,11 @@ from urllib.parse import quote
 
 from perception.errors import TouchEmotionError
 
+from recorder.viewer import ViewerError, free_port, rerun_binary
+
 from .reports.source import check_session_dir
 
 MESA_HINT = "apt-get install -y mesa-vulkan-drivers"
-
-
-class ViewerError(TouchEmotionError):
-    """The viewer could not be started here; the message says what to run instead."""
-
-
-def rerun_binary() -> str:
-    """Path of the real ``rerun`` viewer binary (the one inside the rerun_cli package)."""
-    try:
-        import rerun_cli
-
-        p = Path(rerun_cli.__file__).parent / "rerun"
-        if p.is_file() and os.access(p, os.X_OK):
-            return str(p)
-    except ImportError:
-        pass
-    found = shutil.which("rerun")
-    if not found:
-        raise ViewerError("the Rerun viewer is not installed: pip install 'rerun-sdk[catalog]==0.41.0'")
-    return found
 
 
 def _resume_number(p: Path) -> int:
@@ -120,12 +102,6 @@ def has_display() -> bool:
     if sys.platform in ("darwin", "win32"):
         return True
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def alternatives(session_dir: Path, files: list[Path]) -> str:

@@ -25,7 +25,7 @@ def trials_table(records: Iterable[dict], status: str | None = None):
             elif c == "status":
                 cols[c].append(r.get("status", status))
             elif c == "correct":
-                # recomputed like sessions.reports.stats so the two exports agree
+                # recomputed like sessions.analysis.reports.stats so the two exports agree
                 ins, dec = r.get("instructed"), r.get("decided")
                 cols[c].append(None if ins is None else bool(dec == ins and not r.get("forced")))
             else:

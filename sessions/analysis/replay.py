@@ -21,7 +21,6 @@ outcome per trial and threshold).
 """
 from __future__ import annotations
 
-import hashlib
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -34,8 +33,7 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, SKIN_PART_SIZES, TOUCH_CLASSES
 from perception.errors import BadInputError, ConfigError, ModelFileError, TouchEmotionError
 
-from .reports.source import SessionData, load_session
-from .session import file_sha256
+from .reports.source import SessionData, load_session, session_model
 
 
 @dataclass
@@ -57,57 +55,6 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
         else:
             raise ConfigError(f"unknown feature {it!r} (choose from pressure, duration, both)")
     return tuple(out)
-
-
-def _attached_models(s: SessionData) -> list[tuple[str, bytes]]:
-    """JSON attachments of the session's MCAP segments (the recorder attaches the model file)."""
-    from mcap.reader import make_reader
-
-    out = []
-    for seg in getattr(s.reader, "segments", []) or []:
-        try:
-            with open(seg, "rb") as f:
-                for a in make_reader(f).iter_attachments():
-                    if a.media_type == "application/json":
-                        out.append((a.name, bytes(a.data)))
-        except Exception:  # a cut segment may have lost its summary; the metadata path is the fallback
-            continue
-    return out
-
-
-def session_model(s: SessionData, model_path: str | Path | None = None):
-    """The model to replay with and a description of it.
-
-    With ``model_path``: that file. Otherwise the session's own model: the copy attached to its
-    MCAP, else the file named in the metadata, either checked against the recorded SHA-256.
-    """
-    import json
-
-    from perception.model import TouchModel
-
-    if model_path is not None:
-        p = Path(model_path)
-        if not p.is_file():
-            raise ModelFileError(f"model file not found: {p}")
-        return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": False}
-    info = s.metadata.get("model") or {}
-    info = info if isinstance(info, dict) else {}
-    want = info.get("sha256")
-    for name, data in _attached_models(s):
-        digest = hashlib.sha256(data).hexdigest()
-        if want is None or digest == want:
-            try:
-                model = TouchModel.from_dict(json.loads(data), source=f"{name} attached to the session MCAP")
-            except (ValueError, ModelFileError):
-                continue
-            return model, {"file": f"{name} (attached to {s.path.name}/session.mcap)", "sha256": digest,
-                           "recorded": True}
-    if info.get("file"):
-        p = Path(info["file"])
-        if p.is_file() and (want is None or file_sha256(p) == want):
-            return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": True}
-    raise ModelFileError(f"the session's model ({info.get('file') or 'not named in session.json'}"
-                         f"{', sha256 ' + want[:12] if want else ''}) is neither attached nor on disk; pass --model FILE")
 
 
 def sensation_for(s: SessionData):
@@ -165,12 +112,6 @@ def contacts_for_trials(records: list[dict], emitted: list[EmittedContact]) -> l
     return out
 
 
-def _contact_dict(c) -> dict[str, Any]:
-    return {"index": int(c.index), "part": c.part, "pressure": float(c.pressure), "duration": float(c.duration),
-            "peak": float(c.peak), "area": int(c.area), "t_start": float(c.t_start), "t_end": float(c.t_end),
-            "truncated": bool(c.truncated)}
-
-
 def replay_trial(r: dict, contacts: list[EmittedContact], model, threshold: float, max_contacts: int) -> dict:
     """One recorded trial replayed at ``threshold``; a record in the journal format plus replay fields."""
     from perception.decision import TrialBelief
@@ -207,7 +148,7 @@ def replay_trial(r: dict, contacts: list[EmittedContact], model, threshold: floa
         "forced": forced, "ended_by": ended_by, "confidence": float(np.max(last_post)),
         "contacts_used": len(used), "contacts_available": len(contacts), "threshold": float(threshold),
         "t_start": float(r["t_start"]), "t": t_end, "seq_start": int(r["seq_start"]), "seq_end": seq_end,
-        "posteriors": [p.tolist() for p in posteriors], "contacts": [_contact_dict(e.contact) for e in used],
+        "posteriors": [p.tolist() for p in posteriors], "contacts": [e.contact.to_dict() for e in used],
         "participant": r.get("participant"),
         "recorded_threshold": float(r["threshold"]), "recorded_decided": r.get("decided"),
         "recorded_forced": bool(r.get("forced")), "recorded_contacts_used": int(r.get("contacts_used", 0)),

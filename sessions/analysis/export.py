@@ -23,7 +23,7 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError
 
 from .reports import plots
-from .reports.source import SessionData, check_session_dir, load_session
+from .reports.source import SessionData, check_session_dir, load_session, session_model
 from .reports.stats import TrialArrays, summarise
 from .reports.tables import contacts_table, trials_table
 from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
@@ -183,8 +183,6 @@ def load_model_for(s: SessionData):
     file if its hash matches), or None when it is not available."""
     from perception.errors import ModelFileError
 
-    from .replay import session_model
-
     try:
         return session_model(s)[0]
     except (ModelFileError, OSError, ValueError):
@@ -274,7 +272,7 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         # forkserver: workers do not inherit the parent's threads (Rerun, BLAS) the way fork would
         ctx = mp.get_context("forkserver")
         # preloaded once in the server, so each worker starts with them imported
-        ctx.set_forkserver_preload(["sessions.export", "matplotlib.figure", "matplotlib.backends.backend_agg",
+        ctx.set_forkserver_preload(["sessions.analysis.export", "matplotlib.figure", "matplotlib.backends.backend_agg",
                                     "pyarrow.parquet", "scipy.stats", "recorder.reader"])
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futures = [pool.submit(export_one, *j) for j in jobs]

@@ -37,11 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
-from .decision import TrialResults, draw_trials, run_trials
-from .errors import ConfigError
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
+from perception.decision import TrialResults, draw_trials, run_trials
+from perception.errors import ConfigError
 from .experiment import threshold_index, threshold_key, write_contacts_distribution
-from .model import TouchModel
+from perception.model import TouchModel
 
 #: Baseline names: Gaussian on one contact, sklearn on two features, authors' raw SVM.
 BASELINES: tuple[str, ...] = ("gaussian", "svm", "logreg", "raw-svm")

@@ -1,0 +1,37 @@
+"""Where the Rerun viewer is, and a free loopback port for it (used by review, screenshots, tests)."""
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+from pathlib import Path
+
+from perception.errors import TouchEmotionError
+
+
+class ViewerError(TouchEmotionError):
+    """The viewer could not be started here; the message says what to run instead."""
+
+
+def rerun_binary() -> str:
+    """Path of the real ``rerun`` viewer binary (the one inside the rerun_cli package; its Python
+    wrapper does not pass signals on to the viewer), else ``rerun`` on PATH."""
+    try:
+        import rerun_cli
+
+        p = Path(rerun_cli.__file__).parent / "rerun"
+        if p.is_file() and os.access(p, os.X_OK):
+            return str(p)
+    except ImportError:
+        pass
+    found = shutil.which("rerun")
+    if not found:
+        raise ViewerError("the Rerun viewer is not installed: pip install 'rerun-sdk[catalog]==0.41.0'")
+    return found
+
+
+def free_port() -> int:
+    """A TCP port that is free on 127.0.0.1 right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
