@@ -47,8 +47,9 @@ def main() -> None:
     from recorder import SessionRecorder
     from perception.events import SessionStart
     from sessions.protocol import Protocol
-    from sessions.runner import SessionControl, SessionRunner
-    from sessions.session import load_model, warm_pipeline
+    from sessions.control import SessionControl
+    from sessions.lifecycle import load_model, warm_pipeline
+    from sessions.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 
     period = 1.0 / SKIN_RATE_HZ

@@ -20,3 +20,7 @@ class ConfigError(TouchEmotionError):
 
 class RecordingError(TouchEmotionError):
     """A session that cannot be recorded or read: unwritable folder, full disk, folder in use, corrupt files."""
+
+
+class SessionError(TouchEmotionError):
+    """A session folder that cannot be resumed (missing, completed, inconsistent)."""

@@ -3,7 +3,8 @@
 Owns: skin sources (``sources``: simulated participant, recorded files, live LSL and YARP, with the
 pure-Python YARP client in ``yarp``), the participant protocol (``protocol``), the session runner
 that drives source -> sensation -> model -> belief -> controller and feeds every event to the
-recorder (``runner``), a session's lifecycle (``session``: assemble, run, resume), the operator's
+recorder (``runner``, with ``trial``, ``face_relay`` and ``control``), a session's lifecycle
+(``lifecycle``: assemble and run; ``resume``; ``outcome``: summary and printout), the operator's
 terminal (``terminal``), the robot face sink (``face_sink``), the analysis of recordings
 (``analysis``: review, audit, export, replay, experiment, evaluation, reports) and the command line
 (``cli`` + one module per subcommand in ``commands``).

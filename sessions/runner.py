@@ -12,10 +12,10 @@ happens. The live protocol is the paper's (III-B):
   (``Protocol.max_trial_s`` of source time) ends forced/undecided and is recorded as such.
 
 Within one frame, perception and action are computed first (sensation, likelihood, belief,
-decision, emotion) and a changed face is handed at once to the robot's face sink (``FaceRelay``,
-non-blocking); then the frame and its events are recorded in causal order (frame, trial start,
-contact, posterior update, decision, face change, trial end), so the robot's face never waits for
-the recorder.
+decision, emotion) and a changed face is handed at once to the robot's face sink
+(``sessions.face_relay.FaceRelay``, non-blocking); then the frame and its events are recorded in
+causal order (frame, trial start, contact, posterior update, decision, face change, trial end), so
+the robot's face never waits for the recorder. One trial's state is a ``sessions.trial.Trial``.
 
 Contacts are counted for a trial only when they start and end inside it; contacts during the
 inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
@@ -27,10 +27,7 @@ closes the recorder with status ``aborted`` so the folder stays valid and resuma
 """
 from __future__ import annotations
 
-import contextlib
 import math
-import signal
-import threading
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -38,127 +35,16 @@ from typing import Any
 
 import numpy as np
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
-                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
 from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError
+from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
+                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
+from sessions.control import SessionControl
+from sessions.face_relay import FaceRelay
 from sessions.protocol import Protocol, TrialSpec
+from sessions.trial import Trial
 
 _K = len(TOUCH_CLASSES)
-
-
-class SessionControl:
-    """Thread-safe pause / abort requests (from the keyboard thread or a signal handler)."""
-
-    def __init__(self) -> None:
-        self._abort = threading.Event()
-        self._pause = threading.Event()
-        self.abort_reason: str | None = None
-        self.abort_signal: int | None = None
-
-    def abort(self, reason: str = "aborted by the operator", signum: int | None = None) -> None:
-        if not self._abort.is_set():
-            self.abort_reason, self.abort_signal = reason, signum
-        self._abort.set()
-
-    def toggle_pause(self) -> None:
-        if self._pause.is_set():
-            self._pause.clear()
-        else:
-            self._pause.set()
-
-    def set_paused(self, paused: bool) -> None:
-        (self._pause.set if paused else self._pause.clear)()
-
-    @property
-    def aborted(self) -> bool:
-        return self._abort.is_set()
-
-    @property
-    def paused(self) -> bool:
-        return self._pause.is_set()
-
-    @contextlib.contextmanager
-    def signals(self):
-        """While inside, SIGINT and SIGTERM request an orderly abort instead of killing the process."""
-        if threading.current_thread() is not threading.main_thread():
-            yield self
-            return
-
-        def handler(signum, _frame):
-            self.abort(f"aborted by {signal.Signals(signum).name}", signum)
-
-        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            yield self
-        finally:
-            for s, h in old.items():
-                signal.signal(s, h)
-
-
-class FaceRelay:
-    """Sends each face to a face sink (e.g. ``sessions.face_sink.FaceSink``: the iCub's LED face) from a
-    worker thread, so a slow or missing robot face never stalls the skin processing.
-
-    Args:
-        sink: anything with ``send(commands)`` (and optionally ``close()``).
-        max_pending: faces waiting at most; when full, the oldest waiting face is dropped (only the
-            latest face matters to the participant) and counted.
-
-    ``problems()`` returns (and forgets) the one-line errors met since the last call; the runner
-    records them as operator notes, and the session goes on.
-    """
-
-    def __init__(self, sink, max_pending: int = 4):
-        import queue
-
-        self.sink = sink
-        self._q: queue.Queue = queue.Queue(maxsize=max_pending)
-        self._problems: list[str] = []
-        self._lock = threading.Lock()
-        self.sent = 0
-        self.dropped = 0
-        self._thread = threading.Thread(target=self._run, name="face-sink", daemon=True)
-        self._thread.start()
-
-    def show(self, face: FaceChange) -> None:
-        import queue
-
-        while True:
-            try:
-                self._q.put_nowait(tuple(face.commands))
-                return
-            except queue.Full:
-                try:
-                    self._q.get_nowait()
-                    self.dropped += 1
-                except queue.Empty:
-                    pass
-
-    def _run(self) -> None:
-        while True:
-            commands = self._q.get()
-            if commands is None:
-                return
-            try:
-                self.sink.send(commands)
-                self.sent += 1
-            except Exception as exc:  # noqa: BLE001 - a face problem must not end the session
-                with self._lock:
-                    self._problems.append(f"face not shown on the robot: {exc}")
-
-    def problems(self) -> list[str]:
-        with self._lock:
-            out, self._problems = self._problems, []
-        return out
-
-    def close(self, timeout: float = 5.0) -> None:
-        """Let the faces already queued go out (for at most ``timeout`` s), then close the sink."""
-        self._q.put(None)
-        self._thread.join(timeout)
-        close = getattr(self.sink, "close", None)
-        if close is not None and not self._thread.is_alive():
-            close()
 
 
 class NullUI:
@@ -188,79 +74,6 @@ def _float_or(value, default: float) -> float:
         return default
     return v if math.isfinite(v) else default
 
-
-class Trial:
-    """One trial's evidence accumulation (the action layer's memory of the interaction).
-
-    Wraps ``perception.decision.TrialBelief``: the belief is reset to the uniform prior at the trial
-    start, each observed contact's posterior becomes the prior of the next, and the trial ends at a
-    decision, at the contact cap (inside ``TrialBelief``) or at the time cap (``check_time``).
-
-    Args:
-        spec: the planned trial.
-        belief: a ``TrialBelief`` (reset here).
-        t_start, seq_start: source time / frame sequence at the trial start.
-        max_trial_s: time cap, s of source time.
-    """
-
-    def __init__(self, spec: TrialSpec, belief, t_start: float, seq_start: int, max_trial_s: float):
-        self.spec = spec
-        self.belief = belief
-        self.belief.reset()
-        self.t_start, self.seq_start = float(t_start), int(seq_start)
-        self.max_trial_s = float(max_trial_s)
-        self.prior = np.full(_K, 1.0 / _K)
-        self.posteriors: list[np.ndarray] = []
-        self.contacts: list[Contact] = []
-        self.decision: Decision | None = None
-
-    @property
-    def steps(self) -> int:
-        return len(self.contacts)
-
-    def observe(self, contact: Contact, log_likelihood: np.ndarray) -> tuple[PosteriorUpdate, Decision | None]:
-        """Fold one contact into the belief. Returns the update and, if the trial ended, its decision."""
-        if self.decision is not None:
-            raise RuntimeError("trial already ended")
-        ll = np.asarray(log_likelihood, dtype=np.float64)
-        posterior = np.asarray(self.belief.observe(ll), dtype=np.float64)
-        self.contacts.append(contact)
-        self.posteriors.append(posterior)
-        update = PosteriorUpdate(
-            trial=self.spec.trial, step=self.steps, contact_index=contact.index, t=contact.t_end,
-            log_likelihood=ll, prior=self.prior, posterior=posterior,
-        )
-        self.prior = posterior
-        if self.belief.done:  # decided (eq. 5) or forced at the contact cap
-            self.decision = self.belief.decision_event(self.spec.trial, contact.t_end)
-        return update, self.decision
-
-    def check_time(self, t: float) -> Decision | None:
-        """End the trial, forced, once ``max_trial_s`` of source time has passed since its start."""
-        if self.decision is None and t - self.t_start >= self.max_trial_s:
-            self.decision = self._decide(t, forced=True)
-            return self.decision
-        return None
-
-    def _decide(self, t: float, forced: bool) -> Decision:
-        post = self.prior  # the latest posterior (uniform when no contact came)
-        touch = None if forced else TOUCH_CLASSES[int(np.argmax(post))]
-        return Decision(
-            trial=self.spec.trial, t=float(t), touch=touch, confidence=float(np.max(post)),
-            contacts_used=self.steps, threshold=self.spec.threshold, forced=forced, posterior=post,
-        )
-
-    def end(self, emotion: str, seq_end: int) -> TrialEnd:
-        d = self.decision
-        assert d is not None
-        return TrialEnd(
-            trial=self.spec.trial, instructed=self.spec.instructed, decided=d.touch, emotion=emotion,
-            correct=(d.touch == self.spec.instructed) if self.spec.instructed is not None else None,
-            forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
-            t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
-            posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
-            contacts=tuple(self.contacts),
-        )
 
 
 @dataclass

@@ -13,7 +13,9 @@ from perception.decision import TrialBelief
 from perception.model import default_model
 from perception.sensation import Sensation
 from sessions.protocol import Protocol, TrialSpec
-from sessions.runner import SessionControl, SessionRunner, Trial
+from sessions.control import SessionControl
+from sessions.runner import SessionRunner
+from sessions.trial import Trial
 from sessions.sources.simulated import SimulatedParticipant
 
 K = len(TOUCH_CLASSES)

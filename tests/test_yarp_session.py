@@ -21,7 +21,7 @@ def test_live_yarp_session_end_to_end(tmp_path):
         print(f"SKIP real-YARP session test: official YARP not available ({why})")
         pytest.skip(f"official YARP not available ({why})")
     from recorder import SessionReader
-    from sessions import session as S
+    from sessions import lifecycle as S
     from sessions.protocol import Protocol
     from sessions.sources.live import live_source_config, open_live_source
 

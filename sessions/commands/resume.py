@@ -27,11 +27,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from sessions import session as S
+    from sessions.lifecycle import execute
+    from sessions.outcome import print_outcome
+    from sessions.resume import prepare_resume
+    from sessions.sources.config import open_source
     from sessions.commands.run import display_available
     from sessions.terminal import TerminalUI
 
-    plan = S.prepare_resume(Path(args.session_dir))
+    plan = prepare_resume(Path(args.session_dir))
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -42,7 +45,7 @@ def run(args) -> int:
     src_cfg = dict(plan["source_cfg"])
     if args.pace != "recorded":
         src_cfg["realtime"] = args.pace == "realtime"
-    source = S.open_source(src_cfg, t0=plan["t0"], seq0=plan["seq0"])
+    source = open_source(src_cfg, t0=plan["t0"], seq0=plan["seq0"])
     try:
         metadata = dict(plan["metadata"])
         metadata["source"] = {**metadata.get("source", {}), "description": source.description}
@@ -52,12 +55,12 @@ def run(args) -> int:
 
         stored = metadata.get("face_sink") or {}
         face_sink = open_face_sink(stored.get("port"), stored.get("yarp_server"))
-        outcome = S.execute(session_dir=plan["session_dir"], session_id=plan["session_id"], metadata=metadata,
-                            protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
-                            model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
-                            segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
-                            face_sink=face_sink)
+        outcome = execute(session_dir=plan["session_dir"], session_id=plan["session_id"], metadata=metadata,
+                          protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
+                          model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
+                          segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
+                          face_sink=face_sink)
     except BaseException:
         source.close()
         raise
-    return S.print_outcome(outcome, as_json=args.json)
+    return print_outcome(outcome, as_json=args.json)

@@ -118,47 +118,49 @@ def display_available() -> bool:
 
 def run(args) -> int:
     from sessions.protocol import check_pseudonym
-    from sessions import session as S
+    from sessions import lifecycle
+    from sessions.outcome import print_outcome
+    from sessions.sources.config import open_source, source_config
 
     pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
     protocol = build_protocol(args).resolved()  # a drawn seed is recorded like a given one
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
-    model, model_info = S.load_model(args.model)
+    model, model_info = lifecycle.load_model(args.model)
     participant_seed = _number(args.participant_seed, "--participant-seed", int)
     if participant_seed is not None and participant_seed < 0:
         from perception.errors import ConfigError
 
         raise ConfigError("--participant-seed must be >= 0")
     if participant_seed is None:
-        participant_seed = S.derive_participant_seed(protocol.seed)
-    src_cfg = S.source_config(args.source, participant_seed=participant_seed,
-                              realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
-                              yarp_server=args.yarp_server)
+        participant_seed = lifecycle.derive_participant_seed(protocol.seed)
+    src_cfg = source_config(args.source, participant_seed=participant_seed,
+                            realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
+                            yarp_server=args.yarp_server)
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = None
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    session_id, session_dir = S.new_session_dir(out, pseudonym)
-    source = S.open_source(src_cfg)
+    session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
+    source = open_source(src_cfg)
     if getattr(source, "recorded_protocol", None):  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
     try:
-        metadata = S.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
-                                  source=source, model_info=model_info)
+        metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
+                                          source=source, model_info=model_info)
         from sessions.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
         face_sink = open_face_sink(args.face_port, args.yarp_server)
         if face_sink is not None:
             metadata["face_sink"] = {"port": args.face_port, "yarp_server": args.yarp_server}
-        outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
-                            remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
-                            source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping,
-                            face_sink=face_sink)
+        outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
+                                    remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
+                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
+                                    mapping=args.mapping, face_sink=face_sink)
     except BaseException:
         source.close()
         raise
-    return S.print_outcome(outcome, as_json=args.json)
+    return print_outcome(outcome, as_json=args.json)

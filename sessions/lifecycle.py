@@ -1,0 +1,230 @@
+"""A session's lifecycle: model, metadata, recorder and runner assembled for ``run`` and ``resume``.
+
+The commands stay thin; everything a session needs to be reproduced or resumed goes into its
+metadata (``session.json``): the protocol with its seed, the participant seed of the simulated
+source, thresholds, the model file and its SHA-256, software and rerun versions, and the source
+(``sessions.sources.config``). ``sessions.resume`` prepares a continuation; ``sessions.outcome``
+reads back, summarises and prints what a run produced.
+"""
+from __future__ import annotations
+
+import re
+import sys
+import platform
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.events import SessionStart
+from recorder.folder import file_sha256
+from sessions.outcome import Outcome, read_journal, summarise
+from sessions.protocol import Protocol, TrialSpec, folder_safe
+from sessions.control import SessionControl
+from sessions.runner import SessionRunner
+
+
+# --- pieces ---------------------------------------------------------------------------------------
+
+def load_model(path: str | Path | None):
+    """The touch model and its metadata entry (file, SHA-256, features, training hash).
+
+    Raises ``ModelFileError`` (one line) for a missing, corrupt or wrong-version file.
+    """
+    from perception.errors import ModelFileError
+    from perception.model import DEFAULT_MODEL_PATH, TouchModel, default_model
+
+    if path is None:
+        model, file = default_model(), Path(DEFAULT_MODEL_PATH)
+    else:
+        file = Path(path)
+        if not file.is_file():
+            raise ModelFileError(f"model file not found: {file}")
+        model = TouchModel.load(file)
+    missing = [c for c in TOUCH_CLASSES if c not in list(model.classes)]
+    if missing:
+        raise ModelFileError(f"model {file} has no class {missing[0]!r}")
+    info = {
+        "file": str(file.resolve()),
+        "sha256": file_sha256(file),
+        "features": list(model.features),
+        "training_hash": getattr(model, "training_hash", None),
+        "default": path is None,
+    }
+    return model, info
+
+
+def software_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    def version(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return {
+        "touch-emotion": version("touch-emotion"),
+        "rerun-sdk": version("rerun-sdk"),
+        "mcap": version("mcap"),
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
+def derive_participant_seed(seed: int) -> int:
+    """The simulated participant's seed, derived from the session seed (recorded separately)."""
+    return int(np.random.SeedSequence([int(seed), 0x5EED]).generate_state(1)[0])
+
+
+def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
+    """A fresh ``<out>/<pseudonym>-<UTC time>`` folder name (suffixed if taken) and its session id."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    base = f"{folder_safe(pseudonym)}-{stamp}"
+    name, n = base, 1
+    while (out / name).exists():
+        n += 1
+        name = f"{base}-{n}"
+    return name, out / name
+
+
+# --- a run ---------------------------------------------------------------------------------------
+
+def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
+                   session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None):
+    from recorder import SessionRecorder
+
+    return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
+                           session_id=session_id, parts=tuple(parts), resume=resume,
+                           model_file=model_info["file"])
+
+
+def start_viewer() -> str | None:
+    """Spawn a native Rerun viewer listening on 127.0.0.1 and return the gRPC URL to stream to.
+
+    The recorder streams to it through a non-blocking relay: a viewer that is slow or closed cannot
+    stall the recording. A viewer that cannot start at all (no usable display) gives a one-line
+    notice and None: the session runs headless, recorded as usual.
+    """
+    import socket
+    import subprocess
+
+    from recorder.viewer import rerun_binary
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([rerun_binary(), "--port", str(port), "--bind", "127.0.0.1"], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        proc.wait(timeout=1.5)
+    except subprocess.TimeoutExpired:
+        proc.stderr.close()
+        return f"rerun+http://127.0.0.1:{port}/proxy"  # still running: the window is up
+    lines = [x for x in proc.stderr.read().decode(errors="replace").splitlines() if x.strip()]
+    reason = re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).strip() if lines else f"exit code {proc.returncode}"
+    print(f"touch-emotion: the Rerun viewer could not start ({reason[:160]}); running headless "
+          "(the session is recorded as usual)", file=sys.stderr)
+    return None
+
+
+def warm_faces(controller) -> None:
+    """Render every face the session can show before it starts, so no decision pays a first render."""
+    from face_renderer.render import render_face, render_png
+
+    for emotion in {"neutral", *controller.mapping.values()}:
+        render_face(emotion, controller.size)
+        render_png(emotion, controller.size)
+
+
+def warm_pipeline(model, controller) -> None:
+    """Pay every first-call cost (lazy imports, caches) before the session starts, not at a decision.
+
+    Runs a throwaway sensation over a short constructed contact, the model on its features, and
+    renders every face of the mapping; nothing of it is recorded.
+    """
+    from perception.events import SkinFrame
+    from perception.layout import taxel_layout
+    from perception.sensation import Sensation
+
+    part = "left_upper_arm"
+    sens = Sensation((part,))
+    values = np.zeros(taxel_layout(part).size, np.float32)
+    touched = values.copy()
+    touched[np.flatnonzero(taxel_layout(part).taxel)[:10]] = 120.0
+    contacts = []
+    for i in range(12):
+        frame = SkinFrame(part, i, i / SKIN_RATE_HZ, 0.0, touched if 2 <= i < 8 else values)
+        contacts += sens.update(frame)
+    contacts += sens.flush()
+    for c in contacts:
+        model.log_likelihood(c.features(tuple(model.features))[None, :])
+    model.log_likelihood(np.zeros((1, len(model.features))))
+    warm_faces(controller)
+
+
+def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
+            remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
+            resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
+            face_sink=None) -> Outcome:
+    """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
+
+    ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
+    ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
+    from a worker thread (``sessions.face_relay.FaceRelay``).
+    """
+    from face_renderer.controller import EmotionController
+    from perception.decision import TrialBelief
+    from perception.sensation import Sensation
+
+    from sessions.face_relay import FaceRelay
+    from sessions.terminal import KeyboardControl
+
+    controller = EmotionController(mapping)
+    metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
+    warm_pipeline(model, controller)
+    sensation = Sensation(source.parts)
+    control = SessionControl()
+    start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
+    # "spawn": start a native viewer here; any other value: the gRPC URL of a running viewer
+    viewer_url = start_viewer() if viewer == "spawn" else (viewer or None)
+    try:
+        # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
+        with control.signals():
+            recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
+                                      parts=source.parts, resume=resumed, viewer=viewer_url)
+            segment = int(getattr(recorder, "segment", segment))
+            runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
+                                   belief=TrialBelief, sensation=sensation, session_start=start, control=control,
+                                   ui=ui, n_total=protocol.n_trials, n_done=n_done,
+                                   face_relay=FaceRelay(face_sink) if face_sink is not None else None)
+            with KeyboardControl(control):
+                stats = runner.run()
+    finally:
+        source.close()
+    trials = read_journal(session_dir)
+    return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
+                   trials=trials, thresholds=protocol.thresholds, n_planned=protocol.n_trials, segment=segment,
+                   summary=summarise(trials, protocol.thresholds), realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
+
+
+def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
+                 model_info: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
+    return {
+        "participant": pseudonym,
+        "protocol": protocol.to_dict(),
+        "n_trials": protocol.n_trials,
+        "thresholds": list(protocol.thresholds),
+        "seeds": {"session": int(seed), "protocol": protocol.seed,
+                  "participant": source_cfg.get("participant_seed")},
+        "model": model_info,
+        "software": software_versions(),
+        "source": {**source_cfg, "description": getattr(source, "description", str(source)),
+                   "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
+        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": " ".join(argv if argv is not None else sys.argv),
+    }

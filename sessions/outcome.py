@@ -1,0 +1,140 @@
+"""A session's outcome: the completed trials read back, their per-threshold summary, and the printout.
+
+``execute`` (``sessions.lifecycle``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
+JSON) and gives the command's exit code.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
+from recorder.folder import JOURNAL
+from sessions.runner import RunStats
+
+
+def read_journal(session_dir: Path) -> list[dict[str, Any]]:
+    """Completed trials from ``trials.jsonl`` (the recorder's reader: a line cut by a crash is skipped)."""
+    from recorder.journal import read_journal as _read
+
+    trials, _bad = _read(Path(session_dir) / JOURNAL)
+    return trials
+
+
+def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
+    """Per-threshold accuracy (forced count as not correct), accuracy among decided, forced counts."""
+    acc, acc_decided, forced, counts, contacts = {}, {}, {}, {}, {}
+    for th in thresholds:
+        rows = [r for r in trials if float(r["threshold"]) == float(th)]
+        key = f"{float(th):g}"
+        n = len(rows)
+        correct = sum(bool(r.get("correct")) for r in rows)
+        nf = sum(bool(r.get("forced")) for r in rows)
+        counts[key], forced[key] = n, nf
+        acc[key] = correct / n if n else None
+        acc_decided[key] = correct / (n - nf) if n - nf else None
+        contacts[key] = float(np.mean([r["contacts_used"] for r in rows])) if rows else None
+    return {"trials_per_threshold": counts, "accuracy": acc, "accuracy_decided": acc_decided,
+            "forced": forced, "mean_contacts": contacts}
+
+
+
+@dataclass
+class Outcome:
+    """What ``run_session`` returns to the command (the session folder holds the record)."""
+
+    session_dir: Path
+    session_id: str
+    status: str
+    stats: RunStats
+    trials: list[dict[str, Any]]
+    thresholds: tuple[float, ...]
+    n_planned: int
+    segment: int
+    summary: dict[str, Any] = field(default_factory=dict)
+    realtime: bool = False
+
+    def as_json(self) -> dict[str, Any]:
+        s = self.summary
+        st = self.stats
+        out = {
+            "session_dir": str(self.session_dir), "session_id": self.session_id, "status": self.status,
+            "segment": self.segment, "trials": len(self.trials), "trials_planned": self.n_planned,
+            "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
+            "mean_contacts": s["mean_contacts"],
+            "paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()},
+            "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
+            "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
+            "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
+        }
+        out["speed_x_realtime"] = round(st.source_s / st.wall_s, 3) if st.wall_s and st.source_s else None
+        if self.realtime and st.lag_s:
+            out["lag"] = st.lag_summary()
+        if st.abort_reason:
+            out["abort_reason"] = st.abort_reason
+        return out
+
+
+
+
+#: Exit codes of an aborted session (its folder is valid and resumable): SIGINT, SIGTERM, other.
+EXIT_ABORTED = {2: 130, 15: 143}
+EXIT_ABORTED_OTHER = 3
+
+
+def _size(path: Path) -> str:
+    n = path.stat().st_size
+    return f"{n / 1e6:.1f} MB" if n >= 1e5 else f"{n / 1e3:.1f} kB"
+
+
+def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
+    """Print the result (a table, or JSON on stdout) and return the command's exit code."""
+    st = outcome.stats
+    if as_json:
+        print(json.dumps(outcome.as_json(), indent=2))
+    else:
+        from rich.console import Console
+        from rich.table import Table
+
+        con = Console(highlight=False, soft_wrap=True)
+        speed = f", {st.source_s / st.wall_s:.1f}x real time" if st.wall_s > 0 and st.source_s > 0 else ""
+        con.print(f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
+                  f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
+                  f"in {st.wall_s:.1f} s wall{speed}")
+        table = Table("threshold", "trials", "accuracy", "paper (iCub)", "forced", "accuracy of decided",
+                      "mean contacts")
+        s = outcome.summary
+        for th in outcome.thresholds:
+            k = f"{float(th):g}"
+            acc, dec, paper = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
+            pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+            mc = s["mean_contacts"][k]
+            table.add_row(k, str(s["trials_per_threshold"][k]), pct(acc), pct(paper), str(s["forced"][k]), pct(dec),
+                          "-" if mc is None else f"{mc:.2f}")
+        con.print(table)
+        if st.bad_frames or st.gaps:
+            con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
+        lag = st.lag_summary()
+        if lag and outcome.realtime:
+            con.print(f"real-time lag (frame due -> taken by the pipeline, per 50 Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
+                      f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
+                      f"(frame period {1e3 / SKIN_RATE_HZ:.0f} ms)")
+        files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
+                          if p.is_file() and not p.name.startswith("."))
+        con.print(f"files: {outcome.session_dir}/  {files}")
+        if (outcome.session_dir / "session.rrd").exists():
+            # the review command streams the recording (with its blueprint) into the viewer
+            con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); "
+                      f"audit: touch-emotion audit {outcome.session_dir}")
+    if outcome.status == "completed":
+        return 0
+    print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
+          f"resume with: touch-emotion resume {outcome.session_dir}", file=sys.stderr)
+    return EXIT_ABORTED.get(st.abort_signal, EXIT_ABORTED_OTHER)
+
+

@@ -1,0 +1,102 @@
+"""Resuming an interrupted or aborted session: what is left to run, and where its clock continues."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from perception.constants import SKIN_RATE_HZ
+from perception.errors import SessionError
+from recorder.folder import SESSION_JSON as METADATA
+from recorder.folder import file_sha256
+from sessions.lifecycle import load_model
+from sessions.outcome import read_journal
+from sessions.protocol import Protocol
+
+
+def _session_status(session_dir: Path, meta: dict[str, Any]) -> str:
+    try:
+        from recorder import SessionReader  # the reader knows "interrupted" (running, writer gone)
+
+        return str(SessionReader(session_dir).status)
+    except ImportError:
+        return str(meta.get("status", "unknown"))
+
+
+def _last_recorded_time(session_dir: Path) -> float:
+    """The latest source time in any MCAP segment (frames of a trial in progress included)."""
+    try:
+        from recorder import SessionReader
+
+        rep = SessionReader(session_dir).recovery
+        rep = rep() if callable(rep) else rep
+        ts = [s.t_last for s in rep.segments if s.t_last is not None]
+    except Exception:  # noqa: BLE001 - an unreadable segment: fall back on the journal
+        return 0.0
+    return max(ts, default=0.0)
+
+
+def _resume_clock(session_dir: Path, trials: list[dict[str, Any]], rate_hz: float) -> tuple[float, int]:
+    """Source time and frame sequence to continue from: past everything the folder recorded."""
+    t_last = max([float(r.get("t", 0.0)) for r in trials] + [_last_recorded_time(session_dir)])
+    seq_last = max([int(r.get("seq_end", -1)) for r in trials], default=-1)
+    # one second of clock past the last recorded time, so segments never overlap on the timelines
+    t0 = t_last + 1.0
+    return t0, max(seq_last + 1, int(round(t0 * rate_hz)))
+
+
+def prepare_resume(session_dir: Path) -> dict[str, Any]:
+    """Everything ``execute`` needs to continue an interrupted or aborted session.
+
+    Raises ``SessionError`` for a folder that is not a session, a completed session, or one whose
+    model file changed since it started.
+    """
+    from perception.errors import ModelFileError
+
+    session_dir = Path(session_dir)
+    meta_path = session_dir / METADATA
+    if not meta_path.is_file():
+        raise SessionError(f"{session_dir} is not a session folder (no {METADATA})")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise SessionError(f"{meta_path} is unreadable: {exc}") from None
+    status = _session_status(session_dir, meta)
+    if status == "completed":
+        raise SessionError(f"session {session_dir} is already completed; nothing to resume")
+    if status == "running":
+        raise SessionError(f"session {session_dir} is still being recorded by another process")
+    for key in ("protocol", "model", "source", "participant"):
+        if key not in meta:
+            raise SessionError(f"{meta_path} has no {key!r}; it was not written by touch-emotion run")
+    protocol = Protocol.from_dict(meta["protocol"])
+    trials = read_journal(session_dir)
+    done = {int(r["trial"]) for r in trials}
+    plan = protocol.trials()
+    unknown = done - {s.trial for s in plan}
+    if unknown:
+        raise SessionError(f"the journal holds trials {sorted(unknown)} that the recorded protocol does not plan")
+    remaining = [s for s in plan if s.trial not in done]
+    model_info = dict(meta["model"])
+    model_file = Path(model_info["file"])
+    if not model_file.is_file():
+        raise ModelFileError(f"the session's model file is gone: {model_file}")
+    if file_sha256(model_file) != model_info.get("sha256"):
+        raise ModelFileError(f"the session's model file {model_file} changed since the session started "
+                             "(SHA-256 differs); resuming would mix two models")
+    model, _ = load_model(None if model_info.get("default") else model_file)
+    src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
+    if src_cfg.get("kind") == "recorded":
+        raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a replay cannot "
+                           "continue where it stopped: run the replay again")
+    if src_cfg.get("kind") == "simulated":
+        src_cfg["parts"] = list(meta["source"]["parts"])
+    t0, seq0 = _resume_clock(session_dir, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
+    segments = int(meta.get("segments", 1)) if isinstance(meta.get("segments"), int) else len(meta.get("segments") or [0])
+    return {
+        "session_dir": session_dir, "session_id": str(meta.get("session_id") or session_dir.name),
+        "metadata": {k: v for k, v in meta.items() if k not in ("status",)}, "protocol": protocol,
+        "remaining": remaining, "n_done": len(done), "model": model, "model_info": model_info,
+        "source_cfg": src_cfg, "t0": t0, "seq0": seq0, "segment": max(1, segments), "previous_status": status,
+        "mapping": meta.get("emotion_mapping"),
+    }

@@ -1,0 +1,69 @@
+"""A skin source as session metadata: the JSON description ``run`` records and ``resume`` reopens."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from perception.errors import ConfigError, SessionError
+from recorder.folder import SESSION_JSON as METADATA
+
+
+def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
+                  parts: tuple[str, ...] | None, yarp_server: str | None = None) -> dict[str, Any]:
+    """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it)."""
+    if spec == "simulated":
+        from sessions.sources.simulated import DEFAULT_PARTS
+
+        if not 0.0 <= wrong_rate <= 1.0:
+            raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
+        return {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
+                "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+    from sessions.sources.live import is_live_spec, live_source_config
+
+    if is_live_spec(spec):  # lsl:<name>, yarp:<port>[,<port>...] (the live-sources module)
+        return live_source_config(spec, yarp_server=yarp_server)
+    if spec.startswith("recorded:"):
+        path = spec.split(":", 1)[1]
+        if not path:
+            raise ConfigError("--source recorded:<path> needs a path")
+        return {"kind": "recorded", "path": str(Path(path).resolve()), "realtime": bool(realtime)}
+    raise ConfigError(f"unknown source {spec!r}; use simulated, recorded:<path>, lsl:<name> or yarp:<port>")
+
+
+def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
+    """Open the source a ``source_config`` describes, starting at source time ``t0``."""
+    kind = config.get("kind")
+    if kind == "simulated":
+        from sessions.sources.simulated import SimulatedParticipant
+
+        return SimulatedParticipant(parts=tuple(config["parts"]), seed=config["participant_seed"],
+                                    wrong_rate=config["wrong_rate"], realtime=config["realtime"],
+                                    t0=t0, seq0=seq0)
+    if kind == "recorded":
+        path = Path(config["path"])
+        if not path.exists():
+            raise ConfigError(f"recorded source not found: {path}")
+        if (path / METADATA).exists() or path.suffix == ".mcap":
+            from sessions.sources.session_replay import SessionReplaySource
+
+            return SessionReplaySource(path, realtime=config.get("realtime", False))
+        realtime = bool(config.get("realtime", False))
+        if path.is_dir():  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
+            from sessions.sources.dumper import DumperSource
+
+            if (path / "data.log").exists():
+                return DumperSource(path, realtime=realtime)
+            subs = sorted(d for d in path.iterdir() if (d / "data.log").exists())
+            if subs:
+                return DumperSource(subs, realtime=realtime)
+            raise ConfigError(f"{path} is neither a session folder ({METADATA}) nor a yarpdatadumper folder (data.log)")
+        from sessions.sources.import_format import ImportSource
+
+        return ImportSource(path, realtime=realtime)
+    if kind in ("lsl", "yarp"):
+        from sessions.sources.live import open_live_source
+
+        return open_live_source(config)
+    raise SessionError(f"unknown source kind {kind!r} in the session metadata")
+
+

@@ -1,0 +1,84 @@
+"""One trial's state: the evidence accumulated over its contacts, up to its decision or cap."""
+from __future__ import annotations
+
+import numpy as np
+
+from perception.constants import TOUCH_CLASSES
+from perception.events import Contact, Decision, PosteriorUpdate, TrialEnd
+from sessions.protocol import TrialSpec
+
+_K = len(TOUCH_CLASSES)
+
+
+class Trial:
+    """One trial's evidence accumulation (the action layer's memory of the interaction).
+
+    Wraps ``perception.decision.TrialBelief``: the belief is reset to the uniform prior at the trial
+    start, each observed contact's posterior becomes the prior of the next, and the trial ends at a
+    decision, at the contact cap (inside ``TrialBelief``) or at the time cap (``check_time``).
+
+    Args:
+        spec: the planned trial.
+        belief: a ``TrialBelief`` (reset here).
+        t_start, seq_start: source time / frame sequence at the trial start.
+        max_trial_s: time cap, s of source time.
+    """
+
+    def __init__(self, spec: TrialSpec, belief, t_start: float, seq_start: int, max_trial_s: float):
+        self.spec = spec
+        self.belief = belief
+        self.belief.reset()
+        self.t_start, self.seq_start = float(t_start), int(seq_start)
+        self.max_trial_s = float(max_trial_s)
+        self.prior = np.full(_K, 1.0 / _K)
+        self.posteriors: list[np.ndarray] = []
+        self.contacts: list[Contact] = []
+        self.decision: Decision | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.contacts)
+
+    def observe(self, contact: Contact, log_likelihood: np.ndarray) -> tuple[PosteriorUpdate, Decision | None]:
+        """Fold one contact into the belief. Returns the update and, if the trial ended, its decision."""
+        if self.decision is not None:
+            raise RuntimeError("trial already ended")
+        ll = np.asarray(log_likelihood, dtype=np.float64)
+        posterior = np.asarray(self.belief.observe(ll), dtype=np.float64)
+        self.contacts.append(contact)
+        self.posteriors.append(posterior)
+        update = PosteriorUpdate(
+            trial=self.spec.trial, step=self.steps, contact_index=contact.index, t=contact.t_end,
+            log_likelihood=ll, prior=self.prior, posterior=posterior,
+        )
+        self.prior = posterior
+        if self.belief.done:  # decided (eq. 5) or forced at the contact cap
+            self.decision = self.belief.decision_event(self.spec.trial, contact.t_end)
+        return update, self.decision
+
+    def check_time(self, t: float) -> Decision | None:
+        """End the trial, forced, once ``max_trial_s`` of source time has passed since its start."""
+        if self.decision is None and t - self.t_start >= self.max_trial_s:
+            self.decision = self._decide(t, forced=True)
+            return self.decision
+        return None
+
+    def _decide(self, t: float, forced: bool) -> Decision:
+        post = self.prior  # the latest posterior (uniform when no contact came)
+        touch = None if forced else TOUCH_CLASSES[int(np.argmax(post))]
+        return Decision(
+            trial=self.spec.trial, t=float(t), touch=touch, confidence=float(np.max(post)),
+            contacts_used=self.steps, threshold=self.spec.threshold, forced=forced, posterior=post,
+        )
+
+    def end(self, emotion: str, seq_end: int) -> TrialEnd:
+        d = self.decision
+        assert d is not None
+        return TrialEnd(
+            trial=self.spec.trial, instructed=self.spec.instructed, decided=d.touch, emotion=emotion,
+            correct=(d.touch == self.spec.instructed) if self.spec.instructed is not None else None,
+            forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
+            t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
+            posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
+            contacts=tuple(self.contacts),
+        )
