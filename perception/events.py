@@ -2,7 +2,7 @@
 
 Small frozen dataclasses holding numpy arrays, one per thing that happens, in the paper's layer
 order: sensation (``SkinFrame``, ``StreamGap``, ``BadFrame``, ``Contact``), perception
-(``PosteriorUpdate``), action (``Decision``, ``FaceChange``) and the protocol around them
+(``PosteriorUpdate``, ``ModelUpdate`` when a session adapts), action (``Decision``, ``FaceChange``) and the protocol around them
 (``SessionStart``, ``TrialStart``, ``TrialEnd``, ``OperatorNote``, ``SessionEnd``). This module
 imports nothing of the project but the constants, so every package can import it without a cycle.
 
@@ -346,6 +346,9 @@ class TrialEnd(_Event):
         seq_start, seq_end: skin frame sequence numbers of the trial start and end.
         posteriors: shape ``(contacts_used, K)``, posterior after each contact.
         contacts: the trial's contacts, in the order they were observed (``contacts_used`` of them).
+        model_version: version of the adapted participant model that decided the trial (``run --adapt``;
+            0 = the trained model); None when the session does not adapt (the key is then left out of
+            ``to_dict``, so the journal and MCAP of such a session are as they were before adaptation).
     """
 
     trial: int
@@ -363,9 +366,12 @@ class TrialEnd(_Event):
     seq_end: int
     posteriors: np.ndarray
     contacts: tuple[Contact, ...] = field(default=())
+    model_version: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: _plain(getattr(self, f.name)) for f in fields(self) if f.name not in ("posteriors", "contacts")}
+        if self.model_version is None:
+            del d["model_version"]
         d["posteriors"] = (np.asarray(self.posteriors, dtype=float).reshape(-1, len(TOUCH_CLASSES)).tolist()
                            if np.size(self.posteriors) else [])
         d["contacts"] = [c.to_dict() for c in self.contacts]
@@ -384,3 +390,60 @@ class OperatorNote(_Event):
     t: float
     text: str
     author: str = "operator"
+
+
+@dataclass(frozen=True, eq=False)
+class ModelUpdate(_Event):
+    """The participant's touch model after learning one trial's contacts (``perception.adaptation``).
+
+    Attributes:
+        trial: the trial whose contacts were learnt (1-based).
+        t: source time of the update (the trial's end), s.
+        version: model version after this update (1 after the first; 0 is the trained model).
+        mode: ``"supervised"`` (labelled by the instructed touch) or ``"confident"`` (by the decision).
+        label: the class the contacts were learnt as.
+        contacts_learnt: contacts of the trial learnt.
+        features: feature names, d of them (columns of ``means``).
+        classes: class names, K of them (rows of every array).
+        means: shape ``(K, d)``, posterior mean of each class mean (feature units).
+        covariances: shape ``(K, d, d)``, posterior mean of each class covariance (what the
+            feature-space ellipses draw).
+        kappa: shape ``(K,)``, posterior NIW kappa (pseudo-contacts + contacts learnt).
+        nu: shape ``(K,)``, posterior NIW degrees of freedom.
+        n_adapted: shape ``(K,)`` int, participant contacts learnt per class so far.
+    """
+
+    trial: int
+    t: float
+    version: int
+    mode: str
+    label: str
+    contacts_learnt: int
+    features: tuple[str, ...]
+    classes: tuple[str, ...]
+    means: np.ndarray
+    covariances: np.ndarray
+    kappa: np.ndarray
+    nu: np.ndarray
+    n_adapted: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain Python values; an infinite kappa/nu (a prior of infinite strength) as None."""
+        def nums(a) -> list:
+            return [None if np.isinf(v) else float(v) for v in np.asarray(a, dtype=float).reshape(-1)]
+
+        return {"trial": int(self.trial), "t": float(self.t), "version": int(self.version), "mode": self.mode,
+                "label": self.label, "contacts_learnt": int(self.contacts_learnt), "features": list(self.features),
+                "classes": list(self.classes), "means": np.asarray(self.means, dtype=float).tolist(),
+                "covariances": np.asarray(self.covariances, dtype=float).tolist(), "kappa": nums(self.kappa),
+                "nu": nums(self.nu), "n_adapted": [int(v) for v in np.asarray(self.n_adapted).reshape(-1)]}
+
+    @classmethod
+    def _decode(cls, d):
+        def nums(a) -> np.ndarray:
+            return np.array([np.inf if v is None else float(v) for v in a], dtype=np.float64)
+
+        k, dim = len(d["classes"]), len(d["features"])
+        return {**d, "features": tuple(d["features"]), "classes": tuple(d["classes"]),
+                "means": _vector(d["means"]).reshape(k, dim), "covariances": _vector(d["covariances"]).reshape(k, dim, dim),
+                "kappa": nums(d["kappa"]), "nu": nums(d["nu"]), "n_adapted": np.asarray(d["n_adapted"], dtype=np.int64)}

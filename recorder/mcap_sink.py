@@ -73,12 +73,9 @@ class McapSink:
         for part in parts:
             self._frame_channel(part)
         self._json_channels: dict[type, int] = {}
-        classes = json.dumps(list(TOUCH_CLASSES))
-        for cls, (topic, key) in S.JSON_TOPICS.items():
-            sid = self._w.register_schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
-                                          json.dumps(S.JSON_SCHEMAS[key]).encode())
-            self._json_channels[cls] = self._w.register_channel(topic, MessageEncoding.JSON, sid,
-                                                                metadata={"classes": classes})
+        for cls in S.JSON_TOPICS:
+            if cls not in S.LAZY_TOPICS:
+                self._json_channel(cls)
         self._face_channel = self._w.register_channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf,
                                                       register_protobuf_schema(self._w, CompressedImage))
         self._log_channel = self._w.register_channel(S.TOPIC_LOG, MessageEncoding.Protobuf,
@@ -91,6 +88,16 @@ class McapSink:
             self._w.add_attachment(create_time=now, log_time=now, name=name, media_type="application/json", data=data)
         self._f.flush()
         self.closed = False
+
+    def _json_channel(self, cls: type) -> int:
+        ch = self._json_channels.get(cls)
+        if ch is None:
+            topic, key = S.JSON_TOPICS[cls]
+            sid = self._w.register_schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
+                                          json.dumps(S.JSON_SCHEMAS[key]).encode())
+            ch = self._json_channels[cls] = self._w.register_channel(
+                topic, MessageEncoding.JSON, sid, metadata={"classes": json.dumps(list(TOUCH_CLASSES))})
+        return ch
 
     def metadata(self, name: str, data: dict[str, Any]) -> None:
         """A metadata record (values as text; non-strings as JSON)."""
@@ -128,7 +135,7 @@ class McapSink:
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""
-        ch = self._json_channels[type(event)]
+        ch = self._json_channel(type(event))
         d = S.event_dict(event)
         if extra:
             d.update(extra)

@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 from mcap.reader import NonSeekingReader, SeekingReader
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
-                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart, unfloat)
+from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
+                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
+                               TrialStart, unfloat)
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
 
@@ -46,6 +47,7 @@ for _cls, _names in {
     FaceChange: ("face", "faces", "face_change"), TrialStart: ("trial_start",), TrialEnd: ("trial_end",),
     SessionStart: ("session_start",), SessionEnd: ("session_end",), OperatorNote: ("note", "notes", "operator_note"),
     StreamGap: ("gap", "gaps", "stream_gap"), BadFrame: ("bad_frame", "bad_frames"),
+    ModelUpdate: ("model_update", "model_updates"),
 }.items():
     KIND_NAMES[_cls.__name__.lower()] = _cls
     for _n in _names:

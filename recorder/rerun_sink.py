@@ -12,6 +12,8 @@ Entity tree (docs/recording.md)::
                                class Gaussians (1 and 2 sigma ellipses, static)
     /perception/posterior/<class>, /perception/posterior/threshold   series
     /perception/posterior_bar  BarChart of the posterior
+    /perception/feature_space/adapted/<class>   the adapted class Gaussians after each trial (run --adapt)
+    /perception/model_update   TextLog + AnyValues per adaptation step (version, label, contacts learnt)
     /action/decision           TextLog + AnyValues (touch, confidence, contacts_used, instructed, correct, emotion)
     /environment/face          EncodedImage (PNG) + AnyValues (emotion, LED codes, commands)
     /protocol/trial            TextLog + AnyValues at trial start and end
@@ -42,7 +44,7 @@ import rerun.components as rrc
 import rerun.encodings as rre
 import rerun_bindings
 
-from perception.events import Contact, Decision, FaceChange, PosteriorUpdate, TrialEnd, TrialStart
+from perception.events import Contact, Decision, FaceChange, ModelUpdate, PosteriorUpdate, TrialEnd, TrialStart
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
 from perception.layout import taxel_layout
 
@@ -256,6 +258,7 @@ class RerunSink:
         di = feats.index("duration") if "duration" in feats else None
         pmax, dmax, scale = style.feature_extent(model if means is not None else None)
         self._feature_scale = scale
+        self._feature_extent = (pmax, dmax)
         root = "/perception/feature_space"
 
         def xy(p: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -280,35 +283,67 @@ class RerunSink:
         if means is None or (pi is None and di is None):
             return
         for k, cls in enumerate(classes):
-            strips = []
-            mean = means[k]
-            cov = covs[k]
-            if pi is not None and di is not None:
-                c2 = cov[np.ix_([pi, di], [pi, di])]
-                w, v = np.linalg.eigh(c2)
-                ang = np.linspace(0, 2 * np.pi, 73)
-                circle = np.stack([np.cos(ang), np.sin(ang)], -1)
-                for n_sd in (1.0, 2.0):
-                    pts = mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T
-                    strips.append(xy(pts[:, 0], pts[:, 1]))
-            elif pi is not None:  # pressure only: vertical bands at mean +- 1, 2 sd
-                s = math.sqrt(max(cov[pi, pi], 0))
-                for n_sd in (-2, -1, 1, 2):
-                    p = mean[pi] + n_sd * s
-                    strips.append(xy([p, p], [0, dmax]))
-            else:  # duration only: horizontal bands
-                s = math.sqrt(max(cov[di, di], 0))
-                for n_sd in (-2, -1, 1, 2):
-                    d = mean[di] + n_sd * s
-                    strips.append(xy([0, pmax], [d, d]))
+            strips, centre = self._class_strips(means[k], covs[k], pi, di)
             color = style.class_color(cls)
-            centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
             self._log(f"{root}/classes/{safe_name(cls)}", (),
                       rr.LineStrips2D(strips, colors=color, radii=0.006 * dmax, labels=[cls] + [""] * (len(strips) - 1)),
                       static=True)
             self._log(f"{root}/classes/{safe_name(cls)}/mean", (),
                       rr.Points2D(centre, colors=color, radii=0.012 * dmax, labels=[cls], show_labels=True),
                       static=True)
+
+    def _class_strips(self, mean: np.ndarray, cov: np.ndarray, pi: int | None, di: int | None
+                      ) -> tuple[list[np.ndarray], np.ndarray]:
+        """One class Gaussian in feature-space coordinates: its 1 and 2 sigma ellipses (or bands
+        for a one-feature model) and its centre."""
+        scale, pmax, dmax = self._feature_scale, self._feature_extent[0], self._feature_extent[1]
+
+        def xy(p, d) -> np.ndarray:
+            return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
+
+        strips = []
+        if pi is not None and di is not None:
+            c2 = cov[np.ix_([pi, di], [pi, di])]
+            w, v = np.linalg.eigh(c2)
+            ang = np.linspace(0, 2 * np.pi, 73)
+            circle = np.stack([np.cos(ang), np.sin(ang)], -1)
+            for n_sd in (1.0, 2.0):
+                pts = mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T
+                strips.append(xy(pts[:, 0], pts[:, 1]))
+        elif pi is not None:  # pressure only: vertical bands at mean +- 1, 2 sd
+            s = math.sqrt(max(cov[pi, pi], 0))
+            for n_sd in (-2, -1, 1, 2):
+                p = mean[pi] + n_sd * s
+                strips.append(xy([p, p], [0, dmax]))
+        else:  # duration only: horizontal bands
+            s = math.sqrt(max(cov[di, di], 0))
+            for n_sd in (-2, -1, 1, 2):
+                d = mean[di] + n_sd * s
+                strips.append(xy([0, pmax], [d, d]))
+        centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
+        return strips, centre
+
+    def model_update(self, e: ModelUpdate, times: Times) -> None:
+        """The adapted class Gaussians after a trial: ellipses under ``/perception/feature_space/adapted``
+        on the trial timeline (the trained ones stay drawn, static, beside them), plus the figures."""
+        feats = tuple(e.features)
+        pi = feats.index("pressure") if "pressure" in feats else None
+        di = feats.index("duration") if "duration" in feats else None
+        entries: list[tuple[str, list[Any]]] = [("/perception/model_update", R.text_log(
+            f"trial {e.trial}: model v{e.version} learnt {e.contacts_learnt} contact(s) as {e.label} ({e.mode})",
+            rr.TextLogLevel.INFO) + R.any_values(version=int(e.version), label=e.label, mode=e.mode,
+                                                 contacts_learnt=int(e.contacts_learnt),
+                                                 n_adapted=[int(v) for v in e.n_adapted]))]
+        if pi is not None or di is not None:
+            dmax = self._feature_extent[1]
+            for k, cls in enumerate(e.classes):
+                strips, centre = self._class_strips(np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di)
+                color = style.class_color(cls)
+                entries.append((f"/perception/feature_space/adapted/{safe_name(cls)}", R.sdk_rows(rr.LineStrips2D(
+                    strips, colors=color, radii=0.004 * dmax, labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1)))))
+                entries.append((f"/perception/feature_space/adapted/{safe_name(cls)}/mean", R.sdk_rows(
+                    rr.Points2D(centre, colors=color, radii=0.008 * dmax))))
+        self._log_event(times, entries)
 
     # -- frames -----------------------------------------------------------------------------------
     def frames(self, block: FrameBlock) -> None:

@@ -23,8 +23,9 @@ import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from perception.constants import TOUCH_CLASSES
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd, SessionStart,
-                               SkinFrame, StreamGap, TrialEnd, TrialStart, unfloat)
+from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
+                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
+                               TrialStart, unfloat)
 
 SCHEMA_VERSION = 1
 
@@ -46,6 +47,7 @@ TOPIC_SESSION_END = "/protocol/session_end"
 TOPIC_NOTE = "/annotations/notes"
 TOPIC_GAP = "/diagnostics/stream_gaps"
 TOPIC_BAD_FRAME = "/diagnostics/bad_frames"
+TOPIC_MODEL_UPDATE = "/perception/model_update"
 TOPIC_LOG = "/log"
 
 # --- raw frames: protobuf touch_emotion.SkinFrames ---------------------------------------------
@@ -267,9 +269,24 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     "StreamGap": _obj("touch_emotion.StreamGap", "Frames lost in a live stream",
                       {"part": _STR, "seq_before": _INT, "seq_after": _INT, "missing": _INT, "t": _NUM,
                        "reason": _STR}),
+    "ModelUpdate": _obj("touch_emotion.ModelUpdate",
+                        "The participant's adapted touch model after learning one trial (perception.events."
+                        "ModelUpdate); arrays in the message's 'classes' order, kappa/nu null = infinite",
+                        {"trial": _INT, "t": _NUM, "version": _INT, "mode": _STR, "label": _STR,
+                         "contacts_learnt": _INT, "features": {"type": "array", "items": _STR},
+                         "classes": {"type": "array", "items": _STR},
+                         "means": {"type": "array", "items": _VEC},
+                         "covariances": {"type": "array", "items": {"type": "array", "items": _VEC}},
+                         "kappa": {"type": "array", "items": {"type": ["number", "null"]}},
+                         "nu": {"type": "array", "items": {"type": ["number", "null"]}},
+                         "n_adapted": {"type": "array", "items": _INT}}),
     "BadFrame": _obj("touch_emotion.BadFrame", "A frame that sensation rejected (the frame itself is on the "
                      "part's raw topic)", {"part": _STR, "seq": _INT, "t": _NUM, "reason": _STR}),
 }
+
+# optional (not in "required"): only a session that adapts (run --adapt) writes it
+JSON_SCHEMAS["TrialEnd"]["properties"]["model_version"] = {
+    "type": "integer", "description": "version of the adapted participant model that decided the trial (0 = trained)"}
 
 #: event class -> (topic, JSON schema key) for the JSON-encoded events
 JSON_TOPICS: dict[type, tuple[str, str]] = {
@@ -284,7 +301,11 @@ JSON_TOPICS: dict[type, tuple[str, str]] = {
     OperatorNote: (TOPIC_NOTE, "OperatorNote"),
     StreamGap: (TOPIC_GAP, "StreamGap"),
     BadFrame: (TOPIC_BAD_FRAME, "BadFrame"),
+    ModelUpdate: (TOPIC_MODEL_UPDATE, "ModelUpdate"),
 }
+#: Channels registered at their first message only (a session that does not adapt has none, so its
+#: MCAP file is what it was before adaptation existed).
+LAZY_TOPICS: frozenset[type] = frozenset({ModelUpdate})
 TOPIC_TO_CLASS: dict[str, type] = {topic: cls for cls, (topic, _) in JSON_TOPICS.items()}
 
 

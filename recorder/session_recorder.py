@@ -27,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
-                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
+from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
+                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
+                               TrialStart)
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
 from perception.errors import BadInputError, ConfigError, RecordingError
 
@@ -377,6 +378,13 @@ class SessionRecorder:
         self._json["segments"][-1]["trials"] = self.stats["trials"]
         # session.json is rewritten at open and close only: the journal is the per-trial record
 
+    def _on_model_update(self, e: ModelUpdate) -> None:
+        t = self._clock(e.t)
+        self.mcap.event(e, t, self._wall(t))
+        self.mcap.log(f"trial {e.trial}: participant model v{e.version} learnt {e.contacts_learnt} contact(s) "
+                      f"as {e.label} ({e.mode})", "info", "adaptation", t, self._wall(t))
+        self.rerun.model_update(e, self._times(t))
+
     def _on_session_start(self, e: SessionStart) -> None:
         t = self._clock(self._last_t)
         if e.session_id and str(e.session_id) != self.session_id:
@@ -493,6 +501,7 @@ _HANDLERS = {
     OperatorNote: SessionRecorder._on_note,
     StreamGap: SessionRecorder._on_gap,
     BadFrame: SessionRecorder._on_bad_frame,
+    ModelUpdate: SessionRecorder._on_model_update,
 }
 
 

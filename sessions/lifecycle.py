@@ -170,12 +170,15 @@ def warm_pipeline(model, controller) -> None:
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
-            face_sink=None) -> Outcome:
+            face_sink=None, adaptation=None) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
     ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
     from a worker thread (``sessions.face_relay.FaceRelay``).
+    ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
+    decides and learns after each trial; its participant model file is written into the folder at
+    the end of the segment (whatever the status).
     """
     from face_renderer.controller import EmotionController
     from perception.decision import TrialBelief
@@ -186,7 +189,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
 
     controller = EmotionController(mapping)
     metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
-    warm_pipeline(model, controller)
+    decider = adaptation.model if adaptation is not None else model
+    warm_pipeline(decider, controller)
     sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
@@ -198,12 +202,17 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
             recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
                                       parts=source.parts, resume=resumed, viewer=viewer_url)
             segment = int(getattr(recorder, "segment", segment))
-            runner = SessionRunner(source, remaining, protocol, recorder, model=model, controller=controller,
+            runner = SessionRunner(source, remaining, protocol, recorder, model=decider, controller=controller,
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,
                                    ui=ui, n_total=protocol.n_trials, n_done=n_done,
-                                   face_relay=FaceRelay(face_sink) if face_sink is not None else None)
+                                   face_relay=FaceRelay(face_sink) if face_sink is not None else None,
+                                   adaptation=adaptation)
             with KeyboardControl(control):
-                stats = runner.run()
+                try:
+                    stats = runner.run()
+                finally:
+                    if adaptation is not None:
+                        adaptation.write(session_dir)
     finally:
         source.close()
     trials = read_journal(session_dir)

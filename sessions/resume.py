@@ -99,4 +99,12 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
         "remaining": remaining, "n_done": len(done), "model": model, "model_info": model_info,
         "source_cfg": src_cfg, "t0": t0, "seq0": seq0, "segment": max(1, segments), "previous_status": status,
         "mapping": meta.get("emotion_mapping"),
+        "adaptation": _resume_adaptation(meta.get("adaptation"), model, trials),
     }
+
+
+def _resume_adaptation(entry, model, trials):
+    """The adapted session's hook, having learnt the journal's trials in their recorded order."""
+    from sessions.adaptation import SessionAdaptation
+
+    return SessionAdaptation.from_metadata(entry, model, trials)

@@ -143,11 +143,15 @@ class SessionRunner:
         session_start: the ``SessionStart`` event to record first.
         control: pause/abort requests; ui: progress hooks (``NullUI`` by default).
         n_total, n_done: trial counts of the whole session, for the progress display.
+    adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
+            ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
+            ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
     """
 
     def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
-                 ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None):
+                 ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
+                 adaptation=None):
         self.source = source
         self.trials = list(trials)
         self.protocol = protocol
@@ -163,6 +167,7 @@ class SessionRunner:
         self.n_done = n_done
         self.stats = RunStats()
         self.face_relay = face_relay
+        self.adaptation = adaptation
         self._features = tuple(model.features)
         order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
         self._order = None if order == list(range(_K)) else np.asarray(order)
@@ -322,8 +327,13 @@ class SessionRunner:
             rec.record(face)
             self.stats.face_latency_s.append(time.perf_counter() - t_take)
             self.ui.face(face.emotion)
-        end = trial.end(self.controller.emotion, seq)
+        adapt = self.adaptation
+        end = trial.end(self.controller.emotion, seq, model_version=adapt.version if adapt is not None else None)
         rec.record(end)
+        if adapt is not None:  # after the face and the journal line: learning never delays the robot
+            update = adapt.after_trial(end)
+            if update is not None:
+                rec.record(update)
         self.stats.trials_completed += 1
         self._instruct(None, None)
         self.ui.trial_ended(end)

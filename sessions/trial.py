@@ -71,7 +71,7 @@ class Trial:
             contacts_used=self.steps, threshold=self.spec.threshold, forced=forced, posterior=post,
         )
 
-    def end(self, emotion: str, seq_end: int) -> TrialEnd:
+    def end(self, emotion: str, seq_end: int, model_version: int | None = None) -> TrialEnd:
         d = self.decision
         assert d is not None
         return TrialEnd(
@@ -80,5 +80,5 @@ class Trial:
             forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
             t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
             posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
-            contacts=tuple(self.contacts),
+            contacts=tuple(self.contacts), model_version=model_version,
         )

@@ -177,6 +177,8 @@ def _check_json_schema(schema: dict, obj: dict) -> None:
              "object": dict, "null": type(None)}
     assert set(schema["required"]) <= set(obj), set(schema["required"]) - set(obj)
     for key, spec in schema["properties"].items():
+        if key not in obj:  # an optional property (not in "required"), e.g. TrialEnd.model_version
+            continue
         allowed = spec["type"] if isinstance(spec["type"], list) else [spec["type"]]
         assert any(isinstance(obj[key], types[t]) and not (t in ("integer", "number") and isinstance(obj[key], bool))
                    for t in allowed), (schema["title"], key, obj[key])

@@ -59,7 +59,7 @@ def run(args) -> int:
                           protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
                           model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
                           segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
-                          face_sink=face_sink)
+                          face_sink=face_sink, adaptation=plan["adaptation"])
     except BaseException:
         source.close()
         raise

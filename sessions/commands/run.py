@@ -40,6 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
     g.add_argument("--mapping", default=None, metavar="FILE", help="touch -> emotion mapping JSON file")
+    add_adapt_arguments(p)
     s = p.add_argument_group("simulated participant")
     s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
     s.add_argument("--participant-seed", default=None, metavar="S",
@@ -62,6 +63,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
                         "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+
+def add_adapt_arguments(p: argparse.ArgumentParser) -> None:
+    """``--adapt`` / ``--adapt-confidence`` / ``--adapt-strength`` (run, replay, evaluate)."""
+    a = p.add_argument_group("online adaptation (beyond the paper; docs/PERCEPTION.md)")
+    a.add_argument("--adapt", default="off", metavar="off|supervised|confident",
+                   help="learn the participant during the session: after each trial, its contacts update the "
+                        "class Gaussians (conjugate Normal-Inverse-Wishart over the trained model), labelled by "
+                        "the instructed touch (supervised) or by the decision when confident; default off "
+                        "(the paper's fixed model)")
+    a.add_argument("--adapt-confidence", default=None, metavar="P",
+                   help="--adapt confident learns from decisions with confidence above P (default 0.9)")
+    a.add_argument("--adapt-strength", default=None, metavar="N",
+                   help="prior strength: pseudo-contacts per class behind the trained mean and covariance "
+                        "(default 20; larger adapts more slowly)")
+
+
+def adaptation_from_args(args, model):
+    """The session's adaptation hook from the options (None for --adapt off)."""
+    from sessions.adaptation import SessionAdaptation
+
+    return SessionAdaptation.from_options(model, args.adapt, _number(args.adapt_confidence, "--adapt-confidence"),
+                                          _number(args.adapt_strength, "--adapt-strength"))
 
 
 def _number(value, name: str, kind=float):
@@ -126,6 +150,7 @@ def run(args) -> int:
     protocol = build_protocol(args).resolved()  # a drawn seed is recorded like a given one
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
     model, model_info = lifecycle.load_model(args.model)
+    adaptation = adaptation_from_args(args, model)
     participant_seed = _number(args.participant_seed, "--participant-seed", int)
     if participant_seed is not None and participant_seed < 0:
         from perception.errors import ConfigError
@@ -156,10 +181,12 @@ def run(args) -> int:
         face_sink = open_face_sink(args.face_port, args.yarp_server)
         if face_sink is not None:
             metadata["face_sink"] = {"port": args.face_port, "yarp_server": args.yarp_server}
+        if adaptation is not None:
+            metadata["adaptation"] = adaptation.metadata()
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
-                                    mapping=args.mapping, face_sink=face_sink)
+                                    mapping=args.mapping, face_sink=face_sink, adaptation=adaptation)
     except BaseException:
         source.close()
         raise
