@@ -58,6 +58,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)")
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
+    o.add_argument("--study", default=None, metavar="DIR",
+                   help="file the session in this study (sub-<participant>/ses-<NN>/, docs/STUDY.md) with the study's "
+                        "protocol and the participant's counterbalancing index (a new participant gets the next)")
+    o.add_argument("--group", default=None, metavar="NAME", help="with --study: the group / condition of a new participant")
     o.add_argument("--quiet", action="store_true", help="no progress display")
     o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
@@ -147,7 +151,16 @@ def run(args) -> int:
     from sessions.sources.config import open_source, source_config
 
     pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
-    protocol = build_protocol(args).resolved()  # a drawn seed is recorded like a given one
+    placement = None
+    if args.study:  # the study fixes the protocol and the counterbalancing index, and where the folder goes
+        from sessions.study.layout import placement_for_run
+
+        placement = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
+    elif args.group is not None:
+        from perception.errors import ConfigError
+
+        raise ConfigError("--group needs --study")
+    protocol = build_protocol(args, base=placement and placement.protocol).resolved()  # a drawn seed is recorded
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
     model, model_info = lifecycle.load_model(args.model)
     adaptation = adaptation_from_args(args, model)
@@ -165,9 +178,13 @@ def run(args) -> int:
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = None
-    out = Path(args.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
+    if placement is None:
+        out = Path(args.out).resolve()
+        out.mkdir(parents=True, exist_ok=True)
+        session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
+    else:
+        session_id = lifecycle.new_session_dir(placement.session_dir.parent, pseudonym)[0]
+        session_dir = placement.session_dir
     source = open_source(src_cfg)
     if getattr(source, "recorded_protocol", None):  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
@@ -175,6 +192,8 @@ def run(args) -> int:
     try:
         metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                           source=source, model_info=model_info)
+        if placement is not None:
+            metadata["study"] = placement.study
         from sessions.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")

@@ -1,0 +1,104 @@
+"""``touch-emotion study {init,review,summary}``: a study's sessions as one thing (docs/STUDY.md)."""
+from __future__ import annotations
+
+import argparse
+
+NAME = "study"
+HELP = ("a study of many participants: `study init DIR` writes the study folder (BIDS-style, protocol in "
+        "study.json), `study review DIR` opens every recording in the viewer through a local Rerun catalog, "
+        "`study summary DIR` pools accuracy per threshold and participant with a mixed-effects model")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    def one_line_error(parser):
+        def error(message: str):  # a usage error is one line, not the whole usage text
+            parser.exit(2, f"touch-emotion: error: {message} (see {parser.prog} --help)\n")
+        return error
+
+    p.error = one_line_error(p)
+    sub = p.add_subparsers(dest="study_command", metavar="{init,review,summary}")
+    sub.required = True
+
+    i = sub.add_parser("init", help="write a new study folder: dataset_description.json, participants.tsv, study.json")
+    i.error = one_line_error(i)
+    i.add_argument("study_dir", metavar="DIR", help="the new study folder")
+    i.add_argument("--name", default=None, help="the study's name (default: the folder name)")
+    i.add_argument("--threshold", action="append", metavar="T", help="belief threshold, repeatable (default 0.3 and 0.9)")
+    i.add_argument("--trials-per-touch", default=None, metavar="N", help="trials per touch and threshold (default 20)")
+    i.add_argument("--touches", default=None, metavar="LIST", help="instructed touches (default hard,soft,caress,pinch)")
+    i.add_argument("--order", default="counterbalanced", metavar="randomised|blocked|counterbalanced",
+                   help="trial order (default counterbalanced: each participant a row of the plan)")
+    i.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
+    i.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
+    i.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
+    i.add_argument("--participants", default=None, metavar="LIST",
+                   help="planned participant pseudonyms, comma separated (counterbalancing indices 0, 1, ...)")
+    i.add_argument("--groups", default=None, metavar="LIST",
+                   help="groups assigned to the planned participants in turn, comma separated (e.g. A,B)")
+    i.set_defaults(_study=_init)
+
+    r = sub.add_parser("review", help="serve the study's recordings as a local Rerun catalog on 127.0.0.1 and open "
+                                      "the viewer on it (segment table: one row per session)")
+    r.error = one_line_error(r)
+    r.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
+    mode = r.add_mutually_exclusive_group()
+    mode.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL")
+    mode.add_argument("--screenshot", metavar="PNG", help="render the study view headless into this PNG and exit")
+    r.add_argument("--port", type=int, default=None, help="catalog server port (default: a free one)")
+    r.add_argument("--web-port", type=int, default=None, help="HTTP port of the web viewer (default: a free one)")
+    r.add_argument("--size", default="1600x900", help="screenshot size WxH (default 1600x900)")
+    r.set_defaults(_study=_review)
+
+    s = sub.add_parser("summary", help="pooled and per-participant accuracy per threshold (Wilson CIs), confusion, "
+                                       "decision time and a mixed-effects model, from catalog queries checked "
+                                       "against the journals")
+    s.error = one_line_error(s)
+    s.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
+    s.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default <study>/derivatives/touch-emotion/summary)")
+    s.add_argument("--format", action="append", metavar="LIST",
+                   help="comma-separated subset of csv,json,md,html,parquet (default: all)")
+    s.add_argument("--no-plots", action="store_true", help="no PNG plots in the Markdown / HTML reports")
+    s.add_argument("--no-model", action="store_true", help="skip the mixed-effects model")
+    s.add_argument("--json", action="store_true", help="print the summary's headline figures as JSON on stdout")
+    s.set_defaults(_study=_summary)
+
+
+def run(args) -> int:
+    return int(args._study(args) or 0)
+
+
+def _init(args) -> int:
+    from pathlib import Path
+
+    from sessions.commands.run import _list, build_protocol
+    from sessions.study.layout import Participant, init_study
+
+    for k in ("seed", "participant_index"):
+        setattr(args, k, None)  # set per session by the study
+    protocol = build_protocol(args).to_dict()
+    for k in ("seed", "participant_index"):
+        protocol.pop(k)
+    names = list(_list(args.participants) or ())
+    groups = list(_list(args.groups) or ())
+    from sessions.study.layout import _label
+
+    people = [Participant(_label(f"sub-{n}" if not n.startswith("sub-") else n, "--participants"),
+                          groups[i % len(groups)] if groups else None, i) for i, n in enumerate(names)]
+    root = Path(args.study_dir)
+    init_study(root, args.name or root.resolve().name, protocol, people)
+    print(f"study {args.name or root.resolve().name}: {root}/ (study.json, participants.tsv, dataset_description.json); "
+          f"add sessions with: touch-emotion run --study {root} --participant P01")
+    return 0
+
+
+def _review(args) -> int:
+    from sessions.study import review
+
+    return review.run_review(args)
+
+
+def _summary(args) -> int:
+    from sessions.study import summary
+
+    return summary.run_summary(args)
