@@ -1,0 +1,221 @@
+"""``study review``: every recording of a study in the Rerun viewer, through a local catalog.
+
+Starts ``rerun server`` on 127.0.0.1 (``sessions.study.catalog.CatalogServer``), registers every
+session (continuation segments as layers of their segment), adds to each segment a small
+``study`` layer of recording properties (pseudonym, group, protocol, status, trials, accuracy per
+threshold, forced: computed by the catalog query) and a table blueprint that puts those columns
+first, then opens the viewer on the dataset: its segment table is the study, one row per session,
+and a row opens that session's recording with its own stored blueprint.
+
+``--web`` serves the web viewer on 127.0.0.1; ``--screenshot`` renders the segment table headless
+(a viewer driven over gRPC by ``rerun.experimental.ViewerClient``, as ``recorder/screenshot.py``
+does; needs ``mesa-vulkan-drivers``). The server started here is stopped when the viewer closes,
+on Ctrl-C, or after the screenshot.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .catalog import DATASET, CatalogServer, register_study, trial_rows
+from .layout import Study, load_study
+
+LAYER = "study"
+
+
+def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
+    """Session id -> the segment table's study columns (from the catalog's trial rows)."""
+    from sessions.reports.source import load_session
+
+    from .summary import protocol_label, sessions_table
+
+    infos = []
+    for e in study.sessions:
+        s = load_session(e.path, with_reader=False)
+        p = study.participant_of(e)
+        infos.append({"session_id": e.session_id, "participant": e.participant, "session": e.session,
+                      "group": p.group if p else None, "protocol": e.metadata.get("protocol") or {},
+                      "status": s.status})
+    table = sessions_table(infos, catalog_rows)
+    out = {}
+    for row in table:
+        vals = {"pseudonym": row["participant"] or "-", "session": row["session"] or "-",
+                "group": row["group"] or "-", "protocol": row["protocol"], "status": row["status"],
+                "trials": int(row["trials"]), "forced": int(row["forced"])}
+        for k, v in row.items():
+            if k.startswith("accuracy "):
+                vals[k] = "-" if v is None else f"{100 * v:.1f} %"
+        out[row["session_id"]] = vals
+    return out
+
+
+def _property_layers(rows: dict[str, dict], folder: Path) -> dict[str, list[tuple[Path, str]]]:
+    """One tiny .rrd per session: the ``study`` recording property, same recording id as the session."""
+    import rerun as rr
+
+    from recorder.rerun_sink import APPLICATION_ID
+
+    out = {}
+    for sid, vals in rows.items():
+        f = folder / f"{sid}.study.rrd"
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=sid, send_properties=False)
+        rec.save(str(f))
+        rec.send_property(LAYER, rr.AnyValues(**vals))
+        rec.disconnect()
+        out[sid] = [(f, LAYER)]
+    return out
+
+
+def _column(name: str) -> str:
+    """The segment-table column of a ``study`` property (the catalog makes names identifiers)."""
+    import re
+
+    return f"property:{LAYER}:" + re.sub(r"[^A-Za-z0-9_]", "_", name)
+
+
+def _table_blueprint(rows: dict[str, dict], path: Path) -> Path:
+    import rerun.blueprint.table as T
+
+    from recorder.rerun_sink import APPLICATION_ID
+
+    names = list(dict.fromkeys(k for vals in rows.values() for k in vals))
+    acc = sorted(k for k in names if k.startswith("accuracy "))
+    order = ["pseudonym", "session", "group", "protocol", "status", "trials", *acc, "forced"]
+    cols = [T.Column("rerun_segment_id", name="session id")]
+    cols += [T.Column(_column(n), name=n) for n in order if n in names]
+    T.TableBlueprint(table_layout=T.TableLayout(columns=cols), sort_by="rerun_segment_id").save(APPLICATION_ID, str(path))
+    return path
+
+
+class StudyCatalog:
+    """The served study: server, dataset and its URL (``rerun+http://127.0.0.1:<port>/dataset/<id>``)."""
+
+    def __init__(self, study_dir: str | Path, port: int | None = None):
+        self.study = load_study(study_dir)
+        self._tmp = tempfile.TemporaryDirectory(prefix="touch-emotion-study-")
+        self.server = CatalogServer(port)
+        try:
+            reg = register_study(self.server.client, self.study, self.study.name or DATASET)
+            self.dataset = reg.dataset
+            rows, _ = trial_rows(self.server.client, self.dataset)
+            self.rows = _segment_rows(self.study, rows)
+            extra = _property_layers(self.rows, Path(self._tmp.name))
+            uris = [f.resolve().as_uri() for v in extra.values() for f, _ in v]
+            self.dataset.register(uris, layer_name=[LAYER] * len(uris)).wait()
+            try:
+                bp = _table_blueprint(self.rows, Path(self._tmp.name) / "study_table.rbl")
+                self.dataset.register_blueprint(bp.resolve().as_uri(), segment_table=True)
+            except LookupError:  # a server without blueprint storage: the columns are there, unordered
+                pass
+            self.url = f"{self.server.url}/dataset/{self.dataset.id}"
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        self.server.stop()
+        self._tmp.cleanup()
+
+    def __enter__(self) -> StudyCatalog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", settle_s: float = 5.0,
+               timeout_s: float = 120.0) -> Path:
+    """Render the study's segment table in a headless viewer into ``out`` (PNG)."""
+    import re
+
+    from rerun.experimental import ViewerClient
+
+    from sessions.review import MESA_HINT, ViewerError, free_port, rerun_binary
+
+    if not re.fullmatch(r"\d{2,5}x\d{2,5}", size):
+        raise ViewerError(f"--size must look like 1600x900, not {size!r}")
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.exists():
+        out.unlink()
+    with StudyCatalog(study_dir) as cat:
+        port = free_port()
+        cmd = [rerun_binary(), "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1"]
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        try:
+            client, deadline = None, time.monotonic() + timeout_s
+            while client is None:
+                if proc.poll() is not None:
+                    err = proc.stderr.read().decode(errors="replace")
+                    if "render context" in err or "vulkan" in err.lower() or "adapter" in err.lower():
+                        raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}`")
+                    raise ViewerError(f"the headless viewer exited ({(err.strip().splitlines() or ['?'])[-1][:200]})")
+                try:
+                    client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+                    client.get_state()
+                except Exception:  # noqa: BLE001 - not listening yet
+                    client = None
+                    if time.monotonic() > deadline:
+                        raise ViewerError("the headless viewer did not answer") from None
+                    time.sleep(0.3)
+            client.open(cat.url)
+            time.sleep(settle_s)  # the segment table is fetched from the catalog after navigating
+            client.save_screenshot(str(out))
+        finally:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+    if not out.is_file():
+        raise ViewerError(f"the headless viewer wrote no screenshot of the study {study_dir}")
+    return out
+
+
+def run_review(args) -> int:
+    from sessions.review import ViewerError, free_port, has_display, rerun_binary, stop
+
+    if args.screenshot:
+        print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")
+        return 0
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)  # stop the server cleanly on SIGTERM too
+    if not args.web and not has_display():
+        raise ViewerError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
+                          f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png")
+    with StudyCatalog(args.study_dir, args.port) as cat:
+        n = len(cat.study.sessions)
+        if args.web:
+            from urllib.parse import quote
+
+            web_port = args.web_port or free_port()
+            cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(free_port()),
+                   "--web-viewer-port", str(web_port)]
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL)
+            url = f"http://127.0.0.1:{web_port}/?url={quote(cat.url, safe='')}"
+            print(f"study {cat.study.name}: {n} sessions in the catalog {cat.url}", flush=True)
+            print(f"web viewer: {url}", flush=True)
+        else:
+            proc = subprocess.Popen([rerun_binary(), cat.url, "--bind", "127.0.0.1", "--port", str(free_port())], stdin=subprocess.DEVNULL,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+            print(f"study {cat.study.name}: {n} sessions; viewer (pid {proc.pid}) on the catalog {cat.url}", flush=True)
+        print("serving on 127.0.0.1 until the viewer closes or Ctrl-C", flush=True)
+        try:
+            while proc.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            stop(proc)
+    print("catalog server stopped", file=sys.stderr)
+    return 0
