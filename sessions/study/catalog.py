@@ -37,12 +37,6 @@ class CatalogError(TouchEmotionError):
     """The catalog server could not start, or a recording could not be registered."""
 
 
-def _free_port() -> int:
-    from sessions.review import free_port
-
-    return free_port()
-
-
 class CatalogServer:
     """``rerun server`` on 127.0.0.1 (a free port unless given), stopped by ``stop()`` / the with block.
 
@@ -54,9 +48,9 @@ class CatalogServer:
     def __init__(self, port: int | None = None, timeout_s: float = 30.0):
         from rerun.catalog import CatalogClient
 
-        from sessions.review import rerun_binary
+        from recorder.viewer import free_port, rerun_binary
 
-        self.port = int(port or _free_port())
+        self.port = int(port or free_port())
         self.url = f"rerun+http://127.0.0.1:{self.port}"
         cmd = [rerun_binary(), "server", "--host", "127.0.0.1", "-p", str(self.port)]
         self._log = open(os.devnull, "wb")
@@ -210,7 +204,7 @@ def trial_rows(client, ds) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
 
     Records hold ``TRIAL_COLUMNS``; ``decided`` None for an undecided (forced) trial, ``instructed``
     None when none was instructed, ``seconds`` the decision time in s (source clock), ``t_start``
-    0 and ``t`` = ``seconds`` so that ``sessions.reports.stats`` reads them like journal lines.
+    0 and ``t`` = ``seconds`` so that ``sessions.analysis.reports.stats`` reads them like journal lines.
     """
     ctx = _views(client, ds)
     table = ctx.sql(TRIAL_SQL).to_arrow_table()

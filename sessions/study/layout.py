@@ -314,7 +314,7 @@ def _session_entry(root: Path, d: Path, bids: bool) -> SessionEntry:
     meta = _read_json(d / SESSION_JSON)
     if not isinstance(meta, dict):
         raise _err(where, "must be a JSON object")
-    from sessions.reports.source import participant_of
+    from sessions.analysis.reports.source import participant_of
 
     pseudonym = participant_of(meta)
     label, ses = pseudonym, None

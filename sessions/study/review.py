@@ -30,7 +30,7 @@ LAYER = "study"
 
 def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
     """Session id -> the segment table's study columns (from the catalog's trial rows)."""
-    from sessions.reports.source import load_session
+    from sessions.analysis.reports.source import load_session
 
     from .summary import protocol_label, sessions_table
 
@@ -135,7 +135,8 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", s
 
     from rerun.experimental import ViewerClient
 
-    from sessions.review import MESA_HINT, ViewerError, free_port, rerun_binary
+    from recorder.viewer import ViewerError, free_port, rerun_binary
+    from sessions.analysis.review import MESA_HINT
 
     if not re.fullmatch(r"\d{2,5}x\d{2,5}", size):
         raise ViewerError(f"--size must look like 1600x900, not {size!r}")
@@ -144,6 +145,7 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", s
     if out.exists():
         out.unlink()
     with StudyCatalog(study_dir) as cat:
+        served = cat.server.port
         port = free_port()
         cmd = [rerun_binary(), "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1"]
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -175,11 +177,13 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", s
             proc.wait()
     if not out.is_file():
         raise ViewerError(f"the headless viewer wrote no screenshot of the study {study_dir}")
+    print(f"catalog server on 127.0.0.1:{served} stopped", flush=True)
     return out
 
 
 def run_review(args) -> int:
-    from sessions.review import ViewerError, free_port, has_display, rerun_binary, stop
+    from recorder.viewer import ViewerError, free_port, rerun_binary
+    from sessions.analysis.review import has_display, stop
 
     if args.screenshot:
         print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")

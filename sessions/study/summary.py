@@ -3,8 +3,8 @@
 The trial table comes from one DataFusion SQL query on the study's Rerun catalog
 (``sessions.study.catalog.trial_rows``); accuracy with Wilson intervals, confusion, precision /
 recall, decision time and the per-participant rows are then computed from it by the same
-functions ``export`` uses (``sessions.reports.stats.summarise``), and written by the same writers
-(``sessions.export.write_outputs``, ``build_report``, ``sessions.reports.writers``), so a study
+functions ``export`` uses (``sessions.analysis.reports.stats.summarise``), and written by the same writers
+(``sessions.analysis.export.write_outputs``, ``build_report``, ``sessions.analysis.reports.writers``), so a study
 summary and a pooled ``export`` of the same sessions say the same thing when the files agree.
 
 Cross-check: every session's journal (``trials.jsonl``, read through the recorder's reader) is
@@ -29,8 +29,8 @@ COMPARED = ("threshold", "instructed", "decided", "forced", "correct", "confiden
 
 def journal_records(study: Study) -> tuple[list[dict], list[dict]]:
     """(every journal line of the study with participant and status, the export's session blocks)."""
-    from sessions.export import session_info
-    from sessions.reports.source import load_session
+    from sessions.analysis.export import session_info
+    from sessions.analysis.reports.source import load_session
 
     records, infos = [], []
     for e in study.sessions:
@@ -54,7 +54,7 @@ def _same(a, b) -> bool:
 
 def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], missing: tuple[str, ...]) -> dict:
     """Trial-by-trial and per-session-and-threshold comparison; ``agrees`` and one line per disagreement."""
-    from sessions.reports.stats import TrialArrays
+    from sessions.analysis.reports.stats import TrialArrays
 
     out: list[str] = [f"session {sid}: no .rrd recording, so not in the catalog" for sid in missing]
     cat = {(r["session_id"], int(r["trial"])): r for r in catalog}
@@ -94,7 +94,7 @@ def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], mi
 
 def fit_model(records: list[dict]) -> dict:
     """The participant-level model (``sessions.study.model``), or why it was not fitted."""
-    from sessions.reports.stats import TrialArrays
+    from sessions.analysis.reports.stats import TrialArrays
 
     from .model import ParticipantAccuracyModel
 
@@ -125,7 +125,7 @@ def _model_sentence(model: dict) -> str:
 
 def sessions_table(infos: list[dict], summary_rows: list[dict]) -> list[dict]:
     """One row per session: pseudonym, protocol, status, trials, accuracy per threshold, forced."""
-    from sessions.reports.stats import TrialArrays, accuracy_rows
+    from sessions.analysis.reports.stats import TrialArrays, accuracy_rows
 
     rows = []
     for info in infos:
@@ -154,7 +154,7 @@ def protocol_label(proto: dict) -> str:
 
 def summarise_study(study_dir: str | Path) -> dict[str, Any]:
     """Everything ``study summary`` writes, as one dict (also what the tests compare)."""
-    from sessions.reports.stats import summarise
+    from sessions.analysis.reports.stats import summarise
 
     from .catalog import CatalogServer, register_study, trial_rows
 
@@ -183,9 +183,9 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
 
 def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) -> list[str]:
     """The study summary in every format, through the export's writers."""
-    from sessions.export import build_report, write_outputs
-    from sessions.reports.tables import trials_table
-    from sessions.reports.writers import write_csv, write_html, write_json, write_markdown, write_parquet
+    from sessions.analysis.export import build_report, write_outputs
+    from sessions.analysis.reports.tables import trials_table
+    from sessions.analysis.reports.writers import write_csv, write_html, write_json, write_markdown, write_parquet
 
     out.mkdir(parents=True, exist_ok=True)
     summary, records, sessions = result["summary"], result["records"], result["sessions"]
@@ -230,7 +230,7 @@ def run_summary(args) -> int:
     import json
     import sys
 
-    from sessions.export import parse_formats
+    from sessions.analysis.export import parse_formats
 
     formats = parse_formats(args.format)
     study = load_study(args.study_dir)
