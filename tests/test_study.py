@@ -155,8 +155,9 @@ def test_a_flat_folder_of_sessions_is_a_study(study, tmp_path):
     ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold 1.5 is outside [0, 1)"),
 ])
 def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
-    root = tmp_path / "s"
-    assert cli("study", "init", root, "--participants", "P01").returncode == 0
+    from sessions.study.layout import Participant, init_study
+
+    root = init_study(tmp_path / "s", "bad", {"trials_per_touch": 1}, [Participant("P01", None, 0)])
     doc = json.loads((root / "study.json").read_text())
     doc.update(bad)
     (root / "study.json").write_text(json.dumps(doc))
@@ -166,8 +167,9 @@ def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
 
 
 def test_bad_participants_tsv_and_placement_errors_are_one_line(tmp_path):
-    root = tmp_path / "s"
-    assert cli("study", "init", root, "--participants", "P01").returncode == 0
+    from sessions.study.layout import Participant, init_study
+
+    root = init_study(tmp_path / "s", "bad", {"trials_per_touch": 1}, [Participant("P01", None, 0)])
     (root / "participants.tsv").write_text("participant_id\tgroup\tcounterbalance_index\nsub-P01\tA\t-1\n")
     one_line_error(cli("study", "summary", root), "participants.tsv line 2: counterbalance_index must be")
     (root / "participants.tsv").write_text("participant_id\tgroup\tcounterbalance_index\nsub-P01\tA\t3\n")
