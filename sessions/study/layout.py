@@ -396,7 +396,7 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
     ``protocol``: ``Protocol`` fields (without seed and participant index). ``participants``: the
     planned participants (their counterbalancing index and group), written to both files.
     """
-    from sessions.session import software_versions
+    from sessions.lifecycle import software_versions
 
     root = Path(root)
     if (root / STUDY_JSON).exists():
