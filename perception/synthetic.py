@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -130,24 +130,146 @@ TEST_SETS = tuple(n for n, v in DATASETS.items() if v[0] == "test")
 
 # ================================================================================================
 @dataclass(frozen=True)
+class TouchBehaviour:
+    """How one participant's touches of one class vary from touch to touch (``POPULATION``).
+
+    amplitude_spread, press_spread: per-touch log-normal sigmas of the amplitude and press time
+        (replace the table's ``TouchType`` spreads).
+    split_share: probability that a touch is played as several presses with short lifts between
+        them (found as several contacts); contacts_per_split: mean number of presses then (>= 2).
+    too_hard, too_soft: probability that a touch is pressed 2-3x harder / 2-3x softer than drawn.
+    partial: probability that a touch stops early (press time x 0.25-0.5).
+    amplitude_scale, press_scale: multiply the table's median amplitude / press time of the class
+        (1 = the table; a participant model fitted from recordings sets them).
+    """
+
+    amplitude_spread: float
+    press_spread: float
+    split_share: float = 0.0
+    contacts_per_split: float = 2.0
+    too_hard: float = 0.0
+    too_soft: float = 0.0
+    partial: float = 0.0
+    amplitude_scale: float = 1.0
+    press_scale: float = 1.0
+
+
+@dataclass(frozen=True)
 class ParticipantProfile:
-    """A simulated participant: how hard and how long they touch.
+    """A simulated participant: how hard, how long, how wide and where they touch.
 
     Attributes:
         gain: multiplies every touch's amplitude (1 = the table's median participant).
-        tempo: multiplies every press time.
+        tempo: multiplies every press time (and, in sessions, the gaps between touches).
         pseudonym: label for metadata (never a real name).
+        footprint: multiplies every footprint radius (hand / finger size).
+        preferred_part: the part this participant touches most (None: no preference).
+        part_preference: probability that a touch goes to ``preferred_part`` (else uniform).
+        drift_gain, drift_tempo: change of log gain / log tempo over the first 100 trials of a
+            session, linear, constant after (``at_trial``): a participant getting firmer or slower.
+        behaviour: per touch class, how touches vary (``TouchBehaviour``); None: the table's
+            spreads, no split, hard/soft or partial touches (the synthetic data sets' participants).
+
+    The defaults leave every draw of ``SyntheticSkin.touch`` as it was before the fields existed,
+    so the ten data sets keep their definition.
     """
 
     gain: float = 1.0
     tempo: float = 1.0
     pseudonym: str = "P-median"
+    footprint: float = 1.0
+    preferred_part: str | None = None
+    part_preference: float = 0.0
+    drift_gain: float = 0.0
+    drift_tempo: float = 0.0
+    behaviour: dict | None = field(default=None, hash=False, compare=False)
 
     @classmethod
     def sample(cls, rng: np.random.Generator, params: SyntheticParameters = PARAMETERS) -> "ParticipantProfile":
+        """A data-set participant: gain and tempo only (the definition the ten data sets use)."""
         gain = float(np.exp(params.participant_gain_spread * rng.standard_normal()))
         tempo = float(np.exp(params.participant_tempo_spread * rng.standard_normal()))
         return cls(gain=gain, tempo=tempo, pseudonym=f"P-{int(rng.integers(0, 16**6)):06x}")
+
+    def at_trial(self, trial: int) -> "ParticipantProfile":
+        """This participant at trial ``trial`` (1-based) of a session: gain and tempo drifted."""
+        if not (self.drift_gain or self.drift_tempo):
+            return self
+        # linear over the first 100 trials, then constant: the Epi blocks that measure the drift
+        # hold 100 touches, and a linear drift extrapolated further would grow without bound
+        k = min(max(int(trial), 1) - 1, 100) / 100.0
+        return replace(self, gain=self.gain * float(np.exp(self.drift_gain * k)),
+                       tempo=self.tempo * float(np.exp(self.drift_tempo * k)))
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in ("gain", "tempo", "pseudonym", "footprint", "preferred_part",
+                                           "part_preference", "drift_gain", "drift_tempo")}
+        return d
+
+
+# ================================================================================================
+# the population of simulated session participants
+# ================================================================================================
+#: Spreads of real touches, from ``scripts/epi_touch_spreads.py`` on the Epi head touch set
+#: (``../shared/data/epi-touch``, default mapping press/pat/stroke/pick -> hard/soft/caress/pinch),
+#: rounded to 3 decimals; a test recomputes them when the set is present. Per class:
+#: (log-sigma of pressure, log-sigma of duration of single-contact touches (robust, 1.4826 x MAD),
+#: share of touches split into several contacts, mean contacts of a split touch, share pressed
+#: > 2x harder / < 0.5x softer / lasting < 0.5x the class median beyond the log-normal core).
+EPI_TOUCH_SPREADS: dict[str, tuple[float, ...]] = {
+    "hard": (0.427, 0.110, 0.010, 2.000, 0.000, 0.039, 0.000),
+    "soft": (0.204, 0.135, 0.510, 2.255, 0.000, 0.000, 0.000),
+    "caress": (0.165, 0.182, 0.010, 2.000, 0.000, 0.000, 0.000),
+    "pinch": (0.250, 0.335, 0.400, 3.150, 0.000, 0.000, 0.000),
+}
+#: Drift over one class block of 100 touches in the Epi set: SD of the change of the mean log
+#: pressure / log duration from its first to its second half, sampling noise removed.
+EPI_DRIFT_HALF_BLOCK: tuple[float, float] = (0.098, 0.168)
+
+
+@dataclass(frozen=True)
+class PopulationParameters:
+    """The population simulated session participants are drawn from (``sample``).
+
+    Every number is either measured on real touches (``EPI_TOUCH_SPREADS``) or an assumption
+    stated here; docs/PERCEPTION.md gives the table with sources.
+
+    gain_spread, tempo_spread: log-sigma between participants of the force gain and tempo
+        (the synthetic table's hand-set 0.15: the Epi set has no participant labels).
+    footprint_spread: log-sigma between participants of the footprint radius (assumed 0.10).
+    part_preference: probability a touch goes to the participant's preferred part (assumed 0.5;
+        the preferred part is uniform among the touchable parts).
+    drift_gain_sd, drift_tempo_sd: SD between participants of the change of log gain / log tempo
+        per 100 trials; from the Epi half-block drift (a linear drift changes the half means by
+        half its change over the block, so x 2).
+    behaviour: per class ``TouchBehaviour`` from ``EPI_TOUCH_SPREADS``.
+    lift_s: range of the lift between the presses of a split touch, s (assumed 0.06-0.16).
+    """
+
+    gain_spread: float = PARAMETERS.participant_gain_spread
+    tempo_spread: float = PARAMETERS.participant_tempo_spread
+    footprint_spread: float = 0.10
+    part_preference: float = 0.5
+    drift_gain_sd: float = 2 * EPI_DRIFT_HALF_BLOCK[0]
+    drift_tempo_sd: float = 2 * EPI_DRIFT_HALF_BLOCK[1]
+    behaviour: dict = field(default_factory=lambda: {
+        c: TouchBehaviour(*v) for c, v in EPI_TOUCH_SPREADS.items()}, hash=False)
+    lift_s: tuple = (0.06, 0.16)
+
+    def sample(self, rng: np.random.Generator, parts=None) -> ParticipantProfile:
+        """One participant; ``parts``: the touchable parts (the preferred one is drawn among them)."""
+        z = rng.standard_normal(5)
+        parts = tuple(parts) if parts else ()
+        preferred = parts[int(rng.integers(len(parts)))] if parts else None
+        return ParticipantProfile(
+            gain=float(np.exp(self.gain_spread * z[0])), tempo=float(np.exp(self.tempo_spread * z[1])),
+            pseudonym=f"P-{int(rng.integers(0, 16**6)):06x}", footprint=float(np.exp(self.footprint_spread * z[2])),
+            preferred_part=preferred, part_preference=self.part_preference if preferred else 0.0,
+            drift_gain=float(self.drift_gain_sd * z[3]), drift_tempo=float(self.drift_tempo_sd * z[4]),
+            behaviour=dict(self.behaviour))
+
+
+POPULATION = PopulationParameters()
 
 
 def _check(touch: str | None, part: str) -> None:
@@ -217,21 +339,52 @@ class SyntheticSkin:
             raise ConfigError(f"n_frames must be >= 0, got {n_frames}")
         return self._finish(np.zeros((int(n_frames), len(self.idx)), dtype=np.float32))
 
-    def touch(self, kind: str, lead_in_s: float | None = None, lead_out_s: float | None = None) -> np.ndarray:
-        """One touch of type ``kind`` from just before onset to just after release, ``(T, n)``."""
+    def touch(self, kind: str, lead_in_s: float | None = None, lead_out_s: float | None = None, *,
+              amplitude_factor: float = 1.0, press_factor: float = 1.0, pieces: int = 1,
+              lift_s: tuple = (0.06, 0.16)) -> np.ndarray:
+        """One touch of type ``kind`` from just before onset to just after release, ``(T, n)``.
+
+        ``amplitude_factor`` / ``press_factor`` scale this touch's drawn amplitude / press time
+        (a touch pressed too hard, one that stops early); ``pieces`` > 1 plays the press time as
+        that many presses (random shares) with lifts of ``lift_s`` (uniform range, s) between them.
+        The participant's ``behaviour`` (if any) replaces the table's per-touch spreads.
+        """
         _check(kind, self.part)
         p, tt, rng = self.params, self.params.touch[kind], self.rng
-        gain = p.part_gain.get(self.part, 1.0) * self.participant.gain
-        amp = tt.amplitude * gain * np.exp(tt.amplitude_spread * rng.standard_normal())
-        radius = tt.radius_mm * np.exp(tt.radius_spread * rng.standard_normal())
-        press = tt.press_s * self.participant.tempo * np.exp(tt.press_spread * rng.standard_normal())
-        rise, fall = min(tt.rise_s, press / 3), min(tt.fall_s, press / 3)
+        who = self.participant
+        behaviour = who.behaviour.get(kind) if who.behaviour else None
+        amp_spread = behaviour.amplitude_spread if behaviour else tt.amplitude_spread
+        press_spread = behaviour.press_spread if behaviour else tt.press_spread
+        gain = p.part_gain.get(self.part, 1.0) * who.gain
+        amp = tt.amplitude * gain * np.exp(amp_spread * rng.standard_normal()) * amplitude_factor
+        radius = tt.radius_mm * np.exp(tt.radius_spread * rng.standard_normal()) * who.footprint
+        press = tt.press_s * who.tempo * np.exp(press_spread * rng.standard_normal()) * press_factor
         lead_in = p.lead_in_s if lead_in_s is None else lead_in_s
         lead_out = p.lead_out_s if lead_out_s is None else lead_out_s
+        if behaviour is not None:
+            amp, press = amp * behaviour.amplitude_scale, press * behaviour.press_scale
+        if pieces > 1:
+            # presses of at least 0.08 s each (a shorter one would be below the contact minimum)
+            shares = 0.08 * pieces / max(press, 0.08 * pieces) + rng.dirichlet(np.ones(pieces))
+            durations = shares / shares.sum() * max(press, 0.08 * pieces)
+            lifts = rng.uniform(*lift_s, pieces - 1)
+            press = float(durations.sum() + lifts.sum())
         n_in, n_press, n_out = (int(round(s * p.rate_hz)) for s in (lead_in, press, lead_out))
         n_press = max(n_press, 2)
         tau = (np.arange(n_press) + 0.5) / p.rate_hz  # time since the start of the press
-        profile = np.minimum(_raised_cosine(tau / rise), _raised_cosine((press - tau) / fall))
+        if pieces > 1:
+            profile = np.zeros(n_press)
+            start = 0.0
+            for k, dur in enumerate(durations):
+                local = tau - start
+                rise, fall = min(tt.rise_s, dur / 3), min(tt.fall_s, dur / 3)
+                inside = (local >= 0) & (local < dur)
+                profile[inside] = np.minimum(_raised_cosine(local[inside] / rise),
+                                             _raised_cosine((dur - local[inside]) / fall))
+                start += dur + (lifts[k] if k < len(lifts) else 0.0)
+        else:
+            rise, fall = min(tt.rise_s, press / 3), min(tt.fall_s, press / 3)
+            profile = np.minimum(_raised_cosine(tau / rise), _raised_cosine((press - tau) / fall))
         f = rng.uniform(*p.tremor_hz)
         profile = profile * (1 + tt.tremor * np.sin(2 * np.pi * f * tau + rng.uniform(0, 2 * np.pi)))
         centre0 = self.pos[rng.integers(len(self.pos))] + rng.uniform(-p.position_jitter_mm, p.position_jitter_mm, 2)

@@ -5,18 +5,33 @@ how hard and how long they press) waits, idle, until the runner tells them the i
 (``instruct(touch, trial)``, called at each trial start, and ``instruct(None, None)`` at each trial
 end). Then they react after a pause, and touch, again and again, until told to stop:
 
-- each touch is played on one part, picked at random among the touchable parts streamed (upper
-  arms, forearms, torso, as in the paper's experiment; hands only when nothing else is streamed);
+- the participant is drawn from ``perception.synthetic.POPULATION`` (force gain, tempo, footprint
+  size, preferred part, drift over the session, per-class touch spreads, split / too hard / too
+  soft / partial touch rates, all from real touches or stated assumptions: docs/PERCEPTION.md), or
+  from the population given (``population``, e.g. a fitted participant model file);
+- each touch is played on one part: the preferred one with the profile's ``part_preference``, else
+  one at random among the touchable parts streamed (upper arms, forearms, torso, as in the paper's
+  experiment; hands only when nothing else is streamed);
+- a touch may be pressed too hard or too soft, stop early, or come as several presses (found as
+  several contacts), at the rates of the participant's ``behaviour`` for the class played;
 - with probability ``wrong_rate`` a touch is of another class than instructed (a participant's
   mistake), otherwise it is the instructed class;
 - a touch is never cut: an instruction change takes effect at the next gap;
 - gaps (``REACTION_S`` before the first touch of a trial, ``GAP_S`` between touches) are uniform in
   their ranges and scaled by the participant's tempo.
 
-Every part streams a frame every 1/50 s (idle parts: sensor noise and drift, from
-``perception.synthetic.SyntheticSkin``, one continuous stream per part). The random choices of a
-trial, and the noise of its frames, come from a generator seeded with (participant seed, trial
-number), so a resumed session plays its remaining trials exactly as an uninterrupted one would.
+Every part streams a frame every 1/50 s (idle parts: sensor noise and residual drift, from
+``perception.synthetic.SyntheticSkin``, one stream per part). Per-trial random streams: the random
+choices of a trial, the noise of its frames, the sensor drift's clock (restarted at
+``trial x TRIAL_DRIFT_FRAMES`` at each instruction, so the baseline may step by a raw unit or two
+there) and the participant's drifted gain and tempo (``ParticipantProfile.at_trial``) are all
+functions of (participant seed, trial number) only. A resumed session therefore plays each
+remaining trial's touches exactly as an uninterrupted one would: same touches, same contact
+features, posteriors and decisions. What differs is only timing: source times and sequence numbers
+(the resumed clock continues the interrupted one) and the delay from a trial's start to its first
+touch (in an uninterrupted session the participant may still be finishing the previous trial's
+touch or gap, up to one touch long), so a trial that ends at the time cap
+(``Protocol.max_trial_s``) can end differently.
 
 ``realtime=True`` paces the frames on the wall clock at 50 Hz (``t_receive`` is the frame's
 scheduled wall time, so a consumer's lag is ``time.time() - t_receive``); a consumer that stalls
@@ -33,7 +48,7 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.errors import ConfigError
 from perception.events import SkinFrame
-from perception.synthetic import ParticipantProfile, SyntheticSkin
+from perception.synthetic import POPULATION, ParticipantProfile, PopulationParameters, SyntheticSkin
 
 #: Parts streamed by default: the whole upper body.
 DEFAULT_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
@@ -47,6 +62,12 @@ GAP_S: tuple[float, float] = (0.3, 0.9)
 IDLE_CHUNK_S: float = 0.2
 #: A consumer that takes no frame for this long (wall clock) is taken to be paused (realtime only).
 STALL_S: float = 0.5
+#: Sensor-drift clock of trial k starts at k x this many frames (per-trial streams, see above).
+TRIAL_DRIFT_FRAMES: int = 1500
+#: A touch pressed too hard / too soft: amplitude x / / this factor (uniform range).
+HARD_SOFT_FACTOR: tuple[float, float] = (2.0, 3.0)
+#: A touch that stops early: press time x this factor (uniform range).
+PARTIAL_FACTOR: tuple[float, float] = (0.25, 0.5)
 
 
 class SimulatedParticipant:
@@ -59,12 +80,14 @@ class SimulatedParticipant:
         realtime: pace at the 50 Hz wall clock instead of as fast as possible.
         t0, seq0: source time (s) and frame sequence number of the first frame (a resumed session
             continues the clock of the interrupted one).
-        profile: the participant's profile (default: sampled from ``seed``).
+        profile: the participant's profile (default: sampled from ``seed`` out of ``population``).
+        population: the population the profile is drawn from (default ``POPULATION``).
     """
 
     def __init__(self, parts: tuple[str, ...] = DEFAULT_PARTS, seed: int = 0, wrong_rate: float = 0.0,
                  realtime: bool = False, t0: float = 0.0, seq0: int = 0,
-                 profile: ParticipantProfile | None = None, rate_hz: float = SKIN_RATE_HZ):
+                 profile: ParticipantProfile | None = None, rate_hz: float = SKIN_RATE_HZ,
+                 population: PopulationParameters | None = None):
         parts = tuple(parts)
         if not parts:
             raise ConfigError("the simulated participant needs at least one skin part")
@@ -78,8 +101,10 @@ class SimulatedParticipant:
         self.seed = int(seed)
         self.wrong_rate = float(wrong_rate)
         self.realtime = bool(realtime)
-        self.profile = profile or ParticipantProfile.sample(np.random.default_rng([self.seed, 0]))
         self.touchable = tuple(p for p in parts if p in TOUCHABLE_PARTS) or parts
+        self.population = population or POPULATION
+        self.profile = profile or self.population.sample(np.random.default_rng([self.seed, 0]), self.touchable)
+        self._now = self.profile  # the profile at the current trial (drifted)
         self._skins = {p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile)
                        for i, p in enumerate(parts)}
         for skin in self._skins.values():
@@ -96,7 +121,8 @@ class SimulatedParticipant:
         self.played: list[tuple[int | None, str, str]] = []  # (trial, instructed, played) per touch
         self.description = (
             f"simulated participant (seed {self.seed}, gain {self.profile.gain:.2f}, tempo "
-            f"{self.profile.tempo:.2f}, wrong-touch rate {self.wrong_rate:g}) on the synthetic skin, "
+            f"{self.profile.tempo:.2f}, footprint {self.profile.footprint:.2f}, prefers "
+            f"{self.profile.preferred_part or 'no part'}, wrong-touch rate {self.wrong_rate:g}) on the synthetic skin, "
             f"{len(parts)} parts at {self.rate_hz:g} Hz, {'real time' if self.realtime else 'as fast as possible'}"
         )
 
@@ -115,8 +141,11 @@ class SimulatedParticipant:
         if touch is not None:
             seq = [self.seed, 3, int(trial or 0)]
             self._rng = np.random.default_rng(seq)
+            self._now = self.profile.at_trial(int(trial or 0))
             for i, skin in enumerate(self._skins.values()):
                 skin.rng = np.random.default_rng(seq + [i])
+                skin.participant = self._now
+                skin.frames_emitted = int(trial or 0) * TRIAL_DRIFT_FRAMES
             self._pending_reaction = True
 
     def __iter__(self) -> Iterator[SkinFrame]:
@@ -153,7 +182,7 @@ class SimulatedParticipant:
         return {p: s.idle(n) for p, s in self._skins.items()}
 
     def _next_chunk(self) -> dict[str, np.ndarray]:
-        tempo = self.profile.tempo
+        tempo = self._now.tempo
         if self._touch is None:
             return self._idle(IDLE_CHUNK_S)
         if self._pending_reaction:  # wait, then start touching
@@ -167,9 +196,26 @@ class SimulatedParticipant:
         played = self._touch
         if self.wrong_rate > 0 and rng.random() < self.wrong_rate:
             played = str(rng.choice([c for c in TOUCH_CLASSES if c != self._touch]))
-        part = self.touchable[int(rng.integers(len(self.touchable)))]
+        who = self._now
+        kwargs = {}
+        b = who.behaviour.get(played) if who.behaviour else None
+        if b is not None:
+            u = rng.random()
+            if u < b.too_hard:
+                kwargs["amplitude_factor"] = rng.uniform(*HARD_SOFT_FACTOR)
+            elif u < b.too_hard + b.too_soft:
+                kwargs["amplitude_factor"] = 1.0 / rng.uniform(*HARD_SOFT_FACTOR)
+            if rng.random() < b.partial:
+                kwargs["press_factor"] = rng.uniform(*PARTIAL_FACTOR)
+            if rng.random() < b.split_share:
+                kwargs["pieces"] = 2 + int(rng.poisson(max(b.contacts_per_split - 2.0, 0.0)))
+                kwargs["lift_s"] = self.population.lift_s
+        if who.preferred_part in self.touchable and rng.random() < who.part_preference:
+            part = who.preferred_part
+        else:
+            part = self.touchable[int(rng.integers(len(self.touchable)))]
         skin = self._skins[part]
-        frames = skin.touch(played, lead_in_s=0.0, lead_out_s=0.0)
+        frames = skin.touch(played, lead_in_s=0.0, lead_out_s=0.0, **kwargs)
         out = {p: (frames if p == part else s.idle(len(frames))) for p, s in self._skins.items()}
         self.played.append((self._trial, self._touch, played))
         self._gap_due = True  # always a gap after a touch: the instruction may change in it
