@@ -12,6 +12,7 @@ import re
 import sys
 import platform
 import time
+from dataclasses import asdict
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -90,6 +91,18 @@ def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
         n += 1
         name = f"{base}-{n}"
     return name, out / name
+
+
+def sensation_settings(metadata: dict[str, Any]):
+    """The sensation settings a session recorded under ``"sensation"`` in its session.json (the
+    defaults for a session that recorded none); ``execute`` writes them, resume and replay read them."""
+    from perception.sensation import SensationParams
+
+    recorded = metadata.get("sensation")
+    if not isinstance(recorded, dict):
+        return SensationParams()
+    known = SensationParams.__dataclass_fields__
+    return SensationParams(**{k: v for k, v in recorded.items() if k in known})
 
 
 # --- a run ---------------------------------------------------------------------------------------
@@ -188,10 +201,10 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from sessions.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
-    metadata = {**metadata, "emotion_mapping": dict(controller.mapping)}
+    sensation = Sensation(source.parts, sensation_settings(metadata))
+    metadata = {**metadata, "emotion_mapping": dict(controller.mapping), "sensation": asdict(sensation.params)}
     decider = adaptation.model if adaptation is not None else model
     warm_pipeline(decider, controller)
-    sensation = Sensation(source.parts)
     control = SessionControl()
     start = SessionStart(session_id=session_id, t_wall=time.time(), metadata=metadata, resumed=resumed)
     # "spawn": start a native viewer here; any other value: the gRPC URL of a running viewer

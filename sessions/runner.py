@@ -42,7 +42,7 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, Operator
 from sessions.control import SessionControl
 from sessions.face_relay import FaceRelay
 from sessions.protocol import Protocol, TrialSpec
-from sessions.trial import Trial
+from sessions.trial import Trial, TouchScorer, face_for
 
 _K = len(TOUCH_CLASSES)
 
@@ -168,9 +168,7 @@ class SessionRunner:
         self.stats = RunStats()
         self.face_relay = face_relay
         self.adaptation = adaptation
-        self._features = tuple(model.features)
-        order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
-        self._order = None if order == list(range(_K)) else np.asarray(order)
+        self._score = TouchScorer(model)
         self._beliefs: dict[float, Any] = {}
 
     # -- helpers ------------------------------------------------------------------------------
@@ -178,10 +176,6 @@ class SessionRunner:
         if threshold not in self._beliefs:
             self._beliefs[threshold] = self.make_belief(threshold, self.protocol.max_contacts)
         return self._beliefs[threshold]
-
-    def _log_likelihood(self, contact: Contact) -> np.ndarray:
-        ll = np.asarray(self.model.log_likelihood(contact.features(self._features)[None, :]))[0]
-        return ll if self._order is None else ll[self._order]
 
     def _instruct(self, touch: str | None, trial: int | None) -> None:
         instruct = getattr(self.source, "instruct", None)
@@ -261,11 +255,10 @@ class SessionRunner:
                 decision = None
                 for contact in contacts:
                     st.contacts += 1
-                    if (trial is None or decision is not None or trial.decision is not None
-                            or contact.t_start < trial.t_start):
+                    if trial is None or not trial.accepts(contact):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
-                    update, decision = trial.observe(contact, self._log_likelihood(contact))
+                    update, decision = trial.observe(contact, self._score.one(contact))
                     observed.append((contact, update))
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
@@ -311,9 +304,7 @@ class SessionRunner:
 
     def _act(self, decision: Decision, t_take: float) -> FaceChange | None:
         """The action layer: the decision selects the emotion; a changed face goes to the robot at once."""
-        if decision.forced:
-            return None  # undecided: the face stays as it is
-        face = self.controller.on_decision(decision, decision.t)
+        face = face_for(self.controller, decision)
         if face is not None:
             self._show(face)
             self.stats.face_ready_latency_s.append(time.perf_counter() - t_take)

@@ -1,4 +1,8 @@
-"""One trial's state: the evidence accumulated over its contacts, up to its decision or cap."""
+"""One trial's state: the evidence accumulated over its contacts, up to its decision or cap.
+
+Shared by the live runner (``sessions.runner``) and the what-if replay (``sessions.analysis.replay``),
+so both assign contacts, score them, decide and pick the face the same way.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -8,6 +12,39 @@ from perception.events import Contact, Decision, PosteriorUpdate, TrialEnd
 from sessions.protocol import TrialSpec
 
 _K = len(TOUCH_CLASSES)
+
+
+class TouchScorer:
+    """A model's log-likelihoods in ``TOUCH_CLASSES`` order (the order beliefs and events use).
+
+    Args:
+        model: a fitted ``TouchModel`` (``log_likelihood``, ``features``, ``classes``).
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self.features = tuple(model.features)
+        order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
+        self._order = None if order == list(range(_K)) else np.asarray(order)
+
+    def __call__(self, contacts) -> np.ndarray:
+        """Shape ``(len(contacts), K)`` log-likelihoods of a sequence of ``Contact``s."""
+        X = np.vstack([c.features(self.features) for c in contacts])
+        ll = np.asarray(self.model.log_likelihood(X))
+        return ll if self._order is None else ll[:, self._order]
+
+    def one(self, contact: Contact) -> np.ndarray:
+        """Shape ``(K,)`` log-likelihood of one contact."""
+        ll = np.asarray(self.model.log_likelihood(contact.features(self.features)[None, :]))[0]
+        return ll if self._order is None else ll[self._order]
+
+
+def face_for(controller, decision: Decision):
+    """The action layer: a decided trial's touch selects the emotion (a ``FaceChange`` when the face
+    changes); an undecided (forced) trial leaves the face as it is (None)."""
+    if decision.forced:
+        return None
+    return controller.on_decision(decision, decision.t)
 
 
 class Trial:
@@ -38,6 +75,11 @@ class Trial:
     @property
     def steps(self) -> int:
         return len(self.contacts)
+
+    def accepts(self, contact: Contact) -> bool:
+        """A contact counts for the trial while it is undecided and only if it began inside it
+        (a touch begun in the inter-trial pause is recorded but not observed)."""
+        return self.decision is None and contact.t_start >= self.t_start
 
     def observe(self, contact: Contact, log_likelihood: np.ndarray) -> tuple[PosteriorUpdate, Decision | None]:
         """Fold one contact into the belief. Returns the update and, if the trial ended, its decision."""

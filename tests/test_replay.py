@@ -98,3 +98,61 @@ def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
     with pytest.raises(TouchEmotionError, match="unknown feature"):
         parse_features("colour")
     assert not (session / "replay").exists() and not (tmp_path / "o1").exists()
+
+
+def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path):
+    from dataclasses import asdict
+
+    from perception.sensation import SensationParams
+
+    # a mapping other than the paper's: every touch shows another emotion
+    mapping = {"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}
+    (tmp_path / "map.json").write_text(json.dumps(mapping))
+    session = recorded_session(tmp_path / "sessions", name="mapped", seed=3, participant="p09",
+                               extra=("--trials-per-touch", "1", "--threshold", "0.3", "--max-contacts", "3",
+                                      "--parts", "left_forearm", "--mapping", str(tmp_path / "map.json")))
+    meta = json.loads((session / "session.json").read_text())
+    assert meta["emotion_mapping"] == mapping
+    assert meta["sensation"] == asdict(SensationParams())  # the settings the live sensation ran with
+    rec = journal(session)
+    assert any(r["decided"] for r in rec), "the session must decide at least one trial"
+    assert {r["emotion"] for r in rec if r["decided"]} <= set(mapping.values())
+
+    out = tmp_path / "replayed"
+    r = run_cli("replay", str(session), "--out", str(out), "--format", "json")
+    assert r.returncode == 0, r.stderr
+    rep = journal(out)
+    assert [x["emotion"] for x in rep] == [x["emotion"] for x in rec]  # the session's own faces
+    assert [(x["decided"], x["contacts_used"]) for x in rep] == [(x["decided"], x["contacts_used"]) for x in rec]
+    man = json.loads((out / "replay.json").read_text())
+    assert man["emotion_mapping"] == mapping and man["max_contacts"] == 3
+
+    # replay segments with the recorded sensation settings, not the defaults: a session whose
+    # session.json asks for very long contacts only (min_frames) yields fewer contacts
+    import shutil
+
+    edited = tmp_path / "edited"
+    shutil.copytree(session, edited)
+    meta["sensation"]["min_frames"] = meta["sensation"]["max_frames"]
+    (edited / "session.json").write_text(json.dumps(meta))
+    r = run_cli("replay", str(edited), "--out", str(tmp_path / "replayed-edited"), "--format", "json")
+    assert r.returncode == 0, r.stderr
+    man2 = json.loads((tmp_path / "replayed-edited" / "replay.json").read_text())
+    assert man2["sensation"]["min_frames"] == meta["sensation"]["max_frames"]
+    assert man2["contacts_segmented"] < man["contacts_segmented"]
+
+
+def test_replay_of_an_adapted_session_decides_with_the_adapted_model(tmp_path):
+    session = recorded_session(tmp_path / "sessions", name="adapted", seed=3, participant="p10",
+                               extra=("--trials-per-touch", "1", "--threshold", "0.9", "--parts", "left_forearm",
+                                      "--adapt", "supervised", "--adapt-strength", "5"))
+    rec = journal(session)
+    out = tmp_path / "replayed"
+    r = run_cli("replay", str(session), "--out", str(out), "--format", "json")
+    assert r.returncode == 0, r.stderr
+    rep = journal(out)
+    # the runner's after-trial hook learns each replayed trial: the same model decides every trial
+    assert [x["model_version"] for x in rep] == [x["model_version"] for x in rec] == list(range(len(rec)))
+    for a, b in zip(rec, rep):
+        assert (b["decided"], b["forced"], b["contacts_used"]) == (a["decided"], a["forced"], a["contacts_used"])
+        np.testing.assert_allclose(b["posteriors"], a["posteriors"], rtol=1e-12, atol=1e-300)

@@ -1,11 +1,14 @@
 """What-if replay: sensation + perception run again over a session's recorded raw frames.
 
 The recorded trial boundaries and instructed touches are kept; the belief threshold(s), the touch
-model and its features may change. Contacts are re-segmented from the raw frames with the same
-sensation as the live run and assigned to trials the way the runner does (``sessions.runner``):
-a contact counts for a trial when it ends inside the trial's recorded frame window
-(``seq_start..seq_end``) and started at or after the trial start. Each trial then runs a fresh
-``TrialBelief`` over its contacts, in order, up to the protocol's contact cap.
+model and its features may change. The replay goes through the live session's own pieces:
+contacts are re-segmented from the raw frames by a ``Sensation`` with the session's recorded
+settings (``session.json`` ``"sensation"``), each trial is a ``sessions.trial.Trial`` (the runner's:
+a contact counts when it ends inside the trial's recorded frame window ``seq_start..seq_end`` and
+started at or after the trial start, ``Trial.accepts``), scored by the session's model and capped at
+its protocol's ``max_contacts``; the face after each trial comes from an ``EmotionController`` with
+the session's own touch -> emotion mapping (``"emotion_mapping"``), and the lines are written by the
+recorder's ``TrialJournal``.
 
 How a replayed trial ends (``ended_by``):
 - ``decision``: the posterior crossed the threshold;
@@ -22,16 +25,15 @@ outcome per trial and threshold).
 from __future__ import annotations
 
 import time
-from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, SKIN_PART_SIZES, TOUCH_CLASSES
-from perception.errors import BadInputError, ConfigError, ModelFileError, TouchEmotionError
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, SKIN_PART_SIZES
+from perception.errors import BadInputError, ConfigError, TouchEmotionError
 
 from .reports.source import SessionData, load_session, session_model
 
@@ -58,16 +60,14 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
 
 
 def sensation_for(s: SessionData):
-    from perception.sensation import Sensation, SensationParams
+    """The live run's sensation: the session's skin parts and its recorded sensation settings."""
+    from perception.sensation import Sensation
+    from sessions.lifecycle import sensation_settings
 
     src = s.metadata.get("source") or {}
     parts = tuple(src.get("parts") or ()) if isinstance(src, dict) else ()
     parts = tuple(p for p in parts if p in SKIN_PART_SIZES) or tuple(SKIN_PART_SIZES)
-    params = s.metadata.get("sensation")
-    if isinstance(params, dict):
-        known = SensationParams.__dataclass_fields__
-        return Sensation(parts, SensationParams(**{k: v for k, v in params.items() if k in known}))
-    return Sensation(parts)
+    return Sensation(parts, sensation_settings(s.metadata))
 
 
 def segment_frames(s: SessionData) -> tuple[list[EmittedContact], int, int]:
@@ -99,7 +99,8 @@ def segment_frames(s: SessionData) -> tuple[list[EmittedContact], int, int]:
 
 
 def contacts_for_trials(records: list[dict], emitted: list[EmittedContact]) -> list[list[EmittedContact]]:
-    """Per trial record, the contacts the runner would have offered it (see the module docstring)."""
+    """Per trial record, the contacts that ended inside its recorded frame window, in order (which of
+    them the trial observes is the runner's rule, ``sessions.trial.Trial.accepts``)."""
     seqs = np.array([e.seq for e in emitted], dtype=np.int64)
     order = np.argsort(seqs, kind="stable")
     sorted_seqs = seqs[order]
@@ -107,65 +108,86 @@ def contacts_for_trials(records: list[dict], emitted: list[EmittedContact]) -> l
     for r in records:
         lo = np.searchsorted(sorted_seqs, int(r["seq_start"]), side="left")
         hi = np.searchsorted(sorted_seqs, int(r["seq_end"]), side="right")
-        t0 = float(r["t_start"])
-        out.append([emitted[i] for i in sorted(order[lo:hi]) if emitted[i].contact.t_start >= t0])
+        out.append([emitted[i] for i in sorted(order[lo:hi])])
     return out
 
 
-def replay_trial(r: dict, contacts: list[EmittedContact], model, threshold: float, max_contacts: int) -> dict:
-    """One recorded trial replayed at ``threshold``; a record in the journal format plus replay fields."""
-    from perception.decision import TrialBelief
+def replay_trial(r: dict, window: list[EmittedContact], score, belief, controller,
+                 model_version: int | None = None) -> tuple[Any, dict]:
+    """One recorded trial replayed through the live pieces: a ``sessions.trial.Trial`` over the
+    contacts of its recorded window, the face picked by the ``EmotionController`` as live.
 
-    belief = TrialBelief(threshold, max_contacts)
-    order = [list(model.classes).index(c) for c in TOUCH_CLASSES]
-    feats = tuple(model.features)
-    used: list[EmittedContact] = []
-    posteriors = []
-    if contacts:
-        X = np.vstack([e.contact.features(feats) for e in contacts])
-        ll = np.asarray(model.log_likelihood(X))[:, order]
-        for e, row in zip(contacts, ll):
-            posteriors.append(np.asarray(belief.observe(row), dtype=np.float64))
-            used.append(e)
-            if belief.done:
+    The recorded window is the trial's time cap: a trial still undecided when its recorded contacts
+    run out ends forced at the recorded end. Returns the ``TrialEnd`` and the replay's own fields.
+    """
+    from sessions.protocol import TrialSpec
+    from sessions.trial import Trial, face_for
+
+    spec = TrialSpec(trial=int(r["trial"]), instructed=r.get("instructed"), threshold=float(belief.threshold))
+    t_start, t_end = float(r["t_start"]), float(r["t"])
+    trial = Trial(spec, belief, t_start, int(r["seq_start"]), max_trial_s=t_end - t_start)
+    offered = [e for e in window if trial.accepts(e.contact)]
+    decision, seq_end = None, int(r["seq_end"])
+    if offered:
+        for e, ll in zip(offered, score([e.contact for e in offered])):
+            _update, decision = trial.observe(e.contact, ll)
+            if decision is not None:
+                seq_end = e.seq
                 break
-    if belief.decided:
-        ended_by, decided = "decision", belief.decision
+    if decision is None:
+        decision = trial.check_time(t_end)
+    face_for(controller, decision)
+    if not decision.forced:
+        ended_by = "decision"
     elif belief.forced or r.get("forced"):
-        ended_by, decided = "cap", None
+        ended_by = "cap"
     else:
-        ended_by, decided = "evidence_exhausted", None
-    forced = decided is None
-    last_post = posteriors[-1] if posteriors else np.full(len(TOUCH_CLASSES), 1.0 / len(TOUCH_CLASSES))
-    if decided is not None:
-        t_end, seq_end = float(used[-1].contact.t_end), int(used[-1].seq)
-    else:
-        t_end, seq_end = float(r["t"]), int(r["seq_end"])
-    instructed = r.get("instructed")
-    return {
-        "trial": int(r["trial"]), "segment": int(r.get("segment", 0)), "instructed": instructed,
-        "decided": decided, "correct": (decided == instructed) if instructed is not None else None,
-        "forced": forced, "ended_by": ended_by, "confidence": float(np.max(last_post)),
-        "contacts_used": len(used), "contacts_available": len(contacts), "threshold": float(threshold),
-        "t_start": float(r["t_start"]), "t": t_end, "seq_start": int(r["seq_start"]), "seq_end": seq_end,
-        "posteriors": [p.tolist() for p in posteriors], "contacts": [e.contact.to_dict() for e in used],
-        "participant": r.get("participant"),
+        ended_by = "evidence_exhausted"
+    return trial.end(controller.emotion, seq_end, model_version=model_version), {
+        "ended_by": ended_by, "contacts_available": len(offered), "participant": r.get("participant"),
         "recorded_threshold": float(r["threshold"]), "recorded_decided": r.get("decided"),
         "recorded_forced": bool(r.get("forced")), "recorded_contacts_used": int(r.get("contacts_used", 0)),
         "recorded_confidence": float(r.get("confidence", float("nan"))),
     }
 
 
-def _emotions(records: list[dict], mapping: dict[str, str]) -> None:
-    """The face after each trial: the decided touch's emotion, unchanged when undecided."""
-    from face_renderer.expressions import NEUTRAL
+def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model, threshold: float | None,
+                 max_contacts: int, mapping: dict[str, str] | None, session_id: str,
+                 adaptation=None) -> list[dict]:
+    """Every recorded trial replayed in session order at ``threshold`` (None: each trial's recorded
+    one), with the face starting neutral as in a live session; journal records plus replay fields.
 
-    current: dict[int, str] = defaultdict(lambda: NEUTRAL)
-    for r in records:
-        key = 0  # one face per session; trials are in session order
-        if r["decided"] is not None:
-            current[key] = mapping.get(r["decided"], current[key])
-        r["emotion"] = current[key]
+    ``adaptation`` (a fresh ``sessions.adaptation.SessionAdaptation``, the runner's after-trial
+    hook): its model decides, and learns each replayed trial as live; None decides with ``model``.
+    """
+    from face_renderer.controller import EmotionController
+    from perception.decision import TrialBelief
+    from recorder.journal import trial_record
+    from sessions.trial import TouchScorer
+
+    score = TouchScorer(adaptation.model if adaptation is not None else model)
+    controller = EmotionController(mapping)
+    controller.start(float(trials[0]["t_start"]) if trials else 0.0)
+    beliefs: dict[float, TrialBelief] = {}
+    records = []
+    for r, window in zip(trials, windows):
+        th = float(r["threshold"]) if threshold is None else float(threshold)
+        belief = beliefs.setdefault(th, TrialBelief(th, max_contacts))
+        end, extra = replay_trial(r, window, score, belief, controller,
+                                  model_version=adaptation.version if adaptation is not None else None)
+        if adaptation is not None:  # the runner's after-trial hook: the next trial decides with what it learnt
+            adaptation.after_trial(end)
+        records.append({**trial_record(end, session_id, int(r.get("segment", 0)), time.time()), **extra})
+    return records
+
+
+def _session_adaptation(entry, model):
+    """A fresh after-trial hook of an adapted session (from the trained model), or None."""
+    if not entry:
+        return None
+    from sessions.adaptation import SessionAdaptation
+
+    return SessionAdaptation.from_metadata(entry, model)
 
 
 def default_out(session_dir: Path) -> Path:
@@ -189,7 +211,8 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         features: a feature subset (marginal of the model), e.g. ``("pressure",)``.
         out: a new folder for the results (default ``<session>-replay-<UTC time>`` beside it).
     """
-    from face_renderer.expressions import DEFAULT_TOUCH_TO_EMOTION
+    from recorder.folder import JOURNAL
+    from recorder.journal import TrialJournal
 
     from .export import FORMATS, write_outputs
     from .reports.stats import summarise
@@ -217,19 +240,17 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         else DEFAULT_MAX_CONTACTS_PER_TRIAL
     emitted, n_frames, n_bad = segment_frames(s)
     per_trial = contacts_for_trials(s.trials, emitted)
-    mapping = dict(DEFAULT_TOUCH_TO_EMOTION)
-    if isinstance(s.metadata.get("mapping"), dict):
-        mapping.update(s.metadata["mapping"])
+    from face_renderer.controller import load_mapping
+
+    # the session's own touch -> emotion mapping (the paper's for a session that recorded none)
+    mapping = load_mapping(s.metadata.get("emotion_mapping"))
     sid = f"{s.session_id}-replay"
     records: list[dict] = []
     runs = [None] if not thresholds else [float(t) for t in thresholds]
+    adapted = s.metadata.get("adaptation") if model_path is None else None  # an adapted session, own model
     for th in runs:
-        block = [replay_trial(r, c, model, float(r["threshold"]) if th is None else th, max_contacts)
-                 for r, c in zip(s.trials, per_trial)]
-        _emotions(block, mapping)
-        for b in block:
-            b["session_id"] = sid
-        records += block
+        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid,
+                                adaptation=_session_adaptation(adapted, model))
     formats = tuple(formats or FORMATS)
     same = [r for r in records if r["threshold"] == r["recorded_threshold"]]
     reproduced = sum(r["decided"] == r["recorded_decided"] and r["forced"] == r["recorded_forced"]
@@ -238,6 +259,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         "replay_of": str(src), "session_id": s.session_id, "status": s.status, "participant": s.participant,
         "out": str(out_dir), "thresholds": runs if thresholds else "recorded",
         "model": {**model_info, "features": list(model.features)}, "max_contacts": max_contacts,
+        "emotion_mapping": mapping, "sensation": asdict(sensation_for(s).params),
         "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
         "trials": len(s.trials), "replayed_trials": len(records),
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},
@@ -265,12 +287,13 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
                   | {"changed": r["decided"] != r["recorded_decided"] or r["forced"] != r["recorded_forced"]}
                   for r in records]
     files.append(str(write_csv(out_dir / "comparison.csv", comparison)))
-    with open(out_dir / "trials.jsonl", "w", encoding="utf-8") as f:
-        import json
-
+    journal = TrialJournal(out_dir / JOURNAL)  # the live session's journal writer
+    try:
         for r in records:
-            f.write(json.dumps(r) + "\n")
-    files.append(str(out_dir / "trials.jsonl"))
+            journal.append(r)
+    finally:
+        journal.close()
+    files.append(str(out_dir / JOURNAL))
     if "parquet" in formats:
         files.append(str(write_parquet(out_dir / "trials.parquet", trials_table(records, s.status))))
         files.append(str(write_parquet(out_dir / "contacts.parquet", contacts_table(records))))
