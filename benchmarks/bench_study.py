@@ -10,7 +10,8 @@ a fresh subprocess so that peak memory (ru_maxrss of the child) and time are its
   cross-check, mixed-effects model);
 - ``study summary DIR --format json --no-model`` (the same without the model);
 - ``export <every session> --out ... --format json --plots none`` (the existing per-file pooling:
-  each session read through the recorder's reader, in parallel over the cores).
+  each session read through the recorder's reader, in parallel over the cores), and the same with
+  ``--workers 1`` (one process, so its peak memory is all of it).
 
 Prints JSON: seconds and peak RSS (MB) of each, and the ratios catalog / export.
 
@@ -102,14 +103,22 @@ def main() -> int:
     catalog_nomodel = measure(["study", "summary", str(study), "--out", str(work / "summary-nomodel"),
                                "--format", "json", "--no-model"])
     export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--plots", "none"])
+    export_serial = measure(["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--plots",
+                             "none", "--workers", "1"])
     summary = json.loads((work / "summary" / "summary.json").read_text())
     out = {
         "sessions": len(dirs), "trials": trials, "parts": a.parts, "rrd_total_mb": round(rrd_mb, 1),
         "generation": gen, "load_average": os.getloadavg(), "cpus": os.cpu_count(),
         "study_summary_catalog": catalog, "study_summary_catalog_no_model": catalog_nomodel,
-        "export_pooled_per_file": export,
+        # export's workers run under a forkserver (not our children): their memory is not in its figure
+        "export_pooled_per_file": export, "export_pooled_per_file_one_process": export_serial,
+        "study_summary_phases_s": {k: round(v, 2) for k, v in summary.get("seconds", {}).items()},
         "ratio_time_catalog_vs_export": round(catalog["seconds_wall"] / export["seconds_wall"], 3),
         "ratio_time_catalog_no_model_vs_export": round(catalog_nomodel["seconds_wall"] / export["seconds_wall"], 3),
+        "ratio_time_catalog_no_model_vs_export_one_process":
+            round(catalog_nomodel["seconds_wall"] / export_serial["seconds_wall"], 3),
+        "ratio_peak_rss_catalog_no_model_vs_export_one_process":
+            round(catalog_nomodel["peak_rss_mb"] / export_serial["peak_rss_mb"], 3),
         "cross_check_agrees": summary.get("cross_check", {}).get("agrees"),
     }
     print(json.dumps(out, indent=2))
