@@ -8,6 +8,22 @@ from __future__ import annotations
 # --- touch classes (paper section II-C; K = 4) -------------------------------------------------
 TOUCH_CLASSES: tuple[str, ...] = ("hard", "soft", "caress", "pinch")
 N_CLASSES: int = len(TOUCH_CLASSES)
+#: The one colour table of the classes (RGB 0..255): the Rerun views, the HTML reports and every
+#: matplotlib plot draw a class in this colour (Okabe-Ito hues, distinguishable with colour blindness).
+CLASS_COLORS: dict[str, tuple[int, int, int]] = {
+    "hard": (213, 94, 0),      # vermilion
+    "soft": (0, 158, 115),     # bluish green
+    "caress": (86, 180, 233),  # sky blue
+    "pinch": (204, 121, 167),  # reddish purple
+}
+#: Colour of anything without a class (no instructed touch, undecided).
+NO_CLASS_COLOR: tuple[int, int, int] = (160, 160, 160)
+
+
+def class_hex(name: str | None) -> str:
+    """``CLASS_COLORS[name]`` as ``#rrggbb`` (matplotlib, HTML); grey for an unknown name."""
+    r, g, b = CLASS_COLORS.get(name or "", NO_CLASS_COLOR)
+    return f"#{r:02x}{g:02x}{b:02x}"
 
 # --- contact features ---------------------------------------------------------------------------
 #: Feature names in canonical order (a model over both uses exactly this order).

@@ -12,11 +12,18 @@ from typing import Any
 import rerun.blueprint as rrb
 import rerun.blueprint.encodings as rrbe
 
-from perception.constants import UPPER_BODY_PARTS
+from perception.constants import TOUCH_CLASSES, UPPER_BODY_PARTS
 
 from . import style
 
 _TIMELINES = ("session_time", "frame", "wall_time", "trial", "contact")
+
+
+def posterior_now_bounds() -> rrb.VisualBounds2D:
+    """The frame of the "posterior now" bars (``rerun_sink.posterior_bars``): bars at x = 0..K-1,
+    their labels under them, the threshold's label to their right."""
+    k = len(TOUCH_CLASSES)
+    return rrb.VisualBounds2D(x_range=[-0.6, k + 0.9], y_range=[-1.06, 0.16])
 
 
 def _history_ranges() -> list[rrb.VisibleTimeRange]:
@@ -34,10 +41,11 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
     raw_tabs = [rrb.TensorView(name=f"raw {p}", origin=f"/skin/{p}/raw") for p in parts]
     left = rrb.Vertical(
         rrb.Tabs(skin, *raw_tabs, active_tab=0),
+        # tall enough at 1600x900 for the legend to list all seven parts
         rrb.TimeSeriesView(name="Activation (peak taxel, 0..1)", origin="/skin",
                            contents=[f"+ /skin/{p}/activation" for p in parts],
                            axis_y=rrb.ScalarAxis(range=(0.0, 1.0)), plot_legend=rrb.Corner2D.LeftTop),
-        row_shares=[3, 1],
+        row_shares=[2.2, 1.3],
     )
     pmax, dmax, scale = style.feature_extent(model)
     feature_bounds = rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
@@ -45,9 +53,12 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
     middle = rrb.Vertical(
         rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
                           time_ranges=_history_ranges(), visual_bounds=feature_bounds),
-        rrb.TimeSeriesView(name="Posterior per class", origin="/perception/posterior",
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.02)), plot_legend=rrb.Corner2D.LeftTop),
-        rrb.BarChartView(name="Posterior now (0 hard, 1 soft, 2 caress, 3 pinch)", origin="/perception/posterior_bar"),
+        # no legend over the curves: the colours are the labelled bars' of "Posterior now" below
+        rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
+                           origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),
+                           plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.Spatial2DView(name="Posterior now (per class, with the threshold)", origin="/perception/posterior_now",
+                          visual_bounds=posterior_now_bounds()),
         row_shares=[3, 2, 1.4],
     )
     log_columns = rrb.TextLogColumns(text_log_columns=[

@@ -1,7 +1,7 @@
 """One-row component batches for the recorder's low-rate events, built directly as Arrow arrays.
 
 The SDK's archetype constructors convert and check every value in Python: measured here 0.2-0.8 ms
-each for ``AnyValues`` (9 values), ``BarChart`` and ``Points2D``, and an event logs several of them,
+each for ``AnyValues`` (9 values), ``LineStrips2D`` and ``Points2D``, and an event logs several of them,
 all on the path from the frame that ends a contact to the face being recorded. The recorder's
 events have a fixed layout, so these builders make the same arrays straight from the values, with
 the descriptors and Arrow types the SDK itself produces. Each builder is checked against the SDK on
@@ -86,8 +86,9 @@ def _template(kind: str) -> dict[str, tuple[Any, pa.DataType]]:
         "scalars": lambda: rr.Scalars(0.5),
         "text": lambda: rr.TextLog("x", level=rr.TextLogLevel.INFO),
         "points": lambda: rr.Points2D([[0.0, 0.0]], colors=(1, 2, 3), radii=1.0, labels=["x"], show_labels=False),
-        "bar": lambda: rr.BarChart(np.full(4, 0.25), color=(1, 2, 3)),
         "image": lambda: rr.EncodedImage(contents=b"x", media_type="image/png"),
+        "strips": lambda: rr.LineStrips2D([[[0.0, 0.0], [1.0, 1.0]]], colors=[(1, 2, 3)], radii=[1.0], labels=["x"],
+                                          show_labels=True),
     }[kind]()
     return {r.descriptor.component.split(":", 1)[1]: (r.descriptor, r.array.type) for r in sdk_rows(arch)}
 
@@ -128,33 +129,6 @@ def _points(x: float, y: float, color: tuple[int, ...], radius: float, label: st
             _const("points", "show_labels", bool(show))]
 
 
-@lru_cache(maxsize=16)
-def _bar_parts(n: int) -> tuple[Any, pa.StructType, pa.Array, pa.Array, Any, list[pa.Array], list[pa.Buffer]]:
-    """Everything of an n-bar chart's TensorData row that does not depend on the values."""
-    d, st = _template("bar")["values"]
-    shape = pa.ListArray.from_arrays(pa.array([0, 1], pa.int32()), pa.array([n], pa.uint64()),
-                                     type=st.field("shape").type)
-    names = pa.nulls(1, st.field("names").type)
-    ut = st.field("buffer").type
-    empties = [pa.array([], ut.field(i).type) for i in range(ut.num_fields)]
-    buffers = [None, pa.py_buffer(np.array([_F64], np.int8)), pa.py_buffer(np.zeros(1, np.int32))]
-    return d, st, shape, names, ut, empties, buffers
-
-
-_F64 = 11  # the F64 member of the TensorBuffer union
-
-
-def _bar(values: np.ndarray, color: tuple[int, ...]) -> list[Row]:
-    v = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
-    d, st, shape, names, ut, empties, buffers = _bar_parts(v.size)
-    children = list(empties)
-    children[_F64] = pa.ListArray.from_arrays(pa.array([0, v.size], pa.int32()), pa.array(v),
-                                              type=ut.field(_F64).type)
-    buf = pa.Array.from_buffers(ut, 1, buffers, children=children)
-    tensor = pa.StructArray.from_arrays([shape, names, buf], fields=list(st))
-    return [Row(d, tensor), _const("bar", "color", color_u32(tuple(color)))]
-
-
 def _image(png: bytes, media_type: str) -> list[Row]:
     d, t = _template("image")["blob"]
     data = np.frombuffer(png, np.uint8)
@@ -162,11 +136,33 @@ def _image(png: bytes, media_type: str) -> list[Row]:
     return [Row(d, blob), _const("image", "media_type", media_type)]
 
 
+@lru_cache(maxsize=64)
+def _strip_styles(colors: tuple, radii: tuple, show: bool) -> list[Row]:
+    tpl = _template("strips")
+    (dc, tc), (dr, tr), (ds, ts) = tpl["colors"], tpl["radii"], tpl["show_labels"]
+    return [Row(dc, pa.array([color_u32(tuple(c)) for c in colors], tc)), Row(dr, pa.array(radii, tr)),
+            Row(ds, pa.array([show], ts))]
+
+
+def _strips(points: np.ndarray, colors: tuple, radii: tuple, labels: tuple, show: bool) -> list[Row]:
+    """``points`` (n, 2, 2): n two-point strips."""
+    tpl = _template("strips")
+    d, t = tpl["strips"]
+    n = points.shape[0]
+    flat = pa.array(np.ascontiguousarray(points, dtype=np.float32).reshape(-1))
+    inner = pa.FixedSizeListArray.from_arrays(flat, type=t.value_type)
+    middle = pa.ListArray.from_arrays(pa.array(np.arange(0, 2 * n + 1, 2, dtype=np.int32)), inner, type=t)
+    dl, tl = tpl["labels"]
+    return [Row(d, middle), Row(dl, pa.array(list(labels), tl))] + _strip_styles(colors, radii, show)
+
+
 scalars = Checked(_scalars, lambda x: rr.Scalars(float(x)))
 text_log = Checked(_text, lambda text, level: rr.TextLog(text, level=level))
 point2d = Checked(_points, lambda x, y, color, radius, label, show: rr.Points2D(
     [[x, y]], colors=color, radii=radius, labels=[label], show_labels=show))
-bar_chart = Checked(_bar, lambda values, color: rr.BarChart(values, color=color))
+#: ``line_strips(points (n, 2, 2), colors, radii, labels, show)``: colours, radii and labels as tuples.
+line_strips = Checked(_strips, lambda points, colors, radii, labels, show: rr.LineStrips2D(
+    list(points), colors=list(colors), radii=list(radii), labels=list(labels), show_labels=show))
 encoded_image = Checked(_image, lambda png, media_type: rr.EncodedImage(contents=png, media_type=media_type))
 
 # --- AnyValues ------------------------------------------------------------------------------------

@@ -10,8 +10,12 @@ Entity tree (docs/recording.md)::
     /perception/contacts       AnyValues per contact (pressure, duration, peak, area, times, part, index)
     /perception/feature_space  contacts as points (x = pressure * scale, y = -duration) over the
                                class Gaussians (1 and 2 sigma ellipses, static)
-    /perception/posterior/<class>, /perception/posterior/threshold   series
-    /perception/posterior_bar  BarChart of the posterior
+    /perception/posterior/<class>, /perception/posterior/threshold   series, cleared at each trial
+                               start (a trial's curve starts at the uniform prior, never joined to
+                               the previous trial's); /perception/posterior/trial_start   a marker
+                               per trial start (the trial boundaries)
+    /perception/posterior_now  the posterior as labelled bars in the class colours, with values
+                               (LineStrips2D: one thick vertical strip per class) and the threshold
     /perception/feature_space/adapted/<class>   the adapted class Gaussians after each trial (run --adapt)
     /perception/model_update   TextLog + AnyValues per adaptation step (version, label, contacts learnt)
     /action/decision           TextLog + AnyValues (touch, confidence, contacts_used, instructed, correct, emotion)
@@ -19,19 +23,18 @@ Entity tree (docs/recording.md)::
     /protocol/trial            TextLog + AnyValues at trial start and end
     /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
 
-Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent with ``send_columns`` (one chunk
-per block and entity; ``frame_pieces`` lets the recorder spread a block's three sends over the
-following frames); low-rate events are logged as prebuilt Arrow rows (``rerun_rows``: the SDK's
-own descriptors and types, checked against it), the timelines set once per event. The file stream is the source of truth; a live viewer gets its own stream with the
-same recording id, fed by a worker thread through a bounded queue that drops (and counts) when the
-viewer is down or slow, so recording never waits on it.
+This module decides what each event looks like (entities, archetypes, colours); how the rows
+travel (the probed fast log path, batched tensor columns, the live-viewer relay, compaction at
+close) is ``rerun_stream``. Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent
+with ``send_columns`` (one chunk per block and entity; ``frame_pieces`` lets the recorder spread a
+block's three sends over the following frames); low-rate events are logged as prebuilt Arrow rows
+(``rerun_rows``: the SDK's own descriptors and types, checked against it), the timelines set once
+per event. Log texts come from the recorder (``texts``), the same words as the MCAP ``/log``.
 """
 from __future__ import annotations
 
 import math
-import queue
 import re
-import threading
 from datetime import timedelta
 from functools import lru_cache
 from pathlib import Path
@@ -40,9 +43,6 @@ from typing import Any, Callable
 import numpy as np
 import pyarrow as pa
 import rerun as rr
-import rerun.components as rrc
-import rerun.encodings as rre
-import rerun_bindings
 
 from perception.events import Contact, Decision, FaceChange, ModelUpdate, PosteriorUpdate, TrialEnd, TrialStart
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
@@ -51,86 +51,23 @@ from perception.layout import taxel_layout
 from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
+from .rerun_stream import (APPLICATION_ID, WRITE_FOOTER, ArrowBatch, RowLogger, ViewerRelay, probe_fast_log,
+                           tensor_column)
 from .schemas import jsonable
 
-APPLICATION_ID = "touch_emotion"
-#: The SDK's own entry point under ``RecordingStream.log`` (rerun-sdk 0.41.0 is pinned): given
-#: prebuilt rows it does the same, without ~35 us of Python per call (an import, wrappers, checks
-#: the rows do not need). ``rec.log`` is used where it is missing or refuses a row.
-_LOG_ARROW_MSG = getattr(rerun_bindings, "log_arrow_msg", None)
-
 Times = tuple[tuple[str, str, float], ...]
-_BAR_COLOR = (170, 170, 190)
-#: The file sink keeps a manifest entry per chunk in memory for the footer (measured ~12 KB per
-#: chunk here: ~45 MB per 90 s of a touched whole-body session), so the stream is written without
-#: one and ``finalize_rrd`` adds it at close by compacting the file.
-WRITE_FOOTER = False
-#: Compact (and so add the footer to) a closed .rrd up to this size; larger ones stay as streamed.
-OPTIMIZE_MAX_BYTES = 256 * 1024 * 1024
+_LEVELS = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,
+           "debug": rr.TextLogLevel.DEBUG}
+#: Posterior-now bars: half width of a bar (x units; bars at x = 0..K-1, height = p).
+_BAR_HALF_WIDTH = 0.32
+#: Shift of a trial's first posterior point after the clear at its start (so the clear cannot hide it), s.
+_AFTER_CLEAR_S = 1e-3
 
 
 def safe_name(s: Any) -> str:
     """An entity-path-safe version of a part or class name."""
     out = re.sub(r"[^A-Za-z0-9_\-]", "_", str(s))
     return out or "unknown"
-
-
-# --- batched tensors ----------------------------------------------------------------------------
-_UNION_CODE = {np.dtype(np.uint8): 1, np.dtype(np.float32): 10}
-
-
-class _ArrowBatch:
-    def __init__(self, arr: pa.Array):
-        self._arr = arr
-
-    def as_arrow_array(self) -> pa.Array:
-        return self._arr
-
-
-@lru_cache(maxsize=64)
-def _tensor_type(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...]) -> pa.DataType:
-    """The Arrow TensorData struct type the SDK produces (built once per dtype and shape)."""
-    proto = rrc.TensorDataBatch(rre.TensorData(array=np.zeros(shape, dtype), dim_names=list(dim_names)))
-    return proto.as_arrow_array().type
-
-
-@lru_cache(maxsize=64)
-def _tensor_parts(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...],
-                  n: int) -> tuple[pa.DataType, pa.Array, pa.Array, list[pa.Array], pa.Buffer, pa.Buffer, np.ndarray]:
-    """Everything of an n-row tensor column that does not depend on the values (cached: n is
-    nearly always the block size)."""
-    st = _tensor_type(dtype, shape, dim_names)
-    ut = st.field("buffer").type
-    per = int(np.prod(shape))
-    offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
-    shape_arr = pa.ListArray.from_arrays(offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()),
-                                         type=st.field("shape").type)
-    names_arr = pa.ListArray.from_arrays(offsets, pa.array(list(dim_names) * n, pa.string()),
-                                         type=st.field("names").type)
-    empties = [pa.array([], ut.field(i).type) for i in range(ut.num_fields)]
-    code = _UNION_CODE[np.dtype(dtype)]
-    type_ids = pa.py_buffer(np.full(n, code, np.int8))
-    value_offsets = pa.py_buffer(np.arange(n, dtype=np.int32))
-    list_offsets = np.arange(0, (n + 1) * per, per, dtype=np.int32)
-    return st, shape_arr, names_arr, empties, type_ids, value_offsets, list_offsets
-
-
-def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.ComponentColumn:
-    """One ``Tensor`` per row of ``batch`` (N, *shape), built as an Arrow column.
-
-    ``rr.Tensor.columns`` cannot batch tensors (rerun-io/rerun#8361), so the TensorData struct column
-    is assembled directly with the exact union type the SDK itself produces.
-    """
-    n, shape = batch.shape[0], tuple(batch.shape[1:])
-    code = _UNION_CODE[batch.dtype]
-    st, shape_arr, names_arr, empties, type_ids, value_offsets, list_offsets = _tensor_parts(
-        batch.dtype, shape, tuple(dim_names), n)
-    ut = st.field("buffer").type
-    children = list(empties)
-    children[code] = pa.ListArray.from_arrays(list_offsets, pa.array(batch.reshape(-1)), type=ut.field(code).type)
-    buf = pa.Array.from_buffers(ut, n, [None, type_ids, value_offsets], children=children)
-    data = pa.StructArray.from_arrays([shape_arr, names_arr, buf], fields=list(st))
-    return rr.ComponentColumn(rr.Tensor.descriptor_data(), _ArrowBatch(data))
 
 
 # --- the sink -----------------------------------------------------------------------------------
@@ -157,13 +94,16 @@ class RerunSink:
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
         self.rec.set_sinks(rr.FileSink(str(path), write_footer=WRITE_FOOTER), default_blueprint=blueprint)
-        self._viewer: _ViewerRelay | None = None
+        self._viewer: ViewerRelay | None = None
         if viewer:
-            self._viewer = _ViewerRelay(recording_id, viewer, blueprint, batcher)
+            self._viewer = ViewerRelay(recording_id, viewer, blueprint, batcher)
+        self.log_path, self.log_path_reason = probe_fast_log()
+        self._rows = RowLogger(self.log_path)
         self._drawn_parts: set[str] = set()
         self._marked_parts: set[str] = set()
         self._feature_scale = 1.0
         self.bad_frames = 0
+        self._threshold: float | None = None
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
         self.properties(metadata)
         self._setup_static(parts, model)
@@ -174,6 +114,19 @@ class RerunSink:
         props = _flat_properties(metadata)
         if props:
             self._emit(lambda rec: rec.send_property("session", rr.AnyValues(**props)))
+
+    def duration(self, skin_s: float, wall_s: float, trials: int, frames: int) -> None:
+        """The recording property ``duration``: the session's skin (source) time beside the wall
+        time it took to run (a simulated session runs many times faster than real time, so the
+        viewer's own duration, taken from the log-time timeline, says little about the session)."""
+        self._emit(lambda rec: rec.send_property("duration", rr.AnyValues(
+            skin_s=round(float(skin_s), 3), wall_s=round(float(wall_s), 3), trials=int(trials),
+            frames=int(frames), real_time_factor=round(float(skin_s) / wall_s, 2) if wall_s > 0 else 0.0)))
+
+    @property
+    def fast_log_fallbacks(self) -> int:
+        """Rows the fast path refused (logged through ``rec.log`` instead)."""
+        return self._rows.fallbacks
 
     # -- plumbing ---------------------------------------------------------------------------------
     def _emit(self, fn: Callable[[rr.RecordingStream], None]) -> None:
@@ -199,16 +152,9 @@ class RerunSink:
             rec.reset_time()
             for name, kind, value in times:
                 rec.set_time(name, **{kind: value})
-            native = rec.to_native() if _LOG_ARROW_MSG is not None else None
+            native = self._rows.native(rec)
             for path, rows in entries:
-                if native is not None:
-                    try:
-                        _LOG_ARROW_MSG(path, components={r.descriptor: r.array for r in rows}, static_=False,
-                                       recording=native)
-                        continue
-                    except Exception:  # let the SDK's own path log it (or report why not)
-                        pass
-                rec.log(path, rows)
+                self._rows(rec, native, path, rows)
         self._emit(fn)
 
     def _columns(self, path: str, indexes: list[Any], columns: Any) -> None:
@@ -223,6 +169,9 @@ class RerunSink:
                                                                           widths=2.0), static=True)
         self._log("/perception/posterior/threshold", (),
                   rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0), static=True)
+        self._log("/perception/posterior/trial_start", (),
+                  rr.SeriesPoints(names="trial start", colors=(235, 235, 235), markers="down", marker_sizes=4.0),
+                  static=True)
         self._draw_feature_space(model)
 
     def _draw_part(self, part: str) -> None:
@@ -242,7 +191,9 @@ class RerunSink:
         top = float(pos[:, 1].max()) + 12.0
         self._log(f"{base}/label", (), rr.Points2D([[float(pos[:, 0].mean()), top]], labels=[part.replace("_", " ")],
                                                    radii=0.1, colors=(220, 220, 220), show_labels=True), static=True)
-        self._log(f"{base}/activation", (), rr.SeriesLines(names=part, widths=1.5), static=True)
+        self._log(f"{base}/activation", (), rr.SeriesLines(names=part.replace("_", " "), widths=1.5,
+                                                           colors=style.PART_COLORS.get(part, style.UNKNOWN_COLOR)),
+                  static=True)
 
     def _draw_feature_space(self, model: Any) -> None:
         means, covs, feats, classes = None, None, (), ()
@@ -375,9 +326,9 @@ class RerunSink:
             lengths = np.full(k, tax.shape[1], np.int32)
             # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
             colors = rr.ComponentColumn(rr.Points2D.descriptor_colors(),
-                                        _ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
+                                        ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
             radii = rr.ComponentColumn(rr.Points2D.descriptor_radii(),
-                                       _ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
+                                       ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
             self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
 
         def raw() -> None:
@@ -390,7 +341,7 @@ class RerunSink:
         def activation() -> None:
             peak = vals.take(taxel_idx, axis=1).max(axis=1)
             col = rr.ComponentColumn(rr.Scalars.descriptor_scalars(),
-                                     _ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE)))
+                                     ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE)))
             self._columns(f"{base}/activation", idx, [col])
 
         return [taxels, raw, activation]
@@ -423,30 +374,14 @@ class RerunSink:
 
     def _posterior_rows(self, post: np.ndarray) -> list[tuple[str, list[Any]]]:
         return [(f"/perception/posterior/{cls}", R.scalars(float(p))) for cls, p in zip(TOUCH_CLASSES, post)] + \
-            [("/perception/posterior_bar", R.bar_chart(post, _BAR_COLOR))]
+            [("/perception/posterior_now", posterior_bars(post, self._threshold))]
 
-    def trial_prior(self, times: Times, threshold: float) -> None:
-        """At a trial start: the uniform prior, so each trial's posterior curve starts from 1/K."""
-        self._log_event(times, self._trial_prior_rows(threshold))
-
-    def _trial_prior_rows(self, threshold: float) -> list[tuple[str, list[Any]]]:
-        k = len(TOUCH_CLASSES)
-        rows = self._posterior_rows(np.full(k, 1.0 / k))
-        return rows[:k] + [("/perception/posterior/threshold", R.scalars(float(threshold)))] + rows[k:]
-
-    def posterior(self, u: PosteriorUpdate, times: Times, threshold: float | None) -> None:
+    def posterior(self, u: PosteriorUpdate, times: Times) -> None:
         self._log_event(times, self._posterior_rows(np.asarray(u.posterior, dtype=float).reshape(-1)))
 
-    def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None) -> None:
-        if d.touch is None:
-            text = (f"trial {d.trial}: undecided after {d.contacts_used} contacts "
-                    f"(max p={d.confidence:.2f} < {d.threshold:g})")
-        else:
-            text = f"trial {d.trial}: decided {d.touch} (p={d.confidence:.2f}, {d.contacts_used} contacts)"
-        if instructed is not None:
-            text += f"; instructed {instructed}: " + ("correct" if correct else "WRONG")
-        level = rr.TextLogLevel.INFO if correct is not False else rr.TextLogLevel.WARN
-        self._log_event(times, [("/action/decision", R.text_log(text, level) + R.any_values(
+    def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None, text: str,
+                 level: str) -> None:
+        self._log_event(times, [("/action/decision", R.text_log(text, _LEVELS[level]) + R.any_values(
             touch=d.touch or "undecided", confidence=float(d.confidence),
             contacts_used=int(d.contacts_used), threshold=float(d.threshold), forced=bool(d.forced),
             instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))])
@@ -457,33 +392,36 @@ class RerunSink:
             emotion=f.emotion, expression=f.expression, leb=int(f.leb), reb=int(f.reb), mou=int(f.mou),
             eli=int(f.eli), commands=list(f.commands) or None))])
 
-    def trial_start(self, e: TrialStart, times: Times) -> None:
-        entries = [("/protocol/trial", R.text_log(
-            f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
-            rr.TextLogLevel.INFO) + R.any_values(phase="start", instructed=e.instructed or "none",
-                                                 threshold=float(e.threshold)))]
-        entries += self._trial_prior_rows(e.threshold)
+    def trial_start(self, e: TrialStart, times: Times, text: str, level: str) -> None:
+        """The trial mark, then the posterior plot restarted: the series are cleared at the start
+        (the previous trial's line ends there instead of running diagonally into this one), a
+        boundary marker is set, and the uniform prior is drawn just after the clear."""
+        self._threshold = float(e.threshold)
+        clear = _clear_rows()
+        entries = [("/protocol/trial", R.text_log(text, _LEVELS[level]) + R.any_values(
+            phase="start", instructed=e.instructed or "none", threshold=float(e.threshold)))]
+        entries += [(f"/perception/posterior/{cls}", clear) for cls in TOUCH_CLASSES]
+        entries += [("/perception/posterior/threshold", clear),
+                    ("/perception/posterior/trial_start", R.scalars(1.0))]
         for part in sorted(self._marked_parts):  # contact markers show the current trial's contacts only
-            entries.append((f"/skin/{part}/contact", R.sdk_rows(rr.Clear(recursive=False))))
+            entries.append((f"/skin/{part}/contact", clear))
         self._marked_parts.clear()
         self._log_event(times, entries)
+        k = len(TOUCH_CLASSES)
+        prior = self._posterior_rows(np.full(k, 1.0 / k))
+        self._log_event(_shifted(times, _AFTER_CLEAR_S),
+                        prior[:k] + [("/perception/posterior/threshold", R.scalars(float(e.threshold)))] + prior[k:])
 
-    def trial_end(self, e: TrialEnd, times: Times) -> None:
-        outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"
-        ok = "" if e.correct is None else ("; correct" if e.correct else "; WRONG")
+    def trial_end(self, e: TrialEnd, times: Times, text: str, level: str) -> None:
         self._log_event(times, [
-            ("/protocol/trial", R.text_log(
-                f"trial {e.trial} end: {outcome} -> {e.emotion}{ok} ({e.contacts_used} contacts, "
-                f"{e.t - e.t_start:.2f} s)", rr.TextLogLevel.INFO if e.correct is not False else rr.TextLogLevel.WARN)
-             + R.any_values(phase="end", decided=e.decided or "undecided", emotion=e.emotion,
-                            correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced))),
+            ("/protocol/trial", R.text_log(text, _LEVELS[level]) + R.any_values(
+                phase="end", decided=e.decided or "undecided", emotion=e.emotion,
+                correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced))),
             ("/action/decision", R.any_values(emotion=e.emotion)),
             ("/perception/posterior/threshold", R.scalars(float(e.threshold)))])
 
     def annotation(self, text: str, level: str, times: Times) -> None:
-        lv = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,
-              "debug": rr.TextLogLevel.DEBUG}[level]
-        self._log_event(times, [("/annotations", R.text_log(text, lv))])
+        self._log_event(times, [("/annotations", R.text_log(text, _LEVELS[level]))])
 
     # -- lifecycle ------------------------------------------------------------------------------
     def checkpoint(self) -> None:
@@ -503,94 +441,6 @@ class RerunSink:
         return self._viewer.dropped if self._viewer is not None else 0
 
 
-def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0) -> bool:
-    """Compact a closed ``.rrd`` with ``rerun rrd optimize`` (fewer, larger chunks and a footer).
-
-    Returns True when the file was replaced; on any failure (too large, tool error, timeout, full
-    disk) the streamed file stays as it is, which every reader and the viewer still open.
-    """
-    import os
-    import signal
-    import subprocess
-
-    try:
-        if not path.exists() or path.stat().st_size > max_bytes:
-            return False
-        import rerun_cli
-
-        binary = Path(rerun_cli.__file__).with_name("rerun")
-        tmp = path.with_name(path.name + ".optimizing")
-        proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        try:
-            ok = proc.wait(timeout=timeout_s) == 0
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            ok = False
-        if ok and tmp.exists() and tmp.stat().st_size > 0:
-            with open(tmp, "rb") as f:
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-            return True
-        tmp.unlink(missing_ok=True)
-    except Exception:  # compaction is an optimisation; the streamed file is complete without it
-        pass
-    return False
-
-
-class _ViewerRelay:
-    """A second stream (same recording id) to a live viewer, driven by a worker thread.
-
-    ``submit`` never blocks: when the queue is full (viewer down or slow) the call is dropped and
-    counted. The file stream is unaffected either way.
-    """
-
-    def __init__(self, recording_id: str, viewer: str, blueprint: Any, batcher: Any, max_pending: int = 256):
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
-        if viewer.startswith("serve:"):
-            port = int(viewer.split(":", 1)[1])
-            self.sink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port, server_memory_limit="512MiB")
-        else:
-            self.sink = rr.GrpcSink(viewer)
-        self.rec.set_sinks(self.sink, default_blueprint=blueprint)
-        self.dropped = 0
-        self._q: queue.Queue = queue.Queue(maxsize=max_pending)
-        self._thread = threading.Thread(target=self._run, name="rerun-viewer-relay", daemon=True)
-        self._thread.start()
-
-    def submit(self, fn: Callable[[rr.RecordingStream], None]) -> None:
-        try:
-            self._q.put_nowait(fn)
-        except queue.Full:
-            self.dropped += 1
-
-    def _run(self) -> None:
-        while True:
-            fn = self._q.get()
-            if fn is None:
-                break
-            try:
-                fn(self.rec)
-            except Exception:  # a viewer problem must never reach the recording
-                self.dropped += 1
-
-    def close(self) -> None:
-        # hand the shutdown to the worker; a dead viewer can take seconds to give up, so do not wait
-        try:
-            self._q.put_nowait(None)
-        except queue.Full:
-            pass
-        threading.Thread(target=self._disconnect, daemon=True).start()
-
-    def _disconnect(self) -> None:
-        self._thread.join(timeout=10.0)
-        try:
-            self.rec.disconnect()
-        except Exception:
-            pass
-
-
 def _warm_rows() -> None:
     """Make each row builder check itself against the SDK now (once per process), not on the
     first contact, decision or face of the session. AnyValues names are left to the first real
@@ -598,10 +448,67 @@ def _warm_rows() -> None:
     R.scalars(0.25)
     R.text_log("warm-up", rr.TextLogLevel.INFO)
     R.point2d(0.0, 0.0, style.class_color(None), -5.0, "#0", False)
-    R.bar_chart(np.full(len(TOUCH_CLASSES), 1.0 / len(TOUCH_CLASSES)), _BAR_COLOR)
+    posterior_bars(np.full(len(TOUCH_CLASSES), 1.0 / len(TOUCH_CLASSES)), 0.5)
     R.encoded_image(b"\x89PNG", "image/png")
     for cls in TOUCH_CLASSES:
         R.color_u32(tuple(style.class_color(cls)))
+
+
+def _shifted(times: Times, dt: float) -> Times:
+    """``times`` moved ``dt`` seconds later on the clock timelines (sequence timelines unchanged)."""
+    return tuple((name, kind, value + dt if kind in ("duration", "timestamp") else value)
+                 for name, kind, value in times)
+
+
+_CLEAR: list[Any] = []
+
+
+def _clear_rows() -> list[Any]:
+    if not _CLEAR:
+        _CLEAR.extend(R.sdk_rows(rr.Clear(recursive=False)))
+    return _CLEAR
+
+
+def posterior_bars(post: np.ndarray, threshold: float | None) -> list[Any]:
+    """The "posterior now" drawing: a bar per class (x = class index, height = probability) in the
+    class colour, labelled ``class p``, and a grey line at the threshold. Drawn in a 2D view since
+    Rerun's BarChart has one colour and numbered bars only; each bar is a comb of thin vertical
+    strips (a strip's round caps would add its radius to a single thick strip's height)."""
+    k = len(TOUCH_CLASSES)
+    p = np.clip(np.nan_to_num(np.asarray(post, dtype=float).reshape(-1)[:k]), 0.0, 1.0)
+    tpl = _bar_template(k, threshold)
+    points = tpl["x"].copy()
+    points[:k * _BAR_STRIPS, 1, 1] = -np.repeat(np.maximum(p, 0.004), _BAR_STRIPS)  # a 2D view's y axis points down
+    labels = [""] * len(points)
+    first = k * _BAR_STRIPS  # then one label strip per class under its bar, then the threshold's
+    for i, (c, v) in enumerate(zip(TOUCH_CLASSES, p)):
+        labels[first + i] = f"{c} {v:.2f}"
+    if threshold is not None:
+        labels[-1] = f"threshold {threshold:g}"
+    return R.line_strips(points, tpl["colors"], tpl["radii"], tuple(labels), True)
+
+
+_BAR_STRIPS = 9
+
+
+@lru_cache(maxsize=16)
+def _bar_template(k: int, threshold: float | None) -> dict[str, Any]:
+    offsets = np.linspace(-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH, _BAR_STRIPS)
+    n = k * _BAR_STRIPS
+    x = np.zeros((n + k + 2 * (threshold is not None), 2, 2))
+    x[:n, :, 0] = (np.arange(k)[:, None] + offsets[None, :]).reshape(-1)[:, None]
+    # label strips: a hairline under each bar (y down: +0.07 is below the axis), carrying its label
+    x[n:n + k, :, 0] = np.arange(k)[:, None] + np.array([-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH])[None, :]
+    x[n:n + k, :, 1] = 0.07
+    colors = [tuple(style.class_color(c)) for c in TOUCH_CLASSES for _ in range(_BAR_STRIPS)]
+    colors += [tuple(style.class_color(c)) for c in TOUCH_CLASSES]
+    radii = [_BAR_HALF_WIDTH / (_BAR_STRIPS - 1)] * n + [0.004] * k
+    if threshold is not None:  # a line across the bars, then a short strip right of them with the label
+        x[-2] = [[-0.5, -threshold], [k - 0.5, -threshold]]
+        x[-1] = [[k - 0.45, -threshold], [k + 0.75, -threshold]]
+        colors += [tuple(style.THRESHOLD_COLOR)] * 2
+        radii += [0.006, 0.006]
+    return {"x": x, "colors": tuple(colors), "radii": tuple(radii)}
 
 
 def _nice_ticks(vmax: float) -> np.ndarray:

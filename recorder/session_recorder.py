@@ -34,11 +34,13 @@ from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES
 from perception.errors import BadInputError, ConfigError, RecordingError
 
 from . import folder as F
+from . import texts
 from .blocks import FrameBlock
 from .blueprint import default_blueprint
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
-from .rerun_sink import RerunSink, finalize_rrd
+from .rerun_sink import RerunSink
+from .rerun_stream import finalize_rrd
 from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S, SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
@@ -157,6 +159,7 @@ class SessionRecorder:
         self._trial = 0
         self._last_seq: int | None = None
         self._last_frame_clock: tuple[float, float] | None = None  # (t, t_receive) of the latest good frame
+        self._first_frame_t: float | None = None
         self._last_t = 0.0
         self._end_status: str | None = None
         self._blocks: dict[str, FrameBlock] = {}
@@ -175,6 +178,9 @@ class SessionRecorder:
             self.journal = TrialJournal(self.folder / F.JOURNAL)
         except OSError as e:
             raise RecordingError(f"cannot create the recordings in {self.folder}: {e.strerror or e}") from None
+        # which path logs the Rerun rows (probed at open; see rerun_stream.RowLogger)
+        self._json["recorder"].update(rerun_log_path=self.rerun.log_path, rerun_log_path_reason=self.rerun.log_path_reason)
+        self._write_json()
         if self.segment:
             self._note_recovery(previous)
 
@@ -286,11 +292,13 @@ class SessionRecorder:
             self.mcap.frames(part, np.array([seq]), np.array([_float_or_nan(f.t)]), np.array([t_rec]),
                              values.reshape(1, -1), flag, log_t=t)
             self.rerun.bad_frame(part, seq, self._times(t), values, flag)
-            self.mcap.log(f"bad frame {part} seq {seq}: {flag}", "warning", "recorder", t, self._wall(t))
+            self.mcap.log(*texts.flagged_frame(part, seq, flag), "recorder", t, self._wall(t))
             return
         t_receive = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
         self._last_seq = seq if self._last_seq is None else max(self._last_seq, seq)
         self._last_frame_clock = (t, t_receive)
+        if self._first_frame_t is None:
+            self._first_frame_t = t
         block = self._blocks.get(f.part)
         if block is None:
             k = len(self._blocks)
@@ -333,18 +341,16 @@ class SessionRecorder:
     def _on_posterior(self, u: PosteriorUpdate) -> None:
         t = self._clock(u.t)
         self.mcap.event(u, t, self._wall(t))
-        self.rerun.posterior(u, self._times(t, contact=u.contact_index), self._threshold)
+        self.rerun.posterior(u, self._times(t, contact=u.contact_index))
 
     def _on_decision(self, d: Decision) -> None:
         t = self._clock(d.t)
         instructed = self._instructed if d.trial == self._trial else None
         correct = None if instructed is None else (not d.forced and d.touch == instructed)
         self.mcap.event(d, t, self._wall(t), extra={"instructed": instructed, "correct": correct})
-        text = (f"trial {d.trial}: " + (f"decided {d.touch}" if d.touch else "undecided") +
-                f" p={d.confidence:.2f} after {d.contacts_used} contacts" +
-                ("" if instructed is None else f"; instructed {instructed}: {'correct' if correct else 'wrong'}"))
-        self.mcap.log(text, "info" if correct is not False else "warning", "decision", t, self._wall(t))
-        self.rerun.decision(d, self._times(t), instructed, correct)
+        text, level = texts.decision(d, instructed, correct)
+        self.mcap.log(text, level, "decision", t, self._wall(t))
+        self.rerun.decision(d, self._times(t), instructed, correct, text, level)
 
     def _on_face(self, f: FaceChange) -> None:
         t = self._clock(f.t)
@@ -356,18 +362,16 @@ class SessionRecorder:
         t = self._clock(e.t)
         self._trial, self._instructed, self._threshold = int(e.trial), e.instructed, float(e.threshold)
         self.mcap.event(e, t, self._wall(t))
-        self.mcap.log(f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}",
-                      "info", "protocol", t, self._wall(t))
-        self.rerun.trial_start(e, self._times(t))
+        text, level = texts.trial_start(e)
+        self.mcap.log(text, level, "protocol", t, self._wall(t))
+        self.rerun.trial_start(e, self._times(t), text, level)
 
     def _on_trial_end(self, e: TrialEnd) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
-        outcome = "undecided (forced)" if e.forced or e.decided is None else f"decided {e.decided}"
-        self.mcap.log(f"trial {e.trial} end: {outcome} -> {e.emotion}" +
-                      ("" if e.correct is None else ("; correct" if e.correct else "; wrong")),
-                      "info" if e.correct is not False else "warning", "protocol", t, self._wall(t))
-        self.rerun.trial_end(e, self._times(t))
+        text, level = texts.trial_end(e)
+        self.mcap.log(text, level, "protocol", t, self._wall(t))
+        self.rerun.trial_end(e, self._times(t), text, level)
         # commit point: both recordings hold the trial before the journal says it is complete
         self._flush_blocks()
         self.mcap.checkpoint(fsync=self._fsync)
@@ -395,38 +399,38 @@ class SessionRecorder:
         self.mcap.metadata("session_start", self.metadata)
         self.rerun.properties(self.metadata)
         self.mcap.event(e, t, e.t_wall)
-        text = f"session {self.session_id} " + ("resumed" if e.resumed or self.segment else "started")
-        self.mcap.log(text, "info", "protocol", t, e.t_wall)
-        self.rerun.annotation(text, "info", self._times(t))
+        text, level = texts.session_start(self.session_id, bool(e.resumed or self.segment))
+        self.mcap.log(text, level, "protocol", t, e.t_wall)
+        self.rerun.annotation(text, level, self._times(t))
 
     def _on_session_end(self, e: SessionEnd) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, e.t_wall)
-        text = f"session {e.status} after {e.trials_completed} trials"
-        self.mcap.log(text, "info", "protocol", t, e.t_wall)
-        self.rerun.annotation(text, "info", self._times(t))
+        text, level = texts.session_end(e)
+        self.mcap.log(text, level, "protocol", t, e.t_wall)
+        self.rerun.annotation(text, level, self._times(t))
         if e.status in STATUSES:
             self._end_status = e.status
 
     def _on_note(self, e: OperatorNote) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
-        self.mcap.log(e.text, "info", e.author, t, self._wall(t))
-        self.rerun.annotation(f"[{e.author}] {e.text}", "info", self._times(t))
+        self.mcap.log(e.text, "info", e.author, t, self._wall(t))  # Foxglove's Log has its own author field
+        self.rerun.annotation(*texts.note(e), self._times(t))
 
     def _on_gap(self, e: StreamGap) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
-        text = f"{e.reason} on {e.part}: {e.missing} frames missing between seq {e.seq_before} and {e.seq_after}"
-        self.mcap.log(text, "warning", "stream", t, self._wall(t))
-        self.rerun.annotation(text, "warning", self._times(t))
+        text, level = texts.stream_gap(e)
+        self.mcap.log(text, level, "stream", t, self._wall(t))
+        self.rerun.annotation(text, level, self._times(t))
 
     def _on_bad_frame(self, e: BadFrame) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
-        text = f"sensation rejected {e.part} seq {e.seq}: {e.reason}"
-        self.mcap.log(text, "warning", "sensation", t, self._wall(t))
-        self.rerun.annotation(text, "warning", self._times(t))
+        text, level = texts.rejected_frame(e)
+        self.mcap.log(text, level, "sensation", t, self._wall(t))
+        self.rerun.annotation(text, level, self._times(t))
 
     # -- closing ----------------------------------------------------------------------------------
     def close(self, status: str | None = None) -> None:
@@ -439,7 +443,8 @@ class SessionRecorder:
             raise ConfigError(f"unknown session status {status!r}; use one of {', '.join(STATUSES)}")
         self.closed = True
         errors = []
-        for fn in (self._flush_blocks, lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
+        for fn in (self._flush_blocks, self._send_duration,
+                   lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
                    self.rerun.close, self.journal.close):
             try:
                 fn()
@@ -453,13 +458,20 @@ class SessionRecorder:
         seg = self._json["segments"][-1]
         seg.update(status=status, t_end_wall=now, frames=self.stats["frames"], rrd_compacted=compacted,
                    bad_frames_flagged=self.stats["bad_frames_flagged"],
-                   viewer_dropped=self.rerun.viewer_dropped)
+                   viewer_dropped=self.rerun.viewer_dropped,
+                   rerun_fast_log_fallbacks=self.rerun.fast_log_fallbacks)
         try:
             self._write_json()
         finally:
             self._lock.release()
         if errors:
             raise RecordingError(f"closing the recordings of {self.folder} failed: {errors[0]}")
+
+    def _send_duration(self) -> None:
+        """The segment's skin time and wall time as the recording property ``duration``."""
+        first = self._first_frame_t
+        skin = (self._last_t - first) if first is not None else 0.0
+        self.rerun.duration(skin, time.time() - self.t_wall_start, self.stats["trials"], self.stats["frames"])
 
     def abandon(self) -> None:
         """Stop without finishing, as a killed process would (for tests and tools).

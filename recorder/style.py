@@ -4,17 +4,16 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from perception.constants import COMP_FULL_SCALE
+from perception.constants import CLASS_COLORS, COMP_FULL_SCALE, NO_CLASS_COLOR
 
-#: Class colours (RGB) in the feature space, posterior plots and logs.
-CLASS_COLORS: dict[str, tuple[int, int, int]] = {
-    "hard": (230, 75, 60),
-    "soft": (90, 190, 110),
-    "caress": (80, 150, 240),
-    "pinch": (245, 180, 40),
-}
-UNKNOWN_COLOR = (200, 200, 200)
+UNKNOWN_COLOR = NO_CLASS_COLOR
 THRESHOLD_COLOR = (150, 150, 150)
+#: One colour per skin part for the activation plot (left parts warm, right parts cool, torso grey-white).
+PART_COLORS: dict[str, tuple[int, int, int]] = {
+    "left_upper_arm": (240, 120, 80), "left_forearm": (250, 180, 60), "left_hand": (250, 230, 120),
+    "right_upper_arm": (90, 140, 250), "right_forearm": (80, 200, 220), "right_hand": (150, 230, 160),
+    "torso": (220, 220, 230),
+}
 
 
 def class_color(name: str | None) -> tuple[int, int, int]:

@@ -122,7 +122,10 @@ def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     k = kinds(events)
     rows, timelines, columns = rrd_rows(folder / "session.rrd", {
         "/action/decision": "confidence",  # the decision rows; "emotion" rows come at each trial end
-        "/perception/contacts": "pressure"})
+        "/perception/contacts": "pressure",
+        **{f"/perception/posterior/{c}": "Scalars:scalars" for c in ("hard", "soft", "caress", "pinch")}})
+    clears = rrd_rows(folder / "session.rrd", {
+        f"/perception/posterior/{c}": "Clear:is_recursive" for c in ("hard", "soft", "caress", "pinch", "threshold")})[0]
     for part in PARTS:
         n = sum(1 for e in events if good(e) and e.part == part)
         for leaf in ("taxels", "raw", "activation"):
@@ -136,7 +139,11 @@ def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     assert "contact" in timelines["/perception/contacts"] and "contact" in timelines["/perception/posterior/hard"]
     for cls in ("hard", "soft", "caress", "pinch"):  # one uniform prior per trial start + each update
         assert rows[f"/perception/posterior/{cls}"] == k["PosteriorUpdate"] + k["TrialStart"]
-    assert rows["/perception/posterior_bar"] == k["PosteriorUpdate"] + k["TrialStart"]
+        assert clears[f"/perception/posterior/{cls}"] == k["TrialStart"]  # a trial's curve is not joined to the last
+    assert clears["/perception/posterior/threshold"] == k["TrialStart"]
+    assert rows["/perception/posterior/trial_start"] == k["TrialStart"]  # the trial boundaries
+    assert rows["/perception/posterior_now"] == k["PosteriorUpdate"] + k["TrialStart"]
+    assert {"LineStrips2D:labels", "LineStrips2D:colors"} <= columns["/perception/posterior_now"]
     assert rows["/action/decision"] == k["Decision"]
     assert rrd_rows(folder / "session.rrd", {"/action/decision": "emotion"})[0]["/action/decision"] == k["TrialEnd"]
     assert rrd_rows(folder / "session.rrd", {"/action/decision": "TextLog:text"})[0]["/action/decision"] == k["Decision"]
@@ -396,3 +403,46 @@ def test_a_served_viewer_endpoint_listens_on_localhost_while_recording(tmp_path)
     finally:
         rec.close()
     assert SessionReader(tmp_path / "s").trials()[0]["trial"] == 1
+
+
+# --- the private Rerun entry point ---------------------------------------------------------------
+def test_the_fast_log_path_is_taken_under_the_pinned_rerun_and_never_falls_back(session):
+    """rerun_bindings.log_arrow_msg is private: under the pinned SDK the probe at open must select
+    it and no row of a whole session may have fallen back to rec.log (else the recorder would keep
+    working, only slower, and nobody would notice). Under another SDK version the probe decides,
+    and session.json says which path was used."""
+    from recorder.rerun_stream import FAST_PATH, PINNED_RERUN, SDK_PATH
+
+    folder, _, _ = session
+    meta = json.loads((folder / "session.json").read_text())
+    used = meta["recorder"]["rerun_log_path"]
+    assert used in (FAST_PATH, SDK_PATH) and meta["recorder"]["rerun_log_path_reason"]
+    if rr.__version__ != PINNED_RERUN:
+        pytest.skip(f"rerun-sdk {rr.__version__} is not the pinned {PINNED_RERUN}; recorded path: {used}")
+    assert used == FAST_PATH, meta["recorder"]["rerun_log_path_reason"]
+    assert meta["segments"][-1]["rerun_fast_log_fallbacks"] == 0
+
+
+def test_the_probe_chooses_the_public_path_when_the_private_one_is_gone(monkeypatch):
+    from recorder import rerun_stream
+
+    monkeypatch.setattr(rerun_stream, "_LOG_ARROW_MSG", None)
+    assert rerun_stream.probe_fast_log()[0] == rerun_stream.SDK_PATH
+
+    def changed(*args, **kwargs):  # a changed signature
+        raise TypeError("log_arrow_msg() got an unexpected keyword argument 'static_'")
+
+    monkeypatch.setattr(rerun_stream, "_LOG_ARROW_MSG", changed)
+    path, why = rerun_stream.probe_fast_log()
+    assert path == rerun_stream.SDK_PATH and "TypeError" in why
+
+
+def test_recording_properties_hold_the_sessions_skin_duration(session):
+    folder, events, _ = session
+    frames = [e.t for e in events if good(e)]
+    props = RrdReader(str(folder / "session.rrd")).store().stream().collect().reader(
+        index=None, contents="/__properties/**").to_arrow_table()
+    skin = props.column("property:duration:skin_s").to_pylist()[0][0]
+    assert skin == pytest.approx(max(e.t for e in events if hasattr(e, "t") and isinstance(e.t, float)
+                                     and np.isfinite(e.t)) - min(frames), abs=0.01)
+    assert props.column("property:duration:trials").to_pylist()[0][0] == kinds(events)["TrialEnd"]

@@ -30,10 +30,16 @@ def test_points(args):
                                                      show_labels=show))
 
 
-@pytest.mark.parametrize("values", [np.full(4, 0.25), np.array([0.1, 0.2, 0.3, 0.4]), np.array([1.0, 0, 0, 0, 0, 0]),
-                                    np.array([np.nan, 1.0, 0.0, 0.5])])
-def test_bar_chart(values):
-    assert rows_equal(R._bar(values, (170, 170, 190)), rr.BarChart(values, color=(170, 170, 190)))
+@pytest.mark.parametrize("n", [1, 37])
+def test_line_strips(n):
+    rng = np.random.default_rng(n)
+    points = rng.normal(size=(n, 2, 2))
+    colors = tuple((int(i) % 256, 20, 200) for i in range(n))
+    radii = tuple(float(r) for r in rng.uniform(0.01, 1.0, n))
+    labels = tuple(f"hard {i / n:.2f}" if i % 3 else "" for i in range(n))
+    assert rows_equal(R._strips(points, colors, radii, labels, True),
+                      rr.LineStrips2D(list(points), colors=list(colors), radii=list(radii), labels=list(labels),
+                                      show_labels=True))
 
 
 def test_encoded_image():

@@ -13,12 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.constructed_sessions import recorded_session, run_cli
+from fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session, run_cli
 
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
+    # participant mistakes, so that some trials are misclassified (--first-flagged has one to open at)
+    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="with-mistakes",
+                            extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"))
 
 
 def _listening(port: int) -> list[str]:
@@ -41,14 +43,58 @@ def test_screenshot_renders_the_recording_headless(session, tmp_path):
     from PIL import Image
 
     png = tmp_path / "shot.png"
-    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "1000x600")
+    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "1000x600", "--at", "3.25")
     if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
         pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
     assert r.returncode == 0, r.stderr
     img = np.asarray(Image.open(png).convert("RGB"))
-    assert img.shape[0] >= 600 and img.shape[1] >= 1000
+    assert img.shape[:2] == (600, 1000)  # the requested pixels, whatever the viewer's scale factor
+    assert _viewer_cursor(r.stdout) == pytest.approx(3.25, abs=1e-3)
     # a rendered layout, not a blank or error page: many distinct colours (plots, face, taxels)
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 2000  # a failed load renders ~540
+
+
+def _journal(session: Path) -> tuple[list[dict], float]:
+    import json
+
+    records = [json.loads(line) for line in (session / "trials.jsonl").read_text().splitlines() if line.strip()]
+    return records, float(json.loads((session / "session.json").read_text()).get("t_origin") or 0.0)
+
+
+def _viewer_cursor(stdout: str) -> float:
+    line = next(l for l in stdout.splitlines() if l.startswith("viewer cursor: session_time "))
+    return float(line.split()[-2])
+
+
+def test_screenshot_opens_at_the_first_flagged_trial(session, tmp_path):
+    """The headless viewer's own time cursor (read back over its control port) is at the end of
+    the first misclassified or forced trial."""
+    from sessions.analysis.audit import is_flagged
+
+    records, t_origin = _journal(session)
+    flagged = [r for r in records if is_flagged(r)]
+    assert flagged, "the fixture session should have a flagged trial"
+    png = tmp_path / "at.png"
+    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "800x450", "--first-flagged")
+    if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
+        pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
+    assert r.returncode == 0, r.stderr
+    assert _viewer_cursor(r.stdout) == pytest.approx(flagged[0]["t"] - t_origin, abs=1e-3)
+
+
+def test_cursor_time_of_a_trial_is_its_end_on_session_time(session):
+    from sessions.analysis.review import cursor_time
+
+    records, t_origin = _journal(session)
+    r = records[len(records) // 2]
+    assert cursor_time(session, trial=r["trial"])[0] == pytest.approx(r["t"] - t_origin)
+    assert cursor_time(session, at=2.5)[0] == 2.5
+    assert cursor_time(session) is None
+
+
+def test_a_trial_that_does_not_exist_is_a_one_line_error(session, tmp_path):
+    r = run_cli("review", str(session), "--screenshot", str(tmp_path / "x.png"), "--trial", "9999")
+    assert r.returncode != 0 and "no trial 9999" in r.stderr and "Traceback" not in r.stderr
 
 
 def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:

@@ -340,35 +340,64 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     return "touch_emotion", fallback_id
 
 
-def audit_blueprint(first: AuditedTrial | None):
-    """Audit log and summary beside the posterior, feature space, face and session log."""
+def audit_blueprint(first: AuditedTrial | None, model=None):
+    """The audit layout, readable at 1600x900: the flagged-trial list and its flag over the
+    summary on the left; the feature space (large) over the posterior in the middle; the face over
+    the session log on the right. The time panel selects the first flagged trial (``review
+    --audit`` also puts the time cursor at its end)."""
     import rerun.blueprint as rrb
     from rerun.blueprint.components import AbsoluteTimeRange
 
+    import rerun.blueprint.encodings as rrbe
+
+    columns = rrb.TextLogColumns(text_log_columns=[  # no entity-path column: the room goes to the text
+        rrbe.TextLogColumn(rrbe.TextLogColumnKind.LogLevel), rrbe.TextLogColumn(rrbe.TextLogColumnKind.Body)])
     left = rrb.Vertical(
-        rrb.TextLogView(name="Audit: flagged trials (click to jump)", origin=f"{AUDIT_ROOT}/trials"),
+        rrb.TextLogView(name="Flagged trials (click one to jump to it)", origin=f"{AUDIT_ROOT}/trials",
+                        columns=columns),
+        rrb.TimeSeriesView(name="Inside a flagged trial (1) or not (0)", origin=f"{AUDIT_ROOT}/flagged",
+                           axis_y=rrb.ScalarAxis(range=(-0.05, 1.1)), plot_legend=rrb.PlotLegend(visible=False)),
         rrb.TextDocumentView(name="Audit summary", origin=f"{AUDIT_ROOT}/summary"),
-        rrb.TimeSeriesView(name="Flagged trial (1 = inside)", origin=f"{AUDIT_ROOT}/flagged",
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.1))),
-        row_shares=[2, 2, 1],
+        row_shares=[2.2, 1, 2.2],
     )
+    from recorder import style
+    from recorder.blueprint import posterior_now_bounds
+
+    pmax, dmax, scale = style.feature_extent(model)  # the session blueprint's framing of the feature space
     middle = rrb.Vertical(
-        rrb.TimeSeriesView(name="Posterior", origin="/perception/posterior",
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0))),
-        rrb.Spatial2DView(name="Feature space", origin="/perception/feature_space"),
-        row_shares=[1, 1],
+        rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
+                          visual_bounds=rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
+                                                           y_range=[-1.1 * dmax, 0.16 * dmax])),
+        rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
+                           origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),
+                           plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.Spatial2DView(name="Posterior now", origin="/perception/posterior_now",
+                          visual_bounds=posterior_now_bounds()),
+        row_shares=[2.4, 1.5, 1.5],
     )
     right = rrb.Vertical(
-        rrb.Spatial2DView(name="Face", origin="/environment/face"),
+        rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
         rrb.TextLogView(name="Session log", origin="/",
-                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"]),
+                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"],
+                        columns=columns),
+        row_shares=[1, 1.6],
     )
-    panel = {"timeline": "session_time", "state": "expanded", "play_state": "paused"}
+    panel = {"timeline": "session_time", "state": "collapsed", "play_state": "paused"}
     if first is not None:
         lo, hi = first.session_time_start, first.session_time_end
         panel["time_selection"] = AbsoluteTimeRange(min=int(lo * 1e9), max=int(max(hi, lo) * 1e9))
-    return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.3, 1.6, 1.1]),
-                         rrb.TimePanel(**panel), collapse_panels=False)
+    return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.25, 1.6, 1.15]),
+                         rrb.TimePanel(**panel), collapse_panels=True)
+
+
+def _session_model_or_none(session_dir):
+    """The session's own model (to frame the feature space as the session view does), or None."""
+    try:
+        from .reports.source import load_session, session_model
+
+        return session_model(load_session(session_dir))[0]
+    except Exception:  # framing only: the default extent will do
+        return None
 
 
 def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
@@ -389,13 +418,17 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
     app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
     tmp = p.with_name(f".{p.name}.tmp")
     rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
-    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None))
+    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
+                                                         _session_model_or_none(rep.path)))
     rec.set_log_time_enabled(False)
     from .reports.writers import to_markdown
 
     rec.log(f"{AUDIT_ROOT}/summary", rr.TextDocument(to_markdown(to_report(rep)), media_type="text/markdown"),
             static=True)
-    rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial"), static=True)
+    # steps (not slopes between a trial's 0 and 1), and never averaged to 0.5 when zoomed out
+    rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial", colors=(245, 160, 60), widths=2.0,
+                                                    interpolation_mode="StepAfter", aggregation_policy="Off"),
+            static=True)
     for a in rep.audited:
         t0, t1 = a.session_time_start, a.session_time_end
         rec.set_time("trial", sequence=a.trial)
@@ -410,6 +443,10 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         rec.log(f"{AUDIT_ROOT}/trials/meta", rr.AnyValues(trial=a.trial, kind=a.kind, instructed=a.instructed or "",
                                                           decided=a.decided or "", confidence=a.confidence,
                                                           causes=[c.code for c in a.causes] or [""]))
+        # a step, not a slope: 0 just before the start, 1 over the trial, 0 just after its end
+        rec.set_time("session_time", duration=max(t0 - 1e-3, 0.0))
+        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
+        rec.set_time("session_time", duration=t0)
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
         rec.set_time("frame", sequence=a.frame_end)
         rec.set_time("session_time", duration=t1)

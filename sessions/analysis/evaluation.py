@@ -37,7 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
+from perception.constants import (CLASS_COLORS, DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS,
+                                 TOUCH_CLASSES, class_hex)
 from perception.decision import TrialResults, draw_trials, run_trials
 from perception.errors import ConfigError
 from .experiment import threshold_index, threshold_key, write_contacts_distribution
@@ -561,7 +562,9 @@ def _features_plot(path: Path, scatter: dict, synthetic: dict | None, name: str)
     cmap = plt.get_cmap("tab20" if len(classes) > 10 else "tab10")
     for k, c in enumerate(classes):
         m = y == k
-        ax.scatter(X[m, 1], X[m, 0], s=6, alpha=0.5, color=cmap(k), label=scatter.get("labels", classes)[k])
+        # a touch class in the project's one colour table; the data set's other labels in tab colours
+        colour = class_hex(c) if c in CLASS_COLORS else cmap(k)
+        ax.scatter(X[m, 1], X[m, 0], s=6, alpha=0.5, color=colour, label=scatter.get("labels", classes)[k])
     if synthetic:
         for k, (c, r) in enumerate(synthetic.items()):
             p, d = r["pressure"], r["duration"]

@@ -112,13 +112,16 @@ def alternatives(session_dir: Path, files: list[Path]) -> str:
             f"--screenshot shot.png` (needs `{MESA_HINT}`)")
 
 
-def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2.0) -> subprocess.Popen:
-    """Start the native viewer on the session's recordings, detached; returns its process."""
+def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2.0,
+                 at: float | None = None) -> subprocess.Popen:
+    """Start the native viewer on the session's recordings, detached; returns its process. With
+    ``at``, the time cursor is put there over the viewer's gRPC control port once it has loaded."""
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
     if not has_display():
         raise ViewerError("no display (DISPLAY/WAYLAND_DISPLAY unset): " + alternatives(d, files))
-    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--new"]
+    port = free_port()
+    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--port", str(port), "--new"]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     _feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
@@ -126,6 +129,12 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
         proc.wait(timeout=wait_s)
     except subprocess.TimeoutExpired:
         proc.stderr.close()
+        if at is not None:
+            try:
+                _drive(port, at, 60.0, files)
+            except Exception:  # the window is up; only the cursor could not be placed
+                print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
+                      file=sys.stderr)
         return proc  # still running: the window is up
     err = proc.stderr.read().decode(errors="replace").strip().splitlines()
     last = err[-1] if err else f"exit code {proc.returncode}"
@@ -136,12 +145,13 @@ def _strip_ansi(s: str) -> str:
     return re.sub(r"\x1b\[[0-9;]*m", "", s).strip()
 
 
-def web_url(web_port: int, grpc_port: int) -> str:
-    return f"http://127.0.0.1:{web_port}/?url={quote(f'rerun+http://127.0.0.1:{grpc_port}/proxy', safe='')}"
+def web_url(web_port: int, grpc_port: int, seconds: float | None = None) -> str:
+    inner = with_time_fragment(f"rerun+http://127.0.0.1:{grpc_port}/proxy", seconds)
+    return f"http://127.0.0.1:{web_port}/?url={quote(inner, safe='')}"
 
 
 def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: int | None = None,
-              audit: bool = False, timeout_s: float = 30.0) -> tuple[subprocess.Popen, str]:
+              audit: bool = False, timeout_s: float = 30.0, at: float | None = None) -> tuple[subprocess.Popen, str]:
     """Serve the web viewer and the recordings on 127.0.0.1; returns the server process and the URL.
 
     The server is in our process group (a Ctrl-C reaches it); stop it with ``stop(proc)``.
@@ -166,7 +176,7 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and proc.poll() is None:
         if _accepts(web_port) and _accepts(grpc_port):
-            return proc, web_url(web_port, grpc_port)
+            return proc, web_url(web_port, grpc_port, at)
         time.sleep(0.1)
     stop(proc)
     why = next((line for line in reversed(last_lines) if line), "no output")
@@ -196,40 +206,188 @@ def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
         pass
 
 
+# --- where the time cursor goes ------------------------------------------------------------------
+def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | None = None,
+                first_flagged: bool = False) -> tuple[float, str] | None:
+    """The ``session_time`` (s) to open at, and what it is: ``at`` as given, the end (decision and
+    face) of trial ``trial``, or the end of the first flagged trial (misclassified or forced, as
+    ``audit`` lists them). None when nothing was asked.
+
+    Raises:
+        ViewerError: the trial does not exist, or no trial is flagged.
+    """
+    if at is not None:
+        if not (at >= 0.0):
+            raise ViewerError(f"--at must be a time >= 0 s on the session_time timeline, not {at!r}")
+        return float(at), f"session_time {float(at):g} s"
+    if trial is None and not first_flagged:
+        return None
+    from recorder import folder as F
+    from recorder.journal import read_journal
+
+    d = check_session_dir(session_dir)
+    records = read_journal(d / F.JOURNAL)[0]
+    t_origin = float((F.read_session_json(d) or {}).get("t_origin") or 0.0)
+    if trial is not None:
+        hit = [r for r in records if r.get("trial") == trial]
+        if not hit:
+            numbers = [r.get("trial") for r in records]
+            span = f"{min(numbers)}-{max(numbers)}" if numbers else "none"
+            raise ViewerError(f"no trial {trial} in {d} (completed trials: {span})")
+        r, what = hit[-1], f"trial {trial}"
+    else:
+        from .audit import is_flagged
+
+        flagged = [r for r in records if is_flagged(r)]
+        if not flagged:
+            raise ViewerError(f"no flagged (misclassified or forced) trial in {d}")
+        r = flagged[0]
+        what = f"first flagged trial {r.get('trial')} ({is_flagged(r)})"
+    return float(r["t"]) - t_origin, f"end of {what}, session_time {float(r['t']) - t_origin:.2f} s"
+
+
+def with_time_fragment(grpc_url: str, seconds: float | None) -> str:
+    """A viewer URL that opens with the time cursor at ``seconds`` on ``session_time`` (Rerun's
+    ``#when=`` URL fragment)."""
+    return grpc_url if seconds is None else f"{grpc_url}#when=session_time@{seconds:.3f}s"
+
+
+def _drive(port: int, seconds: float | None, timeout_s: float, files: list[Path]):
+    """Connect to a viewer's gRPC control port, wait until the recording has loaded, and put the
+    time cursor (paused) at ``seconds``; returns the client."""
+    from rerun.experimental import ViewerClient
+
+    deadline = time.monotonic() + timeout_s
+    client = None
+    while True:
+        try:
+            client = client or ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+            state = client.get_state()
+            timelines = {t.name for r in state.recordings if r.store_id == state.active_recording
+                         for t in (r.timelines or [])}
+            if state.active_recording and not state.loading and state.views and "session_time" in timelines:
+                break
+        except Exception:
+            client = None
+        if time.monotonic() > deadline:
+            raise ViewerError(f"the viewer did not load the recording within {timeout_s:.0f} s; try "
+                              f"`cat {' '.join(map(str, files))} | rerun -`")
+        time.sleep(0.3)
+    while True:  # the data can still be arriving over stdin: retry until the cursor is set
+        try:
+            if seconds is None:
+                client.set_time("session_time", play_state="following")
+            else:
+                client.set_time("session_time", duration=float(seconds), play_state="paused")
+            return client
+        except Exception:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.3)
+
+
+def _cursor_seconds(client) -> float | None:
+    """Where the viewer's time cursor is on ``session_time``, s (None if it cannot say)."""
+    try:
+        state = client.get_state()
+        for r in state.recordings:
+            if r.store_id == state.active_recording and r.current_timeline == "session_time":
+                return r.current_time / 1e9
+    except Exception:
+        pass
+    return None
+
+
+#: The viewer shows a notification for each warning it logs (e.g. "Software rasterizer detected")
+#: for a few seconds over the top-right view; a screenshot waits this long after the last one.
+NOTIFICATION_S = 7.0
+
+
+def _wait_notifications_gone(client, started: float, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    last = started
+    seen = 0
+    while time.monotonic() < deadline:
+        try:
+            logs = client.get_logs(after_sequence=seen or None)
+        except Exception:
+            logs = []
+        for entry in logs:
+            seen = max(seen, int(entry.sequence))
+            if str(entry.level).upper() in ("WARN", "WARNING", "ERROR"):
+                last = time.monotonic()
+        if time.monotonic() - last >= NOTIFICATION_S:
+            return
+        time.sleep(0.5)
+
+
 def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900", audit: bool = False,
-               timeout_s: float = 180.0) -> Path:
-    """Render the session's recordings with the stored blueprint headless into a PNG."""
+               at: float | None = None, timeout_s: float = 180.0) -> Path:
+    """Render the session's recordings with the stored blueprint headless into a PNG of ``size``
+    pixels, with the time cursor at session time ``at`` s (None: the end of the data).
+
+    The headless viewer gets the recordings on its stdin and is driven over its gRPC control port
+    (``rerun.experimental.ViewerClient``): wait for the recording to load, put the cursor, wait
+    for the viewer's notifications to disappear, shoot. ``--screenshot-to`` cannot do either: it
+    shoots at once, over the notifications, at the display's scale factor (3200x1800 for 1600x900).
+    """
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
-    if not re.fullmatch(r"\d{2,5}x\d{2,5}", size):
+    m = re.fullmatch(r"(\d{2,5})x(\d{2,5})", size)
+    if not m:
         raise ViewerError(f"--size must look like 1600x900, not {size!r}")
+    width, height = int(m.group(1)), int(m.group(2))
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.exists():
         out.unlink()
-    cmd = [rerun_binary(), "-", "--headless", "--screenshot-to", str(out), "--window-size", size,
-           "--port", str(free_port()), "--bind", "127.0.0.1"]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    _feed_in_background(proc, files)
+    port = free_port()
+    cmd = [rerun_binary(), "-", "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1",
+           "--hide-welcome-screen"]
+    started = time.monotonic()
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
     chunks: list[bytes] = []
     import threading
 
-    reader = threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True)
-    reader.start()
+    threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True).start()
+    _feed_in_background(proc, files)
     try:
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        stop(proc)
-        raise ViewerError(f"the headless viewer took more than {timeout_s:.0f} s; try "
-                          f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`") from None
-    reader.join(timeout=5)
-    log = b"".join(chunks)
-    text = _strip_ansi(log.decode(errors="replace"))
-    if proc.returncode != 0 or not out.is_file():
-        if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
-            raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
-                              f"then run again")
-        last = [l for l in text.splitlines() if l.strip()][-1:] or [f"exit code {proc.returncode}"]
-        raise ViewerError(f"the headless viewer failed ({last[0]}); try `cat {' '.join(map(str, files))} | "
-                          f"{' '.join(cmd)}`")
+        try:
+            client = _drive(port, at, timeout_s, files)
+            _wait_notifications_gone(client, started, timeout_s=30.0)
+            client.save_screenshot(str(out))
+            shown = _cursor_seconds(client)
+            if shown is not None:
+                print(f"viewer cursor: session_time {shown:.3f} s", flush=True)
+        except ViewerError:
+            raise
+        except Exception as e:
+            text = _strip_ansi(b"".join(chunks).decode(errors="replace"))
+            if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
+                raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
+                                  f"then run again") from None
+            raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try "
+                              f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`") from None
+    finally:
+        try:
+            os.killpg(proc.pid, 9)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    if not out.is_file():
+        raise ViewerError(f"the headless viewer wrote no screenshot of {d}")
+    _fit(out, width, height)
     return out
+
+
+def _fit(png: Path, width: int, height: int) -> None:
+    """Make the PNG exactly ``width`` x ``height`` pixels (a viewer on a HiDPI scale factor renders
+    more pixels than logical points)."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        if im.size == (width, height):
+            return
+        fitted = im.convert("RGB").resize((width, height), Image.LANCZOS)
+    fitted.save(png)

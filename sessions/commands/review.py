@@ -16,7 +16,13 @@ def add_arguments(parser) -> None:
                              "(default <session_dir>/audit.rrd)")
     parser.add_argument("--port", type=int, help="gRPC port for --web (default: a free one)")
     parser.add_argument("--web-port", type=int, help="HTTP port of the web viewer (default: a free one)")
-    parser.add_argument("--size", default="1600x900", help="screenshot size WxH (default 1600x900)")
+    parser.add_argument("--size", default="1600x900", help="screenshot size WxH in pixels (default 1600x900)")
+    when = parser.add_mutually_exclusive_group()
+    when.add_argument("--at", type=float, metavar="SECONDS",
+                      help="open with the time cursor at this session_time, s")
+    when.add_argument("--trial", type=int, metavar="N", help="open at the end (decision, face) of trial N")
+    when.add_argument("--first-flagged", action="store_true",
+                      help="open at the end of the first misclassified or forced trial (the default with --audit)")
 
 
 def run(args) -> int:
@@ -24,8 +30,20 @@ def run(args) -> int:
 
     from sessions.analysis import review
 
+    first_flagged = args.first_flagged
+    if args.audit and args.at is None and args.trial is None and not first_flagged:
+        first_flagged = None  # the audit view opens at its first flagged trial, if there is one
+    try:
+        cursor = review.cursor_time(args.session, args.at, args.trial, first_flagged is not False)
+    except review.ViewerError:
+        if first_flagged is not None:
+            raise
+        cursor = None  # --audit on a session without flagged trials: open at the end
+    at = cursor[0] if cursor else None
+    if cursor:
+        print(f"time cursor: {cursor[1]}", flush=True)
     if args.screenshot:
-        out = review.screenshot(args.session, args.screenshot, size=args.size, audit=args.audit)
+        out = review.screenshot(args.session, args.screenshot, size=args.size, audit=args.audit, at=at)
         print(f"screenshot: {out}")
         return 0
     if args.web:
@@ -35,7 +53,7 @@ def run(args) -> int:
             raise KeyboardInterrupt
 
         signal.signal(signal.SIGTERM, _term)  # stop the server cleanly on SIGTERM too
-        proc, url = review.start_web(args.session, args.port, args.web_port, audit=args.audit)
+        proc, url = review.start_web(args.session, args.port, args.web_port, audit=args.audit, at=at)
         print(f"web viewer: {url}", flush=True)
         print("serving on 127.0.0.1 until Ctrl-C", flush=True)
         try:
@@ -46,6 +64,6 @@ def run(args) -> int:
         finally:
             review.stop(proc)
         return 0
-    proc = review.spawn_viewer(args.session, audit=args.audit)
+    proc = review.spawn_viewer(args.session, audit=args.audit, at=at)
     print(f"viewer started (pid {proc.pid}) on {', '.join(str(p) for p in review.session_recordings(args.session, args.audit))}")
     return 0

@@ -9,9 +9,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
+from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES, class_hex
 
-CLASS_COLOURS = {"hard": "#d62728", "soft": "#1f77b4", "caress": "#2ca02c", "pinch": "#9467bd"}
+#: The class colours of perception.constants.CLASS_COLORS (shared with Rerun and the HTML report).
+CLASS_COLOURS = {cls: class_hex(cls) for cls in TOUCH_CLASSES}
 DPI = 90
 
 
