@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.Log_pb2 import Log
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
@@ -76,8 +77,19 @@ class McapSink:
         for cls in S.JSON_TOPICS:
             if cls not in S.LAZY_TOPICS:
                 self._json_channel(cls)
-        self._face_channel = self._w.register_channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf,
-                                                      register_protobuf_schema(self._w, CompressedImage))
+        face_schema = register_protobuf_schema(self._w, CompressedImage)
+        self._face_channel = self._w.register_channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
+        self._face_end_channel = self._w.register_channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf,
+                                                          face_schema)
+        self._heatmap_channel = self._w.register_channel(S.TOPIC_HEATMAP, MessageEncoding.Protobuf,
+                                                         register_protobuf_schema(self._w, RawImage),
+                                                         {"encoding": "rgba8", "rate_hz": "10"})
+        plot_data = S.plot_descriptor_set()
+        self._plot_channels = {}
+        for topic, name in ((S.TOPIC_PLOT_POSTERIOR, "Posterior"), (S.TOPIC_PLOT_DECISION, "Decision"),
+                            (S.TOPIC_PLOT_TRIAL, "Trial")):
+            sid = self._w.register_schema(f"touch_emotion.plot.{name}", SchemaEncoding.Protobuf, plot_data)
+            self._plot_channels[topic] = self._w.register_channel(topic, MessageEncoding.Protobuf, sid)
         self._log_channel = self._w.register_channel(S.TOPIC_LOG, MessageEncoding.Protobuf,
                                                      register_protobuf_schema(self._w, Log))
         now = time.time_ns()
@@ -88,6 +100,18 @@ class McapSink:
             self._w.add_attachment(create_time=now, log_time=now, name=name, media_type="application/json", data=data)
         self._f.flush()
         self.closed = False
+        #: Added to an event's source time for its MCAP log time, s (see schemas: the session's
+        #: wall-clock start for a session clock, 0 for an epoch clock); set by the recorder.
+        self.log_time_offset_s = 0.0
+
+    def set_clock(self, offset_s: float, t_origin: float) -> None:
+        """Log times from now on are ``t + offset_s``; also written as the metadata record ``clock``."""
+        self.log_time_offset_s = float(offset_s)
+        self._w.add_metadata("clock", {"log_time": "source time t + offset_s (wall clock of the session start)",
+                                       "offset_s": repr(float(offset_s)), "t_origin": repr(float(t_origin))})
+
+    def _ns(self, t: float) -> int:
+        return to_ns(t + self.log_time_offset_s)
 
     def _json_channel(self, cls: type) -> int:
         ch = self._json_channels.get(cls)
@@ -113,8 +137,9 @@ class McapSink:
             self._frame_channels[part] = ch
         return ch
 
-    def _add(self, ch: int, log_time: int, publish_time: int, sequence: int, data: bytes) -> None:
-        self._w.add_message(ch, log_time=log_time, publish_time=publish_time, sequence=sequence, data=data)
+    def _add(self, ch: int, log_time: int, sequence: int, data: bytes) -> None:
+        # publish_time = log_time: both on the session's wall clock, so both are ordered per channel
+        self._w.add_message(ch, log_time=log_time, publish_time=log_time, sequence=sequence, data=data)
         self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
 
     def _next_seq(self, ch: int) -> int:
@@ -129,8 +154,8 @@ class McapSink:
         is suspect; ``log_t``: the MCAP time to file it at when its own time is unusable)."""
         part = part if isinstance(part, str) and part else "unknown"
         ch = self._frame_channel(part)
-        self._add(ch, to_ns(float(t[0]) if log_t is None else log_t), to_ns(float(t_receive[0])),
-                  self._next_seq(ch), S.encode_frames(part, seq, t, t_receive, values, flag))
+        self._add(ch, self._ns(float(t[0]) if log_t is None else log_t), self._next_seq(ch),
+                  S.encode_frames(part, seq, t, t_receive, values, flag))
 
 
     def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
@@ -140,19 +165,32 @@ class McapSink:
         if extra:
             d.update(extra)
         seq = self._next_seq(ch)
-        self._add(ch, to_ns(t), to_ns(t_wall), seq, S.dumps(d))
+        self._add(ch, self._ns(t), seq, S.dumps(d))
         return seq
 
-    def face_image(self, png: bytes, t: float, t_wall: float, sequence: int) -> None:
+    def face_image(self, png: bytes, t: float, t_wall: float, sequence: int, at_trial_end: bool = False) -> None:
+        """The face PNG (``at_trial_end``: the face shown when a trial ended, on its own topic)."""
         msg = CompressedImage(frame_id="face", format="png", data=bytes(png))
-        _stamp(msg.timestamp, t)
-        self._add(self._face_channel, to_ns(t), to_ns(t_wall), sequence, msg.SerializeToString())
+        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        ch = self._face_end_channel if at_trial_end else self._face_channel
+        self._add(ch, self._ns(t), self._next_seq(ch) if at_trial_end else sequence, msg.SerializeToString())
+
+    def heatmap(self, rgba: np.ndarray, t: float) -> None:
+        """A ``(height, width, 4)`` rgba8 heat map of the skin (``recorder.heatmap``)."""
+        h, w = rgba.shape[:2]
+        msg = RawImage(frame_id="skin", width=w, height=h, encoding="rgba8", step=4 * w, data=rgba.tobytes())
+        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        self._add(self._heatmap_channel, self._ns(t), self._next_seq(self._heatmap_channel), msg.SerializeToString())
+
+    def plot(self, topic: str, data: bytes, t: float) -> None:
+        """A plot message (``schemas.plot_*``) on one of the ``/plot/*`` topics."""
+        ch = self._plot_channels[topic]
+        self._add(ch, self._ns(t), self._next_seq(ch), data)
 
     def log(self, text: str, level: str, name: str, t: float, t_wall: float) -> None:
         msg = Log(level=LOG_LEVEL[level], message=text, name=name)
-        _stamp(msg.timestamp, t)
-        self._add(self._log_channel, to_ns(t), to_ns(t_wall), self._next_seq(self._log_channel),
-                  msg.SerializeToString())
+        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        self._add(self._log_channel, self._ns(t), self._next_seq(self._log_channel), msg.SerializeToString())
 
     @property
     def chunk_due(self) -> bool:

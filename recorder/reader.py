@@ -147,6 +147,9 @@ class SessionReader:
             raise RecordingError(f"{self.folder} is not a session folder (no session.json, no session.mcap)")
         self._recovery: RecoveryReport | None = None
         self._complete: dict[Path, bool] = {}
+        # MCAP log time = source time + this offset (the session's wall-clock start; 0 for files
+        # written before log times were anchored, and for live epoch clocks)
+        self._offset_ns = to_ns(float((self._json or {}).get("mcap_log_time_offset_s") or 0.0))
 
     # -- session level ------------------------------------------------------------------------------
     @property
@@ -198,6 +201,7 @@ class SessionReader:
         lo = None if start is None else to_ns(start)
         hi = None if end is None else to_ns(end)
         t0, t1 = self._window(start, end, frames=any(t.startswith("/skin/") for t in selected))
+        t0, t1 = self._log_ns(t0), self._log_ns(t1)
         selected = set(selected)
         for _, path, _ in self._segments:
             for t_ns, event in self._segment_events(path, selected, t0, t1):
@@ -218,7 +222,8 @@ class SessionReader:
         trimmed to the time window; the fastest way to the raw data."""
         selected = self._topics([SkinFrame], parts)
         for _, path, _ in self._segments:
-            for _, _, message in self._iter(path, selected, *self._window(start, end, frames=True)):
+            t0, t1 = self._window(start, end, frames=True)
+            for _, _, message in self._iter(path, selected, self._log_ns(t0), self._log_ns(t1)):
                 part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
                 if start is not None or end is not None:
                     keep = np.ones(len(t), bool)
@@ -242,6 +247,10 @@ class SessionReader:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n), np.float32)
         return (np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks]),
                 np.concatenate([b[2] for b in blocks]))
+
+    def _log_ns(self, t_ns: int | None) -> int | None:
+        """A source time (ns) as MCAP log time."""
+        return None if t_ns is None else t_ns + self._offset_ns
 
     @staticmethod
     def _window(start: float | None, end: float | None, frames: bool = False) -> tuple[int | None, int | None]:
@@ -283,7 +292,8 @@ class SessionReader:
             st = summary.statistics
             counts.update({summary.channels[c].topic: n for c, n in st.channel_message_counts.items() if n})
             if st.message_count:
-                t_first, t_last = st.message_start_time / 1e9, st.message_end_time / 1e9
+                t_first = (st.message_start_time - self._offset_ns) / 1e9
+                t_last = (st.message_end_time - self._offset_ns) / 1e9
         else:
             try:
                 with open(path, "rb") as fh:
@@ -294,8 +304,8 @@ class SessionReader:
                         t_last = lt if t_last is None else max(t_last, lt)
             except Exception as e:  # the cut: everything before it is kept
                 rep.error = _short(e)
-            t_first = None if t_first is None else t_first / 1e9
-            t_last = None if t_last is None else t_last / 1e9
+            t_first = None if t_first is None else (t_first - self._offset_ns) / 1e9
+            t_last = None if t_last is None else (t_last - self._offset_ns) / 1e9
         rep.topics = dict(counts)
         rep.messages = sum(counts.values())
         rep.trials = counts.get(S.TOPIC_TRIAL_END, 0)
@@ -379,7 +389,7 @@ class SessionReader:
         pending: list[tuple[int, int, Any]] = []
         order = 0
         for _, channel, message in self._iter(path, topics, t0, t1):
-            lt = message.log_time
+            lt = message.log_time - self._offset_ns  # back on the source clock
             while pending and pending[0][0] < lt:
                 item = heapq.heappop(pending)
                 yield item[0], item[2]

@@ -16,6 +16,7 @@ before the first) and ``contact`` (contact index, on contact and posterior event
 from __future__ import annotations
 
 import collections
+import functools
 import math
 import os
 import platform
@@ -37,10 +38,12 @@ from . import folder as F
 from . import texts
 from .blocks import FrameBlock
 from .blueprint import default_blueprint
+from .heatmap import HEATMAP_HZ, IDLE_HZ, BodyHeatMap
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
 from .rerun_stream import finalize_rrd
+from . import schemas as S
 from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S, SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
@@ -181,6 +184,13 @@ class SessionRecorder:
         # which path logs the Rerun rows (probed at open; see rerun_stream.RowLogger)
         self._json["recorder"].update(rerun_log_path=self.rerun.log_path, rerun_log_path_reason=self.rerun.log_path_reason)
         self._write_json()
+        self._heatmap = BodyHeatMap(parts)
+        self._latest: dict[str, np.ndarray] = {}  # latest good frame's values per part (heat map)
+        self._next_heatmap_t: float | None = None
+        self._last_heatmap_t = -math.inf
+        self._face_png: bytes | None = None  # the face shown now (repeated on the MCAP at each trial end)
+        if self._t_origin is not None:  # a resumed session: its log-time anchor is already fixed
+            self.mcap.set_clock(float(self._json.get("mcap_log_time_offset_s") or 0.0), self._t_origin)
         if self.segment:
             self._note_recovery(previous)
 
@@ -232,6 +242,10 @@ class SessionRecorder:
         if self._t_origin is None:
             self._t_origin = t if t > EPOCH_CLOCK_THRESHOLD else 0.0
             self._json["t_origin"] = self._t_origin
+            # MCAP log times on the wall clock: a session clock is anchored at the session's start
+            offset = 0.0 if self._t_origin else float(self._json.get("t_start_wall") or self.t_wall_start)
+            self._json["mcap_log_time_offset_s"] = offset
+            self.mcap.set_clock(offset, self._t_origin)
         self._last_t = t
         return t
 
@@ -305,8 +319,19 @@ class SessionRecorder:
             stagger = self._block_frames - (k * self._block_frames) // max(1, len(SKIN_PART_SIZES))
             block = self._blocks[f.part] = FrameBlock(f.part, self._block_frames, first_limit=stagger)
         block.add(seq, t, t - (self._t_origin or 0.0), t_receive, self._trial, values)
+        self._latest[f.part] = values
+        if self._next_heatmap_t is None or t >= self._next_heatmap_t:
+            # at HEATMAP_HZ while the image changes, IDLE_HZ while not; rendered and written on a
+            # following frame, like a block's Rerun sends (see _flush_block)
+            self._next_heatmap_t = t + 1.0 / HEATMAP_HZ
+            self._deferred.append(functools.partial(self._write_heatmap, dict(self._latest), t))
         if block.full(BLOCK_MAX_SPAN_S):
             self._flush_block(block)
+
+    def _write_heatmap(self, latest: dict[str, np.ndarray], t: float) -> None:
+        if self._heatmap.changed(latest) or t >= self._last_heatmap_t + 1.0 / IDLE_HZ - 1e-9:
+            self.mcap.heatmap(self._heatmap.render(latest), t)
+            self._last_heatmap_t = t
 
     def _flush_block(self, block: FrameBlock, restagger: bool = False) -> None:
         """Write a part's block: the MCAP message now; its three Rerun sends (heat map, tensor,
@@ -341,6 +366,7 @@ class SessionRecorder:
     def _on_posterior(self, u: PosteriorUpdate) -> None:
         t = self._clock(u.t)
         self.mcap.event(u, t, self._wall(t))
+        self.mcap.plot(S.TOPIC_PLOT_POSTERIOR, S.plot_posterior(u, self._threshold), t)
         self.rerun.posterior(u, self._times(t, contact=u.contact_index))
 
     def _on_decision(self, d: Decision) -> None:
@@ -348,6 +374,7 @@ class SessionRecorder:
         instructed = self._instructed if d.trial == self._trial else None
         correct = None if instructed is None else (not d.forced and d.touch == instructed)
         self.mcap.event(d, t, self._wall(t), extra={"instructed": instructed, "correct": correct})
+        self.mcap.plot(S.TOPIC_PLOT_DECISION, S.plot_decision(d, instructed, correct), t)
         text, level = texts.decision(d, instructed, correct)
         self.mcap.log(text, level, "decision", t, self._wall(t))
         self.rerun.decision(d, self._times(t), instructed, correct, text, level)
@@ -356,12 +383,14 @@ class SessionRecorder:
         t = self._clock(f.t)
         seq = self.mcap.event(f, t, self._wall(t))
         self.mcap.face_image(f.png, t, self._wall(t), seq)
+        self._face_png = bytes(f.png)
         self.rerun.face(f, self._times(t))
 
     def _on_trial_start(self, e: TrialStart) -> None:
         t = self._clock(e.t)
         self._trial, self._instructed, self._threshold = int(e.trial), e.instructed, float(e.threshold)
         self.mcap.event(e, t, self._wall(t))
+        self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_start(e), t)
         text, level = texts.trial_start(e)
         self.mcap.log(text, level, "protocol", t, self._wall(t))
         self.rerun.trial_start(e, self._times(t), text, level)
@@ -369,6 +398,9 @@ class SessionRecorder:
     def _on_trial_end(self, e: TrialEnd) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
+        self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_end(e), t)
+        if self._face_png is not None:  # the face shown as the trial ended: one per trial, lined up with it
+            self.mcap.face_image(self._face_png, t, self._wall(t), 0, at_trial_end=True)
         text, level = texts.trial_end(e)
         self.mcap.log(text, level, "protocol", t, self._wall(t))
         self.rerun.trial_end(e, self._times(t), text, level)
@@ -498,7 +530,7 @@ class SessionRecorder:
 
 
 _RESERVED = {"session_id", "status", "segments", "trials_completed", "t_start_wall", "t_end_wall", "t_origin",
-             "recorder", "source_session_id", "last_t", "last_seq"}
+             "recorder", "source_session_id", "last_t", "last_seq", "mcap_log_time_offset_s"}
 
 _HANDLERS = {
     SkinFrame: SessionRecorder._on_frame,

@@ -1,0 +1,88 @@
+"""The whole skin as one small heat-map image (the body map of the Rerun view), for MCAP / Foxglove.
+
+The raw frames on ``/skin/<part>/raw`` are compact but opaque to Foxglove and ``rerun mcap
+convert``; ``/skin/heatmap`` shows the skin through a well-known schema (``foxglove.RawImage``,
+``rgba8``) that both display: every taxel of every part drawn as a 2x2-pixel block at its place on
+the body map (``style.BODY_MAP_OFFSETS``), in the viewer's heat-map colours (``style.VALUE_RGBA``).
+Sent at ``HEATMAP_HZ`` of source time while the image changes (a touch), and at ``IDLE_HZ`` while
+it stays the same (idle skin draws identical images): not every frame, the raw topics keep those.
+An image compresses to ~4.5 KB (zstd; the taxel pattern, not the values, is what costs).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from perception.constants import SKIN_PART_SIZES
+from perception.layout import taxel_layout
+
+from . import style
+
+#: Heat-map images per second of source time while the skin changes (it is 50 Hz on the raw topics)...
+HEATMAP_HZ = 5.0
+#: ... and while it does not (the same image again, so Foxglove's panel never goes stale for long).
+IDLE_HZ = 1.0
+#: Pixels per layout unit (taxel pitch is ~6.4 units: ~3 px between taxels, a taxel is 2x2 px).
+PIXELS_PER_UNIT = 0.5
+_BLOCK = 2
+#: Heat-map colours as RGB bytes per 8-bit value (the Rerun body map's, without alpha).
+VALUE_RGB = np.stack([(style.VALUE_RGBA >> s) & 0xFF for s in (24, 16, 8)], -1).astype(np.uint8)
+BACKGROUND = (18, 18, 22)
+
+
+class BodyHeatMap:
+    """Renders the latest frame of each part into one ``(height, width, 4)`` rgba8 image.
+
+    Args:
+        parts: the skin parts drawn (their places are fixed, whether or not they stream).
+    """
+
+    def __init__(self, parts: tuple[str, ...]):
+        parts = tuple(p for p in parts if p in SKIN_PART_SIZES)
+        (x0, x1), (y0, y1) = style.body_map_bounds(parts)
+        self.width = int(np.ceil((x1 - x0) * PIXELS_PER_UNIT)) + _BLOCK
+        self.height = int(np.ceil((y1 - y0) * PIXELS_PER_UNIT)) + _BLOCK
+        self._parts = parts
+        self._offsets = np.cumsum([0] + [SKIN_PART_SIZES[p] for p in parts])
+        dy, dx = np.meshgrid(np.arange(_BLOCK), np.arange(_BLOCK), indexing="ij")
+        gather, pixels = [], []
+        for k, part in enumerate(parts):
+            lay = taxel_layout(part)
+            ox, oy = style.BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
+            pos = lay.positions[lay.taxel]
+            col = np.floor((pos[:, 0] + ox - x0) * PIXELS_PER_UNIT).astype(np.int64)
+            row = np.floor((-pos[:, 1] + oy - y0) * PIXELS_PER_UNIT).astype(np.int64)  # y down, as drawn
+            rows = np.clip(row[:, None] + dy.reshape(1, -1), 0, self.height - 1)
+            cols = np.clip(col[:, None] + dx.reshape(1, -1), 0, self.width - 1)
+            gather.append(np.repeat(np.flatnonzero(lay.taxel) + self._offsets[k], _BLOCK * _BLOCK))
+            pixels.append((rows * self.width + cols).reshape(-1))
+        # one gather of values and one scatter of pixels for the whole body (per render: ~14k pixels)
+        self._gather = np.concatenate(gather)
+        self._pixels = np.concatenate(pixels)
+        self._values = np.zeros(int(self._offsets[-1]), np.float32)
+        bg = np.array(BACKGROUND + (255,), np.uint8).view(np.uint32)[0]
+        self._blank = np.full(self.height * self.width, bg, np.uint32)
+        self._last_level: np.ndarray | None = None
+        self._lut = np.concatenate([VALUE_RGB, np.full((256, 1), 255, np.uint8)], 1).copy().view(np.uint32).reshape(-1)
+
+    def changed(self, latest: dict[str, np.ndarray]) -> bool:
+        """Whether ``latest`` draws a different image than the last one rendered."""
+        return self._last_level is None or not np.array_equal(self._levels(latest), self._last_level)
+
+    def _levels(self, latest: dict[str, np.ndarray]) -> np.ndarray:
+        vals = self._values
+        for k, part in enumerate(self._parts):
+            v = latest.get(part)
+            if v is not None:
+                vals[self._offsets[k]:self._offsets[k + 1]] = v
+        level = np.clip(vals[self._gather], 0, 255).astype(np.uint8)  # truncation: as the uint8 port values
+        level[level <= style.NOISE_FLOOR] = 0  # idle noise draws as no touch (as in the Rerun body map)
+        return level
+
+    def render(self, latest: dict[str, np.ndarray]) -> np.ndarray:
+        """The ``(height, width, 4)`` rgba8 image of the latest values per part (parts without a
+        frame yet are drawn idle); rgba rather than rgb so the bytes are the rendered array as is."""
+        level = self._levels(latest)
+        self._last_level = level
+        img = self._blank.copy()
+        img[self._pixels] = self._lut[level]
+        return img.view(np.uint8).reshape(self.height, self.width, 4)

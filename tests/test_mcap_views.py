@@ -1,0 +1,146 @@
+"""What Foxglove and `rerun mcap convert` see of a recorded session's MCAP: wall-clock log times,
+the skin as a heat-map image, plottable posterior / decision / trial topics, a face per trial end,
+JSON messages valid against their JSON Schemas, and `rerun mcap check` without a problem."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+from rerun.chunk import RrdReader
+
+from recorder import schemas as S
+from recorder.heatmap import HEATMAP_HZ, IDLE_HZ
+from fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session
+
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
+
+
+def _journal(session: Path) -> list[dict]:
+    return [json.loads(l) for l in (session / "trials.jsonl").read_text().splitlines() if l.strip()]
+
+
+def test_every_json_message_is_valid_against_its_json_schema(session):
+    """Full JSON Schema validation (types, required keys, nested contacts and vectors) of every
+    message of every JSON topic, with the schema stored in the file itself."""
+    seen: Counter = Counter()
+    with open(session / "session.mcap", "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema is None or schema.encoding != "jsonschema":
+                continue
+            spec = json.loads(schema.data)
+            jsonschema.Draft202012Validator.check_schema(spec)
+            jsonschema.validate(json.loads(message.data), spec, cls=jsonschema.Draft202012Validator)
+            seen[channel.topic] += 1
+    trials = len(_journal(session))
+    assert seen[S.TOPIC_TRIAL_END] == trials and seen[S.TOPIC_TRIAL_START] == trials
+    assert seen[S.TOPIC_POSTERIOR] > 0 and seen[S.TOPIC_DECISION] == trials and seen[S.TOPIC_CONTACT] > 0
+    # and a message that breaks its schema is caught (the check can fail)
+    with open(session / "session.mcap", "rb") as f:
+        schema, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_TRIAL_END]))
+    bad = json.loads(message.data)
+    bad["contacts"][0]["pressure"] = [1, 2]
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, json.loads(schema.data), cls=jsonschema.Draft202012Validator)
+
+
+def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_time_kept(session):
+    meta = json.loads((session / "session.json").read_text())
+    offset = meta["mcap_log_time_offset_s"]
+    assert offset == pytest.approx(meta["t_start_wall"])  # a simulated session: anchored when it ran
+    with open(session / "session.mcap", "rb") as f:
+        reader = make_reader(f)
+        st = reader.get_summary().statistics
+        assert st.message_start_time / 1e9 >= meta["t_start_wall"] - 1.0
+        clock = {m.name: m.metadata for m in reader.iter_metadata()}["clock"]
+        assert float(clock["offset_s"]) == offset
+        for _, channel, message in reader.iter_messages(topics=[S.TOPIC_TRIAL_END]):
+            t = json.loads(message.data)["t"]  # the sample clock stays a field
+            assert message.log_time == pytest.approx((t + offset) * 1e9, abs=1e3)
+            assert message.publish_time == message.log_time
+
+
+def test_rerun_mcap_check_reports_no_problem(session):
+    out = subprocess.run([str(RERUN), "mcap", "check", str(session / "session.mcap")], capture_output=True,
+                         text=True, timeout=120)
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text[-2000:]
+    assert "PROBLEM" not in text, [l for l in text.splitlines() if "PROBLEM" in l]
+
+
+def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schemas(session):
+    meta = json.loads((session / "session.json").read_text())
+    trials = _journal(session)
+    with open(session / "session.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        names = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name
+                 for c in summary.channels}
+        assert names[S.TOPIC_HEATMAP] == "foxglove.RawImage"
+        assert names[S.TOPIC_FACE_AT_TRIAL_END] == "foxglove.CompressedImage"
+        assert names[S.TOPIC_PLOT_POSTERIOR] == "touch_emotion.plot.Posterior"
+        images, stamps, faces, decisions, posts = [], [], 0, [], []
+        for _, channel, _, m in reader.iter_decoded_messages(topics=[
+                S.TOPIC_HEATMAP, S.TOPIC_FACE_AT_TRIAL_END, S.TOPIC_PLOT_DECISION, S.TOPIC_PLOT_POSTERIOR]):
+            if channel.topic == S.TOPIC_HEATMAP:
+                assert m.encoding == "rgba8" and len(m.data) == m.height * m.step == m.height * m.width * 4
+                images.append(np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 4))
+                stamps.append(m.timestamp.seconds + m.timestamp.nanos / 1e9)
+            elif channel.topic == S.TOPIC_FACE_AT_TRIAL_END:
+                assert m.format == "png" and m.data[:4] == b"\x89PNG"
+                faces += 1
+            elif channel.topic == S.TOPIC_PLOT_DECISION:
+                decisions.append(m)
+            else:
+                posts.append(m)
+    assert faces == len(trials)  # one face per trial end, lined up with the trials
+    assert [d.trial for d in decisions] == [t["trial"] for t in trials]
+    assert [d.correct for d in decisions] == [S.CORRECT_CODE[t["correct"]] for t in trials]
+    assert all(abs(p.hard + p.soft + p.caress + p.pinch - 1.0) < 1e-9 for p in posts)
+    # the heat map: HEATMAP_HZ of source time while it changes, never less than IDLE_HZ; touched
+    # taxels are drawn brighter than idle skin
+    skin_s = meta["last_t"] - meta["t_origin"]
+    assert skin_s * IDLE_HZ * 0.9 <= len(images) <= skin_s * HEATMAP_HZ + 2
+    assert max(np.diff(stamps)) <= 1.0 / IDLE_HZ + 1.0 / HEATMAP_HZ + 0.05
+    brightness = [int(img[:, :, :3].max()) for img in images]
+    assert max(brightness) > min(brightness) + 60
+
+
+def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(session, tmp_path):
+    out = tmp_path / "converted.rrd"
+    res = subprocess.run([str(RERUN), "mcap", "convert", str(session / "session.mcap"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    columns: dict[str, set[str]] = {}
+    rows: Counter = Counter()
+    values: dict[str, list] = {}
+    for c in RrdReader(str(out)).stream().to_chunks():
+        rb = c.to_record_batch()
+        columns.setdefault(c.entity_path, set()).update(rb.schema.names)
+        for name in rb.schema.names:
+            if name.endswith(":message") or name.startswith("Image:") or name.startswith("TextLog:text"):
+                rows[(c.entity_path, name)] += rb.num_rows - rb.column(name).null_count
+                if name.endswith(":message"):
+                    values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column(name).to_pylist() if v)
+    trials = len(_journal(session))
+    assert any(n.startswith("Image:") for n in columns[S.TOPIC_HEATMAP])  # the skin as an image
+    assert any(n.startswith("TextLog:") for n in columns[S.TOPIC_LOG])    # decisions and trial marks as text
+    assert any(n.startswith("EncodedImage:") for n in columns[S.TOPIC_FACE_AT_TRIAL_END])
+    # posteriors and decisions as decoded numeric fields, not opaque blobs
+    post = values[S.TOPIC_PLOT_POSTERIOR]
+    assert post and all(isinstance(p["hard"], float) and 0.0 <= p["max"] <= 1.0 for p in post)
+    dec = values[S.TOPIC_PLOT_DECISION]
+    assert len(dec) == trials and all(isinstance(d["confidence"], float) for d in dec)
+    assert len(values[S.TOPIC_PLOT_TRIAL]) == 2 * trials
