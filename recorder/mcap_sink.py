@@ -23,11 +23,12 @@ from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
-from mcap_protobuf.schema import register_schema as register_protobuf_schema
+from mcap_protobuf.schema import build_file_descriptor_set
 
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
 
 from . import schemas as S
+from .heatmap import HEATMAP_HZ, IDLE_HZ
 
 LOG_LEVEL = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "error": Log.ERROR}
 PROFILE = ""  # custom profile (not ros1/ros2)
@@ -57,17 +58,21 @@ class McapSink:
         recorder_info: written as the metadata record ``recorder``.
         model_file: ``(name, bytes)`` of the touch model file, written as an attachment.
         chunk_size: uncompressed chunk bound in bytes.
+        live: optional ``foxglove_live.FoxgloveLive``: every channel and message is mirrored to it.
     """
 
     def __init__(self, path: Path, parts: tuple[str, ...], metadata: dict[str, Any], recorder_info: dict[str, Any],
-                 model_file: tuple[str, bytes] | None = None, chunk_size: int = 256 * 1024):
+                 model_file: tuple[str, bytes] | None = None, chunk_size: int = 256 * 1024, live: Any = None):
         self.path = path
+        self._live = live
+        self._schemas: dict[int, tuple[str, str, bytes]] = {}
+        self._live_channels: dict[int, Any] = {}
         self._f = open(path, "wb")
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._chunk_bytes = 0  # message bytes in the chunk in progress (as counted here)
         self._early_close = (3 * chunk_size) // 4
         self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
-        self._frame_schema = self._w.register_schema(S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf,
+        self._frame_schema = self._schema(S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf,
                                                      S.skin_frames_descriptor_set())
         self._frame_channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
@@ -77,21 +82,18 @@ class McapSink:
         for cls in S.JSON_TOPICS:
             if cls not in S.LAZY_TOPICS:
                 self._json_channel(cls)
-        face_schema = register_protobuf_schema(self._w, CompressedImage)
-        self._face_channel = self._w.register_channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
-        self._face_end_channel = self._w.register_channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf,
-                                                          face_schema)
-        self._heatmap_channel = self._w.register_channel(S.TOPIC_HEATMAP, MessageEncoding.Protobuf,
-                                                         register_protobuf_schema(self._w, RawImage),
-                                                         {"encoding": "rgba8", "rate_hz": "10"})
+        face_schema = self._proto_schema(CompressedImage)
+        self._face_channel = self._channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
+        self._face_end_channel = self._channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf, face_schema)
+        self._heatmap_channel = self._channel(S.TOPIC_HEATMAP, MessageEncoding.Protobuf, self._proto_schema(RawImage),
+                                              {"encoding": "rgba8", "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"})
         plot_data = S.plot_descriptor_set()
         self._plot_channels = {}
         for topic, name in ((S.TOPIC_PLOT_POSTERIOR, "Posterior"), (S.TOPIC_PLOT_DECISION, "Decision"),
                             (S.TOPIC_PLOT_TRIAL, "Trial")):
-            sid = self._w.register_schema(f"touch_emotion.plot.{name}", SchemaEncoding.Protobuf, plot_data)
-            self._plot_channels[topic] = self._w.register_channel(topic, MessageEncoding.Protobuf, sid)
-        self._log_channel = self._w.register_channel(S.TOPIC_LOG, MessageEncoding.Protobuf,
-                                                     register_protobuf_schema(self._w, Log))
+            sid = self._schema(f"touch_emotion.plot.{name}", SchemaEncoding.Protobuf, plot_data)
+            self._plot_channels[topic] = self._channel(topic, MessageEncoding.Protobuf, sid)
+        self._log_channel = self._channel(S.TOPIC_LOG, MessageEncoding.Protobuf, self._proto_schema(Log))
         now = time.time_ns()
         self.metadata("session", metadata)
         self._w.add_metadata("recorder", {k: str(v) for k, v in recorder_info.items()})
@@ -117,9 +119,9 @@ class McapSink:
         ch = self._json_channels.get(cls)
         if ch is None:
             topic, key = S.JSON_TOPICS[cls]
-            sid = self._w.register_schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
-                                          json.dumps(S.JSON_SCHEMAS[key]).encode())
-            ch = self._json_channels[cls] = self._w.register_channel(
+            sid = self._schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
+                               json.dumps(S.JSON_SCHEMAS[key]).encode())
+            ch = self._json_channels[cls] = self._channel(
                 topic, MessageEncoding.JSON, sid, metadata={"classes": json.dumps(list(TOUCH_CLASSES))})
         return ch
 
@@ -129,17 +131,35 @@ class McapSink:
                                     for k, v in data.items()})
 
     # -- channels ---------------------------------------------------------------------------------
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = self._w.register_schema(name, encoding, data)
+        self._schemas[sid] = (name, encoding, data)
+        return sid
+
+    def _proto_schema(self, message_class: Any) -> int:
+        return self._schema(message_class.DESCRIPTOR.full_name, SchemaEncoding.Protobuf,
+                            build_file_descriptor_set(message_class=message_class).SerializeToString())
+
+    def _channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None) -> int:
+        ch = self._w.register_channel(topic, message_encoding, schema_id, metadata or {})
+        if self._live is not None:
+            name, encoding, data = self._schemas[schema_id]
+            self._live_channels[ch] = self._live.channel(topic, message_encoding, name, encoding, data, metadata)
+        return ch
+
     def _frame_channel(self, part: str) -> int:
         ch = self._frame_channels.get(part)
         if ch is None:
             meta = {"part": part, "port_length": str(SKIN_PART_SIZES.get(part, "unknown"))}
-            ch = self._w.register_channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
+            ch = self._channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
             self._frame_channels[part] = ch
         return ch
 
     def _add(self, ch: int, log_time: int, sequence: int, data: bytes) -> None:
         # publish_time = log_time: both on the session's wall clock, so both are ordered per channel
         self._w.add_message(ch, log_time=log_time, publish_time=log_time, sequence=sequence, data=data)
+        if self._live is not None:
+            self._live.send(self._live_channels[ch], data, log_time)
         self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
 
     def _next_seq(self, ch: int) -> int:

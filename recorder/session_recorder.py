@@ -78,6 +78,8 @@ class SessionRecorder:
         fsync: fsync the MCAP segment at each trial end (the journal is always fsynced).
         optimize_rrd: at close, compact the ``.rrd`` with ``rerun rrd optimize`` (adds the footer
             the stream is written without; files over 256 MB are left as streamed).
+        foxglove: serve the session live to Foxglove on this 127.0.0.1 port (``foxglove_live``:
+            the MCAP's topics and messages over the foxglove-sdk WebSocket server); None: no server.
 
     Raises:
         RecordingError: folder not writable, not enough space, in use, or holding another session.
@@ -88,7 +90,7 @@ class SessionRecorder:
                  parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
                  model_file: str | os.PathLike | None = None, frame_batch: int = BLOCK_MAX_FRAMES,
                  mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
-                 fsync: bool = True, optimize_rrd: bool = True):
+                 fsync: bool = True, optimize_rrd: bool = True, foxglove: int | None = None):
         self.folder = Path(session_dir)
         if isinstance(model, (str, os.PathLike)):
             model_file = model_file or model
@@ -104,9 +106,16 @@ class SessionRecorder:
         F.preflight(self.folder, min_free_bytes)
         self._lock = F.WriterLock(self.folder)
         self._lock.acquire()
+        self.foxglove = None
         try:
+            if foxglove is not None:
+                from .foxglove_live import FoxgloveLive
+
+                self.foxglove = FoxgloveLive(foxglove, name=f"touch-emotion {self.folder.name}")
             self._open(session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size)
         except BaseException:
+            if self.foxglove is not None:
+                self.foxglove.close()
             self._lock.release()
             raise
         self._fsync = fsync
@@ -172,7 +181,7 @@ class SessionRecorder:
         attach = _model_file(model, model_file)
         try:
             self.mcap = McapSink(mcap, parts, self.metadata, {**self._json["recorder"], "segment": self.segment},
-                                 attach, chunk_size=mcap_chunk_size)
+                                 attach, chunk_size=mcap_chunk_size, live=self.foxglove)
             name = str(self.metadata.get("pseudonym") or self.metadata.get("participant") or "")
             self.rerun = RerunSink(rrd, self.session_id, parts, self.metadata, model=model,
                                    blueprint=default_blueprint(parts, model), viewer=viewer,
@@ -482,6 +491,8 @@ class SessionRecorder:
                 fn()
             except Exception as e:  # close everything we can, then report
                 errors.append(e)
+        if self.foxglove is not None:
+            self.foxglove.close()
         compacted = finalize_rrd(self.rerun.path) if self._optimize_rrd and not errors else False
         now = time.time()
         self._json["status"] = status
@@ -514,7 +525,8 @@ class SessionRecorder:
         if self.closed:
             return
         self.closed = True
-        for fn in (self.rerun.close, self.journal.close, self.mcap.abandon):
+        for fn in (self.rerun.close, self.journal.close, self.mcap.abandon,
+                   self.foxglove.close if self.foxglove is not None else (lambda: None)):
             try:
                 fn()
             except Exception:

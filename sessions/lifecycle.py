@@ -108,12 +108,13 @@ def sensation_settings(metadata: dict[str, Any]):
 # --- a run ---------------------------------------------------------------------------------------
 
 def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
-                   session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None):
+                   session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None,
+                   foxglove: int | None = None):
     from recorder import SessionRecorder
 
     return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
                            session_id=session_id, parts=tuple(parts), resume=resume,
-                           model_file=model_info["file"])
+                           model_file=model_info["file"], foxglove=foxglove)
 
 
 def start_viewer() -> str | None:
@@ -183,10 +184,11 @@ def warm_pipeline(model, controller) -> None:
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
-            face_sink=None, adaptation=None) -> Outcome:
+            face_sink=None, adaptation=None, foxglove: int | None = None) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
+    ``foxglove``: serve the session live to Foxglove on this 127.0.0.1 port (None: not served).
     ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
     from a worker thread (``sessions.face_relay.FaceRelay``).
     ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
@@ -213,7 +215,11 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
         # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
         with control.signals():
             recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
-                                      parts=source.parts, resume=resumed, viewer=viewer_url)
+                                      parts=source.parts, resume=resumed, viewer=viewer_url, foxglove=foxglove)
+            if recorder.foxglove is not None:
+                print(f"foxglove: ws://127.0.0.1:{recorder.foxglove.port} (Foxglove: Open connection -> "
+                      f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)", file=sys.stderr,
+                      flush=True)
             segment = int(getattr(recorder, "segment", segment))
             runner = SessionRunner(source, remaining, protocol, recorder, model=decider, controller=controller,
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,

@@ -23,15 +23,16 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError
 
 from .reports import plots
+from .reports.provenance import report_provenance, simulated_warning
 from .reports.source import SessionData, check_session_dir, load_session, session_model
 from .reports.stats import TrialArrays, summarise
-from .reports.tables import contacts_table, trials_table
+from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
 
 FORMATS = ("csv", "json", "md", "html", "parquet")
 #: Metadata keys copied into a summary's ``session`` block when present.
 METADATA_KEYS = ("protocol", "thresholds", "model_hash", "model", "features", "source", "seed", "seeds",
-                 "software", "versions", "started", "ended", "segments", "t_start_wall", "t_end_wall")
+                 "software", "versions", "started", "ended", "segments", "t_start_wall", "t_end_wall", "sensation")
 
 ACCURACY_COLUMNS = ["threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "decided", "forced",
                     "accuracy_decided", "paper_accuracy", "difference_vs_paper"]
@@ -92,10 +93,82 @@ def _model_ellipses(model) -> tuple[np.ndarray | None, np.ndarray | None]:
     return means, cov
 
 
+TRIAL_COLUMNS = ["trial", "threshold", "instructed", "decided", "emotion", "outcome", "confidence", "contacts_used",
+                 "seconds", "causes"]
+
+
+def provenance_of(sessions: Sequence[dict]) -> dict[str, Any]:
+    return report_provenance([(s["session_id"], s) for s in sessions])
+
+
+def add_provenance(rep: Report, prov: dict[str, Any]) -> None:
+    """The provenance block: what the data are, where they come from, which software made them."""
+    warning = simulated_warning(prov)
+    if warning:
+        rep.warn(warning)
+    rep.heading("Provenance: where these data come from")
+    entries = prov["sessions"]
+    fields = [k for k in entries[0] if k != "session"] if entries else []
+    if len(entries) == 1:  # one session: field / value
+        rows = [{"field": k, "value": entries[0][k]} for k in fields]
+        rows.append({"field": "exported", "value": f"{prov['exported with']} on {prov['exported on']}"})
+        rep.table("Provenance of the session", rows, ["field", "value"], raw_headers=True)
+    else:
+        rep.table("Provenance (one row per session)", entries, ["session"] + fields, raw_headers=True,
+                  note=f"exported with {prov['exported with']} on {prov['exported on']}")
+
+
+def trial_rows(records: Sequence[dict], causes: dict[int, tuple[str, str]] | None = None) -> list[dict]:
+    """One row per trial; misclassified and forced ones highlighted, with their audit causes."""
+    from .audit import is_flagged
+
+    rows = []
+    for r in records:
+        kind = is_flagged(r)
+        if kind == "forced":
+            outcome = "forced (undecided)"
+        elif kind == "misclassified":
+            outcome = "misclassified"
+        else:
+            outcome = "correct" if r.get("instructed") is not None else "decided (no ground truth)"
+        why = (causes or {}).get(int(r["trial"]), ("", ""))[1] if kind else ""
+        rows.append({"trial": r.get("trial"), "threshold": r.get("threshold"), "instructed": r.get("instructed"),
+                     "decided": r.get("decided") or "undecided", "emotion": r.get("emotion"), "outcome": outcome,
+                     "confidence": r.get("confidence"), "contacts_used": r.get("contacts_used"),
+                     "seconds": float(r["t"]) - float(r["t_start"]) if r.get("t") is not None else None,
+                     "causes": why or ("-" if not kind else "no cause identified from the data"),
+                     "_class": kind or ""})
+    return rows
+
+
+def audit_causes(s: SessionData) -> dict[int, tuple[str, str]]:
+    """trial -> (kind, likely causes) of the session's flagged trials (``audit``)."""
+    from .audit import audit_session
+
+    try:
+        rep = audit_session(s)
+    except Exception as e:  # the table is still written, without causes
+        return {-1: ("", f"audit failed: {e}")}
+    return {a.trial: (a.kind, "; ".join(c.text for c in a.causes)) for a in rep.audited}
+
+
+def confusion_cell(count: int, fraction: float) -> str:
+    """``n (p %)`` for a non-empty cell; an empty one is a dot, so the mistakes stand out."""
+    if count == 0:
+        return "·"
+    return f"{count} ({100 * fraction:.0f} %)" if np.isfinite(fraction) else str(count)
+
+
 def build_report(title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
-                 model=None, plots_enabled: bool = True) -> Report:
-    """The document shared by the Markdown and HTML writers."""
+                 model=None, plots_enabled: bool = True, causes: dict[int, tuple[str, str]] | None = None,
+                 per_trial: bool = False, first: Sequence[tuple[str, str, list[dict], list[str], str]] = ()) -> Report:
+    """The document shared by the Markdown and HTML writers (``per_trial``: the per-trial table;
+    ``first``: ``(heading, title, rows, columns, note)`` tables placed right after the provenance)."""
     rep = Report(title)
+    add_provenance(rep, provenance_of(sessions))
+    for heading, table_title, rows, columns, note in first:
+        rep.heading(heading)
+        rep.table(table_title, rows, columns, note=note)
     for s in sessions:
         w = _status_warning(s["status"], s["trials_in_journal"])
         if w:
@@ -105,29 +178,31 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
     c = summary["counts"]
     rep.para(f"{c['trials']} trials ({c['instructed']} instructed, {c['decided']} decided, {c['forced']} forced "
              f"to end undecided, {c['correct']} correct) from {len(sessions)} session(s). Accuracy counts a forced "
-             "trial as incorrect; intervals are 95 % Wilson score intervals. Paper (real iCub, both features): "
-             + ", ".join(f"{100 * v:.1f} % at {k:g}" for k, v in sorted(PAPER_ROBOT_ACCURACY.items())) + ".")
+             "trial as incorrect; intervals are 95 % Wilson score intervals. Paper (real iCub, real participants, "
+             "both features): " + ", ".join(f"{100 * v:.1f} % at {k:g}" for k, v in sorted(PAPER_ROBOT_ACCURACY.items()))
+             + "; differences from it are in percentage points (pp).")
     rep.table("Sessions", [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")}
                            for s in sessions])
     rep.heading("Accuracy per belief threshold")
-    rep.table("Accuracy", summary["accuracy"], ACCURACY_COLUMNS)
+    rep.table("Accuracy", summary["accuracy"], ACCURACY_COLUMNS,
+              note="ours − paper: our accuracy minus the paper's real-robot figure, in percentage points")
     tr = TrialArrays.from_records(records)
     if plots_enabled and len(tr):
         rep.image("Accuracy vs belief threshold", plots.accuracy_png(summary["accuracy"]), "accuracy.png")
     rep.heading("Confusion matrices")
     for key, m in summary["confusion_matrices"].items():
-        counts, pct = np.array(m["counts"]), np.array(m["percent"], dtype=float)
+        counts, frac = np.array(m["counts"]), np.array(m["fraction"], dtype=float)
         rows = []
         for i, cls in enumerate(m["rows"]):
             row = {"instructed": cls}
             for j, col in enumerate(m["columns"]):
-                p = pct[i, j]
-                row[col] = f"{counts[i, j]} ({p:.1f} %)" if np.isfinite(p) else str(counts[i, j])
+                row[col] = confusion_cell(int(counts[i, j]), frac[i, j])
             rows.append(row)
-        rep.table(f"Threshold {key}: counts (row %)", rows, ["instructed"] + m["columns"])
+        rep.table(f"Threshold {key}: trials (share of the instructed row); columns: decided", rows,
+                  ["instructed"] + m["columns"], raw_headers=True)
         if plots_enabled:
-            rep.image(f"Confusion matrix at threshold {key}", plots.confusion_png(counts, pct, m["threshold"]),
-                      f"confusion_{key}.png")
+            rep.image(f"Confusion matrix at threshold {key}",
+                      plots.confusion_png(counts, 100.0 * frac, m["threshold"]), f"confusion_{key}.png")
     rep.heading("Precision and recall per class")
     rep.table("Per class", summary["per_class"])
     rep.heading("Decision time")
@@ -138,6 +213,11 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
                                           tr.contacts_used.astype(float), tr.seconds), "decision_time.png")
     rep.heading("Participants")
     rep.table("Per participant", summary["participants"])
+    if per_trial:
+        rep.heading("Every trial")
+        rep.para("Misclassified trials are highlighted red, forced (undecided) ones yellow, each with the likely "
+                 "causes `touch-emotion audit` finds in the data.")
+        rep.table("Trials", trial_rows(records, causes), TRIAL_COLUMNS)
     if plots_enabled:
         pr, du, ins = [], [], []
         for r in records:
@@ -156,11 +236,14 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
 
 
 def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
-                  formats: Sequence[str], model=None, plots_enabled: bool = True) -> list[str]:
+                  formats: Sequence[str], model=None, plots_enabled: bool = True,
+                  causes: dict[int, tuple[str, str]] | None = None, per_trial: bool = False,
+                  first: Sequence[tuple[str, str, list[dict], list[str], str]] = ()) -> list[str]:
     """Write one summary in the requested formats into ``out``; returns the files written."""
     written: list[Path] = []
     if "json" in formats:
-        written.append(write_json(out / "summary.json", {"sessions": list(sessions), **summary}))
+        written.append(write_json(out / "summary.json", {"provenance": provenance_of(sessions),
+                                                          "sessions": list(sessions), **summary}))
     if "csv" in formats:
         written.append(write_csv(out / "accuracy.csv", summary["accuracy"], ACCURACY_COLUMNS))
         written.append(write_csv(out / "confusion.csv", summary["confusion"]))
@@ -170,7 +253,7 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
         written.append(write_csv(out / "sessions.csv", [{k: v for k, v in s.items() if not isinstance(v, (dict, list))}
                                                        for s in sessions]))
     if "md" in formats or "html" in formats:
-        rep = build_report(title, summary, records, sessions, model, plots_enabled)
+        rep = build_report(title, summary, records, sessions, model, plots_enabled, causes, per_trial, first)
         if "md" in formats:
             written.append(write_markdown(out / "report.md", rep))
         if "html" in formats:
@@ -208,12 +291,18 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     info = session_info(s)
     records = [dict(r, status=s.status) for r in s.trials]
     summary = summarise(records)
-    model = load_model_for(s) if plots_enabled and ("md" in formats or "html" in formats) else None
-    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled)
+    reports = "md" in formats or "html" in formats
+    model = load_model_for(s) if plots_enabled and reports else None
+    causes = audit_causes(s) if reports else None
+    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled,
+                          causes, per_trial=True)
     if "parquet" in formats:
         root = out.parent / "parquet"
-        files.append(str(write_parquet(root / "trials" / f"{out.name}.parquet", trials_table(records, s.status))))
-        files.append(str(write_parquet(root / "contacts" / f"{out.name}.parquet", contacts_table(records))))
+        prov = provenance_of([info])
+        files.append(str(write_parquet(root / "trials" / f"{out.name}.parquet",
+                                       with_metadata(trials_table(records, s.status), TRIAL_UNITS, prov))))
+        files.append(str(write_parquet(root / "contacts" / f"{out.name}.parquet",
+                                       with_metadata(contacts_table(records), CONTACT_UNITS, prov))))
     return SessionExport(info, records, files, time.perf_counter() - t0)
 
 

@@ -190,6 +190,34 @@ def _session_adaptation(entry, model):
     return SessionAdaptation.from_metadata(entry, model)
 
 
+WHATIF_COLUMNS = ["threshold", "trials", "recorded_thresholds", "recorded_accuracy", "recorded_forced",
+                  "replayed_accuracy", "ci_low", "ci_high", "replayed_forced", "difference"]
+
+
+def whatif_rows(records: list[dict]) -> list[dict]:
+    """Per replayed threshold: the replayed accuracy (Wilson CI) beside the recorded accuracy of the
+    same instructed trials, and the difference (a fraction; shown in percentage points)."""
+    from .reports.stats import wilson_interval
+
+    rows = []
+    for th in sorted({float(r["threshold"]) for r in records}):
+        sel = [r for r in records if float(r["threshold"]) == th and r.get("instructed") is not None]
+        n = len(sel)
+        replayed = sum(1 for r in sel if not r["forced"] and r["decided"] == r["instructed"])
+        recorded = sum(1 for r in sel if not r["recorded_forced"] and r["recorded_decided"] == r["instructed"])
+        lo, hi = wilson_interval(replayed, n)
+        rec_acc = recorded / n if n else None
+        rep_acc = replayed / n if n else None
+        rows.append({"threshold": th, "trials": n,
+                     "recorded_thresholds": ", ".join(f"{t:g}" for t in sorted({float(r["recorded_threshold"])
+                                                                                 for r in sel})),
+                     "recorded_accuracy": rec_acc, "recorded_forced": sum(bool(r["recorded_forced"]) for r in sel),
+                     "replayed_accuracy": rep_acc, "ci_low": lo if n else None, "ci_high": hi if n else None,
+                     "replayed_forced": sum(bool(r["forced"]) for r in sel),
+                     "difference": None if not n else rep_acc - rec_acc})
+    return rows
+
+
 def default_out(session_dir: Path) -> Path:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     base = session_dir.with_name(f"{session_dir.name}-replay-{stamp}")
@@ -280,7 +308,13 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
             "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
             "replay": True}
     summary = summarise(records)
-    files = write_outputs(out_dir, f"Replay of session {s.session_id}", summary, records, [info], formats, model)
+    manifest["accuracy"] = whatif_rows(records)
+    note = ("recorded: the same trials as the session recorded them (each at its own recorded threshold); "
+            "replayed: perception run again over their raw frames at this threshold; forced trials count as "
+            "incorrect in both; the difference is in percentage points")
+    files = write_outputs(out_dir, f"Replay of session {s.session_id}", summary, records, [info], formats, model,
+                          first=[("What-if vs recorded", "Accuracy per threshold: replayed beside recorded",
+                                  manifest["accuracy"], WHATIF_COLUMNS, note)])
     comparison = [{k: r[k] for k in ("trial", "threshold", "instructed", "recorded_threshold", "recorded_decided",
                                      "recorded_forced", "recorded_contacts_used", "decided", "forced", "ended_by",
                                      "contacts_used", "contacts_available", "confidence")}

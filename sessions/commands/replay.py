@@ -19,6 +19,21 @@ def add_arguments(parser) -> None:
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
 
 
+def format_whatif(rows: list[dict]) -> str:
+    """The what-if accuracy per threshold beside the recorded one, as a text table."""
+    def pct(x):
+        return "-" if x is None else f"{100 * x:.1f} %"
+
+    lines = [f"{'threshold':>9}  {'trials':>6}  {'recorded (at)':>20}  {'replayed [95 % CI]':>26}  {'change':>9}"]
+    for r in rows:
+        rec = f"{pct(r['recorded_accuracy'])} ({r['recorded_thresholds']})"
+        ci = "" if r["ci_low"] is None else f" [{100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f}]"
+        change = "-" if r["difference"] is None else f"{100 * r['difference']:+.1f} pp"
+        lines.append(f"{r['threshold']:>9g}  {r['trials']:>6}  {rec:>20}  {pct(r['replayed_accuracy']) + ci:>26}  "
+                     f"{change:>9}")
+    return "\n".join(lines)
+
+
 def run(args) -> int:
     from perception.errors import ConfigError
     from sessions.analysis.export import parse_formats
@@ -38,5 +53,6 @@ def run(args) -> int:
           f"{m['frames']} frames")
     if same["trials"]:
         print(f"at the recorded threshold: {same['same_outcome']} of {same['trials']} trials end as recorded")
+    print(format_whatif(m["accuracy"]))
     print(f"results: {m['out']}")
     return 0

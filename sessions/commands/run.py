@@ -66,6 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
                         "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
+    o.add_argument("--foxglove", nargs="?", const=8765, default=None, type=int, metavar="PORT",
+                   help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
+                        "topics as session.mcap; default port 8765)")
     o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
 
 
@@ -205,7 +208,8 @@ def run(args) -> int:
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
-                                    mapping=args.mapping, face_sink=face_sink, adaptation=adaptation)
+                                    mapping=args.mapping, face_sink=face_sink, adaptation=adaptation,
+                                    foxglove=args.foxglove)
     except BaseException:
         source.close()
         raise

@@ -47,6 +47,8 @@ def confusion_png(counts: np.ndarray, percent: np.ndarray, threshold: float, tit
     ax.set_ylabel("instructed")
     for i in range(pct.shape[0]):
         for j in range(pct.shape[1]):
+            if counts[i, j] == 0:  # empty cells stay empty, so the mistakes stand out
+                continue
             ax.text(j, i, f"{pct[i, j]:.0f}%\n({counts[i, j]})", ha="center", va="center", fontsize=7,
                     color="white" if pct[i, j] > 60 else "black")
     ax.set_title(title or f"Confusion at threshold {threshold:g}", fontsize=9)
@@ -110,7 +112,7 @@ def decision_time_png(thresholds: np.ndarray, instructed: np.ndarray, forced: np
     ax_c.set_ylabel("trials")
     ax_s.set_ylabel("seconds to decision")
     ax_c.set_title("Decision time (contacts)", fontsize=9)
-    ax_s.set_title("Decision time (s) per class and threshold (bar: median)", fontsize=9)
+    ax_s.set_title("Seconds to decision (bar: median)", fontsize=9)
     return _png(fig)
 
 

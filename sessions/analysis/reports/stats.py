@@ -143,24 +143,25 @@ def confusion_matrix(tr: TrialArrays, threshold: float) -> np.ndarray:
     return counts
 
 
-def confusion_percent(counts: np.ndarray) -> np.ndarray:
-    """Row-normalised percentages of a confusion matrix (NaN for a class never instructed)."""
+def confusion_fraction(counts: np.ndarray) -> np.ndarray:
+    """Row-normalised fractions (0..1, like every accuracy here) of a confusion matrix (NaN for a
+    class never instructed)."""
     totals = counts.sum(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(totals > 0, 100.0 * counts / totals, np.nan)
+        return np.where(totals > 0, counts / totals, np.nan)
 
 
 def confusion_rows(tr: TrialArrays) -> list[dict]:
-    """Long-format confusion: threshold, instructed, decided, count, percent (of the instructed row)."""
+    """Long-format confusion: threshold, instructed, decided, count, fraction (0..1 of the instructed row)."""
     cols = list(TOUCH_CLASSES) + [UNDECIDED]
     rows = []
     for th in tr.thresholds():
         counts = confusion_matrix(tr, th)
-        pct = confusion_percent(counts)
+        frac = confusion_fraction(counts)
         for i, ins in enumerate(TOUCH_CLASSES):
             for j, dec in enumerate(cols):
                 rows.append({"threshold": th, "instructed": ins, "decided": dec,
-                             "count": int(counts[i, j]), "percent": _nan_to_none(pct[i, j])})
+                             "count": int(counts[i, j]), "fraction": _nan_to_none(frac[i, j])})
     return rows
 
 
@@ -242,7 +243,9 @@ def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
 
     Returns a dict with ``counts`` (trials, instructed, forced, uninstructed, unknown labels),
     ``accuracy``, ``per_class``, ``confusion`` (long rows), ``confusion_matrices`` (threshold ->
-    counts and percent, K x (K+1), rows instructed), ``decision_time`` and ``participants``.
+    counts and row fractions, K x (K+1), rows instructed), ``decision_time`` and ``participants``.
+    Every proportion is a fraction 0..1; ``difference_vs_paper`` is ours minus the paper's, a
+    fraction too (shown in percentage points, ``pp``).
     """
     tr = TrialArrays.from_records(records)
     matrices = {}
@@ -251,7 +254,7 @@ def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
         matrices[f"{th:g}"] = {"threshold": th, "rows": list(TOUCH_CLASSES),
                                "columns": list(TOUCH_CLASSES) + [UNDECIDED],
                                "counts": counts.tolist(),
-                               "percent": [[_nan_to_none(v) for v in r] for r in confusion_percent(counts)]}
+                               "fraction": [[_nan_to_none(v) for v in r] for r in confusion_fraction(counts)]}
     return {
         "counts": {
             "trials": len(tr),

@@ -36,14 +36,45 @@ def trials_table(records: Iterable[dict], status: str | None = None):
         ("instructed", pa.string()), ("decided", pa.string()), ("emotion", pa.string()),
         ("correct", pa.bool_()), ("forced", pa.bool_()), ("confidence", pa.float64()),
         ("contacts_used", pa.int32()), ("seconds", pa.float64()), ("t_start", pa.float64()),
-        ("t", pa.float64()), ("seq_start", pa.int64()), ("seq_end", pa.int64()), ("t_wall", pa.float64()),
+        ("t", pa.float64()), ("seq_start", pa.int64()), ("seq_end", pa.int64()),
+        ("t_wall", pa.timestamp("us", tz="UTC")),
     ])
+    # the journal's t_wall is seconds since the Unix epoch: a timestamp column, not a float
+    cols["t_wall"] = [None if v is None else int(round(float(v) * 1e6)) for v in cols["t_wall"]]
     post = {f"p_final_{c}": [(r.get("posteriors") or [[None] * len(TOUCH_CLASSES)])[-1][k] for r in rows]
             for k, c in enumerate(TOUCH_CLASSES)}
     table = pa.table(cols, schema=schema)
     for name, values in post.items():
         table = table.append_column(pa.field(name, pa.float64()), pa.array(values, pa.float64()))
     return table
+
+
+#: Units and meaning of the Parquet columns (stored in the files' schema metadata, ``units``).
+TRIAL_UNITS = {
+    "threshold": "belief threshold (posterior probability, 0..1)", "confidence": "posterior of the decided class (0..1)",
+    "contacts_used": "contacts", "seconds": "s of source time (t - t_start)", "t_start": "s, source clock",
+    "t": "s, source clock (the trial end)", "t_wall": "UTC wall clock of the journal line",
+    "seq_start": "skin frame sequence number", "seq_end": "skin frame sequence number",
+    "correct": "decided == instructed and not forced (null: no instructed touch)",
+    **{f"p_final_{c}": "final posterior (0..1)" for c in TOUCH_CLASSES},
+}
+CONTACT_UNITS = {
+    "pressure": "normalised (0..1 of the 255 full scale of a *_comp taxel)", "duration": "s", "peak": "0..1",
+    "area": "taxels", "contact_t_start": "s, source clock", "contact_t_end": "s, source clock",
+    "step": "contact number within the trial (1 = first)", **{f"p_{c}": "posterior after the contact (0..1)"
+                                                                for c in TOUCH_CLASSES},
+}
+
+
+def with_metadata(table, units: dict[str, str], provenance: dict[str, Any] | None):
+    """``table`` with its schema metadata: ``units`` (JSON, column -> unit) and ``provenance`` (JSON)."""
+    import json
+
+    meta = dict(table.schema.metadata or {})
+    meta[b"units"] = json.dumps({k: v for k, v in units.items() if k in table.column_names}).encode()
+    if provenance is not None:
+        meta[b"provenance"] = json.dumps(provenance, default=str).encode()
+    return table.replace_schema_metadata(meta)
 
 
 CONTACT_FIELDS = ("index", "part", "pressure", "duration", "peak", "area", "t_start", "t_end", "truncated")
@@ -78,8 +109,36 @@ def contacts_table(records: Iterable[dict]):
     return pa.table({k: pa.array(v, types[k]) for k, v in out.items()})
 
 
+#: Columns holding a fraction 0..1, shown as a percentage.
+FRACTION_COLUMNS = {"accuracy", "ci_low", "ci_high", "accuracy_decided", "paper_accuracy", "precision", "recall",
+                    "fraction", "replayed_accuracy", "recorded_accuracy", "accuracy_recorded", "accuracy_replayed"}
+#: Columns holding a difference of two fractions, shown in percentage points.
+POINTS_COLUMNS = {"difference_vs_paper", "difference", "change"}
+
+#: Human headers of the report tables (the CSV / JSON / Parquet keep the plain column names).
+HEADERS: dict[str, str] = {
+    "session_id": "session", "participant": "participant (pseudonym)", "status": "status",
+    "trials_in_journal": "trials recorded", "threshold": "threshold", "trials": "trials", "correct": "correct",
+    "accuracy": "accuracy", "ci_low": "95 % CI low", "ci_high": "95 % CI high", "decided": "decided",
+    "forced": "forced", "accuracy_decided": "accuracy of decided", "paper_accuracy": "paper (real iCub)",
+    "difference_vs_paper": "ours − paper (pp)", "class": "class", "precision": "precision", "recall": "recall",
+    "contacts_mean": "contacts mean", "contacts_median": "contacts median", "contacts_max": "contacts max",
+    "seconds_mean": "seconds mean", "seconds_sd": "seconds sd", "seconds_median": "seconds median",
+    "seconds_max": "seconds max", "instructed": "instructed", "emotion": "emotion shown",
+    "confidence": "confidence", "contacts_used": "contacts", "seconds": "seconds", "trial": "trial",
+    "outcome": "outcome", "causes": "likely causes (audit)", "sessions": "sessions", "segment": "segment",
+    "recorded_accuracy": "recorded accuracy", "replayed_accuracy": "replayed accuracy",
+    "tp": "true positives", "fp": "false positives", "fn": "false negatives", "support": "instructed",
+}
+
+
+def header(column: str) -> str:
+    return HEADERS.get(column, column.replace("_", " "))
+
+
 def fmt(value: Any, column: str = "") -> str:
-    """A cell for a text table: proportions as %, floats to 3 significant decimals, None as ``-``."""
+    """A cell for a text table: fractions as %, differences of fractions in percentage points
+    (``pp``), floats to 3 decimals, None as ``-``."""
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -87,11 +146,10 @@ def fmt(value: Any, column: str = "") -> str:
     if isinstance(value, float):
         if value != value:
             return "-"
-        if column in ("accuracy", "ci_low", "ci_high", "accuracy_decided", "paper_accuracy", "precision",
-                      "recall", "difference_vs_paper"):
+        if column in FRACTION_COLUMNS:
             return f"{100 * value:.1f} %"
-        if column == "percent":
-            return f"{value:.1f} %"
+        if column in POINTS_COLUMNS:
+            return f"{100 * value:+.1f} pp"
         if column == "threshold":
             return f"{value:g}"
         return f"{value:.3f}"

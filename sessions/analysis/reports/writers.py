@@ -16,7 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .tables import columns_of, fmt
+from .tables import columns_of, fmt, header
+
+#: Row key naming the row's highlight (``misclassified`` / ``forced``); never shown as a column.
+ROW_CLASS = "_class"
+#: Columns whose text wraps (long prose) instead of widening the table.
+WRAP_COLUMNS = {"causes", "value", "notes", "source", "sensation settings"}
 
 
 @dataclass
@@ -25,6 +30,8 @@ class Table:
     rows: list[dict]
     columns: list[str] | None = None
     note: str = ""
+    #: headers as the column names (True) instead of the human ones of ``tables.HEADERS``
+    raw_headers: bool = False
 
 
 @dataclass
@@ -50,8 +57,9 @@ class Report:
     def warn(self, text: str) -> None:
         self.blocks.append(("warn", text))
 
-    def table(self, title: str, rows: list[dict], columns: list[str] | None = None, note: str = "") -> None:
-        self.blocks.append(Table(title, rows, columns, note))
+    def table(self, title: str, rows: list[dict], columns: list[str] | None = None, note: str = "",
+              raw_headers: bool = False) -> None:
+        self.blocks.append(Table(title, rows, columns, note, raw_headers))
 
     def image(self, title: str, png: bytes, name: str) -> None:
         self.blocks.append(Image(title, png, name))
@@ -124,6 +132,15 @@ def _md_escape(s: str) -> str:
     return s.replace("|", "\\|")
 
 
+def _columns(b: Table) -> list[str]:
+    cols = columns_of(b.rows, b.columns) if b.columns is None else list(b.columns)
+    return [c for c in cols if c != ROW_CLASS]
+
+
+def _header(b: Table, column: str) -> str:
+    return column if b.raw_headers else header(column)
+
+
 def to_markdown(report: Report, image_dir: str = "plots") -> str:
     out = [f"# {report.title}", ""]
     for b in report.blocks:
@@ -134,8 +151,8 @@ def to_markdown(report: Report, image_dir: str = "plots") -> str:
             if not b.rows:
                 out += ["(none)", ""]
                 continue
-            cols = columns_of(b.rows, b.columns) if b.columns is None else list(b.columns)
-            out.append("| " + " | ".join(cols) + " |")
+            cols = _columns(b)
+            out.append("| " + " | ".join(_md_escape(_header(b, c)) for c in cols) + " |")
             out.append("|" + "|".join("---" for _ in cols) + "|")
             for r in b.rows:
                 out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c)) for c in cols) + " |")
@@ -162,10 +179,16 @@ def write_markdown(path: str | Path, report: Report, image_dir: str = "plots") -
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;max-width:1100px;color:#222}
-table{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}
-th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}th{background:#f0f0f0}
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;max-width:1180px;
+padding:0 1em;color:#222}
+.scroll{overflow-x:auto;max-width:100%;margin:0.5em 0 1.5em}
+table{border-collapse:collapse;font-size:0.85em}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right}th{background:#f0f0f0;vertical-align:bottom}
+td{white-space:nowrap}td.wrap{white-space:normal;text-align:left;min-width:16em;max-width:36em}
 td:first-child,th:first-child{text-align:left}
+tr.misclassified td{background:#fde0dc}tr.forced td{background:#fff0c2}
+.legend span{display:inline-block;padding:1px 8px;margin-right:0.8em;border:1px solid #ccc}
+.provenance td,.provenance th{white-space:normal;text-align:left;overflow-wrap:anywhere}
 .warn{background:#fff3cd;border:1px solid #e0b000;padding:0.6em 1em;border-radius:4px}
 figure{display:inline-block;margin:0.5em 1em 1em 0}figcaption{font-size:0.85em;color:#555}
 img{max-width:100%}
@@ -187,11 +210,16 @@ def to_html(report: Report) -> str:
             if not b.rows:
                 out.append("<p>(none)</p>")
                 continue
-            cols = columns_of(b.rows, b.columns) if b.columns is None else list(b.columns)
-            out.append("<table><thead><tr>" + "".join(f"<th>{e(c)}</th>" for c in cols) + "</tr></thead><tbody>")
+            cols = _columns(b)
+            kind = ' class="provenance"' if b.title.lower().startswith("provenance") else ""
+            out.append(f'<div class="scroll"><table{kind}><thead><tr>' +
+                       "".join(f"<th>{e(_header(b, c))}</th>" for c in cols) + "</tr></thead><tbody>")
             for r in b.rows:
-                out.append("<tr>" + "".join(f"<td>{e(fmt(r.get(c), c))}</td>" for c in cols) + "</tr>")
-            out.append("</tbody></table>")
+                cls = f' class="{e(str(r[ROW_CLASS]))}"' if r.get(ROW_CLASS) else ""
+                cells = [('<td class="wrap">' if c in WRAP_COLUMNS else "<td>") + e(fmt(r.get(c), c)) + "</td>"
+                         for c in cols]
+                out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
+            out.append("</tbody></table></div>")
         elif isinstance(b, Image):
             data = base64.b64encode(b.png).decode("ascii")
             out.append(f'<figure><img alt="{e(b.title)}" src="data:image/png;base64,{data}">'

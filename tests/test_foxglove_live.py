@@ -1,0 +1,114 @@
+"""`run --foxglove PORT`: the session served live on 127.0.0.1 by the foxglove-sdk WebSocket server,
+read by a real WebSocket client speaking the Foxglove WebSocket protocol."""
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+
+websockets = pytest.importorskip("websockets")
+
+from recorder import schemas as S  # noqa: E402
+
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, dict[str, list], str]:
+    """Connect (retrying until the server is up), subscribe to ``want``, collect messages until
+    every wanted topic has delivered at least one; returns (advertised channels, payloads, subprotocol)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.05)
+    channels: dict[int, dict] = {}
+    subs: dict[int, str] = {}
+    got: dict[str, list] = {t: [] for t in want}
+    async with ws:
+        while time.monotonic() < deadline and not all(got.values()):
+            try:
+                msg = await asyncio.wait_for(ws.recv(), timeout=1.0)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(msg, str):
+                m = json.loads(msg)
+                if m.get("op") == "advertise":
+                    new = []
+                    for ch in m["channels"]:
+                        channels[ch["id"]] = ch
+                        if ch["topic"] in want:
+                            sid = len(subs) + 1
+                            subs[sid] = ch["topic"]
+                            new.append({"id": sid, "channelId": ch["id"]})
+                    if new:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+            elif msg[0] == 0x01:  # message data: opcode, subscription id u32, log time u64, payload
+                sid, log_time = struct.unpack_from("<IQ", msg, 1)
+                got[subs[sid]].append((log_time, bytes(msg[13:])))
+        proto = ws.subprotocol
+    return {c["topic"]: c for c in channels.values()}, got, proto
+
+
+def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_client(tmp_path):
+    port = _free_port()
+    cmd = [sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet", "--seed", "4", "--realtime",
+           "--trials-per-touch", "1", "--touches", "hard,caress", "--threshold", "0.3", "--parts", "left_forearm",
+           "--foxglove", str(port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        want = {"/skin/left_forearm/raw", S.TOPIC_HEATMAP, S.TOPIC_DECISION, S.TOPIC_PLOT_DECISION}
+        channels, got, proto = asyncio.run(_client(port, want, timeout_s=90.0))
+    finally:
+        out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    assert f"ws://127.0.0.1:{port}" in err
+    assert proto in SUBPROTOCOLS
+    # the same topics and schemas as the MCAP
+    assert channels["/skin/left_forearm/raw"]["schemaName"] == S.SKIN_FRAMES_SCHEMA_NAME
+    assert channels[S.TOPIC_HEATMAP]["schemaName"] == "foxglove.RawImage"
+    assert channels[S.TOPIC_DECISION]["encoding"] == "json"
+    for topic, messages in got.items():
+        assert messages, f"no message on {topic}"
+    part, seq, t, t_rec, values, flag = S.decode_frames(got["/skin/left_forearm/raw"][0][1])
+    assert part == "left_forearm" and values.shape[1] == 384 and len(seq) >= 1
+    decision = json.loads(got[S.TOPIC_DECISION][0][1])
+    assert decision["trial"] == 1 and decision["instructed"] in ("hard", "caress")
+    # what was served is what was recorded: the first decision is the MCAP's first, at the same log time
+    from mcap.reader import make_reader
+
+    session = next(tmp_path.iterdir())
+    with open(session / "session.mcap", "rb") as f:
+        _, _, recorded = next(make_reader(f).iter_messages(topics=[S.TOPIC_DECISION]))
+    assert recorded.data == got[S.TOPIC_DECISION][0][1] and recorded.log_time == got[S.TOPIC_DECISION][0][0]
+    # and the server is gone with the session
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+
+
+def test_a_port_in_use_is_a_one_line_error_before_the_session_starts(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet",
+                            "--trials-per-touch", "1", "--touches", "hard", "--threshold", "0.3",
+                            "--foxglove", str(port)], capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0
+    assert "cannot serve Foxglove on 127.0.0.1" in r.stderr and "Traceback" not in r.stderr
