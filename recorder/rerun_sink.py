@@ -274,15 +274,14 @@ class RerunSink:
         centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
         return strips, centre
 
-    def model_update(self, e: ModelUpdate, times: Times) -> None:
+    def model_update(self, e: ModelUpdate, times: Times, text: str, level: str) -> None:
         """The adapted class Gaussians after a trial: ellipses under ``/perception/feature_space/adapted``
         on the trial timeline (the trained ones stay drawn, static, beside them), plus the figures."""
         feats = tuple(e.features)
         pi = feats.index("pressure") if "pressure" in feats else None
         di = feats.index("duration") if "duration" in feats else None
         entries: list[tuple[str, list[Any]]] = [("/perception/model_update", R.text_log(
-            f"trial {e.trial}: model v{e.version} learnt {e.contacts_learnt} contact(s) as {e.label} ({e.mode})",
-            rr.TextLogLevel.INFO) + R.any_values(version=int(e.version), label=e.label, mode=e.mode,
+            text, _LEVELS[level]) + R.any_values(version=int(e.version), label=e.label, mode=e.mode,
                                                  contacts_learnt=int(e.contacts_learnt),
                                                  n_adapted=[int(v) for v in e.n_adapted]))]
         if pi is not None or di is not None:

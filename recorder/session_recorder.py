@@ -426,9 +426,9 @@ class SessionRecorder:
     def _on_model_update(self, e: ModelUpdate) -> None:
         t = self._clock(e.t)
         self.mcap.event(e, t, self._wall(t))
-        self.mcap.log(f"trial {e.trial}: participant model v{e.version} learnt {e.contacts_learnt} contact(s) "
-                      f"as {e.label} ({e.mode})", "info", "adaptation", t, self._wall(t))
-        self.rerun.model_update(e, self._times(t))
+        text, level = texts.model_update(e)
+        self.mcap.log(text, level, "adaptation", t, self._wall(t))
+        self.rerun.model_update(e, self._times(t), text, level)
 
     def _on_session_start(self, e: SessionStart) -> None:
         t = self._clock(self._last_t)

@@ -5,7 +5,8 @@ Each function returns ``(text, level)`` with level one of ``debug | info | warni
 """
 from __future__ import annotations
 
-from perception.events import BadFrame, Decision, OperatorNote, SessionEnd, StreamGap, TrialEnd, TrialStart
+from perception.events import (BadFrame, Decision, ModelUpdate, OperatorNote, SessionEnd, StreamGap, TrialEnd,
+                               TrialStart)
 
 
 def _verdict(correct: bool | None) -> str:
@@ -61,3 +62,8 @@ def rejected_frame(e: BadFrame) -> tuple[str, str]:
 
 def flagged_frame(part: str, seq: int, reason: str) -> tuple[str, str]:
     return f"bad frame {part} seq {seq}: {reason}", "warning"
+
+
+def model_update(e: ModelUpdate) -> tuple[str, str]:
+    return (f"trial {e.trial}: participant model v{e.version} learnt {e.contacts_learnt} contact(s) "
+            f"as {e.label} ({e.mode})"), "info"
