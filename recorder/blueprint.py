@@ -26,7 +26,7 @@ def posterior_now_bounds() -> rrb.VisualBounds2D:
     return rrb.VisualBounds2D(x_range=[-0.6, k + 0.9], y_range=[-1.06, 0.16])
 
 
-def _history_ranges() -> list[rrb.VisibleTimeRange]:
+def history_ranges() -> list[rrb.VisibleTimeRange]:
     """Everything up to the time cursor, on every timeline (contacts accumulate in the feature space)."""
     return [rrb.VisibleTimeRange(tl, start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.cursor_relative()) for tl in _TIMELINES]
@@ -52,7 +52,7 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
                                         y_range=[-1.1 * dmax, 0.16 * dmax])
     middle = rrb.Vertical(
         rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
-                          time_ranges=_history_ranges(), visual_bounds=feature_bounds),
+                          time_ranges=history_ranges(), visual_bounds=feature_bounds),
         # no legend over the curves: the colours are the labelled bars' of "Posterior now" below
         rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
                            origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),

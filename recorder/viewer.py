@@ -4,6 +4,8 @@ from __future__ import annotations
 import os
 import shutil
 import socket
+import subprocess
+import threading
 from pathlib import Path
 
 from perception.errors import TouchEmotionError
@@ -35,3 +37,22 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def feed(proc: subprocess.Popen, files: list[Path]) -> None:
+    """Write the recordings into the viewer's stdin (``rerun -``) one after the other, then close it."""
+    try:
+        for f in files:
+            with open(f, "rb") as fh:
+                shutil.copyfileobj(fh, proc.stdin, 1 << 20)
+    except BrokenPipeError:
+        pass  # the viewer went away; its exit status tells why
+    finally:
+        try:
+            proc.stdin.close()
+        except BrokenPipeError:
+            pass
+
+
+def feed_in_background(proc: subprocess.Popen, files: list[Path]) -> None:
+    threading.Thread(target=feed, args=(proc, files), daemon=True).start()

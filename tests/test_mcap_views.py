@@ -144,3 +144,16 @@ def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(sess
     dec = values[S.TOPIC_PLOT_DECISION]
     assert len(dec) == trials and all(isinstance(d["confidence"], float) for d in dec)
     assert len(values[S.TOPIC_PLOT_TRIAL]) == 2 * trials
+
+
+def test_the_shipped_foxglove_layout_is_current_and_names_only_recorded_topics(session):
+    from recorder import foxglove_layout
+
+    shipped = json.loads((Path(__file__).parents[1] / "docs" / "foxglove" / "touch_emotion_layout.json").read_text())
+    assert shipped == foxglove_layout.layout()  # regenerate: python -m recorder.foxglove_layout FILE
+    with open(session / "session.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    recorded = {c.topic for c in summary.channels.values()}
+    assert foxglove_layout.topics(shipped) <= recorded, foxglove_layout.topics(shipped) - recorded
+    panels = {k.split("!")[0] for k in shipped["configById"]}
+    assert {"Image", "Plot", "RosOut"} <= panels

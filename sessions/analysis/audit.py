@@ -361,11 +361,12 @@ def audit_blueprint(first: AuditedTrial | None, model=None):
         row_shares=[2.2, 1, 2.2],
     )
     from recorder import style
-    from recorder.blueprint import posterior_now_bounds
+    from recorder.blueprint import history_ranges, posterior_now_bounds
 
     pmax, dmax, scale = style.feature_extent(model)  # the session blueprint's framing of the feature space
     middle = rrb.Vertical(
         rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
+                          time_ranges=history_ranges(),  # every contact up to the cursor, as in the session view
                           visual_bounds=rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
                                                            y_range=[-1.1 * dmax, 0.16 * dmax])),
         rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",

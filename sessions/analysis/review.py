@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import socket
 import subprocess
 import sys
@@ -32,11 +31,10 @@ from urllib.parse import quote
 
 from perception.errors import TouchEmotionError
 
-from recorder.viewer import ViewerError, free_port, rerun_binary
+from recorder.screenshot import MESA_HINT
+from recorder.viewer import ViewerError, feed, feed_in_background, free_port, rerun_binary
 
 from .reports.source import check_session_dir
-
-MESA_HINT = "apt-get install -y mesa-vulkan-drivers"
 
 
 def _resume_number(p: Path) -> int:
@@ -77,27 +75,6 @@ def _holds_session_data(audit_rrd: Path) -> bool:
         return False
 
 
-def _feed(proc: subprocess.Popen, files: list[Path]) -> None:
-    """Write the recordings into the viewer's stdin one after the other, then close it."""
-    try:
-        for f in files:
-            with open(f, "rb") as fh:
-                shutil.copyfileobj(fh, proc.stdin, 1 << 20)
-    except BrokenPipeError:
-        pass  # the viewer went away; its exit status tells why
-    finally:
-        try:
-            proc.stdin.close()
-        except BrokenPipeError:
-            pass
-
-
-def _feed_in_background(proc: subprocess.Popen, files: list[Path]) -> None:
-    import threading
-
-    threading.Thread(target=_feed, args=(proc, files), daemon=True).start()
-
-
 def has_display() -> bool:
     if sys.platform in ("darwin", "win32"):
         return True
@@ -124,14 +101,16 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
     cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--port", str(port), "--new"]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
-    _feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
+    feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
     try:
         proc.wait(timeout=wait_s)
     except subprocess.TimeoutExpired:
         proc.stderr.close()
         if at is not None:
+            from recorder.screenshot import drive
+
             try:
-                _drive(port, at, 60.0, files)
+                drive(port, at, 60.0, files)
             except Exception:  # the window is up; only the cursor could not be placed
                 print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
                       file=sys.stderr)
@@ -164,7 +143,7 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
            "--web-viewer-port", str(web_port)]
     # same process group as us: Ctrl-C or a signal to our group stops the server too
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    _feed_in_background(proc, files)
+    feed_in_background(proc, files)
     # Readiness is both ports accepting connections, not a log line: the log level is the user's
     # (RUST_LOG) and a blocking readline would outlive the deadline on a silent server.
     import threading
@@ -252,142 +231,16 @@ def with_time_fragment(grpc_url: str, seconds: float | None) -> str:
     return grpc_url if seconds is None else f"{grpc_url}#when=session_time@{seconds:.3f}s"
 
 
-def _drive(port: int, seconds: float | None, timeout_s: float, files: list[Path]):
-    """Connect to a viewer's gRPC control port, wait until the recording has loaded, and put the
-    time cursor (paused) at ``seconds``; returns the client."""
-    from rerun.experimental import ViewerClient
-
-    deadline = time.monotonic() + timeout_s
-    client = None
-    while True:
-        try:
-            client = client or ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-            state = client.get_state()
-            timelines = {t.name for r in state.recordings if r.store_id == state.active_recording
-                         for t in (r.timelines or [])}
-            if state.active_recording and not state.loading and state.views and "session_time" in timelines:
-                break
-        except Exception:
-            client = None
-        if time.monotonic() > deadline:
-            raise ViewerError(f"the viewer did not load the recording within {timeout_s:.0f} s; try "
-                              f"`cat {' '.join(map(str, files))} | rerun -`")
-        time.sleep(0.3)
-    while True:  # the data can still be arriving over stdin: retry until the cursor is set
-        try:
-            if seconds is None:
-                client.set_time("session_time", play_state="following")
-            else:
-                client.set_time("session_time", duration=float(seconds), play_state="paused")
-            return client
-        except Exception:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.3)
-
-
-def _cursor_seconds(client) -> float | None:
-    """Where the viewer's time cursor is on ``session_time``, s (None if it cannot say)."""
-    try:
-        state = client.get_state()
-        for r in state.recordings:
-            if r.store_id == state.active_recording and r.current_timeline == "session_time":
-                return r.current_time / 1e9
-    except Exception:
-        pass
-    return None
-
-
-#: The viewer shows a notification for each warning it logs (e.g. "Software rasterizer detected")
-#: for a few seconds over the top-right view; a screenshot waits this long after the last one.
-NOTIFICATION_S = 7.0
-
-
-def _wait_notifications_gone(client, started: float, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    last = started
-    seen = 0
-    while time.monotonic() < deadline:
-        try:
-            logs = client.get_logs(after_sequence=seen or None)
-        except Exception:
-            logs = []
-        for entry in logs:
-            seen = max(seen, int(entry.sequence))
-            if str(entry.level).upper() in ("WARN", "WARNING", "ERROR"):
-                last = time.monotonic()
-        if time.monotonic() - last >= NOTIFICATION_S:
-            return
-        time.sleep(0.5)
-
-
 def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900", audit: bool = False,
                at: float | None = None, timeout_s: float = 180.0) -> Path:
     """Render the session's recordings with the stored blueprint headless into a PNG of ``size``
-    pixels, with the time cursor at session time ``at`` s (None: the end of the data).
+    pixels, with the time cursor at session time ``at`` s (None: the end of the data); prints
+    where the viewer's cursor ended up. See ``recorder.screenshot.headless_screenshot``."""
+    from recorder.screenshot import headless_screenshot
 
-    The headless viewer gets the recordings on its stdin and is driven over its gRPC control port
-    (``rerun.experimental.ViewerClient``): wait for the recording to load, put the cursor, wait
-    for the viewer's notifications to disappear, shoot. ``--screenshot-to`` cannot do either: it
-    shoots at once, over the notifications, at the display's scale factor (3200x1800 for 1600x900).
-    """
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
-    m = re.fullmatch(r"(\d{2,5})x(\d{2,5})", size)
-    if not m:
-        raise ViewerError(f"--size must look like 1600x900, not {size!r}")
-    width, height = int(m.group(1)), int(m.group(2))
-    out = Path(out).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        out.unlink()
-    port = free_port()
-    cmd = [rerun_binary(), "-", "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1",
-           "--hide-welcome-screen"]
-    started = time.monotonic()
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)
-    chunks: list[bytes] = []
-    import threading
-
-    threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True).start()
-    _feed_in_background(proc, files)
-    try:
-        try:
-            client = _drive(port, at, timeout_s, files)
-            _wait_notifications_gone(client, started, timeout_s=30.0)
-            client.save_screenshot(str(out))
-            shown = _cursor_seconds(client)
-            if shown is not None:
-                print(f"viewer cursor: session_time {shown:.3f} s", flush=True)
-        except ViewerError:
-            raise
-        except Exception as e:
-            text = _strip_ansi(b"".join(chunks).decode(errors="replace"))
-            if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
-                raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
-                                  f"then run again") from None
-            raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try "
-                              f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`") from None
-    finally:
-        try:
-            os.killpg(proc.pid, 9)
-        except ProcessLookupError:
-            pass
-        proc.wait()
-    if not out.is_file():
-        raise ViewerError(f"the headless viewer wrote no screenshot of {d}")
-    _fit(out, width, height)
+    out, shown = headless_screenshot(files, out, size, at, timeout_s)
+    if shown is not None:
+        print(f"viewer cursor: session_time {shown:.3f} s", flush=True)
     return out
-
-
-def _fit(png: Path, width: int, height: int) -> None:
-    """Make the PNG exactly ``width`` x ``height`` pixels (a viewer on a HiDPI scale factor renders
-    more pixels than logical points)."""
-    from PIL import Image
-
-    with Image.open(png) as im:
-        if im.size == (width, height):
-            return
-        fitted = im.convert("RGB").resize((width, height), Image.LANCZOS)
-    fitted.save(png)
