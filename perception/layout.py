@@ -131,6 +131,11 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     return layout
 
 
+def is_registered(part: str) -> bool:
+    """True for a non-iCub array registered with ``register_layout``."""
+    return part in _ARRAY_LAYOUTS
+
+
 def taxel_layout(part: str) -> TaxelLayout:
     """The layout of ``part``: an iCub part (cached; the arrays are read-only) or a registered array."""
     registered = _ARRAY_LAYOUTS.get(part)

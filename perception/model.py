@@ -61,6 +61,10 @@ class TouchModel:
         covariances_: shape ``(K, d, d)``, regularised per-class covariance.
         counts_: shape ``(K,)``, training contacts per class.
         training_hash: ``"sha256:<hex>"`` of the training data (see ``training_hash``).
+        sensation: the ``SensationParams`` the training contacts were segmented with (None: not
+            recorded, e.g. an older file; ``run`` then uses the iCub defaults).
+        provenance: optional dict saved with the model: the training sources (file name and
+            SHA-256), sensor / part / layout, per-class counts and feature ranges, date, version.
     """
 
     def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3,
@@ -76,6 +80,8 @@ class TouchModel:
         self.covariances_: np.ndarray | None = None
         self.counts_: np.ndarray | None = None
         self.training_hash: str | None = None
+        self.sensation = None
+        self.provenance: dict | None = None
         self._chol: np.ndarray | None = None
         self._logdet: np.ndarray | None = None
 
@@ -153,6 +159,7 @@ class TouchModel:
         sel = [self.features.index(f) for f in features]
         m = TouchModel(features, self.regularisation, self.classes)
         m._set(self.means_[:, sel], self.covariances_[:, sel][:, :, sel], self.counts_, self.training_hash)
+        m.sensation, m.provenance = self.sensation, self.provenance
         return m
 
     # --- persistence ------------------------------------------------------------------------------
@@ -170,6 +177,8 @@ class TouchModel:
                 c: {"mean": self.means_[k].tolist(), "covariance": self.covariances_[k].tolist(), "count": int(self.counts_[k])}
                 for k, c in enumerate(self.classes)
             },
+            **({"sensation": self.sensation.to_dict()} if self.sensation is not None else {}),
+            **({"provenance": self.provenance} if self.provenance is not None else {}),
         }
 
     def save(self, path) -> Path:
@@ -219,6 +228,15 @@ class TouchModel:
             model._set(means, covs, counts, thash)
         except ModelFileError as exc:
             raise bad(str(exc)) from None
+        if data.get("sensation") is not None:
+            from .sensation import SensationParams
+
+            try:
+                model.sensation = SensationParams.from_dict(data["sensation"], source=f"{source} sensation")
+            except ConfigError as exc:
+                raise bad(str(exc)) from None
+        prov = data.get("provenance")
+        model.provenance = prov if isinstance(prov, dict) else None
         return model
 
     @classmethod

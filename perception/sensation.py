@@ -42,19 +42,45 @@ long contacts too).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from .constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from .errors import BadInputError, ConfigError
 from .events import Contact, SkinFrame
-from .layout import taxel_layout
+from .layout import is_registered, taxel_layout
+
+
+#: Format name and version of a sensation settings file / dict (``SensationParams.to_dict``).
+SENSATION_FORMAT = "touch-emotion/sensation"
+SENSATION_VERSION = 1
+#: Spatial filters: none, or the median of each taxel and its layout neighbours (removes
+#: isolated single-taxel spikes of arrays that are not compensated like skinManager's ports).
+SPIKE_FILTERS: tuple[str, ...] = ("none", "median")
+
+
+def estimate_rate(t) -> float:
+    """Frame rate from timestamps ``t`` (s): 1 / median frame interval, to 6 significant digits
+    (so a regular stream gives its nominal rate exactly, e.g. 50.0 from ``arange(T) / 50``).
+
+    Raises ``BadInputError`` with fewer than two frames or no positive interval.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if len(t) < 2:
+        raise BadInputError("the frame rate cannot be taken from fewer than two timestamps; give the rate")
+    d = float(np.median(np.diff(t)))
+    if not (np.isfinite(d) and d > 0):
+        raise BadInputError(f"the frame rate cannot be taken from these timestamps (median interval {d} s)")
+    return float(f"{1.0 / d:.6g}")
 
 
 @dataclass(frozen=True)
 class SensationParams:
-    """Parameters of normalisation and segmentation (defaults suit the iCub ``*_comp`` ports).
+    """Sensation settings: filtering, normalisation and segmentation (one documented, versioned
+    object; ``to_dict`` / ``from_dict`` / ``load``; stored in model files and session.json).
+
+    Defaults suit the iCub ``*_comp`` ports.
 
     Attributes:
         onset: normalised activation above which a contact starts (0.05 = about 13 raw units
@@ -63,9 +89,21 @@ class SensationParams:
         deadband: raw units subtracted from every taxel before normalising (noise floor and
             residual drift of the compensated stream).
         min_frames: contacts shorter than this many frames are dropped (3 frames = 60 ms at 50 Hz).
-        max_frames: contacts are cut (``truncated=True``) at this many frames (500 = 10 s).
-        rate_hz: nominal frame rate, used for ``duration = t_end - t_start + 1/rate_hz``.
+        max_frames: contacts are cut (``truncated=True``) at this many frames (500 = 10 s at 50 Hz).
+        rate_hz: frame rate used for ``duration = t_end - t_start + 1/rate_hz``. None (default):
+            taken from the data, never assumed: ``segment`` uses the timestamps
+            (``estimate_rate``), ``Sensation`` the rate its caller gives (the source's), and only
+            for iCub parts with none given the ports' nominal ``SKIN_RATE_HZ``.
         full_scale: full scale of a ``*_comp`` value; frames outside ``[0, full_scale]`` are rejected.
+        spike_filter: ``"none"`` or ``"median"``: each taxel replaced by the median of itself and
+            its layout neighbours (``perception.layout``) before anything else, so an isolated
+            single-taxel spike (up to full scale) never starts or prolongs a contact. It also
+            removes touches of a single taxel: leave it off on arrays with a coarse layout.
+        baseline_tau_s: 0 (off) or the time constant (s) of a slow per-taxel baseline tracker:
+            ``b += (1 - exp(-dt / tau)) * (v - b)`` on taxels not above ``b + deadband + onset``
+            (a touch does not raise its own baseline), output ``max(0, v - b)``; for arrays whose
+            resting level drifts (not compensated like ``*_comp``). The baseline starts at the
+            first frame.
     """
 
     onset: float = 0.05
@@ -73,8 +111,10 @@ class SensationParams:
     deadband: float = 2.0
     min_frames: int = 3
     max_frames: int = 500
-    rate_hz: float = SKIN_RATE_HZ
+    rate_hz: float | None = None
     full_scale: float = COMP_FULL_SCALE
+    spike_filter: str = "none"
+    baseline_tau_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.offset < self.onset < 1.0):
@@ -83,8 +123,12 @@ class SensationParams:
             raise ConfigError(f"sensation deadband must be in [0, {self.full_scale}), got {self.deadband}")
         if not (1 <= self.min_frames <= self.max_frames):
             raise ConfigError(f"sensation needs 1 <= min_frames <= max_frames, got {self.min_frames}, {self.max_frames}")
-        if not self.rate_hz > 0:
+        if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ConfigError(f"sensation rate_hz must be > 0, got {self.rate_hz}")
+        if self.spike_filter not in SPIKE_FILTERS:
+            raise ConfigError(f"sensation spike_filter must be one of {', '.join(SPIKE_FILTERS)}, got {self.spike_filter!r}")
+        if not (math.isfinite(self.baseline_tau_s) and self.baseline_tau_s >= 0):
+            raise ConfigError(f"sensation baseline_tau_s must be >= 0 (0 = off), got {self.baseline_tau_s}")
 
     @property
     def scale(self) -> float:
@@ -99,6 +143,144 @@ class SensationParams:
     @property
     def offset_raw(self) -> float:
         return self.offset * self.scale
+
+    @property
+    def filtered(self) -> bool:
+        """True when a spike filter or the baseline tracker transforms the frames."""
+        return self.spike_filter != "none" or self.baseline_tau_s > 0
+
+    def with_rate(self, rate_hz: float | None) -> "SensationParams":
+        """These settings with ``rate_hz`` filled in (unchanged when already set or ``rate_hz`` None)."""
+        if self.rate_hz is not None or rate_hz is None:
+            return self
+        return replace(self, rate_hz=float(rate_hz))
+
+    def to_dict(self) -> dict:
+        """The settings as a versioned JSON-able dict (``from_dict`` reads it back)."""
+        return {"format": SENSATION_FORMAT, "version": SENSATION_VERSION,
+                **{f.name: getattr(self, f.name) for f in fields(self)}}
+
+    @classmethod
+    def from_dict(cls, data, source: str = "sensation settings") -> "SensationParams":
+        """Settings from ``to_dict`` output (or a plain dict of fields, e.g. an older session.json).
+
+        Raises ``ConfigError`` (one line) for an unknown key, a wrong version or a bad value.
+        """
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: sensation settings must be a JSON object")
+        data = dict(data)
+        fmt, version = data.pop("format", SENSATION_FORMAT), data.pop("version", SENSATION_VERSION)
+        if fmt != SENSATION_FORMAT:
+            raise ConfigError(f"{source}: not sensation settings (format {fmt!r}, expected {SENSATION_FORMAT!r})")
+        if version != SENSATION_VERSION:
+            raise ConfigError(f"{source}: sensation settings version {version!r} is not supported (this software reads {SENSATION_VERSION})")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"{source}: unknown sensation setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+        try:
+            kw = {k: (v if k in ("spike_filter", "rate_hz") else (int(v) if k in ("min_frames", "max_frames") else float(v)))
+                  for k, v in data.items()}
+            if kw.get("rate_hz") is not None:
+                kw["rate_hz"] = float(kw["rate_hz"])
+            return cls(**kw)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: bad sensation setting ({exc})") from None
+
+    @classmethod
+    def load(cls, path) -> "SensationParams":
+        """Settings from a JSON file (``to_dict`` format); one-line ``ConfigError`` otherwise."""
+        import json
+        from pathlib import Path
+
+        p = Path(path)
+        try:
+            data = json.loads(p.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"sensation settings file not found: {p}") from None
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise ConfigError(f"cannot read sensation settings {p}: {exc}") from None
+        if isinstance(data, dict) and "sensation" in data and "format" in data and data.get("format") != SENSATION_FORMAT:
+            data = data["sensation"]  # a model file: its settings
+        return cls.from_dict(data, source=str(p))
+
+    def describe(self) -> str:
+        """One line for terminals and reports."""
+        rate = "from the data" if self.rate_hz is None else f"{self.rate_hz:g} Hz"
+        extra = []
+        if self.spike_filter != "none":
+            extra.append(f"spike filter {self.spike_filter}")
+        if self.baseline_tau_s > 0:
+            extra.append(f"baseline tracker tau {self.baseline_tau_s:g} s")
+        return (f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, min {self.min_frames} / "
+                f"max {self.max_frames} frames, rate {rate}" + "".join(f", {e}" for e in extra))
+
+
+def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> SensationParams:
+    """``params`` with its rate filled in for live use: its own, else ``rate_hz`` (the source's),
+    else the iCub ports' nominal ``SKIN_RATE_HZ`` when every part is an iCub part."""
+    params = params.with_rate(rate_hz)
+    if params.rate_hz is None:
+        if all(p in SKIN_PART_SIZES for p in parts):
+            return replace(params, rate_hz=SKIN_RATE_HZ)
+        raise ConfigError(f"the frame rate of {', '.join(parts)} is unknown: give it (sensation rate_hz) "
+                          "or let the source report it")
+    return params
+
+
+class FramePrefilter:
+    """The optional per-frame filters of ``SensationParams`` for one part (``baseline_tau_s``
+    tracker, then the ``spike_filter``), stateful, applied frame by frame by both ``Sensation``
+    and ``segment`` (so live and batch stay identical).
+
+    Args:
+        part: the part (its layout gives the neighbours of the median).
+        params: the settings.
+
+    ``apply(values (n,), t)`` returns the filtered frame, float32 (n,), in ``0..full_scale``.
+    """
+
+    def __init__(self, part: str, params: SensationParams) -> None:
+        layout = taxel_layout(part)
+        self.params = params
+        self.idx = np.flatnonzero(layout.taxel)
+        n = layout.size
+        self.baseline: np.ndarray | None = None
+        self.last_t: float | None = None
+        self.neighbours = None
+        if params.spike_filter == "median":
+            pos = {int(i): k for k, i in enumerate(self.idx)}
+            nb: list[list[int]] = [[k] for k in range(len(self.idx))]
+            for a, b in np.asarray(layout.neighbours).reshape(-1, 2):
+                if int(a) in pos and int(b) in pos:
+                    nb[pos[int(a)]].append(pos[int(b)])
+                    nb[pos[int(b)]].append(pos[int(a)])
+            width = max(len(x) for x in nb)
+            # padded with -1 (a NaN column), so nanmedian sees each taxel's own neighbourhood
+            self.neighbours = np.array([x + [-1] * (width - len(x)) for x in nb], dtype=np.int64)
+        self.n = n
+
+    def apply(self, values: np.ndarray, t: float) -> np.ndarray:
+        p = self.params
+        v = np.asarray(values, dtype=np.float64)
+        out = np.zeros(self.n, np.float64)
+        x = v[self.idx]
+        if p.baseline_tau_s > 0:
+            if self.baseline is None:
+                self.baseline = x.copy()
+            else:
+                dt = max(0.0, float(t) - float(self.last_t))
+                alpha = 1.0 - math.exp(-dt / p.baseline_tau_s)
+                quiet = x <= self.baseline + (p.deadband + p.onset_raw)
+                self.baseline = np.where(quiet, self.baseline + alpha * (x - self.baseline), self.baseline)
+            self.last_t = float(t)
+            x = np.maximum(x - self.baseline, 0.0)
+        if self.neighbours is not None:
+            padded = np.append(x, np.nan)
+            with np.errstate(all="ignore"):
+                x = np.nanmedian(padded[self.neighbours], axis=1)
+        out[self.idx] = x
+        return np.clip(out, 0.0, p.full_scale).astype(np.float32)
 
 
 def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams) -> None:
@@ -213,9 +395,9 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.
 
 
 class _PartState:
-    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "buffer", "waiting_release")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "buffer", "waiting_release", "prefilter")
 
-    def __init__(self, part: str) -> None:
+    def __init__(self, part: str, params: SensationParams) -> None:
         layout = taxel_layout(part)
         self.part = part
         self.n = layout.size
@@ -226,14 +408,18 @@ class _PartState:
         self.acc: _Accumulator | None = None  # the open contact (``buffer``), None between contacts
         self.buffer: _Accumulator | None = None
         self.waiting_release = False
+        self.prefilter = FramePrefilter(part, params) if params.filtered else None
 
 
 class Sensation:
     """Incremental sensation over one or more skin parts.
 
     Args:
-        parts: skin part names (keys of ``constants.SKIN_PART_SIZES``).
+        parts: skin part names (keys of ``constants.SKIN_PART_SIZES``, or arrays registered with
+            ``perception.layout.register_layout``).
         params: normalisation and segmentation parameters.
+        rate_hz: the source's frame rate, used when ``params.rate_hz`` is None (``resolve_rate``);
+            ``self.params`` holds the settings actually used.
 
     ``update(frame)`` takes one ``SkinFrame`` and returns the contacts that ended with it (usually
     none, at most one per part). A bad frame (unknown part, wrong length, NaN/inf, value out of
@@ -242,16 +428,16 @@ class Sensation:
     contacts over all parts in the order they are emitted.
     """
 
-    def __init__(self, parts, params: SensationParams = SensationParams()) -> None:
+    def __init__(self, parts, params: SensationParams = SensationParams(), rate_hz: float | None = None) -> None:
         parts = (parts,) if isinstance(parts, str) else tuple(parts)
         if not parts:
             raise ConfigError("sensation needs at least one skin part")
         for part in parts:
-            if part not in SKIN_PART_SIZES:
+            if part not in SKIN_PART_SIZES and not is_registered(part):
                 raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
         self.parts = parts
-        self.params = params
-        self._state = {p: _PartState(p) for p in parts}
+        self.params = params = resolve_rate(params, parts, rate_hz)
+        self._state = {p: _PartState(p, params) for p in parts}
         self._next_index = 0
         # hot-path constants (properties cost a call per frame)
         self._full_scale = float(params.full_scale)
@@ -298,6 +484,9 @@ class Sensation:
             if not (hi <= self._full_scale and _min(values) >= 0.0):  # also catches NaN
                 _check_frame(values, st.n, frame.part, params)
             quiet = hi <= self._fast_level
+        if st.prefilter is not None:
+            values = st.prefilter.apply(values, t)
+            quiet = float(_max(values)) <= self._fast_level
         acc = st.acc
         # fast path (most frames): nothing above the onset anywhere on the port, no open contact
         if quiet and acc is None and not st.waiting_release:
@@ -386,12 +575,16 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     seq = np.arange(len(t)) if seq is None else np.asarray(seq)
     if len(t) == 0:
         return []
+    params = resolve_rate(params.with_rate(estimate_rate(t) if len(t) > 1 else None), (part,), None)
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise BadInputError(f"times for {part} are not finite and strictly increasing")
     if not np.all(np.isfinite(values)):
         raise BadInputError(f"skin values for {part} have {int(np.count_nonzero(~np.isfinite(values)))} NaN/inf value(s)")
     if values.min() < 0 or values.max() > params.full_scale:
         raise BadInputError(f"skin values for {part} outside 0..{params.full_scale:g}")
+    if params.filtered:  # frame by frame, exactly as Sensation.update
+        pre = FramePrefilter(part, params)
+        values = np.stack([pre.apply(v, ti) for v, ti in zip(values, t)])
     idx = np.flatnonzero(layout.taxel)
     pos = layout.positions[idx].astype(np.float64)
     # activation from the raw dtype (float32 -> float64 is exact, so this equals update()'s test)

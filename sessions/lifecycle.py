@@ -12,14 +12,13 @@ import re
 import sys
 import platform
 import time
-from dataclasses import asdict
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from perception.constants import SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.events import SessionStart
 from recorder.folder import file_sha256
 from sessions.outcome import Outcome, read_journal, summarise
@@ -101,8 +100,7 @@ def sensation_settings(metadata: dict[str, Any]):
     recorded = metadata.get("sensation")
     if not isinstance(recorded, dict):
         return SensationParams()
-    known = SensationParams.__dataclass_fields__
-    return SensationParams(**{k: v for k, v in recorded.items() if k in known})
+    return SensationParams.from_dict(recorded, source="session.json sensation")
 
 
 # --- a run ---------------------------------------------------------------------------------------
@@ -184,7 +182,8 @@ def warm_pipeline(model, controller) -> None:
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
-            face_sink=None, adaptation=None, foxglove: int | None = None) -> Outcome:
+            face_sink=None, adaptation=None, foxglove: int | None = None, sensation_params=None,
+            labelled=None, scored: bool = True) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
@@ -194,6 +193,11 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
     decides and learns after each trial; its participant model file is written into the folder at
     the end of the segment (whatever the status).
+    ``sensation_params``: the ``SensationParams`` (default: the model's, else the iCub defaults);
+    the rate, when not set, is the source's. The settings used are recorded in session.json.
+    ``labelled``: the recording's labelled trials (``sessions.trial.LabelledTrial``): each trial
+    then starts and ends with its labelled window instead of the protocol's timing. ``scored``:
+    False for an unlabelled recording (no instruction to compare with).
     """
     from face_renderer.controller import EmotionController
     from perception.decision import TrialBelief
@@ -203,8 +207,12 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from sessions.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
-    sensation = Sensation(source.parts, sensation_settings(metadata))
-    metadata = {**metadata, "emotion_mapping": dict(controller.mapping), "sensation": asdict(sensation.params)}
+    # explicit settings, else those the session recorded (resume), else the model's, else the defaults;
+    # the rate, when not set, is the source's
+    params = sensation_params or (sensation_settings(metadata) if isinstance(metadata.get("sensation"), dict)
+                                  else getattr(model, "sensation", None)) or sensation_settings({})
+    sensation = Sensation(source.parts, params, rate_hz=getattr(source, "rate_hz", None))
+    metadata = {**metadata, "emotion_mapping": dict(controller.mapping), "sensation": sensation.params.to_dict()}
     decider = adaptation.model if adaptation is not None else model
     warm_pipeline(decider, controller)
     control = SessionControl()
@@ -223,9 +231,9 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
             segment = int(getattr(recorder, "segment", segment))
             runner = SessionRunner(source, remaining, protocol, recorder, model=decider, controller=controller,
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,
-                                   ui=ui, n_total=protocol.n_trials, n_done=n_done,
+                                   ui=ui, n_total=len(labelled) if labelled else protocol.n_trials, n_done=n_done,
                                    face_relay=FaceRelay(face_sink) if face_sink is not None else None,
-                                   adaptation=adaptation)
+                                   adaptation=adaptation, labelled=labelled)
             with KeyboardControl(control):
                 try:
                     stats = runner.run()
@@ -235,9 +243,13 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     finally:
         source.close()
     trials = read_journal(session_dir)
+    thresholds = tuple(sorted({float(lt.threshold) for lt in labelled})) if labelled else protocol.thresholds
+    kind = (metadata.get("source") or {}).get("kind")
+    icub = all(p in SKIN_PART_SIZES for p in source.parts)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
-                   trials=trials, thresholds=protocol.thresholds, n_planned=protocol.n_trials, segment=segment,
-                   summary=summarise(trials, protocol.thresholds), realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
+                   trials=trials, thresholds=thresholds, n_planned=len(labelled) if labelled else protocol.n_trials,
+                   segment=segment, summary=summarise(trials, thresholds), scored=scored,
+                   resumable=kind != "recorded", paper=scored and icub, realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
 
 
 def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,

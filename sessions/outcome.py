@@ -32,6 +32,13 @@ def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
     for th in thresholds:
         rows = [r for r in trials if float(r["threshold"]) == float(th)]
         key = f"{float(th):g}"
+        scored = [r for r in rows if r.get("instructed") is not None]
+        if rows and not scored:  # an unlabelled recording: nothing to score
+            counts[key], forced[key] = len(rows), sum(bool(r.get("forced")) for r in rows)
+            acc[key] = acc_decided[key] = None
+            contacts[key] = float(np.mean([r["contacts_used"] for r in rows]))
+            continue
+        rows = scored
         n = len(rows)
         correct = sum(bool(r.get("correct")) for r in rows)
         nf = sum(bool(r.get("forced")) for r in rows)
@@ -58,6 +65,12 @@ class Outcome:
     segment: int
     summary: dict[str, Any] = field(default_factory=dict)
     realtime: bool = False
+    #: False for an unlabelled recording: nothing to score against, no paper comparison
+    scored: bool = True
+    #: False for a replayed recording: it cannot continue where it stopped
+    resumable: bool = True
+    #: the paper's robot figures apply (scored, on iCub skin parts)
+    paper: bool = True
 
     def as_json(self) -> dict[str, Any]:
         s = self.summary
@@ -67,7 +80,8 @@ class Outcome:
             "segment": self.segment, "trials": len(self.trials), "trials_planned": self.n_planned,
             "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
             "mean_contacts": s["mean_contacts"],
-            "paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()},
+            "scored": self.scored,
+            **({"paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()}} if self.paper else {}),
             "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
             "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
             "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
@@ -106,17 +120,22 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         con.print(f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
                   f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
                   f"in {st.wall_s:.1f} s wall{speed}")
-        table = Table("threshold", "trials", "accuracy", "paper (iCub)", "forced", "accuracy of decided",
-                      "mean contacts")
+        scored, paper = outcome.scored, outcome.paper
+        cols = ["threshold", "trials"] + (["accuracy"] if scored else []) + (["paper (iCub)"] if paper else []) + \
+               ["forced"] + (["accuracy of decided"] if scored else []) + ["mean contacts"]
+        table = Table(*cols)
         s = outcome.summary
         for th in outcome.thresholds:
             k = f"{float(th):g}"
-            acc, dec, paper = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
+            acc, dec, paper_acc = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
             pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
             mc = s["mean_contacts"][k]
-            table.add_row(k, str(s["trials_per_threshold"][k]), pct(acc), pct(paper), str(s["forced"][k]), pct(dec),
-                          "-" if mc is None else f"{mc:.2f}")
+            table.add_row(*([k, str(s["trials_per_threshold"][k])] + ([pct(acc)] if scored else [])
+                            + ([pct(paper_acc)] if paper else []) + [str(s["forced"][k])]
+                            + ([pct(dec)] if scored else []) + ["-" if mc is None else f"{mc:.2f}"]))
         con.print(table)
+        if not scored:
+            con.print("unscored: the recording has no labels (no instructed touch to compare with)")
         if st.bad_frames or st.gaps:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
         lag = st.lag_summary()
@@ -133,8 +152,12 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
                       f"audit: touch-emotion audit {outcome.session_dir}")
     if outcome.status == "completed":
         return 0
-    print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
-          f"resume with: touch-emotion resume {outcome.session_dir}", file=sys.stderr)
+    if not outcome.resumable:
+        print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); a replayed recording "
+              "cannot resume: run it again", file=sys.stderr)
+    else:
+        print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
+              f"resume with: touch-emotion resume {outcome.session_dir}", file=sys.stderr)
     return EXIT_ABORTED.get(st.abort_signal, EXIT_ABORTED_OTHER)
 
 

@@ -108,3 +108,4 @@ def _resume_adaptation(entry, model, trials):
     from sessions.adaptation import SessionAdaptation
 
     return SessionAdaptation.from_metadata(entry, model, trials)
+

@@ -146,14 +146,19 @@ class SessionRunner:
     adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
             ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
+        labelled: optional ``sessions.trial.LabelledTrial`` list, one per entry of ``trials``: the
+            trials then follow the recording's labelled windows instead of the protocol's timing.
     """
 
     def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
                  ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
-                 adaptation=None):
+                 adaptation=None, labelled=None):
         self.source = source
         self.trials = list(trials)
+        self.labelled = {lt.trial: lt for lt in labelled} if labelled else None
+        if self.labelled is not None and set(self.labelled) != {t.trial for t in self.trials}:
+            raise ValueError("labelled trials must match the planned trials one to one")
         self.protocol = protocol
         self.recorder = recorder
         self.model = model
@@ -247,7 +252,10 @@ class SessionRunner:
                     st.t_first = t
                 st.t_last = t
                 started = None
-                if trial is None and pending and (next_start_t is None or t >= next_start_t):
+                if self.labelled is not None:
+                    if trial is None and pending and t >= self.labelled[pending[0].trial].t_start:
+                        trial, started = self._start_trial(pending.pop(0), t, seq)
+                elif trial is None and pending and (next_start_t is None or t >= next_start_t):
                     trial, started = self._start_trial(pending.pop(0), t, seq)
                 # perceive and act first (pure computation, well under a millisecond), so the robot's
                 # face is commanded before the recorder spends its time; then record in causal order
@@ -255,13 +263,17 @@ class SessionRunner:
                 decision = None
                 for contact in contacts:
                     st.contacts += 1
-                    if trial is None or not trial.accepts(contact):
+                    if (trial is None or not trial.accepts(contact)
+                            or (self.labelled is not None and contact.t_end > self.labelled[trial.spec.trial].t_end)):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
                     update, decision = trial.observe(contact, self._score.one(contact))
                     observed.append((contact, update))
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
+                    if (decision is None and self.labelled is not None
+                            and t > self.labelled[trial.spec.trial].t_end):
+                        decision = trial.force_end(t)  # the labelled window is over: undecided
                 face = self._act(decision, t_take) if decision is not None else None
                 rec.record(frame)
                 if started is not None:
@@ -297,7 +309,8 @@ class SessionRunner:
 
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
         """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""
-        trial = Trial(spec, self._belief(spec.threshold), t, seq, self.protocol.max_trial_s)
+        cap = math.inf if self.labelled is not None else self.protocol.max_trial_s  # the window is the cap
+        trial = Trial(spec, self._belief(spec.threshold), t, seq, cap)
         self._instruct(spec.instructed, spec.trial)
         self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
         return trial, TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold, t=t, seq=seq)

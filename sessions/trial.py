@@ -5,6 +5,8 @@ so both assign contacts, score them, decide and pick the face the same way.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from perception.constants import TOUCH_CLASSES
@@ -45,6 +47,29 @@ def face_for(controller, decision: Decision):
     if decision.forced:
         return None
     return controller.on_decision(decision, decision.t)
+
+
+@dataclass(frozen=True)
+class LabelledTrial:
+    """One labelled trial of a recording replayed as a session (``run --source recorded:``).
+
+    The trial starts at the first frame at or after ``t_start``; a contact counts for it when it
+    starts and ends inside ``t_start .. t_end``; at the first frame after ``t_end`` it ends
+    forced/undecided if the belief has not crossed the threshold: the recording's labels decide the
+    trial boundaries, not the protocol's timing.
+
+    Attributes:
+        trial: trial number (1-based, as recorded where the recording numbers its trials).
+        instructed: the label (a touch class), or None for an unlabelled stretch (unscored).
+        threshold: belief threshold of the trial.
+        t_start, t_end: the labelled window, source time s.
+    """
+
+    trial: int
+    instructed: str | None
+    threshold: float
+    t_start: float
+    t_end: float
 
 
 class Trial:
@@ -97,6 +122,11 @@ class Trial:
         if self.belief.done:  # decided (eq. 5) or forced at the contact cap
             self.decision = self.belief.decision_event(self.spec.trial, contact.t_end)
         return update, self.decision
+
+    def force_end(self, t: float) -> Decision:
+        """End the trial now, forced (its labelled window is over)."""
+        self.decision = self._decide(t, forced=True)
+        return self.decision
 
     def check_time(self, t: float) -> Decision | None:
         """End the trial, forced, once ``max_trial_s`` of source time has passed since its start."""

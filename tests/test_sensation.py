@@ -11,7 +11,7 @@ from perception.synthetic import ParticipantProfile, SyntheticSkin
 PART = "left_upper_arm"
 N = SKIN_PART_SIZES[PART]
 P = SensationParams()
-RATE = P.rate_hz
+RATE = 50.0  # the iCub ports' nominal rate (what Sensation uses for iCub parts given no rate)
 
 
 def frames_with(spec, n_frames, part=PART):

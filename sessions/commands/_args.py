@@ -28,3 +28,63 @@ def names(choices: Sequence[str], what: str = "name") -> Callable[[str], list[st
         return given
 
     return parse
+
+
+#: Sensation flags -> ``perception.sensation.SensationParams`` field and type.
+_SENSATION_FLAGS = {"onset": float, "offset": float, "deadband": float, "min_frames": int, "max_frames": int,
+                    "rate": float, "spike_filter": str, "baseline_tau": float}
+
+
+def add_sensation_arguments(parser, auto: bool = False) -> None:
+    """``--sensation FILE[|auto]`` and one flag per setting (``perception.sensation.SensationParams``).
+
+    Flags override the file (or the default: the model's settings for run, the iCub defaults for
+    train and evaluate)."""
+    from perception.sensation import SPIKE_FILTERS
+
+    g = parser.add_argument_group("sensation (contact segmentation; docs/PERCEPTION.md)")
+    g.add_argument("--sensation", metavar="FILE|auto" if auto else "FILE",
+                   help="sensation settings JSON (as written in a model file or session.json)"
+                        + ("; 'auto': chosen from the idle noise and the labelled touches of the data" if auto else ""))
+    g.add_argument("--onset", type=float, metavar="X", help="normalised activation that starts a contact (default 0.05)")
+    g.add_argument("--offset", type=float, metavar="X", help="normalised activation that ends it (< onset; default 0.025)")
+    g.add_argument("--deadband", type=float, metavar="RAW", help="raw units removed from every taxel (default 2)")
+    g.add_argument("--min-frames", type=int, metavar="N", help="shorter contacts are dropped (default 3)")
+    g.add_argument("--max-frames", type=int, metavar="N", help="longer contacts are cut (default 500)")
+    g.add_argument("--rate", type=float, metavar="HZ", help="frame rate (default: from the data's timestamps)")
+    g.add_argument("--spike-filter", choices=SPIKE_FILTERS, help="spatial median over each taxel's neighbours (default none)")
+    g.add_argument("--baseline-tau", type=float, metavar="S", help="slow per-taxel baseline tracker, time constant s (default 0 = off)")
+
+
+def sensation_overrides(args) -> dict:
+    """The sensation flags given on the command line, as ``SensationParams`` fields."""
+    out = {}
+    for flag in _SENSATION_FLAGS:
+        v = getattr(args, flag, None)
+        if v is not None:
+            out[{"rate": "rate_hz", "baseline_tau": "baseline_tau_s"}.get(flag, flag)] = v
+    return out
+
+
+def sensation_from_args(args, base=None):
+    """The settings the options ask for, or ``"auto"`` (the caller chooses them from its data).
+
+    ``base``: the settings to start from when no ``--sensation FILE`` is given (None: the defaults).
+    Raises ``ConfigError`` (one line) for a bad file or value.
+    """
+    from dataclasses import replace
+
+    from perception.errors import ConfigError
+    from perception.sensation import SensationParams
+
+    spec = getattr(args, "sensation", None)
+    over = sensation_overrides(args)
+    if spec == "auto":
+        return "auto"
+    params = SensationParams.load(spec) if spec else (base or SensationParams())
+    if not over:
+        return params
+    try:
+        return replace(params, **over)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bad sensation setting: {exc}") from None

@@ -56,6 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(e.g. /icub/face/emotions/in, /icubSim/face/emotions/in); default: rendered image only")
     f.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
                    help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)")
+    from sessions.commands._args import add_sensation_arguments
+
+    add_sensation_arguments(p)
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
     o.add_argument("--study", default=None, metavar="DIR",
@@ -147,6 +150,31 @@ def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
 
 
+def recorded_plan(args, source, src_cfg, protocol):
+    """``(trials, labelled, scored)``: a labelled recording gives one trial per labelled trial or
+    segment (instructed = its label, within its window); an unlabelled one runs the protocol's
+    trials unscored (no instruction); any other source the protocol's plan."""
+    from sessions.protocol import TrialSpec
+
+    if src_cfg.get("kind") != "recorded":
+        return protocol.trials(), None, True
+    override = tuple(_number(t, "--threshold") for t in args.threshold) if args.threshold else None
+    find = getattr(source, "labelled_trials", None)
+    labelled = find(override, protocol.thresholds) if find is not None else []
+    if labelled:
+        return [TrialSpec(lt.trial, lt.threshold, lt.instructed) for lt in labelled], labelled, True
+    return [TrialSpec(s.trial, s.threshold, None) for s in protocol.trials()], None, False
+
+
+def warn_rate(model, source) -> None:
+    """One line on stderr when the source's frame rate differs from the rate the model was trained at."""
+    trained = getattr(getattr(model, "sensation", None), "rate_hz", None)
+    rate = getattr(source, "rate_hz", None)
+    if trained and rate and abs(float(rate) - float(trained)) > 0.02 * float(trained):
+        print(f"touch-emotion: warning: the source runs at {float(rate):.3g} Hz but the model was trained on "
+              f"{float(trained):.3g} Hz data; contact durations count frames at the source's rate", file=sys.stderr)
+
+
 def run(args) -> int:
     from sessions.protocol import check_pseudonym
     from sessions import lifecycle
@@ -192,6 +220,10 @@ def run(args) -> int:
     if getattr(source, "recorded_protocol", None):  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
+    from sessions.commands._args import sensation_from_args
+
+    sensation_params = sensation_from_args(args, base=getattr(model, "sensation", None))
+    warn_rate(model, source)
     try:
         metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                           source=source, model_info=model_info)
@@ -205,10 +237,15 @@ def run(args) -> int:
             metadata["face_sink"] = {"port": args.face_port, "yarp_server": args.yarp_server}
         if adaptation is not None:
             metadata["adaptation"] = adaptation.metadata()
+        remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
+        if labelled:
+            metadata["n_trials"] = len(labelled)
+            metadata["labelled_trials"] = True
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
-                                    remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
-                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
-                                    mapping=args.mapping, face_sink=face_sink, adaptation=adaptation,
+                                    remaining=remaining, n_done=0, model=model, model_info=model_info,
+                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping,
+                                    face_sink=face_sink, sensation_params=sensation_params,
+                                    labelled=labelled, scored=scored, adaptation=adaptation,
                                     foxglove=args.foxglove)
     except BaseException:
         source.close()

@@ -1,22 +1,41 @@
-"""``touch-emotion train``: fit a touch model and write it as a JSON model file."""
+"""``touch-emotion train``: fit a touch model and write it as a JSON model file.
+
+Without ``--from`` the model is fitted on the synthetic training sets (the shipped default); with
+``--from`` on the lab's own labelled recordings (``sessions.analysis.labelled``), with the chosen
+sensation settings stored in the model file together with the provenance of every source.
+"""
 from __future__ import annotations
 
 NAME = "train"
-HELP = "fit a touch model (one Gaussian per class) from the synthetic training sets and write it as JSON"
+HELP = ("fit a touch model (one Gaussian per class) from the synthetic training sets, or from labelled "
+        "recordings (--from: session folders, import files, dumper folders with --segments, the Epi folder), "
+        "and write it as JSON")
 
 
 def add_arguments(parser) -> None:
     from perception.constants import FEATURE_SETS
+    from sessions.commands._args import add_sensation_arguments
 
     parser.add_argument("--features", choices=sorted(FEATURE_SETS), default="both",
                         help="feature set of the model (default: both = pressure + duration)")
     parser.add_argument("--out", required=True, help="model file to write (JSON)")
     parser.add_argument("--regularisation", type=float, default=1e-3,
                         help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)")
+    parser.add_argument("--from", dest="sources", nargs="+", metavar="PATH",
+                        help="labelled recordings to train on: session folders, import files (.npz/.csv), "
+                             "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch)")
+    parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
+    parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder (start,end,label[,trial])")
+    parser.add_argument("--mapping", default=None,
+                        help="recorded label -> touch type, 'press:hard,pat:soft,...' (Epi presets: default, readme); "
+                             "default: the labels are touch types")
+    parser.add_argument("--classes", choices=("mapped",), default="mapped",
+                        help="the model's classes: the mapped touch types (a model file holds the four touch types)")
+    add_sensation_arguments(parser, auto=True)
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 
-def run(args) -> int:
+def _synthetic(args) -> int:
     import json
 
     from perception.constants import FEATURE_SETS, TOUCH_CLASSES
@@ -42,3 +61,113 @@ def run(args) -> int:
               f"{sum(summary['counts'].values())} contacts from {len(TRAINING_SETS)} synthetic training sets "
               f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...")
     return 0
+
+
+def label_mapping(text, classes, dataset):
+    """``--mapping`` against the recorded labels: None when the labels already are touch types."""
+    from perception.constants import TOUCH_CLASSES
+    from perception.errors import ConfigError
+    from sessions.analysis.evaluation import parse_mapping
+
+    presets = {}
+    if dataset == "epi-touch":
+        from sessions.analysis.datasets.epi_touch import MAPPINGS
+
+        presets = MAPPINGS
+        text = text or "default"
+    if text is None:
+        unknown = [c for c in classes if c not in TOUCH_CLASSES]
+        if unknown:
+            raise ConfigError(f"labels {', '.join(unknown)} are not touch types ({', '.join(TOUCH_CLASSES)}); "
+                              "give --mapping label:touch,...")
+        return {c: c for c in classes}
+    return parse_mapping(text, classes, presets)
+
+
+def print_check(data, mapping, log) -> dict:
+    """Per-class contact counts and the segmentation warnings; returns the check."""
+    import sys
+
+    check = data.segmentation_check()
+    counts = data.counts(mapping)
+    print(f"{check['labelled_touches']} labelled touches from {len(data.sources)} source(s), "
+          f"{check['contacts_in_stream']} contacts in the streams ({check['contacts_per_labelled_touch']:.2f} per labelled "
+          f"touch), {check['contacts_assigned']} inside labelled touches; sensation: {data.sensation.describe()}", file=log)
+    for c, r in counts.items():
+        print(f"  {c:<8} {r['touches']:>5} touches  {r['contacts']:>6} contacts  "
+              f"{r['touches_without_contact']:>4} without contact", file=log)
+    for w in check["warnings"]:
+        print(f"touch-emotion: warning: {w}", file=sys.stderr)
+    return check
+
+
+def _from_recordings(args) -> int:
+    import json
+    import sys
+    from datetime import datetime, timezone
+
+    import numpy as np
+
+    from perception.constants import FEATURE_SETS, FEATURES, TOUCH_CLASSES
+    from perception.errors import BadInputError
+    from perception.model import TouchModel
+    from sessions.analysis.evaluation import feature_ranges
+    from sessions.analysis.labelled import load_labelled, report_lines
+    from sessions.commands._args import sensation_from_args, sensation_overrides
+
+    log = sys.stderr if args.json else sys.stdout
+    spec = sensation_from_args(args) if args.sensation else None
+    data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
+                         overrides=sensation_overrides(args) if not args.sensation else None)
+    if data.sensation_report:
+        for line in report_lines(data.sensation_report):
+            print(line, file=log)
+    mapping = label_mapping(args.mapping, data.classes, args.dataset)
+    check = print_check(data, mapping, log)
+    X, owner = data.contact_arrays()
+    labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)
+    keep = np.isin(labels, TOUCH_CLASSES)
+    missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
+    if missing:
+        raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
+                            f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
+    features = FEATURE_SETS[args.features]
+    cols = [FEATURES.index(f) for f in features]
+    model = TouchModel(features, args.regularisation).fit(X[keep][:, cols], labels[keep])
+    model.sensation = data.sensation
+    from sessions.lifecycle import software_versions
+
+    y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
+    model.provenance = {
+        "trained": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "software": {"touch-emotion": software_versions()["touch-emotion"]},
+        "sources": data.sources,
+        "mapping": mapping,
+        "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
+                      for k, c in enumerate(TOUCH_CLASSES)},
+        "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
+        "segmentation": {k: v for k, v in check.items() if k != "warnings"},
+        "warnings": check["warnings"],
+        **({"sensation_auto": data.sensation_report} if data.sensation_report else {}),
+    }
+    path = model.save(args.out)
+    summary = {"model": str(path), "features": list(model.features), "synthetic_data": False,
+               "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))), "training_hash": model.training_hash,
+               "sensation": data.sensation.to_dict(), "segmentation": model.provenance["segmentation"],
+               "warnings": check["warnings"], "sources": [{"name": s["name"], "sha256": s["sha256"]} for s in data.sources]}
+    print(f"wrote {path}: features {', '.join(model.features)}, {int(model.counts_.sum())} contacts "
+          f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...", file=log)
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    return 0
+
+
+def run(args) -> int:
+    from perception.errors import ConfigError
+
+    if not args.sources:
+        given = [f for f in ("dataset", "segments", "mapping", "sensation") if getattr(args, f, None)]
+        if given:
+            raise ConfigError(f"--{given[0]} needs --from PATH (without --from, train fits the synthetic sets)")
+        return _synthetic(args)
+    return _from_recordings(args)

@@ -103,10 +103,13 @@ class LabelledRecording:
 
     @property
     def rate_hz(self) -> float:
-        """Median frame rate (``SKIN_RATE_HZ`` with fewer than two frames)."""
+        """Frame rate from the timestamps (``perception.sensation.estimate_rate``; ``SKIN_RATE_HZ``
+        with fewer than two frames)."""
         if len(self.t) < 2:
             return SKIN_RATE_HZ
-        return float(1.0 / np.median(np.diff(self.t)))
+        from perception.sensation import estimate_rate
+
+        return estimate_rate(self.t)
 
     def segment_slice(self, segment: Segment) -> slice:
         """Frame index range ``[i, j)`` with ``segment.start <= t < =segment.end``."""
@@ -562,6 +565,29 @@ class ImportSource:
                     time.sleep(delay)
             self._clock = t
             yield SkinFrame(part, int(rec.seq[i]), t, time.time(), rec.frames[i])
+
+    def labelled_trials(self, thresholds=None, default_thresholds=(0.9,)):
+        """One ``LabelledTrial`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
+        window, from the first start to the last end) or per segment, numbered 1.. in time order, on
+        this source's clock (``t - t0``); thresholds (``thresholds`` or ``default_thresholds``) are
+        cycled over the trials. Empty for an unlabelled recording."""
+        from sessions.trial import LabelledTrial
+
+        ths = tuple(thresholds or default_thresholds)
+        windows: list[list] = []
+        by_trial: dict[int, list] = {}
+        for s in self.recording.segments:
+            if s.trial >= 0 and s.trial in by_trial and by_trial[s.trial][2] == s.label:
+                w = by_trial[s.trial]
+                w[0], w[1] = min(w[0], s.start), max(w[1], s.end)
+                continue
+            w = [s.start, s.end, s.label]
+            windows.append(w)
+            if s.trial >= 0:
+                by_trial[s.trial] = w
+        windows.sort(key=lambda w: w[0])
+        return [LabelledTrial(k + 1, w[2], float(ths[k % len(ths)]), float(w[0] - self.t0), float(w[1] - self.t0))
+                for k, w in enumerate(windows)]
 
     def clock(self) -> float:
         return self._clock

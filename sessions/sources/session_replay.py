@@ -57,6 +57,18 @@ class SessionReplaySource:
     def recorded_protocol(self) -> dict | None:
         return self.recorded_metadata.get("protocol")
 
+    def labelled_trials(self, thresholds=None, default_thresholds=None):
+        """The recorded completed trials as ``LabelledTrial`` windows (instructed, trial start ..
+        trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
+        (``run --threshold``; cycled over the trials). Trials without an instructed touch are left out."""
+        from sessions.trial import LabelledTrial
+
+        rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
+        return [LabelledTrial(int(r["trial"]), str(r["instructed"]),
+                              float(thresholds[k % len(thresholds)]) if thresholds else float(r["threshold"]),
+                              float(r["t_start"]), float(r["t"]))
+                for k, r in enumerate(rows)]
+
     def clock(self) -> float:
         return self._clock
 

@@ -1,0 +1,525 @@
+"""Labelled touches from a lab's own recordings: the training and evaluation data of ``train --from``
+and ``evaluate --from`` (docs/PERCEPTION.md, "Calibrating to your robot").
+
+Sources, each read into labelled *touches* (one unit = one labelled segment, or one completed trial
+of a session) with the contacts the sensation stage finds in its raw frames:
+
+- a **session folder** (``session.json``; ``run`` or ``collect``): one touch per completed trial of
+  the journal, label = the instructed touch, window = trial start .. trial end; the contacts are
+  re-extracted from the recorded raw frames (MCAP) with the chosen sensation settings, exactly as a
+  live session segments them (``perception.sensation.Sensation`` over the recorded frames), and a
+  contact belongs to the trial when it starts and ends inside the window (as in the runner);
+- an **import file** (``.npz`` / ``.csv``, docs/formats.md) with labelled segments;
+- a **yarpdatadumper folder** with ``segments`` (a ``start,end,label[,trial]`` CSV);
+- the **Epi folder** (``dataset="epi-touch"``): converted by ``sessions.analysis.datasets.epi_touch``.
+
+Recordings are segmented as one stream (live style: what a session would see), and a contact
+belongs to the labelled segment its first frame falls in. Contacts starting outside every segment
+are counted as *idle contacts* (spikes, the participant moving), never trained on.
+
+The group of a touch (for grouped cross-validation) is the session's participant pseudonym, an
+import file's ``metadata["participant"]``, or the metadata key given by ``group_by``; else the
+source's file name.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import COMP_FULL_SCALE, FEATURES, SKIN_PART_SIZES
+from perception.errors import BadInputError, ConfigError
+from perception.events import Contact
+from perception.sensation import SensationParams, estimate_rate, segment
+
+
+@dataclass(frozen=True, eq=False)
+class LabelledTouch:
+    """One labelled touch (a segment, or a session's trial) and the contacts found in it.
+
+    Attributes:
+        label: the recorded label (native class name, before any ``--mapping``).
+        group: participant / session group (grouped folds).
+        source: name of the source file or folder it came from.
+        index: number of the touch within its source (segment or trial number).
+        t_start, t_end: the labelled window, s (source clock).
+        contacts: the contacts assigned to it, in time order.
+        truncated_window: True when a contact was still going at the window's end.
+    """
+
+    label: str
+    group: str
+    source: str
+    index: int
+    t_start: float
+    t_end: float
+    contacts: tuple[Contact, ...]
+    truncated_window: bool = False
+
+
+@dataclass(eq=False)
+class LabelledData:
+    """Labelled touches from one or more sources, segmented with one set of sensation settings.
+
+    Attributes:
+        touches: every labelled touch, in source then time order.
+        sources: per source: ``name``, ``sha256``, ``kind``, ``sensor``, ``part``/``layout``, ``rate_hz``,
+            ``frames``, ``touches``, ``contacts`` (segmented in the whole stream), ``idle_contacts``.
+        sensation: the settings used (rate filled in when all sources share one).
+        sensation_report: how ``--sensation auto`` chose them (None otherwise).
+        classes: the labels present, in first-seen order (or the Epi class order).
+    """
+
+    touches: list[LabelledTouch]
+    sources: list[dict[str, Any]]
+    sensation: SensationParams
+    sensation_report: dict | None = None
+    classes: tuple[str, ...] = ()
+    stream_contacts: list[list[Contact]] = field(default_factory=list)
+
+    # -- arrays -----------------------------------------------------------------------------------
+    def contact_arrays(self, features=FEATURES) -> tuple[np.ndarray, np.ndarray]:
+        """``X`` shape ``(M, len(features))`` and ``touch`` shape ``(M,)`` int: every assigned contact."""
+        rows, owner = [], []
+        for i, t in enumerate(self.touches):
+            for c in t.contacts:
+                rows.append(c.features(tuple(features)))
+                owner.append(i)
+        X = np.array(rows, dtype=np.float64).reshape(len(rows), len(features))
+        return X, np.asarray(owner, dtype=np.int64)
+
+    @property
+    def labels(self) -> np.ndarray:
+        return np.array([t.label for t in self.touches])
+
+    @property
+    def groups(self) -> np.ndarray:
+        return np.array([t.group for t in self.touches])
+
+    @property
+    def contacts_per_touch(self) -> np.ndarray:
+        return np.array([len(t.contacts) for t in self.touches], dtype=np.int64)
+
+    def counts(self, mapping: dict[str, str] | None = None) -> dict[str, dict[str, int]]:
+        """Per (mapped) class: labelled touches, contacts, touches without any contact."""
+        out: dict[str, dict[str, int]] = {}
+        for t in self.touches:
+            c = t.label if mapping is None else mapping.get(t.label)
+            if c is None:
+                continue
+            row = out.setdefault(c, {"touches": 0, "contacts": 0, "touches_without_contact": 0})
+            row["touches"] += 1
+            row["contacts"] += len(t.contacts)
+            row["touches_without_contact"] += int(not t.contacts)
+        return out
+
+    def segmentation_check(self) -> dict[str, Any]:
+        """Contacts per labelled touch and the warnings that go with bad segmentation (one line each)."""
+        n_touch = len(self.touches)
+        per = self.contacts_per_touch
+        n_contacts = int(per.sum())
+        stream = sum(int(s.get("contacts", 0)) for s in self.sources)
+        idle = sum(int(s.get("idle_contacts", 0)) for s in self.sources)
+        durations = [c.duration for cs in self.stream_contacts for c in cs]
+        med = float(np.median(durations)) if durations else float("nan")
+        seg_len = float(np.median([t.t_end - t.t_start for t in self.touches])) if self.touches else float("nan")
+        ratio = stream / n_touch if n_touch else float("nan")
+        warnings = []
+        if n_touch and ratio < 0.6:
+            warnings.append(
+                f"segmentation found far fewer contacts ({stream}) than labelled touches ({n_touch}), median contact "
+                f"{med:.2f} s long (labelled touches {seg_len:.2f} s): contacts run across several touches, likely "
+                "idle spikes or a resting level above the offset keeping them open; try --spike-filter median, "
+                "--baseline-tau 30, a higher --deadband/--offset, or --sensation auto")
+        elif n_touch and ratio > 4:
+            warnings.append(
+                f"segmentation found far more contacts ({stream}) than labelled touches ({n_touch}, {ratio:.1f} per touch): "
+                "touches split into pieces or noise makes contacts; try a higher --onset or --min-frames, a lower "
+                "--offset, --spike-filter median, or --sensation auto")
+        empty = int(np.sum(per == 0))
+        if empty:
+            warnings.append(
+                f"{empty} of {n_touch} labelled touches have no contact: too light for the onset ({self.sensation.onset:g}) "
+                f"or shorter than --min-frames ({self.sensation.min_frames}); try a lower --onset / --min-frames, "
+                "or --sensation auto")
+        if idle and n_touch and idle > 0.2 * n_touch:
+            warnings.append(f"{idle} contacts start outside every labelled touch (idle spikes or unlabelled touching); "
+                            "they are not trained on")
+        return {"labelled_touches": n_touch, "contacts_in_stream": stream, "contacts_assigned": n_contacts,
+                "contacts_per_labelled_touch": ratio, "touches_without_contact": empty, "idle_contacts": idle,
+                "median_contact_s": med, "median_touch_s": seg_len, "warnings": warnings}
+
+
+# ================================================================================================
+# reading sources
+# ================================================================================================
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file, or of a folder's files (names and contents, sorted), hex."""
+    h = hashlib.sha256()
+    path = Path(path)
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        if path.is_dir():
+            h.update(str(f.relative_to(path)).encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()
+
+
+@dataclass(eq=False)
+class _Stream:
+    """One source before segmentation: frames of one array with labelled windows."""
+
+    name: str
+    kind: str
+    sha256: str
+    part: str  # iCub part or registered layout name
+    frames: np.ndarray | None  # (T, n) float32, None for a session (read from the reader)
+    t: np.ndarray | None
+    seq: np.ndarray | None
+    windows: list[tuple[float, float, str, int]]  # start, end, label, index
+    group: str
+    info: dict[str, Any]
+    reader: Any = None  # a recorder.SessionReader for session folders
+    parts: tuple[str, ...] = ()
+    default_sensation: SensationParams | None = None
+
+
+def _group(meta: dict, group_by: str | None, fallback: str) -> str:
+    if group_by:
+        if group_by not in meta:
+            raise ConfigError(f"--group-by {group_by}: {fallback} has no metadata key {group_by!r}")
+        return str(meta[group_by])
+    return str(meta.get("participant") or fallback)
+
+
+def _array_part(rec, name: str) -> str:
+    """The part to segment a recording as: its iCub part, else its positions registered as a layout."""
+    if rec.part is not None:
+        return rec.part
+    from perception.layout import register_layout
+
+    pos = rec.taxel_positions
+    if pos is None:
+        raise BadInputError(f"{name}: the recording names neither an iCub part nor taxel positions")
+    layout = str(rec.metadata.get("layout") or f"array:{Path(name).stem}")
+    if layout in SKIN_PART_SIZES:
+        layout = f"array:{Path(name).stem}"
+    register_layout(layout, pos, **({"neighbour_distance": 45.0} if layout == "epi_head" else {}))
+    return layout
+
+
+def _from_recording(rec, name: str, kind: str, sha: str, group_by: str | None, default=None) -> _Stream:
+    part = _array_part(rec, name)
+    windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
+    if not windows:
+        raise BadInputError(f"{name}: no labelled segments to train or evaluate on")
+    meta = rec.metadata or {}
+    return _Stream(name=name, kind=kind, sha256=sha, part=part, frames=rec.frames, t=rec.t, seq=rec.seq,
+                   windows=windows, group=_group(meta, group_by, name),
+                   info={"sensor": meta.get("sensor"), "part": rec.part, "layout": None if rec.part else part,
+                         "n_taxels": rec.n_taxels, "full_scale": rec.full_scale},
+                   default_sensation=default)
+
+
+def _from_session(path: Path, group_by: str | None) -> _Stream:
+    from recorder import SessionReader
+
+    reader = SessionReader(path)
+    meta = reader.metadata
+    trials = [r for r in reader.trials() if r.get("instructed")]
+    if not trials:
+        raise BadInputError(f"{path}: no completed trial with an instructed touch")
+    windows = [(float(r["t_start"]), float(r["t"]), str(r["instructed"]), int(r["trial"])) for r in trials]
+    windows.sort()
+    src = meta.get("source") or {}
+    parts = tuple(src.get("parts") or ())
+    if not parts:
+        raise BadInputError(f"{path}: session.json lists no skin parts")
+    recorded = meta.get("sensation")
+    default = SensationParams.from_dict(recorded, source=f"{path} sensation") if isinstance(recorded, dict) else None
+    return _Stream(name=path.name, kind="session", sha256=_session_sha(path), part=parts[0], frames=None, t=None,
+                   seq=None, windows=windows, group=_group(meta, group_by, path.name),
+                   info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "protocol": (meta.get("protocol") or {}).get("name") or meta.get("kind"),
+                         "rate_hz": src.get("rate_hz")},
+                   reader=reader, parts=parts, default_sensation=default)
+
+
+def _session_sha(path: Path) -> str:
+    """SHA-256 over a session's raw-frame record (its MCAP files) and journal."""
+    h = hashlib.sha256()
+    for f in sorted(path.glob("*.mcap")) + [path / "trials.jsonl"]:
+        if f.is_file():
+            h.update(f.name.encode() + b"\0")
+            h.update(bytes.fromhex(file_sha256(f)))
+    return h.hexdigest()
+
+
+def read_streams(paths, *, dataset: str | None = None, segments: str | None = None,
+                 allow_unknown_labels: bool = True, group_by: str | None = None) -> list[_Stream]:
+    """Open every source (see the module docstring); one-line ``BadInputError`` for a bad one."""
+    from sessions.sources import import_format
+
+    out = []
+    if not paths:
+        raise ConfigError("--from needs at least one path")
+    for raw in paths:
+        p = Path(raw)
+        if not p.exists():
+            raise BadInputError(f"--from: not found: {p}")
+        if dataset == "epi-touch":
+            from sessions.analysis.datasets import epi_touch as epi
+
+            rec = epi.load_epi_touch(p)
+            out.append(_from_recording(rec, p.name, "epi-touch", file_sha256(p), group_by, default=epi.EPI_SENSATION))
+        elif p.is_dir() and (p / "session.json").exists():
+            out.append(_from_session(p, group_by))
+        elif p.is_dir():
+            from sessions.sources.dumper import read_dumper
+
+            if not segments:
+                raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
+            dump = read_dumper(p)
+            rec = import_format.from_dumper(dump, import_format.read_segments_csv(segments), allow_unknown_labels=True)
+            out.append(_from_recording(rec, p.name, "yarpdatadumper", file_sha256(p / "data.log"), group_by))
+            out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": file_sha256(Path(segments))}
+        else:
+            rec = import_format.load_recording(p, allow_unknown_labels=True)
+            out.append(_from_recording(rec, p.name, "import", file_sha256(p), group_by))
+        if not allow_unknown_labels:
+            from perception.constants import TOUCH_CLASSES
+
+            bad = sorted({w[2] for w in out[-1].windows} - set(TOUCH_CLASSES))
+            if bad:
+                raise BadInputError(f"{p}: labels {', '.join(bad)} are not touch types; give --mapping")
+    return out
+
+
+# ================================================================================================
+# segmentation
+# ================================================================================================
+def _segment_stream(s: _Stream, params: SensationParams) -> list[Contact]:
+    if s.reader is None:
+        return segment(s.frames, s.t, s.part, params, seq=s.seq)
+    from perception.sensation import Sensation
+
+    rate = (s.info.get("rate_hz") or None)
+    sens = Sensation(s.parts, params, rate_hz=rate)
+    out: list[Contact] = []
+    for frame in s.reader.frames(flagged=False):
+        try:
+            out += sens.update(frame)
+        except BadInputError:
+            continue  # a frame the live session rejected too
+    return out + sens.flush()
+
+
+def _assign(s: _Stream, contacts: list[Contact]) -> tuple[list[list[Contact]], int, list[bool]]:
+    """Contacts per window (by start; a session's must also end inside), idle count, truncated flags."""
+    starts = np.array([w[0] for w in s.windows])
+    per: list[list[Contact]] = [[] for _ in s.windows]
+    cut = [False] * len(s.windows)
+    idle = 0
+    for c in contacts:
+        k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
+        if k < 0 or c.t_start > s.windows[k][1]:
+            idle += 1
+            continue
+        if c.t_end > s.windows[k][1] + 1e-9:
+            if s.reader is not None:
+                continue  # the runner counts a contact for a trial only when it ends inside it
+            cut[k] = True
+        per[k].append(c)
+    return per, idle, cut
+
+
+def build(streams: list[_Stream], params: SensationParams, report: dict | None = None) -> LabelledData:
+    """Segment every stream with ``params`` and assign the contacts to the labelled touches."""
+    touches, sources, stream_contacts = [], [], []
+    rates = set()
+    for s in streams:
+        contacts = _segment_stream(s, params)
+        per, idle, cut = _assign(s, contacts)
+        rate = params.rate_hz or (estimate_rate(s.t) if s.t is not None and len(s.t) > 1 else s.info.get("rate_hz"))
+        rates.add(rate)
+        for (a, b, label, idx), cs, tr in zip(s.windows, per, cut):
+            touches.append(LabelledTouch(label=label, group=s.group, source=s.name, index=idx, t_start=a, t_end=b,
+                                         contacts=tuple(cs), truncated_window=tr))
+        stream_contacts.append(contacts)
+        frames = int(len(s.t)) if s.t is not None else None
+        sources.append({"name": s.name, "kind": s.kind, "sha256": s.sha256, **{k: v for k, v in s.info.items() if v is not None},
+                        "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(contacts),
+                        "idle_contacts": idle, "group": s.group})
+    classes = tuple(dict.fromkeys(t.label for t in touches))
+    if streams and streams[0].kind == "epi-touch":
+        from sessions.analysis.datasets.epi_touch import EPI_CLASSES
+
+        classes = tuple(c for c in EPI_CLASSES if c in classes)
+    used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())
+    return LabelledData(touches=touches, sources=sources, sensation=used, sensation_report=report, classes=classes,
+                        stream_contacts=stream_contacts)
+
+
+def default_sensation(streams: list[_Stream]) -> SensationParams:
+    """The settings a source asks for by default (Epi: its sensor's; a session: the ones it recorded)."""
+    given = {s.default_sensation for s in streams if s.default_sensation is not None}
+    return given.pop() if len(given) == 1 else SensationParams()
+
+
+def load_labelled(paths, *, sensation: SensationParams | str | None = None, dataset: str | None = None,
+                  segments: str | None = None, group_by: str | None = None, overrides: dict | None = None) -> LabelledData:
+    """Read, segment and label every source: the one entry point of ``train --from`` / ``evaluate --from``.
+
+    Args:
+        paths: session folders, import files, dumper folders (with ``segments``), or the Epi folder.
+        sensation: settings, ``"auto"`` (``choose_sensation``), or None (the sources' default).
+        overrides: sensation fields given as flags (applied on top, also after ``auto``).
+    """
+    from dataclasses import replace
+
+    streams = read_streams(paths, dataset=dataset, segments=segments, group_by=group_by)
+    report = None
+    if sensation == "auto":
+        params, report = choose_sensation(streams)
+    else:
+        params = sensation if isinstance(sensation, SensationParams) else default_sensation(streams)
+    if overrides:
+        try:
+            params = replace(params, **overrides)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"bad sensation setting: {exc}") from None
+    return build(streams, params, report)
+
+
+# ================================================================================================
+# --sensation auto
+# ================================================================================================
+def _stream_arrays(s: _Stream, limit: int = 200_000):
+    """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
+    from perception.layout import taxel_layout
+
+    if s.reader is not None:
+        seq, t, v = s.reader.frame_arrays(s.part)
+    else:
+        t, v = s.t, s.frames
+    idx = np.flatnonzero(taxel_layout(s.part).taxel)
+    v = np.asarray(v[:limit])[:, idx]
+    t = np.asarray(t[:limit])
+    inside = np.zeros(len(t), bool)
+    for a, b, *_ in s.windows:
+        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
+    return v, t, ~inside
+
+
+def choose_sensation(streams: list[_Stream]) -> tuple[SensationParams, dict]:
+    """Settings from the idle noise and the labelled touches of the data (``--sensation auto``).
+
+    - dead band: the 99th percentile of idle taxel values (the noise floor), rounded up;
+    - spike filter ``median`` when more than 0.5 % of idle frames have a taxel above the iCub onset
+      (isolated spikes) and the median removes most of them;
+    - onset: twice the 99.9th percentile of idle activation (above the dead band, after the filter),
+      at least 0.01, at most half the median labelled-touch peak; offset = onset / 2;
+    - min frames: 2 when the idle stream has spikes and fewer than a tenth of the labelled touches
+      are shorter than 3 frames above the onset (a one-frame spike is then never a contact), else 1;
+    - max frames: the longest labelled touch (at least 500 frames);
+    - baseline tracker (tau 30 s) when the idle level drifts by more than the dead band.
+
+    Returns ``(params, report)``: the report gives the numbers each choice came from.
+    """
+    from perception.sensation import FramePrefilter
+
+    idle_vals, peaks, lengths, seg_frames = [], [], [], []
+    drift = 0.0
+    spike_frac_raw = spike_frac_filtered = 0.0
+    n_idle = 0
+    parts = []
+    for s in streams:
+        v, t, idle = _stream_arrays(s)
+        parts.append(s.part)
+        if idle.sum() >= 10:
+            iv = v[idle]
+            idle_vals.append(iv.ravel())
+            n_idle += len(iv)
+            tenth = max(1, len(iv) // 10)
+            drift = max(drift, abs(float(np.median(iv[-tenth:])) - float(np.median(iv[:tenth]))))
+        for a, b, *_ in s.windows:
+            i, j = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
+            if j > i:
+                peaks.append(float(v[i:j].max()))
+                seg_frames.append((v[i:j], int(j - i)))
+    if not seg_frames:
+        raise BadInputError("--sensation auto: no frames inside the labelled touches")
+    idle_all = np.concatenate(idle_vals) if idle_vals else np.zeros(1)
+    deadband = float(math.ceil(np.percentile(idle_all, 99))) if idle_vals else 0.0
+    deadband = min(deadband, 0.25 * COMP_FULL_SCALE)
+    scale = COMP_FULL_SCALE - deadband
+    base = SensationParams(deadband=deadband)
+    spike_filter = "none"
+    idle_act = np.zeros(1)
+    if idle_vals:
+        act = []
+        filt_act = []
+        for s in streams:
+            v, t, idle = _stream_arrays(s)
+            if idle.sum() < 10:
+                continue
+            a = v[idle].max(axis=1) - deadband
+            act.append(a)
+            sample = np.flatnonzero(idle)[:: max(1, int(idle.sum()) // 2000)]
+            from perception.layout import taxel_layout
+
+            full = np.zeros((len(sample), taxel_layout(s.part).size), np.float32)
+            full[:, np.flatnonzero(taxel_layout(s.part).taxel)] = v[sample]
+            pre = FramePrefilter(s.part, SensationParams(deadband=deadband, spike_filter="median"))
+            filt_act.append(np.array([pre.apply(row, 0.0).max() for row in full]) - deadband)
+        idle_act = np.concatenate(act)
+        spike_frac_raw = float(np.mean(idle_act > base.onset_raw))
+        fa = np.concatenate(filt_act)
+        spike_frac_filtered = float(np.mean(fa > base.onset_raw))
+        if spike_frac_raw > 0.005 and spike_frac_filtered < 0.5 * spike_frac_raw:
+            spike_filter = "median"
+            idle_act = fa
+    noise = float(np.percentile(np.maximum(idle_act, 0), 99.9)) / scale
+    peak_med = (float(np.median(peaks)) - deadband) / scale
+    onset = float(np.clip(2 * noise, 0.01, max(0.01, 0.5 * peak_med)))
+    onset = round(min(onset, 0.9), 4)
+    offset = round(onset / 2, 4)
+    above = [int(np.sum(f.max(axis=1) - deadband > onset * scale)) for f, _ in seg_frames]
+    short = float(np.mean(np.asarray(above) < 3))
+    # a one-frame contact is a spike where the idle stream has spikes; else short taps are real
+    min_frames = 2 if spike_frac_raw > 0.005 and short < 0.1 else 1
+    max_frames = int(max(500, max(n for _, n in seg_frames)))
+    tau = 30.0 if drift > max(deadband, 1.0) else 0.0
+    params = SensationParams(onset=onset, offset=offset, deadband=deadband, min_frames=min_frames,
+                             max_frames=max_frames, spike_filter=spike_filter, baseline_tau_s=tau)
+    report = {
+        "idle_frames": n_idle, "idle_p99_raw": float(np.percentile(idle_all, 99)) if idle_vals else None,
+        "idle_frames_above_default_onset": spike_frac_raw, "idle_frames_above_onset_after_median": spike_frac_filtered,
+        "idle_activation_p999": noise, "median_touch_peak": peak_med,
+        "touches_shorter_than_3_frames": short, "longest_touch_frames": max(n for _, n in seg_frames),
+        "idle_drift_raw": drift, "chosen": params.to_dict(),
+    }
+    return params, report
+
+
+def report_lines(report: dict) -> list[str]:
+    """``choose_sensation``'s report as lines for the terminal."""
+    p = SensationParams.from_dict(report["chosen"])
+    fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
+    return [
+        f"sensation auto: {p.describe()}",
+        f"  dead band {p.deadband:g}: 99th percentile of {report['idle_frames']} idle frames' taxel values = {fmt(report['idle_p99_raw'])} raw",
+        f"  spike filter {p.spike_filter}: {100 * report['idle_frames_above_default_onset']:.2f} % of idle frames above the "
+        f"default onset, {100 * report['idle_frames_above_onset_after_median']:.2f} % after a spatial median",
+        f"  onset {p.onset:g}: 2 x idle activation p99.9 ({fmt(report['idle_activation_p999'])}), within [0.01, half the "
+        f"median touch peak {fmt(report['median_touch_peak'])}]; offset = onset / 2",
+        f"  min frames {p.min_frames}: {100 * report['touches_shorter_than_3_frames']:.0f} % of labelled touches shorter than "
+        f"3 frames above the onset; max frames {p.max_frames} (longest touch {report['longest_touch_frames']} frames)",
+        f"  baseline tracker {'tau %g s' % p.baseline_tau_s if p.baseline_tau_s else 'off'}: idle level drift "
+        f"{fmt(report['idle_drift_raw'])} raw",
+    ]
