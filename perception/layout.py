@@ -118,8 +118,12 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     if pos.ndim != 2 or pos.shape[1] != 2 or len(pos) < 1 or not np.all(np.isfinite(pos)):
         raise ConfigError(f"layout positions for {part!r} must be a finite (n, 2) array, got shape {pos.shape}")
     n = len(pos)
-    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-    i, j = np.nonzero(np.triu(d < neighbour_distance, k=1))
+    from scipy.spatial import cKDTree
+
+    # pairs closer than the distance, without the (n, n) distance matrix (3,456 taxels: 190 MB)
+    pairs = cKDTree(pos).query_pairs(np.nextafter(neighbour_distance, 0.0), output_type="ndarray")
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else np.zeros((0, 2), np.int64)
+    i, j = pairs[:, 0], pairs[:, 1]
     layout = TaxelLayout(
         part=part, positions=pos.astype(np.float32), taxel=np.ones(n, bool), thermal=np.zeros(n, bool),
         triangle=np.zeros(n, np.int64), outlines=np.zeros((0, 3, 2), np.float32),
@@ -134,6 +138,14 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
 def is_registered(part: str) -> bool:
     """True for a non-iCub array registered with ``register_layout``."""
     return part in _ARRAY_LAYOUTS
+
+
+def part_size(part) -> int | None:
+    """Values per frame of an iCub part or a registered array; None for an unknown name."""
+    if part in SKIN_PART_SIZES:
+        return SKIN_PART_SIZES[part]
+    registered = _ARRAY_LAYOUTS.get(part)
+    return None if registered is None else registered.size
 
 
 def taxel_layout(part: str) -> TaxelLayout:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.constants import SKIN_PART_SIZES
+from perception.layout import part_size
 
 
 class FrameBlock:
@@ -14,7 +14,7 @@ class FrameBlock:
     """
 
     def __init__(self, part: str, capacity: int, first_limit: int | None = None):
-        n = SKIN_PART_SIZES[part]
+        n = part_size(part)
         self.part = part
         # the first block of each part is cut shorter by a different amount, so the parts' blocks
         # fall due on different frames and no single frame pays for writing all of them

@@ -26,6 +26,7 @@ from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
+from perception.layout import part_size
 
 from . import schemas as S
 from .heatmap import HEATMAP_HZ, IDLE_HZ
@@ -150,7 +151,7 @@ class McapSink:
     def _frame_channel(self, part: str) -> int:
         ch = self._frame_channels.get(part)
         if ch is None:
-            meta = {"part": part, "port_length": str(SKIN_PART_SIZES.get(part, "unknown"))}
+            meta = {"part": part, "port_length": str(part_size(part) or "unknown")}
             ch = self._channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
             self._frame_channels[part] = ch
         return ch

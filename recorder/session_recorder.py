@@ -32,6 +32,7 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpd
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
                                TrialStart)
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
+from perception.layout import part_size
 from perception.errors import BadInputError, ConfigError, RecordingError
 
 from . import folder as F
@@ -100,7 +101,8 @@ class SessionRecorder:
         elif viewer is False:
             viewer = None
         self.metadata: dict[str, Any] = dict(metadata or {})
-        unknown = [p for p in parts if p not in SKIN_PART_SIZES]
+        # iCub parts, or a non-iCub array registered with perception.layout.register_layout
+        unknown = [p for p in parts if part_size(p) is None]
         if unknown:
             raise ConfigError(f"unknown skin part(s) {', '.join(unknown)}; known: {', '.join(SKIN_PART_SIZES)}")
         F.preflight(self.folder, min_free_bytes)
@@ -581,7 +583,7 @@ def _check_frame(f: SkinFrame) -> tuple[np.ndarray, str]:
         values = np.asarray(f.values, dtype=np.float32).reshape(-1)
     except (TypeError, ValueError):
         return np.zeros(0, np.float32), "values are not numeric"
-    n = SKIN_PART_SIZES.get(f.part) if isinstance(f.part, str) else None
+    n = part_size(f.part) if isinstance(f.part, str) else None
     if n is None:
         return values, f"unknown skin part {f.part!r}"
     if values.size != n:

@@ -87,3 +87,81 @@ def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_pat
             "--threshold", "0.9")
     assert "paper" not in r.stdout and "unscored" in r.stdout
     assert "resume with" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_grouped_cv_over_three_simulated_participants(tmp_path):
+    sessions = []
+    for k, who in enumerate(("p01", "p02", "p03")):
+        r = cli("run", "--participant", who, "--trials-per-touch", 2, "--threshold", "0.9", "--seed", 20 + k,
+                "--parts", "left_upper_arm", "--quiet", "--json", "--out", tmp_path / "s")
+        sessions.append(outcome(r)["session_dir"])
+    r = cli("evaluate", "--from", *sessions, "--cv", "grouped", "--baselines", "gaussian", "--trials", 300,
+            "--no-plots", "--out", tmp_path / "ev", "--json")
+    res = outcome(r)
+    assert res["settings"]["folds"] == 3 and res["settings"]["cv"].startswith("grouped")
+    assert "p01" in res["settings"]["cv_text"] and "p03" in res["settings"]["cv_text"]
+    io = res["in_order"]["both"]
+    assert io["touches"] == 24 and len(io["fold_accuracy"]["0.9"]) == 3
+    # in-order: one trial per recorded touch (trial); the paper protocol draws trials from the pools
+    assert res["sequential"]["both"]["trials"] >= 300 - 3
+    md = (tmp_path / "ev" / "evaluation.md").read_text()
+    assert "grouped" in md and "in-order" in md
+    # one group only: a one-line error, not a crash
+    one = cli("evaluate", "--from", sessions[0], "--cv", "grouped", "--baselines", "gaussian", "--no-plots",
+              "--out", tmp_path / "ev1")
+    assert one.returncode != 0 and "Traceback" not in one.stderr and "at least two groups" in one.stderr
+
+
+def test_a_fold_without_a_class_is_reported_and_handled():
+    from sessions.analysis.evaluation import evaluate, fold_splits, in_order_trials
+
+    rng = np.random.default_rng(0)
+    classes = ("hard", "soft", "caress", "pinch")
+    touch_class = np.repeat(np.arange(4), 6)
+    touch_fold = np.tile(np.arange(3), 8)
+    touch_fold[touch_class == 3] = 0  # every pinch touch in fold 0: folds 1, 2 test no pinch, fold 0 trains none
+    contact_touch = np.repeat(np.arange(len(touch_class)), 2)
+    centres = np.array([[0.6, 0.3], [0.2, 0.4], [0.1, 2.0], [0.4, 0.8]])
+    X = centres[touch_class[contact_touch]] + rng.normal(0, 0.03, (len(contact_touch), 2))
+    res = evaluate(X, contact_touch, touch_class, touch_fold, classes, baselines=("gaussian",), trials=300,
+                   thresholds=(0.9,))
+    notes = " | ".join(res.settings["fold_notes"])
+    assert "fold 0: no training contacts of pinch" in notes and "fold 1: no test contacts of pinch" in notes
+    io = res.in_order["both"]
+    assert io.true.shape == (24,)
+    # pinch touches are never decided as pinch (never trained with them), the others mostly right
+    i = res._index(0.9)
+    assert not np.any(io.decided[i][io.true == 3] == 3)
+    assert np.mean(io.decided[i][io.true != 3] == io.true[io.true != 3]) > 0.9
+    splits = list(fold_splits(touch_fold, touch_class, classes))
+    assert [s.missing_test for s in splits] == [(), ("pinch",), ("pinch",)] and splits[0].missing_train == ("pinch",)
+    # the in-order runner: contacts in order, without replacement, undecided when they run out
+    ll = [np.log([[0.7, 0.1, 0.1, 0.1], [0.7, 0.1, 0.1, 0.1]]), np.log([[0.4, 0.3, 0.2, 0.1]]), np.zeros((0, 4))]
+    r = in_order_trials(ll, [0, 0, 1], thresholds=[0.5, 0.9])
+    assert r.decided.tolist() == [[0, -1, -1], [0, -1, -1]] and r.contacts.tolist() == [[1, 1, 0], [2, 1, 0]]
+
+
+@needs_epi
+def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
+    from sessions.analysis.datasets import epi_touch as epi
+    from sessions.sources.import_format import save_npz
+
+    npz = save_npz(epi.load_epi_touch(EPI), tmp_path / "epi.npz")  # the test helper: Epi in the import format
+    sens = tmp_path / "epi_sensation.json"
+    sens.write_text(json.dumps(epi.EPI_SENSATION.to_dict()))
+    mapping = "press:hard,pat:soft,stroke:caress,pick:pinch"
+    common = ["--baselines", "gaussian", "--trials", 1000, "--no-plots", "--no-synthetic", "--json",
+              "--thresholds", "0.5,0.9"]
+    generic = outcome(cli("evaluate", "--from", npz, "--mapping", mapping, "--sensation", sens, "--out",
+                          tmp_path / "g", *common))
+    dataset = outcome(cli("evaluate", "--dataset", "epi-touch", "--path", EPI, "--out", tmp_path / "d", *common))
+    for fs in ("both", "pressure", "duration"):
+        a, b = generic["sequential"][fs], dataset["sequential"][fs]
+        for t in ("0.5", "0.9"):
+            lo, hi = b["ci_folds"][t]
+            assert lo - 0.02 <= a["accuracy"][t] <= hi + 0.02, (fs, t, a["accuracy"][t], b["ci_folds"][t])
+    # train on the converted file: the contacts the Epi evaluation found, per touch type
+    model = tmp_path / "m.json"
+    summary = outcome(cli("train", "--from", npz, "--mapping", mapping, "--sensation", sens, "--out", model, "--json"))
+    assert summary["counts"] == {"hard": 101, "soft": 164, "caress": 101, "pinch": 186}
+    assert TouchModel.load(model).provenance["sources"][0]["name"] == "epi.npz"

@@ -68,8 +68,9 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
     np.testing.assert_array_equal(rec.taxel_positions, pos.astype(np.float32))
     assert rec.frames.max() == pytest.approx(255.0)
     assert rec.segments == (Segment(0.02, 0.04, "pinch", -1),)
-    with pytest.raises(ConfigError, match="needs a part"):
-        ImportSource(rec)
+    # a non-iCub array runs as itself (its positions registered as a layout), not as an iCub part
+    src = ImportSource(rec)
+    assert src.parts == ("array_16",) and len(list(src)) == 8
     with pytest.raises(ConfigError, match="cannot replay 16 taxels"):
         ImportSource(rec, part="torso")
 
@@ -88,7 +89,7 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
     (dict(frames=np.full((5, 192), 300.0)), "exceeds full_scale 255"),
     (dict(segment_start=np.array([0.0]), segment_end=np.array([0.02])), "need all of"),
     (dict(segment_start=np.array([0.0]), segment_end=np.array([0.02]), segment_label=np.array(["tickle"])),
-     "label must be one of hard, soft, caress, pinch"),
+     "label 'tickle' (1 segment) is not one of hard, soft, caress, pinch; pass --allow-unknown-labels"),
     (dict(segment_start=np.array([0.05]), segment_end=np.array([0.01]), segment_label=np.array(["hard"])),
      "end must be >= start"),
     (dict(segment_start=np.array([5.0]), segment_end=np.array([6.0]), segment_label=np.array(["hard"])),

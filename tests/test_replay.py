@@ -101,8 +101,6 @@ def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
 
 
 def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path):
-    from dataclasses import asdict
-
     from perception.sensation import SensationParams
 
     # a mapping other than the paper's: every touch shows another emotion
@@ -113,7 +111,8 @@ def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path
                                       "--parts", "left_forearm", "--mapping", str(tmp_path / "map.json")))
     meta = json.loads((session / "session.json").read_text())
     assert meta["emotion_mapping"] == mapping
-    assert meta["sensation"] == asdict(SensationParams())  # the settings the live sensation ran with
+    # the settings the live sensation ran with (the defaults, the rate the source's)
+    assert SensationParams.from_dict(meta["sensation"]) == SensationParams(rate_hz=50.0)
     rec = journal(session)
     assert any(r["decided"] for r in rec), "the session must decide at least one trial"
     assert {r["emotion"] for r in rec if r["decided"]} <= set(mapping.values())

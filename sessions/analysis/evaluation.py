@@ -88,6 +88,137 @@ def stratified_folds(labels, n_folds: int, seed: int = 0, strict: bool = True) -
     return folds
 
 
+def grouped_folds(groups) -> np.ndarray:
+    """Leave-one-group-out: one fold per distinct group (e.g. participant), in sorted group order.
+
+    Args:
+        groups: shape ``(N,)`` group of each unit (any hashable values), at least two distinct.
+
+    Returns shape ``(N,)`` int, the fold (0..G-1) of each unit.
+    """
+    groups = np.asarray(groups)
+    names, folds = np.unique(groups, return_inverse=True)
+    if len(names) < 2:
+        raise ConfigError(f"grouped cross-validation needs at least two groups, got {len(names)} "
+                          f"({', '.join(map(str, names)) or 'none'}); use stratified folds")
+    return folds.astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class FoldSplit:
+    """One fold of a cross-validation: which units train and which test.
+
+    Attributes:
+        fold: fold number.
+        train, test: shape ``(n,)`` int, unit indices.
+        test_groups: the groups of the test units (grouped folds: the one group left out).
+        missing_train, missing_test: evaluated classes with no unit on that side (reported, not fatal).
+    """
+
+    fold: int
+    train: np.ndarray
+    test: np.ndarray
+    test_groups: tuple[str, ...]
+    missing_train: tuple[str, ...] = ()
+    missing_test: tuple[str, ...] = ()
+
+
+def fold_splits(folds, unit_class=None, classes=(), groups=None):
+    """Yield a ``FoldSplit`` per fold of ``folds`` (shape ``(N,)`` int, from ``stratified_folds`` or
+    ``grouped_folds``), with the groups of its test units and the classes it lacks.
+
+    ``unit_class``: shape ``(N,)`` int class of each unit (-1 = left out), to report missing classes;
+    ``groups``: shape ``(N,)`` group names (default: none).
+    """
+    folds = np.asarray(folds)
+    uc = None if unit_class is None else np.asarray(unit_class)
+    for f in np.unique(folds):
+        te, tr = np.flatnonzero(folds == f), np.flatnonzero(folds != f)
+        miss_tr = miss_te = ()
+        if uc is not None:
+            miss_tr = tuple(c for k, c in enumerate(classes) if not np.any(uc[tr] == k))
+            miss_te = tuple(c for k, c in enumerate(classes) if not np.any(uc[te] == k))
+        g = () if groups is None else tuple(sorted({str(x) for x in np.asarray(groups)[te]}))
+        yield FoldSplit(int(f), tr, te, g, miss_tr, miss_te)
+
+
+@dataclass(frozen=True, eq=False)
+class InOrderResults:
+    """Trials that replay recorded touches: each touch's contacts in the order they happened,
+    without replacement (what a live session sees), until a decision or the contacts run out.
+
+    Attributes:
+        thresholds: shape ``(H,)``.
+        true: shape ``(N,)`` int, class of each touch.
+        decided: shape ``(H, N)`` int, decided class, -1 when undecided (forced: no crossing before
+            the touch's contacts or the cap ran out, or no contact at all).
+        contacts: shape ``(H, N)`` int, contacts used (all the touch's contacts, capped, when forced).
+        k: number of classes.
+    """
+
+    thresholds: np.ndarray
+    true: np.ndarray
+    decided: np.ndarray
+    contacts: np.ndarray
+    k: int
+
+    @property
+    def accuracy(self) -> np.ndarray:
+        """Class-balanced accuracy per threshold (undecided = wrong), shape ``(H,)``."""
+        return np.array([balanced_accuracy(self.true, d, self.k) for d in self.decided])
+
+    @property
+    def forced(self) -> np.ndarray:
+        return (self.decided < 0).sum(axis=1)
+
+    @property
+    def mean_contacts(self) -> np.ndarray:
+        return self.contacts.mean(axis=1) if self.contacts.shape[1] else np.full(len(self.thresholds), np.nan)
+
+    def confusion(self, i: int, k: int | None = None) -> np.ndarray:
+        return confusion(self.true, self.decided[i], self.k if k is None else k)
+
+
+def in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                    k: int | None = None) -> InOrderResults:
+    """Run one trial per recorded touch over its own contacts in recorded order (uniform prior,
+    the posterior after one contact is the prior of the next, decision when the max posterior
+    exceeds the threshold, paper eq. 1-5).
+
+    Args:
+        touch_log_likelihoods: list of N arrays, shape ``(n_i, K)``: log P(x | c_k) of touch i's
+            contacts in time order (``n_i`` may be 0; ``-inf`` for a class the model lacks).
+        true: shape ``(N,)`` int, class of each touch.
+        thresholds: shape ``(H,)`` belief thresholds in [0, 1).
+        max_contacts: cap per trial.
+        k: number of classes (default: the arrays' width).
+
+    Returns ``InOrderResults``.
+    """
+    thresholds = np.asarray(thresholds, dtype=np.float64)
+    true = np.asarray(true, dtype=np.int64)
+    n = len(touch_log_likelihoods)
+    if k is None:
+        k = next((np.shape(x)[1] for x in touch_log_likelihoods if np.ndim(x) == 2), 0)
+    decided = np.full((len(thresholds), n), -1, dtype=np.int64)
+    used = np.zeros((len(thresholds), n), dtype=np.int64)
+    for i, ll in enumerate(touch_log_likelihoods):
+        ll = np.asarray(ll, dtype=np.float64).reshape(-1, k)[: int(max_contacts)]
+        if len(ll) == 0:
+            continue
+        cum = np.cumsum(ll, axis=0)
+        top = cum.max(axis=1, keepdims=True)
+        pmax = 1.0 / np.exp(cum - top).sum(axis=1)  # max posterior after each contact (eq. 4)
+        best = cum.argmax(axis=1)
+        for h, thr in enumerate(thresholds):
+            hit = np.flatnonzero(pmax > thr)
+            if len(hit):
+                decided[h, i], used[h, i] = best[hit[0]], hit[0] + 1
+            else:
+                used[h, i] = len(ll)
+    return InOrderResults(thresholds=thresholds, true=true, decided=decided, contacts=used, k=int(k))
+
+
 def parse_mapping(text: str, native_classes, presets: dict[str, dict[str, str]] | None = None,
                   targets=TOUCH_CLASSES) -> dict[str, str]:
     """``"press:hard,pat:soft"`` (or a preset name) -> ``{native: target}``, validated."""
@@ -268,6 +399,10 @@ class EvaluationResult:
     info: dict = field(default_factory=dict)
     #: optional ``{"X": (M, 2), "y": (M,), "classes": names}`` contact features for ``features.png``
     scatter: dict | None = None
+    #: feature set -> ``InOrderResults`` pooled over folds (the in-order protocol)
+    in_order: dict = field(default_factory=dict)
+    #: feature set -> shape ``(k, H)`` in-order accuracy per fold and threshold
+    in_order_fold_accuracy: dict = field(default_factory=dict)
 
     def _index(self, threshold: float) -> int:
         return threshold_index(self.thresholds, threshold)
@@ -288,6 +423,18 @@ class EvaluationResult:
                     "features": fs, "unit": "trial", "classes": len(self.classes), "n_test": int(r.true.shape[1]),
                     "accuracy": float(r.accuracy[i]), "ci_low": lo, "ci_high": hi,
                     "contacts_per_decision": float(r.mean_contacts[i]), "forced": int(r.forced[i]),
+                })
+        for fs, r in self.in_order.items():
+            for t in shown:
+                if t == 0:
+                    continue
+                i = self._index(t)
+                lo, hi = fold_interval(self.in_order_fold_accuracy[fs][:, i])
+                rows.append({
+                    "method": f"in-order Gaussian @{threshold_key(t)}", "features": fs, "unit": "touch",
+                    "classes": len(self.classes), "n_test": int(r.true.shape[0]), "accuracy": float(r.accuracy[i]),
+                    "ci_low": lo, "ci_high": hi, "contacts_per_decision": float(r.mean_contacts[i]),
+                    "forced": int(r.forced[i]),
                 })
         for key, s in self.single.items():
             lo, hi = fold_interval(s.fold_accuracies)
@@ -329,6 +476,20 @@ class EvaluationResult:
                     "counts": m.tolist(), "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
                 }
             out["sequential"][fs] = d
+        out["in_order"] = {}
+        for fs, r in self.in_order.items():
+            fa = self.in_order_fold_accuracy[fs]
+            out["in_order"][fs] = {
+                "features": list(FEATURE_SETS[fs]), "touches": int(r.true.shape[0]),
+                "accuracy": dict(zip(keys, map(float, r.accuracy))),
+                "ci_folds": {kk: list(fold_interval(fa[:, i])) for i, kk in enumerate(keys)},
+                "fold_accuracy": {kk: fa[:, i].tolist() for i, kk in enumerate(keys)},
+                "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
+                "forced": dict(zip(keys, map(int, r.forced))),
+                "confusion": {threshold_key(t): {"rows": "touch's true class", "columns": list(self.classes) + ["undecided"],
+                                                 "counts": r.confusion(self._index(t)).tolist()}
+                              for t in self.confusion_thresholds},
+            }
         return out
 
     # --- text outputs -----------------------------------------------------------------------------
@@ -346,7 +507,7 @@ class EvaluationResult:
         s = self.settings
         out = [f"# Evaluation on {s.get('dataset', 'recorded data')} (real touches)", "",
                f"Classes ({len(self.classes)}): {', '.join(self.classes)}; mapping: {s.get('mapping_text', 'all classes')}.",
-               f"{s['folds']}-fold stratified cross-validation, seed {s['seed']}; {s['trials_per_threshold']} trials per "
+               f"{s['folds']}-fold {s.get('cv', 'stratified')} cross-validation, seed {s['seed']}; {s['trials_per_threshold']} trials per "
                f"threshold and feature set ({s['trials_per_fold']} per fold), cap {s['max_contacts']} contacts. "
                "Accuracy is class-balanced; 95 % CI = t-interval over the folds.", "",
                "| method | features | unit | K | n test | accuracy | 95 % CI | contacts/decision | forced |",
@@ -360,6 +521,10 @@ class EvaluationResult:
                 "|---|" + "---|" * len(self.thresholds)]
         for fs, r in self.sequential.items():
             out.append(f"| {fs} | " + " | ".join(f"{100 * a:.1f}" for a in r.accuracy) + " |")
+        for fs, r in self.in_order.items():
+            out.append(f"| {fs}, in-order | " + " | ".join(f"{100 * a:.1f}" for a in r.accuracy) + " |")
+        if s.get("fold_notes"):
+            out += ["", "Folds lacking a class:", ""] + [f"- {n}" for n in s["fold_notes"]]
         out += ["", "Contacts per decision vs threshold:", "",
                 "| feature set | " + " | ".join(threshold_key(t) for t in self.thresholds) + " |",
                 "|---|" + "---|" * len(self.thresholds)]
@@ -682,6 +847,14 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         raise ConfigError("thresholds must be in [0, 1)")
     folds = np.unique(touch_fold)
     per_fold = max(1, int(trials) // len(folds))
+    # each test touch's contacts in recorded order (rows of contact_X are in time order per touch)
+    touch_rows: dict[int, list[int]] = {}
+    for row, tch in enumerate(contact_touch):
+        touch_rows.setdefault(int(tch), []).append(row)
+    in_parts: dict[str, list[InOrderResults]] = {fs: [] for fs in feature_sets}
+    in_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    fold_notes: list[str] = []
+    folds_run: list[int] = []
 
     c_class = touch_class[contact_touch]
     c_fold = touch_fold[contact_touch]
@@ -695,19 +868,42 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     for f in folds:
         tr, te = used & (c_fold != f), used & (c_fold == f)
         ytr, yte = c_class[tr], c_class[te]
-        for name, y in (("training", ytr), ("test", yte)):
-            missing = [classes[i] for i in np.flatnonzero(np.bincount(y, minlength=k) == 0)]
-            if missing:
-                raise ConfigError(f"fold {f}: no {name} contacts of class(es) {', '.join(missing)}; use fewer folds")
+        # a fold that lacks a class is reported and handled: a class without training contacts
+        # cannot be decided in it (likelihood 0); trials draw only the classes it has test contacts of
+        present_tr = np.flatnonzero(np.bincount(ytr, minlength=k) > 0)
+        present_te = np.flatnonzero(np.bincount(yte, minlength=k) > 0)
+        miss_tr = [classes[i] for i in range(k) if i not in set(present_tr)]
+        miss_te = [classes[i] for i in range(k) if i not in set(present_te)]
+        if miss_tr:
+            fold_notes.append(f"fold {f}: no training contacts of {', '.join(miss_tr)}: not decidable in this fold")
+        if miss_te:
+            fold_notes.append(f"fold {f}: no test contacts of {', '.join(miss_te)}: its trials draw the other classes")
+        if len(present_tr) < 2 or len(present_te) == 0:
+            fold_notes.append(f"fold {f}: skipped ({len(present_tr)} trained class(es), {len(present_te)} tested)")
+            continue
+        folds_run.append(int(f))
         y_true.append(yte)
         y_fold.append(np.full(len(yte), f))
         rng = np.random.default_rng([int(seed), int(f)])
-        true, draws = draw_trials(yte, len(thresholds), per_fold, rng, int(max_contacts), k)
+        te_index = {c: i for i, c in enumerate(present_te)}
+        true_sub, draws = draw_trials(np.array([te_index[c] for c in yte]), len(thresholds), per_fold, rng,
+                                      int(max_contacts), len(present_te))
+        true = present_te[true_sub]
+        tr_index = {c: i for i, c in enumerate(present_tr)}
+        te_rows = np.flatnonzero(te)
+        pos_in_te = {int(r): i for i, r in enumerate(te_rows)}
+        fold_touches = [int(u) for u in np.flatnonzero((touch_fold == f) & (touch_class >= 0))]
         for fs in feature_sets:
             t0 = time.perf_counter()
-            model = TouchModel(FEATURE_SETS[fs], regularisation, classes).fit(X[tr][:, cols[fs]], ytr)
-            ll = model.log_likelihood(X[te][:, cols[fs]])
+            model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(classes[i] for i in present_tr)).fit(
+                X[tr][:, cols[fs]], np.array([tr_index[c] for c in ytr]))
+            ll = np.full((len(te_rows), k), -np.inf)
+            ll[:, present_tr] = model.log_likelihood(X[te][:, cols[fs]])
             timing["fit_s"] += time.perf_counter() - t0
+            io = in_order_trials([ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches],
+                                 touch_class[fold_touches], thresholds, int(max_contacts), k)
+            in_parts[fs].append(io)
+            in_fold_acc[fs].append(io.accuracy)
             t0 = time.perf_counter()
             r = run_trials(ll, yte, thresholds, per_fold, rng, int(max_contacts), draws=draws, true=true)
             timing["trials_s"] += time.perf_counter() - t0
@@ -722,6 +918,12 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
                 single_pred.setdefault(kind, []).append(np.asarray(clf.predict(X[te]), dtype=np.int64))
         timing["sklearn_s"] += time.perf_counter() - t0
 
+    if not folds_run:
+        raise ConfigError("no fold could be evaluated: " + "; ".join(fold_notes))
+    in_order = {fs: InOrderResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs]),
+                                   decided=np.concatenate([r.decided for r in rs], axis=1),
+                                   contacts=np.concatenate([r.contacts for r in rs], axis=1), k=k)
+                for fs, rs in in_parts.items()}
     sequential = {}
     for fs, rs in parts.items():
         sequential[fs] = TrialResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs], axis=1),
@@ -756,9 +958,13 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
         "baselines": list(baselines), "regularisation": regularisation,
         "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
+        "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",
+                      "in-order: each test touch's own contacts in recorded order, without replacement"],
+        "fold_notes": fold_notes, "cv": "stratified",
     }
     run_settings.update(settings or {})
     return EvaluationResult(classes=classes, thresholds=thresholds, sequential=sequential,
                             fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()}, single=single,
                             settings=run_settings, confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
-                            info={"timing": timing})
+                            info={"timing": timing}, in_order=in_order,
+                            in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()})

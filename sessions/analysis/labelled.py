@@ -202,16 +202,11 @@ def _array_part(rec, name: str) -> str:
     """The part to segment a recording as: its iCub part, else its positions registered as a layout."""
     if rec.part is not None:
         return rec.part
-    from perception.layout import register_layout
+    from sessions.sources.import_format import array_layout_name
 
-    pos = rec.taxel_positions
-    if pos is None:
+    if rec.taxel_positions is None:
         raise BadInputError(f"{name}: the recording names neither an iCub part nor taxel positions")
-    layout = str(rec.metadata.get("layout") or f"array:{Path(name).stem}")
-    if layout in SKIN_PART_SIZES:
-        layout = f"array:{Path(name).stem}"
-    register_layout(layout, pos, **({"neighbour_distance": 45.0} if layout == "epi_head" else {}))
-    return layout
+    return array_layout_name(rec)
 
 
 def _from_recording(rec, name: str, kind: str, sha: str, group_by: str | None, default=None) -> _Stream:

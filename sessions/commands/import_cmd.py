@@ -17,9 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--segments", metavar="CSV", help="labelled segments start,end,label[,trial] (s from the first frame)")
     parser.add_argument("--allow-unknown-labels", action="store_true",
                         help="accept segment labels other than the four touch classes")
+    from ._args import add_sensation_arguments
+
+    add_sensation_arguments(parser)
 
 
-def _check(path: str, allow_unknown: bool) -> int:
+def _check(path: str, allow_unknown: bool, args=None) -> int:
     from pathlib import Path
 
     from sessions.sources import import_format
@@ -34,15 +37,24 @@ def _check(path: str, allow_unknown: bool) -> int:
               f"{'envelope' if rec.has_envelope else 'no envelope (seq -1)'}, {len(rec.issues)} malformed lines")
         return 1 if rec.issues else 0
     problems = import_format.validate(path, allow_unknown_labels=allow_unknown)
+    if len(problems) == 1 and "not a readable .npz file" in problems[0]:
+        from perception.errors import BadInputError
+
+        raise BadInputError(problems[0])  # nothing else can be said about it: one line
     if problems:
         for p in problems:
             print(p, file=sys.stderr)
         print(f"{path}: INVALID ({len(problems)} problems)", file=sys.stderr)
         return 1
-    rec = import_format.load_recording(path, allow_unknown_labels=allow_unknown)
+    from sessions.commands._args import sensation_from_args
+
+    params = sensation_from_args(args) if args is not None else None
+    rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "
           f"{len(rec.segments)} labelled segments, {rec.rate_hz:.1f} Hz")
+    for w in warnings:
+        print(f"{path}: warning: {w}")
     return 0
 
 
@@ -52,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.check:
         if args.dumper or args.output:
             raise ConfigError("--check takes one file and nothing else")
-        return _check(args.check, args.allow_unknown_labels)
+        return _check(args.check, args.allow_unknown_labels, args)
     if not args.dumper or not args.output:
         raise ConfigError("give --check FILE, or a dumper folder and -o OUTPUT.npz|.csv")
     from sessions.sources import import_format

@@ -133,30 +133,102 @@ class _Problems:
         self.items.append(f"{self.name}: {text}")
 
 
+#: Working size of one chunk of frames as float64 (``import --check``, loading and replay read
+#: frames in chunks of CHUNK_BYTES / (8 n) rows, so memory stays at a small multiple of this plus
+#: the float32 frames actually kept).
+CHUNK_BYTES = 8 << 20
+
+
+class FrameChunks:
+    """The ``frames`` (T, n) of an import file, read in row chunks of about ``CHUNK_BYTES``.
+
+    Built on an in-memory array (``FrameChunks.of``) or on an ``.npz`` member read straight from
+    the compressed stream (``_NpzArchive.frames``). Iterating yields ``(first_row, rows)`` with
+    ``rows`` in the stored dtype.
+    """
+
+    def __init__(self, shape, dtype, reader) -> None:
+        self.shape, self.dtype, self._reader = tuple(shape), np.dtype(dtype), reader
+
+    @classmethod
+    def of(cls, array) -> "FrameChunks":
+        a = np.asarray(array)
+
+        def read(rows):
+            for i in range(0, len(a), rows):
+                yield i, a[i:i + rows]
+
+        return cls(a.shape, a.dtype, read)
+
+    @property
+    def rows_per_chunk(self) -> int:
+        n = self.shape[1] if len(self.shape) == 2 else 1
+        return max(1, CHUNK_BYTES // max(1, n * 8))  # rows are converted to float64 on the way
+
+    def __iter__(self):
+        return iter(self._reader(self.rows_per_chunk))
+
+
+def _frame_stats(chunks: FrameChunks) -> dict:
+    """One pass over the frames: NaN/inf count and first position, first negative, maximum."""
+    out = {"bad": 0, "first_bad": None, "first_negative": None, "max": 0.0}
+    for i, rows in chunks:
+        if rows.dtype.kind in "iu":  # no NaN; compare in the stored type
+            if rows.dtype.kind == "i" and out["first_negative"] is None and rows.min(initial=0) < 0:
+                r, c = np.argwhere(rows < 0)[0]
+                out["first_negative"] = (i + int(r), int(c), float(rows[r, c]))
+            out["max"] = max(out["max"], float(rows.max(initial=0)))
+            continue
+        x = rows
+        bad = ~np.isfinite(x)
+        if bad.any():
+            out["bad"] += int(bad.sum())
+            if out["first_bad"] is None:
+                r, c = np.argwhere(bad)[0]
+                out["first_bad"] = (i + int(r), int(c))
+        with np.errstate(invalid="ignore"):
+            neg = x < 0
+        if out["first_negative"] is None and neg.any():
+            r, c = np.argwhere(neg)[0]
+            out["first_negative"] = (i + int(r), int(c), float(x[r, c]))
+        finite = np.where(bad, 0.0, x)
+        out["max"] = max(out["max"], float(finite.max(initial=0.0)))
+    return out
+
+
+def _scaled_frames(chunks: FrameChunks, full_scale: float) -> np.ndarray:
+    """The frames on the ``*_comp`` scale, float32 (T, n), filled chunk by chunk (the only full copy)."""
+    out = np.empty(chunks.shape, np.float32)
+    k = COMP_FULL_SCALE / full_scale
+    for i, rows in chunks:
+        out[i:i + len(rows)] = rows.astype(np.float64) * k
+    return out
+
+
 def _check_and_build(
     probs: _Problems, frames, t, seq, part, positions, full_scale, seg_start, seg_end, seg_label,
-    seg_trial, metadata, source, allow_unknown_labels: bool,
+    seg_trial, metadata, source, allow_unknown_labels: bool, build: bool = True,
 ) -> LabelledRecording | None:
-    """Validate the raw arrays; return the recording when there is no problem."""
-    frames = np.asarray(frames) if frames is not None else None
+    """Validate the raw arrays (``frames`` an array or ``FrameChunks``); return the recording when
+    there is no problem (and ``build``; ``import --check`` validates without keeping the frames)."""
     if frames is None:
         probs.add("missing 'frames' (T, n) array")
         return None
-    if frames.ndim != 2 or frames.shape[0] < 1 or frames.shape[1] < 1:
-        probs.add(f"'frames' must be a (T, n) array with T, n >= 1, got shape {frames.shape}")
+    chunks = frames if isinstance(frames, FrameChunks) else FrameChunks.of(frames)
+    if len(chunks.shape) != 2 or chunks.shape[0] < 1 or chunks.shape[1] < 1:
+        probs.add(f"'frames' must be a (T, n) array with T, n >= 1, got shape {chunks.shape}")
         return None
-    if not (np.issubdtype(frames.dtype, np.floating) or np.issubdtype(frames.dtype, np.integer)):
-        probs.add(f"'frames' must be numeric, got dtype {frames.dtype}")
+    if not (np.issubdtype(chunks.dtype, np.floating) or np.issubdtype(chunks.dtype, np.integer)):
+        probs.add(f"'frames' must be numeric, got dtype {chunks.dtype}")
         return None
-    T, n = frames.shape
-    frames = frames.astype(np.float64)
-    bad = ~np.isfinite(frames)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        probs.add(f"'frames' has {int(bad.sum())} NaN/inf values (first at frame {r}, taxel {c})")
-    if (frames < 0).any():
-        r, c = np.argwhere(frames < 0)[0]
-        probs.add(f"'frames' has negative values (first at frame {r}, taxel {c}: {frames[r, c]}); "
+    T, n = chunks.shape
+    stats = _frame_stats(chunks)
+    if stats["bad"]:
+        r, c = stats["first_bad"]
+        probs.add(f"'frames' has {stats['bad']} NaN/inf values (first at frame {r}, taxel {c})")
+    if stats["first_negative"] is not None:
+        r, c, v = stats["first_negative"]
+        probs.add(f"'frames' has negative values (first at frame {r}, taxel {c}: {v}); "
                   "0 must mean no touch")
     if t is None:
         probs.add("missing 't' (T,) timestamps in s")
@@ -203,8 +275,8 @@ def _check_and_build(
     if not (np.isfinite(full_scale) and full_scale > 0):
         probs.add(f"'full_scale' must be > 0, got {full_scale}")
         full_scale = COMP_FULL_SCALE
-    elif np.isfinite(frames).all() and frames.max(initial=0) > full_scale * (1 + 1e-6):
-        probs.add(f"'frames' exceeds full_scale {full_scale} (max {frames.max()})")
+    elif not stats["bad"] and stats["max"] > full_scale * (1 + 1e-6):
+        probs.add(f"'frames' exceeds full_scale {full_scale} (max {stats['max']:g})")
 
     segments: list[Segment] = []
     given = [x is not None for x in (seg_start, seg_end, seg_label)]
@@ -222,18 +294,25 @@ def _check_and_build(
             probs.add("'segment_start'/'segment_end' must be numbers (s), 'segment_trial' integers")
         else:
             t_ok = t is not None and len(t) == T
+            unknown: dict[str, int] = {}
             for k, (a, b, name, trial) in enumerate(zip(s0, s1, lab, tr)):
                 where = f"segment {k} ({name!r}, {a}..{b} s)"
                 if not (np.isfinite(a) and np.isfinite(b) and b >= a):
                     probs.add(f"{where}: end must be >= start, both finite")
                     continue
-                if not name or (not allow_unknown_labels and name not in TOUCH_CLASSES):
-                    probs.add(f"{where}: label must be one of {', '.join(TOUCH_CLASSES)}")
+                if not name:
+                    probs.add(f"{where}: empty label")
+                elif not allow_unknown_labels and name not in TOUCH_CLASSES:
+                    unknown[name] = unknown.get(name, 0) + 1
                 if t_ok and (b < t[0] or a > t[-1]):
                     probs.add(f"{where}: outside the recording ({t[0]}..{t[-1]} s)")
                 if segments and a < segments[-1].start:
                     probs.add(f"{where}: segments must be in time order")
                 segments.append(Segment(float(a), float(b), name, int(trial)))
+            for name, count in unknown.items():
+                probs.add(f"label {name!r} ({count} segment{'s' if count > 1 else ''}) is not one of "
+                          f"{', '.join(TOUCH_CLASSES)}; pass --allow-unknown-labels to keep other labels "
+                          "(and map them with --mapping when training)")
     if isinstance(metadata, (bytes, np.ndarray, str)):
         try:
             text = metadata.item() if isinstance(metadata, np.ndarray) else metadata
@@ -247,9 +326,18 @@ def _check_and_build(
     if not isinstance(metadata, dict):
         probs.add("'metadata' must be a JSON object")
         metadata = {}
-    if probs.items:
+    if probs.items or not build:
         return None
-    values = (frames * (COMP_FULL_SCALE / full_scale)).astype(np.float32)
+    if build == "lazy":  # frames stay in the file, read (and rescaled) chunk by chunk
+        k = COMP_FULL_SCALE / full_scale
+
+        def scaled(rows, _chunks=chunks):
+            for i, r in _chunks:
+                yield i, (r.astype(np.float64) * k).astype(np.float32)
+
+        values = FrameChunks(chunks.shape, np.float32, scaled)
+    else:
+        values = _scaled_frames(chunks, full_scale)
     return LabelledRecording(
         frames=values, t=t, seq=seq, part=part,
         positions=None if positions is None else positions.astype(np.float32),
@@ -257,13 +345,116 @@ def _check_and_build(
     )
 
 
-def _read_npz(path: Path, probs: _Problems, allow_unknown_labels: bool) -> LabelledRecording | None:
+class _NpzArchive:
+    """An ``.npz`` opened lazily: each member's header is checked against the bytes the archive
+    holds before anything is read (a header claiming 1 TB is a problem, not an allocation), small
+    members are read whole, ``frames`` in chunks (``FrameChunks``)."""
+
+    def __init__(self, path: Path) -> None:
+        import zipfile
+
+        self.path = path
+        self.zf = zipfile.ZipFile(path)  # BadZipFile / OSError: the caller reports it
+        self.members = {n[:-4]: n for n in self.zf.namelist() if n.endswith(".npy")}
+
+    def close(self) -> None:
+        self.zf.close()
+
+    def _open(self, key, zf=None):
+        from numpy.lib import format as npy
+
+        zf = zf or self.zf
+        info = zf.getinfo(self.members[key])
+        f = zf.open(info)
+        version = npy.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = npy.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = npy.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"unsupported .npy version {version}")
+        if dtype.hasobject:
+            raise ValueError(f"'{key}' holds Python objects (not allowed)")
+        declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        held = info.file_size - f.tell()
+        if declared != held:
+            raise ValueError(f"'{key}' header claims shape {shape} of {dtype} ({declared:,} bytes) but the archive "
+                             f"holds {held:,} bytes for it (truncated or corrupt file)")
+        return f, shape, fortran, dtype
+
+    def array(self, key) -> np.ndarray:
+        f, shape, fortran, dtype = self._open(key)
+        with f:
+            data = f.read()
+        a = np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+        return a.copy() if a.size and not a.flags.writeable else a
+
+    def frames(self, key="frames") -> FrameChunks:
+        f, shape, fortran, dtype = self._open(key)
+        f.close()
+        if fortran or len(shape) != 2:  # rows are not contiguous (or not a table): read it whole
+            return FrameChunks.of(self.array(key))
+        row_bytes = int(shape[1]) * dtype.itemsize
+
+        def read(rows):
+            import zipfile
+
+            # its own handle: the frames can be read (replayed) after the archive was closed
+            with zipfile.ZipFile(self.path) as zf:
+                g, *_ = self._open(key, zf)
+                yield from _rows(g, rows)
+
+        def _rows(g, rows):
+            import zipfile
+            import zlib
+
+            with g:
+                done = 0
+                while done < shape[0]:
+                    k = min(rows, shape[0] - done)
+                    try:
+                        data = g.read(k * row_bytes)
+                    except (OSError, EOFError, ValueError, zlib.error, zipfile.BadZipFile) as exc:
+                        raise BadInputError(f"{self.path}: 'frames' unreadable after {done} rows "
+                                            f"({type(exc).__name__}: {exc})") from None
+                    if len(data) != k * row_bytes:
+                        raise BadInputError(f"{self.path}: 'frames' ends after {done} of {shape[0]} rows (truncated file)")
+                    yield done, np.frombuffer(data, dtype=dtype).reshape(k, shape[1])
+                    done += k
+
+        return FrameChunks(shape, dtype, read)
+
+
+def _npz_error(path: Path, exc: Exception) -> str:
+    return f"not a readable .npz file ({type(exc).__name__}: {exc})"
+
+
+def _read_npz(path: Path, probs: _Problems, allow_unknown_labels: bool, build: bool = True) -> LabelledRecording | None:
+    import zipfile
+    import zlib
+
+    readable = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error, MemoryError)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as exc:
-        probs.add(f"not a readable .npz file ({exc})")
+        z = _NpzArchive(path)
+    except readable as exc:
+        probs.add(_npz_error(path, exc))
         return None
+    try:
+        arrays = {}
+        for k in z.members:
+            arrays[k] = z.frames(k) if k == "frames" else z.array(k)
+        return _npz_build(path, probs, arrays, allow_unknown_labels, build)
+    except readable as exc:
+        probs.add(_npz_error(path, exc))
+        return None
+    except BadInputError as exc:
+        probs.add(str(exc).removeprefix(f"{path}: "))
+        return None
+    finally:
+        z.close()
+
+
+def _npz_build(path: Path, probs: _Problems, arrays: dict, allow_unknown_labels: bool, build: bool):
     fmt = arrays.get("format")
     if fmt is None or str(fmt) != FORMAT_NAME:
         probs.add(f"'format' must be {FORMAT_NAME!r}, got {None if fmt is None else str(fmt)!r}")
@@ -280,7 +471,7 @@ def _read_npz(path: Path, probs: _Problems, allow_unknown_labels: bool) -> Label
         None if "part" not in arrays else str(arrays["part"]), arrays.get("positions"),
         arrays.get("full_scale"), arrays.get("segment_start"), arrays.get("segment_end"),
         arrays.get("segment_label"), arrays.get("segment_trial"), arrays.get("metadata"),
-        str(path), allow_unknown_labels,
+        str(path), allow_unknown_labels, build,
     )
 
 
@@ -290,7 +481,7 @@ def sidecar(path: str | os.PathLike, kind: str) -> Path:
     return p.with_name(f"{p.stem}.{kind}.csv")
 
 
-def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool) -> LabelledRecording | None:
+def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool, build=True) -> LabelledRecording | None:
     header: dict[str, str] = {}
     text = path.read_text(errors="replace")
     body_lines = []
@@ -371,16 +562,16 @@ def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool) -> Label
                 seg = [np.asarray(s0, float), np.asarray(s1, float), np.asarray(lab, str), np.asarray(tr, np.int64)]
     return _check_and_build(
         probs, np.asarray(rows), np.asarray(ts), np.asarray(seqs, np.int64) if has_seq else None, part,
-        positions, header.get("full_scale"), *seg, header.get("metadata"), str(path), allow_unknown_labels,
+        positions, header.get("full_scale"), *seg, header.get("metadata"), str(path), allow_unknown_labels, build,
     )
 
 
 def validate(path: str | os.PathLike, allow_unknown_labels: bool = False) -> list[str]:
     """Every problem of an import file (``.npz`` or ``.csv``), one line each; empty when valid."""
-    return _load(path, allow_unknown_labels)[1]
+    return _load(path, allow_unknown_labels, build=False)[1]
 
 
-def _load(path, allow_unknown_labels):
+def _load(path, allow_unknown_labels, build: bool = True):
     p = Path(path)
     probs = _Problems(str(p))
     if not p.is_file():
@@ -388,27 +579,109 @@ def _load(path, allow_unknown_labels):
         return None, probs.items
     suffix = p.suffix.lower()
     if suffix == ".npz":
-        rec = _read_npz(p, probs, allow_unknown_labels)
+        rec = _read_npz(p, probs, allow_unknown_labels, build)
     elif suffix == ".csv":
-        rec = _read_csv(p, probs, allow_unknown_labels)
+        rec = _read_csv(p, probs, allow_unknown_labels, build)
     else:
         probs.add(f"unknown import file type {suffix!r} (expected .npz or .csv)")
         rec = None
     return rec, probs.items
 
 
-def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False) -> LabelledRecording:
-    """Load and validate an import file.
+def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False, lazy: bool = False) -> LabelledRecording:
+    """Load and validate an import file (``lazy``: ``frames`` is a ``FrameChunks`` read from the
+    file on demand, float32 on the ``*_comp`` scale, instead of an array; ``.npz`` only).
 
     Raises:
         BadInputError: the file is not valid; the message names the first problem and how many more.
     """
-    rec, problems = _load(path, allow_unknown_labels)
+    rec, problems = _load(path, allow_unknown_labels, build="lazy" if lazy else True)
     if problems:
         more = f" (and {len(problems) - 1} more problems; run 'touch-emotion import --check')" if len(problems) > 1 else ""
         raise BadInputError(problems[0] + more)
     assert rec is not None
     return rec
+
+
+def frame_rows(frames):
+    """``(first_row, rows float32)`` chunks of a recording's frames (an array or ``FrameChunks``)."""
+    chunks = frames if isinstance(frames, FrameChunks) else FrameChunks.of(frames)
+    for i, rows in chunks:
+        yield i, np.asarray(rows, dtype=np.float32)
+
+
+def check_recording(path, params=None, allow_unknown_labels: bool = False) -> tuple[LabelledRecording, list[str]]:
+    """The warnings of ``import --check`` for a valid import file (one line each), frames read in
+    chunks (memory: a few chunks, whatever the recording's length):
+
+    - timestamps that look like milliseconds, a rate below 5 Hz, or an irregular rate;
+    - idle frames (outside every labelled segment) with a taxel above the onset: spikes;
+    - labelled segments with no contact, or with many (> 3), under the sensation settings ``params``
+      (``perception.sensation.SensationParams``; default: the iCub defaults).
+    """
+    from perception.sensation import Sensation, SensationParams
+
+    rec = load_recording(path, allow_unknown_labels=allow_unknown_labels, lazy=True)
+    warn: list[str] = []
+    t = rec.t
+    if len(t) > 1:
+        d = np.diff(t)
+        med = float(np.median(d))
+        if med >= 1.0:
+            warn.append(f"timestamps look like milliseconds or frame counts (median interval {med:g} 's'); 't' must be seconds")
+        elif med > 0.2:
+            warn.append(f"frame rate {1 / med:.3g} Hz is below 5 Hz: contacts shorter than {2 * med:.2g} s cannot be segmented")
+        irregular = float(np.mean(np.abs(d - med) > 0.5 * med))
+        if irregular > 0.05:
+            warn.append(f"irregular frame rate: {100 * irregular:.1f} % of intervals differ from the median "
+                        f"({med * 1e3:.3g} ms) by more than half (dropped frames or a jittery clock)")
+    params = params or SensationParams()
+    part = rec.part
+    if part is None:
+        from perception.layout import register_layout
+
+        part = f"import:{Path(path).stem}"
+        register_layout(part, rec.taxel_positions)
+    sens = Sensation([part], params, rate_hz=rec.rate_hz)
+    starts = np.array([s.start for s in rec.segments])
+    ends = np.array([s.end for s in rec.segments])
+    per_segment = np.zeros(len(rec.segments), dtype=np.int64)
+    onset_level = params.deadband + params.onset_raw
+    idle_spikes = idle_frames = 0
+    idle_peak = 0.0
+    contacts = []
+    seq = rec.seq
+    for i, rows in frame_rows(rec.frames):
+        tt = t[i:i + len(rows)]
+        k = np.searchsorted(starts, tt, side="right") - 1
+        idle = (k < 0) | (tt > ends[np.maximum(k, 0)]) if len(starts) else np.ones(len(tt), bool)
+        peak = rows.max(axis=1)
+        idle_frames += int(idle.sum())
+        spikes = idle & (peak > onset_level)
+        idle_spikes += int(spikes.sum())
+        if spikes.any():
+            idle_peak = max(idle_peak, float(peak[spikes].max()))
+        for j, row in enumerate(rows):
+            contacts += sens.update(SkinFrame(part, int(seq[i + j]), float(tt[j]), 0.0, row))
+    contacts += sens.flush()
+    for c in contacts:
+        k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
+        if k >= 0 and c.t_start <= ends[k]:
+            per_segment[k] += 1
+    if idle_spikes:
+        warn.append(f"{idle_spikes} of {idle_frames} idle frames (outside the labelled segments) have a taxel above the "
+                    f"onset ({onset_level:.3g} raw, max {idle_peak:.3g}): spikes or unlabelled touching; "
+                    "try --spike-filter median or a higher --deadband")
+    if len(rec.segments):
+        empty, many = int(np.sum(per_segment == 0)), int(np.sum(per_segment > 3))
+        if empty:
+            warn.append(f"{empty} of {len(rec.segments)} labelled segments have no contact under these sensation "
+                        f"settings ({params.describe()}); try a lower --onset or --min-frames")
+        if many:
+            warn.append(f"{many} of {len(rec.segments)} labelled segments have more than 3 contacts (max "
+                        f"{int(per_segment.max())}); touches split or noise makes contacts: try a higher --min-frames, "
+                        "a lower --offset or --spike-filter median")
+    return rec, warn
 
 
 def make_recording(
@@ -514,6 +787,18 @@ def read_segments_csv(path: str | os.PathLike) -> list[Segment]:
     return out
 
 
+def array_layout_name(rec: LabelledRecording) -> str:
+    """Register a non-iCub recording's taxel positions as a layout (``perception.layout``) and
+    return its name: the metadata's ``layout`` when it names no iCub part, else ``array_<n>``."""
+    from perception.layout import register_layout
+
+    name = str((rec.metadata or {}).get("layout") or f"array_{rec.n_taxels}")
+    if name in SKIN_PART_SIZES:
+        name = f"array_{rec.n_taxels}"
+    register_layout(name, rec.taxel_positions, **({"neighbour_distance": 45.0} if name == "epi_head" else {}))
+    return name
+
+
 class ImportSource:
     """Replay an import file (or a ``LabelledRecording``) as a ``SkinSource`` of one part.
 
@@ -526,14 +811,13 @@ class ImportSource:
 
     def __init__(self, recording: LabelledRecording | str | os.PathLike, part: str | None = None,
                  realtime: bool = False, speed: float = 1.0) -> None:
-        rec = recording if isinstance(recording, LabelledRecording) else load_recording(recording)
+        # from a file: frames read chunk by chunk while replaying (bounded memory)
+        rec = recording if isinstance(recording, LabelledRecording) else load_recording(recording, lazy=True)
         part = part or rec.part
         if part is None:
-            raise ConfigError(
-                f"{rec.source or 'recording'}: a non-iCub array ({rec.n_taxels} taxels) needs a part to "
-                "replay as (sensation works on iCub parts)"
-            )
-        if part not in SKIN_PART_SIZES or SKIN_PART_SIZES[part] != rec.n_taxels:
+            # a non-iCub array runs as itself: its taxel positions registered as a layout
+            part = array_layout_name(rec)
+        elif part not in SKIN_PART_SIZES or SKIN_PART_SIZES[part] != rec.n_taxels:
             raise ConfigError(
                 f"cannot replay {rec.n_taxels} taxels as part {part!r} "
                 f"({SKIN_PART_SIZES.get(part, 'unknown')} values)"
@@ -555,16 +839,18 @@ class ImportSource:
         rec, part = self.recording, self.parts[0]
         t0 = self.t0
         start = time.monotonic()
-        for i in range(len(rec.t)):
-            if self._closed:
-                return
-            t = float(rec.t[i] - t0)
-            if self.realtime:
-                delay = t / self.speed - (time.monotonic() - start)
-                if delay > 0:
-                    time.sleep(delay)
-            self._clock = t
-            yield SkinFrame(part, int(rec.seq[i]), t, time.time(), rec.frames[i])
+        for first, rows in frame_rows(rec.frames):
+            for j, values in enumerate(rows):
+                i = first + j
+                if self._closed:
+                    return
+                t = float(rec.t[i] - t0)
+                if self.realtime:
+                    delay = t / self.speed - (time.monotonic() - start)
+                    if delay > 0:
+                        time.sleep(delay)
+                self._clock = t
+                yield SkinFrame(part, int(rec.seq[i]), t, time.time(), values)
 
     def labelled_trials(self, thresholds=None, default_thresholds=(0.9,)):
         """One ``LabelledTrial`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
