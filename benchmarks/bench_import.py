@@ -27,12 +27,13 @@ TAXELS = 3456  # 2 x 192 + 2 x 384 + 3 x 768: the whole upper body
 RATE = 50.0
 
 
-def write_recording(path: Path, minutes: float, seed: int = 0) -> dict:
+def write_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
     from numpy.lib import format as npy
 
     from sessions.sources.import_format import FORMAT_NAME
 
-    T = int(minutes * 60 * RATE)
+    T = int(frames or minutes * 60 * RATE)
+    TAX = int(taxels)
     rng = np.random.default_rng(seed)
     touch_every, touch_len = int(10 * RATE), int(1.0 * RATE)
     starts = np.arange(int(2 * RATE), T - touch_len, touch_every)
@@ -47,23 +48,23 @@ def write_recording(path: Path, minutes: float, seed: int = 0) -> dict:
         small(z, "format", np.array(FORMAT_NAME))
         small(z, "version", np.array(1))
         small(z, "t", np.arange(T) / RATE)
-        side = int(np.ceil(np.sqrt(TAXELS)))
-        small(z, "positions", np.stack([np.arange(TAXELS) % side, np.arange(TAXELS) // side], 1) * 5.0)
+        side = int(np.ceil(np.sqrt(TAX)))
+        small(z, "positions", np.stack([np.arange(TAX) % side, np.arange(TAX) // side], 1) * 5.0)
         small(z, "segment_start", starts / RATE)
         small(z, "segment_end", (starts + touch_len - 1) / RATE)
         small(z, "segment_label", labels)
         small(z, "metadata", np.array(json.dumps({"sensor": "bench_import synthetic upper body"})))
         with z.open("frames.npy", "w", force_zip64=True) as f:
-            npy.write_array_header_1_0(f, {"descr": "|u1", "fortran_order": False, "shape": (T, TAXELS)})
+            npy.write_array_header_1_0(f, {"descr": "|u1", "fortran_order": False, "shape": (T, TAX)})
             block = 5000
             for i in range(0, T, block):
-                rows = np.zeros((min(block, T - i), TAXELS), np.uint8)
+                rows = np.zeros((min(block, T - i), TAX), np.uint8)
                 rows[rng.random(rows.shape) < 0.002] = 1  # noise floor
                 for s in starts[(starts + touch_len > i) & (starts < i + len(rows))]:
                     a, b = max(s, i) - i, min(s + touch_len, i + len(rows)) - i
                     rows[a:b, 200:230] = 120
                 f.write(rows.tobytes())
-    return {"frames": T, "taxels": TAXELS, "segments": int(len(starts)), "raw_frame_bytes": T * TAXELS}
+    return {"frames": T, "taxels": TAX, "segments": int(len(starts)), "raw_frame_bytes": T * TAX}
 
 
 def run_check(path: Path) -> dict:
@@ -85,17 +86,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--keep", help="write the recording here and keep it")
+    ap.add_argument("--taxels", type=int, default=TAXELS, help=f"values a frame (default {TAXELS}, the whole upper body)")
+    ap.add_argument("--frames", type=int, help="frames (default: --minutes at 50 Hz)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(args.keep) if args.keep else Path(tmp) / "upper_body.npz"
         t0 = time.perf_counter()
-        info = write_recording(path, args.minutes)
+        info = write_recording(path, args.minutes, taxels=args.taxels, frames=args.frames)
         info["write_s"] = round(time.perf_counter() - t0, 2)
         info["file_bytes"] = path.stat().st_size
         check = run_check(path)
     raw = info["raw_frame_bytes"]
     print(json.dumps({
-        "benchmark": "import --check, whole upper body",
+        "benchmark": f"import --check, {args.taxels} taxels",
         "minutes": args.minutes, **info, "check": check,
         "baseline": {"raw_frame_bytes": raw, "as_float32_bytes": raw * 4, "as_float64_bytes": raw * 8},
         "peak_rss_over_raw_frames": round(check["peak_rss_bytes"] / raw, 3),

@@ -165,3 +165,35 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
     summary = outcome(cli("train", "--from", npz, "--mapping", mapping, "--sensation", sens, "--out", model, "--json"))
     assert summary["counts"] == {"hard": 101, "soft": 164, "caress": 101, "pinch": 186}
     assert TouchModel.load(model).provenance["sources"][0]["name"] == "epi.npz"
+
+
+def test_train_warns_when_spikes_merge_touches_and_the_spike_filter_fixes_it(tmp_path):
+    from sessions.sources.import_format import Segment, make_recording, save_npz
+
+    rng = np.random.default_rng(4)
+    pos = np.stack(np.meshgrid(np.arange(8) * 10.0, np.arange(8) * 10.0), -1).reshape(-1, 2)
+    T, segs = 6000, []
+    v = np.zeros((T, 64), np.float32)
+    kinds = {"hard": (200.0, 20), "soft": (60.0, 20), "caress": (90.0, 80), "pinch": (150.0, 8)}
+    start = 50
+    for k in range(24):
+        label = list(kinds)[k % 4]
+        level, n = kinds[label]
+        patch = [r * 8 + c for r in range(2, 5) for c in range(2, 5)]
+        v[start:start + n][:, patch] = level * rng.uniform(0.9, 1.1)
+        segs.append(Segment(start / 50, (start + n - 1) / 50, label, k))
+        start += n + 200
+    idle = np.ones(T, bool)
+    for s in segs:
+        idle[int(round(s.start * 50)):int(round(s.end * 50)) + 1] = False
+    rows = np.flatnonzero(idle)
+    v[rows, rng.integers(0, 64, len(rows))] = 255.0  # an isolated full-scale spike on every idle frame
+    path = save_npz(make_recording(v, np.arange(T) / 50, positions=pos, segments=segs,
+                                   metadata={"sensor": "test grid"}), tmp_path / "grid.npz")
+    r = cli("train", "--from", path, "--out", tmp_path / "m.json", "--min-frames", 1)
+    assert "far fewer contacts" in r.stderr and "--spike-filter median" in r.stderr
+    r = cli("train", "--from", path, "--out", tmp_path / "m2.json", "--min-frames", 1, "--spike-filter", "median",
+            "--json")
+    summary = outcome(r)
+    assert summary["segmentation"]["contacts_per_labelled_touch"] == 1.0 and not summary["warnings"]
+    assert TouchModel.load(tmp_path / "m2.json").sensation.spike_filter == "median"

@@ -116,3 +116,28 @@ def test_run_records_its_sensation_settings_and_takes_flags(tmp_path):
                           "--onset", "0.01", "--offset", "0.02"], capture_output=True, text=True, cwd=root, timeout=60)
     assert bad.returncode != 0 and "Traceback" not in bad.stderr
     assert bad.stderr.strip().startswith("touch-emotion: error:") and "offset" in bad.stderr
+
+
+def test_replay_takes_sensation_flags(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def cli(*a):
+        return subprocess.run([sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True,
+                              cwd=root, timeout=120)
+
+    r = cli("run", "--trials-per-touch", 1, "--threshold", "0.9", "--seed", 4, "--parts", "left_forearm", "--quiet",
+            "--json", "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    session = json.loads(r.stdout)["session_dir"]
+    r = cli("replay", session, "--out", tmp_path / "a", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    r2 = cli("replay", session, "--out", tmp_path / "b", "--format", "json", "--min-frames", 500)
+    assert r2.returncode == 0, r2.stderr
+    a = json.loads((tmp_path / "a" / "replay.json").read_text())
+    b = json.loads((tmp_path / "b" / "replay.json").read_text())
+    assert b["sensation"]["min_frames"] == 500 and b["sensation"]["rate_hz"] == 50.0
+    assert b["contacts_segmented"] < a["contacts_segmented"]

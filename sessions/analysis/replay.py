@@ -25,7 +25,7 @@ outcome per trial and threshold).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -59,23 +59,25 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
     return tuple(out)
 
 
-def sensation_for(s: SessionData):
-    """The live run's sensation: the session's skin parts and its recorded sensation settings."""
+def sensation_for(s: SessionData, params=None):
+    """The live run's sensation: the session's skin parts and its recorded sensation settings
+    (or ``params``, ``replay --sensation`` / flags), at the recorded source rate."""
     from perception.sensation import Sensation
     from sessions.lifecycle import sensation_settings
 
     src = s.metadata.get("source") or {}
     parts = tuple(src.get("parts") or ()) if isinstance(src, dict) else ()
     parts = tuple(p for p in parts if p in SKIN_PART_SIZES) or tuple(SKIN_PART_SIZES)
-    return Sensation(parts, sensation_settings(s.metadata))
+    rate = src.get("rate_hz") if isinstance(src, dict) else None
+    return Sensation(parts, params or sensation_settings(s.metadata), rate_hz=rate)
 
 
-def segment_frames(s: SessionData) -> tuple[list[EmittedContact], int, int]:
+def segment_frames(s: SessionData, params=None) -> tuple[list[EmittedContact], int, int]:
     """Contacts from the recorded raw frames, with the frame that emitted each; and frame counts."""
     reader = s.reader
     if reader is None or not hasattr(reader, "frames"):
         raise BadInputError(f"{s.path}: no recorded raw frames to replay (session.mcap missing or unreadable)")
-    sensation = sensation_for(s)
+    sensation = sensation_for(s, params)
     out: list[EmittedContact] = []
     n, bad = 0, 0
     try:
@@ -230,7 +232,7 @@ def default_out(session_dir: Path) -> Path:
 
 def replay_session(session_dir: str | Path, thresholds: list[float] | None = None, model_path: str | Path | None = None,
                    features: tuple[str, ...] | None = None, out: str | Path | None = None,
-                   formats=None) -> dict[str, Any]:
+                   formats=None, sensation=None) -> dict[str, Any]:
     """Replay a session and write the results; returns the ``replay.json`` manifest.
 
     Args:
@@ -238,6 +240,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         model_path: another model file (default: the session's model).
         features: a feature subset (marginal of the model), e.g. ``("pressure",)``.
         out: a new folder for the results (default ``<session>-replay-<UTC time>`` beside it).
+        sensation: other ``SensationParams`` (default: the session's recorded settings).
     """
     from recorder.folder import JOURNAL
     from recorder.journal import TrialJournal
@@ -266,7 +269,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     protocol = s.metadata.get("protocol") or {}
     max_contacts = int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL)) if isinstance(protocol, dict) \
         else DEFAULT_MAX_CONTACTS_PER_TRIAL
-    emitted, n_frames, n_bad = segment_frames(s)
+    emitted, n_frames, n_bad = segment_frames(s, sensation)
     per_trial = contacts_for_trials(s.trials, emitted)
     from face_renderer.controller import load_mapping
 
@@ -287,7 +290,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         "replay_of": str(src), "session_id": s.session_id, "status": s.status, "participant": s.participant,
         "out": str(out_dir), "thresholds": runs if thresholds else "recorded",
         "model": {**model_info, "features": list(model.features)}, "max_contacts": max_contacts,
-        "emotion_mapping": mapping, "sensation": asdict(sensation_for(s).params),
+        "emotion_mapping": mapping, "sensation": sensation_for(s, sensation).params.to_dict(),
         "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
         "trials": len(s.trials), "replayed_trials": len(records),
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},

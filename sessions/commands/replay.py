@@ -15,6 +15,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--features", metavar="LIST",
                         help="feature subset of the model: pressure, duration or both (default: the model's)")
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
+    from ._args import add_sensation_arguments
+
+    add_sensation_arguments(parser)
     parser.add_argument("--format", action="append", metavar="LIST",
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
 
@@ -45,8 +48,22 @@ def run(args) -> int:
             thresholds = [float(t) for t in args.threshold]
         except ValueError:
             raise ConfigError(f"--threshold must be numbers, got {args.threshold}") from None
+    sensation = None
+    from ._args import sensation_from_args, sensation_overrides
+
+    if args.sensation or sensation_overrides(args):
+        import json
+        from pathlib import Path
+
+        from sessions.lifecycle import sensation_settings
+
+        try:
+            meta = json.loads((Path(args.session) / "session.json").read_text())
+        except (OSError, ValueError):
+            meta = {}
+        sensation = sensation_from_args(args, base=sensation_settings(meta if isinstance(meta, dict) else {}))
     m = replay_session(args.session, thresholds, args.model, parse_features(args.features), args.out,
-                       parse_formats(args.format))
+                       parse_formats(args.format), sensation=sensation)
     same = m["at_recorded_threshold"]
     print(f"replayed {m['trials']} trials of {m['session_id']} at {m['thresholds']} with "
           f"{m['model']['file']} ({', '.join(m['model']['features'])}): {m['contacts_segmented']} contacts from "

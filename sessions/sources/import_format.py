@@ -636,12 +636,7 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False) -> tu
             warn.append(f"irregular frame rate: {100 * irregular:.1f} % of intervals differ from the median "
                         f"({med * 1e3:.3g} ms) by more than half (dropped frames or a jittery clock)")
     params = params or SensationParams()
-    part = rec.part
-    if part is None:
-        from perception.layout import register_layout
-
-        part = f"import:{Path(path).stem}"
-        register_layout(part, rec.taxel_positions)
+    part = rec.part or array_layout_name(rec)
     sens = Sensation([part], params, rate_hz=rec.rate_hz)
     starts = np.array([s.start for s in rec.segments])
     ends = np.array([s.end for s in rec.segments])
@@ -789,14 +784,29 @@ def read_segments_csv(path: str | os.PathLike) -> list[Segment]:
 
 def array_layout_name(rec: LabelledRecording) -> str:
     """Register a non-iCub recording's taxel positions as a layout (``perception.layout``) and
-    return its name: the metadata's ``layout`` when it names no iCub part, else ``array_<n>``."""
+    return its name: the metadata's ``layout`` when it names no iCub part, else ``array_<n>``
+    (neighbours: ``neighbour_distance``)."""
     from perception.layout import register_layout
 
     name = str((rec.metadata or {}).get("layout") or f"array_{rec.n_taxels}")
     if name in SKIN_PART_SIZES:
         name = f"array_{rec.n_taxels}"
-    register_layout(name, rec.taxel_positions, **({"neighbour_distance": 45.0} if name == "epi_head" else {}))
+    pos = np.asarray(rec.taxel_positions, dtype=np.float64)
+    register_layout(name, pos, neighbour_distance=neighbour_distance(pos))
     return name
+
+
+def neighbour_distance(positions) -> float:
+    """1.2 x the median nearest-neighbour spacing of a layout: a grid's 4-neighbourhood (diagonals
+    are 1.41 x away), whatever its pitch or units."""
+    from scipy.spatial import cKDTree
+
+    pos = np.asarray(positions, dtype=np.float64)
+    if len(pos) < 2:
+        return 1.0
+    d, _ = cKDTree(pos).query(pos, k=2)
+    spacing = float(np.median(d[:, 1]))
+    return 1.2 * spacing if spacing > 0 else 1.0
 
 
 class ImportSource:
