@@ -35,6 +35,7 @@ from perception.constants import COMP_FULL_SCALE, FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError
 from perception.events import Contact
 from perception.sensation import SensationParams, estimate_rate, segment
+from recorder.folder import file_sha256
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,17 +158,14 @@ class LabelledData:
 # ================================================================================================
 # reading sources
 # ================================================================================================
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file, or of a folder's files (names and contents, sorted), hex."""
-    h = hashlib.sha256()
+def source_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a source file, or of a folder's files: their names and hashes, sorted."""
     path = Path(path)
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    for f in files:
-        if path.is_dir():
-            h.update(str(f.relative_to(path)).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
+    if not path.is_dir():
+        return file_sha256(path)
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(path)).encode() + b"\0" + bytes.fromhex(file_sha256(f)))
     return h.hexdigest()
 
 
@@ -271,7 +269,7 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
             from sessions.analysis.datasets import epi_touch as epi
 
             rec = epi.load_epi_touch(p)
-            out.append(_from_recording(rec, p.name, "epi-touch", file_sha256(p), group_by, default=epi.EPI_SENSATION))
+            out.append(_from_recording(rec, p.name, "epi-touch", source_sha256(p), group_by, default=epi.EPI_SENSATION))
         elif p.is_dir() and (p / "session.json").exists():
             out.append(_from_session(p, group_by))
         elif p.is_dir():
@@ -281,11 +279,11 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
                 raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
             dump = read_dumper(p)
             rec = import_format.from_dumper(dump, import_format.read_segments_csv(segments), allow_unknown_labels=True)
-            out.append(_from_recording(rec, p.name, "yarpdatadumper", file_sha256(p / "data.log"), group_by))
-            out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": file_sha256(Path(segments))}
+            out.append(_from_recording(rec, p.name, "yarpdatadumper", source_sha256(p / "data.log"), group_by))
+            out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": source_sha256(Path(segments))}
         else:
             rec = import_format.load_recording(p, allow_unknown_labels=True)
-            out.append(_from_recording(rec, p.name, "import", file_sha256(p), group_by))
+            out.append(_from_recording(rec, p.name, "import", source_sha256(p), group_by))
         if not allow_unknown_labels:
             from perception.constants import TOUCH_CLASSES
 
