@@ -25,7 +25,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
+from perception.constants import TOUCH_CLASSES
 from perception.layout import part_size
 
 from . import schemas as S
