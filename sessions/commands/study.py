@@ -93,12 +93,12 @@ def _init(args) -> int:
 
 
 def _review(args) -> int:
-    from sessions.study import review
+    from sessions.analysis.study import review
 
     return review.run_review(args)
 
 
 def _summary(args) -> int:
-    from sessions.study import summary
+    from sessions.analysis.study import summary
 
     return summary.run_summary(args)

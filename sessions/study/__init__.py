@@ -1,10 +1,11 @@
-"""A study: every participant's sessions as one thing (docs/STUDY.md).
+"""A study's folder: every participant's sessions as one thing (docs/STUDY.md).
 
-``layout`` is the study folder convention (BIDS-style ``dataset_description.json``,
+Owns ``layout``: the study folder convention (BIDS-style ``dataset_description.json``,
 ``participants.tsv``, ``sub-<label>/ses-<label>/`` session folders, ``study.json`` with the
-protocol and its order plan; flat folders of sessions accepted too) and where ``run --study``
-files a session. ``catalog`` serves the study's recordings as one Rerun catalog dataset on
-127.0.0.1 and queries it with DataFusion; ``summary`` pools the study from those queries,
-cross-checked against the journals, with a participant-level model of accuracy; ``review`` opens
-the viewer on the catalog.
+protocol and its order plan; flat folders of sessions accepted too), its validation, ``study init``,
+and where ``run --study`` files a session with the participant's counterbalancing index. What is
+computed over a study (the Rerun catalog, ``study summary``, ``study review``) is analysis:
+``sessions.analysis.study``.
+
+May import: perception, recorder, and the session pieces of ``sessions`` (protocol, lifecycle).
 """

@@ -314,9 +314,8 @@ def _session_entry(root: Path, d: Path, bids: bool) -> SessionEntry:
     meta = _read_json(d / SESSION_JSON)
     if not isinstance(meta, dict):
         raise _err(where, "must be a JSON object")
-    from sessions.analysis.reports.source import participant_of
-
-    pseudonym = participant_of(meta)
+    pseudonym = meta.get("participant")  # what run / resume write (analysis also knows other tools' keys)
+    pseudonym = str(pseudonym) if pseudonym else None
     label, ses = pseudonym, None
     parts = rel.parts
     if bids and len(parts) == 2 and _SUB.match(parts[0]) and _SES.match(parts[1]):

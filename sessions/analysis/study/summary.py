@@ -1,7 +1,7 @@
 """``study summary``: the study pooled from catalog queries, cross-checked against the journals.
 
 The trial table comes from one DataFusion SQL query on the study's Rerun catalog
-(``sessions.study.catalog.trial_rows``); accuracy with Wilson intervals, confusion, precision /
+(``sessions.analysis.study.catalog.trial_rows``); accuracy with Wilson intervals, confusion, precision /
 recall, decision time and the per-participant rows are then computed from it by the same
 functions ``export`` uses (``sessions.analysis.reports.stats.summarise``), and written by the same writers
 (``sessions.analysis.export.write_outputs``, ``build_report``, ``sessions.analysis.reports.writers``), so a study
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .layout import Study, load_study
+from sessions.study.layout import Study, load_study
 
 #: Decision times (s) agree when within this (the catalog holds ns durations, the journal floats).
 SECONDS_TOLERANCE = 1e-6
@@ -93,7 +93,7 @@ def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], mi
 
 
 def fit_model(records: list[dict]) -> dict:
-    """The participant-level model (``sessions.study.model``), or why it was not fitted."""
+    """The participant-level model (``sessions.analysis.study.model``), or why it was not fitted."""
     from sessions.analysis.reports.stats import TrialArrays
 
     from .model import ParticipantAccuracyModel
@@ -212,7 +212,9 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
                                                         f"{len(check['disagreements'])} disagreement(s)."))
         for line in check["disagreements"][:50]:
             rep.warn(line)
-        rep.table("Sessions", result["session_table"])
+        pct = [{k: (f"{100 * v:.1f} %" if k.startswith("accuracy ") and v is not None else v) for k, v in row.items()}
+               for row in result["session_table"]]
+        rep.table("Segment table (one row per session)", pct)
         if "model" in result:
             rep.heading("Participant-level model")
             rep.para(_model_sentence(result["model"]))

@@ -1,6 +1,6 @@
 """``study review``: every recording of a study in the Rerun viewer, through a local catalog.
 
-Starts ``rerun server`` on 127.0.0.1 (``sessions.study.catalog.CatalogServer``), registers every
+Starts ``rerun server`` on 127.0.0.1 (``sessions.analysis.study.catalog.CatalogServer``), registers every
 session (continuation segments as layers of their segment), adds to each segment a small
 ``study`` layer of recording properties (pseudonym, group, protocol, status, trials, accuracy per
 threshold, forced: computed by the catalog query) and a table blueprint that puts those columns
@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from .catalog import DATASET, CatalogServer, register_study, trial_rows
-from .layout import Study, load_study
+from sessions.study.layout import Study, load_study
 
 LAYER = "study"
 
