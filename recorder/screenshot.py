@@ -95,11 +95,30 @@ def wait_notifications_gone(client, started: float, timeout_s: float) -> None:
         time.sleep(0.5)
 
 
+def open_url(port: int, url: str, timeout_s: float):
+    """Connect to a viewer's gRPC control port and show ``url`` (e.g. a catalog dataset,
+    ``rerun+http://127.0.0.1:<port>/dataset/<id>``: its segment table); returns the client."""
+    from rerun.experimental import ViewerClient
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+            client.get_state()
+            client.open(url)
+            return client
+        except Exception:
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the headless viewer did not open {url} within {timeout_s:.0f} s") from None
+            time.sleep(0.3)
+
+
 def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x900", at: float | None = None,
-                        timeout_s: float = 180.0) -> tuple[Path, float | None]:
+                        timeout_s: float = 180.0, url: str | None = None) -> tuple[Path, float | None]:
     """Render ``files`` (.rrd, streamed in order) into the PNG ``out`` of ``size`` pixels with the
     time cursor at ``session_time`` = ``at`` s (None: following the end); returns the PNG and
-    where the viewer's cursor was when it shot (s, None if it could not say).
+    where the viewer's cursor was when it shot (s, None if it could not say). With ``url`` (and no
+    files) the viewer shows that location instead, e.g. a catalog dataset's segment table.
 
     Raises:
         ViewerError: bad size, no Vulkan driver, or the viewer failed (the message says what to try).
@@ -113,18 +132,19 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
     if out.exists():
         out.unlink()
     port = free_port()
-    cmd = [rerun_binary(), "-", "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1",
-           "--hide-welcome-screen"]
+    cmd = [rerun_binary(), *([] if url else ["-"]), "--headless", "--window-size", size, "--port", str(port),
+           "--bind", "127.0.0.1", "--hide-welcome-screen"]
     started = time.monotonic()
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL if url else subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, start_new_session=True)
     chunks: list[bytes] = []
     threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True).start()
-    feed_in_background(proc, files)
+    if not url:
+        feed_in_background(proc, files)
     shown = None
     try:
         try:
-            client = drive(port, at, timeout_s, files)
+            client = open_url(port, url, timeout_s) if url else drive(port, at, timeout_s, files)
             wait_notifications_gone(client, started, timeout_s=30.0)
             client.save_screenshot(str(out))
             shown = cursor_seconds(client)
@@ -135,8 +155,8 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
             if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
                 raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
                                   f"then run again") from None
-            raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try "
-                              f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`") from None
+            what = f"`{' '.join(cmd)} {url}`" if url else f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`"
+            raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try {what}") from None
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -144,7 +164,7 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
             pass
         proc.wait()
     if not out.is_file():
-        raise ViewerError(f"the headless viewer wrote no screenshot of {', '.join(map(str, files))}")
+        raise ViewerError(f"the headless viewer wrote no screenshot of {url or ', '.join(map(str, files))}")
     fit_png(out, width, height)
     return out, shown
 

@@ -8,13 +8,11 @@ first, then opens the viewer on the dataset: its segment table is the study, one
 and a row opens that session's recording with its own stored blueprint.
 
 ``--web`` serves the web viewer on 127.0.0.1; ``--screenshot`` renders the segment table headless
-(a viewer driven over gRPC by ``rerun.experimental.ViewerClient``, as ``recorder/screenshot.py``
-does; needs ``mesa-vulkan-drivers``). The server started here is stopped when the viewer closes,
+(``recorder.screenshot.headless_screenshot`` on the dataset's URL; needs ``mesa-vulkan-drivers``). The server started here is stopped when the viewer closes,
 on Ctrl-C, or after the screenshot.
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -32,7 +30,7 @@ def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
     """Session id -> the segment table's study columns (from the catalog's trial rows)."""
     from sessions.analysis.reports.source import load_session
 
-    from .summary import protocol_label, sessions_table
+    from .summary import sessions_table
 
     infos = []
     for e in study.sessions:
@@ -128,57 +126,16 @@ class StudyCatalog:
         self.close()
 
 
-def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", settle_s: float = 5.0,
-               timeout_s: float = 120.0) -> Path:
-    """Render the study's segment table in a headless viewer into ``out`` (PNG)."""
-    import re
+def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", timeout_s: float = 180.0) -> Path:
+    """Render the study's segment table in a headless viewer into ``out`` (PNG of ``size`` pixels;
+    ``recorder.screenshot.headless_screenshot`` on the catalog dataset's URL)."""
+    from recorder.screenshot import headless_screenshot
 
-    from rerun.experimental import ViewerClient
-
-    from recorder.viewer import ViewerError, free_port, rerun_binary
-    from sessions.analysis.review import MESA_HINT
-
-    if not re.fullmatch(r"\d{2,5}x\d{2,5}", size):
-        raise ViewerError(f"--size must look like 1600x900, not {size!r}")
-    out = Path(out).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        out.unlink()
     with StudyCatalog(study_dir) as cat:
         served = cat.server.port
-        port = free_port()
-        cmd = [rerun_binary(), "--headless", "--window-size", size, "--port", str(port), "--bind", "127.0.0.1"]
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                start_new_session=True)
-        try:
-            client, deadline = None, time.monotonic() + timeout_s
-            while client is None:
-                if proc.poll() is not None:
-                    err = proc.stderr.read().decode(errors="replace")
-                    if "render context" in err or "vulkan" in err.lower() or "adapter" in err.lower():
-                        raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}`")
-                    raise ViewerError(f"the headless viewer exited ({(err.strip().splitlines() or ['?'])[-1][:200]})")
-                try:
-                    client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-                    client.get_state()
-                except Exception:  # noqa: BLE001 - not listening yet
-                    client = None
-                    if time.monotonic() > deadline:
-                        raise ViewerError("the headless viewer did not answer") from None
-                    time.sleep(0.3)
-            client.open(cat.url)
-            time.sleep(settle_s)  # the segment table is fetched from the catalog after navigating
-            client.save_screenshot(str(out))
-        finally:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait()
-    if not out.is_file():
-        raise ViewerError(f"the headless viewer wrote no screenshot of the study {study_dir}")
+        png, _ = headless_screenshot([], out, size, timeout_s=timeout_s, url=cat.url)
     print(f"catalog server on 127.0.0.1:{served} stopped", flush=True)
-    return out
+    return png
 
 
 def run_review(args) -> int:
