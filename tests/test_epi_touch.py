@@ -216,3 +216,15 @@ def test_unmapped_class_with_few_touches_does_not_block_the_folds(tmp_path, caps
     assert main(common + ["--out", str(tmp_path / "o1")]) == 0
     assert main(common + ["--out", str(tmp_path / "o2"), "--classes", "all"]) == 2
     assert "class 'hold' has 1 touch(es), fewer than the 3 folds" in capsys.readouterr().err
+
+
+def test_dataset_evaluation_takes_sensation_flags(tmp_path):
+    folder = generated_set(tmp_path / "gen", per_class=12)
+    common = ("--dataset", "epi-touch", "--path", str(folder), "--folds", "3", "--trials", "100", "--baselines",
+              "gaussian", "--no-plots", "--no-synthetic", "--json")
+    a = json.loads(_cli(*common, "--out", str(tmp_path / "a")).stdout)
+    b = json.loads(_cli(*common, "--out", str(tmp_path / "b"), "--min-frames", "6").stdout)
+    assert a["settings"]["sensation"]["min_frames"] == 1 and b["settings"]["sensation"]["min_frames"] == 6
+    assert b["info"]["n_contacts"] < a["info"]["n_contacts"]
+    bad = _cli(*common, "--out", str(tmp_path / "c"), "--sensation", "auto")
+    assert bad.returncode != 0 and "Traceback" not in bad.stderr and "--sensation auto needs --from" in bad.stderr

@@ -186,7 +186,6 @@ def _epi(args) -> int:
     import json
     import sys
     import time
-    from dataclasses import asdict
 
     import numpy as np
 
@@ -204,7 +203,14 @@ def _epi(args) -> int:
         raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
     data = epi.read_epi_touch(args.path)
     rec = epi.to_recording(data)
-    found = epi.touch_contacts(rec)
+    # the Epi sensor's settings, unless --sensation FILE or flags say otherwise (auto: use --from)
+    from ._args import sensation_from_args, sensation_overrides
+
+    if args.sensation == "auto":
+        raise ConfigError("--sensation auto needs --from PATH --dataset epi-touch (it chooses from the labelled data)")
+    params = (sensation_from_args(args, base=epi.EPI_SENSATION) if args.sensation or sensation_overrides(args)
+              else epi.EPI_SENSATION)
+    found = epi.touch_contacts(rec, params)
     t_data = time.perf_counter() - t0
 
     if args.classes == "all":
@@ -234,7 +240,7 @@ def _epi(args) -> int:
         thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
         max_contacts=args.max_contacts, baselines=baselines, raw=data.raw, raw_references=raw_refs,
         settings={"dataset": args.dataset, "path": str(args.path), "mapping": mapping, "mapping_text": mapping_text,
-                  "sensation": asdict(params), "sensor_full_scale": epi.EPI_FULL_SCALE, "rate_hz": epi.EPI_RATE_HZ,
+                  "sensation": params.to_dict(), "sensor_full_scale": epi.EPI_FULL_SCALE, "rate_hz": epi.EPI_RATE_HZ,
                   "gap_frames": epi.GAP_FRAMES, "layout": epi.EPI_PART})
 
     # data summary: what the sensation stage found, per native class and per evaluated class
