@@ -7,11 +7,16 @@ import threading
 
 
 class SessionControl:
-    """Thread-safe pause / abort requests (from the keyboard thread or a signal handler)."""
+    """Thread-safe pause / abort / "done" requests (from the keyboard thread or a signal handler).
+
+    ``request_done()`` is the operator's "done" key of a data-collection trial (``take_done()``
+    reads and clears it); a deciding session ignores it.
+    """
 
     def __init__(self) -> None:
         self._abort = threading.Event()
         self._pause = threading.Event()
+        self._done = threading.Event()
         self.abort_reason: str | None = None
         self.abort_signal: int | None = None
 
@@ -25,6 +30,16 @@ class SessionControl:
             self._pause.clear()
         else:
             self._pause.set()
+
+    def request_done(self) -> None:
+        self._done.set()
+
+    def take_done(self) -> bool:
+        """True once per "done" request (cleared on reading)."""
+        if self._done.is_set():
+            self._done.clear()
+            return True
+        return False
 
     def set_paused(self, paused: bool) -> None:
         (self._pause.set if paused else self._pause.clear)()

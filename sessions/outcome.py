@@ -50,6 +50,19 @@ def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
             "forced": forced, "mean_contacts": contacts}
 
 
+def summarise_collection(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per instructed class of a collection session: touches (trials), contacts, touches without contact."""
+    out: dict[str, dict[str, int]] = {}
+    for r in trials:
+        row = out.setdefault(str(r["instructed"]), {"touches": 0, "contacts": 0, "without_contact": 0, "time_cap": 0})
+        n = len(r.get("contacts") or [])
+        row["touches"] += 1
+        row["contacts"] += n
+        row["without_contact"] += n == 0
+        row["time_cap"] += bool(r.get("forced"))
+    return {"collected": out}
+
+
 
 @dataclass
 class Outcome:
@@ -71,17 +84,20 @@ class Outcome:
     resumable: bool = True
     #: the paper's robot figures apply (scored, on iCub skin parts)
     paper: bool = True
+    #: a data-collection session (``summary`` is ``summarise_collection``'s: no accuracy)
+    collect: bool = False
 
     def as_json(self) -> dict[str, Any]:
         s = self.summary
         st = self.stats
+        scores = {"protocol": "collect", "collected": s["collected"]} if self.collect else {
+            "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
+            "mean_contacts": s["mean_contacts"], "scored": self.scored,
+            **({"paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()}} if self.paper else {})}
         out = {
             "session_dir": str(self.session_dir), "session_id": self.session_id, "status": self.status,
             "segment": self.segment, "trials": len(self.trials), "trials_planned": self.n_planned,
-            "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
-            "mean_contacts": s["mean_contacts"],
-            "scored": self.scored,
-            **({"paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()}} if self.paper else {}),
+            **scores,
             "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
             "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
             "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
@@ -121,11 +137,17 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
                   f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
                   f"in {st.wall_s:.1f} s wall{speed}")
         scored, paper = outcome.scored, outcome.paper
-        cols = ["threshold", "trials"] + (["accuracy"] if scored else []) + (["paper (iCub)"] if paper else []) + \
-               ["forced"] + (["accuracy of decided"] if scored else []) + ["mean contacts"]
-        table = Table(*cols)
         s = outcome.summary
-        for th in outcome.thresholds:
+        if outcome.collect:
+            table = Table("instructed touch", "touches", "contacts", "without contact", "ended at the time cap")
+            for touch, row in s["collected"].items():
+                table.add_row(touch, str(row["touches"]), str(row["contacts"]), str(row["without_contact"]),
+                              str(row["time_cap"]))
+        else:
+            cols = ["threshold", "trials"] + (["accuracy"] if scored else []) + (["paper (iCub)"] if paper else []) + \
+                   ["forced"] + (["accuracy of decided"] if scored else []) + ["mean contacts"]
+            table = Table(*cols)
+        for th in () if outcome.collect else outcome.thresholds:
             k = f"{float(th):g}"
             acc, dec, paper_acc = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
             pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731

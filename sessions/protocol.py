@@ -17,6 +17,12 @@ Order of the trials inside each threshold block:
 A trial ends with a decision (max posterior > threshold) or, forced and undecided, at the cap:
 ``max_contacts`` contacts (``constants.DEFAULT_MAX_CONTACTS_PER_TRIAL``) or ``max_trial_s`` seconds
 of source time since the trial start, whichever comes first.
+
+The data-collection protocol (``name="collect"``, ``touch-emotion collect``, the paper's II-B) is
+the same plan with one block at ``COLLECT_THRESHOLD`` (1.0: the posterior can never exceed it, the
+robot never decides): ``trials_per_touch`` touches of each class, each trial one instructed touch
+whose window ends at the operator's "done" key, after ``quiet_s`` seconds without contact once a
+contact has ended, or at ``max_trial_s`` (``sessions.trial.CollectTrial``).
 """
 from __future__ import annotations
 
@@ -39,6 +45,12 @@ ORDERS: tuple[str, ...] = ("randomised", "blocked", "counterbalanced")
 DEFAULT_MAX_TRIAL_S: float = 60.0
 #: Pause between the end of a trial and the next instruction (source time, s).
 DEFAULT_INTER_TRIAL_PAUSE_S: float = 0.5
+#: Protocol names: the paper's real-robot protocol (III-B) and data collection (II-B).
+PROTOCOL_NAMES: tuple[str, ...] = ("robot", "collect")
+#: The one "threshold" of a collection session: never exceeded (eq. 5 is strict), so no decision.
+COLLECT_THRESHOLD: float = 1.0
+#: A collection trial ends this long (source time, s) after its last contact ended, with none open.
+DEFAULT_QUIET_S: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,8 @@ class Protocol:
         inter_trial_pause_s: pause between trials, s of source time.
         max_contacts: contact cap of a trial.
         max_trial_s: time cap of a trial, s of source time.
+        name: ``"robot"`` (decisions) or ``"collect"`` (labelled touches, no decisions).
+        quiet_s: collection only: quiet period that ends a trial, s (0: only "done" or the cap).
     """
 
     trials_per_touch: int = PAPER_TRIALS_PER_TOUCH
@@ -104,6 +118,17 @@ class Protocol:
     inter_trial_pause_s: float = DEFAULT_INTER_TRIAL_PAUSE_S
     max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL
     max_trial_s: float = DEFAULT_MAX_TRIAL_S
+    name: str = "robot"
+    quiet_s: float = DEFAULT_QUIET_S
+
+    @classmethod
+    def collect(cls, touches_per_class: int = PAPER_TRIALS_PER_TOUCH, **kw) -> Protocol:
+        """The data-collection protocol: ``touches_per_class`` instructed touches of each class."""
+        return cls(trials_per_touch=touches_per_class, thresholds=(COLLECT_THRESHOLD,), name="collect", **kw)
+
+    @property
+    def decides(self) -> bool:
+        return self.name != "collect"
 
     def __post_init__(self):
         object.__setattr__(self, "touches", tuple(self.touches))
@@ -119,9 +144,17 @@ class Protocol:
             raise ConfigError("the touch set lists a touch twice")
         if not self.thresholds:
             raise ConfigError("no belief threshold given")
-        for th in self.thresholds:
-            if not (0.0 <= th < 1.0):
-                raise ConfigError(f"belief threshold {th} is outside [0, 1)")
+        if self.name not in PROTOCOL_NAMES:
+            raise ConfigError(f"unknown protocol {self.name!r}; known: {', '.join(PROTOCOL_NAMES)}")
+        if self.name == "collect":
+            if self.thresholds != (COLLECT_THRESHOLD,):
+                raise ConfigError("a collection protocol has no belief threshold (it never decides)")
+            if not (self.quiet_s >= 0):
+                raise ConfigError("the quiet period must be >= 0 s")
+        else:
+            for th in self.thresholds:
+                if not (0.0 <= th < 1.0):
+                    raise ConfigError(f"belief threshold {th} is outside [0, 1)")
         if len(set(self.thresholds)) != len(self.thresholds):
             raise ConfigError("a belief threshold is listed twice")
         if self.order not in ORDERS:

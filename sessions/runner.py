@@ -21,6 +21,13 @@ Contacts are counted for a trial only when they start and end inside it; contact
 inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
 sensation rejects becomes a ``BadFrame`` event and the session goes on.
 
+What a trial does with its contacts is its *policy* (``trial_policy(protocol)``): ``DecidePolicy``
+(the above) or ``CollectPolicy`` for the data-collection protocol (``touch-emotion collect``): the
+same loop, source, recording, pause / abort / resume, but contacts are only recorded with the
+instructed label (no likelihood, posterior, decision or face change) and a trial's window ends at
+the operator's "done", a quiet period or the time cap (``sessions.trial.CollectTrial``), recorded
+as an operator note.
+
 Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGTERM): an abort
 ends the session at once, discards the trial in progress (it is replayed by ``resume``), and
 closes the recorder with status ``aborted`` so the folder stays valid and resumable.
@@ -42,9 +49,39 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, Operator
 from sessions.control import SessionControl
 from sessions.face_relay import FaceRelay
 from sessions.protocol import Protocol, TrialSpec
-from sessions.trial import Trial, TouchScorer, face_for
+from sessions.trial import CollectTrial, Trial, TouchScorer, face_for
 
 _K = len(TOUCH_CLASSES)
+
+
+class DecidePolicy:
+    """The paper's trials: each contact updates the belief, the robot decides and shows the emotion."""
+
+    decides = True
+
+    def new_trial(self, runner: "SessionRunner", spec: TrialSpec, t: float, seq: int) -> Trial:
+        cap = math.inf if runner.labelled is not None else runner.protocol.max_trial_s  # the window is the cap
+        return Trial(spec, runner._belief(spec.threshold), t, seq, cap)
+
+
+class CollectPolicy:
+    """Data-collection trials (``Protocol.collect``): contacts recorded with the instructed label,
+    no likelihood, no decision, the face stays neutral; a trial ends at the operator's "done", a
+    quiet period or the time cap (``sessions.trial.CollectTrial``), noted in the recording."""
+
+    decides = False
+
+    def new_trial(self, runner: "SessionRunner", spec: TrialSpec, t: float, seq: int) -> CollectTrial:
+        sens = runner.sensation
+        runner.control.take_done()  # a "done" pressed between trials does not end the next one
+        return CollectTrial(spec, t, seq, runner.protocol.max_trial_s, runner.protocol.quiet_s,
+                            busy=lambda: any(sens.in_contact(p) for p in runner.source.parts),
+                            done=runner.control.take_done)
+
+
+def trial_policy(protocol: Protocol):
+    """The trial policy a protocol asks for (``Protocol.decides``)."""
+    return DecidePolicy() if protocol.decides else CollectPolicy()
 
 
 class NullUI:
@@ -143,17 +180,19 @@ class SessionRunner:
         session_start: the ``SessionStart`` event to record first.
         control: pause/abort requests; ui: progress hooks (``NullUI`` by default).
         n_total, n_done: trial counts of the whole session, for the progress display.
-    adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
+        adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
             ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
         labelled: optional ``sessions.trial.LabelledTrial`` list, one per entry of ``trials``: the
             trials then follow the recording's labelled windows instead of the protocol's timing.
+        policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
+            collect labelled touches).
     """
 
     def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
                  ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
-                 adaptation=None, labelled=None):
+                 adaptation=None, labelled=None, policy=None):
         self.source = source
         self.trials = list(trials)
         self.labelled = {lt.trial: lt for lt in labelled} if labelled else None
@@ -174,6 +213,7 @@ class SessionRunner:
         self.face_relay = face_relay
         self.adaptation = adaptation
         self._score = TouchScorer(model)
+        self.policy = policy or trial_policy(protocol)
         self._beliefs: dict[float, Any] = {}
 
     # -- helpers ------------------------------------------------------------------------------
@@ -267,7 +307,7 @@ class SessionRunner:
                             or (self.labelled is not None and contact.t_end > self.labelled[trial.spec.trial].t_end)):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
-                    update, decision = trial.observe(contact, self._score.one(contact))
+                    update, decision = trial.observe(contact, self._score.one(contact) if self.policy.decides else None)
                     observed.append((contact, update))
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
@@ -309,14 +349,15 @@ class SessionRunner:
 
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
         """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""
-        cap = math.inf if self.labelled is not None else self.protocol.max_trial_s  # the window is the cap
-        trial = Trial(spec, self._belief(spec.threshold), t, seq, cap)
+        trial = self.policy.new_trial(self, spec, t, seq)
         self._instruct(spec.instructed, spec.trial)
         self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
         return trial, TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold, t=t, seq=seq)
 
     def _act(self, decision: Decision, t_take: float) -> FaceChange | None:
         """The action layer: the decision selects the emotion; a changed face goes to the robot at once."""
+        if not self.policy.decides:
+            return None  # collecting: the face stays neutral
         face = face_for(self.controller, decision)
         if face is not None:
             self._show(face)
@@ -325,8 +366,12 @@ class SessionRunner:
 
     def _end_trial(self, trial: Trial, decision: Decision, face: FaceChange | None, seq: int, t_take: float) -> None:
         rec = self.recorder
-        rec.record(decision)
-        self.stats.decision_latency_s.append(time.perf_counter() - t_take)
+        if self.policy.decides:
+            rec.record(decision)
+            self.stats.decision_latency_s.append(time.perf_counter() - t_take)
+        else:  # a collection trial: why its window ended
+            rec.record(OperatorNote(t=decision.t, text=f"trial {trial.spec.trial} ended: {trial.end_reason}",
+                                    author="system"))
         if face is not None:
             rec.record(face)
             self.stats.face_latency_s.append(time.perf_counter() - t_take)

@@ -4,7 +4,8 @@
 draws a ``rich`` live panel, redrawn at most ``refresh_hz`` times a second so that an
 as-fast-as-possible session is not slowed by drawing; elsewhere (a pipe, a log file) it prints one
 line per trial; ``quiet`` prints nothing. ``KeyboardControl`` reads single keys from a terminal's
-stdin: ``p`` or space pauses / resumes, ``q`` aborts (SIGINT/SIGTERM abort too, see the runner).
+stdin: ``p`` or space pauses / resumes, ``q`` aborts (SIGINT/SIGTERM abort too, see the runner),
+``d`` or Enter ends a data-collection trial ("done").
 """
 from __future__ import annotations
 
@@ -71,6 +72,7 @@ class TerminalUI:
     # -- runner hooks -----------------------------------------------------------------------
     def session_started(self, n_total, n_done, protocol) -> None:
         self.n_total, self.index = n_total, n_done
+        self.collecting = not getattr(protocol, "decides", True)
         if self.live_mode:
             self._live = Live(self._render(), console=self.console, auto_refresh=False, transient=False)
             self._live.start()
@@ -148,7 +150,8 @@ class TerminalUI:
         score = Text()
         for t, (ok, n, forced) in sorted(self.scores.items()):
             score.append(f"{t:g}: {ok}/{n} correct, {forced} forced   ")
-        keys = Text("p / space: pause-resume   q or Ctrl-C: abort (resumable)", style="dim")
+        done = "   d / Enter: touch done" if getattr(self, "collecting", False) else ""
+        keys = Text(f"p / space: pause-resume   q or Ctrl-C: abort (resumable){done}", style="dim")
         return Panel(Group(head, touch, bars, face, score, keys), title=self.title or "touch-emotion session")
 
 
@@ -188,6 +191,8 @@ class KeyboardControl:
                 self.control.toggle_pause()
             elif ch == "q":
                 self.control.abort("aborted from the keyboard")
+            elif ch in ("d", "\r", "\n"):
+                self.control.request_done()  # a collection trial's "done" (ignored when deciding)
 
     def __exit__(self, *exc):
         self._stop.set()

@@ -5,7 +5,7 @@ so both assign contacts, score them, decide and pick the face the same way.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -154,3 +154,62 @@ class Trial:
             posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
             contacts=tuple(self.contacts), model_version=model_version,
         )
+
+
+class CollectTrial(Trial):
+    """One data-collection trial: the contacts of one instructed touch, labelled, never decided.
+
+    No belief and no posterior: the robot stays neutral. The trial's window ends (``check_time``)
+    at the operator's "done" (``done()`` returns True once per key press), ``quiet_s`` seconds of
+    source time after the last contact ended when no contact is open (``busy()`` False), or at the
+    time cap, whichever comes first; ``end_reason`` says which. Its ``TrialEnd`` has
+    ``decided=None``, ``correct=None``, ``forced`` only at the time cap, and the contacts.
+
+    Args:
+        spec: the planned trial (``threshold`` is ``protocol.COLLECT_THRESHOLD``).
+        t_start, seq_start: source time / frame sequence at the trial start.
+        max_trial_s: time cap, s of source time.
+        quiet_s: quiet period, s (0: only "done" or the cap end the trial).
+        busy: ``() -> bool``, a contact is open on some part (sensation).
+        done: ``() -> bool``, the operator pressed "done" since the last call.
+    """
+
+    def __init__(self, spec: TrialSpec, t_start: float, seq_start: int, max_trial_s: float, quiet_s: float,
+                 busy, done):
+        self.spec = spec
+        self.belief = None
+        self.t_start, self.seq_start = float(t_start), int(seq_start)
+        self.max_trial_s, self.quiet_s = float(max_trial_s), float(quiet_s)
+        self._busy, self._done = busy, done
+        self.prior = np.full(_K, 1.0 / _K)  # flat knowledge throughout: nothing is inferred
+        self.posteriors: list[np.ndarray] = []
+        self.contacts: list[Contact] = []
+        self.decision: Decision | None = None
+        self.end_reason: str | None = None
+
+    def observe(self, contact: Contact, log_likelihood=None) -> tuple[None, None]:
+        if self.decision is not None:
+            raise RuntimeError("trial already ended")
+        self.contacts.append(contact)
+        return None, None
+
+    def check_time(self, t: float) -> Decision | None:
+        if self.decision is not None:
+            return None
+        if self._done():
+            reason = "operator done"
+        elif (self.quiet_s > 0 and self.contacts and not self._busy()
+              and t - self.contacts[-1].t_end >= self.quiet_s):
+            reason = f"quiet for {self.quiet_s:g} s"
+        elif t - self.t_start >= self.max_trial_s:
+            reason = f"time cap {self.max_trial_s:g} s"
+        else:
+            return None
+        self.end_reason = reason
+        self.decision = Decision(trial=self.spec.trial, t=float(t), touch=None, confidence=float(np.max(self.prior)),
+                                 contacts_used=self.steps, threshold=self.spec.threshold,
+                                 forced=reason.startswith("time cap"), posterior=self.prior)
+        return self.decision
+
+    def end(self, emotion: str, seq_end: int, **kw) -> TrialEnd:
+        return replace(super().end(emotion, seq_end, **kw), correct=None)

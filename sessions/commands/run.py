@@ -10,12 +10,15 @@ NAME = "run"
 HELP = ("run a participant session: instructed touches, Bayesian perception, the robot's face; "
         "recorded to <out>/<session>/ (default: the paper's 160-trial protocol on a simulated participant)")
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    def one_line_error(message: str):  # a usage error is one line, not the whole usage text
+def one_line_errors(p: argparse.ArgumentParser) -> None:
+    """Usage errors of ``p`` as one line, not the whole usage text."""
+    def one_line_error(message: str):
         p.exit(2, f"touch-emotion: error: {message} (see {p.prog} --help)\n")
 
     p.error = one_line_error
-    g = p.add_argument_group("session")
+
+
+def add_participant_arguments(g) -> None:
     g.add_argument("--participant", default="sim01", metavar="PSEUDONYM",
                    help="participant pseudonym (never a real name or e-mail; default %(default)s)")
     g.add_argument("--force-pseudonym", action="store_true",
@@ -23,6 +26,47 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>|lsl:<name>|yarp:<port>",
                    help="skin source: the simulated participant (default), a recording (session folder, "
                         "yarpdatadumper folder or import file), or a live LSL stream / iCub YARP ports")
+
+
+def add_simulated_arguments(p: argparse.ArgumentParser):
+    """The simulated participant's options (shared by run and collect); returns the group."""
+    s = p.add_argument_group("simulated participant")
+    s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
+    s.add_argument("--participant-seed", default=None, metavar="S",
+                   help="seed of the simulated participant (how hard / how long they touch, their choices); "
+                        "default: derived from --seed")
+    s.add_argument("--participant-model", default=None, metavar="FILE",
+                   help="simulated-participant model file (touch-emotion fit-participant) to draw the participant "
+                        "from (default: the population measured on real touches, docs/PERCEPTION.md)")
+    s.add_argument("--wrong-rate", default="0", metavar="P",
+                   help="probability that a simulated touch is not the instructed one (default 0)")
+    s.add_argument("--parts", default=None, metavar="LIST",
+                   help="skin parts streamed, comma separated (default: the whole upper body)")
+    return s
+
+
+def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> None:
+    o = p.add_argument_group("output")
+    o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
+    if study:
+        o.add_argument("--study", default=None, metavar="DIR",
+                       help="file the session in this study (sub-<participant>/ses-<NN>/, docs/STUDY.md) with the study's "
+                            "protocol and the participant's counterbalancing index (a new participant gets the next)")
+        o.add_argument("--group", default=None, metavar="NAME", help="with --study: the group / condition of a new participant")
+    o.add_argument("--quiet", action="store_true", help="no progress display")
+    o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
+    o.add_argument("--foxglove", nargs="?", const=8765, default=None, type=int, metavar="PORT",
+                   help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
+                        "topics as session.mcap; default port 8765)")
+    o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    one_line_errors(p)
+    g = p.add_argument_group("session")
+    add_participant_arguments(g)
     g.add_argument("--threshold", action="append", metavar="T",
                    help="belief threshold, repeatable (default: the paper's 0.3 and 0.9)")
     g.add_argument("--trials-per-touch", default=None, metavar="N",
@@ -41,15 +85,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
     g.add_argument("--mapping", default=None, metavar="FILE", help="touch -> emotion mapping JSON file")
     add_adapt_arguments(p)
-    s = p.add_argument_group("simulated participant")
-    s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
-    s.add_argument("--participant-seed", default=None, metavar="S",
-                   help="seed of the simulated participant (how hard / how long they touch, their choices); "
-                        "default: derived from --seed")
-    s.add_argument("--wrong-rate", default="0", metavar="P",
-                   help="probability that a simulated touch is not the instructed one (default 0)")
-    s.add_argument("--parts", default=None, metavar="LIST",
-                   help="skin parts streamed, comma separated (default: the whole upper body)")
+    add_simulated_arguments(p)
     f = p.add_argument_group("robot face")
     f.add_argument("--face-port", default=None, metavar="PORT",
                    help="also show each face on the robot: the emotionInterface RPC port "
@@ -59,20 +95,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from sessions.commands._args import add_sensation_arguments
 
     add_sensation_arguments(p)
-    o = p.add_argument_group("output")
-    o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
-    o.add_argument("--study", default=None, metavar="DIR",
-                   help="file the session in this study (sub-<participant>/ses-<NN>/, docs/STUDY.md) with the study's "
-                        "protocol and the participant's counterbalancing index (a new participant gets the next)")
-    o.add_argument("--group", default=None, metavar="NAME", help="with --study: the group / condition of a new participant")
-    o.add_argument("--quiet", action="store_true", help="no progress display")
-    o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
-                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
-                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
-    o.add_argument("--foxglove", nargs="?", const=8765, default=None, type=int, metavar="PORT",
-                   help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
-                        "topics as session.mcap; default port 8765)")
-    o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    add_output_arguments(p, study=True)
 
 
 def add_adapt_arguments(p: argparse.ArgumentParser) -> None:
@@ -158,7 +181,7 @@ def recorded_plan(args, source, src_cfg, protocol):
 
     if src_cfg.get("kind") != "recorded":
         return protocol.trials(), None, True
-    override = tuple(_number(t, "--threshold") for t in args.threshold) if args.threshold else None
+    override = tuple(_number(t, "--threshold") for t in args.threshold) if getattr(args, "threshold", None) else None
     find = getattr(source, "labelled_trials", None)
     labelled = find(override, protocol.thresholds) if find is not None else []
     if labelled:
@@ -176,6 +199,11 @@ def warn_rate(model, source) -> None:
 
 
 def run(args) -> int:
+    return launch(args, build_protocol(args))
+
+
+def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
+    """Start a new session of ``protocol`` from the options (run and collect), print its outcome."""
     from sessions.protocol import check_pseudonym
     from sessions import lifecycle
     from sessions.outcome import print_outcome
@@ -183,18 +211,19 @@ def run(args) -> int:
 
     pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
     placement = None
-    if args.study:  # the study fixes the protocol and the counterbalancing index, and where the folder goes
+    if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
         from sessions.study.layout import placement_for_run
 
         placement = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
-    elif args.group is not None:
+        protocol = build_protocol(args, base=placement.protocol)
+    elif getattr(args, "group", None) is not None:
         from perception.errors import ConfigError
 
         raise ConfigError("--group needs --study")
-    protocol = build_protocol(args, base=placement and placement.protocol).resolved()  # a drawn seed is recorded
+    protocol = protocol.resolved()  # a drawn seed is recorded like a given one
     wrong_rate = _number(args.wrong_rate, "--wrong-rate")
-    model, model_info = lifecycle.load_model(args.model)
-    adaptation = adaptation_from_args(args, model)
+    model, model_info = lifecycle.load_model(getattr(args, "model", None))
+    adaptation = adaptation_from_args(args, model) if hasattr(args, "adapt") else None
     participant_seed = _number(args.participant_seed, "--participant-seed", int)
     if participant_seed is not None and participant_seed < 0:
         from perception.errors import ConfigError
@@ -204,7 +233,8 @@ def run(args) -> int:
         participant_seed = lifecycle.derive_participant_seed(protocol.seed)
     src_cfg = source_config(args.source, participant_seed=participant_seed,
                             realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
-                            yarp_server=args.yarp_server)
+                            yarp_server=args.yarp_server, participant_model=args.participant_model,
+                            touches_per_instruction=touches_per_instruction)
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -217,7 +247,7 @@ def run(args) -> int:
         session_id = lifecycle.new_session_dir(placement.session_dir.parent, pseudonym)[0]
         session_dir = placement.session_dir
     source = open_source(src_cfg)
-    if getattr(source, "recorded_protocol", None):  # a replay: the recorded plan, unless overridden
+    if getattr(source, "recorded_protocol", None) and protocol.decides:  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
     from sessions.commands._args import sensation_from_args
@@ -232,21 +262,24 @@ def run(args) -> int:
         from sessions.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
-        face_sink = open_face_sink(args.face_port, args.yarp_server)
+        face_port = getattr(args, "face_port", None)
+        face_sink = open_face_sink(face_port, args.yarp_server)
         if face_sink is not None:
-            metadata["face_sink"] = {"port": args.face_port, "yarp_server": args.yarp_server}
+            metadata["face_sink"] = {"port": face_port, "yarp_server": args.yarp_server}
         if adaptation is not None:
             metadata["adaptation"] = adaptation.metadata()
-        remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
+        # a collection instructs its own plan whatever the source (no labelled windows to follow)
+        remaining, labelled, scored = (recorded_plan(args, source, src_cfg, protocol) if protocol.decides
+                                       else (protocol.trials(), None, True))
         if labelled:
             metadata["n_trials"] = len(labelled)
             metadata["labelled_trials"] = True
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=remaining, n_done=0, model=model, model_info=model_info,
-                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer, mapping=args.mapping,
-                                    face_sink=face_sink, sensation_params=sensation_params,
-                                    labelled=labelled, scored=scored, adaptation=adaptation,
-                                    foxglove=args.foxglove)
+                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
+                                    mapping=getattr(args, "mapping", None), face_sink=face_sink,
+                                    sensation_params=sensation_params, labelled=labelled, scored=scored,
+                                    adaptation=adaptation, foxglove=getattr(args, "foxglove", None))
     except BaseException:
         source.close()
         raise

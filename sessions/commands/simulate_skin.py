@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
     parser.add_argument("--wrong-rate", type=float, default=0.0, help="probability of a wrong touch (default 0)")
+    parser.add_argument("--participant-model", metavar="FILE",
+                        help="simulated-participant model file (touch-emotion fit-participant) to draw the "
+                             "participant from (default: the population measured on real touches)")
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many s (default: until Ctrl-C)")
     parser.add_argument("--wait", action="store_true", help="start playing once a reader is connected")
 
@@ -120,6 +123,11 @@ def run(args: argparse.Namespace) -> int:
     from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
 
     plan = _plan(args)
+    population = None
+    if args.participant_model:
+        from perception.population import load_population
+
+        population = load_population(args.participant_model)  # a bad file: one line, before any port opens
     import signal
 
     def _terminate(*_):  # SIGTERM ends the stream like Ctrl-C: ports closed (and unregistered) cleanly
@@ -138,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
         outlet = _YarpOutlet(args.yarp, args.yarp_server)
         parts = outlet.parts
         where = f"YARP ports {args.yarp}"
-    participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True)
+    participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True,
+                                       population=population)
     print(f"simulate-skin: publishing {', '.join(parts)} as {where} at {participant.rate_hz:g} Hz; Ctrl-C to stop",
           file=sys.stderr, flush=True)
     if args.wait:

@@ -9,15 +9,32 @@ from recorder.folder import SESSION_JSON as METADATA
 
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
-                  parts: tuple[str, ...] | None, yarp_server: str | None = None) -> dict[str, Any]:
-    """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it)."""
+                  parts: tuple[str, ...] | None, yarp_server: str | None = None,
+                  participant_model: str | None = None, touches_per_instruction: int = 0) -> dict[str, Any]:
+    """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it).
+
+    Simulated only: ``participant_model`` (a ``perception.population`` file; recorded with its
+    SHA-256, checked again by ``open_source``), ``touches_per_instruction`` (1 for data collection).
+    """
     if spec == "simulated":
         from sessions.sources.simulated import DEFAULT_PARTS
 
         if not 0.0 <= wrong_rate <= 1.0:
             raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
-        return {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
-                "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+        cfg = {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
+               "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+        if touches_per_instruction:
+            cfg["touches_per_instruction"] = int(touches_per_instruction)
+        if participant_model:
+            from perception.population import load_population
+            from recorder.folder import file_sha256
+
+            load_population(participant_model)  # a bad file is a one-line error before anything starts
+            path = Path(participant_model).resolve()
+            cfg["participant_model"] = {"file": str(path), "sha256": file_sha256(path)}
+        return cfg
+    if participant_model:
+        raise ConfigError("--participant-model describes a simulated participant; it needs --source simulated")
     from sessions.sources.live import is_live_spec, live_source_config
 
     if is_live_spec(spec):  # lsl:<name>, yarp:<port>[,<port>...] (the live-sources module)
@@ -36,9 +53,22 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
     if kind == "simulated":
         from sessions.sources.simulated import SimulatedParticipant
 
+        population = None
+        pm = config.get("participant_model")
+        if pm:
+            from perception.population import load_population
+            from recorder.folder import file_sha256
+
+            path = Path(pm["file"])
+            if not path.is_file():
+                raise ConfigError(f"the session's participant model file is gone: {path}")
+            if file_sha256(path) != pm.get("sha256"):
+                raise ConfigError(f"the participant model {path} changed since the session started (SHA-256 differs)")
+            population = load_population(path)
         return SimulatedParticipant(parts=tuple(config["parts"]), seed=config["participant_seed"],
                                     wrong_rate=config["wrong_rate"], realtime=config["realtime"],
-                                    t0=t0, seq0=seq0)
+                                    t0=t0, seq0=seq0, population=population,
+                                    touches_per_instruction=int(config.get("touches_per_instruction", 0)))
     if kind == "recorded":
         path = Path(config["path"])
         if not path.exists():

@@ -82,12 +82,14 @@ class SimulatedParticipant:
             continues the clock of the interrupted one).
         profile: the participant's profile (default: sampled from ``seed`` out of ``population``).
         population: the population the profile is drawn from (default ``POPULATION``).
+        touches_per_instruction: touches played per instruction, then idle until the next (0:
+            touch again and again until told to stop, as in a deciding session; 1: data collection).
     """
 
     def __init__(self, parts: tuple[str, ...] = DEFAULT_PARTS, seed: int = 0, wrong_rate: float = 0.0,
                  realtime: bool = False, t0: float = 0.0, seq0: int = 0,
                  profile: ParticipantProfile | None = None, rate_hz: float = SKIN_RATE_HZ,
-                 population: PopulationParameters | None = None):
+                 population: PopulationParameters | None = None, touches_per_instruction: int = 0):
         parts = tuple(parts)
         if not parts:
             raise ConfigError("the simulated participant needs at least one skin part")
@@ -101,6 +103,8 @@ class SimulatedParticipant:
         self.seed = int(seed)
         self.wrong_rate = float(wrong_rate)
         self.realtime = bool(realtime)
+        self.touches_per_instruction = int(touches_per_instruction)
+        self._touches_now = 0
         self.touchable = tuple(p for p in parts if p in TOUCHABLE_PARTS) or parts
         self.population = population or POPULATION
         self.profile = profile or self.population.sample(np.random.default_rng([self.seed, 0]), self.touchable)
@@ -142,6 +146,7 @@ class SimulatedParticipant:
             seq = [self.seed, 3, int(trial or 0)]
             self._rng = np.random.default_rng(seq)
             self._now = self.profile.at_trial(int(trial or 0))
+            self._touches_now = 0
             for i, skin in enumerate(self._skins.values()):
                 skin.rng = np.random.default_rng(seq + [i])
                 skin.participant = self._now
@@ -192,6 +197,8 @@ class SimulatedParticipant:
         if self._gap_due:
             self._gap_due = False
             return self._idle(self._rng.uniform(*GAP_S) * tempo)
+        if self.touches_per_instruction and self._touches_now >= self.touches_per_instruction:
+            return self._idle(IDLE_CHUNK_S)  # done as instructed: wait for the next instruction
         rng = self._rng
         played = self._touch
         if self.wrong_rate > 0 and rng.random() < self.wrong_rate:
@@ -218,5 +225,6 @@ class SimulatedParticipant:
         frames = skin.touch(played, lead_in_s=0.0, lead_out_s=0.0, **kwargs)
         out = {p: (frames if p == part else s.idle(len(frames))) for p, s in self._skins.items()}
         self.played.append((self._trial, self._touch, played))
+        self._touches_now += 1
         self._gap_due = True  # always a gap after a touch: the instruction may change in it
         return out

@@ -1,0 +1,66 @@
+"""``touch-emotion collect``: the data-collection protocol (labelled touches for training, no decisions)."""
+from __future__ import annotations
+
+import argparse
+
+NAME = "collect"
+HELP = ("collect labelled training touches: N instructed touches per class, raw frames and each trial's "
+        "instructed label and time window recorded to <out>/<session>/ (neutral face, no decisions; "
+        "train with touch-emotion train --from <session>)")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from sessions.commands.run import (add_output_arguments, add_participant_arguments, add_simulated_arguments,
+                                       one_line_errors)
+    from sessions.protocol import DEFAULT_QUIET_S
+
+    one_line_errors(p)
+    g = p.add_argument_group("collection")
+    add_participant_arguments(g)
+    g.add_argument("--touches-per-class", default="20", metavar="N",
+                   help="instructed touches of each class (default %(default)s)")
+    g.add_argument("--touches", default=None, metavar="LIST",
+                   help="classes to collect, comma separated (default hard,soft,caress,pinch)")
+    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
+                   help="order of the instructed touches (default randomised)")
+    g.add_argument("--participant-index", default=None, metavar="I",
+                   help="participant index for --order counterbalanced (default 0)")
+    g.add_argument("--seed", default=None, metavar="S",
+                   help="session seed: order and simulated participant (default: random, recorded)")
+    g.add_argument("--pause", default=None, metavar="S", help="pause between touches, s (default 0.5)")
+    g.add_argument("--quiet-s", default=str(DEFAULT_QUIET_S), metavar="S",
+                   help="a touch's window ends this long after its last contact ended, with no contact open "
+                        "(default %(default)s; 0: only the operator's 'd'/Enter or the time cap end it)")
+    g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of one touch's window, s (default 60)")
+    g.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
+                   help="YARP name server for yarp: sources (default: from yarp.conf)")
+    add_simulated_arguments(p)
+    from sessions.commands._args import add_sensation_arguments
+
+    add_sensation_arguments(p)
+    add_output_arguments(p)
+
+
+def build_protocol(args):
+    from sessions.commands.run import _list, _number
+    from sessions.protocol import Protocol
+
+    kw = {}
+    for opt, key, kind in (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
+                           ("quiet_s", "quiet_s", float), ("seed", "seed", int),
+                           ("participant_index", "participant_index", int)):
+        v = _number(getattr(args, opt), "--" + opt.replace("_", "-"), kind)
+        if v is not None:
+            kw[key] = v
+    if args.touches is not None:
+        kw["touches"] = _list(args.touches)
+    if args.order is not None:
+        kw["order"] = args.order
+    return Protocol.collect(_number(args.touches_per_class, "--touches-per-class", int), **kw)
+
+
+def run(args) -> int:
+    from sessions.commands.run import launch
+
+    # the simulated participant plays one touch per instruction, as a collection participant does
+    return launch(args, build_protocol(args), touches_per_instruction=1)

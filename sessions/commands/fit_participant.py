@@ -1,0 +1,128 @@
+"""``touch-emotion fit-participant``: a simulated-participant model fitted from a lab's own recordings."""
+from __future__ import annotations
+
+import argparse
+
+NAME = "fit-participant"
+HELP = ("fit a simulated-participant model (how hard / long / varied each touch class is, split and "
+        "too-soft rates) from labelled session folders (collect or run), for --participant-model")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from sessions.commands.run import one_line_errors
+
+    one_line_errors(p)
+    p.add_argument("--from", dest="paths", action="append", required=True, metavar="PATH",
+                   help="a session folder (touch-emotion collect or run; label = the instructed touch of each "
+                        "completed trial), or a folder holding session folders; repeatable")
+    p.add_argument("--out", required=True, metavar="FILE", help="participant model file to write (JSON)")
+    p.add_argument("--part", default=None, metavar="PART",
+                   help="skin part the fit simulates on (default: the part most touched in the recordings)")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of the fit's simulations (default 0)")
+    p.add_argument("--json", action="store_true", help="print the fit report as JSON on stdout")
+
+
+def _session_folders(paths) -> list:
+    from pathlib import Path
+
+    from perception.errors import BadInputError
+    from recorder.folder import SESSION_JSON
+
+    out = []
+    for p in map(Path, paths):
+        if (p / SESSION_JSON).is_file():
+            out.append(p)
+        elif p.is_dir() and any((d / SESSION_JSON).is_file() for d in p.iterdir() if d.is_dir()):
+            out += sorted(d for d in p.iterdir() if (d / SESSION_JSON).is_file())
+        elif not p.exists():
+            raise BadInputError(f"recording not found: {p}")
+        else:
+            raise BadInputError(f"{p} is not a session folder (no {SESSION_JSON}) nor a folder of them")
+    return out
+
+
+def read_labelled_contacts(folders):
+    """Contacts of the completed, instructed trials of session folders.
+
+    Returns ``(labels, pressure, duration, touch_id, group, parts)``: per contact its trial's
+    instructed touch, its features, a touch id unique over the folders, the participant pseudonym,
+    and the part.
+    """
+    import numpy as np
+
+    from perception.errors import BadInputError
+    from recorder import SessionReader
+
+    labels, pressure, duration, touch, group, parts = [], [], [], [], [], []
+    for k, folder in enumerate(folders):
+        try:
+            reader = SessionReader(folder)
+            who = str(reader.metadata.get("participant", folder.name))
+            trials = [r for r in reader.trials() if r.get("instructed")]
+        except Exception as exc:  # noqa: BLE001 - any unreadable folder is one line
+            raise BadInputError(f"cannot read session folder {folder}: {exc}") from None
+        for r in trials:
+            for c in r.get("contacts") or []:
+                labels.append(str(r["instructed"]))
+                pressure.append(float(c["pressure"]))
+                duration.append(float(c["duration"]))
+                touch.append(k * 1_000_000 + int(r["trial"]))
+                group.append(who)
+                parts.append(str(c["part"]))
+    if not labels:
+        raise BadInputError("no contact in any completed, instructed trial of the recordings")
+    return (np.array(labels), np.array(pressure), np.array(duration), np.array(touch), np.array(group),
+            np.array(parts))
+
+
+def run(args) -> int:
+    import json
+    from collections import Counter
+    from pathlib import Path
+
+    import numpy as np
+
+    from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRAINING_PART
+    from perception.errors import ConfigError
+    from perception.population import fit_population, save_population, touch_statistics
+    from recorder.folder import file_sha256
+    from sessions.commands.run import _number
+
+    seed = _number(args.seed, "--seed", int)
+    out = Path(args.out)
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a file name")
+    folders = _session_folders(args.paths)
+    labels, p, d, touch, group, parts = read_labelled_contacts(folders)
+    part = args.part
+    if part is None:
+        part = Counter(x for x in parts if x in SKIN_PART_SIZES).most_common(1)
+        part = part[0][0] if part else TRAINING_PART
+    elif part not in SKIN_PART_SIZES:
+        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+    stats = touch_statistics(labels, p, d, touch)
+    groups = {}
+    for g in sorted(set(group.tolist())):
+        m = group == g
+        groups[g] = {c: (float(np.mean(np.log(p[m & (labels == c)]))), float(np.mean(np.log(d[m & (labels == c)]))))
+                     for c in TOUCH_CLASSES if np.any(m & (labels == c))}
+    pop, report = fit_population(stats, part=part, groups=groups, seed=seed)
+    fitted_from = [{"folder": f.name, "participant": g, "trials.jsonl sha256": file_sha256(f / "trials.jsonl")}
+                   for f, g in zip(folders, [str(json.loads((f / "session.json").read_text()).get("participant"))
+                                             for f in folders])]
+    save_population(pop, out, fitted_from=fitted_from, fit=report)
+    if args.json:
+        print(json.dumps({"out": str(out), "part": part, "contacts": int(len(labels)),
+                          "participants": len(groups), **report}, indent=2))
+    else:
+        print(f"participant model {out}: fitted from {len(labels)} contacts of {len(set(touch.tolist()))} touches "
+              f"in {len(folders)} session folder(s), {len(groups)} participant(s), simulated on {part}")
+        for c in TOUCH_CLASSES:
+            s, b = stats[c], pop.behaviour[c]
+            print(f"  {c:6s} pressure median {s['median_pressure']:.3f} (log-sigma {s['log_sigma_pressure']:.2f})  "
+                  f"duration median {s['median_duration']:.2f} s (log-sigma {s['log_sigma_duration']:.2f})  "
+                  f"split {100 * s['split_share']:.0f} %  -> amplitude x{b.amplitude_scale:.2f}, "
+                  f"press time x{b.press_scale:.2f}")
+        for note in report["notes"]:
+            print(f"  note: {note}")
+    return 0

@@ -1,0 +1,173 @@
+"""``touch-emotion collect``: the data-collection protocol, as real subprocesses writing real folders."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.events import Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, TrialEnd
+from sessions.protocol import COLLECT_THRESHOLD, Protocol, TrialSpec
+from sessions.trial import CollectTrial
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--parts", "left_upper_arm,torso", "--quiet"]
+
+
+def cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
+
+
+def journal(folder):
+    path = Path(folder) / "trials.jsonl"
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.exists() else []
+
+
+def one_line_error(r, pattern):
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("touch-emotion: error:") and pattern in lines[0], r.stderr
+
+
+def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_path):
+    r = cli("collect", "--touches-per-class", 2, "--seed", 5, "--order", "randomised", "--out", tmp_path, "--json", *SMALL)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    folder = Path(out["session_dir"])
+    assert out["protocol"] == "collect" and "accuracy" not in out
+    assert {p.name for p in folder.iterdir()} >= {"session.json", "session.rrd", "session.mcap", "trials.jsonl"}
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["kind"] == "collect" and meta["protocol"]["name"] == "collect" and meta["status"] == "completed"
+    plan = Protocol.collect(2, seed=5).trials()
+    rows = journal(folder)
+    assert [(x["trial"], x["instructed"]) for x in rows] == [(s.trial, s.instructed) for s in plan]
+    assert sorted(x["instructed"] for x in rows) == sorted(["hard", "soft", "caress", "pinch"] * 2)
+    for x in rows:  # a labelled window holding the touch, no decision
+        assert x["decided"] is None and x["correct"] is None and not x["forced"] and x["posteriors"] == []
+        assert x["contacts"] and x["t_start"] <= x["contacts"][0]["t_start"] and x["contacts"][-1]["t_end"] <= x["t"]
+    from recorder import SessionReader
+
+    reader = SessionReader(folder)
+    assert [e.instructed for e in reader.events(TrialEnd)] == [s.instructed for s in plan]
+    assert not list(reader.events(Decision)) and not list(reader.events(PosteriorUpdate))
+    assert {e.emotion for e in reader.events(FaceChange)} == {"neutral"}  # the face stays neutral
+    notes = [e.text for e in reader.events(OperatorNote)]
+    assert sum("ended: quiet for 1 s" in n for n in notes) == len(plan)
+    assert sum(1 for _ in reader.events(Contact)) >= len(plan)
+    assert len(list(reader.frames(parts=["torso"]))) > 100  # the raw frames are there
+
+
+def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp_path):
+    args = ["--touches-per-class", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "collect", *map(str, args), "--realtime",
+                             "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline, folder = time.time() + 60, None
+    while time.time() < deadline and folder is None:
+        for j in tmp_path.glob("*/trials.jsonl"):
+            if len(journal(j.parent)) >= 2:
+                folder = j.parent
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert folder is not None, "no touch collected in time"
+    done = journal(folder)
+    assert 2 <= len(done) < 8
+    r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["protocol"] == "collect"
+    rows = journal(folder)
+    plan = Protocol.collect(2, seed=9, order="blocked", inter_trial_pause_s=0).trials()
+    assert rows[:len(done)] == done  # the collected touches untouched
+    assert [(x["trial"], x["instructed"]) for x in rows] == [(s.trial, s.instructed) for s in plan]
+    assert {x["segment"] for x in rows[len(done):]} == {1} and all(x["contacts"] for x in rows)
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--touches-per-class", "0"], "trials per touch must be a positive integer"),
+    (["--touches-per-class", "many"], "--touches-per-class must be an integer"),
+    (["--quiet-s", "-1"], "quiet period must be >= 0"),
+    (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
+    (["--participant", "Jane Doe"], "looks like a full name"),
+    (["--participant-model", "/nonexistent/p.json"], "participant model file not found"),
+    (["--source", "nowhere"], "unknown source"),
+])
+def test_collect_bad_input_is_one_line(tmp_path, args, pattern):
+    one_line_error(cli("collect", *args, "--out", tmp_path, "--quiet"), pattern)
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def _contact(t0, t1):
+    return Contact(part="torso", index=0, t_start=t0, t_end=t1, seq_start=int(t0 * 50), seq_end=int(t1 * 50),
+                   pressure=0.1, duration=t1 - t0, peak=0.2, area=3, centroid=np.zeros(2), truncated=False)
+
+
+def test_a_collection_window_ends_at_done_quiet_or_the_cap_never_while_a_contact_is_open():
+    spec = TrialSpec(trial=3, threshold=COLLECT_THRESHOLD, instructed="soft")
+    presses, busy = [], [False]
+    trial = CollectTrial(spec, 10.0, 500, max_trial_s=30.0, quiet_s=1.0, busy=lambda: busy[0],
+                         done=lambda: bool(presses and presses.pop()))
+    assert trial.check_time(15.0) is None  # no contact yet: waits
+    assert trial.observe(_contact(15.0, 15.5), None) == (None, None)
+    busy[0] = True
+    assert trial.check_time(17.0) is None  # quiet since the last end, but a contact is open
+    busy[0] = False
+    d = trial.check_time(17.0)
+    assert d is not None and d.touch is None and not d.forced and trial.end_reason == "quiet for 1 s"
+    end = trial.end("neutral", 850)
+    assert end.correct is None and end.decided is None and end.instructed == "soft" and end.contacts_used == 1
+
+    t2 = CollectTrial(spec, 0.0, 0, max_trial_s=30.0, quiet_s=0.0, busy=lambda: False,
+                      done=lambda: bool(presses and presses.pop()))
+    t2.observe(_contact(1.0, 2.0))
+    assert t2.check_time(20.0) is None  # quiet_s 0: only "done" or the cap
+    presses.append(True)
+    assert t2.check_time(20.1) is not None and t2.end_reason == "operator done"
+    t3 = CollectTrial(spec, 0.0, 0, max_trial_s=5.0, quiet_s=1.0, busy=lambda: False, done=lambda: False)
+    d3 = t3.check_time(5.0)
+    assert d3.forced and t3.end_reason == "time cap 5 s" and t3.end("neutral", 250).contacts == ()
+
+
+def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path):
+    """collect -> fit-participant -> a session drawing its participant from the fitted file."""
+    from perception.population import load_population
+
+    r = cli("collect", "--touches-per-class", 6, "--seed", 21, "--parts", "left_upper_arm", "--quiet",
+            "--out", tmp_path / "c", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    model = tmp_path / "participants.json"
+    r = cli("fit-participant", "--from", tmp_path / "c", "--out", model, "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["part"] == "left_upper_arm" and rep["contacts"] >= 24 and rep["participants"] == 1
+    pop = load_population(model)
+    # what the fit measured is what the folder holds
+    rows = journal(folder)
+    hard = [c["pressure"] for x in rows if x["instructed"] == "hard" for c in x["contacts"]]
+    assert rep["targets"]["hard"]["contacts"] == len(hard)
+    # a run drawing its participant from the file records it, and the file changes the touches
+    base = ["--trials-per-touch", 1, "--threshold", 0.5, "--seed", 3, "--parts", "left_upper_arm", "--quiet", "--json"]
+    r1 = cli("run", *base, "--out", tmp_path / "r1")
+    stronger = json.loads(model.read_text())
+    for b in stronger["population"]["behaviour"].values():
+        b["amplitude_scale"] *= 1.8
+    strong = tmp_path / "strong.json"
+    strong.write_text(json.dumps(stronger))
+    r2 = cli("run", *base, "--out", tmp_path / "r2", "--participant-model", strong)
+    assert r1.returncode == 0 and r2.returncode == 0, r2.stderr
+    f1, f2 = Path(json.loads(r1.stdout)["session_dir"]), Path(json.loads(r2.stdout)["session_dir"])
+    meta = json.loads((f2 / "session.json").read_text())
+    from recorder.folder import file_sha256
+
+    assert meta["source"]["participant_model"]["sha256"] == file_sha256(strong)
+    p1 = np.median([c["pressure"] for x in journal(f1) for c in x["contacts"]])
+    p2 = np.median([c["pressure"] for x in journal(f2) for c in x["contacts"]])
+    assert p2 > 1.3 * p1
+    assert pop.behaviour["hard"].amplitude_scale > 0
+    one_line_error(cli("fit-participant", "--from", tmp_path / "nothing", "--out", tmp_path / "x.json"),
+                   "recording not found")
