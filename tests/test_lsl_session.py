@@ -54,3 +54,28 @@ def test_live_lsl_session_end_to_end(tmp_path):
     assert abs(float((t[-1] - t[0]) / (len(t) - 1)) - 0.02) < 0.005
     # the participant pressed hard, and the session decided at least one trial
     assert any(tr["decided"] is not None for tr in outcome.trials)
+
+
+def test_collect_over_a_live_lsl_stream(tmp_path):
+    """``touch-emotion collect --source lsl:NAME`` records labelled windows of a live stream."""
+    name = f"col-{uuid.uuid4().hex[:8]}"
+    pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name, "--parts",
+                            "left_upper_arm", "--touch", "hard", "--duration", "60"],
+                           cwd=ROOT, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           start_new_session=True)
+    try:
+        r = subprocess.run([sys.executable, "-m", "sessions", "collect", "--source", f"lsl:{name}", "--touches", "hard",
+                            "--touches-per-class", "2", "--quiet-s", "0.2", "--max-trial-s", "8", "--pause", "0.2",
+                            "--out", str(tmp_path), "--json", "--quiet"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=120)
+    finally:
+        os.killpg(pub.pid, signal.SIGTERM)
+        pub.wait(10)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    folder = Path(out["session_dir"])
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["kind"] == "collect" and meta["source"]["kind"] == "lsl"
+    rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
+    assert [x["instructed"] for x in rows] == ["hard", "hard"] and all(x["decided"] is None for x in rows)
+    assert sum(len(x["contacts"]) for x in rows) >= 1  # the publisher pressed within the windows
