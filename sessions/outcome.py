@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
+from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
 from recorder.folder import JOURNAL
 from sessions.runner import RunStats
 
@@ -60,7 +60,8 @@ def summarise_collection(trials: list[dict[str, Any]]) -> dict[str, Any]:
         row["contacts"] += n
         row["without_contact"] += n == 0
         row["time_cap"] += bool(r.get("forced"))
-    return {"collected": out}
+    order = {c: i for i, c in enumerate(TOUCH_CLASSES)}
+    return {"collected": dict(sorted(out.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))}
 
 
 
