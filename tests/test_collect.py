@@ -171,3 +171,31 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
     assert pop.behaviour["hard"].amplitude_scale > 0
     one_line_error(cli("fit-participant", "--from", tmp_path / "nothing", "--out", tmp_path / "x.json"),
                    "recording not found")
+
+
+def test_fit_participant_from_an_import_file(tmp_path):
+    """A labelled import file (.npz, generic format) of an iCub part is fitted like a session folder."""
+    from perception.constants import TOUCH_CLASSES
+    from perception.synthetic import ParticipantProfile, SyntheticSkin
+    from sessions.sources.import_format import make_recording, save_npz
+
+    rng = np.random.default_rng(4)
+    skin = SyntheticSkin("left_forearm", rng, ParticipantProfile(gain=1.3))
+    chunks, segments, n = [], [], 0
+    for k in range(24):
+        touch = TOUCH_CLASSES[k % 4]
+        gap, frames = skin.idle(25), skin.touch(touch)
+        chunks += [gap, frames]
+        segments.append(((n + 25) / 50, (n + 25 + len(frames) - 1) / 50, touch, k))
+        n += 25 + len(frames)
+    frames = np.concatenate(chunks)
+    rec = make_recording(frames, np.arange(len(frames)) / 50, part="left_forearm", segments=segments,
+                         metadata={"participant": "L07"})
+    path = save_npz(rec, tmp_path / "lab.npz")
+    r = cli("fit-participant", "--from", path, "--out", tmp_path / "p.json", "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["part"] == "left_forearm" and rep["contacts"] == 24 and rep["participants"] == 1
+    assert all(rep["targets"][c]["touches"] == 6 for c in TOUCH_CLASSES)
+    saved = json.loads((tmp_path / "p.json").read_text())
+    assert saved["fitted_from"][0]["file"] == "lab.npz"

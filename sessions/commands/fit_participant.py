@@ -5,7 +5,7 @@ import argparse
 
 NAME = "fit-participant"
 HELP = ("fit a simulated-participant model (how hard / long / varied each touch class is, split and "
-        "too-soft rates) from labelled session folders (collect or run), for --participant-model")
+        "too-soft rates) from labelled session folders (collect or run) or import files, for --participant-model")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -14,12 +14,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
     p.add_argument("--from", dest="paths", action="append", required=True, metavar="PATH",
                    help="a session folder (touch-emotion collect or run; label = the instructed touch of each "
-                        "completed trial), or a folder holding session folders; repeatable")
+                        "completed trial), a folder holding session folders, or a labelled import file "
+                        "(docs/formats.md) of an iCub part; repeatable")
     p.add_argument("--out", required=True, metavar="FILE", help="participant model file to write (JSON)")
     p.add_argument("--part", default=None, metavar="PART",
                    help="skin part the fit simulates on (default: the part most touched in the recordings)")
     p.add_argument("--seed", default="0", metavar="S", help="seed of the fit's simulations (default 0)")
     p.add_argument("--json", action="store_true", help="print the fit report as JSON on stdout")
+
+
+def _import_contacts(path, k: int):
+    """Contacts of a labelled import file (generic import format, an iCub part): per contact its
+    segment's label, features, a touch id (one per segment) and the part; the group is the file's
+    ``participant`` metadata, else its name."""
+    from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
+    from perception.errors import BadInputError
+    from perception.sensation import segment
+    from sessions.sources.import_format import load_recording
+
+    rec = load_recording(path)
+    if rec.part not in SKIN_PART_SIZES:
+        raise BadInputError(f"{path}: part {rec.part!r} is not an iCub skin part; a simulated participant "
+                            "touches the iCub skin")
+    who = str(rec.metadata.get("participant") or path.stem)
+    contacts = segment(rec.frames, rec.t, rec.part, seq=rec.seq)
+    rows = []
+    for j, sg in enumerate(rec.segments):
+        if sg.label not in TOUCH_CLASSES:
+            continue
+        for c in contacts:
+            if sg.start <= c.t_start <= sg.end:
+                rows.append((sg.label, c.pressure, c.duration, k * 1_000_000 + j, who, c.part))
+    return rows
 
 
 def _session_folders(paths) -> list:
@@ -30,7 +56,9 @@ def _session_folders(paths) -> list:
 
     out = []
     for p in map(Path, paths):
-        if (p / SESSION_JSON).is_file():
+        if p.is_file():
+            out.append(p)  # an import file
+        elif (p / SESSION_JSON).is_file():
             out.append(p)
         elif p.is_dir() and any((d / SESSION_JSON).is_file() for d in p.iterdir() if d.is_dir()):
             out += sorted(d for d in p.iterdir() if (d / SESSION_JSON).is_file())
@@ -55,6 +83,11 @@ def read_labelled_contacts(folders):
 
     labels, pressure, duration, touch, group, parts = [], [], [], [], [], []
     for k, folder in enumerate(folders):
+        if folder.is_file():
+            for row in _import_contacts(folder, k):
+                for out, v in zip((labels, pressure, duration, touch, group, parts), row):
+                    out.append(v)
+            continue
         try:
             reader = SessionReader(folder)
             who = str(reader.metadata.get("participant", folder.name))
@@ -107,9 +140,9 @@ def run(args) -> int:
         groups[g] = {c: (float(np.mean(np.log(p[m & (labels == c)]))), float(np.mean(np.log(d[m & (labels == c)]))))
                      for c in TOUCH_CLASSES if np.any(m & (labels == c))}
     pop, report = fit_population(stats, part=part, groups=groups, seed=seed)
-    fitted_from = [{"folder": f.name, "participant": g, "trials.jsonl sha256": file_sha256(f / "trials.jsonl")}
-                   for f, g in zip(folders, [str(json.loads((f / "session.json").read_text()).get("participant"))
-                                             for f in folders])]
+    fitted_from = [{"file": f.name, "sha256": file_sha256(f)} if f.is_file() else
+                   {"folder": f.name, "participant": str(json.loads((f / "session.json").read_text()).get("participant")),
+                    "trials.jsonl sha256": file_sha256(f / "trials.jsonl")} for f in folders]
     save_population(pop, out, fitted_from=fitted_from, fit=report)
     if args.json:
         print(json.dumps({"out": str(out), "part": part, "contacts": int(len(labels)),
