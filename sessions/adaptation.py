@@ -92,14 +92,17 @@ class SessionAdaptation:
         return int(self.model.version_)
 
     def learn(self, trial: int, t: float, instructed: str | None, decided: str | None, confidence: float,
-              contacts: Iterable[dict[str, Any]]) -> ModelUpdate | None:
-        """Learn one ended trial; returns its ``ModelUpdate``, or None when nothing was learnt
+              contacts) -> ModelUpdate | None:
+        """Learn one ended trial (``contacts``: ``Contact`` events, their dicts, or an ``(n, d)``
+        feature array in the model's order); returns its ``ModelUpdate``, or None when nothing was learnt
         (no label for this mode, or no contacts)."""
         label = adaptation_label(self.mode, instructed, decided, confidence, self.min_confidence)
         feats = self.model.features
-        # Contact events (live) or their journal dicts (resume): the same float64 values either way
-        X = np.array([c.features(feats) if hasattr(c, "features") else [float(c[f]) for f in feats]
-                      for c in contacts], dtype=np.float64).reshape(-1, len(feats))
+        if isinstance(contacts, np.ndarray):  # already features, shape (n, d) in the model's order
+            X = np.asarray(contacts, dtype=np.float64).reshape(-1, len(feats))
+        else:  # Contact events (live) or their journal dicts (resume): the same float64 values either way
+            X = np.array([c.features(feats) if hasattr(c, "features") else [float(c[f]) for f in feats]
+                          for c in contacts], dtype=np.float64).reshape(-1, len(feats))
         if label is None or label not in self.model.classes or len(X) == 0:
             return None
         m = self.model.update(X, [label] * len(X))

@@ -130,3 +130,30 @@ def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
     np.testing.assert_array_equal(final.psi_, rebuilt.model.psi_)
     versions = [r["model_version"] for r in rows]
     assert versions == sorted(versions)
+
+
+def test_replay_with_adaptation_reproduces_the_live_adapted_session(tmp_path):
+    r = cli("run", "--trials-per-touch", 2, "--threshold", 0.9, "--seed", 4, "--adapt", "confident",
+            "--adapt-confidence", 0.6, "--adapt-strength", 3, "--out", tmp_path / "s", "--json", *SMALL)
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    live = journal(folder)
+    r = cli("replay", folder, "--adapt", "confident", "--adapt-confidence", 0.6, "--adapt-strength", 3,
+            "--out", tmp_path / "replay", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    assert "model version" in r.stdout
+    replayed = journal(tmp_path / "replay")
+    key = lambda rows: [(x["trial"], x["decided"], x["contacts_used"], x["model_version"]) for x in rows]  # noqa: E731
+    assert key(replayed) == key(live)
+    manifest = json.loads((tmp_path / "replay" / "replay.json").read_text())
+    assert manifest["adaptation"]["final_model_version"] == AdaptiveTouchModel.load(folder / PARTICIPANT_MODEL_FILE).version_
+    # without --adapt an adapted session replays as recorded (adapting); with --adapt off it is the
+    # fixed model, whose decisions differ somewhere from the adapted ones
+    r = cli("replay", folder, "--out", tmp_path / "recorded", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    assert key(journal(tmp_path / "recorded")) == key(live)
+    r = cli("replay", folder, "--adapt", "off", "--out", tmp_path / "fixed", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    fixed = journal(tmp_path / "fixed")
+    assert all("model_version" not in x for x in fixed)
+    assert [x["posteriors"] for x in fixed] != [x["posteriors"] for x in live]

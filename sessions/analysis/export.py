@@ -25,7 +25,7 @@ from perception.errors import ConfigError
 from .reports import plots
 from .reports.provenance import report_provenance, simulated_warning
 from .reports.source import SessionData, check_session_dir, load_session, session_model
-from .reports.stats import TrialArrays, summarise
+from .reports.stats import TrialArrays, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
 
@@ -36,6 +36,8 @@ METADATA_KEYS = ("protocol", "thresholds", "model_hash", "model", "features", "s
 
 ACCURACY_COLUMNS = ["threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "decided", "forced",
                     "accuracy_decided", "paper_accuracy", "difference_vs_paper"]
+SPEED_COLUMNS = ["participant", "threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "forced",
+                 "contacts_mean", "seconds_mean"]
 DECISION_COLUMNS = ["threshold", "class", "trials", "decided", "forced", "contacts_mean", "contacts_median",
                     "contacts_max", "seconds_mean", "seconds_sd", "seconds_median", "seconds_max"]
 
@@ -218,6 +220,7 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
         rep.para("Misclassified trials are highlighted red, forced (undecided) ones yellow, each with the likely "
                  "causes `touch-emotion audit` finds in the data.")
         rep.table("Trials", trial_rows(records, causes), TRIAL_COLUMNS)
+    add_speed_accuracy(rep, summary.get("speed_accuracy") or [], summary.get("target"), plots_enabled)
     if plots_enabled:
         pr, du, ins = [], [], []
         for r in records:
@@ -235,12 +238,33 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
     return rep
 
 
+def add_speed_accuracy(rep: Report, rows: Sequence[dict], target: Sequence[dict] | None, plots_enabled: bool,
+                       series_key: str | None = None) -> None:
+    """The speed-accuracy section of a report (``stats.speed_accuracy_rows``, optional targets)."""
+    if not rows:
+        return
+    rep.heading("Speed-accuracy trade-off")
+    rep.para("Accuracy (forced = incorrect, 95 % Wilson CI) against the expected cost of a trial at each belief "
+             "threshold: mean contacts and seconds over every instructed trial, forced ones included.")
+    cols = ([series_key] if series_key else []) + SPEED_COLUMNS
+    rep.table("Speed-accuracy per threshold (participant 'all' = pooled)", list(rows), cols)
+    if target:
+        rep.table("Threshold reaching the target accuracy at the least expected time", list(target))
+    if plots_enabled:
+        rep.image("Speed-accuracy", plots.speed_accuracy_png(rows, series_key=series_key), "speed_accuracy.png")
+
+
 def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
                   formats: Sequence[str], model=None, plots_enabled: bool = True,
                   causes: dict[int, tuple[str, str]] | None = None, per_trial: bool = False,
-                  first: Sequence[tuple[str, str, list[dict], list[str], str]] = ()) -> list[str]:
-    """Write one summary in the requested formats into ``out``; returns the files written."""
+                  first: Sequence[tuple[str, str, list[dict], list[str], str]] = (),
+                  target_accuracy: float | None = None) -> list[str]:
+    """Write one summary in the requested formats into ``out``; returns the files written.
+    ``target_accuracy`` (0..1) adds, per participant and pooled, the threshold reaching it at the
+    least expected seconds (``summary["target"]``)."""
     written: list[Path] = []
+    if target_accuracy is not None:
+        summary = {**summary, "target": target_thresholds(summary.get("speed_accuracy") or [], target_accuracy)}
     if "json" in formats:
         written.append(write_json(out / "summary.json", {"provenance": provenance_of(sessions),
                                                           "sessions": list(sessions), **summary}))
@@ -250,6 +274,9 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
         written.append(write_csv(out / "per_class.csv", summary["per_class"]))
         written.append(write_csv(out / "decision_time.csv", summary["decision_time"]))
         written.append(write_csv(out / "participants.csv", summary["participants"]))
+        written.append(write_csv(out / "speed_accuracy.csv", summary["speed_accuracy"], SPEED_COLUMNS))
+        if summary.get("target"):
+            written.append(write_csv(out / "target_threshold.csv", summary["target"]))
         written.append(write_csv(out / "sessions.csv", [{k: v for k, v in s.items() if not isinstance(v, (dict, list))}
                                                        for s in sessions]))
     if "md" in formats or "html" in formats:
@@ -283,7 +310,7 @@ class SessionExport:
 
 
 def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = FORMATS,
-               plots_enabled: bool = True) -> SessionExport:
+               plots_enabled: bool = True, target_accuracy: float | None = None) -> SessionExport:
     """Export one session into ``out_dir`` (created); safe to run in a worker process."""
     t0 = time.perf_counter()
     s = load_session(path)
@@ -295,7 +322,7 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     model = load_model_for(s) if plots_enabled and reports else None
     causes = audit_causes(s) if reports else None
     files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled,
-                          causes, per_trial=True)
+                          causes, per_trial=True, target_accuracy=target_accuracy)
     if "parquet" in formats:
         root = out.parent / "parquet"
         prov = provenance_of([info])
@@ -331,7 +358,8 @@ PLOTS = ("all", "pooled", "none")
 
 
 def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Sequence[str] = FORMATS,
-                    workers: int | None = None, pooled: bool | None = None, plots: str = "all") -> dict[str, Any]:
+                    workers: int | None = None, pooled: bool | None = None, plots: str = "all",
+                    target_accuracy: float | None = None) -> dict[str, Any]:
     """Export many sessions (in parallel over ``workers`` processes) plus a pooled summary.
 
     Every path is checked before any work starts (a bad one stops the export with a one-line
@@ -352,7 +380,9 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
     out.mkdir(parents=True, exist_ok=True)
     names = _unique_names(dirs)
     workers = default_workers(len(dirs)) if workers is None else max(1, int(workers))
-    jobs = [(d, out / n, tuple(formats), plots == "all") for d, n in zip(dirs, names)]
+    if target_accuracy is not None and not 0.0 < float(target_accuracy) <= 1.0:
+        raise ConfigError(f"--target-accuracy must be in (0, 1], got {target_accuracy}")
+    jobs = [(d, out / n, tuple(formats), plots == "all", target_accuracy) for d, n in zip(dirs, names)]
     if workers == 1 or len(dirs) == 1:
         results = [export_one(*j) for j in jobs]
     else:
@@ -387,7 +417,7 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         summary = summarise(records)
         manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(results)} sessions", summary,
                                            records, [r.info for r in results], formats,
-                                           plots_enabled=plots != "none")
+                                           plots_enabled=plots != "none", target_accuracy=target_accuracy)
     if stale:
         manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0

@@ -232,7 +232,7 @@ def default_out(session_dir: Path) -> Path:
 
 def replay_session(session_dir: str | Path, thresholds: list[float] | None = None, model_path: str | Path | None = None,
                    features: tuple[str, ...] | None = None, out: str | Path | None = None,
-                   formats=None, sensation=None) -> dict[str, Any]:
+                   formats=None, sensation=None, adapt: dict[str, Any] | None = None) -> dict[str, Any]:
     """Replay a session and write the results; returns the ``replay.json`` manifest.
 
     Args:
@@ -241,8 +241,13 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         features: a feature subset (marginal of the model), e.g. ``("pressure",)``.
         out: a new folder for the results (default ``<session>-replay-<UTC time>`` beside it).
         sensation: other ``SensationParams`` (default: the session's recorded settings).
+        adapt: ``{"mode", "min_confidence", "strength"}`` as ``replay --adapt`` / ``--adapt-confidence``
+            / ``--adapt-strength``: learn the participant trial by trial with these settings (mode
+            ``off``: the fixed model). None: as recorded (an adapted session adapts as it did live,
+            unless ``model_path`` replaces its model).
     """
     from recorder.folder import JOURNAL
+    from sessions.adaptation import SessionAdaptation
     from recorder.journal import TrialJournal
 
     from .export import FORMATS, write_outputs
@@ -279,9 +284,16 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     records: list[dict] = []
     runs = [None] if not thresholds else [float(t) for t in thresholds]
     adapted = s.metadata.get("adaptation") if model_path is None else None  # an adapted session, own model
+    adapt_meta = None
     for th in runs:
-        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid,
-                                adaptation=_session_adaptation(adapted, model))
+        if adapt is not None and adapt.get("mode") is not None:  # replay --adapt: these settings
+            hook = SessionAdaptation.from_options(model, adapt["mode"], adapt.get("min_confidence"),
+                                                  adapt.get("strength"))
+        else:
+            hook = _session_adaptation(adapted, model)
+        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid, adaptation=hook)
+        if hook is not None:
+            adapt_meta = {**hook.metadata(), "final_model_version": hook.version}
     formats = tuple(formats or FORMATS)
     same = [r for r in records if r["threshold"] == r["recorded_threshold"]]
     reproduced = sum(r["decided"] == r["recorded_decided"] and r["forced"] == r["recorded_forced"]
@@ -292,7 +304,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         "model": {**model_info, "features": list(model.features)}, "max_contacts": max_contacts,
         "emotion_mapping": mapping, "sensation": sensation_for(s, sensation).params.to_dict(),
         "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
-        "trials": len(s.trials), "replayed_trials": len(records),
+        "trials": len(s.trials), "replayed_trials": len(records), "adaptation": adapt_meta,
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

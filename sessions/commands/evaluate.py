@@ -8,9 +8,10 @@ HELP = ("evaluate the sequential Bayesian perception on real labelled touches (-
         "files, dumper folders with --segments; or the epi-touch set) with stratified or grouped "
         "(leave-one-participant-out) CV: accuracy vs threshold per feature set for the paper's and the in-order "
         "protocol, contacts per decision, confusion, single-contact Gaussian / SVM / logistic-regression baselines "
-        "and, on epi-touch, the authors' raw-value SVM")
+        "and, on epi-touch, the authors' raw-value SVM; with --adapt, online adaptation under grouped folds, in "
+        "order, with speed-accuracy curves (--from labelled recordings, or --dataset simulated-population)")
 
-DATASETS = ("epi-touch",)
+DATASETS = ("epi-touch", "simulated-population")
 
 
 def add_arguments(parser) -> None:
@@ -19,7 +20,8 @@ def add_arguments(parser) -> None:
     from ._args import add_sensation_arguments
 
     parser.add_argument("--dataset", choices=DATASETS, default=None,
-                        help="data set format of --path / --from (epi-touch: training_data_x.csv, training_data_y.csv)")
+                        help="data set format of --path / --from (epi-touch: training_data_x.csv, training_data_y.csv); "
+                             "simulated-population: simulated participants for --adapt")
     parser.add_argument("--path", help="folder holding the epi-touch set (the data set's own evaluation)")
     parser.add_argument("--from", dest="sources", nargs="+", metavar="PATH",
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
@@ -55,6 +57,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-synthetic", action="store_true",
                         help="skip the comparison with the synthetic iCub sets' feature ranges (saves about 6 s)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
+    from sessions.commands.run import add_adapt_arguments
+
+    add_adapt_arguments(parser)
+    a = parser.add_argument_group("grouped adaptation evaluation (--adapt; docs/PERCEPTION.md)")
+    a.add_argument("--participants", type=int, default=12,
+                   help="simulated-population: participants (default 12)")
+    a.add_argument("--trials-per-touch", type=int, default=10,
+                   help="simulated-population: trials per touch type and participant (default 10)")
+    a.add_argument("--contacts-per-trial", type=int, default=8,
+                   help="simulated-population: touches recorded per trial, played in order (default 8)")
+    a.add_argument("--participant-spread", type=float, default=None, metavar="S",
+                   help="simulated-population: log-sigma of the participants' pressure gain and tempo "
+                        "(default: the simulator's, 0.15)")
+    a.add_argument("--target-accuracy", type=float, default=None, metavar="A",
+                   help="also give the threshold reaching accuracy A (0..1) at the least expected seconds per trial")
 
 
 def _ranges_text(ranges: dict, scale_note: str) -> list[str]:
@@ -71,6 +88,8 @@ def run(args) -> int:
 
     if args.sources and args.path:
         raise ConfigError("give --from PATH ... or --path (the epi-touch folder), not both")
+    if args.dataset == "simulated-population" or args.adapt != "off":
+        return _run_adaptation(args)
     if args.sources:
         return _from_recordings(args)
     if not args.path:
@@ -309,3 +328,106 @@ def _epi(args) -> int:
     if args.json:
         print(json.dumps(out))
     return 0
+
+
+def _run_adaptation(args) -> int:
+    """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation."""
+    import json
+    import sys
+
+    from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
+    from perception.constants import FEATURE_SETS
+    from perception.errors import ConfigError
+    from sessions.analysis import adaptation as A
+    from sessions.commands.run import _number
+
+    if args.dataset == "epi-touch" or args.path:
+        raise ConfigError("the epi-touch set has no participant groups (1,100 touches of unnamed people), so "
+                          "adaptation cannot be evaluated leave-one-participant-out on it; use --from labelled "
+                          "recordings of several participants, or --dataset simulated-population")
+    modes = [m.strip() for m in str(args.adapt).split(",") if m.strip()]
+    bad = [m for m in modes if m not in ADAPT_MODES]
+    if bad or not modes:
+        raise ConfigError(f"--adapt must be one or more of {', '.join(ADAPT_MODES)}, got {args.adapt!r}")
+    confidence = _number(args.adapt_confidence, "--adapt-confidence")
+    strength = _number(args.adapt_strength, "--adapt-strength")
+    confidence = DEFAULT_ADAPT_CONFIDENCE if confidence is None else confidence
+    strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
+    if args.target_accuracy is not None and not 0.0 < args.target_accuracy <= 1.0:
+        raise ConfigError(f"--target-accuracy must be in (0, 1], got {args.target_accuracy}")
+    feature_sets = tuple(args.features or ("both",))
+    if len(feature_sets) != 1:
+        raise ConfigError("--adapt evaluates one feature set at a time (--features both, pressure or duration)")
+    spread = args.participant_spread
+    if spread is not None and not spread >= 0:
+        raise ConfigError(f"--participant-spread must be >= 0, got {spread}")
+    if args.sources:  # labelled recordings: one trial per labelled touch, grouped by participant
+        trials, source_text = _recorded_trials(args)
+    else:
+        trials = A.simulated_population(args.participants, args.trials_per_touch, args.contacts_per_trial,
+                                        args.seed, participant_spread=spread)
+        source_text = f"{args.participants} simulated participants"
+    classes = tuple(dict.fromkeys(t.label for t in trials))
+    from perception.constants import TOUCH_CLASSES
+
+    classes = TOUCH_CLASSES if set(classes) <= set(TOUCH_CLASSES) else classes
+    result, records = A.grouped_adaptation(
+        trials, args.thresholds or A.HEADLINE_THRESHOLDS, modes=modes, strength=strength, min_confidence=confidence,
+        features=FEATURE_SETS[feature_sets[0]], max_contacts=args.max_contacts, stratified_k=args.folds,
+        seed=args.seed, target_accuracy=args.target_accuracy, classes=classes)
+    result["settings"].update(dataset=args.dataset or ("recordings" if args.sources else "simulated-population"),
+                              sources=list(args.sources or []), participant_spread=spread,
+                              trials_per_touch=args.trials_per_touch, contacts_per_trial=args.contacts_per_trial)
+    files = A.write_adaptation(result, records, args.out, "Online adaptation: grouped in-order evaluation",
+                               plots_enabled=not args.no_plots)
+    log = sys.stderr if args.json else sys.stdout
+    st = result["settings"]
+    print(f"{source_text}: {st['participants']} participants, {st['trials']} trials in order; grouped = leave one "
+          f"participant out, stratified = {st['stratified_folds']} folds over every participant's trials; "
+          f"prior strength {strength:g} pseudo-contacts; accuracy = mean over participants [95 % CI], "
+          "mean contacts per trial", file=log)
+    print(A.markdown_table(result, [float(t) for t in (args.thresholds or A.HEADLINE_THRESHOLDS)]), file=log)
+    for g in result["gains"]:
+        rec = "n/a (no gap)" if g["gap_recovered"] is None else f"{100 * g['gap_recovered']:.0f} %"
+        print(f"{g['mode']} at {g['threshold']:g}: gain {100 * g['gain_mean']:+.1f} pt "
+              f"[{100 * g['gain_ci_low']:+.1f}, {100 * g['gain_ci_high']:+.1f}], median {100 * g['gain_median']:+.1f}, "
+              f"worst {g['worst_participant']} {100 * g['worst_gain']:+.1f}; grouped-vs-stratified gap "
+              f"{100 * g['grouped_vs_stratified_gap']:+.1f} pt, recovered {rec}", file=log)
+    for t in result.get("target", []):
+        if t["participant"] == "all":
+            what = (f"threshold {t['threshold']:g} ({100 * t['accuracy']:.1f} %, {t['seconds_mean']:.2f} s)"
+                    if t["reached"] else f"not reached (best {100 * t['accuracy']:.1f} %)")
+            print(f"target {100 * t['target_accuracy']:.0f} % for {t['series']}: {what}", file=log)
+    print(f"wrote {len(files)} files to {args.out}", file=log)
+    if args.json:
+        print(json.dumps({"result": result, "outputs": files}, default=float))
+    return 0
+
+
+def _recorded_trials(args):
+    """``evaluate --from ... --adapt``: each labelled touch of the recordings as an in-order trial
+    (its contacts in time order, times from the labelled start), grouped by participant."""
+    import numpy as np
+
+    from perception.constants import FEATURES
+    from sessions.analysis.adaptation import InOrderTrial
+    from sessions.analysis.evaluation import resolve_classes
+    from sessions.analysis.labelled import load_labelled
+    from sessions.commands._args import sensation_from_args, sensation_overrides
+    from sessions.commands.train import label_mapping
+
+    spec = sensation_from_args(args) if args.sensation else None
+    data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
+                         group_by=args.group_by, overrides=sensation_overrides(args) if not args.sensation else None)
+    native = data.classes
+    mapping = None if args.classes == "all" else label_mapping(args.mapping, native, args.dataset)
+    classes, table = resolve_classes(native, mapping)
+    trials = []
+    for t in data.touches:
+        k = int(table[native.index(t.label)])
+        if k < 0:
+            continue  # a label the mapping leaves out
+        X = np.array([c.features(FEATURES) for c in t.contacts]).reshape(-1, len(FEATURES))
+        trials.append(InOrderTrial(str(t.group), classes[k], X, np.array([c.t_end - t.t_start for c in t.contacts])))
+    groups = sorted({t.participant for t in trials})
+    return trials, f"{len(data.touches)} labelled touches of {len(groups)} participant(s) from {len(args.sources)} source(s)"

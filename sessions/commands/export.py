@@ -18,6 +18,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
     parser.add_argument("--plots", choices=("all", "pooled", "none"), default="all",
                         help="PNG plots in every report, only the pooled one, or none (default all)")
+    parser.add_argument("--target-accuracy", type=float, default=None, metavar="A",
+                        help="also give, pooled and per participant, the belief threshold reaching accuracy A "
+                             "(0..1, e.g. 0.85) at the least expected seconds per trial (speed_accuracy section)")
 
 
 def run(args) -> int:
@@ -36,7 +39,8 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers must be at least 1")
     manifest = export_sessions(args.sessions, out, parse_formats(args.format), workers=args.workers,
-                               pooled=False if args.no_pooled else None, plots=args.plots)
+                               pooled=False if args.no_pooled else None, plots=args.plots,
+                               target_accuracy=args.target_accuracy)
     for s in manifest["sessions"]:
         mark = "" if s["complete"] else f"  [{s['status'].upper()}: exported with the trials it holds]"
         print(f"{s['session_id']}: {s['trials_in_journal']} trials -> {out / s['folder']}{mark}")

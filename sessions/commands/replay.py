@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
     add_sensation_arguments(parser)
     parser.add_argument("--format", action="append", metavar="LIST",
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
+    from sessions.commands.run import add_adapt_arguments
+
+    add_adapt_arguments(parser, default=None, default_text="as recorded (an adapted session adapts as it did)")
 
 
 def format_whatif(rows: list[dict]) -> str:
@@ -62,8 +65,12 @@ def run(args) -> int:
         except (OSError, ValueError):
             meta = {}
         sensation = sensation_from_args(args, base=sensation_settings(meta if isinstance(meta, dict) else {}))
+    from sessions.commands.run import _number
+
+    adapt = {"mode": args.adapt, "min_confidence": _number(args.adapt_confidence, "--adapt-confidence"),
+             "strength": _number(args.adapt_strength, "--adapt-strength")}
     m = replay_session(args.session, thresholds, args.model, parse_features(args.features), args.out,
-                       parse_formats(args.format), sensation=sensation)
+                       parse_formats(args.format), sensation=sensation, adapt=adapt)
     same = m["at_recorded_threshold"]
     print(f"replayed {m['trials']} trials of {m['session_id']} at {m['thresholds']} with "
           f"{m['model']['file']} ({', '.join(m['model']['features'])}): {m['contacts_segmented']} contacts from "
@@ -71,5 +78,10 @@ def run(args) -> int:
     if same["trials"]:
         print(f"at the recorded threshold: {same['same_outcome']} of {same['trials']} trials end as recorded")
     print(format_whatif(m["accuracy"]))
+    if m.get("adaptation"):
+        a = m["adaptation"]
+        strength = "infinite" if a["kappa0"] is None else f"{a['kappa0']:g}"
+        print(f"adapted ({a['mode']}, prior strength {strength} pseudo-contacts): "
+              f"model version {a['final_model_version']} after the last trial")
     print(f"results: {m['out']}")
     return 0

@@ -98,14 +98,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_output_arguments(p, study=True)
 
 
-def add_adapt_arguments(p: argparse.ArgumentParser) -> None:
+def add_adapt_arguments(p: argparse.ArgumentParser, default: str | None = "off",
+                        default_text: str = "off (the paper's fixed model)") -> None:
     """``--adapt`` / ``--adapt-confidence`` / ``--adapt-strength`` (run, replay, evaluate)."""
     a = p.add_argument_group("online adaptation (beyond the paper; docs/PERCEPTION.md)")
-    a.add_argument("--adapt", default="off", metavar="off|supervised|confident",
+    a.add_argument("--adapt", default=default, metavar="off|supervised|confident",
                    help="learn the participant during the session: after each trial, its contacts update the "
                         "class Gaussians (conjugate Normal-Inverse-Wishart over the trained model), labelled by "
-                        "the instructed touch (supervised) or by the decision when confident; default off "
-                        "(the paper's fixed model)")
+                        f"the instructed touch (supervised) or by the decision when confident; default {default_text}")
     a.add_argument("--adapt-confidence", default=None, metavar="P",
                    help="--adapt confident learns from decisions with confidence above P (default 0.9)")
     a.add_argument("--adapt-strength", default=None, metavar="N",

@@ -157,3 +157,45 @@ def feature_space_png(pressure: np.ndarray, duration: np.ndarray, instructed: np
     ax.set_title(f"{title} (ellipses: 2 sd, {src})", fontsize=9)
     ax.autoscale_view()
     return _png(fig)
+
+
+def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-off of the belief threshold",
+                       series_key: str | None = None) -> bytes:
+    """Accuracy against expected contacts and seconds per trial, one point per threshold.
+
+    ``rows``: ``stats.speed_accuracy_rows`` (optionally with a ``series_key`` column, e.g. with vs
+    without adaptation, one line each). The pooled rows (``participant == "all"``) are drawn bold
+    with their thresholds labelled; each participant is a thin line of the same colour.
+    """
+    fig = _figure(8.4, 3.5, left=0.08, bottom=0.15, wspace=0.22)
+    axes = fig.subplots(1, 2)
+    series = list(dict.fromkeys(r.get(series_key) if series_key else None for r in rows))
+    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+    for si, name in enumerate(series):
+        colour = palette[si % len(palette)]
+        mine = [r for r in rows if (r.get(series_key) if series_key else None) == name and r["accuracy"] is not None]
+        people = list(dict.fromkeys(r["participant"] for r in mine))
+        for ax, key in zip(axes, ("contacts_mean", "seconds_mean")):
+            for p in people:
+                pr = sorted((r for r in mine if r["participant"] == p and r.get(key) is not None),
+                            key=lambda r: r["threshold"])
+                if not pr:
+                    continue
+                x = np.array([r[key] for r in pr])
+                y = 100 * np.array([r["accuracy"] for r in pr])
+                if p == "all":
+                    ax.plot(x, y, "o-", color=colour, linewidth=2.2, label=str(name) if name is not None else "pooled",
+                            zorder=3)
+                    for r, xi, yi in zip(pr, x, y):
+                        ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(3, -9),
+                                    fontsize=6, color=colour)
+                else:
+                    ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.35)
+    for ax, label in zip(axes, ("expected contacts per trial", "expected seconds per trial")):
+        ax.set_xlabel(label)
+        ax.set_ylim(0, 105)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("accuracy (%)")
+    axes[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(title + " (bold: pooled, labels: threshold; thin: participants)", fontsize=9)
+    return _png(fig)

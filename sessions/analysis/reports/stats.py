@@ -10,6 +10,8 @@ Conventions, stated once:
 - decision time: over decided (not forced) trials, in contacts (``contacts_used``) and seconds
   (``t - t_start``, source clock).
 - confidence intervals: Wilson score interval (scipy), 95 % unless told otherwise.
+- speed-accuracy: accuracy against the expected cost of a trial (contacts and seconds over every
+  instructed trial, forced ones included) per threshold, pooled and per participant.
 """
 from __future__ import annotations
 
@@ -238,6 +240,53 @@ def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
     return rows
 
 
+def speed_accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
+    """The speed-accuracy trade-off of the belief threshold, pooled and per participant.
+
+    One row per (participant, threshold), ``participant = "all"`` for the pooled rows (first):
+    accuracy (forced = incorrect) with its Wilson interval, and the *expected* cost of a trial at
+    that threshold over every instructed trial, decided or forced (a forced trial costs what it
+    took to give up): ``contacts_mean`` and ``seconds_mean`` (``t - t_start``, source clock).
+    """
+    groups: list[tuple[str, np.ndarray]] = [("all", np.ones(len(tr), dtype=bool))]
+    names = sorted({p for p in tr.participant if p is not None})
+    if len(names) > 1 or any(p is None for p in tr.participant):
+        groups += [(p, np.array([q == p for q in tr.participant], dtype=bool)) for p in names]
+    rows = []
+    for name, mask in groups:
+        mine = tr.subset(mask & (tr.instructed >= 0))
+        for th in mine.thresholds():
+            g = mine.subset(mine.threshold == th)
+            n, k = len(g), int(g.correct.sum())
+            lo, hi = wilson_interval(k, n, confidence)
+            rows.append({"participant": name, "threshold": th, "trials": n, "correct": k,
+                         "accuracy": k / n if n else None, "ci_low": _nan_to_none(lo), "ci_high": _nan_to_none(hi),
+                         "forced": int(g.forced.sum()), "contacts_mean": float(g.contacts_used.mean()),
+                         "seconds_mean": _nan_to_none(float(np.nanmean(g.seconds))) if n else None})
+    return rows
+
+
+def target_thresholds(rows: Sequence[dict], target: float, key: str = "seconds_mean") -> list[dict]:
+    """Per participant (and ``all``) of ``speed_accuracy_rows``: the threshold whose accuracy
+    reaches ``target`` (0..1) at the least expected ``key`` (seconds, or ``contacts_mean``); a
+    participant no threshold brings to the target gets ``threshold = None`` and its best accuracy."""
+    out = []
+    for name in dict.fromkeys(r["participant"] for r in rows):
+        mine = [r for r in rows if r["participant"] == name and r["accuracy"] is not None]
+        ok = [r for r in mine if r["accuracy"] >= target and r.get(key) is not None]
+        if ok:
+            best = min(ok, key=lambda r: (r[key], r["threshold"]))
+            out.append({"participant": name, "target_accuracy": target, "threshold": best["threshold"],
+                        "accuracy": best["accuracy"], "contacts_mean": best["contacts_mean"],
+                        "seconds_mean": best["seconds_mean"], "reached": True})
+        elif mine:
+            best = max(mine, key=lambda r: r["accuracy"])
+            out.append({"participant": name, "target_accuracy": target, "threshold": None,
+                        "accuracy": best["accuracy"], "contacts_mean": None, "seconds_mean": None,
+                        "reached": False, "best_threshold": best["threshold"]})
+    return out
+
+
 def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
     """Every statistic of a set of trial records, as JSON-ready rows.
 
@@ -272,4 +321,5 @@ def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
         "confusion_matrices": matrices,
         "decision_time": decision_time_rows(tr),
         "participants": participant_rows(tr, confidence),
+        "speed_accuracy": speed_accuracy_rows(tr, confidence),
     }

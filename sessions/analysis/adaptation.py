@@ -1,0 +1,344 @@
+"""Does learning the participant help? Grouped cross-validation of online adaptation, in order.
+
+Protocol (``evaluate --adapt``; docs/PERCEPTION.md "Online adaptation"):
+
+- **units** are recorded trials of known participants (``InOrderTrial``): the touch instructed, and
+  the contacts the participant made for it, in the order they happened, with their end times;
+- **in-order trials**: a trial runs a fresh belief over its own contacts, in order, without
+  replacement, until the threshold is crossed, the contact cap is reached or its contacts run out
+  (the last two count as forced, i.e. incorrect), which is what a live session sees;
+- **grouped** (leave-one-participant-out, ``evaluation.grouped_folds``): the model is trained on
+  every contact of the other participants; the held-out participant's trials are run in their
+  recorded order with the fixed model (``off``, the paper) and with each adaptation mode: the
+  participant's model learns each trial after it ends, from the contacts the trial used, labelled
+  by the instructed touch (``supervised``) or by the decision when confident (``confident``);
+  each threshold has its own learning history (its decisions and contacts differ);
+- **stratified** reference (``evaluation.stratified_folds`` over trials, by class): the model is
+  trained on trials of *every* participant (the held-out fold's participants included), the fixed
+  model then runs the test fold's trials in order. The grouped-vs-stratified gap is what a new user
+  loses against a model that has already seen them; adaptation's share of it is reported.
+
+Per participant and threshold: accuracy (forced = incorrect), expected contacts and seconds per
+trial. Pooled figures are means over participants (a participant is a fold) with a 95 %
+t-interval over the folds (``evaluation.fold_interval``); adaptation's gain is the paired
+per-participant difference, with its t-interval, median and worst participant.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from perception.adaptation import DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURES, TOUCH_CLASSES
+from perception.decision import TrialBelief
+from perception.errors import ConfigError
+from perception.model import TouchModel
+
+from .evaluation import fold_interval, grouped_folds, stratified_folds
+from .reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
+
+#: Thresholds of the headline table (the paper's two robot thresholds and its strictest one).
+HEADLINE_THRESHOLDS: tuple[float, ...] = (0.3, 0.9, 0.99)
+
+
+@dataclass(frozen=True, eq=False)
+class InOrderTrial:
+    """One recorded trial of a known participant.
+
+    Attributes:
+        participant: pseudonym (the group of grouped folds).
+        label: instructed touch, a name from the evaluated classes.
+        X: shape ``(n, len(FEATURES))``, the trial's contacts in the order they happened
+            (``constants.FEATURES`` order and units).
+        t_end: shape ``(n,)``, s from the trial start to the end of each contact.
+    """
+
+    participant: str
+    label: str
+    X: np.ndarray
+    t_end: np.ndarray
+
+
+def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: float, *, mode: str = "off",
+                 min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, strength: float = DEFAULT_PRIOR_STRENGTH,
+                 max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, features=FEATURES) -> list[dict]:
+    """One participant's trials, in the given order, at one threshold, adapting per ``mode``.
+
+    Returns one record per trial in the ``trials.jsonl`` format (``instructed``, ``decided``,
+    ``forced``, ``confidence``, ``contacts_used``, ``t_start`` = 0, ``t`` = s to the decision or to
+    the last contact used, ``threshold``, ``participant``) plus ``model_version`` and ``ended_by``.
+    """
+    from sessions.adaptation import SessionAdaptation
+
+    cols = [FEATURES.index(f) for f in prior.features]
+    hook = None if mode == "off" else SessionAdaptation.from_options(prior, mode, min_confidence, strength)
+    out = []
+    for i, tr in enumerate(trials):
+        model = prior if hook is None else hook.model
+        belief = TrialBelief(threshold, max_contacts, classes=prior.classes)
+        X = np.asarray(tr.X, dtype=np.float64)[:max_contacts][:, cols]
+        ll = model.log_likelihood(X) if len(X) else np.zeros((0, len(prior.classes)))
+        used = 0
+        for row in ll:
+            belief.observe(row)
+            used += 1
+            if belief.done:
+                break
+        decided = belief.decision
+        ended_by = "decision" if belief.decided else ("cap" if belief.forced else "evidence_exhausted")
+        seconds = float(tr.t_end[used - 1]) if used else 0.0
+        out.append({"trial": i + 1, "participant": tr.participant, "threshold": float(threshold),
+                    "instructed": tr.label, "decided": decided, "forced": decided is None,
+                    "correct": decided == tr.label, "confidence": belief.confidence, "contacts_used": used,
+                    "t_start": 0.0, "t": seconds, "ended_by": ended_by,
+                    "model_version": None if hook is None else hook.version})
+        if hook is not None:
+            hook.learn(i + 1, seconds, tr.label, decided, belief.confidence, X[:used])
+    return out
+
+
+def _fit(trials: Sequence[InOrderTrial], features, regularisation: float, classes) -> TouchModel:
+    cols = [FEATURES.index(f) for f in features]
+    X = np.concatenate([np.asarray(t.X, dtype=np.float64)[:, cols] for t in trials if len(t.X)])
+    y = np.concatenate([[t.label] * len(t.X) for t in trials])
+    return TouchModel(features, regularisation, classes).fit(X, y)
+
+
+def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRESHOLDS, *,
+                       modes: Sequence[str] = ("supervised",), strength: float = DEFAULT_PRIOR_STRENGTH,
+                       min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, features=FEATURES,
+                       regularisation: float = 1e-3, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                       stratified_k: int = 5, seed: int = 0, classes=TOUCH_CLASSES,
+                       target_accuracy: float | None = None) -> tuple[dict[str, Any], list[dict]]:
+    """The protocol of the module docstring; returns ``(result, records)``: the JSON-ready result
+    (``headline``, ``gains``, ``per_participant``, ``speed_accuracy``, ``target``, ``settings``; see
+    ``summarise_adaptation``) and one record per trial, series (``grouped/<mode>``,
+    ``stratified/off``) and threshold. ``classes``: the evaluated classes (the speed-accuracy rows
+    cover the four touch types only).
+
+    Args:
+        trials: every participant's trials, each participant's in recorded order.
+        thresholds: belief thresholds in [0, 1).
+        modes: adaptation modes compared with ``off`` (the fixed model, always run).
+        strength, min_confidence: ``--adapt-strength`` / ``--adapt-confidence``.
+        stratified_k: folds of the stratified reference.
+        target_accuracy: optional; the threshold reaching it at the least expected seconds, per
+            series and participant.
+    """
+    t0 = time.perf_counter()
+    trials = list(trials)
+    if not trials:
+        raise ConfigError("no trials to evaluate")
+    modes = [m for m in modes if m != "off"]
+    thresholds = [float(t) for t in thresholds]
+    groups = np.array([t.participant for t in trials])
+    folds, names = grouped_folds(groups), tuple(str(n) for n in np.unique(groups))  # folds in sorted group order
+    records: list[dict] = []
+    for f, name in enumerate(names):
+        test = [t for t, g in zip(trials, folds) if g == f]
+        prior = _fit([t for t, g in zip(trials, folds) if g != f], features, regularisation, classes)
+        for mode in ("off", *modes):
+            for th in thresholds:
+                for r in run_in_order(prior, test, th, mode=mode, min_confidence=min_confidence,
+                                      strength=strength, max_contacts=max_contacts, features=features):
+                    records.append({**r, "series": f"grouped/{mode}"})
+    labels = np.array([t.label for t in trials])
+    sfold = stratified_folds(labels, stratified_k, seed, strict=False)
+    for f in range(stratified_k):
+        prior = _fit([t for t, g in zip(trials, sfold) if g != f], features, regularisation, classes)
+        for name in names:  # each participant's test trials, in their recorded order
+            test = [t for t, g in zip(trials, sfold) if g == f and t.participant == name]
+            if not test:
+                continue
+            for th in thresholds:
+                for r in run_in_order(prior, test, th, max_contacts=max_contacts, features=features):
+                    records.append({**r, "series": "stratified/off"})
+    return summarise_adaptation(records, names, thresholds, modes, target_accuracy,
+                                settings={"participants": len(names), "trials": len(trials),
+                                          "contacts": int(sum(len(t.X) for t in trials)),
+                                          "features": list(features), "modes": ["off", *modes],
+                                          "prior_strength": strength, "adapt_confidence": min_confidence,
+                                          "max_contacts": max_contacts, "stratified_folds": stratified_k,
+                                          "seed": seed, "thresholds": thresholds, "regularisation": regularisation,
+                                          "seconds": time.perf_counter() - t0}), records
+
+
+def _accuracy_by_participant(records: list[dict], series: str, th: float, names) -> np.ndarray:
+    out = []
+    for n in names:
+        rs = [r for r in records if r["series"] == series and r["threshold"] == th and r["participant"] == n]
+        out.append(np.mean([r["correct"] for r in rs]) if rs else np.nan)
+    return np.array(out, dtype=np.float64)
+
+
+def summarise_adaptation(records: list[dict], names, thresholds, modes, target_accuracy=None,
+                         settings: dict | None = None) -> dict[str, Any]:
+    """Headline rows, per-participant rows, gains, gap recovery and speed-accuracy rows."""
+    series_all = ["grouped/off", *[f"grouped/{m}" for m in modes], "stratified/off"]
+    headline, per_participant, gains = [], [], []
+    for th in thresholds:
+        acc = {s: _accuracy_by_participant(records, s, th, names) for s in series_all}
+        for s in series_all:
+            rs = [r for r in records if r["series"] == s and r["threshold"] == th]
+            lo, hi = fold_interval(acc[s])
+            headline.append({"series": s, "threshold": th, "accuracy": float(np.nanmean(acc[s])),
+                             "ci_low": lo, "ci_high": hi, "trials": len(rs),
+                             "forced": int(sum(r["forced"] for r in rs)),
+                             "contacts_mean": float(np.mean([r["contacts_used"] for r in rs])),
+                             "seconds_mean": float(np.mean([r["t"] for r in rs]))})
+        for i, n in enumerate(names):
+            per_participant.append({"participant": n, "threshold": th,
+                                    **{s: float(acc[s][i]) for s in series_all}})
+        fixed, strat = acc["grouped/off"], acc["stratified/off"]
+        for m in modes:
+            d = acc[f"grouped/{m}"] - fixed
+            lo, hi = _mean_interval(d)
+            gap = float(np.nanmean(strat) - np.nanmean(fixed))
+            gain = float(np.nanmean(d))
+            worst = int(np.nanargmin(d))
+            gains.append({"mode": m, "threshold": th, "gain_mean": gain, "gain_ci_low": lo, "gain_ci_high": hi,
+                          "gain_median": float(np.nanmedian(d)), "worst_participant": names[worst],
+                          "worst_gain": float(d[worst]), "participants_losing_over_2pt": int(np.sum(d < -0.02)),
+                          "participants": len(names), "grouped_vs_stratified_gap": gap,
+                          "gap_recovered": gain / gap if gap > 1e-9 else None})
+    speed = []
+    for s in series_all:
+        rows = speed_accuracy_rows(TrialArrays.from_records([r for r in records if r["series"] == s]))
+        speed += [{"series": s, **r} for r in rows]
+    result: dict[str, Any] = {"settings": settings or {}, "headline": headline, "gains": gains,
+                              "per_participant": per_participant, "speed_accuracy": speed}
+    if target_accuracy is not None:
+        result["target"] = [{"series": s, **t} for s in series_all
+                            for t in target_thresholds([r for r in speed if r["series"] == s], target_accuracy)]
+    return result
+
+
+def _mean_interval(d: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Student-t interval of a mean difference (may be negative; NaN with fewer than two values)."""
+    from scipy import stats
+
+    d = d[np.isfinite(d)]
+    if len(d) < 2:
+        return float("nan"), float("nan")
+    half = stats.t.ppf(0.5 + level / 2, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
+    return float(d.mean() - half), float(d.mean() + half)
+
+
+# ================================================================================================
+# the simulated population
+# ================================================================================================
+def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, contacts_per_trial: int = 8,
+                         seed: int = 0, participant_spread: float | None = None) -> list[InOrderTrial]:
+    """Simulated participants' trials, as the session simulator plays them (``sessions.sources.
+    simulated``): each participant (``ParticipantProfile.sample``: pressure gain, tempo) gets the
+    touches in a random order, each trial on one of the touchable parts (the parts' own
+    sensitivity), ``contacts_per_trial`` touches of the instructed class with the simulator's
+    reaction time and gaps, segmented by the live sensation stage (``perception.sensation.segment``).
+    ``participant_spread`` (log-sigma of gain and tempo) widens or narrows the population (default:
+    the simulator's ``SyntheticParameters``).
+    """
+    import dataclasses
+    from perception.constants import SKIN_RATE_HZ
+    from perception.sensation import segment
+    from perception.synthetic import PARAMETERS, ParticipantProfile, SyntheticSkin
+    from sessions.sources.simulated import GAP_S, REACTION_S, TOUCHABLE_PARTS
+
+    if n_participants < 2 or trials_per_touch < 1 or contacts_per_trial < 1:
+        raise ConfigError("a population needs >= 2 participants, >= 1 trial per touch and >= 1 contact per trial")
+    params = PARAMETERS if participant_spread is None else dataclasses.replace(
+        PARAMETERS, participant_gain_spread=float(participant_spread), participant_tempo_spread=float(participant_spread))
+    out: list[InOrderTrial] = []
+    for p in range(int(n_participants)):
+        rng = np.random.default_rng([int(seed), p])
+        who = ParticipantProfile.sample(rng, params)
+        name = f"sim{p + 1:02d}"
+        skins = {part: SyntheticSkin(part, rng, who, params) for part in TOUCHABLE_PARTS}
+        chunks: dict[str, list[np.ndarray]] = {part: [] for part in TOUCHABLE_PARTS}
+        frame = {part: 0 for part in TOUCHABLE_PARTS}
+        plan = []  # (label, part, trial start frame, [(touch start, touch end) frames])
+        order = rng.permutation(np.repeat(np.arange(len(TOUCH_CLASSES)), int(trials_per_touch)))
+        for k in order:
+            part = TOUCHABLE_PARTS[int(rng.integers(len(TOUCHABLE_PARTS)))]
+            skin = skins[part]
+            start = frame[part]
+            idle = skin.idle(int(round(rng.uniform(*REACTION_S) * who.tempo * SKIN_RATE_HZ)))
+            chunks[part].append(idle)
+            frame[part] += len(idle)
+            windows = []
+            for _ in range(int(contacts_per_trial)):
+                touch = skin.touch(TOUCH_CLASSES[int(k)], lead_in_s=0.0, lead_out_s=0.0)
+                windows.append((frame[part], frame[part] + len(touch)))
+                gap = skin.idle(max(1, int(round(rng.uniform(*GAP_S) * who.tempo * SKIN_RATE_HZ))))
+                chunks[part] += [touch, gap]
+                frame[part] += len(touch) + len(gap)
+            plan.append((TOUCH_CLASSES[int(k)], part, start, windows))
+        found = {}
+        for part in TOUCHABLE_PARTS:
+            if chunks[part]:
+                frames = np.concatenate(chunks[part])
+                found[part] = segment(frames, np.arange(len(frames)) / SKIN_RATE_HZ, part)
+        for label, part, start, windows in plan:
+            lo, hi = windows[0][0], windows[-1][1]
+            mine = [c for c in found.get(part, []) if lo <= c.seq_start < hi]
+            X = np.array([c.features(FEATURES) for c in mine]).reshape(-1, len(FEATURES))
+            t_end = np.array([(c.seq_end + 1 - start) / SKIN_RATE_HZ for c in mine])
+            out.append(InOrderTrial(name, label, X, t_end))
+    return out
+
+
+# ================================================================================================
+# writing
+# ================================================================================================
+HEADLINE_COLUMNS = ["series", "threshold", "accuracy", "ci_low", "ci_high", "contacts_mean", "seconds_mean",
+                    "trials", "forced"]
+
+
+def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> str:
+    """The headline table (accuracy with fold CI, mean contacts) as Markdown, for docs and reports."""
+    series = list(dict.fromkeys(r["series"] for r in result["headline"]))
+    lines = ["| threshold | " + " | ".join(series) + " |", "|---|" + "---|" * len(series)]
+    for th in thresholds:
+        cells = []
+        for s in series:
+            r = next((x for x in result["headline"] if x["series"] == s and abs(x["threshold"] - th) < 1e-9), None)
+            cells.append("-" if r is None else f"{100 * r['accuracy']:.1f} % [{100 * r['ci_low']:.1f}-"
+                         f"{100 * r['ci_high']:.1f}], {r['contacts_mean']:.2f} c")
+        lines.append(f"| {th:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Path, title: str,
+                     plots_enabled: bool = True) -> list[str]:
+    """``adaptation.json``, ``adaptation.md``, CSV tables, ``trials.csv`` and the speed-accuracy plot."""
+    from .export import add_speed_accuracy
+    from .reports.writers import Report, write_csv, write_json, write_markdown
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [write_json(out / "adaptation.json", result),
+             write_csv(out / "headline.csv", result["headline"], HEADLINE_COLUMNS),
+             write_csv(out / "gains.csv", result["gains"]),
+             write_csv(out / "per_participant.csv", result["per_participant"]),
+             write_csv(out / "speed_accuracy.csv", result["speed_accuracy"]),
+             write_csv(out / "trials.csv", records)]
+    if result.get("target"):
+        files.append(write_csv(out / "target_threshold.csv", result["target"]))
+    rep = Report(title)
+    st = result["settings"]
+    rep.para(f"{st.get('participants')} participants, {st.get('trials')} trials, in-order protocol; grouped = "
+             "leave-one-participant-out (train on the others), stratified = trials of every participant in "
+             f"training ({st.get('stratified_folds')} folds). Prior strength {st.get('prior_strength'):g} "
+             "pseudo-contacts per class. Accuracy: mean over participants with a 95 % t-interval over them; "
+             "forced trials count as incorrect.")
+    rep.heading("Accuracy with and without adaptation")
+    rep.table("Headline", result["headline"], HEADLINE_COLUMNS)
+    rep.heading("Adaptation's gain per participant")
+    rep.table("Gains (paired over participants)", result["gains"])
+    rep.table("Per participant accuracy", result["per_participant"])
+    add_speed_accuracy(rep, result["speed_accuracy"], result.get("target"), plots_enabled, series_key="series")
+    files.append(write_markdown(out / "adaptation.md", rep))
+    return [str(f) for f in files]
