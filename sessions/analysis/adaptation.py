@@ -233,60 +233,51 @@ def _mean_interval(d: np.ndarray, level: float = 0.95) -> tuple[float, float]:
 # ================================================================================================
 def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, contacts_per_trial: int = 8,
                          seed: int = 0, participant_spread: float | None = None) -> list[InOrderTrial]:
-    """Simulated participants' trials, as the session simulator plays them (``sessions.sources.
-    simulated``): each participant (``ParticipantProfile.sample``: pressure gain, tempo) gets the
-    touches in a random order, each trial on one of the touchable parts (the parts' own
-    sensitivity), ``contacts_per_trial`` touches of the instructed class with the simulator's
-    reaction time and gaps, segmented by the live sensation stage (``perception.sensation.segment``).
-    ``participant_spread`` (log-sigma of gain and tempo) widens or narrows the population (default:
-    the simulator's ``SyntheticParameters``).
+    """Simulated participants' trials, played by the session simulator itself
+    (``sessions.sources.simulated.SimulatedParticipant`` over the touchable parts, drawn from
+    ``perception.synthetic.POPULATION``: gain, tempo, footprint, preferred part, drift, per-class
+    spreads, split and too-soft touches) and segmented by the live sensation stage, as in a session.
+
+    Participant p has seed ``[seed, p]``; each gets the touches in a random order; a trial lasts
+    until ``contacts_per_trial`` contacts of it were found (a split touch gives several). A trial's
+    contacts are those that started after its instruction, in order, with their end times from the
+    instruction. ``participant_spread`` (log-sigma of gain and tempo between participants) widens or
+    narrows the population (default: ``POPULATION``'s).
     """
     import dataclasses
-    from perception.constants import SKIN_RATE_HZ
-    from perception.sensation import segment
-    from perception.synthetic import PARAMETERS, ParticipantProfile, SyntheticSkin
-    from sessions.sources.simulated import GAP_S, REACTION_S, TOUCHABLE_PARTS
+
+    from perception.sensation import Sensation
+    from perception.synthetic import POPULATION
+    from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 
     if n_participants < 2 or trials_per_touch < 1 or contacts_per_trial < 1:
         raise ConfigError("a population needs >= 2 participants, >= 1 trial per touch and >= 1 contact per trial")
-    params = PARAMETERS if participant_spread is None else dataclasses.replace(
-        PARAMETERS, participant_gain_spread=float(participant_spread), participant_tempo_spread=float(participant_spread))
+    pop = POPULATION if participant_spread is None else dataclasses.replace(
+        POPULATION, gain_spread=float(participant_spread), tempo_spread=float(participant_spread))
     out: list[InOrderTrial] = []
     for p in range(int(n_participants)):
         rng = np.random.default_rng([int(seed), p])
-        who = ParticipantProfile.sample(rng, params)
-        name = f"sim{p + 1:02d}"
-        skins = {part: SyntheticSkin(part, rng, who, params) for part in TOUCHABLE_PARTS}
-        chunks: dict[str, list[np.ndarray]] = {part: [] for part in TOUCHABLE_PARTS}
-        frame = {part: 0 for part in TOUCHABLE_PARTS}
-        plan = []  # (label, part, trial start frame, [(touch start, touch end) frames])
+        src = SimulatedParticipant(parts=TOUCHABLE_PARTS, seed=int(rng.integers(2**31)), population=pop)
+        sensation = Sensation(src.parts)
+        frames = iter(src)
         order = rng.permutation(np.repeat(np.arange(len(TOUCH_CLASSES)), int(trials_per_touch)))
-        for k in order:
-            part = TOUCHABLE_PARTS[int(rng.integers(len(TOUCHABLE_PARTS)))]
-            skin = skins[part]
-            start = frame[part]
-            idle = skin.idle(int(round(rng.uniform(*REACTION_S) * who.tempo * SKIN_RATE_HZ)))
-            chunks[part].append(idle)
-            frame[part] += len(idle)
-            windows = []
-            for _ in range(int(contacts_per_trial)):
-                touch = skin.touch(TOUCH_CLASSES[int(k)], lead_in_s=0.0, lead_out_s=0.0)
-                windows.append((frame[part], frame[part] + len(touch)))
-                gap = skin.idle(max(1, int(round(rng.uniform(*GAP_S) * who.tempo * SKIN_RATE_HZ))))
-                chunks[part] += [touch, gap]
-                frame[part] += len(touch) + len(gap)
-            plan.append((TOUCH_CLASSES[int(k)], part, start, windows))
-        found = {}
-        for part in TOUCHABLE_PARTS:
-            if chunks[part]:
-                frames = np.concatenate(chunks[part])
-                found[part] = segment(frames, np.arange(len(frames)) / SKIN_RATE_HZ, part)
-        for label, part, start, windows in plan:
-            lo, hi = windows[0][0], windows[-1][1]
-            mine = [c for c in found.get(part, []) if lo <= c.seq_start < hi]
-            X = np.array([c.features(FEATURES) for c in mine]).reshape(-1, len(FEATURES))
-            t_end = np.array([(c.seq_end + 1 - start) / SKIN_RATE_HZ for c in mine])
-            out.append(InOrderTrial(name, label, X, t_end))
+        for trial, k in enumerate(order, start=1):
+            src.instruct(TOUCH_CLASSES[int(k)], trial)
+            t0 = src.clock()
+            found = []
+            while len(found) < contacts_per_trial:
+                for c in sensation.update(next(frames)):
+                    if c.t_start >= t0:
+                        found.append(c)
+            src.instruct(None, None)
+            pause_end = src.clock() + 1.0  # let the last touch end and the hand rest (not recorded)
+            while src.clock() < pause_end or any(sensation.in_contact(q) for q in src.parts):
+                sensation.update(next(frames))
+            found = found[:contacts_per_trial]
+            X = np.array([c.features(FEATURES) for c in found]).reshape(-1, len(FEATURES))
+            t_end = np.array([c.t_end - t0 for c in found])
+            out.append(InOrderTrial(f"sim{p + 1:02d}", TOUCH_CLASSES[int(k)], X, t_end))
+        src.close()
     return out
 
 

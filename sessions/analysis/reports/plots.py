@@ -191,9 +191,11 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
                                     fontsize=6, color=colour)
                 else:
                     ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.35)
+    accs = [100 * r["accuracy"] for r in rows if r["accuracy"] is not None]
+    bottom = max(0.0, 5 * np.floor((min(accs) - 3) / 5)) if accs else 0.0  # room for the data, not for 0 %
     for ax, label in zip(axes, ("expected contacts per trial", "expected seconds per trial")):
         ax.set_xlabel(label)
-        ax.set_ylim(0, 105)
+        ax.set_ylim(bottom, 101)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("accuracy (%)")
     axes[0].legend(fontsize=7, loc="lower right")
