@@ -160,3 +160,27 @@ def test_export_tabulates_and_plots_speed_accuracy_with_a_target(tmp_path):
     assert "Speed-accuracy trade-off" in md and (out / "plots" / "speed_accuracy.png").is_file()
     r = cli("export", folder, "--out", tmp_path / "y", "--target-accuracy", 1.5)
     assert r.returncode != 0 and "target-accuracy" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_evaluate_from_recorded_sessions_with_adaptation(tmp_path):
+    """Labelled recordings of three participants (session folders): one in-order trial per recorded
+    trial, grouped by pseudonym; the trials' contacts are the recorded ones."""
+    from tests.test_session_cli import cli, journal
+
+    sessions = []
+    for k, who in enumerate(("p01", "p02", "p03")):
+        r = cli("run", "--participant", who, "--trials-per-touch", 1, "--threshold", "0.99", "--seed", 30 + k,
+                "--parts", "left_upper_arm", "--quiet", "--json", "--out", tmp_path / "s")
+        assert r.returncode == 0, r.stderr
+        sessions.append(json.loads(r.stdout)["session_dir"])
+    r = cli("evaluate", "--from", *sessions, "--adapt", "supervised", "--adapt-strength", 5, "--folds", 2,
+            "--thresholds", "0.5,0.9", "--no-plots", "--out", tmp_path / "ev", "--json")
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)["result"]
+    assert res["settings"]["participants"] == 3 and res["settings"]["trials"] == 12
+    assert {p["participant"] for p in res["per_participant"]} == {"p01", "p02", "p03"}
+    with open(tmp_path / "ev" / "trials.csv") as f:
+        rows = list(csv.DictReader(f))
+    recorded = sum(len(journal(s)) for s in sessions)
+    assert len(rows) == 3 * recorded * 2  # three series, every recorded trial, two thresholds
+    assert "labelled touches of 3 participant(s)" in r.stderr
