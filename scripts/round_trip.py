@@ -56,7 +56,7 @@ def main(argv=None) -> int:
         people.append({"participant": f"P{k:02d}", "participant_seed": pseed, "collection": folder, "model": str(model),
                        "collected": json.loads(r.stdout)["collected"]})
     pooled = out / "model-pooled.json"
-    cli("train", *[x for p in people for x in ("--from", p["collection"])], "--out", pooled)
+    cli("train", "--from", *[p["collection"] for p in people], "--out", pooled)  # one --from, several paths
     for k, p in enumerate(people, start=1):
         p["accuracy"] = {}
         for name, model in (("own", p["model"]), ("pooled", str(pooled)), ("default", None)):
