@@ -127,9 +127,12 @@ def read_session_json(folder: Path) -> dict[str, Any] | None:
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text())
     except (OSError, ValueError) as e:
         raise RecordingError(f"{path} is unreadable or corrupt: {e}") from None
+    if not isinstance(data, dict):
+        raise RecordingError(f"{path} is corrupt: a JSON {type(data).__name__}, not an object")
+    return data
 
 
 def write_session_json(folder: Path, data: dict[str, Any]) -> None:

@@ -61,10 +61,18 @@ def read_journal(path: Path) -> tuple[list[dict[str, Any]], int]:
             except ValueError:
                 bad += 1
                 continue
-            for k in ("confidence", "threshold", "t_start", "t", "t_wall"):
-                if k in d:
-                    d[k] = unfloat(d[k])
-            if "posteriors" in d:
-                d["posteriors"] = unfloat(d["posteriors"])
-            trials.append(d)
+            if not isinstance(d, dict) or "trial" not in d:  # valid JSON, but not a trial line
+                bad += 1
+                continue
+            trials.append(normalise_record(d))
     return trials, bad
+
+
+def normalise_record(d: dict[str, Any]) -> dict[str, Any]:
+    """A journal line as read back: the non-finite numbers stored as strings become floats again."""
+    for k in ("confidence", "threshold", "t_start", "t", "t_wall"):
+        if k in d:
+            d[k] = unfloat(d[k])
+    if "posteriors" in d:
+        d["posteriors"] = unfloat(d["posteriors"])
+    return d

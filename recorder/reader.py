@@ -128,6 +128,74 @@ class RecoveryReport:
         return text
 
 
+@dataclass
+class Reconciliation:
+    """The three records of a session folder checked against each other.
+
+    ``session.json`` counts the completed trials (``trials_completed``, rewritten at open and
+    close), ``trials.jsonl`` has one line per completed trial and every MCAP segment holds a
+    ``TrialEnd`` per completed trial. Trials the journal lacks are recovered from the MCAP; what
+    neither holds is unrecoverable.
+
+    Attributes:
+        trials: journal records plus the recovered ones (``recovered_from = "mcap"``), in
+            (segment, trial) order: the trials export, audit, replay and resume work on.
+        recorded_trials: ``trials_completed`` in session.json (None when absent; a lower bound
+            for an interrupted session, whose session.json was last written at open).
+        journal_trials, journal_bad_lines: parsed and unparseable journal lines.
+        mcap_trials: distinct trials with a ``TrialEnd`` in the MCAP segments.
+        recovered: trial numbers recovered from the MCAP.
+        missing_in_mcap: journal trials without a ``TrialEnd`` in the MCAP.
+        unrecoverable: how many trials session.json counts that neither the journal nor the MCAP holds;
+            ``unrecoverable_trials``: their numbers when the numbering (1..n) shows them.
+    """
+
+    trials: list[dict[str, Any]]
+    recorded_trials: int | None
+    journal_trials: int
+    journal_bad_lines: int
+    mcap_trials: int
+    recovered: list[int]
+    missing_in_mcap: list[int]
+    unrecoverable: int
+    unrecoverable_trials: list[int]
+
+    @property
+    def agree(self) -> bool:
+        """True when the three records hold the same trials (nothing recovered, nothing lost)."""
+        return not (self.recovered or self.missing_in_mcap or self.unrecoverable or self.journal_bad_lines)
+
+    @property
+    def warnings(self) -> list[str]:
+        """One line per disagreement, saying what the exported data holds."""
+        out = []
+        if self.journal_bad_lines:
+            out.append(f"{self.journal_bad_lines} line(s) of trials.jsonl could not be read")
+        if self.recovered:
+            out.append(f"{len(self.recovered)} trial(s) missing from trials.jsonl recovered from the MCAP: "
+                       f"{_numbers(self.recovered)}")
+        if self.missing_in_mcap:
+            out.append(f"{len(self.missing_in_mcap)} trial(s) of trials.jsonl have no trial end in the MCAP: "
+                       f"{_numbers(self.missing_in_mcap)}")
+        if self.unrecoverable:
+            which = f" ({_numbers(self.unrecoverable_trials)})" if self.unrecoverable_trials else ""
+            out.append(f"{self.unrecoverable} trial(s) counted in session.json are in neither trials.jsonl nor the "
+                       f"MCAP{which}: lost")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"agree": self.agree, "recorded_trials": self.recorded_trials, "journal_trials": self.journal_trials,
+                "journal_bad_lines": self.journal_bad_lines, "mcap_trials": self.mcap_trials,
+                "trials": len(self.trials), "recovered_from_mcap": list(self.recovered),
+                "missing_in_mcap": list(self.missing_in_mcap), "unrecoverable": self.unrecoverable,
+                "unrecoverable_trials": list(self.unrecoverable_trials), "warnings": self.warnings}
+
+
+def _numbers(ns: list[int], limit: int = 12) -> str:
+    text = ", ".join(str(n) for n in ns[:limit])
+    return f"trials {text}" + (f", ... ({len(ns)} in all)" if len(ns) > limit else "")
+
+
 class SessionReader:
     """Reads a session folder written by ``SessionRecorder``.
 
@@ -146,6 +214,7 @@ class SessionReader:
         if self._json is None and not self._segments:
             raise RecordingError(f"{self.folder} is not a session folder (no session.json, no session.mcap)")
         self._recovery: RecoveryReport | None = None
+        self._reconciliation: Reconciliation | None = None
         self._complete: dict[Path, bool] = {}
         # MCAP log time = source time + this offset (the session's wall-clock start; 0 for files
         # written before log times were anchored, and for live epoch clocks)
@@ -182,6 +251,47 @@ class SessionReader:
         """Completed trials from ``trials.jsonl``, in the order they ended (see docs/ARCHITECTURE.md)."""
         return F_read_journal(self.folder)[0]
 
+    def reconcile(self) -> Reconciliation:
+        """session.json, trials.jsonl and the MCAP trial ends checked against each other (computed
+        once); ``.trials`` is the list of trials to work on (see ``Reconciliation``)."""
+        if self._reconciliation is None:
+            from .journal import normalise_record, trial_record
+
+            journal, bad = F_read_journal(self.folder)
+            have = {(int(r.get("segment", 0)), int(r["trial"])) for r in journal}
+            numbers = {int(r["trial"]) for r in journal}
+            in_mcap: set[int] = set()
+            recovered: list[dict[str, Any]] = []
+            for index, path, _ in self._segments:
+                for _, _, message in self._iter(path, {S.TOPIC_TRIAL_END}, None, None):
+                    try:
+                        event = S.event_from_dict(TrialEnd, json.loads(message.data))
+                    except (ValueError, TypeError, KeyError):
+                        continue
+                    n = int(event.trial)
+                    in_mcap.add(n)
+                    if n in numbers or (index, n) in have:
+                        continue
+                    rec = normalise_record(trial_record(event, str(self.session_id or ""), index,
+                                                        message.publish_time / 1e9))
+                    rec["recovered_from"] = "mcap"
+                    recovered.append(rec)
+                    numbers.add(n)
+            trials = sorted(journal + recovered, key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
+            recorded = (self._json or {}).get("trials_completed")
+            recorded = int(recorded) if isinstance(recorded, (int, float)) and not isinstance(recorded, bool) else None
+            lost = max(0, (recorded or 0) - len(numbers))
+            lost_numbers: list[int] = []
+            if lost and numbers and max(numbers) <= (recorded or 0):  # trials are numbered 1..n
+                lost_numbers = sorted(set(range(1, recorded + 1)) - numbers)
+                lost_numbers = lost_numbers if len(lost_numbers) == lost else []
+            self._reconciliation = Reconciliation(
+                trials=trials, recorded_trials=recorded, journal_trials=len(journal), journal_bad_lines=bad,
+                mcap_trials=len(in_mcap), recovered=sorted(int(r["trial"]) for r in recovered),
+                missing_in_mcap=sorted({int(r["trial"]) for r in journal} - in_mcap) if self._segments else [],
+                unrecoverable=lost, unrecoverable_trials=lost_numbers)
+        return self._reconciliation
+
     # -- events ---------------------------------------------------------------------------------------
     def events(self, kinds: Iterable[type | str] | type | str | None = None, start: float | None = None,
                end: float | None = None, parts: Iterable[str] | None = None,
@@ -204,9 +314,10 @@ class SessionReader:
         t0, t1 = self._log_ns(t0), self._log_ns(t1)
         selected = set(selected)
         for _, path, _ in self._segments:
-            for t_ns, event in self._segment_events(path, selected, t0, t1):
-                if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
-                    yield event
+            with _corrupt_as_error(path):
+                for t_ns, event in self._segment_events(path, selected, t0, t1):
+                    if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
+                        yield event
 
     def frames(self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None,
                flagged: bool = True) -> Iterator[SkinFrame]:
@@ -224,7 +335,8 @@ class SessionReader:
         for _, path, _ in self._segments:
             t0, t1 = self._window(start, end, frames=True)
             for _, _, message in self._iter(path, selected, self._log_ns(t0), self._log_ns(t1)):
-                part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
+                with _corrupt_as_error(path):
+                    part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
                 if start is not None or end is not None:
                     keep = np.ones(len(t), bool)
                     if start is not None:
@@ -288,7 +400,7 @@ class SessionReader:
         t_first = t_last = None
         if rep.complete:
             with open(path, "rb") as fh:
-                summary = SeekingReader(fh).get_summary()
+                summary = SeekingReader(fh).get_summary()  # checked by _is_complete
             st = summary.statistics
             counts.update({summary.channels[c].topic: n for c, n in st.channel_message_counts.items() if n})
             if st.message_count:
@@ -367,10 +479,18 @@ class SessionReader:
 
         with open(path, "rb") as fh:
             if self._is_complete(path):
-                reader = SeekingReader(fh)
-                names = sorted(c.topic for c in reader.get_summary().channels.values() if wanted(c.topic))
-                if names:
-                    yield from reader.iter_messages(topics=names, starting_at=t0, ending_at=t1)
+                # a whole file (summary and footer intact) whose chunks do not decode was damaged
+                # after it was written: say so in one line rather than return part of it silently
+                try:
+                    reader = SeekingReader(fh)
+                    names = sorted(c.topic for c in reader.get_summary().channels.values() if wanted(c.topic))
+                    if names:
+                        yield from reader.iter_messages(topics=names, starting_at=t0, ending_at=t1)
+                except (RecordingError, GeneratorExit):
+                    raise
+                except Exception as e:
+                    raise RecordingError(f"{path} is corrupt (its data does not decode: {_short(e)}); "
+                                         "restore it from a backup") from None
                 return
             try:
                 for item in NonSeekingReader(fh).iter_messages(log_time_order=False):
@@ -422,10 +542,119 @@ class SessionReader:
             yield item[0], item[2]
 
 
+_RRD_STREAM_MAGIC = b"RRF2"
+_RRD_STREAM_HEADER = 12  # magic, version, options
+_RRD_MESSAGE_HEADER = 16  # kind u64 LE, payload length u64 LE
+_RRD_FOOTER_TRAILER = 32  # after the End message: offset, length, checksum, b"RRF2FOOT", version
+_RRD_END = 0
+
+
+def rrd_readable_length(path: str | os.PathLike) -> tuple[int, int]:
+    """``(readable bytes, file size)`` of an .rrd: the prefix that ends on a whole message.
+
+    A writer killed, or stopped by a full disk, leaves the last message cut; Rerun's reader then
+    refuses the whole file. Everything before the cut is intact and readable on its own (as a
+    stream without footer). Only the message framing is checked, not the payloads."""
+    size = os.path.getsize(path)
+    good = 0
+    with open(path, "rb") as f:
+        off = 0
+        while off < size:
+            f.seek(off)
+            head = f.read(_RRD_MESSAGE_HEADER)
+            if head[:4] == _RRD_STREAM_MAGIC and len(head) >= _RRD_STREAM_HEADER:
+                off += _RRD_STREAM_HEADER  # a stream starts (a file may hold several, one after the other)
+                continue
+            if off == 0 or len(head) < _RRD_MESSAGE_HEADER:
+                break
+            kind, length = int.from_bytes(head[:8], "little"), int.from_bytes(head[8:], "little")
+            end = off + _RRD_MESSAGE_HEADER + length
+            if end > size:
+                break
+            if kind == _RRD_END:  # the footer (the End message's payload) ends with a fixed trailer
+                if end + _RRD_FOOTER_TRAILER > size:
+                    break
+                end += _RRD_FOOTER_TRAILER
+            off = good = end
+    return (size if good == size else good), size
+
+
+class open_rrd:
+    """``with open_rrd(path) as reader:`` a ``rerun.chunk.RrdReader`` over what of the file is
+    readable: the file itself when whole, else a temporary copy of its prefix up to the cut
+    (``.cut`` then says how many bytes were left out). The session folder is never modified.
+
+    Raises:
+        RecordingError: nothing of the file is readable (not an .rrd, or cut in its header).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.cut = 0
+        self._tmp: Any = None
+
+    def __enter__(self):
+        import tempfile
+        import warnings
+
+        from rerun.chunk import RrdReader
+
+        try:
+            readable, size = rrd_readable_length(self.path)
+        except OSError as e:
+            raise RecordingError(f"cannot read {self.path}: {e.strerror or e}") from None
+        if readable == 0:
+            raise RecordingError(f"{self.path} holds no readable Rerun recording"
+                                 + (" (empty file)" if size == 0 else ""))
+        target = self.path
+        if readable < size:
+            self.cut = size - readable
+            self._tmp = tempfile.TemporaryDirectory(prefix="touch-emotion-rrd-")
+            target = Path(self._tmp.name) / self.path.name
+            with open(self.path, "rb") as src, open(target, "wb") as dst:
+                left = readable
+                while left:
+                    block = src.read(min(left, 1 << 20))
+                    if not block:
+                        break
+                    dst.write(block)
+                    left -= len(block)
+        try:
+            with warnings.catch_warnings():  # a footer-less (killed or cut) file is read by a full scan
+                warnings.simplefilter("ignore")
+                return RrdReader(str(target))
+        except Exception as e:
+            self.__exit__(None, None, None)
+            raise RecordingError(f"cannot read {self.path}: {_short(e)}") from None
+
+    def __exit__(self, *exc) -> None:
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+
 def F_read_journal(folder: Path) -> tuple[list[dict[str, Any]], int]:
     from .journal import read_journal
 
     return read_journal(folder / F.JOURNAL)
+
+
+class _corrupt_as_error:
+    """A message payload that does not decode (a file damaged after it was written) raised as one
+    ``RecordingError`` naming the file; the reader's own errors and generator exits pass through."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc is None or isinstance(exc, (RecordingError, BadInputError, GeneratorExit)) or \
+                not isinstance(exc, Exception):
+            return False
+        raise RecordingError(f"{self.path} is corrupt (a message does not decode: {_short(exc)}); "
+                             "restore it from a backup") from None
 
 
 def _face_png(data: bytes) -> bytes:

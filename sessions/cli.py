@@ -8,6 +8,7 @@ Each subcommand is a module in ``sessions/commands/`` that defines ``NAME``, ``H
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import pkgutil
 import sys
@@ -61,8 +62,15 @@ def main(argv: list[str] | None = None) -> int:
         return error(str(exc))
     except FileNotFoundError as exc:
         return error(f"file not found: {exc.filename or exc}")
-    except (IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+    except FileExistsError as exc:  # mkdir of an output folder where a file of that name exists
+        return error(f"cannot create the folder {exc.filename}: a file of that name exists")
+    except NotADirectoryError as exc:
+        return error(f"cannot write {exc.filename}: a part of that path is a file, not a folder")
+    except (IsADirectoryError, PermissionError) as exc:
         return error(f"{exc.strerror}: {exc.filename}")
+    except OSError as exc:  # e.g. a full disk while writing outputs: one line, never a traceback
+        reason = "disk full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        return error(f"{reason}" + (f": {exc.filename}" if exc.filename else ""))
     except KeyboardInterrupt:
         return error("interrupted", 130)
     except BrokenPipeError:

@@ -231,6 +231,13 @@ class Protocol:
 _EMAIL = re.compile(r"[^@\s]+@[^@\s]+")
 _PLAIN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$")
 _NAME_PART = re.compile(r"^[^\W\d_]{2,}$")
+#: A calendar date (a birth date identifies): 1985-03-12, 12.03.1985, 12-3-85, 19850312.
+_DATE = re.compile(r"(?<!\d)(?:(?:19|20)\d{2}[-_.](?:0?[1-9]|1[0-2])[-_.](?:0?[1-9]|[12]\d|3[01])"
+                   r"|(?:0?[1-9]|[12]\d|3[01])[-_.](?:0?[1-9]|1[0-2])[-_.](?:\d{4}|\d{2})"
+                   r"|(?:19|20)\d{2}(?:0[1-9]|1[0-2])(?:0[1-9]|[12]\d|3[01]))(?!\d)")
+#: Six or more digits in a row: the shape of national insurance, social security, patient, phone
+#: and passport numbers (e.g. AB123456C); a study's own codes are short (P07, S012).
+_ID_DIGITS = re.compile(r"\d{6,}")
 
 
 def check_pseudonym(name: str, force: bool = False) -> str:
@@ -238,7 +245,9 @@ def check_pseudonym(name: str, force: bool = False) -> str:
 
     Recordings must hold pseudonyms only. Refused unless ``force``: anything that looks like an
     e-mail address, or like a full name (two or more purely alphabetic words, e.g. ``"Jane Doe"``,
-    ``"jane.doe"``, ``"Jane_Doe"``), or anything but letters, digits, ``_ . -`` (at most 40).
+    ``"jane.doe"``, ``"Jane_Doe"``), a calendar date (``1985-03-12``, ``12.03.1985``, ``19850312``),
+    six or more digits in a row, separators aside (ID, insurance and phone numbers such as
+    ``AB123456C``), or anything but letters, digits, ``_ . -`` (at most 40).
     Always refused: an empty name, path separators or control characters.
     """
     name = (name or "").strip()
@@ -251,6 +260,10 @@ def check_pseudonym(name: str, force: bool = False) -> str:
     hint = "; use a pseudonym such as P07 (or --force-pseudonym)"
     if _EMAIL.search(name):
         raise ConfigError(f"participant {name!r} looks like an e-mail address{hint}")
+    if _DATE.search(name):
+        raise ConfigError(f"participant {name!r} holds a date (a birth date identifies a person){hint}")
+    if _ID_DIGITS.search(name.replace("-", "").replace(" ", "").replace(".", "").replace("_", "")):
+        raise ConfigError(f"participant {name!r} looks like an ID or phone number (6 or more digits){hint}")
     parts = [p for p in re.split(r"[\s._-]+", name) if p]
     if len(parts) >= 2 and all(_NAME_PART.match(p) for p in parts):
         raise ConfigError(f"participant {name!r} looks like a full name{hint}")

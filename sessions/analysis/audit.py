@@ -328,14 +328,14 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     rrd = session_dir / "session.rrd"
     if rrd.is_file():
         try:
-            from rerun.chunk import RrdReader
+            from recorder.reader import open_rrd
 
-            with warnings.catch_warnings():  # a killed segment has no footer; the scan still works
-                warnings.simplefilter("ignore")
-                entries = RrdReader(str(rrd)).recordings()
+            with open_rrd(rrd) as reader, warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # a killed segment has no footer; the scan still works
+                entries = reader.recordings()
             for entry in entries:
                 return str(entry.application_id), str(entry.recording_id)
-        except Exception:  # a torn recording still gets an audit; ids then come from the metadata
+        except Exception:  # an unreadable recording: ids then come from the metadata
             pass
     return "touch_emotion", fallback_id
 
@@ -454,23 +454,40 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
         rec.set_time("session_time", duration=t1 + 1e-3)
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
-    if include_session:
-        from rerun.chunk import RrdReader
-
-        from .review import session_recordings
-
-        rec.flush()  # the audit layer first in the file: a viewer streaming it shows the audit at once
-        rec.reset_time()
-        for seg in session_recordings(rep.path):
-            try:
-                with warnings.catch_warnings():  # footer-less (killed) segments are read by a full scan
-                    warnings.simplefilter("ignore")
-                    rec.send_chunks(RrdReader(str(seg)).stream())  # the recording store only, no blueprint
-            except Exception as exc:  # a torn segment: keep the audit layer, say what was left out
-                rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(f"{seg.name} could not be copied: {exc}",
-                                                          level=rr.TextLogLevel.WARN), static=True)
-    rec.disconnect()
     import os
 
+    try:
+        if include_session:
+            from perception.errors import RecordingError
+            from recorder.reader import open_rrd
+
+            from .review import session_recordings
+
+            rec.flush()  # the audit layer first in the file: a viewer streaming it shows the audit at once
+            rec.reset_time()
+            for seg in session_recordings(rep.path):
+                # a segment cut by a crash or a full disk is copied up to the cut; one that cannot be
+                # read at all stops the audit rather than writing one without the session's data
+                opened = open_rrd(seg)
+                try:
+                    with opened as reader, warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        rec.send_chunks(reader.stream())  # the recording store only, no blueprint
+                    cut = opened.cut
+                except RecordingError as exc:
+                    raise RecordingError(f"cannot read the session's recording: {exc}; pass --annotations-only "
+                                         "or --no-rrd to audit without it") from None
+                except Exception as exc:
+                    raise RecordingError(f"cannot read the session's recording {seg}: {exc}; pass "
+                                         "--annotations-only or --no-rrd to audit without it") from None
+                if cut:
+                    rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(
+                        f"{seg.name} was cut (crash or full disk): copied up to the cut, {cut} bytes left out",
+                        level=rr.TextLogLevel.WARN), static=True)
+        rec.disconnect()
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, p)
     return p

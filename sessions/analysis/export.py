@@ -64,6 +64,7 @@ def session_info(s: SessionData) -> dict[str, Any]:
         "complete": s.complete,
         "trials_in_journal": len(s.trials),
         "notes": list(s.notes),
+        "reconciliation": dict(s.reconciliation),
     }
     for k in METADATA_KEYS:
         if k in s.metadata:
@@ -340,7 +341,8 @@ def _unique_names(sessions: Sequence[Path]) -> list[str]:
     names, seen = [], {}
     for p in sessions:
         try:
-            sid = str(json.loads((p / "session.json").read_text()).get("session_id") or p.name)
+            meta = json.loads((p / "session.json").read_text())
+            sid = str((meta.get("session_id") if isinstance(meta, dict) else None) or p.name)
         except (OSError, ValueError):
             sid = p.name
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in sid) or "session"
@@ -411,6 +413,7 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
     for r, n in zip(results, names):
         manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "path", "participant", "status",
                                                                   "complete", "trials_in_journal")},
+                                     "warnings": list(r.info["reconciliation"].get("warnings", [])),
                                      "folder": n, "files": r.files, "seconds": r.seconds})
     if pooled:
         records = [rec for r in results for rec in r.records]

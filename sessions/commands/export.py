@@ -41,9 +41,18 @@ def run(args) -> int:
     manifest = export_sessions(args.sessions, out, parse_formats(args.format), workers=args.workers,
                                pooled=False if args.no_pooled else None, plots=args.plots,
                                target_accuracy=args.target_accuracy)
+    import sys
+
     for s in manifest["sessions"]:
-        mark = "" if s["complete"] else f"  [{s['status'].upper()}: exported with the trials it holds]"
+        if s["complete"]:
+            mark = ""
+        elif s["status"] == "completed":
+            mark = "  [INCOMPLETE RECORDS: see the warnings]"
+        else:
+            mark = f"  [{s['status'].upper()}: exported with the trials it holds]"
         print(f"{s['session_id']}: {s['trials_in_journal']} trials -> {out / s['folder']}{mark}")
+        for w in s.get("warnings", []):
+            print(f"touch-emotion: warning: {s['session_id']}: {w}", file=sys.stderr)
     if "pooled" in manifest:
         print(f"pooled ({len(manifest['sessions'])} sessions) -> {out / 'pooled'}")
     print(f"manifest: {out / 'manifest.json'} ({manifest['seconds']:.1f} s)")

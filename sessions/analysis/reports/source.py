@@ -34,6 +34,8 @@ class SessionData:
         trials: journal records in trial order, each with ``participant`` added.
         notes: problems found while reading (e.g. a torn last journal line), one line each.
         reader: the ``recorder.SessionReader`` (for events and frames), or None.
+        reconciliation: session.json, trials.jsonl and the MCAP checked against each other
+            (``recorder.reader.Reconciliation.to_dict()``); ``trials`` includes what it recovered.
     """
 
     path: Path
@@ -44,10 +46,12 @@ class SessionData:
     trials: list[dict[str, Any]]
     notes: list[str] = field(default_factory=list)
     reader: Any = None
+    reconciliation: dict[str, Any] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
-        return self.status == "completed"
+        """Completed, and its three records (session.json, journal, MCAP) hold the same trials."""
+        return self.status == "completed" and bool(self.reconciliation.get("agree", True))
 
 
 def check_session_dir(path: str | Path) -> Path:
@@ -89,14 +93,19 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
         raise BadInputError(f"cannot read session {p}: {exc}") from None
     metadata = dict(reader.metadata)
     participant = participant_of(metadata)
+    try:
+        reconciliation = reader.reconcile()
+    except TouchEmotionError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise BadInputError(f"cannot read session {p}: {exc}") from None
     trials = []
-    for rec in reader.trials():
+    for rec in reconciliation.trials:
         r = dict(rec)
         r.setdefault("participant", participant)
         trials.append(r)
-    trials.sort(key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
     status = str(reader.status)
-    notes = []
+    notes = list(reconciliation.warnings)
     if status != "completed":
         # what a crashed or aborted session still holds, in the recorder's own words
         try:
@@ -112,6 +121,7 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
         trials=trials,
         notes=notes,
         reader=reader if with_reader else None,
+        reconciliation=reconciliation.to_dict(),
     )
 
 
