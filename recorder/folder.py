@@ -50,12 +50,27 @@ def preflight(folder: Path, min_free_bytes: int) -> None:
     Raises:
         RecordingError: with a one-line reason, before anything of the session is written.
     """
+    created = not folder.exists()
     try:
         folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise RecordingError(f"cannot create session folder {folder}: a file of that name is in the way") from None
     except OSError as e:
         raise RecordingError(f"cannot create session folder {folder}: {e.strerror or e}") from None
     if not folder.is_dir():
         raise RecordingError(f"session folder {folder} is not a directory")
+    try:
+        _check_writable(folder, min_free_bytes)
+    except RecordingError:
+        if created:  # refused before anything was recorded: leave no empty session folder behind
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+        raise
+
+
+def _check_writable(folder: Path, min_free_bytes: int) -> None:
     probe = folder / ".write-probe"
     try:
         with open(probe, "wb") as f:
@@ -136,16 +151,68 @@ def read_session_json(folder: Path) -> dict[str, Any] | None:
 
 
 def write_session_json(folder: Path, data: dict[str, Any]) -> None:
-    """Atomically replace ``session.json`` (write, fsync, rename, fsync the folder)."""
+    """Atomically replace ``session.json`` (write, fsync, rename, fsync the folder); a failed write
+    (e.g. a full disk) leaves the previous file and no temporary one."""
     path = folder / SESSION_JSON
     tmp = folder / (SESSION_JSON + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=2, sort_keys=False, default=str)
-        f.write("\n")
+    try:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=2, sort_keys=False, default=str)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    fsync_dir(folder)
+
+
+#: Space set aside at the start of a segment so that ``session.json`` can still be marked
+#: ``interrupted`` when the disk fills up (the file is a few kB; released just before that write).
+RESERVE = ".session.json.reserve"
+RESERVE_BYTES = 256 * 1024
+
+
+def reserve_space(folder: Path, nbytes: int = RESERVE_BYTES) -> None:
+    """Allocate ``nbytes`` on the folder's file system in ``RESERVE`` (really written, not sparse)."""
+    path = folder / RESERVE
+    with open(path, "wb") as f:
+        try:
+            os.posix_fallocate(f.fileno(), 0, nbytes)
+        except (AttributeError, OSError):
+            f.write(b"\0" * nbytes)
         f.flush()
         os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(folder)
+
+
+def release_space(folder: Path) -> None:
+    try:
+        (folder / RESERVE).unlink()
+    except OSError:
+        pass
+
+
+#: Left behind by a process killed while it compacted an .rrd (``rerun rrd optimize`` output).
+STALE_SUFFIXES = (".optimizing",)
+
+
+def remove_stale_files(folder: Path) -> list[str]:
+    """Remove what a killed writer leaves that no reader uses: ``session.json.tmp``, the space
+    reserve and half-written ``*.rrd.optimizing`` files (call with the writer lock held)."""
+    removed = []
+    if folder.is_dir():
+        for p in folder.iterdir():
+            if p.name in (SESSION_JSON + ".tmp", RESERVE, ".write-probe") or p.name.endswith(STALE_SUFFIXES):
+                try:
+                    p.unlink()
+                    removed.append(p.name)
+                except OSError:
+                    pass
+    return removed
 
 
 def fsync_dir(folder: Path) -> None:

@@ -231,12 +231,28 @@ class ViewerRelay:
 
 
 
+def _die_with_parent(parent: int) -> None:
+    """In a child before exec: SIGKILL it when the parent dies (Linux prctl PR_SET_PDEATHSIG)."""
+    import os
+
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except Exception:  # not Linux: the child may outlive a killed parent, as before
+        return
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
 def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0) -> bool:
     """Compact a closed ``.rrd`` with ``rerun rrd optimize`` (fewer, larger chunks and a footer).
 
     Returns True when the file was replaced; on any failure (too large, tool error, timeout, full
     disk) the streamed file stays as it is, which every reader and the viewer still open.
     """
+    import functools
     import os
     import signal
     import subprocess
@@ -248,8 +264,11 @@ def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: flo
 
         binary = Path(rerun_cli.__file__).with_name("rerun")
         tmp = path.with_name(path.name + ".optimizing")
+        # own session: a Ctrl-C at the terminal does not cut it short; parent-death signal: it
+        # does not outlive a killed recorder (whose next open removes the .optimizing file)
         proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=functools.partial(_die_with_parent, os.getpid()))
         try:
             ok = proc.wait(timeout=timeout_s) == 0
         except subprocess.TimeoutExpired:

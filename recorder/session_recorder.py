@@ -16,10 +16,12 @@ before the first) and ``contact`` (contact index, on contact and posterior event
 from __future__ import annotations
 
 import collections
+import errno
 import functools
 import math
 import os
 import platform
+import sys
 import tempfile
 import time
 import uuid
@@ -100,6 +102,15 @@ class SessionRecorder:
             viewer = "rerun+http://127.0.0.1:9876/proxy"
         elif viewer is False:
             viewer = None
+        self.viewer_problem = ""
+        if viewer and not str(viewer).startswith("serve:"):
+            from .viewer import viewer_listening
+
+            # the SDK would retry for seconds at exit and print an ERROR line per flush: check once
+            if not viewer_listening(str(viewer)):
+                self.viewer_problem = f"no Rerun viewer listening at {viewer}; recording without the live view"
+                print(f"touch-emotion: warning: {self.viewer_problem}", file=sys.stderr, flush=True)
+                viewer = None
         self.metadata: dict[str, Any] = dict(metadata or {})
         # iCub parts, or a non-iCub array registered with perception.layout.register_layout
         unknown = [p for p in parts if part_size(p) is None]
@@ -109,13 +120,25 @@ class SessionRecorder:
         self._lock = F.WriterLock(self.folder)
         self._lock.acquire()
         self.foxglove = None
+        self._failure: RecordingError | None = None
         try:
+            F.remove_stale_files(self.folder)  # what a killed writer left (we hold the lock now)
+            try:
+                F.reserve_space(self.folder)
+            except OSError as e:
+                raise RecordingError(f"cannot record in {self.folder}: "
+                                     f"{'disk full' if e.errno == errno.ENOSPC else e.strerror or e}") from None
             if foxglove is not None:
                 from .foxglove_live import FoxgloveLive
 
                 self.foxglove = FoxgloveLive(foxglove, name=f"touch-emotion {self.folder.name}")
-            self._open(session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size)
+            try:
+                self._open(session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size)
+            except OSError as e:
+                raise RecordingError(f"cannot create the recordings in {self.folder}: "
+                                     f"{'disk full' if e.errno == errno.ENOSPC else e.strerror or e}") from None
         except BaseException:
+            F.release_space(self.folder)
             if self.foxglove is not None:
                 self.foxglove.close()
             self._lock.release()
@@ -236,10 +259,8 @@ class SessionRecorder:
                 "time_origin_rule": f"t_origin = first event time if > {EPOCH_CLOCK_THRESHOLD:g} s else 0"}
 
     def _write_json(self) -> None:
-        try:
-            F.write_session_json(self.folder, self._json)
-        except OSError as e:
-            raise RecordingError(f"cannot write {self.folder / F.SESSION_JSON}: {e.strerror or e}") from None
+        """Rewrite session.json; an ``OSError`` (full disk) goes to ``record``'s failure handling."""
+        F.write_session_json(self.folder, self._json)
 
     # -- time -------------------------------------------------------------------------------------
     def _clock(self, t: float) -> float:
@@ -285,6 +306,8 @@ class SessionRecorder:
             RecordingError: the recording could not be written (e.g. disk full); what was written
                 before (every completed trial) stays readable.
         """
+        if self._failure is not None:
+            raise self._failure
         if self.closed:
             raise RecordingError(f"the recorder of {self.folder} is closed")
         handler = _HANDLERS.get(type(event))
@@ -293,9 +316,44 @@ class SessionRecorder:
         try:
             handler(self, event)
         except OSError as e:
-            reason = "disk full" if e.errno == 28 else (e.strerror or str(e))
-            raise RecordingError(f"recording to {self.folder} failed: {reason}; "
-                                 f"{self.stats['trials']} completed trials are safe") from None
+            raise self._fail(e) from None
+
+    @property
+    def failure(self) -> RecordingError | None:
+        """Why recording stopped (a write failed), or None."""
+        return self._failure
+
+    def _fail(self, error: OSError) -> RecordingError:
+        """Stop at the first write failure: keep every completed trial, mark the session
+        ``interrupted`` (with the space reserved for that) and leave no temporary file.
+
+        The MCAP segment is left without its summary (readers recover it up to the last chunk),
+        the .rrd as far as it got (readers stop at the cut) and the journal as it is."""
+        folder, n = self.folder, self.stats["trials"]
+        if error.errno == errno.ENOSPC:
+            text = (f"disk full: {n} completed trials are safe in {folder}; "
+                    f"free space and run touch-emotion resume {folder}")
+        else:
+            text = (f"recording to {folder} failed ({error.strerror or error}): {n} completed trials are safe "
+                    f"in {folder}; fix it and run touch-emotion resume {folder}")
+        self._failure = RecordingError(text)
+        self.closed = True
+        for fn in (self.mcap.abandon, self.journal.close, self.rerun.close):
+            try:
+                fn()
+            except Exception:  # the disk is full: close what closes, the rest is already on disk
+                pass
+        F.release_space(folder)
+        now = time.time()
+        self._json.update(status="interrupted", t_end_wall=now, last_t=self._last_t, last_seq=self._last_seq)
+        self._json["segments"][-1].update(status="interrupted", t_end_wall=now, frames=self.stats["frames"],
+                                          failure=f"{'disk full' if error.errno == errno.ENOSPC else error}")
+        try:
+            self._write_json()
+        except OSError:
+            pass  # session.json then says "running" and the reader reports the session as interrupted
+        self._lock.release()
+        return self._failure
 
     # -- handlers ---------------------------------------------------------------------------------
     def _on_frame(self, f: SkinFrame) -> None:
@@ -495,6 +553,10 @@ class SessionRecorder:
                 errors.append(e)
         if self.foxglove is not None:
             self.foxglove.close()
+        full = next((e for e in errors if isinstance(e, OSError) and e.errno == errno.ENOSPC), None)
+        if full is not None:
+            raise self._fail(full)
+        F.release_space(self.folder)
         compacted = finalize_rrd(self.rerun.path) if self._optimize_rrd and not errors else False
         now = time.time()
         self._json["status"] = status
@@ -505,8 +567,12 @@ class SessionRecorder:
                    bad_frames_flagged=self.stats["bad_frames_flagged"],
                    viewer_dropped=self.rerun.viewer_dropped,
                    rerun_fast_log_fallbacks=self.rerun.fast_log_fallbacks)
+        if self.viewer_problem:
+            seg["viewer_problem"] = self.viewer_problem
         try:
             self._write_json()
+        except OSError as e:
+            raise RecordingError(f"cannot write {self.folder / F.SESSION_JSON}: {e.strerror or e}") from None
         finally:
             self._lock.release()
         if errors:
@@ -533,6 +599,7 @@ class SessionRecorder:
                 fn()
             except Exception:
                 pass
+        F.release_space(self.folder)
         self._lock.release()
 
     def __enter__(self) -> "SessionRecorder":

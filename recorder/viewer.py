@@ -56,3 +56,23 @@ def feed(proc: subprocess.Popen, files: list[Path]) -> None:
 
 def feed_in_background(proc: subprocess.Popen, files: list[Path]) -> None:
     threading.Thread(target=feed, args=(proc, files), daemon=True).start()
+
+
+def viewer_listening(url: str, timeout_s: float = 0.5) -> bool:
+    """Whether something accepts TCP connections at a viewer URL's host and port
+    (``rerun+http://127.0.0.1:9876/proxy``). A URL that does not parse counts as listening, so
+    that the SDK reports what is wrong with it."""
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(url.split("+", 1)[1] if url.startswith("rerun+") else url)
+        host, port = parts.hostname, parts.port or (443 if parts.scheme == "https" else 80)
+    except ValueError:
+        return True
+    if not host:
+        return True
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False

@@ -64,6 +64,23 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
     return files
 
 
+def _holds_data(rrd: Path) -> bool:
+    """Whether an .rrd holds at least one chunk of logged data (read up to a cut, if it was cut)."""
+    import warnings
+
+    from recorder.reader import open_rrd
+
+    try:
+        with open_rrd(rrd) as reader, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for chunk in reader.stream().to_chunks():
+                if not str(chunk.entity_path).startswith("/__"):  # recording properties are not data
+                    return True
+    except Exception:
+        return False
+    return False
+
+
 def _holds_session_data(audit_rrd: Path) -> bool:
     """Whether an audit .rrd was written with the session's data inside (the default)."""
     try:
@@ -240,6 +257,8 @@ def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900",
 
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
+    if not any(_holds_data(f) for f in files):  # the viewer would picture its welcome screen
+        raise ViewerError(f"{', '.join(str(f) for f in files)}: no recorded data to picture (empty recording)")
     out, shown = headless_screenshot(files, out, size, at, timeout_s)
     if shown is not None:
         print(f"viewer cursor: session_time {shown:.3f} s", flush=True)

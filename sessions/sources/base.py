@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 from perception.events import SkinFrame, StreamGap
@@ -17,7 +18,9 @@ class SkinSource(Protocol):
         description: one line saying what the source is (recorded in the session metadata).
 
     Iterating yields ``SkinFrame`` objects in source-time order (frames of several parts
-    interleaved) and, for live sources, ``StreamGap`` events where frames were lost. Iteration
+    interleaved) and, for live sources, ``StreamGap`` events where frames were lost and (when
+    opened with ``idle_ticks``) a ``SourceIdle`` every poll interval while no frame arrives, so
+    that the consumer regains control however long the stream is silent. Iteration
     ends when the source is exhausted or closed. ``clock()`` is the current source time in s
     (what a time cap or a prompt is measured against).
     """
@@ -31,3 +34,16 @@ class SkinSource(Protocol):
     def clock(self) -> float: ...
 
     def close(self) -> None: ...
+
+
+#: How often a live source opened with ``idle_ticks`` hands control back while no frame arrives, s.
+IDLE_POLL_S = 0.2
+
+
+@dataclass(frozen=True)
+class SourceIdle:
+    """Not an event: a live source saying that no frame has arrived for ``silent_s`` seconds
+    (monotonic clock). It lets the session check for an abort or a stream timeout while the
+    stream is down; nothing of it is recorded."""
+
+    silent_s: float

@@ -31,14 +31,16 @@ def live_source_config(spec: str, *, yarp_server: str | None = None, lsl_parts: 
     raise ConfigError(f"not a live source: {spec!r} (use lsl:<name> or yarp:<port>[,<port>...])")
 
 
-def open_live_source(config: dict[str, Any]):
-    """Open the source a ``live_source_config`` describes."""
+def open_live_source(config: dict[str, Any], idle_ticks: bool = True):
+    """Open the source a ``live_source_config`` describes (for a session: with ``SourceIdle`` ticks
+    while the stream is silent, see ``sessions.sources.base``)."""
     if config.get("kind") == "lsl":
         from sessions.sources.lsl_source import LslSource
 
-        return LslSource(name=config["name"], parts=config.get("parts"))
+        return LslSource(name=config["name"], parts=config.get("parts"), idle_ticks=idle_ticks)
     if config.get("kind") == "yarp":
         from sessions.sources.yarp_source import YarpSource
 
-        return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"))
+        return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"),
+                          idle_ticks=idle_ticks)
     raise ConfigError(f"not a live source config: {config!r}")

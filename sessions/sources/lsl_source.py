@@ -27,6 +27,7 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 from perception.events import SkinFrame, StreamGap
+from sessions.sources.base import IDLE_POLL_S, SourceIdle
 
 #: LSL stream type of our skin streams.
 LSL_TYPE = "Tactile"
@@ -119,11 +120,14 @@ class LslSource:
         on_status: called with status lines; default prints to stderr.
         gap_periods: stamps further apart than this many periods count as lost frames (raise it for
             a sender that stamps at push time with a lot of jitter instead of at sampling time).
+        idle_ticks: also yield a ``SourceIdle`` every ``IDLE_POLL_S`` while no sample arrives
+            (the session uses them to act on an abort while the stream is down).
     """
 
     def __init__(self, name: str | None = None, type: str | None = None, parts: Sequence[str] | None = None,
                  resolve_timeout: float = 10.0, stall_s: float = 1.0, clock_update_s: float = 5.0,
-                 on_status: Callable[[str], None] | None = None, gap_periods: float = 1.5) -> None:
+                 on_status: Callable[[str], None] | None = None, gap_periods: float = 1.5,
+                 idle_ticks: bool = False) -> None:
         import pylsl
 
         if name is None and type is None:
@@ -172,6 +176,7 @@ class LslSource:
             f"clock offset {self._offset * 1e3:+.3f} ms)"
         )
         self.realtime = True  # a live stream: frames come at the sender's pace
+        self.idle_ticks = bool(idle_ticks)
         self.gaps = 0
         self.frames_lost = 0
         self._closed = False
@@ -209,13 +214,15 @@ class LslSource:
         next_offset = time.monotonic() + self.clock_update_s
         try:
             while not self._closed:
-                _, stamps = self._inlet.pull_chunk(timeout=0.2, max_samples=len(buf), dest_obj=buf)
+                _, stamps = self._inlet.pull_chunk(timeout=IDLE_POLL_S, max_samples=len(buf), dest_obj=buf)
                 now = time.monotonic()
                 if not stamps:
                     if not stalled and now - last_sample > self.stall_s:
                         stalled = True
                         self.on_status(f"no samples from LSL stream {self.stream_name!r} for {self.stall_s:g} s "
                                        "(publisher stopped?); paused, waiting for it to come back")
+                    if self.idle_ticks:
+                        yield SourceIdle(now - last_sample)
                     continue
                 if stalled:
                     self.on_status(f"LSL stream {self.stream_name!r} is back")

@@ -38,6 +38,7 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
+from sessions.sources.base import IDLE_POLL_S, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import NameServer, find_name_server
 from sessions.yarp.ports import part_from_port, skin_port
@@ -257,6 +258,8 @@ class YarpSource:
             an error by itself; only a closed connection is).
         on_status: called with each status line (connected, lost, retrying); default prints to stderr.
         rate_hz: nominal rate, used to count frames lost without an envelope.
+        idle_ticks: also yield a ``SourceIdle`` every ``IDLE_POLL_S`` while no frame arrives
+            (the session uses them to act on an abort while the stream is down).
     """
 
     def __init__(
@@ -270,6 +273,7 @@ class YarpSource:
         read_timeout: float = 1.0,
         on_status: Callable[[str], None] | None = None,
         rate_hz: float = SKIN_RATE_HZ,
+        idle_ticks: bool = False,
     ) -> None:
         self.ports = resolve_ports(ports)
         self.parts: tuple[str, ...] = tuple(part_from_port(p) for p in self.ports)
@@ -296,6 +300,7 @@ class YarpSource:
         self.description = (f"live YARP {', '.join(self.ports)} via {self.name_server} "
                             f"({'official bindings' if backend == 'bindings' else 'pure-Python tcp carrier'})")
         self.realtime = True  # a live stream: frames come at the sender's pace
+        self.idle_ticks = bool(idle_ticks)
         self.status: str = "connecting"
         self.gaps = 0
         self.frames_lost = 0
@@ -344,8 +349,10 @@ class YarpSource:
         try:
             while not self._closed.is_set():
                 try:
-                    got = self._queue.get(timeout=0.2)
+                    got = self._queue.get(timeout=IDLE_POLL_S)
                 except queue.Empty:
+                    if self.idle_ticks:
+                        yield SourceIdle(time.monotonic() - self._last_mono)
                     continue
                 for event in self._handle(got if isinstance(got, list) else [got], last, local, dropped):
                     yield event
