@@ -251,6 +251,20 @@ class SessionReader:
         """Completed trials from ``trials.jsonl``, in the order they ended (see docs/ARCHITECTURE.md)."""
         return F_read_journal(self.folder)[0]
 
+    def attachments(self) -> list[tuple[str, bytes]]:
+        """``(name, bytes)`` of the files attached to the MCAP segments (the model file), in segment
+        order; a segment cut before its attachments (or its summary) contributes none."""
+        from mcap.reader import make_reader
+
+        out = []
+        for _, path, _ in self._segments:
+            try:
+                with open(path, "rb") as f:
+                    out += [(a.name, bytes(a.data)) for a in make_reader(f).iter_attachments()]
+            except Exception:  # a cut or damaged segment: the other segments may still hold a copy
+                continue
+        return out
+
     def reconcile(self) -> Reconciliation:
         """session.json, trials.jsonl and the MCAP trial ends checked against each other (computed
         once); ``.trials`` is the list of trials to work on (see ``Reconciliation``)."""

@@ -72,7 +72,8 @@ class SessionRecorder:
         parts: skin parts to lay out up front (frames of other known parts are accepted too).
         resume: continue the session already in ``session_dir`` as a new segment
             (``session.resume-<n>.rrd/.mcap``). Without it, a folder holding a session is refused.
-        model_file: path of the model file to attach (default: ``model.save`` into a temp file).
+        model_file: path of the model file to attach, or its ``(name, bytes)`` (default: ``model.save``
+            into a temp file).
         frame_batch: frames per part per block (one MCAP message and one Rerun chunk per entity;
             at most 1 s of source time): the latency of a live view and what a crash can lose
             of the trial in progress.
@@ -338,11 +339,18 @@ class SessionRecorder:
                     f"in {folder}; fix it and run touch-emotion resume {folder}")
         self._failure = RecordingError(text)
         self.closed = True
-        for fn in (self.mcap.abandon, self.journal.close, self.rerun.close):
+        for fn in (self.mcap.abandon, self.journal.close):
             try:
                 fn()
             except Exception:  # the disk is full: close what closes, the rest is already on disk
                 pass
+        # the .rrd stays as far as its writer got (readers stop at the cut). Flushing a Rerun file
+        # sink whose writer died can wait forever (rerun-sdk 0.41, also in its exit hook), so the
+        # stream is not flushed again and the exit hook is dropped
+        import rerun
+
+        rerun.unregister_shutdown()
+        self._failure.exit_without_cleanup = True  # for a CLI: see sessions.cli.main
         F.release_space(folder)
         now = time.time()
         self._json.update(status="interrupted", t_end_wall=now, last_t=self._last_t, last_seq=self._last_seq)
@@ -681,7 +689,9 @@ def _load_model(path: Path) -> Any:
         return None
 
 
-def _model_file(model: Any, model_file: str | os.PathLike | None) -> tuple[str, bytes] | None:
+def _model_file(model: Any, model_file: str | os.PathLike | tuple[str, bytes] | None) -> tuple[str, bytes] | None:
+    if isinstance(model_file, tuple):  # (name, bytes): e.g. the copy attached to an earlier segment
+        return str(model_file[0]), bytes(model_file[1])
     if model_file is not None:
         p = Path(model_file)
         try:

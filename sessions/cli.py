@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import importlib
 import pkgutil
 import sys
@@ -59,7 +60,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except TouchEmotionError as exc:
-        return error(str(exc))
+        code = error(str(exc))
+        if getattr(exc, "exit_without_cleanup", False):
+            # a recorder stopped by a write failure (disk full): everything that can be kept is on
+            # disk and closed; the Rerun SDK's teardown would flush its dead file sink, which can
+            # wait forever (rerun-sdk 0.41), so leave without it
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return code
     except FileNotFoundError as exc:
         return error(f"file not found: {exc.filename or exc}")
     except FileExistsError as exc:  # mkdir of an output folder where a file of that name exists

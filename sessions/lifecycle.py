@@ -30,7 +30,8 @@ from sessions.runner import SessionRunner
 # --- pieces ---------------------------------------------------------------------------------------
 
 def load_model(path: str | Path | None):
-    """The touch model and its metadata entry (file, SHA-256, features, training hash).
+    """The touch model and its metadata entry (file name, SHA-256, features, training hash; ``path``,
+    where it was loaded from, is for this process only: ``new_metadata`` leaves it out).
 
     Raises ``ModelFileError`` (one line) for a missing, corrupt or wrong-version file.
     """
@@ -48,11 +49,12 @@ def load_model(path: str | Path | None):
     if missing:
         raise ModelFileError(f"model {file} has no class {missing[0]!r}")
     info = {
-        "file": str(file.resolve()),
+        "file": file.name,
         "sha256": file_sha256(file),
         "features": list(model.features),
         "training_hash": getattr(model, "training_hash", None),
         "default": path is None,
+        "path": str(file.resolve()),
     }
     return model, info
 
@@ -107,12 +109,14 @@ def sensation_settings(metadata: dict[str, Any]):
 
 def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
                    session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None,
-                   foxglove: int | None = None):
+                   foxglove: int | None = None, min_free_bytes: int | None = None):
     from recorder import SessionRecorder
+    from recorder.folder import DEFAULT_MIN_FREE_BYTES
 
     return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
                            session_id=session_id, parts=tuple(parts), resume=resume,
-                           model_file=model_info["file"], foxglove=foxglove)
+                           min_free_bytes=DEFAULT_MIN_FREE_BYTES if min_free_bytes is None else int(min_free_bytes),
+                           model_file=model_info.get("attach") or model_info["path"], foxglove=foxglove)
 
 
 def start_viewer() -> str | None:
@@ -183,11 +187,14 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
             remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
             resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
             face_sink=None, adaptation=None, foxglove: int | None = None, sensation_params=None,
-            labelled=None, scored: bool = True) -> Outcome:
+            labelled=None, scored: bool = True, stream_timeout_s: float | None = None,
+            min_free_bytes: int | None = None) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
     ``foxglove``: serve the session live to Foxglove on this 127.0.0.1 port (None: not served).
+    ``stream_timeout_s``: a live stream silent this long pauses the session for the operator (0: never).
+    ``min_free_bytes``: refuse to start with less free disk space in the session folder.
     ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
     from a worker thread (``sessions.face_relay.FaceRelay``).
     ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
@@ -204,6 +211,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from perception.sensation import Sensation
 
     from sessions.face_relay import FaceRelay
+    from sessions.runner import DEFAULT_STREAM_TIMEOUT_S
     from sessions.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
@@ -223,7 +231,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
         # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
         with control.signals():
             recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
-                                      parts=source.parts, resume=resumed, viewer=viewer_url, foxglove=foxglove)
+                                      parts=source.parts, resume=resumed, viewer=viewer_url, foxglove=foxglove,
+                                      min_free_bytes=min_free_bytes)
             if recorder.foxglove is not None:
                 print(f"foxglove: ws://127.0.0.1:{recorder.foxglove.port} (Foxglove: Open connection -> "
                       f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)", file=sys.stderr,
@@ -233,7 +242,9 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,
                                    ui=ui, n_total=len(labelled) if labelled else protocol.n_trials, n_done=n_done,
                                    face_relay=FaceRelay(face_sink) if face_sink is not None else None,
-                                   adaptation=adaptation, labelled=labelled)
+                                   adaptation=adaptation, labelled=labelled,
+                                   stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None
+                                   else stream_timeout_s)
             with KeyboardControl(control):
                 try:
                     stats = runner.run()
@@ -253,8 +264,44 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                    resumable=kind != "recorded", paper=scored and icub and protocol.decides, realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
 
 
+#: Keys of a model entry that hold this machine's paths or bytes, never written to the metadata.
+LOCAL_MODEL_KEYS = ("path", "attach")
+
+
+def _path_free(text: str, paths: list[str]) -> str:
+    """``text`` with each of ``paths`` (and its folder) reduced to the file name: recordings keep
+    names and SHA-256, not a machine's paths (which can carry a user's name)."""
+    for raw in sorted({p for p in paths if p}, key=len, reverse=True):
+        for form in {raw, str(Path(raw).resolve()), str(Path(raw).resolve().parent) + "/",
+                     str(Path(raw).parent) + "/" if Path(raw).parent != Path(".") else ""}:
+            if form and form not in ("/", "./"):
+                text = text.replace(form, Path(raw).name if not form.endswith("/") else "")
+    return text
+
+
+def scrubbed_command(argv: list[str]) -> str:
+    """The command line as recorded: the program as ``touch-emotion``, every path argument (also
+    inside ``recorded:<path>``) as its last component."""
+    out = ["touch-emotion"]
+    for a in argv[1:]:
+        prefix, sep, rest = a.partition(":") if a.startswith("recorded:") else ("", "", a)
+        if "/" in rest or "\\" in rest:
+            rest = Path(rest.rstrip("/")).name or rest
+        out.append(prefix + sep + rest)
+    return " ".join(out)
+
+
 def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
                  model_info: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
+    source_meta = dict(source_cfg)
+    paths = [str(model_info.get("path") or "")]
+    if "path" in source_meta:  # a recording: its name (and SHA-256 of a file), not where it lies here
+        p = Path(source_meta.pop("path"))
+        paths.append(str(p))
+        source_meta["name"] = p.name
+        if p.is_file():
+            source_meta["sha256"] = file_sha256(p)
+    description = _path_free(str(getattr(source, "description", str(source))), paths)
     return {
         "participant": pseudonym,
         "kind": "run" if protocol.decides else "collect",  # protocol.name: "robot" or "collect"
@@ -263,10 +310,10 @@ def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: d
         "thresholds": list(protocol.thresholds),
         "seeds": {"session": int(seed), "protocol": protocol.seed,
                   "participant": source_cfg.get("participant_seed")},
-        "model": model_info,
+        "model": {k: v for k, v in model_info.items() if k not in LOCAL_MODEL_KEYS},
         "software": software_versions(),
-        "source": {**source_cfg, "description": getattr(source, "description", str(source)),
+        "source": {**source_meta, "description": description,
                    "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command": " ".join(argv if argv is not None else sys.argv),
+        "command": scrubbed_command(list(argv if argv is not None else sys.argv)),
     }

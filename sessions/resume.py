@@ -45,6 +45,42 @@ def _resume_clock(session_dir: Path, trials: list[dict[str, Any]], rate_hz: floa
     return t0, max(seq_last + 1, int(round(t0 * rate_hz)))
 
 
+def _recorded_model(session_dir: Path, model_info: dict[str, Any]):
+    """The session's own model, checked against its recorded SHA-256: the shipped default model,
+    else the copy attached to the session's MCAP, else (older sessions) the file at the recorded path."""
+    import hashlib
+    import json
+
+    from perception.errors import ModelFileError
+    from perception.model import TouchModel
+    from recorder.reader import SessionReader
+
+    want = model_info.get("sha256")
+    name = str(model_info.get("file") or "model")
+    if model_info.get("default"):
+        model, info = load_model(None)
+        if want and info["sha256"] != want:
+            raise ModelFileError(f"the shipped model changed since the session started (SHA-256 {info['sha256'][:12]}, "
+                                 f"recorded {str(want)[:12]}); resuming would mix two models")
+        return model, {**model_info, "path": info["path"]}
+    for att_name, data in SessionReader(session_dir).attachments():
+        if hashlib.sha256(data).hexdigest() == want:
+            try:
+                model = TouchModel.from_dict(json.loads(data), source=f"{att_name} attached to {session_dir.name}")
+            except (ValueError, ModelFileError):
+                continue
+            return model, {**model_info, "attach": (att_name, data)}
+    legacy = Path(name)
+    if legacy.is_absolute() and legacy.is_file():
+        if file_sha256(legacy) != want:
+            raise ModelFileError(f"the session's model file {legacy} changed since the session started "
+                                 "(SHA-256 differs); resuming would mix two models")
+        model, info = load_model(legacy)
+        return model, {**model_info, "path": info["path"]}
+    raise ModelFileError(f"the session's model {Path(name).name} (SHA-256 {str(want)[:12]}) is neither attached "
+                         f"to {session_dir.name}'s MCAP nor on disk; it cannot be resumed with the same model")
+
+
 def prepare_resume(session_dir: Path) -> dict[str, Any]:
     """Everything ``execute`` needs to continue an interrupted or aborted session.
 
@@ -53,14 +89,14 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     """
     from perception.errors import ModelFileError
 
+    from recorder.folder import read_session_json
+    from recorder.reader import SessionReader
+
     session_dir = Path(session_dir)
     meta_path = session_dir / METADATA
     if not meta_path.is_file():
         raise SessionError(f"{session_dir} is not a session folder (no {METADATA})")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as exc:
-        raise SessionError(f"{meta_path} is unreadable: {exc}") from None
+    meta = read_session_json(session_dir)  # a one-line RecordingError when corrupt or not an object
     status = _session_status(session_dir, meta)
     if status == "completed":
         raise SessionError(f"session {session_dir} is already completed; nothing to resume")
@@ -70,21 +106,15 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
         if key not in meta:
             raise SessionError(f"{meta_path} has no {key!r}; it was not written by touch-emotion run")
     protocol = Protocol.from_dict(meta["protocol"])
-    trials = read_journal(session_dir)
+    # the journal, plus the trials whose end reached the MCAP but not the journal (killed between)
+    trials = SessionReader(session_dir).reconcile().trials
     done = {int(r["trial"]) for r in trials}
     plan = protocol.trials()
     unknown = done - {s.trial for s in plan}
     if unknown:
         raise SessionError(f"the journal holds trials {sorted(unknown)} that the recorded protocol does not plan")
     remaining = [s for s in plan if s.trial not in done]
-    model_info = dict(meta["model"])
-    model_file = Path(model_info["file"])
-    if not model_file.is_file():
-        raise ModelFileError(f"the session's model file is gone: {model_file}")
-    if file_sha256(model_file) != model_info.get("sha256"):
-        raise ModelFileError(f"the session's model file {model_file} changed since the session started "
-                             "(SHA-256 differs); resuming would mix two models")
-    model, _ = load_model(None if model_info.get("default") else model_file)
+    model, model_info = _recorded_model(session_dir, dict(meta["model"]))
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
     if src_cfg.get("kind") == "recorded":
         raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a replay cannot "

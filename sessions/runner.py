@@ -35,6 +35,7 @@ closes the recorder with status ``aborted`` so the folder stays valid and resuma
 from __future__ import annotations
 
 import math
+import sys
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -49,9 +50,12 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, Operator
 from sessions.control import SessionControl
 from sessions.face_relay import FaceRelay
 from sessions.protocol import Protocol, TrialSpec
+from sessions.sources.base import SourceIdle
 from sessions.trial import CollectTrial, Trial, TouchScorer, face_for
 
 _K = len(TOUCH_CLASSES)
+#: A live stream silent for this long pauses the session for the operator (``--stream-timeout``), s.
+DEFAULT_STREAM_TIMEOUT_S = 30.0
 
 
 class DecidePolicy:
@@ -136,6 +140,8 @@ class RunStats:
     #: receive/emit time (realtime lag); 8 bytes a tick, about 1.4 MB per hour at 50 Hz
     lag_s: array = field(default_factory=lambda: array("d"))
     trials_completed: int = 0
+    #: times a silent live stream paused the session (``--stream-timeout``)
+    stream_timeouts: int = 0
     status: str = "running"
     abort_reason: str | None = None
     abort_signal: int | None = None
@@ -192,8 +198,11 @@ class SessionRunner:
     def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
                  ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
-                 adaptation=None, labelled=None, policy=None):
+                 adaptation=None, labelled=None, policy=None,
+                 stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S):
         self.source = source
+        self.stream_timeout_s = stream_timeout_s if stream_timeout_s and stream_timeout_s > 0 else None
+        self._silent_since = time.monotonic()  # last frame, or the operator's choice to keep waiting
         self.trials = list(trials)
         self.labelled = {lt.trial: lt for lt in labelled} if labelled else None
         if self.labelled is not None and set(self.labelled) != {t.trial for t in self.trials}:
@@ -261,12 +270,17 @@ class SessionRunner:
                     continue
                 if was_paused:
                     was_paused = False
+                    self._silent_since = time.monotonic()  # the operator chose to keep waiting
                     rec.record(OperatorNote(t=t, text="session resumed", author="system"))
                     self.ui.paused(False)
                 item = next(it, None)
                 if item is None:
                     status = "source_ended"
                     break
+                if isinstance(item, SourceIdle):  # a live stream is silent: back here to check abort / timeout
+                    self._on_silence(t)
+                    continue
+                self._silent_since = time.monotonic()
                 t_take = time.perf_counter()
                 if isinstance(item, StreamGap):
                     st.gaps += 1
@@ -338,6 +352,21 @@ class SessionRunner:
             self._finish(status, trial, bool(pending), t, seq)
         return st
 
+    def _on_silence(self, t: float) -> None:
+        """No frame for ``stream_timeout_s``: pause the session with a message and a note in the
+        recording; the operator keeps waiting (p) or aborts (q, Ctrl-C, SIGTERM)."""
+        if self.stream_timeout_s is None:
+            return
+        silent = time.monotonic() - self._silent_since
+        if silent < self.stream_timeout_s or self.control.paused:
+            return
+        text = (f"no frames from the source for {silent:.0f} s (--stream-timeout {self.stream_timeout_s:g} s): "
+                "session paused; press p to keep waiting, q to abort (or Ctrl-C / SIGTERM)")
+        self.stats.stream_timeouts += 1
+        self.recorder.record(OperatorNote(t=t, text=text, author="system"))
+        print(f"touch-emotion: {text}", file=sys.stderr, flush=True)
+        self.control.set_paused(True)
+
     def _show(self, face: FaceChange) -> None:
         if self.face_relay is not None:
             self.face_relay.show(face)
@@ -389,6 +418,16 @@ class SessionRunner:
 
     def _finish(self, status: str, trial: Trial | None, unfinished: bool, t: float, seq: int) -> None:
         st, rec = self.stats, self.recorder
+        if getattr(rec, "failure", None) is not None:
+            # the recorder stopped at a write failure (disk full) and marked the session interrupted;
+            # nothing more can be written: close the face relay and the view, keep its message
+            st.status, st.abort_reason = "interrupted", str(rec.failure)
+            try:
+                if self.face_relay is not None:
+                    self.face_relay.close()
+            finally:
+                self.ui.close()
+            return
         try:
             if self.face_relay is not None:
                 self.face_relay.close()

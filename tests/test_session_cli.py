@@ -1,4 +1,5 @@
 """``touch-emotion run`` / ``resume`` as real subprocesses, writing real session folders."""
+import hashlib
 import json
 import os
 import signal
@@ -75,7 +76,7 @@ def test_run_writes_a_complete_session_folder(tmp_path):
     meta = json.loads((folder / "session.json").read_text())
     assert meta["status"] == "completed" and meta["participant"] == "sim01"
     assert meta["protocol"]["seed"] == 3 and meta["seeds"]["participant"] is not None
-    assert meta["model"]["sha256"] and Path(meta["model"]["file"]) == DEFAULT_MODEL_PATH.resolve()
+    assert meta["model"]["sha256"] and meta["model"]["file"] == DEFAULT_MODEL_PATH.name and meta["model"]["default"]
     assert meta["software"]["rerun-sdk"].startswith("0.41")
     assert "simulated participant" in meta["source"]["description"]
     # every event of the pipeline is in the MCAP, read back as typed events
@@ -174,22 +175,34 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     one_line_error(cli("resume", folder), "already completed")
 
 
-def test_sigterm_aborts_cleanly_and_resume_refuses_a_changed_model(tmp_path):
+def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
     model = tmp_path / "model.json"
     model.write_text(DEFAULT_MODEL_PATH.read_text())
     out = tmp_path / "rec"
-    proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.5, "--pause", 0, "--seed", 2,
+    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 2,
                  "--model", model, "--out", out, *SMALL)
     folder = wait_for_trials(out, 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
-    meta = json.loads((folder / "session.json").read_text())
-    assert meta["status"] == "aborted" and meta["model"]["file"] == str(model.resolve())
-    model.write_text(model.read_text() + " ")  # same model, different bytes: the hash no longer matches
-    one_line_error(cli("resume", folder), "changed since the session started")
+    text = (folder / "session.json").read_text()
+    meta = json.loads(text)
+    # names and SHA-256, not this machine's paths nor the full command line
+    assert meta["status"] == "aborted" and meta["model"]["file"] == "model.json"
+    assert meta["model"]["sha256"] == hashlib.sha256(model.read_bytes()).hexdigest()
+    assert str(tmp_path) not in text and meta["command"].startswith("touch-emotion run ")
+    # the session's own copy of the model (attached to its MCAP) is what resume uses, whatever
+    # happened to the file since
+    model.write_text(model.read_text() + " ")
     model.unlink()
-    one_line_error(cli("resume", folder), "model file is gone")
+    r = cli("resume", folder, "--pace", "fast", "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((folder / "session.json").read_text())["status"] == "completed"
+    from mcap.reader import make_reader
+
+    with open(folder / "session.resume-1.mcap", "rb") as f:
+        shas = {hashlib.sha256(a.data).hexdigest() for a in make_reader(f).iter_attachments()}
+    assert shas == {meta["model"]["sha256"]}
 
 
 def test_killed_session_is_resumable(tmp_path):

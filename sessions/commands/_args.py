@@ -88,3 +88,34 @@ def sensation_from_args(args, base=None):
         return replace(params, **over)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad sensation setting: {exc}") from None
+
+
+def seconds(text: str) -> float:
+    """A duration in seconds, >= 0 (0 = never)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return value
+
+
+def megabytes(text: str) -> int:
+    """A size in MB (10^6 bytes), >= 0, as bytes."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a size in MB, got {text!r}") from None
+    if not 0 <= value < 1e9:
+        raise argparse.ArgumentTypeError(f"expected a size in MB >= 0, got {text!r}")
+    return int(value * 1e6)
+
+
+def add_fault_options(parser) -> None:
+    """``--stream-timeout`` and ``--min-free`` (run and resume)."""
+    parser.add_argument("--stream-timeout", type=seconds, default=30.0, metavar="S",
+                        help="a live stream silent this long pauses the session: keep waiting (p) or abort (q, "
+                             "Ctrl-C); default 30, 0 = wait without pausing")
+    parser.add_argument("--min-free", type=megabytes, default=None, metavar="MB",
+                        help="refuse to start with less free disk space in the session folder (default 512)")

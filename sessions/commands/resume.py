@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
                         "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    from sessions.commands._args import add_fault_options
+
+    add_fault_options(p)
 
 
 def run(args) -> int:
@@ -59,7 +62,8 @@ def run(args) -> int:
                           protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
                           model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
                           segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
-                          face_sink=face_sink, adaptation=plan["adaptation"])
+                          face_sink=face_sink, adaptation=plan["adaptation"], stream_timeout_s=args.stream_timeout,
+                          min_free_bytes=args.min_free)
     except BaseException:
         source.close()
         raise

@@ -61,6 +61,9 @@ def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> Non
                    help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
                         "topics as session.mcap; default port 8765)")
     o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    from sessions.commands._args import add_fault_options
+
+    add_fault_options(o)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -279,7 +282,9 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
                                     mapping=getattr(args, "mapping", None), face_sink=face_sink,
                                     sensation_params=sensation_params, labelled=labelled, scored=scored,
-                                    adaptation=adaptation, foxglove=getattr(args, "foxglove", None))
+                                    adaptation=adaptation, foxglove=getattr(args, "foxglove", None),
+                                    stream_timeout_s=getattr(args, "stream_timeout", None),
+                                    min_free_bytes=getattr(args, "min_free", None))
     except BaseException:
         source.close()
         raise
