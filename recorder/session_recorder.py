@@ -233,15 +233,32 @@ class SessionRecorder:
         """What the earlier segments hold (read before this segment's files exist)."""
         from .reader import SessionReader
 
+        self._recovered: list[dict[str, Any]] = []
+        self._json_trials: int | None = None
         try:
-            report = SessionReader(self.folder).recovery
+            reader = SessionReader(self.folder)
+            report = reader.recovery
             report.status = previous_status  # we hold the lock now, so the reader would say "running"
+            # trials whose end reached the MCAP but not the journal (killed, or the disk filled up,
+            # between the two): the journal gets their lines back when the new segment opens
+            reconciled = reader.reconcile()
+            self._recovered = [r for r in reconciled.trials if r.get("recovered_from")]
+            # session.json of a killed segment still has the count of its start: count what is there
+            self._json_trials = len(reconciled.trials)
             return report.summary()
         except Exception as e:  # the earlier segments are unreadable: say so and record on
             return f"earlier segments could not be read: {e}"
 
     def _note_recovery(self, summary: str) -> None:
-        """On resume: the recovery summary in session.json and at the start of the new segment."""
+        """On resume: the journal lines recovered from the MCAP appended, the recovery summary in
+        session.json and at the start of the new segment."""
+        for record in self._recovered:
+            self.journal.append(record)
+        if self._json_trials is not None:
+            self._json["trials_completed"] = max(int(self._json.get("trials_completed") or 0), self._json_trials)
+        if self._recovered:
+            summary += (f"; {len(self._recovered)} trial(s) missing from trials.jsonl restored from the MCAP: "
+                        f"{', '.join(str(r['trial']) for r in self._recovered)}")
         self._json["segments"][-1]["resumed_from"] = summary
         self._write_json()
         t = float(self._json.get("last_t") or 0.0)
