@@ -327,12 +327,13 @@ def test_recording_keeps_names_not_paths(cli_session, tmp_path):
             assert json.loads((folder / "session.json").read_text())["source"]["name"] == cli_session.name
         text = (folder / "session.json").read_text()
         meta = json.loads(text)
-        assert str(home) not in text and "jane-doe-home" not in text and str(ROOT) not in text
+        # the command line keeps the last component of a path (--out jane-doe-home0), never the path
+        assert str(home) not in text and str(home.parent) not in text and str(ROOT) not in text
         assert meta["model"]["file"] == "default_model.json" and len(meta["model"]["sha256"]) == 64
         assert meta["command"].startswith("touch-emotion run ")
         with open(folder / "session.mcap", "rb") as f:
             for m in make_reader(f).iter_metadata():
-                assert "jane-doe-home" not in json.dumps(m.metadata) and str(ROOT) not in json.dumps(m.metadata)
+                assert str(home.parent) not in json.dumps(m.metadata) and str(ROOT) not in json.dumps(m.metadata)
 
 
 def test_viewer_url_with_nothing_listening_is_one_warning(tmp_path):
