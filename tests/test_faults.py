@@ -282,7 +282,7 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
         for _ in range(40):
             f.write((demo / "session.rrd").read_bytes())
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from pathlib import Path; "
-                             "from recorder.rerun_sink import finalize_rrd; finalize_rrd(Path(sys.argv[1]))", str(big)],
+                             "from recorder.rerun_stream import finalize_rrd; finalize_rrd(Path(sys.argv[1]))", str(big)],
                             cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     optimizing = s / "session.rrd.optimizing"
     deadline = time.monotonic() + 60
