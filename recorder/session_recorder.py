@@ -356,9 +356,10 @@ class SessionRecorder:
                     f"in {folder}; fix it and run touch-emotion resume {folder}")
         self._failure = RecordingError(text)
         self.closed = True
-        for fn in (self.mcap.abandon, self.journal.close):
+        for fn in (self.mcap.abandon, self.journal.close, getattr(self.foxglove, "close", None)):
             try:
-                fn()
+                if fn is not None:
+                    fn()
             except Exception:  # the disk is full: close what closes, the rest is already on disk
                 pass
         # the .rrd stays as far as its writer got (readers stop at the cut). Flushing a Rerun file
