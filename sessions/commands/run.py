@@ -261,7 +261,8 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                           source=source, model_info=model_info)
         if placement is not None:
-            metadata["study"] = placement.study
+            # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
+            metadata["study"] = {**placement.study, "root": Path(str(placement.study.get("root", ""))).name}
         from sessions.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
