@@ -496,7 +496,7 @@ class SessionReader:
                 # a whole file (summary and footer intact) whose chunks do not decode was damaged
                 # after it was written: say so in one line rather than return part of it silently
                 try:
-                    reader = SeekingReader(fh)
+                    reader = SeekingReader(fh, validate_crcs=True)  # a damaged chunk fails its CRC
                     names = sorted(c.topic for c in reader.get_summary().channels.values() if wanted(c.topic))
                     if names:
                         yield from reader.iter_messages(topics=names, starting_at=t0, ending_at=t1)
