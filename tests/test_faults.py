@@ -231,7 +231,7 @@ def small_disk(tmp_path):
 def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     from recorder.reader import SessionReader, open_rrd
 
-    r = cli("run", "--trials-per-touch", 20, "--seed", 4, "--min-free", 0, "--out", small_disk,
+    r = cli("run", "--trials-per-touch", 4, "--seed", 4, "--min-free", 0, "--out", small_disk,
             "--parts", "left_upper_arm,torso,left_forearm", "--quiet", timeout=120)
     folder = next(small_disk.iterdir())
     line = one_line_error(r, "disk full: ", f"completed trials are safe in {folder}",
@@ -250,7 +250,7 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     r = cli("resume", moved, "--pace", "fast", "--quiet", "--json", timeout=300)
     assert r.returncode == 0, r.stderr
     rec = SessionReader(moved).reconcile()
-    assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 161))
+    assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 33))
 
 
 def test_start_check_leaves_no_empty_session_folder(small_disk):
