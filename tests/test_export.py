@@ -130,6 +130,8 @@ def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
     a = json.loads((tmp_path / "par" / "pooled" / "summary.json").read_text())
     b = json.loads((tmp_path / "ser" / "pooled" / "summary.json").read_text())
     a.pop("sessions"), b.pop("sessions")
+    # the two exports ran at different moments; everything else in the provenance must agree
+    assert a["provenance"].pop("exported on") and b["provenance"].pop("exported on")
     assert a == b
     rows = journal(session) + journal(session_b)
     assert a["counts"]["trials"] == len(rows)
