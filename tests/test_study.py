@@ -200,3 +200,23 @@ def test_study_review_screenshot_shows_the_segment_table(study, tmp_path):
     port = int(re.search(r"catalog server on 127\.0\.0\.1:(\d+) stopped", r.stdout).group(1))
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", port), timeout=1).close()
+
+
+def test_collect_study_files_a_collection_session_that_the_summary_leaves_out(tmp_path):
+    from sessions.study.layout import Participant, init_study
+
+    root = init_study(tmp_path / "s", "c", {"trials_per_touch": 1, "order": "counterbalanced"},
+                      [Participant("P01", "A", 3)])
+    r = cli("collect", "--study", root, "--participant", "P01", "--touches-per-class", 1, "--parts", "left_upper_arm",
+            "--quiet")
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((root / "sub-P01" / "ses-01" / "session.json").read_text())
+    assert meta["protocol"]["name"] == "collect" and meta["protocol"]["participant_index"] == 3
+    assert meta["study"]["session"] == "ses-01" and meta["study"]["counterbalance_index"] == 3
+    r = cli("run", "--study", root, "--participant", "P01", *SMALL)
+    assert r.returncode == 0, r.stderr
+    r = cli("study", "summary", root, "--out", tmp_path / "out", "--format", "json", "--no-model")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["study"]["collection_sessions_left_out"] == [meta["session_id"]]
+    assert s["counts"]["trials"] == 8 and s["cross_check"]["agrees"]

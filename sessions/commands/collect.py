@@ -38,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from sessions.commands._args import add_sensation_arguments
 
     add_sensation_arguments(p)
-    add_output_arguments(p)
+    add_output_arguments(p, study=True)
 
 
 def build_protocol(args):

@@ -218,7 +218,12 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         from sessions.study.layout import placement_for_run
 
         placement = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
-        protocol = build_protocol(args, base=placement.protocol)
+        if protocol.decides:
+            protocol = build_protocol(args, base=placement.protocol)
+        else:  # a collection keeps its own plan; the study gives the participant's counterbalancing row
+            from dataclasses import replace
+
+            protocol = replace(protocol, participant_index=placement.participant.counterbalance_index)
     elif getattr(args, "group", None) is not None:
         from perception.errors import ConfigError
 

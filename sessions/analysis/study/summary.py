@@ -157,8 +157,13 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
 
     from .catalog import CatalogServer, register_study, trial_rows
 
+    import dataclasses
+
     t0 = time.perf_counter()
     study = load_study(study_dir)
+    # collection sessions (labelled touches for training) make no decisions: not in an accuracy summary
+    collected = [e for e in study.sessions if (e.metadata.get("protocol") or {}).get("name") == "collect"]
+    study = dataclasses.replace(study, sessions=tuple(e for e in study.sessions if e not in collected))
     journal, infos = journal_records(study)
     t1 = time.perf_counter()
     with CatalogServer() as server:
@@ -172,7 +177,8 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
     check = cross_check(catalog, counts, journal, reg.missing)
     return {"study": {"name": study.name, "root": str(study.root), "layout": study.layout,
                       "protocol": study.protocol, "participants": len({i["participant"] for i in infos}),
-                      "sessions": len(infos), "catalog_segments": len(reg.segments),
+                      "sessions": len(infos), "collection_sessions_left_out": [e.session_id for e in collected],
+                      "catalog_segments": len(reg.segments),
                       "catalog_layers": sum(len(f) for f in reg.segments.values())},
             "source": "Rerun catalog (rerun server on 127.0.0.1), DataFusion SQL (sessions/study/catalog.py)",
             "records": records, "sessions": infos, "summary": summary, "cross_check": check,
