@@ -25,15 +25,14 @@ counted but move nothing, and the predictive is the trained model's eq. 3).
 """
 from __future__ import annotations
 
-import json
-import os
 from math import lgamma
 from pathlib import Path
 
 import numpy as np
 
 from .constants import FEATURE_UNITS
-from .errors import BadInputError, ConfigError, ModelFileError
+from .errors import ConfigError, ModelFileError
+from .jsonfile import read_json_file, write_json_atomic
 from .model import TouchModel
 
 PARTICIPANT_MODEL_FORMAT = "touch-emotion/participant-model"
@@ -273,25 +272,12 @@ class AdaptiveTouchModel:
 
     def save(self, path) -> Path:
         """Write the participant model file as JSON (atomically: a temporary file renamed over it)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        os.replace(tmp, path)
-        return path
+        return write_json_atomic(path, self.to_dict())
 
     @classmethod
     def load(cls, path) -> "AdaptiveTouchModel":
         """Read a participant model file; any problem is a ``ModelFileError`` with a one-line reason."""
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ModelFileError(f"participant model file not found: {path}") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ModelFileError(f"cannot read participant model file {path}: {exc}") from None
-        except json.JSONDecodeError as exc:
-            raise ModelFileError(f"{path}: participant model file is corrupt or truncated (JSON error at line {exc.lineno}: {exc.msg})") from None
+        data = read_json_file(path, "participant model file")
         return cls.from_dict(data, source=str(path))
 
     def __repr__(self) -> str:

@@ -9,8 +9,6 @@ SHA-256 of the training data, so a recording can name exactly which model percei
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -18,6 +16,7 @@ import numpy as np
 
 from .constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
+from .jsonfile import read_json_file, write_json_atomic
 
 MODEL_FORMAT = "touch-emotion/touch-model"
 MODEL_VERSION = 1
@@ -183,12 +182,7 @@ class TouchModel:
 
     def save(self, path) -> Path:
         """Write the model as JSON (atomically: a temporary file renamed over ``path``)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        os.replace(tmp, path)
-        return path
+        return write_json_atomic(path, self.to_dict())
 
     @classmethod
     def from_dict(cls, data, source: str = "model") -> "TouchModel":
@@ -242,19 +236,7 @@ class TouchModel:
     @classmethod
     def load(cls, path) -> "TouchModel":
         """Read a model file; any problem is a ``ModelFileError`` with a one-line reason."""
-        path = Path(path)
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise ModelFileError(f"model file not found: {path}") from None
-        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-            raise ModelFileError(f"cannot read model file {path}: {exc}") from None
-        if not text.strip():
-            raise ModelFileError(f"{path}: model file is empty")
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ModelFileError(f"{path}: model file is corrupt or truncated (JSON error at line {exc.lineno}: {exc.msg})") from None
+        data = read_json_file(path, "model file")
         return cls.from_dict(data, source=str(path))
 
     # --- helpers ----------------------------------------------------------------------------------

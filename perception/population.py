@@ -25,9 +25,7 @@ defaults are kept (and the file says so).
 """
 from __future__ import annotations
 
-import json
 import math
-import os
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -35,6 +33,7 @@ import numpy as np
 
 from .constants import TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError, ModelFileError
+from .jsonfile import read_json_file, write_json_atomic
 from .synthetic import POPULATION, PopulationParameters, SyntheticSkin, TouchBehaviour
 
 FORMAT = "touch-emotion/simulated-participants"
@@ -151,29 +150,16 @@ def population_from_dict(data, source: str = "participant model") -> PopulationP
 
 def save_population(pop: PopulationParameters, path, **extra) -> None:
     """Write the participant model file (atomically: a temporary file renamed over it)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
     try:
-        tmp.write_text(json.dumps(population_to_dict(pop, **extra), indent=2) + "\n")
-        os.replace(tmp, path)
+        write_json_atomic(path, population_to_dict(pop, **extra))
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise ConfigError(f"cannot write participant model {path}: {exc.strerror or exc}") from None
 
 
 def load_population(path) -> PopulationParameters:
     """Read a participant model file; any problem is a one-line ``ModelFileError``."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ModelFileError(f"participant model file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"cannot read participant model file {path}: {exc}") from None
-    try:
-        data = json.loads(text)
-    except ValueError as exc:
-        raise ModelFileError(f"{path}: participant model file is corrupt or truncated ({exc})") from None
+    data = read_json_file(path, "participant model file")
     return population_from_dict(data, str(path))
 
 

@@ -190,16 +190,12 @@ class SensationParams:
     @classmethod
     def load(cls, path) -> "SensationParams":
         """Settings from a JSON file (``to_dict`` format); one-line ``ConfigError`` otherwise."""
-        import json
         from pathlib import Path
 
+        from .jsonfile import read_json_file
+
         p = Path(path)
-        try:
-            data = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"sensation settings file not found: {p}") from None
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise ConfigError(f"cannot read sensation settings {p}: {exc}") from None
+        data = read_json_file(p, "sensation settings file", ConfigError)
         if isinstance(data, dict) and "sensation" in data and "format" in data and data.get("format") != SENSATION_FORMAT:
             data = data["sensation"]  # a model file: its settings
         return cls.from_dict(data, source=str(p))
