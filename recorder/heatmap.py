@@ -2,11 +2,14 @@
 
 The raw frames on ``/skin/<part>/raw`` are compact but opaque to Foxglove and ``rerun mcap
 convert``; ``/skin/heatmap`` shows the skin through a well-known schema (``foxglove.RawImage``,
-``rgba8``) that both display: every taxel of every part drawn as a 2x2-pixel block at its place on
-the body map (``style.BODY_MAP_OFFSETS``), in the viewer's heat-map colours (``style.VALUE_RGBA``).
+``mono8``) that both display: every taxel of every part drawn as a 2x2-pixel block at its place on
+the body map (``style.BODY_MAP_OFFSETS``). Grey levels, not the viewer's colours: a quarter of the
+bytes of rgba8, which the recorder copies, serialises and compresses per image (rgba8 cost ~50 %
+more recorder CPU on a touched session). Pixel values: 0 where there is no taxel, ``IDLE_LEVEL``
+for an idle taxel (the body shows), up to 255 at full scale, on a square-root scale as in the Rerun
+body map (touches are mostly 20..100 of 255); values up to ``style.NOISE_FLOOR`` draw as idle.
 Sent at ``HEATMAP_HZ`` of source time while the image changes (a touch), and at ``IDLE_HZ`` while
-it stays the same (idle skin draws identical images): not every frame, the raw topics keep those.
-An image compresses to ~4.5 KB (zstd; the taxel pattern, not the values, is what costs).
+it stays the same: not every frame, the raw topics keep those.
 """
 from __future__ import annotations
 
@@ -24,13 +27,23 @@ IDLE_HZ = 1.0
 #: Pixels per layout unit (taxel pitch is ~6.4 units: ~3 px between taxels, a taxel is 2x2 px).
 PIXELS_PER_UNIT = 0.5
 _BLOCK = 2
-#: Heat-map colours as RGB bytes per 8-bit value (the Rerun body map's, without alpha).
-VALUE_RGB = np.stack([(style.VALUE_RGBA >> s) & 0xFF for s in (24, 16, 8)], -1).astype(np.uint8)
-BACKGROUND = (18, 18, 22)
+ENCODING = "mono8"
+IDLE_LEVEL = 48
+BACKGROUND = 0
+
+
+def _grey_lut() -> np.ndarray:
+    v = np.arange(256, dtype=float)
+    frac = np.where(v <= style.NOISE_FLOOR, 0.0, v / 255.0)
+    return np.round(IDLE_LEVEL + (255 - IDLE_LEVEL) * np.sqrt(frac)).astype(np.uint8)
+
+
+#: Grey level per 8-bit taxel value.
+VALUE_GREY = _grey_lut()
 
 
 class BodyHeatMap:
-    """Renders the latest frame of each part into one ``(height, width, 4)`` rgba8 image.
+    """Renders the latest frame of each part into one ``(height, width)`` mono8 image.
 
     Args:
         parts: the skin parts drawn (their places are fixed, whether or not they stream).
@@ -59,14 +72,14 @@ class BodyHeatMap:
         self._gather = np.concatenate(gather)
         self._pixels = np.concatenate(pixels)
         self._values = np.zeros(int(self._offsets[-1]), np.float32)
-        bg = np.array(BACKGROUND + (255,), np.uint8).view(np.uint32)[0]
-        self._blank = np.full(self.height * self.width, bg, np.uint32)
+        self._blank = np.full(self.height * self.width, BACKGROUND, np.uint8)
         self._last_level: np.ndarray | None = None
-        self._lut = np.concatenate([VALUE_RGB, np.full((256, 1), 255, np.uint8)], 1).copy().view(np.uint32).reshape(-1)
+        self._pending: np.ndarray | None = None  # levels computed by changed(), reused by render()
 
     def changed(self, latest: dict[str, np.ndarray]) -> bool:
         """Whether ``latest`` draws a different image than the last one rendered."""
-        return self._last_level is None or not np.array_equal(self._levels(latest), self._last_level)
+        self._pending = self._levels(latest)
+        return self._last_level is None or not np.array_equal(self._pending, self._last_level)
 
     def _levels(self, latest: dict[str, np.ndarray]) -> np.ndarray:
         vals = self._values
@@ -74,15 +87,14 @@ class BodyHeatMap:
             v = latest.get(part)
             if v is not None:
                 vals[self._offsets[k]:self._offsets[k + 1]] = v
-        level = np.clip(vals[self._gather], 0, 255).astype(np.uint8)  # truncation: as the uint8 port values
-        level[level <= style.NOISE_FLOOR] = 0  # idle noise draws as no touch (as in the Rerun body map)
-        return level
+        return np.clip(vals[self._gather], 0, 255).astype(np.uint8)  # truncation: as the uint8 port values
 
     def render(self, latest: dict[str, np.ndarray]) -> np.ndarray:
-        """The ``(height, width, 4)`` rgba8 image of the latest values per part (parts without a
-        frame yet are drawn idle); rgba rather than rgb so the bytes are the rendered array as is."""
-        level = self._levels(latest)
+        """The ``(height, width)`` mono8 image of the latest values per part (parts without a
+        frame yet are drawn idle)."""
+        level = self._pending if self._pending is not None else self._levels(latest)
+        self._pending = None
         self._last_level = level
         img = self._blank.copy()
-        img[self._pixels] = self._lut[level]
-        return img.view(np.uint8).reshape(self.height, self.width, 4)
+        img[self._pixels] = VALUE_GREY[level]
+        return img.reshape(self.height, self.width)

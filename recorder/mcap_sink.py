@@ -29,6 +29,7 @@ from perception.constants import TOUCH_CLASSES
 from perception.layout import part_size
 
 from . import schemas as S
+from .heatmap import ENCODING as HEATMAP_ENCODING
 from .heatmap import HEATMAP_HZ, IDLE_HZ
 
 LOG_LEVEL = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "error": Log.ERROR}
@@ -87,7 +88,7 @@ class McapSink:
         self._face_channel = self._channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
         self._face_end_channel = self._channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf, face_schema)
         self._heatmap_channel = self._channel(S.TOPIC_HEATMAP, MessageEncoding.Protobuf, self._proto_schema(RawImage),
-                                              {"encoding": "rgba8", "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"})
+                                              {"encoding": HEATMAP_ENCODING, "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"})
         plot_data = S.plot_descriptor_set()
         self._plot_channels = {}
         for topic, name in ((S.TOPIC_PLOT_POSTERIOR, "Posterior"), (S.TOPIC_PLOT_DECISION, "Decision"),
@@ -196,10 +197,10 @@ class McapSink:
         ch = self._face_end_channel if at_trial_end else self._face_channel
         self._add(ch, self._ns(t), self._next_seq(ch) if at_trial_end else sequence, msg.SerializeToString())
 
-    def heatmap(self, rgba: np.ndarray, t: float) -> None:
-        """A ``(height, width, 4)`` rgba8 heat map of the skin (``recorder.heatmap``)."""
-        h, w = rgba.shape[:2]
-        msg = RawImage(frame_id="skin", width=w, height=h, encoding="rgba8", step=4 * w, data=rgba.tobytes())
+    def heatmap(self, image: np.ndarray, t: float) -> None:
+        """A ``(height, width)`` mono8 heat map of the skin (``recorder.heatmap``)."""
+        h, w = image.shape[:2]
+        msg = RawImage(frame_id="skin", width=w, height=h, encoding=HEATMAP_ENCODING, step=w, data=image.tobytes())
         _stamp(msg.timestamp, t + self.log_time_offset_s)
         self._add(self._heatmap_channel, self._ns(t), self._next_seq(self._heatmap_channel), msg.SerializeToString())
 

@@ -54,7 +54,7 @@ TOPIC_GAP = "/diagnostics/stream_gaps"
 TOPIC_BAD_FRAME = "/diagnostics/bad_frames"
 TOPIC_MODEL_UPDATE = "/perception/model_update"
 TOPIC_LOG = "/log"
-#: The skin as a heat-map image (foxglove.RawImage rgba8, recorder.heatmap), HEATMAP_HZ of source time.
+#: The skin as a heat-map image (foxglove.RawImage mono8, recorder.heatmap), HEATMAP_HZ of source time.
 TOPIC_HEATMAP = "/skin/heatmap"
 #: The face shown at each trial end (foxglove.CompressedImage), besides the changes on TOPIC_FACE_IMAGE.
 TOPIC_FACE_AT_TRIAL_END = "/environment/face/trial_end"

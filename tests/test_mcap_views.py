@@ -95,8 +95,8 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
         for _, channel, _, m in reader.iter_decoded_messages(topics=[
                 S.TOPIC_HEATMAP, S.TOPIC_FACE_AT_TRIAL_END, S.TOPIC_PLOT_DECISION, S.TOPIC_PLOT_POSTERIOR]):
             if channel.topic == S.TOPIC_HEATMAP:
-                assert m.encoding == "rgba8" and len(m.data) == m.height * m.step == m.height * m.width * 4
-                images.append(np.frombuffer(m.data, np.uint8).reshape(m.height, m.width, 4))
+                assert m.encoding == "mono8" and len(m.data) == m.height * m.step == m.height * m.width
+                images.append(np.frombuffer(m.data, np.uint8).reshape(m.height, m.width))
                 stamps.append(m.timestamp.seconds + m.timestamp.nanos / 1e9)
             elif channel.topic == S.TOPIC_FACE_AT_TRIAL_END:
                 assert m.format == "png" and m.data[:4] == b"\x89PNG"
@@ -114,7 +114,7 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
     skin_s = meta["last_t"] - meta["t_origin"]
     assert skin_s * IDLE_HZ * 0.9 <= len(images) <= skin_s * HEATMAP_HZ + 2
     assert max(np.diff(stamps)) <= 1.0 / IDLE_HZ + 1.0 / HEATMAP_HZ + 0.05
-    brightness = [int(img[:, :, :3].max()) for img in images]
+    brightness = [int(img.max()) for img in images]
     assert max(brightness) > min(brightness) + 60
 
 
