@@ -45,9 +45,8 @@ def to_ns(t: float) -> int:
     return int(round(t * 1e9))
 
 
-def _stamp(msg_ts, t: float) -> None:
-    ns = to_ns(t)
-    msg_ts.seconds, msg_ts.nanos = divmod(ns, 1_000_000_000)
+def _stamp_ns(msg_ts, ns: int) -> None:
+    msg_ts.seconds, msg_ts.nanos = divmod(int(ns), 1_000_000_000)
 
 
 class McapSink:
@@ -107,15 +106,19 @@ class McapSink:
         #: Added to an event's source time for its MCAP log time, s (see schemas: the session's
         #: wall-clock start for a session clock, 0 for an epoch clock); set by the recorder.
         self.log_time_offset_s = 0.0
+        self._offset_ns = 0
 
     def set_clock(self, offset_s: float, t_origin: float) -> None:
         """Log times from now on are ``t + offset_s``; also written as the metadata record ``clock``."""
         self.log_time_offset_s = float(offset_s)
+        self._offset_ns = to_ns(self.log_time_offset_s)
         self._w.add_metadata("clock", {"log_time": "source time t + offset_s (wall clock of the session start)",
                                        "offset_s": repr(float(offset_s)), "t_origin": repr(float(t_origin))})
 
     def _ns(self, t: float) -> int:
-        return to_ns(t + self.log_time_offset_s)
+        # in integer ns, so that log_time - offset is exactly to_ns(t) (a float sum at ~1.8e9 s
+        # would round by hundreds of ns and move an event across a reader's window bound)
+        return to_ns(t) + self._offset_ns
 
     def _json_channel(self, cls: type) -> int:
         ch = self._json_channels.get(cls)
@@ -193,7 +196,7 @@ class McapSink:
     def face_image(self, png: bytes, t: float, t_wall: float, sequence: int, at_trial_end: bool = False) -> None:
         """The face PNG (``at_trial_end``: the face shown when a trial ended, on its own topic)."""
         msg = CompressedImage(frame_id="face", format="png", data=bytes(png))
-        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        _stamp_ns(msg.timestamp, self._ns(t))
         ch = self._face_end_channel if at_trial_end else self._face_channel
         self._add(ch, self._ns(t), self._next_seq(ch) if at_trial_end else sequence, msg.SerializeToString())
 
@@ -201,7 +204,7 @@ class McapSink:
         """A ``(height, width)`` mono8 heat map of the skin (``recorder.heatmap``)."""
         h, w = image.shape[:2]
         msg = RawImage(frame_id="skin", width=w, height=h, encoding=HEATMAP_ENCODING, step=w, data=image.tobytes())
-        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        _stamp_ns(msg.timestamp, self._ns(t))
         self._add(self._heatmap_channel, self._ns(t), self._next_seq(self._heatmap_channel), msg.SerializeToString())
 
     def plot(self, topic: str, data: bytes, t: float) -> None:
@@ -211,7 +214,7 @@ class McapSink:
 
     def log(self, text: str, level: str, name: str, t: float, t_wall: float) -> None:
         msg = Log(level=LOG_LEVEL[level], message=text, name=name)
-        _stamp(msg.timestamp, t + self.log_time_offset_s)
+        _stamp_ns(msg.timestamp, self._ns(t))
         self._add(self._log_channel, self._ns(t), self._next_seq(self._log_channel), msg.SerializeToString())
 
     @property

@@ -66,10 +66,35 @@ def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_ti
         assert st.message_start_time / 1e9 >= meta["t_start_wall"] - 1.0
         clock = {m.name: m.metadata for m in reader.iter_metadata()}["clock"]
         assert float(clock["offset_s"]) == offset
-        for _, channel, message in reader.iter_messages(topics=[S.TOPIC_TRIAL_END]):
-            t = json.loads(message.data)["t"]  # the sample clock stays a field
-            assert message.log_time == pytest.approx((t + offset) * 1e9, abs=1e3)
+        from recorder.mcap_sink import to_ns
+
+        n = 0
+        for _, channel, message in reader.iter_messages(topics=[S.TOPIC_TRIAL_END, S.TOPIC_POSTERIOR,
+                                                                S.TOPIC_DECISION, S.TOPIC_CONTACT]):
+            d = json.loads(message.data)
+            t = d["t_end"] if channel.topic == S.TOPIC_CONTACT else d["t"]  # the sample clock stays a field
+            # exactly, in integer ns: the reader maps log times back to the source clock by subtraction
+            assert message.log_time == to_ns(t) + to_ns(offset), (channel.topic, t)
             assert message.publish_time == message.log_time
+            n += 1
+        assert n > 0
+
+
+def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_times(session):
+    """The reader maps the wall-clock log times back to the source clock exactly: a window that
+    ends at a trial's end time holds that trial's end (no rounding across the bound)."""
+    from recorder import SessionReader
+
+    r = SessionReader(session)
+    journal = r.trials()
+    ends = list(r.events(kinds=["TrialEnd"]))
+    assert [e.t for e in ends] == [j["t"] for j in journal]
+    for j in journal[:3]:
+        window = [(type(e).__name__, e.trial) for e in r.events(kinds=["TrialStart", "TrialEnd"],
+                                                                  start=j["t_start"], end=j["t"])]
+        assert window == [("TrialStart", j["trial"]), ("TrialEnd", j["trial"])]
+    assert r.recovery.segments[0].t_last == pytest.approx(json.loads((session / "session.json").read_text())["last_t"],
+                                                          abs=1.0)
 
 
 def test_rerun_mcap_check_reports_no_problem(session):
@@ -157,3 +182,20 @@ def test_the_shipped_foxglove_layout_is_current_and_names_only_recorded_topics(s
     assert foxglove_layout.topics(shipped) <= recorded, foxglove_layout.topics(shipped) - recorded
     panels = {k.split("!")[0] for k in shipped["configById"]}
     assert {"Image", "Plot", "RosOut"} <= panels
+
+
+def test_log_times_are_exact_in_ns_for_an_offset_where_a_float_sum_rounds(tmp_path):
+    """t + offset in float64 at ~1.8e9 s rounds by hundreds of ns (1.14 + 1797352612.4818497 is
+    off by 256 ns); the sink adds integer ns, so the reader's subtraction gives to_ns(t) back."""
+    from perception.events import OperatorNote
+    from recorder.mcap_sink import McapSink, to_ns
+
+    offset, t = 1797352612.4818497, 1.14
+    assert to_ns(t + offset) != to_ns(t) + to_ns(offset)  # the case this guards against
+    sink = McapSink(tmp_path / "s.mcap", ("torso",), {}, {})
+    sink.set_clock(offset, 0.0)
+    sink.event(OperatorNote(t=t, text="x", author="test"), t, t + offset)
+    sink.close()
+    with open(tmp_path / "s.mcap", "rb") as f:
+        _, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_NOTE]))
+    assert message.log_time - to_ns(offset) == to_ns(t)
