@@ -34,7 +34,7 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
         try:
             ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None)
             break
-        except OSError:
+        except (OSError, websockets.exceptions.WebSocketException):  # not listening yet, or mid-start
             if time.monotonic() > deadline:
                 raise
             await asyncio.sleep(0.05)
@@ -47,6 +47,8 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
                 msg = await asyncio.wait_for(ws.recv(), timeout=1.0)
             except asyncio.TimeoutError:
                 continue
+            except websockets.exceptions.ConnectionClosed:  # the session ended (the test then says what is missing)
+                break
             if isinstance(msg, str):
                 m = json.loads(msg)
                 if m.get("op") == "advertise":
@@ -69,7 +71,7 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
 def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_client(tmp_path):
     port = _free_port()
     cmd = [sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet", "--seed", "4", "--realtime",
-           "--trials-per-touch", "1", "--touches", "hard,caress", "--threshold", "0.3", "--parts", "left_forearm",
+           "--trials-per-touch", "2", "--touches", "hard,caress", "--threshold", "0.3", "--parts", "left_forearm",
            "--foxglove", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     try:
@@ -88,15 +90,16 @@ def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_clie
         assert messages, f"no message on {topic}"
     part, seq, t, t_rec, values, flag = S.decode_frames(got["/skin/left_forearm/raw"][0][1])
     assert part == "left_forearm" and values.shape[1] == 384 and len(seq) >= 1
-    decision = json.loads(got[S.TOPIC_DECISION][0][1])
-    assert decision["trial"] == 1 and decision["instructed"] in ("hard", "caress")
-    # what was served is what was recorded: the first decision is the MCAP's first, at the same log time
+    log_time, data = got[S.TOPIC_DECISION][0]
+    decision = json.loads(data)
+    assert decision["trial"] >= 1 and decision["instructed"] in ("hard", "caress")
+    # what was served is what was recorded: the same bytes at the same log time as that trial's MCAP decision
     from mcap.reader import make_reader
 
     session = next(tmp_path.iterdir())
     with open(session / "session.mcap", "rb") as f:
-        _, _, recorded = next(make_reader(f).iter_messages(topics=[S.TOPIC_DECISION]))
-    assert recorded.data == got[S.TOPIC_DECISION][0][1] and recorded.log_time == got[S.TOPIC_DECISION][0][0]
+        recorded = {json.loads(m.data)["trial"]: m for _, _, m in make_reader(f).iter_messages(topics=[S.TOPIC_DECISION])}
+    assert recorded[decision["trial"]].data == data and recorded[decision["trial"]].log_time == log_time
     # and the server is gone with the session
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", port), timeout=1).close()
