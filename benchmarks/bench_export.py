@@ -29,9 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fi
 
 def _make(args: tuple[str, int]) -> str:
     from fixtures.constructed_sessions import write_session
+    from recorder.folder import SESSION_JSON
 
     path, seed = args
-    if not (Path(path) / "session.json").exists():
+    if not (Path(path) / SESSION_JSON).exists():
         write_session(path, trials_per_touch=20, seed=seed, participant=f"P{seed % 10:02d}")
     return path
 

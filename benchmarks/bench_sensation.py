@@ -6,7 +6,7 @@ source delivers them. Measured in the same run, as frames per second and as a mu
 
 - ``sensation``: ``Sensation(UPPER_BODY_PARTS).update(frame)`` for every frame, then ``flush()``;
 - ``pipeline``: the same plus, for each contact, the touch model's log-likelihood and a
-  ``TrialBelief`` update (sensation + perception + decision, SPEC section 9);
+  ``TrialBelief`` update (sensation + perception + decision: the per-frame path of a live session);
 - ``baseline_copy``: a plain ``np.copy`` of each frame's values (the floor of any per-frame work);
 - ``baseline_python_loop``: the same hysteresis segmentation written as a per-taxel Python loop
   (timed on the first ``--loop-seconds`` s of the stream; rates are per frame, so comparable).
@@ -97,7 +97,7 @@ def main() -> None:
         n = 0
         for f in frames:
             for c in s.update(f):
-                belief.observe(model.log_likelihood(model.contact_features(c))[0])
+                belief.observe(model.log_likelihood(c.features(model.features)[None, :])[0])
                 if belief.done:
                     belief.reset()
                 n += 1

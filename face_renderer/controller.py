@@ -30,8 +30,6 @@ from .expressions import (
 )
 from .render import check_size, render_face, render_png
 
-#: RPC input of the face (``emotionInterface --name /icub/face/emotions``).
-FACE_RPC_PORT: str = "/icub/face/emotions/in"
 #: Parts ``set <part> <name>`` takes (``all`` sets every part).
 SET_PARTS: tuple[str, ...] = ("mou", "eli", "leb", "reb", "all")
 

@@ -243,11 +243,6 @@ def _draw_eyes(img: np.ndarray, eli: int, s: float) -> None:
         _fill(img, list(_pts(rims, s)), LID_EDGE)
 
 
-def lit_segments(code: FaceCode) -> list[tuple[str, int]]:
-    """The (part, bit) of every LED segment a code lights (bits without an LED light nothing)."""
-    return [(part, bit) for part, bit, _c, _h in _LEDS if getattr(code, part) >> bit & 1]
-
-
 def _draw(code: FaceCode, size: int) -> np.ndarray:
     s = size / TEXTURE
     img = _background(size).copy()

@@ -204,10 +204,6 @@ class AdaptiveTouchModel:
             return self.psi_.copy()
         return self.psi_ / (self.nu_ - len(self.features) - 1)[:, None, None]
 
-    def contact_features(self, contact) -> np.ndarray:
-        """A ``Contact``'s features in this model's order, shape ``(1, d)``."""
-        return contact.features(self.features)[None, :]
-
     # --- persistence ------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The participant model file's content: the prior (whole) and each class's posterior."""

@@ -1,7 +1,8 @@
 """Single source of truth for the constants every stage shares.
 
-Touch classes, features, thresholds and the paper's reported figures come from ``paper.md``;
-skin port sizes and triangle structure come from ``docs/icub.md`` section 1.
+Touch classes, features, thresholds and the paper's reported figures come from the paper (its
+sections are cited below; the reference is in README.md); skin port sizes and triangle structure
+come from ``docs/icub.md`` section 1.
 """
 from __future__ import annotations
 
@@ -74,7 +75,8 @@ SKIN_PORT_SUFFIX: dict[str, str] = {
     "right_upper_arm": "right_arm",
     "torso": "torso",
 }
-#: The whole upper body, as in SPEC section 9 (2x192 + 2x384 + 2x768 + 768 = 3,456 values).
+
+#: The whole upper body (2x192 + 2x384 + 2x768 + 768 = 3,456 values).
 UPPER_BODY_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
 TRIANGLE_SIZE: int = 12
 #: Offsets of the two thermal pads inside each 12-value triangle.
@@ -86,3 +88,7 @@ SKIN_RATE_HZ: float = 50.0
 
 #: Where the paper collected its training data.
 TRAINING_PART: str = "left_upper_arm"
+
+# --- iCub face (docs/icub.md section 4) ---------------------------------------------------------
+#: The face's RPC input (``emotionInterface --name /icub/face/emotions``; docs/icub.md 4.2).
+FACE_EMOTIONS_PORT: str = "/icub/face/emotions/in"

@@ -43,11 +43,38 @@ def update_posterior(log_prior: np.ndarray, log_likelihood: np.ndarray) -> np.nd
     return joint - (top + np.log(np.exp(joint - top).sum(axis=-1, keepdims=True)))
 
 
-def _check_threshold(threshold: float) -> float:
-    threshold = float(threshold)
-    if not 0.0 <= threshold < 1.0:
+def check_threshold(threshold) -> float:
+    """A belief threshold as a float in [0, 1) (eq. 5 needs max posterior > threshold, so 1 never
+    decides); the one check every command, protocol and experiment uses. Raises ``ConfigError``."""
+    try:
+        value = float(threshold)
+    except (TypeError, ValueError):
+        raise ConfigError(f"belief threshold must be a number in [0, 1), got {threshold!r}") from None
+    if not 0.0 <= value < 1.0:  # also False for NaN
         raise ConfigError(f"belief threshold must be in [0, 1), got {threshold}")
-    return threshold
+    return value
+
+
+def is_correct(instructed: str | None, decided: str | None, forced: bool = False) -> bool | None:
+    """Whether a trial's decision is right: None when no touch was instructed; a forced (undecided)
+    trial is never correct (the paper counts it as a failure)."""
+    if instructed is None:
+        return None
+    return (not forced) and decided is not None and decided == instructed
+
+
+def confusion_counts(true, decided, k: int = N_CLASSES) -> np.ndarray:
+    """Confusion counts, shape ``(K, K + 1)``: rows the true (instructed) class index, columns the
+    decided class index, the last column undecided (any negative ``decided``).
+
+    Args:
+        true: shape ``(N,)`` int class indices in ``0..K-1``.
+        decided: shape ``(N,)`` int class indices, negative for undecided.
+    """
+    out = np.zeros((k, k + 1), dtype=np.int64)
+    dec = np.asarray(decided)
+    np.add.at(out, (np.asarray(true), np.where(dec < 0, k, dec)), 1)
+    return out
 
 
 class TrialBelief:
@@ -62,7 +89,7 @@ class TrialBelief:
 
     def __init__(self, threshold: float, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
                  classes: tuple[str, ...] = TOUCH_CLASSES) -> None:
-        self.threshold = _check_threshold(threshold)
+        self.threshold = check_threshold(threshold)
         if int(max_contacts) < 1:
             raise ConfigError(f"max_contacts must be >= 1, got {max_contacts}")
         self.max_contacts = int(max_contacts)
@@ -169,10 +196,7 @@ class TrialResults:
 
     def confusion(self, i: int, k: int = N_CLASSES) -> np.ndarray:
         """Counts at threshold index ``i``, shape ``(K, K + 1)``: rows true, columns decided, last = forced."""
-        out = np.zeros((k, k + 1), dtype=np.int64)
-        dec = np.where(self.decided[i] < 0, k, self.decided[i])
-        np.add.at(out, (self.true[i], dec), 1)
-        return out
+        return confusion_counts(self.true[i], self.decided[i], k)
 
 
 _TRIAL_BLOCK = 8192
@@ -236,7 +260,7 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
     Returns a ``TrialResults``.
     """
     ll = np.asarray(log_likelihoods, dtype=np.float64)
-    thresholds = np.asarray([_check_threshold(t) for t in np.atleast_1d(thresholds)])
+    thresholds = np.asarray([check_threshold(t) for t in np.atleast_1d(thresholds)])
     if draws is None or true is None:
         true, draws = draw_trials(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
     h, n, cap = draws.shape

@@ -144,10 +144,6 @@ class TouchModel:
         """MAP class names, shape ``(N,)``."""
         return np.asarray(self.classes)[np.argmax(self.log_likelihood(X), axis=1)]
 
-    def contact_features(self, contact) -> np.ndarray:
-        """A ``Contact``'s features in this model's order, shape ``(1, d)``."""
-        return contact.features(self.features)[None, :]
-
     def marginal(self, features) -> "TouchModel":
         """The exact marginal model over a subset of this model's features."""
         self._require_fitted()

@@ -279,16 +279,21 @@ class FramePrefilter:
         return np.clip(out, 0.0, p.full_scale).astype(np.float32)
 
 
-def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams) -> None:
-    if values.ndim != 1 or values.shape[0] != n:
-        raise BadInputError(f"skin frame for {part} has shape {values.shape}, expected ({n},)")
+def _check_values(values: np.ndarray, what: str, params: SensationParams) -> None:
+    """The one value check of skin data (a frame or a block of frames): finite, within 0..full scale."""
     lo, hi = values.min(), values.max()
     if lo >= 0.0 and hi <= params.full_scale:  # also False for NaN
         return
     if not np.all(np.isfinite(values)):
         bad = int(np.count_nonzero(~np.isfinite(values)))
-        raise BadInputError(f"skin frame for {part} has {bad} NaN/inf value(s)")
-    raise BadInputError(f"skin frame for {part} has values outside 0..{params.full_scale:g} (min {lo:g}, max {hi:g})")
+        raise BadInputError(f"{what} has {bad} NaN/inf value(s)")
+    raise BadInputError(f"{what} has values outside 0..{params.full_scale:g} (min {lo:g}, max {hi:g})")
+
+
+def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams) -> None:
+    if values.ndim != 1 or values.shape[0] != n:
+        raise BadInputError(f"skin frame for {part} has shape {values.shape}, expected ({n},)")
+    _check_values(values, f"skin frame for {part}", params)
 
 
 _max, _min = np.maximum.reduce, np.minimum.reduce
@@ -574,10 +579,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     params = resolve_rate(params.with_rate(estimate_rate(t) if len(t) > 1 else None), (part,), None)
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise BadInputError(f"times for {part} are not finite and strictly increasing")
-    if not np.all(np.isfinite(values)):
-        raise BadInputError(f"skin values for {part} have {int(np.count_nonzero(~np.isfinite(values)))} NaN/inf value(s)")
-    if values.min() < 0 or values.max() > params.full_scale:
-        raise BadInputError(f"skin values for {part} outside 0..{params.full_scale:g}")
+    _check_values(values, f"the skin block of {part}", params)
     if params.filtered:  # frame by frame, exactly as Sensation.update
         pre = FramePrefilter(part, params)
         values = np.stack([pre.apply(v, ti) for v, ti in zip(values, t)])

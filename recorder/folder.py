@@ -22,6 +22,9 @@ from perception.errors import RecordingError
 SESSION_JSON = "session.json"
 JOURNAL = "trials.jsonl"
 LOCK = ".session.lock"
+#: The first segment's recordings (continuations: ``segment_name(n, ext)``).
+SESSION_RRD = "session.rrd"
+SESSION_MCAP = "session.mcap"
 #: Refuse to start with less free space than this (an hour of whole-upper-body recording is ~1.5 GB).
 DEFAULT_MIN_FREE_BYTES = 512 * 1024 * 1024
 
@@ -30,7 +33,7 @@ _SEGMENT_RE = re.compile(r"^session(?:\.resume-(\d+))?\.(rrd|mcap)$")
 
 def segment_name(index: int, ext: str) -> str:
     """``session.<ext>`` for segment 0, ``session.resume-<n>.<ext>`` after."""
-    return f"session.{ext}" if index == 0 else f"session.resume-{index}.{ext}"
+    return f"session.{ext}" if index == 0 else f"session.resume-{index}.{ext}"  # SESSION_RRD / SESSION_MCAP
 
 
 def list_segments(folder: Path, ext: str) -> list[tuple[int, Path]]:

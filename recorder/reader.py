@@ -385,13 +385,6 @@ class SessionReader:
         margin = S.BLOCK_MAX_SPAN_S if frames else 0.0
         return (None if start is None else to_ns(start - margin)), (None if end is None else to_ns(end))
 
-    def topic_counts(self) -> dict[str, int]:
-        """Messages per topic over all segments (from the summaries, or by scanning a cut segment)."""
-        out: Counter = Counter()
-        for s in self.recovery.segments:
-            out.update(s.topics)
-        return dict(out)
-
     # -- recovery -----------------------------------------------------------------------------------
     @property
     def recovery(self) -> RecoveryReport:

@@ -27,10 +27,9 @@ from typing import Any
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from perception.constants import TOUCH_CLASSES
 from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
-                               TrialStart, unfloat)
+                               TrialStart)
 
 SCHEMA_VERSION = 1
 
@@ -239,13 +238,6 @@ def _int(x: Any) -> int:
         return int(x)
     except (TypeError, ValueError, OverflowError):
         return -1
-
-
-def _float(x: Any) -> float:
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        return math.nan
 
 
 # --- JSON helpers -------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpd
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
 from perception.layout import part_size
 from perception.errors import BadInputError, ConfigError, RecordingError
+from perception.decision import is_correct
 
 from . import folder as F
 from . import texts
@@ -268,11 +269,12 @@ class SessionRecorder:
                                              ("wall_time", "timestamp", time.time()), ("trial", "sequence", 0)))
 
     def _recorder_info(self, parts: tuple[str, ...]) -> dict[str, Any]:
-        import mcap
+        from importlib import metadata
+
         import rerun
 
         return {"schema_version": SCHEMA_VERSION, "rerun_sdk": rerun.__version__,
-                "mcap": getattr(mcap, "__version__", "1.6.0"), "numpy": np.__version__,
+                "mcap": metadata.version("mcap"), "numpy": np.__version__,
                 "python": platform.python_version(), "parts": list(parts), "classes": list(TOUCH_CLASSES),
                 "time_origin_rule": f"t_origin = first event time if > {EPOCH_CLOCK_THRESHOLD:g} s else 0"}
 
@@ -467,7 +469,7 @@ class SessionRecorder:
     def _on_decision(self, d: Decision) -> None:
         t = self._clock(d.t)
         instructed = self._instructed if d.trial == self._trial else None
-        correct = None if instructed is None else (not d.forced and d.touch == instructed)
+        correct = is_correct(instructed, d.touch, d.forced)
         self.mcap.event(d, t, self._wall(t), extra={"instructed": instructed, "correct": correct})
         self.mcap.plot(S.TOPIC_PLOT_DECISION, S.plot_decision(d, instructed, correct), t)
         text, level = texts.decision(d, instructed, correct)

@@ -30,7 +30,7 @@ fi
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
 
 set +e
-.venv/bin/python -m pytest "$@"
+.venv/bin/python -m pytest --durations=15 "$@"
 rc=$?
 set -e
 [ "$rc" = 5 ] && { echo "pytest collected no tests" >&2; exit 1; }

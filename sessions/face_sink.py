@@ -12,11 +12,12 @@ import sys
 import time
 from collections.abc import Callable, Iterable
 
+from perception.constants import FACE_EMOTIONS_PORT
 from sessions.yarp.client import ConnectionLost, PortNotFound, RpcClient, YarpError, query_port
 from sessions.yarp.config import find_name_server
 
 #: RPC input of ``emotionInterface --name /icub/face/emotions`` (``/icubSim/face/emotions/in`` in simulation).
-DEFAULT_FACE_PORT = "/icub/face/emotions/in"
+DEFAULT_FACE_PORT = FACE_EMOTIONS_PORT
 
 
 class FaceSinkError(YarpError):

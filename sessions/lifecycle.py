@@ -21,7 +21,7 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.events import SessionStart
 from recorder.folder import file_sha256
-from sessions.outcome import Outcome, read_journal, summarise, summarise_collection
+from sessions.outcome import Outcome, accuracy_by_threshold, read_journal, summarise_collection
 from sessions.protocol import Protocol, TrialSpec, folder_safe
 from sessions.control import SessionControl
 from sessions.runner import SessionRunner
@@ -259,7 +259,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     icub = all(p in SKIN_PART_SIZES for p in source.parts)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
                    trials=trials, thresholds=thresholds, n_planned=len(labelled) if labelled else protocol.n_trials,
-                   segment=segment, summary=summarise(trials, thresholds) if protocol.decides else summarise_collection(trials),
+                   segment=segment,
+                   summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
                    collect=not protocol.decides, scored=scored,
                    resumable=kind != "recorded", paper=scored and icub and protocol.decides, realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
 

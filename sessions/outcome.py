@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
-from recorder.folder import JOURNAL
+from recorder.folder import JOURNAL, SESSION_RRD
 from sessions.runner import RunStats
 
 
@@ -26,8 +26,10 @@ def read_journal(session_dir: Path) -> list[dict[str, Any]]:
     return trials
 
 
-def summarise(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
-    """Per-threshold accuracy (forced count as not correct), accuracy among decided, forced counts."""
+def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
+    """What ``run`` prints: per planned threshold, accuracy (forced count as not correct), accuracy
+    among decided, forced counts and mean contacts (the conventions of the reports'
+    ``sessions.analysis.reports.stats.summarise``, which gives every statistic of recorded trials)."""
     acc, acc_decided, forced, counts, contacts = {}, {}, {}, {}, {}
     for th in thresholds:
         rows = [r for r in trials if float(r["threshold"]) == float(th)]
@@ -169,7 +171,7 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
                           if p.is_file() and not p.name.startswith("."))
         con.print(f"files: {outcome.session_dir}/  {files}")
-        if (outcome.session_dir / "session.rrd").exists():
+        if (outcome.session_dir / SESSION_RRD).exists():
             # the review command streams the recording (with its blueprint) into the viewer
             con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); "
                       f"audit: touch-emotion audit {outcome.session_dir}")

@@ -38,6 +38,7 @@ from perception.constants import (
     ROBOT_THRESHOLDS,
     TOUCH_CLASSES,
 )
+from perception.decision import check_threshold
 from perception.errors import ConfigError
 
 ORDERS: tuple[str, ...] = ("randomised", "blocked", "counterbalanced")
@@ -153,8 +154,7 @@ class Protocol:
                 raise ConfigError("the quiet period must be >= 0 s")
         else:
             for th in self.thresholds:
-                if not (0.0 <= th < 1.0):
-                    raise ConfigError(f"belief threshold {th} is outside [0, 1)")
+                check_threshold(th)
         if len(set(self.thresholds)) != len(self.thresholds):
             raise ConfigError("a belief threshold is listed twice")
         if self.order not in ORDERS:

@@ -1,26 +1,23 @@
 """Resuming an interrupted or aborted session: what is left to run, and where its clock continues."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from perception.constants import SKIN_RATE_HZ
 from perception.errors import SessionError
 from recorder.folder import SESSION_JSON as METADATA
-from recorder.folder import file_sha256
+from recorder.folder import file_sha256, read_session_json
 from sessions.lifecycle import load_model
 from sessions.outcome import read_journal
 from sessions.protocol import Protocol
 
 
-def _session_status(session_dir: Path, meta: dict[str, Any]) -> str:
-    try:
-        from recorder import SessionReader  # the reader knows "interrupted" (running, writer gone)
+def _session_status(session_dir: Path) -> str:
+    """completed / aborted / running / interrupted (the reader knows "interrupted": running, writer gone)."""
+    from recorder import SessionReader
 
-        return str(SessionReader(session_dir).status)
-    except ImportError:
-        return str(meta.get("status", "unknown"))
+    return str(SessionReader(session_dir).status)
 
 
 def _last_recorded_time(session_dir: Path) -> float:
@@ -97,7 +94,7 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     if not meta_path.is_file():
         raise SessionError(f"{session_dir} is not a session folder (no {METADATA})")
     meta = read_session_json(session_dir)  # a one-line RecordingError when corrupt or not an object
-    status = _session_status(session_dir, meta)
+    status = _session_status(session_dir)
     if status == "completed":
         raise SessionError(f"session {session_dir} is already completed; nothing to resume")
     if status == "running":

@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from perception.constants import TOUCH_CLASSES
+from perception.decision import is_correct
 from perception.events import Contact, Decision, PosteriorUpdate, TrialEnd
 from sessions.protocol import TrialSpec
 
@@ -148,7 +149,7 @@ class Trial:
         assert d is not None
         return TrialEnd(
             trial=self.spec.trial, instructed=self.spec.instructed, decided=d.touch, emotion=emotion,
-            correct=(d.touch == self.spec.instructed) if self.spec.instructed is not None else None,
+            correct=is_correct(self.spec.instructed, d.touch, d.forced),
             forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
             t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
             posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),

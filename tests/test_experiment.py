@@ -84,7 +84,7 @@ def test_experiment_writes_csv_json_and_png(experiment):
 
 def test_experiment_bad_arguments_are_one_line_errors(tmp_path):
     p = cli("experiment", "--thresholds", "0.5,1.5", "--out", str(tmp_path), check=False)
-    assert p.returncode != 0 and "Traceback" not in p.stderr and "thresholds must be in [0, 1)" in p.stderr
+    assert p.returncode != 0 and "Traceback" not in p.stderr and "threshold must be in [0, 1)" in p.stderr
     p = cli("experiment", "--features", "colour", "--out", str(tmp_path), check=False)
     assert p.returncode != 0 and "Traceback" not in p.stderr and "unknown feature set" in p.stderr
 

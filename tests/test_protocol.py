@@ -91,7 +91,7 @@ def test_configurable_touch_set_thresholds_and_pause():
     ({"trials_per_touch": 0}, "positive integer"),
     ({"touches": ("hard", "tickle")}, "unknown touch 'tickle'"),
     ({"touches": ()}, "empty"),
-    ({"thresholds": (1.0,)}, "outside"),
+    ({"thresholds": (1.0,)}, r"must be in \[0, 1\)"),
     ({"thresholds": (0.3, 0.3)}, "twice"),
     ({"order": "sideways"}, "unknown order"),
     ({"seed": -1}, "non-negative"),

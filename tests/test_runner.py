@@ -206,14 +206,19 @@ def test_pause_stops_the_session_until_resumed():
     control.set_paused(True)
     rec = ListRecorder()
 
-    def unpause():
+    frames_while_paused: list[int] = []
+
+    def unpause():  # no assert in the thread (it would not fail the test): it reports, the test checks
         time.sleep(0.3)
-        assert not rec.of(SkinFrame)  # nothing was taken from the source while paused
+        frames_while_paused.append(len(rec.of(SkinFrame)))
         control.set_paused(False)
 
-    threading.Thread(target=unpause).start()
+    worker = threading.Thread(target=unpause)
+    worker.start()
     protocol = Protocol(trials_per_touch=1, thresholds=(0.5,), seed=2)
     result, _ = run_session(protocol, control=control, recorder=rec)
+    worker.join()
+    assert frames_while_paused == [0]  # nothing was taken from the source while paused
     notes = [n.text for n in rec.of(OperatorNote)]
     assert notes[:2] == ["session paused", "session resumed"]
     assert result.status == "completed" and result.wall_s >= 0.3

@@ -108,7 +108,7 @@ def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_displa
 @pytest.mark.parametrize("args, pattern", [
     (["--trials-per-touch", "x"], "--trials-per-touch must be an integer"),
     (["--order", "sideways"], "unknown order"),
-    (["--threshold", "1.5"], "outside [0, 1)"),
+    (["--threshold", "1.5"], "threshold must be in [0, 1)"),
     (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
     (["--participant", "Jane Doe"], "looks like a full name"),
     (["--participant", "jane.doe@example.org"], "e-mail"),

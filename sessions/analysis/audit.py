@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from perception.constants import TOUCH_CLASSES
+from recorder.folder import SESSION_RRD
 
 from .reports.source import SessionData, load_session
 
@@ -325,7 +326,7 @@ AUDIT_ROOT = "/audit"
 
 def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     """(application id, recording id) of the session's .rrd, so the audit merges into it in the viewer."""
-    rrd = session_dir / "session.rrd"
+    rrd = session_dir / SESSION_RRD
     if rrd.is_file():
         try:
             from recorder.reader import open_rrd

@@ -39,8 +39,10 @@ import numpy as np
 
 from perception.constants import (CLASS_COLORS, DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS,
                                  TOUCH_CLASSES, class_hex)
-from perception.decision import TrialResults, draw_trials, run_trials
+from perception.decision import TrialResults, check_threshold, confusion_counts, draw_trials, run_trials
 from perception.errors import ConfigError
+
+from .reports.stats import wilson_interval
 from .experiment import threshold_index, threshold_key, write_contacts_distribution
 from perception.model import TouchModel
 
@@ -275,27 +277,9 @@ def fold_interval(values, level: float = 0.95) -> tuple[float, float]:
     return float(max(0.0, v.mean() - half)), float(min(1.0, v.mean() + half))
 
 
-def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a proportion (NaN for n = 0)."""
-    if n <= 0:
-        return float("nan"), float("nan")
-    from scipy import stats
-
-    ci = stats.binomtest(int(successes), int(n)).proportion_ci(level, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
-def confusion(y_true, y_pred, k: int) -> np.ndarray:
-    """Counts, shape ``(K, K + 1)``: rows true class, columns predicted, last column = undecided (-1)."""
-    out = np.zeros((k, k + 1), dtype=np.int64)
-    pred = np.where(np.asarray(y_pred) < 0, k, y_pred)
-    np.add.at(out, (np.asarray(y_true), pred), 1)
-    return out
-
-
 def balanced_accuracy(y_true, y_pred, k: int) -> float:
     """Mean per-class recall over the classes present (undecided = wrong)."""
-    m = confusion(y_true, y_pred, k)
+    m = confusion_counts(y_true, y_pred, k)
     n = m.sum(axis=1)
     present = n > 0
     return float(np.mean(np.diagonal(m)[present] / n[present])) if present.any() else float("nan")
@@ -358,7 +342,7 @@ class SingleResult:
                          for f in np.unique(self.fold)])
 
     def to_dict(self) -> dict:
-        m = confusion(self.y_true, self.y_pred, len(self.classes))[:, :-1]
+        m = confusion_counts(self.y_true, self.y_pred, len(self.classes))[:, :-1]
         lo, hi = fold_interval(self.fold_accuracies)
         n_ok = int(np.sum(self.y_true == self.y_pred))
         return {
@@ -540,7 +524,7 @@ class EvaluationResult:
                 out.append(f"| sequential {fs} @{threshold_key(t)} | " + " | ".join(f"{100 * v:.0f}" for v in rec) + " |")
         for key, sr in self.single.items():
             if tuple(sr.classes) == self.classes:
-                m = confusion(sr.y_true, sr.y_pred, k)
+                m = confusion_counts(sr.y_true, sr.y_pred, k)
                 rec = np.diagonal(m[:, :k]) / np.maximum(m.sum(axis=1), 1)
                 out.append(f"| {sr.description} ({'+'.join(sr.features)}) | " + " | ".join(f"{100 * v:.0f}" for v in rec) + " |")
         ranges = self.info.get("evaluated_ranges")
@@ -692,7 +676,7 @@ class EvaluationResult:
             for ax in axes.ravel()[len(self.single):]:
                 ax.axis("off")
             for ax, (key, s) in zip(axes.ravel(), self.single.items()):
-                m = confusion(s.y_true, s.y_pred, len(s.classes))[:, :-1]
+                m = confusion_counts(s.y_true, s.y_pred, len(s.classes))[:, :-1]
                 rate = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
                 ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
                 if len(s.classes) <= 12:
@@ -843,8 +827,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     if int(trials) < 1 or int(max_contacts) < 1:
         raise ConfigError(f"trials and max_contacts must be >= 1, got {trials}, {max_contacts}")
     thresholds = np.asarray(sorted({round(float(t), 6) for t in (*thresholds, 0.0, *confusion_thresholds)}))
-    if thresholds.min() < 0 or thresholds.max() >= 1:
-        raise ConfigError("thresholds must be in [0, 1)")
+    for th in thresholds:
+        check_threshold(th)
     folds = np.unique(touch_fold)
     per_fold = max(1, int(trials) // len(folds))
     # each test touch's contacts in recorded order (rows of contact_X are in time order per touch)

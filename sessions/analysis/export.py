@@ -336,14 +336,14 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
 
 def _unique_names(sessions: Sequence[Path]) -> list[str]:
     """Output folder name per session: its session id (from session.json), de-duplicated."""
-    import json
+    from perception.errors import RecordingError
+    from recorder.folder import read_session_json
 
     names, seen = [], {}
     for p in sessions:
         try:
-            meta = json.loads((p / "session.json").read_text())
-            sid = str((meta.get("session_id") if isinstance(meta, dict) else None) or p.name)
-        except (OSError, ValueError):
+            sid = str((read_session_json(p) or {}).get("session_id") or p.name)
+        except (RecordingError, AttributeError):  # unreadable, or not a JSON object
             sid = p.name
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in sid) or "session"
         n = seen.get(safe, 0)

@@ -265,9 +265,10 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         raise ConfigError(f"replay results must go outside the session folder {src}")
     if out_dir.exists() and any(out_dir.iterdir()):
         raise ConfigError(f"{out_dir} already exists and is not empty; replay writes to a new folder")
+    from perception.decision import check_threshold
+
     for th in thresholds or []:
-        if not 0.0 <= float(th) < 1.0:
-            raise ConfigError(f"belief threshold must be in [0, 1), got {th}")
+        check_threshold(th)
     model, model_info = session_model(s, model_path)
     if features:
         model = model.marginal(features)

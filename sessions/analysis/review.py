@@ -11,7 +11,7 @@ without loading a recording"); on later ones it loads lazily and a headless scre
 every view still "Loading...". The same bytes on stdin are in the views.
 
 We run the real viewer binary shipped in ``rerun_cli`` rather than the ``rerun`` Python wrapper,
-because a signal sent to the wrapper does not reach the binary (docs/rerun_mcap.md).
+because a signal sent to the wrapper does not reach the binary (so the viewer could not be stopped).
 Every server binds 127.0.0.1.
 
 Headless screenshots need a Vulkan driver; on Debian/Ubuntu the software one is
@@ -29,17 +29,11 @@ import time
 from pathlib import Path
 from urllib.parse import quote
 
-from perception.errors import TouchEmotionError
-
+from recorder.folder import SESSION_MCAP, SESSION_RRD, list_segments
 from recorder.screenshot import MESA_HINT
 from recorder.viewer import ViewerError, feed, feed_in_background, free_port, rerun_binary
 
 from .reports.source import check_session_dir
-
-
-def _resume_number(p: Path) -> int:
-    m = re.search(r"resume-(\d+)", p.name)
-    return int(m.group(1)) if m else 0
 
 
 def session_recordings(session_dir: str | Path, audit: bool | str | Path = False) -> list[Path]:
@@ -47,13 +41,10 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
     ``<session_dir>/audit.rrd``; a path: that file) the audit recording, which holds the session's
     data itself unless it was written annotations-only (then the segments are sent first)."""
     d = check_session_dir(session_dir)
-    files = []
-    if (d / "session.rrd").is_file():
-        files.append(d / "session.rrd")
-    files += sorted(d.glob("session.resume-*.rrd"), key=_resume_number)
+    files = [p for _, p in list_segments(d, "rrd")]  # the recorder's segment order
     if not files:
-        raise ViewerError(f"no Rerun recording (session.rrd) in {d}; the MCAP copy opens with "
-                          f"`rerun {d / 'session.mcap'}` or in Foxglove")
+        raise ViewerError(f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
+                          f"`rerun {d / SESSION_MCAP}` or in Foxglove")
     if audit:
         a = d / "audit.rrd" if audit is True else Path(audit)
         if not a.is_file():

@@ -7,13 +7,19 @@ from collections.abc import Callable, Sequence
 
 def thresholds(text: str) -> list[float]:
     """``"0.3,0.9"`` -> ``[0.3, 0.9]``; every belief threshold in [0, 1)."""
+    from perception.decision import check_threshold
+    from perception.errors import ConfigError
+
     try:
         values = [float(v) for v in text.replace(" ", "").split(",") if v]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values or any(not 0.0 <= v < 1.0 for v in values):
-        raise argparse.ArgumentTypeError(f"thresholds must be in [0, 1), got {text!r}")
-    return values
+    if not values:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}")
+    try:
+        return [check_threshold(v) for v in values]
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def names(choices: Sequence[str], what: str = "name") -> Callable[[str], list[str]]:

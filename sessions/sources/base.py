@@ -1,6 +1,7 @@
 """The one small interface every skin source implements."""
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -47,3 +48,26 @@ class SourceIdle:
     stream is down; nothing of it is recorded."""
 
     silent_s: float
+
+
+class RecordedPace:
+    """Realtime pacing of a recorded source: ``wait(t)`` sleeps until source time ``t`` is due on
+    the wall clock (the first frame at once, the rest at their recorded spacing / ``speed``).
+
+    Returns the wall time (``time.time()`` scale) the frame was due, its ``t_receive`` in a live run.
+    Sleeps are measured on the monotonic clock, so a wall-clock step cannot stall a replay.
+    """
+
+    def __init__(self, speed: float = 1.0):
+        self.speed = float(speed)
+        self._start: tuple[float, float, float] | None = None  # (source t, monotonic, wall) of frame 1
+
+    def wait(self, t: float) -> float:
+        if self._start is None:
+            self._start = (float(t), time.monotonic(), time.time())
+        t0, mono0, wall0 = self._start
+        offset = (float(t) - t0) / self.speed
+        delay = mono0 + offset - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        return wall0 + offset

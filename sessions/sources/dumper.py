@@ -14,7 +14,6 @@ import math
 import os
 import re
 import itertools
-import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.yarp.ports import part_from_port
+from .base import RecordedPace
 
 log = logging.getLogger(__name__)
 
@@ -353,14 +353,12 @@ class DumperSource:
 
     def __iter__(self) -> Iterator[SkinFrame | StreamGap]:
         merged = heapq.merge(*(_frames_of(r, self.t0) for r in self.recordings), key=lambda x: (x[0], x[1]))
-        start = time.monotonic()
+        pace = RecordedPace(self.speed) if self.realtime else None
         for t, _, event in merged:
             if self._closed:
                 return
-            if self.realtime:
-                delay = t / self.speed - (time.monotonic() - start)
-                if delay > 0:
-                    time.sleep(delay)
+            if pace is not None:
+                pace.wait(t)
             self._clock = t
             yield event
 

@@ -31,6 +31,7 @@ import numpy as np
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
+from .base import RecordedPace
 
 FORMAT_NAME = "touch-emotion-import"
 FORMAT_VERSION = 1
@@ -848,17 +849,15 @@ class ImportSource:
     def __iter__(self) -> Iterator[SkinFrame]:
         rec, part = self.recording, self.parts[0]
         t0 = self.t0
-        start = time.monotonic()
+        pace = RecordedPace(self.speed) if self.realtime else None
         for first, rows in frame_rows(rec.frames):
             for j, values in enumerate(rows):
                 i = first + j
                 if self._closed:
                     return
                 t = float(rec.t[i] - t0)
-                if self.realtime:
-                    delay = t / self.speed - (time.monotonic() - start)
-                    if delay > 0:
-                        time.sleep(delay)
+                if pace is not None:
+                    pace.wait(t)
                 self._clock = t
                 yield SkinFrame(part, int(rec.seq[i]), t, time.time(), values)
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from perception.constants import SKIN_RATE_HZ
 from perception.errors import ConfigError
 from perception.events import SkinFrame
+from .base import RecordedPace
 
 
 class SessionReplaySource:
@@ -76,19 +77,10 @@ class SessionReplaySource:
         self._closed = True
 
     def __iter__(self) -> Iterator[SkinFrame]:
-        wall0 = t_first = None
+        pace = RecordedPace() if self.realtime else None
         for frame in self.reader.frames():
             if self._closed:
                 return
-            if self.realtime:
-                if wall0 is None:
-                    wall0, t_first = time.time(), frame.t
-                due = wall0 + (frame.t - t_first)
-                delay = due - time.time()
-                if delay > 0:
-                    time.sleep(delay)
-                t_receive = due
-            else:
-                t_receive = time.time()
+            t_receive = pace.wait(frame.t) if pace is not None else time.time()
             self._clock = float(frame.t)
             yield SkinFrame(part=frame.part, seq=frame.seq, t=frame.t, t_receive=t_receive, values=frame.values)

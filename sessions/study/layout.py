@@ -29,12 +29,12 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import ConfigError
+from recorder.folder import SESSION_JSON  # the recorder names the session files
 
 STUDY_JSON = "study.json"
 DESCRIPTION_JSON = "dataset_description.json"
 PARTICIPANTS_TSV = "participants.tsv"
 PARTICIPANTS_JSON = "participants.json"
-SESSION_JSON = "session.json"
 FORMAT = "touch-emotion-study"
 VERSION = 1
 BIDS_VERSION = "1.9.0"

@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import BadInputError, ModelFileError, TouchEmotionError
-from recorder.folder import file_sha256
+from recorder.folder import JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
-SESSION_MARKERS = ("session.json", "trials.jsonl", "session.mcap", "session.rrd")
+SESSION_MARKERS = (SESSION_JSON, JOURNAL, SESSION_MCAP, SESSION_RRD)
 #: Metadata keys that may hold the participant pseudonym, in order of preference.
 PARTICIPANT_KEYS = ("participant", "pseudonym", "participant_id", "subject")
 
@@ -64,9 +64,9 @@ def check_session_dir(path: str | Path) -> Path:
     names = {c.name for c in p.iterdir()}
     if not names:
         raise BadInputError(f"empty folder, not a recorded session: {p}")
-    if "session.json" not in names:
+    if SESSION_JSON not in names:
         found = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
-        raise BadInputError(f"not a touch-emotion session folder (no session.json; found {found}): {p}")
+        raise BadInputError(f"not a touch-emotion session folder (no {SESSION_JSON}; found {found}): {p}")
     return p
 
 

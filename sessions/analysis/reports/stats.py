@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.constants import N_CLASSES, PAPER_ROBOT_ACCURACY, PAPER_TRIALS_PER_TOUCH, TOUCH_CLASSES
+from perception.decision import confusion_counts
 
 UNDECIDED = "undecided"
 #: Thresholds are compared after rounding to this many decimals (0.3 vs 0.30000000000000004).
@@ -78,6 +79,7 @@ class TrialArrays:
         decided = np.array([_class_index(r.get("decided")) for r in rows], dtype=np.int64)
         forced = np.array([bool(r.get("forced")) for r in rows], dtype=bool)
         # correct is recomputed from the labels so a journal line and its numbers cannot disagree
+        # (perception.decision.is_correct, over columns; an unknown label is never correct)
         correct = (instructed >= 0) & (decided == instructed) & ~forced
         return cls(
             session_id=np.array([r.get("session_id") for r in rows], dtype=object),
@@ -139,10 +141,7 @@ def accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
 def confusion_matrix(tr: TrialArrays, threshold: float) -> np.ndarray:
     """Counts, shape (K, K + 1): rows instructed class, columns decided class then undecided."""
     sel = tr.subset((tr.threshold == threshold) & (tr.instructed >= 0))
-    col = np.where(sel.forced | (sel.decided < 0), N_CLASSES, sel.decided)
-    counts = np.zeros((N_CLASSES, N_CLASSES + 1), dtype=np.int64)
-    np.add.at(counts, (sel.instructed, col), 1)
-    return counts
+    return confusion_counts(sel.instructed, np.where(sel.forced, -1, sel.decided), N_CLASSES)
 
 
 def confusion_fraction(counts: np.ndarray) -> np.ndarray:
