@@ -33,10 +33,11 @@ import numpy as np
 from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
                                TrialStart)
-from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
+from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
 from perception.layout import part_size
 from perception.errors import BadInputError, ConfigError, RecordingError
 from perception.decision import is_correct
+from perception.sensation import skin_value_problem
 
 from . import folder as F
 from . import texts
@@ -683,17 +684,9 @@ def _check_frame(f: SkinFrame) -> tuple[np.ndarray, str]:
         return values, f"unknown skin part {f.part!r}"
     if values.size != n:
         return values, f"wrong length {values.size} (expected {n} for {f.part})"
-    lo, hi = values.min(), values.max()
-    if not (lo >= 0.0 and hi <= COMP_FULL_SCALE):  # NaN fails both comparisons
-        nonfinite = int(np.count_nonzero(~np.isfinite(values)))
-        finite = values[np.isfinite(values)]
-        out = int(np.count_nonzero((finite < 0) | (finite > COMP_FULL_SCALE)))
-        parts = []
-        if nonfinite:
-            parts.append(f"{nonfinite} non-finite values")
-        if out:
-            parts.append(f"{out} values outside 0..{COMP_FULL_SCALE:g}")
-        return values, ", ".join(parts)
+    problem = skin_value_problem(values)  # the sensation's own check of the values
+    if problem:
+        return values, problem
     if not _finite(f.t):
         return values, "non-finite time"
     return values, ""

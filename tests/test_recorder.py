@@ -333,7 +333,7 @@ def test_bad_frames_are_recorded_as_received_and_flagged(session):
     assert [(b[0], b[5].split(" ")[0]) for b in blocks] == [("torso", "wrong"), ("torso", "1"), ("torso", "1"),
                                                             ("elbow", "unknown")]
     assert blocks[0][4].shape == (1, 10)
-    assert np.isnan(blocks[1][4][0, 5]) and "non-finite" in blocks[1][5]
+    assert np.isnan(blocks[1][4][0, 5]) and "NaN/inf" in blocks[1][5]
     assert blocks[2][4][0, 7] == 300.0 and "outside 0..255" in blocks[2][5]
     assert [e.reason for e in r.events(kinds="BadFrame")] == ["NaN in frame"]
     # recording went on after them: the last trial is complete in both files
