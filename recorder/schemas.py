@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
+from perception.constants import TOUCH_CLASSES
 from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
                                TrialStart)
