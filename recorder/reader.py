@@ -335,11 +335,38 @@ class SessionReader:
 
     def frames(self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None,
                flagged: bool = True) -> Iterator[SkinFrame]:
-        """Raw frames as recorded, in time order per segment (``flagged=False`` skips the frames
-        the recorder flagged as bad: wrong length, non-finite or out of range)."""
+        """Raw frames as recorded, in source-time order over all parts, as a live source delivered
+        them (``flagged=False`` skips the frames the recorder flagged as bad: wrong length,
+        non-finite or out of range).
+
+        The recorder stores each part's frames in blocks of up to ``BLOCK_MAX_SPAN_S``, so blocks of
+        different parts overlap in time; their frames are merged here (ties: the order received),
+        holding back only the frames of about two block spans. Replay and ``run --source
+        recorded:<session>`` therefore segment contacts in the live order (same contact indices).
+        """
+        pending: list[tuple[float, float, int, SkinFrame]] = []
+        # per part, the merge key never goes back, so a part's own order is kept (a frame whose
+        # time went back stays where it was, and is rejected as live)
+        latest: dict[str, tuple[float, float]] = {}
+        order = 0
         for part, seq, t, t_rec, values, flag in self.frame_blocks(parts, start, end):
-            if flagged or not flag:
-                yield from S.frames_of_block(part, seq, t, t_rec, values)
+            if not (flagged or not flag):
+                continue
+            # a later block (logged at its first frame; files cut by a crash are read in write
+            # order) starts at most one block span before this one: older frames are final
+            first = float(t[0])
+            if first == first:  # not NaN
+                while pending and pending[0][0] < first - S.BLOCK_MAX_SPAN_S:
+                    yield heapq.heappop(pending)[3]
+            for frame in S.frames_of_block(part, seq, t, t_rec, values):
+                last_t, last_rec = latest.get(part, (-np.inf, -np.inf))
+                key = (frame.t if frame.t > last_t else last_t,  # ties across parts: the order received
+                       frame.t_receive if frame.t_receive > last_rec else last_rec)
+                latest[part] = key
+                order += 1
+                heapq.heappush(pending, (*key, order, frame))
+        while pending:
+            yield heapq.heappop(pending)[3]
 
     def frame_blocks(self, parts: Iterable[str] | None = None, start: float | None = None,
                      end: float | None = None) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:

@@ -155,3 +155,31 @@ def test_replay_of_an_adapted_session_decides_with_the_adapted_model(tmp_path):
     for a, b in zip(rec, rep):
         assert (b["decided"], b["forced"], b["contacts_used"]) == (a["decided"], a["forced"], a["contacts_used"])
         np.testing.assert_allclose(b["posteriors"], a["posteriors"], rtol=1e-12, atol=1e-300)
+
+
+def test_recorded_frames_come_back_in_live_order_across_parts(session):
+    """The recorder keeps each part's frames in blocks of up to a second; reading them back merges
+    the parts by source time (as the live source delivered them), so replay segments contacts in
+    the live order, and keeps each part's own order."""
+    from recorder import SessionReader
+
+    r = SessionReader(session)
+    frames = list(r.frames())
+    blocks = list(r.frame_blocks())
+    assert len({b[0] for b in blocks}) == 2 and len(frames) == sum(len(b[1]) for b in blocks)
+    starts = [float(b[2][0]) for b in blocks]
+    assert starts != sorted(starts) or any(float(b[2][-1]) > float(n[2][0]) for b, n in zip(blocks, blocks[1:])), \
+        "blocks of the two parts overlap in time (otherwise this test could not fail)"
+    t = [f.t for f in frames]
+    assert t == sorted(t)
+    for part in ("left_forearm", "torso"):
+        own = [f.seq for f in frames if f.part == part]
+        assert own == [int(s) for b in blocks if b[0] == part for s in b[1]]
+    # the contacts replay segments are the recorded ones, in the recorded order and numbering
+    from sessions.analysis.reports.source import load_session
+    from sessions.analysis.replay import segment_frames
+
+    emitted, _, _ = segment_frames(load_session(session))
+    recorded = [c for row in journal(session) for c in row["contacts"]]
+    by_index = {e.contact.index: e.contact.to_dict() for e in emitted}
+    assert all(by_index[c["index"]] == c for c in recorded)
