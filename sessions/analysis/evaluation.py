@@ -178,7 +178,7 @@ class InOrderResults:
         return self.contacts.mean(axis=1) if self.contacts.shape[1] else np.full(len(self.thresholds), np.nan)
 
     def confusion(self, i: int, k: int | None = None) -> np.ndarray:
-        return confusion(self.true, self.decided[i], self.k if k is None else k)
+        return confusion_counts(self.true, self.decided[i], self.k if k is None else k)
 
 
 def in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
