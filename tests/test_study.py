@@ -152,7 +152,7 @@ def test_a_flat_folder_of_sessions_is_a_study(study, tmp_path):
      "study.json: participants[1]: participant_id 'P 02' is not sub-<label>"),
     ({"participants": [{"participant_id": "sub-P01", "counterbalance_index": "first"}]},
      "study.json: participants[0]: counterbalance_index must be a non-negative integer"),
-    ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold 1.5 is outside [0, 1)"),
+    ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold must be in [0, 1), got 1.5"),
 ])
 def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
     from sessions.study.layout import Participant, init_study
