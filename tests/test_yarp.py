@@ -9,7 +9,7 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import SkinSource
-from sessions.yarp.client import PortNotFound, VectorReader, YarpError, query_port
+from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
 from fixtures.yarp_server import YarpServer, expected_values, yarp_bin
@@ -106,9 +106,20 @@ def test_name_server_query_and_raw_reader(server):
         query_port("/no/such/port", ns)
     pub = _publisher(server, "--count", "0", "--rate", "200")
     try:
-        addr = query_port(ARM, ns)
+        # the name server may still hold the previous test's publisher of this port for a moment
+        # (its unregistration races the new registration): query again until the address answers
+        deadline = time.monotonic() + 15
+        while True:
+            addr = query_port(ARM, ns)
+            try:
+                reader = VectorReader(addr)
+                break
+            except ConnectionLost:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
         assert addr.host == "127.0.0.1" and addr.carrier == "tcp"
-        with VectorReader(addr) as reader:
+        with reader:
             msgs = [reader.read() for _ in range(5)]
         for m in msgs:
             assert m.values.shape == (768,) and m.seq is not None and m.time == pytest.approx(time.time(), abs=5)
