@@ -202,7 +202,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     the end of the segment (whatever the status).
     ``sensation_params``: the ``SensationParams`` (default: the model's, else the iCub defaults);
     the rate, when not set, is the source's. The settings used are recorded in session.json.
-    ``labelled``: the recording's labelled trials (``sessions.trial.LabelledTrial``): each trial
+    ``labelled``: the recording's labelled trials (``sessions.sources.base.LabelledTrial``): each trial
     then starts and ends with its labelled window instead of the protocol's timing. ``scored``:
     False for an unlabelled recording (no instruction to compare with).
     """

@@ -189,7 +189,7 @@ class SessionRunner:
         adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
             ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
-        labelled: optional ``sessions.trial.LabelledTrial`` list, one per entry of ``trials``: the
+        labelled: optional ``sessions.sources.base.LabelledTrial`` list, one per entry of ``trials``: the
             trials then follow the recording's labelled windows instead of the protocol's timing.
         policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
             collect labelled touches).

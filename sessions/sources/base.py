@@ -71,3 +71,26 @@ class RecordedPace:
         if delay > 0:
             time.sleep(delay)
         return wall0 + offset
+
+
+@dataclass(frozen=True)
+class LabelledTrial:
+    """One labelled trial of a recording replayed as a session (``run --source recorded:``).
+
+    The trial starts at the first frame at or after ``t_start``; a contact counts for it when it
+    starts and ends inside ``t_start .. t_end``; at the first frame after ``t_end`` it ends
+    forced/undecided if the belief has not crossed the threshold: the recording's labels decide the
+    trial boundaries, not the protocol's timing.
+
+    Attributes:
+        trial: trial number (1-based, as recorded where the recording numbers its trials).
+        instructed: the label (a touch class), or None for an unlabelled stretch (unscored).
+        threshold: belief threshold of the trial.
+        t_start, t_end: the labelled window, source time s.
+    """
+
+    trial: int
+    instructed: str | None
+    threshold: float
+    t_start: float
+    t_end: float

@@ -866,7 +866,7 @@ class ImportSource:
         window, from the first start to the last end) or per segment, numbered 1.. in time order, on
         this source's clock (``t - t0``); thresholds (``thresholds`` or ``default_thresholds``) are
         cycled over the trials. Empty for an unlabelled recording."""
-        from sessions.trial import LabelledTrial
+        from sessions.sources.base import LabelledTrial
 
         ths = tuple(thresholds or default_thresholds)
         windows: list[list] = []

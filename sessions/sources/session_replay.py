@@ -62,7 +62,7 @@ class SessionReplaySource:
         """The recorded completed trials as ``LabelledTrial`` windows (instructed, trial start ..
         trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
         (``run --threshold``; cycled over the trials). Trials without an instructed touch are left out."""
-        from sessions.trial import LabelledTrial
+        from sessions.sources.base import LabelledTrial
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
         return [LabelledTrial(int(r["trial"]), str(r["instructed"]),
