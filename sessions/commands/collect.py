@@ -10,8 +10,8 @@ HELP = ("collect labelled training touches: N instructed touches per class, raw 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from sessions.commands.run import (add_output_arguments, add_participant_arguments, add_simulated_arguments,
-                                       one_line_errors)
+    from sessions.commands.run import (add_order_arguments, add_output_arguments, add_participant_arguments,
+                                       add_simulated_arguments, one_line_errors)
     from sessions.protocol import DEFAULT_QUIET_S
 
     one_line_errors(p)
@@ -19,14 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_participant_arguments(g)
     g.add_argument("--touches-per-class", default="20", metavar="N",
                    help="instructed touches of each class (default %(default)s)")
-    g.add_argument("--touches", default=None, metavar="LIST",
-                   help="classes to collect, comma separated (default hard,soft,caress,pinch)")
-    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
-                   help="order of the instructed touches (default randomised)")
-    g.add_argument("--participant-index", default=None, metavar="I",
-                   help="participant index for --order counterbalanced (default 0)")
-    g.add_argument("--seed", default=None, metavar="S",
-                   help="session seed: order and simulated participant (default: random, recorded)")
+    add_order_arguments(g, touches="classes to collect", order="order of the instructed touches")
     g.add_argument("--pause", default=None, metavar="S", help="pause between touches, s (default 0.5)")
     g.add_argument("--quiet-s", default=str(DEFAULT_QUIET_S), metavar="S",
                    help="a touch's window ends this long after its last contact ended, with no contact open "

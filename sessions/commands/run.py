@@ -66,6 +66,19 @@ def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> Non
     add_fault_options(o)
 
 
+def add_order_arguments(g, touches: str, order: str) -> None:
+    """``--touches``, ``--order``, ``--participant-index`` and ``--seed``: what is instructed and in
+    which order, shared by ``run`` and ``collect`` (``touches`` / ``order`` say what they mean there)."""
+    g.add_argument("--touches", default=None, metavar="LIST",
+                   help=f"{touches}, comma separated (default hard,soft,caress,pinch)")
+    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
+                   help=f"{order} (default randomised)")
+    g.add_argument("--participant-index", default=None, metavar="I",
+                   help="participant index for --order counterbalanced (default 0)")
+    g.add_argument("--seed", default=None, metavar="S",
+                   help="session seed: trial order and simulated participant (default: random, recorded)")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
     g = p.add_argument_group("session")
@@ -74,14 +87,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="belief threshold, repeatable (default: the paper's 0.3 and 0.9)")
     g.add_argument("--trials-per-touch", default=None, metavar="N",
                    help="trials per touch type and threshold (default 20, the paper's)")
-    g.add_argument("--touches", default=None, metavar="LIST",
-                   help="instructed touch set, comma separated (default hard,soft,caress,pinch)")
-    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
-                   help="trial order within each threshold block (default randomised)")
-    g.add_argument("--participant-index", default=None, metavar="I",
-                   help="participant index for --order counterbalanced (default 0)")
-    g.add_argument("--seed", default=None, metavar="S",
-                   help="session seed: trial order and simulated participant (default: random, recorded)")
+    add_order_arguments(g, touches="instructed touch set", order="trial order within each threshold block")
     g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
     g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
     g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
