@@ -111,7 +111,7 @@ def main() -> None:
         meta = {"participant": "bench", "protocol": protocol.to_dict(), "model": model_info}
         timed = []
         rec_stats, _ = _pass(protocol, args.seed, lambda: timed.append(
-            _Timed(SessionRecorder(folder, meta, model=Path(model_info["file"])))) or timed[0])
+            _Timed(SessionRecorder(folder, meta, model=Path(model_info["path"])))) or timed[0])
         sizes = {p.name: p.stat().st_size for p in folder.iterdir() if p.is_file()}
     drop_stats, _ = _pass(protocol, args.seed, _Drop)
 

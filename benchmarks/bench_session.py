@@ -74,7 +74,7 @@ def main() -> None:
         controller = EmotionController()
         warm_pipeline(model, controller)
         recorder = SessionRecorder(Path(tmp) / "s", {"participant": "bench", "protocol": protocol.to_dict()},
-                                   model=model, model_file=info["file"], parts=source.parts)
+                                   model=model, model_file=info["path"], parts=source.parts)
         control = SessionControl()
         threading.Timer(args.seconds, control.abort, args=("benchmark time is up",)).start()
         runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model, controller=controller,

@@ -126,7 +126,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=3000)
     args = ap.parse_args()
     from sessions.sources.yarp_source import bindings_available
-    from sessions.yarp.testing import YarpServer
+    from tests.fixtures.yarp_server import YarpServer
 
     out: dict = {"values_per_frame": 768, "skin_rate_hz": SKIN_RATE_HZ}
     ok, why = bindings_available()
