@@ -32,7 +32,7 @@ import numpy as np
 
 from .constants import FEATURE_UNITS
 from .errors import ConfigError, ModelFileError
-from .jsonfile import read_json_file, write_json_atomic
+from .jsonfile import check_file_header, read_json_file, write_json_atomic
 from .model import TouchModel
 
 PARTICIPANT_MODEL_FORMAT = "touch-emotion/participant-model"
@@ -232,11 +232,7 @@ class AdaptiveTouchModel:
         def bad(msg: str) -> ModelFileError:
             return ModelFileError(f"{source}: {msg}")
 
-        if not isinstance(data, dict) or data.get("format") != PARTICIPANT_MODEL_FORMAT:
-            raise bad(f"not a participant model file (expected format {PARTICIPANT_MODEL_FORMAT!r})")
-        if data.get("version") != PARTICIPANT_MODEL_VERSION:
-            raise bad(f"participant model format version {data.get('version')!r} is not supported "
-                      f"(this software reads version {PARTICIPANT_MODEL_VERSION})")
+        check_file_header(data, PARTICIPANT_MODEL_FORMAT, PARTICIPANT_MODEL_VERSION, "participant model file", bad)
 
         def num(v) -> float:
             return float("inf") if v is None else float(v)

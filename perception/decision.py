@@ -209,7 +209,7 @@ def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, by_st
     With a uniform prior the recursive posterior (eq. 1-4) is the normalised cumulative
     log-likelihood. ``pool_s``/``pool_map``: sum_k exp(ll_k - max) and argmax of each pool contact.
     Writes ``decided`` and ``contacts`` in place."""
-    k, cap = ll_t.shape[0], by_step.shape[0]
+    cap = by_step.shape[0]
     # first contact: the posterior depends on the pool contact alone, so decide by table lookup
     # (the same arithmetic as the general step below, on the pool instead of on the trials)
     first = by_step[0]
@@ -264,7 +264,6 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
     if draws is None or true is None:
         true, draws = draw_trials(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
     h, n, cap = draws.shape
-    k = ll.shape[1]
     # (C, H*N): step c's draws contiguous (no copy for draws from draw_trials)
     by_step = np.ascontiguousarray(np.moveaxis(draws, 2, 0)).reshape(cap, h * n)
     thr_all = np.repeat(thresholds, n)

@@ -45,3 +45,20 @@ def read_json_file(path: str | Path, what: str, error: type[TouchEmotionError] =
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise error(f"{path}: {what} is corrupt or truncated (JSON error at line {exc.lineno}: {exc.msg})") from None
+
+
+def check_file_header(data: Any, file_format: str, version: int, what: str, error) -> None:
+    """Raise ``error(message)`` unless ``data`` is a JSON object whose ``format`` is ``file_format``
+    and whose ``version`` is ``version``: the header check every versioned file of the project makes.
+
+    ``what`` names the kind of file in the message ("touch model file", "study.json", ...); ``error``
+    is a callable taking the one-line message (an exception class, or a function adding the file
+    name) and returning the exception to raise.
+    """
+    if not isinstance(data, dict) or data.get("format") != file_format:
+        found = data.get("format") if isinstance(data, dict) else None
+        raise error(f"not a {what} (expected format {file_format!r}"
+                    + (f", found {found!r})" if found is not None else ")"))
+    if data.get("version") != version:
+        raise error(f"{what} version {data.get('version')!r} is not supported "
+                    f"(this software reads version {version})")

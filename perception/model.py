@@ -16,7 +16,7 @@ import numpy as np
 
 from .constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
-from .jsonfile import read_json_file, write_json_atomic
+from .jsonfile import check_file_header, read_json_file, write_json_atomic
 
 MODEL_FORMAT = "touch-emotion/touch-model"
 MODEL_VERSION = 1
@@ -185,10 +185,7 @@ class TouchModel:
         def bad(msg: str) -> ModelFileError:
             return ModelFileError(f"{source}: {msg}")
 
-        if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
-            raise bad(f"not a touch model file (expected format {MODEL_FORMAT!r})")
-        if data.get("version") != MODEL_VERSION:
-            raise bad(f"model format version {data.get('version')!r} is not supported (this software reads version {MODEL_VERSION})")
+        check_file_header(data, MODEL_FORMAT, MODEL_VERSION, "touch model file", bad)
         try:
             features = tuple(data["features"])
             classes = tuple(data["classes"])

@@ -33,7 +33,7 @@ import numpy as np
 
 from .constants import TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError, ModelFileError
-from .jsonfile import read_json_file, write_json_atomic
+from .jsonfile import check_file_header, read_json_file, write_json_atomic
 from .synthetic import POPULATION, PopulationParameters, SyntheticSkin, TouchBehaviour
 
 FORMAT = "touch-emotion/simulated-participants"
@@ -112,10 +112,7 @@ def population_from_dict(data, source: str = "participant model") -> PopulationP
     def bad(why: str) -> ModelFileError:
         return ModelFileError(f"{source}: {why}")
 
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise bad(f"not a simulated-participant model (expected format {FORMAT!r})")
-    if data.get("version") != VERSION:
-        raise bad(f"version {data.get('version')!r} is not supported (this software reads version {VERSION})")
+    check_file_header(data, FORMAT, VERSION, "simulated-participant model", bad)
     p = data.get("population")
     if not isinstance(p, dict):
         raise bad("no 'population' object")

@@ -183,7 +183,7 @@ class McapSink:
                   S.encode_frames(part, seq, t, t_receive, values, flag))
 
 
-    def event(self, event: Any, t: float, t_wall: float, extra: dict[str, Any] | None = None) -> int:
+    def event(self, event: Any, t: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""
         ch = self._json_channel(type(event))
         d = S.event_dict(event)
@@ -193,7 +193,7 @@ class McapSink:
         self._add(ch, self._ns(t), seq, S.dumps(d))
         return seq
 
-    def face_image(self, png: bytes, t: float, t_wall: float, sequence: int, at_trial_end: bool = False) -> None:
+    def face_image(self, png: bytes, t: float, sequence: int, at_trial_end: bool = False) -> None:
         """The face PNG (``at_trial_end``: the face shown when a trial ended, on its own topic)."""
         msg = CompressedImage(frame_id="face", format="png", data=bytes(png))
         _stamp_ns(msg.timestamp, self._ns(t))
@@ -212,7 +212,7 @@ class McapSink:
         ch = self._plot_channels[topic]
         self._add(ch, self._ns(t), self._next_seq(ch), data)
 
-    def log(self, text: str, level: str, name: str, t: float, t_wall: float) -> None:
+    def log(self, text: str, level: str, name: str, t: float) -> None:
         msg = Log(level=LOG_LEVEL[level], message=text, name=name)
         _stamp_ns(msg.timestamp, self._ns(t))
         self._add(self._log_channel, self._ns(t), self._next_seq(self._log_channel), msg.SerializeToString())

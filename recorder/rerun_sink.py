@@ -355,10 +355,9 @@ class RerunSink:
 
     # -- events -----------------------------------------------------------------------------------
     def contact(self, c: Contact, times: Times, instructed: str | None) -> None:
-        entries = [("/perception/contacts", R.any_values(
-            part=c.part, index=int(c.index), pressure=float(c.pressure), duration=float(c.duration),
-            peak=float(c.peak), area=int(c.area), t_start=float(c.t_start), t_end=float(c.t_end),
-            truncated=bool(c.truncated))),
+        # the journal's fields (Contact.to_dict); the centroid is drawn on the skin below instead
+        fields = {k: v for k, v in c.to_dict().items() if k != "centroid"}
+        entries = [("/perception/contacts", R.any_values(**fields)),
             ("/perception/feature_space/contacts", R.point2d(
                 float(c.pressure) * self._feature_scale, -float(c.duration), style.class_color(instructed), -5.0,
                 f"#{c.index}", False))]

@@ -23,6 +23,7 @@ import threading
 import time
 from pathlib import Path
 
+from .folder import list_segments
 from .viewer import ViewerError, feed_in_background, free_port, rerun_binary
 
 MESA_HINT = "apt-get install -y mesa-vulkan-drivers"
@@ -189,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--at", type=float, default=None, help="session time to show, s (default: the end)")
     args = ap.parse_args(argv)
     if args.session.is_dir():
-        files = sorted(args.session.glob("session*.rrd"), key=lambda p: (p.name != "session.rrd", p.name))
+        files = [p for _, p in list_segments(args.session, "rrd")]  # the recorder's segment order
     else:
         files = [args.session]
     try:

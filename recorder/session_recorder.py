@@ -265,7 +265,7 @@ class SessionRecorder:
         self._write_json()
         t = float(self._json.get("last_t") or 0.0)
         text = f"resumed as segment {self.segment}: {summary}"
-        self.mcap.log(text, "info", "recorder", t, time.time())
+        self.mcap.log(text, "info", "recorder", t)
         self.rerun.annotation(text, "info", (("session_time", "duration", t - (self._t_origin or 0.0)),
                                              ("wall_time", "timestamp", time.time()), ("trial", "sequence", 0)))
 
@@ -404,7 +404,7 @@ class SessionRecorder:
             self.mcap.frames(part, np.array([seq]), np.array([_float_or_nan(f.t)]), np.array([t_rec]),
                              values.reshape(1, -1), flag, log_t=t)
             self.rerun.bad_frame(part, seq, self._times(t), values, flag)
-            self.mcap.log(*texts.flagged_frame(part, seq, flag), "recorder", t, self._wall(t))
+            self.mcap.log(*texts.flagged_frame(part, seq, flag), "recorder", t)
             return
         t_receive = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
         self._last_seq = seq if self._last_seq is None else max(self._last_seq, seq)
@@ -458,12 +458,12 @@ class SessionRecorder:
 
     def _on_contact(self, c: Contact) -> None:
         t = self._clock(c.t_end)
-        self.mcap.event(c, t, self._wall(t))
+        self.mcap.event(c, t)
         self.rerun.contact(c, self._times(t, contact=c.index), self._instructed)
 
     def _on_posterior(self, u: PosteriorUpdate) -> None:
         t = self._clock(u.t)
-        self.mcap.event(u, t, self._wall(t))
+        self.mcap.event(u, t)
         self.mcap.plot(S.TOPIC_PLOT_POSTERIOR, S.plot_posterior(u, self._threshold), t)
         self.rerun.posterior(u, self._times(t, contact=u.contact_index))
 
@@ -471,36 +471,36 @@ class SessionRecorder:
         t = self._clock(d.t)
         instructed = self._instructed if d.trial == self._trial else None
         correct = is_correct(instructed, d.touch, d.forced)
-        self.mcap.event(d, t, self._wall(t), extra={"instructed": instructed, "correct": correct})
+        self.mcap.event(d, t, extra={"instructed": instructed, "correct": correct})
         self.mcap.plot(S.TOPIC_PLOT_DECISION, S.plot_decision(d, instructed, correct), t)
         text, level = texts.decision(d, instructed, correct)
-        self.mcap.log(text, level, "decision", t, self._wall(t))
+        self.mcap.log(text, level, "decision", t)
         self.rerun.decision(d, self._times(t), instructed, correct, text, level)
 
     def _on_face(self, f: FaceChange) -> None:
         t = self._clock(f.t)
-        seq = self.mcap.event(f, t, self._wall(t))
-        self.mcap.face_image(f.png, t, self._wall(t), seq)
+        seq = self.mcap.event(f, t)
+        self.mcap.face_image(f.png, t, seq)
         self._face_png = bytes(f.png)
         self.rerun.face(f, self._times(t))
 
     def _on_trial_start(self, e: TrialStart) -> None:
         t = self._clock(e.t)
         self._trial, self._instructed, self._threshold = int(e.trial), e.instructed, float(e.threshold)
-        self.mcap.event(e, t, self._wall(t))
+        self.mcap.event(e, t)
         self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_start(e), t)
         text, level = texts.trial_start(e)
-        self.mcap.log(text, level, "protocol", t, self._wall(t))
+        self.mcap.log(text, level, "protocol", t)
         self.rerun.trial_start(e, self._times(t), text, level)
 
     def _on_trial_end(self, e: TrialEnd) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, self._wall(t))
+        self.mcap.event(e, t)
         self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_end(e), t)
         if self._face_png is not None:  # the face shown as the trial ended: one per trial, lined up with it
-            self.mcap.face_image(self._face_png, t, self._wall(t), 0, at_trial_end=True)
+            self.mcap.face_image(self._face_png, t, 0, at_trial_end=True)
         text, level = texts.trial_end(e)
-        self.mcap.log(text, level, "protocol", t, self._wall(t))
+        self.mcap.log(text, level, "protocol", t)
         self.rerun.trial_end(e, self._times(t), text, level)
         # commit point: both recordings hold the trial before the journal says it is complete
         self._flush_blocks()
@@ -514,9 +514,9 @@ class SessionRecorder:
 
     def _on_model_update(self, e: ModelUpdate) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, self._wall(t))
+        self.mcap.event(e, t)
         text, level = texts.model_update(e)
-        self.mcap.log(text, level, "adaptation", t, self._wall(t))
+        self.mcap.log(text, level, "adaptation", t)
         self.rerun.model_update(e, self._times(t), text, level)
 
     def _on_session_start(self, e: SessionStart) -> None:
@@ -528,38 +528,38 @@ class SessionRecorder:
         self._write_json()
         self.mcap.metadata("session_start", self.metadata)
         self.rerun.properties(self.metadata)
-        self.mcap.event(e, t, e.t_wall)
+        self.mcap.event(e, t)
         text, level = texts.session_start(self.session_id, bool(e.resumed or self.segment))
-        self.mcap.log(text, level, "protocol", t, e.t_wall)
+        self.mcap.log(text, level, "protocol", t)
         self.rerun.annotation(text, level, self._times(t))
 
     def _on_session_end(self, e: SessionEnd) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, e.t_wall)
+        self.mcap.event(e, t)
         text, level = texts.session_end(e)
-        self.mcap.log(text, level, "protocol", t, e.t_wall)
+        self.mcap.log(text, level, "protocol", t)
         self.rerun.annotation(text, level, self._times(t))
         if e.status in STATUSES:
             self._end_status = e.status
 
     def _on_note(self, e: OperatorNote) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, self._wall(t))
-        self.mcap.log(e.text, "info", e.author, t, self._wall(t))  # Foxglove's Log has its own author field
+        self.mcap.event(e, t)
+        self.mcap.log(e.text, "info", e.author, t)  # Foxglove's Log has its own author field
         self.rerun.annotation(*texts.note(e), self._times(t))
 
     def _on_gap(self, e: StreamGap) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, self._wall(t))
+        self.mcap.event(e, t)
         text, level = texts.stream_gap(e)
-        self.mcap.log(text, level, "stream", t, self._wall(t))
+        self.mcap.log(text, level, "stream", t)
         self.rerun.annotation(text, level, self._times(t))
 
     def _on_bad_frame(self, e: BadFrame) -> None:
         t = self._clock(e.t)
-        self.mcap.event(e, t, self._wall(t))
+        self.mcap.event(e, t)
         text, level = texts.rejected_frame(e)
-        self.mcap.log(text, level, "sensation", t, self._wall(t))
+        self.mcap.log(text, level, "sensation", t)
         self.rerun.annotation(text, level, self._times(t))
 
     # -- closing ----------------------------------------------------------------------------------

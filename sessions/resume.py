@@ -9,7 +9,6 @@ from perception.errors import SessionError
 from recorder.folder import SESSION_JSON as METADATA
 from recorder.folder import file_sha256, read_session_json
 from sessions.lifecycle import load_model
-from sessions.outcome import read_journal
 from sessions.protocol import Protocol
 
 
@@ -84,9 +83,6 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     Raises ``SessionError`` for a folder that is not a session, a completed session, or one whose
     model file changed since it started.
     """
-    from perception.errors import ModelFileError
-
-    from recorder.folder import read_session_json
     from recorder.reader import SessionReader
 
     session_dir = Path(session_dir)

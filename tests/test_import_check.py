@@ -6,7 +6,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from sessions.sources import import_format as F
 from sessions.sources.import_format import ImportSource, Segment, load_recording, make_recording, save_npz

@@ -18,7 +18,7 @@ from rerun.chunk import RrdReader
 
 from recorder import schemas as S
 from recorder.heatmap import HEATMAP_HZ, IDLE_HZ
-from fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session
+from fixtures.constructed_sessions import recorded_session
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -194,7 +194,7 @@ def test_log_times_are_exact_in_ns_for_an_offset_where_a_float_sum_rounds(tmp_pa
     assert to_ns(t + offset) != to_ns(t) + to_ns(offset)  # the case this guards against
     sink = McapSink(tmp_path / "s.mcap", ("torso",), {}, {})
     sink.set_clock(offset, 0.0)
-    sink.event(OperatorNote(t=t, text="x", author="test"), t, t + offset)
+    sink.event(OperatorNote(t=t, text="x", author="test"), t)
     sink.close()
     with open(tmp_path / "s.mcap", "rb") as f:
         _, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_NOTE]))

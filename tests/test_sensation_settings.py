@@ -6,7 +6,7 @@ import pytest
 
 from perception.errors import ConfigError
 from perception.events import SkinFrame
-from perception.layout import register_layout, taxel_layout
+from perception.layout import register_layout
 from perception.sensation import Sensation, SensationParams, estimate_rate, segment
 
 GRID = "test_grid_8x8"

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import COMP_FULL_SCALE, FEATURES, SKIN_PART_SIZES
+from perception.constants import COMP_FULL_SCALE, FEATURES
 from perception.errors import BadInputError, ConfigError
 from perception.events import Contact
 from perception.sensation import SensationParams, estimate_rate, segment
@@ -426,7 +426,7 @@ def choose_sensation(streams: list[_Stream]) -> tuple[SensationParams, dict]:
     """
     from perception.sensation import FramePrefilter
 
-    idle_vals, peaks, lengths, seg_frames = [], [], [], []
+    idle_vals, peaks, seg_frames = [], [], []
     drift = 0.0
     spike_frac_raw = spike_frac_filtered = 0.0
     n_idle = 0

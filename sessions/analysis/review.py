@@ -179,6 +179,26 @@ def _accepts(port: int) -> bool:
         return False
 
 
+def serve_until_closed(proc: subprocess.Popen, what: str = "the viewer closes") -> None:
+    """Block until ``proc`` (a viewer or server started here) exits, Ctrl-C or SIGTERM arrives;
+    then stop it. The caller has already printed where to connect."""
+    import signal
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _term)  # SIGTERM stops the server cleanly too
+    print(f"serving on 127.0.0.1 until {what} or Ctrl-C", flush=True)
+    try:
+        while proc.poll() is None:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop(proc)
+        signal.signal(signal.SIGTERM, previous)
+
+
 def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
     """Stop a viewer/server started here (the real binary, so the signal reaches it)."""
     if proc.poll() is not None:

@@ -88,6 +88,12 @@ def run(args) -> int:
 
     if args.sources and args.path:
         raise ConfigError("give --from PATH ... or --path (the epi-touch folder), not both")
+    if args.folds < 2:
+        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
+    if args.trials < 1 or args.max_contacts < 1:
+        raise ConfigError("--trials and --max-contacts must be >= 1")
+    if args.classes == "all" and args.mapping is not None:
+        raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
     if args.dataset == "simulated-population" or args.adapt != "off":
         return _run_adaptation(args)
     if args.sources:
@@ -117,12 +123,6 @@ def _from_recordings(args) -> int:
     from sessions.commands.train import label_mapping, print_check
 
     t0 = time.perf_counter()
-    if args.folds < 2:
-        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
-    if args.trials < 1 or args.max_contacts < 1:
-        raise ConfigError("--trials and --max-contacts must be >= 1")
-    if args.classes == "all" and args.mapping is not None:
-        raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None
     data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
@@ -149,7 +149,7 @@ def _from_recordings(args) -> int:
         cv_text = f"{args.folds}-fold stratified"
     X, owner = data.contact_arrays()
     t_data = time.perf_counter() - t0
-    raw, raw_refs = None, []
+    raw = None
     default_baselines = tuple(b for b in BASELINES if b != "raw-svm")
     if args.dataset == "epi-touch":
         from sessions.analysis.datasets import epi_touch as epi
@@ -214,12 +214,6 @@ def _epi(args) -> int:
     from sessions.analysis.datasets import epi_touch as epi
 
     t0 = time.perf_counter()
-    if args.folds < 2:
-        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
-    if args.trials < 1 or args.max_contacts < 1:
-        raise ConfigError("--trials and --max-contacts must be >= 1")
-    if args.classes == "all" and args.mapping is not None:
-        raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
     data = epi.read_epi_touch(args.path)
     rec = epi.to_recording(data)
     # the Epi sensor's settings, unless --sensation FILE or flags say otherwise (auto: use --from)

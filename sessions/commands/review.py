@@ -26,7 +26,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import time
 
     from sessions.analysis import review
 
@@ -47,22 +46,9 @@ def run(args) -> int:
         print(f"screenshot: {out}")
         return 0
     if args.web:
-        import signal
-
-        def _term(signum, frame):
-            raise KeyboardInterrupt
-
-        signal.signal(signal.SIGTERM, _term)  # stop the server cleanly on SIGTERM too
         proc, url = review.start_web(args.session, args.port, args.web_port, audit=args.audit, at=at)
         print(f"web viewer: {url}", flush=True)
-        print("serving on 127.0.0.1 until Ctrl-C", flush=True)
-        try:
-            while proc.poll() is None:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            review.stop(proc)
+        review.serve_until_closed(proc, "the server stops")
         return 0
     proc = review.spawn_viewer(args.session, audit=args.audit, at=at)
     print(f"viewer started (pid {proc.pid}) on {', '.join(str(p) for p in review.session_recordings(args.session, args.audit))}")

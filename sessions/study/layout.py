@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import ConfigError
+from perception.jsonfile import check_file_header
 from recorder.folder import SESSION_JSON  # the recorder names the session files
 
 STUDY_JSON = "study.json"
@@ -223,12 +224,7 @@ def read_study_json(root: Path) -> tuple[str, dict[str, Any], list[Participant]]
     path = root / STUDY_JSON
     doc = _read_json(path)
     where = STUDY_JSON
-    if not isinstance(doc, dict):
-        raise _err(where, "must be a JSON object")
-    if doc.get("format") != FORMAT:
-        raise _err(where, f"format must be {FORMAT!r}, not {doc.get('format')!r}")
-    if doc.get("version") != VERSION:
-        raise _err(where, f"version {doc.get('version')!r} is not supported (this tool reads version {VERSION})")
+    check_file_header(doc, FORMAT, VERSION, "study file", lambda msg: _err(where, msg))
     name = doc.get("name")
     if not isinstance(name, str) or not name.strip():
         raise _err(where, "name must be a non-empty text")

@@ -13,11 +13,9 @@ on Ctrl-C, or after the screenshot.
 """
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from .catalog import DATASET, CatalogServer, register_study, trial_rows
@@ -140,16 +138,11 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", t
 
 def run_review(args) -> int:
     from recorder.viewer import ViewerError, free_port, rerun_binary
-    from sessions.analysis.review import has_display, stop
+    from sessions.analysis.review import has_display, serve_until_closed
 
     if args.screenshot:
         print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")
         return 0
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _term)  # stop the server cleanly on SIGTERM too
     if not args.web and not has_display():
         raise ViewerError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
                           f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png")
@@ -170,13 +163,6 @@ def run_review(args) -> int:
             proc = subprocess.Popen([rerun_binary(), cat.url, "--bind", "127.0.0.1", "--port", str(free_port())], stdin=subprocess.DEVNULL,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
             print(f"study {cat.study.name}: {n} sessions; viewer (pid {proc.pid}) on the catalog {cat.url}", flush=True)
-        print("serving on 127.0.0.1 until the viewer closes or Ctrl-C", flush=True)
-        try:
-            while proc.poll() is None:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            stop(proc)
+        serve_until_closed(proc)
     print("catalog server stopped", file=sys.stderr)
     return 0
