@@ -11,8 +11,9 @@ PY=${PYTHON:-python3}
 #   libace-7.0.8         runtime of the real YARP 3.5.0 build in ../shared/wheels (live-source tests)
 #   chromium             headless browser that opens the exported HTML report
 #   mesa-vulkan-drivers  software Vulkan for the headless Rerun viewer screenshot
+#   xvfb                 a virtual X display, so the native viewer (`review` without --web) is tested too
 APT_NEEDED=()
-for pkg in libace-7.0.8 chromium mesa-vulkan-drivers; do
+for pkg in libace-7.0.8 chromium mesa-vulkan-drivers xvfb; do
   dpkg -s "$pkg" >/dev/null 2>&1 || APT_NEEDED+=("$pkg")
 done
 if [ "${#APT_NEEDED[@]}" -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then

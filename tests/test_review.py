@@ -147,6 +147,54 @@ def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session, tmp_pat
             proc.wait()
 
 
+@pytest.fixture
+def x_display():
+    """A virtual X display (Xvfb) for the native viewer; its number, e.g. ``":12"``."""
+    import shutil
+
+    if shutil.which("Xvfb") is None:
+        pytest.skip("no Xvfb (apt-get install -y xvfb)")
+    read, write = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
+                            pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as f:
+        number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
+    try:
+        if not number:
+            pytest.fail("Xvfb did not start")
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_native_viewer_opens_at_the_asked_trial(session, x_display):
+    """`review --trial N` with a display: the real viewer window comes up on the recording and its
+    time cursor stands at the trial's end (read back over the viewer's own control port)."""
+    from rerun.experimental import ViewerClient
+
+    from recorder.screenshot import cursor_seconds
+    from sessions.analysis.review import cursor_time
+
+    env = {**os.environ, "DISPLAY": x_display}
+    env.pop("WAYLAND_DISPLAY", None)
+    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session), "--trial", "3"],
+                       capture_output=True, text=True, env=env, timeout=180)
+    assert r.returncode == 0, r.stderr
+    line = next(ln for ln in r.stdout.splitlines() if ln.startswith("viewer started"))
+    pid = int(line.split("pid ")[1].split(",")[0])
+    port = int(line.split("127.0.0.1:")[1].split(")")[0])
+    try:
+        assert "note:" not in r.stderr, r.stderr  # the cursor was placed, not skipped
+        expected = cursor_time(session, None, 3, False)[0]
+        client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+        assert cursor_seconds(client) == pytest.approx(expected, abs=1e-6)
+        assert str(session / "session.rrd") in line
+    finally:
+        os.killpg(pid, signal.SIGTERM)  # the viewer runs in its own session (detached)
+
+
 def test_without_a_display_it_says_what_to_run(session):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session)], capture_output=True, text=True,

@@ -98,15 +98,16 @@ def alternatives(session_dir: Path, files: list[Path]) -> str:
 
 
 def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2.0,
-                 at: float | None = None) -> subprocess.Popen:
-    """Start the native viewer on the session's recordings, detached; returns its process. With
-    ``at``, the time cursor is put there over the viewer's gRPC control port once it has loaded."""
+                 at: float | None = None) -> tuple[subprocess.Popen, int]:
+    """Start the native viewer on the session's recordings, detached; returns its process and its
+    gRPC control port on 127.0.0.1. With ``at``, the time cursor is put there over that port once
+    the recording has loaded."""
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
     if not has_display():
         raise ViewerError("no display (DISPLAY/WAYLAND_DISPLAY unset): " + alternatives(d, files))
     port = free_port()
-    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--port", str(port), "--new"]
+    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--port", str(port)]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
@@ -122,7 +123,7 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
             except Exception:  # the window is up; only the cursor could not be placed
                 print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
                       file=sys.stderr)
-        return proc  # still running: the window is up
+        return proc, port  # still running: the window is up
     err = proc.stderr.read().decode(errors="replace").strip().splitlines()
     last = err[-1] if err else f"exit code {proc.returncode}"
     raise ViewerError(f"the viewer exited at once ({_strip_ansi(last)}): " + alternatives(d, files))

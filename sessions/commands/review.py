@@ -50,6 +50,7 @@ def run(args) -> int:
         print(f"web viewer: {url}", flush=True)
         review.serve_until_closed(proc, "the server stops")
         return 0
-    proc = review.spawn_viewer(args.session, audit=args.audit, at=at)
-    print(f"viewer started (pid {proc.pid}) on {', '.join(str(p) for p in review.session_recordings(args.session, args.audit))}")
+    proc, port = review.spawn_viewer(args.session, audit=args.audit, at=at)
+    files = ", ".join(str(p) for p in review.session_recordings(args.session, args.audit))
+    print(f"viewer started (pid {proc.pid}, control port 127.0.0.1:{port}) on {files}")
     return 0
