@@ -244,7 +244,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                                    face_relay=FaceRelay(face_sink) if face_sink is not None else None,
                                    adaptation=adaptation, labelled=labelled,
                                    stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None
-                                   else stream_timeout_s)
+                                   else stream_timeout_s,
+                                   ends_with_source=(metadata.get("source") or {}).get("kind") == "recorded")
             with KeyboardControl(control):
                 try:
                     stats = runner.run()
@@ -258,11 +259,16 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     kind = (metadata.get("source") or {}).get("kind")
     icub = all(p in SKIN_PART_SIZES for p in source.parts)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
-                   trials=trials, thresholds=thresholds, n_planned=len(labelled) if labelled else protocol.n_trials,
+                   trials=trials, thresholds=thresholds,
+                   # an unlabelled recording has no plan of its own: it gives as many trials as it holds
+                   n_planned=len(labelled) if labelled else (len(trials) if kind == "recorded" and protocol.decides
+                                                             and stats.status == "completed" else protocol.n_trials),
                    segment=segment,
                    summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
                    collect=not protocol.decides, scored=scored,
-                   resumable=kind != "recorded", paper=scored and icub and protocol.decides, realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))))
+                   resumable=kind != "recorded", paper=scored and icub and protocol.decides,
+                   realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))),
+                   rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ))
 
 
 #: Keys of a model entry that hold this machine's paths or bytes, never written to the metadata.

@@ -89,6 +89,8 @@ class Outcome:
     paper: bool = True
     #: a data-collection session (``summary`` is ``summarise_collection``'s: no accuracy)
     collect: bool = False
+    #: the source's frame rate, Hz (the real-time lag is measured per frame period)
+    rate_hz: float = SKIN_RATE_HZ
 
     def as_json(self) -> dict[str, Any]:
         s = self.summary
@@ -165,9 +167,9 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
         lag = st.lag_summary()
         if lag and outcome.realtime:
-            con.print(f"real-time lag (frame due -> taken by the pipeline, per 50 Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
+            con.print(f"real-time lag (frame due -> taken by the pipeline, per {outcome.rate_hz:g} Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
                       f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
-                      f"(frame period {1e3 / SKIN_RATE_HZ:.0f} ms)")
+                      f"(frame period {1e3 / outcome.rate_hz:.3g} ms)")
         files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
                           if p.is_file() and not p.name.startswith("."))
         con.print(f"files: {outcome.session_dir}/  {files}")

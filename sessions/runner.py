@@ -199,8 +199,10 @@ class SessionRunner:
                  belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
                  ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
                  adaptation=None, labelled=None, policy=None,
-                 stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S):
+                 stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S, ends_with_source: bool = False):
         self.source = source
+        #: a replayed recording: its end is the session's natural end (completed), not an interruption
+        self.ends_with_source = ends_with_source
         self.stream_timeout_s = stream_timeout_s if stream_timeout_s and stream_timeout_s > 0 else None
         self._silent_since = time.monotonic()  # last frame, or the operator's choice to keep waiting
         self.trials = list(trials)
@@ -439,7 +441,13 @@ class SessionRunner:
                     text += f"; trial {trial.spec.trial} in progress discarded (resume replays it)"
                 rec.record(OperatorNote(t=t, text=text, author="system"))
             elif status == "source_ended":
-                if trial is not None or unfinished:
+                if (trial is not None or unfinished) and self.ends_with_source:
+                    text = f"the recording ended after {st.trials_completed} trials of this run"
+                    if trial is not None:
+                        text += f"; trial {trial.spec.trial} in progress had no decision"
+                    rec.record(OperatorNote(t=t, text=text, author="system"))
+                    status = "completed"
+                elif trial is not None or unfinished:
                     st.abort_reason = (f"the source ended after {st.trials_completed} of {len(self.trials)} "
                                        "trials of this run")
                     rec.record(OperatorNote(t=t, text=st.abort_reason, author="system"))

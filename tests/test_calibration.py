@@ -87,6 +87,15 @@ def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_pat
             "--threshold", "0.9")
     assert "paper" not in r.stdout and "unscored" in r.stdout
     assert "resume with" not in r.stderr and "Traceback" not in r.stderr
+    # the recording's end is the session's natural end: completed, exit 0, with a note of why
+    assert r.returncode == 0, r.stderr
+    folder = next((tmp_path / "o").iterdir())
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["status"] == "completed"
+    from recorder.reader import SessionReader
+
+    notes = [e.text for e in SessionReader(folder).events() if type(e).__name__ == "OperatorNote"]
+    assert any(n.startswith("the recording ended after") for n in notes), notes
 
 
 def test_grouped_cv_over_three_simulated_participants(tmp_path):
