@@ -10,16 +10,18 @@ Measures, in the same run and on the same contacts (the synthetic test sets):
 - ``live_loop_s`` (only with ``--live-loop``, it takes minutes): the same per-draw loop through the live API,
   ``perception.decision.TrialBelief.observe`` (numpy on K-vectors, input checks), as the session
   runner does for every contact.
-Prints JSON: wall-clock and process CPU times, ratios, targets (< 2 s, >= 50x) and the accuracies
-of both runs at 0.99 (the machine this was written on is shared; CPU time is the steadier figure).
+Prints JSON: wall-clock and process CPU times (best run of each side), ratios, targets (< 2 s,
+>= 50x on both wall and CPU time) and the accuracies of both runs at 0.99 (the machine this was
+written on is shared; CPU time is the steadier figure).
 
-    .venv/bin/python benchmarks/bench_experiment.py [--iterations 5000] [--repeat 3]
+    .venv/bin/python benchmarks/bench_experiment.py [--iterations 5000] [--repeat 6] [--loop-repeat 2]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import random
 import time
 
@@ -89,15 +91,17 @@ def live_loop_experiment(train_X, train_y, test_X, test_y, thresholds, iteration
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, default=5000)
-    ap.add_argument("--repeat", type=int, default=6)
+    ap.add_argument("--repeat", type=int, default=6, help="vectorised runs (the best is reported)")
+    ap.add_argument("--loop-repeat", type=int, default=2, help="per-draw loop runs (the best is reported)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--live-loop", action="store_true", help="also time the (slow) TrialBelief loop baseline")
     ap.add_argument("--fresh-data", action="store_true",
                     help="generate and segment the ten synthetic sets now (empty cache) to time that too")
     args = ap.parse_args()
 
+    if args.repeat < 1 or args.loop_repeat < 1:
+        ap.error("--repeat and --loop-repeat must be >= 1")
     if args.fresh_data:
-        import os
         import tempfile
 
         os.environ["TOUCH_EMOTION_CACHE_DIR"] = tempfile.mkdtemp(prefix="te-bench-cache-")
@@ -117,13 +121,19 @@ def main() -> None:
             cpu_times.append(time.process_time() - c0)
 
     res = None
-    # half the vectorised runs before the loop, half after, so a busy spell on a shared machine
-    # does not favour one side
-    vectorised_runs((args.repeat + 1) // 2)
-    t0, c0 = time.perf_counter(), time.process_time()
-    loop_acc = loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
-    loop_s, loop_cpu = time.perf_counter() - t0, time.process_time() - c0
-    vectorised_runs(args.repeat // 2)
+    # vectorised runs before, between and after the loop runs, so a busy spell on a shared machine
+    # does not favour one side; both sides report their best run (wall and CPU)
+    loop_times, loop_cpu_times = [], []
+    slots = args.loop_repeat + 1
+    for slot in range(slots):
+        vectorised_runs(args.repeat // slots + (slot < args.repeat % slots))
+        if slot == args.loop_repeat:
+            break
+        t0, c0 = time.perf_counter(), time.process_time()
+        loop_acc = loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
+        loop_times.append(time.perf_counter() - t0)
+        loop_cpu_times.append(time.process_time() - c0)
+    loop_s, loop_cpu = min(loop_times), min(loop_cpu_times)
     live_s = live_acc = None
     if args.live_loop:
         t0 = time.perf_counter()
@@ -142,6 +152,7 @@ def main() -> None:
         "vectorised_s": round(vec_s, 4),
         "vectorised_runs_s": [round(t, 4) for t in times],
         "loop_s": round(loop_s, 3),
+        "loop_runs_s": [round(t, 3) for t in loop_times],
         "speedup": round(loop_s / vec_s, 1),
         "vectorised_cpu_s": round(vec_cpu, 4),
         "loop_cpu_s": round(loop_cpu, 3),
@@ -150,7 +161,10 @@ def main() -> None:
         "speedup_vs_live_loop": None if live_s is None else round(live_s / vec_s, 1),
         "target_s": 2.0,
         "target_speedup": 50,
-        "meets_targets": bool(vec_s < 2.0 and loop_s / vec_s >= 50),
+        # both ratios: on a loaded machine the long loop is preempted more than the short runs,
+        # which inflates the wall-clock ratio; the CPU-time ratio is the steadier one
+        "meets_targets": bool(vec_s < 2.0 and loop_s / vec_s >= 50 and loop_cpu / vec_cpu >= 50),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "accuracy_at_0.99": {"vectorised": {fs: round(res.accuracy(fs, 0.99), 4) for fs in FEATURE_SETS},
                              "loop": {fs: round(loop_acc[fs]["0.99"], 4) for fs in FEATURE_SETS},
                              "live_loop": None if live_acc is None else {fs: round(live_acc[fs]["0.99"], 4) for fs in FEATURE_SETS}},

@@ -199,20 +199,88 @@ class TrialResults:
         return confusion_counts(self.true[i], self.decided[i], k)
 
 
-_TRIAL_BLOCK = 8192
+_TRIAL_BLOCK = 16384
 
 
-def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, by_step: np.ndarray,
+@dataclass(frozen=True, eq=False)
+class TrialDraws:
+    """Random simulated trials whose pool indices are computed only where a trial is still running.
+
+    ``TrialDraws.draw`` consumes the random stream exactly as ``draw_trials`` does (the classes,
+    then one float32 uniform per trial and step, step-major), so both give the same trials for
+    one seed; ``run_trials`` then turns a uniform into a pool index only for the trials alive at
+    that step (most trials end after one or two contacts; the index arithmetic over all
+    ``C x H x N`` slots was the largest cost of the experiment).
+
+    Attributes:
+        true: shape ``(H, N)`` int64, the class drawn for each trial.
+        uniforms: shape ``(C, H * N)`` float32 in [0, 1), one per step and trial.
+        size: shape ``(H * N,)`` int32, pool size of each trial's class.
+        start: shape ``(H * N,)`` int32, first position of each trial's class in ``order``.
+        order: shape ``(M,)`` int32, pool contact indices sorted by class.
+    """
+
+    true: np.ndarray
+    uniforms: np.ndarray
+    size: np.ndarray
+    start: np.ndarray
+    order: np.ndarray
+
+    @classmethod
+    def draw(cls, labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.random.Generator,
+             max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int = N_CLASSES) -> "TrialDraws":
+        """Classes ``(H, N)`` uniform over K, and per step a uniform that picks a contact of that class."""
+        labels = np.asarray(labels)
+        order = np.argsort(labels, kind="stable")
+        counts = np.bincount(labels, minlength=k)
+        if np.any(counts == 0):
+            missing = [TOUCH_CLASSES[i] if k == N_CLASSES else str(i) for i in np.flatnonzero(counts == 0)]
+            raise BadInputError(f"no test contacts for class(es) {', '.join(missing)}")
+        first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        true = rng.integers(0, k, size=(n_thresholds, n_trials))
+        # float32 uniforms are plenty to pick among a few thousand contacts (and twice as fast);
+        # drawn step-major (C, H, N) so that each step's uniforms are contiguous
+        u = rng.random((max_contacts, n_thresholds, n_trials), dtype=np.float32)
+        flat = true.reshape(-1)
+        return cls(true=true, uniforms=u.reshape(max_contacts, -1), size=counts.astype(np.int32)[flat],
+                   start=first.astype(np.int32)[flat], order=order.astype(np.int32))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(H, N, C)``: thresholds, trials per threshold, cap."""
+        return (*self.true.shape, self.uniforms.shape[0])
+
+    def positions(self, c: int | slice, trials: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """Positions in ``order`` (int32) drawn at step ``c`` (0-based; a slice of steps gives
+        ``(steps, trials)``) for ``trials`` (flat indices into ``H * N``, or a slice of them)."""
+        u, n, first = self.uniforms[c, trials], self.size[trials], self.start[trials]
+        # float32 u <= 1 - 2**-24 and the product is float64 (relative error <= 2**-53), so
+        # u * n < n and the offset never reaches n: no clamp needed
+        offset = (u * n).astype(np.int32)
+        offset += first
+        return offset
+
+    def step(self, c: int | slice, trials: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """Pool indices (int32) drawn at step ``c`` for ``trials`` (as ``positions``)."""
+        return self.order.take(self.positions(c, trials))
+
+    def indices(self) -> np.ndarray:
+        """Every pool index, shape ``(H, N, C)`` int32 (a view of a step-major array)."""
+        h, n, cap = self.shape
+        return np.moveaxis(self.step(slice(None)).reshape(cap, h, n), 0, 2)
+
+
+def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, pool_at, cap: int,
                thr: np.ndarray, decided: np.ndarray, contacts: np.ndarray) -> None:
     """Trials of one block, stepping through contacts and carrying only the trials still running
     (compacted), so the work is proportional to the contacts actually used, not to the cap.
     With a uniform prior the recursive posterior (eq. 1-4) is the normalised cumulative
     log-likelihood. ``pool_s``/``pool_map``: sum_k exp(ll_k - max) and argmax of each pool contact.
+    ``pool_at(c, ids)``: pool indices of step ``c`` for the block's trials ``ids`` (None: all).
     Writes ``decided`` and ``contacts`` in place."""
-    cap = by_step.shape[0]
     # first contact: the posterior depends on the pool contact alone, so decide by table lookup
     # (the same arithmetic as the general step below, on the pool instead of on the trials)
-    first = by_step[0]
+    first = pool_at(0, None)
     crossed = thr * pool_s[first] < 1.0
     ids = np.flatnonzero(crossed)
     decided[ids] = pool_map[first[ids]]
@@ -223,7 +291,7 @@ def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, by_st
     for c in range(1, cap):
         if len(ids) == 0:
             break
-        cum += np.take(ll_t, by_step[c].take(ids), axis=1)
+        cum += np.take(ll_t, pool_at(c, ids), axis=1)
         top = cum.max(axis=0)
         # eq. 4 in log space: max posterior = exp(top - logsumexp) = 1 / sum_k exp(cum_k - top),
         # so eq. 5 (max posterior > threshold) is  threshold * sum_k exp(cum_k - top) < 1
@@ -232,18 +300,20 @@ def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, by_st
         s = e.sum(axis=0)
         s *= thr
         crossed = s < 1.0
-        if not crossed.any():
+        # index arrays + take: cheaper than boolean compress along the trial axis
+        ended = np.flatnonzero(crossed)
+        if len(ended) == 0:
             continue
-        done = ids[crossed]
-        decided[done] = np.compress(crossed, cum, axis=1).argmax(axis=0)
+        done = ids.take(ended)
+        decided[done] = cum.take(ended, axis=1).argmax(axis=0)
         contacts[done] = c + 1
-        keep = ~crossed
-        ids, cum, thr = ids[keep], np.compress(keep, cum, axis=1), thr[keep]
+        kept = np.flatnonzero(~crossed)
+        ids, cum, thr = ids.take(kept), cum.take(kept, axis=1), thr.take(kept)
 
 
 def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_trials: int,
                rng: np.random.Generator, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-               draws: np.ndarray | None = None, true: np.ndarray | None = None) -> TrialResults:
+               draws: "np.ndarray | TrialDraws | None" = None, true: np.ndarray | None = None) -> TrialResults:
     """Simulated trials, all at once: a class at random, then contacts of that class drawn (with
     replacement) from a pool until a decision or the cap.
 
@@ -252,51 +322,55 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
         labels: shape ``(M,)`` int, true class of each pool contact (every class present).
         thresholds: shape ``(H,)`` belief thresholds.
         n_trials: trials per threshold, N.
-        rng: random generator (used unless ``draws`` and ``true`` are given).
+        rng: random generator (used unless ``draws`` is given).
         max_contacts: cap per trial, C.
-        draws, true: optional pre-drawn pool indices ``(H, N, C)`` and classes ``(H, N)``, to run
-            several feature sets on exactly the same contacts (see ``draw_trials``).
+        draws, true: optional pre-drawn trials, to run several feature sets on exactly the same
+            contacts: a ``TrialDraws`` (``true`` then comes from it), or pool indices ``(H, N, C)``
+            with their classes ``true`` ``(H, N)`` (see ``draw_trials``).
 
     Returns a ``TrialResults``.
     """
     ll = np.asarray(log_likelihoods, dtype=np.float64)
     thresholds = np.asarray([check_threshold(t) for t in np.atleast_1d(thresholds)])
-    if draws is None or true is None:
-        true, draws = draw_trials(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
-    h, n, cap = draws.shape
-    # (C, H*N): step c's draws contiguous (no copy for draws from draw_trials)
-    by_step = np.ascontiguousarray(np.moveaxis(draws, 2, 0)).reshape(cap, h * n)
+    if draws is None or (true is None and not isinstance(draws, TrialDraws)):
+        draws = TrialDraws.draw(labels, len(thresholds), n_trials, rng, max_contacts, ll.shape[1])
+    if isinstance(draws, TrialDraws):
+        true = draws.true if true is None else true
+        h, n, cap = draws.shape
+
+        # columns of the log-likelihood table in ``order``: a drawn position indexes it directly
+        column = draws.order
+
+        def pool_at_block(lo, hi):
+            return lambda c, ids: draws.positions(c, slice(lo, hi) if ids is None else ids + lo)
+    else:
+        h, n, cap = draws.shape
+        # (C, H*N): step c's draws contiguous (no copy for draws from draw_trials)
+        by_step = np.ascontiguousarray(np.moveaxis(draws, 2, 0)).reshape(cap, h * n)
+
+        column = None
+
+        def pool_at_block(lo, hi):
+            return lambda c, ids: by_step[c, lo:hi] if ids is None else by_step[c, lo:hi].take(ids)
     thr_all = np.repeat(thresholds, n)
     # classes on the first axis: every reduction over K is then an elementwise op on long rows
-    ll_t = np.ascontiguousarray(ll.T)  # (K, M)
+    ll_t = np.ascontiguousarray(ll.T if column is None else ll.T[:, column])  # (K, M)
     pool_s = np.exp(ll_t - ll_t.max(axis=0)).sum(axis=0)
     pool_map = ll_t.argmax(axis=0)
     decided = np.full(h * n, -1, dtype=np.int64)
     contacts = np.full(h * n, cap, dtype=np.int64)
     # blocks of trials small enough for the temporaries to stay in cache
     for lo in range(0, h * n, _TRIAL_BLOCK):
-        _run_block(ll_t, pool_s, pool_map, by_step[:, lo:lo + _TRIAL_BLOCK], thr_all[lo:lo + _TRIAL_BLOCK],
-                   decided[lo:lo + _TRIAL_BLOCK], contacts[lo:lo + _TRIAL_BLOCK])
+        hi = min(lo + _TRIAL_BLOCK, h * n)
+        _run_block(ll_t, pool_s, pool_map, pool_at_block(lo, hi), cap, thr_all[lo:hi],
+                   decided[lo:hi], contacts[lo:hi])
     return TrialResults(thresholds=thresholds, true=np.asarray(true), decided=decided.reshape(h, n),
                         contacts=contacts.reshape(h, n), max_contacts=cap)
 
 
 def draw_trials(labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.random.Generator,
                 max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int = N_CLASSES):
-    """Random trials: classes ``(H, N)`` uniform over K, pool indices ``(H, N, C)`` of that class."""
-    labels = np.asarray(labels)
-    order = np.argsort(labels, kind="stable")
-    counts = np.bincount(labels, minlength=k)
-    if np.any(counts == 0):
-        missing = [TOUCH_CLASSES[i] if k == N_CLASSES else str(i) for i in np.flatnonzero(counts == 0)]
-        raise BadInputError(f"no test contacts for class(es) {', '.join(missing)}")
-    first = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    true = rng.integers(0, k, size=(n_thresholds, n_trials))
-    # float32 uniforms are plenty to pick among a few thousand contacts (and twice as fast);
-    # drawn step-major (C, H, N) so that run_trials reads each step's draws contiguously
-    u = rng.random((max_contacts, n_thresholds, n_trials), dtype=np.float32)
-    n_c = counts.astype(np.int32)[true]
-    offset = (u * n_c).astype(np.int32)
-    np.minimum(offset, n_c - 1, out=offset)  # guard float32 rounding up to n_c
-    offset += first.astype(np.int32)[true]
-    return true, np.moveaxis(order.astype(np.int32)[offset], 0, 2)  # (H, N, C) view
+    """Random trials: classes ``(H, N)`` uniform over K, pool indices ``(H, N, C)`` of that class
+    (``TrialDraws.draw`` with every index computed)."""
+    d = TrialDraws.draw(labels, n_thresholds, n_trials, rng, max_contacts, k)
+    return d.true, d.indices()

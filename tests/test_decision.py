@@ -106,3 +106,24 @@ def test_run_trials_agrees_with_trial_belief_on_the_same_draws():
     assert res.accuracy[-1] > res.accuracy[0]
     assert res.confusion(3).sum() == 200 and res.confusion(3)[:, 4].sum() == res.forced[3]
     assert res.contacts_histogram().sum(axis=1).tolist() == [200] * 4
+
+
+def test_lazy_trial_draws_give_the_same_trials_as_drawn_indices():
+    """TrialDraws (indices computed only for running trials) consumes the random stream as
+    draw_trials does and decides every trial exactly as the fully drawn (H, N, C) indices do."""
+    from perception.decision import TrialDraws, draw_trials
+
+    rng = np.random.default_rng(11)
+    labels = np.repeat(np.arange(4), [7, 30, 3, 19])  # unequal pools: offsets differ per class
+    ll = rng.normal(0, 1, size=(len(labels), 4)) + 0.8 * np.eye(4)[labels]
+    thresholds = [0.0, 0.6, 0.9, 0.999]
+    lazy = TrialDraws.draw(labels, len(thresholds), 300, np.random.default_rng(3), 12)
+    true, draws = draw_trials(labels, len(thresholds), 300, np.random.default_rng(3), 12)
+    np.testing.assert_array_equal(lazy.true, true)
+    np.testing.assert_array_equal(lazy.indices(), draws)
+    assert np.all(labels[draws] == true[:, :, None])  # every drawn contact is of the trial's class
+    a = run_trials(ll, labels, thresholds, 300, None, 12, draws=lazy)
+    b = run_trials(ll, labels, thresholds, 300, None, 12, draws=draws, true=true)
+    for name in ("true", "decided", "contacts"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert 0 < a.forced[-1] < 300 and a.contacts[-1].max() == 12  # the cap is reached: all steps ran

@@ -18,7 +18,7 @@ import numpy as np
 
 from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_SIMULATED_ACCURACY_AT_099,
                         PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
-from perception.decision import TrialResults, draw_trials, run_trials
+from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
 
@@ -218,13 +218,13 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
     timing: dict = {}
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    true, draws = draw_trials(test_y, len(thresholds), int(iterations), rng, max_contacts)
+    draws = TrialDraws.draw(test_y, len(thresholds), int(iterations), rng, max_contacts)
     results, models = {}, {}
     for fs in feature_sets:
         cols = [FEATURES.index(f) for f in FEATURE_SETS[fs]]
         model = TouchModel(FEATURE_SETS[fs], regularisation).fit(train_X[:, cols], train_y)
         ll = model.log_likelihood(test_X[:, cols])
-        results[fs] = run_trials(ll, test_y, thresholds, int(iterations), rng, max_contacts, draws=draws, true=true)
+        results[fs] = run_trials(ll, test_y, thresholds, int(iterations), rng, max_contacts, draws=draws)
         models[fs] = model
     timing["trials_s"] = time.perf_counter() - t0
     return ExperimentResult(thresholds, results, models, int(iterations), int(seed), int(max_contacts),
