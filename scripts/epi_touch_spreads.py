@@ -22,7 +22,7 @@ mapping (press -> hard, pat -> soft, stroke -> caress, pick -> pinch), computed 
   second half of a class block (50 touches each), with the sampling noise of the two half means
   removed: how much one person's touches drift over 100 touches.
 
-    PYTHONPATH=. .venv/bin/python scripts/epi_touch_spreads.py [--path ../shared/data/epi-touch]
+    PYTHONPATH=. .venv/bin/python scripts/epi_touch_spreads.py [--path ../shared/data/epi-touch]  (default: the shared folder, see tests/fixtures/shared_data.py)
 """
 from __future__ import annotations
 
@@ -34,10 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.population import touch_statistics
-from sessions.analysis.datasets.epi_touch import DEFAULT_MAPPING, EPI_CLASSES, read_epi_touch, to_recording, touch_contacts
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from perception.population import touch_statistics  # noqa: E402
+from sessions.analysis.datasets.epi_touch import DEFAULT_MAPPING, EPI_CLASSES, read_epi_touch, to_recording, touch_contacts  # noqa: E402
+from tests.fixtures.shared_data import shared_data  # noqa: E402
 
-DEFAULT_PATH = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "epi-touch"
+DEFAULT_PATH = shared_data("epi-touch")
 
 
 def spreads(path) -> dict:

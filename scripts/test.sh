@@ -8,7 +8,7 @@ PY=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
 
 # System packages the real-component tests use; each test skips with its reason where one is absent.
-#   libace-7.0.8         runtime of the real YARP 3.5.0 build in ../shared/wheels (live-source tests)
+#   libace-7.0.8         runtime of the real YARP 3.5.0 build in <shared>/wheels (live-source tests)
 #   chromium             headless browser that opens the exported HTML report
 #   mesa-vulkan-drivers  software Vulkan for the headless Rerun viewer screenshot
 #   xvfb                 a virtual X display, so the native viewer (`review` without --web) is tested too
@@ -22,8 +22,10 @@ if [ "${#APT_NEEDED[@]}" -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/d
     || echo "warning: could not install ${APT_NEEDED[*]}; the tests that need them will skip" >&2
 fi
 
-# Real YARP 3.5.0 (official build, Python bindings and tools) for the live-source tests.
-WHEEL=$(ls ../shared/wheels/yarp_middleware-*.whl 2>/dev/null | head -n 1 || true)
+# Real YARP 3.5.0 (official build, Python bindings and tools) for the live-source tests, from the
+# shared folder (../shared, beside the main checkout for a worktree, or $TOUCH_EMOTION_SHARED).
+SHARED=$(.venv/bin/python tests/fixtures/shared_data.py)
+WHEEL=$(ls "$SHARED"/wheels/yarp_middleware-*.whl 2>/dev/null | head -n 1 || true)
 if [ -n "$WHEEL" ] && ! .venv/bin/python -c 'import yarp' 2>/dev/null; then
   .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps "$WHEEL" \
     || echo "warning: could not install $WHEEL; the YARP tests will skip" >&2

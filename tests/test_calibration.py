@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 
 from perception.model import TouchModel
+from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
-EPI = Path("/work/shared/data/epi-touch")
-if not (EPI / "training_data_x.csv").exists():
-    EPI = ROOT.parent / "shared" / "data" / "epi-touch"
-needs_epi = pytest.mark.skipif(not (EPI / "training_data_x.csv").exists(), reason="no Epi touch data in ../shared/data")
+EPI = shared_data("epi-touch")
+needs_epi = pytest.mark.skipif(not (EPI / "training_data_x.csv").exists(), reason=f"no Epi touch data at {EPI}")
 
 
 def cli(*args, timeout=300):

@@ -8,8 +8,9 @@ from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import SkinSource
 from sessions.sources.dumper import DumperSource, read_dumper
+from tests.fixtures.shared_data import shared_data
 
-SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "yarpdatadumper-sample"
+SAMPLE = shared_data("yarpdatadumper-sample")
 
 
 def _fmt(v):

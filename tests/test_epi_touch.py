@@ -12,9 +12,10 @@ import pytest
 
 from perception.errors import BadInputError
 from sessions.analysis.datasets import epi_touch as epi
+from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
-REAL = Path("/work/shared/data/epi-touch")
+REAL = shared_data("epi-touch")
 
 
 def write_set(folder: Path, raw: np.ndarray, labels) -> Path:

@@ -13,9 +13,10 @@ from sessions.sources.import_format import (
     FORMAT_NAME, ImportSource, LabelledRecording, Segment, load_recording, make_recording, save_csv,
     save_npz, validate,
 )
+from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
-SAMPLE = ROOT.parent / "shared" / "data" / "yarpdatadumper-sample"
+SAMPLE = shared_data("yarpdatadumper-sample")
 
 
 def _recording(n=768, T=50, part="left_upper_arm", positions=None):

@@ -14,11 +14,10 @@ from perception.constants import TOUCH_CLASSES
 from perception.sensation import Sensation
 from perception.synthetic import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
 from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
+from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
-EPI = ROOT.parent.parent / "shared" / "data" / "epi-touch"
-if not EPI.exists():
-    EPI = ROOT.parent / "shared" / "data" / "epi-touch"
+EPI = shared_data("epi-touch")
 
 
 def cli(*args, timeout=120):

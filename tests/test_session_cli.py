@@ -12,6 +12,7 @@ import pytest
 
 from perception.model import DEFAULT_MODEL_PATH
 from sessions.protocol import Protocol
+from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet"]
@@ -281,7 +282,7 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
     assert json.loads((folder / "session.json").read_text())["status"] == "aborted"
 
 
-DUMPER_SAMPLE = ROOT.parent / "shared" / "data" / "yarpdatadumper-sample"
+DUMPER_SAMPLE = shared_data("yarpdatadumper-sample")
 
 
 @pytest.mark.skipif(not (DUMPER_SAMPLE / "data.log").exists(), reason="no yarpdatadumper sample in ../shared/data")
