@@ -8,7 +8,8 @@ import pytest
 
 from perception.errors import ConfigError
 from sessions.analysis.evaluation import (balanced_accuracy, evaluate, fold_interval, parse_mapping, resolve_classes,
-                                   stratified_folds, wilson_interval)
+                                          stratified_folds)
+from sessions.analysis.reports.stats import wilson_interval
 from sessions.analysis.datasets.epi_touch import EPI_CLASSES, MAPPINGS
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from perception.constants import PAPER_THRESHOLDS, TOUCH_CLASSES
-from sessions.analysis.experiment import run_experiment, threshold_key
+from sessions.analysis.experiment import run_experiment
+from sessions.analysis.reports.sequential import threshold_key
 from perception.model import TouchModel
 
 EXE = Path(sys.executable).with_name("touch-emotion")

@@ -117,8 +117,8 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
     """The protocol of the module docstring; returns ``(result, records)``: the JSON-ready result
     (``headline``, ``gains``, ``per_participant``, ``speed_accuracy``, ``target``, ``settings``; see
     ``summarise_adaptation``) and one record per trial, series (``grouped/<mode>``,
-    ``stratified/off``) and threshold. ``classes``: the evaluated classes (the speed-accuracy rows
-    cover the four touch types only).
+    ``stratified/off``) and threshold. ``classes``: the evaluated classes (the four touch types, or
+    a data set's own labels).
 
     Args:
         trials: every participant's trials, each participant's in recorded order.
@@ -164,7 +164,7 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
                                           "prior_strength": strength, "adapt_confidence": min_confidence,
                                           "max_contacts": max_contacts, "stratified_folds": stratified_k,
                                           "seed": seed, "thresholds": thresholds, "regularisation": regularisation,
-                                          "seconds": time.perf_counter() - t0}), records
+                                          "seconds": time.perf_counter() - t0}, classes=classes), records
 
 
 def _accuracy_by_participant(records: list[dict], series: str, th: float, names) -> np.ndarray:
@@ -176,8 +176,9 @@ def _accuracy_by_participant(records: list[dict], series: str, th: float, names)
 
 
 def summarise_adaptation(records: list[dict], names, thresholds, modes, target_accuracy=None,
-                         settings: dict | None = None) -> dict[str, Any]:
-    """Headline rows, per-participant rows, gains, gap recovery and speed-accuracy rows."""
+                         settings: dict | None = None, classes=TOUCH_CLASSES) -> dict[str, Any]:
+    """Headline rows, per-participant rows, gains, gap recovery and speed-accuracy rows (over the
+    trials of ``classes``, the evaluated labels)."""
     series_all = ["grouped/off", *[f"grouped/{m}" for m in modes], "stratified/off"]
     headline, per_participant, gains = [], [], []
     for th in thresholds:
@@ -207,7 +208,7 @@ def summarise_adaptation(records: list[dict], names, thresholds, modes, target_a
                           "gap_recovered": gain / gap if gap > 1e-9 else None})
     speed = []
     for s in series_all:
-        rows = speed_accuracy_rows(TrialArrays.from_records([r for r in records if r["series"] == s]))
+        rows = speed_accuracy_rows(TrialArrays.from_records([r for r in records if r["series"] == s], classes))
         speed += [{"series": s, **r} for r in rows]
     result: dict[str, Any] = {"settings": settings or {}, "headline": headline, "gains": gains,
                               "per_participant": per_participant, "speed_accuracy": speed}

@@ -4,15 +4,13 @@ Train one ``TouchModel`` per feature set (duration, pressure, both) on the train
 for each belief threshold, run ``iterations`` trials: draw a class uniformly, then contacts of that
 class from the test sets (with replacement) until the posterior crosses the threshold or the cap
 is reached (forced, counted as not correct). The three feature sets see exactly the same drawn
-contacts (common random numbers), so their differences come from the features alone.
+contacts (common random numbers), so their differences come from the features alone. Its files and
+report are ``experiment_report``'s job.
 """
 from __future__ import annotations
 
-import csv
-import json
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -22,32 +20,7 @@ from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
 
-
-def write_contacts_distribution(path: Path, by_feature_set: dict, max_contacts: int) -> Path:
-    """CSV of how many trials took 1..max_contacts contacts, one row per (feature set, threshold).
-
-    ``by_feature_set``: feature set -> threshold key -> histogram (list of ``max_contacts`` counts).
-    """
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["feature_set", "threshold"] + [f"n{i}" for i in range(1, max_contacts + 1)])
-        for fs, by_t in by_feature_set.items():
-            for k, h in by_t.items():
-                w.writerow([fs, k] + list(h))
-    return path
-
-
-def threshold_index(thresholds, threshold: float) -> int:
-    """Position of ``threshold`` in the run's ``thresholds`` (float-tolerant); ConfigError if it was not run."""
-    i = np.flatnonzero(np.isclose(thresholds, threshold))
-    if len(i) == 0:
-        raise ConfigError(f"threshold {threshold} was not run")
-    return int(i[0])
-
-
-def threshold_key(threshold: float) -> str:
-    """JSON/CSV key of a threshold: ``"0.0"``, ``"0.05"``, ..., ``"0.99"``."""
-    return repr(round(float(threshold), 6))
+from .reports.sequential import threshold_index, threshold_key
 
 
 @dataclass(eq=False)
@@ -110,84 +83,6 @@ class ExperimentResult:
                     "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
                 }
         return out
-
-    # --- outputs ----------------------------------------------------------------------------------
-    def write(self, out_dir, plots: bool = True) -> list[Path]:
-        """Write ``experiment.json``, ``accuracy.csv``, ``confusion.csv``, ``contacts_distribution.csv``
-        and PNG plots (``accuracy_vs_threshold.png``, ``confusion_<threshold>.png``) into ``out_dir``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        data = self.to_dict()
-        written = [out / "experiment.json"]
-        written[0].write_text(json.dumps(data, indent=1) + "\n")
-        keys = [threshold_key(t) for t in self.thresholds]
-        with open(out / "accuracy.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["feature_set", "threshold", "accuracy", "accuracy_decided", "mean_contacts", "forced", "trials"])
-            for fs in self.results:
-                for k in keys:
-                    ad = data["accuracy_decided"][fs][k]
-                    w.writerow([fs, k, f"{data['accuracy'][fs][k]:.6f}", "" if ad is None else f"{ad:.6f}",
-                                f"{data['contacts_per_decision'][fs][k]:.4f}", data["forced"][fs][k], self.iterations])
-        written.append(out / "accuracy.csv")
-        with open(out / "confusion.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(["feature_set", "threshold", "instructed"] + list(TOUCH_CLASSES) + ["forced"])
-            for fs, by_t in data["confusion"].items():
-                for k, cm in by_t.items():
-                    for c, row in zip(TOUCH_CLASSES, cm["counts"]):
-                        w.writerow([fs, k, c] + row)
-        written.append(out / "confusion.csv")
-        written.append(write_contacts_distribution(out / "contacts_distribution.csv", data["contacts_distribution"],
-                                                   self.max_contacts))
-        if plots:
-            written += self._plots(out, data)
-        return written
-
-    def _plots(self, out: Path, data: dict) -> list[Path]:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        paths = []
-        colours = {"duration": "tab:red", "pressure": "tab:purple", "both": "tab:green"}
-        fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-        for fs, r in self.results.items():
-            ax.plot(self.thresholds, 100 * r.accuracy, "o-", ms=3, color=colours.get(fs), label=fs)
-            if fs in PAPER_SIMULATED_ACCURACY_AT_099:
-                ax.plot([0.99], [100 * PAPER_SIMULATED_ACCURACY_AT_099[fs]], "x", ms=8, color=colours.get(fs))
-        ax.set_xlabel("belief threshold")
-        ax.set_ylabel("accuracy (%)")
-        ax.set_ylim(0, 100)
-        ax.set_title(f"Simulated touch (synthetic data), {self.iterations} trials/threshold\n(x = paper at 0.99)")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
-        fig.tight_layout()
-        paths.append(out / "accuracy_vs_threshold.png")
-        fig.savefig(paths[-1])
-        plt.close(fig)
-        for t in self.confusion_thresholds:
-            k = threshold_key(t)
-            fig, axes = plt.subplots(1, len(self.results), figsize=(4.2 * len(self.results), 4.3), dpi=100)
-            for ax, (fs, by_t) in zip(np.atleast_1d(axes), data["confusion"].items()):
-                rate = np.array(by_t[k]["rate"])
-                ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
-                for i in range(rate.shape[0]):
-                    for j in range(rate.shape[1]):
-                        ax.text(j, i, f"{100 * rate[i, j]:.1f}", ha="center", va="center", fontsize=8,
-                                color="white" if rate[i, j] > 0.6 else "black")
-                ax.set_xticks(range(rate.shape[1]), by_t[k]["columns"], rotation=45)
-                ax.set_yticks(range(rate.shape[0]), TOUCH_CLASSES)
-                ax.set_xlabel("decided")
-                ax.set_ylabel("instructed")
-                ax.set_title(f"{fs}: {100 * data['accuracy'][fs][k]:.2f} %")
-            fig.suptitle(f"Confusion at threshold {k} (synthetic data, % of trials)")
-            fig.tight_layout()
-            paths.append(out / f"confusion_{k}.png")
-            fig.savefig(paths[-1])
-            plt.close(fig)
-        return paths
 
 
 def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray, test_y: np.ndarray,

@@ -52,7 +52,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
                         help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
     parser.add_argument("--out", default="evaluation-results",
-                        help="folder for evaluation.json/.md, CSV files and PNG plots (default ./evaluation-results)")
+                        help="folder for evaluation.json/.md/.html, CSV files and PNG plots (default ./evaluation-results)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-synthetic", action="store_true",
                         help="skip the comparison with the synthetic iCub sets' feature ranges (saves about 6 s)")
@@ -117,7 +117,7 @@ def _from_recordings(args) -> int:
     from perception.constants import FEATURE_SETS, PAPER_THRESHOLDS
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, grouped_folds, resolve_classes,
-                                              stratified_folds)
+                                              stratified_folds, write_evaluation)
     from sessions.analysis.labelled import load_labelled, report_lines
     from sessions.commands._args import sensation_from_args, sensation_overrides
     from sessions.commands.train import label_mapping, print_check
@@ -172,7 +172,7 @@ def _from_recordings(args) -> int:
                    "evaluated_ranges": feature_ranges(X[used], touch_class[owner][used], classes),
                    "timing": {"data_s": t_data, **result.info["timing"]}}
     result.scatter = {"X": X[used], "y": touch_class[owner][used], "classes": classes, "labels": list(classes)}
-    written = result.write(args.out, plots=not args.no_plots)
+    written = write_evaluation(result, args.out, plots=not args.no_plots)
     out = result.to_dict()
     out["outputs"] = [str(p) for p in written]
     s = result.settings
@@ -192,7 +192,9 @@ def _from_recordings(args) -> int:
 
 
 def _print_result(result, log) -> None:
-    print(result.table(), file=log)
+    from sessions.analysis.evaluation import summary_text
+
+    print(summary_text(result), file=log)
     print("sequential accuracy vs threshold (%), paper protocol:", file=log)
     for fs, r in result.sequential.items():
         print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
@@ -210,7 +212,8 @@ def _epi(args) -> int:
 
     from perception.constants import FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation import BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes, stratified_folds
+    from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes,
+                                              stratified_folds, write_evaluation)
     from sessions.analysis.datasets import epi_touch as epi
 
     t0 = time.perf_counter()
@@ -297,7 +300,7 @@ def _epi(args) -> int:
     natives = {c: [n for n, i in zip(epi.EPI_CLASSES, table) if i >= 0 and classes[i] == c] for c in classes}
     labels = [c if natives[c] == [c] else f"{c} (real: {', '.join(natives[c])})" for c in classes]
     result.scatter = {"X": X[used], "y": touch_class[found.touch][used], "classes": classes, "labels": labels}
-    written = result.write(args.out, plots=not args.no_plots)
+    written = write_evaluation(result, args.out, plots=not args.no_plots)
     out = result.to_dict()
     out["outputs"] = [str(p) for p in written]
 

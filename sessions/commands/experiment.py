@@ -23,7 +23,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
                         help=f"cap on contacts per trial; a trial reaching it undecided is forced (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
     parser.add_argument("--out", default="experiment-results",
-                        help="folder for experiment.json, CSV files and PNG plots (default ./experiment-results)")
+                        help="folder for experiment.json/.md/.html, CSV files and PNG plots (default ./experiment-results)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
 
@@ -34,7 +34,9 @@ def run(args) -> int:
 
     from perception.constants import FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
     from perception.errors import ConfigError
-    from sessions.analysis.experiment import synthetic_experiment, threshold_key
+    from sessions.analysis.experiment import synthetic_experiment
+    from sessions.analysis.experiment_report import write_experiment
+    from sessions.analysis.reports.sequential import threshold_key
 
     if args.iterations < 1:
         raise ConfigError(f"--iterations must be >= 1, got {args.iterations}")
@@ -45,7 +47,7 @@ def run(args) -> int:
     result = synthetic_experiment(
         feature_sets=tuple(args.features or FEATURE_SETS), thresholds=thresholds, iterations=args.iterations,
         seed=args.seed, max_contacts=args.max_contacts, confusion_thresholds=tuple(confusion_at))
-    written = result.write(args.out, plots=not args.no_plots)
+    written = write_experiment(result, args.out, plots=not args.no_plots)
     data = result.to_dict()
     data["outputs"] = [str(p) for p in written]
 

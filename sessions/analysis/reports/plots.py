@@ -14,6 +14,8 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES, class_hex
 #: The class colours of perception.constants.CLASS_COLORS (shared with Rerun and the HTML report).
 CLASS_COLOURS = {cls: class_hex(cls) for cls in TOUCH_CLASSES}
 DPI = 90
+#: Colour of each feature set in the accuracy-vs-threshold plots (experiment and evaluation).
+FEATURE_SET_COLOURS = {"duration": "tab:red", "pressure": "tab:purple", "both": "tab:green"}
 
 
 def _figure(w: float, h: float, left: float = 0.14, bottom: float = 0.15, right: float = 0.97,
@@ -201,3 +203,21 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
     axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title + " (bold: pooled, labels: threshold; thin: participants)", fontsize=9)
     return _png(fig)
+
+
+def rate_heatmap(ax, rate: np.ndarray, columns: Sequence[str], rows: Sequence[str], title: str, digits: int = 0,
+                 fontsize: float = 7, tick_fontsize: float | None = 7, rotation: float = 60, max_annotated: int = 12,
+                 xlabel: str = "decided", ylabel: str = "true") -> None:
+    """A row-normalised confusion (fractions 0..1, shape (R, C)) on ``ax`` as a blue heat map, each
+    cell written as % with ``digits`` decimals (up to ``max_annotated`` rows)."""
+    ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
+    if rate.shape[0] <= max_annotated:
+        for i in range(rate.shape[0]):
+            for j in range(rate.shape[1]):
+                ax.text(j, i, f"{100 * rate[i, j]:.{digits}f}", ha="center", va="center", fontsize=fontsize,
+                        color="white" if rate[i, j] > 0.6 else "black")
+    ax.set_xticks(range(len(columns)), columns, rotation=rotation, fontsize=tick_fontsize)
+    ax.set_yticks(range(len(rows)), rows, fontsize=tick_fontsize)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)

@@ -38,11 +38,11 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return float(ci.low), float(ci.high)
 
 
-def _class_index(name: str | None) -> int:
+def _class_index(name: str | None, classes: Sequence[str] = TOUCH_CLASSES) -> int:
     if name is None:
         return -1
     try:
-        return TOUCH_CLASSES.index(name)
+        return classes.index(name)
     except ValueError:
         return -2  # a label we do not know; kept apart from "none"
 
@@ -54,8 +54,9 @@ class TrialArrays:
     Attributes:
         session_id, participant: shape (N,) object (str; participant may be None).
         trial: (N,) int64 trial number. threshold: (N,) float64, rounded.
-        instructed, decided: (N,) int64 class index into ``TOUCH_CLASSES``; -1 = none
-            (not instructed / undecided), -2 = a label outside ``TOUCH_CLASSES``.
+        instructed, decided: (N,) int64 class index into the classes of ``from_records``
+            (``TOUCH_CLASSES`` by default); -1 = none (not instructed / undecided), -2 = a label
+            outside them.
         forced, correct: (N,) bool. confidence: (N,) float64.
         contacts_used: (N,) int64. seconds: (N,) float64, ``t - t_start`` in s.
     """
@@ -73,10 +74,13 @@ class TrialArrays:
     seconds: np.ndarray
 
     @classmethod
-    def from_records(cls, records: Iterable[dict]) -> "TrialArrays":
+    def from_records(cls, records: Iterable[dict], classes: Sequence[str] = TOUCH_CLASSES) -> "TrialArrays":
+        """``classes``: the labels the class indices refer to; the four touch types of a session by
+        default, a data set's own labels for an evaluation of them (``evaluate --classes all``)."""
         rows = list(records)
-        instructed = np.array([_class_index(r.get("instructed")) for r in rows], dtype=np.int64)
-        decided = np.array([_class_index(r.get("decided")) for r in rows], dtype=np.int64)
+        classes = tuple(classes)
+        instructed = np.array([_class_index(r.get("instructed"), classes) for r in rows], dtype=np.int64)
+        decided = np.array([_class_index(r.get("decided"), classes) for r in rows], dtype=np.int64)
         forced = np.array([bool(r.get("forced")) for r in rows], dtype=bool)
         # correct is recomputed from the labels so a journal line and its numbers cannot disagree
         # (perception.decision.is_correct, over columns; an unknown label is never correct)

@@ -136,23 +136,37 @@ def header(column: str) -> str:
     return HEADERS.get(column, column.replace("_", " "))
 
 
-def fmt(value: Any, column: str = "") -> str:
+#: Named cell styles of ``fmt`` (besides a format spec such as ``".2f"``).
+STYLES = ("percent", "points", "threshold")
+
+
+def fmt(value: Any, column: str = "", style: str | None = None) -> str:
     """A cell for a text table: fractions as %, differences of fractions in percentage points
-    (``pp``), floats to 3 decimals, None as ``-``."""
+    (``pp``), floats to 3 decimals, None as ``-``.
+
+    ``style`` overrides what the column's name implies, for a number: ``"percent"`` (a fraction
+    shown as %), ``"points"``, ``"threshold"`` or a format spec (``".2f"``); e.g. the columns of a
+    table by threshold or by class, whose names say nothing of their values.
+    """
     if value is None:
         return "-"
     if isinstance(value, bool):
         return "yes" if value else "no"
+    if isinstance(value, (int, float)) and style is not None:
+        value = float(value)
     if isinstance(value, float):
         if value != value:
             return "-"
-        if column in FRACTION_COLUMNS:
+        if style is None:
+            style = ("percent" if column in FRACTION_COLUMNS else "points" if column in POINTS_COLUMNS
+                     else "threshold" if column == "threshold" else ".3f")
+        if style == "percent":
             return f"{100 * value:.1f} %"
-        if column in POINTS_COLUMNS:
+        if style == "points":
             return f"{100 * value:+.1f} pp"
-        if column == "threshold":
+        if style == "threshold":
             return f"{value:g}"
-        return f"{value:.3f}"
+        return format(value, style)
     return str(value)
 
 

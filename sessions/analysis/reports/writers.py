@@ -32,6 +32,8 @@ class Table:
     note: str = ""
     #: headers as the column names (True) instead of the human ones of ``tables.HEADERS``
     raw_headers: bool = False
+    #: column -> cell style of ``tables.fmt`` (``"percent"``, ``".2f"``, ...) where the name says nothing
+    formats: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -43,7 +45,8 @@ class Image:
 
 @dataclass
 class Report:
-    """A report: ``blocks`` are ``("h2", str)``, ``("p", str)``, ``("warn", str)``, ``Table`` or ``Image``."""
+    """A report: ``blocks`` are ``("h2", str)``, ``("p", str)``, ``("warn", str)``, ``("ul", [str, ...])``,
+    ``Table`` or ``Image``."""
 
     title: str
     blocks: list[Any] = field(default_factory=list)
@@ -57,9 +60,13 @@ class Report:
     def warn(self, text: str) -> None:
         self.blocks.append(("warn", text))
 
+    def items(self, items: Sequence[str]) -> None:
+        """A bulleted list."""
+        self.blocks.append(("ul", list(items)))
+
     def table(self, title: str, rows: list[dict], columns: list[str] | None = None, note: str = "",
-              raw_headers: bool = False) -> None:
-        self.blocks.append(Table(title, rows, columns, note, raw_headers))
+              raw_headers: bool = False, formats: dict[str, str] | None = None) -> None:
+        self.blocks.append(Table(title, rows, columns, note, raw_headers, dict(formats or {})))
 
     def image(self, title: str, png: bytes, name: str) -> None:
         self.blocks.append(Image(title, png, name))
@@ -102,17 +109,28 @@ def write_json(path: str | Path, obj: Any) -> Path:
     return p
 
 
-def write_csv(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None) -> Path:
-    """Rows as CSV with a header; numbers at full precision (``repr``), None as an empty cell."""
+def _csv_cell(value: Any, spec: str | None) -> Any:
+    if value is None:
+        return ""
+    if spec is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return format(float(value), spec)
+    return value
+
+
+def write_csv(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None,
+              formats: dict[str, str] | None = None) -> Path:
+    """Rows as CSV with a header; numbers at full precision (``repr``) unless ``formats`` gives the
+    column a format spec (e.g. ``{"accuracy": ".6f"}``), None as an empty cell."""
     import io
 
     p = Path(path)
     cols = columns_of(rows, columns)
+    formats = formats or {}
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+        w.writerow({k: _csv_cell(r.get(k), formats.get(k)) for k in cols})
     _atomic_write(p, buf.getvalue().encode())
     return p
 
@@ -155,12 +173,14 @@ def to_markdown(report: Report, image_dir: str = "plots") -> str:
             out.append("| " + " | ".join(_md_escape(_header(b, c)) for c in cols) + " |")
             out.append("|" + "|".join("---" for _ in cols) + "|")
             for r in b.rows:
-                out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c)) for c in cols) + " |")
+                out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c, b.formats.get(c))) for c in cols) + " |")
             out.append("")
         elif isinstance(b, Image):
             out += [f"![{b.title}]({image_dir}/{b.name})", ""]
         elif b[0] == "h2":
             out += [f"## {b[1]}", ""]
+        elif b[0] == "ul":
+            out += [f"- {item}" for item in b[1]] + [""]
         elif b[0] == "warn":
             out += [f"> **Warning:** {b[1]}", ""]
         else:
@@ -216,7 +236,8 @@ def to_html(report: Report) -> str:
                        "".join(f"<th>{e(_header(b, c))}</th>" for c in cols) + "</tr></thead><tbody>")
             for r in b.rows:
                 cls = f' class="{e(str(r[ROW_CLASS]))}"' if r.get(ROW_CLASS) else ""
-                cells = [('<td class="wrap">' if c in WRAP_COLUMNS else "<td>") + e(fmt(r.get(c), c)) + "</td>"
+                cells = [('<td class="wrap">' if c in WRAP_COLUMNS else "<td>") + e(fmt(r.get(c), c, b.formats.get(c)))
+                         + "</td>"
                          for c in cols]
                 out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
             out.append("</tbody></table></div>")
@@ -226,6 +247,8 @@ def to_html(report: Report) -> str:
                        f"<figcaption>{e(b.title)}</figcaption></figure>")
         elif b[0] == "h2":
             out.append(f"<h2>{e(b[1])}</h2>")
+        elif b[0] == "ul":
+            out.append("<ul>" + "".join(f"<li>{e(item)}</li>" for item in b[1]) + "</ul>")
         elif b[0] == "warn":
             out.append(f'<p class="warn"><strong>Warning:</strong> {e(b[1])}</p>')
         else:

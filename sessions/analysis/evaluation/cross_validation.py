@@ -1,0 +1,185 @@
+"""The cross-validated evaluation (the package docstring's protocol): one set of folds for the
+sequential trials of every feature set, the in-order replay and the single-decision baselines."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS
+from perception.decision import TrialResults, check_threshold, draw_trials, run_trials
+from perception.errors import ConfigError
+from perception.model import TouchModel
+
+from .baselines import BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn, sklearn_feature_model
+from .in_order import InOrderResults, in_order_trials
+from .results import EvaluationResult, SingleResult
+
+
+def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=tuple(FEATURE_SETS),
+             thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
+             max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
+             confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None) -> EvaluationResult:
+    """Cross-validated evaluation (module docstring) on segmented contacts.
+
+    Args:
+        contact_X: shape ``(M, 2)`` contact features in ``constants.FEATURES`` order.
+        contact_touch: shape ``(M,)`` int, the touch each contact belongs to.
+        touch_class: shape ``(N,)`` int, evaluated class of each touch (index into ``classes``),
+            -1 for a touch left out (a class the mapping does not use).
+        touch_fold: shape ``(N,)`` int, fold of each touch (``stratified_folds``).
+        classes: evaluated class names (K).
+        feature_sets: names from ``constants.FEATURE_SETS``.
+        thresholds: belief thresholds in [0, 1); 0.0 and the ``confusion_thresholds`` are added.
+        trials: trials per threshold and feature set, split evenly over the folds.
+        seed: seed of the trial draws (fold f uses ``default_rng([seed, f])``).
+        max_contacts: cap per trial.
+        baselines: names from ``BASELINES``.
+        raw: shape ``(N, D)`` raw values per touch, for ``raw-svm``.
+        raw_references: extra raw-svm runs as ``(key, description, labels (N,) int or -1, class names)``
+            (e.g. the native 11 classes), on the same folds.
+        settings: extra settings recorded in the result.
+    """
+    t_start = time.perf_counter()
+    X = np.asarray(contact_X, dtype=np.float64)
+    contact_touch = np.asarray(contact_touch, dtype=np.int64)
+    touch_class = np.asarray(touch_class, dtype=np.int64)
+    touch_fold = np.asarray(touch_fold, dtype=np.int64)
+    classes = tuple(classes)
+    k = len(classes)
+    unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
+    if unknown or not feature_sets:
+        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(FEATURE_SETS)}")
+    bad = [b for b in baselines if b not in BASELINES]
+    if bad:
+        raise ConfigError(f"unknown baseline(s) {', '.join(bad)}; known: {', '.join(BASELINES)}")
+    if any(b in SKLEARN_BASELINES for b in baselines):
+        require_sklearn()
+    if int(trials) < 1 or int(max_contacts) < 1:
+        raise ConfigError(f"trials and max_contacts must be >= 1, got {trials}, {max_contacts}")
+    thresholds = np.asarray(sorted({round(float(t), 6) for t in (*thresholds, 0.0, *confusion_thresholds)}))
+    for th in thresholds:
+        check_threshold(th)
+    folds = np.unique(touch_fold)
+    per_fold = max(1, int(trials) // len(folds))
+    # each test touch's contacts in recorded order (rows of contact_X are in time order per touch)
+    touch_rows: dict[int, list[int]] = {}
+    for row, tch in enumerate(contact_touch):
+        touch_rows.setdefault(int(tch), []).append(row)
+    in_parts: dict[str, list[InOrderResults]] = {fs: [] for fs in feature_sets}
+    in_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    fold_notes: list[str] = []
+    folds_run: list[int] = []
+
+    c_class = touch_class[contact_touch]
+    c_fold = touch_fold[contact_touch]
+    used = c_class >= 0
+    cols = {fs: [FEATURES.index(f) for f in FEATURE_SETS[fs]] for fs in feature_sets}
+    parts: dict[str, list[TrialResults]] = {fs: [] for fs in feature_sets}
+    fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    single_pred: dict[str, list[np.ndarray]] = {}
+    y_true, y_fold = [], []
+    timing = {"fit_s": 0.0, "trials_s": 0.0, "sklearn_s": 0.0}
+    for f in folds:
+        tr, te = used & (c_fold != f), used & (c_fold == f)
+        ytr, yte = c_class[tr], c_class[te]
+        # a fold that lacks a class is reported and handled: a class without training contacts
+        # cannot be decided in it (likelihood 0); trials draw only the classes it has test contacts of
+        present_tr = np.flatnonzero(np.bincount(ytr, minlength=k) > 0)
+        present_te = np.flatnonzero(np.bincount(yte, minlength=k) > 0)
+        miss_tr = [classes[i] for i in range(k) if i not in set(present_tr)]
+        miss_te = [classes[i] for i in range(k) if i not in set(present_te)]
+        if miss_tr:
+            fold_notes.append(f"fold {f}: no training contacts of {', '.join(miss_tr)}: not decidable in this fold")
+        if miss_te:
+            fold_notes.append(f"fold {f}: no test contacts of {', '.join(miss_te)}: its trials draw the other classes")
+        if len(present_tr) < 2 or len(present_te) == 0:
+            fold_notes.append(f"fold {f}: skipped ({len(present_tr)} trained class(es), {len(present_te)} tested)")
+            continue
+        folds_run.append(int(f))
+        y_true.append(yte)
+        y_fold.append(np.full(len(yte), f))
+        rng = np.random.default_rng([int(seed), int(f)])
+        te_index = {c: i for i, c in enumerate(present_te)}
+        true_sub, draws = draw_trials(np.array([te_index[c] for c in yte]), len(thresholds), per_fold, rng,
+                                      int(max_contacts), len(present_te))
+        true = present_te[true_sub]
+        tr_index = {c: i for i, c in enumerate(present_tr)}
+        te_rows = np.flatnonzero(te)
+        pos_in_te = {int(r): i for i, r in enumerate(te_rows)}
+        fold_touches = [int(u) for u in np.flatnonzero((touch_fold == f) & (touch_class >= 0))]
+        for fs in feature_sets:
+            t0 = time.perf_counter()
+            model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(classes[i] for i in present_tr)).fit(
+                X[tr][:, cols[fs]], np.array([tr_index[c] for c in ytr]))
+            ll = np.full((len(te_rows), k), -np.inf)
+            ll[:, present_tr] = model.log_likelihood(X[te][:, cols[fs]])
+            timing["fit_s"] += time.perf_counter() - t0
+            io = in_order_trials([ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches],
+                                 touch_class[fold_touches], thresholds, int(max_contacts), k)
+            in_parts[fs].append(io)
+            in_fold_acc[fs].append(io.accuracy)
+            t0 = time.perf_counter()
+            r = run_trials(ll, yte, thresholds, per_fold, rng, int(max_contacts), draws=draws, true=true)
+            timing["trials_s"] += time.perf_counter() - t0
+            parts[fs].append(r)
+            fold_acc[fs].append(r.accuracy)
+            if "gaussian" in baselines:
+                single_pred.setdefault(f"gaussian-{fs}", []).append(np.argmax(ll, axis=1))
+        t0 = time.perf_counter()
+        for kind in ("svm", "logreg"):
+            if kind in baselines:
+                clf = sklearn_feature_model(kind).fit(X[tr], ytr)
+                single_pred.setdefault(kind, []).append(np.asarray(clf.predict(X[te]), dtype=np.int64))
+        timing["sklearn_s"] += time.perf_counter() - t0
+
+    if not folds_run:
+        raise ConfigError("no fold could be evaluated: " + "; ".join(fold_notes))
+    in_order = {fs: InOrderResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs]),
+                                   decided=np.concatenate([r.decided for r in rs], axis=1),
+                                   contacts=np.concatenate([r.contacts for r in rs], axis=1), k=k)
+                for fs, rs in in_parts.items()}
+    sequential = {}
+    for fs, rs in parts.items():
+        sequential[fs] = TrialResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs], axis=1),
+                                      decided=np.concatenate([r.decided for r in rs], axis=1),
+                                      contacts=np.concatenate([r.contacts for r in rs], axis=1),
+                                      max_contacts=int(max_contacts))
+    yt, yf = np.concatenate(y_true), np.concatenate(y_fold)
+    descriptions = {"svm": "SVM (RBF) on one contact", "logreg": "logistic regression on one contact"}
+    single: dict[str, SingleResult] = {}
+    for key, preds in single_pred.items():
+        if key.startswith("gaussian-"):
+            fs = key.removeprefix("gaussian-")
+            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)", FEATURE_SETS[fs],
+                                       "contact", classes, yt, np.concatenate(preds), yf)
+        else:
+            single[key] = SingleResult(key, descriptions[key], FEATURES, "contact", classes, yt, np.concatenate(preds), yf)
+    if "raw-svm" in baselines:
+        if raw is None:
+            raise ConfigError("the raw-svm baseline needs the raw values of the touches")
+        t0 = time.perf_counter()
+        runs = [("raw-svm", "RBF SVM on raw values of one touch", touch_class, classes), *raw_references]
+        for key, desc, labels, names in runs:
+            labels = np.asarray(labels)
+            nonzero = np.asarray(raw).reshape(len(raw), -1).any(axis=1)
+            sel = (labels >= 0) & nonzero  # the authors removed all-zero touches
+            pred = raw_svm_predictions(np.asarray(raw)[sel], labels[sel], touch_fold[sel])
+            single[key] = SingleResult(key, desc, ("raw",), "touch", tuple(names), labels[sel], pred, touch_fold[sel])
+        timing["raw_svm_s"] = time.perf_counter() - t0
+    timing["total_s"] = time.perf_counter() - t_start
+    run_settings = {
+        "folds": int(len(folds)), "seed": int(seed), "trials_per_threshold": per_fold * len(folds),
+        "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
+        "baselines": list(baselines), "regularisation": regularisation,
+        "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
+        "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",
+                      "in-order: each test touch's own contacts in recorded order, without replacement"],
+        "fold_notes": fold_notes, "cv": "stratified",
+    }
+    run_settings.update(settings or {})
+    return EvaluationResult(classes=classes, thresholds=thresholds, sequential=sequential,
+                            fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()}, single=single,
+                            settings=run_settings, confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
+                            info={"timing": timing}, in_order=in_order,
+                            in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()})

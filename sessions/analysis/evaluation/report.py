@@ -1,0 +1,176 @@
+"""The evaluation's outputs, through the project's writers (``reports.writers``): ``evaluation.json``,
+one ``Report`` as ``evaluation.md`` and the self-contained ``evaluation.html``, the CSV tables and the
+terminal's headline table."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from perception.decision import confusion_counts
+
+from ..reports.sequential import (THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS, by_threshold_rows,
+                                  contacts_distribution_columns, contacts_distribution_rows, threshold_key,
+                                  threshold_rows)
+from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
+from .results import EvaluationResult
+from .scores import fold_interval
+
+#: The headline table's columns (``EvaluationResult.summary_rows``), in ``summary.csv`` and the reports.
+SUMMARY_COLUMNS = ["method", "features", "unit", "classes", "n_test", "accuracy", "ci_low", "ci_high",
+                   "contacts_per_decision", "forced"]
+BASELINE_COLUMNS = ["method", "description", "features", "unit", "classes", "n_test", "accuracy", "ci_low",
+                    "ci_high", "plain_accuracy"]
+BASELINE_CSV_FORMATS = {c: ".6f" for c in ("accuracy", "ci_low", "ci_high", "plain_accuracy")}
+CONFUSION_COLUMNS = ["method", "threshold", "true", "predicted", "count"]
+
+
+def baseline_rows(data: dict) -> list[dict]:
+    """One row per single-decision method of ``data`` (``EvaluationResult.to_dict()``)."""
+    return [{"method": key, "description": d["description"], "features": "+".join(d["features"]), "unit": d["unit"],
+             "classes": len(d["classes"]), "n_test": d["n_test"], "accuracy": d["accuracy"],
+             "ci_low": d["ci_folds"][0], "ci_high": d["ci_folds"][1], "plain_accuracy": d["plain_accuracy"]}
+            for key, d in data["baselines"].items()]
+
+
+def confusion_rows(result: EvaluationResult, data: dict) -> list[dict]:
+    """Long-format counts: sequential methods per confusion threshold, then the baselines (no threshold)."""
+    rows = []
+    for fs, d in data["sequential"].items():
+        for kk, cm in d["confusion"].items():
+            for c, counts in zip(result.classes, cm["counts"]):
+                rows += [{"method": f"sequential-{fs}", "threshold": kk, "true": c, "predicted": p, "count": v}
+                         for p, v in zip(cm["columns"], counts)]
+    for key, d in data["baselines"].items():
+        for c, counts in zip(d["classes"], d["confusion"]["counts"]):
+            rows += [{"method": key, "threshold": "", "true": c, "predicted": p, "count": v}
+                     for p, v in zip(d["classes"], counts)]
+    return rows
+
+
+def recall_rows(result: EvaluationResult) -> list[dict]:
+    """Per-class recall (forced trials count as wrong) of the sequential methods at the confusion
+    thresholds and of the single-decision methods on the evaluated classes."""
+    k = len(result.classes)
+    rows = []
+    for fs, r in result.sequential.items():
+        for t in result.confusion_thresholds:
+            m = r.confusion(result._index(t), k)
+            rows.append({"method": f"sequential {fs} @{threshold_key(t)}",
+                         **dict(zip(result.classes, np.diagonal(m[:, :k]) / np.maximum(m.sum(axis=1), 1)))})
+    for sr in result.single.values():
+        if tuple(sr.classes) == result.classes:
+            m = confusion_counts(sr.y_true, sr.y_pred, k)
+            rows.append({"method": f"{sr.description} ({'+'.join(sr.features)})",
+                         **dict(zip(result.classes, np.diagonal(m[:, :k]) / np.maximum(m.sum(axis=1), 1)))})
+    return rows
+
+
+def _range_text(x: dict | None, digits: int) -> str:
+    return "" if x is None else f"{x['p50']:.{digits}f} [{x['p10']:.{digits}f}-{x['p90']:.{digits}f}]"
+
+
+def feature_range_rows(info: dict) -> list[dict]:
+    """Per evaluated class: contacts and median [10-90 %] of pressure and duration, beside the
+    synthetic iCub sets' where the class exists there."""
+    syn = info.get("synthetic_ranges") or {}
+    rows = []
+    for c, r in (info.get("evaluated_ranges") or {}).items():
+        sy = syn.get(c) or {}
+        rows.append({"class": c, "contacts": r["n"], "pressure": _range_text(r["pressure"], 3),
+                     "duration (s)": _range_text(r["duration"], 2),
+                     "synthetic pressure": _range_text(sy.get("pressure"), 3),
+                     "synthetic duration (s)": _range_text(sy.get("duration"), 2)})
+    return rows
+
+
+def build_report(result: EvaluationResult, data: dict | None = None,
+                 images: list[tuple[str, str, bytes]] = ()) -> Report:
+    """The evaluation as one ``Report`` (Markdown and HTML say the same); ``images``: ``(file name,
+    title, PNG)`` from ``plots.evaluation_plots``, each placed beside its table."""
+    data = result.to_dict() if data is None else data
+    s, classes, k = result.settings, result.classes, len(result.classes)
+    png = {name: (title, b) for name, title, b in images}
+
+    def image(name: str) -> None:
+        if name in png:
+            rep.image(png[name][0], png[name][1], name)
+
+    rep = Report(f"Evaluation on {s.get('dataset', 'recorded data')} (real touches)")
+    rep.para(f"Classes ({k}): {', '.join(classes)}; mapping: {s.get('mapping_text', 'all classes')}.")
+    rep.para(f"{s['folds']}-fold {s.get('cv', 'stratified')} cross-validation, seed {s['seed']}; "
+             f"{s['trials_per_threshold']} trials per threshold and feature set ({s['trials_per_fold']} per fold), "
+             f"cap {s['max_contacts']} contacts. Accuracy is class-balanced; 95 % CI = t-interval over the folds.")
+    rep.table("Summary", result.summary_rows(), SUMMARY_COLUMNS, formats={"contacts_per_decision": ".2f"})
+    percent = {threshold_key(t): "percent" for t in result.thresholds}
+    accuracy = {fs: r.accuracy for fs, r in result.sequential.items()}
+    accuracy.update({f"{fs}, in-order": r.accuracy for fs, r in result.in_order.items()})
+    rep.table("Accuracy vs threshold", by_threshold_rows(accuracy, result.thresholds), raw_headers=True,
+              formats=percent)
+    image("accuracy_vs_threshold.png")
+    if s.get("fold_notes"):
+        rep.para("Folds lacking a class:")
+        rep.items(s["fold_notes"])
+    rep.table("Contacts per decision vs threshold",
+              by_threshold_rows({fs: r.mean_contacts for fs, r in result.sequential.items()}, result.thresholds),
+              raw_headers=True, formats={key: ".2f" for key in percent})
+    class_percent = {c: "percent" for c in classes}
+    rep.table("Per-class recall (sequential: forced trials count as wrong)", recall_rows(result),
+              ["method", *classes], raw_headers=True, formats=class_percent)
+    image("confusion_baselines.png")
+    ranges = feature_range_rows(result.info)
+    if ranges:
+        rep.table("Contact features per class, median [10-90 %] (real data; synthetic iCub sets where the class "
+                  "exists)", ranges, raw_headers=True)
+        image("features.png")
+    for fs, r in result.sequential.items():
+        for t in result.confusion_thresholds:
+            m = r.confusion(result._index(t), k)
+            rate = m / np.maximum(m.sum(axis=1, keepdims=True), 1)
+            rows = [{"true": c, **dict(zip([*classes, "forced"], map(float, row)))} for c, row in zip(classes, rate)]
+            rep.table(f"Confusion, sequential {fs} @{threshold_key(t)} (% of trials; rows true, columns decided)",
+                      rows, ["true", *classes, "forced"], raw_headers=True, formats={**class_percent, "forced": "percent"})
+    for t in result.confusion_thresholds:
+        image(f"confusion_{threshold_key(t)}.png")
+    return rep
+
+
+def summary_text(result: EvaluationResult) -> str:
+    """The headline table as aligned text, for the terminal."""
+    lines = [f"{'method':<54}{'features':<18}{'unit':<8}{'K':>3}{'n':>7}{'accuracy':>10}{'95% CI (folds)':>17}"
+             f"{'contacts':>10}{'forced':>8}"]
+    for r in result.summary_rows():
+        cpd = "" if np.isnan(r["contacts_per_decision"]) else f"{r['contacts_per_decision']:.2f}"
+        ci = f"{100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f}"
+        lines.append(f"{r['method']:<54}{r['features']:<18}{r['unit']:<8}{r['classes']:>3}{r['n_test']:>7}"
+                     f"{100 * r['accuracy']:>9.1f}%{ci:>17}{cpd:>10}{r['forced']:>8}")
+    return "\n".join(lines)
+
+
+def write_evaluation(result: EvaluationResult, out_dir, plots: bool = True) -> list[Path]:
+    """Write ``evaluation.json``, ``evaluation.md``, ``evaluation.html``, ``summary.csv``,
+    ``accuracy.csv``, ``baselines.csv``, ``confusion.csv``, ``contacts_distribution.csv`` and (with
+    ``plots``) the PNG figures of ``plots.evaluation_plots`` into ``out_dir``; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = result.to_dict()
+    images = []
+    if plots:
+        from .plots import evaluation_plots
+
+        images = evaluation_plots(result, data)
+    rep = build_report(result, data, images)
+    ci = {fs: [fold_interval(fa[:, i]) for i in range(len(result.thresholds))]
+          for fs, fa in result.fold_accuracy.items()}
+    written = [write_json(out / "evaluation.json", data),
+               write_markdown(out / "evaluation.md", rep, image_dir="."),
+               write_html(out / "evaluation.html", rep),
+               write_csv(out / "summary.csv", result.summary_rows(), SUMMARY_COLUMNS),
+               write_csv(out / "accuracy.csv", threshold_rows(result.sequential, result.thresholds, ci),
+                         THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS),
+               write_csv(out / "baselines.csv", baseline_rows(data), BASELINE_COLUMNS, BASELINE_CSV_FORMATS),
+               write_csv(out / "confusion.csv", confusion_rows(result, data), CONFUSION_COLUMNS),
+               write_csv(out / "contacts_distribution.csv",
+                         contacts_distribution_rows(result.sequential, result.thresholds),
+                         contacts_distribution_columns(int(result.settings["max_contacts"])))]
+    return written + [out / name for name, _, _ in images]
