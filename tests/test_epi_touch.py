@@ -163,12 +163,13 @@ def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
     # every test contact tested exactly once over the folds (disjoint, covering folds)
     assert base["gaussian-both"]["n_test"] == data["settings"]["contacts_used"] == 12 * 5
     assert base["raw-svm"]["n_test"] == 48
-    for name in ("evaluation.json", "evaluation.md", "summary.csv", "accuracy.csv", "baselines.csv",
+    for name in ("evaluation.json", "evaluation.md", "evaluation.html", "summary.csv", "accuracy.csv", "baselines.csv",
                  "confusion.csv", "contacts_distribution.csv", "accuracy_vs_threshold.png", "confusion_0.99.png",
                  "confusion_baselines.png", "features.png"):
         assert (out / name).is_file(), name
     assert (out / "accuracy_vs_threshold.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| sequential Gaussian @0.99 | both |" in (out / "evaluation.md").read_text()
+    assert sorted(data["outputs"]) == sorted(str(p) for p in out.iterdir())  # every file written is listed
 
 
 @pytest.mark.parametrize("args, expected", [

@@ -81,6 +81,8 @@ def test_experiment_writes_csv_json_and_png(experiment):
     assert len(list(csv.reader(open(out / "confusion.csv")))) == 1 + 3 * 2 * 4
     for png in ("accuracy_vs_threshold.png", "confusion_0.99.png", "confusion_0.5.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"](./{png})" in (out / "experiment.md").read_text()  # the report links the figure beside it
+    assert "data:image/png;base64," in (out / "experiment.html").read_text()
 
 
 def test_experiment_bad_arguments_are_one_line_errors(tmp_path):

@@ -42,8 +42,8 @@ from .report import SUMMARY_COLUMNS, build_report, summary_text, write_evaluatio
 from .results import EvaluationResult, SingleResult
 from .scores import balanced_accuracy, feature_ranges, fold_interval
 
-__all__ = ["AUTHORS_RAW_SVM_ACCURACY", "BASELINES", "SKLEARN_BASELINES", "EvaluationResult", "FoldSplit",
-           "InOrderResults", "SUMMARY_COLUMNS", "SingleResult", "balanced_accuracy", "build_report", "evaluate", "feature_ranges",
-           "fold_interval", "fold_splits", "grouped_folds", "in_order_trials", "parse_mapping", "raw_svm_predictions",
-           "require_sklearn", "resolve_classes", "sklearn_feature_model", "stratified_folds", "summary_text",
-           "write_evaluation"]
+__all__ = ["AUTHORS_RAW_SVM_ACCURACY", "BASELINES", "SKLEARN_BASELINES", "SUMMARY_COLUMNS", "EvaluationResult",
+           "FoldSplit", "InOrderResults", "SingleResult", "balanced_accuracy", "build_report", "evaluate",
+           "feature_ranges", "fold_interval", "fold_splits", "grouped_folds", "in_order_trials", "parse_mapping",
+           "raw_svm_predictions", "require_sklearn", "resolve_classes", "sklearn_feature_model", "stratified_folds",
+           "summary_text", "write_evaluation"]

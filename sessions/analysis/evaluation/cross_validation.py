@@ -20,7 +20,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
              thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
              max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
              confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None) -> EvaluationResult:
-    """Cross-validated evaluation (module docstring) on segmented contacts.
+    """Cross-validated evaluation (the protocol of the package docstring) on segmented contacts.
 
     Args:
         contact_X: shape ``(M, 2)`` contact features in ``constants.FEATURES`` order.
