@@ -113,6 +113,8 @@ def test_evaluation_markdown_tables_say_what_the_json_says(evaluated):
     rate = data["sequential"]["both"]["confusion"]["0.99"]["rate"]
     assert [r["true"] for r in conf] == list(CLASSES)
     assert [[r[c] for c in (*CLASSES, "forced")] for r in conf] == [[f"{100 * v:.1f} %" for v in row] for row in rate]
+    settings = {r["setting"]: r["value"] for r in tables["Run settings"]}
+    assert settings["folds"] == "3" and settings["dataset"] == "test blobs" and settings["max_contacts"] == "6"
     # the figures sit beside the Markdown, where its links point
     for name in ("accuracy_vs_threshold.png", "confusion_0.99.png", "confusion_baselines.png"):
         assert f"](./{name})" in md and (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -84,6 +84,14 @@ def feature_range_rows(info: dict) -> list[dict]:
     return rows
 
 
+def settings_rows(settings: dict) -> list[dict]:
+    """The run's settings as ``setting`` / ``value`` rows (lists and mappings as compact JSON)."""
+    import json
+
+    return [{"setting": key, "value": v if isinstance(v, str) else json.dumps(v, default=str)}
+            for key, v in settings.items() if key not in ("fold_notes", "mapping_text") and v is not None]
+
+
 def build_report(result: EvaluationResult, data: dict | None = None,
                  images: list[tuple[str, str, bytes]] = ()) -> Report:
     """The evaluation as one ``Report`` (Markdown and HTML say the same); ``images``: ``(file name,
@@ -101,7 +109,9 @@ def build_report(result: EvaluationResult, data: dict | None = None,
     rep.para(f"{s['folds']}-fold {s.get('cv', 'stratified')} cross-validation, seed {s['seed']}; "
              f"{s['trials_per_threshold']} trials per threshold and feature set ({s['trials_per_fold']} per fold), "
              f"cap {s['max_contacts']} contacts. Accuracy is class-balanced; 95 % CI = t-interval over the folds.")
+    rep.heading("Headline")
     rep.table("Summary", result.summary_rows(), SUMMARY_COLUMNS, formats={"contacts_per_decision": ".2f"})
+    rep.heading("Against the belief threshold")
     percent = {threshold_key(t): "percent" for t in result.thresholds}
     accuracy = {fs: r.accuracy for fs, r in result.sequential.items()}
     accuracy.update({f"{fs}, in-order": r.accuracy for fs, r in result.in_order.items()})
@@ -114,6 +124,7 @@ def build_report(result: EvaluationResult, data: dict | None = None,
     rep.table("Contacts per decision vs threshold",
               by_threshold_rows({fs: r.mean_contacts for fs, r in result.sequential.items()}, result.thresholds),
               raw_headers=True, formats={key: ".2f" for key in percent})
+    rep.heading("Per class")
     class_percent = {c: "percent" for c in classes}
     rep.table("Per-class recall (sequential: forced trials count as wrong)", recall_rows(result),
               ["method", *classes], raw_headers=True, formats=class_percent)
@@ -123,6 +134,7 @@ def build_report(result: EvaluationResult, data: dict | None = None,
         rep.table("Contact features per class, median [10-90 %] (real data; synthetic iCub sets where the class "
                   "exists)", ranges, raw_headers=True)
         image("features.png")
+    rep.heading("Confusion matrices")
     for fs, r in result.sequential.items():
         for t in result.confusion_thresholds:
             m = r.confusion(result._index(t), k)
@@ -132,6 +144,8 @@ def build_report(result: EvaluationResult, data: dict | None = None,
                       rows, ["true", *classes, "forced"], raw_headers=True, formats={**class_percent, "forced": "percent"})
     for t in result.confusion_thresholds:
         image(f"confusion_{threshold_key(t)}.png")
+    rep.heading("Settings")
+    rep.table("Run settings", settings_rows(s), ["setting", "value"], raw_headers=True)
     return rep
 
 
