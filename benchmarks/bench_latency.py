@@ -48,15 +48,15 @@ class _Timed:
         self.recorder.record(event)
         self.times.setdefault(type(event).__name__, []).append(time.perf_counter() - t0)
 
-    def close(self, status):
-        self.recorder.close(status)
+    def close(self, status, **kwargs):
+        self.recorder.close(status, **kwargs)
 
 
 class _Drop:
     def record(self, event):
         pass
 
-    def close(self, status):
+    def close(self, status, **_):
         pass
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
@@ -246,11 +247,15 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0) -> bool:
+def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0,
+                 cancelled: Callable[[], bool] | None = None) -> bool:
     """Compact a closed ``.rrd`` with ``rerun rrd optimize`` (fewer, larger chunks and a footer).
 
-    Returns True when the file was replaced; on any failure (too large, tool error, timeout, full
-    disk) the streamed file stays as it is, which every reader and the viewer still open.
+    About 45 % smaller, but it costs time: ~50 s for a 190 MB file (a 20-minute whole-body
+    session) on a loaded 2-core machine. ``cancelled`` is polled while it runs: when it returns
+    True the compaction stops and the streamed file stays. Returns True when the file was
+    replaced; on any failure (too large, tool error, timeout, full disk, cancelled) the streamed
+    file stays as it is, which every reader and the viewer still open.
     """
     import functools
     import os
@@ -269,12 +274,16 @@ def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: flo
         proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                 preexec_fn=functools.partial(_die_with_parent, os.getpid()))
-        try:
-            ok = proc.wait(timeout=timeout_s) == 0
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-            ok = False
+        deadline = time.monotonic() + timeout_s
+        ok = None
+        while ok is None:
+            try:
+                ok = proc.wait(timeout=0.2) == 0
+            except subprocess.TimeoutExpired:
+                if time.monotonic() > deadline or (cancelled is not None and cancelled()):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+                    ok = False
         if ok and tmp.exists() and tmp.stat().st_size > 0:
             with open(tmp, "rb") as f:
                 os.fsync(f.fileno())

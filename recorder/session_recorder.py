@@ -26,7 +26,7 @@ import tempfile
 import time
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -47,11 +47,15 @@ from .heatmap import HEATMAP_HZ, IDLE_HZ, BodyHeatMap
 from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
-from .rerun_stream import finalize_rrd
+from .rerun_stream import OPTIMIZE_MAX_BYTES, finalize_rrd
 from . import schemas as S
 from .schemas import BLOCK_MAX_FRAMES, BLOCK_MAX_SPAN_S, SCHEMA_VERSION, jsonable
 
 STATUSES = ("completed", "aborted", "interrupted")
+#: Compacting more than this says so first (notify): it takes seconds.
+COMPACT_NOTICE_BYTES = 20_000_000
+#: ``rerun rrd optimize`` throughput for the notice's estimate (190 MB in ~50 s, 2 loaded cores).
+COMPACT_BYTES_PER_S = 4_000_000
 #: A source time above this is taken as seconds since the Unix epoch (live clocks), not a session clock.
 EPOCH_CLOCK_THRESHOLD = 1e8
 
@@ -82,8 +86,10 @@ class SessionRecorder:
         mcap_chunk_size: bound of an MCAP chunk in bytes (uncompressed).
         min_free_bytes: refuse to start with less free disk space.
         fsync: fsync the MCAP segment at each trial end (the journal is always fsynced).
-        optimize_rrd: at close, compact the ``.rrd`` with ``rerun rrd optimize`` (adds the footer
-            the stream is written without; files over 256 MB are left as streamed).
+        optimize_rrd: when the session closes completed, compact its ``.rrd`` segments with
+            ``rerun rrd optimize`` (adds the footer the stream is written without, ~45 % smaller;
+            files over 256 MB are left as streamed). An aborted or interrupted close skips it, so
+            that Ctrl-C ends at once; the completing segment compacts the earlier ones.
         foxglove: serve the session live to Foxglove on this 127.0.0.1 port (``foxglove_live``:
             the MCAP's topics and messages over the foxglove-sdk WebSocket server); None: no server.
 
@@ -563,9 +569,15 @@ class SessionRecorder:
         self.rerun.annotation(text, level, self._times(t))
 
     # -- closing ----------------------------------------------------------------------------------
-    def close(self, status: str | None = None) -> None:
+    def close(self, status: str | None = None, *, notify: Callable[[str], None] | None = None,
+              cancelled: Callable[[], bool] | None = None) -> None:
         """Finish both files and mark the session ``status`` (default: the ``SessionEnd``'s, else
-        ``completed``)."""
+        ``completed``).
+
+        A completed session's ``.rrd`` segments are compacted (``optimize_rrd``): ``notify`` gets one
+        line before a compaction that takes noticeable time, and ``cancelled`` (polled) stops it,
+        leaving the streamed file (complete and readable) in place.
+        """
         if self.closed:
             return
         status = status or self._end_status or "completed"
@@ -586,7 +598,9 @@ class SessionRecorder:
         if full is not None:
             raise self._fail(full)
         F.release_space(self.folder)
-        compacted = finalize_rrd(self.rerun.path) if self._optimize_rrd and not errors else False
+        compacted = False
+        if self._optimize_rrd and not errors and status == "completed":
+            compacted = self._compact_segments(notify, cancelled)
         now = time.time()
         self._json["status"] = status
         self._json["t_end_wall"] = now
@@ -606,6 +620,28 @@ class SessionRecorder:
             self._lock.release()
         if errors:
             raise RecordingError(f"closing the recordings of {self.folder} failed: {errors[0]}")
+
+    def _compact_segments(self, notify, cancelled) -> bool:
+        """Compact this segment's ``.rrd`` and earlier ones left streamed (an aborted segment);
+        True when this segment's was compacted."""
+        todo = [(seg, self.folder / seg["rrd"]) for seg in self._json["segments"][:-1]
+                if seg.get("rrd") and not seg.get("rrd_compacted")] + [(None, self.rerun.path)]
+        todo = [(seg, p) for seg, p in todo if p.is_file() and p.stat().st_size <= OPTIMIZE_MAX_BYTES]
+        total = sum(p.stat().st_size for _, p in todo)
+        if notify is not None and total > COMPACT_NOTICE_BYTES:
+            notify(f"compacting {', '.join(p.name for _, p in todo)} ({total / 1e6:.0f} MB, up to "
+                   f"~{total / COMPACT_BYTES_PER_S:.0f} s) for faster loading; Ctrl-C skips it "
+                   "(the recording is complete either way)")
+        current = False
+        for seg, path in todo:
+            if cancelled is not None and cancelled():
+                break
+            ok = finalize_rrd(path, cancelled=cancelled)
+            if seg is None:
+                current = ok
+            elif ok:
+                seg["rrd_compacted"] = True
+        return current
 
     def _send_duration(self) -> None:
         """The segment's skin time and wall time as the recording property ``duration``."""

@@ -35,7 +35,7 @@ class _Keep:
         if isinstance(event, TrialEnd):
             self.ends.append(event)
 
-    def close(self, status) -> None:
+    def close(self, status, **_) -> None:
         pass
 
 

@@ -99,6 +99,7 @@ class NullUI:
     def paused(self, paused: bool) -> None: ...
     def tick(self, t: float) -> None: ...
     def close(self) -> None: ...
+    def note(self, text: str) -> None: ...
 
 
 def _int_or(value, default: int) -> int:
@@ -465,6 +466,6 @@ class SessionRunner:
         finally:
             st.status = status
             try:
-                rec.close(status)
+                self.ui.close()  # the progress display first: the compaction notice prints below it
             finally:
-                self.ui.close()
+                rec.close(status, notify=self.ui.note, cancelled=lambda: self.control.aborted)

@@ -117,6 +117,11 @@ class TerminalUI:
     def tick(self, t) -> None:
         self._draw()
 
+    def note(self, text: str) -> None:
+        """One line for the operator outside the progress panel (e.g. what closing is waiting for)."""
+        if not self.quiet:
+            self.console.print(text, markup=False, highlight=False)
+
     def close(self) -> None:
         if self._live is not None:
             self._live.update(self._render(), refresh=True)

@@ -16,7 +16,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from perception.events import BadFrame, Contact, Decision, FaceChange, PosteriorUpdate, SkinFrame, StreamGap, TrialEnd
+from perception.events import (BadFrame, Contact, Decision, FaceChange, PosteriorUpdate, SessionEnd, SkinFrame,
+                               StreamGap, TrialEnd)
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
 from recorder import SessionReader, SessionRecorder
@@ -446,3 +447,48 @@ def test_recording_properties_hold_the_sessions_skin_duration(session):
     assert skin == pytest.approx(max(e.t for e in events if hasattr(e, "t") and isinstance(e.t, float)
                                      and np.isfinite(e.t)) - min(frames), abs=0.01)
     assert props.column("property:duration:trials").to_pylist()[0][0] == kinds(events)["TrialEnd"]
+
+
+# --- compaction at close ----------------------------------------------------------------------------
+def _rows(path: Path) -> int:
+    store = RrdReader(str(path)).stream().collect()  # reads a streamed file (no footer) too
+    return store.reader(index="frame", contents="/skin/left_upper_arm/raw").to_arrow_table().num_rows
+
+
+def test_an_aborted_close_leaves_the_rrd_streamed_and_the_completing_segment_compacts_it(tmp_path, monkeypatch):
+    """Ctrl-C must end at once: an aborted segment is not compacted (it takes ~50 s for a 20-minute
+    session); the segment that completes the session compacts it and itself, same data."""
+    import recorder.session_recorder as SR
+
+    folder = tmp_path / "s"
+    rec = SessionRecorder(folder, {"participant": "P07"}, model=DemoModel(), parts=PARTS)
+    for e in demo_session(n_trials=2, parts=PARTS, seed=3, t_wall0=1.8e9):
+        if not isinstance(e, (SessionEnd,)):
+            rec.record(e)
+    rec.close("aborted")
+    first = folder / "session.rrd"
+    rows = _rows(first)
+    with pytest.raises(RuntimeError, match="without footer"):  # still as streamed
+        RrdReader(str(first)).store()
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["segments"][0]["rrd_compacted"] is False
+
+    notes: list[str] = []
+    monkeypatch.setattr(SR, "COMPACT_NOTICE_BYTES", 0)
+    SessionRecorder(folder, {}, resume=True, parts=PARTS).close("completed", notify=notes.append)
+    meta = json.loads((folder / "session.json").read_text())
+    assert [s["rrd_compacted"] for s in meta["segments"]] == [True, True]
+    RrdReader(str(first)).store()  # compacted: now with the footer an index-reading client needs
+    assert _rows(first) == rows  # the same frames
+    assert len(notes) == 1 and "session.rrd" in notes[0] and "session.resume-1.rrd" in notes[0]
+
+
+def test_a_cancelled_compaction_keeps_the_streamed_file(tmp_path):
+    folder = tmp_path / "s"
+    rec = SessionRecorder(folder, {"participant": "P07"}, model=DemoModel(), parts=PARTS)
+    for e in demo_session(n_trials=1, parts=PARTS, seed=4, t_wall0=1.8e9):
+        rec.record(e)
+    rec.close("completed", cancelled=lambda: True)
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["segments"][0]["rrd_compacted"] is False and meta["status"] == "completed"
+    assert _rows(folder / "session.rrd") > 0 and not list(folder.glob("*.optimizing"))

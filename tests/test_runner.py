@@ -32,7 +32,7 @@ class ListRecorder:
         assert self.status is None, "event after close"
         self.events.append(event)
 
-    def close(self, status):
+    def close(self, status, **_):
         self.status = status
 
     def of(self, kind):
