@@ -90,7 +90,7 @@ def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_pat
     assert r.returncode == 0, r.stderr
     folder = next((tmp_path / "o").iterdir())
     meta = json.loads((folder / "session.json").read_text())
-    assert meta["status"] == "completed"
+    assert meta["status"] == "completed" and meta["participant"] == "rec01"  # not the simulated sim01
     from recorder.reader import SessionReader
 
     notes = [e.text for e in SessionReader(folder).events() if type(e).__name__ == "OperatorNote"]

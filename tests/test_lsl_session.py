@@ -76,6 +76,9 @@ def test_collect_over_a_live_lsl_stream(tmp_path):
     folder = Path(out["session_dir"])
     meta = json.loads((folder / "session.json").read_text())
     assert meta["kind"] == "collect" and meta["source"]["kind"] == "lsl"
+    # no --participant on a live stream: filed as live01 (not as the simulated sim01), with a warning
+    assert meta["participant"] == "live01" and folder.name.startswith("live01-")
+    assert "no --participant given" in r.stderr
     rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
     assert [x["instructed"] for x in rows] == ["hard", "hard"] and all(x["decided"] is None for x in rows)
     assert sum(len(x["contacts"]) for x in rows) >= 1  # the publisher pressed within the windows

@@ -19,8 +19,9 @@ def one_line_errors(p: argparse.ArgumentParser) -> None:
 
 
 def add_participant_arguments(g) -> None:
-    g.add_argument("--participant", default="sim01", metavar="PSEUDONYM",
-                   help="participant pseudonym (never a real name or e-mail; default %(default)s)")
+    g.add_argument("--participant", default=None, metavar="PSEUDONYM",
+                   help="participant pseudonym (never a real name or e-mail; default: sim01 for the simulated "
+                        "participant, rec01 for a recording, live01 with a warning for a live stream)")
     g.add_argument("--force-pseudonym", action="store_true",
                    help="accept a pseudonym that looks like a full name or e-mail address")
     g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>|lsl:<name>|yarp:<port>",
@@ -182,6 +183,26 @@ def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
 
 
+#: source kind -> the pseudonym a session is filed under without --participant
+DEFAULT_PSEUDONYMS = {"simulated": "sim01", "recorded": "rec01", "lsl": "live01", "yarp": "live01"}
+
+
+def default_pseudonym(args) -> str:
+    """``--participant``, else one that says where the data came from (a simulated participant is
+    not a person; a live stream is: say so, since its folder is named after the pseudonym)."""
+    if args.participant is not None:
+        return args.participant
+    if getattr(args, "study", None):
+        from perception.errors import ConfigError
+
+        raise ConfigError("a study session needs --participant PSEUDONYM (its sub-<pseudonym> folder)")
+    kind = str(args.source).split(":", 1)[0]
+    name = DEFAULT_PSEUDONYMS.get(kind, "sim01")
+    if kind in ("lsl", "yarp"):
+        print(f"touch-emotion: warning: no --participant given: the session is filed as {name!r}", file=sys.stderr)
+    return name
+
+
 def recorded_plan(args, source, src_cfg, protocol):
     """``(trials, labelled, scored)``: a labelled recording gives one trial per labelled trial or
     segment (instructed = its label, within its window); an unlabelled one runs the protocol's
@@ -218,7 +239,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     from sessions.outcome import print_outcome
     from sessions.sources.config import open_source, source_config
 
-    pseudonym = check_pseudonym(args.participant, force=args.force_pseudonym)
+    pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
     placement = None
     if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
         from sessions.study.layout import placement_for_run
