@@ -7,19 +7,25 @@ so one layout unit is one skinGui unit, about 1 mm on the robot (triangle side 2
 
 The real skinGui files place each triangle by hand; those files are not shipped here, so present
 triangles are tiled in rows of alternating up/down triangles (documented approximation, same
-taxel pitch and neighbour structure as the robot). Which slots are present follows the V2 counts of
+taxel pitch and neighbour structure as the robot).
+
+Any other tactile array is a *registered* layout (``register_layout``: its taxel positions, every
+value a pressure taxel). A recording keeps its arrays' layouts (``skin_info``, in session.json
+and the MCAP), and every reader registers them again (``register_skin_info``) before using the
+frames, so a session of a 16 x 16 grid replays, trains and draws as that grid anywhere. Which slots are present follows the V2 counts of
 docs/icub.md: upper arm 40 of 64 slots, forearm 24 of 32, torso 44 of 64; the hand has 5 fingertips
 (indices 0-59) and the palm (96-143, thermal pads at palm-local 11, 23, 35, 43).
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from .constants import SKIN_PART_SIZES, THERMAL_PAD_OFFSETS, TRIANGLE_SIZE
-from .errors import ConfigError
+from .errors import BadInputError, ConfigError
 
 #: Taxel offsets inside a triangle_10pad, skinGui units x40 (Triangle_10pad.h, docs/icub.md 1.6).
 TRIANGLE_TAXEL_OFFSETS = np.array(
@@ -58,6 +64,7 @@ class TaxelLayout:
         triangle: shape ``(n,)`` int, triangle slot of each value (index // 12).
         outlines: shape ``(T, 3, 2)`` float32, outline of each present triangle (empty for the hand).
         neighbours: shape ``(E, 2)`` int, index pairs (i < j) of neighbouring pressure taxels.
+        neighbour_distance: two pressure taxels closer than this (layout units) are neighbours.
     """
 
     part: str
@@ -67,6 +74,7 @@ class TaxelLayout:
     triangle: np.ndarray
     outlines: np.ndarray
     neighbours: np.ndarray
+    neighbour_distance: float = NEIGHBOUR_DISTANCE
 
     @property
     def size(self) -> int:
@@ -99,6 +107,8 @@ def _tile_triangles(slots: range, columns: int) -> tuple[np.ndarray, np.ndarray,
     return centres, rot, outlines
 
 
+#: What an array's name may be (it becomes the Rerun entity /skin/<name> and MCAP topic /skin/<name>/raw).
+ARRAY_NAME = re.compile(r"[A-Za-z0-9_\-]{1,64}")
 #: Layouts of non-iCub tactile arrays registered by name (``register_layout``).
 _ARRAY_LAYOUTS: dict[str, TaxelLayout] = {}
 
@@ -114,6 +124,9 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     """
     if part in SKIN_PART_SIZES:
         raise ConfigError(f"{part!r} is an iCub skin part; its layout is fixed")
+    if not isinstance(part, str) or not ARRAY_NAME.fullmatch(part):
+        # the name becomes an entity path and an MCAP topic (/skin/<name>/...)
+        raise ConfigError(f"array name {part!r} must be letters, digits, '_' or '-' (at most 64)")
     pos = np.asarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 2 or len(pos) < 1 or not np.all(np.isfinite(pos)):
         raise ConfigError(f"layout positions for {part!r} must be a finite (n, 2) array, got shape {pos.shape}")
@@ -127,12 +140,114 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     layout = TaxelLayout(
         part=part, positions=pos.astype(np.float32), taxel=np.ones(n, bool), thermal=np.zeros(n, bool),
         triangle=np.zeros(n, np.int64), outlines=np.zeros((0, 3, 2), np.float32),
-        neighbours=np.stack([i, j], -1).astype(np.int64),
+        neighbours=np.stack([i, j], -1).astype(np.int64), neighbour_distance=float(neighbour_distance),
     )
     for arr in (layout.positions, layout.taxel, layout.thermal, layout.triangle, layout.outlines, layout.neighbours):
         arr.setflags(write=False)
     _ARRAY_LAYOUTS[part] = layout
     return layout
+
+
+def grid_positions(rows: int, cols: int, pitch: float = 5.0) -> np.ndarray:
+    """Taxel positions of a ``rows`` x ``cols`` grid at ``pitch`` layout units, row by row from the
+    bottom left: shape ``(rows * cols, 2)`` float64 (value ``r * cols + c`` at ``(c, r) * pitch``)."""
+    if rows < 1 or cols < 1 or not pitch > 0:
+        raise ConfigError(f"a grid needs rows, cols >= 1 and pitch > 0, got {rows} x {cols} at {pitch}")
+    return np.stack(np.meshgrid(np.arange(cols) * float(pitch), np.arange(rows) * float(pitch)), -1).reshape(-1, 2)
+
+
+def taxel_pitch(positions) -> float:
+    """Median distance from a taxel to its nearest neighbour, layout units (1.0 for one taxel)."""
+    from scipy.spatial import cKDTree
+
+    pos = np.asarray(positions, dtype=np.float64)
+    if len(pos) < 2:
+        return 1.0
+    d, _ = cKDTree(pos).query(pos, k=2)
+    spacing = float(np.median(d[:, 1]))
+    return spacing if spacing > 0 else 1.0
+
+
+# --- a layout as data: what a session records so any reader can use the array again -----------
+#: Format name and version of a recorded skin description (``skin_info``).
+SKIN_INFO_FORMAT = "touch-emotion/skin-layout"
+SKIN_INFO_VERSION = 1
+
+
+def layout_to_dict(part: str) -> dict:
+    """The JSON description of one part: ``{"name", "kind": "icub", "size"}`` for an iCub part
+    (its layout is fixed), or for a registered array also its ``positions`` (n x [x, y], layout
+    units, about mm) and ``neighbour_distance``, enough for ``layout_from_dict`` to register it again."""
+    if part in SKIN_PART_SIZES:
+        return {"name": part, "kind": "icub", "size": SKIN_PART_SIZES[part]}
+    lay = _ARRAY_LAYOUTS.get(part)
+    if lay is None:
+        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+                          "(or an array registered with perception.layout.register_layout)")
+    # shortest decimal that reads back as the same float32 (5.0, not 5.000000000000001)
+    pos = [[float(str(x)), float(str(y))] for x, y in lay.positions]
+    return {"name": part, "kind": "array", "size": lay.size, "units": "layout units (about mm), x right, y up",
+            "neighbour_distance": float(lay.neighbour_distance), "positions": pos}
+
+
+def layout_from_dict(d, source: str = "layout") -> str:
+    """Register the part ``d`` (``layout_to_dict`` output) describes, if it is an array, and return
+    its name. Raises ``BadInputError`` (one line) for a description that does not hold together."""
+    if not isinstance(d, dict) or not isinstance(d.get("name"), str) or not d["name"]:
+        raise BadInputError(f"{source}: a skin part description needs a 'name'")
+    name, kind = d["name"], d.get("kind", "icub" if d.get("name") in SKIN_PART_SIZES else "array")
+    if kind == "icub":
+        if name not in SKIN_PART_SIZES:
+            raise BadInputError(f"{source}: {name!r} is not an iCub skin part")
+        if d.get("size") not in (None, SKIN_PART_SIZES[name]):
+            raise BadInputError(f"{source}: iCub part {name!r} has {SKIN_PART_SIZES[name]} values, not {d.get('size')}")
+        return name
+    if kind != "array":
+        raise BadInputError(f"{source}: part {name!r} is of unknown kind {kind!r} (icub or array)")
+    if name in SKIN_PART_SIZES:
+        raise BadInputError(f"{source}: an array cannot be named like the iCub part {name!r}")
+    if not ARRAY_NAME.fullmatch(name):
+        raise BadInputError(f"{source}: array name {name!r} must be letters, digits, '_' or '-' (at most 64)")
+    try:
+        pos = np.asarray(d.get("positions"), dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BadInputError(f"{source}: array {name!r} positions are not numbers") from None
+    if pos.ndim != 2 or pos.shape[1:] != (2,) or not len(pos) or not np.all(np.isfinite(pos)):
+        raise BadInputError(f"{source}: array {name!r} needs finite positions (n, 2), got shape {pos.shape}")
+    if d.get("size") is not None and d.get("size") != len(pos):
+        raise BadInputError(f"{source}: array {name!r} says size {d.get('size')} but has {len(pos)} positions")
+    nd = d.get("neighbour_distance")
+    try:
+        nd = float(nd) if nd is not None else 1.2 * taxel_pitch(pos)
+    except (TypeError, ValueError):
+        raise BadInputError(f"{source}: array {name!r} neighbour_distance is not a number") from None
+    registered = _ARRAY_LAYOUTS.get(name)
+    if registered is None or registered.size != len(pos) or registered.neighbour_distance != nd \
+            or not np.array_equal(registered.positions, pos.astype(np.float32)):
+        register_layout(name, pos, neighbour_distance=nd)
+    return name
+
+
+def skin_info(parts, rate_hz: float | None) -> dict:
+    """What a recording says about its skin (MNE-style ``info``): the frame rate and each part's
+    description (``layout_to_dict``), in the order the parts stream."""
+    return {"format": SKIN_INFO_FORMAT, "version": SKIN_INFO_VERSION,
+            "rate_hz": None if rate_hz is None else float(rate_hz),
+            "parts": [layout_to_dict(p) for p in parts]}
+
+
+def register_skin_info(info, source: str = "skin info") -> tuple[str, ...]:
+    """Register every array a ``skin_info`` describes; returns the part names in order.
+    Raises ``BadInputError`` (one line) for a description this software cannot read."""
+    if not isinstance(info, dict) or info.get("format") != SKIN_INFO_FORMAT:
+        raise BadInputError(f"{source}: not a skin description (format {SKIN_INFO_FORMAT!r})")
+    if info.get("version") != SKIN_INFO_VERSION:
+        raise BadInputError(f"{source}: skin description version {info.get('version')!r} is not supported "
+                            f"(this software reads {SKIN_INFO_VERSION})")
+    parts = info.get("parts")
+    if not isinstance(parts, list) or not parts:
+        raise BadInputError(f"{source}: the skin description lists no parts")
+    return tuple(layout_from_dict(d, source) for d in parts)
 
 
 def is_registered(part: str) -> bool:
@@ -201,6 +316,7 @@ def _icub_layout(part: str) -> TaxelLayout:
         triangle=np.arange(n) // TRIANGLE_SIZE,
         outlines=outlines.astype(np.float32),
         neighbours=np.stack([ids[i], ids[j]], -1).astype(np.int64),
+        neighbour_distance=NEIGHBOUR_DISTANCE,
     )
     for arr in (layout.positions, layout.taxel, layout.thermal, layout.triangle, layout.outlines, layout.neighbours):
         arr.setflags(write=False)

@@ -45,7 +45,7 @@ import numpy as np
 from .constants import COMP_FULL_SCALE, FEATURES, SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError
 from .events import Contact
-from .layout import taxel_layout
+from .layout import part_size, taxel_layout
 
 
 # ================================================================================================
@@ -273,8 +273,10 @@ POPULATION = PopulationParameters()
 
 
 def _check(touch: str | None, part: str) -> None:
-    if part not in SKIN_PART_SIZES:
-        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+    # an iCub part, or any tactile array registered with perception.layout.register_layout
+    if part_size(part) is None:
+        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+                          "(or an array registered with perception.layout.register_layout)")
     if touch is not None and touch not in TOUCH_CLASSES:
         raise ConfigError(f"unknown touch type {touch!r}; known: {', '.join(TOUCH_CLASSES)}")
 
@@ -447,6 +449,20 @@ def make_dataset(name: str, params: SyntheticParameters = PARAMETERS) -> Synthet
     role, part, seed = DATASETS[name]
     rng = np.random.default_rng(seed)
     participant = ParticipantProfile.sample(rng, params)
+    frames, t, touches = labelled_stream(part, rng, participant, params)
+    return SyntheticDataset(name, role, part, seed, participant, frames, t, touches)
+
+
+def labelled_stream(part: str, rng: np.random.Generator, participant: ParticipantProfile | None = None,
+                    params: SyntheticParameters = PARAMETERS) -> tuple[np.ndarray, np.ndarray, list]:
+    """``params.touches_per_class`` touches of every type in random order on ``part``, an idle gap
+    before each: the recording behind a data set, on any layout (an iCub part or an array registered
+    with ``perception.layout.register_layout``) at ``params.rate_hz``.
+
+    Returns:
+        frames: ``(T, n)`` float32 values 0..255; t: ``(T,)`` s (frame k at k / rate);
+        touches: ``(label, first_frame, end_frame)`` of each touch window (end exclusive).
+    """
     skin = SyntheticSkin(part, rng, participant, params)
     order = rng.permutation(np.repeat(np.arange(len(TOUCH_CLASSES)), params.touches_per_class))
     chunks, touches, frame = [], [], 0
@@ -458,7 +474,7 @@ def make_dataset(name: str, params: SyntheticParameters = PARAMETERS) -> Synthet
         touches.append((TOUCH_CLASSES[k], frame, frame + len(chunk)))
         frame += len(chunk)
     frames = np.concatenate(chunks)
-    return SyntheticDataset(name, role, part, seed, participant, frames, np.arange(len(frames)) / params.rate_hz, touches)
+    return frames, np.arange(len(frames)) / params.rate_hz, touches
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,7 +3,8 @@
 The raw frames on ``/skin/<part>/raw`` are compact but opaque to Foxglove and ``rerun mcap
 convert``; ``/skin/heatmap`` shows the skin through a well-known schema (``foxglove.RawImage``,
 ``mono8``) that both display: every taxel of every part drawn as a 2x2-pixel block at its place on
-the body map (``style.BODY_MAP_OFFSETS``). Grey levels, not the viewer's colours: a quarter of the
+the body map (``style.placements``: the iCub parts at ``style.BODY_MAP_OFFSETS``, any other array
+scaled to the iCub taxel pitch beside them). Grey levels, not the viewer's colours: a quarter of the
 bytes of rgba8, which the recorder copies, serialises and compresses per image (rgba8 cost ~50 %
 more recorder CPU on a touched session). Pixel values: 0 where there is no taxel, ``IDLE_LEVEL``
 for an idle taxel (the body shows), up to 255 at full scale, on a square-root scale as in the Rerun
@@ -15,8 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.constants import SKIN_PART_SIZES
-from perception.layout import taxel_layout
+from perception.layout import part_size, taxel_layout
 
 from . import style
 
@@ -50,18 +50,19 @@ class BodyHeatMap:
     """
 
     def __init__(self, parts: tuple[str, ...]):
-        parts = tuple(p for p in parts if p in SKIN_PART_SIZES)
+        parts = tuple(p for p in parts if part_size(p) is not None)
+        places = style.placements(parts)
         (x0, x1), (y0, y1) = style.body_map_bounds(parts)
         self.width = int(np.ceil((x1 - x0) * PIXELS_PER_UNIT)) + _BLOCK
         self.height = int(np.ceil((y1 - y0) * PIXELS_PER_UNIT)) + _BLOCK
         self._parts = parts
-        self._offsets = np.cumsum([0] + [SKIN_PART_SIZES[p] for p in parts])
+        self._offsets = np.cumsum([0] + [part_size(p) for p in parts])
         dy, dx = np.meshgrid(np.arange(_BLOCK), np.arange(_BLOCK), indexing="ij")
-        gather, pixels = [], []
+        gather, pixels = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
         for k, part in enumerate(parts):
             lay = taxel_layout(part)
-            ox, oy = style.BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
-            pos = lay.positions[lay.taxel]
+            ox, oy = places[part].offset
+            pos = style.screen_positions(part, places[part])
             col = np.floor((pos[:, 0] + ox - x0) * PIXELS_PER_UNIT).astype(np.int64)
             row = np.floor((-pos[:, 1] + oy - y0) * PIXELS_PER_UNIT).astype(np.int64)  # y down, as drawn
             rows = np.clip(row[:, None] + dy.reshape(1, -1), 0, self.height - 1)

@@ -25,8 +25,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from perception.constants import TOUCH_CLASSES
-from perception.layout import part_size
+from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
+from perception.layout import layout_to_dict, part_size
 
 from . import schemas as S
 from .heatmap import ENCODING as HEATMAP_ENCODING
@@ -156,6 +156,8 @@ class McapSink:
         ch = self._frame_channels.get(part)
         if ch is None:
             meta = {"part": part, "port_length": str(part_size(part) or "unknown")}
+            if part_size(part) is not None and part not in SKIN_PART_SIZES:
+                meta["layout"] = json.dumps(layout_to_dict(part))  # the array's taxel positions travel with its topic
             ch = self._channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
             self._frame_channels[part] = ch
         return ch

@@ -30,7 +30,7 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
                                TrialStart, unfloat)
-from perception.constants import SKIN_PART_SIZES
+from perception.layout import part_size, register_skin_info
 from perception.errors import BadInputError, RecordingError
 
 from . import folder as F
@@ -219,6 +219,33 @@ class SessionReader:
         # MCAP log time = source time + this offset (the session's wall-clock start; 0 for files
         # written before log times were anchored, and for live epoch clocks)
         self._offset_ns = to_ns(float((self._json or {}).get("mcap_log_time_offset_s") or 0.0))
+        self.skin = self._register_skin()
+
+    def _register_skin(self) -> dict[str, Any] | None:
+        """The recorded skin description (``perception.layout.skin_info``: rate, each part's layout)
+        from session.json, else from the first MCAP segment's ``session`` metadata record; its
+        arrays are registered (``perception.layout``) so frames of a non-iCub array can be segmented
+        and drawn. None for a session recorded before layouts were kept (iCub parts only then)."""
+        skin = (self._json or {}).get("skin")
+        where = f"{self.folder.name}/{F.SESSION_JSON}"
+        if skin is None and self._segments:
+            where = self._segments[0][1].name
+            skin = _mcap_session_record(self._segments[0][1]).get("skin")
+        if skin is None:
+            return None
+        try:
+            register_skin_info(skin, where)
+        except BadInputError as e:
+            raise RecordingError(str(e)) from None
+        return dict(skin)
+
+    @property
+    def parts(self) -> tuple[str, ...]:
+        """The skin parts the session streamed, in order (recorded skin description, else the source's list)."""
+        if self.skin:
+            return tuple(d["name"] for d in self.skin["parts"])
+        meta = self._json or {}
+        return tuple((meta.get("source") or {}).get("parts") or meta.get("parts") or ())
 
     # -- session level ------------------------------------------------------------------------------
     @property
@@ -392,9 +419,9 @@ class SessionReader:
     def frame_arrays(self, part: str, start: float | None = None,
                      end: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One part's good frames stacked: ``seq`` (N,) int64, ``t`` (N,) float64 s, ``values`` (N, n) float32."""
-        if part not in SKIN_PART_SIZES:
+        n = part_size(part)
+        if n is None:
             raise BadInputError(f"unknown skin part {part!r}")
-        n = SKIN_PART_SIZES[part]
         blocks = [(seq, t, v) for _, seq, t, _, v, flag in self.frame_blocks([part], start, end) if not flag]
         if not blocks:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n), np.float32)
@@ -707,3 +734,28 @@ def _decode_png(png: bytes) -> np.ndarray:
 def _short(e: Exception) -> str:
     text = str(e).strip().splitlines()[0] if str(e).strip() else ""
     return f"{type(e).__name__}: {text}"[:200] if text else type(e).__name__
+
+
+def _mcap_session_record(path: Path) -> dict[str, Any]:
+    """The ``session`` metadata record of an MCAP segment (values JSON-decoded where they parse),
+    read from the start of the file (the recorder writes it before any message), so a cut file
+    still has it; {} when absent or unreadable."""
+    from mcap.records import Chunk, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with open(path, "rb") as fh:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if isinstance(record, Metadata) and record.name == "session":
+                    out = {}
+                    for k, v in record.metadata.items():
+                        try:
+                            out[k] = json.loads(v)
+                        except ValueError:
+                            out[k] = v
+                    return out
+                if isinstance(record, (Chunk, Message)):
+                    return {}
+    except Exception:  # a damaged file: the reader's own checks report it
+        return {}
+    return {}

@@ -46,7 +46,7 @@ import rerun as rr
 
 from perception.events import Contact, Decision, FaceChange, ModelUpdate, PosteriorUpdate, TrialEnd, TrialStart
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
-from perception.layout import taxel_layout
+from perception.layout import part_size, taxel_layout
 
 from . import rerun_rows as R
 from . import style
@@ -100,6 +100,7 @@ class RerunSink:
         self.log_path, self.log_path_reason = probe_fast_log()
         self._rows = RowLogger(self.log_path)
         self._drawn_parts: set[str] = set()
+        self._placements = style.placements(tuple(p for p in parts if part_size(p) is not None))
         self._marked_parts: set[str] = set()
         self._feature_scale = 1.0
         self.bad_frames = 0
@@ -174,20 +175,28 @@ class RerunSink:
                   static=True)
         self._draw_feature_space(model)
 
+    def _placement(self, part: str) -> style.Placement:
+        place = self._placements.get(part)
+        if place is None:  # a part that was not announced: drawn on its own
+            place = self._placements[part] = style.placements((part,))[part]
+        return place
+
     def _draw_part(self, part: str) -> None:
-        if part in self._drawn_parts or part not in SKIN_PART_SIZES:
+        if part in self._drawn_parts or part_size(part) is None:
             return
         self._drawn_parts.add(part)
         layout = taxel_layout(part)
-        ox, oy = style.BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
+        place = self._placement(part)
+        ox, oy = place.offset
         base = f"/skin/{part}"
-        # flip the layout's y-up into the view's y-down and place the part on the body map
+        # flip the layout's y-up into the view's y-down and place the part on the body map (an
+        # array other than the iCub's: scaled to the iCub taxel pitch, beside it)
         self._log(base, (), rr.Transform3D(translation=[ox, oy, 0.0], mat3x3=np.diag([1.0, -1.0, 1.0])), static=True)
-        self._log(f"{base}/taxels", (), rr.Points2D(layout.positions[layout.taxel]), static=True)
+        pos = style.screen_positions(part, place)
+        self._log(f"{base}/taxels", (), rr.Points2D(pos), static=True)
         if len(layout.outlines):
-            strips = np.concatenate([layout.outlines, layout.outlines[:, :1]], axis=1)
+            strips = np.concatenate([layout.outlines, layout.outlines[:, :1]], axis=1) * place.scale
             self._log(f"{base}/outline", (), rr.LineStrips2D(strips, colors=(90, 90, 100), radii=0.25), static=True)
-        pos = layout.positions[layout.taxel]
         top = float(pos[:, 1].max()) + 12.0
         self._log(f"{base}/label", (), rr.Points2D([[float(pos[:, 0].mean()), top]], labels=[part.replace("_", " ")],
                                                    radii=0.1, colors=(220, 220, 220), show_labels=True), static=True)
@@ -330,12 +339,16 @@ class RerunSink:
                                        ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
             self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
 
+        # the iCub port as triangle slot x offset; another array as its values in order
+        icub = part in SKIN_PART_SIZES
+
         def raw() -> None:
             with np.errstate(invalid="ignore"):
                 u8 = vals.astype(np.uint8)
             data = u8 if np.equal(u8, vals).all() else vals
-            self._columns(f"{base}/raw", idx,
-                          [tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))])
+            tensor = (tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset")) if icub
+                      else tensor_column(data.reshape(k, -1), ("taxel",)))
+            self._columns(f"{base}/raw", idx, [tensor])
 
         def activation() -> None:
             peak = vals.take(taxel_idx, axis=1).max(axis=1)
@@ -361,8 +374,8 @@ class RerunSink:
             ("/perception/feature_space/contacts", R.point2d(
                 float(c.pressure) * self._feature_scale, -float(c.duration), style.class_color(instructed), -5.0,
                 f"#{c.index}", False))]
-        if c.part in SKIN_PART_SIZES:
-            cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2]
+        if isinstance(c.part, str) and part_size(c.part) is not None:
+            cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2] * self._placement(c.part).scale
             if cen.size == 2 and np.all(np.isfinite(cen)):
                 self._marked_parts.add(c.part)
                 entries.append((f"/skin/{c.part}/contact", R.point2d(

@@ -34,7 +34,7 @@ from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpd
                                PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
                                TrialStart)
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
-from perception.layout import part_size
+from perception.layout import part_size, skin_info
 from perception.errors import BadInputError, ConfigError, RecordingError
 from perception.decision import is_correct
 from perception.sensation import skin_value_problem
@@ -187,6 +187,13 @@ class SessionRecorder:
             self._json = existing
             self._t_origin = existing.get("t_origin")
             self.metadata = {**{k: v for k, v in existing.items() if k not in _RESERVED}, **self.metadata}
+        # the skin as recorded (rate, every array's taxel positions): whatever reads the folder (or
+        # only its MCAP) later can use a non-iCub array again without the file it came from
+        source, known = self.metadata.get("source"), self.metadata.get("skin")
+        rate = source.get("rate_hz") if isinstance(source, dict) else None
+        if rate is None and isinstance(known, dict):
+            rate = known.get("rate_hz")
+        self.metadata["skin"] = skin_info(parts, rate)
         self.t_wall_start = time.time()
         rrd = self.folder / F.segment_name(self.segment, "rrd")
         mcap = self.folder / F.segment_name(self.segment, "mcap")

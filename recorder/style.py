@@ -1,6 +1,8 @@
 """Colours and placement used to draw a session (one place, shared by the Rerun sink and blueprint)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -85,17 +87,67 @@ def feature_extent(model) -> tuple[float, float, float]:
     return pmax, dmax, dmax / pmax
 
 
-def body_map_bounds(parts) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Screen x and y ranges that frame the drawn ``parts`` (with room for the labels)."""
+#: Taxel pitch of the iCub skin, layout units: another array is drawn scaled to it, so that its
+#: taxels get the same dot sizes in the Rerun view and the same pixel spacing on the heat map.
+ICUB_TAXEL_PITCH = 6.4
+#: Space between arrays drawn side by side (and right of an iCub body map), screen units.
+ARRAY_GAP = 30.0
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a part is drawn: layout position ``p`` (y up) -> screen ``(p.x * scale + x, -p.y * scale + y)``."""
+
+    scale: float
+    offset: tuple[float, float]
+
+
+def placements(parts) -> dict[str, Placement]:
+    """Placement of every part of ``parts``: iCub parts at their place on the body map
+    (``BODY_MAP_OFFSETS``, scale 1), any other array (``perception.layout.register_layout``)
+    scaled to the iCub taxel pitch and laid out left to right, top-aligned, to the right of the
+    body map when one is drawn."""
+    from perception.constants import SKIN_PART_SIZES
+    from perception.layout import taxel_layout, taxel_pitch
+
+    out: dict[str, Placement] = {p: Placement(1.0, BODY_MAP_OFFSETS.get(p, (0.0, 0.0)))
+                                 for p in parts if p in SKIN_PART_SIZES}
+    cursor = 0.0
+    if out:
+        (_, x1), _ = _bounds({p: out[p] for p in out})
+        cursor = x1 + ARRAY_GAP
+    for part in parts:
+        if part in out:
+            continue
+        pos = taxel_layout(part).positions
+        scale = ICUB_TAXEL_PITCH / taxel_pitch(pos)
+        x_min, y_max = float(pos[:, 0].min()) * scale, float(pos[:, 1].max()) * scale
+        out[part] = Placement(scale, (cursor - x_min, 22.0 + y_max))  # top edge at y = 22 (room for its label)
+        cursor += float(pos[:, 0].max()) * scale - x_min + ARRAY_GAP
+    return out
+
+
+def screen_positions(part: str, placement: Placement) -> np.ndarray:
+    """``(m, 2)`` layout positions of ``part``'s pressure taxels, scaled (still y up, before the
+    offset: what ``/skin/<part>/taxels`` holds under its transform)."""
     from perception.layout import taxel_layout
 
+    lay = taxel_layout(part)
+    return (lay.positions[lay.taxel].astype(np.float64) * placement.scale).astype(np.float32)
+
+
+def _bounds(places: dict[str, Placement]) -> tuple[tuple[float, float], tuple[float, float]]:
     xs, ys = [], []
-    for part in parts:
-        lay = taxel_layout(part)
-        ox, oy = BODY_MAP_OFFSETS.get(part, (0.0, 0.0))
-        pos = lay.positions[lay.taxel]
+    for part, place in places.items():
+        pos = screen_positions(part, place)
+        ox, oy = place.offset
         xs += [float(pos[:, 0].min()) + ox, float(pos[:, 0].max()) + ox]
         ys += [-float(pos[:, 1].max()) + oy - 22.0, -float(pos[:, 1].min()) + oy]
     if not xs:
         return (-250.0, 250.0), (-30.0, 300.0)
     return (min(xs) - 12.0, max(xs) + 12.0), (min(ys) - 6.0, max(ys) + 12.0)
+
+
+def body_map_bounds(parts) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Screen x and y ranges that frame the drawn ``parts`` (with room for the labels)."""
+    return _bounds(placements(parts))

@@ -65,10 +65,14 @@ def sensation_for(s: SessionData, params=None):
     from perception.sensation import Sensation
     from sessions.lifecycle import sensation_settings
 
+    from perception.layout import part_size
+
     src = s.metadata.get("source") or {}
-    parts = tuple(src.get("parts") or ()) if isinstance(src, dict) else ()
-    parts = tuple(p for p in parts if p in SKIN_PART_SIZES) or tuple(SKIN_PART_SIZES)
-    rate = src.get("rate_hz") if isinstance(src, dict) else None
+    # the recorded skin: iCub parts and any array its session.json describes (registered by the reader)
+    parts = tuple(getattr(s.reader, "parts", ()) or (src.get("parts") if isinstance(src, dict) else ()) or ())
+    parts = tuple(p for p in parts if part_size(p) is not None) or tuple(SKIN_PART_SIZES)
+    rate = ((getattr(s.reader, "skin", None) or {}).get("rate_hz")
+            or (src.get("rate_hz") if isinstance(src, dict) else None))
     return Sensation(parts, params or sensation_settings(s.metadata), rate_hz=rate)
 
 

@@ -20,6 +20,7 @@ import csv
 import io
 import json
 import os
+import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -785,12 +786,15 @@ def read_segments_csv(path: str | os.PathLike) -> list[Segment]:
 
 def array_layout_name(rec: LabelledRecording) -> str:
     """Register a non-iCub recording's taxel positions as a layout (``perception.layout``) and
-    return its name: the metadata's ``layout`` when it names no iCub part, else ``array_<n>``
+    return its name: the metadata's ``layout`` (characters other than letters, digits, '_' and '-'
+    as '_') when it names no iCub part, else ``array_<n>``
     (neighbours: ``neighbour_distance``)."""
     from perception.layout import register_layout
 
-    name = str((rec.metadata or {}).get("layout") or f"array_{rec.n_taxels}")
-    if name in SKIN_PART_SIZES:
+    from perception.layout import ARRAY_NAME
+
+    name = re.sub(r"[^A-Za-z0-9_\-]", "_", str((rec.metadata or {}).get("layout") or ""))[:64]
+    if not ARRAY_NAME.fullmatch(name) or name in SKIN_PART_SIZES:
         name = f"array_{rec.n_taxels}"
     pos = np.asarray(rec.taxel_positions, dtype=np.float64)
     register_layout(name, pos, neighbour_distance=neighbour_distance(pos))
@@ -800,14 +804,9 @@ def array_layout_name(rec: LabelledRecording) -> str:
 def neighbour_distance(positions) -> float:
     """1.2 x the median nearest-neighbour spacing of a layout: a grid's 4-neighbourhood (diagonals
     are 1.41 x away), whatever its pitch or units."""
-    from scipy.spatial import cKDTree
+    from perception.layout import taxel_pitch
 
-    pos = np.asarray(positions, dtype=np.float64)
-    if len(pos) < 2:
-        return 1.0
-    d, _ = cKDTree(pos).query(pos, k=2)
-    spacing = float(np.median(d[:, 1]))
-    return 1.2 * spacing if spacing > 0 else 1.0
+    return 1.2 * taxel_pitch(positions)
 
 
 class ImportSource:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from perception.constants import SKIN_RATE_HZ
 from perception.errors import ConfigError
+from perception.layout import part_size
 from perception.events import SkinFrame
 from .base import RecordedPace
 
@@ -42,11 +43,17 @@ class SessionReplaySource:
         self.recorded_metadata = dict(self.reader.metadata or {})
         self.recorded_trials = list(self.reader.trials())
         src = self.recorded_metadata.get("source") or {}
-        parts = src.get("parts") or self.recorded_metadata.get("parts")
+        # the reader registered the session's arrays from its recorded skin description
+        parts = self.reader.parts
         if not parts:
             raise ConfigError(f"{folder}: the session metadata does not list its skin parts")
+        unknown = [p for p in parts if part_size(p) is None]
+        if unknown:
+            raise ConfigError(f"{folder}: the session streamed {', '.join(unknown)}, which is no iCub part, and it "
+                              "was recorded without the array's layout (session.json 'skin'); it cannot be replayed")
         self.parts = tuple(parts)
-        self.rate_hz = float(src.get("rate_hz", SKIN_RATE_HZ))
+        rate = (self.reader.skin or {}).get("rate_hz") or src.get("rate_hz")
+        self.rate_hz = float(rate if rate is not None else SKIN_RATE_HZ)
         self.realtime = bool(realtime)
         self.folder = folder
         self._clock = 0.0
