@@ -250,6 +250,46 @@ def register_skin_info(info, source: str = "skin info") -> tuple[str, ...]:
     return tuple(layout_from_dict(d, source) for d in parts)
 
 
+def load_layout(path, name: str | None = None) -> str:
+    """Register the array a layout file describes and return its name (``--layout FILE``).
+
+    The file is either JSON (a ``layout_to_dict`` description with its name, or a recording's
+    ``skin_info`` of one array) or a taxel table: CSV with an ``x,y`` header and n rows (the import
+    format's ``<stem>.positions.csv`` sidecar), or ``.npy`` of shape ``(n, 2)``; a table's array is
+    named ``name`` or after the file (``grid16.positions.csv`` -> ``grid16``; other characters than
+    letters, digits, '_' and '-' as '_'). Raises ``BadInputError`` (one line, naming the file).
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise BadInputError(f"layout file not found: {p}")
+    if p.suffix.lower() == ".json":
+        from .jsonfile import read_json_file
+
+        data = read_json_file(p, "layout file", BadInputError)
+        if isinstance(data, dict) and data.get("format") == SKIN_INFO_FORMAT:
+            parts = register_skin_info(data, p.name)
+            arrays = [q for q in parts if q not in SKIN_PART_SIZES]
+            if len(arrays) != 1:
+                raise BadInputError(f"{p.name}: a layout file describes one array, this one {len(arrays)}")
+            return arrays[0]
+        if isinstance(data, dict) and name and "name" not in data:
+            data = {**data, "name": name}
+        return layout_from_dict(data, p.name)
+    try:
+        if p.suffix.lower() == ".npy":
+            pos = np.load(p, allow_pickle=False)
+        else:
+            pos = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise BadInputError(f"{p.name}: not a taxel table (x,y header and one row per taxel, or (n, 2) .npy): "
+                            f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    stem = p.name.split(".")[0]
+    array = name or (re.sub(r"[^A-Za-z0-9_\-]", "_", stem)[:64] or "array")
+    return layout_from_dict({"name": array, "kind": "array", "positions": pos}, p.name)
+
+
 def is_registered(part: str) -> bool:
     """True for a non-iCub array registered with ``register_layout``."""
     return part in _ARRAY_LAYOUTS

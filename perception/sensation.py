@@ -15,7 +15,8 @@ Segmentation (one contact at a time per part, hysteresis on the part's activatio
 - a contact starts at the first frame with ``a > onset``;
 - it goes on while ``a > offset`` (``offset < onset``, so noise near a threshold cannot split it);
 - it ends at the last frame with ``a > offset``; a contact shorter than ``min_frames`` is dropped
-  (a spike), one that reaches ``max_frames`` is emitted at once with ``truncated=True`` and the
+  (a spike; default 60 ms worth of frames at the stream's rate), one that reaches ``max_frames``
+  (default 10 s worth) is emitted at once with ``truncated=True`` and the
   part then waits for release (``a <= offset``) before a new contact can start;
 - at the end of the stream (``flush``) an open contact of at least ``min_frames`` is emitted with
   ``truncated=True`` (it was cut by the end of the data).
@@ -55,6 +56,10 @@ from .layout import is_registered, taxel_layout
 #: Format name and version of a sensation settings file / dict (``SensationParams.to_dict``).
 SENSATION_FORMAT = "touch-emotion/sensation"
 SENSATION_VERSION = 1
+#: Default contact length limits, s (``SensationParams.min_frames`` / ``max_frames`` None): a
+#: contact shorter than 60 ms is a spike (3 frames at the iCub's 50 Hz), one is cut at 10 s.
+MIN_CONTACT_S = 0.06
+MAX_CONTACT_S = 10.0
 #: Spatial filters: none, or the median of each taxel and its layout neighbours (removes
 #: isolated single-taxel spikes of arrays that are not compensated like skinManager's ports).
 SPIKE_FILTERS: tuple[str, ...] = ("none", "median")
@@ -88,8 +93,12 @@ class SensationParams:
         offset: normalised activation at or below which a contact ends (hysteresis, < onset).
         deadband: raw units subtracted from every taxel before normalising (noise floor and
             residual drift of the compensated stream).
-        min_frames: contacts shorter than this many frames are dropped (3 frames = 60 ms at 50 Hz).
-        max_frames: contacts are cut (``truncated=True``) at this many frames (500 = 10 s at 50 Hz).
+        min_frames: contacts shorter than this many frames are dropped. None (default): the frames
+            of ``MIN_CONTACT_S`` (60 ms) at the rate: 3 at 50 Hz, 6 at 100 Hz, 60 at 1 kHz, 1 at 20 Hz.
+        max_frames: contacts are cut (``truncated=True``) at this many frames. None (default): the
+            frames of ``MAX_CONTACT_S`` (10 s) at the rate: 500 at 50 Hz, 10,000 at 1 kHz. (A frame
+            count fixed for the iCub's 50 Hz would cut every touch at 0.5 s on a 1 kHz array.)
+            ``resolve_rate`` fills both in once the rate is known.
         rate_hz: frame rate used for ``duration = t_end - t_start + 1/rate_hz``. None (default):
             taken from the data, never assumed: ``segment`` uses the timestamps
             (``estimate_rate``), ``Sensation`` the rate its caller gives (the source's), and only
@@ -109,8 +118,8 @@ class SensationParams:
     onset: float = 0.05
     offset: float = 0.025
     deadband: float = 2.0
-    min_frames: int = 3
-    max_frames: int = 500
+    min_frames: int | None = None
+    max_frames: int | None = None
     rate_hz: float | None = None
     full_scale: float = COMP_FULL_SCALE
     spike_filter: str = "none"
@@ -121,7 +130,11 @@ class SensationParams:
             raise ConfigError(f"sensation thresholds need 0 <= offset < onset < 1, got offset={self.offset}, onset={self.onset}")
         if not (0.0 <= self.deadband < self.full_scale):
             raise ConfigError(f"sensation deadband must be in [0, {self.full_scale}), got {self.deadband}")
-        if not (1 <= self.min_frames <= self.max_frames):
+        for name in ("min_frames", "max_frames"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+                raise ConfigError(f"sensation {name} must be a whole number >= 1 (or null: from seconds), got {v!r}")
+        if self.min_frames is not None and self.max_frames is not None and self.min_frames > self.max_frames:
             raise ConfigError(f"sensation needs 1 <= min_frames <= max_frames, got {self.min_frames}, {self.max_frames}")
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ConfigError(f"sensation rate_hz must be > 0, got {self.rate_hz}")
@@ -148,6 +161,17 @@ class SensationParams:
     def filtered(self) -> bool:
         """True when a spike filter or the baseline tracker transforms the frames."""
         return self.spike_filter != "none" or self.baseline_tau_s > 0
+
+    def with_frame_limits(self) -> "SensationParams":
+        """These settings with ``min_frames`` / ``max_frames`` counted from ``MIN_CONTACT_S`` /
+        ``MAX_CONTACT_S`` at ``rate_hz`` where they are None (needs the rate)."""
+        if self.min_frames is not None and self.max_frames is not None:
+            return self
+        if self.rate_hz is None:
+            raise ConfigError("contact length limits in frames need the frame rate")
+        lo = self.min_frames if self.min_frames is not None else max(1, int(round(MIN_CONTACT_S * self.rate_hz)))
+        hi = self.max_frames if self.max_frames is not None else max(lo, int(round(MAX_CONTACT_S * self.rate_hz)))
+        return replace(self, min_frames=lo, max_frames=max(hi, lo))
 
     def with_rate(self, rate_hz: float | None) -> "SensationParams":
         """These settings with ``rate_hz`` filled in (unchanged when already set or ``rate_hz`` None)."""
@@ -179,7 +203,8 @@ class SensationParams:
         if unknown:
             raise ConfigError(f"{source}: unknown sensation setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
         try:
-            kw = {k: (v if k in ("spike_filter", "rate_hz") else (int(v) if k in ("min_frames", "max_frames") else float(v)))
+            kw = {k: (v if k in ("spike_filter", "rate_hz") or v is None and k in ("min_frames", "max_frames")
+                      else (int(v) if k in ("min_frames", "max_frames") else float(v)))
                   for k, v in data.items()}
             if kw.get("rate_hz") is not None:
                 kw["rate_hz"] = float(kw["rate_hz"])
@@ -208,8 +233,14 @@ class SensationParams:
             extra.append(f"spike filter {self.spike_filter}")
         if self.baseline_tau_s > 0:
             extra.append(f"baseline tracker tau {self.baseline_tau_s:g} s")
-        return (f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, min {self.min_frames} / "
-                f"max {self.max_frames} frames, rate {rate}" + "".join(f", {e}" for e in extra))
+        lo = f"{self.min_frames}" if self.min_frames is not None else f"{MIN_CONTACT_S * 1e3:g} ms"
+        hi = f"{self.max_frames}" if self.max_frames is not None else f"{MAX_CONTACT_S:g} s"
+        limits = f"min {lo} / max {hi}" + (" frames" if self.min_frames is not None and self.max_frames is not None else "")
+        if self.rate_hz is not None and (self.min_frames is None or self.max_frames is None):
+            r = self.with_frame_limits()
+            limits += f" ({r.min_frames} / {r.max_frames} frames)"
+        return (f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, {limits}, rate {rate}"
+                + "".join(f", {e}" for e in extra))
 
 
 def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> SensationParams:
@@ -218,10 +249,10 @@ def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> Sensa
     params = params.with_rate(rate_hz)
     if params.rate_hz is None:
         if all(p in SKIN_PART_SIZES for p in parts):
-            return replace(params, rate_hz=SKIN_RATE_HZ)
+            return replace(params, rate_hz=SKIN_RATE_HZ).with_frame_limits()
         raise ConfigError(f"the frame rate of {', '.join(parts)} is unknown: give it (sensation rate_hz) "
                           "or let the source report it")
-    return params
+    return params.with_frame_limits()
 
 
 class FramePrefilter:

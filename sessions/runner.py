@@ -71,14 +71,18 @@ class DecidePolicy:
 class CollectPolicy:
     """Data-collection trials (``Protocol.collect``): contacts recorded with the instructed label,
     no likelihood, no decision, the face stays neutral; a trial ends at the operator's "done", a
-    quiet period or the time cap (``sessions.trial.CollectTrial``), noted in the recording."""
+    quiet period or the time cap (``sessions.trial.CollectTrial``), or with its label's window when a
+    labelled recording is collected; noted in the recording."""
 
     decides = False
 
     def new_trial(self, runner: "SessionRunner", spec: TrialSpec, t: float, seq: int) -> CollectTrial:
         sens = runner.sensation
         runner.control.take_done()  # a "done" pressed between trials does not end the next one
-        return CollectTrial(spec, t, seq, runner.protocol.max_trial_s, runner.protocol.quiet_s,
+        # a labelled recording: the label's window alone ends the trial (no cap, no quiet period)
+        labelled = runner.labelled is not None
+        return CollectTrial(spec, t, seq, math.inf if labelled else runner.protocol.max_trial_s,
+                            0.0 if labelled else runner.protocol.quiet_s,
                             busy=lambda: any(sens.in_contact(p) for p in runner.source.parts),
                             done=runner.control.take_done)
 
@@ -278,6 +282,14 @@ class SessionRunner:
                     self.ui.paused(False)
                 item = next(it, None)
                 if item is None:
+                    if (trial is not None and self.labelled is not None and st.t_last is not None
+                            and st.t_last >= self.labelled[trial.spec.trial].t_end):
+                        # the recording ends with the last labelled window: that trial is over, as it
+                        # would be at the next frame (undecided unless it decided already)
+                        t_take = time.perf_counter()
+                        decision = trial.force_end(st.t_last)
+                        self._end_trial(trial, decision, self._act(decision, t_take), seq, t_take)
+                        trial = None
                     status = "source_ended"
                     break
                 if isinstance(item, SourceIdle):  # a live stream is silent: back here to check abort / timeout

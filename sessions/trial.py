@@ -189,5 +189,13 @@ class CollectTrial(Trial):
                                  forced=reason.startswith("time cap"), posterior=self.prior)
         return self.decision
 
+    def force_end(self, t: float) -> Decision:
+        """End the trial now: its labelled window is over (a labelled recording collected)."""
+        self.end_reason = "labelled window over"
+        self.decision = Decision(trial=self.spec.trial, t=float(t), touch=None, confidence=float(np.max(self.prior)),
+                                 contacts_used=self.steps, threshold=self.spec.threshold, forced=False,
+                                 posterior=self.prior)
+        return self.decision
+
     def end(self, emotion: str, seq_end: int, **kw) -> TrialEnd:
         return replace(super().end(emotion, seq_end, **kw), correct=None)

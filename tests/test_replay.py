@@ -111,8 +111,9 @@ def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path
                                       "--parts", "left_forearm", "--mapping", str(tmp_path / "map.json")))
     meta = json.loads((session / "session.json").read_text())
     assert meta["emotion_mapping"] == mapping
-    # the settings the live sensation ran with (the defaults, the rate the source's)
-    assert SensationParams.from_dict(meta["sensation"]) == SensationParams(rate_hz=50.0)
+    # the settings the live sensation ran with (the defaults, the rate the source's, the contact
+    # length limits counted in frames at that rate: 60 ms / 10 s = 3 / 500 frames at 50 Hz)
+    assert SensationParams.from_dict(meta["sensation"]) == SensationParams(rate_hz=50.0, min_frames=3, max_frames=500)
     rec = journal(session)
     assert any(r["decided"] for r in rec), "the session must decide at least one trial"
     assert {r["emotion"] for r in rec if r["decided"]} <= set(mapping.values())

@@ -27,6 +27,9 @@ def add_participant_arguments(g) -> None:
     g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>|lsl:<name>|yarp:<port>",
                    help="skin source: the simulated participant (default), a recording (session folder, "
                         "yarpdatadumper folder or import file), or a live LSL stream / iCub YARP ports")
+    g.add_argument("--layout", default=None, metavar="FILE",
+                   help="a tactile array of your own: its taxel positions (x,y CSV, (n, 2) .npy or layout JSON, "
+                        "docs/formats.md); the LSL / YARP stream (or the simulated participant) is that array")
 
 
 def add_simulated_arguments(p: argparse.ArgumentParser):
@@ -269,7 +272,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     src_cfg = source_config(args.source, participant_seed=participant_seed,
                             realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
                             yarp_server=args.yarp_server, participant_model=args.participant_model,
-                            touches_per_instruction=touches_per_instruction)
+                            touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -304,9 +307,10 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
             metadata["face_sink"] = {"port": face_port, "yarp_server": args.yarp_server}
         if adaptation is not None:
             metadata["adaptation"] = adaptation.metadata()
-        # a collection instructs its own plan whatever the source (no labelled windows to follow)
-        remaining, labelled, scored = (recorded_plan(args, source, src_cfg, protocol) if protocol.decides
-                                       else (protocol.trials(), None, True))
+        remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
+        if not protocol.decides and not labelled:
+            # a collection instructs its own plan, unless a labelled recording says what each touch was
+            remaining, scored = protocol.trials(), True
         if labelled:
             metadata["n_trials"] = len(labelled)
             metadata["labelled_trials"] = True

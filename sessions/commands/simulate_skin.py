@@ -31,6 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      "(one per part; needs the official yarp bindings and a running yarpserver)")
     parser.add_argument("--yarp-server", metavar="HOST:PORT", help="YARP name server (default: from yarp.conf)")
     parser.add_argument("--parts", help="skin parts for --lsl, comma-separated (default the whole upper body)")
+    parser.add_argument("--layout", metavar="FILE",
+                        help="publish a tactile array of your own instead of iCub parts: its taxel positions (x,y CSV, "
+                             "(n, 2) .npy or layout JSON, docs/formats.md); with --yarp, the one port given carries it")
+    parser.add_argument("--rate", type=float, default=None, metavar="HZ",
+                        help="frames per second of every part (default 50, the iCub skin's)")
     parser.add_argument("--touch", help="always play this touch (hard, soft, caress, pinch)")
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
@@ -73,9 +78,9 @@ def ticks(frames, parts):
 class _YarpOutlet:
     """One BufferedPortVector per part (official bindings), with an envelope (seq, time)."""
 
-    def __init__(self, spec: str, yarp_server: str | None = None) -> None:
+    def __init__(self, spec: str, yarp_server: str | None = None, array: str | None = None) -> None:
         from perception.errors import ConfigError
-        from sessions.sources.yarp_source import bindings_available, resolve_ports
+        from sessions.sources.yarp_source import bindings_available, is_skin_port, resolve_ports
         from sessions.yarp.client import query_port
         from sessions.yarp.config import find_name_server
         from sessions.yarp.ports import part_from_port
@@ -90,11 +95,11 @@ class _YarpOutlet:
 
         self.yarp = yarp = init_bindings(yarp_server)
         self.ports = {}
-        for name in resolve_ports(spec):
+        for name in resolve_ports(spec, arrays=(array,) if array else ()):
             port = yarp.BufferedPortVector()
             if not port.open(name):
                 raise ConfigError(f"cannot open YARP port {name}")
-            self.ports[part_from_port(name)] = port
+            self.ports[array if array and not is_skin_port(name) else part_from_port(name)] = port
         self.parts = tuple(self.ports)
 
     def have_consumers(self) -> bool:
@@ -118,11 +123,24 @@ class _YarpOutlet:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception.constants import SKIN_PART_SIZES
+    import math
+
+    from perception.constants import SKIN_RATE_HZ
     from perception.errors import ConfigError
+    from perception.layout import part_size
     from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
 
     plan = _plan(args)
+    rate = SKIN_RATE_HZ if args.rate is None else float(args.rate)
+    if not (math.isfinite(rate) and 0 < rate <= 10000):
+        raise ConfigError(f"--rate must be a frame rate in (0, 10000] Hz, got {args.rate}")
+    array = None
+    if args.layout:
+        from perception.layout import load_layout
+
+        if args.parts:
+            raise ConfigError("--layout publishes that array; leave out --parts")
+        array = load_layout(args.layout)  # a bad file: one line, before any port opens
     population = None
     if args.participant_model:
         from perception.population import load_population
@@ -137,17 +155,17 @@ def run(args: argparse.Namespace) -> int:
     if args.lsl:
         from sessions.sources.lsl_source import SkinOutlet
 
-        parts = tuple(p.strip() for p in args.parts.split(",")) if args.parts else DEFAULT_PARTS
-        outlet = SkinOutlet(args.lsl, parts)
-        where = f"LSL stream {args.lsl!r} ({sum(SKIN_PART_SIZES[p] for p in parts)} float32 channels)"
+        parts = (array,) if array else (tuple(p.strip() for p in args.parts.split(",")) if args.parts else DEFAULT_PARTS)
+        outlet = SkinOutlet(args.lsl, parts, rate)
+        where = f"LSL stream {args.lsl!r} ({sum(part_size(p) or 0 for p in parts)} float32 channels)"
     else:
         if args.parts:
             raise ConfigError("--parts is for --lsl; with --yarp the ports name the parts")
-        outlet = _YarpOutlet(args.yarp, args.yarp_server)
+        outlet = _YarpOutlet(args.yarp, args.yarp_server, array)
         parts = outlet.parts
         where = f"YARP ports {args.yarp}"
     participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True,
-                                       population=population)
+                                       population=population, rate_hz=rate)
     print(f"simulate-skin: publishing {', '.join(parts)} as {where} at {participant.rate_hz:g} Hz; Ctrl-C to stop",
           file=sys.stderr, flush=True)
     if args.wait:
@@ -164,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
                 touch, trial = now_touch, now_trial
                 participant.instruct(touch, trial)
             if args.lsl:
-                # stamp each frame with its sampling time (the simulated 50 Hz clock moved onto the LSL
+                # stamp each frame with its sampling time (the simulated clock moved onto the LSL
                 # clock), as a device does: a late push then does not look like a lost frame
                 if origin is None:
                     origin = outlet.now() - t

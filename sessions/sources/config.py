@@ -10,12 +10,34 @@ from recorder.folder import SESSION_JSON as METADATA
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
                   parts: tuple[str, ...] | None, yarp_server: str | None = None,
-                  participant_model: str | None = None, touches_per_instruction: int = 0) -> dict[str, Any]:
+                  participant_model: str | None = None, touches_per_instruction: int = 0,
+                  layout: str | None = None) -> dict[str, Any]:
     """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it).
 
     Simulated only: ``participant_model`` (a ``perception.population`` file; recorded with its
     SHA-256, checked again by ``open_source``), ``touches_per_instruction`` (1 for data collection).
+    ``layout``: a layout file (``perception.layout.load_layout``) of a tactile array that is not
+    an iCub part: the live stream (lsl / yarp) or the simulated participant streams that array;
+    the description itself (name, positions) goes into the config, not the file's path.
     """
+    if layout is not None:
+        from perception.layout import layout_to_dict, load_layout
+
+        if spec.startswith("recorded:"):
+            raise ConfigError("--layout is for live and simulated sources; a recording carries its own layout")
+        array = layout_to_dict(load_layout(layout))
+        if spec.startswith("yarp:"):  # the one port that is not an iCub skin port carries the array
+            from sessions.sources.live import live_source_config
+
+            cfg = live_source_config(spec, yarp_server=yarp_server, arrays=(array["name"],))
+        else:
+            cfg = source_config(spec, participant_seed=participant_seed, realtime=realtime, wrong_rate=wrong_rate,
+                                parts=(array["name"],), yarp_server=yarp_server, participant_model=participant_model,
+                                touches_per_instruction=touches_per_instruction)
+            if cfg["kind"] == "lsl":
+                cfg["parts"] = [array["name"]]
+        cfg["layout"] = array
+        return cfg
     if spec == "simulated":
         from sessions.sources.simulated import DEFAULT_PARTS
 
@@ -50,6 +72,10 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
 def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
     """Open the source a ``source_config`` describes, starting at source time ``t0``."""
     kind = config.get("kind")
+    if config.get("layout") is not None:  # an array of the lab's own, described in the config
+        from perception.layout import layout_from_dict
+
+        layout_from_dict(config["layout"], "the session's source layout")
     if kind == "simulated":
         from sessions.sources.simulated import SimulatedParticipant
 

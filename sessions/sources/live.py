@@ -16,18 +16,24 @@ def is_live_spec(spec: str) -> bool:
 
 
 def live_source_config(spec: str, *, yarp_server: str | None = None, lsl_parts: tuple[str, ...] | None = None,
-                       yarp_backend: str = "auto") -> dict[str, Any]:
-    """``"lsl:sim-skin"`` -> ``{"kind": "lsl", "name": "sim-skin", ...}``; ``"yarp:/icub/skin/..."`` likewise."""
+                       yarp_backend: str = "auto", arrays: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``"lsl:sim-skin"`` -> ``{"kind": "lsl", "name": "sim-skin", ...}``; ``"yarp:/icub/skin/..."`` likewise.
+
+    ``arrays``: registered arrays (``perception.layout``) that the YARP ports which are not iCub skin
+    ports carry, in order (``"arrays": {port: array}`` in the config)."""
     kind, _, rest = spec.partition(":")
     if kind == "lsl":
         if not rest:
             raise ConfigError("--source lsl:<name> needs the LSL stream name")
         return {"kind": "lsl", "name": rest, "parts": list(lsl_parts) if lsl_parts else None, "realtime": True}
     if kind == "yarp":
-        from sessions.sources.yarp_source import resolve_ports
+        from sessions.sources.yarp_source import is_skin_port, resolve_ports
 
-        return {"kind": "yarp", "ports": resolve_ports(rest), "yarp_server": yarp_server,
-                "backend": yarp_backend, "realtime": True}
+        ports = resolve_ports(rest, arrays=arrays)
+        cfg = {"kind": "yarp", "ports": ports, "yarp_server": yarp_server, "backend": yarp_backend, "realtime": True}
+        if arrays:
+            cfg["arrays"] = dict(zip([p for p in ports if not is_skin_port(p)], arrays))
+        return cfg
     raise ConfigError(f"not a live source: {spec!r} (use lsl:<name> or yarp:<port>[,<port>...])")
 
 
@@ -42,5 +48,5 @@ def open_live_source(config: dict[str, Any], idle_ticks: bool = True):
         from sessions.sources.yarp_source import YarpSource
 
         return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"),
-                          idle_ticks=idle_ticks)
+                          idle_ticks=idle_ticks, arrays=config.get("arrays"))
     raise ConfigError(f"not a live source config: {config!r}")

@@ -18,6 +18,7 @@ the stream (pylsl ``recover=True``); the gap is reported when samples come back.
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -26,6 +27,7 @@ import numpy as np
 
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
+from perception.layout import layout_from_dict, layout_to_dict, part_size
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import IDLE_POLL_S, SourceIdle
 
@@ -42,43 +44,55 @@ def _check_parts(parts: Sequence[str]) -> tuple[str, ...]:
     if not parts:
         raise ConfigError("an LSL skin stream needs at least one part")
     for p in parts:
-        if p not in SKIN_PART_SIZES:
-            raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
+        if part_size(p) is None:
+            raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+                              "(another array: give its taxel positions with --layout FILE)")
     if len(set(parts)) != len(parts):
         raise ConfigError(f"a part appears twice: {parts}")
     return parts
 
 
 def stream_info(name: str, parts: Sequence[str], rate_hz: float = SKIN_RATE_HZ, source_id: str | None = None):
-    """A ``pylsl.StreamInfo`` for a skin stream of ``parts`` (float32, channels = the parts' sizes)."""
+    """A ``pylsl.StreamInfo`` for a skin stream of ``parts`` (float32, channels = the parts' sizes);
+    an array that is not an iCub part is described with its layout (``perception.layout.layout_to_dict``
+    as JSON), so a reader needs no positions file."""
     import pylsl
 
     parts = _check_parts(parts)
-    n = sum(SKIN_PART_SIZES[p] for p in parts)
+    n = sum(part_size(p) for p in parts)
     info = pylsl.StreamInfo(name, LSL_TYPE, n, float(rate_hz), pylsl.cf_float32, source_id or f"touch-emotion-{name}")
     node = info.desc().append_child("touch_emotion").append_child("parts")
     for p in parts:
         child = node.append_child("part")
         child.append_child_value("name", p)
-        child.append_child_value("size", str(SKIN_PART_SIZES[p]))
+        child.append_child_value("size", str(part_size(p)))
+        if p not in SKIN_PART_SIZES:
+            child.append_child_value("layout", json.dumps(layout_to_dict(p)))
     info.desc().append_child_value("unit", "iCub *_comp value (0 = no touch .. 255)")
     return info
 
 
 def parts_of(info) -> tuple[str, ...] | None:
-    """The parts named in a stream's description, or None when it names none."""
+    """The parts named in a stream's description (arrays described with their layout are
+    registered), or None when it names none."""
     node = info.desc().child("touch_emotion").child("parts")
     if node.empty():
         return None
-    parts, sizes = [], []
+    parts = []
     child = node.child("part")
     while not child.empty():
-        parts.append(child.child_value("name"))
-        sizes.append(child.child_value("size"))
+        p, size, layout = child.child_value("name"), child.child_value("size"), child.child_value("layout")
+        where = f"LSL stream {info.name()!r}"
+        if p not in SKIN_PART_SIZES and layout:
+            try:
+                p = layout_from_dict(json.loads(layout), where)
+            except ValueError:  # BadInputError is one; so is a JSON error
+                raise BadInputError(f"{where} describes part {p!r} with a layout that cannot be read") from None
+        if part_size(p) is None or size != str(part_size(p)):
+            raise BadInputError(f"{where} describes part {p!r} of size {size}, unknown here "
+                                "(an array of your own: give its taxel positions with --layout FILE)")
+        parts.append(p)
         child = child.next_sibling("part")
-    for p, s in zip(parts, sizes):
-        if p not in SKIN_PART_SIZES or s != str(SKIN_PART_SIZES[p]):
-            raise BadInputError(f"LSL stream {info.name()!r} describes part {p!r} of size {s}, unknown here")
     return tuple(parts)
 
 
@@ -156,9 +170,9 @@ class LslSource:
             raise ConfigError(f"LSL stream {info.name()!r} carries {described}, not {tuple(parts)}")
         if described is None and parts is None:
             raise ConfigError(f"LSL stream {info.name()!r} ({info.channel_count()} channels) does not name its "
-                              "skin parts; say which (e.g. --lsl-parts left_upper_arm)")
+                              "skin parts; give the array's taxel positions with --layout FILE")
         self.parts: tuple[str, ...] = _check_parts(described or parts)
-        sizes = [SKIN_PART_SIZES[p] for p in self.parts]
+        sizes = [part_size(p) for p in self.parts]
         if sum(sizes) != info.channel_count():
             raise BadInputError(f"LSL stream {info.name()!r} has {info.channel_count()} channels; parts "
                                 f"{', '.join(self.parts)} need {sum(sizes)}")

@@ -42,13 +42,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.errors import ConfigError
 from perception.events import SkinFrame
-from perception.synthetic import POPULATION, ParticipantProfile, PopulationParameters, SyntheticSkin
+from perception.layout import part_size
+from perception.synthetic import PARAMETERS, POPULATION, ParticipantProfile, PopulationParameters, SyntheticSkin
 
 #: Parts streamed by default: the whole upper body.
 DEFAULT_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
@@ -81,6 +83,7 @@ class SimulatedParticipant:
         t0, seq0: source time (s) and frame sequence number of the first frame (a resumed session
             continues the clock of the interrupted one).
         profile: the participant's profile (default: sampled from ``seed`` out of ``population``).
+        rate_hz: frame rate of every part (the touches are drawn at it: a 0.8 s press is 80 frames at 100 Hz).
         population: the population the profile is drawn from (default ``POPULATION``).
         touches_per_instruction: touches played per instruction, then idle until the next (0:
             touch again and again until told to stop, as in a deciding session; 1: data collection).
@@ -94,7 +97,7 @@ class SimulatedParticipant:
         if not parts:
             raise ConfigError("the simulated participant needs at least one skin part")
         for p in parts:
-            if p not in SKIN_PART_SIZES:
+            if part_size(p) is None:  # an iCub part, or an array registered with perception.layout
                 raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
         if not 0.0 <= float(wrong_rate) <= 1.0:
             raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
@@ -109,7 +112,9 @@ class SimulatedParticipant:
         self.population = population or POPULATION
         self.profile = profile or self.population.sample(np.random.default_rng([self.seed, 0]), self.touchable)
         self._now = self.profile  # the profile at the current trial (drifted)
-        self._skins = {p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile)
+        # touches drawn at the stream's own rate (frames per press time, drift clock)
+        params = PARAMETERS if self.rate_hz == PARAMETERS.rate_hz else replace(PARAMETERS, rate_hz=self.rate_hz)
+        self._skins = {p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile, params)
                        for i, p in enumerate(parts)}
         for skin in self._skins.values():
             skin.frames_emitted = int(seq0)  # drift continues where an interrupted session left it

@@ -38,6 +38,7 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
+from perception.layout import part_size
 from sessions.sources.base import IDLE_POLL_S, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import NameServer, find_name_server
@@ -55,17 +56,38 @@ def bindings_available() -> tuple[bool, str]:
     return True, str(getattr(yarp, "__version__", "")) or "yarp"
 
 
-def resolve_ports(spec: str | Sequence[str], robot: str = "icub") -> list[str]:
-    """``"/icub/skin/left_arm_comp,torso"`` -> full port names (a bare part name -> its ``_comp`` port)."""
+def is_skin_port(port: str) -> bool:
+    """True for an iCub skin port (or bare part name) ``part_from_port`` knows."""
+    try:
+        part_from_port(port)
+    except ConfigError:
+        return False
+    return True
+
+
+def resolve_ports(spec: str | Sequence[str], robot: str = "icub", arrays: Sequence[str] = ()) -> list[str]:
+    """``"/icub/skin/left_arm_comp,torso"`` -> full port names (a bare part name -> its ``_comp`` port).
+
+    ``arrays``: the registered arrays (``perception.layout``) carried by the ports that are not iCub
+    skin ports, one each, in order; without them every port must be an iCub skin port."""
     items = spec.split(",") if isinstance(spec, str) else list(spec)
     ports = []
     for item in (s.strip() for s in items):
         if not item:
             continue
         ports.append(skin_port(item, robot) if item in SKIN_PART_SIZES else item)
-        part_from_port(ports[-1])  # validates
+        if not arrays:
+            part_from_port(ports[-1])  # validates
     if not ports:
         raise ConfigError("no YARP skin port given (e.g. yarp:/icub/skin/left_arm_comp)")
+    if arrays:
+        others = [p for p in ports if not is_skin_port(p)]
+        if len(others) != len(arrays):
+            raise ConfigError(f"--layout gives {len(arrays)} array(s) for {len(others)} port(s) that are not iCub "
+                              f"skin ports ({', '.join(others) or 'none'}); give one port per array")
+        for p in others:
+            if not p.startswith("/") or any(c.isspace() for c in p):
+                raise ConfigError(f"not a YARP port name: {p!r} (e.g. /myrobot/tactile)")
     return ports
 
 
@@ -260,6 +282,8 @@ class YarpSource:
         rate_hz: nominal rate, used to count frames lost without an envelope.
         idle_ticks: also yield a ``SourceIdle`` every ``IDLE_POLL_S`` while no frame arrives
             (the session uses them to act on an abort while the stream is down).
+        arrays: ``{port: array}`` for ports that are not iCub skin ports: each carries that
+            registered array (``perception.layout.register_layout``, ``--layout FILE``).
     """
 
     def __init__(
@@ -274,9 +298,15 @@ class YarpSource:
         on_status: Callable[[str], None] | None = None,
         rate_hz: float = SKIN_RATE_HZ,
         idle_ticks: bool = False,
+        arrays: dict[str, str] | None = None,
     ) -> None:
-        self.ports = resolve_ports(ports)
-        self.parts: tuple[str, ...] = tuple(part_from_port(p) for p in self.ports)
+        arrays = dict(arrays or {})
+        self.ports = resolve_ports(ports, arrays=tuple(arrays.values()))
+        unknown = [a for a in arrays.values() if part_size(a) is None]
+        if unknown:
+            raise ConfigError(f"array(s) {', '.join(unknown)} have no registered layout (give --layout FILE)")
+        # an iCub skin port is its part; another port carries the array the caller names for it
+        self.parts: tuple[str, ...] = tuple(arrays[p] if p in arrays else part_from_port(p) for p in self.ports)
         if len(set(self.parts)) != len(self.parts):
             raise ConfigError(f"two ports for the same skin part: {self.ports}")
         if backend == "auto":
@@ -373,7 +403,7 @@ class YarpSource:
                     self.status = item.status
                 self.on_status(item.status)
                 continue
-            n, expected = int(item.values.shape[0]), SKIN_PART_SIZES[part]
+            n, expected = int(item.values.shape[0]), part_size(part)
             if n != expected and item.port not in last:
                 raise BadInputError(
                     f"YARP port {item.port} sends {n} values a frame; skin part {part} has {expected} "

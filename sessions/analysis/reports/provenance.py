@@ -61,7 +61,7 @@ def session_provenance(metadata: dict[str, Any], session_id: str | None = None) 
     source = SOURCE_KINDS.get(kind, kind or "not recorded")
     if kind == "simulated":
         extra = [f"wrong rate {src['wrong_rate']:g}" if isinstance(src.get("wrong_rate"), (int, float)) else "",
-                 "paced at 50 Hz" if src.get("realtime") else "run as fast as possible"]
+                 f"paced at {float(src.get('rate_hz') or 50):g} Hz" if src.get("realtime") else "run as fast as possible"]
         source += " (" + ", ".join(x for x in extra if x) + ")"
     elif src.get("path") or src.get("name") or src.get("ports"):
         source += f": {src.get('path') or src.get('name') or src.get('ports')}"
