@@ -162,15 +162,17 @@ class SensationParams:
         """True when a spike filter or the baseline tracker transforms the frames."""
         return self.spike_filter != "none" or self.baseline_tau_s > 0
 
-    def with_frame_limits(self) -> "SensationParams":
+    def with_frame_limits(self, rate_hz: float | None = None) -> "SensationParams":
         """These settings with ``min_frames`` / ``max_frames`` counted from ``MIN_CONTACT_S`` /
-        ``MAX_CONTACT_S`` at ``rate_hz`` where they are None (needs the rate)."""
+        ``MAX_CONTACT_S`` at ``rate_hz`` (the stream's; default the settings' own ``rate_hz``)
+        where they are None."""
         if self.min_frames is not None and self.max_frames is not None:
             return self
-        if self.rate_hz is None:
+        rate = rate_hz or self.rate_hz
+        if rate is None:
             raise ConfigError("contact length limits in frames need the frame rate")
-        lo = self.min_frames if self.min_frames is not None else max(1, int(round(MIN_CONTACT_S * self.rate_hz)))
-        hi = self.max_frames if self.max_frames is not None else max(lo, int(round(MAX_CONTACT_S * self.rate_hz)))
+        lo = self.min_frames if self.min_frames is not None else max(1, int(round(MIN_CONTACT_S * rate)))
+        hi = self.max_frames if self.max_frames is not None else max(lo, int(round(MAX_CONTACT_S * rate)))
         return replace(self, min_frames=lo, max_frames=max(hi, lo))
 
     def with_rate(self, rate_hz: float | None) -> "SensationParams":
@@ -245,14 +247,16 @@ class SensationParams:
 
 def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> SensationParams:
     """``params`` with its rate filled in for live use: its own, else ``rate_hz`` (the source's),
-    else the iCub ports' nominal ``SKIN_RATE_HZ`` when every part is an iCub part."""
+    else the iCub ports' nominal ``SKIN_RATE_HZ`` when every part is an iCub part; and the contact
+    length limits left to seconds counted in frames of the stream (``rate_hz`` when given: a model
+    trained at 100 Hz run on a 20 Hz stream drops contacts under 60 ms, not under 6 frames)."""
     params = params.with_rate(rate_hz)
     if params.rate_hz is None:
         if all(p in SKIN_PART_SIZES for p in parts):
             return replace(params, rate_hz=SKIN_RATE_HZ).with_frame_limits()
         raise ConfigError(f"the frame rate of {', '.join(parts)} is unknown: give it (sensation rate_hz) "
                           "or let the source report it")
-    return params.with_frame_limits()
+    return params.with_frame_limits(rate_hz)
 
 
 class FramePrefilter:
@@ -623,7 +627,8 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     seq = np.arange(len(t)) if seq is None else np.asarray(seq)
     if len(t) == 0:
         return []
-    params = resolve_rate(params.with_rate(estimate_rate(t) if len(t) > 1 else None), (part,), None)
+    rate = estimate_rate(t) if len(t) > 1 else None  # the data's own rate: limits are counted in its frames
+    params = resolve_rate(params.with_rate(rate), (part,), rate)
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise BadInputError(f"times for {part} are not finite and strictly increasing")
     _check_values(values, f"the skin block of {part}", params)
