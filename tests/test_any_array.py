@@ -185,3 +185,20 @@ def test_layout_and_rate_mistakes_are_one_line_errors(grid, tmp_path, args, word
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and lines[0].startswith("touch-emotion: error:"), r.stderr
     assert words in lines[0]
+
+
+def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_path):
+    """A labelled recording collected: one trial per labelled touch, instructed = its label, the
+    window ends the trial (the recording ends with its last label: still completed)."""
+    from sessions.sources.import_format import load_recording
+
+    rec = load_recording(grid[0])
+    r = run_cli("collect", "--source", f"recorded:{grid[0]}", "--participant", "grid04", "--out", str(tmp_path),
+                "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["status"] == "completed" and meta["kind"] == "collect" and meta["skin"]["rate_hz"] == RATE
+    rows = _journal(folder)
+    assert [x["instructed"] for x in rows] == [s.label for s in rec.segments]
+    assert all(len(x["contacts"]) == 1 and x["decided"] is None for x in rows)
