@@ -20,7 +20,7 @@ from perception.layout import part_size, taxel_layout
 
 from . import style
 
-#: Heat-map images per second of source time while the skin changes (it is 50 Hz on the raw topics)...
+#: Heat-map images per second of source time while the skin changes (the raw topics have every frame)...
 HEATMAP_HZ = 5.0
 #: ... and while it does not (the same image again, so Foxglove's panel never goes stale for long).
 IDLE_HZ = 1.0
