@@ -180,8 +180,8 @@ def test_layout_and_rate_mistakes_are_one_line_errors(grid, tmp_path, args, word
     bad = tmp_path / "bad.positions.csv"
     bad.write_text("x,y\n1,2,3\nfoo\n")
     fill = {"npz": str(grid[0]), "csv": str(grid[0].with_name("grid.positions.csv")), "bad": str(bad)}
-    r = run_cli(*(a.format(**fill) for a in args), "--out", str(tmp_path)) if args[0] == "run" else \
-        run_cli(*(a.format(**fill) for a in args))
+    r = run_cli(*(a.format(**fill) for a in args), "--out", str(tmp_path), "--participant", "grid06") \
+        if args[0] == "run" else run_cli(*(a.format(**fill) for a in args))
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and lines[0].startswith("touch-emotion: error:"), r.stderr
     assert words in lines[0]
