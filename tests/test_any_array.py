@@ -205,8 +205,8 @@ def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_p
 
 
 def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
-    """A YARP Vector port that is no iCub skin port carries the grid (``--layout FILE``): the
-    session records the array under its name, with the port mapped to it."""
+    """A YARP Vector port that is no iCub skin port carries the grid (``--layout FILE``) at 20 Hz
+    (``--rate``): the session records the array under its name, the port mapped to it, at 20 Hz."""
     from fixtures.yarp_server import YarpServer, yarp_bin
     from sessions.sources.yarp_source import bindings_available
 
@@ -216,13 +216,13 @@ def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     positions = str(grid[0].with_name("grid.positions.csv"))
     with YarpServer() as server:
         pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", "/lab/grid", "--layout",
-                                positions, "--touch", "hard", "--duration", "60"], cwd=ROOT, env=server.env,
+                                positions, "--rate", "20", "--touch", "hard", "--duration", "60"], cwd=ROOT, env=server.env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         try:
             server.wait_registered("/lab/grid")
             r = subprocess.run([sys.executable, "-m", "sessions", "run", "--source", "yarp:/lab/grid", "--layout", positions,
                                 "--yarp-server", server.address, "--touches", "hard", "--threshold", "0.3",
-                                "--trials-per-touch", "1", "--max-trial-s", "10", "--model", str(grid[1]),
+                                "--trials-per-touch", "1", "--max-trial-s", "10", "--model", str(grid[1]), "--rate", "20",
                                 "--out", str(tmp_path), "--participant", "grid05", "--quiet"],
                                cwd=ROOT, env=server.env, capture_output=True, text=True, timeout=120)
         finally:
@@ -232,4 +232,6 @@ def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     meta = json.loads((folder / "session.json").read_text())
     assert meta["source"]["arrays"] == {"/lab/grid": "grid"} and meta["source"]["layout"]["size"] == 256
     assert [(p["name"], p["size"]) for p in meta["skin"]["parts"]] == [("grid", 256)]
+    # YARP announces no rate: --rate 20 is the stream's (contact limits in its frames: 60 ms = 1 frame)
+    assert meta["skin"]["rate_hz"] == 20.0 and meta["sensation"]["min_frames"] == 1
     assert len(_journal(folder)) == 1

@@ -273,6 +273,13 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
                             realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
                             yarp_server=args.yarp_server, participant_model=args.participant_model,
                             touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
+    if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):
+        # a YARP port announces no frame rate; contact length limits are counted in frames of it
+        if getattr(args, "rate", None):
+            src_cfg["nominal_rate_hz"] = float(args.rate)  # kept by resume (the recorded "rate_hz" is not)
+        else:
+            print(f"touch-emotion: warning: YARP does not announce the frame rate of {', '.join(src_cfg['arrays'])}; "
+                  "assuming 50 Hz (give --rate HZ)", file=sys.stderr)
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)

@@ -47,6 +47,10 @@ def open_live_source(config: dict[str, Any], idle_ticks: bool = True):
     if config.get("kind") == "yarp":
         from sessions.sources.yarp_source import YarpSource
 
+        from perception.constants import SKIN_RATE_HZ
+
+        # YARP announces no rate: the iCub ports' 50 Hz unless the session was told (--rate, an array's)
         return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"),
-                          idle_ticks=idle_ticks, arrays=config.get("arrays"))
+                          idle_ticks=idle_ticks, arrays=config.get("arrays"),
+                          rate_hz=float(config.get("nominal_rate_hz") or SKIN_RATE_HZ))
     raise ConfigError(f"not a live source config: {config!r}")
