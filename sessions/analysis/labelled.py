@@ -243,6 +243,52 @@ def _from_session(path: Path, group_by: str | None) -> _Stream:
                    reader=reader, parts=parts, default_sensation=default)
 
 
+class _DumperFrames:
+    """A yarpdatadumper folder read like a session's frames (``frames`` / ``frame_arrays``), streamed
+    from ``data.log`` a chunk at a time: an hour-long dump is segmented without holding it."""
+
+    def __init__(self, dump) -> None:
+        self.dump = dump
+
+    def frames(self, flagged: bool = False):
+        return self.dump.skin_frames(check_range=True)
+
+    def frame_arrays(self, part: str, limit: int = 200_000):
+        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
+        seq, t, values = [], [], []
+        for n, frame in enumerate(self.frames()):
+            if n >= limit:
+                break
+            seq.append(frame.seq)
+            t.append(frame.t)
+            values.append(frame.values)
+        return np.asarray(seq, np.int64), np.asarray(t, np.float64), np.asarray(values, np.float32)
+
+
+def _from_dumper(path: Path, segments, group_by: str | None) -> _Stream:
+    """A dumper folder with its labelled segments (s from the first frame, as ``import`` converts it)."""
+    from sessions.sources.dumper import DumperLog
+    from sessions.sources.import_format import make_recording
+
+    dump = DumperLog(path)
+    # the segments are checked as an import file's are (order, labels, inside the recording) on a
+    # two-frame stand-in from the first to the last stamp: the frames themselves are only streamed
+    last = dump.last_stamp()
+    span = last - dump.first_stamp if last is not None and last > dump.first_stamp else max([s.end for s in segments] + [1.0])
+    make_recording(np.zeros((2, dump.n_values), np.float32), np.array([0.0, span]), part=dump.part, segments=segments,
+                   allow_unknown_labels=True)
+    windows = [(s.start, s.end, s.label, k) for k, s in enumerate(segments)]
+    if not windows:
+        raise BadInputError(f"{path.name}: no labelled segments to train or evaluate on")
+    meta = {"source": "yarpdatadumper", "folder": str(dump.path), "port": dump.info.port, "stamp": dump.info.stamp,
+            "t0_unix": dump.first_stamp}
+    return _Stream(name=path.name, kind="yarpdatadumper", sha256=source_sha256(dump.data), part=dump.part, frames=None,
+                   t=None, seq=None, windows=windows, group=_group(meta, group_by, path.name),
+                   info={"part": dump.part, "n_taxels": dump.n_values, "full_scale": COMP_FULL_SCALE,
+                         "rate_hz": dump.rate_hz},
+                   reader=_DumperFrames(dump), parts=(dump.part,))
+
+
 def _session_sha(path: Path) -> str:
     """SHA-256 over a session's raw-frame record (its MCAP files) and journal."""
     h = hashlib.sha256()
@@ -273,13 +319,9 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
         elif p.is_dir() and (p / "session.json").exists():
             out.append(_from_session(p, group_by))
         elif p.is_dir():
-            from sessions.sources.dumper import read_dumper
-
             if not segments:
                 raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
-            dump = read_dumper(p)
-            rec = import_format.from_dumper(dump, import_format.read_segments_csv(segments), allow_unknown_labels=True)
-            out.append(_from_recording(rec, p.name, "yarpdatadumper", source_sha256(p / "data.log"), group_by))
+            out.append(_from_dumper(p, import_format.read_segments_csv(segments), group_by))
             out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": source_sha256(Path(segments))}
         else:
             rec = import_format.load_recording(p, allow_unknown_labels=True)
@@ -304,11 +346,15 @@ def _segment_stream(s: _Stream, params: SensationParams) -> list[Contact]:
     rate = (s.info.get("rate_hz") or None)
     sens = Sensation(s.parts, params, rate_hz=rate)
     out: list[Contact] = []
+    frames = 0
     for frame in s.reader.frames(flagged=False):
+        frames += 1
         try:
             out += sens.update(frame)
         except BadInputError:
             continue  # a frame the live session rejected too
+    if s.kind != "session":
+        s.info["frames"] = frames
     return out + sens.flush()
 
 
@@ -324,7 +370,7 @@ def _assign(s: _Stream, contacts: list[Contact]) -> tuple[list[list[Contact]], i
             idle += 1
             continue
         if c.t_end > s.windows[k][1] + 1e-9:
-            if s.reader is not None:
+            if s.kind == "session":
                 continue  # the runner counts a contact for a trial only when it ends inside it
             cut[k] = True
         per[k].append(c)
@@ -344,7 +390,7 @@ def build(streams: list[_Stream], params: SensationParams, report: dict | None =
             touches.append(LabelledTouch(label=label, group=s.group, source=s.name, index=idx, t_start=a, t_end=b,
                                          contacts=tuple(cs), truncated_window=tr))
         stream_contacts.append(contacts)
-        frames = int(len(s.t)) if s.t is not None else None
+        frames = int(len(s.t)) if s.t is not None else s.info.get("frames")
         sources.append({"name": s.name, "kind": s.kind, "sha256": s.sha256, **{k: v for k, v in s.info.items() if v is not None},
                         "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(contacts),
                         "idle_contacts": idle, "group": s.group})

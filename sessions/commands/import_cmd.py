@@ -28,14 +28,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     from sessions.sources import import_format
 
     if Path(path).is_dir():
-        from sessions.sources.dumper import read_dumper
-
-        rec = read_dumper(path)
-        for issue in rec.issues:
-            print(f"malformed: {issue}")
-        print(f"{path}: yarpdatadumper folder, part {rec.part}, {len(rec)} frames of {rec.values.shape[1]} values, "
-              f"{'envelope' if rec.has_envelope else 'no envelope (seq -1)'}, {len(rec.issues)} malformed lines")
-        return 1 if rec.issues else 0
+        return _check_dumper(path)
     problems = import_format.validate(path, allow_unknown_labels=allow_unknown)
     if len(problems) == 1 and "not a readable .npz file" in problems[0]:
         from perception.errors import BadInputError
@@ -56,6 +49,36 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     for w in warnings:
         print(f"{path}: warning: {w}")
     return 0
+
+
+def _check_dumper(path: str) -> int:
+    """A dumper folder, streamed chunk by chunk (memory does not grow with the log): every malformed
+    line (up to MAX_ISSUES, then a count), frames, values per line, envelope, value range."""
+    import numpy as np
+
+    from perception.constants import COMP_FULL_SCALE
+    from sessions.sources.dumper import MAX_ISSUES, DumperLog
+
+    dump = DumperLog(path)
+    frames, envelope, shown = 0, True, 0
+    low, high = np.inf, -np.inf
+    for chunk in dump.chunks():
+        for issue in dump.issues[shown:]:
+            print(f"malformed: {issue}")
+        shown = len(dump.issues)
+        frames += len(chunk)
+        envelope = envelope and bool(np.all(chunk.seq >= 0))
+        low, high = min(low, float(chunk.values.min())), max(high, float(chunk.values.max()))
+    for issue in dump.issues[shown:]:
+        print(f"malformed: {issue}")
+    if dump.issue_count > MAX_ISSUES:
+        print(f"malformed: ... and {dump.issue_count - MAX_ISSUES} more lines")
+    print(f"{path}: yarpdatadumper folder, part {dump.part}, {frames} frames of {dump.n_values} values, "
+          f"{'envelope' if envelope else 'no envelope (seq -1)'}, {dump.issue_count} malformed lines")
+    if low < 0 or high > COMP_FULL_SCALE:
+        print(f"{path}: warning: values range {low:g}..{high:g}, outside 0..{COMP_FULL_SCALE:g}: not a *_comp skin port "
+              "(train/evaluate --from refuse it)")
+    return 1 if dump.issue_count else 0
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,22 +5,29 @@ and ``info.log`` (``Type:``, ``Stamp: tx; | rx; | tx+rx;`` and ``[time] <port> [
 ``<seq>`` is the sender's envelope count, ``-1`` when the sender set no envelope (skinManager's
 ``_comp`` ports). Malformed lines are skipped and reported with file and line number; the rest of
 the recording stays usable.
+
+A lab's hour-long whole-body dump is several GB of text, so nothing here holds a whole log:
+``DumperLog`` reads ``data.log`` a chunk of lines at a time (numpy's C parser on a clean chunk, the
+exact per-line parser on a chunk with a bad line), and ``DumperSource`` (``run --source
+recorded:DIR``, ``collect``), ``import --check DIR`` and ``train/evaluate --from DIR --segments``
+stream those chunks. ``read_dumper`` (the whole log as arrays) is for small folders and for the
+conversion to an import file.
 """
 from __future__ import annotations
 
 import heapq
+import itertools
 import logging
 import math
 import os
 import re
-import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
+from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.yarp.ports import part_from_port
@@ -159,6 +166,8 @@ def _part_for_size(n: int, info: DumperInfo, path: Path) -> str:
 
 #: lines parsed together by the fast path (bounded memory: about 12 MB of float64 for 768 values)
 _CHUNK_LINES = 2000
+#: malformed lines kept per pass with their file, line and reason; beyond that they are only counted
+MAX_ISSUES = 1000
 
 
 class _Parser:
@@ -233,23 +242,45 @@ class _Parser:
         self._add([seq], [ts[0]], [ts[-1]], row[None, :], [number])
 
 
-def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecording:
-    """Read a yarpdatadumper folder (or its ``data.log``) into arrays.
+    def take(self) -> "DumperChunk | None":
+        """The frames parsed since the last ``take`` (None when there are none), and forget them."""
+        if not self.seq:
+            return None
+        join = (lambda xs: xs[0]) if len(self.seq) == 1 else np.concatenate
+        out = DumperChunk(seq=join(self.seq), stamp=join(self.t1), stamp_rx=join(self.t2) if self.stamps == 2 else None,
+                          values=join(self.values), line=join(self.lines))
+        self.seq, self.t1, self.t2, self.values, self.lines = [], [], [], [], []
+        return out
 
-    Args:
-        path: the dumper folder holding ``data.log`` (and usually ``info.log``), or ``data.log``.
-        part: skin part name; by default taken from the port in ``info.log``
-            (``/icub/skin/left_arm_comp`` -> ``left_upper_arm``), else from the line length when
-            that is unambiguous.
 
-    Returns:
-        a ``DumperRecording``; lines that cannot be parsed are skipped and listed in ``issues``
-        (``data.log:<line>: <reason>``).
+@dataclass(frozen=True, eq=False)
+class DumperChunk:
+    """Consecutive frames of a ``data.log`` (the usable lines of one chunk of lines).
 
-    Raises:
-        BadInputError: no ``data.log``, or not one usable line.
-        ConfigError: the part is unknown or cannot be told from the folder.
+    Attributes:
+        seq: shape ``(k,)`` int64, the sender's envelope count per line (``-1`` = no envelope).
+        stamp: shape ``(k,)`` float64, the first stamp column, s since the Unix epoch.
+        stamp_rx: shape ``(k,)`` float64, the receive stamp when the log has two, else None.
+        values: shape ``(k, n)`` float32.
+        line: shape ``(k,)`` int64, 1-based ``data.log`` line numbers.
     """
+
+    seq: np.ndarray
+    stamp: np.ndarray
+    stamp_rx: np.ndarray | None
+    values: np.ndarray
+    line: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.seq.shape[0])
+
+    @property
+    def t_receive(self) -> np.ndarray:
+        return self.stamp_rx if self.stamp_rx is not None else self.stamp
+
+
+def _resolve(path: str | os.PathLike, part: str | None) -> tuple[Path, Path, DumperInfo, str | None]:
+    """(folder, data.log, info, part from the argument or the port in info.log)."""
     p = Path(path)
     folder = p.parent if p.is_file() else p
     data = p if p.is_file() else p / "data.log"
@@ -261,52 +292,193 @@ def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecor
         part = part_from_port(info.port)
     elif part is not None and part not in SKIN_PART_SIZES:
         raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
-    parser = _Parser(str(data), data, info, part, _stamps_from_info(info))
-    with open(data, "r", errors="replace") as fh:
-        first = 1
-        while chunk := list(itertools.islice(fh, _CHUNK_LINES)):
-            parser.chunk(chunk, first)
-            first += len(chunk)
-    issues = parser.issues
-    if not parser.seq:
-        detail = f" (first problem: {issues[0]})" if issues else ""
-        raise BadInputError(f"{data}: no usable skin frame{detail}")
-    for issue in issues[:10]:
-        log.warning("skipped %s", issue)
-    if len(issues) > 10:
-        log.warning("skipped %d more malformed lines in %s", len(issues) - 10, data)
-    return DumperRecording(
-        path=folder,
-        part=parser.part,
-        seq=np.concatenate(parser.seq),
-        stamp=np.concatenate(parser.t1),
-        stamp_rx=np.concatenate(parser.t2) if parser.stamps == 2 else None,
-        values=np.concatenate(parser.values),
-        line=np.concatenate(parser.lines),
-        info=info,
-        issues=tuple(issues),
-    )
+    return folder, data, info, part
 
 
-def _frames_of(rec: DumperRecording, t0: float) -> Iterator[tuple[float, int, SkinFrame | StreamGap]]:
-    """Frames of one recording (and StreamGaps where the envelope count jumps), keyed by time."""
-    envelope = rec.has_envelope
-    t_rx = rec.t_receive
+class DumperLog:
+    """A yarpdatadumper folder read as a stream: one chunk of ``data.log`` lines in memory at a time.
+
+    Opening reads ``info.log`` and parses ``data.log`` up to its first usable chunk, which fixes the
+    layout (part, stamps and values per line), the first stamp, whether the lines carry the
+    sender's envelope and the frame rate (1 / median interval of that chunk: a stream's rate is
+    taken from its first ``_CHUNK_LINES`` lines, 40 s at 50 Hz). Each ``chunks()`` pass then parses
+    ``data.log`` from the top; the malformed lines it meets are in ``issues`` (the first
+    ``MAX_ISSUES``) and ``issue_count``, the frames it yielded in ``frames_read``.
+
+    Args:
+        path: the dumper folder holding ``data.log`` (and usually ``info.log``), or ``data.log``.
+        part: skin part name; by default taken from the port in ``info.log``
+            (``/icub/skin/left_arm_comp`` -> ``left_upper_arm``), else from the line length when
+            that is unambiguous.
+
+    Raises:
+        BadInputError: no ``data.log``, or not one usable line.
+        ConfigError: the part is unknown or cannot be told from the folder.
+    """
+
+    def __init__(self, path: str | os.PathLike, part: str | None = None) -> None:
+        self.path, self.data, self.info, self._part = _resolve(path, part)
+        self._stamps = _stamps_from_info(self.info)
+        self.size_bytes = self.data.stat().st_size
+        self.issues: tuple[DumperIssue, ...] = ()
+        self.issue_count = 0
+        self.frames_read = 0
+        parser = self._parser()
+        first = None
+        for chunk in self._parse(parser):
+            first = chunk
+            break
+        if first is None:
+            detail = f" (first problem: {parser.issues[0]})" if parser.issues else ""
+            raise BadInputError(f"{self.data}: no usable skin frame{detail}")
+        self.part: str = parser.part
+        self.n_values: int = int(parser.n_values)
+        self.stamps: int = int(parser.stamps)
+        self.first_stamp: float = float(first.stamp[0])
+        #: decided by the first usable chunk (a log has either real counts or -1 throughout)
+        self.has_envelope: bool = bool(np.all(first.seq >= 0))
+        dt = np.diff(first.stamp)
+        med = float(np.median(dt)) if len(dt) else 0.0
+        self.rate_hz: float = 1.0 / med if med > 0 else SKIN_RATE_HZ
+
+    def last_stamp(self, tail_bytes: int = 1 << 20) -> float | None:
+        """The first stamp of the last usable line, read from the file's tail (None when its last
+        ``tail_bytes`` hold no usable line): the log's extent without parsing all of it."""
+        with open(self.data, "rb") as fh:
+            fh.seek(max(0, self.size_bytes - tail_bytes))
+            tail = fh.read().decode(errors="replace").splitlines()
+        if self.size_bytes > tail_bytes:
+            tail = tail[1:]  # the first line of the tail may be cut
+        probe = _Parser(str(self.data), self.data, self.info, self.part, self.stamps)
+        for line in reversed(tail):
+            probe.line(line, 0)
+            chunk = probe.take()
+            if chunk is not None:
+                return float(chunk.stamp[0])
+        return None
+
+    def _parser(self) -> _Parser:
+        return _Parser(str(self.data), self.data, self.info, self._part, self._stamps)
+
+    def _parse(self, parser: _Parser) -> Iterator[DumperChunk]:
+        with open(self.data, "r", errors="replace") as fh:
+            first = 1
+            while lines := list(itertools.islice(fh, _CHUNK_LINES)):
+                parser.chunk(lines, first)
+                first += len(lines)
+                chunk = parser.take()
+                if chunk is not None:
+                    yield chunk
+
+    def chunks(self) -> Iterator[DumperChunk]:
+        """Every usable frame of ``data.log``, chunk by chunk (malformed lines skipped, logged and
+        listed in ``issues`` as found)."""
+        parser = self._parser()
+        kept: list[DumperIssue] = []
+        self.issues, self.issue_count, self.frames_read = (), 0, 0
+
+        def drain() -> None:
+            for issue in parser.issues:
+                if self.issue_count < 10:
+                    log.warning("skipped %s", issue)
+                if len(kept) < MAX_ISSUES:
+                    kept.append(issue)
+                self.issue_count += 1
+            parser.issues.clear()
+            self.issues = tuple(kept)
+
+        for chunk in self._parse(parser):
+            drain()
+            self.frames_read += len(chunk)
+            yield chunk
+        drain()
+        if self.issue_count > 10:
+            log.warning("skipped %d more malformed lines in %s", self.issue_count - 10, self.data)
+
+    def frame_numbers(self) -> Iterator[tuple[DumperChunk, np.ndarray]]:
+        """``(chunk, seq)`` per chunk, ``seq`` the frame numbers a replay uses: the sender's envelope
+        count, or a local count 0, 1, 2, ... over the whole log when it has none (``-1``)."""
+        count = 0
+        for chunk in self.chunks():
+            if self.has_envelope:
+                yield chunk, chunk.seq
+            else:
+                yield chunk, np.arange(count, count + len(chunk), dtype=np.int64)
+            count += len(chunk)
+
+    def skin_frames(self, check_range: bool = True) -> Iterator[SkinFrame]:
+        """Every frame as a ``SkinFrame`` on the log's own clock (``t`` = stamp - first stamp, as
+        ``import_format.from_dumper`` does, so labelled segments in s from the first frame apply).
+
+        ``check_range``: a value outside 0..255 (not a ``*_comp`` port) is a ``BadInputError``
+        naming its line.
+        """
+        t0 = self.first_stamp
+        for chunk, seq in self.frame_numbers():
+            if check_range:
+                bad = (chunk.values < 0) | (chunk.values > COMP_FULL_SCALE)
+                if bad.any():
+                    r, c = np.argwhere(bad)[0]
+                    raise BadInputError(f"{self.data}:{int(chunk.line[r])}: value {float(chunk.values[r, c]):g} at index "
+                                        f"{int(c)} is outside 0..{COMP_FULL_SCALE:g} (not a *_comp skin port)")
+            t, t_rx = chunk.stamp - t0, chunk.t_receive
+            for i in range(len(chunk)):
+                yield SkinFrame(self.part, int(seq[i]), float(t[i]), float(t_rx[i]), chunk.values[i])
+
+    def read(self) -> "DumperRecording":
+        """The whole log as arrays (memory: the whole log; for small folders and conversion)."""
+        parts = list(self.chunks())
+        cat = (lambda name: np.concatenate([getattr(c, name) for c in parts]))
+        return DumperRecording(
+            path=self.path, part=self.part, seq=cat("seq"), stamp=cat("stamp"),
+            stamp_rx=cat("stamp_rx") if self.stamps == 2 else None, values=cat("values"), line=cat("line"),
+            info=self.info, issues=self.issues,
+        )
+
+
+def read_dumper(path: str | os.PathLike, part: str | None = None) -> DumperRecording:
+    """Read a yarpdatadumper folder (or its ``data.log``) into arrays: the whole log in memory (use
+    ``DumperLog`` to stream a long one).
+
+    Args:
+        path: the dumper folder holding ``data.log`` (and usually ``info.log``), or ``data.log``.
+        part: skin part name; by default taken from the port in ``info.log``
+            (``/icub/skin/left_arm_comp`` -> ``left_upper_arm``), else from the line length when
+            that is unambiguous.
+
+    Returns:
+        a ``DumperRecording``; lines that cannot be parsed are skipped and listed in ``issues``
+        (``data.log:<line>: <reason>``; the first ``MAX_ISSUES``).
+
+    Raises:
+        BadInputError: no ``data.log``, or not one usable line.
+        ConfigError: the part is unknown or cannot be told from the folder.
+    """
+    return DumperLog(path, part).read()
+
+
+def _frames_of(dump: DumperLog, t0: float) -> Iterator[tuple[float, int, SkinFrame | StreamGap]]:
+    """Frames of one log (and StreamGaps where the envelope count jumps), keyed by time, read
+    chunk by chunk."""
+    envelope = dump.has_envelope
     previous = None
-    for i in range(len(rec)):
-        t = float(rec.stamp[i] - t0)
-        seq = int(rec.seq[i]) if envelope else i  # no envelope: number the frames locally
-        if envelope and previous is not None and seq != previous + 1:
-            # lost or reordered messages: say so, never glue the two sides together
-            missing = seq - previous - 1
-            yield t, 0, StreamGap(rec.part, previous, seq, max(missing, 0), t,
-                                  "sequence gap" if missing > 0 else "sequence went backwards")
-        previous = seq
-        yield t, 1, SkinFrame(rec.part, seq, t, float(t_rx[i]), rec.values[i])
+    for chunk, seqs in dump.frame_numbers():
+        t_all, t_rx = chunk.stamp - t0, chunk.t_receive
+        values = chunk.values
+        for i in range(len(chunk)):
+            t, seq = float(t_all[i]), int(seqs[i])
+            if envelope and previous is not None and seq != previous + 1:
+                # lost or reordered messages: say so, never glue the two sides together
+                missing = seq - previous - 1
+                yield t, 0, StreamGap(dump.part, previous, seq, max(missing, 0), t,
+                                      "sequence gap" if missing > 0 else "sequence went backwards")
+            previous = seq
+            yield t, 1, SkinFrame(dump.part, seq, t, float(t_rx[i]), values[i])
 
 
 class DumperSource:
-    """Replay one or more dumper folders (one per part) as a ``SkinSource``.
+    """Replay one or more dumper folders (one per part) as a ``SkinSource``, streamed: each folder's
+    ``data.log`` is parsed a chunk at a time while replaying (memory does not grow with the log).
 
     Frame times ``t`` are the logged stamps minus the earliest first stamp over all folders (so the
     session clock starts at 0 and parts stay aligned); ``t_receive`` is the logged receive stamp.
@@ -334,25 +506,29 @@ class DumperSource:
             raise ConfigError(f"{len(paths)} dumper folders but {len(parts)} part names")
         if speed <= 0:
             raise ConfigError(f"replay speed must be > 0, got {speed}")
-        self.recordings = [read_dumper(p, part) for p, part in zip(paths, parts)]
-        names = [r.part for r in self.recordings]
+        self.logs = [DumperLog(p, part) for p, part in zip(paths, parts)]
+        names = [d.part for d in self.logs]
         if len(set(names)) != len(names):
             raise ConfigError(f"two dumper folders of the same part: {names}")
         self.parts: tuple[str, ...] = tuple(names)
-        self.rate_hz: float = float(np.median([r.rate_hz for r in self.recordings]))
-        self.t0: float = float(min(r.stamp[0] for r in self.recordings))
-        self.issues: tuple[DumperIssue, ...] = tuple(i for r in self.recordings for i in r.issues)
-        frames = sum(len(r) for r in self.recordings)
+        self.rate_hz: float = float(np.median([d.rate_hz for d in self.logs]))
+        self.t0: float = float(min(d.first_stamp for d in self.logs))
+        size = sum(d.size_bytes for d in self.logs)
         self.description = (
-            f"yarpdatadumper replay of {', '.join(str(r.path) for r in self.recordings)} "
-            f"({frames} frames, {len(self.issues)} malformed lines skipped)"
+            f"yarpdatadumper replay of {', '.join(str(d.path) for d in self.logs)} "
+            f"({size / 1e6:.1f} MB of data.log, streamed; malformed lines are logged as they are met)"
         )
         self.realtime, self.speed = realtime, speed
         self._clock = 0.0
         self._closed = False
 
+    @property
+    def issues(self) -> tuple[DumperIssue, ...]:
+        """Malformed lines met so far (all of them once the replay has run to the end)."""
+        return tuple(i for d in self.logs for i in d.issues)
+
     def __iter__(self) -> Iterator[SkinFrame | StreamGap]:
-        merged = heapq.merge(*(_frames_of(r, self.t0) for r in self.recordings), key=lambda x: (x[0], x[1]))
+        merged = heapq.merge(*(_frames_of(d, self.t0) for d in self.logs), key=lambda x: (x[0], x[1]))
         pace = RecordedPace(self.speed) if self.realtime else None
         for t, _, event in merged:
             if self._closed:
