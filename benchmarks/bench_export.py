@@ -27,13 +27,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures package
 
 
-def _make(args: tuple[str, int]) -> str:
+def _make(args: tuple[str, int, int]) -> str:
     from fixtures.constructed_sessions import write_session
     from recorder.folder import SESSION_JSON
 
-    path, seed = args
+    path, seed, trials_per_touch = args
     if not (Path(path) / SESSION_JSON).exists():
-        write_session(path, trials_per_touch=20, seed=seed, participant=f"P{seed % 10:02d}")
+        write_session(path, trials_per_touch=trials_per_touch, seed=seed, participant=f"P{seed % 10:02d}")
     return path
 
 
@@ -42,6 +42,7 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=100)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--work", help="keep generated sessions here (reused on the next run)")
+    ap.add_argument("--trials-per-touch", type=int, default=20, help="trials per touch and threshold (default 20: 160 a session)")
     ap.add_argument("--plots", default="all", choices=("all", "pooled", "none"),
                     help="PNG plots in every report (default), only the pooled one, or none")
     a = ap.parse_args()
@@ -51,7 +52,7 @@ def main() -> int:
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="bench_export_"))
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    jobs = [(str(work / "sessions" / f"s{i:04d}"), i) for i in range(a.sessions)]
+    jobs = [(str(work / "sessions" / f"s{i:04d}"), i, a.trials_per_touch) for i in range(a.sessions)]
     with ProcessPoolExecutor(max_workers=a.workers) as pool:
         paths = list(pool.map(_make, jobs))
     t_gen = time.perf_counter() - t0

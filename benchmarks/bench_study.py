@@ -15,7 +15,7 @@ a fresh subprocess so that peak memory (ru_maxrss of the child) and time are its
 
 Prints JSON: seconds and peak RSS (MB) of each, and the ratios catalog / export.
 
-    .venv/bin/python benchmarks/bench_study.py [--sessions 100] [--parts left_upper_arm] [--work DIR]
+    .venv/bin/python benchmarks/bench_study.py [--sessions 100] [--parts left_upper_arm] [--work DIR] [--trials-per-touch N]
 
 ``--parts`` (default one part, ``left_upper_arm``) is the skin streamed by the simulated participant:
 the whole upper body makes 50 MB of .rrd per session and ~20 s to generate each on a 2-core
@@ -35,24 +35,27 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def generate(study: Path, n: int, parts: str) -> dict:
+def generate(study: Path, n: int, parts: str, trials_per_touch: int | None = None) -> dict:
     """Make the study and its sessions (resumes where an earlier run stopped)."""
     from sessions.cli import main as cli
 
-    t0 = time.perf_counter()
-    if not (study / "study.json").exists():
-        assert cli(["study", "init", str(study), "--name", f"bench-{n}"]) == 0
-    made = 0
     import contextlib
     import io
+
+    t0 = time.perf_counter()
+    if not (study / "study.json").exists():
+        with contextlib.redirect_stdout(io.StringIO()):  # stdout is the benchmark's JSON only
+            assert cli(["study", "init", str(study), "--name", f"bench-{n}"]) == 0
+    made = 0
 
     for i in range(n):
         label = f"P{i + 1:03d}"
         if list((study / f"sub-{label}").glob("ses-*/trials.jsonl")):
             continue
+        extra = ["--trials-per-touch", str(trials_per_touch)] if trials_per_touch else []
         with contextlib.redirect_stdout(io.StringIO()):
             rc = cli(["run", "--study", str(study), "--participant", label, "--seed", str(i + 1), "--parts", parts,
-                      "--quiet", "--json"])
+                      "--quiet", "--json", *extra])
         assert rc == 0, f"session {label} exited {rc}"
         made += 1
     return {"sessions_made_now": made, "seconds": round(time.perf_counter() - t0, 1)}
@@ -84,11 +87,14 @@ def main() -> int:
     ap.add_argument("--parts", default="left_upper_arm")
     ap.add_argument("--work", default="/tmp/bench_study")
     ap.add_argument("--generate-only", action="store_true")
+    ap.add_argument("--trials-per-touch", type=int, help="trials per touch and threshold of each session (default: "
+                                                          "the default protocol's 20)")
     a = ap.parse_args()
     work = Path(a.work)
-    study = work / f"study-{a.sessions}-{a.parts.replace(',', '+')}"
+    size = f"-{a.trials_per_touch}tpt" if a.trials_per_touch else ""
+    study = work / f"study-{a.sessions}-{a.parts.replace(',', '+')}{size}"
     study.parent.mkdir(parents=True, exist_ok=True)
-    gen = generate(study, a.sessions, a.parts)
+    gen = generate(study, a.sessions, a.parts, a.trials_per_touch)
     if a.generate_only:
         print(json.dumps(gen))
         return 0

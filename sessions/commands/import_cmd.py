@@ -29,7 +29,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
 
     if Path(path).is_dir():
         return _check_dumper(path)
-    problems = import_format.validate(path, allow_unknown_labels=allow_unknown)
+    rec, problems = import_format.load_checked(path, allow_unknown_labels=allow_unknown)
     if len(problems) == 1 and "not a readable .npz file" in problems[0]:
         from perception.errors import BadInputError
 
@@ -42,7 +42,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     from sessions.commands._args import sensation_from_args
 
     params = sensation_from_args(args) if args is not None else None
-    rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown)
+    rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "
           f"{len(rec.segments)} labelled segments, {rec.rate_hz:.1f} Hz")

@@ -164,8 +164,9 @@ def _part_for_size(n: int, info: DumperInfo, path: Path) -> str:
     return candidates[0]
 
 
-#: lines parsed together by the fast path (bounded memory: about 12 MB of float64 for 768 values)
-_CHUNK_LINES = 2000
+#: lines parsed together by the fast path: about 1.5 MB of text and 3 MB of float64 for 768
+#: values (a replay holds one chunk per folder; 250 to 2,000 lines parse equally fast)
+_CHUNK_LINES = 500
 #: malformed lines kept per pass with their file, line and reason; beyond that they are only counted
 MAX_ISSUES = 1000
 
@@ -301,7 +302,7 @@ class DumperLog:
     Opening reads ``info.log`` and parses ``data.log`` up to its first usable chunk, which fixes the
     layout (part, stamps and values per line), the first stamp, whether the lines carry the
     sender's envelope and the frame rate (1 / median interval of that chunk: a stream's rate is
-    taken from its first ``_CHUNK_LINES`` lines, 40 s at 50 Hz). Each ``chunks()`` pass then parses
+    taken from its first ``_CHUNK_LINES`` lines, 10 s at 50 Hz). Each ``chunks()`` pass then parses
     ``data.log`` from the top; the malformed lines it meets are in ``issues`` (the first
     ``MAX_ISSUES``) and ``issue_count``, the frames it yielded in ``frames_read``.
 

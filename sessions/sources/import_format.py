@@ -150,8 +150,10 @@ class FrameChunks:
     time (``_CsvFile``). Iterating yields ``(first_row, rows)`` with ``rows`` in the stored dtype.
     """
 
-    def __init__(self, shape, dtype, reader) -> None:
+    def __init__(self, shape, dtype, reader, stats: dict | None = None) -> None:
         self.shape, self.dtype, self._reader = tuple(shape), np.dtype(dtype), reader
+        #: ``_frame_stats`` of the frames when the reader gathered them on a first pass (CSV)
+        self.stats = stats
 
     @classmethod
     def of(cls, array) -> "FrameChunks":
@@ -172,16 +174,21 @@ class FrameChunks:
         return iter(self._reader(self.rows_per_chunk))
 
 
-def _frame_stats(chunks: FrameChunks) -> dict:
-    """One pass over the frames: NaN/inf count and first position, first negative, maximum."""
-    out = {"bad": 0, "first_bad": None, "first_negative": None, "max": 0.0}
-    for i, rows in chunks:
+class _FrameStats:
+    """NaN/inf count and first position, first negative, maximum of frames seen chunk by chunk."""
+
+    def __init__(self) -> None:
+        self.out = {"bad": 0, "first_bad": None, "first_negative": None, "max": 0.0}
+
+    def add(self, i: int, rows: np.ndarray) -> None:
+        """Rows ``i, i + 1, ...`` of the frames."""
+        out = self.out
         if rows.dtype.kind in "iu":  # no NaN; compare in the stored type
             if rows.dtype.kind == "i" and out["first_negative"] is None and rows.min(initial=0) < 0:
                 r, c = np.argwhere(rows < 0)[0]
                 out["first_negative"] = (i + int(r), int(c), float(rows[r, c]))
             out["max"] = max(out["max"], float(rows.max(initial=0)))
-            continue
+            return
         x = rows
         bad = ~np.isfinite(x)
         if bad.any():
@@ -196,7 +203,16 @@ def _frame_stats(chunks: FrameChunks) -> dict:
             out["first_negative"] = (i + int(r), int(c), float(x[r, c]))
         finite = np.where(bad, 0.0, x)
         out["max"] = max(out["max"], float(finite.max(initial=0.0)))
-    return out
+
+
+def _frame_stats(chunks: FrameChunks) -> dict:
+    """One pass over the frames (none when the reader already gathered them: ``chunks.stats``)."""
+    if chunks.stats is not None:
+        return chunks.stats
+    stats = _FrameStats()
+    for i, rows in chunks:
+        stats.add(i, rows)
+    return stats.out
 
 
 def _scaled_frames(chunks: FrameChunks, full_scale: float) -> np.ndarray:
@@ -484,8 +500,9 @@ def sidecar(path: str | os.PathLike, kind: str) -> Path:
     return p.with_name(f"{p.stem}.{kind}.csv")
 
 
-#: CSV body lines parsed together (numpy's C parser on a clean chunk, the exact per-line parser on
-#: a chunk holding a bad, blank or '#' line)
+#: CSV body lines parsed together at most (numpy's C parser on a clean chunk, the exact per-line
+#: parser on a chunk holding a bad, blank or '#' line); fewer for wide rows, so that a chunk stays
+#: about ``CHUNK_BYTES`` as float64
 _CSV_CHUNK_LINES = 2000
 #: problems of single lines listed per file; the rest are counted in one more line
 _MAX_LINE_PROBLEMS = 100
@@ -590,12 +607,16 @@ def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool, build=Tr
     n = len(value_cols)
     # first pass: structure (every line a row of numbers), the times and sequence numbers (8-16
     # bytes a frame); the frames themselves are read again, chunk by chunk, when needed
+    # (and the value checks of the frames, so that validating does not parse them twice)
     line_problems: list[str] = []
     ts, seqs, T = [], [], 0
-    for _, rows in csv_file.chunks(_CSV_CHUNK_LINES, line_problems, has_seq=has_seq):
+    stats = _FrameStats()
+    lines_per_chunk = max(1, min(_CSV_CHUNK_LINES, CHUNK_BYTES // (8 * len(columns))))
+    for i, rows in csv_file.chunks(lines_per_chunk, line_problems, has_seq=has_seq):
         ts.append(rows[:, 0].copy())
         if has_seq:
             seqs.append(rows[:, 1].astype(np.int64))
+        stats.add(i, rows[:, len(columns) - n:])
         T += len(rows)
         if len(line_problems) > _MAX_LINE_PROBLEMS:
             break
@@ -622,7 +643,7 @@ def _read_csv(path: Path, probs: _Problems, allow_unknown_labels: bool, build=Tr
         if done != T:
             raise BadInputError(f"{path}: the file changed while it was read ({done} of {T} frames)")
 
-    frames = FrameChunks((T, n), np.float64, frame_rows)
+    frames = FrameChunks((T, n), np.float64, frame_rows, stats=stats.out)
     n_taxels = header.get("n_taxels")
     if n_taxels is not None and n_taxels != str(n):
         probs.add(f"'# n_taxels: {n_taxels}' but {n} value columns")
@@ -712,7 +733,14 @@ def frame_rows(frames):
         yield i, np.asarray(rows, dtype=np.float32)
 
 
-def check_recording(path, params=None, allow_unknown_labels: bool = False) -> tuple[LabelledRecording, list[str]]:
+def load_checked(path: str | os.PathLike, allow_unknown_labels: bool = False) -> tuple[LabelledRecording | None, list[str]]:
+    """``(recording, problems)`` in one pass of validation: the recording (frames read lazily, as
+    ``load_recording(lazy=True)``) when there is no problem, else None with every problem."""
+    return _load(path, allow_unknown_labels, build="lazy")
+
+
+def check_recording(path, params=None, allow_unknown_labels: bool = False,
+                    recording: LabelledRecording | None = None) -> tuple[LabelledRecording, list[str]]:
     """The warnings of ``import --check`` for a valid import file (one line each), frames read in
     chunks (memory: a few chunks, whatever the recording's length):
 
@@ -720,10 +748,12 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False) -> tu
     - idle frames (outside every labelled segment) with a taxel above the onset: spikes;
     - labelled segments with no contact, or with many (> 3), under the sensation settings ``params``
       (``perception.sensation.SensationParams``; default: the iCub defaults).
+
+    ``recording``: the file already loaded (``load_checked``), so it is not validated again.
     """
     from perception.sensation import Sensation, SensationParams
 
-    rec = load_recording(path, allow_unknown_labels=allow_unknown_labels, lazy=True)
+    rec = recording or load_recording(path, allow_unknown_labels=allow_unknown_labels, lazy=True)
     warn: list[str] = []
     t = rec.t
     if len(t) > 1:
