@@ -46,9 +46,11 @@ def main() -> int:
         samples: list[tuple[float, float]] = []
         while proc.poll() is None:
             try:
-                samples.append((time.monotonic() - t0, ps.memory_info().rss / 2**20))
+                rss = ps.memory_info().rss / 2**20
             except psutil.Error:
                 break
+            if rss > 0:  # 0: the process has exited (a zombie until reaped), not a measurement
+                samples.append((time.monotonic() - t0, rss))
             time.sleep(args.sample)
         out, err = proc.communicate()
         wall = time.monotonic() - t0

@@ -1,5 +1,5 @@
 """Every script in benchmarks/ runs: a real subprocess with tiny sizes, exit 0, stdout one JSON
-document holding its figure and the baseline measured beside it (numbers). Nothing is timed here
+document holding its figure and the baseline measured beside it (positive numbers). Nothing is timed here
 (the figures are the scripts' business); this only keeps them from rotting after a refactor.
 
 A new script must be listed in ``RUNS`` (``test_every_benchmark_script_is_run`` fails otherwise).
@@ -42,6 +42,8 @@ RUNS: dict[str, tuple[str, list[str], list[str]]] = {
         "check.peak_rss_bytes", "baseline.raw_frame_bytes", "peak_rss_over_raw_frames"]),
     "latency": ("bench_latency.py", ["--trials-per-touch", "1"], [
         "recorded.decision_p99_ms", "recorded.face_p99_ms", "unrecorded.face_p99_ms", "ratios.recorded_over_unrecorded_rate"]),
+    "long-session": ("bench_long_session.py", ["--trials-per-touch", "1", "--sample", "0.2"], [
+        "rss_after_first_10pct_MB", "rss_end_MB", "rss_peak_MB", "raw_float32_frames_MB_per_hour", "x_real_time"]),
     "recorder": ("bench_recorder.py", ["--seconds", "1"], [
         "idle.x_realtime", "idle.raw_bytes_write.x_realtime", "touched.x_realtime", "touched.recorder_vs_raw_write_speed"]),
     "sensation": ("bench_sensation.py", ["--seconds", "2", "--loop-seconds", "1", "--repeat", "1"], [
@@ -98,4 +100,4 @@ def test_benchmark_runs_and_prints_its_figures(name, runs):
     for key in keys:
         value = _at(doc, key)
         assert isinstance(value, (int, float)) and not isinstance(value, bool), f"{key} = {value!r} is not a number"
-        assert math.isfinite(value) and value >= 0, f"{key} = {value!r}"
+        assert math.isfinite(value) and value > 0, f"{key} = {value!r}"
