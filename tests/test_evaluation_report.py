@@ -103,12 +103,20 @@ def test_evaluation_markdown_tables_say_what_the_json_says(evaluated):
         assert row["95 % CI low"] == f"{100 * want['ci_low']:.1f} %"
         assert row["n test"] == str(want["n_test"]) and row["forced"] == str(want["forced"])
     acc = {r["feature set"]: r for r in tables["Accuracy vs threshold"]}
-    assert set(acc) == set(data["sequential"]) | {f"{fs}, in-order" for fs in data["in_order"]}
+    assert set(acc) == (set(data["sequential"]) | {f"{fs}, in-order" for fs in data["in_order"]}
+                        | {f"{fs}, in-order repeated" for fs in data["in_order_repeated"]})
     for fs, d in data["sequential"].items():
         for key, a in d["accuracy"].items():
             assert acc[fs][key] == f"{100 * a:.1f} %"
     for fs, d in data["in_order"].items():
         assert acc[f"{fs}, in-order"]["0.9"] == f"{100 * d['accuracy']['0.9']:.1f} %"
+    for fs, d in data["in_order_repeated"].items():
+        assert acc[f"{fs}, in-order repeated"]["0.9"] == f"{100 * d['accuracy']['0.9']:.1f} %"
+    rows = {(r["protocol"], r["features"], r["threshold"]): r for r in tables["In-order protocols at the headline thresholds"]}
+    for fs, d in data["in_order_repeated"].items():
+        r = rows[("repeated", fs, "0.9")]
+        assert r["trials"] == str(d["trials"]["0.9"]) and r["ran out"] == str(d["ran_out"]["0.9"])
+        assert r["touches per trial"] == f"{d['touches_per_decision']['0.9']:.2f}"
     conf = tables["Confusion, sequential both @0.99 (% of trials; rows true, columns decided)"]
     rate = data["sequential"]["both"]["confusion"]["0.99"]["rate"]
     assert [r["true"] for r in conf] == list(CLASSES)

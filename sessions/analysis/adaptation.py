@@ -291,16 +291,19 @@ HEADLINE_COLUMNS = ["series", "threshold", "accuracy", "ci_low", "ci_high", "con
 
 def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> str:
     """The headline table (accuracy with fold CI, mean contacts) as Markdown, for docs and reports."""
+    from .reports.writers import Table, markdown_grid
+
     series = list(dict.fromkeys(r["series"] for r in result["headline"]))
-    lines = ["| threshold | " + " | ".join(series) + " |", "|---|" + "---|" * len(series)]
+    rows = []
     for th in thresholds:
-        cells = []
+        row: dict[str, Any] = {"threshold": float(th)}
         for s in series:
             r = next((x for x in result["headline"] if x["series"] == s and abs(x["threshold"] - th) < 1e-9), None)
-            cells.append("-" if r is None else f"{100 * r['accuracy']:.1f} % [{100 * r['ci_low']:.1f}-"
-                         f"{100 * r['ci_high']:.1f}], {r['contacts_mean']:.2f} c")
-        lines.append(f"| {th:g} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+            # one cell says accuracy, its interval and the evidence used; None (no such row) shows "-"
+            row[s] = None if r is None else (f"{100 * r['accuracy']:.1f} % [{100 * r['ci_low']:.1f}-"
+                                             f"{100 * r['ci_high']:.1f}], {r['contacts_mean']:.2f} c")
+        rows.append(row)
+    return markdown_grid(Table("Headline by threshold", rows, ["threshold", *series], raw_headers=True))
 
 
 def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Path, title: str,

@@ -6,8 +6,8 @@ from ._args import names, thresholds
 NAME = "evaluate"
 HELP = ("evaluate the sequential Bayesian perception on real labelled touches (--from: session folders, import "
         "files, dumper folders with --segments; or the epi-touch set) with stratified or grouped "
-        "(leave-one-participant-out) CV: accuracy vs threshold per feature set for the paper's and the in-order "
-        "protocol, contacts per decision, confusion, single-contact Gaussian / SVM / logistic-regression baselines "
+        "(leave-one-participant-out) CV: accuracy vs threshold per feature set for the paper's protocol and in "
+        "order (a single touch, and the live protocol: the touch repeated until decided), contacts per decision, confusion, single-contact Gaussian / SVM / logistic-regression baselines "
         "and, on epi-touch, the authors' raw-value SVM; with --adapt, online adaptation under grouped folds, in "
         "order, with speed-accuracy curves (--from labelled recordings, or --dataset simulated-population)")
 
@@ -108,7 +108,7 @@ def run(args) -> int:
 
 def _from_recordings(args) -> int:
     """``evaluate --from``: any labelled recordings, through ``sessions.analysis.labelled``."""
-    import json
+    from sessions.analysis.reports.writers import json_text
     import sys
     import time
 
@@ -165,7 +165,8 @@ def _from_recordings(args) -> int:
         max_contacts=args.max_contacts, baselines=baselines, raw=raw,
         settings={"dataset": ", ".join(s["name"] for s in data.sources), "sources": data.sources,
                   "mapping": mapping, "mapping_text": mapping_text, "sensation": data.sensation.to_dict(),
-                  "cv_text": cv_text, "group_by": args.group_by})
+                  "cv_text": cv_text, "group_by": args.group_by},
+        touch_group=data.groups)
     result.settings["cv"] = "grouped (leave one group out)" if args.cv == "grouped" else "stratified"
     used = touch_class[owner] >= 0 if len(owner) else np.zeros(0, bool)
     result.info = {"n_touches": len(data.touches), "n_contacts": int(len(owner)), "segmentation": check,
@@ -187,7 +188,7 @@ def _from_recordings(args) -> int:
     tm = result.info["timing"]
     print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s; wrote {len(written)} files to {args.out}", file=log)
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     return 0
 
 
@@ -201,10 +202,17 @@ def _print_result(result, log) -> None:
     print("in-order protocol (each test touch's contacts as recorded):", file=log)
     for fs, r in result.in_order.items():
         print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
+    print("in-order repeated (live protocol: the class's next test touches in recorded order until decided; "
+          "accuracy %, contacts / touches per trial, undecided of trials):", file=log)
+    for fs, r in result.in_order_repeated.items():
+        print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
+        print(f"  {'':<10}" + " ".join(f"{t:g}:{c:.2f}c/{u:.2f}t/{f}of{n}" for t, c, u, f, n in
+                                       zip(result.thresholds, r.mean_contacts, r.mean_touches, r.forced, r.trials)
+                                       if t in (0.0, 0.5, 0.9, 0.99)), file=log)
 
 
 def _epi(args) -> int:
-    import json
+    from sessions.analysis.reports.writers import json_text
     import sys
     import time
 
@@ -323,13 +331,13 @@ def _epi(args) -> int:
     print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s, synthetic {tm['synthetic_s']:.2f} s; "
           f"wrote {len(written)} files to {args.out}", file=log)
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
     return 0
 
 
 def _run_adaptation(args) -> int:
     """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation."""
-    import json
+    from sessions.analysis.reports.writers import json_text
     import sys
 
     from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
@@ -397,7 +405,7 @@ def _run_adaptation(args) -> int:
             print(f"target {100 * t['target_accuracy']:.0f} % for {t['series']}: {what}", file=log)
     print(f"wrote {len(files)} files to {args.out}", file=log)
     if args.json:
-        print(json.dumps({"result": result, "outputs": files}, default=float))
+        print(json_text({"result": result, "outputs": files}))
     return 0
 
 

@@ -10,6 +10,13 @@ Protocol (one run, one set of folds for every method):
   simulated experiment does) until the posterior crosses the threshold or the cap is reached
   (forced = not correct). All feature sets see the same drawn contacts. Threshold 0.0 is the
   single-contact decision on the same draws;
+- **in-order** (what a live session sees, on the recording's own order, no draws): *single touch*,
+  one trial per test touch over its own contacts in recorded order; *repeated*, the live protocol
+  (the participant repeats the instructed touch until the robot decides): a trial starts at a test
+  touch and takes, in recorded order, its contacts and then those of the following test touches of
+  the same class and group until the threshold or the cap; the next trial starts at the next touch
+  (non-overlapping, each touch starts at most one trial); undecided when the cap is reached or the
+  recording runs out of touches of the class (``ran_out``);
 - **single-contact baselines** on the same test contacts: the Gaussian model (one contact, i.e.
   threshold 0, evaluated on every test contact), and scikit-learn's RBF SVM and logistic regression
   on the same two features (standardised; ``class_weight="balanced"`` because the Gaussian's uniform
@@ -27,7 +34,7 @@ ones) and plain (unbalanced) accuracy.
 
 Modules, one job each: ``folds`` (stratified and grouped folds), ``classes`` (mapping native labels to
 the evaluated classes), ``scores`` (balanced accuracy, fold intervals, feature percentiles),
-``in_order`` (the in-order protocol), ``baselines`` (scikit-learn and the authors' raw SVM; a
+``in_order`` (the in-order protocols, single touch and repeated), ``baselines`` (scikit-learn and the authors' raw SVM; a
 test/benchmark-only dependency, imported lazily), ``cross_validation`` (``evaluate``, the driver),
 ``results`` (what was measured, its JSON), ``report`` (the Markdown / HTML / CSV outputs through
 ``reports.writers``) and ``plots`` (the figures).
@@ -37,13 +44,14 @@ from .baselines import (AUTHORS_RAW_SVM_ACCURACY, BASELINES, SKLEARN_BASELINES, 
 from .classes import parse_mapping, resolve_classes
 from .cross_validation import evaluate
 from .folds import FoldSplit, fold_splits, grouped_folds, stratified_folds
-from .in_order import InOrderResults, in_order_trials
-from .report import SUMMARY_COLUMNS, build_report, summary_text, write_evaluation
+from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
+from .report import IN_ORDER_COLUMNS, SUMMARY_COLUMNS, build_report, in_order_rows, summary_text, write_evaluation
 from .results import EvaluationResult, SingleResult
 from .scores import balanced_accuracy, feature_ranges, fold_interval
 
-__all__ = ["AUTHORS_RAW_SVM_ACCURACY", "BASELINES", "SKLEARN_BASELINES", "SUMMARY_COLUMNS", "EvaluationResult",
-           "FoldSplit", "InOrderResults", "SingleResult", "balanced_accuracy", "build_report", "evaluate",
-           "feature_ranges", "fold_interval", "fold_splits", "grouped_folds", "in_order_trials", "parse_mapping",
-           "raw_svm_predictions", "require_sklearn", "resolve_classes", "sklearn_feature_model", "stratified_folds",
-           "summary_text", "write_evaluation"]
+__all__ = ["AUTHORS_RAW_SVM_ACCURACY", "BASELINES", "IN_ORDER_COLUMNS", "SKLEARN_BASELINES", "SUMMARY_COLUMNS",
+           "EvaluationResult", "FoldSplit", "InOrderResults", "RepeatedInOrderResults", "SingleResult",
+           "balanced_accuracy", "build_report", "evaluate", "feature_ranges", "fold_interval", "fold_splits",
+           "grouped_folds", "in_order_rows", "in_order_trials", "parse_mapping", "raw_svm_predictions",
+           "repeated_in_order_trials", "require_sklearn", "resolve_classes", "sklearn_feature_model",
+           "stratified_folds", "summary_text", "write_evaluation"]

@@ -12,14 +12,15 @@ from perception.errors import ConfigError
 from perception.model import TouchModel
 
 from .baselines import BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn, sklearn_feature_model
-from .in_order import InOrderResults, in_order_trials
+from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
 from .results import EvaluationResult, SingleResult
 
 
 def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=tuple(FEATURE_SETS),
              thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
              max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
-             confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None) -> EvaluationResult:
+             confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None,
+             touch_group=None) -> EvaluationResult:
     """Cross-validated evaluation (the protocol of the package docstring) on segmented contacts.
 
     Args:
@@ -39,6 +40,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         raw_references: extra raw-svm runs as ``(key, description, labels (N,) int or -1, class names)``
             (e.g. the native 11 classes), on the same folds.
         settings: extra settings recorded in the result.
+        touch_group: shape ``(N,)`` group (participant) of each touch, for the repeated in-order
+            protocol's streams (default: one group). Touches are in recorded order (index order).
     """
     t_start = time.perf_counter()
     X = np.asarray(contact_X, dtype=np.float64)
@@ -68,6 +71,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         touch_rows.setdefault(int(tch), []).append(row)
     in_parts: dict[str, list[InOrderResults]] = {fs: [] for fs in feature_sets}
     in_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    rep_parts: dict[str, list[RepeatedInOrderResults]] = {fs: [] for fs in feature_sets}
+    rep_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
+    touch_group = None if touch_group is None else np.asarray(touch_group)
     fold_notes: list[str] = []
     folds_run: list[int] = []
 
@@ -115,10 +121,14 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             ll = np.full((len(te_rows), k), -np.inf)
             ll[:, present_tr] = model.log_likelihood(X[te][:, cols[fs]])
             timing["fit_s"] += time.perf_counter() - t0
-            io = in_order_trials([ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches],
-                                 touch_class[fold_touches], thresholds, int(max_contacts), k)
+            touch_ll = [ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches]
+            io = in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k)
             in_parts[fs].append(io)
             in_fold_acc[fs].append(io.accuracy)
+            rep = repeated_in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k,
+                                           None if touch_group is None else touch_group[fold_touches])
+            rep_parts[fs].append(rep)
+            rep_fold_acc[fs].append(rep.accuracy)
             t0 = time.perf_counter()
             r = run_trials(ll, yte, thresholds, per_fold, rng, int(max_contacts), draws=draws, true=true)
             timing["trials_s"] += time.perf_counter() - t0
@@ -139,6 +149,11 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
                                    decided=np.concatenate([r.decided for r in rs], axis=1),
                                    contacts=np.concatenate([r.contacts for r in rs], axis=1), k=k)
                 for fs, rs in in_parts.items()}
+    in_order_repeated = {fs: RepeatedInOrderResults(
+        thresholds=thresholds, true=np.concatenate([r.true for r in rs]), k=k,
+        **{a: np.concatenate([getattr(r, a) for r in rs], axis=1)
+           for a in ("started", "decided", "contacts", "touches", "ran_out")})
+        for fs, rs in rep_parts.items()}
     sequential = {}
     for fs, rs in parts.items():
         sequential[fs] = TrialResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs], axis=1),
@@ -174,7 +189,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         "baselines": list(baselines), "regularisation": regularisation,
         "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
         "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",
-                      "in-order: each test touch's own contacts in recorded order, without replacement"],
+                      "in-order: each test touch's own contacts in recorded order, without replacement",
+                      "in-order repeated: the live protocol on the recording; a trial takes the test touches of "
+                      "its class and group in recorded order until the threshold or the cap; trials do not overlap"],
         "fold_notes": fold_notes, "cv": "stratified",
     }
     run_settings.update(settings or {})
@@ -182,4 +199,6 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
                             fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()}, single=single,
                             settings=run_settings, confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
                             info={"timing": timing}, in_order=in_order,
-                            in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()})
+                            in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()},
+                            in_order_repeated=in_order_repeated,
+                            in_order_repeated_fold_accuracy={fs: np.array(v) for fs, v in rep_fold_acc.items()})

@@ -23,6 +23,36 @@ BASELINE_COLUMNS = ["method", "description", "features", "unit", "classes", "n_t
                     "ci_high", "plain_accuracy"]
 BASELINE_CSV_FORMATS = {c: ".6f" for c in ("accuracy", "ci_low", "ci_high", "plain_accuracy")}
 CONFUSION_COLUMNS = ["method", "threshold", "true", "predicted", "count"]
+#: ``in_order.csv`` and the report's in-order table: both in-order protocols per feature set and threshold.
+IN_ORDER_COLUMNS = ["protocol", "features", "threshold", "trials", "accuracy", "ci_low", "ci_high",
+                    "contacts_per_trial", "touches_per_trial", "undecided", "ran_out", "accuracy_complete"]
+IN_ORDER_CSV_FORMATS = {"accuracy": ".6f", "ci_low": ".6f", "ci_high": ".6f", "contacts_per_trial": ".4f",
+                        "touches_per_trial": ".4f", "accuracy_complete": ".6f"}
+
+
+def in_order_rows(result: EvaluationResult, thresholds=None) -> list[dict]:
+    """Both in-order protocols, one row per (protocol, feature set, threshold) of ``thresholds``
+    (default: all the run's): ``single touch`` (one trial per test touch, its own contacts) and
+    ``repeated`` (the live protocol: the touch repeated until decided); ``ran_out`` = undecided because
+    the recording's touches of the class and group ran out, ``accuracy_complete`` = accuracy over the
+    trials the recording could finish (both None for single touch, whose trials end with the touch)."""
+    shown = result.thresholds if thresholds is None else thresholds
+    rows = []
+    for protocol, results, folds in (("single touch", result.in_order, result.in_order_fold_accuracy),
+                                     ("repeated", result.in_order_repeated, result.in_order_repeated_fold_accuracy)):
+        for fs, r in results.items():
+            for t in shown:
+                i = result._index(t)
+                lo, hi = fold_interval(folds[fs][:, i])
+                single = protocol == "single touch"
+                rows.append({"protocol": protocol, "features": fs, "threshold": threshold_key(t),
+                             "trials": int(r.true.shape[0]) if single else int(r.trials[i]),
+                             "accuracy": float(r.accuracy[i]), "ci_low": lo, "ci_high": hi,
+                             "contacts_per_trial": float(r.mean_contacts[i]),
+                             "touches_per_trial": 1.0 if single else float(r.mean_touches[i]),
+                             "undecided": int(r.forced[i]), "ran_out": None if single else int(r.ran_out_count[i]),
+                             "accuracy_complete": None if single else float(r.accuracy_complete[i])})
+    return rows
 
 
 def baseline_rows(data: dict) -> list[dict]:
@@ -115,15 +145,29 @@ def build_report(result: EvaluationResult, data: dict | None = None,
     percent = {threshold_key(t): "percent" for t in result.thresholds}
     accuracy = {fs: r.accuracy for fs, r in result.sequential.items()}
     accuracy.update({f"{fs}, in-order": r.accuracy for fs, r in result.in_order.items()})
+    accuracy.update({f"{fs}, in-order repeated": r.accuracy for fs, r in result.in_order_repeated.items()})
     rep.table("Accuracy vs threshold", by_threshold_rows(accuracy, result.thresholds), raw_headers=True,
               formats=percent)
     image("accuracy_vs_threshold.png")
     if s.get("fold_notes"):
         rep.para("Folds lacking a class:")
         rep.items(s["fold_notes"])
-    rep.table("Contacts per decision vs threshold",
-              by_threshold_rows({fs: r.mean_contacts for fs, r in result.sequential.items()}, result.thresholds),
+    contacts = {fs: r.mean_contacts for fs, r in result.sequential.items()}
+    contacts.update({f"{fs}, in-order": r.mean_contacts for fs, r in result.in_order.items()})
+    contacts.update({f"{fs}, in-order repeated": r.mean_contacts for fs, r in result.in_order_repeated.items()})
+    rep.table("Contacts per decision vs threshold", by_threshold_rows(contacts, result.thresholds),
               raw_headers=True, formats={key: ".2f" for key in percent})
+    if result.in_order_repeated:
+        rep.heading("In-order protocols")
+        rep.para("Single touch: one trial per test touch over its own contacts in recorded order (undecided when "
+                 "they run out). Repeated: the live protocol on the recording: a trial starts at a touch and goes on "
+                 "through the following test touches of the same class and group in recorded order until the "
+                 f"threshold or the cap ({s['max_contacts']} contacts); the next trial starts at the next touch, so "
+                 "trials do not overlap. Ran out = undecided because the recording had no more touches of the class "
+                 "(counted wrong in accuracy; accuracy complete leaves them out).")
+        shown = [t for t in (0.0, 0.9, 0.99) if np.any(np.isclose(result.thresholds, t))]
+        rep.table("In-order protocols at the headline thresholds", in_order_rows(result, shown), IN_ORDER_COLUMNS,
+                  formats={"contacts_per_trial": ".2f", "touches_per_trial": ".2f", "accuracy_complete": "percent"})
     rep.heading("Per class")
     class_percent = {c: "percent" for c in classes}
     rep.table("Per-class recall (sequential: forced trials count as wrong)", recall_rows(result),
@@ -163,7 +207,7 @@ def summary_text(result: EvaluationResult) -> str:
 
 def write_evaluation(result: EvaluationResult, out_dir, plots: bool = True) -> list[Path]:
     """Write ``evaluation.json``, ``evaluation.md``, ``evaluation.html``, ``summary.csv``,
-    ``accuracy.csv``, ``baselines.csv``, ``confusion.csv``, ``contacts_distribution.csv`` and (with
+    ``accuracy.csv``, ``baselines.csv``, ``confusion.csv``, ``contacts_distribution.csv``, ``in_order.csv`` and (with
     ``plots``) the PNG figures of ``plots.evaluation_plots`` into ``out_dir``; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -186,5 +230,6 @@ def write_evaluation(result: EvaluationResult, out_dir, plots: bool = True) -> l
                write_csv(out / "confusion.csv", confusion_rows(result, data), CONFUSION_COLUMNS),
                write_csv(out / "contacts_distribution.csv",
                          contacts_distribution_rows(result.sequential, result.thresholds),
-                         contacts_distribution_columns(int(result.settings["max_contacts"])))]
+                         contacts_distribution_columns(int(result.settings["max_contacts"]))),
+               write_csv(out / "in_order.csv", in_order_rows(result), IN_ORDER_COLUMNS, IN_ORDER_CSV_FORMATS)]
     return written + [out / name for name, _, _ in images]

@@ -98,6 +98,10 @@ class EvaluationResult:
     in_order: dict = field(default_factory=dict)
     #: feature set -> shape ``(k, H)`` in-order accuracy per fold and threshold
     in_order_fold_accuracy: dict = field(default_factory=dict)
+    #: feature set -> ``RepeatedInOrderResults`` pooled over folds (the live protocol on the recording)
+    in_order_repeated: dict = field(default_factory=dict)
+    #: feature set -> shape ``(k, H)`` repeated in-order accuracy per fold and threshold
+    in_order_repeated_fold_accuracy: dict = field(default_factory=dict)
 
     def _index(self, threshold: float) -> int:
         return threshold_index(self.thresholds, threshold)
@@ -119,18 +123,23 @@ class EvaluationResult:
                     "accuracy": float(r.accuracy[i]), "ci_low": lo, "ci_high": hi,
                     "contacts_per_decision": float(r.mean_contacts[i]), "forced": int(r.forced[i]),
                 })
-        for fs, r in self.in_order.items():
-            for t in shown:
-                if t == 0:
-                    continue
-                i = self._index(t)
-                lo, hi = fold_interval(self.in_order_fold_accuracy[fs][:, i])
-                rows.append({
-                    "method": f"in-order Gaussian @{threshold_key(t)}", "features": fs, "unit": "touch",
-                    "classes": len(self.classes), "n_test": int(r.true.shape[0]), "accuracy": float(r.accuracy[i]),
-                    "ci_low": lo, "ci_high": hi, "contacts_per_decision": float(r.mean_contacts[i]),
-                    "forced": int(r.forced[i]),
-                })
+        # the in-order protocols: single touch (a trial is a touch), then repeated (trials span touches)
+        for name, unit, results, folds in (("in-order", "touch", self.in_order, self.in_order_fold_accuracy),
+                                           ("in-order repeated", "trial", self.in_order_repeated,
+                                            self.in_order_repeated_fold_accuracy)):
+            for fs, r in results.items():
+                for t in shown:
+                    if t == 0:
+                        continue
+                    i = self._index(t)
+                    lo, hi = fold_interval(folds[fs][:, i])
+                    n = int(r.true.shape[0]) if unit == "touch" else int(r.trials[i])
+                    rows.append({
+                        "method": f"{name} Gaussian @{threshold_key(t)}", "features": fs, "unit": unit,
+                        "classes": len(self.classes), "n_test": n, "accuracy": float(r.accuracy[i]),
+                        "ci_low": lo, "ci_high": hi, "contacts_per_decision": float(r.mean_contacts[i]),
+                        "forced": int(r.forced[i]),
+                    })
         for key, s in self.single.items():
             lo, hi = fold_interval(s.fold_accuracies)
             rows.append({"method": s.description, "features": "+".join(s.features), "unit": s.unit,
@@ -171,18 +180,29 @@ class EvaluationResult:
                     "counts": m.tolist(), "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
                 }
             out["sequential"][fs] = d
-        out["in_order"] = {}
-        for fs, r in self.in_order.items():
-            fa = self.in_order_fold_accuracy[fs]
-            out["in_order"][fs] = {
-                "features": list(FEATURE_SETS[fs]), "touches": int(r.true.shape[0]),
-                "accuracy": dict(zip(keys, map(float, r.accuracy))),
-                "ci_folds": {kk: list(fold_interval(fa[:, i])) for i, kk in enumerate(keys)},
-                "fold_accuracy": {kk: fa[:, i].tolist() for i, kk in enumerate(keys)},
-                "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
-                "forced": dict(zip(keys, map(int, r.forced))),
-                "confusion": {threshold_key(t): {"rows": "touch's true class", "columns": list(self.classes) + ["undecided"],
-                                                 "counts": r.confusion(self._index(t)).tolist()}
-                              for t in self.confusion_thresholds},
-            }
+        out["in_order"] = {fs: self._in_order_dict(fs, r, self.in_order_fold_accuracy[fs], "touch's true class")
+                           for fs, r in self.in_order.items()}
+        out["in_order_repeated"] = {}
+        for fs, r in self.in_order_repeated.items():
+            d = self._in_order_dict(fs, r, self.in_order_repeated_fold_accuracy[fs], "trial's true class")
+            d.update({"trials": dict(zip(keys, map(int, r.trials))),
+                      "touches_per_decision": dict(zip(keys, map(float, r.mean_touches))),
+                      "ran_out": dict(zip(keys, map(int, r.ran_out_count))),
+                      "accuracy_complete": dict(zip(keys, map(float, r.accuracy_complete)))})
+            out["in_order_repeated"][fs] = d
         return out
+
+    def _in_order_dict(self, fs: str, r, fold_accuracy: np.ndarray, rows: str) -> dict:
+        """The JSON of one in-order protocol's results (``InOrderResults`` or ``RepeatedInOrderResults``)."""
+        keys = [threshold_key(t) for t in self.thresholds]
+        return {
+            "features": list(FEATURE_SETS[fs]), "touches": int(r.true.shape[0]),
+            "accuracy": dict(zip(keys, map(float, r.accuracy))),
+            "ci_folds": {kk: list(fold_interval(fold_accuracy[:, i])) for i, kk in enumerate(keys)},
+            "fold_accuracy": {kk: fold_accuracy[:, i].tolist() for i, kk in enumerate(keys)},
+            "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
+            "forced": dict(zip(keys, map(int, r.forced))),
+            "confusion": {threshold_key(t): {"rows": rows, "columns": list(self.classes) + ["undecided"],
+                                             "counts": r.confusion(self._index(t)).tolist()}
+                          for t in self.confusion_thresholds},
+        }

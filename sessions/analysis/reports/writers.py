@@ -96,6 +96,8 @@ def _clean(o: Any) -> Any:
     """NaN/inf -> None so the JSON is strict (RFC 8259) and loads in any language."""
     if isinstance(o, float) and not math.isfinite(o):
         return None
+    if type(o).__module__ == "numpy":  # numpy scalars and arrays: as Python values, then cleaned
+        return _clean(o.tolist()) if hasattr(o, "tolist") else o
     if isinstance(o, dict):
         return {k: _clean(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
@@ -103,9 +105,15 @@ def _clean(o: Any) -> Any:
     return o
 
 
+def json_text(obj: Any, indent: int | None = None) -> str:
+    """Strict JSON (RFC 8259) text of ``obj``: NaN/inf as null, numpy values as numbers, paths as text
+    (what ``write_json`` writes and a command's ``--json`` prints)."""
+    return json.dumps(_clean(obj), indent=indent, default=_json_default, allow_nan=False)
+
+
 def write_json(path: str | Path, obj: Any) -> Path:
     p = Path(path)
-    _atomic_write(p, json.dumps(_clean(obj), indent=2, default=_json_default, allow_nan=False).encode())
+    _atomic_write(p, json_text(obj, indent=2).encode())
     return p
 
 
@@ -159,6 +167,19 @@ def _header(b: Table, column: str) -> str:
     return column if b.raw_headers else header(column)
 
 
+def markdown_grid(table: Table) -> str:
+    """The table's grid alone (header, rule, rows) as Markdown, without its title or note; ``(none)``
+    when it has no rows. ``to_markdown`` renders every table with it."""
+    if not table.rows:
+        return "(none)"
+    cols = _columns(table)
+    out = ["| " + " | ".join(_md_escape(_header(table, c)) for c in cols) + " |",
+           "|" + "|".join("---" for _ in cols) + "|"]
+    for r in table.rows:
+        out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c, table.formats.get(c))) for c in cols) + " |")
+    return "\n".join(out)
+
+
 def to_markdown(report: Report, image_dir: str = "plots") -> str:
     out = [f"# {report.title}", ""]
     for b in report.blocks:
@@ -166,15 +187,7 @@ def to_markdown(report: Report, image_dir: str = "plots") -> str:
             out += [f"### {b.title}", ""]
             if b.note:
                 out += [b.note, ""]
-            if not b.rows:
-                out += ["(none)", ""]
-                continue
-            cols = _columns(b)
-            out.append("| " + " | ".join(_md_escape(_header(b, c)) for c in cols) + " |")
-            out.append("|" + "|".join("---" for _ in cols) + "|")
-            for r in b.rows:
-                out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c, b.formats.get(c))) for c in cols) + " |")
-            out.append("")
+            out += [markdown_grid(b), ""]
         elif isinstance(b, Image):
             out += [f"![{b.title}]({image_dir}/{b.name})", ""]
         elif b[0] == "h2":
