@@ -1,6 +1,7 @@
-"""Simulated participants fitted from real recordings: touch statistics, fitting, the participant model file.
+"""Simulated participants fitted from real recordings: touch statistics, fitting, the simulated-participants file.
 
-A *participant model file* (``--participant-model FILE``; format ``touch-emotion/simulated-participants``)
+A *simulated-participants file* (``--simulated-participants FILE``; format ``touch-emotion/simulated-participants``;
+not to be confused with the ``touch-emotion/participant-model`` file ``--adapt`` writes, ``perception.adaptation``)
 describes the population simulated session participants are drawn from: per touch class how hard
 and how long a touch is (scales of the synthetic table's amplitude and press time), how much it
 varies from touch to touch, how often it splits into several contacts or is pressed much too
@@ -108,11 +109,11 @@ def population_to_dict(pop: PopulationParameters, **extra) -> dict:
     return {"format": FORMAT, "version": VERSION, "population": d, **extra}
 
 
-def population_from_dict(data, source: str = "participant model") -> PopulationParameters:
+def population_from_dict(data, source: str = "simulated-participants file") -> PopulationParameters:
     def bad(why: str) -> ModelFileError:
         return ModelFileError(f"{source}: {why}")
 
-    check_file_header(data, FORMAT, VERSION, "simulated-participant model", bad)
+    check_file_header(data, FORMAT, VERSION, "simulated-participants file", bad)
     p = data.get("population")
     if not isinstance(p, dict):
         raise bad("no 'population' object")
@@ -146,17 +147,17 @@ def population_from_dict(data, source: str = "participant model") -> PopulationP
 
 
 def save_population(pop: PopulationParameters, path, **extra) -> None:
-    """Write the participant model file (atomically: a temporary file renamed over it)."""
+    """Write the simulated-participants file (atomically: a temporary file renamed over it)."""
     try:
         write_json_atomic(path, population_to_dict(pop, **extra))
     except OSError as exc:
-        raise ConfigError(f"cannot write participant model {path}: {exc.strerror or exc}") from None
+        raise ConfigError(f"cannot write simulated-participants file {path}: {exc.strerror or exc}") from None
 
 
 def load_population(path) -> PopulationParameters:
-    """Read a participant model file; any problem is a one-line ``ModelFileError``."""
+    """Read a simulated-participants file; any problem is a one-line ``ModelFileError``."""
     path = Path(path)
-    data = read_json_file(path, "participant model file")
+    data = read_json_file(path, "simulated-participants file")
     return population_from_dict(data, str(path))
 
 
@@ -223,7 +224,7 @@ def fit_population(stats: dict[str, dict], *, base: PopulationParameters = POPUL
     missing = [c for c in TOUCH_CLASSES if "median_pressure" not in stats.get(c, {})]
     if missing:
         raise ConfigError(f"the recordings hold fewer than 2 single-contact touches of {missing[0]!r}; "
-                          "cannot fit a participant model")
+                          "cannot fit simulated participants")
     behaviour = {c: replace(base.behaviour[c],
                             split_share=stats[c]["split_share"], contacts_per_split=max(2.0, stats[c]["contacts_per_split_touch"]),
                             too_hard=stats[c]["too_hard_share"], too_soft=stats[c]["too_soft_share"],

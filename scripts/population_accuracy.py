@@ -3,7 +3,7 @@
 For session seeds 1..N (default 20), runs the default protocol (``sessions.protocol.Protocol()``:
 20 trials per touch type at thresholds 0.3 and 0.9, randomised) with the simulated participant of
 that session (participant seed derived from the session seed, as ``touch-emotion run --seed S``
-does, drawn from ``perception.synthetic.POPULATION`` or ``--participant-model FILE``), the default
+does, drawn from ``perception.synthetic.POPULATION`` or ``--simulated-participants FILE``), the default
 model, the real runner and sensation, without recording (a recorder that keeps the trial ends).
 Prints JSON: per threshold the accuracy of each participant and its mean, SD, min and max, beside
 the paper's (iCub, real participants: 70.0 % at 0.3, 89.5 % at 0.9); forced trials and contacts
@@ -80,13 +80,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--participants", type=int, default=20, help="number of participants (session seeds 1..N)")
     ap.add_argument("--parts", default=",".join(DEFAULT_PARTS), help="skin parts streamed (default all 7)")
-    ap.add_argument("--participant-model", default=None, help="a participant model file (default: POPULATION)")
+    ap.add_argument("--simulated-participants", default=None, help="a simulated-participants file (default: POPULATION)")
     args = ap.parse_args(argv)
     population = None
-    if args.participant_model:
+    if args.simulated_participants:
         from perception.population import load_population
 
-        population = load_population(args.participant_model)
+        population = load_population(args.simulated_participants)
     wall0 = time.perf_counter()
     runs = [one_participant(s, tuple(args.parts.split(",")), population) for s in range(1, args.participants + 1)]
     contacts = [c for r in runs for c in r.pop("_contacts")]
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     result = {
         "protocol": "paper default (20 trials per touch at 0.3 and 0.9, randomised), session seeds 1..N",
         "participants": len(runs), "parts": args.parts.split(","),
-        "population": args.participant_model or "perception.synthetic.POPULATION",
+        "population": args.simulated_participants or "perception.synthetic.POPULATION",
         "accuracy": {t: {**_summary([r["accuracy"][t] for r in runs]),
                          "paper": PAPER_ROBOT_ACCURACY.get(float(t))} for t in thresholds},
         "forced": {t: _summary([r["forced"][t] for r in runs]) for t in thresholds},

@@ -1,7 +1,7 @@
 """The paper's workflow on simulated participants: collect -> train --from -> run --model, with figures.
 
 For participants 1..N (participant seed = 1000 + k, drawn from the default population, or from
-``--participant-model``): ``touch-emotion collect`` (``--touches-per-class``, default 20, all parts
+``--simulated-participants``): ``touch-emotion collect`` (``--touches-per-class``, default 20, all parts
 streamed) records the participant's labelled touches; ``touch-emotion train --from`` fits a model
 on them (contacts re-extracted from the recorded raw frames); ``touch-emotion run`` then runs the
 paper's protocol (160 trials at 0.3 / 0.9) with the same participant, once with their own model
@@ -38,12 +38,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--participants", type=int, default=5)
     ap.add_argument("--touches-per-class", type=int, default=20)
-    ap.add_argument("--participant-model", default=None)
+    ap.add_argument("--simulated-participants", default=None)
     ap.add_argument("--out", default="/tmp/round-trip")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    extra = ["--participant-model", args.participant_model] if args.participant_model else []
+    extra = ["--simulated-participants", args.simulated_participants] if args.simulated_participants else []
     wall0 = time.perf_counter()
     people = []
     for k in range(1, args.participants + 1):
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
                                   "min": float(v.min()), "max": float(v.max()),
                                   "paper": PAPER_ROBOT_ACCURACY[float(thr)]}
     print(json.dumps({"participants": len(people), "touches_per_class": args.touches_per_class,
-                      "population": args.participant_model or "perception.synthetic.POPULATION",
+                      "population": args.simulated_participants or "perception.synthetic.POPULATION",
                       "summary": summary, "per_participant": people,
                       "wall_s": round(time.perf_counter() - wall0, 1)}, indent=2))
     return 0

@@ -93,12 +93,41 @@ def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp
     (["--quiet-s", "-1"], "quiet period must be >= 0"),
     (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
     (["--participant", "Jane Doe"], "looks like a full name"),
-    (["--participant-model", "/nonexistent/p.json"], "participant model file not found"),
+    (["--simulated-participants", "/nonexistent/p.json"], "simulated-participants file not found"),
     (["--source", "nowhere"], "unknown source"),
 ])
 def test_collect_bad_input_is_one_line(tmp_path, args, pattern):
     one_line_error(cli("collect", *args, "--out", tmp_path, "--quiet"), pattern)
     assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_the_old_participant_model_flag_still_works_with_a_one_line_deprecation_notice(tmp_path):
+    r = cli("collect", "--participant-model", tmp_path / "gone.json", "--out", tmp_path, "--quiet")
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    # the alias reaches the same option (its file is checked) after one notice naming the new flag
+    assert lines[0].startswith("touch-emotion: warning: --participant-model is deprecated") and \
+        "--simulated-participants" in lines[0]
+    assert len(lines) == 2 and "simulated-participants file not found" in lines[1], r.stderr
+    assert "--participant-model" not in cli("run", "--help").stdout  # hidden: the new name is the documented one
+
+
+def test_a_session_recorded_before_the_rename_reopens_its_simulated_participants_file(tmp_path):
+    from perception.population import POPULATION, save_population
+    from recorder.folder import file_sha256
+    from sessions.sources.config import open_source, source_config
+
+    path = tmp_path / "pop.json"
+    save_population(POPULATION, path)
+    cfg = source_config("simulated", participant_seed=1, realtime=False, wrong_rate=0.0, parts=("torso",),
+                        simulated_participants=str(path))
+    assert cfg["simulated_participants"] == {"file": str(path.resolve()), "sha256": file_sha256(path)}
+    old = {k: v for k, v in cfg.items() if k != "simulated_participants"} | {"participant_model": cfg["simulated_participants"]}
+    for c in (cfg, old):
+        assert open_source(c).population == POPULATION
+    path.write_text(path.read_text() + " ")  # the same population, other bytes
+    with pytest.raises(Exception, match="changed since the session started"):
+        open_source(old)
 
 
 def _contact(t0, t1):
@@ -158,13 +187,13 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
         b["amplitude_scale"] *= 1.8
     strong = tmp_path / "strong.json"
     strong.write_text(json.dumps(stronger))
-    r2 = cli("run", *base, "--out", tmp_path / "r2", "--participant-model", strong)
+    r2 = cli("run", *base, "--out", tmp_path / "r2", "--simulated-participants", strong)
     assert r1.returncode == 0 and r2.returncode == 0, r2.stderr
     f1, f2 = Path(json.loads(r1.stdout)["session_dir"]), Path(json.loads(r2.stdout)["session_dir"])
     meta = json.loads((f2 / "session.json").read_text())
     from recorder.folder import file_sha256
 
-    assert meta["source"]["participant_model"]["sha256"] == file_sha256(strong)
+    assert meta["source"]["simulated_participants"]["sha256"] == file_sha256(strong)
     p1 = np.median([c["pressure"] for x in journal(f1) for c in x["contacts"]])
     p2 = np.median([c["pressure"] for x in journal(f2) for c in x["contacts"]])
     assert p2 > 1.3 * p1

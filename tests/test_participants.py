@@ -178,7 +178,7 @@ def test_a_participant_model_fitted_from_touches_simulates_within_the_fitted_spr
 
 
 @pytest.mark.parametrize("content, pattern", [
-    ("{", "corrupt or truncated"), ('{"format": "x"}', "not a simulated-participant model"),
+    ("{", "corrupt or truncated"), ('{"format": "x"}', "not a simulated-participants file"),
     ('{"format": "touch-emotion/simulated-participants", "version": 9}', "version 9"),
 ])
 def test_bad_participant_model_files_are_one_line_errors(tmp_path, content, pattern):

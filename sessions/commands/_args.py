@@ -96,6 +96,34 @@ def sensation_from_args(args, base=None):
         raise ConfigError(f"bad sensation setting: {exc}") from None
 
 
+class DeprecatedAlias(argparse.Action):
+    """An old spelling of an option: stores into the new option's ``dest`` and prints one notice on
+    stderr (``add_simulated_participants_argument`` uses it for ``--participant-model``)."""
+
+    def __init__(self, option_strings, dest, new: str, why: str = "", **kw):
+        self.new, self.why = new, why
+        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import sys
+
+        why = f" ({self.why})" if self.why else ""
+        print(f"touch-emotion: warning: {option_string} is deprecated{why}; use {self.new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_simulated_participants_argument(group) -> None:
+    """``--simulated-participants FILE`` (a ``touch-emotion fit-participant`` file) and its deprecated
+    alias ``--participant-model`` (hidden: the name is taken by adapt's participant_model.json)."""
+    group.add_argument("--simulated-participants", default=None, metavar="FILE",
+                       help="simulated-participants file (format touch-emotion/simulated-participants, written by "
+                            "touch-emotion fit-participant) to draw the participant from (default: the population "
+                            "measured on real touches, docs/PERCEPTION.md)")
+    group.add_argument("--participant-model", dest="simulated_participants", action=DeprecatedAlias,
+                       new="--simulated-participants",
+                       why="it names a simulated-participants file, not the participant model --adapt writes")
+
+
 def seconds(text: str) -> float:
     """A duration in seconds, >= 0 (0 = never)."""
     try:

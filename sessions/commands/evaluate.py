@@ -23,9 +23,9 @@ def add_arguments(parser) -> None:
                         help="data set format of --path / --from (epi-touch: training_data_x.csv, training_data_y.csv); "
                              "simulated-population: simulated participants for --adapt")
     parser.add_argument("--path", help="folder holding the epi-touch set (the data set's own evaluation)")
-    parser.add_argument("--from", dest="sources", nargs="+", metavar="PATH",
+    parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
-                             "(with --segments), or the Epi folder (with --dataset epi-touch)")
+                             "(with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder")
     parser.add_argument("--cv", choices=("stratified", "grouped"), default="stratified",
                         help="stratified k-fold (default) or grouped: leave one participant (group) out")

@@ -1,22 +1,23 @@
-"""``touch-emotion fit-participant``: a simulated-participant model fitted from a lab's own recordings."""
+"""``touch-emotion fit-participant``: a simulated-participants file fitted from a lab's own recordings."""
 from __future__ import annotations
 
 import argparse
 
 NAME = "fit-participant"
-HELP = ("fit a simulated-participant model (how hard / long / varied each touch class is, split and "
-        "too-soft rates) from labelled session folders (collect or run) or import files, for --participant-model")
+HELP = ("fit simulated participants (how hard / long / varied each touch class is, split and too-soft rates) "
+        "from labelled session folders (collect or run) or import files: a simulated-participants file for "
+        "run / collect / simulate-skin --simulated-participants")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from sessions.commands.run import one_line_errors
 
     one_line_errors(p)
-    p.add_argument("--from", dest="paths", action="append", required=True, metavar="PATH",
+    p.add_argument("--from", dest="paths", nargs="+", action="extend", required=True, metavar="PATH",
                    help="a session folder (touch-emotion collect or run; label = the instructed touch of each "
                         "completed trial), a folder holding session folders, or a labelled import file "
-                        "(docs/formats.md) of an iCub part; repeatable")
-    p.add_argument("--out", required=True, metavar="FILE", help="participant model file to write (JSON)")
+                        "(docs/formats.md) of an iCub part; several after one --from, or --from repeated (all are pooled)")
+    p.add_argument("--out", required=True, metavar="FILE", help="simulated-participants file to write (JSON, format touch-emotion/simulated-participants)")
     p.add_argument("--part", default=None, metavar="PART",
                    help="skin part the fit simulates on (default: the part most touched in the recordings)")
     p.add_argument("--seed", default="0", metavar="S", help="seed of the fit's simulations (default 0)")
@@ -148,7 +149,7 @@ def run(args) -> int:
         print(json.dumps({"out": str(out), "part": part, "contacts": int(len(labels)),
                           "participants": len(groups), **report}, indent=2))
     else:
-        print(f"participant model {out}: fitted from {len(labels)} contacts of {len(set(touch.tolist()))} touches "
+        print(f"simulated participants {out}: fitted from {len(labels)} contacts of {len(set(touch.tolist()))} touches "
               f"in {len(folders)} session folder(s), {len(groups)} participant(s), simulated on {part}")
         for c in TOUCH_CLASSES:
             s, b = stats[c], pop.behaviour[c]

@@ -39,9 +39,9 @@ def add_simulated_arguments(p: argparse.ArgumentParser):
     s.add_argument("--participant-seed", default=None, metavar="S",
                    help="seed of the simulated participant (how hard / how long they touch, their choices); "
                         "default: derived from --seed")
-    s.add_argument("--participant-model", default=None, metavar="FILE",
-                   help="simulated-participant model file (touch-emotion fit-participant) to draw the participant "
-                        "from (default: the population measured on real touches, docs/PERCEPTION.md)")
+    from sessions.commands._args import add_simulated_participants_argument
+
+    add_simulated_participants_argument(s)
     s.add_argument("--wrong-rate", default="0", metavar="P",
                    help="probability that a simulated touch is not the instructed one (default 0)")
     s.add_argument("--parts", default=None, metavar="LIST",
@@ -271,7 +271,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         participant_seed = lifecycle.derive_participant_seed(protocol.seed)
     src_cfg = source_config(args.source, participant_seed=participant_seed,
                             realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
-                            yarp_server=args.yarp_server, participant_model=args.participant_model,
+                            yarp_server=args.yarp_server, simulated_participants=args.simulated_participants,
                             touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
     if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):
         # a YARP port announces no frame rate; contact length limits are counted in frames of it

@@ -40,9 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
     parser.add_argument("--wrong-rate", type=float, default=0.0, help="probability of a wrong touch (default 0)")
-    parser.add_argument("--participant-model", metavar="FILE",
-                        help="simulated-participant model file (touch-emotion fit-participant) to draw the "
-                             "participant from (default: the population measured on real touches)")
+    from sessions.commands._args import add_simulated_participants_argument
+
+    add_simulated_participants_argument(parser)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many s (default: until Ctrl-C)")
     parser.add_argument("--wait", action="store_true", help="start playing once a reader is connected")
 
@@ -142,10 +142,10 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--layout publishes that array; leave out --parts")
         array = load_layout(args.layout)  # a bad file: one line, before any port opens
     population = None
-    if args.participant_model:
+    if args.simulated_participants:
         from perception.population import load_population
 
-        population = load_population(args.participant_model)  # a bad file: one line, before any port opens
+        population = load_population(args.simulated_participants)  # a bad file: one line, before any port opens
     import signal
 
     def _terminate(*_):  # SIGTERM ends the stream like Ctrl-C: ports closed (and unregistered) cleanly

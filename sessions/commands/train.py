@@ -21,9 +21,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="model file to write (JSON)")
     parser.add_argument("--regularisation", type=float, default=1e-3,
                         help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)")
-    parser.add_argument("--from", dest="sources", nargs="+", metavar="PATH",
+    parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
                         help="labelled recordings to train on: session folders, import files (.npz/.csv), "
-                             "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch)")
+                             "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
     parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder (start,end,label[,trial])")
     parser.add_argument("--mapping", default=None,

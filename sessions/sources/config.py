@@ -10,12 +10,14 @@ from recorder.folder import SESSION_JSON as METADATA
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
                   parts: tuple[str, ...] | None, yarp_server: str | None = None,
-                  participant_model: str | None = None, touches_per_instruction: int = 0,
+                  simulated_participants: str | None = None, touches_per_instruction: int = 0,
                   layout: str | None = None) -> dict[str, Any]:
     """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it).
 
-    Simulated only: ``participant_model`` (a ``perception.population`` file; recorded with its
-    SHA-256, checked again by ``open_source``), ``touches_per_instruction`` (1 for data collection).
+    Simulated only: ``simulated_participants`` (a ``perception.population`` file, recorded under
+    ``"simulated_participants"`` with its SHA-256, checked again by ``open_source``; sessions before
+    the rename recorded it as ``"participant_model"``, still read), ``touches_per_instruction`` (1
+    for data collection).
     ``layout``: a layout file (``perception.layout.load_layout``) of a tactile array that is not
     an iCub part: the live stream (lsl / yarp) or the simulated participant streams that array;
     the description itself (name, positions) goes into the config, not the file's path.
@@ -32,7 +34,7 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
             cfg = live_source_config(spec, yarp_server=yarp_server, arrays=(array["name"],))
         else:
             cfg = source_config(spec, participant_seed=participant_seed, realtime=realtime, wrong_rate=wrong_rate,
-                                parts=(array["name"],), yarp_server=yarp_server, participant_model=participant_model,
+                                parts=(array["name"],), yarp_server=yarp_server, simulated_participants=simulated_participants,
                                 touches_per_instruction=touches_per_instruction)
             if cfg["kind"] == "lsl":
                 cfg["parts"] = [array["name"]]
@@ -47,16 +49,16 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
                "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
         if touches_per_instruction:
             cfg["touches_per_instruction"] = int(touches_per_instruction)
-        if participant_model:
+        if simulated_participants:
             from perception.population import load_population
             from recorder.folder import file_sha256
 
-            load_population(participant_model)  # a bad file is a one-line error before anything starts
-            path = Path(participant_model).resolve()
-            cfg["participant_model"] = {"file": str(path), "sha256": file_sha256(path)}
+            load_population(simulated_participants)  # a bad file is a one-line error before anything starts
+            path = Path(simulated_participants).resolve()
+            cfg["simulated_participants"] = {"file": str(path), "sha256": file_sha256(path)}
         return cfg
-    if participant_model:
-        raise ConfigError("--participant-model describes a simulated participant; it needs --source simulated")
+    if simulated_participants:
+        raise ConfigError("--simulated-participants describes a simulated participant; it needs --source simulated")
     from sessions.sources.live import is_live_spec, live_source_config
 
     if is_live_spec(spec):  # lsl:<name>, yarp:<port>[,<port>...] (the live-sources module)
@@ -80,16 +82,16 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
         from sessions.sources.simulated import SimulatedParticipant
 
         population = None
-        pm = config.get("participant_model")
+        pm = config.get("simulated_participants") or config.get("participant_model")  # the key before the rename
         if pm:
             from perception.population import load_population
             from recorder.folder import file_sha256
 
             path = Path(pm["file"])
             if not path.is_file():
-                raise ConfigError(f"the session's participant model file is gone: {path}")
+                raise ConfigError(f"the session's simulated-participants file is gone: {path}")
             if file_sha256(path) != pm.get("sha256"):
-                raise ConfigError(f"the participant model {path} changed since the session started (SHA-256 differs)")
+                raise ConfigError(f"the simulated-participants file {path} changed since the session started (SHA-256 differs)")
             population = load_population(path)
         return SimulatedParticipant(parts=tuple(config["parts"]), seed=config["participant_seed"],
                                     wrong_rate=config["wrong_rate"], realtime=config["realtime"],

@@ -8,7 +8,7 @@ end). Then they react after a pause, and touch, again and again, until told to s
 - the participant is drawn from ``perception.synthetic.POPULATION`` (force gain, tempo, footprint
   size, preferred part, drift over the session, per-class touch spreads, split / too hard / too
   soft / partial touch rates, all from real touches or stated assumptions: docs/PERCEPTION.md), or
-  from the population given (``population``, e.g. a fitted participant model file);
+  from the population given (``population``, e.g. from a fitted simulated-participants file);
 - each touch is played on one part: the preferred one with the profile's ``part_preference``, else
   one at random among the touchable parts streamed (upper arms, forearms, torso, as in the paper's
   experiment; hands only when nothing else is streamed);
