@@ -139,6 +139,29 @@ def writer_alive(folder: Path) -> bool:
         os.close(fd)
 
 
+#: What a session is, ``session.json`` ``"kind"`` (docs/recording.md): ``run`` (the robot decides:
+#: the paper's live protocol) or ``collect`` (labelled training touches, no decisions).
+SESSION_KINDS = ("run", "collect")
+RUN, COLLECT = SESSION_KINDS
+
+
+def session_kind(metadata: dict[str, Any] | None) -> str:
+    """The session's kind (``SESSION_KINDS``): the one field every reader asks, ``session.json``
+    ``"kind"``. A folder without it (written by hand, or before the field) is a collection when its
+    protocol is named ``collect``, else a run.
+
+    Raises ``RecordingError`` (one line) for a kind this software does not know.
+    """
+    metadata = metadata if isinstance(metadata, dict) else {}
+    kind = metadata.get("kind")
+    if kind is None:
+        protocol = metadata.get("protocol")
+        return COLLECT if isinstance(protocol, dict) and protocol.get("name") == COLLECT else RUN
+    if kind not in SESSION_KINDS:
+        raise RecordingError(f"session.json: unknown session kind {kind!r} (known: {', '.join(SESSION_KINDS)})")
+    return str(kind)
+
+
 def read_session_json(folder: Path) -> dict[str, Any] | None:
     """``session.json`` as a dict, or None when absent."""
     path = folder / SESSION_JSON

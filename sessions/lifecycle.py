@@ -311,7 +311,7 @@ def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: d
     description = _path_free(str(getattr(source, "description", str(source))), paths)
     return {
         "participant": pseudonym,
-        "kind": "run" if protocol.decides else "collect",  # protocol.name: "robot" or "collect"
+        "kind": protocol.kind,  # what the session is (recorder.folder.session_kind): every reader asks this
         "protocol": protocol.to_dict(),
         "n_trials": protocol.n_trials,
         "thresholds": list(protocol.thresholds),

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
 from recorder.folder import JOURNAL, SESSION_RRD
 from sessions.runner import RunStats
 
@@ -53,17 +53,14 @@ def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str,
 
 
 def summarise_collection(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per instructed class of a collection session: touches (trials), contacts, touches without contact."""
-    out: dict[str, dict[str, int]] = {}
-    for r in trials:
-        row = out.setdefault(str(r["instructed"]), {"touches": 0, "contacts": 0, "without_contact": 0, "time_cap": 0})
-        n = len(r.get("contacts") or [])
-        row["touches"] += 1
-        row["contacts"] += n
-        row["without_contact"] += n == 0
-        row["time_cap"] += bool(r.get("forced"))
-    order = {c: i for i, c in enumerate(TOUCH_CLASSES)}
-    return {"collected": dict(sorted(out.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))}
+    """Per instructed class of a collection session: touches (trials), contacts, touches without
+    contact, windows cut at the time cap (the counts of ``sessions.analysis.collection.class_row``,
+    which ``export`` reports in full)."""
+    from sessions.analysis.collection import class_row, ordered_classes
+
+    keys = ("touches", "contacts", "without_contact", "time_cap")
+    return {"collected": {c: {k: class_row(c, [r for r in trials if str(r["instructed"]) == c])[k] for k in keys}
+                          for c in ordered_classes(str(r["instructed"]) for r in trials)}}
 
 
 
@@ -175,8 +172,10 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         con.print(f"files: {outcome.session_dir}/  {files}")
         if (outcome.session_dir / SESSION_RRD).exists():
             # the review command streams the recording (with its blueprint) into the viewer
-            con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); "
-                      f"audit: touch-emotion audit {outcome.session_dir}")
+            con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); " + (
+                f"check: touch-emotion export {outcome.session_dir}; train: touch-emotion train --from "
+                f"{outcome.session_dir} --out model.json" if outcome.collect
+                else f"audit: touch-emotion audit {outcome.session_dir}"))
     if outcome.status == "completed":
         return 0
     if not outcome.resumable:

@@ -131,6 +131,25 @@ class Protocol:
     def decides(self) -> bool:
         return self.name != "collect"
 
+    @property
+    def kind(self) -> str:
+        """The session kind this protocol makes (``recorder.folder.SESSION_KINDS``; ``session.json`` ``"kind"``)."""
+        from recorder.folder import COLLECT, RUN
+
+        return RUN if self.decides else COLLECT
+
+    @classmethod
+    def from_session(cls, metadata: dict) -> Protocol:
+        """The protocol a session recorded, its name following the session's kind
+        (``recorder.folder.session_kind``: the one source of truth; a folder without ``"kind"``
+        falls back to the protocol's own name). Raises ``ConfigError`` (one line)."""
+        from recorder.folder import COLLECT, session_kind
+
+        recorded = metadata.get("protocol") if isinstance(metadata, dict) else None
+        if not isinstance(recorded, dict):
+            raise ConfigError("session.json holds no protocol")
+        return cls.from_dict({**recorded, "name": "collect" if session_kind(metadata) == COLLECT else "robot"})
+
     def __post_init__(self):
         object.__setattr__(self, "touches", tuple(self.touches))
         object.__setattr__(self, "thresholds", tuple(float(t) for t in self.thresholds))

@@ -98,7 +98,7 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     for key in ("protocol", "model", "source", "participant"):
         if key not in meta:
             raise SessionError(f"{meta_path} has no {key!r}; it was not written by touch-emotion run")
-    protocol = Protocol.from_dict(meta["protocol"])
+    protocol = Protocol.from_session(meta)
     # the journal, plus the trials whose end reached the MCAP but not the journal (killed between)
     trials = SessionReader(session_dir).reconcile().trials
     done = {int(r["trial"]) for r in trials}
@@ -110,8 +110,8 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     model, model_info = _recorded_model(session_dir, dict(meta["model"]))
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
     if src_cfg.get("kind") == "recorded":
-        raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a replay cannot "
-                           "continue where it stopped: run the replay again")
+        raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a session over a "
+                           "recording cannot continue where it stopped: run it again")
     if src_cfg.get("kind") == "simulated":
         src_cfg["parts"] = list(meta["source"]["parts"])
     t0, seq0 = _resume_clock(session_dir, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))

@@ -23,7 +23,7 @@ import numpy as np
 from perception.constants import TOUCH_CLASSES
 from recorder.folder import SESSION_RRD
 
-from .reports.source import SessionData, load_session
+from .reports.source import SessionData, load_session, refuse_collection
 
 #: A contact whose two most likely classes differ by less than this (probability under the
 #: touch model with a flat prior) lies near a class boundary in feature space.
@@ -228,7 +228,14 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
 
 def audit_session(session: str | Path | SessionData, model=None, margin: float = BOUNDARY_MARGIN) -> AuditReport:
     """Audit a session folder (or an already loaded ``SessionData``)."""
+    if not isinstance(session, SessionData):  # refused before the recording is read
+        from recorder.folder import read_session_json, session_kind
+
+        from .reports.source import check_session_dir
+
+        refuse_collection(session, session_kind(read_session_json(check_session_dir(session))), "nothing to audit")
     s = session if isinstance(session, SessionData) else load_session(session)
+    refuse_collection(s.path, s.kind, "nothing to audit")
     if model is None:
         from .export import load_model_for
 

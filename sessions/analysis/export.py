@@ -6,6 +6,11 @@ parallel over processes when there are several), writes each session's outputs t
 one of contacts per session under ``<out>/parquet/{trials,contacts}/`` (a directory that
 pyarrow/polars/DuckDB read as one data set), and ``<out>/manifest.json`` listing what was written.
 An interrupted or aborted session is exported with the trials it holds and marked as such.
+
+A collection session (``touch-emotion collect``: labelled touches, nothing decided) gets what was
+collected instead of accuracy (``sessions.analysis.collection``: touches and contacts per class,
+windows, feature ranges); its trials stay out of the pooled accuracy and of the Parquet trial data
+set, and several of them are pooled in ``<out>/pooled-collection/``.
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError
+from recorder.folder import COLLECT
 
 from .reports import plots
 from .reports.provenance import report_provenance, simulated_warning
@@ -63,6 +69,7 @@ def session_info(s: SessionData) -> dict[str, Any]:
         "status": s.status,
         "complete": s.complete,
         "trials_in_journal": len(s.trials),
+        "kind": s.kind,
         "notes": list(s.notes),
         "reconciliation": dict(s.reconciliation),
     }
@@ -318,6 +325,11 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     out = Path(out_dir)
     info = session_info(s)
     records = [dict(r, status=s.status) for r in s.trials]
+    if s.collection:
+        from .collection import write_collection
+
+        files = write_collection(out, f"Collection session {s.session_id}", records, [info], formats, plots_enabled)
+        return SessionExport(info, records, files, time.perf_counter() - t0)
     summary = summarise(records)
     reports = "md" in formats or "html" in formats
     model = load_model_for(s) if plots_enabled and reports else None
@@ -412,15 +424,24 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
                                 "sessions": []}
     for r, n in zip(results, names):
         manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "path", "participant", "status",
-                                                                  "complete", "trials_in_journal")},
+                                                                  "complete", "trials_in_journal", "kind")},
                                      "warnings": list(r.info["reconciliation"].get("warnings", [])),
                                      "folder": n, "files": r.files, "seconds": r.seconds})
-    if pooled:
-        records = [rec for r in results for rec in r.records]
+    runs = [r for r in results if r.info["kind"] != COLLECT]
+    collections = [r for r in results if r.info["kind"] == COLLECT]
+    if pooled and len(runs) > (0 if not collections else 1):  # one run beside collections: its own export says it
+        records = [rec for r in runs for rec in r.records]
         summary = summarise(records)
-        manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(results)} sessions", summary,
-                                           records, [r.info for r in results], formats,
+        manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(runs)} sessions", summary,
+                                           records, [r.info for r in runs], formats,
                                            plots_enabled=plots != "none", target_accuracy=target_accuracy)
+    if pooled and len(collections) > 1:
+        from .collection import write_collection
+
+        manifest["pooled_collection"] = write_collection(
+            out / "pooled-collection", f"Pooled summary of {len(collections)} collection sessions",
+            [rec for r in collections for rec in r.records], [r.info for r in collections], formats,
+            plots_enabled=plots != "none")
     if stale:
         manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0

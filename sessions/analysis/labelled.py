@@ -35,7 +35,7 @@ from perception.constants import COMP_FULL_SCALE, FEATURES
 from perception.errors import BadInputError, ConfigError
 from perception.events import Contact
 from perception.sensation import SensationParams, estimate_rate, segment
-from recorder.folder import file_sha256
+from recorder.folder import file_sha256, session_kind
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,7 +238,7 @@ def _from_session(path: Path, group_by: str | None) -> _Stream:
     default = SensationParams.from_dict(recorded, source=f"{path} sensation") if isinstance(recorded, dict) else None
     return _Stream(name=path.name, kind="session", sha256=_session_sha(path), part=parts[0], frames=None, t=None,
                    seq=None, windows=windows, group=_group(meta, group_by, path.name),
-                   info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "protocol": (meta.get("protocol") or {}).get("name") or meta.get("kind"),
+                   info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "session_kind": session_kind(meta),
                          "rate_hz": src.get("rate_hz")},
                    reader=reader, parts=parts, default_sensation=default)
 
@@ -307,10 +307,15 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
     out = []
     if not paths:
         raise ConfigError("--from needs at least one path")
+    seen: dict[Path, str] = {}
     for raw in paths:
         p = Path(raw)
         if not p.exists():
             raise BadInputError(f"--from: not found: {p}")
+        if p.resolve() in seen:  # every --from adds its paths; one given twice would count twice
+            raise ConfigError(f"--from lists {p} twice (also as {seen[p.resolve()]}): its touches would count twice "
+                              "and cross-validation would test on touches it trained on")
+        seen[p.resolve()] = str(raw)
         if dataset == "epi-touch":
             from sessions.analysis.datasets import epi_touch as epi
 

@@ -18,6 +18,10 @@ How a replayed trial ends (``ended_by``):
   and its contacts ran out before this threshold was crossed; the live trial would have needed
   touches that were never made. Counted as undecided (``forced``) in the statistics.
 
+A collection session (``touch-emotion collect``) decided nothing: its replay is how the model would
+have decided the collected touches, each labelled window a trial, at ``thresholds`` (default the
+paper's robot thresholds, every touch at each); there is no recorded accuracy to compare with.
+
 Results go to a new folder (never the session folder) in the export formats, with
 ``replay.json`` (what was replayed, with which model) and ``comparison.csv`` (recorded vs replayed
 outcome per trial and threshold).
@@ -200,9 +204,10 @@ WHATIF_COLUMNS = ["threshold", "trials", "recorded_thresholds", "recorded_accura
                   "replayed_accuracy", "ci_low", "ci_high", "replayed_forced", "difference"]
 
 
-def whatif_rows(records: list[dict]) -> list[dict]:
+def whatif_rows(records: list[dict], recorded_decisions: bool = True) -> list[dict]:
     """Per replayed threshold: the replayed accuracy (Wilson CI) beside the recorded accuracy of the
-    same instructed trials, and the difference (a fraction; shown in percentage points)."""
+    same instructed trials, and the difference (a fraction; shown in percentage points).
+    ``recorded_decisions`` False (a collection session): no recorded accuracy, no difference."""
     from .reports.stats import wilson_interval
 
     rows = []
@@ -212,15 +217,16 @@ def whatif_rows(records: list[dict]) -> list[dict]:
         replayed = sum(1 for r in sel if not r["forced"] and r["decided"] == r["instructed"])
         recorded = sum(1 for r in sel if not r["recorded_forced"] and r["recorded_decided"] == r["instructed"])
         lo, hi = wilson_interval(replayed, n)
-        rec_acc = recorded / n if n else None
+        rec_acc = recorded / n if n and recorded_decisions else None
         rep_acc = replayed / n if n else None
         rows.append({"threshold": th, "trials": n,
                      "recorded_thresholds": ", ".join(f"{t:g}" for t in sorted({float(r["recorded_threshold"])
-                                                                                 for r in sel})),
+                                                                                 for r in sel}))
+                     if recorded_decisions else "collected: none decided",
                      "recorded_accuracy": rec_acc, "recorded_forced": sum(bool(r["recorded_forced"]) for r in sel),
                      "replayed_accuracy": rep_acc, "ci_low": lo if n else None, "ci_high": hi if n else None,
                      "replayed_forced": sum(bool(r["forced"]) for r in sel),
-                     "difference": None if not n else rep_acc - rec_acc})
+                     "difference": None if not n or rec_acc is None else rep_acc - rec_acc})
     return rows
 
 
@@ -273,6 +279,10 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
 
     for th in thresholds or []:
         check_threshold(th)
+    if s.collection and not thresholds:  # never decided (threshold 1.0): decide every touch at the robot's
+        from perception.constants import ROBOT_THRESHOLDS
+
+        thresholds = list(ROBOT_THRESHOLDS)
     model, model_info = session_model(s, model_path)
     if features:
         model = model.marginal(features)
@@ -311,6 +321,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
         "trials": len(s.trials), "replayed_trials": len(records), "adaptation": adapt_meta,
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},
+        "kind": s.kind,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
     ended: dict[str, dict[str, int]] = {}
@@ -328,17 +339,21 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
             "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
             "replay": True}
     summary = summarise(records)
-    manifest["accuracy"] = whatif_rows(records)
+    manifest["accuracy"] = whatif_rows(records, recorded_decisions=not s.collection)
     note = ("recorded: the same trials as the session recorded them (each at its own recorded threshold); "
             "replayed: perception run again over their raw frames at this threshold; forced trials count as "
             "incorrect in both; the difference is in percentage points")
+    if s.collection:
+        note = ("a collection session decided nothing: each collected touch (its labelled window) replayed as a "
+                "trial at this threshold, forced (undecided) trials counted as incorrect")
     files = write_outputs(out_dir, f"Replay of session {s.session_id}", summary, records, [info], formats, model,
                           first=[("What-if vs recorded", "Accuracy per threshold: replayed beside recorded",
                                   manifest["accuracy"], WHATIF_COLUMNS, note)])
     comparison = [{k: r[k] for k in ("trial", "threshold", "instructed", "recorded_threshold", "recorded_decided",
                                      "recorded_forced", "recorded_contacts_used", "decided", "forced", "ended_by",
                                      "contacts_used", "contacts_available", "confidence")}
-                  | {"changed": r["decided"] != r["recorded_decided"] or r["forced"] != r["recorded_forced"]}
+                  | {"changed": None if s.collection  # nothing was decided to change
+                     else r["decided"] != r["recorded_decided"] or r["forced"] != r["recorded_forced"]}
                   for r in records]
     files.append(str(write_csv(out_dir / "comparison.csv", comparison)))
     journal = TrialJournal(out_dir / JOURNAL)  # the live session's journal writer

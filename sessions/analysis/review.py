@@ -35,6 +35,9 @@ from recorder.viewer import ViewerError, feed, feed_in_background, free_port, re
 
 from .reports.source import check_session_dir
 
+#: Why a collection session has no flagged trial and no audit (``reports.source.refuse_collection``).
+NOTHING_FLAGGED = "nothing is flagged or audited (review it plainly, or at a touch with --trial N / --at S)"
+
 
 def session_recordings(session_dir: str | Path, audit: bool | str | Path = False) -> list[Path]:
     """The .rrd files to stream: the session's segments in order; with ``audit`` (True:
@@ -46,6 +49,11 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
         raise ViewerError(f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
                           f"`rerun {d / SESSION_MCAP}` or in Foxglove")
     if audit:
+        from recorder.folder import read_session_json, session_kind
+
+        from .reports.source import refuse_collection
+
+        refuse_collection(d, session_kind(read_session_json(d)), NOTHING_FLAGGED)
         a = d / "audit.rrd" if audit is True else Path(audit)
         if not a.is_file():
             raise ViewerError(f"no audit recording {a}; make it with `touch-emotion audit {d}`")
@@ -245,7 +253,9 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
         r, what = hit[-1], f"trial {trial}"
     else:
         from .audit import is_flagged
+        from .reports.source import refuse_collection
 
+        refuse_collection(d, F.session_kind(F.read_session_json(d)), NOTHING_FLAGGED)
         flagged = [r for r in records if is_flagged(r)]
         if not flagged:
             raise ViewerError(f"no flagged (misclassified or forced) trial in {d}")

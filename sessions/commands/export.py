@@ -4,7 +4,8 @@ from __future__ import annotations
 NAME = "export"
 HELP = ("Export recorded sessions: accuracy (Wilson CI) per threshold vs the paper, confusion matrices, "
         "precision/recall, decision time, forced trials, per-participant tables, as CSV, JSON, Markdown, "
-        "HTML with plots and Parquet.")
+        "HTML with plots and Parquet; a collection session (touch-emotion collect): what was collected "
+        "(touches and contacts per class, windows, feature ranges).")
 
 
 def add_arguments(parser) -> None:
@@ -50,10 +51,14 @@ def run(args) -> int:
             mark = "  [INCOMPLETE RECORDS: see the warnings]"
         else:
             mark = f"  [{s['status'].upper()}: exported with the trials it holds]"
-        print(f"{s['session_id']}: {s['trials_in_journal']} trials -> {out / s['folder']}{mark}")
+        what = "touches (collection session)" if s["kind"] == "collect" else "trials"
+        print(f"{s['session_id']}: {s['trials_in_journal']} {what} -> {out / s['folder']}{mark}")
         for w in s.get("warnings", []):
             print(f"touch-emotion: warning: {s['session_id']}: {w}", file=sys.stderr)
+    n_collect = sum(s["kind"] == "collect" for s in manifest["sessions"])
     if "pooled" in manifest:
-        print(f"pooled ({len(manifest['sessions'])} sessions) -> {out / 'pooled'}")
+        print(f"pooled ({len(manifest['sessions']) - n_collect} sessions) -> {out / 'pooled'}")
+    if "pooled_collection" in manifest:
+        print(f"pooled collection ({n_collect} collection sessions) -> {out / 'pooled-collection'}")
     print(f"manifest: {out / 'manifest.json'} ({manifest['seconds']:.1f} s)")
     return 0

@@ -4,7 +4,8 @@ from __future__ import annotations
 NAME = "replay"
 HELP = ("What-if: run sensation + perception again over a session's recorded raw frames with the recorded "
         "trial boundaries and instructed touches, at other thresholds / with another model or features; "
-        "results to a new folder in the export formats.")
+        "results to a new folder in the export formats. A collection session: how a model would have decided "
+        "its collected touches (default thresholds 0.3 and 0.9).")
 
 
 def add_arguments(parser) -> None:
@@ -75,6 +76,9 @@ def run(args) -> int:
     print(f"replayed {m['trials']} trials of {m['session_id']} at {m['thresholds']} with "
           f"{m['model']['file']} ({', '.join(m['model']['features'])}): {m['contacts_segmented']} contacts from "
           f"{m['frames']} frames")
+    if m["kind"] == "collect":
+        print("a collection session decided nothing: each collected touch replayed as a trial (what-if only, "
+              "no recorded accuracy)")
     if same["trials"]:
         print(f"at the recorded threshold: {same['same_outcome']} of {same['trials']} trials end as recorded")
     print(format_whatif(m["accuracy"]))

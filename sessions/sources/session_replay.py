@@ -62,14 +62,31 @@ class SessionReplaySource:
                             f"({folder}), {'recorded pace' if realtime else 'as fast as possible'}")
 
     @property
+    def collection(self) -> bool:
+        """Whether the recording is a collection session (labelled touches, never decided)."""
+        from recorder.folder import COLLECT, session_kind
+
+        return session_kind(self.recorded_metadata) == COLLECT
+
+    @property
     def recorded_protocol(self) -> dict | None:
-        return self.recorded_metadata.get("protocol")
+        """The recorded protocol (a replay's default plan); of a collection only its timing and
+        instructed set: a run decides the collected touches at its own thresholds."""
+        protocol = self.recorded_metadata.get("protocol")
+        if isinstance(protocol, dict) and self.collection:
+            return {k: v for k, v in protocol.items() if k not in ("name", "thresholds")}
+        return protocol
 
     def labelled_trials(self, thresholds=None, default_thresholds=None):
         """The recorded completed trials as ``LabelledTrial`` windows (instructed, trial start ..
         trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
-        (``run --threshold``; cycled over the trials). Trials without an instructed touch are left out."""
+        (``run --threshold``; cycled over the trials). A collection's touches were never decided:
+        without ``thresholds`` they take ``default_thresholds`` (the run's), cycled. Trials without
+        an instructed touch are left out."""
         from sessions.sources.base import LabelledTrial
+
+        if not thresholds and self.collection:
+            thresholds = default_thresholds
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
         return [LabelledTrial(int(r["trial"]), str(r["instructed"]),

@@ -49,8 +49,10 @@ _instance = itertools.count()
 
 def bindings_available() -> tuple[bool, str]:
     """``(True, version)`` when the official YARP bindings import, else ``(False, reason)``."""
+    from sessions.yarp.bindings import import_yarp
+
     try:
-        import yarp  # noqa: F401
+        yarp = import_yarp()
     except Exception as exc:  # ImportError, or an OSError for a missing libACE
         return False, f"{type(exc).__name__}: {exc}"
     return True, str(getattr(yarp, "__version__", "")) or "yarp"
@@ -214,9 +216,9 @@ class _BindingsReader(_Reader):
 
     def __init__(self, source: YarpSource, port: str) -> None:
         super().__init__(source, port)
-        import yarp
+        from sessions.yarp.bindings import import_yarp
 
-        self._yarp = yarp
+        self._yarp = import_yarp()
         self.local = f"/touch-emotion/{os.getpid()}-{next(_instance)}{port}:i"
 
     def connect(self):

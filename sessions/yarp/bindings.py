@@ -17,9 +17,20 @@ from pathlib import Path
 from .config import parse_host_port
 
 
+def import_yarp():
+    """``import yarp`` with YARP's info lines silenced (``YARP_QUIET``, read once when the library
+    loads): YARP prints them on stdout, which is a command's output (``run --json`` /
+    ``collect --json`` would not parse); its warnings and errors still go to stderr. A user's own
+    ``YARP_QUIET`` setting is kept."""
+    os.environ.setdefault("YARP_QUIET", "1")
+    import yarp
+
+    return yarp
+
+
 def init_bindings(yarp_server: str | None = None):
     """``import yarp``, ``Network.init()`` and, with ``yarp_server`` ("host:port"), use that name server."""
-    import yarp
+    yarp = import_yarp()
 
     if yarp_server:
         ns = parse_host_port(yarp_server)

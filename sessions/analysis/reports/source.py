@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import BadInputError, ModelFileError, TouchEmotionError
-from recorder.folder import JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256
+from recorder.folder import COLLECT, JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256, session_kind
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
 SESSION_MARKERS = (SESSION_JSON, JOURNAL, SESSION_MCAP, SESSION_RRD)
@@ -49,6 +49,16 @@ class SessionData:
     reconciliation: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def kind(self) -> str:
+        """``run`` or ``collect`` (``recorder.folder.session_kind``)."""
+        return session_kind(self.metadata)
+
+    @property
+    def collection(self) -> bool:
+        """A data-collection session: labelled touches, nothing decided."""
+        return self.kind == COLLECT
+
+    @property
     def complete(self) -> bool:
         """Completed, and its three records (session.json, journal, MCAP) hold the same trials."""
         return self.status == "completed" and bool(self.reconciliation.get("agree", True))
@@ -68,6 +78,16 @@ def check_session_dir(path: str | Path) -> Path:
         found = ", ".join(sorted(names)[:5]) + (", ..." if len(names) > 5 else "")
         raise BadInputError(f"not a touch-emotion session folder (no {SESSION_JSON}; found {found}): {p}")
     return p
+
+
+def refuse_collection(path: str | Path, kind: str, what: str) -> None:
+    """A one-line ``BadInputError`` for a command that needs decisions, given a collection session
+    (``what``: why it has nothing to do, e.g. ``"nothing to audit"``); the message names what a
+    collection is for."""
+    if kind == COLLECT:
+        raise BadInputError(f"{path} is a collection session (labelled touches, nothing decided): {what}; "
+                            "export summarises what was collected, train --from / evaluate --from use it, "
+                            "replay decides its touches with a model")
 
 
 def participant_of(metadata: dict[str, Any]) -> str | None:

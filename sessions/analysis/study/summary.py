@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 
+from recorder.folder import COLLECT, session_kind
 from sessions.study.layout import Study, load_study
 
 #: Decision times (s) agree when within this (the catalog holds ns durations, the journal floats).
@@ -162,7 +163,7 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     study = load_study(study_dir)
     # collection sessions (labelled touches for training) make no decisions: not in an accuracy summary
-    collected = [e for e in study.sessions if (e.metadata.get("protocol") or {}).get("name") == "collect"]
+    collected = [e for e in study.sessions if session_kind(e.metadata) == COLLECT]
     study = dataclasses.replace(study, sessions=tuple(e for e in study.sessions if e not in collected))
     journal, infos = journal_records(study)
     t1 = time.perf_counter()
