@@ -149,3 +149,15 @@ def test_the_session_kind_is_one_field_and_old_folders_still_read(folders, tmp_p
     meta["kind"] = "calibrate"
     (old / "session.json").write_text(json.dumps(meta))
     one_line_error(cli("audit", old), "unknown session kind 'calibrate'")
+
+
+def test_every_from_flag_adds_its_paths_and_a_path_given_twice_is_refused(folders, tmp_path):
+    from sessions.cli import build_parser
+
+    for cmd, extra in (("train", ["--out", "m.json"]), ("evaluate", []), ("fit-participant", ["--out", "p.json"])):
+        args = build_parser().parse_args([cmd, "--from", "A", "B", "--from", "C", *extra])
+        assert (args.paths if cmd == "fit-participant" else args.sources) == ["A", "B", "C"], cmd
+    c = folders["collect"]
+    one_line_error(cli("train", "--from", c, "--from", c.parent / ".." / c.parent.name / c.name,
+                       "--out", tmp_path / "m.json"), "twice")
+    assert not (tmp_path / "m.json").exists()
