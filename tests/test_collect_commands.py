@@ -160,4 +160,5 @@ def test_every_from_flag_adds_its_paths_and_a_path_given_twice_is_refused(folder
     c = folders["collect"]
     one_line_error(cli("train", "--from", c, "--from", c.parent / ".." / c.parent.name / c.name,
                        "--out", tmp_path / "m.json"), "twice")
-    assert not (tmp_path / "m.json").exists()
+    one_line_error(cli("fit-participant", "--from", c.parent, "--from", c, "--out", tmp_path / "p.json"), "twice")
+    assert not (tmp_path / "m.json").exists() and not (tmp_path / "p.json").exists()

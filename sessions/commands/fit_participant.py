@@ -67,6 +67,13 @@ def _session_folders(paths) -> list:
             raise BadInputError(f"recording not found: {p}")
         else:
             raise BadInputError(f"{p} is not a session folder (no {SESSION_JSON}) nor a folder of them")
+    seen: set = set()
+    for p in out:  # every --from adds its paths; a recording reached twice would count twice
+        if p.resolve() in seen:
+            from perception.errors import ConfigError
+
+            raise ConfigError(f"--from reaches {p} twice: its touches would count twice")
+        seen.add(p.resolve())
     return out
 
 
