@@ -184,3 +184,23 @@ def test_recorded_frames_come_back_in_live_order_across_parts(session):
     recorded = [c for row in journal(session) for c in row["contacts"]]
     by_index = {e.contact.index: e.contact.to_dict() for e in emitted}
     assert all(by_index[c["index"]] == c for c in recorded)
+
+
+def test_a_whole_body_session_replayed_as_a_source_ends_every_trial_on_its_recorded_frame(tmp_path):
+    """``run --source recorded:SESSION`` over a session of all 7 parts: every trial decides (or is
+    forced) as live and ends on the frame it did live. The window of a decided trial used to end at
+    its contact's end, so another part's frame of the deciding tick ended it first, undecided (this
+    session: 4 of 8 reproduced; the default 160-trial run --seed 1: 82 of 160)."""
+    r = run_cli("run", "--seed", "4", "--trials-per-touch", "2", "--threshold", "0.3", "--wrong-rate", "0.3",
+                "--max-contacts", "2", "--participant", "rep01", "--quiet", "--json", "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    session = Path(json.loads(r.stdout)["session_dir"])
+    r = run_cli("run", "--source", f"recorded:{session}", "--participant", "rep02", "--quiet", "--json",
+                "--out", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    again = journal(Path(json.loads(r.stdout)["session_dir"]))
+    keys = ("trial", "instructed", "decided", "forced", "contacts_used", "confidence", "posteriors", "t",
+            "seq_start", "seq_end")
+    recorded = journal(session)
+    assert len(recorded) == 8 and len({c["part"] for x in recorded for c in x["contacts"]}) > 1
+    assert [[x[k] for k in keys] for x in again] == [[x[k] for k in keys] for x in recorded]

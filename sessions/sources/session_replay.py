@@ -9,6 +9,7 @@ pace (source-time differences, on the wall clock), otherwise as fast as possible
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -91,7 +92,7 @@ class SessionReplaySource:
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
         return [LabelledTrial(int(r["trial"]), str(r["instructed"]),
                               float(thresholds[k % len(thresholds)]) if thresholds else float(r["threshold"]),
-                              float(r["t_start"]), float(r["t"]))
+                              float(r["t_start"]), _window_end(r, self.rate_hz))
                 for k, r in enumerate(rows)]
 
     def clock(self) -> float:
@@ -108,3 +109,25 @@ class SessionReplaySource:
             t_receive = pace.wait(frame.t) if pace is not None else time.time()
             self._clock = float(frame.t)
             yield SkinFrame(part=frame.part, seq=frame.seq, t=frame.t, t_receive=t_receive, values=frame.values)
+
+
+def _window_end(record: dict, rate_hz: float) -> float:
+    """The labelled window's end for a recorded trial, so that the replayed trial ends on the frame
+    (tick) the recorded one ended on (``seq_end``); a trial ends at the first frame after its window.
+
+    - Ended at a contact (decided, or forced at the contact cap): the trial recorded that contact's
+      end, but it ended at the frame that emitted the contact, ``seq_end - contact seq_end`` frames
+      later; the window reaches half a frame past that tick, so every part's frame of it is inside
+      (ending at the contact's end let another part's frame of the same tick end the trial first:
+      of 40 trials of a 7-part session, 15 replayed as forced).
+    - Forced by its window or the time cap: the trial recorded the time of the frame that ended
+      it; the window ends just before it (ending at it would end the replay one frame later).
+    """
+    t = float(record["t"])
+    contacts = record.get("contacts") or []
+    last = contacts[-1] if contacts else None
+    if last is not None and float(last.get("t_end", -math.inf)) >= t and "seq_end" in last and "seq_end" in record:
+        return t + (int(record["seq_end"]) - int(last["seq_end"]) + 0.5) / float(rate_hz)
+    if record.get("forced"):
+        return math.nextafter(t, -math.inf)
+    return t
