@@ -111,7 +111,9 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
         return  # no Vulkan driver here: the HTTP and port checks above still ran
     assert r.returncode == 0 and png.is_file(), (r.stdout + r.stderr)[-1000:]
     img = np.asarray(Image.open(png).convert("RGB"))
-    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 2000  # a failed load renders ~540
+    # --screenshot-to shoots at once, so under load part of the data may still be arriving (1,852
+    # colours seen once); a failed load renders ~540
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 1200
 
 
 def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session, tmp_path):
