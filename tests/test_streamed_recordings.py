@@ -175,3 +175,36 @@ def test_csv_bad_lines_named_and_capped(tmp_path):
     problems = import_format.validate(tmp_path / "r.csv")
     assert problems[0].endswith(f"line {body[0] + 1}: 3 cells, expected 770")
     assert len(problems) == 101 and "more than 100 bad lines" in problems[-1]
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, monkeypatch, suffix):
+    """train/evaluate --from an import file read its frames lazily (chunk by chunk, segmented as a
+    stream): the same touches, contacts and --sensation auto choice as the whole-array path."""
+    rec = _csv_recording(tmp_path / "r.csv", frames=2000)
+    path = tmp_path / "r.csv"
+    if suffix == ".npz":
+        path = import_format.save_npz(rec, tmp_path / "r.npz")
+    monkeypatch.setattr(import_format, "CHUNK_BYTES", 64 * 768 * 8)
+    streamed = labelled.load_labelled([path])
+    whole_rec = import_format.load_recording(path, allow_unknown_labels=True)
+    assert isinstance(whole_rec.frames, np.ndarray)
+    whole = labelled.build([labelled._from_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation)
+    assert len(streamed.touches) == len(rec.segments) == 7
+    assert [len(t.contacts) for t in streamed.touches] == [1] * 7
+    for a, b in zip(streamed.touches, whole.touches):
+        assert (a.label, a.t_start, a.t_end, a.truncated_window) == (b.label, b.t_start, b.t_end, b.truncated_window)
+        assert [c.to_dict() for c in a.contacts] == [c.to_dict() for c in b.contacts]
+    assert streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
+    auto_streamed = labelled.choose_sensation(labelled.read_streams([path]))
+    auto_whole = labelled.choose_sensation([labelled._from_recording(whole_rec, path.name, "import", "x", None)])
+    assert auto_streamed == auto_whole
+
+
+def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
+    monkeypatch.setattr(dumper, "_CHUNK_LINES", 128)
+    folder, segments = touched_dump(tmp_path / "lab")
+    seg_csv = write_segments(tmp_path / "labels.csv", segments)
+    params, report = labelled.choose_sensation(labelled.read_streams([folder], segments=str(seg_csv)))
+    rec = import_format.from_dumper(read_dumper(folder), import_format.read_segments_csv(seg_csv), allow_unknown_labels=True)
+    assert (params, report) == labelled.choose_sensation([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)])

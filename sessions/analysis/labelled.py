@@ -207,16 +207,53 @@ def _array_part(rec, name: str) -> str:
     return array_layout_name(rec)
 
 
+class _RecordingFrames:
+    """An import file's frames read lazily (``FrameChunks``) as a session's frames are (``frames`` /
+    ``frame_arrays``): segmented chunk by chunk, never held whole."""
+
+    def __init__(self, rec, part: str) -> None:
+        self.rec, self.part = rec, part
+
+    def frames(self, flagged: bool = False):
+        from perception.events import SkinFrame
+        from sessions.sources.import_format import frame_rows
+
+        t, seq = self.rec.t, self.rec.seq
+        for i, rows in frame_rows(self.rec.frames):
+            for j, values in enumerate(rows):
+                yield SkinFrame(self.part, int(seq[i + j]), float(t[i + j]), 0.0, values)
+
+    def frame_arrays(self, part: str, limit: int = 200_000):
+        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
+        from sessions.sources.import_format import frame_rows
+
+        n = min(limit, len(self.rec.t))
+        values = np.empty((n, self.rec.n_taxels), np.float32)
+        for i, rows in frame_rows(self.rec.frames):
+            if i >= n:
+                break
+            values[i:i + len(rows)] = rows[:n - i]
+        return self.rec.seq[:n], self.rec.t[:n], values
+
+
 def _from_recording(rec, name: str, kind: str, sha: str, group_by: str | None, default=None) -> _Stream:
+    """A recording with labelled segments; its frames an array, or read lazily (``FrameChunks``:
+    then segmented as a stream, in bounded memory)."""
+    from sessions.sources.import_format import FrameChunks
+
     part = _array_part(rec, name)
     windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
     if not windows:
         raise BadInputError(f"{name}: no labelled segments to train or evaluate on")
     meta = rec.metadata or {}
-    return _Stream(name=name, kind=kind, sha256=sha, part=part, frames=rec.frames, t=rec.t, seq=rec.seq,
-                   windows=windows, group=_group(meta, group_by, name),
-                   info={"sensor": meta.get("sensor"), "part": rec.part, "layout": None if rec.part else part,
-                         "n_taxels": rec.n_taxels, "full_scale": rec.full_scale},
+    info = {"sensor": meta.get("sensor"), "part": rec.part, "layout": None if rec.part else part,
+            "n_taxels": rec.n_taxels, "full_scale": rec.full_scale}
+    lazy = isinstance(rec.frames, FrameChunks)
+    if lazy:
+        info["rate_hz"] = estimate_rate(rec.t) if len(rec.t) > 1 else None  # what segment() takes from t
+    return _Stream(name=name, kind=kind, sha256=sha, part=part, frames=None if lazy else rec.frames, t=rec.t,
+                   seq=rec.seq, windows=windows, group=_group(meta, group_by, name), info=info,
+                   reader=_RecordingFrames(rec, part) if lazy else None, parts=(part,) if lazy else (),
                    default_sensation=default)
 
 
@@ -254,15 +291,19 @@ class _DumperFrames:
         return self.dump.skin_frames(check_range=True)
 
     def frame_arrays(self, part: str, limit: int = 200_000):
-        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
+        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those),
+        filled chunk by chunk into arrays of at most ``limit`` rows."""
         seq, t, values = [], [], []
-        for n, frame in enumerate(self.frames()):
+        n = 0
+        for chunk, numbers in self.dump.frame_numbers():
+            k = min(len(chunk), limit - n)
+            seq.append(numbers[:k])
+            t.append(chunk.stamp[:k] - self.dump.first_stamp)
+            values.append(chunk.values[:k])
+            n += k
             if n >= limit:
                 break
-            seq.append(frame.seq)
-            t.append(frame.t)
-            values.append(frame.values)
-        return np.asarray(seq, np.int64), np.asarray(t, np.float64), np.asarray(values, np.float32)
+        return np.concatenate(seq), np.concatenate(t), np.concatenate(values)
 
 
 def _from_dumper(path: Path, segments, group_by: str | None) -> _Stream:
@@ -329,7 +370,7 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
             out.append(_from_dumper(p, import_format.read_segments_csv(segments), group_by))
             out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": source_sha256(Path(segments))}
         else:
-            rec = import_format.load_recording(p, allow_unknown_labels=True)
+            rec = import_format.load_recording(p, allow_unknown_labels=True, lazy=True)
             out.append(_from_recording(rec, p.name, "import", source_sha256(p), group_by))
         if not allow_unknown_labels:
             from perception.constants import TOUCH_CLASSES
@@ -358,7 +399,7 @@ def _segment_stream(s: _Stream, params: SensationParams) -> list[Contact]:
             out += sens.update(frame)
         except BadInputError:
             continue  # a frame the live session rejected too
-    if s.kind != "session":
+    if s.kind != "session" and s.t is None:
         s.info["frames"] = frames
     return out + sens.flush()
 
