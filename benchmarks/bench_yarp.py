@@ -38,10 +38,17 @@ from perception.events import SkinFrame  # noqa: E402
 PORT = "/icub/skin/left_arm_comp"
 
 
-def _take(source, n: int) -> tuple[int, float]:
-    """Frames read and seconds taken, timed from the first frame (connection set-up excluded)."""
+def _take(source, n: int, timeout_s: float = 60.0) -> tuple[int, float]:
+    """Frames read and seconds taken, timed from the first frame (connection set-up excluded).
+
+    A live source waits for its stream to come back forever; a benchmark must not: after
+    ``timeout_s`` it stops with an error (the publisher died or the reader reached a stale port)."""
     got, t_first = 0, None
+    deadline = time.monotonic() + timeout_s
     for ev in source:
+        if time.monotonic() > deadline:
+            source.close()
+            raise RuntimeError(f"{got} of {n} frames within {timeout_s:.0f} s: the publisher stopped")
         if isinstance(ev, SkinFrame):
             if t_first is None:
                 t_first = time.perf_counter()
@@ -53,17 +60,35 @@ def _take(source, n: int) -> tuple[int, float]:
     return got - 1, elapsed
 
 
+def _wait_unregistered(server, port: str, timeout_s: float = 15.0) -> None:
+    from sessions.yarp.client import PortNotFound, query_port
+    from sessions.yarp.config import parse_host_port
+
+    ns = parse_host_port(server.address)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            query_port(port, ns)
+        except PortNotFound:
+            return
+        time.sleep(0.1)
+
+
 def bench_yarp(server, backend: str, n: int) -> dict:
     from sessions.sources.yarp_source import YarpSource
 
-    pub = server.helper("publish", "--port", PORT, "--rate", "0", "--fast", "--strict", "--wait-reader",
+    port = PORT
+    pub = server.helper("publish", "--port", port, "--rate", "0", "--fast", "--strict", "--wait-reader",
                         "--count", str(n + 50), "--linger", "2")
-    server.wait_registered(PORT)
+    server.wait_registered(port)
     try:
-        src = YarpSource(PORT, yarp_server=server.address, backend=backend, on_status=lambda s: None)
+        src = YarpSource(port, yarp_server=server.address, backend=backend, on_status=lambda s: None)
         frames, elapsed = _take(src, n)
     finally:
         server.stop(pub)
+        # the next run opens the same port name: wait until this publisher is gone from the name
+        # server, or the next reader may be sent to its closing port and wait for nothing
+        _wait_unregistered(server, port)
     rate = frames / elapsed
     return {"frames": frames, "seconds": round(elapsed, 3), "frames_per_s": round(rate, 1),
             "x_skin_rate": round(rate / SKIN_RATE_HZ, 1)}
