@@ -62,15 +62,21 @@ def write_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAX
         small(z, "metadata", np.array(json.dumps({"sensor": "bench_import synthetic upper body"})))
         with z.open("frames.npy", "w", force_zip64=True) as f:
             npy.write_array_header_1_0(f, {"descr": "|u1", "fortran_order": False, "shape": (T, TAX)})
-            block = 5000
-            for i in range(0, T, block):
-                rows = np.zeros((min(block, T - i), TAX), np.uint8)
-                rows[rng.random(rows.shape) < 0.002] = 1  # noise floor
-                for s in starts[(starts + touch_len > i) & (starts < i + len(rows))]:
-                    a, b = max(s, i) - i, min(s + touch_len, i + len(rows)) - i
-                    rows[a:b, 200:230] = 120
+            for rows in _frame_blocks(T, TAX, rng, starts, touch_len):
                 f.write(rows.tobytes())
     return {"frames": T, "taxels": TAX, "segments": int(len(starts)), "raw_frame_bytes": T * TAX}
+
+
+def _frame_blocks(T: int, TAX: int, rng, starts: np.ndarray, touch_len: int, block: int = 5000):
+    """The synthetic frames, ``(<= block, TAX)`` uint8 at a time: a noise floor and a touch of 30
+    taxels at value 120 from each start for ``touch_len`` frames."""
+    for i in range(0, T, block):
+        rows = np.zeros((min(block, T - i), TAX), np.uint8)
+        rows[rng.random(rows.shape) < 0.002] = 1  # noise floor
+        for s in starts[(starts + touch_len > i) & (starts < i + len(rows))]:
+            a, b = max(s, i) - i, min(s + touch_len, i + len(rows)) - i
+            rows[a:b, 200:230] = 120
+        yield rows
 
 
 def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
@@ -97,13 +103,8 @@ def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int =
         fh.write(f"# format: {FORMAT_NAME}\n# version: 1\n# n_taxels: {TAX}\n# full_scale: 255\n")
         fh.write('# metadata: {"sensor": "bench_import synthetic upper body"}\n')
         fh.write("t,seq," + ",".join(f"v{i}" for i in range(TAX)) + "\n")
-        block = 5000
-        for i in range(0, T, block):
-            rows = np.zeros((min(block, T - i), TAX), np.uint8)
-            rows[rng.random(rows.shape) < 0.002] = 1  # noise floor
-            for s in starts[(starts + touch_len > i) & (starts < i + len(rows))]:
-                a, b = max(s, i) - i, min(s + touch_len, i + len(rows)) - i
-                rows[a:b, 200:230] = 120
+        i = 0  # the first frame of the block
+        for rows in _frame_blocks(T, TAX, rng, starts, touch_len):
             # cells of fixed width ("  0,", "120,") built as bytes by a table lookup: formatting
             # 3,456 numbers a line in Python would take longer than the check itself
             cells = cell_bytes[rows]
@@ -111,6 +112,7 @@ def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int =
             body = cells.reshape(len(rows), -1)
             fh.writelines(f"{(i + j) / RATE:.6f},{i + j}," + body[j].tobytes().decode()
                           for j in range(len(rows)))
+            i += len(rows)
     return {"frames": T, "taxels": TAX, "segments": int(len(starts)), "raw_frame_bytes": T * TAX}
 
 

@@ -208,26 +208,18 @@ def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_p
 def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     """A YARP Vector port that is no iCub skin port carries the grid (``--layout FILE``) at 20 Hz
     (``--rate``): the session records the array under its name, the port mapped to it, at 20 Hz."""
-    from fixtures.yarp_server import YarpServer, yarp_bin
-    from sessions.sources.yarp_source import bindings_available
+    from fixtures.yarp_server import YarpServer, require_official_yarp, simulated_skin_on_yarp
 
-    ok, why = bindings_available()
-    if not ok or yarp_bin("yarpserver") is None:
-        pytest.skip(f"official YARP not available ({why})")
+    require_official_yarp()
     positions = str(grid[0].with_name("grid.positions.csv"))
     with YarpServer() as server:
-        pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", "/lab/grid", "--layout",
-                                positions, "--rate", "20", "--touch", "hard", "--duration", "60"], cwd=ROOT, env=server.env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        try:
-            server.wait_registered("/lab/grid")
+        with simulated_skin_on_yarp(server, "/lab/grid", "--layout", positions, "--rate", 20, "--touch", "hard",
+                                    "--duration", 60):
             r = subprocess.run([sys.executable, "-m", "sessions", "run", "--source", "yarp:/lab/grid", "--layout", positions,
                                 "--yarp-server", server.address, "--touches", "hard", "--threshold", "0.3",
                                 "--trials-per-touch", "1", "--max-trial-s", "10", "--model", str(grid[1]), "--rate", "20",
                                 "--out", str(tmp_path), "--participant", "grid05", "--quiet"],
                                cwd=ROOT, env=server.env, capture_output=True, text=True, timeout=120)
-        finally:
-            server.stop(pub)
     assert r.returncode == 0, r.stderr
     (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     meta = json.loads((folder / "session.json").read_text())

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.yarp_server import YarpServer, yarp_bin
+from fixtures.yarp_server import YarpServer, require_official_yarp, simulated_skin_on_yarp
 from perception.constants import TOUCH_CLASSES
 from perception.model import TouchModel
 
@@ -105,23 +105,12 @@ def test_collect_from_a_recorded_import_file_and_the_same_frames_as_a_dumper_fol
 
 
 def test_collect_over_a_real_yarp_port_then_train_from_the_pooled_folders(npz_collection, tmp_path):
-    from sessions.sources.yarp_source import bindings_available
-
-    ok, why = bindings_available()
-    if not ok or yarp_bin("yarpserver") is None:
-        print(f"SKIP real-YARP collect test: official YARP not available ({why})")
-        pytest.skip(f"official YARP not available ({why})")
+    require_official_yarp("real-YARP collect test")
     with YarpServer() as server:
-        pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", PORT, "--touch", "hard",
-                                "--duration", "60"], cwd=ROOT, env=server.env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL, start_new_session=True)
-        try:
-            server.wait_registered(PORT)
+        with simulated_skin_on_yarp(server, PORT, "--touch", "hard", "--duration", 60):
             r = cli("collect", "--source", f"yarp:{PORT}", "--yarp-server", server.address, "--touches", "hard",
                     "--touches-per-class", 2, "--max-trial-s", 8, *FAST, "--participant", "Y01",
                     "--out", tmp_path / "yarp", env=server.env)
-        finally:
-            server.stop(pub)
     assert r.returncode == 0, r.stderr
     live = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((live / "session.json").read_text())

@@ -1,36 +1,21 @@
 """End to end across two processes over REAL YARP: ``simulate-skin --yarp`` (official bindings,
 BufferedPortVector with envelopes) feeds a live session through the pure-Python ``yarp`` source."""
 import json
-import subprocess
-import sys
-from pathlib import Path
 
-import pytest
+from fixtures.yarp_server import YarpServer, require_official_yarp, simulated_skin_on_yarp
 
-from fixtures.yarp_server import YarpServer, yarp_bin
-
-ROOT = Path(__file__).resolve().parents[1]
 PORT = "/icub/skin/left_arm_comp"
 
 
 def test_live_yarp_session_end_to_end(tmp_path):
-    from sessions.sources.yarp_source import bindings_available
-
-    ok, why = bindings_available()
-    if not ok or yarp_bin("yarpserver") is None:
-        print(f"SKIP real-YARP session test: official YARP not available ({why})")
-        pytest.skip(f"official YARP not available ({why})")
+    require_official_yarp("real-YARP session test")
     from recorder import SessionReader
     from sessions import lifecycle as S
     from sessions.protocol import Protocol
     from sessions.sources.live import live_source_config, open_live_source
 
     with YarpServer() as server:
-        pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", PORT, "--touch", "hard",
-                                "--duration", "60"], cwd=ROOT, env=server.env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL, start_new_session=True)
-        try:
-            server.wait_registered(PORT)
+        with simulated_skin_on_yarp(server, PORT, "--touch", "hard", "--duration", 60):
             cfg = {**live_source_config(f"yarp:{PORT}", yarp_server=server.address), "backend": "python"}
             source = open_live_source(cfg)
             protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
@@ -42,8 +27,6 @@ def test_live_yarp_session_end_to_end(tmp_path):
             outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
                                 protocol=protocol, remaining=protocol.trials(), n_done=0, model=model,
                                 model_info=model_info, source=source, resumed=False, segment=0)
-        finally:
-            server.stop(pub)
     assert outcome.status == "completed" and len(outcome.trials) == 2
     meta = json.loads((session_dir / "session.json").read_text())
     assert meta["source"]["kind"] == "yarp" and meta["source"]["ports"] == [PORT]
