@@ -33,17 +33,22 @@ TAXELS = 3456  # 2 x 192 + 2 x 384 + 3 x 768: the whole upper body
 RATE = 50.0
 
 
+def _plan(minutes: float, seed: int, taxels: int, frames: int | None):
+    """``(T, TAX, rng, starts, touch_len, labels)`` of the synthetic recording: a 1 s touch every
+    10 s from 2 s on, the four classes in turn."""
+    T = int(frames or minutes * 60 * RATE)
+    touch_every, touch_len = int(10 * RATE), int(1.0 * RATE)
+    starts = np.arange(int(2 * RATE), T - touch_len, touch_every)
+    labels = np.array(["hard", "soft", "caress", "pinch"])[np.arange(len(starts)) % 4]
+    return T, int(taxels), np.random.default_rng(seed), starts, touch_len, labels
+
+
 def write_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
     from numpy.lib import format as npy
 
     from sessions.sources.import_format import FORMAT_NAME
 
-    T = int(frames or minutes * 60 * RATE)
-    TAX = int(taxels)
-    rng = np.random.default_rng(seed)
-    touch_every, touch_len = int(10 * RATE), int(1.0 * RATE)
-    starts = np.arange(int(2 * RATE), T - touch_len, touch_every)
-    labels = np.array(["hard", "soft", "caress", "pinch"])[np.arange(len(starts)) % 4]
+    T, TAX, rng, starts, touch_len, labels = _plan(minutes, seed, taxels, frames)
 
     def small(z, name, a):
         buf = io.BytesIO()
@@ -84,12 +89,7 @@ def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int =
     blocks, bounded memory)."""
     from sessions.sources.import_format import FORMAT_NAME, sidecar
 
-    T = int(frames or minutes * 60 * RATE)
-    TAX = int(taxels)
-    rng = np.random.default_rng(seed)
-    touch_every, touch_len = int(10 * RATE), int(1.0 * RATE)
-    starts = np.arange(int(2 * RATE), T - touch_len, touch_every)
-    labels = np.array(["hard", "soft", "caress", "pinch"])[np.arange(len(starts)) % 4]
+    T, TAX, rng, starts, touch_len, labels = _plan(minutes, seed, taxels, frames)
     side = int(np.ceil(np.sqrt(TAX)))
     with open(sidecar(path, "positions"), "w") as fh:
         fh.write("x,y\n")
