@@ -432,16 +432,15 @@ def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
         _stop(session)
 
 
-def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
-    name = f"faults-{uuid.uuid4().hex[:8]}"
-    pub = _lsl_publisher(name, lsl_env)
-    session = _live_run(f"lsl:{name}", tmp_path, env=lsl_env)
+def _publisher_dies_and_returns(session, pub, restart, tmp_path):
+    """After the first trial, stop the publisher, start another 2 s later (``restart()``); the
+    session must complete (exit 0). Returns the session folder."""
     pubs = [pub]
     try:
         _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, 60, "a first trial")
         _stop(pub)
         time.sleep(2.0)
-        pubs.append(_lsl_publisher(name, lsl_env))
+        pubs.append(restart())
         _, err = session.communicate(timeout=90)
         assert session.returncode == 0, err
     finally:
@@ -450,6 +449,14 @@ def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
         _stop(session)
     folder = next(tmp_path.iterdir())
     assert json.loads((folder / "session.json").read_text())["status"] == "completed"
+    return folder
+
+
+def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
+    name = f"faults-{uuid.uuid4().hex[:8]}"
+    pub = _lsl_publisher(name, lsl_env)
+    session = _live_run(f"lsl:{name}", tmp_path, env=lsl_env)
+    folder = _publisher_dies_and_returns(session, pub, lambda: _lsl_publisher(name, lsl_env), tmp_path)
     assert any(g.reason == "connection lost" for g in _gaps(folder))
 
 
@@ -494,18 +501,5 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
 def test_yarp_stream_dies_and_returns_and_the_session_goes_on(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
     session = _live_run(f"yarp:{YARP_PORT}", tmp_path, "--yarp-server", yarp_server.address, env=yarp_server.env)
-    pubs = [pub]
-    try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, 60, "a first trial")
-        _stop(pub)
-        time.sleep(2.0)
-        pubs.append(_yarp_publisher(yarp_server))
-        _, err = session.communicate(timeout=90)
-        assert session.returncode == 0, err
-    finally:
-        for p in pubs:
-            _stop(p)
-        _stop(session)
-    folder = next(tmp_path.iterdir())
-    assert json.loads((folder / "session.json").read_text())["status"] == "completed"
+    folder = _publisher_dies_and_returns(session, pub, lambda: _yarp_publisher(yarp_server), tmp_path)
     assert _gaps(folder)
