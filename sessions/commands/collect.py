@@ -35,20 +35,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def build_protocol(args):
-    from sessions.commands.run import _list, _number
+    from sessions.commands.run import _number, protocol_options
     from sessions.protocol import Protocol
 
-    kw = {}
-    for opt, key, kind in (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
-                           ("quiet_s", "quiet_s", float), ("seed", "seed", int),
-                           ("participant_index", "participant_index", int)):
-        v = _number(getattr(args, opt), "--" + opt.replace("_", "-"), kind)
-        if v is not None:
-            kw[key] = v
-    if args.touches is not None:
-        kw["touches"] = _list(args.touches)
-    if args.order is not None:
-        kw["order"] = args.order
+    kw = protocol_options(args, (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
+                                 ("quiet_s", "quiet_s", float)))
     return Protocol.collect(_number(args.touches_per_class, "--touches-per-class", int), **kw)
 
 

@@ -150,15 +150,11 @@ def _list(value):
     return None if value is None else tuple(x.strip() for x in value.split(",") if x.strip())
 
 
-def build_protocol(args, base: dict | None = None):
-    """The protocol from the options, over ``base`` (a recorded protocol) or the paper's default."""
-    from sessions.protocol import Protocol
-
-    kw = dict(base or {})
-    if args.threshold:
-        kw["thresholds"] = tuple(_number(t, "--threshold") for t in args.threshold)
-    for opt, key, kind in (("trials_per_touch", "trials_per_touch", int), ("pause", "inter_trial_pause_s", float),
-                           ("max_contacts", "max_contacts", int), ("max_trial_s", "max_trial_s", float)):
+def protocol_options(args, numbers) -> dict:
+    """The protocol keywords the options give (run and collect): each ``(option, keyword, type)`` of
+    ``numbers`` that was set, and the instructed-set and order options (``add_order_arguments``)."""
+    kw = {}
+    for opt, key, kind in (*numbers, ("seed", "seed", int), ("participant_index", "participant_index", int)):
         v = _number(getattr(args, opt), "--" + opt.replace("_", "-"), kind)
         if v is not None:
             kw[key] = v
@@ -166,10 +162,19 @@ def build_protocol(args, base: dict | None = None):
         kw["touches"] = _list(args.touches)
     if args.order is not None:
         kw["order"] = args.order
-    if args.seed is not None:
-        kw["seed"] = _number(args.seed, "--seed", int)
-    if args.participant_index is not None:
-        kw["participant_index"] = _number(args.participant_index, "--participant-index", int)
+    return kw
+
+
+def build_protocol(args, base: dict | None = None):
+    """The protocol from the options, over ``base`` (a recorded protocol) or the paper's default."""
+    from sessions.protocol import Protocol
+
+    kw = dict(base or {})
+    if args.threshold:
+        kw["thresholds"] = tuple(_number(t, "--threshold") for t in args.threshold)
+    kw.update(protocol_options(args, (("trials_per_touch", "trials_per_touch", int),
+                                      ("pause", "inter_trial_pause_s", float), ("max_contacts", "max_contacts", int),
+                                      ("max_trial_s", "max_trial_s", float))))
     return Protocol.from_dict(kw) if base else Protocol(**kw)
 
 
