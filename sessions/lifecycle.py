@@ -215,6 +215,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from sessions.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
+    source_cfg = metadata.get("source") or {}
+    kind = source_cfg.get("kind")
     # explicit settings, else those the session recorded (resume), else the model's, else the defaults;
     # the rate, when not set, is the source's
     params = sensation_params or (sensation_settings(metadata) if isinstance(metadata.get("sensation"), dict)
@@ -245,7 +247,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                                    adaptation=adaptation, labelled=labelled,
                                    stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None
                                    else stream_timeout_s,
-                                   ends_with_source=(metadata.get("source") or {}).get("kind") == "recorded")
+                                   ends_with_source=kind == "recorded")
             with KeyboardControl(control):
                 try:
                     stats = runner.run()
@@ -256,7 +258,6 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
         source.close()
     trials = read_journal(session_dir)
     thresholds = tuple(sorted({float(lt.threshold) for lt in labelled})) if labelled else protocol.thresholds
-    kind = (metadata.get("source") or {}).get("kind")
     icub = all(p in SKIN_PART_SIZES for p in source.parts)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
                    trials=trials, thresholds=thresholds,
@@ -267,7 +268,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                    summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
                    collect=not protocol.decides, scored=scored,
                    resumable=kind != "recorded", paper=scored and icub and protocol.decides,
-                   realtime=bool(getattr(source, "realtime", metadata.get("source", {}).get("realtime", False))),
+                   realtime=bool(getattr(source, "realtime", source_cfg.get("realtime", False))),
                    rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ))
 
 
