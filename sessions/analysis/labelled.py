@@ -484,6 +484,46 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
 # ================================================================================================
 # --sensation auto
 # ================================================================================================
+def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tuple[SensationParams, dict]:
+    """``--sensation auto`` for a command that reads one recording (``import --check``, ``run --source
+    recorded:``, ``replay``): ``choose_sensation`` on that recording's labelled touches and idle frames,
+    then the flags given (``overrides``) on top, as ``train --from`` does.
+
+    Raises a one-line ``ConfigError`` when the recording cannot tell: no labelled touches (an
+    unlabelled recording, a dumper folder) or too few idle frames to measure the noise.
+    """
+    from dataclasses import replace
+
+    path = Path(path)
+    if path.suffix == ".mcap":
+        path = path.parent
+    try:
+        streams = read_streams([path])
+    except (BadInputError, ConfigError) as exc:
+        raise ConfigError(f"{command} --sensation auto chooses from a labelled recording's touches and idle frames, "
+                          f"and {path.name} gives none ({exc}); choose them where the labels are "
+                          "(train --from REC --sensation auto writes them into the model file) or give --sensation FILE"
+                          ) from None
+    idle = sum(int(_stream_arrays(s)[2].sum()) for s in streams)
+    if idle < AUTO_MIN_IDLE_FRAMES:
+        raise ConfigError(f"{command} --sensation auto: {path.name} has {idle} idle frame(s) outside its labelled touches, "
+                          f"fewer than the {AUTO_MIN_IDLE_FRAMES} that measure the noise; give --sensation FILE (e.g. a "
+                          "model file trained with --sensation auto on a recording with idle time)")
+    params, report = choose_sensation(streams)
+    if overrides:
+        try:
+            params = replace(params, **overrides)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"bad sensation setting: {exc}") from None
+        report = {**report, "overrides": dict(overrides)}
+    return params, report
+
+
+#: Idle frames (outside every labelled touch) ``auto_sensation`` needs to measure a recording's noise
+#: (``choose_sensation`` ignores a stream with fewer).
+AUTO_MIN_IDLE_FRAMES = 10
+
+
 def _stream_arrays(s: _Stream, limit: int = 200_000):
     """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
     from perception.layout import taxel_layout

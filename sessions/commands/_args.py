@@ -96,6 +96,30 @@ def sensation_from_args(args, base=None):
         raise ConfigError(f"bad sensation setting: {exc}") from None
 
 
+def sensation_for_recording(args, recording, command: str, base=None):
+    """``sensation_from_args`` for a command that reads one recording (``import --check``, ``run``,
+    ``replay``): ``--sensation auto`` is chosen from ``recording``'s labelled touches and idle
+    frames (``sessions.analysis.labelled.auto_sensation``; flags on top), with its report lines on
+    stderr; ``recording`` None (a live or simulated source) refuses auto in one line."""
+    import sys
+
+    from perception.errors import ConfigError
+
+    params = sensation_from_args(args, base=base)
+    if params != "auto":
+        return params
+    if recording is None:
+        raise ConfigError(f"{command} --sensation auto needs labelled data to choose from, and this source has none: "
+                          "choose the settings on labelled recordings (train --from REC --sensation auto writes them "
+                          "into the model file; run --model FILE uses them) or give --sensation FILE")
+    from sessions.analysis.labelled import auto_sensation, report_lines
+
+    params, report = auto_sensation(recording, command=command, overrides=sensation_overrides(args))
+    for line in report_lines(report):
+        print(f"touch-emotion: {line}", file=sys.stderr)
+    return params
+
+
 class DeprecatedAlias(argparse.Action):
     """An old spelling of an option: stores into the new option's ``dest`` and prints one notice on
     stderr (``add_simulated_participants_argument`` uses it for ``--participant-model``)."""

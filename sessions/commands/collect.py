@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_simulated_arguments(p)
     from sessions.commands._args import add_sensation_arguments
 
-    add_sensation_arguments(p)
+    add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 
 

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="accept segment labels other than the four touch classes")
     from ._args import add_sensation_arguments
 
-    add_sensation_arguments(parser)
+    add_sensation_arguments(parser, auto=True)
 
 
 def _check(path: str, allow_unknown: bool, args=None) -> int:
@@ -39,9 +39,9 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
             print(p, file=sys.stderr)
         print(f"{path}: INVALID ({len(problems)} problems)", file=sys.stderr)
         return 1
-    from sessions.commands._args import sensation_from_args
+    from sessions.commands._args import sensation_for_recording
 
-    params = sensation_from_args(args) if args is not None else None
+    params = sensation_for_recording(args, path, "import --check") if args is not None else None
     rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "

@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
     from ._args import add_sensation_arguments
 
-    add_sensation_arguments(parser)
+    add_sensation_arguments(parser, auto=True)
     parser.add_argument("--format", action="append", metavar="LIST",
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
     from sessions.commands.run import add_adapt_arguments
@@ -53,7 +53,7 @@ def run(args) -> int:
         except ValueError:
             raise ConfigError(f"--threshold must be numbers, got {args.threshold}") from None
     sensation = None
-    from ._args import sensation_from_args, sensation_overrides
+    from ._args import sensation_for_recording, sensation_overrides
 
     if args.sensation or sensation_overrides(args):
         import json
@@ -65,7 +65,8 @@ def run(args) -> int:
             meta = json.loads((Path(args.session) / "session.json").read_text())
         except (OSError, ValueError):
             meta = {}
-        sensation = sensation_from_args(args, base=sensation_settings(meta if isinstance(meta, dict) else {}))
+        sensation = sensation_for_recording(args, args.session, NAME,
+                                            base=sensation_settings(meta if isinstance(meta, dict) else {}))
     from sessions.commands.run import _number
 
     adapt = {"mode": args.adapt, "min_confidence": _number(args.adapt_confidence, "--adapt-confidence"),

@@ -107,7 +107,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)")
     from sessions.commands._args import add_sensation_arguments
 
-    add_sensation_arguments(p)
+    add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 
 
@@ -285,6 +285,12 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         else:
             print(f"touch-emotion: warning: YARP does not announce the frame rate of {', '.join(src_cfg['arrays'])}; "
                   "assuming 50 Hz (give --rate HZ)", file=sys.stderr)
+    # before the session folder exists: a refused --sensation auto leaves nothing behind
+    from sessions.commands._args import sensation_for_recording
+
+    sensation_params = sensation_for_recording(args, src_cfg["path"] if src_cfg.get("kind") == "recorded" else None,
+                                               NAME if protocol.decides else "collect",
+                                               base=getattr(model, "sensation", None))
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -300,9 +306,6 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     if getattr(source, "recorded_protocol", None) and protocol.decides:  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
-    from sessions.commands._args import sensation_from_args
-
-    sensation_params = sensation_from_args(args, base=getattr(model, "sensation", None))
     warn_rate(model, source)
     try:
         metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
