@@ -43,8 +43,9 @@ def test_audit_lists_exactly_the_misclassified_and_forced_trials(session, tmp_pa
         assert [c["pressure"] for c in t["contacts"]] == [c["pressure"] for c in j["contacts"]]
         assert (t["frame_start"], t["frame_end"]) == (j["seq_start"], j["seq_end"])
         assert t["causes"], "every flagged trial gets at least one stated cause"
-        if t["kind"] == "forced":
+        if t["kind"] == "forced":  # a simulated session: every forced trial reached a cap
             assert any(c["code"] == "cap_reached" for c in t["causes"])
+            assert not any(c["code"] == "ran_out_of_recording" for c in t["causes"])
         # each contact's evidence, recovered from the trajectory, is a distribution over the classes
         for c in t["contacts"]:
             assert sum(c["evidence"].values()) == pytest.approx(1.0)
@@ -125,3 +126,24 @@ def test_bad_folders_give_one_line_errors(tmp_path):
     (tmp_path / "empty").mkdir()
     r = run_cli("audit", str(tmp_path / "empty"))
     assert r.returncode == 2 and "empty folder" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_trial_whose_labelled_window_ended_ran_out_of_recording(tmp_path):
+    """A run over a labelled recording: a trial still undecided when its labelled touch ends ran out
+    of recording (it was called ``cap_reached``, with 1 contact of a cap of 20)."""
+    from fixtures.array_recording import write_array_recording
+
+    rec = write_array_recording(tmp_path / "grid.npz", rows=8, cols=8, rate_hz=50.0, touches_per_class=3, seed=3,
+                                name="grid8audit")
+    r = run_cli("run", "--source", f"recorded:{rec}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    forced = [x for x in journal(folder) if x["forced"]]
+    assert forced and all(x["contacts_used"] < 20 for x in forced)
+    r = run_cli("audit", str(folder), "--json", str(tmp_path / "a.json"), "--rrd", str(tmp_path / "a.rrd"))
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "a.json").read_text())
+    causes = {t["trial"]: [c["code"] for c in t["causes"]] for t in rep["trials"] if t["kind"] == "forced"}
+    assert set(causes) == {x["trial"] for x in forced}
+    assert all("ran_out_of_recording" in c and "cap_reached" not in c for c in causes.values()), causes
+    assert "ran out of recording" in r.stdout

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import TOUCH_CLASSES
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, TOUCH_CLASSES
 from recorder.folder import SESSION_RRD
 
 from .reports.source import SessionData, load_session, refuse_collection
@@ -34,7 +34,8 @@ MISLEADING_PROBABILITY = 0.6
 
 @dataclass
 class Cause:
-    code: str  # near_boundary, misleading_contact, truncated_contact, bad_frames, stream_gap, cap_reached, quick_decision
+    code: str  # near_boundary, misleading_contact, truncated_contact, bad_frames, stream_gap, cap_reached,
+    #            ran_out_of_recording, session_ended, quick_decision
     text: str
 
 
@@ -165,8 +166,32 @@ def _events_in(reader, kind: str, t0: float, t1: float, s0: int, s1: int) -> lis
     return out
 
 
+def forced_cause(a: "AuditedTrial", limits: dict | None) -> Cause:
+    """Why a forced trial ended undecided: the contact or time cap (``cap_reached``), the labelled
+    window of a replayed recording or the recording itself ending before either cap
+    (``ran_out_of_recording``: the recorded touch gave no more evidence), or the session ending
+    during it (``session_ended``). ``limits``: ``max_contacts``, ``max_trial_s``, ``labelled`` (the
+    session ran over a labelled recording), ``recorded`` (its source was a recording), ``last``
+    (the session's last trial); None: only ``cap_reached`` can be said (as before)."""
+    crossing = f"without the posterior crossing {a.threshold:g} (final max {a.confidence:.2f})"
+    limits = limits or {}
+    max_contacts, max_s = limits.get("max_contacts"), limits.get("max_trial_s")
+    duration = a.t_end - a.t_start
+    if not limits or (max_contacts is not None and a.contacts_used >= int(max_contacts)):
+        cap = f"the contact cap ({max_contacts})" if limits else "the cap"
+        return Cause("cap_reached", f"{a.contacts_used} contact(s) {crossing}: {cap} reached")
+    if max_s is not None and duration >= float(max_s) - 1e-6:
+        return Cause("cap_reached", f"{a.contacts_used} contact(s) {crossing}: the time cap ({float(max_s):g} s) reached")
+    if limits.get("labelled") or (limits.get("recorded") and limits.get("last")):
+        where = "its labelled window" if limits.get("labelled") else "the recording"
+        return Cause("ran_out_of_recording", f"ran out of recording: {where} ended after {a.contacts_used} contact(s) "
+                                             f"{crossing}, before the contact cap ({max_contacts}); the recorded "
+                                             "touch held no more evidence")
+    return Cause("session_ended", f"the session ended during the trial after {a.contacts_used} contact(s) {crossing}")
+
+
 def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOUNDARY_MARGIN,
-                t_origin: float = 0.0) -> AuditedTrial:
+                t_origin: float = 0.0, limits: dict | None = None) -> AuditedTrial:
     contacts = [dict(c) for c in (r.get("contacts") or [])]
     posteriors = np.asarray(r.get("posteriors") or np.zeros((0, len(TOUCH_CLASSES))), dtype=np.float64)
     ev = contact_evidence(posteriors)
@@ -219,8 +244,7 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
     if gaps:
         a.causes.append(Cause("stream_gap", f"{a.stream_gaps} frame(s) lost in {len(gaps)} stream gap(s) during the trial"))
     if kind == "forced":
-        a.causes.append(Cause("cap_reached", f"{a.contacts_used} contact(s) without the posterior crossing "
-                                             f"{a.threshold:g} (final max {a.confidence:.2f})"))
+        a.causes.append(forced_cause(a, limits))
     elif a.contacts_used == 1 and a.threshold < 0.5:
         a.causes.append(Cause("quick_decision", f"decided on a single contact at the low threshold {a.threshold:g}"))
     return a
@@ -241,11 +265,18 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
 
         model = load_model_for(s)
     origin = float(s.metadata.get("t_origin") or 0.0)
+    protocol = s.metadata.get("protocol") if isinstance(s.metadata.get("protocol"), dict) else {}
+    source = s.metadata.get("source") if isinstance(s.metadata.get("source"), dict) else {}
+    limits = {"max_contacts": protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL),
+              "max_trial_s": protocol.get("max_trial_s"), "labelled": bool(s.metadata.get("labelled_trials")),
+              "recorded": source.get("kind") == "recorded"}
+    last = max((int(r["trial"]) for r in s.trials), default=None)
     audited = []
     for r in s.trials:
         kind = is_flagged(r)
         if kind:
-            audited.append(audit_trial(r, kind, s.reader, model, margin, origin))
+            audited.append(audit_trial(r, kind, s.reader, model, margin, origin,
+                                       {**limits, "last": int(r["trial"]) == last}))
     return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes), origin)
 
 
