@@ -227,6 +227,20 @@ def recorded_plan(args, source, src_cfg, protocol):
     return [TrialSpec(s.trial, s.threshold, None) for s in protocol.trials()], None, False
 
 
+def threshold_assignment(labelled, args, source) -> dict:
+    """What session.json says about the thresholds of a labelled recording's trials: as recorded
+    (a run folder replayed at its own thresholds), or balanced within classes, with the counts."""
+    from sessions.sources.base import BALANCED_WITHIN_CLASSES
+
+    counts: dict[str, dict[str, int]] = {}
+    for lt in labelled:
+        row = counts.setdefault(str(lt.instructed), {})
+        row[f"{lt.threshold:g}"] = row.get(f"{lt.threshold:g}", 0) + 1
+    recorded = (not getattr(args, "threshold", None) and getattr(source, "recorded_trials", None) is not None
+                and not getattr(source, "collection", False))
+    return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, "trials_per_class": counts}
+
+
 def warn_rate(model, source) -> None:
     """One line on stderr when the source's frame rate differs from the rate the model was trained at."""
     trained = getattr(getattr(model, "sensation", None), "rate_hz", None)
@@ -329,6 +343,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         if labelled:
             metadata["n_trials"] = len(labelled)
             metadata["labelled_trials"] = True
+            metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=remaining, n_done=0, model=model, model_info=model_info,
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,

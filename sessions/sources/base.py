@@ -94,3 +94,52 @@ class LabelledTrial:
     threshold: float
     t_start: float
     t_end: float
+
+
+#: How ``run --source recorded:`` gives a labelled recording's trials their thresholds (session.json
+#: ``threshold_assignment``): each class's touches split over the thresholds as evenly as possible.
+BALANCED_WITHIN_CLASSES = "balanced within classes"
+
+
+def balanced_thresholds(windows, thresholds) -> list[tuple[str, float, float, float]]:
+    """Thresholds for a labelled recording's trial windows, balanced within each class (recorded
+    order kept): handed out in file order, a recording of one class per trial gave each class one
+    threshold (``hard`` all at 0.3, ``pinch`` all at 0.9).
+
+    Args:
+        windows: ``(label, touches)`` per labelled trial window in recorded order; ``touches`` the
+            ``(start, end)`` s of its labelled touches in order (one for a window of one touch).
+        thresholds: the thresholds to hand out (H >= 1).
+
+    A class with at least H windows: its windows take the thresholds in turn (continuing where the
+    previous class stopped, so the totals are balanced too). A class with fewer windows than
+    thresholds (a recording per class, its touches one trial): its touches, in order, are split
+    into H contiguous blocks of equal size (+-1), a window cut where the block changes, each block
+    one trial at its threshold.
+
+    Returns ``(label, threshold, t_start, t_end)`` per trial, in time order.
+    """
+    ths = tuple(float(t) for t in thresholds)
+    n = len(ths)
+    by_class: dict[str, list] = {}
+    for label, touches in windows:
+        by_class.setdefault(label, []).append(list(touches))
+    out, turn = [], 0
+    for label, ws in by_class.items():
+        if len(ws) >= n:
+            out += [(label, ths[(turn + j) % n], w[0][0], w[-1][1]) for j, w in enumerate(ws)]
+            turn += len(ws)
+            continue
+        m = sum(len(w) for w in ws)
+        j = 0
+        for w in ws:
+            block_of = [(turn + (j + i) * n // m) % n for i in range(len(w))]
+            j += len(w)
+            start = 0
+            for i in range(1, len(w) + 1):
+                if i == len(w) or block_of[i] != block_of[start]:
+                    out.append((label, ths[block_of[start]], w[start][0], w[i - 1][1]))
+                    start = i
+        turn += n
+    out.sort(key=lambda x: x[2])
+    return out

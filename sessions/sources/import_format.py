@@ -993,25 +993,25 @@ class ImportSource:
     def labelled_trials(self, thresholds=None, default_thresholds=(0.9,)):
         """One ``LabelledTrial`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
         window, from the first start to the last end) or per segment, numbered 1.. in time order, on
-        this source's clock (``t - t0``); thresholds (``thresholds`` or ``default_thresholds``) are
-        cycled over the trials. Empty for an unlabelled recording."""
-        from sessions.sources.base import LabelledTrial
+        this source's clock (``t - t0``); thresholds (``thresholds`` or ``default_thresholds``)
+        balanced within each class (``sessions.sources.base.balanced_thresholds``: a class with
+        fewer trials than thresholds has its trial split by its touches). Empty for an unlabelled
+        recording."""
+        from sessions.sources.base import LabelledTrial, balanced_thresholds
 
         ths = tuple(thresholds or default_thresholds)
         windows: list[list] = []
         by_trial: dict[int, list] = {}
-        for s in self.recording.segments:
-            if s.trial >= 0 and s.trial in by_trial and by_trial[s.trial][2] == s.label:
-                w = by_trial[s.trial]
-                w[0], w[1] = min(w[0], s.start), max(w[1], s.end)
+        for s in sorted(self.recording.segments, key=lambda s: s.start):
+            if s.trial >= 0 and s.trial in by_trial and by_trial[s.trial][0] == s.label:
+                by_trial[s.trial][1].append((s.start, s.end))
                 continue
-            w = [s.start, s.end, s.label]
+            w = [s.label, [(s.start, s.end)]]
             windows.append(w)
             if s.trial >= 0:
                 by_trial[s.trial] = w
-        windows.sort(key=lambda w: w[0])
-        return [LabelledTrial(k + 1, w[2], float(ths[k % len(ths)]), float(w[0] - self.t0), float(w[1] - self.t0))
-                for k, w in enumerate(windows)]
+        return [LabelledTrial(k + 1, label, th, float(a - self.t0), float(b - self.t0))
+                for k, (label, th, a, b) in enumerate(balanced_thresholds(windows, ths))]
 
     def clock(self) -> float:
         return self._clock

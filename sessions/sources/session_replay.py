@@ -81,19 +81,24 @@ class SessionReplaySource:
     def labelled_trials(self, thresholds=None, default_thresholds=None):
         """The recorded completed trials as ``LabelledTrial`` windows (instructed, trial start ..
         trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
-        (``run --threshold``; cycled over the trials). A collection's touches were never decided:
-        without ``thresholds`` they take ``default_thresholds`` (the run's), cycled. Trials without
-        an instructed touch are left out."""
-        from sessions.sources.base import LabelledTrial
+        (``run --threshold``; balanced within each class, ``sessions.sources.base.balanced_thresholds``).
+        A collection's touches were never decided: without ``thresholds`` they take
+        ``default_thresholds`` (the run's), balanced so. Trials without an instructed touch are left out."""
+        from sessions.sources.base import LabelledTrial, balanced_thresholds
 
         if not thresholds and self.collection:
             thresholds = default_thresholds
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
-        return [LabelledTrial(int(r["trial"]), str(r["instructed"]),
-                              float(thresholds[k % len(thresholds)]) if thresholds else float(r["threshold"]),
-                              float(r["t_start"]), _window_end(r, self.rate_hz))
-                for k, r in enumerate(rows)]
+        ends = [_window_end(r, self.rate_hz) for r in rows]
+        if thresholds:  # every recorded trial is one window (one instructed touch): thresholds turn within its class
+            given = balanced_thresholds([(str(r["instructed"]), [(float(r["t_start"]), e)]) for r, e in zip(rows, ends)],
+                                        thresholds)
+            ths = [th for _label, th, _a, _b in given]  # in time order, as rows
+        else:
+            ths = [float(r["threshold"]) for r in rows]
+        return [LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
+                for r, th, e in zip(rows, ths, ends)]
 
     def clock(self) -> float:
         return self._clock

@@ -1,0 +1,70 @@
+"""``run --source recorded:<labelled recording>`` (issue 21 item 6): the thresholds are balanced within
+each class (handed out in file order, a recording of one class per trial gave each class one
+threshold, with no warning), and session.json says so."""
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixtures.array_recording import array_recording
+from fixtures.constructed_sessions import run_cli
+
+
+def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
+    """A labelled grid recording laid out as the real grid data are: one recording per class
+    (its touches one after the other, one ``trial`` number per recording), concatenated."""
+    from sessions.sources.import_format import Segment, make_recording, save_npz
+
+    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=touches_per_class, seed=3,
+                          name="grid8perclass")
+    frames, t = np.asarray(rec.frames), np.asarray(rec.t)
+    rate = 50.0
+    pieces, segments, n = [], [], 0
+    for trial, label in enumerate(dict.fromkeys(s.label for s in rec.segments), start=1):
+        for s in (s for s in rec.segments if s.label == label):
+            a, b = np.searchsorted(t, s.start), np.searchsorted(t, s.end, side="right")
+            lo, hi = max(0, a - 25), min(len(t), b + 25)  # half a second of idle either side
+            pieces.append(frames[lo:hi])
+            segments.append(Segment((n + a - lo) / rate, (n + b - 1 - lo) / rate, label, trial))
+            n += hi - lo
+    out = make_recording(np.concatenate(pieces), np.arange(n) / rate, positions=rec.taxel_positions,
+                         segments=segments, metadata={**rec.metadata, "layout": "grid8perclass"})
+    return save_npz(out, path)
+
+
+@pytest.fixture(scope="module")
+def per_class(tmp_path_factory) -> Path:
+    return one_recording_per_class(tmp_path_factory.mktemp("perclass") / "perclass.npz")
+
+
+def test_each_class_gets_every_threshold(per_class, tmp_path):
+    r = run_cli("run", "--source", f"recorded:{per_class}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
+    by = Counter((x["instructed"], x["threshold"]) for x in rows)
+    classes = {x["instructed"] for x in rows}
+    assert len(classes) == 4
+    for c in classes:  # a class's touches split over both thresholds (file order gave each class one)
+        assert by[(c, 0.3)] >= 1 and by[(c, 0.9)] >= 1, by
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["threshold_assignment"]["rule"] == "balanced within classes"
+    assert meta["threshold_assignment"]["trials_per_class"] == {
+        c: {k: v for k, v in (("0.3", by[(c, 0.3)]), ("0.9", by[(c, 0.9)]))} for c in classes}
+
+
+def test_balanced_thresholds_split_and_turn():
+    from sessions.sources.base import balanced_thresholds
+
+    # one window of 5 touches: two blocks, recorded order kept
+    got = balanced_thresholds([("hard", [(0, 1), (2, 3), (4, 5), (6, 7), (8, 9)])], (0.3, 0.9))
+    assert got == [("hard", 0.3, 0, 5), ("hard", 0.9, 6, 9)]
+    # single-touch windows: thresholds turn within each class, continuing over the classes
+    w = [("a", [(0, 1)]), ("b", [(2, 3)]), ("a", [(4, 5)]), ("a", [(6, 7)]), ("b", [(8, 9)])]
+    got = balanced_thresholds(w, (0.3, 0.9))
+    assert [(x[0], x[1]) for x in got] == [("a", 0.3), ("b", 0.9), ("a", 0.9), ("a", 0.3), ("b", 0.3)]
+    assert Counter(x[1] for x in got if x[0] == "b") == {0.9: 1, 0.3: 1}
