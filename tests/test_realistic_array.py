@@ -163,3 +163,28 @@ def test_the_script_writes_files_that_import_check_accepts(tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(out / "P01-S1.npz"),
                           "--realistic"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "Traceback" not in bad.stderr and "folder" in bad.stderr
+
+
+def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tmp_path):
+    """scripts/perception_benchmark.py on two tiny participants (a real subprocess): every
+    configuration asked for is scored leave-one-group-out, per group and pooled."""
+    from fixtures.realistic_array import write_realistic_recordings
+
+    spec = ArraySpec(rows=8, cols=8, pitch_mm=10.0, rate_hz=10.0, name="grid_bench")
+    files = write_realistic_recordings(tmp_path, 2, 1, spec=spec, touches_per_class=4, seed=2)
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "perception_benchmark.py"), "--from", *map(str, files),
+                        "--configs", "default,auto,grid,raw", "--grid", "tiny", "--trials", "20"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["groups"] == ["P01", "P02"] and out["touches"] == 32
+    for name in ("default", "auto"):
+        c = out["configs"][name]
+        assert set(c["segmentation"]["per_group"]) == {"P01", "P02"}
+        seg = c["segmentation"]["pooled"]
+        assert seg["touches"] == 32 and seg["exactly_one_contact"] + seg["no_contact"] + seg["several_contacts"] == 32
+        assert set(c["feature_sets"]["both"]["per_group"]) == {"P01", "P02"}
+    assert set(out["configs"]["auto"]["sensation"]) == {"P01", "P02"}  # chosen inside each fold
+    assert out["configs"]["grid"]["candidates"] == 2 * len(out["feature_sets"])
+    assert 0 <= out["configs"]["raw"]["pooled"]["accuracy"] <= 1
+    assert set(out["summary"]) >= {"default", "auto", "raw"}
