@@ -8,8 +8,8 @@ is the trial's journal line appended and fsynced. A killed process therefore los
 trial in progress.
 
 Timelines: ``frame`` (the frame's sequence number; other events get the latest frame seen),
-``session_time`` (source time minus the session's time origin: 0 for a source clock that starts
-near 0, the first event's time for an epoch clock), ``wall_time`` (frames: receive time; other
+``session_time`` (source time minus the session's time origin, the first frame's time: 0 at the
+first frame whatever the source's clock), ``wall_time`` (frames: receive time; other
 events: mapped from the source clock through the latest frame), ``trial`` (current trial number, 0
 before the first) and ``contact`` (contact index, on contact and posterior events).
 """
@@ -58,6 +58,13 @@ COMPACT_NOTICE_BYTES = 20_000_000
 COMPACT_BYTES_PER_S = 4_000_000
 #: A source time above this is taken as seconds since the Unix epoch (live clocks), not a session clock.
 EPOCH_CLOCK_THRESHOLD = 1e8
+#: Events held until the segment's first frame places them on its clock (see ``record``): what a
+#: session records before any skin data, stamped with whatever the source's clock said then.
+_HELD_UNTIL_FIRST_FRAME = (SessionStart, FaceChange, OperatorNote, StreamGap, BadFrame)
+#: How a session's clock is fixed (recorded in session.json ``recorder.time_origin_rule``; see _fix_clock).
+CLOCK_RULE = ("t_origin = the first frame's source time (session_time 0 there); MCAP log time = t + offset: "
+              f"offset 0 for an epoch clock (t > {EPOCH_CLOCK_THRESHOLD:g} s), else the live source's clock "
+              "offset (LSL: wall time - local_clock), else the segment's wall start - t_origin")
 
 
 class SessionRecorder:
@@ -92,6 +99,11 @@ class SessionRecorder:
             that Ctrl-C ends at once; the completing segment compacts the earlier ones.
         foxglove: serve the session live to Foxglove on this 127.0.0.1 port (``foxglove_live``:
             the MCAP's topics and messages over the foxglove-sdk WebSocket server); None: no server.
+        clock_offset: wall time minus source time, s, for a live source whose clock runs with the
+            wall clock but from another zero (LSL's local clock counts from the machine's start):
+            the MCAP log times are then ``t + clock_offset``. None: an epoch clock is the wall clock
+            already, any other clock is a session clock anchored at the segment's start (see
+            ``_fix_clock``).
 
     Raises:
         RecordingError: folder not writable, not enough space, in use, or holding another session.
@@ -102,8 +114,10 @@ class SessionRecorder:
                  parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
                  model_file: str | os.PathLike | None = None, frame_batch: int = BLOCK_MAX_FRAMES,
                  mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
-                 fsync: bool = True, optimize_rrd: bool = True, foxglove: int | None = None):
+                 fsync: bool = True, optimize_rrd: bool = True, foxglove: int | None = None,
+                 clock_offset: float | None = None):
         self.folder = Path(session_dir)
+        self._clock_offset = None if clock_offset is None or not math.isfinite(clock_offset) else float(clock_offset)
         if isinstance(model, (str, os.PathLike)):
             model_file = model_file or model
             model = _load_model(Path(model))
@@ -213,7 +227,10 @@ class SessionRecorder:
         self._last_seq: int | None = None
         self._last_frame_clock: tuple[float, float] | None = None  # (t, t_receive) of the latest good frame
         self._first_frame_t: float | None = None
-        self._last_t = 0.0
+        self._last_t = float(self._json.get("last_t") or 0.0) if self.segment else 0.0
+        # events before this segment's first frame (see record); None once they are placed
+        self._held: list[Any] | None = []
+        self._placed_at: float | None = None  # while held events are written: the time they go at
         self._end_status: str | None = None
         self._blocks: dict[str, FrameBlock] = {}
         # sends of written frame blocks still to do, one per frame (see _flush_block)
@@ -290,7 +307,7 @@ class SessionRecorder:
         return {"schema_version": SCHEMA_VERSION, "rerun_sdk": rerun.__version__,
                 "mcap": metadata.version("mcap"), "numpy": np.__version__,
                 "python": platform.python_version(), "parts": list(parts), "classes": list(TOUCH_CLASSES),
-                "time_origin_rule": f"t_origin = first event time if > {EPOCH_CLOCK_THRESHOLD:g} s else 0"}
+                "time_origin_rule": CLOCK_RULE}
 
     def _write_json(self) -> None:
         """Rewrite session.json; an ``OSError`` (full disk) goes to ``record``'s failure handling."""
@@ -299,21 +316,63 @@ class SessionRecorder:
     # -- time -------------------------------------------------------------------------------------
     def _clock(self, t: float) -> float:
         """A usable source time for ``t`` (non-finite -> the latest known time)."""
+        if self._placed_at is not None:
+            return self._placed_at
         try:
             t = float(t)
         except (TypeError, ValueError):
             return self._last_t
         if not math.isfinite(t):
             return self._last_t
-        if self._t_origin is None:
-            self._t_origin = t if t > EPOCH_CLOCK_THRESHOLD else 0.0
-            self._json["t_origin"] = self._t_origin
-            # MCAP log times on the wall clock: a session clock is anchored at the session's start
-            offset = 0.0 if self._t_origin else float(self._json.get("t_start_wall") or self.t_wall_start)
-            self._json["mcap_log_time_offset_s"] = offset
-            self.mcap.set_clock(offset, self._t_origin)
         self._last_t = t
         return t
+
+    def _fix_clock(self, event: Any) -> None:
+        """Fix the session's clock (first segment) and write the events held so far.
+
+        ``event`` is the segment's first frame with a finite time (or, with no frame, the event
+        that cannot wait, or None at close). The rule (``CLOCK_RULE``): ``t_origin`` = the first
+        frame's source time, so ``session_time`` starts at 0 whatever the clock (a simulated or
+        replayed session clock, LSL's local clock since machine start, YARP's epoch stamps);
+        MCAP log time = ``t + offset`` on the wall clock: offset 0 for an epoch clock (the stamps
+        are wall times already), the source's own ``clock_offset`` for a live clock with another
+        zero (LSL: wall time minus ``local_clock()``, measured at once rather than from a first
+        frame that may have waited in a buffer), and the segment's wall start minus the first
+        frame's time for a session clock (simulated, recorded: they run faster than the wall
+        clock, so their log times are the session's start plus source time). The held events
+        (the session start, the first face, notes while waiting) are placed at that first frame."""
+        frame = isinstance(event, SkinFrame)
+        t = _float_or_nan(event.t) if frame else _float_or_nan(getattr(event, "t", None))
+        if self._t_origin is None:
+            if frame:
+                origin = t
+                if t > EPOCH_CLOCK_THRESHOLD:
+                    offset = 0.0
+                elif self._clock_offset is not None:
+                    offset = self._clock_offset
+                else:
+                    offset = float(self._json.get("t_start_wall") or self.t_wall_start) - t
+            else:  # no frame first (a caller without skin data): the event times as they are
+                first = next((x for x in [*(_float_or_nan(getattr(e, "t", None)) for e in self._held), t]
+                              if math.isfinite(x)), 0.0)
+                origin = first if first > EPOCH_CLOCK_THRESHOLD else 0.0
+                offset = 0.0 if origin else float(self._json.get("t_start_wall") or self.t_wall_start)
+            self._t_origin = origin
+            self._json["t_origin"] = origin
+            self._json["mcap_log_time_offset_s"] = offset
+            self.mcap.set_clock(offset, origin)
+            if not frame:
+                self._last_t = origin
+        held, self._held = self._held, None
+        self._placed_at = t if frame else None
+        try:
+            for e in held:
+                if isinstance(e, SessionStart):
+                    self._on_session_start(e, held=True)  # its metadata went out when it came
+                else:
+                    _HANDLERS[type(e)](self, e)
+        finally:
+            self._placed_at = None
 
     def _wall(self, t: float) -> float:
         if self._last_frame_clock is not None:
@@ -348,6 +407,15 @@ class SessionRecorder:
         if handler is None:
             raise BadInputError(f"cannot record a {type(event).__name__}: not a session event")
         try:
+            if self._held is not None:
+                # before the segment's first frame the source's clock is not known (an epoch, LSL's
+                # local clock, a session clock): hold what can wait and place it on the first frame
+                if isinstance(event, SkinFrame) and not _finite(event.t) or isinstance(event, _HELD_UNTIL_FIRST_FRAME):
+                    if isinstance(event, SessionStart):
+                        self._session_metadata(event)
+                    self._held.append(event)
+                    return
+                self._fix_clock(event)
             handler(self, event)
         except OSError as e:
             raise self._fail(e) from None
@@ -532,8 +600,8 @@ class SessionRecorder:
         self.mcap.log(text, level, "adaptation", t)
         self.rerun.model_update(e, self._times(t), text, level)
 
-    def _on_session_start(self, e: SessionStart) -> None:
-        t = self._clock(self._last_t)
+    def _session_metadata(self, e: SessionStart) -> None:
+        """The part of a session start that needs no time: metadata to session.json and both files."""
         if e.session_id and str(e.session_id) != self.session_id:
             self._json["source_session_id"] = str(e.session_id)
         self.metadata.update(e.metadata or {})
@@ -541,6 +609,11 @@ class SessionRecorder:
         self._write_json()
         self.mcap.metadata("session_start", self.metadata)
         self.rerun.properties(self.metadata)
+
+    def _on_session_start(self, e: SessionStart, held: bool = False) -> None:
+        t = self._clock(self._last_t)
+        if not held:
+            self._session_metadata(e)
         self.mcap.event(e, t)
         text, level = texts.session_start(self.session_id, bool(e.resumed or self.segment))
         self.mcap.log(text, level, "protocol", t)
@@ -590,8 +663,13 @@ class SessionRecorder:
         status = status or self._end_status or "completed"
         if status not in STATUSES:
             raise ConfigError(f"unknown session status {status!r}; use one of {', '.join(STATUSES)}")
-        self.closed = True
         errors = []
+        if self._held is not None:  # no frame came: the held events on the clock as it is
+            try:
+                self._fix_clock(None)
+            except Exception as e:
+                errors.append(e)
+        self.closed = True
         for fn in (self._flush_blocks, self._send_duration,
                    lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
                    self.rerun.close, self.journal.close):

@@ -109,14 +109,16 @@ def sensation_settings(metadata: dict[str, Any]):
 
 def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
                    session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None,
-                   foxglove: int | None = None, min_free_bytes: int | None = None):
+                   foxglove: int | None = None, min_free_bytes: int | None = None, source=None):
     from recorder import SessionRecorder
     from recorder.folder import DEFAULT_MIN_FREE_BYTES
 
     return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
                            session_id=session_id, parts=tuple(parts), resume=resume,
                            min_free_bytes=DEFAULT_MIN_FREE_BYTES if min_free_bytes is None else int(min_free_bytes),
-                           model_file=model_info.get("attach") or model_info["path"], foxglove=foxglove)
+                           model_file=model_info.get("attach") or model_info["path"], foxglove=foxglove,
+                           # a live clock with its own zero (LSL) says how it maps to the wall clock
+                           clock_offset=getattr(source, "wall_clock_offset", lambda: None)())
 
 
 def start_viewer() -> str | None:
@@ -234,7 +236,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
         with control.signals():
             recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
                                       parts=source.parts, resume=resumed, viewer=viewer_url, foxglove=foxglove,
-                                      min_free_bytes=min_free_bytes)
+                                      min_free_bytes=min_free_bytes, source=source)
             if recorder.foxglove is not None:
                 print(f"foxglove: ws://127.0.0.1:{recorder.foxglove.port} (Foxglove: Open connection -> "
                       f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)", file=sys.stderr,

@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -30,6 +31,7 @@ def test_live_lsl_session_end_to_end(tmp_path):
                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            start_new_session=True)
     try:
+        wall_start = time.time()
         cfg = live_source_config(f"lsl:{name}")
         source = open_live_source(cfg)
         protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
@@ -41,10 +43,16 @@ def test_live_lsl_session_end_to_end(tmp_path):
         outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                             remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
                             source=source, resumed=False, segment=0)
+        wall_end = time.time()
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
         pub.wait(10)
     assert outcome.status == "completed" and len(outcome.trials) == 2
+    # LSL's clock counts from the machine's start: the MCAP on the wall clock all the same, and
+    # session_time from 0 (not the machine's uptime)
+    from fixtures.live_clock import assert_session_on_the_wall_clock
+
+    assert_session_on_the_wall_clock(session_dir, wall_start, wall_end)
     meta = json.loads((session_dir / "session.json").read_text())
     assert meta["source"]["kind"] == "lsl" and "live LSL stream" in meta["source"]["description"]
     assert "clock offset" in meta["source"]["description"]

@@ -1,7 +1,9 @@
 """End to end across two processes over REAL YARP: ``simulate-skin --yarp`` (official bindings,
 BufferedPortVector with envelopes) feeds a live session through the pure-Python ``yarp`` source."""
 import json
+import time
 
+from fixtures.live_clock import assert_session_on_the_wall_clock
 from fixtures.yarp_server import YarpServer, require_official_yarp, simulated_skin_on_yarp
 
 PORT = "/icub/skin/left_arm_comp"
@@ -16,6 +18,7 @@ def test_live_yarp_session_end_to_end(tmp_path):
 
     with YarpServer() as server:
         with simulated_skin_on_yarp(server, PORT, "--touch", "hard", "--duration", 60):
+            wall_start = time.time()
             cfg = {**live_source_config(f"yarp:{PORT}", yarp_server=server.address), "backend": "python"}
             source = open_live_source(cfg)
             protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
@@ -27,7 +30,10 @@ def test_live_yarp_session_end_to_end(tmp_path):
             outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
                                 protocol=protocol, remaining=protocol.trials(), n_done=0, model=model,
                                 model_info=model_info, source=source, resumed=False, segment=0)
+            wall_end = time.time()
     assert outcome.status == "completed" and len(outcome.trials) == 2
+    # epoch stamps: the MCAP on the wall clock as it ran, session_time from 0 (not 1.8e9 s)
+    assert_session_on_the_wall_clock(session_dir, wall_start, wall_end)
     meta = json.loads((session_dir / "session.json").read_text())
     assert meta["source"]["kind"] == "yarp" and meta["source"]["ports"] == [PORT]
     assert "pure-Python tcp carrier" in meta["source"]["description"]

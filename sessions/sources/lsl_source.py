@@ -216,6 +216,11 @@ class LslSource:
             return self._pylsl.local_clock()
         return self._clock + (time.monotonic() - self._clock_mono)
 
+    def wall_clock_offset(self) -> float:
+        """Wall time (``time.time()``) minus the LSL clock (``local_clock``, from the machine's start)
+        now, s: what maps this source's frame times onto the wall clock (the recorder's MCAP log times)."""
+        return time.time() - self._pylsl.local_clock()
+
     def close(self) -> None:
         self._closed = True
 
