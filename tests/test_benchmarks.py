@@ -24,6 +24,10 @@ BENCH = ROOT / "benchmarks"
 #: id -> (script, tiny arguments, JSON paths of its figures and baselines: each must be a number).
 #: ``{tmp}`` in an argument is a fresh folder.
 RUNS: dict[str, tuple[str, list[str], list[str]]] = {
+    "calibrate": ("bench_calibrate.py", ["--minutes", "0.5", "--participants", "2", "--trials", "2", "--rows", "6",
+                                         "--cols", "6", "--rate", "20"], [
+        "calibrate.seconds", "calibrate.peak_rss_MB", "calibrate.candidates", "evaluate.seconds", "evaluate.peak_rss_MB",
+        "ratio_time_calibrate_over_evaluate", "ratio_memory_calibrate_over_evaluate"]),
     "dumper": ("bench_dumper.py", ["--lines", "100", "--minutes", "0.05", "--no-whole-body-baseline"], [
         "parse.chunked_numpy.lines_per_s", "parse.exact_per_line_baseline.lines_per_s", "parse.speedup",
         "streaming.upper_arm_768.replay.peak_rss_MB", "streaming.upper_arm_768.whole_read_baseline.peak_rss_MB",

@@ -423,22 +423,49 @@ def _assign(s: _Stream, contacts: list[Contact]) -> tuple[list[list[Contact]], i
     return per, idle, cut
 
 
-def build(streams: list[_Stream], params: SensationParams, report: dict | None = None) -> LabelledData:
-    """Segment every stream with ``params`` and assign the contacts to the labelled touches."""
+def stream_frames(s: _Stream) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every frame of a stream as arrays, per part: ``{part: (values (T, n) float32, t (T,) s, seq (T,))}``
+    (a session: its good frames, as ``Sensation`` is fed them). For searches that segment one stream
+    many times (``calibrate``) with the batch ``segment``."""
+    if s.reader is None:
+        return {s.part: (np.asarray(s.frames, np.float32), np.asarray(s.t, np.float64),
+                         np.arange(len(s.t)) if s.seq is None else np.asarray(s.seq))}
+    out = {}
+    for part in s.parts:
+        if s.kind == "session":
+            seq, t, v = s.reader.frame_arrays(part)
+        else:
+            seq, t, v = s.reader.frame_arrays(part, limit=len(s.t) if s.t is not None else 2 ** 62)
+        out[part] = (np.asarray(v, np.float32), np.asarray(t, np.float64), np.asarray(seq))
+    return out
+
+
+def stream_params(s: _Stream, params: SensationParams) -> SensationParams:
+    """The settings ``build`` segments a stream with: a lazily read stream's known rate filled in
+    (``Sensation`` is given it), so the batch ``segment`` of ``stream_frames`` gives the same contacts."""
+    return params.with_rate(s.info.get("rate_hz")) if s.reader is not None else params
+
+
+def build(streams: list[_Stream], params: SensationParams, report: dict | None = None,
+          contacts: list[list[Contact]] | None = None) -> LabelledData:
+    """Segment every stream with ``params`` and assign the contacts to the labelled touches.
+
+    ``contacts``: the streams' contacts already segmented with ``params`` (one list per stream, in
+    time order), e.g. from a cache; then nothing is segmented here."""
     touches, sources, stream_contacts = [], [], []
     rates = set()
-    for s in streams:
-        contacts = _segment_stream(s, params)
-        per, idle, cut = _assign(s, contacts)
+    for k, s in enumerate(streams):
+        found = _segment_stream(s, params) if contacts is None else contacts[k]
+        per, idle, cut = _assign(s, found)
         rate = params.rate_hz or (estimate_rate(s.t) if s.t is not None and len(s.t) > 1 else s.info.get("rate_hz"))
         rates.add(rate)
         for (a, b, label, idx), cs, tr in zip(s.windows, per, cut):
             touches.append(LabelledTouch(label=label, group=s.group, source=s.name, index=idx, t_start=a, t_end=b,
                                          contacts=tuple(cs), truncated_window=tr))
-        stream_contacts.append(contacts)
+        stream_contacts.append(found)
         frames = int(len(s.t)) if s.t is not None else s.info.get("frames")
         sources.append({"name": s.name, "kind": s.kind, "sha256": s.sha256, **{k: v for k, v in s.info.items() if v is not None},
-                        "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(contacts),
+                        "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(found),
                         "idle_contacts": idle, "group": s.group})
     classes = tuple(dict.fromkeys(t.label for t in touches))
     if streams and streams[0].kind == "epi-touch":

@@ -57,6 +57,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-synthetic", action="store_true",
                         help="skip the comparison with the synthetic iCub sets' feature ranges (saves about 6 s)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
+    c = parser.add_argument_group("nested calibration estimate (--from; touch-emotion calibrate, docs/CALIBRATION.md)")
+    c.add_argument("--calibrate", type=int, default=None, metavar="N",
+                   help="also give calibrate's nested estimate of the live protocol in order with N candidates per "
+                        "search (at --thresholds, default 0.9; --seed, --folds, --features, --max-contacts as given)")
+    from sessions.commands.calibrate import add_calibration_arguments
+
+    add_calibration_arguments(c, prefix="calibrate-")
     from sessions.commands.run import add_adapt_arguments
 
     add_adapt_arguments(parser)
@@ -94,6 +101,8 @@ def run(args) -> int:
         raise ConfigError("--trials and --max-contacts must be >= 1")
     if args.classes == "all" and args.mapping is not None:
         raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
+    if args.calibrate is not None and (not args.sources or args.adapt != "off"):
+        raise ConfigError("--calibrate needs --from labelled recordings (and no --adapt)")
     if args.dataset == "simulated-population" or args.adapt != "off":
         return _run_adaptation(args)
     if args.sources:
@@ -173,7 +182,12 @@ def _from_recordings(args) -> int:
                    "evaluated_ranges": feature_ranges(X[used], touch_class[owner][used], classes),
                    "timing": {"data_s": t_data, **result.info["timing"]}}
     result.scatter = {"X": X[used], "y": touch_class[owner][used], "classes": classes, "labels": list(classes)}
+    calibration = _nested_calibration(args, mapping, log) if args.calibrate is not None else None
+    if calibration is not None:
+        result.info["calibration"] = calibration[0]
     written = write_evaluation(result, args.out, plots=not args.no_plots)
+    if calibration is not None:
+        written += calibration[1]
     out = result.to_dict()
     out["outputs"] = [str(p) for p in written]
     s = result.settings
@@ -185,11 +199,43 @@ def _from_recordings(args) -> int:
     for note in s["fold_notes"]:
         print(f"touch-emotion: note: {note}", file=sys.stderr)
     _print_result(result, log)
+    if calibration is not None:
+        from sessions.commands.calibrate import estimate_lines
+
+        cal = calibration[2]
+        print(f"calibrate's nested estimate ({cal.settings['outer']}, {cal.settings['trials_per_search']} candidates per "
+              "search; live protocol in order, no setting chosen on the group it is tested on):", file=log)
+        for line in estimate_lines(cal):
+            print(line, file=log)
     tm = result.info["timing"]
     print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s; wrote {len(written)} files to {args.out}", file=log)
     if args.json:
         print(json_text(out))
     return 0
+
+
+def _nested_calibration(args, mapping, log):
+    """``evaluate --from --calibrate N``: calibrate's nested estimate on the same recordings
+    (``(summary dict, report files, CalibrationResult)``; the report in ``<out>/calibration``)."""
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from perception.errors import ConfigError
+    from sessions.analysis.evaluation.calibration_report import write_calibration
+    from sessions.analysis.labelled import read_streams
+    from sessions.commands.calibrate import run_search
+
+    if args.calibrate < 1:
+        raise ConfigError(f"--calibrate must be >= 1 candidate, got {args.calibrate}")
+    streams = read_streams(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
+    opts = SimpleNamespace(trials=args.calibrate, seed=args.seed, thresholds=args.thresholds, max_contacts=args.max_contacts,
+                           folds=args.folds, tolerance=args.tolerance, features=args.features)
+    cal, _ = run_search(opts, streams, mapping, log, nested=True, final=False)
+    files = write_calibration(cal, Path(args.out) / "calibration", plots=not args.no_plots)
+    summary = {"nested": cal.nested, "outer_folds": [{k: o[k] for k in ("held_out", "feature_set", "covariance",
+                                                                         "sensation", "test_live")} for o in cal.outer],
+               "settings": cal.settings}
+    return summary, files, cal
 
 
 def _print_result(result, log) -> None:

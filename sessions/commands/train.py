@@ -16,8 +16,9 @@ def add_arguments(parser) -> None:
     from perception.constants import FEATURE_SETS
     from sessions.commands._args import add_sensation_arguments
 
-    parser.add_argument("--features", choices=sorted(FEATURE_SETS), default="both",
-                        help="feature set of the model (default: both = pressure + duration)")
+    parser.add_argument("--features", choices=sorted(FEATURE_SETS), default=None,
+                        help="feature set of the model (default: the one a calibrated --sensation FILE chose, "
+                             "else both = pressure + duration)")
     parser.add_argument("--out", required=True, help="model file to write (JSON)")
     parser.add_argument("--regularisation", type=float, default=1e-3,
                         help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)")
@@ -43,7 +44,7 @@ def _synthetic(args) -> int:
     from perception.synthetic import TRAINING_SETS, training_set
 
     data = training_set()
-    features = FEATURE_SETS[args.features]
+    features = FEATURE_SETS[args.features or "both"]
     model = TouchModel(features, args.regularisation).fit(data.features(features), data.labels)
     path = model.save(args.out)
     summary = {
@@ -101,9 +102,11 @@ def print_check(data, mapping, log) -> dict:
     return check
 
 
-def _from_recordings(args) -> int:
-    import json
-    import sys
+def fit_labelled_model(data, mapping, feature_set: str, regularisation: float, check: dict, covariance=None):
+    """A ``TouchModel`` on the mapped touch types of labelled data, with its sensation settings and
+    provenance (every source, mapping, feature set, per-class counts, feature ranges, segmentation):
+    the one fit of ``train --from`` and ``calibrate``. ``BadInputError`` when a touch type has no
+    training contact."""
     from datetime import datetime, timezone
 
     import numpy as np
@@ -112,6 +115,74 @@ def _from_recordings(args) -> int:
     from perception.errors import BadInputError
     from perception.model import TouchModel
     from sessions.analysis.evaluation import feature_ranges
+    from sessions.lifecycle import software_versions
+
+    X, owner = data.contact_arrays()
+    labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)
+    keep = np.isin(labels, TOUCH_CLASSES)
+    missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
+    if missing:
+        raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
+                            f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
+    features = FEATURE_SETS[feature_set]
+    cols = [FEATURES.index(f) for f in features]
+    kw = {} if covariance is None else {"covariance": covariance}
+    model = TouchModel(features, regularisation, **kw).fit(X[keep][:, cols], labels[keep])
+    model.sensation = data.sensation
+    y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
+    model.provenance = {
+        "trained": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "software": {"touch-emotion": software_versions()["touch-emotion"]},
+        "sources": data.sources,
+        "mapping": mapping,
+        "feature_set": feature_set,
+        "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
+                      for k, c in enumerate(TOUCH_CLASSES)},
+        "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
+        "segmentation": {k: v for k, v in check.items() if k != "warnings"},
+        "warnings": check["warnings"],
+        **({"sensation_auto": data.sensation_report} if data.sensation_report else {}),
+    }
+    return model
+
+
+def calibrated_choice(path) -> dict:
+    """The feature set (and covariance) a calibrated model file chose (``calibrate --out``: its
+    ``provenance.calibration``, or a top-level ``feature_set``); {} for other settings files."""
+    from perception.errors import ConfigError
+    from perception.jsonfile import read_json_file
+
+    data = read_json_file(path, "sensation settings file", ConfigError)
+    if not isinstance(data, dict):
+        return {}
+    prov = data.get("provenance") if isinstance(data.get("provenance"), dict) else {}
+    cal = prov.get("calibration") if isinstance(prov.get("calibration"), dict) else {}
+    out = {k: cal[k] for k in ("feature_set", "covariance") if cal.get(k) is not None}
+    if isinstance(data.get("feature_set"), str):
+        out.setdefault("feature_set", data["feature_set"])
+    return out
+
+
+def features_of(args) -> str:
+    """The feature set to train: ``--features``, else the one a calibrated ``--sensation FILE`` chose,
+    else both."""
+    from perception.constants import FEATURE_SETS
+
+    if args.features:
+        return args.features
+    spec = getattr(args, "sensation", None)
+    if spec and spec != "auto":
+        chosen = calibrated_choice(spec).get("feature_set")
+        if chosen in FEATURE_SETS:
+            return chosen
+    return "both"
+
+
+def _from_recordings(args) -> int:
+    import json
+    import sys
+
+    from perception.constants import TOUCH_CLASSES
     from sessions.analysis.labelled import load_labelled, report_lines
     from sessions.commands._args import sensation_from_args, sensation_overrides
 
@@ -124,32 +195,7 @@ def _from_recordings(args) -> int:
             print(line, file=log)
     mapping = label_mapping(args.mapping, data.classes, args.dataset)
     check = print_check(data, mapping, log)
-    X, owner = data.contact_arrays()
-    labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)
-    keep = np.isin(labels, TOUCH_CLASSES)
-    missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
-    if missing:
-        raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
-                            f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
-    features = FEATURE_SETS[args.features]
-    cols = [FEATURES.index(f) for f in features]
-    model = TouchModel(features, args.regularisation).fit(X[keep][:, cols], labels[keep])
-    model.sensation = data.sensation
-    from sessions.lifecycle import software_versions
-
-    y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
-    model.provenance = {
-        "trained": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "software": {"touch-emotion": software_versions()["touch-emotion"]},
-        "sources": data.sources,
-        "mapping": mapping,
-        "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
-                      for k, c in enumerate(TOUCH_CLASSES)},
-        "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
-        "segmentation": {k: v for k, v in check.items() if k != "warnings"},
-        "warnings": check["warnings"],
-        **({"sensation_auto": data.sensation_report} if data.sensation_report else {}),
-    }
+    model = fit_labelled_model(data, mapping, features_of(args), args.regularisation, check)
     path = model.save(args.out)
     summary = {"model": str(path), "features": list(model.features), "synthetic_data": False,
                "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))), "training_hash": model.training_hash,

@@ -1,0 +1,174 @@
+"""``touch-emotion calibrate``: search the sensation settings and the feature set on labelled recordings,
+nested and grouped (``sessions.analysis.evaluation.calibration``; docs/CALIBRATION.md)."""
+from __future__ import annotations
+
+NAME = "calibrate"
+HELP = ("search the sensation settings and the feature set on labelled recordings (--from, as train/evaluate): "
+        "candidates scored by how well their contacts match the labelled touches, then by the grouped "
+        "(leave-one-participant-out) accuracy of the live protocol in order; nested, so the estimate is never "
+        "chosen on the group it is tested on; writes a model file (--out) and a report (--report)")
+
+
+def _threshold(text: str) -> float:
+    import argparse
+
+    from perception.decision import check_threshold
+    from perception.errors import ConfigError
+
+    try:
+        return check_threshold(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_calibration_arguments(parser, prefix: str = "") -> None:
+    """The search options shared by ``calibrate`` and ``evaluate --calibrate``."""
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
+
+    from ._args import names
+    from sessions.analysis.evaluation.calibration import DEFAULT_TOLERANCE
+
+    if not prefix:
+        parser.add_argument("--trials", type=int, default=50,
+                            help="candidates per search (each outer fold's and the final one; default 50)")
+        parser.add_argument("--threshold", dest="thresholds", type=_threshold, action="append", default=None,
+                            metavar="T", help="belief threshold of the live protocol (repeatable; default 0.9)")
+        parser.add_argument("--seed", type=int, default=0, help="seed of the sampler and of stratified folds (default 0)")
+        parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                            help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
+        parser.add_argument("--folds", type=int, default=5,
+                            help="stratified folds where the touches come from one group (default 5)")
+        from perception.constants import FEATURE_SETS
+
+        parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
+                            help="comma-separated feature sets to search (default: all)")
+    parser.add_argument(f"--{prefix}tolerance", dest="tolerance", type=float, default=DEFAULT_TOLERANCE,
+                        help="contact-match tolerance of the selection: candidates within this of the best match "
+                             f"compete on live accuracy (default {DEFAULT_TOLERANCE:g})")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH", required=True,
+                        help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
+                             "(with --segments), or the Epi folder (with --dataset epi-touch); all are pooled")
+    parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
+    parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder")
+    parser.add_argument("--mapping", default=None,
+                        help="recorded label -> touch type, 'press:hard,...' (Epi presets: default, readme)")
+    parser.add_argument("--group-by", metavar="KEY",
+                        help="group of a recording (default: the session's pseudonym, an import file's metadata "
+                             "'participant', else the file)")
+    add_calibration_arguments(parser)
+    parser.add_argument("--out", required=True, help="model file to write (JSON): chosen settings, feature set, scores, provenance")
+    parser.add_argument("--report", default="calibration-results",
+                        help="folder for calibration.json/.md/.html, candidates.csv, nested.csv and the plot "
+                             "(default ./calibration-results)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
+    parser.add_argument("--json", action="store_true",
+                        help="print the chosen settings and the nested estimate per threshold as JSON on stdout")
+
+
+def progress_bars(console):
+    """A ``calibration.calibrate`` progress factory drawing one rich bar per search on ``console``,
+    and the ``Progress`` to run it in."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    console=console, transient=False)
+
+    def factory(label: str, total: int):
+        task = prog.add_task(label, total=total)
+        return lambda: prog.advance(task)
+
+    return prog, factory
+
+
+def run_search(args, streams, mapping, log, nested: bool = True, final: bool = True):
+    """Run the calibration with the options of ``args``, with progress bars on stderr."""
+    from rich.console import Console
+
+    from perception.errors import ConfigError
+    from sessions.analysis.evaluation.calibration import DEFAULT_THRESHOLDS, StreamCache, calibrate
+
+    if args.trials < 1:
+        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
+    if args.max_contacts < 1:
+        raise ConfigError(f"--max-contacts must be >= 1, got {args.max_contacts}")
+    if args.folds < 2:
+        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
+    if not 0 <= args.tolerance <= 10:
+        raise ConfigError(f"--tolerance must be in [0, 10], got {args.tolerance}")
+    cache = StreamCache(streams)
+    prog, factory = progress_bars(Console(stderr=True))
+    with prog:
+        result = calibrate(cache.streams, mapping=mapping, n_trials=args.trials, seed=args.seed,
+                           thresholds=tuple(args.thresholds or DEFAULT_THRESHOLDS), max_contacts=args.max_contacts,
+                           n_folds=args.folds, tolerance=args.tolerance, feature_sets=args.features,
+                           nested=nested, final=final, progress=factory, cache=cache)
+    return result, cache
+
+
+def estimate_lines(result) -> list[str]:
+    """The nested estimate, one line per threshold."""
+    lines = []
+    for v in result.nested.values():
+        lo, hi = v["ci_wilson"]
+        lines.append(f"  @{v['threshold']:g}: {100 * v['accuracy']:.1f} % [{100 * lo:.1f}-{100 * hi:.1f}] of "
+                     f"{v['trials']} trials (class-balanced {100 * v['balanced_accuracy']:.1f} %), "
+                     f"{v['contacts_per_decision']:.2f} contacts / {v['touches_per_decision']:.2f} touches per decision, "
+                     f"{v['forced']} forced")
+    return lines
+
+
+def run(args) -> int:
+    import sys
+    from pathlib import Path
+
+    from perception.errors import ConfigError
+    from sessions.analysis.evaluation.calibration import SELECTION_RULE, final_sensation
+    from sessions.analysis.evaluation.calibration_report import write_calibration
+    from sessions.analysis.labelled import build, read_streams
+    from sessions.analysis.reports.writers import json_text
+    from sessions.commands.train import fit_labelled_model, label_mapping, print_check
+
+    log = sys.stderr if args.json else sys.stdout
+    out = Path(args.out)
+    if out.exists() and out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a model file name")
+    streams = read_streams(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
+    native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
+    mapping = label_mapping(args.mapping, native, args.dataset)
+    result, cache = run_search(args, streams, mapping, log)
+    # the model file: the final search's settings, fitted state learnt on every group, trained on all
+    sens = final_sensation(result, cache)
+    every = range(len(cache.streams))
+    data = build(cache.streams, sens, contacts=[cache.contacts(i, sens) for i in every])
+    check = print_check(data, mapping, log)
+    chosen = result.final.chosen
+    model = fit_labelled_model(data, mapping, chosen.feature_set, 1e-3, check, covariance=chosen.covariance)
+    model.provenance["calibration"] = {
+        "feature_set": chosen.feature_set, "covariance": chosen.covariance, "candidate": chosen.number,
+        "scores": {"match": chosen.match, "live": chosen.live}, "nested": result.nested,
+        "outer_folds": [{k: o[k] for k in ("held_out", "candidate", "feature_set", "covariance", "test_live")}
+                        for o in result.outer],
+        "selection": SELECTION_RULE, "settings": result.settings, "space": result.space.to_dict(),
+        "report": str(args.report)}
+    path = model.save(out)
+    written = write_calibration(result, args.report, plots=not args.no_plots)
+    print(f"calibrate: {len(result.candidates)} candidates in {len(result.searches) + 1} searches "
+          f"({result.settings['outer']}), {result.info['segmentations']} segmentations, "
+          f"{result.info['timing']['total_s']:.1f} s", file=log)
+    print("nested estimate (live protocol in order; no setting chosen on the group it is tested on):", file=log)
+    for line in estimate_lines(result):
+        print(line, file=log)
+    print(f"chosen (final search on all groups): feature set {chosen.feature_set}"
+          + (f", covariance {chosen.covariance}" if chosen.covariance else "") + f"; sensation: {sens.describe()}", file=log)
+    print(f"wrote {path} and {len(written)} files to {args.report}", file=log)
+    if args.json:
+        print(json_text({"model": str(path), "chosen": result.chosen_dict(), "nested": result.nested,
+                         "outer_folds": [{k: o[k] for k in ("held_out", "feature_set", "covariance", "test_live")}
+                                         for o in result.outer],
+                         "settings": result.settings, "report": [str(p) for p in written]}))
+    return 0

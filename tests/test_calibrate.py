@@ -1,0 +1,196 @@
+"""``touch-emotion calibrate``: the nested grouped search of sensation settings and feature set
+(sessions/analysis/evaluation/calibration.py), its CLI (real subprocesses), its model file run live
+over a recording, ``evaluate --calibrate`` and ``train --sensation <calibrated model>``."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from tests.fixtures.array_recording import array_recording, write_array_recording
+from tests.fixtures.constructed_sessions import run_cli
+
+PARTICIPANTS = ("p1", "p2", "p3")
+SIZE = dict(rows=6, cols=6, rate_hz=20.0, touches_per_class=6)
+
+
+def _strict(text: str):
+    def bad(name):
+        raise ValueError(f"not strict JSON: {name}")
+
+    return json.loads(text, parse_constant=bad)
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    """Three participants' labelled recordings of a small grid (import .npz files)."""
+    base = tmp_path_factory.mktemp("calibrate")
+    return [write_array_recording(base / f"{p}.npz", seed=11 + k, participant=p, **SIZE)
+            for k, p in enumerate(PARTICIPANTS)]
+
+
+@pytest.fixture(scope="module")
+def calibrated(recordings, tmp_path_factory):
+    """``calibrate --json`` over the three recordings: (completed process, model path, report folder)."""
+    base = tmp_path_factory.mktemp("calibrated")
+    model, report = base / "model.json", base / "report"
+    r = run_cli("calibrate", "--from", *map(str, recordings), "--trials", "3", "--threshold", "0.9", "--threshold", "0.5",
+                "--out", str(model), "--report", str(report), "--json")
+    return r, model, report
+
+
+def _streams(recordings):
+    from sessions.analysis.labelled import read_streams
+
+    return read_streams([str(p) for p in recordings])
+
+
+def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(calibrated):
+    r, model, report = calibrated
+    assert r.returncode == 0, r.stderr
+    out = _strict(r.stdout)
+    assert set(out["nested"]) == {"0.5", "0.9"}
+    for v in out["nested"].values():
+        assert v["trials"] > 0 and 0 <= v["accuracy"] <= 1
+        lo, hi = v["ci_wilson"]
+        assert lo <= v["accuracy"] <= hi
+        assert v["contacts_per_decision"] >= 1 and v["forced"] >= 0
+    chosen = out["chosen"]
+    assert chosen["feature_set"] in ("duration", "pressure", "both") or chosen["feature_set"]
+    assert chosen["sensation"]["format"] == "touch-emotion/sensation"
+    assert [o["held_out"] for o in out["outer_folds"]] == [[p] for p in PARTICIPANTS]
+    # progress goes to stderr, never into the JSON
+    assert "final" in r.stderr
+    # the report: every candidate tried (3 per search: 3 outer + 1 final), the estimate, the plot
+    rows = (report / "candidates.csv").read_text().splitlines()
+    assert len(rows) == 1 + 4 * 3
+    assert (report / "candidates.png").stat().st_size > 0 and (report / "nested.csv").exists()
+    assert "Every candidate tried" in (report / "calibration.md").read_text()
+    # the model file: chosen settings, feature set, scores and provenance
+    m = json.loads(model.read_text())
+    cal = m["provenance"]["calibration"]
+    assert cal["feature_set"] == chosen["feature_set"] and set(cal["nested"]) == {"0.5", "0.9"}
+    assert m["sensation"]["onset"] == pytest.approx(chosen["sensation"]["onset"])
+    assert [s["name"] for s in m["provenance"]["sources"]] == [f"{p}.npz" for p in PARTICIPANTS]
+
+
+def test_the_calibrated_model_runs_live_over_a_recording(calibrated, recordings, tmp_path):
+    r, model, _ = calibrated
+    assert r.returncode == 0, r.stderr
+    run = run_cli("run", "--source", f"recorded:{recordings[0]}", "--model", str(model), "--out", str(tmp_path),
+                  "--participant", "p1", "--quiet", "--json")
+    assert run.returncode == 0, run.stderr
+    from pathlib import Path
+
+    session = Path(json.loads(run.stdout)["session_dir"])
+    meta = json.loads((session / "session.json").read_text())
+    assert meta["sensation"]["onset"] == pytest.approx(json.loads(model.read_text())["sensation"]["onset"])
+    lines = (session / "trials.jsonl").read_text().splitlines()
+    assert len(lines) == 24  # one trial per labelled touch
+
+
+def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings, tmp_path):
+    r, model, _ = calibrated
+    assert r.returncode == 0, r.stderr
+    chosen = _strict(r.stdout)["chosen"]
+    out = tmp_path / "trained.json"
+    t = run_cli("train", "--from", *map(str, recordings), "--sensation", str(model), "--out", str(out), "--json")
+    assert t.returncode == 0, t.stderr
+    from perception.constants import FEATURE_SETS
+
+    assert tuple(_strict(t.stdout)["features"]) == FEATURE_SETS[chosen["feature_set"]]
+    trained = json.loads(out.read_text())
+    assert trained["sensation"]["onset"] == pytest.approx(chosen["sensation"]["onset"])
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("--from", "missing.npz", "--out", "m.json"), "missing.npz"),
+    (("--from", "{rec}", "--out", "m.json", "--trials", "0"), "--trials"),
+    (("--from", "{rec}", "--out", "m.json", "--threshold", "1.5"), "--threshold"),
+    (("--from", "{rec}", "--out", "m.json", "--features", "nonsense"), "--features"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(args, needle, recordings, tmp_path):
+    existing = tmp_path / "m.json"
+    existing.write_text("keep")
+    args = [a.replace("{rec}", str(recordings[0])).replace("m.json", str(existing)) for a in args]
+    r = run_cli("calibrate", *args, "--report", str(tmp_path / "rep"))
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr and needle in r.stderr, r.stderr
+    assert len([line for line in r.stderr.splitlines() if "error" in line]) == 1, r.stderr
+    assert existing.read_text() == "keep" and not (tmp_path / "rep").exists()
+
+
+def test_a_fixed_seed_gives_identical_results(recordings):
+    from sessions.analysis.evaluation.calibration import calibrate
+
+    streams = _streams(recordings)
+    a = calibrate(streams, n_trials=3, seed=4)
+    b = calibrate(_streams(recordings), n_trials=3, seed=4)
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        for c in d["candidates"]:
+            c.pop("seconds")
+        d.pop("info")
+    assert json.dumps(da, sort_keys=True, default=str) == json.dumps(db, sort_keys=True, default=str)
+
+
+def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path, monkeypatch):
+    """Each outer search sees only the other groups' touches; with one group's labels permuted, its
+    outer score falls to about chance while the groups with true labels stay well above it."""
+    from sessions.analysis.evaluation import calibration as C
+    from sessions.sources.import_format import save_npz
+
+    # p3's labels shuffled among its touches (same frames, same windows)
+    rec = array_recording(seed=13, participant="p3", **SIZE)
+    rng = np.random.default_rng(0)
+    labels = [s.label for s in rec.segments]
+    perm = rng.permutation(len(labels))
+    while np.mean(np.array(labels)[perm] == np.array(labels)) > 0.25:
+        perm = rng.permutation(len(labels))
+    from dataclasses import replace
+
+    rec = replace(rec, segments=[replace(s, label=labels[j]) for s, j in zip(rec.segments, perm)])
+    permuted = save_npz(rec, tmp_path / "p3.npz")
+    paths = [recordings[0], recordings[1], permuted]
+    seen = []
+    real_search = C.search
+
+    def spy(cache, touches, space, units, **kw):
+        seen.append((kw["label"], sorted(set(touches.group[units].tolist()))))
+        return real_search(cache, touches, space, units, **kw)
+
+    monkeypatch.setattr(C, "search", spy)
+    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,))
+    outer = [s for s in seen if s[0].startswith("outer")]
+    assert [groups for _, groups in outer] == [["p2", "p3"], ["p1", "p3"], ["p1", "p2"]]
+    assert seen[-1] == ("final", ["p1", "p2", "p3"])
+    acc = {o["held_out"][0]: o["test_live"]["0.5"]["accuracy"] for o in result.outer}
+    assert acc["p3"] <= 0.5, acc  # chance is 0.25 with four classes
+    assert min(acc["p1"], acc["p2"]) >= acc["p3"] + 0.15, acc
+
+
+def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recordings):
+    from perception.sensation import SensationParams
+    from sessions.analysis.evaluation.calibration import StreamCache
+    from sessions.analysis.labelled import build
+
+    streams = _streams(recordings[:1])
+    cache = StreamCache(streams)
+    for params in (SensationParams(onset=0.04, offset=0.02), SensationParams(onset=0.04, offset=0.02, spike_filter="median"),
+                   SensationParams(onset=0.04, offset=0.02, spike_filter="median", baseline_tau_s=20.0, min_frames=2)):
+        live = build(streams, params).stream_contacts[0]  # the stream read lazily, through Sensation
+        batch = cache.contacts(0, params)
+        assert len(live) == len(batch) > 0
+        assert [{**c.to_dict(), "index": 0} for c in live] == [{**c.to_dict(), "index": 0} for c in batch]
+
+
+def test_evaluate_reports_the_same_nested_estimate(recordings, tmp_path):
+    r = run_cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.9",
+                "--calibrate", "2", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
+    assert r.returncode == 0, r.stderr
+    nested = _strict(r.stdout)["info"]["calibration"]["nested"]["0.9"]
+    assert nested["trials"] > 0 and not math.isnan(nested["accuracy"])
+    assert (tmp_path / "ev" / "calibration" / "candidates.csv").exists()
+    assert "nested estimate" in r.stderr
