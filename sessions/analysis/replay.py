@@ -17,6 +17,16 @@ How a replayed trial ends (``ended_by``):
 - ``evidence_exhausted``: the recorded trial ended early (a decision at the recorded threshold)
   and its contacts ran out before this threshold was crossed; the live trial would have needed
   touches that were never made. Counted as undecided (``forced``) in the statistics.
+- ``ran_out_of_recording``: a trial of a run over a labelled recording (``run --source recorded:``)
+  kept its whole labelled window and that ended before the threshold or the cap. Counted as undecided.
+
+A replayed trial's window is the whole window the recording has for it. For a run over a labelled
+recording that is the labelled window (``session.json`` ``labelled_windows``, written by ``run``),
+not the stretch up to the live decision, so a replay at a higher threshold goes on through the
+rest of the labelled touch. For a live (or simulated) run folder it is the recorded trial, start
+to end: the participant stopped touching when the robot answered, and what follows is the pause
+and the next instruction, not more of this touch; a higher threshold can run out there
+(``evidence_exhausted``), and that is reported, not hidden.
 
 A collection session (``touch-emotion collect``) decided nothing: its replay is how the model would
 have decided the collected touches, each labelled window a trial, at ``thresholds`` (default the
@@ -108,33 +118,42 @@ def segment_frames(s: SessionData, params=None) -> tuple[list[EmittedContact], i
     return out, n, bad
 
 
-def contacts_for_trials(records: list[dict], emitted: list[EmittedContact]) -> list[list[EmittedContact]]:
-    """Per trial record, the contacts that ended inside its recorded frame window, in order (which of
-    them the trial observes is the runner's rule, ``sessions.trial.Trial.accepts``)."""
+def contacts_for_trials(records: list[dict], emitted: list[EmittedContact],
+                        window_ends: dict[int, float] | None = None) -> list[list[EmittedContact]]:
+    """Per trial record, the contacts that ended inside its window, in order (which of them the
+    trial observes is the runner's rule, ``sessions.trial.Trial.accepts``): its recorded frame window
+    ``seq_start..seq_end``, or from ``seq_start`` to the end of its labelled window where
+    ``window_ends`` (trial -> t_end) has one."""
     seqs = np.array([e.seq for e in emitted], dtype=np.int64)
     order = np.argsort(seqs, kind="stable")
     sorted_seqs = seqs[order]
+    ends = window_ends or {}
     out = []
     for r in records:
         lo = np.searchsorted(sorted_seqs, int(r["seq_start"]), side="left")
-        hi = np.searchsorted(sorted_seqs, int(r["seq_end"]), side="right")
-        out.append([emitted[i] for i in sorted(order[lo:hi])])
+        end = ends.get(int(r["trial"]))
+        if end is None:
+            hi = np.searchsorted(sorted_seqs, int(r["seq_end"]), side="right")
+            out.append([emitted[i] for i in sorted(order[lo:hi])])
+        else:  # the runner's rule for a labelled window: a contact counts when it ends inside it
+            out.append([emitted[i] for i in sorted(order[lo:]) if emitted[i].contact.t_end <= end + 1e-9])
     return out
 
 
 def replay_trial(r: dict, window: list[EmittedContact], score, belief, controller,
-                 model_version: int | None = None) -> tuple[Any, dict]:
+                 model_version: int | None = None, window_end: float | None = None) -> tuple[Any, dict]:
     """One recorded trial replayed through the live pieces: a ``sessions.trial.Trial`` over the
-    contacts of its recorded window, the face picked by the ``EmotionController`` as live.
+    contacts of its window, the face picked by the ``EmotionController`` as live.
 
-    The recorded window is the trial's time cap: a trial still undecided when its recorded contacts
-    run out ends forced at the recorded end. Returns the ``TrialEnd`` and the replay's own fields.
+    The window is the trial's time cap: the recorded trial (start .. end), or its whole labelled
+    window up to ``window_end`` (a run over a labelled recording); a trial still undecided when its
+    contacts run out ends forced at the window's end. Returns the ``TrialEnd`` and the replay's own fields.
     """
     from sessions.protocol import TrialSpec
     from sessions.trial import Trial, face_for
 
     spec = TrialSpec(trial=int(r["trial"]), instructed=r.get("instructed"), threshold=float(belief.threshold))
-    t_start, t_end = float(r["t_start"]), float(r["t"])
+    t_start, t_end = float(r["t_start"]), float(r["t"]) if window_end is None else max(float(r["t"]), window_end)
     trial = Trial(spec, belief, t_start, int(r["seq_start"]), max_trial_s=t_end - t_start)
     offered = [e for e in window if trial.accepts(e.contact)]
     decision, seq_end = None, int(r["seq_end"])
@@ -147,12 +166,14 @@ def replay_trial(r: dict, window: list[EmittedContact], score, belief, controlle
     if decision is None:
         decision = trial.check_time(t_end)
     face_for(controller, decision)
+    if offered and decision.forced and seq_end < offered[-1].seq:
+        seq_end = offered[-1].seq  # past the recorded end, in the rest of the labelled window
     if not decision.forced:
         ended_by = "decision"
-    elif belief.forced or r.get("forced"):
+    elif belief.forced or (window_end is None and r.get("forced")):
         ended_by = "cap"
     else:
-        ended_by = "evidence_exhausted"
+        ended_by = "evidence_exhausted" if window_end is None else "ran_out_of_recording"
     return trial.end(controller.emotion, seq_end, model_version=model_version), {
         "ended_by": ended_by, "contacts_available": len(offered), "participant": r.get("participant"),
         "recorded_threshold": float(r["threshold"]), "recorded_decided": r.get("decided"),
@@ -163,7 +184,7 @@ def replay_trial(r: dict, window: list[EmittedContact], score, belief, controlle
 
 def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model, threshold: float | None,
                  max_contacts: int, mapping: dict[str, str] | None, session_id: str,
-                 adaptation=None) -> list[dict]:
+                 adaptation=None, window_ends: dict[int, float] | None = None) -> list[dict]:
     """Every recorded trial replayed in session order at ``threshold`` (None: each trial's recorded
     one), with the face starting neutral as in a live session; journal records plus replay fields.
 
@@ -184,7 +205,8 @@ def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model,
         th = float(r["threshold"]) if threshold is None else float(threshold)
         belief = beliefs.setdefault(th, TrialBelief(th, max_contacts))
         end, extra = replay_trial(r, window, score, belief, controller,
-                                  model_version=adaptation.version if adaptation is not None else None)
+                                  model_version=adaptation.version if adaptation is not None else None,
+                                  window_end=(window_ends or {}).get(int(r["trial"])))
         if adaptation is not None:  # the runner's after-trial hook: the next trial decides with what it learnt
             adaptation.after_trial(end)
         records.append({**trial_record(end, session_id, int(r.get("segment", 0)), time.time()), **extra})
@@ -290,7 +312,10 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     max_contacts = int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL)) if isinstance(protocol, dict) \
         else DEFAULT_MAX_CONTACTS_PER_TRIAL
     emitted, n_frames, n_bad = segment_frames(s, sensation)
-    per_trial = contacts_for_trials(s.trials, emitted)
+    from sessions.sources.base import labelled_windows
+
+    window_ends = labelled_windows(s.metadata)
+    per_trial = contacts_for_trials(s.trials, emitted, window_ends)
     from face_renderer.controller import load_mapping
 
     # the session's own touch -> emotion mapping (the paper's for a session that recorded none)
@@ -306,7 +331,8 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
                                                   adapt.get("strength"))
         else:
             hook = _session_adaptation(adapted, model)
-        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid, adaptation=hook)
+        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid, adaptation=hook,
+                                window_ends=window_ends)
         if hook is not None:
             adapt_meta = {**hook.metadata(), "final_model_version": hook.version}
     formats = tuple(formats or FORMATS)
@@ -335,6 +361,9 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
             notes.append(f"replay at {th}: {counts['evidence_exhausted']} trial(s) ran out of recorded contacts "
                          "before crossing the threshold (the live trial would have needed more touches); they "
                          "count as undecided")
+        if counts.get("ran_out_of_recording"):
+            notes.append(f"replay at {th}: {counts['ran_out_of_recording']} trial(s) ran out of recording: their whole "
+                         "labelled window ended before the threshold was crossed; they count as undecided")
     info = {"session_id": sid, "path": str(src), "participant": s.participant, "status": s.status,
             "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
             "replay": True}

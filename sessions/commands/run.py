@@ -344,6 +344,8 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
             metadata["n_trials"] = len(labelled)
             metadata["labelled_trials"] = True
             metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
+            # each trial's whole labelled window: a replay at another threshold goes on past the live decision
+            metadata["labelled_windows"] = [[int(lt.trial), float(lt.t_start), float(lt.t_end)] for lt in labelled]
         outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=remaining, n_done=0, model=model, model_info=model_info,
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,

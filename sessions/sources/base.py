@@ -6,6 +6,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from perception.errors import BadInputError
 from perception.events import SkinFrame, StreamGap
 
 
@@ -142,4 +143,17 @@ def balanced_thresholds(windows, thresholds) -> list[tuple[str, float, float, fl
                     start = i
         turn += n
     out.sort(key=lambda x: x[2])
+    return out
+
+
+def labelled_windows(metadata: dict) -> dict[int, float]:
+    """Trial -> end of its labelled window (source s), for a run over a labelled recording
+    (``session.json`` ``labelled_windows``: ``[trial, t_start, t_end]`` rows); empty otherwise."""
+    rows = metadata.get("labelled_windows")
+    out = {}
+    for row in rows if isinstance(rows, list) else []:
+        try:
+            out[int(row[0])] = float(row[2])
+        except (TypeError, ValueError, IndexError):
+            raise BadInputError(f"session.json labelled_windows: bad row {row!r}") from None
     return out

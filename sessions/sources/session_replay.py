@@ -90,7 +90,11 @@ class SessionReplaySource:
             thresholds = default_thresholds
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
-        ends = [_window_end(r, self.rate_hz) for r in rows]
+        from sessions.sources.base import labelled_windows
+
+        # a run over a labelled recording: each trial's whole labelled window, not the stretch to its decision
+        whole = labelled_windows(self.recorded_metadata)
+        ends = [whole.get(int(r["trial"]), _window_end(r, self.rate_hz)) for r in rows]
         if thresholds:  # every recorded trial is one window (one instructed touch): thresholds turn within its class
             given = balanced_thresholds([(str(r["instructed"]), [(float(r["t_start"]), e)]) for r, e in zip(rows, ends)],
                                         thresholds)

@@ -1,6 +1,7 @@
 """``run --source recorded:<labelled recording>`` (issue 21 item 6): the thresholds are balanced within
 each class (handed out in file order, a recording of one class per trial gave each class one
-threshold, with no warning), and session.json says so."""
+threshold, with no warning), and session.json says so; a replayed trial keeps its whole labelled
+window (it ended at the live decision, so a higher threshold ran out of evidence)."""
 from __future__ import annotations
 
 import json
@@ -68,3 +69,32 @@ def test_balanced_thresholds_split_and_turn():
     got = balanced_thresholds(w, (0.3, 0.9))
     assert [(x[0], x[1]) for x in got] == [("a", 0.3), ("b", 0.9), ("a", 0.9), ("a", 0.3), ("b", 0.3)]
     assert Counter(x[1] for x in got if x[0] == "b") == {0.9: 1, 0.3: 1}
+
+
+def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
+    r = run_cli("run", "--source", f"recorded:{per_class}", "--threshold", "0.3", "--out", str(tmp_path / "s"),
+                "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    meta = json.loads((folder / "session.json").read_text())
+    rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
+    windows = {w[0]: w for w in meta["labelled_windows"]}
+    assert set(windows) == {x["trial"] for x in rows}
+    assert all(windows[x["trial"]][2] > x["t"] for x in rows if not x["forced"])  # decided before the window's end
+    r = run_cli("replay", str(folder), "--threshold", "0.3", "--threshold", "0.99", "--out", str(tmp_path / "r"))
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "r" / "replay.json").read_text())
+    assert rep["at_recorded_threshold"]["same_outcome"] == len(rows)
+    assert "evidence_exhausted" not in rep["ended_by"]["0.99"], rep["ended_by"]
+    replayed = [json.loads(x) for x in (tmp_path / "r" / "trials.jsonl").read_text().splitlines()]
+    high = {x["trial"]: x for x in replayed if x["threshold"] == 0.99}
+    # the rest of the labelled touch was there to decide on: more contacts than the live trial used
+    assert any(x["contacts_available"] > x["recorded_contacts_used"] for x in high.values())
+    # run --source recorded:<that run folder> reads the same whole windows: the same decisions
+    r = run_cli("run", "--source", f"recorded:{folder}", "--threshold", "0.99", "--out", str(tmp_path / "again"),
+                "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    again = Path(json.loads(r.stdout)["session_dir"])
+    rerun = {x["trial"]: x for x in map(json.loads, (again / "trials.jsonl").read_text().splitlines())}
+    assert {t: (x["decided"], x["contacts_used"]) for t, x in rerun.items()} == \
+        {t: (x["decided"], x["contacts_used"]) for t, x in high.items()}
