@@ -9,7 +9,13 @@ source delivers them. Measured in the same run, as frames per second and as a mu
   ``TrialBelief`` update (sensation + perception + decision: the per-frame path of a live session);
 - ``baseline_copy``: a plain ``np.copy`` of each frame's values (the floor of any per-frame work);
 - ``baseline_python_loop``: the same hysteresis segmentation written as a per-taxel Python loop
-  (timed on the first ``--loop-seconds`` s of the stream; rates are per frame, so comparable).
+  (timed on the first ``--loop-seconds`` s of the stream; rates are per frame, so comparable);
+- the cost of segmentation for real sensors (``SensationParams``: ``gate`` = ``min_taxels=3``,
+  ``floor`` = a taxel floor and hot mask learnt from idle frames, ``floor_quantile=0.5``,
+  ``hot_fraction=0.2``, and both), each as its time over the default path's (``*_cost_ratio``),
+  on the same stream and on a *spiky* copy of it (isolated full-scale spikes on ``--spike-rate``
+  of the pressure taxels' values, so that most frames are not quiet and the gate runs on them:
+  ``spiky_*_cost_ratio`` against the default path on the spiky stream).
 
 All four are run interleaved ``--repeat`` times and the best kept; both wall-clock and process CPU
 time are reported (the machine this was written on is shared by several jobs).
@@ -29,7 +35,7 @@ from perception.decision import TrialBelief
 from perception.events import SkinFrame
 from perception.layout import taxel_layout
 from perception.model import default_model
-from perception.sensation import Sensation, SensationParams
+from perception.sensation import Sensation, SensationParams, fit_taxel_floor
 from perception.synthetic import ParticipantProfile, SyntheticSkin
 
 
@@ -78,6 +84,8 @@ def main() -> None:
     ap.add_argument("--loop-seconds", type=float, default=5.0, help="stream length for the Python-loop baseline, s")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--spike-rate", type=float, default=0.003,
+                    help="fraction of the pressure-taxel values of the spiky stream set to full scale")
     args = ap.parse_args()
 
     frames, n_frames = make_stream(args.seconds, args.seed)
@@ -103,6 +111,30 @@ def main() -> None:
                 n += 1
         return n
 
+    # segmentation for real sensors: floor learnt on idle frames of each part (not the stream)
+    rng = np.random.default_rng(args.seed + 1)
+    idle = {p: SyntheticSkin(p, rng, ParticipantProfile.sample(rng)).idle(200) for p in UPPER_BODY_PARTS}
+    variants = {
+        "gate": SensationParams(min_taxels=3),
+        "floor": fit_taxel_floor(SensationParams(floor_quantile=0.5, hot_fraction=0.2), idle),
+        "gate_floor": fit_taxel_floor(SensationParams(min_taxels=3, floor_quantile=0.5, hot_fraction=0.2), idle),
+    }
+    spiky = []
+    for f in frames:
+        v = f.values.copy()
+        hit = (rng.random(v.shape) < args.spike_rate) & taxel_layout(f.part).taxel
+        v[hit] = 255.0
+        spiky.append(SkinFrame(f.part, f.seq, f.t, f.t_receive, v))
+
+    def segmenter(params, stream):
+        def run():
+            s = Sensation(UPPER_BODY_PARTS, params)
+            n = 0
+            for f in stream:
+                n += len(s.update(f))
+            return n + len(s.flush())
+        return run
+
     def run_copy():
         for f in frames:
             np.copy(f.values)
@@ -115,7 +147,10 @@ def main() -> None:
 
     loop_frames = frames[: int(args.loop_seconds * SKIN_RATE_HZ) * len(UPPER_BODY_PARTS)]
     runs = {"sensation": run_sensation, "pipeline": run_pipeline, "copy": run_copy,
-            "loop": lambda: python_loop_segmentation(loop_frames, SensationParams())}
+            "loop": lambda: python_loop_segmentation(loop_frames, SensationParams()),
+            **{name: segmenter(p, frames) for name, p in variants.items()},
+            "spiky_default": segmenter(SensationParams(), spiky),
+            **{f"spiky_{name}": segmenter(p, spiky) for name, p in variants.items()}}
     wall = {k: [] for k in runs}
     cpu = {k: [] for k in runs}
     n_contacts = 0
@@ -130,6 +165,15 @@ def main() -> None:
     sens_cpu, pipe_cpu, loop_cpu = (min(cpu[k]) for k in ("sensation", "pipeline", "loop"))
 
     fps = lambda secs, n=len(frames): n / secs  # noqa: E731
+    best = {k: min(v) for k, v in wall.items()}
+    real_sensors = {}
+    for name in variants:
+        real_sensors[f"{name}_x_real_time"] = round(stream_s / best[name], 1)
+        real_sensors[f"{name}_cost_ratio"] = round(best[name] / sens_s, 2)
+        real_sensors[f"spiky_{name}_x_real_time"] = round(stream_s / best[f"spiky_{name}"], 1)
+        real_sensors[f"spiky_{name}_cost_ratio"] = round(best[f"spiky_{name}"] / best["spiky_default"], 2)
+    real_sensors["spiky_default_x_real_time"] = round(stream_s / best["spiky_default"], 1)
+    real_sensors["spike_rate"] = args.spike_rate
     print(json.dumps({
         "benchmark": "sensation",
         "parts": list(UPPER_BODY_PARTS),
@@ -151,6 +195,7 @@ def main() -> None:
         "baseline_python_loop_x_real_time": round(len(loop_frames) / len(UPPER_BODY_PARTS) / SKIN_RATE_HZ / loop_s, 2),
         "speedup_vs_python_loop": round(fps(sens_s) / fps(loop_s, len(loop_frames)), 1),
         "speedup_vs_python_loop_cpu": round(fps(sens_cpu) / fps(loop_cpu, len(loop_frames)), 1),
+        "real_sensors": real_sensors,
         "repeats": args.repeat,
         "note": "wall = best of interleaved repeats; *_cpu = process CPU time (less sensitive to other load on a shared machine)",
         "target_x_real_time": 200,

@@ -9,6 +9,14 @@ The ``*_comp`` stream is already baseline-compensated by the robot's skinManager
 absorbs its residual drift and the sensor noise floor (a few raw units), so each taxel maps its
 own resting level to 0 and full scale to 1.
 
+Segmentation for real sensors (settings version 2; each off by default, which is version 1
+exactly), per frame before the dead band, in this order (``FramePrefilter``): a per-taxel noise
+floor and hot-taxel mask learnt from idle frames (``fit_taxel_floor``: ``v' = max(0, v - f_i)``,
+masked taxels 0), the baseline tracker, the spatial median, and the spatial gate
+(``min_taxels`` K: a taxel counts only in a connected group of >= K active neighbours on the
+layout, so an isolated spike never opens or holds a contact). Definitions in ``fit_taxel_floor``
+and ``FramePrefilter``; docs/PERCEPTION.md.
+
 Segmentation (one contact at a time per part, hysteresis on the part's activation
 ``a = max_i x_i``):
 
@@ -55,7 +63,9 @@ from .layout import is_registered, taxel_layout
 
 #: Format name and version of a sensation settings file / dict (``SensationParams.to_dict``).
 SENSATION_FORMAT = "touch-emotion/sensation"
-SENSATION_VERSION = 1
+SENSATION_VERSION = 2
+#: Settings versions this software reads (version 1: no spatial gate, no taxel floor).
+SENSATION_READS = (1, 2)
 #: Default contact length limits, s (``SensationParams.min_frames`` / ``max_frames`` None): a
 #: contact shorter than 60 ms is a spike (3 frames at the iCub's 50 Hz), one is cut at 10 s.
 MIN_CONTACT_S = 0.06
@@ -78,6 +88,90 @@ def estimate_rate(t) -> float:
     if not (np.isfinite(d) and d > 0):
         raise BadInputError(f"the frame rate cannot be taken from these timestamps (median interval {d} s)")
     return float(f"{1.0 / d:.6g}")
+
+
+@dataclass(frozen=True)
+class PartFloor:
+    """The learnt floor of one part (``TaxelFloor.parts``).
+
+    Attributes:
+        part: skin part name.
+        floor: ``(n,)`` raw units per value of the port (0 for thermal pads and absent slots).
+        hot: ``(n,)`` True for a masked (hot or stuck) taxel.
+        idle_frames: how many idle frames it was learnt from.
+        hot_level: raw level a hot taxel's floored idle values exceed (``deadband + onset_raw``
+            of the settings it was learnt with), None without a hot mask.
+    """
+
+    part: str
+    floor: tuple[float, ...]
+    hot: tuple[bool, ...]
+    idle_frames: int
+    hot_level: float | None = None
+
+
+@dataclass(frozen=True)
+class TaxelFloor:
+    """Per-taxel noise floor and hot-taxel mask learnt from idle frames (``fit_taxel_floor``):
+    a frozen, hashable value stored in ``SensationParams.taxel_floor`` and its settings file.
+
+    Attributes:
+        parts: one ``PartFloor`` per part, in the order they were given.
+        quantile: the ``floor_quantile`` it was learnt with (None: floors are 0).
+        hot_fraction: the ``hot_fraction`` it was learnt with (None: no taxel masked).
+    """
+
+    parts: tuple[PartFloor, ...]
+    quantile: float | None
+    hot_fraction: float | None
+
+    def get(self, part: str) -> PartFloor | None:
+        return next((p for p in self.parts if p.part == part), None)
+
+    def effective_floor(self, part: str, size: int) -> np.ndarray:
+        """``(size,)`` float64: the floor of ``part``, ``+inf`` at masked taxels (so that
+        ``max(0, v - floor)`` is 0 there). Raises ``ConfigError`` for a part it was not learnt on."""
+        pf = self.get(part)
+        if pf is None:
+            raise ConfigError(f"the taxel floor was learnt on {', '.join(p.part for p in self.parts)}, not on {part}: "
+                              "learn it on this array's idle frames (train --from with --floor-quantile/--hot-fraction)")
+        if len(pf.floor) != size:
+            raise ConfigError(f"the taxel floor of {part} has {len(pf.floor)} values, the port {size}")
+        return np.where(np.asarray(pf.hot, bool), np.inf, np.asarray(pf.floor, np.float64))
+
+    def describe(self) -> str:
+        return "; ".join(f"{p.part}: {sum(p.hot)} hot, median floor {np.median(p.floor):g} raw, from {p.idle_frames} "
+                         "idle frames" for p in self.parts)
+
+    def to_dict(self) -> dict:
+        """JSON-able: per part its floor (raw units, one per port value) and hot taxels (indices)."""
+        return {"quantile": self.quantile, "hot_fraction": self.hot_fraction,
+                "parts": [{"part": p.part, "idle_frames": p.idle_frames, "hot_level": p.hot_level,
+                           "floor": list(p.floor), "hot": [i for i, h in enumerate(p.hot) if h]} for p in self.parts]}
+
+    @classmethod
+    def from_dict(cls, d, source: str = "sensation settings") -> "TaxelFloor":
+        """Read ``to_dict`` output; ``ConfigError`` (one line) for one that does not hold together."""
+        try:
+            entries = []
+            for e in d["parts"]:
+                floor = tuple(float(x) for x in e["floor"])
+                if not all(math.isfinite(x) and x >= 0 for x in floor):
+                    raise ValueError("floors must be finite and >= 0")
+                hot = [False] * len(floor)
+                for i in e["hot"]:
+                    if isinstance(i, bool) or int(i) != i or not 0 <= int(i) < len(floor):
+                        raise ValueError(f"hot taxel {i!r} is not a taxel index")
+                    hot[int(i)] = True
+                level = e.get("hot_level")
+                entries.append(PartFloor(part=str(e["part"]), floor=floor, hot=tuple(hot),
+                                         idle_frames=int(e["idle_frames"]),
+                                         hot_level=None if level is None else float(level)))
+            q, h = d["quantile"], d["hot_fraction"]
+            return cls(parts=tuple(entries), quantile=None if q is None else float(q),
+                       hot_fraction=None if h is None else float(h))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: bad taxel_floor ({type(exc).__name__}: {exc})") from None
 
 
 @dataclass(frozen=True)
@@ -124,6 +218,10 @@ class SensationParams:
     full_scale: float = COMP_FULL_SCALE
     spike_filter: str = "none"
     baseline_tau_s: float = 0.0
+    min_taxels: int = 1
+    floor_quantile: float | None = None
+    hot_fraction: float | None = None
+    taxel_floor: "TaxelFloor | None" = None
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.offset < self.onset < 1.0):
@@ -142,6 +240,20 @@ class SensationParams:
             raise ConfigError(f"sensation spike_filter must be one of {', '.join(SPIKE_FILTERS)}, got {self.spike_filter!r}")
         if not (math.isfinite(self.baseline_tau_s) and self.baseline_tau_s >= 0):
             raise ConfigError(f"sensation baseline_tau_s must be >= 0 (0 = off), got {self.baseline_tau_s}")
+        if isinstance(self.min_taxels, bool) or not isinstance(self.min_taxels, (int, np.integer)) or self.min_taxels < 1:
+            raise ConfigError(f"sensation min_taxels must be a whole number >= 1 (1 = no spatial gate), got {self.min_taxels!r}")
+        q, h = self.floor_quantile, self.hot_fraction
+        if q is not None and not (isinstance(q, (int, float)) and not isinstance(q, bool) and 0.0 <= q <= 1.0):
+            raise ConfigError(f"sensation floor_quantile must be in [0, 1] (or null: no taxel floor), got {q!r}")
+        if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and 0.0 <= h < 1.0):
+            raise ConfigError(f"sensation hot_fraction must be in [0, 1) (or null: no hot-taxel mask), got {h!r}")
+        f = self.taxel_floor
+        if f is not None:
+            if not isinstance(f, TaxelFloor):
+                raise ConfigError(f"sensation taxel_floor must be a TaxelFloor (fit_taxel_floor), got {type(f).__name__}")
+            if (f.quantile, f.hot_fraction) != (q, h):
+                raise ConfigError(f"sensation taxel_floor was learnt with floor_quantile {f.quantile}, hot_fraction "
+                                  f"{f.hot_fraction}, not the settings' {q}, {h}: learn it again (fit_taxel_floor)")
 
     @property
     def scale(self) -> float:
@@ -159,8 +271,26 @@ class SensationParams:
 
     @property
     def filtered(self) -> bool:
-        """True when a spike filter or the baseline tracker transforms the frames."""
-        return self.spike_filter != "none" or self.baseline_tau_s > 0
+        """True when a filter transforms the frames (taxel floor, baseline tracker, spike filter,
+        spatial gate: ``FramePrefilter``)."""
+        return (self.spike_filter != "none" or self.baseline_tau_s > 0 or self.min_taxels > 1
+                or self.floor_quantile is not None or self.hot_fraction is not None)
+
+    @property
+    def needs_floor(self) -> bool:
+        """True when the settings ask for a taxel floor / hot mask (``fit_taxel_floor`` learns it)."""
+        return self.floor_quantile is not None or self.hot_fraction is not None
+
+    def updated(self, **changes) -> "SensationParams":
+        """These settings with ``changes`` (field values, e.g. from command-line flags); a learnt
+        ``taxel_floor`` is dropped when ``floor_quantile`` or ``hot_fraction`` change (it must be
+        learnt again, ``fit_taxel_floor``). ``ConfigError`` (one line) for a bad value."""
+        if any(k in changes and changes[k] != getattr(self, k) for k in ("floor_quantile", "hot_fraction")):
+            changes = {"taxel_floor": None, **changes}
+        try:
+            return replace(self, **changes)
+        except TypeError as exc:
+            raise ConfigError(f"bad sensation setting: {exc}") from None
 
     def with_frame_limits(self, rate_hz: float | None = None) -> "SensationParams":
         """These settings with ``min_frames`` / ``max_frames`` counted from ``MIN_CONTACT_S`` /
@@ -182,34 +312,52 @@ class SensationParams:
         return replace(self, rate_hz=float(rate_hz))
 
     def to_dict(self) -> dict:
-        """The settings as a versioned JSON-able dict (``from_dict`` reads it back)."""
-        return {"format": SENSATION_FORMAT, "version": SENSATION_VERSION,
-                **{f.name: getattr(self, f.name) for f in fields(self)}}
+        """The settings as a versioned JSON-able dict (``from_dict`` reads it back; the learnt
+        ``taxel_floor`` included, so a model file or session.json reproduces the segmentation)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["taxel_floor"] = None if self.taxel_floor is None else self.taxel_floor.to_dict()
+        return {"format": SENSATION_FORMAT, "version": SENSATION_VERSION, **d}
 
     @classmethod
     def from_dict(cls, data, source: str = "sensation settings") -> "SensationParams":
-        """Settings from ``to_dict`` output (or a plain dict of fields, e.g. an older session.json).
+        """Settings from ``to_dict`` output of version 2 or 1 (or a plain dict of fields, e.g. an
+        older session.json's).
 
         Raises ``ConfigError`` (one line) for an unknown key, a wrong version or a bad value.
         """
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: sensation settings must be a JSON object")
         data = dict(data)
-        fmt, version = data.pop("format", SENSATION_FORMAT), data.pop("version", SENSATION_VERSION)
+        fmt, version = data.pop("format", SENSATION_FORMAT), data.pop("version", None)
         if fmt != SENSATION_FORMAT:
             raise ConfigError(f"{source}: not sensation settings (format {fmt!r}, expected {SENSATION_FORMAT!r})")
-        if version != SENSATION_VERSION:
-            raise ConfigError(f"{source}: sensation settings version {version!r} is not supported (this software reads {SENSATION_VERSION})")
-        names = {f.name for f in fields(cls)}
+        if version is not None and version not in SENSATION_READS:
+            raise ConfigError(f"{source}: sensation settings version {version!r} is not supported (this software "
+                              f"reads {', '.join(map(str, SENSATION_READS))})")
+        names = set(_V1_FIELDS) if version == 1 else {f.name for f in fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ConfigError(f"{source}: unknown sensation setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+            raise ConfigError(f"{source}: unknown sensation setting(s) {', '.join(unknown)}"
+                              f"{' for version 1' if version == 1 else ''}; known: {', '.join(sorted(names))}")
+        ints, optional = ("min_frames", "max_frames", "min_taxels"), ("min_frames", "max_frames", "rate_hz",
+                                                                      "floor_quantile", "hot_fraction")
         try:
-            kw = {k: (v if k in ("spike_filter", "rate_hz") or v is None and k in ("min_frames", "max_frames")
-                      else (int(v) if k in ("min_frames", "max_frames") else float(v)))
-                  for k, v in data.items()}
-            if kw.get("rate_hz") is not None:
-                kw["rate_hz"] = float(kw["rate_hz"])
+            kw = {}
+            for k, v in data.items():
+                if k == "spike_filter":
+                    kw[k] = v
+                elif k == "taxel_floor":
+                    kw[k] = None if v is None else TaxelFloor.from_dict(v, source)
+                elif v is None and k in optional:
+                    kw[k] = None
+                elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise ValueError(f"{k} must be a number, got {v!r}")
+                elif k in ints:
+                    if float(v) != int(v):
+                        raise ValueError(f"{k} must be a whole number, got {v!r}")
+                    kw[k] = int(v)
+                else:
+                    kw[k] = float(v)
             return cls(**kw)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{source}: bad sensation setting ({exc})") from None
@@ -235,6 +383,16 @@ class SensationParams:
             extra.append(f"spike filter {self.spike_filter}")
         if self.baseline_tau_s > 0:
             extra.append(f"baseline tracker tau {self.baseline_tau_s:g} s")
+        if self.needs_floor:
+            what = []
+            if self.floor_quantile is not None:
+                what.append(f"floor at idle quantile {self.floor_quantile:g}")
+            if self.hot_fraction is not None:
+                what.append(f"hot taxels above {self.hot_fraction:g} of idle frames masked")
+            learnt = self.taxel_floor.describe() if self.taxel_floor is not None else "not learnt yet"
+            extra.append(f"taxel floor ({', '.join(what)}; {learnt})")
+        if self.min_taxels > 1:
+            extra.append(f"spatial gate {self.min_taxels} neighbouring taxels")
         lo = f"{self.min_frames}" if self.min_frames is not None else f"{MIN_CONTACT_S * 1e3:g} ms"
         hi = f"{self.max_frames}" if self.max_frames is not None else f"{MAX_CONTACT_S:g} s"
         limits = f"min {lo} / max {hi}" + (" frames" if self.min_frames is not None and self.max_frames is not None else "")
@@ -243,6 +401,65 @@ class SensationParams:
             limits += f" ({r.min_frames} / {r.max_frames} frames)"
         return (f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, {limits}, rate {rate}"
                 + "".join(f", {e}" for e in extra))
+
+
+#: The fields of a version-1 settings file (version 2 added the gate and the taxel floor).
+_V1_FIELDS = ("onset", "offset", "deadband", "min_frames", "max_frames", "rate_hz", "full_scale", "spike_filter",
+              "baseline_tau_s")
+
+
+def fit_taxel_floor(params: SensationParams, idle: dict) -> SensationParams:
+    """``params`` with ``taxel_floor`` learnt from frames known to be untouched.
+
+    Args:
+        params: the settings; their ``floor_quantile`` and ``hot_fraction`` say what to learn
+            (both None: ``params`` with no floor is returned).
+        idle: part -> ``(T, n)`` raw frames of that part's port (every value, 0..full_scale),
+            T >= 1 (cross-validation: the training groups' idle frames only).
+
+    Per pressure taxel ``i`` (thermal pads and absent slots: floor 0, never hot):
+
+    - floor ``f_i`` = the ``floor_quantile`` quantile of its idle values (``numpy.quantile``,
+      linear), raw units; 0 when ``floor_quantile`` is None;
+    - hot when, on more than ``hot_fraction`` of the idle frames, its floored value
+      ``max(0, v - f_i)`` is above the onset level ``deadband + onset_raw`` (the raw level at
+      which a contact opens; the level does not depend on the floor, so a taxel whose resting
+      level the floor removes is not hot, one that keeps firing through it is), or *stuck*: the
+      same value on every idle frame (T >= 2) above the part's resting level (the median of all
+      its pressure taxels' idle values): it says nothing about touch. Masked taxels read 0
+      (``FramePrefilter``).
+
+    Raises ``BadInputError`` for frames of the wrong shape or range, ``ConfigError`` when every
+    pressure taxel of a part comes out hot (raise ``hot_fraction``).
+    """
+    if not params.needs_floor:
+        return replace(params, taxel_floor=None)
+    q, hf = params.floor_quantile, params.hot_fraction
+    entries = []
+    for part, frames in idle.items():
+        layout = taxel_layout(part)
+        v = np.asarray(frames)
+        if v.ndim != 2 or v.shape[1] != layout.size or len(v) < 1:
+            raise BadInputError(f"idle frames of {part} have shape {v.shape}, expected (T >= 1, {layout.size})")
+        _check_values(v, f"the idle frames of {part}", params)
+        idx = np.flatnonzero(layout.taxel)
+        x = v[:, idx].astype(np.float64)
+        floor = np.zeros(layout.size)
+        hot = np.zeros(layout.size, bool)
+        level = None
+        if q is not None:
+            floor[idx] = np.quantile(x, q, axis=0)
+        if hf is not None:
+            level = params.deadband + params.onset_raw
+            busy = np.mean(np.maximum(x - floor[idx], 0.0) > level, axis=0) > hf
+            stuck = (len(x) >= 2) & (x.max(axis=0) == x.min(axis=0)) & (x[0] > float(np.median(x)))
+            hot[idx] = busy | stuck
+            if len(idx) and hot[idx].all():
+                raise ConfigError(f"every pressure taxel of {part} is hot on its {len(x)} idle frames (above {level:g} raw "
+                                  f"on more than {hf:g} of them): raise --hot-fraction, or check that those frames are idle")
+        entries.append(PartFloor(part=part, floor=tuple(float(f) for f in floor), hot=tuple(bool(h) for h in hot),
+                                 idle_frames=int(len(x)), hot_level=level))
+    return replace(params, taxel_floor=TaxelFloor(parts=tuple(entries), quantile=q, hot_fraction=hf))
 
 
 def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> SensationParams:
@@ -260,12 +477,21 @@ def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> Sensa
 
 
 class FramePrefilter:
-    """The optional per-frame filters of ``SensationParams`` for one part (``baseline_tau_s``
-    tracker, then the ``spike_filter``), stateful, applied frame by frame by both ``Sensation``
-    and ``segment`` (so live and batch stay identical).
+    """The per-frame filters of ``SensationParams`` for one part, in this order: the taxel floor
+    and hot mask (``v' = max(0, v - floor_i)``, masked taxels 0), the ``baseline_tau_s`` tracker,
+    the ``spike_filter``, then the spatial gate (``min_taxels``). Applied frame by frame by
+    ``Sensation`` (``apply``) and over blocks of frames by ``segment`` when no filter has state
+    (``apply_block``: the same operations on each row, so live and batch stay identical).
+
+    Spatial gate (``min_taxels = K > 1``): a taxel is *lit* when its filtered value is above the
+    active level ``deadband + offset_raw`` (the level at which it counts in a contact's
+    features); it is *gated-active* when it is lit and belongs to a connected group of at least K
+    lit taxels on the layout's neighbour graph (``perception.layout``, ``neighbour_distance``).
+    Every other taxel reads 0, so the part's activation (the max over its taxels) is the max over
+    the gated-active ones, and an isolated spike can neither open nor hold a contact.
 
     Args:
-        part: the part (its layout gives the neighbours of the median).
+        part: the part (its layout gives the neighbours of the median and of the gate).
         params: the settings.
 
     ``apply(values (n,), t)`` returns the filtered frame, float32 (n,), in ``0..full_scale``.
@@ -274,28 +500,42 @@ class FramePrefilter:
     def __init__(self, part: str, params: SensationParams) -> None:
         layout = taxel_layout(part)
         self.params = params
-        self.idx = np.flatnonzero(layout.taxel)
+        self.idx = idx = np.flatnonzero(layout.taxel)
         n = layout.size
+        self.n = n
         self.baseline: np.ndarray | None = None
         self.last_t: float | None = None
+        #: no filter with state across frames: blocks of frames may be filtered at once
+        self.stateless = params.baseline_tau_s == 0
+        self.floor = None
+        if params.taxel_floor is not None:
+            self.floor = params.taxel_floor.effective_floor(part, n)[idx]
+        elif params.needs_floor:
+            raise ConfigError("sensation floor_quantile / hot_fraction are set but no taxel floor was learnt: it comes "
+                              "from idle frames (train --from with --floor-quantile/--hot-fraction, or fit_taxel_floor)")
+        # the layout's neighbour pairs as indices into the pressure taxels
+        local = np.full(n, -1, np.int64)
+        local[idx] = np.arange(len(idx))
+        pairs = local[np.asarray(layout.neighbours, np.int64).reshape(-1, 2)]
+        pairs = pairs[(pairs >= 0).all(axis=1)]
         self.neighbours = None
         if params.spike_filter == "median":
-            pos = {int(i): k for k, i in enumerate(self.idx)}
-            nb: list[list[int]] = [[k] for k in range(len(self.idx))]
-            for a, b in np.asarray(layout.neighbours).reshape(-1, 2):
-                if int(a) in pos and int(b) in pos:
-                    nb[pos[int(a)]].append(pos[int(b)])
-                    nb[pos[int(b)]].append(pos[int(a)])
+            nb: list[list[int]] = [[k] for k in range(len(idx))]
+            for a, b in pairs.tolist():
+                nb[a].append(b)
+                nb[b].append(a)
             width = max(len(x) for x in nb)
             # padded with -1 (a NaN column), so nanmedian sees each taxel's own neighbourhood
             self.neighbours = np.array([x + [-1] * (width - len(x)) for x in nb], dtype=np.int64)
-        self.n = n
+        self.min_taxels = int(params.min_taxels)
+        self.edges = pairs  # (E, 2) neighbour pairs of pressure taxels (the gate's graph)
+        self.lit_level = _active_level(params, np.float32)
 
     def apply(self, values: np.ndarray, t: float) -> np.ndarray:
         p = self.params
-        v = np.asarray(values, dtype=np.float64)
-        out = np.zeros(self.n, np.float64)
-        x = v[self.idx]
+        x = np.asarray(values, dtype=np.float64)[self.idx]
+        if self.floor is not None:
+            x = np.maximum(x - self.floor, 0.0)
         if p.baseline_tau_s > 0:
             if self.baseline is None:
                 self.baseline = x.copy()
@@ -306,12 +546,68 @@ class FramePrefilter:
                 self.baseline = np.where(quiet, self.baseline + alpha * (x - self.baseline), self.baseline)
             self.last_t = float(t)
             x = np.maximum(x - self.baseline, 0.0)
+        return self._spatial(x[None, :])[0]
+
+    def apply_block(self, values: np.ndarray, chunk: int = 4096) -> np.ndarray:
+        """``(F, n)`` frames filtered at once, float32, row for row what ``apply`` gives (only
+        without the baseline tracker, the one filter with state); in chunks of ``chunk`` frames."""
+        if not self.stateless:
+            raise ValueError("apply_block needs filters without state (no baseline tracker)")
+        out = np.empty(values.shape, np.float32)
+        for i in range(0, len(values), chunk):
+            x = np.asarray(values[i:i + chunk], dtype=np.float64)[:, self.idx]
+            if self.floor is not None:
+                x = np.maximum(x - self.floor, 0.0)
+            out[i:i + chunk] = self._spatial(x)
+        return out
+
+    def _spatial(self, x: np.ndarray) -> np.ndarray:
+        """Spike filter, range and gate of ``x`` (F, m) float64 pressure-taxel values -> (F, n) float32."""
         if self.neighbours is not None:
-            padded = np.append(x, np.nan)
+            padded = np.concatenate([x, np.full((len(x), 1), np.nan)], axis=1)
             with np.errstate(all="ignore"):
-                x = np.nanmedian(padded[self.neighbours], axis=1)
-        out[self.idx] = x
-        return np.clip(out, 0.0, p.full_scale).astype(np.float32)
+                x = np.nanmedian(padded[:, self.neighbours], axis=2)
+        out = np.zeros((len(x), self.n), np.float64)
+        out[:, self.idx] = x
+        out = np.clip(out, 0.0, self.params.full_scale).astype(np.float32)
+        if self.min_taxels > 1:
+            xs = out[:, self.idx]
+            xs[~self.gate(xs > self.lit_level)] = 0.0
+            out[:, self.idx] = xs
+        return out
+
+    def gate(self, lit: np.ndarray) -> np.ndarray:
+        """``(F, m)`` bool lit pressure taxels -> gated-active ones: lit and in a connected group
+        of >= ``min_taxels`` lit neighbours (each frame its own graph; the groups of all frames
+        are labelled at once, ``_components``)."""
+        f, m = lit.shape
+        ei, ej = self.edges[:, 0], self.edges[:, 1]
+        fr, e = np.nonzero(lit[:, ei] & lit[:, ej])  # edges with both ends lit, per frame
+        out = np.zeros(f * m, bool)
+        src, dst = fr * m + ei[e], fr * m + ej[e]
+        if self.min_taxels == 2:  # a lit neighbour is enough
+            out[src] = out[dst] = True
+        elif len(src):
+            nodes, inv = np.unique(np.concatenate([src, dst]), return_inverse=True)
+            labels = _components(len(nodes), inv[:len(src)], inv[len(src):])
+            out[nodes[np.bincount(labels)[labels] >= self.min_taxels]] = True
+        return out.reshape(f, m)
+
+
+def _components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Connected-component labels (the smallest node of each) of the undirected graph on ``n``
+    nodes with edges ``src[k] - dst[k]``: minimum-label propagation with pointer jumping, in numpy
+    (scipy's ``connected_components`` costs ~0.3 ms of checks per call, too much per frame)."""
+    labels = np.arange(n)
+    while True:
+        low = np.minimum(labels[src], labels[dst])
+        new = labels.copy()
+        np.minimum.at(new, src, low)
+        np.minimum.at(new, dst, low)
+        new = new[new]
+        if np.array_equal(new, labels):
+            return labels
+        labels = new
 
 
 def skin_value_problem(values: np.ndarray, full_scale: float = COMP_FULL_SCALE) -> str:
@@ -349,6 +645,7 @@ def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams)
 
 _max, _min = np.maximum.reduce, np.minimum.reduce
 _UINT_VIEW = {np.dtype(np.float32): np.dtype(np.uint32), np.dtype(np.float64): np.dtype(np.uint64)}
+_U32 = np.dtype(np.uint32)
 
 
 def _floor_bits(limit: float, ftype, utype):
@@ -536,10 +833,15 @@ class Sensation:
             if not (hi <= self._full_scale and _min(values) >= 0.0):  # also catches NaN
                 _check_frame(values, st.n, frame.part, params)
             quiet = hi <= self._fast_level
+        acc = st.acc
         if st.prefilter is not None:
+            # the filters never raise a value, so a quiet float32 frame stays quiet: stateless ones
+            # are skipped on it between contacts (the fast path stays fast with a gate or a floor)
+            if quiet and acc is None and not st.waiting_release and st.prefilter.stateless and bits == _U32:
+                st.last_t = t
+                return []
             values = st.prefilter.apply(values, t)
             quiet = float(_max(values)) <= self._fast_level
-        acc = st.acc
         # fast path (most frames): nothing above the onset anywhere on the port, no open contact
         if quiet and acc is None and not st.waiting_release:
             st.last_t = t
@@ -632,9 +934,9 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise BadInputError(f"times for {part} are not finite and strictly increasing")
     _check_values(values, f"the skin block of {part}", params)
-    if params.filtered:  # frame by frame, exactly as Sensation.update
+    if params.filtered:  # as Sensation.update: row by row the same operations
         pre = FramePrefilter(part, params)
-        values = np.stack([pre.apply(v, ti) for v, ti in zip(values, t)])
+        values = pre.apply_block(values) if pre.stateless else np.stack([pre.apply(v, ti) for v, ti in zip(values, t)])
     idx = np.flatnonzero(layout.taxel)
     pos = layout.positions[idx].astype(np.float64)
     # activation from the raw dtype (float32 -> float64 is exact, so this equals update()'s test)

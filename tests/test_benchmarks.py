@@ -51,7 +51,8 @@ RUNS: dict[str, tuple[str, list[str], list[str]]] = {
     "recorder": ("bench_recorder.py", ["--seconds", "1"], [
         "idle.x_realtime", "idle.raw_bytes_write.x_realtime", "touched.x_realtime", "touched.recorder_vs_raw_write_speed"]),
     "sensation": ("bench_sensation.py", ["--seconds", "2", "--loop-seconds", "1", "--repeat", "1"], [
-        "sensation_x_real_time", "baseline_python_loop_x_real_time", "speedup_vs_python_loop"]),
+        "sensation_x_real_time", "baseline_python_loop_x_real_time", "speedup_vs_python_loop",
+        "real_sensors.gate_cost_ratio", "real_sensors.floor_cost_ratio", "real_sensors.spiky_gate_floor_cost_ratio"]),
     "session": ("bench_session.py", ["--seconds", "0.5"], [
         "pipeline.lag_p99_ms", "baseline_source_only.lag_p99_ms", "ratios.lag_p99_over_baseline_p99"]),
     "study": ("bench_study.py", ["--sessions", "2", "--trials-per-touch", "1", "--work", "{tmp}"], [

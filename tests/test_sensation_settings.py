@@ -82,8 +82,13 @@ def test_settings_round_trip_versioned_and_checked(tmp_path):
     p = SensationParams(onset=0.1, offset=0.04, deadband=5, min_frames=2, rate_hz=10.0, spike_filter="median",
                         baseline_tau_s=30.0)
     d = p.to_dict()
-    assert d["format"] == "touch-emotion/sensation" and d["version"] == 1
+    assert d["format"] == "touch-emotion/sensation" and d["version"] == 2
     assert SensationParams.from_dict(json.loads(json.dumps(d))) == p
+    # a version-1 file (no gate, no floor) still reads, as the same settings
+    v1 = {k: v for k, v in d.items() if k not in ("min_taxels", "floor_quantile", "hot_fraction", "taxel_floor")}
+    assert SensationParams.from_dict({**v1, "version": 1}) == p
+    with pytest.raises(ConfigError, match="for version 1"):
+        SensationParams.from_dict({**v1, "version": 1, "min_taxels": 2})
     f = tmp_path / "s.json"
     f.write_text(json.dumps(d))
     assert SensationParams.load(f) == p

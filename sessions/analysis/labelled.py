@@ -491,9 +491,10 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
         paths: session folders, import files, dumper folders (with ``segments``), or the Epi folder.
         sensation: settings, ``"auto"`` (``choose_sensation``), or None (the sources' default).
         overrides: sensation fields given as flags (applied on top, also after ``auto``).
-    """
-    from dataclasses import replace
 
+    A taxel floor the settings ask for (``floor_quantile`` / ``hot_fraction``) is learnt on the
+    sources' idle frames (``learn_floor``).
+    """
     streams = read_streams(paths, dataset=dataset, segments=segments, group_by=group_by)
     report = None
     if sensation == "auto":
@@ -502,10 +503,46 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
         params = sensation if isinstance(sensation, SensationParams) else default_sensation(streams)
     if overrides:
         try:
-            params = replace(params, **overrides)
+            params = params.updated(**overrides)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"bad sensation setting: {exc}") from None
-    return build(streams, params, report)
+    return build(streams, learn_floor(streams, params), report)
+
+
+def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.ndarray]:
+    """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
+    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
+    out: dict[str, list[np.ndarray]] = {}
+    for s in streams:
+        for part in (s.parts or (s.part,)):
+            if s.reader is not None:
+                _, t, v = s.reader.frame_arrays(part)
+            else:
+                t, v = s.t, s.frames
+            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
+            inside = np.zeros(len(t), bool)
+            for a, b, *_ in s.windows:
+                inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
+            if (~inside).any():
+                out.setdefault(part, []).append(v[~inside])
+    return {p: np.concatenate(v) for p, v in out.items()}
+
+
+def learn_floor(streams: list[_Stream], params: SensationParams) -> SensationParams:
+    """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
+    when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
+    In cross-validation give the training groups' streams only."""
+    from perception.sensation import fit_taxel_floor
+
+    if not params.needs_floor or params.taxel_floor is not None:
+        return params
+    idle = idle_frames(streams)
+    parts = {p for s in streams for p in (s.parts or (s.part,))}
+    missing = sorted(parts - set(idle))
+    if missing:
+        raise BadInputError(f"the taxel floor (--floor-quantile / --hot-fraction) is learnt from idle frames, and "
+                            f"{', '.join(missing)} has none outside the labelled touches")
+    return fit_taxel_floor(params, idle)
 
 
 # ================================================================================================
@@ -519,8 +556,6 @@ def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tupl
     Raises a one-line ``ConfigError`` when the recording cannot tell: no labelled touches (an
     unlabelled recording, a dumper folder) or too few idle frames to measure the noise.
     """
-    from dataclasses import replace
-
     path = Path(path)
     if path.suffix == ".mcap":
         path = path.parent
@@ -539,11 +574,11 @@ def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tupl
     params, report = choose_sensation(streams)
     if overrides:
         try:
-            params = replace(params, **overrides)
+            params = params.updated(**overrides)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"bad sensation setting: {exc}") from None
         report = {**report, "overrides": dict(overrides)}
-    return params, report
+    return learn_floor(streams, params), report
 
 
 #: Idle frames (outside every labelled touch) ``auto_sensation`` needs to measure a recording's noise

@@ -38,7 +38,8 @@ def names(choices: Sequence[str], what: str = "name") -> Callable[[str], list[st
 
 #: Sensation flags -> ``perception.sensation.SensationParams`` field and type.
 _SENSATION_FLAGS = {"onset": float, "offset": float, "deadband": float, "min_frames": int, "max_frames": int,
-                    "rate": float, "spike_filter": str, "baseline_tau": float}
+                    "rate": float, "spike_filter": str, "baseline_tau": float, "min_taxels": int,
+                    "floor_quantile": float, "hot_fraction": float}
 
 
 def add_sensation_arguments(parser, auto: bool = False) -> None:
@@ -60,6 +61,16 @@ def add_sensation_arguments(parser, auto: bool = False) -> None:
     g.add_argument("--rate", type=float, metavar="HZ", help="frame rate (default: from the data's timestamps)")
     g.add_argument("--spike-filter", choices=SPIKE_FILTERS, help="spatial median over each taxel's neighbours (default none)")
     g.add_argument("--baseline-tau", type=float, metavar="S", help="slow per-taxel baseline tracker, time constant s (default 0 = off)")
+    g.add_argument("--min-taxels", type=int, metavar="K",
+                   help="spatial gate: a contact needs K active taxels that are neighbours on the layout, so an "
+                        "isolated spike never opens or holds one (default 1 = off)")
+    g.add_argument("--floor-quantile", type=float, metavar="Q",
+                   help="per-taxel noise floor: the Q quantile of each taxel's idle values, subtracted from it; "
+                        "learnt from the frames outside every labelled touch (train/evaluate --from, replay, "
+                        "import --check); run uses the model's (default off)")
+    g.add_argument("--hot-fraction", type=float, metavar="F",
+                   help="mask hot taxels: above the onset level (after the floor) on more than F of the idle "
+                        "frames, or stuck (default off)")
 
 
 def sensation_overrides(args) -> dict:
@@ -78,8 +89,6 @@ def sensation_from_args(args, base=None):
     ``base``: the settings to start from when no ``--sensation FILE`` is given (None: the defaults).
     Raises ``ConfigError`` (one line) for a bad file or value.
     """
-    from dataclasses import replace
-
     from perception.errors import ConfigError
     from perception.sensation import SensationParams
 
@@ -91,7 +100,7 @@ def sensation_from_args(args, base=None):
     if not over:
         return params
     try:
-        return replace(params, **over)
+        return params.updated(**over)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad sensation setting: {exc}") from None
 

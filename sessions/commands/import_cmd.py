@@ -42,6 +42,11 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     from sessions.commands._args import sensation_for_recording
 
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
+    if getattr(params, "needs_floor", False) and params.taxel_floor is None:
+        # learnt on the file's idle frames (outside every labelled segment)
+        from sessions.analysis.labelled import learn_floor, read_streams
+
+        params = learn_floor(read_streams([path]), params)
     rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "

@@ -67,6 +67,11 @@ def run(args) -> int:
             meta = {}
         sensation = sensation_for_recording(args, args.session, NAME,
                                             base=sensation_settings(meta if isinstance(meta, dict) else {}))
+        if getattr(sensation, "needs_floor", False) and sensation.taxel_floor is None:
+            # a new floor: learnt on the session's own idle frames (between its trials)
+            from sessions.analysis.labelled import learn_floor, read_streams
+
+            sensation = learn_floor(read_streams([args.session]), sensation)
     from sessions.commands.run import _number
 
     adapt = {"mode": args.adapt, "min_confidence": _number(args.adapt_confidence, "--adapt-confidence"),
