@@ -56,7 +56,8 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
         assert v["trials"] > 0 and 0 <= v["accuracy"] <= 1
         lo, hi = v["ci_wilson"]
         assert lo <= v["accuracy"] <= hi
-        assert v["contacts_per_decision"] >= 1 and v["forced"] >= 0
+        # a touch the chosen settings give no contact is decided (forced) with none: the mean may be < 1
+        assert v["contacts_per_decision"] > 0 and v["forced"] >= 0
     chosen = out["chosen"]
     assert chosen["feature_set"] in ("duration", "pressure", "both") or chosen["feature_set"]
     assert chosen["sensation"]["format"] == "touch-emotion/sensation"
