@@ -89,6 +89,13 @@ SKIN_RATE_HZ: float = 50.0
 #: Where the paper collected its training data.
 TRAINING_PART: str = "left_upper_arm"
 
+# --- Lab Streaming Layer (docs/live.md) ---------------------------------------------------------
+#: LSL stream types: the skin (``simulate-skin --lsl``, ``lsl:`` sources) and the session's events.
+LSL_TACTILE_TYPE: str = "Tactile"
+LSL_MARKER_TYPE: str = "Markers"
+#: Default name of the session's marker stream (``run --lsl-markers``).
+LSL_MARKER_NAME: str = "touch-emotion-markers"
+
 # --- iCub face (docs/icub.md section 4) ---------------------------------------------------------
 #: The face's RPC input (``emotionInterface --name /icub/face/emotions``; docs/icub.md 4.2).
 FACE_EMOTIONS_PORT: str = "/icub/face/emotions/in"

@@ -190,13 +190,15 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
             resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
             face_sink=None, adaptation=None, foxglove: int | None = None, sensation_params=None,
             labelled=None, scored: bool = True, stream_timeout_s: float | None = None,
-            min_free_bytes: int | None = None) -> Outcome:
+            min_free_bytes: int | None = None, markers=None) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
     ``foxglove``: serve the session live to Foxglove on this 127.0.0.1 port (None: not served).
     ``stream_timeout_s``: a live stream silent this long pauses the session for the operator (0: never).
     ``min_free_bytes``: refuse to start with less free disk space in the session folder.
+    ``markers``: a consumer of every event beside the recorder (``recorder.fanout.EventFanout``), e.g.
+    the session's LSL marker stream (``open_marker_outlet``); closed with the recorder.
     ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
     from a worker thread (``sessions.face_relay.FaceRelay``).
     ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
@@ -212,6 +214,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from perception.decision import TrialBelief
     from perception.sensation import Sensation
 
+    from recorder.fanout import EventFanout
     from sessions.face_relay import FaceRelay
     from sessions.runner import DEFAULT_STREAM_TIMEOUT_S
     from sessions.terminal import KeyboardControl
@@ -242,6 +245,8 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                       f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)", file=sys.stderr,
                       flush=True)
             segment = int(getattr(recorder, "segment", segment))
+            if markers is not None:
+                recorder = EventFanout(recorder, [markers])
             runner = SessionRunner(source, remaining, protocol, recorder, model=decider, controller=controller,
                                    belief=TrialBelief, sensation=sensation, session_start=start, control=control,
                                    ui=ui, n_total=len(labelled) if labelled else protocol.n_trials, n_done=n_done,
@@ -272,6 +277,25 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                    resumable=kind != "recorded", paper=scored and icub and protocol.decides,
                    realtime=bool(getattr(source, "realtime", source_cfg.get("realtime", False))),
                    rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ))
+
+
+def open_marker_outlet(name: str, *, session_id: str, participant: str, wait_s: float, event_clock: bool = False):
+    """The session's LSL marker stream (``recorder.lsl_markers.MarkerOutlet``), once a consumer
+    (LabRecorder) is connected or ``wait_s`` has passed. Opened before the source, so a live
+    stream's frames do not pile up meanwhile (the markers are stamped when the session handles
+    an event: a backlog would put them late), and a stream that cannot open leaves no folder.
+    ``event_clock``: the source runs on the LSL clock (``lsl:``): markers carry the events' own times."""
+    from recorder.lsl_markers import MarkerOutlet
+
+    markers = MarkerOutlet(name, session_id=session_id, participant=participant,
+                           software=software_versions()["touch-emotion"], event_clock=event_clock)
+    print(f"lsl: session events published as marker stream {name!r} (type Markers)"
+          + (f"; waiting up to {wait_s:g} s for a consumer (LabRecorder)" if wait_s > 0 else ""),
+          file=sys.stderr, flush=True)
+    if not markers.wait_for_consumer(wait_s) and wait_s > 0:
+        print(f"lsl: no consumer of {name!r} after {wait_s:g} s; starting (a consumer connecting later gets the "
+              "events from then on)", file=sys.stderr, flush=True)
+    return markers
 
 
 #: Keys of a model entry that hold this machine's paths or bytes, never written to the metadata.

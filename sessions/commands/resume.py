@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
                         "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    from sessions.commands.run import add_lsl_markers_argument
+
+    add_lsl_markers_argument(p)
     from sessions.commands._args import add_fault_options
 
     add_fault_options(p)
@@ -34,10 +37,14 @@ def run(args) -> int:
     from sessions.outcome import print_outcome
     from sessions.resume import prepare_resume
     from sessions.sources.config import open_source
-    from sessions.commands.run import display_available
+    from sessions.commands.run import display_available, open_markers
     from sessions.terminal import TerminalUI
 
     plan = prepare_resume(Path(args.session_dir))
+    from recorder.lsl_markers import configure_liblsl
+
+    uses_lsl = bool(args.lsl_markers) or plan["source_cfg"].get("kind") == "lsl"
+    configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))  # before any LSL stream of the session opens
     viewer = args.viewer
     if viewer == "spawn" and not display_available():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -48,6 +55,8 @@ def run(args) -> int:
     src_cfg = dict(plan["source_cfg"])
     if args.pace != "recorded":
         src_cfg["realtime"] = args.pace == "realtime"
+    markers = open_markers(args, plan["session_id"], str(plan["metadata"].get("participant", "")),
+                           plan["source_cfg"].get("kind"))
     source = open_source(src_cfg, t0=plan["t0"], seq0=plan["seq0"])
     try:
         metadata = dict(plan["metadata"])
@@ -63,7 +72,7 @@ def run(args) -> int:
                           model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
                           segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
                           face_sink=face_sink, adaptation=plan["adaptation"], stream_timeout_s=args.stream_timeout,
-                          min_free_bytes=args.min_free)
+                          min_free_bytes=args.min_free, markers=markers)
     except BaseException:
         source.close()
         raise

@@ -49,6 +49,19 @@ def add_simulated_arguments(p: argparse.ArgumentParser):
     return s
 
 
+def add_lsl_markers_argument(g) -> None:
+    """``--lsl-markers [NAME]`` (run, collect, resume): the session's events as an LSL marker stream."""
+    from perception.constants import LSL_MARKER_NAME
+
+    g.add_argument("--lsl-markers", nargs="?", const=LSL_MARKER_NAME, default=None, metavar="NAME",
+                   help="publish the session's events as an LSL marker stream (type Markers, one JSON object per "
+                        "event, stamped on the LSL clock, for LabRecorder beside the lab's other streams; default "
+                        f"name {LSL_MARKER_NAME}; docs/live.md)")
+    g.add_argument("--lsl-markers-wait", default="10", metavar="S",
+                   help="with --lsl-markers: wait up to S s for a consumer (LabRecorder) before the session starts, "
+                        "so its first events are recorded too (default %(default)s; 0: do not wait)")
+
+
 def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
@@ -64,6 +77,7 @@ def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> Non
     o.add_argument("--foxglove", nargs="?", const=8765, default=None, type=int, metavar="PORT",
                    help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
                         "topics as session.mcap; default port 8765)")
+    add_lsl_markers_argument(o)
     o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     from sessions.commands._args import add_fault_options
 
@@ -250,6 +264,18 @@ def warn_rate(model, source) -> None:
               f"{float(trained):.3g} Hz data; contact durations count frames at the source's rate", file=sys.stderr)
 
 
+def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None):
+    """The session's LSL marker stream for ``--lsl-markers`` (None without), before the source opens
+    (an ``lsl`` source runs on the LSL clock: its markers carry the events' own times)."""
+    if not getattr(args, "lsl_markers", None):
+        return None
+    from sessions.lifecycle import open_marker_outlet
+
+    return open_marker_outlet(args.lsl_markers, session_id=session_id, participant=pseudonym,
+                              wait_s=_number(args.lsl_markers_wait, "--lsl-markers-wait"),
+                              event_clock=source_kind == "lsl")
+
+
 def run(args) -> int:
     return launch(args, build_protocol(args))
 
@@ -262,6 +288,11 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     from sessions.sources.config import open_source, source_config
 
     pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
+    from recorder.lsl_markers import configure_liblsl
+
+    # before any LSL stream of the session opens (liblsl reads its configuration once)
+    uses_lsl = bool(getattr(args, "lsl_markers", None)) or str(args.source).startswith("lsl:")
+    configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))
     placement = None
     if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
         from sessions.study.layout import placement_for_run
@@ -316,6 +347,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     else:
         session_id = lifecycle.new_session_dir(placement.session_dir.parent, pseudonym)[0]
         session_dir = placement.session_dir
+    markers = open_markers(args, session_id, pseudonym, src_cfg.get("kind"))
     source = open_source(src_cfg)
     if getattr(source, "recorded_protocol", None) and protocol.decides:  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
@@ -353,7 +385,8 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
                                     sensation_params=sensation_params, labelled=labelled, scored=scored,
                                     adaptation=adaptation, foxglove=getattr(args, "foxglove", None),
                                     stream_timeout_s=getattr(args, "stream_timeout", None),
-                                    min_free_bytes=getattr(args, "min_free", None))
+                                    min_free_bytes=getattr(args, "min_free", None),
+                                    markers=markers)
     except BaseException:
         source.close()
         raise

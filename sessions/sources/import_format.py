@@ -705,8 +705,12 @@ def _load(path, allow_unknown_labels, build: bool = True):
         rec = _read_npz(p, probs, allow_unknown_labels, build)
     elif suffix == ".csv":
         rec = _read_csv(p, probs, allow_unknown_labels, build)
+    elif suffix == ".xdf":  # a LabRecorder file: a tactile stream and touch markers (sessions.sources.xdf)
+        from sessions.sources.xdf import read_xdf
+
+        rec = read_xdf(p, probs, allow_unknown_labels, build)
     else:
-        probs.add(f"unknown import file type {suffix!r} (expected .npz or .csv)")
+        probs.add(f"unknown import file type {suffix!r} (expected .npz, .csv or .xdf)")
         rec = None
     return rec, probs.items
 

@@ -25,14 +25,14 @@ from collections.abc import Callable, Iterator, Sequence
 
 import numpy as np
 
-from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
+from perception.constants import LSL_TACTILE_TYPE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 from perception.layout import layout_from_dict, layout_to_dict, part_size
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import IDLE_POLL_S, SourceIdle
 
 #: LSL stream type of our skin streams.
-LSL_TYPE = "Tactile"
+LSL_TYPE = LSL_TACTILE_TYPE
 
 
 class LslError(TouchEmotionError):
@@ -68,8 +68,38 @@ def stream_info(name: str, parts: Sequence[str], rate_hz: float = SKIN_RATE_HZ, 
         child.append_child_value("size", str(part_size(p)))
         if p not in SKIN_PART_SIZES:
             child.append_child_value("layout", json.dumps(layout_to_dict(p)))
-    info.desc().append_child_value("unit", "iCub *_comp value (0 = no touch .. 255)")
+    info.desc().append_child_value("unit", CHANNEL_UNIT)
+    describe_channels(info, parts)
     return info
+
+
+#: The unit of every skin channel (XDF ``channels/channel/unit``).
+CHANNEL_UNIT = "iCub *_comp value (0 = no touch .. 255)"
+
+
+def describe_channels(info, parts: Sequence[str]) -> None:
+    """The XDF channel meta-data LabRecorder and pyxdf users read (``<desc><channels><channel>``, one
+    per value, in sample order): ``label`` (``<part>:<index>``), ``unit``, ``type`` (``Tactile`` for a
+    pressure taxel, ``Thermal`` for a thermal pad, ``Unused`` for an absent slot), ``part`` and
+    ``location`` (``X``, ``Y``, ``Z`` in mm, the part's layout; Z = 0: the layout is the skin
+    unrolled flat)."""
+    from perception.layout import taxel_layout
+
+    channels = info.desc().append_child("channels")
+    for part in parts:
+        lay = taxel_layout(part)
+        kinds = np.where(lay.taxel, "Tactile", np.where(lay.thermal, "Thermal", "Unused"))
+        xy = np.round(np.asarray(lay.positions, dtype=np.float64), 3)
+        for i in range(lay.size):
+            ch = channels.append_child("channel")
+            ch.append_child_value("label", f"{part}:{i}")
+            ch.append_child_value("unit", CHANNEL_UNIT)
+            ch.append_child_value("type", str(kinds[i]))
+            ch.append_child_value("part", part)
+            loc = ch.append_child("location")
+            loc.append_child_value("X", f"{xy[i, 0]:g}")
+            loc.append_child_value("Y", f"{xy[i, 1]:g}")
+            loc.append_child_value("Z", "0")
 
 
 def parts_of(info) -> tuple[str, ...] | None:
@@ -224,6 +254,17 @@ class LslSource:
     def close(self) -> None:
         self._closed = True
 
+    def _pull(self, buf: np.ndarray) -> list[float]:
+        """The stamps of the samples now in ``buf``: wait up to ``IDLE_POLL_S`` for one, then take
+        what else is there without waiting. (``pull_chunk`` with a timeout waits for a full buffer
+        or the timeout: every frame came up to 0.2 s late, and so did every decision and marker.)"""
+        sample, stamp = self._inlet.pull_sample(timeout=IDLE_POLL_S)
+        if stamp is None:
+            return []
+        buf[0] = sample
+        _, more = self._inlet.pull_chunk(timeout=0.0, max_samples=len(buf) - 1, dest_obj=buf[1:])
+        return [stamp, *more]
+
     def __iter__(self) -> Iterator[SkinFrame | StreamGap]:
         n = int(self._bounds[-1])
         buf = np.zeros((64, n), dtype=np.float32)
@@ -233,7 +274,7 @@ class LslSource:
         next_offset = time.monotonic() + self.clock_update_s
         try:
             while not self._closed:
-                _, stamps = self._inlet.pull_chunk(timeout=IDLE_POLL_S, max_samples=len(buf), dest_obj=buf)
+                stamps = self._pull(buf)
                 now = time.monotonic()
                 if not stamps:
                     if not stalled and now - last_sample > self.stall_s:
