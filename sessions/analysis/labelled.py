@@ -81,6 +81,13 @@ class LabelledData:
     sensation_report: dict | None = None
     classes: tuple[str, ...] = ()
     stream_contacts: list[list[Contact]] = field(default_factory=list)
+    #: shape ``(N, D)`` float64: each touch's mean raw frame over its labelled window (a session's
+    #: parts side by side; the raw-frame baseline's input), or None (not asked for, or sources of
+    #: different sizes: ``touch_means_note`` says which)
+    touch_means: np.ndarray | None = None
+    touch_means_note: str | None = None
+    #: the opened sources (``fold_sensation`` segments them again with each fold's settings)
+    streams: list = field(default_factory=list, repr=False)
 
     # -- arrays -----------------------------------------------------------------------------------
     def contact_arrays(self, features=FEATURES) -> tuple[np.ndarray, np.ndarray]:
@@ -384,8 +391,46 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
 # ================================================================================================
 # segmentation
 # ================================================================================================
-def _segment_stream(s: _Stream, params: SensationParams) -> list[Contact]:
+class _WindowMeans:
+    """Each labelled window's mean raw frame, accumulated frame by frame while a stream is read (its
+    parts side by side), so a long recording's frames are never held: memory (windows x values)."""
+
+    def __init__(self, s: _Stream) -> None:
+        from perception.layout import part_size
+
+        parts = s.parts or (s.part,)
+        sizes = [int(s.frames.shape[1])] if s.frames is not None else [int(part_size(p) or 0) for p in parts]
+        self.offset = dict(zip(parts, np.cumsum([0, *sizes[:-1]]).tolist()))
+        self.size = dict(zip(parts, sizes))
+        self.starts = np.array([w[0] for w in s.windows], dtype=np.float64)
+        self.ends = np.array([w[1] for w in s.windows], dtype=np.float64)
+        self.sums = np.zeros((len(s.windows), int(sum(sizes))), np.float64)
+        self.counts = np.zeros((len(s.windows), len(parts)), np.int64)
+        self.column = {p: i for i, p in enumerate(parts)}
+
+    def add(self, part: str, t: float, values) -> None:
+        k = int(np.searchsorted(self.starts, t, side="right")) - 1
+        if k < 0 or t > self.ends[k] or part not in self.offset:
+            return
+        o = self.offset[part]
+        self.sums[k, o:o + self.size[part]] += values
+        self.counts[k, self.column[part]] += 1
+
+    def add_array(self, frames: np.ndarray, t: np.ndarray) -> None:
+        for k, (a, b) in enumerate(zip(self.starts, self.ends)):  # one part, frames in memory
+            i, j = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
+            self.sums[k] = np.asarray(frames[i:j], np.float64).sum(axis=0)
+            self.counts[k, 0] = j - i
+
+    def means(self) -> np.ndarray:
+        per_value = np.repeat(self.counts, list(self.size.values()), axis=1)
+        return self.sums / np.maximum(per_value, 1)  # a window without frames: zeros
+
+
+def _segment_stream(s: _Stream, params: SensationParams, means: _WindowMeans | None = None) -> list[Contact]:
     if s.reader is None:
+        if means is not None:
+            means.add_array(s.frames, s.t)
         return segment(s.frames, s.t, s.part, params, seq=s.seq)
     from perception.sensation import Sensation
 
@@ -399,6 +444,8 @@ def _segment_stream(s: _Stream, params: SensationParams) -> list[Contact]:
             out += sens.update(frame)
         except BadInputError:
             continue  # a frame the live session rejected too
+        if means is not None:
+            means.add(frame.part, float(frame.t), frame.values)
     if s.kind != "session" and s.t is None:
         s.info["frames"] = frames
     return out + sens.flush()
@@ -447,15 +494,23 @@ def stream_params(s: _Stream, params: SensationParams) -> SensationParams:
 
 
 def build(streams: list[_Stream], params: SensationParams, report: dict | None = None,
-          contacts: list[list[Contact]] | None = None) -> LabelledData:
+          contacts: list[list[Contact]] | None = None, means: bool = False) -> LabelledData:
     """Segment every stream with ``params`` and assign the contacts to the labelled touches.
 
     ``contacts``: the streams' contacts already segmented with ``params`` (one list per stream, in
-    time order), e.g. from a cache; then nothing is segmented here."""
+    time order), e.g. from a cache; then nothing is segmented here. ``means``: also each touch's
+    mean raw frame (``LabelledData.touch_means``), accumulated in the same pass over the frames."""
     touches, sources, stream_contacts = [], [], []
     rates = set()
+    window_means = [_WindowMeans(s) for s in streams] if means else [None] * len(streams)
     for k, s in enumerate(streams):
-        found = _segment_stream(s, params) if contacts is None else contacts[k]
+        if contacts is None:
+            found = _segment_stream(s, params, window_means[k])
+        else:
+            found = contacts[k]
+            if window_means[k] is not None:
+                _segment_stream(s, params, window_means[k])  # nothing cached holds the frames
+
         per, idle, cut = _assign(s, found)
         rate = params.rate_hz or (estimate_rate(s.t) if s.t is not None and len(s.t) > 1 else s.info.get("rate_hz"))
         rates.add(rate)
@@ -473,8 +528,16 @@ def build(streams: list[_Stream], params: SensationParams, report: dict | None =
 
         classes = tuple(c for c in EPI_CLASSES if c in classes)
     used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())
-    return LabelledData(touches=touches, sources=sources, sensation=used, sensation_report=report, classes=classes,
-                        stream_contacts=stream_contacts)
+    data = LabelledData(touches=touches, sources=sources, sensation=used, sensation_report=report, classes=classes,
+                        stream_contacts=stream_contacts, streams=list(streams))
+    if means and streams:
+        widths = {m.sums.shape[1] for m in window_means}
+        if len(widths) == 1:
+            data.touch_means = np.concatenate([m.means() for m in window_means])
+        else:
+            data.touch_means_note = (f"the sources have frames of different sizes ({', '.join(map(str, sorted(widths)))} "
+                                     "values): no raw-frame baseline across them")
+    return data
 
 
 def default_sensation(streams: list[_Stream]) -> SensationParams:
@@ -484,13 +547,15 @@ def default_sensation(streams: list[_Stream]) -> SensationParams:
 
 
 def load_labelled(paths, *, sensation: SensationParams | str | None = None, dataset: str | None = None,
-                  segments: str | None = None, group_by: str | None = None, overrides: dict | None = None) -> LabelledData:
+                  segments: str | None = None, group_by: str | None = None, overrides: dict | None = None,
+                  means: bool = False) -> LabelledData:
     """Read, segment and label every source: the one entry point of ``train --from`` / ``evaluate --from``.
 
     Args:
         paths: session folders, import files, dumper folders (with ``segments``), or the Epi folder.
         sensation: settings, ``"auto"`` (``choose_sensation``), or None (the sources' default).
         overrides: sensation fields given as flags (applied on top, also after ``auto``).
+        means: also each touch's mean raw frame (``LabelledData.touch_means``; ``evaluate``'s raw-frame baseline).
 
     A taxel floor the settings ask for (``floor_quantile`` / ``hot_fraction``) is learnt on the
     sources' idle frames (``learn_floor``).
@@ -506,7 +571,7 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
             params = params.updated(**overrides)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"bad sensation setting: {exc}") from None
-    return build(streams, learn_floor(streams, params), report)
+    return build(streams, learn_floor(streams, params), report, means=means)
 
 
 def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.ndarray]:
@@ -579,6 +644,74 @@ def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tupl
             raise ConfigError(f"bad sensation setting: {exc}") from None
         report = {**report, "overrides": dict(overrides)}
     return learn_floor(streams, params), report
+
+
+class _WithoutWindows:
+    """A stream's frame reader with the frames of some labelled windows cut out (``held_out``:
+    ``(start, end)`` s): what a fold's training side may look at."""
+
+    def __init__(self, reader, held_out) -> None:
+        self.reader = reader
+        self.starts = np.array([a for a, _ in held_out], dtype=np.float64)
+        self.ends = np.array([b for _, b in held_out], dtype=np.float64)
+
+    def _keep(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        k = np.searchsorted(self.starts, t, side="right") - 1
+        return ~((k >= 0) & (t <= self.ends[np.maximum(k, 0)]))
+
+    def frames(self, flagged: bool = False):
+        return (f for f in self.reader.frames(flagged=flagged) if self._keep(f.t)[0])
+
+    def frame_arrays(self, part: str, *args, **kwargs):
+        seq, t, values = self.reader.frame_arrays(part, *args, **kwargs)
+        keep = self._keep(t)
+        return np.asarray(seq)[keep], np.asarray(t)[keep], np.asarray(values)[keep]
+
+
+def training_streams(streams: list[_Stream], train_touch: np.ndarray) -> list[_Stream]:
+    """The streams as a fold's training side sees them: only the training touches' windows, and the
+    frames of the held-out touches cut out (neither counted as touch nor as idle).
+
+    ``train_touch``: shape ``(N,)`` bool over the touches in ``build`` order (stream, then window)."""
+    from dataclasses import replace
+
+    out, n = [], 0
+    for s in streams:
+        keep = np.asarray(train_touch[n:n + len(s.windows)], dtype=bool)
+        n += len(s.windows)
+        if not keep.any():
+            continue  # a held-out group's stream: nothing of it is seen
+        held = sorted((w[0], w[1]) for w, k in zip(s.windows, keep) if not k)
+        windows = [w for w, k in zip(s.windows, keep) if k]
+        if not held:
+            out.append(s)
+        elif s.reader is None:
+            cut = _WithoutWindows(None, held)._keep(s.t)
+            out.append(replace(s, frames=np.asarray(s.frames)[cut], t=np.asarray(s.t)[cut],
+                               seq=None if s.seq is None else np.asarray(s.seq)[cut], windows=windows))
+        else:
+            out.append(replace(s, reader=_WithoutWindows(s.reader, held), windows=windows))
+    return out
+
+
+def fold_sensation(data: LabelledData, touch_fold: np.ndarray, overrides: dict | None = None):
+    """``--sensation auto`` chosen inside each fold of a cross-validation, on its training touches
+    only (``training_streams``; chosen on all data, the held-out touches would leak into the settings),
+    then every stream segmented with that fold's settings (a test fold's contacts come from its
+    stream segmented so).
+
+    A taxel floor the settings ask for is learnt on the training side's idle frames too.
+
+    Yields ``(fold, params, report, LabelledData)`` per fold of ``touch_fold`` (shape ``(N,)`` int)."""
+    touch_fold = np.asarray(touch_fold)
+    for f in np.unique(touch_fold):
+        train = training_streams(data.streams, touch_fold != f)
+        params, report = choose_sensation(train)
+        if overrides:
+            params = params.updated(**overrides)
+        params = learn_floor(train, params)
+        yield int(f), params, report, build(data.streams, params, report)
 
 
 #: Idle frames (outside every labelled touch) ``auto_sensation`` needs to measure a recording's noise

@@ -134,9 +134,13 @@ def _from_recordings(args) -> int:
     t0 = time.perf_counter()
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None
+    # flags go on top of the sources' default or of auto (a FILE has them applied already)
+    overrides = sensation_overrides(args) if not args.sensation or spec == "auto" else None
     data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
-                         group_by=args.group_by, overrides=sensation_overrides(args) if not args.sensation else None)
+                         group_by=args.group_by, overrides=overrides, means=args.dataset != "epi-touch")
     if data.sensation_report:
+        print("chosen on all the data (what train --from would use; the cross-validation chooses again inside "
+              "each fold, on its training touches only):", file=log)
         for line in report_lines(data.sensation_report):
             print(line, file=log)
     native = data.classes
@@ -157,25 +161,43 @@ def _from_recordings(args) -> int:
         folds = stratified_folds(labels, args.folds, args.seed, strict=False)
         cv_text = f"{args.folds}-fold stratified"
     X, owner = data.contact_arrays()
+    fold_contacts, fold_sensation_rows = None, []
+    if spec == "auto":  # chosen inside each fold on its training touches only (on all data it saw the test touches)
+        from sessions.analysis.labelled import fold_sensation
+
+        fold_contacts = {}
+        for f, params, _report, fold_data in fold_sensation(data, folds, overrides):
+            fold_contacts[f] = fold_data.contact_arrays()
+            check_f = fold_data.segmentation_check()
+            fold_sensation_rows.append({"fold": f, "sensation": params.to_dict(), "describe": params.describe(),
+                                        "contacts_in_stream": check_f["contacts_in_stream"],
+                                        "touches_without_contact": check_f["touches_without_contact"],
+                                        "idle_contacts": check_f["idle_contacts"]})
+            print(f"fold {f}: sensation auto on its training touches: {params.describe()}; "
+                  f"{check_f['contacts_in_stream']} contacts, {check_f['touches_without_contact']} touches without "
+                  f"contact, {check_f['idle_contacts']} idle", file=log)
     t_data = time.perf_counter() - t0
-    raw = None
-    default_baselines = tuple(b for b in BASELINES if b != "raw-svm")
+    # each touch's mean frame over its labelled window, standardised on the training folds (raw_svm_predictions)
+    raw, raw_description = data.touch_means, "RBF SVM on each touch's mean frame"
     if args.dataset == "epi-touch":
         from sessions.analysis.datasets import epi_touch as epi
 
-        raw = epi.read_epi_touch(args.sources[0]).raw
-        default_baselines = BASELINES
+        raw, raw_description = epi.read_epi_touch(args.sources[0]).raw, "RBF SVM on raw values of one touch"
+    default_baselines = BASELINES if raw is not None else tuple(b for b in BASELINES if b != "raw-svm")
     baselines = tuple(args.baselines or default_baselines)
     if "raw-svm" in baselines and raw is None:
-        raise ConfigError("the raw-svm baseline needs fixed-size raw touches: only with --dataset epi-touch")
+        raise ConfigError(f"the raw-svm baseline needs each touch's frames: {data.touch_means_note}")
+    if raw is None and data.touch_means_note:
+        print(f"touch-emotion: note: {data.touch_means_note}", file=sys.stderr)
     result = evaluate(
         X, owner, touch_class, folds, classes, feature_sets=tuple(args.features or FEATURE_SETS),
         thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
         max_contacts=args.max_contacts, baselines=baselines, raw=raw,
         settings={"dataset": ", ".join(s["name"] for s in data.sources), "sources": data.sources,
                   "mapping": mapping, "mapping_text": mapping_text, "sensation": data.sensation.to_dict(),
-                  "cv_text": cv_text, "group_by": args.group_by},
-        touch_group=data.groups)
+                  "cv_text": cv_text, "group_by": args.group_by,
+                  **({"sensation_per_fold": fold_sensation_rows} if fold_sensation_rows else {})},
+        touch_group=data.groups, fold_contacts=fold_contacts, raw_description=raw_description)
     result.settings["cv"] = "grouped (leave one group out)" if args.cv == "grouped" else "stratified"
     used = touch_class[owner] >= 0 if len(owner) else np.zeros(0, bool)
     result.info = {"n_touches": len(data.touches), "n_contacts": int(len(owner)), "segmentation": check,

@@ -20,7 +20,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
              thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
              max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
              confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None,
-             touch_group=None) -> EvaluationResult:
+             touch_group=None, fold_contacts: dict | None = None,
+             raw_description: str = "RBF SVM on raw values of one touch") -> EvaluationResult:
     """Cross-validated evaluation (the protocol of the package docstring) on segmented contacts.
 
     Args:
@@ -42,6 +43,10 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         settings: extra settings recorded in the result.
         touch_group: shape ``(N,)`` group (participant) of each touch, for the repeated in-order
             protocol's streams (default: one group). Touches are in recorded order (index order).
+        fold_contacts: fold -> ``(contact_X, contact_touch)`` segmented with that fold's own settings
+            (``--sensation auto`` chosen on its training touches, ``labelled.fold_sensation``); that fold
+            trains and tests on them instead of ``contact_X`` / ``contact_touch``.
+        raw_description: the ``raw-svm`` row's description (what one raw unit is).
     """
     t_start = time.perf_counter()
     X = np.asarray(contact_X, dtype=np.float64)
@@ -65,10 +70,6 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         check_threshold(th)
     folds = np.unique(touch_fold)
     per_fold = max(1, int(trials) // len(folds))
-    # each test touch's contacts in recorded order (rows of contact_X are in time order per touch)
-    touch_rows: dict[int, list[int]] = {}
-    for row, tch in enumerate(contact_touch):
-        touch_rows.setdefault(int(tch), []).append(row)
     in_parts: dict[str, list[InOrderResults]] = {fs: [] for fs in feature_sets}
     in_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
     rep_parts: dict[str, list[RepeatedInOrderResults]] = {fs: [] for fs in feature_sets}
@@ -77,9 +78,19 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     fold_notes: list[str] = []
     folds_run: list[int] = []
 
-    c_class = touch_class[contact_touch]
-    c_fold = touch_fold[contact_touch]
-    used = c_class >= 0
+    def contact_index(X, contact_touch):
+        """Each touch's contact rows in recorded order (rows are in time order per touch), and each
+        contact's class, fold and whether it is evaluated."""
+        X = np.asarray(X, dtype=np.float64)
+        contact_touch = np.asarray(contact_touch, dtype=np.int64)
+        rows: dict[int, list[int]] = {}
+        for row, tch in enumerate(contact_touch):
+            rows.setdefault(int(tch), []).append(row)
+        c_class = touch_class[contact_touch]
+        return X, rows, c_class, touch_fold[contact_touch], c_class >= 0
+
+    all_contacts = contact_index(X, contact_touch)
+    _, _, _, _, used = all_contacts
     cols = {fs: [FEATURES.index(f) for f in FEATURE_SETS[fs]] for fs in feature_sets}
     parts: dict[str, list[TrialResults]] = {fs: [] for fs in feature_sets}
     fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
@@ -87,7 +98,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     y_true, y_fold = [], []
     timing = {"fit_s": 0.0, "trials_s": 0.0, "sklearn_s": 0.0}
     for f in folds:
-        tr, te = used & (c_fold != f), used & (c_fold == f)
+        X, touch_rows, c_class, c_fold, c_used = (all_contacts if fold_contacts is None
+                                                  else contact_index(*fold_contacts[int(f)]))
+        tr, te = c_used & (c_fold != f), c_used & (c_fold == f)
         ytr, yte = c_class[tr], c_class[te]
         # a fold that lacks a class is reported and handled: a class without training contacts
         # cannot be decided in it (likelihood 0); trials draw only the classes it has test contacts of
@@ -174,7 +187,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         if raw is None:
             raise ConfigError("the raw-svm baseline needs the raw values of the touches")
         t0 = time.perf_counter()
-        runs = [("raw-svm", "RBF SVM on raw values of one touch", touch_class, classes), *raw_references]
+        runs = [("raw-svm", raw_description, touch_class, classes), *raw_references]
         for key, desc, labels, names in runs:
             labels = np.asarray(labels)
             nonzero = np.asarray(raw).reshape(len(raw), -1).any(axis=1)

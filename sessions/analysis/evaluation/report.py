@@ -140,6 +140,8 @@ def build_report(result: EvaluationResult, data: dict | None = None,
              f"{s['trials_per_threshold']} trials per threshold and feature set ({s['trials_per_fold']} per fold), "
              f"cap {s['max_contacts']} contacts. Accuracy is class-balanced; 95 % CI = t-interval over the folds.")
     rep.heading("Headline")
+    gap = result.raw_gap_text()
+    rep.para(gap if gap else "No raw-frame classifier on these classes (the raw-svm baseline was not run).")
     rep.table("Summary", result.summary_rows(), SUMMARY_COLUMNS, formats={"contacts_per_decision": ".2f"})
     rep.heading("Against the belief threshold")
     percent = {threshold_key(t): "percent" for t in result.thresholds}
@@ -202,6 +204,9 @@ def summary_text(result: EvaluationResult) -> str:
         ci = f"{100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f}"
         lines.append(f"{r['method']:<54}{r['features']:<18}{r['unit']:<8}{r['classes']:>3}{r['n_test']:>7}"
                      f"{100 * r['accuracy']:>9.1f}%{ci:>17}{cpd:>10}{r['forced']:>8}")
+    gap = result.raw_gap_text()
+    if gap:
+        lines.append(gap)
     return "\n".join(lines)
 
 

@@ -148,6 +148,42 @@ class EvaluationResult:
                          "forced": 0})
         return rows
 
+    def raw_gap(self, live_threshold: float = 0.9) -> dict | None:
+        """How far the Bayesian perception is from the raw-frame classifier (``raw-svm``, one
+        decision per touch, on the evaluated classes), in percentage points (Bayesian minus raw):
+        the best feature set on one touch (in-order single touch at threshold 0: its first contact;
+        a touch without contact counts wrong) and in the live protocol (in-order repeated at
+        ``live_threshold``). None without a ``raw-svm`` run on these classes."""
+        raw = self.single.get("raw-svm")
+        if raw is None or tuple(raw.classes) != tuple(self.classes) or not self.in_order:
+            return None
+        out = {"raw_frame": {"description": raw.description, "accuracy": raw.accuracy, "touches": int(len(raw.y_true))}}
+        for key, results, t in (("one_touch", self.in_order, 0.0), ("live", self.in_order_repeated, live_threshold)):
+            if not results or not np.any(np.isclose(self.thresholds, t)):
+                continue
+            i = self._index(t)
+            fs = max(results, key=lambda f: float(results[f].accuracy[i]))
+            acc = float(results[fs].accuracy[i])
+            out[key] = {"features": fs, "threshold": float(t), "accuracy": acc,
+                        "gap_points": 100.0 * (acc - raw.accuracy)}
+        return out
+
+    def raw_gap_text(self) -> str | None:
+        """``raw_gap`` as one sentence for the reports and the terminal."""
+        g = self.raw_gap()
+        if g is None:
+            return None
+        r = g["raw_frame"]
+        parts = [f"Raw-frame classifier ({r['description']}): {100 * r['accuracy']:.1f} % over {r['touches']} touches."]
+        names = {"one_touch": "Bayesian perception on one touch (its first contact, best features {features})",
+                 "live": "Bayesian perception in the live protocol at {threshold:g} (best features {features})"}
+        for key in ("one_touch", "live"):
+            if key in g:
+                d = g[key]
+                parts.append(f"{names[key].format(**d)}: {100 * d['accuracy']:.1f} %, "
+                             f"{d['gap_points']:+.1f} points from the raw-frame classifier.")
+        return " ".join(parts)
+
     def to_dict(self) -> dict:
         keys = [threshold_key(t) for t in self.thresholds]
         out: dict = {
@@ -155,6 +191,7 @@ class EvaluationResult:
             "thresholds": [float(t) for t in self.thresholds], "summary": self.summary_rows(),
             "sequential": {}, "baselines": {k: s.to_dict() for k, s in self.single.items()},
             "authors_reported_raw_svm_accuracy_11_classes": AUTHORS_RAW_SVM_ACCURACY, "info": self.info,
+            "raw_baseline_gap": self.raw_gap(),
         }
         k = len(self.classes)
         for fs, r in self.sequential.items():

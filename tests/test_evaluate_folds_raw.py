@@ -1,0 +1,91 @@
+"""``evaluate --from`` (issue 21 items 5 and 6): ``--sensation auto`` is chosen inside each fold on the
+training touches only (it was chosen on all data, the held-out fold included), and every labelled
+recording gets the raw-frame baseline (an RBF SVM on each touch's mean frame, same folds) with the
+reports saying how far the Bayesian perception is from it."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixtures.array_recording import array_recording
+from fixtures.constructed_sessions import run_cli
+
+
+def _write(path: Path, participant: str, noise: float, seed: int) -> Path:
+    """An 8 x 8 grid recording of one participant; ``noise``: uniform raw noise added everywhere
+    (a noisier sensor, so ``--sensation auto`` chooses another dead band on it)."""
+    from sessions.sources.import_format import make_recording, save_npz
+
+    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=seed, name="grid8folds")
+    frames = np.asarray(rec.frames, np.float32)
+    if noise:
+        frames = np.clip(frames + np.random.default_rng(seed).uniform(0, noise, frames.shape), 0, 255).astype(np.float32)
+    out = make_recording(frames, np.asarray(rec.t), positions=rec.taxel_positions, segments=rec.segments,
+                         metadata={**rec.metadata, "participant": participant})
+    return save_npz(out, path)
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    base = tmp_path_factory.mktemp("folds")
+    return _write(base / "a.npz", "A", 0.0, 3), _write(base / "b.npz", "B", 40.0, 4)
+
+
+def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
+    from sessions.analysis.labelled import load_labelled
+
+    a, b = pair
+    r = run_cli("evaluate", "--from", str(a), str(b), "--cv", "grouped", "--sensation", "auto", "--no-plots", "--no-synthetic",
+                "--trials", "200", "--baselines", "gaussian", "--out", str(tmp_path / "ev"), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    per_fold = {row["fold"]: row["sensation"] for row in out["settings"]["sensation_per_fold"]}
+    alone = {"A": load_labelled([a], sensation="auto").sensation_report["chosen"],
+             "B": load_labelled([b], sensation="auto").sensation_report["chosen"]}
+    every = load_labelled([a, b], sensation="auto").sensation_report["chosen"]
+    assert alone["A"] != every  # the noisy group moves the all-data choice: it would leak into its own test
+    # fold 0 holds out A (groups in sorted order): chosen on B alone; fold 1 on A alone
+    assert per_fold == {0: alone["B"], 1: alone["A"]}
+
+
+def test_raw_frame_baseline_for_an_import_file_with_the_gap_in_every_report(pair, tmp_path):
+    a, b = pair
+    r = run_cli("evaluate", "--from", str(a), str(b), "--no-plots", "--no-synthetic", "--trials", "200", "--out", str(tmp_path / "ev"),
+                "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    raw = out["baselines"]["raw-svm"]
+    assert raw["unit"] == "touch" and raw["n_test"] == 32 and "mean frame" in raw["description"]
+    gap = out["raw_baseline_gap"]
+    assert gap["raw_frame"]["accuracy"] == pytest.approx(raw["accuracy"])
+    assert gap["live"]["gap_points"] == pytest.approx(100 * (gap["live"]["accuracy"] - raw["accuracy"]))
+    for name in ("evaluation.md", "evaluation.html"):
+        assert "points from the raw-frame classifier" in (tmp_path / "ev" / name).read_text()
+    assert json.loads((tmp_path / "ev" / "evaluation.json").read_text())["raw_baseline_gap"] == gap
+
+
+def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
+    """Streamed (a lazily read import file and a session folder): the same means as from the whole
+    frames; a session's parts side by side."""
+    from sessions.analysis.labelled import load_labelled
+    from sessions.sources.import_format import load_recording
+
+    a, _ = pair
+    rec = load_recording(a)
+    frames, t = np.asarray(rec.frames, np.float64), np.asarray(rec.t)
+    want = np.array([frames[(t >= s.start) & (t <= s.end)].mean(axis=0) for s in rec.segments])
+    data = load_labelled([a], means=True)
+    np.testing.assert_allclose(data.touch_means, want, rtol=1e-6)
+    r = run_cli("run", "--source", f"recorded:{a}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    folder = Path(json.loads(r.stdout)["session_dir"])
+    session = load_labelled([folder], means=True)
+    rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
+    t0 = float(rec.t[0])
+    for touch, m in zip(session.touches, session.touch_means):
+        inside = (t - t0 >= touch.t_start) & (t - t0 <= touch.t_end)
+        np.testing.assert_allclose(m, frames[inside].mean(axis=0), rtol=1e-5)
+    assert len(session.touch_means) == len(rows)
