@@ -179,19 +179,26 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
 
     streams = _streams(recordings[:1])
     cache = StreamCache(streams)
-    for params in (SensationParams(onset=0.04, offset=0.02), SensationParams(onset=0.04, offset=0.02, spike_filter="median"),
-                   SensationParams(onset=0.04, offset=0.02, spike_filter="median", baseline_tau_s=20.0, min_frames=2)):
+    from dataclasses import fields
+
+    cases = [SensationParams(onset=0.04, offset=0.02), SensationParams(onset=0.04, offset=0.02, spike_filter="median"),
+             SensationParams(onset=0.04, offset=0.02, spike_filter="median", baseline_tau_s=20.0, min_frames=2)]
+    if "min_taxels" in {f.name for f in fields(SensationParams)}:  # the spatial gate after the cached median
+        cases.append(SensationParams(onset=0.04, offset=0.02, spike_filter="median", min_taxels=2))
+    for params in cases:
         live = build(streams, params).stream_contacts[0]  # the stream read lazily, through Sensation
         batch = cache.contacts(0, params)
         assert len(live) == len(batch) > 0
         assert [{**c.to_dict(), "index": 0} for c in live] == [{**c.to_dict(), "index": 0} for c in batch]
 
 
-def test_evaluate_reports_the_same_nested_estimate(recordings, tmp_path):
-    r = run_cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.9",
-                "--calibrate", "2", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
+def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_path):
+    r0, _, _ = calibrated
+    assert r0.returncode == 0, r0.stderr
+    r = run_cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.5,0.9",
+                "--calibrate", "3", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
     assert r.returncode == 0, r.stderr
-    nested = _strict(r.stdout)["info"]["calibration"]["nested"]["0.9"]
-    assert nested["trials"] > 0 and not math.isnan(nested["accuracy"])
+    nested = _strict(r.stdout)["info"]["calibration"]["nested"]
+    assert nested == _strict(r0.stdout)["nested"]  # same searches (seed, budget, thresholds): same estimate
     assert (tmp_path / "ev" / "calibration" / "candidates.csv").exists()
     assert "nested estimate" in r.stderr

@@ -76,11 +76,20 @@ def progress_bars(console):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=console, transient=False)
+                    console=console, transient=False, disable=not console.is_terminal)
 
     def factory(label: str, total: int):
         task = prog.add_task(label, total=total)
-        return lambda: prog.advance(task)
+        done = [0]
+
+        def advance() -> None:
+            prog.advance(task)
+            done[0] += 1
+            # not a terminal (a log file): no live bar, so one line per tenth of a search
+            if not console.is_terminal and (done[0] == total or done[0] % max(1, total // 10) == 0):
+                console.print(f"{label}: {done[0]}/{total} candidates", highlight=False)
+
+        return advance
 
     return prog, factory
 

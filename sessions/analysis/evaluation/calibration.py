@@ -210,18 +210,17 @@ class SearchSpace:
             hi = max(1, int(np.median(area))) if area else 1
             if hi > 1:
                 dims.append(Dimension("min_taxels", "int", 1, hi, source="1 .. median active taxels at a touch's peak frame"))
-        floor_ok = n_idle >= 10 and "floor_quantile" in names
-        if floor_ok:
-            from perception import sensation as S
+        from perception import sensation as S
 
-            floor_ok = hasattr(S, "fit_taxel_floor")
-        if floor_ok:
-            dims += [Dimension("taxel_floor", "categorical", choices=("off", "on"), source="per-taxel floor off / on"),
-                     Dimension("floor_quantile", "float", 0.5, 1.0 - 1.0 / n_idle, when=("taxel_floor", "on"),
-                               source="0.5 .. 1 - 1 / idle frames")]
+        if n_idle >= 10 and hasattr(S, "fit_taxel_floor"):
+            if "floor_quantile" in names:
+                dims += [Dimension("floor", "categorical", choices=("off", "on"), source="per-taxel noise floor off / on"),
+                         Dimension("floor_quantile", "float", 0.5, 1.0 - 1.0 / n_idle, when=("floor", "on"),
+                                   source="0.5 .. 1 - 1 / idle frames")]
             if "hot_fraction" in names:
-                dims.append(Dimension("hot_fraction", "float", 1.0 / n_idle, 0.5, log=True, when=("taxel_floor", "on"),
-                                      source="1 / idle frames .. 0.5"))
+                dims += [Dimension("hot", "categorical", choices=("off", "on"), source="hot-taxel mask off / on"),
+                         Dimension("hot_fraction", "float", 1.0 / n_idle, 0.5, log=True, when=("hot", "on"),
+                                   source="1 / idle frames .. 0.5")]
         sets = tuple(feature_sets or FEATURE_SETS)
         unknown = [s for s in sets if s not in FEATURE_SETS]
         if unknown:
@@ -267,10 +266,10 @@ class SearchSpace:
             kw["baseline_tau_s"] = float(p["baseline_tau_s"]) if p["baseline"] == "on" else 0.0
         if "min_taxels" in p:
             kw["min_taxels"] = int(p["min_taxels"])
-        if p.get("taxel_floor") == "on":
+        if p.get("floor") == "on":
             kw["floor_quantile"] = float(p["floor_quantile"])
-            if "hot_fraction" in p:
-                kw["hot_fraction"] = float(p["hot_fraction"])
+        if p.get("hot") == "on":
+            kw["hot_fraction"] = float(p["hot_fraction"])
         try:
             sens = replace(self.base, **kw)
         except (TypeError, ValueError) as exc:
@@ -291,25 +290,25 @@ def _median_rate(frames: list[dict]) -> float | None:
 # ================================================================================================
 # segmentation cache
 # ================================================================================================
-def _plain(params: SensationParams) -> bool:
-    """True when the settings transform nothing but what ``segment`` does without filters, apart
-    from the spike filter (so a stream's median-filtered frames can be computed once and reused)."""
-    p = replace(params, spike_filter="none")
-    if p.filtered:
+def _median_first(params: SensationParams) -> bool:
+    """True when the spike filter is the first thing done to the raw frames (no taxel floor, no
+    baseline tracker before it; ``FramePrefilter``'s order is floor, baseline, median, gate), so a
+    stream's median-filtered frames can be computed once and segmented with ``spike_filter="none"``
+    for every candidate (the gate, if any, still applied after them)."""
+    if params.spike_filter != "median" or params.baseline_tau_s > 0:
         return False
-    for name in ("taxel_floor", "floor_quantile", "hot_fraction"):
-        if getattr(p, name, None) is not None:
-            return False
-    return True
+    return all(getattr(params, name, None) is None for name in ("taxel_floor", "floor_quantile", "hot_fraction"))
 
 
 def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndarray:
-    """The spatial median of ``FramePrefilter`` over a whole stream, frame blocks at a time (the same
-    numbers as frame by frame: the median of each taxel's neighbourhood, float64, clipped, float32)."""
-    from perception.layout import taxel_layout
+    """``FramePrefilter``'s spatial median alone over a whole stream (``apply_block`` where the
+    sensation stage has it, else frame blocks here: the same numbers as frame by frame, the median
+    of each taxel's neighbourhood in float64, clipped, float32)."""
     from perception.sensation import FramePrefilter
 
     pre = FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale))
+    if hasattr(pre, "apply_block"):
+        return pre.apply_block(np.asarray(values))
     nb, idx = pre.neighbours, pre.idx
     out = np.zeros((len(values), pre.n), np.float32)
     block = max(1, 2_000_000 // max(1, nb.size))
@@ -321,7 +320,6 @@ def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndar
         full = np.zeros((len(x), pre.n), np.float64)
         full[:, idx] = med
         out[i:i + block] = np.clip(full, 0.0, full_scale).astype(np.float32)
-    assert taxel_layout(part).size == pre.n
     return out
 
 
@@ -369,7 +367,7 @@ class StreamCache:
         found = []
         try:
             for part, (v, t, seq) in self.frames[i].items():
-                if p.spike_filter == "median" and _plain(p):
+                if _median_first(p):
                     med = self._median.get((i, part))
                     if med is None:
                         med = self._median[(i, part)] = median_filtered(v, part, p.full_scale)
