@@ -525,15 +525,19 @@ class FramePrefilter:
                 nb[a].append(b)
                 nb[b].append(a)
             width = max(len(x) for x in nb)
-            # padded with -1 (a NaN column), so nanmedian sees each taxel's own neighbourhood
+            # padded with -1 (a NaN column), so the median (nanmedian_last) sees each taxel's own neighbourhood
             self.neighbours = np.array([x + [-1] * (width - len(x)) for x in nb], dtype=np.int64)
         self.min_taxels = int(params.min_taxels)
         self.edges = pairs  # (E, 2) neighbour pairs of pressure taxels (the gate's graph)
         self.lit_level = _active_level(params, np.float32)
 
     def apply(self, values: np.ndarray, t: float) -> np.ndarray:
+        return self._spatial(self._track(np.asarray(values, dtype=np.float64)[self.idx], t)[None, :])[0]
+
+    def _track(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The per-taxel filters of one frame's pressure-taxel values ``x`` (m,) float64: the floor,
+        then the baseline tracker (the one filter with state)."""
         p = self.params
-        x = np.asarray(values, dtype=np.float64)[self.idx]
         if self.floor is not None:
             x = np.maximum(x - self.floor, 0.0)
         if p.baseline_tau_s > 0:
@@ -546,17 +550,21 @@ class FramePrefilter:
                 self.baseline = np.where(quiet, self.baseline + alpha * (x - self.baseline), self.baseline)
             self.last_t = float(t)
             x = np.maximum(x - self.baseline, 0.0)
-        return self._spatial(x[None, :])[0]
+        return x
 
-    def apply_block(self, values: np.ndarray, chunk: int = 4096) -> np.ndarray:
-        """``(F, n)`` frames filtered at once, float32, row for row what ``apply`` gives (only
-        without the baseline tracker, the one filter with state); in chunks of ``chunk`` frames."""
-        if not self.stateless:
-            raise ValueError("apply_block needs filters without state (no baseline tracker)")
+    def apply_block(self, values: np.ndarray, t: np.ndarray | None = None, chunk: int = 4096) -> np.ndarray:
+        """``(F, n)`` frames filtered at once, float32, row for row what ``apply`` gives, in chunks of
+        ``chunk`` frames. With the baseline tracker (state across frames) the frames' times ``t``
+        (F,) are needed: the tracker steps frame by frame, the spatial filters (median, gate) run on
+        the chunk at once."""
+        if not self.stateless and t is None:
+            raise ValueError("apply_block with the baseline tracker needs the frames' times")
         out = np.empty(values.shape, np.float32)
         for i in range(0, len(values), chunk):
             x = np.asarray(values[i:i + chunk], dtype=np.float64)[:, self.idx]
-            if self.floor is not None:
+            if not self.stateless:
+                x = np.stack([self._track(row, ti) for row, ti in zip(x, t[i:i + chunk])]) if len(x) else x
+            elif self.floor is not None:
                 x = np.maximum(x - self.floor, 0.0)
             out[i:i + chunk] = self._spatial(x)
         return out
@@ -565,8 +573,7 @@ class FramePrefilter:
         """Spike filter, range and gate of ``x`` (F, m) float64 pressure-taxel values -> (F, n) float32."""
         if self.neighbours is not None:
             padded = np.concatenate([x, np.full((len(x), 1), np.nan)], axis=1)
-            with np.errstate(all="ignore"):
-                x = np.nanmedian(padded[:, self.neighbours], axis=2)
+            x = nanmedian_last(padded[:, self.neighbours])
         out = np.zeros((len(x), self.n), np.float64)
         out[:, self.idx] = x
         out = np.clip(out, 0.0, self.params.full_scale).astype(np.float32)
@@ -592,6 +599,18 @@ class FramePrefilter:
             labels = _components(len(nodes), inv[:len(src)], inv[len(src):])
             out[nodes[np.bincount(labels)[labels] >= self.min_taxels]] = True
         return out.reshape(f, m)
+
+
+def nanmedian_last(a: np.ndarray) -> np.ndarray:
+    """``np.nanmedian(a, axis=-1)`` bit for bit, for rows with at least one number (each taxel's
+    neighbourhood holds the taxel itself): sort (NaN last), then the mean of the two middle numbers,
+    ``(lo + hi) / 2`` as numpy's median takes it. About 5x faster than ``np.nanmedian``, whose small
+    rows go through masked arrays (the spatial median was 95 % of a calibration's segmentation)."""
+    s = np.sort(a, axis=-1)
+    n = a.shape[-1] - np.count_nonzero(np.isnan(a), axis=-1)
+    lo = np.take_along_axis(s, ((n - 1) // 2)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(s, (n // 2)[..., None], axis=-1)[..., 0]
+    return (lo + hi) / 2
 
 
 def _components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -936,7 +955,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     _check_values(values, f"the skin block of {part}", params)
     if params.filtered:  # as Sensation.update: row by row the same operations
         pre = FramePrefilter(part, params)
-        values = pre.apply_block(values) if pre.stateless else np.stack([pre.apply(v, ti) for v, ti in zip(values, t)])
+        values = pre.apply_block(values, t)
     idx = np.flatnonzero(layout.taxel)
     pos = layout.positions[idx].astype(np.float64)
     # activation from the raw dtype (float32 -> float64 is exact, so this equals update()'s test)

@@ -202,3 +202,31 @@ def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_p
     assert nested == _strict(r0.stdout)["nested"]  # same searches (seed, budget, thresholds): same estimate
     assert (tmp_path / "ev" / "calibration" / "candidates.csv").exists()
     assert "nested estimate" in r.stderr
+
+
+def test_the_fast_spatial_median_is_numpys_nanmedian_bit_for_bit():
+    from perception.sensation import nanmedian_last
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x = rng.integers(0, 256, size=(40, 30)).astype(np.float64) - rng.random((40, 30)) * rng.integers(0, 2)
+        nb = rng.integers(-1, 30, size=(30, int(rng.integers(1, 10))))
+        nb[:, 0] = np.arange(30)  # each taxel's neighbourhood holds itself
+        a = np.concatenate([x, np.full((40, 1), np.nan)], axis=1)[:, nb]
+        with np.errstate(all="ignore"):
+            ref = np.nanmedian(a, axis=2)
+        np.testing.assert_array_equal(nanmedian_last(a).view(np.uint64), ref.view(np.uint64))
+
+
+def test_batch_filtering_with_the_baseline_tracker_is_the_frame_by_frame_filter():
+    from perception.layout import grid_positions, register_layout
+    from perception.sensation import FramePrefilter, SensationParams
+
+    register_layout("calib5x5", grid_positions(5, 5, 5.0), neighbour_distance=7.5)
+    rng = np.random.default_rng(1)
+    v = rng.integers(0, 60, size=(300, 25)).astype(np.float32)
+    v[100:140, 5:12] += 150
+    t = np.cumsum(rng.uniform(0.04, 0.06, 300))
+    p = SensationParams(deadband=5, onset=0.1, offset=0.05, spike_filter="median", baseline_tau_s=2.0, min_taxels=2)
+    frame_by_frame = np.stack([f for f in map(FramePrefilter("calib5x5", p).apply, v, t)])
+    np.testing.assert_array_equal(FramePrefilter("calib5x5", p).apply_block(v, t, chunk=64), frame_by_frame)

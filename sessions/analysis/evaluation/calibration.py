@@ -301,26 +301,11 @@ def _median_first(params: SensationParams) -> bool:
 
 
 def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndarray:
-    """``FramePrefilter``'s spatial median alone over a whole stream (``apply_block`` where the
-    sensation stage has it, else frame blocks here: the same numbers as frame by frame, the median
-    of each taxel's neighbourhood in float64, clipped, float32)."""
+    """``FramePrefilter``'s spatial median alone over a whole stream (``apply_block``: row for row
+    what it does frame by frame)."""
     from perception.sensation import FramePrefilter
 
-    pre = FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale))
-    if hasattr(pre, "apply_block"):
-        return pre.apply_block(np.asarray(values))
-    nb, idx = pre.neighbours, pre.idx
-    out = np.zeros((len(values), pre.n), np.float32)
-    block = max(1, 2_000_000 // max(1, nb.size))
-    for i in range(0, len(values), block):
-        x = np.asarray(values[i:i + block], np.float64)[:, idx]
-        padded = np.concatenate([x, np.full((len(x), 1), np.nan)], axis=1)
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(padded[:, nb], axis=2)
-        full = np.zeros((len(x), pre.n), np.float64)
-        full[:, idx] = med
-        out[i:i + block] = np.clip(full, 0.0, full_scale).astype(np.float32)
-    return out
+    return FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale)).apply_block(np.asarray(values))
 
 
 class StreamCache:
@@ -337,19 +322,22 @@ class StreamCache:
         self.streams = list(streams)
         self.frames = [stream_frames(s) for s in self.streams]
         self._median: dict[tuple[int, str], np.ndarray] = {}
+        self._idle: dict[int, dict[str, np.ndarray]] = {}
         self._contacts: OrderedDict = OrderedDict()
         self.max_entries = int(max_entries)
         self.hits = self.misses = 0
 
     def idle(self, indices) -> dict[str, np.ndarray]:
-        """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``."""
+        """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
+        (what ``fit_taxel_floor`` learns from, as ``labelled.idle_frames`` gives them)."""
+        from sessions.analysis.labelled import idle_frames
+
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
-            for part, (v, t, _) in self.frames[i].items():
-                inside = np.zeros(len(t), bool)
-                for a, b, *_ in self.streams[i].windows:
-                    inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
-                out.setdefault(part, []).append(np.asarray(v)[~inside])
+            if i not in self._idle:
+                self._idle[i] = idle_frames([self.streams[i]], limit=2 ** 62)
+            for part, v in self._idle[i].items():
+                out.setdefault(part, []).append(v)
         return {p: np.concatenate(v) for p, v in out.items()}
 
     def contacts(self, i: int, params: SensationParams):
@@ -611,11 +599,14 @@ def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) ->
 def fitted(params: SensationParams, cache: StreamCache, indices) -> SensationParams:
     """``params`` with its fitted state learnt from the idle frames of the streams ``indices`` only
     (the per-taxel floor, when the settings ask for one)."""
-    if getattr(params, "floor_quantile", None) is None and getattr(params, "hot_fraction", None) is None:
+    if not getattr(params, "needs_floor", False):
         return params
     from perception.sensation import fit_taxel_floor
 
-    return fit_taxel_floor(params, cache.idle(indices))
+    idle = cache.idle(indices)
+    if not idle:
+        raise BadInputError("the taxel floor is learnt from idle frames, and these streams have none")
+    return fit_taxel_floor(replace(params, taxel_floor=None), idle)
 
 
 @dataclass(eq=False)
