@@ -220,3 +220,48 @@ def test_collect_study_files_a_collection_session_that_the_summary_leaves_out(tm
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["study"]["collection_sessions_left_out"] == [meta["session_id"]]
     assert s["counts"]["trials"] == 8 and s["cross_check"]["agrees"]
+
+
+def bids_validator() -> str | None:
+    """The official BIDS validator (``bids-validator-deno`` from PyPI, the test extra), or None."""
+    exe = Path(sys.executable).parent / "bids-validator-deno"
+    return str(exe) if exe.is_file() else shutil.which("bids-validator-deno")
+
+
+def validate_bids(folder):
+    """``(errors, warnings)`` of the real validator on ``folder``: lists of (code, location)."""
+    r = subprocess.run([bids_validator(), "--format", "json", str(folder)], capture_output=True, text=True, timeout=300)
+    try:
+        issues = json.loads(r.stdout)["issues"]["issues"]
+    except (ValueError, KeyError):
+        raise AssertionError(f"the validator gave no JSON report (exit {r.returncode}): {r.stderr[-2000:]}") from None
+    pick = lambda sev: [(i["code"], i.get("location")) for i in issues if i["severity"] == sev]  # noqa: E731
+    return pick("error"), pick("warning")
+
+
+@pytest.mark.skipif(bids_validator() is None, reason="bids-validator-deno is not installed (pip install -e '.[test]')")
+def test_the_study_folder_and_its_derivatives_pass_the_bids_validator(study, tmp_path):
+    """A study with sessions (one resumed, so with continuation segments) and its summary in
+    derivatives/touch-emotion/: no error from bids-validator-deno on either dataset. (With ``-r`` the
+    validator 3.0.2 does not read a derivative dataset's .bidsignore, so each is validated on its own.)"""
+    root = tmp_path / "s"
+    shutil.copytree(study, root)
+    r = cli("study", "summary", root, "--format", "json,csv,md")
+    assert r.returncode == 0, r.stderr
+    derivatives = root / "derivatives" / "touch-emotion"
+    assert json.loads((derivatives / "dataset_description.json").read_text())["DatasetType"] == "derivative"
+    errors, warnings = validate_bids(root)
+    assert errors == [], errors
+    # the README, Authors and License stubs are there for the lab to fill (no warning about them)
+    codes = {c for c, _ in warnings}
+    assert not codes & {"README_FILE_MISSING", "NO_AUTHORS", "TOO_FEW_AUTHORS"}, warnings
+    desc = json.loads((root / "dataset_description.json").read_text())
+    assert "TO FILL IN" in desc["License"] and all("TO FILL IN" in a for a in desc["Authors"])
+    assert "TO FILL IN" in (root / "README.md").read_text()
+    errors, _ = validate_bids(derivatives)
+    assert errors == [], errors
+    # without our .bidsignore the session files are errors: the check is not vacuous
+    (root / ".bidsignore").unlink()
+    errors, _ = validate_bids(root)
+    assert ("NOT_INCLUDED", "/study.json") in errors and ("NOT_INCLUDED", "/sub-P03/ses-01/session.resume-1.mcap") in errors
+

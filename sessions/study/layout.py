@@ -10,6 +10,9 @@ A study folder follows the BIDS conventions where they fit::
       sub-P01/ses-01/              a session folder (session.json, trials.jsonl, session.rrd, ...)
       sub-P01/ses-02/              ...
       derivatives/                 BIDS: what tools derive (never read as sessions)
+      derivatives/touch-emotion/   this tool's derivatives, a BIDS derivative dataset (its own description)
+      README.md                    BIDS: the dataset's README (a stub for the lab to fill)
+      .bidsignore                  our own files, which are not BIDS data types, for the BIDS validator
 
 A plain folder holding session folders (at any depth, e.g. ``recordings/``) is a *flat* study:
 every session found is in it, its participant taken from the session's metadata; it has no
@@ -366,6 +369,58 @@ def load_study(root: str | Path) -> Study:
 
 # --- writing ---------------------------------------------------------------------------------------
 
+BIDSIGNORE = ".bidsignore"
+README = "README.md"
+#: This tool's derivative dataset inside a study (``study summary`` writes its ``summary/`` there).
+DERIVATIVES = Path("derivatives") / "touch-emotion"
+#: Our own files, which are not BIDS data types: the study plan and each session folder's recording
+#: (docs/recording.md). Named one by one, so BIDS data a lab adds beside them (``sub-*/ses-*/eeg/``)
+#: is still validated.
+BIDS_IGNORED = ("study.json", "sub-*/ses-*/session.json", "sub-*/ses-*/session*.rrd", "sub-*/ses-*/session*.mcap",
+                "sub-*/ses-*/trials.jsonl", "sub-*/ses-*/participant_model.json", "sub-*/ses-*/*-export/")
+#: What fills the placeholders the lab is asked to fill (the BIDS validator accepts them, with warnings).
+TO_FILL = "TO FILL IN"
+
+
+def _readme(name: str) -> str:
+    return (f"# {name}\n\n"
+            f"{TO_FILL}: what the study is, who ran it, how participants were recruited and consented.\n\n"
+            "Recorded with touch-emotion (robot touch perception and emotion sessions, docs/STUDY.md):\n"
+            "`sub-<label>/ses-<NN>/` holds one session folder each (session.json, trials.jsonl, session.rrd,\n"
+            "session.mcap), listed in `.bidsignore` (not BIDS data types); `participants.tsv` lists the\n"
+            "participants by pseudonym; `derivatives/touch-emotion/` holds what `touch-emotion study summary`\n"
+            "derives.\n")
+
+
+def write_derivatives_description(root: Path, name: str) -> Path:
+    """``derivatives/touch-emotion/dataset_description.json`` (BIDS: a derivative dataset needs one,
+    with ``GeneratedBy``), unless it exists; its ``.bidsignore`` keeps the summary's files out of
+    the validator (they are no BIDS derivative type). Returns the folder."""
+    from sessions.lifecycle import software_versions
+
+    out = Path(root) / DERIVATIVES
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / DESCRIPTION_JSON).exists():
+        _atomic_write(out / DESCRIPTION_JSON, json.dumps({
+            "Name": f"{name}: touch-emotion summaries", "BIDSVersion": BIDS_VERSION, "DatasetType": "derivative",
+            "GeneratedBy": [{"Name": "touch-emotion", "Version": software_versions()["touch-emotion"],
+                             "Description": "touch-emotion study summary: pooled and per-participant accuracy"}],
+            "SourceDatasets": [{"URL": "../../"}]}, indent=2) + "\n")
+    if not (out / BIDSIGNORE).exists():
+        _atomic_write(out / BIDSIGNORE, "# touch-emotion study summary's tables, plots and reports\nsummary\n")
+    return out
+
+
+def _write_bids_files(root: Path, name: str) -> None:
+    """The BIDS files ``study init`` adds beside the study's own: ``.bidsignore``, the README stub and
+    the derivative dataset's description (each only where it is absent)."""
+    if not (root / BIDSIGNORE).exists():
+        _atomic_write(root / BIDSIGNORE, "# touch-emotion's own files (not BIDS data types; docs/STUDY.md)\n"
+                      + "\n".join(BIDS_IGNORED) + "\n")
+    if not (root / README).exists():
+        _atomic_write(root / README, _readme(name))
+    write_derivatives_description(root, name)
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     with open(tmp, "w") as f:
@@ -409,6 +464,8 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
                              "counterbalance_index": p.counterbalance_index} for p in participants]}
     _atomic_write(root / DESCRIPTION_JSON, json.dumps({
         "Name": name, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
+        "Authors": [f"{TO_FILL}: first author", f"{TO_FILL}: second author"],
+        "License": f"{TO_FILL} (e.g. CC0 or PDDL; a LICENSE file may give the full text)",
         "GeneratedBy": [{"Name": "touch-emotion", "Version": software_versions()["touch-emotion"]}]}, indent=2) + "\n")
     _atomic_write(root / PARTICIPANTS_JSON, json.dumps({
         "participant_id": {"Description": "sub-<pseudonym>: the session's participant pseudonym (never a name)"},
@@ -418,6 +475,7 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
         indent=2) + "\n")
     _atomic_write(root / PARTICIPANTS_TSV, _tsv(list(participants)))
     _atomic_write(root / STUDY_JSON, json.dumps(doc, indent=2) + "\n")
+    _write_bids_files(root, name)
     load_study(root)  # what was written reads back
     return root
 

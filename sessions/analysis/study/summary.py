@@ -242,7 +242,14 @@ def run_summary(args) -> int:
 
     formats = parse_formats(args.format)
     study = load_study(args.study_dir)
-    out = Path(args.out) if args.out else study.root / "derivatives" / "touch-emotion" / "summary"
+    if args.out:
+        out = Path(args.out)
+    else:
+        from sessions.study.layout import DERIVATIVES, write_derivatives_description
+
+        out = study.root / DERIVATIVES / "summary"
+        if study.layout == "bids":  # a BIDS derivative dataset needs its own description (kept if there)
+            write_derivatives_description(study.root, study.name or study.root.name)
     result = summarise_study(study.root)
     if not args.no_model:
         t = time.perf_counter()
