@@ -41,26 +41,32 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 #: grid levels per SensationParams field (only the fields the installed SensationParams has are used;
-#: ``offset`` follows ``onset`` / 2). Raw units on the 0..255 scale, seconds, frames.
+#: ``offset`` follows ``onset`` / 2; a tuple key sets several fields together). Raw units on the
+#: 0..255 scale, seconds, frames, taxels, quantiles and fractions of idle frames.
 GRID_LEVELS = {
-    "small": {
+    "small": {  # the floor removes the resting level, so with it the dead band stays at the default
+        ("floor_quantile", "hot_fraction", "deadband"): ((None, None, 2.0), (None, None, 15.0), (0.99, 0.05, 2.0)),
+        "min_taxels": (1, 3),
+        "onset": (0.05, 0.15, 0.3),
+        "min_frames": (1, 3),
+        "spike_filter": ("none", "median"),
+        "baseline_tau_s": (0.0, 30.0),
+    },
+    "full": {
+        ("floor_quantile", "hot_fraction"): ((None, None), (0.95, 0.05), (0.99, 0.05), (0.99, 0.2)),
+        "min_taxels": (1, 2, 4),
+        "deadband": (2.0, 15.0, 40.0),
+        "onset": (0.03, 0.07, 0.15, 0.3),
+        "min_frames": (1, 2, 3),
+        "spike_filter": ("none", "median"),
+        "baseline_tau_s": (0.0, 30.0),
+    },
+    "v1": {  # the version-1 flags only (what main had before the sensation v2 pieces)
         "deadband": (2.0, 15.0, 40.0),
         "onset": (0.05, 0.15, 0.3),
         "min_frames": (1, 3),
         "spike_filter": ("none", "median"),
         "baseline_tau_s": (0.0, 30.0),
-        "min_taxels": (1, 3),
-        "floor_quantile": (None, 0.99),
-    },
-    "full": {
-        "deadband": (2.0, 10.0, 25.0, 50.0),
-        "onset": (0.03, 0.07, 0.15, 0.3),
-        "min_frames": (1, 2, 3),
-        "spike_filter": ("none", "median"),
-        "baseline_tau_s": (0.0, 30.0),
-        "min_taxels": (1, 2, 4),
-        "floor_quantile": (None, 0.99, 0.999),
-        "hot_fraction": (None, 0.02),
     },
     "tiny": {"deadband": (2.0, 40.0), "onset": (0.1,), "min_frames": (2,)},
 }
@@ -77,30 +83,10 @@ def _log(msg: str) -> None:
 # ------------------------------------------------------------------------------------------------
 # data
 # ------------------------------------------------------------------------------------------------
-def _idle_frames(streams) -> dict:
-    """part -> (T, n) raw frames outside every labelled window (known untouched)."""
-    from sessions.analysis.labelled import _stream_arrays
-
-    out: dict[str, list] = {}
-    for s in streams:
-        v, _, idle = _stream_arrays(s)
-        out.setdefault(s.part, []).append(np.asarray(v)[idle])
-    return {p: np.concatenate(v) for p, v in out.items()}
-
-
-def _fit_floor(params, train_streams):
-    """``params`` with the per-taxel floor fitted on the training streams' idle frames, when the
-    installed sensation has one and ``params`` asks for it."""
-    import perception.sensation as sensation
-
-    wants = any(getattr(params, f, None) is not None for f in ("floor_quantile", "hot_fraction"))
-    if not wants or not hasattr(sensation, "fit_taxel_floor"):
-        return params
-    return sensation.fit_taxel_floor(params, _idle_frames(train_streams))
-
-
 def _needs_folds(params) -> bool:
-    return any(getattr(params, f, None) is not None for f in ("floor_quantile", "hot_fraction"))
+    """True when the settings learn state from idle frames (the per-taxel floor): then it is fitted
+    on each fold's training groups only."""
+    return bool(getattr(params, "needs_floor", False)) and getattr(params, "taxel_floor", None) is None
 
 
 def _classes(labels):
@@ -235,6 +221,12 @@ class Bench:
         self.threshold, self.trials, self.max_contacts, self.seed = threshold, trials, max_contacts, seed
         self.feature_sets = tuple(feature_sets or FEATURE_SETS)
         self.fold_of_group = {g: i for i, g in enumerate(self.groups)}
+        try:  # calibrate's cache of stream arrays and contacts per settings, when main has it
+            from sessions.analysis.evaluation.calibration import StreamCache
+
+            self.cache = StreamCache(self.streams)
+        except ImportError:
+            self.cache = None
         self.covariances = (None,)
         if "covariance" in _evaluate_kwargs():
             from perception.model import TouchModel
@@ -242,17 +234,34 @@ class Bench:
             doc = inspect.signature(TouchModel).parameters.get("covariance")
             self.covariances = ("ml", "ledoit-wolf", "oas") if doc is not None else (None,)
 
+    def build(self, params):
+        """``labelled.build`` of every stream (contacts from the cache when there is one)."""
+        from sessions.analysis.labelled import build
+
+        if self.cache is None:
+            return build(self.streams, params)
+        return build(self.streams, params, contacts=[self.cache.contacts(i, params) for i in range(len(self.streams))])
+
+    def fit_floor(self, params, train_groups):
+        """``params`` with the taxel floor learnt on the idle frames of the training groups only."""
+        from sessions.analysis.labelled import learn_floor
+
+        idx = [i for i, s in enumerate(self.streams) if s.group in train_groups]
+        if self.cache is not None and hasattr(self.cache, "idle"):
+            from perception.sensation import fit_taxel_floor
+
+            return fit_taxel_floor(params, self.cache.idle(idx))
+        return learn_floor([self.streams[i] for i in idx], params)
+
     def score(self, params_for_fold, covariance=None, feature_sets=None):
         """Score settings: ``params_for_fold(train_streams) -> SensationParams`` (None: the same
         settings for every fold, given as ``params_for_fold.fixed``)."""
-        from sessions.analysis.labelled import build
-
         feature_sets = tuple(feature_sets or self.feature_sets)
         fixed = getattr(params_for_fold, "fixed", None)
         per = {fs: {} for fs in feature_sets}
         seg_groups, used = {}, {}
         if fixed is not None:
-            data = build(self.streams, fixed)
+            data = self.build(fixed)
             folds = {i: g for g, i in self.fold_of_group.items()}
             got = _score_data(data, self.classes, self.fold_of_group, folds, feature_sets, self.threshold,
                               self.trials, self.max_contacts, self.seed, covariance)
@@ -265,8 +274,8 @@ class Bench:
             seg_all = {"touches": 0, "exactly_one_contact": 0, "no_contact": 0, "several_contacts": 0, "idle_contacts": 0}
             for g in self.groups:
                 train = [s for s in self.streams if s.group != g]
-                p = params_for_fold(train)
-                data = build(self.streams, p)
+                p = params_for_fold(self, g, train)
+                data = self.build(p)
                 # two folds: the held-out group (0) and the rest (1); the training groups keep their
                 # own streams for the live protocol (touch_group)
                 fog = {x: (0 if x == g else 1) for x in self.groups}
@@ -288,18 +297,20 @@ class Bench:
 
 
 def _fixed(params):
-    f = lambda train: params  # noqa: E731
+    f = lambda bench, group, train: params  # noqa: E731
     f.fixed = params
     return f
 
 
 def _with_floor(params):
-    def f(train):
-        return _fit_floor(params, train)
+    """Settings whose floor is fitted inside each fold, on the training groups' idle frames."""
+    def f(bench, group, train):
+        return bench.fit_floor(params, {s.group for s in train})
     return f
 
 
-def _auto(train):
+def _auto(bench, group, train):
+    """``--sensation auto`` chosen on the training groups only (its floor, if any, learnt on them)."""
     from sessions.analysis.labelled import choose_sensation
 
     return choose_sensation(train)[0]
@@ -314,21 +325,24 @@ def _best_fs(result):
 
 def grid_candidates(levels: dict):
     """Every combination of the levels of the fields the installed ``SensationParams`` has (offset =
-    onset / 2), deduplicated (a median filter is the same for every dead band... is not assumed)."""
+    onset / 2; a tuple key sets its fields together). Returns ``(candidates, field names)``."""
     from perception.sensation import SensationParams
 
     have = {f.name for f in fields(SensationParams)}
-    keys = [k for k in levels if k in have]
+    keys = [k for k in levels if all(x in have for x in (k if isinstance(k, tuple) else (k,)))]
+    names = [x for k in keys for x in (k if isinstance(k, tuple) else (k,))]
     out = []
     for combo in itertools.product(*(levels[k] for k in keys)):
-        kw = dict(zip(keys, combo))
+        kw = {}
+        for k, v in zip(keys, combo):
+            kw.update(zip(k, v) if isinstance(k, tuple) else {k: v})
         if "onset" in kw and "offset" in have:
             kw["offset"] = kw["onset"] / 2
         try:
             out.append(SensationParams(**kw))
         except Exception as exc:  # an invalid combination (the params validate themselves)
             _log(f"  grid: skipped {kw}: {exc}")
-    return out, keys
+    return out, names
 
 
 def raw_baseline(bench: Bench) -> dict:
@@ -357,11 +371,33 @@ def raw_baseline(bench: Bench) -> dict:
             "per_group": per}
 
 
+def calibrate_estimate(paths, group_by, threshold, trials, seed) -> dict:
+    """``touch-emotion calibrate --json`` on the same sources (a real subprocess): its nested
+    leave-one-group-out estimate and the settings it chose, as it prints them."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--threshold", str(threshold),
+               "--trials", str(trials), "--seed", str(seed), "--out", str(Path(tmp) / "model.json"),
+               "--report", str(Path(tmp) / "report"), "--no-plots", "--json"]
+        if group_by:
+            cmd += ["--group-by", group_by]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            return {"error": (r.stderr.strip().splitlines() or ["calibrate failed"])[-1], "command": " ".join(cmd[2:])}
+        return {"command": "touch-emotion " + " ".join(cmd[3:]), "seconds": round(time.perf_counter() - t0, 1),
+                "result": json.loads(r.stdout)}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--from", dest="paths", nargs="+", required=True, help="labelled sources (as evaluate --from)")
     p.add_argument("--group-by", default=None, help="metadata key of the group (default: participant)")
-    p.add_argument("--configs", default="default,auto,grid,raw", help="comma-separated: default, auto, grid, raw")
+    p.add_argument("--configs", default="default,auto,grid,raw",
+                   help="comma-separated: default, auto, grid, raw, calibrate (default: all but calibrate)")
+    p.add_argument("--calibrate-trials", type=int, default=50, help="calibrate: candidates per search (default 50)")
     p.add_argument("--grid", default="small", choices=sorted(GRID_LEVELS), help="grid levels (default small)")
     p.add_argument("--threshold", type=float, default=0.9)
     p.add_argument("--trials", type=int, default=200, help="paper-protocol trials (not reported; default 200)")
@@ -371,7 +407,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
     configs = [c.strip() for c in a.configs.split(",") if c.strip()]
-    bad = [c for c in configs if c not in ("default", "auto", "grid", "raw")]
+    bad = [c for c in configs if c not in ("default", "auto", "grid", "raw", "calibrate")]
     if bad:
         p.error(f"--configs: unknown {', '.join(bad)}")
     t0 = time.perf_counter()
@@ -419,7 +455,9 @@ def main(argv=None) -> int:
                     _log(f"  {done}/{total} candidates, best so far "
                          f"{best[0]['accuracy'] if best else float('nan'):.3f} ({time.perf_counter() - t0:.0f} s)")
         table.sort(key=lambda x: -(x["accuracy"] if x["accuracy"] is not None else -1))
-        g = {"candidates": len(table), "grid": {k: list(GRID_LEVELS[a.grid][k]) for k in keys},
+        g = {"candidates": len(table), "grid": {(",".join(k) if isinstance(k, tuple) else k): list(v)
+                                                  for k, v in GRID_LEVELS[a.grid].items()},
+             "fields": keys,
              "note": "chosen on the folds it is scored on: an optimistic reference", "top": table[:a.top]}
         if best is not None:
             row, r, fs = best
@@ -429,6 +467,9 @@ def main(argv=None) -> int:
     if "raw" in configs:
         _log("raw-frame baseline ...")
         out["configs"]["raw"] = raw_baseline(bench)
+    if "calibrate" in configs:
+        _log("touch-emotion calibrate (nested) ...")
+        out["configs"]["calibrate"] = calibrate_estimate(a.paths, a.group_by, a.threshold, a.calibrate_trials, a.seed)
     out["summary"] = _summary(out)
     out["seconds"] = round(time.perf_counter() - t0, 1)
     text = json.dumps(out, indent=1, default=_json_default)
@@ -448,6 +489,18 @@ def _json_default(x):
     return str(x)
 
 
+def _calibrate_summary(r: dict) -> dict:
+    """The nested estimate of ``calibrate --json`` (whatever its keys are named, the accuracy found)."""
+    if "error" in r:
+        return {"error": r["error"]}
+    res = r["result"]
+    est = res.get("nested_estimate") or res.get("nested") or res.get("estimate") or {}
+    chosen = res.get("chosen") or {}
+    return {"nested_estimate": est, "chosen": {k: chosen.get(k) for k in ("feature_set", "covariance", "sensation")},
+            "outer_folds": [{"held_out": f.get("held_out"), "feature_set": f.get("feature_set"),
+                             "test_live": f.get("test_live")} for f in res.get("outer_folds", [])]}
+
+
 def _summary(out: dict) -> dict:
     """One line per configuration: pooled accuracy at the threshold, touches per decision, share of
     touches with exactly one contact, idle contacts."""
@@ -455,6 +508,9 @@ def _summary(out: dict) -> dict:
     for name, r in out["configs"].items():
         if name == "raw":
             s[name] = {"accuracy": r["pooled"]["accuracy"]}
+            continue
+        if name == "calibrate":
+            s[name] = _calibrate_summary(r)
             continue
         if name == "grid":
             if "figures" not in r:
