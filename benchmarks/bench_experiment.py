@@ -27,7 +27,9 @@ import time
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_FEATURE_SETS, PAPER_FEATURES, PAPER_THRESHOLDS
+
+PAPER_SETS = {fs: FEATURE_SETS[fs] for fs in PAPER_FEATURE_SETS}
 from sessions.analysis.experiment import run_experiment
 from perception.model import TouchModel
 from perception.synthetic import testing_set, training_set
@@ -38,8 +40,8 @@ def loop_experiment(train_X, train_y, test_X, test_y, thresholds, iterations, se
     rnd = random.Random(seed)
     pools = {}
     accuracy = {}
-    for fs, feats in FEATURE_SETS.items():
-        cols = [FEATURES.index(f) for f in feats]
+    for fs, feats in PAPER_SETS.items():
+        cols = [PAPER_FEATURES.index(f) for f in feats]
         model = TouchModel(feats).fit(train_X[:, cols], train_y)
         table = model.log_likelihood(test_X[:, cols]).tolist()
         k = len(model.classes)
@@ -70,8 +72,8 @@ def live_loop_experiment(train_X, train_y, test_X, test_y, thresholds, iteration
 
     rng = np.random.default_rng(seed)
     accuracy = {}
-    for fs, feats in FEATURE_SETS.items():
-        cols = [FEATURES.index(f) for f in feats]
+    for fs, feats in PAPER_SETS.items():
+        cols = [PAPER_FEATURES.index(f) for f in feats]
         model = TouchModel(feats).fit(train_X[:, cols], train_y)
         table = model.log_likelihood(test_X[:, cols])
         pools = [np.flatnonzero(test_y == c) for c in range(len(model.classes))]
@@ -140,13 +142,13 @@ def main() -> None:
         live_acc = live_loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
         live_s = time.perf_counter() - t0
     vec_s, vec_cpu = min(times), min(cpu_times)
-    trials = args.iterations * len(PAPER_THRESHOLDS) * len(FEATURE_SETS)
+    trials = args.iterations * len(PAPER_THRESHOLDS) * len(PAPER_SETS)
     print(json.dumps({
         "benchmark": "experiment",
         "trials": trials,
         "iterations": args.iterations,
         "thresholds": len(PAPER_THRESHOLDS),
-        "feature_sets": list(FEATURE_SETS),
+        "feature_sets": list(PAPER_SETS),
         "data_s": round(data_s, 3),
         "data_fresh": bool(args.fresh_data),  # False: the segmented sets may come from the disk cache
         "vectorised_s": round(vec_s, 4),
@@ -165,9 +167,9 @@ def main() -> None:
         # which inflates the wall-clock ratio; the CPU-time ratio is the steadier one
         "meets_targets": bool(vec_s < 2.0 and loop_s / vec_s >= 50 and loop_cpu / vec_cpu >= 50),
         "load_average_1min": round(os.getloadavg()[0], 2),
-        "accuracy_at_0.99": {"vectorised": {fs: round(res.accuracy(fs, 0.99), 4) for fs in FEATURE_SETS},
-                             "loop": {fs: round(loop_acc[fs]["0.99"], 4) for fs in FEATURE_SETS},
-                             "live_loop": None if live_acc is None else {fs: round(live_acc[fs]["0.99"], 4) for fs in FEATURE_SETS}},
+        "accuracy_at_0.99": {"vectorised": {fs: round(res.accuracy(fs, 0.99), 4) for fs in PAPER_SETS},
+                             "loop": {fs: round(loop_acc[fs]["0.99"], 4) for fs in PAPER_SETS},
+                             "live_loop": None if live_acc is None else {fs: round(live_acc[fs]["0.99"], 4) for fs in PAPER_SETS}},
     }, indent=1))
 
 

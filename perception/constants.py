@@ -27,18 +27,47 @@ def class_hex(name: str | None) -> str:
     return f"#{r:02x}{g:02x}{b:02x}"
 
 # --- contact features ---------------------------------------------------------------------------
-#: Feature names in canonical order (a model over both uses exactly this order).
-FEATURES: tuple[str, ...] = ("pressure", "duration")
+#: The paper's two contact features (section II-B), in canonical order: the synthetic sets, the
+#: paper's experiment and the shipped model use exactly these.
+PAPER_FEATURES: tuple[str, ...] = ("pressure", "duration")
+#: Feature names in canonical order (a model over any subset uses this order). The paper's two
+#: first; the rest are computed at contact end by ``perception.features`` (docs/PERCEPTION.md).
+FEATURES: tuple[str, ...] = PAPER_FEATURES + (
+    "peak", "sustain", "area", "area_mm2", "mean_area_mm2", "travel", "speed", "spread", "peaks", "rise_time",
+    "fall_time")
+#: Unit (and meaning) of each feature. Layout units are mm: iCub parts are laid out in skinGui
+#: units (about 1 mm on the robot, ``perception.layout``) and a registered array's positions are
+#: taken to be mm (docs/formats.md).
 FEATURE_UNITS: dict[str, str] = {
     "pressure": "normalised (0..1 of the 255 full scale of a *_comp taxel)",
     "duration": "s",
+    "peak": "normalised (0..1 of full scale), largest taxel value of the contact",
+    "sustain": "fraction (mean / peak activation: near 1 held flat, near 0 a brief spike)",
+    "area": "taxels (largest number active at once)",
+    "area_mm2": "mm^2 (area x the layout's taxel pitch squared)",
+    "mean_area_mm2": "mm^2 (mean number of active taxels x pitch squared)",
+    "travel": "mm (path length of the pressure centroid)",
+    "speed": "mm/s (travel / duration)",
+    "spread": "mm (pressure-weighted RMS distance of the active taxels from their frame's centroid)",
+    "peaks": "count (pressure peaks: rises and falls of the activation by half its peak, at least onset - offset)",
+    "rise_time": "s (first frame to the first frame of peak activation)",
+    "fall_time": "s (last frame of peak activation to the last frame)",
 }
-#: The paper's three feature sets (Fig. 8): name -> features used.
+#: Named feature sets: name -> features used (canonical order). The paper's three (Fig. 8), then
+#: sets beyond the paper: ``intensity`` (how hard and how it builds up), ``spatial`` (where and how
+#: the pressure moves), ``temporal`` (rhythm), ``all``. ``all`` leaves out ``area`` (taxels): on one
+#: array it is ``area_mm2`` divided by a constant, so it adds nothing but a singular direction.
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "duration": ("duration",),
     "pressure": ("pressure",),
-    "both": ("pressure", "duration"),
+    "both": PAPER_FEATURES,
+    "intensity": ("pressure", "duration", "peak", "sustain"),
+    "spatial": ("pressure", "duration", "area_mm2", "mean_area_mm2", "travel", "speed", "spread"),
+    "temporal": ("pressure", "duration", "peak", "sustain", "peaks", "rise_time", "fall_time"),
+    "all": tuple(f for f in FEATURES if f != "area"),
 }
+#: The feature sets of the paper (``experiment``, the synthetic sets, the default evaluation).
+PAPER_FEATURE_SETS: tuple[str, ...] = ("duration", "pressure", "both")
 
 # --- sequential decision ------------------------------------------------------------------------
 #: Belief thresholds of the paper, {0.0, 0.05, ..., 0.95, 0.99}.

@@ -109,8 +109,13 @@ class Contact(_Event):
         peak: largest normalised value of any taxel during the contact, 0..1.
         area: largest number of simultaneously active taxels during the contact.
         centroid: shape ``(2,)``, pressure-weighted mean taxel position over the contact, in the
-            part's layout units (see ``perception.layout``).
+            part's layout units (mm; see ``perception.layout``).
         truncated: True when the contact was cut at the maximum contact length.
+        area_mm2, mean_area_mm2, travel, speed, spread, peaks, rise_time, fall_time, sustain: the
+            features beyond the paper (``perception.features``; units in ``constants.FEATURE_UNITS``):
+            largest and mean area in mm^2, path length (mm) and speed (mm/s) of the centroid, spatial
+            spread (mm), pressure peaks (count), time to and from the peak (s), mean / peak activation.
+            NaN (``peaks`` -1) in contacts read from journals and MCAP files written before they existed.
     """
 
     part: str
@@ -125,9 +130,18 @@ class Contact(_Event):
     area: int
     centroid: np.ndarray
     truncated: bool = False
+    area_mm2: float = math.nan
+    mean_area_mm2: float = math.nan
+    travel: float = math.nan
+    speed: float = math.nan
+    spread: float = math.nan
+    peaks: int = -1
+    rise_time: float = math.nan
+    fall_time: float = math.nan
+    sustain: float = math.nan
 
     def features(self, names: tuple[str, ...]) -> np.ndarray:
-        """The named features as a float64 vector of shape ``(len(names),)``."""
+        """The named features (``constants.FEATURES``) as a float64 vector of shape ``(len(names),)``."""
         return np.array([getattr(self, n) for n in names], dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
@@ -136,11 +150,16 @@ class Contact(_Event):
                 "pressure": float(self.pressure), "duration": float(self.duration), "peak": float(self.peak),
                 "area": int(self.area),
                 "centroid": np.asarray(self.centroid, dtype=float).reshape(-1)[:2].tolist(),
-                "truncated": bool(self.truncated)}
+                "truncated": bool(self.truncated),
+                "area_mm2": float(self.area_mm2), "mean_area_mm2": float(self.mean_area_mm2),
+                "travel": float(self.travel), "speed": float(self.speed), "spread": float(self.spread),
+                "peaks": int(self.peaks), "rise_time": float(self.rise_time), "fall_time": float(self.fall_time),
+                "sustain": float(self.sustain)}
 
     @classmethod
     def _decode(cls, d):
         # journals written before contacts carried their frame numbers and centroid lack those keys
+        # (and those written before the features beyond the paper lack them: the fields' defaults)
         return {"seq_start": -1, "seq_end": -1, **d,
                 "centroid": _vector(d.get("centroid", [math.nan, math.nan]))}
 

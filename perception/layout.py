@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -83,6 +83,20 @@ class TaxelLayout:
     @property
     def n_taxels(self) -> int:
         return int(self.taxel.sum())
+
+    @cached_property
+    def pitch(self) -> float:
+        """Taxel pitch, layout units (mm): the median distance from a pressure taxel to its nearest
+        other one (about 4.6 on the iCub triangles; a registered grid's spacing); ``neighbour_distance``
+        for an array of a single taxel. ``Contact.area_mm2`` is active taxels x pitch^2."""
+        pos = np.asarray(self.positions, dtype=np.float64)[self.taxel]
+        if len(pos) < 2:
+            return float(self.neighbour_distance)
+        from scipy.spatial import cKDTree
+
+        dist, _ = cKDTree(pos).query(pos, k=min(len(pos), 8))
+        nearest = [row[row > 0][0] for row in dist if np.any(row > 0)]  # the first other position
+        return float(np.median(nearest)) if nearest else float(self.neighbour_distance)
 
 
 def _part_kind(part: str) -> str:

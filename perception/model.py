@@ -2,9 +2,13 @@
 
 ``TouchModel`` is a scikit-learn style estimator: explicit constructor parameters, ``fit(X, y)``,
 ``log_likelihood(X)`` / ``predict_proba(X)`` on arrays. Features are any subset of
-``constants.FEATURES`` (kept in canonical order). The model is saved as a versioned JSON file
-holding the feature names and units, per-class mean / covariance / count, the regularisation and a
-SHA-256 of the training data, so a recording can name exactly which model perceived it.
+``constants.FEATURES`` (kept in canonical order). Each class covariance is the maximum-likelihood
+estimate (``covariance="ml"``, the paper's) or a shrinkage estimate chosen by the data
+(``"ledoit-wolf"``, ``"oas"``: scikit-learn's ``sklearn.covariance``), which keeps ten features on
+thirty contacts per class well-conditioned. The model is saved as a versioned JSON file holding the
+feature names, set and units, the covariance estimator, per-class mean / covariance / count, the
+regularisation and a SHA-256 of the training data, so a recording can name exactly which model
+perceived it (version 2; version-1 files, before feature sets and estimators, still read).
 """
 from __future__ import annotations
 
@@ -14,12 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
+from .constants import FEATURE_SETS, FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
 
 MODEL_FORMAT = "touch-emotion/touch-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
+#: Model file versions this software reads (1: before ``feature_set`` and ``covariance``; read as "ml").
+MODEL_VERSIONS_READ: tuple[int, ...] = (1, 2)
+#: Class covariance estimators: maximum likelihood (the paper's), Ledoit-Wolf and OAS shrinkage.
+COVARIANCES: tuple[str, ...] = ("ml", "ledoit-wolf", "oas")
 DEFAULT_MODEL_PATH = Path(__file__).with_name("data") / "default_model.json"
 _LOG_2PI = float(np.log(2 * np.pi))
 
@@ -30,6 +38,45 @@ def _canonical_features(features) -> tuple[str, ...]:
     if unknown or not features or len(set(features)) != len(features):
         raise ConfigError(f"features must be a non-empty subset of {', '.join(FEATURES)}; got {', '.join(features) or 'none'}")
     return tuple(f for f in FEATURES if f in features)
+
+
+def feature_set_name(features) -> str:
+    """The ``constants.FEATURE_SETS`` name of these features (canonical order), else ``"custom"``."""
+    features = tuple(features)
+    return next((name for name, fs in FEATURE_SETS.items() if fs == features), "custom")
+
+
+def parse_features(text: str) -> tuple[str, ...]:
+    """``"NAME"`` (a ``constants.FEATURE_SETS`` name) or ``"a,b,c"`` (feature names) -> the features in
+    canonical order; a one-line ``ConfigError`` naming the known sets and features otherwise."""
+    text = str(text).strip()
+    if text in FEATURE_SETS:
+        return FEATURE_SETS[text]
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    unknown = [f for f in items if f not in FEATURES]
+    if unknown or not items:
+        raise ConfigError(f"unknown feature(s) {', '.join(unknown) or repr(text)}: give a feature set "
+                          f"({', '.join(FEATURE_SETS)}) or features ({', '.join(FEATURES)}), comma separated")
+    return _canonical_features(items)
+
+
+def check_covariance(covariance: str) -> str:
+    if covariance not in COVARIANCES:
+        raise ConfigError(f"covariance must be one of {', '.join(COVARIANCES)}, got {covariance!r}")
+    return covariance
+
+
+def _shrunk_covariance(Xs: np.ndarray, covariance: str) -> tuple[np.ndarray, float]:
+    """scikit-learn's shrinkage estimate (``LedoitWolf`` / ``OAS``) of one class's standardised data
+    ``Xs`` (n, d): its covariance (d, d) and the shrinkage chosen (0..1)."""
+    try:
+        from sklearn.covariance import OAS, LedoitWolf
+    except ImportError:  # a runtime dependency (pyproject); a broken install gets one line
+        raise ConfigError(f"covariance {covariance!r} needs scikit-learn (pip install scikit-learn)") from None
+    if len(Xs) < 2:
+        return np.zeros((Xs.shape[1], Xs.shape[1])), 1.0  # one contact: no scatter (the ridge keeps it PD)
+    est = (LedoitWolf() if covariance == "ledoit-wolf" else OAS()).fit(Xs)
+    return est.covariance_, float(est.shrinkage_)
 
 
 def training_hash(X: np.ndarray, y, features) -> str:
@@ -51,11 +98,17 @@ class TouchModel:
             degenerate class (one contact, identical contacts) still gives a positive definite
             matrix. 1e-3 changes a healthy class covariance by about 0.1 %.
         classes: class names in likelihood column order (default ``constants.TOUCH_CLASSES``).
+        covariance: class covariance estimator, one of ``COVARIANCES``: ``"ml"`` (default, the
+            paper's maximum-likelihood covariance), ``"ledoit-wolf"`` or ``"oas"`` (shrinkage towards a
+            scaled identity with the amount chosen from the data, ``sklearn.covariance``).
 
     Attributes (after ``fit`` or ``load``):
         classes: ``constants.TOUCH_CLASSES`` (K = 4) unless other ``classes`` were given (e.g. the
             11 classes of a recorded data set, for evaluation; only the 4 touch types save/load).
         features: tuple of feature names, d = len(features).
+        feature_set: the ``constants.FEATURE_SETS`` name of ``features`` (``"custom"`` for another subset).
+        shrinkage_: shape ``(K,)``, the shrinkage each class covariance got (0 for ``"ml"``; None after
+            loading a file).
         means_: shape ``(K, d)``, per-class mean (units of ``constants.FEATURE_UNITS``).
         covariances_: shape ``(K, d, d)``, regularised per-class covariance.
         counts_: shape ``(K,)``, training contacts per class.
@@ -67,8 +120,9 @@ class TouchModel:
     """
 
     def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3,
-                 classes: tuple[str, ...] = TOUCH_CLASSES) -> None:
+                 classes: tuple[str, ...] = TOUCH_CLASSES, covariance: str = "ml") -> None:
         self.features = _canonical_features(features)
+        self.covariance = check_covariance(covariance)
         if not (np.isfinite(regularisation) and regularisation >= 0):
             raise ConfigError(f"regularisation must be >= 0, got {regularisation}")
         self.regularisation = float(regularisation)
@@ -78,6 +132,7 @@ class TouchModel:
         self.means_: np.ndarray | None = None
         self.covariances_: np.ndarray | None = None
         self.counts_: np.ndarray | None = None
+        self.shrinkage_: np.ndarray | None = None
         self.training_hash: str | None = None
         self.sensation = None
         self.provenance: dict | None = None
@@ -103,12 +158,22 @@ class TouchModel:
         d = X.shape[1]
         means = np.empty((len(self.classes), d))
         covs = np.empty((len(self.classes), d, d))
+        shrinkage = np.zeros(len(self.classes))
+        # Shrinkage pulls a covariance towards a multiple of the identity, which is only a sensible
+        # target when every feature has the same scale: so shrink the class scatter of features
+        # standardised by the pooled spread, then map back (D S D) to feature units.
+        sd = np.sqrt(np.where(pooled_var > 0, pooled_var, 1.0))
         for k in range(len(self.classes)):
             Xk = X[y == k]
             means[k] = Xk.mean(axis=0)
             diff = Xk - means[k]
-            covs[k] = diff.T @ diff / len(Xk) + np.diag(ridge)  # ML covariance: works for one contact
+            if self.covariance == "ml":
+                covs[k] = diff.T @ diff / len(Xk) + np.diag(ridge)  # ML covariance: works for one contact
+            else:
+                s, shrinkage[k] = _shrunk_covariance(diff / sd, self.covariance)
+                covs[k] = s * np.outer(sd, sd) + np.diag(ridge)
         self._set(means, covs, counts, training_hash(X, [self.classes[i] for i in y], self.features))
+        self.shrinkage_ = shrinkage
         return self
 
     def _set(self, means, covs, counts, thash) -> None:
@@ -152,7 +217,7 @@ class TouchModel:
         if missing:
             raise ConfigError(f"model has no feature(s) {', '.join(missing)} (it has {', '.join(self.features)})")
         sel = [self.features.index(f) for f in features]
-        m = TouchModel(features, self.regularisation, self.classes)
+        m = TouchModel(features, self.regularisation, self.classes, self.covariance)
         m._set(self.means_[:, sel], self.covariances_[:, sel][:, :, sel], self.counts_, self.training_hash)
         m.sensation, m.provenance = self.sensation, self.provenance
         return m
@@ -164,6 +229,8 @@ class TouchModel:
             "format": MODEL_FORMAT,
             "version": MODEL_VERSION,
             "features": list(self.features),
+            "feature_set": self.feature_set,
+            "covariance": self.covariance,
             "units": {f: FEATURE_UNITS[f] for f in self.features},
             "classes": list(self.classes),
             "regularisation": self.regularisation,
@@ -185,18 +252,24 @@ class TouchModel:
         def bad(msg: str) -> ModelFileError:
             return ModelFileError(f"{source}: {msg}")
 
-        check_file_header(data, MODEL_FORMAT, MODEL_VERSION, "touch model file", bad)
+        version = data.get("version") if isinstance(data, dict) else None
+        check_file_header(data, MODEL_FORMAT, version if version in MODEL_VERSIONS_READ else MODEL_VERSION,
+                          "touch model file", bad)
         try:
             features = tuple(data["features"])
+            covariance = data.get("covariance", "ml") if version >= 2 else "ml"
             classes = tuple(data["classes"])
             per_class = data["per_class"]
             reg = float(data.get("regularisation", 1e-3))
             thash = data.get("training_hash")
             if classes != TOUCH_CLASSES:
                 raise bad(f"classes {list(classes)} differ from {list(TOUCH_CLASSES)}")
-            model = cls(features, reg)
+            model = cls(features, reg, covariance=covariance)
             if model.features != features:
                 raise bad(f"features {list(features)} are not in canonical order {list(FEATURES)}")
+            named = data.get("feature_set", model.feature_set) if version >= 2 else model.feature_set
+            if named != model.feature_set:
+                raise bad(f"feature_set {named!r} does not name features {list(features)} ({model.feature_set!r})")
             d = len(features)
             means = np.array([per_class[c]["mean"] for c in classes], dtype=float)
             covs = np.array([per_class[c]["covariance"] for c in classes], dtype=float)
@@ -233,6 +306,11 @@ class TouchModel:
         return cls.from_dict(data, source=str(path))
 
     # --- helpers ----------------------------------------------------------------------------------
+    @property
+    def feature_set(self) -> str:
+        """The ``constants.FEATURE_SETS`` name of ``features``, else ``"custom"``."""
+        return feature_set_name(self.features)
+
     def _require_fitted(self) -> None:
         if self.means_ is None:
             raise ConfigError("touch model is not fitted; call fit() or TouchModel.load()")
@@ -264,7 +342,8 @@ class TouchModel:
 
     def __repr__(self) -> str:
         state = f"counts={self.counts_.tolist()}" if self.counts_ is not None else "unfitted"
-        return f"TouchModel(features={self.features}, regularisation={self.regularisation}, {state})"
+        return (f"TouchModel(features={self.features}, regularisation={self.regularisation}, "
+                f"covariance={self.covariance!r}, {state})")
 
 
 @lru_cache(maxsize=1)

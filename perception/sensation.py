@@ -29,16 +29,18 @@ Segmentation (one contact at a time per part, hysteresis on the part's activatio
 - at the end of the stream (``flush``) an open contact of at least ``min_frames`` is emitted with
   ``truncated=True`` (it was cut by the end of the data).
 
-Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset``):
+Features of a contact (frames ``s..e``, active taxels of a frame: ``x_i > offset``), computed at
+contact end by ``perception.features`` (definitions and units there and in ``constants.FEATURE_UNITS``):
 
 - ``pressure``: mean over the frames of the mean ``x`` of that frame's active taxels (0..1);
 - ``duration``: ``t_end - t_start + 1/rate`` (s), i.e. frames x frame period on a regular stream;
 - ``peak``: largest ``x`` of any taxel; ``area``: largest number of simultaneously active taxels;
-- ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units.
+- ``centroid``: ``x``-weighted mean position of the active taxels over all frames, layout units;
+- beyond the paper: ``area_mm2``, centroid ``travel`` and ``speed``, ``spread``, ``peaks``, ``rise_time``.
 
 ``Sensation.update`` (one frame, for live use) keeps an open contact's pressure-taxel values only
 until ``_Accumulator.BLOCK`` of them are pending, then reduces them to per-frame quantities
-(pressure, weight sum, weighted position, area) with ``_frame_quantities``, the function
+(pressure, area, weight sum, weighted position moments) with ``_frame_quantities``, the function
 ``segment`` (whole arrays) uses; closing a contact reduces at most one pending block and sums the
 per-frame quantities (a 10 s caress on the torso took ~2-5 ms at the close when all its frames were
 reduced there). Every sum has a fixed order, so a frame gives the same bits in any stack of
@@ -58,6 +60,7 @@ import numpy as np
 from .constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from .errors import BadInputError, ConfigError
 from .events import Contact, SkinFrame
+from .features import FRAME_COLUMNS, contact_features, frame_quantities
 from .layout import is_registered, taxel_layout
 
 
@@ -677,13 +680,13 @@ def _floor_bits(limit: float, ftype, utype):
 
 class _Accumulator:
     """One open contact: per-frame time, seq and activation, the pressure-taxel values still to
-    reduce (at most ``BLOCK``), and the per-frame quantities of the frames reduced so far, in arrays
-    of ``max_frames`` rows (reused from one contact to the next)."""
+    reduce (at most ``BLOCK``), and the per-frame quantities (``features.FRAME_COLUMNS``) of the
+    frames reduced so far, in arrays of ``max_frames`` rows (reused from one contact to the next)."""
 
     #: frames reduced together (a vectorised block costs about what 2-3 single frames would)
     BLOCK = 25
 
-    __slots__ = ("count", "done", "pending", "t", "seq", "a", "fp", "area", "wsum", "wx", "wy")
+    __slots__ = ("count", "done", "pending", "t", "seq", "a", "q")
 
     def __init__(self, capacity: int) -> None:
         self.count = 0  # frames in the contact
@@ -692,11 +695,7 @@ class _Accumulator:
         self.t = np.zeros(capacity, np.float64)
         self.seq = np.zeros(capacity, np.int64)
         self.a = np.zeros(capacity, np.float64)
-        self.fp = np.zeros(capacity, np.float64)
-        self.area = np.zeros(capacity, np.int64)
-        self.wsum = np.zeros(capacity, np.float64)
-        self.wx = np.zeros(capacity, np.float64)
-        self.wy = np.zeros(capacity, np.float64)
+        self.q = np.zeros((capacity, len(FRAME_COLUMNS)), np.float64)
 
     def __len__(self) -> int:
         return self.count
@@ -706,64 +705,42 @@ class _Accumulator:
         if not self.pending:
             return
         i, k = self.done, self.done + len(self.pending)
-        fp, _, area, wsum, wx, wy = _frame_quantities(np.stack(self.pending), self.a[i:k], pos, params)
-        self.fp[i:k], self.area[i:k], self.wsum[i:k], self.wx[i:k], self.wy[i:k] = fp, area, wsum, wx, wy
+        self.q[i:k] = _frame_quantities(np.stack(self.pending), pos, params)
         self.done = k
         self.pending.clear()
 
 
-def _frame_quantities(values: np.ndarray, a: np.ndarray, pos: np.ndarray, params: SensationParams):
-    """Per-frame contact quantities of ``values`` (F, m) raw taxel values with activations ``a`` (F,).
+def _frame_quantities(values: np.ndarray, pos: np.ndarray, params: SensationParams) -> np.ndarray:
+    """Per-frame contact quantities of ``values`` (F, m) raw taxel values: ``features.frame_quantities``
+    (shape ``(F, len(FRAME_COLUMNS))``, raw dead-band-removed units) of the active taxels.
 
     A taxel is active when its raw value is above ``deadband + offset`` (compared in the values'
-    own dtype, as ``Sensation.update`` does). Returns frame pressure (F,) and weight sum (F,) in raw
-    dead-band-removed units, peak (F,), area (F,), weighted x and y position sums (F,) each. Each
-    sum runs along a frame's own row in sequence (``_row_sum``), so a frame's results do not depend
-    on the other frames it is stacked with (``Sensation`` reduces blocks of an open contact).
+    own dtype, as ``Sensation.update`` does). Each sum runs along a frame's own row in sequence, so
+    a frame's results do not depend on the other frames it is stacked with (``Sensation`` reduces
+    blocks of an open contact).
     """
     active = values > _active_level(params, values.dtype)
     w = np.where(active, values.astype(np.float64) - params.deadband, 0.0)
-    area = active.sum(axis=1)
-    wsum = _row_sum(w)
-    frame_pressure = np.where(area > 0, wsum / np.maximum(area, 1), 0.0)
-    return frame_pressure, a, area, wsum, _row_sum(w * pos[:, 0]), _row_sum(w * pos[:, 1])
-
-
-def _row_sum(x: np.ndarray) -> np.ndarray:
-    """Sum along the last axis, term after term (the order does not depend on the array's shape or
-    memory layout, unlike ``np.sum``'s)."""
-    if x.shape[-1] == 0:
-        return np.zeros(x.shape[:-1])
-    return np.add.accumulate(x, axis=-1)[..., -1]  # = cumsum, with less call overhead
+    return frame_quantities(w, active, pos)
 
 
 def _active_level(params: SensationParams, dtype) -> np.generic:
     return np.dtype(dtype).type(params.deadband + params.offset_raw)
 
 
-def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, fp: np.ndarray, peak: np.ndarray,
-                  area: np.ndarray, wsum: np.ndarray, wx: np.ndarray, wy: np.ndarray, truncated: bool,
-                  params: SensationParams) -> Contact:
-    total = math.fsum(wsum)  # exactly rounded sums over the frames: independent of order and layout
-    centroid = (np.array([math.fsum(wx), math.fsum(wy)]) / total) if total > 0 else np.zeros(2)
-    return Contact(
-        part=part,
-        index=index,
-        t_start=float(t[0]),
-        t_end=float(t[-1]),
-        seq_start=int(seq[0]),
-        seq_end=int(seq[-1]),
-        pressure=float(math.fsum(fp) / len(fp) / params.scale),
-        duration=float(t[-1] - t[0] + 1.0 / params.rate_hz),
-        peak=float(np.max(peak) / params.scale),
-        area=int(np.max(area)),
-        centroid=np.asarray(centroid, dtype=np.float64),
-        truncated=truncated,
-    )
+def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, a: np.ndarray, q: np.ndarray,
+                  truncated: bool, params: SensationParams, pitch: float) -> Contact:
+    """The contact of frames with times ``t``, seqs ``seq``, activations ``a`` (raw) and per-frame
+    quantities ``q`` (``_frame_quantities``); its features: ``features.contact_features``."""
+    feats = contact_features(t, a, q, rate_hz=params.rate_hz, scale=params.scale, pitch=pitch,
+                             floor=params.offset_raw, band=params.onset_raw - params.offset_raw)
+    return Contact(part=part, index=index, t_start=float(t[0]), t_end=float(t[-1]), seq_start=int(seq[0]),
+                   seq_end=int(seq[-1]), truncated=truncated, **feats)
 
 
 class _PartState:
-    __slots__ = ("part", "n", "shape", "idx", "pos", "last_t", "acc", "buffer", "waiting_release", "prefilter")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "pitch", "last_t", "acc", "buffer", "waiting_release",
+                 "prefilter")
 
     def __init__(self, part: str, params: SensationParams) -> None:
         layout = taxel_layout(part)
@@ -772,6 +749,7 @@ class _PartState:
         self.shape = (layout.size,)
         self.idx = np.flatnonzero(layout.taxel)
         self.pos = layout.positions[self.idx].astype(np.float64)
+        self.pitch = layout.pitch
         self.last_t = -np.inf
         self.acc: _Accumulator | None = None  # the open contact (``buffer``), None between contacts
         self.buffer: _Accumulator | None = None
@@ -912,8 +890,8 @@ class Sensation:
             return []
         acc.reduce(st.pos, self.params)
         k = acc.count
-        contact = _make_contact(st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.fp[:k], acc.a[:k],
-                                acc.area[:k], acc.wsum[:k], acc.wx[:k], acc.wy[:k], truncated, self.params)
+        contact = _make_contact(st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.a[:k], acc.q[:k],
+                                truncated, self.params, st.pitch)
         self._next_index += 1
         return [contact]
 
@@ -978,7 +956,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
             truncated = True  # cut by the end of the data (flush)
         if e - s < params.min_frames:
             continue
-        fp, peak, area, wsum, wx, wy = _frame_quantities(taxel_values[s:e], a[s:e], pos, params)
-        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], fp, peak, area, wsum, wx, wy, truncated, params))
+        q = _frame_quantities(taxel_values[s:e], pos, params)
+        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], a[s:e], q, truncated, params, layout.pitch))
         index += 1
     return contacts

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import COMP_FULL_SCALE, FEATURES, SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES, TRAINING_PART
+from .constants import COMP_FULL_SCALE, PAPER_FEATURES, SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError
 from .events import Contact
 from .layout import part_size, taxel_layout
@@ -484,7 +484,8 @@ class LabelledContacts:
     Attributes:
         contacts: the ``Contact`` objects kept (one per touch window).
         labels: shape ``(N,)`` class names.
-        X: shape ``(N, 2)`` features in ``constants.FEATURES`` order (pressure, duration).
+        X: shape ``(N, 2)`` features in ``constants.PAPER_FEATURES`` order (pressure, duration); the
+            contacts carry the others (``constants.FEATURES``).
         source: shape ``(N,)`` data set name of each contact.
         missed: touches for which no contact was found.
         extra: contacts beyond the first within one touch window (dropped).
@@ -502,7 +503,7 @@ class LabelledContacts:
         return np.array([TOUCH_CLASSES.index(c) for c in self.labels], dtype=np.int64)
 
     def features(self, names) -> np.ndarray:
-        cols = [FEATURES.index(n) for n in names]
+        cols = [PAPER_FEATURES.index(n) for n in names]
         return self.X[:, cols]
 
 
@@ -522,11 +523,13 @@ def label_contacts(contacts: list[Contact], touches: list, name: str = "") -> La
         seen.add(w)
         kept.append(c)
         labels.append(touches[w][0])
-    X = np.array([c.features(FEATURES) for c in kept]).reshape(-1, len(FEATURES))
+    X = np.array([c.features(PAPER_FEATURES) for c in kept]).reshape(-1, len(PAPER_FEATURES))
     return LabelledContacts(kept, np.array(labels), X, np.array([name] * len(kept)), len(touches) - len(seen), extra)
 
 
-_CONTACT_FIELDS = ("index", "t_start", "t_end", "seq_start", "seq_end", "pressure", "duration", "peak", "area", "truncated")
+_CONTACT_FIELDS = ("index", "t_start", "t_end", "seq_start", "seq_end", "pressure", "duration", "peak", "area", "truncated",
+                   "area_mm2", "mean_area_mm2", "travel", "speed", "spread", "peaks", "rise_time", "fall_time",
+                   "sustain")
 
 
 def cache_dir() -> Path:
@@ -541,7 +544,7 @@ def _cache_key(name: str) -> str:
     """Changes whenever anything that shapes the data could change (code, numpy)."""
     h = hashlib.sha256(f"{name}|{np.__version__}".encode())
     here = Path(__file__).parent
-    for module in ("synthetic.py", "sensation.py", "layout.py", "constants.py", "events.py"):
+    for module in ("synthetic.py", "sensation.py", "features.py", "layout.py", "constants.py", "events.py"):
         h.update((here / module).read_bytes())
     return h.hexdigest()[:20]
 

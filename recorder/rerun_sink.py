@@ -7,7 +7,7 @@ Entity tree (docs/recording.md)::
     /skin/<part>/raw           Tensor (triangle x offset) of the raw port vector, every frame
     /skin/<part>/activation    Scalars: peak normalised taxel value per frame (0..1)
     /skin/<part>/bad_frames    TextLog + AnyValues of frames the recorder flagged (values as received)
-    /perception/contacts       AnyValues per contact (pressure, duration, peak, area, times, part, index)
+    /perception/contacts       AnyValues per contact (Contact.to_dict: every feature, times, part, index)
     /perception/feature_space  contacts as points (x = pressure * scale, y = -duration) over the
                                class Gaussians (1 and 2 sigma ellipses, static)
     /perception/posterior/<class>, /perception/posterior/threshold   series, cleared at each trial

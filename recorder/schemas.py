@@ -316,7 +316,8 @@ def _obj(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
 _CONTACT_PROPS = {"part": _STR, "index": _INT, "t_start": _NUM, "t_end": _NUM, "seq_start": _INT, "seq_end": _INT,
                   "pressure": _NUM, "duration": _NUM, "peak": _NUM, "area": _INT,
                   "centroid": {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2},
-                  "truncated": _BOOL}
+                  "truncated": _BOOL, "area_mm2": _NUM, "mean_area_mm2": _NUM, "travel": _NUM, "speed": _NUM,
+                  "spread": _NUM, "peaks": _INT, "rise_time": _NUM, "fall_time": _NUM, "sustain": _NUM}
 JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     "Contact": _obj("touch_emotion.Contact", "One segmented contact with its features (perception.events.Contact)",
                     _CONTACT_PROPS),

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from perception.constants import SKIN_PART_SIZES
+from perception.constants import FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from perception.layout import taxel_layout
@@ -51,6 +51,35 @@ def test_known_contact_features():
     expected = (100 * pos[0] + 100 * pos[1] + 50 * pos[2]) / 250
     np.testing.assert_allclose(c.centroid, expected, rtol=1e-9)
     assert not c.truncated
+
+
+def test_features_beyond_the_paper_on_a_registered_grid():
+    # a 4 x 4 grid at 10 mm pitch: a press that moves one taxel per frame along a row, pressing
+    # twice (a dip between the onset and offset levels keeps one contact, with two peaks)
+    from perception.layout import register_layout
+
+    grid = np.stack(np.meshgrid(np.arange(4) * 10.0, np.arange(4) * 10.0), -1).reshape(-1, 2)
+    register_layout("test_grid4", grid, neighbour_distance=10.5)
+    assert taxel_layout("test_grid4").pitch == 10.0
+    v = np.zeros((12, 16), np.float32)
+    level = [0, 0, 100, 200, 120, 10, 150, 60, 0, 0, 0, 0]  # raw; offset level 2 + 6.3, onset 2 + 12.65
+    for k, value in enumerate(level):
+        if value:
+            v[k, [k % 4, k % 4 + 4]] = value  # two taxels (one column of the grid) move along x
+    t = np.arange(12) / 10.0
+    (c,) = segment(v, t, "test_grid4", SensationParams(min_frames=1))
+    (live,) = run_incremental(v, part="test_grid4", t=t, params=SensationParams(min_frames=1, rate_hz=10.0))
+    assert live.to_dict() == c.to_dict()
+    assert (c.seq_start, c.seq_end, c.area) == (2, 7, 2)
+    assert c.area_mm2 == pytest.approx(2 * 100.0)
+    assert c.peaks == 2  # 200 then 150, the dip to 10 is below the onset - offset band from both
+    assert c.rise_time == pytest.approx(0.1)  # frame 3 (the 200) is 0.1 s after frame 2
+    xs = [(k % 4) * 10.0 for k in range(2, 8)]
+    assert c.travel == pytest.approx(sum(abs(b - a) for a, b in zip(xs, xs[1:])))
+    assert c.speed == pytest.approx(c.travel / c.duration)
+    assert c.spread == pytest.approx(5.0)  # two equal taxels 10 mm apart: 5 mm from their centroid
+    assert c.mean_area_mm2 == pytest.approx(200.0) and c.fall_time == pytest.approx(0.4)
+    assert c.sustain == pytest.approx(np.mean([98, 198, 118, 8, 148, 58]) / 198)
 
 
 def test_hysteresis_keeps_one_contact_through_a_dip_between_thresholds():
@@ -116,6 +145,7 @@ def test_incremental_equals_batch_on_synthetic_touches():
         # identical, not just close: live and batch compute features with the same code
         assert (a.pressure, a.duration, a.peak) == (b.pressure, b.duration, b.peak)
         np.testing.assert_array_equal(a.centroid, b.centroid)
+        assert a.features(FEATURES).tobytes() == b.features(FEATURES).tobytes()
 
 
 def test_contact_index_counts_over_parts():
@@ -231,3 +261,7 @@ def test_incremental_equals_batch_bit_for_bit_on_long_and_truncated_contacts(par
                 a.peak) == (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated, b.pressure,
                             b.duration, b.peak)
         assert a.centroid.tobytes() == b.centroid.tobytes()
+        # the features beyond the paper too (blocks of _Accumulator.BLOCK frames vs one array)
+        assert a.features(FEATURES).tobytes() == b.features(FEATURES).tobytes()
+        assert a.to_dict() == b.to_dict()
+    assert any(c.travel > 0 and c.peaks >= 1 for c in bat)

@@ -33,7 +33,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from perception.adaptation import DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURES, TOUCH_CLASSES
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURES, PAPER_FEATURES, TOUCH_CLASSES
 from perception.decision import TrialBelief
 from perception.errors import ConfigError
 from perception.model import TouchModel
@@ -52,8 +52,8 @@ class InOrderTrial:
     Attributes:
         participant: pseudonym (the group of grouped folds).
         label: instructed touch, a name from the evaluated classes.
-        X: shape ``(n, len(FEATURES))``, the trial's contacts in the order they happened
-            (``constants.FEATURES`` order and units).
+        X: shape ``(n, d)``, the trial's contacts in the order they happened: the first d of
+            ``constants.FEATURES`` (order and units), as far as the evaluated features need.
         t_end: shape ``(n,)``, s from the trial start to the end of each contact.
     """
 
@@ -65,7 +65,7 @@ class InOrderTrial:
 
 def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: float, *, mode: str = "off",
                  min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, strength: float = DEFAULT_PRIOR_STRENGTH,
-                 max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, features=FEATURES) -> list[dict]:
+                 max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, features=PAPER_FEATURES) -> list[dict]:
     """One participant's trials, in the given order, at one threshold, adapting per ``mode``.
 
     Returns one record per trial in the ``trials.jsonl`` format (``instructed``, ``decided``,
@@ -110,7 +110,7 @@ def _fit(trials: Sequence[InOrderTrial], features, regularisation: float, classe
 
 def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRESHOLDS, *,
                        modes: Sequence[str] = ("supervised",), strength: float = DEFAULT_PRIOR_STRENGTH,
-                       min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, features=FEATURES,
+                       min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, features=PAPER_FEATURES,
                        regularisation: float = 1e-3, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
                        stratified_k: int = 5, seed: int = 0, classes=TOUCH_CLASSES,
                        target_accuracy: float | None = None) -> tuple[dict[str, Any], list[dict]]:

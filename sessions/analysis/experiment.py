@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_SIMULATED_ACCURACY_AT_099,
-                        PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
+from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_FEATURE_SETS, PAPER_FEATURES,
+                                  PAPER_SIMULATED_ACCURACY_AT_099, PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
 from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
@@ -86,24 +86,24 @@ class ExperimentResult:
 
 
 def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray, test_y: np.ndarray,
-                   feature_sets=tuple(FEATURE_SETS), thresholds=PAPER_THRESHOLDS,
+                   feature_sets=PAPER_FEATURE_SETS, thresholds=PAPER_THRESHOLDS,
                    iterations: int = PAPER_SIMULATED_ITERATIONS, seed: int = 0,
                    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, confusion_thresholds=(0.99,),
                    regularisation: float = 1e-3) -> ExperimentResult:
     """Run the simulated experiment on given contacts.
 
     Args:
-        train_X, test_X: shape ``(N, 2)`` features in ``constants.FEATURES`` order.
+        train_X, test_X: shape ``(N, 2)`` features in ``constants.PAPER_FEATURES`` order.
         train_y, test_y: shape ``(N,)`` class indices into ``constants.TOUCH_CLASSES``.
-        feature_sets: names from ``constants.FEATURE_SETS``.
+        feature_sets: names from ``constants.PAPER_FEATURE_SETS`` (the synthetic sets have the paper's features).
         thresholds: belief thresholds, each in [0, 1).
         iterations: trials per threshold (and per feature set).
         seed: seed of the trial draws (the same draws for every feature set).
         confusion_thresholds: thresholds whose confusion matrices are kept (each must be run).
     """
-    unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
+    unknown = [fs for fs in feature_sets if fs not in PAPER_FEATURE_SETS]
     if unknown or not feature_sets:
-        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(FEATURE_SETS)}")
+        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(PAPER_FEATURE_SETS)}")
     if int(iterations) < 1:
         raise ConfigError(f"iterations must be >= 1, got {iterations}")
     thresholds = np.asarray(sorted({round(float(t), 6) for t in thresholds}))
@@ -116,7 +116,7 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
     draws = TrialDraws.draw(test_y, len(thresholds), int(iterations), rng, max_contacts)
     results, models = {}, {}
     for fs in feature_sets:
-        cols = [FEATURES.index(f) for f in FEATURE_SETS[fs]]
+        cols = [PAPER_FEATURES.index(f) for f in FEATURE_SETS[fs]]
         model = TouchModel(FEATURE_SETS[fs], regularisation).fit(train_X[:, cols], train_y)
         ll = model.log_likelihood(test_X[:, cols])
         results[fs] = run_trials(ll, test_y, thresholds, int(iterations), rng, max_contacts, draws=draws)

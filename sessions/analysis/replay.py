@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, SKIN_PART_SIZES
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 
 from .reports.source import SessionData, load_session, session_model
@@ -60,7 +60,8 @@ class EmittedContact:
 
 
 def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
-    """``pressure``, ``duration``, ``both`` or a comma list (``pressure,duration``); None keeps the model's."""
+    """Feature set names (``constants.FEATURE_SETS``: ``both``, ``spatial``, ...) and feature names
+    (``constants.FEATURES``), comma separated (``pressure,duration``), in canonical order; None keeps the model's."""
     if not spec:
         return None
     items = [s.strip() for x in ([spec] if isinstance(spec, str) else spec) for s in x.split(",") if s.strip()]
@@ -68,9 +69,12 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
     for it in items:
         if it in FEATURE_SETS:
             out += [f for f in FEATURE_SETS[it] if f not in out]
+        elif it in FEATURES:
+            out += [it] if it not in out else []
         else:
-            raise ConfigError(f"unknown feature {it!r} (choose from pressure, duration, both)")
-    return tuple(out)
+            raise ConfigError(f"unknown feature {it!r} (choose feature sets from {', '.join(FEATURE_SETS)} "
+                              f"or features from {', '.join(FEATURES)})")
+    return tuple(f for f in FEATURES if f in out)
 
 
 def sensation_for(s: SessionData, params=None):

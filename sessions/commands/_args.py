@@ -36,6 +36,59 @@ def names(choices: Sequence[str], what: str = "name") -> Callable[[str], list[st
     return parse
 
 
+def feature_set(text: str) -> tuple[str, tuple[str, ...]]:
+    """``NAME`` (a ``constants.FEATURE_SETS`` name) or ``a,b,c`` (feature names) -> ``(name, features)``;
+    a custom list is named by its features joined with ``+``."""
+    from perception.errors import ConfigError
+    from perception.model import feature_set_name, parse_features
+
+    try:
+        features = parse_features(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    name = feature_set_name(features)
+    return (text.strip() if text.strip() in _feature_sets() else name if name != "custom" else "+".join(features)), features
+
+
+def feature_sets(text: str) -> dict[str, tuple[str, ...]]:
+    """``NAME,NAME,...`` (``constants.FEATURE_SETS`` names) with ``a+b+c`` for a set of your own ->
+    ``{name: features}`` in the order given."""
+    from perception.errors import ConfigError
+    from perception.model import parse_features
+
+    out: dict[str, tuple[str, ...]] = {}
+    for item in (v for v in text.replace(" ", "").split(",") if v):
+        try:
+            out[item] = parse_features(item if item in _feature_sets() else item.replace("+", ","))
+        except ConfigError:
+            raise argparse.ArgumentTypeError(
+                f"unknown feature set {item!r}; choose sets from {', '.join(_feature_sets())} or join features "
+                f"with '+' (e.g. pressure+duration+spread)") from None
+    if not out:
+        raise argparse.ArgumentTypeError(f"no feature set in {text!r}")
+    return out
+
+
+def _feature_sets() -> dict:
+    from perception.constants import FEATURE_SETS
+
+    return FEATURE_SETS
+
+
+def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
+    """``--features`` (one set for train, several for evaluate) and ``--covariance``."""
+    from perception.constants import FEATURES, FEATURE_SETS
+    from perception.model import COVARIANCES
+
+    sets = ", ".join(f"{k} ({'+'.join(v)})" for k, v in FEATURE_SETS.items())
+    parser.add_argument("--features", type=feature_sets if many else feature_set, default=None,
+                        help=f"{features_help}; sets: {sets}; features: {', '.join(FEATURES)} "
+                             "(units: docs/PERCEPTION.md)")
+    parser.add_argument("--covariance", choices=COVARIANCES, default=None,
+                        help="class covariance estimator: ml (default, the paper's maximum likelihood), ledoit-wolf "
+                             "or oas (scikit-learn's shrinkage, chosen by the data: for many features)")
+
+
 #: Sensation flags -> ``perception.sensation.SensationParams`` field and type.
 _SENSATION_FLAGS = {"onset": float, "offset": float, "deadband": float, "min_frames": int, "max_frames": int,
                     "rate": float, "spike_filter": str, "baseline_tau": float, "min_taxels": int,

@@ -15,7 +15,7 @@ DATASETS = ("epi-touch", "simulated-population")
 
 
 def add_arguments(parser) -> None:
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
 
     from ._args import add_sensation_arguments
 
@@ -42,8 +42,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
     parser.add_argument("--thresholds", type=thresholds, default=None,
                         help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
-    parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
-                        help="comma-separated feature sets from duration, pressure, both (default: all three)")
+    from ._args import add_model_arguments
+
+    add_model_arguments(parser, "comma-separated feature sets to evaluate (default: the paper's duration, pressure, "
+                                "both), each a set NAME or features joined with '+'", many=True)
     parser.add_argument("--baselines", type=names(("gaussian", "svm", "logreg", "raw-svm"), "baseline"), default=None,
                         help="comma-separated baselines from gaussian, svm, logreg, raw-svm (default: all; "
                              "all but gaussian need scikit-learn)")
@@ -123,7 +125,7 @@ def _from_recordings(args) -> int:
 
     import numpy as np
 
-    from perception.constants import FEATURE_SETS, PAPER_THRESHOLDS
+    from perception.constants import PAPER_FEATURE_SETS, PAPER_THRESHOLDS
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, grouped_folds, resolve_classes,
                                               stratified_folds, write_evaluation)
@@ -190,7 +192,8 @@ def _from_recordings(args) -> int:
     if raw is None and data.touch_means_note:
         print(f"touch-emotion: note: {data.touch_means_note}", file=sys.stderr)
     result = evaluate(
-        X, owner, touch_class, folds, classes, feature_sets=tuple(args.features or FEATURE_SETS),
+        X, owner, touch_class, folds, classes, feature_sets=args.features or PAPER_FEATURE_SETS,
+        covariance=args.covariance or "ml",
         thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
         max_contacts=args.max_contacts, baselines=baselines, raw=raw,
         settings={"dataset": ", ".join(s["name"] for s in data.sources), "sources": data.sources,
@@ -261,8 +264,11 @@ def _nested_calibration(args, mapping, log):
 
 
 def _print_result(result, log) -> None:
-    from sessions.analysis.evaluation import summary_text
+    from sessions.analysis.evaluation import feature_rows, summary_text
 
+    cov = result.settings.get("covariance", "ml")
+    print(f"features ({cov} class covariances): " + "; ".join(
+        f"{r['feature']} [{r['unit'].split(' (')[0]}] in {r['feature sets']}" for r in feature_rows(result)), file=log)
     print(summary_text(result), file=log)
     print("sequential accuracy vs threshold (%), paper protocol:", file=log)
     for fs, r in result.sequential.items():
@@ -286,7 +292,7 @@ def _epi(args) -> int:
 
     import numpy as np
 
-    from perception.constants import FEATURE_SETS, FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
+    from perception.constants import FEATURES, PAPER_FEATURE_SETS, PAPER_THRESHOLDS, TOUCH_CLASSES
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes,
                                               stratified_folds, write_evaluation)
@@ -319,18 +325,19 @@ def _epi(args) -> int:
         n = int(np.sum(touch_class == k))
         if n < args.folds:
             raise ConfigError(f"class {c!r} has {n} touch(es), fewer than the {args.folds} folds")
-    X = found.features()
+    X = found.features(FEATURES)
     raw_refs = []
     if mapping is not None:
         raw_refs.append(("raw-svm-11", f"RBF SVM on raw values, {len(epi.EPI_CLASSES)} classes (authors' setting)",
                          data.labels, epi.EPI_CLASSES))
     baselines = tuple(args.baselines or BASELINES)
-    feature_sets = tuple(args.features or FEATURE_SETS)
+    feature_sets = args.features or PAPER_FEATURE_SETS
     params = found.params
     result = evaluate(
         X, found.touch, touch_class, folds, classes, feature_sets=feature_sets,
         thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
         max_contacts=args.max_contacts, baselines=baselines, raw=data.raw, raw_references=raw_refs,
+        covariance=args.covariance or "ml",
         settings={"dataset": args.dataset, "path": str(args.path), "mapping": mapping, "mapping_text": mapping_text,
                   "sensation": params.to_dict(), "sensor_full_scale": epi.EPI_FULL_SCALE, "rate_hz": epi.EPI_RATE_HZ,
                   "gap_frames": epi.GAP_FRAMES, "layout": epi.EPI_PART})
@@ -428,9 +435,9 @@ def _run_adaptation(args) -> int:
     strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
     if args.target_accuracy is not None and not 0.0 < args.target_accuracy <= 1.0:
         raise ConfigError(f"--target-accuracy must be in (0, 1], got {args.target_accuracy}")
-    feature_sets = tuple(args.features or ("both",))
+    feature_sets = args.features or {"both": FEATURE_SETS["both"]}
     if len(feature_sets) != 1:
-        raise ConfigError("--adapt evaluates one feature set at a time (--features both, pressure or duration)")
+        raise ConfigError("--adapt evaluates one feature set at a time (--features both, spatial, ... or a+b+c)")
     spread = args.participant_spread
     if spread is not None and not spread >= 0:
         raise ConfigError(f"--participant-spread must be >= 0, got {spread}")
@@ -446,7 +453,7 @@ def _run_adaptation(args) -> int:
     classes = TOUCH_CLASSES if set(classes) <= set(TOUCH_CLASSES) else classes
     result, records = A.grouped_adaptation(
         trials, args.thresholds or A.HEADLINE_THRESHOLDS, modes=modes, strength=strength, min_confidence=confidence,
-        features=FEATURE_SETS[feature_sets[0]], max_contacts=args.max_contacts, stratified_k=args.folds,
+        features=next(iter(feature_sets.values())), max_contacts=args.max_contacts, stratified_k=args.folds,
         seed=args.seed, target_accuracy=args.target_accuracy, classes=classes)
     result["settings"].update(dataset=args.dataset or ("recordings" if args.sources else "simulated-population"),
                               sources=list(args.sources or []), participant_spread=spread,

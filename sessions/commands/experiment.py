@@ -9,14 +9,14 @@ HELP = ("the paper's simulated experiment: train on the synthetic training sets,
 
 
 def add_arguments(parser) -> None:
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
 
     parser.add_argument("--seed", type=int, default=0, help="seed of the trial draws (default 0)")
     parser.add_argument("--iterations", type=int, default=PAPER_SIMULATED_ITERATIONS,
                         help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)")
     parser.add_argument("--thresholds", type=thresholds, default=None,
                         help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
-    parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
+    parser.add_argument("--features", type=names(PAPER_FEATURE_SETS, "feature set"), default=None,
                         help="comma-separated feature sets from duration, pressure, both (default: all three)")
     parser.add_argument("--confusion-at", type=thresholds, default=None,
                         help="extra thresholds whose confusion matrices are reported (0.99 always is)")
@@ -32,7 +32,7 @@ def run(args) -> int:
     import json
     import sys
 
-    from perception.constants import FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
+    from perception.constants import PAPER_FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
     from perception.errors import ConfigError
     from sessions.analysis.experiment import synthetic_experiment
     from sessions.analysis.experiment_report import write_experiment
@@ -45,7 +45,7 @@ def run(args) -> int:
     thresholds = args.thresholds or list(PAPER_THRESHOLDS)
     confusion_at = sorted({0.99, *(args.confusion_at or [])})
     result = synthetic_experiment(
-        feature_sets=tuple(args.features or FEATURE_SETS), thresholds=thresholds, iterations=args.iterations,
+        feature_sets=tuple(args.features or PAPER_FEATURE_SETS), thresholds=thresholds, iterations=args.iterations,
         seed=args.seed, max_contacts=args.max_contacts, confusion_thresholds=tuple(confusion_at))
     written = write_experiment(result, args.out, plots=not args.no_plots)
     data = result.to_dict()

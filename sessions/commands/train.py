@@ -13,12 +13,11 @@ HELP = ("fit a touch model (one Gaussian per class) from the synthetic training 
 
 
 def add_arguments(parser) -> None:
-    from perception.constants import FEATURE_SETS
-    from sessions.commands._args import add_sensation_arguments
+    from sessions.commands._args import add_model_arguments, add_sensation_arguments
 
-    parser.add_argument("--features", choices=sorted(FEATURE_SETS), default=None,
-                        help="feature set of the model (default: the one a calibrated --sensation FILE chose, "
-                             "else both = pressure + duration)")
+    add_model_arguments(parser, "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
+                                "--sensation FILE chose, else both = pressure + duration; the synthetic sets hold "
+                                "only those two)")
     parser.add_argument("--out", required=True, help="model file to write (JSON)")
     parser.add_argument("--regularisation", type=float, default=1e-3,
                         help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)")
@@ -39,17 +38,25 @@ def add_arguments(parser) -> None:
 def _synthetic(args) -> int:
     import json
 
-    from perception.constants import FEATURE_SETS, TOUCH_CLASSES
+    from perception.constants import PAPER_FEATURES, TOUCH_CLASSES
+    from perception.errors import ConfigError
     from perception.model import TouchModel
     from perception.synthetic import TRAINING_SETS, training_set
 
     data = training_set()
-    features = FEATURE_SETS[args.features or "both"]
-    model = TouchModel(features, args.regularisation).fit(data.features(features), data.labels)
+    features = resolve_features(features_of(args))
+    beyond = [f for f in features if f not in PAPER_FEATURES]
+    if beyond:
+        raise ConfigError(f"--features {', '.join(beyond)}: the synthetic training sets hold the paper's features "
+                          f"({', '.join(PAPER_FEATURES)}) only; train on recordings (--from) for the others")
+    model = TouchModel(features, args.regularisation, covariance=args.covariance or "ml").fit(
+        data.features(features), data.labels)
     path = model.save(args.out)
     summary = {
         "model": str(path),
         "features": list(model.features),
+        "feature_set": model.feature_set,
+        "covariance": model.covariance,
         "training_sets": list(TRAINING_SETS),
         "synthetic_data": True,
         "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))),
@@ -102,16 +109,27 @@ def print_check(data, mapping, log) -> dict:
     return check
 
 
-def fit_labelled_model(data, mapping, feature_set: str, regularisation: float, check: dict, covariance=None):
+def resolve_features(feature_set) -> tuple[str, ...]:
+    """A feature set as its features: a ``constants.FEATURE_SETS`` name, ``"a,b,c"`` or ``"a+b+c"``
+    (feature names), or a tuple of feature names (``perception.model.parse_features``)."""
+    from perception.model import _canonical_features, parse_features
+
+    if isinstance(feature_set, str):
+        return parse_features(feature_set.replace("+", ","))
+    return _canonical_features(feature_set)
+
+
+def fit_labelled_model(data, mapping, feature_set, regularisation: float, check: dict, covariance=None):
     """A ``TouchModel`` on the mapped touch types of labelled data, with its sensation settings and
     provenance (every source, mapping, feature set, per-class counts, feature ranges, segmentation):
-    the one fit of ``train --from`` and ``calibrate``. ``BadInputError`` when a touch type has no
-    training contact."""
+    the one fit of ``train --from`` and ``calibrate``. ``feature_set``: a ``FEATURE_SETS`` name or
+    features (``resolve_features``); ``covariance``: ``perception.model.COVARIANCES`` (None: ml).
+    ``BadInputError`` when a touch type has no training contact."""
     from datetime import datetime, timezone
 
     import numpy as np
 
-    from perception.constants import FEATURE_SETS, FEATURES, TOUCH_CLASSES
+    from perception.constants import FEATURES, TOUCH_CLASSES
     from perception.errors import BadInputError
     from perception.model import TouchModel
     from sessions.analysis.evaluation import feature_ranges
@@ -124,7 +142,7 @@ def fit_labelled_model(data, mapping, feature_set: str, regularisation: float, c
     if missing:
         raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
                             f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
-    features = FEATURE_SETS[feature_set]
+    features = resolve_features(feature_set)
     cols = [FEATURES.index(f) for f in features]
     kw = {} if covariance is None else {"covariance": covariance}
     model = TouchModel(features, regularisation, **kw).fit(X[keep][:, cols], labels[keep])
@@ -135,7 +153,7 @@ def fit_labelled_model(data, mapping, feature_set: str, regularisation: float, c
         "software": {"touch-emotion": software_versions()["touch-emotion"]},
         "sources": data.sources,
         "mapping": mapping,
-        "feature_set": feature_set,
+        "feature_set": model.feature_set,
         "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
                       for k, c in enumerate(TOUCH_CLASSES)},
         "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
@@ -163,13 +181,13 @@ def calibrated_choice(path) -> dict:
     return out
 
 
-def features_of(args) -> str:
-    """The feature set to train: ``--features``, else the one a calibrated ``--sensation FILE`` chose,
-    else both."""
+def features_of(args):
+    """The feature set to train: ``--features`` (its features), else the one a calibrated
+    ``--sensation FILE`` chose (a name), else both."""
     from perception.constants import FEATURE_SETS
 
     if args.features:
-        return args.features
+        return args.features[1] if isinstance(args.features, tuple) else args.features
     spec = getattr(args, "sensation", None)
     if spec and spec != "auto":
         chosen = calibrated_choice(spec).get("feature_set")
@@ -178,11 +196,22 @@ def features_of(args) -> str:
     return "both"
 
 
+def covariance_of(args) -> str | None:
+    """The covariance estimator to train: ``--covariance``, else the one a calibrated ``--sensation
+    FILE`` chose, else None (ml)."""
+    if args.covariance:
+        return args.covariance
+    spec = getattr(args, "sensation", None)
+    if spec and spec != "auto":
+        return calibrated_choice(spec).get("covariance")
+    return None
+
+
 def _from_recordings(args) -> int:
     import json
     import sys
 
-    from perception.constants import TOUCH_CLASSES
+    from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
     from sessions.analysis.labelled import load_labelled, report_lines
     from sessions.commands._args import sensation_from_args, sensation_overrides
 
@@ -195,13 +224,19 @@ def _from_recordings(args) -> int:
             print(line, file=log)
     mapping = label_mapping(args.mapping, data.classes, args.dataset)
     check = print_check(data, mapping, log)
-    model = fit_labelled_model(data, mapping, features_of(args), args.regularisation, check)
+    model = fit_labelled_model(data, mapping, features_of(args), args.regularisation, check, covariance_of(args))
     path = model.save(args.out)
-    summary = {"model": str(path), "features": list(model.features), "synthetic_data": False,
+    summary = {"model": str(path), "features": list(model.features), "feature_set": model.feature_set,
+               "covariance": model.covariance, "units": {f: FEATURE_UNITS[f] for f in model.features},
+               "synthetic_data": False,
                "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))), "training_hash": model.training_hash,
                "sensation": data.sensation.to_dict(), "segmentation": model.provenance["segmentation"],
                "warnings": check["warnings"], "sources": [{"name": s["name"], "sha256": s["sha256"]} for s in data.sources]}
-    print(f"wrote {path}: features {', '.join(model.features)}, {int(model.counts_.sum())} contacts "
+    shrink = "" if model.covariance == "ml" else (
+        f", shrinkage {', '.join(f'{c} {s:.2f}' for c, s in zip(TOUCH_CLASSES, model.shrinkage_))}")
+    print(f"wrote {path}: features ({model.feature_set}, {model.covariance} covariance{shrink}) "
+          + ", ".join(f"{f} [{FEATURE_UNITS[f].split(' (')[0]}]" for f in model.features)
+          + f"; {int(model.counts_.sum())} contacts "
           f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...", file=log)
     if args.json:
         print(json.dumps(summary, indent=1))

@@ -1,6 +1,6 @@
 """Single-decision baselines: scikit-learn on the contact features, and the data set authors' raw-value SVM.
 
-scikit-learn is a test/benchmark-only dependency, imported lazily.
+scikit-learn (a runtime dependency since the shrinkage class covariances) is imported lazily.
 """
 from __future__ import annotations
 

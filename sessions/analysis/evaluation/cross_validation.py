@@ -6,32 +6,53 @@ import time
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_THRESHOLDS
+from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_FEATURE_SETS,
+                                  PAPER_FEATURES, PAPER_THRESHOLDS)
 from perception.decision import TrialResults, check_threshold, draw_trials, run_trials
 from perception.errors import ConfigError
-from perception.model import TouchModel
+from perception.model import TouchModel, _canonical_features, check_covariance
 
 from .baselines import BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn, sklearn_feature_model
 from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
 from .results import EvaluationResult, SingleResult
 
 
-def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=tuple(FEATURE_SETS),
+def named_feature_sets(feature_sets) -> dict[str, tuple[str, ...]]:
+    """Feature sets as ``{name: features}``: names of ``constants.FEATURE_SETS``, or a mapping of
+    names to feature tuples (a custom set, e.g. ``{"pressure+spread": ("pressure", "spread")}``)."""
+    if isinstance(feature_sets, dict):
+        try:
+            out = {str(k): _canonical_features(v) for k, v in feature_sets.items()}
+        except ConfigError as exc:
+            raise ConfigError(f"feature set: {exc}") from None
+    else:
+        unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
+        if unknown:
+            raise ConfigError(f"unknown feature set(s) {', '.join(unknown)}; known: {', '.join(FEATURE_SETS)}")
+        out = {fs: FEATURE_SETS[fs] for fs in feature_sets}
+    if not out:
+        raise ConfigError(f"no feature set; known: {', '.join(FEATURE_SETS)}")
+    return out
+
+
+def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=PAPER_FEATURE_SETS,
              thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
              max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
              confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None,
              touch_group=None, fold_contacts: dict | None = None,
-             raw_description: str = "RBF SVM on raw values of one touch") -> EvaluationResult:
+             raw_description: str = "RBF SVM on raw values of one touch", covariance: str = "ml") -> EvaluationResult:
     """Cross-validated evaluation (the protocol of the package docstring) on segmented contacts.
 
     Args:
-        contact_X: shape ``(M, 2)`` contact features in ``constants.FEATURES`` order.
+        contact_X: shape ``(M, len(FEATURES))`` contact features in ``constants.FEATURES`` order
+            (or only the first columns of it, as far as the feature sets use them).
         contact_touch: shape ``(M,)`` int, the touch each contact belongs to.
         touch_class: shape ``(N,)`` int, evaluated class of each touch (index into ``classes``),
             -1 for a touch left out (a class the mapping does not use).
         touch_fold: shape ``(N,)`` int, fold of each touch (``stratified_folds``).
         classes: evaluated class names (K).
-        feature_sets: names from ``constants.FEATURE_SETS``.
+        feature_sets: names from ``constants.FEATURE_SETS`` (default the paper's three), or a mapping
+            name -> features (``named_feature_sets``).
         thresholds: belief thresholds in [0, 1); 0.0 and the ``confusion_thresholds`` are added.
         trials: trials per threshold and feature set, split evenly over the folds.
         seed: seed of the trial draws (fold f uses ``default_rng([seed, f])``).
@@ -47,6 +68,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             (``--sensation auto`` chosen on its training touches, ``labelled.fold_sensation``); that fold
             trains and tests on them instead of ``contact_X`` / ``contact_touch``.
         raw_description: the ``raw-svm`` row's description (what one raw unit is).
+        covariance: the class covariance estimator of every Gaussian (``perception.model.COVARIANCES``).
+
+    The SVM / logistic-regression baselines use the paper's two features (``PAPER_FEATURES``).
     """
     t_start = time.perf_counter()
     X = np.asarray(contact_X, dtype=np.float64)
@@ -55,9 +79,12 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     touch_fold = np.asarray(touch_fold, dtype=np.int64)
     classes = tuple(classes)
     k = len(classes)
-    unknown = [fs for fs in feature_sets if fs not in FEATURE_SETS]
-    if unknown or not feature_sets:
-        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(FEATURE_SETS)}")
+    sets = named_feature_sets(feature_sets)
+    feature_sets = tuple(sets)
+    check_covariance(covariance)
+    width = max(FEATURES.index(f) for fsf in sets.values() for f in fsf) + 1
+    if X.ndim != 2 or X.shape[1] < max(width, len(PAPER_FEATURES)):
+        raise ConfigError(f"contact features have shape {X.shape}, need the first {width} of {', '.join(FEATURES)}")
     bad = [b for b in baselines if b not in BASELINES]
     if bad:
         raise ConfigError(f"unknown baseline(s) {', '.join(bad)}; known: {', '.join(BASELINES)}")
@@ -91,7 +118,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
 
     all_contacts = contact_index(X, contact_touch)
     _, _, _, _, used = all_contacts
-    cols = {fs: [FEATURES.index(f) for f in FEATURE_SETS[fs]] for fs in feature_sets}
+    cols = {fs: [FEATURES.index(f) for f in sets[fs]] for fs in feature_sets}
+    paper_cols = [FEATURES.index(f) for f in PAPER_FEATURES]
     parts: dict[str, list[TrialResults]] = {fs: [] for fs in feature_sets}
     fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
     single_pred: dict[str, list[np.ndarray]] = {}
@@ -129,7 +157,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         fold_touches = [int(u) for u in np.flatnonzero((touch_fold == f) & (touch_class >= 0))]
         for fs in feature_sets:
             t0 = time.perf_counter()
-            model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(classes[i] for i in present_tr)).fit(
+            model = TouchModel(sets[fs], regularisation, tuple(classes[i] for i in present_tr), covariance).fit(
                 X[tr][:, cols[fs]], np.array([tr_index[c] for c in ytr]))
             ll = np.full((len(te_rows), k), -np.inf)
             ll[:, present_tr] = model.log_likelihood(X[te][:, cols[fs]])
@@ -152,8 +180,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         t0 = time.perf_counter()
         for kind in ("svm", "logreg"):
             if kind in baselines:
-                clf = sklearn_feature_model(kind).fit(X[tr], ytr)
-                single_pred.setdefault(kind, []).append(np.asarray(clf.predict(X[te]), dtype=np.int64))
+                clf = sklearn_feature_model(kind).fit(X[tr][:, paper_cols], ytr)
+                single_pred.setdefault(kind, []).append(np.asarray(clf.predict(X[te][:, paper_cols]), dtype=np.int64))
         timing["sklearn_s"] += time.perf_counter() - t0
 
     if not folds_run:
@@ -179,10 +207,11 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     for key, preds in single_pred.items():
         if key.startswith("gaussian-"):
             fs = key.removeprefix("gaussian-")
-            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)", FEATURE_SETS[fs],
+            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)", sets[fs],
                                        "contact", classes, yt, np.concatenate(preds), yf)
         else:
-            single[key] = SingleResult(key, descriptions[key], FEATURES, "contact", classes, yt, np.concatenate(preds), yf)
+            single[key] = SingleResult(key, descriptions[key], PAPER_FEATURES, "contact", classes, yt,
+                                       np.concatenate(preds), yf)
     if "raw-svm" in baselines:
         if raw is None:
             raise ConfigError("the raw-svm baseline needs the raw values of the touches")
@@ -199,6 +228,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     run_settings = {
         "folds": int(len(folds)), "seed": int(seed), "trials_per_threshold": per_fold * len(folds),
         "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
+        "feature_set_features": {fs: list(f) for fs, f in sets.items()}, "covariance": covariance,
         "baselines": list(baselines), "regularisation": regularisation,
         "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
         "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",

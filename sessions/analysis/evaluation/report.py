@@ -114,6 +114,15 @@ def feature_range_rows(info: dict) -> list[dict]:
     return rows
 
 
+def feature_rows(result: EvaluationResult) -> list[dict]:
+    """Every feature the evaluated sets use, in canonical order, with its unit and the sets using it."""
+    from perception.constants import FEATURE_UNITS, FEATURES
+
+    sets = {fs: result.features_of(fs) for fs in result.sequential}
+    return [{"feature": f, "unit": FEATURE_UNITS[f], "feature sets": ", ".join(fs for fs, v in sets.items() if f in v)}
+            for f in FEATURES if any(f in v for v in sets.values())]
+
+
 def settings_rows(settings: dict) -> list[dict]:
     """The run's settings as ``setting`` / ``value`` rows (lists and mappings as compact JSON)."""
     import json
@@ -191,6 +200,9 @@ def build_report(result: EvaluationResult, data: dict | None = None,
     for t in result.confusion_thresholds:
         image(f"confusion_{threshold_key(t)}.png")
     rep.heading("Settings")
+    rep.table(f"Contact features of the evaluated sets ({s.get('covariance', 'ml')} class covariances; "
+              "definitions: docs/PERCEPTION.md)", feature_rows(result), ["feature", "unit", "feature sets"],
+              raw_headers=True)
     rep.table("Run settings", settings_rows(s), ["setting", "value"], raw_headers=True)
     return rep
 

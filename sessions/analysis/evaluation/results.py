@@ -106,6 +106,11 @@ class EvaluationResult:
     def _index(self, threshold: float) -> int:
         return threshold_index(self.thresholds, threshold)
 
+    def features_of(self, feature_set: str) -> list[str]:
+        """The features of an evaluated feature set (a custom set's are in the settings)."""
+        named = self.settings.get("feature_set_features") or {}
+        return list(named.get(feature_set) or FEATURE_SETS[feature_set])
+
     def accuracy(self, feature_set: str, threshold: float) -> float:
         return float(self.sequential[feature_set].accuracy[self._index(threshold)])
 
@@ -198,7 +203,7 @@ class EvaluationResult:
             ci = [fold_interval(self.fold_accuracy[fs][:, i]) for i in range(len(keys))]
             n = r.true.shape[1]
             d = {
-                "features": list(FEATURE_SETS[fs]),
+                "features": self.features_of(fs),
                 "accuracy": dict(zip(keys, map(float, r.accuracy))),
                 "ci_folds": {kk: list(c) for kk, c in zip(keys, ci)},
                 "ci_wilson_trials": {kk: list(wilson_interval(round(a * n), n)) for kk, a in zip(keys, r.accuracy)},
@@ -233,7 +238,7 @@ class EvaluationResult:
         """The JSON of one in-order protocol's results (``InOrderResults`` or ``RepeatedInOrderResults``)."""
         keys = [threshold_key(t) for t in self.thresholds]
         return {
-            "features": list(FEATURE_SETS[fs]), "touches": int(r.true.shape[0]),
+            "features": self.features_of(fs), "touches": int(r.true.shape[0]),
             "accuracy": dict(zip(keys, map(float, r.accuracy))),
             "ci_folds": {kk: list(fold_interval(fold_accuracy[:, i])) for i, kk in enumerate(keys)},
             "fold_accuracy": {kk: fold_accuracy[:, i].tolist() for i, kk in enumerate(keys)},

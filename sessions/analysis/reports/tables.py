@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from perception.constants import TOUCH_CLASSES
+from perception.constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 
 #: Trial columns in the Parquet table; values straight from the journal (plus session fields).
 TRIAL_COLUMNS = ("session_id", "participant", "status", "segment", "trial", "threshold", "instructed",
@@ -60,7 +60,8 @@ TRIAL_UNITS = {
 }
 CONTACT_UNITS = {
     "pressure": "normalised (0..1 of the 255 full scale of a *_comp taxel)", "duration": "s", "peak": "0..1",
-    "area": "taxels", "contact_t_start": "s, source clock", "contact_t_end": "s, source clock",
+    "area": "taxels", **{f: FEATURE_UNITS[f] for f in FEATURES if f not in ("pressure", "duration", "peak", "area")},
+    "contact_t_start": "s, source clock", "contact_t_end": "s, source clock",
     "step": "contact number within the trial (1 = first)", **{f"p_{c}": "posterior after the contact (0..1)"
                                                                 for c in TOUCH_CLASSES},
 }
@@ -77,7 +78,8 @@ def with_metadata(table, units: dict[str, str], provenance: dict[str, Any] | Non
     return table.replace_schema_metadata(meta)
 
 
-CONTACT_FIELDS = ("index", "part", "pressure", "duration", "peak", "area", "t_start", "t_end", "truncated")
+CONTACT_FIELDS = ("index", "part", "pressure", "duration", "peak", "sustain", "area", "area_mm2", "mean_area_mm2",
+                  "travel", "speed", "spread", "peaks", "rise_time", "fall_time", "t_start", "t_end", "truncated")
 
 
 def contacts_table(records: Iterable[dict]):
@@ -102,7 +104,10 @@ def contacts_table(records: Iterable[dict]):
     types = {"session_id": pa.string(), "participant": pa.string(), "trial": pa.int32(),
              "threshold": pa.float64(), "instructed": pa.string(), "decided": pa.string(), "step": pa.int32(),
              "contact_index": pa.int64(), "part": pa.string(), "pressure": pa.float64(),
-             "duration": pa.float64(), "peak": pa.float64(), "area": pa.int32(), "contact_t_start": pa.float64(),
+             "duration": pa.float64(), "peak": pa.float64(), "area": pa.int32(), "peaks": pa.int32(),
+             **{f: pa.float64() for f in ("sustain", "area_mm2", "mean_area_mm2", "travel", "speed", "spread",
+                                          "rise_time", "fall_time")},
+             "contact_t_start": pa.float64(),
              "contact_t_end": pa.float64(), "truncated": pa.bool_()}
     types.update({k: pa.float64() for k in post})
     out.update(post)
