@@ -5,6 +5,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from perception.constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
+from perception.events import unfloat
 
 #: Trial columns in the Parquet table; values straight from the journal (plus session fields).
 TRIAL_COLUMNS = ("session_id", "participant", "status", "segment", "trial", "threshold", "instructed",
@@ -97,7 +98,8 @@ def contacts_table(records: Iterable[dict]):
                 out[k].append(r.get(k))
             out["step"].append(step)
             for f in CONTACT_FIELDS:
-                out[f"contact_{f}" if f in ("index", "t_start", "t_end") else f].append(c.get(f))
+                # a non-finite feature is a JSON string in the journal ("NaN": a contact recorded before it existed)
+                out[f"contact_{f}" if f in ("index", "t_start", "t_end") else f].append(unfloat(c.get(f)))
             p = posteriors[step - 1] if step - 1 < len(posteriors) else [None] * len(TOUCH_CLASSES)
             for k, cls in enumerate(TOUCH_CLASSES):
                 post[f"p_{cls}"].append(p[k])
