@@ -47,8 +47,9 @@ def list_segments(folder: Path, ext: str) -> list[tuple[int, Path]]:
     return sorted(out)
 
 
-def preflight(folder: Path, min_free_bytes: int) -> None:
-    """Create ``folder`` if needed and prove it is writable with enough free space.
+def preflight(folder: Path, min_free_bytes: int) -> bool:
+    """Create ``folder`` if needed and prove it is writable with enough free space; True when it
+    was created here.
 
     Raises:
         RecordingError: with a one-line reason, before anything of the session is written.
@@ -71,6 +72,27 @@ def preflight(folder: Path, min_free_bytes: int) -> None:
             except OSError:
                 pass
         raise
+    return created
+
+
+def discard_unstarted(folder: Path, remove_folder: bool = True) -> bool:
+    """A session refused before it began (no ``session.json``): remove what its start left (the
+    writer's lock file, the space reserve, the probe) and, with ``remove_folder``, the folder if
+    that leaves it empty; True when the folder is gone. A folder holding a session is left alone."""
+    if (folder / SESSION_JSON).exists():
+        return False
+    for name in (LOCK, RESERVE, ".write-probe"):
+        try:
+            (folder / name).unlink()
+        except OSError:
+            pass
+    if not remove_folder:
+        return False
+    try:
+        folder.rmdir()
+        return True
+    except OSError:
+        return False
 
 
 def _check_writable(folder: Path, min_free_bytes: int) -> None:

@@ -148,6 +148,7 @@ class Reconciliation:
         missing_in_mcap: journal trials without a ``TrialEnd`` in the MCAP.
         unrecoverable: how many trials session.json counts that neither the journal nor the MCAP holds;
             ``unrecoverable_trials``: their numbers when the numbering (1..n) shows them.
+        missing_files: MCAP segment files session.json lists that are not in the folder (deleted).
     """
 
     trials: list[dict[str, Any]]
@@ -159,16 +160,21 @@ class Reconciliation:
     missing_in_mcap: list[int]
     unrecoverable: int
     unrecoverable_trials: list[int]
+    missing_files: list[str] = field(default_factory=list)
 
     @property
     def agree(self) -> bool:
         """True when the three records hold the same trials (nothing recovered, nothing lost)."""
-        return not (self.recovered or self.missing_in_mcap or self.unrecoverable or self.journal_bad_lines)
+        return not (self.recovered or self.missing_in_mcap or self.unrecoverable or self.journal_bad_lines
+                    or self.missing_files)
 
     @property
     def warnings(self) -> list[str]:
         """One line per disagreement, saying what the exported data holds."""
         out = []
+        if self.missing_files:
+            out.append(f"{', '.join(self.missing_files)} listed in session.json "
+                       f"{'is' if len(self.missing_files) == 1 else 'are'} missing from the folder")
         if self.journal_bad_lines:
             out.append(f"{self.journal_bad_lines} line(s) of trials.jsonl could not be read")
         if self.recovered:
@@ -319,6 +325,12 @@ class SessionReader:
                     recovered.append(rec)
                     numbers.add(n)
             trials = sorted(journal + recovered, key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
+            # the MCAP segments session.json lists: one deleted is a disagreement, not an agreement
+            # over nothing (the journal's trials are then in no MCAP)
+            listed = [str(seg.get("mcap")) for seg in (self._json or {}).get("segments") or []
+                      if isinstance(seg, dict) and seg.get("mcap")]
+            on_disk = {p.name for _, p, _ in self._segments}
+            missing_files = [name for name in listed if name not in on_disk and "/" not in name]
             recorded = (self._json or {}).get("trials_completed")
             recorded = int(recorded) if isinstance(recorded, (int, float)) and not isinstance(recorded, bool) else None
             lost = max(0, (recorded or 0) - len(numbers))
@@ -329,8 +341,9 @@ class SessionReader:
             self._reconciliation = Reconciliation(
                 trials=trials, recorded_trials=recorded, journal_trials=len(journal), journal_bad_lines=bad,
                 mcap_trials=len(in_mcap), recovered=sorted(int(r["trial"]) for r in recovered),
-                missing_in_mcap=sorted({int(r["trial"]) for r in journal} - in_mcap) if self._segments else [],
-                unrecoverable=lost, unrecoverable_trials=lost_numbers)
+                missing_in_mcap=sorted({int(r["trial"]) for r in journal} - in_mcap)
+                if self._segments or missing_files else [],
+                unrecoverable=lost, unrecoverable_trials=lost_numbers, missing_files=missing_files)
         return self._reconciliation
 
     # -- events ---------------------------------------------------------------------------------------

@@ -139,7 +139,7 @@ class SessionRecorder:
         unknown = [p for p in parts if part_size(p) is None]
         if unknown:
             raise ConfigError(f"unknown skin part(s) {', '.join(unknown)}; known: {', '.join(SKIN_PART_SIZES)}")
-        F.preflight(self.folder, min_free_bytes)
+        created = F.preflight(self.folder, min_free_bytes)
         self._lock = F.WriterLock(self.folder)
         self._lock.acquire()
         self.foxglove = None
@@ -164,6 +164,8 @@ class SessionRecorder:
             F.release_space(self.folder)
             if self.foxglove is not None:
                 self.foxglove.close()
+            # refused before the session began (a Foxglove port in use...): nothing of it stays behind
+            F.discard_unstarted(self.folder, remove_folder=created)
             self._lock.release()
             raise
         self._fsync = fsync
@@ -267,6 +269,7 @@ class SessionRecorder:
 
         self._recovered: list[dict[str, Any]] = []
         self._json_trials: int | None = None
+        self._segment_trials: collections.Counter = collections.Counter()
         try:
             reader = SessionReader(self.folder)
             report = reader.recovery
@@ -277,6 +280,7 @@ class SessionRecorder:
             self._recovered = [r for r in reconciled.trials if r.get("recovered_from")]
             # session.json of a killed segment still has the count of its start: count what is there
             self._json_trials = len(reconciled.trials)
+            self._segment_trials = collections.Counter(int(r.get("segment", 0)) for r in reconciled.trials)
             return report.summary()
         except Exception as e:  # the earlier segments are unreadable: say so and record on
             return f"earlier segments could not be read: {e}"
@@ -288,6 +292,9 @@ class SessionRecorder:
             self.journal.append(record)
         if self._json_trials is not None:
             self._json["trials_completed"] = max(int(self._json.get("trials_completed") or 0), self._json_trials)
+            for seg in self._json["segments"][:-1]:  # a killed segment still says the count of its start
+                if isinstance(seg, dict) and isinstance(seg.get("index"), int):
+                    seg["trials"] = max(int(seg.get("trials") or 0), self._segment_trials.get(seg["index"], 0))
         if self._recovered:
             summary += (f"; {len(self._recovered)} trial(s) missing from trials.jsonl restored from the MCAP: "
                         f"{', '.join(str(r['trial']) for r in self._recovered)}")

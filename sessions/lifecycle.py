@@ -20,6 +20,7 @@ import numpy as np
 
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.events import SessionStart
+from perception.errors import SessionError
 from recorder.folder import file_sha256
 from sessions.outcome import Outcome, accuracy_by_threshold, read_journal, summarise_collection
 from sessions.protocol import Protocol, TrialSpec, folder_safe
@@ -83,15 +84,27 @@ def derive_participant_seed(seed: int) -> int:
     return int(np.random.SeedSequence([int(seed), 0x5EED]).generate_state(1)[0])
 
 
+def new_session_id(pseudonym: str, suffix: str = "") -> str:
+    """``<pseudonym>-<UTC time to the second><suffix>``: a session's id (and, for a plain run, its folder)."""
+    return f"{folder_safe(pseudonym)}-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}{suffix}"
+
+
 def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
-    """A fresh ``<out>/<pseudonym>-<UTC time>`` folder name (suffixed if taken) and its session id."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    base = f"{folder_safe(pseudonym)}-{stamp}"
-    name, n = base, 1
-    while (out / name).exists():
-        n += 1
-        name = f"{base}-{n}"
-    return name, out / name
+    """A fresh ``<out>/<pseudonym>-<UTC time>`` folder and its session id, the folder created here
+    so that two runs in the same second (or at once) get distinct folders and ids: a taken name
+    gets ``-2``, ``-3``... (``mkdir`` is the atomic claim). Remove it with
+    ``recorder.folder.discard_unstarted`` if the session is refused before it begins."""
+    base = new_session_id(pseudonym)
+    for n in range(1, 10_000):
+        name = base if n == 1 else f"{base}-{n}"
+        try:
+            (out / name).mkdir(parents=True)
+        except FileExistsError:
+            continue
+        except OSError as e:
+            raise SessionError(f"cannot create session folder {out / name}: {e.strerror or e}") from None
+        return name, out / name
+    raise SessionError(f"{out} holds 10,000 sessions named {base}-N; choose another --out")
 
 
 def sensation_settings(metadata: dict[str, Any]):

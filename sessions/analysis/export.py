@@ -33,7 +33,7 @@ from .reports.provenance import report_provenance, simulated_warning
 from .reports.source import SessionData, check_session_dir, load_session, session_model
 from .reports.stats import TrialArrays, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
-from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
+from .reports.writers import Report, relative_path, write_csv, write_html, write_json, write_markdown, write_parquet
 
 FORMATS = ("csv", "json", "md", "html", "parquet")
 #: Metadata keys copied into a summary's ``session`` block when present.
@@ -60,11 +60,14 @@ def parse_formats(spec: str | Sequence[str] | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(items))
 
 
-def session_info(s: SessionData) -> dict[str, Any]:
-    """The ``session`` block of a summary: identity, status and the metadata a reader needs."""
+def session_info(s: SessionData, base: str | Path | None = None) -> dict[str, Any]:
+    """The ``session`` block of a summary: identity, status and the metadata a reader needs.
+
+    ``path``: the session folder relative to ``base`` (the folder the report is written to, or a
+    study's root), else its name; never an absolute path of this machine (docs/RELIABILITY.md)."""
     info = {
         "session_id": s.session_id,
-        "path": str(s.path),
+        "path": relative_path(s.path, base),
         "participant": s.participant,
         "status": s.status,
         "complete": s.complete,
@@ -323,7 +326,7 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     t0 = time.perf_counter()
     s = load_session(path)
     out = Path(out_dir)
-    info = session_info(s)
+    info = session_info(s, out)
     records = [dict(r, status=s.status) for r in s.trials]
     if s.collection:
         from .collection import write_collection
@@ -418,30 +421,33 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
         for f in sorted((out / "parquet" / sub).glob("*.parquet")):
             if f.resolve() not in written:
                 f.unlink()
-                stale.append(str(f))
+                stale.append(relative_path(f, out))
     pooled = len(dirs) > 1 if pooled is None else pooled
-    manifest: dict[str, Any] = {"out": str(out), "formats": list(formats), "workers": workers, "plots": plots,
+    # paths relative to the manifest's own folder (the export moves as one folder)
+    manifest: dict[str, Any] = {"out": out.name, "formats": list(formats), "workers": workers, "plots": plots,
                                 "sessions": []}
-    for r, n in zip(results, names):
-        manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "path", "participant", "status",
+    for r, n, d in zip(results, names, dirs):
+        manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "participant", "status",
                                                                   "complete", "trials_in_journal", "kind")},
+                                     "path": relative_path(d, out),
                                      "warnings": list(r.info["reconciliation"].get("warnings", [])),
-                                     "folder": n, "files": r.files, "seconds": r.seconds})
+                                     "folder": n, "files": [relative_path(f, out) for f in r.files],
+                                     "seconds": r.seconds})
     runs = [r for r in results if r.info["kind"] != COLLECT]
     collections = [r for r in results if r.info["kind"] == COLLECT]
     if pooled and len(runs) > (0 if not collections else 1):  # one run beside collections: its own export says it
         records = [rec for r in runs for rec in r.records]
         summary = summarise(records)
-        manifest["pooled"] = write_outputs(out / "pooled", f"Pooled summary of {len(runs)} sessions", summary,
-                                           records, [r.info for r in runs], formats,
-                                           plots_enabled=plots != "none", target_accuracy=target_accuracy)
+        manifest["pooled"] = [relative_path(f, out) for f in write_outputs(
+            out / "pooled", f"Pooled summary of {len(runs)} sessions", summary, records, [r.info for r in runs],
+            formats, plots_enabled=plots != "none", target_accuracy=target_accuracy)]
     if pooled and len(collections) > 1:
         from .collection import write_collection
 
-        manifest["pooled_collection"] = write_collection(
+        manifest["pooled_collection"] = [relative_path(f, out) for f in write_collection(
             out / "pooled-collection", f"Pooled summary of {len(collections)} collection sessions",
             [rec for r in collections for rec in r.records], [r.info for r in collections], formats,
-            plots_enabled=plots != "none")
+            plots_enabled=plots != "none")]
     if stale:
         manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0

@@ -372,6 +372,9 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
         elif p.is_dir() and (p / "session.json").exists():
             out.append(_from_session(p, group_by))
         elif p.is_dir():
+            if not ((p / "data.log").is_file() or any((d / "data.log").is_file() for d in p.iterdir() if d.is_dir())):
+                raise ConfigError(f"{p} is neither a session folder (session.json) nor a yarpdatadumper folder "
+                                  "(data.log)")
             if not segments:
                 raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
             out.append(_from_dumper(p, import_format.read_segments_csv(segments), group_by))

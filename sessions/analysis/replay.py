@@ -289,7 +289,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     from .export import FORMATS, write_outputs
     from .reports.stats import summarise
     from .reports.tables import contacts_table, trials_table
-    from .reports.writers import write_csv, write_json, write_parquet
+    from .reports.writers import relative_path, write_csv, write_json, write_parquet
 
     t0 = time.perf_counter()
     s = load_session(session_dir)
@@ -344,9 +344,11 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     reproduced = sum(r["decided"] == r["recorded_decided"] and r["forced"] == r["recorded_forced"]
                      and r["contacts_used"] == r["recorded_contacts_used"] for r in same)
     manifest: dict[str, Any] = {
-        "replay_of": str(src), "session_id": s.session_id, "status": s.status, "participant": s.participant,
-        "out": str(out_dir), "thresholds": runs if thresholds else "recorded",
-        "model": {**model_info, "features": list(model.features)}, "max_contacts": max_contacts,
+        # paths relative to replay.json's own folder (never absolute: docs/RELIABILITY.md)
+        "replay_of": relative_path(src, out_dir), "session_id": s.session_id, "status": s.status,
+        "participant": s.participant, "out": out_dir.name, "thresholds": runs if thresholds else "recorded",
+        "model": {**model_info, "features": list(model.features)},
+        "max_contacts": max_contacts,
         "emotion_mapping": mapping, "sensation": sensation_for(s, sensation).params.to_dict(),
         "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
         "trials": len(s.trials), "replayed_trials": len(records), "adaptation": adapt_meta,
@@ -368,7 +370,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
         if counts.get("ran_out_of_recording"):
             notes.append(f"replay at {th}: {counts['ran_out_of_recording']} trial(s) ran out of recording: their whole "
                          "labelled window ended before the threshold was crossed; they count as undecided")
-    info = {"session_id": sid, "path": str(src), "participant": s.participant, "status": s.status,
+    info = {"session_id": sid, "path": relative_path(src, out_dir), "participant": s.participant, "status": s.status,
             "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
             "replay": True}
     summary = summarise(records)
@@ -399,7 +401,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     if "parquet" in formats:
         files.append(str(write_parquet(out_dir / "trials.parquet", trials_table(records, s.status))))
         files.append(str(write_parquet(out_dir / "contacts.parquet", contacts_table(records))))
-    manifest["files"] = files
+    manifest["files"] = [relative_path(f, out_dir) for f in files]
     manifest["seconds"] = time.perf_counter() - t0
     write_json(out_dir / "replay.json", manifest)
     return manifest

@@ -27,6 +27,10 @@ def run(args) -> int:
     from sessions.analysis.audit import audit_session, format_listing, write_audit, write_audit_rrd
 
     rep = audit_session(args.session)
+    import sys
+
+    for note in rep.notes:  # the records disagree (reconciliation) or the session was cut: say so, as export does
+        print(f"touch-emotion: warning: {rep.session_id}: {note}", file=sys.stderr)
     if not args.quiet:
         print(format_listing(rep))
     for p in write_audit(rep, csv=args.csv, json=args.json, markdown=args.markdown):

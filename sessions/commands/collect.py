@@ -40,7 +40,12 @@ def build_protocol(args):
 
     kw = protocol_options(args, (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
                                  ("quiet_s", "quiet_s", float)))
-    return Protocol.collect(_number(args.touches_per_class, "--touches-per-class", int), **kw)
+    n = _number(args.touches_per_class, "--touches-per-class", int)
+    if n < 1:  # checked here: the protocol would name its own field (trials_per_touch)
+        from perception.errors import ConfigError
+
+        raise ConfigError(f"--touches-per-class must be at least 1, not {n}")
+    return Protocol.collect(n, **kw)
 
 
 def run(args) -> int:

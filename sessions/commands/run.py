@@ -281,7 +281,26 @@ def run(args) -> int:
 
 
 def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
-    """Start a new session of ``protocol`` from the options (run and collect), print its outcome."""
+    """Start a new session of ``protocol`` from the options (run and collect), print its outcome.
+
+    Refused before the session began (a bad option, the source, a start check such as a Foxglove
+    port in use): no empty session folder, no claimed ``ses-NN`` and no new enrolment stay behind."""
+    claimed: dict = {}
+    try:
+        return _launch(args, protocol, touches_per_instruction, claimed)
+    except BaseException:
+        if claimed.get("placement") is not None:
+            from sessions.study.layout import release_placement
+
+            release_placement(claimed["placement"])
+        elif claimed.get("session_dir") is not None:
+            from recorder.folder import discard_unstarted
+
+            discard_unstarted(claimed["session_dir"])
+        raise
+
+
+def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     from sessions.protocol import check_pseudonym
     from sessions import lifecycle
     from sessions.outcome import print_outcome
@@ -297,7 +316,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
     if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
         from sessions.study.layout import placement_for_run
 
-        placement = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
+        placement = claimed["placement"] = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
         if protocol.decides:
             protocol = build_protocol(args, base=placement.protocol)
         else:  # a collection keeps its own plan; the study gives the participant's counterbalancing row
@@ -344,8 +363,9 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         out = Path(args.out).resolve()
         out.mkdir(parents=True, exist_ok=True)
         session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
-    else:
-        session_id = lifecycle.new_session_dir(placement.session_dir.parent, pseudonym)[0]
+        claimed["session_dir"] = session_dir
+    else:  # ses-NN was claimed under the study lock: the id carries it (unique in the study)
+        session_id = lifecycle.new_session_id(pseudonym, f"-ses{placement.session}")
         session_dir = placement.session_dir
     markers = open_markers(args, session_id, pseudonym, src_cfg.get("kind"))
     source = open_source(src_cfg)
@@ -353,6 +373,8 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
     warn_rate(model, source)
+    for text in getattr(source, "reconciliation_warnings", ()):  # a replayed session's records disagree
+        print(f"touch-emotion: warning: {src_cfg.get('path')}: {text}", file=sys.stderr)
     try:
         metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                           source=source, model_info=model_info)

@@ -30,7 +30,12 @@ class SessionReplaySource:
 
     Attributes:
         recorded_metadata: the recorded ``session.json`` (its ``protocol`` is the replay's default).
-        recorded_trials: the recorded journal (completed trials), for comparison.
+        recorded_trials: the recorded completed trials, for comparison: the journal reconciled with
+            the MCAP (``SessionReader.reconcile``: lines lost from a cut journal are recovered).
+
+    Raises:
+        ConfigError: the session holds no skin frames to replay (its MCAP deleted, empty or not
+            an MCAP), rather than a run that "completes" with no trial.
     """
 
     def __init__(self, path: str | Path, realtime: bool = False):
@@ -42,7 +47,9 @@ class SessionReplaySource:
             raise ConfigError(f"recorded session not found: {folder}")
         self.reader = SessionReader(folder)
         self.recorded_metadata = dict(self.reader.metadata or {})
-        self.recorded_trials = list(self.reader.trials())
+        reconciled = self.reader.reconcile()
+        self.recorded_trials = list(reconciled.trials)
+        self.reconciliation_warnings = list(reconciled.warnings)
         src = self.recorded_metadata.get("source") or {}
         # the reader registered the session's arrays from its recorded skin description
         parts = self.reader.parts
@@ -57,6 +64,10 @@ class SessionReplaySource:
         self.rate_hz = float(rate if rate is not None else SKIN_RATE_HZ)
         self.realtime = bool(realtime)
         self.folder = folder
+        if next(iter(self.reader.frame_blocks()), None) is None:
+            why = "session.mcap is missing" if not (folder / "session.mcap").is_file() else \
+                "its MCAP holds no readable frame (empty, cut before the first frame, or not an MCAP file)"
+            raise ConfigError(f"recorded session {folder} cannot be replayed: {why}")
         self._clock = 0.0
         self._closed = False
         self.description = (f"replay of recorded session {self.recorded_metadata.get('session_id', folder.name)} "

@@ -252,9 +252,12 @@ def read_study_json(root: Path) -> tuple[str, dict[str, Any], list[Participant]]
 def read_participants_tsv(path: Path) -> list[Participant]:
     """participants.tsv rows (BIDS: tab-separated, header first, ``n/a`` for a missing value)."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise _err(str(path), exc.strerror or str(exc)) from None
+    except UnicodeDecodeError as exc:  # BIDS text files are UTF-8 (a spreadsheet's Latin-1 export is not)
+        raise _err(str(path), f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
+                              "save it as UTF-8") from None
     rows = list(csv.reader(io.StringIO(text), delimiter="\t"))
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows or rows[0][:1] != ["participant_id"]:
@@ -453,6 +456,10 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
         raise StudyError(f"{root} already holds a study ({STUDY_JSON}); nothing written")
     if root.exists() and find_session_dirs(root):
         raise StudyError(f"{root} already holds session folders; make the study in a new folder")
+    taken = [n for n in (DESCRIPTION_JSON, PARTICIPANTS_TSV, PARTICIPANTS_JSON) if (root / n).exists()]
+    if taken:  # another dataset's files (BIDS): never overwritten
+        raise StudyError(f"{root} already holds {', '.join(taken)} (another dataset?); nothing written; "
+                         "make the study in a new folder")
     protocol = check_protocol(protocol, "protocol")
     labels = [p.label for p in participants]
     if len(set(labels)) != len(labels):
@@ -485,7 +492,8 @@ class Placement:
     """Where ``run --study`` files a session and what the study fixes for it.
 
     Attributes:
-        session_dir: ``<study>/sub-<label>/ses-<NN>/`` (not created yet).
+        session_dir: ``<study>/sub-<label>/ses-<NN>/``, created (claimed) under the study lock;
+            ``release_placement`` takes it back if the session is refused before it begins.
         participant: the participant (enrolled in participants.tsv by ``place_session``).
         session: the session label (``01``).
         protocol: the study's protocol fields plus the participant's ``participant_index``.
@@ -497,6 +505,7 @@ class Placement:
     session: str
     protocol: dict[str, Any]
     study: dict[str, Any]
+    enrolled: bool = False  # this placement added the participant to participants.tsv
 
 
 @contextmanager
@@ -529,7 +538,8 @@ def place_session(root: str | Path, pseudonym: str, group: str | None = None) ->
         enrolled = read_participants_tsv(study.root / PARTICIPANTS_TSV) if (study.root / PARTICIPANTS_TSV).is_file() else []
         if p is not None and group is not None and p.group is not None and p.group != group:
             raise StudyError(f"sub-{pseudonym} is in group {p.group!r}, not {group!r} ({PARTICIPANTS_TSV})")
-        if p is None or p.counterbalance_index is None or all(q.label != pseudonym for q in enrolled):
+        enrolling = p is None or p.counterbalance_index is None or all(q.label != pseudonym for q in enrolled)
+        if enrolling:
             used = [q.counterbalance_index for q in study.participants.values() if q.counterbalance_index is not None]
             index = p.counterbalance_index if p is not None and p.counterbalance_index is not None else \
                 (max(used) + 1 if used else 0)
@@ -542,17 +552,43 @@ def place_session(root: str | Path, pseudonym: str, group: str | None = None) ->
                  if (m := re.fullmatch(r"ses-(\d+)", d.name))]
         ses = f"{max(taken, default=0) + 1:02d}"
         session_dir = sub / f"ses-{ses}"
-        session_dir.parent.mkdir(parents=True, exist_ok=True)
+        # claimed here, under the lock: two sessions of one participant started at once get
+        # ses-01 and ses-02, not the same folder
+        session_dir.mkdir(parents=True)
     protocol = {**study.protocol, "participant_index": p.counterbalance_index}
-    block = {"name": study.name, "root": str(study.root), "participant_id": p.participant_id, "session": f"ses-{ses}",
+    # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
+    block = {"name": study.name, "root": study.root.name, "participant_id": p.participant_id, "session": f"ses-{ses}",
              "group": p.group, "counterbalance_index": p.counterbalance_index}
-    return Placement(session_dir, p, ses, protocol, block)
+    return Placement(session_dir, p, ses, protocol, block, enrolled=enrolling)
+
+
+def release_placement(placement: Placement) -> None:
+    """Take back a placement whose session was refused before it began (a start check failed):
+    the claimed ``ses-NN`` folder if it holds no session, and the participant's new row in
+    participants.tsv if this placement added it and they have no other session."""
+    from recorder.folder import discard_unstarted
+
+    sub = placement.session_dir.parent
+    root = sub.parent
+    with _locked(root):
+        if not discard_unstarted(placement.session_dir):
+            return
+        if any(d.is_dir() for d in sub.iterdir()):
+            return
+        try:
+            sub.rmdir()
+        except OSError:
+            return
+        if placement.enrolled and (root / PARTICIPANTS_TSV).is_file():
+            rows = read_participants_tsv(root / PARTICIPANTS_TSV)
+            _atomic_write(root / PARTICIPANTS_TSV, _tsv([q for q in rows if q.label != placement.participant.label]))
 
 
 def placement_for_run(root: str | Path, pseudonym: str, group: str | None, participant_index: str | None) -> Placement:
     """``run --study``: the placement, refusing a ``--participant-index`` the study would contradict."""
     placement = place_session(root, pseudonym, group)
     if participant_index is not None and str(participant_index).strip() != str(placement.participant.counterbalance_index):
+        release_placement(placement)
         raise StudyError(f"--participant-index {participant_index} contradicts the study: sub-{pseudonym} has "
                          f"counterbalance_index {placement.participant.counterbalance_index} ({PARTICIPANTS_TSV})")
     return placement

@@ -165,7 +165,8 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
     """The model to replay with and a description of it.
 
     With ``model_path``: that file. Otherwise the session's own model: the copy attached to its
-    MCAP, else the file named in the metadata, either checked against the recorded SHA-256.
+    MCAP, else the shipped default model, else the file named in the metadata, each checked
+    against the recorded SHA-256. The description names the file (never its absolute path).
     """
     import json
 
@@ -175,7 +176,7 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
         p = Path(model_path)
         if not p.is_file():
             raise ModelFileError(f"model file not found: {p}")
-        return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": False}
+        return TouchModel.load(p), {"file": p.name, "sha256": file_sha256(p), "recorded": False}
     info = s.metadata.get("model") or {}
     info = info if isinstance(info, dict) else {}
     want = info.get("sha256")
@@ -188,9 +189,16 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
                 continue
             return model, {"file": f"{name} (attached to {s.path.name}/session.mcap)", "sha256": digest,
                            "recorded": True}
+    # the shipped default model, by its SHA-256 (a killed or still-recording session's MCAP has no
+    # summary yet, so its attachment cannot be listed; resume finds the default model the same way)
+    from perception.model import DEFAULT_MODEL_PATH
+
+    if want and DEFAULT_MODEL_PATH.is_file() and file_sha256(DEFAULT_MODEL_PATH) == want:
+        return TouchModel.load(DEFAULT_MODEL_PATH), {"file": f"{DEFAULT_MODEL_PATH.name} (the shipped default model)",
+                                                     "sha256": want, "recorded": True}
     if info.get("file"):
         p = Path(info["file"])
         if p.is_file() and (want is None or file_sha256(p) == want):
-            return TouchModel.load(p), {"file": str(p.resolve()), "sha256": file_sha256(p), "recorded": True}
+            return TouchModel.load(p), {"file": p.name, "sha256": file_sha256(p), "recorded": True}
     raise ModelFileError(f"the session's model ({info.get('file') or 'not named in session.json'}"
                          f"{', sha256 ' + want[:12] if want else ''}) is neither attached nor on disk; pass --model FILE")

@@ -7,14 +7,18 @@ from __future__ import annotations
 
 import base64
 import csv
+import errno
 import html
 import json
 import math
 import os
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from perception.errors import TouchEmotionError
 
 from .tables import columns_of, fmt, header
 
@@ -72,12 +76,40 @@ class Report:
         self.blocks.append(Image(title, png, name))
 
 
+class ReportWriteError(TouchEmotionError):
+    """A report file could not be written (disk full, permissions): one line naming the file."""
+
+
+def relative_path(path: str | Path, base: str | Path | None) -> str:
+    """``path`` relative to ``base`` (a report's own folder), else its name: reports and manifests
+    never carry an absolute path of this machine, and stay valid when their folder moves."""
+    if base is None:
+        return Path(path).name
+    return os.path.relpath(Path(path).resolve(), Path(base).resolve())
+
+
+@contextmanager
+def _written_through(path: Path):
+    """A temporary file beside ``path`` to write, renamed onto it at the end; on a failure the
+    temporary file is removed and the error names ``path``."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as e:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        why = "disk full" if e.errno == errno.ENOSPC else (e.strerror or str(e))
+        raise ReportWriteError(f"cannot write {path}: {why}; the export is incomplete (no manifest.json)") from None
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
     """Write through a temporary file and rename, so a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with _written_through(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def _json_default(o: Any):
@@ -147,10 +179,8 @@ def write_parquet(path: str | Path, table) -> Path:
     import pyarrow.parquet as pq
 
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp{os.getpid()}")
-    pq.write_table(table, tmp, compression="zstd")
-    os.replace(tmp, p)
+    with _written_through(p) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
     return p
 
 

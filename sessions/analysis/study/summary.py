@@ -35,7 +35,7 @@ def journal_records(study: Study) -> tuple[list[dict], list[dict]]:
     records, infos = [], []
     for e in study.sessions:
         s = load_session(e.path)
-        info = session_info(s)
+        info = session_info(s, study.root)  # path relative to the study's root
         p = study.participant_of(e)
         info.update(participant=e.participant or s.participant, session=e.session,
                     group=p.group if p else None, counterbalance_index=p.counterbalance_index if p else None)
@@ -176,7 +176,7 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
     records = [dict(r, status=status.get(r["session_id"])) for r in catalog]
     summary = summarise(records)
     check = cross_check(catalog, counts, journal, reg.missing)
-    return {"study": {"name": study.name, "root": str(study.root), "layout": study.layout,
+    return {"study": {"name": study.name, "root": study.root.name, "layout": study.layout,
                       "protocol": study.protocol, "participants": len({i["participant"] for i in infos}),
                       "sessions": len(infos), "collection_sessions_left_out": [e.session_id for e in collected],
                       "catalog_segments": len(reg.segments),
