@@ -33,7 +33,10 @@ fi
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
 
 set +e
-.venv/bin/python -m pytest --durations=15 "$@"
+# One worker per core (pytest-xdist); --dist loadfile keeps each file on one worker, so a module's
+# expensive fixtures (a recorded session, a study) are made once. Every test is xdist-safe: its own
+# tmp_path, free ports, its own yarpserver and LSL stream names. TEST_WORKERS=0 runs serially.
+.venv/bin/python -m pytest -n "${TEST_WORKERS:-auto}" --dist loadfile --durations=15 "$@"
 rc=$?
 set -e
 [ "$rc" = 5 ] && { echo "pytest collected no tests" >&2; exit 1; }

@@ -58,8 +58,8 @@ class SessionAdaptation:
                 raise ConfigError("--adapt-confidence / --adapt-strength need --adapt supervised or confident")
             return None
         strength = DEFAULT_PRIOR_STRENGTH if strength is None else float(strength)
-        if not (np.isfinite(strength) and strength > 0):  # inf would be recorded as null and lost on resume
-            raise ConfigError(f"--adapt-strength must be a finite number of pseudo-contacts > 0, not {strength:g} "
+        if np.isinf(strength):  # it would be recorded as null, and resume would adapt at the default
+            raise ConfigError(f"--adapt-strength must be a finite number of pseudo-contacts, not {strength:g} "
                               "(to never adapt: --adapt off)")
         model = AdaptiveTouchModel(prior, kappa0=strength)
         return cls(model, mode, DEFAULT_ADAPT_CONFIDENCE if min_confidence is None else min_confidence)

@@ -303,3 +303,32 @@ def test_simulate_skin_publishes_yarp_vector_ports(server):
     assert all(b.seq > a.seq for a, b in zip(fore, fore[1:]))
     assert abs(np.median(np.diff([f.t for f in fore])) - 0.02) < 0.005
     assert max(f.values.max() for f in frames) > 5  # the soft touches show up
+
+
+def test_bindings_open_ports_when_the_name_servers_next_ports_are_taken(server):
+    """Issue 23 flake: yarpserver hands out port numbers one by one above its own; on a busy
+    machine another program may hold them ("address conflict", "cannot open local port"). The
+    bindings' ports open at a free port instead: held here on purpose, the next 40 numbers."""
+    import socket
+
+    if _yarp_missing_reason():
+        pytest.skip(_yarp_missing_reason())
+    blockers = []
+    for port in range(server.port + 1, server.port + 41):
+        s = socket.socket()
+        try:
+            s.bind(("127.0.0.1", port))
+            s.listen()
+            blockers.append(s)
+        except OSError:
+            s.close()
+    try:
+        pub = _publisher(server, "--count", "0", "--rate", "100")
+        try:
+            events = _collect(_source(server, ARM, "bindings"), 5)
+        finally:
+            server.stop(pub)
+    finally:
+        for s in blockers:
+            s.close()
+    assert len(blockers) >= 30 and sum(isinstance(e, SkinFrame) for e in events) >= 5

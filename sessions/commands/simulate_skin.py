@@ -91,13 +91,13 @@ class _YarpOutlet:
         # without a reachable name server YARP opens "anonymous" ports nobody can find: refuse
         ns = find_name_server(yarp_server)
         query_port("/root", ns)
-        from sessions.yarp.bindings import init_bindings
+        from sessions.yarp.bindings import init_bindings, open_port
 
         self.yarp = yarp = init_bindings(yarp_server)
         self.ports = {}
         for name in resolve_ports(spec, arrays=(array,) if array else ()):
             port = yarp.BufferedPortVector()
-            if not port.open(name):
+            if not open_port(port, name):
                 raise ConfigError(f"cannot open YARP port {name}")
             self.ports[array if array and not is_skin_port(name) else part_from_port(name)] = port
         self.parts = tuple(self.ports)

@@ -296,7 +296,9 @@ class LslSource:
                         missing = int(round((t - last_t) / period)) - 1
                         if missing >= 1 and (t - last_t) > self.gap_periods * period or stalled:
                             missing = max(missing, 0)
-                            reason = "connection lost" if stalled else "sequence gap"
+                            # by the stamps, not by when we noticed: a consumer that lags (a loaded
+                            # machine) may drain its buffer while the publisher is gone and never stall
+                            reason = "connection lost" if stalled or t - last_t > self.stall_s else "sequence gap"
                             for part in self.parts:
                                 yield StreamGap(part, seq - 1, seq + missing, missing, t, reason)
                             self.gaps += 1

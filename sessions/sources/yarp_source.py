@@ -43,6 +43,7 @@ from sessions.sources.base import IDLE_POLL_S, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import NameServer, find_name_server
 from sessions.yarp.ports import part_from_port, skin_port
+from sessions.yarp.bindings import open_port
 
 _instance = itertools.count()
 
@@ -227,7 +228,7 @@ class _BindingsReader(_Reader):
             raise PortNotFound(f"YARP port {self.port} is not registered on the name server at {self.source.name_server}")
         p = yarp.BufferedPortVector()
         p.setStrict(True)  # queue every message; the default keeps only the newest and drops the rest
-        if not p.open(self.local):
+        if not open_port(p, self.local):
             raise YarpError(f"cannot open local port {self.local} (is the name server at {self.source.name_server} up?)")
         if not yarp.Network.connect(self.port, self.local, "tcp", True):
             p.close()

@@ -46,3 +46,24 @@ def init_bindings(yarp_server: str | None = None):
     else:
         yarp.Network.init()
     return yarp
+
+
+def open_port(port, name: str, attempts: int = 5) -> bool:
+    """Open the bindings' ``port`` (a BufferedPortVector, RpcServer...) as ``name`` at a TCP port the
+    operating system says is free, not the one the name server hands out: yarpserver allocates
+    numbers one by one above its own, and on a busy machine another program may hold the next one
+    (the open then fails with "address conflict", retried with the same result). A lost race for
+    the chosen port is tried again on another. True when open."""
+    import socket
+
+    yarp = import_yarp()
+    for _ in range(attempts):
+        with socket.socket() as s:
+            s.bind(("", 0))
+            free = s.getsockname()[1]
+        contact = yarp.Contact(name)
+        contact.setSocket("tcp", "", free)  # host: YARP's own choice (YARP_IP)
+        if port.open(contact, True):
+            return True
+    return False
+
