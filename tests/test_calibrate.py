@@ -163,7 +163,10 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
         return real_search(cache, touches, space, units, **kw)
 
     monkeypatch.setattr(C, "search", spy)
-    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,))
+    # the paper's three feature sets: four candidates per search stay meaningful in that space
+    from perception.constants import PAPER_FEATURE_SETS
+
+    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,), feature_sets=PAPER_FEATURE_SETS)
     outer = [s for s in seen if s[0].startswith("outer")]
     assert [groups for _, groups in outer] == [["p2", "p3"], ["p1", "p3"], ["p1", "p2"]]
     assert seen[-1] == ("final", ["p1", "p2", "p3"])
