@@ -217,8 +217,9 @@ def _from_recordings(args) -> int:
 
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None
+    # flags go on top of the sources' default or of auto (a FILE has them applied already)
     data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
-                         overrides=sensation_overrides(args) if not args.sensation else None)
+                         overrides=sensation_overrides(args) if not args.sensation or spec == "auto" else None)
     if data.sensation_report:
         for line in report_lines(data.sensation_report):
             print(line, file=log)

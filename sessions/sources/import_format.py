@@ -778,40 +778,78 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
     ends = np.array([s.end for s in rec.segments])
     per_segment = np.zeros(len(rec.segments), dtype=np.int64)
     onset_level = params.deadband + params.onset_raw
-    idle_spikes = idle_frames = 0
-    idle_peak = 0.0
+    from perception.segmentation_hints import IdleNoiseMeter, empty_touch_cause, idle_causes
+
+    # what segmentation takes off each taxel: the learnt floor (hot taxels masked), else nothing
+    seen = (params.taxel_floor.effective_floor(part, rec.n_taxels) if params.taxel_floor is not None else 0.0)
+    meter = None  # spikes counted above each taxel's resting level, the first chunk's idle median
+    seg_peak = np.full(len(rec.segments), -np.inf)
+    seg_above = np.zeros(len(rec.segments), np.int64)
+    seg_strength = np.full(len(rec.segments), -np.inf)
+    seg_taxels = np.zeros(len(rec.segments), np.int64)
     contacts = []
     seq = rec.seq
     for i, rows in frame_rows(rec.frames):
         tt = t[i:i + len(rows)]
         k = np.searchsorted(starts, tt, side="right") - 1
         idle = (k < 0) | (tt > ends[np.maximum(k, 0)]) if len(starts) else np.ones(len(tt), bool)
-        peak = rows.max(axis=1)
-        idle_frames += int(idle.sum())
-        spikes = idle & (peak > onset_level)
-        idle_spikes += int(spikes.sum())
-        if spikes.any():
-            idle_peak = max(idle_peak, float(peak[spikes].max()))
+        if meter is None and idle.sum() >= 10:
+            meter = IdleNoiseMeter(params, rec.n_taxels, rest=(seen if params.taxel_floor is not None
+                                                                else np.median(rows[idle], axis=0)))
+        if meter is not None:
+            meter.add(rows[idle])
+        inside = ~idle
+        if inside.any():
+            peak = (rows[inside] - seen).max(axis=1)
+            np.maximum.at(seg_peak, k[inside], peak)
+            np.add.at(seg_above, k[inside], peak > onset_level)
+            rested = rows[inside] - (meter.rest if meter is not None else 0.0)
+            strength, lit = rested.max(axis=1), (rested > onset_level).sum(axis=1)
+            for seg in np.unique(k[inside]):  # taxels lit at each segment's strongest frame
+                m = k[inside] == seg
+                j = int(np.argmax(strength[m]))
+                if strength[m][j] > seg_strength[seg]:
+                    seg_strength[seg], seg_taxels[seg] = strength[m][j], lit[m][j]
         for j, row in enumerate(rows):
             contacts += sens.update(SkinFrame(part, int(seq[i + j]), float(tt[j]), 0.0, row))
     contacts += sens.flush()
+    held = np.zeros(len(rec.segments), bool)
+    idle_contacts = 0
     for c in contacts:
         k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
         if k >= 0 and c.t_start <= ends[k]:
             per_segment[k] += 1
-    if idle_spikes:
-        warn.append(f"{idle_spikes} of {idle_frames} idle frames (outside the labelled segments) have a taxel above the "
-                    f"onset ({onset_level:.3g} raw, max {idle_peak:.3g}): spikes or unlabelled touching; "
-                    "try --spike-filter median or a higher --deadband")
+        else:
+            idle_contacts += 1
+        held |= (c.t_start < starts) & (c.t_end >= starts)
+    touched = np.isfinite(seg_strength)
+    causes = (idle_causes(meter.result(), params, float(np.median(seg_taxels[touched])) if touched.any() else None)
+              if meter is not None else [])
+    harm = idle_contacts > 0.2 * max(1, len(rec.segments)) or held.any()  # the idle frames made contacts
+    if causes and harm:
+        warn.append(f"{idle_contacts} contacts start outside the labelled segments"
+                    + (f" and {int(held.sum())} segments fall inside a contact begun before them" if held.any() else "")
+                    + ": " + "; ".join(c.replace("idle frames have", "idle frames (outside the labelled segments) have", 1)
+                                       for c in causes))
+    elif meter is not None and meter.spiky:
+        noise = meter.result()
+        warn.append(f"{noise.spiky} of {noise.frames} idle frames (outside the labelled segments) have a taxel above the "
+                    f"onset level ({onset_level:.3g} raw; up to {noise.peak:.3g} raw above the resting level, median "
+                    f"{int(np.median(noise.active_counts))} taxel(s)): spikes or unlabelled touching; "
+                    f"{idle_contacts} contact(s) start there under these settings")
     if len(rec.segments):
-        empty, many = int(np.sum(per_segment == 0)), int(np.sum(per_segment > 3))
-        if empty:
-            warn.append(f"{empty} of {len(rec.segments)} labelled segments have no contact under these sensation "
-                        f"settings ({params.describe()}); try a lower --onset or --min-frames")
+        empty, many = per_segment == 0, int(np.sum(per_segment > 3))
+        if empty.any():
+            lo = params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames
+            warn.append(f"{int(empty.sum())} of {len(rec.segments)} labelled segments have no contact under these sensation "
+                        f"settings ({params.describe()}): "
+                        + empty_touch_cause(seg_peak[empty], seg_above[empty], params, lo, held[empty]))
         if many:
+            fix = "; ".join(causes) if causes else (
+                f"touches split into pieces: a lower --offset (now {params.offset:g}) or a higher --min-frames "
+                f"(now {params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames})")
             warn.append(f"{many} of {len(rec.segments)} labelled segments have more than 3 contacts (max "
-                        f"{int(per_segment.max())}); touches split or noise makes contacts: try a higher --min-frames, "
-                        "a lower --offset or --spike-filter median")
+                        f"{int(per_segment.max())}): {fix}")
     return rec, warn
 
 
