@@ -49,6 +49,9 @@ def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
     assert alone["A"] != every  # the noisy group moves the all-data choice: it would leak into its own test
     # fold 0 holds out A (groups in sorted order): chosen on B alone; fold 1 on A alone
     assert per_fold == {0: alone["B"], 1: alone["A"]}
+    # settings chosen on the clean group leave the noisy group's touches without contact: that fold
+    # still counts (its touches undecided in the in-order protocols), it is not left out
+    assert out["in_order"]["both"]["touches"] == 32
 
 
 def test_raw_frame_baseline_for_an_import_file_with_the_gap_in_every_report(pair, tmp_path):

@@ -140,8 +140,24 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             fold_notes.append(f"fold {f}: no training contacts of {', '.join(miss_tr)}: not decidable in this fold")
         if miss_te:
             fold_notes.append(f"fold {f}: no test contacts of {', '.join(miss_te)}: its trials draw the other classes")
-        if len(present_tr) < 2 or len(present_te) == 0:
+        fold_touches = [int(u) for u in np.flatnonzero((touch_fold == f) & (touch_class >= 0))]
+        if len(present_tr) < 2 or not fold_touches:
             fold_notes.append(f"fold {f}: skipped ({len(present_tr)} trained class(es), {len(present_te)} tested)")
+            continue
+        if len(present_te) == 0:
+            # its touches are there but segmentation found no contact in them (e.g. settings chosen on
+            # the other groups): the live protocols count them undecided instead of leaving the fold out
+            fold_notes.append(f"fold {f}: none of its {len(fold_touches)} test touches has a contact: undecided in "
+                              "the in-order protocols; no paper-protocol trials or single-contact predictions")
+            empty = [np.zeros((0, k)) for _ in fold_touches]
+            for fs in feature_sets:
+                io = in_order_trials(empty, touch_class[fold_touches], thresholds, int(max_contacts), k)
+                in_parts[fs].append(io)
+                in_fold_acc[fs].append(io.accuracy)
+                rep = repeated_in_order_trials(empty, touch_class[fold_touches], thresholds, int(max_contacts), k,
+                                               None if touch_group is None else touch_group[fold_touches])
+                rep_parts[fs].append(rep)
+                rep_fold_acc[fs].append(rep.accuracy)
             continue
         folds_run.append(int(f))
         y_true.append(yte)
@@ -154,7 +170,6 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         tr_index = {c: i for i, c in enumerate(present_tr)}
         te_rows = np.flatnonzero(te)
         pos_in_te = {int(r): i for i, r in enumerate(te_rows)}
-        fold_touches = [int(u) for u in np.flatnonzero((touch_fold == f) & (touch_class >= 0))]
         for fs in feature_sets:
             t0 = time.perf_counter()
             model = TouchModel(sets[fs], regularisation, tuple(classes[i] for i in present_tr), covariance).fit(
