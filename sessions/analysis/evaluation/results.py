@@ -147,7 +147,9 @@ class EvaluationResult:
                     })
         for key, s in self.single.items():
             lo, hi = fold_interval(s.fold_accuracies)
-            rows.append({"method": s.description, "features": "+".join(s.features), "unit": s.unit,
+            # a Gaussian row names its feature set (its features are listed with units in the report)
+            shown = key.removeprefix("gaussian-") if key.startswith("gaussian-") else "+".join(s.features)
+            rows.append({"method": s.description, "features": shown, "unit": s.unit,
                          "classes": len(s.classes), "n_test": int(len(s.y_true)), "accuracy": s.accuracy,
                          "ci_low": lo, "ci_high": hi, "contacts_per_decision": 1.0 if s.unit == "contact" else float("nan"),
                          "forced": 0})
