@@ -92,3 +92,20 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
         inside = (t - t0 >= touch.t_start) & (t - t0 <= touch.t_end)
         np.testing.assert_allclose(m, frames[inside].mean(axis=0), rtol=1e-5)
     assert len(session.touch_means) == len(rows)
+
+
+def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
+    from sessions.analysis import labelled
+    from sessions.sources import import_format
+    from sessions.sources.dumper import read_dumper
+    from test_streamed_recordings import touched_dump, write_segments
+
+    folder, segments = touched_dump(tmp_path / "lab")
+    seg_csv = write_segments(tmp_path / "labels.csv", segments)
+    streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
+    rec = import_format.from_dumper(read_dumper(folder), import_format.read_segments_csv(seg_csv),
+                                    allow_unknown_labels=True)
+    whole = labelled.build([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)],
+                           streamed.sensation, means=True)
+    assert streamed.touch_means.shape == (5, 768)
+    np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)
