@@ -65,6 +65,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--report", default="calibration-results",
                         help="folder for calibration.json/.md/.html, candidates.csv, nested.csv and the plot "
                              "(default ./calibration-results)")
+    parser.add_argument("--no-nested", action="store_true",
+                        help="only the final search on all groups (the settings, no held-out estimate; faster)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
     parser.add_argument("--json", action="store_true",
                         help="print the chosen settings and the nested estimate per threshold as JSON on stdout")
@@ -146,10 +148,12 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a model file name")
+    if Path(args.report).exists() and not Path(args.report).is_dir():
+        raise ConfigError(f"--report {args.report} is a file; give a folder for the report")
     streams = read_streams(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
     mapping = label_mapping(args.mapping, native, args.dataset)
-    result, cache = run_search(args, streams, mapping, log)
+    result, cache = run_search(args, streams, mapping, log, nested=not args.no_nested)
     # the model file: the final search's settings, fitted state learnt on every group, trained on all
     sens = final_sensation(result, cache)
     every = range(len(cache.streams))
@@ -166,12 +170,14 @@ def run(args) -> int:
         "report": str(args.report)}
     path = model.save(out)
     written = write_calibration(result, args.report, plots=not args.no_plots)
-    print(f"calibrate: {len(result.candidates)} candidates in {len(result.searches) + 1} searches "
+    n_search = len(result.searches) + 1
+    print(f"calibrate: {len(result.candidates)} candidates in {n_search} search{'es' if n_search > 1 else ''} "
           f"({result.settings['outer']}), {result.info['segmentations']} segmentations, "
           f"{result.info['timing']['total_s']:.1f} s", file=log)
-    print("nested estimate (live protocol in order; no setting chosen on the group it is tested on):", file=log)
-    for line in estimate_lines(result):
-        print(line, file=log)
+    if result.nested:
+        print("nested estimate (live protocol in order; no setting chosen on the group it is tested on):", file=log)
+        for line in estimate_lines(result):
+            print(line, file=log)
     print(f"chosen (final search on all groups): feature set {chosen.feature_set}"
           + (f", covariance {chosen.covariance}" if chosen.covariance else "") + f"; sensation: {sens.describe()}", file=log)
     print(f"wrote {path} and {len(written)} files to {args.report}", file=log)

@@ -73,6 +73,8 @@ def build_report(result: CalibrationResult, images=()) -> Report:
              f"thresholds {', '.join(f'{t:g}' for t in result.thresholds)}; classes {', '.join(result.classes)}.")
     rep.para(f"Selection: {SELECTION_RULE} (tolerance {s['tolerance']:g}).")
     rep.heading("Nested estimate (no setting chosen on the group it is tested on)")
+    if not result.nested:
+        rep.para("Not run (--no-nested): the final search's inner scores below are optimistic, not an estimate.")
     rep.table("Live protocol in order, pooled over the outer folds and per held-out group", nested_rows(result),
               NESTED_COLUMNS, raw_headers=True, formats={"accuracy": "percent", "ci_low": "percent", "ci_high": "percent",
                                                           "balanced_accuracy": "percent", "contacts_per_decision": ".2f",
