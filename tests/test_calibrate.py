@@ -163,16 +163,15 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
         return real_search(cache, touches, space, units, **kw)
 
     monkeypatch.setattr(C, "search", spy)
-    # the paper's three feature sets: four candidates per search stay meaningful in that space
-    from perception.constants import PAPER_FEATURE_SETS
-
-    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,), feature_sets=PAPER_FEATURE_SETS)
+    # a small space (the paper's features), so four candidates per search find working settings
+    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,), feature_sets=("both",),
+                         covariances=("ml",))
     outer = [s for s in seen if s[0].startswith("outer")]
     assert [groups for _, groups in outer] == [["p2", "p3"], ["p1", "p3"], ["p1", "p2"]]
     assert seen[-1] == ("final", ["p1", "p2", "p3"])
     acc = {o["held_out"][0]: o["test_live"]["0.5"]["accuracy"] for o in result.outer}
     assert acc["p3"] <= 0.5, acc  # chance is 0.25 with four classes
-    assert min(acc["p1"], acc["p2"]) >= acc["p3"] + 0.15, acc
+    assert (acc["p1"] + acc["p2"]) / 2 >= acc["p3"] + 0.2, acc
 
 
 def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recordings):

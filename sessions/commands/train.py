@@ -166,7 +166,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
 
 def calibrated_choice(path) -> dict:
     """The feature set (and covariance) a calibrated model file chose (``calibrate --out``: its
-    ``provenance.calibration``, or a top-level ``feature_set``); {} for other settings files."""
+    ``provenance.calibration``); {} for other settings or model files (their settings only)."""
     from perception.errors import ConfigError
     from perception.jsonfile import read_json_file
 
@@ -175,10 +175,7 @@ def calibrated_choice(path) -> dict:
         return {}
     prov = data.get("provenance") if isinstance(data.get("provenance"), dict) else {}
     cal = prov.get("calibration") if isinstance(prov.get("calibration"), dict) else {}
-    out = {k: cal[k] for k in ("feature_set", "covariance") if cal.get(k) is not None}
-    if isinstance(data.get("feature_set"), str):
-        out.setdefault("feature_set", data["feature_set"])
-    return out
+    return {k: cal[k] for k in ("feature_set", "covariance") if cal.get(k) is not None}
 
 
 def features_of(args):
