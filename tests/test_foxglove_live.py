@@ -115,3 +115,30 @@ def test_a_port_in_use_is_a_one_line_error_before_the_session_starts(tmp_path):
                             "--foxglove", str(port)], capture_output=True, text=True, timeout=120)
     assert r.returncode != 0
     assert "cannot serve Foxglove on 127.0.0.1" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_which_websocket_subprotocols_the_live_server_accepts():
+    """foxglove-sdk 0.30.3 speaks ``foxglove.sdk.v1`` (and ``foxglove.sdk.v1.1``) and cannot be told
+    to accept more: a client offering only the older ``foxglove.websocket.v1`` (older Foxglove Studio
+    and Lichtblick releases) is refused with HTTP 400 and this body (docs/recording.md says which
+    clients connect)."""
+    from recorder.foxglove_live import FoxgloveLive
+
+    live = FoxgloveLive(0, name="subprotocols")
+
+    async def attempt(protocols):
+        try:
+            async with websockets.connect(f"ws://127.0.0.1:{live.port}", subprotocols=protocols, open_timeout=20) as ws:
+                first = json.loads(await asyncio.wait_for(ws.recv(), 20))
+                return ws.subprotocol, first["op"]
+        except websockets.exceptions.InvalidStatus as exc:
+            return exc.response.status_code, bytes(exc.response.body or b"").decode()
+
+    try:
+        assert asyncio.run(attempt(["foxglove.websocket.v1"])) == (400, "Missing expected sec-websocket-protocol header")
+        assert asyncio.run(attempt(None))[0] == 400
+        assert asyncio.run(attempt(["foxglove.sdk.v1"])) == ("foxglove.sdk.v1", "serverInfo")
+        # a client offering both (newer Foxglove releases) is served the new one
+        assert asyncio.run(attempt(["foxglove.websocket.v1", "foxglove.sdk.v1"])) == ("foxglove.sdk.v1", "serverInfo")
+    finally:
+        live.close()
