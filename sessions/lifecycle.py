@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 import sys
 import platform
+import zlib
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -79,9 +80,12 @@ def software_versions() -> dict[str, str]:
     }
 
 
-def derive_participant_seed(seed: int) -> int:
-    """The simulated participant's seed, derived from the session seed (recorded separately)."""
-    return int(np.random.SeedSequence([int(seed), 0x5EED]).generate_state(1)[0])
+def derive_participant_seed(seed: int, participant: str | None = None) -> int:
+    """The simulated participant's seed, derived from the session seed (recorded separately) and,
+    in a study, from the participant's label too: two participants of one study run with the same
+    ``--seed`` are two simulated people, not one (a session outside a study: the seed alone, as before)."""
+    entropy = [int(seed), 0x5EED] + ([zlib.crc32(participant.encode())] if participant is not None else [])
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
 def new_session_id(pseudonym: str, suffix: str = "") -> str:

@@ -1,6 +1,7 @@
 """Review in the Rerun viewer: headless screenshot, web viewer on 127.0.0.1, no-display guidance."""
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -214,3 +215,12 @@ def test_bad_input_gives_one_line_errors(session, tmp_path):
                          "no audit recording")):
         r = run_cli("review", *args)
         assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+
+
+def test_at_past_the_sessions_end_is_a_one_line_error(session, tmp_path):
+    end = json.loads((session / "session.json").read_text())["last_t"]
+    r = run_cli("review", str(session), "--screenshot", str(tmp_path / "x.png"), "--at", "9999")
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "--at 9999 s is past the end" in lines[0] and f"0..{end:.1f} s" in lines[0]
+    assert not (tmp_path / "x.png").exists()

@@ -265,3 +265,21 @@ def test_the_study_folder_and_its_derivatives_pass_the_bids_validator(study, tmp
     errors, _ = validate_bids(root)
     assert ("NOT_INCLUDED", "/study.json") in errors and ("NOT_INCLUDED", "/sub-P03/ses-01/session.resume-1.mcap") in errors
 
+
+
+def test_simulated_participants_of_a_study_get_distinct_seeds_and_a_shared_one_is_warned(tmp_path):
+    root = tmp_path / "s"
+    assert cli("study", "init", root, "--name", "pilot", "--trials-per-touch", 1, "--touches", "hard").returncode == 0
+    seeds = {}
+    for p in ("P01", "P02"):  # the same --seed: two different simulated people
+        r = cli("run", "--study", root, "--participant", p, "--seed", 5, *SMALL)
+        assert r.returncode == 0, r.stderr
+        assert "participant seed" not in r.stderr
+        seeds[p] = json.loads((root / f"sub-{p}" / "ses-01" / "session.json").read_text())["seeds"]
+    assert seeds["P01"]["session"] == seeds["P02"]["session"] == 5
+    assert seeds["P01"]["participant"] != seeds["P02"]["participant"]
+    # asked for explicitly, a shared participant seed is used, with a warning naming the other participant
+    r = cli("run", "--study", root, "--participant", "P03", "--seed", 6, "--participant-seed",
+            seeds["P01"]["participant"], *SMALL)
+    assert r.returncode == 0, r.stderr
+    assert f"participant seed {seeds['P01']['participant']} is also that of P01" in r.stderr, r.stderr

@@ -223,6 +223,18 @@ def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
 
 
 # --- where the time cursor goes ------------------------------------------------------------------
+def session_end(session_dir: str | Path) -> float | None:
+    """The last source time a finished session recorded, on its ``session_time`` timeline (s), or
+    None while it is still running or when session.json does not say."""
+    from recorder import folder as F
+
+    meta = F.read_session_json(check_session_dir(session_dir)) or {}
+    last, origin = meta.get("last_t"), meta.get("t_origin") or 0.0
+    if meta.get("status") == "running" or not isinstance(last, (int, float)) or not isinstance(origin, (int, float)):
+        return None
+    return float(last) - float(origin)
+
+
 def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | None = None,
                 first_flagged: bool = False) -> tuple[float, str] | None:
     """The ``session_time`` (s) to open at, and what it is: ``at`` as given, the end (decision and
@@ -230,11 +242,15 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
     ``audit`` lists them). None when nothing was asked.
 
     Raises:
-        ViewerError: the trial does not exist, or no trial is flagged.
+        ViewerError: ``at`` is past the session's end, the trial does not exist, or no trial is flagged.
     """
     if at is not None:
         if not (at >= 0.0):
             raise ViewerError(f"--at must be a time >= 0 s on the session_time timeline, not {at!r}")
+        end = session_end(session_dir)
+        if end is not None and at > end:
+            raise ViewerError(f"--at {at:g} s is past the end of {Path(session_dir).name} (its session_time runs "
+                              f"0..{end:.1f} s)")
         return float(at), f"session_time {float(at):g} s"
     if trial is None and not first_flagged:
         return None

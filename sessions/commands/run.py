@@ -255,6 +255,20 @@ def threshold_assignment(labelled, args, source) -> dict:
     return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, "trials_per_class": counts}
 
 
+def warn_shared_participant_seed(study: str, label: str, seed: int) -> None:
+    """One line on stderr when another participant of the study was simulated with the same
+    participant seed (they are the same simulated person: no between-participant spread)."""
+    from sessions.study.layout import load_study
+
+    for entry in load_study(study).sessions:
+        seeds = entry.metadata.get("seeds") or {}
+        if entry.participant != label and seeds.get("participant") == seed:
+            print(f"touch-emotion: warning: participant seed {seed} is also that of {entry.participant} "
+                  f"({entry.path.name} of sub-{entry.participant}): the two simulated participants are the same "
+                  "person; give another --participant-seed", file=sys.stderr)
+            return
+
+
 def warn_rate(model, source) -> None:
     """One line on stderr when the source's frame rate differs from the rate the model was trained at."""
     trained = getattr(getattr(model, "sensation", None), "rate_hz", None)
@@ -337,7 +351,10 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
 
         raise ConfigError("--participant-seed must be >= 0")
     if participant_seed is None:
-        participant_seed = lifecycle.derive_participant_seed(protocol.seed)
+        participant_seed = lifecycle.derive_participant_seed(
+            protocol.seed, participant=placement.participant.label if placement is not None else None)
+    if placement is not None and str(args.source).split(":", 1)[0] == "simulated":
+        warn_shared_participant_seed(args.study, placement.participant.label, participant_seed)
     src_cfg = source_config(args.source, participant_seed=participant_seed,
                             realtime=args.realtime, wrong_rate=wrong_rate, parts=_list(args.parts),
                             yarp_server=args.yarp_server, simulated_participants=args.simulated_participants,
