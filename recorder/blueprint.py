@@ -32,6 +32,10 @@ def history_ranges() -> list[rrb.VisibleTimeRange]:
                                  end=rrb.TimeRangeBoundary.cursor_relative()) for tl in _TIMELINES]
 
 
+#: Top of the activation plot's y axis: activation is 0..1; the room above holds the legend.
+ACTIVATION_AXIS_TOP = 2.1
+
+
 def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = None) -> rrb.Blueprint:
     """The reviewer layout for a session recording the skin ``parts`` (``model`` sizes the feature space)."""
     (x0, x1), (y0, y1) = style.body_map_bounds(parts)
@@ -41,11 +45,12 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
     raw_tabs = [rrb.TensorView(name=f"raw {p}", origin=f"/skin/{p}/raw") for p in parts]
     left = rrb.Vertical(
         rrb.Tabs(skin, *raw_tabs, active_tab=0),
-        # tall enough at 1600x900 for the legend to list all seven parts
+        # tall enough at 1600x900 for the legend to list all seven parts; the y axis goes past 1 so the
+        # legend (top left) sits above the data, not over a touch's peak
         rrb.TimeSeriesView(name="Activation (peak taxel, 0..1)", origin="/skin",
                            contents=[f"+ /skin/{p}/activation" for p in parts],
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0)), plot_legend=rrb.Corner2D.LeftTop),
-        row_shares=[2.2, 1.3],
+                           axis_y=rrb.ScalarAxis(range=(0.0, ACTIVATION_AXIS_TOP)), plot_legend=rrb.Corner2D.LeftTop),
+        row_shares=[2.0, 1.5],
     )
     pmax, dmax, scale = style.feature_extent(model)
     feature_bounds = rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],

@@ -188,8 +188,10 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
                 if p == "all":
                     ax.plot(x, y, "o-", color=colour, linewidth=2.2, label=str(name) if name is not None else "pooled",
                             zorder=3)
-                    for r, xi, yi in zip(pr, x, y):
-                        ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points", xytext=(3, -9),
+                    for r, xi, yi in zip(pr, x, y):  # the rightmost label to the left: it stays in the axes
+                        right = len(x) > 1 and xi == x.max()
+                        ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points",
+                                    xytext=(-3, -9) if right else (3, -9), ha="right" if right else "left",
                                     fontsize=6, color=colour)
                 else:
                     ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.35)

@@ -251,7 +251,8 @@ td{white-space:nowrap}td.wrap{white-space:normal;text-align:left;min-width:16em;
 td:first-child,th:first-child{text-align:left}
 tr.misclassified td{background:#fde0dc}tr.forced td{background:#fff0c2}
 .legend span{display:inline-block;padding:1px 8px;margin-right:0.8em;border:1px solid #ccc}
-.provenance td,.provenance th{white-space:normal;text-align:left;overflow-wrap:anywhere}
+.provenance td,.provenance th{text-align:left}.provenance th{white-space:normal}
+.provenance td.wrap{max-width:48em}
 .warn{background:#fff3cd;border:1px solid #e0b000;padding:0.6em 1em;border-radius:4px}
 figure{display:inline-block;margin:0.5em 1em 1em 0}figcaption{font-size:0.85em;color:#555}
 img{max-width:100%}

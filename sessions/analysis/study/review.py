@@ -44,8 +44,8 @@ def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
                 "group": row["group"] or "-", "protocol": row["protocol"], "status": row["status"],
                 "trials": int(row["trials"]), "forced": int(row["forced"])}
         for k, v in row.items():
-            if k.startswith("accuracy "):
-                vals[k] = "-" if v is None else f"{100 * v:.1f} %"
+            if k.startswith("accuracy "):  # a number (%, NaN when none), so the table sorts by it
+                vals[k] = float("nan") if v is None else round(100.0 * float(v), 1)
         out[row["session_id"]] = vals
     return out
 
@@ -81,9 +81,10 @@ def _table_blueprint(rows: dict[str, dict], path: Path) -> Path:
 
     names = list(dict.fromkeys(k for vals in rows.values() for k in vals))
     acc = sorted(k for k in names if k.startswith("accuracy "))
-    order = ["pseudonym", "session", "group", "protocol", "status", "trials", *acc, "forced"]
+    # the key columns first, so they fit 1280 px; the protocol's long text last
+    order = ["pseudonym", "session", "group", "status", "trials", *acc, "forced", "protocol"]
     cols = [T.Column("rerun_segment_id", name="session id")]
-    cols += [T.Column(_column(n), name=n) for n in order if n in names]
+    cols += [T.Column(_column(n), name=f"{n} (%)" if n in acc else n) for n in order if n in names]
     T.TableBlueprint(table_layout=T.TableLayout(columns=cols), sort_by="rerun_segment_id").save(APPLICATION_ID, str(path))
     return path
 
