@@ -132,3 +132,31 @@ def test_sequential_bayes_and_adaptation_over_many_features(covariance):
     assert ad.n_adapted_.tolist() == [15, 0, 0, 0]
     moved = ad.means_[0] - m.means_[0]
     assert np.all(moved * 0.5 > 0) and np.all(np.isfinite(ad.log_predictive(test)))
+
+
+def test_auto_chooses_set_and_covariance_inside_each_training_fold(monkeypatch):
+    """evaluate's feature set "auto": the choice sees only the fold's training contacts."""
+    from sessions.analysis.evaluation import cross_validation as CV
+    from sessions.analysis.evaluation import selection
+
+    rng = np.random.default_rng(7)
+    n_touch = 80
+    touch_class = np.repeat(np.arange(4), n_touch // 4)
+    touch_fold = np.tile(np.arange(4), n_touch // 4)
+    X = rng.normal(size=(n_touch, len(FEATURES))) + touch_class[:, None] * (np.arange(len(FEATURES)) == FEATURES.index("travel"))[None]
+    seen = []
+    real = selection.choose_model
+
+    def spy(Xtr, ytr, touch, k, **kw):
+        seen.append(set(np.unique(touch_fold[touch]).tolist()))
+        return real(Xtr, ytr, touch, k, **kw)
+
+    monkeypatch.setattr(CV, "choose_model", spy)
+    result = CV.evaluate(X, np.arange(n_touch), touch_class, touch_fold, TOUCH_CLASSES, feature_sets=("both", "auto"),
+                         trials=40, baselines=("gaussian",), thresholds=(0.5,))
+    assert seen == [{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}]  # never the held-out fold
+    choices = result.settings["auto_choice"]
+    assert [c["fold"] for c in choices] == [0, 1, 2, 3]
+    # the informative column (travel) is only in spatial and all: the choice finds it
+    assert all("travel" in FEATURE_SETS[c["feature_set"]] for c in choices)
+    assert result.single["gaussian-auto"].accuracy > result.single["gaussian-both"].accuracy

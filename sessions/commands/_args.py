@@ -58,6 +58,11 @@ def feature_sets(text: str) -> dict[str, tuple[str, ...]]:
 
     out: dict[str, tuple[str, ...]] = {}
     for item in (v for v in text.replace(" ", "").split(",") if v):
+        if item == "auto":  # chosen inside each training fold (evaluation.selection)
+            from perception.constants import FEATURES
+
+            out[item] = FEATURES
+            continue
         try:
             out[item] = parse_features(item if item in _feature_sets() else item.replace("+", ","))
         except ConfigError:

@@ -45,7 +45,8 @@ def add_arguments(parser) -> None:
     from ._args import add_model_arguments
 
     add_model_arguments(parser, "comma-separated feature sets to evaluate (default: the paper's duration, pressure, "
-                                "both), each a set NAME or features joined with '+'", many=True)
+                                "both), each a set NAME, features joined with '+', or auto (set and covariance "
+                                "chosen by an inner cross-validation on each fold's training touches)", many=True)
     parser.add_argument("--baselines", type=names(("gaussian", "svm", "logreg", "raw-svm"), "baseline"), default=None,
                         help="comma-separated baselines from gaussian, svm, logreg, raw-svm (default: all; "
                              "all but gaussian need scikit-learn)")
@@ -269,6 +270,9 @@ def _print_result(result, log) -> None:
     cov = result.settings.get("covariance", "ml")
     print(f"features ({cov} class covariances): " + "; ".join(
         f"{r['feature']} [{r['unit'].split(' (')[0]}] in {r['feature sets']}" for r in feature_rows(result)), file=log)
+    for c in result.settings.get("auto_choice", []):
+        print(f"auto, fold {c['fold']}: {c['feature_set']} with {c['covariance']} covariances (inner balanced accuracy "
+              f"{100 * c['inner_balanced_accuracy']:.1f} % on the training touches)", file=log)
     print(summary_text(result), file=log)
     print("sequential accuracy vs threshold (%), paper protocol:", file=log)
     for fs, r in result.sequential.items():

@@ -14,12 +14,24 @@ from perception.model import TouchModel, _canonical_features, check_covariance
 
 from .baselines import BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn, sklearn_feature_model
 from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
+from .selection import choose_model
 from .results import EvaluationResult, SingleResult
+
+
+#: The feature-set name whose features and covariance are chosen inside each training fold.
+AUTO = "auto"
 
 
 def named_feature_sets(feature_sets) -> dict[str, tuple[str, ...]]:
     """Feature sets as ``{name: features}``: names of ``constants.FEATURE_SETS``, or a mapping of
-    names to feature tuples (a custom set, e.g. ``{"pressure+spread": ("pressure", "spread")}``)."""
+    names to feature tuples (a custom set, e.g. ``{"pressure+spread": ("pressure", "spread")}``);
+    ``AUTO`` (``"auto"``): chosen with its covariance inside each training fold (``selection``)."""
+    if isinstance(feature_sets, dict) and AUTO in feature_sets:
+        rest = named_feature_sets({k: v for k, v in feature_sets.items() if k != AUTO}) if len(feature_sets) > 1 else {}
+        return {**rest, AUTO: FEATURES}
+    if not isinstance(feature_sets, dict) and AUTO in feature_sets:
+        rest = [fs for fs in feature_sets if fs != AUTO]
+        return {**(named_feature_sets(rest) if rest else {}), AUTO: FEATURES}
     if isinstance(feature_sets, dict):
         try:
             out = {str(k): _canonical_features(v) for k, v in feature_sets.items()}
@@ -68,7 +80,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             (``--sensation auto`` chosen on its training touches, ``labelled.fold_sensation``); that fold
             trains and tests on them instead of ``contact_X`` / ``contact_touch``.
         raw_description: the ``raw-svm`` row's description (what one raw unit is).
-        covariance: the class covariance estimator of every Gaussian (``perception.model.COVARIANCES``).
+        covariance: the class covariance estimator of every Gaussian (``perception.model.COVARIANCES``);
+            the ``auto`` set chooses its own in each fold (``selection.choose_model`` on the training
+            contacts only; the choices are in ``settings["auto_choice"]``).
 
     The SVM / logistic-regression baselines use the paper's two features (``PAPER_FEATURES``).
     """
@@ -114,10 +128,11 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         for row, tch in enumerate(contact_touch):
             rows.setdefault(int(tch), []).append(row)
         c_class = touch_class[contact_touch]
-        return X, rows, c_class, touch_fold[contact_touch], c_class >= 0
+        return X, rows, c_class, touch_fold[contact_touch], c_class >= 0, contact_touch
 
     all_contacts = contact_index(X, contact_touch)
-    _, _, _, _, used = all_contacts
+    _, _, _, _, used, _ = all_contacts
+    auto_choice: list[dict] = []
     cols = {fs: [FEATURES.index(f) for f in sets[fs]] for fs in feature_sets}
     paper_cols = [FEATURES.index(f) for f in PAPER_FEATURES]
     parts: dict[str, list[TrialResults]] = {fs: [] for fs in feature_sets}
@@ -126,8 +141,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     y_true, y_fold = [], []
     timing = {"fit_s": 0.0, "trials_s": 0.0, "sklearn_s": 0.0}
     for f in folds:
-        X, touch_rows, c_class, c_fold, c_used = (all_contacts if fold_contacts is None
-                                                  else contact_index(*fold_contacts[int(f)]))
+        X, touch_rows, c_class, c_fold, c_used, c_touch = (all_contacts if fold_contacts is None
+                                                           else contact_index(*fold_contacts[int(f)]))
         tr, te = c_used & (c_fold != f), c_used & (c_fold == f)
         ytr, yte = c_class[tr], c_class[te]
         # a fold that lacks a class is reported and handled: a class without training contacts
@@ -172,10 +187,18 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         pos_in_te = {int(r): i for i, r in enumerate(te_rows)}
         for fs in feature_sets:
             t0 = time.perf_counter()
-            model = TouchModel(sets[fs], regularisation, tuple(classes[i] for i in present_tr), covariance).fit(
-                X[tr][:, cols[fs]], np.array([tr_index[c] for c in ytr]))
+            fs_features, fs_cols, fs_cov = sets[fs], cols[fs], covariance
+            if fs == AUTO:  # chosen on this fold's training contacts only
+                chosen, fs_cov, scores = choose_model(X[tr], ytr, c_touch[tr], k, regularisation=regularisation,
+                                                      seed=seed)
+                fs_features = FEATURE_SETS[chosen]
+                fs_cols = [FEATURES.index(x) for x in fs_features]
+                auto_choice.append({"fold": int(f), "feature_set": chosen, "covariance": fs_cov,
+                                    "inner_balanced_accuracy": scores[f"{chosen}/{fs_cov}"]})
+            model = TouchModel(fs_features, regularisation, tuple(classes[i] for i in present_tr), fs_cov).fit(
+                X[tr][:, fs_cols], np.array([tr_index[c] for c in ytr]))
             ll = np.full((len(te_rows), k), -np.inf)
-            ll[:, present_tr] = model.log_likelihood(X[te][:, cols[fs]])
+            ll[:, present_tr] = model.log_likelihood(X[te][:, fs_cols])
             timing["fit_s"] += time.perf_counter() - t0
             touch_ll = [ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches]
             io = in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k)
@@ -218,11 +241,13 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
                                       max_contacts=int(max_contacts))
     yt, yf = np.concatenate(y_true), np.concatenate(y_fold)
     descriptions = {"svm": "SVM (RBF) on one contact", "logreg": "logistic regression on one contact"}
+    auto_features = tuple(x for x in FEATURES if any(x in FEATURE_SETS[c["feature_set"]] for c in auto_choice))
     single: dict[str, SingleResult] = {}
     for key, preds in single_pred.items():
         if key.startswith("gaussian-"):
             fs = key.removeprefix("gaussian-")
-            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)", sets[fs],
+            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)",
+                                       sets[fs] if fs != AUTO else auto_features,
                                        "contact", classes, yt, np.concatenate(preds), yf)
         else:
             single[key] = SingleResult(key, descriptions[key], PAPER_FEATURES, "contact", classes, yt,
@@ -243,7 +268,8 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     run_settings = {
         "folds": int(len(folds)), "seed": int(seed), "trials_per_threshold": per_fold * len(folds),
         "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
-        "feature_set_features": {fs: list(f) for fs, f in sets.items()}, "covariance": covariance,
+        "feature_set_features": {fs: list(f if fs != AUTO else auto_features) for fs, f in sets.items()},
+        "covariance": covariance, **({"auto_choice": auto_choice} if auto_choice else {}),
         "baselines": list(baselines), "regularisation": regularisation,
         "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
         "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",
