@@ -238,3 +238,30 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
     r = cli("run", "--model", tmp_path / "m.json", "--source", f"recorded:{path}", "--floor-quantile", 0.6,
             "--quiet", "--out", tmp_path / "s2")
     assert r.returncode != 0 and "Traceback" not in r.stderr and "no taxel floor was learnt" in r.stderr, r.stderr
+
+
+def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp_path):
+    from sessions.analysis.labelled import load_labelled, report_lines
+
+    path, n = grid_recording(tmp_path)
+    data = load_labelled([path], sensation="auto")
+    p, rep = data.sensation, data.sensation_report
+    assert rep["spikes"] and p.min_taxels > 1 and p.taxel_floor is not None and p.floor_quantile == 0.5
+    assert p.taxel_floor.get(p.taxel_floor.parts[0].part).hot[33]  # the hot taxel, a far outlier
+    assert p.deadband < 10  # the noise above the floor, not the spikes' full scale
+    per = data.contacts_per_touch
+    assert (per == 1).all() and data.segmentation_check()["idle_contacts"] == 0
+    lines = report_lines(rep)
+    assert any("spatial gate" in line and "K=1" in line for line in lines)
+    # without spikes: no gate (the same touches, the spikes and the hot taxel removed)
+    from sessions.sources.import_format import load_recording, make_recording, save_npz
+
+    rec = load_recording(path)
+    v = np.asarray(rec.frames).copy()
+    v[v == 255.0] = 0.0
+    v[:, 33] = 0.0
+    clean = save_npz(make_recording(v, rec.t, positions=rec.taxel_positions, segments=rec.segments,
+                                    metadata={"sensor": "test grid"}), tmp_path / "clean.npz")
+    data = load_labelled([clean], sensation="auto")
+    assert not data.sensation_report["spikes"] and data.sensation.min_taxels == 1
+    assert (data.contacts_per_touch == 1).all()
