@@ -220,6 +220,11 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
     assert sens.min_taxels == 3 and sens.taxel_floor is not None
     (pf,) = sens.taxel_floor.parts
     assert [i for i, h in enumerate(pf.hot) if h] == [33] and 30 <= max(pf.floor) <= 33
+    # auto: its report (provenance) and the learnt floor go into the model file
+    r = cli("train", "--from", path, "--out", tmp_path / "auto.json", "--sensation", "auto", "--json")
+    assert r.returncode == 0, r.stderr
+    auto = TouchModel.load(tmp_path / "auto.json").sensation
+    assert auto.min_taxels > 1 and auto.taxel_floor is not None and "spatial gate" in r.stderr
     r = cli("import", "--check", path, *flags)
     assert r.returncode == 0 and "valid" in r.stdout and "no contact" not in r.stdout, r.stdout + r.stderr
     # a recorded run segments with the model's settings, floor included, and records them

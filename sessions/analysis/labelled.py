@@ -994,7 +994,7 @@ def choose_sensation(streams: list[_Stream]) -> tuple[SensationParams, dict]:
         above = [int(np.sum(a[i:j] > onset * scale)) for a, w in zip(acts, windows) for i, j in w]
         return round(onset, 4), why, noise, peak_med, above
 
-    n_frames = [j - i for w in windows for i, j in w]
+    n_frames = [int(j - i) for w in windows for i, j in w]
     max_frames = int(max(500, max(n_frames)))
     tau = 30.0 if drift > max(deadband, 1.0) else 0.0
 
