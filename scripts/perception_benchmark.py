@@ -61,6 +61,14 @@ GRID_LEVELS = {
         "spike_filter": ("none", "median"),
         "baseline_tau_s": (0.0, 30.0),
     },
+    "mini": {  # a cut of small for slow machines: the floor without median, min frames 1
+        ("floor_quantile", "hot_fraction", "deadband", "spike_filter"): (
+            (None, None, 15.0, "none"), (None, None, 15.0, "median"), (0.99, 0.05, 2.0, "none")),
+        "min_taxels": (1, 3),
+        "onset": (0.05, 0.15, 0.3),
+        "min_frames": (1,),
+        "baseline_tau_s": (0.0, 30.0),
+    },
     "v1": {  # the version-1 flags only (what main had before the sensation v2 pieces)
         "deadband": (2.0, 15.0, 40.0),
         "onset": (0.05, 0.15, 0.3),
@@ -228,11 +236,10 @@ class Bench:
         except ImportError:
             self.cache = None
         self.covariances = (None,)
-        if "covariance" in _evaluate_kwargs():
-            from perception.model import TouchModel
+        if "covariance" in _evaluate_kwargs():  # the model's estimators, "ml" (the paper's) first
+            from perception.model import COVARIANCES
 
-            doc = inspect.signature(TouchModel).parameters.get("covariance")
-            self.covariances = ("ml", "ledoit-wolf", "oas") if doc is not None else (None,)
+            self.covariances = tuple(COVARIANCES)
 
     def build(self, params):
         """``labelled.build`` of every stream (contacts from the cache when there is one)."""
@@ -345,6 +352,25 @@ def grid_candidates(levels: dict):
     return out, names
 
 
+def settings_from(path):
+    """The distinct sensation settings of an earlier run's grid 'top' table, best first."""
+    from perception.sensation import SensationParams
+
+    top = json.loads(Path(path).read_text())["configs"]["grid"]["top"]
+    seen, out, names = set(), [], []
+    for row in top:
+        kw = dict(row["sensation"])
+        key = json.dumps(kw, sort_keys=True)
+        if key in seen:
+            continue
+        seen.add(key)
+        names = names or list(kw)
+        if "onset" in kw:
+            kw["offset"] = kw["onset"] / 2
+        out.append(SensationParams(**kw))
+    return out, names
+
+
 def raw_baseline(bench: Bench) -> dict:
     """RBF SVM on each labelled touch's mean frame (the project's raw-svm setting), leave one group out."""
     from sessions.analysis.evaluation.baselines import raw_svm_predictions
@@ -404,6 +430,9 @@ def main(argv=None) -> int:
     p.add_argument("--max-contacts", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--top", type=int, default=10, help="grid: best candidates listed (default 10)")
+    p.add_argument("--settings-from", default=None, metavar="JSON",
+                   help="grid: instead of --grid, the distinct sensation settings of the 'top' table of an "
+                        "earlier run's JSON (e.g. to re-score them over new feature sets and covariances)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
     configs = [c.strip() for c in a.configs.split(",") if c.strip()]
@@ -418,7 +447,7 @@ def main(argv=None) -> int:
         "sources": [s.name for s in bench.streams], "groups": bench.groups, "group_by": a.group_by or "participant",
         "classes": list(bench.classes), "threshold": a.threshold, "feature_sets": list(bench.feature_sets),
         "protocol": "live protocol in order (evaluate's in-order repeated), leave one group out",
-        "touches": sum(len(s.windows) for s in bench.streams), "configs": {},
+        "touches": sum(len(s.windows) for s in bench.streams), "covariances": list(bench.covariances), "configs": {},
     }
     cov = bench.covariances[0] if bench.covariances != (None,) else None
     if "default" in configs:
@@ -432,7 +461,10 @@ def main(argv=None) -> int:
         r["best_feature_set"] = _best_fs(r)[0]
         out["configs"]["auto"] = r
     if "grid" in configs:
-        cands, keys = grid_candidates(GRID_LEVELS[a.grid])
+        if a.settings_from:
+            cands, keys = settings_from(a.settings_from)
+        else:
+            cands, keys = grid_candidates(GRID_LEVELS[a.grid])
         total = len(cands) * len(bench.covariances)
         _log(f"grid: {len(cands)} sensation settings over {', '.join(keys)} x {len(bench.feature_sets)} feature sets"
              f" x {len(bench.covariances)} covariance(s) ...")
@@ -455,8 +487,9 @@ def main(argv=None) -> int:
                     _log(f"  {done}/{total} candidates, best so far "
                          f"{best[0]['accuracy'] if best else float('nan'):.3f} ({time.perf_counter() - t0:.0f} s)")
         table.sort(key=lambda x: -(x["accuracy"] if x["accuracy"] is not None else -1))
-        g = {"candidates": len(table), "grid": {(",".join(k) if isinstance(k, tuple) else k): list(v)
-                                                  for k, v in GRID_LEVELS[a.grid].items()},
+        g = {"candidates": len(table), "grid": ({"settings_from": a.settings_from} if a.settings_from else
+                                                 {(",".join(k) if isinstance(k, tuple) else k): list(v)
+                                                  for k, v in GRID_LEVELS[a.grid].items()}),
              "fields": keys,
              "note": "chosen on the folds it is scored on: an optimistic reference", "top": table[:a.top]}
         if best is not None:

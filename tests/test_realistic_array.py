@@ -185,6 +185,6 @@ def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tm
         assert seg["touches"] == 32 and seg["exactly_one_contact"] + seg["no_contact"] + seg["several_contacts"] == 32
         assert set(c["feature_sets"]["both"]["per_group"]) == {"P01", "P02"}
     assert set(out["configs"]["auto"]["sensation"]) == {"P01", "P02"}  # chosen inside each fold
-    assert out["configs"]["grid"]["candidates"] == 2 * len(out["feature_sets"])
+    assert out["configs"]["grid"]["candidates"] == 2 * len(out["feature_sets"]) * len(out["covariances"])
     assert 0 <= out["configs"]["raw"]["pooled"]["accuracy"] <= 1
     assert set(out["summary"]) >= {"default", "auto", "raw"}
