@@ -88,7 +88,7 @@ def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp
 
 
 @pytest.mark.parametrize("args, pattern", [
-    (["--touches-per-class", "0"], "trials per touch must be a positive integer"),
+    (["--touches-per-class", "0"], "--touches-per-class must be at least 1"),
     (["--touches-per-class", "many"], "--touches-per-class must be an integer"),
     (["--quiet-s", "-1"], "quiet period must be >= 0"),
     (["--touches", "hard,tickle"], "unknown touch 'tickle'"),

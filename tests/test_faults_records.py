@@ -153,9 +153,11 @@ def test_audit_prints_the_records_disagreements(session, tmp_path):
     s = copy_of(session, tmp_path / "s")
     lines = (s / "trials.jsonl").read_text().splitlines(keepends=True)
     (s / "trials.jsonl").write_text("".join(lines[:-2]))
-    r = cli("audit", s, "--no-rrd", "--quiet")
+    r = cli("audit", s, "--no-rrd", "--quiet", "--json", tmp_path / "a" / "audit.json")
     assert r.returncode == 0, r.stderr
     assert "touch-emotion: warning:" in r.stderr and "recovered from the MCAP" in r.stderr, r.stderr
+    doc = json.loads((tmp_path / "a" / "audit.json").read_text())
+    assert doc["path"] == "../s"  # relative to the audit file's folder
 
 
 def test_option_errors_name_the_right_option_and_thing(tmp_path):

@@ -323,7 +323,7 @@ def to_report(rep: AuditReport):
 
 def write_audit(rep: AuditReport, csv: str | Path | None = None, json: str | Path | None = None,
                 markdown: str | Path | None = None) -> list[Path]:
-    from .reports.writers import write_csv, write_json, write_markdown
+    from .reports.writers import relative_path, write_csv, write_json, write_markdown
 
     out = []
     if csv:
@@ -331,7 +331,8 @@ def write_audit(rep: AuditReport, csv: str | Path | None = None, json: str | Pat
         out.append(write_csv(p, [a.row() for a in rep.audited]))
         out.append(write_csv(p.with_name(p.stem + "_contacts" + p.suffix), contact_rows(rep)))
     if json:
-        out.append(write_json(json, rep.to_dict()))
+        # the session folder relative to the JSON's own folder: no absolute path of this machine
+        out.append(write_json(json, {**rep.to_dict(), "path": relative_path(rep.path, Path(json).parent)}))
     if markdown:
         out.append(write_markdown(markdown, to_report(rep)))
     return out
