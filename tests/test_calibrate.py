@@ -232,3 +232,23 @@ def test_batch_filtering_with_the_baseline_tracker_is_the_frame_by_frame_filter(
     p = SensationParams(deadband=5, onset=0.1, offset=0.05, spike_filter="median", baseline_tau_s=2.0, min_taxels=2)
     frame_by_frame = np.stack([f for f in map(FramePrefilter("calib5x5", p).apply, v, t)])
     np.testing.assert_array_equal(FramePrefilter("calib5x5", p).apply_block(v, t, chunk=64), frame_by_frame)
+
+
+def test_selection_takes_the_simplest_model_within_one_standard_error_of_the_best():
+    """The one-standard-error rule: a 16-feature model 4 points ahead on 40 trials (SE 6.3 points)
+    loses to the 2-feature one; a 2-feature model 10 points behind is not within reach; a candidate
+    outside the match tolerance never competes."""
+    from sessions.analysis.evaluation.calibration import Candidate, choose
+
+    def cand(number, feature_set, accuracy, match=0.8, trials=40):
+        live = {"0.9": {"balanced_accuracy": accuracy, "trials": trials, "contacts_per_decision": 1.5,
+                        "forced_fraction": 0.0}}
+        return Candidate("final", number, {}, None, feature_set, "ml", {"match": match}, live, 0.0)
+
+    rich, simple, weak, unmatched = cand(0, "all", 0.80), cand(1, "both", 0.76), cand(2, "pressure", 0.70), \
+        cand(3, "duration", 0.79, match=0.5)
+    assert choose([rich, simple, weak, unmatched], tolerance=0.1) is simple
+    assert simple.chosen and rich.eligible and not weak.eligible and not unmatched.eligible
+    # with many trials the SE shrinks to 2 points: the 4-point lead of the rich model is real
+    many = [cand(0, "all", 0.80, trials=400), cand(1, "both", 0.76, trials=400)]
+    assert choose(many, tolerance=0.1) is many[0]

@@ -15,9 +15,12 @@ Its *scores* on a set of labelled touches:
   contacts per decision and the forced (undecided) trials.
 
 **Selection** (one rule, ``choose``): among the candidates whose match is within ``tolerance`` of the
-best match of the search, the one with the highest live accuracy (mean over the thresholds); ties go
-to fewer contacts per decision, then fewer forced trials, then the higher match, then the earlier
-candidate. Optuna's multi-objective TPE sampler (fixed seed) proposes the candidates, maximising
+best match of the search, those whose live accuracy (mean over the thresholds) is within one standard
+error of the best one's (the one-standard-error rule of Breiman et al., 1984: with few groups the
+best inner score is mostly luck, measured: all seven feature sets scored 76.6 % inside a search and
+52.4 % held out on two sittings), and among those the simplest model (fewest features), then the
+highest live accuracy; ties go to fewer contacts per decision, then fewer forced trials, then the
+higher match, then the earlier candidate. Optuna's multi-objective TPE sampler (fixed seed) proposes the candidates, maximising
 (match, accuracy) together; the rule above picks from everything it tried.
 
 **Nesting**: the outer loop leaves one group out (stratified folds without groups); for each outer
@@ -55,8 +58,10 @@ DEFAULT_THRESHOLDS: tuple[float, ...] = (0.9,)
 DEFAULT_TOLERANCE = 0.1
 #: What the selection rule is, for reports and the model file.
 SELECTION_RULE = ("candidates whose contact match (one - missed - outside) is within the tolerance of the best "
-                  "match of the search; among them the highest live in-order accuracy (mean over the thresholds); "
-                  "ties: fewer contacts per decision, fewer forced trials, higher match, earlier candidate")
+                  "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
+                  "within one standard error of the best (one-standard-error rule); among those the fewest "
+                  "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
+                  "higher match, earlier candidate")
 
 
 def _model_covariances() -> tuple[str, ...]:
@@ -543,6 +548,13 @@ class Candidate:
         vals = [v["balanced_accuracy"] for v in self.live.values()]
         return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else -math.inf
 
+    @property
+    def accuracy_se(self) -> float:
+        """Binomial standard error of ``accuracy`` over the trials it was measured on (0 without trials)."""
+        n = sum(int(v.get("trials", 0)) for v in self.live.values()) / max(1, len(self.live))
+        a = self.accuracy
+        return float(math.sqrt(a * (1 - a) / n)) if n > 0 and np.isfinite(a) else 0.0
+
     def _mean(self, key: str) -> float:
         vals = [v[key] for v in self.live.values()]
         return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else math.inf
@@ -589,9 +601,13 @@ def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) ->
         raise ConfigError("calibrate: no candidate could be scored" + (f" ({'; '.join(reasons[:3])})" if reasons else ""))
     best = max(c.match["match"] for c in ok)
     eligible = [c for c in ok if c.match["match"] >= best - tolerance]
+    top = max(eligible, key=Candidate.sort_key)
+    # one-standard-error rule: the simplest model whose accuracy is within one SE of the best
+    floor = top.accuracy - top.accuracy_se if np.isfinite(top.accuracy) else -math.inf
+    close = [c for c in eligible if c.accuracy >= floor]
     for c in eligible:
-        c.eligible = True
-    winner = max(eligible, key=Candidate.sort_key)
+        c.eligible = c in close
+    winner = max(close, key=lambda c: (-len(FEATURE_SETS.get(c.feature_set, FEATURES)), *c.sort_key()))
     winner.chosen = True
     return winner
 
