@@ -154,6 +154,8 @@ def main() -> None:
     wall = {k: [] for k in runs}
     cpu = {k: [] for k in runs}
     n_contacts = 0
+    for fn in runs.values():  # warm-up, untimed: the first call pays one-off costs (lazy imports, layout tables)
+        fn()
     for _ in range(args.repeat):  # interleaved, so that a busy moment on a shared machine hits all alike
         for name, fn in runs.items():
             w, c, result = timed(fn)

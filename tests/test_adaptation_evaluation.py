@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from perception.constants import TOUCH_CLASSES
+from perception.errors import ConfigError
 from sessions.analysis.adaptation import InOrderTrial, grouped_adaptation, run_in_order, simulated_population
 from sessions.analysis.evaluation import grouped_folds
 from sessions.analysis.reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
@@ -63,10 +64,13 @@ def test_in_order_adaptation_learns_a_participant_unlike_the_training_population
     assert acc(fixed) < 0.8 and acc(adapted) > acc(fixed) + 0.1
     assert [r["model_version"] for r in adapted] == list(range(len(odd)))  # every trial learnt, in order
     assert all(r["model_version"] is None for r in fixed)
-    # an infinite prior strength is the fixed model, trial for trial
-    inf = run_in_order(prior, odd, 0.9, mode="supervised", strength=float("inf"))
+    # a prior strength far above the participant's contacts is the fixed model, trial for trial
+    # (an infinite one is refused: it would be recorded as null and resumed at the default)
+    stiff = run_in_order(prior, odd, 0.9, mode="supervised", strength=1e12)
     key = lambda rs: [(r["decided"], r["contacts_used"], r["t"]) for r in rs]  # noqa: E731
-    assert key(inf) == key(fixed)
+    assert key(stiff) == key(fixed)
+    with pytest.raises(ConfigError, match="finite"):
+        run_in_order(prior, odd, 0.9, mode="supervised", strength=float("inf"))
     # the seconds are those of the contact that decided
     r = fixed[0]
     assert r["t"] == pytest.approx(odd[0].t_end[r["contacts_used"] - 1])

@@ -24,7 +24,7 @@ BENCH = ROOT / "benchmarks"
 #: id -> (script, tiny arguments, JSON paths of its figures and baselines: each must be a number).
 #: ``{tmp}`` in an argument is a fresh folder.
 RUNS: dict[str, tuple[str, list[str], list[str]]] = {
-    "calibrate": ("bench_calibrate.py", ["--minutes", "0.5", "--participants", "2", "--trials", "2", "--rows", "6",
+    "calibrate": ("bench_calibrate.py", ["--minutes", "0.5", "--participants", "2", "--trials", "6", "--rows", "6",
                                          "--cols", "6", "--rate", "20"], [
         "calibrate.seconds", "calibrate.peak_rss_MB", "calibrate.candidates", "evaluate.seconds", "evaluate.peak_rss_MB",
         "ratio_time_calibrate_over_evaluate", "ratio_memory_calibrate_over_evaluate"]),

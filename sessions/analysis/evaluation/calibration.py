@@ -655,6 +655,10 @@ def search(cache: StreamCache, touches: Touches, space: SearchSpace, units: np.n
             sens, fs, cov = space.candidate(params)
             X, owner, counts, outside = segmented(cache, touches, streams, fitted(sens, cache, streams))
             match = match_scores(counts, outside, touches, units)
+            silent = [touches.classes[k] for k in np.unique(touches.cls[units & (touches.cls >= 0)])
+                      if not np.any(counts[units & (touches.cls == k)] > 0)]
+            if silent:  # no model of every class can be trained on these settings
+                raise ConfigError(f"no contact for any touch of {', '.join(silent)}")
             parts = [split_trials(X, owner, touches, units & (folds != f) & (folds >= 0), folds == f, fs, cov,
                                   thresholds, max_contacts) for f in np.unique(folds[folds >= 0])]
             live = live_summary(pool(parts), thresholds)
