@@ -32,6 +32,9 @@ if [ -n "$WHEEL" ] && ! .venv/bin/python -c 'import yarp' 2>/dev/null; then
 fi
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
 
+# Lint first (pyproject [tool.ruff]): a lint error fails the run before any test.
+.venv/bin/ruff check . || { echo "ruff check failed (see above)" >&2; exit 1; }
+
 set +e
 # One worker per core (pytest-xdist); --dist loadfile keeps each file on one worker, so a module's
 # expensive fixtures (a recorded session, a study) are made once. Every test is xdist-safe: its own

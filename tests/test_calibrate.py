@@ -4,7 +4,6 @@ over a recording, ``evaluate --calibrate`` and ``train --sensation <calibrated m
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest

@@ -9,7 +9,7 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from perception.layout import register_layout, taxel_layout
-from perception.sensation import (FramePrefilter, Sensation, SensationParams, TaxelFloor, fit_taxel_floor,
+from perception.sensation import (FramePrefilter, Sensation, SensationParams, fit_taxel_floor,
                                   segment)
 from perception.synthetic import ParticipantProfile, SyntheticSkin
 

@@ -647,6 +647,14 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
     return build(streams, learn_floor(streams, params), report, means=means)
 
 
+def _idle_mask(t: np.ndarray, windows) -> np.ndarray:
+    """Shape ``(T,)`` bool: the frames at times ``t`` outside every labelled window ``(start, end, ...)``."""
+    inside = np.zeros(len(t), bool)
+    for a, b, *_ in windows:
+        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
+    return ~inside
+
+
 def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.ndarray]:
     """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
     of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
@@ -658,11 +666,9 @@ def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.nd
             else:
                 t, v = s.t, s.frames
             t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
-            inside = np.zeros(len(t), bool)
-            for a, b, *_ in s.windows:
-                inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
-            if (~inside).any():
-                out.setdefault(part, []).append(v[~inside])
+            idle = _idle_mask(t, s.windows)
+            if idle.any():
+                out.setdefault(part, []).append(v[idle])
     return {p: np.concatenate(v) for p, v in out.items()}
 
 
@@ -747,7 +753,6 @@ def training_streams(streams: list[_Stream], train_touch: np.ndarray) -> list[_S
     frames of the held-out touches cut out (neither counted as touch nor as idle).
 
     ``train_touch``: shape ``(N,)`` bool over the touches in ``build`` order (stream, then window)."""
-    from dataclasses import replace
 
     out, n = [], 0
     for s in streams:
@@ -806,10 +811,7 @@ def _first_frames(s: _Stream, budget_bytes: int):
     else:
         _, t, v = s.reader.frame_arrays(s.part, limit)
     v, t = np.asarray(v[:limit])[:, idx], np.asarray(t[:limit])
-    inside = np.zeros(len(t), bool)
-    for a, b, *_ in s.windows:
-        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
-    return v, t, ~inside
+    return v, t, _idle_mask(t, s.windows)
 
 
 def _full_arrays(s: _Stream, limit: int = 200_000):
@@ -819,10 +821,7 @@ def _full_arrays(s: _Stream, limit: int = 200_000):
     else:
         t, v = s.t, s.frames
     v, t = np.asarray(v[:limit]), np.asarray(t[:limit])
-    inside = np.zeros(len(t), bool)
-    for a, b, *_ in s.windows:
-        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
-    return v, t, ~inside
+    return v, t, _idle_mask(t, s.windows)
 
 
 def _stream_arrays(s: _Stream, limit: int = 200_000):

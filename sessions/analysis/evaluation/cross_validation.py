@@ -116,6 +116,17 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     rep_parts: dict[str, list[RepeatedInOrderResults]] = {fs: [] for fs in feature_sets}
     rep_fold_acc: dict[str, list[np.ndarray]] = {fs: [] for fs in feature_sets}
     touch_group = None if touch_group is None else np.asarray(touch_group)
+
+    def add_in_order(fs: str, touch_ll, fold_touches) -> None:
+        """The single-touch and repeated in-order trials of one fold's test touches, for feature set ``fs``."""
+        io = in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k)
+        in_parts[fs].append(io)
+        in_fold_acc[fs].append(io.accuracy)
+        rep = repeated_in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k,
+                                       None if touch_group is None else touch_group[fold_touches])
+        rep_parts[fs].append(rep)
+        rep_fold_acc[fs].append(rep.accuracy)
+
     fold_notes: list[str] = []
     folds_run: list[int] = []
 
@@ -166,13 +177,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
                               "the in-order protocols; no paper-protocol trials or single-contact predictions")
             empty = [np.zeros((0, k)) for _ in fold_touches]
             for fs in feature_sets:
-                io = in_order_trials(empty, touch_class[fold_touches], thresholds, int(max_contacts), k)
-                in_parts[fs].append(io)
-                in_fold_acc[fs].append(io.accuracy)
-                rep = repeated_in_order_trials(empty, touch_class[fold_touches], thresholds, int(max_contacts), k,
-                                               None if touch_group is None else touch_group[fold_touches])
-                rep_parts[fs].append(rep)
-                rep_fold_acc[fs].append(rep.accuracy)
+                add_in_order(fs, empty, fold_touches)
             continue
         folds_run.append(int(f))
         y_true.append(yte)
@@ -201,13 +206,7 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             ll[:, present_tr] = model.log_likelihood(X[te][:, fs_cols])
             timing["fit_s"] += time.perf_counter() - t0
             touch_ll = [ll[[pos_in_te[r] for r in touch_rows.get(u, [])]] for u in fold_touches]
-            io = in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k)
-            in_parts[fs].append(io)
-            in_fold_acc[fs].append(io.accuracy)
-            rep = repeated_in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k,
-                                           None if touch_group is None else touch_group[fold_touches])
-            rep_parts[fs].append(rep)
-            rep_fold_acc[fs].append(rep.accuracy)
+            add_in_order(fs, touch_ll, fold_touches)
             t0 = time.perf_counter()
             r = run_trials(ll, yte, thresholds, per_fold, rng, int(max_contacts), draws=draws, true=true)
             timing["trials_s"] += time.perf_counter() - t0
