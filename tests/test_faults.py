@@ -17,6 +17,7 @@ import pytest
 
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
+from tests.fixtures.faults import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -27,15 +28,6 @@ def cli(*args, timeout=180, **kw):
     return subprocess.run([*TE, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw)
 
 
-def one_line_error(r, *needles):
-    """Exit non-zero with one line ``touch-emotion: error: ...`` on stderr and no traceback."""
-    err = [ln for ln in r.stderr.splitlines() if ln.strip() and "re_" not in ln]  # Rust SDK log lines aside
-    assert r.returncode != 0, (r.stdout, r.stderr)
-    assert "Traceback" not in r.stderr, r.stderr
-    assert len(err) == 1 and err[0].startswith("touch-emotion: error: "), r.stderr
-    for n in needles:
-        assert n in err[0], err[0]
-    return err[0]
 
 
 def record_demo(folder: Path, n_trials: int = 6, **kw) -> Path:
@@ -212,20 +204,6 @@ def test_screenshot_of_an_empty_recording_is_refused(demo, tmp_path):
 
 # --- a full disk ----------------------------------------------------------------------------------
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 3 MB tmpfs (root only); skips with the reason elsewhere."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
 def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):

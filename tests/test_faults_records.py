@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.fixtures.faults import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -25,14 +26,6 @@ def cli(*args, timeout=240):
     return subprocess.run([*TE, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
 
-def one_line_error(r, *needles):
-    err = [ln for ln in r.stderr.splitlines() if ln.strip() and "re_" not in ln]
-    assert r.returncode != 0, (r.stdout, r.stderr)
-    assert "Traceback" not in r.stderr, r.stderr
-    assert len(err) == 1 and err[0].startswith("touch-emotion: error: "), r.stderr
-    for n in needles:
-        assert n in err[0], err[0]
-    return err[0]
 
 
 def journal(folder: Path) -> list[dict]:
@@ -170,20 +163,6 @@ def test_option_errors_name_the_right_option_and_thing(tmp_path):
     assert not (tmp_path / "r").exists() or list((tmp_path / "r").iterdir()) == []
 
 
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 3 MB tmpfs (root only); skips with the reason elsewhere."""
-    mnt = tmp_path / "disk"
-    mnt.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
 
 def test_export_to_a_full_disk_names_the_file_and_leaves_no_temporary_file(session, small_disk):

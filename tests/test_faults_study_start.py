@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from tests.fixtures.faults import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -23,14 +24,6 @@ def popen(*args):
     return subprocess.Popen([*TE, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def one_line_error(r, *needles):
-    err = [ln for ln in r.stderr.splitlines() if ln.strip() and "re_" not in ln]
-    assert r.returncode != 0, (r.stdout, r.stderr)
-    assert "Traceback" not in r.stderr, r.stderr
-    assert len(err) == 1 and err[0].startswith("touch-emotion: error: "), r.stderr
-    for n in needles:
-        assert n in err[0], err[0]
-    return err[0]
 
 
 def test_study_init_never_overwrites_another_datasets_files(tmp_path):
