@@ -35,7 +35,9 @@ from perception.decision import TrialBelief
 from perception.events import SkinFrame
 from perception.layout import taxel_layout
 from perception.model import default_model
-from perception.sensation import Sensation, SensationParams, fit_taxel_floor
+from perception.frame_filters import fit_taxel_floor
+from perception.sensation import Sensation
+from perception.sensation_settings import SensationParams
 from perception.synthetic import ParticipantProfile, SyntheticSkin
 
 

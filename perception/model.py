@@ -289,7 +289,7 @@ class TouchModel:
         except ModelFileError as exc:
             raise bad(str(exc)) from None
         if data.get("sensation") is not None:
-            from .sensation import SensationParams
+            from .sensation_settings import SensationParams
 
             try:
                 model.sensation = SensationParams.from_dict(data["sensation"], source=f"{source} sensation")

@@ -68,7 +68,7 @@ class IdleNoiseMeter:
     """Meters idle frames chunk by chunk (``add``), then ``result()`` an ``IdleNoise``.
 
     Args:
-        params: the ``perception.sensation.SensationParams`` in use (onset / offset / dead band).
+        params: the ``perception.sensation_settings.SensationParams`` in use (onset / offset / dead band).
         n: values per frame (the hint counts taxels among them).
     """
 

@@ -37,7 +37,7 @@ from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PART
 from perception.layout import part_size, skin_info
 from perception.errors import BadInputError, ConfigError, RecordingError
 from perception.decision import is_correct
-from perception.sensation import skin_value_problem
+from perception.skin_values import skin_value_problem
 
 from . import folder as F
 from . import texts

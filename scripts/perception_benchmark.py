@@ -255,7 +255,7 @@ class Bench:
 
         idx = [i for i, s in enumerate(self.streams) if s.group in train_groups]
         if self.cache is not None and hasattr(self.cache, "idle"):
-            from perception.sensation import fit_taxel_floor
+            from perception.frame_filters import fit_taxel_floor
 
             return fit_taxel_floor(params, self.cache.idle(idx))
         return learn_floor([self.streams[i] for i in idx], params)
@@ -333,7 +333,7 @@ def _best_fs(result):
 def grid_candidates(levels: dict):
     """Every combination of the levels of the fields the installed ``SensationParams`` has (offset =
     onset / 2; a tuple key sets its fields together). Returns ``(candidates, field names)``."""
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
 
     have = {f.name for f in fields(SensationParams)}
     keys = [k for k in levels if all(x in have for x in (k if isinstance(k, tuple) else (k,)))]
@@ -354,7 +354,7 @@ def grid_candidates(levels: dict):
 
 def settings_from(path):
     """The distinct sensation settings of an earlier run's grid 'top' table, best first."""
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
 
     top = json.loads(Path(path).read_text())["configs"]["grid"]["top"]
     seen, out, names = set(), [], []

@@ -114,7 +114,7 @@ def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
 def sensation_settings(metadata: dict[str, Any]):
     """The sensation settings a session recorded under ``"sensation"`` in its session.json (the
     defaults for a session that recorded none); ``execute`` writes them, resume and replay read them."""
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
 
     recorded = metadata.get("sensation")
     if not isinstance(recorded, dict):

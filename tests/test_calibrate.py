@@ -174,7 +174,7 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
 
 
 def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recordings):
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
     from sessions.analysis.evaluation.calibration import StreamCache
     from sessions.analysis.labelled import build
 
@@ -206,7 +206,7 @@ def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_p
 
 
 def test_the_fast_spatial_median_is_numpys_nanmedian_bit_for_bit():
-    from perception.sensation import nanmedian_last
+    from perception.frame_filters import nanmedian_last
 
     rng = np.random.default_rng(3)
     for _ in range(50):
@@ -221,7 +221,8 @@ def test_the_fast_spatial_median_is_numpys_nanmedian_bit_for_bit():
 
 def test_batch_filtering_with_the_baseline_tracker_is_the_frame_by_frame_filter():
     from perception.layout import grid_positions, register_layout
-    from perception.sensation import FramePrefilter, SensationParams
+    from perception.frame_filters import FramePrefilter
+    from perception.sensation_settings import SensationParams
 
     register_layout("calib5x5", grid_positions(5, 5, 5.0), neighbour_distance=7.5)
     rng = np.random.default_rng(1)

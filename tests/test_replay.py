@@ -101,7 +101,7 @@ def test_replay_refuses_to_overwrite_and_checks_its_input(session, tmp_path):
 
 
 def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path):
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
 
     # a mapping other than the paper's: every touch shows another emotion
     mapping = {"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}

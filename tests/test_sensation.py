@@ -5,7 +5,8 @@ from perception.constants import FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from perception.layout import taxel_layout
-from perception.sensation import Sensation, SensationParams, segment
+from perception.sensation import segment, Sensation
+from perception.sensation_settings import SensationParams
 from perception.synthetic import ParticipantProfile, SyntheticSkin
 
 PART = "left_upper_arm"

@@ -9,8 +9,9 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from perception.layout import register_layout, taxel_layout
-from perception.sensation import (FramePrefilter, Sensation, SensationParams, fit_taxel_floor,
-                                  segment)
+from perception.frame_filters import fit_taxel_floor, FramePrefilter
+from perception.sensation import segment, Sensation
+from perception.sensation_settings import SensationParams
 from perception.synthetic import ParticipantProfile, SyntheticSkin
 
 GRID = "test_gate_grid_10x10"

@@ -7,7 +7,8 @@ import pytest
 from perception.errors import ConfigError
 from perception.events import SkinFrame
 from perception.layout import register_layout
-from perception.sensation import Sensation, SensationParams, estimate_rate, segment
+from perception.sensation import segment, Sensation
+from perception.sensation_settings import estimate_rate, SensationParams
 
 GRID = "test_grid_8x8"
 POS = np.stack(np.meshgrid(np.arange(8) * 10.0, np.arange(8) * 10.0), -1).reshape(-1, 2)

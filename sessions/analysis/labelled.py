@@ -34,7 +34,8 @@ import numpy as np
 from perception.constants import COMP_FULL_SCALE, FEATURES
 from perception.errors import BadInputError, ConfigError
 from perception.events import Contact
-from perception.sensation import SensationParams, estimate_rate, segment
+from perception.sensation import segment
+from perception.sensation_settings import estimate_rate, SensationParams
 from recorder.folder import file_sha256, session_kind
 
 
@@ -676,7 +677,7 @@ def learn_floor(streams: list[_Stream], params: SensationParams) -> SensationPar
     """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
     when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
     In cross-validation give the training groups' streams only."""
-    from perception.sensation import fit_taxel_floor
+    from perception.frame_filters import fit_taxel_floor
 
     if not params.needs_floor or params.taxel_floor is not None:
         return params
@@ -892,7 +893,7 @@ def choose_sensation(streams: list[_Stream]) -> tuple[SensationParams, dict]:
     came from.
     """
     from perception.layout import taxel_layout
-    from perception.sensation import FramePrefilter, fit_taxel_floor
+    from perception.frame_filters import fit_taxel_floor, FramePrefilter
 
     arrays = [_full_arrays(s) for s in streams]
     idx_of = {s.part: np.flatnonzero(taxel_layout(s.part).taxel) for s in streams}

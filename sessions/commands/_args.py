@@ -94,18 +94,18 @@ def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
                              "or oas (scikit-learn's shrinkage, chosen by the data: for many features)")
 
 
-#: Sensation flags -> ``perception.sensation.SensationParams`` field and type.
+#: Sensation flags -> ``perception.sensation_settings.SensationParams`` field and type.
 _SENSATION_FLAGS = {"onset": float, "offset": float, "deadband": float, "min_frames": int, "max_frames": int,
                     "rate": float, "spike_filter": str, "baseline_tau": float, "min_taxels": int,
                     "floor_quantile": float, "hot_fraction": float}
 
 
 def add_sensation_arguments(parser, auto: bool = False) -> None:
-    """``--sensation FILE[|auto]`` and one flag per setting (``perception.sensation.SensationParams``).
+    """``--sensation FILE[|auto]`` and one flag per setting (``perception.sensation_settings.SensationParams``).
 
     Flags override the file (or the default: the model's settings for run, the iCub defaults for
     train and evaluate)."""
-    from perception.sensation import SPIKE_FILTERS
+    from perception.sensation_settings import SPIKE_FILTERS
 
     g = parser.add_argument_group("sensation (contact segmentation; docs/PERCEPTION.md)")
     g.add_argument("--sensation", metavar="FILE|auto" if auto else "FILE",
@@ -148,7 +148,7 @@ def sensation_from_args(args, base=None):
     Raises ``ConfigError`` (one line) for a bad file or value.
     """
     from perception.errors import ConfigError
-    from perception.sensation import SensationParams
+    from perception.sensation_settings import SensationParams
 
     spec = getattr(args, "sensation", None)
     over = sensation_overrides(args)

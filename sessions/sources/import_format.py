@@ -106,11 +106,11 @@ class LabelledRecording:
 
     @property
     def rate_hz(self) -> float:
-        """Frame rate from the timestamps (``perception.sensation.estimate_rate``; ``SKIN_RATE_HZ``
+        """Frame rate from the timestamps (``perception.sensation_settings.estimate_rate``; ``SKIN_RATE_HZ``
         with fewer than two frames)."""
         if len(self.t) < 2:
             return SKIN_RATE_HZ
-        from perception.sensation import estimate_rate
+        from perception.sensation_settings import estimate_rate
 
         return estimate_rate(self.t)
 
@@ -751,11 +751,12 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
     - timestamps that look like milliseconds, a rate below 5 Hz, or an irregular rate;
     - idle frames (outside every labelled segment) with a taxel above the onset: spikes;
     - labelled segments with no contact, or with many (> 3), under the sensation settings ``params``
-      (``perception.sensation.SensationParams``; default: the iCub defaults).
+      (``perception.sensation_settings.SensationParams``; default: the iCub defaults).
 
     ``recording``: the file already loaded (``load_checked``), so it is not validated again.
     """
-    from perception.sensation import Sensation, SensationParams
+    from perception.sensation import Sensation
+    from perception.sensation_settings import SensationParams
 
     rec = recording or load_recording(path, allow_unknown_labels=allow_unknown_labels, lazy=True)
     warn: list[str] = []

@@ -44,7 +44,8 @@ from perception.constants import COMP_FULL_SCALE
 from perception.errors import BadInputError
 from perception.events import Contact
 from perception.layout import register_layout
-from perception.sensation import SensationParams, segment
+from perception.sensation import segment
+from perception.sensation_settings import SensationParams
 
 #: Native classes, in label order (training_data_y.csv values 0..10).
 EPI_CLASSES: tuple[str, ...] = ("hold", "rub", "pat", "pick", "poke", "press", "scratch", "slap",

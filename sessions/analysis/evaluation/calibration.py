@@ -1,8 +1,8 @@
 """Calibration: a nested, grouped search of the sensation settings and the feature set on labelled
 recordings (``touch-emotion calibrate``, ``evaluate --calibrate N``; protocol in docs/CALIBRATION.md).
 
-A *candidate* is one set of sensation settings (``perception.sensation.SensationParams``) with one
-feature set (``constants.FEATURE_SETS``) and, where the model has them, one covariance estimator.
+A *candidate* is one set of sensation settings (``perception.sensation_settings.SensationParams``)
+with one feature set (``constants.FEATURE_SETS``) and, where the model has them, one covariance estimator.
 Its *scores* on a set of labelled touches:
 
 - **contact match**: ``one`` = fraction of touches with exactly one contact, ``missed`` = fraction
@@ -47,7 +47,8 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES
 from perception.errors import BadInputError, ConfigError
 from perception.model import TouchModel
-from perception.sensation import SensationParams, segment
+from perception.sensation import segment
+from perception.sensation_settings import SensationParams
 
 from .folds import grouped_folds, stratified_folds
 from .in_order import RepeatedInOrderResults, repeated_in_order_trials
@@ -152,7 +153,7 @@ class SearchSpace:
         of idle frames).
         """
         from perception.layout import taxel_layout
-        from perception.sensation import SPIKE_FILTERS
+        from perception.sensation_settings import SPIKE_FILTERS
 
         idle_vals, peaks, touch_frames, areas, spans = [], [], [], [], []
         resolution = math.inf
@@ -215,9 +216,7 @@ class SearchSpace:
             hi = max(1, int(np.median(area))) if area else 1
             if hi > 1:
                 dims.append(Dimension("min_taxels", "int", 1, hi, source="1 .. median active taxels at a touch's peak frame"))
-        from perception import sensation as S
-
-        if n_idle >= 10 and hasattr(S, "fit_taxel_floor"):
+        if n_idle >= 10:
             if "floor_quantile" in names:
                 dims += [Dimension("floor", "categorical", choices=("off", "on"), source="per-taxel noise floor off / on"),
                          Dimension("floor_quantile", "float", 0.5, 1.0 - 1.0 / n_idle, when=("floor", "on"),
@@ -286,7 +285,7 @@ class SearchSpace:
 
 
 def _median_rate(frames: list[dict]) -> float | None:
-    from perception.sensation import estimate_rate
+    from perception.sensation_settings import estimate_rate
 
     rates = [estimate_rate(t) for fr in frames for (_, t, _) in fr.values() if len(t) > 1]
     return float(np.median(rates)) if rates else None
@@ -308,7 +307,7 @@ def _median_first(params: SensationParams) -> bool:
 def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndarray:
     """``FramePrefilter``'s spatial median alone over a whole stream (``apply_block``: row for row
     what it does frame by frame)."""
-    from perception.sensation import FramePrefilter
+    from perception.frame_filters import FramePrefilter
 
     return FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale)).apply_block(np.asarray(values))
 
@@ -617,7 +616,7 @@ def fitted(params: SensationParams, cache: StreamCache, indices) -> SensationPar
     (the per-taxel floor, when the settings ask for one)."""
     if not getattr(params, "needs_floor", False):
         return params
-    from perception.sensation import fit_taxel_floor
+    from perception.frame_filters import fit_taxel_floor
 
     idle = cache.idle(indices)
     if not idle:
