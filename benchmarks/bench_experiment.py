@@ -32,7 +32,7 @@ from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, P
 PAPER_SETS = {fs: FEATURE_SETS[fs] for fs in PAPER_FEATURE_SETS}
 from sessions.analysis.experiment import run_experiment
 from perception.model import TouchModel
-from perception.synthetic import testing_set, training_set
+from perception.synthetic_datasets import testing_set, training_set
 
 
 def loop_experiment(train_X, train_y, test_X, test_y, thresholds, iterations, seed, cap):

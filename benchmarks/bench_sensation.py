@@ -38,7 +38,8 @@ from perception.model import default_model
 from perception.frame_filters import fit_taxel_floor
 from perception.sensation import Sensation
 from perception.sensation_settings import SensationParams
-from perception.synthetic import ParticipantProfile, SyntheticSkin
+from perception.synthetic import SyntheticSkin
+from perception.synthetic_parameters import ParticipantProfile
 
 
 def make_stream(seconds: float, seed: int) -> tuple[list[SkinFrame], int]:

@@ -35,7 +35,8 @@ import numpy as np
 from .constants import TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
-from .synthetic import POPULATION, PopulationParameters, SyntheticSkin, TouchBehaviour
+from .synthetic import SyntheticSkin
+from .synthetic_parameters import POPULATION, PopulationParameters, TouchBehaviour
 
 FORMAT = "touch-emotion/simulated-participants"
 VERSION = 1
@@ -172,7 +173,7 @@ def simulate_touches(pop: PopulationParameters, touch: str, n: int, seed: int, p
     (as a session does); otherwise every touch is one plain press (what the fit calibrates).
     """
     from .sensation import segment
-    from .synthetic import ParticipantProfile
+    from .synthetic_parameters import ParticipantProfile
 
     rng = np.random.default_rng([seed, TOUCH_CLASSES.index(touch)])
     who = ParticipantProfile(behaviour=dict(pop.behaviour))

@@ -1,4 +1,4 @@
-"""The spreads of real touches that shape the simulated participants (``perception.synthetic.POPULATION``).
+"""The spreads of real touches that shape the simulated participants (``perception.synthetic_parameters.POPULATION``).
 
 Reads the real, labelled Epi head touch set (``../shared/data/epi-touch``, 100 touches per class,
 recorded class by class), segments it with the project's own sensation stage

@@ -3,7 +3,7 @@
 For session seeds 1..N (default 20), runs the default protocol (``sessions.protocol.Protocol()``:
 20 trials per touch type at thresholds 0.3 and 0.9, randomised) with the simulated participant of
 that session (participant seed derived from the session seed, as ``touch-emotion run --seed S``
-does, drawn from ``perception.synthetic.POPULATION`` or ``--simulated-participants FILE``), the default
+does, drawn from ``perception.synthetic_parameters.POPULATION`` or ``--simulated-participants FILE``), the default
 model, the real runner and sensation, without recording (a recorder that keeps the trial ends).
 Prints JSON: per threshold the accuracy of each participant and its mean, SD, min and max, beside
 the paper's (iCub, real participants: 70.0 % at 0.3, 89.5 % at 0.9); forced trials and contacts
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     result = {
         "protocol": "paper default (20 trials per touch at 0.3 and 0.9, randomised), session seeds 1..N",
         "participants": len(runs), "parts": args.parts.split(","),
-        "population": args.simulated_participants or "perception.synthetic.POPULATION",
+        "population": args.simulated_participants or "perception.synthetic_parameters.POPULATION",
         "accuracy": {t: {**_summary([r["accuracy"][t] for r in runs]),
                          "paper": PAPER_ROBOT_ACCURACY.get(float(t))} for t in thresholds},
         "forced": {t: _summary([r["forced"][t] for r in runs]) for t in thresholds},

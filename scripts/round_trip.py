@@ -74,7 +74,7 @@ def main(argv=None) -> int:
                                   "min": float(v.min()), "max": float(v.max()),
                                   "paper": PAPER_ROBOT_ACCURACY[float(thr)]}
     print(json.dumps({"participants": len(people), "touches_per_class": args.touches_per_class,
-                      "population": args.simulated_participants or "perception.synthetic.POPULATION",
+                      "population": args.simulated_participants or "perception.synthetic_parameters.POPULATION",
                       "summary": summary, "per_participant": people,
                       "wall_s": round(time.perf_counter() - wall0, 1)}, indent=2))
     return 0

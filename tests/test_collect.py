@@ -205,7 +205,8 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
 def test_fit_participant_from_an_import_file(tmp_path):
     """A labelled import file (.npz, generic format) of an iCub part is fitted like a session folder."""
     from perception.constants import TOUCH_CLASSES
-    from perception.synthetic import ParticipantProfile, SyntheticSkin
+    from perception.synthetic import SyntheticSkin
+    from perception.synthetic_parameters import ParticipantProfile
     from sessions.sources.import_format import make_recording, save_npz
 
     rng = np.random.default_rng(4)

@@ -9,7 +9,8 @@ import pytest
 from perception.constants import FEATURES
 from perception.events import Contact
 from perception.sensation import segment
-from perception.synthetic import ParticipantProfile, SyntheticSkin
+from perception.synthetic import SyntheticSkin
+from perception.synthetic_parameters import ParticipantProfile
 
 NEW = ("area_mm2", "mean_area_mm2", "travel", "speed", "spread", "rise_time", "fall_time", "sustain")
 

@@ -154,7 +154,8 @@ def _labelled_skin_recording():
     bounds half a frame outside the touch so a clock correction of microseconds moves no frame."""
     from dataclasses import replace
 
-    from perception.synthetic import PARAMETERS, ParticipantProfile, labelled_stream
+    from perception.synthetic import labelled_stream
+    from perception.synthetic_parameters import PARAMETERS, ParticipantProfile
     from sessions.sources.import_format import Segment, make_recording
 
     rng = np.random.default_rng(11)

@@ -12,7 +12,7 @@ import pytest
 
 from perception.constants import TOUCH_CLASSES
 from perception.sensation import Sensation
-from perception.synthetic import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
+from perception.synthetic_parameters import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
 from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 from tests.fixtures.shared_data import shared_data
 

@@ -7,7 +7,8 @@ from perception.events import SkinFrame
 from perception.layout import taxel_layout
 from perception.sensation import segment, Sensation
 from perception.sensation_settings import SensationParams
-from perception.synthetic import ParticipantProfile, SyntheticSkin
+from perception.synthetic import SyntheticSkin
+from perception.synthetic_parameters import ParticipantProfile
 
 PART = "left_upper_arm"
 N = SKIN_PART_SIZES[PART]

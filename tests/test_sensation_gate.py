@@ -12,7 +12,8 @@ from perception.layout import register_layout, taxel_layout
 from perception.frame_filters import fit_taxel_floor, FramePrefilter
 from perception.sensation import segment, Sensation
 from perception.sensation_settings import SensationParams
-from perception.synthetic import ParticipantProfile, SyntheticSkin
+from perception.synthetic import SyntheticSkin
+from perception.synthetic_parameters import ParticipantProfile
 
 GRID = "test_gate_grid_10x10"
 register_layout(GRID, np.stack(np.meshgrid(np.arange(10) * 10.0, np.arange(10) * 10.0), -1).reshape(-1, 2),

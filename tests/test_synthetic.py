@@ -5,8 +5,9 @@ from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES
 from perception.errors import ConfigError
 from perception.layout import taxel_layout
 from perception.sensation import segment
-from perception.synthetic import (DATASETS, PARAMETERS, TEST_SETS, TRAINING_SETS, ParticipantProfile, SyntheticSkin,
-                                  dataset_contacts, idle_frames, label_contacts, make_dataset, touch_frames)
+from perception.synthetic import idle_frames, SyntheticSkin, touch_frames
+from perception.synthetic_datasets import dataset_contacts, label_contacts, make_dataset
+from perception.synthetic_parameters import DATASETS, PARAMETERS, ParticipantProfile, TEST_SETS, TRAINING_SETS
 
 
 @pytest.mark.parametrize("part", ["left_upper_arm", "right_forearm", "torso", "left_hand"])

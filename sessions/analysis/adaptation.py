@@ -236,7 +236,7 @@ def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, c
                          seed: int = 0, participant_spread: float | None = None) -> list[InOrderTrial]:
     """Simulated participants' trials, played by the session simulator itself
     (``sessions.sources.simulated.SimulatedParticipant`` over the touchable parts, drawn from
-    ``perception.synthetic.POPULATION``: gain, tempo, footprint, preferred part, drift, per-class
+    ``perception.synthetic_parameters.POPULATION``: gain, tempo, footprint, preferred part, drift, per-class
     spreads, split and too-soft touches) and segmented by the live sensation stage, as in a session.
 
     Participant p has seed ``[seed, p]``; each gets the touches in a random order; a trial lasts
@@ -248,7 +248,7 @@ def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, c
     import dataclasses
 
     from perception.sensation import Sensation
-    from perception.synthetic import POPULATION
+    from perception.synthetic_parameters import POPULATION
     from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 
     if n_participants < 2 or trials_per_touch < 1 or contacts_per_trial < 1:

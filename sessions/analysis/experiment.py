@@ -128,7 +128,7 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
 
 def synthetic_experiment(**kwargs) -> ExperimentResult:
     """``run_experiment`` on the ten synthetic data sets (generated and segmented on first use)."""
-    from perception.synthetic import testing_set, training_set
+    from perception.synthetic_datasets import testing_set, training_set
 
     t0 = time.perf_counter()
     train, test = training_set(), testing_set()

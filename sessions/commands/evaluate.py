@@ -364,7 +364,7 @@ def _epi(args) -> int:
     }
     t1 = time.perf_counter()
     if not args.no_synthetic:
-        from perception.synthetic import testing_set, training_set
+        from perception.synthetic_datasets import testing_set, training_set
 
         syn_X = np.concatenate([training_set().X, testing_set().X])
         syn_y = np.concatenate([training_set().y(), testing_set().y()])

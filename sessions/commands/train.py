@@ -41,7 +41,8 @@ def _synthetic(args) -> int:
     from perception.constants import PAPER_FEATURES, TOUCH_CLASSES
     from perception.errors import ConfigError
     from perception.model import TouchModel
-    from perception.synthetic import TRAINING_SETS, training_set
+    from perception.synthetic_datasets import training_set
+    from perception.synthetic_parameters import TRAINING_SETS
 
     data = training_set()
     features = resolve_features(features_of(args))

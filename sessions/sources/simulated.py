@@ -1,11 +1,11 @@
 """The default skin source: a simulated participant playing the instructed touch on the synthetic skin.
 
-The participant (a ``perception.synthetic.ParticipantProfile`` drawn from the participant seed:
+The participant (a ``perception.synthetic_parameters.ParticipantProfile`` drawn from the participant seed:
 how hard and how long they press) waits, idle, until the runner tells them the instructed touch
 (``instruct(touch, trial)``, called at each trial start, and ``instruct(None, None)`` at each trial
 end). Then they react after a pause, and touch, again and again, until told to stop:
 
-- the participant is drawn from ``perception.synthetic.POPULATION`` (force gain, tempo, footprint
+- the participant is drawn from ``perception.synthetic_parameters.POPULATION`` (force gain, tempo, footprint
   size, preferred part, drift over the session, per-class touch spreads, split / too hard / too
   soft / partial touch rates, all from real touches or stated assumptions: docs/PERCEPTION.md), or
   from the population given (``population``, e.g. from a fitted simulated-participants file);
@@ -50,7 +50,8 @@ from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.errors import ConfigError
 from perception.events import SkinFrame
 from perception.layout import part_size
-from perception.synthetic import PARAMETERS, POPULATION, ParticipantProfile, PopulationParameters, SyntheticSkin
+from perception.synthetic import SyntheticSkin
+from perception.synthetic_parameters import PARAMETERS, ParticipantProfile, POPULATION, PopulationParameters
 
 #: Parts streamed by default: the whole upper body.
 DEFAULT_PARTS: tuple[str, ...] = tuple(SKIN_PART_SIZES)
