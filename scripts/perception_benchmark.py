@@ -230,7 +230,7 @@ class Bench:
         self.feature_sets = tuple(feature_sets or FEATURE_SETS)
         self.fold_of_group = {g: i for i, g in enumerate(self.groups)}
         try:  # calibrate's cache of stream arrays and contacts per settings, when main has it
-            from sessions.analysis.evaluation.calibration import StreamCache
+            from sessions.analysis.evaluation.calibration_streams import StreamCache
 
             self.cache = StreamCache(self.streams)
         except ImportError:

@@ -175,7 +175,7 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
 
 def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recordings):
     from perception.sensation_settings import SensationParams
-    from sessions.analysis.evaluation.calibration import StreamCache
+    from sessions.analysis.evaluation.calibration_streams import StreamCache
     from sessions.analysis.labelled import build
 
     streams = _streams(recordings[:1])
@@ -238,7 +238,7 @@ def test_selection_takes_the_simplest_model_within_one_standard_error_of_the_bes
     """The one-standard-error rule: a 16-feature model 4 points ahead on 40 trials (SE 6.3 points)
     loses to the 2-feature one; a 2-feature model 10 points behind is not within reach; a candidate
     outside the match tolerance never competes."""
-    from sessions.analysis.evaluation.calibration import Candidate, choose
+    from sessions.analysis.evaluation.calibration_scores import Candidate, choose
 
     def cand(number, feature_set, accuracy, match=0.8, trials=40):
         live = {"0.9": {"balanced_accuracy": accuracy, "trials": trials, "contacts_per_decision": 1.5,

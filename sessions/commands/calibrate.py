@@ -28,7 +28,7 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
     from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
 
     from ._args import names
-    from sessions.analysis.evaluation.calibration import DEFAULT_TOLERANCE
+    from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE
 
     if not prefix:
         parser.add_argument("--trials", type=int, default=50,
@@ -101,7 +101,8 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
     from rich.console import Console
 
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation.calibration import DEFAULT_THRESHOLDS, StreamCache, calibrate
+    from sessions.analysis.evaluation.calibration import calibrate, DEFAULT_THRESHOLDS
+    from sessions.analysis.evaluation.calibration_streams import StreamCache
 
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
@@ -138,7 +139,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation.calibration import SELECTION_RULE, final_sensation
+    from sessions.analysis.evaluation.calibration import final_sensation
+    from sessions.analysis.evaluation.calibration_scores import SELECTION_RULE
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.analysis.labelled import build, read_streams
     from sessions.analysis.reports.writers import json_text

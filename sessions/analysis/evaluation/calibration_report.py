@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
-from .calibration import SELECTION_RULE, CalibrationResult
+from .calibration import CalibrationResult
+from .calibration_scores import SELECTION_RULE
 
 NESTED_COLUMNS = ["held_out", "threshold", "trials", "accuracy", "ci_low", "ci_high", "balanced_accuracy",
                   "contacts_per_decision", "touches_per_decision", "forced"]

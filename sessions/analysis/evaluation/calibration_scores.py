@@ -1,0 +1,221 @@
+"""Scores of a calibration candidate (contact match, live accuracy over inner folds) and the selection
+rule (``choose``); definitions in ``sessions.analysis.evaluation.calibration``'s docstring and
+docs/CALIBRATION.md."""
+from __future__ import annotations
+
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.constants import FEATURE_SETS, FEATURES
+from perception.errors import ConfigError
+from perception.model import TouchModel
+from perception.sensation_settings import SensationParams
+
+from .folds import grouped_folds, stratified_folds
+from .calibration_streams import Touches
+from .in_order import RepeatedInOrderResults, repeated_in_order_trials
+
+
+
+#: Default match tolerance of the selection rule (fraction of touches).
+DEFAULT_TOLERANCE = 0.1
+#: What the selection rule is, for reports and the model file.
+SELECTION_RULE = ("candidates whose contact match (one - missed - outside) is within the tolerance of the best "
+                  "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
+                  "within one standard error of the best (one-standard-error rule); among those the fewest "
+                  "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
+                  "higher match, earlier candidate")
+
+
+
+def match_scores(counts: np.ndarray, outside: dict, touches: Touches, units: np.ndarray) -> dict:
+    """Contact match over the touches ``units`` (bool (N,)); a stream's outside contacts count in
+    proportion to its touches among them."""
+    n = int(units.sum())
+    if n == 0:
+        return {"one": float("nan"), "missed": float("nan"), "outside": float("nan"), "match": -math.inf}
+    c = counts[units]
+    out = 0.0
+    for i, k in outside.items():
+        total = int(np.sum(touches.stream == i))
+        out += k * int(np.sum(units & (touches.stream == i))) / max(total, 1)
+    one, missed, outside_rate = float(np.mean(c == 1)), float(np.mean(c == 0)), out / n
+    return {"one": one, "missed": missed, "outside": outside_rate, "match": one - missed - outside_rate}
+
+
+def _model(feature_set: str, covariance: str | None, classes) -> TouchModel:
+    kw = {} if covariance is None else {"covariance": covariance}
+    return TouchModel(FEATURE_SETS[feature_set], 1e-3, tuple(classes), **kw)
+
+
+def split_trials(X, owner, touches: Touches, train: np.ndarray, test: np.ndarray, feature_set: str,
+                 covariance: str | None, thresholds, max_contacts: int) -> RepeatedInOrderResults | None:
+    """The live protocol in order on the ``test`` touches (bool (N,)) of a model fitted on the ``train``
+    touches' contacts; None when fewer than two classes have training contacts."""
+    k = len(touches.classes)
+    cols = [FEATURES.index(f) for f in FEATURE_SETS[feature_set]]
+    c_cls = touches.cls[owner] if len(owner) else np.zeros(0, np.int64)
+    tr = train[owner] & (c_cls >= 0) if len(owner) else np.zeros(0, bool)
+    present = np.flatnonzero(np.bincount(c_cls[tr], minlength=k) > 0)
+    if len(present) < 2:
+        return None
+    index = {int(c): j for j, c in enumerate(present)}
+    model = _model(feature_set, covariance, [touches.classes[c] for c in present])
+    model.fit(X[tr][:, cols], np.array([index[int(c)] for c in c_cls[tr]]))
+    test_touches = np.flatnonzero(test & (touches.cls >= 0))
+    te = np.isin(owner, test_touches)
+    ll = np.full((int(te.sum()), k), -np.inf)
+    if te.any():
+        ll[:, present] = model.log_likelihood(X[te][:, cols])
+    rows = np.flatnonzero(te)
+    by_touch: dict[int, list[int]] = {}
+    for j, r in enumerate(rows):
+        by_touch.setdefault(int(owner[r]), []).append(j)
+    touch_ll = [ll[by_touch.get(int(u), [])] for u in test_touches]
+    return repeated_in_order_trials(touch_ll, touches.cls[test_touches], thresholds, int(max_contacts), k,
+                                    touches.group[test_touches])
+
+
+def pool(results: list[RepeatedInOrderResults]) -> RepeatedInOrderResults | None:
+    """Repeated in-order trials of several folds as one result."""
+    results = [r for r in results if r is not None]
+    if not results:
+        return None
+    r0 = results[0]
+    return RepeatedInOrderResults(thresholds=r0.thresholds, true=np.concatenate([r.true for r in results]), k=r0.k,
+                                  **{a: np.concatenate([getattr(r, a) for r in results], axis=1)
+                                     for a in ("started", "decided", "contacts", "touches", "ran_out")})
+
+
+def live_summary(rep: RepeatedInOrderResults | None, thresholds) -> dict[str, dict]:
+    """Per threshold (``threshold_key``): class-balanced accuracy, plain accuracy with its Wilson
+    interval, trials, contacts and touches per decision, forced trials (count and fraction)."""
+    from ..reports.sequential import threshold_key
+    from ..reports.stats import wilson_interval
+
+    out = {}
+    for h, thr in enumerate(thresholds):
+        if rep is None or rep.trials[h] == 0:
+            out[threshold_key(thr)] = {"threshold": float(thr), "trials": 0, "accuracy": float("nan"),
+                                       "balanced_accuracy": float("nan"), "ci_wilson": [float("nan")] * 2,
+                                       "contacts_per_decision": float("nan"), "touches_per_decision": float("nan"),
+                                       "forced": 0, "forced_fraction": float("nan")}
+            continue
+        s = rep.started[h]
+        n = int(s.sum())
+        ok = int(np.sum(rep.decided[h][s] == rep.true[s]))
+        lo, hi = wilson_interval(ok, n)
+        out[threshold_key(thr)] = {
+            "threshold": float(thr), "trials": n, "correct": ok, "accuracy": ok / n, "ci_wilson": [lo, hi],
+            "balanced_accuracy": float(rep.accuracy[h]), "contacts_per_decision": float(rep.mean_contacts[h]),
+            "touches_per_decision": float(rep.mean_touches[h]), "forced": int(rep.forced[h]),
+            "forced_fraction": int(rep.forced[h]) / n}
+    return out
+
+
+def inner_folds(touches: Touches, units: np.ndarray, n_folds: int, seed: int) -> tuple[np.ndarray, str]:
+    """Folds over the touches ``units`` (-1 elsewhere): leave one group out when they hold two or more
+    groups, else stratified (``n_folds``, at most the smallest class count, at least 2)."""
+    folds = np.full(len(units), -1, np.int64)
+    idx = np.flatnonzero(units & (touches.cls >= 0))
+    groups = touches.group[idx]
+    if len(set(groups.tolist())) >= 2:
+        folds[idx] = grouped_folds(groups)
+        return folds, "grouped"
+    counts = np.bincount(touches.cls[idx], minlength=len(touches.classes))
+    k = max(2, min(int(n_folds), int(counts[counts > 0].min()) if (counts > 0).any() else 2))
+    folds[idx] = stratified_folds(touches.cls[idx], k, seed, strict=False)
+    return folds, f"stratified {k}-fold"
+
+
+# ================================================================================================
+# the search
+# ================================================================================================
+@dataclass(eq=False)
+class Candidate:
+    """One candidate tried, with its scores on the search's touches."""
+
+    search: str
+    number: int
+    params: dict
+    sensation: SensationParams | None
+    feature_set: str
+    covariance: str | None
+    match: dict
+    live: dict
+    seconds: float
+    error: str = ""
+    chosen: bool = False
+    eligible: bool = False
+
+    @property
+    def accuracy(self) -> float:
+        vals = [v["balanced_accuracy"] for v in self.live.values()]
+        return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else -math.inf
+
+    @property
+    def accuracy_se(self) -> float:
+        """Binomial standard error of ``accuracy`` over the trials it was measured on (0 without trials)."""
+        n = sum(int(v.get("trials", 0)) for v in self.live.values()) / max(1, len(self.live))
+        a = self.accuracy
+        return float(math.sqrt(a * (1 - a) / n)) if n > 0 and np.isfinite(a) else 0.0
+
+    def _mean(self, key: str) -> float:
+        vals = [v[key] for v in self.live.values()]
+        return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else math.inf
+
+    def sort_key(self) -> tuple:
+        """Larger is better, after the match filter (``choose``)."""
+        return (self.accuracy, -self._mean("contacts_per_decision"), -self._mean("forced_fraction"),
+                self.match.get("match", -math.inf), -self.number)
+
+    def row(self) -> dict:
+        """A flat row for the candidates table / CSV."""
+        r = {"search": self.search, "candidate": self.number, "chosen": self.chosen, "eligible": self.eligible,
+             "feature_set": self.feature_set, "covariance": self.covariance or "",
+             "one": self.match.get("one"), "missed": self.match.get("missed"), "outside": self.match.get("outside"),
+             "match": self.match.get("match")}
+        for key, v in self.live.items():
+            r[f"accuracy@{key}"] = v["balanced_accuracy"]
+            r[f"contacts@{key}"] = v["contacts_per_decision"]
+            r[f"forced@{key}"] = v["forced_fraction"]
+        s = self.sensation
+        if s is not None:
+            r.update(deadband=s.deadband, onset=s.onset, offset=s.offset, min_frames=s.min_frames,
+                     spike_filter=s.spike_filter, baseline_tau_s=s.baseline_tau_s)
+            for name in ("min_taxels", "floor_quantile", "hot_fraction"):
+                if hasattr(s, name):
+                    r[name] = getattr(s, name)
+        r["seconds"] = self.seconds
+        r["error"] = self.error
+        return r
+
+    def to_dict(self) -> dict:
+        return {"search": self.search, "number": self.number, "params": self.params,
+                "sensation": None if self.sensation is None else self.sensation.to_dict(),
+                "feature_set": self.feature_set, "covariance": self.covariance, "match": self.match,
+                "live": self.live, "seconds": self.seconds, "error": self.error, "chosen": self.chosen,
+                "eligible": self.eligible}
+
+
+def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) -> Candidate:
+    """The selection rule (module docstring) over one search's candidates; marks ``eligible``/``chosen``."""
+    ok = [c for c in candidates if not c.error and np.isfinite(c.match.get("match", -math.inf))]
+    if not ok:
+        reasons = sorted({c.error for c in candidates if c.error})
+        raise ConfigError("calibrate: no candidate could be scored" + (f" ({'; '.join(reasons[:3])})" if reasons else ""))
+    best = max(c.match["match"] for c in ok)
+    eligible = [c for c in ok if c.match["match"] >= best - tolerance]
+    top = max(eligible, key=Candidate.sort_key)
+    # one-standard-error rule: the simplest model whose accuracy is within one SE of the best
+    floor = top.accuracy - top.accuracy_se if np.isfinite(top.accuracy) else -math.inf
+    close = [c for c in eligible if c.accuracy >= floor]
+    for c in eligible:
+        c.eligible = c in close
+    winner = max(close, key=lambda c: (-len(FEATURE_SETS.get(c.feature_set, FEATURES)), *c.sort_key()))
+    winner.chosen = True
+    return winner
+
