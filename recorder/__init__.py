@@ -5,8 +5,9 @@
 The folder layout, topics, schemas and entity tree are documented in docs/recording.md.
 
 Owns: the session folder and its files (``folder``, ``journal``), the Rerun and MCAP writers
-(``rerun_sink``, ``mcap_sink``, ``schemas``), the readers (``reader``) and the viewer tooling
-(``viewer``, ``screenshot``).
+(``rerun_sink``, ``mcap_sink``, ``schemas``), the readers (``reader``: the folder; ``mcap_read``: one MCAP
+segment; ``rrd_read``: a cut .rrd; ``recovery``: what the records say about each other) and the viewer
+tooling (``viewer``, ``screenshot``).
 
 May import: perception (constants, errors, events, layout) and face_renderer's events via
 perception.events. Nothing of sessions: the stages do not know the recorder, and the recorder
@@ -25,8 +26,12 @@ __all__ = ["SessionRecorder", "SessionReader", "RecoveryReport"]
 
 
 def __getattr__(name):  # the reader imports lazily so writing a session does not pay for it
-    if name in ("SessionReader", "RecoveryReport", "SegmentReport"):
-        from . import reader
+    if name == "SessionReader":
+        from .reader import SessionReader
 
-        return getattr(reader, name)
+        return SessionReader
+    if name in ("RecoveryReport", "SegmentReport"):
+        from . import recovery
+
+        return getattr(recovery, name)
     raise AttributeError(name)

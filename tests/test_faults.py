@@ -118,7 +118,7 @@ def test_export_reports_lost_journal_lines_and_is_not_complete(demo, tmp_path):
 def test_rrd_cut_mid_message_is_read_up_to_the_cut(demo, tmp_path):
     import warnings
 
-    from recorder.reader import open_rrd, rrd_readable_length
+    from recorder.rrd_read import open_rrd, rrd_readable_length
 
     size = (demo / "session.rrd").stat().st_size
     assert rrd_readable_length(demo / "session.rrd") == (size, size)
@@ -147,7 +147,7 @@ def test_rrd_cut_mid_message_is_read_up_to_the_cut(demo, tmp_path):
 def test_audit_copies_a_cut_rrd_and_refuses_an_unreadable_one(demo, tmp_path):
     import warnings
 
-    from recorder.reader import open_rrd
+    from recorder.rrd_read import open_rrd
 
     s = copy_of(demo, tmp_path / "cut")
     data = (s / "session.rrd").read_bytes()
@@ -207,7 +207,8 @@ def test_screenshot_of_an_empty_recording_is_refused(demo, tmp_path):
 
 
 def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
-    from recorder.reader import SessionReader, open_rrd
+    from recorder.reader import SessionReader
+    from recorder.rrd_read import open_rrd
 
     r = cli("run", "--trials-per-touch", 4, "--seed", 4, "--min-free", 0, "--out", small_disk,
             "--parts", "left_upper_arm,torso,left_forearm", "--quiet", timeout=120)

@@ -368,7 +368,7 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     rrd = session_dir / SESSION_RRD
     if rrd.is_file():
         try:
-            from recorder.reader import open_rrd
+            from recorder.rrd_read import open_rrd
 
             with open_rrd(rrd) as reader, warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a killed segment has no footer; the scan still works
@@ -499,7 +499,7 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
     try:
         if include_session:
             from perception.errors import RecordingError
-            from recorder.reader import open_rrd
+            from recorder.rrd_read import open_rrd
 
             from .review import session_recordings
 

@@ -67,7 +67,7 @@ def _holds_data(rrd: Path) -> bool:
     """Whether an .rrd holds at least one chunk of logged data (read up to a cut, if it was cut)."""
     import warnings
 
-    from recorder.reader import open_rrd
+    from recorder.rrd_read import open_rrd
 
     try:
         with open_rrd(rrd) as reader, warnings.catch_warnings():

@@ -35,7 +35,7 @@ class SessionData:
         notes: problems found while reading (e.g. a torn last journal line), one line each.
         reader: the ``recorder.SessionReader`` (for events and frames), or None.
         reconciliation: session.json, trials.jsonl and the MCAP checked against each other
-            (``recorder.reader.Reconciliation.to_dict()``); ``trials`` includes what it recovered.
+            (``recorder.recovery.Reconciliation.to_dict()``); ``trials`` includes what it recovered.
     """
 
     path: Path
