@@ -70,16 +70,16 @@ def _pass(protocol, seed, recorder_factory):
     from perception.model import default_model
     from perception.sensation import Sensation
     from perception.events import SessionStart
-    from sessions.runner import SessionRunner
+    from sessions.session.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 
-    from sessions.lifecycle import warm_pipeline
+    from sessions.session.lifecycle import warm_pipeline
 
     source = SimulatedParticipant(seed=seed)
     recorder = recorder_factory()
     controller = EmotionController()
     model = default_model()
-    warm_pipeline(model, controller)  # as sessions.lifecycle.execute does before a session starts
+    warm_pipeline(model, controller)  # as sessions.session.lifecycle.execute does before a session starts
     runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model,
                            controller=controller, belief=TrialBelief, sensation=Sensation(source.parts),
                            session_start=SessionStart("bench", time.time(), {"participant": "bench"}))
@@ -94,8 +94,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from perception.constants import UPPER_BODY_PARTS, SKIN_PART_SIZES, SKIN_RATE_HZ
-    from sessions.protocol import Protocol
-    from sessions.lifecycle import load_model
+    from sessions.session.protocol import Protocol
+    from sessions.session.lifecycle import load_model
     from sessions.sources.simulated import SimulatedParticipant
 
     protocol = Protocol(trials_per_touch=args.trials_per_touch, seed=args.seed)

@@ -46,10 +46,10 @@ def main() -> None:
     from perception.sensation import Sensation
     from recorder import SessionRecorder
     from perception.events import SessionStart
-    from sessions.protocol import Protocol
-    from sessions.control import SessionControl
-    from sessions.lifecycle import load_model, warm_pipeline
-    from sessions.runner import SessionRunner
+    from sessions.session.protocol import Protocol
+    from sessions.session.control import SessionControl
+    from sessions.session.lifecycle import load_model, warm_pipeline
+    from sessions.session.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 
     period = 1.0 / SKIN_RATE_HZ

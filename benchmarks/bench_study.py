@@ -98,7 +98,7 @@ def main() -> int:
     if a.generate_only:
         print(json.dumps(gen))
         return 0
-    from sessions.study.layout import load_study
+    from sessions.session.study_folder import load_study
 
     s = load_study(study)
     dirs = [str(e.path) for e in s.sessions]

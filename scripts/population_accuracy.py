@@ -1,6 +1,6 @@
 """What the default simulated population gives on the paper's real-robot protocol, over many participants.
 
-For session seeds 1..N (default 20), runs the default protocol (``sessions.protocol.Protocol()``:
+For session seeds 1..N (default 20), runs the default protocol (``sessions.session.protocol.Protocol()``:
 20 trials per touch type at thresholds 0.3 and 0.9, randomised) with the simulated participant of
 that session (participant seed derived from the session seed, as ``touch-emotion run --seed S``
 does, drawn from ``perception.synthetic_parameters.POPULATION`` or ``--simulated-participants FILE``), the default
@@ -45,9 +45,9 @@ def one_participant(seed: int, parts, population=None) -> dict:
     from perception.events import SessionStart
     from perception.model import default_model
     from perception.sensation import Sensation
-    from sessions.protocol import Protocol
-    from sessions.runner import SessionRunner
-    from sessions.lifecycle import derive_participant_seed
+    from sessions.session.protocol import Protocol
+    from sessions.session.runner import SessionRunner
+    from sessions.session.lifecycle import derive_participant_seed
     from sessions.sources.simulated import SimulatedParticipant
 
     protocol = Protocol(seed=seed)

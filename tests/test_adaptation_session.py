@@ -12,7 +12,7 @@ from perception.decision import TrialBelief
 from perception.model import default_model
 from recorder import schemas as S
 from recorder.reader import SessionReader
-from sessions.adaptation import PARTICIPANT_MODEL_FILE, SessionAdaptation
+from sessions.session.adaptation import PARTICIPANT_MODEL_FILE, SessionAdaptation
 from tests.test_recorder import _check_json_schema, rrd_rows
 from tests.test_session_cli import SMALL, cli, journal, one_line_error, start, wait_for_trials
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from perception.events import Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, TrialEnd
-from sessions.protocol import COLLECT_THRESHOLD, Protocol, TrialSpec
-from sessions.trial import CollectTrial
+from sessions.session.protocol import COLLECT_THRESHOLD, Protocol, TrialSpec
+from sessions.session.trial import CollectTrial
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm,torso", "--quiet"]

@@ -127,7 +127,7 @@ def test_replay_of_a_collection_decides_its_touches_as_a_run_over_it_does(folder
 def test_the_session_kind_is_one_field_and_old_folders_still_read(folders, tmp_path):
     from perception.errors import RecordingError
     from recorder.folder import session_kind
-    from sessions.protocol import Protocol
+    from sessions.session.protocol import Protocol
 
     assert session_kind({}) == "run" and session_kind({"protocol": {"name": "robot"}}) == "run"
     assert session_kind({"protocol": {"name": "collect"}}) == "collect"  # a folder written before the field

@@ -287,7 +287,7 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
 @pytest.mark.parametrize("name", ["1985-03-12", "12.03.1985", "19850312", "AB123456C", "07700-900123"])
 def test_pseudonym_refuses_dates_and_id_numbers(name):
     from perception.errors import ConfigError
-    from sessions.protocol import check_pseudonym
+    from sessions.session.protocol import check_pseudonym
 
     with pytest.raises(ConfigError):
         check_pseudonym(name)

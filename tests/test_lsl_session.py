@@ -20,8 +20,8 @@ os.environ.setdefault("LSLAPICFG", lsl_config())
 
 def test_live_lsl_session_end_to_end(tmp_path):
     from recorder import SessionReader
-    from sessions import lifecycle as S
-    from sessions.protocol import Protocol
+    from sessions.session import lifecycle as S
+    from sessions.session.protocol import Protocol
     from sessions.sources.live import live_source_config, open_live_source
 
     name = f"e2e-{uuid.uuid4().hex[:8]}"

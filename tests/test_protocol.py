@@ -5,7 +5,7 @@ import pytest
 
 from perception.constants import ROBOT_THRESHOLDS, TOUCH_CLASSES
 from perception.errors import ConfigError
-from sessions.protocol import Protocol, balanced_latin_square, check_pseudonym, folder_safe
+from sessions.session.protocol import Protocol, balanced_latin_square, check_pseudonym, folder_safe
 
 
 def test_default_is_the_papers_robot_protocol():

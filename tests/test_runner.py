@@ -12,10 +12,10 @@ from perception.constants import TOUCH_CLASSES
 from perception.decision import TrialBelief
 from perception.model import default_model
 from perception.sensation import Sensation
-from sessions.protocol import Protocol, TrialSpec
-from sessions.control import SessionControl
-from sessions.runner import SessionRunner
-from sessions.trial import Trial
+from sessions.session.protocol import Protocol, TrialSpec
+from sessions.session.control import SessionControl
+from sessions.session.runner import SessionRunner
+from sessions.session.trial import Trial
 from sessions.sources.simulated import SimulatedParticipant
 
 K = len(TOUCH_CLASSES)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from perception.model import DEFAULT_MODEL_PATH
-from sessions.protocol import Protocol
+from sessions.session.protocol import Protocol
 from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]

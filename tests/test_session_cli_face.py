@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sessions.face_sink import DEFAULT_FACE_PORT
+from sessions.session.face_sink import DEFAULT_FACE_PORT
 from fixtures.yarp_server import YarpServer, yarp_bin
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from sessions.face_sink import DEFAULT_FACE_PORT, FaceSink, FaceSinkError
+from sessions.session.face_sink import DEFAULT_FACE_PORT, FaceSink, FaceSinkError
 from fixtures.yarp_server import YarpServer, yarp_bin
 
 

@@ -12,8 +12,8 @@ PORT = "/icub/skin/left_arm_comp"
 def test_live_yarp_session_end_to_end(tmp_path):
     require_official_yarp("real-YARP session test")
     from recorder import SessionReader
-    from sessions import lifecycle as S
-    from sessions.protocol import Protocol
+    from sessions.session import lifecycle as S
+    from sessions.session.protocol import Protocol
     from sessions.sources.live import live_source_config, open_live_source
 
     with YarpServer() as server:

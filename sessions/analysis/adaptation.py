@@ -72,7 +72,7 @@ def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: f
     ``forced``, ``confidence``, ``contacts_used``, ``t_start`` = 0, ``t`` = s to the decision or to
     the last contact used, ``threshold``, ``participant``) plus ``model_version`` and ``ended_by``.
     """
-    from sessions.adaptation import SessionAdaptation
+    from sessions.session.adaptation import SessionAdaptation
 
     cols = [FEATURES.index(f) for f in prior.features]
     hook = None if mode == "off" else SessionAdaptation.from_options(prior, mode, min_confidence, strength)

@@ -3,7 +3,7 @@
 The recorded trial boundaries and instructed touches are kept; the belief threshold(s), the touch
 model and its features may change. The replay goes through the live session's own pieces:
 contacts are re-segmented from the raw frames by a ``Sensation`` with the session's recorded
-settings (``session.json`` ``"sensation"``), each trial is a ``sessions.trial.Trial`` (the runner's:
+settings (``session.json`` ``"sensation"``), each trial is a ``sessions.session.trial.Trial`` (the runner's:
 a contact counts when it ends inside the trial's recorded frame window ``seq_start..seq_end`` and
 started at or after the trial start, ``Trial.accepts``), scored by the session's model and capped at
 its protocol's ``max_contacts``; the face after each trial comes from an ``EmotionController`` with
@@ -81,7 +81,7 @@ def sensation_for(s: SessionData, params=None):
     """The live run's sensation: the session's skin parts and its recorded sensation settings
     (or ``params``, ``replay --sensation`` / flags), at the recorded source rate."""
     from perception.sensation import Sensation
-    from sessions.lifecycle import sensation_settings
+    from sessions.session.lifecycle import sensation_settings
 
     from perception.layout import part_size
 
@@ -125,7 +125,7 @@ def segment_frames(s: SessionData, params=None) -> tuple[list[EmittedContact], i
 def contacts_for_trials(records: list[dict], emitted: list[EmittedContact],
                         window_ends: dict[int, float] | None = None) -> list[list[EmittedContact]]:
     """Per trial record, the contacts that ended inside its window, in order (which of them the
-    trial observes is the runner's rule, ``sessions.trial.Trial.accepts``): its recorded frame window
+    trial observes is the runner's rule, ``sessions.session.trial.Trial.accepts``): its recorded frame window
     ``seq_start..seq_end``, or from ``seq_start`` to the end of its labelled window where
     ``window_ends`` (trial -> t_end) has one."""
     seqs = np.array([e.seq for e in emitted], dtype=np.int64)
@@ -146,15 +146,15 @@ def contacts_for_trials(records: list[dict], emitted: list[EmittedContact],
 
 def replay_trial(r: dict, window: list[EmittedContact], score, belief, controller,
                  model_version: int | None = None, window_end: float | None = None) -> tuple[Any, dict]:
-    """One recorded trial replayed through the live pieces: a ``sessions.trial.Trial`` over the
+    """One recorded trial replayed through the live pieces: a ``sessions.session.trial.Trial`` over the
     contacts of its window, the face picked by the ``EmotionController`` as live.
 
     The window is the trial's time cap: the recorded trial (start .. end), or its whole labelled
     window up to ``window_end`` (a run over a labelled recording); a trial still undecided when its
     contacts run out ends forced at the window's end. Returns the ``TrialEnd`` and the replay's own fields.
     """
-    from sessions.protocol import TrialSpec
-    from sessions.trial import Trial, face_for
+    from sessions.session.protocol import TrialSpec
+    from sessions.session.trial import Trial, face_for
 
     spec = TrialSpec(trial=int(r["trial"]), instructed=r.get("instructed"), threshold=float(belief.threshold))
     t_start, t_end = float(r["t_start"]), float(r["t"]) if window_end is None else max(float(r["t"]), window_end)
@@ -192,13 +192,13 @@ def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model,
     """Every recorded trial replayed in session order at ``threshold`` (None: each trial's recorded
     one), with the face starting neutral as in a live session; journal records plus replay fields.
 
-    ``adaptation`` (a fresh ``sessions.adaptation.SessionAdaptation``, the runner's after-trial
+    ``adaptation`` (a fresh ``sessions.session.adaptation.SessionAdaptation``, the runner's after-trial
     hook): its model decides, and learns each replayed trial as live; None decides with ``model``.
     """
     from face_renderer.controller import EmotionController
     from perception.decision import TrialBelief
     from recorder.journal import trial_record
-    from sessions.trial import TouchScorer
+    from sessions.session.trial import TouchScorer
 
     score = TouchScorer(adaptation.model if adaptation is not None else model)
     controller = EmotionController(mapping)
@@ -221,7 +221,7 @@ def _session_adaptation(entry, model):
     """A fresh after-trial hook of an adapted session (from the trained model), or None."""
     if not entry:
         return None
-    from sessions.adaptation import SessionAdaptation
+    from sessions.session.adaptation import SessionAdaptation
 
     return SessionAdaptation.from_metadata(entry, model)
 
@@ -283,7 +283,7 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
             unless ``model_path`` replaces its model).
     """
     from recorder.folder import JOURNAL
-    from sessions.adaptation import SessionAdaptation
+    from sessions.session.adaptation import SessionAdaptation
     from recorder.journal import TrialJournal
 
     from .export import FORMATS, write_outputs

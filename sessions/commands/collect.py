@@ -12,7 +12,7 @@ HELP = ("collect labelled training touches: N instructed touches per class, raw 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from sessions.commands.run import (add_order_arguments, add_output_arguments, add_participant_arguments,
                                        add_simulated_arguments, one_line_errors)
-    from sessions.protocol import DEFAULT_QUIET_S
+    from sessions.session.protocol import DEFAULT_QUIET_S
 
     one_line_errors(p)
     g = p.add_argument_group("collection")
@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def build_protocol(args):
     from sessions.commands.run import _number, protocol_options
-    from sessions.protocol import Protocol
+    from sessions.session.protocol import Protocol
 
     kw = protocol_options(args, (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
                                  ("quiet_s", "quiet_s", float)))

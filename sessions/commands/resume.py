@@ -33,12 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from sessions.lifecycle import execute
-    from sessions.outcome import print_outcome
-    from sessions.resume import prepare_resume
+    from sessions.session.lifecycle import execute
+    from sessions.session.outcome import print_outcome
+    from sessions.session.resume import prepare_resume
     from sessions.sources.config import open_source
     from sessions.commands.run import display_available, open_markers
-    from sessions.terminal import TerminalUI
+    from sessions.session.terminal import TerminalUI
 
     plan = prepare_resume(Path(args.session_dir))
     from recorder.lsl_markers import configure_liblsl

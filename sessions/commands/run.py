@@ -142,7 +142,7 @@ def add_adapt_arguments(p: argparse.ArgumentParser, default: str | None = "off",
 
 def adaptation_from_args(args, model):
     """The session's adaptation hook from the options (None for --adapt off)."""
-    from sessions.adaptation import SessionAdaptation
+    from sessions.session.adaptation import SessionAdaptation
 
     return SessionAdaptation.from_options(model, args.adapt, _number(args.adapt_confidence, "--adapt-confidence"),
                                           _number(args.adapt_strength, "--adapt-strength"))
@@ -181,7 +181,7 @@ def protocol_options(args, numbers) -> dict:
 
 def build_protocol(args, base: dict | None = None):
     """The protocol from the options, over ``base`` (a recorded protocol) or the paper's default."""
-    from sessions.protocol import Protocol
+    from sessions.session.protocol import Protocol
 
     kw = dict(base or {})
     if args.threshold:
@@ -193,10 +193,10 @@ def build_protocol(args, base: dict | None = None):
 
 
 def open_face_sink(port: str | None, yarp_server: str | None):
-    """The robot's face over YARP (``sessions.face_sink.FaceSink``), or None without ``--face-port``."""
+    """The robot's face over YARP (``sessions.session.face_sink.FaceSink``), or None without ``--face-port``."""
     if not port:
         return None
-    from sessions.face_sink import FaceSink
+    from sessions.session.face_sink import FaceSink
 
     return FaceSink(port=port, yarp_server=yarp_server, attempts=2, retry_delay=0.2)
 
@@ -229,7 +229,7 @@ def recorded_plan(args, source, src_cfg, protocol):
     """``(trials, labelled, scored)``: a labelled recording gives one trial per labelled trial or
     segment (instructed = its label, within its window); an unlabelled one runs the protocol's
     trials unscored (no instruction); any other source the protocol's plan."""
-    from sessions.protocol import TrialSpec
+    from sessions.session.protocol import TrialSpec
 
     if src_cfg.get("kind") != "recorded":
         return protocol.trials(), None, True
@@ -258,7 +258,7 @@ def threshold_assignment(labelled, args, source) -> dict:
 def warn_shared_participant_seed(study: str, label: str, seed: int) -> None:
     """One line on stderr when another participant of the study was simulated with the same
     participant seed (they are the same simulated person: no between-participant spread)."""
-    from sessions.study.layout import load_study
+    from sessions.session.study_folder import load_study
 
     for entry in load_study(study).sessions:
         seeds = entry.metadata.get("seeds") or {}
@@ -283,7 +283,7 @@ def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None)
     (an ``lsl`` source runs on the LSL clock: its markers carry the events' own times)."""
     if not getattr(args, "lsl_markers", None):
         return None
-    from sessions.lifecycle import open_marker_outlet
+    from sessions.session.lifecycle import open_marker_outlet
 
     return open_marker_outlet(args.lsl_markers, session_id=session_id, participant=pseudonym,
                               wait_s=_number(args.lsl_markers_wait, "--lsl-markers-wait"),
@@ -304,7 +304,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         return _launch(args, protocol, touches_per_instruction, claimed)
     except BaseException:
         if claimed.get("placement") is not None:
-            from sessions.study.layout import release_placement
+            from sessions.session.study_folder import release_placement
 
             release_placement(claimed["placement"])
         elif claimed.get("session_dir") is not None:
@@ -315,9 +315,9 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
 
 
 def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
-    from sessions.protocol import check_pseudonym
-    from sessions import lifecycle
-    from sessions.outcome import print_outcome
+    from sessions.session.protocol import check_pseudonym
+    from sessions.session import lifecycle
+    from sessions.session.outcome import print_outcome
     from sessions.sources.config import open_source, source_config
 
     pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
@@ -328,7 +328,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))
     placement = None
     if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
-        from sessions.study.layout import placement_for_run
+        from sessions.session.study_folder import placement_for_run
 
         placement = claimed["placement"] = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
         if protocol.decides:
@@ -398,7 +398,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         if placement is not None:
             # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
             metadata["study"] = {**placement.study, "root": Path(str(placement.study.get("root", ""))).name}
-        from sessions.terminal import TerminalUI
+        from sessions.session.terminal import TerminalUI
 
         ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
         face_port = getattr(args, "face_port", None)

@@ -72,7 +72,7 @@ def _init(args) -> int:
     from pathlib import Path
 
     from sessions.commands.run import _list, build_protocol
-    from sessions.study.layout import Participant, init_study
+    from sessions.session.study_folder import Participant, init_study
 
     for k in ("seed", "participant_index"):
         setattr(args, k, None)  # set per session by the study
@@ -81,7 +81,7 @@ def _init(args) -> int:
         protocol.pop(k)
     names = list(_list(args.participants) or ())
     groups = list(_list(args.groups) or ())
-    from sessions.study.layout import _label
+    from sessions.session.study_folder import _label
 
     people = [Participant(_label(f"sub-{n}" if not n.startswith("sub-") else n, "--participants"),
                           groups[i % len(groups)] if groups else None, i) for i, n in enumerate(names)]

@@ -134,7 +134,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     from perception.errors import BadInputError
     from perception.model import TouchModel
     from sessions.analysis.evaluation import feature_ranges
-    from sessions.lifecycle import software_versions
+    from sessions.session.lifecycle import software_versions
 
     X, owner = data.contact_arrays()
     labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)

@@ -3,5 +3,5 @@
 ``catalog`` serves the study's recordings as one Rerun catalog dataset on 127.0.0.1 and queries it
 with DataFusion SQL; ``summary`` pools the study from those queries, cross-checked against the
 journals, with ``model`` (a mixed-effects logistic regression of accuracy); ``review`` opens the
-viewer on the catalog. The study folder itself is ``sessions.study.layout``.
+viewer on the catalog. The study folder itself is ``sessions.session.study_folder``.
 """

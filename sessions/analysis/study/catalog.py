@@ -25,7 +25,7 @@ from typing import Any
 
 from perception.errors import TouchEmotionError
 
-from sessions.study.layout import Study
+from sessions.session.study_folder import Study
 
 DATASET = "study"
 #: Columns of ``trial_rows`` (the journal's names; ``seconds`` = decision time - trial start, s).

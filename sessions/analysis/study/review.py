@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from .catalog import DATASET, CatalogServer, register_study, trial_rows
-from sessions.study.layout import Study, load_study
+from sessions.session.study_folder import Study, load_study
 
 LAYER = "study"
 

@@ -20,7 +20,7 @@ from typing import Any
 
 
 from recorder.folder import COLLECT, session_kind
-from sessions.study.layout import Study, load_study
+from sessions.session.study_folder import Study, load_study
 
 #: Decision times (s) agree when within this (the catalog holds ns durations, the journal floats).
 SECONDS_TOLERANCE = 1e-6
@@ -245,7 +245,7 @@ def run_summary(args) -> int:
     if args.out:
         out = Path(args.out)
     else:
-        from sessions.study.layout import DERIVATIVES, write_derivatives_description
+        from sessions.session.study_folder import DERIVATIVES, write_derivatives_description
 
         out = study.root / DERIVATIVES / "summary"
         if study.layout == "bids":  # a BIDS derivative dataset needs its own description (kept if there)

@@ -22,7 +22,7 @@ The data-collection protocol (``name="collect"``, ``touch-emotion collect``, the
 the same plan with one block at ``COLLECT_THRESHOLD`` (1.0: the posterior can never exceed it, the
 robot never decides): ``trials_per_touch`` touches of each class, each trial one instructed touch
 whose window ends at the operator's "done" key, after ``quiet_s`` seconds without contact once a
-contact has ended, or at ``max_trial_s`` (``sessions.trial.CollectTrial``).
+contact has ended, or at ``max_trial_s`` (``sessions.session.trial.CollectTrial``).
 """
 from __future__ import annotations
 

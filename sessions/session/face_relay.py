@@ -7,7 +7,7 @@ from perception.events import FaceChange
 
 
 class FaceRelay:
-    """Sends each face to a face sink (e.g. ``sessions.face_sink.FaceSink``: the iCub's LED face) from a
+    """Sends each face to a face sink (e.g. ``sessions.session.face_sink.FaceSink``: the iCub's LED face) from a
     worker thread, so a slow or missing robot face never stalls the skin processing.
 
     Args:

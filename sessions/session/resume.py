@@ -8,8 +8,8 @@ from perception.constants import SKIN_RATE_HZ
 from perception.errors import SessionError
 from recorder.folder import SESSION_JSON as METADATA
 from recorder.folder import file_sha256, read_session_json
-from sessions.lifecycle import load_model
-from sessions.protocol import Protocol
+from sessions.session.lifecycle import load_model
+from sessions.session.protocol import Protocol
 
 
 def _session_status(session_dir: Path) -> str:
@@ -128,7 +128,7 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
 
 def _resume_adaptation(entry, model, trials):
     """The adapted session's hook, having learnt the journal's trials in their recorded order."""
-    from sessions.adaptation import SessionAdaptation
+    from sessions.session.adaptation import SessionAdaptation
 
     return SessionAdaptation.from_metadata(entry, model, trials)
 

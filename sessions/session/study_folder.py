@@ -114,7 +114,7 @@ class Study:
         root: the study folder.
         layout: ``"bids"`` (has study.json) or ``"flat"`` (a folder of session folders).
         name: the study's name.
-        protocol: the protocol fields of study.json (``sessions.protocol.Protocol`` without seed and
+        protocol: the protocol fields of study.json (``sessions.session.protocol.Protocol`` without seed and
             participant index), or None for a flat study.
         participants: participants.tsv rows and study.json's planned participants, by label.
         sessions: every session folder, in path order.
@@ -189,7 +189,7 @@ def _participant(entry: Any, where: str) -> Participant:
 
 def check_protocol(protocol: Any, where: str) -> dict[str, Any]:
     """The study's protocol fields, validated by ``Protocol`` itself (one line on error)."""
-    from sessions.protocol import Protocol
+    from sessions.session.protocol import Protocol
 
     if not isinstance(protocol, dict):
         raise _err(where, f"protocol must be an object (thresholds, touches, trials_per_touch, order, ...), not {protocol!r}")
@@ -214,8 +214,8 @@ def check_protocol(protocol: Any, where: str) -> dict[str, Any]:
 
 
 def counterbalancing_cycle(protocol: dict[str, Any]) -> int:
-    """Participants in a full counterbalancing cycle (``sessions.protocol``: Latin-square rows x thresholds)."""
-    from sessions.protocol import balanced_latin_square
+    """Participants in a full counterbalancing cycle (``sessions.session.protocol``: Latin-square rows x thresholds)."""
+    from sessions.session.protocol import balanced_latin_square
 
     if protocol.get("order") != "counterbalanced":
         return 1
@@ -399,7 +399,7 @@ def write_derivatives_description(root: Path, name: str) -> Path:
     """``derivatives/touch-emotion/dataset_description.json`` (BIDS: a derivative dataset needs one,
     with ``GeneratedBy``), unless it exists; its ``.bidsignore`` keeps the summary's files out of
     the validator (they are no BIDS derivative type). Returns the folder."""
-    from sessions.lifecycle import software_versions
+    from sessions.session.lifecycle import software_versions
 
     out = Path(root) / DERIVATIVES
     out.mkdir(parents=True, exist_ok=True)
@@ -449,7 +449,7 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
     ``protocol``: ``Protocol`` fields (without seed and participant index). ``participants``: the
     planned participants (their counterbalancing index and group), written to both files.
     """
-    from sessions.lifecycle import software_versions
+    from sessions.session.lifecycle import software_versions
 
     root = Path(root)
     if (root / STUDY_JSON).exists():
@@ -477,7 +477,7 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
     _atomic_write(root / PARTICIPANTS_JSON, json.dumps({
         "participant_id": {"Description": "sub-<pseudonym>: the session's participant pseudonym (never a name)"},
         "group": {"Description": "group or condition of the participant"},
-        "counterbalance_index": {"Description": "row of the counterbalancing plan (sessions.protocol: balanced "
+        "counterbalance_index": {"Description": "row of the counterbalancing plan (sessions.session.protocol: balanced "
                                                 "Latin square of touches, threshold order rotated), 0-based"}},
         indent=2) + "\n")
     _atomic_write(root / PARTICIPANTS_TSV, _tsv(list(participants)))

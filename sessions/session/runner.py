@@ -13,9 +13,9 @@ happens. The live protocol is the paper's (III-B):
 
 Within one frame, perception and action are computed first (sensation, likelihood, belief,
 decision, emotion) and a changed face is handed at once to the robot's face sink
-(``sessions.face_relay.FaceRelay``, non-blocking); then the frame and its events are recorded in
+(``sessions.session.face_relay.FaceRelay``, non-blocking); then the frame and its events are recorded in
 causal order (frame, trial start, contact, posterior update, decision, face change, trial end), so
-the robot's face never waits for the recorder. One trial's state is a ``sessions.trial.Trial``.
+the robot's face never waits for the recorder. One trial's state is a ``sessions.session.trial.Trial``.
 
 Contacts are counted for a trial only when they start and end inside it; contacts during the
 inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
@@ -25,7 +25,7 @@ What a trial does with its contacts is its *policy* (``trial_policy(protocol)``)
 (the above) or ``CollectPolicy`` for the data-collection protocol (``touch-emotion collect``): the
 same loop, source, recording, pause / abort / resume, but contacts are only recorded with the
 instructed label (no likelihood, posterior, decision or face change) and a trial's window ends at
-the operator's "done", a quiet period or the time cap (``sessions.trial.CollectTrial``), recorded
+the operator's "done", a quiet period or the time cap (``sessions.session.trial.CollectTrial``), recorded
 as an operator note.
 
 Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGTERM): an abort
@@ -47,11 +47,11 @@ from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError
 from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
                                SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
-from sessions.control import SessionControl
-from sessions.face_relay import FaceRelay
-from sessions.protocol import Protocol, TrialSpec
+from sessions.session.control import SessionControl
+from sessions.session.face_relay import FaceRelay
+from sessions.session.protocol import Protocol, TrialSpec
 from sessions.sources.base import SourceIdle
-from sessions.trial import CollectTrial, Trial, TouchScorer, face_for
+from sessions.session.trial import CollectTrial, Trial, TouchScorer, face_for
 
 _K = len(TOUCH_CLASSES)
 #: A live stream silent for this long pauses the session for the operator (``--stream-timeout``), s.
@@ -71,7 +71,7 @@ class DecidePolicy:
 class CollectPolicy:
     """Data-collection trials (``Protocol.collect``): contacts recorded with the instructed label,
     no likelihood, no decision, the face stays neutral; a trial ends at the operator's "done", a
-    quiet period or the time cap (``sessions.trial.CollectTrial``), or with its label's window when a
+    quiet period or the time cap (``sessions.session.trial.CollectTrial``), or with its label's window when a
     labelled recording is collected; noted in the recording."""
 
     decides = False
@@ -93,7 +93,7 @@ def trial_policy(protocol: Protocol):
 
 
 class NullUI:
-    """The runner's view hooks; ``sessions.terminal.TerminalUI`` draws them, this one does nothing."""
+    """The runner's view hooks; ``sessions.session.terminal.TerminalUI`` draws them, this one does nothing."""
 
     def session_started(self, n_total: int, n_done: int, protocol: Protocol) -> None: ...
     def trial_started(self, spec: TrialSpec, index: int) -> None: ...
@@ -191,7 +191,7 @@ class SessionRunner:
         session_start: the ``SessionStart`` event to record first.
         control: pause/abort requests; ui: progress hooks (``NullUI`` by default).
         n_total, n_done: trial counts of the whole session, for the progress display.
-        adaptation: optional after-trial hook (``sessions.adaptation.SessionAdaptation``): its
+        adaptation: optional after-trial hook (``sessions.session.adaptation.SessionAdaptation``): its
             ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
         labelled: optional ``sessions.sources.base.LabelledTrial`` list, one per entry of ``trials``: the

@@ -1,6 +1,6 @@
 """A session's outcome: the completed trials read back, their per-threshold summary, and the printout.
 
-``execute`` (``sessions.lifecycle``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
+``execute`` (``sessions.session.lifecycle``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
 JSON) and gives the command's exit code.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
 from recorder.folder import JOURNAL, SESSION_RRD
-from sessions.runner import RunStats
+from sessions.session.runner import RunStats
 
 
 def read_journal(session_dir: Path) -> list[dict[str, Any]]:

@@ -1,6 +1,6 @@
 """The operator's terminal: progress, instructed touch, live posterior bars, current face emotion.
 
-``TerminalUI`` implements the runner's view hooks (``sessions.runner.NullUI``). On a terminal it
+``TerminalUI`` implements the runner's view hooks (``sessions.session.runner.NullUI``). On a terminal it
 draws a ``rich`` live panel, redrawn at most ``refresh_hz`` times a second so that an
 as-fast-as-possible session is not slowed by drawing; elsewhere (a pipe, a log file) it prints one
 line per trial; ``quiet`` prints nothing. ``KeyboardControl`` reads single keys from a terminal's

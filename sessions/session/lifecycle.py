@@ -3,7 +3,7 @@
 The commands stay thin; everything a session needs to be reproduced or resumed goes into its
 metadata (``session.json``): the protocol with its seed, the participant seed of the simulated
 source, thresholds, the model file and its SHA-256, software and rerun versions, and the source
-(``sessions.sources.config``). ``sessions.resume`` prepares a continuation; ``sessions.outcome``
+(``sessions.sources.config``). ``sessions.session.resume`` prepares a continuation; ``sessions.session.outcome``
 reads back, summarises and prints what a run produced.
 """
 from __future__ import annotations
@@ -23,10 +23,10 @@ from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.events import SessionStart
 from perception.errors import SessionError
 from recorder.folder import file_sha256
-from sessions.outcome import Outcome, accuracy_by_threshold, read_journal, summarise_collection
-from sessions.protocol import Protocol, TrialSpec, folder_safe
-from sessions.control import SessionControl
-from sessions.runner import SessionRunner
+from sessions.session.outcome import Outcome, accuracy_by_threshold, read_journal, summarise_collection
+from sessions.session.protocol import Protocol, TrialSpec, folder_safe
+from sessions.session.control import SessionControl
+from sessions.session.runner import SessionRunner
 
 
 # --- pieces ---------------------------------------------------------------------------------------
@@ -216,9 +216,9 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     ``min_free_bytes``: refuse to start with less free disk space in the session folder.
     ``markers``: a consumer of every event beside the recorder (``recorder.fanout.EventFanout``), e.g.
     the session's LSL marker stream (``open_marker_outlet``); closed with the recorder.
-    ``face_sink`` (optional, e.g. ``sessions.face_sink.FaceSink``) also shows each face on the robot,
-    from a worker thread (``sessions.face_relay.FaceRelay``).
-    ``adaptation`` (optional ``sessions.adaptation.SessionAdaptation``): the participant's model
+    ``face_sink`` (optional, e.g. ``sessions.session.face_sink.FaceSink``) also shows each face on the robot,
+    from a worker thread (``sessions.session.face_relay.FaceRelay``).
+    ``adaptation`` (optional ``sessions.session.adaptation.SessionAdaptation``): the participant's model
     decides and learns after each trial; its participant model file is written into the folder at
     the end of the segment (whatever the status).
     ``sensation_params``: the ``SensationParams`` (default: the model's, else the iCub defaults);
@@ -232,9 +232,9 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     from perception.sensation import Sensation
 
     from recorder.fanout import EventFanout
-    from sessions.face_relay import FaceRelay
-    from sessions.runner import DEFAULT_STREAM_TIMEOUT_S
-    from sessions.terminal import KeyboardControl
+    from sessions.session.face_relay import FaceRelay
+    from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S
+    from sessions.session.terminal import KeyboardControl
 
     controller = EmotionController(mapping)
     source_cfg = metadata.get("source") or {}

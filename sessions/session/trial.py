@@ -1,6 +1,6 @@
 """One trial's state: the evidence accumulated over its contacts, up to its decision or cap.
 
-Shared by the live runner (``sessions.runner``) and the what-if replay (``sessions.analysis.replay``),
+Shared by the live runner (``sessions.session.runner``) and the what-if replay (``sessions.analysis.replay``),
 so both assign contacts, score them, decide and pick the face the same way.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 from perception.constants import TOUCH_CLASSES
 from perception.decision import is_correct
 from perception.events import Contact, Decision, PosteriorUpdate, TrialEnd
-from sessions.protocol import TrialSpec
+from sessions.session.protocol import TrialSpec
 
 _K = len(TOUCH_CLASSES)
 
