@@ -35,7 +35,7 @@ def write_recordings(folder: Path, minutes: float, participants: int, rows: int,
     """The participants' recordings, each ``minutes / participants`` long (cut at a touch's end)."""
     from dataclasses import replace
 
-    from sessions.sources.import_format import save_npz
+    from sessions.sources.formats.writers import save_npz
     from tests.fixtures.array_recording import array_recording
 
     frames_each = int(round(minutes * 60 * rate / participants))

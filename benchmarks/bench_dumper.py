@@ -39,7 +39,7 @@ TOUCHED = [i for i in range(24, 60) if i % 12 not in (6, 10)]
 
 
 def parse_speed(lines: int) -> dict:
-    import sessions.sources.dumper as dumper
+    import sessions.sources.formats.dumper as dumper
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -128,7 +128,7 @@ def measured(argv: list[str]) -> dict:
 
 _REPLAY = """
 import sys, time
-from sessions.sources.dumper import DumperSource
+from sessions.sources.dumper_source import DumperSource
 from perception.events import SkinFrame
 src = DumperSource(sys.argv[1:])
 t0 = time.perf_counter(); frames = 0
@@ -138,12 +138,12 @@ print(frames, time.perf_counter() - t0)
 """
 _WHOLE = """
 import sys, time
-from sessions.sources.dumper import read_dumper
+from sessions.sources.formats.dumper import read_dumper
 t0 = time.perf_counter()
 recs = [read_dumper(p) for p in sys.argv[1:]]
 print(sum(len(r) for r in recs), time.perf_counter() - t0)
 """
-_IDLE = "import sessions.sources.dumper, perception.sensation, sessions.analysis.labelled; print(0, 0.0)"
+_IDLE = "import sessions.sources.formats.dumper, perception.sensation, sessions.analysis.labelled; print(0, 0.0)"
 
 
 def python(code: str, *args) -> dict:

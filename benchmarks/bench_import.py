@@ -46,7 +46,7 @@ def _plan(minutes: float, seed: int, taxels: int, frames: int | None):
 def write_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
     from numpy.lib import format as npy
 
-    from sessions.sources.import_format import FORMAT_NAME
+    from sessions.sources.formats.recording import FORMAT_NAME
 
     T, TAX, rng, starts, touch_len, labels = _plan(minutes, seed, taxels, frames)
 
@@ -87,7 +87,7 @@ def _frame_blocks(T: int, TAX: int, rng, starts: np.ndarray, touch_len: int, blo
 def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
     """The same recording as ``write_recording``, as an import CSV with its sidecars (written by
     blocks, bounded memory)."""
-    from sessions.sources.import_format import FORMAT_NAME, sidecar
+    from sessions.sources.formats.recording import FORMAT_NAME, sidecar
 
     T, TAX, rng, starts, touch_len, labels = _plan(minutes, seed, taxels, frames)
     side = int(np.ceil(np.sqrt(TAX)))

@@ -1,6 +1,6 @@
 """Why segmentation goes wrong on a recording, measured, and what to change: the hints of
 ``import --check``, ``train --from`` and ``evaluate --from`` (``sessions.analysis.labelled``'s
-``segmentation_check``, ``sessions.sources.import_format.check_recording``).
+``segmentation_check``, ``sessions.sources.formats.quality.check_recording``).
 
 A hint names the measured cause (idle frames with isolated spikes, hot taxels, a resting level,
 touches below the onset or shorter than the minimum) and only the remedies the settings do not use

@@ -8,7 +8,7 @@ vocabulary, encoded by ``recorder.schemas.dumps``), stamped on this machine's LS
 the LSL clock (an ``lsl:`` source: a frame's ``t`` is its LSL stamp plus the clock offset), with the
 event's own time, so a marker sits exactly where the session's files put the event, however
 late the session got to it (frames that queued while the recorder opened, a loaded machine). LabRecorder records it beside the lab's other streams (EEG, eye
-tracking, video markers) on one clock; ``sessions.sources.xdf`` reads such a file back.
+tracking, video markers) on one clock; ``sessions.sources.formats.xdf_reader`` reads such a file back.
 
 The stream (type ``Markers``, 1 channel, ``cf_string``, rate 0) describes itself in
 ``<desc><touch_emotion>``: the session id, the participant's pseudonym, the software version and

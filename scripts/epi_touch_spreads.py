@@ -2,7 +2,7 @@
 
 Reads the real, labelled Epi head touch set (``../shared/data/epi-touch``, 100 touches per class,
 recorded class by class), segments it with the project's own sensation stage
-(``sessions.analysis.datasets.epi_touch.touch_contacts``) and prints JSON, per class of the default
+(``sessions.sources.formats.epi_touch.touch_contacts``) and prints JSON, per class of the default
 mapping (press -> hard, pat -> soft, stroke -> caress, pick -> pinch), computed by
 ``perception.population.touch_statistics`` (the same code that fits a participant model):
 
@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from perception.population import touch_statistics  # noqa: E402
-from sessions.analysis.datasets.epi_touch import DEFAULT_MAPPING, EPI_CLASSES, read_epi_touch, to_recording, touch_contacts  # noqa: E402
+from sessions.sources.formats.epi_touch import DEFAULT_MAPPING, EPI_CLASSES, read_epi_touch, to_recording, touch_contacts  # noqa: E402
 from tests.fixtures.shared_data import shared_data  # noqa: E402
 
 DEFAULT_PATH = shared_data("epi-touch")

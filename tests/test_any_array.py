@@ -191,7 +191,7 @@ def test_layout_and_rate_mistakes_are_one_line_errors(grid, tmp_path, args, word
 def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_path):
     """A labelled recording collected: one trial per labelled touch, instructed = its label, the
     window ends the trial (the recording ends with its last label: still completed)."""
-    from sessions.sources.import_format import load_recording
+    from sessions.sources.formats.reader import load_recording
 
     rec = load_recording(grid[0])
     r = run_cli("collect", "--source", f"recorded:{grid[0]}", "--participant", "grid04", "--out", str(tmp_path),

@@ -140,7 +140,7 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
     """Each outer search sees only the other groups' touches; with one group's labels permuted, its
     outer score falls to about chance while the groups with true labels stay well above it."""
     from sessions.analysis.evaluation import calibration as C
-    from sessions.sources.import_format import save_npz
+    from sessions.sources.formats.writers import save_npz
 
     # p3's labels shuffled among its touches (same frames, same windows)
     rec = array_recording(seed=13, participant="p3", **SIZE)

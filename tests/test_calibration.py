@@ -76,7 +76,8 @@ def test_replay_of_a_labelled_session_follows_its_trials_and_reproduces_decision
 
 
 def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_path):
-    from sessions.sources.import_format import make_recording, save_npz
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     v = np.zeros((400, 768), np.float32)
     v[50:80, 100:104] = 120.0
@@ -151,8 +152,8 @@ def test_a_fold_without_a_class_is_reported_and_handled():
 
 @needs_epi
 def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
-    from sessions.analysis.datasets import epi_touch as epi
-    from sessions.sources.import_format import save_npz
+    from sessions.sources.formats import epi_touch as epi
+    from sessions.sources.formats.writers import save_npz
 
     npz = save_npz(epi.load_epi_touch(EPI), tmp_path / "epi.npz")  # the test helper: Epi in the import format
     sens = tmp_path / "epi_sensation.json"
@@ -176,7 +177,9 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
 
 
 def test_train_warns_when_spikes_merge_touches_and_the_spike_filter_fixes_it(tmp_path):
-    from sessions.sources.import_format import Segment, make_recording, save_npz
+    from sessions.sources.formats.segments import Segment
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rng = np.random.default_rng(4)
     pos = np.stack(np.meshgrid(np.arange(8) * 10.0, np.arange(8) * 10.0), -1).reshape(-1, 2)

@@ -207,7 +207,8 @@ def test_fit_participant_from_an_import_file(tmp_path):
     from perception.constants import TOUCH_CLASSES
     from perception.synthetic import SyntheticSkin
     from perception.synthetic_parameters import ParticipantProfile
-    from sessions.sources.import_format import make_recording, save_npz
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rng = np.random.default_rng(4)
     skin = SyntheticSkin("left_forearm", rng, ParticipantProfile(gain=1.3))

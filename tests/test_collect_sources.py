@@ -51,7 +51,8 @@ def simulated_frames(seconds=16.0, every=2.5, seed=4):
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
     """The same frames as an import file (.npz) and as a yarpdatadumper folder."""
-    from sessions.sources.import_format import make_recording, save_npz
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
     from test_dumper import write_dump
 
     root = tmp_path_factory.mktemp("recordings")

@@ -7,7 +7,8 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import SkinSource
-from sessions.sources.dumper import DumperSource, read_dumper
+from sessions.sources.dumper_source import DumperSource
+from sessions.sources.formats.dumper import read_dumper
 from tests.fixtures.shared_data import shared_data
 
 SAMPLE = shared_data("yarpdatadumper-sample")
@@ -146,7 +147,7 @@ def test_without_info_log_part_from_length_or_error(tmp_path):
 
 def test_fast_chunks_and_exact_fallback_agree_on_lines(tmp_path, monkeypatch):
     """Clean chunks go through numpy's parser, a chunk with a bad line line by line: same result."""
-    import sessions.sources.dumper as dumper
+    import sessions.sources.formats.dumper as dumper
 
     monkeypatch.setattr(dumper, "_CHUNK_LINES", 3)
     vals = np.arange(9 * 768, dtype=float).reshape(9, 768) % 251

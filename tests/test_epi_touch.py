@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from perception.errors import BadInputError
-from sessions.analysis.datasets import epi_touch as epi
+from sessions.sources.formats import epi_touch as epi
 from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,8 @@ from fixtures.constructed_sessions import run_cli
 def _write(path: Path, participant: str, noise: float, seed: int) -> Path:
     """An 8 x 8 grid recording of one participant; ``noise``: uniform raw noise added everywhere
     (a noisier sensor, so ``--sensation auto`` chooses another dead band on it)."""
-    from sessions.sources.import_format import make_recording, save_npz
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=seed, name="grid8folds")
     frames = np.asarray(rec.frames, np.float32)
@@ -74,7 +75,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
     """Streamed (a lazily read import file and a session folder): the same means as from the whole
     frames; a session's parts side by side."""
     from sessions.analysis.labelled import load_labelled
-    from sessions.sources.import_format import load_recording
+    from sessions.sources.formats.reader import load_recording
 
     a, _ = pair
     rec = load_recording(a)
@@ -96,15 +97,15 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
 
 def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
     from sessions.analysis import labelled
-    from sessions.sources import import_format
-    from sessions.sources.dumper import read_dumper
+    from sessions.sources.formats.dumper_conversion import from_dumper
+    from sessions.sources.formats.segments import read_segments_csv
+    from sessions.sources.formats.dumper import read_dumper
     from test_streamed_recordings import touched_dump, write_segments
 
     folder, segments = touched_dump(tmp_path / "lab")
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
-    rec = import_format.from_dumper(read_dumper(folder), import_format.read_segments_csv(seg_csv),
-                                    allow_unknown_labels=True)
+    rec = from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     whole = labelled.build([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)],
                            streamed.sensation, means=True)
     assert streamed.touch_means.shape == (5, 768)

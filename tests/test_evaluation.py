@@ -10,7 +10,7 @@ from perception.errors import ConfigError
 from sessions.analysis.evaluation import (balanced_accuracy, evaluate, fold_interval, parse_mapping, resolve_classes,
                                           stratified_folds)
 from sessions.analysis.reports.stats import wilson_interval
-from sessions.analysis.datasets.epi_touch import EPI_CLASSES, MAPPINGS
+from sessions.sources.formats.epi_touch import EPI_CLASSES, MAPPINGS
 
 
 def test_folds_are_stratified_seeded_disjoint_and_covering():

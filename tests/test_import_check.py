@@ -7,8 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sessions.sources import import_format as F
-from sessions.sources.import_format import ImportSource, Segment, load_recording, make_recording, save_npz
+from sessions.sources.formats import recording as F
+from sessions.sources.formats.reader import load_recording
+from sessions.sources.formats.segments import Segment
+from sessions.sources.formats.validation import make_recording
+from sessions.sources.formats.writers import save_npz
+from sessions.sources.import_source import ImportSource
 
 ROOT = Path(__file__).resolve().parents[1]
 

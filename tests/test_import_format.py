@@ -9,10 +9,12 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from sessions.sources.base import SkinSource
-from sessions.sources.import_format import (
-    FORMAT_NAME, ImportSource, LabelledRecording, Segment, load_recording, make_recording, save_csv,
-    save_npz, validate,
-)
+from sessions.sources.formats.reader import load_recording, validate
+from sessions.sources.formats.recording import FORMAT_NAME, LabelledRecording
+from sessions.sources.formats.segments import Segment
+from sessions.sources.formats.validation import make_recording
+from sessions.sources.formats.writers import save_csv, save_npz
+from sessions.sources.import_source import ImportSource
 from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -111,7 +111,9 @@ def test_evaluate_reports_both_in_order_protocols_on_weak_alternating_contacts()
 def _weak_import(path: Path, participant: str, labels=("hard", "soft"), per: int = 40) -> Path:
     """An import file: one block per class (the participant repeats the instructed touch), each touch one
     contact on a 3 x 3 patch of an 8 x 8 grid, pressure levels alternating so one contact is weak."""
-    from sessions.sources.import_format import Segment, make_recording, save_npz
+    from sessions.sources.formats.segments import Segment
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     levels = {"hard": (130.0, 110.0), "soft": (120.0, 100.0)}
     grid = np.stack(np.meshgrid(np.arange(8) * 10.0, np.arange(8) * 10.0), -1).reshape(-1, 2)

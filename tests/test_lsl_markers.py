@@ -132,7 +132,7 @@ def test_session_markers_and_skin_recorded_by_labrecorder_read_back(tmp_path):
         tactile["time_stamps"][0] <= e["t"] <= tactile["time_stamps"][-1] for e in events if e["event"] == "TrialEnd")
 
     # the two-stream XDF is a labelled recording: one segment per trial, labelled as instructed
-    from sessions.sources.import_format import load_recording
+    from sessions.sources.formats.reader import load_recording
 
     rec = load_recording(xdf)
     assert rec.part == "left_upper_arm" and rec.frames.shape[1] == 768
@@ -156,7 +156,8 @@ def _labelled_skin_recording():
 
     from perception.synthetic import labelled_stream
     from perception.synthetic_parameters import PARAMETERS, ParticipantProfile
-    from sessions.sources.import_format import Segment, make_recording
+    from sessions.sources.formats.segments import Segment
+    from sessions.sources.formats.validation import make_recording
 
     rng = np.random.default_rng(11)
     params = replace(PARAMETERS, touches_per_class=3)
@@ -173,7 +174,7 @@ PUBLISH = """
 import sys, time
 sys.path.insert(0, sys.argv[1])
 import pylsl
-from sessions.sources.import_format import load_recording
+from sessions.sources.formats.reader import load_recording
 from sessions.sources.lsl_source import stream_info
 rec, tag = load_recording(sys.argv[2]), sys.argv[3]
 skin = pylsl.StreamOutlet(stream_info("skin" + tag, [rec.part]), chunk_size=1, max_buffered=3600)
@@ -200,7 +201,7 @@ def test_train_from_an_xdf_with_touch_markers_gives_the_model_of_the_import_file
     """Touches marked live (``touch:<label>`` / ``touch:end``, docs/formats.md) beside a tactile
     stream, recorded by LabRecorder: ``train --from`` the XDF = ``train --from`` the same recording
     as an import file."""
-    from sessions.sources.import_format import save_npz
+    from sessions.sources.formats.writers import save_npz
 
     rec = _labelled_skin_recording()
     npz = save_npz(rec, tmp_path / "touches.npz")

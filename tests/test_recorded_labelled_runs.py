@@ -18,7 +18,9 @@ from fixtures.constructed_sessions import run_cli
 def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
     """A labelled grid recording laid out as the real grid data are: one recording per class
     (its touches one after the other, one ``trial`` number per recording), concatenated."""
-    from sessions.sources.import_format import Segment, make_recording, save_npz
+    from sessions.sources.formats.segments import Segment
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=touches_per_class, seed=3,
                           name="grid8perclass")

@@ -17,7 +17,8 @@ from fixtures.constructed_sessions import run_cli
 def spiky(tmp_path_factory) -> Path:
     """An 8 x 8 grid recording whose idle frames carry isolated full-scale spikes (one taxel) on 30 %
     of them."""
-    from sessions.sources.import_format import make_recording, save_npz
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=3, name="grid8spikes")
     frames, t = np.asarray(rec.frames, np.float32).copy(), np.asarray(rec.t)

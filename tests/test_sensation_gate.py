@@ -184,7 +184,9 @@ def test_icub_parts_long_contacts_live_equals_batch_with_gate_and_floor(part):
 def grid_recording(tmp_path):
     """An import file of a 10x10 grid at 10 Hz: 2x2 touches, a full-scale isolated spike on most
     frames, a resting level on some taxels and one hot taxel."""
-    from sessions.sources.import_format import Segment, make_recording, save_npz
+    from sessions.sources.formats.segments import Segment
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rng = np.random.default_rng(7)
     resting = np.where(rng.random(N) < 0.2, 30.0, 0.0).astype(np.float32)
@@ -261,7 +263,9 @@ def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp
     lines = report_lines(rep)
     assert any("spatial gate" in line and "K=1" in line for line in lines)
     # without spikes: no gate (the same touches, the spikes and the hot taxel removed)
-    from sessions.sources.import_format import load_recording, make_recording, save_npz
+    from sessions.sources.formats.reader import load_recording
+    from sessions.sources.formats.validation import make_recording
+    from sessions.sources.formats.writers import save_npz
 
     rec = load_recording(path)
     v = np.asarray(rec.frames).copy()

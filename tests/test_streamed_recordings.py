@@ -1,6 +1,6 @@
 """Long recordings are streamed: yarpdatadumper folders (replay, train --from --segments, import
 --check) and import CSVs are parsed a chunk of lines at a time, with the same results as reading
-them whole (sessions/sources/dumper.py, sessions/sources/import_format.py)."""
+them whole (sessions/sources/formats/dumper.py, sessions/sources/formats/csv_reader.py)."""
 import json
 import subprocess
 import sys
@@ -12,8 +12,11 @@ import pytest
 
 from perception.events import SkinFrame
 from sessions.analysis import labelled
-from sessions.sources import dumper, import_format
-from sessions.sources.dumper import DumperLog, DumperSource, read_dumper
+from sessions.sources import import_source
+from sessions.sources.formats import csv_reader, dumper, dumper_conversion, quality, reader, recording, validation, writers
+from sessions.sources.formats.segments import read_segments_csv
+from sessions.sources.dumper_source import DumperSource
+from sessions.sources.formats.dumper import DumperLog, read_dumper
 from tests.test_dumper import write_dump
 from tests.test_session_cli import one_line_error
 
@@ -89,7 +92,7 @@ def test_train_from_a_streamed_dumper_equals_the_whole_recording_path(tmp_path, 
     folder, segments = touched_dump(tmp_path / "lab")
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv))
-    rec = import_format.from_dumper(read_dumper(folder), import_format.read_segments_csv(seg_csv), allow_unknown_labels=True)
+    rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     whole_stream = labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)
     whole = labelled.build([whole_stream], streamed.sensation)
     assert len(streamed.touches) == 5 and [len(t.contacts) for t in streamed.touches] == [1] * 5
@@ -130,21 +133,21 @@ def _csv_recording(path: Path, frames=3000):
     values = np.zeros((frames, 768), np.float32)
     for s in range(40, frames - 60, 300):
         values[s:s + 25, TOUCHED] = rng.uniform(60, 200)
-    rec = import_format.make_recording(values, 0.02 * np.arange(frames), part="left_upper_arm",
+    rec = validation.make_recording(values, 0.02 * np.arange(frames), part="left_upper_arm",
                                        segments=[(0.02 * (s - 5), 0.02 * (s + 30), "hard") for s in range(40, frames - 60, 300)])
-    import_format.save_csv(rec, path)
+    writers.save_csv(rec, path)
     return rec
 
 
 def test_csv_import_is_streamed_with_the_same_recording(tmp_path, monkeypatch):
     rec = _csv_recording(tmp_path / "r.csv")
-    monkeypatch.setattr(import_format, "_CSV_CHUNK_LINES", 100)
-    monkeypatch.setattr(import_format, "CHUNK_BYTES", 100 * 768 * 8)
-    loaded = import_format.load_recording(tmp_path / "r.csv")
+    monkeypatch.setattr(csv_reader, "_CSV_CHUNK_LINES", 100)
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 100 * 768 * 8)
+    loaded = reader.load_recording(tmp_path / "r.csv")
     np.testing.assert_array_equal(loaded.frames, rec.frames)
     np.testing.assert_array_equal(loaded.t, np.round(rec.t, 6))
-    lazy = import_format.load_recording(tmp_path / "r.csv", lazy=True)
-    assert isinstance(lazy.frames, import_format.FrameChunks)
+    lazy = reader.load_recording(tmp_path / "r.csv", lazy=True)
+    assert isinstance(lazy.frames, recording.FrameChunks)
 
 
     def peak_of(work):
@@ -155,12 +158,12 @@ def test_csv_import_is_streamed_with_the_same_recording(tmp_path, monkeypatch):
         finally:
             tracemalloc.stop()
 
-    (checked, warnings), peak = peak_of(lambda: import_format.check_recording(tmp_path / "r.csv"))
-    _, whole_peak = peak_of(lambda: import_format.load_recording(tmp_path / "r.csv"))  # the frames kept: 9.2 MB
-    assert warnings == [] and sum(len(rows) for _, rows in import_format.frame_rows(checked.frames)) == 3000
+    (checked, warnings), peak = peak_of(lambda: quality.check_recording(tmp_path / "r.csv"))
+    _, whole_peak = peak_of(lambda: reader.load_recording(tmp_path / "r.csv"))  # the frames kept: 9.2 MB
+    assert warnings == [] and sum(len(rows) for _, rows in recording.frame_rows(checked.frames)) == 3000
     assert whole_peak > rec.frames.nbytes
     assert peak < whole_peak / 3, f"check peak {peak / 1e6:.1f} MB, whole load {whole_peak / 1e6:.1f} MB"
-    frames = list(import_format.ImportSource(tmp_path / "r.csv"))
+    frames = list(import_source.ImportSource(tmp_path / "r.csv"))
     np.testing.assert_array_equal(np.stack([f.values for f in frames]), rec.frames)
 
 
@@ -172,7 +175,7 @@ def test_csv_bad_lines_named_and_capped(tmp_path):
         lines[i] = "1,2,3"
     lines[body[200]] = lines[body[200]].replace(",0,", ",zero,", 1)
     (tmp_path / "r.csv").write_text("\n".join(lines) + "\n")
-    problems = import_format.validate(tmp_path / "r.csv")
+    problems = reader.validate(tmp_path / "r.csv")
     assert problems[0].endswith(f"line {body[0] + 1}: 3 cells, expected 770")
     assert len(problems) == 101 and "more than 100 bad lines" in problems[-1]
 
@@ -184,10 +187,10 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     rec = _csv_recording(tmp_path / "r.csv", frames=2000)
     path = tmp_path / "r.csv"
     if suffix == ".npz":
-        path = import_format.save_npz(rec, tmp_path / "r.npz")
-    monkeypatch.setattr(import_format, "CHUNK_BYTES", 64 * 768 * 8)
+        path = writers.save_npz(rec, tmp_path / "r.npz")
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 64 * 768 * 8)
     streamed = labelled.load_labelled([path])
-    whole_rec = import_format.load_recording(path, allow_unknown_labels=True)
+    whole_rec = reader.load_recording(path, allow_unknown_labels=True)
     assert isinstance(whole_rec.frames, np.ndarray)
     whole = labelled.build([labelled._from_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation)
     assert len(streamed.touches) == len(rec.segments) == 7
@@ -206,5 +209,5 @@ def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
     folder, segments = touched_dump(tmp_path / "lab")
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     params, report = labelled.choose_sensation(labelled.read_streams([folder], segments=str(seg_csv)))
-    rec = import_format.from_dumper(read_dumper(folder), import_format.read_segments_csv(seg_csv), allow_unknown_labels=True)
+    rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     assert (params, report) == labelled.choose_sensation([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)])

@@ -11,7 +11,7 @@ of a session) with the contacts the sensation stage finds in its raw frames:
   contact belongs to the trial when it starts and ends inside the window (as in the runner);
 - an **import file** (``.npz`` / ``.csv``, docs/formats.md) with labelled segments;
 - a **yarpdatadumper folder** with ``segments`` (a ``start,end,label[,trial]`` CSV);
-- the **Epi folder** (``dataset="epi-touch"``): converted by ``sessions.analysis.datasets.epi_touch``.
+- the **Epi folder** (``dataset="epi-touch"``): converted by ``sessions.sources.formats.epi_touch``.
 
 Recordings are segmented as one stream (live style: what a session would see), and a contact
 belongs to the labelled segment its first frame falls in. Contacts starting outside every segment
@@ -278,7 +278,7 @@ def _array_part(rec, name: str) -> str:
     """The part to segment a recording as: its iCub part, else its positions registered as a layout."""
     if rec.part is not None:
         return rec.part
-    from sessions.sources.import_format import array_layout_name
+    from sessions.sources.formats.layout_naming import array_layout_name
 
     if rec.taxel_positions is None:
         raise BadInputError(f"{name}: the recording names neither an iCub part nor taxel positions")
@@ -294,7 +294,7 @@ class _RecordingFrames:
 
     def frames(self, flagged: bool = False):
         from perception.events import SkinFrame
-        from sessions.sources.import_format import frame_rows
+        from sessions.sources.formats.recording import frame_rows
 
         t, seq = self.rec.t, self.rec.seq
         for i, rows in frame_rows(self.rec.frames):
@@ -303,7 +303,7 @@ class _RecordingFrames:
 
     def frame_arrays(self, part: str, limit: int = 200_000):
         """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
-        from sessions.sources.import_format import frame_rows
+        from sessions.sources.formats.recording import frame_rows
 
         n = min(limit, len(self.rec.t))
         values = np.empty((n, self.rec.n_taxels), np.float32)
@@ -317,7 +317,7 @@ class _RecordingFrames:
 def _from_recording(rec, name: str, kind: str, sha: str, group_by: str | None, default=None) -> _Stream:
     """A recording with labelled segments; its frames an array, or read lazily (``FrameChunks``:
     then segmented as a stream, in bounded memory)."""
-    from sessions.sources.import_format import FrameChunks
+    from sessions.sources.formats.recording import FrameChunks
 
     part = _array_part(rec, name)
     windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
@@ -386,8 +386,8 @@ class _DumperFrames:
 
 def _from_dumper(path: Path, segments, group_by: str | None) -> _Stream:
     """A dumper folder with its labelled segments (s from the first frame, as ``import`` converts it)."""
-    from sessions.sources.dumper import DumperLog
-    from sessions.sources.import_format import make_recording
+    from sessions.sources.formats.dumper import DumperLog
+    from sessions.sources.formats.validation import make_recording
 
     dump = DumperLog(path)
     # the segments are checked as an import file's are (order, labels, inside the recording) on a
@@ -421,7 +421,8 @@ def _session_sha(path: Path) -> str:
 def read_streams(paths, *, dataset: str | None = None, segments: str | None = None,
                  allow_unknown_labels: bool = True, group_by: str | None = None) -> list[_Stream]:
     """Open every source (see the module docstring); one-line ``BadInputError`` for a bad one."""
-    from sessions.sources import import_format
+    from sessions.sources.formats.reader import load_recording
+    from sessions.sources.formats.segments import read_segments_csv
 
     out = []
     if not paths:
@@ -436,7 +437,7 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
                               "and cross-validation would test on touches it trained on")
         seen[p.resolve()] = str(raw)
         if dataset == "epi-touch":
-            from sessions.analysis.datasets import epi_touch as epi
+            from sessions.sources.formats import epi_touch as epi
 
             rec = epi.load_epi_touch(p)
             out.append(_from_recording(rec, p.name, "epi-touch", source_sha256(p), group_by, default=epi.EPI_SENSATION))
@@ -448,10 +449,10 @@ def read_streams(paths, *, dataset: str | None = None, segments: str | None = No
                                   "(data.log)")
             if not segments:
                 raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
-            out.append(_from_dumper(p, import_format.read_segments_csv(segments), group_by))
+            out.append(_from_dumper(p, read_segments_csv(segments), group_by))
             out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": source_sha256(Path(segments))}
         else:
-            rec = import_format.load_recording(p, allow_unknown_labels=True, lazy=True)
+            rec = load_recording(p, allow_unknown_labels=True, lazy=True)
             out.append(_from_recording(rec, p.name, "import", source_sha256(p), group_by))
         if not allow_unknown_labels:
             from perception.constants import TOUCH_CLASSES
@@ -598,7 +599,7 @@ def build(streams: list[_Stream], params: SensationParams, report: dict | None =
                         "idle_contacts": idle, "group": s.group})
     classes = tuple(dict.fromkeys(t.label for t in touches))
     if streams and streams[0].kind == "epi-touch":
-        from sessions.analysis.datasets.epi_touch import EPI_CLASSES
+        from sessions.sources.formats.epi_touch import EPI_CLASSES
 
         classes = tuple(c for c in EPI_CLASSES if c in classes)
     used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())

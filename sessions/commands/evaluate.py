@@ -183,7 +183,7 @@ def _from_recordings(args) -> int:
     # each touch's mean frame over its labelled window, standardised on the training folds (raw_svm_predictions)
     raw, raw_description = data.touch_means, "RBF SVM on each touch's mean frame"
     if args.dataset == "epi-touch":
-        from sessions.analysis.datasets import epi_touch as epi
+        from sessions.sources.formats import epi_touch as epi
 
         raw, raw_description = epi.read_epi_touch(args.sources[0]).raw, "RBF SVM on raw values of one touch"
     default_baselines = BASELINES if raw is not None else tuple(b for b in BASELINES if b != "raw-svm")
@@ -300,7 +300,7 @@ def _epi(args) -> int:
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes,
                                               stratified_folds, write_evaluation)
-    from sessions.analysis.datasets import epi_touch as epi
+    from sessions.sources.formats import epi_touch as epi
 
     t0 = time.perf_counter()
     data = epi.read_epi_touch(args.path)

@@ -31,7 +31,7 @@ def _import_contacts(path, k: int):
     from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
     from perception.errors import BadInputError
     from perception.sensation import segment
-    from sessions.sources.import_format import load_recording
+    from sessions.sources.formats.reader import load_recording
 
     rec = load_recording(path)
     if rec.part not in SKIN_PART_SIZES:

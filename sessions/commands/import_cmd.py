@@ -25,11 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _check(path: str, allow_unknown: bool, args=None) -> int:
     from pathlib import Path
 
-    from sessions.sources import import_format
+    from sessions.sources.formats import quality, reader
 
     if Path(path).is_dir():
         return _check_dumper(path)
-    rec, problems = import_format.load_checked(path, allow_unknown_labels=allow_unknown)
+    rec, problems = reader.load_checked(path, allow_unknown_labels=allow_unknown)
     if len(problems) == 1 and "not a readable .npz file" in problems[0]:
         from perception.errors import BadInputError
 
@@ -47,7 +47,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
         from sessions.analysis.labelled import learn_floor, read_streams
 
         params = learn_floor(read_streams([path]), params)
-    rec, warnings = import_format.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
+    rec, warnings = quality.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "
           f"{len(rec.segments)} labelled segments, {rec.rate_hz:.1f} Hz")
@@ -62,7 +62,7 @@ def _check_dumper(path: str) -> int:
     import numpy as np
 
     from perception.constants import COMP_FULL_SCALE
-    from sessions.sources.dumper import MAX_ISSUES, DumperLog
+    from sessions.sources.formats.dumper import DumperLog, MAX_ISSUES
 
     dump = DumperLog(path)
     frames, envelope, shown = 0, True, 0
@@ -95,17 +95,19 @@ def run(args: argparse.Namespace) -> int:
         return _check(args.check, args.allow_unknown_labels, args)
     if not args.dumper or not args.output:
         raise ConfigError("give --check FILE, or a dumper folder and -o OUTPUT.npz|.csv")
-    from sessions.sources import import_format
-    from sessions.sources.dumper import read_dumper
+    from sessions.sources.formats import writers
+    from sessions.sources.formats.dumper import read_dumper
+    from sessions.sources.formats.dumper_conversion import from_dumper
+    from sessions.sources.formats.segments import read_segments_csv
 
     dump = read_dumper(args.dumper, args.part)
-    segments = import_format.read_segments_csv(args.segments) if args.segments else ()
-    rec = import_format.from_dumper(dump, segments, allow_unknown_labels=args.allow_unknown_labels)
+    segments = read_segments_csv(args.segments) if args.segments else ()
+    rec = from_dumper(dump, segments, allow_unknown_labels=args.allow_unknown_labels)
     out = args.output
     if out.lower().endswith(".npz"):
-        import_format.save_npz(rec, out)
+        writers.save_npz(rec, out)
     elif out.lower().endswith(".csv"):
-        import_format.save_csv(rec, out)
+        writers.save_csv(rec, out)
     else:
         raise ConfigError(f"output must end in .npz or .csv: {out}")
     print(f"wrote {out}: {len(rec.t)} frames of {rec.part}, {len(rec.segments)} segments, "

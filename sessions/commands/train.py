@@ -80,7 +80,7 @@ def label_mapping(text, classes, dataset):
 
     presets = {}
     if dataset == "epi-touch":
-        from sessions.analysis.datasets.epi_touch import MAPPINGS
+        from sessions.sources.formats.epi_touch import MAPPINGS
 
         presets = MAPPINGS
         text = text or "default"

@@ -107,7 +107,7 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
             return SessionReplaySource(path, realtime=config.get("realtime", False))
         realtime = bool(config.get("realtime", False))
         if path.is_dir():  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
-            from sessions.sources.dumper import DumperSource
+            from sessions.sources.dumper_source import DumperSource
 
             if (path / "data.log").exists():
                 return DumperSource(path, realtime=realtime)
@@ -115,7 +115,7 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
             if subs:
                 return DumperSource(subs, realtime=realtime)
             raise ConfigError(f"{path} is neither a session folder ({METADATA}) nor a yarpdatadumper folder (data.log)")
-        from sessions.sources.import_format import ImportSource
+        from sessions.sources.import_source import ImportSource
 
         return ImportSource(path, realtime=realtime)
     if kind in ("lsl", "yarp"):

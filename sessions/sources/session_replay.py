@@ -18,7 +18,9 @@ from perception.constants import SKIN_RATE_HZ
 from perception.errors import ConfigError
 from perception.layout import part_size
 from perception.events import SkinFrame
-from .base import RecordedPace
+from recorder import SessionReader
+from recorder.folder import COLLECT, session_kind
+from .base import LabelledTrial, RecordedPace, balanced_thresholds, labelled_windows
 
 
 class SessionReplaySource:
@@ -39,8 +41,6 @@ class SessionReplaySource:
     """
 
     def __init__(self, path: str | Path, realtime: bool = False):
-        from recorder import SessionReader
-
         path = Path(path)
         folder = path.parent if path.suffix == ".mcap" else path
         if not folder.is_dir():
@@ -76,8 +76,6 @@ class SessionReplaySource:
     @property
     def collection(self) -> bool:
         """Whether the recording is a collection session (labelled touches, never decided)."""
-        from recorder.folder import COLLECT, session_kind
-
         return session_kind(self.recorded_metadata) == COLLECT
 
     @property
@@ -95,14 +93,10 @@ class SessionReplaySource:
         (``run --threshold``; balanced within each class, ``sessions.sources.base.balanced_thresholds``).
         A collection's touches were never decided: without ``thresholds`` they take
         ``default_thresholds`` (the run's), balanced so. Trials without an instructed touch are left out."""
-        from sessions.sources.base import LabelledTrial, balanced_thresholds
-
         if not thresholds and self.collection:
             thresholds = default_thresholds
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
-        from sessions.sources.base import labelled_windows
-
         # a run over a labelled recording: each trial's whole labelled window, not the stretch to its decision
         whole = labelled_windows(self.recorded_metadata)
         ends = [whole.get(int(r["trial"]), _window_end(r, self.rate_hz)) for r in rows]

@@ -1,7 +1,7 @@
 """XDF files (LabRecorder's recordings of Lab Streaming Layer streams) as labelled touch recordings.
 
 An ``.xdf`` file holding one tactile stream (type ``Tactile``) and marker streams that label the
-touches is read into the import format's ``LabelledRecording`` (``sessions.sources.import_format``
+touches is read into the import format's ``LabelledRecording`` (``sessions.sources.formats.reader``
 dispatches ``.xdf`` here), so every reader of an import file takes it: ``run --source recorded:``,
 ``collect``, ``import --check``, ``train/evaluate/calibrate --from`` (docs/formats.md section 3).
 
@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 
 from perception.constants import LSL_TACTILE_TYPE, SKIN_PART_SIZES
+from perception.layout import layout_from_dict, taxel_layout
+from .validation import Problems, check_and_build
 
 #: A stamp step over this many periods of the nominal rate breaks pyxdf's de-jittering (lost frames).
 GAP_PERIODS = 1.5
@@ -52,8 +54,6 @@ def _text(node: Any) -> str:
 
 def _layout(stream: dict, where: str, probs) -> tuple[str | None, np.ndarray | None, str | None]:
     """``(part, positions, layout name)`` of a tactile stream (``part`` for an iCub part)."""
-    from perception.layout import layout_from_dict, taxel_layout
-
     info, n = stream["info"], int(_text(_first(stream["info"], "channel_count")) or 0)
     parts = _all(_first(info, "desc", "touch_emotion", "parts"), "part")
     if parts:
@@ -128,12 +128,10 @@ def _segments(events, where: str, probs) -> list[tuple[float, float, str, int]]:
     return segs
 
 
-def read_xdf(path: Path, probs, allow_unknown_labels: bool, build=True):
+def read_xdf(path: Path, probs: Problems, allow_unknown_labels: bool, build=True):
     """The ``LabelledRecording`` of an XDF file (None with problems added to ``probs``, the
-    import format's ``_Problems``); ``build`` as in ``import_format._check_and_build``."""
-    import pyxdf
-
-    from sessions.sources.import_format import _check_and_build
+    import format's ``Problems``); ``build`` as in ``validation.check_and_build``."""
+    import pyxdf  # imported when an XDF file is read (slow to import, rarely needed)
 
     try:
         header_streams = pyxdf.resolve_streams(str(path))
@@ -188,7 +186,7 @@ def read_xdf(path: Path, probs, allow_unknown_labels: bool, build=True):
         meta["pseudonym"] = _text(_first(te, "participant"))
     if probs.items:
         return None
-    return _check_and_build(
+    return check_and_build(
         probs, frames, np.asarray(skin["time_stamps"], np.float64), None, part, positions, None,
         np.array([s[0] for s in segs], float) if segs else None,
         np.array([s[1] for s in segs], float) if segs else None,

@@ -1,1 +1,0 @@
-"""Importers of published labelled touch data sets into the generic labelled-recording form."""
