@@ -110,3 +110,41 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
                            streamed.sensation, means=True)
     assert streamed.touch_means.shape == (5, 768)
     np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)
+
+
+def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
+    """``evaluate --adapt --sensation auto``: the settings are chosen once per fold (grouped and
+    stratified) on that fold's training touches only, never on all data (the held-out participant
+    would leak into them); the held-out participant's contacts come from that fold's settings."""
+    from sessions import cli
+    from sessions.analysis import labelled
+
+    a, b = pair
+    seen = []
+    real = labelled.choose_sensation
+
+    def spy(streams):
+        seen.append((sorted({s.group for s in streams}), sum(len(s.windows) for s in streams)))
+        return real(streams)
+
+    monkeypatch.setattr(labelled, "choose_sensation", spy)
+    out = tmp_path / "ad"
+    code = cli.main(["evaluate", "--from", str(a), str(b), "--adapt", "supervised", "--sensation", "auto",
+                     "--folds", "2", "--thresholds", "0.9", "--no-plots", "--out", str(out), "--json"])
+    assert code == 0
+    # two grouped folds (one participant each, all its 16 touches) and two stratified folds (half of all)
+    assert sorted(seen[:2]) == [(["A"], 16), (["B"], 16)]
+    assert len(seen) == 4 and all(n < 32 for _, n in seen)
+    assert json.loads((out / "adaptation.json").read_text())["settings"]["settings_chosen_per_fold"] is True
+    # B (the noisy sensor) held out is segmented with the settings chosen on A alone: as evaluate's
+    # cross-validation finds, those leave B's touches without contact, unlike an all-data choice
+    import csv
+
+    with open(out / "trials.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["series"] == "grouped/off" and r["participant"] == "B"]
+    alone_a = labelled.load_labelled([a, b], sensation=labelled.learn_floor(
+        labelled.read_streams([a]), real(labelled.read_streams([a]))[0]))
+    every = labelled.load_labelled([a, b], sensation="auto")
+    b_without = lambda d: sum(1 for t in d.touches if t.group == "B" and not t.contacts)  # noqa: E731
+    assert b_without(alone_a) != b_without(every)
+    assert sum(int(r["contacts_used"]) == 0 for r in rows) == b_without(alone_a)

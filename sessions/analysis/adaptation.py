@@ -28,7 +28,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -113,7 +113,9 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
                        min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, features=PAPER_FEATURES,
                        regularisation: float = 1e-3, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
                        stratified_k: int = 5, seed: int = 0, classes=TOUCH_CLASSES,
-                       target_accuracy: float | None = None) -> tuple[dict[str, Any], list[dict]]:
+                       target_accuracy: float | None = None,
+                       refit_trials: Callable[[np.ndarray], Sequence[InOrderTrial]] | None = None
+                       ) -> tuple[dict[str, Any], list[dict]]:
     """The protocol of the module docstring; returns ``(result, records)``: the JSON-ready result
     (``headline``, ``gains``, ``per_participant``, ``speed_accuracy``, ``target``, ``settings``; see
     ``summarise_adaptation``) and one record per trial, series (``grouped/<mode>``,
@@ -128,6 +130,10 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
         stratified_k: folds of the stratified reference.
         target_accuracy: optional; the threshold reaching it at the least expected seconds, per
             series and participant.
+        refit_trials: optional ``refit_trials(train) -> trials``: every trial again (same order and
+            length), its contacts segmented with settings chosen on the trials ``train`` (bool
+            ``(len(trials),)``) only; called once per fold (grouped and stratified), so settings
+            learnt from the data (``--sensation auto``) never see the fold's test trials.
     """
     t0 = time.perf_counter()
     trials = list(trials)
@@ -138,9 +144,13 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
     groups = np.array([t.participant for t in trials])
     folds, names = grouped_folds(groups), tuple(str(n) for n in np.unique(groups))  # folds in sorted group order
     records: list[dict] = []
+    def fold_trials(train: np.ndarray) -> list[InOrderTrial]:
+        return trials if refit_trials is None else list(refit_trials(train))
+
     for f, name in enumerate(names):
-        test = [t for t, g in zip(trials, folds) if g == f]
-        prior = _fit([t for t, g in zip(trials, folds) if g != f], features, regularisation, classes)
+        seen = fold_trials(folds != f)
+        test = [t for t, g in zip(seen, folds) if g == f]
+        prior = _fit([t for t, g in zip(seen, folds) if g != f], features, regularisation, classes)
         for mode in ("off", *modes):
             for th in thresholds:
                 for r in run_in_order(prior, test, th, mode=mode, min_confidence=min_confidence,
@@ -149,9 +159,10 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
     labels = np.array([t.label for t in trials])
     sfold = stratified_folds(labels, stratified_k, seed, strict=False)
     for f in range(stratified_k):
-        prior = _fit([t for t, g in zip(trials, sfold) if g != f], features, regularisation, classes)
+        seen = fold_trials(sfold != f)
+        prior = _fit([t for t, g in zip(seen, sfold) if g != f], features, regularisation, classes)
         for name in names:  # each participant's test trials, in their recorded order
-            test = [t for t, g in zip(trials, sfold) if g == f and t.participant == name]
+            test = [t for t, g in zip(seen, sfold) if g == f and t.participant == name]
             if not test:
                 continue
             for th in thresholds:
@@ -164,6 +175,7 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
                                           "prior_strength": strength, "adapt_confidence": min_confidence,
                                           "max_contacts": max_contacts, "stratified_folds": stratified_k,
                                           "seed": seed, "thresholds": thresholds, "regularisation": regularisation,
+                                          "settings_chosen_per_fold": refit_trials is not None,
                                           "seconds": time.perf_counter() - t0}, classes=classes), records
 
 

@@ -446,8 +446,9 @@ def _run_adaptation(args) -> int:
     if spread is not None and not spread >= 0:
         raise ConfigError(f"--participant-spread must be >= 0, got {spread}")
     if args.sources:  # labelled recordings: one trial per labelled touch, grouped by participant
-        trials, source_text = _recorded_trials(args)
+        trials, refit, source_text = _recorded_trials(args)
     else:
+        refit = None
         trials = A.simulated_population(args.participants, args.trials_per_touch, args.contacts_per_trial,
                                         args.seed, participant_spread=spread)
         source_text = f"{args.participants} simulated participants"
@@ -458,7 +459,7 @@ def _run_adaptation(args) -> int:
     result, records = A.grouped_adaptation(
         trials, args.thresholds or A.HEADLINE_THRESHOLDS, modes=modes, strength=strength, min_confidence=confidence,
         features=next(iter(feature_sets.values())), max_contacts=args.max_contacts, stratified_k=args.folds,
-        seed=args.seed, target_accuracy=args.target_accuracy, classes=classes)
+        seed=args.seed, target_accuracy=args.target_accuracy, classes=classes, refit_trials=refit)
     result["settings"].update(dataset=args.dataset or ("recordings" if args.sources else "simulated-population"),
                               sources=list(args.sources or []), participant_spread=spread,
                               trials_per_touch=args.trials_per_touch, contacts_per_trial=args.contacts_per_trial)
@@ -496,22 +497,41 @@ def _recorded_trials(args):
     from perception.constants import FEATURES
     from sessions.analysis.adaptation import InOrderTrial
     from sessions.analysis.evaluation import resolve_classes
-    from sessions.analysis.labelled import load_labelled
+    from dataclasses import replace
+
+    from sessions.analysis.labelled import build, choose_sensation, learn_floor, load_labelled, training_streams
     from sessions.commands._args import sensation_from_args, sensation_overrides
     from sessions.commands.train import label_mapping
 
     spec = sensation_from_args(args) if args.sensation else None
-    data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
-                         group_by=args.group_by, overrides=sensation_overrides(args) if not args.sensation else None)
+    overrides = sensation_overrides(args) if not args.sensation else None
+    data = load_labelled(args.sources, sensation=None if spec == "auto" else spec, dataset=args.dataset,
+                         segments=args.segments, group_by=args.group_by, overrides=overrides)
     native = data.classes
     mapping = None if args.classes == "all" else label_mapping(args.mapping, native, args.dataset)
     classes, table = resolve_classes(native, mapping)
-    trials = []
-    for t in data.touches:
-        k = int(table[native.index(t.label)])
-        if k < 0:
-            continue  # a label the mapping leaves out
-        X = np.array([c.features(FEATURES) for c in t.contacts]).reshape(-1, len(FEATURES))
-        trials.append(InOrderTrial(str(t.group), classes[k], X, np.array([c.t_end - t.t_start for c in t.contacts])))
+    kept = np.array([int(table[native.index(t.label)]) >= 0 for t in data.touches], bool)  # labels the mapping keeps
+
+    def trials_of(d):
+        out = []
+        for t in (t for t, k in zip(d.touches, kept) if k):
+            X = np.array([c.features(FEATURES) for c in t.contacts]).reshape(-1, len(FEATURES))
+            out.append(InOrderTrial(str(t.group), classes[int(table[native.index(t.label)])], X,
+                                    np.array([c.t_end - t.t_start for c in t.contacts])))
+        return out
+
+    refit = None
+    if spec == "auto" or data.sensation.needs_floor:
+        # settings learnt from the data (auto, a taxel floor) are learnt inside each fold, on its training
+        # trials' streams only: chosen on all data, the held-out participant's touches would leak into them
+        def refit(train):
+            touch_train = np.zeros(len(data.touches), bool)
+            touch_train[np.flatnonzero(kept)[np.asarray(train, bool)]] = True
+            side = training_streams(data.streams, touch_train)
+            params = choose_sensation(side)[0] if spec == "auto" else replace(data.sensation, taxel_floor=None)
+            return trials_of(build(data.streams, learn_floor(side, params.updated(**(overrides or {})))))
+    trials = trials_of(data)
     groups = sorted({t.participant for t in trials})
-    return trials, f"{len(data.touches)} labelled touches of {len(groups)} participant(s) from {len(args.sources)} source(s)"
+    return trials, refit, (f"{len(data.touches)} labelled touches of {len(groups)} participant(s) from "
+                           f"{len(args.sources)} source(s)"
+                           + ("; sensation settings chosen inside each fold" if refit is not None else ""))
