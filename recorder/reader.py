@@ -15,18 +15,20 @@ Example::
 """
 from __future__ import annotations
 
+import hashlib
 import heapq
 import json
 import os
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
 from perception.events import SkinFrame, TrialEnd
 from perception.layout import part_size, register_skin_info
-from perception.errors import BadInputError, RecordingError
+from perception.errors import BadInputError, ModelFileError, RecordingError
 
 from . import folder as F
 from . import mcap_read as M
@@ -36,8 +38,31 @@ from .mcap_read import ALL_FRAMES, ALL_KINDS, KIND_NAMES
 from .mcap_sink import to_ns
 from .recovery import Reconciliation, RecoveryReport, SegmentReport
 
-__all__ = ["SessionReader", "RecoveryReport", "SegmentReport", "Reconciliation", "KIND_NAMES", "ALL_KINDS",
-           "ALL_FRAMES"]
+__all__ = ["SessionReader", "RecordedModel", "RecoveryReport", "SegmentReport", "Reconciliation", "KIND_NAMES",
+           "ALL_KINDS", "ALL_FRAMES"]
+
+
+@dataclass(frozen=True)
+class RecordedModel:
+    """The touch model a session was recorded with, found by its recorded SHA-256.
+
+    Attributes:
+        model: the ``perception.model.TouchModel``.
+        name: its file name (as attached, or the file's name on disk).
+        sha256: SHA-256 of ``data``, hex.
+        data: the file's bytes (what a continuing segment attaches again).
+        origin: ``"attached"`` (the copy in an MCAP segment), ``"default"`` (the packaged default
+            model) or ``"file"`` (the file session.json names, for sessions recorded before models
+            were attached).
+        path: the file it was read from (None when attached).
+    """
+
+    model: Any
+    name: str
+    sha256: str
+    data: bytes
+    origin: str
+    path: Path | None = None
 
 
 class SessionReader:
@@ -127,6 +152,70 @@ class SessionReader:
         order; the recorder attaches them at open, so a segment cut by a crash still has them."""
         return [(name, data) for _, path, _ in self._segments
                 for name, _, data in M.attachments(path, self._is_complete(path))]
+
+    @overload
+    def model(self, missing_ok: Literal[False] = ...) -> RecordedModel: ...
+
+    @overload
+    def model(self, missing_ok: bool) -> RecordedModel | None: ...
+
+    def model(self, missing_ok: bool = False) -> RecordedModel | None:
+        """The session's own touch model, the one lookup of a recorded model (replay, resume, export,
+        audit): the copy attached to an MCAP segment with the recorded SHA-256, else the packaged
+        default model when its SHA-256 is the recorded one (a killed session recorded before its
+        attachment was readable), else the file session.json names with that SHA-256. A session
+        recorded without a SHA-256 takes its first attached model, else the named file.
+
+        Args:
+            missing_ok: return None instead of raising when the model is not found (a report that
+                draws the model when it can).
+
+        Raises:
+            ModelFileError: none of them holds the recorded model (one line saying why: the shipped
+                model or the named file changed since, or the model is nowhere).
+        """
+        from perception.model import DEFAULT_MODEL_PATH, TouchModel
+
+        info = (self._json or {}).get("model")
+        info = info if isinstance(info, dict) else {}
+        want = info.get("sha256") or None
+        name = str(info.get("file") or "model")
+
+        def parse(data: bytes, source: str) -> Any:
+            try:
+                return TouchModel.from_dict(json.loads(data), source=source)
+            except (ValueError, ModelFileError):
+                return None
+
+        for _, path, _ in self._segments:
+            for att_name, media_type, data in M.attachments(path, self._is_complete(path)):
+                digest = hashlib.sha256(data).hexdigest()
+                if digest == want or (want is None and media_type == "application/json"):
+                    model = parse(data, f"{att_name} attached to {path.name}")
+                    if model is not None:
+                        return RecordedModel(model, att_name, digest, data, "attached")
+        changed = ""
+        candidates = [(DEFAULT_MODEL_PATH, "default")] if want or info.get("default") else []
+        candidates += [(Path(name), "file")] if info.get("file") else []
+        for path, origin in candidates:
+            try:
+                data = path.read_bytes()
+            except OSError:
+                continue
+            digest = hashlib.sha256(data).hexdigest()
+            if want is not None and digest != want:
+                if origin == "file" or info.get("default"):
+                    what = "the shipped model" if origin == "default" else f"the session's model file {path}"
+                    changed = f"{what} changed since the session started (SHA-256 {digest[:12]}, recorded {want[:12]})"
+                continue
+            model = parse(data, str(path))
+            if model is not None:
+                return RecordedModel(model, path.name, digest, data, origin, path)
+        if missing_ok:
+            return None
+        raise ModelFileError(changed or f"the session's model ({info.get('file') or 'not named in session.json'}"
+                             f"{', SHA-256 ' + want[:12] if want else ''}) is neither attached to "
+                             f"{self.folder.name}'s MCAP nor on disk")
 
     def reconcile(self) -> Reconciliation:
         """session.json, trials.jsonl and the MCAP trial ends checked against each other (computed

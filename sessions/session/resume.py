@@ -5,10 +5,9 @@ from pathlib import Path
 from typing import Any
 
 from perception.constants import SKIN_RATE_HZ
-from perception.errors import SessionError
+from perception.errors import ModelFileError, SessionError
 from recorder.folder import SESSION_JSON as METADATA
-from recorder.folder import file_sha256, read_session_json
-from sessions.session.lifecycle import load_model
+from recorder.folder import read_session_json
 from sessions.session.protocol import Protocol
 
 
@@ -41,42 +40,6 @@ def _resume_clock(session_dir: Path, trials: list[dict[str, Any]], rate_hz: floa
     return t0, max(seq_last + 1, int(round(t0 * rate_hz)))
 
 
-def _recorded_model(session_dir: Path, model_info: dict[str, Any]):
-    """The session's own model, checked against its recorded SHA-256: the shipped default model,
-    else the copy attached to the session's MCAP, else (older sessions) the file at the recorded path."""
-    import hashlib
-    import json
-
-    from perception.errors import ModelFileError
-    from perception.model import TouchModel
-    from recorder.reader import SessionReader
-
-    want = model_info.get("sha256")
-    name = str(model_info.get("file") or "model")
-    if model_info.get("default"):
-        model, info = load_model(None)
-        if want and info["sha256"] != want:
-            raise ModelFileError(f"the shipped model changed since the session started (SHA-256 {info['sha256'][:12]}, "
-                                 f"recorded {str(want)[:12]}); resuming would mix two models")
-        return model, {**model_info, "path": info["path"]}
-    for att_name, data in SessionReader(session_dir).attachments():
-        if hashlib.sha256(data).hexdigest() == want:
-            try:
-                model = TouchModel.from_dict(json.loads(data), source=f"{att_name} attached to {session_dir.name}")
-            except (ValueError, ModelFileError):
-                continue
-            return model, {**model_info, "attach": (att_name, data)}
-    legacy = Path(name)
-    if legacy.is_absolute() and legacy.is_file():
-        if file_sha256(legacy) != want:
-            raise ModelFileError(f"the session's model file {legacy} changed since the session started "
-                                 "(SHA-256 differs); resuming would mix two models")
-        model, info = load_model(legacy)
-        return model, {**model_info, "path": info["path"]}
-    raise ModelFileError(f"the session's model {Path(name).name} (SHA-256 {str(want)[:12]}) is neither attached "
-                         f"to {session_dir.name}'s MCAP nor on disk; it cannot be resumed with the same model")
-
-
 def prepare_resume(session_dir: Path) -> dict[str, Any]:
     """Everything ``execute`` needs to continue an interrupted or aborted session.
 
@@ -107,7 +70,11 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     if unknown:
         raise SessionError(f"the journal holds trials {sorted(unknown)} that the recorded protocol does not plan")
     remaining = [s for s in plan if s.trial not in done]
-    model, model_info = _recorded_model(session_dir, dict(meta["model"]))
+    try:  # the session's own model, by its recorded SHA-256 (attached, the shipped default, or its file)
+        recorded = SessionReader(session_dir).model()
+    except ModelFileError as e:
+        raise ModelFileError(f"{e}; it cannot be resumed with the same model") from None
+    model, model_info = recorded.model, {**meta["model"], "attach": (recorded.name, recorded.data)}
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
     if src_cfg.get("kind") == "recorded":
         raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a session over a "

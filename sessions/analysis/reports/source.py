@@ -7,7 +7,6 @@ source and on interrupted ones. Folder problems (missing path, empty or foreign 
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -145,22 +144,6 @@ def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
     )
 
 
-def _attached_models(s: SessionData) -> list[tuple[str, bytes]]:
-    """JSON attachments of the session's MCAP segments (the recorder attaches the model file)."""
-    from mcap.reader import make_reader
-
-    out = []
-    for seg in getattr(s.reader, "segments", []) or []:
-        try:
-            with open(seg, "rb") as f:
-                for a in make_reader(f).iter_attachments():
-                    if a.media_type == "application/json":
-                        out.append((a.name, bytes(a.data)))
-        except Exception:  # a cut segment may have lost its summary; the metadata path is the fallback
-            continue
-    return out
-
-
 def session_model(s: SessionData, model_path: str | Path | None = None):
     """The model to replay with and a description of it.
 
@@ -168,37 +151,18 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
     MCAP, else the shipped default model, else the file named in the metadata, each checked
     against the recorded SHA-256. The description names the file (never its absolute path).
     """
-    import json
-
     from perception.model import TouchModel
+    from recorder import SessionReader
 
     if model_path is not None:
         p = Path(model_path)
         if not p.is_file():
             raise ModelFileError(f"model file not found: {p}")
         return TouchModel.load(p), {"file": p.name, "sha256": file_sha256(p), "recorded": False}
-    info = s.metadata.get("model") or {}
-    info = info if isinstance(info, dict) else {}
-    want = info.get("sha256")
-    for name, data in _attached_models(s):
-        digest = hashlib.sha256(data).hexdigest()
-        if want is None or digest == want:
-            try:
-                model = TouchModel.from_dict(json.loads(data), source=f"{name} attached to the session MCAP")
-            except (ValueError, ModelFileError):
-                continue
-            return model, {"file": f"{name} (attached to {s.path.name}/session.mcap)", "sha256": digest,
-                           "recorded": True}
-    # the shipped default model, by its SHA-256 (a killed or still-recording session's MCAP has no
-    # summary yet, so its attachment cannot be listed; resume finds the default model the same way)
-    from perception.model import DEFAULT_MODEL_PATH
-
-    if want and DEFAULT_MODEL_PATH.is_file() and file_sha256(DEFAULT_MODEL_PATH) == want:
-        return TouchModel.load(DEFAULT_MODEL_PATH), {"file": f"{DEFAULT_MODEL_PATH.name} (the shipped default model)",
-                                                     "sha256": want, "recorded": True}
-    if info.get("file"):
-        p = Path(info["file"])
-        if p.is_file() and (want is None or file_sha256(p) == want):
-            return TouchModel.load(p), {"file": p.name, "sha256": file_sha256(p), "recorded": True}
-    raise ModelFileError(f"the session's model ({info.get('file') or 'not named in session.json'}"
-                         f"{', sha256 ' + want[:12] if want else ''}) is neither attached nor on disk; pass --model FILE")
+    try:
+        recorded = (s.reader or SessionReader(s.path)).model()
+    except ModelFileError as e:
+        raise ModelFileError(f"{e}; pass --model FILE") from None
+    where = {"attached": f"{recorded.name} (attached to {s.path.name}/session.mcap)",
+             "default": f"{recorded.name} (the shipped default model)"}.get(recorded.origin, recorded.name)
+    return recorded.model, {"file": where, "sha256": recorded.sha256, "recorded": True}
