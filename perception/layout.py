@@ -26,6 +26,7 @@ import numpy as np
 
 from .constants import SKIN_PART_SIZES, THERMAL_PAD_OFFSETS, TRIANGLE_SIZE
 from .errors import BadInputError, ConfigError
+from .jsonfile import check_file_header, read_json_file
 
 #: Taxel offsets inside a triangle_10pad, skinGui units x40 (Triangle_10pad.h, docs/icub.md 1.6).
 TRIANGLE_TAXEL_OFFSETS = np.array(
@@ -253,11 +254,8 @@ def skin_info(parts, rate_hz: float | None) -> dict:
 def register_skin_info(info, source: str = "skin info") -> tuple[str, ...]:
     """Register every array a ``skin_info`` describes; returns the part names in order.
     Raises ``BadInputError`` (one line) for a description this software cannot read."""
-    if not isinstance(info, dict) or info.get("format") != SKIN_INFO_FORMAT:
-        raise BadInputError(f"{source}: not a skin description (format {SKIN_INFO_FORMAT!r})")
-    if info.get("version") != SKIN_INFO_VERSION:
-        raise BadInputError(f"{source}: skin description version {info.get('version')!r} is not supported "
-                            f"(this software reads {SKIN_INFO_VERSION})")
+    check_file_header(info, SKIN_INFO_FORMAT, SKIN_INFO_VERSION, "skin description",
+                      lambda msg: BadInputError(f"{source}: {msg}"))
     parts = info.get("parts")
     if not isinstance(parts, list) or not parts:
         raise BadInputError(f"{source}: the skin description lists no parts")
@@ -279,8 +277,6 @@ def load_layout(path, name: str | None = None) -> str:
     if not p.is_file():
         raise BadInputError(f"layout file not found: {p}")
     if p.suffix.lower() == ".json":
-        from .jsonfile import read_json_file
-
         data = read_json_file(p, "layout file", BadInputError)
         if isinstance(data, dict) and data.get("format") == SKIN_INFO_FORMAT:
             parts = register_skin_info(data, p.name)

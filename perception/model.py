@@ -252,9 +252,8 @@ class TouchModel:
         def bad(msg: str) -> ModelFileError:
             return ModelFileError(f"{source}: {msg}")
 
-        version = data.get("version") if isinstance(data, dict) else None
-        check_file_header(data, MODEL_FORMAT, version if version in MODEL_VERSIONS_READ else MODEL_VERSION,
-                          "touch model file", bad)
+        check_file_header(data, MODEL_FORMAT, MODEL_VERSIONS_READ, "touch model file", bad)
+        version = int(data["version"])
         try:
             features = tuple(data["features"])
             covariance = data.get("covariance", "ml") if version >= 2 else "ml"

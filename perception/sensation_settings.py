@@ -21,6 +21,7 @@ import numpy as np
 
 from .constants import COMP_FULL_SCALE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from .errors import BadInputError, ConfigError
+from .jsonfile import check_file_header, read_json_file
 from .taxel_floor import TaxelFloor
 
 
@@ -207,13 +208,12 @@ class SensationParams:
         """
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: sensation settings must be a JSON object")
+        # a plain dict of fields (no header) is read as the current version
+        check_file_header(data, SENSATION_FORMAT, SENSATION_READS, "sensation settings",
+                          lambda msg: ConfigError(f"{source}: {msg}"), missing_ok=True)
         data = dict(data)
-        fmt, version = data.pop("format", SENSATION_FORMAT), data.pop("version", None)
-        if fmt != SENSATION_FORMAT:
-            raise ConfigError(f"{source}: not sensation settings (format {fmt!r}, expected {SENSATION_FORMAT!r})")
-        if version is not None and version not in SENSATION_READS:
-            raise ConfigError(f"{source}: sensation settings version {version!r} is not supported (this software "
-                              f"reads {', '.join(map(str, SENSATION_READS))})")
+        data.pop("format", None)
+        version = data.pop("version", None)
         names = set(_V1_FIELDS) if version == 1 else {f.name for f in fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
@@ -246,8 +246,6 @@ class SensationParams:
     def load(cls, path) -> "SensationParams":
         """Settings from a JSON file (``to_dict`` format); one-line ``ConfigError`` otherwise."""
         from pathlib import Path
-
-        from .jsonfile import read_json_file
 
         p = Path(path)
         data = read_json_file(p, "sensation settings file", ConfigError)

@@ -19,6 +19,7 @@ import numpy as np
 from .constants import PAPER_FEATURES, TOUCH_CLASSES
 from .errors import ConfigError
 from .events import Contact
+from .jsonfile import atomic_path
 
 from .synthetic import labelled_stream
 from .synthetic_parameters import DATASETS, PARAMETERS, TEST_SETS, TRAINING_SETS, ParticipantProfile, SyntheticParameters
@@ -152,12 +153,10 @@ def _load_cached(path: Path, name: str) -> LabelledContacts | None:
 
 def _save_cached(path: Path, d: LabelledContacts, part: str) -> None:
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
         arrays = {f: np.array([getattr(c, f) for c in d.contacts]) for f in _CONTACT_FIELDS}
-        np.savez(tmp, part=part, labels=d.labels.astype(str), X=d.X, missed=d.missed, extra=d.extra,
-                 centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2), **arrays)
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".npz", fsync=False) as tmp:  # a cache; np.savez adds .npz to a name without it
+            np.savez(tmp, part=part, labels=d.labels.astype(str), X=d.X, missed=d.missed, extra=d.extra,
+                     centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2), **arrays)
     except OSError:
         pass  # a read-only cache only costs time
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import RecordingError
+from perception.jsonfile import is_temporary, write_json_atomic
 
 SESSION_JSON = "session.json"
 JOURNAL = "trials.jsonl"
@@ -199,24 +200,9 @@ def read_session_json(folder: Path) -> dict[str, Any] | None:
 
 
 def write_session_json(folder: Path, data: dict[str, Any]) -> None:
-    """Atomically replace ``session.json`` (write, fsync, rename, fsync the folder); a failed write
-    (e.g. a full disk) leaves the previous file and no temporary one."""
-    path = folder / SESSION_JSON
-    tmp = folder / (SESSION_JSON + ".tmp")
-    try:
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=2, sort_keys=False, default=str)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
-    fsync_dir(folder)
+    """Atomically replace ``session.json`` (``perception.jsonfile.atomic_path``: write, fsync, rename,
+    fsync the folder); a failed write (e.g. a full disk) leaves the previous file and no temporary one."""
+    write_json_atomic(folder / SESSION_JSON, data, default=str)
 
 
 #: Space set aside at the start of a segment so that ``session.json`` can still be marked
@@ -244,36 +230,26 @@ def release_space(folder: Path) -> None:
         pass
 
 
-#: Left behind by a process killed while it compacted an .rrd (``rerun rrd optimize`` output).
+#: Temporary files of earlier versions, left behind by a killed writer (now ``jsonfile.is_temporary``).
+LEGACY_TEMPORARY = (SESSION_JSON + ".tmp",)
 STALE_SUFFIXES = (".optimizing",)
 
 
 def remove_stale_files(folder: Path) -> list[str]:
-    """Remove what a killed writer leaves that no reader uses: ``session.json.tmp``, the space
-    reserve and half-written ``*.rrd.optimizing`` files (call with the writer lock held)."""
+    """Remove what a killed writer leaves that no reader uses: temporary files of an atomic write
+    (``session.json``, a compacted .rrd), the space reserve and the write probe (call with the
+    writer lock held)."""
     removed = []
     if folder.is_dir():
         for p in folder.iterdir():
-            if p.name in (SESSION_JSON + ".tmp", RESERVE, ".write-probe") or p.name.endswith(STALE_SUFFIXES):
+            if p.name in (*LEGACY_TEMPORARY, RESERVE, ".write-probe") or p.name.endswith(STALE_SUFFIXES) \
+                    or is_temporary(p.name):
                 try:
                     p.unlink()
                     removed.append(p.name)
                 except OSError:
                     pass
     return removed
-
-
-def fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def file_sha256(path: str | Path) -> str:

@@ -37,6 +37,8 @@ import rerun.components as rrc
 import rerun.encodings as rre
 import rerun_bindings
 
+from perception.jsonfile import replace_atomic, temporary_name
+
 APPLICATION_ID = "touch_emotion"
 #: The file sink keeps a manifest entry per chunk in memory for the footer (measured ~12 KB per
 #: chunk here: ~45 MB per 90 s of a touched whole-body session), so the stream is written without
@@ -268,9 +270,9 @@ def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: flo
         import rerun_cli
 
         binary = Path(rerun_cli.__file__).with_name("rerun")
-        tmp = path.with_name(path.name + ".optimizing")
+        tmp = temporary_name(path)
         # own session: a Ctrl-C at the terminal does not cut it short; parent-death signal: it
-        # does not outlive a killed recorder (whose next open removes the .optimizing file)
+        # does not outlive a killed recorder (whose next open removes the temporary file)
         proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                 preexec_fn=functools.partial(_die_with_parent, os.getpid()))
@@ -285,9 +287,7 @@ def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: flo
                     proc.wait()
                     ok = False
         if ok and tmp.exists() and tmp.stat().st_size > 0:
-            with open(tmp, "rb") as f:
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
+            replace_atomic(tmp, path)
             return True
         tmp.unlink(missing_ok=True)
     except Exception:  # compaction is an optimisation; the streamed file is complete without it

@@ -263,7 +263,10 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from pathlib import Path; "
                              "from recorder.rerun_stream import finalize_rrd; finalize_rrd(Path(sys.argv[1]))", str(big)],
                             cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    optimizing = s / "session.rrd.optimizing"
+    # what a kill leaves (if the child had written anything): the compaction's temporary file, a
+    # temporary session.json, and the same from an earlier version (*.optimizing, session.json.tmp)
+    left = [s / ".session.rrd.4242.tmp", s / ".session.json.4242.tmp", s / "session.rrd.optimizing",
+            s / "session.json.tmp"]
     deadline = time.monotonic() + 60
     while not _children_running(f"optimize {big}") and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -274,12 +277,12 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
     while _children_running(f"optimize {big}") and time.monotonic() < deadline:
         time.sleep(0.05)
     assert _children_running(f"optimize {big}") == []  # died with its parent
-    optimizing.touch()  # what a kill at that point leaves (if the child had written anything)
-    (s / "session.json.tmp").write_text("{")
+    for p in left:
+        p.write_text("{")
     meta = json.loads((s / "session.json").read_text())
     (s / "session.json").write_text(json.dumps({**meta, "status": "aborted"}))
     SessionRecorder(s, resume=True, min_free_bytes=0, parts=("left_upper_arm",)).abandon()
-    assert not optimizing.exists() and not (s / "session.json.tmp").exists()
+    assert not [p.name for p in left if p.exists()]
 
 
 # --- hostile names and paths ----------------------------------------------------------------------

@@ -491,4 +491,4 @@ def test_a_cancelled_compaction_keeps_the_streamed_file(tmp_path):
     rec.close("completed", cancelled=lambda: True)
     meta = json.loads((folder / "session.json").read_text())
     assert meta["segments"][0]["rrd_compacted"] is False and meta["status"] == "completed"
-    assert _rows(folder / "session.rrd") > 0 and not list(folder.glob("*.optimizing"))
+    assert _rows(folder / "session.rrd") > 0 and not list(folder.glob(".*.tmp"))

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import TouchEmotionError
+from perception.jsonfile import atomic_path
 
 from .tables import columns_of, fmt, header
 
@@ -90,18 +91,13 @@ def relative_path(path: str | Path, base: str | Path | None) -> str:
 
 @contextmanager
 def _written_through(path: Path):
-    """A temporary file beside ``path`` to write, renamed onto it at the end; on a failure the
-    temporary file is removed and the error names ``path``."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    """A temporary file beside ``path`` to write, renamed onto it at the end (``perception.jsonfile.atomic_path``;
+    not fsynced: a report is made again from its sessions); on a failure the temporary file is
+    removed and the error names ``path``."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        yield tmp
-        os.replace(tmp, path)
+        with atomic_path(path, fsync=False) as tmp:
+            yield tmp
     except OSError as e:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
         why = "disk full" if e.errno == errno.ENOSPC else (e.strerror or str(e))
         raise ReportWriteError(f"cannot write {path}: {why}; the export is incomplete (no manifest.json)") from None
 
