@@ -9,47 +9,9 @@ HELP = ("search the sensation settings and the feature set on labelled recording
         "chosen on the group it is tested on; writes a model file (--out) and a report (--report)")
 
 
-def _threshold(text: str) -> float:
-    import argparse
-
-    from perception.decision import check_threshold
-    from perception.errors import ConfigError
-
-    try:
-        return check_threshold(float(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    except ConfigError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def add_calibration_arguments(parser, prefix: str = "") -> None:
-    """The search options shared by ``calibrate`` and ``evaluate --calibrate``."""
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
-
-    from ._args import names
-    from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE
-
-    if not prefix:
-        parser.add_argument("--trials", type=int, default=50,
-                            help="candidates per search (each outer fold's and the final one; default 50)")
-        parser.add_argument("--threshold", dest="thresholds", type=_threshold, action="append", default=None,
-                            metavar="T", help="belief threshold of the live protocol (repeatable; default 0.9)")
-        parser.add_argument("--seed", type=int, default=0, help="seed of the sampler and of stratified folds (default 0)")
-        parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
-                            help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
-        parser.add_argument("--folds", type=int, default=5,
-                            help="stratified folds where the touches come from one group (default 5)")
-        from perception.constants import FEATURE_SETS
-
-        parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
-                            help="comma-separated feature sets to search (default: all)")
-    parser.add_argument(f"--{prefix}tolerance", dest="tolerance", type=float, default=DEFAULT_TOLERANCE,
-                        help="contact-match tolerance of the selection: candidates within this of the best match "
-                             f"compete on live accuracy (default {DEFAULT_TOLERANCE:g})")
-
-
 def add_arguments(parser) -> None:
+    from ._options import add_calibration_arguments
+
     parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH", required=True,
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
                              "(with --segments), or the Epi folder (with --dataset epi-touch); all are pooled")
@@ -72,68 +34,6 @@ def add_arguments(parser) -> None:
                         help="print the chosen settings and the nested estimate per threshold as JSON on stdout")
 
 
-def progress_bars(console):
-    """A ``calibration.calibrate`` progress factory drawing one rich bar per search on ``console``,
-    and the ``Progress`` to run it in."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=console, transient=False, disable=not console.is_terminal)
-
-    def factory(label: str, total: int):
-        task = prog.add_task(label, total=total)
-        done = [0]
-
-        def advance() -> None:
-            prog.advance(task)
-            done[0] += 1
-            # not a terminal (a log file): no live bar, so one line per tenth of a search
-            if not console.is_terminal and (done[0] == total or done[0] % max(1, total // 10) == 0):
-                console.print(f"{label}: {done[0]}/{total} candidates", highlight=False)
-
-        return advance
-
-    return prog, factory
-
-
-def run_search(args, streams, mapping, log, nested: bool = True, final: bool = True):
-    """Run the calibration with the options of ``args``, with progress bars on stderr."""
-    from rich.console import Console
-
-    from perception.errors import ConfigError
-    from sessions.analysis.evaluation.calibration import calibrate, DEFAULT_THRESHOLDS
-    from sessions.analysis.evaluation.calibration_streams import StreamCache
-
-    if args.trials < 1:
-        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
-    if args.max_contacts < 1:
-        raise ConfigError(f"--max-contacts must be >= 1, got {args.max_contacts}")
-    if args.folds < 2:
-        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
-    if not 0 <= args.tolerance <= 10:
-        raise ConfigError(f"--tolerance must be in [0, 10], got {args.tolerance}")
-    cache = StreamCache(streams)
-    prog, factory = progress_bars(Console(stderr=True))
-    with prog:
-        result = calibrate(cache.streams, mapping=mapping, n_trials=args.trials, seed=args.seed,
-                           thresholds=tuple(args.thresholds or DEFAULT_THRESHOLDS), max_contacts=args.max_contacts,
-                           n_folds=args.folds, tolerance=args.tolerance, feature_sets=args.features,
-                           nested=nested, final=final, progress=factory, cache=cache)
-    return result, cache
-
-
-def estimate_lines(result) -> list[str]:
-    """The nested estimate, one line per threshold."""
-    lines = []
-    for v in result.nested.values():
-        lo, hi = v["ci_wilson"]
-        lines.append(f"  @{v['threshold']:g}: {100 * v['accuracy']:.1f} % [{100 * lo:.1f}-{100 * hi:.1f}] of "
-                     f"{v['trials']} trials (class-balanced {100 * v['balanced_accuracy']:.1f} %), "
-                     f"{v['contacts_per_decision']:.2f} contacts / {v['touches_per_decision']:.2f} touches per decision, "
-                     f"{v['forced']} forced")
-    return lines
-
-
 def run(args) -> int:
     import sys
     from pathlib import Path
@@ -144,7 +44,7 @@ def run(args) -> int:
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.analysis.labelled import build, read_streams
     from sessions.analysis.reports.writers import json_text
-    from sessions.commands.train import fit_labelled_model, label_mapping, print_check
+    from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
 
     log = sys.stderr if args.json else sys.stdout
     out = Path(args.out)

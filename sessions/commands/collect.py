@@ -10,8 +10,8 @@ HELP = ("collect labelled training touches: N instructed touches per class, raw 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from sessions.commands.run import (add_order_arguments, add_output_arguments, add_participant_arguments,
-                                       add_simulated_arguments, one_line_errors)
+    from ._options import (add_order_arguments, add_output_arguments, add_participant_arguments,
+                           add_simulated_arguments, one_line_errors)
     from sessions.session.protocol import DEFAULT_QUIET_S
 
     one_line_errors(p)
@@ -28,19 +28,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
                    help="YARP name server for yarp: sources (default: from yarp.conf)")
     add_simulated_arguments(p)
-    from sessions.commands._args import add_sensation_arguments
+    from ._options import add_sensation_arguments
 
     add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 
 
 def build_protocol(args):
-    from sessions.commands.run import _number, protocol_options
+    from ._options import number, protocol_options
     from sessions.session.protocol import Protocol
 
     kw = protocol_options(args, (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float),
                                  ("quiet_s", "quiet_s", float)))
-    n = _number(args.touches_per_class, "--touches-per-class", int)
+    n = number(args.touches_per_class, "--touches-per-class", int)
     if n < 1:  # checked here: the protocol would name its own field (trials_per_touch)
         from perception.errors import ConfigError
 
@@ -49,7 +49,7 @@ def build_protocol(args):
 
 
 def run(args) -> int:
-    from sessions.commands.run import launch
+    from ._launch import launch
 
     # the simulated participant plays one touch per instruction, as a collection participant does
     return launch(args, build_protocol(args), touches_per_instruction=1)

@@ -1,7 +1,7 @@
 """``touch-emotion evaluate``: the sequential Bayesian perception on real labelled touches, against baselines."""
 from __future__ import annotations
 
-from ._args import names, thresholds
+from ._options import names, thresholds
 
 NAME = "evaluate"
 HELP = ("evaluate the sequential Bayesian perception on real labelled touches (--from: session folders, import "
@@ -17,7 +17,7 @@ DATASETS = ("epi-touch", "simulated-population")
 def add_arguments(parser) -> None:
     from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
 
-    from ._args import add_sensation_arguments
+    from ._options import add_sensation_arguments
 
     parser.add_argument("--dataset", choices=DATASETS, default=None,
                         help="data set format of --path / --from (epi-touch: training_data_x.csv, training_data_y.csv); "
@@ -42,7 +42,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
     parser.add_argument("--thresholds", type=thresholds, default=None,
                         help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
-    from ._args import add_model_arguments
+    from ._options import add_model_arguments
 
     add_model_arguments(parser, "comma-separated feature sets to evaluate (default: the paper's duration, pressure, "
                                 "both), each a set NAME, features joined with '+', or auto (set and covariance "
@@ -64,10 +64,10 @@ def add_arguments(parser) -> None:
     c.add_argument("--calibrate", type=int, default=None, metavar="N",
                    help="also give calibrate's nested estimate of the live protocol in order with N candidates per "
                         "search (at --thresholds, default 0.9; --seed, --folds, --features, --max-contacts as given)")
-    from sessions.commands.calibrate import add_calibration_arguments
+    from ._options import add_calibration_arguments
 
     add_calibration_arguments(c, prefix="calibrate-")
-    from sessions.commands.run import add_adapt_arguments
+    from ._options import add_adapt_arguments
 
     add_adapt_arguments(parser)
     a = parser.add_argument_group("grouped adaptation evaluation (--adapt; docs/PERCEPTION.md)")
@@ -131,8 +131,8 @@ def _from_recordings(args) -> int:
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, grouped_folds, resolve_classes,
                                               stratified_folds, write_evaluation)
     from sessions.analysis.labelled import load_labelled, report_lines
-    from sessions.commands._args import sensation_from_args, sensation_overrides
-    from sessions.commands.train import label_mapping, print_check
+    from ._options import sensation_from_args, sensation_overrides
+    from ._labelled import label_mapping, print_check
 
     t0 = time.perf_counter()
     log = sys.stderr if args.json else sys.stdout
@@ -226,7 +226,7 @@ def _from_recordings(args) -> int:
         print(f"touch-emotion: note: {note}", file=sys.stderr)
     _print_result(result, log)
     if calibration is not None:
-        from sessions.commands.calibrate import estimate_lines
+        from ._labelled import estimate_lines
 
         cal = calibration[2]
         print(f"calibrate's nested estimate ({cal.settings['outer']}, {cal.settings['trials_per_search']} candidates per "
@@ -249,7 +249,7 @@ def _nested_calibration(args, mapping, log):
     from perception.errors import ConfigError
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.analysis.labelled import read_streams
-    from sessions.commands.calibrate import run_search
+    from ._labelled import run_search
 
     if args.calibrate < 1:
         raise ConfigError(f"--calibrate must be >= 1 candidate, got {args.calibrate}")
@@ -306,7 +306,7 @@ def _epi(args) -> int:
     data = epi.read_epi_touch(args.path)
     rec = epi.to_recording(data)
     # the Epi sensor's settings, unless --sensation FILE or flags say otherwise (auto: use --from)
-    from ._args import sensation_from_args, sensation_overrides
+    from ._options import sensation_from_args, sensation_overrides
 
     if args.sensation == "auto":
         raise ConfigError("--sensation auto needs --from PATH --dataset epi-touch (it chooses from the labelled data)")
@@ -423,7 +423,7 @@ def _run_adaptation(args) -> int:
     from perception.constants import FEATURE_SETS
     from perception.errors import ConfigError
     from sessions.analysis import adaptation as A
-    from sessions.commands.run import _number
+    from ._options import number
 
     if args.dataset == "epi-touch" or args.path:
         raise ConfigError("the epi-touch set has no participant groups (1,100 touches of unnamed people), so "
@@ -433,8 +433,8 @@ def _run_adaptation(args) -> int:
     bad = [m for m in modes if m not in ADAPT_MODES]
     if bad or not modes:
         raise ConfigError(f"--adapt must be one or more of {', '.join(ADAPT_MODES)}, got {args.adapt!r}")
-    confidence = _number(args.adapt_confidence, "--adapt-confidence")
-    strength = _number(args.adapt_strength, "--adapt-strength")
+    confidence = number(args.adapt_confidence, "--adapt-confidence")
+    strength = number(args.adapt_strength, "--adapt-strength")
     confidence = DEFAULT_ADAPT_CONFIDENCE if confidence is None else confidence
     strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
     if args.target_accuracy is not None and not 0.0 < args.target_accuracy <= 1.0:
@@ -500,8 +500,9 @@ def _recorded_trials(args):
     from dataclasses import replace
 
     from sessions.analysis.labelled import build, choose_sensation, learn_floor, load_labelled, training_streams
-    from sessions.commands._args import sensation_from_args, sensation_overrides
-    from sessions.commands.train import label_mapping
+
+    from ._labelled import label_mapping
+    from ._options import sensation_from_args, sensation_overrides
 
     spec = sensation_from_args(args) if args.sensation else None
     overrides = sensation_overrides(args) if not args.sensation else None

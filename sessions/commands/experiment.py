@@ -1,7 +1,7 @@
 """``touch-emotion experiment``: the paper's simulated experiment (III-A, Fig. 8/9) on the synthetic sets."""
 from __future__ import annotations
 
-from ._args import names, thresholds
+from ._options import names, thresholds
 
 NAME = "experiment"
 HELP = ("the paper's simulated experiment: train on the synthetic training sets, run sequential trials "

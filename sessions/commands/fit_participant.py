@@ -10,7 +10,7 @@ HELP = ("fit simulated participants (how hard / long / varied each touch class i
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from sessions.commands.run import one_line_errors
+    from ._options import one_line_errors
 
     one_line_errors(p)
     p.add_argument("--from", dest="paths", nargs="+", action="extend", required=True, metavar="PATH",
@@ -127,9 +127,9 @@ def run(args) -> int:
     from perception.errors import ConfigError
     from perception.population import fit_population, save_population, touch_statistics
     from recorder.folder import file_sha256
-    from sessions.commands.run import _number
+    from ._options import number
 
-    seed = _number(args.seed, "--seed", int)
+    seed = number(args.seed, "--seed", int)
     out = Path(args.out)
     if out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")

@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--segments", metavar="CSV", help="labelled segments start,end,label[,trial] (s from the first frame)")
     parser.add_argument("--allow-unknown-labels", action="store_true",
                         help="accept segment labels other than the four touch classes")
-    from ._args import add_sensation_arguments
+    from ._options import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
 
@@ -39,7 +39,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
             print(p, file=sys.stderr)
         print(f"{path}: INVALID ({len(problems)} problems)", file=sys.stderr)
         return 1
-    from sessions.commands._args import sensation_for_recording
+    from ._options import sensation_for_recording
 
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
     if getattr(params, "needs_floor", False) and params.taxel_floor is None:

@@ -16,12 +16,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--features", metavar="LIST",
                         help="feature subset of the model: pressure, duration or both (default: the model's)")
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
-    from ._args import add_sensation_arguments
+    from ._options import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
     parser.add_argument("--format", action="append", metavar="LIST",
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
-    from sessions.commands.run import add_adapt_arguments
+    from ._options import add_adapt_arguments
 
     add_adapt_arguments(parser, default=None, default_text="as recorded (an adapted session adapts as it did)")
 
@@ -53,7 +53,7 @@ def run(args) -> int:
         except ValueError:
             raise ConfigError(f"--threshold must be numbers, got {args.threshold}") from None
     sensation = None
-    from ._args import sensation_for_recording, sensation_overrides
+    from ._options import sensation_for_recording, sensation_overrides
 
     if args.sensation or sensation_overrides(args):
         import json
@@ -72,10 +72,10 @@ def run(args) -> int:
             from sessions.analysis.labelled import learn_floor, read_streams
 
             sensation = learn_floor(read_streams([args.session]), sensation)
-    from sessions.commands.run import _number
+    from ._options import number
 
-    adapt = {"mode": args.adapt, "min_confidence": _number(args.adapt_confidence, "--adapt-confidence"),
-             "strength": _number(args.adapt_strength, "--adapt-strength")}
+    adapt = {"mode": args.adapt, "min_confidence": number(args.adapt_confidence, "--adapt-confidence"),
+             "strength": number(args.adapt_strength, "--adapt-strength")}
     m = replay_session(args.session, thresholds, args.model, parse_features(args.features), args.out,
                        parse_formats(args.format), sensation=sensation, adapt=adapt)
     same = m["at_recorded_threshold"]

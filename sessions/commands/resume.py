@@ -22,10 +22,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
                         "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    from sessions.commands.run import add_lsl_markers_argument
+    from ._options import add_lsl_markers_argument
 
     add_lsl_markers_argument(p)
-    from sessions.commands._args import add_fault_options
+    from ._options import add_fault_options
 
     add_fault_options(p)
 
@@ -37,7 +37,7 @@ def run(args) -> int:
     from sessions.session.outcome import print_outcome
     from sessions.session.resume import prepare_resume
     from sessions.sources.config import open_source
-    from sessions.commands.run import display_available, open_markers
+    from ._launch import display_available, open_markers
     from sessions.session.terminal import TerminalUI
 
     plan = prepare_resume(Path(args.session_dir))
@@ -63,7 +63,7 @@ def run(args) -> int:
         metadata["source"] = {**metadata.get("source", {}), "description": source.description}
         ui = TerminalUI(quiet=args.quiet or args.json,
                         title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)")
-        from sessions.commands.run import open_face_sink
+        from ._launch import open_face_sink
 
         stored = metadata.get("face_sink") or {}
         face_sink = open_face_sink(stored.get("port"), stored.get("yarp_server"))

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
     parser.add_argument("--wrong-rate", type=float, default=0.0, help="probability of a wrong touch (default 0)")
-    from sessions.commands._args import add_simulated_participants_argument
+    from ._options import add_simulated_participants_argument
 
     add_simulated_participants_argument(parser)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many s (default: until Ctrl-C)")

@@ -71,7 +71,8 @@ def run(args) -> int:
 def _init(args) -> int:
     from pathlib import Path
 
-    from sessions.commands.run import _list, build_protocol
+    from ._launch import build_protocol
+    from ._options import comma_list
     from sessions.session.study_folder import Participant, init_study
 
     for k in ("seed", "participant_index"):
@@ -79,8 +80,8 @@ def _init(args) -> int:
     protocol = build_protocol(args).to_dict()
     for k in ("seed", "participant_index"):
         protocol.pop(k)
-    names = list(_list(args.participants) or ())
-    groups = list(_list(args.groups) or ())
+    names = list(comma_list(args.participants) or ())
+    groups = list(comma_list(args.groups) or ())
     from sessions.session.study_folder import _label
 
     people = [Participant(_label(f"sub-{n}" if not n.startswith("sub-") else n, "--participants"),

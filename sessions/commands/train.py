@@ -13,7 +13,7 @@ HELP = ("fit a touch model (one Gaussian per class) from the synthetic training 
 
 
 def add_arguments(parser) -> None:
-    from sessions.commands._args import add_model_arguments, add_sensation_arguments
+    from ._options import add_model_arguments, add_sensation_arguments
 
     add_model_arguments(parser, "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
                                 "--sensation FILE chose, else both = pressure + duration; the synthetic sets hold "
@@ -44,6 +44,8 @@ def _synthetic(args) -> int:
     from perception.synthetic_datasets import training_set
     from perception.synthetic_parameters import TRAINING_SETS
 
+    from ._labelled import resolve_features
+
     data = training_set()
     features = resolve_features(features_of(args))
     beyond = [f for f in features if f not in PAPER_FEATURES]
@@ -70,99 +72,6 @@ def _synthetic(args) -> int:
               f"{sum(summary['counts'].values())} contacts from {len(TRAINING_SETS)} synthetic training sets "
               f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...")
     return 0
-
-
-def label_mapping(text, classes, dataset):
-    """``--mapping`` against the recorded labels: None when the labels already are touch types."""
-    from perception.constants import TOUCH_CLASSES
-    from perception.errors import ConfigError
-    from sessions.analysis.evaluation import parse_mapping
-
-    presets = {}
-    if dataset == "epi-touch":
-        from sessions.sources.formats.epi_touch import MAPPINGS
-
-        presets = MAPPINGS
-        text = text or "default"
-    if text is None:
-        unknown = [c for c in classes if c not in TOUCH_CLASSES]
-        if unknown:
-            raise ConfigError(f"labels {', '.join(unknown)} are not touch types ({', '.join(TOUCH_CLASSES)}); "
-                              "give --mapping label:touch,...")
-        return {c: c for c in classes}
-    return parse_mapping(text, classes, presets)
-
-
-def print_check(data, mapping, log) -> dict:
-    """Per-class contact counts and the segmentation warnings; returns the check."""
-    import sys
-
-    check = data.segmentation_check()
-    counts = data.counts(mapping)
-    print(f"{check['labelled_touches']} labelled touches from {len(data.sources)} source(s), "
-          f"{check['contacts_in_stream']} contacts in the streams ({check['contacts_per_labelled_touch']:.2f} per labelled "
-          f"touch), {check['contacts_assigned']} inside labelled touches; sensation: {data.sensation.describe()}", file=log)
-    for c, r in counts.items():
-        print(f"  {c:<8} {r['touches']:>5} touches  {r['contacts']:>6} contacts  "
-              f"{r['touches_without_contact']:>4} without contact", file=log)
-    for w in check["warnings"]:
-        print(f"touch-emotion: warning: {w}", file=sys.stderr)
-    return check
-
-
-def resolve_features(feature_set) -> tuple[str, ...]:
-    """A feature set as its features: a ``constants.FEATURE_SETS`` name, ``"a,b,c"`` or ``"a+b+c"``
-    (feature names), or a tuple of feature names (``perception.model.parse_features``)."""
-    from perception.model import _canonical_features, parse_features
-
-    if isinstance(feature_set, str):
-        return parse_features(feature_set.replace("+", ","))
-    return _canonical_features(feature_set)
-
-
-def fit_labelled_model(data, mapping, feature_set, regularisation: float, check: dict, covariance=None):
-    """A ``TouchModel`` on the mapped touch types of labelled data, with its sensation settings and
-    provenance (every source, mapping, feature set, per-class counts, feature ranges, segmentation):
-    the one fit of ``train --from`` and ``calibrate``. ``feature_set``: a ``FEATURE_SETS`` name or
-    features (``resolve_features``); ``covariance``: ``perception.model.COVARIANCES`` (None: ml).
-    ``BadInputError`` when a touch type has no training contact."""
-    from datetime import datetime, timezone
-
-    import numpy as np
-
-    from perception.constants import FEATURES, TOUCH_CLASSES
-    from perception.errors import BadInputError
-    from perception.model import TouchModel
-    from sessions.analysis.evaluation import feature_ranges
-    from sessions.session.lifecycle import software_versions
-
-    X, owner = data.contact_arrays()
-    labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)
-    keep = np.isin(labels, TOUCH_CLASSES)
-    missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
-    if missing:
-        raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
-                            f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
-    features = resolve_features(feature_set)
-    cols = [FEATURES.index(f) for f in features]
-    kw = {} if covariance is None else {"covariance": covariance}
-    model = TouchModel(features, regularisation, **kw).fit(X[keep][:, cols], labels[keep])
-    model.sensation = data.sensation
-    y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
-    model.provenance = {
-        "trained": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "software": {"touch-emotion": software_versions()["touch-emotion"]},
-        "sources": data.sources,
-        "mapping": mapping,
-        "feature_set": model.feature_set,
-        "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
-                      for k, c in enumerate(TOUCH_CLASSES)},
-        "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
-        "segmentation": {k: v for k, v in check.items() if k != "warnings"},
-        "warnings": check["warnings"],
-        **({"sensation_auto": data.sensation_report} if data.sensation_report else {}),
-    }
-    return model
 
 
 def calibrated_choice(path) -> dict:
@@ -211,7 +120,8 @@ def _from_recordings(args) -> int:
 
     from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
     from sessions.analysis.labelled import load_labelled, report_lines
-    from sessions.commands._args import sensation_from_args, sensation_overrides
+    from ._labelled import fit_labelled_model, label_mapping, print_check
+    from ._options import sensation_from_args, sensation_overrides
 
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None

@@ -1,4 +1,8 @@
-"""Argument types shared by several subcommands (pkgutil discovery skips this ``_`` module)."""
+"""The options and argument types the subcommands share: one home for the CLI vocabulary (docs/CLI.md).
+
+No command module imports another; what several share is here (``_launch`` assembles a session,
+``_labelled`` holds the labelled-data steps of train / calibrate / evaluate). pkgutil discovery
+skips these ``_`` modules."""
 from __future__ import annotations
 
 import argparse
@@ -244,3 +248,171 @@ def add_fault_options(parser) -> None:
                              "Ctrl-C); default 30, 0 = wait without pausing")
     parser.add_argument("--min-free", type=megabytes, default=None, metavar="MB",
                         help="refuse to start with less free disk space in the session folder (default 512)")
+
+
+def one_line_errors(p: argparse.ArgumentParser) -> None:
+    """Usage errors of ``p`` as one line, not the whole usage text."""
+    def one_line_error(message: str):
+        p.exit(2, f"touch-emotion: error: {message} (see {p.prog} --help)\n")
+
+    p.error = one_line_error
+
+
+def add_participant_arguments(g) -> None:
+    g.add_argument("--participant", default=None, metavar="PSEUDONYM",
+                   help="participant pseudonym (never a real name or e-mail; default: sim01 for the simulated "
+                        "participant, rec01 for a recording, live01 with a warning for a live stream)")
+    g.add_argument("--force-pseudonym", action="store_true",
+                   help="accept a pseudonym that looks like a full name or e-mail address")
+    g.add_argument("--source", default="simulated", metavar="simulated|recorded:<path>|lsl:<name>|yarp:<port>",
+                   help="skin source: the simulated participant (default), a recording (session folder, "
+                        "yarpdatadumper folder or import file), or a live LSL stream / iCub YARP ports")
+    g.add_argument("--layout", default=None, metavar="FILE",
+                   help="a tactile array of your own: its taxel positions (x,y CSV, (n, 2) .npy or layout JSON, "
+                        "docs/formats.md); the LSL / YARP stream (or the simulated participant) is that array")
+
+
+def add_simulated_arguments(p: argparse.ArgumentParser):
+    """The simulated participant's options (shared by run and collect); returns the group."""
+    s = p.add_argument_group("simulated participant")
+    s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
+    s.add_argument("--participant-seed", default=None, metavar="S",
+                   help="seed of the simulated participant (how hard / how long they touch, their choices); "
+                        "default: derived from --seed")
+    add_simulated_participants_argument(s)
+    s.add_argument("--wrong-rate", default="0", metavar="P",
+                   help="probability that a simulated touch is not the instructed one (default 0)")
+    s.add_argument("--parts", default=None, metavar="LIST",
+                   help="skin parts streamed, comma separated (default: the whole upper body)")
+    return s
+
+
+def add_lsl_markers_argument(g) -> None:
+    """``--lsl-markers [NAME]`` (run, collect, resume): the session's events as an LSL marker stream."""
+    from perception.constants import LSL_MARKER_NAME
+
+    g.add_argument("--lsl-markers", nargs="?", const=LSL_MARKER_NAME, default=None, metavar="NAME",
+                   help="publish the session's events as an LSL marker stream (type Markers, one JSON object per "
+                        "event, stamped on the LSL clock, for LabRecorder beside the lab's other streams; default "
+                        f"name {LSL_MARKER_NAME}; docs/live.md)")
+    g.add_argument("--lsl-markers-wait", default="10", metavar="S",
+                   help="with --lsl-markers: wait up to S s for a consumer (LabRecorder) before the session starts, "
+                        "so its first events are recorded too (default %(default)s; 0: do not wait)")
+
+
+def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> None:
+    o = p.add_argument_group("output")
+    o.add_argument("--out", default="recordings", metavar="DIR", help="parent folder of sessions (default ./recordings)")
+    if study:
+        o.add_argument("--study", default=None, metavar="DIR",
+                       help="file the session in this study (sub-<participant>/ses-<NN>/, docs/STUDY.md) with the study's "
+                            "protocol and the participant's counterbalancing index (a new participant gets the next)")
+        o.add_argument("--group", default=None, metavar="NAME", help="with --study: the group / condition of a new participant")
+    o.add_argument("--quiet", action="store_true", help="no progress display")
+    o.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
+                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
+    o.add_argument("--foxglove", nargs="?", const=8765, default=None, type=int, metavar="PORT",
+                   help="serve the session live to Foxglove on 127.0.0.1 (foxglove-sdk WebSocket server, the same "
+                        "topics as session.mcap; default port 8765)")
+    add_lsl_markers_argument(o)
+    o.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    add_fault_options(o)
+
+
+def add_order_arguments(g, touches: str, order: str) -> None:
+    """``--touches``, ``--order``, ``--participant-index`` and ``--seed``: what is instructed and in
+    which order, shared by ``run`` and ``collect`` (``touches`` / ``order`` say what they mean there)."""
+    g.add_argument("--touches", default=None, metavar="LIST",
+                   help=f"{touches}, comma separated (default hard,soft,caress,pinch)")
+    g.add_argument("--order", default=None, metavar="randomised|blocked|counterbalanced",
+                   help=f"{order} (default randomised)")
+    g.add_argument("--participant-index", default=None, metavar="I",
+                   help="participant index for --order counterbalanced (default 0)")
+    g.add_argument("--seed", default=None, metavar="S",
+                   help="session seed: trial order and simulated participant (default: random, recorded)")
+
+
+def add_adapt_arguments(p: argparse.ArgumentParser, default: str | None = "off",
+                        default_text: str = "off (the paper's fixed model)") -> None:
+    """``--adapt`` / ``--adapt-confidence`` / ``--adapt-strength`` (run, replay, evaluate)."""
+    a = p.add_argument_group("online adaptation (beyond the paper; docs/PERCEPTION.md)")
+    a.add_argument("--adapt", default=default, metavar="off|supervised|confident",
+                   help="learn the participant during the session: after each trial, its contacts update the "
+                        "class Gaussians (conjugate Normal-Inverse-Wishart over the trained model), labelled by "
+                        f"the instructed touch (supervised) or by the decision when confident; default {default_text}")
+    a.add_argument("--adapt-confidence", default=None, metavar="P",
+                   help="--adapt confident learns from decisions with confidence above P (default 0.9)")
+    a.add_argument("--adapt-strength", default=None, metavar="N",
+                   help="prior strength: pseudo-contacts per class behind the trained mean and covariance "
+                        "(default 20; larger adapts more slowly)")
+
+
+def number(value, name: str, kind=float):
+    from perception.errors import ConfigError
+
+    if value is None:
+        return None
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        what = "an integer" if kind is int else "a number"
+        raise ConfigError(f"{name} must be {what}, not {value!r}") from None
+
+
+def comma_list(value):
+    return None if value is None else tuple(x.strip() for x in value.split(",") if x.strip())
+
+
+def protocol_options(args, numbers) -> dict:
+    """The protocol keywords the options give (run and collect): each ``(option, keyword, type)`` of
+    ``numbers`` that was set, and the instructed-set and order options (``add_order_arguments``)."""
+    kw = {}
+    for opt, key, kind in (*numbers, ("seed", "seed", int), ("participant_index", "participant_index", int)):
+        v = number(getattr(args, opt), "--" + opt.replace("_", "-"), kind)
+        if v is not None:
+            kw[key] = v
+    if args.touches is not None:
+        kw["touches"] = comma_list(args.touches)
+    if args.order is not None:
+        kw["order"] = args.order
+    return kw
+
+
+def _threshold(text: str) -> float:
+    import argparse
+
+    from perception.decision import check_threshold
+    from perception.errors import ConfigError
+
+    try:
+        return check_threshold(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_calibration_arguments(parser, prefix: str = "") -> None:
+    """The search options shared by ``calibrate`` and ``evaluate --calibrate``."""
+    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
+
+    from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE
+
+    if not prefix:
+        parser.add_argument("--trials", type=int, default=50,
+                            help="candidates per search (each outer fold's and the final one; default 50)")
+        parser.add_argument("--threshold", dest="thresholds", type=_threshold, action="append", default=None,
+                            metavar="T", help="belief threshold of the live protocol (repeatable; default 0.9)")
+        parser.add_argument("--seed", type=int, default=0, help="seed of the sampler and of stratified folds (default 0)")
+        parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+                            help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
+        parser.add_argument("--folds", type=int, default=5,
+                            help="stratified folds where the touches come from one group (default 5)")
+        from perception.constants import FEATURE_SETS
+
+        parser.add_argument("--features", type=names(tuple(FEATURE_SETS), "feature set"), default=None,
+                            help="comma-separated feature sets to search (default: all)")
+    parser.add_argument(f"--{prefix}tolerance", dest="tolerance", type=float, default=DEFAULT_TOLERANCE,
+                        help="contact-match tolerance of the selection: candidates within this of the best match "
+                             f"compete on live accuracy (default {DEFAULT_TOLERANCE:g})")

@@ -1,0 +1,266 @@
+"""A new session assembled from the command-line options (``run``, ``collect``, ``resume``, ``study init``):
+its protocol, pseudonym, source plan, marker stream and face, then the session itself."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from ._options import comma_list, number, protocol_options
+
+
+def adaptation_from_args(args, model):
+    """The session's adaptation hook from the options (None for --adapt off)."""
+    from sessions.session.adaptation import SessionAdaptation
+
+    return SessionAdaptation.from_options(model, args.adapt, number(args.adapt_confidence, "--adapt-confidence"),
+                                          number(args.adapt_strength, "--adapt-strength"))
+
+
+def build_protocol(args, base: dict | None = None):
+    """The protocol from the options, over ``base`` (a recorded protocol) or the paper's default."""
+    from sessions.session.protocol import Protocol
+
+    kw = dict(base or {})
+    if args.threshold:
+        kw["thresholds"] = tuple(number(t, "--threshold") for t in args.threshold)
+    kw.update(protocol_options(args, (("trials_per_touch", "trials_per_touch", int),
+                                      ("pause", "inter_trial_pause_s", float), ("max_contacts", "max_contacts", int),
+                                      ("max_trial_s", "max_trial_s", float))))
+    return Protocol.from_dict(kw) if base else Protocol(**kw)
+
+
+def open_face_sink(port: str | None, yarp_server: str | None):
+    """The robot's face over YARP (``sessions.session.face_sink.FaceSink``), or None without ``--face-port``."""
+    if not port:
+        return None
+    from sessions.session.face_sink import FaceSink
+
+    return FaceSink(port=port, yarp_server=yarp_server, attempts=2, retry_delay=0.2)
+
+
+def display_available() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
+
+
+#: source kind -> the pseudonym a session is filed under without --participant
+DEFAULT_PSEUDONYMS = {"simulated": "sim01", "recorded": "rec01", "lsl": "live01", "yarp": "live01"}
+
+
+def default_pseudonym(args) -> str:
+    """``--participant``, else one that says where the data came from (a simulated participant is
+    not a person; a live stream is: say so, since its folder is named after the pseudonym)."""
+    if args.participant is not None:
+        return args.participant
+    if getattr(args, "study", None):
+        from perception.errors import ConfigError
+
+        raise ConfigError("a study session needs --participant PSEUDONYM (its sub-<pseudonym> folder)")
+    kind = str(args.source).split(":", 1)[0]
+    name = DEFAULT_PSEUDONYMS.get(kind, "sim01")
+    if kind in ("lsl", "yarp"):
+        print(f"touch-emotion: warning: no --participant given: the session is filed as {name!r}", file=sys.stderr)
+    return name
+
+
+def recorded_plan(args, source, src_cfg, protocol):
+    """``(trials, labelled, scored)``: a labelled recording gives one trial per labelled trial or
+    segment (instructed = its label, within its window); an unlabelled one runs the protocol's
+    trials unscored (no instruction); any other source the protocol's plan."""
+    from sessions.session.protocol import TrialSpec
+
+    if src_cfg.get("kind") != "recorded":
+        return protocol.trials(), None, True
+    override = tuple(number(t, "--threshold") for t in args.threshold) if getattr(args, "threshold", None) else None
+    find = getattr(source, "labelled_trials", None)
+    labelled = find(override, protocol.thresholds) if find is not None else []
+    if labelled:
+        return [TrialSpec(lt.trial, lt.threshold, lt.instructed) for lt in labelled], labelled, True
+    return [TrialSpec(s.trial, s.threshold, None) for s in protocol.trials()], None, False
+
+
+def threshold_assignment(labelled, args, source) -> dict:
+    """What session.json says about the thresholds of a labelled recording's trials: as recorded
+    (a run folder replayed at its own thresholds), or balanced within classes, with the counts."""
+    from sessions.sources.base import BALANCED_WITHIN_CLASSES
+
+    counts: dict[str, dict[str, int]] = {}
+    for lt in labelled:
+        row = counts.setdefault(str(lt.instructed), {})
+        row[f"{lt.threshold:g}"] = row.get(f"{lt.threshold:g}", 0) + 1
+    recorded = (not getattr(args, "threshold", None) and getattr(source, "recorded_trials", None) is not None
+                and not getattr(source, "collection", False))
+    return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, "trials_per_class": counts}
+
+
+def warn_shared_participant_seed(study: str, label: str, seed: int) -> None:
+    """One line on stderr when another participant of the study was simulated with the same
+    participant seed (they are the same simulated person: no between-participant spread)."""
+    from sessions.session.study_folder import load_study
+
+    for entry in load_study(study).sessions:
+        seeds = entry.metadata.get("seeds") or {}
+        if entry.participant != label and seeds.get("participant") == seed:
+            print(f"touch-emotion: warning: participant seed {seed} is also that of {entry.participant} "
+                  f"({entry.path.name} of sub-{entry.participant}): the two simulated participants are the same "
+                  "person; give another --participant-seed", file=sys.stderr)
+            return
+
+
+def warn_rate(model, source) -> None:
+    """One line on stderr when the source's frame rate differs from the rate the model was trained at."""
+    trained = getattr(getattr(model, "sensation", None), "rate_hz", None)
+    rate = getattr(source, "rate_hz", None)
+    if trained and rate and abs(float(rate) - float(trained)) > 0.02 * float(trained):
+        print(f"touch-emotion: warning: the source runs at {float(rate):.3g} Hz but the model was trained on "
+              f"{float(trained):.3g} Hz data; contact durations count frames at the source's rate", file=sys.stderr)
+
+
+def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None):
+    """The session's LSL marker stream for ``--lsl-markers`` (None without), before the source opens
+    (an ``lsl`` source runs on the LSL clock: its markers carry the events' own times)."""
+    if not getattr(args, "lsl_markers", None):
+        return None
+    from sessions.session.lifecycle import open_marker_outlet
+
+    return open_marker_outlet(args.lsl_markers, session_id=session_id, participant=pseudonym,
+                              wait_s=number(args.lsl_markers_wait, "--lsl-markers-wait"),
+                              event_clock=source_kind == "lsl")
+
+
+def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
+    """Start a new session of ``protocol`` from the options (run and collect), print its outcome.
+
+    Refused before the session began (a bad option, the source, a start check such as a Foxglove
+    port in use): no empty session folder, no claimed ``ses-NN`` and no new enrolment stay behind."""
+    claimed: dict = {}
+    try:
+        return _launch(args, protocol, touches_per_instruction, claimed)
+    except BaseException:
+        if claimed.get("placement") is not None:
+            from sessions.session.study_folder import release_placement
+
+            release_placement(claimed["placement"])
+        elif claimed.get("session_dir") is not None:
+            from recorder.folder import discard_unstarted
+
+            discard_unstarted(claimed["session_dir"])
+        raise
+
+
+def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
+    from sessions.session.protocol import check_pseudonym
+    from sessions.session import lifecycle
+    from sessions.session.outcome import print_outcome
+    from sessions.sources.config import open_source, source_config
+
+    pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
+    from recorder.lsl_markers import configure_liblsl
+
+    # before any LSL stream of the session opens (liblsl reads its configuration once)
+    uses_lsl = bool(getattr(args, "lsl_markers", None)) or str(args.source).startswith("lsl:")
+    configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))
+    placement = None
+    if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
+        from sessions.session.study_folder import placement_for_run
+
+        placement = claimed["placement"] = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
+        if protocol.decides:
+            protocol = build_protocol(args, base=placement.protocol)
+        else:  # a collection keeps its own plan; the study gives the participant's counterbalancing row
+            from dataclasses import replace
+
+            protocol = replace(protocol, participant_index=placement.participant.counterbalance_index)
+    elif getattr(args, "group", None) is not None:
+        from perception.errors import ConfigError
+
+        raise ConfigError("--group needs --study")
+    protocol = protocol.resolved()  # a drawn seed is recorded like a given one
+    wrong_rate = number(args.wrong_rate, "--wrong-rate")
+    model, model_info = lifecycle.load_model(getattr(args, "model", None))
+    adaptation = adaptation_from_args(args, model) if hasattr(args, "adapt") else None
+    participant_seed = number(args.participant_seed, "--participant-seed", int)
+    if participant_seed is not None and participant_seed < 0:
+        from perception.errors import ConfigError
+
+        raise ConfigError("--participant-seed must be >= 0")
+    if participant_seed is None:
+        participant_seed = lifecycle.derive_participant_seed(
+            protocol.seed, participant=placement.participant.label if placement is not None else None)
+    if placement is not None and str(args.source).split(":", 1)[0] == "simulated":
+        warn_shared_participant_seed(args.study, placement.participant.label, participant_seed)
+    src_cfg = source_config(args.source, participant_seed=participant_seed,
+                            realtime=args.realtime, wrong_rate=wrong_rate, parts=comma_list(args.parts),
+                            yarp_server=args.yarp_server, simulated_participants=args.simulated_participants,
+                            touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
+    if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):
+        # a YARP port announces no frame rate; contact length limits are counted in frames of it
+        if getattr(args, "rate", None):
+            src_cfg["nominal_rate_hz"] = float(args.rate)  # kept by resume (the recorded "rate_hz" is not)
+        else:
+            print(f"touch-emotion: warning: YARP does not announce the frame rate of {', '.join(src_cfg['arrays'])}; "
+                  "assuming 50 Hz (give --rate HZ)", file=sys.stderr)
+    # before the session folder exists: a refused --sensation auto leaves nothing behind
+    from ._options import sensation_for_recording
+
+    sensation_params = sensation_for_recording(args, src_cfg["path"] if src_cfg.get("kind") == "recorded" else None,
+                                               "run" if protocol.decides else "collect",
+                                               base=getattr(model, "sensation", None))
+    viewer = args.viewer
+    if viewer == "spawn" and not display_available():
+        print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
+        viewer = None
+    if placement is None:
+        out = Path(args.out).resolve()
+        out.mkdir(parents=True, exist_ok=True)
+        session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
+        claimed["session_dir"] = session_dir
+    else:  # ses-NN was claimed under the study lock: the id carries it (unique in the study)
+        session_id = lifecycle.new_session_id(pseudonym, f"-ses{placement.session}")
+        session_dir = placement.session_dir
+    markers = open_markers(args, session_id, pseudonym, src_cfg.get("kind"))
+    source = open_source(src_cfg)
+    if getattr(source, "recorded_protocol", None) and protocol.decides:  # a replay: the recorded plan, unless overridden
+        protocol = build_protocol(args, base=source.recorded_protocol).resolved()
+    seed = protocol.seed
+    warn_rate(model, source)
+    for text in getattr(source, "reconciliation_warnings", ()):  # a replayed session's records disagree
+        print(f"touch-emotion: warning: {src_cfg.get('path')}: {text}", file=sys.stderr)
+    try:
+        metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
+                                          source=source, model_info=model_info)
+        if placement is not None:
+            # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
+            metadata["study"] = {**placement.study, "root": Path(str(placement.study.get("root", ""))).name}
+        from sessions.session.terminal import TerminalUI
+
+        ui = TerminalUI(quiet=args.quiet or args.json, title=f"{session_id}  participant {pseudonym}")
+        face_port = getattr(args, "face_port", None)
+        face_sink = open_face_sink(face_port, args.yarp_server)
+        if face_sink is not None:
+            metadata["face_sink"] = {"port": face_port, "yarp_server": args.yarp_server}
+        if adaptation is not None:
+            metadata["adaptation"] = adaptation.metadata()
+        remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
+        if not protocol.decides and not labelled:
+            # a collection instructs its own plan, unless a labelled recording says what each touch was
+            remaining, scored = protocol.trials(), True
+        if labelled:
+            metadata["n_trials"] = len(labelled)
+            metadata["labelled_trials"] = True
+            metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
+            # each trial's whole labelled window: a replay at another threshold goes on past the live decision
+            metadata["labelled_windows"] = [[int(lt.trial), float(lt.t_start), float(lt.t_end)] for lt in labelled]
+        outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
+                                    remaining=remaining, n_done=0, model=model, model_info=model_info,
+                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
+                                    mapping=getattr(args, "mapping", None), face_sink=face_sink,
+                                    sensation_params=sensation_params, labelled=labelled, scored=scored,
+                                    adaptation=adaptation, foxglove=getattr(args, "foxglove", None),
+                                    stream_timeout_s=getattr(args, "stream_timeout", None),
+                                    min_free_bytes=getattr(args, "min_free", None),
+                                    markers=markers)
+    except BaseException:
+        source.close()
+        raise
+    return print_outcome(outcome, as_json=args.json)
