@@ -14,17 +14,14 @@ for 1600x900). Needs a Vulkan driver (``apt-get install -y mesa-vulkan-drivers``
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import signal
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 from .folder import list_segments
-from .viewer import ViewerError, feed_in_background, free_port, rerun_binary
+from .viewer import ViewerError, free_port, spawn, stop
 
 MESA_HINT = "apt-get install -y mesa-vulkan-drivers"
 #: The viewer shows a notification for each warning it logs (e.g. "Software rasterizer detected")
@@ -133,15 +130,9 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
     if out.exists():
         out.unlink()
     port = free_port()
-    cmd = [rerun_binary(), *([] if url else ["-"]), "--headless", "--window-size", size, "--port", str(port),
-           "--bind", "127.0.0.1", "--hide-welcome-screen"]
     started = time.monotonic()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL if url else subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, start_new_session=True)
-    chunks: list[bytes] = []
-    threading.Thread(target=lambda: chunks.extend(iter(lambda: proc.stdout.read(65536), b"")), daemon=True).start()
-    if not url:
-        feed_in_background(proc, files)
+    proc = spawn([*([] if url else ["-"]), "--headless", "--window-size", size, "--port", port,
+                  "--bind", "127.0.0.1", "--hide-welcome-screen"], None if url else files, own_group=True)
     shown = None
     try:
         try:
@@ -152,18 +143,14 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
         except ViewerError:
             raise
         except Exception as e:
-            text = re.sub(r"\x1b\[[0-9;]*m", "", b"".join(chunks).decode(errors="replace"))
+            text = "\n".join(proc.output())
             if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
                 raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
                                   f"then run again") from None
-            what = f"`{' '.join(cmd)} {url}`" if url else f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}`"
+            what = f"`{' '.join(proc.cmd)} {url}`" if url else proc.hint(files)
             raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try {what}") from None
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait()
+        stop(proc, sig=signal.SIGKILL)
     if not out.is_file():
         raise ViewerError(f"the headless viewer wrote no screenshot of {url or ', '.join(map(str, files))}")
     fit_png(out, width, height)

@@ -102,7 +102,7 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
     """A headless viewer connected to the served gRPC proxy renders the session (data is served)."""
     from PIL import Image
 
-    from sessions.analysis.review import free_port, rerun_binary
+    from recorder.viewer import free_port, rerun_binary
 
     png = tmp_path / "served.png"
     r = subprocess.run([rerun_binary(), grpc_url, "--headless", "--screenshot-to", str(png), "--window-size",

@@ -20,18 +20,14 @@ Headless screenshots need a Vulkan driver; on Debian/Ubuntu the software one is
 """
 from __future__ import annotations
 
-import os
-import re
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
-from urllib.parse import quote
 
 from recorder.folder import SESSION_MCAP, SESSION_RRD, list_segments
 from recorder.screenshot import MESA_HINT
-from recorder.viewer import ViewerError, feed, feed_in_background, free_port, rerun_binary
+from recorder import viewer
+from recorder.viewer import ViewerError
 
 from .reports.source import check_session_dir
 
@@ -91,12 +87,6 @@ def _holds_session_data(audit_rrd: Path) -> bool:
         return False
 
 
-def has_display() -> bool:
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 def alternatives(session_dir: Path, files: list[Path]) -> str:
     """What to run instead when no viewer can start here."""
     names = " ".join(str(f) for f in files)
@@ -112,114 +102,30 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
     the recording has loaded."""
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
-    if not has_display():
+    if not viewer.has_display():
         raise ViewerError("no display (DISPLAY/WAYLAND_DISPLAY unset): " + alternatives(d, files))
-    port = free_port()
-    cmd = [rerun_binary(), "-", "--bind", "127.0.0.1", "--port", str(port)]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
-    feed(proc, files)  # local files: done in moments; the viewer keeps the data after stdin closes
+    port = viewer.free_port()
     try:
-        proc.wait(timeout=wait_s)
-    except subprocess.TimeoutExpired:
-        proc.stderr.close()
-        if at is not None:
-            from recorder.screenshot import drive
+        proc = viewer.open_native(["-", "--bind", "127.0.0.1", "--port", port], files, wait_s)
+    except ViewerError as e:
+        raise ViewerError(f"{e}: " + alternatives(d, files)) from None
+    if at is not None:
+        from recorder.screenshot import drive
 
-            try:
-                drive(port, at, 60.0, files)
-            except Exception:  # the window is up; only the cursor could not be placed
-                print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
-                      file=sys.stderr)
-        return proc, port  # still running: the window is up
-    err = proc.stderr.read().decode(errors="replace").strip().splitlines()
-    last = err[-1] if err else f"exit code {proc.returncode}"
-    raise ViewerError(f"the viewer exited at once ({_strip_ansi(last)}): " + alternatives(d, files))
-
-
-def _strip_ansi(s: str) -> str:
-    return re.sub(r"\x1b\[[0-9;]*m", "", s).strip()
-
-
-def web_url(web_port: int, grpc_port: int, seconds: float | None = None) -> str:
-    inner = with_time_fragment(f"rerun+http://127.0.0.1:{grpc_port}/proxy", seconds)
-    return f"http://127.0.0.1:{web_port}/?url={quote(inner, safe='')}"
+        try:
+            drive(port, at, 60.0, files)
+        except Exception:  # the window is up; only the cursor could not be placed
+            print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
+                  file=sys.stderr)
+    return proc, port
 
 
 def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: int | None = None,
               audit: bool = False, timeout_s: float = 30.0, at: float | None = None) -> tuple[subprocess.Popen, str]:
-    """Serve the web viewer and the recordings on 127.0.0.1; returns the server process and the URL.
-
-    The server is in our process group (a Ctrl-C reaches it); stop it with ``stop(proc)``.
-    """
-    d = check_session_dir(session_dir)
-    files = session_recordings(d, audit)
-    grpc_port = grpc_port or free_port()
-    web_port = web_port or free_port()
-    cmd = [rerun_binary(), "-", "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-           "--web-viewer-port", str(web_port)]
-    # same process group as us: Ctrl-C or a signal to our group stops the server too
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    feed_in_background(proc, files)
-    # Readiness is both ports accepting connections, not a log line: the log level is the user's
-    # (RUST_LOG) and a blocking readline would outlive the deadline on a silent server.
-    import threading
-    from collections import deque
-
-    last_lines: deque[str] = deque(maxlen=5)
-    threading.Thread(target=lambda: [last_lines.append(_strip_ansi(b.decode(errors="replace"))) for b in proc.stdout],
-                     daemon=True).start()
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and proc.poll() is None:
-        if _accepts(web_port) and _accepts(grpc_port):
-            return proc, web_url(web_port, grpc_port, at)
-        time.sleep(0.1)
-    stop(proc)
-    why = next((line for line in reversed(last_lines) if line), "no output")
-    raise ViewerError(f"the web viewer did not start ({why}); try "
-                      f"`cat {' '.join(map(str, files))} | {' '.join(cmd)}` to see why")
-
-
-def _accepts(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-            return True
-    except OSError:
-        return False
-
-
-def serve_until_closed(proc: subprocess.Popen, what: str = "the viewer closes") -> None:
-    """Block until ``proc`` (a viewer or server started here) exits, Ctrl-C or SIGTERM arrives;
-    then stop it. The caller has already printed where to connect."""
-    import signal
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, _term)  # SIGTERM stops the server cleanly too
-    print(f"serving on 127.0.0.1 until {what} or Ctrl-C", flush=True)
-    try:
-        while proc.poll() is None:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        stop(proc)
-        signal.signal(signal.SIGTERM, previous)
-
-
-def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    """Stop a viewer/server started here (the real binary, so the signal reaches it)."""
-    if proc.poll() is not None:
-        return
-    try:
-        proc.terminate()
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    except ProcessLookupError:
-        pass
+    """Serve the web viewer and the session's recordings on 127.0.0.1 (``recorder.viewer.serve_web``);
+    returns the server process and the URL. Stop it with ``recorder.viewer.stop``."""
+    return viewer.serve_web(session_recordings(check_session_dir(session_dir), audit), grpc_port, web_port,
+                            seconds=at, timeout_s=timeout_s)
 
 
 # --- where the time cursor goes ------------------------------------------------------------------
@@ -278,12 +184,6 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
         r = flagged[0]
         what = f"first flagged trial {r.get('trial')} ({is_flagged(r)})"
     return float(r["t"]) - t_origin, f"end of {what}, session_time {float(r['t']) - t_origin:.2f} s"
-
-
-def with_time_fragment(grpc_url: str, seconds: float | None) -> str:
-    """A viewer URL that opens with the time cursor at ``seconds`` on ``session_time`` (Rerun's
-    ``#when=`` URL fragment)."""
-    return grpc_url if seconds is None else f"{grpc_url}#when=session_time@{seconds:.3f}s"
 
 
 def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900", audit: bool = False,

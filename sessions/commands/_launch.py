@@ -2,7 +2,6 @@
 its protocol, pseudonym, source plan, marker stream and face, then the session itself."""
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -37,10 +36,6 @@ def open_face_sink(port: str | None, yarp_server: str | None):
     from sessions.session.face_sink import FaceSink
 
     return FaceSink(port=port, yarp_server=yarp_server, attempts=2, retry_delay=0.2)
-
-
-def display_available() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
 
 
 #: source kind -> the pseudonym a session is filed under without --participant
@@ -153,6 +148,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     from sessions.session import lifecycle
     from sessions.session.outcome import print_outcome
     from sessions.sources.config import open_source, source_config
+    from recorder.viewer import has_display
 
     pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
     from recorder.lsl_markers import configure_liblsl
@@ -207,7 +203,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
                                                "run" if protocol.decides else "collect",
                                                base=getattr(model, "sensation", None))
     viewer = args.viewer
-    if viewer == "spawn" and not display_available():
+    if viewer == "spawn" and not has_display():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = None
     if placement is None:

@@ -37,7 +37,9 @@ def run(args) -> int:
     from sessions.session.outcome import print_outcome
     from sessions.session.resume import prepare_resume
     from sessions.sources.config import open_source
-    from ._launch import display_available, open_markers
+    from recorder.viewer import has_display
+
+    from ._launch import open_markers
     from sessions.session.terminal import TerminalUI
 
     plan = prepare_resume(Path(args.session_dir))
@@ -46,7 +48,7 @@ def run(args) -> int:
     uses_lsl = bool(args.lsl_markers) or plan["source_cfg"].get("kind") == "lsl"
     configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))  # before any LSL stream of the session opens
     viewer = args.viewer
-    if viewer == "spawn" and not display_available():
+    if viewer == "spawn" and not has_display():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = None
     if not args.quiet and not args.json:

@@ -27,6 +27,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
 
+    from recorder import viewer
     from sessions.analysis import review
 
     first_flagged = args.first_flagged
@@ -48,7 +49,7 @@ def run(args) -> int:
     if args.web:
         proc, url = review.start_web(args.session, args.port, args.web_port, audit=args.audit, at=at)
         print(f"web viewer: {url}", flush=True)
-        review.serve_until_closed(proc, "the server stops")
+        viewer.serve_until_closed(proc, "the server stops")
         return 0
     proc, port = review.spawn_viewer(args.session, audit=args.audit, at=at)
     files = ", ".join(str(p) for p in review.session_recordings(args.session, args.audit))

@@ -8,7 +8,6 @@ reads back, summarises and prints what a run produced.
 """
 from __future__ import annotations
 
-import re
 import sys
 import platform
 import zlib
@@ -145,24 +144,13 @@ def start_viewer() -> str | None:
     stall the recording. A viewer that cannot start at all (no usable display) gives a one-line
     notice and None: the session runs headless, recorded as usual.
     """
-    import socket
-    import subprocess
+    from recorder import viewer
 
-    from recorder.viewer import rerun_binary
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    proc = subprocess.Popen([rerun_binary(), "--port", str(port), "--bind", "127.0.0.1"], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    try:
-        proc.wait(timeout=1.5)
-    except subprocess.TimeoutExpired:
-        proc.stderr.close()
-        return f"rerun+http://127.0.0.1:{port}/proxy"  # still running: the window is up
-    lines = [x for x in proc.stderr.read().decode(errors="replace").splitlines() if x.strip()]
-    reason = re.sub(r"\x1b\[[0-9;]*m", "", lines[-1]).strip() if lines else f"exit code {proc.returncode}"
-    print(f"touch-emotion: the Rerun viewer could not start ({reason[:160]}); running headless "
+    port = viewer.free_port()
+    proc = viewer.spawn(["--port", port, "--bind", "127.0.0.1"])
+    if proc.up_after(1.5):
+        return viewer.grpc_url(port)  # still running: the window is up
+    print(f"touch-emotion: the Rerun viewer could not start ({proc.reason()[:160]}); running headless "
           "(the session is recorded as usual)", file=sys.stderr)
     return None
 

@@ -15,9 +15,6 @@ trial that ended, as in the journal. Verified with rerun-sdk 0.41.0 (docs/STUDY.
 """
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,20 +45,16 @@ class CatalogServer:
     def __init__(self, port: int | None = None, timeout_s: float = 30.0):
         from rerun.catalog import CatalogClient
 
-        from recorder.viewer import free_port, rerun_binary
+        from recorder import viewer
 
-        self.port = int(port or free_port())
+        self.port = int(port or viewer.free_port())
         self.url = f"rerun+http://127.0.0.1:{self.port}"
-        cmd = [rerun_binary(), "server", "--host", "127.0.0.1", "-p", str(self.port)]
-        self._log = open(os.devnull, "wb")
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.PIPE,
-                                     start_new_session=True)
+        self.proc = viewer.spawn(["server", "--host", "127.0.0.1", "-p", self.port])
         deadline = time.monotonic() + timeout_s
         self.client = None
         while self.client is None:
             if self.proc.poll() is not None:
-                err = self.proc.stderr.read().decode(errors="replace").strip().splitlines()
-                raise CatalogError(f"the Rerun catalog server did not start ({(err or ['exit code %d' % self.proc.returncode])[-1][:200]})")
+                raise CatalogError(f"the Rerun catalog server did not start ({self.proc.reason()})")
             try:
                 c = CatalogClient(self.url)
                 c.dataset_names()
@@ -72,20 +65,12 @@ class CatalogServer:
                     raise CatalogError(f"the Rerun catalog server on 127.0.0.1:{self.port} did not answer "
                                        f"within {timeout_s:.0f} s") from None
                 time.sleep(0.1)
-        self.proc.stderr.close()  # nothing reads it from here on (a full pipe would block the server)
 
     def stop(self, timeout_s: float = 10.0) -> None:
         """Stop the server this object started (its whole process group)."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGTERM)
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-            except ProcessLookupError:
-                pass
-        self._log.close()
+        from recorder import viewer
+
+        viewer.stop(self.proc, timeout_s)
 
     def __enter__(self) -> CatalogServer:
         return self

@@ -13,7 +13,6 @@ on Ctrl-C, or after the screenshot.
 """
 from __future__ import annotations
 
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -138,32 +137,23 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", t
 
 
 def run_review(args) -> int:
-    from recorder.viewer import ViewerError, free_port, rerun_binary
-    from sessions.analysis.review import has_display, serve_until_closed
+    from recorder import viewer
 
     if args.screenshot:
         print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")
         return 0
-    if not args.web and not has_display():
-        raise ViewerError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
-                          f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png")
+    if not args.web and not viewer.has_display():
+        raise viewer.ViewerError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
+                                 f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png")
     with StudyCatalog(args.study_dir, args.port) as cat:
         n = len(cat.study.sessions)
         if args.web:
-            from urllib.parse import quote
-
-            web_port = args.web_port or free_port()
-            cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(free_port()),
-                   "--web-viewer-port", str(web_port)]
-            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
-            url = f"http://127.0.0.1:{web_port}/?url={quote(cat.url, safe='')}"
+            proc, url = viewer.serve_web(cat.url, web_port=args.web_port)
             print(f"study {cat.study.name}: {n} sessions in the catalog {cat.url}", flush=True)
             print(f"web viewer: {url}", flush=True)
         else:
-            proc = subprocess.Popen([rerun_binary(), cat.url, "--bind", "127.0.0.1", "--port", str(free_port())], stdin=subprocess.DEVNULL,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+            proc = viewer.spawn([cat.url, "--bind", "127.0.0.1", "--port", viewer.free_port()])
             print(f"study {cat.study.name}: {n} sessions; viewer (pid {proc.pid}) on the catalog {cat.url}", flush=True)
-        serve_until_closed(proc)
+        viewer.serve_until_closed(proc)
     print("catalog server stopped", file=sys.stderr)
     return 0
