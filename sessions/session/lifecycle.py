@@ -21,8 +21,9 @@ import numpy as np
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
 from perception.events import SessionStart
 from perception.errors import SessionError
-from recorder.folder import file_sha256
-from sessions.session.outcome import Outcome, accuracy_by_threshold, read_journal, summarise_collection
+from recorder.folder import JOURNAL, file_sha256
+from recorder.journal import read_journal
+from sessions.session.outcome import Outcome, accuracy_by_threshold, summarise_collection
 from sessions.session.protocol import Protocol, TrialSpec, folder_safe
 from sessions.session.control import SessionControl
 from sessions.session.runner import SessionRunner
@@ -268,7 +269,7 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
                         adaptation.write(session_dir)
     finally:
         source.close()
-    trials = read_journal(session_dir)
+    trials = read_journal(Path(session_dir) / JOURNAL)[0]  # a line cut by a crash is skipped
     thresholds = tuple(sorted({float(lt.threshold) for lt in labelled})) if labelled else protocol.thresholds
     icub = all(p in SKIN_PART_SIZES for p in source.parts)
     return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,

@@ -14,16 +14,8 @@ from typing import Any
 import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
-from recorder.folder import JOURNAL, SESSION_RRD
+from recorder.folder import SESSION_RRD
 from sessions.session.runner import RunStats
-
-
-def read_journal(session_dir: Path) -> list[dict[str, Any]]:
-    """Completed trials from ``trials.jsonl`` (the recorder's reader: a line cut by a crash is skipped)."""
-    from recorder.journal import read_journal as _read
-
-    trials, _bad = _read(Path(session_dir) / JOURNAL)
-    return trials
 
 
 def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:
