@@ -219,9 +219,9 @@ class Bench:
 
     def __init__(self, paths, group_by, threshold, trials, max_contacts, seed, feature_sets=None):
         from perception.constants import FEATURE_SETS
-        from sessions.analysis.labelled import read_streams
+        from sessions.sources.recorded import read_recordings
 
-        self.streams = read_streams(paths, group_by=group_by)
+        self.streams = read_recordings(paths, group_by=group_by)
         self.groups = sorted({s.group for s in self.streams})
         if len(self.groups) < 2:
             raise SystemExit(f"perception_benchmark: need >= 2 groups, got {self.groups} (--group-by)")

@@ -41,9 +41,9 @@ def calibrated(recordings, tmp_path_factory):
 
 
 def _streams(recordings):
-    from sessions.analysis.labelled import read_streams
+    from sessions.sources.recorded import read_recordings
 
-    return read_streams([str(p) for p in recordings])
+    return read_recordings([str(p) for p in recordings])
 
 
 def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(calibrated):

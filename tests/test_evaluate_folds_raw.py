@@ -98,6 +98,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
 def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
     from sessions.analysis import labelled
     from sessions.sources.formats.dumper_conversion import from_dumper
+    from sessions.sources.recorded import from_labelled_recording
     from sessions.sources.formats.segments import read_segments_csv
     from sessions.sources.formats.dumper import read_dumper
     from test_streamed_recordings import touched_dump, write_segments
@@ -106,7 +107,7 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
     rec = from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    whole = labelled.build([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)],
+    whole = labelled.build([from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)],
                            streamed.sensation, means=True)
     assert streamed.touch_means.shape == (5, 768)
     np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)
@@ -118,6 +119,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     would leak into them); the held-out participant's contacts come from that fold's settings."""
     from sessions import cli
     from sessions.analysis import labelled
+    from sessions.sources.recorded import read_recordings
 
     a, b = pair
     seen = []
@@ -143,7 +145,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     with open(out / "trials.csv") as f:
         rows = [r for r in csv.DictReader(f) if r["series"] == "grouped/off" and r["participant"] == "B"]
     alone_a = labelled.load_labelled([a, b], sensation=labelled.learn_floor(
-        labelled.read_streams([a]), real(labelled.read_streams([a]))[0]))
+        read_recordings([a]), real(read_recordings([a]))[0]))
     every = labelled.load_labelled([a, b], sensation="auto")
     b_without = lambda d: sum(1 for t in d.touches if t.group == "B" and not t.contacts)  # noqa: E731
     assert b_without(alone_a) != b_without(every)

@@ -12,6 +12,7 @@ import pytest
 
 from perception.events import SkinFrame
 from sessions.analysis import labelled
+from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
 from sessions.sources import import_source
 from sessions.sources.formats import csv_reader, dumper, dumper_conversion, quality, reader, recording, validation, writers
 from sessions.sources.formats.segments import read_segments_csv
@@ -93,7 +94,7 @@ def test_train_from_a_streamed_dumper_equals_the_whole_recording_path(tmp_path, 
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    whole_stream = labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)
+    whole_stream = from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)
     whole = labelled.build([whole_stream], streamed.sensation)
     assert len(streamed.touches) == 5 and [len(t.contacts) for t in streamed.touches] == [1] * 5
     for a, b in zip(streamed.touches, whole.touches):
@@ -101,7 +102,7 @@ def test_train_from_a_streamed_dumper_equals_the_whole_recording_path(tmp_path, 
         assert [c.to_dict() for c in a.contacts] == [c.to_dict() for c in b.contacts]
     src = streamed.sources[0]
     assert src["frames"] == 1000 and src["rate_hz"] == pytest.approx(50.0) and src["part"] == "left_upper_arm"
-    assert src["sha256"] == labelled.source_sha256(folder / "data.log")
+    assert src["sha256"] == source_sha256(folder / "data.log")
 
 
 def test_train_cli_from_a_dumper_folder_and_one_line_errors(tmp_path):
@@ -192,15 +193,15 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     streamed = labelled.load_labelled([path])
     whole_rec = reader.load_recording(path, allow_unknown_labels=True)
     assert isinstance(whole_rec.frames, np.ndarray)
-    whole = labelled.build([labelled._from_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation)
+    whole = labelled.build([from_labelled_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation)
     assert len(streamed.touches) == len(rec.segments) == 7
     assert [len(t.contacts) for t in streamed.touches] == [1] * 7
     for a, b in zip(streamed.touches, whole.touches):
         assert (a.label, a.t_start, a.t_end, a.truncated_window) == (b.label, b.t_start, b.t_end, b.truncated_window)
         assert [c.to_dict() for c in a.contacts] == [c.to_dict() for c in b.contacts]
     assert streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
-    auto_streamed = labelled.choose_sensation(labelled.read_streams([path]))
-    auto_whole = labelled.choose_sensation([labelled._from_recording(whole_rec, path.name, "import", "x", None)])
+    auto_streamed = labelled.choose_sensation(read_recordings([path]))
+    auto_whole = labelled.choose_sensation([from_labelled_recording(whole_rec, path.name, "import", "x", None)])
     assert auto_streamed == auto_whole
 
 
@@ -208,6 +209,6 @@ def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
     monkeypatch.setattr(dumper, "_CHUNK_LINES", 128)
     folder, segments = touched_dump(tmp_path / "lab")
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
-    params, report = labelled.choose_sensation(labelled.read_streams([folder], segments=str(seg_csv)))
+    params, report = labelled.choose_sensation(read_recordings([folder], segments=str(seg_csv)))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    assert (params, report) == labelled.choose_sensation([labelled._from_recording(rec, folder.name, "yarpdatadumper", "x", None)])
+    assert (params, report) == labelled.choose_sensation([from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)])

@@ -1,29 +1,20 @@
 """Labelled touches from a lab's own recordings: the training and evaluation data of ``train --from``
 and ``evaluate --from`` (docs/PERCEPTION.md, "Calibrating to your robot").
 
-Sources, each read into labelled *touches* (one unit = one labelled segment, or one completed trial
-of a session) with the contacts the sensation stage finds in its raw frames:
-
-- a **session folder** (``session.json``; ``run`` or ``collect``): one touch per completed trial of
-  the journal, label = the instructed touch, window = trial start .. trial end; the contacts are
-  re-extracted from the recorded raw frames (MCAP) with the chosen sensation settings, exactly as a
-  live session segments them (``perception.sensation.Sensation`` over the recorded frames), and a
-  contact belongs to the trial when it starts and ends inside the window (as in the runner);
-- an **import file** (``.npz`` / ``.csv``, docs/formats.md) with labelled segments;
-- a **yarpdatadumper folder** with ``segments`` (a ``start,end,label[,trial]`` CSV);
-- the **Epi folder** (``dataset="epi-touch"``): converted by ``sessions.sources.formats.epi_touch``.
+The recordings (session folders, import files, yarpdatadumper folders with segments, the Epi
+folder) are read by ``sessions.sources.recorded.read_recordings`` into ``Recording``s with labelled
+windows (one unit = one labelled segment, or one completed trial of a session); here each is
+segmented with the chosen sensation settings and its contacts assigned to its labelled *touches*.
+A session's contacts are re-extracted from the recorded raw frames (MCAP) exactly as a live session
+segments them (``perception.sensation.Sensation`` over the recorded frames), and a contact belongs
+to the trial when it starts and ends inside the window (as in the runner).
 
 Recordings are segmented as one stream (live style: what a session would see), and a contact
 belongs to the labelled segment its first frame falls in. Contacts starting outside every segment
 are counted as *idle contacts* (spikes, the participant moving), never trained on.
-
-The group of a touch (for grouped cross-validation) is the session's participant pseudonym, an
-import file's ``metadata["participant"]``, or the metadata key given by ``group_by``; else the
-source's file name.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -35,8 +26,10 @@ from perception.constants import COMP_FULL_SCALE, FEATURES
 from perception.errors import BadInputError, ConfigError
 from perception.events import Contact
 from perception.sensation import segment
-from perception.sensation_settings import estimate_rate, SensationParams
-from recorder.folder import file_sha256, session_kind
+from perception.sensation_settings import SensationParams, estimate_rate
+from sessions.sources.formats.epi_touch import EPI_CLASSES
+from sessions.sources.kinds import SESSION, recording_kind, session_folder
+from sessions.sources.recorded import EPI_TOUCH, Recording, read_recordings
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,243 +227,13 @@ class LabelledData:
 
 
 # ================================================================================================
-# reading sources
-# ================================================================================================
-def source_sha256(path: Path) -> str:
-    """SHA-256 (hex) of a source file, or of a folder's files: their names and hashes, sorted."""
-    path = Path(path)
-    if not path.is_dir():
-        return file_sha256(path)
-    h = hashlib.sha256()
-    for f in sorted(p for p in path.rglob("*") if p.is_file()):
-        h.update(str(f.relative_to(path)).encode() + b"\0" + bytes.fromhex(file_sha256(f)))
-    return h.hexdigest()
-
-
-@dataclass(eq=False)
-class _Stream:
-    """One source before segmentation: frames of one array with labelled windows."""
-
-    name: str
-    kind: str
-    sha256: str
-    part: str  # iCub part or registered layout name
-    frames: np.ndarray | None  # (T, n) float32, None for a session (read from the reader)
-    t: np.ndarray | None
-    seq: np.ndarray | None
-    windows: list[tuple[float, float, str, int]]  # start, end, label, index
-    group: str
-    info: dict[str, Any]
-    reader: Any = None  # a recorder.SessionReader for session folders
-    parts: tuple[str, ...] = ()
-    default_sensation: SensationParams | None = None
-
-
-def _group(meta: dict, group_by: str | None, fallback: str) -> str:
-    if group_by:
-        if group_by not in meta:
-            raise ConfigError(f"--group-by {group_by}: {fallback} has no metadata key {group_by!r}")
-        return str(meta[group_by])
-    return str(meta.get("participant") or fallback)
-
-
-def _array_part(rec, name: str) -> str:
-    """The part to segment a recording as: its iCub part, else its positions registered as a layout."""
-    if rec.part is not None:
-        return rec.part
-    from sessions.sources.formats.layout_naming import array_layout_name
-
-    if rec.taxel_positions is None:
-        raise BadInputError(f"{name}: the recording names neither an iCub part nor taxel positions")
-    return array_layout_name(rec)
-
-
-class _RecordingFrames:
-    """An import file's frames read lazily (``FrameChunks``) as a session's frames are (``frames`` /
-    ``frame_arrays``): segmented chunk by chunk, never held whole."""
-
-    def __init__(self, rec, part: str) -> None:
-        self.rec, self.part = rec, part
-
-    def frames(self, flagged: bool = False):
-        from perception.events import SkinFrame
-        from sessions.sources.formats.recording import frame_rows
-
-        t, seq = self.rec.t, self.rec.seq
-        for i, rows in frame_rows(self.rec.frames):
-            for j, values in enumerate(rows):
-                yield SkinFrame(self.part, int(seq[i + j]), float(t[i + j]), 0.0, values)
-
-    def frame_arrays(self, part: str, limit: int = 200_000):
-        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
-        from sessions.sources.formats.recording import frame_rows
-
-        n = min(limit, len(self.rec.t))
-        values = np.empty((n, self.rec.n_taxels), np.float32)
-        for i, rows in frame_rows(self.rec.frames):
-            if i >= n:
-                break
-            values[i:i + len(rows)] = rows[:n - i]
-        return self.rec.seq[:n], self.rec.t[:n], values
-
-
-def _from_recording(rec, name: str, kind: str, sha: str, group_by: str | None, default=None) -> _Stream:
-    """A recording with labelled segments; its frames an array, or read lazily (``FrameChunks``:
-    then segmented as a stream, in bounded memory)."""
-    from sessions.sources.formats.recording import FrameChunks
-
-    part = _array_part(rec, name)
-    windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
-    if not windows:
-        raise BadInputError(f"{name}: no labelled segments to train or evaluate on")
-    meta = rec.metadata or {}
-    info = {"sensor": meta.get("sensor"), "part": rec.part, "layout": None if rec.part else part,
-            "n_taxels": rec.n_taxels, "full_scale": rec.full_scale}
-    lazy = isinstance(rec.frames, FrameChunks)
-    if lazy:
-        info["rate_hz"] = estimate_rate(rec.t) if len(rec.t) > 1 else None  # what segment() takes from t
-    return _Stream(name=name, kind=kind, sha256=sha, part=part, frames=None if lazy else rec.frames, t=rec.t,
-                   seq=rec.seq, windows=windows, group=_group(meta, group_by, name), info=info,
-                   reader=_RecordingFrames(rec, part) if lazy else None, parts=(part,) if lazy else (),
-                   default_sensation=default)
-
-
-def _from_session(path: Path, group_by: str | None) -> _Stream:
-    from recorder import SessionReader
-
-    reader = SessionReader(path)
-    meta = reader.metadata
-    trials = [r for r in reader.trials() if r.get("instructed")]
-    if not trials:
-        raise BadInputError(f"{path}: no completed trial with an instructed touch")
-    windows = [(float(r["t_start"]), float(r["t"]), str(r["instructed"]), int(r["trial"])) for r in trials]
-    windows.sort()
-    src = meta.get("source") or {}
-    parts = tuple(src.get("parts") or ())
-    if not parts:
-        raise BadInputError(f"{path}: session.json lists no skin parts")
-    recorded = meta.get("sensation")
-    default = SensationParams.from_dict(recorded, source=f"{path} sensation") if isinstance(recorded, dict) else None
-    return _Stream(name=path.name, kind="session", sha256=_session_sha(path), part=parts[0], frames=None, t=None,
-                   seq=None, windows=windows, group=_group(meta, group_by, path.name),
-                   info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "session_kind": session_kind(meta),
-                         "rate_hz": src.get("rate_hz")},
-                   reader=reader, parts=parts, default_sensation=default)
-
-
-class _DumperFrames:
-    """A yarpdatadumper folder read like a session's frames (``frames`` / ``frame_arrays``), streamed
-    from ``data.log`` a chunk at a time: an hour-long dump is segmented without holding it."""
-
-    def __init__(self, dump) -> None:
-        self.dump = dump
-
-    def frames(self, flagged: bool = False):
-        return self.dump.skin_frames(check_range=True)
-
-    def frame_arrays(self, part: str, limit: int = 200_000):
-        """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those),
-        filled chunk by chunk into arrays of at most ``limit`` rows."""
-        seq, t, values = [], [], []
-        n = 0
-        for chunk, numbers in self.dump.frame_numbers():
-            k = min(len(chunk), limit - n)
-            seq.append(numbers[:k])
-            t.append(chunk.stamp[:k] - self.dump.first_stamp)
-            values.append(chunk.values[:k])
-            n += k
-            if n >= limit:
-                break
-        return np.concatenate(seq), np.concatenate(t), np.concatenate(values)
-
-
-def _from_dumper(path: Path, segments, group_by: str | None) -> _Stream:
-    """A dumper folder with its labelled segments (s from the first frame, as ``import`` converts it)."""
-    from sessions.sources.formats.dumper import DumperLog
-    from sessions.sources.formats.validation import make_recording
-
-    dump = DumperLog(path)
-    # the segments are checked as an import file's are (order, labels, inside the recording) on a
-    # two-frame stand-in from the first to the last stamp: the frames themselves are only streamed
-    last = dump.last_stamp()
-    span = last - dump.first_stamp if last is not None and last > dump.first_stamp else max([s.end for s in segments] + [1.0])
-    make_recording(np.zeros((2, dump.n_values), np.float32), np.array([0.0, span]), part=dump.part, segments=segments,
-                   allow_unknown_labels=True)
-    windows = [(s.start, s.end, s.label, k) for k, s in enumerate(segments)]
-    if not windows:
-        raise BadInputError(f"{path.name}: no labelled segments to train or evaluate on")
-    meta = {"source": "yarpdatadumper", "folder": str(dump.path), "port": dump.info.port, "stamp": dump.info.stamp,
-            "t0_unix": dump.first_stamp}
-    return _Stream(name=path.name, kind="yarpdatadumper", sha256=source_sha256(dump.data), part=dump.part, frames=None,
-                   t=None, seq=None, windows=windows, group=_group(meta, group_by, path.name),
-                   info={"part": dump.part, "n_taxels": dump.n_values, "full_scale": COMP_FULL_SCALE,
-                         "rate_hz": dump.rate_hz},
-                   reader=_DumperFrames(dump), parts=(dump.part,))
-
-
-def _session_sha(path: Path) -> str:
-    """SHA-256 over a session's raw-frame record (its MCAP files) and journal."""
-    h = hashlib.sha256()
-    for f in sorted(path.glob("*.mcap")) + [path / "trials.jsonl"]:
-        if f.is_file():
-            h.update(f.name.encode() + b"\0")
-            h.update(bytes.fromhex(file_sha256(f)))
-    return h.hexdigest()
-
-
-def read_streams(paths, *, dataset: str | None = None, segments: str | None = None,
-                 allow_unknown_labels: bool = True, group_by: str | None = None) -> list[_Stream]:
-    """Open every source (see the module docstring); one-line ``BadInputError`` for a bad one."""
-    from sessions.sources.formats.reader import load_recording
-    from sessions.sources.formats.segments import read_segments_csv
-
-    out = []
-    if not paths:
-        raise ConfigError("--from needs at least one path")
-    seen: dict[Path, str] = {}
-    for raw in paths:
-        p = Path(raw)
-        if not p.exists():
-            raise BadInputError(f"--from: not found: {p}")
-        if p.resolve() in seen:  # every --from adds its paths; one given twice would count twice
-            raise ConfigError(f"--from lists {p} twice (also as {seen[p.resolve()]}): its touches would count twice "
-                              "and cross-validation would test on touches it trained on")
-        seen[p.resolve()] = str(raw)
-        if dataset == "epi-touch":
-            from sessions.sources.formats import epi_touch as epi
-
-            rec = epi.load_epi_touch(p)
-            out.append(_from_recording(rec, p.name, "epi-touch", source_sha256(p), group_by, default=epi.EPI_SENSATION))
-        elif p.is_dir() and (p / "session.json").exists():
-            out.append(_from_session(p, group_by))
-        elif p.is_dir():
-            if not ((p / "data.log").is_file() or any((d / "data.log").is_file() for d in p.iterdir() if d.is_dir())):
-                raise ConfigError(f"{p} is neither a session folder (session.json) nor a yarpdatadumper folder "
-                                  "(data.log)")
-            if not segments:
-                raise ConfigError(f"{p} is a yarpdatadumper folder: give its labelled segments with --segments CSV")
-            out.append(_from_dumper(p, read_segments_csv(segments), group_by))
-            out[-1].info["segments_file"] = {"name": Path(segments).name, "sha256": source_sha256(Path(segments))}
-        else:
-            rec = load_recording(p, allow_unknown_labels=True, lazy=True)
-            out.append(_from_recording(rec, p.name, "import", source_sha256(p), group_by))
-        if not allow_unknown_labels:
-            from perception.constants import TOUCH_CLASSES
-
-            bad = sorted({w[2] for w in out[-1].windows} - set(TOUCH_CLASSES))
-            if bad:
-                raise BadInputError(f"{p}: labels {', '.join(bad)} are not touch types; give --mapping")
-    return out
-
-
-# ================================================================================================
 # segmentation
 # ================================================================================================
 class _WindowMeans:
     """Each labelled window's mean raw frame, accumulated frame by frame while a stream is read (its
     parts side by side), so a long recording's frames are never held: memory (windows x values)."""
 
-    def __init__(self, s: _Stream) -> None:
+    def __init__(self, s: Recording) -> None:
         from perception.layout import part_size
 
         parts = s.parts or (s.part,)
@@ -502,7 +265,7 @@ class _WindowMeans:
         return self.sums / np.maximum(per_value, 1)  # a window without frames: zeros
 
 
-def _segment_stream(s: _Stream, params: SensationParams, means: _WindowMeans | None = None) -> list[Contact]:
+def _segment_stream(s: Recording, params: SensationParams, means: _WindowMeans | None = None) -> list[Contact]:
     if s.reader is None:
         if means is not None:
             means.add_array(s.frames, s.t)
@@ -521,12 +284,12 @@ def _segment_stream(s: _Stream, params: SensationParams, means: _WindowMeans | N
             continue  # a frame the live session rejected too
         if means is not None:
             means.add(frame.part, float(frame.t), frame.values)
-    if s.kind != "session" and s.t is None:
+    if s.kind != SESSION and s.t is None:
         s.info["frames"] = frames
     return out + sens.flush()
 
 
-def _assign(s: _Stream, contacts: list[Contact]) -> tuple[list[list[Contact]], int, list[bool]]:
+def _assign(s: Recording, contacts: list[Contact]) -> tuple[list[list[Contact]], int, list[bool]]:
     """Contacts per window (by start; a session's must also end inside), idle count, truncated flags."""
     starts = np.array([w[0] for w in s.windows])
     per: list[list[Contact]] = [[] for _ in s.windows]
@@ -538,37 +301,14 @@ def _assign(s: _Stream, contacts: list[Contact]) -> tuple[list[list[Contact]], i
             idle += 1
             continue
         if c.t_end > s.windows[k][1] + 1e-9:
-            if s.kind == "session":
+            if s.kind == SESSION:
                 continue  # the runner counts a contact for a trial only when it ends inside it
             cut[k] = True
         per[k].append(c)
     return per, idle, cut
 
 
-def stream_frames(s: _Stream) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Every frame of a stream as arrays, per part: ``{part: (values (T, n) float32, t (T,) s, seq (T,))}``
-    (a session: its good frames, as ``Sensation`` is fed them). For searches that segment one stream
-    many times (``calibrate``) with the batch ``segment``."""
-    if s.reader is None:
-        return {s.part: (np.asarray(s.frames, np.float32), np.asarray(s.t, np.float64),
-                         np.arange(len(s.t)) if s.seq is None else np.asarray(s.seq))}
-    out = {}
-    for part in s.parts:
-        if s.kind == "session":
-            seq, t, v = s.reader.frame_arrays(part)
-        else:
-            seq, t, v = s.reader.frame_arrays(part, limit=len(s.t) if s.t is not None else 2 ** 62)
-        out[part] = (np.asarray(v, np.float32), np.asarray(t, np.float64), np.asarray(seq))
-    return out
-
-
-def stream_params(s: _Stream, params: SensationParams) -> SensationParams:
-    """The settings ``build`` segments a stream with: a lazily read stream's known rate filled in
-    (``Sensation`` is given it), so the batch ``segment`` of ``stream_frames`` gives the same contacts."""
-    return params.with_rate(s.info.get("rate_hz")) if s.reader is not None else params
-
-
-def build(streams: list[_Stream], params: SensationParams, report: dict | None = None,
+def build(streams: list[Recording], params: SensationParams, report: dict | None = None,
           contacts: list[list[Contact]] | None = None, means: bool = False) -> LabelledData:
     """Segment every stream with ``params`` and assign the contacts to the labelled touches.
 
@@ -598,9 +338,7 @@ def build(streams: list[_Stream], params: SensationParams, report: dict | None =
                         "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(found),
                         "idle_contacts": idle, "group": s.group})
     classes = tuple(dict.fromkeys(t.label for t in touches))
-    if streams and streams[0].kind == "epi-touch":
-        from sessions.sources.formats.epi_touch import EPI_CLASSES
-
+    if streams and streams[0].kind == EPI_TOUCH:
         classes = tuple(c for c in EPI_CLASSES if c in classes)
     used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())
     data = LabelledData(touches=touches, sources=sources, sensation=used, sensation_report=report, classes=classes,
@@ -615,7 +353,7 @@ def build(streams: list[_Stream], params: SensationParams, report: dict | None =
     return data
 
 
-def default_sensation(streams: list[_Stream]) -> SensationParams:
+def default_sensation(streams: list[Recording]) -> SensationParams:
     """The settings a source asks for by default (Epi: its sensor's; a session: the ones it recorded)."""
     given = {s.default_sensation for s in streams if s.default_sensation is not None}
     return given.pop() if len(given) == 1 else SensationParams()
@@ -635,7 +373,7 @@ def load_labelled(paths, *, sensation: SensationParams | str | None = None, data
     A taxel floor the settings ask for (``floor_quantile`` / ``hot_fraction``) is learnt on the
     sources' idle frames (``learn_floor``).
     """
-    streams = read_streams(paths, dataset=dataset, segments=segments, group_by=group_by)
+    streams = read_recordings(paths, dataset=dataset, segments=segments, group_by=group_by)
     report = None
     if sensation == "auto":
         params, report = choose_sensation(streams)
@@ -657,7 +395,7 @@ def _idle_mask(t: np.ndarray, windows) -> np.ndarray:
     return ~inside
 
 
-def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.ndarray]:
+def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
     """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
     of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
     out: dict[str, list[np.ndarray]] = {}
@@ -674,7 +412,7 @@ def idle_frames(streams: list[_Stream], limit: int = 200_000) -> dict[str, np.nd
     return {p: np.concatenate(v) for p, v in out.items()}
 
 
-def learn_floor(streams: list[_Stream], params: SensationParams) -> SensationParams:
+def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:
     """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
     when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
     In cross-validation give the training groups' streams only."""
@@ -703,10 +441,10 @@ def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tupl
     unlabelled recording, a dumper folder) or too few idle frames to measure the noise.
     """
     path = Path(path)
-    if path.suffix == ".mcap":
-        path = path.parent
+    if recording_kind(path) == SESSION:
+        path = session_folder(path)  # a session's .mcap: its folder
     try:
-        streams = read_streams([path])
+        streams = read_recordings([path])
     except (BadInputError, ConfigError) as exc:
         raise ConfigError(f"{command} --sensation auto chooses from a labelled recording's touches and idle frames, "
                           f"and {path.name} gives none ({exc}); choose them where the labels are "
@@ -750,7 +488,7 @@ class _WithoutWindows:
         return np.asarray(seq)[keep], np.asarray(t)[keep], np.asarray(values)[keep]
 
 
-def training_streams(streams: list[_Stream], train_touch: np.ndarray) -> list[_Stream]:
+def training_streams(streams: list[Recording], train_touch: np.ndarray) -> list[Recording]:
     """The streams as a fold's training side sees them: only the training touches' windows, and the
     frames of the held-out touches cut out (neither counted as touch nor as idle).
 
@@ -799,7 +537,7 @@ def fold_sensation(data: LabelledData, touch_fold: np.ndarray, overrides: dict |
 AUTO_MIN_IDLE_FRAMES = 10
 
 
-def _first_frames(s: _Stream, budget_bytes: int):
+def _first_frames(s: Recording, budget_bytes: int):
     """Like ``_stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
     at most ``budget_bytes`` of them (a lazily read file reads no more)."""
     from perception.layout import taxel_layout
@@ -808,7 +546,7 @@ def _first_frames(s: _Stream, budget_bytes: int):
     limit = max(1000, budget_bytes // (4 * max(1, len(idx))))
     if s.reader is None:
         t, v = s.t[:limit], s.frames[:limit]
-    elif s.kind == "session":  # a session's reader reads a part whole
+    elif s.kind == SESSION:  # a session's reader reads a part whole
         _, t, v = s.reader.frame_arrays(s.part)
     else:
         _, t, v = s.reader.frame_arrays(s.part, limit)
@@ -816,7 +554,7 @@ def _first_frames(s: _Stream, budget_bytes: int):
     return v, t, _idle_mask(t, s.windows)
 
 
-def _full_arrays(s: _Stream, limit: int = 200_000):
+def _full_arrays(s: Recording, limit: int = 200_000):
     """(frames (T, n) of every port value, t, idle mask) of a stream's first part, first ``limit`` frames."""
     if s.reader is not None:
         _, t, v = s.reader.frame_arrays(s.part)
@@ -826,7 +564,7 @@ def _full_arrays(s: _Stream, limit: int = 200_000):
     return v, t, _idle_mask(t, s.windows)
 
 
-def _stream_arrays(s: _Stream, limit: int = 200_000):
+def _stream_arrays(s: Recording, limit: int = 200_000):
     """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
     from perception.layout import taxel_layout
 
@@ -860,7 +598,7 @@ def segmentation_score(data: LabelledData) -> tuple[int, int, int]:
     return int(np.sum(per == 1)), -int(np.sum(per == 0)), -idle
 
 
-def choose_sensation(streams: list[_Stream]) -> tuple[SensationParams, dict]:
+def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     """Settings from the idle frames and the labelled touches of the data (``--sensation auto``).
 
     *Idle frames* are the frames outside every labelled touch; they may hold unlabelled touching,

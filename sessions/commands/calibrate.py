@@ -42,7 +42,8 @@ def run(args) -> int:
     from sessions.analysis.evaluation.calibration import final_sensation
     from sessions.analysis.evaluation.calibration_scores import SELECTION_RULE
     from sessions.analysis.evaluation.calibration_report import write_calibration
-    from sessions.analysis.labelled import build, read_streams
+    from sessions.analysis.labelled import build
+    from sessions.sources.recorded import read_recordings
     from sessions.analysis.reports.writers import json_text
     from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
 
@@ -52,7 +53,7 @@ def run(args) -> int:
         raise ConfigError(f"--out {out} is a folder; give a model file name")
     if Path(args.report).exists() and not Path(args.report).is_dir():
         raise ConfigError(f"--report {args.report} is a file; give a folder for the report")
-    streams = read_streams(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
+    streams = read_recordings(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
     mapping = label_mapping(args.mapping, native, args.dataset)
     result, cache = run_search(args, streams, mapping, log, nested=not args.no_nested)

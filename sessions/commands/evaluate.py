@@ -248,12 +248,12 @@ def _nested_calibration(args, mapping, log):
 
     from perception.errors import ConfigError
     from sessions.analysis.evaluation.calibration_report import write_calibration
-    from sessions.analysis.labelled import read_streams
+    from sessions.sources.recorded import read_recordings
     from ._labelled import run_search
 
     if args.calibrate < 1:
         raise ConfigError(f"--calibrate must be >= 1 candidate, got {args.calibrate}")
-    streams = read_streams(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
+    streams = read_recordings(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
     opts = SimpleNamespace(trials=args.calibrate, seed=args.seed, thresholds=args.thresholds, max_contacts=args.max_contacts,
                            folds=args.folds, tolerance=args.tolerance, features=args.features)
     cal, _ = run_search(opts, streams, mapping, log, nested=True, final=False)

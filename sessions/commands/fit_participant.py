@@ -24,94 +24,94 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the fit report as JSON on stdout")
 
 
-def _import_contacts(path, k: int):
-    """Contacts of a labelled import file (generic import format, an iCub part): per contact its
-    segment's label, features, a touch id (one per segment) and the part; the group is the file's
-    ``participant`` metadata, else its name."""
+def _import_contacts(rec, path, k: int):
+    """Contacts of a labelled import file (``Recording``; generic import format, an iCub part): per
+    contact its segment's label, features, a touch id (one per segment) and the part; the group is
+    the file's ``participant`` metadata, else its name."""
     from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
     from perception.errors import BadInputError
     from perception.sensation import segment
-    from sessions.sources.formats.reader import load_recording
 
-    rec = load_recording(path)
-    if rec.part not in SKIN_PART_SIZES:
-        raise BadInputError(f"{path}: part {rec.part!r} is not an iCub skin part; a simulated participant "
+    if rec.info.get("part") not in SKIN_PART_SIZES:
+        raise BadInputError(f"{path}: part {rec.info.get('part')!r} is not an iCub skin part; a simulated participant "
                             "touches the iCub skin")
     who = str(rec.metadata.get("participant") or path.stem)
     contacts = segment(rec.frames, rec.t, rec.part, seq=rec.seq)
     rows = []
-    for j, sg in enumerate(rec.segments):
-        if sg.label not in TOUCH_CLASSES:
+    for start, end, label, j in rec.windows:
+        if label not in TOUCH_CLASSES:
             continue
         for c in contacts:
-            if sg.start <= c.t_start <= sg.end:
-                rows.append((sg.label, c.pressure, c.duration, k * 1_000_000 + j, who, c.part))
+            if start <= c.t_start <= end:
+                rows.append((label, c.pressure, c.duration, k * 1_000_000 + j, who, c.part))
     return rows
 
 
-def _session_folders(paths) -> list:
+def _session_contacts(rec, path, k: int):
+    """The recorded contacts of a session's completed, instructed trials (``Recording`` of a session
+    folder): per contact its trial's instructed touch, features, a touch id, the pseudonym, the part."""
+    who = str(rec.metadata.get("participant", path.name))
+    return [(str(r["instructed"]), float(c["pressure"]), float(c["duration"]), k * 1_000_000 + int(r["trial"]), who,
+             str(c["part"]))
+            for r in rec.reader.trials() if r.get("instructed") for c in r.get("contacts") or []]
+
+
+def _recordings(paths) -> list:
+    """The recordings ``--from`` names: session folders (each one of a folder of them) and import files."""
     from pathlib import Path
 
-    from perception.errors import BadInputError
+    from perception.errors import BadInputError, ConfigError
     from recorder.folder import SESSION_JSON
+    from sessions.sources.kinds import IMPORT, MISSING, SESSION, SESSION_SET, recording_kind, session_folder, session_folders
 
     out = []
     for p in map(Path, paths):
-        if p.is_file():
-            out.append(p)  # an import file
-        elif (p / SESSION_JSON).is_file():
+        kind = recording_kind(p)
+        if kind == IMPORT:
             out.append(p)
-        elif p.is_dir() and any((d / SESSION_JSON).is_file() for d in p.iterdir() if d.is_dir()):
-            out += sorted(d for d in p.iterdir() if (d / SESSION_JSON).is_file())
-        elif not p.exists():
+        elif kind == SESSION:
+            out.append(session_folder(p))
+        elif kind == SESSION_SET:
+            out += session_folders(p)
+        elif kind == MISSING:
             raise BadInputError(f"recording not found: {p}")
         else:
             raise BadInputError(f"{p} is not a session folder (no {SESSION_JSON}) nor a folder of them")
     seen: set = set()
     for p in out:  # every --from adds its paths; a recording reached twice would count twice
         if p.resolve() in seen:
-            from perception.errors import ConfigError
-
             raise ConfigError(f"--from reaches {p} twice: its touches would count twice")
         seen.add(p.resolve())
     return out
 
 
-def read_labelled_contacts(folders):
-    """Contacts of the completed, instructed trials of session folders.
+def read_labelled_contacts(paths):
+    """Contacts of the labelled touches of the recordings (``sessions.sources.recorded.read_recording``):
+    a session's recorded contacts of its completed, instructed trials; an import file's contacts
+    segmented with the default settings, per labelled segment.
 
-    Returns ``(labels, pressure, duration, touch_id, group, parts)``: per contact its trial's
-    instructed touch, its features, a touch id unique over the folders, the participant pseudonym,
-    and the part.
+    Returns ``(labels, pressure, duration, touch_id, group, parts)``: per contact its touch's label,
+    its features, a touch id unique over the recordings, the participant pseudonym, and the part.
     """
     import numpy as np
 
     from perception.errors import BadInputError
-    from recorder import SessionReader
+    from sessions.sources.kinds import SESSION, recording_kind
+    from sessions.sources.recorded import read_recording
 
-    labels, pressure, duration, touch, group, parts = [], [], [], [], [], []
-    for k, folder in enumerate(folders):
-        if folder.is_file():
-            for row in _import_contacts(folder, k):
-                for out, v in zip((labels, pressure, duration, touch, group, parts), row):
-                    out.append(v)
+    rows = []
+    for k, path in enumerate(paths):
+        if recording_kind(path) != SESSION:
+            rows += _import_contacts(read_recording(path, allow_unknown_labels=False, lazy=False), path, k)
             continue
         try:
-            reader = SessionReader(folder)
-            who = str(reader.metadata.get("participant", folder.name))
-            trials = [r for r in reader.trials() if r.get("instructed")]
+            rec = read_recording(path)
         except Exception as exc:  # noqa: BLE001 - any unreadable folder is one line
-            raise BadInputError(f"cannot read session folder {folder}: {exc}") from None
-        for r in trials:
-            for c in r.get("contacts") or []:
-                labels.append(str(r["instructed"]))
-                pressure.append(float(c["pressure"]))
-                duration.append(float(c["duration"]))
-                touch.append(k * 1_000_000 + int(r["trial"]))
-                group.append(who)
-                parts.append(str(c["part"]))
-    if not labels:
+            raise BadInputError(f"cannot read session folder {path}: {exc}") from None
+        rows += _session_contacts(rec, path, k)
+    if not rows:
         raise BadInputError("no contact in any completed, instructed trial of the recordings")
+    labels, pressure, duration, touch, group, parts = zip(*rows)
     return (np.array(labels), np.array(pressure), np.array(duration), np.array(touch), np.array(group),
             np.array(parts))
 
@@ -133,7 +133,7 @@ def run(args) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")
-    folders = _session_folders(args.paths)
+    folders = _recordings(args.paths)
     labels, p, d, touch, group, parts = read_labelled_contacts(folders)
     part = args.part
     if part is None:

@@ -27,7 +27,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
 
     from sessions.sources.formats import quality, reader
 
-    if Path(path).is_dir():
+    if Path(path).is_dir():  # a yarpdatadumper folder (DumperLog says so when it is not one)
         return _check_dumper(path)
     rec, problems = reader.load_checked(path, allow_unknown_labels=allow_unknown)
     if len(problems) == 1 and "not a readable .npz file" in problems[0]:
@@ -44,9 +44,10 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
     if getattr(params, "needs_floor", False) and params.taxel_floor is None:
         # learnt on the file's idle frames (outside every labelled segment)
-        from sessions.analysis.labelled import learn_floor, read_streams
+        from sessions.analysis.labelled import learn_floor
+        from sessions.sources.recorded import read_recordings
 
-        params = learn_floor(read_streams([path]), params)
+        params = learn_floor(read_recordings([path]), params)
     rec, warnings = quality.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
     print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "

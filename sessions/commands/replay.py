@@ -69,9 +69,10 @@ def run(args) -> int:
                                             base=sensation_settings(meta if isinstance(meta, dict) else {}))
         if getattr(sensation, "needs_floor", False) and sensation.taxel_floor is None:
             # a new floor: learnt on the session's own idle frames (between its trials)
-            from sessions.analysis.labelled import learn_floor, read_streams
+            from sessions.analysis.labelled import learn_floor
+            from sessions.sources.recorded import read_recordings
 
-            sensation = learn_floor(read_streams([args.session]), sensation)
+            sensation = learn_floor(read_recordings([args.session]), sensation)
     from ._options import number
 
     adapt = {"mode": args.adapt, "min_confidence": number(args.adapt_confidence, "--adapt-confidence"),

@@ -6,6 +6,7 @@ from typing import Any
 
 from perception.errors import ConfigError, SessionError
 from recorder.folder import SESSION_JSON as METADATA
+from .kinds import DUMPER, DUMPER_SET, FOLDER_KINDS, SESSION, dumper_folders, recording_kind
 
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
@@ -101,19 +102,17 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
         path = Path(config["path"])
         if not path.exists():
             raise ConfigError(f"recorded source not found: {path}")
-        if (path / METADATA).exists() or path.suffix == ".mcap":
+        kind = recording_kind(path)
+        if kind == SESSION:
             from sessions.sources.session_replay import SessionReplaySource
 
             return SessionReplaySource(path, realtime=config.get("realtime", False))
         realtime = bool(config.get("realtime", False))
-        if path.is_dir():  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
+        if kind in (DUMPER, DUMPER_SET):  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
             from sessions.sources.dumper_source import DumperSource
 
-            if (path / "data.log").exists():
-                return DumperSource(path, realtime=realtime)
-            subs = sorted(d for d in path.iterdir() if (d / "data.log").exists())
-            if subs:
-                return DumperSource(subs, realtime=realtime)
+            return DumperSource(path if kind == DUMPER else dumper_folders(path), realtime=realtime)
+        if kind in FOLDER_KINDS:
             raise ConfigError(f"{path} is neither a session folder ({METADATA}) nor a yarpdatadumper folder (data.log)")
         from sessions.sources.import_source import ImportSource
 

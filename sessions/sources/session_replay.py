@@ -21,6 +21,7 @@ from perception.events import SkinFrame
 from recorder import SessionReader
 from recorder.folder import COLLECT, session_kind
 from .base import LabelledTrial, RecordedPace, balanced_thresholds, labelled_windows
+from .kinds import session_folder
 
 
 class SessionReplaySource:
@@ -42,7 +43,7 @@ class SessionReplaySource:
 
     def __init__(self, path: str | Path, realtime: bool = False):
         path = Path(path)
-        folder = path.parent if path.suffix == ".mcap" else path
+        folder = session_folder(path)
         if not folder.is_dir():
             raise ConfigError(f"recorded session not found: {folder}")
         self.reader = SessionReader(folder)

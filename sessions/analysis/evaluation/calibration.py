@@ -153,7 +153,7 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
               thresholds=DEFAULT_THRESHOLDS, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, n_folds: int = 5,
               tolerance: float = DEFAULT_TOLERANCE, feature_sets=None, covariances=None, base: SensationParams | None = None,
               nested: bool = True, final: bool = True, progress=None, cache: StreamCache | None = None) -> CalibrationResult:
-    """The nested calibration (module docstring) of labelled streams (``labelled.read_streams``).
+    """The nested calibration (module docstring) of labelled streams (``sessions.sources.recorded.read_recordings``).
 
     Args:
         mapping: native label -> touch class (None: the labels are the classes).

@@ -91,7 +91,7 @@ class SearchSpace:
         """The space of one data set.
 
         Args:
-            frames: per stream ``{part: (values (T, n), t (T,), seq)}`` (``labelled.stream_frames``).
+            frames: per stream ``{part: (values (T, n), t (T,), seq)}`` (``Recording.frame_table``).
             windows: per stream the labelled windows ``(start, end, label, index)``.
             base: the settings the candidates start from.
             feature_sets: names to search (default: every ``FEATURE_SETS`` entry).

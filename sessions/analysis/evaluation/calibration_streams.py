@@ -47,15 +47,13 @@ class StreamCache:
     """The labelled streams as arrays, and their contacts per settings (least recently used first out).
 
     Args:
-        streams: ``labelled.read_streams`` output.
+        streams: ``sessions.sources.recorded.read_recordings`` output.
         max_entries: contact lists kept (one per stream and settings).
     """
 
     def __init__(self, streams, max_entries: int = 4096) -> None:
-        from sessions.analysis.labelled import stream_frames
-
         self.streams = list(streams)
-        self.frames = [stream_frames(s) for s in self.streams]
+        self.frames = [s.frame_table() for s in self.streams]
         self._median: dict[tuple[int, str], np.ndarray] = {}
         self._idle: dict[int, dict[str, np.ndarray]] = {}
         self._contacts: OrderedDict = OrderedDict()
@@ -77,7 +75,7 @@ class StreamCache:
 
     def contacts(self, i: int, params: SensationParams):
         """Contacts of stream ``i`` with ``params`` (as ``labelled.build`` would find them)."""
-        from sessions.analysis.labelled import _segment_stream, stream_params
+        from sessions.analysis.labelled import _segment_stream
 
         key = (i, params)
         if key in self._contacts:
@@ -86,7 +84,7 @@ class StreamCache:
             return self._contacts[key]
         self.misses += 1
         s = self.streams[i]
-        p = stream_params(s, params)
+        p = s.sensation_params(params)
         found = []
         try:
             for part, (v, t, seq) in self.frames[i].items():
