@@ -368,6 +368,10 @@ class SessionRecorder:
             self._json["t_origin"] = origin
             self._json["mcap_log_time_offset_s"] = offset
             self.mcap.set_clock(offset, origin)
+            # on disk at once: a session killed later is read back (resume's clock, export) through
+            # this offset; without it the MCAP's wall-clock log times pass for source times and a
+            # resumed simulated clock continues at ~1.8e9 s, where a float64 rounds by 2.4e-7 s
+            self._write_json()
             if not frame:
                 self._last_t = origin
         held, self._held = self._held, None

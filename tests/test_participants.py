@@ -114,16 +114,16 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", *map(str, args), "--realtime",
                              "--out", str(tmp_path / "cut")], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    deadline, folder = time.time() + 60, None
-    while time.time() < deadline:
+    folder = None
+    while proc.poll() is None:  # bounded by the run itself: it ends after its 8 trials
         dirs = list((tmp_path / "cut").glob("*/trials.jsonl"))
         if dirs and len(journal(dirs[0].parent)) >= 2:
             folder = dirs[0].parent
             break
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
-    assert folder is not None, "no trials in time"
+    proc.wait()
+    assert folder is not None, f"the run ended (rc {proc.returncode}) before it was killed after 2 trials"
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
     resumed = journal(folder)
@@ -135,14 +135,16 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
                  for c in row["contacts"]])
 
     assert [content(x) for x in resumed] == [content(x) for x in whole]
+    # the resumed clock continues the session clock (the killed session's session.json holds the
+    # MCAP clock offset from its first frame on; without it resume read wall-clock log times as
+    # source times and went on at ~1.8e9 s, where durations round by ~1e-7 s)
+    assert all(x["t"] < 1e6 for x in resumed), [x["t"] for x in resumed]
     # durations (differences of source times) and the posteriors computed from them: equal up to
-    # the rounding of the resumed clock's offset (docs/SESSIONS.md; since the session clock is fixed
-    # from the first frame, 8053e8f, a resumed contact's duration differs by up to ~5e-8 s, not
-    # 1e-9: still six orders of magnitude below a frame period; the cause is open, see the note)
+    # the rounding of the resumed clock's offset (docs/SESSIONS.md)
     for a, b in zip(resumed, whole):
         np.testing.assert_allclose([c["duration"] for c in a["contacts"]], [c["duration"] for c in b["contacts"]],
-                                   rtol=0, atol=1e-6)
-        np.testing.assert_allclose(a["posteriors"], b["posteriors"], rtol=1e-4, atol=1e-9)
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a["posteriors"], b["posteriors"], rtol=1e-6, atol=1e-12)
 
 
 def test_a_participant_model_fitted_from_touches_simulates_within_the_fitted_spread(tmp_path):
