@@ -14,7 +14,8 @@ from recorder import schemas as S
 from recorder.reader import SessionReader
 from sessions.session.adaptation import PARTICIPANT_MODEL_FILE, SessionAdaptation
 from tests.test_recorder import _check_json_schema, rrd_rows
-from tests.test_session_cli import SMALL, cli, journal, one_line_error, start, wait_for_trials
+from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.test_session_cli import SMALL, one_line_error
 
 
 def mcap_topics(path: Path) -> dict[str, int]:

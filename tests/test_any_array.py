@@ -19,17 +19,13 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli, journal
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
 ARRAY = "grid16"
 #: taxel pitch of the grid, mm; the Rerun view draws it scaled to the iCub pitch
 PITCH = 5.0
-
-
-def _journal(folder: Path) -> list[dict]:
-    return [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines() if x.strip()]
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +40,9 @@ def grid(tmp_path_factory):
     assert made.returncode == 0, made.stderr
     path = base / "grid.npz"
     model = base / "grid.model.json"
-    r = run_cli("train", "--from", str(path), "--out", str(model))
+    r = cli("train", "--from", str(path), "--out", str(model))
     assert r.returncode == 0, r.stderr
-    r = run_cli("run", "--source", f"recorded:{path}", "--model", str(model), "--out", str(base / "sessions"),
+    r = cli("run", "--source", f"recorded:{path}", "--model", str(model), "--out", str(base / "sessions"),
                 "--participant", "grid01", "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     return path, model, Path(json.loads(r.stdout)["session_dir"])
@@ -57,7 +53,7 @@ def test_a_grid_at_100_hz_is_recorded_with_its_layout_replayed_and_drawn(grid, t
     from recorder.style import ICUB_TAXEL_PITCH
 
     path, model, session = grid
-    r = run_cli("import", "--check", str(path))
+    r = cli("import", "--check", str(path))
     assert r.returncode == 0 and "256 values" in r.stdout and "100.0 Hz" in r.stdout, r.stdout + r.stderr
     # the layout travels with the session (rate, name, size, every taxel's position)
     meta = json.loads((session / "session.json").read_text())
@@ -69,20 +65,20 @@ def test_a_grid_at_100_hz_is_recorded_with_its_layout_replayed_and_drawn(grid, t
     # contact length limits counted at the stream's rate: 60 ms / 10 s = 6 / 1000 frames at 100 Hz
     assert (meta["sensation"]["rate_hz"], meta["sensation"]["min_frames"], meta["sensation"]["max_frames"]) == \
         (RATE, 6, 1000)
-    recorded = _journal(session)
+    recorded = journal(session)
     assert len(recorded) == 8 and all(t["instructed"] for t in recorded)
 
     # replayed as a source by a process that has only the session folder
-    r = run_cli("run", "--source", f"recorded:{session}", "--model", str(model), "--out", str(tmp_path),
+    r = cli("run", "--source", f"recorded:{session}", "--model", str(model), "--out", str(tmp_path),
                 "--participant", "grid02", "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     again = Path(json.loads(r.stdout)["session_dir"])
     keys = ("trial", "instructed", "decided", "contacts_used", "forced")
-    assert [tuple(t[k] for k in keys) for t in _journal(again)] == [tuple(t[k] for k in keys) for t in recorded]
+    assert [tuple(t[k] for k in keys) for t in journal(again)] == [tuple(t[k] for k in keys) for t in recorded]
     assert json.loads((again / "session.json").read_text())["skin"]["parts"][0]["positions"] == array["positions"]
     # the what-if replay and the audit read the array from the folder too
     for args in (("replay", str(session), "--threshold", "0.5"), ("audit", str(session))):
-        r = run_cli(*args)
+        r = cli(*args)
         assert r.returncode == 0, r.stderr
 
     # Rerun: the grid's taxels at their positions (scaled to the iCub pitch), coloured per frame
@@ -124,7 +120,7 @@ def test_review_screenshot_of_the_grid_is_not_empty(grid, tmp_path):
     from PIL import Image
 
     png = tmp_path / "grid.png"
-    r = run_cli("review", str(grid[2]), "--screenshot", str(png), "--size", "1000x600", "--at", "5")
+    r = cli("review", str(grid[2]), "--screenshot", str(png), "--size", "1000x600", "--at", "5")
     if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
         pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
     assert r.returncode == 0, r.stderr
@@ -181,8 +177,8 @@ def test_layout_and_rate_mistakes_are_one_line_errors(grid, tmp_path, args, word
     bad = tmp_path / "bad.positions.csv"
     bad.write_text("x,y\n1,2,3\nfoo\n")
     fill = {"npz": str(grid[0]), "csv": str(grid[0].with_name("grid.positions.csv")), "bad": str(bad)}
-    r = run_cli(*(a.format(**fill) for a in args), "--out", str(tmp_path), "--participant", "grid06") \
-        if args[0] == "run" else run_cli(*(a.format(**fill) for a in args))
+    r = cli(*(a.format(**fill) for a in args), "--out", str(tmp_path), "--participant", "grid06") \
+        if args[0] == "run" else cli(*(a.format(**fill) for a in args))
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and lines[0].startswith("touch-emotion: error:"), r.stderr
     assert words in lines[0]
@@ -194,13 +190,13 @@ def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_p
     from sessions.sources.formats.reader import load_recording
 
     rec = load_recording(grid[0])
-    r = run_cli("collect", "--source", f"recorded:{grid[0]}", "--participant", "grid04", "--out", str(tmp_path),
+    r = cli("collect", "--source", f"recorded:{grid[0]}", "--participant", "grid04", "--out", str(tmp_path),
                 "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((folder / "session.json").read_text())
     assert meta["status"] == "completed" and meta["kind"] == "collect" and meta["skin"]["rate_hz"] == RATE
-    rows = _journal(folder)
+    rows = journal(folder)
     assert [x["instructed"] for x in rows] == [s.label for s in rec.segments]
     assert all(len(x["contacts"]) == 1 and x["decided"] is None for x in rows)
 
@@ -227,4 +223,4 @@ def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     assert [(p["name"], p["size"]) for p in meta["skin"]["parts"]] == [("grid", 256)]
     # YARP announces no rate: --rate 20 is the stream's (contact limits in its frames: 60 ms = 1 frame)
     assert meta["skin"]["rate_hz"] == 20.0 and meta["sensation"]["min_frames"] == 1
-    assert len(_journal(folder)) == 1
+    assert len(journal(folder)) == 1

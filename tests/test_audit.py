@@ -9,25 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.constructed_sessions import recorded_session, run_cli
+from tests.fixtures.cli import cli, journal
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
-
-
-def journal(d: Path) -> list[dict]:
-    return [json.loads(x) for x in (d / "trials.jsonl").read_text().splitlines() if x.strip()]
-
-
-def test_audit_lists_exactly_the_misclassified_and_forced_trials(session, tmp_path):
-    rows = journal(session)
+def test_audit_lists_exactly_the_misclassified_and_forced_trials(small_session, tmp_path):
+    rows = journal(small_session)
     expect_mis = {r["trial"] for r in rows if not r["forced"] and r["instructed"] is not None
                   and r["decided"] != r["instructed"]}
     expect_forced = {r["trial"] for r in rows if r["forced"]}
     assert expect_mis and expect_forced, "the small protocol should give both kinds"
-    r = run_cli("audit", str(session), "--json", str(tmp_path / "a.json"), "--csv", str(tmp_path / "a.csv"),
+    r = cli("audit", str(small_session), "--json", str(tmp_path / "a.json"), "--csv", str(tmp_path / "a.csv"),
                 "--markdown", str(tmp_path / "a.md"), "--rrd", str(tmp_path / "audit.rrd"))
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "a.json").read_text())
@@ -59,15 +50,15 @@ def test_audit_lists_exactly_the_misclassified_and_forced_trials(session, tmp_pa
     assert all(f"Trial {t}:" in md for t in got)
 
 
-def test_audit_recording_merges_into_the_session_and_marks_the_trials(session, tmp_path):
+def test_audit_recording_merges_into_the_session_and_marks_the_trials(small_session, tmp_path):
     from rerun.chunk import RrdReader
 
     rep_path = tmp_path / "a.json"
     full, layer = tmp_path / "audit.rrd", tmp_path / "layer.rrd"
-    assert run_cli("audit", str(session), "--quiet", "--json", str(rep_path), "--rrd", str(full)).returncode == 0
-    assert run_cli("audit", str(session), "--quiet", "--rrd", str(layer), "--annotations-only").returncode == 0
+    assert cli("audit", str(small_session), "--quiet", "--json", str(rep_path), "--rrd", str(full)).returncode == 0
+    assert cli("audit", str(small_session), "--quiet", "--rrd", str(layer), "--annotations-only").returncode == 0
     flagged = sorted(t["trial"] for t in json.loads(rep_path.read_text())["trials"])
-    session_rec = RrdReader(str(session / "session.rrd")).recordings()[0]
+    session_rec = RrdReader(str(small_session / "session.rrd")).recordings()[0]
     for path, with_session in ((full, True), (layer, False)):
         rd = RrdReader(str(path))
         (rec,) = rd.recordings()
@@ -124,7 +115,7 @@ def test_causes_truncated_contact_bad_frames_and_boundary(tmp_path):
 
 def test_bad_folders_give_one_line_errors(tmp_path):
     (tmp_path / "empty").mkdir()
-    r = run_cli("audit", str(tmp_path / "empty"))
+    r = cli("audit", str(tmp_path / "empty"))
     assert r.returncode == 2 and "empty folder" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
@@ -135,12 +126,12 @@ def test_a_trial_whose_labelled_window_ended_ran_out_of_recording(tmp_path):
 
     rec = write_array_recording(tmp_path / "grid.npz", rows=8, cols=8, rate_hz=50.0, touches_per_class=3, seed=3,
                                 name="grid8audit")
-    r = run_cli("run", "--source", f"recorded:{rec}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    r = cli("run", "--source", f"recorded:{rec}", "--out", str(tmp_path / "s"), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     forced = [x for x in journal(folder) if x["forced"]]
     assert forced and all(x["contacts_used"] < 20 for x in forced)
-    r = run_cli("audit", str(folder), "--json", str(tmp_path / "a.json"), "--rrd", str(tmp_path / "a.rrd"))
+    r = cli("audit", str(folder), "--json", str(tmp_path / "a.json"), "--rrd", str(tmp_path / "a.rrd"))
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "a.json").read_text())
     causes = {t["trial"]: [c["code"] for c in t["causes"]] for t in rep["trials"] if t["kind"] == "forced"}

@@ -3,8 +3,7 @@ document holding its figure and the baseline measured beside it (positive number
 (the figures are the scripts' business); this only keeps them from rotting after a refactor.
 
 A new script must be listed in ``RUNS`` (``test_every_benchmark_script_is_run`` fails otherwise).
-The scripts run four at a time in the background (they mostly wait on subprocesses and servers),
-so the file costs about the slowest few, not their sum.
+Each script is a test of its own (no shared fixture), so the scripts spread over the workers.
 """
 from __future__ import annotations
 
@@ -13,10 +12,11 @@ import math
 import os
 import subprocess
 import sys
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+
+from tests.fixtures.cli import HANG_S
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "benchmarks"
@@ -64,19 +64,9 @@ RUNS: dict[str, tuple[str, list[str], list[str]]] = {
 
 def _run(script: str, args: list[str], tmp: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    # the timeout only bounds a hang: a tiny run takes seconds even on a loaded machine
     return subprocess.run([sys.executable, str(BENCH / script), *[a.replace("{tmp}", str(tmp)) for a in args]],
-                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
-
-
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, Future]:
-    """Every run started at once, four at a time, in the background."""
-    pool = ThreadPoolExecutor(max_workers=4)
-    # the slowest first, so they do not end up last in the queue
-    order = sorted(RUNS, key=lambda k: k not in ("study", "dumper", "latency", "yarp", "export"))
-    futures = {k: pool.submit(_run, RUNS[k][0], RUNS[k][1], tmp_path_factory.mktemp(k)) for k in order}
-    yield futures
-    pool.shutdown(wait=True)
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=HANG_S)
 
 
 def _at(doc: dict, path: str):
@@ -92,17 +82,27 @@ def test_every_benchmark_script_is_run():
     assert scripts == {script for script, _, _ in RUNS.values()}
 
 
+#: a figure that needs a missing optional component: the script says so under this key instead
+#: (bench_yarp without the official YARP build); the test checks the rest, then skips with the reason
+SKIP_KEYS = {"yarp_skipped": ("yarp_python.", "yarp_bindings.", "ratio_python_over_bindings")}
+
+
 @pytest.mark.parametrize("name", sorted(RUNS))
-def test_benchmark_runs_and_prints_its_figures(name, runs):
+def test_benchmark_runs_and_prints_its_figures(name, tmp_path):
     script, args, keys = RUNS[name]
-    r = runs[name].result()
+    r = _run(script, args, tmp_path)
     assert r.returncode == 0, f"{script} {' '.join(args)} exited {r.returncode}:\n{r.stderr[-3000:]}"
     try:
         doc = json.loads(r.stdout)
     except ValueError as exc:
         raise AssertionError(f"{script} stdout is not one JSON document ({exc}):\n{r.stdout[:1000]}") from None
     assert isinstance(doc, dict)
+    skipped = [(doc[k], prefixes) for k, prefixes in SKIP_KEYS.items() if k in doc]
     for key in keys:
+        if any(key.startswith(prefixes) for _, prefixes in skipped):
+            continue
         value = _at(doc, key)
         assert isinstance(value, (int, float)) and not isinstance(value, bool), f"{key} = {value!r} is not a number"
         assert math.isfinite(value) and value > 0, f"{key} = {value!r}"
+    if skipped:
+        pytest.skip("; ".join(str(reason) for reason, _ in skipped))

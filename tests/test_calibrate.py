@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tests.fixtures.array_recording import array_recording, write_array_recording
-from tests.fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 PARTICIPANTS = ("p1", "p2", "p3")
 SIZE = dict(rows=6, cols=6, rate_hz=20.0, touches_per_class=6)
@@ -35,7 +35,7 @@ def calibrated(recordings, tmp_path_factory):
     """``calibrate --json`` over the three recordings: (completed process, model path, report folder)."""
     base = tmp_path_factory.mktemp("calibrated")
     model, report = base / "model.json", base / "report"
-    r = run_cli("calibrate", "--from", *map(str, recordings), "--trials", "3", "--threshold", "0.9", "--threshold", "0.5",
+    r = cli("calibrate", "--from", *map(str, recordings), "--trials", "3", "--threshold", "0.9", "--threshold", "0.5",
                 "--out", str(model), "--report", str(report), "--json")
     return r, model, report
 
@@ -79,7 +79,7 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
 def test_the_calibrated_model_runs_live_over_a_recording(calibrated, recordings, tmp_path):
     r, model, _ = calibrated
     assert r.returncode == 0, r.stderr
-    run = run_cli("run", "--source", f"recorded:{recordings[0]}", "--model", str(model), "--out", str(tmp_path),
+    run = cli("run", "--source", f"recorded:{recordings[0]}", "--model", str(model), "--out", str(tmp_path),
                   "--participant", "p1", "--quiet", "--json")
     assert run.returncode == 0, run.stderr
     from pathlib import Path
@@ -96,7 +96,7 @@ def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings
     assert r.returncode == 0, r.stderr
     chosen = _strict(r.stdout)["chosen"]
     out = tmp_path / "trained.json"
-    t = run_cli("train", "--from", *map(str, recordings), "--sensation", str(model), "--out", str(out), "--json")
+    t = cli("train", "--from", *map(str, recordings), "--sensation", str(model), "--out", str(out), "--json")
     assert t.returncode == 0, t.stderr
     from perception.constants import FEATURE_SETS
 
@@ -115,7 +115,7 @@ def test_bad_input_is_one_line_and_writes_nothing(args, needle, recordings, tmp_
     existing = tmp_path / "m.json"
     existing.write_text("keep")
     args = [a.replace("{rec}", str(recordings[0])).replace("m.json", str(existing)) for a in args]
-    r = run_cli("calibrate", *args, "--report", str(tmp_path / "rep"))
+    r = cli("calibrate", *args, "--report", str(tmp_path / "rep"))
     assert r.returncode != 0
     assert "Traceback" not in r.stderr and needle in r.stderr, r.stderr
     assert len([line for line in r.stderr.splitlines() if "error" in line]) == 1, r.stderr
@@ -196,7 +196,7 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
 def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_path):
     r0, _, _ = calibrated
     assert r0.returncode == 0, r0.stderr
-    r = run_cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.5,0.9",
+    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.5,0.9",
                 "--calibrate", "3", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
     assert r.returncode == 0, r.stderr
     nested = _strict(r.stdout)["info"]["calibration"]["nested"]

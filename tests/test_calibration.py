@@ -1,7 +1,5 @@
 """Calibrating to the lab's own robot: train --from, evaluate --from, run over a labelled recording."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,19 +7,11 @@ import pytest
 
 from perception.model import TouchModel
 from tests.fixtures.shared_data import shared_data
+from tests.fixtures.cli import cli, journal
 
 ROOT = Path(__file__).resolve().parents[1]
 EPI = shared_data("epi-touch")
 needs_epi = pytest.mark.skipif(not (EPI / "training_data_x.csv").exists(), reason=f"no Epi touch data at {EPI}")
-
-
-def cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
-
-
-def journal(folder):
-    return [json.loads(line) for line in (Path(folder) / "trials.jsonl").read_text().splitlines() if line.strip()]
 
 
 def outcome(r):

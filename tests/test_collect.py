@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -13,19 +12,10 @@ import pytest
 from perception.events import Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, TrialEnd
 from sessions.session.protocol import COLLECT_THRESHOLD, Protocol, TrialSpec
 from sessions.session.trial import CollectTrial
+from tests.fixtures.cli import cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm,torso", "--quiet"]
-
-
-def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
-
-
-def journal(folder):
-    path = Path(folder) / "trials.jsonl"
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.exists() else []
 
 
 def one_line_error(r, pattern):
@@ -66,15 +56,11 @@ def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp
     args = ["--touches-per-class", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "collect", *map(str, args), "--realtime",
                              "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline, folder = time.time() + 60, None
-    while time.time() < deadline and folder is None:
-        for j in tmp_path.glob("*/trials.jsonl"):
-            if len(journal(j.parent)) >= 2:
-                folder = j.parent
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
-    assert folder is not None, "no touch collected in time"
+    try:
+        folder = wait_for_trials(tmp_path, 2, proc)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
     done = journal(folder)
     assert 2 <= len(done) < 8
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")

@@ -5,25 +5,15 @@ in one line; the session kind is one field (``session.json`` ``"kind"``), old fo
 import csv
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from perception.constants import TOUCH_CLASSES
+from tests.fixtures.cli import cli, journal
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--json"]
-
-
-def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
-
-
-def journal(folder):
-    return [json.loads(x) for x in (Path(folder) / "trials.jsonl").read_text().splitlines() if x.strip()]
 
 
 def one_line_error(r, pattern):

@@ -1,8 +1,6 @@
 """``touch-emotion collect`` on the sources a lab has: a real YARP 3.5.0 port, a recorded import file
 and a yarpdatadumper folder; then ``train --from`` those folders (pooled) writes a model file."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,20 +9,12 @@ import pytest
 from fixtures.yarp_server import YarpServer, require_official_yarp, simulated_skin_on_yarp
 from perception.constants import TOUCH_CLASSES
 from perception.model import TouchModel
+from tests.fixtures.cli import cli, journal
 
 ROOT = Path(__file__).resolve().parents[1]
 PART = "left_upper_arm"
 PORT = "/icub/skin/left_arm_comp"
 FAST = ["--quiet-s", "0.3", "--pause", "0.2", "--seed", "7", "--quiet", "--json"]
-
-
-def cli(*args, timeout=120, env=None):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout, env=env)
-
-
-def journal(folder):
-    return [json.loads(x) for x in (Path(folder) / "trials.jsonl").read_text().splitlines() if x.strip()]
 
 
 def simulated_frames(seconds=16.0, every=2.5, seed=4):

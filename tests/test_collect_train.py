@@ -1,18 +1,12 @@
 """The paper's workflow: ``collect`` writes a folder that ``train --from`` fits, and ``run --model`` uses it."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 from perception.constants import TOUCH_CLASSES
 from perception.model import TouchModel
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
 
 
 def test_collect_writes_a_folder_that_train_from_fits(tmp_path):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fixtures.array_recording import array_recording
-from fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 
 def _write(path: Path, participant: str, noise: float, seed: int) -> Path:
@@ -39,7 +39,7 @@ def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
     from sessions.analysis.labelled import load_labelled
 
     a, b = pair
-    r = run_cli("evaluate", "--from", str(a), str(b), "--cv", "grouped", "--sensation", "auto", "--no-plots", "--no-synthetic",
+    r = cli("evaluate", "--from", str(a), str(b), "--cv", "grouped", "--sensation", "auto", "--no-plots", "--no-synthetic",
                 "--trials", "200", "--baselines", "gaussian", "--out", str(tmp_path / "ev"), "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -57,7 +57,7 @@ def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
 
 def test_raw_frame_baseline_for_an_import_file_with_the_gap_in_every_report(pair, tmp_path):
     a, b = pair
-    r = run_cli("evaluate", "--from", str(a), str(b), "--no-plots", "--no-synthetic", "--trials", "200", "--out", str(tmp_path / "ev"),
+    r = cli("evaluate", "--from", str(a), str(b), "--no-plots", "--no-synthetic", "--trials", "200", "--out", str(tmp_path / "ev"),
                 "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -83,7 +83,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
     want = np.array([frames[(t >= s.start) & (t <= s.end)].mean(axis=0) for s in rec.segments])
     data = load_labelled([a], means=True)
     np.testing.assert_allclose(data.touch_means, want, rtol=1e-6)
-    r = run_cli("run", "--source", f"recorded:{a}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    r = cli("run", "--source", f"recorded:{a}", "--out", str(tmp_path / "s"), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     session = load_labelled([folder], means=True)

@@ -12,30 +12,21 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
-from fixtures.constructed_sessions import recorded_session, run_cli
+from fixtures.constructed_sessions import recorded_session
+from tests.fixtures.cli import cli, journal, wait_for_trials
 
 CLASSES = list(TOUCH_CLASSES)
-
-
-@pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
 
 
 @pytest.fixture(scope="module")
 def session_b(tmp_path_factory) -> Path:
     return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="small-b", seed=11,
                             participant="p09")
-
-
-def journal(session_dir: Path) -> list[dict]:
-    return [json.loads(line) for line in (session_dir / "trials.jsonl").read_text().splitlines() if line.strip()]
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -66,11 +57,11 @@ def expected_from_journal(rows: list[dict]) -> dict:
     return out
 
 
-def test_exported_numbers_equal_the_journal(session, tmp_path):
+def test_exported_numbers_equal_the_journal(small_session, tmp_path):
     out = tmp_path / "out"
-    r = run_cli("export", str(session), "--out", str(out))
+    r = cli("export", str(small_session), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    rows = journal(session)
+    rows = journal(small_session)
     exp = expected_from_journal(rows)
     assert any(e["forced"] for e in exp.values()), "the small protocol should produce forced trials"
     assert any(e["correct"] < e["trials"] - e["forced"] for e in exp.values()), "and misclassified ones"
@@ -121,11 +112,11 @@ def test_exported_numbers_equal_the_journal(session, tmp_path):
     assert contacts.column("pressure").to_pylist() == [c["pressure"] for r in rows for c in r["contacts"]]
 
 
-def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
+def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path):
     from sessions.analysis.export import export_sessions
 
-    par = export_sessions([session, session_b], tmp_path / "par", workers=2, formats=("json", "csv"))
-    ser = export_sessions([session, session_b], tmp_path / "ser", workers=1, formats=("json", "csv"))
+    par = export_sessions([small_session, session_b], tmp_path / "par", workers=2, formats=("json", "csv"))
+    ser = export_sessions([small_session, session_b], tmp_path / "ser", workers=1, formats=("json", "csv"))
     assert par["workers"] == 2 and ser["workers"] == 1
     a = json.loads((tmp_path / "par" / "pooled" / "summary.json").read_text())
     b = json.loads((tmp_path / "ser" / "pooled" / "summary.json").read_text())
@@ -133,7 +124,7 @@ def test_parallel_pooled_export_equals_serial(session, session_b, tmp_path):
     # the two exports ran at different moments; everything else in the provenance must agree
     assert a["provenance"].pop("exported on") and b["provenance"].pop("exported on")
     assert a == b
-    rows = journal(session) + journal(session_b)
+    rows = journal(small_session) + journal(session_b)
     assert a["counts"]["trials"] == len(rows)
     parts = {p["participant"] for p in a["participants"]}
     assert parts == {"p08", "p09"}
@@ -151,22 +142,12 @@ def _kill_mid_session(parent: Path) -> Path:
                              "--participant", "p10", "--trials-per-touch", "2", "--realtime", "--pause", "0.2",
                              "--parts", "left_forearm"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
-    deadline = time.monotonic() + 120
     try:
-        while time.monotonic() < deadline:
-            js = list(parent.glob("*/trials.jsonl"))
-            if js and js[0].read_text().count("\n") >= 1:
-                break
-            if proc.poll() is not None:
-                pytest.fail(f"session ended before it could be killed: {proc.stderr.read().decode()[-500:]}")
-            time.sleep(0.1)
-        else:
-            pytest.fail("no trial journalled in time")
+        return wait_for_trials(parent, 1, proc)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    return js[0].parent
 
 
 def test_interrupted_session_is_exported_with_what_it_holds(tmp_path):
@@ -174,7 +155,7 @@ def test_interrupted_session_is_exported_with_what_it_holds(tmp_path):
     n = len(journal(d))
     assert 1 <= n < 16
     out = tmp_path / "out"
-    r = run_cli("export", str(d), "--out", str(out))
+    r = cli("export", str(d), "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert "INTERRUPTED" in r.stdout
     man = json.loads((out / "manifest.json").read_text())
@@ -188,22 +169,22 @@ def test_interrupted_session_is_exported_with_what_it_holds(tmp_path):
     assert "was interrupted" in (folder / "report.html").read_text()
 
     # resumed: two segments (the first cut by the kill); export and replay read both
-    r = run_cli("resume", str(d), "--pace", "fast", "--quiet")
+    r = cli("resume", str(d), "--pace", "fast", "--quiet")
     assert r.returncode == 0, r.stderr
     assert (d / "session.resume-1.mcap").is_file()
     rows = journal(d)
     assert {x["segment"] for x in rows} == {0, 1}
     out2 = tmp_path / "out2"
-    assert run_cli("export", str(d), "--out", str(out2), "--format", "json").returncode == 0
+    assert cli("export", str(d), "--out", str(out2), "--format", "json").returncode == 0
     s2 = json.loads((out2 / "manifest.json").read_text())["sessions"][0]
     assert (s2["status"], s2["complete"], s2["trials_in_journal"]) == ("completed", True, len(rows))
-    r = run_cli("replay", str(d), "--out", str(tmp_path / "replay"), "--format", "json")
+    r = cli("replay", str(d), "--out", str(tmp_path / "replay"), "--format", "json")
     assert r.returncode == 0, r.stderr
     same = json.loads((tmp_path / "replay" / "replay.json").read_text())["at_recorded_threshold"]
     assert same == {"trials": len(rows), "same_outcome": len(rows)}
 
 
-def test_bad_folders_give_one_line_errors(tmp_path, session):
+def test_bad_folders_give_one_line_errors(tmp_path, small_session):
     empty = tmp_path / "empty"
     empty.mkdir()
     foreign = tmp_path / "foreign"
@@ -214,13 +195,13 @@ def test_bad_folders_give_one_line_errors(tmp_path, session):
     cases = {str(tmp_path / "missing"): "no such session folder", str(empty): "empty folder",
              str(foreign): "not a touch-emotion session folder", str(a_file): "not a session folder"}
     for path, words in cases.items():
-        r = run_cli("export", path, "--out", str(tmp_path / "o"))
+        r = cli("export", path, "--out", str(tmp_path / "o"))
         assert r.returncode == 2, (path, r.stdout, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and words in lines[0] and "Traceback" not in r.stderr, r.stderr
-    r = run_cli("export", str(session), "--out", str(session / "inside"))
+    r = cli("export", str(small_session), "--out", str(small_session / "inside"))
     assert r.returncode == 2 and "inside the session folder" in r.stderr
-    r = run_cli("export", str(session), str(session), "--format", "pdf", "--out", str(tmp_path / "o"))
+    r = cli("export", str(small_session), str(small_session), "--format", "pdf", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "unknown export format" in r.stderr
 
 
@@ -248,12 +229,12 @@ window.addEventListener('load', function () {
 </script>"""
 
 
-def test_html_report_opens_in_headless_chromium_with_its_images(session, tmp_path):
+def test_html_report_opens_in_headless_chromium_with_its_images(small_session, tmp_path):
     browser = _chromium()
     if browser is None:
         pytest.skip("chromium not installed (Debian: apt-get update && apt-get install -y chromium)")
     out = tmp_path / "out"
-    assert run_cli("export", str(session), "--out", str(out), "--format", "html").returncode == 0
+    assert cli("export", str(small_session), "--out", str(out), "--format", "html").returncode == 0
     folder = out / json.loads((out / "manifest.json").read_text())["sessions"][0]["folder"]
     page = (folder / "report.html").read_text()
     assert "http://" not in page and "https://" not in page, "the report must be self-contained"

@@ -18,16 +18,11 @@ import pytest
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
 from tests.fixtures.faults import one_line_error
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet")
-
-
-def cli(*args, timeout=180, **kw):
-    return subprocess.run([*TE, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw)
-
-
 
 
 def record_demo(folder: Path, n_trials: int = 6, **kw) -> Path:

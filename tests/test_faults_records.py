@@ -11,26 +11,15 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from tests.fixtures.faults import one_line_error
+from tests.fixtures.cli import cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet")
-
-
-def cli(*args, timeout=240):
-    return subprocess.run([*TE, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
-
-
-
-
-def journal(folder: Path) -> list[dict]:
-    p = folder / "trials.jsonl"
-    return [json.loads(x) for x in p.read_text().splitlines() if x.strip()] if p.exists() else []
 
 
 @pytest.fixture(scope="module")
@@ -93,10 +82,7 @@ def test_a_killed_session_replays_with_the_shipped_model(tmp_path):
                              str(out), *SMALL], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while not list(out.glob("*/trials.jsonl")) or not journal(next(out.glob("*")))[:1]:
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
-            time.sleep(0.1)
+        wait_for_trials(out, 1, proc)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)

@@ -10,14 +10,11 @@ import subprocess
 import sys
 from pathlib import Path
 from tests.fixtures.faults import one_line_error
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--touches", "hard")
-
-
-def cli(*args, timeout=180):
-    return subprocess.run([*TE, *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
 
 def popen(*args):

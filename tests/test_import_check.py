@@ -1,7 +1,5 @@
 """import --check: warnings (exit 0, one line each), hostile .npz files (one line, non-zero), chunked reading."""
 import io
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -13,13 +11,9 @@ from sessions.sources.formats.segments import Segment
 from sessions.sources.formats.validation import make_recording
 from sessions.sources.formats.writers import save_npz
 from sessions.sources.import_source import ImportSource
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
 
 
 def one_line_error(r, pattern):

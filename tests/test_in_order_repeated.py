@@ -3,13 +3,12 @@ against the live protocol (the participant repeats the instructed touch until th
 through ``repeated_in_order_trials``, ``evaluate`` and the ``evaluate`` command on import files."""
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from sessions.analysis.evaluation import evaluate, in_order_trials, repeated_in_order_trials
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 # one weak contact for class 0 of two: posterior 0.6 after one, then 0.69, 0.77, 0.84, 0.884, 0.919 (eq. 4)
@@ -129,11 +128,6 @@ def _weak_import(path: Path, participant: str, labels=("hard", "soft"), per: int
     rec = make_recording(frames, np.arange(len(frames)) / 50, positions=grid, segments=segments,
                          metadata={"participant": participant})
     return save_npz(rec, path)
-
-
-def cli(*args):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)
 
 
 def test_evaluate_command_on_an_import_file_reports_the_repeated_protocol(tmp_path):

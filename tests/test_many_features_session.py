@@ -9,7 +9,7 @@ import pytest
 
 from perception.constants import FEATURE_SETS, FEATURE_UNITS
 from tests.fixtures.array_recording import write_array_recording
-from tests.fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 SIZE = dict(rows=6, cols=6, rate_hz=20.0, touches_per_class=4)
 
@@ -24,7 +24,7 @@ def recordings(tmp_path_factory):
 @pytest.fixture(scope="module")
 def model(recordings, tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "all.json"
-    r = run_cli("train", "--from", str(recordings[0]), "--features", "all", "--covariance", "ledoit-wolf",
+    r = cli("train", "--from", str(recordings[0]), "--features", "all", "--covariance", "ledoit-wolf",
                 "--out", str(path), "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
@@ -36,7 +36,7 @@ def model(recordings, tmp_path_factory):
 
 
 def test_run_with_adaptation_and_replay_over_many_features(model, recordings, tmp_path):
-    r = run_cli("run", "--model", str(model), "--source", f"recorded:{recordings[1]}", "--adapt", "supervised",
+    r = cli("run", "--model", str(model), "--source", f"recorded:{recordings[1]}", "--adapt", "supervised",
                 "--trials-per-touch", "1", "--threshold", "0.5", "--out", str(tmp_path), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
@@ -45,18 +45,18 @@ def test_run_with_adaptation_and_replay_over_many_features(model, recordings, tm
     used = [c for line in lines for c in line["contacts"]]
     assert used and all(set(FEATURE_SETS["all"]) <= set(c) for c in used)  # every feature in the journal
     out = tmp_path / "replay"
-    r = run_cli("replay", str(session), "--threshold", "0.9", "--out", str(out))
+    r = cli("replay", str(session), "--threshold", "0.9", "--out", str(out))
     assert r.returncode == 0, r.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert [a["threshold"] for a in summary["accuracy"]] == [0.9]
     # and a replay on a subset of the model's features (its exact marginal)
-    r = run_cli("replay", str(session), "--threshold", "0.5", "--features", "spatial", "--out", str(tmp_path / "r2"))
+    r = cli("replay", str(session), "--threshold", "0.5", "--features", "spatial", "--out", str(tmp_path / "r2"))
     assert r.returncode == 0, r.stderr
 
 
 def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_path):
     out = tmp_path / "ev"
-    r = run_cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--features",
+    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--features",
                 "both,spatial,pressure+spread", "--covariance", "oas", "--baselines", "gaussian", "--trials", "200",
                 "--no-plots", "--out", str(out))
     assert r.returncode == 0, r.stderr
@@ -67,5 +67,5 @@ def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_pa
     md = (out / "evaluation.md").read_text()
     assert FEATURE_UNITS["spread"] in md and "mm^2" in md
     assert "spread [mm]" in r.stdout
-    bad = run_cli("evaluate", "--from", str(recordings[0]), "--features", "pressure+colour", "--out", str(tmp_path / "x"))
+    bad = cli("evaluate", "--from", str(recordings[0]), "--features", "pressure+colour", "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "unknown feature set" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

@@ -18,25 +18,16 @@ from rerun.chunk import RrdReader
 
 from recorder import schemas as S
 from recorder.heatmap import HEATMAP_HZ, IDLE_HZ
-from fixtures.constructed_sessions import recorded_session
+from tests.fixtures.cli import journal
 
 RERUN = Path(sys.executable).with_name("rerun")
 
 
-@pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions")
-
-
-def _journal(session: Path) -> list[dict]:
-    return [json.loads(l) for l in (session / "trials.jsonl").read_text().splitlines() if l.strip()]
-
-
-def test_every_json_message_is_valid_against_its_json_schema(session):
+def test_every_json_message_is_valid_against_its_json_schema(small_session):
     """Full JSON Schema validation (types, required keys, nested contacts and vectors) of every
     message of every JSON topic, with the schema stored in the file itself."""
     seen: Counter = Counter()
-    with open(session / "session.mcap", "rb") as f:
+    with open(small_session / "session.mcap", "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             if schema is None or schema.encoding != "jsonschema":
                 continue
@@ -44,11 +35,11 @@ def test_every_json_message_is_valid_against_its_json_schema(session):
             jsonschema.Draft202012Validator.check_schema(spec)
             jsonschema.validate(json.loads(message.data), spec, cls=jsonschema.Draft202012Validator)
             seen[channel.topic] += 1
-    trials = len(_journal(session))
+    trials = len(journal(small_session))
     assert seen[S.TOPIC_TRIAL_END] == trials and seen[S.TOPIC_TRIAL_START] == trials
     assert seen[S.TOPIC_POSTERIOR] > 0 and seen[S.TOPIC_DECISION] == trials and seen[S.TOPIC_CONTACT] > 0
     # and a message that breaks its schema is caught (the check can fail)
-    with open(session / "session.mcap", "rb") as f:
+    with open(small_session / "session.mcap", "rb") as f:
         schema, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_TRIAL_END]))
     bad = json.loads(message.data)
     bad["contacts"][0]["pressure"] = [1, 2]
@@ -56,11 +47,11 @@ def test_every_json_message_is_valid_against_its_json_schema(session):
         jsonschema.validate(bad, json.loads(schema.data), cls=jsonschema.Draft202012Validator)
 
 
-def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_time_kept(session):
-    meta = json.loads((session / "session.json").read_text())
+def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_time_kept(small_session):
+    meta = json.loads((small_session / "session.json").read_text())
     offset = meta["mcap_log_time_offset_s"]
     assert offset == pytest.approx(meta["t_start_wall"])  # a simulated session: anchored when it ran
-    with open(session / "session.mcap", "rb") as f:
+    with open(small_session / "session.mcap", "rb") as f:
         reader = make_reader(f)
         st = reader.get_summary().statistics
         assert st.message_start_time / 1e9 >= meta["t_start_wall"] - 1.0
@@ -80,12 +71,12 @@ def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_ti
         assert n > 0
 
 
-def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_times(session):
+def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_times(small_session):
     """The reader maps the wall-clock log times back to the source clock exactly: a window that
     ends at a trial's end time holds that trial's end (no rounding across the bound)."""
     from recorder import SessionReader
 
-    r = SessionReader(session)
+    r = SessionReader(small_session)
     journal = r.trials()
     ends = list(r.events(kinds=["TrialEnd"]))
     assert [e.t for e in ends] == [j["t"] for j in journal]
@@ -93,22 +84,22 @@ def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_tim
         window = [(type(e).__name__, e.trial) for e in r.events(kinds=["TrialStart", "TrialEnd"],
                                                                   start=j["t_start"], end=j["t"])]
         assert window == [("TrialStart", j["trial"]), ("TrialEnd", j["trial"])]
-    assert r.recovery.segments[0].t_last == pytest.approx(json.loads((session / "session.json").read_text())["last_t"],
+    assert r.recovery.segments[0].t_last == pytest.approx(json.loads((small_session / "session.json").read_text())["last_t"],
                                                           abs=1.0)
 
 
-def test_rerun_mcap_check_reports_no_problem(session):
-    out = subprocess.run([str(RERUN), "mcap", "check", str(session / "session.mcap")], capture_output=True,
+def test_rerun_mcap_check_reports_no_problem(small_session):
+    out = subprocess.run([str(RERUN), "mcap", "check", str(small_session / "session.mcap")], capture_output=True,
                          text=True, timeout=120)
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-2000:]
     assert "PROBLEM" not in text, [l for l in text.splitlines() if "PROBLEM" in l]
 
 
-def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schemas(session):
-    meta = json.loads((session / "session.json").read_text())
-    trials = _journal(session)
-    with open(session / "session.mcap", "rb") as f:
+def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schemas(small_session):
+    meta = json.loads((small_session / "session.json").read_text())
+    trials = journal(small_session)
+    with open(small_session / "session.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         names = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name
@@ -143,9 +134,9 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
     assert max(brightness) > min(brightness) + 60
 
 
-def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(session, tmp_path):
+def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(small_session, tmp_path):
     out = tmp_path / "converted.rrd"
-    res = subprocess.run([str(RERUN), "mcap", "convert", str(session / "session.mcap"), "-o", str(out)],
+    res = subprocess.run([str(RERUN), "mcap", "convert", str(small_session / "session.mcap"), "-o", str(out)],
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     columns: dict[str, set[str]] = {}
@@ -159,7 +150,7 @@ def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(sess
                 rows[(c.entity_path, name)] += rb.num_rows - rb.column(name).null_count
                 if name.endswith(":message"):
                     values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column(name).to_pylist() if v)
-    trials = len(_journal(session))
+    trials = len(journal(small_session))
     assert any(n.startswith("Image:") for n in columns[S.TOPIC_HEATMAP])  # the skin as an image
     assert any(n.startswith("TextLog:") for n in columns[S.TOPIC_LOG])    # decisions and trial marks as text
     assert any(n.startswith("EncodedImage:") for n in columns[S.TOPIC_FACE_AT_TRIAL_END])
@@ -171,12 +162,12 @@ def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(sess
     assert len(values[S.TOPIC_PLOT_TRIAL]) == 2 * trials
 
 
-def test_the_shipped_foxglove_layout_is_current_and_names_only_recorded_topics(session):
+def test_the_shipped_foxglove_layout_is_current_and_names_only_recorded_topics(small_session):
     from recorder import foxglove_layout
 
     shipped = json.loads((Path(__file__).parents[1] / "docs" / "foxglove" / "touch_emotion_layout.json").read_text())
     assert shipped == foxglove_layout.layout()  # regenerate: python -m recorder.foxglove_layout FILE
-    with open(session / "session.mcap", "rb") as f:
+    with open(small_session / "session.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     recorded = {c.topic for c in summary.channels.values()}
     assert foxglove_layout.topics(shipped) <= recorded, foxglove_layout.topics(shipped) - recorded

@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,19 +14,10 @@ from perception.sensation import Sensation
 from perception.synthetic_parameters import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
 from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 from tests.fixtures.shared_data import shared_data
+from tests.fixtures.cli import cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 EPI = shared_data("epi-touch")
-
-
-def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
-
-
-def journal(folder):
-    path = Path(folder) / "trials.jsonl"
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.exists() else []
 
 
 def play(source, touch, trial, seconds):
@@ -114,16 +104,11 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", *map(str, args), "--realtime",
                              "--out", str(tmp_path / "cut")], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    folder = None
-    while proc.poll() is None:  # bounded by the run itself: it ends after its 8 trials
-        dirs = list((tmp_path / "cut").glob("*/trials.jsonl"))
-        if dirs and len(journal(dirs[0].parent)) >= 2:
-            folder = dirs[0].parent
-            break
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert folder is not None, f"the run ended (rc {proc.returncode}) before it was killed after 2 trials"
+    try:
+        folder = wait_for_trials(tmp_path / "cut", 2, proc)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
     resumed = journal(folder)

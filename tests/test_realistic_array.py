@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.constructed_sessions import run_cli
 from fixtures.realistic_array import ArraySpec, realistic_recording
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ArraySpec(rows=16, cols=24, pitch_mm=10.0, rate_hz=20.0, name="grid_test")
@@ -156,7 +156,7 @@ def test_the_script_writes_files_that_import_check_accepts(tmp_path):
     pos = np.loadtxt(out / "P01-S1.positions.csv", delimiter=",", skiprows=1)
     assert pos.shape == (16 * 24, 2)
     for f in made["files"]:
-        c = run_cli("import", "--check", f)
+        c = cli("import", "--check", f)
         assert c.returncode == 0, c.stderr
         text = c.stdout + c.stderr
         assert "valid, " in text and "384 values" in text and "12 labelled segments" in text and "15.0 Hz" in text

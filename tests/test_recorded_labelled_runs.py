@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fixtures.array_recording import array_recording
-from fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 
 def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
@@ -45,7 +45,7 @@ def per_class(tmp_path_factory) -> Path:
 
 
 def test_each_class_gets_every_threshold(per_class, tmp_path):
-    r = run_cli("run", "--source", f"recorded:{per_class}", "--out", str(tmp_path / "s"), "--quiet", "--json")
+    r = cli("run", "--source", f"recorded:{per_class}", "--out", str(tmp_path / "s"), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
@@ -74,7 +74,7 @@ def test_balanced_thresholds_split_and_turn():
 
 
 def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
-    r = run_cli("run", "--source", f"recorded:{per_class}", "--threshold", "0.3", "--out", str(tmp_path / "s"),
+    r = cli("run", "--source", f"recorded:{per_class}", "--threshold", "0.3", "--out", str(tmp_path / "s"),
                 "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
@@ -83,7 +83,7 @@ def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
     windows = {w[0]: w for w in meta["labelled_windows"]}
     assert set(windows) == {x["trial"] for x in rows}
     assert all(windows[x["trial"]][2] > x["t"] for x in rows if not x["forced"])  # decided before the window's end
-    r = run_cli("replay", str(folder), "--threshold", "0.3", "--threshold", "0.99", "--out", str(tmp_path / "r"))
+    r = cli("replay", str(folder), "--threshold", "0.3", "--threshold", "0.99", "--out", str(tmp_path / "r"))
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / "r" / "replay.json").read_text())
     assert rep["at_recorded_threshold"]["same_outcome"] == len(rows)
@@ -93,7 +93,7 @@ def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
     # the rest of the labelled touch was there to decide on: more contacts than the live trial used
     assert any(x["contacts_available"] > x["recorded_contacts_used"] for x in high.values())
     # run --source recorded:<that run folder> reads the same whole windows: the same decisions
-    r = run_cli("run", "--source", f"recorded:{folder}", "--threshold", "0.99", "--out", str(tmp_path / "again"),
+    r = cli("run", "--source", f"recorded:{folder}", "--threshold", "0.99", "--out", str(tmp_path / "again"),
                 "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     again = Path(json.loads(r.stdout)["session_dir"])

@@ -11,19 +11,13 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session, run_cli
+from tests.fixtures.cli import cli
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="with-mistakes",
-                            extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"))
-
-
-@pytest.fixture(scope="module")
-def exported(session, tmp_path_factory) -> Path:
+def exported(session_with_mistakes, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("export")
-    r = run_cli("export", str(session), "--out", str(out), "--plots", "none")
+    r = cli("export", str(session_with_mistakes), "--out", str(out), "--plots", "none")
     assert r.returncode == 0, r.stderr
     return out
 
@@ -52,8 +46,8 @@ class _Rows(HTMLParser):
             self._cell.append(data)
 
 
-def test_the_report_says_the_data_are_simulated_and_where_they_come_from(session, exported):
-    meta = json.loads((session / "session.json").read_text())
+def test_the_report_says_the_data_are_simulated_and_where_they_come_from(session_with_mistakes, exported):
+    meta = json.loads((session_with_mistakes / "session.json").read_text())
     html = next(exported.glob("*/report.html")).read_text()
     md = next(exported.glob("*/report.md")).read_text()
     for text in (html, md):
@@ -73,10 +67,10 @@ def test_the_report_says_the_data_are_simulated_and_where_they_come_from(session
     assert all(0.0 <= v <= 1.0 for row in m["fraction"] for v in row if v is not None)
 
 
-def test_every_trial_is_listed_with_the_flagged_ones_highlighted_and_explained(session, exported):
+def test_every_trial_is_listed_with_the_flagged_ones_highlighted_and_explained(session_with_mistakes, exported):
     from sessions.analysis.audit import is_flagged
 
-    journal = [json.loads(l) for l in (session / "trials.jsonl").read_text().splitlines() if l.strip()]
+    journal = [json.loads(l) for l in (session_with_mistakes / "trials.jsonl").read_text().splitlines() if l.strip()]
     flagged = {r["trial"]: is_flagged(r) for r in journal if is_flagged(r)}
     assert flagged, "the fixture session should have a misclassified or forced trial"
     p = _Rows()
@@ -93,10 +87,10 @@ def test_every_trial_is_listed_with_the_flagged_ones_highlighted_and_explained(s
             assert cells[col["likely causes (audit)"]] not in ("", "-")
 
 
-def test_parquet_has_provenance_units_and_a_timestamp_t_wall(session, exported):
+def test_parquet_has_provenance_units_and_a_timestamp_t_wall(session_with_mistakes, exported):
     t = pq.read_table(next((exported / "parquet" / "trials").glob("*.parquet")))
     prov = json.loads(t.schema.metadata[b"provenance"])
-    meta = json.loads((session / "session.json").read_text())
+    meta = json.loads((session_with_mistakes / "session.json").read_text())
     assert prov["sessions"][0]["model SHA-256"] == meta["model"]["sha256"]
     assert prov["sessions"][0]["data"] == "simulated" and prov["sessions"][0]["pseudonym"] == meta["participant"]
     units = json.loads(t.schema.metadata[b"units"])
@@ -108,12 +102,12 @@ def test_parquet_has_provenance_units_and_a_timestamp_t_wall(session, exported):
     assert b"provenance" in c.schema.metadata and "pressure" in json.loads(c.schema.metadata[b"units"])
 
 
-def test_replay_prints_the_what_if_accuracy_beside_the_recorded_one(session, tmp_path):
+def test_replay_prints_the_what_if_accuracy_beside_the_recorded_one(session_with_mistakes, tmp_path):
     out = tmp_path / "replay"
-    r = run_cli("replay", str(session), "--threshold", "0.5", "--out", str(out), "--format", "html,json")
+    r = cli("replay", str(session_with_mistakes), "--threshold", "0.5", "--out", str(out), "--format", "html,json")
     assert r.returncode == 0, r.stderr
     line = next(l for l in r.stdout.splitlines() if l.strip().startswith("0.5"))
-    journal = [json.loads(l) for l in (session / "trials.jsonl").read_text().splitlines() if l.strip()]
+    journal = [json.loads(l) for l in (session_with_mistakes / "trials.jsonl").read_text().splitlines() if l.strip()]
     recorded = sum(1 for j in journal if j["decided"] == j["instructed"] and not j["forced"]) / len(journal)
     assert f"{100 * recorded:.1f} %" in line and "pp" in line
     m = json.loads((out / "replay.json").read_text())

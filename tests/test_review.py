@@ -14,14 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session, run_cli
-
-
-@pytest.fixture(scope="module")
-def session(tmp_path_factory) -> Path:
-    # participant mistakes, so that some trials are misclassified (--first-flagged has one to open at)
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="with-mistakes",
-                            extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"))
+from tests.fixtures.cli import cli
 
 
 def _listening(port: int) -> list[str]:
@@ -40,11 +33,11 @@ def _listening(port: int) -> list[str]:
     return out
 
 
-def test_screenshot_renders_the_recording_headless(session, tmp_path):
+def test_screenshot_renders_the_recording_headless(session_with_mistakes, tmp_path):
     from PIL import Image
 
     png = tmp_path / "shot.png"
-    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "1000x600", "--at", "3.25")
+    r = cli("review", str(session_with_mistakes), "--screenshot", str(png), "--size", "1000x600", "--at", "3.25")
     if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
         pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
     assert r.returncode == 0, r.stderr
@@ -67,34 +60,34 @@ def _viewer_cursor(stdout: str) -> float:
     return float(line.split()[-2])
 
 
-def test_screenshot_opens_at_the_first_flagged_trial(session, tmp_path):
+def test_screenshot_opens_at_the_first_flagged_trial(session_with_mistakes, tmp_path):
     """The headless viewer's own time cursor (read back over its control port) is at the end of
     the first misclassified or forced trial."""
     from sessions.analysis.audit import is_flagged
 
-    records, t_origin = _journal(session)
+    records, t_origin = _journal(session_with_mistakes)
     flagged = [r for r in records if is_flagged(r)]
     assert flagged, "the fixture session should have a flagged trial"
     png = tmp_path / "at.png"
-    r = run_cli("review", str(session), "--screenshot", str(png), "--size", "800x450", "--first-flagged")
+    r = cli("review", str(session_with_mistakes), "--screenshot", str(png), "--size", "800x450", "--first-flagged")
     if r.returncode != 0 and "mesa-vulkan-drivers" in r.stderr:
         pytest.skip("no Vulkan driver for headless rendering (apt-get install -y mesa-vulkan-drivers)")
     assert r.returncode == 0, r.stderr
     assert _viewer_cursor(r.stdout) == pytest.approx(flagged[0]["t"] - t_origin, abs=1e-3)
 
 
-def test_cursor_time_of_a_trial_is_its_end_on_session_time(session):
+def test_cursor_time_of_a_trial_is_its_end_on_session_time(session_with_mistakes):
     from sessions.analysis.review import cursor_time
 
-    records, t_origin = _journal(session)
+    records, t_origin = _journal(session_with_mistakes)
     r = records[len(records) // 2]
-    assert cursor_time(session, trial=r["trial"])[0] == pytest.approx(r["t"] - t_origin)
-    assert cursor_time(session, at=2.5)[0] == 2.5
-    assert cursor_time(session) is None
+    assert cursor_time(session_with_mistakes, trial=r["trial"])[0] == pytest.approx(r["t"] - t_origin)
+    assert cursor_time(session_with_mistakes, at=2.5)[0] == 2.5
+    assert cursor_time(session_with_mistakes) is None
 
 
-def test_a_trial_that_does_not_exist_is_a_one_line_error(session, tmp_path):
-    r = run_cli("review", str(session), "--screenshot", str(tmp_path / "x.png"), "--trial", "9999")
+def test_a_trial_that_does_not_exist_is_a_one_line_error(session_with_mistakes, tmp_path):
+    r = cli("review", str(session_with_mistakes), "--screenshot", str(tmp_path / "x.png"), "--trial", "9999")
     assert r.returncode != 0 and "no trial 9999" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -117,8 +110,8 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 1200
 
 
-def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "review", str(session), "--web"],
+def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session_with_mistakes, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--web"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         line = ""
@@ -172,7 +165,7 @@ def x_display():
         proc.wait(timeout=10)
 
 
-def test_native_viewer_opens_at_the_asked_trial(session, x_display):
+def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display):
     """`review --trial N` with a display: the real viewer window comes up on the recording and its
     time cursor stands at the trial's end (read back over the viewer's own control port)."""
     from rerun.experimental import ViewerClient
@@ -182,7 +175,7 @@ def test_native_viewer_opens_at_the_asked_trial(session, x_display):
 
     env = {**os.environ, "DISPLAY": x_display}
     env.pop("WAYLAND_DISPLAY", None)
-    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session), "--trial", "3"],
+    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--trial", "3"],
                        capture_output=True, text=True, env=env, timeout=180)
     assert r.returncode == 0, r.stderr
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("viewer started"))
@@ -190,36 +183,36 @@ def test_native_viewer_opens_at_the_asked_trial(session, x_display):
     port = int(line.split("127.0.0.1:")[1].split(")")[0])
     try:
         assert "note:" not in r.stderr, r.stderr  # the cursor was placed, not skipped
-        expected = cursor_time(session, None, 3, False)[0]
+        expected = cursor_time(session_with_mistakes, None, 3, False)[0]
         client = ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
         assert cursor_seconds(client) == pytest.approx(expected, abs=1e-6)
-        assert str(session / "session.rrd") in line
+        assert str(session_with_mistakes / "session.rrd") in line
     finally:
         os.killpg(pid, signal.SIGTERM)  # the viewer runs in its own session (detached)
 
 
-def test_without_a_display_it_says_what_to_run(session):
+def test_without_a_display_it_says_what_to_run(session_with_mistakes):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session)], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session_with_mistakes)], capture_output=True, text=True,
                        env=env, timeout=60)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
     assert "no display" in lines[0] and "--web" in lines[0] and "--screenshot" in lines[0]
-    assert f"{session / 'session.rrd'} | rerun -" in lines[0]
+    assert f"{session_with_mistakes / 'session.rrd'} | rerun -" in lines[0]
 
 
-def test_bad_input_gives_one_line_errors(session, tmp_path):
+def test_bad_input_gives_one_line_errors(session_with_mistakes, tmp_path):
     for args, words in (([str(tmp_path / "nope")], "no such session folder"),
-                        ([str(session), "--audit", str(tmp_path / "none.rrd"), "--screenshot", str(tmp_path / "x.png")],
+                        ([str(session_with_mistakes), "--audit", str(tmp_path / "none.rrd"), "--screenshot", str(tmp_path / "x.png")],
                          "no audit recording")):
-        r = run_cli("review", *args)
+        r = cli("review", *args)
         assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
 
 
-def test_at_past_the_sessions_end_is_a_one_line_error(session, tmp_path):
-    end = json.loads((session / "session.json").read_text())["last_t"]
-    r = run_cli("review", str(session), "--screenshot", str(tmp_path / "x.png"), "--at", "9999")
+def test_at_past_the_sessions_end_is_a_one_line_error(session_with_mistakes, tmp_path):
+    end = json.loads((session_with_mistakes / "session.json").read_text())["last_t"]
+    r = cli("review", str(session_with_mistakes), "--screenshot", str(tmp_path / "x.png"), "--at", "9999")
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert "--at 9999 s is past the end" in lines[0] and f"0..{end:.1f} s" in lines[0]

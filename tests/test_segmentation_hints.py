@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fixtures.array_recording import array_recording
-from fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def _warnings(r) -> list[str]:
 def test_isolated_idle_spikes_are_named_with_a_spatial_gate(spiky, tmp_path, command):
     args = ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json")) if command == "train" \
         else ("import", "--check", str(spiky))
-    warn = " ".join(_warnings(run_cli(*args)))
+    warn = " ".join(_warnings(cli(*args)))
     assert "isolated spikes on 29.8 % of" in warn and "255 raw (full scale)" in warn, warn
     assert "--min-taxels 2" in warn and "--spike-filter median" in warn
 
@@ -52,7 +52,7 @@ def test_isolated_idle_spikes_are_named_with_a_spatial_gate(spiky, tmp_path, com
 def test_hints_never_repeat_what_is_given(spiky, tmp_path, command, given):
     args = ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json")) if command == "train" \
         else ("import", "--check", str(spiky))
-    warn = _warnings(run_cli(*args, *given))
+    warn = _warnings(cli(*args, *given))
     assert warn, "the settings given leave touches without contact"
     text = " ".join(warn)
     assert "(None)" not in text and "nan s" not in text

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from fixtures.array_recording import write_array_recording
-from fixtures.constructed_sessions import run_cli
+from tests.fixtures.cli import cli
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def _no_traceback(r) -> None:
 
 
 def test_import_check_chooses_auto_from_the_file(grid):
-    r = run_cli("import", "--check", str(grid), "--sensation", "auto")
+    r = cli("import", "--check", str(grid), "--sensation", "auto")
     _no_traceback(r)
     assert r.returncode == 0, r.stderr
     assert "sensation auto: dead band" in r.stderr
@@ -32,7 +32,7 @@ def test_import_check_chooses_auto_from_the_file(grid):
 
 
 def test_run_on_a_labelled_recording_and_replay_choose_auto(grid, tmp_path):
-    r = run_cli("run", "--source", f"recorded:{grid}", "--sensation", "auto", "--out", str(tmp_path / "s"),
+    r = cli("run", "--source", f"recorded:{grid}", "--sensation", "auto", "--out", str(tmp_path / "s"),
                 "--quiet", "--json")
     _no_traceback(r)
     assert r.returncode == 0, r.stderr
@@ -40,7 +40,7 @@ def test_run_on_a_labelled_recording_and_replay_choose_auto(grid, tmp_path):
     meta = json.loads((session / "session.json").read_text())
     chosen = r.stderr.split("sensation auto: dead band ")[1].split(",")[0]
     assert float(meta["sensation"]["deadband"]) == float(chosen)  # the chosen settings ran and were recorded
-    r = run_cli("replay", str(session), "--sensation", "auto", "--out", str(tmp_path / "replay"))
+    r = cli("replay", str(session), "--sensation", "auto", "--out", str(tmp_path / "replay"))
     _no_traceback(r)
     assert r.returncode == 0, r.stderr
     assert "sensation auto: dead band" in r.stderr
@@ -48,7 +48,7 @@ def test_run_on_a_labelled_recording_and_replay_choose_auto(grid, tmp_path):
 
 
 def test_auto_without_labelled_data_is_one_line_and_leaves_no_folder(tmp_path):
-    r = run_cli("run", "--sensation", "auto", "--trials-per-touch", "1", "--out", str(tmp_path / "s"))
+    r = cli("run", "--sensation", "auto", "--trials-per-touch", "1", "--out", str(tmp_path / "s"))
     _no_traceback(r)
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()

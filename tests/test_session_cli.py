@@ -13,38 +13,10 @@ import pytest
 from perception.model import DEFAULT_MODEL_PATH
 from sessions.session.protocol import Protocol
 from tests.fixtures.shared_data import shared_data
+from tests.fixtures.cli import cli, journal, start, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet"]
-
-
-def cli(*args, cwd=None, timeout=120, env=None):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or ROOT, timeout=timeout, env=env)
-
-
-def start(*args):
-    return subprocess.Popen([sys.executable, "-m", "sessions", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
-
-
-def journal(folder):
-    path = Path(folder) / "trials.jsonl"
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
-def wait_for_trials(folder_parent, n, proc, timeout=40):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        assert proc.poll() is None, proc.communicate()
-        dirs = [d for d in Path(folder_parent).iterdir() if d.is_dir()] if Path(folder_parent).exists() else []
-        if dirs and len(journal(dirs[0])) >= n:
-            return dirs[0]
-        time.sleep(0.1)
-    proc.kill()
-    raise AssertionError("no trial completed in time")
 
 
 def one_line_error(result, pattern):

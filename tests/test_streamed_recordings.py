@@ -2,8 +2,6 @@
 --check) and import CSVs are parsed a chunk of lines at a time, with the same results as reading
 them whole (sessions/sources/formats/dumper.py, sessions/sources/formats/csv_reader.py)."""
 import json
-import subprocess
-import sys
 import tracemalloc
 from pathlib import Path
 
@@ -20,15 +18,11 @@ from sessions.sources.dumper_source import DumperSource
 from sessions.sources.formats.dumper import DumperLog, read_dumper
 from tests.test_dumper import write_dump
 from tests.test_session_cli import one_line_error
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 #: port indices of pressure taxels of one left upper arm triangle block (thermal pads left out)
 TOUCHED = [i for i in range(24, 60) if i not in (30, 34, 42, 46, 54, 58)]
-
-
-def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
 
 
 def touched_dump(folder: Path, frames=1000, touches=((100, 20, 120.0), (300, 60, 40.0), (500, 12, 200.0),

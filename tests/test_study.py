@@ -5,18 +5,13 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from tests.fixtures.cli import cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1"]
-
-
-def cli(*args, timeout=180):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
 
 
 def one_line_error(r, pattern):
@@ -24,11 +19,6 @@ def one_line_error(r, pattern):
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert lines[0].startswith("touch-emotion: error:") and pattern in lines[0], lines[0]
-
-
-def journal(folder):
-    p = Path(folder) / "trials.jsonl"
-    return [json.loads(x) for x in p.read_text().splitlines() if x.strip()] if p.exists() else []
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +35,7 @@ def study(tmp_path_factory):
                              "--group", "A", "--seed", "3", "--wrong-rate", "0.3", "--realtime", "--pause", "0",
                              *SMALL], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folder = root / "sub-P03" / "ses-01"
-    deadline = time.time() + 60
-    while len(journal(folder)) < 1:
-        assert proc.poll() is None and time.time() < deadline, proc.communicate()
-        time.sleep(0.1)
+    wait_for_trials(None, 1, proc, folder=folder)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err

@@ -1,0 +1,300 @@
+"""The import structure, read from the source with ``ast`` (nothing is imported, so the test is
+fast and finds imports that never run in the suite).
+
+- No import cycle at any level: between the top packages, between sub-packages at every depth
+  (``sessions.analysis`` vs ``sessions.session``, ``sessions.analysis.reports`` vs
+  ``sessions.analysis.evaluation``...) and between modules.
+- No import inside a function that dodges a cycle: a function-level import counts as an edge like
+  a module-level one, so one that would close a circle if it were at the top of the file fails
+  (heavy libraries imported inside ``run`` stay fine: they form no circle).
+- No subcommand module (``sessions/commands/<name>.py``, discovered by ``sessions.cli``) imports
+  another; their shared helpers live in ``sessions/commands/_*.py`` or outside commands.
+- The packages' directions: perception imports none of the others, face_renderer and recorder only
+  perception, sessions any of them; nothing imports sessions.
+
+Imports under ``if TYPE_CHECKING:`` never run: they count for the directions, not for cycles.
+"""
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("perception", "face_renderer", "recorder", "sessions")
+#: package -> the packages it may import (besides itself)
+ALLOWED = {
+    "perception": set(),
+    "face_renderer": {"perception"},
+    "recorder": {"perception"},
+    "sessions": {"perception", "face_renderer", "recorder"},
+}
+COMMANDS = "sessions.commands"
+#: The circles and command-to-command imports issue 22 lists are being removed by other changes
+#: today; until they are gone these checks are expected to fail (non-strict: an XPASS in the summary
+#: says a check now holds and its mark can go). The checks above them hold already and must.
+PENDING_ISSUE_22 = pytest.mark.xfail(strict=False, reason="issue 22: import circles and command-to-command "
+                                     "imports still being removed (the failure lists each import)")
+
+
+@dataclass(frozen=True)
+class Import:
+    source: str  # importing module (dotted)
+    target: str  # imported project module (dotted; a package means its __init__)
+    line: int
+    in_function: bool
+    type_only: bool
+
+    def where(self) -> str:
+        kind = "function-level " if self.in_function else ""
+        return f"{self.source}:{self.line} {kind}import {self.target}"
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+@lru_cache(maxsize=1)
+def project_modules() -> dict[str, Path]:
+    mods = {}
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            mods[_module_name(path)] = path
+    return mods
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _resolve(module: str, is_package: bool, node: ast.ImportFrom | ast.Import) -> list[str]:
+    """The project modules an import statement loads (the named module, or for ``from X import
+    name`` the submodule ``X.name`` when there is one), without the importer's own ancestors."""
+    mods = project_modules()
+    found: list[str] = []
+    if isinstance(node, ast.Import):
+        bases = [(alias.name, []) for alias in node.names]
+    else:
+        if node.level:
+            here = module.split(".") if is_package else module.split(".")[:-1]
+            here = here[: len(here) - (node.level - 1)]
+            base = ".".join(here + ([node.module] if node.module else []))
+        else:
+            base = node.module or ""
+        bases = [(base, [alias.name for alias in node.names])]
+    for base, names in bases:
+        if base.split(".")[0] not in PACKAGES:
+            continue
+        subs = [f"{base}.{n}" for n in names if f"{base}.{n}" in mods]
+        targets = subs if subs and len(subs) == len(names) else [base, *subs]
+        for target in targets:
+            # importing a.b.c runs a/__init__ and a/b/__init__ too: the ancestors count unless they
+            # are the importer's own (already imported before it)
+            parts = target.split(".")
+            for i in range(1, len(parts) + 1):
+                t = ".".join(parts[:i])
+                if t in mods and t != module and not module.startswith(t + "."):
+                    found.append(t)
+    return list(dict.fromkeys(found))
+
+
+class _Visitor(ast.NodeVisitor):
+    def __init__(self, module: str, is_package: bool):
+        self.module, self.is_package = module, is_package
+        self.imports: list[Import] = []
+        self._function = 0
+        self._type_only = 0
+
+    def _add(self, node):
+        for target in _resolve(self.module, self.is_package, node):
+            self.imports.append(Import(self.module, target, node.lineno, self._function > 0, self._type_only > 0))
+
+    visit_Import = visit_ImportFrom = _add
+
+    def _visit_function(self, node):
+        self._function += 1
+        self.generic_visit(node)
+        self._function -= 1
+
+    visit_FunctionDef = visit_AsyncFunctionDef = visit_Lambda = _visit_function
+
+    def visit_If(self, node: ast.If):
+        if _is_type_checking(node.test):
+            self._type_only += 1
+            for child in node.body:
+                self.visit(child)
+            self._type_only -= 1
+            for child in node.orelse:
+                self.visit(child)
+        else:
+            self.generic_visit(node)
+
+
+@lru_cache(maxsize=1)
+def all_imports() -> tuple[Import, ...]:
+    out: list[Import] = []
+    for name, path in project_modules().items():
+        v = _Visitor(name, path.name == "__init__.py")
+        v.visit(ast.parse(path.read_text(), filename=str(path)))
+        out.extend(v.imports)
+    return tuple(out)
+
+
+def _at_depth(module: str, depth: int) -> str:
+    return ".".join(module.split(".")[:depth])
+
+
+def _cycles(edges: dict[tuple[str, str], list[Import]]) -> list[list[str]]:
+    """The strongly connected components with more than one node (Tarjan), each sorted."""
+    graph: dict[str, set[str]] = {}
+    for a, b in edges:
+        graph.setdefault(a, set()).add(b)
+        graph.setdefault(b, set())
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    comps: list[list[str]] = []
+    counter = 0
+
+    def strong(v: str):  # recursion depth is bounded by the module count (a few hundred)
+        nonlocal counter
+        index[v] = low[v] = counter
+        counter += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return comps
+
+
+def _edges(depth: int | None, *, function_level: bool) -> dict[tuple[str, str], list[Import]]:
+    edges: dict[tuple[str, str], list[Import]] = {}
+    for imp in all_imports():
+        if imp.type_only or (imp.in_function and not function_level):
+            continue
+        a, b = (imp.source, imp.target) if depth is None else (_at_depth(imp.source, depth), _at_depth(imp.target, depth))
+        # an edge into one's own ancestor package (sessions.analysis.x -> sessions.analysis at
+        # depth 2) is the same node at that depth, not a dependency between two
+        if a != b:
+            edges.setdefault((a, b), []).append(imp)
+    return edges
+
+
+def _describe(comp: list[str], edges: dict[tuple[str, str], list[Import]]) -> str:
+    members = set(comp)
+    lines = [f"cycle among {', '.join(comp)}:"]
+    for (a, b), imps in sorted(edges.items()):
+        if a in members and b in members:
+            lines += [f"    {i.where()}" for i in imps[:3]]
+            if len(imps) > 3:
+                lines.append(f"    ... and {len(imps) - 3} more {a} -> {b}")
+    return "\n".join(lines)
+
+
+def _max_depth() -> int:
+    return max(len(m.split(".")) for m in project_modules())
+
+
+def test_the_imports_are_read():
+    """The reader sees the project: every package, and imports in both forms."""
+    mods = project_modules()
+    assert {m.split(".")[0] for m in mods} == set(PACKAGES)
+    targets = {i.target for i in all_imports()}
+    assert "perception.events" in targets and "recorder" in {t.split(".")[0] for t in targets}
+    assert any(i.in_function for i in all_imports())
+
+
+@pytest.mark.parametrize("depth", [pytest.param(d, marks=[PENDING_ISSUE_22] if d > 1 else [])
+                                   for d in range(1, _max_depth())])
+def test_no_import_cycle_between_packages(depth):
+    """No cycle between the packages seen ``depth`` dots deep (1: perception, recorder...; 2:
+    sessions.analysis, sessions.commands, sessions.runner...); function-level imports count."""
+    edges = _edges(depth, function_level=True)
+    comps = _cycles(edges)
+    assert not comps, "\n".join(_describe(c, edges) for c in comps)
+
+
+def test_no_import_cycle_between_modules():
+    edges = _edges(None, function_level=False)
+    comps = _cycles(edges)
+    assert not comps, "\n".join(_describe(c, edges) for c in comps)
+
+
+@PENDING_ISSUE_22
+def test_no_function_level_import_dodges_a_cycle():
+    """A function-level import that would close a circle at module level (its target reaches the
+    importer through other imports) is a circle hidden from Python, not removed."""
+    edges = _edges(None, function_level=True)
+    graph: dict[str, set[str]] = {}
+    for a, b in edges:
+        graph.setdefault(a, set()).add(b)
+
+    def reaches(start: str, goal: str) -> bool:
+        seen, todo = {start}, [start]
+        while todo:
+            v = todo.pop()
+            if v == goal:
+                return True
+            for w in graph.get(v, ()):
+                if w not in seen:
+                    seen.add(w)
+                    todo.append(w)
+        return False
+
+    dodges = [i.where() for i in all_imports()
+              if i.in_function and not i.type_only and reaches(i.target, i.source)]
+    assert not dodges, "function-level imports closing a circle:\n" + "\n".join(dodges)
+
+
+@PENDING_ISSUE_22
+def test_no_command_imports_another():
+    commands = {m for m in project_modules() if m.startswith(COMMANDS + ".")
+                and not m.rsplit(".", 1)[1].startswith("_")}
+    assert commands, "no subcommand modules found"
+    bad = [i.where() for i in all_imports() if i.source in commands and i.target in commands]
+    assert not bad, "subcommands importing another subcommand:\n" + "\n".join(bad)
+
+
+def test_packages_import_in_their_direction():
+    bad = []
+    for imp in all_imports():
+        a, b = imp.source.split(".")[0], imp.target.split(".")[0]
+        if a != b and b not in ALLOWED[a]:
+            bad.append(f"{imp.where()} ({a} may import only {sorted(ALLOWED[a]) or 'none of the others'})")
+    assert not bad, "\n".join(bad)
+
+
+def test_cycle_finder_finds_a_cycle():
+    """The checks above are only as good as the cycle finder: it finds a planted circle."""
+    def imp(a, b):
+        return Import(a, b, 1, False, False)
+    edges = {("a", "b"): [imp("a", "b")], ("b", "c"): [imp("b", "c")], ("c", "a"): [imp("c", "a")],
+             ("c", "d"): [imp("c", "d")]}
+    assert _cycles(edges) == [["a", "b", "c"]]
+    assert _cycles({("a", "b"): [imp("a", "b")]}) == []
