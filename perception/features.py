@@ -81,14 +81,35 @@ def frame_quantities(w: np.ndarray, active: np.ndarray, pos: np.ndarray) -> np.n
 def count_peaks(a: np.ndarray, floor: float, band: float) -> int:
     """Local maxima of ``a`` (F,) rising and falling by at least half of ``max(a) - floor`` and at
     least ``band`` (>= 0), with ``floor`` taken as the level before the first and after the last
-    frame (so >= 1 when ``max(a) > floor``)."""
-    from scipy.signal import find_peaks
+    frame (so >= 1 when ``max(a) > floor``).
 
-    a = np.asarray(a, dtype=np.float64)
-    padded = np.concatenate(([floor], a, [floor]))
+    The count ``scipy.signal.find_peaks(padded, prominence=...)`` gives, computed here with numpy
+    (the same comparisons and subtractions, so the same count: tests/test_contact_fields.py): importing
+    scipy.signal costs every process that segments a touch ~1.5 s of CPU."""
+    x = np.concatenate(([floor], np.asarray(a, dtype=np.float64), [floor]))
     prominence = max(float(band), 0.5 * (float(np.max(a)) - floor), np.finfo(float).tiny)
-    peaks, _ = find_peaks(padded, prominence=prominence)
-    return int(len(peaks))
+    # runs of equal values; a peak is a run higher than both neighbouring runs (a plateau's peak
+    # is its middle, as in find_peaks); the first and last runs have a missing side
+    starts = np.flatnonzero(np.concatenate(([True], x[1:] != x[:-1])))
+    ends = np.concatenate((starts[1:] - 1, [len(x) - 1]))
+    v = x[starts]
+    k = np.flatnonzero((v[1:-1] > v[:-2]) & (v[1:-1] > v[2:])) + 1
+    k = k[v[k] - x.min() >= prominence]  # no prominence exceeds the drop to the lowest point
+    if not k.size:
+        return 0
+    peaks = (starts[k] + ends[k]) // 2
+    h = x[peaks]
+    # prominence: the peak over the higher of the lowest points on either side before a point above
+    # it (or the ends); ``not <=`` so that a NaN stops the search as in scipy. All peaks at once.
+    idx = np.arange(len(x))
+    above = ~(x[None, :] <= h[:, None])  # (peaks, F + 2)
+    left = above & (idx < peaks[:, None])
+    right = above & (idx > peaks[:, None])
+    lo = np.where(left.any(axis=1), len(x) - np.argmax(left[:, ::-1], axis=1), 0)
+    hi = np.where(right.any(axis=1), np.argmax(right, axis=1), len(x))
+    left_min = np.where((idx >= lo[:, None]) & (idx <= peaks[:, None]), x, np.inf).min(axis=1)
+    right_min = np.where((idx >= peaks[:, None]) & (idx < hi[:, None]), x, np.inf).min(axis=1)
+    return int(np.count_nonzero(h - np.maximum(left_min, right_min) >= prominence))
 
 
 def contact_features(t: np.ndarray, a: np.ndarray, q: np.ndarray, *, rate_hz: float, scale: float,

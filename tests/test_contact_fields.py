@@ -49,3 +49,26 @@ def test_contact_schema_holds_the_new_fields():
     schema = JSON_SCHEMAS["Contact"]
     assert set(NEW) | {"peaks"} <= set(schema["required"])
     jsonschema.validate(c.to_dict(), schema, cls=jsonschema.Draft202012Validator)
+
+
+def test_peak_count_is_scipys_find_peaks_count():
+    """``features.count_peaks`` (numpy) counts what ``scipy.signal.find_peaks`` with the same
+    prominence counts, on random series with plateaus, ties, NaN-free noise and every floor/band."""
+    from scipy.signal import find_peaks
+
+    from perception.features import count_peaks
+
+    def scipy_count(a, floor, band):
+        padded = np.concatenate(([floor], a, [floor]))
+        prominence = max(band, 0.5 * (float(np.max(a)) - floor), np.finfo(float).tiny)
+        return len(find_peaks(padded, prominence=prominence)[0])
+
+    rng = np.random.default_rng(0)
+    for i in range(4000):
+        n = int(rng.integers(1, 60))
+        a = (rng.random(n), rng.integers(0, 4, n).astype(float),  # plateaus and ties
+             np.round(np.abs(np.sin(np.linspace(0, rng.random() * 20, n)) + rng.normal(0, 0.1, n)), 2),
+             np.cumsum(rng.normal(0, 1, n)).round(1))[i % 4]
+        floor = float(rng.choice([0.0, a.min(), np.median(a), -1.0, a.max()]))
+        band = float(rng.choice([0.0, 0.05, 0.5, 2.0]))
+        assert count_peaks(a, floor, band) == scipy_count(a, floor, band), (a.tolist(), floor, band)
