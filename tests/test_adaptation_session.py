@@ -14,7 +14,7 @@ from recorder import schemas as S
 from recorder.reader import SessionReader
 from sessions.session.adaptation import PARTICIPANT_MODEL_FILE, SessionAdaptation
 from tests.test_recorder import _check_json_schema, rrd_rows
-from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.fixtures.cli import PATIENCE_S, cli, journal, start, wait_for_trials
 from tests.test_session_cli import SMALL, one_line_error
 
 
@@ -104,7 +104,7 @@ def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
                  "--adapt", "confident", "--adapt-confidence", "0.5", "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 2, proc)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err
     done = journal(folder)
     assert 2 <= len(done) < 8

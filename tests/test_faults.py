@@ -18,7 +18,7 @@ import pytest
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import PATIENCE_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -362,13 +362,13 @@ def _stop_pauses_then_aborts(session: subprocess.Popen, out: Path, kill_publishe
     """The publisher dies: after --stream-timeout the session pauses with a message; SIGTERM then
     ends it (aborted, resumable) whether or not the stream came back."""
     kill_publisher()
-    _wait_for(lambda: (out.glob("*/session.json")), 30, "the session folder")
+    _wait_for(lambda: (out.glob("*/session.json")), PATIENCE_S, "the session folder")
     time.sleep(2.5)  # past the 1 s stream timeout
     if restart_publisher is not None:
         restart_publisher()
         time.sleep(1.0)
     session.send_signal(signal.SIGTERM)
-    _, err = session.communicate(timeout=20)  # before the fix: never (LSL) or when the stream came back (YARP)
+    _, err = session.communicate(timeout=PATIENCE_S)  # before the fix: never (LSL) or when the stream came back (YARP)
     assert session.returncode == 143, err
     assert "no frames from the source for 1 s" in err and "session paused" in err
     folder = next(out.iterdir())
@@ -402,7 +402,7 @@ def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
     pub = _lsl_publisher(name, lsl_env)
     session = _live_run(f"lsl:{name}", tmp_path, "--stream-timeout", "1", env=lsl_env, trials=50)
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, 60, "a first trial")
+        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         _stop_pauses_then_aborts(session, tmp_path, lambda: _stop(pub))
     finally:
         _stop(pub)
@@ -414,7 +414,7 @@ def _publisher_dies_and_returns(session, pub, restart, tmp_path):
     session must complete (exit 0). Returns the session folder."""
     pubs = [pub]
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, 60, "a first trial")
+        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         _stop(pub)
         time.sleep(2.0)
         pubs.append(restart())
@@ -466,7 +466,7 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
                         yarp_server.address, env=yarp_server.env, trials=50)
     pubs = [pub]
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, 60, "a first trial")
+        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         # YARP before the fix: SIGTERM took effect only when the publisher came back
         _stop_pauses_then_aborts(session, tmp_path, lambda: _stop(pub))
     finally:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import PATIENCE_S, cli
 
 
 def _listening(port: int) -> list[str]:
@@ -115,7 +115,7 @@ def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session_with_mis
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         line = ""
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + PATIENCE_S
         while time.monotonic() < deadline and not line.startswith("web viewer:"):
             line = proc.stdout.readline()
             if not line and proc.poll() is not None:
@@ -132,8 +132,8 @@ def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session_with_mis
             assert addrs and all(a in ("0100007F", "0000000000000000FFFF00000100007F") for a in addrs), addrs
         _served_recording_renders(urllib.parse.unquote(url.split("url=", 1)[1]), tmp_path)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=20) == 0
-        deadline = time.monotonic() + 10
+        assert proc.wait(timeout=PATIENCE_S) == 0
+        deadline = time.monotonic() + PATIENCE_S
         while time.monotonic() < deadline and (_listening(web_port) or _listening(grpc_port)):
             time.sleep(0.2)
         assert not _listening(web_port) and not _listening(grpc_port), "the server must stop with the command"

@@ -13,7 +13,7 @@ import pytest
 from perception.model import DEFAULT_MODEL_PATH
 from sessions.session.protocol import Protocol
 from tests.fixtures.shared_data import shared_data
-from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.fixtures.cli import PATIENCE_S, cli, journal, start, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet"]
@@ -118,7 +118,7 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
                  "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 1, proc)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "touch-emotion resume" in err
     meta = json.loads((folder / "session.json").read_text())
@@ -156,7 +156,7 @@ def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
                  "--model", model, "--out", out, *SMALL)
     folder = wait_for_trials(out, 1, proc)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 143, err
     text = (folder / "session.json").read_text()
     meta = json.loads(text)
@@ -183,7 +183,7 @@ def test_killed_session_is_resumable(tmp_path):
                  "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 1, proc)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.communicate(timeout=30)
+    proc.communicate(timeout=PATIENCE_S)
     done = journal(folder)
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
     assert r.returncode == 0, r.stderr

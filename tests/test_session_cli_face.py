@@ -9,6 +9,7 @@ import pytest
 
 from sessions.session.face_sink import DEFAULT_FACE_PORT
 from fixtures.yarp_server import YarpServer, yarp_bin
+from tests.fixtures.cli import PATIENCE_S
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,7 +42,7 @@ def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path)
         faces = list(SessionReader(folder).events(kinds=[FaceChange]))
         expected = [c for f in faces for c in f.commands]
         assert len(faces) >= 2 and faces[0].emotion == "neutral"
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + PATIENCE_S
         while time.monotonic() < deadline and len(log.read_text().splitlines()) < len(expected):
             time.sleep(0.05)
         assert log.read_text().splitlines() == expected

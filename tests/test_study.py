@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from tests.fixtures.cli import cli, journal, wait_for_trials
+from tests.fixtures.cli import PATIENCE_S, cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1"]
@@ -37,7 +37,7 @@ def study(tmp_path_factory):
     folder = root / "sub-P03" / "ses-01"
     wait_for_trials(None, 1, proc, folder=folder)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=PATIENCE_S)
     assert proc.returncode == 130, err
     assert 1 <= len(journal(folder)) < 8
     r = cli("resume", folder, "--pace", "fast", "--quiet")

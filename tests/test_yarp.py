@@ -13,6 +13,7 @@ from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, Yar
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
 from fixtures.yarp_server import YarpServer, expected_values, yarp_bin
+from tests.fixtures.cli import PATIENCE_S
 
 os.environ.setdefault("YARP_IP", "127.0.0.1")  # ports the bindings open in this process: loopback only
 
@@ -108,7 +109,7 @@ def test_name_server_query_and_raw_reader(server):
     try:
         # the name server may still hold the previous test's publisher of this port for a moment
         # (its unregistration races the new registration): query again until the address answers
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + PATIENCE_S
         while True:
             addr = query_port(ARM, ns)
             try:
@@ -187,7 +188,7 @@ def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend)
     src = _source(server, ARM, backend)
     events, restarted = [], None
     try:
-        deadline = time.monotonic() + 25
+        deadline = time.monotonic() + PATIENCE_S
         for ev in src:
             events.append(ev)
             frames = [e for e in events if isinstance(e, SkinFrame)]
@@ -218,7 +219,7 @@ def test_two_ports_interleaved(server, backend):
     try:
         src = _source(server, f"{ARM},{TORSO}", backend)
         events, count = [], {}
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + PATIENCE_S
         for ev in src:
             events.append(ev)
             count[ev.part] = count.get(ev.part, 0) + 1
@@ -285,7 +286,7 @@ def test_simulate_skin_publishes_yarp_vector_ports(server):
         server.wait_registered("/icubSim/skin/torso_comp")
         src = YarpSource(ports, yarp_server=server.address, backend="python", on_status=lambda s: None)
         events, count = [], {}
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + PATIENCE_S
         for ev in src:
             events.append(ev)
             if isinstance(ev, SkinFrame):

@@ -6,6 +6,7 @@ import pytest
 
 from sessions.session.face_sink import DEFAULT_FACE_PORT, FaceSink, FaceSinkError
 from fixtures.yarp_server import YarpServer, yarp_bin
+from tests.fixtures.cli import PATIENCE_S
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,7 @@ def test_face_commands_reach_the_real_rpc_server_exactly(server, tmp_path):
         with FaceSink(yarp_server=server.address, on_status=lambda s: None) as sink:
             replies = sink.send(commands)
         assert replies == ["[ok]"] * len(commands)
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + PATIENCE_S
         while time.monotonic() < deadline and len(log.read_text().splitlines()) < len(commands):
             time.sleep(0.05)
         assert log.read_text().splitlines() == commands
