@@ -33,11 +33,11 @@ ALLOWED = {
     "sessions": {"perception", "face_renderer", "recorder"},
 }
 COMMANDS = "sessions.commands"
-#: The circles and command-to-command imports issue 22 lists are being removed by other changes
+#: The circles issue 22 lists are being removed by other changes
 #: today; until they are gone these checks are expected to fail (non-strict: an XPASS in the summary
 #: says a check now holds and its mark can go). The checks above them hold already and must.
-PENDING_ISSUE_22 = pytest.mark.xfail(strict=False, reason="issue 22: import circles and command-to-command "
-                                     "imports still being removed (the failure lists each import)")
+PENDING_ISSUE_22 = pytest.mark.xfail(strict=False, reason="issue 22: import circles still being removed "
+                                     "(the failure lists each import)")
 
 
 @dataclass(frozen=True)
@@ -272,7 +272,6 @@ def test_no_function_level_import_dodges_a_cycle():
     assert not dodges, "function-level imports closing a circle:\n" + "\n".join(dodges)
 
 
-@PENDING_ISSUE_22
 def test_no_command_imports_another():
     commands = {m for m in project_modules() if m.startswith(COMMANDS + ".")
                 and not m.rsplit(".", 1)[1].startswith("_")}
