@@ -3,7 +3,15 @@ from __future__ import annotations
 
 
 class TouchEmotionError(Exception):
-    """Base of every error meant for the user (never shown as a traceback)."""
+    """Base of every error meant for the user (never shown as a traceback).
+
+    Attributes:
+        exit_without_cleanup: the CLI exits at once after printing it (``os._exit``), skipping
+            interpreter shutdown: set by the recorder when a write failed and a flush at exit
+            could hang on the full disk (``sessions.cli.main``).
+    """
+
+    exit_without_cleanup: bool = False
 
 
 class BadInputError(TouchEmotionError, ValueError):

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -55,6 +55,8 @@ def _vector(x: Any) -> np.ndarray:
 
 class _Event:
     """Default ``to_dict`` / ``from_dict``: every dataclass field under its own name."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]  # every event is a dataclass
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}

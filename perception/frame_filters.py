@@ -138,7 +138,7 @@ class FramePrefilter:
         if self.floor is not None:
             x = np.maximum(x - self.floor, 0.0)
         if p.baseline_tau_s > 0:
-            if self.baseline is None:
+            if self.baseline is None or self.last_t is None:  # the first frame (both are set together)
                 self.baseline = x.copy()
             else:
                 dt = max(0.0, float(t) - float(self.last_t))
@@ -156,11 +156,12 @@ class FramePrefilter:
         the chunk at once."""
         if not self.stateless and t is None:
             raise ValueError("apply_block with the baseline tracker needs the frames' times")
+        times = np.zeros(len(values)) if t is None else t  # stateless filters ignore the times
         out = np.empty(values.shape, np.float32)
         for i in range(0, len(values), chunk):
             x = np.asarray(values[i:i + chunk], dtype=np.float64)[:, self.idx]
             if not self.stateless:
-                x = np.stack([self._track(row, ti) for row, ti in zip(x, t[i:i + chunk])]) if len(x) else x
+                x = np.stack([self._track(row, ti) for row, ti in zip(x, times[i:i + chunk])]) if len(x) else x
             elif self.floor is not None:
                 x = np.maximum(x - self.floor, 0.0)
             out[i:i + chunk] = self._spatial(x)

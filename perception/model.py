@@ -15,12 +15,16 @@ from __future__ import annotations
 import hashlib
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .constants import FEATURE_SETS, FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
+
+if TYPE_CHECKING:
+    from .sensation_settings import SensationParams
 
 MODEL_FORMAT = "touch-emotion/touch-model"
 MODEL_VERSION = 2
@@ -134,7 +138,7 @@ class TouchModel:
         self.counts_: np.ndarray | None = None
         self.shrinkage_: np.ndarray | None = None
         self.training_hash: str | None = None
-        self.sensation = None
+        self.sensation: SensationParams | None = None
         self.provenance: dict | None = None
         self._chol: np.ndarray | None = None
         self._logdet: np.ndarray | None = None
@@ -190,13 +194,13 @@ class TouchModel:
     # --- inference --------------------------------------------------------------------------------
     def log_likelihood(self, X) -> np.ndarray:
         """log P(x | c_k) (paper eq. 3), shape ``(N, K)`` for ``X`` of shape ``(N, d)``."""
-        self._require_fitted()
+        means, _, _, chol, logdet = self._fitted()
         X = self._check_X(X)
-        diff = X[:, None, :] - self.means_[None, :, :]  # (N, K, d)
+        diff = X[:, None, :] - means[None, :, :]  # (N, K, d)
         # solve L z = diff per class: Mahalanobis distance = |z|^2
-        z = np.linalg.solve(self._chol[None, :, :, :], diff[..., None])[..., 0]
+        z = np.linalg.solve(chol[None, :, :, :], diff[..., None])[..., 0]
         maha = np.einsum("nkd,nkd->nk", z, z)
-        return -0.5 * (len(self.features) * _LOG_2PI + self._logdet[None, :] + maha)
+        return -0.5 * (len(self.features) * _LOG_2PI + logdet[None, :] + maha)
 
     def predict_proba(self, X) -> np.ndarray:
         """Posterior under a uniform prior (one contact), shape ``(N, K)``, rows sum to 1."""
@@ -211,20 +215,20 @@ class TouchModel:
 
     def marginal(self, features) -> "TouchModel":
         """The exact marginal model over a subset of this model's features."""
-        self._require_fitted()
+        means, covs, counts, _, _ = self._fitted()
         features = _canonical_features(features)
         missing = [f for f in features if f not in self.features]
         if missing:
             raise ConfigError(f"model has no feature(s) {', '.join(missing)} (it has {', '.join(self.features)})")
         sel = [self.features.index(f) for f in features]
         m = TouchModel(features, self.regularisation, self.classes, self.covariance)
-        m._set(self.means_[:, sel], self.covariances_[:, sel][:, :, sel], self.counts_, self.training_hash)
+        m._set(means[:, sel], covs[:, sel][:, :, sel], counts, self.training_hash)
         m.sensation, m.provenance = self.sensation, self.provenance
         return m
 
     # --- persistence ------------------------------------------------------------------------------
     def to_dict(self) -> dict:
-        self._require_fitted()
+        means, covs, counts, _, _ = self._fitted()
         return {
             "format": MODEL_FORMAT,
             "version": MODEL_VERSION,
@@ -236,7 +240,7 @@ class TouchModel:
             "regularisation": self.regularisation,
             "training_hash": self.training_hash,
             "per_class": {
-                c: {"mean": self.means_[k].tolist(), "covariance": self.covariances_[k].tolist(), "count": int(self.counts_[k])}
+                c: {"mean": means[k].tolist(), "covariance": covs[k].tolist(), "count": int(counts[k])}
                 for k, c in enumerate(self.classes)
             },
             **({"sensation": self.sensation.to_dict()} if self.sensation is not None else {}),
@@ -310,9 +314,12 @@ class TouchModel:
         """The ``constants.FEATURE_SETS`` name of ``features``, else ``"custom"``."""
         return feature_set_name(self.features)
 
-    def _require_fitted(self) -> None:
-        if self.means_ is None:
+    def _fitted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(means_, covariances_, counts_, Cholesky factors, log-determinants)`` of a fitted model."""
+        if (self.means_ is None or self.covariances_ is None or self.counts_ is None or self._chol is None
+                or self._logdet is None):
             raise ConfigError("touch model is not fitted; call fit() or TouchModel.load()")
+        return self.means_, self.covariances_, self.counts_, self._chol, self._logdet
 
     def _check_X(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=np.float64)

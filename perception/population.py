@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -182,7 +183,7 @@ def simulate_touches(pop: PopulationParameters, touch: str, n: int, seed: int, p
     chunks, windows, frame = [], [], 0
     for _ in range(n):
         gap = skin.idle(int(round(rng.uniform(0.3, 0.9) * skin.params.rate_hz)))
-        kwargs = {}
+        kwargs: dict[str, Any] = {}
         if with_variants:
             u = rng.random()
             if u < b.too_hard:

@@ -65,7 +65,7 @@ def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams)
 
 
 _max, _min = np.maximum.reduce, np.minimum.reduce
-_UINT_VIEW = {np.dtype(np.float32): np.dtype(np.uint32), np.dtype(np.float64): np.dtype(np.uint64)}
+_UINT_VIEW: dict[np.dtype, np.dtype] = {np.dtype(np.float32): np.dtype(np.uint32), np.dtype(np.float64): np.dtype(np.uint64)}
 _U32 = np.dtype(np.uint32)
 
 
@@ -129,7 +129,7 @@ def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, a: np.n
                   truncated: bool, params: SensationParams, pitch: float) -> Contact:
     """The contact of frames with times ``t``, seqs ``seq``, activations ``a`` (raw) and per-frame
     quantities ``q`` (``_frame_quantities``); its features: ``features.contact_features``."""
-    feats = contact_features(t, a, q, rate_hz=params.rate_hz, scale=params.scale, pitch=pitch,
+    feats = contact_features(t, a, q, rate_hz=params.resolved()[0], scale=params.scale, pitch=pitch,
                              floor=params.offset_raw, band=params.onset_raw - params.offset_raw)
     return Contact(part=part, index=index, t_start=float(t[0]), t_end=float(t[-1]), seq_start=int(seq[0]),
                    seq_end=int(seq[-1]), truncated=truncated, **feats)
@@ -180,6 +180,7 @@ class Sensation:
                 raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)}")
         self.parts = parts
         self.params = params = resolve_rate(params, parts, rate_hz)
+        _, self._min_frames, self._max_frames = params.resolved()
         self._state = {p: _PartState(p, params) for p in parts}
         self._next_index = 0
         # hot-path constants (properties cost a call per frame)
@@ -251,7 +252,7 @@ class Sensation:
             if a <= params.onset_raw:
                 return []
             if st.buffer is None:
-                st.buffer = _Accumulator(params.max_frames)
+                st.buffer = _Accumulator(self._max_frames)
             acc = st.acc = st.buffer
             acc.count = acc.done = 0
             acc.pending.clear()
@@ -265,7 +266,7 @@ class Sensation:
         acc.count = i + 1
         if len(acc.pending) >= _Accumulator.BLOCK:
             acc.reduce(st.pos, params)
-        if acc.count >= params.max_frames:
+        if acc.count >= self._max_frames:
             out = self._close(st, truncated=True)
             st.waiting_release = True
             return out
@@ -283,7 +284,7 @@ class Sensation:
 
     def _close(self, st: _PartState, truncated: bool) -> list[Contact]:
         acc, st.acc = st.acc, None
-        if acc is None or acc.count < self.params.min_frames:
+        if acc is None or acc.count < self._min_frames:
             return []
         acc.reduce(st.pos, self.params)
         k = acc.count
@@ -338,6 +339,7 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
     a = taxel_values.max(axis=1).astype(np.float64) - params.deadband
     starts, ends = _runs(a > params.offset_raw)
     above_onset = a > params.onset_raw
+    _, min_frames, max_frames = params.resolved()
     contacts: list[Contact] = []
     index = first_index
     for s0, e in zip(starts, ends):
@@ -347,11 +349,11 @@ def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParam
             continue
         s = s0 + int(cand[0])
         truncated = False
-        if e - s >= params.max_frames:
-            e, truncated = s + params.max_frames, True
+        if e - s >= max_frames:
+            e, truncated = s + max_frames, True
         elif e == len(a):
             truncated = True  # cut by the end of the data (flush)
-        if e - s < params.min_frames:
+        if e - s < min_frames:
             continue
         q = _frame_quantities(taxel_values[s:e], pos, params)
         contacts.append(_make_contact(part, index, t[s:e], seq[s:e], a[s:e], q, truncated, params, layout.pitch))

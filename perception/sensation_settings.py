@@ -173,6 +173,16 @@ class SensationParams:
         except TypeError as exc:
             raise ConfigError(f"bad sensation setting: {exc}") from None
 
+    def resolved(self) -> tuple[float, int, int]:
+        """``(rate_hz, min_frames, max_frames)`` of settings made for a stream (``resolve_rate``).
+
+        Raises:
+            ConfigError: the rate or a frame limit is still open (settings not resolved).
+        """
+        if self.rate_hz is None or self.min_frames is None or self.max_frames is None:
+            raise ConfigError("sensation settings without a frame rate and frame limits (see resolve_rate)")
+        return float(self.rate_hz), int(self.min_frames), int(self.max_frames)
+
     def with_frame_limits(self, rate_hz: float | None = None) -> "SensationParams":
         """These settings with ``min_frames`` / ``max_frames`` counted from ``MIN_CONTACT_S`` /
         ``MAX_CONTACT_S`` at ``rate_hz`` (the stream's; default the settings' own ``rate_hz``)
@@ -301,7 +311,7 @@ def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> Sensa
     return params.with_frame_limits(rate_hz)
 
 
-def active_level(params: SensationParams, dtype) -> np.generic:
+def active_level(params: SensationParams, dtype) -> np.floating:
     """The raw level above which a taxel is active (counts in a contact's features and lights the
     spatial gate): ``deadband + offset_raw``, in ``dtype`` (compared in the values' own dtype)."""
     return np.dtype(dtype).type(params.deadband + params.offset_raw)

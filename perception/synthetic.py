@@ -105,7 +105,7 @@ class SyntheticSkin:
 
     def touch(self, kind: str, lead_in_s: float | None = None, lead_out_s: float | None = None, *,
               amplitude_factor: float = 1.0, press_factor: float = 1.0, pieces: int = 1,
-              lift_s: tuple = (0.06, 0.16)) -> np.ndarray:
+              lift_s: tuple[float, float] = (0.06, 0.16)) -> np.ndarray:
         """One touch of type ``kind`` from just before onset to just after release, ``(T, n)``.
 
         ``amplitude_factor`` / ``press_factor`` scale this touch's drawn amplitude / press time

@@ -13,6 +13,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,7 @@ def _load_cached(path: Path, name: str) -> LabelledContacts | None:
 
 def _save_cached(path: Path, d: LabelledContacts, part: str) -> None:
     try:
-        arrays = {f: np.array([getattr(c, f) for c in d.contacts]) for f in _CONTACT_FIELDS}
+        arrays: dict[str, Any] = {f: np.array([getattr(c, f) for c in d.contacts]) for f in _CONTACT_FIELDS}
         with atomic_path(path, suffix=".npz", fsync=False) as tmp:  # a cache; np.savez adds .npz to a name without it
             np.savez(tmp, part=part, labels=d.labels.astype(str), X=d.X, missed=d.missed, extra=d.extra,
                      centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2), **arrays)

@@ -78,7 +78,7 @@ class SyntheticParameters:
     participant_tempo_spread: float = 0.15  #: log-sigma of a participant's press-time factor
     noise_sd: float = 0.8  #: sensor noise per taxel per frame, raw units
     drift_amplitude: float = 1.5  #: max residual baseline drift, raw units (per taxel uniform 0..max)
-    drift_period_s: tuple = (30.0, 180.0)  #: range of drift periods, s
+    drift_period_s: tuple[float, float] = (30.0, 180.0)  #: range of drift periods, s
     tremor_hz: tuple = (1.5, 4.0)  #: range of tremor frequencies, Hz
     position_jitter_mm: float = 3.0  #: footprint centre = a random taxel + this uniform jitter
     rate_hz: float = SKIN_RATE_HZ  #: frame rate of the ports
@@ -230,7 +230,7 @@ class PopulationParameters:
     drift_tempo_sd: float = 2 * EPI_DRIFT_HALF_BLOCK[1]
     behaviour: dict = field(default_factory=lambda: {
         c: TouchBehaviour(*v) for c, v in EPI_TOUCH_SPREADS.items()}, hash=False)
-    lift_s: tuple = (0.06, 0.16)
+    lift_s: tuple[float, float] = (0.06, 0.16)
 
     def sample(self, rng: np.random.Generator, parts=None) -> ParticipantProfile:
         """One participant; ``parts``: the touchable parts (the preferred one is drawn among them)."""

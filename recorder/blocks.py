@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from perception.errors import BadInputError
 from perception.layout import part_size
 
 
@@ -15,6 +16,8 @@ class FrameBlock:
 
     def __init__(self, part: str, capacity: int, first_limit: int | None = None):
         n = part_size(part)
+        if n is None:
+            raise BadInputError(f"unknown skin part {part!r}")
         self.part = part
         # the first block of each part is cut shorter by a different amount, so the parts' blocks
         # fall due on different frames and no single frame pays for writing all of them

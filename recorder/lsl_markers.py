@@ -43,6 +43,13 @@ def _liblsl_config_file() -> Path | None:
     return None
 
 
+class _CaseSensitiveConfig(configparser.ConfigParser):
+    """liblsl's keys are case-sensitive (ResolveScope, KnownPeers): keep them as written."""
+
+    def optionxform(self, optionstr: str) -> str:
+        return optionstr
+
+
 def configure_liblsl(quiet: bool) -> None:
     """Before liblsl's first use in this process: with ``quiet``, its log level at warnings, so its
     two start-up INFO lines (config loaded, build) stay off stderr; warnings and errors still show.
@@ -53,8 +60,7 @@ def configure_liblsl(quiet: bool) -> None:
     """
     if not quiet:
         return
-    cfg = configparser.ConfigParser(interpolation=None)
-    cfg.optionxform = str  # liblsl's keys are case-sensitive (ResolveScope, KnownPeers)
+    cfg = _CaseSensitiveConfig(interpolation=None)
     path = _liblsl_config_file()
     if path is not None:
         try:

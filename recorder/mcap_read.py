@@ -11,7 +11,7 @@ import os
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from mcap.reader import NonSeekingReader, SeekingReader
@@ -263,7 +263,7 @@ class corrupt_as_error:
     def __enter__(self) -> corrupt_as_error:
         return self
 
-    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> bool:
+    def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> Literal[False]:
         if exc is None or isinstance(exc, (RecordingError, BadInputError, GeneratorExit)) or \
                 not isinstance(exc, Exception):
             return False

@@ -252,7 +252,7 @@ class SessionReader:
             recorded = int(recorded) if isinstance(recorded, (int, float)) and not isinstance(recorded, bool) else None
             lost = max(0, (recorded or 0) - len(numbers))
             lost_numbers: list[int] = []
-            if lost and numbers and max(numbers) <= (recorded or 0):  # trials are numbered 1..n
+            if lost and numbers and recorded is not None and max(numbers) <= recorded:  # trials are numbered 1..n
                 lost_numbers = sorted(set(range(1, recorded + 1)) - numbers)
                 lost_numbers = lost_numbers if len(lost_numbers) == lost else []
             self._reconciliation = Reconciliation(

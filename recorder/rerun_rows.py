@@ -65,7 +65,8 @@ class Checked:
     """``fast(*args)``, verified against ``sdk(*args)`` (an archetype) on the first call."""
 
     def __init__(self, fast: Callable[..., list[Row]], sdk: Callable[..., Any]):
-        self.fast, self.sdk, self.ok = fast, sdk, None
+        self.fast, self.sdk = fast, sdk
+        self.ok: bool | None = None
 
     def __call__(self, *args: Any) -> list[Row]:
         if self.ok:
@@ -193,8 +194,7 @@ def any_values(**values: Any) -> list[Row]:
     slow: dict[str, Any] = {}
     for name, v in values.items():
         key = (name, type(v))
-        spec = _ANY.get(key, False)
-        if spec is False:  # first of its kind: the SDK converts it (and registers its type)
+        if key not in _ANY:  # first of its kind: the SDK converts it (and registers its type)
             ref = sdk_rows(rr.AnyValues(**{name: v}))
             natural = _NATURAL.get(type(v))
             mine = _natural_array(v, natural) if natural is not None else None
@@ -202,7 +202,7 @@ def any_values(**values: Any) -> list[Row]:
                                                          ref[0].array.type == natural and
                                                          ref[0].array.equals(mine)) else None
             rows += ref
-        elif spec is None:
+        elif (spec := _ANY[key]) is None:
             slow[name] = v
         else:
             arr = _natural_array(v, spec[1])

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 import pyarrow as pa
 import rerun as rr
 
@@ -205,7 +206,10 @@ class RerunSink:
                   static=True)
 
     def _draw_feature_space(self, model: Any) -> None:
-        means, covs, feats, classes = None, None, (), ()
+        means: np.ndarray | None = None
+        covs: np.ndarray | None = None
+        feats: tuple[str, ...] = ()
+        classes: tuple[str, ...] = ()
         if model is not None:
             try:
                 feats = tuple(model.features)
@@ -221,7 +225,7 @@ class RerunSink:
         self._feature_extent = (pmax, dmax)
         root = "/perception/feature_space"
 
-        def xy(p: np.ndarray, d: np.ndarray) -> np.ndarray:
+        def xy(p: ArrayLike, d: ArrayLike) -> np.ndarray:
             return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
 
         # axes with ticks
@@ -240,7 +244,7 @@ class RerunSink:
             show_labels=True), static=True)
         self._log(root, (), rr.AnyValues(x_scale=scale, x_feature="pressure", y_feature="duration (negated)"),
                   static=True)
-        if means is None or (pi is None and di is None):
+        if means is None or covs is None or (pi is None and di is None):
             return
         for k, cls in enumerate(classes):
             strips, centre = self._class_strips(means[k], covs[k], pi, di)
@@ -276,7 +280,7 @@ class RerunSink:
                 p = mean[pi] + n_sd * s
                 strips.append(xy([p, p], [0, dmax]))
         else:  # duration only: horizontal bands
-            s = math.sqrt(max(cov[di, di], 0))
+            s = math.sqrt(max(float(cov[di, di]), 0.0))
             for n_sd in (-2, -1, 1, 2):
                 d = mean[di] + n_sd * s
                 strips.append(xy([0, pmax], [d, d]))

@@ -108,7 +108,7 @@ class RowLogger:
         self.fallbacks = 0  # fast-path calls that raised and went through rec.log instead
 
     def __call__(self, rec: rr.RecordingStream, native: Any, entity: str, rows: list[Any]) -> None:
-        if native is not None:
+        if native is not None and _LOG_ARROW_MSG is not None:  # native: only on the fast path, which has it
             try:
                 _LOG_ARROW_MSG(entity, components={r.descriptor: r.array for r in rows}, static_=False,
                                recording=native)
@@ -192,7 +192,8 @@ class ViewerRelay:
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
         if viewer.startswith("serve:"):
             port = int(viewer.split(":", 1)[1])
-            self.sink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port, server_memory_limit="512MiB")
+            self.sink: rr.GrpcServerSink | rr.GrpcSink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port,
+                                                                             server_memory_limit="512MiB")
         else:
             self.sink = rr.GrpcSink(viewer)
         self.rec.set_sinks(self.sink, default_blueprint=blueprint)

@@ -399,7 +399,7 @@ def event_dict(event: Any) -> dict[str, Any]:
     return event.to_dict()
 
 
-def event_from_dict(cls: type, d: dict[str, Any], image: np.ndarray | None = None, png: bytes = b"") -> Any:
+def event_from_dict(cls: type[Any], d: dict[str, Any], image: np.ndarray | None = None, png: bytes = b"") -> Any:
     """Rebuild an event of class ``cls`` from its JSON object (extra keys are ignored)."""
     if cls is FaceChange:
         return FaceChange.from_dict(d, image=image, png=png)

@@ -165,7 +165,7 @@ def fit_png(png: Path, width: int, height: int) -> None:
     with Image.open(png) as im:
         if im.size == (width, height):
             return
-        fitted = im.convert("RGB").resize((width, height), Image.LANCZOS)
+        fitted = im.convert("RGB").resize((width, height), Image.Resampling.LANCZOS)
     fitted.save(png)
 
 

@@ -360,7 +360,7 @@ class SessionRecorder:
                 else:
                     offset = float(self._json.get("t_start_wall") or self.t_wall_start) - t
             else:  # no frame first (a caller without skin data): the event times as they are
-                first = next((x for x in [*(_float_or_nan(getattr(e, "t", None)) for e in self._held), t]
+                first = next((x for x in [*(_float_or_nan(getattr(e, "t", None)) for e in self._held or ()), t]
                               if math.isfinite(x)), 0.0)
                 origin = first if first > EPOCH_CLOCK_THRESHOLD else 0.0
                 offset = 0.0 if origin else float(self._json.get("t_start_wall") or self.t_wall_start)
@@ -374,7 +374,7 @@ class SessionRecorder:
             self._write_json()
             if not frame:
                 self._last_t = origin
-        held, self._held = self._held, None
+        held, self._held = self._held or [], None
         self._placed_at = t if frame else None
         try:
             for e in held:
@@ -391,8 +391,8 @@ class SessionRecorder:
             return fw + (t - ft)
         return time.time()
 
-    def _times(self, t: float, contact: int | None = None) -> tuple:
-        times = []
+    def _times(self, t: float, contact: int | None = None) -> tuple[tuple[str, str, float], ...]:
+        times: list[tuple[str, str, float]] = []
         if self._last_seq is not None:
             times.append(("frame", "sequence", self._last_seq))
         times += [("session_time", "duration", t - (self._t_origin or 0.0)),
@@ -774,7 +774,7 @@ class SessionRecorder:
 _RESERVED = {"session_id", "status", "segments", "trials_completed", "t_start_wall", "t_end_wall", "t_origin",
              "recorder", "source_session_id", "last_t", "last_seq", "mcap_log_time_offset_s"}
 
-_HANDLERS = {
+_HANDLERS: dict[type, Callable[[SessionRecorder, Any], None]] = {
     SkinFrame: SessionRecorder._on_frame,
     Contact: SessionRecorder._on_contact,
     PosteriorUpdate: SessionRecorder._on_posterior,

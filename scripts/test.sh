@@ -34,6 +34,8 @@ fi
 
 # Lint first (pyproject [tool.ruff]): a lint error fails the run before any test.
 .venv/bin/ruff check . || { echo "ruff check failed (see above)" >&2; exit 1; }
+# Types next (pyproject [tool.mypy]: perception/ and recorder/): a type error fails the run too.
+.venv/bin/python -m mypy || { echo "mypy failed (see above)" >&2; exit 1; }
 
 set +e
 # One worker per core (pytest-xdist); --dist loadfile keeps each file on one worker, so a module's
