@@ -7,7 +7,7 @@
      labelled segments (a dump shorter than 45 s: five touches spread over it);
    - ``upper_body``: seven folders, one per part (3,456 values a frame across parts),
    then runs each workload in its own process and reads that process's peak resident memory
-   (``wait4`` rusage, from a bare launcher: benchmarks/_measure.py): ``DumperSource`` replay of every frame (``run --source recorded:DIR`` /
+   (``wait4`` rusage, from a bare launcher: benchmarks/_measure.py): ``RecordedSource(DumperReplay)`` replay of every frame (``run --source recorded:DIR`` /
    ``collect``), ``import --check DIR``, ``train --from DIR --segments CSV`` (768 only), and as the
    baseline in the same run the whole-log read (``read_dumper``: the whole log as arrays, what every
    one of those commands did before streaming) and the logs' size on disk. Ratios: streamed peak
@@ -128,9 +128,10 @@ def measured(argv: list[str]) -> dict:
 
 _REPLAY = """
 import sys, time
-from sessions.sources.dumper_source import DumperSource
+from sessions.sources.dumper_source import DumperReplay
+from sessions.sources.recorded_source import RecordedSource
 from perception.events import SkinFrame
-src = DumperSource(sys.argv[1:])
+src = RecordedSource(DumperReplay(sys.argv[1:]))
 t0 = time.perf_counter(); frames = 0
 for e in src:
     frames += isinstance(e, SkinFrame)

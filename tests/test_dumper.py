@@ -7,7 +7,8 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import SkinSource
-from sessions.sources.dumper_source import DumperSource
+from sessions.sources.dumper_source import DumperReplay
+from sessions.sources.recorded_source import RecordedSource
 from sessions.sources.formats.dumper import read_dumper
 from tests.fixtures.shared_data import shared_data
 
@@ -63,7 +64,7 @@ def test_real_dumper_sample_is_read_exactly():
 
 @pytest.mark.skipif(not SAMPLE.is_dir(), reason=f"shared dumper sample not present at {SAMPLE}")
 def test_real_sample_replays_as_skin_source():
-    src = DumperSource(SAMPLE)
+    src = RecordedSource(DumperReplay(SAMPLE))
     assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm",)
     events = list(src)
     assert all(isinstance(e, SkinFrame) for e in events) and len(events) == 292
@@ -96,7 +97,7 @@ def test_no_envelope_minus_one_gets_local_counter_and_no_gaps(tmp_path):
                         port="/icubSim/skin/left_forearm_comp")
     rec = read_dumper(folder)
     assert rec.part == "left_forearm" and not rec.has_envelope and list(rec.seq) == [-1] * 4
-    events = list(DumperSource(folder))
+    events = list(RecordedSource(DumperReplay(folder)))
     assert [e.seq for e in events] == [0, 1, 2, 3]
 
 
@@ -109,13 +110,13 @@ def test_two_stamps_tx_rx(tmp_path):
     assert rec.part == "right_hand"
     np.testing.assert_allclose(rec.stamp, tx)
     np.testing.assert_allclose(rec.stamp_rx, rx)
-    frames = list(DumperSource(folder))
+    frames = list(RecordedSource(DumperReplay(folder)))
     assert frames[1].t == pytest.approx(0.02) and frames[1].t_receive == pytest.approx(rx[1])
 
 
 def test_sequence_gap_becomes_stream_gap_never_glued(tmp_path):
     folder = write_dump(tmp_path / "h", np.zeros((4, 768)), seq=[1, 2, 6, 7], stamps=0.02 * np.array([0, 1, 5, 6]))
-    events = list(DumperSource(folder))
+    events = list(RecordedSource(DumperReplay(folder)))
     kinds = [type(e).__name__ for e in events]
     assert kinds == ["SkinFrame", "SkinFrame", "StreamGap", "SkinFrame", "SkinFrame"]
     gap = events[2]
@@ -125,7 +126,7 @@ def test_sequence_gap_becomes_stream_gap_never_glued(tmp_path):
 def test_two_folders_merge_in_time_order(tmp_path):
     a = write_dump(tmp_path / "a", np.zeros((3, 768)), [0, 1, 2], 10 + 0.02 * np.arange(3))
     b = write_dump(tmp_path / "b", np.ones((3, 768)), [0, 1, 2], 10.01 + 0.02 * np.arange(3), port="/icub/skin/torso_comp")
-    src = DumperSource([a, b])
+    src = RecordedSource(DumperReplay([a, b]))
     events = list(src)
     assert src.parts == ("left_upper_arm", "torso")
     assert [e.part for e in events] == ["left_upper_arm", "torso"] * 3

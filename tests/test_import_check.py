@@ -10,7 +10,8 @@ from sessions.sources.formats.reader import load_recording
 from sessions.sources.formats.segments import Segment
 from sessions.sources.formats.validation import make_recording
 from sessions.sources.formats.writers import save_npz
-from sessions.sources.import_source import ImportSource
+from sessions.sources.import_source import ImportReplay
+from sessions.sources.recorded_source import RecordedSource
 from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,6 +93,6 @@ def test_frames_are_read_in_chunks_and_replay_streams_them(tmp_path, monkeypatch
     chunks = list(F.frame_rows(lazy.frames))
     assert [len(r) for _, r in chunks] == [100] * 15
     np.testing.assert_array_equal(np.concatenate([r for _, r in chunks]), full.frames)
-    src = ImportSource(lazy)
+    src = RecordedSource(ImportReplay(lazy))
     got = np.stack([f.values for f in src])
     np.testing.assert_array_equal(got, full.frames)

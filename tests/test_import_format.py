@@ -14,7 +14,8 @@ from sessions.sources.formats.recording import FORMAT_NAME, LabelledRecording
 from sessions.sources.formats.segments import Segment
 from sessions.sources.formats.validation import make_recording
 from sessions.sources.formats.writers import save_csv, save_npz
-from sessions.sources.import_source import ImportSource
+from sessions.sources.import_source import ImportReplay
+from sessions.sources.recorded_source import RecordedSource
 from tests.fixtures.shared_data import shared_data
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,10 +73,10 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
     assert rec.frames.max() == pytest.approx(255.0)
     assert rec.segments == (Segment(0.02, 0.04, "pinch", -1),)
     # a non-iCub array runs as itself (its positions registered as a layout), not as an iCub part
-    src = ImportSource(rec)
+    src = RecordedSource(ImportReplay(rec))
     assert src.parts == ("array_16",) and len(list(src)) == 8
     with pytest.raises(ConfigError, match="cannot replay 16 taxels"):
-        ImportSource(rec, part="torso")
+        ImportReplay(rec, part="torso")
 
 
 @pytest.mark.parametrize("arrays, message", [
@@ -134,11 +135,11 @@ def test_validator_bad_csv_and_bad_files(tmp_path):
 
 def test_import_source_replays_frames():
     rec = _recording()
-    src = ImportSource(rec)
+    src = RecordedSource(ImportReplay(rec))
     assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm",)
     frames = list(src)
     assert len(frames) == 50 and all(isinstance(f, SkinFrame) for f in frames)
-    assert frames[0].t == 0.0 and frames[-1].t == pytest.approx(0.98) and src.t0 == 3.0
+    assert frames[0].t == 0.0 and frames[-1].t == pytest.approx(0.98) and src.replay.t0 == 3.0
     np.testing.assert_array_equal(frames[15].values, rec.frames[15])
     assert src.clock() == frames[-1].t
 

@@ -11,10 +11,11 @@ import pytest
 from perception.events import SkinFrame
 from sessions.analysis import labelled
 from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
-from sessions.sources import import_source
+from sessions.sources.import_source import ImportReplay
 from sessions.sources.formats import csv_reader, dumper, dumper_conversion, quality, reader, recording, validation, writers
 from sessions.sources.formats.segments import read_segments_csv
-from sessions.sources.dumper_source import DumperSource
+from sessions.sources.dumper_source import DumperReplay
+from sessions.sources.recorded_source import RecordedSource
 from sessions.sources.formats.dumper import DumperLog, read_dumper
 from tests.test_dumper import write_dump
 from tests.test_session_cli import one_line_error
@@ -57,7 +58,7 @@ def test_dumper_chunks_stream_the_same_frames_as_the_whole_read(tmp_path, monkey
     assert log.frames_read == 700 and log.issue_count == 1 and log.issues == whole.issues
     assert log.first_stamp == whole.stamp[0] and log.rate_hz == pytest.approx(50.0, rel=1e-6)
     assert log.last_stamp() == whole.stamp[-1]  # from the file's tail, the cut line skipped
-    frames = list(DumperSource(folder))
+    frames = list(RecordedSource(DumperReplay(folder)))
     assert len(frames) == 700 and all(isinstance(f, SkinFrame) for f in frames)
     np.testing.assert_array_equal(np.stack([f.values for f in frames]), whole.values)
     assert [f.seq for f in frames] == list(range(700))
@@ -71,7 +72,7 @@ def test_dumper_replay_memory_does_not_grow_with_the_log(tmp_path, monkeypatch):
     tracemalloc.start()
     try:
         n = 0
-        for frame in DumperSource(folder):
+        for frame in RecordedSource(DumperReplay(folder)):
             n += 1
         _, peak = tracemalloc.get_traced_memory()
     finally:
@@ -158,7 +159,7 @@ def test_csv_import_is_streamed_with_the_same_recording(tmp_path, monkeypatch):
     assert warnings == [] and sum(len(rows) for _, rows in recording.frame_rows(checked.frames)) == 3000
     assert whole_peak > rec.frames.nbytes
     assert peak < whole_peak / 3, f"check peak {peak / 1e6:.1f} MB, whole load {whole_peak / 1e6:.1f} MB"
-    frames = list(import_source.ImportSource(tmp_path / "r.csv"))
+    frames = list(RecordedSource(ImportReplay(tmp_path / "r.csv")))
     np.testing.assert_array_equal(np.stack([f.values for f in frames]), rec.frames)
 
 

@@ -5,8 +5,6 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import ConfigError, SessionError
-from recorder.folder import SESSION_JSON as METADATA
-from .kinds import DUMPER, DUMPER_SET, FOLDER_KINDS, SESSION, dumper_folders, recording_kind
 
 
 def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
@@ -99,24 +97,9 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
                                     t0=t0, seq0=seq0, population=population,
                                     touches_per_instruction=int(config.get("touches_per_instruction", 0)))
     if kind == "recorded":
-        path = Path(config["path"])
-        if not path.exists():
-            raise ConfigError(f"recorded source not found: {path}")
-        kind = recording_kind(path)
-        if kind == SESSION:
-            from sessions.sources.session_replay import SessionReplaySource
+        from sessions.sources.recorded_source import open_recorded
 
-            return SessionReplaySource(path, realtime=config.get("realtime", False))
-        realtime = bool(config.get("realtime", False))
-        if kind in (DUMPER, DUMPER_SET):  # a yarpdatadumper folder (data.log), or a folder of them (one per part)
-            from sessions.sources.dumper_source import DumperSource
-
-            return DumperSource(path if kind == DUMPER else dumper_folders(path), realtime=realtime)
-        if kind in FOLDER_KINDS:
-            raise ConfigError(f"{path} is neither a session folder ({METADATA}) nor a yarpdatadumper folder (data.log)")
-        from sessions.sources.import_source import ImportSource
-
-        return ImportSource(path, realtime=realtime)
+        return open_recorded(config["path"], realtime=bool(config.get("realtime", False)))
     if kind in ("lsl", "yarp"):
         from sessions.sources.live import open_live_source
 

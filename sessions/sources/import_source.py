@@ -1,32 +1,28 @@
-"""An import file (or a ``LabelledRecording`` in memory) replayed as a skin source of one part
-(``run --source recorded:FILE``, ``collect``), its frames read chunk by chunk."""
+"""An import file's (or a ``LabelledRecording``'s) replay as one part (``recorded_source.RecordedSource``;
+``run --source recorded:FILE``, ``collect``), its frames read chunk by chunk."""
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Iterator
 
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import ConfigError
-from perception.events import SkinFrame
-from .base import LabelledTrial, RecordedPace, balanced_thresholds
+from .base import LabelledTrial, balanced_thresholds
 from .formats.layout_naming import array_layout_name
 from .formats.reader import load_recording
 from .formats.recording import LabelledRecording, frame_rows
 
 
-class ImportSource:
-    """Replay an import file (or a ``LabelledRecording``) as a ``SkinSource`` of one part.
+class ImportReplay:
+    """The frames of an import file (or a ``LabelledRecording``) as one part (replayed by ``RecordedSource``).
 
     Args:
         recording: path of an import file, or a loaded ``LabelledRecording``.
         part: the iCub part to present the frames as (default: the recording's ``part``). A
             non-iCub array can only be replayed as a part with the same number of values.
-        realtime: pace the replay by the recorded timestamps (``speed`` x); default as fast as possible.
     """
 
-    def __init__(self, recording: LabelledRecording | str | os.PathLike, part: str | None = None,
-                 realtime: bool = False, speed: float = 1.0) -> None:
+    def __init__(self, recording: LabelledRecording | str | os.PathLike, part: str | None = None) -> None:
         # from a file: frames read chunk by chunk while replaying (bounded memory)
         rec = recording if isinstance(recording, LabelledRecording) else load_recording(recording, lazy=True)
         part = part or rec.part
@@ -38,33 +34,25 @@ class ImportSource:
                 f"cannot replay {rec.n_taxels} taxels as part {part!r} "
                 f"({SKIN_PART_SIZES.get(part, 'unknown')} values)"
             )
-        if speed <= 0:
-            raise ConfigError(f"replay speed must be > 0, got {speed}")
         self.recording = rec
         self.parts = (part,)
         self.rate_hz = rec.rate_hz
-        self.description = (f"import replay of {rec.source or 'an in-memory recording'} "
-                            f"({len(rec.t)} frames, {len(rec.segments)} labelled segments)")
-        self.realtime, self.speed = realtime, speed
         #: recording time of the first frame; frame times are ``rec.t - t0`` (segments: subtract it too)
         self.t0 = float(rec.t[0])
-        self._clock = 0.0
-        self._closed = False
 
-    def __iter__(self) -> Iterator[SkinFrame]:
-        rec, part = self.recording, self.parts[0]
-        t0 = self.t0
-        pace = RecordedPace(self.speed) if self.realtime else None
+    def describe(self, realtime: bool) -> str:
+        """The source's one-line description (session metadata)."""
+        rec = self.recording
+        return (f"import replay of {rec.source or 'an in-memory recording'} "
+                f"({len(rec.t)} frames, {len(rec.segments)} labelled segments)")
+
+    def items(self) -> Iterator[tuple]:
+        """``(part, seq, t, None, values)`` per frame, ``t`` from the first frame, read chunk by chunk."""
+        rec, part, t0 = self.recording, self.parts[0], self.t0
         for first, rows in frame_rows(rec.frames):
             for j, values in enumerate(rows):
                 i = first + j
-                if self._closed:
-                    return
-                t = float(rec.t[i] - t0)
-                if pace is not None:
-                    pace.wait(t)
-                self._clock = t
-                yield SkinFrame(part, int(rec.seq[i]), t, time.time(), values)
+                yield part, int(rec.seq[i]), float(rec.t[i] - t0), None, values
 
     def labelled_trials(self, thresholds=None, default_thresholds=(0.9,)):
         """One ``LabelledTrial`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
@@ -86,9 +74,3 @@ class ImportSource:
                 by_trial[s.trial] = w
         return [LabelledTrial(k + 1, label, th, float(a - self.t0), float(b - self.t0))
                 for k, (label, th, a, b) in enumerate(balanced_thresholds(windows, ths))]
-
-    def clock(self) -> float:
-        return self._clock
-
-    def close(self) -> None:
-        self._closed = True

@@ -1,35 +1,33 @@
-"""A recorded session as a skin source: its raw frames, read back from the session's MCAP segments.
+"""A recorded session's replay (``recorded_source.RecordedSource``): its raw frames, read back from the
+session's MCAP segments.
 
 ``touch-emotion run --source recorded:<session-dir>`` runs perception again over exactly the frames
 a participant produced, with this run's model and thresholds (the recorded protocol is reused
 unless told otherwise, so the instructed touches line up with the replayed trials). Frames come in
 recorded order through ``recorder.SessionReader.frames()``, which reads every segment of a resumed
-session and recovers what it can of a truncated file. ``realtime=True`` replays at the recorded
+session and recovers what it can of a truncated file. ``RecordedSource(realtime=True)`` replays at the recorded
 pace (source-time differences, on the wall clock), otherwise as fast as possible.
 """
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 from perception.constants import SKIN_RATE_HZ
 from perception.errors import ConfigError
 from perception.layout import part_size
-from perception.events import SkinFrame
 from recorder import SessionReader
 from recorder.folder import COLLECT, session_kind
-from .base import LabelledTrial, RecordedPace, balanced_thresholds, labelled_windows
+from .base import LabelledTrial, balanced_thresholds, labelled_windows
 from .kinds import session_folder
 
 
-class SessionReplaySource:
-    """Replays the frames of a recorded session (a ``SkinSource``).
+class SessionReplay:
+    """The frames of a recorded session, in recorded order (replayed by ``RecordedSource``).
 
     Args:
         path: the session folder (holding ``session.json``) or one of its ``.mcap`` files.
-        realtime: replay at the recorded pace instead of as fast as possible.
 
     Attributes:
         recorded_metadata: the recorded ``session.json`` (its ``protocol`` is the replay's default).
@@ -41,7 +39,7 @@ class SessionReplaySource:
             an MCAP), rather than a run that "completes" with no trial.
     """
 
-    def __init__(self, path: str | Path, realtime: bool = False):
+    def __init__(self, path: str | Path):
         path = Path(path)
         folder = session_folder(path)
         if not folder.is_dir():
@@ -63,16 +61,16 @@ class SessionReplaySource:
         self.parts = tuple(parts)
         rate = (self.reader.skin or {}).get("rate_hz") or src.get("rate_hz")
         self.rate_hz = float(rate if rate is not None else SKIN_RATE_HZ)
-        self.realtime = bool(realtime)
         self.folder = folder
         if next(iter(self.reader.frame_blocks()), None) is None:
             why = "session.mcap is missing" if not (folder / "session.mcap").is_file() else \
                 "its MCAP holds no readable frame (empty, cut before the first frame, or not an MCAP file)"
             raise ConfigError(f"recorded session {folder} cannot be replayed: {why}")
-        self._clock = 0.0
-        self._closed = False
-        self.description = (f"replay of recorded session {self.recorded_metadata.get('session_id', folder.name)} "
-                            f"({folder}), {'recorded pace' if realtime else 'as fast as possible'}")
+
+    def describe(self, realtime: bool) -> str:
+        """The source's one-line description (session metadata)."""
+        return (f"replay of recorded session {self.recorded_metadata.get('session_id', self.folder.name)} "
+                f"({self.folder}), {'recorded pace' if realtime else 'as fast as possible'}")
 
     @property
     def collection(self) -> bool:
@@ -110,20 +108,10 @@ class SessionReplaySource:
         return [LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
                 for r, th, e in zip(rows, ths, ends)]
 
-    def clock(self) -> float:
-        return self._clock
-
-    def close(self) -> None:
-        self._closed = True
-
-    def __iter__(self) -> Iterator[SkinFrame]:
-        pace = RecordedPace() if self.realtime else None
+    def items(self) -> Iterator[tuple]:
+        """``(part, seq, t, None, values)`` per recorded frame (delivered now: no receive time kept)."""
         for frame in self.reader.frames():
-            if self._closed:
-                return
-            t_receive = pace.wait(frame.t) if pace is not None else time.time()
-            self._clock = float(frame.t)
-            yield SkinFrame(part=frame.part, seq=frame.seq, t=frame.t, t_receive=t_receive, values=frame.values)
+            yield frame.part, frame.seq, frame.t, None, frame.values
 
 
 def _window_end(record: dict, rate_hz: float) -> float:

@@ -8,7 +8,7 @@ the recording stays usable.
 
 A lab's hour-long whole-body dump is several GB of text, so nothing here holds a whole log:
 ``DumperLog`` reads ``data.log`` a chunk of lines at a time (numpy's C parser on a clean chunk, the
-exact per-line parser on a chunk with a bad line), and ``sessions.sources.dumper_source.DumperSource``
+exact per-line parser on a chunk with a bad line), and ``sessions.sources.dumper_source.DumperReplay``
 (``run --source recorded:DIR``, ``collect``), ``import --check DIR`` and ``train/evaluate --from DIR
 --segments`` stream those chunks. ``read_dumper`` (the whole log as arrays) is for small folders and for the
 conversion to an import file.
