@@ -69,7 +69,7 @@ def main(argv=None) -> int:
         paths, frames, touches = write_recordings(tmp, args.minutes, args.participants, args.rows, args.cols, args.rate,
                                                   args.seed)
         model = tmp / "model.json"
-        cal = run_measured([sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--trials",
+        cal = run_measured([sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--candidates",
                             str(args.trials), "--out", str(model), "--report", str(tmp / "report"), "--no-plots",
                             "--json"], cwd=ROOT)
         if cal["exit_code"] != 0:
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
             return 1
         out = json.loads(cal["stdout"])
         ev = run_measured([sys.executable, "-m", "sessions", "evaluate", "--from", *map(str, paths), "--cv", "grouped",
-                           "--sensation", str(model), "--thresholds", "0.9", "--no-plots", "--no-synthetic",
+                           "--sensation", str(model), "--threshold", "0.9", "--no-plots", "--no-synthetic",
                            "--out", str(tmp / "evaluation")], cwd=ROOT)
         if ev["exit_code"] != 0:
             print(ev["stderr"][-3000:], file=sys.stderr)

@@ -1,6 +1,6 @@
 """Real-time session: does the full pipeline keep up with the 50 Hz whole upper-body skin?
 
-Runs ``touch-emotion run --realtime``'s pipeline (simulated participant on all 7 parts, 3,456
+Runs ``touch-emotion run --pace realtime``'s pipeline (simulated participant on all 7 parts, 3,456
 values a tick, paced at the 50 Hz wall clock; sensation, model, belief, controller and the real
 ``recorder.SessionRecorder`` writing .rrd + .mcap + journal to a temporary folder) for
 ``--seconds`` of wall time, then aborts it the way SIGINT does.

@@ -9,7 +9,7 @@ a fresh subprocess so that peak memory (ru_maxrss of the child) and time are its
 - ``study summary DIR --format json`` (catalog server on 127.0.0.1, DataFusion queries, journal
   cross-check, mixed-effects model);
 - ``study summary DIR --format json --no-model`` (the same without the model);
-- ``export <every session> --out ... --format json --plots none`` (the existing per-file pooling:
+- ``export <every session> --out ... --format json --no-plots`` (the existing per-file pooling:
   each session read through the recorder's reader, in parallel over the cores), and the same with
   ``--workers 1`` (one process, so its peak memory is all of it).
 
@@ -107,9 +107,9 @@ def main() -> int:
     catalog = measure(["study", "summary", str(study), "--out", str(work / "summary"), "--format", "json"])
     catalog_nomodel = measure(["study", "summary", str(study), "--out", str(work / "summary-nomodel"),
                                "--format", "json", "--no-model"])
-    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--plots", "none"])
-    export_serial = measure(["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--plots",
-                             "none", "--workers", "1"])
+    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--no-plots"])
+    export_serial = measure(["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--no-plots",
+                             "--workers", "1"])
     summary = json.loads((work / "summary" / "summary.json").read_text())
     out = {
         "sessions": len(dirs), "trials": trials, "parts": a.parts, "rrd_total_mb": round(rrd_mb, 1),

@@ -405,7 +405,7 @@ def calibrate_estimate(paths, group_by, threshold, trials, seed) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--threshold", str(threshold),
-               "--trials", str(trials), "--seed", str(seed), "--out", str(Path(tmp) / "model.json"),
+               "--candidates", str(trials), "--seed", str(seed), "--out", str(Path(tmp) / "model.json"),
                "--report", str(Path(tmp) / "report"), "--no-plots", "--json"]
         if group_by:
             cmd += ["--group-by", group_by]

@@ -41,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Bayesian perception of touch on the iCub skin controlling robot emotion; "
         "every session recorded for Rerun/MCAP review.",
     )
+    from perception.version import package_version
+
+    parser.add_argument("--version", action="version", version=f"{PROG} {package_version()}",
+                        help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module in _command_modules():

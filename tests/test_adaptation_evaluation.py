@@ -104,8 +104,8 @@ def test_grouped_adaptation_result_on_a_population():
 def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
     out = tmp_path / "eval"
     r = subprocess.run([sys.executable, "-m", "sessions", "evaluate", "--dataset", "simulated-population",
-                        "--participants", "3", "--trials-per-touch", "1", "--contacts-per-trial", "3", "--folds", "2",
-                        "--adapt", "supervised", "--adapt-strength", "5", "--thresholds", "0.3,0.9",
+                        "--population-size", "3", "--trials-per-touch", "1", "--contacts-per-trial", "3", "--folds", "2",
+                        "--adapt", "supervised", "--adapt-strength", "5", "--threshold", "0.3,0.9",
                         "--target-accuracy", "0.5", "--out", str(out), "--json"],
                        capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -178,7 +178,7 @@ def test_evaluate_from_recorded_sessions_with_adaptation(tmp_path):
         assert r.returncode == 0, r.stderr
         sessions.append(json.loads(r.stdout)["session_dir"])
     r = cli("evaluate", "--from", *sessions, "--adapt", "supervised", "--adapt-strength", 5, "--folds", 2,
-            "--thresholds", "0.5,0.9", "--no-plots", "--out", tmp_path / "ev", "--json")
+            "--threshold", "0.5,0.9", "--no-plots", "--out", tmp_path / "ev", "--json")
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)["result"]
     assert res["settings"]["participants"] == 3 and res["settings"]["trials"] == 12

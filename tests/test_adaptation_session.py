@@ -100,7 +100,7 @@ def test_bad_adaptation_options_are_one_line_errors(tmp_path):
 
 
 def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
-    proc = start("run", "--realtime", "--trials-per-touch", 2, "--threshold", 0.9, "--pause", 0, "--seed", 11,
+    proc = start("run", "--pace", "realtime", "--trials-per-touch", 2, "--threshold", 0.9, "--pause", 0, "--seed", 11,
                  "--adapt", "confident", "--adapt-confidence", "0.5", "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 2, proc)
     proc.send_signal(signal.SIGINT)

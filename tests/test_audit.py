@@ -18,10 +18,9 @@ def test_audit_lists_exactly_the_misclassified_and_forced_trials(small_session, 
                   and r["decided"] != r["instructed"]}
     expect_forced = {r["trial"] for r in rows if r["forced"]}
     assert expect_mis and expect_forced, "the small protocol should give both kinds"
-    r = cli("audit", str(small_session), "--json", str(tmp_path / "a.json"), "--csv", str(tmp_path / "a.csv"),
-                "--markdown", str(tmp_path / "a.md"), "--rrd", str(tmp_path / "audit.rrd"))
+    r = cli("audit", str(small_session), "--out", str(tmp_path), "--rrd", str(tmp_path / "audit.rrd"))
     assert r.returncode == 0, r.stderr
-    rep = json.loads((tmp_path / "a.json").read_text())
+    rep = json.loads((tmp_path / "audit.json").read_text())
     got = {t["trial"]: t["kind"] for t in rep["trials"]}
     assert {t for t, k in got.items() if k == "misclassified"} == expect_mis
     assert {t for t, k in got.items() if k == "forced"} == expect_forced
@@ -42,18 +41,18 @@ def test_audit_lists_exactly_the_misclassified_and_forced_trials(small_session, 
             assert sum(c["evidence"].values()) == pytest.approx(1.0)
         # the listing names every flagged trial with its timeline position
         assert f"trial={t['trial']} " in r.stdout
-    with open(tmp_path / "a.csv", newline="") as f:
+    with open(tmp_path / "audit.csv", newline="") as f:
         assert sorted(int(x["trial"]) for x in csv.DictReader(f)) == sorted(got)
-    with open(tmp_path / "a_contacts.csv", newline="") as f:
+    with open(tmp_path / "audit_contacts.csv", newline="") as f:
         assert len(list(csv.DictReader(f))) == sum(by_trial[t]["contacts_used"] for t in got)
-    md = (tmp_path / "a.md").read_text()
+    md = (tmp_path / "audit.md").read_text()
     assert all(f"Trial {t}:" in md for t in got)
 
 
 def test_audit_recording_merges_into_the_session_and_marks_the_trials(small_session, tmp_path):
     from rerun.chunk import RrdReader
 
-    rep_path = tmp_path / "a.json"
+    rep_path = tmp_path / "audit.json"
     full, layer = tmp_path / "audit.rrd", tmp_path / "layer.rrd"
     assert cli("audit", str(small_session), "--quiet", "--json", str(rep_path), "--rrd", str(full)).returncode == 0
     assert cli("audit", str(small_session), "--quiet", "--rrd", str(layer), "--annotations-only").returncode == 0
@@ -131,9 +130,9 @@ def test_a_trial_whose_labelled_window_ended_ran_out_of_recording(tmp_path):
     folder = Path(json.loads(r.stdout)["session_dir"])
     forced = [x for x in journal(folder) if x["forced"]]
     assert forced and all(x["contacts_used"] < 20 for x in forced)
-    r = cli("audit", str(folder), "--json", str(tmp_path / "a.json"), "--rrd", str(tmp_path / "a.rrd"))
+    r = cli("audit", str(folder), "--out", str(tmp_path), "--format", "json", "--rrd", str(tmp_path / "a.rrd"))
     assert r.returncode == 0, r.stderr
-    rep = json.loads((tmp_path / "a.json").read_text())
+    rep = json.loads((tmp_path / "audit.json").read_text())
     causes = {t["trial"]: [c["code"] for c in t["causes"]] for t in rep["trials"] if t["kind"] == "forced"}
     assert set(causes) == {x["trial"] for x in forced}
     assert all("ran_out_of_recording" in c and "cap_reached" not in c for c in causes.values()), causes

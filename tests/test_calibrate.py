@@ -35,7 +35,7 @@ def calibrated(recordings, tmp_path_factory):
     """``calibrate --json`` over the three recordings: (completed process, model path, report folder)."""
     base = tmp_path_factory.mktemp("calibrated")
     model, report = base / "model.json", base / "report"
-    r = cli("calibrate", "--from", *map(str, recordings), "--trials", "3", "--threshold", "0.9", "--threshold", "0.5",
+    r = cli("calibrate", "--from", *map(str, recordings), "--candidates", "3", "--threshold", "0.9", "--threshold", "0.5",
                 "--out", str(model), "--report", str(report), "--json")
     return r, model, report
 
@@ -107,7 +107,7 @@ def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings
 
 @pytest.mark.parametrize("args, needle", [
     (("--from", "missing.npz", "--out", "m.json"), "missing.npz"),
-    (("--from", "{rec}", "--out", "m.json", "--trials", "0"), "--trials"),
+    (("--from", "{rec}", "--out", "m.json", "--candidates", "0"), "--candidates"),
     (("--from", "{rec}", "--out", "m.json", "--threshold", "1.5"), "--threshold"),
     (("--from", "{rec}", "--out", "m.json", "--features", "nonsense"), "--features"),
 ])
@@ -196,7 +196,7 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
 def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_path):
     r0, _, _ = calibrated
     assert r0.returncode == 0, r0.stderr
-    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--thresholds", "0.5,0.9",
+    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--threshold", "0.5,0.9",
                 "--calibrate", "3", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
     assert r.returncode == 0, r.stderr
     nested = _strict(r.stdout)["info"]["calibration"]["nested"]

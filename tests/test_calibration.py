@@ -150,8 +150,8 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
     sens.write_text(json.dumps(epi.EPI_SENSATION.to_dict()))
     mapping = "press:hard,pat:soft,stroke:caress,pick:pinch"
     common = ["--baselines", "gaussian", "--trials", 1000, "--no-plots", "--no-synthetic", "--json",
-              "--thresholds", "0.5,0.9"]
-    generic = outcome(cli("evaluate", "--from", npz, "--mapping", mapping, "--sensation", sens, "--out",
+              "--threshold", "0.5,0.9"]
+    generic = outcome(cli("evaluate", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out",
                           tmp_path / "g", *common))
     dataset = outcome(cli("evaluate", "--dataset", "epi-touch", "--path", EPI, "--out", tmp_path / "d", *common))
     for fs in ("both", "pressure", "duration"):
@@ -161,7 +161,7 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
             assert lo - 0.02 <= a["accuracy"][t] <= hi + 0.02, (fs, t, a["accuracy"][t], b["ci_folds"][t])
     # train on the converted file: the contacts the Epi evaluation found, per touch type
     model = tmp_path / "m.json"
-    summary = outcome(cli("train", "--from", npz, "--mapping", mapping, "--sensation", sens, "--out", model, "--json"))
+    summary = outcome(cli("train", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out", model, "--json"))
     assert summary["counts"] == {"hard": 101, "soft": 164, "caress": 101, "pinch": 186}
     assert TouchModel.load(model).provenance["sources"][0]["name"] == "epi.npz"
 

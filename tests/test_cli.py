@@ -14,7 +14,7 @@ def run(*args):
 
 @pytest.mark.parametrize(
     "args",
-    [(), ("no-such-command",), ("run", "--bogus"), ("experiment", "--iterations", "many")],
+    [(), ("no-such-command",), ("run", "--bogus"), ("experiment", "--trials", "many")],
 )
 def test_usage_errors_are_one_line_with_exit_2(args):
     proc = run(*args)

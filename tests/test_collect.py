@@ -54,7 +54,7 @@ def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_p
 
 def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp_path):
     args = ["--touches-per-class", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "collect", *map(str, args), "--realtime",
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "collect", *map(str, args), "--pace", "realtime",
                              "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         folder = wait_for_trials(tmp_path, 2, proc)

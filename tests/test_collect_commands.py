@@ -74,7 +74,7 @@ def test_export_of_runs_and_collections_pools_them_apart(folders, tmp_path):
     # two copies of each (a second participant's folder, as far as export is concerned)
     c2 = shutil.copytree(folders["collect"], tmp_path / "c2")
     r2 = shutil.copytree(folders["run"], tmp_path / "r2")
-    r = cli("export", folders["collect"], folders["run"], c2, r2, "--out", tmp_path / "e", "--plots", "none",
+    r = cli("export", folders["collect"], folders["run"], c2, r2, "--out", tmp_path / "e", "--no-plots",
             "--format", "csv,json,parquet")
     assert r.returncode == 0, r.stderr
     e = tmp_path / "e"

@@ -149,7 +149,7 @@ def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
     folder = generated_set(tmp_path / "gen", per_class=12)
     out = tmp_path / "out"
     p = _cli("--dataset", "epi-touch", "--path", str(folder), "--folds", "3", "--seed", "4", "--trials", "600",
-             "--thresholds", "0.0,0.5,0.9,0.99", "--out", str(out), "--json", "--no-synthetic")
+             "--threshold", "0.0,0.5,0.9,0.99", "--out", str(out), "--json", "--no-synthetic")
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
     assert "single contact (trials @0.0)" in p.stderr and "RBF SVM on raw values" in p.stderr
@@ -175,7 +175,7 @@ def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
 @pytest.mark.parametrize("args, expected", [
     (("--path", "/nonexistent/epi"), "epi-touch: data folder not found: /nonexistent/epi"),
     (("--path", "{bad}"), "1199 values, expected 1200"),
-    (("--path", "{gen}", "--mapping", "press:hard,wiggle:soft"), "unknown class(es) wiggle in mapping"),
+    (("--path", "{gen}", "--label-mapping", "press:hard,wiggle:soft"), "unknown class(es) wiggle in mapping"),
     (("--path", "{gen}", "--folds", "20"), "fewer than the 20 folds"),
 ])
 def test_cli_bad_input_gives_one_line_error(tmp_path, args, expected):
@@ -213,7 +213,7 @@ def test_unmapped_class_with_few_touches_does_not_block_the_folds(tmp_path, caps
     y = np.loadtxt(folder / epi.Y_FILE, dtype=np.int64)
     hold = np.zeros((1, 1200), dtype=np.int64); hold[0, :90] = 200   # one hold: not in the default mapping
     write_set(folder, np.vstack([raw, hold]), np.append(y, 0))
-    common = ["evaluate", "--path", str(folder), "--folds", "3", "--trials", "60", "--thresholds", "0.5",
+    common = ["evaluate", "--path", str(folder), "--folds", "3", "--trials", "60", "--threshold", "0.5",
               "--no-plots", "--no-synthetic", "--baselines", "gaussian"]
     assert main(common + ["--out", str(tmp_path / "o1")]) == 0
     assert main(common + ["--out", str(tmp_path / "o2"), "--classes", "all"]) == 2

@@ -34,7 +34,7 @@ def cli(*args, check=True):
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp")
-    p = cli("experiment", "--iterations", "500", "--json", "--seed", "3", "--confusion-at", "0.5", "--out", str(out))
+    p = cli("experiment", "--trials", "500", "--json", "--seed", "3", "--confusion-at", "0.5", "--out", str(out))
     return json.loads(p.stdout), p.stderr, out
 
 
@@ -86,7 +86,7 @@ def test_experiment_writes_csv_json_and_png(experiment):
 
 
 def test_experiment_bad_arguments_are_one_line_errors(tmp_path):
-    p = cli("experiment", "--thresholds", "0.5,1.5", "--out", str(tmp_path), check=False)
+    p = cli("experiment", "--threshold", "0.5,1.5", "--out", str(tmp_path), check=False)
     assert p.returncode != 0 and "Traceback" not in p.stderr and "threshold must be in [0, 1)" in p.stderr
     p = cli("experiment", "--features", "colour", "--out", str(tmp_path), check=False)
     assert p.returncode != 0 and "Traceback" not in p.stderr and "unknown feature set" in p.stderr

@@ -139,7 +139,7 @@ def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path
 def _kill_mid_session(parent: Path) -> Path:
     """Start a real-time session, SIGKILL it once a trial is journalled; returns its folder."""
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", "--out", str(parent), "--quiet", "--seed", "2",
-                             "--participant", "p10", "--trials-per-touch", "2", "--realtime", "--pause", "0.2",
+                             "--participant", "p10", "--trials-per-touch", "2", "--pace", "realtime", "--pause", "0.2",
                              "--parts", "left_forearm"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:

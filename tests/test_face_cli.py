@@ -25,23 +25,23 @@ def read_rgb(path):
 
 
 def test_emotion_to_png_matches_the_renderer_and_prints_robot_commands(tmp_path):
-    r = run("--emotion", "disgust", "-o", "face.png", cwd=tmp_path)
+    r = run("--emotion", "disgust", "--out", "face.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert np.array_equal(read_rgb(tmp_path / "face.png"), render_face("disgust", 256))
     assert "set raw L08; set raw R01; set raw M1A; set raw S38" in r.stdout
 
 
 def test_code_and_expression_with_size(tmp_path):
-    r = run("--code", "leb=04,reb=01,mou=38,eli=38", "--size", "96", "-o", "code.png", cwd=tmp_path)
+    r = run("--code", "leb=04,reb=01,mou=38,eli=38", "--size", "96", "--out", "code.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert np.array_equal(read_rgb(tmp_path / "code.png"), render_face("cun", 96))
     assert "set all cun" in r.stdout
     mapping = tmp_path / "map.json"
     mapping.write_text('{"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}')
-    r = run("--touch", "hard", "--mapping", str(mapping), "-o", "touch.png", cwd=tmp_path)
+    r = run("--touch", "hard", "--emotion-mapping", str(mapping), "--out", "touch.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert np.array_equal(read_rgb(tmp_path / "touch.png"), render_face("anger", 256))
-    r = run("--expression", "hap", "-o", "hap.png", cwd=tmp_path)
+    r = run("--expression", "hap", "--out", "hap.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     # same code, same bytes, across processes
     assert (tmp_path / "hap.png").read_bytes() == run_bytes(tmp_path, "--emotion", "happiness")
@@ -49,13 +49,13 @@ def test_code_and_expression_with_size(tmp_path):
 
 def run_bytes(tmp_path, *args):
     out = tmp_path / "again.png"
-    r = run(*args, "-o", str(out), cwd=tmp_path)
+    r = run(*args, "--out", str(out), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     return out.read_bytes()
 
 
 def test_all_writes_a_contact_sheet_of_every_expression(tmp_path):
-    r = run("--all", "--size", "80", "-o", "sheet.png", cwd=tmp_path)
+    r = run("--all", "--size", "80", "--out", "sheet.png", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     sheet = read_rgb(tmp_path / "sheet.png")
     for e in EXPRESSIONS.values():
@@ -71,8 +71,8 @@ def test_all_writes_a_contact_sheet_of_every_expression(tmp_path):
     (["--size", "10", "--emotion", "anger"], "out of range"),
     (["--emotion", "anger", "--code", "L01,R01,M38,S70"], "only one of"),
     ([], "say which face"),
-    (["--expression", "hap", "-o", "no/such/dir/f.png"], "file not found"),
-    (["--touch", "caress", "--mapping", "hard=happiness"], "no emotion for touch soft"),
+    (["--expression", "hap", "--out", "no/such/dir/f.png"], "file not found"),
+    (["--touch", "caress", "--emotion-mapping", "hard=happiness"], "no emotion for touch soft"),
 ])
 def test_bad_arguments_give_one_line_error_and_nonzero_exit(tmp_path, args, needle):
     r = run(*args, cwd=tmp_path)

@@ -78,7 +78,7 @@ def test_replaying_a_folder_with_a_cut_journal_runs_every_recorded_trial(session
 
 def test_a_killed_session_replays_with_the_shipped_model(tmp_path):
     out = tmp_path / "runs"
-    proc = subprocess.Popen([*TE, "run", "--trials-per-touch", "1", "--seed", "5", "--realtime", "--pause", "0", "--out",
+    proc = subprocess.Popen([*TE, "run", "--trials-per-touch", "1", "--seed", "5", "--pace", "realtime", "--pause", "0", "--out",
                              str(out), *SMALL], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     try:

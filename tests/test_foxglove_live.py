@@ -70,7 +70,7 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
 
 def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_client(tmp_path):
     port = _free_port()
-    cmd = [sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet", "--seed", "4", "--realtime",
+    cmd = [sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet", "--seed", "4", "--pace", "realtime",
            "--trials-per-touch", "2", "--touches", "hard,caress", "--threshold", "0.3", "--parts", "left_forearm",
            "--foxglove", str(port)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())

@@ -167,7 +167,7 @@ def test_cli_converts_dumper_folder_with_segments(tmp_path):
     segs = tmp_path / "segs.csv"
     segs.write_text("start,end,label,trial\n0.04,0.1,caress,1\n")
     out = tmp_path / "conv.npz"
-    r = _cli("import", str(folder), "-o", str(out), "--segments", str(segs))
+    r = _cli("import", str(folder), "--out", str(out), "--segments", str(segs))
     assert r.returncode == 0, r.stderr
     assert "10 frames of left_upper_arm, 1 segments, 1 malformed dumper lines skipped" in r.stdout
     rec = load_recording(out)
@@ -175,14 +175,14 @@ def test_cli_converts_dumper_folder_with_segments(tmp_path):
     assert rec.metadata["t0_unix"] == pytest.approx(50.0) and len(rec.metadata["malformed_lines"]) == 1
     r = _cli("import", "--check", str(folder))
     assert r.returncode == 1 and "data.log:4:" in r.stdout
-    r = _cli("import", str(tmp_path / "nope"), "-o", str(out))
+    r = _cli("import", str(tmp_path / "nope"), "--out", str(out))
     assert r.returncode == 2 and r.stderr.startswith("touch-emotion: error:") and "Traceback" not in r.stderr
 
 
 @pytest.mark.skipif(not SAMPLE.is_dir(), reason=f"shared dumper sample not present at {SAMPLE}")
 def test_cli_converts_real_sample(tmp_path):
     out = tmp_path / "sample.csv"
-    r = _cli("import", str(SAMPLE), "-o", str(out))
+    r = _cli("import", str(SAMPLE), "--out", str(out))
     assert r.returncode == 0, r.stderr
     rec = load_recording(out)
     assert rec.frames.shape == (292, 768) and rec.seq[0] == 2784 and set(np.unique(rec.frames)) == {0.0, 80.0}

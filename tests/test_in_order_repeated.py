@@ -132,7 +132,7 @@ def _weak_import(path: Path, participant: str, labels=("hard", "soft"), per: int
 
 def test_evaluate_command_on_an_import_file_reports_the_repeated_protocol(tmp_path):
     path = _weak_import(tmp_path / "weak.npz", "p01")
-    r = cli("evaluate", "--from", path, "--folds", 2, "--baselines", "gaussian", "--trials", 200, "--thresholds",
+    r = cli("evaluate", "--from", path, "--folds", 2, "--baselines", "gaussian", "--trials", 200, "--threshold",
             "0.9", "--no-plots", "--features", "both", "--out", tmp_path / "ev", "--json")
     assert r.returncode == 0, r.stderr
     out = strict_json(r.stdout)
@@ -166,7 +166,7 @@ def test_evaluate_json_on_stdout_is_strict_when_a_figure_is_undefined(tmp_path):
     # skipped; one fold left, its intervals are undefined (NaN inside), null on stdout as in the file
     a = _weak_import(tmp_path / "p01.npz", "p01")
     b = _weak_import(tmp_path / "p02.npz", "p02", labels=("hard",), per=20)
-    r = cli("evaluate", "--from", a, b, "--cv", "grouped", "--baselines", "gaussian", "--trials", 50, "--thresholds",
+    r = cli("evaluate", "--from", a, b, "--cv", "grouped", "--baselines", "gaussian", "--trials", 50, "--threshold",
             "0.9", "--no-plots", "--features", "both", "--out", tmp_path / "ev", "--json")
     assert r.returncode == 0, r.stderr
     out = strict_json(r.stdout)

@@ -101,7 +101,7 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     r = cli("run", *args, "--out", tmp_path / "whole", "--json")
     assert r.returncode == 0, r.stderr
     whole = journal(json.loads(r.stdout)["session_dir"])
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", *map(str, args), "--realtime",
+    proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", *map(str, args), "--pace", "realtime",
                              "--out", str(tmp_path / "cut")], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:

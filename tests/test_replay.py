@@ -100,7 +100,7 @@ def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path
     (tmp_path / "map.json").write_text(json.dumps(mapping))
     small_session = recorded_session(tmp_path / "sessions", name="mapped", seed=3, participant="p09",
                                extra=("--trials-per-touch", "1", "--threshold", "0.3", "--max-contacts", "3",
-                                      "--parts", "left_forearm", "--mapping", str(tmp_path / "map.json")))
+                                      "--parts", "left_forearm", "--emotion-mapping", str(tmp_path / "map.json")))
     meta = json.loads((small_session / "session.json").read_text())
     assert meta["emotion_mapping"] == mapping
     # the settings the live sensation ran with (the defaults, the rate the source's, the contact

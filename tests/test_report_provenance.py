@@ -17,7 +17,7 @@ from tests.fixtures.cli import cli
 @pytest.fixture(scope="module")
 def exported(session_with_mistakes, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("export")
-    r = cli("export", str(session_with_mistakes), "--out", str(out), "--plots", "none")
+    r = cli("export", str(session_with_mistakes), "--out", str(out), "--no-plots")
     assert r.returncode == 0, r.stderr
     return out
 

@@ -114,7 +114,7 @@ def test_unreadable_models_are_one_line_errors(tmp_path, content):
 
 def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_trials(tmp_path):
     n = 4
-    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 6,
+    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 6,
                  "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 1, proc)
     proc.send_signal(signal.SIGINT)
@@ -152,7 +152,7 @@ def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
     model = tmp_path / "model.json"
     model.write_text(DEFAULT_MODEL_PATH.read_text())
     out = tmp_path / "rec"
-    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 2,
+    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 2,
                  "--model", model, "--out", out, *SMALL)
     folder = wait_for_trials(out, 1, proc)
     proc.send_signal(signal.SIGTERM)
@@ -179,7 +179,7 @@ def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
 
 
 def test_killed_session_is_resumable(tmp_path):
-    proc = start("run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 8,
+    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 8,
                  "--out", tmp_path, *SMALL)
     folder = wait_for_trials(tmp_path, 1, proc)
     os.kill(proc.pid, signal.SIGKILL)
@@ -213,7 +213,7 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
     import select
 
     master, slave = pty.openpty()
-    argv = ["run", "--realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 3, "--out", tmp_path,
+    argv = ["run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 3, "--out", tmp_path,
             "--parts", "left_upper_arm"]
     proc = subprocess.Popen([sys.executable, "-m", "sessions", *map(str, argv)],
                             stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, env={**os.environ, "COLUMNS": "120"})

@@ -32,7 +32,7 @@ def study(tmp_path_factory):
         r = cli("run", "--study", root, "--participant", p, "--seed", seed, "--wrong-rate", "0.3", *SMALL)
         assert r.returncode == 0, r.stderr
     proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", "--study", str(root), "--participant", "P03",
-                             "--group", "A", "--seed", "3", "--wrong-rate", "0.3", "--realtime", "--pause", "0",
+                             "--group", "A", "--seed", "3", "--wrong-rate", "0.3", "--pace", "realtime", "--pause", "0",
                              *SMALL], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     folder = root / "sub-P03" / "ses-01"
     wait_for_trials(None, 1, proc, folder=folder)
@@ -80,7 +80,7 @@ def test_study_summary_from_the_catalog_equals_the_pooled_export(study, tmp_path
     assert p03["trials"] == 8 and p03["status"] == "completed"
 
     dirs = sorted(str(p) for p in study.glob("sub-*/ses-*"))
-    r = cli("export", *dirs, "--out", tmp_path / "export", "--format", "json", "--plots", "none")
+    r = cli("export", *dirs, "--out", tmp_path / "export", "--format", "json", "--no-plots")
     assert r.returncode == 0, r.stderr
     e = json.loads((tmp_path / "export" / "pooled" / "summary.json").read_text())
     for key in ("counts", "accuracy", "confusion", "confusion_matrices", "per_class"):

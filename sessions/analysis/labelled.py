@@ -37,7 +37,7 @@ class LabelledTouch:
     """One labelled touch (a segment, or a session's trial) and the contacts found in it.
 
     Attributes:
-        label: the recorded label (native class name, before any ``--mapping``).
+        label: the recorded label (native class name, before any ``--label-mapping``).
         group: participant / session group (grouped folds).
         source: name of the source file or folder it came from.
         index: number of the touch within its source (segment or trial number).

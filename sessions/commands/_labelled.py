@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def label_mapping(text, classes, dataset):
-    """``--mapping`` against the recorded labels: None when the labels already are touch types."""
+    """``--label-mapping`` against the recorded labels: None when the labels already are touch types."""
     from perception.constants import TOUCH_CLASSES
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import parse_mapping
@@ -19,7 +19,7 @@ def label_mapping(text, classes, dataset):
         unknown = [c for c in classes if c not in TOUCH_CLASSES]
         if unknown:
             raise ConfigError(f"labels {', '.join(unknown)} are not touch types ({', '.join(TOUCH_CLASSES)}); "
-                              "give --mapping label:touch,...")
+                              "give --label-mapping label:touch,...")
         return {c: c for c in classes}
     return parse_mapping(text, classes, presets)
 
@@ -73,7 +73,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
     if missing:
         raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
-                            f"{', '.join(TOUCH_CLASSES)}); check --mapping and the sensation warnings above")
+                            f"{', '.join(TOUCH_CLASSES)}); check --label-mapping and the sensation warnings above")
     features = resolve_features(feature_set)
     cols = [FEATURES.index(f) for f in features]
     kw = {} if covariance is None else {"covariance": covariance}
@@ -129,7 +129,7 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
     from sessions.analysis.evaluation.calibration_streams import StreamCache
 
     if args.trials < 1:
-        raise ConfigError(f"--trials must be >= 1, got {args.trials}")
+        raise ConfigError(f"--candidates must be >= 1, got {args.trials}")
     if args.max_contacts < 1:
         raise ConfigError(f"--max-contacts must be >= 1, got {args.max_contacts}")
     if args.folds < 2:

@@ -186,7 +186,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     if placement is not None and str(args.source).split(":", 1)[0] == "simulated":
         warn_shared_participant_seed(args.study, placement.participant.label, participant_seed)
     src_cfg = source_config(args.source, participant_seed=participant_seed,
-                            realtime=args.realtime, wrong_rate=wrong_rate, parts=comma_list(args.parts),
+                            realtime=args.pace == "realtime", wrong_rate=wrong_rate, parts=comma_list(args.parts),
                             yarp_server=args.yarp_server, simulated_participants=args.simulated_participants,
                             touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
     if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):

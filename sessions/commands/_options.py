@@ -191,20 +191,47 @@ def sensation_for_recording(args, recording, command: str, base=None):
     return params
 
 
-class DeprecatedAlias(argparse.Action):
-    """An old spelling of an option: stores into the new option's ``dest`` and prints one notice on
-    stderr (``add_simulated_participants_argument`` uses it for ``--participant-model``)."""
+def warn_deprecated(old: str, new: str, why: str = "") -> None:
+    """The one-line notice of an old spelling (docs/CLI.md lists them; CHANGELOG.md says when each goes)."""
+    import sys
 
-    def __init__(self, option_strings, dest, new: str, why: str = "", **kw):
-        self.new, self.why = new, why
+    print(f"touch-emotion: warning: {old} is deprecated{f' ({why})' if why else ''} and will be removed in the "
+          f"next release; use {new}", file=sys.stderr)
+
+
+class DeprecatedAlias(argparse.Action):
+    """An old spelling of an option, hidden from ``--help``: prints ``warn_deprecated``'s notice and
+    stores into the new option's ``dest``. ``convert``: the old value -> the new option's value (a
+    flag: ``nargs=0`` and ``convert=lambda _: value``); ``extend``: add to the new option's list."""
+
+    def __init__(self, option_strings, dest, new: str, why: str = "", convert=None, extend: bool = False, **kw):
+        self.new, self.why, self.convert, self.extend = new, why, convert, extend
         super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kw)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        import sys
-
-        why = f" ({self.why})" if self.why else ""
-        print(f"touch-emotion: warning: {option_string} is deprecated{why}; use {self.new}", file=sys.stderr)
+        warn_deprecated(option_string, self.new, self.why)
+        if self.convert is not None:
+            try:
+                values = self.convert(values)
+            except (TypeError, ValueError, argparse.ArgumentTypeError) as exc:
+                parser.error(f"argument {option_string}: {exc}")
+        if self.extend:
+            values = [*(getattr(namespace, self.dest, None) or []), *values]
         setattr(namespace, self.dest, values)
+
+
+def add_deprecated(parser, old: str, new: str, dest: str, **kw) -> None:
+    """Register ``old`` as a deprecated spelling of ``new`` (``DeprecatedAlias``'s keywords in ``kw``)."""
+    parser.add_argument(*old.split("/"), dest=dest, action=DeprecatedAlias, new=new, **kw)
+
+
+def add_threshold_argument(parser, help: str, dest: str = "thresholds", old: str | None = None) -> None:
+    """``--threshold T``, repeatable, a comma list accepted too (``--threshold 0.3,0.9`` = ``--threshold
+    0.3 --threshold 0.9``); ``old``: a deprecated spelling (``--thresholds``)."""
+    parser.add_argument("--threshold", dest=dest, type=thresholds, action="extend", default=None, metavar="T",
+                        help=f"belief threshold in [0, 1), repeatable or comma-separated; {help}")
+    if old:
+        add_deprecated(parser, old, "--threshold", dest, type=thresholds, extend=True)
 
 
 def add_simulated_participants_argument(group) -> None:
@@ -214,9 +241,8 @@ def add_simulated_participants_argument(group) -> None:
                        help="simulated-participants file (format touch-emotion/simulated-participants, written by "
                             "touch-emotion fit-participant) to draw the participant from (default: the population "
                             "measured on real touches, docs/PERCEPTION.md)")
-    group.add_argument("--participant-model", dest="simulated_participants", action=DeprecatedAlias,
-                       new="--simulated-participants",
-                       why="it names a simulated-participants file, not the participant model --adapt writes")
+    add_deprecated(group, "--participant-model", "--simulated-participants", "simulated_participants",
+                   why="it names a simulated-participants file, not the participant model --adapt writes")
 
 
 def seconds(text: str) -> float:
@@ -275,7 +301,9 @@ def add_participant_arguments(g) -> None:
 def add_simulated_arguments(p: argparse.ArgumentParser):
     """The simulated participant's options (shared by run and collect); returns the group."""
     s = p.add_argument_group("simulated participant")
-    s.add_argument("--realtime", action="store_true", help="pace the source at the 50 Hz wall clock")
+    add_renamed(s, "--pace", "--realtime", "pace", choices=("fast", "realtime"), default=None,
+                help="fast: as fast as possible (default); realtime: the source paced at the 50 Hz wall clock",
+                old_kw={"nargs": 0, "convert": lambda _: "realtime", "new": "--pace realtime"})
     s.add_argument("--participant-seed", default=None, metavar="S",
                    help="seed of the simulated participant (how hard / how long they touch, their choices); "
                         "default: derived from --seed")
@@ -379,20 +407,6 @@ def protocol_options(args, numbers) -> dict:
     return kw
 
 
-def _threshold(text: str) -> float:
-    import argparse
-
-    from perception.decision import check_threshold
-    from perception.errors import ConfigError
-
-    try:
-        return check_threshold(float(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    except ConfigError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def add_calibration_arguments(parser, prefix: str = "") -> None:
     """The search options shared by ``calibrate`` and ``evaluate --calibrate``."""
     from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
@@ -400,14 +414,13 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
     from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE
 
     if not prefix:
-        parser.add_argument("--trials", type=int, default=50,
-                            help="candidates per search (each outer fold's and the final one; default 50)")
-        parser.add_argument("--threshold", dest="thresholds", type=_threshold, action="append", default=None,
-                            metavar="T", help="belief threshold of the live protocol (repeatable; default 0.9)")
+        add_renamed(parser, "--candidates", "--trials", "trials", type=at_least(1), default=50, metavar="N",
+                    help="candidates per search (each outer fold's and the final one; default 50)")
+        add_threshold_argument(parser, "of the live protocol (default 0.9)")
         parser.add_argument("--seed", type=int, default=0, help="seed of the sampler and of stratified folds (default 0)")
-        parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+        parser.add_argument("--max-contacts", type=at_least(1), default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
                             help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
-        parser.add_argument("--folds", type=int, default=5,
+        parser.add_argument("--folds", type=at_least(2), default=5,
                             help="stratified folds where the touches come from one group (default 5)")
         from perception.constants import FEATURE_SETS
 
@@ -416,3 +429,70 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
     parser.add_argument(f"--{prefix}tolerance", dest="tolerance", type=float, default=DEFAULT_TOLERANCE,
                         help="contact-match tolerance of the selection: candidates within this of the best match "
                              f"compete on live accuracy (default {DEFAULT_TOLERANCE:g})")
+
+
+def add_renamed(parser, new: str, old: str, dest: str, old_kw: dict | None = None, **kw) -> None:
+    """Option ``new`` (``kw``: its ``add_argument`` keywords) and its deprecated spelling ``old``
+    ("-o/--output" for several), exclusive: both given is refused in one line. ``old_kw``: the
+    old spelling's ``DeprecatedAlias`` keywords (default: the new one's type, nargs and choices)."""
+    x = parser.add_mutually_exclusive_group()
+    x.add_argument(new, dest=dest, **kw)
+    if old_kw is None:
+        old_kw = {k: kw[k] for k in ("type", "nargs", "const", "choices") if k in kw}
+    x.add_argument(*old.split("/"), dest=dest, action=DeprecatedAlias, new=old_kw.pop("new", new), **old_kw)
+
+
+def one_part(text: str) -> str:
+    """``--parts`` of a command that reads or simulates one skin part: a single name."""
+    given = [v for v in text.replace(" ", "").split(",") if v]
+    if len(given) != 1:
+        raise argparse.ArgumentTypeError(f"expected one skin part, got {text!r}")
+    return given[0]
+
+
+def at_least(low: int) -> Callable[[str], int]:
+    """An argument type: an integer >= ``low`` (a count: trials, folds, contacts, candidates)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def fraction(low_open: bool = True) -> Callable[[str], float]:
+    """An argument type: a number in (0, 1] (``low_open``) or [0, 1]."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not ((0.0 < value) if low_open else (0.0 <= value)) or not value <= 1.0:
+            raise argparse.ArgumentTypeError(f"must be in {'(' if low_open else '['}0, 1], got {text}")
+        return value
+
+    return parse
+
+
+def non_negative(text: str) -> float:
+    """An argument type: a number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def add_label_mapping_argument(parser, help: str) -> None:
+    """``--label-mapping`` (recorded label -> touch type; train, calibrate, evaluate) and its old
+    spelling ``--mapping`` (which ``run`` and ``face`` use for touch -> emotion: now ``--emotion-mapping``)."""
+    add_renamed(parser, "--label-mapping", "--mapping", "mapping", default=None, metavar="LABEL:TOUCH,...", help=help)

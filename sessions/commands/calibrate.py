@@ -10,15 +10,14 @@ HELP = ("search the sensation settings and the feature set on labelled recording
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_calibration_arguments
+    from ._options import add_calibration_arguments, add_label_mapping_argument
 
     parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH", required=True,
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
                              "(with --segments), or the Epi folder (with --dataset epi-touch); all are pooled")
     parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder")
-    parser.add_argument("--mapping", default=None,
-                        help="recorded label -> touch type, 'press:hard,...' (Epi presets: default, readme)")
+    add_label_mapping_argument(parser, "recorded label -> touch type, 'press:hard,...' (Epi presets: default, readme)")
     parser.add_argument("--group-by", metavar="KEY",
                         help="group of a recording (default: the session's pseudonym, an import file's metadata "
                              "'participant', else the file)")

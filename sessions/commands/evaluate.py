@@ -1,7 +1,8 @@
 """``touch-emotion evaluate``: the sequential Bayesian perception on real labelled touches, against baselines."""
 from __future__ import annotations
 
-from ._options import names, thresholds
+from ._options import (add_label_mapping_argument, add_renamed, add_threshold_argument, at_least,
+                       fraction, names, non_negative)
 
 NAME = "evaluate"
 HELP = ("evaluate the sequential Bayesian perception on real labelled touches (--from: session folders, import "
@@ -20,10 +21,11 @@ def add_arguments(parser) -> None:
     from ._options import add_sensation_arguments
 
     parser.add_argument("--dataset", choices=DATASETS, default=None,
-                        help="data set format of --path / --from (epi-touch: training_data_x.csv, training_data_y.csv); "
-                             "simulated-population: simulated participants for --adapt")
-    parser.add_argument("--path", help="folder holding the epi-touch set (the data set's own evaluation)")
-    parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
+                        help="data set format of --from (epi-touch: the folder holding training_data_x.csv, "
+                             "training_data_y.csv); simulated-population: simulated participants for --adapt")
+    src = parser.add_mutually_exclusive_group()
+    src.add_argument("--path", help="folder holding the epi-touch set (the data set's own evaluation)")
+    src.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
                              "(with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder")
@@ -33,15 +35,14 @@ def add_arguments(parser) -> None:
                         help="group of a recording for --cv grouped: this metadata key (default: the session's "
                              "pseudonym, an import file's metadata 'participant', else the file)")
     add_sensation_arguments(parser, auto=True)
-    parser.add_argument("--mapping", default=None,
-                        help="native class -> touch type, 'press:hard,pat:soft,...', or a preset: default "
-                             "(press:hard,pat:soft,stroke:caress,pick:pinch) or readme (adds slap:hard,tap:soft)")
-    parser.add_argument("--classes", choices=("mapped", "all"), default="mapped",
-                        help="'all' evaluates the 11 native classes (no mapping); default: the mapped touch types")
-    parser.add_argument("--folds", type=int, default=5, help="stratified cross-validation folds (default 5)")
+    cls = parser.add_mutually_exclusive_group()
+    cls.add_argument("--classes", choices=("mapped", "all"), default="mapped",
+                     help="'all' evaluates the native classes (no mapping); default: the mapped touch types")
+    add_label_mapping_argument(cls, "native class -> touch type, 'press:hard,pat:soft,...', or a preset: default "
+                                    "(press:hard,pat:soft,stroke:caress,pick:pinch) or readme (adds slap:hard,tap:soft)")
+    parser.add_argument("--folds", type=at_least(2), default=5, help="stratified cross-validation folds (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
-    parser.add_argument("--thresholds", type=thresholds, default=None,
-                        help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
+    add_threshold_argument(parser, "default: the paper's 0.0, 0.05, ..., 0.95, 0.99", old="--thresholds")
     from ._options import add_model_arguments
 
     add_model_arguments(parser, "comma-separated feature sets to evaluate (default: the paper's duration, pressure, "
@@ -50,20 +51,21 @@ def add_arguments(parser) -> None:
     parser.add_argument("--baselines", type=names(("gaussian", "svm", "logreg", "raw-svm"), "baseline"), default=None,
                         help="comma-separated baselines from gaussian, svm, logreg, raw-svm (default: all; "
                              "all but gaussian need scikit-learn)")
-    parser.add_argument("--trials", type=int, default=PAPER_SIMULATED_ITERATIONS,
+    parser.add_argument("--trials", type=at_least(1), default=PAPER_SIMULATED_ITERATIONS, metavar="N",
                         help=f"trials per threshold and feature set, split over the folds (default {PAPER_SIMULATED_ITERATIONS})")
-    parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    parser.add_argument("--max-contacts", type=at_least(1), default=DEFAULT_MAX_CONTACTS_PER_TRIAL, metavar="N",
                         help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
     parser.add_argument("--out", default="evaluation-results",
                         help="folder for evaluation.json/.md/.html, CSV files and PNG plots (default ./evaluation-results)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-synthetic", action="store_true",
-                        help="skip the comparison with the synthetic iCub sets' feature ranges (saves about 6 s)")
+                        help="epi-touch: skip the comparison with the synthetic iCub sets' feature ranges and the "
+                             "shipped model (saves about 6 s)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)")
     c = parser.add_argument_group("nested calibration estimate (--from; touch-emotion calibrate, docs/CALIBRATION.md)")
-    c.add_argument("--calibrate", type=int, default=None, metavar="N",
+    c.add_argument("--calibrate", type=at_least(1), default=None, metavar="N",
                    help="also give calibrate's nested estimate of the live protocol in order with N candidates per "
-                        "search (at --thresholds, default 0.9; --seed, --folds, --features, --max-contacts as given)")
+                        "search (at --threshold, default 0.9; --seed, --folds, --features, --max-contacts as given)")
     from ._options import add_calibration_arguments
 
     add_calibration_arguments(c, prefix="calibrate-")
@@ -71,16 +73,16 @@ def add_arguments(parser) -> None:
 
     add_adapt_arguments(parser)
     a = parser.add_argument_group("grouped adaptation evaluation (--adapt; docs/PERCEPTION.md)")
-    a.add_argument("--participants", type=int, default=12,
-                   help="simulated-population: participants (default 12)")
-    a.add_argument("--trials-per-touch", type=int, default=10,
+    add_renamed(a, "--population-size", "--participants", "participants", type=at_least(1), default=12, metavar="N",
+                help="simulated-population: participants (default 12)")
+    a.add_argument("--trials-per-touch", type=at_least(1), default=10, metavar="N",
                    help="simulated-population: trials per touch type and participant (default 10)")
-    a.add_argument("--contacts-per-trial", type=int, default=8,
+    a.add_argument("--contacts-per-trial", type=at_least(1), default=8, metavar="N",
                    help="simulated-population: touches recorded per trial, played in order (default 8)")
-    a.add_argument("--participant-spread", type=float, default=None, metavar="S",
+    a.add_argument("--participant-spread", type=non_negative, default=None, metavar="S",
                    help="simulated-population: log-sigma of the participants' pressure gain and tempo "
                         "(default: the simulator's, 0.15)")
-    a.add_argument("--target-accuracy", type=float, default=None, metavar="A",
+    a.add_argument("--target-accuracy", type=fraction(), default=None, metavar="A",
                    help="also give the threshold reaching accuracy A (0..1) at the least expected seconds per trial")
 
 
@@ -96,14 +98,6 @@ def _ranges_text(ranges: dict, scale_note: str) -> list[str]:
 def run(args) -> int:
     from perception.errors import ConfigError
 
-    if args.sources and args.path:
-        raise ConfigError("give --from PATH ... or --path (the epi-touch folder), not both")
-    if args.folds < 2:
-        raise ConfigError(f"--folds must be >= 2, got {args.folds}")
-    if args.trials < 1 or args.max_contacts < 1:
-        raise ConfigError("--trials and --max-contacts must be >= 1")
-    if args.classes == "all" and args.mapping is not None:
-        raise ConfigError("--classes all evaluates the native classes; it cannot be combined with --mapping")
     if args.calibrate is not None and (not args.sources or args.adapt != "off"):
         raise ConfigError("--calibrate needs --from labelled recordings (and no --adapt)")
     if args.dataset == "simulated-population" or args.adapt != "off":
@@ -246,13 +240,10 @@ def _nested_calibration(args, mapping, log):
     from pathlib import Path
     from types import SimpleNamespace
 
-    from perception.errors import ConfigError
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.sources.recorded import read_recordings
     from ._labelled import run_search
 
-    if args.calibrate < 1:
-        raise ConfigError(f"--calibrate must be >= 1 candidate, got {args.calibrate}")
     streams = read_recordings(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
     opts = SimpleNamespace(trials=args.calibrate, seed=args.seed, thresholds=args.thresholds, max_contacts=args.max_contacts,
                            folds=args.folds, tolerance=args.tolerance, features=args.features)
@@ -437,14 +428,10 @@ def _run_adaptation(args) -> int:
     strength = number(args.adapt_strength, "--adapt-strength")
     confidence = DEFAULT_ADAPT_CONFIDENCE if confidence is None else confidence
     strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
-    if args.target_accuracy is not None and not 0.0 < args.target_accuracy <= 1.0:
-        raise ConfigError(f"--target-accuracy must be in (0, 1], got {args.target_accuracy}")
     feature_sets = args.features or {"both": FEATURE_SETS["both"]}
     if len(feature_sets) != 1:
         raise ConfigError("--adapt evaluates one feature set at a time (--features both, spatial, ... or a+b+c)")
     spread = args.participant_spread
-    if spread is not None and not spread >= 0:
-        raise ConfigError(f"--participant-spread must be >= 0, got {spread}")
     if args.sources:  # labelled recordings: one trial per labelled touch, grouped by participant
         trials, refit, source_text = _recorded_trials(args)
     else:

@@ -1,7 +1,7 @@
 """``touch-emotion experiment``: the paper's simulated experiment (III-A, Fig. 8/9) on the synthetic sets."""
 from __future__ import annotations
 
-from ._options import names, thresholds
+from ._options import add_renamed, add_threshold_argument, at_least, names, thresholds
 
 NAME = "experiment"
 HELP = ("the paper's simulated experiment: train on the synthetic training sets, run sequential trials "
@@ -12,15 +12,15 @@ def add_arguments(parser) -> None:
     from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
 
     parser.add_argument("--seed", type=int, default=0, help="seed of the trial draws (default 0)")
-    parser.add_argument("--iterations", type=int, default=PAPER_SIMULATED_ITERATIONS,
-                        help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)")
-    parser.add_argument("--thresholds", type=thresholds, default=None,
-                        help="comma-separated belief thresholds (default: the paper's 0.0, 0.05, ..., 0.95, 0.99)")
+    add_renamed(parser, "--trials", "--iterations", "trials", type=at_least(1), default=PAPER_SIMULATED_ITERATIONS,
+                metavar="N", help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)")
+    add_threshold_argument(parser, "default: the paper's 0.0, 0.05, ..., 0.95, 0.99", old="--thresholds")
     parser.add_argument("--features", type=names(PAPER_FEATURE_SETS, "feature set"), default=None,
                         help="comma-separated feature sets from duration, pressure, both (default: all three)")
-    parser.add_argument("--confusion-at", type=thresholds, default=None,
-                        help="extra thresholds whose confusion matrices are reported (0.99 always is)")
-    parser.add_argument("--max-contacts", type=int, default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    parser.add_argument("--confusion-at", type=thresholds, action="extend", default=None, metavar="T",
+                        help="extra thresholds whose confusion matrices are reported, repeatable or comma-separated "
+                             "(0.99 always is)")
+    parser.add_argument("--max-contacts", type=at_least(1), metavar="N", default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
                         help=f"cap on contacts per trial; a trial reaching it undecided is forced (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})")
     parser.add_argument("--out", default="experiment-results",
                         help="folder for experiment.json/.md/.html, CSV files and PNG plots (default ./experiment-results)")
@@ -33,19 +33,14 @@ def run(args) -> int:
     import sys
 
     from perception.constants import PAPER_FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
-    from perception.errors import ConfigError
     from sessions.analysis.experiment import synthetic_experiment
     from sessions.analysis.experiment_report import write_experiment
     from sessions.analysis.reports.sequential import threshold_key
 
-    if args.iterations < 1:
-        raise ConfigError(f"--iterations must be >= 1, got {args.iterations}")
-    if args.max_contacts < 1:
-        raise ConfigError(f"--max-contacts must be >= 1, got {args.max_contacts}")
     thresholds = args.thresholds or list(PAPER_THRESHOLDS)
     confusion_at = sorted({0.99, *(args.confusion_at or [])})
     result = synthetic_experiment(
-        feature_sets=tuple(args.features or PAPER_FEATURE_SETS), thresholds=thresholds, iterations=args.iterations,
+        feature_sets=tuple(args.features or PAPER_FEATURE_SETS), thresholds=thresholds, iterations=args.trials,
         seed=args.seed, max_contacts=args.max_contacts, confusion_thresholds=tuple(confusion_at))
     written = write_experiment(result, args.out, plots=not args.no_plots)
     data = result.to_dict()
@@ -55,7 +50,7 @@ def run(args) -> int:
     info = result.info
     print(f"Simulated touch experiment on SYNTHETIC iCub skin data ({info['n_train']} training contacts from 5 sets "
           f"on the left upper arm, {info['n_test']} test contacts from 5 sets on other parts); "
-          f"{args.iterations} trials per threshold, seed {args.seed}, cap {args.max_contacts} contacts", file=log)
+          f"{args.trials} trials per threshold, seed {args.seed}, cap {args.max_contacts} contacts", file=log)
     key = threshold_key(0.99)
     print(f"{'feature set':<12}{'ours @0.99':>12}{'paper @0.99':>13}{'forced':>8}{'contacts/decision':>19}", file=log)
     for fs in result.results:

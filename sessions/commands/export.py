@@ -17,8 +17,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--workers", type=int, metavar="N",
                         help="processes for many sessions (default: one per core)")
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
-    parser.add_argument("--plots", choices=("all", "pooled", "none"), default="all",
-                        help="PNG plots in every report, only the pooled one, or none (default all)")
+    from ._options import DeprecatedAlias
+
+    plots = parser.add_mutually_exclusive_group()
+    plots.add_argument("--no-plots", dest="plots", action="store_const", const="none", default="all",
+                       help="no PNG plots in the reports (default: in every report)")
+    plots.add_argument("--no-session-plots", dest="plots", action="store_const", const="pooled",
+                       help="PNG plots in the pooled report only")
+    plots.add_argument("--plots", dest="plots", action=DeprecatedAlias, new="--no-plots or --no-session-plots",
+                       choices=("all", "pooled", "none"))
     parser.add_argument("--target-accuracy", type=float, default=None, metavar="A",
                         help="also give, pooled and per participant, the belief threshold reaching accuracy A "
                              "(0..1, e.g. 0.85) at the least expected seconds per trial (speed_accuracy section)")

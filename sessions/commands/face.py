@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._options import add_renamed
+
 NAME = "face"
 HELP = "render the iCub LED face of an emotion, expression, raw code or touch to a PNG file"
 
@@ -13,12 +15,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--expression", help="expression name from the table, e.g. hap, dis")
     parser.add_argument("--code", help="raw LED codes, e.g. leb=04,reb=01,mou=38,eli=38 or L04,R01,M38,S38")
     parser.add_argument("--touch", help="a touch class (hard, soft, caress, pinch): the face it maps to")
-    parser.add_argument("--mapping", help="touch -> emotion mapping for --touch: a JSON file or "
-                        "hard=happiness,soft=shyness,caress=disgust,pinch=anger (default the paper's)")
+    add_renamed(parser, "--emotion-mapping", "--mapping", "mapping", default=None,
+                help="touch -> emotion mapping for --touch: a JSON file or "
+                     "hard=happiness,soft=shyness,caress=disgust,pinch=anger (default the paper's)")
     parser.add_argument("--all", action="store_true", help="a labelled contact sheet of every expression")
     parser.add_argument("--size", default="256", help="face size in px (64..4096, default 256)")
     parser.add_argument("--columns", default="3", help="faces per row of the contact sheet (default 3)")
-    parser.add_argument("-o", "--output", help="PNG file to write (default face.png / face_contact_sheet.png)")
+    add_renamed(parser, "--out", "-o/--output", "output", default=None, metavar="FILE",
+                help="PNG file to write (default face.png / face_contact_sheet.png)")
 
 
 def _int(text: str, what: str) -> int:
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(
             "say which face: --emotion NAME, --expression NAME, --code CODES, --touch CLASS or --all")
     if args.mapping and not args.touch:
-        raise ConfigError("--mapping applies to --touch; give --touch CLASS too")
+        raise ConfigError("--emotion-mapping applies to --touch; give --touch CLASS too")
     size = check_size(_int(args.size, "--size"))
 
     if args.all:

@@ -10,7 +10,7 @@ HELP = ("fit simulated participants (how hard / long / varied each touch class i
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ._options import one_line_errors
+    from ._options import add_renamed, one_line_errors, one_part
 
     one_line_errors(p)
     p.add_argument("--from", dest="paths", nargs="+", action="extend", required=True, metavar="PATH",
@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "completed trial), a folder holding session folders, or a labelled import file "
                         "(docs/formats.md) of an iCub part; several after one --from, or --from repeated (all are pooled)")
     p.add_argument("--out", required=True, metavar="FILE", help="simulated-participants file to write (JSON, format touch-emotion/simulated-participants)")
-    p.add_argument("--part", default=None, metavar="PART",
+    add_renamed(p, "--parts", "--part", "part", type=one_part, default=None, metavar="PART",
                    help="skin part the fit simulates on (default: the part most touched in the recordings)")
     p.add_argument("--seed", default="0", metavar="S", help="seed of the fit's simulations (default 0)")
     p.add_argument("--json", action="store_true", help="print the fit report as JSON on stdout")

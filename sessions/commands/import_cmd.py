@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._options import add_renamed, one_part
+
 NAME = "import"
 HELP = ("check a labelled touch recording (--check FILE; .npz/.csv import format or a yarpdatadumper "
         "folder), or convert a yarpdatadumper folder to the import format")
@@ -12,8 +14,10 @@ HELP = ("check a labelled touch recording (--check FILE; .npz/.csv import format
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", metavar="FILE", help="validate an import file (or a dumper folder) and exit")
     parser.add_argument("dumper", nargs="?", help="yarpdatadumper folder to convert")
-    parser.add_argument("-o", "--output", help="import file to write (.npz or .csv)")
-    parser.add_argument("--part", help="skin part of the dumper folder (default: from its info.log)")
+    add_renamed(parser, "--out", "-o/--output", "output", default=None, metavar="FILE",
+                help="import file to write (.npz or .csv)")
+    add_renamed(parser, "--parts", "--part", "part", type=one_part, default=None, metavar="PART",
+                help="skin part of the dumper folder (default: from its info.log)")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments start,end,label[,trial] (s from the first frame)")
     parser.add_argument("--allow-unknown-labels", action="store_true",
                         help="accept segment labels other than the four touch classes")
@@ -95,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--check takes one file and nothing else")
         return _check(args.check, args.allow_unknown_labels, args)
     if not args.dumper or not args.output:
-        raise ConfigError("give --check FILE, or a dumper folder and -o OUTPUT.npz|.csv")
+        raise ConfigError("give --check FILE, or a dumper folder and --out FILE (.npz or .csv)")
     from sessions.sources.formats import writers
     from sessions.sources.formats.dumper import read_dumper
     from sessions.sources.formats.dumper_conversion import from_dumper

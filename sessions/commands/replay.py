@@ -10,8 +10,9 @@ HELP = ("What-if: run sensation + perception again over a session's recorded raw
 
 def add_arguments(parser) -> None:
     parser.add_argument("session", metavar="SESSION_DIR", help="session folder")
-    parser.add_argument("--threshold", action="append", metavar="T",
-                        help="belief threshold, repeatable (default: each trial's recorded threshold)")
+    from ._options import add_threshold_argument
+
+    add_threshold_argument(parser, "default: each trial's recorded threshold", dest="threshold")
     parser.add_argument("--model", metavar="FILE", help="touch model file (default: the session's model)")
     parser.add_argument("--features", metavar="LIST",
                         help="feature subset of the model: pressure, duration or both (default: the model's)")

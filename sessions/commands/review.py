@@ -14,7 +14,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--audit", nargs="?", const=True, default=False, metavar="RRD",
                         help="also open the audit recording made by `touch-emotion audit` "
                              "(default <session_dir>/audit.rrd)")
-    parser.add_argument("--port", type=int, help="gRPC port for --web (default: a free one)")
+    from ._options import add_renamed
+
+    add_renamed(parser, "--grpc-port", "--port", "port", type=int, default=None, metavar="PORT",
+                help="gRPC port of the recording server for --web (default: a free one)")
     parser.add_argument("--web-port", type=int, help="HTTP port of the web viewer (default: a free one)")
     parser.add_argument("--size", default="1600x900", help="screenshot size WxH in pixels (default 1600x900)")
     when = parser.add_mutually_exclusive_group()

@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 
 from ._options import (add_adapt_arguments, add_output_arguments, add_participant_arguments, add_order_arguments,
-                       add_sensation_arguments, add_simulated_arguments, one_line_errors)
+                       add_renamed, add_sensation_arguments, add_simulated_arguments, add_threshold_argument,
+                       one_line_errors)
 
 NAME = "run"
 HELP = ("run a participant session: instructed touches, Bayesian perception, the robot's face; "
@@ -15,8 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     one_line_errors(p)
     g = p.add_argument_group("session")
     add_participant_arguments(g)
-    g.add_argument("--threshold", action="append", metavar="T",
-                   help="belief threshold, repeatable (default: the paper's 0.3 and 0.9)")
+    add_threshold_argument(g, "default: the paper's 0.3 and 0.9", dest="threshold")
     g.add_argument("--trials-per-touch", default=None, metavar="N",
                    help="trials per touch type and threshold (default 20, the paper's)")
     add_order_arguments(g, touches="instructed touch set", order="trial order within each threshold block")
@@ -24,7 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
     g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
-    g.add_argument("--mapping", default=None, metavar="FILE", help="touch -> emotion mapping JSON file")
+    add_renamed(g, "--emotion-mapping", "--mapping", "mapping", default=None, metavar="FILE",
+                help="touch -> emotion mapping JSON file (default: the paper's)")
     add_adapt_arguments(p)
     add_simulated_arguments(p)
     f = p.add_argument_group("robot face")

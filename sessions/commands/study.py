@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._options import add_renamed, add_threshold_argument
+
 NAME = "study"
 HELP = ("a study of many participants: `study init DIR` writes the study folder (BIDS-style, protocol in "
         "study.json), `study review DIR` opens every recording in the viewer through a local Rerun catalog, "
@@ -23,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     i.error = one_line_error(i)
     i.add_argument("study_dir", metavar="DIR", help="the new study folder")
     i.add_argument("--name", default=None, help="the study's name (default: the folder name)")
-    i.add_argument("--threshold", action="append", metavar="T", help="belief threshold, repeatable (default 0.3 and 0.9)")
+    add_threshold_argument(i, "default 0.3 and 0.9", dest="threshold")
     i.add_argument("--trials-per-touch", default=None, metavar="N", help="trials per touch and threshold (default 20)")
     i.add_argument("--touches", default=None, metavar="LIST", help="instructed touches (default hard,soft,caress,pinch)")
     i.add_argument("--order", default="counterbalanced", metavar="randomised|blocked|counterbalanced",
@@ -44,7 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     mode = r.add_mutually_exclusive_group()
     mode.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL")
     mode.add_argument("--screenshot", metavar="PNG", help="render the study view headless into this PNG and exit")
-    r.add_argument("--port", type=int, default=None, help="catalog server port (default: a free one)")
+    add_renamed(r, "--catalog-port", "--port", "port", type=int, default=None, metavar="PORT",
+                help="port of the Rerun catalog server (default: a free one)")
     r.add_argument("--web-port", type=int, default=None, help="HTTP port of the web viewer (default: a free one)")
     r.add_argument("--size", default="1600x900", help="screenshot size WxH (default 1600x900)")
     r.set_defaults(_study=_review)

@@ -13,7 +13,7 @@ HELP = ("fit a touch model (one Gaussian per class) from the synthetic training 
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_model_arguments, add_sensation_arguments
+    from ._options import add_label_mapping_argument, add_model_arguments, add_sensation_arguments
 
     add_model_arguments(parser, "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
                                 "--sensation FILE chose, else both = pressure + duration; the synthetic sets hold "
@@ -26,9 +26,8 @@ def add_arguments(parser) -> None:
                              "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
     parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
     parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder (start,end,label[,trial])")
-    parser.add_argument("--mapping", default=None,
-                        help="recorded label -> touch type, 'press:hard,pat:soft,...' (Epi presets: default, readme); "
-                             "default: the labels are touch types")
+    add_label_mapping_argument(parser, "recorded label -> touch type, 'press:hard,pat:soft,...' (Epi presets: default, "
+                                       "readme); default: the labels are touch types")
     parser.add_argument("--classes", choices=("mapped",), default="mapped",
                         help="the model's classes: the mapped touch types (a model file holds the four touch types)")
     add_sensation_arguments(parser, auto=True)
@@ -158,6 +157,6 @@ def run(args) -> int:
     if not args.sources:
         given = [f for f in ("dataset", "segments", "mapping", "sensation") if getattr(args, f, None)]
         if given:
-            raise ConfigError(f"--{given[0]} needs --from PATH (without --from, train fits the synthetic sets)")
+            raise ConfigError(f"--{given[0].replace('mapping', 'label-mapping')} needs --from PATH (without --from, train fits the synthetic sets)")
         return _synthetic(args)
     return _from_recordings(args)

@@ -296,6 +296,6 @@ def read_recordings(paths, *, dataset: str | None = None, segments: str | None =
         if not allow_unknown_labels:
             bad = sorted({w[2] for w in rec.windows} - set(TOUCH_CLASSES))
             if bad:
-                raise BadInputError(f"{p}: labels {', '.join(bad)} are not touch types; give --mapping")
+                raise BadInputError(f"{p}: labels {', '.join(bad)} are not touch types; give --label-mapping")
         out.append(rec)
     return out

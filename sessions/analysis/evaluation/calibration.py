@@ -180,7 +180,7 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
     cache = cache or StreamCache(streams)
     touches = Touches.of(cache.streams, mapping)
     if int(np.sum(touches.cls >= 0)) == 0:
-        raise ConfigError("calibrate: no labelled touch of an evaluated class (check --mapping)")
+        raise ConfigError("calibrate: no labelled touch of an evaluated class (check --label-mapping)")
     base = base or default_sensation(cache.streams)
     space = SearchSpace.from_data(cache.frames, [s.windows for s in cache.streams], base, feature_sets, covariances)
     t_space = time.perf_counter() - t0

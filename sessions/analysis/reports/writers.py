@@ -140,6 +140,12 @@ def json_text(obj: Any, indent: int | None = None) -> str:
 
 
 def write_json(path: str | Path, obj: Any) -> Path:
+    """``obj`` as strict JSON at ``path`` (atomic). A report (a dict) carries the version of the
+    package that wrote it, ``touch_emotion_version`` (perception.version), unless it names one."""
+    if isinstance(obj, dict) and "touch_emotion_version" not in obj:
+        from perception.version import package_version
+
+        obj = {"touch_emotion_version": package_version(), **obj}
     p = Path(path)
     _atomic_write(p, json_text(obj, indent=2).encode())
     return p

@@ -71,7 +71,7 @@ EPI_SENSATION = SensationParams(onset=0.015, offset=0.0, deadband=0.0, min_frame
                                 rate_hz=EPI_RATE_HZ, full_scale=COMP_FULL_SCALE)
 #: The default mapping onto the paper's four touch types (a stated choice, not a fact).
 DEFAULT_MAPPING: dict[str, str] = {"press": "hard", "pat": "soft", "stroke": "caress", "pick": "pinch"}
-#: Named mappings for ``--mapping``.
+#: Named mappings for ``--label-mapping``.
 MAPPINGS: dict[str, dict[str, str]] = {
     "default": DEFAULT_MAPPING,
     # the data set README's "plausible mapping": press or slap -> hard, pat or tap -> soft

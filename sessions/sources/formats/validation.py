@@ -179,7 +179,7 @@ def check_and_build(
             for name, count in unknown.items():
                 probs.add(f"label {name!r} ({count} segment{'s' if count > 1 else ''}) is not one of "
                           f"{', '.join(TOUCH_CLASSES)}; pass --allow-unknown-labels to keep other labels "
-                          "(and map them with --mapping when training)")
+                          "(and map them with --label-mapping when training)")
     if isinstance(metadata, (bytes, np.ndarray, str)):
         try:
             text = metadata.item() if isinstance(metadata, np.ndarray) else metadata
