@@ -132,7 +132,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     monkeypatch.setattr(labelled, "choose_sensation", spy)
     out = tmp_path / "ad"
     code = cli.main(["evaluate", "--from", str(a), str(b), "--adapt", "supervised", "--sensation", "auto",
-                     "--folds", "2", "--thresholds", "0.9", "--no-plots", "--out", str(out), "--json"])
+                     "--folds", "2", "--threshold", "0.9", "--no-plots", "--out", str(out), "--json"])
     assert code == 0
     # two grouped folds (one participant each, all its 16 touches) and two stratified folds (half of all)
     assert sorted(seen[:2]) == [(["A"], 16), (["B"], 16)]
