@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, TOUCH_CLASSES
+from perception.jsonfile import replace_atomic, temporary_name
 from recorder.folder import SESSION_RRD
 
 from .reports.source import SessionData, load_session, refuse_collection
@@ -260,10 +261,8 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
         refuse_collection(session, session_kind(read_session_json(check_session_dir(session))), "nothing to audit")
     s = session if isinstance(session, SessionData) else load_session(session)
     refuse_collection(s.path, s.kind, "nothing to audit")
-    if model is None:
-        from .export import load_model_for
-
-        model = load_model_for(s)
+    if model is None:  # the session's own model (None when it is nowhere: the recorded evidence is used)
+        model = _session_model(s.path)
     origin = float(s.metadata.get("t_origin") or 0.0)
     protocol = s.metadata.get("protocol") if isinstance(s.metadata.get("protocol"), dict) else {}
     source = s.metadata.get("source") if isinstance(s.metadata.get("source"), dict) else {}
@@ -431,14 +430,12 @@ def audit_blueprint(first: AuditedTrial | None, model=None):
                          rrb.TimePanel(**panel), collapse_panels=True)
 
 
-def _session_model_or_none(session_dir):
-    """The session's own model (to frame the feature space as the session view does), or None."""
-    try:
-        from .reports.source import load_session, session_model
+def _session_model(session_dir: str | Path):
+    """The session's own model (``recorder.SessionReader.model``), or None when it is nowhere."""
+    from recorder import SessionReader
 
-        return session_model(load_session(session_dir))[0]
-    except Exception:  # framing only: the default extent will do
-        return None
+    recorded = SessionReader(session_dir).model(missing_ok=True)
+    return None if recorded is None else recorded.model
 
 
 def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
@@ -457,10 +454,10 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
-    tmp = p.with_name(f".{p.name}.tmp")
+    tmp = temporary_name(p)  # perception.jsonfile's atomic write, in two steps around the recording stream
     rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
     rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
-                                                         _session_model_or_none(rep.path)))
+                                                         _session_model(rep.path)))
     rec.set_log_time_enabled(False)
     from .reports.writers import to_markdown
 
@@ -494,7 +491,6 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
         rec.set_time("session_time", duration=t1 + 1e-3)
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
-    import os
 
     try:
         if include_session:
@@ -529,5 +525,5 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         rec.disconnect()
         tmp.unlink(missing_ok=True)
         raise
-    os.replace(tmp, p)
+    replace_atomic(tmp, p, fsync=False)  # an output made again from the session
     return p

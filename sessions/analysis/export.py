@@ -30,7 +30,7 @@ from recorder.folder import COLLECT
 
 from .reports import plots
 from .reports.provenance import report_provenance, simulated_warning
-from .reports.source import SessionData, check_session_dir, load_session, session_model
+from .reports.source import SessionData, check_session_dir, load_session
 from .reports.stats import TrialArrays, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, relative_path, write_csv, write_html, write_json, write_markdown, write_parquet
@@ -299,17 +299,6 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
     return [str(p) for p in written]
 
 
-def load_model_for(s: SessionData):
-    """The touch model the session was recorded with (attached to its MCAP, or the metadata's
-    file if its hash matches), or None when it is not available."""
-    from perception.errors import ModelFileError
-
-    try:
-        return session_model(s)[0]
-    except (ModelFileError, OSError, ValueError):
-        return None
-
-
 @dataclass
 class SessionExport:
     """What one worker sends back: the session block, its records and the files it wrote."""
@@ -335,7 +324,9 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
         return SessionExport(info, records, files, time.perf_counter() - t0)
     summary = summarise(records)
     reports = "md" in formats or "html" in formats
-    model = load_model_for(s) if plots_enabled and reports else None
+    # the session's own model to draw (recorder.SessionReader.model), None when it is nowhere
+    recorded = s.reader.model(missing_ok=True) if plots_enabled and reports and s.reader is not None else None
+    model = None if recorded is None else recorded.model
     causes = audit_causes(s) if reports else None
     files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled,
                           causes, per_trial=True, target_accuracy=target_accuracy)

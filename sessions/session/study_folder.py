@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import ConfigError
-from perception.jsonfile import check_file_header
+from perception.jsonfile import check_file_header, write_atomic  # study files are records: fsynced
 from recorder.folder import SESSION_JSON  # the recorder names the session files
 
 STUDY_JSON = "study.json"
@@ -404,13 +404,13 @@ def write_derivatives_description(root: Path, name: str) -> Path:
     out = Path(root) / DERIVATIVES
     out.mkdir(parents=True, exist_ok=True)
     if not (out / DESCRIPTION_JSON).exists():
-        _atomic_write(out / DESCRIPTION_JSON, json.dumps({
+        write_atomic(out / DESCRIPTION_JSON, json.dumps({
             "Name": f"{name}: touch-emotion summaries", "BIDSVersion": BIDS_VERSION, "DatasetType": "derivative",
             "GeneratedBy": [{"Name": "touch-emotion", "Version": software_versions()["touch-emotion"],
                              "Description": "touch-emotion study summary: pooled and per-participant accuracy"}],
             "SourceDatasets": [{"URL": "../../"}]}, indent=2) + "\n")
     if not (out / BIDSIGNORE).exists():
-        _atomic_write(out / BIDSIGNORE, "# touch-emotion study summary's tables, plots and reports\nsummary\n")
+        write_atomic(out / BIDSIGNORE, "# touch-emotion study summary's tables, plots and reports\nsummary\n")
     return out
 
 
@@ -418,20 +418,11 @@ def _write_bids_files(root: Path, name: str) -> None:
     """The BIDS files ``study init`` adds beside the study's own: ``.bidsignore``, the README stub and
     the derivative dataset's description (each only where it is absent)."""
     if not (root / BIDSIGNORE).exists():
-        _atomic_write(root / BIDSIGNORE, "# touch-emotion's own files (not BIDS data types; docs/STUDY.md)\n"
+        write_atomic(root / BIDSIGNORE, "# touch-emotion's own files (not BIDS data types; docs/STUDY.md)\n"
                       + "\n".join(BIDS_IGNORED) + "\n")
     if not (root / README).exists():
-        _atomic_write(root / README, _readme(name))
+        write_atomic(root / README, _readme(name))
     write_derivatives_description(root, name)
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
 
 def _tsv(people: list[Participant]) -> str:
     extra = list(dict.fromkeys(k for p in people for k in p.extra))
@@ -469,19 +460,19 @@ def init_study(root: str | Path, name: str, protocol: dict[str, Any],
            "order_plan": {"rule": ORDER_RULE, "cycle": counterbalancing_cycle(protocol)},
            "participants": [{"participant_id": p.participant_id, "group": p.group,
                              "counterbalance_index": p.counterbalance_index} for p in participants]}
-    _atomic_write(root / DESCRIPTION_JSON, json.dumps({
+    write_atomic(root / DESCRIPTION_JSON, json.dumps({
         "Name": name, "BIDSVersion": BIDS_VERSION, "DatasetType": "raw",
         "Authors": [f"{TO_FILL}: first author", f"{TO_FILL}: second author"],
         "License": f"{TO_FILL} (e.g. CC0 or PDDL; a LICENSE file may give the full text)",
         "GeneratedBy": [{"Name": "touch-emotion", "Version": software_versions()["touch-emotion"]}]}, indent=2) + "\n")
-    _atomic_write(root / PARTICIPANTS_JSON, json.dumps({
+    write_atomic(root / PARTICIPANTS_JSON, json.dumps({
         "participant_id": {"Description": "sub-<pseudonym>: the session's participant pseudonym (never a name)"},
         "group": {"Description": "group or condition of the participant"},
         "counterbalance_index": {"Description": "row of the counterbalancing plan (sessions.session.protocol: balanced "
                                                 "Latin square of touches, threshold order rotated), 0-based"}},
         indent=2) + "\n")
-    _atomic_write(root / PARTICIPANTS_TSV, _tsv(list(participants)))
-    _atomic_write(root / STUDY_JSON, json.dumps(doc, indent=2) + "\n")
+    write_atomic(root / PARTICIPANTS_TSV, _tsv(list(participants)))
+    write_atomic(root / STUDY_JSON, json.dumps(doc, indent=2) + "\n")
     _write_bids_files(root, name)
     load_study(root)  # what was written reads back
     return root
@@ -546,7 +537,7 @@ def place_session(root: str | Path, pseudonym: str, group: str | None = None) ->
             p = Participant(pseudonym, group if group is not None else (p.group if p else None), index,
                             p.extra if p else {})
             rest = [q for q in enrolled if q.label != pseudonym]
-            _atomic_write(study.root / PARTICIPANTS_TSV, _tsv(rest + [p]))
+            write_atomic(study.root / PARTICIPANTS_TSV, _tsv(rest + [p]))
         sub = study.root / p.participant_id
         taken = [int(m.group(1)) for d in (sub.iterdir() if sub.is_dir() else [])
                  if (m := re.fullmatch(r"ses-(\d+)", d.name))]
@@ -581,7 +572,7 @@ def release_placement(placement: Placement) -> None:
             return
         if placement.enrolled and (root / PARTICIPANTS_TSV).is_file():
             rows = read_participants_tsv(root / PARTICIPANTS_TSV)
-            _atomic_write(root / PARTICIPANTS_TSV, _tsv([q for q in rows if q.label != placement.participant.label]))
+            write_atomic(root / PARTICIPANTS_TSV, _tsv([q for q in rows if q.label != placement.participant.label]))
 
 
 def placement_for_run(root: str | Path, pseudonym: str, group: str | None, participant_index: str | None) -> Placement:
