@@ -23,7 +23,8 @@ Entity tree (docs/recording.md)::
     /protocol/trial            TextLog + AnyValues at trial start and end
     /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
 
-This module decides what each event looks like (entities, archetypes, colours); how the rows
+This module decides what each event looks like (entities, archetypes, colours; the static scene
+drawn once, body map and feature space, is ``rerun_scene``); how the rows
 travel (the probed fast log path, batched tensor columns, the live-viewer relay, compaction at
 close) is ``rerun_stream``. Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent
 with ``send_columns`` (one chunk per block and entity; ``frame_pieces`` lets the recorder spread a
@@ -33,15 +34,12 @@ per event. Log texts come from the recorder (``texts``), the same words as the M
 """
 from __future__ import annotations
 
-import math
-import re
 from datetime import timedelta
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from numpy.typing import ArrayLike
 import pyarrow as pa
 import rerun as rr
 
@@ -52,6 +50,8 @@ from perception.layout import part_size, taxel_layout
 from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
+from .rerun_scene import (Entity, FeatureFrame, class_strips, feature_space, part_entities, posterior_series,
+                          safe_name)
 from .rerun_stream import (APPLICATION_ID, WRITE_FOOTER, ArrowBatch, RowLogger, ViewerRelay, probe_fast_log,
                            tensor_column)
 from .schemas import jsonable
@@ -63,12 +63,6 @@ _LEVELS = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error
 _BAR_HALF_WIDTH = 0.32
 #: Shift of a trial's first posterior point after the clear at its start (so the clear cannot hide it), s.
 _AFTER_CLEAR_S = 1e-3
-
-
-def safe_name(s: Any) -> str:
-    """An entity-path-safe version of a part or class name."""
-    out = re.sub(r"[^A-Za-z0-9_\-]", "_", str(s))
-    return out or "unknown"
 
 
 # --- the sink -----------------------------------------------------------------------------------
@@ -103,7 +97,7 @@ class RerunSink:
         self._drawn_parts: set[str] = set()
         self._placements = style.placements(tuple(p for p in parts if part_size(p) is not None))
         self._marked_parts: set[str] = set()
-        self._feature_scale = 1.0
+        self._feature_frame = FeatureFrame(1.0, 1.0, 1.0)  # set by _setup_static
         self.bad_frames = 0
         self._threshold: float | None = None
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
@@ -166,15 +160,13 @@ class RerunSink:
     def _setup_static(self, parts: tuple[str, ...], model: Any) -> None:
         for part in parts:
             self._draw_part(part)
-        for cls in TOUCH_CLASSES:
-            self._log(f"/perception/posterior/{cls}", (), rr.SeriesLines(names=cls, colors=style.class_color(cls),
-                                                                          widths=2.0), static=True)
-        self._log("/perception/posterior/threshold", (),
-                  rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0), static=True)
-        self._log("/perception/posterior/trial_start", (),
-                  rr.SeriesPoints(names="trial start", colors=(235, 235, 235), markers="down", marker_sizes=4.0),
-                  static=True)
-        self._draw_feature_space(model)
+        self._static(posterior_series())
+        self._feature_frame, entities = feature_space(model)
+        self._static(entities)
+
+    def _static(self, entities: list[Entity]) -> None:
+        for path, archetype in entities:
+            self._log(path, (), archetype, static=True)
 
     def _placement(self, part: str) -> style.Placement:
         place = self._placements.get(part)
@@ -186,106 +178,7 @@ class RerunSink:
         if part in self._drawn_parts or part_size(part) is None:
             return
         self._drawn_parts.add(part)
-        layout = taxel_layout(part)
-        place = self._placement(part)
-        ox, oy = place.offset
-        base = f"/skin/{part}"
-        # flip the layout's y-up into the view's y-down and place the part on the body map (an
-        # array other than the iCub's: scaled to the iCub taxel pitch, beside it)
-        self._log(base, (), rr.Transform3D(translation=[ox, oy, 0.0], mat3x3=np.diag([1.0, -1.0, 1.0])), static=True)
-        pos = style.screen_positions(part, place)
-        self._log(f"{base}/taxels", (), rr.Points2D(pos), static=True)
-        if len(layout.outlines):
-            strips = np.concatenate([layout.outlines, layout.outlines[:, :1]], axis=1) * place.scale
-            self._log(f"{base}/outline", (), rr.LineStrips2D(strips, colors=(90, 90, 100), radii=0.25), static=True)
-        top = float(pos[:, 1].max()) + 12.0
-        self._log(f"{base}/label", (), rr.Points2D([[float(pos[:, 0].mean()), top]], labels=[part.replace("_", " ")],
-                                                   radii=0.1, colors=(220, 220, 220), show_labels=True), static=True)
-        self._log(f"{base}/activation", (), rr.SeriesLines(names=part.replace("_", " "), widths=1.5,
-                                                           colors=style.PART_COLORS.get(part, style.UNKNOWN_COLOR)),
-                  static=True)
-
-    def _draw_feature_space(self, model: Any) -> None:
-        means: np.ndarray | None = None
-        covs: np.ndarray | None = None
-        feats: tuple[str, ...] = ()
-        classes: tuple[str, ...] = ()
-        if model is not None:
-            try:
-                feats = tuple(model.features)
-                classes = tuple(model.classes)
-                means = np.asarray(model.means_, dtype=float).reshape(len(classes), len(feats))
-                covs = np.asarray(model.covariances_, dtype=float).reshape(len(classes), len(feats), len(feats))
-            except (AttributeError, TypeError, ValueError):
-                means = None
-        pi = feats.index("pressure") if "pressure" in feats else None
-        di = feats.index("duration") if "duration" in feats else None
-        pmax, dmax, scale = style.feature_extent(model if means is not None else None)
-        self._feature_scale = scale
-        self._feature_extent = (pmax, dmax)
-        root = "/perception/feature_space"
-
-        def xy(p: ArrayLike, d: ArrayLike) -> np.ndarray:
-            return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
-
-        # axes with ticks
-        axes = [xy([0, pmax], [0, 0]), xy([0, 0], [0, dmax])]
-        self._log(f"{root}/axes", (), rr.LineStrips2D(axes, colors=(160, 160, 160), radii=0.004 * dmax), static=True)
-        pticks = _nice_ticks(pmax)
-        dticks = _nice_ticks(dmax)
-        tick_pos = np.concatenate([xy(pticks, np.full(len(pticks), -0.04 * dmax)),
-                                   xy(np.full(len(dticks), -0.06 * pmax), dticks)])
-        tick_lab = [f"{v:g}" for v in pticks] + [f"{v:g} s" for v in dticks]
-        self._log(f"{root}/ticks", (), rr.Points2D(tick_pos, labels=tick_lab, radii=0.002 * dmax,
-                                                   colors=(160, 160, 160), show_labels=True), static=True)
-        self._log(f"{root}/axis_labels", (), rr.Points2D(
-            np.concatenate([xy([pmax * 0.5], [-0.1 * dmax]), xy([-0.16 * pmax], [dmax * 1.04])]),
-            labels=["pressure (normalised)", "duration (s)"], radii=0.002 * dmax, colors=(200, 200, 200),
-            show_labels=True), static=True)
-        self._log(root, (), rr.AnyValues(x_scale=scale, x_feature="pressure", y_feature="duration (negated)"),
-                  static=True)
-        if means is None or covs is None or (pi is None and di is None):
-            return
-        for k, cls in enumerate(classes):
-            strips, centre = self._class_strips(means[k], covs[k], pi, di)
-            color = style.class_color(cls)
-            self._log(f"{root}/classes/{safe_name(cls)}", (),
-                      rr.LineStrips2D(strips, colors=color, radii=0.006 * dmax, labels=[cls] + [""] * (len(strips) - 1)),
-                      static=True)
-            self._log(f"{root}/classes/{safe_name(cls)}/mean", (),
-                      rr.Points2D(centre, colors=color, radii=0.012 * dmax, labels=[cls], show_labels=True),
-                      static=True)
-
-    def _class_strips(self, mean: np.ndarray, cov: np.ndarray, pi: int | None, di: int | None
-                      ) -> tuple[list[np.ndarray], np.ndarray]:
-        """One class Gaussian in feature-space coordinates: its 1 and 2 sigma ellipses (or bands
-        for a one-feature model) and its centre."""
-        scale, pmax, dmax = self._feature_scale, self._feature_extent[0], self._feature_extent[1]
-
-        def xy(p, d) -> np.ndarray:
-            return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
-
-        strips = []
-        if pi is not None and di is not None:
-            c2 = cov[np.ix_([pi, di], [pi, di])]
-            w, v = np.linalg.eigh(c2)
-            ang = np.linspace(0, 2 * np.pi, 73)
-            circle = np.stack([np.cos(ang), np.sin(ang)], -1)
-            for n_sd in (1.0, 2.0):
-                pts = mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T
-                strips.append(xy(pts[:, 0], pts[:, 1]))
-        elif pi is not None:  # pressure only: vertical bands at mean +- 1, 2 sd
-            s = math.sqrt(max(cov[pi, pi], 0))
-            for n_sd in (-2, -1, 1, 2):
-                p = mean[pi] + n_sd * s
-                strips.append(xy([p, p], [0, dmax]))
-        else:  # duration only: horizontal bands
-            s = math.sqrt(max(float(cov[di, di]), 0.0))
-            for n_sd in (-2, -1, 1, 2):
-                d = mean[di] + n_sd * s
-                strips.append(xy([0, pmax], [d, d]))
-        centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
-        return strips, centre
+        self._static(part_entities(part, self._placement(part)))
 
     def model_update(self, e: ModelUpdate, times: Times, text: str, level: str) -> None:
         """The adapted class Gaussians after a trial: ellipses under ``/perception/feature_space/adapted``
@@ -298,9 +191,10 @@ class RerunSink:
                                                  contacts_learnt=int(e.contacts_learnt),
                                                  n_adapted=[int(v) for v in e.n_adapted]))]
         if pi is not None or di is not None:
-            dmax = self._feature_extent[1]
+            dmax = self._feature_frame.dmax
             for k, cls in enumerate(e.classes):
-                strips, centre = self._class_strips(np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di)
+                strips, centre = class_strips(self._feature_frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]),
+                                              pi, di)
                 color = style.class_color(cls)
                 entries.append((f"/perception/feature_space/adapted/{safe_name(cls)}", R.sdk_rows(rr.LineStrips2D(
                     strips, colors=color, radii=0.004 * dmax, labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1)))))
@@ -376,7 +270,7 @@ class RerunSink:
         fields = {k: v for k, v in c.to_dict().items() if k != "centroid"}
         entries = [("/perception/contacts", R.any_values(**fields)),
             ("/perception/feature_space/contacts", R.point2d(
-                float(c.pressure) * self._feature_scale, -float(c.duration), style.class_color(instructed), -5.0,
+                float(c.pressure) * self._feature_frame.scale, -float(c.duration), style.class_color(instructed), -5.0,
                 f"#{c.index}", False))]
         if isinstance(c.part, str) and part_size(c.part) is not None:
             cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2] * self._placement(c.part).scale
@@ -524,15 +418,6 @@ def _bar_template(k: int, threshold: float | None) -> dict[str, Any]:
         colors += [tuple(style.THRESHOLD_COLOR)] * 2
         radii += [0.006, 0.006]
     return {"x": x, "colors": tuple(colors), "radii": tuple(radii)}
-
-
-def _nice_ticks(vmax: float) -> np.ndarray:
-    step = 10 ** math.floor(math.log10(vmax / 4)) if vmax > 0 else 1.0
-    for m in (1, 2, 2.5, 5, 10):
-        if vmax / (step * m) <= 5:
-            step *= m
-            break
-    return np.arange(step, vmax + 1e-9, step)
 
 
 def _flat_properties(metadata: dict[str, Any]) -> dict[str, Any]:
