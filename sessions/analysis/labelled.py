@@ -10,8 +10,9 @@ segments them (``perception.sensation.Sensation`` over the recorded frames), and
 to the trial when it starts and ends inside the window (as in the runner).
 
 Recordings are segmented as one stream (live style: what a session would see), and a contact
-belongs to the labelled segment its first frame falls in. Contacts starting outside every segment
-are counted as *idle contacts* (spikes, the participant moving), never trained on.
+belongs to the labelled segment it overlaps longest in time (a session's: the trial it starts and
+ends in, as the runner counts it). Contacts overlapping no segment are counted as *idle contacts*
+(spikes, the participant moving, unlabelled touching), never trained on.
 """
 from __future__ import annotations
 
@@ -290,20 +291,31 @@ def _segment_stream(s: Recording, params: SensationParams, means: _WindowMeans |
 
 
 def _assign(s: Recording, contacts: list[Contact]) -> tuple[list[list[Contact]], int, list[bool]]:
-    """Contacts per window (by start; a session's must also end inside), idle count, truncated flags."""
-    starts = np.array([w[0] for w in s.windows])
+    """Contacts per window, idle count, truncated flags. A session's contact belongs to the trial it
+    starts in and must end inside it (the runner's rule). Any other recording's contact belongs to
+    the labelled window it overlaps longest in time (ties: the earlier), idle when it overlaps none:
+    labelled bounds are set by people and a touch often presses a frame or more before its
+    annotated start, which by start alone made it an idle contact and its touch one without contact."""
+    starts = np.array([w[0] for w in s.windows], dtype=np.float64)
+    ends = np.array([w[1] for w in s.windows], dtype=np.float64)
     per: list[list[Contact]] = [[] for _ in s.windows]
     cut = [False] * len(s.windows)
     idle = 0
     for c in contacts:
-        k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
-        if k < 0 or c.t_start > s.windows[k][1]:
-            idle += 1
-            continue
-        if c.t_end > s.windows[k][1] + 1e-9:
-            if s.kind == SESSION:
+        if s.kind == SESSION:
+            k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
+            if k < 0 or c.t_start > ends[k]:
+                idle += 1
+                continue
+            if c.t_end > ends[k] + 1e-9:
                 continue  # the runner counts a contact for a trial only when it ends inside it
-            cut[k] = True
+        else:
+            overlap = np.minimum(ends, c.t_end) - np.maximum(starts, c.t_start)
+            k = int(np.argmax(overlap)) if len(overlap) else -1
+            if k < 0 or overlap[k] < 0:
+                idle += 1
+                continue
+            cut[k] = cut[k] or c.t_end > ends[k] + 1e-9
         per[k].append(c)
     return per, idle, cut
 
