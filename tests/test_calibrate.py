@@ -252,3 +252,28 @@ def test_selection_takes_the_simplest_model_within_one_standard_error_of_the_bes
     # with many trials the SE shrinks to 2 points: the 4-point lead of the rich model is real
     many = [cand(0, "all", 0.80, trials=400), cand(1, "both", 0.76, trials=400)]
     assert choose(many, tolerance=0.1) is many[0]
+
+
+def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold():
+    """Contacts in unlabelled time reach a live decision only as far as they would fall inside a
+    trial: ``outside`` = their rate per second of unlabelled time x the touches' length, per touch
+    (30 outside contacts over 300 s of unlabelled time, touches of 2 s: 0.2 per touch); without the
+    streams' unlabelled time, one per contact per touch as before."""
+    from sessions.analysis.evaluation.calibration_streams import Touches
+    from sessions.analysis.evaluation.calibration_scores import match_scores
+
+    n = 10
+    base = dict(stream=np.zeros(n, np.int64), group=np.array(["p"] * n), label=np.array(["hard"] * n),
+                cls=np.zeros(n, np.int64), classes=("hard",), seconds=np.full(n, 2.0))
+    counts = np.array([1] * 8 + [0, 2])
+    units = np.ones(n, bool)
+    timed = match_scores(counts, {0: 30}, Touches(**base, idle_s=np.array([300.0])), units)
+    assert timed["one"] == pytest.approx(0.8) and timed["missed"] == pytest.approx(0.1)
+    assert timed["outside"] == pytest.approx(30 / 300 * 2.0)
+    assert timed["match"] == pytest.approx(0.8 - 0.1 - 0.2)
+    untimed = match_scores(counts, {0: 30}, Touches(**base), units)
+    assert untimed["outside"] == pytest.approx(3.0)
+    # half the touches: the outside contacts of their stream in proportion, timed or not
+    half = np.arange(n) < 5
+    assert match_scores(counts, {0: 30}, Touches(**base, idle_s=np.array([300.0])), half)["outside"] == pytest.approx(0.2)
+    assert match_scores(counts, {0: 30}, Touches(**base), half)["outside"] == pytest.approx(3.0)

@@ -33,6 +33,23 @@ def test_folds_are_stratified_seeded_disjoint_and_covering():
         stratified_folds(labels, 1)
 
 
+def test_blocked_folds_are_stratified_runs_in_recorded_order():
+    from sessions.analysis.evaluation.folds import blocked_folds
+
+    rng = np.random.default_rng(0)
+    labels = rng.permutation(np.repeat(np.arange(4), [10, 7, 12, 5]))
+    folds = blocked_folds(labels, 5)
+    for c in range(4):
+        f = folds[labels == c]
+        assert np.all(np.diff(f) >= 0)                  # each class's touches in order: contiguous runs
+        assert set(f.tolist()) == set(range(5))          # every fold tests every class with >= 5 touches
+        per_fold = np.bincount(f, minlength=5)
+        assert per_fold.max() - per_fold.min() <= 1
+    np.testing.assert_array_equal(folds, blocked_folds(labels, 5))  # no randomness
+    with pytest.raises(ConfigError):
+        blocked_folds(labels, 1)
+
+
 def test_mappings():
     assert parse_mapping("default", EPI_CLASSES, MAPPINGS) == {"press": "hard", "pat": "soft", "stroke": "caress", "pick": "pinch"}
     m = parse_mapping("tap:soft, slap:hard, stroke:caress", EPI_CLASSES, MAPPINGS)

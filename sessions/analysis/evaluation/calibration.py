@@ -6,13 +6,13 @@ with one feature set (``constants.FEATURE_SETS``) and, where the model has them,
 Its *scores* on a set of labelled touches:
 
 - **contact match**: ``one`` = fraction of touches with exactly one contact, ``missed`` = fraction
-  with none, ``outside`` = contacts outside every labelled touch per touch; ``match = one - missed -
-  outside`` (a split touch loses its "one", a missed touch costs twice: it gives no evidence at all,
-  a contact outside the touches is a false one);
+  with none, ``outside`` = the false contacts a touch's window would hold (the rate of contacts in
+  unlabelled time times the touch's length, ``match_scores``); ``match = one - missed - outside``
+  (a split touch loses its "one", a missed touch costs twice: it gives no evidence at all);
 - **live accuracy**: the live protocol in order (``repeated_in_order_trials``: the participant
-  repeats the touch until the threshold) under grouped folds (leave one group out; stratified folds
-  when the touches come from a single group), class-balanced, at each belief threshold, with the
-  contacts per decision and the forced (undecided) trials.
+  repeats the touch until the threshold) under grouped folds (leave one group out; stratified in
+  recorded order, ``blocked_folds``, when the touches come from a single group), class-balanced, at
+  each belief threshold, with the contacts per decision and the forced (undecided) trials.
 
 **Selection** (one rule, ``choose``): among the candidates whose match is within ``tolerance`` of the
 best match of the search, those whose live accuracy (mean over the thresholds) is within one standard
@@ -178,7 +178,7 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
     if int(n_trials) < 1:
         raise ConfigError(f"--trials must be >= 1, got {n_trials}")
     cache = cache or StreamCache(streams)
-    touches = Touches.of(cache.streams, mapping)
+    touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
     if int(np.sum(touches.cls >= 0)) == 0:
         raise ConfigError("calibrate: no labelled touch of an evaluated class (check --label-mapping)")
     base = base or default_sensation(cache.streams)

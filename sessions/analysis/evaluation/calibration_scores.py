@@ -14,7 +14,7 @@ from perception.errors import ConfigError
 from perception.model import TouchModel
 from perception.sensation_settings import SensationParams
 
-from .folds import grouped_folds, stratified_folds
+from .folds import blocked_folds, grouped_folds
 from .calibration_streams import Touches
 from .in_order import RepeatedInOrderResults, repeated_in_order_trials
 
@@ -32,16 +32,25 @@ SELECTION_RULE = ("candidates whose contact match (one - missed - outside) is wi
 
 
 def match_scores(counts: np.ndarray, outside: dict, touches: Touches, units: np.ndarray) -> dict:
-    """Contact match over the touches ``units`` (bool (N,)); a stream's outside contacts count in
-    proportion to its touches among them."""
+    """Contact match over the touches ``units`` (bool (N,)). ``outside`` is the number of false
+    contacts a touch's window would hold: each stream's rate of contacts in its unlabelled time (per
+    second) times the length of its touches among ``units``, per touch. In a session the robot
+    listens only during trials, so contacts between touches reach a decision only as far as they
+    would fall inside one; and unlabelled time may hold real, unlabelled touching (a real grid's
+    hugs and grabs), which counted one for one punished every setting that saw it. Without the
+    streams' unlabelled time (``touches.idle_s`` None or 0) a stream's outside contacts count in
+    proportion to its touches among ``units``."""
     n = int(units.sum())
     if n == 0:
         return {"one": float("nan"), "missed": float("nan"), "outside": float("nan"), "match": -math.inf}
     c = counts[units]
     out = 0.0
     for i, k in outside.items():
-        total = int(np.sum(touches.stream == i))
-        out += k * int(np.sum(units & (touches.stream == i))) / max(total, 1)
+        mine = units & (touches.stream == i)
+        if touches.idle_s is not None and touches.seconds is not None and touches.idle_s[i] > 0:
+            out += k / touches.idle_s[i] * float(touches.seconds[mine].sum())
+        else:
+            out += k * int(mine.sum()) / max(int(np.sum(touches.stream == i)), 1)
     one, missed, outside_rate = float(np.mean(c == 1)), float(np.mean(c == 0)), out / n
     return {"one": one, "missed": missed, "outside": outside_rate, "match": one - missed - outside_rate}
 
@@ -118,7 +127,9 @@ def live_summary(rep: RepeatedInOrderResults | None, thresholds) -> dict[str, di
 
 def inner_folds(touches: Touches, units: np.ndarray, n_folds: int, seed: int) -> tuple[np.ndarray, str]:
     """Folds over the touches ``units`` (-1 elsewhere): leave one group out when they hold two or more
-    groups, else stratified (``n_folds``, at most the smallest class count, at least 2)."""
+    groups, else stratified in recorded order (``blocked_folds``: each class's touches cut into
+    contiguous runs; ``n_folds``, at most the smallest class count, at least 2). ``seed`` is unused
+    by both (kept for the signature of the searches)."""
     folds = np.full(len(units), -1, np.int64)
     idx = np.flatnonzero(units & (touches.cls >= 0))
     groups = touches.group[idx]
@@ -127,8 +138,8 @@ def inner_folds(touches: Touches, units: np.ndarray, n_folds: int, seed: int) ->
         return folds, "grouped"
     counts = np.bincount(touches.cls[idx], minlength=len(touches.classes))
     k = max(2, min(int(n_folds), int(counts[counts > 0].min()) if (counts > 0).any() else 2))
-    folds[idx] = stratified_folds(touches.cls[idx], k, seed, strict=False)
-    return folds, f"stratified {k}-fold"
+    folds[idx] = blocked_folds(touches.cls[idx], k)  # touches are in recorded order (stream, then time)
+    return folds, f"stratified {k}-fold in recorded order"
 
 
 # ================================================================================================

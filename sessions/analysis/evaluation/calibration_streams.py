@@ -60,6 +60,18 @@ class StreamCache:
         self.max_entries = int(max_entries)
         self.hits = self.misses = 0
 
+    def idle_seconds(self) -> np.ndarray:
+        """``(S,)`` each stream's unlabelled time, s: its frames outside every labelled window (of its
+        first part) times the median frame interval."""
+        from sessions.analysis.labelled import _idle_mask
+
+        out = []
+        for s, fr in zip(self.streams, self.frames):
+            _, t, _ = next(iter(fr.values()))
+            dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+            out.append(float(_idle_mask(t, s.windows).sum()) * dt)
+        return np.array(out)
+
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
         (what ``fit_taxel_floor`` learns from, as ``labelled.idle_frames`` gives them)."""
@@ -112,7 +124,8 @@ class Touches:
     """The labelled touches of every stream, in ``labelled.build`` order.
 
     Attributes: ``stream`` (N,) int, ``group`` (N,) str, ``label`` (N,) native label, ``cls`` (N,) int
-    evaluated class (-1 left out), ``classes`` the evaluated class names.
+    evaluated class (-1 left out), ``classes`` the evaluated class names, ``seconds`` (N,) each
+    labelled window's length (s), ``idle_s`` (S,) each stream's unlabelled time (s; None: unknown).
     """
 
     stream: np.ndarray
@@ -120,17 +133,21 @@ class Touches:
     label: np.ndarray
     cls: np.ndarray
     classes: tuple[str, ...]
+    seconds: np.ndarray | None = None
+    idle_s: np.ndarray | None = None
 
     @classmethod
-    def of(cls, streams, mapping: dict[str, str] | None) -> "Touches":
+    def of(cls, streams, mapping: dict[str, str] | None, idle_s=None) -> "Touches":
         from .classes import resolve_classes
 
         stream = np.concatenate([np.full(len(s.windows), i) for i, s in enumerate(streams)]).astype(np.int64)
         group = np.concatenate([[s.group] * len(s.windows) for s in streams]).astype(str)
         label = np.concatenate([[w[2] for w in s.windows] for s in streams]).astype(str)
+        seconds = np.concatenate([[w[1] - w[0] for w in s.windows] for s in streams]).astype(np.float64)
         native = tuple(dict.fromkeys(label.tolist()))
         classes, table = resolve_classes(native, mapping)
-        return cls(stream, group, label, table[[native.index(x) for x in label]].astype(np.int64), tuple(classes))
+        return cls(stream, group, label, table[[native.index(x) for x in label]].astype(np.int64), tuple(classes),
+                   seconds, None if idle_s is None else np.asarray(idle_s, np.float64))
 
 
 def segmented(cache: StreamCache, touches: Touches, indices, params: SensationParams):

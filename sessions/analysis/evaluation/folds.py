@@ -1,4 +1,5 @@
-"""Cross-validation folds: seeded stratified k-fold and leave-one-group-out, and the splits they give."""
+"""Cross-validation folds: seeded stratified k-fold, stratified k-fold in recorded order (blocked) and
+leave-one-group-out, and the splits they give."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,6 +40,34 @@ def stratified_folds(labels, n_folds: int, seed: int = 0, strict: bool = True) -
         members = rng.permutation(np.flatnonzero(inverse == ci))
         folds[members] = (start + np.arange(len(members))) % k
         start = (start + len(members)) % k
+    return folds
+
+
+def blocked_folds(labels, n_folds: int) -> np.ndarray:
+    """Stratified k-fold in recorded order: each class's units, in the order given (the order they
+    were recorded in), cut into ``n_folds`` contiguous runs of near-equal size, run j in fold j.
+
+    Where all units come from one group (one participant or sitting) a random stratified split
+    puts near-repeats of the same touch, seconds apart, on both sides, so it rewards settings that
+    recognise this minute of this person; a held-out run of each class is a later (or earlier)
+    stretch of the recording, the nearest a single group has to another sitting.
+
+    Args:
+        labels: shape ``(N,)`` class of each unit, in recorded order.
+        n_folds: k >= 2 (a class with fewer than k units is missing from some folds).
+
+    Returns shape ``(N,)`` int, the fold (0..k-1) of each unit.
+    """
+    labels = np.asarray(labels)
+    k = int(n_folds)
+    if k < 2:
+        raise ConfigError(f"cross-validation needs at least 2 folds, got {n_folds}")
+    if len(labels) == 0:
+        raise ConfigError("no units to split into folds")
+    folds = np.empty(len(labels), dtype=np.int64)
+    for c in np.unique(labels):
+        members = np.flatnonzero(labels == c)
+        folds[members] = np.arange(len(members)) * k // len(members)
     return folds
 
 
