@@ -125,7 +125,8 @@ def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
 
 
 def test_evaluate_adapt_on_a_set_without_participants_is_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "sessions", "evaluate", "--path", str(tmp_path), "--adapt", "supervised"],
+    r = subprocess.run([sys.executable, "-m", "sessions", "evaluate", "--dataset", "epi-touch",
+                        "--from", str(tmp_path), "--adapt", "supervised"],
                        capture_output=True, text=True, cwd=ROOT, timeout=60)
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode != 0 and len(lines) == 1 and "no participant groups" in lines[0], r.stderr

@@ -153,7 +153,7 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
               "--threshold", "0.5,0.9"]
     generic = outcome(cli("evaluate", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out",
                           tmp_path / "g", *common))
-    dataset = outcome(cli("evaluate", "--dataset", "epi-touch", "--path", EPI, "--out", tmp_path / "d", *common))
+    dataset = outcome(cli("evaluate", "--dataset", "epi-touch", "--from", EPI, "--out", tmp_path / "d", *common))
     for fs in ("both", "pressure", "duration"):
         a, b = generic["sequential"][fs], dataset["sequential"][fs]
         for t in ("0.5", "0.9"):

@@ -67,6 +67,7 @@ RENAMES = [
     ("port", ["study", "review", "d", "--port", "5001"], ["study", "review", "d", "--catalog-port", "5001"], 5001),
     ("plots", ["export", "s", "--plots", "none"], ["export", "s", "--no-plots"], "none"),
     ("plots", ["export", "s", "--plots", "pooled"], ["export", "s", "--no-session-plots"], "pooled"),
+    ("epi_path", ["evaluate", "--path", "epi"], None, "epi"),  # read as --from epi --dataset epi-touch
     ("csv_file", ["audit", "s", "--csv", "a.csv"], None, "a.csv"),
     ("markdown_file", ["audit", "s", "--markdown", "a.md"], None, "a.md"),
     ("simulated_participants", ["run", "--participant-model", "p.json"], ["run", "--simulated-participants", "p.json"],

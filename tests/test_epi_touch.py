@@ -148,7 +148,7 @@ def _cli(*args, timeout=120):
 def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
     folder = generated_set(tmp_path / "gen", per_class=12)
     out = tmp_path / "out"
-    p = _cli("--dataset", "epi-touch", "--path", str(folder), "--folds", "3", "--seed", "4", "--trials", "600",
+    p = _cli("--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--seed", "4", "--trials", "600",
              "--threshold", "0.0,0.5,0.9,0.99", "--out", str(out), "--json", "--no-synthetic")
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
@@ -173,10 +173,9 @@ def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
 
 
 @pytest.mark.parametrize("args, expected", [
-    (("--path", "/nonexistent/epi"), "epi-touch: data folder not found: /nonexistent/epi"),
-    (("--path", "{bad}"), "1199 values, expected 1200"),
-    (("--path", "{gen}", "--label-mapping", "press:hard,wiggle:soft"), "unknown class(es) wiggle in mapping"),
-    (("--path", "{gen}", "--folds", "20"), "fewer than the 20 folds"),
+    (("--from", "/nonexistent/epi"), "not found: /nonexistent/epi"),
+    (("--from", "{bad}"), "1199 values, expected 1200"),
+    (("--from", "{gen}", "--label-mapping", "press:hard,wiggle:soft"), "unknown class(es) wiggle in mapping"),
 ])
 def test_cli_bad_input_gives_one_line_error(tmp_path, args, expected):
     bad = tmp_path / "bad"
@@ -184,7 +183,8 @@ def test_cli_bad_input_gives_one_line_error(tmp_path, args, expected):
     (bad / epi.X_FILE).write_text(",".join(["0"] * 1199) + "\n")
     gen = generated_set(tmp_path / "gen", per_class=5)
     args = [a.format(bad=bad, gen=gen) for a in args]
-    p = _cli(*args, "--out", str(tmp_path / "out"), "--no-synthetic", "--no-plots", "--baselines", "gaussian")
+    p = _cli("--dataset", "epi-touch", *args, "--out", str(tmp_path / "out"), "--no-synthetic", "--no-plots",
+             "--baselines", "gaussian")
     assert p.returncode == 2
     assert expected in p.stderr and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
 
@@ -213,20 +213,23 @@ def test_unmapped_class_with_few_touches_does_not_block_the_folds(tmp_path, caps
     y = np.loadtxt(folder / epi.Y_FILE, dtype=np.int64)
     hold = np.zeros((1, 1200), dtype=np.int64); hold[0, :90] = 200   # one hold: not in the default mapping
     write_set(folder, np.vstack([raw, hold]), np.append(y, 0))
-    common = ["evaluate", "--path", str(folder), "--folds", "3", "--trials", "60", "--threshold", "0.5",
+    common = ["evaluate", "--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--trials", "60", "--threshold", "0.5",
               "--no-plots", "--no-synthetic", "--baselines", "gaussian"]
     assert main(common + ["--out", str(tmp_path / "o1")]) == 0
-    assert main(common + ["--out", str(tmp_path / "o2"), "--classes", "all"]) == 2
-    assert "class 'hold' has 1 touch(es), fewer than the 3 folds" in capsys.readouterr().err
+    # all 11 classes: the one hold touch leaves two folds without a test touch of it, said in a note
+    # (as for any --from recordings; the old --path refused it)
+    assert main(common + ["--out", str(tmp_path / "o2"), "--classes", "all"]) == 0
+    assert "touch-emotion: note: fold" in capsys.readouterr().err
 
 
 def test_dataset_evaluation_takes_sensation_flags(tmp_path):
     folder = generated_set(tmp_path / "gen", per_class=12)
-    common = ("--dataset", "epi-touch", "--path", str(folder), "--folds", "3", "--trials", "100", "--baselines",
+    common = ("--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--trials", "100", "--baselines",
               "gaussian", "--no-plots", "--no-synthetic", "--json")
     a = json.loads(_cli(*common, "--out", str(tmp_path / "a")).stdout)
     b = json.loads(_cli(*common, "--out", str(tmp_path / "b"), "--min-frames", "6").stdout)
     assert a["settings"]["sensation"]["min_frames"] == 1 and b["settings"]["sensation"]["min_frames"] == 6
     assert b["info"]["n_contacts"] < a["info"]["n_contacts"]
-    bad = _cli(*common, "--out", str(tmp_path / "c"), "--sensation", "auto")
-    assert bad.returncode != 0 and "Traceback" not in bad.stderr and "--sensation auto needs --from" in bad.stderr
+    # the Epi folder is read like any --from recording: --sensation auto chooses from its labelled touches
+    auto = _cli(*common, "--out", str(tmp_path / "c"), "--sensation", "auto")
+    assert auto.returncode == 0 and "Traceback" not in auto.stderr, auto.stderr

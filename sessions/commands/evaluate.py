@@ -1,7 +1,7 @@
 """``touch-emotion evaluate``: the sequential Bayesian perception on real labelled touches, against baselines."""
 from __future__ import annotations
 
-from ._options import (add_label_mapping_argument, add_renamed, add_threshold_argument, at_least,
+from ._options import (DeprecatedAlias, add_label_mapping_argument, add_renamed, add_threshold_argument, at_least,
                        fraction, names, non_negative)
 
 NAME = "evaluate"
@@ -24,7 +24,8 @@ def add_arguments(parser) -> None:
                         help="data set format of --from (epi-touch: the folder holding training_data_x.csv, "
                              "training_data_y.csv); simulated-population: simulated participants for --adapt")
     src = parser.add_mutually_exclusive_group()
-    src.add_argument("--path", help="folder holding the epi-touch set (the data set's own evaluation)")
+    # the Epi set had a path of its own; it is read like any --from folder now (one path)
+    src.add_argument("--path", dest="epi_path", action=DeprecatedAlias, new="--from DIR --dataset epi-touch")
     src.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
                         help="labelled recordings: session folders, import files (.npz/.csv), yarpdatadumper folders "
                              "(with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
@@ -86,30 +87,23 @@ def add_arguments(parser) -> None:
                    help="also give the threshold reaching accuracy A (0..1) at the least expected seconds per trial")
 
 
-def _ranges_text(ranges: dict, scale_note: str) -> list[str]:
-    lines = []
-    for c, r in ranges.items():
-        p, d = r["pressure"], r["duration"]
-        lines.append(f"  {c:<8} n={r['n']:<4} pressure {p['p50']:.3f} [{p['p10']:.3f}-{p['p90']:.3f}]  "
-                     f"duration {d['p50']:.2f} s [{d['p10']:.2f}-{d['p90']:.2f}]{scale_note}")
-    return lines
-
-
 def run(args) -> int:
     from perception.errors import ConfigError
 
+    if args.epi_path is not None:  # the old spelling of --from DIR --dataset epi-touch
+        if args.dataset not in (None, "epi-touch"):
+            raise ConfigError(f"--path reads the epi-touch set; it cannot be combined with --dataset {args.dataset}")
+        args.sources, args.dataset = [args.epi_path], "epi-touch"
     if args.calibrate is not None and (not args.sources or args.adapt != "off"):
         raise ConfigError("--calibrate needs --from labelled recordings (and no --adapt)")
     if args.dataset == "simulated-population" or args.adapt != "off":
         return _run_adaptation(args)
-    if args.sources:
-        return _from_recordings(args)
-    if not args.path:
-        raise ConfigError("give --from PATH ... (labelled recordings) or --dataset epi-touch --path FOLDER")
-    if args.cv != "stratified" or args.group_by:
-        raise ConfigError("--cv grouped needs --from recordings with groups (participants)")
-    args.dataset = args.dataset or "epi-touch"
-    return _epi(args)
+    if not args.sources:
+        raise ConfigError("give --from PATH ... (labelled recordings, or the Epi folder with --dataset epi-touch), "
+                          "or --dataset simulated-population --adapt MODE")
+    if args.dataset == "epi-touch" and (args.cv != "stratified" or args.group_by):
+        raise ConfigError("--cv grouped needs recordings with groups (participants); the epi-touch set has none")
+    return _from_recordings(args)
 
 
 def _from_recordings(args) -> int:
@@ -175,11 +169,14 @@ def _from_recordings(args) -> int:
                   f"contact, {check_f['idle_contacts']} idle", file=log)
     t_data = time.perf_counter() - t0
     # each touch's mean frame over its labelled window, standardised on the training folds (raw_svm_predictions)
-    raw, raw_description = data.touch_means, "RBF SVM on each touch's mean frame"
+    raw, raw_description, raw_refs = data.touch_means, "RBF SVM on each touch's mean frame", []
     if args.dataset == "epi-touch":
         from sessions.sources.formats import epi_touch as epi
 
         raw, raw_description = epi.read_epi_touch(args.sources[0]).raw, "RBF SVM on raw values of one touch"
+        if mapping is not None:  # the authors' own setting beside the mapped classes: every native class
+            raw_refs.append(("raw-svm-11", f"RBF SVM on raw values, {len(native)} classes (authors' setting)",
+                             labels, tuple(native)))
     default_baselines = BASELINES if raw is not None else tuple(b for b in BASELINES if b != "raw-svm")
     baselines = tuple(args.baselines or default_baselines)
     if "raw-svm" in baselines and raw is None:
@@ -190,7 +187,7 @@ def _from_recordings(args) -> int:
         X, owner, touch_class, folds, classes, feature_sets=args.features or PAPER_FEATURE_SETS,
         covariance=args.covariance or "ml",
         thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
-        max_contacts=args.max_contacts, baselines=baselines, raw=raw,
+        max_contacts=args.max_contacts, baselines=baselines, raw=raw, raw_references=raw_refs,
         settings={"dataset": ", ".join(s["name"] for s in data.sources), "sources": data.sources,
                   "mapping": mapping, "mapping_text": mapping_text, "sensation": data.sensation.to_dict(),
                   "cv_text": cv_text, "group_by": args.group_by,
@@ -202,6 +199,8 @@ def _from_recordings(args) -> int:
                    "evaluated_ranges": feature_ranges(X[used], touch_class[owner][used], classes),
                    "timing": {"data_s": t_data, **result.info["timing"]}}
     result.scatter = {"X": X[used], "y": touch_class[owner][used], "classes": classes, "labels": list(classes)}
+    if args.dataset == "epi-touch" and not args.no_synthetic:
+        _synthetic_comparison(result, X, touch_class[owner], folds[owner], classes)
     calibration = _nested_calibration(args, mapping, log) if args.calibrate is not None else None
     if calibration is not None:
         result.info["calibration"] = calibration[0]
@@ -232,6 +231,33 @@ def _from_recordings(args) -> int:
     if args.json:
         print(json_text(out))
     return 0
+
+
+def _synthetic_comparison(result, X, contact_class, contact_fold, classes) -> None:
+    """The synthetic iCub sets' feature ranges beside the data's and, on the four touch types, the
+    shipped model (trained on them) applied as is: how far real touches are from the simulated skin."""
+    import time
+
+    import numpy as np
+
+    from perception.constants import FEATURES, PAPER_FEATURES, TOUCH_CLASSES
+    from perception.model import default_model
+    from perception.synthetic_datasets import testing_set, training_set
+    from sessions.analysis.evaluation import SingleResult, feature_ranges
+
+    t1 = time.perf_counter()
+    syn_X = np.concatenate([training_set().X, testing_set().X])  # (n, 2): the sets' own features
+    syn_y = np.concatenate([training_set().y(), testing_set().y()])
+    result.info["synthetic_ranges"] = feature_ranges(syn_X, syn_y, TOUCH_CLASSES, features=PAPER_FEATURES)
+    result.info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
+    if tuple(classes) == tuple(TOUCH_CLASSES):
+        model = default_model()
+        keep = contact_class >= 0
+        pred = np.argmax(model.log_likelihood(X[keep][:, [FEATURES.index(f) for f in model.features]]), axis=1)
+        result.single["shipped-model"] = SingleResult(
+            "shipped-model", "shipped model (synthetic iCub), not retrained", model.features, "contact",
+            classes, contact_class[keep], pred, contact_fold[keep])
+    result.info["timing"]["synthetic_s"] = time.perf_counter() - t1
 
 
 def _nested_calibration(args, mapping, log):
@@ -280,131 +306,6 @@ def _print_result(result, log) -> None:
                                        if t in (0.0, 0.5, 0.9, 0.99)), file=log)
 
 
-def _epi(args) -> int:
-    from sessions.analysis.reports.writers import json_text
-    import sys
-    import time
-
-    import numpy as np
-
-    from perception.constants import FEATURES, PAPER_FEATURE_SETS, PAPER_THRESHOLDS, TOUCH_CLASSES
-    from perception.errors import ConfigError
-    from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, parse_mapping, resolve_classes,
-                                              stratified_folds, write_evaluation)
-    from sessions.sources.formats import epi_touch as epi
-
-    t0 = time.perf_counter()
-    data = epi.read_epi_touch(args.path)
-    rec = epi.to_recording(data)
-    # the Epi sensor's settings, unless --sensation FILE or flags say otherwise (auto: use --from)
-    from ._options import sensation_from_args, sensation_overrides
-
-    if args.sensation == "auto":
-        raise ConfigError("--sensation auto needs --from PATH --dataset epi-touch (it chooses from the labelled data)")
-    params = (sensation_from_args(args, base=epi.EPI_SENSATION) if args.sensation or sensation_overrides(args)
-              else epi.EPI_SENSATION)
-    found = epi.touch_contacts(rec, params)
-    t_data = time.perf_counter() - t0
-
-    if args.classes == "all":
-        mapping, mapping_text = None, f"none (all {len(epi.EPI_CLASSES)} native classes)"
-    else:
-        mapping = parse_mapping(args.mapping or "default", epi.EPI_CLASSES, epi.MAPPINGS)
-        mapping_text = ", ".join(f"{n} -> {t}" for n, t in mapping.items())
-    classes, table = resolve_classes(epi.EPI_CLASSES, mapping)
-    touch_class = table[data.labels]
-    # folds over every touch (the 11-class reference uses them too); only the evaluated classes
-    # need a touch in every fold
-    folds = stratified_folds(data.labels, args.folds, args.seed, strict=False)
-    for k, c in enumerate(classes):
-        n = int(np.sum(touch_class == k))
-        if n < args.folds:
-            raise ConfigError(f"class {c!r} has {n} touch(es), fewer than the {args.folds} folds")
-    X = found.features(FEATURES)
-    raw_refs = []
-    if mapping is not None:
-        raw_refs.append(("raw-svm-11", f"RBF SVM on raw values, {len(epi.EPI_CLASSES)} classes (authors' setting)",
-                         data.labels, epi.EPI_CLASSES))
-    baselines = tuple(args.baselines or BASELINES)
-    feature_sets = args.features or PAPER_FEATURE_SETS
-    params = found.params
-    result = evaluate(
-        X, found.touch, touch_class, folds, classes, feature_sets=feature_sets,
-        thresholds=args.thresholds or PAPER_THRESHOLDS, trials=args.trials, seed=args.seed,
-        max_contacts=args.max_contacts, baselines=baselines, raw=data.raw, raw_references=raw_refs,
-        covariance=args.covariance or "ml",
-        settings={"dataset": args.dataset, "path": str(args.path), "mapping": mapping, "mapping_text": mapping_text,
-                  "sensation": params.to_dict(), "sensor_full_scale": epi.EPI_FULL_SCALE, "rate_hz": epi.EPI_RATE_HZ,
-                  "gap_frames": epi.GAP_FRAMES, "layout": epi.EPI_PART})
-
-    # data summary: what the sensation stage found, per native class and per evaluated class
-    c_native = data.labels[found.touch]
-    per_class = {}
-    for k, c in enumerate(epi.EPI_CLASSES):
-        m = data.labels == k
-        per_class[c] = {"touches": int(m.sum()), "contacts": int(found.contacts_per_touch[m].sum()),
-                        "touches_without_contact": int(np.sum(found.contacts_per_touch[m] == 0)),
-                        "window_full": int(found.window_full[m].sum())}
-    used = touch_class[found.touch] >= 0
-    info = {
-        "n_touches": data.n_touches, "n_contacts": int(len(found.contacts)),
-        "clipped_values": rec.metadata["clipped_values"], "per_native_class": per_class,
-        "native_ranges": feature_ranges(X, c_native, epi.EPI_CLASSES),
-        "evaluated_ranges": feature_ranges(X[used], touch_class[found.touch][used], classes),
-        "pressure_unit": f"fraction of the sensor full scale ({epi.EPI_FULL_SCALE:g} sensor units)",
-    }
-    t1 = time.perf_counter()
-    if not args.no_synthetic:
-        from perception.synthetic_datasets import testing_set, training_set
-
-        syn_X = np.concatenate([training_set().X, testing_set().X])
-        syn_y = np.concatenate([training_set().y(), testing_set().y()])
-        info["synthetic_ranges"] = feature_ranges(syn_X, syn_y, TOUCH_CLASSES)
-        info["synthetic_note"] = "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
-        if classes == TOUCH_CLASSES:
-            # transfer check: the shipped model (trained on the synthetic iCub sets) applied as is
-            from sessions.analysis.evaluation import SingleResult
-            from perception.model import default_model
-
-            model = default_model()
-            ct = touch_class[found.touch]
-            keep = ct >= 0
-            pred = np.argmax(model.log_likelihood(X[keep][:, [FEATURES.index(f) for f in model.features]]), axis=1)
-            result.single["shipped-model"] = SingleResult(
-                "shipped-model", "shipped model (synthetic iCub), not retrained", model.features, "contact",
-                classes, ct[keep], pred, folds[found.touch][keep])
-    info["timing"] = {"data_s": t_data, "synthetic_s": time.perf_counter() - t1, **result.info["timing"]}
-    result.info = info
-    natives = {c: [n for n, i in zip(epi.EPI_CLASSES, table) if i >= 0 and classes[i] == c] for c in classes}
-    labels = [c if natives[c] == [c] else f"{c} (real: {', '.join(natives[c])})" for c in classes]
-    result.scatter = {"X": X[used], "y": touch_class[found.touch][used], "classes": classes, "labels": labels}
-    written = write_evaluation(result, args.out, plots=not args.no_plots)
-    out = result.to_dict()
-    out["outputs"] = [str(p) for p in written]
-
-    log = sys.stderr if args.json else sys.stdout
-    s = result.settings
-    print(f"Evaluation on REAL touches: {args.dataset} ({data.n_touches} touches, {len(found.contacts)} contacts found by "
-          f"the sensation stage at {epi.EPI_RATE_HZ:.2f} Hz; {info['clipped_values']} values clipped at {epi.EPI_FULL_SCALE:g})", file=log)
-    print(f"classes ({len(classes)}): {', '.join(classes)}; mapping: {mapping_text}", file=log)
-    print(f"{s['folds']}-fold stratified CV, seed {s['seed']}; {s['trials_per_threshold']} trials per threshold and feature "
-          f"set, cap {s['max_contacts']}; accuracy class-balanced, 95% CI over folds", file=log)
-    _print_result(result, log)
-    print("contact features per evaluated class (median [10-90 %]; pressure = fraction of full scale):", file=log)
-    for line in _ranges_text(info["evaluated_ranges"], ""):
-        print(line, file=log)
-    if "synthetic_ranges" in info:
-        print("synthetic iCub sets (perception.synthetic), same features:", file=log)
-        for line in _ranges_text(info["synthetic_ranges"], ""):
-            print(line, file=log)
-    tm = info["timing"]
-    print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s, synthetic {tm['synthetic_s']:.2f} s; "
-          f"wrote {len(written)} files to {args.out}", file=log)
-    if args.json:
-        print(json_text(out))
-    return 0
-
-
 def _run_adaptation(args) -> int:
     """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation."""
     from sessions.analysis.reports.writers import json_text
@@ -416,7 +317,7 @@ def _run_adaptation(args) -> int:
     from sessions.analysis import adaptation as A
     from ._options import number
 
-    if args.dataset == "epi-touch" or args.path:
+    if args.dataset == "epi-touch":
         raise ConfigError("the epi-touch set has no participant groups (1,100 touches of unnamed people), so "
                           "adaptation cannot be evaluated leave-one-participant-out on it; use --from labelled "
                           "recordings of several participants, or --dataset simulated-population")

@@ -64,6 +64,8 @@ def load_model(path: str | Path | None):
 def software_versions() -> dict[str, str]:
     from importlib import metadata
 
+    from perception.version import package_version
+
     def version(dist: str) -> str:
         try:
             return metadata.version(dist)
@@ -71,7 +73,7 @@ def software_versions() -> dict[str, str]:
             return "unknown"
 
     return {
-        "touch-emotion": version("touch-emotion"),
+        "touch-emotion": package_version(),
         "rerun-sdk": version("rerun-sdk"),
         "mcap": version("mcap"),
         "numpy": np.__version__,

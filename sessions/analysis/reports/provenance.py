@@ -12,6 +12,8 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
+from perception.version import package_version
+
 #: What each source kind of ``session.json["source"]["kind"]`` is, for a reader of the report.
 SOURCE_KINDS = {
     "simulated": "simulated participant on the synthetic iCub skin",
@@ -34,15 +36,6 @@ def data_kind(metadata: dict[str, Any]) -> str:
     if kind:
         return RECORDED
     return "unknown"
-
-
-def _software_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("touch-emotion")
-    except Exception:
-        return "unknown"
 
 
 def session_provenance(metadata: dict[str, Any], session_id: str | None = None) -> dict[str, Any]:
@@ -87,7 +80,7 @@ def report_provenance(sessions_metadata: Sequence[tuple[str, dict[str, Any]]]) -
     return {
         "data": sorted({e["data"] for e in entries}),
         "sessions": entries,
-        "exported with": f"touch-emotion {_software_version()}",
+        "exported with": f"touch-emotion {package_version()}",
         "exported on": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
 

@@ -1,4 +1,4 @@
-"""Importer of the Epi humanoid head touch recordings (real, labelled; ``evaluate --path DIR``).
+"""Importer of the Epi humanoid head touch recordings (real, labelled; ``evaluate --from DIR --dataset epi-touch``).
 
 The set (a Lund University project, public repository ``axelholmqvist/humanoid-touch-classification``)
 is two CSV files: ``training_data_x.csv``, 1,100 rows of 1,200 integers, and
