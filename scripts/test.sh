@@ -38,10 +38,13 @@ fi
 .venv/bin/python -m mypy || { echo "mypy failed (see above)" >&2; exit 1; }
 
 set +e
-# One worker per core (pytest-xdist); --dist loadfile keeps each file on one worker, so a module's
-# expensive fixtures (a recorded session, a study) are made once. Every test is xdist-safe: its own
-# tmp_path, free ports, its own yarpserver and LSL stream names. TEST_WORKERS=0 runs serially.
-.venv/bin/python -m pytest -n "${TEST_WORKERS:-auto}" --dist loadfile --durations=15 "$@"
+# One worker per core (pytest-xdist), --dist loadgroup with the groups of tests/conftest.py: a test
+# using a module-scoped fixture (a recorded session, a study) runs on one worker with the rest of its
+# file, so the fixture is made once; every other test is scheduled alone, so slow independent tests
+# spread over the workers; --no-loadscope-reorder keeps the costliest first (conftest COSTLY_FIRST).
+# Every test is xdist-safe: its own tmp_path, free ports, its own yarpserver and LSL stream names.
+# TEST_WORKERS=0 runs serially.
+.venv/bin/python -m pytest -n "${TEST_WORKERS:-auto}" --dist loadgroup --no-loadscope-reorder --durations=15 "$@"
 rc=$?
 set -e
 [ "$rc" = 5 ] && { echo "pytest collected no tests" >&2; exit 1; }

@@ -46,3 +46,50 @@ def session_with_mistakes(tmp_path_factory) -> Path:
     return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="with-mistakes",
                             extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"))
 
+
+#: The costliest tests or groups first (a test's node id up to its parameters, or a group name),
+#: measured with ``--durations`` (scripts/test.sh): with ``--dist loadgroup --no-loadscope-reorder``
+#: the workers take them first, so no long test starts last while the other worker idles. Only the
+#: order depends on this list; what is not in it runs afterwards in collection order.
+COSTLY_FIRST: tuple[str, ...] = (
+    "tests/test_study.py",  # the group sharing the recorded study
+    "tests/test_benchmarks.py::test_benchmark_runs_and_prints_its_figures",
+    "tests/test_collect.py::test_fit_participant_from_a_collection_then_run_and_collect_with_it",
+    "tests/test_session_cli.py::test_killed_session_is_resumable",
+    "tests/test_faults.py::test_disk_full_mid_session_stops_with_the_resume_hint",
+    "tests/test_session_cli.py::test_replaying_a_recorded_session_reproduces_its_decisions",
+    "tests/test_calibrate.py",
+    "tests/test_faults.py",
+    "tests/test_session_cli.py::test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model",
+    "tests/test_collect.py::test_fit_participant_from_an_import_file",
+    "tests/test_epi_touch.py::test_cli_on_generated_data_writes_outputs_and_table",
+    "tests/test_session_cli.py::test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_trials",
+    "tests/test_study.py::test_bad_participants_tsv_and_placement_errors_are_one_line",
+    "tests/test_study.py::test_a_bad_study_json_is_one_line",
+)
+_SHARED_SCOPES = {"module", "class", "package"}
+
+
+def _group_of(item) -> str | None:
+    mark = item.get_closest_marker("xdist_group")
+    return None if mark is None else str(mark.args[0] if mark.args else mark.kwargs.get("name"))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Scheduling for ``--dist loadgroup`` (scripts/test.sh). A test that uses a module- or
+    class-scoped fixture is grouped with its file, so that fixture is made once, on one worker (as
+    ``--dist loadfile`` did); every other test is a unit of its own, so a file's slow independent
+    tests spread over the workers. The costliest units go first (``COSTLY_FIRST``)."""
+    for item in items:
+        if _group_of(item) is None:
+            info = getattr(item, "_fixtureinfo", None)
+            defs = info.name2fixturedefs.values() if info is not None else ()
+            if any(d.scope in _SHARED_SCOPES for seq in defs for d in seq):
+                item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+    rank = {name: i for i, name in enumerate(COSTLY_FIRST)}
+
+    def cost_rank(item) -> int:
+        keys = (_group_of(item), item.nodeid.split("[", 1)[0], item.nodeid)
+        return min((rank[k] for k in keys if k in rank), default=len(rank))
+
+    items.sort(key=cost_rank)  # stable: the rest keeps collection order
