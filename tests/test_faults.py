@@ -18,7 +18,7 @@ import pytest
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import PATIENCE_S, cli
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -409,16 +409,23 @@ def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
         _stop(session)
 
 
+DIES_AND_RETURNS_TRIALS = 8
+
+
 def _publisher_dies_and_returns(session, pub, restart, tmp_path):
     """After the first trial, stop the publisher, start another 2 s later (``restart()``); the
-    session must complete (exit 0). Returns the session folder."""
+    session must complete (exit 0). Returns the session folder. The session has trials left when
+    the publisher stops (``DIES_AND_RETURNS_TRIALS``: the stream is gone mid-session however slowly
+    this test reacts to the first trial on a loaded machine)."""
     pubs = [pub]
     try:
         _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         _stop(pub)
+        assert session.poll() is None and _journal_lines(tmp_path) < DIES_AND_RETURNS_TRIALS, \
+            "the session ended before its stream died: nothing tested"
         time.sleep(2.0)
         pubs.append(restart())
-        _, err = session.communicate(timeout=90)
+        _, err = session.communicate(timeout=HANG_S)
         assert session.returncode == 0, err
     finally:
         for p in pubs:
@@ -432,7 +439,7 @@ def _publisher_dies_and_returns(session, pub, restart, tmp_path):
 def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
     name = f"faults-{uuid.uuid4().hex[:8]}"
     pub = _lsl_publisher(name, lsl_env)
-    session = _live_run(f"lsl:{name}", tmp_path, env=lsl_env)
+    session = _live_run(f"lsl:{name}", tmp_path, env=lsl_env, trials=DIES_AND_RETURNS_TRIALS)
     folder = _publisher_dies_and_returns(session, pub, lambda: _lsl_publisher(name, lsl_env), tmp_path)
     assert any(g.reason == "connection lost" for g in _gaps(folder))
 
@@ -477,6 +484,7 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
 
 def test_yarp_stream_dies_and_returns_and_the_session_goes_on(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
-    session = _live_run(f"yarp:{YARP_PORT}", tmp_path, "--yarp-server", yarp_server.address, env=yarp_server.env)
+    session = _live_run(f"yarp:{YARP_PORT}", tmp_path, "--yarp-server", yarp_server.address, env=yarp_server.env,
+                        trials=DIES_AND_RETURNS_TRIALS)
     folder = _publisher_dies_and_returns(session, pub, lambda: _yarp_publisher(yarp_server), tmp_path)
     assert _gaps(folder)
