@@ -292,7 +292,8 @@ def _segment_stream(s: Recording, params: SensationParams, means: _WindowMeans |
 
 def _assign(s: Recording, contacts: list[Contact]) -> tuple[list[list[Contact]], int, list[bool]]:
     """Contacts per window, idle count, truncated flags. A session's contact belongs to the trial it
-    starts in and must end inside it (the runner's rule). Any other recording's contact belongs to
+    starts in and must end inside it (the runner's rule). Any other recording's contact (and an
+    annotated session's: its windows are coded by people, docs/ANNOTATE.md) belongs to
     the labelled window it overlaps longest in time (ties: the earlier), idle when it overlaps none:
     labelled bounds are set by people and a touch often presses a frame or more before its
     annotated start, which by start alone made it an idle contact and its touch one without contact."""
@@ -301,8 +302,9 @@ def _assign(s: Recording, contacts: list[Contact]) -> tuple[list[list[Contact]],
     per: list[list[Contact]] = [[] for _ in s.windows]
     cut = [False] * len(s.windows)
     idle = 0
+    trials = s.kind == SESSION and not s.info.get("annotations")
     for c in contacts:
-        if s.kind == SESSION:
+        if trials:
             k = int(np.searchsorted(starts, c.t_start, side="right")) - 1
             if k < 0 or c.t_start > ends[k]:
                 idle += 1

@@ -1,7 +1,8 @@
 """Any recording read into one type, ``Recording`` (as MNE's ``read_raw_*`` return one ``Raw``):
 its frames (one or more parts, in memory or streamed from the file) and its labelled windows,
 whatever the kind (``kinds.recording_kind``): a session folder (``run`` or ``collect``; one window
-per completed trial with an instructed touch, label = that touch, trial start .. trial end), an
+per completed trial with an instructed touch, label = that touch, trial start .. trial end; or, when
+``touch-emotion annotate`` stored an annotation set beside it, one window per annotation), an
 import file (``.npz`` / ``.csv`` / ``.xdf``, its labelled segments), a yarpdatadumper folder with
 ``segments`` (a ``start,end,label[,trial]`` CSV), or the Epi folder (``dataset="epi-touch"``).
 
@@ -27,6 +28,7 @@ from perception.sensation_settings import SensationParams, estimate_rate
 from recorder import SessionReader
 from recorder.folder import JOURNAL, file_sha256, session_kind
 from .formats import epi_touch
+from .formats.annotations import read_annotation_set, session_annotation_sets
 from .formats.dumper import DumperLog
 from .formats.layout_naming import array_layout_name
 from .formats.reader import load_recording
@@ -176,11 +178,39 @@ def from_labelled_recording(rec: LabelledRecording, name: str, kind: str, sha: s
                      default_sensation=default, metadata=dict(meta))
 
 
+def session_span(reader: SessionReader) -> tuple[float, float]:
+    """First and last good frame time (s, session clock) over every part of a recorded session."""
+    lo, hi = np.inf, -np.inf
+    for _part, _seq, t, _t_rec, _values, flag in reader.frame_blocks():
+        if not flag and len(t):
+            lo, hi = min(lo, float(np.min(t))), max(hi, float(np.max(t)))
+    if lo > hi:
+        raise BadInputError(f"{reader.folder}: no recorded frames")
+    return lo, hi
+
+
+def _annotated_windows(path: Path) -> tuple[list[tuple[float, float, str, int]], dict[str, Any]] | None:
+    """A session's stored annotation set as labelled windows, with its provenance; None without one."""
+    sets = session_annotation_sets(path)
+    if not sets:
+        return None
+    if len(sets) > 1:
+        raise ConfigError(f"{path}: several annotation sets ({', '.join(p.stem for p in sets)}); a session is "
+                          "labelled by one: move the others out of its annotations/ folder")
+    doc = read_annotation_set(sets[0])
+    windows = [(a["start"], a["end"], a["label"], k) for k, a in enumerate(doc["annotations"])]
+    return windows, {"name": doc.get("name", sets[0].stem), **(doc.get("provenance") or {})}
+
+
 def _from_session(path: Path, group_by: str | None) -> Recording:
     reader = SessionReader(path)
     meta = reader.metadata
-    trials = [r for r in reader.trials() if r.get("instructed")]
-    windows = sorted((float(r["t_start"]), float(r["t"]), str(r["instructed"]), int(r["trial"])) for r in trials)
+    annotated = _annotated_windows(path)
+    if annotated is None:
+        trials = [r for r in reader.trials() if r.get("instructed")]
+        windows = sorted((float(r["t_start"]), float(r["t"]), str(r["instructed"]), int(r["trial"])) for r in trials)
+    else:
+        windows = annotated[0]
     src = meta.get("source") or {}
     parts = tuple(src.get("parts") or ())
     if not parts:
@@ -190,7 +220,8 @@ def _from_session(path: Path, group_by: str | None) -> Recording:
     return Recording(name=path.name, kind=SESSION, sha256=_session_sha(path), part=parts[0], frames=None, t=None,
                      seq=None, windows=windows, group=_group(meta, group_by, path.name),
                      info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "session_kind": session_kind(meta),
-                           "rate_hz": src.get("rate_hz")},
+                           "rate_hz": src.get("rate_hz"),
+                           "annotations": None if annotated is None else annotated[1]},
                      reader=reader, parts=parts, default_sensation=default, metadata=dict(meta))
 
 
