@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +11,7 @@ import pytest
 from perception.errors import BadInputError
 from sessions.sources.formats import epi_touch as epi
 from tests.fixtures.shared_data import shared_data
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = shared_data("epi-touch")
@@ -139,16 +138,14 @@ def test_malformed_data_gives_one_line_error(tmp_path, problem, expected):
     assert expected in str(exc.value) and "\n" not in str(exc.value)
 
 
-def _cli(*args, timeout=120):
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, "-m", "sessions", "evaluate", *args], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=timeout)
+def _evaluate(*args):
+    return cli("evaluate", *args, env={**os.environ, "MPLBACKEND": "Agg"})
 
 
 def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):
     folder = generated_set(tmp_path / "gen", per_class=12)
     out = tmp_path / "out"
-    p = _cli("--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--seed", "4", "--trials", "600",
+    p = _evaluate("--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--seed", "4", "--trials", "600",
              "--threshold", "0.0,0.5,0.9,0.99", "--out", str(out), "--json", "--no-synthetic")
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
@@ -183,7 +180,7 @@ def test_cli_bad_input_gives_one_line_error(tmp_path, args, expected):
     (bad / epi.X_FILE).write_text(",".join(["0"] * 1199) + "\n")
     gen = generated_set(tmp_path / "gen", per_class=5)
     args = [a.format(bad=bad, gen=gen) for a in args]
-    p = _cli("--dataset", "epi-touch", *args, "--out", str(tmp_path / "out"), "--no-synthetic", "--no-plots",
+    p = _evaluate("--dataset", "epi-touch", *args, "--out", str(tmp_path / "out"), "--no-synthetic", "--no-plots",
              "--baselines", "gaussian")
     assert p.returncode == 2
     assert expected in p.stderr and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
@@ -226,10 +223,10 @@ def test_dataset_evaluation_takes_sensation_flags(tmp_path):
     folder = generated_set(tmp_path / "gen", per_class=12)
     common = ("--dataset", "epi-touch", "--from", str(folder), "--folds", "3", "--trials", "100", "--baselines",
               "gaussian", "--no-plots", "--no-synthetic", "--json")
-    a = json.loads(_cli(*common, "--out", str(tmp_path / "a")).stdout)
-    b = json.loads(_cli(*common, "--out", str(tmp_path / "b"), "--min-frames", "6").stdout)
+    a = json.loads(_evaluate(*common, "--out", str(tmp_path / "a")).stdout)
+    b = json.loads(_evaluate(*common, "--out", str(tmp_path / "b"), "--min-frames", "6").stdout)
     assert a["settings"]["sensation"]["min_frames"] == 1 and b["settings"]["sensation"]["min_frames"] == 6
     assert b["info"]["n_contacts"] < a["info"]["n_contacts"]
     # the Epi folder is read like any --from recording: --sensation auto chooses from its labelled touches
-    auto = _cli(*common, "--out", str(tmp_path / "c"), "--sensation", "auto")
+    auto = _evaluate(*common, "--out", str(tmp_path / "c"), "--sensation", "auto")
     assert auto.returncode == 0 and "Traceback" not in auto.stderr, auto.stderr

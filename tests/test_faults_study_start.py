@@ -6,19 +6,14 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
 import sys
 from pathlib import Path
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import cli, start
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--touches", "hard")
-
-
-def popen(*args):
-    return subprocess.Popen([*TE, *map(str, args)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 
@@ -47,7 +42,7 @@ def test_participants_tsv_not_utf8_is_one_line_naming_the_file(tmp_path):
 def test_one_participant_started_twice_at_once_gets_two_sessions_with_distinct_ids(tmp_path):
     root = tmp_path / "s"
     assert cli("study", "init", root, "--name", "pilot", "--trials-per-touch", 1).returncode == 0
-    procs = [popen("run", "--study", root, "--participant", "P01", "--seed", s, *SMALL) for s in (1, 2)]
+    procs = [start("run", "--study", root, "--participant", "P01", "--seed", s, *SMALL) for s in (1, 2)]
     for p in procs:
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
@@ -61,7 +56,7 @@ def test_one_participant_started_twice_at_once_gets_two_sessions_with_distinct_i
 
 
 def test_two_plain_runs_of_one_pseudonym_in_the_same_second_both_record(tmp_path):
-    procs = [popen("run", "--participant", "P09", "--seed", s, "--out", tmp_path, *SMALL) for s in (1, 2)]
+    procs = [start("run", "--participant", "P09", "--seed", s, "--out", tmp_path, *SMALL) for s in (1, 2)]
     for p in procs:
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err

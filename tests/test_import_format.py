@@ -1,6 +1,4 @@
 """The generic import format: round trips, the validator's messages, replay, and the CLI."""
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +15,7 @@ from sessions.sources.formats.writers import save_csv, save_npz
 from sessions.sources.import_source import ImportReplay
 from sessions.sources.recorded_source import RecordedSource
 from tests.fixtures.shared_data import shared_data
+from tests.fixtures.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = shared_data("yarpdatadumper-sample")
@@ -144,16 +143,12 @@ def test_import_source_replays_frames():
     assert src.clock() == frames[-1].t
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "sessions", *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
-
-
 def test_cli_check_valid_and_invalid(tmp_path):
     good = save_npz(_recording(), tmp_path / "good.npz")
-    r = _cli("import", "--check", str(good))
+    r = cli("import", "--check", str(good))
     assert r.returncode == 0 and "valid, 50 frames of 768 values (left_upper_arm), 2 labelled segments" in r.stdout
     bad = _npz(tmp_path / "bad.npz", version=np.array(9), t=np.arange(3.0))
-    r = _cli("import", "--check", str(bad))
+    r = cli("import", "--check", str(bad))
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "'version' must be 1" in r.stderr and "'t' has 3 timestamps for 5 frames" in r.stderr
     assert "INVALID (2 problems)" in r.stderr
@@ -167,22 +162,22 @@ def test_cli_converts_dumper_folder_with_segments(tmp_path):
     segs = tmp_path / "segs.csv"
     segs.write_text("start,end,label,trial\n0.04,0.1,caress,1\n")
     out = tmp_path / "conv.npz"
-    r = _cli("import", str(folder), "--out", str(out), "--segments", str(segs))
+    r = cli("import", str(folder), "--out", str(out), "--segments", str(segs))
     assert r.returncode == 0, r.stderr
     assert "10 frames of left_upper_arm, 1 segments, 1 malformed dumper lines skipped" in r.stdout
     rec = load_recording(out)
     assert rec.frames.shape == (10, 768) and rec.segments == (Segment(0.04, 0.1, "caress", 1),)
     assert rec.metadata["t0_unix"] == pytest.approx(50.0) and len(rec.metadata["malformed_lines"]) == 1
-    r = _cli("import", "--check", str(folder))
+    r = cli("import", "--check", str(folder))
     assert r.returncode == 1 and "data.log:4:" in r.stdout
-    r = _cli("import", str(tmp_path / "nope"), "--out", str(out))
+    r = cli("import", str(tmp_path / "nope"), "--out", str(out))
     assert r.returncode == 2 and r.stderr.startswith("touch-emotion: error:") and "Traceback" not in r.stderr
 
 
 @pytest.mark.skipif(not SAMPLE.is_dir(), reason=f"shared dumper sample not present at {SAMPLE}")
 def test_cli_converts_real_sample(tmp_path):
     out = tmp_path / "sample.csv"
-    r = _cli("import", str(SAMPLE), "--out", str(out))
+    r = cli("import", str(SAMPLE), "--out", str(out))
     assert r.returncode == 0, r.stderr
     rec = load_recording(out)
     assert rec.frames.shape == (292, 768) and rec.seq[0] == 2784 and set(np.unique(rec.frames)) == {0.0, 80.0}
