@@ -121,6 +121,12 @@ def test_annotate_from_elan_then_train_counts_the_labels(session, trial_windows,
     model = json.loads((tmp_path / "m.json").read_text())
     assert json.dumps(model).count(_sha(eaf)) >= 1  # the model's provenance names the coding file
 
+    r = cli("evaluate", "--from", session, "--folds", "2", "--trials", "2", "--no-plots", "--out", tmp_path / "ev")
+    assert r.returncode == 0, r.stderr
+    evaluation = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    assert evaluation["info"]["n_contacts"] == sum(_coded_counts(session, coding).values())
+    assert _sha(eaf) in json.dumps(evaluation)
+
 
 def test_annotate_boris_and_csv_with_offset_and_mapping(session, trial_windows, tmp_path):
     coded = {"hard": "squeeze", "soft": "touch", "caress": "stroke", "pinch": "nip"}
