@@ -185,3 +185,16 @@ def test_train_refuses_a_session_with_two_annotation_sets(session, trial_windows
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "m.json").exists()
     assert Counter(a["label"] for a in _stored(session, "coder1")["annotations"]) == \
         Counter(s.label for s in trial_windows)
+
+
+def test_a_session_being_recorded_is_not_annotated(session, trial_windows, tmp_path):
+    from recorder.folder import WriterLock
+
+    lock = WriterLock(session)  # what a running session holds
+    lock.acquire()
+    try:
+        r = cli("annotate", session, "--from", write_csv_annotations(tmp_path / "live.csv", trial_windows))
+    finally:
+        lock.release()
+    assert r.returncode != 0 and "is being recorded" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (session / "annotations").exists()

@@ -59,7 +59,7 @@ def run(args) -> int:
     from perception.errors import BadInputError, ConfigError
     from perception.version import package_version
     from recorder import SessionReader
-    from recorder.folder import file_sha256
+    from recorder.folder import file_sha256, writer_alive
     from sessions.sources.formats.annotations import (annotation_name, annotations_path, check_annotations,
                                                       read_annotations, write_annotation_set)
     from sessions.sources.kinds import SESSION, recording_kind, session_folder
@@ -68,6 +68,8 @@ def run(args) -> int:
     if recording_kind(args.session) != SESSION:
         raise BadInputError(f"{args.session}: not a recorded session folder (no session.json)")
     folder = session_folder(args.session)
+    if writer_alive(folder):  # its recording still grows: the span checked against would not be its own
+        raise ConfigError(f"{folder} is being recorded: annotate it when the session has ended")
     source = Path(args.source)
     name = annotation_name(args.name or source.stem)
     if annotations_path(folder, name).exists() and not args.replace:  # refused before any reading
