@@ -73,13 +73,13 @@ def _pass(protocol, seed, recorder_factory):
     from sessions.session.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 
-    from sessions.session.lifecycle import warm_pipeline
+    from sessions.session.warmup import warm_pipeline
 
     source = SimulatedParticipant(seed=seed)
     recorder = recorder_factory()
     controller = EmotionController()
     model = default_model()
-    warm_pipeline(model, controller)  # as sessions.session.lifecycle.execute does before a session starts
+    warm_pipeline(model, controller)  # as sessions.session.assembly.execute does before a session starts
     runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model,
                            controller=controller, belief=TrialBelief, sensation=Sensation(source.parts),
                            session_start=SessionStart("bench", time.time(), {"participant": "bench"}))
@@ -95,7 +95,7 @@ def main() -> None:
 
     from perception.constants import UPPER_BODY_PARTS, SKIN_PART_SIZES, SKIN_RATE_HZ
     from sessions.session.protocol import Protocol
-    from sessions.session.lifecycle import load_model
+    from sessions.session.assembly import load_model
     from sessions.sources.simulated import SimulatedParticipant
 
     protocol = Protocol(trials_per_touch=args.trials_per_touch, seed=args.seed)

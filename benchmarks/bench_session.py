@@ -48,7 +48,8 @@ def main() -> None:
     from perception.events import SessionStart
     from sessions.session.protocol import Protocol
     from sessions.session.control import SessionControl
-    from sessions.session.lifecycle import load_model, warm_pipeline
+    from sessions.session.assembly import load_model
+    from sessions.session.warmup import warm_pipeline
     from sessions.session.runner import SessionRunner
     from sessions.sources.simulated import SimulatedParticipant
 

@@ -32,3 +32,12 @@ class RecordingError(TouchEmotionError):
 
 class SessionError(TouchEmotionError):
     """A session folder that cannot be resumed (missing, completed, inconsistent)."""
+
+
+class StudyError(ConfigError):
+    """A study folder that is not valid; the message is one line naming the file and the entry."""
+
+    @classmethod
+    def at(cls, where: str, message: str) -> StudyError:
+        """``<where>: <message>``: the error of one file or entry of the study."""
+        return cls(f"{where}: {message}")

@@ -20,7 +20,6 @@ import errno
 import functools
 import math
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -38,6 +37,7 @@ from perception.layout import part_size, skin_info
 from perception.errors import BadInputError, ConfigError, RecordingError
 from perception.decision import is_correct
 from perception.skin_values import skin_value_problem
+from perception.version import software_versions
 
 from . import folder as F
 from . import texts
@@ -307,13 +307,9 @@ class SessionRecorder:
                                              ("wall_time", "timestamp", time.time()), ("trial", "sequence", 0)))
 
     def _recorder_info(self, parts: tuple[str, ...]) -> dict[str, Any]:
-        from importlib import metadata
-
-        import rerun
-
-        return {"schema_version": SCHEMA_VERSION, "rerun_sdk": rerun.__version__,
-                "mcap": metadata.version("mcap"), "numpy": np.__version__,
-                "python": platform.python_version(), "parts": list(parts), "classes": list(TOUCH_CLASSES),
+        v = software_versions()
+        return {"schema_version": SCHEMA_VERSION, "rerun_sdk": v["rerun-sdk"], "mcap": v["mcap"], "numpy": v["numpy"],
+                "python": v["python"], "parts": list(parts), "classes": list(TOUCH_CLASSES),
                 "time_origin_rule": CLOCK_RULE}
 
     def _write_json(self) -> None:

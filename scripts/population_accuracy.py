@@ -47,7 +47,7 @@ def one_participant(seed: int, parts, population=None) -> dict:
     from perception.sensation import Sensation
     from sessions.session.protocol import Protocol
     from sessions.session.runner import SessionRunner
-    from sessions.session.lifecycle import derive_participant_seed
+    from sessions.session.ids import derive_participant_seed
     from sessions.sources.simulated import SimulatedParticipant
 
     protocol = Protocol(seed=seed)

@@ -85,7 +85,7 @@ def test_a_start_check_that_fails_leaves_no_folder_no_session_and_no_enrolment(t
 
 
 def test_new_session_dir_claims_a_distinct_folder_each_call(tmp_path):
-    from sessions.session.lifecycle import new_session_dir
+    from sessions.session.ids import new_session_dir
 
     claimed = [new_session_dir(tmp_path, "P09") for _ in range(3)]  # within one second, as a rule
     assert len({sid for sid, _ in claimed}) == 3 and all(d.is_dir() and d.name == sid for sid, d in claimed)

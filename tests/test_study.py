@@ -142,7 +142,8 @@ def test_a_flat_folder_of_sessions_is_a_study(study, tmp_path):
     ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold must be in [0, 1), got 1.5"),
 ])
 def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
-    from sessions.session.study_folder import Participant, init_study
+    from sessions.session.study_init import init_study
+    from sessions.session.study_participants import Participant
 
     root = init_study(tmp_path / "s", "bad", {"trials_per_touch": 1}, [Participant("P01", None, 0)])
     doc = json.loads((root / "study.json").read_text())
@@ -155,7 +156,8 @@ def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
 
 
 def test_bad_participants_tsv_and_placement_errors_are_one_line(tmp_path):
-    from sessions.session.study_folder import Participant, init_study
+    from sessions.session.study_init import init_study
+    from sessions.session.study_participants import Participant
 
     root = init_study(tmp_path / "s", "bad", {"trials_per_touch": 1}, [Participant("P01", None, 0)])
     (root / "participants.tsv").write_text("participant_id\tgroup\tcounterbalance_index\nsub-P01\tA\t-1\n")
@@ -190,7 +192,8 @@ def test_study_review_screenshot_shows_the_segment_table(study, tmp_path):
 
 
 def test_collect_study_files_a_collection_session_that_the_summary_leaves_out(tmp_path):
-    from sessions.session.study_folder import Participant, init_study
+    from sessions.session.study_init import init_study
+    from sessions.session.study_participants import Participant
 
     root = init_study(tmp_path / "s", "c", {"trials_per_touch": 1, "order": "counterbalanced"},
                       [Participant("P01", "A", 3)])

@@ -12,7 +12,7 @@ PORT = "/icub/skin/left_arm_comp"
 def test_live_yarp_session_end_to_end(tmp_path):
     require_official_yarp("real-YARP session test")
     from recorder import SessionReader
-    from sessions.session import lifecycle as S
+    from sessions.session import assembly, ids, metadata as session_metadata
     from sessions.session.protocol import Protocol
     from sessions.sources.live import live_source_config, open_live_source
 
@@ -23,11 +23,11 @@ def test_live_yarp_session_end_to_end(tmp_path):
             source = open_live_source(cfg)
             protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
                                 inter_trial_pause_s=0.2, max_trial_s=15.0).resolved()
-            model, model_info = S.load_model(None)
-            session_id, session_dir = S.new_session_dir(tmp_path, "yarp01")
-            metadata = S.new_metadata(pseudonym="yarp01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
+            model, model_info = assembly.load_model(None)
+            session_id, session_dir = ids.new_session_dir(tmp_path, "yarp01")
+            metadata = session_metadata.new_metadata(pseudonym="yarp01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
                                       source=source, model_info=model_info, argv=["test"])
-            outcome = S.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
+            outcome = assembly.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
                                 protocol=protocol, remaining=protocol.trials(), n_done=0, model=model,
                                 model_info=model_info, source=source, resumed=False, segment=0)
             wall_end = time.time()

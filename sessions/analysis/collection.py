@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from perception.constants import TOUCH_CLASSES
+from sessions.session.collection_counts import ordered_classes, touch_counts, trial_contacts
 
 #: Contact features whose range is reported (journal contact fields).
 RANGE_FEATURES = ("pressure", "duration", "peak", "area")
@@ -28,10 +29,6 @@ TOUCH_COLUMNS = ["session_id", "participant", "trial", "instructed", "contacts",
 PARTICIPANT_COLUMNS = ["participant", "class", "touches", "without_contact", "contacts", "contacts_per_touch_mean"]
 
 
-def _contacts(r: dict) -> list[dict]:
-    return [c for c in (r.get("contacts") or []) if isinstance(c, dict)]
-
-
 def _window_s(r: dict) -> float | None:
     try:
         return float(r["t"]) - float(r["t_start"])
@@ -39,18 +36,12 @@ def _window_s(r: dict) -> float | None:
         return None
 
 
-def ordered_classes(labels) -> list[str]:
-    order = {c: i for i, c in enumerate(TOUCH_CLASSES)}
-    return sorted(set(labels), key=lambda c: (order.get(c, len(order)), c))
-
-
 def class_row(label: str, records: Sequence[dict]) -> dict[str, Any]:
     """The summary row of the touches ``records`` (one class, or all: ``label``)."""
-    per_touch = np.array([len(_contacts(r)) for r in records], dtype=float)
+    per_touch = np.array([len(trial_contacts(r)) for r in records], dtype=float)
     windows = np.array([w for w in (_window_s(r) for r in records) if w is not None], dtype=float)
     row: dict[str, Any] = {
-        "class": label, "touches": len(records), "without_contact": int(np.sum(per_touch == 0)),
-        "time_cap": sum(bool(r.get("forced")) for r in records), "contacts": int(per_touch.sum()),
+        "class": label, **touch_counts(records),
         "contacts_per_touch_mean": float(per_touch.mean()) if len(per_touch) else None,
         "contacts_per_touch_max": int(per_touch.max()) if len(per_touch) else None,
         "window_s_mean": float(windows.mean()) if len(windows) else None,
@@ -58,7 +49,7 @@ def class_row(label: str, records: Sequence[dict]) -> dict[str, Any]:
         "window_s_max": float(windows.max()) if len(windows) else None,
     }
     for f in RANGE_FEATURES:
-        v = np.array([float(c[f]) for r in records for c in _contacts(r) if c.get(f) is not None], dtype=float)
+        v = np.array([float(c[f]) for r in records for c in trial_contacts(r) if c.get(f) is not None], dtype=float)
         for stat, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
             row[f"{f}_{stat}"] = float(fn(v)) if len(v) else None
     return row
@@ -68,7 +59,7 @@ def touch_rows(records: Sequence[dict]) -> list[dict]:
     """One row per collected touch (trial): its contacts, window and summed features."""
     rows = []
     for r in records:
-        cs = _contacts(r)
+        cs = trial_contacts(r)
         rows.append({"session_id": r.get("session_id"), "participant": r.get("participant"), "trial": r.get("trial"),
                      "instructed": r.get("instructed"), "contacts": len(cs), "window_s": _window_s(r),
                      "time_cap": bool(r.get("forced")),
@@ -152,7 +143,7 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
             rep.table("Per participant and class", summary["participants"], PARTICIPANT_COLUMNS)
         pr, du, ins = [], [], []
         for r in records:
-            for c in _contacts(r):
+            for c in trial_contacts(r):
                 if c.get("pressure") is not None and c.get("duration") is not None:
                     pr.append(float(c["pressure"]))
                     du.append(float(c["duration"]))

@@ -81,7 +81,7 @@ def sensation_for(s: SessionData, params=None):
     """The live run's sensation: the session's skin parts and its recorded sensation settings
     (or ``params``, ``replay --sensation`` / flags), at the recorded source rate."""
     from perception.sensation import Sensation
-    from sessions.session.lifecycle import sensation_settings
+    from sessions.session.metadata import sensation_settings
 
     from perception.layout import part_size
 

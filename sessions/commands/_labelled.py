@@ -65,7 +65,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     from perception.errors import BadInputError
     from perception.model import TouchModel
     from sessions.analysis.evaluation import feature_ranges
-    from sessions.session.lifecycle import software_versions
+    from perception.version import package_version
 
     X, owner = data.contact_arrays()
     labels = np.array([mapping.get(data.touches[i].label, "") for i in owner]) if len(owner) else np.zeros(0, str)
@@ -82,7 +82,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
     model.provenance = {
         "trained": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "software": {"touch-emotion": software_versions()["touch-emotion"]},
+        "software": {"touch-emotion": package_version()},
         "sources": data.sources,
         "mapping": mapping,
         "feature_set": model.feature_set,

@@ -116,7 +116,7 @@ def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None)
     (an ``lsl`` source runs on the LSL clock: its markers carry the events' own times)."""
     if not getattr(args, "lsl_markers", None):
         return None
-    from sessions.session.lifecycle import open_marker_outlet
+    from sessions.session.assembly import open_marker_outlet
 
     return open_marker_outlet(args.lsl_markers, session_id=session_id, participant=pseudonym,
                               wait_s=number(args.lsl_markers_wait, "--lsl-markers-wait"),
@@ -133,7 +133,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
         return _launch(args, protocol, touches_per_instruction, claimed)
     except BaseException:
         if claimed.get("placement") is not None:
-            from sessions.session.study_folder import release_placement
+            from sessions.session.study_sessions import release_placement
 
             release_placement(claimed["placement"])
         elif claimed.get("session_dir") is not None:
@@ -145,7 +145,7 @@ def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
 
 def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     from sessions.session.protocol import check_pseudonym
-    from sessions.session import lifecycle
+    from sessions.session import assembly, ids as session_ids, metadata as session_metadata
     from sessions.session.outcome import print_outcome
     from sessions.sources.config import open_source, source_config
     from recorder.viewer import has_display
@@ -158,7 +158,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))
     placement = None
     if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
-        from sessions.session.study_folder import placement_for_run
+        from sessions.session.study_sessions import placement_for_run
 
         placement = claimed["placement"] = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
         if protocol.decides:
@@ -173,7 +173,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         raise ConfigError("--group needs --study")
     protocol = protocol.resolved()  # a drawn seed is recorded like a given one
     wrong_rate = number(args.wrong_rate, "--wrong-rate")
-    model, model_info = lifecycle.load_model(getattr(args, "model", None))
+    model, model_info = assembly.load_model(getattr(args, "model", None))
     adaptation = adaptation_from_args(args, model) if hasattr(args, "adapt") else None
     participant_seed = number(args.participant_seed, "--participant-seed", int)
     if participant_seed is not None and participant_seed < 0:
@@ -181,7 +181,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
 
         raise ConfigError("--participant-seed must be >= 0")
     if participant_seed is None:
-        participant_seed = lifecycle.derive_participant_seed(
+        participant_seed = session_ids.derive_participant_seed(
             protocol.seed, participant=placement.participant.label if placement is not None else None)
     if placement is not None and str(args.source).split(":", 1)[0] == "simulated":
         warn_shared_participant_seed(args.study, placement.participant.label, participant_seed)
@@ -209,10 +209,10 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     if placement is None:
         out = Path(args.out).resolve()
         out.mkdir(parents=True, exist_ok=True)
-        session_id, session_dir = lifecycle.new_session_dir(out, pseudonym)
+        session_id, session_dir = session_ids.new_session_dir(out, pseudonym)
         claimed["session_dir"] = session_dir
     else:  # ses-NN was claimed under the study lock: the id carries it (unique in the study)
-        session_id = lifecycle.new_session_id(pseudonym, f"-ses{placement.session}")
+        session_id = session_ids.new_session_id(pseudonym, f"-ses{placement.session}")
         session_dir = placement.session_dir
     markers = open_markers(args, session_id, pseudonym, src_cfg.get("kind"))
     source = open_source(src_cfg)
@@ -223,7 +223,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     for text in getattr(source, "reconciliation_warnings", ()):  # a replayed session's records disagree
         print(f"touch-emotion: warning: {src_cfg.get('path')}: {text}", file=sys.stderr)
     try:
-        metadata = lifecycle.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
+        metadata = session_metadata.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
                                           source=source, model_info=model_info)
         if placement is not None:
             # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
@@ -247,7 +247,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
             metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
             # each trial's whole labelled window: a replay at another threshold goes on past the live decision
             metadata["labelled_windows"] = [[int(lt.trial), float(lt.t_start), float(lt.t_end)] for lt in labelled]
-        outcome = lifecycle.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
+        outcome = assembly.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
                                     remaining=remaining, n_done=0, model=model, model_info=model_info,
                                     source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
                                     mapping=getattr(args, "mapping", None), face_sink=face_sink,

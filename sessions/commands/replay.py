@@ -60,7 +60,7 @@ def run(args) -> int:
         import json
         from pathlib import Path
 
-        from sessions.session.lifecycle import sensation_settings
+        from sessions.session.metadata import sensation_settings
 
         try:
             meta = json.loads((Path(args.session) / "session.json").read_text())

@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from sessions.session.lifecycle import execute
+    from sessions.session.assembly import execute
     from sessions.session.outcome import print_outcome
     from sessions.session.resume import prepare_resume
     from sessions.sources.config import open_source

@@ -76,7 +76,8 @@ def _init(args) -> int:
 
     from ._launch import build_protocol
     from ._options import comma_list
-    from sessions.session.study_folder import Participant, init_study
+    from sessions.session.study_init import init_study
+    from sessions.session.study_participants import Participant, participant_label
 
     for k in ("seed", "participant_index"):
         setattr(args, k, None)  # set per session by the study
@@ -85,9 +86,7 @@ def _init(args) -> int:
         protocol.pop(k)
     names = list(comma_list(args.participants) or ())
     groups = list(comma_list(args.groups) or ())
-    from sessions.session.study_folder import _label
-
-    people = [Participant(_label(f"sub-{n}" if not n.startswith("sub-") else n, "--participants"),
+    people = [Participant(participant_label(f"sub-{n}" if not n.startswith("sub-") else n, "--participants"),
                           groups[i % len(groups)] if groups else None, i) for i, n in enumerate(names)]
     root = Path(args.study_dir)
     init_study(root, args.name or root.resolve().name, protocol, people)

@@ -2,12 +2,13 @@
 
 Owns the participant protocol (``protocol``), the runner that drives source -> sensation -> model
 -> belief -> controller and feeds every event to the recorder (``runner``, with ``trial``,
-``control`` and ``face_relay``), the after-trial adaptation hook (``adaptation``), assembling and
-running a session (``lifecycle``), continuing one (``resume``), its summary and printout
-(``outcome``), the operator's terminal (``terminal``), the robot face sink (``face_sink``) and the
-study folder on disk (``study_folder``: BIDS-style ``dataset_description.json``,
-``participants.tsv``, ``sub-<label>/ses-<label>/`` folders, ``study.json``, and where
-``run --study`` files a session; docs/STUDY.md).
+``control`` and ``face_relay``), the after-trial adaptation hook (``adaptation``), a session
+assembled from its options and run (``assembly``, warmed up by ``warmup``), its id and folder
+(``ids``), its session.json metadata (``metadata``), continuing one (``resume``), its summary and
+printout (``outcome``, ``collection_counts``), the operator's terminal (``terminal``), the robot
+face sink (``face_sink``) and the study folder on disk (docs/STUDY.md): ``study_folder`` (the
+convention, read and validated), ``study_participants`` (participants.tsv), ``study_init``
+(``study init`` and the BIDS files) and ``study_sessions`` (where ``run --study`` files a session).
 
 May import: perception, face_renderer, recorder, ``sessions.sources``. Never ``sessions.analysis``
 or ``sessions.commands``.

@@ -1,6 +1,6 @@
 """A session's outcome: the completed trials read back, their per-threshold summary, and the printout.
 
-``execute`` (``sessions.session.lifecycle``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
+``execute`` (``sessions.session.assembly``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
 JSON) and gives the command's exit code.
 """
 from __future__ import annotations
@@ -42,18 +42,6 @@ def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str,
         contacts[key] = float(np.mean([r["contacts_used"] for r in rows])) if rows else None
     return {"trials_per_threshold": counts, "accuracy": acc, "accuracy_decided": acc_decided,
             "forced": forced, "mean_contacts": contacts}
-
-
-def summarise_collection(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per instructed class of a collection session: touches (trials), contacts, touches without
-    contact, windows cut at the time cap (the counts of ``sessions.analysis.collection.class_row``,
-    which ``export`` reports in full)."""
-    from sessions.analysis.collection import class_row, ordered_classes
-
-    keys = ("touches", "contacts", "without_contact", "time_cap")
-    return {"collected": {c: {k: class_row(c, [r for r in trials if str(r["instructed"]) == c])[k] for k in keys}
-                          for c in ordered_classes(str(r["instructed"]) for r in trials)}}
-
 
 
 @dataclass

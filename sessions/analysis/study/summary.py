@@ -245,7 +245,7 @@ def run_summary(args) -> int:
     if args.out:
         out = Path(args.out)
     else:
-        from sessions.session.study_folder import DERIVATIVES, write_derivatives_description
+        from sessions.session.study_init import DERIVATIVES, write_derivatives_description
 
         out = study.root / DERIVATIVES / "summary"
         if study.layout == "bids":  # a BIDS derivative dataset needs its own description (kept if there)

@@ -1,35 +1,40 @@
-"""A session's lifecycle: model, metadata, recorder and runner assembled for ``run`` and ``resume``.
+"""Assembling a session from its options and running it: the model, the recorder (with its
+viewer and marker stream), the sensation, the controller and the runner, for ``run`` and ``resume``.
 
-The commands stay thin; everything a session needs to be reproduced or resumed goes into its
-metadata (``session.json``): the protocol with its seed, the participant seed of the simulated
-source, thresholds, the model file and its SHA-256, software and rerun versions, and the source
-(``sessions.sources.config``). ``sessions.session.resume`` prepares a continuation; ``sessions.session.outcome``
-reads back, summarises and prints what a run produced.
+The commands stay thin: they choose the options; ``execute`` runs the session to its end and
+returns its ``Outcome`` (``sessions.session.outcome``). What the session records about itself is
+``sessions.session.metadata``; ``sessions.session.resume`` prepares a continuation.
 """
 from __future__ import annotations
 
 import sys
-import platform
-import zlib
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from face_renderer.controller import EmotionController
 from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.decision import TrialBelief
+from perception.errors import ModelFileError
 from perception.events import SessionStart
-from perception.errors import SessionError
-from recorder.folder import JOURNAL, file_sha256
+from perception.model import DEFAULT_MODEL_PATH, TouchModel, default_model
+from perception.sensation import Sensation
+from perception.version import package_version
+from recorder import SessionRecorder, viewer
+from recorder.fanout import EventFanout
+from recorder.folder import DEFAULT_MIN_FREE_BYTES, JOURNAL, file_sha256
 from recorder.journal import read_journal
-from sessions.session.outcome import Outcome, accuracy_by_threshold, summarise_collection
-from sessions.session.protocol import Protocol, TrialSpec, folder_safe
+from recorder.lsl_markers import MarkerOutlet
 from sessions.session.control import SessionControl
-from sessions.session.runner import SessionRunner
+from sessions.session.face_relay import FaceRelay
+from sessions.session.metadata import sensation_settings
+from sessions.session.collection_counts import summarise_collection
+from sessions.session.outcome import Outcome, accuracy_by_threshold
+from sessions.session.protocol import Protocol, TrialSpec
+from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S, SessionRunner
+from sessions.session.terminal import KeyboardControl
+from sessions.session.warmup import warm_pipeline
 
-
-# --- pieces ---------------------------------------------------------------------------------------
 
 def load_model(path: str | Path | None):
     """The touch model and its metadata entry (file name, SHA-256, features, training hash; ``path``,
@@ -37,9 +42,6 @@ def load_model(path: str | Path | None):
 
     Raises ``ModelFileError`` (one line) for a missing, corrupt or wrong-version file.
     """
-    from perception.errors import ModelFileError
-    from perception.model import DEFAULT_MODEL_PATH, TouchModel, default_model
-
     if path is None:
         model, file = default_model(), Path(DEFAULT_MODEL_PATH)
     else:
@@ -61,77 +63,9 @@ def load_model(path: str | Path | None):
     return model, info
 
 
-def software_versions() -> dict[str, str]:
-    from importlib import metadata
-
-    from perception.version import package_version
-
-    def version(dist: str) -> str:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return "unknown"
-
-    return {
-        "touch-emotion": package_version(),
-        "rerun-sdk": version("rerun-sdk"),
-        "mcap": version("mcap"),
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-    }
-
-
-def derive_participant_seed(seed: int, participant: str | None = None) -> int:
-    """The simulated participant's seed, derived from the session seed (recorded separately) and,
-    in a study, from the participant's label too: two participants of one study run with the same
-    ``--seed`` are two simulated people, not one (a session outside a study: the seed alone, as before)."""
-    entropy = [int(seed), 0x5EED] + ([zlib.crc32(participant.encode())] if participant is not None else [])
-    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
-
-
-def new_session_id(pseudonym: str, suffix: str = "") -> str:
-    """``<pseudonym>-<UTC time to the second><suffix>``: a session's id (and, for a plain run, its folder)."""
-    return f"{folder_safe(pseudonym)}-{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}{suffix}"
-
-
-def new_session_dir(out: Path, pseudonym: str) -> tuple[str, Path]:
-    """A fresh ``<out>/<pseudonym>-<UTC time>`` folder and its session id, the folder created here
-    so that two runs in the same second (or at once) get distinct folders and ids: a taken name
-    gets ``-2``, ``-3``... (``mkdir`` is the atomic claim). Remove it with
-    ``recorder.folder.discard_unstarted`` if the session is refused before it begins."""
-    base = new_session_id(pseudonym)
-    for n in range(1, 10_000):
-        name = base if n == 1 else f"{base}-{n}"
-        try:
-            (out / name).mkdir(parents=True)
-        except FileExistsError:
-            continue
-        except OSError as e:
-            raise SessionError(f"cannot create session folder {out / name}: {e.strerror or e}") from None
-        return name, out / name
-    raise SessionError(f"{out} holds 10,000 sessions named {base}-N; choose another --out")
-
-
-def sensation_settings(metadata: dict[str, Any]):
-    """The sensation settings a session recorded under ``"sensation"`` in its session.json (the
-    defaults for a session that recorded none); ``execute`` writes them, resume and replay read them."""
-    from perception.sensation_settings import SensationParams
-
-    recorded = metadata.get("sensation")
-    if not isinstance(recorded, dict):
-        return SensationParams()
-    return SensationParams.from_dict(recorded, source="session.json sensation")
-
-
-# --- a run ---------------------------------------------------------------------------------------
-
 def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
                    session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None,
                    foxglove: int | None = None, min_free_bytes: int | None = None, source=None):
-    from recorder import SessionRecorder
-    from recorder.folder import DEFAULT_MIN_FREE_BYTES
-
     return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
                            session_id=session_id, parts=tuple(parts), resume=resume,
                            min_free_bytes=DEFAULT_MIN_FREE_BYTES if min_free_bytes is None else int(min_free_bytes),
@@ -147,8 +81,6 @@ def start_viewer() -> str | None:
     stall the recording. A viewer that cannot start at all (no usable display) gives a one-line
     notice and None: the session runs headless, recorded as usual.
     """
-    from recorder import viewer
-
     port = viewer.free_port()
     proc = viewer.spawn(["--port", port, "--bind", "127.0.0.1"])
     if proc.up_after(1.5):
@@ -156,41 +88,6 @@ def start_viewer() -> str | None:
     print(f"touch-emotion: the Rerun viewer could not start ({proc.reason()[:160]}); running headless "
           "(the session is recorded as usual)", file=sys.stderr)
     return None
-
-
-def warm_faces(controller) -> None:
-    """Render every face the session can show before it starts, so no decision pays a first render."""
-    from face_renderer.render import render_face, render_png
-
-    for emotion in {"neutral", *controller.mapping.values()}:
-        render_face(emotion, controller.size)
-        render_png(emotion, controller.size)
-
-
-def warm_pipeline(model, controller) -> None:
-    """Pay every first-call cost (lazy imports, caches) before the session starts, not at a decision.
-
-    Runs a throwaway sensation over a short constructed contact, the model on its features, and
-    renders every face of the mapping; nothing of it is recorded.
-    """
-    from perception.events import SkinFrame
-    from perception.layout import taxel_layout
-    from perception.sensation import Sensation
-
-    part = "left_upper_arm"
-    sens = Sensation((part,))
-    values = np.zeros(taxel_layout(part).size, np.float32)
-    touched = values.copy()
-    touched[np.flatnonzero(taxel_layout(part).taxel)[:10]] = 120.0
-    contacts = []
-    for i in range(12):
-        frame = SkinFrame(part, i, i / SKIN_RATE_HZ, 0.0, touched if 2 <= i < 8 else values)
-        contacts += sens.update(frame)
-    contacts += sens.flush()
-    for c in contacts:
-        model.log_likelihood(c.features(tuple(model.features))[None, :])
-    model.log_likelihood(np.zeros((1, len(model.features))))
-    warm_faces(controller)
 
 
 def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
@@ -218,15 +115,6 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     then starts and ends with its labelled window instead of the protocol's timing. ``scored``:
     False for an unlabelled recording (no instruction to compare with).
     """
-    from face_renderer.controller import EmotionController
-    from perception.decision import TrialBelief
-    from perception.sensation import Sensation
-
-    from recorder.fanout import EventFanout
-    from sessions.session.face_relay import FaceRelay
-    from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S
-    from sessions.session.terminal import KeyboardControl
-
     controller = EmotionController(mapping)
     source_cfg = metadata.get("source") or {}
     kind = source_cfg.get("kind")
@@ -293,10 +181,8 @@ def open_marker_outlet(name: str, *, session_id: str, participant: str, wait_s: 
     stream's frames do not pile up meanwhile (the markers are stamped when the session handles
     an event: a backlog would put them late), and a stream that cannot open leaves no folder.
     ``event_clock``: the source runs on the LSL clock (``lsl:``): markers carry the events' own times."""
-    from recorder.lsl_markers import MarkerOutlet
-
     markers = MarkerOutlet(name, session_id=session_id, participant=participant,
-                           software=software_versions()["touch-emotion"], event_clock=event_clock)
+                           software=package_version(), event_clock=event_clock)
     print(f"lsl: session events published as marker stream {name!r} (type Markers)"
           + (f"; waiting up to {wait_s:g} s for a consumer (LabRecorder)" if wait_s > 0 else ""),
           file=sys.stderr, flush=True)
@@ -304,58 +190,3 @@ def open_marker_outlet(name: str, *, session_id: str, participant: str, wait_s: 
         print(f"lsl: no consumer of {name!r} after {wait_s:g} s; starting (a consumer connecting later gets the "
               "events from then on)", file=sys.stderr, flush=True)
     return markers
-
-
-#: Keys of a model entry that hold this machine's paths or bytes, never written to the metadata.
-LOCAL_MODEL_KEYS = ("path", "attach")
-
-
-def _path_free(text: str, paths: list[str]) -> str:
-    """``text`` with each of ``paths`` (and its folder) reduced to the file name: recordings keep
-    names and SHA-256, not a machine's paths (which can carry a user's name)."""
-    for raw in sorted({p for p in paths if p}, key=len, reverse=True):
-        for form in {raw, str(Path(raw).resolve()), str(Path(raw).resolve().parent) + "/",
-                     str(Path(raw).parent) + "/" if Path(raw).parent != Path(".") else ""}:
-            if form and form not in ("/", "./"):
-                text = text.replace(form, Path(raw).name if not form.endswith("/") else "")
-    return text
-
-
-def scrubbed_command(argv: list[str]) -> str:
-    """The command line as recorded: the program as ``touch-emotion``, every path argument (also
-    inside ``recorded:<path>``) as its last component."""
-    out = ["touch-emotion"]
-    for a in argv[1:]:
-        prefix, sep, rest = a.partition(":") if a.startswith("recorded:") else ("", "", a)
-        if "/" in rest or "\\" in rest:
-            rest = Path(rest.rstrip("/")).name or rest
-        out.append(prefix + sep + rest)
-    return " ".join(out)
-
-
-def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
-                 model_info: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
-    source_meta = dict(source_cfg)
-    paths = [str(model_info.get("path") or "")]
-    if "path" in source_meta:  # a recording: its name (and SHA-256 of a file), not where it lies here
-        p = Path(source_meta.pop("path"))
-        paths.append(str(p))
-        source_meta["name"] = p.name
-        if p.is_file():
-            source_meta["sha256"] = file_sha256(p)
-    description = _path_free(str(getattr(source, "description", str(source))), paths)
-    return {
-        "participant": pseudonym,
-        "kind": protocol.kind,  # what the session is (recorder.folder.session_kind): every reader asks this
-        "protocol": protocol.to_dict(),
-        "n_trials": protocol.n_trials,
-        "thresholds": list(protocol.thresholds),
-        "seeds": {"session": int(seed), "protocol": protocol.seed,
-                  "participant": source_cfg.get("participant_seed")},
-        "model": {k: v for k, v in model_info.items() if k not in LOCAL_MODEL_KEYS},
-        "software": software_versions(),
-        "source": {**source_meta, "description": description,
-                   "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
-        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "command": scrubbed_command(list(argv if argv is not None else sys.argv)),
-    }
