@@ -48,6 +48,7 @@ def main() -> int:
     a = ap.parse_args()
 
     from sessions.analysis.export import export_sessions
+    from sessions.analysis.parallel import Engine
 
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="bench_export_"))
     work.mkdir(parents=True, exist_ok=True)
@@ -62,7 +63,7 @@ def main() -> int:
         out = work / f"export_{label}"
         shutil.rmtree(out, ignore_errors=True)
         t = time.perf_counter()
-        man = export_sessions(paths, out, workers=workers, plots=a.plots)
+        man = export_sessions(paths, out, engine=Engine(jobs=workers), plots=a.plots)
         dt = time.perf_counter() - t
         results[label] = {"workers": workers, "seconds": round(dt, 3),
                           "seconds_per_session": round(dt / len(paths), 4),

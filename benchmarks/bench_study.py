@@ -107,15 +107,16 @@ def main() -> int:
     catalog = measure(["study", "summary", str(study), "--out", str(work / "summary"), "--format", "json"])
     catalog_nomodel = measure(["study", "summary", str(study), "--out", str(work / "summary-nomodel"),
                                "--format", "json", "--no-model"])
-    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--no-plots"])
+    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--no-plots",
+                      "--jobs", "2"])
     export_serial = measure(["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--no-plots",
-                             "--workers", "1"])
+                             "--jobs", "1"])
     summary = json.loads((work / "summary" / "summary.json").read_text())
     out = {
         "sessions": len(dirs), "trials": trials, "parts": a.parts, "rrd_total_mb": round(rrd_mb, 1),
         "generation": gen, "load_average": os.getloadavg(), "cpus": os.cpu_count(),
         "study_summary_catalog": catalog, "study_summary_catalog_no_model": catalog_nomodel,
-        # export's workers run under a forkserver (not our children): their memory is not in its figure
+        # export --jobs 2 runs on loky worker processes
         "export_pooled_per_file": export, "export_pooled_per_file_one_process": export_serial,
         "study_summary_phases_s": {k: round(v, 2) for k, v in summary.get("seconds", {}).items()},
         "ratio_time_catalog_vs_export": round(catalog["seconds_wall"] / export["seconds_wall"], 3),

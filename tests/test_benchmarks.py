@@ -57,6 +57,10 @@ RUNS: dict[str, tuple[str, list[str], list[str]]] = {
         "pipeline.lag_p99_ms", "baseline_source_only.lag_p99_ms", "ratios.lag_p99_over_baseline_p99"]),
     "study": ("bench_study.py", ["--sessions", "2", "--trials-per-touch", "1", "--work", "{tmp}"], [
         "study_summary_catalog.seconds_wall", "export_pooled_per_file.seconds_wall", "ratio_time_catalog_vs_export"]),
+    "sweep": ("bench_sweep.py", ["--sessions", "1", "--configs", "2", "--trials-per-touch", "1", "--work", "{tmp}"], [
+        "modes.serial.wall_s", "modes.jobs_2.wall_s", "modes.dask_local_cluster_2_workers.wall_s",
+        "modes.jobs_2.scaling_efficiency", "modes.dask_local_cluster_2_workers.scaling_efficiency",
+        "modes.jobs_2.worker_peak_rss_mb", "per_task_cost_serial.segment_s_per_session"]),
     "yarp": ("bench_yarp.py", ["--frames", "50"], [
         "yarp_python.frames_per_s", "yarp_bindings.frames_per_s", "ratio_python_over_bindings", "lsl.frames_per_s"]),
 }

@@ -114,10 +114,12 @@ def test_exported_numbers_equal_the_journal(small_session, tmp_path):
 
 def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path):
     from sessions.analysis.export import export_sessions
+    from sessions.analysis.parallel import Engine
 
-    par = export_sessions([small_session, session_b], tmp_path / "par", workers=2, formats=("json", "csv"))
-    ser = export_sessions([small_session, session_b], tmp_path / "ser", workers=1, formats=("json", "csv"))
+    par = export_sessions([small_session, session_b], tmp_path / "par", engine=Engine(jobs=2), formats=("json", "csv"))
+    ser = export_sessions([small_session, session_b], tmp_path / "ser", formats=("json", "csv"))
     assert par["workers"] == 2 and ser["workers"] == 1
+    assert par["engine"]["backend"] == "loky" and ser["engine"]["backend"] == "serial"
     a = json.loads((tmp_path / "par" / "pooled" / "summary.json").read_text())
     b = json.loads((tmp_path / "ser" / "pooled" / "summary.json").read_text())
     a.pop("sessions"), b.pop("sessions")
@@ -131,7 +133,7 @@ def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path
     # exporting one session into the same folder leaves only its rows in the Parquet data set
     import pyarrow.dataset as ds
 
-    export_sessions([session_b], tmp_path / "par", workers=1, formats=("parquet",))
+    export_sessions([session_b], tmp_path / "par", formats=("parquet",))
     ids = set(ds.dataset(tmp_path / "par" / "parquet" / "trials").to_table().column("session_id").to_pylist())
     assert ids == {journal(session_b)[0]["session_id"]}
 

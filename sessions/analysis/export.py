@@ -1,7 +1,8 @@
 """Export recorded sessions: per-session and pooled summaries in CSV, JSON, Markdown, HTML, Parquet.
 
 ``export_sessions(paths, out)`` reads every session folder through the recorder's reader (in
-parallel over processes when there are several), writes each session's outputs to
+parallel on ``sessions.analysis.parallel.Engine``'s workers when given one: ``--jobs N`` loky
+processes or ``--dask`` a cluster), writes each session's outputs to
 ``<out>/<session_id>/`` and the pooled ones to ``<out>/pooled/``, one Parquet file of trials and
 one of contacts per session under ``<out>/parquet/{trials,contacts}/`` (a directory that
 pyarrow/polars/DuckDB read as one data set), and ``<out>/manifest.json`` listing what was written.
@@ -14,10 +15,8 @@ set, and several of them are pooled in ``<out>/pooled-collection/``.
 """
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError
 from recorder.folder import COLLECT
 
+from .parallel import Engine, Task
 from .reports import plots
 from .reports.provenance import report_provenance, simulated_warning
 from .reports.source import SessionData, check_session_dir, load_session
@@ -358,17 +358,20 @@ def _unique_names(sessions: Sequence[Path]) -> list[str]:
     return names
 
 
-def default_workers(n_sessions: int) -> int:
-    return max(1, min(n_sessions, os.cpu_count() or 1))
-
-
 PLOTS = ("all", "pooled", "none")
 
 
+def _size(d: Path) -> float:
+    from recorder.folder import JOURNAL
+
+    j = d / JOURNAL
+    return float(j.stat().st_size) if j.is_file() else 1.0
+
+
 def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Sequence[str] = FORMATS,
-                    workers: int | None = None, pooled: bool | None = None, plots: str = "all",
+                    engine: Engine | None = None, pooled: bool | None = None, plots: str = "all",
                     target_accuracy: float | None = None) -> dict[str, Any]:
-    """Export many sessions (in parallel over ``workers`` processes) plus a pooled summary.
+    """Export many sessions (one task each on ``engine``, default this process) plus a pooled summary.
 
     Every path is checked before any work starts (a bad one stops the export with a one-line
     error). ``pooled`` defaults to True when there is more than one session. ``plots``: PNG plots
@@ -387,23 +390,13 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
             raise ConfigError(f"--out {out} is inside the session folder {d}; choose a folder outside it")
     out.mkdir(parents=True, exist_ok=True)
     names = _unique_names(dirs)
-    workers = default_workers(len(dirs)) if workers is None else max(1, int(workers))
+    engine = engine or Engine()
     if target_accuracy is not None and not 0.0 < float(target_accuracy) <= 1.0:
         raise ConfigError(f"--target-accuracy must be in (0, 1], got {target_accuracy}")
     jobs = [(d, out / n, tuple(formats), plots == "all", target_accuracy) for d, n in zip(dirs, names)]
-    if workers == 1 or len(dirs) == 1:
-        results = [export_one(*j) for j in jobs]
-    else:
-        import multiprocessing as mp
-
-        # forkserver: workers do not inherit the parent's threads (Rerun, BLAS) the way fork would
-        ctx = mp.get_context("forkserver")
-        # preloaded once in the server, so each worker starts with them imported
-        ctx.set_forkserver_preload(["sessions.analysis.export", "matplotlib.figure", "matplotlib.backends.backend_agg",
-                                    "pyarrow.parquet", "scipy.stats", "recorder.reader"])
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(export_one, *j) for j in jobs]
-            results = [f.result() for f in futures]
+    # a session's cost ~ its journal (plots and audit scale with the trials)
+    tasks = [Task(n, export_one, j, cost=_size(d)) for j, n, d in zip(jobs, names, dirs)]
+    results = [r.value for r in engine.map(tasks)]
     # a re-export into the same folder must not leave another export's sessions in the Parquet
     # data sets (a reader globbing parquet/trials/*.parquet would count them)
     written = {Path(f).resolve() for r in results for f in r.files}
@@ -415,8 +408,8 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
                 stale.append(relative_path(f, out))
     pooled = len(dirs) > 1 if pooled is None else pooled
     # paths relative to the manifest's own folder (the export moves as one folder)
-    manifest: dict[str, Any] = {"out": out.name, "formats": list(formats), "workers": workers, "plots": plots,
-                                "sessions": []}
+    manifest: dict[str, Any] = {"out": out.name, "formats": list(formats), "workers": engine.workers(),
+                                "engine": engine.describe(), "plots": plots, "sessions": []}
     for r, n, d in zip(results, names, dirs):
         manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "participant", "status",
                                                                   "complete", "trials_in_journal", "kind")},

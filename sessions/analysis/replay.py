@@ -8,7 +8,9 @@ a contact counts when it ends inside the trial's recorded frame window ``seq_sta
 started at or after the trial start, ``Trial.accepts``), scored by the session's model and capped at
 its protocol's ``max_contacts``; the face after each trial comes from an ``EmotionController`` with
 the session's own touch -> emotion mapping (``"emotion_mapping"``), and the lines are written by the
-recorder's ``TrialJournal``.
+recorder's ``TrialJournal`` with the recorded trial's ``t_wall`` (the same replay gives the same
+journal, byte for byte: ``study sweep`` runs replays as parallel tasks through ``replay_inputs`` /
+``replay_records`` and compares with this).
 
 How a replayed trial ends (``ended_by``):
 - ``decision``: the posterior crossed the threshold;
@@ -213,7 +215,9 @@ def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model,
                                   window_end=(window_ends or {}).get(int(r["trial"])))
         if adaptation is not None:  # the runner's after-trial hook: the next trial decides with what it learnt
             adaptation.after_trial(end)
-        records.append({**trial_record(end, session_id, int(r.get("segment", 0)), time.time()), **extra})
+        # t_wall: the recorded trial's own (a replay is a function of the recording: the same replay
+        # gives the same journal, byte for byte, wherever and whenever it runs)
+        records.append({**trial_record(end, session_id, int(r.get("segment", 0)), r.get("t_wall")), **extra})
     return records
 
 
@@ -256,6 +260,93 @@ def whatif_rows(records: list[dict], recorded_decisions: bool = True) -> list[di
     return rows
 
 
+@dataclass
+class ReplayInputs:
+    """What a replay reads once per session, whatever is replayed: the session, its contacts
+    segmented from the raw frames (by the recorded or given sensation settings) and cut per trial.
+
+    Attributes:
+        session: the ``SessionData``.
+        emitted: every segmented contact with the frame that emitted it.
+        frames, bad_frames: frames read, frames the sensation refused.
+        per_trial: per journal record, the contacts that ended in its window.
+        window_ends: trial -> end of its labelled window (runs over labelled recordings).
+        mapping: the session's touch -> emotion mapping.
+        max_contacts: its protocol's contact cap.
+    """
+
+    session: SessionData
+    emitted: list[EmittedContact]
+    frames: int
+    bad_frames: int
+    per_trial: list[list[EmittedContact]]
+    window_ends: dict[int, float]
+    mapping: dict[str, str]
+    max_contacts: int
+
+
+def replay_inputs(s: SessionData, sensation=None) -> ReplayInputs:
+    """Segment a session's recorded frames once (``segment_frames``) and cut the contacts per trial."""
+    from face_renderer.controller import load_mapping
+    from sessions.sources.base import labelled_windows
+
+    if not s.trials:
+        raise BadInputError(f"{s.path}: the journal holds no completed trial to replay")
+    protocol = s.metadata.get("protocol") or {}
+    max_contacts = int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL)) if isinstance(protocol, dict) \
+        else DEFAULT_MAX_CONTACTS_PER_TRIAL
+    emitted, n_frames, n_bad = segment_frames(s, sensation)
+    window_ends = labelled_windows(s.metadata)
+    per_trial = contacts_for_trials(s.trials, emitted, window_ends)
+    # the session's own touch -> emotion mapping (the paper's for a session that recorded none)
+    mapping = load_mapping(s.metadata.get("emotion_mapping"))
+    return ReplayInputs(s, emitted, n_frames, n_bad, per_trial, window_ends, mapping, max_contacts)
+
+
+def configured_model(s: SessionData, model_path: str | Path | None = None,
+                     features: tuple[str, ...] | None = None):
+    """The model a replay decides with (``model_path`` or the session's own, ``features`` its
+    marginal) and its description."""
+    model, info = session_model(s, model_path)
+    if features:
+        model = model.marginal(features)
+    return model, info
+
+
+def replay_records(inputs: ReplayInputs, model, thresholds: list[float] | None = None,
+                   adapt: dict[str, Any] | None = None, own_model: bool = True
+                   ) -> tuple[list[dict], list[float | None], dict | None]:
+    """Every recorded trial replayed with ``model`` at each of ``thresholds`` (None: the recorded
+    ones; a collection session: the robot's), each threshold from a fresh face, belief and
+    adaptation hook; ``adapt`` as ``replay_session``'s, ``own_model`` False when ``model`` is not
+    the session's (an adapted session then does not adapt unless ``adapt`` says so).
+
+    Returns (journal records with the replay fields, the thresholds run, the adaptation metadata)."""
+    from sessions.session.adaptation import SessionAdaptation
+
+    s = inputs.session
+    if s.collection and not thresholds:  # never decided (threshold 1.0): decide every touch at the robot's
+        from perception.constants import ROBOT_THRESHOLDS
+
+        thresholds = list(ROBOT_THRESHOLDS)
+    sid = f"{s.session_id}-replay"
+    records: list[dict] = []
+    runs = [None] if not thresholds else [float(t) for t in thresholds]
+    adapted = s.metadata.get("adaptation") if own_model else None  # an adapted session, own model
+    adapt_meta = None
+    for th in runs:
+        if adapt is not None and adapt.get("mode") is not None:  # replay --adapt: these settings
+            hook = SessionAdaptation.from_options(model, adapt["mode"], adapt.get("min_confidence"),
+                                                  adapt.get("strength"))
+        else:
+            hook = _session_adaptation(adapted, model)
+        records += replay_block(s.trials, inputs.per_trial, model, th, inputs.max_contacts, inputs.mapping, sid,
+                                adaptation=hook, window_ends=inputs.window_ends)
+        if hook is not None:
+            adapt_meta = {**hook.metadata(), "final_model_version": hook.version}
+    return records, runs, adapt_meta
+
+
 def default_out(session_dir: Path) -> Path:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     base = session_dir.with_name(f"{session_dir.name}-replay-{stamp}")
@@ -283,7 +374,6 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
             unless ``model_path`` replaces its model).
     """
     from recorder.folder import JOURNAL
-    from sessions.session.adaptation import SessionAdaptation
     from recorder.journal import TrialJournal
 
     from .export import FORMATS, write_outputs
@@ -305,40 +395,11 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
 
     for th in thresholds or []:
         check_threshold(th)
-    if s.collection and not thresholds:  # never decided (threshold 1.0): decide every touch at the robot's
-        from perception.constants import ROBOT_THRESHOLDS
-
-        thresholds = list(ROBOT_THRESHOLDS)
-    model, model_info = session_model(s, model_path)
-    if features:
-        model = model.marginal(features)
-    protocol = s.metadata.get("protocol") or {}
-    max_contacts = int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL)) if isinstance(protocol, dict) \
-        else DEFAULT_MAX_CONTACTS_PER_TRIAL
-    emitted, n_frames, n_bad = segment_frames(s, sensation)
-    from sessions.sources.base import labelled_windows
-
-    window_ends = labelled_windows(s.metadata)
-    per_trial = contacts_for_trials(s.trials, emitted, window_ends)
-    from face_renderer.controller import load_mapping
-
-    # the session's own touch -> emotion mapping (the paper's for a session that recorded none)
-    mapping = load_mapping(s.metadata.get("emotion_mapping"))
-    sid = f"{s.session_id}-replay"
-    records: list[dict] = []
-    runs = [None] if not thresholds else [float(t) for t in thresholds]
-    adapted = s.metadata.get("adaptation") if model_path is None else None  # an adapted session, own model
-    adapt_meta = None
-    for th in runs:
-        if adapt is not None and adapt.get("mode") is not None:  # replay --adapt: these settings
-            hook = SessionAdaptation.from_options(model, adapt["mode"], adapt.get("min_confidence"),
-                                                  adapt.get("strength"))
-        else:
-            hook = _session_adaptation(adapted, model)
-        records += replay_block(s.trials, per_trial, model, th, max_contacts, mapping, sid, adaptation=hook,
-                                window_ends=window_ends)
-        if hook is not None:
-            adapt_meta = {**hook.metadata(), "final_model_version": hook.version}
+    model, model_info = configured_model(s, model_path, features)
+    inputs = replay_inputs(s, sensation)
+    records, runs, adapt_meta = replay_records(inputs, model, thresholds, adapt, own_model=model_path is None)
+    emitted, n_frames, n_bad = inputs.emitted, inputs.frames, inputs.bad_frames
+    max_contacts, mapping, sid = inputs.max_contacts, inputs.mapping, f"{s.session_id}-replay"
     formats = tuple(formats or FORMATS)
     same = [r for r in records if r["threshold"] == r["recorded_threshold"]]
     reproduced = sum(r["decided"] == r["recorded_decided"] and r["forced"] == r["recorded_forced"]
@@ -346,7 +407,8 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     manifest: dict[str, Any] = {
         # paths relative to replay.json's own folder (never absolute: docs/RELIABILITY.md)
         "replay_of": relative_path(src, out_dir), "session_id": s.session_id, "status": s.status,
-        "participant": s.participant, "out": out_dir.name, "thresholds": runs if thresholds else "recorded",
+        "participant": s.participant, "out": out_dir.name,
+        "thresholds": runs if runs != [None] else "recorded",
         "model": {**model_info, "features": list(model.features)},
         "max_contacts": max_contacts,
         "emotion_mapping": mapping, "sensation": sensation_for(s, sensation).params.to_dict(),

@@ -125,8 +125,9 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
     from rich.console import Console
 
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation.calibration import calibrate, DEFAULT_THRESHOLDS
+    from sessions.analysis.evaluation.calibration import DEFAULT_THRESHOLDS, StreamSource, calibrate
     from sessions.analysis.evaluation.calibration_streams import StreamCache
+    from sessions.analysis.parallel import engine_from_args
 
     if args.trials < 1:
         raise ConfigError(f"--candidates must be >= 1, got {args.trials}")
@@ -136,13 +137,17 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
         raise ConfigError(f"--folds must be >= 2, got {args.folds}")
     if not 0 <= args.tolerance <= 10:
         raise ConfigError(f"--tolerance must be in [0, 10], got {args.tolerance}")
+    # --jobs / --dask (calibrate's own options): the searches as parallel tasks (progress bars only serially)
+    engine = engine_from_args(args) if hasattr(args, "jobs") else None
     cache = StreamCache(streams)
     prog, factory = progress_bars(Console(stderr=True))
     with prog:
         result = calibrate(cache.streams, mapping=mapping, n_trials=args.trials, seed=args.seed,
                            thresholds=tuple(args.thresholds or DEFAULT_THRESHOLDS), max_contacts=args.max_contacts,
                            n_folds=args.folds, tolerance=args.tolerance, feature_sets=args.features,
-                           nested=nested, final=final, progress=factory, cache=cache)
+                           nested=nested, final=final, progress=factory, cache=cache, engine=engine,
+                           source=StreamSource(tuple(args.sources), args.dataset, args.segments, args.group_by)
+                           if engine is not None else None)
     return result, cache
 
 

@@ -29,6 +29,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-nested", action="store_true",
                         help="only the final search on all groups (the settings, no held-out estimate; faster)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
+    from sessions.analysis.parallel import add_engine_arguments
+
+    add_engine_arguments(parser)
     parser.add_argument("--json", action="store_true",
                         help="print the chosen settings and the nested estimate per threshold as JSON on stdout")
 

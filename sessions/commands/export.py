@@ -14,10 +14,13 @@ def add_arguments(parser) -> None:
                         help="output folder (default with one session: <session_dir>-export beside it)")
     parser.add_argument("--format", action="append", metavar="LIST",
                         help="comma-separated subset of csv,json,md,html,parquet (default: all)")
-    parser.add_argument("--workers", type=int, metavar="N",
-                        help="processes for many sessions (default: one per core)")
+    from sessions.analysis.parallel import add_engine_arguments
+
+    add_engine_arguments(parser)
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
-    from ._options import DeprecatedAlias
+    from ._options import DeprecatedAlias, add_deprecated
+
+    add_deprecated(parser, "--workers", "--jobs N", "jobs", metavar="N")
 
     plots = parser.add_mutually_exclusive_group()
     plots.add_argument("--no-plots", dest="plots", action="store_const", const="none", default="all",
@@ -44,12 +47,13 @@ def run(args) -> int:
         out = src.with_name(src.name + "-export")
     else:
         out = Path(args.out)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers must be at least 1")
-    manifest = export_sessions(args.sessions, out, parse_formats(args.format), workers=args.workers,
+    import sys
+
+    from sessions.analysis.parallel import engine_from_args
+
+    manifest = export_sessions(args.sessions, out, parse_formats(args.format), engine=engine_from_args(args),
                                pooled=False if args.no_pooled else None, plots=args.plots,
                                target_accuracy=args.target_accuracy)
-    import sys
 
     for s in manifest["sessions"]:
         if s["complete"]:

@@ -8,7 +8,8 @@ from ._options import add_renamed, add_threshold_argument
 NAME = "study"
 HELP = ("a study of many participants: `study init DIR` writes the study folder (BIDS-style, protocol in "
         "study.json), `study review DIR` opens every recording in the viewer through a local Rerun catalog, "
-        "`study summary DIR` pools accuracy per threshold and participant with a mixed-effects model")
+        "`study summary DIR` pools accuracy per threshold and participant with a mixed-effects model, "
+        "`study sweep DIR` replays every session under many configurations in parallel")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,7 +19,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         return error
 
     p.error = one_line_error(p)
-    sub = p.add_subparsers(dest="study_command", metavar="{init,review,summary}")
+    sub = p.add_subparsers(dest="study_command", metavar="{init,review,summary,sweep}")
     sub.required = True
 
     i = sub.add_parser("init", help="write a new study folder: dataset_description.json, participants.tsv, study.json")
@@ -64,7 +65,36 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--no-plots", action="store_true", help="no PNG plots in the Markdown / HTML reports")
     s.add_argument("--no-model", action="store_true", help="skip the mixed-effects model")
     s.add_argument("--json", action="store_true", help="print the summary's headline figures as JSON on stdout")
+    from sessions.analysis.parallel import add_engine_arguments
+
+    add_engine_arguments(s)
     s.set_defaults(_study=_summary)
+
+    w = sub.add_parser("sweep", help="replay every session under the product of the given thresholds, models, "
+                                     "adaptation modes and feature subsets, in parallel (--jobs N or --dask); one "
+                                     "tidy table and a speed-accuracy report; resumable")
+    w.error = one_line_error(w)
+    w.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
+    w.add_argument("--threshold", action="append", metavar="T",
+                   help="belief threshold, repeatable (default: each trial's recorded threshold)")
+    w.add_argument("--model", action="append", metavar="FILE",
+                   help="touch model file, repeatable: one configuration each (default: each session's own)")
+    w.add_argument("--adapt", action="append", metavar="LIST",
+                   help="adaptation modes, comma separated or repeated: off, supervised, confident "
+                        "(default: as recorded)")
+    w.add_argument("--features", action="append", metavar="LIST",
+                   help="feature subset, repeatable: one configuration each (e.g. --features pressure "
+                        "--features pressure,duration; default: the model's)")
+    w.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default <study>/derivatives/touch-emotion/sweep); the same sweep "
+                        "into the same folder resumes it")
+    w.add_argument("--format", action="append", metavar="LIST",
+                   help="comma-separated subset of csv,parquet,html (default: all; sweep.json always)")
+    from sessions.analysis.parallel import add_engine_arguments
+
+    add_engine_arguments(w)
+    w.add_argument("--json", action="store_true", help="print the sweep's headline figures as JSON on stdout")
+    w.set_defaults(_study=_sweep)
 
 
 def run(args) -> int:
@@ -105,3 +135,25 @@ def _summary(args) -> int:
     from sessions.analysis.study import summary
 
     return summary.run_summary(args)
+
+
+def _sweep(args) -> int:
+    import json
+
+    from sessions.analysis.parallel import engine_from_args
+    from sessions.analysis.study import sweep
+
+    formats = sweep.parse_formats(args.format)
+    engine = engine_from_args(args)
+    plan = sweep.plan_sweep(args.study_dir, args.threshold, args.model, args.adapt, args.features, args.out)
+    m = sweep.run_sweep(plan, engine, formats)
+    head = {"out": str(plan.out), "sessions": len(m["sessions"]), "configurations": len(m["configurations"]),
+            "rows": m["rows"], "tasks_run": m["tasks"]["run"], "pairs_reused": m["tasks"]["pairs_reused"],
+            "engine": m["engine"], "seconds": m["seconds"], "files": m["files"]}
+    if args.json:
+        print(json.dumps(head, indent=2))
+    else:
+        print(f"sweep of {head['sessions']} sessions x {head['configurations']} configurations "
+              f"({m['engine']['backend']}): {head['tasks_run']} task(s) run, {head['pairs_reused']} result(s) reused, "
+              f"{head['rows']} rows in {m['seconds']:.1f} s -> {plan.out}")
+    return 0

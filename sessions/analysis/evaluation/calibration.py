@@ -110,6 +110,37 @@ def search(cache: StreamCache, touches: Touches, space: SearchSpace, units: np.n
     return SearchResult(label, units, candidates, chosen, fold_kind)
 
 
+@dataclass(frozen=True)
+class StreamSource:
+    """How a worker process reads the labelled streams itself (``sources.recorded.read_recordings``'s
+    arguments; streams hold open readers, which do not travel between processes). ``cache()``
+    reads them once per worker (``parallel.worker_cache``)."""
+
+    paths: tuple[str, ...]
+    dataset: str | None = None
+    segments: str | None = None
+    group_by: str | None = None
+
+    def cache(self) -> "StreamCache":
+        from sessions.sources.recorded import read_recordings
+
+        from ..parallel import worker_cache
+
+        return worker_cache(("calibrate-streams", self), lambda: StreamCache(read_recordings(
+            list(self.paths), dataset=self.dataset, segments=self.segments, group_by=self.group_by)))
+
+
+def _search_task(shared, units: np.ndarray, label: str, seed: int, opts: dict, progress=None):
+    """One search as an engine task: (its ``SearchResult``, segmentations, cache hits); ``shared`` is
+    (a ``StreamCache`` or the ``StreamSource`` a worker reads one from, ``Touches``, ``SearchSpace``)."""
+    cache, touches, space = shared
+    cache = cache.cache() if isinstance(cache, StreamSource) else cache
+    m0, h0 = cache.misses, cache.hits
+    cb = progress(label if label != "final" else "final: all groups", opts["n_trials"]) if progress else None
+    res = search(cache, touches, space, units, label=label, seed=seed, progress=cb, **opts)
+    return res, cache.misses - m0, cache.hits - h0
+
+
 # ================================================================================================
 # the nested calibration
 # ================================================================================================
@@ -152,7 +183,8 @@ class CalibrationResult:
 def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int = 50, seed: int = 0,
               thresholds=DEFAULT_THRESHOLDS, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, n_folds: int = 5,
               tolerance: float = DEFAULT_TOLERANCE, feature_sets=None, covariances=None, base: SensationParams | None = None,
-              nested: bool = True, final: bool = True, progress=None, cache: StreamCache | None = None) -> CalibrationResult:
+              nested: bool = True, final: bool = True, progress=None, cache: StreamCache | None = None,
+              engine=None, source: StreamSource | None = None) -> CalibrationResult:
     """The nested calibration (module docstring) of labelled streams (``sessions.sources.recorded.read_recordings``).
 
     Args:
@@ -165,7 +197,11 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
         feature_sets, covariances: restrict the searched ones.
         base: settings the candidates start from (default: the sources' own).
         nested, final: run the nested estimate / the final search.
-        progress: a ``progress(label, total)`` factory returning a per-candidate callback.
+        progress: a ``progress(label, total)`` factory returning a per-candidate callback (used
+            when the searches run in this process).
+        engine: a ``sessions.analysis.parallel.Engine`` running the searches (outer folds and the
+            final one, independent given their seeds) as parallel tasks; default this process, in order.
+        source: where worker processes read ``streams`` from (required by a parallel ``engine``).
     """
     from sessions.analysis.labelled import default_sensation
 
@@ -192,40 +228,55 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
     else:
         outer_fold = stratified_folds(np.where(used, touches.cls, -1), n_folds, seed, strict=False)
         outer_kind = f"stratified {n_folds}-fold (one group: {groups[0]})"
+    # the searches (each outer fold's and the final one) are independent given their seeds: tasks of
+    # ``engine`` (default this process, in order, with the progress bars)
+    specs = []
+    if nested:
+        for f in np.unique(outer_fold):
+            held = sorted(set(touches.group[outer_fold == f].tolist()))
+            label = f"outer {int(f) + 1}: without {', '.join(held)}" if len(groups) >= 2 else f"outer fold {int(f) + 1}"
+            specs.append((label, outer_fold != f, seed + 1 + int(f)))
+    if final:
+        specs.append(("final", np.ones(len(touches.stream), bool), seed))
+    from ..parallel import Engine, Task
+
+    engine = engine or Engine()
+    local = engine.backend == "serial"
+    if not local and source is None:
+        raise ConfigError("calibrate on parallel workers needs the streams' source (StreamSource) to read them there")
+    opts = {"n_trials": n_trials, "thresholds": thresholds, "max_contacts": max_contacts, "n_folds": n_folds,
+            "tolerance": tolerance}
+    tasks = [Task(f"search-{i}", _search_task, (units, label, sd, opts, progress if local else None), cost=float(
+        units.sum())) for i, (label, units, sd) in enumerate(specs)]
+    done = [r.value for r in engine.map(tasks, shared=(cache if local else source, touches, space))]
+    if not local:  # the workers' own copies of the cache did these segmentations
+        cache.misses += sum(d[1] for d in done)
+        cache.hits += sum(d[2] for d in done)
+    searched = [d[0] for d in done]
+    final_res = searched.pop() if final else None
     searches: list[SearchResult] = []
     outer: list[dict] = []
     parts = []
-    if nested:
-        for f in np.unique(outer_fold):
-            test = outer_fold == f
-            train = ~test
-            held = sorted(set(touches.group[test].tolist()))
-            label = f"outer {int(f) + 1}: without {', '.join(held)}" if len(groups) >= 2 else f"outer fold {int(f) + 1}"
-            cb = progress(label, n_trials) if progress else None
-            res = search(cache, touches, space, train, label=label, n_trials=n_trials, seed=seed + 1 + int(f),
-                         thresholds=thresholds, max_contacts=max_contacts, n_folds=n_folds, tolerance=tolerance,
-                         progress=cb)
-            searches.append(res)
-            c = res.chosen
-            train_streams = sorted(set(touches.stream[train].tolist()))
-            sens = fitted(c.sensation, cache, train_streams)  # learnt on the training groups only
-            every = sorted(set(touches.stream[train | test].tolist()))
-            X, owner, counts, outside = segmented(cache, touches, every, sens)
-            rep = split_trials(X, owner, touches, train, test, c.feature_set, c.covariance, thresholds, max_contacts)
-            parts.append(rep)
-            test_streams = sorted(set(touches.stream[test].tolist()))
-            outer.append({"fold": int(f), "held_out": held, "search": label, "inner_folds": res.folds,
-                          "candidate": c.number, "sensation": c.sensation.to_dict(), "feature_set": c.feature_set,
-                          "covariance": c.covariance, "inner_match": c.match, "inner_live": c.live,
-                          "test_match": match_scores(counts, {i: outside[i] for i in test_streams}, touches, test),
-                          "test_live": live_summary(rep, thresholds)})
+    for f, res in zip(np.unique(outer_fold) if nested else [], searched):
+        test = outer_fold == f
+        train = ~test
+        held = sorted(set(touches.group[test].tolist()))
+        label = res.label
+        searches.append(res)
+        c = res.chosen
+        train_streams = sorted(set(touches.stream[train].tolist()))
+        sens = fitted(c.sensation, cache, train_streams)  # learnt on the training groups only
+        every = sorted(set(touches.stream[train | test].tolist()))
+        X, owner, counts, outside = segmented(cache, touches, every, sens)
+        rep = split_trials(X, owner, touches, train, test, c.feature_set, c.covariance, thresholds, max_contacts)
+        parts.append(rep)
+        test_streams = sorted(set(touches.stream[test].tolist()))
+        outer.append({"fold": int(f), "held_out": held, "search": label, "inner_folds": res.folds,
+                      "candidate": c.number, "sensation": c.sensation.to_dict(), "feature_set": c.feature_set,
+                      "covariance": c.covariance, "inner_match": c.match, "inner_live": c.live,
+                      "test_match": match_scores(counts, {i: outside[i] for i in test_streams}, touches, test),
+                      "test_live": live_summary(rep, thresholds)})
     estimate = live_summary(pool(parts), thresholds) if nested else {}
-    final_res = None
-    if final:
-        cb = progress("final: all groups", n_trials) if progress else None
-        final_res = search(cache, touches, space, np.ones(len(touches.stream), bool), label="final", n_trials=n_trials,
-                           seed=seed, thresholds=thresholds, max_contacts=max_contacts, n_folds=n_folds,
-                           tolerance=tolerance, progress=cb)
     settings = {"trials_per_search": int(n_trials), "seed": int(seed), "sampler": "optuna TPESampler (multi-objective)",
                 "outer": outer_kind, "tolerance": float(tolerance), "max_contacts": int(max_contacts),
                 "folds_without_groups": int(n_folds), "groups": groups, "selection": SELECTION_RULE}

@@ -172,7 +172,8 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
     fig = _figure(8.4, 3.5, left=0.08, bottom=0.15, wspace=0.22)
     axes = fig.subplots(1, 2)
     series = list(dict.fromkeys(r.get(series_key) if series_key else None for r in rows))
-    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+               "#17becf"]  # the first five as before; ten series (a sweep's configurations) stay apart
     for si, name in enumerate(series):
         colour = palette[si % len(palette)]
         mine = [r for r in rows if (r.get(series_key) if series_key else None) == name and r["accuracy"] is not None]

@@ -27,22 +27,38 @@ SECONDS_TOLERANCE = 1e-6
 COMPARED = ("threshold", "instructed", "decided", "forced", "correct", "confidence", "contacts_used")
 
 
-def journal_records(study: Study) -> tuple[list[dict], list[dict]]:
-    """(every journal line of the study with participant and status, the export's session blocks)."""
+def journal_block(path: str, root: str, participant: str | None, session: str | None, group: str | None,
+                  counterbalance_index: int | None) -> tuple[dict, list[dict]]:
+    """One session's export block and journal lines (a task of ``journal_records``)."""
     from sessions.analysis.export import session_info
     from sessions.analysis.reports.source import load_session
 
-    records, infos = [], []
+    s = load_session(path)
+    info = session_info(s, root)  # path relative to the study's root
+    info.update(participant=participant or s.participant, session=session, group=group,
+                counterbalance_index=counterbalance_index)
+    records = [dict(r, participant=participant or s.participant, status=s.status, session_id=s.session_id)
+               for r in s.trials]
+    return info, records
+
+
+def journal_records(study: Study, engine=None) -> tuple[list[dict], list[dict]]:
+    """(every journal line of the study with participant and status, the export's session blocks);
+    one task a session on ``engine`` (default this process)."""
+    from sessions.analysis.parallel import Engine, Task
+
+    tasks = []
     for e in study.sessions:
-        s = load_session(e.path)
-        info = session_info(s, study.root)  # path relative to the study's root
         p = study.participant_of(e)
-        info.update(participant=e.participant or s.participant, session=e.session,
-                    group=p.group if p else None, counterbalance_index=p.counterbalance_index if p else None)
-        infos.append(info)
-        for r in s.trials:
-            records.append(dict(r, participant=e.participant or s.participant, status=s.status,
-                                session_id=s.session_id))
+        tasks.append(Task(e.session_id, journal_block, (str(e.path), str(study.root), e.participant, e.session,
+                                                         p.group if p else None,
+                                                         p.counterbalance_index if p else None),
+                          cost=float((e.path / "trials.jsonl").stat().st_size) if (e.path / "trials.jsonl").is_file()
+                          else 1.0))
+    records, infos = [], []
+    for r in (engine or Engine()).map(tasks):
+        infos.append(r.value[0])
+        records += r.value[1]
     return records, infos
 
 
@@ -152,8 +168,9 @@ def protocol_label(proto: dict) -> str:
     return f"{proto.get('trials_per_touch', '?')}x{len(proto.get('touches', []))} at {th}, {order}"
 
 
-def summarise_study(study_dir: str | Path) -> dict[str, Any]:
-    """Everything ``study summary`` writes, as one dict (also what the tests compare)."""
+def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
+    """Everything ``study summary`` writes, as one dict (also what the tests compare); the journals
+    are read on ``engine`` (``sessions.analysis.parallel.Engine``, default this process)."""
     from sessions.analysis.reports.stats import summarise
 
     from .catalog import CatalogServer, register_study, trial_rows
@@ -165,7 +182,7 @@ def summarise_study(study_dir: str | Path) -> dict[str, Any]:
     # collection sessions (labelled touches for training) make no decisions: not in an accuracy summary
     collected = [e for e in study.sessions if session_kind(e.metadata) == COLLECT]
     study = dataclasses.replace(study, sessions=tuple(e for e in study.sessions if e not in collected))
-    journal, infos = journal_records(study)
+    journal, infos = journal_records(study, engine)
     t1 = time.perf_counter()
     with CatalogServer() as server:
         reg = register_study(server.client, study)
@@ -250,7 +267,9 @@ def run_summary(args) -> int:
         out = study.root / DERIVATIVES / "summary"
         if study.layout == "bids":  # a BIDS derivative dataset needs its own description (kept if there)
             write_derivatives_description(study.root, study.name or study.root.name)
-    result = summarise_study(study.root)
+    from sessions.analysis.parallel import engine_from_args
+
+    result = summarise_study(study.root, engine_from_args(args))
     if not args.no_model:
         t = time.perf_counter()
         result["model"] = fit_model(result["records"])
