@@ -1,7 +1,7 @@
 """Benchmark: the paper's full simulated experiment (5,000 trials x 21 thresholds x 3 feature sets).
 
 Measures, in the same run and on the same contacts (the synthetic test sets):
-- ``vectorised_s``: ``sessions.analysis.experiment.run_experiment`` (fit the three models, log-likelihoods,
+- ``vectorised_s``: ``sessions.analysis.evaluation.experiment.run_experiment`` (fit the three models, log-likelihoods,
   all trials batched with numpy), best of ``--repeat`` runs;
 - ``loop_s``: a plain per-draw Python loop doing the same trials: for each trial draw a class, then
   draw contacts one by one and update the posterior (log space, pure Python floats and ``math``)
@@ -30,7 +30,7 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_FEATURE_SETS, PAPER_FEATURES, PAPER_THRESHOLDS
 
 PAPER_SETS = {fs: FEATURE_SETS[fs] for fs in PAPER_FEATURE_SETS}
-from sessions.analysis.experiment import run_experiment
+from sessions.analysis.evaluation.experiment import run_experiment
 from perception.model import TouchModel
 from perception.synthetic_datasets import testing_set, training_set
 

@@ -10,7 +10,7 @@ import pytest
 
 from perception.constants import TOUCH_CLASSES
 from perception.errors import ConfigError
-from sessions.analysis.adaptation import InOrderTrial, grouped_adaptation, run_in_order, simulated_population
+from sessions.analysis.evaluation.online_adaptation import InOrderTrial, grouped_adaptation, run_in_order, simulated_population
 from sessions.analysis.evaluation import grouped_folds
 from sessions.analysis.reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
 from perception.model import TouchModel

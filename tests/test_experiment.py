@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from perception.constants import PAPER_THRESHOLDS, TOUCH_CLASSES
-from sessions.analysis.experiment import run_experiment
+from sessions.analysis.evaluation.experiment import run_experiment
 from sessions.analysis.reports.sequential import threshold_key
 from perception.model import TouchModel
 

@@ -169,7 +169,7 @@ def test_recorded_frames_come_back_in_live_order_across_parts(small_session):
         own = [f.seq for f in frames if f.part == part]
         assert own == [int(s) for b in blocks if b[0] == part for s in b[1]]
     # the contacts replay segments are the recorded ones, in the recorded order and numbering
-    from sessions.analysis.reports.source import load_session
+    from sessions.analysis.reports.session_loader import load_session
     from sessions.analysis.replay import segment_frames
 
     emitted, _, _ = segment_frames(load_session(small_session))

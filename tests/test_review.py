@@ -77,7 +77,7 @@ def test_screenshot_opens_at_the_first_flagged_trial(session_with_mistakes, tmp_
 
 
 def test_cursor_time_of_a_trial_is_its_end_on_session_time(session_with_mistakes):
-    from sessions.analysis.review import cursor_time
+    from sessions.analysis.session_viewer import cursor_time
 
     records, t_origin = _journal(session_with_mistakes)
     r = records[len(records) // 2]
@@ -171,7 +171,7 @@ def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display
     from rerun.experimental import ViewerClient
 
     from recorder.screenshot import cursor_seconds
-    from sessions.analysis.review import cursor_time
+    from sessions.analysis.session_viewer import cursor_time
 
     env = {**os.environ, "DISPLAY": x_display}
     env.pop("WAYLAND_DISPLAY", None)

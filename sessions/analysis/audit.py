@@ -24,7 +24,7 @@ from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, TOUCH_CLASSES
 from perception.jsonfile import replace_atomic, temporary_name
 from recorder.folder import SESSION_RRD
 
-from .reports.source import SessionData, load_session, refuse_collection
+from .reports.session_loader import SessionData, load_session, refuse_collection
 
 #: A contact whose two most likely classes differ by less than this (probability under the
 #: touch model with a flat prior) lies near a class boundary in feature space.
@@ -256,7 +256,7 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
     if not isinstance(session, SessionData):  # refused before the recording is read
         from recorder.folder import read_session_json, session_kind
 
-        from .reports.source import check_session_dir
+        from .reports.session_loader import check_session_dir
 
         refuse_collection(session, session_kind(read_session_json(check_session_dir(session))), "nothing to audit")
     s = session if isinstance(session, SessionData) else load_session(session)

@@ -30,7 +30,7 @@ from recorder.folder import COLLECT
 from .parallel import Engine, Task
 from .reports import plots
 from .reports.provenance import report_provenance, simulated_warning
-from .reports.source import SessionData, check_session_dir, load_session
+from .reports.session_loader import SessionData, check_session_dir, load_session
 from .reports.stats import TrialArrays, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, relative_path, write_csv, write_html, write_json, write_markdown, write_parquet

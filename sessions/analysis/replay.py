@@ -51,7 +51,7 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 
-from .reports.source import SessionData, load_session, session_model
+from .reports.session_loader import SessionData, load_session, session_model
 
 
 @dataclass

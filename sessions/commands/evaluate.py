@@ -314,7 +314,7 @@ def _run_adaptation(args) -> int:
     from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
     from perception.constants import FEATURE_SETS
     from perception.errors import ConfigError
-    from sessions.analysis import adaptation as A
+    from sessions.analysis.evaluation import online_adaptation as A
     from ._options import number
 
     if args.dataset == "epi-touch":
@@ -383,7 +383,7 @@ def _recorded_trials(args):
     import numpy as np
 
     from perception.constants import FEATURES
-    from sessions.analysis.adaptation import InOrderTrial
+    from sessions.analysis.evaluation.online_adaptation import InOrderTrial
     from sessions.analysis.evaluation import resolve_classes
     from dataclasses import replace
 

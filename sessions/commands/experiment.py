@@ -33,8 +33,8 @@ def run(args) -> int:
     import sys
 
     from perception.constants import PAPER_FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
-    from sessions.analysis.experiment import synthetic_experiment
-    from sessions.analysis.experiment_report import write_experiment
+    from sessions.analysis.evaluation.experiment import synthetic_experiment
+    from sessions.analysis.evaluation.experiment_report import write_experiment
     from sessions.analysis.reports.sequential import threshold_key
 
     thresholds = args.thresholds or list(PAPER_THRESHOLDS)

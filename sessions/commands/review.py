@@ -31,14 +31,14 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
 
     from recorder import viewer
-    from sessions.analysis import review
+    from sessions.analysis import session_viewer
 
     first_flagged = args.first_flagged
     if args.audit and args.at is None and args.trial is None and not first_flagged:
         first_flagged = None  # the audit view opens at its first flagged trial, if there is one
     try:
-        cursor = review.cursor_time(args.session, args.at, args.trial, first_flagged is not False)
-    except review.ViewerError:
+        cursor = session_viewer.cursor_time(args.session, args.at, args.trial, first_flagged is not False)
+    except session_viewer.ViewerError:
         if first_flagged is not None:
             raise
         cursor = None  # --audit on a session without flagged trials: open at the end
@@ -46,15 +46,15 @@ def run(args) -> int:
     if cursor:
         print(f"time cursor: {cursor[1]}", flush=True)
     if args.screenshot:
-        out = review.screenshot(args.session, args.screenshot, size=args.size, audit=args.audit, at=at)
+        out = session_viewer.screenshot(args.session, args.screenshot, size=args.size, audit=args.audit, at=at)
         print(f"screenshot: {out}")
         return 0
     if args.web:
-        proc, url = review.start_web(args.session, args.port, args.web_port, audit=args.audit, at=at)
+        proc, url = session_viewer.start_web(args.session, args.port, args.web_port, audit=args.audit, at=at)
         print(f"web viewer: {url}", flush=True)
         viewer.serve_until_closed(proc, "the server stops")
         return 0
-    proc, port = review.spawn_viewer(args.session, audit=args.audit, at=at)
-    files = ", ".join(str(p) for p in review.session_recordings(args.session, args.audit))
+    proc, port = session_viewer.spawn_viewer(args.session, audit=args.audit, at=at)
+    files = ", ".join(str(p) for p in session_viewer.session_recordings(args.session, args.audit))
     print(f"viewer started (pid {proc.pid}, control port 127.0.0.1:{port}) on {files}")
     return 0

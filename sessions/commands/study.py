@@ -126,9 +126,9 @@ def _init(args) -> int:
 
 
 def _review(args) -> int:
-    from sessions.analysis.study import review
+    from sessions.analysis.study import catalog_viewer
 
-    return review.run_review(args)
+    return catalog_viewer.run_review(args)
 
 
 def _summary(args) -> int:

@@ -31,7 +31,7 @@ def journal_block(path: str, root: str, participant: str | None, session: str | 
                   counterbalance_index: int | None) -> tuple[dict, list[dict]]:
     """One session's export block and journal lines (a task of ``journal_records``)."""
     from sessions.analysis.export import session_info
-    from sessions.analysis.reports.source import load_session
+    from sessions.analysis.reports.session_loader import load_session
 
     s = load_session(path)
     info = session_info(s, root)  # path relative to the study's root

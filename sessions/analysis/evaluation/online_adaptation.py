@@ -38,8 +38,9 @@ from perception.decision import TrialBelief
 from perception.errors import ConfigError
 from perception.model import TouchModel
 
-from .evaluation import fold_interval, grouped_folds, stratified_folds
-from .reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
+from .folds import grouped_folds, stratified_folds
+from .scores import fold_interval
+from ..reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
 
 #: Thresholds of the headline table (the paper's two robot thresholds and its strictest one).
 HEADLINE_THRESHOLDS: tuple[float, ...] = (0.3, 0.9, 0.99)
@@ -303,7 +304,7 @@ HEADLINE_COLUMNS = ["series", "threshold", "accuracy", "ci_low", "ci_high", "con
 
 def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> str:
     """The headline table (accuracy with fold CI, mean contacts) as Markdown, for docs and reports."""
-    from .reports.writers import Table, markdown_grid
+    from ..reports.writers import Table, markdown_grid
 
     series = list(dict.fromkeys(r["series"] for r in result["headline"]))
     rows = []
@@ -321,8 +322,8 @@ def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> st
 def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Path, title: str,
                      plots_enabled: bool = True) -> list[str]:
     """``adaptation.json``, ``adaptation.md``, CSV tables, ``trials.csv`` and the speed-accuracy plot."""
-    from .export import add_speed_accuracy
-    from .reports.writers import Report, write_csv, write_json, write_markdown
+    from ..export import add_speed_accuracy
+    from ..reports.writers import Report, write_csv, write_json, write_markdown
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -10,11 +10,11 @@ import numpy as np
 from perception.constants import PAPER_SIMULATED_ACCURACY_AT_099, TOUCH_CLASSES
 
 from .experiment import ExperimentResult
-from .reports.plots import FEATURE_SET_COLOURS, _png, rate_heatmap
-from .reports.sequential import (THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS, by_threshold_rows,
+from ..reports.plots import FEATURE_SET_COLOURS, _png, rate_heatmap
+from ..reports.sequential import (THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS, by_threshold_rows,
                                  contacts_distribution_columns, contacts_distribution_rows, threshold_key,
                                  threshold_rows)
-from .reports.writers import Report, write_csv, write_html, write_json, write_markdown
+from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
 
 ACCURACY_COLUMNS = [c for c in THRESHOLD_COLUMNS if c not in ("ci_low", "ci_high")]
 CONFUSION_COLUMNS = ["feature_set", "threshold", "instructed", *TOUCH_CLASSES, "forced"]

@@ -29,9 +29,9 @@ from recorder.screenshot import MESA_HINT
 from recorder import viewer
 from recorder.viewer import ViewerError
 
-from .reports.source import check_session_dir
+from .reports.session_loader import check_session_dir
 
-#: Why a collection session has no flagged trial and no audit (``reports.source.refuse_collection``).
+#: Why a collection session has no flagged trial and no audit (``reports.session_loader.refuse_collection``).
 NOTHING_FLAGGED = "nothing is flagged or audited (review it plainly, or at a touch with --trial N / --at S)"
 
 
@@ -47,7 +47,7 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
     if audit:
         from recorder.folder import read_session_json, session_kind
 
-        from .reports.source import refuse_collection
+        from .reports.session_loader import refuse_collection
 
         refuse_collection(d, session_kind(read_session_json(d)), NOTHING_FLAGGED)
         a = d / "audit.rrd" if audit is True else Path(audit)
@@ -175,7 +175,7 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
         r, what = hit[-1], f"trial {trial}"
     else:
         from .audit import is_flagged
-        from .reports.source import refuse_collection
+        from .reports.session_loader import refuse_collection
 
         refuse_collection(d, F.session_kind(F.read_session_json(d)), NOTHING_FLAGGED)
         flagged = [r for r in records if is_flagged(r)]

@@ -25,7 +25,7 @@ LAYER = "study"
 
 def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
     """Session id -> the segment table's study columns (from the catalog's trial rows)."""
-    from sessions.analysis.reports.source import load_session
+    from sessions.analysis.reports.session_loader import load_session
 
     from .summary import sessions_table
 

@@ -20,7 +20,7 @@ from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
 
-from .reports.sequential import threshold_index, threshold_key
+from ..reports.sequential import threshold_index, threshold_key
 
 
 @dataclass(eq=False)
