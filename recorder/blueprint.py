@@ -36,6 +36,32 @@ def history_ranges() -> list[rrb.VisibleTimeRange]:
 ACTIVATION_AXIS_TOP = 2.1
 
 
+def text_log_columns() -> rrb.TextLogColumns:
+    """Level and text only: no entity-path column, the room goes to the text."""
+    return rrb.TextLogColumns(text_log_columns=[
+        rrbe.TextLogColumn(rrbe.TextLogColumnKind.LogLevel), rrbe.TextLogColumn(rrbe.TextLogColumnKind.Body)])
+
+
+def perception_column(model: Any = None, row_shares: tuple[float, ...] = (3, 2, 1.4)) -> rrb.Vertical:
+    """The session view's middle column, also the audit's: the feature space (every contact up to
+    the cursor over the class Gaussians, framed by ``model``), the posterior series and the
+    posterior bar chart."""
+    pmax, dmax, scale = style.feature_extent(model)
+    feature_bounds = rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
+                                        y_range=[-1.1 * dmax, 0.16 * dmax])
+    return rrb.Vertical(
+        rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
+                          time_ranges=history_ranges(), visual_bounds=feature_bounds),
+        # no legend over the curves: the colours are the labelled bars' of "Posterior now" below
+        rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
+                           origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),
+                           plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.Spatial2DView(name="Posterior now (per class, with the threshold)", origin="/perception/posterior_now",
+                          visual_bounds=posterior_now_bounds()),
+        row_shares=list(row_shares),
+    )
+
+
 def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = None) -> rrb.Blueprint:
     """The reviewer layout for a session recording the skin ``parts`` (``model`` sizes the feature space)."""
     (x0, x1), (y0, y1) = style.body_map_bounds(parts)
@@ -52,28 +78,13 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
                            axis_y=rrb.ScalarAxis(range=(0.0, ACTIVATION_AXIS_TOP)), plot_legend=rrb.Corner2D.LeftTop),
         row_shares=[2.0, 1.5],
     )
-    pmax, dmax, scale = style.feature_extent(model)
-    feature_bounds = rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
-                                        y_range=[-1.1 * dmax, 0.16 * dmax])
-    middle = rrb.Vertical(
-        rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
-                          time_ranges=history_ranges(), visual_bounds=feature_bounds),
-        # no legend over the curves: the colours are the labelled bars' of "Posterior now" below
-        rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
-                           origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),
-                           plot_legend=rrb.PlotLegend(visible=False)),
-        rrb.Spatial2DView(name="Posterior now (per class, with the threshold)", origin="/perception/posterior_now",
-                          visual_bounds=posterior_now_bounds()),
-        row_shares=[3, 2, 1.4],
-    )
-    log_columns = rrb.TextLogColumns(text_log_columns=[
-        rrbe.TextLogColumn(rrbe.TextLogColumnKind.LogLevel), rrbe.TextLogColumn(rrbe.TextLogColumnKind.Body)])
+    middle = perception_column(model)
     right = rrb.Vertical(
         rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
         rrb.TextLogView(name="Log: decisions, trials, notes, warnings", origin="/",
                         contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**"] +
                                  [f"+ /skin/{p}/bad_frames" for p in parts],
-                        columns=log_columns),
+                        columns=text_log_columns()),
         row_shares=[1, 2],
     )
     return rrb.Blueprint(

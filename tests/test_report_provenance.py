@@ -68,7 +68,7 @@ def test_the_report_says_the_data_are_simulated_and_where_they_come_from(session
 
 
 def test_every_trial_is_listed_with_the_flagged_ones_highlighted_and_explained(session_with_mistakes, exported):
-    from sessions.analysis.audit import is_flagged
+    from sessions.analysis.reports.stats import is_flagged
 
     journal = [json.loads(l) for l in (session_with_mistakes / "trials.jsonl").read_text().splitlines() if l.strip()]
     flagged = {r["trial"]: is_flagged(r) for r in journal if is_flagged(r)}

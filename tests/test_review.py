@@ -63,7 +63,7 @@ def _viewer_cursor(stdout: str) -> float:
 def test_screenshot_opens_at_the_first_flagged_trial(session_with_mistakes, tmp_path):
     """The headless viewer's own time cursor (read back over its control port) is at the end of
     the first misclassified or forced trial."""
-    from sessions.analysis.audit import is_flagged
+    from sessions.analysis.reports.stats import is_flagged
 
     records, t_origin = _journal(session_with_mistakes)
     flagged = [r for r in records if is_flagged(r)]

@@ -5,7 +5,8 @@ each contact's features and the evidence it gave, the posterior trajectory, the 
 the Rerun timelines (``trial``, ``session_time``, ``frame``), and likely causes where the data
 shows them. Outputs: a text listing, CSV/JSON/Markdown tables and an audit ``.rrd`` that, opened
 next to the session's recording, puts the flagged trials in a log view the reviewer clicks to
-jump to, with the time panel set on the first of them.
+jump to, with the time panel set on the first of them (``audit_report`` writes the listing and the
+tables, ``audit_recording`` the .rrd).
 
 Which trials are listed: ``forced`` (or undecided) ones, and instructed ones with
 ``decided != instructed``. A trial without an instructed touch has no ground truth and is only
@@ -13,7 +14,6 @@ listed when forced.
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, TOUCH_CLASSES
-from perception.jsonfile import replace_atomic, temporary_name
-from recorder.folder import SESSION_RRD
+from recorder.folder import read_session_json, session_kind
 
-from .reports.session_loader import SessionData, load_session, refuse_collection
+from .reports.session_loader import SessionData, check_session_dir, load_model_for, load_session, refuse_collection
+from .reports.stats import is_flagged
 
 #: A contact whose two most likely classes differ by less than this (probability under the
 #: touch model with a flat prior) lies near a class boundary in feature space.
@@ -100,15 +100,6 @@ class AuditReport:
 def _short_posterior(p) -> str:
     k = int(np.argmax(p))
     return f"{TOUCH_CLASSES[k]} {p[k]:.2f}"
-
-
-def is_flagged(r: dict) -> str | None:
-    """``"forced"``, ``"misclassified"`` or None for a journal record."""
-    if r.get("forced") or r.get("decided") is None:
-        return "forced"
-    if r.get("instructed") is not None and r.get("decided") != r.get("instructed"):
-        return "misclassified"
-    return None
 
 
 def contact_evidence(posteriors: np.ndarray) -> np.ndarray:
@@ -254,15 +245,11 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
 def audit_session(session: str | Path | SessionData, model=None, margin: float = BOUNDARY_MARGIN) -> AuditReport:
     """Audit a session folder (or an already loaded ``SessionData``)."""
     if not isinstance(session, SessionData):  # refused before the recording is read
-        from recorder.folder import read_session_json, session_kind
-
-        from .reports.session_loader import check_session_dir
-
         refuse_collection(session, session_kind(read_session_json(check_session_dir(session))), "nothing to audit")
     s = session if isinstance(session, SessionData) else load_session(session)
     refuse_collection(s.path, s.kind, "nothing to audit")
     if model is None:  # the session's own model (None when it is nowhere: the recorded evidence is used)
-        model = _session_model(s.path)
+        model = load_model_for(s.path)
     origin = float(s.metadata.get("t_origin") or 0.0)
     protocol = s.metadata.get("protocol") if isinstance(s.metadata.get("protocol"), dict) else {}
     source = s.metadata.get("source") if isinstance(s.metadata.get("source"), dict) else {}
@@ -277,253 +264,3 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
             audited.append(audit_trial(r, kind, s.reader, model, margin, origin,
                                        {**limits, "last": int(r["trial"]) == last}))
     return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes), origin)
-
-
-# --- writers ---------------------------------------------------------------------------------
-
-def contact_rows(rep: AuditReport) -> list[dict]:
-    rows = []
-    for a in rep.audited:
-        for step, c in enumerate(a.contacts, start=1):
-            row = {"trial": a.trial, "step": step, **{k: v for k, v in c.items() if k not in ("evidence", "centroid")}}
-            for cls in TOUCH_CLASSES:
-                row[f"evidence_{cls}"] = (c.get("evidence") or {}).get(cls)
-            if step - 1 < len(a.posteriors):
-                for k, cls in enumerate(TOUCH_CLASSES):
-                    row[f"posterior_{cls}"] = a.posteriors[step - 1][k]
-            rows.append(row)
-    return rows
-
-
-def to_report(rep: AuditReport):
-    from .reports.writers import Report
-
-    r = Report(f"Audit of session {rep.session_id}")
-    if rep.status != "completed":
-        r.warn(f"session status is {rep.status}: the audit covers the {rep.trials_total} trials in its journal")
-    for n in rep.notes:
-        r.warn(n)
-    n_mis = sum(a.kind == "misclassified" for a in rep.audited)
-    r.para(f"{len(rep.audited)} of {rep.trials_total} trials flagged: {n_mis} misclassified, "
-           f"{len(rep.audited) - n_mis} forced/undecided. Open the recording with the audit next to it: "
-           f"`touch-emotion review {rep.path} --audit`.")
-    r.table("Flagged trials", [a.row() for a in rep.audited])
-    for a in rep.audited:
-        r.heading(f"Trial {a.trial}: {a.kind}, instructed {a.instructed}, decided {a.decided or 'undecided'}")
-        r.para(f"threshold {a.threshold:g}, confidence {a.confidence:.3f}, emotion {a.emotion}, "
-               f"{a.contacts_used} contact(s); timelines: trial = {a.trial}, session_time = "
-               f"{a.session_time_start:.3f}..{a.session_time_end:.3f} s, frame = {a.frame_start}..{a.frame_end}")
-        for c in a.causes:
-            r.para(f"likely cause ({c.code}): {c.text}")
-        r.table(f"Trial {a.trial}: contacts and posterior after each",
-                [row for row in contact_rows(AuditReport(rep.session_id, rep.path, rep.status, 0, [a]))])
-    return r
-
-
-def write_audit(rep: AuditReport, csv: str | Path | None = None, json: str | Path | None = None,
-                markdown: str | Path | None = None) -> list[Path]:
-    from .reports.writers import relative_path, write_csv, write_json, write_markdown
-
-    out = []
-    if csv:
-        p = Path(csv)
-        out.append(write_csv(p, [a.row() for a in rep.audited]))
-        out.append(write_csv(p.with_name(p.stem + "_contacts" + p.suffix), contact_rows(rep)))
-    if json:
-        # the session folder relative to the JSON's own folder: no absolute path of this machine
-        out.append(write_json(json, {**rep.to_dict(), "path": relative_path(rep.path, Path(json).parent)}))
-    if markdown:
-        out.append(write_markdown(markdown, to_report(rep)))
-    return out
-
-
-def format_listing(rep: AuditReport) -> str:
-    """The terminal listing: one block per flagged trial."""
-    lines = [f"session {rep.session_id} ({rep.status}): {len(rep.audited)} of {rep.trials_total} trials flagged"]
-    for a in rep.audited:
-        lines.append(f"trial {a.trial:>4} [{a.kind}] threshold {a.threshold:g}: instructed {a.instructed}, "
-                     f"decided {a.decided or 'undecided'}, emotion {a.emotion}, confidence {a.confidence:.3f}, "
-                     f"{a.contacts_used} contact(s)")
-        lines.append(f"      timelines: trial={a.trial}  session_time={a.session_time_start:.3f}..{a.session_time_end:.3f} s"
-                     f"  frame={a.frame_start}..{a.frame_end}")
-        for step, c in enumerate(a.contacts, start=1):
-            feats = "  ".join(f"{k}={c[k]:.3g}" if isinstance(c.get(k), float) else f"{k}={c.get(k)}"
-                              for k in ("index", "part", "pressure", "duration", "peak", "area", "truncated") if k in c)
-            post = a.posteriors[step - 1] if step - 1 < len(a.posteriors) else None
-            ptxt = " ".join(f"{cls}={post[k]:.2f}" for k, cls in enumerate(TOUCH_CLASSES)) if post else "-"
-            lines.append(f"      contact {step}: {feats}  | posterior {ptxt}")
-        for c in a.causes:
-            lines.append(f"      likely cause: {c.text}")
-    return "\n".join(lines)
-
-
-# --- audit recording -------------------------------------------------------------------------
-
-AUDIT_ROOT = "/audit"
-
-
-def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
-    """(application id, recording id) of the session's .rrd, so the audit merges into it in the viewer."""
-    rrd = session_dir / SESSION_RRD
-    if rrd.is_file():
-        try:
-            from recorder.rrd_read import open_rrd
-
-            with open_rrd(rrd) as reader, warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # a killed segment has no footer; the scan still works
-                entries = reader.recordings()
-            for entry in entries:
-                return str(entry.application_id), str(entry.recording_id)
-        except Exception:  # an unreadable recording: ids then come from the metadata
-            pass
-    return "touch_emotion", fallback_id
-
-
-def audit_blueprint(first: AuditedTrial | None, model=None):
-    """The audit layout, readable at 1600x900: the flagged-trial list and its flag over the
-    summary on the left; the feature space (large) over the posterior in the middle; the face over
-    the session log on the right. The time panel selects the first flagged trial (``review
-    --audit`` also puts the time cursor at its end)."""
-    import rerun.blueprint as rrb
-    from rerun.blueprint.components import AbsoluteTimeRange
-
-    import rerun.blueprint.encodings as rrbe
-
-    columns = rrb.TextLogColumns(text_log_columns=[  # no entity-path column: the room goes to the text
-        rrbe.TextLogColumn(rrbe.TextLogColumnKind.LogLevel), rrbe.TextLogColumn(rrbe.TextLogColumnKind.Body)])
-    left = rrb.Vertical(
-        rrb.TextLogView(name="Flagged trials (click one to jump to it)", origin=f"{AUDIT_ROOT}/trials",
-                        columns=columns),
-        rrb.TimeSeriesView(name="Inside a flagged trial (1) or not (0)", origin=f"{AUDIT_ROOT}/flagged",
-                           axis_y=rrb.ScalarAxis(range=(-0.05, 1.1)), plot_legend=rrb.PlotLegend(visible=False)),
-        rrb.TextDocumentView(name="Audit summary", origin=f"{AUDIT_ROOT}/summary"),
-        row_shares=[2.2, 1, 2.2],
-    )
-    from recorder import style
-    from recorder.blueprint import history_ranges, posterior_now_bounds
-
-    pmax, dmax, scale = style.feature_extent(model)  # the session blueprint's framing of the feature space
-    middle = rrb.Vertical(
-        rrb.Spatial2DView(name="Feature space: contacts over the class Gaussians", origin="/perception/feature_space",
-                          time_ranges=history_ranges(),  # every contact up to the cursor, as in the session view
-                          visual_bounds=rrb.VisualBounds2D(x_range=[-0.22 * pmax * scale, 1.08 * pmax * scale],
-                                                           y_range=[-1.1 * dmax, 0.16 * dmax])),
-        rrb.TimeSeriesView(name="Posterior per class (\u25bc trial start, grey: threshold)",
-                           origin="/perception/posterior", axis_y=rrb.ScalarAxis(range=(0.0, 1.05)),
-                           plot_legend=rrb.PlotLegend(visible=False)),
-        rrb.Spatial2DView(name="Posterior now", origin="/perception/posterior_now",
-                          visual_bounds=posterior_now_bounds()),
-        row_shares=[2.4, 1.5, 1.5],
-    )
-    right = rrb.Vertical(
-        rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
-        rrb.TextLogView(name="Session log", origin="/",
-                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"],
-                        columns=columns),
-        row_shares=[1, 1.6],
-    )
-    panel = {"timeline": "session_time", "state": "collapsed", "play_state": "paused"}
-    if first is not None:
-        lo, hi = first.session_time_start, first.session_time_end
-        panel["time_selection"] = AbsoluteTimeRange(min=int(lo * 1e9), max=int(max(hi, lo) * 1e9))
-    return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.25, 1.6, 1.15]),
-                         rrb.TimePanel(**panel), collapse_panels=True)
-
-
-def _session_model(session_dir: str | Path):
-    """The session's own model (``recorder.SessionReader.model``), or None when it is nowhere."""
-    from recorder import SessionReader
-
-    recorded = SessionReader(session_dir).model(missing_ok=True)
-    return None if recorded is None else recorded.model
-
-
-def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
-    """An .rrd focused on the flagged trials, with the session's application and recording id.
-
-    It holds ``/audit/**``: a log entry at each flagged trial's start on the ``trial``,
-    ``session_time`` and ``frame`` timelines (click to jump), ``/audit/flagged`` = 1 while a
-    flagged trial runs, a Markdown summary, and a blueprint that shows them beside the posterior,
-    feature space, face and session log with the first flagged trial selected on the time panel.
-    With ``include_session`` (default) the session's recorded data follows in the same file (its
-    own blueprint left out, so the audit layout is the one the viewer applies): the file opens on
-    its own. Without it, open it together with the session's recording.
-    """
-    import rerun as rr
-
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
-    tmp = temporary_name(p)  # perception.jsonfile's atomic write, in two steps around the recording stream
-    rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
-    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
-                                                         _session_model(rep.path)))
-    rec.set_log_time_enabled(False)
-    from .reports.writers import to_markdown
-
-    rec.log(f"{AUDIT_ROOT}/summary", rr.TextDocument(to_markdown(to_report(rep)), media_type="text/markdown"),
-            static=True)
-    # steps (not slopes between a trial's 0 and 1), and never averaged to 0.5 when zoomed out
-    rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial", colors=(245, 160, 60), widths=2.0,
-                                                    interpolation_mode="StepAfter", aggregation_policy="Off"),
-            static=True)
-    for a in rep.audited:
-        t0, t1 = a.session_time_start, a.session_time_end
-        rec.set_time("trial", sequence=a.trial)
-        rec.set_time("frame", sequence=a.frame_start)
-        rec.set_time("session_time", duration=t0)
-        causes = "; ".join(c.text for c in a.causes) or "no cause identified from the data"
-        rec.log(f"{AUDIT_ROOT}/trials", rr.TextLog(
-            f"trial {a.trial} {a.kind}: instructed {a.instructed}, decided {a.decided or 'undecided'} "
-            f"(confidence {a.confidence:.2f}, {a.contacts_used} contact(s), threshold {a.threshold:g}); "
-            f"session_time {t0:.2f}-{t1:.2f} s, frames {a.frame_start}-{a.frame_end}; {causes}",
-            level=rr.TextLogLevel.WARN))
-        rec.log(f"{AUDIT_ROOT}/trials/meta", rr.AnyValues(trial=a.trial, kind=a.kind, instructed=a.instructed or "",
-                                                          decided=a.decided or "", confidence=a.confidence,
-                                                          causes=[c.code for c in a.causes] or [""]))
-        # a step, not a slope: 0 just before the start, 1 over the trial, 0 just after its end
-        rec.set_time("session_time", duration=max(t0 - 1e-3, 0.0))
-        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
-        rec.set_time("session_time", duration=t0)
-        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
-        rec.set_time("frame", sequence=a.frame_end)
-        rec.set_time("session_time", duration=t1)
-        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(1.0))
-        rec.set_time("session_time", duration=t1 + 1e-3)
-        rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
-
-    try:
-        if include_session:
-            from perception.errors import RecordingError
-            from recorder.rrd_read import open_rrd
-
-            from .review import session_recordings
-
-            rec.flush()  # the audit layer first in the file: a viewer streaming it shows the audit at once
-            rec.reset_time()
-            for seg in session_recordings(rep.path):
-                # a segment cut by a crash or a full disk is copied up to the cut; one that cannot be
-                # read at all stops the audit rather than writing one without the session's data
-                opened = open_rrd(seg)
-                try:
-                    with opened as reader, warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
-                        rec.send_chunks(reader.stream())  # the recording store only, no blueprint
-                    cut = opened.cut
-                except RecordingError as exc:
-                    raise RecordingError(f"cannot read the session's recording: {exc}; pass --annotations-only "
-                                         "or --no-rrd to audit without it") from None
-                except Exception as exc:
-                    raise RecordingError(f"cannot read the session's recording {seg}: {exc}; pass "
-                                         "--annotations-only or --no-rrd to audit without it") from None
-                if cut:
-                    rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(
-                        f"{seg.name} was cut (crash or full disk): copied up to the cut, {cut} bytes left out",
-                        level=rr.TextLogLevel.WARN), static=True)
-        rec.disconnect()
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
-    replace_atomic(tmp, p, fsync=False)  # an output made again from the session
-    return p

@@ -19,6 +19,11 @@ import numpy as np
 from perception.constants import TOUCH_CLASSES
 from sessions.session.collection_counts import ordered_classes, touch_counts, trial_contacts
 
+from .reports import plots
+from .reports.provenance import add_provenance, provenance_of
+from .reports.tables import contacts_table, trials_table
+from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
+
 #: Contact features whose range is reported (journal contact fields).
 RANGE_FEATURES = ("pressure", "duration", "peak", "area")
 CLASS_COLUMNS = (["class", "touches", "without_contact", "time_cap", "contacts", "contacts_per_touch_mean",
@@ -107,11 +112,6 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
 
     ``sessions``: the export's session blocks (``export.session_info``), for the provenance.
     """
-    from .export import add_provenance, provenance_of
-    from .reports import plots
-    from .reports.tables import contacts_table, trials_table
-    from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
-
     summary = collection_summary(records)
     written: list[Path] = []
     if "json" in formats:

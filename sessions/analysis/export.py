@@ -24,14 +24,16 @@ from typing import Any
 import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
-from perception.errors import ConfigError
-from recorder.folder import COLLECT
+from perception.errors import ConfigError, RecordingError
+from recorder.folder import COLLECT, JOURNAL, read_session_json
 
+from .audit import audit_session
+from .collection import write_collection
 from .parallel import Engine, Task
 from .reports import plots
-from .reports.provenance import report_provenance, simulated_warning
+from .reports.provenance import add_provenance, provenance_of
 from .reports.session_loader import SessionData, check_session_dir, load_session
-from .reports.stats import TrialArrays, summarise, target_thresholds
+from .reports.stats import TrialArrays, is_flagged, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, relative_path, write_csv, write_html, write_json, write_markdown, write_parquet
 
@@ -110,31 +112,8 @@ TRIAL_COLUMNS = ["trial", "threshold", "instructed", "decided", "emotion", "outc
                  "seconds", "causes"]
 
 
-def provenance_of(sessions: Sequence[dict]) -> dict[str, Any]:
-    return report_provenance([(s["session_id"], s) for s in sessions])
-
-
-def add_provenance(rep: Report, prov: dict[str, Any]) -> None:
-    """The provenance block: what the data are, where they come from, which software made them."""
-    warning = simulated_warning(prov)
-    if warning:
-        rep.warn(warning)
-    rep.heading("Provenance: where these data come from")
-    entries = prov["sessions"]
-    fields = [k for k in entries[0] if k != "session"] if entries else []
-    if len(entries) == 1:  # one session: field / value
-        rows = [{"field": k, "value": entries[0][k]} for k in fields]
-        rows.append({"field": "exported", "value": f"{prov['exported with']} on {prov['exported on']}"})
-        rep.table("Provenance of the session", rows, ["field", "value"], raw_headers=True)
-    else:
-        rep.table("Provenance (one row per session)", entries, ["session"] + fields, raw_headers=True,
-                  note=f"exported with {prov['exported with']} on {prov['exported on']}")
-
-
 def trial_rows(records: Sequence[dict], causes: dict[int, tuple[str, str]] | None = None) -> list[dict]:
     """One row per trial; misclassified and forced ones highlighted, with their audit causes."""
-    from .audit import is_flagged
-
     rows = []
     for r in records:
         kind = is_flagged(r)
@@ -156,8 +135,6 @@ def trial_rows(records: Sequence[dict], causes: dict[int, tuple[str, str]] | Non
 
 def audit_causes(s: SessionData) -> dict[int, tuple[str, str]]:
     """trial -> (kind, likely causes) of the session's flagged trials (``audit``)."""
-    from .audit import audit_session
-
     try:
         rep = audit_session(s)
     except Exception as e:  # the table is still written, without causes
@@ -318,8 +295,6 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     info = session_info(s, out)
     records = [dict(r, status=s.status) for r in s.trials]
     if s.collection:
-        from .collection import write_collection
-
         files = write_collection(out, f"Collection session {s.session_id}", records, [info], formats, plots_enabled)
         return SessionExport(info, records, files, time.perf_counter() - t0)
     summary = summarise(records)
@@ -342,9 +317,6 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
 
 def _unique_names(sessions: Sequence[Path]) -> list[str]:
     """Output folder name per session: its session id (from session.json), de-duplicated."""
-    from perception.errors import RecordingError
-    from recorder.folder import read_session_json
-
     names, seen = [], {}
     for p in sessions:
         try:
@@ -362,8 +334,6 @@ PLOTS = ("all", "pooled", "none")
 
 
 def _size(d: Path) -> float:
-    from recorder.folder import JOURNAL
-
     j = d / JOURNAL
     return float(j.stat().st_size) if j.is_file() else 1.0
 
@@ -426,8 +396,6 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
             out / "pooled", f"Pooled summary of {len(runs)} sessions", summary, records, [r.info for r in runs],
             formats, plots_enabled=plots != "none", target_accuracy=target_accuracy)]
     if pooled and len(collections) > 1:
-        from .collection import write_collection
-
         manifest["pooled_collection"] = [relative_path(f, out) for f in write_collection(
             out / "pooled-collection", f"Pooled summary of {len(collections)} collection sessions",
             [rec for r in collections for rec in r.records], [r.info for r in collections], formats,

@@ -22,49 +22,22 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
-from recorder.folder import SESSION_MCAP, SESSION_RRD, list_segments
-from recorder.screenshot import MESA_HINT
+from recorder import folder as F
 from recorder import viewer
+from recorder.journal import read_journal
+from recorder.rrd_read import open_rrd
+from recorder.screenshot import MESA_HINT, drive, headless_screenshot
 from recorder.viewer import ViewerError
 
-from .reports.session_loader import check_session_dir
-
-#: Why a collection session has no flagged trial and no audit (``reports.session_loader.refuse_collection``).
-NOTHING_FLAGGED = "nothing is flagged or audited (review it plainly, or at a touch with --trial N / --at S)"
-
-
-def session_recordings(session_dir: str | Path, audit: bool | str | Path = False) -> list[Path]:
-    """The .rrd files to stream: the session's segments in order; with ``audit`` (True:
-    ``<session_dir>/audit.rrd``; a path: that file) the audit recording, which holds the session's
-    data itself unless it was written annotations-only (then the segments are sent first)."""
-    d = check_session_dir(session_dir)
-    files = [p for _, p in list_segments(d, "rrd")]  # the recorder's segment order
-    if not files:
-        raise ViewerError(f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
-                          f"`rerun {d / SESSION_MCAP}` or in Foxglove")
-    if audit:
-        from recorder.folder import read_session_json, session_kind
-
-        from .reports.session_loader import refuse_collection
-
-        refuse_collection(d, session_kind(read_session_json(d)), NOTHING_FLAGGED)
-        a = d / "audit.rrd" if audit is True else Path(audit)
-        if not a.is_file():
-            raise ViewerError(f"no audit recording {a}; make it with `touch-emotion audit {d}`")
-        if _holds_session_data(a):
-            return [a]
-        files.append(a)  # last: the viewer applies the latest blueprint of an application id
-    return files
+from .reports.session_loader import NOTHING_FLAGGED, check_session_dir, refuse_collection, session_recordings
+from .reports.stats import is_flagged
 
 
 def _holds_data(rrd: Path) -> bool:
     """Whether an .rrd holds at least one chunk of logged data (read up to a cut, if it was cut)."""
-    import warnings
-
-    from recorder.rrd_read import open_rrd
-
     try:
         with open_rrd(rrd) as reader, warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -74,17 +47,6 @@ def _holds_data(rrd: Path) -> bool:
     except Exception:
         return False
     return False
-
-
-def _holds_session_data(audit_rrd: Path) -> bool:
-    """Whether an audit .rrd was written with the session's data inside (the default)."""
-    try:
-        from rerun.chunk import RrdReader
-
-        paths = RrdReader(str(audit_rrd)).store().schema().entity_paths()
-        return any(not str(p).startswith("/audit") and not str(p).startswith("/__") for p in paths)
-    except Exception:
-        return False
 
 
 def alternatives(session_dir: Path, files: list[Path]) -> str:
@@ -110,8 +72,6 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
     except ViewerError as e:
         raise ViewerError(f"{e}: " + alternatives(d, files)) from None
     if at is not None:
-        from recorder.screenshot import drive
-
         try:
             drive(port, at, 60.0, files)
         except Exception:  # the window is up; only the cursor could not be placed
@@ -132,8 +92,6 @@ def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: i
 def session_end(session_dir: str | Path) -> float | None:
     """The last source time a finished session recorded, on its ``session_time`` timeline (s), or
     None while it is still running or when session.json does not say."""
-    from recorder import folder as F
-
     meta = F.read_session_json(check_session_dir(session_dir)) or {}
     last, origin = meta.get("last_t"), meta.get("t_origin") or 0.0
     if meta.get("status") == "running" or not isinstance(last, (int, float)) or not isinstance(origin, (int, float)):
@@ -160,9 +118,6 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
         return float(at), f"session_time {float(at):g} s"
     if trial is None and not first_flagged:
         return None
-    from recorder import folder as F
-    from recorder.journal import read_journal
-
     d = check_session_dir(session_dir)
     records = read_journal(d / F.JOURNAL)[0]
     t_origin = float((F.read_session_json(d) or {}).get("t_origin") or 0.0)
@@ -174,9 +129,6 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
             raise ViewerError(f"no trial {trial} in {d} (completed trials: {span})")
         r, what = hit[-1], f"trial {trial}"
     else:
-        from .audit import is_flagged
-        from .reports.session_loader import refuse_collection
-
         refuse_collection(d, F.session_kind(F.read_session_json(d)), NOTHING_FLAGGED)
         flagged = [r for r in records if is_flagged(r)]
         if not flagged:
@@ -191,8 +143,6 @@ def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900",
     """Render the session's recordings with the stored blueprint headless into a PNG of ``size``
     pixels, with the time cursor at session time ``at`` s (None: the end of the data); prints
     where the viewer's cursor ended up. See ``recorder.screenshot.headless_screenshot``."""
-    from recorder.screenshot import headless_screenshot
-
     d = check_session_dir(session_dir)
     files = session_recordings(d, audit)
     if not any(_holds_data(f) for f in files):  # the viewer would picture its welcome screen

@@ -37,7 +37,9 @@ def run(args) -> int:
     from pathlib import Path
 
     from perception.errors import ConfigError
-    from sessions.analysis.audit import audit_session, format_listing, write_audit, write_audit_rrd
+    from sessions.analysis.audit import audit_session
+    from sessions.analysis.audit_recording import write_audit_rrd
+    from sessions.analysis.audit_report import format_listing, write_audit
     from sessions.analysis.reports.writers import json_text
 
     from ._options import warn_deprecated

@@ -10,7 +10,10 @@ from __future__ import annotations
 import datetime as _dt
 import json
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # annotations only: the writers do not need the provenance
+    from .writers import Report
 
 from perception.version import package_version
 
@@ -96,3 +99,25 @@ def simulated_warning(prov: dict[str, Any]) -> str | None:
                 "participants on the real iCub.")
     return ("PARTLY SIMULATED DATA: some sessions below come from a simulated participant (see Provenance); "
             "the paper's figures are from real participants on the real iCub.")
+
+
+def provenance_of(sessions: Sequence[dict]) -> dict[str, Any]:
+    """``report_provenance`` of a report's session blocks (``export.session_info``)."""
+    return report_provenance([(s["session_id"], s) for s in sessions])
+
+
+def add_provenance(rep: Report, prov: dict[str, Any]) -> None:
+    """The provenance block: what the data are, where they come from, which software made them."""
+    warning = simulated_warning(prov)
+    if warning:
+        rep.warn(warning)
+    rep.heading("Provenance: where these data come from")
+    entries = prov["sessions"]
+    fields = [k for k in entries[0] if k != "session"] if entries else []
+    if len(entries) == 1:  # one session: field / value
+        rows = [{"field": k, "value": entries[0][k]} for k in fields]
+        rows.append({"field": "exported", "value": f"{prov['exported with']} on {prov['exported on']}"})
+        rep.table("Provenance of the session", rows, ["field", "value"], raw_headers=True)
+    else:
+        rep.table("Provenance (one row per session)", entries, ["session"] + fields, raw_headers=True,
+                  note=f"exported with {prov['exported with']} on {prov['exported on']}")

@@ -1,4 +1,4 @@
-"""Open a session folder for review, audit, export and replay.
+"""Open a session folder for review, audit, export and replay: the session, its model, its recordings.
 
 Everything downstream reads a session through ``load_session``, which goes through the recorder's
 ``recorder.SessionReader`` (journal + MCAP + metadata), so it works on sessions recorded by any
@@ -11,8 +11,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rerun.chunk import RrdReader
+
 from perception.errors import BadInputError, ModelFileError, TouchEmotionError
-from recorder.folder import COLLECT, JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256, session_kind
+from perception.model import TouchModel
+from recorder import SessionReader  # the recorder owns the file formats
+from recorder.folder import (COLLECT, JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256, list_segments,
+                             read_session_json, session_kind)
+from recorder.viewer import ViewerError
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
 SESSION_MARKERS = (SESSION_JSON, JOURNAL, SESSION_MCAP, SESSION_RRD)
@@ -102,8 +108,6 @@ def participant_of(metadata: dict[str, Any]) -> str | None:
 def load_session(path: str | Path, with_reader: bool = True) -> SessionData:
     """Read a session folder through the recorder's reader."""
     p = check_session_dir(path)
-    from recorder import SessionReader  # the recorder owns the file formats
-
     try:
         reader = SessionReader(p)
     except TouchEmotionError:
@@ -151,9 +155,6 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
     MCAP, else the shipped default model, else the file named in the metadata, each checked
     against the recorded SHA-256. The description names the file (never its absolute path).
     """
-    from perception.model import TouchModel
-    from recorder import SessionReader
-
     if model_path is not None:
         p = Path(model_path)
         if not p.is_file():
@@ -166,3 +167,44 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
     where = {"attached": f"{recorded.name} (attached to {s.path.name}/session.mcap)",
              "default": f"{recorded.name} (the shipped default model)"}.get(recorded.origin, recorded.name)
     return recorded.model, {"file": where, "sha256": recorded.sha256, "recorded": True}
+
+
+def load_model_for(session_dir: str | Path):
+    """The session's own model (``recorder.SessionReader.model``), or None when it is nowhere (the
+    audit then uses the recorded evidence; the feature space gets the default framing)."""
+    recorded = SessionReader(session_dir).model(missing_ok=True)
+    return None if recorded is None else recorded.model
+
+
+# --- the recordings a viewer streams ---------------------------------------------------------------
+#: Why a collection session has no flagged trial and no audit (``reports.session_loader.refuse_collection``).
+NOTHING_FLAGGED = "nothing is flagged or audited (review it plainly, or at a touch with --trial N / --at S)"
+
+
+def session_recordings(session_dir: str | Path, audit: bool | str | Path = False) -> list[Path]:
+    """The .rrd files to stream: the session's segments in order; with ``audit`` (True:
+    ``<session_dir>/audit.rrd``; a path: that file) the audit recording, which holds the session's
+    data itself unless it was written annotations-only (then the segments are sent first)."""
+    d = check_session_dir(session_dir)
+    files = [p for _, p in list_segments(d, "rrd")]  # the recorder's segment order
+    if not files:
+        raise ViewerError(f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
+                          f"`rerun {d / SESSION_MCAP}` or in Foxglove")
+    if audit:
+        refuse_collection(d, session_kind(read_session_json(d)), NOTHING_FLAGGED)
+        a = d / "audit.rrd" if audit is True else Path(audit)
+        if not a.is_file():
+            raise ViewerError(f"no audit recording {a}; make it with `touch-emotion audit {d}`")
+        if _holds_session_data(a):
+            return [a]
+        files.append(a)  # last: the viewer applies the latest blueprint of an application id
+    return files
+
+
+def _holds_session_data(audit_rrd: Path) -> bool:
+    """Whether an audit .rrd was written with the session's data inside (the default)."""
+    try:
+        paths = RrdReader(str(audit_rrd)).store().schema().entity_paths()
+        return any(not str(p).startswith("/audit") and not str(p).startswith("/__") for p in paths)
+    except Exception:
+        return False

@@ -28,6 +28,15 @@ UNDECIDED = "undecided"
 THRESHOLD_DECIMALS = 6
 
 
+def is_flagged(r: dict) -> str | None:
+    """``"forced"``, ``"misclassified"`` or None for a journal record."""
+    if r.get("forced") or r.get("decided") is None:
+        return "forced"
+    if r.get("instructed") is not None and r.get("decided") != r.get("instructed"):
+        return "misclassified"
+    return None
+
+
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion ``k / n``; ``(nan, nan)`` when n == 0."""
     if n == 0:
