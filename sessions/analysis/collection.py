@@ -22,7 +22,7 @@ from sessions.session.collection_counts import ordered_classes, touch_counts, tr
 from .reports import plots
 from .reports.provenance import add_provenance, provenance_of
 from .reports.tables import contacts_table, trials_table
-from .reports.writers import Report, write_csv, write_html, write_json, write_markdown, write_parquet
+from .reports.writers import Report, write_csv, write_json, write_parquet
 
 #: Contact features whose range is reported (journal contact fields).
 RANGE_FEATURES = ("pressure", "duration", "peak", "area")
@@ -154,8 +154,5 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
                       plots.feature_space_png(np.array(pr), np.array(du), np.array(ins)), "feature_space.png")
         rep.heading("Every touch")
         rep.table("Touches", summary["touches"], TOUCH_COLUMNS)
-        if "md" in formats:
-            written.append(write_markdown(out / "report.md", rep))
-        if "html" in formats:
-            written.append(write_html(out / "report.html", rep))
+        written += rep.save(out, formats)
     return [str(p) for p in written]

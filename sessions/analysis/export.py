@@ -32,10 +32,11 @@ from .collection import write_collection
 from .parallel import Engine, Task
 from .reports import plots
 from .reports.provenance import add_provenance, provenance_of
+from .reports.sections import SPEED_COLUMNS, add_speed_accuracy
 from .reports.session_loader import SessionData, check_session_dir, load_session
 from .reports.stats import TrialArrays, is_flagged, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
-from .reports.writers import Report, relative_path, write_csv, write_html, write_json, write_markdown, write_parquet
+from .reports.writers import Report, relative_path, write_csv, write_json, write_parquet
 
 FORMATS = ("csv", "json", "md", "html", "parquet")
 #: Metadata keys copied into a summary's ``session`` block when present.
@@ -44,8 +45,6 @@ METADATA_KEYS = ("protocol", "thresholds", "model_hash", "model", "features", "s
 
 ACCURACY_COLUMNS = ["threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "decided", "forced",
                     "accuracy_decided", "paper_accuracy", "difference_vs_paper"]
-SPEED_COLUMNS = ["participant", "threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "forced",
-                 "contacts_mean", "seconds_mean"]
 DECISION_COLUMNS = ["threshold", "class", "trials", "decided", "forced", "contacts_mean", "contacts_median",
                     "contacts_max", "seconds_mean", "seconds_sd", "seconds_median", "seconds_max"]
 
@@ -226,22 +225,6 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
     return rep
 
 
-def add_speed_accuracy(rep: Report, rows: Sequence[dict], target: Sequence[dict] | None, plots_enabled: bool,
-                       series_key: str | None = None) -> None:
-    """The speed-accuracy section of a report (``stats.speed_accuracy_rows``, optional targets)."""
-    if not rows:
-        return
-    rep.heading("Speed-accuracy trade-off")
-    rep.para("Accuracy (forced = incorrect, 95 % Wilson CI) against the expected cost of a trial at each belief "
-             "threshold: mean contacts and seconds over every instructed trial, forced ones included.")
-    cols = ([series_key] if series_key else []) + SPEED_COLUMNS
-    rep.table("Speed-accuracy per threshold (participant 'all' = pooled)", list(rows), cols)
-    if target:
-        rep.table("Threshold reaching the target accuracy at the least expected time", list(target))
-    if plots_enabled:
-        rep.image("Speed-accuracy", plots.speed_accuracy_png(rows, series_key=series_key), "speed_accuracy.png")
-
-
 def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
                   formats: Sequence[str], model=None, plots_enabled: bool = True,
                   causes: dict[int, tuple[str, str]] | None = None, per_trial: bool = False,
@@ -269,10 +252,7 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
                                                        for s in sessions]))
     if "md" in formats or "html" in formats:
         rep = build_report(title, summary, records, sessions, model, plots_enabled, causes, per_trial, first)
-        if "md" in formats:
-            written.append(write_markdown(out / "report.md", rep))
-        if "html" in formats:
-            written.append(write_html(out / "report.html", rep))
+        written += rep.save(out, formats)
     return [str(p) for p in written]
 
 

@@ -14,7 +14,7 @@ from ..reports.plots import FEATURE_SET_COLOURS, _png, rate_heatmap
 from ..reports.sequential import (THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS, by_threshold_rows,
                                  contacts_distribution_columns, contacts_distribution_rows, threshold_key,
                                  threshold_rows)
-from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
+from ..reports.writers import Report, write_csv, write_json
 
 ACCURACY_COLUMNS = [c for c in THRESHOLD_COLUMNS if c not in ("ci_low", "ci_high")]
 CONFUSION_COLUMNS = ["feature_set", "threshold", "instructed", *TOUCH_CLASSES, "forced"]
@@ -124,8 +124,7 @@ def write_experiment(result: ExperimentResult, out_dir, plots: bool = True) -> l
     images = experiment_plots(result, data) if plots else []
     rep = build_report(result, data, images)
     written = [write_json(out / "experiment.json", data),
-               write_markdown(out / "experiment.md", rep, image_dir="."),
-               write_html(out / "experiment.html", rep),
+               *rep.save(out, ("md", "html"), "experiment", image_dir="."),
                write_csv(out / "accuracy.csv", threshold_rows(result.results, result.thresholds), ACCURACY_COLUMNS,
                          THRESHOLD_CSV_FORMATS),
                write_csv(out / "confusion.csv", confusion_rows(data), CONFUSION_COLUMNS),

@@ -72,20 +72,48 @@ def in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int =
     decided = np.full((len(thresholds), n), -1, dtype=np.int64)
     used = np.zeros((len(thresholds), n), dtype=np.int64)
     for i, ll in enumerate(touch_log_likelihoods):
-        ll = np.asarray(ll, dtype=np.float64).reshape(-1, k)[: int(max_contacts)]
-        if len(ll) == 0:
-            continue
-        cum = np.cumsum(ll, axis=0)
-        top = cum.max(axis=1, keepdims=True)
-        pmax = 1.0 / np.exp(cum - top).sum(axis=1)  # max posterior after each contact (eq. 4)
-        best = cum.argmax(axis=1)
-        for h, thr in enumerate(thresholds):
-            hit = np.flatnonzero(pmax > thr)
-            if len(hit):
-                decided[h, i], used[h, i] = best[hit[0]], hit[0] + 1
-            else:
-                used[h, i] = len(ll)
+        decided[:, i], used[:, i], _ = in_order_trial(np.asarray(ll, dtype=np.float64).reshape(-1, k), thresholds,
+                                                      max_contacts)
     return InOrderResults(thresholds=thresholds, true=true, decided=decided, contacts=used, k=int(k))
+
+
+def in_order_trial(log_likelihoods: np.ndarray, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One trial over its contacts in the order they happened, at every threshold at once: the
+    in-order trial loop of the evaluation (``in_order_trials``) and of the adaptation protocol
+    (``online_adaptation.run_in_order``). Uniform prior, the posterior after one contact is the
+    prior of the next, decision when the max posterior exceeds the threshold (paper eq. 1-5).
+
+    Args:
+        log_likelihoods: shape ``(n, K)``, log P(x | c_k) of the trial's contacts in time order
+            (``n`` may be 0; ``-inf`` for a class the model lacks).
+        thresholds: shape ``(H,)`` belief thresholds in [0, 1).
+        max_contacts: cap on the contacts the trial may use.
+
+    Returns:
+        ``(decided, used, confidence)``, each shape ``(H,)``: the decided class index (-1 when the
+        contacts or the cap ran out first), the contacts used (all of them, capped, when
+        undecided) and the max posterior after the last one used (1/K with no contact).
+    """
+    thresholds = np.asarray(thresholds, dtype=np.float64).reshape(-1)
+    ll = np.asarray(log_likelihoods, dtype=np.float64)[: int(max_contacts)]
+    decided = np.full(len(thresholds), -1, dtype=np.int64)
+    used = np.zeros(len(thresholds), dtype=np.int64)
+    confidence = np.full(len(thresholds), 1.0 / max(ll.shape[1], 1) if ll.ndim == 2 else np.nan)
+    if len(ll) == 0:
+        return decided, used, confidence
+    cum = np.cumsum(ll, axis=0)
+    top = cum.max(axis=1, keepdims=True)
+    pmax = 1.0 / np.exp(cum - top).sum(axis=1)  # max posterior after each contact (eq. 4)
+    best = cum.argmax(axis=1)
+    for h, thr in enumerate(thresholds):
+        hit = np.flatnonzero(pmax > thr)
+        if len(hit):
+            decided[h], used[h] = best[hit[0]], hit[0] + 1
+        else:
+            used[h] = len(ll)
+        confidence[h] = pmax[used[h] - 1]
+    return decided, used, confidence
 
 
 @dataclass(frozen=True, eq=False)

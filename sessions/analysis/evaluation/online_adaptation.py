@@ -25,6 +25,7 @@ per-participant difference, with its t-interval, median and worst participant.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,13 +35,19 @@ import numpy as np
 
 from perception.adaptation import DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURES, PAPER_FEATURES, TOUCH_CLASSES
-from perception.decision import TrialBelief
+from perception.decision import check_threshold
 from perception.errors import ConfigError
 from perception.model import TouchModel
+from perception.sensation import Sensation
+from perception.synthetic_parameters import POPULATION
+from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 
-from .folds import grouped_folds, stratified_folds
-from .scores import fold_interval
+from ..reports.sections import add_speed_accuracy
 from ..reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
+from ..reports.writers import Report, Table, markdown_grid, write_csv, write_json
+from .folds import grouped_folds, stratified_folds
+from .in_order import in_order_trial
+from .scores import fold_interval
 
 #: Thresholds of the headline table (the paper's two robot thresholds and its strictest one).
 HEADLINE_THRESHOLDS: tuple[float, ...] = (0.3, 0.9, 0.99)
@@ -75,30 +82,29 @@ def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: f
     """
     from sessions.session.adaptation import SessionAdaptation
 
+    threshold = check_threshold(threshold)
+    if int(max_contacts) < 1:
+        raise ConfigError(f"max_contacts must be >= 1, got {max_contacts}")
+    max_contacts = int(max_contacts)
     cols = [FEATURES.index(f) for f in prior.features]
     hook = None if mode == "off" else SessionAdaptation.from_options(prior, mode, min_confidence, strength)
     out = []
     for i, tr in enumerate(trials):
         model = prior if hook is None else hook.model
-        belief = TrialBelief(threshold, max_contacts, classes=prior.classes)
         X = np.asarray(tr.X, dtype=np.float64)[:max_contacts][:, cols]
         ll = model.log_likelihood(X) if len(X) else np.zeros((0, len(prior.classes)))
-        used = 0
-        for row in ll:
-            belief.observe(row)
-            used += 1
-            if belief.done:
-                break
-        decided = belief.decision
-        ended_by = "decision" if belief.decided else ("cap" if belief.forced else "evidence_exhausted")
+        best, n_used, conf = in_order_trial(ll, [threshold], max_contacts)
+        used, confidence = int(n_used[0]), float(conf[0])
+        decided = prior.classes[int(best[0])] if best[0] >= 0 else None
+        ended_by = "decision" if decided is not None else ("cap" if used >= max_contacts else "evidence_exhausted")
         seconds = float(tr.t_end[used - 1]) if used else 0.0
         out.append({"trial": i + 1, "participant": tr.participant, "threshold": float(threshold),
                     "instructed": tr.label, "decided": decided, "forced": decided is None,
-                    "correct": decided == tr.label, "confidence": belief.confidence, "contacts_used": used,
+                    "correct": decided == tr.label, "confidence": confidence, "contacts_used": used,
                     "t_start": 0.0, "t": seconds, "ended_by": ended_by,
                     "model_version": None if hook is None else hook.version})
         if hook is not None:
-            hook.learn(i + 1, seconds, tr.label, decided, belief.confidence, X[:used])
+            hook.learn(i + 1, seconds, tr.label, decided, confidence, X[:used])
     return out
 
 
@@ -258,12 +264,6 @@ def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, c
     instruction. ``participant_spread`` (log-sigma of gain and tempo between participants) widens or
     narrows the population (default: ``POPULATION``'s).
     """
-    import dataclasses
-
-    from perception.sensation import Sensation
-    from perception.synthetic_parameters import POPULATION
-    from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
-
     if n_participants < 2 or trials_per_touch < 1 or contacts_per_trial < 1:
         raise ConfigError("a population needs >= 2 participants, >= 1 trial per touch and >= 1 contact per trial")
     pop = POPULATION if participant_spread is None else dataclasses.replace(
@@ -304,8 +304,6 @@ HEADLINE_COLUMNS = ["series", "threshold", "accuracy", "ci_low", "ci_high", "con
 
 def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> str:
     """The headline table (accuracy with fold CI, mean contacts) as Markdown, for docs and reports."""
-    from ..reports.writers import Table, markdown_grid
-
     series = list(dict.fromkeys(r["series"] for r in result["headline"]))
     rows = []
     for th in thresholds:
@@ -322,9 +320,6 @@ def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> st
 def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Path, title: str,
                      plots_enabled: bool = True) -> list[str]:
     """``adaptation.json``, ``adaptation.md``, CSV tables, ``trials.csv`` and the speed-accuracy plot."""
-    from ..export import add_speed_accuracy
-    from ..reports.writers import Report, write_csv, write_json, write_markdown
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = [write_json(out / "adaptation.json", result),
@@ -348,5 +343,5 @@ def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Pat
     rep.table("Gains (paired over participants)", result["gains"])
     rep.table("Per participant accuracy", result["per_participant"])
     add_speed_accuracy(rep, result["speed_accuracy"], result.get("target"), plots_enabled, series_key="series")
-    files.append(write_markdown(out / "adaptation.md", rep))
+    files += rep.save(out, ("md",), "adaptation")
     return [str(f) for f in files]

@@ -3,16 +3,19 @@ one ``Report`` as ``evaluation.md`` and the self-contained ``evaluation.html``, 
 terminal's headline table."""
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
+from perception.constants import FEATURE_UNITS, FEATURES
 from perception.decision import confusion_counts
 
 from ..reports.sequential import (THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS, by_threshold_rows,
                                   contacts_distribution_columns, contacts_distribution_rows, threshold_key,
                                   threshold_rows)
-from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
+from ..reports.writers import Report, write_csv, write_json
+from .plots import evaluation_plots
 from .results import EvaluationResult
 from .scores import fold_interval
 
@@ -116,8 +119,6 @@ def feature_range_rows(info: dict) -> list[dict]:
 
 def feature_rows(result: EvaluationResult) -> list[dict]:
     """Every feature the evaluated sets use, in canonical order, with its unit and the sets using it."""
-    from perception.constants import FEATURE_UNITS, FEATURES
-
     sets = {fs: result.features_of(fs) for fs in result.sequential}
     return [{"feature": f, "unit": FEATURE_UNITS[f], "feature sets": ", ".join(fs for fs, v in sets.items() if f in v)}
             for f in FEATURES if any(f in v for v in sets.values())]
@@ -125,8 +126,6 @@ def feature_rows(result: EvaluationResult) -> list[dict]:
 
 def settings_rows(settings: dict) -> list[dict]:
     """The run's settings as ``setting`` / ``value`` rows (lists and mappings as compact JSON)."""
-    import json
-
     return [{"setting": key, "value": v if isinstance(v, str) else json.dumps(v, default=str)}
             for key, v in settings.items() if key not in ("fold_notes", "mapping_text") and v is not None]
 
@@ -231,15 +230,12 @@ def write_evaluation(result: EvaluationResult, out_dir, plots: bool = True) -> l
     data = result.to_dict()
     images = []
     if plots:
-        from .plots import evaluation_plots
-
         images = evaluation_plots(result, data)
     rep = build_report(result, data, images)
     ci = {fs: [fold_interval(fa[:, i]) for i in range(len(result.thresholds))]
           for fs, fa in result.fold_accuracy.items()}
     written = [write_json(out / "evaluation.json", data),
-               write_markdown(out / "evaluation.md", rep, image_dir="."),
-               write_html(out / "evaluation.html", rep),
+               *rep.save(out, ("md", "html"), "evaluation", image_dir="."),
                write_csv(out / "summary.csv", result.summary_rows(), SUMMARY_COLUMNS),
                write_csv(out / "accuracy.csv", threshold_rows(result.sequential, result.thresholds, ci),
                          THRESHOLD_COLUMNS, THRESHOLD_CSV_FORMATS),

@@ -12,10 +12,10 @@ import json
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from perception.version import package_version
+
 if TYPE_CHECKING:  # annotations only: the writers do not need the provenance
     from .writers import Report
-
-from perception.version import package_version
 
 #: What each source kind of ``session.json["source"]["kind"]`` is, for a reader of the report.
 SOURCE_KINDS = {

@@ -1,10 +1,11 @@
 """Arrow tables of trials and contacts (the Parquet export), and cell formatting for text reports."""
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from perception.constants import FEATURE_UNITS, FEATURES, TOUCH_CLASSES
+from perception.constants import FEATURES, FEATURE_UNITS, TOUCH_CLASSES
 from perception.events import unfloat
 
 #: Trial columns in the Parquet table; values straight from the journal (plus session fields).
@@ -70,8 +71,6 @@ CONTACT_UNITS = {
 
 def with_metadata(table, units: dict[str, str], provenance: dict[str, Any] | None):
     """``table`` with its schema metadata: ``units`` (JSON, column -> unit) and ``provenance`` (JSON)."""
-    import json
-
     meta = dict(table.schema.metadata or {})
     meta[b"units"] = json.dumps({k: v for k, v in units.items() if k in table.column_names}).encode()
     if provenance is not None:

@@ -9,6 +9,7 @@ import base64
 import csv
 import errno
 import html
+import io
 import json
 import math
 import os
@@ -17,6 +18,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from perception.errors import TouchEmotionError
 from perception.jsonfile import atomic_path
@@ -76,6 +79,19 @@ class Report:
     def image(self, title: str, png: bytes, name: str) -> None:
         self.blocks.append(Image(title, png, name))
 
+    def save(self, out: str | Path, formats: Sequence[str], name: str = "report", image_dir: str = "plots") -> list[Path]:
+        """Write the report into the folder ``out`` in those of ``formats`` that are documents:
+        ``md`` (``<name>.md``, its images as PNG files in ``image_dir`` beside it) and ``html``
+        (``<name>.html``, self-contained); other formats are the caller's tables. Returns the files
+        written, Markdown first."""
+        out = Path(out)
+        written = []
+        if "md" in formats:
+            written.append(write_markdown(out / f"{name}.md", self, image_dir))
+        if "html" in formats:
+            written.append(write_html(out / f"{name}.html", self))
+        return written
+
 
 class ReportWriteError(TouchEmotionError):
     """A report file could not be written (disk full, permissions): one line naming the file."""
@@ -109,8 +125,6 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def _json_default(o: Any):
-    import numpy as np
-
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -163,8 +177,6 @@ def write_csv(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | N
               formats: dict[str, str] | None = None) -> Path:
     """Rows as CSV with a header; numbers at full precision (``repr``) unless ``formats`` gives the
     column a format spec (e.g. ``{"accuracy": ".6f"}``), None as an empty cell."""
-    import io
-
     p = Path(path)
     cols = columns_of(rows, columns)
     formats = formats or {}

@@ -17,18 +17,17 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .catalog import DATASET, CatalogServer, register_study, trial_rows
+from sessions.analysis.reports.session_loader import load_session
 from sessions.session.study_folder import Study, load_study
+
+from .catalog import DATASET, CatalogServer, register_study, trial_rows
+from .summary import sessions_table
 
 LAYER = "study"
 
 
 def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
     """Session id -> the segment table's study columns (from the catalog's trial rows)."""
-    from sessions.analysis.reports.session_loader import load_session
-
-    from .summary import sessions_table
-
     infos = []
     for e in study.sessions:
         s = load_session(e.path, with_reader=False)

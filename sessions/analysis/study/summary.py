@@ -14,13 +14,25 @@ SQL query); each disagreement is one line in the report and in ``cross_check.dis
 """
 from __future__ import annotations
 
+import dataclasses
+import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
-
 from recorder.folder import COLLECT, session_kind
+from sessions.analysis.export import build_report, parse_formats, session_info, write_outputs
+from sessions.analysis.parallel import Engine, Task, engine_from_args
+from sessions.analysis.reports.session_loader import load_session
+from sessions.analysis.reports.stats import TrialArrays, accuracy_rows, summarise
+from sessions.analysis.reports.tables import trials_table
+from sessions.analysis.reports.writers import write_csv, write_json, write_parquet
 from sessions.session.study_folder import Study, load_study
+from sessions.session.study_init import DERIVATIVES, write_derivatives_description
+
+from .catalog import CatalogServer, register_study, trial_rows
+from .model import ParticipantAccuracyModel
 
 #: Decision times (s) agree when within this (the catalog holds ns durations, the journal floats).
 SECONDS_TOLERANCE = 1e-6
@@ -30,9 +42,6 @@ COMPARED = ("threshold", "instructed", "decided", "forced", "correct", "confiden
 def journal_block(path: str, root: str, participant: str | None, session: str | None, group: str | None,
                   counterbalance_index: int | None) -> tuple[dict, list[dict]]:
     """One session's export block and journal lines (a task of ``journal_records``)."""
-    from sessions.analysis.export import session_info
-    from sessions.analysis.reports.session_loader import load_session
-
     s = load_session(path)
     info = session_info(s, root)  # path relative to the study's root
     info.update(participant=participant or s.participant, session=session, group=group,
@@ -45,8 +54,6 @@ def journal_block(path: str, root: str, participant: str | None, session: str | 
 def journal_records(study: Study, engine=None) -> tuple[list[dict], list[dict]]:
     """(every journal line of the study with participant and status, the export's session blocks);
     one task a session on ``engine`` (default this process)."""
-    from sessions.analysis.parallel import Engine, Task
-
     tasks = []
     for e in study.sessions:
         p = study.participant_of(e)
@@ -70,8 +77,6 @@ def _same(a, b) -> bool:
 
 def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], missing: tuple[str, ...]) -> dict:
     """Trial-by-trial and per-session-and-threshold comparison; ``agrees`` and one line per disagreement."""
-    from sessions.analysis.reports.stats import TrialArrays
-
     out: list[str] = [f"session {sid}: no .rrd recording, so not in the catalog" for sid in missing]
     cat = {(r["session_id"], int(r["trial"])): r for r in catalog}
     jr = {(r["session_id"], int(r["trial"])): r for r in journal}
@@ -110,10 +115,6 @@ def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], mi
 
 def fit_model(records: list[dict]) -> dict:
     """The participant-level model (``sessions.analysis.study.model``), or why it was not fitted."""
-    from sessions.analysis.reports.stats import TrialArrays
-
-    from .model import ParticipantAccuracyModel
-
     tr = TrialArrays.from_records(records)
     tr = tr.subset(tr.instructed >= 0)
     if len(set(tr.participant)) < 2:
@@ -141,8 +142,6 @@ def _model_sentence(model: dict) -> str:
 
 def sessions_table(infos: list[dict], summary_rows: list[dict]) -> list[dict]:
     """One row per session: pseudonym, protocol, status, trials, accuracy per threshold, forced."""
-    from sessions.analysis.reports.stats import TrialArrays, accuracy_rows
-
     rows = []
     for info in infos:
         mine = [r for r in summary_rows if r["session_id"] == info["session_id"]]
@@ -171,12 +170,6 @@ def protocol_label(proto: dict) -> str:
 def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
     """Everything ``study summary`` writes, as one dict (also what the tests compare); the journals
     are read on ``engine`` (``sessions.analysis.parallel.Engine``, default this process)."""
-    from sessions.analysis.reports.stats import summarise
-
-    from .catalog import CatalogServer, register_study, trial_rows
-
-    import dataclasses
-
     t0 = time.perf_counter()
     study = load_study(study_dir)
     # collection sessions (labelled touches for training) make no decisions: not in an accuracy summary
@@ -206,10 +199,6 @@ def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
 
 def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) -> list[str]:
     """The study summary in every format, through the export's writers."""
-    from sessions.analysis.export import build_report, write_outputs
-    from sessions.analysis.reports.tables import trials_table
-    from sessions.analysis.reports.writers import write_csv, write_html, write_json, write_markdown, write_parquet
-
     out.mkdir(parents=True, exist_ok=True)
     summary, records, sessions = result["summary"], result["records"], result["sessions"]
     title = f"Study {result['study']['name']}: {result['study']['sessions']} sessions, " \
@@ -244,30 +233,19 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
             if result["model"].get("fitted"):
                 rep.table("Fixed effects (log-odds)", result["model"]["fixed_effects"])
                 rep.table("Accuracy of a typical participant", result["model"]["accuracy_typical_participant"])
-        if "md" in formats:
-            files.append(str(write_markdown(out / "report.md", rep)))
-        if "html" in formats:
-            files.append(str(write_html(out / "report.html", rep)))
+        files += [str(p) for p in rep.save(out, formats)]
     return files
 
 
 def run_summary(args) -> int:
-    import json
-    import sys
-
-    from sessions.analysis.export import parse_formats
-
     formats = parse_formats(args.format)
     study = load_study(args.study_dir)
     if args.out:
         out = Path(args.out)
     else:
-        from sessions.session.study_init import DERIVATIVES, write_derivatives_description
-
         out = study.root / DERIVATIVES / "summary"
         if study.layout == "bids":  # a BIDS derivative dataset needs its own description (kept if there)
             write_derivatives_description(study.root, study.name or study.root.name)
-    from sessions.analysis.parallel import engine_from_args
 
     result = summarise_study(study.root, engine_from_args(args))
     if not args.no_model:
