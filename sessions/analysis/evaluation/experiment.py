@@ -19,6 +19,7 @@ from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, 
 from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
+from perception.synthetic_datasets import testing_set, training_set
 
 from ..reports.sequential import threshold_index, threshold_key
 
@@ -128,8 +129,6 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
 
 def synthetic_experiment(**kwargs) -> ExperimentResult:
     """``run_experiment`` on the ten synthetic data sets (generated and segmented on first use)."""
-    from perception.synthetic_datasets import testing_set, training_set
-
     t0 = time.perf_counter()
     train, test = training_set(), testing_set()
     t_data = time.perf_counter() - t0
