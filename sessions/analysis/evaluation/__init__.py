@@ -37,7 +37,10 @@ the evaluated classes), ``scores`` (balanced accuracy, fold intervals, feature p
 ``in_order`` (the in-order protocols, single touch and repeated), ``baselines`` (scikit-learn and the authors' raw SVM; a
 test/benchmark-only dependency, imported lazily), ``cross_validation`` (``evaluate``, the driver),
 ``results`` (what was measured, its JSON), ``report`` (the Markdown / HTML / CSV outputs through
-``reports.writers``) and ``plots`` (the figures).
+``reports.writers``) and ``plots`` (the figures). Beside the cross-validation: ``experiment`` and
+``experiment_report`` (the paper's simulated experiment), ``online_adaptation`` (``evaluate --adapt``:
+grouped cross-validation of learning the participant, through ``in_order.in_order_trial``) and the
+``calibration*`` modules (``calibrate``).
 """
 from .baselines import (AUTHORS_RAW_SVM_ACCURACY, BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn,
                         sklearn_feature_model)

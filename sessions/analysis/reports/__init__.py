@@ -1,7 +1,10 @@
 """What a researcher does with recorded sessions: statistics, tables, plots and report writers.
 
-``stats`` computes the numbers from trial records (the ``trials.jsonl`` contract), ``tables`` turns
-them into rows, ``plots`` draws PNGs with matplotlib and ``writers`` writes CSV, JSON, Markdown,
-self-contained HTML and Parquet. ``sessions.analysis.export``, ``sessions.analysis.audit`` and ``sessions.analysis.replay`` build
-on them; everything reads a session folder through ``sessions.analysis.reports.session_loader``.
+``session_loader`` reads a session folder (``load_session``, its model, the ``.rrd`` files a viewer
+streams), ``stats`` computes the numbers from trial records (the ``trials.jsonl`` contract, incl.
+``is_flagged``), ``provenance`` says where the data come from, ``tables`` turns them into rows,
+``plots`` draws PNGs with matplotlib, ``sections`` holds report sections several features write and
+``writers`` writes CSV, JSON, Markdown, self-contained HTML and Parquet (``Report.save``). The
+features (export, audit, replay, review, study, evaluation) build on them; nothing here imports a
+feature.
 """
