@@ -40,7 +40,8 @@ from perception.errors import ConfigError
 from perception.model import TouchModel
 from perception.sensation import Sensation
 from perception.synthetic_parameters import POPULATION
-from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
+from sessions.session.adaptation import SessionAdaptation
+from sessions.sources.simulated import SimulatedParticipant, TOUCHABLE_PARTS
 
 from ..reports.sections import add_speed_accuracy
 from ..reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
@@ -80,8 +81,6 @@ def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: f
     ``forced``, ``confidence``, ``contacts_used``, ``t_start`` = 0, ``t`` = s to the decision or to
     the last contact used, ``threshold``, ``participant``) plus ``model_version`` and ``ended_by``.
     """
-    from sessions.session.adaptation import SessionAdaptation
-
     threshold = check_threshold(threshold)
     if int(max_contacts) < 1:
         raise ConfigError(f"max_contacts must be >= 1, got {max_contacts}")

@@ -191,7 +191,7 @@ def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
                       "sessions": len(infos), "collection_sessions_left_out": [e.session_id for e in collected],
                       "catalog_segments": len(reg.segments),
                       "catalog_layers": sum(len(f) for f in reg.segments.values())},
-            "source": "Rerun catalog (rerun server on 127.0.0.1), DataFusion SQL (sessions/study/catalog.py)",
+            "source": "Rerun catalog (rerun server on 127.0.0.1), DataFusion SQL (sessions/analysis/study/catalog.py)",
             "records": records, "sessions": infos, "summary": summary, "cross_check": check,
             "session_table": sessions_table(infos, records),
             "seconds": {"journals": t1 - t0, "catalog_start_register": t2 - t1, "catalog_query": t3 - t2}}
