@@ -13,10 +13,15 @@ on Ctrl-C, or after the screenshot.
 """
 from __future__ import annotations
 
+import re
 import sys
 import tempfile
 from pathlib import Path
 
+import rerun as rr
+import rerun.blueprint.table as T
+
+from recorder.rerun_sink import APPLICATION_ID
 from sessions.analysis.reports.session_loader import load_session
 from sessions.session.study_folder import Study, load_study
 
@@ -50,10 +55,6 @@ def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
 
 def _property_layers(rows: dict[str, dict], folder: Path) -> dict[str, list[tuple[Path, str]]]:
     """One tiny .rrd per session: the ``study`` recording property, same recording id as the session."""
-    import rerun as rr
-
-    from recorder.rerun_sink import APPLICATION_ID
-
     out = {}
     for sid, vals in rows.items():
         f = folder / f"{sid}.study.rrd"
@@ -67,16 +68,10 @@ def _property_layers(rows: dict[str, dict], folder: Path) -> dict[str, list[tupl
 
 def _column(name: str) -> str:
     """The segment-table column of a ``study`` property (the catalog makes names identifiers)."""
-    import re
-
     return f"property:{LAYER}:" + re.sub(r"[^A-Za-z0-9_]", "_", name)
 
 
 def _table_blueprint(rows: dict[str, dict], path: Path) -> Path:
-    import rerun.blueprint.table as T
-
-    from recorder.rerun_sink import APPLICATION_ID
-
     names = list(dict.fromkeys(k for vals in rows.values() for k in vals))
     acc = sorted(k for k in names if k.startswith("accuracy "))
     # the key columns first, so they fit 1280 px; the protocol's long text last
