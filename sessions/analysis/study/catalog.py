@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import TouchEmotionError
-
+from recorder import viewer
 from sessions.session.study_folder import Study
 
 DATASET = "study"
@@ -45,8 +45,6 @@ class CatalogServer:
     def __init__(self, port: int | None = None, timeout_s: float = 30.0):
         from rerun.catalog import CatalogClient
 
-        from recorder import viewer
-
         self.port = int(port or viewer.free_port())
         self.url = f"rerun+http://127.0.0.1:{self.port}"
         self.proc = viewer.spawn(["server", "--host", "127.0.0.1", "-p", self.port])
@@ -68,8 +66,6 @@ class CatalogServer:
 
     def stop(self, timeout_s: float = 10.0) -> None:
         """Stop the server this object started (its whole process group)."""
-        from recorder import viewer
-
         viewer.stop(self.proc, timeout_s)
 
     def __enter__(self) -> CatalogServer:

@@ -21,7 +21,9 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint.table as T
 
+from recorder import viewer
 from recorder.rerun_sink import APPLICATION_ID
+from recorder.screenshot import headless_screenshot
 from sessions.analysis.reports.session_loader import load_session
 from sessions.session.study_folder import Study, load_study
 
@@ -121,8 +123,6 @@ class StudyCatalog:
 def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", timeout_s: float = 180.0) -> Path:
     """Render the study's segment table in a headless viewer into ``out`` (PNG of ``size`` pixels;
     ``recorder.screenshot.headless_screenshot`` on the catalog dataset's URL)."""
-    from recorder.screenshot import headless_screenshot
-
     with StudyCatalog(study_dir) as cat:
         served = cat.server.port
         png, _ = headless_screenshot([], out, size, timeout_s=timeout_s, url=cat.url)
@@ -131,8 +131,6 @@ def screenshot(study_dir: str | Path, out: str | Path, size: str = "1600x900", t
 
 
 def run_review(args) -> int:
-    from recorder import viewer
-
     if args.screenshot:
         print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")
         return 0
