@@ -144,7 +144,7 @@ t0 = time.perf_counter()
 recs = [read_dumper(p) for p in sys.argv[1:]]
 print(sum(len(r) for r in recs), time.perf_counter() - t0)
 """
-_IDLE = "import sessions.sources.formats.dumper, perception.sensation, sessions.analysis.labelled; print(0, 0.0)"
+_IDLE = "import sessions.sources.formats.dumper, perception.sensation, sessions.analysis.evaluation.labelled; print(0, 0.0)"
 
 
 def python(code: str, *args) -> dict:

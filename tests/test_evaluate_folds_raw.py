@@ -36,7 +36,7 @@ def pair(tmp_path_factory):
 
 
 def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
-    from sessions.analysis.labelled import load_labelled
+    from sessions.analysis.evaluation.labelled import load_labelled
 
     a, b = pair
     r = cli("evaluate", "--from", str(a), str(b), "--cv", "grouped", "--sensation", "auto", "--no-plots", "--no-synthetic",
@@ -74,7 +74,7 @@ def test_raw_frame_baseline_for_an_import_file_with_the_gap_in_every_report(pair
 def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
     """Streamed (a lazily read import file and a session folder): the same means as from the whole
     frames; a session's parts side by side."""
-    from sessions.analysis.labelled import load_labelled
+    from sessions.analysis.evaluation.labelled import load_labelled
     from sessions.sources.formats.reader import load_recording
 
     a, _ = pair
@@ -96,7 +96,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
 
 
 def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
-    from sessions.analysis import labelled
+    from sessions.analysis.evaluation import labelled
     from sessions.sources.formats.dumper_conversion import from_dumper
     from sessions.sources.recorded import from_labelled_recording
     from sessions.sources.formats.segments import read_segments_csv
@@ -118,7 +118,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     stratified) on that fold's training touches only, never on all data (the held-out participant
     would leak into them); the held-out participant's contacts come from that fold's settings."""
     from sessions import cli
-    from sessions.analysis import labelled
+    from sessions.analysis.evaluation import labelled
     from sessions.sources.recorded import read_recordings
 
     a, b = pair

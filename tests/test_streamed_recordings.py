@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from perception.events import SkinFrame
-from sessions.analysis import labelled
+from sessions.analysis.evaluation import labelled
 from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
 from sessions.sources.import_source import ImportReplay
 from sessions.sources.formats import csv_reader, dumper, dumper_conversion, quality, reader, recording, validation, writers

@@ -107,7 +107,7 @@ def run(args) -> int:
 
 
 def _from_recordings(args) -> int:
-    """``evaluate --from``: any labelled recordings, through ``sessions.analysis.labelled``."""
+    """``evaluate --from``: any labelled recordings, through ``sessions.analysis.evaluation.labelled``."""
     from sessions.analysis.reports.writers import json_text
     import sys
     import time
@@ -118,7 +118,7 @@ def _from_recordings(args) -> int:
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import (BASELINES, evaluate, feature_ranges, grouped_folds, resolve_classes,
                                               stratified_folds, write_evaluation)
-    from sessions.analysis.labelled import load_labelled, report_lines
+    from sessions.analysis.evaluation.labelled import load_labelled, report_lines
     from ._options import sensation_from_args, sensation_overrides
     from ._labelled import label_mapping, print_check
 
@@ -154,7 +154,7 @@ def _from_recordings(args) -> int:
     X, owner = data.contact_arrays()
     fold_contacts, fold_sensation_rows = None, []
     if spec == "auto":  # chosen inside each fold on its training touches only (on all data it saw the test touches)
-        from sessions.analysis.labelled import fold_sensation
+        from sessions.analysis.evaluation.labelled import fold_sensation
 
         fold_contacts = {}
         for f, params, _report, fold_data in fold_sensation(data, folds, overrides):
@@ -387,7 +387,7 @@ def _recorded_trials(args):
     from sessions.analysis.evaluation import resolve_classes
     from dataclasses import replace
 
-    from sessions.analysis.labelled import build, choose_sensation, learn_floor, load_labelled, training_streams
+    from sessions.analysis.evaluation.labelled import build, choose_sensation, learn_floor, load_labelled, training_streams
 
     from ._labelled import label_mapping
     from ._options import sensation_from_args, sensation_overrides

@@ -1,7 +1,7 @@
 """``touch-emotion train``: fit a touch model and write it as a JSON model file.
 
 Without ``--from`` the model is fitted on the synthetic training sets (the shipped default); with
-``--from`` on the lab's own labelled recordings (``sessions.analysis.labelled``), with the chosen
+``--from`` on the lab's own labelled recordings (``sessions.analysis.evaluation.labelled``), with the chosen
 sensation settings stored in the model file together with the provenance of every source.
 """
 from __future__ import annotations
@@ -118,7 +118,7 @@ def _from_recordings(args) -> int:
     import sys
 
     from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
-    from sessions.analysis.labelled import load_labelled, report_lines
+    from sessions.analysis.evaluation.labelled import load_labelled, report_lines
     from ._labelled import fit_labelled_model, label_mapping, print_check
     from ._options import sensation_from_args, sensation_overrides
 

@@ -203,7 +203,7 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
             final one, independent given their seeds) as parallel tasks; default this process, in order.
         source: where worker processes read ``streams`` from (required by a parallel ``engine``).
     """
-    from sessions.analysis.labelled import default_sensation
+    from sessions.analysis.evaluation.labelled import default_sensation
 
     t0 = time.perf_counter()
     thresholds = tuple(float(t) for t in thresholds)

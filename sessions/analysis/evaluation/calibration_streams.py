@@ -75,7 +75,7 @@ class StreamCache:
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
         (what ``fit_taxel_floor`` learns from, as ``labelled.idle_frames`` gives them)."""
-        from sessions.analysis.labelled import idle_frames
+        from sessions.analysis.evaluation.labelled import idle_frames
 
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
@@ -87,7 +87,7 @@ class StreamCache:
 
     def contacts(self, i: int, params: SensationParams):
         """Contacts of stream ``i`` with ``params`` (as ``labelled.build`` would find them)."""
-        from sessions.analysis.labelled import _segment_stream
+        from sessions.analysis.evaluation.labelled import _segment_stream
 
         key = (i, params)
         if key in self._contacts:
@@ -153,7 +153,7 @@ class Touches:
 def segmented(cache: StreamCache, touches: Touches, indices, params: SensationParams):
     """Contacts of the streams ``indices``: ``(X (M, len(FEATURES)), owner (M,) global touch index,
     per-touch contact counts (N,) (0 outside ``indices``), outside contacts per stream {i: n})``."""
-    from sessions.analysis.labelled import build
+    from sessions.analysis.evaluation.labelled import build
 
     indices = sorted(indices)
     sub = [cache.streams[i] for i in indices]
