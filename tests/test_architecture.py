@@ -230,7 +230,9 @@ def test_the_imports_are_read():
     assert any(i.in_function for i in all_imports())
 
 
-@pytest.mark.parametrize("depth", [pytest.param(d, marks=[PENDING_ISSUE_22] if d > 1 else [])
+# depth 2 waits on sessions.session.outcome -> sessions.analysis.collection (the session helper's);
+# the analysis circles (audit <-> export <-> collection, audit -> review -> audit) are gone
+@pytest.mark.parametrize("depth", [pytest.param(d, marks=[PENDING_ISSUE_22] if d == 2 else [])
                                    for d in range(1, _max_depth())])
 def test_no_import_cycle_between_packages(depth):
     """No cycle between the packages seen ``depth`` dots deep (1: perception, recorder...; 2:
@@ -246,7 +248,6 @@ def test_no_import_cycle_between_modules():
     assert not comps, "\n".join(_describe(c, edges) for c in comps)
 
 
-@PENDING_ISSUE_22
 def test_no_function_level_import_dodges_a_cycle():
     """A function-level import that would close a circle at module level (its target reaches the
     importer through other imports) is a circle hidden from Python, not removed."""
