@@ -40,7 +40,9 @@ test/benchmark-only dependency, imported lazily), ``cross_validation`` (``evalua
 ``reports.writers``) and ``plots`` (the figures). Beside the cross-validation: ``experiment`` and
 ``experiment_report`` (the paper's simulated experiment), ``online_adaptation`` (``evaluate --adapt``:
 grouped cross-validation of learning the participant, through ``in_order.in_order_trial``) and the
-``calibration*`` modules (``calibrate``).
+``calibration*`` modules (``calibrate``). The data they all read: ``labelled`` (labelled touches of
+recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``, with the
+``--sensation auto`` search).
 """
 from .baselines import (AUTHORS_RAW_SVM_ACCURACY, BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn,
                         sklearn_feature_model)
