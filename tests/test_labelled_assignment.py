@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from perception.sensation_settings import SensationParams
-from sessions.analysis.labelled import load_labelled
+from sessions.analysis.evaluation.labelled import load_labelled
 from sessions.sources.formats.validation import make_recording
 from sessions.sources.formats.writers import save_npz
 

@@ -63,7 +63,7 @@ class StreamCache:
     def idle_seconds(self) -> np.ndarray:
         """``(S,)`` each stream's unlabelled time, s: its frames outside every labelled window (of its
         first part) times the median frame interval."""
-        from sessions.analysis.labelled import _idle_mask
+        from sessions.analysis.evaluation.labelled import _idle_mask
 
         out = []
         for s, fr in zip(self.streams, self.frames):
