@@ -33,11 +33,6 @@ ALLOWED = {
     "sessions": {"perception", "face_renderer", "recorder"},
 }
 COMMANDS = "sessions.commands"
-#: The circles issue 22 lists are being removed by other changes
-#: today; until they are gone these checks are expected to fail (non-strict: an XPASS in the summary
-#: says a check now holds and its mark can go). The checks above them hold already and must.
-PENDING_ISSUE_22 = pytest.mark.xfail(strict=False, reason="issue 22: import circles still being removed "
-                                     "(the failure lists each import)")
 
 
 @dataclass(frozen=True)
@@ -230,10 +225,7 @@ def test_the_imports_are_read():
     assert any(i.in_function for i in all_imports())
 
 
-# depth 2 waits on sessions.session.outcome -> sessions.analysis.collection (the session helper's);
-# the analysis circles (audit <-> export <-> collection, audit -> review -> audit) are gone
-@pytest.mark.parametrize("depth", [pytest.param(d, marks=[PENDING_ISSUE_22] if d == 2 else [])
-                                   for d in range(1, _max_depth())])
+@pytest.mark.parametrize("depth", range(1, _max_depth()))
 def test_no_import_cycle_between_packages(depth):
     """No cycle between the packages seen ``depth`` dots deep (1: perception, recorder...; 2:
     sessions.analysis, sessions.commands, sessions.runner...); function-level imports count."""
