@@ -181,7 +181,7 @@ def test_output_paths_blocked_by_a_file_are_one_line_errors(demo, tmp_path):
     one_line_error(cli("run", "--trials-per-touch", 1, "--out", blocker / "sub", *SMALL), "is a file")
     one_line_error(cli("export", demo, "--out", blocker, "--format", "json"), "a file of that name exists")
     one_line_error(cli("export", demo, "--out", blocker / "sub", "--format", "json"), "is a file")
-    one_line_error(cli("audit", demo, "--no-rrd", "--quiet", "--json", blocker / "a.json"), str(blocker))
+    one_line_error(cli("audit", demo, "--no-rrd", "--quiet", "--out", blocker / "sub", "--format", "json"), str(blocker))
     one_line_error(cli("review", demo, "--screenshot", blocker / "x.png"), str(blocker))
     assert blocker.read_text() == "in the way\n"
 

@@ -40,7 +40,7 @@ def run(args) -> int:
     from sessions.analysis.audit import audit_session
     from sessions.analysis.audit_recording import write_audit_rrd
     from sessions.analysis.audit_report import format_listing, write_audit
-    from sessions.analysis.reports.writers import json_text
+    from sessions.analysis.reports.writers import json_text, versioned
 
     from ._options import warn_deprecated
 
@@ -69,7 +69,5 @@ def run(args) -> int:
         view = f"touch-emotion review {rep.path} --audit" + ("" if not args.rrd else f" {written}")
         print(f"wrote {written}  (view: {view})", file=log)
     if args.json is True:
-        from perception.version import package_version
-
-        print(json_text({**rep.to_dict(), "touch_emotion_version": package_version()}))
+        print(json_text(versioned(rep.to_dict())))
     return 0

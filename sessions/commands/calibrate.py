@@ -46,7 +46,7 @@ def run(args) -> int:
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.analysis.evaluation.labelled import build
     from sessions.sources.recorded import read_recordings
-    from sessions.analysis.reports.writers import json_text
+    from sessions.analysis.reports.writers import json_text, versioned
     from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
 
     log = sys.stderr if args.json else sys.stdout
@@ -87,8 +87,8 @@ def run(args) -> int:
           + (f", covariance {chosen.covariance}" if chosen.covariance else "") + f"; sensation: {sens.describe()}", file=log)
     print(f"wrote {path} and {len(written)} files to {args.report}", file=log)
     if args.json:
-        print(json_text({"model": str(path), "chosen": result.chosen_dict(), "nested": result.nested,
+        print(json_text(versioned({"model": str(path), "chosen": result.chosen_dict(), "nested": result.nested,
                          "outer_folds": [{k: o[k] for k in ("held_out", "feature_set", "covariance", "test_live")}
                                          for o in result.outer],
-                         "settings": result.settings, "report": [str(p) for p in written]}))
+                         "settings": result.settings, "report": [str(p) for p in written]})))
     return 0

@@ -108,7 +108,7 @@ def run(args) -> int:
 
 def _from_recordings(args) -> int:
     """``evaluate --from``: any labelled recordings, through ``sessions.analysis.evaluation.labelled``."""
-    from sessions.analysis.reports.writers import json_text
+    from sessions.analysis.reports.writers import json_text, versioned
     import sys
     import time
 
@@ -229,7 +229,7 @@ def _from_recordings(args) -> int:
     tm = result.info["timing"]
     print(f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s; wrote {len(written)} files to {args.out}", file=log)
     if args.json:
-        print(json_text(out))
+        print(json_text(versioned(out)))
     return 0
 
 
@@ -308,7 +308,7 @@ def _print_result(result, log) -> None:
 
 def _run_adaptation(args) -> int:
     """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation."""
-    from sessions.analysis.reports.writers import json_text
+    from sessions.analysis.reports.writers import json_text, versioned
     import sys
 
     from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
@@ -373,7 +373,7 @@ def _run_adaptation(args) -> int:
             print(f"target {100 * t['target_accuracy']:.0f} % for {t['series']}: {what}", file=log)
     print(f"wrote {len(files)} files to {args.out}", file=log)
     if args.json:
-        print(json_text({"result": result, "outputs": files}))
+        print(json_text(versioned({"result": result, "outputs": files})))
     return 0
 
 

@@ -40,7 +40,8 @@ class RecordedSource:
         parts, rate_hz, description: as every ``SkinSource``.
         recorded_metadata: the recorded ``session.json`` of a session (its ``protocol`` is the
             replay's default), else None; ``recorded_trials``: a session's recorded completed trials
-            (the journal reconciled with the MCAP), else None; ``collection``: the recording is a
+            (the journal reconciled with the MCAP), else None; ``reconciliation_warnings``: where
+            that journal and MCAP disagree; ``collection``: the recording is a
             collection session (labelled touches, never decided).
     """
 
@@ -62,6 +63,11 @@ class RecordedSource:
     @property
     def recorded_trials(self) -> list | None:
         return getattr(self.replay, "recorded_trials", None)
+
+    @property
+    def reconciliation_warnings(self) -> list[str]:
+        """What a replayed session's records disagree on (journal vs MCAP), for the operator."""
+        return list(getattr(self.replay, "reconciliation_warnings", ()))
 
     @property
     def recorded_protocol(self) -> dict | None:

@@ -153,13 +153,20 @@ def json_text(obj: Any, indent: int | None = None) -> str:
     return json.dumps(_clean(obj), indent=indent, default=_json_default, allow_nan=False)
 
 
-def write_json(path: str | Path, obj: Any) -> Path:
-    """``obj`` as strict JSON at ``path`` (atomic). A report (a dict) carries the version of the
-    package that wrote it, ``touch_emotion_version`` (perception.version), unless it names one."""
+def versioned(obj: Any) -> Any:
+    """A report (a dict) with the version of the package that made it, ``touch_emotion_version``
+    (perception.version), first, unless it names one; anything else as it is. What ``write_json``
+    writes and a command's ``--json`` prints, so the two stay the same document."""
     if isinstance(obj, dict) and "touch_emotion_version" not in obj:
         from perception.version import package_version
 
-        obj = {"touch_emotion_version": package_version(), **obj}
+        return {"touch_emotion_version": package_version(), **obj}
+    return obj
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """``obj`` as strict JSON at ``path`` (atomic), ``versioned``."""
+    obj = versioned(obj)
     p = Path(path)
     _atomic_write(p, json_text(obj, indent=2).encode())
     return p
