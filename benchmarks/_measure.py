@@ -5,6 +5,7 @@ when it forked), so a benchmark that has generated hundreds of MB of test data w
 least that for every child it starts. The command is therefore started from a bare interpreter
 (``python -S``, a few MB), which waits for it and reports its ``wait4`` rusage.
 """
+
 from __future__ import annotations
 
 import json
@@ -32,8 +33,14 @@ def run_measured(argv: list[str], env: dict | None = None, cwd=None) -> dict:
     read_fd, write_fd = os.pipe()
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-S", "-c", _LAUNCHER, str(write_fd), *argv], stdout=out, stderr=err,
-                                env=env, cwd=cwd, pass_fds=(write_fd,))
+        proc = subprocess.Popen(
+            [sys.executable, "-S", "-c", _LAUNCHER, str(write_fd), *argv],
+            stdout=out,
+            stderr=err,
+            env=env,
+            cwd=cwd,
+            pass_fds=(write_fd,),
+        )
         os.close(write_fd)
         with os.fdopen(read_fd, "rb") as fh:
             report = fh.read()
@@ -44,5 +51,10 @@ def run_measured(argv: list[str], env: dict | None = None, cwd=None) -> dict:
         stdout, stderr = out.read().decode(errors="replace"), err.read().decode(errors="replace")
     result = json.loads(report) if report else {"exit_code": proc.returncode, "peak_rss_kB": None}
     kb = result.pop("peak_rss_kB")
-    return {**result, "seconds": round(wall, 2), "peak_rss_MB": None if kb is None else round(kb / 1024, 1),
-            "stdout": stdout, "stderr": stderr}
+    return {
+        **result,
+        "seconds": round(wall, 2),
+        "peak_rss_MB": None if kb is None else round(kb / 1024, 1),
+        "stdout": stdout,
+        "stderr": stderr,
+    }

@@ -14,6 +14,7 @@ launcher, benchmarks/_measure.py):
 
     PYTHONPATH=$PWD python benchmarks/bench_calibrate.py [--minutes 60] [--participants 4] [--trials 50]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -30,8 +31,9 @@ sys.path.insert(0, str(ROOT))
 from _measure import run_measured  # noqa: E402
 
 
-def write_recordings(folder: Path, minutes: float, participants: int, rows: int, cols: int, rate: float,
-                     seed: int) -> tuple[list[Path], int, int]:
+def write_recordings(
+    folder: Path, minutes: float, participants: int, rows: int, cols: int, rate: float, seed: int
+) -> tuple[list[Path], int, int]:
     """The participants' recordings, each ``minutes / participants`` long (cut at a touch's end)."""
     from dataclasses import replace
 
@@ -43,8 +45,16 @@ def write_recordings(folder: Path, minutes: float, participants: int, rows: int,
     for k in range(participants):
         # ~2.2 s per touch and gap at these settings: enough touches to fill the share, then cut
         per_class = max(2, int(frames_each / rate / 2.0 / 4) + 2)
-        rec = array_recording(rows=rows, cols=cols, pitch=10.0, rate_hz=rate, touches_per_class=per_class,
-                              seed=seed + k, name=f"bench{rows}x{cols}", participant=f"p{k + 1}")
+        rec = array_recording(
+            rows=rows,
+            cols=cols,
+            pitch=10.0,
+            rate_hz=rate,
+            touches_per_class=per_class,
+            seed=seed + k,
+            name=f"bench{rows}x{cols}",
+            participant=f"p{k + 1}",
+        )
         n = min(frames_each, len(rec.t))
         segs = [s for s in rec.segments if s.end <= rec.t[n - 1]]
         rec = replace(rec, frames=np.ascontiguousarray(rec.frames[:n]), t=rec.t[:n], seq=rec.seq[:n], segments=segs)
@@ -66,31 +76,78 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        paths, frames, touches = write_recordings(tmp, args.minutes, args.participants, args.rows, args.cols, args.rate,
-                                                  args.seed)
+        paths, frames, touches = write_recordings(
+            tmp, args.minutes, args.participants, args.rows, args.cols, args.rate, args.seed
+        )
         model = tmp / "model.json"
-        cal = run_measured([sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--candidates",
-                            str(args.trials), "--out", str(model), "--report", str(tmp / "report"), "--no-plots",
-                            "--json"], cwd=ROOT)
+        cal = run_measured(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "calibrate",
+                "--from",
+                *map(str, paths),
+                "--candidates",
+                str(args.trials),
+                "--out",
+                str(model),
+                "--report",
+                str(tmp / "report"),
+                "--no-plots",
+                "--json",
+            ],
+            cwd=ROOT,
+        )
         if cal["exit_code"] != 0:
             print(cal["stderr"][-3000:], file=sys.stderr)
             return 1
         out = json.loads(cal["stdout"])
-        ev = run_measured([sys.executable, "-m", "sessions", "evaluate", "--from", *map(str, paths), "--cv", "grouped",
-                           "--sensation", str(model), "--threshold", "0.9", "--no-plots", "--no-synthetic",
-                           "--out", str(tmp / "evaluation")], cwd=ROOT)
+        ev = run_measured(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "evaluate",
+                "--from",
+                *map(str, paths),
+                "--cv",
+                "grouped",
+                "--sensation",
+                str(model),
+                "--threshold",
+                "0.9",
+                "--no-plots",
+                "--no-synthetic",
+                "--out",
+                str(tmp / "evaluation"),
+            ],
+            cwd=ROOT,
+        )
         if ev["exit_code"] != 0:
             print(ev["stderr"][-3000:], file=sys.stderr)
             return 1
         report = json.loads((tmp / "report" / "calibration.json").read_text())
     candidates = len(report["candidates"])
     doc = {
-        "data": {"participants": args.participants, "frames": frames, "taxels": args.rows * args.cols,
-                 "rate_hz": args.rate, "minutes": frames / args.rate / 60, "labelled_touches": touches},
-        "calibrate": {"seconds": cal["seconds"], "peak_rss_MB": cal["peak_rss_MB"], "candidates": candidates,
-                      "searches": args.participants + 1, "segmentations": report["info"]["segmentations"],
-                      "seconds_per_candidate": cal["seconds"] / max(candidates, 1),
-                      "nested_accuracy": out["nested"]["0.9"]["accuracy"], "threshold": 0.9},
+        "data": {
+            "participants": args.participants,
+            "frames": frames,
+            "taxels": args.rows * args.cols,
+            "rate_hz": args.rate,
+            "minutes": frames / args.rate / 60,
+            "labelled_touches": touches,
+        },
+        "calibrate": {
+            "seconds": cal["seconds"],
+            "peak_rss_MB": cal["peak_rss_MB"],
+            "candidates": candidates,
+            "searches": args.participants + 1,
+            "segmentations": report["info"]["segmentations"],
+            "seconds_per_candidate": cal["seconds"] / max(candidates, 1),
+            "nested_accuracy": out["nested"]["0.9"]["accuracy"],
+            "threshold": 0.9,
+        },
         "evaluate": {"seconds": ev["seconds"], "peak_rss_MB": ev["peak_rss_MB"]},
     }
     doc["ratio_time_calibrate_over_evaluate"] = cal["seconds"] / ev["seconds"]

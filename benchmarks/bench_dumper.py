@@ -15,6 +15,7 @@
 
     PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_dumper.py [--lines 10000] [--minutes 60] [--no-whole-body-baseline]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,7 +50,9 @@ def parse_speed(lines: int) -> dict:
         with open(folder / "data.log", "w") as fh:
             for i, row in enumerate(vals):
                 fh.write(f"{i} {STAMP0 + 0.02 * i:.6f} " + " ".join(f"{v}.0" for v in row) + "\n")
-        (folder / "info.log").write_text("Type: Bottle;\nStamp: rx;\n[1797187853.3] /icub/skin/left_arm_comp [connected]\n")
+        (folder / "info.log").write_text(
+            "Type: Bottle;\nStamp: rx;\n[1797187853.3] /icub/skin/left_arm_comp [connected]\n"
+        )
 
         t0 = time.perf_counter()
         fast = dumper.read_dumper(folder)
@@ -65,7 +68,8 @@ def parse_speed(lines: int) -> dict:
             dumper._Parser.chunk = original
     assert np.array_equal(fast.values, exact.values) and np.array_equal(fast.stamp, exact.stamp)
     return {
-        "lines": lines, "values_per_line": 768,
+        "lines": lines,
+        "values_per_line": 768,
         "chunked_numpy": {"seconds": round(t_fast, 3), "lines_per_s": round(lines / t_fast)},
         "exact_per_line_baseline": {"seconds": round(t_exact, 3), "lines_per_s": round(lines / t_exact)},
         "speedup": round(t_exact / t_fast, 2),
@@ -144,7 +148,9 @@ t0 = time.perf_counter()
 recs = [read_dumper(p) for p in sys.argv[1:]]
 print(sum(len(r) for r in recs), time.perf_counter() - t0)
 """
-_IDLE = "import sessions.sources.formats.dumper, perception.sensation, sessions.analysis.evaluation.labelled; print(0, 0.0)"
+_IDLE = (
+    "import sessions.sources.formats.dumper, perception.sensation, sessions.analysis.evaluation.labelled; print(0, 0.0)"
+)
 
 
 def python(code: str, *args) -> dict:
@@ -161,10 +167,15 @@ def streaming(minutes: float, tmp: Path, whole_body_baseline: bool) -> dict:
     from perception.constants import SKIN_PART_SIZES
 
     frames = max(int(minutes * 60 * RATE), 100)
-    ports = {"left_hand": "/icub/skin/left_hand_comp", "left_forearm": "/icub/skin/left_forearm_comp",
-             "left_upper_arm": "/icub/skin/left_arm_comp", "right_hand": "/icub/skin/right_hand_comp",
-             "right_forearm": "/icub/skin/right_forearm_comp", "right_upper_arm": "/icub/skin/right_arm_comp",
-             "torso": "/icub/skin/torso_comp"}
+    ports = {
+        "left_hand": "/icub/skin/left_hand_comp",
+        "left_forearm": "/icub/skin/left_forearm_comp",
+        "left_upper_arm": "/icub/skin/left_arm_comp",
+        "right_hand": "/icub/skin/right_hand_comp",
+        "right_forearm": "/icub/skin/right_forearm_comp",
+        "right_upper_arm": "/icub/skin/right_arm_comp",
+        "torso": "/icub/skin/torso_comp",
+    }
     assert set(ports) == set(SKIN_PART_SIZES)
     t0 = time.perf_counter()
     arm = tmp / "upper_arm" / "left_upper_arm"
@@ -182,19 +193,37 @@ def streaming(minutes: float, tmp: Path, whole_body_baseline: bool) -> dict:
     idle = python(_IDLE)
 
     def summary(stream: dict, whole: dict | None, data_bytes: int) -> dict:
-        out = {"streamed_peak_rss_MB": stream.get("peak_rss_MB"), "data_log_MB": round(data_bytes / 1e6, 1),
-               "streamed_peak_over_data_log": round(stream["peak_rss_MB"] * 1.048576e6 / data_bytes, 4)}
+        out = {
+            "streamed_peak_rss_MB": stream.get("peak_rss_MB"),
+            "data_log_MB": round(data_bytes / 1e6, 1),
+            "streamed_peak_over_data_log": round(stream["peak_rss_MB"] * 1.048576e6 / data_bytes, 4),
+        }
         if whole is not None and whole.get("exit_code") == 0:
             out["whole_read_peak_rss_MB"] = whole["peak_rss_MB"]
             out["streamed_peak_over_whole_read_peak"] = round(stream["peak_rss_MB"] / whole["peak_rss_MB"], 3)
         return out
 
     arm_result = {
-        "frames": frames, "values_per_frame": 768, "labelled_segments": n_segments,
+        "frames": frames,
+        "values_per_frame": 768,
+        "labelled_segments": n_segments,
         "replay": python(_REPLAY, arm),
         "import_check": measured([sys.executable, "-m", "sessions", "import", "--check", str(arm)]),
-        "train_from_segments": measured([sys.executable, "-m", "sessions", "train", "--from", str(arm), "--segments",
-                                         str(segments), "--out", str(tmp / "model.json"), "--json"]),
+        "train_from_segments": measured(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "train",
+                "--from",
+                str(arm),
+                "--segments",
+                str(segments),
+                "--out",
+                str(tmp / "model.json"),
+                "--json",
+            ]
+        ),
         "whole_read_baseline": python(_WHOLE, arm),
     }
     for key in ("replay", "whole_read_baseline"):
@@ -202,7 +231,9 @@ def streaming(minutes: float, tmp: Path, whole_body_baseline: bool) -> dict:
             arm_result[key]["x_realtime"] = round(arm_result[key]["frames_per_s"] / RATE, 1)
     arm_result["ratios"] = summary(arm_result["replay"], arm_result["whole_read_baseline"], arm_bytes)
     body_result = {
-        "folders": len(body), "frames_per_folder": frames, "values_per_frame": sum(SKIN_PART_SIZES.values()),
+        "folders": len(body),
+        "frames_per_folder": frames,
+        "values_per_frame": sum(SKIN_PART_SIZES.values()),
         "replay": python(_REPLAY, *body),
         "whole_read_baseline": python(_WHOLE, *body) if whole_body_baseline else None,
     }
@@ -210,17 +241,25 @@ def streaming(minutes: float, tmp: Path, whole_body_baseline: bool) -> dict:
         # one whole-body frame = one frame of each of the seven parts
         body_result["replay"]["x_realtime"] = round(body_result["replay"]["frames_per_s"] / len(body) / RATE, 1)
     body_result["ratios"] = summary(body_result["replay"], body_result["whole_read_baseline"], body_bytes)
-    return {"minutes": round(seconds / 60, 3), "rate_hz": RATE, "write_s": round(write_s, 1),
-            "python_with_modules_rss_MB": idle.get("peak_rss_MB"), "upper_arm_768": arm_result,
-            "upper_body_3456": body_result}
+    return {
+        "minutes": round(seconds / 60, 3),
+        "rate_hz": RATE,
+        "write_s": round(write_s, 1),
+        "python_with_modules_rss_MB": idle.get("peak_rss_MB"),
+        "upper_arm_768": arm_result,
+        "upper_body_3456": body_result,
+    }
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=10000, help="lines for the parsing-speed comparison")
     ap.add_argument("--minutes", type=float, default=60.0, help="length of the generated dumps at 50 Hz (0: skip)")
-    ap.add_argument("--no-whole-body-baseline", action="store_true",
-                    help="skip the whole-log read of the seven upper-body folders (it holds them all: ~5 GB at 60 min)")
+    ap.add_argument(
+        "--no-whole-body-baseline",
+        action="store_true",
+        help="skip the whole-log read of the seven upper-body folders (it holds them all: ~5 GB at 60 min)",
+    )
     ap.add_argument("--keep", help="write the generated dumps into this folder and keep them")
     args = ap.parse_args()
     result = {"benchmark": "yarpdatadumper", "parse": parse_speed(args.lines)}
@@ -234,7 +273,11 @@ def main() -> int:
                 result["streaming"] = streaming(args.minutes, Path(d), not args.no_whole_body_baseline)
     result["load_average_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(result, indent=1))
-    runs = [v for v in result.get("streaming", {}).get("upper_arm_768", {}).values() if isinstance(v, dict) and "exit_code" in v]
+    runs = [
+        v
+        for v in result.get("streaming", {}).get("upper_arm_768", {}).values()
+        if isinstance(v, dict) and "exit_code" in v
+    ]
     return 0 if all(r["exit_code"] == 0 for r in runs) else 1
 
 

@@ -16,6 +16,7 @@ written on is shared; CPU time is the steadier figure).
 
     .venv/bin/python benchmarks/bench_experiment.py [--iterations 5000] [--repeat 6] [--loop-repeat 2]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,7 +28,13 @@ import time
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_FEATURE_SETS, PAPER_FEATURES, PAPER_THRESHOLDS
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    FEATURE_SETS,
+    PAPER_FEATURE_SETS,
+    PAPER_FEATURES,
+    PAPER_THRESHOLDS,
+)
 
 PAPER_SETS = {fs: FEATURE_SETS[fs] for fs in PAPER_FEATURE_SETS}
 from sessions.analysis.evaluation.experiment import run_experiment
@@ -97,8 +104,11 @@ def main() -> None:
     ap.add_argument("--loop-repeat", type=int, default=2, help="per-draw loop runs (the best is reported)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--live-loop", action="store_true", help="also time the (slow) TrialBelief loop baseline")
-    ap.add_argument("--fresh-data", action="store_true",
-                    help="generate and segment the ten synthetic sets now (empty cache) to time that too")
+    ap.add_argument(
+        "--fresh-data",
+        action="store_true",
+        help="generate and segment the ten synthetic sets now (empty cache) to time that too",
+    )
     args = ap.parse_args()
 
     if args.repeat < 1 or args.loop_repeat < 1:
@@ -132,45 +142,58 @@ def main() -> None:
         if slot == args.loop_repeat:
             break
         t0, c0 = time.perf_counter(), time.process_time()
-        loop_acc = loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
+        loop_acc = loop_experiment(
+            tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL
+        )
         loop_times.append(time.perf_counter() - t0)
         loop_cpu_times.append(time.process_time() - c0)
     loop_s, loop_cpu = min(loop_times), min(loop_cpu_times)
     live_s = live_acc = None
     if args.live_loop:
         t0 = time.perf_counter()
-        live_acc = live_loop_experiment(tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL)
+        live_acc = live_loop_experiment(
+            tX, ty, sX, sy, PAPER_THRESHOLDS, args.iterations, args.seed, DEFAULT_MAX_CONTACTS_PER_TRIAL
+        )
         live_s = time.perf_counter() - t0
     vec_s, vec_cpu = min(times), min(cpu_times)
     trials = args.iterations * len(PAPER_THRESHOLDS) * len(PAPER_SETS)
-    print(json.dumps({
-        "benchmark": "experiment",
-        "trials": trials,
-        "iterations": args.iterations,
-        "thresholds": len(PAPER_THRESHOLDS),
-        "feature_sets": list(PAPER_SETS),
-        "data_s": round(data_s, 3),
-        "data_fresh": bool(args.fresh_data),  # False: the segmented sets may come from the disk cache
-        "vectorised_s": round(vec_s, 4),
-        "vectorised_runs_s": [round(t, 4) for t in times],
-        "loop_s": round(loop_s, 3),
-        "loop_runs_s": [round(t, 3) for t in loop_times],
-        "speedup": round(loop_s / vec_s, 1),
-        "vectorised_cpu_s": round(vec_cpu, 4),
-        "loop_cpu_s": round(loop_cpu, 3),
-        "speedup_cpu": round(loop_cpu / vec_cpu, 1),
-        "live_loop_s": None if live_s is None else round(live_s, 3),
-        "speedup_vs_live_loop": None if live_s is None else round(live_s / vec_s, 1),
-        "target_s": 2.0,
-        "target_speedup": 50,
-        # both ratios: on a loaded machine the long loop is preempted more than the short runs,
-        # which inflates the wall-clock ratio; the CPU-time ratio is the steadier one
-        "meets_targets": bool(vec_s < 2.0 and loop_s / vec_s >= 50 and loop_cpu / vec_cpu >= 50),
-        "load_average_1min": round(os.getloadavg()[0], 2),
-        "accuracy_at_0.99": {"vectorised": {fs: round(res.accuracy(fs, 0.99), 4) for fs in PAPER_SETS},
-                             "loop": {fs: round(loop_acc[fs]["0.99"], 4) for fs in PAPER_SETS},
-                             "live_loop": None if live_acc is None else {fs: round(live_acc[fs]["0.99"], 4) for fs in PAPER_SETS}},
-    }, indent=1))
+    print(
+        json.dumps(
+            {
+                "benchmark": "experiment",
+                "trials": trials,
+                "iterations": args.iterations,
+                "thresholds": len(PAPER_THRESHOLDS),
+                "feature_sets": list(PAPER_SETS),
+                "data_s": round(data_s, 3),
+                "data_fresh": bool(args.fresh_data),  # False: the segmented sets may come from the disk cache
+                "vectorised_s": round(vec_s, 4),
+                "vectorised_runs_s": [round(t, 4) for t in times],
+                "loop_s": round(loop_s, 3),
+                "loop_runs_s": [round(t, 3) for t in loop_times],
+                "speedup": round(loop_s / vec_s, 1),
+                "vectorised_cpu_s": round(vec_cpu, 4),
+                "loop_cpu_s": round(loop_cpu, 3),
+                "speedup_cpu": round(loop_cpu / vec_cpu, 1),
+                "live_loop_s": None if live_s is None else round(live_s, 3),
+                "speedup_vs_live_loop": None if live_s is None else round(live_s / vec_s, 1),
+                "target_s": 2.0,
+                "target_speedup": 50,
+                # both ratios: on a loaded machine the long loop is preempted more than the short runs,
+                # which inflates the wall-clock ratio; the CPU-time ratio is the steadier one
+                "meets_targets": bool(vec_s < 2.0 and loop_s / vec_s >= 50 and loop_cpu / vec_cpu >= 50),
+                "load_average_1min": round(os.getloadavg()[0], 2),
+                "accuracy_at_0.99": {
+                    "vectorised": {fs: round(res.accuracy(fs, 0.99), 4) for fs in PAPER_SETS},
+                    "loop": {fs: round(loop_acc[fs]["0.99"], 4) for fs in PAPER_SETS},
+                    "live_loop": None
+                    if live_acc is None
+                    else {fs: round(live_acc[fs]["0.99"], 4) for fs in PAPER_SETS},
+                },
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ Prints JSON: seconds per session for each, and the parallel/serial ratio.
 The machine's load average is printed too: on a shared machine the parallel figure depends on
 how many cores the other processes leave free.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -42,9 +43,15 @@ def main() -> int:
     ap.add_argument("--sessions", type=int, default=100)
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--work", help="keep generated sessions here (reused on the next run)")
-    ap.add_argument("--trials-per-touch", type=int, default=20, help="trials per touch and threshold (default 20: 160 a session)")
-    ap.add_argument("--plots", default="all", choices=("all", "pooled", "none"),
-                    help="PNG plots in every report (default), only the pooled one, or none")
+    ap.add_argument(
+        "--trials-per-touch", type=int, default=20, help="trials per touch and threshold (default 20: 160 a session)"
+    )
+    ap.add_argument(
+        "--plots",
+        default="all",
+        choices=("all", "pooled", "none"),
+        help="PNG plots in every report (default), only the pooled one, or none",
+    )
     a = ap.parse_args()
 
     from sessions.analysis.export import export_sessions
@@ -65,26 +72,36 @@ def main() -> int:
         t = time.perf_counter()
         man = export_sessions(paths, out, engine=Engine(jobs=workers), plots=a.plots)
         dt = time.perf_counter() - t
-        results[label] = {"workers": workers, "seconds": round(dt, 3),
-                          "seconds_per_session": round(dt / len(paths), 4),
-                          "trials": sum(s["trials_in_journal"] for s in man["sessions"])}
-    pooled_same = (json.loads((work / "export_serial/pooled/summary.json").read_text())["accuracy"] ==
-                   json.loads((work / "export_parallel/pooled/summary.json").read_text())["accuracy"])
-    print(json.dumps({
-        "benchmark": "export",
-        "sessions": len(paths),
-        "trials_per_session": results["serial"]["trials"] // len(paths),
-        "formats": ["csv", "json", "md", "html", "parquet"],
-        "plots": a.plots,
-        "cpu_count": os.cpu_count(),
-        "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
-        "generate_seconds": round(t_gen, 2),
-        "serial": results["serial"],
-        "parallel": results["parallel"],
-        "parallel_over_serial_time": round(results["parallel"]["seconds"] / results["serial"]["seconds"], 3),
-        "speedup": round(results["serial"]["seconds"] / results["parallel"]["seconds"], 3),
-        "pooled_summaries_identical": pooled_same,
-    }, indent=2))
+        results[label] = {
+            "workers": workers,
+            "seconds": round(dt, 3),
+            "seconds_per_session": round(dt / len(paths), 4),
+            "trials": sum(s["trials_in_journal"] for s in man["sessions"]),
+        }
+    pooled_same = (
+        json.loads((work / "export_serial/pooled/summary.json").read_text())["accuracy"]
+        == json.loads((work / "export_parallel/pooled/summary.json").read_text())["accuracy"]
+    )
+    print(
+        json.dumps(
+            {
+                "benchmark": "export",
+                "sessions": len(paths),
+                "trials_per_session": results["serial"]["trials"] // len(paths),
+                "formats": ["csv", "json", "md", "html", "parquet"],
+                "plots": a.plots,
+                "cpu_count": os.cpu_count(),
+                "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
+                "generate_seconds": round(t_gen, 2),
+                "serial": results["serial"],
+                "parallel": results["parallel"],
+                "parallel_over_serial_time": round(results["parallel"]["seconds"] / results["serial"]["seconds"], 3),
+                "speedup": round(results["serial"]["seconds"] / results["parallel"]["seconds"], 3),
+                "pooled_summaries_identical": pooled_same,
+            },
+            indent=2,
+        )
+    )
     if not a.work:
         shutil.rmtree(work, ignore_errors=True)
     return 0

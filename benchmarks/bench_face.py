@@ -12,6 +12,7 @@ Measured side by side in one run, for a 256 px face:
 Prints one JSON object; ``target_ms`` is the issue's 2 ms budget for a 256 px face.
 Usage: ``.venv/bin/python benchmarks/bench_face.py [--size 256] [--repeat 200]``
 """
+
 from __future__ import annotations
 
 import argparse
@@ -78,8 +79,7 @@ def main() -> None:
     ctrl.start(0.0)
     for c in TOUCH_CLASSES:  # fill the caches the controller uses
         ctrl.on_decision(Decision(0, 0.0, c, 1.0, 1, 0.9, False, np.ones(4) / 4))
-    decisions = [Decision(i, float(i), TOUCH_CLASSES[i % 4], 1.0, 1, 0.9, False, np.ones(4) / 4)
-                 for i in range(n)]
+    decisions = [Decision(i, float(i), TOUCH_CLASSES[i % 4], 1.0, 1, 0.9, False, np.ones(4) / 4) for i in range(n)]
 
     def change(i):
         ctrl.on_decision(decisions[i])
@@ -98,8 +98,7 @@ def main() -> None:
     }
     base = res["png_encode_baseline"]["median_ms"]
     res["draw_cold_vs_png_encode_ratio"] = round(res["draw_cold"]["median_ms"] / base, 3)
-    res["draw_cold_vs_cached_ratio"] = round(
-        res["draw_cold"]["median_ms"] / res["cached_lookup"]["median_ms"], 1)
+    res["draw_cold_vs_cached_ratio"] = round(res["draw_cold"]["median_ms"] / res["cached_lookup"]["median_ms"], 1)
     res["meets_target"] = res["draw_cold"]["p99_ms"] < res["target_ms"]
     res["opencv"] = cv2.__version__
     res["python"] = platform.python_version()

@@ -12,6 +12,7 @@ and wall time beside the raw frame bytes and what float32 / float64 copies of th
 ``--format csv`` writes the same recording as an import CSV (with its segments and positions
 sidecars): its body is parsed a chunk of lines at a time as well.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -84,7 +85,9 @@ def _frame_blocks(T: int, TAX: int, rng, starts: np.ndarray, touch_len: int, blo
         yield rows
 
 
-def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None) -> dict:
+def write_csv_recording(
+    path: Path, minutes: float, seed: int = 0, taxels: int = TAXELS, frames: int | None = None
+) -> dict:
     """The same recording as ``write_recording``, as an import CSV with its sidecars (written by
     blocks, bounded memory)."""
     from sessions.sources.formats.recording import FORMAT_NAME, sidecar
@@ -96,8 +99,10 @@ def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int =
         fh.writelines(f"{5.0 * (i % side)},{5.0 * (i // side)}\n" for i in range(TAX))
     with open(sidecar(path, "segments"), "w") as fh:
         fh.write("start,end,label,trial\n")
-        fh.writelines(f"{float(s / RATE)!r},{float((s + touch_len - 1) / RATE)!r},{lab},{k}\n"
-                      for k, (s, lab) in enumerate(zip(starts, labels)))
+        fh.writelines(
+            f"{float(s / RATE)!r},{float((s + touch_len - 1) / RATE)!r},{lab},{k}\n"
+            for k, (s, lab) in enumerate(zip(starts, labels))
+        )
     cell_bytes = np.frombuffer("".join(f"{v:3d}," for v in range(256)).encode(), np.uint8).reshape(256, 4)
     with open(path, "w", buffering=1 << 22) as fh:
         fh.write(f"# format: {FORMAT_NAME}\n# version: 1\n# n_taxels: {TAX}\n# full_scale: 255\n")
@@ -110,8 +115,7 @@ def write_csv_recording(path: Path, minutes: float, seed: int = 0, taxels: int =
             cells = cell_bytes[rows]
             cells[:, -1, 3] = ord("\n")
             body = cells.reshape(len(rows), -1)
-            fh.writelines(f"{(i + j) / RATE:.6f},{i + j}," + body[j].tobytes().decode()
-                          for j in range(len(rows)))
+            fh.writelines(f"{(i + j) / RATE:.6f},{i + j}," + body[j].tobytes().decode() for j in range(len(rows)))
             i += len(rows)
     return {"frames": T, "taxels": TAX, "segments": int(len(starts)), "raw_frame_bytes": T * TAX}
 
@@ -121,15 +125,22 @@ def run_check(path: Path) -> dict:
     # peak RSS of the check alone (a bare launcher starts it: benchmarks/_measure.py)
     r = run_measured([sys.executable, "-m", "sessions", "import", "--check", str(path)], env=env)
     out = r["stdout"]
-    return {"exit_code": r["exit_code"], "wall_s": r["seconds"], "peak_rss_bytes": int(r["peak_rss_MB"] * 1024 * 1024),
-            "stdout_first_line": out.splitlines()[0] if out else "", "stderr": r["stderr"][-300:]}
+    return {
+        "exit_code": r["exit_code"],
+        "wall_s": r["seconds"],
+        "peak_rss_bytes": int(r["peak_rss_MB"] * 1024 * 1024),
+        "stdout_first_line": out.splitlines()[0] if out else "",
+        "stderr": r["stderr"][-300:],
+    }
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--keep", help="write the recording here and keep it")
-    ap.add_argument("--taxels", type=int, default=TAXELS, help=f"values a frame (default {TAXELS}, the whole upper body)")
+    ap.add_argument(
+        "--taxels", type=int, default=TAXELS, help=f"values a frame (default {TAXELS}, the whole upper body)"
+    )
     ap.add_argument("--frames", type=int, help="frames (default: --minutes at 50 Hz)")
     ap.add_argument("--format", choices=("npz", "csv"), default="npz", help="import container to write and check")
     args = ap.parse_args()
@@ -142,13 +153,20 @@ def main() -> int:
         info["file_bytes"] = path.stat().st_size
         check = run_check(path)
     raw = info["raw_frame_bytes"]
-    print(json.dumps({
-        "benchmark": f"import --check, {args.taxels} taxels, .{args.format}",
-        "minutes": args.minutes, **info, "check": check,
-        "baseline": {"raw_frame_bytes": raw, "as_float32_bytes": raw * 4, "as_float64_bytes": raw * 8},
-        "peak_rss_over_raw_frames": round(check["peak_rss_bytes"] / raw, 3),
-        "peak_rss_over_float64_copy": round(check["peak_rss_bytes"] / (raw * 8), 4),
-    }, indent=1))
+    print(
+        json.dumps(
+            {
+                "benchmark": f"import --check, {args.taxels} taxels, .{args.format}",
+                "minutes": args.minutes,
+                **info,
+                "check": check,
+                "baseline": {"raw_frame_bytes": raw, "as_float32_bytes": raw * 4, "as_float64_bytes": raw * 8},
+                "peak_rss_over_raw_frames": round(check["peak_rss_bytes"] / raw, 3),
+                "peak_rss_over_float64_copy": round(check["peak_rss_bytes"] / (raw * 8), 4),
+            },
+            indent=1,
+        )
+    )
     return 0 if check["exit_code"] == 0 else 1
 
 

@@ -22,6 +22,7 @@ time (skin seconds / wall seconds; 7 parts x 50 Hz = 350 frames per skin second)
 Usage: ``.venv/bin/python benchmarks/bench_latency.py [--trials-per-touch 20] [--seed 1]``
 (default: the full 160-trial protocol; about a minute on one core).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -80,9 +81,17 @@ def _pass(protocol, seed, recorder_factory):
     controller = EmotionController()
     model = default_model()
     warm_pipeline(model, controller)  # as sessions.session.assembly.execute does before a session starts
-    runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model,
-                           controller=controller, belief=TrialBelief, sensation=Sensation(source.parts),
-                           session_start=SessionStart("bench", time.time(), {"participant": "bench"}))
+    runner = SessionRunner(
+        source,
+        protocol.trials(),
+        protocol,
+        recorder,
+        model=model,
+        controller=controller,
+        belief=TrialBelief,
+        sensation=Sensation(source.parts),
+        session_start=SessionStart("bench", time.time(), {"participant": "bench"}),
+    )
     st = runner.run()
     return st, source
 
@@ -100,9 +109,14 @@ def main() -> None:
 
     protocol = Protocol(trials_per_touch=args.trials_per_touch, seed=args.seed)
     _, model_info = load_model(None)
-    out = {"benchmark": "session latency and rate", "parts": len(UPPER_BODY_PARTS),
-           "values_per_tick": sum(SKIN_PART_SIZES.values()), "trials": protocol.n_trials,
-           "platform": platform.platform(), "python": platform.python_version()}
+    out = {
+        "benchmark": "session latency and rate",
+        "parts": len(UPPER_BODY_PARTS),
+        "values_per_tick": sum(SKIN_PART_SIZES.values()),
+        "trials": protocol.n_trials,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }
 
     with tempfile.TemporaryDirectory() as tmp:
         from recorder import SessionRecorder
@@ -110,8 +124,11 @@ def main() -> None:
         folder = Path(tmp) / "bench-session"
         meta = {"participant": "bench", "protocol": protocol.to_dict(), "model": model_info}
         timed = []
-        rec_stats, _ = _pass(protocol, args.seed, lambda: timed.append(
-            _Timed(SessionRecorder(folder, meta, model=Path(model_info["path"])))) or timed[0])
+        rec_stats, _ = _pass(
+            protocol,
+            args.seed,
+            lambda: timed.append(_Timed(SessionRecorder(folder, meta, model=Path(model_info["path"])))) or timed[0],
+        )
         sizes = {p.name: p.stat().st_size for p in folder.iterdir() if p.is_file()}
     drop_stats, _ = _pass(protocol, args.seed, _Drop)
 
@@ -126,21 +143,38 @@ def main() -> None:
     src_wall = time.perf_counter() - t0
 
     def rates(st):
-        return {"frames": st.frames, "wall_s": round(st.wall_s, 3), "frames_per_s": round(st.frames / st.wall_s, 1),
-                "x_real_time": round(st.source_s / st.wall_s, 2), "skin_s": round(st.source_s, 1)}
+        return {
+            "frames": st.frames,
+            "wall_s": round(st.wall_s, 3),
+            "frames_per_s": round(st.frames / st.wall_s, 1),
+            "x_real_time": round(st.source_s / st.wall_s, 2),
+            "skin_s": round(st.source_s, 1),
+        }
 
     def latency(st):
         ordinary = st.wall_s / max(st.frames, 1)
-        return {"face_p50_ms": _pct(st.face_latency_s, 50), "face_p99_ms": _pct(st.face_latency_s, 99),
-                "face_max_ms": _pct(st.face_latency_s, 100), "face_events": len(st.face_latency_s),
-                "face_ready_p50_ms": _pct(st.face_ready_latency_s, 50),
-                "face_ready_p99_ms": _pct(st.face_ready_latency_s, 99),
-                "decision_p50_ms": _pct(st.decision_latency_s, 50), "decision_p99_ms": _pct(st.decision_latency_s, 99),
-                "decisions": len(st.decision_latency_s), "frame_ms": round(ordinary * 1e3, 4)}
+        return {
+            "face_p50_ms": _pct(st.face_latency_s, 50),
+            "face_p99_ms": _pct(st.face_latency_s, 99),
+            "face_max_ms": _pct(st.face_latency_s, 100),
+            "face_events": len(st.face_latency_s),
+            "face_ready_p50_ms": _pct(st.face_ready_latency_s, 50),
+            "face_ready_p99_ms": _pct(st.face_ready_latency_s, 99),
+            "decision_p50_ms": _pct(st.decision_latency_s, 50),
+            "decision_p99_ms": _pct(st.decision_latency_s, 99),
+            "decisions": len(st.decision_latency_s),
+            "frame_ms": round(ordinary * 1e3, 4),
+        }
 
-    out["recorded"] = {**rates(rec_stats), **latency(rec_stats), "file_bytes": sizes,
-                       "recorder_event_ms": {k: {"n": len(v), "p50": _pct(v, 50), "p99": _pct(v, 99), "max": _pct(v, 100)}
-                                             for k, v in sorted(timed[0].times.items())}}
+    out["recorded"] = {
+        **rates(rec_stats),
+        **latency(rec_stats),
+        "file_bytes": sizes,
+        "recorder_event_ms": {
+            k: {"n": len(v), "p50": _pct(v, 50), "p99": _pct(v, 99), "max": _pct(v, 100)}
+            for k, v in sorted(timed[0].times.items())
+        },
+    }
     out["unrecorded"] = {**rates(drop_stats), **latency(drop_stats)}
     out["source_only"] = {"frames": n, "wall_s": round(src_wall, 3), "frames_per_s": round(n / src_wall, 1)}
     out["real_time_frames_per_s"] = len(UPPER_BODY_PARTS) * SKIN_RATE_HZ
@@ -150,7 +184,8 @@ def main() -> None:
         "recorded_over_unrecorded_rate": round(out["recorded"]["frames_per_s"] / out["unrecorded"]["frames_per_s"], 3),
         "unrecorded_over_source_rate": round(out["unrecorded"]["frames_per_s"] / out["source_only"]["frames_per_s"], 3),
         "face_p50_over_frame": round(out["recorded"]["face_p50_ms"] / out["recorded"]["frame_ms"], 2)
-        if rec_stats.face_latency_s else None,
+        if rec_stats.face_latency_s
+        else None,
     }
     print(json.dumps(out, indent=2))
 

@@ -13,6 +13,7 @@ float32 frames' MB per hour (the physical reference measured on the same session
 
 Usage: python benchmarks/bench_long_session.py [--trials-per-touch 144] [--seed 2] [--sample 2]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -38,8 +39,20 @@ def main() -> int:
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sessions", "run", "--trials-per-touch", str(args.trials_per_touch),
-               "--seed", str(args.seed), "--quiet", "--json", "--out", tmp]
+        cmd = [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--trials-per-touch",
+            str(args.trials_per_touch),
+            "--seed",
+            str(args.seed),
+            "--quiet",
+            "--json",
+            "--out",
+            tmp,
+        ]
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         ps = psutil.Process(proc.pid)
@@ -69,16 +82,23 @@ def main() -> int:
     values_per_tick = 3456  # the whole upper body: 2x192 + 2x384 + 2x768 + 768
     raw_mb = frames / 7 * values_per_tick * 4 / 2**20  # 7 part frames per tick, float32 values
     result = {
-        "benchmark": "long session (real command)", "command": " ".join(cmd[2:]),
+        "benchmark": "long session (real command)",
+        "command": " ".join(cmd[2:]),
         "trials": int(outcome["trials"]),
-        "skin_s": round(skin_s, 1), "wall_s": round(wall, 1), "x_real_time": round(skin_s / wall, 2),
-        "rss_samples": len(samples), "rss_after_first_10pct_MB": round(base, 1), "rss_end_MB": round(end, 1),
+        "skin_s": round(skin_s, 1),
+        "wall_s": round(wall, 1),
+        "x_real_time": round(skin_s / wall, 2),
+        "rss_samples": len(samples),
+        "rss_after_first_10pct_MB": round(base, 1),
+        "rss_end_MB": round(end, 1),
         "rss_peak_MB": round(max((r for _, r in samples), default=float("nan")), 1),
-        "rss_growth_MB": round(end - base, 1), "growth_limit_MB": GROWTH_LIMIT_MB,
+        "rss_growth_MB": round(end - base, 1),
+        "growth_limit_MB": GROWTH_LIMIT_MB,
         "growth_over_limit": round((end - base) / GROWTH_LIMIT_MB, 3),
         "files_MB_per_hour": {n: round(b / 2**20 / hours, 1) for n, b in sorted(sizes.items())},
         "raw_float32_frames_MB_per_hour": round(raw_mb / hours, 1) if frames else None,
-        "cpus": os.cpu_count(), "load_average": list(os.getloadavg()),
+        "cpus": os.cpu_count(),
+        "load_average": list(os.getloadavg()),
     }
     print(json.dumps(result, indent=1))
     return 0

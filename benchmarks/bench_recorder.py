@@ -19,6 +19,7 @@ frame, fsync at the end) as a multiple of real time. The events are generated be
 
 Usage: python benchmarks/bench_recorder.py [--seconds 60] [--out DIR]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -73,8 +74,9 @@ def session_seconds(events: list) -> float:
 
 def record(events: list, folder: Path) -> dict:
     t0 = time.perf_counter()
-    rec = SessionRecorder(folder, {"participant": "P-bench", "benchmark": True}, model=DemoModel(),
-                          parts=UPPER_BODY_PARTS)
+    rec = SessionRecorder(
+        folder, {"participant": "P-bench", "benchmark": True}, model=DemoModel(), parts=UPPER_BODY_PARTS
+    )
     t_open = time.perf_counter() - t0
     rss0 = psutil.Process().memory_info().rss
     t1 = time.perf_counter()
@@ -101,15 +103,26 @@ def record(events: list, folder: Path) -> dict:
     frames = sum(isinstance(e, SkinFrame) for e in events)
     ticks = np.array(tick_ms)
     return {
-        "session_s": round(dur, 2), "frames": frames, "wall_s": round(elapsed, 3),
+        "session_s": round(dur, 2),
+        "frames": frames,
+        "wall_s": round(elapsed, 3),
         "x_realtime": round(dur / elapsed, 1),
-        "cpu_s": round(cpu, 3), "x_realtime_per_cpu_second": round(dur / cpu, 1),
-        "open_s": round(t_open, 3), "close_s": round(t2 - t_close, 3),
+        "cpu_s": round(cpu, 3),
+        "x_realtime_per_cpu_second": round(dur / cpu, 1),
+        "open_s": round(t_open, 3),
+        "close_s": round(t2 - t_close, 3),
         "rss_growth_MB": round((rss1 - rss0) / 1e6, 1),
-        "rrd_MB_per_hour": round(rrd / 1e6 * 3600 / dur, 1), "mcap_MB_per_hour": round(mcap / 1e6 * 3600 / dur, 1),
-        "rrd_MB": round(rrd / 1e6, 2), "mcap_MB": round(mcap / 1e6, 2),
-        "tick_ms": {"p50": round(float(np.percentile(ticks, 50)), 3), "p99": round(float(np.percentile(ticks, 99)), 3),
-                    "max": round(float(ticks.max()), 3)} if len(ticks) else None,
+        "rrd_MB_per_hour": round(rrd / 1e6 * 3600 / dur, 1),
+        "mcap_MB_per_hour": round(mcap / 1e6 * 3600 / dur, 1),
+        "rrd_MB": round(rrd / 1e6, 2),
+        "mcap_MB": round(mcap / 1e6, 2),
+        "tick_ms": {
+            "p50": round(float(np.percentile(ticks, 50)), 3),
+            "p99": round(float(np.percentile(ticks, 99)), 3),
+            "max": round(float(ticks.max()), 3),
+        }
+        if len(ticks)
+        else None,
     }
 
 
@@ -124,8 +137,11 @@ def raw_write(events: list, path: Path) -> dict:
     elapsed = time.perf_counter() - t0
     dur = session_seconds(events)
     size = path.stat().st_size
-    return {"wall_s": round(elapsed, 4), "x_realtime": round(dur / elapsed, 1),
-            "MB_per_hour": round(size / 1e6 * 3600 / dur, 1)}
+    return {
+        "wall_s": round(elapsed, 4),
+        "x_realtime": round(dur / elapsed, 1),
+        "MB_per_hour": round(size / 1e6 * 3600 / dur, 1),
+    }
 
 
 def main() -> int:
@@ -135,9 +151,14 @@ def main() -> int:
     args = ap.parse_args()
     base = Path(tempfile.mkdtemp(prefix="bench_recorder_")) if args.out is None else args.out
     base.mkdir(parents=True, exist_ok=True)
-    result = {"parts": len(UPPER_BODY_PARTS), "values_per_tick": sum(SKIN_PART_SIZES.values()),
-              "rate_hz": SKIN_RATE_HZ, "target_x_realtime": 20, "cpus": os.cpu_count(),
-              "load_average_before": [round(x, 2) for x in os.getloadavg()]}
+    result = {
+        "parts": len(UPPER_BODY_PARTS),
+        "values_per_tick": sum(SKIN_PART_SIZES.values()),
+        "rate_hz": SKIN_RATE_HZ,
+        "target_x_realtime": 20,
+        "cpus": os.cpu_count(),
+        "load_average_before": [round(x, 2) for x in os.getloadavg()],
+    }
     try:
         for name, gen in (("idle", idle_events), ("touched", touched_events)):
             events = gen(args.seconds)

@@ -22,6 +22,7 @@ time are reported (the machine this was written on is shared by several jobs).
 
     .venv/bin/python benchmarks/bench_sensation.py [--seconds 60] [--repeat 3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,12 +53,20 @@ def make_stream(seconds: float, seed: int) -> tuple[list[SkinFrame], int]:
         skin = SyntheticSkin(part, rng, participant)
         chunks, total = [], 0
         while total < n_frames:
-            chunk = skin.idle(int(rng.integers(100, 200))) if rng.random() < 0.6 or total == 0 else skin.touch(TOUCH_CLASSES[int(rng.integers(4))])
+            chunk = (
+                skin.idle(int(rng.integers(100, 200)))
+                if rng.random() < 0.6 or total == 0
+                else skin.touch(TOUCH_CLASSES[int(rng.integers(4))])
+            )
             touches += chunk is not None and chunk.shape[0] > 0 and total > 0
             chunks.append(chunk)
             total += len(chunk)
         per_part[part] = np.concatenate(chunks)[:n_frames]
-    frames = [SkinFrame(part, k, k / SKIN_RATE_HZ, 0.0, per_part[part][k]) for k in range(n_frames) for part in UPPER_BODY_PARTS]
+    frames = [
+        SkinFrame(part, k, k / SKIN_RATE_HZ, 0.0, per_part[part][k])
+        for k in range(n_frames)
+        for part in UPPER_BODY_PARTS
+    ]
     return frames, n_frames
 
 
@@ -87,8 +96,12 @@ def main() -> None:
     ap.add_argument("--loop-seconds", type=float, default=5.0, help="stream length for the Python-loop baseline, s")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--spike-rate", type=float, default=0.003,
-                    help="fraction of the pressure-taxel values of the spiky stream set to full scale")
+    ap.add_argument(
+        "--spike-rate",
+        type=float,
+        default=0.003,
+        help="fraction of the pressure-taxel values of the spiky stream set to full scale",
+    )
     args = ap.parse_args()
 
     frames, n_frames = make_stream(args.seconds, args.seed)
@@ -136,6 +149,7 @@ def main() -> None:
             for f in stream:
                 n += len(s.update(f))
             return n + len(s.flush())
+
         return run
 
     def run_copy():
@@ -149,11 +163,15 @@ def main() -> None:
         return time.perf_counter() - w0, time.process_time() - c0, result
 
     loop_frames = frames[: int(args.loop_seconds * SKIN_RATE_HZ) * len(UPPER_BODY_PARTS)]
-    runs = {"sensation": run_sensation, "pipeline": run_pipeline, "copy": run_copy,
-            "loop": lambda: python_loop_segmentation(loop_frames, SensationParams()),
-            **{name: segmenter(p, frames) for name, p in variants.items()},
-            "spiky_default": segmenter(SensationParams(), spiky),
-            **{f"spiky_{name}": segmenter(p, spiky) for name, p in variants.items()}}
+    runs = {
+        "sensation": run_sensation,
+        "pipeline": run_pipeline,
+        "copy": run_copy,
+        "loop": lambda: python_loop_segmentation(loop_frames, SensationParams()),
+        **{name: segmenter(p, frames) for name, p in variants.items()},
+        "spiky_default": segmenter(SensationParams(), spiky),
+        **{f"spiky_{name}": segmenter(p, spiky) for name, p in variants.items()},
+    }
     wall = {k: [] for k in runs}
     cpu = {k: [] for k in runs}
     n_contacts = 0
@@ -179,33 +197,40 @@ def main() -> None:
         real_sensors[f"spiky_{name}_cost_ratio"] = round(best[f"spiky_{name}"] / best["spiky_default"], 2)
     real_sensors["spiky_default_x_real_time"] = round(stream_s / best["spiky_default"], 1)
     real_sensors["spike_rate"] = args.spike_rate
-    print(json.dumps({
-        "benchmark": "sensation",
-        "parts": list(UPPER_BODY_PARTS),
-        "values_per_frame_set": sum(SKIN_PART_SIZES[p] for p in UPPER_BODY_PARTS),
-        "rate_hz": SKIN_RATE_HZ,
-        "stream_s": stream_s,
-        "frames": len(frames),
-        "contacts": n_contacts,
-        "sensation_s": round(sens_s, 4),
-        "sensation_frames_per_s": round(fps(sens_s)),
-        "sensation_x_real_time": round(stream_s / sens_s, 1),
-        "sensation_cpu_s": round(sens_cpu, 4),
-        "sensation_x_real_time_cpu": round(stream_s / sens_cpu, 1),
-        "pipeline_s": round(pipe_s, 4),
-        "pipeline_x_real_time": round(stream_s / pipe_s, 1),
-        "pipeline_x_real_time_cpu": round(stream_s / pipe_cpu, 1),
-        "baseline_copy_x_real_time": round(stream_s / copy_s, 1),
-        "baseline_python_loop_frames_per_s": round(fps(loop_s, len(loop_frames))),
-        "baseline_python_loop_x_real_time": round(len(loop_frames) / len(UPPER_BODY_PARTS) / SKIN_RATE_HZ / loop_s, 2),
-        "speedup_vs_python_loop": round(fps(sens_s) / fps(loop_s, len(loop_frames)), 1),
-        "speedup_vs_python_loop_cpu": round(fps(sens_cpu) / fps(loop_cpu, len(loop_frames)), 1),
-        "real_sensors": real_sensors,
-        "repeats": args.repeat,
-        "note": "wall = best of interleaved repeats; *_cpu = process CPU time (less sensitive to other load on a shared machine)",
-        "target_x_real_time": 200,
-        "meets_target": bool(stream_s / sens_s >= 200),
-    }, indent=1))
+    print(
+        json.dumps(
+            {
+                "benchmark": "sensation",
+                "parts": list(UPPER_BODY_PARTS),
+                "values_per_frame_set": sum(SKIN_PART_SIZES[p] for p in UPPER_BODY_PARTS),
+                "rate_hz": SKIN_RATE_HZ,
+                "stream_s": stream_s,
+                "frames": len(frames),
+                "contacts": n_contacts,
+                "sensation_s": round(sens_s, 4),
+                "sensation_frames_per_s": round(fps(sens_s)),
+                "sensation_x_real_time": round(stream_s / sens_s, 1),
+                "sensation_cpu_s": round(sens_cpu, 4),
+                "sensation_x_real_time_cpu": round(stream_s / sens_cpu, 1),
+                "pipeline_s": round(pipe_s, 4),
+                "pipeline_x_real_time": round(stream_s / pipe_s, 1),
+                "pipeline_x_real_time_cpu": round(stream_s / pipe_cpu, 1),
+                "baseline_copy_x_real_time": round(stream_s / copy_s, 1),
+                "baseline_python_loop_frames_per_s": round(fps(loop_s, len(loop_frames))),
+                "baseline_python_loop_x_real_time": round(
+                    len(loop_frames) / len(UPPER_BODY_PARTS) / SKIN_RATE_HZ / loop_s, 2
+                ),
+                "speedup_vs_python_loop": round(fps(sens_s) / fps(loop_s, len(loop_frames)), 1),
+                "speedup_vs_python_loop_cpu": round(fps(sens_cpu) / fps(loop_cpu, len(loop_frames)), 1),
+                "real_sensors": real_sensors,
+                "repeats": args.repeat,
+                "note": "wall = best of interleaved repeats; *_cpu = process CPU time (less sensitive to other load on a shared machine)",
+                "target_x_real_time": 200,
+                "meets_target": bool(stream_s / sens_s >= 200),
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

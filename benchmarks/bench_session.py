@@ -13,6 +13,7 @@ and the same paced source with the pipeline replaced by nothing (the pacing's ow
 
 Usage: ``.venv/bin/python benchmarks/bench_session.py [--seconds 30] [--seed 1]``
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,11 +28,15 @@ import numpy as np
 
 
 def _summary(lag: np.ndarray, period: float) -> dict:
-    tail = lag[-max(1, len(lag) // 10):]
-    return {"ticks": int(len(lag)), "lag_p50_ms": round(float(np.percentile(lag, 50)) * 1e3, 3),
-            "lag_p99_ms": round(float(np.percentile(lag, 99)) * 1e3, 3), "lag_max_ms": round(float(lag.max()) * 1e3, 3),
-            "lag_last_10pct_mean_ms": round(float(tail.mean()) * 1e3, 3),
-            "ticks_later_than_one_period": int((lag > period).sum())}
+    tail = lag[-max(1, len(lag) // 10) :]
+    return {
+        "ticks": int(len(lag)),
+        "lag_p50_ms": round(float(np.percentile(lag, 50)) * 1e3, 3),
+        "lag_p99_ms": round(float(np.percentile(lag, 99)) * 1e3, 3),
+        "lag_max_ms": round(float(lag.max()) * 1e3, 3),
+        "lag_last_10pct_mean_ms": round(float(tail.mean()) * 1e3, 3),
+        "ticks_later_than_one_period": int((lag > period).sum()),
+    }
 
 
 def main() -> None:
@@ -74,24 +79,54 @@ def main() -> None:
         source = SimulatedParticipant(seed=args.seed, realtime=True)
         controller = EmotionController()
         warm_pipeline(model, controller)
-        recorder = SessionRecorder(Path(tmp) / "s", {"participant": "bench", "protocol": protocol.to_dict()},
-                                   model=model, model_file=info["path"], parts=source.parts)
+        recorder = SessionRecorder(
+            Path(tmp) / "s",
+            {"participant": "bench", "protocol": protocol.to_dict()},
+            model=model,
+            model_file=info["path"],
+            parts=source.parts,
+        )
         control = SessionControl()
         threading.Timer(args.seconds, control.abort, args=("benchmark time is up",)).start()
-        runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=model, controller=controller,
-                               belief=TrialBelief, sensation=Sensation(source.parts),
-                               session_start=SessionStart("bench", time.time(), {}), control=control)
+        runner = SessionRunner(
+            source,
+            protocol.trials(),
+            protocol,
+            recorder,
+            model=model,
+            controller=controller,
+            belief=TrialBelief,
+            sensation=Sensation(source.parts),
+            session_start=SessionStart("bench", time.time(), {}),
+            control=control,
+        )
         st = runner.run()
         lag = np.frombuffer(st.lag_s, dtype=np.float64)
-        pipeline = {**_summary(lag, period), "frames": st.frames, "trials": st.trials_completed,
-                    "skin_s_per_wall_s": round(st.source_s / st.wall_s, 4),
-                    "files_bytes": {p.name: p.stat().st_size for p in (Path(tmp) / "s").iterdir()
-                                    if p.is_file() and not p.name.startswith(".")}}
-    out = {"benchmark": "real-time session, whole upper body", "seconds": args.seconds, "parts": len(source.parts),
-           "frame_period_ms": period * 1e3, "pipeline": pipeline, "baseline_source_only": baseline,
-           "ratios": {"lag_p99_over_period": round(pipeline["lag_p99_ms"] / (period * 1e3), 3),
-                      "lag_p99_over_baseline_p99": round(pipeline["lag_p99_ms"] / max(baseline["lag_p99_ms"], 1e-3), 2)},
-           "platform": platform.platform(), "python": platform.python_version()}
+        pipeline = {
+            **_summary(lag, period),
+            "frames": st.frames,
+            "trials": st.trials_completed,
+            "skin_s_per_wall_s": round(st.source_s / st.wall_s, 4),
+            "files_bytes": {
+                p.name: p.stat().st_size
+                for p in (Path(tmp) / "s").iterdir()
+                if p.is_file() and not p.name.startswith(".")
+            },
+        }
+    out = {
+        "benchmark": "real-time session, whole upper body",
+        "seconds": args.seconds,
+        "parts": len(source.parts),
+        "frame_period_ms": period * 1e3,
+        "pipeline": pipeline,
+        "baseline_source_only": baseline,
+        "ratios": {
+            "lag_p99_over_period": round(pipeline["lag_p99_ms"] / (period * 1e3), 3),
+            "lag_p99_over_baseline_p99": round(pipeline["lag_p99_ms"] / max(baseline["lag_p99_ms"], 1e-3), 2),
+        },
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }
     print(json.dumps(out, indent=2))
 
 

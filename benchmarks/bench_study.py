@@ -21,6 +21,7 @@ Prints JSON: seconds and peak RSS (MB) of each, and the ratios catalog / export.
 the whole upper body makes 50 MB of .rrd per session and ~20 s to generate each on a 2-core
 machine; the protocol and the trial count are the default either way.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,8 +55,22 @@ def generate(study: Path, n: int, parts: str, trials_per_touch: int | None = Non
             continue
         extra = ["--trials-per-touch", str(trials_per_touch)] if trials_per_touch else []
         with contextlib.redirect_stdout(io.StringIO()):
-            rc = cli(["run", "--study", str(study), "--participant", label, "--seed", str(i + 1), "--parts", parts,
-                      "--quiet", "--json", *extra])
+            rc = cli(
+                [
+                    "run",
+                    "--study",
+                    str(study),
+                    "--participant",
+                    label,
+                    "--seed",
+                    str(i + 1),
+                    "--parts",
+                    parts,
+                    "--quiet",
+                    "--json",
+                    *extra,
+                ]
+            )
         assert rc == 0, f"session {label} exited {rc}"
         made += 1
     return {"sessions_made_now": made, "seconds": round(time.perf_counter() - t0, 1)}
@@ -64,10 +79,12 @@ def generate(study: Path, n: int, parts: str, trials_per_touch: int | None = Non
 def measure(cmd: list[str]) -> dict:
     """Run ``cmd`` in a child; its wall time and peak resident memory (the child's own ru_maxrss)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    code = ("import resource, runpy, sys, time; t = time.perf_counter(); sys.argv = ['touch-emotion'] + sys.argv[1:]\n"
-            "from sessions.cli import main\nrc = main(sys.argv[1:])\n"
-            "print('BENCH', time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
-            "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, rc, file=sys.stderr)")
+    code = (
+        "import resource, runpy, sys, time; t = time.perf_counter(); sys.argv = ['touch-emotion'] + sys.argv[1:]\n"
+        "from sessions.cli import main\nrc = main(sys.argv[1:])\n"
+        "print('BENCH', time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
+        "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, rc, file=sys.stderr)"
+    )
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", code, *cmd], capture_output=True, text=True, env=env, cwd=ROOT)
     wall = time.perf_counter() - t0
@@ -75,10 +92,14 @@ def measure(cmd: list[str]) -> dict:
     if r.returncode != 0 or not line:
         raise SystemExit(f"{' '.join(cmd)} failed: {r.stderr[-2000:]}")
     _, secs, rss_self, rss_children, rc = line[-1].split()
-    return {"seconds_in_process": round(float(secs), 2), "seconds_wall": round(wall, 2),
-            "peak_rss_mb": round(int(rss_self) / 1024, 1),
-            # the catalog server / export workers are child processes: their own peak, reported apart
-            "peak_rss_children_mb": round(int(rss_children) / 1024, 1), "exit": int(rc)}
+    return {
+        "seconds_in_process": round(float(secs), 2),
+        "seconds_wall": round(wall, 2),
+        "peak_rss_mb": round(int(rss_self) / 1024, 1),
+        # the catalog server / export workers are child processes: their own peak, reported apart
+        "peak_rss_children_mb": round(int(rss_children) / 1024, 1),
+        "exit": int(rc),
+    }
 
 
 def main() -> int:
@@ -87,8 +108,11 @@ def main() -> int:
     ap.add_argument("--parts", default="left_upper_arm")
     ap.add_argument("--work", default="/tmp/bench_study")
     ap.add_argument("--generate-only", action="store_true")
-    ap.add_argument("--trials-per-touch", type=int, help="trials per touch and threshold of each session (default: "
-                                                          "the default protocol's 20)")
+    ap.add_argument(
+        "--trials-per-touch",
+        type=int,
+        help="trials per touch and threshold of each session (default: the default protocol's 20)",
+    )
     a = ap.parse_args()
     work = Path(a.work)
     size = f"-{a.trials_per_touch}tpt" if a.trials_per_touch else ""
@@ -105,26 +129,36 @@ def main() -> int:
     rrd_mb = sum(f.stat().st_size for e in s.sessions for f in e.rrd_files()) / 1e6
     trials = sum(1 for e in s.sessions for line in (e.path / "trials.jsonl").read_text().splitlines() if line.strip())
     catalog = measure(["study", "summary", str(study), "--out", str(work / "summary"), "--format", "json"])
-    catalog_nomodel = measure(["study", "summary", str(study), "--out", str(work / "summary-nomodel"),
-                               "--format", "json", "--no-model"])
-    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--no-plots",
-                      "--jobs", "2"])
-    export_serial = measure(["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--no-plots",
-                             "--jobs", "1"])
+    catalog_nomodel = measure(
+        ["study", "summary", str(study), "--out", str(work / "summary-nomodel"), "--format", "json", "--no-model"]
+    )
+    export = measure(["export", *dirs, "--out", str(work / "export"), "--format", "json", "--no-plots", "--jobs", "2"])
+    export_serial = measure(
+        ["export", *dirs, "--out", str(work / "export-serial"), "--format", "json", "--no-plots", "--jobs", "1"]
+    )
     summary = json.loads((work / "summary" / "summary.json").read_text())
     out = {
-        "sessions": len(dirs), "trials": trials, "parts": a.parts, "rrd_total_mb": round(rrd_mb, 1),
-        "generation": gen, "load_average": os.getloadavg(), "cpus": os.cpu_count(),
-        "study_summary_catalog": catalog, "study_summary_catalog_no_model": catalog_nomodel,
+        "sessions": len(dirs),
+        "trials": trials,
+        "parts": a.parts,
+        "rrd_total_mb": round(rrd_mb, 1),
+        "generation": gen,
+        "load_average": os.getloadavg(),
+        "cpus": os.cpu_count(),
+        "study_summary_catalog": catalog,
+        "study_summary_catalog_no_model": catalog_nomodel,
         # export --jobs 2 runs on loky worker processes
-        "export_pooled_per_file": export, "export_pooled_per_file_one_process": export_serial,
+        "export_pooled_per_file": export,
+        "export_pooled_per_file_one_process": export_serial,
         "study_summary_phases_s": {k: round(v, 2) for k, v in summary.get("seconds", {}).items()},
         "ratio_time_catalog_vs_export": round(catalog["seconds_wall"] / export["seconds_wall"], 3),
         "ratio_time_catalog_no_model_vs_export": round(catalog_nomodel["seconds_wall"] / export["seconds_wall"], 3),
-        "ratio_time_catalog_no_model_vs_export_one_process":
-            round(catalog_nomodel["seconds_wall"] / export_serial["seconds_wall"], 3),
-        "ratio_peak_rss_catalog_no_model_vs_export_one_process":
-            round(catalog_nomodel["peak_rss_mb"] / export_serial["peak_rss_mb"], 3),
+        "ratio_time_catalog_no_model_vs_export_one_process": round(
+            catalog_nomodel["seconds_wall"] / export_serial["seconds_wall"], 3
+        ),
+        "ratio_peak_rss_catalog_no_model_vs_export_one_process": round(
+            catalog_nomodel["peak_rss_mb"] / export_serial["peak_rss_mb"], 3
+        ),
         "cross_check_agrees": summary.get("cross_check", {}).get("agrees"),
     }
     print(json.dumps(out, indent=2))

@@ -21,6 +21,7 @@ once per session, then each configuration's replay), and whether the three table
 
     .venv/bin/python benchmarks/bench_sweep.py [--sessions 20] [--configs 10] [--trials-per-touch N] [--work DIR]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,8 +57,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sessions", type=int, default=20)
     ap.add_argument("--configs", type=int, default=10)
-    ap.add_argument("--trials-per-touch", type=int, default=None,
-                    help="trials per touch and threshold of each session (default: the default protocol's 20)")
+    ap.add_argument(
+        "--trials-per-touch",
+        type=int,
+        default=None,
+        help="trials per touch and threshold of each session (default: the default protocol's 20)",
+    )
     ap.add_argument("--parts", default="left_upper_arm")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", default="/tmp/bench_sweep")
@@ -75,39 +80,56 @@ def main() -> int:
     trained = study.parent / f"{study.name}-trained.json"
     if not trained.exists():
         first = sorted(study.glob("sub-*/ses-*"))[0]
-        r = run_measured([sys.executable, "-m", "sessions", "train", "--from", str(first), "--out", str(trained)],
-                         env=env, cwd=ROOT)
+        r = run_measured(
+            [sys.executable, "-m", "sessions", "train", "--from", str(first), "--out", str(trained)], env=env, cwd=ROOT
+        )
         if r["exit_code"] != 0:
             raise SystemExit(f"train failed: {r['stderr'][-2000:]}")
     from perception.model import DEFAULT_MODEL_PATH
 
-    spec = {"study": str(study), "thresholds": ["0.5", "0.9"], "models": [str(DEFAULT_MODEL_PATH), str(trained)],
-            "adapts": ["off,supervised,confident"], "features": ["both", "pressure"], "configs": a.configs}
+    spec = {
+        "study": str(study),
+        "thresholds": ["0.5", "0.9"],
+        "models": [str(DEFAULT_MODEL_PATH), str(trained)],
+        "adapts": ["off,supervised,confident"],
+        "features": ["both", "pressure"],
+        "configs": a.configs,
+    }
 
     from distributed import LocalCluster
 
     results = {}
-    with LocalCluster(n_workers=a.jobs, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0") as cluster:
-        for label, jobs, dask in (("serial", 1, None), (f"jobs_{a.jobs}", a.jobs, None),
-                                  (f"dask_local_cluster_{a.jobs}_workers", 1, cluster.scheduler_address)):
+    with LocalCluster(
+        n_workers=a.jobs, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0"
+    ) as cluster:
+        for label, jobs, dask in (
+            ("serial", 1, None),
+            (f"jobs_{a.jobs}", a.jobs, None),
+            (f"dask_local_cluster_{a.jobs}_workers", 1, cluster.scheduler_address),
+        ):
             out = work / f"sweep-{study.name}-{label}"
             shutil.rmtree(out, ignore_errors=True)
-            r = run_measured([sys.executable, "-c", CHILD, json.dumps({**spec, "out": str(out), "jobs": jobs,
-                                                                        "dask": dask})], env=env, cwd=ROOT)
+            r = run_measured(
+                [sys.executable, "-c", CHILD, json.dumps({**spec, "out": str(out), "jobs": jobs, "dask": dask})],
+                env=env,
+                cwd=ROOT,
+            )
             if r["exit_code"] != 0:
                 raise SystemExit(f"sweep {label} failed: {r['stderr'][-2000:]}")
             m = json.loads((out / "sweep.json").read_text())
             per = m["tasks"]["per_task"]
             results[label] = {
-                "wall_s": r["seconds"], "main_peak_rss_mb": r["peak_rss_MB"],
-                "tasks": len(per), "task_cpu_s": round(sum(t["cpu_seconds"] for t in per), 2),
+                "wall_s": r["seconds"],
+                "main_peak_rss_mb": r["peak_rss_MB"],
+                "tasks": len(per),
+                "task_cpu_s": round(sum(t["cpu_seconds"] for t in per), 2),
                 "task_wall_s": round(sum(t["seconds"] for t in per), 2),
                 "worker_peak_rss_mb": round(max(t["peak_rss_mb"] for t in per), 1),
                 "workers_seen": len({t["worker"] for t in per}),
                 "segment_s": round(sum(t["segment_seconds"] for t in per), 2),
                 "replay_s": round(sum(sum(t["replay_seconds"].values()) for t in per), 2),
-                "table_sha256": hashlib.sha256((out / "sweep.csv").read_bytes()).hexdigest()[:16]}
+                "table_sha256": hashlib.sha256((out / "sweep.csv").read_bytes()).hexdigest()[:16],
+            }
     base = results["serial"]["wall_s"]
     for label, v in results.items():
         v["speedup_vs_serial"] = round(base / v["wall_s"], 3)
@@ -115,18 +137,30 @@ def main() -> int:
         v["scaling_efficiency"] = round(base / (v["wall_s"] * n), 3)
     serial = results["serial"]
     n_pairs = a.sessions * len(m["configurations"])
-    print(json.dumps({
-        "benchmark": "sweep", "sessions": a.sessions, "configurations": len(m["configurations"]),
-        "configuration_x_session_pairs": n_pairs, "thresholds": [0.5, 0.9],
-        "trials_per_session": sum(1 for _ in (sorted(study.glob("sub-*/ses-*"))[0] / "trials.jsonl").open()),
-        "parts": a.parts, "cpu_count": os.cpu_count(), "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
-        "generation": gen,
-        "modes": results,
-        "per_task_cost_serial": {"segment_s_per_session": round(serial["segment_s"] / a.sessions, 3),
-                                 "replay_s_per_configuration_x_session": round(serial["replay_s"] / n_pairs, 3)},
-        "tables_identical": len({v["table_sha256"] for v in results.values()}) == 1,
-        "seconds_total": round(time.perf_counter() - T0, 1),
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "benchmark": "sweep",
+                "sessions": a.sessions,
+                "configurations": len(m["configurations"]),
+                "configuration_x_session_pairs": n_pairs,
+                "thresholds": [0.5, 0.9],
+                "trials_per_session": sum(1 for _ in (sorted(study.glob("sub-*/ses-*"))[0] / "trials.jsonl").open()),
+                "parts": a.parts,
+                "cpu_count": os.cpu_count(),
+                "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
+                "generation": gen,
+                "modes": results,
+                "per_task_cost_serial": {
+                    "segment_s_per_session": round(serial["segment_s"] / a.sessions, 3),
+                    "replay_s_per_configuration_x_session": round(serial["replay_s"] / n_pairs, 3),
+                },
+                "tables_identical": len({v["table_sha256"] for v in results.values()}) == 1,
+                "seconds_total": round(time.perf_counter() - T0, 1),
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

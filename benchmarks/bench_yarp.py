@@ -12,6 +12,7 @@ Measured side by side in one run, against a real yarpserver on 127.0.0.1 and a r
 The end-to-end figures are bounded by the publisher too (they are what a session can take in,
 not the parser alone). Run:  .venv/bin/python benchmarks/bench_yarp.py [--frames 3000]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -78,8 +79,20 @@ def bench_yarp(server, backend: str, n: int) -> dict:
     from sessions.sources.yarp_source import YarpSource
 
     port = PORT
-    pub = server.helper("publish", "--port", port, "--rate", "0", "--fast", "--strict", "--wait-reader",
-                        "--count", str(n + 50), "--linger", "2")
+    pub = server.helper(
+        "publish",
+        "--port",
+        port,
+        "--rate",
+        "0",
+        "--fast",
+        "--strict",
+        "--wait-reader",
+        "--count",
+        str(n + 50),
+        "--linger",
+        "2",
+    )
     server.wait_registered(port)
     try:
         src = YarpSource(port, yarp_server=server.address, backend=backend, on_status=lambda s: None)
@@ -90,8 +103,12 @@ def bench_yarp(server, backend: str, n: int) -> dict:
         # server, or the next reader may be sent to its closing port and wait for nothing
         _wait_unregistered(server, port)
     rate = frames / elapsed
-    return {"frames": frames, "seconds": round(elapsed, 3), "frames_per_s": round(rate, 1),
-            "x_skin_rate": round(rate / SKIN_RATE_HZ, 1)}
+    return {
+        "frames": frames,
+        "seconds": round(elapsed, 3),
+        "frames_per_s": round(rate, 1),
+        "x_skin_rate": round(rate / SKIN_RATE_HZ, 1),
+    }
 
 
 def bench_parse_only(n: int) -> dict:
@@ -109,8 +126,12 @@ def bench_parse_only(n: int) -> dict:
         msg = reader._parse(view)
         msg.values.astype(np.float32)
     elapsed = time.perf_counter() - t0
-    return {"frames": n, "seconds": round(elapsed, 3), "frames_per_s": round(n / elapsed, 1),
-            "x_skin_rate": round(n / elapsed / SKIN_RATE_HZ, 1)}
+    return {
+        "frames": n,
+        "seconds": round(elapsed, 3),
+        "frames_per_s": round(n / elapsed, 1),
+        "x_skin_rate": round(n / elapsed / SKIN_RATE_HZ, 1),
+    }
 
 
 LSL_OUTLET = """
@@ -132,8 +153,12 @@ def bench_lsl(n: int) -> dict:
     from sessions.sources.lsl_source import LslSource
 
     name = f"bench-{os.getpid()}"
-    proc = subprocess.Popen([sys.executable, "-c", LSL_OUTLET, name, str(n), str(ROOT)], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LSL_OUTLET, name, str(n), str(ROOT)],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         src = LslSource(name=name, on_status=lambda s: None)
         frames, elapsed = _take(src, n)
@@ -142,8 +167,12 @@ def bench_lsl(n: int) -> dict:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(5)
     rate = frames / elapsed
-    return {"frames": frames, "seconds": round(elapsed, 3), "frames_per_s": round(rate, 1),
-            "x_skin_rate": round(rate / SKIN_RATE_HZ, 1)}
+    return {
+        "frames": frames,
+        "seconds": round(elapsed, 3),
+        "frames_per_s": round(rate, 1),
+        "x_skin_rate": round(rate / SKIN_RATE_HZ, 1),
+    }
 
 
 def main() -> int:
@@ -160,7 +189,8 @@ def main() -> int:
             out["yarp_python"] = bench_yarp(server, "python", args.frames)
             out["yarp_bindings"] = bench_yarp(server, "bindings", args.frames)
         out["ratio_python_over_bindings"] = round(
-            out["yarp_python"]["frames_per_s"] / out["yarp_bindings"]["frames_per_s"], 2)
+            out["yarp_python"]["frames_per_s"] / out["yarp_bindings"]["frames_per_s"], 2
+        )
     else:
         out["yarp_skipped"] = f"official YARP bindings not importable ({why})"
     out["parse_only_python"] = bench_parse_only(20000)

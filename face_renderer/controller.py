@@ -7,6 +7,7 @@ A ``FaceChange`` is emitted only when the emotion changes, at ``start`` (neutral
 It also builds the RPC strings the real robot takes on ``/icub/face/emotions/in`` (docs/icub.md
 4.2/4.3); sending them over YARP belongs to the live face sink, not here.
 """
+
 from __future__ import annotations
 
 import json
@@ -130,8 +131,7 @@ def validate_mapping(mapping: Mapping[str, str], where: str = "mapping") -> dict
     unknown = [k for k in mapping if k not in TOUCH_CLASSES]
     if unknown:
         raise ConfigError(
-            f"{where}: unknown touch class {', '.join(map(repr, unknown))}; "
-            f"classes: {', '.join(TOUCH_CLASSES)}"
+            f"{where}: unknown touch class {', '.join(map(repr, unknown))}; classes: {', '.join(TOUCH_CLASSES)}"
         )
     missing = [c for c in TOUCH_CLASSES if c not in mapping]
     if missing:
@@ -141,8 +141,7 @@ def validate_mapping(mapping: Mapping[str, str], where: str = "mapping") -> dict
         emotion = mapping[touch]
         if not isinstance(emotion, str) or emotion.strip().lower() not in EMOTIONS:
             raise ConfigError(
-                f"{where}: unknown emotion {emotion!r} for touch {touch!r}; "
-                f"emotions: {', '.join(EMOTIONS)}"
+                f"{where}: unknown emotion {emotion!r} for touch {touch!r}; emotions: {', '.join(EMOTIONS)}"
             )
         out[touch] = emotion.strip().lower()
     return out
@@ -178,9 +177,7 @@ class EmotionController:
         try:
             return self.mapping[touch]
         except KeyError:
-            raise BadInputError(
-                f"unknown touch class {touch!r}; classes: {', '.join(TOUCH_CLASSES)}"
-            ) from None
+            raise BadInputError(f"unknown touch class {touch!r}; classes: {', '.join(TOUCH_CLASSES)}") from None
 
     def start(self, t: float) -> FaceChange:
         """Show the start state (neutral) and return its event."""

@@ -23,6 +23,7 @@ Disgust has no stock code. Our custom ``dis`` is ``leb=08, reb=01, mou=1A, eli=3
 
 The robot's ini has no ``dis`` entry, so the controller sends it as raw per-part codes.
 """
+
 from __future__ import annotations
 
 import re
@@ -63,9 +64,7 @@ class FaceCode:
         for part in PARTS:
             value = getattr(self, part)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFF:
-                raise ConfigError(
-                    f"face code {part}={value!r} is out of range: each part is one byte, 00..FF"
-                )
+                raise ConfigError(f"face code {part}={value!r} is out of range: each part is one byte, 00..FF")
 
     def raw(self) -> tuple[str, ...]:
         """The raw port strings in ``set all`` order, e.g. ``("L02", "R02", "M08", "S38")``."""
@@ -94,8 +93,7 @@ class Expression:
     description: str
 
 
-def _row(name: str, emotion: str, leb: int, reb: int, mou: int, eli: int, stock: bool,
-         description: str) -> Expression:
+def _row(name: str, emotion: str, leb: int, reb: int, mou: int, eli: int, stock: bool, description: str) -> Expression:
     return Expression(name, emotion, FaceCode(leb, reb, mou, eli), stock, description)
 
 
@@ -112,8 +110,16 @@ EXPRESSIONS: dict[str, Expression] = {
         _row("evi", "evil", 0x01, 0x01, 0x0B, 0x70, True, "V brows, smile"),
         _row("shy", "shyness", 0x04, 0x04, 0x38, 0x70, True, "worried brows, frown"),
         _row("cun", "cunning", 0x04, 0x01, 0x38, 0x38, True, "one worried and one V brow, frown"),
-        _row("dis", "disgust", 0x08, 0x01, 0x1A, 0x38, False,
-             "custom: one brow raised, one lowered, tense grimace, eyes narrowed"),
+        _row(
+            "dis",
+            "disgust",
+            0x08,
+            0x01,
+            0x1A,
+            0x38,
+            False,
+            "custom: one brow raised, one lowered, tense grimace, eyes narrowed",
+        ),
     )
 }
 
@@ -135,8 +141,7 @@ def expression(name: str) -> Expression:
     if key in EMOTIONS:
         return EXPRESSIONS[EMOTIONS[key]]
     raise ConfigError(
-        f"unknown expression or emotion {name!r}; known: {', '.join(EXPRESSIONS)} "
-        f"or {', '.join(EMOTIONS)}"
+        f"unknown expression or emotion {name!r}; known: {', '.join(EXPRESSIONS)} or {', '.join(EMOTIONS)}"
     )
 
 
@@ -179,8 +184,7 @@ def parse_raw(text: str) -> tuple[str, int]:
     s = str(text).strip()
     if len(s) != 3 or s[0].upper() not in LETTER_PART:
         raise ConfigError(
-            f"invalid raw face code {text!r}: expected a letter L, R, M or S and two hex digits, "
-            "e.g. L02, M0B, S70"
+            f"invalid raw face code {text!r}: expected a letter L, R, M or S and two hex digits, e.g. L02, M0B, S70"
         )
     return LETTER_PART[s[0].upper()], _parse_byte(s[1:], f"invalid raw face code {text!r}")
 
@@ -202,9 +206,7 @@ def parse_code(text: str) -> FaceCode:
             part, _, val = item.partition("=")
             part = part.strip().lower()
             if part not in PART_LETTER:
-                raise ConfigError(
-                    f"invalid face code {text!r}: unknown part {part!r}; parts: {', '.join(PARTS)}"
-                )
+                raise ConfigError(f"invalid face code {text!r}: unknown part {part!r}; parts: {', '.join(PARTS)}")
             value = _parse_byte(val, f"invalid face code {text!r}, part {part}")
         else:
             part, value = parse_raw(item)

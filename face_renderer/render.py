@@ -10,6 +10,7 @@ Geometry is kept in texture units and scaled to the requested size, so any size 
 gives the same face. Drawing is cheap (a few polylines on a cached background), and finished faces
 are cached per (code, size), so logging a face at every decision costs well under a millisecond.
 """
+
 from __future__ import annotations
 
 from collections import OrderedDict
@@ -60,12 +61,12 @@ _BOTTOM_BAR = ((188, 397), (206, 404), (230, 407), (254, 408), (278, 407), (302,
 _SIDE_DOT = ((174, 384),)
 _CENTRE = ((198, 384), (254, 384), (310, 384))
 MOUTH: tuple[tuple[tuple[tuple[int, int], ...], ...], ...] = (
-    (_UP_DOT, _mirror(_UP_DOT)),                                   # 0x01 upper corner dots
-    (_UP_DIAG, _mirror(_UP_DIAG)),                                 # 0x02 upper diagonals
-    (_TOP_BAR, _BOTTOM_BAR, _SIDE_DOT, _mirror(_SIDE_DOT)),        # 0x04 open-mouth outline
-    (_CENTRE,),                                                    # 0x08 centre bar
-    (_LOW_DIAG, _mirror(_LOW_DIAG)),                               # 0x10 lower diagonals
-    (_LOW_DOT, _mirror(_LOW_DOT)),                                 # 0x20 lower corner dots
+    (_UP_DOT, _mirror(_UP_DOT)),  # 0x01 upper corner dots
+    (_UP_DIAG, _mirror(_UP_DIAG)),  # 0x02 upper diagonals
+    (_TOP_BAR, _BOTTOM_BAR, _SIDE_DOT, _mirror(_SIDE_DOT)),  # 0x04 open-mouth outline
+    (_CENTRE,),  # 0x08 centre bar
+    (_LOW_DIAG, _mirror(_LOW_DIAG)),  # 0x10 lower diagonals
+    (_LOW_DOT, _mirror(_LOW_DOT)),  # 0x20 lower corner dots
 )
 MOUTH_THICKNESS: float = 14.0
 
@@ -77,11 +78,11 @@ UPPER_LID_SHARE: float = 0.7
 
 # --- colours (RGB) --------------------------------------------------------------------------------
 BACKDROP = (38, 42, 50)
-SHELL = (240, 234, 222)          # the white face cover
+SHELL = (240, 234, 222)  # the white face cover
 SHELL_SHADE = (222, 214, 200)
 LED_ON = (236, 38, 40)
-LED_GLOW = (246, 186, 176)       # halo of a lit LED through the cover
-LED_OFF = (231, 222, 210)        # an unlit LED, faintly visible
+LED_GLOW = (246, 186, 176)  # halo of a lit LED through the cover
+LED_OFF = (231, 222, 210)  # an unlit LED, faintly visible
 SOCKET = (70, 70, 76)
 EYEBALL = (26, 27, 32)
 IRIS = (62, 58, 66)
@@ -149,14 +150,13 @@ _LEDS = tuple(
 )
 
 
-
 def _slices():
     flat = [q for _p, _b, core, halo in _LEDS for q in core + halo]
     ends = np.cumsum([len(q) for q in flat]).tolist()
     spans = list(zip([0] + ends[:-1], ends))
     out, i = [], 0
     for part, bit, core, halo in _LEDS:
-        out.append((part, bit, spans[i:i + len(core)], spans[i + len(core):i + len(core) + len(halo)]))
+        out.append((part, bit, spans[i : i + len(core)], spans[i + len(core) : i + len(core) + len(halo)]))
         i += len(core) + len(halo)
     return np.concatenate(flat), tuple(out)
 
@@ -169,8 +169,10 @@ _LED_POINTS, _LED_SLICES = _slices()
 def _scaled_leds(size: int):
     # scale every outline in one numpy call, then cut the result back into polygons
     scaled = _pts(_LED_POINTS, size / TEXTURE)
-    return tuple((part, bit, [scaled[a:b] for a, b in core], [scaled[a:b] for a, b in halo])
-                 for part, bit, core, halo in _LED_SLICES)
+    return tuple(
+        (part, bit, [scaled[a:b] for a, b in core], [scaled[a:b] for a, b in halo])
+        for part, bit, core, halo in _LED_SLICES
+    )
 
 
 def _fill(img: np.ndarray, polys, colour) -> None:
@@ -185,10 +187,19 @@ def _background(size: int) -> np.ndarray:
     img = np.empty((size, size, 3), np.uint8)
     cv2.rectangle(img, (0, 0), (size - 1, size - 1), BACKDROP, -1)  # ~20x faster than img[:] = colour
     c = (int(256 * s * _ONE), int(262 * s * _ONE))
-    cv2.ellipse(img, c, (int(254 * s * _ONE), int(262 * s * _ONE)), 0, 0, 360, SHELL_SHADE,
-                -1, cv2.LINE_AA, _SHIFT)
-    cv2.ellipse(img, (c[0], c[1] - int(6 * s * _ONE)), (int(244 * s * _ONE), int(250 * s * _ONE)),
-                0, 0, 360, SHELL, -1, cv2.LINE_AA, _SHIFT)
+    cv2.ellipse(img, c, (int(254 * s * _ONE), int(262 * s * _ONE)), 0, 0, 360, SHELL_SHADE, -1, cv2.LINE_AA, _SHIFT)
+    cv2.ellipse(
+        img,
+        (c[0], c[1] - int(6 * s * _ONE)),
+        (int(244 * s * _ONE), int(250 * s * _ONE)),
+        0,
+        0,
+        360,
+        SHELL,
+        -1,
+        cv2.LINE_AA,
+        _SHIFT,
+    )
     for ex, ey in EYE_CENTRES:
         centre = (int(ex * s * _ONE), int(ey * s * _ONE))
         cv2.circle(img, centre, int((EYE_RADIUS + 7) * s * _ONE), SOCKET, -1, cv2.LINE_AA, _SHIFT)
@@ -215,16 +226,24 @@ def _lids(openness: int) -> tuple[np.ndarray, np.ndarray]:
     rr = EYE_RADIUS + 2.0  # lids cover the eyeball rim too
     edge_w = 3.0
     lids, rims = [], []
-    for y_off, upper in ((-rr + 2 * rr * closed * UPPER_LID_SHARE, True),
-                         (rr - 2 * rr * closed * (1 - UPPER_LID_SHARE), False)):
+    for y_off, upper in (
+        (-rr + 2 * rr * closed * UPPER_LID_SHARE, True),
+        (rr - 2 * rr * closed * (1 - UPPER_LID_SHARE), False),
+    ):
         if abs(y_off) >= rr - edge_w:
             continue
         a0 = np.arcsin(y_off / rr)  # angle (y down) where the lid edge meets the eye circle
         ang = (np.pi - a0) + _LID_T * (np.pi + 2 * a0) if upper else a0 + _LID_T * (np.pi - 2 * a0)
         arc = rr * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         half = rr * np.cos(a0)
-        bar = np.array([[-half, y_off - edge_w / 2], [half, y_off - edge_w / 2],
-                        [half, y_off + edge_w / 2], [-half, y_off + edge_w / 2]])
+        bar = np.array(
+            [
+                [-half, y_off - edge_w / 2],
+                [half, y_off - edge_w / 2],
+                [half, y_off + edge_w / 2],
+                [-half, y_off + edge_w / 2],
+            ]
+        )
         for cx, cy in EYE_CENTRES:
             lids.append(arc + (cx, cy))
             rims.append(bar + (cx, cy))
@@ -235,8 +254,15 @@ def _draw_eyes(img: np.ndarray, eli: int, s: float) -> None:
     r = EYE_RADIUS
     for ex, ey in EYE_CENTRES:
         for radius, colour, dx in ((r, EYEBALL, 0), (r * 0.55, IRIS, 0), (7, HIGHLIGHT, -14)):
-            cv2.circle(img, (int((ex + dx) * s * _ONE), int((ey + dx) * s * _ONE)),
-                       int(radius * s * _ONE), colour, -1, cv2.LINE_AA, _SHIFT)
+            cv2.circle(
+                img,
+                (int((ex + dx) * s * _ONE), int((ey + dx) * s * _ONE)),
+                int(radius * s * _ONE),
+                colour,
+                -1,
+                cv2.LINE_AA,
+                _SHIFT,
+            )
     lids, rims = _lids(min(max(int(eli), 0), 100))
     if len(lids):
         _fill(img, list(_pts(lids, s)), LID)
@@ -328,8 +354,7 @@ def clear_caches() -> None:
 
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of an ``(H, W, 3)`` uint8 RGB image."""
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR),
-                           _PNG_PARAMS)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR), _PNG_PARAMS)
     if not ok:  # pragma: no cover - OpenCV failing on a valid uint8 image
         raise ConfigError("PNG encoding failed")
     return buf.tobytes()
@@ -363,7 +388,7 @@ def contact_sheet(faces=None, size: int = 256, columns: int = 3) -> np.ndarray:
         expr = face if isinstance(face, Expression) else find_expression(code)
         r, c = divmod(i, columns)
         x0, y0 = c * tile_w + pad, r * tile_h + pad
-        sheet[y0:y0 + size, x0:x0 + size] = render_face(code, size)
+        sheet[y0 : y0 + size, x0 : x0 + size] = render_face(code, size)
         if expr is not None:
             title = f"{expr.name}: {expr.emotion}" + ("" if expr.stock else " (custom)")
         else:
@@ -375,6 +400,5 @@ def contact_sheet(faces=None, size: int = 256, columns: int = 3) -> np.ndarray:
             thick = 2 if text is title and size >= 160 else 1
             (tw, th), base = cv2.getTextSize(text, font, fs, thick)
             y += th + base + pad // 2
-            cv2.putText(sheet, text, (x0 + (size - tw) // 2, y), font, fs, (30, 30, 34), thick,
-                        cv2.LINE_AA)
+            cv2.putText(sheet, text, (x0 + (size - tw) // 2, y), font, fs, (30, 30, 34), thick, cv2.LINE_AA)
     return sheet

@@ -23,6 +23,7 @@ Posterior predictive of a new contact: Student-t with ``nu_n - d + 1`` degrees o
 the predictive tends to the trained Gaussian; ``kappa0 = inf`` is that limit exactly (updates are
 counted but move nothing, and the predictive is the trained model's eq. 3).
 """
+
 from __future__ import annotations
 
 from math import lgamma
@@ -46,8 +47,13 @@ DEFAULT_ADAPT_CONFIDENCE: float = 0.9
 ADAPT_MODES: tuple[str, ...] = ("off", "supervised", "confident")
 
 
-def adaptation_label(mode: str, instructed: str | None, decided: str | None, confidence: float,
-                     min_confidence: float = DEFAULT_ADAPT_CONFIDENCE) -> str | None:
+def adaptation_label(
+    mode: str,
+    instructed: str | None,
+    decided: str | None,
+    confidence: float,
+    min_confidence: float = DEFAULT_ADAPT_CONFIDENCE,
+) -> str | None:
     """The class a trial's contacts are learnt as, or None to learn nothing from the trial.
 
     Args:
@@ -97,7 +103,9 @@ class AdaptiveTouchModel:
             raise ConfigError(f"adaptation prior strength kappa0 must be > 0 pseudo-contacts, got {kappa0}")
         nu0 = kappa0 + d + 1 if nu0 is None else float(nu0)
         if not nu0 > d + 1:
-            raise ConfigError(f"adaptation nu0 must be > d + 1 = {d + 1} (the prior covariance needs a mean), got {nu0}")
+            raise ConfigError(
+                f"adaptation nu0 must be > d + 1 = {d + 1} (the prior covariance needs a mean), got {nu0}"
+            )
         if np.isinf(kappa0) != np.isinf(nu0):
             raise ConfigError("an infinite prior strength needs both kappa0 and nu0 infinite")
         self.kappa0, self.nu0 = kappa0, nu0
@@ -184,7 +192,11 @@ class AdaptiveTouchModel:
         z = np.linalg.solve(self._chol[None, :, :, :], diff[..., None])[..., 0]
         maha = np.einsum("nkd,nkd->nk", z, z)
         d = len(self.features)
-        return self._log_norm[None, :] - 0.5 * self._logdet[None, :] - 0.5 * (self._df + d)[None, :] * np.log1p(maha / self._df[None, :])
+        return (
+            self._log_norm[None, :]
+            - 0.5 * self._logdet[None, :]
+            - 0.5 * (self._df + d)[None, :] * np.log1p(maha / self._df[None, :])
+        )
 
     #: So an adaptive model stands wherever a ``TouchModel`` is used for inference (the runner).
     log_likelihood = log_predictive
@@ -207,6 +219,7 @@ class AdaptiveTouchModel:
     # --- persistence ------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The participant model file's content: the prior (whole) and each class's posterior."""
+
         def num(v: float):
             return None if np.isinf(v) else float(v)  # JSON has no inf: null = infinite strength
 
@@ -221,8 +234,13 @@ class AdaptiveTouchModel:
             "model_version": int(self.version_),
             "prior": self.prior.to_dict(),
             "per_class": {
-                c: {"kappa": num(self.kappa_[k]), "nu": num(self.nu_[k]), "mean": self.means_[k].tolist(),
-                    "psi": self.psi_[k].tolist(), "n_adapted": int(self.n_adapted_[k])}
+                c: {
+                    "kappa": num(self.kappa_[k]),
+                    "nu": num(self.nu_[k]),
+                    "mean": self.means_[k].tolist(),
+                    "psi": self.psi_[k].tolist(),
+                    "n_adapted": int(self.n_adapted_[k]),
+                }
                 for k, c in enumerate(self.classes)
             },
         }
@@ -273,5 +291,7 @@ class AdaptiveTouchModel:
         return cls.from_dict(data, source=str(path))
 
     def __repr__(self) -> str:
-        return (f"AdaptiveTouchModel(kappa0={self.kappa0}, nu0={self.nu0}, version={self.version_}, "
-                f"n_adapted={self.n_adapted_.tolist()})")
+        return (
+            f"AdaptiveTouchModel(kappa0={self.kappa0}, nu0={self.nu0}, version={self.version_}, "
+            f"n_adapted={self.n_adapted_.tolist()})"
+        )

@@ -4,6 +4,7 @@ Touch classes, features, thresholds and the paper's reported figures come from t
 sections are cited below; the reference is in README.md); skin port sizes and triangle structure
 come from ``docs/icub.md`` section 1.
 """
+
 from __future__ import annotations
 
 # --- touch classes (paper section II-C; K = 4) -------------------------------------------------
@@ -12,8 +13,8 @@ N_CLASSES: int = len(TOUCH_CLASSES)
 #: The one colour table of the classes (RGB 0..255): the Rerun views, the HTML reports and every
 #: matplotlib plot draw a class in this colour (Okabe-Ito hues, distinguishable with colour blindness).
 CLASS_COLORS: dict[str, tuple[int, int, int]] = {
-    "hard": (213, 94, 0),      # vermilion
-    "soft": (0, 158, 115),     # bluish green
+    "hard": (213, 94, 0),  # vermilion
+    "soft": (0, 158, 115),  # bluish green
     "caress": (86, 180, 233),  # sky blue
     "pinch": (204, 121, 167),  # reddish purple
 }
@@ -26,6 +27,7 @@ def class_hex(name: str | None) -> str:
     r, g, b = CLASS_COLORS.get(name or "", NO_CLASS_COLOR)
     return f"#{r:02x}{g:02x}{b:02x}"
 
+
 # --- contact features ---------------------------------------------------------------------------
 #: The paper's two contact features (section II-B), in canonical order: the synthetic sets, the
 #: paper's experiment and the shipped model use exactly these.
@@ -33,8 +35,18 @@ PAPER_FEATURES: tuple[str, ...] = ("pressure", "duration")
 #: Feature names in canonical order (a model over any subset uses this order). The paper's two
 #: first; the rest are computed at contact end by ``perception.features`` (docs/PERCEPTION.md).
 FEATURES: tuple[str, ...] = PAPER_FEATURES + (
-    "peak", "sustain", "area", "area_mm2", "mean_area_mm2", "travel", "speed", "spread", "peaks", "rise_time",
-    "fall_time")
+    "peak",
+    "sustain",
+    "area",
+    "area_mm2",
+    "mean_area_mm2",
+    "travel",
+    "speed",
+    "spread",
+    "peaks",
+    "rise_time",
+    "fall_time",
+)
 #: Unit (and meaning) of each feature. Layout units are mm: iCub parts are laid out in skinGui
 #: units (about 1 mm on the robot, ``perception.layout``) and a registered array's positions are
 #: taken to be mm (docs/formats.md).

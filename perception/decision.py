@@ -11,6 +11,7 @@ A trial that has not crossed the threshold after ``max_contacts`` contacts (defa
 and never counted as correct. A decision needs at least one contact (threshold 0.0 decides on the
 first contact).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -87,8 +88,12 @@ class TrialBelief:
         classes: class names in likelihood order (default ``constants.TOUCH_CLASSES``).
     """
 
-    def __init__(self, threshold: float, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-                 classes: tuple[str, ...] = TOUCH_CLASSES) -> None:
+    def __init__(
+        self,
+        threshold: float,
+        max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+        classes: tuple[str, ...] = TOUCH_CLASSES,
+    ) -> None:
         self.threshold = check_threshold(threshold)
         if int(max_contacts) < 1:
             raise ConfigError(f"max_contacts must be >= 1, got {max_contacts}")
@@ -142,9 +147,16 @@ class TrialBelief:
         """The ``Decision`` event of an ended trial."""
         if not self.done:
             raise BadInputError("trial has not ended yet")
-        return Decision(trial=trial, t=float(t), touch=self.decision, confidence=self.confidence,
-                        contacts_used=self.n_contacts, threshold=self.threshold, forced=self.forced,
-                        posterior=self.posterior)
+        return Decision(
+            trial=trial,
+            t=float(t),
+            touch=self.decision,
+            confidence=self.confidence,
+            contacts_used=self.n_contacts,
+            threshold=self.threshold,
+            forced=self.forced,
+            posterior=self.posterior,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,8 +239,15 @@ class TrialDraws:
     order: np.ndarray
 
     @classmethod
-    def draw(cls, labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.random.Generator,
-             max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int = N_CLASSES) -> "TrialDraws":
+    def draw(
+        cls,
+        labels: np.ndarray,
+        n_thresholds: int,
+        n_trials: int,
+        rng: np.random.Generator,
+        max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+        k: int = N_CLASSES,
+    ) -> "TrialDraws":
         """Classes ``(H, N)`` uniform over K, and per step a uniform that picks a contact of that class."""
         labels = np.asarray(labels)
         order = np.argsort(labels, kind="stable")
@@ -242,8 +261,13 @@ class TrialDraws:
         # drawn step-major (C, H, N) so that each step's uniforms are contiguous
         u = rng.random((max_contacts, n_thresholds, n_trials), dtype=np.float32)
         flat = true.reshape(-1)
-        return cls(true=true, uniforms=u.reshape(max_contacts, -1), size=counts.astype(np.int32)[flat],
-                   start=first.astype(np.int32)[flat], order=order.astype(np.int32))
+        return cls(
+            true=true,
+            uniforms=u.reshape(max_contacts, -1),
+            size=counts.astype(np.int32)[flat],
+            start=first.astype(np.int32)[flat],
+            order=order.astype(np.int32),
+        )
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -270,8 +294,16 @@ class TrialDraws:
         return np.moveaxis(self.step(slice(None)).reshape(cap, h, n), 0, 2)
 
 
-def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, pool_at, cap: int,
-               thr: np.ndarray, decided: np.ndarray, contacts: np.ndarray) -> None:
+def _run_block(
+    ll_t: np.ndarray,
+    pool_s: np.ndarray,
+    pool_map: np.ndarray,
+    pool_at,
+    cap: int,
+    thr: np.ndarray,
+    decided: np.ndarray,
+    contacts: np.ndarray,
+) -> None:
     """Trials of one block, stepping through contacts and carrying only the trials still running
     (compacted), so the work is proportional to the contacts actually used, not to the cap.
     With a uniform prior the recursive posterior (eq. 1-4) is the normalised cumulative
@@ -311,9 +343,16 @@ def _run_block(ll_t: np.ndarray, pool_s: np.ndarray, pool_map: np.ndarray, pool_
         ids, cum, thr = ids.take(kept), cum.take(kept, axis=1), thr.take(kept)
 
 
-def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_trials: int,
-               rng: np.random.Generator, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-               draws: "np.ndarray | TrialDraws | None" = None, true: np.ndarray | None = None) -> TrialResults:
+def run_trials(
+    log_likelihoods: np.ndarray,
+    labels: np.ndarray,
+    thresholds,
+    n_trials: int,
+    rng: np.random.Generator,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    draws: "np.ndarray | TrialDraws | None" = None,
+    true: np.ndarray | None = None,
+) -> TrialResults:
     """Simulated trials, all at once: a class at random, then contacts of that class drawn (with
     replacement) from a pool until a decision or the cap.
 
@@ -352,6 +391,7 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
 
         def pool_at_block(lo, hi):
             return lambda c, ids: by_step[c, lo:hi] if ids is None else by_step[c, lo:hi].take(ids)
+
     thr_all = np.repeat(thresholds, n)
     # classes on the first axis: every reduction over K is then an elementwise op on long rows
     ll_t = np.ascontiguousarray(ll.T if column is None else ll.T[:, column])  # (K, M)
@@ -362,14 +402,24 @@ def run_trials(log_likelihoods: np.ndarray, labels: np.ndarray, thresholds, n_tr
     # blocks of trials small enough for the temporaries to stay in cache
     for lo in range(0, h * n, _TRIAL_BLOCK):
         hi = min(lo + _TRIAL_BLOCK, h * n)
-        _run_block(ll_t, pool_s, pool_map, pool_at_block(lo, hi), cap, thr_all[lo:hi],
-                   decided[lo:hi], contacts[lo:hi])
-    return TrialResults(thresholds=thresholds, true=np.asarray(true), decided=decided.reshape(h, n),
-                        contacts=contacts.reshape(h, n), max_contacts=cap)
+        _run_block(ll_t, pool_s, pool_map, pool_at_block(lo, hi), cap, thr_all[lo:hi], decided[lo:hi], contacts[lo:hi])
+    return TrialResults(
+        thresholds=thresholds,
+        true=np.asarray(true),
+        decided=decided.reshape(h, n),
+        contacts=contacts.reshape(h, n),
+        max_contacts=cap,
+    )
 
 
-def draw_trials(labels: np.ndarray, n_thresholds: int, n_trials: int, rng: np.random.Generator,
-                max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int = N_CLASSES):
+def draw_trials(
+    labels: np.ndarray,
+    n_thresholds: int,
+    n_trials: int,
+    rng: np.random.Generator,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    k: int = N_CLASSES,
+):
     """Random trials: classes ``(H, N)`` uniform over K, pool indices ``(H, N, C)`` of that class
     (``TrialDraws.draw`` with every index computed)."""
     d = TrialDraws.draw(labels, n_thresholds, n_trials, rng, max_contacts, k)

@@ -15,6 +15,7 @@ what a JSON reader gave back (non-finite numbers as the strings ``"NaN"``, ``"In
 ``"-Infinity"``, see ``unfloat``) and ignores unknown keys. The JSON encoding itself (and its JSON
 Schemas) belongs to ``recorder.schemas``.
 """
+
 from __future__ import annotations
 
 import math
@@ -147,23 +148,35 @@ class Contact(_Event):
         return np.array([getattr(self, n) for n in names], dtype=np.float64)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"part": self.part, "index": int(self.index), "t_start": float(self.t_start),
-                "t_end": float(self.t_end), "seq_start": int(self.seq_start), "seq_end": int(self.seq_end),
-                "pressure": float(self.pressure), "duration": float(self.duration), "peak": float(self.peak),
-                "area": int(self.area),
-                "centroid": np.asarray(self.centroid, dtype=float).reshape(-1)[:2].tolist(),
-                "truncated": bool(self.truncated),
-                "area_mm2": float(self.area_mm2), "mean_area_mm2": float(self.mean_area_mm2),
-                "travel": float(self.travel), "speed": float(self.speed), "spread": float(self.spread),
-                "peaks": int(self.peaks), "rise_time": float(self.rise_time), "fall_time": float(self.fall_time),
-                "sustain": float(self.sustain)}
+        return {
+            "part": self.part,
+            "index": int(self.index),
+            "t_start": float(self.t_start),
+            "t_end": float(self.t_end),
+            "seq_start": int(self.seq_start),
+            "seq_end": int(self.seq_end),
+            "pressure": float(self.pressure),
+            "duration": float(self.duration),
+            "peak": float(self.peak),
+            "area": int(self.area),
+            "centroid": np.asarray(self.centroid, dtype=float).reshape(-1)[:2].tolist(),
+            "truncated": bool(self.truncated),
+            "area_mm2": float(self.area_mm2),
+            "mean_area_mm2": float(self.mean_area_mm2),
+            "travel": float(self.travel),
+            "speed": float(self.speed),
+            "spread": float(self.spread),
+            "peaks": int(self.peaks),
+            "rise_time": float(self.rise_time),
+            "fall_time": float(self.fall_time),
+            "sustain": float(self.sustain),
+        }
 
     @classmethod
     def _decode(cls, d):
         # journals written before contacts carried their frame numbers and centroid lack those keys
         # (and those written before the features beyond the paper lack them: the fields' defaults)
-        return {"seq_start": -1, "seq_end": -1, **d,
-                "centroid": _vector(d.get("centroid", [math.nan, math.nan]))}
+        return {"seq_start": -1, "seq_end": -1, **d, "centroid": _vector(d.get("centroid", [math.nan, math.nan]))}
 
 
 @dataclass(frozen=True, eq=False)
@@ -393,15 +406,21 @@ class TrialEnd(_Event):
         d = {f.name: _plain(getattr(self, f.name)) for f in fields(self) if f.name not in ("posteriors", "contacts")}
         if self.model_version is None:
             del d["model_version"]
-        d["posteriors"] = (np.asarray(self.posteriors, dtype=float).reshape(-1, len(TOUCH_CLASSES)).tolist()
-                           if np.size(self.posteriors) else [])
+        d["posteriors"] = (
+            np.asarray(self.posteriors, dtype=float).reshape(-1, len(TOUCH_CLASSES)).tolist()
+            if np.size(self.posteriors)
+            else []
+        )
         d["contacts"] = [c.to_dict() for c in self.contacts]
         return d
 
     @classmethod
     def _decode(cls, d):
-        return {**d, "posteriors": _vector(d.get("posteriors", [])).reshape(-1, len(TOUCH_CLASSES)),
-                "contacts": tuple(Contact.from_dict(c) for c in d.get("contacts", ()))}
+        return {
+            **d,
+            "posteriors": _vector(d.get("posteriors", [])).reshape(-1, len(TOUCH_CLASSES)),
+            "contacts": tuple(Contact.from_dict(c) for c in d.get("contacts", ())),
+        }
 
 
 @dataclass(frozen=True)
@@ -450,14 +469,25 @@ class ModelUpdate(_Event):
 
     def to_dict(self) -> dict[str, Any]:
         """Plain Python values; an infinite kappa/nu (a prior of infinite strength) as None."""
+
         def nums(a) -> list:
             return [None if np.isinf(v) else float(v) for v in np.asarray(a, dtype=float).reshape(-1)]
 
-        return {"trial": int(self.trial), "t": float(self.t), "version": int(self.version), "mode": self.mode,
-                "label": self.label, "contacts_learnt": int(self.contacts_learnt), "features": list(self.features),
-                "classes": list(self.classes), "means": np.asarray(self.means, dtype=float).tolist(),
-                "covariances": np.asarray(self.covariances, dtype=float).tolist(), "kappa": nums(self.kappa),
-                "nu": nums(self.nu), "n_adapted": [int(v) for v in np.asarray(self.n_adapted).reshape(-1)]}
+        return {
+            "trial": int(self.trial),
+            "t": float(self.t),
+            "version": int(self.version),
+            "mode": self.mode,
+            "label": self.label,
+            "contacts_learnt": int(self.contacts_learnt),
+            "features": list(self.features),
+            "classes": list(self.classes),
+            "means": np.asarray(self.means, dtype=float).tolist(),
+            "covariances": np.asarray(self.covariances, dtype=float).tolist(),
+            "kappa": nums(self.kappa),
+            "nu": nums(self.nu),
+            "n_adapted": [int(v) for v in np.asarray(self.n_adapted).reshape(-1)],
+        }
 
     @classmethod
     def _decode(cls, d):
@@ -465,6 +495,13 @@ class ModelUpdate(_Event):
             return np.array([np.inf if v is None else float(v) for v in a], dtype=np.float64)
 
         k, dim = len(d["classes"]), len(d["features"])
-        return {**d, "features": tuple(d["features"]), "classes": tuple(d["classes"]),
-                "means": _vector(d["means"]).reshape(k, dim), "covariances": _vector(d["covariances"]).reshape(k, dim, dim),
-                "kappa": nums(d["kappa"]), "nu": nums(d["nu"]), "n_adapted": np.asarray(d["n_adapted"], dtype=np.int64)}
+        return {
+            **d,
+            "features": tuple(d["features"]),
+            "classes": tuple(d["classes"]),
+            "means": _vector(d["means"]).reshape(k, dim),
+            "covariances": _vector(d["covariances"]).reshape(k, dim, dim),
+            "kappa": nums(d["kappa"]),
+            "nu": nums(d["nu"]),
+            "n_adapted": np.asarray(d["n_adapted"], dtype=np.int64),
+        }

@@ -34,6 +34,7 @@ the settings' ``scale`` where a feature is normalised, layout units = mm):
 - ``rise_time``: from the first frame to the first frame of peak activation, s; ``fall_time``: from
   the last frame of peak activation to the last frame, s.
 """
+
 from __future__ import annotations
 
 import math
@@ -112,8 +113,17 @@ def count_peaks(a: np.ndarray, floor: float, band: float) -> int:
     return int(np.count_nonzero(h - np.maximum(left_min, right_min) >= prominence))
 
 
-def contact_features(t: np.ndarray, a: np.ndarray, q: np.ndarray, *, rate_hz: float, scale: float,
-                     pitch: float, floor: float, band: float) -> dict:
+def contact_features(
+    t: np.ndarray,
+    a: np.ndarray,
+    q: np.ndarray,
+    *,
+    rate_hz: float,
+    scale: float,
+    pitch: float,
+    floor: float,
+    band: float,
+) -> dict:
     """The features of one contact (module docstring) from its per-frame series.
 
     Args:

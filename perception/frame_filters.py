@@ -5,6 +5,7 @@ taxels 0), the baseline tracker, the spatial median, and the spatial gate (``min
 taxel counts only in a connected group of >= K active neighbours on the layout, so an isolated
 spike never opens or holds a contact). docs/PERCEPTION.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,10 +67,19 @@ def fit_taxel_floor(params: SensationParams, idle: dict) -> SensationParams:
             stuck = (len(x) >= 2) & (x.max(axis=0) == x.min(axis=0)) & (x[0] > float(np.median(x)))
             hot[idx] = busy | stuck
             if len(idx) and hot[idx].all():
-                raise ConfigError(f"every pressure taxel of {part} is hot on its {len(x)} idle frames (above {level:g} raw "
-                                  f"on more than {hf:g} of them): raise --hot-fraction, or check that those frames are idle")
-        entries.append(PartFloor(part=part, floor=tuple(float(f) for f in floor), hot=tuple(bool(h) for h in hot),
-                                 idle_frames=int(len(x)), hot_level=level))
+                raise ConfigError(
+                    f"every pressure taxel of {part} is hot on its {len(x)} idle frames (above {level:g} raw "
+                    f"on more than {hf:g} of them): raise --hot-fraction, or check that those frames are idle"
+                )
+        entries.append(
+            PartFloor(
+                part=part,
+                floor=tuple(float(f) for f in floor),
+                hot=tuple(bool(h) for h in hot),
+                idle_frames=int(len(x)),
+                hot_level=level,
+            )
+        )
     return replace(params, taxel_floor=TaxelFloor(parts=tuple(entries), quantile=q, hot_fraction=hf))
 
 
@@ -108,8 +118,10 @@ class FramePrefilter:
         if params.taxel_floor is not None:
             self.floor = params.taxel_floor.effective_floor(part, n)[idx]
         elif params.needs_floor:
-            raise ConfigError("sensation floor_quantile / hot_fraction are set but no taxel floor was learnt: it comes "
-                              "from idle frames (train --from with --floor-quantile/--hot-fraction, or fit_taxel_floor)")
+            raise ConfigError(
+                "sensation floor_quantile / hot_fraction are set but no taxel floor was learnt: it comes "
+                "from idle frames (train --from with --floor-quantile/--hot-fraction, or fit_taxel_floor)"
+            )
         # the layout's neighbour pairs as indices into the pressure taxels
         local = np.full(n, -1, np.int64)
         local[idx] = np.arange(len(idx))
@@ -159,12 +171,12 @@ class FramePrefilter:
         times = np.zeros(len(values)) if t is None else t  # stateless filters ignore the times
         out = np.empty(values.shape, np.float32)
         for i in range(0, len(values), chunk):
-            x = np.asarray(values[i:i + chunk], dtype=np.float64)[:, self.idx]
+            x = np.asarray(values[i : i + chunk], dtype=np.float64)[:, self.idx]
             if not self.stateless:
-                x = np.stack([self._track(row, ti) for row, ti in zip(x, times[i:i + chunk])]) if len(x) else x
+                x = np.stack([self._track(row, ti) for row, ti in zip(x, times[i : i + chunk])]) if len(x) else x
             elif self.floor is not None:
                 x = np.maximum(x - self.floor, 0.0)
-            out[i:i + chunk] = self._spatial(x)
+            out[i : i + chunk] = self._spatial(x)
         return out
 
     def _spatial(self, x: np.ndarray) -> np.ndarray:
@@ -194,7 +206,7 @@ class FramePrefilter:
             out[src] = out[dst] = True
         elif len(src):
             nodes, inv = np.unique(np.concatenate([src, dst]), return_inverse=True)
-            labels = _components(len(nodes), inv[:len(src)], inv[len(src):])
+            labels = _components(len(nodes), inv[: len(src)], inv[len(src) :])
             out[nodes[np.bincount(labels)[labels] >= self.min_taxels]] = True
         return out.reshape(f, m)
 

@@ -10,6 +10,7 @@ pass ``fsync=False``: an fsync costs ~15 ms a file here against ~1.3 ms for the 
 (200 files of 20 kB on this machine's ext4), which an export of hundreds of files would pay. Every read failure is one line naming the file and
 what it was meant to be.
 """
+
 from __future__ import annotations
 
 import json
@@ -90,8 +91,9 @@ def write_atomic(path: str | Path, data: str | bytes, fsync: bool = True) -> Pat
     return path
 
 
-def write_json_atomic(path: str | Path, obj: Any, default: Callable[[Any], Any] | None = None,
-                      fsync: bool = True) -> Path:
+def write_json_atomic(
+    path: str | Path, obj: Any, default: Callable[[Any], Any] | None = None, fsync: bool = True
+) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically (``atomic_path``); ``default`` as for
     ``json.dumps`` (how to write what JSON has no type for)."""
     return write_atomic(path, json.dumps(obj, indent=2, default=default) + "\n", fsync)
@@ -115,8 +117,14 @@ def read_json_file(path: str | Path, what: str, error: type[TouchEmotionError] =
         raise error(f"{path}: {what} is corrupt or truncated (JSON error at line {exc.lineno}: {exc.msg})") from None
 
 
-def check_file_header(data: Any, file_format: str, version: int | Collection[int], what: str,
-                      error: Callable[[str], Exception], missing_ok: bool = False) -> None:
+def check_file_header(
+    data: Any,
+    file_format: str,
+    version: int | Collection[int],
+    what: str,
+    error: Callable[[str], Exception],
+    missing_ok: bool = False,
+) -> None:
     """Raise ``error(message)`` unless ``data`` is a JSON object whose ``format`` is ``file_format``
     and whose ``version`` is ``version`` (or one of the versions this software reads): the header
     check every versioned file of the project makes.
@@ -129,8 +137,9 @@ def check_file_header(data: Any, file_format: str, version: int | Collection[int
     versions = (version,) if isinstance(version, int) else tuple(version)
     if not isinstance(data, dict) or data.get("format", file_format if missing_ok else None) != file_format:
         found = data.get("format") if isinstance(data, dict) else None
-        raise error(f"not a {what} (expected format {file_format!r}"
-                    + (f", found {found!r})" if found is not None else ")"))
+        raise error(
+            f"not a {what} (expected format {file_format!r}" + (f", found {found!r})" if found is not None else ")")
+        )
     found_version = data.get("version", versions[-1] if missing_ok else None)
     if found_version not in versions:
         reads = f"version {versions[0]}" if len(versions) == 1 else f"versions {', '.join(map(str, versions))}"

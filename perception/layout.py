@@ -16,6 +16,7 @@ frames, so a session of a 16 x 16 grid replays, trains and draws as that grid an
 docs/icub.md: upper arm 40 of 64 slots, forearm 24 of 32, torso 44 of 64; the hand has 5 fingertips
 (indices 0-59) and the palm (96-143, thermal pads at palm-local 11, 23, 35, 43).
 """
+
 from __future__ import annotations
 
 import re
@@ -29,14 +30,26 @@ from .errors import BadInputError, ConfigError
 from .jsonfile import check_file_header, read_json_file
 
 #: Taxel offsets inside a triangle_10pad, skinGui units x40 (Triangle_10pad.h, docs/icub.md 1.6).
-TRIANGLE_TAXEL_OFFSETS = np.array(
-    [
-        [257.2, 0.0], [385.83, -222.83], [128.62, -222.83], [0.0, 0.0],
-        [-128.62, -222.83], [-385.83, -222.83], [-256.3, -147.64], [-257.2, 0.0],
-        [-128.62, 222.83], [0.0, 445.54], [0.0, 296.55], [128.62, 222.83],
-    ],
-    dtype=np.float64,
-) / 40.0
+TRIANGLE_TAXEL_OFFSETS = (
+    np.array(
+        [
+            [257.2, 0.0],
+            [385.83, -222.83],
+            [128.62, -222.83],
+            [0.0, 0.0],
+            [-128.62, -222.83],
+            [-385.83, -222.83],
+            [-256.3, -147.64],
+            [-257.2, 0.0],
+            [-128.62, 222.83],
+            [0.0, 445.54],
+            [0.0, 296.55],
+            [128.62, 222.83],
+        ],
+        dtype=np.float64,
+    )
+    / 40.0
+)
 #: Triangle outline before rotation, skinGui units.
 TRIANGLE_OUTLINE = np.array([[-55 / 4, -32.5 / 4], [55 / 4, -32.5 / 4], [0.0, 63 / 4]])
 _TRI_SIDE = 55 / 2
@@ -153,9 +166,14 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else np.zeros((0, 2), np.int64)
     i, j = pairs[:, 0], pairs[:, 1]
     layout = TaxelLayout(
-        part=part, positions=pos.astype(np.float32), taxel=np.ones(n, bool), thermal=np.zeros(n, bool),
-        triangle=np.zeros(n, np.int64), outlines=np.zeros((0, 3, 2), np.float32),
-        neighbours=np.stack([i, j], -1).astype(np.int64), neighbour_distance=float(neighbour_distance),
+        part=part,
+        positions=pos.astype(np.float32),
+        taxel=np.ones(n, bool),
+        thermal=np.zeros(n, bool),
+        triangle=np.zeros(n, np.int64),
+        outlines=np.zeros((0, 3, 2), np.float32),
+        neighbours=np.stack([i, j], -1).astype(np.int64),
+        neighbour_distance=float(neighbour_distance),
     )
     for arr in (layout.positions, layout.taxel, layout.thermal, layout.triangle, layout.outlines, layout.neighbours):
         arr.setflags(write=False)
@@ -197,12 +215,20 @@ def layout_to_dict(part: str) -> dict:
         return {"name": part, "kind": "icub", "size": SKIN_PART_SIZES[part]}
     lay = _ARRAY_LAYOUTS.get(part)
     if lay is None:
-        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
-                          "(or an array registered with perception.layout.register_layout)")
+        raise ConfigError(
+            f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+            "(or an array registered with perception.layout.register_layout)"
+        )
     # shortest decimal that reads back as the same float32 (5.0, not 5.000000000000001)
     pos = [[float(str(x)), float(str(y))] for x, y in lay.positions]
-    return {"name": part, "kind": "array", "size": lay.size, "units": "layout units (about mm), x right, y up",
-            "neighbour_distance": float(lay.neighbour_distance), "positions": pos}
+    return {
+        "name": part,
+        "kind": "array",
+        "size": lay.size,
+        "units": "layout units (about mm), x right, y up",
+        "neighbour_distance": float(lay.neighbour_distance),
+        "positions": pos,
+    }
 
 
 def layout_from_dict(d, source: str = "layout") -> str:
@@ -237,8 +263,12 @@ def layout_from_dict(d, source: str = "layout") -> str:
     except (TypeError, ValueError):
         raise BadInputError(f"{source}: array {name!r} neighbour_distance is not a number") from None
     registered = _ARRAY_LAYOUTS.get(name)
-    if registered is None or registered.size != len(pos) or registered.neighbour_distance != nd \
-            or not np.array_equal(registered.positions, pos.astype(np.float32)):
+    if (
+        registered is None
+        or registered.size != len(pos)
+        or registered.neighbour_distance != nd
+        or not np.array_equal(registered.positions, pos.astype(np.float32))
+    ):
         register_layout(name, pos, neighbour_distance=nd)
     return name
 
@@ -246,16 +276,20 @@ def layout_from_dict(d, source: str = "layout") -> str:
 def skin_info(parts, rate_hz: float | None) -> dict:
     """What a recording says about its skin (MNE-style ``info``): the frame rate and each part's
     description (``layout_to_dict``), in the order the parts stream."""
-    return {"format": SKIN_INFO_FORMAT, "version": SKIN_INFO_VERSION,
-            "rate_hz": None if rate_hz is None else float(rate_hz),
-            "parts": [layout_to_dict(p) for p in parts]}
+    return {
+        "format": SKIN_INFO_FORMAT,
+        "version": SKIN_INFO_VERSION,
+        "rate_hz": None if rate_hz is None else float(rate_hz),
+        "parts": [layout_to_dict(p) for p in parts],
+    }
 
 
 def register_skin_info(info, source: str = "skin info") -> tuple[str, ...]:
     """Register every array a ``skin_info`` describes; returns the part names in order.
     Raises ``BadInputError`` (one line) for a description this software cannot read."""
-    check_file_header(info, SKIN_INFO_FORMAT, SKIN_INFO_VERSION, "skin description",
-                      lambda msg: BadInputError(f"{source}: {msg}"))
+    check_file_header(
+        info, SKIN_INFO_FORMAT, SKIN_INFO_VERSION, "skin description", lambda msg: BadInputError(f"{source}: {msg}")
+    )
     parts = info.get("parts")
     if not isinstance(parts, list) or not parts:
         raise BadInputError(f"{source}: the skin description lists no parts")
@@ -293,8 +327,10 @@ def load_layout(path, name: str | None = None) -> str:
         else:
             pos = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
     except (OSError, ValueError) as exc:
-        raise BadInputError(f"{p.name}: not a taxel table (x,y header and one row per taxel, or (n, 2) .npy): "
-                            f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        raise BadInputError(
+            f"{p.name}: not a taxel table (x,y header and one row per taxel, or (n, 2) .npy): "
+            f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        ) from None
     stem = p.name.split(".")[0]
     array = name or (re.sub(r"[^A-Za-z0-9_\-]", "_", stem)[:64] or "array")
     return layout_from_dict({"name": array, "kind": "array", "positions": pos}, p.name)

@@ -10,6 +10,7 @@ feature names, set and units, the covariance estimator, per-class mean / covaria
 regularisation and a SHA-256 of the training data, so a recording can name exactly which model
 perceived it (version 2; version-1 files, before feature sets and estimators, still read).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -40,7 +41,9 @@ def _canonical_features(features) -> tuple[str, ...]:
     features = (features,) if isinstance(features, str) else tuple(features)
     unknown = [f for f in features if f not in FEATURES]
     if unknown or not features or len(set(features)) != len(features):
-        raise ConfigError(f"features must be a non-empty subset of {', '.join(FEATURES)}; got {', '.join(features) or 'none'}")
+        raise ConfigError(
+            f"features must be a non-empty subset of {', '.join(FEATURES)}; got {', '.join(features) or 'none'}"
+        )
     return tuple(f for f in FEATURES if f in features)
 
 
@@ -59,8 +62,10 @@ def parse_features(text: str) -> tuple[str, ...]:
     items = [s.strip() for s in text.split(",") if s.strip()]
     unknown = [f for f in items if f not in FEATURES]
     if unknown or not items:
-        raise ConfigError(f"unknown feature(s) {', '.join(unknown) or repr(text)}: give a feature set "
-                          f"({', '.join(FEATURE_SETS)}) or features ({', '.join(FEATURES)}), comma separated")
+        raise ConfigError(
+            f"unknown feature(s) {', '.join(unknown) or repr(text)}: give a feature set "
+            f"({', '.join(FEATURE_SETS)}) or features ({', '.join(FEATURES)}), comma separated"
+        )
     return _canonical_features(items)
 
 
@@ -123,8 +128,13 @@ class TouchModel:
             SHA-256), sensor / part / layout, per-class counts and feature ranges, date, version.
     """
 
-    def __init__(self, features=("pressure", "duration"), regularisation: float = 1e-3,
-                 classes: tuple[str, ...] = TOUCH_CLASSES, covariance: str = "ml") -> None:
+    def __init__(
+        self,
+        features=("pressure", "duration"),
+        regularisation: float = 1e-3,
+        classes: tuple[str, ...] = TOUCH_CLASSES,
+        covariance: str = "ml",
+    ) -> None:
         self.features = _canonical_features(features)
         self.covariance = check_covariance(covariance)
         if not (np.isfinite(regularisation) and regularisation >= 0):
@@ -156,7 +166,9 @@ class TouchModel:
         counts = np.bincount(y, minlength=len(self.classes))
         empty = [c for c, n in zip(self.classes, counts) if n == 0]
         if empty:
-            raise BadInputError(f"no training contacts for class(es) {', '.join(empty)}; every touch class needs at least one")
+            raise BadInputError(
+                f"no training contacts for class(es) {', '.join(empty)}; every touch class needs at least one"
+            )
         pooled_var = X.var(axis=0) if len(X) > 1 else np.ones(X.shape[1])
         ridge = self.regularisation * np.where(pooled_var > 0, pooled_var, 1.0) + 1e-12
         d = X.shape[1]
@@ -316,8 +328,13 @@ class TouchModel:
 
     def _fitted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(means_, covariances_, counts_, Cholesky factors, log-determinants)`` of a fitted model."""
-        if (self.means_ is None or self.covariances_ is None or self.counts_ is None or self._chol is None
-                or self._logdet is None):
+        if (
+            self.means_ is None
+            or self.covariances_ is None
+            or self.counts_ is None
+            or self._chol is None
+            or self._logdet is None
+        ):
             raise ConfigError("touch model is not fitted; call fit() or TouchModel.load()")
         return self.means_, self.covariances_, self.counts_, self._chol, self._logdet
 
@@ -348,8 +365,10 @@ class TouchModel:
 
     def __repr__(self) -> str:
         state = f"counts={self.counts_.tolist()}" if self.counts_ is not None else "unfitted"
-        return (f"TouchModel(features={self.features}, regularisation={self.regularisation}, "
-                f"covariance={self.covariance!r}, {state})")
+        return (
+            f"TouchModel(features={self.features}, regularisation={self.regularisation}, "
+            f"covariance={self.covariance!r}, {state})"
+        )
 
 
 @lru_cache(maxsize=1)

@@ -24,6 +24,7 @@ for ``iterations`` rounds. Between-participant spreads of gain and tempo are est
 per-participant means when the recordings hold at least ``MIN_GROUPS`` participants, otherwise the
 defaults are kept (and the file says so).
 """
+
 from __future__ import annotations
 
 import math
@@ -80,29 +81,43 @@ def touch_statistics(labels, pressure, duration, touch) -> dict[str, dict]:
     labels, touch = np.asarray(labels).astype(str), np.asarray(touch)
     pressure, duration = np.asarray(pressure, dtype=float), np.asarray(duration, dtype=float)
     out: dict[str, dict] = {}
-    for c in sorted(set(labels.tolist()), key=lambda x: (x not in TOUCH_CLASSES, TOUCH_CLASSES.index(x) if x in TOUCH_CLASSES else 0, x)):
+    for c in sorted(
+        set(labels.tolist()),
+        key=lambda x: (x not in TOUCH_CLASSES, TOUCH_CLASSES.index(x) if x in TOUCH_CLASSES else 0, x),
+    ):
         m = labels == c
         ids, counts = np.unique(touch[m], return_counts=True)
         single = np.isin(touch, ids[counts == 1]) & m
         p1, d1 = pressure[single], duration[single]
-        row = {"touches": int(len(ids)), "contacts": int(m.sum()), "contacts_per_touch": float(counts.mean()),
-               "split_share": float(np.mean(counts > 1)),
-               "contacts_per_split_touch": float(counts[counts > 1].mean()) if np.any(counts > 1) else 2.0,
-               "cv_pressure": float(np.std(pressure[m], ddof=1) / np.mean(pressure[m])) if m.sum() > 1 else 0.0,
-               "cv_duration": float(np.std(duration[m], ddof=1) / np.mean(duration[m])) if m.sum() > 1 else 0.0}
+        row = {
+            "touches": int(len(ids)),
+            "contacts": int(m.sum()),
+            "contacts_per_touch": float(counts.mean()),
+            "split_share": float(np.mean(counts > 1)),
+            "contacts_per_split_touch": float(counts[counts > 1].mean()) if np.any(counts > 1) else 2.0,
+            "cv_pressure": float(np.std(pressure[m], ddof=1) / np.mean(pressure[m])) if m.sum() > 1 else 0.0,
+            "cv_duration": float(np.std(duration[m], ddof=1) / np.mean(duration[m])) if m.sum() > 1 else 0.0,
+        }
         if len(p1) >= 2:
             sp, sd = robust_log_sigma(p1), robust_log_sigma(d1)
             mp, md = float(np.median(p1)), float(np.median(d1))
-            row.update({"median_pressure": mp, "median_duration": md, "log_sigma_pressure": sp,
-                        "log_sigma_duration": sd,
-                        "too_hard_share": tail_excess(float(np.mean(p1 > 2 * mp)), sp, 2.0),
-                        "too_soft_share": tail_excess(float(np.mean(p1 < 0.5 * mp)), sp, 0.5),
-                        "partial_share": tail_excess(float(np.mean(d1 < 0.5 * md)), sd, 0.5)})
+            row.update(
+                {
+                    "median_pressure": mp,
+                    "median_duration": md,
+                    "log_sigma_pressure": sp,
+                    "log_sigma_duration": sd,
+                    "too_hard_share": tail_excess(float(np.mean(p1 > 2 * mp)), sp, 2.0),
+                    "too_soft_share": tail_excess(float(np.mean(p1 < 0.5 * mp)), sp, 0.5),
+                    "partial_share": tail_excess(float(np.mean(d1 < 0.5 * md)), sd, 0.5),
+                }
+            )
         out[c] = row
     return out
 
 
 # --- the file --------------------------------------------------------------------------------------
+
 
 def population_to_dict(pop: PopulationParameters, **extra) -> dict:
     d = asdict(pop)
@@ -128,8 +143,17 @@ def population_from_dict(data, source: str = "simulated-participants file") -> P
         missing = [c for c in TOUCH_CLASSES if c not in behaviour]
         if missing:
             raise bad(f"no behaviour for class {missing[0]!r}")
-        scalars = {k: float(p[k]) for k in ("gain_spread", "tempo_spread", "footprint_spread", "part_preference",
-                                             "drift_gain_sd", "drift_tempo_sd")}
+        scalars = {
+            k: float(p[k])
+            for k in (
+                "gain_spread",
+                "tempo_spread",
+                "footprint_spread",
+                "part_preference",
+                "drift_gain_sd",
+                "drift_tempo_sd",
+            )
+        }
         lift = tuple(float(x) for x in p.get("lift_s", POPULATION.lift_s))
     except ModelFileError:
         raise
@@ -165,8 +189,10 @@ def load_population(path) -> PopulationParameters:
 
 # --- fitting ---------------------------------------------------------------------------------------
 
-def simulate_touches(pop: PopulationParameters, touch: str, n: int, seed: int, part: str = TRAINING_PART,
-                     with_variants: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def simulate_touches(
+    pop: PopulationParameters, touch: str, n: int, seed: int, part: str = TRAINING_PART, with_variants: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` touches of the population's median participant on ``part``, segmented by the default
     sensation stage. Returns ``(pressure, duration, touch_index)`` of the contacts found.
 
@@ -207,9 +233,15 @@ def simulate_touches(pop: PopulationParameters, touch: str, n: int, seed: int, p
     return (np.array([c.pressure for c in contacts]), np.array([c.duration for c in contacts]), idx)
 
 
-def fit_population(stats: dict[str, dict], *, base: PopulationParameters = POPULATION, part: str = TRAINING_PART,
-                   groups: dict[str, dict[str, tuple[float, float]]] | None = None, iterations: int = 3,
-                   seed: int = 0) -> tuple[PopulationParameters, dict]:
+def fit_population(
+    stats: dict[str, dict],
+    *,
+    base: PopulationParameters = POPULATION,
+    part: str = TRAINING_PART,
+    groups: dict[str, dict[str, tuple[float, float]]] | None = None,
+    iterations: int = 3,
+    seed: int = 0,
+) -> tuple[PopulationParameters, dict]:
     """A population whose median participant's touches have the measured per-class statistics.
 
     Args:
@@ -225,12 +257,21 @@ def fit_population(stats: dict[str, dict], *, base: PopulationParameters = POPUL
     """
     missing = [c for c in TOUCH_CLASSES if "median_pressure" not in stats.get(c, {})]
     if missing:
-        raise ConfigError(f"the recordings hold fewer than 2 single-contact touches of {missing[0]!r}; "
-                          "cannot fit simulated participants")
-    behaviour = {c: replace(base.behaviour[c],
-                            split_share=stats[c]["split_share"], contacts_per_split=max(2.0, stats[c]["contacts_per_split_touch"]),
-                            too_hard=stats[c]["too_hard_share"], too_soft=stats[c]["too_soft_share"],
-                            partial=stats[c]["partial_share"]) for c in TOUCH_CLASSES}
+        raise ConfigError(
+            f"the recordings hold fewer than 2 single-contact touches of {missing[0]!r}; "
+            "cannot fit simulated participants"
+        )
+    behaviour = {
+        c: replace(
+            base.behaviour[c],
+            split_share=stats[c]["split_share"],
+            contacts_per_split=max(2.0, stats[c]["contacts_per_split_touch"]),
+            too_hard=stats[c]["too_hard_share"],
+            too_soft=stats[c]["too_soft_share"],
+            partial=stats[c]["partial_share"],
+        )
+        for c in TOUCH_CLASSES
+    }
     pop = replace(base, behaviour=behaviour)
     simulated = {}
     for r in range(iterations):
@@ -240,17 +281,23 @@ def fit_population(stats: dict[str, dict], *, base: PopulationParameters = POPUL
             p, d, idx = simulate_touches(pop, c, FIT_TOUCHES, seed + r, part)
             if len(p) < 2:
                 raise ConfigError(f"no {c!r} contact found when simulating the fitted participant on {part}")
-            sim = {"median_pressure": float(np.median(p)), "median_duration": float(np.median(d)),
-                   "log_sigma_pressure": robust_log_sigma(p), "log_sigma_duration": robust_log_sigma(d)}
+            sim = {
+                "median_pressure": float(np.median(p)),
+                "median_duration": float(np.median(d)),
+                "log_sigma_pressure": robust_log_sigma(p),
+                "log_sigma_duration": robust_log_sigma(d),
+            }
             simulated[c] = sim
             # what the simulation adds to the generator's own spread (footprint, position, noise)
-            extra_p = max(sim["log_sigma_pressure"] ** 2 - b.amplitude_spread ** 2, 0.0)
-            extra_d = max(sim["log_sigma_duration"] ** 2 - b.press_spread ** 2, 0.0)
+            extra_p = max(sim["log_sigma_pressure"] ** 2 - b.amplitude_spread**2, 0.0)
+            extra_d = max(sim["log_sigma_duration"] ** 2 - b.press_spread**2, 0.0)
             new[c] = replace(
-                b, amplitude_scale=b.amplitude_scale * s["median_pressure"] / sim["median_pressure"],
+                b,
+                amplitude_scale=b.amplitude_scale * s["median_pressure"] / sim["median_pressure"],
                 press_scale=b.press_scale * s["median_duration"] / sim["median_duration"],
-                amplitude_spread=math.sqrt(max(s["log_sigma_pressure"] ** 2 - extra_p, 0.01 ** 2)),
-                press_spread=math.sqrt(max(s["log_sigma_duration"] ** 2 - extra_d, 0.01 ** 2)))
+                amplitude_spread=math.sqrt(max(s["log_sigma_pressure"] ** 2 - extra_p, 0.01**2)),
+                press_spread=math.sqrt(max(s["log_sigma_duration"] ** 2 - extra_d, 0.01**2)),
+            )
         pop = replace(pop, behaviour=new)
     notes = []
     if groups and len(groups) >= MIN_GROUPS:
@@ -262,11 +309,15 @@ def fit_population(stats: dict[str, dict], *, base: PopulationParameters = POPUL
                 if len(vals) >= MIN_GROUPS:
                     per_class.append(vals - vals.mean())
             resid = np.concatenate(per_class) if per_class else np.zeros(1)
-            spreads.append(float(np.sqrt(np.mean(resid ** 2))))
+            spreads.append(float(np.sqrt(np.mean(resid**2))))
         pop = replace(pop, gain_spread=spreads[0], tempo_spread=spreads[1])
-        notes.append(f"between-participant gain / tempo spreads from {len(groups)} participants' mean log "
-                     "pressure / duration per class (sampling noise not removed: an upper bound)")
+        notes.append(
+            f"between-participant gain / tempo spreads from {len(groups)} participants' mean log "
+            "pressure / duration per class (sampling noise not removed: an upper bound)"
+        )
     else:
-        notes.append(f"between-participant spreads, footprint, preferred part and drift: the defaults "
-                     f"(the recordings hold {len(groups or {})} participant(s); {MIN_GROUPS} needed)")
+        notes.append(
+            f"between-participant spreads, footprint, preferred part and drift: the defaults "
+            f"(the recordings hold {len(groups or {})} participant(s); {MIN_GROUPS} needed)"
+        )
     return pop, {"targets": stats, "simulated_last_round": simulated, "notes": notes, "part": part}

@@ -8,6 +8,7 @@ yet; a value shown is the one in use (the frames a length limit in seconds comes
 Idle frames (outside every labelled touch) are metered in chunks (``IdleNoiseMeter``), so a long
 recording is never held.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -57,11 +58,17 @@ class IdleNoise:
         if not parts:
             return None
         p = parts[0]
-        return IdleNoise(frames=sum(x.frames for x in parts), spiky=sum(x.spiky for x in parts),
-                         active_counts=np.concatenate([x.active_counts for x in parts]),
-                         peak=max(x.peak for x in parts), hot_taxels=sum(x.hot_taxels for x in parts),
-                         resting_taxels=sum(x.resting_taxels for x in parts), onset_level=p.onset_level,
-                         offset_level=p.offset_level, full_scale=p.full_scale)
+        return IdleNoise(
+            frames=sum(x.frames for x in parts),
+            spiky=sum(x.spiky for x in parts),
+            active_counts=np.concatenate([x.active_counts for x in parts]),
+            peak=max(x.peak for x in parts),
+            hot_taxels=sum(x.hot_taxels for x in parts),
+            resting_taxels=sum(x.resting_taxels for x in parts),
+            onset_level=p.onset_level,
+            offset_level=p.offset_level,
+            full_scale=p.full_scale,
+        )
 
 
 class IdleNoiseMeter:
@@ -101,18 +108,23 @@ class IdleNoiseMeter:
         self.peak = max(self.peak, float(rows.max()))
         self.above += active.sum(axis=0)
         if self._kept < _COUNT_SAMPLE:
-            c = per_frame[per_frame > 0][:_COUNT_SAMPLE - self._kept]
+            c = per_frame[per_frame > 0][: _COUNT_SAMPLE - self._kept]
             self.counts.append(c.astype(np.int64))
             self._kept += len(c)
 
     def result(self) -> IdleNoise:
         n = max(self.frames, 1)
-        return IdleNoise(frames=self.frames, spiky=self.spiky,
-                         active_counts=np.concatenate(self.counts) if self.counts else np.zeros(0, np.int64),
-                         peak=self.peak, hot_taxels=int(np.sum(self.above / n > HOT_SHARE)),
-                         resting_taxels=int(np.sum(self.sums / n > self.offset_level)) if self.frames else 0,
-                         onset_level=self.onset_level, offset_level=self.offset_level,
-                         full_scale=float(self.params.full_scale))
+        return IdleNoise(
+            frames=self.frames,
+            spiky=self.spiky,
+            active_counts=np.concatenate(self.counts) if self.counts else np.zeros(0, np.int64),
+            peak=self.peak,
+            hot_taxels=int(np.sum(self.above / n > HOT_SHARE)),
+            resting_taxels=int(np.sum(self.sums / n > self.offset_level)) if self.frames else 0,
+            onset_level=self.onset_level,
+            offset_level=self.offset_level,
+            full_scale=float(self.params.full_scale),
+        )
 
 
 def idle_causes(noise: IdleNoise, params, touch_taxels: float | None = None) -> list[str]:
@@ -126,9 +138,11 @@ def idle_causes(noise: IdleNoise, params, touch_taxels: float | None = None) -> 
         k95 = int(np.percentile(counts, 95)) if len(counts) else 0
         scale = " (full scale)" if noise.peak >= 0.99 * noise.full_scale else ""
         kind = "isolated spikes" if typical <= 2 else "active patches"
-        text = (f"idle frames have {kind} on {100 * noise.spiky_share:.1f} % of {noise.frames} frames: median "
-                f"{typical} taxel(s) above the onset level ({noise.onset_level:.3g} raw), up to {noise.peak:.3g} "
-                f"raw{scale}")
+        text = (
+            f"idle frames have {kind} on {100 * noise.spiky_share:.1f} % of {noise.frames} frames: median "
+            f"{typical} taxel(s) above the onset level ({noise.onset_level:.3g} raw), up to {noise.peak:.3g} "
+            f"raw{scale}"
+        )
         fixes = []
         fits = touch_taxels is None or k95 + 1 <= touch_taxels
         if params.min_taxels <= k95 and fits:  # a gate just above what the spikes reach keeps them out
@@ -141,18 +155,24 @@ def idle_causes(noise: IdleNoise, params, touch_taxels: float | None = None) -> 
         if fixes:
             text += ": " + " or ".join(fixes) + " keeps them from opening or holding contacts"
         elif kind == "active patches":
-            text += ("; unlabelled touching, or a noise level above the onset: a higher --deadband (now "
-                     f"{params.deadband:g}) or --onset (now {params.onset:g})")
+            text += (
+                "; unlabelled touching, or a noise level above the onset: a higher --deadband (now "
+                f"{params.deadband:g}) or --onset (now {params.onset:g})"
+            )
         out.append(text)
     if noise.hot_taxels and params.hot_fraction is None:
-        out.append(f"{noise.hot_taxels} taxel(s) are above the onset level on more than {100 * HOT_SHARE:g} % of the "
-                   f"idle frames (hot or stuck): --hot-fraction {HOT_SHARE:g} masks them")
+        out.append(
+            f"{noise.hot_taxels} taxel(s) are above the onset level on more than {100 * HOT_SHARE:g} % of the "
+            f"idle frames (hot or stuck): --hot-fraction {HOT_SHARE:g} masks them"
+        )
     if noise.resting_taxels and params.floor_quantile is None:
         remedy = "a per-taxel noise floor --floor-quantile 0.99"
         if params.baseline_tau_s <= 0:
             remedy += " (or --baseline-tau 30 for a level that drifts)"
-        out.append(f"{noise.resting_taxels} taxel(s) rest above the offset level ({noise.offset_level:.3g} raw) when "
-                   f"idle, holding contacts open: {remedy}")
+        out.append(
+            f"{noise.resting_taxels} taxel(s) rest above the offset level ({noise.offset_level:.3g} raw) when "
+            f"idle, holding contacts open: {remedy}"
+        )
     return out
 
 
@@ -166,25 +186,35 @@ def empty_touch_cause(peaks, above_frames, params, min_frames: int | None, held_
     level = params.deadband + params.onset_raw
     parts = []
     if held.any():
-        parts.append(f"{int(held.sum())} fall inside a contact begun before them and still open (held open across "
-                     "touches, see the causes above)")
+        parts.append(
+            f"{int(held.sum())} fall inside a contact begun before them and still open (held open across "
+            "touches, see the causes above)"
+        )
     peaks, above_frames = peaks[~held], above_frames[~held]
     low = int(np.sum(peaks <= level))
     short = int(np.sum((peaks > level) & (above_frames < (min_frames or 1))))
     if low:
-        parts.append(f"{low} peak at or below the onset level ({level:.3g} raw; median peak {np.median(peaks[peaks <= level]):.3g} "
-                     f"raw): a lower --onset (now {params.onset:g})"
-                     + (f" or --deadband (now {params.deadband:g})" if params.deadband > 0 else ""))
+        parts.append(
+            f"{low} peak at or below the onset level ({level:.3g} raw; median peak {np.median(peaks[peaks <= level]):.3g} "
+            f"raw): a lower --onset (now {params.onset:g})"
+            + (f" or --deadband (now {params.deadband:g})" if params.deadband > 0 else "")
+        )
     if short:
-        parts.append(f"{short} are above it for fewer than the minimum {min_frames} frame(s): a lower --min-frames "
-                     f"(now {min_frames})")
+        parts.append(
+            f"{short} are above it for fewer than the minimum {min_frames} frame(s): a lower --min-frames "
+            f"(now {min_frames})"
+        )
     rest = len(peaks) - low - short
     if rest:
-        used = [f"the spatial gate --min-taxels {params.min_taxels}" if params.min_taxels > 1 else "",
-                f"the spike filter {params.spike_filter}" if params.spike_filter != "none" else "",
-                "the taxel floor" if params.needs_floor else "",
-                f"the baseline tracker (tau {params.baseline_tau_s:g} s)" if params.baseline_tau_s > 0 else ""]
+        used = [
+            f"the spatial gate --min-taxels {params.min_taxels}" if params.min_taxels > 1 else "",
+            f"the spike filter {params.spike_filter}" if params.spike_filter != "none" else "",
+            "the taxel floor" if params.needs_floor else "",
+            f"the baseline tracker (tau {params.baseline_tau_s:g} s)" if params.baseline_tau_s > 0 else "",
+        ]
         used = [u for u in used if u]
-        parts.append(f"{rest} rise above the onset for long enough in the raw frames"
-                     + (f": {', '.join(used)} take(s) them away" if used else ""))
+        parts.append(
+            f"{rest} rise above the onset for long enough in the raw frames"
+            + (f": {', '.join(used)} take(s) them away" if used else "")
+        )
     return "; ".join(parts)

@@ -44,6 +44,7 @@ measured, about 1 frame in 100 differed in the last bit), and the sums over a co
 exactly rounded (``math.fsum``). The two therefore return identical contacts (tests prove it, on
 long contacts too).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -65,7 +66,10 @@ def _check_frame(values: np.ndarray, n: int, part: str, params: SensationParams)
 
 
 _max, _min = np.maximum.reduce, np.minimum.reduce
-_UINT_VIEW: dict[np.dtype, np.dtype] = {np.dtype(np.float32): np.dtype(np.uint32), np.dtype(np.float64): np.dtype(np.uint64)}
+_UINT_VIEW: dict[np.dtype, np.dtype] = {
+    np.dtype(np.float32): np.dtype(np.uint32),
+    np.dtype(np.float64): np.dtype(np.uint64),
+}
 _U32 = np.dtype(np.uint32)
 
 
@@ -123,21 +127,43 @@ def _frame_quantities(values: np.ndarray, pos: np.ndarray, params: SensationPara
     return frame_quantities(w, active, pos)
 
 
-
-
-def _make_contact(part: str, index: int, t: np.ndarray, seq: np.ndarray, a: np.ndarray, q: np.ndarray,
-                  truncated: bool, params: SensationParams, pitch: float) -> Contact:
+def _make_contact(
+    part: str,
+    index: int,
+    t: np.ndarray,
+    seq: np.ndarray,
+    a: np.ndarray,
+    q: np.ndarray,
+    truncated: bool,
+    params: SensationParams,
+    pitch: float,
+) -> Contact:
     """The contact of frames with times ``t``, seqs ``seq``, activations ``a`` (raw) and per-frame
     quantities ``q`` (``_frame_quantities``); its features: ``features.contact_features``."""
-    feats = contact_features(t, a, q, rate_hz=params.resolved()[0], scale=params.scale, pitch=pitch,
-                             floor=params.offset_raw, band=params.onset_raw - params.offset_raw)
-    return Contact(part=part, index=index, t_start=float(t[0]), t_end=float(t[-1]), seq_start=int(seq[0]),
-                   seq_end=int(seq[-1]), truncated=truncated, **feats)
+    feats = contact_features(
+        t,
+        a,
+        q,
+        rate_hz=params.resolved()[0],
+        scale=params.scale,
+        pitch=pitch,
+        floor=params.offset_raw,
+        band=params.onset_raw - params.offset_raw,
+    )
+    return Contact(
+        part=part,
+        index=index,
+        t_start=float(t[0]),
+        t_end=float(t[-1]),
+        seq_start=int(seq[0]),
+        seq_end=int(seq[-1]),
+        truncated=truncated,
+        **feats,
+    )
 
 
 class _PartState:
-    __slots__ = ("part", "n", "shape", "idx", "pos", "pitch", "last_t", "acc", "buffer", "waiting_release",
-                 "prefilter")
+    __slots__ = ("part", "n", "shape", "idx", "pos", "pitch", "last_t", "acc", "buffer", "waiting_release", "prefilter")
 
     def __init__(self, part: str, params: SensationParams) -> None:
         layout = taxel_layout(part)
@@ -205,7 +231,9 @@ class Sensation:
         """Process one frame; returns the contacts that ended with it."""
         st = self._state.get(frame.part)
         if st is None:
-            raise BadInputError(f"skin frame for part {frame.part!r}, which this sensation does not handle ({', '.join(self.parts)})")
+            raise BadInputError(
+                f"skin frame for part {frame.part!r}, which this sensation does not handle ({', '.join(self.parts)})"
+            )
         values = frame.values
         if not isinstance(values, np.ndarray):
             values = np.asarray(values, dtype=np.float32)
@@ -288,8 +316,9 @@ class Sensation:
             return []
         acc.reduce(st.pos, self.params)
         k = acc.count
-        contact = _make_contact(st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.a[:k], acc.q[:k],
-                                truncated, self.params, st.pitch)
+        contact = _make_contact(
+            st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.a[:k], acc.q[:k], truncated, self.params, st.pitch
+        )
         self._next_index += 1
         return [contact]
 
@@ -300,8 +329,14 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
-def segment(values: np.ndarray, t: np.ndarray, part: str, params: SensationParams = SensationParams(),
-            seq: np.ndarray | None = None, first_index: int = 0) -> list[Contact]:
+def segment(
+    values: np.ndarray,
+    t: np.ndarray,
+    part: str,
+    params: SensationParams = SensationParams(),
+    seq: np.ndarray | None = None,
+    first_index: int = 0,
+) -> list[Contact]:
     """Batch segmentation of a whole recording of one part (same contacts as ``Sensation``).
 
     Args:

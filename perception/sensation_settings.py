@@ -12,6 +12,7 @@ own resting level to 0 and full scale to 1. Segmentation itself: ``perception.se
 per-frame filters of version 2: ``perception.frame_filters``; the learnt floor:
 ``perception.taxel_floor``.
 """
+
 from __future__ import annotations
 
 import math
@@ -52,7 +53,6 @@ def estimate_rate(t) -> float:
     if not (np.isfinite(d) and d > 0):
         raise BadInputError(f"the frame rate cannot be taken from these timestamps (median interval {d} s)")
     return float(f"{1.0 / d:.6g}")
-
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,9 @@ class SensationParams:
 
     def __post_init__(self) -> None:
         if not (0.0 <= self.offset < self.onset < 1.0):
-            raise ConfigError(f"sensation thresholds need 0 <= offset < onset < 1, got offset={self.offset}, onset={self.onset}")
+            raise ConfigError(
+                f"sensation thresholds need 0 <= offset < onset < 1, got offset={self.offset}, onset={self.onset}"
+            )
         if not (0.0 <= self.deadband < self.full_scale):
             raise ConfigError(f"sensation deadband must be in [0, {self.full_scale}), got {self.deadband}")
         for name in ("min_frames", "max_frames"):
@@ -114,15 +116,25 @@ class SensationParams:
             if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
                 raise ConfigError(f"sensation {name} must be a whole number >= 1 (or null: from seconds), got {v!r}")
         if self.min_frames is not None and self.max_frames is not None and self.min_frames > self.max_frames:
-            raise ConfigError(f"sensation needs 1 <= min_frames <= max_frames, got {self.min_frames}, {self.max_frames}")
+            raise ConfigError(
+                f"sensation needs 1 <= min_frames <= max_frames, got {self.min_frames}, {self.max_frames}"
+            )
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ConfigError(f"sensation rate_hz must be > 0, got {self.rate_hz}")
         if self.spike_filter not in SPIKE_FILTERS:
-            raise ConfigError(f"sensation spike_filter must be one of {', '.join(SPIKE_FILTERS)}, got {self.spike_filter!r}")
+            raise ConfigError(
+                f"sensation spike_filter must be one of {', '.join(SPIKE_FILTERS)}, got {self.spike_filter!r}"
+            )
         if not (math.isfinite(self.baseline_tau_s) and self.baseline_tau_s >= 0):
             raise ConfigError(f"sensation baseline_tau_s must be >= 0 (0 = off), got {self.baseline_tau_s}")
-        if isinstance(self.min_taxels, bool) or not isinstance(self.min_taxels, (int, np.integer)) or self.min_taxels < 1:
-            raise ConfigError(f"sensation min_taxels must be a whole number >= 1 (1 = no spatial gate), got {self.min_taxels!r}")
+        if (
+            isinstance(self.min_taxels, bool)
+            or not isinstance(self.min_taxels, (int, np.integer))
+            or self.min_taxels < 1
+        ):
+            raise ConfigError(
+                f"sensation min_taxels must be a whole number >= 1 (1 = no spatial gate), got {self.min_taxels!r}"
+            )
         q, h = self.floor_quantile, self.hot_fraction
         if q is not None and not (isinstance(q, (int, float)) and not isinstance(q, bool) and 0.0 <= q <= 1.0):
             raise ConfigError(f"sensation floor_quantile must be in [0, 1] (or null: no taxel floor), got {q!r}")
@@ -131,10 +143,14 @@ class SensationParams:
         f = self.taxel_floor
         if f is not None:
             if not isinstance(f, TaxelFloor):
-                raise ConfigError(f"sensation taxel_floor must be a TaxelFloor (fit_taxel_floor), got {type(f).__name__}")
+                raise ConfigError(
+                    f"sensation taxel_floor must be a TaxelFloor (fit_taxel_floor), got {type(f).__name__}"
+                )
             if (f.quantile, f.hot_fraction) != (q, h):
-                raise ConfigError(f"sensation taxel_floor was learnt with floor_quantile {f.quantile}, hot_fraction "
-                                  f"{f.hot_fraction}, not the settings' {q}, {h}: learn it again (fit_taxel_floor)")
+                raise ConfigError(
+                    f"sensation taxel_floor was learnt with floor_quantile {f.quantile}, hot_fraction "
+                    f"{f.hot_fraction}, not the settings' {q}, {h}: learn it again (fit_taxel_floor)"
+                )
 
     @property
     def scale(self) -> float:
@@ -154,8 +170,13 @@ class SensationParams:
     def filtered(self) -> bool:
         """True when a filter transforms the frames (taxel floor, baseline tracker, spike filter,
         spatial gate: ``FramePrefilter``)."""
-        return (self.spike_filter != "none" or self.baseline_tau_s > 0 or self.min_taxels > 1
-                or self.floor_quantile is not None or self.hot_fraction is not None)
+        return (
+            self.spike_filter != "none"
+            or self.baseline_tau_s > 0
+            or self.min_taxels > 1
+            or self.floor_quantile is not None
+            or self.hot_fraction is not None
+        )
 
     @property
     def needs_floor(self) -> bool:
@@ -219,18 +240,28 @@ class SensationParams:
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: sensation settings must be a JSON object")
         # a plain dict of fields (no header) is read as the current version
-        check_file_header(data, SENSATION_FORMAT, SENSATION_READS, "sensation settings",
-                          lambda msg: ConfigError(f"{source}: {msg}"), missing_ok=True)
+        check_file_header(
+            data,
+            SENSATION_FORMAT,
+            SENSATION_READS,
+            "sensation settings",
+            lambda msg: ConfigError(f"{source}: {msg}"),
+            missing_ok=True,
+        )
         data = dict(data)
         data.pop("format", None)
         version = data.pop("version", None)
         names = set(_V1_FIELDS) if version == 1 else {f.name for f in fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ConfigError(f"{source}: unknown sensation setting(s) {', '.join(unknown)}"
-                              f"{' for version 1' if version == 1 else ''}; known: {', '.join(sorted(names))}")
-        ints, optional = ("min_frames", "max_frames", "min_taxels"), ("min_frames", "max_frames", "rate_hz",
-                                                                      "floor_quantile", "hot_fraction")
+            raise ConfigError(
+                f"{source}: unknown sensation setting(s) {', '.join(unknown)}"
+                f"{' for version 1' if version == 1 else ''}; known: {', '.join(sorted(names))}"
+            )
+        ints, optional = (
+            ("min_frames", "max_frames", "min_taxels"),
+            ("min_frames", "max_frames", "rate_hz", "floor_quantile", "hot_fraction"),
+        )
         try:
             kw = {}
             for k, v in data.items():
@@ -259,7 +290,12 @@ class SensationParams:
 
         p = Path(path)
         data = read_json_file(p, "sensation settings file", ConfigError)
-        if isinstance(data, dict) and "sensation" in data and "format" in data and data.get("format") != SENSATION_FORMAT:
+        if (
+            isinstance(data, dict)
+            and "sensation" in data
+            and "format" in data
+            and data.get("format") != SENSATION_FORMAT
+        ):
             data = data["sensation"]  # a model file: its settings
         return cls.from_dict(data, source=str(p))
 
@@ -283,18 +319,30 @@ class SensationParams:
             extra.append(f"spatial gate {self.min_taxels} neighbouring taxels")
         lo = f"{self.min_frames}" if self.min_frames is not None else f"{MIN_CONTACT_S * 1e3:g} ms"
         hi = f"{self.max_frames}" if self.max_frames is not None else f"{MAX_CONTACT_S:g} s"
-        limits = f"min {lo} / max {hi}" + (" frames" if self.min_frames is not None and self.max_frames is not None else "")
+        limits = f"min {lo} / max {hi}" + (
+            " frames" if self.min_frames is not None and self.max_frames is not None else ""
+        )
         if self.rate_hz is not None and (self.min_frames is None or self.max_frames is None):
             r = self.with_frame_limits()
             limits += f" ({r.min_frames} / {r.max_frames} frames)"
-        return (f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, {limits}, rate {rate}"
-                + "".join(f", {e}" for e in extra))
+        return (
+            f"dead band {self.deadband:g}, onset {self.onset:g}, offset {self.offset:g}, {limits}, rate {rate}"
+            + "".join(f", {e}" for e in extra)
+        )
 
 
 #: The fields of a version-1 settings file (version 2 added the gate and the taxel floor).
-_V1_FIELDS = ("onset", "offset", "deadband", "min_frames", "max_frames", "rate_hz", "full_scale", "spike_filter",
-              "baseline_tau_s")
-
+_V1_FIELDS = (
+    "onset",
+    "offset",
+    "deadband",
+    "min_frames",
+    "max_frames",
+    "rate_hz",
+    "full_scale",
+    "spike_filter",
+    "baseline_tau_s",
+)
 
 
 def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> SensationParams:
@@ -306,8 +354,9 @@ def resolve_rate(params: SensationParams, parts, rate_hz: float | None) -> Sensa
     if params.rate_hz is None:
         if all(p in SKIN_PART_SIZES for p in parts):
             return replace(params, rate_hz=SKIN_RATE_HZ).with_frame_limits()
-        raise ConfigError(f"the frame rate of {', '.join(parts)} is unknown: give it (sensation rate_hz) "
-                          "or let the source report it")
+        raise ConfigError(
+            f"the frame rate of {', '.join(parts)} is unknown: give it (sensation rate_hz) or let the source report it"
+        )
     return params.with_frame_limits(rate_hz)
 
 

@@ -1,4 +1,5 @@
 """The one value check of skin data, shared by sensation and the recorder."""
+
 from __future__ import annotations
 
 import numpy as np

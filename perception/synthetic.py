@@ -22,6 +22,7 @@ ten data sets and their segmented contacts: ``perception.synthetic_datasets``.
 Public API: ``ParticipantProfile`` (``.sample(rng)``, in ``synthetic_parameters``), ``touch_frames``,
 ``idle_frames``, ``SyntheticSkin`` (a continuous stream with continuous drift), ``labelled_stream``.
 """
+
 from __future__ import annotations
 
 
@@ -37,8 +38,10 @@ from .synthetic_parameters import PARAMETERS, ParticipantProfile, SyntheticParam
 def _check(touch: str | None, part: str) -> None:
     # an iCub part, or any tactile array registered with perception.layout.register_layout
     if part_size(part) is None:
-        raise ConfigError(f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
-                          "(or an array registered with perception.layout.register_layout)")
+        raise ConfigError(
+            f"unknown skin part {part!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+            "(or an array registered with perception.layout.register_layout)"
+        )
     if touch is not None and touch not in TOUCH_CLASSES:
         raise ConfigError(f"unknown touch type {touch!r}; known: {', '.join(TOUCH_CLASSES)}")
 
@@ -61,8 +64,13 @@ class SyntheticSkin:
     clock (``frames_emitted``); drift continues across calls.
     """
 
-    def __init__(self, part: str, rng: np.random.Generator, participant: ParticipantProfile | None = None,
-                 params: SyntheticParameters = PARAMETERS) -> None:
+    def __init__(
+        self,
+        part: str,
+        rng: np.random.Generator,
+        participant: ParticipantProfile | None = None,
+        params: SyntheticParameters = PARAMETERS,
+    ) -> None:
         _check(None, part)
         self.part = part
         self.rng = rng
@@ -103,9 +111,17 @@ class SyntheticSkin:
             raise ConfigError(f"n_frames must be >= 0, got {n_frames}")
         return self._finish(np.zeros((int(n_frames), len(self.idx)), dtype=np.float32))
 
-    def touch(self, kind: str, lead_in_s: float | None = None, lead_out_s: float | None = None, *,
-              amplitude_factor: float = 1.0, press_factor: float = 1.0, pieces: int = 1,
-              lift_s: tuple[float, float] = (0.06, 0.16)) -> np.ndarray:
+    def touch(
+        self,
+        kind: str,
+        lead_in_s: float | None = None,
+        lead_out_s: float | None = None,
+        *,
+        amplitude_factor: float = 1.0,
+        press_factor: float = 1.0,
+        pieces: int = 1,
+        lift_s: tuple[float, float] = (0.06, 0.16),
+    ) -> np.ndarray:
         """One touch of type ``kind`` from just before onset to just after release, ``(T, n)``.
 
         ``amplitude_factor`` / ``press_factor`` scale this touch's drawn amplitude / press time
@@ -143,8 +159,9 @@ class SyntheticSkin:
                 local = tau - start
                 rise, fall = min(tt.rise_s, dur / 3), min(tt.fall_s, dur / 3)
                 inside = (local >= 0) & (local < dur)
-                profile[inside] = np.minimum(_raised_cosine(local[inside] / rise),
-                                             _raised_cosine((dur - local[inside]) / fall))
+                profile[inside] = np.minimum(
+                    _raised_cosine(local[inside] / rise), _raised_cosine((dur - local[inside]) / fall)
+                )
                 start += dur + (lifts[k] if k < len(lifts) else 0.0)
         else:
             rise, fall = min(tt.rise_s, press / 3), min(tt.fall_s, press / 3)
@@ -163,26 +180,39 @@ class SyntheticSkin:
         d = np.sqrt(np.einsum("tmi,tmi->tm", diff, diff))  # (T or 1, m) distance to the footprint centre
         footprint = 1.0 / (1.0 + np.exp(np.clip((d - radius) / tt.edge_mm, -50, 50)))
         clean = np.zeros((n_in + n_press + n_out, len(self.idx)), dtype=np.float32)
-        clean[n_in:n_in + n_press] = amp * profile[:, None] * footprint
+        clean[n_in : n_in + n_press] = amp * profile[:, None] * footprint
         return self._finish(clean)
 
 
-def touch_frames(touch: str, part: str, rng: np.random.Generator, participant: ParticipantProfile | None = None,
-                 params: SyntheticParameters = PARAMETERS) -> np.ndarray:
+def touch_frames(
+    touch: str,
+    part: str,
+    rng: np.random.Generator,
+    participant: ParticipantProfile | None = None,
+    params: SyntheticParameters = PARAMETERS,
+) -> np.ndarray:
     """One touch on ``part``: float32 ``(T, n)`` ``*_comp`` frames at 50 Hz, from just before onset
     (``lead_in_s`` idle) to just after release (``lead_out_s`` idle)."""
     return SyntheticSkin(part, rng, participant, params).touch(touch)
 
 
-def idle_frames(part: str, n_frames: int, rng: np.random.Generator, participant: ParticipantProfile | None = None,
-                params: SyntheticParameters = PARAMETERS) -> np.ndarray:
+def idle_frames(
+    part: str,
+    n_frames: int,
+    rng: np.random.Generator,
+    participant: ParticipantProfile | None = None,
+    params: SyntheticParameters = PARAMETERS,
+) -> np.ndarray:
     """``n_frames`` frames of ``part`` without touch (noise + residual drift), float32 ``(n_frames, n)``."""
     return SyntheticSkin(part, rng, participant, params).idle(n_frames)
 
 
-
-def labelled_stream(part: str, rng: np.random.Generator, participant: ParticipantProfile | None = None,
-                    params: SyntheticParameters = PARAMETERS) -> tuple[np.ndarray, np.ndarray, list]:
+def labelled_stream(
+    part: str,
+    rng: np.random.Generator,
+    participant: ParticipantProfile | None = None,
+    params: SyntheticParameters = PARAMETERS,
+) -> tuple[np.ndarray, np.ndarray, list]:
     """``params.touches_per_class`` touches of every type in random order on ``part``, an idle gap
     before each: the recording behind a data set, on any layout (an iCub part or an array registered
     with ``perception.layout.register_layout``) at ``params.rate_hz``.
@@ -203,4 +233,3 @@ def labelled_stream(part: str, rng: np.random.Generator, participant: Participan
         frame += len(chunk)
     frames = np.concatenate(chunks)
     return frames, np.arange(len(frames)) / params.rate_hz, touches
-

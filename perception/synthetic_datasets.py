@@ -6,6 +6,7 @@ segments them (cached on disk, ``cache_dir``). THESE DATA ARE SYNTHETIC.
 Public API: ``make_dataset``, ``dataset_contacts``, ``training_set``, ``testing_set``,
 ``LabelledContacts``, ``label_contacts``.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -23,7 +24,14 @@ from .events import Contact
 from .jsonfile import atomic_path
 
 from .synthetic import labelled_stream
-from .synthetic_parameters import DATASETS, PARAMETERS, TEST_SETS, TRAINING_SETS, ParticipantProfile, SyntheticParameters
+from .synthetic_parameters import (
+    DATASETS,
+    PARAMETERS,
+    TEST_SETS,
+    TRAINING_SETS,
+    ParticipantProfile,
+    SyntheticParameters,
+)
 
 
 # ================================================================================================
@@ -59,7 +67,6 @@ def make_dataset(name: str, params: SyntheticParameters = PARAMETERS) -> Synthet
     participant = ParticipantProfile.sample(rng, params)
     frames, t, touches = labelled_stream(part, rng, participant, params)
     return SyntheticDataset(name, role, part, seed, participant, frames, t, touches)
-
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,9 +119,27 @@ def label_contacts(contacts: list[Contact], touches: list, name: str = "") -> La
     return LabelledContacts(kept, np.array(labels), X, np.array([name] * len(kept)), len(touches) - len(seen), extra)
 
 
-_CONTACT_FIELDS = ("index", "t_start", "t_end", "seq_start", "seq_end", "pressure", "duration", "peak", "area", "truncated",
-                   "area_mm2", "mean_area_mm2", "travel", "speed", "spread", "peaks", "rise_time", "fall_time",
-                   "sustain")
+_CONTACT_FIELDS = (
+    "index",
+    "t_start",
+    "t_end",
+    "seq_start",
+    "seq_end",
+    "pressure",
+    "duration",
+    "peak",
+    "area",
+    "truncated",
+    "area_mm2",
+    "mean_area_mm2",
+    "travel",
+    "speed",
+    "spread",
+    "peaks",
+    "rise_time",
+    "fall_time",
+    "sustain",
+)
 
 
 def cache_dir() -> Path:
@@ -129,9 +154,20 @@ def _cache_key(name: str) -> str:
     """Changes whenever anything that shapes the data could change (code, numpy)."""
     h = hashlib.sha256(f"{name}|{np.__version__}".encode())
     here = Path(__file__).parent
-    for module in ("synthetic.py", "synthetic_parameters.py", "synthetic_datasets.py", "sensation.py",
-                   "sensation_settings.py", "frame_filters.py", "taxel_floor.py", "skin_values.py", "features.py",
-                   "layout.py", "constants.py", "events.py"):
+    for module in (
+        "synthetic.py",
+        "synthetic_parameters.py",
+        "synthetic_datasets.py",
+        "sensation.py",
+        "sensation_settings.py",
+        "frame_filters.py",
+        "taxel_floor.py",
+        "skin_values.py",
+        "features.py",
+        "layout.py",
+        "constants.py",
+        "events.py",
+    ):
         h.update((here / module).read_bytes())
     return h.hexdigest()[:20]
 
@@ -146,8 +182,14 @@ def _load_cached(path: Path, name: str) -> LabelledContacts | None:
             Contact(part=part, centroid=z["centroid"][i].copy(), **{f: columns[f][i] for f in _CONTACT_FIELDS})
             for i in range(len(columns["index"]))
         ]
-        return LabelledContacts(contacts, z["labels"].astype(str), z["X"], np.array([name] * len(contacts)),
-                                int(z["missed"]), int(z["extra"]))
+        return LabelledContacts(
+            contacts,
+            z["labels"].astype(str),
+            z["X"],
+            np.array([name] * len(contacts)),
+            int(z["missed"]),
+            int(z["extra"]),
+        )
     except (OSError, KeyError, ValueError, TypeError):
         return None  # missing or damaged cache: regenerate
 
@@ -156,8 +198,16 @@ def _save_cached(path: Path, d: LabelledContacts, part: str) -> None:
     try:
         arrays: dict[str, Any] = {f: np.array([getattr(c, f) for c in d.contacts]) for f in _CONTACT_FIELDS}
         with atomic_path(path, suffix=".npz", fsync=False) as tmp:  # a cache; np.savez adds .npz to a name without it
-            np.savez(tmp, part=part, labels=d.labels.astype(str), X=d.X, missed=d.missed, extra=d.extra,
-                     centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2), **arrays)
+            np.savez(
+                tmp,
+                part=part,
+                labels=d.labels.astype(str),
+                X=d.X,
+                missed=d.missed,
+                extra=d.extra,
+                centroid=np.array([c.centroid for c in d.contacts]).reshape(-1, 2),
+                **arrays,
+            )
     except OSError:
         pass  # a read-only cache only costs time
 

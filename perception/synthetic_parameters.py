@@ -15,6 +15,7 @@ rising with the threshold. The per-part gains make the test sets (other parts) d
 training sets (left upper arm), as in the paper, which is what keeps accuracy below 100 %.
 Nothing here is fitted to real iCub data.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -59,21 +60,71 @@ class SyntheticParameters:
 
     #: the four touch types (paper Fig. 3): hard/soft differ in amplitude only, caress is long and
     #: moving, pinch is small, strong and short
-    touch: dict = field(default_factory=lambda: {
-        "hard": TouchType(amplitude=95.0, amplitude_spread=0.25, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
-                          press_s=0.80, press_spread=0.30, rise_s=0.12, fall_s=0.15, tremor=0.05),
-        "soft": TouchType(amplitude=50.0, amplitude_spread=0.20, radius_mm=9.0, radius_spread=0.15, edge_mm=2.5,
-                          press_s=0.80, press_spread=0.30, rise_s=0.12, fall_s=0.15, tremor=0.05),
-        "caress": TouchType(amplitude=36.0, amplitude_spread=0.20, radius_mm=8.0, radius_spread=0.15, edge_mm=2.5,
-                            press_s=2.40, press_spread=0.25, rise_s=0.25, fall_s=0.25, speed_mm_s=35.0, tremor=0.08),
-        "pinch": TouchType(amplitude=235.0, amplitude_spread=0.10, radius_mm=4.0, radius_spread=0.15, edge_mm=1.0,
-                           press_s=0.30, press_spread=0.25, rise_s=0.05, fall_s=0.05, tremor=0.03),
-    })
+    touch: dict = field(
+        default_factory=lambda: {
+            "hard": TouchType(
+                amplitude=95.0,
+                amplitude_spread=0.25,
+                radius_mm=9.0,
+                radius_spread=0.15,
+                edge_mm=2.5,
+                press_s=0.80,
+                press_spread=0.30,
+                rise_s=0.12,
+                fall_s=0.15,
+                tremor=0.05,
+            ),
+            "soft": TouchType(
+                amplitude=50.0,
+                amplitude_spread=0.20,
+                radius_mm=9.0,
+                radius_spread=0.15,
+                edge_mm=2.5,
+                press_s=0.80,
+                press_spread=0.30,
+                rise_s=0.12,
+                fall_s=0.15,
+                tremor=0.05,
+            ),
+            "caress": TouchType(
+                amplitude=36.0,
+                amplitude_spread=0.20,
+                radius_mm=8.0,
+                radius_spread=0.15,
+                edge_mm=2.5,
+                press_s=2.40,
+                press_spread=0.25,
+                rise_s=0.25,
+                fall_s=0.25,
+                speed_mm_s=35.0,
+                tremor=0.08,
+            ),
+            "pinch": TouchType(
+                amplitude=235.0,
+                amplitude_spread=0.10,
+                radius_mm=4.0,
+                radius_spread=0.15,
+                edge_mm=1.0,
+                press_s=0.30,
+                press_spread=0.25,
+                rise_s=0.05,
+                fall_s=0.05,
+                tremor=0.03,
+            ),
+        }
+    )
     #: sensitivity of each part relative to the left upper arm (the training part)
-    part_gain: dict = field(default_factory=lambda: {
-        "left_upper_arm": 1.00, "right_upper_arm": 0.95, "left_forearm": 1.15, "right_forearm": 1.10,
-        "torso": 0.85, "left_hand": 1.20, "right_hand": 1.20,
-    })
+    part_gain: dict = field(
+        default_factory=lambda: {
+            "left_upper_arm": 1.00,
+            "right_upper_arm": 0.95,
+            "left_forearm": 1.15,
+            "right_forearm": 1.10,
+            "torso": 0.85,
+            "left_hand": 1.20,
+            "right_hand": 1.20,
+        }
+    )
     participant_gain_spread: float = 0.15  #: log-sigma of a participant's pressure gain
     participant_tempo_spread: float = 0.15  #: log-sigma of a participant's press-time factor
     noise_sd: float = 0.8  #: sensor noise per taxel per frame, raw units
@@ -174,12 +225,26 @@ class ParticipantProfile:
         # linear over the first 100 trials, then constant: the Epi blocks that measure the drift
         # hold 100 touches, and a linear drift extrapolated further would grow without bound
         k = min(max(int(trial), 1) - 1, 100) / 100.0
-        return replace(self, gain=self.gain * float(np.exp(self.drift_gain * k)),
-                       tempo=self.tempo * float(np.exp(self.drift_tempo * k)))
+        return replace(
+            self,
+            gain=self.gain * float(np.exp(self.drift_gain * k)),
+            tempo=self.tempo * float(np.exp(self.drift_tempo * k)),
+        )
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in ("gain", "tempo", "pseudonym", "footprint", "preferred_part",
-                                           "part_preference", "drift_gain", "drift_tempo")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "gain",
+                "tempo",
+                "pseudonym",
+                "footprint",
+                "preferred_part",
+                "part_preference",
+                "drift_gain",
+                "drift_tempo",
+            )
+        }
         return d
 
 
@@ -228,8 +293,9 @@ class PopulationParameters:
     part_preference: float = 0.5
     drift_gain_sd: float = 2 * EPI_DRIFT_HALF_BLOCK[0]
     drift_tempo_sd: float = 2 * EPI_DRIFT_HALF_BLOCK[1]
-    behaviour: dict = field(default_factory=lambda: {
-        c: TouchBehaviour(*v) for c, v in EPI_TOUCH_SPREADS.items()}, hash=False)
+    behaviour: dict = field(
+        default_factory=lambda: {c: TouchBehaviour(*v) for c, v in EPI_TOUCH_SPREADS.items()}, hash=False
+    )
     lift_s: tuple[float, float] = (0.06, 0.16)
 
     def sample(self, rng: np.random.Generator, parts=None) -> ParticipantProfile:
@@ -238,11 +304,16 @@ class PopulationParameters:
         parts = tuple(parts) if parts else ()
         preferred = parts[int(rng.integers(len(parts)))] if parts else None
         return ParticipantProfile(
-            gain=float(np.exp(self.gain_spread * z[0])), tempo=float(np.exp(self.tempo_spread * z[1])),
-            pseudonym=f"P-{int(rng.integers(0, 16**6)):06x}", footprint=float(np.exp(self.footprint_spread * z[2])),
-            preferred_part=preferred, part_preference=self.part_preference if preferred else 0.0,
-            drift_gain=float(self.drift_gain_sd * z[3]), drift_tempo=float(self.drift_tempo_sd * z[4]),
-            behaviour=dict(self.behaviour))
+            gain=float(np.exp(self.gain_spread * z[0])),
+            tempo=float(np.exp(self.tempo_spread * z[1])),
+            pseudonym=f"P-{int(rng.integers(0, 16**6)):06x}",
+            footprint=float(np.exp(self.footprint_spread * z[2])),
+            preferred_part=preferred,
+            part_preference=self.part_preference if preferred else 0.0,
+            drift_gain=float(self.drift_gain_sd * z[3]),
+            drift_tempo=float(self.drift_tempo_sd * z[4]),
+            behaviour=dict(self.behaviour),
+        )
 
 
 POPULATION = PopulationParameters()

@@ -2,6 +2,7 @@
 in ``SensationParams.taxel_floor`` (``TaxelFloor``, one ``PartFloor`` per part). Learnt by
 ``perception.frame_filters.fit_taxel_floor``, applied by ``perception.frame_filters.FramePrefilter``.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,21 +56,36 @@ class TaxelFloor:
         ``max(0, v - floor)`` is 0 there). Raises ``ConfigError`` for a part it was not learnt on."""
         pf = self.get(part)
         if pf is None:
-            raise ConfigError(f"the taxel floor was learnt on {', '.join(p.part for p in self.parts)}, not on {part}: "
-                              "learn it on this array's idle frames (train --from with --floor-quantile/--hot-fraction)")
+            raise ConfigError(
+                f"the taxel floor was learnt on {', '.join(p.part for p in self.parts)}, not on {part}: "
+                "learn it on this array's idle frames (train --from with --floor-quantile/--hot-fraction)"
+            )
         if len(pf.floor) != size:
             raise ConfigError(f"the taxel floor of {part} has {len(pf.floor)} values, the port {size}")
         return np.where(np.asarray(pf.hot, bool), np.inf, np.asarray(pf.floor, np.float64))
 
     def describe(self) -> str:
-        return "; ".join(f"{p.part}: {sum(p.hot)} hot, median floor {np.median(p.floor):g} raw, from {p.idle_frames} "
-                         "idle frames" for p in self.parts)
+        return "; ".join(
+            f"{p.part}: {sum(p.hot)} hot, median floor {np.median(p.floor):g} raw, from {p.idle_frames} idle frames"
+            for p in self.parts
+        )
 
     def to_dict(self) -> dict:
         """JSON-able: per part its floor (raw units, one per port value) and hot taxels (indices)."""
-        return {"quantile": self.quantile, "hot_fraction": self.hot_fraction,
-                "parts": [{"part": p.part, "idle_frames": p.idle_frames, "hot_level": p.hot_level,
-                           "floor": list(p.floor), "hot": [i for i, h in enumerate(p.hot) if h]} for p in self.parts]}
+        return {
+            "quantile": self.quantile,
+            "hot_fraction": self.hot_fraction,
+            "parts": [
+                {
+                    "part": p.part,
+                    "idle_frames": p.idle_frames,
+                    "hot_level": p.hot_level,
+                    "floor": list(p.floor),
+                    "hot": [i for i, h in enumerate(p.hot) if h],
+                }
+                for p in self.parts
+            ],
+        }
 
     @classmethod
     def from_dict(cls, d, source: str = "sensation settings") -> "TaxelFloor":
@@ -86,11 +102,20 @@ class TaxelFloor:
                         raise ValueError(f"hot taxel {i!r} is not a taxel index")
                     hot[int(i)] = True
                 level = e.get("hot_level")
-                entries.append(PartFloor(part=str(e["part"]), floor=floor, hot=tuple(hot),
-                                         idle_frames=int(e["idle_frames"]),
-                                         hot_level=None if level is None else float(level)))
+                entries.append(
+                    PartFloor(
+                        part=str(e["part"]),
+                        floor=floor,
+                        hot=tuple(hot),
+                        idle_frames=int(e["idle_frames"]),
+                        hot_level=None if level is None else float(level),
+                    )
+                )
             q, h = d["quantile"], d["hot_fraction"]
-            return cls(parts=tuple(entries), quantile=None if q is None else float(q),
-                       hot_fraction=None if h is None else float(h))
+            return cls(
+                parts=tuple(entries),
+                quantile=None if q is None else float(q),
+                hot_fraction=None if h is None else float(h),
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"{source}: bad taxel_floor ({type(exc).__name__}: {exc})") from None

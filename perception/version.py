@@ -2,6 +2,7 @@
 metadata (pyproject.toml's ``version``), for ``touch-emotion --version``, session.json (``software``
 and the recorder's block), a trained model, a study's dataset descriptions, the LSL markers and
 every report."""
+
 from __future__ import annotations
 
 import platform

@@ -13,6 +13,7 @@ May import: perception (constants, errors, events, layout) and face_renderer's e
 perception.events. Nothing of sessions: the stages do not know the recorder, and the recorder
 knows the stages only through the events they emit.
 """
+
 import os as _os
 
 # The .rrd is streamed without a footer on purpose (see rerun_sink.WRITE_FOOTER); keep the SDK's

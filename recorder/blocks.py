@@ -1,4 +1,5 @@
 """Blocks of consecutive frames of one skin part: the unit both recordings receive frames in."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -5,6 +5,7 @@ recorder for it, so the stages never learn who else listens. The recorder comes 
 raises (a write failure) stops the session as before, and it closes first, so a consumer outlives
 the last event it was given.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence

@@ -5,6 +5,7 @@ Layout (docs/ARCHITECTURE.md): ``session.json``, ``session.rrd``/``session.mcap`
 ``flock`` on ``.session.lock`` for as long as it records; a folder whose ``session.json`` says
 ``running`` while nobody holds the lock was interrupted (the process died).
 """
+
 from __future__ import annotations
 
 import errno
@@ -113,8 +114,9 @@ def _check_writable(folder: Path, min_free_bytes: int) -> None:
             pass
     free = shutil.disk_usage(folder).free
     if free < min_free_bytes:
-        raise RecordingError(f"not enough free space in {folder}: {free / 1e6:.0f} MB free, "
-                             f"{min_free_bytes / 1e6:.0f} MB required")
+        raise RecordingError(
+            f"not enough free space in {folder}: {free / 1e6:.0f} MB free, {min_free_bytes / 1e6:.0f} MB required"
+        )
 
 
 class WriterLock:
@@ -242,8 +244,11 @@ def remove_stale_files(folder: Path) -> list[str]:
     removed = []
     if folder.is_dir():
         for p in folder.iterdir():
-            if p.name in (*LEGACY_TEMPORARY, RESERVE, ".write-probe") or p.name.endswith(STALE_SUFFIXES) \
-                    or is_temporary(p.name):
+            if (
+                p.name in (*LEGACY_TEMPORARY, RESERVE, ".write-probe")
+                or p.name.endswith(STALE_SUFFIXES)
+                or is_temporary(p.name)
+            ):
                 try:
                     p.unlink()
                     removed.append(p.name)

@@ -12,6 +12,7 @@ left; the posterior per class (``/plot/posterior``, in the classes' colours of
 and colours of the recorder so the file cannot name a topic the recordings do not have (a test
 compares the shipped file with this output).
 """
+
 from __future__ import annotations
 
 import json
@@ -28,38 +29,68 @@ def _split(direction: str, first: Any, second: Any, percent: float) -> dict[str,
 
 
 def _series(topic: str, field: str, colour: str, label: str) -> dict[str, Any]:
-    return {"value": f"{topic}.{field}", "enabled": True, "timestampMethod": "receiveTime", "color": colour,
-            "label": label}
+    return {
+        "value": f"{topic}.{field}",
+        "enabled": True,
+        "timestampMethod": "receiveTime",
+        "color": colour,
+        "label": label,
+    }
 
 
 def layout() -> dict[str, Any]:
     """The layout as Foxglove's layout JSON (``configById`` + the split tree)."""
     posterior = [_series(S.TOPIC_PLOT_POSTERIOR, c, class_hex(c), c) for c in TOUCH_CLASSES]
     posterior.append(_series(S.TOPIC_PLOT_POSTERIOR, "threshold", "#969696", "threshold"))
-    plot_common = {"showLegend": True, "legendDisplay": "top", "showXAxisLabels": True, "showYAxisLabels": True,
-                   "isSynced": True, "xAxisVal": "timestamp", "minYValue": 0, "maxYValue": 1.05}
+    plot_common = {
+        "showLegend": True,
+        "legendDisplay": "top",
+        "showXAxisLabels": True,
+        "showYAxisLabels": True,
+        "isSynced": True,
+        "xAxisVal": "timestamp",
+        "minYValue": 0,
+        "maxYValue": 1.05,
+    }
     config = {
         "Image!skin": {"imageMode": {"imageTopic": S.TOPIC_HEATMAP}, "topic": S.TOPIC_HEATMAP},
         "Image!face": {"imageMode": {"imageTopic": S.TOPIC_FACE_IMAGE}, "topic": S.TOPIC_FACE_IMAGE},
         "Plot!posterior": {"title": "Posterior per class", "paths": posterior, **plot_common},
-        "Plot!decision": {"title": "Decision confidence (1 = correct, 0 = wrong, -1 = no ground truth)",
-                          "paths": [_series(S.TOPIC_PLOT_DECISION, "confidence", "#e6e6e6", "confidence"),
-                                    _series(S.TOPIC_PLOT_DECISION, "correct", "#56b4e9", "correct")],
-                          **{**plot_common, "minYValue": -1.05}},
-        "StateTransitions!decided": {"paths": [
-            {"value": f"{S.TOPIC_PLOT_TRIAL}.decided", "timestampMethod": "receiveTime", "label": "decided"},
-            {"value": f"{S.TOPIC_PLOT_TRIAL}.instructed", "timestampMethod": "receiveTime", "label": "instructed"}],
-            "isSynced": True},
+        "Plot!decision": {
+            "title": "Decision confidence (1 = correct, 0 = wrong, -1 = no ground truth)",
+            "paths": [
+                _series(S.TOPIC_PLOT_DECISION, "confidence", "#e6e6e6", "confidence"),
+                _series(S.TOPIC_PLOT_DECISION, "correct", "#56b4e9", "correct"),
+            ],
+            **{**plot_common, "minYValue": -1.05},
+        },
+        "StateTransitions!decided": {
+            "paths": [
+                {"value": f"{S.TOPIC_PLOT_TRIAL}.decided", "timestampMethod": "receiveTime", "label": "decided"},
+                {"value": f"{S.TOPIC_PLOT_TRIAL}.instructed", "timestampMethod": "receiveTime", "label": "instructed"},
+            ],
+            "isSynced": True,
+        },
         "RosOut!log": {"searchTerms": [], "minLogLevel": 1, "topicToRender": S.TOPIC_LOG},
     }
-    tree = _split("row",
-                  _split("column", "Image!skin", "Image!face", 55),
-                  _split("row",
-                         _split("column", "Plot!posterior", "Plot!decision", 60),
-                         _split("column", "StateTransitions!decided", "RosOut!log", 30), 55),
-                  34)
-    return {"configById": config, "globalVariables": {}, "userNodes": {}, "playbackConfig": {"speed": 1.0},
-            "layout": tree}
+    tree = _split(
+        "row",
+        _split("column", "Image!skin", "Image!face", 55),
+        _split(
+            "row",
+            _split("column", "Plot!posterior", "Plot!decision", 60),
+            _split("column", "StateTransitions!decided", "RosOut!log", 30),
+            55,
+        ),
+        34,
+    )
+    return {
+        "configById": config,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1.0},
+        "layout": tree,
+    }
 
 
 def topics(obj: Any = None) -> set[str]:

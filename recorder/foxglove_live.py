@@ -6,6 +6,7 @@ Foxglove: Open connection -> Foxglove WebSocket -> ``ws://127.0.0.1:<port>``, th
 layout ``docs/foxglove/touch_emotion_layout.json``. The SDK queues and sends from its own threads;
 a slow or absent client never blocks recording (a failed send is counted, never raised).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -35,12 +36,24 @@ class FoxgloveLive:
         self.port = int(self.server.port)
         self.failed_sends = 0
 
-    def channel(self, topic: str, message_encoding: str, schema_name: str, schema_encoding: str,
-                schema_data: bytes, metadata: dict[str, str] | None = None) -> Any:
+    def channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_name: str,
+        schema_encoding: str,
+        schema_data: bytes,
+        metadata: dict[str, str] | None = None,
+    ) -> Any:
         """A live channel matching an MCAP channel."""
         schema = self._foxglove.Schema(name=schema_name, encoding=schema_encoding, data=bytes(schema_data))
-        return self._foxglove.Channel(topic, schema=schema, message_encoding=message_encoding, context=self._ctx,
-                                      metadata={k: str(v) for k, v in (metadata or {}).items()})
+        return self._foxglove.Channel(
+            topic,
+            schema=schema,
+            message_encoding=message_encoding,
+            context=self._ctx,
+            metadata={k: str(v) for k, v in (metadata or {}).items()},
+        )
 
     def send(self, channel: Any, data: bytes, log_time_ns: int) -> None:
         try:

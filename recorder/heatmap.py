@@ -12,6 +12,7 @@ body map (touches are mostly 20..100 of 255); values up to ``style.NOISE_FLOOR``
 Sent at ``HEATMAP_HZ`` of source time while the image changes (a touch), and at ``IDLE_HZ`` while
 it stays the same: not every frame, the raw topics keep those.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -87,7 +88,7 @@ class BodyHeatMap:
         for k, part in enumerate(self._parts):
             v = latest.get(part)
             if v is not None:
-                vals[self._offsets[k]:self._offsets[k + 1]] = v
+                vals[self._offsets[k] : self._offsets[k + 1]] = v
         return np.clip(vals[self._gather], 0, 255).astype(np.uint8)  # truncation: as the uint8 port values
 
     def render(self, latest: dict[str, np.ndarray]) -> np.ndarray:

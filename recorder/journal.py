@@ -1,4 +1,5 @@
 """The append-only trial journal ``trials.jsonl``: one JSON line per completed trial, fsynced."""
+
 from __future__ import annotations
 
 import json

@@ -15,6 +15,7 @@ The stream (type ``Markers``, 1 channel, ``cf_string``, rate 0) describes itself
 the encoding (the protocol, source and the rest are in the ``SessionStart`` marker's metadata). ``configure_liblsl(quiet=True)``
 keeps liblsl's start-up INFO lines off stderr (``--quiet`` / ``--json``).
 """
+
 from __future__ import annotations
 
 import configparser
@@ -74,8 +75,9 @@ def configure_liblsl(quiet: bool) -> None:
     cfg.set("log", "level", "-1")
     import pylsl
 
-    pylsl.set_config_content("\n".join(f"[{s}]\n" + "".join(f"{k} = {v}\n" for k, v in cfg.items(s))
-                                       for s in cfg.sections()))
+    pylsl.set_config_content(
+        "\n".join(f"[{s}]\n" + "".join(f"{k} = {v}\n" for k, v in cfg.items(s)) for s in cfg.sections())
+    )
 
 
 def marker_dict(event: Any) -> dict[str, Any]:
@@ -99,8 +101,9 @@ class MarkerOutlet:
     ``pushed`` counts the markers sent.
     """
 
-    def __init__(self, name: str, *, session_id: str, participant: str, software: str,
-                 event_clock: bool = False) -> None:
+    def __init__(
+        self, name: str, *, session_id: str, participant: str, software: str, event_clock: bool = False
+    ) -> None:
         import pylsl
 
         from recorder.schemas import dumps
@@ -108,16 +111,23 @@ class MarkerOutlet:
         self._dumps, self._local_clock = dumps, pylsl.local_clock
         self.name = str(name)
         self.event_clock = bool(event_clock)
-        info = pylsl.StreamInfo(self.name, MARKER_TYPE, 1, pylsl.IRREGULAR_RATE, pylsl.cf_string,
-                                f"touch-emotion-markers-{session_id}")
+        info = pylsl.StreamInfo(
+            self.name, MARKER_TYPE, 1, pylsl.IRREGULAR_RATE, pylsl.cf_string, f"touch-emotion-markers-{session_id}"
+        )
         te = info.desc().append_child("touch_emotion")
         te.append_child_value("session_id", str(session_id))
         te.append_child_value("participant", str(participant))
         te.append_child_value("software", f"touch-emotion {software}")
-        te.append_child_value("stamps", "the event's own time (the session runs on this LSL clock)" if event_clock
-                              else "when the session handled the event")
-        te.append_child_value("encoding", f"one JSON object per event: {{\"{EVENT_KEY}\": class name, "
-                                          "...the event's fields (recorder/schemas.py)}")
+        te.append_child_value(
+            "stamps",
+            "the event's own time (the session runs on this LSL clock)"
+            if event_clock
+            else "when the session handled the event",
+        )
+        te.append_child_value(
+            "encoding",
+            f'one JSON object per event: {{"{EVENT_KEY}": class name, ...the event\'s fields (recorder/schemas.py)}}',
+        )
         ch = info.desc().append_child("channels").append_child("channel")
         ch.append_child_value("label", "event")
         ch.append_child_value("type", "Markers")

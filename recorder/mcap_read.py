@@ -3,6 +3,7 @@
 A whole segment is read through its summary (CRC-checked chunks, time-indexed); a segment whose
 writer was killed is read record by record up to the cut. ``SessionReader`` merges the segments.
 """
+
 from __future__ import annotations
 
 import heapq
@@ -16,9 +17,22 @@ from typing import Any, Literal
 import numpy as np
 from mcap.reader import NonSeekingReader, SeekingReader
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
-                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
-                               TrialStart, unfloat)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    ModelUpdate,
+    OperatorNote,
+    PosteriorUpdate,
+    SessionEnd,
+    SessionStart,
+    SkinFrame,
+    StreamGap,
+    TrialEnd,
+    TrialStart,
+    unfloat,
+)
 from perception.errors import BadInputError, RecordingError
 
 from . import schemas as S
@@ -30,11 +44,18 @@ _MAGIC = b"\x89MCAP0\r\n"
 #: Accepted names of each event kind (case-insensitive), besides the class itself.
 KIND_NAMES: dict[str, type] = {}
 for _cls, _names in {
-    SkinFrame: ("frame", "frames", "skin"), Contact: ("contact", "contacts"),
-    PosteriorUpdate: ("posterior", "posteriors", "posterior_update"), Decision: ("decision", "decisions"),
-    FaceChange: ("face", "faces", "face_change"), TrialStart: ("trial_start",), TrialEnd: ("trial_end",),
-    SessionStart: ("session_start",), SessionEnd: ("session_end",), OperatorNote: ("note", "notes", "operator_note"),
-    StreamGap: ("gap", "gaps", "stream_gap"), BadFrame: ("bad_frame", "bad_frames"),
+    SkinFrame: ("frame", "frames", "skin"),
+    Contact: ("contact", "contacts"),
+    PosteriorUpdate: ("posterior", "posteriors", "posterior_update"),
+    Decision: ("decision", "decisions"),
+    FaceChange: ("face", "faces", "face_change"),
+    TrialStart: ("trial_start",),
+    TrialEnd: ("trial_end",),
+    SessionStart: ("session_start",),
+    SessionEnd: ("session_end",),
+    OperatorNote: ("note", "notes", "operator_note"),
+    StreamGap: ("gap", "gaps", "stream_gap"),
+    BadFrame: ("bad_frame", "bad_frames"),
     ModelUpdate: ("model_update", "model_updates"),
 }.items():
     KIND_NAMES[_cls.__name__.lower()] = _cls
@@ -43,6 +64,7 @@ for _cls, _names in {
 ALL_KINDS: tuple[type, ...] = tuple(dict.fromkeys(KIND_NAMES.values()))
 #: Topic-set marker for "the raw frames of every part, whatever its name".
 ALL_FRAMES = "/skin/*/raw"
+
 
 def topics_for(kinds: Iterable[type | str] | type | str | None, parts: Iterable[str] | None) -> set[str]:
     """The MCAP topics holding the event ``kinds`` (classes or names, see ``KIND_NAMES``; None = all),
@@ -61,8 +83,9 @@ def topics_for(kinds: Iterable[type | str] | type | str | None, parts: Iterable[
             else:
                 cls = KIND_NAMES.get(str(k).lower())
                 if cls is None:
-                    raise BadInputError(f"unknown event kind {k!r}; use one of "
-                                        f"{', '.join(c.__name__ for c in ALL_KINDS)}")
+                    raise BadInputError(
+                        f"unknown event kind {k!r}; use one of {', '.join(c.__name__ for c in ALL_KINDS)}"
+                    )
                 classes.add(cls)
     topics = {S.JSON_TOPICS[c][0] for c in classes if c in S.JSON_TOPICS}
     if FaceChange in classes:
@@ -113,8 +136,9 @@ def iter_messages(path: Path, topics: set[str], t0: int | None, t1: int | None, 
             except (RecordingError, GeneratorExit):
                 raise
             except Exception as e:
-                raise RecordingError(f"{path} is corrupt (its data does not decode: {short_error(e)}); "
-                                     "restore it from a backup") from None
+                raise RecordingError(
+                    f"{path} is corrupt (its data does not decode: {short_error(e)}); restore it from a backup"
+                ) from None
             return
         try:
             for item in NonSeekingReader(fh).iter_messages(log_time_order=False):
@@ -125,8 +149,9 @@ def iter_messages(path: Path, topics: set[str], t0: int | None, t1: int | None, 
             return
 
 
-def segment_events(path: Path, topics: set[str], t0: int | None, t1: int | None, offset_ns: int,
-                   complete: bool) -> Iterator[tuple[int, Any]]:
+def segment_events(
+    path: Path, topics: set[str], t0: int | None, t1: int | None, offset_ns: int, complete: bool
+) -> Iterator[tuple[int, Any]]:
     """``(source time ns, event)`` in time order: messages come in log-time order and a frame block
     holds frames at or after its log time, so anything pending before a message's log time is final.
     ``offset_ns`` is the segment's log-time anchor (log time = source time + offset)."""
@@ -170,8 +195,14 @@ def segment_events(path: Path, topics: set[str], t0: int | None, t1: int | None,
 
 def segment_report(index: int, path: Path, rrd: Path | None, offset_ns: int, complete: bool) -> SegmentReport:
     """What the segment holds: messages per topic, trials, first and last time, where a cut file stops."""
-    rep = SegmentReport(index=index, mcap=path, rrd=rrd, complete=complete,
-                        bytes=path.stat().st_size, rrd_bytes=rrd.stat().st_size if rrd else 0)
+    rep = SegmentReport(
+        index=index,
+        mcap=path,
+        rrd=rrd,
+        complete=complete,
+        bytes=path.stat().st_size,
+        rrd_bytes=rrd.stat().st_size if rrd else 0,
+    )
     counts: Counter = Counter()
     t_first: float | None = None
     t_last: float | None = None
@@ -264,11 +295,15 @@ class corrupt_as_error:
         return self
 
     def __exit__(self, exc_type: Any, exc: BaseException | None, tb: Any) -> Literal[False]:
-        if exc is None or isinstance(exc, (RecordingError, BadInputError, GeneratorExit)) or \
-                not isinstance(exc, Exception):
+        if (
+            exc is None
+            or isinstance(exc, (RecordingError, BadInputError, GeneratorExit))
+            or not isinstance(exc, Exception)
+        ):
             return False
-        raise RecordingError(f"{self.path} is corrupt (a message does not decode: {short_error(exc)}); "
-                             "restore it from a backup") from None
+        raise RecordingError(
+            f"{self.path} is corrupt (a message does not decode: {short_error(exc)}); restore it from a backup"
+        ) from None
 
 
 def short_error(e: BaseException) -> str:

@@ -8,6 +8,7 @@ the recorder calls it on a frame of its choice, so that compressing the chunk (~
 small events between two frame blocks never reach the bound). Metadata and
 attachments are written at open, outside chunks, so they survive a crash too.
 """
+
 from __future__ import annotations
 
 import json
@@ -62,8 +63,16 @@ class McapSink:
         live: optional ``foxglove_live.FoxgloveLive``: every channel and message is mirrored to it.
     """
 
-    def __init__(self, path: Path, parts: tuple[str, ...], metadata: dict[str, Any], recorder_info: dict[str, Any],
-                 model_file: tuple[str, bytes] | None = None, chunk_size: int = 256 * 1024, live: Any = None):
+    def __init__(
+        self,
+        path: Path,
+        parts: tuple[str, ...],
+        metadata: dict[str, Any],
+        recorder_info: dict[str, Any],
+        model_file: tuple[str, bytes] | None = None,
+        chunk_size: int = 256 * 1024,
+        live: Any = None,
+    ):
         self.path = path
         self._live = live
         self._schemas: dict[int, tuple[str, str, bytes]] = {}
@@ -73,8 +82,9 @@ class McapSink:
         self._chunk_bytes = 0  # message bytes in the chunk in progress (as counted here)
         self._early_close = (3 * chunk_size) // 4
         self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
-        self._frame_schema = self._schema(S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf,
-                                                     S.skin_frames_descriptor_set())
+        self._frame_schema = self._schema(
+            S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf, S.skin_frames_descriptor_set()
+        )
         self._frame_channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
         for part in parts:
@@ -86,12 +96,19 @@ class McapSink:
         face_schema = self._proto_schema(CompressedImage)
         self._face_channel = self._channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
         self._face_end_channel = self._channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf, face_schema)
-        self._heatmap_channel = self._channel(S.TOPIC_HEATMAP, MessageEncoding.Protobuf, self._proto_schema(RawImage),
-                                              {"encoding": HEATMAP_ENCODING, "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"})
+        self._heatmap_channel = self._channel(
+            S.TOPIC_HEATMAP,
+            MessageEncoding.Protobuf,
+            self._proto_schema(RawImage),
+            {"encoding": HEATMAP_ENCODING, "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"},
+        )
         plot_data = S.plot_descriptor_set()
         self._plot_channels = {}
-        for topic, name in ((S.TOPIC_PLOT_POSTERIOR, "Posterior"), (S.TOPIC_PLOT_DECISION, "Decision"),
-                            (S.TOPIC_PLOT_TRIAL, "Trial")):
+        for topic, name in (
+            (S.TOPIC_PLOT_POSTERIOR, "Posterior"),
+            (S.TOPIC_PLOT_DECISION, "Decision"),
+            (S.TOPIC_PLOT_TRIAL, "Trial"),
+        ):
             sid = self._schema(f"touch_emotion.plot.{name}", SchemaEncoding.Protobuf, plot_data)
             self._plot_channels[topic] = self._channel(topic, MessageEncoding.Protobuf, sid)
         self._log_channel = self._channel(S.TOPIC_LOG, MessageEncoding.Protobuf, self._proto_schema(Log))
@@ -112,8 +129,14 @@ class McapSink:
         """Log times from now on are ``t + offset_s``; also written as the metadata record ``clock``."""
         self.log_time_offset_s = float(offset_s)
         self._offset_ns = to_ns(self.log_time_offset_s)
-        self._w.add_metadata("clock", {"log_time": "source time t + offset_s (wall clock of the session start)",
-                                       "offset_s": repr(float(offset_s)), "t_origin": repr(float(t_origin))})
+        self._w.add_metadata(
+            "clock",
+            {
+                "log_time": "source time t + offset_s (wall clock of the session start)",
+                "offset_s": repr(float(offset_s)),
+                "t_origin": repr(float(t_origin)),
+            },
+        )
 
     def _ns(self, t: float) -> int:
         # in integer ns, so that log_time - offset is exactly to_ns(t) (a float sum at ~1.8e9 s
@@ -124,16 +147,19 @@ class McapSink:
         ch = self._json_channels.get(cls)
         if ch is None:
             topic, key = S.JSON_TOPICS[cls]
-            sid = self._schema(S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema,
-                               json.dumps(S.JSON_SCHEMAS[key]).encode())
+            sid = self._schema(
+                S.JSON_SCHEMAS[key]["title"], SchemaEncoding.JSONSchema, json.dumps(S.JSON_SCHEMAS[key]).encode()
+            )
             ch = self._json_channels[cls] = self._channel(
-                topic, MessageEncoding.JSON, sid, metadata={"classes": json.dumps(list(TOUCH_CLASSES))})
+                topic, MessageEncoding.JSON, sid, metadata={"classes": json.dumps(list(TOUCH_CLASSES))}
+            )
         return ch
 
     def metadata(self, name: str, data: dict[str, Any]) -> None:
         """A metadata record (values as text; non-strings as JSON)."""
-        self._w.add_metadata(name, {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v))
-                                    for k, v in data.items()})
+        self._w.add_metadata(
+            name, {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v)) for k, v in data.items()}
+        )
 
     # -- channels ---------------------------------------------------------------------------------
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -142,10 +168,15 @@ class McapSink:
         return sid
 
     def _proto_schema(self, message_class: Any) -> int:
-        return self._schema(message_class.DESCRIPTOR.full_name, SchemaEncoding.Protobuf,
-                            build_file_descriptor_set(message_class=message_class).SerializeToString())
+        return self._schema(
+            message_class.DESCRIPTOR.full_name,
+            SchemaEncoding.Protobuf,
+            build_file_descriptor_set(message_class=message_class).SerializeToString(),
+        )
 
-    def _channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None) -> int:
+    def _channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str] | None = None
+    ) -> int:
         ch = self._w.register_channel(topic, message_encoding, schema_id, metadata or {})
         if self._live is not None:
             name, encoding, data = self._schemas[schema_id]
@@ -175,15 +206,26 @@ class McapSink:
         return n
 
     # -- writing ----------------------------------------------------------------------------------
-    def frames(self, part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray,
-               flag: str = "", log_t: float | None = None) -> None:
+    def frames(
+        self,
+        part: str,
+        seq: np.ndarray,
+        t: np.ndarray,
+        t_receive: np.ndarray,
+        values: np.ndarray,
+        flag: str = "",
+        log_t: float | None = None,
+    ) -> None:
         """A block of consecutive raw frames of one part, as received (``flag``: why a one-frame block
         is suspect; ``log_t``: the MCAP time to file it at when its own time is unusable)."""
         part = part if isinstance(part, str) and part else "unknown"
         ch = self._frame_channel(part)
-        self._add(ch, self._ns(float(t[0]) if log_t is None else log_t), self._next_seq(ch),
-                  S.encode_frames(part, seq, t, t_receive, values, flag))
-
+        self._add(
+            ch,
+            self._ns(float(t[0]) if log_t is None else log_t),
+            self._next_seq(ch),
+            S.encode_frames(part, seq, t, t_receive, values, flag),
+        )
 
     def event(self, event: Any, t: float, extra: dict[str, Any] | None = None) -> int:
         """A JSON-encoded event; returns the MCAP sequence number used on its channel."""

@@ -13,6 +13,7 @@ Example::
     for f in r.frames(parts=["left_upper_arm"], start=10.0, end=20.0): ...
     seq, t, values = r.frame_arrays("left_upper_arm")        # (N,), (N,), (N, 768)
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -38,8 +39,16 @@ from .mcap_read import ALL_FRAMES, ALL_KINDS, KIND_NAMES
 from .mcap_sink import to_ns
 from .recovery import Reconciliation, RecoveryReport, SegmentReport
 
-__all__ = ["SessionReader", "RecordedModel", "RecoveryReport", "SegmentReport", "Reconciliation", "KIND_NAMES",
-           "ALL_KINDS", "ALL_FRAMES"]
+__all__ = [
+    "SessionReader",
+    "RecordedModel",
+    "RecoveryReport",
+    "SegmentReport",
+    "Reconciliation",
+    "KIND_NAMES",
+    "ALL_KINDS",
+    "ALL_FRAMES",
+]
 
 
 @dataclass(frozen=True)
@@ -150,8 +159,11 @@ class SessionReader:
     def attachments(self) -> list[tuple[str, bytes]]:
         """``(name, bytes)`` of the files attached to the MCAP segments (the model file), in segment
         order; the recorder attaches them at open, so a segment cut by a crash still has them."""
-        return [(name, data) for _, path, _ in self._segments
-                for name, _, data in M.attachments(path, self._is_complete(path))]
+        return [
+            (name, data)
+            for _, path, _ in self._segments
+            for name, _, data in M.attachments(path, self._is_complete(path))
+        ]
 
     @overload
     def model(self, missing_ok: Literal[False] = ...) -> RecordedModel: ...
@@ -213,9 +225,12 @@ class SessionReader:
                 return RecordedModel(model, path.name, digest, data, origin, path)
         if missing_ok:
             return None
-        raise ModelFileError(changed or f"the session's model ({info.get('file') or 'not named in session.json'}"
-                             f"{', SHA-256 ' + want[:12] if want else ''}) is neither attached to "
-                             f"{self.folder.name}'s MCAP nor on disk")
+        raise ModelFileError(
+            changed
+            or f"the session's model ({info.get('file') or 'not named in session.json'}"
+            f"{', SHA-256 ' + want[:12] if want else ''}) is neither attached to "
+            f"{self.folder.name}'s MCAP nor on disk"
+        )
 
     def reconcile(self) -> Reconciliation:
         """session.json, trials.jsonl and the MCAP trial ends checked against each other (computed
@@ -236,16 +251,20 @@ class SessionReader:
                     in_mcap.add(n)
                     if n in numbers or (index, n) in have:
                         continue
-                    rec = normalise_record(trial_record(event, str(self.session_id or ""), index,
-                                                        message.publish_time / 1e9))
+                    rec = normalise_record(
+                        trial_record(event, str(self.session_id or ""), index, message.publish_time / 1e9)
+                    )
                     rec["recovered_from"] = "mcap"
                     recovered.append(rec)
                     numbers.add(n)
             trials = sorted(journal + recovered, key=lambda r: (int(r.get("segment", 0)), int(r["trial"])))
             # the MCAP segments session.json lists: one deleted is a disagreement, not an agreement
             # over nothing (the journal's trials are then in no MCAP)
-            listed = [str(seg.get("mcap")) for seg in (self._json or {}).get("segments") or []
-                      if isinstance(seg, dict) and seg.get("mcap")]
+            listed = [
+                str(seg.get("mcap"))
+                for seg in (self._json or {}).get("segments") or []
+                if isinstance(seg, dict) and seg.get("mcap")
+            ]
             on_disk = {p.name for _, p, _ in self._segments}
             missing_files = [name for name in listed if name not in on_disk and "/" not in name]
             recorded = (self._json or {}).get("trials_completed")
@@ -256,17 +275,30 @@ class SessionReader:
                 lost_numbers = sorted(set(range(1, recorded + 1)) - numbers)
                 lost_numbers = lost_numbers if len(lost_numbers) == lost else []
             self._reconciliation = Reconciliation(
-                trials=trials, recorded_trials=recorded, journal_trials=len(journal), journal_bad_lines=bad,
-                mcap_trials=len(in_mcap), recovered=sorted(int(r["trial"]) for r in recovered),
+                trials=trials,
+                recorded_trials=recorded,
+                journal_trials=len(journal),
+                journal_bad_lines=bad,
+                mcap_trials=len(in_mcap),
+                recovered=sorted(int(r["trial"]) for r in recovered),
                 missing_in_mcap=sorted({int(r["trial"]) for r in journal} - in_mcap)
-                if self._segments or missing_files else [],
-                unrecoverable=lost, unrecoverable_trials=lost_numbers, missing_files=missing_files)
+                if self._segments or missing_files
+                else [],
+                unrecoverable=lost,
+                unrecoverable_trials=lost_numbers,
+                missing_files=missing_files,
+            )
         return self._reconciliation
 
     # -- events ---------------------------------------------------------------------------------------
-    def events(self, kinds: Iterable[type | str] | type | str | None = None, start: float | None = None,
-               end: float | None = None, parts: Iterable[str] | None = None,
-               topics: Iterable[str] | None = None) -> Iterator[Any]:
+    def events(
+        self,
+        kinds: Iterable[type | str] | type | str | None = None,
+        start: float | None = None,
+        end: float | None = None,
+        parts: Iterable[str] | None = None,
+        topics: Iterable[str] | None = None,
+    ) -> Iterator[Any]:
         """Typed events in time order (segment by segment).
 
         Args:
@@ -286,13 +318,17 @@ class SessionReader:
         selected = set(selected)
         for _, path, _ in self._segments:
             with M.corrupt_as_error(path):
-                for t_ns, event in M.segment_events(path, selected, t0, t1, self._offset_ns,
-                                                      self._is_complete(path)):
+                for t_ns, event in M.segment_events(path, selected, t0, t1, self._offset_ns, self._is_complete(path)):
                     if (lo is None or t_ns >= lo) and (hi is None or t_ns <= hi):
                         yield event
 
-    def frames(self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None,
-               flagged: bool = True) -> Iterator[SkinFrame]:
+    def frames(
+        self,
+        parts: Iterable[str] | None = None,
+        start: float | None = None,
+        end: float | None = None,
+        flagged: bool = True,
+    ) -> Iterator[SkinFrame]:
         """Raw frames as recorded, in source-time order over all parts, as a live source delivered
         them (``flagged=False`` skips the frames the recorder flagged as bad: wrong length,
         non-finite or out of range).
@@ -318,23 +354,27 @@ class SessionReader:
                     yield heapq.heappop(pending)[3]
             for frame in S.frames_of_block(part, seq, t, t_rec, values):
                 last_t, last_rec = latest.get(part, (-np.inf, -np.inf))
-                key = (frame.t if frame.t > last_t else last_t,  # ties across parts: the order received
-                       frame.t_receive if frame.t_receive > last_rec else last_rec)
+                key = (
+                    frame.t if frame.t > last_t else last_t,  # ties across parts: the order received
+                    frame.t_receive if frame.t_receive > last_rec else last_rec,
+                )
                 latest[part] = key
                 order += 1
                 heapq.heappush(pending, (*key, order, frame))
         while pending:
             yield heapq.heappop(pending)[3]
 
-    def frame_blocks(self, parts: Iterable[str] | None = None, start: float | None = None,
-                     end: float | None = None) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
+    def frame_blocks(
+        self, parts: Iterable[str] | None = None, start: float | None = None, end: float | None = None
+    ) -> Iterator[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]]:
         """The recorded blocks as arrays: ``(part, seq (N,), t (N,), t_receive (N,), values (N, n), flag)``,
         trimmed to the time window; the fastest way to the raw data."""
         selected = M.topics_for([SkinFrame], parts)
         for _, path, _ in self._segments:
             t0, t1 = self._window(start, end, frames=True)
-            for _, _, message in M.iter_messages(path, selected, self._log_ns(t0), self._log_ns(t1),
-                                                  self._is_complete(path)):
+            for _, _, message in M.iter_messages(
+                path, selected, self._log_ns(t0), self._log_ns(t1), self._is_complete(path)
+            ):
                 with M.corrupt_as_error(path):
                     part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
                 if start is not None or end is not None:
@@ -348,8 +388,9 @@ class SessionReader:
                 if len(seq):
                     yield part, seq, t, t_rec, values, flag
 
-    def frame_arrays(self, part: str, start: float | None = None,
-                     end: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def frame_arrays(
+        self, part: str, start: float | None = None, end: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One part's good frames stacked: ``seq`` (N,) int64, ``t`` (N,) float64 s, ``values`` (N, n) float32."""
         n = part_size(part)
         if n is None:
@@ -357,8 +398,11 @@ class SessionReader:
         blocks = [(seq, t, v) for _, seq, t, _, v, flag in self.frame_blocks([part], start, end) if not flag]
         if not blocks:
             return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, n), np.float32)
-        return (np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks]),
-                np.concatenate([b[2] for b in blocks]))
+        return (
+            np.concatenate([b[0] for b in blocks]),
+            np.concatenate([b[1] for b in blocks]),
+            np.concatenate([b[2] for b in blocks]),
+        )
 
     def _log_ns(self, t_ns: int | None) -> int | None:
         """A source time (ns) as MCAP log time."""

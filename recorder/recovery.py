@@ -1,6 +1,7 @@
 """What a session folder's records say about each other: per-segment MCAP reports, the recovery of a
 crashed session and the reconciliation of session.json, trials.jsonl and the MCAP trial ends
 (built by ``SessionReader.recovery`` and ``SessionReader.reconcile``)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -116,36 +117,53 @@ class Reconciliation:
     @property
     def agree(self) -> bool:
         """True when the three records hold the same trials (nothing recovered, nothing lost)."""
-        return not (self.recovered or self.missing_in_mcap or self.unrecoverable or self.journal_bad_lines
-                    or self.missing_files)
+        return not (
+            self.recovered or self.missing_in_mcap or self.unrecoverable or self.journal_bad_lines or self.missing_files
+        )
 
     @property
     def warnings(self) -> list[str]:
         """One line per disagreement, saying what the exported data holds."""
         out = []
         if self.missing_files:
-            out.append(f"{', '.join(self.missing_files)} listed in session.json "
-                       f"{'is' if len(self.missing_files) == 1 else 'are'} missing from the folder")
+            out.append(
+                f"{', '.join(self.missing_files)} listed in session.json "
+                f"{'is' if len(self.missing_files) == 1 else 'are'} missing from the folder"
+            )
         if self.journal_bad_lines:
             out.append(f"{self.journal_bad_lines} line(s) of trials.jsonl could not be read")
         if self.recovered:
-            out.append(f"{len(self.recovered)} trial(s) missing from trials.jsonl recovered from the MCAP: "
-                       f"{_numbers(self.recovered)}")
+            out.append(
+                f"{len(self.recovered)} trial(s) missing from trials.jsonl recovered from the MCAP: "
+                f"{_numbers(self.recovered)}"
+            )
         if self.missing_in_mcap:
-            out.append(f"{len(self.missing_in_mcap)} trial(s) of trials.jsonl have no trial end in the MCAP: "
-                       f"{_numbers(self.missing_in_mcap)}")
+            out.append(
+                f"{len(self.missing_in_mcap)} trial(s) of trials.jsonl have no trial end in the MCAP: "
+                f"{_numbers(self.missing_in_mcap)}"
+            )
         if self.unrecoverable:
             which = f" ({_numbers(self.unrecoverable_trials)})" if self.unrecoverable_trials else ""
-            out.append(f"{self.unrecoverable} trial(s) counted in session.json are in neither trials.jsonl nor the "
-                       f"MCAP{which}: lost")
+            out.append(
+                f"{self.unrecoverable} trial(s) counted in session.json are in neither trials.jsonl nor the "
+                f"MCAP{which}: lost"
+            )
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        return {"agree": self.agree, "recorded_trials": self.recorded_trials, "journal_trials": self.journal_trials,
-                "journal_bad_lines": self.journal_bad_lines, "mcap_trials": self.mcap_trials,
-                "trials": len(self.trials), "recovered_from_mcap": list(self.recovered),
-                "missing_in_mcap": list(self.missing_in_mcap), "unrecoverable": self.unrecoverable,
-                "unrecoverable_trials": list(self.unrecoverable_trials), "warnings": self.warnings}
+        return {
+            "agree": self.agree,
+            "recorded_trials": self.recorded_trials,
+            "journal_trials": self.journal_trials,
+            "journal_bad_lines": self.journal_bad_lines,
+            "mcap_trials": self.mcap_trials,
+            "trials": len(self.trials),
+            "recovered_from_mcap": list(self.recovered),
+            "missing_in_mcap": list(self.missing_in_mcap),
+            "unrecoverable": self.unrecoverable,
+            "unrecoverable_trials": list(self.unrecoverable_trials),
+            "warnings": self.warnings,
+        }
 
 
 def _numbers(ns: list[int], limit: int = 12) -> str:

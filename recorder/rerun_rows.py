@@ -8,6 +8,7 @@ the descriptors and Arrow types the SDK itself produces. Each builder is checked
 its first call (same descriptors, equal arrays; that call returns the SDK's rows) and falls back to
 the SDK for good if they differ, so the recorded data is the SDK's by construction.
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -88,8 +89,9 @@ def _template(kind: str) -> dict[str, tuple[Any, pa.DataType]]:
         "text": lambda: rr.TextLog("x", level=rr.TextLogLevel.INFO),
         "points": lambda: rr.Points2D([[0.0, 0.0]], colors=(1, 2, 3), radii=1.0, labels=["x"], show_labels=False),
         "image": lambda: rr.EncodedImage(contents=b"x", media_type="image/png"),
-        "strips": lambda: rr.LineStrips2D([[[0.0, 0.0], [1.0, 1.0]]], colors=[(1, 2, 3)], radii=[1.0], labels=["x"],
-                                          show_labels=True),
+        "strips": lambda: rr.LineStrips2D(
+            [[[0.0, 0.0], [1.0, 1.0]]], colors=[(1, 2, 3)], radii=[1.0], labels=["x"], show_labels=True
+        ),
     }[kind]()
     return {r.descriptor.component.split(":", 1)[1]: (r.descriptor, r.array.type) for r in sdk_rows(arch)}
 
@@ -125,9 +127,13 @@ def _points(x: float, y: float, color: tuple[int, ...], radius: float, label: st
     tpl = _template("points")
     d, t = tpl["positions"]
     pos = pa.FixedSizeListArray.from_arrays(pa.array(np.array([x, y], np.float32)), type=t)
-    return [Row(d, pos), _const("points", "radii", float(radius)),
-            _const("points", "colors", color_u32(tuple(color))), _one("points", "labels", label),
-            _const("points", "show_labels", bool(show))]
+    return [
+        Row(d, pos),
+        _const("points", "radii", float(radius)),
+        _const("points", "colors", color_u32(tuple(color))),
+        _one("points", "labels", label),
+        _const("points", "show_labels", bool(show)),
+    ]
 
 
 def _image(png: bytes, media_type: str) -> list[Row]:
@@ -141,8 +147,11 @@ def _image(png: bytes, media_type: str) -> list[Row]:
 def _strip_styles(colors: tuple, radii: tuple, show: bool) -> list[Row]:
     tpl = _template("strips")
     (dc, tc), (dr, tr), (ds, ts) = tpl["colors"], tpl["radii"], tpl["show_labels"]
-    return [Row(dc, pa.array([color_u32(tuple(c)) for c in colors], tc)), Row(dr, pa.array(radii, tr)),
-            Row(ds, pa.array([show], ts))]
+    return [
+        Row(dc, pa.array([color_u32(tuple(c)) for c in colors], tc)),
+        Row(dr, pa.array(radii, tr)),
+        Row(ds, pa.array([show], ts)),
+    ]
 
 
 def _strips(points: np.ndarray, colors: tuple, radii: tuple, labels: tuple, show: bool) -> list[Row]:
@@ -159,11 +168,19 @@ def _strips(points: np.ndarray, colors: tuple, radii: tuple, labels: tuple, show
 
 scalars = Checked(_scalars, lambda x: rr.Scalars(float(x)))
 text_log = Checked(_text, lambda text, level: rr.TextLog(text, level=level))
-point2d = Checked(_points, lambda x, y, color, radius, label, show: rr.Points2D(
-    [[x, y]], colors=color, radii=radius, labels=[label], show_labels=show))
+point2d = Checked(
+    _points,
+    lambda x, y, color, radius, label, show: rr.Points2D(
+        [[x, y]], colors=color, radii=radius, labels=[label], show_labels=show
+    ),
+)
 #: ``line_strips(points (n, 2, 2), colors, radii, labels, show)``: colours, radii and labels as tuples.
-line_strips = Checked(_strips, lambda points, colors, radii, labels, show: rr.LineStrips2D(
-    list(points), colors=list(colors), radii=list(radii), labels=list(labels), show_labels=show))
+line_strips = Checked(
+    _strips,
+    lambda points, colors, radii, labels, show: rr.LineStrips2D(
+        list(points), colors=list(colors), radii=list(radii), labels=list(labels), show_labels=show
+    ),
+)
 encoded_image = Checked(_image, lambda png, media_type: rr.EncodedImage(contents=png, media_type=media_type))
 
 # --- AnyValues ------------------------------------------------------------------------------------
@@ -198,9 +215,11 @@ def any_values(**values: Any) -> list[Row]:
             ref = sdk_rows(rr.AnyValues(**{name: v}))
             natural = _NATURAL.get(type(v))
             mine = _natural_array(v, natural) if natural is not None else None
-            _ANY[key] = (ref[0].descriptor, natural) if (len(ref) == 1 and mine is not None and
-                                                         ref[0].array.type == natural and
-                                                         ref[0].array.equals(mine)) else None
+            _ANY[key] = (
+                (ref[0].descriptor, natural)
+                if (len(ref) == 1 and mine is not None and ref[0].array.type == natural and ref[0].array.equals(mine))
+                else None
+            )
             rows += ref
         elif (spec := _ANY[key]) is None:
             slow[name] = v

@@ -3,6 +3,7 @@ skin parts, the posterior series, and the feature space with the model's class G
 (``RerunSink`` logs these entities static; ``class_strips`` also draws the adapted Gaussians of
 ``run --adapt`` on the trial timeline). Layout and colours: ``style``.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,12 +42,19 @@ class FeatureFrame:
 
 def posterior_series() -> list[Entity]:
     """The posterior plot's series: one line per class, the threshold, the trial-start markers."""
-    out: list[Entity] = [(f"/perception/posterior/{cls}", rr.SeriesLines(names=cls, colors=style.class_color(cls),
-                                                                           widths=2.0)) for cls in TOUCH_CLASSES]
-    out.append(("/perception/posterior/threshold",
-                rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0)))
-    out.append(("/perception/posterior/trial_start",
-                rr.SeriesPoints(names="trial start", colors=(235, 235, 235), markers="down", marker_sizes=4.0)))
+    out: list[Entity] = [
+        (f"/perception/posterior/{cls}", rr.SeriesLines(names=cls, colors=style.class_color(cls), widths=2.0))
+        for cls in TOUCH_CLASSES
+    ]
+    out.append(
+        ("/perception/posterior/threshold", rr.SeriesLines(names="threshold", colors=style.THRESHOLD_COLOR, widths=1.0))
+    )
+    out.append(
+        (
+            "/perception/posterior/trial_start",
+            rr.SeriesPoints(names="trial start", colors=(235, 235, 235), markers="down", marker_sizes=4.0),
+        )
+    )
     return out
 
 
@@ -66,10 +74,26 @@ def part_entities(part: str, place: style.Placement) -> list[Entity]:
         strips = np.concatenate([layout.outlines, layout.outlines[:, :1]], axis=1) * place.scale
         out.append((f"{base}/outline", rr.LineStrips2D(strips, colors=(90, 90, 100), radii=0.25)))
     top = float(pos[:, 1].max()) + 12.0
-    out.append((f"{base}/label", rr.Points2D([[float(pos[:, 0].mean()), top]], labels=[part.replace("_", " ")],
-                                               radii=0.1, colors=(220, 220, 220), show_labels=True)))
-    out.append((f"{base}/activation", rr.SeriesLines(names=part.replace("_", " "), widths=1.5,
-                                                       colors=style.PART_COLORS.get(part, style.UNKNOWN_COLOR))))
+    out.append(
+        (
+            f"{base}/label",
+            rr.Points2D(
+                [[float(pos[:, 0].mean()), top]],
+                labels=[part.replace("_", " ")],
+                radii=0.1,
+                colors=(220, 220, 220),
+                show_labels=True,
+            ),
+        )
+    )
+    out.append(
+        (
+            f"{base}/activation",
+            rr.SeriesLines(
+                names=part.replace("_", " "), widths=1.5, colors=style.PART_COLORS.get(part, style.UNKNOWN_COLOR)
+            ),
+        )
+    )
     return out
 
 
@@ -104,30 +128,52 @@ def feature_space(model: Any) -> tuple[FeatureFrame, list[Entity]]:
     out.append((f"{root}/axes", rr.LineStrips2D(axes, colors=(160, 160, 160), radii=0.004 * dmax)))
     pticks = _nice_ticks(pmax)
     dticks = _nice_ticks(dmax)
-    tick_pos = np.concatenate([xy(pticks, np.full(len(pticks), -0.04 * dmax)),
-                               xy(np.full(len(dticks), -0.06 * pmax), dticks)])
+    tick_pos = np.concatenate(
+        [xy(pticks, np.full(len(pticks), -0.04 * dmax)), xy(np.full(len(dticks), -0.06 * pmax), dticks)]
+    )
     tick_lab = [f"{v:g}" for v in pticks] + [f"{v:g} s" for v in dticks]
-    out.append((f"{root}/ticks", rr.Points2D(tick_pos, labels=tick_lab, radii=0.002 * dmax,
-                                               colors=(160, 160, 160), show_labels=True)))
-    out.append((f"{root}/axis_labels", rr.Points2D(
-        np.concatenate([xy([pmax * 0.5], [-0.1 * dmax]), xy([-0.16 * pmax], [dmax * 1.04])]),
-        labels=["pressure (normalised)", "duration (s)"], radii=0.002 * dmax, colors=(200, 200, 200),
-        show_labels=True)))
+    out.append(
+        (
+            f"{root}/ticks",
+            rr.Points2D(tick_pos, labels=tick_lab, radii=0.002 * dmax, colors=(160, 160, 160), show_labels=True),
+        )
+    )
+    out.append(
+        (
+            f"{root}/axis_labels",
+            rr.Points2D(
+                np.concatenate([xy([pmax * 0.5], [-0.1 * dmax]), xy([-0.16 * pmax], [dmax * 1.04])]),
+                labels=["pressure (normalised)", "duration (s)"],
+                radii=0.002 * dmax,
+                colors=(200, 200, 200),
+                show_labels=True,
+            ),
+        )
+    )
     out.append((root, rr.AnyValues(x_scale=scale, x_feature="pressure", y_feature="duration (negated)")))
     if means is None or covs is None or (pi is None and di is None):
         return frame, out
     for k, cls in enumerate(classes):
         strips, centre = class_strips(frame, means[k], covs[k], pi, di)
         color = style.class_color(cls)
-        out.append((f"{root}/classes/{safe_name(cls)}",
-                    rr.LineStrips2D(strips, colors=color, radii=0.006 * dmax, labels=[cls] + [""] * (len(strips) - 1))))
-        out.append((f"{root}/classes/{safe_name(cls)}/mean",
-                    rr.Points2D(centre, colors=color, radii=0.012 * dmax, labels=[cls], show_labels=True)))
+        out.append(
+            (
+                f"{root}/classes/{safe_name(cls)}",
+                rr.LineStrips2D(strips, colors=color, radii=0.006 * dmax, labels=[cls] + [""] * (len(strips) - 1)),
+            )
+        )
+        out.append(
+            (
+                f"{root}/classes/{safe_name(cls)}/mean",
+                rr.Points2D(centre, colors=color, radii=0.012 * dmax, labels=[cls], show_labels=True),
+            )
+        )
     return frame, out
 
 
-def class_strips(frame: FeatureFrame, mean: np.ndarray, cov: np.ndarray, pi: int | None, di: int | None
-                 ) -> tuple[list[np.ndarray], np.ndarray]:
+def class_strips(
+    frame: FeatureFrame, mean: np.ndarray, cov: np.ndarray, pi: int | None, di: int | None
+) -> tuple[list[np.ndarray], np.ndarray]:
     """One class Gaussian in feature-space coordinates: its 1 and 2 sigma ellipses (or bands
     for a one-feature model) and its centre."""
     scale, pmax, dmax = frame.scale, frame.pmax, frame.dmax

@@ -32,6 +32,7 @@ block's three sends over the following frames); low-rate events are logged as pr
 (``rerun_rows``: the SDK's own descriptors and types, checked against it), the timelines set once
 per event. Log texts come from the recorder (``texts``), the same words as the MCAP ``/log``.
 """
+
 from __future__ import annotations
 
 from datetime import timedelta
@@ -50,15 +51,25 @@ from perception.layout import part_size, taxel_layout
 from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
-from .rerun_scene import (Entity, FeatureFrame, class_strips, feature_space, part_entities, posterior_series,
-                          safe_name)
-from .rerun_stream import (APPLICATION_ID, WRITE_FOOTER, ArrowBatch, RowLogger, ViewerRelay, probe_fast_log,
-                           tensor_column)
+from .rerun_scene import Entity, FeatureFrame, class_strips, feature_space, part_entities, posterior_series, safe_name
+from .rerun_stream import (
+    APPLICATION_ID,
+    WRITE_FOOTER,
+    ArrowBatch,
+    RowLogger,
+    ViewerRelay,
+    probe_fast_log,
+    tensor_column,
+)
 from .schemas import jsonable
 
 Times = tuple[tuple[str, str, float], ...]
-_LEVELS = {"info": rr.TextLogLevel.INFO, "warning": rr.TextLogLevel.WARN, "error": rr.TextLogLevel.ERROR,
-           "debug": rr.TextLogLevel.DEBUG}
+_LEVELS = {
+    "info": rr.TextLogLevel.INFO,
+    "warning": rr.TextLogLevel.WARN,
+    "error": rr.TextLogLevel.ERROR,
+    "debug": rr.TextLogLevel.DEBUG,
+}
 #: Posterior-now bars: half width of a bar (x units; bars at x = 0..K-1, height = p).
 _BAR_HALF_WIDTH = 0.32
 #: Shift of a trial's first posterior point after the clear at its start (so the clear cannot hide it), s.
@@ -82,9 +93,17 @@ class RerunSink:
             ``"serve:<port>"`` to host a gRPC server on 127.0.0.1 that a viewer can connect to.
     """
 
-    def __init__(self, path: Path, recording_id: str, parts: tuple[str, ...], metadata: dict[str, Any],
-                 model: Any = None, blueprint: Any = None, viewer: str | None = None,
-                 recording_name: str | None = None):
+    def __init__(
+        self,
+        path: Path,
+        recording_id: str,
+        parts: tuple[str, ...],
+        metadata: dict[str, Any],
+        model: Any = None,
+        blueprint: Any = None,
+        viewer: str | None = None,
+        recording_name: str | None = None,
+    ):
         self.path = path
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
@@ -115,9 +134,18 @@ class RerunSink:
         """The recording property ``duration``: the session's skin (source) time beside the wall
         time it took to run (a simulated session runs many times faster than real time, so the
         viewer's own duration, taken from the log-time timeline, says little about the session)."""
-        self._emit(lambda rec: rec.send_property("duration", rr.AnyValues(
-            skin_s=round(float(skin_s), 3), wall_s=round(float(wall_s), 3), trials=int(trials),
-            frames=int(frames), real_time_factor=round(float(skin_s) / wall_s, 2) if wall_s > 0 else 0.0)))
+        self._emit(
+            lambda rec: rec.send_property(
+                "duration",
+                rr.AnyValues(
+                    skin_s=round(float(skin_s), 3),
+                    wall_s=round(float(wall_s), 3),
+                    trials=int(trials),
+                    frames=int(frames),
+                    real_time_factor=round(float(skin_s) / wall_s, 2) if wall_s > 0 else 0.0,
+                ),
+            )
+        )
 
     @property
     def fast_log_fallbacks(self) -> int:
@@ -139,11 +167,13 @@ class RerunSink:
             for name, kind, value in times:
                 rec.set_time(name, **{kind: value})
             rec.log(path, *archetypes)
+
         self._emit(fn)
 
     def _log_event(self, times: Times, entries: list[tuple[str, list[Any]]]) -> None:
         """Several entities of one event at the same times: the timeline state is set once, and
         each entity is one ``log`` of prebuilt rows (``rerun_rows``)."""
+
         def fn(rec: rr.RecordingStream) -> None:
             rec.reset_time()
             for name, kind, value in times:
@@ -151,6 +181,7 @@ class RerunSink:
             native = self._rows.native(rec)
             for path, rows in entries:
                 self._rows(rec, native, path, rows)
+
         self._emit(fn)
 
     def _columns(self, path: str, indexes: list[Any], columns: Any) -> None:
@@ -186,20 +217,45 @@ class RerunSink:
         feats = tuple(e.features)
         pi = feats.index("pressure") if "pressure" in feats else None
         di = feats.index("duration") if "duration" in feats else None
-        entries: list[tuple[str, list[Any]]] = [("/perception/model_update", R.text_log(
-            text, _LEVELS[level]) + R.any_values(version=int(e.version), label=e.label, mode=e.mode,
-                                                 contacts_learnt=int(e.contacts_learnt),
-                                                 n_adapted=[int(v) for v in e.n_adapted]))]
+        entries: list[tuple[str, list[Any]]] = [
+            (
+                "/perception/model_update",
+                R.text_log(text, _LEVELS[level])
+                + R.any_values(
+                    version=int(e.version),
+                    label=e.label,
+                    mode=e.mode,
+                    contacts_learnt=int(e.contacts_learnt),
+                    n_adapted=[int(v) for v in e.n_adapted],
+                ),
+            )
+        ]
         if pi is not None or di is not None:
             dmax = self._feature_frame.dmax
             for k, cls in enumerate(e.classes):
-                strips, centre = class_strips(self._feature_frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]),
-                                              pi, di)
+                strips, centre = class_strips(
+                    self._feature_frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di
+                )
                 color = style.class_color(cls)
-                entries.append((f"/perception/feature_space/adapted/{safe_name(cls)}", R.sdk_rows(rr.LineStrips2D(
-                    strips, colors=color, radii=0.004 * dmax, labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1)))))
-                entries.append((f"/perception/feature_space/adapted/{safe_name(cls)}/mean", R.sdk_rows(
-                    rr.Points2D(centre, colors=color, radii=0.008 * dmax))))
+                entries.append(
+                    (
+                        f"/perception/feature_space/adapted/{safe_name(cls)}",
+                        R.sdk_rows(
+                            rr.LineStrips2D(
+                                strips,
+                                colors=color,
+                                radii=0.004 * dmax,
+                                labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1),
+                            )
+                        ),
+                    )
+                )
+                entries.append(
+                    (
+                        f"/perception/feature_space/adapted/{safe_name(cls)}/mean",
+                        R.sdk_rows(rr.Points2D(centre, colors=color, radii=0.008 * dmax)),
+                    )
+                )
         self._log_event(times, entries)
 
     # -- frames -----------------------------------------------------------------------------------
@@ -219,10 +275,12 @@ class RerunSink:
         self._draw_part(part)
         layout = taxel_layout(part)
         vals = block.values[:k].copy()
-        idx = [rr.TimeColumn("frame", sequence=block.seq[:k].copy()),
-               rr.TimeColumn("session_time", duration=block.session_time[:k].copy()),
-               rr.TimeColumn("wall_time", timestamp=block.t_receive[:k].copy()),
-               rr.TimeColumn("trial", sequence=block.trial[:k].copy())]
+        idx = [
+            rr.TimeColumn("frame", sequence=block.seq[:k].copy()),
+            rr.TimeColumn("session_time", duration=block.session_time[:k].copy()),
+            rr.TimeColumn("wall_time", timestamp=block.t_receive[:k].copy()),
+            rr.TimeColumn("trial", sequence=block.trial[:k].copy()),
+        ]
         base = f"/skin/{part}"
         taxel_idx = np.flatnonzero(layout.taxel)
 
@@ -231,10 +289,13 @@ class RerunSink:
             level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
             lengths = np.full(k, tax.shape[1], np.int32)
             # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
-            colors = rr.ComponentColumn(rr.Points2D.descriptor_colors(),
-                                        ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32())))
-            radii = rr.ComponentColumn(rr.Points2D.descriptor_radii(),
-                                       ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())))
+            colors = rr.ComponentColumn(
+                rr.Points2D.descriptor_colors(), ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32()))
+            )
+            radii = rr.ComponentColumn(
+                rr.Points2D.descriptor_radii(),
+                ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())),
+            )
             self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
 
         # the iCub port as triangle slot x offset; another array as its values in order
@@ -244,14 +305,18 @@ class RerunSink:
             with np.errstate(invalid="ignore"):
                 u8 = vals.astype(np.uint8)
             data = u8 if np.equal(u8, vals).all() else vals
-            tensor = (tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset")) if icub
-                      else tensor_column(data.reshape(k, -1), ("taxel",)))
+            tensor = (
+                tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))
+                if icub
+                else tensor_column(data.reshape(k, -1), ("taxel",))
+            )
             self._columns(f"{base}/raw", idx, [tensor])
 
         def activation() -> None:
             peak = vals.take(taxel_idx, axis=1).max(axis=1)
-            col = rr.ComponentColumn(rr.Scalars.descriptor_scalars(),
-                                     ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE)))
+            col = rr.ComponentColumn(
+                rr.Scalars.descriptor_scalars(), ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE))
+            )
             self._columns(f"{base}/activation", idx, [col])
 
         return [taxels, raw, activation]
@@ -261,45 +326,100 @@ class RerunSink:
         self.bad_frames += 1
         path = f"/skin/{safe_name(part)}/bad_frames"
         vals = [float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1)]
-        self._log(path, times, rr.TextLog(f"bad frame seq {seq}: {reason}", level=rr.TextLogLevel.WARN),
-                  rr.AnyValues(seq=int(seq), count=len(vals), reason=reason, values=vals if vals else None))
+        self._log(
+            path,
+            times,
+            rr.TextLog(f"bad frame seq {seq}: {reason}", level=rr.TextLogLevel.WARN),
+            rr.AnyValues(seq=int(seq), count=len(vals), reason=reason, values=vals if vals else None),
+        )
 
     # -- events -----------------------------------------------------------------------------------
     def contact(self, c: Contact, times: Times, instructed: str | None) -> None:
         # the journal's fields (Contact.to_dict); the centroid is drawn on the skin below instead
         fields = {k: v for k, v in c.to_dict().items() if k != "centroid"}
-        entries = [("/perception/contacts", R.any_values(**fields)),
-            ("/perception/feature_space/contacts", R.point2d(
-                float(c.pressure) * self._feature_frame.scale, -float(c.duration), style.class_color(instructed), -5.0,
-                f"#{c.index}", False))]
+        entries = [
+            ("/perception/contacts", R.any_values(**fields)),
+            (
+                "/perception/feature_space/contacts",
+                R.point2d(
+                    float(c.pressure) * self._feature_frame.scale,
+                    -float(c.duration),
+                    style.class_color(instructed),
+                    -5.0,
+                    f"#{c.index}",
+                    False,
+                ),
+            ),
+        ]
         if isinstance(c.part, str) and part_size(c.part) is not None:
             cen = np.asarray(c.centroid, dtype=float).reshape(-1)[:2] * self._placement(c.part).scale
             if cen.size == 2 and np.all(np.isfinite(cen)):
                 self._marked_parts.add(c.part)
-                entries.append((f"/skin/{c.part}/contact", R.point2d(
-                    float(cen[0]), float(cen[1]), (80, 220, 255), -6.0,
-                    f"#{c.index} p={c.pressure:.2f} d={c.duration:.2f}s", True)))
+                entries.append(
+                    (
+                        f"/skin/{c.part}/contact",
+                        R.point2d(
+                            float(cen[0]),
+                            float(cen[1]),
+                            (80, 220, 255),
+                            -6.0,
+                            f"#{c.index} p={c.pressure:.2f} d={c.duration:.2f}s",
+                            True,
+                        ),
+                    )
+                )
         self._log_event(times, entries)
 
     def _posterior_rows(self, post: np.ndarray) -> list[tuple[str, list[Any]]]:
-        return [(f"/perception/posterior/{cls}", R.scalars(float(p))) for cls, p in zip(TOUCH_CLASSES, post)] + \
-            [("/perception/posterior_now", posterior_bars(post, self._threshold))]
+        return [(f"/perception/posterior/{cls}", R.scalars(float(p))) for cls, p in zip(TOUCH_CLASSES, post)] + [
+            ("/perception/posterior_now", posterior_bars(post, self._threshold))
+        ]
 
     def posterior(self, u: PosteriorUpdate, times: Times) -> None:
         self._log_event(times, self._posterior_rows(np.asarray(u.posterior, dtype=float).reshape(-1)))
 
-    def decision(self, d: Decision, times: Times, instructed: str | None, correct: bool | None, text: str,
-                 level: str) -> None:
-        self._log_event(times, [("/action/decision", R.text_log(text, _LEVELS[level]) + R.any_values(
-            touch=d.touch or "undecided", confidence=float(d.confidence),
-            contacts_used=int(d.contacts_used), threshold=float(d.threshold), forced=bool(d.forced),
-            instructed=instructed or "none", correct="unknown" if correct is None else bool(correct)))])
+    def decision(
+        self, d: Decision, times: Times, instructed: str | None, correct: bool | None, text: str, level: str
+    ) -> None:
+        self._log_event(
+            times,
+            [
+                (
+                    "/action/decision",
+                    R.text_log(text, _LEVELS[level])
+                    + R.any_values(
+                        touch=d.touch or "undecided",
+                        confidence=float(d.confidence),
+                        contacts_used=int(d.contacts_used),
+                        threshold=float(d.threshold),
+                        forced=bool(d.forced),
+                        instructed=instructed or "none",
+                        correct="unknown" if correct is None else bool(correct),
+                    ),
+                )
+            ],
+        )
 
     def face(self, f: FaceChange, times: Times) -> None:
         # the PNG the controller rendered, logged as is (no re-encoding)
-        self._log_event(times, [("/environment/face", R.encoded_image(bytes(f.png), "image/png") + R.any_values(
-            emotion=f.emotion, expression=f.expression, leb=int(f.leb), reb=int(f.reb), mou=int(f.mou),
-            eli=int(f.eli), commands=list(f.commands) or None))])
+        self._log_event(
+            times,
+            [
+                (
+                    "/environment/face",
+                    R.encoded_image(bytes(f.png), "image/png")
+                    + R.any_values(
+                        emotion=f.emotion,
+                        expression=f.expression,
+                        leb=int(f.leb),
+                        reb=int(f.reb),
+                        mou=int(f.mou),
+                        eli=int(f.eli),
+                        commands=list(f.commands) or None,
+                    ),
+                )
+            ],
+        )
 
     def trial_start(self, e: TrialStart, times: Times, text: str, level: str) -> None:
         """The trial mark, then the posterior plot restarted: the series are cleared at the start
@@ -307,27 +427,45 @@ class RerunSink:
         boundary marker is set, and the uniform prior is drawn just after the clear."""
         self._threshold = float(e.threshold)
         clear = _clear_rows()
-        entries = [("/protocol/trial", R.text_log(text, _LEVELS[level]) + R.any_values(
-            phase="start", instructed=e.instructed or "none", threshold=float(e.threshold)))]
+        entries = [
+            (
+                "/protocol/trial",
+                R.text_log(text, _LEVELS[level])
+                + R.any_values(phase="start", instructed=e.instructed or "none", threshold=float(e.threshold)),
+            )
+        ]
         entries += [(f"/perception/posterior/{cls}", clear) for cls in TOUCH_CLASSES]
-        entries += [("/perception/posterior/threshold", clear),
-                    ("/perception/posterior/trial_start", R.scalars(1.0))]
+        entries += [("/perception/posterior/threshold", clear), ("/perception/posterior/trial_start", R.scalars(1.0))]
         for part in sorted(self._marked_parts):  # contact markers show the current trial's contacts only
             entries.append((f"/skin/{part}/contact", clear))
         self._marked_parts.clear()
         self._log_event(times, entries)
         k = len(TOUCH_CLASSES)
         prior = self._posterior_rows(np.full(k, 1.0 / k))
-        self._log_event(_shifted(times, _AFTER_CLEAR_S),
-                        prior[:k] + [("/perception/posterior/threshold", R.scalars(float(e.threshold)))] + prior[k:])
+        self._log_event(
+            _shifted(times, _AFTER_CLEAR_S),
+            prior[:k] + [("/perception/posterior/threshold", R.scalars(float(e.threshold)))] + prior[k:],
+        )
 
     def trial_end(self, e: TrialEnd, times: Times, text: str, level: str) -> None:
-        self._log_event(times, [
-            ("/protocol/trial", R.text_log(text, _LEVELS[level]) + R.any_values(
-                phase="end", decided=e.decided or "undecided", emotion=e.emotion,
-                correct="unknown" if e.correct is None else bool(e.correct), forced=bool(e.forced))),
-            ("/action/decision", R.any_values(emotion=e.emotion)),
-            ("/perception/posterior/threshold", R.scalars(float(e.threshold)))])
+        self._log_event(
+            times,
+            [
+                (
+                    "/protocol/trial",
+                    R.text_log(text, _LEVELS[level])
+                    + R.any_values(
+                        phase="end",
+                        decided=e.decided or "undecided",
+                        emotion=e.emotion,
+                        correct="unknown" if e.correct is None else bool(e.correct),
+                        forced=bool(e.forced),
+                    ),
+                ),
+                ("/action/decision", R.any_values(emotion=e.emotion)),
+                ("/perception/posterior/threshold", R.scalars(float(e.threshold))),
+            ],
+        )
 
     def annotation(self, text: str, level: str, times: Times) -> None:
         self._log_event(times, [("/annotations", R.text_log(text, _LEVELS[level]))])
@@ -365,8 +503,9 @@ def _warm_rows() -> None:
 
 def _shifted(times: Times, dt: float) -> Times:
     """``times`` moved ``dt`` seconds later on the clock timelines (sequence timelines unchanged)."""
-    return tuple((name, kind, value + dt if kind in ("duration", "timestamp") else value)
-                 for name, kind, value in times)
+    return tuple(
+        (name, kind, value + dt if kind in ("duration", "timestamp") else value) for name, kind, value in times
+    )
 
 
 _CLEAR: list[Any] = []
@@ -387,7 +526,7 @@ def posterior_bars(post: np.ndarray, threshold: float | None) -> list[Any]:
     p = np.clip(np.nan_to_num(np.asarray(post, dtype=float).reshape(-1)[:k]), 0.0, 1.0)
     tpl = _bar_template(k, threshold)
     points = tpl["x"].copy()
-    points[:k * _BAR_STRIPS, 1, 1] = -np.repeat(np.maximum(p, 0.004), _BAR_STRIPS)  # a 2D view's y axis points down
+    points[: k * _BAR_STRIPS, 1, 1] = -np.repeat(np.maximum(p, 0.004), _BAR_STRIPS)  # a 2D view's y axis points down
     labels = [""] * len(points)
     first = k * _BAR_STRIPS  # then one label strip per class under its bar, then the threshold's
     for i, (c, v) in enumerate(zip(TOUCH_CLASSES, p)):
@@ -407,8 +546,8 @@ def _bar_template(k: int, threshold: float | None) -> dict[str, Any]:
     x = np.zeros((n + k + 2 * (threshold is not None), 2, 2))
     x[:n, :, 0] = (np.arange(k)[:, None] + offsets[None, :]).reshape(-1)[:, None]
     # label strips: a hairline under each bar (y down: +0.07 is below the axis), carrying its label
-    x[n:n + k, :, 0] = np.arange(k)[:, None] + np.array([-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH])[None, :]
-    x[n:n + k, :, 1] = 0.07
+    x[n : n + k, :, 0] = np.arange(k)[:, None] + np.array([-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH])[None, :]
+    x[n : n + k, :, 1] = 0.07
     colors = [tuple(style.class_color(c)) for c in TOUCH_CLASSES for _ in range(_BAR_STRIPS)]
     colors += [tuple(style.class_color(c)) for c in TOUCH_CLASSES]
     radii = [_BAR_HALF_WIDTH / (_BAR_STRIPS - 1)] * n + [0.004] * k

@@ -21,6 +21,7 @@ A skin frame's path: ``SessionRecorder._on_frame`` -> ``blocks.FrameBlock`` (per
 ``RerunSink.frame_pieces`` (three sends: heat map, raw tensor, activation) -> ``rec.send_columns``
 here, spread over the following frames by the recorder (``SessionRecorder._run_deferred``).
 """
+
 from __future__ import annotations
 
 import queue
@@ -77,16 +78,20 @@ def probe_fast_log() -> tuple[str, str]:
         mem = rec.memory_recording()
         rows = R.sdk_rows(rr.Scalars(0.625))
         rec.set_time("frame", sequence=7)
-        _LOG_ARROW_MSG("/probe", components={r.descriptor: r.array for r in rows}, static_=False,
-                       recording=rec.to_native())
+        _LOG_ARROW_MSG(
+            "/probe", components={r.descriptor: r.array for r in rows}, static_=False, recording=rec.to_native()
+        )
         rec.flush(timeout_sec=5.0)
         data = mem.drain_as_bytes()
         fd, name = tempfile.mkstemp(suffix=".rrd")
         try:
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
-            got = [c.to_record_batch().to_pydict() for c in RrdReader(name).stream().to_chunks()
-                   if c.entity_path == "/probe"]
+            got = [
+                c.to_record_batch().to_pydict()
+                for c in RrdReader(name).stream().to_chunks()
+                if c.entity_path == "/probe"
+            ]
         finally:
             os.unlink(name)
         if len(got) == 1 and got[0].get("frame") == [7] and got[0].get("Scalars:scalars") == [[0.625]]:
@@ -110,8 +115,9 @@ class RowLogger:
     def __call__(self, rec: rr.RecordingStream, native: Any, entity: str, rows: list[Any]) -> None:
         if native is not None and _LOG_ARROW_MSG is not None:  # native: only on the fast path, which has it
             try:
-                _LOG_ARROW_MSG(entity, components={r.descriptor: r.array for r in rows}, static_=False,
-                               recording=native)
+                _LOG_ARROW_MSG(
+                    entity, components={r.descriptor: r.array for r in rows}, static_=False, recording=native
+                )
                 return
             except Exception:  # let the SDK's own path log it (or report why not)
                 self.fallbacks += 1
@@ -142,18 +148,21 @@ def _tensor_type(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, 
 
 
 @lru_cache(maxsize=64)
-def _tensor_parts(dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...],
-                  n: int) -> tuple[pa.DataType, pa.Array, pa.Array, list[pa.Array], pa.Buffer, pa.Buffer, np.ndarray]:
+def _tensor_parts(
+    dtype: np.dtype, shape: tuple[int, ...], dim_names: tuple[str, ...], n: int
+) -> tuple[pa.DataType, pa.Array, pa.Array, list[pa.Array], pa.Buffer, pa.Buffer, np.ndarray]:
     """Everything of an n-row tensor column that does not depend on the values (cached: n is
     nearly always the block size)."""
     st = _tensor_type(dtype, shape, dim_names)
     ut = st.field("buffer").type
     per = int(np.prod(shape))
     offsets = np.arange(0, (n + 1) * len(shape), len(shape), dtype=np.int32)
-    shape_arr = pa.ListArray.from_arrays(offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()),
-                                         type=st.field("shape").type)
-    names_arr = pa.ListArray.from_arrays(offsets, pa.array(list(dim_names) * n, pa.string()),
-                                         type=st.field("names").type)
+    shape_arr = pa.ListArray.from_arrays(
+        offsets, pa.array(np.tile(np.array(shape, np.uint64), n), pa.uint64()), type=st.field("shape").type
+    )
+    names_arr = pa.ListArray.from_arrays(
+        offsets, pa.array(list(dim_names) * n, pa.string()), type=st.field("names").type
+    )
     empties = [pa.array([], ut.field(i).type) for i in range(ut.num_fields)]
     code = _UNION_CODE[np.dtype(dtype)]
     type_ids = pa.py_buffer(np.full(n, code, np.int8))
@@ -171,14 +180,14 @@ def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.Component
     n, shape = batch.shape[0], tuple(batch.shape[1:])
     code = _UNION_CODE[batch.dtype]
     st, shape_arr, names_arr, empties, type_ids, value_offsets, list_offsets = _tensor_parts(
-        batch.dtype, shape, tuple(dim_names), n)
+        batch.dtype, shape, tuple(dim_names), n
+    )
     ut = st.field("buffer").type
     children = list(empties)
     children[code] = pa.ListArray.from_arrays(list_offsets, pa.array(batch.reshape(-1)), type=ut.field(code).type)
     buf = pa.Array.from_buffers(ut, n, [None, type_ids, value_offsets], children=children)
     data = pa.StructArray.from_arrays([shape_arr, names_arr, buf], fields=list(st))
     return rr.ComponentColumn(rr.Tensor.descriptor_data(), ArrowBatch(data))
-
 
 
 class ViewerRelay:
@@ -192,8 +201,9 @@ class ViewerRelay:
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, batcher_config=batcher)
         if viewer.startswith("serve:"):
             port = int(viewer.split(":", 1)[1])
-            self.sink: rr.GrpcServerSink | rr.GrpcSink = rr.GrpcServerSink(bind_ip="127.0.0.1", port=port,
-                                                                             server_memory_limit="512MiB")
+            self.sink: rr.GrpcServerSink | rr.GrpcSink = rr.GrpcServerSink(
+                bind_ip="127.0.0.1", port=port, server_memory_limit="512MiB"
+            )
         else:
             self.sink = rr.GrpcSink(viewer)
         self.rec.set_sinks(self.sink, default_blueprint=blueprint)
@@ -234,7 +244,6 @@ class ViewerRelay:
             pass
 
 
-
 def _die_with_parent(parent: int) -> None:
     """In a child before exec: SIGKILL it when the parent dies (Linux prctl PR_SET_PDEATHSIG)."""
     import os
@@ -250,8 +259,12 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: float = 600.0,
-                 cancelled: Callable[[], bool] | None = None) -> bool:
+def finalize_rrd(
+    path: Path,
+    max_bytes: int = OPTIMIZE_MAX_BYTES,
+    timeout_s: float = 600.0,
+    cancelled: Callable[[], bool] | None = None,
+) -> bool:
     """Compact a closed ``.rrd`` with ``rerun rrd optimize`` (fewer, larger chunks and a footer).
 
     About 45 % smaller, but it costs time: ~50 s for a 190 MB file (a 20-minute whole-body
@@ -274,9 +287,13 @@ def finalize_rrd(path: Path, max_bytes: int = OPTIMIZE_MAX_BYTES, timeout_s: flo
         tmp = temporary_name(path)
         # own session: a Ctrl-C at the terminal does not cut it short; parent-death signal: it
         # does not outlive a killed recorder (whose next open removes the temporary file)
-        proc = subprocess.Popen([str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                                preexec_fn=functools.partial(_die_with_parent, os.getpid()))
+        proc = subprocess.Popen(
+            [str(binary), "rrd", "optimize", str(path), "-o", str(tmp)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+        )
         deadline = time.monotonic() + timeout_s
         ok = None
         while ok is None:

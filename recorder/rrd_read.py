@@ -1,4 +1,5 @@
 """Reading an .rrd that a crash or a full disk cut: the readable prefix, opened with Rerun's reader."""
+
 from __future__ import annotations
 
 import os
@@ -71,8 +72,9 @@ class open_rrd:
         except OSError as e:
             raise RecordingError(f"cannot read {self.path}: {e.strerror or e}") from None
         if readable == 0:
-            raise RecordingError(f"{self.path} holds no readable Rerun recording"
-                                 + (" (empty file)" if size == 0 else ""))
+            raise RecordingError(
+                f"{self.path} holds no readable Rerun recording" + (" (empty file)" if size == 0 else "")
+            )
         target = self.path
         if readable < size:
             self.cut = size - readable

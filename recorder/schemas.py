@@ -18,6 +18,7 @@ epoch clock, so the file lines up with video and other wall-clock streams. The o
 message keeps its source time ``t`` as a field. Files written before (no offset recorded) have
 ``log_time`` = ``t``, and the reader reads both.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,11 +29,24 @@ import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 from perception.constants import TOUCH_CLASSES
-from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
-                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
-                               TrialStart)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    ModelUpdate,
+    OperatorNote,
+    PosteriorUpdate,
+    SessionEnd,
+    SessionStart,
+    SkinFrame,
+    StreamGap,
+    TrialEnd,
+    TrialStart,
+)
 
 SCHEMA_VERSION = 1
+
 
 # --- topics -------------------------------------------------------------------------------------
 def frame_topic(part: str) -> str:
@@ -92,18 +106,22 @@ message SkinFrames {
 
 
 def _skin_frames_file() -> descriptor_pb2.FileDescriptorProto:
-    f = descriptor_pb2.FileDescriptorProto(name="touch_emotion/skin_frames.proto", package="touch_emotion",
-                                           syntax="proto3")
+    f = descriptor_pb2.FileDescriptorProto(
+        name="touch_emotion/skin_frames.proto", package="touch_emotion", syntax="proto3"
+    )
     m = f.message_type.add(name="SkinFrames")
     enum = m.enum_type.add(name="Encoding")
     enum.value.add(name="FLOAT32_LE", number=ENCODING_FLOAT32_LE)
     enum.value.add(name="UINT8", number=ENCODING_UINT8)
     F = descriptor_pb2.FieldDescriptorProto
     spec = [
-        ("part", 1, F.TYPE_STRING, F.LABEL_OPTIONAL, None), ("seq", 2, F.TYPE_INT64, F.LABEL_REPEATED, None),
-        ("t", 3, F.TYPE_DOUBLE, F.LABEL_REPEATED, None), ("t_receive", 4, F.TYPE_DOUBLE, F.LABEL_REPEATED, None),
+        ("part", 1, F.TYPE_STRING, F.LABEL_OPTIONAL, None),
+        ("seq", 2, F.TYPE_INT64, F.LABEL_REPEATED, None),
+        ("t", 3, F.TYPE_DOUBLE, F.LABEL_REPEATED, None),
+        ("t_receive", 4, F.TYPE_DOUBLE, F.LABEL_REPEATED, None),
         ("encoding", 5, F.TYPE_ENUM, F.LABEL_OPTIONAL, ".touch_emotion.SkinFrames.Encoding"),
-        ("count", 6, F.TYPE_UINT32, F.LABEL_OPTIONAL, None), ("values", 7, F.TYPE_BYTES, F.LABEL_OPTIONAL, None),
+        ("count", 6, F.TYPE_UINT32, F.LABEL_OPTIONAL, None),
+        ("values", 7, F.TYPE_BYTES, F.LABEL_OPTIONAL, None),
         ("flag", 8, F.TYPE_STRING, F.LABEL_OPTIONAL, None),
     ]
     for name, number, typ, label, type_name in spec:
@@ -133,19 +151,37 @@ CORRECT_CODE = {True: 1, False: 0, None: -1}
 
 def _plot_file() -> descriptor_pb2.FileDescriptorProto:
     F = descriptor_pb2.FieldDescriptorProto
-    f = descriptor_pb2.FileDescriptorProto(name="touch_emotion/plot.proto", package="touch_emotion.plot",
-                                           syntax="proto3")
+    f = descriptor_pb2.FileDescriptorProto(
+        name="touch_emotion/plot.proto", package="touch_emotion.plot", syntax="proto3"
+    )
     specs = {
         "Posterior": [("trial", F.TYPE_INT32), ("contact_index", F.TYPE_INT32), ("step", F.TYPE_INT32)]
-                     + [(c, F.TYPE_DOUBLE) for c in TOUCH_CLASSES]
-                     + [("max", F.TYPE_DOUBLE), ("threshold", F.TYPE_DOUBLE), ("t", F.TYPE_DOUBLE)],
-        "Decision": [("trial", F.TYPE_INT32), ("touch", F.TYPE_STRING), ("confidence", F.TYPE_DOUBLE),
-                     ("contacts_used", F.TYPE_INT32), ("threshold", F.TYPE_DOUBLE), ("forced", F.TYPE_BOOL),
-                     ("instructed", F.TYPE_STRING), ("correct", F.TYPE_INT32), ("t", F.TYPE_DOUBLE)],
-        "Trial": [("trial", F.TYPE_INT32), ("phase", F.TYPE_STRING), ("instructed", F.TYPE_STRING),
-                  ("decided", F.TYPE_STRING), ("emotion", F.TYPE_STRING), ("threshold", F.TYPE_DOUBLE),
-                  ("correct", F.TYPE_INT32), ("forced", F.TYPE_BOOL), ("contacts_used", F.TYPE_INT32),
-                  ("duration_s", F.TYPE_DOUBLE), ("t", F.TYPE_DOUBLE)],
+        + [(c, F.TYPE_DOUBLE) for c in TOUCH_CLASSES]
+        + [("max", F.TYPE_DOUBLE), ("threshold", F.TYPE_DOUBLE), ("t", F.TYPE_DOUBLE)],
+        "Decision": [
+            ("trial", F.TYPE_INT32),
+            ("touch", F.TYPE_STRING),
+            ("confidence", F.TYPE_DOUBLE),
+            ("contacts_used", F.TYPE_INT32),
+            ("threshold", F.TYPE_DOUBLE),
+            ("forced", F.TYPE_BOOL),
+            ("instructed", F.TYPE_STRING),
+            ("correct", F.TYPE_INT32),
+            ("t", F.TYPE_DOUBLE),
+        ],
+        "Trial": [
+            ("trial", F.TYPE_INT32),
+            ("phase", F.TYPE_STRING),
+            ("instructed", F.TYPE_STRING),
+            ("decided", F.TYPE_STRING),
+            ("emotion", F.TYPE_STRING),
+            ("threshold", F.TYPE_DOUBLE),
+            ("correct", F.TYPE_INT32),
+            ("forced", F.TYPE_BOOL),
+            ("contacts_used", F.TYPE_INT32),
+            ("duration_s", F.TYPE_DOUBLE),
+            ("t", F.TYPE_DOUBLE),
+        ],
     }
     for name, fields in specs.items():
         m = f.message_type.add(name=name)
@@ -177,32 +213,61 @@ def _f(x: Any) -> float:
 def plot_posterior(u: PosteriorUpdate, threshold: float | None) -> bytes:
     post = np.asarray(u.posterior, dtype=float).reshape(-1)
     values = {c: float(p) for c, p in zip(TOUCH_CLASSES, post)}
-    return PlotPosterior(trial=int(u.trial), contact_index=int(u.contact_index), step=int(u.step),
-                         max=float(post.max()) if post.size else math.nan,
-                         threshold=math.nan if threshold is None else float(threshold), t=_f(u.t),
-                         **values).SerializeToString()
+    return PlotPosterior(
+        trial=int(u.trial),
+        contact_index=int(u.contact_index),
+        step=int(u.step),
+        max=float(post.max()) if post.size else math.nan,
+        threshold=math.nan if threshold is None else float(threshold),
+        t=_f(u.t),
+        **values,
+    ).SerializeToString()
 
 
 def plot_decision(d: Decision, instructed: str | None, correct: bool | None) -> bytes:
-    return PlotDecision(trial=int(d.trial), touch=d.touch or "undecided", confidence=_f(d.confidence),
-                        contacts_used=int(d.contacts_used), threshold=_f(d.threshold), forced=bool(d.forced),
-                        instructed=instructed or "none", correct=CORRECT_CODE[correct], t=_f(d.t)).SerializeToString()
+    return PlotDecision(
+        trial=int(d.trial),
+        touch=d.touch or "undecided",
+        confidence=_f(d.confidence),
+        contacts_used=int(d.contacts_used),
+        threshold=_f(d.threshold),
+        forced=bool(d.forced),
+        instructed=instructed or "none",
+        correct=CORRECT_CODE[correct],
+        t=_f(d.t),
+    ).SerializeToString()
 
 
 def plot_trial_start(e: TrialStart) -> bytes:
-    return PlotTrial(trial=int(e.trial), phase="start", instructed=e.instructed or "none",
-                     threshold=_f(e.threshold), correct=-1, t=_f(e.t)).SerializeToString()
+    return PlotTrial(
+        trial=int(e.trial),
+        phase="start",
+        instructed=e.instructed or "none",
+        threshold=_f(e.threshold),
+        correct=-1,
+        t=_f(e.t),
+    ).SerializeToString()
 
 
 def plot_trial_end(e: TrialEnd) -> bytes:
-    return PlotTrial(trial=int(e.trial), phase="end", instructed=e.instructed or "none",
-                     decided=e.decided or "undecided", emotion=e.emotion or "", threshold=_f(e.threshold),
-                     correct=CORRECT_CODE[e.correct], forced=bool(e.forced), contacts_used=int(e.contacts_used),
-                     duration_s=_f(e.t) - _f(e.t_start), t=_f(e.t)).SerializeToString()
+    return PlotTrial(
+        trial=int(e.trial),
+        phase="end",
+        instructed=e.instructed or "none",
+        decided=e.decided or "undecided",
+        emotion=e.emotion or "",
+        threshold=_f(e.threshold),
+        correct=CORRECT_CODE[e.correct],
+        forced=bool(e.forced),
+        contacts_used=int(e.contacts_used),
+        duration_s=_f(e.t) - _f(e.t_start),
+        t=_f(e.t),
+    ).SerializeToString()
 
 
-def encode_frames(part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray,
-                  flag: str = "") -> bytes:
+def encode_frames(
+    part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray, flag: str = ""
+) -> bytes:
     """Serialise a block: ``values`` (frames, count) float32 as received, per-frame ``seq``/``t``/``t_receive``."""
     with np.errstate(invalid="ignore"):  # NaN/inf/out-of-range frames are kept as float32 below
         u8 = values.astype(np.uint8)
@@ -210,9 +275,16 @@ def encode_frames(part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarr
         enc, payload = ENCODING_UINT8, u8.tobytes()
     else:
         enc, payload = ENCODING_FLOAT32_LE, values.astype("<f4", copy=False).tobytes()
-    msg = SkinFramesMessage(part=str(part), seq=seq.tolist(), t=t.tolist(), t_receive=t_receive.tolist(),
-                            encoding=enc, count=int(values.shape[1]) if values.ndim == 2 else 0,
-                            values=payload, flag=flag)
+    msg = SkinFramesMessage(
+        part=str(part),
+        seq=seq.tolist(),
+        t=t.tolist(),
+        t_receive=t_receive.tolist(),
+        encoding=enc,
+        count=int(values.shape[1]) if values.ndim == 2 else 0,
+        values=payload,
+        flag=flag,
+    )
     return msg.SerializeToString()
 
 
@@ -223,15 +295,24 @@ def decode_frames(data: bytes) -> tuple[str, np.ndarray, np.ndarray, np.ndarray,
     dtype = np.uint8 if msg.encoding == ENCODING_UINT8 else np.dtype("<f4")
     values = np.frombuffer(msg.values, dtype).astype(np.float32).reshape(n, msg.count)
     values.setflags(write=False)
-    return (msg.part, np.array(msg.seq, np.int64), np.array(msg.t, np.float64), np.array(msg.t_receive, np.float64),
-            values, msg.flag)
+    return (
+        msg.part,
+        np.array(msg.seq, np.int64),
+        np.array(msg.t, np.float64),
+        np.array(msg.t_receive, np.float64),
+        values,
+        msg.flag,
+    )
 
 
-def frames_of_block(part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray,
-                    values: np.ndarray) -> list[SkinFrame]:
+def frames_of_block(
+    part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray
+) -> list[SkinFrame]:
     """The SkinFrames of a decoded block (values are read-only views of the block)."""
-    return [SkinFrame(part=part, seq=int(seq[i]), t=float(t[i]), t_receive=float(t_receive[i]), values=values[i])
-            for i in range(len(seq))]
+    return [
+        SkinFrame(part=part, seq=int(seq[i]), t=float(t[i]), t_receive=float(t_receive[i]), values=values[i])
+        for i in range(len(seq))
+    ]
 
 
 def _int(x: Any) -> int:
@@ -293,14 +374,17 @@ def _flat(obj: Any) -> bool:
     if not isinstance(obj, dict):
         return False
     for k, v in obj.items():
-        if not isinstance(k, str) or isinstance(v, dict) or (
-                isinstance(v, (list, tuple)) and any(isinstance(x, (dict, list, tuple)) for x in v)):
+        if (
+            not isinstance(k, str)
+            or isinstance(v, dict)
+            or (isinstance(v, (list, tuple)) and any(isinstance(x, (dict, list, tuple)) for x in v))
+        ):
             return False
     return True
 
 
 # --- JSON Schemas -------------------------------------------------------------------------------
-_NUM = {"type": ["number", "string"], "description": "number; non-finite as \"NaN\"/\"Infinity\"/\"-Infinity\""}
+_NUM = {"type": ["number", "string"], "description": 'number; non-finite as "NaN"/"Infinity"/"-Infinity"'}
 _INT = {"type": "integer"}
 _STR = {"type": "string"}
 _BOOL = {"type": "boolean"}
@@ -309,68 +393,168 @@ _VEC = {"type": "array", "items": _NUM}
 
 
 def _obj(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "description": description,
-            "type": "object", "properties": props, "required": sorted(props)}
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": props,
+        "required": sorted(props),
+    }
 
 
-_CONTACT_PROPS = {"part": _STR, "index": _INT, "t_start": _NUM, "t_end": _NUM, "seq_start": _INT, "seq_end": _INT,
-                  "pressure": _NUM, "duration": _NUM, "peak": _NUM, "area": _INT,
-                  "centroid": {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2},
-                  "truncated": _BOOL, "area_mm2": _NUM, "mean_area_mm2": _NUM, "travel": _NUM, "speed": _NUM,
-                  "spread": _NUM, "peaks": _INT, "rise_time": _NUM, "fall_time": _NUM, "sustain": _NUM}
+_CONTACT_PROPS = {
+    "part": _STR,
+    "index": _INT,
+    "t_start": _NUM,
+    "t_end": _NUM,
+    "seq_start": _INT,
+    "seq_end": _INT,
+    "pressure": _NUM,
+    "duration": _NUM,
+    "peak": _NUM,
+    "area": _INT,
+    "centroid": {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2},
+    "truncated": _BOOL,
+    "area_mm2": _NUM,
+    "mean_area_mm2": _NUM,
+    "travel": _NUM,
+    "speed": _NUM,
+    "spread": _NUM,
+    "peaks": _INT,
+    "rise_time": _NUM,
+    "fall_time": _NUM,
+    "sustain": _NUM,
+}
 JSON_SCHEMAS: dict[str, dict[str, Any]] = {
-    "Contact": _obj("touch_emotion.Contact", "One segmented contact with its features (perception.events.Contact)",
-                    _CONTACT_PROPS),
-    "PosteriorUpdate": _obj("touch_emotion.PosteriorUpdate",
-                            "One recursive Bayes step; vectors in TOUCH_CLASSES order (channel metadata 'classes')",
-                            {"trial": _INT, "step": _INT, "contact_index": _INT, "t": _NUM,
-                             "log_likelihood": _VEC, "prior": _VEC, "posterior": _VEC}),
-    "Decision": _obj("touch_emotion.Decision",
-                     "A trial's decision (perception.events.Decision) plus the instructed touch and correctness",
-                     {"trial": _INT, "t": _NUM, "touch": _NSTR, "confidence": _NUM, "contacts_used": _INT,
-                      "threshold": _NUM, "forced": _BOOL, "posterior": _VEC, "instructed": _NSTR,
-                      "correct": {"type": ["boolean", "null"]}}),
-    "FaceChange": _obj("touch_emotion.FaceChange",
-                       "Face shown (image on /environment/face with the same MCAP sequence number)",
-                       {"t": _NUM, "trial": {"type": ["integer", "null"]}, "emotion": _STR, "expression": _STR,
-                        "leb": _INT, "reb": _INT, "mou": _INT, "eli": _INT,
-                        "commands": {"type": "array", "items": _STR}, "width": _INT, "height": _INT}),
-    "TrialStart": _obj("touch_emotion.TrialStart", "A trial began", {"trial": _INT, "instructed": _NSTR,
-                                                                     "threshold": _NUM, "t": _NUM, "seq": _INT}),
-    "TrialEnd": _obj("touch_emotion.TrialEnd", "A trial ended with its outcome (same fields as trials.jsonl)",
-                     {"trial": _INT, "instructed": _NSTR, "decided": _NSTR, "emotion": _STR,
-                      "correct": {"type": ["boolean", "null"]}, "forced": _BOOL, "confidence": _NUM,
-                      "contacts_used": _INT, "threshold": _NUM, "t_start": _NUM, "t": _NUM, "seq_start": _INT,
-                      "seq_end": _INT, "posteriors": {"type": "array", "items": _VEC},
-                      "contacts": {"type": "array", "items": {"type": "object", "properties": _CONTACT_PROPS,
-                                                              "required": sorted(_CONTACT_PROPS)}}}),
-    "SessionStart": _obj("touch_emotion.SessionStart", "A session began or was resumed",
-                         {"session_id": _STR, "t_wall": _NUM, "metadata": {"type": "object"}, "resumed": _BOOL}),
-    "SessionEnd": _obj("touch_emotion.SessionEnd", "A session ended",
-                       {"t": _NUM, "t_wall": _NUM, "status": _STR, "trials_completed": _INT}),
-    "OperatorNote": _obj("touch_emotion.OperatorNote", "A note by the operator or the system",
-                         {"t": _NUM, "text": _STR, "author": _STR}),
-    "StreamGap": _obj("touch_emotion.StreamGap", "Frames lost in a live stream",
-                      {"part": _STR, "seq_before": _INT, "seq_after": _INT, "missing": _INT, "t": _NUM,
-                       "reason": _STR}),
-    "ModelUpdate": _obj("touch_emotion.ModelUpdate",
-                        "The participant's adapted touch model after learning one trial (perception.events."
-                        "ModelUpdate); arrays in the message's 'classes' order, kappa/nu null = infinite",
-                        {"trial": _INT, "t": _NUM, "version": _INT, "mode": _STR, "label": _STR,
-                         "contacts_learnt": _INT, "features": {"type": "array", "items": _STR},
-                         "classes": {"type": "array", "items": _STR},
-                         "means": {"type": "array", "items": _VEC},
-                         "covariances": {"type": "array", "items": {"type": "array", "items": _VEC}},
-                         "kappa": {"type": "array", "items": {"type": ["number", "null"]}},
-                         "nu": {"type": "array", "items": {"type": ["number", "null"]}},
-                         "n_adapted": {"type": "array", "items": _INT}}),
-    "BadFrame": _obj("touch_emotion.BadFrame", "A frame that sensation rejected (the frame itself is on the "
-                     "part's raw topic)", {"part": _STR, "seq": _INT, "t": _NUM, "reason": _STR}),
+    "Contact": _obj(
+        "touch_emotion.Contact", "One segmented contact with its features (perception.events.Contact)", _CONTACT_PROPS
+    ),
+    "PosteriorUpdate": _obj(
+        "touch_emotion.PosteriorUpdate",
+        "One recursive Bayes step; vectors in TOUCH_CLASSES order (channel metadata 'classes')",
+        {
+            "trial": _INT,
+            "step": _INT,
+            "contact_index": _INT,
+            "t": _NUM,
+            "log_likelihood": _VEC,
+            "prior": _VEC,
+            "posterior": _VEC,
+        },
+    ),
+    "Decision": _obj(
+        "touch_emotion.Decision",
+        "A trial's decision (perception.events.Decision) plus the instructed touch and correctness",
+        {
+            "trial": _INT,
+            "t": _NUM,
+            "touch": _NSTR,
+            "confidence": _NUM,
+            "contacts_used": _INT,
+            "threshold": _NUM,
+            "forced": _BOOL,
+            "posterior": _VEC,
+            "instructed": _NSTR,
+            "correct": {"type": ["boolean", "null"]},
+        },
+    ),
+    "FaceChange": _obj(
+        "touch_emotion.FaceChange",
+        "Face shown (image on /environment/face with the same MCAP sequence number)",
+        {
+            "t": _NUM,
+            "trial": {"type": ["integer", "null"]},
+            "emotion": _STR,
+            "expression": _STR,
+            "leb": _INT,
+            "reb": _INT,
+            "mou": _INT,
+            "eli": _INT,
+            "commands": {"type": "array", "items": _STR},
+            "width": _INT,
+            "height": _INT,
+        },
+    ),
+    "TrialStart": _obj(
+        "touch_emotion.TrialStart",
+        "A trial began",
+        {"trial": _INT, "instructed": _NSTR, "threshold": _NUM, "t": _NUM, "seq": _INT},
+    ),
+    "TrialEnd": _obj(
+        "touch_emotion.TrialEnd",
+        "A trial ended with its outcome (same fields as trials.jsonl)",
+        {
+            "trial": _INT,
+            "instructed": _NSTR,
+            "decided": _NSTR,
+            "emotion": _STR,
+            "correct": {"type": ["boolean", "null"]},
+            "forced": _BOOL,
+            "confidence": _NUM,
+            "contacts_used": _INT,
+            "threshold": _NUM,
+            "t_start": _NUM,
+            "t": _NUM,
+            "seq_start": _INT,
+            "seq_end": _INT,
+            "posteriors": {"type": "array", "items": _VEC},
+            "contacts": {
+                "type": "array",
+                "items": {"type": "object", "properties": _CONTACT_PROPS, "required": sorted(_CONTACT_PROPS)},
+            },
+        },
+    ),
+    "SessionStart": _obj(
+        "touch_emotion.SessionStart",
+        "A session began or was resumed",
+        {"session_id": _STR, "t_wall": _NUM, "metadata": {"type": "object"}, "resumed": _BOOL},
+    ),
+    "SessionEnd": _obj(
+        "touch_emotion.SessionEnd",
+        "A session ended",
+        {"t": _NUM, "t_wall": _NUM, "status": _STR, "trials_completed": _INT},
+    ),
+    "OperatorNote": _obj(
+        "touch_emotion.OperatorNote", "A note by the operator or the system", {"t": _NUM, "text": _STR, "author": _STR}
+    ),
+    "StreamGap": _obj(
+        "touch_emotion.StreamGap",
+        "Frames lost in a live stream",
+        {"part": _STR, "seq_before": _INT, "seq_after": _INT, "missing": _INT, "t": _NUM, "reason": _STR},
+    ),
+    "ModelUpdate": _obj(
+        "touch_emotion.ModelUpdate",
+        "The participant's adapted touch model after learning one trial (perception.events."
+        "ModelUpdate); arrays in the message's 'classes' order, kappa/nu null = infinite",
+        {
+            "trial": _INT,
+            "t": _NUM,
+            "version": _INT,
+            "mode": _STR,
+            "label": _STR,
+            "contacts_learnt": _INT,
+            "features": {"type": "array", "items": _STR},
+            "classes": {"type": "array", "items": _STR},
+            "means": {"type": "array", "items": _VEC},
+            "covariances": {"type": "array", "items": {"type": "array", "items": _VEC}},
+            "kappa": {"type": "array", "items": {"type": ["number", "null"]}},
+            "nu": {"type": "array", "items": {"type": ["number", "null"]}},
+            "n_adapted": {"type": "array", "items": _INT},
+        },
+    ),
+    "BadFrame": _obj(
+        "touch_emotion.BadFrame",
+        "A frame that sensation rejected (the frame itself is on the part's raw topic)",
+        {"part": _STR, "seq": _INT, "t": _NUM, "reason": _STR},
+    ),
 }
 
 # optional (not in "required"): only a session that adapts (run --adapt) writes it
 JSON_SCHEMAS["TrialEnd"]["properties"]["model_version"] = {
-    "type": "integer", "description": "version of the adapted participant model that decided the trial (0 = trained)"}
+    "type": "integer",
+    "description": "version of the adapted participant model that decided the trial (0 = trained)",
+}
 
 #: event class -> (topic, JSON schema key) for the JSON-encoded events
 JSON_TOPICS: dict[type, tuple[str, str]] = {

@@ -11,6 +11,7 @@ scale the PNG to the requested pixels. ``--screenshot-to`` cannot do any of it: 
 over the notifications ("Software rasterizer detected"), at the display's scale factor (3200x1800
 for 1600x900). Needs a Vulkan driver (``apt-get install -y mesa-vulkan-drivers``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -40,15 +41,18 @@ def drive(port: int, seconds: float | None, timeout_s: float, files: list[Path])
         try:
             client = client or ViewerClient.connect(f"rerun+http://127.0.0.1:{port}/proxy")
             state = client.get_state()
-            timelines = {t.name for r in state.recordings if r.store_id == state.active_recording
-                         for t in (r.timelines or [])}
+            timelines = {
+                t.name for r in state.recordings if r.store_id == state.active_recording for t in (r.timelines or [])
+            }
             if state.active_recording and not state.loading and state.views and "session_time" in timelines:
                 break
         except Exception:
             client = None
         if time.monotonic() > deadline:
-            raise ViewerError(f"the viewer did not load the recording within {timeout_s:.0f} s; try "
-                              f"`cat {' '.join(map(str, files))} | rerun -`")
+            raise ViewerError(
+                f"the viewer did not load the recording within {timeout_s:.0f} s; try "
+                f"`cat {' '.join(map(str, files))} | rerun -`"
+            )
         time.sleep(0.3)
     while True:  # the data can still be arriving over stdin: retry until the cursor is set
         try:
@@ -111,8 +115,14 @@ def open_url(port: int, url: str, timeout_s: float):
             time.sleep(0.3)
 
 
-def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x900", at: float | None = None,
-                        timeout_s: float = 180.0, url: str | None = None) -> tuple[Path, float | None]:
+def headless_screenshot(
+    files: list[Path],
+    out: str | Path,
+    size: str = "1600x900",
+    at: float | None = None,
+    timeout_s: float = 180.0,
+    url: str | None = None,
+) -> tuple[Path, float | None]:
     """Render ``files`` (.rrd, streamed in order) into the PNG ``out`` of ``size`` pixels with the
     time cursor at ``session_time`` = ``at`` s (None: following the end); returns the PNG and
     where the viewer's cursor was when it shot (s, None if it could not say). With ``url`` (and no
@@ -131,8 +141,21 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
         out.unlink()
     port = free_port()
     started = time.monotonic()
-    proc = spawn([*([] if url else ["-"]), "--headless", "--window-size", size, "--port", port,
-                  "--bind", "127.0.0.1", "--hide-welcome-screen"], None if url else files, own_group=True)
+    proc = spawn(
+        [
+            *([] if url else ["-"]),
+            "--headless",
+            "--window-size",
+            size,
+            "--port",
+            port,
+            "--bind",
+            "127.0.0.1",
+            "--hide-welcome-screen",
+        ],
+        None if url else files,
+        own_group=True,
+    )
     shown = None
     try:
         try:
@@ -145,8 +168,9 @@ def headless_screenshot(files: list[Path], out: str | Path, size: str = "1600x90
         except Exception as e:
             text = "\n".join(proc.output())
             if "render context" in text or "vulkan" in text.lower() or "adapter" in text.lower():
-                raise ViewerError(f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), "
-                                  f"then run again") from None
+                raise ViewerError(
+                    f"headless rendering needs a Vulkan driver: `{MESA_HINT}` (software lavapipe), then run again"
+                ) from None
             what = f"`{' '.join(proc.cmd)} {url}`" if url else proc.hint(files)
             raise ViewerError(f"the headless viewer failed ({type(e).__name__}: {e}); try {what}") from None
     finally:

@@ -13,6 +13,7 @@ first frame whatever the source's clock), ``wall_time`` (frames: receive time; o
 events: mapped from the source clock through the latest frame), ``trial`` (current trial number, 0
 before the first) and ``contact`` (contact index, on contact and posterior events).
 """
+
 from __future__ import annotations
 
 import collections
@@ -29,9 +30,21 @@ from typing import Any, Callable
 
 import numpy as np
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, ModelUpdate, OperatorNote,
-                               PosteriorUpdate, SessionEnd, SessionStart, SkinFrame, StreamGap, TrialEnd,
-                               TrialStart)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    ModelUpdate,
+    OperatorNote,
+    PosteriorUpdate,
+    SessionEnd,
+    SessionStart,
+    SkinFrame,
+    StreamGap,
+    TrialEnd,
+    TrialStart,
+)
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, UPPER_BODY_PARTS
 from perception.layout import part_size, skin_info
 from perception.errors import BadInputError, ConfigError, RecordingError
@@ -62,9 +75,11 @@ EPOCH_CLOCK_THRESHOLD = 1e8
 #: session records before any skin data, stamped with whatever the source's clock said then.
 _HELD_UNTIL_FIRST_FRAME = (SessionStart, FaceChange, OperatorNote, StreamGap, BadFrame)
 #: How a session's clock is fixed (recorded in session.json ``recorder.time_origin_rule``; see _fix_clock).
-CLOCK_RULE = ("t_origin = the first frame's source time (session_time 0 there); MCAP log time = t + offset: "
-              f"offset 0 for an epoch clock (t > {EPOCH_CLOCK_THRESHOLD:g} s), else the live source's clock "
-              "offset (LSL: wall time - local_clock), else the segment's wall start - t_origin")
+CLOCK_RULE = (
+    "t_origin = the first frame's source time (session_time 0 there); MCAP log time = t + offset: "
+    f"offset 0 for an epoch clock (t > {EPOCH_CLOCK_THRESHOLD:g} s), else the live source's clock "
+    "offset (LSL: wall time - local_clock), else the segment's wall start - t_origin"
+)
 
 
 class SessionRecorder:
@@ -109,13 +124,25 @@ class SessionRecorder:
         RecordingError: folder not writable, not enough space, in use, or holding another session.
     """
 
-    def __init__(self, session_dir: str | os.PathLike, metadata: dict[str, Any] | None = None, model: Any = None,
-                 viewer: str | None = None, *, session_id: str | None = None,
-                 parts: tuple[str, ...] = UPPER_BODY_PARTS, resume: bool = False,
-                 model_file: str | os.PathLike | None = None, frame_batch: int = BLOCK_MAX_FRAMES,
-                 mcap_chunk_size: int = 256 * 1024, min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
-                 fsync: bool = True, optimize_rrd: bool = True, foxglove: int | None = None,
-                 clock_offset: float | None = None):
+    def __init__(
+        self,
+        session_dir: str | os.PathLike,
+        metadata: dict[str, Any] | None = None,
+        model: Any = None,
+        viewer: str | None = None,
+        *,
+        session_id: str | None = None,
+        parts: tuple[str, ...] = UPPER_BODY_PARTS,
+        resume: bool = False,
+        model_file: str | os.PathLike | None = None,
+        frame_batch: int = BLOCK_MAX_FRAMES,
+        mcap_chunk_size: int = 256 * 1024,
+        min_free_bytes: int = F.DEFAULT_MIN_FREE_BYTES,
+        fsync: bool = True,
+        optimize_rrd: bool = True,
+        foxglove: int | None = None,
+        clock_offset: float | None = None,
+    ):
         self.folder = Path(session_dir)
         self._clock_offset = None if clock_offset is None or not math.isfinite(clock_offset) else float(clock_offset)
         if isinstance(model, (str, os.PathLike)):
@@ -149,8 +176,9 @@ class SessionRecorder:
             try:
                 F.reserve_space(self.folder)
             except OSError as e:
-                raise RecordingError(f"cannot record in {self.folder}: "
-                                     f"{'disk full' if e.errno == errno.ENOSPC else e.strerror or e}") from None
+                raise RecordingError(
+                    f"cannot record in {self.folder}: {'disk full' if e.errno == errno.ENOSPC else e.strerror or e}"
+                ) from None
             if foxglove is not None:
                 from .foxglove_live import FoxgloveLive
 
@@ -158,8 +186,10 @@ class SessionRecorder:
             try:
                 self._open(session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size)
             except OSError as e:
-                raise RecordingError(f"cannot create the recordings in {self.folder}: "
-                                     f"{'disk full' if e.errno == errno.ENOSPC else e.strerror or e}") from None
+                raise RecordingError(
+                    f"cannot create the recordings in {self.folder}: "
+                    f"{'disk full' if e.errno == errno.ENOSPC else e.strerror or e}"
+                ) from None
         except BaseException:
             F.release_space(self.folder)
             if self.foxglove is not None:
@@ -175,7 +205,9 @@ class SessionRecorder:
     # -- opening ----------------------------------------------------------------------------------
     def _open(self, session_id, parts, resume, model, model_file, viewer, frame_batch, mcap_chunk_size) -> None:
         existing = F.read_session_json(self.folder)
-        segs = {i for i, _ in F.list_segments(self.folder, "mcap")} | {i for i, _ in F.list_segments(self.folder, "rrd")}
+        segs = {i for i, _ in F.list_segments(self.folder, "mcap")} | {
+            i for i, _ in F.list_segments(self.folder, "rrd")
+        }
         previous = ""
         if existing is None and not segs:
             self.segment = 0
@@ -189,8 +221,10 @@ class SessionRecorder:
             if existing is None:
                 raise RecordingError(f"{self.folder} has recordings but no session.json; cannot resume it")
             if existing.get("status") == "completed":
-                raise RecordingError(f"session {existing.get('session_id')} in {self.folder} is completed; "
-                                     "record a new session in a new folder")
+                raise RecordingError(
+                    f"session {existing.get('session_id')} in {self.folder} is completed; "
+                    "record a new session in a new folder"
+                )
             self.session_id = str(existing["session_id"])
             if session_id is not None and str(session_id) != self.session_id:
                 raise RecordingError(f"{self.folder} holds session {self.session_id}, not {session_id}")
@@ -218,8 +252,17 @@ class SessionRecorder:
         self._json.setdefault("t_start_wall", self.t_wall_start)
         self._json["t_end_wall"] = None
         self._json["t_origin"] = self._t_origin
-        self._json["segments"].append({"index": self.segment, "rrd": rrd.name, "mcap": mcap.name, "status": "running",
-                                       "t_start_wall": self.t_wall_start, "t_end_wall": None, "trials": 0})
+        self._json["segments"].append(
+            {
+                "index": self.segment,
+                "rrd": rrd.name,
+                "mcap": mcap.name,
+                "status": "running",
+                "t_start_wall": self.t_wall_start,
+                "t_end_wall": None,
+                "trials": 0,
+            }
+        )
         self._json["recorder"] = self._recorder_info(parts)
         self._write_json()
         self.stats: dict[str, int] = {"frames": 0, "bad_frames_flagged": 0, "trials": 0}
@@ -240,18 +283,34 @@ class SessionRecorder:
         self._block_frames = max(1, int(frame_batch))
         attach = _model_file(model, model_file)
         try:
-            self.mcap = McapSink(mcap, parts, self.metadata, {**self._json["recorder"], "segment": self.segment},
-                                 attach, chunk_size=mcap_chunk_size, live=self.foxglove)
+            self.mcap = McapSink(
+                mcap,
+                parts,
+                self.metadata,
+                {**self._json["recorder"], "segment": self.segment},
+                attach,
+                chunk_size=mcap_chunk_size,
+                live=self.foxglove,
+            )
             name = str(self.metadata.get("pseudonym") or self.metadata.get("participant") or "")
-            self.rerun = RerunSink(rrd, self.session_id, parts, self.metadata, model=model,
-                                   blueprint=default_blueprint(parts, model), viewer=viewer,
-                                   recording_name=f"{name} {self.session_id}".strip() +
-                                   (f" (resume {self.segment})" if self.segment else ""))
+            self.rerun = RerunSink(
+                rrd,
+                self.session_id,
+                parts,
+                self.metadata,
+                model=model,
+                blueprint=default_blueprint(parts, model),
+                viewer=viewer,
+                recording_name=f"{name} {self.session_id}".strip()
+                + (f" (resume {self.segment})" if self.segment else ""),
+            )
             self.journal = TrialJournal(self.folder / F.JOURNAL)
         except OSError as e:
             raise RecordingError(f"cannot create the recordings in {self.folder}: {e.strerror or e}") from None
         # which path logs the Rerun rows (probed at open; see rerun_stream.RowLogger)
-        self._json["recorder"].update(rerun_log_path=self.rerun.log_path, rerun_log_path_reason=self.rerun.log_path_reason)
+        self._json["recorder"].update(
+            rerun_log_path=self.rerun.log_path, rerun_log_path_reason=self.rerun.log_path_reason
+        )
         self._write_json()
         self._heatmap = BodyHeatMap(parts)
         self._latest: dict[str, np.ndarray] = {}  # latest good frame's values per part (heat map)
@@ -296,21 +355,37 @@ class SessionRecorder:
                 if isinstance(seg, dict) and isinstance(seg.get("index"), int):
                     seg["trials"] = max(int(seg.get("trials") or 0), self._segment_trials.get(seg["index"], 0))
         if self._recovered:
-            summary += (f"; {len(self._recovered)} trial(s) missing from trials.jsonl restored from the MCAP: "
-                        f"{', '.join(str(r['trial']) for r in self._recovered)}")
+            summary += (
+                f"; {len(self._recovered)} trial(s) missing from trials.jsonl restored from the MCAP: "
+                f"{', '.join(str(r['trial']) for r in self._recovered)}"
+            )
         self._json["segments"][-1]["resumed_from"] = summary
         self._write_json()
         t = float(self._json.get("last_t") or 0.0)
         text = f"resumed as segment {self.segment}: {summary}"
         self.mcap.log(text, "info", "recorder", t)
-        self.rerun.annotation(text, "info", (("session_time", "duration", t - (self._t_origin or 0.0)),
-                                             ("wall_time", "timestamp", time.time()), ("trial", "sequence", 0)))
+        self.rerun.annotation(
+            text,
+            "info",
+            (
+                ("session_time", "duration", t - (self._t_origin or 0.0)),
+                ("wall_time", "timestamp", time.time()),
+                ("trial", "sequence", 0),
+            ),
+        )
 
     def _recorder_info(self, parts: tuple[str, ...]) -> dict[str, Any]:
         v = software_versions()
-        return {"schema_version": SCHEMA_VERSION, "rerun_sdk": v["rerun-sdk"], "mcap": v["mcap"], "numpy": v["numpy"],
-                "python": v["python"], "parts": list(parts), "classes": list(TOUCH_CLASSES),
-                "time_origin_rule": CLOCK_RULE}
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "rerun_sdk": v["rerun-sdk"],
+            "mcap": v["mcap"],
+            "numpy": v["numpy"],
+            "python": v["python"],
+            "parts": list(parts),
+            "classes": list(TOUCH_CLASSES),
+            "time_origin_rule": CLOCK_RULE,
+        }
 
     def _write_json(self) -> None:
         """Rewrite session.json; an ``OSError`` (full disk) goes to ``record``'s failure handling."""
@@ -356,8 +431,14 @@ class SessionRecorder:
                 else:
                     offset = float(self._json.get("t_start_wall") or self.t_wall_start) - t
             else:  # no frame first (a caller without skin data): the event times as they are
-                first = next((x for x in [*(_float_or_nan(getattr(e, "t", None)) for e in self._held or ()), t]
-                              if math.isfinite(x)), 0.0)
+                first = next(
+                    (
+                        x
+                        for x in [*(_float_or_nan(getattr(e, "t", None)) for e in self._held or ()), t]
+                        if math.isfinite(x)
+                    ),
+                    0.0,
+                )
                 origin = first if first > EPOCH_CLOCK_THRESHOLD else 0.0
                 offset = 0.0 if origin else float(self._json.get("t_start_wall") or self.t_wall_start)
             self._t_origin = origin
@@ -391,8 +472,11 @@ class SessionRecorder:
         times: list[tuple[str, str, float]] = []
         if self._last_seq is not None:
             times.append(("frame", "sequence", self._last_seq))
-        times += [("session_time", "duration", t - (self._t_origin or 0.0)),
-                  ("wall_time", "timestamp", self._wall(t)), ("trial", "sequence", self._trial)]
+        times += [
+            ("session_time", "duration", t - (self._t_origin or 0.0)),
+            ("wall_time", "timestamp", self._wall(t)),
+            ("trial", "sequence", self._trial),
+        ]
         if contact is not None:
             times.append(("contact", "sequence", int(contact)))
         return tuple(times)
@@ -440,11 +524,15 @@ class SessionRecorder:
         the .rrd as far as it got (readers stop at the cut) and the journal as it is."""
         folder, n = self.folder, self.stats["trials"]
         if error.errno == errno.ENOSPC:
-            text = (f"disk full: {n} completed trials are safe in {folder}; "
-                    f"free space and run touch-emotion resume {folder}")
+            text = (
+                f"disk full: {n} completed trials are safe in {folder}; "
+                f"free space and run touch-emotion resume {folder}"
+            )
         else:
-            text = (f"recording to {folder} failed ({error.strerror or error}): {n} completed trials are safe "
-                    f"in {folder}; fix it and run touch-emotion resume {folder}")
+            text = (
+                f"recording to {folder} failed ({error.strerror or error}): {n} completed trials are safe "
+                f"in {folder}; fix it and run touch-emotion resume {folder}"
+            )
         self._failure = RecordingError(text)
         self.closed = True
         for fn in (self.mcap.abandon, self.journal.close, getattr(self.foxglove, "close", None)):
@@ -463,8 +551,12 @@ class SessionRecorder:
         F.release_space(folder)
         now = time.time()
         self._json.update(status="interrupted", t_end_wall=now, last_t=self._last_t, last_seq=self._last_seq)
-        self._json["segments"][-1].update(status="interrupted", t_end_wall=now, frames=self.stats["frames"],
-                                          failure=f"{'disk full' if error.errno == errno.ENOSPC else error}")
+        self._json["segments"][-1].update(
+            status="interrupted",
+            t_end_wall=now,
+            frames=self.stats["frames"],
+            failure=f"{'disk full' if error.errno == errno.ENOSPC else error}",
+        )
         try:
             self._write_json()
         except OSError:
@@ -489,8 +581,15 @@ class SessionRecorder:
                 self._flush_block(self._blocks[part])
             self.stats["bad_frames_flagged"] += 1
             t_rec = float(f.t_receive) if _finite(f.t_receive) else self._wall(t)
-            self.mcap.frames(part, np.array([seq]), np.array([_float_or_nan(f.t)]), np.array([t_rec]),
-                             values.reshape(1, -1), flag, log_t=t)
+            self.mcap.frames(
+                part,
+                np.array([seq]),
+                np.array([_float_or_nan(f.t)]),
+                np.array([t_rec]),
+                values.reshape(1, -1),
+                flag,
+                log_t=t,
+            )
             self.rerun.bad_frame(part, seq, self._times(t), values, flag)
             self.mcap.log(*texts.flagged_frame(part, seq, flag), "recorder", t)
             return
@@ -656,8 +755,13 @@ class SessionRecorder:
         self.rerun.annotation(text, level, self._times(t))
 
     # -- closing ----------------------------------------------------------------------------------
-    def close(self, status: str | None = None, *, notify: Callable[[str], None] | None = None,
-              cancelled: Callable[[], bool] | None = None) -> None:
+    def close(
+        self,
+        status: str | None = None,
+        *,
+        notify: Callable[[str], None] | None = None,
+        cancelled: Callable[[], bool] | None = None,
+    ) -> None:
         """Finish both files and mark the session ``status`` (default: the ``SessionEnd``'s, else
         ``completed``).
 
@@ -677,9 +781,13 @@ class SessionRecorder:
             except Exception as e:
                 errors.append(e)
         self.closed = True
-        for fn in (self._flush_blocks, self._send_duration,
-                   lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
-                   self.rerun.close, self.journal.close):
+        for fn in (
+            self._flush_blocks,
+            self._send_duration,
+            lambda: self.mcap.close({"status": status, "trials": self.stats["trials"]}),
+            self.rerun.close,
+            self.journal.close,
+        ):
             try:
                 fn()
             except Exception as e:  # close everything we can, then report
@@ -698,10 +806,15 @@ class SessionRecorder:
         self._json["t_end_wall"] = now
         self._json["last_t"], self._json["last_seq"] = self._last_t, self._last_seq
         seg = self._json["segments"][-1]
-        seg.update(status=status, t_end_wall=now, frames=self.stats["frames"], rrd_compacted=compacted,
-                   bad_frames_flagged=self.stats["bad_frames_flagged"],
-                   viewer_dropped=self.rerun.viewer_dropped,
-                   rerun_fast_log_fallbacks=self.rerun.fast_log_fallbacks)
+        seg.update(
+            status=status,
+            t_end_wall=now,
+            frames=self.stats["frames"],
+            rrd_compacted=compacted,
+            bad_frames_flagged=self.stats["bad_frames_flagged"],
+            viewer_dropped=self.rerun.viewer_dropped,
+            rerun_fast_log_fallbacks=self.rerun.fast_log_fallbacks,
+        )
         if self.viewer_problem:
             seg["viewer_problem"] = self.viewer_problem
         try:
@@ -716,14 +829,19 @@ class SessionRecorder:
     def _compact_segments(self, notify, cancelled) -> bool:
         """Compact this segment's ``.rrd`` and earlier ones left streamed (an aborted segment);
         True when this segment's was compacted."""
-        todo = [(seg, self.folder / seg["rrd"]) for seg in self._json["segments"][:-1]
-                if seg.get("rrd") and not seg.get("rrd_compacted")] + [(None, self.rerun.path)]
+        todo = [
+            (seg, self.folder / seg["rrd"])
+            for seg in self._json["segments"][:-1]
+            if seg.get("rrd") and not seg.get("rrd_compacted")
+        ] + [(None, self.rerun.path)]
         todo = [(seg, p) for seg, p in todo if p.is_file() and p.stat().st_size <= OPTIMIZE_MAX_BYTES]
         total = sum(p.stat().st_size for _, p in todo)
         if notify is not None and total > COMPACT_NOTICE_BYTES:
-            notify(f"compacting {', '.join(p.name for _, p in todo)} ({total / 1e6:.0f} MB, up to "
-                   f"~{total / COMPACT_BYTES_PER_S:.0f} s) for faster loading; Ctrl-C skips it "
-                   "(the recording is complete either way)")
+            notify(
+                f"compacting {', '.join(p.name for _, p in todo)} ({total / 1e6:.0f} MB, up to "
+                f"~{total / COMPACT_BYTES_PER_S:.0f} s) for faster loading; Ctrl-C skips it "
+                "(the recording is complete either way)"
+            )
         current = False
         for seg, path in todo:
             if cancelled is not None and cancelled():
@@ -750,8 +868,12 @@ class SessionRecorder:
         if self.closed:
             return
         self.closed = True
-        for fn in (self.rerun.close, self.journal.close, self.mcap.abandon,
-                   self.foxglove.close if self.foxglove is not None else (lambda: None)):
+        for fn in (
+            self.rerun.close,
+            self.journal.close,
+            self.mcap.abandon,
+            self.foxglove.close if self.foxglove is not None else (lambda: None),
+        ):
             try:
                 fn()
             except Exception:
@@ -767,8 +889,20 @@ class SessionRecorder:
             self.close("completed" if exc_type is None else "aborted")
 
 
-_RESERVED = {"session_id", "status", "segments", "trials_completed", "t_start_wall", "t_end_wall", "t_origin",
-             "recorder", "source_session_id", "last_t", "last_seq", "mcap_log_time_offset_s"}
+_RESERVED = {
+    "session_id",
+    "status",
+    "segments",
+    "trials_completed",
+    "t_start_wall",
+    "t_end_wall",
+    "t_origin",
+    "recorder",
+    "source_session_id",
+    "last_t",
+    "last_seq",
+    "mcap_log_time_offset_s",
+}
 
 _HANDLERS: dict[type, Callable[[SessionRecorder, Any], None]] = {
     SkinFrame: SessionRecorder._on_frame,

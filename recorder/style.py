@@ -1,4 +1,5 @@
 """Colours and placement used to draw a session (one place, shared by the Rerun sink and blueprint)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -12,8 +13,12 @@ UNKNOWN_COLOR = NO_CLASS_COLOR
 THRESHOLD_COLOR = (150, 150, 150)
 #: One colour per skin part for the activation plot (left parts warm, right parts cool, torso grey-white).
 PART_COLORS: dict[str, tuple[int, int, int]] = {
-    "left_upper_arm": (240, 120, 80), "left_forearm": (250, 180, 60), "left_hand": (250, 230, 120),
-    "right_upper_arm": (90, 140, 250), "right_forearm": (80, 200, 220), "right_hand": (150, 230, 160),
+    "left_upper_arm": (240, 120, 80),
+    "left_forearm": (250, 180, 60),
+    "left_hand": (250, 230, 120),
+    "right_upper_arm": (90, 140, 250),
+    "right_forearm": (80, 200, 220),
+    "right_hand": (150, 230, 160),
     "torso": (220, 220, 230),
 }
 
@@ -110,8 +115,9 @@ def placements(parts) -> dict[str, Placement]:
     from perception.constants import SKIN_PART_SIZES
     from perception.layout import taxel_layout, taxel_pitch
 
-    out: dict[str, Placement] = {p: Placement(1.0, BODY_MAP_OFFSETS.get(p, (0.0, 0.0)))
-                                 for p in parts if p in SKIN_PART_SIZES}
+    out: dict[str, Placement] = {
+        p: Placement(1.0, BODY_MAP_OFFSETS.get(p, (0.0, 0.0))) for p in parts if p in SKIN_PART_SIZES
+    }
     cursor = 0.0
     if out:
         (_, x1), _ = _bounds({p: out[p] for p in out})

@@ -3,10 +3,10 @@ Rerun text logs alike (the recorder builds each line once and hands it to both s
 
 Each function returns ``(text, level)`` with level one of ``debug | info | warning | error``.
 """
+
 from __future__ import annotations
 
-from perception.events import (BadFrame, Decision, ModelUpdate, OperatorNote, SessionEnd, StreamGap, TrialEnd,
-                               TrialStart)
+from perception.events import BadFrame, Decision, ModelUpdate, OperatorNote, SessionEnd, StreamGap, TrialEnd, TrialStart
 
 
 def _verdict(correct: bool | None) -> str:
@@ -20,8 +20,9 @@ def _level(correct: bool | None) -> str:
 def decision(d: Decision, instructed: str | None, correct: bool | None) -> tuple[str, str]:
     """``trial 3: decided soft (p=0.94, 2 contacts); instructed soft; correct``."""
     if d.touch is None:
-        text = (f"trial {d.trial}: undecided after {d.contacts_used} contacts "
-                f"(max p={d.confidence:.2f} < {d.threshold:g})")
+        text = (
+            f"trial {d.trial}: undecided after {d.contacts_used} contacts (max p={d.confidence:.2f} < {d.threshold:g})"
+        )
     else:
         text = f"trial {d.trial}: decided {d.touch} (p={d.confidence:.2f}, {d.contacts_used} contacts)"
     if instructed is not None:
@@ -35,8 +36,10 @@ def trial_start(e: TrialStart) -> tuple[str, str]:
 
 def trial_end(e: TrialEnd) -> tuple[str, str]:
     outcome = "forced (undecided)" if e.forced or e.decided is None else f"decided {e.decided}"
-    return (f"trial {e.trial} end: {outcome} -> {e.emotion}{_verdict(e.correct)} "
-            f"({e.contacts_used} contacts, {e.t - e.t_start:.2f} s)"), _level(e.correct)
+    return (
+        f"trial {e.trial} end: {outcome} -> {e.emotion}{_verdict(e.correct)} "
+        f"({e.contacts_used} contacts, {e.t - e.t_start:.2f} s)"
+    ), _level(e.correct)
 
 
 def session_start(session_id: str, resumed: bool) -> tuple[str, str]:
@@ -52,8 +55,9 @@ def note(e: OperatorNote) -> tuple[str, str]:
 
 
 def stream_gap(e: StreamGap) -> tuple[str, str]:
-    return (f"{e.reason} on {e.part}: {e.missing} frames missing between seq {e.seq_before} "
-            f"and {e.seq_after}"), "warning"
+    return (
+        f"{e.reason} on {e.part}: {e.missing} frames missing between seq {e.seq_before} and {e.seq_after}"
+    ), "warning"
 
 
 def rejected_frame(e: BadFrame) -> tuple[str, str]:
@@ -65,5 +69,6 @@ def flagged_frame(part: str, seq: int, reason: str) -> tuple[str, str]:
 
 
 def model_update(e: ModelUpdate) -> tuple[str, str]:
-    return (f"trial {e.trial}: participant model v{e.version} learnt {e.contacts_learnt} contact(s) "
-            f"as {e.label} ({e.mode})"), "info"
+    return (
+        f"trial {e.trial}: participant model v{e.version} learnt {e.contacts_learnt} contact(s) as {e.label} ({e.mode})"
+    ), "info"

@@ -9,6 +9,7 @@ it stopped) and the recordings, if any, streamed into its standard input (``reru
 ``serve_until_closed`` blocks until the process ends or Ctrl-C/SIGTERM arrives, ``stop`` stops it
 (its whole process group when it has its own), ``has_display`` says whether a window can open here.
 """
+
 from __future__ import annotations
 
 import os
@@ -128,13 +129,17 @@ class RerunProcess(subprocess.Popen):
             reach it; ``stop`` signals the whole group).
     """
 
-    def __init__(self, args: Sequence[str | int | Path], files: Sequence[Path] | None = None,
-                 own_group: bool = True):
+    def __init__(self, args: Sequence[str | int | Path], files: Sequence[Path] | None = None, own_group: bool = True):
         self.cmd = [rerun_binary(), *map(str, args)]
         self.own_group = own_group
         self._log = tempfile.TemporaryFile()
-        super().__init__(self.cmd, stdin=subprocess.DEVNULL if files is None else subprocess.PIPE,
-                         stdout=self._log, stderr=subprocess.STDOUT, start_new_session=own_group)
+        super().__init__(
+            self.cmd,
+            stdin=subprocess.DEVNULL if files is None else subprocess.PIPE,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=own_group,
+        )
         self._feeder: threading.Thread | None = None
         if files is not None:
             self._feeder = threading.Thread(target=feed, args=(self, list(files)), daemon=True)
@@ -176,15 +181,17 @@ class RerunProcess(subprocess.Popen):
         return f"`cat {' '.join(map(str, files))} | {cmd}`" if files else f"`{cmd}`"
 
 
-def spawn(args: Sequence[str | int | Path], files: Sequence[Path] | None = None,
-          own_group: bool = True) -> RerunProcess:
+def spawn(
+    args: Sequence[str | int | Path], files: Sequence[Path] | None = None, own_group: bool = True
+) -> RerunProcess:
     """Start ``rerun <args>`` (``RerunProcess``); every address in ``args`` is the caller's, and the
     callers here bind 127.0.0.1 only."""
     return RerunProcess(args, files, own_group)
 
 
-def open_native(args: Sequence[str | int | Path], files: Sequence[Path] | None = None,
-                wait_s: float = 2.0) -> RerunProcess:
+def open_native(
+    args: Sequence[str | int | Path], files: Sequence[Path] | None = None, wait_s: float = 2.0
+) -> RerunProcess:
     """Start a native viewer window in its own process group (it outlives this process) and wait
     ``wait_s`` s for it to stay up; the recordings are all written into it before this returns.
 
@@ -198,8 +205,13 @@ def open_native(args: Sequence[str | int | Path], files: Sequence[Path] | None =
     raise ViewerError(f"the viewer exited at once ({proc.reason()})")
 
 
-def serve_web(source: Sequence[Path] | str, grpc_port: int | None = None, web_port: int | None = None,
-              seconds: float | None = None, timeout_s: float = 30.0) -> tuple[RerunProcess, str]:
+def serve_web(
+    source: Sequence[Path] | str,
+    grpc_port: int | None = None,
+    web_port: int | None = None,
+    seconds: float | None = None,
+    timeout_s: float = 30.0,
+) -> tuple[RerunProcess, str]:
     """Serve the web viewer on 127.0.0.1 and return the server and the URL to open.
 
     ``source``: the recordings to stream into it (then served over its own gRPC port, the page

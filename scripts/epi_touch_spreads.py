@@ -24,6 +24,7 @@ mapping (press -> hard, pat -> soft, stroke -> caress, pick -> pinch), computed 
 
     PYTHONPATH=. .venv/bin/python scripts/epi_touch_spreads.py [--path ../shared/data/epi-touch]  (default: the shared folder, see tests/fixtures/shared_data.py)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,7 +37,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from perception.population import touch_statistics  # noqa: E402
-from sessions.sources.formats.epi_touch import DEFAULT_MAPPING, EPI_CLASSES, read_epi_touch, to_recording, touch_contacts  # noqa: E402
+from sessions.sources.formats.epi_touch import (
+    DEFAULT_MAPPING,
+    EPI_CLASSES,
+    read_epi_touch,
+    to_recording,
+    touch_contacts,
+)  # noqa: E402
 from tests.fixtures.shared_data import shared_data  # noqa: E402
 
 DEFAULT_PATH = shared_data("epi-touch")
@@ -49,17 +56,24 @@ def spreads(path) -> dict:
     first = np.full(data.n_touches, -1)
     for j in range(len(ec.touch) - 1, -1, -1):
         first[ec.touch[j]] = j
-    out: dict = {"source": "Epi head touch set (axelholmqvist/humanoid-touch-classification @ 06004d3), "
-                           "segmented by perception.sensation with EPI_SENSATION",
-                 "path": str(path), "mapping": DEFAULT_MAPPING, "classes": {}}
+    out: dict = {
+        "source": "Epi head touch set (axelholmqvist/humanoid-touch-classification @ 06004d3), "
+        "segmented by perception.sensation with EPI_SENSATION",
+        "path": str(path),
+        "mapping": DEFAULT_MAPPING,
+        "classes": {},
+    }
     native = np.array([EPI_CLASSES[k] for k in ec.labels[ec.touch]])
     keep = np.isin(native, list(DEFAULT_MAPPING))
     labels = np.array([DEFAULT_MAPPING.get(n, "") for n in native])
     stats = touch_statistics(labels[keep], X[keep, 0], X[keep, 1], ec.touch[keep])
     for name, touch in DEFAULT_MAPPING.items():
         rows = np.flatnonzero(ec.labels == EPI_CLASSES.index(name))
-        out["classes"][touch] = {"native_class": name, **stats[touch],
-                                 "missed_share": float(np.mean(ec.contacts_per_touch[rows] == 0))}
+        out["classes"][touch] = {
+            "native_class": name,
+            **stats[touch],
+            "missed_share": float(np.mean(ec.contacts_per_touch[rows] == 0)),
+        }
     for k, name in enumerate(("pressure", "duration")):
         diffs, noise = [], []
         for c in range(len(EPI_CLASSES)):

@@ -13,6 +13,7 @@ docs/TEST_ARRAYS.md), one file per participant and sitting (P01-S1.npz ...):
 
 Also writes ``<stem>.positions.csv`` (the grid's x,y, for ``--layout`` on live sources). Prints JSON.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,6 +36,7 @@ def _positive(kind):
         if not v > 0:
             raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
         return v
+
     return parse
 
 
@@ -43,33 +45,67 @@ def main() -> int:
     p.add_argument("out", help="import file to write (.npz, or .csv with sidecars); with --realistic, a folder")
     p.add_argument("--rows", type=_positive(int), default=None, help="default 16 (19 with --realistic)")
     p.add_argument("--cols", type=_positive(int), default=None, help="default 16 (27 with --realistic)")
-    p.add_argument("--pitch", type=_positive(float), default=None, help="taxel pitch, mm (default 5; 10 with --realistic)")
-    p.add_argument("--rate", type=_positive(float), default=None, help="frames per second (default 100; 10 with --realistic)")
+    p.add_argument(
+        "--pitch", type=_positive(float), default=None, help="taxel pitch, mm (default 5; 10 with --realistic)"
+    )
+    p.add_argument(
+        "--rate", type=_positive(float), default=None, help="frames per second (default 100; 10 with --realistic)"
+    )
     p.add_argument("--touches-per-class", type=_positive(int), default=10, help="per file (default 10)")
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--name", default=None, help="the array's name (default grid16; grid_realistic with --realistic)")
-    p.add_argument("--realistic", action="store_true", help="realistic raw arrays, one file per participant and sitting")
-    p.add_argument("--participants", type=_positive(int), default=5, help="--realistic: simulated participants (default 5)")
-    p.add_argument("--sittings", type=_positive(int), default=1, help="--realistic: sittings per participant (default 1)")
+    p.add_argument(
+        "--realistic", action="store_true", help="realistic raw arrays, one file per participant and sitting"
+    )
+    p.add_argument(
+        "--participants", type=_positive(int), default=5, help="--realistic: simulated participants (default 5)"
+    )
+    p.add_argument(
+        "--sittings", type=_positive(int), default=1, help="--realistic: sittings per participant (default 1)"
+    )
     p.add_argument("--format", choices=("npz", "csv"), default="npz", help="--realistic: file format (default npz)")
     a = p.parse_args()
     if a.realistic:
-        spec = ArraySpec(rows=a.rows or 19, cols=a.cols or 27, pitch_mm=a.pitch or 10.0, rate_hz=a.rate or 10.0,
-                         name=a.name or "grid_realistic")
+        spec = ArraySpec(
+            rows=a.rows or 19,
+            cols=a.cols or 27,
+            pitch_mm=a.pitch or 10.0,
+            rate_hz=a.rate or 10.0,
+            name=a.name or "grid_realistic",
+        )
         out = Path(a.out)
         if out.exists() and not out.is_dir():
             p.error(f"{out}: --realistic writes a folder, and this is a file")
-        files = write_realistic_recordings(out, a.participants, a.sittings, fmt=a.format, spec=spec,
-                                           touches_per_class=a.touches_per_class, seed=a.seed)
-        print(json.dumps({"files": [str(f) for f in files],
-                          "positions": [str(f.with_name(f.name.split(".")[0] + ".positions.csv")) for f in files],
-                          "taxels": spec.n, "rate_hz": spec.rate_hz, "participants": a.participants,
-                          "sittings": a.sittings, "touches": 4 * a.touches_per_class * len(files), "seed": a.seed}))
+        files = write_realistic_recordings(
+            out, a.participants, a.sittings, fmt=a.format, spec=spec, touches_per_class=a.touches_per_class, seed=a.seed
+        )
+        print(
+            json.dumps(
+                {
+                    "files": [str(f) for f in files],
+                    "positions": [str(f.with_name(f.name.split(".")[0] + ".positions.csv")) for f in files],
+                    "taxels": spec.n,
+                    "rate_hz": spec.rate_hz,
+                    "participants": a.participants,
+                    "sittings": a.sittings,
+                    "touches": 4 * a.touches_per_class * len(files),
+                    "seed": a.seed,
+                }
+            )
+        )
         return 0
     name = a.name or "grid16"
     rows, cols, pitch, rate = a.rows or 16, a.cols or 16, a.pitch or 5.0, a.rate or 100.0
-    out = write_array_recording(a.out, rows=rows, cols=cols, pitch=pitch, rate_hz=rate,
-                                touches_per_class=a.touches_per_class, seed=a.seed, name=name)
+    out = write_array_recording(
+        a.out,
+        rows=rows,
+        cols=cols,
+        pitch=pitch,
+        rate_hz=rate,
+        touches_per_class=a.touches_per_class,
+        seed=a.seed,
+        name=name,
+    )
     from perception.layout import taxel_layout
 
     positions = out.with_name(out.name.split(".")[0] + ".positions.csv")
@@ -77,8 +113,17 @@ def main() -> int:
         import numpy as np
 
         np.savetxt(positions, taxel_layout(name).positions, fmt="%.6g", delimiter=",", header="x,y", comments="")
-    print(json.dumps({"file": str(out), "positions": str(positions), "taxels": rows * cols, "rate_hz": rate,
-                      "touches": 4 * a.touches_per_class}))
+    print(
+        json.dumps(
+            {
+                "file": str(out),
+                "positions": str(positions),
+                "taxels": rows * cols,
+                "rate_hz": rate,
+                "touches": 4 * a.touches_per_class,
+            }
+        )
+    )
     return 0
 
 

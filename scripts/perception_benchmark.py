@@ -25,6 +25,7 @@ for each configuration asked for (``--configs``):
 
 Progress goes to stderr, the JSON to stdout (and to ``--out``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -63,7 +64,10 @@ GRID_LEVELS = {
     },
     "mini": {  # a cut of small for slow machines: the floor without median, min frames 1
         ("floor_quantile", "hot_fraction", "deadband", "spike_filter"): (
-            (None, None, 15.0, "none"), (None, None, 15.0, "median"), (0.99, 0.05, 2.0, "none")),
+            (None, None, 15.0, "none"),
+            (None, None, 15.0, "median"),
+            (0.99, 0.05, 2.0, "none"),
+        ),
         "min_taxels": (1, 3),
         "onset": (0.05, 0.15, 0.3),
         "min_frames": (1,),
@@ -127,8 +131,9 @@ def _evaluate_kwargs():
     return set(inspect.signature(evaluate).parameters)
 
 
-def _score_data(data, classes, fold_of_group, wanted_folds, feature_sets, threshold, trials, max_contacts, seed,
-                covariance=None):
+def _score_data(
+    data, classes, fold_of_group, wanted_folds, feature_sets, threshold, trials, max_contacts, seed, covariance=None
+):
     """Evaluate segmented ``data`` on the folds ``fold_of_group`` (group -> fold); per feature set
     the repeated in-order results of the folds in ``wanted_folds`` (fold -> group name)."""
     from perception.constants import FEATURES
@@ -144,9 +149,16 @@ def _score_data(data, classes, fold_of_group, wanted_folds, feature_sets, thresh
     out = {fs: {} for fs in feature_sets}
     if len(owner) == 0:
         return out
-    kwargs = dict(feature_sets=tuple(feature_sets), thresholds=(threshold,), trials=trials, seed=seed,
-                  max_contacts=max_contacts, baselines=("gaussian",), confusion_thresholds=(threshold,),
-                  touch_group=groups)
+    kwargs = dict(
+        feature_sets=tuple(feature_sets),
+        thresholds=(threshold,),
+        trials=trials,
+        seed=seed,
+        max_contacts=max_contacts,
+        baselines=("gaussian",),
+        confusion_thresholds=(threshold,),
+        touch_group=groups,
+    )
     if covariance is not None:
         kwargs["covariance"] = covariance
     try:
@@ -171,12 +183,14 @@ def _score_data(data, classes, fold_of_group, wanted_folds, feature_sets, thresh
             assert np.isclose(acc, check, equal_nan=True), (acc, check)  # the slices are evaluate's folds
             n = int(s.sum())
             out[fs][wanted_folds[f]] = {
-                "accuracy": acc, "trials": n,
+                "accuracy": acc,
+                "trials": n,
                 "contacts_per_decision": float(rep.contacts[h, sl][s].mean()) if n else None,
                 "touches_per_decision": float(rep.touches[h, sl][s].mean()) if n else None,
                 "undecided": int((rep.decided[h, sl][s] < 0).sum()),
                 "ran_out": int(rep.ran_out[h, sl][s].sum()),
-                "_true": rep.true[sl][s].tolist(), "_decided": rep.decided[h, sl][s].tolist(),
+                "_true": rep.true[sl][s].tolist(),
+                "_decided": rep.decided[h, sl][s].tolist(),
             }
         assert start == rep.started.shape[1]
     return out
@@ -186,9 +200,14 @@ def _segmentation(data, group=None) -> dict:
     touches = [t for t in data.touches if group is None or t.group == group]
     n = np.array([len(t.contacts) for t in touches])
     idle = sum(int(s.get("idle_contacts", 0)) for s in data.sources if group is None or s.get("group") == group)
-    return {"touches": int(len(n)), "exactly_one_contact": int(np.sum(n == 1)), "no_contact": int(np.sum(n == 0)),
-            "several_contacts": int(np.sum(n > 1)), "idle_contacts": idle,
-            "exactly_one_share": float(np.mean(n == 1)) if len(n) else None}
+    return {
+        "touches": int(len(n)),
+        "exactly_one_contact": int(np.sum(n == 1)),
+        "no_contact": int(np.sum(n == 0)),
+        "several_contacts": int(np.sum(n > 1)),
+        "idle_contacts": idle,
+        "exactly_one_share": float(np.mean(n == 1)) if len(n) else None,
+    }
 
 
 def _pool(per_group: dict, k: int) -> dict:
@@ -204,10 +223,15 @@ def _pool(per_group: dict, k: int) -> dict:
     n = sum(r["trials"] for r in rows)
     w = lambda key: float(sum(r[key] * r["trials"] for r in rows if r[key] is not None) / max(n, 1))  # noqa: E731
     accs = [r["accuracy"] for r in rows if r["accuracy"] == r["accuracy"]]
-    return {"accuracy": balanced_accuracy(true, dec, k), "mean_group_accuracy": float(np.mean(accs)) if accs else None,
-            "trials": n, "contacts_per_decision": w("contacts_per_decision"),
-            "touches_per_decision": w("touches_per_decision"), "undecided": sum(r["undecided"] for r in rows),
-            "groups_scored": len(rows)}
+    return {
+        "accuracy": balanced_accuracy(true, dec, k),
+        "mean_group_accuracy": float(np.mean(accs)) if accs else None,
+        "trials": n,
+        "contacts_per_decision": w("contacts_per_decision"),
+        "touches_per_decision": w("touches_per_decision"),
+        "undecided": sum(r["undecided"] for r in rows),
+        "groups_scored": len(rows),
+    }
 
 
 def _strip(per_group: dict) -> dict:
@@ -270,15 +294,31 @@ class Bench:
         if fixed is not None:
             data = self.build(fixed)
             folds = {i: g for g, i in self.fold_of_group.items()}
-            got = _score_data(data, self.classes, self.fold_of_group, folds, feature_sets, self.threshold,
-                              self.trials, self.max_contacts, self.seed, covariance)
+            got = _score_data(
+                data,
+                self.classes,
+                self.fold_of_group,
+                folds,
+                feature_sets,
+                self.threshold,
+                self.trials,
+                self.max_contacts,
+                self.seed,
+                covariance,
+            )
             for fs in feature_sets:
                 per[fs] = {g: got[fs].get(g) for g in self.groups}
             seg_groups = {g: _segmentation(data, g) for g in self.groups}
             seg_all = _segmentation(data)
             used = {"all": data.sensation.to_dict()}
         else:
-            seg_all = {"touches": 0, "exactly_one_contact": 0, "no_contact": 0, "several_contacts": 0, "idle_contacts": 0}
+            seg_all = {
+                "touches": 0,
+                "exactly_one_contact": 0,
+                "no_contact": 0,
+                "several_contacts": 0,
+                "idle_contacts": 0,
+            }
             for g in self.groups:
                 train = [s for s in self.streams if s.group != g]
                 p = params_for_fold(self, g, train)
@@ -286,8 +326,18 @@ class Bench:
                 # two folds: the held-out group (0) and the rest (1); the training groups keep their
                 # own streams for the live protocol (touch_group)
                 fog = {x: (0 if x == g else 1) for x in self.groups}
-                got = _score_data(data, self.classes, fog, {0: g}, feature_sets, self.threshold, self.trials,
-                                  self.max_contacts, self.seed, covariance)
+                got = _score_data(
+                    data,
+                    self.classes,
+                    fog,
+                    {0: g},
+                    feature_sets,
+                    self.threshold,
+                    self.trials,
+                    self.max_contacts,
+                    self.seed,
+                    covariance,
+                )
                 for fs in feature_sets:
                     per[fs][g] = got[fs].get(g)
                 seg_groups[g] = _segmentation(data, g)
@@ -297,7 +347,8 @@ class Bench:
             seg_all["exactly_one_share"] = seg_all["exactly_one_contact"] / max(seg_all["touches"], 1)
         k = len(self.classes)
         return {
-            "sensation": used, "covariance": covariance,
+            "sensation": used,
+            "covariance": covariance,
             "segmentation": {"pooled": seg_all, "per_group": seg_groups},
             "feature_sets": {fs: {"pooled": _pool(per[fs], k), "per_group": _strip(per[fs])} for fs in feature_sets},
         }
@@ -311,8 +362,10 @@ def _fixed(params):
 
 def _with_floor(params):
     """Settings whose floor is fitted inside each fold, on the training groups' idle frames."""
+
     def f(bench, group, train):
         return bench.fit_floor(params, {s.group for s in train})
+
     return f
 
 
@@ -324,8 +377,10 @@ def _auto(bench, group, train):
 
 
 def _best_fs(result):
-    rows = [(v["pooled"]["accuracy"] if v["pooled"]["accuracy"] is not None else -1, fs)
-            for fs, v in result["feature_sets"].items()]
+    rows = [
+        (v["pooled"]["accuracy"] if v["pooled"]["accuracy"] is not None else -1, fs)
+        for fs, v in result["feature_sets"].items()
+    ]
     acc, fs = max(rows)
     return fs, acc
 
@@ -391,10 +446,16 @@ def raw_baseline(bench: Bench) -> dict:
     pred = raw_svm_predictions(X, y, folds)
     k = len(bench.classes)
     per = {grp: balanced_accuracy(y[g == grp], pred[g == grp], k) for grp in bench.groups}
-    return {"description": "RBF SVM (C=100, gamma scale, balanced) on each labelled touch's mean frame, "
-                           "leave one group out", "touches": int(len(y)),
-            "pooled": {"accuracy": balanced_accuracy(y, pred, k), "mean_group_accuracy": float(np.mean(list(per.values())))},
-            "per_group": per}
+    return {
+        "description": "RBF SVM (C=100, gamma scale, balanced) on each labelled touch's mean frame, "
+        "leave one group out",
+        "touches": int(len(y)),
+        "pooled": {
+            "accuracy": balanced_accuracy(y, pred, k),
+            "mean_group_accuracy": float(np.mean(list(per.values()))),
+        },
+        "per_group": per,
+    }
 
 
 def calibrate_estimate(paths, group_by, threshold, trials, seed) -> dict:
@@ -404,25 +465,48 @@ def calibrate_estimate(paths, group_by, threshold, trials, seed) -> dict:
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "sessions", "calibrate", "--from", *map(str, paths), "--threshold", str(threshold),
-               "--candidates", str(trials), "--seed", str(seed), "--out", str(Path(tmp) / "model.json"),
-               "--report", str(Path(tmp) / "report"), "--no-plots", "--json"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "sessions",
+            "calibrate",
+            "--from",
+            *map(str, paths),
+            "--threshold",
+            str(threshold),
+            "--candidates",
+            str(trials),
+            "--seed",
+            str(seed),
+            "--out",
+            str(Path(tmp) / "model.json"),
+            "--report",
+            str(Path(tmp) / "report"),
+            "--no-plots",
+            "--json",
+        ]
         if group_by:
             cmd += ["--group-by", group_by]
         t0 = time.perf_counter()
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             return {"error": (r.stderr.strip().splitlines() or ["calibrate failed"])[-1], "command": " ".join(cmd[2:])}
-        return {"command": "touch-emotion " + " ".join(cmd[3:]), "seconds": round(time.perf_counter() - t0, 1),
-                "result": json.loads(r.stdout)}
+        return {
+            "command": "touch-emotion " + " ".join(cmd[3:]),
+            "seconds": round(time.perf_counter() - t0, 1),
+            "result": json.loads(r.stdout),
+        }
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--from", dest="paths", nargs="+", required=True, help="labelled sources (as evaluate --from)")
     p.add_argument("--group-by", default=None, help="metadata key of the group (default: participant)")
-    p.add_argument("--configs", default="default,auto,grid,raw",
-                   help="comma-separated: default, auto, grid, raw, calibrate (default: all but calibrate)")
+    p.add_argument(
+        "--configs",
+        default="default,auto,grid,raw",
+        help="comma-separated: default, auto, grid, raw, calibrate (default: all but calibrate)",
+    )
     p.add_argument("--calibrate-trials", type=int, default=50, help="calibrate: candidates per search (default 50)")
     p.add_argument("--grid", default="small", choices=sorted(GRID_LEVELS), help="grid levels (default small)")
     p.add_argument("--threshold", type=float, default=0.9)
@@ -430,9 +514,13 @@ def main(argv=None) -> int:
     p.add_argument("--max-contacts", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--top", type=int, default=10, help="grid: best candidates listed (default 10)")
-    p.add_argument("--settings-from", default=None, metavar="JSON",
-                   help="grid: instead of --grid, the distinct sensation settings of the 'top' table of an "
-                        "earlier run's JSON (e.g. to re-score them over new feature sets and covariances)")
+    p.add_argument(
+        "--settings-from",
+        default=None,
+        metavar="JSON",
+        help="grid: instead of --grid, the distinct sensation settings of the 'top' table of an "
+        "earlier run's JSON (e.g. to re-score them over new feature sets and covariances)",
+    )
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
     configs = [c.strip() for c in a.configs.split(",") if c.strip()]
@@ -444,10 +532,16 @@ def main(argv=None) -> int:
 
     bench = Bench(a.paths, a.group_by, a.threshold, a.trials, a.max_contacts, a.seed)
     out = {
-        "sources": [s.name for s in bench.streams], "groups": bench.groups, "group_by": a.group_by or "participant",
-        "classes": list(bench.classes), "threshold": a.threshold, "feature_sets": list(bench.feature_sets),
+        "sources": [s.name for s in bench.streams],
+        "groups": bench.groups,
+        "group_by": a.group_by or "participant",
+        "classes": list(bench.classes),
+        "threshold": a.threshold,
+        "feature_sets": list(bench.feature_sets),
         "protocol": "live protocol in order (evaluate's in-order repeated), leave one group out",
-        "touches": sum(len(s.windows) for s in bench.streams), "covariances": list(bench.covariances), "configs": {},
+        "touches": sum(len(s.windows) for s in bench.streams),
+        "covariances": list(bench.covariances),
+        "configs": {},
     }
     cov = bench.covariances[0] if bench.covariances != (None,) else None
     if "default" in configs:
@@ -466,8 +560,10 @@ def main(argv=None) -> int:
         else:
             cands, keys = grid_candidates(GRID_LEVELS[a.grid])
         total = len(cands) * len(bench.covariances)
-        _log(f"grid: {len(cands)} sensation settings over {', '.join(keys)} x {len(bench.feature_sets)} feature sets"
-             f" x {len(bench.covariances)} covariance(s) ...")
+        _log(
+            f"grid: {len(cands)} sensation settings over {', '.join(keys)} x {len(bench.feature_sets)} feature sets"
+            f" x {len(bench.covariances)} covariance(s) ..."
+        )
         table, best, done = [], None, 0
         for params in cands:
             for c in bench.covariances:
@@ -476,26 +572,47 @@ def main(argv=None) -> int:
                 done += 1
                 seg = r["segmentation"]["pooled"]
                 for fs, v in r["feature_sets"].items():
-                    row = {"sensation": {k: getattr(params, k) for k in keys}, "feature_set": fs, "covariance": c,
-                           "accuracy": v["pooled"]["accuracy"], "mean_group_accuracy": v["pooled"]["mean_group_accuracy"],
-                           "touches_per_decision": v["pooled"].get("touches_per_decision"),
-                           "exactly_one_share": seg["exactly_one_share"], "idle_contacts": seg["idle_contacts"]}
+                    row = {
+                        "sensation": {k: getattr(params, k) for k in keys},
+                        "feature_set": fs,
+                        "covariance": c,
+                        "accuracy": v["pooled"]["accuracy"],
+                        "mean_group_accuracy": v["pooled"]["mean_group_accuracy"],
+                        "touches_per_decision": v["pooled"].get("touches_per_decision"),
+                        "exactly_one_share": seg["exactly_one_share"],
+                        "idle_contacts": seg["idle_contacts"],
+                    }
                     table.append(row)
                     if row["accuracy"] is not None and (best is None or row["accuracy"] > best[0]["accuracy"]):
                         best = (row, r, fs)
                 if done % 10 == 0 or done == total:
-                    _log(f"  {done}/{total} candidates, best so far "
-                         f"{best[0]['accuracy'] if best else float('nan'):.3f} ({time.perf_counter() - t0:.0f} s)")
+                    _log(
+                        f"  {done}/{total} candidates, best so far "
+                        f"{best[0]['accuracy'] if best else float('nan'):.3f} ({time.perf_counter() - t0:.0f} s)"
+                    )
         table.sort(key=lambda x: -(x["accuracy"] if x["accuracy"] is not None else -1))
-        g = {"candidates": len(table), "grid": ({"settings_from": a.settings_from} if a.settings_from else
-                                                 {(",".join(k) if isinstance(k, tuple) else k): list(v)
-                                                  for k, v in GRID_LEVELS[a.grid].items()}),
-             "fields": keys,
-             "note": "chosen on the folds it is scored on: an optimistic reference", "top": table[:a.top]}
+        g = {
+            "candidates": len(table),
+            "grid": (
+                {"settings_from": a.settings_from}
+                if a.settings_from
+                else {(",".join(k) if isinstance(k, tuple) else k): list(v) for k, v in GRID_LEVELS[a.grid].items()}
+            ),
+            "fields": keys,
+            "note": "chosen on the folds it is scored on: an optimistic reference",
+            "top": table[: a.top],
+        }
         if best is not None:
             row, r, fs = best
-            g.update({"best": row, "segmentation": r["segmentation"], "sensation": r["sensation"],
-                      "feature_set": fs, "figures": r["feature_sets"][fs]})
+            g.update(
+                {
+                    "best": row,
+                    "segmentation": r["segmentation"],
+                    "sensation": r["sensation"],
+                    "feature_set": fs,
+                    "figures": r["feature_sets"][fs],
+                }
+            )
         out["configs"]["grid"] = g
     if "raw" in configs:
         _log("raw-frame baseline ...")
@@ -529,9 +646,14 @@ def _calibrate_summary(r: dict) -> dict:
     res = r["result"]
     est = res.get("nested_estimate") or res.get("nested") or res.get("estimate") or {}
     chosen = res.get("chosen") or {}
-    return {"nested_estimate": est, "chosen": {k: chosen.get(k) for k in ("feature_set", "covariance", "sensation")},
-            "outer_folds": [{"held_out": f.get("held_out"), "feature_set": f.get("feature_set"),
-                             "test_live": f.get("test_live")} for f in res.get("outer_folds", [])]}
+    return {
+        "nested_estimate": est,
+        "chosen": {k: chosen.get(k) for k in ("feature_set", "covariance", "sensation")},
+        "outer_folds": [
+            {"held_out": f.get("held_out"), "feature_set": f.get("feature_set"), "test_live": f.get("test_live")}
+            for f in res.get("outer_folds", [])
+        ],
+    }
 
 
 def _summary(out: dict) -> dict:
@@ -553,13 +675,21 @@ def _summary(out: dict) -> dict:
             fs = DEFAULT_FEATURE_SET if DEFAULT_FEATURE_SET in r["feature_sets"] else r["best_feature_set"]
             fig, seg = r["feature_sets"][fs]["pooled"], r["segmentation"]["pooled"]
             best = r["feature_sets"][r["best_feature_set"]]["pooled"]
-            s[name + " (best feature set)"] = {"feature_set": r["best_feature_set"], "accuracy": best["accuracy"],
-                                               "touches_per_decision": best.get("touches_per_decision")}
-        s[name] = {"feature_set": fs, "accuracy": fig["accuracy"], "mean_group_accuracy": fig["mean_group_accuracy"],
-                   "touches_per_decision": fig.get("touches_per_decision"),
-                   "contacts_per_decision": fig.get("contacts_per_decision"),
-                   "exactly_one_share": seg["exactly_one_share"], "no_contact": seg["no_contact"],
-                   "idle_contacts": seg["idle_contacts"]}
+            s[name + " (best feature set)"] = {
+                "feature_set": r["best_feature_set"],
+                "accuracy": best["accuracy"],
+                "touches_per_decision": best.get("touches_per_decision"),
+            }
+        s[name] = {
+            "feature_set": fs,
+            "accuracy": fig["accuracy"],
+            "mean_group_accuracy": fig["mean_group_accuracy"],
+            "touches_per_decision": fig.get("touches_per_decision"),
+            "contacts_per_decision": fig.get("contacts_per_decision"),
+            "exactly_one_share": seg["exactly_one_share"],
+            "no_contact": seg["no_contact"],
+            "idle_contacts": seg["idle_contacts"],
+        }
     return s
 
 

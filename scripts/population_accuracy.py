@@ -13,6 +13,7 @@ paper's figures.
 
     PYTHONPATH=. .venv/bin/python scripts/population_accuracy.py [--participants 20] [--parts LIST]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,9 +54,17 @@ def one_participant(seed: int, parts, population=None) -> dict:
     protocol = Protocol(seed=seed)
     source = SimulatedParticipant(parts=parts, seed=derive_participant_seed(seed), population=population)
     keep = _Keep()
-    runner = SessionRunner(source, protocol.trials(), protocol, keep, model=default_model(),
-                           controller=EmotionController(), belief=TrialBelief, sensation=Sensation(source.parts),
-                           session_start=SessionStart("population", time.time(), {"participant": "population"}))
+    runner = SessionRunner(
+        source,
+        protocol.trials(),
+        protocol,
+        keep,
+        model=default_model(),
+        controller=EmotionController(),
+        belief=TrialBelief,
+        sensation=Sensation(source.parts),
+        session_start=SessionStart("population", time.time(), {"participant": "population"}),
+    )
     runner.run()
     out = {"seed": seed, "participant": source.profile.to_dict(), "accuracy": {}, "forced": {}, "mean_contacts": {}}
     for thr in protocol.thresholds:
@@ -69,8 +78,12 @@ def one_participant(seed: int, parts, population=None) -> dict:
 
 def _summary(values) -> dict:
     v = np.asarray(values, dtype=float)
-    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-            "min": float(v.min()), "max": float(v.max())}
+    return {
+        "mean": float(v.mean()),
+        "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+        "min": float(v.min()),
+        "max": float(v.max()),
+    }
 
 
 def main(argv=None) -> int:
@@ -80,7 +93,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--participants", type=int, default=20, help="number of participants (session seeds 1..N)")
     ap.add_argument("--parts", default=",".join(DEFAULT_PARTS), help="skin parts streamed (default all 7)")
-    ap.add_argument("--simulated-participants", default=None, help="a simulated-participants file (default: POPULATION)")
+    ap.add_argument(
+        "--simulated-participants", default=None, help="a simulated-participants file (default: POPULATION)"
+    )
     args = ap.parse_args(argv)
     population = None
     if args.simulated_participants:
@@ -95,14 +110,20 @@ def main(argv=None) -> int:
     for touch in TOUCH_CLASSES:
         p = np.array([c[1] for c in contacts if c[0] == touch])
         d = np.array([c[2] for c in contacts if c[0] == touch])
-        cv[touch] = {"contacts": int(len(p)), "cv_pressure": float(p.std(ddof=1) / p.mean()),
-                     "cv_duration": float(d.std(ddof=1) / d.mean())}
+        cv[touch] = {
+            "contacts": int(len(p)),
+            "cv_pressure": float(p.std(ddof=1) / p.mean()),
+            "cv_duration": float(d.std(ddof=1) / d.mean()),
+        }
     result = {
         "protocol": "paper default (20 trials per touch at 0.3 and 0.9, randomised), session seeds 1..N",
-        "participants": len(runs), "parts": args.parts.split(","),
+        "participants": len(runs),
+        "parts": args.parts.split(","),
         "population": args.simulated_participants or "perception.synthetic_parameters.POPULATION",
-        "accuracy": {t: {**_summary([r["accuracy"][t] for r in runs]),
-                         "paper": PAPER_ROBOT_ACCURACY.get(float(t))} for t in thresholds},
+        "accuracy": {
+            t: {**_summary([r["accuracy"][t] for r in runs]), "paper": PAPER_ROBOT_ACCURACY.get(float(t))}
+            for t in thresholds
+        },
         "forced": {t: _summary([r["forced"][t] for r in runs]) for t in thresholds},
         "mean_contacts": {t: _summary([r["mean_contacts"][t] for r in runs]) for t in thresholds},
         "below_0.3_at_0.9": sum(r["accuracy"][thresholds[-1]] < r["accuracy"][thresholds[0]] for r in runs),

@@ -13,6 +13,7 @@ max over participants beside the paper's 70.0 % / 89.5 %.
 
     PYTHONPATH=. .venv/bin/python scripts/round_trip.py [--participants 5] [--out /tmp/round-trip]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,20 +49,54 @@ def main(argv=None) -> int:
     people = []
     for k in range(1, args.participants + 1):
         pseed = 1000 + k
-        r = cli("collect", "--touches-per-class", args.touches_per_class, "--seed", k, "--participant-seed", pseed,
-                "--participant", f"P{k:02d}", "--out", out / "collect", "--json", "--quiet", *extra)
+        r = cli(
+            "collect",
+            "--touches-per-class",
+            args.touches_per_class,
+            "--seed",
+            k,
+            "--participant-seed",
+            pseed,
+            "--participant",
+            f"P{k:02d}",
+            "--out",
+            out / "collect",
+            "--json",
+            "--quiet",
+            *extra,
+        )
         folder = json.loads(r.stdout)["session_dir"]
         model = out / f"model-P{k:02d}.json"
         cli("train", "--from", folder, "--out", model)
-        people.append({"participant": f"P{k:02d}", "participant_seed": pseed, "collection": folder, "model": str(model),
-                       "collected": json.loads(r.stdout)["collected"]})
+        people.append(
+            {
+                "participant": f"P{k:02d}",
+                "participant_seed": pseed,
+                "collection": folder,
+                "model": str(model),
+                "collected": json.loads(r.stdout)["collected"],
+            }
+        )
     pooled = out / "model-pooled.json"
     cli("train", "--from", *[p["collection"] for p in people], "--out", pooled)  # one --from, several paths
     for k, p in enumerate(people, start=1):
         p["accuracy"] = {}
         for name, model in (("own", p["model"]), ("pooled", str(pooled)), ("default", None)):
-            r = cli("run", "--seed", k, "--participant-seed", p["participant_seed"], "--participant", p["participant"],
-                    "--out", out / f"run-{name}", "--json", "--quiet", *(["--model", model] if model else []), *extra)
+            r = cli(
+                "run",
+                "--seed",
+                k,
+                "--participant-seed",
+                p["participant_seed"],
+                "--participant",
+                p["participant"],
+                "--out",
+                out / f"run-{name}",
+                "--json",
+                "--quiet",
+                *(["--model", model] if model else []),
+                *extra,
+            )
             res = json.loads(r.stdout)
             p["accuracy"][name] = res["accuracy"]
             p.setdefault("mean_contacts", {})[name] = res["mean_contacts"]
@@ -70,13 +105,26 @@ def main(argv=None) -> int:
         summary[name] = {}
         for thr in ("0.3", "0.9"):
             v = np.array([p["accuracy"][name][thr] for p in people], dtype=float)
-            summary[name][thr] = {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
-                                  "min": float(v.min()), "max": float(v.max()),
-                                  "paper": PAPER_ROBOT_ACCURACY[float(thr)]}
-    print(json.dumps({"participants": len(people), "touches_per_class": args.touches_per_class,
-                      "population": args.simulated_participants or "perception.synthetic_parameters.POPULATION",
-                      "summary": summary, "per_participant": people,
-                      "wall_s": round(time.perf_counter() - wall0, 1)}, indent=2))
+            summary[name][thr] = {
+                "mean": float(v.mean()),
+                "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+                "min": float(v.min()),
+                "max": float(v.max()),
+                "paper": PAPER_ROBOT_ACCURACY[float(thr)],
+            }
+    print(
+        json.dumps(
+            {
+                "participants": len(people),
+                "touches_per_class": args.touches_per_class,
+                "population": args.simulated_participants or "perception.synthetic_parameters.POPULATION",
+                "summary": summary,
+                "per_participant": people,
+                "wall_s": round(time.perf_counter() - wall0, 1),
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

@@ -32,8 +32,9 @@ if [ -n "$WHEEL" ] && ! .venv/bin/python -c 'import yarp' 2>/dev/null; then
 fi
 .venv/bin/rerun analytics disable >/dev/null 2>&1 || true
 
-# Lint first (pyproject [tool.ruff]): a lint error fails the run before any test.
+# Lint and format first (pyproject [tool.ruff]): a lint error or an unformatted file fails the run before any test.
 .venv/bin/ruff check . || { echo "ruff check failed (see above)" >&2; exit 1; }
+.venv/bin/ruff format --check . || { echo "ruff format: files not formatted (run .venv/bin/ruff format .)" >&2; exit 1; }
 # Types next (pyproject [tool.mypy]: perception/ and recorder/): a type error fails the run too.
 .venv/bin/python -m mypy || { echo "mypy failed (see above)" >&2; exit 1; }
 

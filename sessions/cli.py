@@ -5,6 +5,7 @@ Each subcommand is a module in ``sessions/commands/`` that defines ``NAME``, ``H
 ``run`` so that ``--help`` and light commands start fast. Errors meant for the user
 (``TouchEmotionError``, missing files) are printed as one line, never as a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,8 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     from perception.version import package_version
 
-    parser.add_argument("--version", action="version", version=f"{PROG} {package_version()}",
-                        help="print the installed version and exit")
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"{PROG} {package_version()}",
+        help="print the installed version and exit",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module in _command_modules():

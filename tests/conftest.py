@@ -4,6 +4,7 @@ The command-line runner and the journal reader are plain functions in ``tests/fi
 (``cli``, ``start``, ``journal``, ``wait_for_trials``), importable by module-level helpers and
 fixtures alike; the recorded sessions below are fixtures (made once per worker).
 """
+
 from __future__ import annotations
 
 import os
@@ -43,8 +44,11 @@ def small_session(tmp_path_factory) -> Path:
 def session_with_mistakes(tmp_path_factory) -> Path:
     """The small protocol with the simulated participant touching wrongly half the time (more
     misclassified trials to flag, open and report), once per worker; read-only like ``small_session``."""
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="with-mistakes",
-                            extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"))
+    return recorded_session(
+        tmp_path_factory.getbasetemp() / "te-sessions",
+        name="with-mistakes",
+        extra=SMALL_RUN_ARGS + ("--wrong-rate", "0.5"),
+    )
 
 
 #: The costliest tests or groups first (a test's node id up to its parameters, or a group name),

@@ -10,10 +10,14 @@ from perception.errors import ConfigError, ModelFileError
 from perception.model import TouchModel
 
 MEANS = np.array([[0.5, 1.0], [0.1, 1.0], [0.1, 2.5], [0.6, 0.3]])
-COVS = np.array([
-    [[0.004, 0.001], [0.001, 0.04]], [[0.001, 0.0], [0.0, 0.05]],
-    [[0.001, -0.002], [-0.002, 0.3]], [[0.01, 0.0], [0.0, 0.005]],
-])
+COVS = np.array(
+    [
+        [[0.004, 0.001], [0.001, 0.04]],
+        [[0.001, 0.0], [0.0, 0.05]],
+        [[0.001, -0.002], [-0.002, 0.3]],
+        [[0.01, 0.0], [0.0, 0.005]],
+    ]
+)
 
 
 def sample(rng, n, shift=(0.0, 0.0)):
@@ -50,7 +54,7 @@ def test_sequential_updates_equal_one_batch_posterior(prior):
     X, y = X[perm], y[perm]
     model = AdaptiveTouchModel(prior, kappa0=5.0, nu0=9.0)
     for lo in range(0, len(X), 5):  # trial by trial, in recorded order
-        model.update(X[lo:lo + 5], y[lo:lo + 5])
+        model.update(X[lo : lo + 5], y[lo : lo + 5])
     for k, (kappa_n, nu_n, mu_n, psi_n) in enumerate(batch_niw(prior, 5.0, 9.0, X, y)):
         assert model.kappa_[k] == kappa_n and model.nu_[k] == nu_n
         np.testing.assert_allclose(model.means_[k], mu_n, rtol=1e-12)
@@ -61,6 +65,7 @@ def test_sequential_updates_equal_one_batch_posterior(prior):
 
 def test_predictive_is_the_student_t_and_tends_to_the_participant(prior):
     from scipy import stats
+
     rng = np.random.default_rng(2)
     X, y = sample(rng, 40, shift=(0.1, 0.5))
     model = AdaptiveTouchModel(prior, kappa0=3.0).update(X, y)
@@ -90,12 +95,16 @@ def test_infinite_prior_strength_keeps_the_fixed_models_decisions(prior):
     for thr in (0.3, 0.9, 0.99):
         for lo in range(0, len(test_X), 10):
             fixed, adapted = TrialBelief(thr), TrialBelief(thr)
-            for x in test_X[lo:lo + 10]:
+            for x in test_X[lo : lo + 10]:
                 if fixed.done:
                     break
                 fixed.observe(prior.log_likelihood(x[None])[0])
                 adapted.observe(big.log_predictive(x[None])[0])
-            assert (fixed.decision, fixed.n_contacts, fixed.forced) == (adapted.decision, adapted.n_contacts, adapted.forced)
+            assert (fixed.decision, fixed.n_contacts, fixed.forced) == (
+                adapted.decision,
+                adapted.n_contacts,
+                adapted.forced,
+            )
     # and a small strength does move the decisions on that participant
     small = AdaptiveTouchModel(prior, kappa0=2.0).update(learn_X, learn_y)
     assert (small.log_predictive(test_X).argmax(1) != prior.log_likelihood(test_X).argmax(1)).any()
@@ -107,7 +116,13 @@ def test_participant_model_file_round_trip(prior, tmp_path):
     model = AdaptiveTouchModel(prior, kappa0=7.5).update(X[:10], y[:10]).update(X[10:], y[10:])
     path = model.save(tmp_path / "participant_model.json")
     back = AdaptiveTouchModel.load(path)
-    assert (back.kappa0, back.nu0, back.version_, back.classes, back.features) == (7.5, 7.5 + 3, 2, model.classes, model.features)
+    assert (back.kappa0, back.nu0, back.version_, back.classes, back.features) == (
+        7.5,
+        7.5 + 3,
+        2,
+        model.classes,
+        model.features,
+    )
     for a in ("kappa_", "nu_", "means_", "psi_", "n_adapted_"):
         np.testing.assert_array_equal(getattr(back, a), getattr(model, a))
     test_X, _ = sample(rng, 5)

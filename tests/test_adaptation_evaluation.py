@@ -1,4 +1,5 @@
 """Grouped in-order evaluation of online adaptation, and the speed-accuracy trade-off."""
+
 import csv
 import json
 import subprocess
@@ -10,7 +11,12 @@ import pytest
 
 from perception.constants import TOUCH_CLASSES
 from perception.errors import ConfigError
-from sessions.analysis.evaluation.online_adaptation import InOrderTrial, grouped_adaptation, run_in_order, simulated_population
+from sessions.analysis.evaluation.online_adaptation import (
+    InOrderTrial,
+    grouped_adaptation,
+    run_in_order,
+    simulated_population,
+)
 from sessions.analysis.evaluation import grouped_folds
 from sessions.analysis.reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
 from perception.model import TouchModel
@@ -34,9 +40,19 @@ def test_speed_accuracy_rows_and_the_target_threshold():
     # threshold 0.3: 3 of 4 correct, 1 contact and 1 s each; 0.9: 4 of 4, 2 contacts, 3 s; participant A/B
     for th, correct, contacts, secs in ((0.3, [1, 1, 1, 0], 1, 1.0), (0.9, [1, 1, 1, 1], 2, 3.0)):
         for i, ok in enumerate(correct):
-            recs.append({"trial": i + 1, "threshold": th, "instructed": "hard", "decided": "hard" if ok else "soft",
-                         "forced": False, "contacts_used": contacts, "t_start": 10.0, "t": 10.0 + secs,
-                         "participant": "A" if i < 2 else "B"})
+            recs.append(
+                {
+                    "trial": i + 1,
+                    "threshold": th,
+                    "instructed": "hard",
+                    "decided": "hard" if ok else "soft",
+                    "forced": False,
+                    "contacts_used": contacts,
+                    "t_start": 10.0,
+                    "t": 10.0 + secs,
+                    "participant": "A" if i < 2 else "B",
+                }
+            )
     rows = speed_accuracy_rows(TrialArrays.from_records(recs))
     pooled = {r["threshold"]: r for r in rows if r["participant"] == "all"}
     assert pooled[0.3]["accuracy"] == 0.75 and pooled[0.9]["accuracy"] == 1.0
@@ -82,8 +98,9 @@ def test_grouped_adaptation_result_on_a_population():
     trials = [t for i, s in enumerate(scales) for t in participant(rng, f"p{i}", s, n_per_class=4)]
     folds = grouped_folds([t.participant for t in trials])
     assert np.array_equal(folds, np.repeat(np.arange(4), 16))
-    result, records = grouped_adaptation(trials, (0.3, 0.9), modes=("supervised",), strength=2.0,
-                                         stratified_k=4, target_accuracy=0.5)
+    result, records = grouped_adaptation(
+        trials, (0.3, 0.9), modes=("supervised",), strength=2.0, stratified_k=4, target_accuracy=0.5
+    )
     series = {r["series"] for r in result["headline"]}
     assert series == {"grouped/off", "grouped/supervised", "stratified/off"}
     # every series runs every trial at every threshold
@@ -103,17 +120,53 @@ def test_grouped_adaptation_result_on_a_population():
 
 def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
     out = tmp_path / "eval"
-    r = subprocess.run([sys.executable, "-m", "sessions", "evaluate", "--dataset", "simulated-population",
-                        "--population-size", "3", "--trials-per-touch", "1", "--contacts-per-trial", "3", "--folds", "2",
-                        "--adapt", "supervised", "--adapt-strength", "5", "--threshold", "0.3,0.9",
-                        "--target-accuracy", "0.5", "--out", str(out), "--json"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "evaluate",
+            "--dataset",
+            "simulated-population",
+            "--population-size",
+            "3",
+            "--trials-per-touch",
+            "1",
+            "--contacts-per-trial",
+            "3",
+            "--folds",
+            "2",
+            "--adapt",
+            "supervised",
+            "--adapt-strength",
+            "5",
+            "--threshold",
+            "0.3,0.9",
+            "--target-accuracy",
+            "0.5",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)["result"]
     assert res["settings"]["participants"] == 3 and res["settings"]["trials"] == 12
     assert "grouped-vs-stratified gap" in r.stderr and "target 50 %" in r.stderr
-    for name in ("adaptation.json", "adaptation.md", "headline.csv", "gains.csv", "speed_accuracy.csv",
-                 "target_threshold.csv", "trials.csv", "plots/speed_accuracy.png"):
+    for name in (
+        "adaptation.json",
+        "adaptation.md",
+        "headline.csv",
+        "gains.csv",
+        "speed_accuracy.csv",
+        "target_threshold.csv",
+        "trials.csv",
+        "plots/speed_accuracy.png",
+    ):
         assert (out / name).is_file(), name
     with open(out / "trials.csv") as f:
         rows = list(csv.DictReader(f))
@@ -125,9 +178,24 @@ def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
 
 
 def test_evaluate_adapt_on_a_set_without_participants_is_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "sessions", "evaluate", "--dataset", "epi-touch",
-                        "--from", str(tmp_path), "--adapt", "supervised"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "evaluate",
+            "--dataset",
+            "epi-touch",
+            "--from",
+            str(tmp_path),
+            "--adapt",
+            "supervised",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode != 0 and len(lines) == 1 and "no participant groups" in lines[0], r.stderr
 
@@ -135,8 +203,21 @@ def test_evaluate_adapt_on_a_set_without_participants_is_one_line(tmp_path):
 def test_export_tabulates_and_plots_speed_accuracy_with_a_target(tmp_path):
     from tests.test_session_cli import SMALL, cli, journal
 
-    r = cli("run", "--trials-per-touch", 1, "--threshold", 0.3, "--threshold", 0.9, "--seed", 2,
-            "--out", tmp_path / "s", "--json", *SMALL)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.3,
+        "--threshold",
+        0.9,
+        "--seed",
+        2,
+        "--out",
+        tmp_path / "s",
+        "--json",
+        *SMALL,
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     r = cli("export", folder, "--out", tmp_path / "x", "--target-accuracy", 0.5, "--format", "csv,json,md")
@@ -174,12 +255,42 @@ def test_evaluate_from_recorded_sessions_with_adaptation(tmp_path):
 
     sessions = []
     for k, who in enumerate(("p01", "p02", "p03")):
-        r = cli("run", "--participant", who, "--trials-per-touch", 1, "--threshold", "0.99", "--seed", 30 + k,
-                "--parts", "left_upper_arm", "--quiet", "--json", "--out", tmp_path / "s")
+        r = cli(
+            "run",
+            "--participant",
+            who,
+            "--trials-per-touch",
+            1,
+            "--threshold",
+            "0.99",
+            "--seed",
+            30 + k,
+            "--parts",
+            "left_upper_arm",
+            "--quiet",
+            "--json",
+            "--out",
+            tmp_path / "s",
+        )
         assert r.returncode == 0, r.stderr
         sessions.append(json.loads(r.stdout)["session_dir"])
-    r = cli("evaluate", "--from", *sessions, "--adapt", "supervised", "--adapt-strength", 5, "--folds", 2,
-            "--threshold", "0.5,0.9", "--no-plots", "--out", tmp_path / "ev", "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        *sessions,
+        "--adapt",
+        "supervised",
+        "--adapt-strength",
+        5,
+        "--folds",
+        2,
+        "--threshold",
+        "0.5,0.9",
+        "--no-plots",
+        "--out",
+        tmp_path / "ev",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)["result"]
     assert res["settings"]["participants"] == 3 and res["settings"]["trials"] == 12

@@ -1,4 +1,5 @@
 """``run --adapt`` / ``resume`` of an adapted session, as real subprocesses writing real folders."""
+
 import json
 import shutil
 import signal
@@ -32,14 +33,34 @@ def replayed_posteriors(model, row):
 
 
 def test_supervised_adaptation_decides_with_each_trials_model_and_records_it(tmp_path):
-    r = cli("run", "--trials-per-touch", 2, "--threshold", 0.9, "--seed", 3, "--adapt", "supervised",
-            "--adapt-strength", 5, "--out", tmp_path, "--json", *SMALL)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        2,
+        "--threshold",
+        0.9,
+        "--seed",
+        3,
+        "--adapt",
+        "supervised",
+        "--adapt-strength",
+        5,
+        "--out",
+        tmp_path,
+        "--json",
+        *SMALL,
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     rows = journal(folder)
     meta = json.loads((folder / "session.json").read_text())
-    assert meta["adaptation"] == {"mode": "supervised", "min_confidence": 0.9, "kappa0": 5.0, "nu0": 8.0,
-                                  "participant_model": PARTICIPANT_MODEL_FILE}
+    assert meta["adaptation"] == {
+        "mode": "supervised",
+        "min_confidence": 0.9,
+        "kappa0": 5.0,
+        "nu0": 8.0,
+        "participant_model": PARTICIPANT_MODEL_FILE,
+    }
     # every trial is decided by the model that learnt exactly the trials before it, in order
     hook = SessionAdaptation(AdaptiveTouchModel(default_model(), kappa0=5.0), "supervised")
     for row in rows:
@@ -61,7 +82,9 @@ def test_supervised_adaptation_decides_with_each_trials_model_and_records_it(tmp
     for schema, _, message in msgs:
         _check_json_schema(json.loads(schema.data), json.loads(message.data))
     updates = list(SessionReader(folder).events(kinds=["model_update"]))
-    assert [u.version for u in updates] == list(range(1, 9)) and [u.trial for u in updates] == [r["trial"] for r in rows]
+    assert [u.version for u in updates] == list(range(1, 9)) and [u.trial for u in updates] == [
+        r["trial"] for r in rows
+    ]
     np.testing.assert_array_equal(updates[-1].means, saved.means_)
     np.testing.assert_allclose(updates[-1].covariances, saved.covariances_)
     # Rerun: the adapted ellipses of every class move per trial, on the trial timeline
@@ -75,8 +98,20 @@ def test_supervised_adaptation_decides_with_each_trials_model_and_records_it(tmp
 def test_adapt_off_is_the_fixed_model_and_leaves_the_recording_as_before(tmp_path):
     runs = {}
     for name, extra in (("plain", []), ("off", ["--adapt", "off"])):
-        r = cli("run", "--trials-per-touch", 1, "--threshold", 0.9, "--seed", 3, "--out", tmp_path / name,
-                "--json", *extra, *SMALL)
+        r = cli(
+            "run",
+            "--trials-per-touch",
+            1,
+            "--threshold",
+            0.9,
+            "--seed",
+            3,
+            "--out",
+            tmp_path / name,
+            "--json",
+            *extra,
+            *SMALL,
+        )
         assert r.returncode == 0, r.stderr
         runs[name] = Path(json.loads(r.stdout)["session_dir"])
     drop = ("session_id", "t_wall")
@@ -92,16 +127,34 @@ def test_adapt_off_is_the_fixed_model_and_leaves_the_recording_as_before(tmp_pat
 
 def test_bad_adaptation_options_are_one_line_errors(tmp_path):
     one_line_error(cli("run", "--adapt", "sometimes", "--out", tmp_path, *SMALL), "--adapt must be one of")
-    one_line_error(cli("run", "--adapt", "confident", "--adapt-confidence", "1.5", "--out", tmp_path, *SMALL),
-                   "--adapt-confidence")
-    one_line_error(cli("run", "--adapt", "supervised", "--adapt-strength", "0", "--out", tmp_path, *SMALL),
-                   "kappa0")
+    one_line_error(
+        cli("run", "--adapt", "confident", "--adapt-confidence", "1.5", "--out", tmp_path, *SMALL), "--adapt-confidence"
+    )
+    one_line_error(cli("run", "--adapt", "supervised", "--adapt-strength", "0", "--out", tmp_path, *SMALL), "kappa0")
     one_line_error(cli("run", "--adapt-strength", "4", "--out", tmp_path, *SMALL), "need --adapt")
 
 
 def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
-    proc = start("run", "--pace", "realtime", "--trials-per-touch", 2, "--threshold", 0.9, "--pause", 0, "--seed", 11,
-                 "--adapt", "confident", "--adapt-confidence", "0.5", "--out", tmp_path, *SMALL)
+    proc = start(
+        "run",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        2,
+        "--threshold",
+        0.9,
+        "--pause",
+        0,
+        "--seed",
+        11,
+        "--adapt",
+        "confident",
+        "--adapt-confidence",
+        "0.5",
+        "--out",
+        tmp_path,
+        *SMALL,
+    )
     folder = wait_for_trials(tmp_path, 2, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=PATIENCE_S)
@@ -118,15 +171,16 @@ def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
     rows = journal(folder)
-    assert rows[:len(done)] == done and len(rows) == 8
+    assert rows[: len(done)] == done and len(rows) == 8
     first = rows[len(done)]
     assert first["segment"] == 1 and first["model_version"] == recorded.version_
     # the continuation's first trial was decided by exactly the recorded state
     np.testing.assert_allclose(replayed_posteriors(recorded, first), first["posteriors"], rtol=1e-12)
     # and the versions go on from there; the final file holds every learnt contact of both segments
     final = AdaptiveTouchModel.load(folder / PARTICIPANT_MODEL_FILE)
-    rebuilt = SessionAdaptation.from_metadata(json.loads((folder / "session.json").read_text())["adaptation"],
-                                              default_model(), rows)
+    rebuilt = SessionAdaptation.from_metadata(
+        json.loads((folder / "session.json").read_text())["adaptation"], default_model(), rows
+    )
     assert final.version_ == rebuilt.version >= recorded.version_
     np.testing.assert_array_equal(final.psi_, rebuilt.model.psi_)
     versions = [r["model_version"] for r in rows]
@@ -134,20 +188,52 @@ def test_a_resumed_adapted_session_continues_from_the_recorded_state(tmp_path):
 
 
 def test_replay_with_adaptation_reproduces_the_live_adapted_session(tmp_path):
-    r = cli("run", "--trials-per-touch", 2, "--threshold", 0.9, "--seed", 4, "--adapt", "confident",
-            "--adapt-confidence", 0.6, "--adapt-strength", 3, "--out", tmp_path / "s", "--json", *SMALL)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        2,
+        "--threshold",
+        0.9,
+        "--seed",
+        4,
+        "--adapt",
+        "confident",
+        "--adapt-confidence",
+        0.6,
+        "--adapt-strength",
+        3,
+        "--out",
+        tmp_path / "s",
+        "--json",
+        *SMALL,
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     live = journal(folder)
-    r = cli("replay", folder, "--adapt", "confident", "--adapt-confidence", 0.6, "--adapt-strength", 3,
-            "--out", tmp_path / "replay", "--format", "json")
+    r = cli(
+        "replay",
+        folder,
+        "--adapt",
+        "confident",
+        "--adapt-confidence",
+        0.6,
+        "--adapt-strength",
+        3,
+        "--out",
+        tmp_path / "replay",
+        "--format",
+        "json",
+    )
     assert r.returncode == 0, r.stderr
     assert "model version" in r.stdout
     replayed = journal(tmp_path / "replay")
     key = lambda rows: [(x["trial"], x["decided"], x["contacts_used"], x["model_version"]) for x in rows]  # noqa: E731
     assert key(replayed) == key(live)
     manifest = json.loads((tmp_path / "replay" / "replay.json").read_text())
-    assert manifest["adaptation"]["final_model_version"] == AdaptiveTouchModel.load(folder / PARTICIPANT_MODEL_FILE).version_
+    assert (
+        manifest["adaptation"]["final_model_version"]
+        == AdaptiveTouchModel.load(folder / PARTICIPANT_MODEL_FILE).version_
+    )
     # without --adapt an adapted session replays as recorded (adapting); with --adapt off it is the
     # fixed model, whose decisions differ somewhere from the adapted ones
     r = cli("replay", folder, "--out", tmp_path / "recorded", "--format", "json")

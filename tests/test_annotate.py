@@ -1,6 +1,7 @@
 """``touch-emotion annotate``: labels coded after a session (ELAN, BORIS, CSV) stored beside it, and
 the annotated session as a labelled recording for ``train --from``. Real files (ELAN written with
 pympi-ling), real subprocesses, a session recorded by ``touch-emotion run`` (conftest ``small_session``)."""
+
 from __future__ import annotations
 
 import hashlib
@@ -13,8 +14,13 @@ import numpy as np
 import pytest
 
 from perception.constants import TOUCH_CLASSES
-from sessions.sources.formats.annotations import (read_annotations, read_boris, write_boris,
-                                                  write_csv_annotations, write_elan)
+from sessions.sources.formats.annotations import (
+    read_annotations,
+    read_boris,
+    write_boris,
+    write_csv_annotations,
+    write_elan,
+)
 from sessions.sources.formats.segments import Segment
 from tests.fixtures.cli import cli
 
@@ -70,8 +76,12 @@ def test_readers_read_back_what_the_writers_wrote(tmp_path):
     write_boris(tmp_path / "b.tsv", segs)
     write_boris(tmp_path / "c.csv", segs, aggregated=True)
     write_csv_annotations(tmp_path / "d.csv", segs)
-    for name, fmt, tier in (("a.eaf", "elan", "coder1"), ("b.tsv", "boris", "participant"),
-                            ("c.csv", "boris", "participant"), ("d.csv", "csv", None)):
+    for name, fmt, tier in (
+        ("a.eaf", "elan", "coder1"),
+        ("b.tsv", "boris", "participant"),
+        ("c.csv", "boris", "participant"),
+        ("d.csv", "csv", None),
+    ):
         got, got_fmt, got_tier = read_annotations(tmp_path / name)
         assert (got_fmt, got_tier) == (fmt, tier)
         assert [(s.start, s.end, s.label) for s in got] == [(s.start, s.end, s.label) for s in segs], name
@@ -81,12 +91,14 @@ def test_boris_metadata_rows_subjects_and_unpaired_events(tmp_path):
     from perception.errors import BadInputError, ConfigError
 
     p = tmp_path / "export.tsv"
-    p.write_text("Observation id\tobs1\nMedia file(s)\tvideo.mp4\n\n"
-                 "Time\tMedia file path\tTotal length\tFPS\tSubject\tBehavior\tModifiers\tBehavioral category\tComment\tStatus\n"
-                 "1.0\tv.mp4\t60\t25\tchild\tpat\t\t\t\tSTART\n"
-                 "1.2\tv.mp4\t60\t25\tnurse\tpat\t\t\t\tSTART\n"
-                 "1.5\tv.mp4\t60\t25\tchild\tpat\t\t\t\tSTOP\n"
-                 "2.0\tv.mp4\t60\t25\tnurse\tpat\t\t\t\tSTOP\n")
+    p.write_text(
+        "Observation id\tobs1\nMedia file(s)\tvideo.mp4\n\n"
+        "Time\tMedia file path\tTotal length\tFPS\tSubject\tBehavior\tModifiers\tBehavioral category\tComment\tStatus\n"
+        "1.0\tv.mp4\t60\t25\tchild\tpat\t\t\t\tSTART\n"
+        "1.2\tv.mp4\t60\t25\tnurse\tpat\t\t\t\tSTART\n"
+        "1.5\tv.mp4\t60\t25\tchild\tpat\t\t\t\tSTOP\n"
+        "2.0\tv.mp4\t60\t25\tnurse\tpat\t\t\t\tSTOP\n"
+    )
     with pytest.raises(ConfigError, match="several subjects"):
         read_boris(p)
     segs, subject = read_boris(p, "child")
@@ -107,11 +119,17 @@ def test_annotate_from_elan_then_train_counts_the_labels(session, trial_windows,
     assert r.returncode == 0, r.stderr
     doc = _stored(session, "coding")
     assert doc["format"] == "touch-emotion-annotations"
-    assert [(a["start"], a["end"], a["label"]) for a in doc["annotations"]] == \
-        [(s.start, s.end, SHIFT[s.label]) for s in trial_windows]
+    assert [(a["start"], a["end"], a["label"]) for a in doc["annotations"]] == [
+        (s.start, s.end, SHIFT[s.label]) for s in trial_windows
+    ]
     prov = doc["provenance"]
-    assert (prov["file"], prov["sha256"], prov["format"], prov["tier"], prov["offset_s"]) == \
-        ("coding.eaf", _sha(eaf), "elan", "touches", 0.0)
+    assert (prov["file"], prov["sha256"], prov["format"], prov["tier"], prov["offset_s"]) == (
+        "coding.eaf",
+        _sha(eaf),
+        "elan",
+        "touches",
+        0.0,
+    )
     assert _recorded(session) == before
 
     r = cli("train", "--from", session, "--out", tmp_path / "m.json", "--json")
@@ -142,15 +160,23 @@ def test_annotate_boris_and_csv_with_offset_and_mapping(session, trial_windows, 
     assert [g[2] for g in got] == [w[2] for w in want]
     assert np.allclose([g[:2] for g in got], [w[:2] for w in want], rtol=0, atol=1e-9)  # (t + 2) - 2 rounds
     assert [a["source_label"] for a in doc["annotations"]] == [coded[w[2]] for w in want]
-    assert (doc["provenance"]["format"], doc["provenance"]["tier"], doc["provenance"]["offset_s"],
-            doc["provenance"]["label_mapping"]) == ("boris", "participant", -2.0, {v: k for k, v in coded.items()})
+    assert (
+        doc["provenance"]["format"],
+        doc["provenance"]["tier"],
+        doc["provenance"]["offset_s"],
+        doc["provenance"]["label_mapping"],
+    ) == ("boris", "participant", -2.0, {v: k for k, v in coded.items()})
 
     csv_file = write_csv_annotations(tmp_path / "plain.csv", trial_windows)
     r = cli("annotate", session, "--from", csv_file, "--name", "boris", "--replace")
     assert r.returncode == 0, r.stderr
     doc = _stored(session, "boris")
     assert [(a["start"], a["end"], a["label"]) for a in doc["annotations"]] == want
-    assert (doc["provenance"]["file"], doc["provenance"]["format"], doc["provenance"]["tier"]) == ("plain.csv", "csv", None)
+    assert (doc["provenance"]["file"], doc["provenance"]["format"], doc["provenance"]["tier"]) == (
+        "plain.csv",
+        "csv",
+        None,
+    )
     assert sorted(p.name for p in (session / "annotations").iterdir()) == ["boris.json"]  # no temporary left
 
 
@@ -158,10 +184,16 @@ def test_bad_annotations_are_refused_in_one_line_and_nothing_is_written(session,
     before = _recorded(session)
     last = max(s.end for s in trial_windows)
     cases = {
-        "outside": (write_csv_annotations(tmp_path / "outside.csv", [*trial_windows, Segment(last + 1, last + 600, "soft")]),
-                    (), "outside the recording"),
-        "unknown": (write_elan(tmp_path / "unknown.eaf", [Segment(s.start, s.end, "tickle") for s in trial_windows]),
-                    (), "tickle are not touch types"),
+        "outside": (
+            write_csv_annotations(tmp_path / "outside.csv", [*trial_windows, Segment(last + 1, last + 600, "soft")]),
+            (),
+            "outside the recording",
+        ),
+        "unknown": (
+            write_elan(tmp_path / "unknown.eaf", [Segment(s.start, s.end, "tickle") for s in trial_windows]),
+            (),
+            "tickle are not touch types",
+        ),
         "garbage": (tmp_path / "garbage.eaf", (), "not a readable ELAN file"),
         "offset": (write_elan(tmp_path / "offset.eaf", trial_windows), ("--offset", "-5"), "outside the recording"),
     }
@@ -183,8 +215,9 @@ def test_train_refuses_a_session_with_two_annotation_sets(session, trial_windows
     r = cli("train", "--from", session, "--out", tmp_path / "m.json")
     assert r.returncode != 0 and "several annotation sets (coder1, coder2)" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "m.json").exists()
-    assert Counter(a["label"] for a in _stored(session, "coder1")["annotations"]) == \
-        Counter(s.label for s in trial_windows)
+    assert Counter(a["label"] for a in _stored(session, "coder1")["annotations"]) == Counter(
+        s.label for s in trial_windows
+    )
 
 
 def test_a_session_being_recorded_is_not_annotated(session, trial_windows, tmp_path):

@@ -2,6 +2,7 @@
 real .rrd and .mcap read back): a 16 x 16 grid at 100 Hz recorded from an import file, its layout
 in session.json and the MCAP, replayed as a source by a process that never saw the import file,
 drawn in Rerun as the grid; and live over LSL at 20 Hz with its layout in the stream."""
+
 from __future__ import annotations
 
 import json
@@ -34,16 +35,42 @@ def grid(tmp_path_factory):
     registers the array, so whatever finds it here found it in the recording), a model trained on
     it, and a session run over it."""
     base = tmp_path_factory.mktemp("anyarray")
-    made = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(base / "grid.npz"),
-                           "--rate", str(RATE), "--touches-per-class", "2", "--pitch", str(PITCH), "--name", ARRAY],
-                          capture_output=True, text=True, timeout=120)
+    made = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "make_array_recording.py"),
+            str(base / "grid.npz"),
+            "--rate",
+            str(RATE),
+            "--touches-per-class",
+            "2",
+            "--pitch",
+            str(PITCH),
+            "--name",
+            ARRAY,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert made.returncode == 0, made.stderr
     path = base / "grid.npz"
     model = base / "grid.model.json"
     r = cli("train", "--from", str(path), "--out", str(model))
     assert r.returncode == 0, r.stderr
-    r = cli("run", "--source", f"recorded:{path}", "--model", str(model), "--out", str(base / "sessions"),
-                "--participant", "grid01", "--quiet", "--json")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{path}",
+        "--model",
+        str(model),
+        "--out",
+        str(base / "sessions"),
+        "--participant",
+        "grid01",
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     return path, model, Path(json.loads(r.stdout)["session_dir"])
 
@@ -63,14 +90,28 @@ def test_a_grid_at_100_hz_is_recorded_with_its_layout_replayed_and_drawn(grid, t
     assert array["kind"] == "array" and array["size"] == 256
     np.testing.assert_array_equal(np.asarray(array["positions"]), grid_positions(16, 16, PITCH))
     # contact length limits counted at the stream's rate: 60 ms / 10 s = 6 / 1000 frames at 100 Hz
-    assert (meta["sensation"]["rate_hz"], meta["sensation"]["min_frames"], meta["sensation"]["max_frames"]) == \
-        (RATE, 6, 1000)
+    assert (meta["sensation"]["rate_hz"], meta["sensation"]["min_frames"], meta["sensation"]["max_frames"]) == (
+        RATE,
+        6,
+        1000,
+    )
     recorded = journal(session)
     assert len(recorded) == 8 and all(t["instructed"] for t in recorded)
 
     # replayed as a source by a process that has only the session folder
-    r = cli("run", "--source", f"recorded:{session}", "--model", str(model), "--out", str(tmp_path),
-                "--participant", "grid02", "--quiet", "--json")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{session}",
+        "--model",
+        str(model),
+        "--out",
+        str(tmp_path),
+        "--participant",
+        "grid02",
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     again = Path(json.loads(r.stdout)["session_dir"])
     keys = ("trial", "instructed", "decided", "contacts_used", "forced")
@@ -104,8 +145,10 @@ def test_a_grid_at_100_hz_is_recorded_with_its_layout_replayed_and_drawn(grid, t
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         channels = {c.topic: c for c in reader.get_summary().channels.values()}
         assert json.loads(channels[f"/skin/{ARRAY}/raw"].metadata["layout"])["positions"] == array["positions"]
-        images = [np.frombuffer(m.data, np.uint8).reshape(m.height, m.width)
-                  for _, _, _, m in reader.iter_decoded_messages(topics=["/skin/heatmap"])]
+        images = [
+            np.frombuffer(m.data, np.uint8).reshape(m.height, m.width)
+            for _, _, _, m in reader.iter_decoded_messages(topics=["/skin/heatmap"])
+        ]
     assert images and all(int(np.count_nonzero(img)) == 256 * 4 for img in images)
     assert max(int(img.max()) for img in images) > min(int(img.max()) for img in images) + 60
 
@@ -142,15 +185,61 @@ def test_live_lsl_grid_at_20_hz_carries_its_layout(grid, tmp_path, lsl_env):
     path = grid[0]
     positions = path.with_name("grid.positions.csv")
     name = f"grid-{uuid.uuid4().hex[:8]}"
-    pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name, "--layout",
-                            str(positions), "--rate", "20", "--touch", "hard", "--duration", "60"],
-                           cwd=ROOT, env=lsl_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           start_new_session=True)
+    pub = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "simulate-skin",
+            "--lsl",
+            name,
+            "--layout",
+            str(positions),
+            "--rate",
+            "20",
+            "--touch",
+            "hard",
+            "--duration",
+            "60",
+        ],
+        cwd=ROOT,
+        env=lsl_env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
-        r = subprocess.run([sys.executable, "-m", "sessions", "run", "--source", f"lsl:{name}", "--model", str(grid[1]),
-                            "--touches", "hard", "--threshold", "0.3", "--trials-per-touch", "1", "--max-trial-s", "10",
-                            "--out", str(tmp_path), "--participant", "grid03", "--quiet", "--json"],
-                           cwd=ROOT, env=lsl_env, capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "run",
+                "--source",
+                f"lsl:{name}",
+                "--model",
+                str(grid[1]),
+                "--touches",
+                "hard",
+                "--threshold",
+                "0.3",
+                "--trials-per-touch",
+                "1",
+                "--max-trial-s",
+                "10",
+                "--out",
+                str(tmp_path),
+                "--participant",
+                "grid03",
+                "--quiet",
+                "--json",
+            ],
+            cwd=ROOT,
+            env=lsl_env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
         pub.wait(10)
@@ -167,18 +256,24 @@ def test_live_lsl_grid_at_20_hz_carries_its_layout(grid, tmp_path, lsl_env):
     assert values.max() > 20  # the participant pressed
 
 
-@pytest.mark.parametrize("args, words", [
-    (("run", "--source", "lsl:none", "--layout", "/nonexistent/grid.positions.csv"), "layout file not found"),
-    (("run", "--source", "recorded:{npz}", "--layout", "{csv}"), "a recording carries its own layout"),
-    (("simulate-skin", "--lsl", "x", "--layout", "{bad}"), "not a taxel table"),
-    (("simulate-skin", "--lsl", "x", "--rate", "0"), "--rate must be"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("run", "--source", "lsl:none", "--layout", "/nonexistent/grid.positions.csv"), "layout file not found"),
+        (("run", "--source", "recorded:{npz}", "--layout", "{csv}"), "a recording carries its own layout"),
+        (("simulate-skin", "--lsl", "x", "--layout", "{bad}"), "not a taxel table"),
+        (("simulate-skin", "--lsl", "x", "--rate", "0"), "--rate must be"),
+    ],
+)
 def test_layout_and_rate_mistakes_are_one_line_errors(grid, tmp_path, args, words):
     bad = tmp_path / "bad.positions.csv"
     bad.write_text("x,y\n1,2,3\nfoo\n")
     fill = {"npz": str(grid[0]), "csv": str(grid[0].with_name("grid.positions.csv")), "bad": str(bad)}
-    r = cli(*(a.format(**fill) for a in args), "--out", str(tmp_path), "--participant", "grid06") \
-        if args[0] == "run" else cli(*(a.format(**fill) for a in args))
+    r = (
+        cli(*(a.format(**fill) for a in args), "--out", str(tmp_path), "--participant", "grid06")
+        if args[0] == "run"
+        else cli(*(a.format(**fill) for a in args))
+    )
     lines = r.stderr.strip().splitlines()
     assert r.returncode != 0 and len(lines) == 1 and lines[0].startswith("touch-emotion: error:"), r.stderr
     assert words in lines[0]
@@ -190,8 +285,17 @@ def test_collect_over_the_labelled_grid_recording_follows_its_labels(grid, tmp_p
     from sessions.sources.formats.reader import load_recording
 
     rec = load_recording(grid[0])
-    r = cli("collect", "--source", f"recorded:{grid[0]}", "--participant", "grid04", "--out", str(tmp_path),
-                "--quiet", "--json")
+    r = cli(
+        "collect",
+        "--source",
+        f"recorded:{grid[0]}",
+        "--participant",
+        "grid04",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((folder / "session.json").read_text())
@@ -209,13 +313,45 @@ def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     require_official_yarp()
     positions = str(grid[0].with_name("grid.positions.csv"))
     with YarpServer() as server:
-        with simulated_skin_on_yarp(server, "/lab/grid", "--layout", positions, "--rate", 20, "--touch", "hard",
-                                    "--duration", 60):
-            r = subprocess.run([sys.executable, "-m", "sessions", "run", "--source", "yarp:/lab/grid", "--layout", positions,
-                                "--yarp-server", server.address, "--touches", "hard", "--threshold", "0.3",
-                                "--trials-per-touch", "1", "--max-trial-s", "10", "--model", str(grid[1]), "--rate", "20",
-                                "--out", str(tmp_path), "--participant", "grid05", "--quiet"],
-                               cwd=ROOT, env=server.env, capture_output=True, text=True, timeout=120)
+        with simulated_skin_on_yarp(
+            server, "/lab/grid", "--layout", positions, "--rate", 20, "--touch", "hard", "--duration", 60
+        ):
+            r = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "sessions",
+                    "run",
+                    "--source",
+                    "yarp:/lab/grid",
+                    "--layout",
+                    positions,
+                    "--yarp-server",
+                    server.address,
+                    "--touches",
+                    "hard",
+                    "--threshold",
+                    "0.3",
+                    "--trials-per-touch",
+                    "1",
+                    "--max-trial-s",
+                    "10",
+                    "--model",
+                    str(grid[1]),
+                    "--rate",
+                    "20",
+                    "--out",
+                    str(tmp_path),
+                    "--participant",
+                    "grid05",
+                    "--quiet",
+                ],
+                cwd=ROOT,
+                env=server.env,
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
     assert r.returncode == 0, r.stderr
     (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     meta = json.loads((folder / "session.json").read_text())

@@ -14,6 +14,7 @@ fast and finds imports that never run in the suite).
 
 Imports under ``if TYPE_CHECKING:`` never run: they count for the directions, not for cycles.
 """
+
 from __future__ import annotations
 
 import ast
@@ -66,7 +67,8 @@ def project_modules() -> dict[str, Path]:
 
 def _is_type_checking(test: ast.expr) -> bool:
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _resolve(module: str, is_package: bool, node: ast.ImportFrom | ast.Import) -> list[str]:
@@ -193,7 +195,9 @@ def _edges(depth: int | None, *, function_level: bool) -> dict[tuple[str, str], 
     for imp in all_imports():
         if imp.type_only or (imp.in_function and not function_level):
             continue
-        a, b = (imp.source, imp.target) if depth is None else (_at_depth(imp.source, depth), _at_depth(imp.target, depth))
+        a, b = (
+            (imp.source, imp.target) if depth is None else (_at_depth(imp.source, depth), _at_depth(imp.target, depth))
+        )
         # an edge into one's own ancestor package (sessions.analysis.x -> sessions.analysis at
         # depth 2) is the same node at that depth, not a dependency between two
         if a != b:
@@ -260,14 +264,14 @@ def test_no_function_level_import_dodges_a_cycle():
                     todo.append(w)
         return False
 
-    dodges = [i.where() for i in all_imports()
-              if i.in_function and not i.type_only and reaches(i.target, i.source)]
+    dodges = [i.where() for i in all_imports() if i.in_function and not i.type_only and reaches(i.target, i.source)]
     assert not dodges, "function-level imports closing a circle:\n" + "\n".join(dodges)
 
 
 def test_no_command_imports_another():
-    commands = {m for m in project_modules() if m.startswith(COMMANDS + ".")
-                and not m.rsplit(".", 1)[1].startswith("_")}
+    commands = {
+        m for m in project_modules() if m.startswith(COMMANDS + ".") and not m.rsplit(".", 1)[1].startswith("_")
+    }
     assert commands, "no subcommand modules found"
     bad = [i.where() for i in all_imports() if i.source in commands and i.target in commands]
     assert not bad, "subcommands importing another subcommand:\n" + "\n".join(bad)
@@ -284,9 +288,15 @@ def test_packages_import_in_their_direction():
 
 def test_cycle_finder_finds_a_cycle():
     """The checks above are only as good as the cycle finder: it finds a planted circle."""
+
     def imp(a, b):
         return Import(a, b, 1, False, False)
-    edges = {("a", "b"): [imp("a", "b")], ("b", "c"): [imp("b", "c")], ("c", "a"): [imp("c", "a")],
-             ("c", "d"): [imp("c", "d")]}
+
+    edges = {
+        ("a", "b"): [imp("a", "b")],
+        ("b", "c"): [imp("b", "c")],
+        ("c", "a"): [imp("c", "a")],
+        ("c", "d"): [imp("c", "d")],
+    }
     assert _cycles(edges) == [["a", "b", "c"]]
     assert _cycles({("a", "b"): [imp("a", "b")]}) == []

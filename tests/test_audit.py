@@ -1,4 +1,5 @@
 """Audit of recorded sessions: exactly the flagged trials, their causes, the audit recording."""
+
 from __future__ import annotations
 
 import csv
@@ -14,8 +15,9 @@ from tests.fixtures.cli import cli, journal
 
 def test_audit_lists_exactly_the_misclassified_and_forced_trials(small_session, tmp_path):
     rows = journal(small_session)
-    expect_mis = {r["trial"] for r in rows if not r["forced"] and r["instructed"] is not None
-                  and r["decided"] != r["instructed"]}
+    expect_mis = {
+        r["trial"] for r in rows if not r["forced"] and r["instructed"] is not None and r["decided"] != r["instructed"]
+    }
     expect_forced = {r["trial"] for r in rows if r["forced"]}
     assert expect_mis and expect_forced, "the small protocol should give both kinds"
     r = cli("audit", str(small_session), "--out", str(tmp_path), "--rrd", str(tmp_path / "audit.rrd"))
@@ -79,27 +81,95 @@ def test_causes_truncated_contact_bad_frames_and_boundary(tmp_path):
 
     d = tmp_path / "constructed"
     meta = {"participant": "c01", "session_id": "c01-test"}
-    contact = Contact.from_dict({"index": 0, "part": "left_forearm", "pressure": 0.3, "duration": 10.0, "peak": 0.4,
-                                 "area": 9, "t_start": 1.0, "t_end": 11.0, "truncated": True})
-    near = Contact.from_dict({"index": 1, "part": "left_forearm", "pressure": 0.2, "duration": 0.5, "peak": 0.3,
-                              "area": 5, "t_start": 13.0, "t_end": 13.5, "truncated": False})
+    contact = Contact.from_dict(
+        {
+            "index": 0,
+            "part": "left_forearm",
+            "pressure": 0.3,
+            "duration": 10.0,
+            "peak": 0.4,
+            "area": 9,
+            "t_start": 1.0,
+            "t_end": 11.0,
+            "truncated": True,
+        }
+    )
+    near = Contact.from_dict(
+        {
+            "index": 1,
+            "part": "left_forearm",
+            "pressure": 0.2,
+            "duration": 0.5,
+            "peak": 0.3,
+            "area": 5,
+            "t_start": 13.0,
+            "t_end": 13.5,
+            "truncated": False,
+        }
+    )
     with SessionRecorder(d, meta, parts=("left_forearm",)) as rec:
         rec.record(SessionStart(session_id="c01-test", t_wall=time.time(), metadata=meta))
         rec.record(TrialStart(trial=1, instructed="soft", threshold=0.3, t=0.5, seq=25))
         rec.record(BadFrame(part="left_forearm", seq=100, t=2.0, reason="NaN in frame"))
-        rec.record(TrialEnd(trial=1, instructed="soft", decided="caress", emotion="happiness", correct=False,
-                            forced=False, confidence=0.8, contacts_used=1, threshold=0.3, t_start=0.5, t=11.0,
-                            seq_start=25, seq_end=550, posteriors=np.array([[0.05, 0.1, 0.8, 0.05]]),
-                            contacts=(contact,)))
+        rec.record(
+            TrialEnd(
+                trial=1,
+                instructed="soft",
+                decided="caress",
+                emotion="happiness",
+                correct=False,
+                forced=False,
+                confidence=0.8,
+                contacts_used=1,
+                threshold=0.3,
+                t_start=0.5,
+                t=11.0,
+                seq_start=25,
+                seq_end=550,
+                posteriors=np.array([[0.05, 0.1, 0.8, 0.05]]),
+                contacts=(contact,),
+            )
+        )
         rec.record(TrialStart(trial=2, instructed="hard", threshold=0.3, t=12.0, seq=600))
-        rec.record(TrialEnd(trial=2, instructed="hard", decided="soft", emotion="shyness", correct=False,
-                            forced=False, confidence=0.42, contacts_used=1, threshold=0.3, t_start=12.0, t=13.5,
-                            seq_start=600, seq_end=675, posteriors=np.array([[0.38, 0.42, 0.1, 0.1]]),
-                            contacts=(near,)))
+        rec.record(
+            TrialEnd(
+                trial=2,
+                instructed="hard",
+                decided="soft",
+                emotion="shyness",
+                correct=False,
+                forced=False,
+                confidence=0.42,
+                contacts_used=1,
+                threshold=0.3,
+                t_start=12.0,
+                t=13.5,
+                seq_start=600,
+                seq_end=675,
+                posteriors=np.array([[0.38, 0.42, 0.1, 0.1]]),
+                contacts=(near,),
+            )
+        )
         rec.record(TrialStart(trial=3, instructed="pinch", threshold=0.3, t=14.0, seq=700))
-        rec.record(TrialEnd(trial=3, instructed="pinch", decided="pinch", emotion="disgust", correct=True,
-                            forced=False, confidence=0.9, contacts_used=0, threshold=0.3, t_start=14.0, t=15.0,
-                            seq_start=700, seq_end=750, posteriors=np.zeros((0, 4)), contacts=()))
+        rec.record(
+            TrialEnd(
+                trial=3,
+                instructed="pinch",
+                decided="pinch",
+                emotion="disgust",
+                correct=True,
+                forced=False,
+                confidence=0.9,
+                contacts_used=0,
+                threshold=0.3,
+                t_start=14.0,
+                t=15.0,
+                seq_start=700,
+                seq_end=750,
+                posteriors=np.zeros((0, 4)),
+                contacts=(),
+            )
+        )
         rec.record(SessionEnd(t=15.0, t_wall=time.time(), status="completed", trials_completed=3))
         rec.close("completed")
     from sessions.analysis.audit import audit_session
@@ -123,8 +193,9 @@ def test_a_trial_whose_labelled_window_ended_ran_out_of_recording(tmp_path):
     of recording (it was called ``cap_reached``, with 1 contact of a cap of 20)."""
     from fixtures.array_recording import write_array_recording
 
-    rec = write_array_recording(tmp_path / "grid.npz", rows=8, cols=8, rate_hz=50.0, touches_per_class=3, seed=3,
-                                name="grid8audit")
+    rec = write_array_recording(
+        tmp_path / "grid.npz", rows=8, cols=8, rate_hz=50.0, touches_per_class=3, seed=3, name="grid8audit"
+    )
     r = cli("run", "--source", f"recorded:{rec}", "--out", str(tmp_path / "s"), "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])

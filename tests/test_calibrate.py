@@ -1,6 +1,7 @@
 """``touch-emotion calibrate``: the nested grouped search of sensation settings and feature set
 (sessions/analysis/evaluation/calibration.py), its CLI (real subprocesses), its model file run live
 over a recording, ``evaluate --calibrate`` and ``train --sensation <calibrated model>``."""
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,9 @@ def _strict(text: str):
 def recordings(tmp_path_factory):
     """Three participants' labelled recordings of a small grid (import .npz files)."""
     base = tmp_path_factory.mktemp("calibrate")
-    return [write_array_recording(base / f"{p}.npz", seed=11 + k, participant=p, **SIZE)
-            for k, p in enumerate(PARTICIPANTS)]
+    return [
+        write_array_recording(base / f"{p}.npz", seed=11 + k, participant=p, **SIZE) for k, p in enumerate(PARTICIPANTS)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +37,22 @@ def calibrated(recordings, tmp_path_factory):
     """``calibrate --json`` over the three recordings: (completed process, model path, report folder)."""
     base = tmp_path_factory.mktemp("calibrated")
     model, report = base / "model.json", base / "report"
-    r = cli("calibrate", "--from", *map(str, recordings), "--candidates", "3", "--threshold", "0.9", "--threshold", "0.5",
-                "--out", str(model), "--report", str(report), "--json")
+    r = cli(
+        "calibrate",
+        "--from",
+        *map(str, recordings),
+        "--candidates",
+        "3",
+        "--threshold",
+        "0.9",
+        "--threshold",
+        "0.5",
+        "--out",
+        str(model),
+        "--report",
+        str(report),
+        "--json",
+    )
     return r, model, report
 
 
@@ -79,8 +95,19 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
 def test_the_calibrated_model_runs_live_over_a_recording(calibrated, recordings, tmp_path):
     r, model, _ = calibrated
     assert r.returncode == 0, r.stderr
-    run = cli("run", "--source", f"recorded:{recordings[0]}", "--model", str(model), "--out", str(tmp_path),
-                  "--participant", "p1", "--quiet", "--json")
+    run = cli(
+        "run",
+        "--source",
+        f"recorded:{recordings[0]}",
+        "--model",
+        str(model),
+        "--out",
+        str(tmp_path),
+        "--participant",
+        "p1",
+        "--quiet",
+        "--json",
+    )
     assert run.returncode == 0, run.stderr
     from pathlib import Path
 
@@ -105,12 +132,15 @@ def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings
     assert trained["sensation"]["onset"] == pytest.approx(chosen["sensation"]["onset"])
 
 
-@pytest.mark.parametrize("args, needle", [
-    (("--from", "missing.npz", "--out", "m.json"), "missing.npz"),
-    (("--from", "{rec}", "--out", "m.json", "--candidates", "0"), "--candidates"),
-    (("--from", "{rec}", "--out", "m.json", "--threshold", "1.5"), "--threshold"),
-    (("--from", "{rec}", "--out", "m.json", "--features", "nonsense"), "--features"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("--from", "missing.npz", "--out", "m.json"), "missing.npz"),
+        (("--from", "{rec}", "--out", "m.json", "--candidates", "0"), "--candidates"),
+        (("--from", "{rec}", "--out", "m.json", "--threshold", "1.5"), "--threshold"),
+        (("--from", "{rec}", "--out", "m.json", "--features", "nonsense"), "--features"),
+    ],
+)
 def test_bad_input_is_one_line_and_writes_nothing(args, needle, recordings, tmp_path):
     existing = tmp_path / "m.json"
     existing.write_text("keep")
@@ -163,8 +193,9 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
 
     monkeypatch.setattr(C, "search", spy)
     # a small space (the paper's features), so four candidates per search find working settings
-    result = C.calibrate(_streams(paths), n_trials=4, seed=1, thresholds=(0.5,), feature_sets=("both",),
-                         covariances=("ml",))
+    result = C.calibrate(
+        _streams(paths), n_trials=4, seed=1, thresholds=(0.5,), feature_sets=("both",), covariances=("ml",)
+    )
     outer = [s for s in seen if s[0].startswith("outer")]
     assert [groups for _, groups in outer] == [["p2", "p3"], ["p1", "p3"], ["p1", "p2"]]
     assert seen[-1] == ("final", ["p1", "p2", "p3"])
@@ -182,8 +213,11 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
     cache = StreamCache(streams)
     from dataclasses import fields
 
-    cases = [SensationParams(onset=0.04, offset=0.02), SensationParams(onset=0.04, offset=0.02, spike_filter="median"),
-             SensationParams(onset=0.04, offset=0.02, spike_filter="median", baseline_tau_s=20.0, min_frames=2)]
+    cases = [
+        SensationParams(onset=0.04, offset=0.02),
+        SensationParams(onset=0.04, offset=0.02, spike_filter="median"),
+        SensationParams(onset=0.04, offset=0.02, spike_filter="median", baseline_tau_s=20.0, min_frames=2),
+    ]
     if "min_taxels" in {f.name for f in fields(SensationParams)}:  # the spatial gate after the cached median
         cases.append(SensationParams(onset=0.04, offset=0.02, spike_filter="median", min_taxels=2))
     for params in cases:
@@ -196,8 +230,23 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
 def test_evaluate_reports_the_same_nested_estimate(calibrated, recordings, tmp_path):
     r0, _, _ = calibrated
     assert r0.returncode == 0, r0.stderr
-    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--threshold", "0.5,0.9",
-                "--calibrate", "3", "--no-plots", "--trials", "200", "--out", str(tmp_path / "ev"), "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        *map(str, recordings),
+        "--cv",
+        "grouped",
+        "--threshold",
+        "0.5,0.9",
+        "--calibrate",
+        "3",
+        "--no-plots",
+        "--trials",
+        "200",
+        "--out",
+        str(tmp_path / "ev"),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     nested = _strict(r.stdout)["info"]["calibration"]["nested"]
     assert nested == _strict(r0.stdout)["nested"]  # same searches (seed, budget, thresholds): same estimate
@@ -241,12 +290,22 @@ def test_selection_takes_the_simplest_model_within_one_standard_error_of_the_bes
     from sessions.analysis.evaluation.calibration_scores import Candidate, choose
 
     def cand(number, feature_set, accuracy, match=0.8, trials=40):
-        live = {"0.9": {"balanced_accuracy": accuracy, "trials": trials, "contacts_per_decision": 1.5,
-                        "forced_fraction": 0.0}}
+        live = {
+            "0.9": {
+                "balanced_accuracy": accuracy,
+                "trials": trials,
+                "contacts_per_decision": 1.5,
+                "forced_fraction": 0.0,
+            }
+        }
         return Candidate("final", number, {}, None, feature_set, "ml", {"match": match}, live, 0.0)
 
-    rich, simple, weak, unmatched = cand(0, "all", 0.80), cand(1, "both", 0.76), cand(2, "pressure", 0.70), \
-        cand(3, "duration", 0.79, match=0.5)
+    rich, simple, weak, unmatched = (
+        cand(0, "all", 0.80),
+        cand(1, "both", 0.76),
+        cand(2, "pressure", 0.70),
+        cand(3, "duration", 0.79, match=0.5),
+    )
     assert choose([rich, simple, weak, unmatched], tolerance=0.1) is simple
     assert simple.chosen and rich.eligible and not weak.eligible and not unmatched.eligible
     # with many trials the SE shrinks to 2 points: the 4-point lead of the rich model is real
@@ -263,8 +322,14 @@ def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold
     from sessions.analysis.evaluation.calibration_scores import match_scores
 
     n = 10
-    base = dict(stream=np.zeros(n, np.int64), group=np.array(["p"] * n), label=np.array(["hard"] * n),
-                cls=np.zeros(n, np.int64), classes=("hard",), seconds=np.full(n, 2.0))
+    base = dict(
+        stream=np.zeros(n, np.int64),
+        group=np.array(["p"] * n),
+        label=np.array(["hard"] * n),
+        cls=np.zeros(n, np.int64),
+        classes=("hard",),
+        seconds=np.full(n, 2.0),
+    )
     counts = np.array([1] * 8 + [0, 2])
     units = np.ones(n, bool)
     timed = match_scores(counts, {0: 30}, Touches(**base, idle_s=np.array([300.0])), units)
@@ -275,5 +340,7 @@ def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold
     assert untimed["outside"] == pytest.approx(3.0)
     # half the touches: the outside contacts of their stream in proportion, timed or not
     half = np.arange(n) < 5
-    assert match_scores(counts, {0: 30}, Touches(**base, idle_s=np.array([300.0])), half)["outside"] == pytest.approx(0.2)
+    assert match_scores(counts, {0: 30}, Touches(**base, idle_s=np.array([300.0])), half)["outside"] == pytest.approx(
+        0.2
+    )
     assert match_scores(counts, {0: 30}, Touches(**base), half)["outside"] == pytest.approx(3.0)

@@ -1,4 +1,5 @@
 """Calibrating to the lab's own robot: train --from, evaluate --from, run over a labelled recording."""
+
 import json
 from pathlib import Path
 
@@ -22,8 +23,21 @@ def outcome(r):
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     out = tmp_path_factory.mktemp("sessions")
-    r = cli("run", "--trials-per-touch", 3, "--threshold", "0.9", "--seed", 5, "--parts", "left_upper_arm",
-            "--quiet", "--json", "--out", out)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        3,
+        "--threshold",
+        "0.9",
+        "--seed",
+        5,
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+        "--json",
+        "--out",
+        out,
+    )
     return Path(outcome(r)["session_dir"])
 
 
@@ -54,14 +68,43 @@ def test_replay_of_a_labelled_session_follows_its_trials_and_reproduces_decision
     # trained on the session, then used live and replayed with that model: the replay reproduces it
     model = tmp_path / "m.json"
     outcome(cli("train", "--from", session, "--out", model, "--json"))
-    live = outcome(cli("run", "--trials-per-touch", 2, "--threshold", "0.9", "--seed", 8, "--parts", "left_upper_arm",
-                       "--model", model, "--quiet", "--json", "--out", tmp_path / "b"))
-    again = outcome(cli("run", "--source", f"recorded:{live['session_dir']}", "--model", model, "--quiet", "--json",
-                        "--out", tmp_path / "c"))
+    live = outcome(
+        cli(
+            "run",
+            "--trials-per-touch",
+            2,
+            "--threshold",
+            "0.9",
+            "--seed",
+            8,
+            "--parts",
+            "left_upper_arm",
+            "--model",
+            model,
+            "--quiet",
+            "--json",
+            "--out",
+            tmp_path / "b",
+        )
+    )
+    again = outcome(
+        cli(
+            "run",
+            "--source",
+            f"recorded:{live['session_dir']}",
+            "--model",
+            model,
+            "--quiet",
+            "--json",
+            "--out",
+            tmp_path / "c",
+        )
+    )
     assert [key(x) for x in journal(again["session_dir"])] == [key(x) for x in journal(live["session_dir"])]
     # the instructed touch of every replayed trial is the recorded one, whatever the model decides
-    other = outcome(cli("run", "--source", f"recorded:{session}", "--model", model, "--quiet", "--json",
-                        "--out", tmp_path / "d"))
+    other = outcome(
+        cli("run", "--source", f"recorded:{session}", "--model", model, "--quiet", "--json", "--out", tmp_path / "d")
+    )
     assert [x["instructed"] for x in journal(other["session_dir"])] == [x["instructed"] for x in journal(session)]
 
 
@@ -73,8 +116,18 @@ def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_pat
     v[50:80, 100:104] = 120.0
     rec = make_recording(v, np.arange(400) / 50.0, part="left_upper_arm")
     path = save_npz(rec, tmp_path / "unlabelled.npz")
-    r = cli("run", "--source", f"recorded:{path}", "--quiet", "--out", tmp_path / "o", "--trials-per-touch", 1,
-            "--threshold", "0.9")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{path}",
+        "--quiet",
+        "--out",
+        tmp_path / "o",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        "0.9",
+    )
     assert "paper" not in r.stdout and "unscored" in r.stdout
     assert "resume with" not in r.stderr and "Traceback" not in r.stderr
     # the recording's end is the session's natural end: completed, exit 0, with a note of why
@@ -91,11 +144,39 @@ def test_unlabelled_recording_runs_unscored_without_paper_or_resume_hint(tmp_pat
 def test_grouped_cv_over_three_simulated_participants(tmp_path):
     sessions = []
     for k, who in enumerate(("p01", "p02", "p03")):
-        r = cli("run", "--participant", who, "--trials-per-touch", 2, "--threshold", "0.9", "--seed", 20 + k,
-                "--parts", "left_upper_arm", "--quiet", "--json", "--out", tmp_path / "s")
+        r = cli(
+            "run",
+            "--participant",
+            who,
+            "--trials-per-touch",
+            2,
+            "--threshold",
+            "0.9",
+            "--seed",
+            20 + k,
+            "--parts",
+            "left_upper_arm",
+            "--quiet",
+            "--json",
+            "--out",
+            tmp_path / "s",
+        )
         sessions.append(outcome(r)["session_dir"])
-    r = cli("evaluate", "--from", *sessions, "--cv", "grouped", "--baselines", "gaussian", "--trials", 300,
-            "--no-plots", "--out", tmp_path / "ev", "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        *sessions,
+        "--cv",
+        "grouped",
+        "--baselines",
+        "gaussian",
+        "--trials",
+        300,
+        "--no-plots",
+        "--out",
+        tmp_path / "ev",
+        "--json",
+    )
     res = outcome(r)
     assert res["settings"]["folds"] == 3 and res["settings"]["cv"].startswith("grouped")
     assert "p01" in res["settings"]["cv_text"] and "p03" in res["settings"]["cv_text"]
@@ -106,8 +187,18 @@ def test_grouped_cv_over_three_simulated_participants(tmp_path):
     md = (tmp_path / "ev" / "evaluation.md").read_text()
     assert "grouped" in md and "in-order" in md
     # one group only: a one-line error, not a crash
-    one = cli("evaluate", "--from", sessions[0], "--cv", "grouped", "--baselines", "gaussian", "--no-plots",
-              "--out", tmp_path / "ev1")
+    one = cli(
+        "evaluate",
+        "--from",
+        sessions[0],
+        "--cv",
+        "grouped",
+        "--baselines",
+        "gaussian",
+        "--no-plots",
+        "--out",
+        tmp_path / "ev1",
+    )
     assert one.returncode != 0 and "Traceback" not in one.stderr and "at least two groups" in one.stderr
 
 
@@ -122,8 +213,9 @@ def test_a_fold_without_a_class_is_reported_and_handled():
     contact_touch = np.repeat(np.arange(len(touch_class)), 2)
     centres = np.array([[0.6, 0.3], [0.2, 0.4], [0.1, 2.0], [0.4, 0.8]])
     X = centres[touch_class[contact_touch]] + rng.normal(0, 0.03, (len(contact_touch), 2))
-    res = evaluate(X, contact_touch, touch_class, touch_fold, classes, baselines=("gaussian",), trials=300,
-                   thresholds=(0.9,))
+    res = evaluate(
+        X, contact_touch, touch_class, touch_fold, classes, baselines=("gaussian",), trials=300, thresholds=(0.9,)
+    )
     notes = " | ".join(res.settings["fold_notes"])
     assert "fold 0: no training contacts of pinch" in notes and "fold 1: no test contacts of pinch" in notes
     io = res.in_order["both"]
@@ -149,10 +241,22 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
     sens = tmp_path / "epi_sensation.json"
     sens.write_text(json.dumps(epi.EPI_SENSATION.to_dict()))
     mapping = "press:hard,pat:soft,stroke:caress,pick:pinch"
-    common = ["--baselines", "gaussian", "--trials", 1000, "--no-plots", "--no-synthetic", "--json",
-              "--threshold", "0.5,0.9"]
-    generic = outcome(cli("evaluate", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out",
-                          tmp_path / "g", *common))
+    common = [
+        "--baselines",
+        "gaussian",
+        "--trials",
+        1000,
+        "--no-plots",
+        "--no-synthetic",
+        "--json",
+        "--threshold",
+        "0.5,0.9",
+    ]
+    generic = outcome(
+        cli(
+            "evaluate", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out", tmp_path / "g", *common
+        )
+    )
     dataset = outcome(cli("evaluate", "--dataset", "epi-touch", "--from", EPI, "--out", tmp_path / "d", *common))
     for fs in ("both", "pressure", "duration"):
         a, b = generic["sequential"][fs], dataset["sequential"][fs]
@@ -161,7 +265,9 @@ def test_epi_through_the_generic_path_matches_the_dataset_evaluation(tmp_path):
             assert lo - 0.02 <= a["accuracy"][t] <= hi + 0.02, (fs, t, a["accuracy"][t], b["ci_folds"][t])
     # train on the converted file: the contacts the Epi evaluation found, per touch type
     model = tmp_path / "m.json"
-    summary = outcome(cli("train", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out", model, "--json"))
+    summary = outcome(
+        cli("train", "--from", npz, "--label-mapping", mapping, "--sensation", sens, "--out", model, "--json")
+    )
     assert summary["counts"] == {"hard": 101, "soft": 164, "caress": 101, "pinch": 186}
     assert TouchModel.load(model).provenance["sources"][0]["name"] == "epi.npz"
 
@@ -181,20 +287,23 @@ def test_train_warns_when_spikes_merge_touches_and_the_spike_filter_fixes_it(tmp
         label = list(kinds)[k % 4]
         level, n = kinds[label]
         patch = [r * 8 + c for r in range(2, 5) for c in range(2, 5)]
-        v[start:start + n][:, patch] = level * rng.uniform(0.9, 1.1)
+        v[start : start + n][:, patch] = level * rng.uniform(0.9, 1.1)
         segs.append(Segment(start / 50, (start + n - 1) / 50, label, k))
         start += n + 200
     idle = np.ones(T, bool)
     for s in segs:
-        idle[int(round(s.start * 50)):int(round(s.end * 50)) + 1] = False
+        idle[int(round(s.start * 50)) : int(round(s.end * 50)) + 1] = False
     rows = np.flatnonzero(idle)
     v[rows, rng.integers(0, 64, len(rows))] = 255.0  # an isolated full-scale spike on every idle frame
-    path = save_npz(make_recording(v, np.arange(T) / 50, positions=pos, segments=segs,
-                                   metadata={"sensor": "test grid"}), tmp_path / "grid.npz")
+    path = save_npz(
+        make_recording(v, np.arange(T) / 50, positions=pos, segments=segs, metadata={"sensor": "test grid"}),
+        tmp_path / "grid.npz",
+    )
     r = cli("train", "--from", path, "--out", tmp_path / "m.json", "--min-frames", 1)
     assert "far fewer contacts" in r.stderr and "--spike-filter median" in r.stderr
-    r = cli("train", "--from", path, "--out", tmp_path / "m2.json", "--min-frames", 1, "--spike-filter", "median",
-            "--json")
+    r = cli(
+        "train", "--from", path, "--out", tmp_path / "m2.json", "--min-frames", 1, "--spike-filter", "median", "--json"
+    )
     summary = outcome(r)
     assert summary["segmentation"]["contacts_per_labelled_touch"] == 1.0 and not summary["warnings"]
     assert TouchModel.load(tmp_path / "m2.json").sensation.spike_filter == "median"

@@ -1,4 +1,5 @@
 """The command-line entry point as a real subprocess: usage errors are one line, never a traceback."""
+
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +29,18 @@ def test_usage_errors_are_one_line_with_exit_2(args):
 def test_help_lists_every_subcommand():
     proc = run("--help")
     assert proc.returncode == 0
-    for name in ("run", "resume", "experiment", "train", "face", "review", "audit", "export",
-                 "replay", "evaluate", "import", "simulate-skin"):
+    for name in (
+        "run",
+        "resume",
+        "experiment",
+        "train",
+        "face",
+        "review",
+        "audit",
+        "export",
+        "replay",
+        "evaluate",
+        "import",
+        "simulate-skin",
+    ):
         assert name in proc.stdout

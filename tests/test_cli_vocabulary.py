@@ -1,6 +1,7 @@
 """The one CLI vocabulary (docs/CLI.md) as real subprocesses: ``--version``, every old spelling still
 works for one release with a one-line notice on stderr and reaches the new option, and an old and
 a new spelling of one option given together are refused in one line."""
+
 from __future__ import annotations
 
 import json
@@ -16,18 +17,27 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
 
 #: what the parser stores for argv: one real process per case, nothing run
-PARSE = ("import json, sys\nfrom sessions.cli import build_parser\n"
-         "args = build_parser().parse_args(sys.argv[2:])\nprint(json.dumps(getattr(args, sys.argv[1])))")
+PARSE = (
+    "import json, sys\nfrom sessions.cli import build_parser\n"
+    "args = build_parser().parse_args(sys.argv[2:])\nprint(json.dumps(getattr(args, sys.argv[1])))"
+)
 
 
 def parsed(dest: str, *argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV,
-                          cwd=ROOT, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=120
+    )
 
 
 def cli(*argv, cwd=ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, argv)], capture_output=True, text=True,
-                          env=ENV, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "sessions", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def notices(stderr: str) -> list[str]:
@@ -42,17 +52,34 @@ def test_version_is_the_installed_package_metadata():
 
 # (dest, old argv, new argv, the value both store)
 RENAMES = [
-    ("thresholds", ["experiment", "--thresholds", "0.5,0.9"], ["experiment", "--threshold", "0.5", "--threshold", "0.9"],
-     [0.5, 0.9]),
+    (
+        "thresholds",
+        ["experiment", "--thresholds", "0.5,0.9"],
+        ["experiment", "--threshold", "0.5", "--threshold", "0.9"],
+        [0.5, 0.9],
+    ),
     ("trials", ["experiment", "--iterations", "7"], ["experiment", "--trials", "7"], 7),
     ("thresholds", ["evaluate", "--thresholds", "0.3"], ["evaluate", "--threshold", "0.3"], [0.3]),
     ("mapping", ["evaluate", "--mapping", "press:hard"], ["evaluate", "--label-mapping", "press:hard"], "press:hard"),
     ("participants", ["evaluate", "--participants", "4"], ["evaluate", "--population-size", "4"], 4),
-    ("mapping", ["train", "--out", "m", "--mapping", "a:hard"], ["train", "--out", "m", "--label-mapping", "a:hard"], "a:hard"),
-    ("mapping", ["calibrate", "--from", "x", "--out", "m", "--mapping", "a:hard"],
-     ["calibrate", "--from", "x", "--out", "m", "--label-mapping", "a:hard"], "a:hard"),
-    ("trials", ["calibrate", "--from", "x", "--out", "m", "--trials", "9"],
-     ["calibrate", "--from", "x", "--out", "m", "--candidates", "9"], 9),
+    (
+        "mapping",
+        ["train", "--out", "m", "--mapping", "a:hard"],
+        ["train", "--out", "m", "--label-mapping", "a:hard"],
+        "a:hard",
+    ),
+    (
+        "mapping",
+        ["calibrate", "--from", "x", "--out", "m", "--mapping", "a:hard"],
+        ["calibrate", "--from", "x", "--out", "m", "--label-mapping", "a:hard"],
+        "a:hard",
+    ),
+    (
+        "trials",
+        ["calibrate", "--from", "x", "--out", "m", "--trials", "9"],
+        ["calibrate", "--from", "x", "--out", "m", "--candidates", "9"],
+        9,
+    ),
     ("mapping", ["run", "--mapping", "m.json"], ["run", "--emotion-mapping", "m.json"], "m.json"),
     ("pace", ["run", "--realtime"], ["run", "--pace", "realtime"], "realtime"),
     ("pace", ["collect", "--realtime"], ["collect", "--pace", "realtime"], "realtime"),
@@ -61,8 +88,12 @@ RENAMES = [
     ("output", ["face", "--output", "f.png"], ["face", "--out", "f.png"], "f.png"),
     ("output", ["import", "d", "-o", "f.npz"], ["import", "d", "--out", "f.npz"], "f.npz"),
     ("part", ["import", "d", "--part", "left_hand"], ["import", "d", "--parts", "left_hand"], "left_hand"),
-    ("part", ["fit-participant", "--from", "s", "--out", "f", "--part", "torso"],
-     ["fit-participant", "--from", "s", "--out", "f", "--parts", "torso"], "torso"),
+    (
+        "part",
+        ["fit-participant", "--from", "s", "--out", "f", "--part", "torso"],
+        ["fit-participant", "--from", "s", "--out", "f", "--parts", "torso"],
+        "torso",
+    ),
     ("port", ["review", "s", "--port", "5000"], ["review", "s", "--grpc-port", "5000"], 5000),
     ("port", ["study", "review", "d", "--port", "5001"], ["study", "review", "d", "--catalog-port", "5001"], 5001),
     ("plots", ["export", "s", "--plots", "none"], ["export", "s", "--no-plots"], "none"),
@@ -70,8 +101,12 @@ RENAMES = [
     ("epi_path", ["evaluate", "--path", "epi"], None, "epi"),  # read as --from epi --dataset epi-touch
     ("csv_file", ["audit", "s", "--csv", "a.csv"], None, "a.csv"),
     ("markdown_file", ["audit", "s", "--markdown", "a.md"], None, "a.md"),
-    ("simulated_participants", ["run", "--participant-model", "p.json"], ["run", "--simulated-participants", "p.json"],
-     "p.json"),
+    (
+        "simulated_participants",
+        ["run", "--participant-model", "p.json"],
+        ["run", "--simulated-participants", "p.json"],
+        "p.json",
+    ),
 ]
 
 
@@ -90,34 +125,40 @@ def test_an_old_spelling_still_works_with_one_notice(dest, old, new, value):
         assert json.loads(n.stdout) == value
 
 
-@pytest.mark.parametrize("dest, argv, value", [
-    ("threshold", ["run", "--threshold", "0.3,0.9", "--threshold", "0.5"], [0.3, 0.9, 0.5]),
-    ("threshold", ["replay", "s", "--threshold", "0.2,0.4"], [0.2, 0.4]),
-    ("threshold", ["study", "init", "d", "--threshold", "0.3,0.9"], [0.3, 0.9]),
-    ("thresholds", ["calibrate", "--from", "x", "--out", "m", "--threshold", "0.9,0.5"], [0.9, 0.5]),
-    ("thresholds", ["evaluate", "--thresholds", "0.1", "--threshold", "0.2"], [0.1, 0.2]),
-    ("confusion_at", ["experiment", "--confusion-at", "0.5", "--confusion-at", "0.7,0.8"], [0.5, 0.7, 0.8]),
-])
+@pytest.mark.parametrize(
+    "dest, argv, value",
+    [
+        ("threshold", ["run", "--threshold", "0.3,0.9", "--threshold", "0.5"], [0.3, 0.9, 0.5]),
+        ("threshold", ["replay", "s", "--threshold", "0.2,0.4"], [0.2, 0.4]),
+        ("threshold", ["study", "init", "d", "--threshold", "0.3,0.9"], [0.3, 0.9]),
+        ("thresholds", ["calibrate", "--from", "x", "--out", "m", "--threshold", "0.9,0.5"], [0.9, 0.5]),
+        ("thresholds", ["evaluate", "--thresholds", "0.1", "--threshold", "0.2"], [0.1, 0.2]),
+        ("confusion_at", ["experiment", "--confusion-at", "0.5", "--confusion-at", "0.7,0.8"], [0.5, 0.7, 0.8]),
+    ],
+)
 def test_threshold_is_repeatable_and_takes_a_comma_list_everywhere(dest, argv, value):
     r = parsed(dest, *argv)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == value
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["run", "--realtime", "--pace", "fast"], "not allowed with"),
-    (["run", "--mapping", "a.json", "--emotion-mapping", "b.json"], "not allowed with"),
-    (["evaluate", "--from", "x", "--path", "y"], "not allowed with"),
-    (["evaluate", "--classes", "all", "--label-mapping", "a:hard"], "not allowed with"),
-    (["export", "s", "--no-plots", "--no-session-plots"], "not allowed with"),
-    (["face", "-o", "a.png", "--out", "b.png"], "not allowed with"),
-    (["review", "s", "--port", "1", "--grpc-port", "2"], "not allowed with"),
-    (["experiment", "--trials", "0"], "--trials"),
-    (["evaluate", "--folds", "1"], "--folds"),
-    (["evaluate", "--target-accuracy", "1.5"], "--target-accuracy"),
-    (["experiment", "--threshold", "1.2"], "--threshold"),
-    (["import", "d", "--parts", "left_hand,torso"], "one skin part"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--realtime", "--pace", "fast"], "not allowed with"),
+        (["run", "--mapping", "a.json", "--emotion-mapping", "b.json"], "not allowed with"),
+        (["evaluate", "--from", "x", "--path", "y"], "not allowed with"),
+        (["evaluate", "--classes", "all", "--label-mapping", "a:hard"], "not allowed with"),
+        (["export", "s", "--no-plots", "--no-session-plots"], "not allowed with"),
+        (["face", "-o", "a.png", "--out", "b.png"], "not allowed with"),
+        (["review", "s", "--port", "1", "--grpc-port", "2"], "not allowed with"),
+        (["experiment", "--trials", "0"], "--trials"),
+        (["evaluate", "--folds", "1"], "--folds"),
+        (["evaluate", "--target-accuracy", "1.5"], "--target-accuracy"),
+        (["experiment", "--threshold", "1.2"], "--threshold"),
+        (["import", "d", "--parts", "left_hand,torso"], "one skin part"),
+    ],
+)
 def test_conflicting_or_bad_options_are_refused_in_one_line(argv, needle):
     r = cli(*argv)
     assert r.returncode == 2 and "Traceback" not in r.stderr
@@ -143,10 +184,24 @@ def test_old_and_new_experiment_spellings_give_the_same_report(tmp_path):
 
 
 def test_face_old_and_new_output_spellings_write_the_same_png(tmp_path):
-    old = cli("face", "--touch", "hard", "--mapping", "hard=anger,soft=shyness,caress=disgust,pinch=happiness",
-              "-o", tmp_path / "old.png")
-    new = cli("face", "--touch", "hard", "--emotion-mapping", "hard=anger,soft=shyness,caress=disgust,pinch=happiness",
-              "--out", tmp_path / "new.png")
+    old = cli(
+        "face",
+        "--touch",
+        "hard",
+        "--mapping",
+        "hard=anger,soft=shyness,caress=disgust,pinch=happiness",
+        "-o",
+        tmp_path / "old.png",
+    )
+    new = cli(
+        "face",
+        "--touch",
+        "hard",
+        "--emotion-mapping",
+        "hard=anger,soft=shyness,caress=disgust,pinch=happiness",
+        "--out",
+        tmp_path / "new.png",
+    )
     assert old.returncode == 0 and new.returncode == 0, old.stderr + new.stderr
     assert len(notices(old.stderr)) == 2 and not notices(new.stderr)
     assert (tmp_path / "old.png").read_bytes() == (tmp_path / "new.png").read_bytes()

@@ -1,4 +1,5 @@
 """``touch-emotion collect``: the data-collection protocol, as real subprocesses writing real folders."""
+
 import json
 import os
 import signal
@@ -25,7 +26,9 @@ def one_line_error(r, pattern):
 
 
 def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_path):
-    r = cli("collect", "--touches-per-class", 2, "--seed", 5, "--order", "randomised", "--out", tmp_path, "--json", *SMALL)
+    r = cli(
+        "collect", "--touches-per-class", 2, "--seed", 5, "--order", "randomised", "--out", tmp_path, "--json", *SMALL
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     folder = Path(out["session_dir"])
@@ -54,8 +57,12 @@ def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_p
 
 def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp_path):
     args = ["--touches-per-class", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "collect", *map(str, args), "--pace", "realtime",
-                             "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sessions", "collect", *map(str, args), "--pace", "realtime", "--out", str(tmp_path)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         folder = wait_for_trials(tmp_path, 2, proc)
     finally:
@@ -68,20 +75,23 @@ def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp
     assert json.loads(r.stdout)["protocol"] == "collect"
     rows = journal(folder)
     plan = Protocol.collect(2, seed=9, order="blocked", inter_trial_pause_s=0).trials()
-    assert rows[:len(done)] == done  # the collected touches untouched
+    assert rows[: len(done)] == done  # the collected touches untouched
     assert [(x["trial"], x["instructed"]) for x in rows] == [(s.trial, s.instructed) for s in plan]
-    assert {x["segment"] for x in rows[len(done):]} == {1} and all(x["contacts"] for x in rows)
+    assert {x["segment"] for x in rows[len(done) :]} == {1} and all(x["contacts"] for x in rows)
 
 
-@pytest.mark.parametrize("args, pattern", [
-    (["--touches-per-class", "0"], "--touches-per-class must be at least 1"),
-    (["--touches-per-class", "many"], "--touches-per-class must be an integer"),
-    (["--quiet-s", "-1"], "quiet period must be >= 0"),
-    (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
-    (["--participant", "Jane Doe"], "looks like a full name"),
-    (["--simulated-participants", "/nonexistent/p.json"], "simulated-participants file not found"),
-    (["--source", "nowhere"], "unknown source"),
-])
+@pytest.mark.parametrize(
+    "args, pattern",
+    [
+        (["--touches-per-class", "0"], "--touches-per-class must be at least 1"),
+        (["--touches-per-class", "many"], "--touches-per-class must be an integer"),
+        (["--quiet-s", "-1"], "quiet period must be >= 0"),
+        (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
+        (["--participant", "Jane Doe"], "looks like a full name"),
+        (["--simulated-participants", "/nonexistent/p.json"], "simulated-participants file not found"),
+        (["--source", "nowhere"], "unknown source"),
+    ],
+)
 def test_collect_bad_input_is_one_line(tmp_path, args, pattern):
     one_line_error(cli("collect", *args, "--out", tmp_path, "--quiet"), pattern)
     assert not any(tmp_path.iterdir())  # nothing half-written
@@ -92,8 +102,10 @@ def test_the_old_participant_model_flag_still_works_with_a_one_line_deprecation_
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     # the alias reaches the same option (its file is checked) after one notice naming the new flag
-    assert lines[0].startswith("touch-emotion: warning: --participant-model is deprecated") and \
-        "--simulated-participants" in lines[0]
+    assert (
+        lines[0].startswith("touch-emotion: warning: --participant-model is deprecated")
+        and "--simulated-participants" in lines[0]
+    )
     assert len(lines) == 2 and "simulated-participants file not found" in lines[1], r.stderr
     assert "--participant-model" not in cli("run", "--help").stdout  # hidden: the new name is the documented one
 
@@ -105,10 +117,18 @@ def test_a_session_recorded_before_the_rename_reopens_its_simulated_participants
 
     path = tmp_path / "pop.json"
     save_population(POPULATION, path)
-    cfg = source_config("simulated", participant_seed=1, realtime=False, wrong_rate=0.0, parts=("torso",),
-                        simulated_participants=str(path))
+    cfg = source_config(
+        "simulated",
+        participant_seed=1,
+        realtime=False,
+        wrong_rate=0.0,
+        parts=("torso",),
+        simulated_participants=str(path),
+    )
     assert cfg["simulated_participants"] == {"file": str(path.resolve()), "sha256": file_sha256(path)}
-    old = {k: v for k, v in cfg.items() if k != "simulated_participants"} | {"participant_model": cfg["simulated_participants"]}
+    old = {k: v for k, v in cfg.items() if k != "simulated_participants"} | {
+        "participant_model": cfg["simulated_participants"]
+    }
     for c in (cfg, old):
         assert open_source(c).population == POPULATION
     path.write_text(path.read_text() + " ")  # the same population, other bytes
@@ -117,15 +137,34 @@ def test_a_session_recorded_before_the_rename_reopens_its_simulated_participants
 
 
 def _contact(t0, t1):
-    return Contact(part="torso", index=0, t_start=t0, t_end=t1, seq_start=int(t0 * 50), seq_end=int(t1 * 50),
-                   pressure=0.1, duration=t1 - t0, peak=0.2, area=3, centroid=np.zeros(2), truncated=False)
+    return Contact(
+        part="torso",
+        index=0,
+        t_start=t0,
+        t_end=t1,
+        seq_start=int(t0 * 50),
+        seq_end=int(t1 * 50),
+        pressure=0.1,
+        duration=t1 - t0,
+        peak=0.2,
+        area=3,
+        centroid=np.zeros(2),
+        truncated=False,
+    )
 
 
 def test_a_collection_window_ends_at_done_quiet_or_the_cap_never_while_a_contact_is_open():
     spec = TrialSpec(trial=3, threshold=COLLECT_THRESHOLD, instructed="soft")
     presses, busy = [], [False]
-    trial = CollectTrial(spec, 10.0, 500, max_trial_s=30.0, quiet_s=1.0, busy=lambda: busy[0],
-                         done=lambda: bool(presses and presses.pop()))
+    trial = CollectTrial(
+        spec,
+        10.0,
+        500,
+        max_trial_s=30.0,
+        quiet_s=1.0,
+        busy=lambda: busy[0],
+        done=lambda: bool(presses and presses.pop()),
+    )
     assert trial.check_time(15.0) is None  # no contact yet: waits
     assert trial.observe(_contact(15.0, 15.5), None) == (None, None)
     busy[0] = True
@@ -136,8 +175,9 @@ def test_a_collection_window_ends_at_done_quiet_or_the_cap_never_while_a_contact
     end = trial.end("neutral", 850)
     assert end.correct is None and end.decided is None and end.instructed == "soft" and end.contacts_used == 1
 
-    t2 = CollectTrial(spec, 0.0, 0, max_trial_s=30.0, quiet_s=0.0, busy=lambda: False,
-                      done=lambda: bool(presses and presses.pop()))
+    t2 = CollectTrial(
+        spec, 0.0, 0, max_trial_s=30.0, quiet_s=0.0, busy=lambda: False, done=lambda: bool(presses and presses.pop())
+    )
     t2.observe(_contact(1.0, 2.0))
     assert t2.check_time(20.0) is None  # quiet_s 0: only "done" or the cap
     presses.append(True)
@@ -151,8 +191,19 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
     """collect -> fit-participant -> a session drawing its participant from the fitted file."""
     from perception.population import load_population
 
-    r = cli("collect", "--touches-per-class", 6, "--seed", 21, "--parts", "left_upper_arm", "--quiet",
-            "--out", tmp_path / "c", "--json")
+    r = cli(
+        "collect",
+        "--touches-per-class",
+        6,
+        "--seed",
+        21,
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+        "--out",
+        tmp_path / "c",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     model = tmp_path / "participants.json"
@@ -184,8 +235,9 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
     p2 = np.median([c["pressure"] for x in journal(f2) for c in x["contacts"]])
     assert p2 > 1.3 * p1
     assert pop.behaviour["hard"].amplitude_scale > 0
-    one_line_error(cli("fit-participant", "--from", tmp_path / "nothing", "--out", tmp_path / "x.json"),
-                   "recording not found")
+    one_line_error(
+        cli("fit-participant", "--from", tmp_path / "nothing", "--out", tmp_path / "x.json"), "recording not found"
+    )
 
 
 def test_fit_participant_from_an_import_file(tmp_path):
@@ -206,8 +258,9 @@ def test_fit_participant_from_an_import_file(tmp_path):
         segments.append(((n + 25) / 50, (n + 25 + len(frames) - 1) / 50, touch, k))
         n += 25 + len(frames)
     frames = np.concatenate(chunks)
-    rec = make_recording(frames, np.arange(len(frames)) / 50, part="left_forearm", segments=segments,
-                         metadata={"participant": "L07"})
+    rec = make_recording(
+        frames, np.arange(len(frames)) / 50, part="left_forearm", segments=segments, metadata={"participant": "L07"}
+    )
     path = save_npz(rec, tmp_path / "lab.npz")
     r = cli("fit-participant", "--from", path, "--out", tmp_path / "p.json", "--json", timeout=300)
     assert r.returncode == 0, r.stderr

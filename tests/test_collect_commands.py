@@ -2,6 +2,7 @@
 as real subprocesses on real folders: ``export`` summarises what was collected, ``replay`` and
 ``run --source recorded:`` decide the collected touches, ``audit`` / ``review --first-flagged`` refuse
 in one line; the session kind is one field (``session.json`` ``"kind"``), old folders still read."""
+
 import csv
 import json
 import shutil
@@ -26,8 +27,10 @@ def one_line_error(r, pattern):
 def folders(tmp_path_factory):
     root = tmp_path_factory.mktemp("sessions")
     out = {}
-    for name, args in (("collect", ["collect", "--touches-per-class", 2, "--seed", 3]),
-                       ("run", ["run", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 4])):
+    for name, args in (
+        ("collect", ["collect", "--touches-per-class", 2, "--seed", 3]),
+        ("run", ["run", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 4]),
+    ):
         r = cli(*args, *SMALL, "--out", root / name)
         assert r.returncode == 0, r.stderr
         out[name] = Path(json.loads(r.stdout)["session_dir"])
@@ -63,8 +66,9 @@ def test_export_of_a_collection_summarises_what_was_collected(folders, tmp_path)
         assert float(rows[cls]["window_s_max"]) == pytest.approx(max(t["t"] - t["t_start"] for t in mine))
     assert int(rows["all"]["touches"]) == len(trials)
     touches = list(csv.DictReader((folder / "touches.csv").open()))
-    assert [(int(t["trial"]), t["instructed"], int(t["contacts"])) for t in touches] == \
-        [(t["trial"], t["instructed"], len(t["contacts"])) for t in trials]
+    assert [(int(t["trial"]), t["instructed"], int(t["contacts"])) for t in touches] == [
+        (t["trial"], t["instructed"], len(t["contacts"])) for t in trials
+    ]
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["kind"] == "collect" and "accuracy" not in summary
     assert "no accuracy here" in (folder / "report.md").read_text()
@@ -74,8 +78,18 @@ def test_export_of_runs_and_collections_pools_them_apart(folders, tmp_path):
     # two copies of each (a second participant's folder, as far as export is concerned)
     c2 = shutil.copytree(folders["collect"], tmp_path / "c2")
     r2 = shutil.copytree(folders["run"], tmp_path / "r2")
-    r = cli("export", folders["collect"], folders["run"], c2, r2, "--out", tmp_path / "e", "--no-plots",
-            "--format", "csv,json,parquet")
+    r = cli(
+        "export",
+        folders["collect"],
+        folders["run"],
+        c2,
+        r2,
+        "--out",
+        tmp_path / "e",
+        "--no-plots",
+        "--format",
+        "csv,json,parquet",
+    )
     assert r.returncode == 0, r.stderr
     e = tmp_path / "e"
     manifest = json.loads((e / "manifest.json").read_text())
@@ -148,7 +162,9 @@ def test_every_from_flag_adds_its_paths_and_a_path_given_twice_is_refused(folder
         args = build_parser().parse_args([cmd, "--from", "A", "B", "--from", "C", *extra])
         assert (args.paths if cmd == "fit-participant" else args.sources) == ["A", "B", "C"], cmd
     c = folders["collect"]
-    one_line_error(cli("train", "--from", c, "--from", c.parent / ".." / c.parent.name / c.name,
-                       "--out", tmp_path / "m.json"), "twice")
+    one_line_error(
+        cli("train", "--from", c, "--from", c.parent / ".." / c.parent.name / c.name, "--out", tmp_path / "m.json"),
+        "twice",
+    )
     one_line_error(cli("fit-participant", "--from", c.parent, "--from", c, "--out", tmp_path / "p.json"), "twice")
     assert not (tmp_path / "m.json").exists() and not (tmp_path / "p.json").exists()

@@ -1,5 +1,6 @@
 """``touch-emotion collect`` on the sources a lab has: a real YARP 3.5.0 port, a recorded import file
 and a yarpdatadumper folder; then ``train --from`` those folders (pooled) writes a model file."""
+
 import json
 from pathlib import Path
 
@@ -61,12 +62,19 @@ def collect(source, out, *args):
 @pytest.fixture(scope="module")
 def npz_collection(recordings, tmp_path_factory):
     """A collection of one touch per class from the import file."""
-    return collect(f"recorded:{recordings['npz']}", tmp_path_factory.mktemp("npz"), "--touches-per-class", 1,
-                   "--participant", "P09")
+    return collect(
+        f"recorded:{recordings['npz']}",
+        tmp_path_factory.mktemp("npz"),
+        "--touches-per-class",
+        1,
+        "--participant",
+        "P09",
+    )
 
 
-def test_collect_from_a_recorded_import_file_and_the_same_frames_as_a_dumper_folder(recordings, npz_collection,
-                                                                                     tmp_path):
+def test_collect_from_a_recorded_import_file_and_the_same_frames_as_a_dumper_folder(
+    recordings, npz_collection, tmp_path
+):
     from recorder import SessionReader
     from recorder.folder import file_sha256
 
@@ -88,9 +96,15 @@ def test_collect_from_a_recorded_import_file_and_the_same_frames_as_a_dumper_fol
     np.testing.assert_allclose(t, recordings["t"][:n] - recordings["t"][0], atol=1e-9)
     # the dumper folder holds the same frames: the same touches and contacts come out of it (a window's
     # end may move by one frame: the dumper's stamps are printed with 6 decimals, the quiet period is timed)
-    key = lambda rows: [(r["trial"], r["instructed"], r["seq_start"],  # noqa: E731
-                         [(c["seq_start"], c["seq_end"], round(c["pressure"], 9)) for c in r["contacts"]])
-                        for r in rows]
+    key = lambda rows: [
+        (
+            r["trial"],
+            r["instructed"],
+            r["seq_start"],  # noqa: E731
+            [(c["seq_start"], c["seq_end"], round(c["pressure"], 9)) for c in r["contacts"]],
+        )
+        for r in rows
+    ]
     assert key(rows_b) == key(rows_a)
     assert all(abs(x["seq_end"] - y["seq_end"]) <= 1 for x, y in zip(rows_a, rows_b))
 
@@ -99,9 +113,25 @@ def test_collect_over_a_real_yarp_port_then_train_from_the_pooled_folders(npz_co
     require_official_yarp("real-YARP collect test")
     with YarpServer() as server:
         with simulated_skin_on_yarp(server, PORT, "--touch", "hard", "--duration", 60):
-            r = cli("collect", "--source", f"yarp:{PORT}", "--yarp-server", server.address, "--touches", "hard",
-                    "--touches-per-class", 2, "--max-trial-s", 8, *FAST, "--participant", "Y01",
-                    "--out", tmp_path / "yarp", env=server.env)
+            r = cli(
+                "collect",
+                "--source",
+                f"yarp:{PORT}",
+                "--yarp-server",
+                server.address,
+                "--touches",
+                "hard",
+                "--touches-per-class",
+                2,
+                "--max-trial-s",
+                8,
+                *FAST,
+                "--participant",
+                "Y01",
+                "--out",
+                tmp_path / "yarp",
+                env=server.env,
+            )
     assert r.returncode == 0, r.stderr
     live = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((live / "session.json").read_text())
@@ -123,8 +153,11 @@ def test_collect_over_a_real_yarp_port_then_train_from_the_pooled_folders(npz_co
     counts = dict(zip(model.classes, (int(n) for n in model.counts_)))
     # both folders count (a repeated --from used to keep only the last): the contacts re-extracted
     # from their raw frames are the ones the collections recorded in their windows
-    recorded = {c: sum(len(x["contacts"]) for f in (live, rec) for x in journal(f) if x["instructed"] == c)
-                for c in TOUCH_CLASSES}
-    assert counts == recorded and counts["hard"] > sum(len(x["contacts"]) for x in journal(rec)
-                                                       if x["instructed"] == "hard")
+    recorded = {
+        c: sum(len(x["contacts"]) for f in (live, rec) for x in journal(f) if x["instructed"] == c)
+        for c in TOUCH_CLASSES
+    }
+    assert counts == recorded and counts["hard"] > sum(
+        len(x["contacts"]) for x in journal(rec) if x["instructed"] == "hard"
+    )
     assert [s["name"] for s in json.loads(r.stdout)["sources"]] == [live.name, rec.name]

@@ -1,4 +1,5 @@
 """The paper's workflow: ``collect`` writes a folder that ``train --from`` fits, and ``run --model`` uses it."""
+
 import json
 from pathlib import Path
 
@@ -10,8 +11,19 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_collect_writes_a_folder_that_train_from_fits(tmp_path):
-    r = cli("collect", "--touches-per-class", 4, "--seed", 31, "--parts", "left_upper_arm", "--quiet",
-            "--out", tmp_path / "c", "--json")
+    r = cli(
+        "collect",
+        "--touches-per-class",
+        4,
+        "--seed",
+        31,
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+        "--out",
+        tmp_path / "c",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
@@ -25,9 +37,25 @@ def test_collect_writes_a_folder_that_train_from_fits(tmp_path):
     recorded = {c: sum(len(x["contacts"]) for x in rows if x["instructed"] == c) for c in TOUCH_CLASSES}
     counts = dict(zip(model.classes, (int(n) for n in model.counts_)))
     assert counts == recorded
-    r = cli("run", "--model", model_file, "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 2,
-            "--participant-seed", json.loads((folder / "session.json").read_text())["seeds"]["participant"],
-            "--parts", "left_upper_arm", "--quiet", "--json", "--out", tmp_path / "r")
+    r = cli(
+        "run",
+        "--model",
+        model_file,
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--seed",
+        2,
+        "--participant-seed",
+        json.loads((folder / "session.json").read_text())["seeds"]["participant"],
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+        "--json",
+        "--out",
+        tmp_path / "r",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["trials"] == 4 and out["accuracy"]["0.5"] is not None

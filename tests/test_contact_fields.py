@@ -1,5 +1,6 @@
 """The contact features beyond the paper as Contact fields: journals and MCAP files written before
 them still read, the new ones round-trip through a real session's journal and MCAP, with schema."""
+
 import json
 import math
 
@@ -16,8 +17,20 @@ NEW = ("area_mm2", "mean_area_mm2", "travel", "speed", "spread", "rise_time", "f
 
 
 def test_a_contact_written_before_the_new_features_still_reads():
-    old = {"part": "left_upper_arm", "index": 3, "t_start": 1.0, "t_end": 1.5, "seq_start": 50, "seq_end": 75,
-           "pressure": 0.3, "duration": 0.52, "peak": 0.6, "area": 7, "centroid": [10.0, 20.0], "truncated": False}
+    old = {
+        "part": "left_upper_arm",
+        "index": 3,
+        "t_start": 1.0,
+        "t_end": 1.5,
+        "seq_start": 50,
+        "seq_end": 75,
+        "pressure": 0.3,
+        "duration": 0.52,
+        "peak": 0.6,
+        "area": 7,
+        "centroid": [10.0, 20.0],
+        "truncated": False,
+    }
     c = Contact.from_dict(old)
     assert (c.pressure, c.duration, c.area) == (0.3, 0.52, 7)
     assert all(math.isnan(getattr(c, f)) for f in NEW) and c.peaks == -1
@@ -66,9 +79,12 @@ def test_peak_count_is_scipys_find_peaks_count():
     rng = np.random.default_rng(0)
     for i in range(4000):
         n = int(rng.integers(1, 60))
-        a = (rng.random(n), rng.integers(0, 4, n).astype(float),  # plateaus and ties
-             np.round(np.abs(np.sin(np.linspace(0, rng.random() * 20, n)) + rng.normal(0, 0.1, n)), 2),
-             np.cumsum(rng.normal(0, 1, n)).round(1))[i % 4]
+        a = (
+            rng.random(n),
+            rng.integers(0, 4, n).astype(float),  # plateaus and ties
+            np.round(np.abs(np.sin(np.linspace(0, rng.random() * 20, n)) + rng.normal(0, 0.1, n)), 2),
+            np.cumsum(rng.normal(0, 1, n)).round(1),
+        )[i % 4]
         floor = float(rng.choice([0.0, a.min(), np.median(a), -1.0, a.max()]))
         band = float(rng.choice([0.0, 0.05, 0.5, 2.0]))
         assert count_peaks(a, floor, band) == scipy_count(a, floor, band), (a.tolist(), floor, band)

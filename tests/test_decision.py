@@ -91,6 +91,7 @@ def test_run_trials_agrees_with_trial_belief_on_the_same_draws():
     rng2 = np.random.default_rng(5)
     rng2.normal(0, 1, size=(120, 4))
     from perception.decision import draw_trials
+
     true, draws = draw_trials(labels, len(thresholds), 200, rng2, 8)
     np.testing.assert_array_equal(true, res.true)
     for h, thr in enumerate(thresholds):

@@ -1,4 +1,5 @@
 """yarpdatadumper folders: the real shared sample, and generated folders with malformed lines."""
+
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +78,10 @@ def test_malformed_lines_reported_with_file_and_line_rest_usable(tmp_path):
     rng = np.random.default_rng(0)
     vals = rng.integers(0, 200, size=(6, 768)).astype(float)
     folder = write_dump(
-        tmp_path / "d", vals, seq=list(range(10, 16)), stamps=1000 + 0.02 * np.arange(6),
+        tmp_path / "d",
+        vals,
+        seq=list(range(10, 16)),
+        stamps=1000 + 0.02 * np.arange(6),
         extra=[(2, "12 1000.040000 1.0 2.0 3.0"), (4, "13 1000.060000 " + "x " * 768), (5, "(1 2) (3 4)")],
     )
     rec = read_dumper(folder)
@@ -93,8 +97,9 @@ def test_malformed_lines_reported_with_file_and_line_rest_usable(tmp_path):
 
 def test_no_envelope_minus_one_gets_local_counter_and_no_gaps(tmp_path):
     vals = np.zeros((4, 384))
-    folder = write_dump(tmp_path / "f", vals, seq=[-1] * 4, stamps=5 + 0.02 * np.arange(4),
-                        port="/icubSim/skin/left_forearm_comp")
+    folder = write_dump(
+        tmp_path / "f", vals, seq=[-1] * 4, stamps=5 + 0.02 * np.arange(4), port="/icubSim/skin/left_forearm_comp"
+    )
     rec = read_dumper(folder)
     assert rec.part == "left_forearm" and not rec.has_envelope and list(rec.seq) == [-1] * 4
     events = list(RecordedSource(DumperReplay(folder)))
@@ -104,8 +109,14 @@ def test_no_envelope_minus_one_gets_local_counter_and_no_gaps(tmp_path):
 def test_two_stamps_tx_rx(tmp_path):
     tx = 100 + 0.02 * np.arange(3)
     rx = tx + 0.005
-    folder = write_dump(tmp_path / "g", np.ones((3, 192)), seq=[7, 8, 9],
-                        stamps=np.column_stack([tx, rx]), stamp_kind="tx+rx", port="/icub/skin/right_hand_comp")
+    folder = write_dump(
+        tmp_path / "g",
+        np.ones((3, 192)),
+        seq=[7, 8, 9],
+        stamps=np.column_stack([tx, rx]),
+        stamp_kind="tx+rx",
+        port="/icub/skin/right_hand_comp",
+    )
     rec = read_dumper(folder)
     assert rec.part == "right_hand"
     np.testing.assert_allclose(rec.stamp, tx)
@@ -125,7 +136,9 @@ def test_sequence_gap_becomes_stream_gap_never_glued(tmp_path):
 
 def test_two_folders_merge_in_time_order(tmp_path):
     a = write_dump(tmp_path / "a", np.zeros((3, 768)), [0, 1, 2], 10 + 0.02 * np.arange(3))
-    b = write_dump(tmp_path / "b", np.ones((3, 768)), [0, 1, 2], 10.01 + 0.02 * np.arange(3), port="/icub/skin/torso_comp")
+    b = write_dump(
+        tmp_path / "b", np.ones((3, 768)), [0, 1, 2], 10.01 + 0.02 * np.arange(3), port="/icub/skin/torso_comp"
+    )
     src = RecordedSource(DumperReplay([a, b]))
     events = list(src)
     assert src.parts == ("left_upper_arm", "torso")
@@ -152,8 +165,13 @@ def test_fast_chunks_and_exact_fallback_agree_on_lines(tmp_path, monkeypatch):
 
     monkeypatch.setattr(dumper, "_CHUNK_LINES", 3)
     vals = np.arange(9 * 768, dtype=float).reshape(9, 768) % 251
-    folder = write_dump(tmp_path / "c", vals, seq=list(range(9)), stamps=7 + 0.02 * np.arange(9),
-                        extra=[(4, "4 7.080000 " + "nan " * 768), (7, "")])
+    folder = write_dump(
+        tmp_path / "c",
+        vals,
+        seq=list(range(9)),
+        stamps=7 + 0.02 * np.arange(9),
+        extra=[(4, "4 7.080000 " + "nan " * 768), (7, "")],
+    )
     rec = read_dumper(folder)
     np.testing.assert_array_equal(rec.values, vals.astype(np.float32))
     np.testing.assert_array_equal(rec.seq, np.arange(9))

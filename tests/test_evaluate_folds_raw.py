@@ -2,6 +2,7 @@
 training touches only (it was chosen on all data, the held-out fold included), and every labelled
 recording gets the raw-frame baseline (an RBF SVM on each touch's mean frame, same folds) with the
 reports saying how far the Bayesian perception is from it."""
+
 from __future__ import annotations
 
 import json
@@ -23,9 +24,16 @@ def _write(path: Path, participant: str, noise: float, seed: int) -> Path:
     rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=seed, name="grid8folds")
     frames = np.asarray(rec.frames, np.float32)
     if noise:
-        frames = np.clip(frames + np.random.default_rng(seed).uniform(0, noise, frames.shape), 0, 255).astype(np.float32)
-    out = make_recording(frames, np.asarray(rec.t), positions=rec.taxel_positions, segments=rec.segments,
-                         metadata={**rec.metadata, "participant": participant})
+        frames = np.clip(frames + np.random.default_rng(seed).uniform(0, noise, frames.shape), 0, 255).astype(
+            np.float32
+        )
+    out = make_recording(
+        frames,
+        np.asarray(rec.t),
+        positions=rec.taxel_positions,
+        segments=rec.segments,
+        metadata={**rec.metadata, "participant": participant},
+    )
     return save_npz(out, path)
 
 
@@ -39,13 +47,32 @@ def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
     from sessions.analysis.evaluation.labelled import load_labelled
 
     a, b = pair
-    r = cli("evaluate", "--from", str(a), str(b), "--cv", "grouped", "--sensation", "auto", "--no-plots", "--no-synthetic",
-                "--trials", "200", "--baselines", "gaussian", "--out", str(tmp_path / "ev"), "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        str(a),
+        str(b),
+        "--cv",
+        "grouped",
+        "--sensation",
+        "auto",
+        "--no-plots",
+        "--no-synthetic",
+        "--trials",
+        "200",
+        "--baselines",
+        "gaussian",
+        "--out",
+        str(tmp_path / "ev"),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     per_fold = {row["fold"]: row["sensation"] for row in out["settings"]["sensation_per_fold"]}
-    alone = {"A": load_labelled([a], sensation="auto").sensation_report["chosen"],
-             "B": load_labelled([b], sensation="auto").sensation_report["chosen"]}
+    alone = {
+        "A": load_labelled([a], sensation="auto").sensation_report["chosen"],
+        "B": load_labelled([b], sensation="auto").sensation_report["chosen"],
+    }
     every = load_labelled([a, b], sensation="auto").sensation_report["chosen"]
     assert alone["A"] != every  # the noisy group moves the all-data choice: it would leak into its own test
     # fold 0 holds out A (groups in sorted order): chosen on B alone; fold 1 on A alone
@@ -57,8 +84,19 @@ def test_auto_is_chosen_on_the_training_group_only(pair, tmp_path):
 
 def test_raw_frame_baseline_for_an_import_file_with_the_gap_in_every_report(pair, tmp_path):
     a, b = pair
-    r = cli("evaluate", "--from", str(a), str(b), "--no-plots", "--no-synthetic", "--trials", "200", "--out", str(tmp_path / "ev"),
-                "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        str(a),
+        str(b),
+        "--no-plots",
+        "--no-synthetic",
+        "--trials",
+        "200",
+        "--out",
+        str(tmp_path / "ev"),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     raw = out["baselines"]["raw-svm"]
@@ -107,8 +145,9 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
     rec = from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    whole = labelled.build([from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)],
-                           streamed.sensation, means=True)
+    whole = labelled.build(
+        [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)], streamed.sensation, means=True
+    )
     assert streamed.touch_means.shape == (5, 768)
     np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)
 
@@ -131,8 +170,26 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
 
     monkeypatch.setattr(labelled, "choose_sensation", spy)
     out = tmp_path / "ad"
-    code = cli.main(["evaluate", "--from", str(a), str(b), "--adapt", "supervised", "--sensation", "auto",
-                     "--folds", "2", "--threshold", "0.9", "--no-plots", "--out", str(out), "--json"])
+    code = cli.main(
+        [
+            "evaluate",
+            "--from",
+            str(a),
+            str(b),
+            "--adapt",
+            "supervised",
+            "--sensation",
+            "auto",
+            "--folds",
+            "2",
+            "--threshold",
+            "0.9",
+            "--no-plots",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
     assert code == 0
     # two grouped folds (one participant each, all its 16 touches) and two stratified folds (half of all)
     assert sorted(seen[:2]) == [(["A"], 16), (["B"], 16)]
@@ -144,8 +201,9 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
 
     with open(out / "trials.csv") as f:
         rows = [r for r in csv.DictReader(f) if r["series"] == "grouped/off" and r["participant"] == "B"]
-    alone_a = labelled.load_labelled([a, b], sensation=labelled.learn_floor(
-        read_recordings([a]), real(read_recordings([a]))[0]))
+    alone_a = labelled.load_labelled(
+        [a, b], sensation=labelled.learn_floor(read_recordings([a]), real(read_recordings([a]))[0])
+    )
     every = labelled.load_labelled([a, b], sensation="auto")
     b_without = lambda d: sum(1 for t in d.touches if t.group == "B" and not t.contacts)  # noqa: E731
     assert b_without(alone_a) != b_without(every)

@@ -1,5 +1,6 @@
 """The evaluation's and the experiment's files, read back: Markdown and HTML reports through the
 project's writers say what the JSON says; CSV columns and values; speed-accuracy for any class set."""
+
 import csv
 import json
 from html.parser import HTMLParser
@@ -27,7 +28,7 @@ def markdown_tables(text: str) -> dict[str, list[dict]]:
         elif line.startswith("| ") and title is not None and i + 1 < len(lines) and lines[i + 1].startswith("|---"):
             header = [c.strip() for c in line.strip("|").split(" | ")]
             rows = []
-            for row in lines[i + 2:]:
+            for row in lines[i + 2 :]:
                 if not row.startswith("| "):
                     break
                 rows.append(dict(zip(header, (c.strip() for c in row.strip("|").split(" | ")))))
@@ -82,8 +83,18 @@ def evaluated(tmp_path_factory):
     touch_fold = np.tile(np.arange(3), 12)
     contact_touch = np.repeat(np.arange(len(touch_class)), 2)
     X = np.abs(CENTRES[touch_class[contact_touch]] + rng.normal(0, 0.08, (len(contact_touch), 2)))
-    result = evaluate(X, contact_touch, touch_class, touch_fold, CLASSES, baselines=("gaussian",), trials=300,
-                      thresholds=(0.5, 0.9), max_contacts=6, settings={"dataset": "test blobs"})
+    result = evaluate(
+        X,
+        contact_touch,
+        touch_class,
+        touch_fold,
+        CLASSES,
+        baselines=("gaussian",),
+        trials=300,
+        thresholds=(0.5, 0.9),
+        max_contacts=6,
+        settings={"dataset": "test blobs"},
+    )
     result.info["evaluated_ranges"] = {}
     out = tmp_path_factory.mktemp("ev")
     written = write_evaluation(result, out, plots=True)
@@ -103,8 +114,11 @@ def test_evaluation_markdown_tables_say_what_the_json_says(evaluated):
         assert row["95 % CI low"] == f"{100 * want['ci_low']:.1f} %"
         assert row["n test"] == str(want["n_test"]) and row["forced"] == str(want["forced"])
     acc = {r["feature set"]: r for r in tables["Accuracy vs threshold"]}
-    assert set(acc) == (set(data["sequential"]) | {f"{fs}, in-order" for fs in data["in_order"]}
-                        | {f"{fs}, in-order repeated" for fs in data["in_order_repeated"]})
+    assert set(acc) == (
+        set(data["sequential"])
+        | {f"{fs}, in-order" for fs in data["in_order"]}
+        | {f"{fs}, in-order repeated" for fs in data["in_order_repeated"]}
+    )
     for fs, d in data["sequential"].items():
         for key, a in d["accuracy"].items():
             assert acc[fs][key] == f"{100 * a:.1f} %"
@@ -112,7 +126,10 @@ def test_evaluation_markdown_tables_say_what_the_json_says(evaluated):
         assert acc[f"{fs}, in-order"]["0.9"] == f"{100 * d['accuracy']['0.9']:.1f} %"
     for fs, d in data["in_order_repeated"].items():
         assert acc[f"{fs}, in-order repeated"]["0.9"] == f"{100 * d['accuracy']['0.9']:.1f} %"
-    rows = {(r["protocol"], r["features"], r["threshold"]): r for r in tables["In-order protocols at the headline thresholds"]}
+    rows = {
+        (r["protocol"], r["features"], r["threshold"]): r
+        for r in tables["In-order protocols at the headline thresholds"]
+    }
     for fs, d in data["in_order_repeated"].items():
         r = rows[("repeated", fs, "0.9")]
         assert r["trials"] == str(d["trials"]["0.9"]) and r["ran out"] == str(d["ran_out"]["0.9"])
@@ -135,8 +152,17 @@ def test_evaluation_csv_columns_and_values(evaluated):
     assert cols == SUMMARY_COLUMNS and len(rows) == len(data["summary"])
     assert float(rows[0]["accuracy"]) == data["summary"][0]["accuracy"]  # full precision
     cols, rows = read_csv(out / "accuracy.csv")
-    assert cols == ["feature_set", "threshold", "accuracy", "ci_low", "ci_high", "accuracy_decided", "mean_contacts",
-                    "forced", "trials"]
+    assert cols == [
+        "feature_set",
+        "threshold",
+        "accuracy",
+        "ci_low",
+        "ci_high",
+        "accuracy_decided",
+        "mean_contacts",
+        "forced",
+        "trials",
+    ]
     for r in rows:
         d = data["sequential"][r["feature_set"]]
         assert float(r["accuracy"]) == pytest.approx(d["accuracy"][r["threshold"]], abs=5e-7)
@@ -170,8 +196,14 @@ def test_experiment_report_and_csv_read_back(tmp_path):
     result = run_experiment(X, y, X, y, iterations=200, seed=2, thresholds=[0.0, 0.5, 0.99], max_contacts=8)
     written = write_experiment(result, tmp_path, plots=False)
     data = json.loads((tmp_path / "experiment.json").read_text())
-    assert {p.name for p in written} == {"experiment.json", "experiment.md", "experiment.html", "accuracy.csv",
-                                         "confusion.csv", "contacts_distribution.csv"}
+    assert {p.name for p in written} == {
+        "experiment.json",
+        "experiment.md",
+        "experiment.html",
+        "accuracy.csv",
+        "confusion.csv",
+        "contacts_distribution.csv",
+    }
     tables = markdown_tables((tmp_path / "experiment.md").read_text())
     paper = {r["feature set"]: r for r in tables["At threshold 0.99, against the paper's simulated experiment"]}
     assert paper["both"]["accuracy"] == f"{100 * data['accuracy']['both']['0.99']:.1f} %"
@@ -196,16 +228,25 @@ def test_speed_accuracy_covers_any_class_set(tmp_path):
     labels = ("press", "pat", "stroke", "pick", "slap")
     centres = np.array([[0.6, 0.3], [0.2, 0.4], [0.1, 2.0], [0.4, 0.8], [0.9, 0.1]])
     rng = np.random.default_rng(3)
-    trials = [InOrderTrial(p, labels[k], X, np.cumsum(X[:, 1] + 0.2))
-              for p in ("p1", "p2", "p3") for k in rng.permutation(np.repeat(np.arange(5), 3))
-              for X in [np.abs(centres[k] + rng.normal(0, 0.05, (4, 2)))]]
-    result, records = grouped_adaptation(trials, (0.5, 0.9), modes=(), stratified_k=3, classes=labels,
-                                         target_accuracy=0.5)
+    trials = [
+        InOrderTrial(p, labels[k], X, np.cumsum(X[:, 1] + 0.2))
+        for p in ("p1", "p2", "p3")
+        for k in rng.permutation(np.repeat(np.arange(5), 3))
+        for X in [np.abs(centres[k] + rng.normal(0, 0.05, (4, 2)))]
+    ]
+    result, records = grouped_adaptation(
+        trials, (0.5, 0.9), modes=(), stratified_k=3, classes=labels, target_accuracy=0.5
+    )
     speed = result["speed_accuracy"]
     assert {r["series"] for r in speed} == {"grouped/off", "stratified/off"}
     for r in speed:
-        mine = [x for x in records if x["series"] == r["series"] and x["threshold"] == r["threshold"]
-                and r["participant"] in ("all", x["participant"])]
+        mine = [
+            x
+            for x in records
+            if x["series"] == r["series"]
+            and x["threshold"] == r["threshold"]
+            and r["participant"] in ("all", x["participant"])
+        ]
         assert r["trials"] == len(mine) > 0
         assert r["accuracy"] == pytest.approx(np.mean([x["correct"] for x in mine]))
         assert r["contacts_mean"] == pytest.approx(np.mean([x["contacts_used"] for x in mine]))
@@ -219,8 +260,9 @@ def test_writer_cell_formats_and_lists(tmp_path):
     assert fmt(0.8312, "0.5", "percent") == "83.1 %" and fmt(0.8312, "0.5") == "0.831"
     assert fmt(2.0, "x", ".2f") == "2.00" and fmt(3, "x", ".1f") == "3.0" and fmt(3, "x") == "3"
     assert fmt(float("nan"), "accuracy", "percent") == "-" and fmt(None, "x", ".2f") == "-"
-    path = write_csv(tmp_path / "t.csv", [{"a": 1 / 3, "b": None, "c": "x"}, {"a": 2, "b": 0.5, "c": "y"}],
-                     formats={"a": ".4f"})
+    path = write_csv(
+        tmp_path / "t.csv", [{"a": 1 / 3, "b": None, "c": "x"}, {"a": 2, "b": 0.5, "c": "y"}], formats={"a": ".4f"}
+    )
     assert path.read_text() == "a,b,c\n0.3333,,x\n2.0000,0.5,y\n"
     rep = Report("t")
     rep.items(["one", "two <b>"])

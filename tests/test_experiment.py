@@ -65,7 +65,9 @@ def test_experiment_confusion_forced_and_distribution_are_consistent(experiment)
             assert np.trace(cm[:, :4]) / 500 == pytest.approx(data["accuracy"][fs][key])
             hist = data["contacts_distribution"][fs][key]
             assert sum(hist) == 500
-            assert np.dot(np.arange(1, len(hist) + 1), hist) / 500 == pytest.approx(data["contacts_per_decision"][fs][key])
+            assert np.dot(np.arange(1, len(hist) + 1), hist) / 500 == pytest.approx(
+                data["contacts_per_decision"][fs][key]
+            )
     # duration cannot tell hard from soft: those trials end forced at 0.99 rather than being guessed
     assert data["forced"]["duration"]["0.99"] > 100
 
@@ -120,5 +122,6 @@ def test_shipped_default_model_is_the_one_train_makes(tmp_path):
     out = tmp_path / "both.json"
     summary = json.loads(cli("train", "--out", str(out), "--json").stdout)
     assert summary["features"] == ["pressure", "duration"]
-    assert summary["training_hash"] == default_model().training_hash, \
+    assert summary["training_hash"] == default_model().training_hash, (
         "perception/data/default_model.json is stale: rerun `touch-emotion train --out perception/data/default_model.json`"
+    )

@@ -2,6 +2,7 @@
 
 Sessions are recorded in the test by ``touch-emotion run`` (small protocol, simulated participant).
 """
+
 from __future__ import annotations
 
 import csv
@@ -25,8 +26,7 @@ CLASSES = list(TOUCH_CLASSES)
 
 @pytest.fixture(scope="module")
 def session_b(tmp_path_factory) -> Path:
-    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="small-b", seed=11,
-                            participant="p09")
+    return recorded_session(tmp_path_factory.getbasetemp() / "te-sessions", name="small-b", seed=11, participant="p09")
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -140,10 +140,32 @@ def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path
 
 def _kill_mid_session(parent: Path) -> Path:
     """Start a real-time session, SIGKILL it once a trial is journalled; returns its folder."""
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", "--out", str(parent), "--quiet", "--seed", "2",
-                             "--participant", "p10", "--trials-per-touch", "2", "--pace", "realtime", "--pause", "0.2",
-                             "--parts", "left_forearm"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--out",
+            str(parent),
+            "--quiet",
+            "--seed",
+            "2",
+            "--participant",
+            "p10",
+            "--trials-per-touch",
+            "2",
+            "--pace",
+            "realtime",
+            "--pause",
+            "0.2",
+            "--parts",
+            "left_forearm",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         return wait_for_trials(parent, 1, proc)
     finally:
@@ -194,8 +216,12 @@ def test_bad_folders_give_one_line_errors(tmp_path, small_session):
     (foreign / "notes.txt").write_text("hello")
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
-    cases = {str(tmp_path / "missing"): "no such session folder", str(empty): "empty folder",
-             str(foreign): "not a touch-emotion session folder", str(a_file): "not a session folder"}
+    cases = {
+        str(tmp_path / "missing"): "no such session folder",
+        str(empty): "empty folder",
+        str(foreign): "not a touch-emotion session folder",
+        str(a_file): "not a session folder",
+    }
     for path, words in cases.items():
         r = cli("export", path, "--out", str(tmp_path / "o"))
         assert r.returncode == 2, (path, r.stdout, r.stderr)
@@ -244,10 +270,25 @@ def test_html_report_opens_in_headless_chromium_with_its_images(small_session, t
     assert n_img >= 4
     probe = tmp_path / "probe.html"  # the report with a checker script injected at the top of <head>
     probe.write_text(page.replace("<head>", "<head>" + CHECKER, 1))
-    r = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                        "--disable-component-update", "--disable-sync", "--no-first-run",
-                        f"--user-data-dir={tmp_path / 'chrome'}", "--virtual-time-budget=10000", "--dump-dom",
-                        probe.as_uri()], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'chrome'}",
+            "--virtual-time-budget=10000",
+            "--dump-dom",
+            probe.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr[-1000:]
     marker = '<pre id="__check">'
     assert marker in r.stdout, r.stdout[-500:]

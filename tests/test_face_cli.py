@@ -62,18 +62,21 @@ def test_all_writes_a_contact_sheet_of_every_expression(tmp_path):
         face = render_face(e.code, 80)
         res = cv2.matchTemplate(sheet, face, cv2.TM_SQDIFF)
         y, x = np.unravel_index(np.argmin(res), res.shape)
-        assert np.array_equal(sheet[y:y + 80, x:x + 80], face), e.name
+        assert np.array_equal(sheet[y : y + 80, x : x + 80], face), e.name
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--emotion", "joy"], "unknown emotion 'joy'"),
-    (["--code", "leb=04,reb=01,mou=38"], "missing eli"),
-    (["--size", "10", "--emotion", "anger"], "out of range"),
-    (["--emotion", "anger", "--code", "L01,R01,M38,S70"], "only one of"),
-    ([], "say which face"),
-    (["--expression", "hap", "--out", "no/such/dir/f.png"], "file not found"),
-    (["--touch", "caress", "--emotion-mapping", "hard=happiness"], "no emotion for touch soft"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--emotion", "joy"], "unknown emotion 'joy'"),
+        (["--code", "leb=04,reb=01,mou=38"], "missing eli"),
+        (["--size", "10", "--emotion", "anger"], "out of range"),
+        (["--emotion", "anger", "--code", "L01,R01,M38,S70"], "only one of"),
+        ([], "say which face"),
+        (["--expression", "hap", "--out", "no/such/dir/f.png"], "file not found"),
+        (["--touch", "caress", "--emotion-mapping", "hard=happiness"], "no emotion for touch soft"),
+    ],
+)
 def test_bad_arguments_give_one_line_error_and_nonzero_exit(tmp_path, args, needle):
     r = run(*args, cwd=tmp_path)
     assert r.returncode != 0

@@ -12,9 +12,16 @@ from perception.errors import BadInputError, ConfigError
 
 
 def decision(trial, touch, t=None):
-    return Decision(trial=trial, t=float(trial) if t is None else t, touch=touch, confidence=0.95,
-                    contacts_used=3, threshold=0.9, forced=touch is None,
-                    posterior=np.full(len(TOUCH_CLASSES), 1 / len(TOUCH_CLASSES)))
+    return Decision(
+        trial=trial,
+        t=float(trial) if t is None else t,
+        touch=touch,
+        confidence=0.95,
+        contacts_used=3,
+        threshold=0.9,
+        forced=touch is None,
+        posterior=np.full(len(TOUCH_CLASSES), 1 / len(TOUCH_CLASSES)),
+    )
 
 
 def test_start_shows_neutral_with_codes_commands_and_image():
@@ -35,7 +42,7 @@ def test_default_mapping_changes_and_hold_on_undecided():
     ev = ctrl.on_decision(decision(1, "hard"))
     assert ev.emotion == "happiness" and ev.expression == "hap" and ev.trial == 1 and ev.t == 1.0
     assert ctrl.on_decision(decision(2, "hard")) is None  # unchanged emotion: no event
-    assert ctrl.on_decision(decision(3, None)) is None    # forced / undecided keeps the face
+    assert ctrl.on_decision(decision(3, None)) is None  # forced / undecided keeps the face
     assert ctrl.emotion == "happiness"
     expected = {"soft": "shyness", "caress": "disgust", "pinch": "anger"}
     for i, (touch, emotion) in enumerate(expected.items(), start=4):
@@ -63,8 +70,9 @@ def test_command_strings_for_each_emotion():
     # disgust has no ini entry: raw codes, in set-all order L, R, M, S
     assert fc.face_commands("disgust") == ("set raw L08", "set raw R01", "set raw M1A", "set raw S38")
     for e in EXPRESSIONS.values():
-        assert fc.face_commands(e) == ((f"set all {e.name}",) if e.stock else
-                                       tuple(f"set raw {r}" for r in e.code.raw()))
+        assert fc.face_commands(e) == (
+            (f"set all {e.name}",) if e.stock else tuple(f"set raw {r}" for r in e.code.raw())
+        )
     assert fc.face_commands("hap", raw=True) == ("set raw L02", "set raw R02", "set raw M0B", "set raw S70")
     assert fc.EmotionController(raw_commands=True).start(0).commands[0] == "set raw L02"
     assert fc.set_command("mou", "sad") == "set mou sad"
@@ -76,27 +84,30 @@ def test_command_strings_for_each_emotion():
 
 def test_mapping_from_json_file_and_cli_string(tmp_path):
     path = tmp_path / "map.json"
-    path.write_text(json.dumps({"hard": "anger", "soft": "happiness", "caress": "shyness",
-                                "pinch": "disgust"}))
+    path.write_text(json.dumps({"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}))
     ctrl = fc.EmotionController(mapping=str(path))
     assert ctrl.on_decision(decision(1, "hard")).emotion == "anger"
     assert ctrl.on_decision(decision(2, "pinch")).emotion == "disgust"
     m = fc.load_mapping("hard=sadness, soft=surprise,caress=neutral,pinch=Anger")
     assert m == {"hard": "sadness", "soft": "surprise", "caress": "neutral", "pinch": "anger"}
     assert list(fc.load_mapping(path)) == list(TOUCH_CLASSES)
-    assert fc.load_mapping(None) == {"hard": "happiness", "soft": "shyness",
-                                     "caress": "disgust", "pinch": "anger"}
+    assert fc.load_mapping(None) == {"hard": "happiness", "soft": "shyness", "caress": "disgust", "pinch": "anger"}
 
 
-@pytest.mark.parametrize("mapping,needle", [
-    ({"hard": "happiness", "soft": "shyness", "caress": "disgust"}, "no emotion for touch pinch"),
-    ({"hard": "joy", "soft": "shyness", "caress": "disgust", "pinch": "anger"}, "unknown emotion 'joy'"),
-    ({"hard": "happiness", "soft": "shyness", "caress": "disgust", "pinch": "anger", "tickle": "hap"},
-     "unknown touch class 'tickle'"),
-    ({"hard": 3, "soft": "shyness", "caress": "disgust", "pinch": "anger"}, "unknown emotion 3"),
-    ("hard=happiness,soft", "expected touch=emotion pairs"),
-    ("hard=happiness,hard=anger,caress=disgust,pinch=anger", "given twice"),
-])
+@pytest.mark.parametrize(
+    "mapping,needle",
+    [
+        ({"hard": "happiness", "soft": "shyness", "caress": "disgust"}, "no emotion for touch pinch"),
+        ({"hard": "joy", "soft": "shyness", "caress": "disgust", "pinch": "anger"}, "unknown emotion 'joy'"),
+        (
+            {"hard": "happiness", "soft": "shyness", "caress": "disgust", "pinch": "anger", "tickle": "hap"},
+            "unknown touch class 'tickle'",
+        ),
+        ({"hard": 3, "soft": "shyness", "caress": "disgust", "pinch": "anger"}, "unknown emotion 3"),
+        ("hard=happiness,soft", "expected touch=emotion pairs"),
+        ("hard=happiness,hard=anger,caress=disgust,pinch=anger", "given twice"),
+    ],
+)
 def test_invalid_mappings_are_rejected_clearly(mapping, needle):
     with pytest.raises(ConfigError, match=needle):
         fc.EmotionController(mapping=mapping)

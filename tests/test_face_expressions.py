@@ -39,7 +39,11 @@ def test_emotion_names_and_default_mapping():
     assert {ex.for_emotion(e).name for e in ex.PAPER_EMOTIONS} == {"hap", "shy", "dis", "ang"}
     assert tuple(ex.DEFAULT_TOUCH_TO_EMOTION) == TOUCH_CLASSES
     assert ex.DEFAULT_TOUCH_TO_EMOTION == {
-        "hard": "happiness", "soft": "shyness", "caress": "disgust", "pinch": "anger"}
+        "hard": "happiness",
+        "soft": "shyness",
+        "caress": "disgust",
+        "pinch": "anger",
+    }
     assert ex.expression("HAP") is ex.expression("happiness")
 
 
@@ -72,26 +76,32 @@ def test_parse_code_both_forms_and_format_round_trip():
     assert ex.find_expression(ex.FaceCode(0, 0, 0, 0)) is None
 
 
-@pytest.mark.parametrize("text,needle", [
-    ("X02", "expected a letter L, R, M or S"),
-    ("L2", "expected a letter"),
-    ("LZZ", "not two hex digits"),
-    ("M100", "expected a letter"),
-    ("", "expected a letter"),
-])
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("X02", "expected a letter L, R, M or S"),
+        ("L2", "expected a letter"),
+        ("LZZ", "not two hex digits"),
+        ("M100", "expected a letter"),
+        ("", "expected a letter"),
+    ],
+)
 def test_invalid_raw_codes_are_rejected_clearly(text, needle):
     with pytest.raises(ConfigError, match=needle):
         ex.parse_raw(text)
 
 
-@pytest.mark.parametrize("text,needle", [
-    ("leb=04,reb=01,mou=38", "missing eli"),
-    ("leb=04,leb=01,mou=38,eli=38", "leb given twice"),
-    ("nose=01,leb=04,reb=01,mou=38,eli=38", "unknown part 'nose'"),
-    ("leb=4G,reb=01,mou=38,eli=38", "part leb: '4G' is not two hex digits"),
-    ("leb=100,reb=01,mou=38,eli=38", "not two hex digits"),
-    ("   ", "empty face code"),
-])
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("leb=04,reb=01,mou=38", "missing eli"),
+        ("leb=04,leb=01,mou=38,eli=38", "leb given twice"),
+        ("nose=01,leb=04,reb=01,mou=38,eli=38", "unknown part 'nose'"),
+        ("leb=4G,reb=01,mou=38,eli=38", "part leb: '4G' is not two hex digits"),
+        ("leb=100,reb=01,mou=38,eli=38", "not two hex digits"),
+        ("   ", "empty face code"),
+    ],
+)
 def test_invalid_face_codes_are_rejected_clearly(text, needle):
     with pytest.raises(ConfigError, match=needle):
         ex.parse_code(text)

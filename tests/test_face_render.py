@@ -129,7 +129,7 @@ def test_contact_sheet_holds_every_expression():
         face = render.render_face(e.code, 96)
         res = cv2.matchTemplate(sheet, face, cv2.TM_SQDIFF)
         y, x = np.unravel_index(np.argmin(res), res.shape)
-        n_found += np.array_equal(sheet[y:y + 96, x:x + 96], face)
+        n_found += np.array_equal(sheet[y : y + 96, x : x + 96], face)
     assert n_found == len(EXPRESSIONS)
     with pytest.raises(ConfigError):
         render.contact_sheet([], size=96)

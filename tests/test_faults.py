@@ -1,6 +1,7 @@
 """Fault injection (issue 14, docs/RELIABILITY.md): a dead stream, a full disk, lost journal lines,
 cut and hostile files, kill points. Real components throughout: sessions recorded by the recorder
 or the CLI, files read back, a tmpfs for the full disk, a real LSL outlet and a real yarpserver."""
+
 from __future__ import annotations
 
 import json
@@ -28,8 +29,14 @@ SMALL = ("--parts", "left_upper_arm", "--quiet")
 def record_demo(folder: Path, n_trials: int = 6, **kw) -> Path:
     from recorder import SessionRecorder
 
-    with SessionRecorder(folder, {"participant": "P01", "n_trials": n_trials}, model=DemoModel(), min_free_bytes=0,
-                         parts=("left_upper_arm",), **kw) as rec:
+    with SessionRecorder(
+        folder,
+        {"participant": "P01", "n_trials": n_trials},
+        model=DemoModel(),
+        min_free_bytes=0,
+        parts=("left_upper_arm",),
+        **kw,
+    ) as rec:
         for ev in demo_session(n_trials=n_trials):
             rec.record(ev)
     return folder
@@ -55,6 +62,7 @@ def copy_of(src: Path, dst: Path) -> Path:
 
 
 # --- the three records: session.json, trials.jsonl, MCAP trial ends ------------------------------
+
 
 def test_reconciliation_recovers_journal_lines_from_the_mcap(demo, tmp_path):
     from recorder.reader import SessionReader
@@ -109,6 +117,7 @@ def test_export_reports_lost_journal_lines_and_is_not_complete(demo, tmp_path):
 
 
 # --- cut and corrupt files ------------------------------------------------------------------------
+
 
 def test_rrd_cut_mid_message_is_read_up_to_the_cut(demo, tmp_path):
     import warnings
@@ -167,11 +176,12 @@ def test_corrupt_session_json_and_mcap_are_one_line_errors(demo, cli_session, tm
     scrambled = copy_of(cli_session, tmp_path / "scrambled")
     data = bytearray((scrambled / "session.mcap").read_bytes())
     mid = len(data) // 2
-    data[mid:mid + 2000] = os.urandom(2000)
+    data[mid : mid + 2000] = os.urandom(2000)
     (scrambled / "session.mcap").write_bytes(bytes(data))
     one_line_error(cli("replay", scrambled, "--out", tmp_path / "rp"), "session.mcap is corrupt")
-    one_line_error(cli("run", "--source", f"recorded:{scrambled}", "--out", tmp_path / "o", *SMALL),
-                   "session.mcap is corrupt")
+    one_line_error(
+        cli("run", "--source", f"recorded:{scrambled}", "--out", tmp_path / "o", *SMALL), "session.mcap is corrupt"
+    )
 
 
 def test_output_paths_blocked_by_a_file_are_one_line_errors(demo, tmp_path):
@@ -181,7 +191,9 @@ def test_output_paths_blocked_by_a_file_are_one_line_errors(demo, tmp_path):
     one_line_error(cli("run", "--trials-per-touch", 1, "--out", blocker / "sub", *SMALL), "is a file")
     one_line_error(cli("export", demo, "--out", blocker, "--format", "json"), "a file of that name exists")
     one_line_error(cli("export", demo, "--out", blocker / "sub", "--format", "json"), "is a file")
-    one_line_error(cli("audit", demo, "--no-rrd", "--quiet", "--out", blocker / "sub", "--format", "json"), str(blocker))
+    one_line_error(
+        cli("audit", demo, "--no-rrd", "--quiet", "--out", blocker / "sub", "--format", "json"), str(blocker)
+    )
     one_line_error(cli("review", demo, "--screenshot", blocker / "x.png"), str(blocker))
     assert blocker.read_text() == "in the way\n"
 
@@ -200,21 +212,39 @@ def test_screenshot_of_an_empty_recording_is_refused(demo, tmp_path):
 # --- a full disk ----------------------------------------------------------------------------------
 
 
-
 def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     from recorder.reader import SessionReader
     from recorder.rrd_read import open_rrd
 
-    r = cli("run", "--trials-per-touch", 4, "--seed", 4, "--min-free", 0, "--out", small_disk,
-            "--parts", "left_upper_arm,torso,left_forearm", "--quiet", timeout=120)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        4,
+        "--seed",
+        4,
+        "--min-free",
+        0,
+        "--out",
+        small_disk,
+        "--parts",
+        "left_upper_arm,torso,left_forearm",
+        "--quiet",
+        timeout=120,
+    )
     folder = next(small_disk.iterdir())
-    line = one_line_error(r, "disk full: ", f"completed trials are safe in {folder}",
-                          f"free space and run touch-emotion resume {folder}")
+    line = one_line_error(
+        r, "disk full: ", f"completed trials are safe in {folder}", f"free space and run touch-emotion resume {folder}"
+    )
     n = int(line.split("disk full: ")[1].split()[0])
     meta = json.loads((folder / "session.json").read_text())
     assert meta["status"] == "interrupted" and meta["segments"][-1]["failure"] == "disk full"
-    assert sorted(p.name for p in folder.iterdir()) == [".session.lock", "session.json", "session.mcap",
-                                                        "session.rrd", "trials.jsonl"]  # no temp file
+    assert sorted(p.name for p in folder.iterdir()) == [
+        ".session.lock",
+        "session.json",
+        "session.mcap",
+        "session.rrd",
+        "trials.jsonl",
+    ]  # no temp file
     reader = SessionReader(folder)
     assert reader.status == "interrupted" and len(reader.reconcile().trials) >= n
     with open_rrd(folder / "session.rrd") as rrd:  # cut mid-message by the full disk
@@ -234,6 +264,7 @@ def test_start_check_leaves_no_empty_session_folder(small_disk):
 
 
 # --- kill points ----------------------------------------------------------------------------------
+
 
 def _children_running(pattern: str) -> list[int]:
     out = []
@@ -255,13 +286,25 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
     with open(big, "ab") as f:  # concatenated streams: a file rerun takes a while to compact
         for _ in range(40):
             f.write((demo / "session.rrd").read_bytes())
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from pathlib import Path; "
-                             "from recorder.rerun_stream import finalize_rrd; finalize_rrd(Path(sys.argv[1]))", str(big)],
-                            cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from pathlib import Path; "
+            "from recorder.rerun_stream import finalize_rrd; finalize_rrd(Path(sys.argv[1]))",
+            str(big),
+        ],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     # what a kill leaves (if the child had written anything): the compaction's temporary file, a
     # temporary session.json, and the same from an earlier version (*.optimizing, session.json.tmp)
-    left = [s / ".session.rrd.4242.tmp", s / ".session.json.4242.tmp", s / "session.rrd.optimizing",
-            s / "session.json.tmp"]
+    left = [
+        s / ".session.rrd.4242.tmp",
+        s / ".session.json.4242.tmp",
+        s / "session.rrd.optimizing",
+        s / "session.json.tmp",
+    ]
     deadline = time.monotonic() + 60
     while not _children_running(f"optimize {big}") and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -281,6 +324,7 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
 
 
 # --- hostile names and paths ----------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", ["1985-03-12", "12.03.1985", "19850312", "AB123456C", "07700-900123"])
 def test_pseudonym_refuses_dates_and_id_numbers(name):
@@ -316,19 +360,52 @@ def test_recording_keeps_names_not_paths(cli_session, tmp_path):
 def test_viewer_url_with_nothing_listening_is_one_warning(tmp_path):
     from recorder.viewer import free_port
 
-    r = cli("run", "--trials-per-touch", 1, "--out", tmp_path, "--viewer",
-            f"rerun+http://127.0.0.1:{free_port()}/proxy", *SMALL)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        1,
+        "--out",
+        tmp_path,
+        "--viewer",
+        f"rerun+http://127.0.0.1:{free_port()}/proxy",
+        *SMALL,
+    )
     assert r.returncode == 0, r.stderr
     assert "ERROR" not in r.stderr and r.stderr.count("no Rerun viewer listening") == 1, r.stderr
 
 
 # --- live streams that die, and come back -----------------------------------------------------
 
+
 def _live_run(spec: str, out: Path, *extra, env=None, trials: int = 3) -> subprocess.Popen:
-    return subprocess.Popen([*TE, "run", "--source", spec, "--touches", "hard", "--threshold", "0.3",
-                             "--trials-per-touch", str(trials), "--pause", "0.2", "--max-trial-s", "15", "--out", str(out),
-                             "--quiet", *extra], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    return subprocess.Popen(
+        [
+            *TE,
+            "run",
+            "--source",
+            spec,
+            "--touches",
+            "hard",
+            "--threshold",
+            "0.3",
+            "--trials-per-touch",
+            str(trials),
+            "--pause",
+            "0.2",
+            "--max-trial-s",
+            "15",
+            "--out",
+            str(out),
+            "--quiet",
+            *extra,
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _wait_for(cond, timeout: float, what: str):
@@ -362,7 +439,7 @@ def _stop_pauses_then_aborts(session: subprocess.Popen, out: Path, kill_publishe
     """The publisher dies: after --stream-timeout the session pauses with a message; SIGTERM then
     ends it (aborted, resumable) whether or not the stream came back."""
     kill_publisher()
-    _wait_for(lambda: (out.glob("*/session.json")), PATIENCE_S, "the session folder")
+    _wait_for(lambda: out.glob("*/session.json"), PATIENCE_S, "the session folder")
     time.sleep(2.5)  # past the 1 s stream timeout
     if restart_publisher is not None:
         restart_publisher()
@@ -386,9 +463,14 @@ def lsl_env():
 
 
 def _lsl_publisher(name: str, env) -> subprocess.Popen:
-    return subprocess.Popen([*TE, "simulate-skin", "--lsl", name, "--parts", "left_upper_arm", "--touch", "hard",
-                             "--duration", "120"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    return subprocess.Popen(
+        [*TE, "simulate-skin", "--lsl", name, "--parts", "left_upper_arm", "--touch", "hard", "--duration", "120"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGKILL) -> None:
@@ -421,8 +503,9 @@ def _publisher_dies_and_returns(session, pub, restart, tmp_path):
     try:
         _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         _stop(pub)
-        assert session.poll() is None and _journal_lines(tmp_path) < DIES_AND_RETURNS_TRIALS, \
+        assert session.poll() is None and _journal_lines(tmp_path) < DIES_AND_RETURNS_TRIALS, (
             "the session ended before its stream died: nothing tested"
+        )
         time.sleep(2.0)
         pubs.append(restart())
         _, err = session.communicate(timeout=HANG_S)
@@ -460,17 +543,30 @@ YARP_PORT = "/icub/skin/left_arm_comp"
 
 
 def _yarp_publisher(server) -> subprocess.Popen:
-    proc = subprocess.Popen([*TE, "simulate-skin", "--yarp", YARP_PORT, "--touch", "hard", "--duration", "120"],
-                            cwd=ROOT, env=server.env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [*TE, "simulate-skin", "--yarp", YARP_PORT, "--touch", "hard", "--duration", "120"],
+        cwd=ROOT,
+        env=server.env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     server.wait_registered(YARP_PORT)
     return proc
 
 
 def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
-    session = _live_run(f"yarp:{YARP_PORT}", tmp_path, "--stream-timeout", "1", "--yarp-server",
-                        yarp_server.address, env=yarp_server.env, trials=50)
+    session = _live_run(
+        f"yarp:{YARP_PORT}",
+        tmp_path,
+        "--stream-timeout",
+        "1",
+        "--yarp-server",
+        yarp_server.address,
+        env=yarp_server.env,
+        trials=50,
+    )
     pubs = [pub]
     try:
         _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
@@ -484,7 +580,13 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
 
 def test_yarp_stream_dies_and_returns_and_the_session_goes_on(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
-    session = _live_run(f"yarp:{YARP_PORT}", tmp_path, "--yarp-server", yarp_server.address, env=yarp_server.env,
-                        trials=DIES_AND_RETURNS_TRIALS)
+    session = _live_run(
+        f"yarp:{YARP_PORT}",
+        tmp_path,
+        "--yarp-server",
+        yarp_server.address,
+        env=yarp_server.env,
+        trials=DIES_AND_RETURNS_TRIALS,
+    )
     folder = _publisher_dies_and_returns(session, pub, lambda: _yarp_publisher(yarp_server), tmp_path)
     assert _gaps(folder)

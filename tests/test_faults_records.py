@@ -2,6 +2,7 @@
 MCAP is gone or whose journal is cut, a killed session replayed with the shipped model, a full disk
 during export, absolute paths in reports, and the smaller ones (a killed segment's trial count,
 audit warnings, option names). Real CLI subprocesses, real files read back (docs/RELIABILITY.md)."""
+
 from __future__ import annotations
 
 import csv
@@ -78,9 +79,28 @@ def test_replaying_a_folder_with_a_cut_journal_runs_every_recorded_trial(session
 
 def test_a_killed_session_replays_with_the_shipped_model(tmp_path):
     out = tmp_path / "runs"
-    proc = subprocess.Popen([*TE, "run", "--trials-per-touch", "1", "--seed", "5", "--pace", "realtime", "--pause", "0", "--out",
-                             str(out), *SMALL], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            *TE,
+            "run",
+            "--trials-per-touch",
+            "1",
+            "--seed",
+            "5",
+            "--pace",
+            "realtime",
+            "--pause",
+            "0",
+            "--out",
+            str(out),
+            *SMALL,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         wait_for_trials(out, 1, proc)
     finally:
@@ -109,8 +129,11 @@ def test_reports_and_manifests_carry_no_absolute_path(session, tmp_path):
     x = tmp_path / "x"
     r = cli("export", session, "--out", x, "--format", "json,csv")
     assert r.returncode == 0, r.stderr
-    for name in ("manifest.json", *[str(p.relative_to(x)) for p in x.rglob("summary.json")],
-                 *[str(p.relative_to(x)) for p in x.rglob("sessions.csv")]):
+    for name in (
+        "manifest.json",
+        *[str(p.relative_to(x)) for p in x.rglob("summary.json")],
+        *[str(p.relative_to(x)) for p in x.rglob("sessions.csv")],
+    ):
         _no_absolute_path((x / name).read_text(), session.parent, x)
     summary = json.loads(next(x.glob("*/summary.json")).read_text())
     folder = next(x.glob("*/summary.json")).parent
@@ -142,13 +165,15 @@ def test_audit_prints_the_records_disagreements(session, tmp_path):
 def test_option_errors_name_the_right_option_and_thing(tmp_path):
     one_line_error(cli("collect", "--touches-per-class", 0, "--out", tmp_path / "c", *SMALL), "--touches-per-class")
     (tmp_path / "empty").mkdir()
-    line = one_line_error(cli("train", "--from", tmp_path / "empty", "--out", tmp_path / "m.json"), str(tmp_path / "empty"))
+    line = one_line_error(
+        cli("train", "--from", tmp_path / "empty", "--out", tmp_path / "m.json"), str(tmp_path / "empty")
+    )
     assert "is a yarpdatadumper folder" not in line and "neither" in line
-    one_line_error(cli("run", "--adapt", "supervised", "--adapt-strength", "inf", "--out", tmp_path / "r", *SMALL),
-                   "--adapt-strength")
+    one_line_error(
+        cli("run", "--adapt", "supervised", "--adapt-strength", "inf", "--out", tmp_path / "r", *SMALL),
+        "--adapt-strength",
+    )
     assert not (tmp_path / "r").exists() or list((tmp_path / "r").iterdir()) == []
-
-
 
 
 def test_export_to_a_full_disk_names_the_file_and_leaves_no_temporary_file(session, small_disk):

@@ -2,6 +2,7 @@
 participants.tsv that is not UTF-8, one participant started twice at once, a start check that
 fails after the folder was claimed (a Foxglove port in use), two runs of one pseudonym in the
 same second. Real CLI subprocesses, real files read back (docs/RELIABILITY.md)."""
+
 from __future__ import annotations
 
 import json
@@ -16,12 +17,13 @@ TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--touches", "hard")
 
 
-
-
 def test_study_init_never_overwrites_another_datasets_files(tmp_path):
     root = tmp_path / "bids"
     root.mkdir()
-    theirs = {"participants.tsv": "participant_id\tage\nsub-01\t33\n", "dataset_description.json": '{"Name": "theirs"}\n'}
+    theirs = {
+        "participants.tsv": "participant_id\tage\nsub-01\t33\n",
+        "dataset_description.json": '{"Name": "theirs"}\n',
+    }
     for name, text in theirs.items():
         (root / name).write_text(text)
     one_line_error(cli("study", "init", root, "--name", "mine"), str(root), "participants.tsv", "nothing written")
@@ -31,8 +33,9 @@ def test_study_init_never_overwrites_another_datasets_files(tmp_path):
 def test_participants_tsv_not_utf8_is_one_line_naming_the_file(tmp_path):
     root = tmp_path / "s"
     assert cli("study", "init", root, "--name", "pilot", "--trials-per-touch", 1).returncode == 0
-    (root / "participants.tsv").write_bytes("participant_id\tgroup\tcounterbalance_index\nsub-P01\tJürgen\t0\n"
-                                            .encode("latin-1"))
+    (root / "participants.tsv").write_bytes(
+        "participant_id\tgroup\tcounterbalance_index\nsub-P01\tJürgen\t0\n".encode("latin-1")
+    )
     path = str(root / "participants.tsv")
     one_line_error(cli("study", "summary", root), path, "not UTF-8")
     one_line_error(cli("run", "--study", root, "--participant", "P01", *SMALL), path, "not UTF-8")

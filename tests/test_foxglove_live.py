@@ -1,5 +1,6 @@
 """`run --foxglove PORT`: the session served live on 127.0.0.1 by the foxglove-sdk WebSocket server,
 read by a real WebSocket client speaking the Foxglove WebSocket protocol."""
+
 from __future__ import annotations
 
 import asyncio
@@ -70,9 +71,29 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
 
 def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_client(tmp_path):
     port = _free_port()
-    cmd = [sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet", "--seed", "4", "--pace", "realtime",
-           "--trials-per-touch", "2", "--touches", "hard,caress", "--threshold", "0.3", "--parts", "left_forearm",
-           "--foxglove", str(port)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sessions",
+        "run",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        "--seed",
+        "4",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        "2",
+        "--touches",
+        "hard,caress",
+        "--threshold",
+        "0.3",
+        "--parts",
+        "left_forearm",
+        "--foxglove",
+        str(port),
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     try:
         want = {"/skin/left_forearm/raw", S.TOPIC_HEATMAP, S.TOPIC_DECISION, S.TOPIC_PLOT_DECISION}
@@ -98,7 +119,9 @@ def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_clie
 
     session = next(tmp_path.iterdir())
     with open(session / "session.mcap", "rb") as f:
-        recorded = {json.loads(m.data)["trial"]: m for _, _, m in make_reader(f).iter_messages(topics=[S.TOPIC_DECISION])}
+        recorded = {
+            json.loads(m.data)["trial"]: m for _, _, m in make_reader(f).iter_messages(topics=[S.TOPIC_DECISION])
+        }
     assert recorded[decision["trial"]].data == data and recorded[decision["trial"]].log_time == log_time
     # and the server is gone with the session
     with pytest.raises(OSError):
@@ -110,9 +133,28 @@ def test_a_port_in_use_is_a_one_line_error_before_the_session_starts(tmp_path):
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        r = subprocess.run([sys.executable, "-m", "sessions", "run", "--out", str(tmp_path), "--quiet",
-                            "--trials-per-touch", "1", "--touches", "hard", "--threshold", "0.3",
-                            "--foxglove", str(port)], capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "run",
+                "--out",
+                str(tmp_path),
+                "--quiet",
+                "--trials-per-touch",
+                "1",
+                "--touches",
+                "hard",
+                "--threshold",
+                "0.3",
+                "--foxglove",
+                str(port),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert r.returncode != 0
     assert "cannot serve Foxglove on 127.0.0.1" in r.stderr and "Traceback" not in r.stderr
 
@@ -135,7 +177,10 @@ def test_which_websocket_subprotocols_the_live_server_accepts():
             return exc.response.status_code, bytes(exc.response.body or b"").decode()
 
     try:
-        assert asyncio.run(attempt(["foxglove.websocket.v1"])) == (400, "Missing expected sec-websocket-protocol header")
+        assert asyncio.run(attempt(["foxglove.websocket.v1"])) == (
+            400,
+            "Missing expected sec-websocket-protocol header",
+        )
         assert asyncio.run(attempt(None))[0] == 400
         assert asyncio.run(attempt(["foxglove.sdk.v1"])) == ("foxglove.sdk.v1", "serverInfo")
         # a client offering both (newer Foxglove releases) is served the new one

@@ -1,4 +1,5 @@
 """import --check: warnings (exit 0, one line each), hostile .npz files (one line, non-zero), chunked reading."""
+
 import io
 import zipfile
 from pathlib import Path
@@ -30,11 +31,12 @@ def spiky(tmp_path, t_scale=1.0, labels=("hard", "soft")):
     segs = []
     for k in range(6):
         a = 100 + 230 * k
-        v[a:a + 30, 100:106] = 120.0
+        v[a : a + 30, 100:106] = 120.0
         segs.append(Segment(a / 50 * t_scale, (a + 29) / 50 * t_scale, labels[k % len(labels)], k))
     v[[20, 60, 700, 1450], [5, 300, 400, 700]] = 255.0  # idle spikes
-    rec = make_recording(v, np.arange(T) / 50 * t_scale, part="left_upper_arm", segments=segs,
-                         allow_unknown_labels=True)
+    rec = make_recording(
+        v, np.arange(T) / 50 * t_scale, part="left_upper_arm", segments=segs, allow_unknown_labels=True
+    )
     return save_npz(rec, tmp_path / "spiky.npz")
 
 
@@ -80,8 +82,9 @@ def test_truncated_and_huge_header_npz_give_one_line_errors(tmp_path):
             out.writestr(name, raw)
     one_line_error(cli("import", "--check", tmp_path / "huge.npz"), "header claims shape (1000000000, 256)")
     # and as a replay source
-    one_line_error(cli("run", "--source", f"recorded:{tmp_path / 'huge.npz'}", "--quiet", "--out", tmp_path / "o"),
-                   "header claims")
+    one_line_error(
+        cli("run", "--source", f"recorded:{tmp_path / 'huge.npz'}", "--quiet", "--out", tmp_path / "o"), "header claims"
+    )
 
 
 def test_frames_are_read_in_chunks_and_replay_streams_them(tmp_path, monkeypatch):

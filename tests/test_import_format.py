@@ -1,4 +1,5 @@
 """The generic import format: round trips, the validator's messages, replay, and the CLI."""
+
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +33,13 @@ def _recording(n=768, T=50, part="left_upper_arm", positions=None):
 
 
 def _npz(path, **arrays):
-    base = dict(format=np.array(FORMAT_NAME), version=np.array(1), frames=np.zeros((5, 192)),
-                t=np.arange(5) * 0.02, part=np.array("left_hand"))
+    base = dict(
+        format=np.array(FORMAT_NAME),
+        version=np.array(1),
+        frames=np.zeros((5, 192)),
+        t=np.arange(5) * 0.02,
+        part=np.array("left_hand"),
+    )
     base.update(arrays)
     for k in [k for k, v in base.items() if v is None]:
         del base[k]
@@ -63,9 +69,17 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
     pos = np.stack([np.arange(16) % 4, np.arange(16) // 4], 1).astype(float) * 5.0
     frames = np.zeros((8, 16))
     frames[2:5, 5] = 1023.0  # a 10-bit sensor at full scale
-    path = _npz(tmp_path / "f.npz", part=None, positions=pos, frames=frames, t=np.arange(8) * 0.01,
-                full_scale=np.array(1023.0), segment_start=np.array([0.02]), segment_end=np.array([0.04]),
-                segment_label=np.array(["pinch"]))
+    path = _npz(
+        tmp_path / "f.npz",
+        part=None,
+        positions=pos,
+        frames=frames,
+        t=np.arange(8) * 0.01,
+        full_scale=np.array(1023.0),
+        segment_start=np.array([0.02]),
+        segment_end=np.array([0.04]),
+        segment_label=np.array(["pinch"]),
+    )
     rec = load_recording(path)
     assert rec.part is None and rec.positions.shape == (16, 2) and rec.full_scale == 1023.0
     np.testing.assert_array_equal(rec.taxel_positions, pos.astype(np.float32))
@@ -78,28 +92,37 @@ def test_foreign_array_with_layout_and_full_scale_is_rescaled(tmp_path):
         ImportReplay(rec, part="torso")
 
 
-@pytest.mark.parametrize("arrays, message", [
-    (dict(format=np.array("other")), "'format' must be 'touch-emotion-import'"),
-    (dict(version=np.array(2)), "'version' must be 1"),
-    (dict(frames=None), "missing 'frames'"),
-    (dict(frames=np.zeros((5, 100))), "part left_hand has 192 values a frame, 'frames' has 100"),
-    (dict(part=np.array("left_foot")), "unknown part 'left_foot'"),
-    (dict(part=None), "give 'part'"),
-    (dict(t=np.arange(4) * 0.02), "'t' has 4 timestamps for 5 frames"),
-    (dict(t=np.array([0, 0.02, 0.02, 0.06, 0.08])), "strictly increasing (frame 2"),
-    (dict(frames=np.full((5, 192), np.nan)), "NaN/inf values"),
-    (dict(frames=-np.ones((5, 192))), "negative values"),
-    (dict(frames=np.full((5, 192), 300.0)), "exceeds full_scale 255"),
-    (dict(segment_start=np.array([0.0]), segment_end=np.array([0.02])), "need all of"),
-    (dict(segment_start=np.array([0.0]), segment_end=np.array([0.02]), segment_label=np.array(["tickle"])),
-     "label 'tickle' (1 segment) is not one of hard, soft, caress, pinch; pass --allow-unknown-labels"),
-    (dict(segment_start=np.array([0.05]), segment_end=np.array([0.01]), segment_label=np.array(["hard"])),
-     "end must be >= start"),
-    (dict(segment_start=np.array([5.0]), segment_end=np.array([6.0]), segment_label=np.array(["hard"])),
-     "outside the recording"),
-    (dict(metadata=np.array("{not json")), "'metadata' is not JSON"),
-    (dict(extra=np.zeros(3)), "unknown keys ['extra']"),
-])
+@pytest.mark.parametrize(
+    "arrays, message",
+    [
+        (dict(format=np.array("other")), "'format' must be 'touch-emotion-import'"),
+        (dict(version=np.array(2)), "'version' must be 1"),
+        (dict(frames=None), "missing 'frames'"),
+        (dict(frames=np.zeros((5, 100))), "part left_hand has 192 values a frame, 'frames' has 100"),
+        (dict(part=np.array("left_foot")), "unknown part 'left_foot'"),
+        (dict(part=None), "give 'part'"),
+        (dict(t=np.arange(4) * 0.02), "'t' has 4 timestamps for 5 frames"),
+        (dict(t=np.array([0, 0.02, 0.02, 0.06, 0.08])), "strictly increasing (frame 2"),
+        (dict(frames=np.full((5, 192), np.nan)), "NaN/inf values"),
+        (dict(frames=-np.ones((5, 192))), "negative values"),
+        (dict(frames=np.full((5, 192), 300.0)), "exceeds full_scale 255"),
+        (dict(segment_start=np.array([0.0]), segment_end=np.array([0.02])), "need all of"),
+        (
+            dict(segment_start=np.array([0.0]), segment_end=np.array([0.02]), segment_label=np.array(["tickle"])),
+            "label 'tickle' (1 segment) is not one of hard, soft, caress, pinch; pass --allow-unknown-labels",
+        ),
+        (
+            dict(segment_start=np.array([0.05]), segment_end=np.array([0.01]), segment_label=np.array(["hard"])),
+            "end must be >= start",
+        ),
+        (
+            dict(segment_start=np.array([5.0]), segment_end=np.array([6.0]), segment_label=np.array(["hard"])),
+            "outside the recording",
+        ),
+        (dict(metadata=np.array("{not json")), "'metadata' is not JSON"),
+        (dict(extra=np.zeros(3)), "unknown keys ['extra']"),
+    ],
+)
 def test_validator_rejects_bad_npz_with_clear_message(tmp_path, arrays, message):
     path = _npz(tmp_path / "bad.npz", **arrays)
     problems = validate(path)
@@ -110,8 +133,12 @@ def test_validator_rejects_bad_npz_with_clear_message(tmp_path, arrays, message)
 
 
 def test_validator_unknown_labels_allowed_on_request(tmp_path):
-    path = _npz(tmp_path / "l.npz", segment_start=np.array([0.0]), segment_end=np.array([0.02]),
-                segment_label=np.array(["tickle"]))
+    path = _npz(
+        tmp_path / "l.npz",
+        segment_start=np.array([0.0]),
+        segment_end=np.array([0.02]),
+        segment_label=np.array(["tickle"]),
+    )
     assert validate(path) and validate(path, allow_unknown_labels=True) == []
 
 
@@ -157,8 +184,13 @@ def test_cli_check_valid_and_invalid(tmp_path):
 def test_cli_converts_dumper_folder_with_segments(tmp_path):
     from tests.test_dumper import write_dump
 
-    folder = write_dump(tmp_path / "dump", np.full((10, 768), 3.0), list(range(10)), 50 + 0.02 * np.arange(10),
-                        extra=[(3, "broken line")])
+    folder = write_dump(
+        tmp_path / "dump",
+        np.full((10, 768), 3.0),
+        list(range(10)),
+        50 + 0.02 * np.arange(10),
+        extra=[(3, "broken line")],
+    )
     segs = tmp_path / "segs.csv"
     segs.write_text("start,end,label,trial\n0.04,0.1,caress,1\n")
     out = tmp_path / "conv.npz"

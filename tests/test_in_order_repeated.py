@@ -1,6 +1,7 @@
 """The in-order protocols on recordings whose answer is known by hand: a single touch's own contacts
 against the live protocol (the participant repeats the instructed touch until the robot decides),
 through ``repeated_in_order_trials``, ``evaluate`` and the ``evaluate`` command on import files."""
+
 import csv
 import json
 from pathlib import Path
@@ -17,6 +18,7 @@ WEAK = np.log([[0.6, 0.4]])
 
 def strict_json(text: str):
     """Parse as RFC 8259 JSON: NaN / Infinity are not JSON."""
+
     def refuse(name):
         raise ValueError(f"not strict JSON: {name}")
 
@@ -85,8 +87,18 @@ def test_evaluate_reports_both_in_order_protocols_on_weak_alternating_contacts()
     side = np.where(pos % 2 == 0, 1.0, -1.0)
     # the first touch of each class is on its own side (hard above its mean, soft below), the next opposite
     X = np.stack([np.where(touch_class == 0, 0.30 + 0.05 * side, 0.26 - 0.05 * side), np.full(2 * per, 0.5)], axis=1)
-    res = evaluate(X, np.arange(2 * per), touch_class, touch_fold, ("hard", "soft"), feature_sets=("pressure",),
-                   baselines=("gaussian",), trials=100, thresholds=(0.9,), max_contacts=20)
+    res = evaluate(
+        X,
+        np.arange(2 * per),
+        touch_class,
+        touch_fold,
+        ("hard", "soft"),
+        feature_sets=("pressure",),
+        baselines=("gaussian",),
+        trials=100,
+        thresholds=(0.9,),
+        max_contacts=20,
+    )
     i = res._index(0.9)
     single, rep = res.in_order["pressure"], res.in_order_repeated["pressure"]
     assert single.forced[i] == 2 * per and single.accuracy[i] == 0.0
@@ -99,8 +111,10 @@ def test_evaluate_reports_both_in_order_protocols_on_weak_alternating_contacts()
     assert d["trials"]["0.9"] == 12 and d["ran_out"]["0.9"] == 4 and d["touches_per_decision"]["0.9"] == 20 / 3
     # 0.99 (ln 99 = 4.595): 13 touches from the own side (1.12 + 6 x 0.64 = 4.96), then 7 left: ran out
     rows = [r for r in data["summary"] if r["method"].startswith("in-order repeated")]
-    assert [(r["method"], r["n_test"], r["forced"]) for r in rows] == [("in-order repeated Gaussian @0.9", 12, 4),
-                                                                     ("in-order repeated Gaussian @0.99", 8, 4)]
+    assert [(r["method"], r["n_test"], r["forced"]) for r in rows] == [
+        ("in-order repeated Gaussian @0.9", 12, 4),
+        ("in-order repeated Gaussian @0.99", 8, 4),
+    ]
     j = res._index(0.99)
     assert sorted(rep.contacts[j][rep.started[j]].tolist()) == [7] * 4 + [13] * 4
     # threshold 0: the two in-order protocols are the same trials
@@ -122,18 +136,36 @@ def _weak_import(path: Path, participant: str, labels=("hard", "soft"), per: int
     segments, start = [], 20
     for label in labels:
         for j in range(per):
-            frames[start:start + n][:, patch] = levels[label][j % 2]
+            frames[start : start + n][:, patch] = levels[label][j % 2]
             segments.append(Segment(start / 50, (start + n - 1) / 50, label))
             start += n + gap
-    rec = make_recording(frames, np.arange(len(frames)) / 50, positions=grid, segments=segments,
-                         metadata={"participant": participant})
+    rec = make_recording(
+        frames, np.arange(len(frames)) / 50, positions=grid, segments=segments, metadata={"participant": participant}
+    )
     return save_npz(rec, path)
 
 
 def test_evaluate_command_on_an_import_file_reports_the_repeated_protocol(tmp_path):
     path = _weak_import(tmp_path / "weak.npz", "p01")
-    r = cli("evaluate", "--from", path, "--folds", 2, "--baselines", "gaussian", "--trials", 200, "--threshold",
-            "0.9", "--no-plots", "--features", "both", "--out", tmp_path / "ev", "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        path,
+        "--folds",
+        2,
+        "--baselines",
+        "gaussian",
+        "--trials",
+        200,
+        "--threshold",
+        "0.9",
+        "--no-plots",
+        "--features",
+        "both",
+        "--out",
+        tmp_path / "ev",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = strict_json(r.stdout)
     single, rep = out["in_order"]["both"], out["in_order_repeated"]["both"]
@@ -166,8 +198,26 @@ def test_evaluate_json_on_stdout_is_strict_when_a_figure_is_undefined(tmp_path):
     # skipped; one fold left, its intervals are undefined (NaN inside), null on stdout as in the file
     a = _weak_import(tmp_path / "p01.npz", "p01")
     b = _weak_import(tmp_path / "p02.npz", "p02", labels=("hard",), per=20)
-    r = cli("evaluate", "--from", a, b, "--cv", "grouped", "--baselines", "gaussian", "--trials", 50, "--threshold",
-            "0.9", "--no-plots", "--features", "both", "--out", tmp_path / "ev", "--json")
+    r = cli(
+        "evaluate",
+        "--from",
+        a,
+        b,
+        "--cv",
+        "grouped",
+        "--baselines",
+        "gaussian",
+        "--trials",
+        50,
+        "--threshold",
+        "0.9",
+        "--no-plots",
+        "--features",
+        "both",
+        "--out",
+        tmp_path / "ev",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = strict_json(r.stdout)
     assert "NaN" not in r.stdout and out["settings"]["folds"] == 2

@@ -1,4 +1,5 @@
 """perception/jsonfile.py: the one atomic write and the one file-header check, on real files."""
+
 from __future__ import annotations
 
 import json
@@ -8,8 +9,14 @@ import numpy as np
 import pytest
 
 from perception.errors import ConfigError
-from perception.jsonfile import (atomic_path, check_file_header, is_temporary, temporary_name, write_atomic,
-                                 write_json_atomic)
+from perception.jsonfile import (
+    atomic_path,
+    check_file_header,
+    is_temporary,
+    temporary_name,
+    write_atomic,
+    write_json_atomic,
+)
 
 
 @pytest.mark.parametrize("fsync", [True, False])

@@ -1,6 +1,7 @@
 """How the contacts of a labelled import recording are given to its labelled touches: by time overlap,
 so a touch that presses a frame before its annotated start (people set the bounds) is still that
 touch's contact, not an idle one; a contact spanning two windows goes to the one it overlaps longest."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,8 +20,9 @@ def _recording(tmp_path, presses, segments):
     for a, b in presses:
         frames[a:b] = 200.0
     pos = np.array([(x * 5.0, y * 5.0) for y in range(4) for x in range(4)])
-    rec = make_recording(frames, np.arange(200) / RATE, positions=pos, segments=segments,
-                         metadata={"participant": "p1"})
+    rec = make_recording(
+        frames, np.arange(200) / RATE, positions=pos, segments=segments, metadata={"participant": "p1"}
+    )
     return save_npz(rec, tmp_path / "rec.npz")
 
 

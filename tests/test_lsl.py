@@ -1,4 +1,5 @@
 """The ``lsl`` source with real pylsl outlets in subprocesses on this machine."""
+
 import os
 import signal
 import subprocess
@@ -38,8 +39,9 @@ def lsl_env():
 
 
 def _spawn(env, argv):
-    return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True, text=True)
+    return subprocess.Popen(
+        argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, text=True
+    )
 
 
 def _stop(proc):
@@ -83,8 +85,10 @@ SCRIPT = textwrap.dedent("""
 
 
 def _outlet(env, name, n=60, skip="", pause_at=-1, pause=0.0, described=True, fmt="f"):
-    return _spawn(env, [sys.executable, "-c", SCRIPT, name, str(n), skip, str(pause_at), str(pause),
-                        "1" if described else "0", fmt])
+    return _spawn(
+        env,
+        [sys.executable, "-c", SCRIPT, name, str(n), skip, str(pause_at), str(pause), "1" if described else "0", fmt],
+    )
 
 
 def _take(src, n_frames, timeout=15):
@@ -103,8 +107,23 @@ def test_simulate_skin_publisher_feeds_lsl_source(lsl_env):
     from sessions.sources.lsl_source import LslSource
 
     name = f"sim-{uuid.uuid4().hex[:8]}"
-    pub = _spawn(lsl_env, [sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name,
-                           "--parts", "left_upper_arm,torso", "--touch", "hard", "--duration", "20"])
+    pub = _spawn(
+        lsl_env,
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "simulate-skin",
+            "--lsl",
+            name,
+            "--parts",
+            "left_upper_arm,torso",
+            "--touch",
+            "hard",
+            "--duration",
+            "20",
+        ],
+    )
     try:
         src = LslSource(name=name, resolve_timeout=10)
         assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm", "torso") and src.rate_hz == 50.0

@@ -1,5 +1,6 @@
 """End to end across two processes: ``simulate-skin --lsl`` (a real pylsl outlet) feeds a live
 session (sensation -> model -> belief -> face -> recorder) through the ``lsl`` source."""
+
 import json
 import os
 import signal
@@ -26,23 +27,64 @@ def test_live_lsl_session_end_to_end(tmp_path):
 
     name = f"e2e-{uuid.uuid4().hex[:8]}"
     env = dict(os.environ)
-    pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name, "--parts",
-                            "left_upper_arm", "--touch", "hard", "--duration", "60"],
-                           cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           start_new_session=True)
+    pub = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "simulate-skin",
+            "--lsl",
+            name,
+            "--parts",
+            "left_upper_arm",
+            "--touch",
+            "hard",
+            "--duration",
+            "60",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         wall_start = time.time()
         cfg = live_source_config(f"lsl:{name}")
         source = open_live_source(cfg)
-        protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
-                            inter_trial_pause_s=0.2, max_trial_s=15.0).resolved()
+        protocol = Protocol(
+            touches=("hard",),
+            thresholds=(0.3,),
+            trials_per_touch=2,
+            order="blocked",
+            seed=1,
+            inter_trial_pause_s=0.2,
+            max_trial_s=15.0,
+        ).resolved()
         model, model_info = assembly.load_model(None)
         session_id, session_dir = ids.new_session_dir(tmp_path, "lsl01")
-        metadata = session_metadata.new_metadata(pseudonym="lsl01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
-                                  source=source, model_info=model_info, argv=["test"])
-        outcome = assembly.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
-                            remaining=protocol.trials(), n_done=0, model=model, model_info=model_info,
-                            source=source, resumed=False, segment=0)
+        metadata = session_metadata.new_metadata(
+            pseudonym="lsl01",
+            protocol=protocol,
+            seed=protocol.seed,
+            source_cfg=cfg,
+            source=source,
+            model_info=model_info,
+            argv=["test"],
+        )
+        outcome = assembly.execute(
+            session_dir=session_dir,
+            session_id=session_id,
+            metadata=metadata,
+            protocol=protocol,
+            remaining=protocol.trials(),
+            n_done=0,
+            model=model,
+            model_info=model_info,
+            source=source,
+            resumed=False,
+            segment=0,
+        )
         wall_end = time.time()
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
@@ -67,15 +109,56 @@ def test_live_lsl_session_end_to_end(tmp_path):
 def test_collect_over_a_live_lsl_stream(tmp_path):
     """``touch-emotion collect --source lsl:NAME`` records labelled windows of a live stream."""
     name = f"col-{uuid.uuid4().hex[:8]}"
-    pub = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--lsl", name, "--parts",
-                            "left_upper_arm", "--touch", "hard", "--duration", "60"],
-                           cwd=ROOT, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                           start_new_session=True)
+    pub = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "simulate-skin",
+            "--lsl",
+            name,
+            "--parts",
+            "left_upper_arm",
+            "--touch",
+            "hard",
+            "--duration",
+            "60",
+        ],
+        cwd=ROOT,
+        env=dict(os.environ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
-        r = subprocess.run([sys.executable, "-m", "sessions", "collect", "--source", f"lsl:{name}", "--touches", "hard",
-                            "--touches-per-class", "2", "--quiet-s", "0.2", "--max-trial-s", "8", "--pause", "0.2",
-                            "--out", str(tmp_path), "--json", "--quiet"],
-                           cwd=ROOT, capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "collect",
+                "--source",
+                f"lsl:{name}",
+                "--touches",
+                "hard",
+                "--touches-per-class",
+                "2",
+                "--quiet-s",
+                "0.2",
+                "--max-trial-s",
+                "8",
+                "--pause",
+                "0.2",
+                "--out",
+                str(tmp_path),
+                "--json",
+                "--quiet",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
         pub.wait(10)

@@ -1,6 +1,7 @@
 """A model over many features through the whole chain, as real subprocesses: train --from
 --features all --covariance ledoit-wolf (model file v2), a run over a labelled recording with
 online adaptation, its replay at another threshold, and evaluate over several feature sets."""
+
 from __future__ import annotations
 
 import json
@@ -17,15 +18,26 @@ SIZE = dict(rows=6, cols=6, rate_hz=20.0, touches_per_class=4)
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
     base = tmp_path_factory.mktemp("many")
-    return [write_array_recording(base / f"{p}.npz", seed=21 + k, participant=p, **SIZE)
-            for k, p in enumerate(("p1", "p2"))]
+    return [
+        write_array_recording(base / f"{p}.npz", seed=21 + k, participant=p, **SIZE) for k, p in enumerate(("p1", "p2"))
+    ]
 
 
 @pytest.fixture(scope="module")
 def model(recordings, tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "all.json"
-    r = cli("train", "--from", str(recordings[0]), "--features", "all", "--covariance", "ledoit-wolf",
-                "--out", str(path), "--json")
+    r = cli(
+        "train",
+        "--from",
+        str(recordings[0]),
+        "--features",
+        "all",
+        "--covariance",
+        "ledoit-wolf",
+        "--out",
+        str(path),
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     assert summary["feature_set"] == "all" and summary["covariance"] == "ledoit-wolf"
@@ -36,8 +48,23 @@ def model(recordings, tmp_path_factory):
 
 
 def test_run_with_adaptation_and_replay_over_many_features(model, recordings, tmp_path):
-    r = cli("run", "--model", str(model), "--source", f"recorded:{recordings[1]}", "--adapt", "supervised",
-                "--trials-per-touch", "1", "--threshold", "0.5", "--out", str(tmp_path), "--quiet", "--json")
+    r = cli(
+        "run",
+        "--model",
+        str(model),
+        "--source",
+        f"recorded:{recordings[1]}",
+        "--adapt",
+        "supervised",
+        "--trials-per-touch",
+        "1",
+        "--threshold",
+        "0.5",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     lines = [json.loads(line) for line in (session / "trials.jsonl").read_text().splitlines()]
@@ -56,9 +83,24 @@ def test_run_with_adaptation_and_replay_over_many_features(model, recordings, tm
 
 def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_path):
     out = tmp_path / "ev"
-    r = cli("evaluate", "--from", *map(str, recordings), "--cv", "grouped", "--features",
-                "both,spatial,pressure+spread", "--covariance", "oas", "--baselines", "gaussian", "--trials", "200",
-                "--no-plots", "--out", str(out))
+    r = cli(
+        "evaluate",
+        "--from",
+        *map(str, recordings),
+        "--cv",
+        "grouped",
+        "--features",
+        "both,spatial,pressure+spread",
+        "--covariance",
+        "oas",
+        "--baselines",
+        "gaussian",
+        "--trials",
+        "200",
+        "--no-plots",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     result = json.loads((out / "evaluation.json").read_text())
     assert result["settings"]["covariance"] == "oas"

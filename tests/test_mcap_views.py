@@ -1,6 +1,7 @@
 """What Foxglove and `rerun mcap convert` see of a recorded session's MCAP: wall-clock log times,
 the skin as a heat-map image, plottable posterior / decision / trial topics, a face per trial end,
 JSON messages valid against their JSON Schemas, and `rerun mcap check` without a problem."""
+
 from __future__ import annotations
 
 import json
@@ -60,8 +61,9 @@ def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_ti
         from recorder.mcap_sink import to_ns
 
         n = 0
-        for _, channel, message in reader.iter_messages(topics=[S.TOPIC_TRIAL_END, S.TOPIC_POSTERIOR,
-                                                                S.TOPIC_DECISION, S.TOPIC_CONTACT]):
+        for _, channel, message in reader.iter_messages(
+            topics=[S.TOPIC_TRIAL_END, S.TOPIC_POSTERIOR, S.TOPIC_DECISION, S.TOPIC_CONTACT]
+        ):
             d = json.loads(message.data)
             t = d["t_end"] if channel.topic == S.TOPIC_CONTACT else d["t"]  # the sample clock stays a field
             # exactly, in integer ns: the reader maps log times back to the source clock by subtraction
@@ -81,16 +83,20 @@ def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_tim
     ends = list(r.events(kinds=["TrialEnd"]))
     assert [e.t for e in ends] == [j["t"] for j in journal]
     for j in journal[:3]:
-        window = [(type(e).__name__, e.trial) for e in r.events(kinds=["TrialStart", "TrialEnd"],
-                                                                  start=j["t_start"], end=j["t"])]
+        window = [
+            (type(e).__name__, e.trial)
+            for e in r.events(kinds=["TrialStart", "TrialEnd"], start=j["t_start"], end=j["t"])
+        ]
         assert window == [("TrialStart", j["trial"]), ("TrialEnd", j["trial"])]
-    assert r.recovery.segments[0].t_last == pytest.approx(json.loads((small_session / "session.json").read_text())["last_t"],
-                                                          abs=1.0)
+    assert r.recovery.segments[0].t_last == pytest.approx(
+        json.loads((small_session / "session.json").read_text())["last_t"], abs=1.0
+    )
 
 
 def test_rerun_mcap_check_reports_no_problem(small_session):
-    out = subprocess.run([str(RERUN), "mcap", "check", str(small_session / "session.mcap")], capture_output=True,
-                         text=True, timeout=120)
+    out = subprocess.run(
+        [str(RERUN), "mcap", "check", str(small_session / "session.mcap")], capture_output=True, text=True, timeout=120
+    )
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-2000:]
     assert "PROBLEM" not in text, [l for l in text.splitlines() if "PROBLEM" in l]
@@ -102,14 +108,16 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
     with open(small_session / "session.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        names = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name
-                 for c in summary.channels}
+        names = {
+            summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name for c in summary.channels
+        }
         assert names[S.TOPIC_HEATMAP] == "foxglove.RawImage"
         assert names[S.TOPIC_FACE_AT_TRIAL_END] == "foxglove.CompressedImage"
         assert names[S.TOPIC_PLOT_POSTERIOR] == "touch_emotion.plot.Posterior"
         images, stamps, faces, decisions, posts = [], [], 0, [], []
-        for _, channel, _, m in reader.iter_decoded_messages(topics=[
-                S.TOPIC_HEATMAP, S.TOPIC_FACE_AT_TRIAL_END, S.TOPIC_PLOT_DECISION, S.TOPIC_PLOT_POSTERIOR]):
+        for _, channel, _, m in reader.iter_decoded_messages(
+            topics=[S.TOPIC_HEATMAP, S.TOPIC_FACE_AT_TRIAL_END, S.TOPIC_PLOT_DECISION, S.TOPIC_PLOT_POSTERIOR]
+        ):
             if channel.topic == S.TOPIC_HEATMAP:
                 assert m.encoding == "mono8" and len(m.data) == m.height * m.step == m.height * m.width
                 images.append(np.frombuffer(m.data, np.uint8).reshape(m.height, m.width))
@@ -136,8 +144,12 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
 
 def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(small_session, tmp_path):
     out = tmp_path / "converted.rrd"
-    res = subprocess.run([str(RERUN), "mcap", "convert", str(small_session / "session.mcap"), "-o", str(out)],
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [str(RERUN), "mcap", "convert", str(small_session / "session.mcap"), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     columns: dict[str, set[str]] = {}
     rows: Counter = Counter()
@@ -152,7 +164,7 @@ def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(smal
                     values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column(name).to_pylist() if v)
     trials = len(journal(small_session))
     assert any(n.startswith("Image:") for n in columns[S.TOPIC_HEATMAP])  # the skin as an image
-    assert any(n.startswith("TextLog:") for n in columns[S.TOPIC_LOG])    # decisions and trial marks as text
+    assert any(n.startswith("TextLog:") for n in columns[S.TOPIC_LOG])  # decisions and trial marks as text
     assert any(n.startswith("EncodedImage:") for n in columns[S.TOPIC_FACE_AT_TRIAL_END])
     # posteriors and decisions as decoded numeric fields, not opaque blobs
     post = values[S.TOPIC_PLOT_POSTERIOR]

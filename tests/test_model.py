@@ -10,10 +10,14 @@ from perception.model import MODEL_VERSION, TouchModel, default_model
 
 def gaussian_data(rng, n=4000):
     means = np.array([[0.5, 1.0], [0.1, 1.0], [0.1, 2.5], [0.6, 0.3]])
-    covs = np.array([
-        [[0.004, 0.001], [0.001, 0.04]], [[0.001, 0.0], [0.0, 0.05]],
-        [[0.001, -0.002], [-0.002, 0.3]], [[0.01, 0.0], [0.0, 0.005]],
-    ])
+    covs = np.array(
+        [
+            [[0.004, 0.001], [0.001, 0.04]],
+            [[0.001, 0.0], [0.0, 0.05]],
+            [[0.001, -0.002], [-0.002, 0.3]],
+            [[0.01, 0.0], [0.0, 0.005]],
+        ]
+    )
     X = np.concatenate([rng.multivariate_normal(m, c, n) for m, c in zip(means, covs)])
     y = np.repeat(np.array(TOUCH_CLASSES), n)
     return X, y, means, covs
@@ -29,7 +33,12 @@ def test_fit_recovers_known_gaussians():
     assert np.all(np.abs(m.covariances_ - covs) < 5 * se)
     # the default regularisation moves a healthy covariance by about 0.1 % of the pooled variance
     reg = TouchModel().fit(X, y)
-    np.testing.assert_allclose(reg.covariances_ - m.covariances_, np.zeros_like(covs) + np.diag(1e-3 * X.var(axis=0) + 1e-12), rtol=1e-6, atol=1e-15)
+    np.testing.assert_allclose(
+        reg.covariances_ - m.covariances_,
+        np.zeros_like(covs) + np.diag(1e-3 * X.var(axis=0) + 1e-12),
+        rtol=1e-6,
+        atol=1e-15,
+    )
     assert m.counts_.tolist() == [4000] * 4
 
 
@@ -110,9 +119,16 @@ def test_bad_model_files(tmp_path):
         "missing_field": json.dumps({k: v for k, v in json.loads(good).items() if k != "per_class"}),
         "nan": good.replace(str(json.loads(good)["per_class"]["hard"]["mean"][0]), "NaN", 1),
     }
-    messages = {"missing": "not found", "truncated": "corrupt or truncated", "empty": "empty",
-                "corrupt": "corrupt or truncated", "wrong_version": "version 99", "not_model": "not a touch model",
-                "missing_field": "missing or malformed", "nan": "NaN"}
+    messages = {
+        "missing": "not found",
+        "truncated": "corrupt or truncated",
+        "empty": "empty",
+        "corrupt": "corrupt or truncated",
+        "wrong_version": "version 99",
+        "not_model": "not a touch model",
+        "missing_field": "missing or malformed",
+        "nan": "NaN",
+    }
     for name, text in cases.items():
         p = tmp_path / f"{name}.json"
         if text is not None:

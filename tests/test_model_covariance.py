@@ -1,5 +1,6 @@
 """Class models over many features: shrinkage covariances, model file v2 (feature set, estimator),
 version-1 files, and the sequential Bayes / adaptation over any feature count."""
+
 import json
 
 import numpy as np
@@ -45,8 +46,9 @@ def test_ml_is_the_default_and_unchanged():
     # the ML covariance (1/n) plus the ridge, as before estimators existed
     Xk = X[y == "soft"]
     ridge = 1e-3 * X.var(axis=0) + 1e-12
-    np.testing.assert_allclose(a.covariances_[1], (Xk - Xk.mean(0)).T @ (Xk - Xk.mean(0)) / len(Xk) + np.diag(ridge),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        a.covariances_[1], (Xk - Xk.mean(0)).T @ (Xk - Xk.mean(0)) / len(Xk) + np.diag(ridge), rtol=1e-12
+    )
     assert a.shrinkage_.tolist() == [0.0] * 4
 
 
@@ -143,7 +145,10 @@ def test_auto_chooses_set_and_covariance_inside_each_training_fold(monkeypatch):
     n_touch = 80
     touch_class = np.repeat(np.arange(4), n_touch // 4)
     touch_fold = np.tile(np.arange(4), n_touch // 4)
-    X = rng.normal(size=(n_touch, len(FEATURES))) + touch_class[:, None] * (np.arange(len(FEATURES)) == FEATURES.index("travel"))[None]
+    X = (
+        rng.normal(size=(n_touch, len(FEATURES)))
+        + touch_class[:, None] * (np.arange(len(FEATURES)) == FEATURES.index("travel"))[None]
+    )
     seen = []
     real = selection.choose_model
 
@@ -152,8 +157,17 @@ def test_auto_chooses_set_and_covariance_inside_each_training_fold(monkeypatch):
         return real(Xtr, ytr, touch, k, **kw)
 
     monkeypatch.setattr(CV, "choose_model", spy)
-    result = CV.evaluate(X, np.arange(n_touch), touch_class, touch_fold, TOUCH_CLASSES, feature_sets=("both", "auto"),
-                         trials=40, baselines=("gaussian",), thresholds=(0.5,))
+    result = CV.evaluate(
+        X,
+        np.arange(n_touch),
+        touch_class,
+        touch_fold,
+        TOUCH_CLASSES,
+        feature_sets=("both", "auto"),
+        trials=40,
+        baselines=("gaussian",),
+        thresholds=(0.5,),
+    )
     assert seen == [{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}]  # never the held-out fold
     choices = result.settings["auto_choice"]
     assert [c["fold"] for c in choices] == [0, 1, 2, 3]

@@ -1,6 +1,7 @@
 """The parallel engine (sessions/analysis/parallel.py) under the commands that use it: calibrate's
 searches on two loky worker processes give the serial result; a task that keeps killing its worker
 is a one-line error, not a hang. (``study sweep`` and ``export``: tests/test_sweep.py, test_export.py.)"""
+
 from __future__ import annotations
 
 import json
@@ -29,11 +30,20 @@ def test_calibrate_searches_on_two_workers_equal_the_serial_run(tmp_path):
     from sessions.analysis.evaluation.calibration import StreamSource, calibrate
     from sessions.sources.recorded import read_recordings as read_streams
 
-    paths = [write_array_recording(tmp_path / f"{p}.npz", seed=11 + k, participant=p, rows=6, cols=6, rate_hz=20.0,
-                                   touches_per_class=6) for k, p in enumerate(("p1", "p2", "p3"))]
+    paths = [
+        write_array_recording(
+            tmp_path / f"{p}.npz", seed=11 + k, participant=p, rows=6, cols=6, rate_hz=20.0, touches_per_class=6
+        )
+        for k, p in enumerate(("p1", "p2", "p3"))
+    ]
     serial = calibrate(read_streams([str(p) for p in paths]), n_trials=3, seed=4)
-    par = calibrate(read_streams([str(p) for p in paths]), n_trials=3, seed=4, engine=Engine(jobs=2),
-                    source=StreamSource(tuple(str(p) for p in paths)))
+    par = calibrate(
+        read_streams([str(p) for p in paths]),
+        n_trials=3,
+        seed=4,
+        engine=Engine(jobs=2),
+        source=StreamSource(tuple(str(p) for p in paths)),
+    )
     assert len(par.searches) == 3 and par.final is not None
     assert _comparable(par) == _comparable(serial)
     assert par.info["segmentations"] >= serial.info["segmentations"]  # each worker segments on its own copy

@@ -1,4 +1,5 @@
 """Simulated participants as varied as people, and per-trial random streams (resume reproduces)."""
+
 import json
 import os
 import signal
@@ -34,12 +35,24 @@ def play(source, touch, trial, seconds):
 
 @pytest.mark.skipif(not EPI.exists(), reason=f"the Epi touch set is not at {EPI}")
 def test_population_figures_are_the_ones_measured_on_the_epi_set():
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "epi_touch_spreads.py"), "--path", str(EPI)],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "epi_touch_spreads.py"), "--path", str(EPI)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)
-    keys = ("log_sigma_pressure", "log_sigma_duration", "split_share", "contacts_per_split_touch",
-            "too_hard_share", "too_soft_share", "partial_share")
+    keys = (
+        "log_sigma_pressure",
+        "log_sigma_duration",
+        "split_share",
+        "contacts_per_split_touch",
+        "too_hard_share",
+        "too_soft_share",
+        "partial_share",
+    )
     for touch, row in EPI_TOUCH_SPREADS.items():
         np.testing.assert_allclose(row, [got["classes"][touch][k] for k in keys], atol=6e-4, err_msg=touch)
     np.testing.assert_allclose(EPI_DRIFT_HALF_BLOCK, (got["drift_log_pressure"], got["drift_log_duration"]), atol=6e-4)
@@ -89,21 +102,48 @@ def test_a_trial_is_a_function_of_seed_and_trial_only():
     first = play(a, "pinch", 5, 6.0)
     b = SimulatedParticipant(parts=("left_forearm",), seed=7, t0=321.0, seq0=16050)
     second = play(b, "pinch", 5, 6.0)
-    assert first and [(c.pressure, c.peak, c.area, c.seq_end - c.seq_start) for c in first] == \
-        [(c.pressure, c.peak, c.area, c.seq_end - c.seq_start) for c in second]
+    assert first and [(c.pressure, c.peak, c.area, c.seq_end - c.seq_start) for c in first] == [
+        (c.pressure, c.peak, c.area, c.seq_end - c.seq_start) for c in second
+    ]
     # durations are differences of source times: equal up to the rounding of the offset clock
     np.testing.assert_allclose([c.duration for c in first], [c.duration for c in second], rtol=0, atol=1e-9)
 
 
 def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
-    args = ["--trials-per-touch", 1, "--threshold", 0.5, "--threshold", 0.9, "--pause", 0, "--seed", 11,
-            "--parts", "left_upper_arm,torso", "--quiet"]
+    args = [
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--threshold",
+        0.9,
+        "--pause",
+        0,
+        "--seed",
+        11,
+        "--parts",
+        "left_upper_arm,torso",
+        "--quiet",
+    ]
     r = cli("run", *args, "--out", tmp_path / "whole", "--json")
     assert r.returncode == 0, r.stderr
     whole = journal(json.loads(r.stdout)["session_dir"])
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", *map(str, args), "--pace", "realtime",
-                             "--out", str(tmp_path / "cut")], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            *map(str, args),
+            "--pace",
+            "realtime",
+            "--out",
+            str(tmp_path / "cut"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         folder = wait_for_trials(tmp_path / "cut", 2, proc)
     finally:
@@ -115,9 +155,14 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     assert len(resumed) == len(whole) == 8 and {x["segment"] for x in resumed} == {0, 1}
 
     def content(row):  # everything but the timing (source clock, seq, wall time)
-        return (row["trial"], row["instructed"], row["decided"], row["forced"], row["contacts_used"],
-                [(c["part"], c["pressure"], c["peak"], c["area"], c["seq_end"] - c["seq_start"])
-                 for c in row["contacts"]])
+        return (
+            row["trial"],
+            row["instructed"],
+            row["decided"],
+            row["forced"],
+            row["contacts_used"],
+            [(c["part"], c["pressure"], c["peak"], c["area"], c["seq_end"] - c["seq_start"]) for c in row["contacts"]],
+        )
 
     assert [content(x) for x in resumed] == [content(x) for x in whole]
     # the resumed clock continues the session clock (the killed session's session.json holds the
@@ -127,8 +172,9 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     # durations (differences of source times) and the posteriors computed from them: equal up to
     # the rounding of the resumed clock's offset (docs/SESSIONS.md)
     for a, b in zip(resumed, whole):
-        np.testing.assert_allclose([c["duration"] for c in a["contacts"]], [c["duration"] for c in b["contacts"]],
-                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            [c["duration"] for c in a["contacts"]], [c["duration"] for c in b["contacts"]], rtol=0, atol=1e-9
+        )
         np.testing.assert_allclose(a["posteriors"], b["posteriors"], rtol=1e-6, atol=1e-12)
 
 
@@ -141,16 +187,31 @@ def test_a_participant_model_fitted_from_touches_simulates_within_the_fitted_spr
 
     from scipy.stats import ks_2samp
 
-    from perception.population import fit_population, load_population, save_population, simulate_touches, touch_statistics
+    from perception.population import (
+        fit_population,
+        load_population,
+        save_population,
+        simulate_touches,
+        touch_statistics,
+    )
 
     b = POPULATION.behaviour
-    true = replace(POPULATION, behaviour={**b, "hard": replace(b["hard"], amplitude_scale=0.7, too_soft=0.0),
-                                          "soft": replace(b["soft"], press_scale=1.6, split_share=0.2)})
+    true = replace(
+        POPULATION,
+        behaviour={
+            **b,
+            "hard": replace(b["hard"], amplitude_scale=0.7, too_soft=0.0),
+            "soft": replace(b["soft"], press_scale=1.6, split_share=0.2),
+        },
+    )
     rec = {c: simulate_touches(true, c, 50, 5, with_variants=True) for c in TOUCH_CLASSES}
     labels = [c for c in TOUCH_CLASSES for _ in rec[c][0]]
-    stats = touch_statistics(labels, np.concatenate([rec[c][0] for c in TOUCH_CLASSES]),
-                             np.concatenate([rec[c][1] for c in TOUCH_CLASSES]),
-                             np.concatenate([rec[c][2] + 1000 * k for k, c in enumerate(TOUCH_CLASSES)]))
+    stats = touch_statistics(
+        labels,
+        np.concatenate([rec[c][0] for c in TOUCH_CLASSES]),
+        np.concatenate([rec[c][1] for c in TOUCH_CLASSES]),
+        np.concatenate([rec[c][2] + 1000 * k for k, c in enumerate(TOUCH_CLASSES)]),
+    )
     fitted, report = fit_population(stats, iterations=2)
     assert abs(fitted.behaviour["hard"].amplitude_scale - 0.7) < 0.1
     assert abs(fitted.behaviour["soft"].press_scale - 1.6) < 0.2
@@ -166,10 +227,14 @@ def test_a_participant_model_fitted_from_touches_simulates_within_the_fitted_spr
             assert abs(np.log(np.median(got) / np.median(want))) < max(0.5 * sigma, 0.02), (c, k)
 
 
-@pytest.mark.parametrize("content, pattern", [
-    ("{", "corrupt or truncated"), ('{"format": "x"}', "not a simulated-participants file"),
-    ('{"format": "touch-emotion/simulated-participants", "version": 9}', "version 9"),
-])
+@pytest.mark.parametrize(
+    "content, pattern",
+    [
+        ("{", "corrupt or truncated"),
+        ('{"format": "x"}', "not a simulated-participants file"),
+        ('{"format": "touch-emotion/simulated-participants", "version": 9}', "version 9"),
+    ],
+)
 def test_bad_participant_model_files_are_one_line_errors(tmp_path, content, pattern):
     from perception.errors import ModelFileError
     from perception.population import load_population

@@ -80,24 +80,28 @@ def test_balanced_latin_square(n):
 
 
 def test_configurable_touch_set_thresholds_and_pause():
-    p = Protocol(touches=("hard", "pinch"), thresholds=(0.5, 0.7, 0.99), trials_per_touch=3, seed=2,
-                 inter_trial_pause_s=0.0)
+    p = Protocol(
+        touches=("hard", "pinch"), thresholds=(0.5, 0.7, 0.99), trials_per_touch=3, seed=2, inter_trial_pause_s=0.0
+    )
     plan = p.trials()
     assert len(plan) == 18 and {s.instructed for s in plan} == {"hard", "pinch"}
     assert [s.threshold for s in plan[::6]] == [0.5, 0.7, 0.99]
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"trials_per_touch": 0}, "positive integer"),
-    ({"touches": ("hard", "tickle")}, "unknown touch 'tickle'"),
-    ({"touches": ()}, "empty"),
-    ({"thresholds": (1.0,)}, r"must be in \[0, 1\)"),
-    ({"thresholds": (0.3, 0.3)}, "twice"),
-    ({"order": "sideways"}, "unknown order"),
-    ({"seed": -1}, "non-negative"),
-    ({"max_contacts": 0}, "contact cap"),
-    ({"max_trial_s": 0}, "time cap"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"trials_per_touch": 0}, "positive integer"),
+        ({"touches": ("hard", "tickle")}, "unknown touch 'tickle'"),
+        ({"touches": ()}, "empty"),
+        ({"thresholds": (1.0,)}, r"must be in \[0, 1\)"),
+        ({"thresholds": (0.3, 0.3)}, "twice"),
+        ({"order": "sideways"}, "unknown order"),
+        ({"seed": -1}, "non-negative"),
+        ({"max_contacts": 0}, "contact cap"),
+        ({"max_trial_s": 0}, "time cap"),
+    ],
+)
 def test_bad_protocols_are_clear_errors(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         Protocol(**kwargs)
@@ -108,10 +112,17 @@ def test_pseudonyms_accepted(name):
     assert check_pseudonym(name) == name
 
 
-@pytest.mark.parametrize("name, message", [
-    ("Jane Doe", "full name"), ("jane.doe", "full name"), ("Jane_Ann_Doe", "full name"),
-    ("jane.doe@example.org", "e-mail"), ("", "empty"), ("P 07", "only letters"),
-])
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("Jane Doe", "full name"),
+        ("jane.doe", "full name"),
+        ("Jane_Ann_Doe", "full name"),
+        ("jane.doe@example.org", "e-mail"),
+        ("", "empty"),
+        ("P 07", "only letters"),
+    ],
+)
 def test_pseudonyms_refused(name, message):
     with pytest.raises(ConfigError, match=message):
         check_pseudonym(name)

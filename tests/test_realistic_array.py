@@ -1,6 +1,7 @@
 """The realistic test arrays (tests/fixtures/realistic_array.py): the defects and touch physics
 they promise are really in the frames, participants differ, and the files written by the script
 (a real subprocess) are accepted by ``touch-emotion import --check``."""
+
 from __future__ import annotations
 
 import json
@@ -26,7 +27,7 @@ def recs():
 def _idle(rec) -> np.ndarray:
     idle = np.ones(len(rec.t), bool)
     for a, b in rec.metadata["generator"]["contact_frames"]:
-        idle[max(0, a - 2):b + 40] = False  # the contact and its creep
+        idle[max(0, a - 2) : b + 40] = False  # the contact and its creep
     return idle
 
 
@@ -79,7 +80,7 @@ def test_the_resting_level_drifts_over_a_sitting():
     idle = _idle(rec)
     normal = np.setdiff1d(np.arange(rec.n_taxels), g["hot_stuck"] + g["hot_noisy"])
     level = np.median(rec.frames[:, normal], 1)  # the array's median taxel: spikes do not move it
-    windows = [level[i:i + 200][idle[i:i + 200]] for i in range(0, len(level) - 200, 200)]
+    windows = [level[i : i + 200][idle[i : i + 200]] for i in range(0, len(level) - 200, 200)]
     means = [w.mean() for w in windows if len(w) > 50]
     assert max(means) - min(means) > 0.5
 
@@ -147,9 +148,31 @@ def test_participants_differ_and_everything_is_seeded(recs):
 
 def test_the_script_writes_files_that_import_check_accepts(tmp_path):
     out = tmp_path / "arrays"
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(out), "--realistic",
-                        "--participants", "2", "--sittings", "2", "--rows", "16", "--cols", "24", "--rate", "15",
-                        "--touches-per-class", "3", "--seed", "5"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "make_array_recording.py"),
+            str(out),
+            "--realistic",
+            "--participants",
+            "2",
+            "--sittings",
+            "2",
+            "--rows",
+            "16",
+            "--cols",
+            "24",
+            "--rate",
+            "15",
+            "--touches-per-class",
+            "3",
+            "--seed",
+            "5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     made = json.loads(r.stdout)
     assert [Path(f).name for f in made["files"]] == ["P01-S1.npz", "P01-S2.npz", "P02-S1.npz", "P02-S2.npz"]
@@ -160,8 +183,12 @@ def test_the_script_writes_files_that_import_check_accepts(tmp_path):
         assert c.returncode == 0, c.stderr
         text = c.stdout + c.stderr
         assert "valid, " in text and "384 values" in text and "12 labelled segments" in text and "15.0 Hz" in text
-    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(out / "P01-S1.npz"),
-                          "--realistic"], capture_output=True, text=True, timeout=60)
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(out / "P01-S1.npz"), "--realistic"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode != 0 and "Traceback" not in bad.stderr and "folder" in bad.stderr
 
 
@@ -172,9 +199,23 @@ def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tm
 
     spec = ArraySpec(rows=8, cols=8, pitch_mm=10.0, rate_hz=10.0, name="grid_bench")
     files = write_realistic_recordings(tmp_path, 2, 1, spec=spec, touches_per_class=4, seed=2)
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "perception_benchmark.py"), "--from", *map(str, files),
-                        "--configs", "default,auto,grid,raw", "--grid", "tiny", "--trials", "20"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "perception_benchmark.py"),
+            "--from",
+            *map(str, files),
+            "--configs",
+            "default,auto,grid,raw",
+            "--grid",
+            "tiny",
+            "--trials",
+            "20",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["groups"] == ["P01", "P02"] and out["touches"] == 32

@@ -2,6 +2,7 @@
 each class (handed out in file order, a recording of one class per trial gave each class one
 threshold, with no warning), and session.json says so; a replayed trial keeps its whole labelled
 window (it ended at the live decision, so a higher threshold ran out of evidence)."""
+
 from __future__ import annotations
 
 import json
@@ -22,8 +23,9 @@ def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
     from sessions.sources.formats.validation import make_recording
     from sessions.sources.formats.writers import save_npz
 
-    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=touches_per_class, seed=3,
-                          name="grid8perclass")
+    rec = array_recording(
+        rows=8, cols=8, rate_hz=50.0, touches_per_class=touches_per_class, seed=3, name="grid8perclass"
+    )
     frames, t = np.asarray(rec.frames), np.asarray(rec.t)
     rate = 50.0
     pieces, segments, n = [], [], 0
@@ -34,8 +36,13 @@ def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
             pieces.append(frames[lo:hi])
             segments.append(Segment((n + a - lo) / rate, (n + b - 1 - lo) / rate, label, trial))
             n += hi - lo
-    out = make_recording(np.concatenate(pieces), np.arange(n) / rate, positions=rec.taxel_positions,
-                         segments=segments, metadata={**rec.metadata, "layout": "grid8perclass"})
+    out = make_recording(
+        np.concatenate(pieces),
+        np.arange(n) / rate,
+        positions=rec.taxel_positions,
+        segments=segments,
+        metadata={**rec.metadata, "layout": "grid8perclass"},
+    )
     return save_npz(out, path)
 
 
@@ -57,7 +64,8 @@ def test_each_class_gets_every_threshold(per_class, tmp_path):
     meta = json.loads((folder / "session.json").read_text())
     assert meta["threshold_assignment"]["rule"] == "balanced within classes"
     assert meta["threshold_assignment"]["trials_per_class"] == {
-        c: {k: v for k, v in (("0.3", by[(c, 0.3)]), ("0.9", by[(c, 0.9)]))} for c in classes}
+        c: {k: v for k, v in (("0.3", by[(c, 0.3)]), ("0.9", by[(c, 0.9)]))} for c in classes
+    }
 
 
 def test_balanced_thresholds_split_and_turn():
@@ -74,8 +82,17 @@ def test_balanced_thresholds_split_and_turn():
 
 
 def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
-    r = cli("run", "--source", f"recorded:{per_class}", "--threshold", "0.3", "--out", str(tmp_path / "s"),
-                "--quiet", "--json")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{per_class}",
+        "--threshold",
+        "0.3",
+        "--out",
+        str(tmp_path / "s"),
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((folder / "session.json").read_text())
@@ -93,10 +110,20 @@ def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
     # the rest of the labelled touch was there to decide on: more contacts than the live trial used
     assert any(x["contacts_available"] > x["recorded_contacts_used"] for x in high.values())
     # run --source recorded:<that run folder> reads the same whole windows: the same decisions
-    r = cli("run", "--source", f"recorded:{folder}", "--threshold", "0.99", "--out", str(tmp_path / "again"),
-                "--quiet", "--json")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{folder}",
+        "--threshold",
+        "0.99",
+        "--out",
+        str(tmp_path / "again"),
+        "--quiet",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     again = Path(json.loads(r.stdout)["session_dir"])
     rerun = {x["trial"]: x for x in map(json.loads, (again / "trials.jsonl").read_text().splitlines())}
-    assert {t: (x["decided"], x["contacts_used"]) for t, x in rerun.items()} == \
-        {t: (x["decided"], x["contacts_used"]) for t, x in high.items()}
+    assert {t: (x["decided"], x["contacts_used"]) for t, x in rerun.items()} == {
+        t: (x["decided"], x["contacts_used"]) for t, x in high.items()
+    }

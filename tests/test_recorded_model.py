@@ -1,5 +1,6 @@
 """``SessionReader.model()``: the one lookup of the model a session was recorded with, by its SHA-256,
 on whole and on cut (killed) session folders written by the real recorder."""
+
 from __future__ import annotations
 
 import hashlib
@@ -18,16 +19,18 @@ PARTS = ("torso",)
 
 def _record(folder, model_file=None, model_info=None):
     meta = {"participant": "P01", **({"model": model_info} if model_info else {})}
-    with SessionRecorder(folder, meta, model=model_file, parts=PARTS, session_id="m",
-                         optimize_rrd=False) as rec:
+    with SessionRecorder(folder, meta, model=model_file, parts=PARTS, session_id="m", optimize_rrd=False) as rec:
         for e in demo_session(n_trials=1, parts=PARTS, seed=1):
             rec.record(e)
     return folder
 
 
 def _info(path, default=False):
-    return {"file": str(path) if not default else path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-            "default": default}
+    return {
+        "file": str(path) if not default else path.name,
+        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+        "default": default,
+    }
 
 
 @pytest.fixture(scope="module")

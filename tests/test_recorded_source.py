@@ -1,6 +1,7 @@
 """One recording type for every kind: ``sessions.sources.kinds.recording_kind`` tells the kinds apart
 from a path, ``recorded_source.open_recorded`` replays any of them as one ``RecordedSource`` and
 ``recorded.read_recording`` reads any of them into one ``Recording`` (frames + labelled windows)."""
+
 from pathlib import Path
 
 import numpy as np

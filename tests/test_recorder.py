@@ -1,4 +1,5 @@
 """The recorder writes real .rrd / .mcap / trials.jsonl files that read back with the real tools."""
+
 from __future__ import annotations
 
 import json
@@ -16,8 +17,17 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from perception.events import (BadFrame, Contact, Decision, FaceChange, PosteriorUpdate, SessionEnd, SkinFrame,
-                               StreamGap, TrialEnd)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    PosteriorUpdate,
+    SessionEnd,
+    SkinFrame,
+    StreamGap,
+    TrialEnd,
+)
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
 from recorder import SessionReader, SessionRecorder
@@ -56,13 +66,16 @@ def session_events() -> list:
     i = next(k for k, e in enumerate(events) if isinstance(e, TrialEnd))
     t = events[i].t
     extra = bad_frames(events[i].seq_end + 1000, t) + [
-        StreamGap("torso", 10, 15, 4, t), BadFrame("torso", events[i].seq_end + 1001, t, "NaN in frame")]
-    return events[: i + 1] + extra + events[i + 1:]
+        StreamGap("torso", 10, 15, 4, t),
+        BadFrame("torso", events[i].seq_end + 1001, t, "NaN in frame"),
+    ]
+    return events[: i + 1] + extra + events[i + 1 :]
 
 
 def record(folder: Path, events: list, **kwargs) -> SessionRecorder:
-    rec = SessionRecorder(folder, {"participant": "P07", "protocol": {"trials_per_touch": 1}}, model=DemoModel(),
-                          parts=PARTS, **kwargs)
+    rec = SessionRecorder(
+        folder, {"participant": "P07", "protocol": {"trials_per_touch": 1}}, model=DemoModel(), parts=PARTS, **kwargs
+    )
     for e in events:
         rec.record(e)
     rec.close()
@@ -82,8 +95,13 @@ def session(tmp_path_factory):
 
 
 def good(e) -> bool:
-    return isinstance(e, SkinFrame) and e.part in SKIN_PART_SIZES and len(e.values) == SKIN_PART_SIZES[e.part] \
-        and np.all(np.isfinite(e.values)) and e.values.max() <= 255
+    return (
+        isinstance(e, SkinFrame)
+        and e.part in SKIN_PART_SIZES
+        and len(e.values) == SKIN_PART_SIZES[e.part]
+        and np.all(np.isfinite(e.values))
+        and e.values.max() <= 255
+    )
 
 
 def kinds(events) -> Counter:
@@ -121,12 +139,18 @@ def rrd_rows(path: Path, component: dict[str, str] | None = None):
 def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     folder, events, rec = session
     k = kinds(events)
-    rows, timelines, columns = rrd_rows(folder / "session.rrd", {
-        "/action/decision": "confidence",  # the decision rows; "emotion" rows come at each trial end
-        "/perception/contacts": "pressure",
-        **{f"/perception/posterior/{c}": "Scalars:scalars" for c in ("hard", "soft", "caress", "pinch")}})
-    clears = rrd_rows(folder / "session.rrd", {
-        f"/perception/posterior/{c}": "Clear:is_recursive" for c in ("hard", "soft", "caress", "pinch", "threshold")})[0]
+    rows, timelines, columns = rrd_rows(
+        folder / "session.rrd",
+        {
+            "/action/decision": "confidence",  # the decision rows; "emotion" rows come at each trial end
+            "/perception/contacts": "pressure",
+            **{f"/perception/posterior/{c}": "Scalars:scalars" for c in ("hard", "soft", "caress", "pinch")},
+        },
+    )
+    clears = rrd_rows(
+        folder / "session.rrd",
+        {f"/perception/posterior/{c}": "Clear:is_recursive" for c in ("hard", "soft", "caress", "pinch", "threshold")},
+    )[0]
     for part in PARTS:
         n = sum(1 for e in events if good(e) and e.part == part)
         for leaf in ("taxels", "raw", "activation"):
@@ -147,7 +171,9 @@ def test_rrd_has_every_entity_and_timeline_with_the_right_row_counts(session):
     assert {"LineStrips2D:labels", "LineStrips2D:colors"} <= columns["/perception/posterior_now"]
     assert rows["/action/decision"] == k["Decision"]
     assert rrd_rows(folder / "session.rrd", {"/action/decision": "emotion"})[0]["/action/decision"] == k["TrialEnd"]
-    assert rrd_rows(folder / "session.rrd", {"/action/decision": "TextLog:text"})[0]["/action/decision"] == k["Decision"]
+    assert (
+        rrd_rows(folder / "session.rrd", {"/action/decision": "TextLog:text"})[0]["/action/decision"] == k["Decision"]
+    )
     assert rows["/environment/face"] == k["FaceChange"]
     assert "EncodedImage:blob" in columns["/environment/face"]
     assert rows["/protocol/trial"] == k["TrialStart"] + k["TrialEnd"]
@@ -160,7 +186,9 @@ def test_rrd_reads_back_with_the_catalog_reader_and_verifies(session):
     folder, events, _ = session
     path = folder / "session.rrd"
     reader = RrdReader(str(path))
-    assert [r.recording_id for r in reader.recordings()] == [json.loads((folder / "session.json").read_text())["session_id"]]
+    assert [r.recording_id for r in reader.recordings()] == [
+        json.loads((folder / "session.json").read_text())["session_id"]
+    ]
     assert len(reader.blueprints()) == 1
     store = reader.store().stream().collect()
     tbl = store.reader(index="frame", contents="/skin/left_upper_arm/raw").to_arrow_table()
@@ -181,15 +209,24 @@ def test_rrd_reads_back_with_the_catalog_reader_and_verifies(session):
 
 # --- MCAP -----------------------------------------------------------------------------------------
 def _check_json_schema(schema: dict, obj: dict) -> None:
-    types = {"integer": int, "number": (int, float), "string": str, "boolean": bool, "array": list,
-             "object": dict, "null": type(None)}
+    types = {
+        "integer": int,
+        "number": (int, float),
+        "string": str,
+        "boolean": bool,
+        "array": list,
+        "object": dict,
+        "null": type(None),
+    }
     assert set(schema["required"]) <= set(obj), set(schema["required"]) - set(obj)
     for key, spec in schema["properties"].items():
         if key not in obj:  # an optional property (not in "required"), e.g. TrialEnd.model_version
             continue
         allowed = spec["type"] if isinstance(spec["type"], list) else [spec["type"]]
-        assert any(isinstance(obj[key], types[t]) and not (t in ("integer", "number") and isinstance(obj[key], bool))
-                   for t in allowed), (schema["title"], key, obj[key])
+        assert any(
+            isinstance(obj[key], types[t]) and not (t in ("integer", "number") and isinstance(obj[key], bool))
+            for t in allowed
+        ), (schema["title"], key, obj[key])
 
 
 def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its_schemas(session):
@@ -199,17 +236,25 @@ def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
-        expected = {S.TOPIC_CONTACT: k["Contact"], S.TOPIC_POSTERIOR: k["PosteriorUpdate"],
-                    S.TOPIC_DECISION: k["Decision"], S.TOPIC_FACE_INFO: k["FaceChange"],
-                    S.TOPIC_FACE_IMAGE: k["FaceChange"], S.TOPIC_TRIAL_START: k["TrialStart"],
-                    S.TOPIC_TRIAL_END: k["TrialEnd"], S.TOPIC_SESSION_START: 1, S.TOPIC_SESSION_END: 1,
-                    S.TOPIC_NOTE: k["OperatorNote"], S.TOPIC_GAP: 1, S.TOPIC_BAD_FRAME: 1}
+        expected = {
+            S.TOPIC_CONTACT: k["Contact"],
+            S.TOPIC_POSTERIOR: k["PosteriorUpdate"],
+            S.TOPIC_DECISION: k["Decision"],
+            S.TOPIC_FACE_INFO: k["FaceChange"],
+            S.TOPIC_FACE_IMAGE: k["FaceChange"],
+            S.TOPIC_TRIAL_START: k["TrialStart"],
+            S.TOPIC_TRIAL_END: k["TrialEnd"],
+            S.TOPIC_SESSION_START: 1,
+            S.TOPIC_SESSION_END: 1,
+            S.TOPIC_NOTE: k["OperatorNote"],
+            S.TOPIC_GAP: 1,
+            S.TOPIC_BAD_FRAME: 1,
+        }
         for topic, n in expected.items():
             assert counts[topic] == n, topic
         # one log line per session mark, trial mark, decision, note, gap, flagged frame and rejected frame
         assert counts[S.TOPIC_LOG] == (2 + 2 * k["TrialStart"] + k["Decision"] + k["OperatorNote"] + 1 + 4 + 1)
-        schemas = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id]
-                   for c in summary.channels}
+        schemas = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id] for c in summary.channels}
         assert schemas[S.TOPIC_FACE_IMAGE].name == "foxglove.CompressedImage"
         assert schemas[S.TOPIC_LOG].name == "foxglove.Log"
         assert schemas["/skin/torso/raw"].name == "touch_emotion.SkinFrames"
@@ -218,7 +263,8 @@ def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its
         frames: dict[str, int] = Counter()
         pngs = []
         for schema, channel, message, decoded in reader.iter_decoded_messages(
-                topics=[S.TOPIC_FACE_IMAGE, S.TOPIC_LOG, "/skin/torso/raw", "/skin/left_upper_arm/raw"]):
+            topics=[S.TOPIC_FACE_IMAGE, S.TOPIC_LOG, "/skin/torso/raw", "/skin/left_upper_arm/raw"]
+        ):
             if channel.topic.startswith("/skin/"):
                 frames[decoded.part] += len(decoded.seq)
                 assert len(decoded.values) == len(decoded.seq) * decoded.count * (1 if decoded.encoding == 1 else 4)
@@ -244,8 +290,12 @@ def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its
 def test_foxglove_face_image_converts_into_a_rerun_image(session, tmp_path):
     folder, events, _ = session
     out = tmp_path / "from_mcap.rrd"
-    res = subprocess.run([str(RERUN), "mcap", "convert", str(folder / "session.mcap"), "-o", str(out)],
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [str(RERUN), "mcap", "convert", str(folder / "session.mcap"), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     face_rows = 0
     log_rows = 0
@@ -331,8 +381,12 @@ def test_bad_frames_are_recorded_as_received_and_flagged(session):
     assert rec.stats["bad_frames_flagged"] == 4
     r = SessionReader(folder)
     blocks = [b for b in r.frame_blocks() if b[5]]
-    assert [(b[0], b[5].split(" ")[0]) for b in blocks] == [("torso", "wrong"), ("torso", "1"), ("torso", "1"),
-                                                            ("elbow", "unknown")]
+    assert [(b[0], b[5].split(" ")[0]) for b in blocks] == [
+        ("torso", "wrong"),
+        ("torso", "1"),
+        ("torso", "1"),
+        ("elbow", "unknown"),
+    ]
     assert blocks[0][4].shape == (1, 10)
     assert np.isnan(blocks[1][4][0, 5]) and "NaN/inf" in blocks[1][5]
     assert blocks[2][4][0, 7] == 300.0 and "outside 0..255" in blocks[2][5]
@@ -441,11 +495,19 @@ def test_the_probe_chooses_the_public_path_when_the_private_one_is_gone(monkeypa
 def test_recording_properties_hold_the_sessions_skin_duration(session):
     folder, events, _ = session
     frames = [e.t for e in events if good(e)]
-    props = RrdReader(str(folder / "session.rrd")).store().stream().collect().reader(
-        index=None, contents="/__properties/**").to_arrow_table()
+    props = (
+        RrdReader(str(folder / "session.rrd"))
+        .store()
+        .stream()
+        .collect()
+        .reader(index=None, contents="/__properties/**")
+        .to_arrow_table()
+    )
     skin = props.column("property:duration:skin_s").to_pylist()[0][0]
-    assert skin == pytest.approx(max(e.t for e in events if hasattr(e, "t") and isinstance(e.t, float)
-                                     and np.isfinite(e.t)) - min(frames), abs=0.01)
+    assert skin == pytest.approx(
+        max(e.t for e in events if hasattr(e, "t") and isinstance(e.t, float) and np.isfinite(e.t)) - min(frames),
+        abs=0.01,
+    )
     assert props.column("property:duration:trials").to_pylist()[0][0] == kinds(events)["TrialEnd"]
 
 

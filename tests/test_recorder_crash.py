@@ -1,5 +1,6 @@
 """Kill -9 in the middle of a session: completed trials survive in the journal, the MCAP and the .rrd;
 the next open reports the session as interrupted; a resumed session adds a continuation segment."""
+
 from __future__ import annotations
 
 import json
@@ -48,8 +49,12 @@ CHILD = textwrap.dedent("""
 @pytest.fixture(scope="module")
 def crashed(tmp_path_factory):
     folder = tmp_path_factory.mktemp("crash") / "session"
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(folder), str(Path(__file__).parent)], stdout=subprocess.PIPE, text=True,
-                            cwd=Path(__file__).resolve().parents[1])
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(folder), str(Path(__file__).parent)],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
     lines = []
     try:
         for line in proc.stdout:

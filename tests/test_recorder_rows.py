@@ -1,4 +1,5 @@
 """The recorder's prebuilt Rerun rows are the SDK's own rows (descriptors, Arrow types, values)."""
+
 import numpy as np
 import pytest
 import rerun as rr
@@ -21,13 +22,19 @@ def test_text_log(level):
     assert rows_equal(R._text(text, level), rr.TextLog(text, level=level))
 
 
-@pytest.mark.parametrize("args", [(0.1, -0.2, (1, 2, 3), -5.0, "#3", False),
-                                  (123.456789, 0.0, (80, 220, 255), -6.0, "#12 p=0.50 d=1.20s", True),
-                                  (-3.0, 1e6, (0, 0, 0), 2.5, "", False)])
+@pytest.mark.parametrize(
+    "args",
+    [
+        (0.1, -0.2, (1, 2, 3), -5.0, "#3", False),
+        (123.456789, 0.0, (80, 220, 255), -6.0, "#12 p=0.50 d=1.20s", True),
+        (-3.0, 1e6, (0, 0, 0), 2.5, "", False),
+    ],
+)
 def test_points(args):
     x, y, color, radius, label, show = args
-    assert rows_equal(R._points(*args), rr.Points2D([[x, y]], colors=color, radii=radius, labels=[label],
-                                                     show_labels=show))
+    assert rows_equal(
+        R._points(*args), rr.Points2D([[x, y]], colors=color, radii=radius, labels=[label], show_labels=show)
+    )
 
 
 @pytest.mark.parametrize("n", [1, 37])
@@ -37,9 +44,10 @@ def test_line_strips(n):
     colors = tuple((int(i) % 256, 20, 200) for i in range(n))
     radii = tuple(float(r) for r in rng.uniform(0.01, 1.0, n))
     labels = tuple(f"hard {i / n:.2f}" if i % 3 else "" for i in range(n))
-    assert rows_equal(R._strips(points, colors, radii, labels, True),
-                      rr.LineStrips2D(list(points), colors=list(colors), radii=list(radii), labels=list(labels),
-                                      show_labels=True))
+    assert rows_equal(
+        R._strips(points, colors, radii, labels, True),
+        rr.LineStrips2D(list(points), colors=list(colors), radii=list(radii), labels=list(labels), show_labels=True),
+    )
 
 
 def test_encoded_image():
@@ -56,11 +64,19 @@ def test_a_builder_that_differs_from_the_sdk_falls_back_to_it():
 
 def test_any_values_equal_the_sdk_for_every_value_kind():
     # unique names: the SDK fixes each name's type process-wide at its first use
-    values = [dict(rows_t_part="left_forearm", rows_t_index=3, rows_t_p=0.5, rows_t_flag=False,
-                   rows_t_cmds=["set mou sur", "set leb neu"]),
-              dict(rows_t_part="torso", rows_t_index=-7, rows_t_p=float("inf"), rows_t_flag=True,
-                   rows_t_cmds=["set all hap"]),
-              dict(rows_t_part="", rows_t_index=2**40, rows_t_p=-0.0, rows_t_flag=True, rows_t_cmds=[])]
+    values = [
+        dict(
+            rows_t_part="left_forearm",
+            rows_t_index=3,
+            rows_t_p=0.5,
+            rows_t_flag=False,
+            rows_t_cmds=["set mou sur", "set leb neu"],
+        ),
+        dict(
+            rows_t_part="torso", rows_t_index=-7, rows_t_p=float("inf"), rows_t_flag=True, rows_t_cmds=["set all hap"]
+        ),
+        dict(rows_t_part="", rows_t_index=2**40, rows_t_p=-0.0, rows_t_flag=True, rows_t_cmds=[]),
+    ]
     for kw in values:
         expected = R.sdk_rows(rr.AnyValues(**kw))  # (the first round also registers the names' types)
         assert R.same_rows(R.any_values(**kw), expected), kw

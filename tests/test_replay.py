@@ -1,4 +1,5 @@
 """What-if replay over recorded raw frames."""
+
 from __future__ import annotations
 
 import csv
@@ -39,8 +40,18 @@ def test_replay_at_the_recorded_threshold_reproduces_the_decisions(small_session
 def test_what_if_thresholds_and_features_write_a_new_folder(small_session, tmp_path):
     before = digest(small_session)
     out = tmp_path / "whatif"
-    r = cli("replay", str(small_session), "--threshold", "0.05", "--threshold", "0.999", "--features", "pressure",
-                "--out", str(out))
+    r = cli(
+        "replay",
+        str(small_session),
+        "--threshold",
+        "0.05",
+        "--threshold",
+        "0.999",
+        "--features",
+        "pressure",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     assert digest(small_session) == before, "the original recording is never touched"
     man = json.loads((out / "replay.json").read_text())
@@ -98,9 +109,24 @@ def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path
     # a mapping other than the paper's: every touch shows another emotion
     mapping = {"hard": "anger", "soft": "happiness", "caress": "shyness", "pinch": "disgust"}
     (tmp_path / "map.json").write_text(json.dumps(mapping))
-    small_session = recorded_session(tmp_path / "sessions", name="mapped", seed=3, participant="p09",
-                               extra=("--trials-per-touch", "1", "--threshold", "0.3", "--max-contacts", "3",
-                                      "--parts", "left_forearm", "--emotion-mapping", str(tmp_path / "map.json")))
+    small_session = recorded_session(
+        tmp_path / "sessions",
+        name="mapped",
+        seed=3,
+        participant="p09",
+        extra=(
+            "--trials-per-touch",
+            "1",
+            "--threshold",
+            "0.3",
+            "--max-contacts",
+            "3",
+            "--parts",
+            "left_forearm",
+            "--emotion-mapping",
+            str(tmp_path / "map.json"),
+        ),
+    )
     meta = json.loads((small_session / "session.json").read_text())
     assert meta["emotion_mapping"] == mapping
     # the settings the live sensation ran with (the defaults, the rate the source's, the contact
@@ -135,9 +161,24 @@ def test_replay_honours_the_sessions_own_mapping_and_sensation_settings(tmp_path
 
 
 def test_replay_of_an_adapted_session_decides_with_the_adapted_model(tmp_path):
-    small_session = recorded_session(tmp_path / "sessions", name="adapted", seed=3, participant="p10",
-                               extra=("--trials-per-touch", "1", "--threshold", "0.9", "--parts", "left_forearm",
-                                      "--adapt", "supervised", "--adapt-strength", "5"))
+    small_session = recorded_session(
+        tmp_path / "sessions",
+        name="adapted",
+        seed=3,
+        participant="p10",
+        extra=(
+            "--trials-per-touch",
+            "1",
+            "--threshold",
+            "0.9",
+            "--parts",
+            "left_forearm",
+            "--adapt",
+            "supervised",
+            "--adapt-strength",
+            "5",
+        ),
+    )
     rec = journal(small_session)
     out = tmp_path / "replayed"
     r = cli("replay", str(small_session), "--out", str(out), "--format", "json")
@@ -161,8 +202,9 @@ def test_recorded_frames_come_back_in_live_order_across_parts(small_session):
     blocks = list(r.frame_blocks())
     assert len({b[0] for b in blocks}) == 2 and len(frames) == sum(len(b[1]) for b in blocks)
     starts = [float(b[2][0]) for b in blocks]
-    assert starts != sorted(starts) or any(float(b[2][-1]) > float(n[2][0]) for b, n in zip(blocks, blocks[1:])), \
+    assert starts != sorted(starts) or any(float(b[2][-1]) > float(n[2][0]) for b, n in zip(blocks, blocks[1:])), (
         "blocks of the two parts overlap in time (otherwise this test could not fail)"
+    )
     t = [f.t for f in frames]
     assert t == sorted(t)
     for part in ("left_forearm", "torso"):
@@ -183,16 +225,52 @@ def test_a_whole_body_session_replayed_as_a_source_ends_every_trial_on_its_recor
     forced) as live and ends on the frame it did live. The window of a decided trial used to end at
     its contact's end, so another part's frame of the deciding tick ended it first, undecided (this
     session: 4 of 8 reproduced; the default 160-trial run --seed 1: 82 of 160)."""
-    r = cli("run", "--seed", "4", "--trials-per-touch", "2", "--threshold", "0.3", "--wrong-rate", "0.3",
-                "--max-contacts", "2", "--participant", "rep01", "--quiet", "--json", "--out", str(tmp_path / "a"))
+    r = cli(
+        "run",
+        "--seed",
+        "4",
+        "--trials-per-touch",
+        "2",
+        "--threshold",
+        "0.3",
+        "--wrong-rate",
+        "0.3",
+        "--max-contacts",
+        "2",
+        "--participant",
+        "rep01",
+        "--quiet",
+        "--json",
+        "--out",
+        str(tmp_path / "a"),
+    )
     assert r.returncode == 0, r.stderr
     session = Path(json.loads(r.stdout)["session_dir"])
-    r = cli("run", "--source", f"recorded:{session}", "--participant", "rep02", "--quiet", "--json",
-                "--out", str(tmp_path / "b"))
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{session}",
+        "--participant",
+        "rep02",
+        "--quiet",
+        "--json",
+        "--out",
+        str(tmp_path / "b"),
+    )
     assert r.returncode == 0, r.stderr
     again = journal(Path(json.loads(r.stdout)["session_dir"]))
-    keys = ("trial", "instructed", "decided", "forced", "contacts_used", "confidence", "posteriors", "t",
-            "seq_start", "seq_end")
+    keys = (
+        "trial",
+        "instructed",
+        "decided",
+        "forced",
+        "contacts_used",
+        "confidence",
+        "posteriors",
+        "t",
+        "seq_start",
+        "seq_end",
+    )
     recorded = journal(session)
     assert len(recorded) == 8 and len({c["part"] for x in recorded for c in x["contacts"]}) > 1
     assert [[x[k] for k in keys] for x in again] == [[x[k] for k in keys] for x in recorded]

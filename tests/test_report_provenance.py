@@ -1,6 +1,7 @@
 """Reports a colleague can trust: provenance on every report and Parquet file, percentage points
 labelled, every trial listed with the flagged ones highlighted and explained, the replay's what-if
 accuracy beside the recorded one."""
+
 from __future__ import annotations
 
 import json
@@ -77,9 +78,13 @@ def test_every_trial_is_listed_with_the_flagged_ones_highlighted_and_explained(s
     p.feed(next(exported.glob("*/report.html")).read_text())
     header = next(cells for _, cells in p.rows if cells[:2] == ["trial", "threshold"] and "outcome" in cells)
     col = {name: i for i, name in enumerate(header)}
-    trial_rows = {int(c[0]): (cls, c) for cls, c in p.rows if len(c) == len(header) and c[0].isdigit()
-                  and c[col["outcome"]] in ("correct", "misclassified", "forced (undecided)",
-                                             "decided (no ground truth)")}
+    trial_rows = {
+        int(c[0]): (cls, c)
+        for cls, c in p.rows
+        if len(c) == len(header)
+        and c[0].isdigit()
+        and c[col["outcome"]] in ("correct", "misclassified", "forced (undecided)", "decided (no ground truth)")
+    }
     assert sorted(trial_rows) == [r["trial"] for r in journal]
     for trial, (cls, cells) in trial_rows.items():
         assert cls == flagged.get(trial, "")

@@ -1,4 +1,5 @@
 """Review in the Rerun viewer: headless screenshot, web viewer on 127.0.0.1, no-display guidance."""
+
 from __future__ import annotations
 
 import json
@@ -98,9 +99,24 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
     from recorder.viewer import free_port, rerun_binary
 
     png = tmp_path / "served.png"
-    r = subprocess.run([rerun_binary(), grpc_url, "--headless", "--screenshot-to", str(png), "--window-size",
-                        "1000x600", "--port", str(free_port()), "--bind", "127.0.0.1"],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            rerun_binary(),
+            grpc_url,
+            "--headless",
+            "--screenshot-to",
+            str(png),
+            "--window-size",
+            "1000x600",
+            "--port",
+            str(free_port()),
+            "--bind",
+            "127.0.0.1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     if r.returncode != 0 and "render context" in r.stdout + r.stderr:
         return  # no Vulkan driver here: the HTTP and port checks above still ran
     assert r.returncode == 0 and png.is_file(), (r.stdout + r.stderr)[-1000:]
@@ -111,8 +127,13 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
 
 
 def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session_with_mistakes, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--web"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--web"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         line = ""
         deadline = time.monotonic() + PATIENCE_S
@@ -151,8 +172,12 @@ def x_display():
     if shutil.which("Xvfb") is None:
         pytest.skip("no Xvfb (apt-get install -y xvfb)")
     read, write = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write), "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
-                            pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write), "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
+        pass_fds=(write,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     os.close(write)
     with os.fdopen(read) as f:
         number = f.readline().strip()  # Xvfb writes its display number once it accepts clients
@@ -175,8 +200,13 @@ def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display
 
     env = {**os.environ, "DISPLAY": x_display}
     env.pop("WAYLAND_DISPLAY", None)
-    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--trial", "3"],
-                       capture_output=True, text=True, env=env, timeout=180)
+    r = subprocess.run(
+        [sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--trial", "3"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=180,
+    )
     assert r.returncode == 0, r.stderr
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("viewer started"))
     pid = int(line.split("pid ")[1].split(",")[0])
@@ -193,8 +223,13 @@ def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display
 
 def test_without_a_display_it_says_what_to_run(session_with_mistakes):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = subprocess.run([sys.executable, "-m", "sessions", "review", str(session_with_mistakes)], capture_output=True, text=True,
-                       env=env, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "sessions", "review", str(session_with_mistakes)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
@@ -203,9 +238,19 @@ def test_without_a_display_it_says_what_to_run(session_with_mistakes):
 
 
 def test_bad_input_gives_one_line_errors(session_with_mistakes, tmp_path):
-    for args, words in (([str(tmp_path / "nope")], "no such session folder"),
-                        ([str(session_with_mistakes), "--audit", str(tmp_path / "none.rrd"), "--screenshot", str(tmp_path / "x.png")],
-                         "no audit recording")):
+    for args, words in (
+        ([str(tmp_path / "nope")], "no such session folder"),
+        (
+            [
+                str(session_with_mistakes),
+                "--audit",
+                str(tmp_path / "none.rrd"),
+                "--screenshot",
+                str(tmp_path / "x.png"),
+            ],
+            "no audit recording",
+        ),
+    ):
         r = cli("review", *args)
         assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
 

@@ -1,4 +1,5 @@
 """The session runner's trial state machine, on the real sensation, model, belief and controller."""
+
 import time
 
 import numpy as np
@@ -6,8 +7,19 @@ import pytest
 from scipy.special import softmax
 
 from face_renderer.controller import EmotionController
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
-                               SessionStart, SkinFrame, TrialEnd, TrialStart)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    OperatorNote,
+    PosteriorUpdate,
+    SessionEnd,
+    SessionStart,
+    SkinFrame,
+    TrialEnd,
+    TrialStart,
+)
 from perception.constants import TOUCH_CLASSES
 from perception.decision import TrialBelief
 from perception.model import default_model
@@ -40,20 +52,41 @@ class ListRecorder:
 
 
 def contact(i, t):
-    return Contact(part=PART[0], index=i, t_start=t - 0.5, t_end=t, seq_start=0, seq_end=1, pressure=0.2,
-                   duration=0.5, peak=0.3, area=5, centroid=np.zeros(2))
+    return Contact(
+        part=PART[0],
+        index=i,
+        t_start=t - 0.5,
+        t_end=t,
+        seq_start=0,
+        seq_end=1,
+        pressure=0.2,
+        duration=0.5,
+        peak=0.3,
+        area=5,
+        centroid=np.zeros(2),
+    )
 
 
 def run_session(protocol, source=None, control=None, recorder=None, seed=3):
     source = source or SimulatedParticipant(parts=PART, seed=seed)
     recorder = recorder or ListRecorder()
-    runner = SessionRunner(source, protocol.trials(), protocol, recorder, model=default_model(),
-                           controller=EmotionController(), belief=TrialBelief, sensation=Sensation(source.parts),
-                           session_start=SessionStart("test", time.time(), {}), control=control)
+    runner = SessionRunner(
+        source,
+        protocol.trials(),
+        protocol,
+        recorder,
+        model=default_model(),
+        controller=EmotionController(),
+        belief=TrialBelief,
+        sensation=Sensation(source.parts),
+        session_start=SessionStart("test", time.time(), {}),
+        control=control,
+    )
     return runner.run(), recorder
 
 
 # --- the Trial state machine on given log-likelihoods ---------------------------------------------
+
 
 def test_posterior_of_one_contact_is_the_prior_of_the_next():
     trial = Trial(TrialSpec(1, 0.99, "hard"), TrialBelief(0.99, 20), t_start=0.0, seq_start=0, max_trial_s=60)
@@ -99,6 +132,7 @@ def test_forced_end_at_the_contact_cap_and_at_the_time_cap():
 
 # --- the runner, end to end on the simulated participant ------------------------------------------
 
+
 def test_session_events_follow_the_live_protocol():
     protocol = Protocol(trials_per_touch=2, thresholds=(0.3, 0.99), seed=11, inter_trial_pause_s=0.5)
     stats, rec = run_session(protocol)
@@ -115,7 +149,7 @@ def test_session_events_follow_the_live_protocol():
     controller = EmotionController()
     pos = {id(e): i for i, e in enumerate(ev)}
     for s, e in zip(starts, ends):
-        inside = ev[pos[id(s)]:pos[id(e)] + 1]
+        inside = ev[pos[id(s)] : pos[id(e)] + 1]
         ups = [x for x in inside if isinstance(x, PosteriorUpdate)]
         decision = [x for x in inside if isinstance(x, Decision)]
         assert len(decision) == 1 and len(ups) == e.contacts_used >= 1
@@ -124,7 +158,7 @@ def test_session_events_follow_the_live_protocol():
             np.testing.assert_array_equal(b.prior, a.posterior)
         for u in ups[:-1]:
             assert u.posterior.max() <= e.threshold  # below threshold: the trial went on
-        before = inside[:inside.index(decision[0])]
+        before = inside[: inside.index(decision[0])]
         assert not any(isinstance(x, FaceChange) for x in before)
         if not e.forced:
             assert e.decided == TOUCH_CLASSES[int(np.argmax(ups[-1].posterior))]

@@ -1,4 +1,5 @@
 """The simulated participant: instructed touches, wrong touches, per-trial determinism, real-time pacing."""
+
 import time
 from itertools import islice
 
@@ -24,7 +25,7 @@ def test_is_a_skin_source_streaming_every_part_each_tick():
     src = SimulatedParticipant(seed=1)
     assert isinstance(src, SkinSource) and src.parts == tuple(SKIN_PART_SIZES)
     frames = list(islice(src, 3 * len(src.parts)))
-    assert [f.part for f in frames[:len(src.parts)]] == list(src.parts)
+    assert [f.part for f in frames[: len(src.parts)]] == list(src.parts)
     assert {f.seq for f in frames} == {0, 1, 2}
     assert all(f.values.shape == (SKIN_PART_SIZES[f.part],) and f.values.dtype == np.float32 for f in frames)
     assert src.clock() == pytest.approx(2 / 50)

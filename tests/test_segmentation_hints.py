@@ -2,6 +2,7 @@
 measured on the frames and never offer an option already in use: they said "try --spike-filter median,
 --baseline-tau 30, ... or --sensation auto" whatever the data, "--sensation auto" under auto, and
 "--min-frames (None)"."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,19 +40,34 @@ def _warnings(r) -> list[str]:
 
 @pytest.mark.parametrize("command", ["train", "import"])
 def test_isolated_idle_spikes_are_named_with_a_spatial_gate(spiky, tmp_path, command):
-    args = ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json")) if command == "train" \
+    args = (
+        ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json"))
+        if command == "train"
         else ("import", "--check", str(spiky))
+    )
     warn = " ".join(_warnings(cli(*args)))
     assert "isolated spikes on 29.8 % of" in warn and "255 raw (full scale)" in warn, warn
     assert "--min-taxels 2" in warn and "--spike-filter median" in warn
 
 
 @pytest.mark.parametrize("command", ["train", "import"])
-@pytest.mark.parametrize("given", [("--sensation", "auto", "--onset", "0.9"), ("--spike-filter", "median", "--onset", "0.9"),
-                                   ("--min-frames", "300",)])
+@pytest.mark.parametrize(
+    "given",
+    [
+        ("--sensation", "auto", "--onset", "0.9"),
+        ("--spike-filter", "median", "--onset", "0.9"),
+        (
+            "--min-frames",
+            "300",
+        ),
+    ],
+)
 def test_hints_never_repeat_what_is_given(spiky, tmp_path, command, given):
-    args = ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json")) if command == "train" \
+    args = (
+        ("train", "--from", str(spiky), "--out", str(tmp_path / "m.json"))
+        if command == "train"
         else ("import", "--check", str(spiky))
+    )
     warn = _warnings(cli(*args, *given))
     assert warn, "the settings given leave touches without contact"
     text = " ".join(warn)

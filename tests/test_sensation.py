@@ -20,7 +20,7 @@ def frames_with(spec, n_frames, part=PART):
     """(T, n) frames: spec = list of (first, last_inclusive, taxel indices, raw value)."""
     v = np.zeros((n_frames, SKIN_PART_SIZES[part]), np.float32)
     for a, b, taxels, value in spec:
-        v[a:b + 1, taxels] = value
+        v[a : b + 1, taxels] = value
     return v
 
 
@@ -142,8 +142,15 @@ def test_incremental_equals_batch_on_synthetic_touches():
     bat = segment(v, t, "left_forearm")
     assert len(inc) == len(bat) == 8
     for a, b in zip(inc, bat):
-        assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated) == \
-               (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated)
+        assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated) == (
+            b.index,
+            b.seq_start,
+            b.seq_end,
+            b.t_start,
+            b.t_end,
+            b.area,
+            b.truncated,
+        )
         # identical, not just close: live and batch compute features with the same code
         assert (a.pressure, a.duration, a.peak) == (b.pressure, b.duration, b.peak)
         np.testing.assert_array_equal(a.centroid, b.centroid)
@@ -162,13 +169,16 @@ def test_contact_index_counts_over_parts():
     assert [(c.part, c.index) for c in got] == [("torso", 0), ("left_upper_arm", 1)]
 
 
-@pytest.mark.parametrize("bad, message", [
-    (np.zeros(N - 1, np.float32), "shape"),
-    (np.full(N, np.nan, np.float32), "NaN/inf"),
-    (np.where(np.arange(N) == 3, np.inf, 0).astype(np.float32), "NaN/inf"),
-    (np.full(N, 300.0, np.float32), "outside"),
-    (np.full(N, -1.0, np.float32), "outside"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.zeros(N - 1, np.float32), "shape"),
+        (np.full(N, np.nan, np.float32), "NaN/inf"),
+        (np.where(np.arange(N) == 3, np.inf, 0).astype(np.float32), "NaN/inf"),
+        (np.full(N, 300.0, np.float32), "outside"),
+        (np.full(N, -1.0, np.float32), "outside"),
+    ],
+)
 def test_bad_frames_raise_and_leave_state_unchanged(bad, message):
     tx = taxels()[:2]
     good = frames_with([(2, 9, tx, 100.0)], 15)
@@ -211,7 +221,9 @@ def test_float64_frames_give_the_same_contacts():
     v = np.concatenate([skin.idle(20), skin.touch("hard"), skin.idle(10), skin.touch("pinch")])
     a = run_incremental(v)
     b = run_incremental(v.astype(np.float64))
-    assert [(c.seq_start, c.seq_end, c.pressure, c.area) for c in a] == [(c.seq_start, c.seq_end, c.pressure, c.area) for c in b]
+    assert [(c.seq_start, c.seq_end, c.pressure, c.area) for c in a] == [
+        (c.seq_start, c.seq_end, c.pressure, c.area) for c in b
+    ]
     assert len(a) == 2
 
 
@@ -259,9 +271,18 @@ def test_incremental_equals_batch_bit_for_bit_on_long_and_truncated_contacts(par
     assert len(inc) == len(bat) >= 16
     assert any(c.truncated for c in bat) and max(c.seq_end - c.seq_start + 1 for c in bat) == 120
     for a, b in zip(inc, bat):
-        assert (a.index, a.seq_start, a.seq_end, a.t_start, a.t_end, a.area, a.truncated, a.pressure, a.duration,
-                a.peak) == (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated, b.pressure,
-                            b.duration, b.peak)
+        assert (
+            a.index,
+            a.seq_start,
+            a.seq_end,
+            a.t_start,
+            a.t_end,
+            a.area,
+            a.truncated,
+            a.pressure,
+            a.duration,
+            a.peak,
+        ) == (b.index, b.seq_start, b.seq_end, b.t_start, b.t_end, b.area, b.truncated, b.pressure, b.duration, b.peak)
         assert a.centroid.tobytes() == b.centroid.tobytes()
         # the features beyond the paper too (blocks of _Accumulator.BLOCK frames vs one array)
         assert a.features(FEATURES).tobytes() == b.features(FEATURES).tobytes()

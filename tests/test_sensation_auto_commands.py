@@ -2,6 +2,7 @@
 ``run --source recorded:`` and ``replay`` choose the settings from the recording's labelled touches
 and idle frames (they crashed with ``AttributeError: 'str' object has no attribute 'with_rate'``);
 a source without labels refuses auto in one line, before any session folder exists."""
+
 from __future__ import annotations
 
 import json
@@ -15,8 +16,15 @@ from tests.fixtures.cli import cli
 
 @pytest.fixture(scope="module")
 def grid(tmp_path_factory) -> Path:
-    return write_array_recording(tmp_path_factory.mktemp("auto") / "grid.npz", rows=8, cols=8, rate_hz=50.0,
-                                 touches_per_class=3, seed=3, name="grid8auto")
+    return write_array_recording(
+        tmp_path_factory.mktemp("auto") / "grid.npz",
+        rows=8,
+        cols=8,
+        rate_hz=50.0,
+        touches_per_class=3,
+        seed=3,
+        name="grid8auto",
+    )
 
 
 def _no_traceback(r) -> None:
@@ -32,8 +40,9 @@ def test_import_check_chooses_auto_from_the_file(grid):
 
 
 def test_run_on_a_labelled_recording_and_replay_choose_auto(grid, tmp_path):
-    r = cli("run", "--source", f"recorded:{grid}", "--sensation", "auto", "--out", str(tmp_path / "s"),
-                "--quiet", "--json")
+    r = cli(
+        "run", "--source", f"recorded:{grid}", "--sensation", "auto", "--out", str(tmp_path / "s"), "--quiet", "--json"
+    )
     _no_traceback(r)
     assert r.returncode == 0, r.stderr
     session = Path(json.loads(r.stdout)["session_dir"])

@@ -1,6 +1,7 @@
 """Segmentation for real sensors: the per-taxel floor and hot mask learnt from idle frames, the
 spatial gate on the layout's neighbours, settings version 2; live (``Sensation.update``) equals
 batch (``segment``) bit for bit with each of them."""
+
 import json
 
 import numpy as np
@@ -16,8 +17,9 @@ from perception.synthetic import SyntheticSkin
 from perception.synthetic_parameters import ParticipantProfile
 
 GRID = "test_gate_grid_10x10"
-register_layout(GRID, np.stack(np.meshgrid(np.arange(10) * 10.0, np.arange(10) * 10.0), -1).reshape(-1, 2),
-                neighbour_distance=12.0)  # 4-neighbourhood
+register_layout(
+    GRID, np.stack(np.meshgrid(np.arange(10) * 10.0, np.arange(10) * 10.0), -1).reshape(-1, 2), neighbour_distance=12.0
+)  # 4-neighbourhood
 N = 100
 RATE = 10.0
 
@@ -33,9 +35,18 @@ def live(values, t, part, params, rate=RATE):
 def identical(a, b):
     assert len(a) == len(b)
     for x, y in zip(a, b):
-        assert (x.index, x.seq_start, x.seq_end, x.t_start, x.t_end, x.pressure, x.duration, x.peak, x.area,
-                x.truncated) == (y.index, y.seq_start, y.seq_end, y.t_start, y.t_end, y.pressure, y.duration, y.peak,
-                                 y.area, y.truncated)
+        assert (
+            x.index,
+            x.seq_start,
+            x.seq_end,
+            x.t_start,
+            x.t_end,
+            x.pressure,
+            x.duration,
+            x.peak,
+            x.area,
+            x.truncated,
+        ) == (y.index, y.seq_start, y.seq_end, y.t_start, y.t_end, y.pressure, y.duration, y.peak, y.area, y.truncated)
         assert x.centroid.tobytes() == y.centroid.tobytes()
 
 
@@ -72,9 +83,13 @@ def test_defaults_are_version_1_behaviour_and_v2_round_trips(tmp_path):
     f = tmp_path / "s.json"
     f.write_text(json.dumps(d))
     identical(segment(v, t, GRID, SensationParams.load(f)), segment(v, t, GRID, fitted))
-    for bad, match in [({"min_taxels": 0}, "min_taxels"), ({"min_taxels": 1.5}, "whole number"),
-                       ({"floor_quantile": 1.5}, "floor_quantile"), ({"hot_fraction": 1.0}, "hot_fraction"),
-                       ({"taxel_floor": {"parts": [{"part": GRID}]}}, "taxel_floor")]:
+    for bad, match in [
+        ({"min_taxels": 0}, "min_taxels"),
+        ({"min_taxels": 1.5}, "whole number"),
+        ({"floor_quantile": 1.5}, "floor_quantile"),
+        ({"hot_fraction": 1.0}, "hot_fraction"),
+        ({"taxel_floor": {"parts": [{"part": GRID}]}}, "taxel_floor"),
+    ]:
         with pytest.raises(ConfigError, match=match):
             SensationParams.from_dict({**d, **bad})
     # the floor is tied to the hyperparameters it was learnt with
@@ -140,8 +155,9 @@ def test_taxel_floor_removes_resting_levels_and_masks_hot_taxels_live_equals_bat
 
 def test_floor_and_gate_together_with_baseline_and_median_live_equals_batch():
     v, t, touches = spiky_grid(seed=4, T=900)
-    fitted = fit_taxel_floor(SensationParams(min_taxels=3, floor_quantile=0.9, hot_fraction=0.3, min_frames=1),
-                             {GRID: v[:40]})
+    fitted = fit_taxel_floor(
+        SensationParams(min_taxels=3, floor_quantile=0.9, hot_fraction=0.3, min_frames=1), {GRID: v[:40]}
+    )
     from dataclasses import replace
 
     for params in (fitted, replace(fitted, baseline_tau_s=20.0), replace(fitted, spike_filter="median", min_taxels=2)):
@@ -155,8 +171,10 @@ def test_stuck_taxel_is_masked_and_all_hot_is_refused():
     p = fit_taxel_floor(SensationParams(hot_fraction=0.5), {GRID: v})
     assert [i for i, h in enumerate(p.taxel_floor.get(GRID).hot) if h] == [5]
     with pytest.raises(ConfigError, match="every pressure taxel"):
-        fit_taxel_floor(SensationParams(hot_fraction=0.1), {GRID: np.full((20, N), 250.0, np.float32)
-                                                            * (np.arange(20) % 2)[:, None]})
+        fit_taxel_floor(
+            SensationParams(hot_fraction=0.1),
+            {GRID: np.full((20, N), 250.0, np.float32) * (np.arange(20) % 2)[:, None]},
+        )
     with pytest.raises(BadInputError, match="shape"):
         fit_taxel_floor(SensationParams(floor_quantile=0.5), {GRID: np.zeros((5, 7))})
     with pytest.raises(ConfigError, match="learnt on"):
@@ -174,8 +192,9 @@ def test_icub_parts_long_contacts_live_equals_batch_with_gate_and_floor(part):
     spikes = rng.random(v.shape) < 0.002
     v = np.where(spikes & taxel_layout(part).taxel, np.float32(255.0), v).astype(np.float32)
     t = 1.0 + np.arange(len(v)) / 50.0
-    params = fit_taxel_floor(SensationParams(max_frames=60, min_taxels=2, floor_quantile=0.5, hot_fraction=0.2),
-                             {part: skin.idle(200)})
+    params = fit_taxel_floor(
+        SensationParams(max_frames=60, min_taxels=2, floor_quantile=0.5, hot_fraction=0.2), {part: skin.idle(200)}
+    )
     inc, bat = live(v, t, part, params, rate=50.0), segment(v, t, part, params)
     assert len(bat) >= 8 and any(c.truncated for c in bat)
     identical(inc, bat)
@@ -195,8 +214,9 @@ def grid_recording(tmp_path):
     labels = ["hard", "soft", "caress", "pinch"]
     segs = [Segment(float(t[a]), float(t[b - 1]), labels[k % 4], k) for k, (a, b) in enumerate(touches)]
     pos = np.stack(np.meshgrid(np.arange(10) * 10.0, np.arange(10) * 10.0), -1).reshape(-1, 2)
-    return save_npz(make_recording(v, t, positions=pos, segments=segs, metadata={"sensor": "test grid"}),
-                    tmp_path / "grid.npz"), len(touches)
+    return save_npz(
+        make_recording(v, t, positions=pos, segments=segs, metadata={"sensor": "test grid"}), tmp_path / "grid.npz"
+    ), len(touches)
 
 
 def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_session(tmp_path):
@@ -209,8 +229,9 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
     root = Path(__file__).resolve().parents[1]
 
     def cli(*a):
-        return subprocess.run([sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True,
-                              cwd=root, timeout=300)
+        return subprocess.run(
+            [sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True, cwd=root, timeout=300
+        )
 
     path, n = grid_recording(tmp_path)
     flags = ["--min-frames", 1, "--min-taxels", 3, "--floor-quantile", 0.5, "--hot-fraction", 0.2]
@@ -232,20 +253,44 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
     r = cli("import", "--check", path, *flags)
     assert r.returncode == 0 and "valid" in r.stdout and "no contact" not in r.stdout, r.stdout + r.stderr
     # a recorded run segments with the model's settings, floor included, and records them
-    r = cli("run", "--model", tmp_path / "m.json", "--source", f"recorded:{path}", "--threshold", "0.9", "--quiet",
-            "--json", "--out", tmp_path / "s")
+    r = cli(
+        "run",
+        "--model",
+        tmp_path / "m.json",
+        "--source",
+        f"recorded:{path}",
+        "--threshold",
+        "0.9",
+        "--quiet",
+        "--json",
+        "--out",
+        tmp_path / "s",
+    )
     assert r.returncode == 0, r.stderr
     meta = json.loads((Path(json.loads(r.stdout)["session_dir"]) / "session.json").read_text())
     assert meta["sensation"]["version"] == 2
     assert SensationParams.from_dict(meta["sensation"]).taxel_floor == sens.taxel_floor
     # bad values and a floor that run cannot learn: one line, no traceback
-    for bad, what in [(["--min-taxels", 0], "min_taxels"), (["--floor-quantile", 1.5], "floor_quantile"),
-                      (["--hot-fraction", -0.1], "hot_fraction")]:
+    for bad, what in [
+        (["--min-taxels", 0], "min_taxels"),
+        (["--floor-quantile", 1.5], "floor_quantile"),
+        (["--hot-fraction", -0.1], "hot_fraction"),
+    ]:
         r = cli("train", "--from", path, "--out", tmp_path / "bad.json", *bad)
         assert r.returncode != 0 and "Traceback" not in r.stderr and what in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.json").exists()
-    r = cli("run", "--model", tmp_path / "m.json", "--source", f"recorded:{path}", "--floor-quantile", 0.6,
-            "--quiet", "--out", tmp_path / "s2")
+    r = cli(
+        "run",
+        "--model",
+        tmp_path / "m.json",
+        "--source",
+        f"recorded:{path}",
+        "--floor-quantile",
+        0.6,
+        "--quiet",
+        "--out",
+        tmp_path / "s2",
+    )
     assert r.returncode != 0 and "Traceback" not in r.stderr and "no taxel floor was learnt" in r.stderr, r.stderr
 
 
@@ -271,8 +316,12 @@ def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp
     v = np.asarray(rec.frames).copy()
     v[v == 255.0] = 0.0
     v[:, 33] = 0.0
-    clean = save_npz(make_recording(v, rec.t, positions=rec.taxel_positions, segments=rec.segments,
-                                    metadata={"sensor": "test grid"}), tmp_path / "clean.npz")
+    clean = save_npz(
+        make_recording(
+            v, rec.t, positions=rec.taxel_positions, segments=rec.segments, metadata={"sensor": "test grid"}
+        ),
+        tmp_path / "clean.npz",
+    )
     data = load_labelled([clean], sensation="auto")
     assert not data.sensation_report["spikes"] and data.sensation.min_taxels == 1
     assert (data.contacts_per_touch == 1).all()

@@ -1,4 +1,5 @@
 """Sensation settings as one versioned object: rate from timestamps, spike filter, baseline tracker."""
+
 import json
 
 import numpy as np
@@ -26,8 +27,14 @@ def live(values, t, part, params, rate=None):
 def same(a, b):
     assert len(a) == len(b)
     for x, y in zip(a, b):
-        assert (x.seq_start, x.seq_end, x.pressure, x.duration, x.peak, x.area) == \
-               (y.seq_start, y.seq_end, y.pressure, y.duration, y.peak, y.area)
+        assert (x.seq_start, x.seq_end, x.pressure, x.duration, x.peak, x.area) == (
+            y.seq_start,
+            y.seq_end,
+            y.pressure,
+            y.duration,
+            y.peak,
+            y.area,
+        )
         assert x.centroid.tobytes() == y.centroid.tobytes()
 
 
@@ -70,7 +77,7 @@ def test_baseline_tracker_removes_slow_drift_live_equals_batch():
     t = np.arange(T) / 50.0
     v = np.tile(np.linspace(0, 60, T, dtype=np.float32)[:, None], (1, 64))  # resting level drifts up 60 units
     for a in (500, 1500, 2500):
-        v[a:a + 40, 20:24] += 120.0
+        v[a : a + 40, 20:24] += 120.0
     drift_only = segment(v, t, GRID, SensationParams())
     assert len(drift_only) < 3 or any(c.duration > 2 for c in drift_only)
     params = SensationParams(baseline_tau_s=5.0)
@@ -80,8 +87,9 @@ def test_baseline_tracker_removes_slow_drift_live_equals_batch():
 
 
 def test_settings_round_trip_versioned_and_checked(tmp_path):
-    p = SensationParams(onset=0.1, offset=0.04, deadband=5, min_frames=2, rate_hz=10.0, spike_filter="median",
-                        baseline_tau_s=30.0)
+    p = SensationParams(
+        onset=0.1, offset=0.04, deadband=5, min_frames=2, rate_hz=10.0, spike_filter="median", baseline_tau_s=30.0
+    )
     d = p.to_dict()
     assert d["format"] == "touch-emotion/sensation" and d["version"] == 2
     assert SensationParams.from_dict(json.loads(json.dumps(d))) == p
@@ -110,16 +118,57 @@ def test_run_records_its_sensation_settings_and_takes_flags(tmp_path):
     root = Path(__file__).resolve().parents[1]
     settings = tmp_path / "sens.json"
     settings.write_text(json.dumps(SensationParams(onset=0.06, offset=0.03).to_dict()))
-    r = subprocess.run([sys.executable, "-m", "sessions", "run", "--trials-per-touch", "1", "--threshold", "0.9",
-                        "--seed", "2", "--parts", "left_upper_arm", "--quiet", "--json", "--out", str(tmp_path),
-                        "--sensation", str(settings), "--min-frames", "4"],
-                       capture_output=True, text=True, cwd=root, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--trials-per-touch",
+            "1",
+            "--threshold",
+            "0.9",
+            "--seed",
+            "2",
+            "--parts",
+            "left_upper_arm",
+            "--quiet",
+            "--json",
+            "--out",
+            str(tmp_path),
+            "--sensation",
+            str(settings),
+            "--min-frames",
+            "4",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     meta = json.loads((Path(json.loads(r.stdout)["session_dir"]) / "session.json").read_text())
     got = SensationParams.from_dict(meta["sensation"])
     assert (got.onset, got.offset, got.min_frames, got.rate_hz) == (0.06, 0.03, 4, 50.0)  # rate: the source's
-    bad = subprocess.run([sys.executable, "-m", "sessions", "run", "--quiet", "--out", str(tmp_path),
-                          "--onset", "0.01", "--offset", "0.02"], capture_output=True, text=True, cwd=root, timeout=60)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--onset",
+            "0.01",
+            "--offset",
+            "0.02",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        timeout=60,
+    )
     assert bad.returncode != 0 and "Traceback" not in bad.stderr
     assert bad.stderr.strip().startswith("touch-emotion: error:") and "offset" in bad.stderr
 
@@ -132,11 +181,25 @@ def test_replay_takes_sensation_flags(tmp_path):
     root = Path(__file__).resolve().parents[1]
 
     def cli(*a):
-        return subprocess.run([sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True,
-                              cwd=root, timeout=120)
+        return subprocess.run(
+            [sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True, cwd=root, timeout=120
+        )
 
-    r = cli("run", "--trials-per-touch", 1, "--threshold", "0.9", "--seed", 4, "--parts", "left_forearm", "--quiet",
-            "--json", "--out", tmp_path)
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        "0.9",
+        "--seed",
+        4,
+        "--parts",
+        "left_forearm",
+        "--quiet",
+        "--json",
+        "--out",
+        tmp_path,
+    )
     assert r.returncode == 0, r.stderr
     session = json.loads(r.stdout)["session_dir"]
     r = cli("replay", session, "--out", tmp_path / "a", "--format", "json")

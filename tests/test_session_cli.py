@@ -1,4 +1,5 @@
 """``touch-emotion run`` / ``resume`` as real subprocesses, writing real session folders."""
+
 import hashlib
 import json
 import os
@@ -39,8 +40,9 @@ def test_run_writes_a_complete_session_folder(tmp_path):
         assert (folder / name).stat().st_size > 0, name
     plan = Protocol(trials_per_touch=1, seed=3).trials()
     rows = journal(folder)
-    assert [(r["trial"], r["instructed"], r["threshold"]) for r in rows] == \
-        [(s.trial, s.instructed, s.threshold) for s in plan]
+    assert [(r["trial"], r["instructed"], r["threshold"]) for r in rows] == [
+        (s.trial, s.instructed, s.threshold) for s in plan
+    ]
     # the JSON accuracy is what the journal says
     for th in ("0.3", "0.9"):
         mine = [r for r in rows if f"{r['threshold']:g}" == th]
@@ -57,9 +59,21 @@ def test_run_writes_a_complete_session_folder(tmp_path):
 
     from recorder import SessionReader
 
-    kinds = Counter(type(e).__name__ for e in SessionReader(folder).events(
-        kinds=["TrialStart", "TrialEnd", "Decision", "PosteriorUpdate", "Contact", "FaceChange", "SessionStart",
-               "SessionEnd"]))
+    kinds = Counter(
+        type(e).__name__
+        for e in SessionReader(folder).events(
+            kinds=[
+                "TrialStart",
+                "TrialEnd",
+                "Decision",
+                "PosteriorUpdate",
+                "Contact",
+                "FaceChange",
+                "SessionStart",
+                "SessionEnd",
+            ]
+        )
+    )
     assert kinds["TrialStart"] == kinds["TrialEnd"] == kinds["Decision"] == 8
     assert kinds["SessionStart"] == kinds["SessionEnd"] == 1
     assert kinds["PosteriorUpdate"] == sum(r["contacts_used"] for r in rows) <= kinds["Contact"]
@@ -78,22 +92,25 @@ def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_displa
     assert str(tmp_path) in r.stdout and "session.rrd" in r.stdout
 
 
-@pytest.mark.parametrize("args, pattern", [
-    (["--trials-per-touch", "x"], "--trials-per-touch must be an integer"),
-    (["--order", "sideways"], "unknown order"),
-    (["--threshold", "1.5"], "threshold must be in [0, 1)"),
-    (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
-    (["--participant", "Jane Doe"], "looks like a full name"),
-    (["--participant", "jane.doe@example.org"], "e-mail"),
-    (["--source", "robot"], "unknown source"),
-    (["--wrong-rate", "2"], "wrong-touch rate"),
-    (["--parts", "left_tail"], "unknown skin part"),
-    (["--model", "no-such-model.json"], "not found"),
-    (["--seed"], "expected one argument"),
-    (["--seed", "1.5"], "--seed must be an integer"),
-    (["--max-trial-s", "0"], "time cap"),
-    (["--participant-seed", "-3"], "--participant-seed must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "args, pattern",
+    [
+        (["--trials-per-touch", "x"], "--trials-per-touch must be an integer"),
+        (["--order", "sideways"], "unknown order"),
+        (["--threshold", "1.5"], "threshold must be in [0, 1)"),
+        (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
+        (["--participant", "Jane Doe"], "looks like a full name"),
+        (["--participant", "jane.doe@example.org"], "e-mail"),
+        (["--source", "robot"], "unknown source"),
+        (["--wrong-rate", "2"], "wrong-touch rate"),
+        (["--parts", "left_tail"], "unknown skin part"),
+        (["--model", "no-such-model.json"], "not found"),
+        (["--seed"], "expected one argument"),
+        (["--seed", "1.5"], "--seed must be an integer"),
+        (["--max-trial-s", "0"], "time cap"),
+        (["--participant-seed", "-3"], "--participant-seed must be >= 0"),
+    ],
+)
 def test_bad_options_are_one_line_errors(tmp_path, args, pattern):
     r = cli("run", "--out", tmp_path / "rec", *args)
     one_line_error(r, pattern)
@@ -114,8 +131,22 @@ def test_unreadable_models_are_one_line_errors(tmp_path, content):
 
 def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_trials(tmp_path):
     n = 4
-    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 6,
-                 "--out", tmp_path, *SMALL)
+    proc = start(
+        "run",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--pause",
+        0,
+        "--seed",
+        6,
+        "--out",
+        tmp_path,
+        *SMALL,
+    )
     folder = wait_for_trials(tmp_path, 1, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=PATIENCE_S)
@@ -136,8 +167,8 @@ def test_sigint_leaves_a_valid_session_and_resume_runs_exactly_the_remaining_tri
     assert out["status"] == "completed" and out["trials"] == n
     rows = journal(folder)
     assert sorted(r["trial"] for r in rows) == list(range(1, n + 1))  # none repeated, none lost
-    assert rows[:len(done)] == done  # completed trials untouched
-    assert {r["segment"] for r in rows[len(done):]} == {1}
+    assert rows[: len(done)] == done  # completed trials untouched
+    assert {r["segment"] for r in rows[len(done) :]} == {1}
     plan = Protocol(trials_per_touch=1, thresholds=(0.5,), seed=6).trials()
     assert [(r["trial"], r["instructed"]) for r in rows] == [(s.trial, s.instructed) for s in plan]
     assert (folder / "session.resume-1.mcap").exists() and (folder / "session.resume-1.rrd").exists()
@@ -152,8 +183,24 @@ def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
     model = tmp_path / "model.json"
     model.write_text(DEFAULT_MODEL_PATH.read_text())
     out = tmp_path / "rec"
-    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 2,
-                 "--model", model, "--out", out, *SMALL)
+    proc = start(
+        "run",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--pause",
+        0,
+        "--seed",
+        2,
+        "--model",
+        model,
+        "--out",
+        out,
+        *SMALL,
+    )
     folder = wait_for_trials(out, 1, proc)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=PATIENCE_S)
@@ -179,8 +226,22 @@ def test_sigterm_aborts_cleanly_and_resume_uses_the_recorded_model(tmp_path):
 
 
 def test_killed_session_is_resumable(tmp_path):
-    proc = start("run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--pause", 0, "--seed", 8,
-                 "--out", tmp_path, *SMALL)
+    proc = start(
+        "run",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--pause",
+        0,
+        "--seed",
+        8,
+        "--out",
+        tmp_path,
+        *SMALL,
+    )
     folder = wait_for_trials(tmp_path, 1, proc)
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=PATIENCE_S)
@@ -188,7 +249,7 @@ def test_killed_session_is_resumable(tmp_path):
     r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
     assert r.returncode == 0, r.stderr
     rows = journal(folder)
-    assert sorted(x["trial"] for x in rows) == [1, 2, 3, 4] and rows[:len(done)] == done
+    assert sorted(x["trial"] for x in rows) == [1, 2, 3, 4] and rows[: len(done)] == done
 
 
 def test_resume_refuses_what_is_not_a_session(tmp_path):
@@ -213,10 +274,29 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
     import select
 
     master, slave = pty.openpty()
-    argv = ["run", "--pace", "realtime", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 3, "--out", tmp_path,
-            "--parts", "left_upper_arm"]
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", *map(str, argv)],
-                            stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, env={**os.environ, "COLUMNS": "120"})
+    argv = [
+        "run",
+        "--pace",
+        "realtime",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--seed",
+        3,
+        "--out",
+        tmp_path,
+        "--parts",
+        "left_upper_arm",
+    ]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sessions", *map(str, argv)],
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        cwd=ROOT,
+        env={**os.environ, "COLUMNS": "120"},
+    )
     os.close(slave)
     seen = b""
 
@@ -259,8 +339,19 @@ DUMPER_SAMPLE = shared_data("yarpdatadumper-sample")
 
 @pytest.mark.skipif(not (DUMPER_SAMPLE / "data.log").exists(), reason="no yarpdatadumper sample in ../shared/data")
 def test_run_over_a_real_yarpdatadumper_recording(tmp_path):
-    r = cli("run", "--source", f"recorded:{DUMPER_SAMPLE}", "--trials-per-touch", 1, "--threshold", 0.5,
-            "--out", tmp_path, "--json", "--quiet")
+    r = cli(
+        "run",
+        "--source",
+        f"recorded:{DUMPER_SAMPLE}",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.5,
+        "--out",
+        tmp_path,
+        "--json",
+        "--quiet",
+    )
     assert r.returncode in (0, 3), r.stderr  # 3: the recording ended before the protocol did
     out = json.loads(r.stdout)
     assert out["frames"] > 0 and out["trials"] >= 1

@@ -1,4 +1,5 @@
 """``touch-emotion run --face-port``: each face also goes to a real YARP RPC server (official bindings)."""
+
 import json
 import subprocess
 import sys
@@ -33,10 +34,34 @@ def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path)
     proc = server.helper("rpc-server", "--port", DEFAULT_FACE_PORT, "--log", str(log))
     server.wait_registered(DEFAULT_FACE_PORT)
     try:
-        r = subprocess.run([sys.executable, "-m", "sessions", "run", "--face-port", DEFAULT_FACE_PORT,
-                            "--yarp-server", server.address, "--trials-per-touch", "1", "--threshold", "0.5",
-                            "--seed", "3", "--parts", "left_upper_arm", "--out", str(tmp_path / "rec"), "--json",
-                            "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sessions",
+                "run",
+                "--face-port",
+                DEFAULT_FACE_PORT,
+                "--yarp-server",
+                server.address,
+                "--trials-per-touch",
+                "1",
+                "--threshold",
+                "0.5",
+                "--seed",
+                "3",
+                "--parts",
+                "left_upper_arm",
+                "--out",
+                str(tmp_path / "rec"),
+                "--json",
+                "--quiet",
+            ],
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=120,
+        )
         assert r.returncode == 0, r.stderr
         folder = Path(json.loads(r.stdout)["session_dir"])
         faces = list(SessionReader(folder).events(kinds=[FaceChange]))
@@ -51,10 +76,34 @@ def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path)
 
 
 def test_a_missing_robot_face_is_noted_and_the_session_goes_on(server, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "sessions", "run", "--face-port", "/nobody/face/in",
-                        "--yarp-server", server.address, "--trials-per-touch", "1", "--threshold", "0.5",
-                        "--seed", "3", "--parts", "left_upper_arm", "--out", str(tmp_path), "--json", "--quiet"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--face-port",
+            "/nobody/face/in",
+            "--yarp-server",
+            server.address,
+            "--trials-per-touch",
+            "1",
+            "--threshold",
+            "0.5",
+            "--seed",
+            "3",
+            "--parts",
+            "left_upper_arm",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["trials"] == 4 and "Traceback" not in r.stderr

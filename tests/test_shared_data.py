@@ -1,5 +1,6 @@
 """The shared folder is found from the main checkout, from a real git worktree elsewhere, and from
 $TOUCH_EMOTION_SHARED (tests/fixtures/shared_data.py)."""
+
 import subprocess
 import sys
 from pathlib import Path
@@ -10,9 +11,20 @@ HELPER = Path(__file__).resolve().parent / "fixtures" / "shared_data.py"
 
 
 def _git(*args, cwd):
-    subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
-                   env={"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-                        "GIT_COMMITTER_EMAIL": "t@t", "HOME": str(cwd), "PATH": "/usr/bin:/bin"})
+    subprocess.run(
+        ["git", *args],
+        cwd=cwd,
+        check=True,
+        capture_output=True,
+        env={
+            "GIT_AUTHOR_NAME": "t",
+            "GIT_AUTHOR_EMAIL": "t@t",
+            "GIT_COMMITTER_NAME": "t",
+            "GIT_COMMITTER_EMAIL": "t@t",
+            "HOME": str(cwd),
+            "PATH": "/usr/bin:/bin",
+        },
+    )
 
 
 def test_found_beside_the_checkout_and_beside_the_main_checkout_of_a_worktree(tmp_path, monkeypatch):
@@ -40,7 +52,11 @@ def test_found_beside_the_checkout_and_beside_the_main_checkout_of_a_worktree(tm
 def test_environment_variable_wins_and_the_script_prints_the_folder(tmp_path, monkeypatch):
     monkeypatch.setenv(ENV_VAR, str(tmp_path))
     assert shared_dir() == tmp_path.resolve()
-    out = subprocess.run([sys.executable, str(HELPER)], capture_output=True, text=True, check=True,
-                         env={"PATH": "/usr/bin:/bin", ENV_VAR: str(tmp_path / "x")})
+    out = subprocess.run(
+        [sys.executable, str(HELPER)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PATH": "/usr/bin:/bin", ENV_VAR: str(tmp_path / "x")},
+    )
     assert out.stdout.strip() == str((tmp_path / "x").resolve())
-

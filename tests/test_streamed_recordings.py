@@ -1,6 +1,7 @@
 """Long recordings are streamed: yarpdatadumper folders (replay, train --from --segments, import
 --check) and import CSVs are parsed a chunk of lines at a time, with the same results as reading
 them whole (sessions/sources/formats/dumper.py, sessions/sources/formats/csv_reader.py)."""
+
 import json
 import tracemalloc
 from pathlib import Path
@@ -12,7 +13,16 @@ from perception.events import SkinFrame
 from sessions.analysis.evaluation import labelled
 from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
 from sessions.sources.import_source import ImportReplay
-from sessions.sources.formats import csv_reader, dumper, dumper_conversion, quality, reader, recording, validation, writers
+from sessions.sources.formats import (
+    csv_reader,
+    dumper,
+    dumper_conversion,
+    quality,
+    reader,
+    recording,
+    validation,
+    writers,
+)
 from sessions.sources.formats.segments import read_segments_csv
 from sessions.sources.dumper_source import DumperReplay
 from sessions.sources.recorded_source import RecordedSource
@@ -26,14 +36,18 @@ ROOT = Path(__file__).resolve().parents[1]
 TOUCHED = [i for i in range(24, 60) if i not in (30, 34, 42, 46, 54, 58)]
 
 
-def touched_dump(folder: Path, frames=1000, touches=((100, 20, 120.0), (300, 60, 40.0), (500, 12, 200.0),
-                                                      (700, 45, 90.0), (850, 30, 150.0)), seq0=0):
+def touched_dump(
+    folder: Path,
+    frames=1000,
+    touches=((100, 20, 120.0), (300, 60, 40.0), (500, 12, 200.0), (700, 45, 90.0), (850, 30, 150.0)),
+    seq0=0,
+):
     """A 768-value dump at 50 Hz with rectangular touches (start frame, frames, value); returns the
     folder and the labelled segments (s from the first frame) around them."""
     values = np.zeros((frames, 768))
     segments = []
     for k, (start, n, v) in enumerate(touches):
-        values[start:start + n, TOUCHED] = v
+        values[start : start + n, TOUCHED] = v
         segments.append((0.02 * (start - 5), 0.02 * (start + n + 5), ("hard", "soft", "caress", "pinch")[k % 4], k))
     write_dump(folder, values, seq=list(range(seq0, seq0 + frames)), stamps=1797187853.25 + 0.02 * np.arange(frames))
     return folder, segments
@@ -109,16 +123,19 @@ def test_train_cli_from_a_dumper_folder_and_one_line_errors(tmp_path):
     assert summary["segmentation"]["labelled_touches"] == 5 and summary["segmentation"]["contacts_assigned"] == 5
     # a segment past the recording's end (known from the log's tail) is refused as for an import file
     write_segments(tmp_path / "late.csv", segments + [(30.0, 31.0, "hard", 9)])
-    one_line_error(cli("train", "--from", folder, "--segments", tmp_path / "late.csv", "--out", tmp_path / "x.json"),
-                   "outside the recording")
+    one_line_error(
+        cli("train", "--from", folder, "--segments", tmp_path / "late.csv", "--out", tmp_path / "x.json"),
+        "outside the recording",
+    )
     # a value above 255 is not a *_comp port: refused, naming the line, while streaming
     lines = (folder / "data.log").read_text().splitlines()
     cells = lines[600].split()
     cells[2 + TOUCHED[0]] = "4000.0"
     lines[600] = " ".join(cells)
     (folder / "data.log").write_text("\n".join(lines) + "\n")
-    one_line_error(cli("train", "--from", folder, "--segments", seg_csv, "--out", tmp_path / "y.json"),
-                   "data.log:601: value 4000")
+    one_line_error(
+        cli("train", "--from", folder, "--segments", seg_csv, "--out", tmp_path / "y.json"), "data.log:601: value 4000"
+    )
     r = cli("import", "--check", folder)
     assert r.returncode == 0 and "1000 frames of 768 values, envelope, 0 malformed lines" in r.stdout
     assert "values range 0..4000, outside 0..255" in r.stdout
@@ -128,9 +145,13 @@ def _csv_recording(path: Path, frames=3000):
     rng = np.random.default_rng(4)
     values = np.zeros((frames, 768), np.float32)
     for s in range(40, frames - 60, 300):
-        values[s:s + 25, TOUCHED] = rng.uniform(60, 200)
-    rec = validation.make_recording(values, 0.02 * np.arange(frames), part="left_upper_arm",
-                                       segments=[(0.02 * (s - 5), 0.02 * (s + 30), "hard") for s in range(40, frames - 60, 300)])
+        values[s : s + 25, TOUCHED] = rng.uniform(60, 200)
+    rec = validation.make_recording(
+        values,
+        0.02 * np.arange(frames),
+        part="left_upper_arm",
+        segments=[(0.02 * (s - 5), 0.02 * (s + 30), "hard") for s in range(40, frames - 60, 300)],
+    )
     writers.save_csv(rec, path)
     return rec
 
@@ -144,7 +165,6 @@ def test_csv_import_is_streamed_with_the_same_recording(tmp_path, monkeypatch):
     np.testing.assert_array_equal(loaded.t, np.round(rec.t, 6))
     lazy = reader.load_recording(tmp_path / "r.csv", lazy=True)
     assert isinstance(lazy.frames, recording.FrameChunks)
-
 
     def peak_of(work):
         tracemalloc.start()
@@ -194,7 +214,9 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     for a, b in zip(streamed.touches, whole.touches):
         assert (a.label, a.t_start, a.t_end, a.truncated_window) == (b.label, b.t_start, b.t_end, b.truncated_window)
         assert [c.to_dict() for c in a.contacts] == [c.to_dict() for c in b.contacts]
-    assert streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
+    assert (
+        streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
+    )
     auto_streamed = labelled.choose_sensation(read_recordings([path]))
     auto_whole = labelled.choose_sensation([from_labelled_recording(whole_rec, path.name, "import", "x", None)])
     assert auto_streamed == auto_whole
@@ -206,4 +228,6 @@ def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     params, report = labelled.choose_sensation(read_recordings([folder], segments=str(seg_csv)))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    assert (params, report) == labelled.choose_sensation([from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)])
+    assert (params, report) == labelled.choose_sensation(
+        [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)]
+    )

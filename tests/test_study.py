@@ -1,5 +1,6 @@
 """A study: folder convention, ``run --study``, and ``study summary`` / ``review`` over a real local
 Rerun catalog server on 127.0.0.1 (real subprocesses, real recordings)."""
+
 import json
 import shutil
 import signal
@@ -25,15 +26,50 @@ def one_line_error(r, pattern):
 def study(tmp_path_factory):
     """Three simulated participants; P03's session aborted by SIGINT after its first trial, then resumed."""
     root = tmp_path_factory.mktemp("study") / "s"
-    r = cli("study", "init", root, "--name", "pilot", "--trials-per-touch", 1, "--participants", "P01,P02",
-            "--groups", "A,B")
+    r = cli(
+        "study",
+        "init",
+        root,
+        "--name",
+        "pilot",
+        "--trials-per-touch",
+        1,
+        "--participants",
+        "P01,P02",
+        "--groups",
+        "A,B",
+    )
     assert r.returncode == 0, r.stderr
     for p, seed in (("P01", 1), ("P02", 2)):
         r = cli("run", "--study", root, "--participant", p, "--seed", seed, "--wrong-rate", "0.3", *SMALL)
         assert r.returncode == 0, r.stderr
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "run", "--study", str(root), "--participant", "P03",
-                             "--group", "A", "--seed", "3", "--wrong-rate", "0.3", "--pace", "realtime", "--pause", "0",
-                             *SMALL], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "run",
+            "--study",
+            str(root),
+            "--participant",
+            "P03",
+            "--group",
+            "A",
+            "--seed",
+            "3",
+            "--wrong-rate",
+            "0.3",
+            "--pace",
+            "realtime",
+            "--pause",
+            "0",
+            *SMALL,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     folder = root / "sub-P03" / "ses-01"
     wait_for_trials(None, 1, proc, folder=folder)
     proc.send_signal(signal.SIGINT)
@@ -47,11 +83,18 @@ def study(tmp_path_factory):
 
 
 def test_run_study_files_sessions_by_participant_with_the_next_counterbalancing_index(study):
-    assert sorted(str(p.relative_to(study)) for p in study.glob("sub-*/ses-*")) == \
-        ["sub-P01/ses-01", "sub-P02/ses-01", "sub-P03/ses-01"]
+    assert sorted(str(p.relative_to(study)) for p in study.glob("sub-*/ses-*")) == [
+        "sub-P01/ses-01",
+        "sub-P02/ses-01",
+        "sub-P03/ses-01",
+    ]
     rows = [x.split("\t") for x in (study / "participants.tsv").read_text().splitlines()]
-    assert rows == [["participant_id", "group", "counterbalance_index"], ["sub-P01", "A", "0"], ["sub-P02", "B", "1"],
-                    ["sub-P03", "A", "2"]]
+    assert rows == [
+        ["participant_id", "group", "counterbalance_index"],
+        ["sub-P01", "A", "0"],
+        ["sub-P02", "B", "1"],
+        ["sub-P03", "A", "2"],
+    ]
     from sessions.session.protocol import Protocol
 
     for label, index in (("P01", 0), ("P02", 1), ("P03", 2)):
@@ -59,12 +102,20 @@ def test_run_study_files_sessions_by_participant_with_the_next_counterbalancing_
         assert meta["participant"] == label and meta["study"]["participant_id"] == f"sub-{label}"
         assert meta["protocol"]["order"] == "counterbalanced" and meta["protocol"]["participant_index"] == index
         plan = Protocol.from_dict(meta["protocol"]).trials()
-        assert [(r["trial"], r["instructed"]) for r in sorted(journal(study / f"sub-{label}" / "ses-01"),
-                                                               key=lambda r: r["trial"])] == \
-            [(s.trial, s.instructed) for s in plan]
+        assert [
+            (r["trial"], r["instructed"])
+            for r in sorted(journal(study / f"sub-{label}" / "ses-01"), key=lambda r: r["trial"])
+        ] == [(s.trial, s.instructed) for s in plan]
     # three participants, three different rows of the counterbalancing plan
-    orders = {tuple(s.instructed for s in Protocol.from_dict(json.loads(
-        (study / f"sub-{p}" / "ses-01" / "session.json").read_text())["protocol"]).trials()) for p in ("P01", "P02", "P03")}
+    orders = {
+        tuple(
+            s.instructed
+            for s in Protocol.from_dict(
+                json.loads((study / f"sub-{p}" / "ses-01" / "session.json").read_text())["protocol"]
+            ).trials()
+        )
+        for p in ("P01", "P02", "P03")
+    }
     assert len(orders) == 3
 
 
@@ -134,13 +185,20 @@ def test_a_flat_folder_of_sessions_is_a_study(study, tmp_path):
     assert s["study"]["layout"] == "flat" and s["counts"]["trials"] == 24 and s["cross_check"]["agrees"]
 
 
-@pytest.mark.parametrize("bad, message", [
-    ({"participants": [{"participant_id": "sub-P01", "counterbalance_index": 0}, {"participant_id": "P 02"}]},
-     "study.json: participants[1]: participant_id 'P 02' is not sub-<label>"),
-    ({"participants": [{"participant_id": "sub-P01", "counterbalance_index": "first"}]},
-     "study.json: participants[0]: counterbalance_index must be a non-negative integer"),
-    ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold must be in [0, 1), got 1.5"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (
+            {"participants": [{"participant_id": "sub-P01", "counterbalance_index": 0}, {"participant_id": "P 02"}]},
+            "study.json: participants[1]: participant_id 'P 02' is not sub-<label>",
+        ),
+        (
+            {"participants": [{"participant_id": "sub-P01", "counterbalance_index": "first"}]},
+            "study.json: participants[0]: counterbalance_index must be a non-negative integer",
+        ),
+        ({"protocol": {"thresholds": [0.3, 1.5]}}, "study.json: protocol: belief threshold must be in [0, 1), got 1.5"),
+    ],
+)
 def test_a_bad_study_json_is_one_line(tmp_path, bad, message):
     from sessions.session.study_init import init_study
     from sessions.session.study_participants import Participant
@@ -195,10 +253,21 @@ def test_collect_study_files_a_collection_session_that_the_summary_leaves_out(tm
     from sessions.session.study_init import init_study
     from sessions.session.study_participants import Participant
 
-    root = init_study(tmp_path / "s", "c", {"trials_per_touch": 1, "order": "counterbalanced"},
-                      [Participant("P01", "A", 3)])
-    r = cli("collect", "--study", root, "--participant", "P01", "--touches-per-class", 1, "--parts", "left_upper_arm",
-            "--quiet")
+    root = init_study(
+        tmp_path / "s", "c", {"trials_per_touch": 1, "order": "counterbalanced"}, [Participant("P01", "A", 3)]
+    )
+    r = cli(
+        "collect",
+        "--study",
+        root,
+        "--participant",
+        "P01",
+        "--touches-per-class",
+        1,
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+    )
     assert r.returncode == 0, r.stderr
     meta = json.loads((root / "sub-P01" / "ses-01" / "session.json").read_text())
     assert meta["protocol"]["name"] == "collect" and meta["protocol"]["participant_index"] == 3
@@ -253,8 +322,10 @@ def test_the_study_folder_and_its_derivatives_pass_the_bids_validator(study, tmp
     # without our .bidsignore the session files are errors: the check is not vacuous
     (root / ".bidsignore").unlink()
     errors, _ = validate_bids(root)
-    assert ("NOT_INCLUDED", "/study.json") in errors and ("NOT_INCLUDED", "/sub-P03/ses-01/session.resume-1.mcap") in errors
-
+    assert ("NOT_INCLUDED", "/study.json") in errors and (
+        "NOT_INCLUDED",
+        "/sub-P03/ses-01/session.resume-1.mcap",
+    ) in errors
 
 
 def test_simulated_participants_of_a_study_get_distinct_seeds_and_a_shared_one_is_warned(tmp_path):
@@ -269,7 +340,17 @@ def test_simulated_participants_of_a_study_get_distinct_seeds_and_a_shared_one_i
     assert seeds["P01"]["session"] == seeds["P02"]["session"] == 5
     assert seeds["P01"]["participant"] != seeds["P02"]["participant"]
     # asked for explicitly, a shared participant seed is used, with a warning naming the other participant
-    r = cli("run", "--study", root, "--participant", "P03", "--seed", 6, "--participant-seed",
-            seeds["P01"]["participant"], *SMALL)
+    r = cli(
+        "run",
+        "--study",
+        root,
+        "--participant",
+        "P03",
+        "--seed",
+        6,
+        "--participant-seed",
+        seeds["P01"]["participant"],
+        *SMALL,
+    )
     assert r.returncode == 0, r.stderr
     assert f"participant seed {seeds['P01']['participant']} is also that of P01" in r.stderr, r.stderr

@@ -2,6 +2,7 @@
 own thread, all released together by a barrier; the study lock (flock on separate open files, as
 two processes would hold it) must give each a distinct ``ses-NN``, a distinct id and one
 participants.tsv row per participant. Real files read back."""
+
 from __future__ import annotations
 
 import threading
@@ -52,5 +53,6 @@ def test_new_participants_enrolled_at_once_get_distinct_indices(tmp_path):
     placements = _at_once(lambda i: place_session(root, f"P{i:02d}"))
     assert sorted(p.participant.counterbalance_index for p in placements) == list(range(N))
     study = load_study(root)
-    assert {label: p.counterbalance_index for label, p in study.participants.items()} == \
-        {p.participant.label: p.participant.counterbalance_index for p in placements}
+    assert {label: p.counterbalance_index for label, p in study.participants.items()} == {
+        p.participant.label: p.participant.counterbalance_index for p in placements
+    }

@@ -1,6 +1,7 @@
 """``study sweep`` and the parallel engine: serial == joblib (loky) == Dask (a real LocalCluster on
 127.0.0.1), each configuration x session byte for byte the plain ``replay``; a SIGKILLed worker costs
 only its task; a resumed sweep does not redo finished work. Real sessions, real processes."""
+
 from __future__ import annotations
 
 import csv
@@ -26,8 +27,9 @@ cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 
 def cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=timeout
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,15 +48,27 @@ def study(tmp_path_factory):
 def serial(study, tmp_path_factory):
     """The reference: the sweep run serially through the CLI."""
     out = tmp_path_factory.mktemp("serial") / "sw"
-    r = cli("study", "sweep", study, *[x for t in THRESHOLDS for x in ("--threshold", t)], "--adapt", "off,supervised",
-            "--out", out, "--json")
+    r = cli(
+        "study",
+        "sweep",
+        study,
+        *[x for t in THRESHOLDS for x in ("--threshold", t)],
+        "--adapt",
+        "off,supervised",
+        "--out",
+        out,
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     return out
 
 
 def outputs(out: Path) -> dict[str, bytes]:
     """What a sweep's result is: the tidy table and every journal (not timings)."""
-    files = {"sweep.csv": (out / "sweep.csv").read_bytes(), "configurations.csv": (out / "configurations.csv").read_bytes()}
+    files = {
+        "sweep.csv": (out / "sweep.csv").read_bytes(),
+        "configurations.csv": (out / "configurations.csv").read_bytes(),
+    }
     for p in sorted((out / "replays").rglob("trials.jsonl")):
         files[str(p.relative_to(out))] = p.read_bytes()
     return files
@@ -71,8 +85,9 @@ def test_each_configuration_is_the_plain_replay_byte_for_byte(study, serial, tmp
     rows = list(csv.DictReader((serial / "sweep.csv").open()))
     # configuration x participant x session x threshold
     assert len(rows) == 2 * 2 * len(THRESHOLDS)
-    assert {(r["configuration"], r["participant"], r["threshold"]) for r in rows} == \
-        {(c, p, t) for c in ("c01", "c02") for p in ("P01", "P02") for t in THRESHOLDS}
+    assert {(r["configuration"], r["participant"], r["threshold"]) for r in rows} == {
+        (c, p, t) for c in ("c01", "c02") for p in ("P01", "P02") for t in THRESHOLDS
+    }
     for r in rows:
         assert float(r["ci_low"]) <= float(r["accuracy"]) <= float(r["ci_high"])
     import pyarrow.parquet as pq
@@ -88,12 +103,22 @@ def test_each_configuration_is_the_plain_replay_byte_for_byte(study, serial, tmp
             folder = study / f"sub-{s['participant']}" / f"ses-{s['session']}"
             out = tmp_path / f"{cid}-{s['key']}"
             if cid == "c02" and s["participant"] == "P01":
-                r = cli("replay", folder, *[x for t in THRESHOLDS for x in ("--threshold", t)], "--adapt", adapt,
-                        "--out", out, "--format", "json")
+                r = cli(
+                    "replay",
+                    folder,
+                    *[x for t in THRESHOLDS for x in ("--threshold", t)],
+                    "--adapt",
+                    adapt,
+                    "--out",
+                    out,
+                    "--format",
+                    "json",
+                )
                 assert r.returncode == 0, r.stderr
             else:
-                replay_session(folder, [float(t) for t in THRESHOLDS], out=out, formats=("json",),
-                               adapt={"mode": adapt})
+                replay_session(
+                    folder, [float(t) for t in THRESHOLDS], out=out, formats=("json",), adapt={"mode": adapt}
+                )
             mine = serial / "replays" / cid / s["key"] / "trials.jsonl"
             assert mine.read_bytes() == (out / "trials.jsonl").read_bytes(), (cid, s["key"])
 
@@ -113,8 +138,14 @@ def cluster():
     """A real dask.distributed LocalCluster: scheduler on 127.0.0.1, two worker processes."""
     from distributed import LocalCluster
 
-    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                     memory_limit="1GiB")
+    c = LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        memory_limit="1GiB",
+    )
     try:
         yield c
     finally:
@@ -123,8 +154,19 @@ def cluster():
 
 def test_dask_local_cluster_equals_local(study, serial, cluster, tmp_path):
     out = tmp_path / "dask"
-    r = cli("study", "sweep", study, *[x for t in THRESHOLDS for x in ("--threshold", t)], "--adapt", "off,supervised",
-            "--out", out, "--dask", cluster.scheduler_address, "--json")
+    r = cli(
+        "study",
+        "sweep",
+        study,
+        *[x for t in THRESHOLDS for x in ("--threshold", t)],
+        "--adapt",
+        "off,supervised",
+        "--out",
+        out,
+        "--dask",
+        cluster.scheduler_address,
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     head = json.loads(r.stdout)
     assert head["engine"]["backend"] == "dask" and head["engine"]["workers"] == 2
@@ -176,8 +218,12 @@ def test_a_worker_killed_mid_sweep_costs_only_unfinished_work(study, serial, clu
     # loses the other worker's running task), but no configuration x session is replayed twice
     assert wrote == {t.key: 1 for t in tasks}, (runs, wrote)
     assert {r.key for r in results} == {t.key for t in tasks}
-    m = sweep.finish(plan, {**plan.header(), "engine": engine.describe(),
-                            "tasks": {"run": len(tasks), "pairs_reused": 0}}, sweep.FORMATS, 0.0)
+    m = sweep.finish(
+        plan,
+        {**plan.header(), "engine": engine.describe(), "tasks": {"run": len(tasks), "pairs_reused": 0}},
+        sweep.FORMATS,
+        0.0,
+    )
     assert m["rows"] == 8
     assert outputs(plan.out) == outputs(serial)
 
@@ -190,8 +236,17 @@ def test_resume_redoes_only_what_is_missing(study, serial, tmp_path):
     lost = sorted(done)[1]
     lost.unlink()  # as if the run had died before this pair finished
     (out / "sweep.csv").unlink()
-    r = cli("study", "sweep", study, *[x for t in THRESHOLDS for x in ("--threshold", t)], "--adapt", "off,supervised",
-            "--out", out, "--json")
+    r = cli(
+        "study",
+        "sweep",
+        study,
+        *[x for t in THRESHOLDS for x in ("--threshold", t)],
+        "--adapt",
+        "off,supervised",
+        "--out",
+        out,
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     head = json.loads(r.stdout)
     assert head["tasks_run"] == 1 and head["pairs_reused"] == 3
@@ -207,9 +262,14 @@ def test_resume_redoes_only_what_is_missing(study, serial, tmp_path):
 
 
 def test_bad_options_are_one_line_errors(study, tmp_path):
-    for args, pattern in ((["--adapt", "sometimes"], "--adapt"), (["--model", tmp_path / "none.json"], "--model"),
-                          (["--jobs", "0"], "--jobs"), (["--threshold", "1.5"], "threshold"),
-                          (["--dask", "localhost"], "--dask"), (["--format", "xls"], "--format")):
+    for args, pattern in (
+        (["--adapt", "sometimes"], "--adapt"),
+        (["--model", tmp_path / "none.json"], "--model"),
+        (["--jobs", "0"], "--jobs"),
+        (["--threshold", "1.5"], "threshold"),
+        (["--dask", "localhost"], "--dask"),
+        (["--format", "xls"], "--format"),
+    ):
         r = cli("study", "sweep", study, *args, "--out", tmp_path / "x")
         lines = [x for x in r.stderr.splitlines() if x.strip()]
         assert r.returncode != 0 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr

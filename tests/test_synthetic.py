@@ -46,8 +46,7 @@ def test_caress_moves_and_pinch_is_small_and_short():
     assert np.linalg.norm(c1 - c0) > 15  # the footprint travelled (layout units ~ mm)
 
     def features(kind):
-        cs = [segment(f, np.arange(len(f)) / 50.0, "left_upper_arm")[0]
-              for f in (skin.touch(kind) for _ in range(10))]
+        cs = [segment(f, np.arange(len(f)) / 50.0, "left_upper_arm")[0] for f in (skin.touch(kind) for _ in range(10))]
         return np.mean([c.area for c in cs]), np.mean([c.duration for c in cs])
 
     pinch_area, pinch_duration = features("pinch")

@@ -1,5 +1,6 @@
 """The ``yarp`` source against REAL YARP 3.5.0: a real yarpserver on 127.0.0.1, publishers opened
 with the official bindings as BufferedPortVector (with an envelope), read by both backends."""
+
 import os
 import time
 
@@ -64,6 +65,7 @@ def _collect(source, n_frames, timeout=15.0):
 
 # --- configuration and names (no YARP needed) ------------------------------------------------------
 
+
 def test_yarp_conf_discovery(tmp_path):
     home = tmp_path / "yhome"
     home.mkdir()
@@ -100,6 +102,7 @@ def test_name_server_unreachable_is_a_clear_error():
 
 
 # --- real YARP ------------------------------------------------------------------------------------
+
 
 def test_name_server_query_and_raw_reader(server):
     ns = parse_host_port(server.address)
@@ -140,8 +143,15 @@ def _source(server, ports, backend, **kw):
     from sessions.sources.yarp_source import YarpSource
 
     statuses = []
-    src = YarpSource(ports, yarp_server=server.address, backend=backend, on_status=statuses.append,
-                     reconnect_initial=0.1, reconnect_max=0.5, **kw)
+    src = YarpSource(
+        ports,
+        yarp_server=server.address,
+        backend=backend,
+        on_status=statuses.append,
+        reconnect_initial=0.1,
+        reconnect_max=0.5,
+        **kw,
+    )
     src.statuses = statuses
     return src
 
@@ -194,7 +204,9 @@ def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend)
             frames = [e for e in events if isinstance(e, SkinFrame)]
             if restarted is None and len(frames) >= 10:
                 server.stop(pub)  # the robot's skin port goes away...
-                restarted = server.helper("publish", "--port", ARM, "--strict", "--count", "0", "--rate", "100", "--start", "500")
+                restarted = server.helper(
+                    "publish", "--port", ARM, "--strict", "--count", "0", "--rate", "100", "--start", "500"
+                )
             if isinstance(ev, SkinFrame) and ev.seq >= 505 or time.monotonic() > deadline:
                 break
     finally:
@@ -207,7 +219,7 @@ def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend)
     g = gaps[0]
     assert g.reason == "connection lost" and g.seq_after >= 500 and 9 <= g.seq_before < 500
     assert g.missing == g.seq_after - g.seq_before - 1
-    after = [e for e in events[events.index(g) + 1:] if isinstance(e, SkinFrame)]
+    after = [e for e in events[events.index(g) + 1 :] if isinstance(e, SkinFrame)]
     assert after and after[0].seq == g.seq_after
     np.testing.assert_array_equal(after[0].values, expected_values(after[0].seq, 768).astype(np.float32))
     assert any(s.startswith("lost " + ARM) or "disconnected" in s for s in src.statuses), src.statuses
@@ -278,10 +290,27 @@ def test_simulate_skin_publishes_yarp_vector_ports(server):
 
     env = {k: v for k, v in os.environ.items() if k != "YARP_CONFIG_HOME"}  # the server only from --yarp-server
     env["YARP_IP"] = "127.0.0.1"
-    proc = subprocess.Popen([sys.executable, "-m", "sessions", "simulate-skin", "--yarp", ports, "--touch", "soft",
-                             "--yarp-server", server.address, "--duration", "20"],
-                            cwd=Path(__file__).resolve().parents[1], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sessions",
+            "simulate-skin",
+            "--yarp",
+            ports,
+            "--touch",
+            "soft",
+            "--yarp-server",
+            server.address,
+            "--duration",
+            "20",
+        ],
+        cwd=Path(__file__).resolve().parents[1],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         server.wait_registered("/icubSim/skin/torso_comp")
         src = YarpSource(ports, yarp_server=server.address, backend="python", on_status=lambda s: None)

@@ -1,4 +1,5 @@
 """The iCub face over YARP: a real RpcServer (official bindings) on /icub/face/emotions/in."""
+
 import threading
 import time
 
@@ -49,9 +50,16 @@ def test_face_commands_reach_the_real_rpc_server_exactly(server, tmp_path):
 
 def test_missing_face_port_is_a_clear_error_after_retries(server):
     statuses = []
-    sink = FaceSink(port="/icubSim/face/emotions/in", yarp_server=server.address, attempts=3,
-                    retry_delay=0.05, on_status=statuses.append)
-    with pytest.raises(FaceSinkError, match=r"after 3 tries: .*/icubSim/face/emotions/in is not registered.*emotionInterface"):
+    sink = FaceSink(
+        port="/icubSim/face/emotions/in",
+        yarp_server=server.address,
+        attempts=3,
+        retry_delay=0.05,
+        on_status=statuses.append,
+    )
+    with pytest.raises(
+        FaceSinkError, match=r"after 3 tries: .*/icubSim/face/emotions/in is not registered.*emotionInterface"
+    ):
         sink.send(["set all hap"])
     assert len(statuses) == 2 and "retry 1/2" in statuses[0]
 
@@ -59,7 +67,9 @@ def test_missing_face_port_is_a_clear_error_after_retries(server):
 def test_face_port_appearing_during_retries_is_used(server, tmp_path):
     log = tmp_path / "late.log"
     procs = []
-    starter = threading.Timer(0.3, lambda: procs.append(server.helper("rpc-server", "--port", DEFAULT_FACE_PORT, "--log", str(log))))
+    starter = threading.Timer(
+        0.3, lambda: procs.append(server.helper("rpc-server", "--port", DEFAULT_FACE_PORT, "--log", str(log)))
+    )
     starter.start()
     try:
         sink = FaceSink(yarp_server=server.address, attempts=8, retry_delay=0.2, on_status=lambda s: None)

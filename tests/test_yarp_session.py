@@ -1,5 +1,6 @@
 """End to end across two processes over REAL YARP: ``simulate-skin --yarp`` (official bindings,
 BufferedPortVector with envelopes) feeds a live session through the pure-Python ``yarp`` source."""
+
 import json
 import time
 
@@ -21,15 +22,39 @@ def test_live_yarp_session_end_to_end(tmp_path):
             wall_start = time.time()
             cfg = {**live_source_config(f"yarp:{PORT}", yarp_server=server.address), "backend": "python"}
             source = open_live_source(cfg)
-            protocol = Protocol(touches=("hard",), thresholds=(0.3,), trials_per_touch=2, order="blocked", seed=1,
-                                inter_trial_pause_s=0.2, max_trial_s=15.0).resolved()
+            protocol = Protocol(
+                touches=("hard",),
+                thresholds=(0.3,),
+                trials_per_touch=2,
+                order="blocked",
+                seed=1,
+                inter_trial_pause_s=0.2,
+                max_trial_s=15.0,
+            ).resolved()
             model, model_info = assembly.load_model(None)
             session_id, session_dir = ids.new_session_dir(tmp_path, "yarp01")
-            metadata = session_metadata.new_metadata(pseudonym="yarp01", protocol=protocol, seed=protocol.seed, source_cfg=cfg,
-                                      source=source, model_info=model_info, argv=["test"])
-            outcome = assembly.execute(session_dir=session_dir, session_id=session_id, metadata=metadata,
-                                protocol=protocol, remaining=protocol.trials(), n_done=0, model=model,
-                                model_info=model_info, source=source, resumed=False, segment=0)
+            metadata = session_metadata.new_metadata(
+                pseudonym="yarp01",
+                protocol=protocol,
+                seed=protocol.seed,
+                source_cfg=cfg,
+                source=source,
+                model_info=model_info,
+                argv=["test"],
+            )
+            outcome = assembly.execute(
+                session_dir=session_dir,
+                session_id=session_id,
+                metadata=metadata,
+                protocol=protocol,
+                remaining=protocol.trials(),
+                n_done=0,
+                model=model,
+                model_info=model_info,
+                source=source,
+                resumed=False,
+                segment=0,
+            )
             wall_end = time.time()
     assert outcome.status == "completed" and len(outcome.trials) == 2
     # epoch stamps: the MCAP on the wall clock as it ran, session_time from 0 (not 1.8e9 s)

@@ -12,6 +12,7 @@ Which trials are listed: ``forced`` (or undecided) ones, and instructed ones wit
 ``decided != instructed``. A trial without an instructed touch has no ground truth and is only
 listed when forced.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -68,12 +69,19 @@ class AuditedTrial:
     def row(self) -> dict[str, Any]:
         """Flat row for CSV/Markdown (contacts and trajectory summarised)."""
         return {
-            "trial": self.trial, "segment": self.segment, "kind": self.kind, "threshold": self.threshold,
-            "instructed": self.instructed, "decided": self.decided or "undecided", "emotion": self.emotion,
-            "confidence": self.confidence, "contacts_used": self.contacts_used,
+            "trial": self.trial,
+            "segment": self.segment,
+            "kind": self.kind,
+            "threshold": self.threshold,
+            "instructed": self.instructed,
+            "decided": self.decided or "undecided",
+            "emotion": self.emotion,
+            "confidence": self.confidence,
+            "contacts_used": self.contacts_used,
             "session_time": f"{self.session_time_start:.3f}-{self.session_time_end:.3f}",
             "frames": f"{self.frame_start}-{self.frame_end}",
-            "bad_frames": self.bad_frames, "stream_gaps": self.stream_gaps,
+            "bad_frames": self.bad_frames,
+            "stream_gaps": self.stream_gaps,
             "causes": "; ".join(c.text for c in self.causes),
             "trajectory": " -> ".join(_short_posterior(p) for p in self.posteriors),
         }
@@ -91,10 +99,16 @@ class AuditReport:
     t_origin: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        return {"session_id": self.session_id, "path": self.path, "status": self.status,
-                "trials_total": self.trials_total, "audited_count": len(self.audited),
-                "classes": list(TOUCH_CLASSES), "notes": self.notes,
-                "trials": [asdict(a) for a in self.audited]}
+        return {
+            "session_id": self.session_id,
+            "path": self.path,
+            "status": self.status,
+            "trials_total": self.trials_total,
+            "audited_count": len(self.audited),
+            "classes": list(TOUCH_CLASSES),
+            "notes": self.notes,
+            "trials": [asdict(a) for a in self.audited],
+        }
 
 
 def _short_posterior(p) -> str:
@@ -173,17 +187,29 @@ def forced_cause(a: "AuditedTrial", limits: dict | None) -> Cause:
         cap = f"the contact cap ({max_contacts})" if limits else "the cap"
         return Cause("cap_reached", f"{a.contacts_used} contact(s) {crossing}: {cap} reached")
     if max_s is not None and duration >= float(max_s) - 1e-6:
-        return Cause("cap_reached", f"{a.contacts_used} contact(s) {crossing}: the time cap ({float(max_s):g} s) reached")
+        return Cause(
+            "cap_reached", f"{a.contacts_used} contact(s) {crossing}: the time cap ({float(max_s):g} s) reached"
+        )
     if limits.get("labelled") or (limits.get("recorded") and limits.get("last")):
         where = "its labelled window" if limits.get("labelled") else "the recording"
-        return Cause("ran_out_of_recording", f"ran out of recording: {where} ended after {a.contacts_used} contact(s) "
-                                             f"{crossing}, before the contact cap ({max_contacts}); the recorded "
-                                             "touch held no more evidence")
+        return Cause(
+            "ran_out_of_recording",
+            f"ran out of recording: {where} ended after {a.contacts_used} contact(s) "
+            f"{crossing}, before the contact cap ({max_contacts}); the recorded "
+            "touch held no more evidence",
+        )
     return Cause("session_ended", f"the session ended during the trial after {a.contacts_used} contact(s) {crossing}")
 
 
-def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOUNDARY_MARGIN,
-                t_origin: float = 0.0, limits: dict | None = None) -> AuditedTrial:
+def audit_trial(
+    r: dict,
+    kind: str,
+    reader=None,
+    model=None,
+    margin: float = BOUNDARY_MARGIN,
+    t_origin: float = 0.0,
+    limits: dict | None = None,
+) -> AuditedTrial:
     contacts = [dict(c) for c in (r.get("contacts") or [])]
     posteriors = np.asarray(r.get("posteriors") or np.zeros((0, len(TOUCH_CLASSES))), dtype=np.float64)
     ev = contact_evidence(posteriors)
@@ -192,13 +218,24 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
         if ev_model is not None:
             ev = ev_model
     a = AuditedTrial(
-        trial=int(r["trial"]), segment=int(r.get("segment", 0)), kind=kind, threshold=float(r["threshold"]),
-        instructed=r.get("instructed"), decided=r.get("decided"), emotion=r.get("emotion"),
-        confidence=float(r.get("confidence", float("nan"))), contacts_used=int(r.get("contacts_used", len(contacts))),
-        t_start=float(r["t_start"]), t_end=float(r["t"]),
-        session_time_start=float(r["t_start"]) - t_origin, session_time_end=float(r["t"]) - t_origin,
-        frame_start=int(r["seq_start"]), frame_end=int(r["seq_end"]),
-        contacts=contacts, posteriors=posteriors.tolist())
+        trial=int(r["trial"]),
+        segment=int(r.get("segment", 0)),
+        kind=kind,
+        threshold=float(r["threshold"]),
+        instructed=r.get("instructed"),
+        decided=r.get("decided"),
+        emotion=r.get("emotion"),
+        confidence=float(r.get("confidence", float("nan"))),
+        contacts_used=int(r.get("contacts_used", len(contacts))),
+        t_start=float(r["t_start"]),
+        t_end=float(r["t"]),
+        session_time_start=float(r["t_start"]) - t_origin,
+        session_time_end=float(r["t"]) - t_origin,
+        frame_start=int(r["seq_start"]),
+        frame_end=int(r["seq_end"]),
+        contacts=contacts,
+        posteriors=posteriors.tolist(),
+    )
     ins, dec = a.instructed, a.decided
     for step, c in enumerate(contacts):
         if step < ev.shape[0] and np.isfinite(ev[step]).all():
@@ -208,33 +245,50 @@ def audit_trial(r: dict, kind: str, reader=None, model=None, margin: float = BOU
             c["evidence_margin"] = float(p[top[0]] - p[top[1]])
             feats = ", ".join(f"{f} {c[f]:.3g}" for f in ("pressure", "duration") if c.get(f) is not None)
             if c["evidence_margin"] < margin:
-                a.causes.append(Cause("near_boundary",
-                                      f"contact {c.get('index')} ({feats}) lies near the {TOUCH_CLASSES[top[0]]}/"
-                                      f"{TOUCH_CLASSES[top[1]]} boundary (p {p[top[0]]:.2f} vs {p[top[1]]:.2f})"))
+                a.causes.append(
+                    Cause(
+                        "near_boundary",
+                        f"contact {c.get('index')} ({feats}) lies near the {TOUCH_CLASSES[top[0]]}/"
+                        f"{TOUCH_CLASSES[top[1]]} boundary (p {p[top[0]]:.2f} vs {p[top[1]]:.2f})",
+                    )
+                )
             if kind == "misclassified" and dec in TOUCH_CLASSES and ins in TOUCH_CLASSES:
                 pd, pi = p[TOUCH_CLASSES.index(dec)], p[TOUCH_CLASSES.index(ins)]
                 if pd >= MISLEADING_PROBABILITY and pd > pi:
-                    a.causes.append(Cause("misleading_contact",
-                                          f"contact {c.get('index')} ({feats}) looks like {dec} "
-                                          f"(p {pd:.2f}, {ins} {pi:.2f})"))
+                    a.causes.append(
+                        Cause(
+                            "misleading_contact",
+                            f"contact {c.get('index')} ({feats}) looks like {dec} (p {pd:.2f}, {ins} {pi:.2f})",
+                        )
+                    )
         if c.get("truncated"):
-            a.causes.append(Cause("truncated_contact",
-                                  f"contact {c.get('index')} was cut at the maximum contact length "
-                                  f"(duration {c.get('duration', float('nan')):.2f} s is a lower bound)"))
+            a.causes.append(
+                Cause(
+                    "truncated_contact",
+                    f"contact {c.get('index')} was cut at the maximum contact length "
+                    f"(duration {c.get('duration', float('nan')):.2f} s is a lower bound)",
+                )
+            )
     try:
         bad = _events_in(reader, "BadFrame", a.t_start, a.t_end, a.frame_start, a.frame_end)
         gaps = _events_in(reader, "StreamGap", a.t_start, a.t_end, a.frame_start, a.frame_end)
     except EventsUnreadable as exc:
         bad, gaps = [], []
-        a.causes.append(Cause("events_unreadable", f"bad frames and stream gaps unknown: the MCAP could not be "
-                                                   f"read ({exc})"))
+        a.causes.append(
+            Cause("events_unreadable", f"bad frames and stream gaps unknown: the MCAP could not be read ({exc})")
+        )
     a.bad_frames, a.stream_gaps = len(bad), int(sum(getattr(g, "missing", 0) for g in gaps))
     if bad:
         reasons = sorted({getattr(b, "reason", "?") for b in bad})
-        a.causes.append(Cause("bad_frames", f"{len(bad)} frame(s) rejected as bad input during the trial "
-                                            f"({'; '.join(reasons[:3])})"))
+        a.causes.append(
+            Cause(
+                "bad_frames", f"{len(bad)} frame(s) rejected as bad input during the trial ({'; '.join(reasons[:3])})"
+            )
+        )
     if gaps:
-        a.causes.append(Cause("stream_gap", f"{a.stream_gaps} frame(s) lost in {len(gaps)} stream gap(s) during the trial"))
+        a.causes.append(
+            Cause("stream_gap", f"{a.stream_gaps} frame(s) lost in {len(gaps)} stream gap(s) during the trial")
+        )
     if kind == "forced":
         a.causes.append(forced_cause(a, limits))
     elif a.contacts_used == 1 and a.threshold < 0.5:
@@ -253,14 +307,18 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
     origin = float(s.metadata.get("t_origin") or 0.0)
     protocol = s.metadata.get("protocol") if isinstance(s.metadata.get("protocol"), dict) else {}
     source = s.metadata.get("source") if isinstance(s.metadata.get("source"), dict) else {}
-    limits = {"max_contacts": protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL),
-              "max_trial_s": protocol.get("max_trial_s"), "labelled": bool(s.metadata.get("labelled_trials")),
-              "recorded": source.get("kind") == "recorded"}
+    limits = {
+        "max_contacts": protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL),
+        "max_trial_s": protocol.get("max_trial_s"),
+        "labelled": bool(s.metadata.get("labelled_trials")),
+        "recorded": source.get("kind") == "recorded",
+    }
     last = max((int(r["trial"]) for r in s.trials), default=None)
     audited = []
     for r in s.trials:
         kind = is_flagged(r)
         if kind:
-            audited.append(audit_trial(r, kind, s.reader, model, margin, origin,
-                                       {**limits, "last": int(r["trial"]) == last}))
+            audited.append(
+                audit_trial(r, kind, s.reader, model, margin, origin, {**limits, "last": int(r["trial"]) == last})
+            )
     return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes), origin)

@@ -1,5 +1,6 @@
 """The audit recording: an .rrd that, opened in the Rerun viewer, lists the flagged trials
 (``audit.audit_session``) beside the session's own views, click one to jump to it."""
+
 from __future__ import annotations
 
 import warnings
@@ -46,27 +47,38 @@ def audit_blueprint(first: AuditedTrial | None, model=None):
     --audit`` also puts the time cursor at its end)."""
     columns = session_blueprint.text_log_columns()
     left = rrb.Vertical(
-        rrb.TextLogView(name="Flagged trials (click one to jump to it)", origin=f"{AUDIT_ROOT}/trials",
-                        columns=columns),
-        rrb.TimeSeriesView(name="Inside a flagged trial (1) or not (0)", origin=f"{AUDIT_ROOT}/flagged",
-                           axis_y=rrb.ScalarAxis(range=(-0.05, 1.1)), plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.TextLogView(
+            name="Flagged trials (click one to jump to it)", origin=f"{AUDIT_ROOT}/trials", columns=columns
+        ),
+        rrb.TimeSeriesView(
+            name="Inside a flagged trial (1) or not (0)",
+            origin=f"{AUDIT_ROOT}/flagged",
+            axis_y=rrb.ScalarAxis(range=(-0.05, 1.1)),
+            plot_legend=rrb.PlotLegend(visible=False),
+        ),
         rrb.TextDocumentView(name="Audit summary", origin=f"{AUDIT_ROOT}/summary"),
         row_shares=[2.2, 1, 2.2],
     )
     middle = session_blueprint.perception_column(model, row_shares=(2.4, 1.5, 1.5))  # the session view's
     right = rrb.Vertical(
         rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
-        rrb.TextLogView(name="Session log", origin="/",
-                        contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"],
-                        columns=columns),
+        rrb.TextLogView(
+            name="Session log",
+            origin="/",
+            contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**", "+ /skin/*/bad_frames"],
+            columns=columns,
+        ),
         row_shares=[1, 1.6],
     )
     panel = {"timeline": "session_time", "state": "collapsed", "play_state": "paused"}
     if first is not None:
         lo, hi = first.session_time_start, first.session_time_end
         panel["time_selection"] = AbsoluteTimeRange(min=int(lo * 1e9), max=int(max(hi, lo) * 1e9))
-    return rrb.Blueprint(rrb.Horizontal(left, middle, right, column_shares=[1.25, 1.6, 1.15]),
-                         rrb.TimePanel(**panel), collapse_panels=True)
+    return rrb.Blueprint(
+        rrb.Horizontal(left, middle, right, column_shares=[1.25, 1.6, 1.15]),
+        rrb.TimePanel(**panel),
+        collapse_panels=True,
+    )
 
 
 def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
@@ -85,29 +97,51 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
     app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
     tmp = temporary_name(p)  # perception.jsonfile's atomic write, in two steps around the recording stream
     rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
-    rec.save(str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None,
-                                                         load_model_for(rep.path)))
+    rec.save(
+        str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None, load_model_for(rep.path))
+    )
     rec.set_log_time_enabled(False)
-    rec.log(f"{AUDIT_ROOT}/summary", rr.TextDocument(to_markdown(to_report(rep)), media_type="text/markdown"),
-            static=True)
+    rec.log(
+        f"{AUDIT_ROOT}/summary", rr.TextDocument(to_markdown(to_report(rep)), media_type="text/markdown"), static=True
+    )
     # steps (not slopes between a trial's 0 and 1), and never averaged to 0.5 when zoomed out
-    rec.log(f"{AUDIT_ROOT}/flagged", rr.SeriesLines(names="flagged trial", colors=(245, 160, 60), widths=2.0,
-                                                    interpolation_mode="StepAfter", aggregation_policy="Off"),
-            static=True)
+    rec.log(
+        f"{AUDIT_ROOT}/flagged",
+        rr.SeriesLines(
+            names="flagged trial",
+            colors=(245, 160, 60),
+            widths=2.0,
+            interpolation_mode="StepAfter",
+            aggregation_policy="Off",
+        ),
+        static=True,
+    )
     for a in rep.audited:
         t0, t1 = a.session_time_start, a.session_time_end
         rec.set_time("trial", sequence=a.trial)
         rec.set_time("frame", sequence=a.frame_start)
         rec.set_time("session_time", duration=t0)
         causes = "; ".join(c.text for c in a.causes) or "no cause identified from the data"
-        rec.log(f"{AUDIT_ROOT}/trials", rr.TextLog(
-            f"trial {a.trial} {a.kind}: instructed {a.instructed}, decided {a.decided or 'undecided'} "
-            f"(confidence {a.confidence:.2f}, {a.contacts_used} contact(s), threshold {a.threshold:g}); "
-            f"session_time {t0:.2f}-{t1:.2f} s, frames {a.frame_start}-{a.frame_end}; {causes}",
-            level=rr.TextLogLevel.WARN))
-        rec.log(f"{AUDIT_ROOT}/trials/meta", rr.AnyValues(trial=a.trial, kind=a.kind, instructed=a.instructed or "",
-                                                          decided=a.decided or "", confidence=a.confidence,
-                                                          causes=[c.code for c in a.causes] or [""]))
+        rec.log(
+            f"{AUDIT_ROOT}/trials",
+            rr.TextLog(
+                f"trial {a.trial} {a.kind}: instructed {a.instructed}, decided {a.decided or 'undecided'} "
+                f"(confidence {a.confidence:.2f}, {a.contacts_used} contact(s), threshold {a.threshold:g}); "
+                f"session_time {t0:.2f}-{t1:.2f} s, frames {a.frame_start}-{a.frame_end}; {causes}",
+                level=rr.TextLogLevel.WARN,
+            ),
+        )
+        rec.log(
+            f"{AUDIT_ROOT}/trials/meta",
+            rr.AnyValues(
+                trial=a.trial,
+                kind=a.kind,
+                instructed=a.instructed or "",
+                decided=a.decided or "",
+                confidence=a.confidence,
+                causes=[c.code for c in a.causes] or [""],
+            ),
+        )
         # a step, not a slope: 0 just before the start, 1 over the trial, 0 just after its end
         rec.set_time("session_time", duration=max(t0 - 1e-3, 0.0))
         rec.log(f"{AUDIT_ROOT}/flagged", rr.Scalars(0.0))
@@ -132,15 +166,24 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
                         rec.send_chunks(reader.stream())  # the recording store only, no blueprint
                     cut = opened.cut
                 except RecordingError as exc:
-                    raise RecordingError(f"cannot read the session's recording: {exc}; pass --annotations-only "
-                                         "or --no-rrd to audit without it") from None
+                    raise RecordingError(
+                        f"cannot read the session's recording: {exc}; pass --annotations-only "
+                        "or --no-rrd to audit without it"
+                    ) from None
                 except Exception as exc:
-                    raise RecordingError(f"cannot read the session's recording {seg}: {exc}; pass "
-                                         "--annotations-only or --no-rrd to audit without it") from None
+                    raise RecordingError(
+                        f"cannot read the session's recording {seg}: {exc}; pass "
+                        "--annotations-only or --no-rrd to audit without it"
+                    ) from None
                 if cut:
-                    rec.log(f"{AUDIT_ROOT}/notes", rr.TextLog(
-                        f"{seg.name} was cut (crash or full disk): copied up to the cut, {cut} bytes left out",
-                        level=rr.TextLogLevel.WARN), static=True)
+                    rec.log(
+                        f"{AUDIT_ROOT}/notes",
+                        rr.TextLog(
+                            f"{seg.name} was cut (crash or full disk): copied up to the cut, {cut} bytes left out",
+                            level=rr.TextLogLevel.WARN,
+                        ),
+                        static=True,
+                    )
         rec.disconnect()
     except BaseException:
         rec.disconnect()

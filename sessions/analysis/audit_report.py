@@ -1,5 +1,6 @@
 """The audit's outputs as text: the terminal listing and the CSV / JSON / Markdown tables of the
 flagged trials (``audit.audit_session``) and of their contacts."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -31,24 +32,31 @@ def to_report(rep: AuditReport) -> Report:
     for n in rep.notes:
         r.warn(n)
     n_mis = sum(a.kind == "misclassified" for a in rep.audited)
-    r.para(f"{len(rep.audited)} of {rep.trials_total} trials flagged: {n_mis} misclassified, "
-           f"{len(rep.audited) - n_mis} forced/undecided. Open the recording with the audit next to it: "
-           f"`touch-emotion review {rep.path} --audit`.")
+    r.para(
+        f"{len(rep.audited)} of {rep.trials_total} trials flagged: {n_mis} misclassified, "
+        f"{len(rep.audited) - n_mis} forced/undecided. Open the recording with the audit next to it: "
+        f"`touch-emotion review {rep.path} --audit`."
+    )
     r.table("Flagged trials", [a.row() for a in rep.audited])
     for a in rep.audited:
         r.heading(f"Trial {a.trial}: {a.kind}, instructed {a.instructed}, decided {a.decided or 'undecided'}")
-        r.para(f"threshold {a.threshold:g}, confidence {a.confidence:.3f}, emotion {a.emotion}, "
-               f"{a.contacts_used} contact(s); timelines: trial = {a.trial}, session_time = "
-               f"{a.session_time_start:.3f}..{a.session_time_end:.3f} s, frame = {a.frame_start}..{a.frame_end}")
+        r.para(
+            f"threshold {a.threshold:g}, confidence {a.confidence:.3f}, emotion {a.emotion}, "
+            f"{a.contacts_used} contact(s); timelines: trial = {a.trial}, session_time = "
+            f"{a.session_time_start:.3f}..{a.session_time_end:.3f} s, frame = {a.frame_start}..{a.frame_end}"
+        )
         for c in a.causes:
             r.para(f"likely cause ({c.code}): {c.text}")
-        r.table(f"Trial {a.trial}: contacts and posterior after each",
-                [row for row in contact_rows(AuditReport(rep.session_id, rep.path, rep.status, 0, [a]))])
+        r.table(
+            f"Trial {a.trial}: contacts and posterior after each",
+            [row for row in contact_rows(AuditReport(rep.session_id, rep.path, rep.status, 0, [a]))],
+        )
     return r
 
 
-def write_audit(rep: AuditReport, csv: str | Path | None = None, json: str | Path | None = None,
-                markdown: str | Path | None = None) -> list[Path]:
+def write_audit(
+    rep: AuditReport, csv: str | Path | None = None, json: str | Path | None = None, markdown: str | Path | None = None
+) -> list[Path]:
     out = []
     if csv:
         p = Path(csv)
@@ -66,14 +74,21 @@ def format_listing(rep: AuditReport) -> str:
     """The terminal listing: one block per flagged trial."""
     lines = [f"session {rep.session_id} ({rep.status}): {len(rep.audited)} of {rep.trials_total} trials flagged"]
     for a in rep.audited:
-        lines.append(f"trial {a.trial:>4} [{a.kind}] threshold {a.threshold:g}: instructed {a.instructed}, "
-                     f"decided {a.decided or 'undecided'}, emotion {a.emotion}, confidence {a.confidence:.3f}, "
-                     f"{a.contacts_used} contact(s)")
-        lines.append(f"      timelines: trial={a.trial}  session_time={a.session_time_start:.3f}..{a.session_time_end:.3f} s"
-                     f"  frame={a.frame_start}..{a.frame_end}")
+        lines.append(
+            f"trial {a.trial:>4} [{a.kind}] threshold {a.threshold:g}: instructed {a.instructed}, "
+            f"decided {a.decided or 'undecided'}, emotion {a.emotion}, confidence {a.confidence:.3f}, "
+            f"{a.contacts_used} contact(s)"
+        )
+        lines.append(
+            f"      timelines: trial={a.trial}  session_time={a.session_time_start:.3f}..{a.session_time_end:.3f} s"
+            f"  frame={a.frame_start}..{a.frame_end}"
+        )
         for step, c in enumerate(a.contacts, start=1):
-            feats = "  ".join(f"{k}={c[k]:.3g}" if isinstance(c.get(k), float) else f"{k}={c.get(k)}"
-                              for k in ("index", "part", "pressure", "duration", "peak", "area", "truncated") if k in c)
+            feats = "  ".join(
+                f"{k}={c[k]:.3g}" if isinstance(c.get(k), float) else f"{k}={c.get(k)}"
+                for k in ("index", "part", "pressure", "duration", "peak", "area", "truncated")
+                if k in c
+            )
             post = a.posteriors[step - 1] if step - 1 < len(a.posteriors) else None
             ptxt = " ".join(f"{cls}={post[k]:.2f}" for k, cls in enumerate(TOUCH_CLASSES)) if post else "-"
             lines.append(f"      contact {step}: {feats}  | posterior {ptxt}")

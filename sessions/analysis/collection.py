@@ -8,6 +8,7 @@ contacts; ``train --from`` segments the raw frames again with its own settings).
 too, and per participant for several sessions. ``notes`` are one-line findings a researcher should
 see before ``train --from`` (a class without contacts cannot be fitted).
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -26,11 +27,30 @@ from .reports.writers import Report, write_csv, write_json, write_parquet
 
 #: Contact features whose range is reported (journal contact fields).
 RANGE_FEATURES = ("pressure", "duration", "peak", "area")
-CLASS_COLUMNS = (["class", "touches", "without_contact", "time_cap", "contacts", "contacts_per_touch_mean",
-                  "contacts_per_touch_max", "window_s_mean", "window_s_min", "window_s_max"]
-                 + [f"{f}_{s}" for f in RANGE_FEATURES for s in ("min", "median", "max")])
-TOUCH_COLUMNS = ["session_id", "participant", "trial", "instructed", "contacts", "window_s", "time_cap",
-                 "pressure_mean", "duration_total", "parts"]
+CLASS_COLUMNS = [
+    "class",
+    "touches",
+    "without_contact",
+    "time_cap",
+    "contacts",
+    "contacts_per_touch_mean",
+    "contacts_per_touch_max",
+    "window_s_mean",
+    "window_s_min",
+    "window_s_max",
+] + [f"{f}_{s}" for f in RANGE_FEATURES for s in ("min", "median", "max")]
+TOUCH_COLUMNS = [
+    "session_id",
+    "participant",
+    "trial",
+    "instructed",
+    "contacts",
+    "window_s",
+    "time_cap",
+    "pressure_mean",
+    "duration_total",
+    "parts",
+]
 PARTICIPANT_COLUMNS = ["participant", "class", "touches", "without_contact", "contacts", "contacts_per_touch_mean"]
 
 
@@ -46,7 +66,8 @@ def class_row(label: str, records: Sequence[dict]) -> dict[str, Any]:
     per_touch = np.array([len(trial_contacts(r)) for r in records], dtype=float)
     windows = np.array([w for w in (_window_s(r) for r in records) if w is not None], dtype=float)
     row: dict[str, Any] = {
-        "class": label, **touch_counts(records),
+        "class": label,
+        **touch_counts(records),
         "contacts_per_touch_mean": float(per_touch.mean()) if len(per_touch) else None,
         "contacts_per_touch_max": int(per_touch.max()) if len(per_touch) else None,
         "window_s_mean": float(windows.mean()) if len(windows) else None,
@@ -65,12 +86,20 @@ def touch_rows(records: Sequence[dict]) -> list[dict]:
     rows = []
     for r in records:
         cs = trial_contacts(r)
-        rows.append({"session_id": r.get("session_id"), "participant": r.get("participant"), "trial": r.get("trial"),
-                     "instructed": r.get("instructed"), "contacts": len(cs), "window_s": _window_s(r),
-                     "time_cap": bool(r.get("forced")),
-                     "pressure_mean": float(np.mean([c["pressure"] for c in cs])) if cs else None,
-                     "duration_total": float(sum(float(c["duration"]) for c in cs)) if cs else None,
-                     "parts": ",".join(sorted({str(c.get("part")) for c in cs}))})
+        rows.append(
+            {
+                "session_id": r.get("session_id"),
+                "participant": r.get("participant"),
+                "trial": r.get("trial"),
+                "instructed": r.get("instructed"),
+                "contacts": len(cs),
+                "window_s": _window_s(r),
+                "time_cap": bool(r.get("forced")),
+                "pressure_mean": float(np.mean([c["pressure"] for c in cs])) if cs else None,
+                "duration_total": float(sum(float(c["duration"]) for c in cs)) if cs else None,
+                "parts": ",".join(sorted({str(c.get("part")) for c in cs})),
+            }
+        )
     return rows
 
 
@@ -94,10 +123,14 @@ def collection_summary(records: Sequence[dict]) -> dict[str, Any]:
     notes = []
     for row in classes[:-1]:
         if row["contacts"] == 0:
-            notes.append(f"class {row['class']!r}: {row['touches']} touch(es) and no contact: train --from cannot fit it")
+            notes.append(
+                f"class {row['class']!r}: {row['touches']} touch(es) and no contact: train --from cannot fit it"
+            )
         elif row["without_contact"]:
-            notes.append(f"class {row['class']!r}: {row['without_contact']} of {row['touches']} touches have no contact "
-                         "(too light or too short for the sensation settings)")
+            notes.append(
+                f"class {row['class']!r}: {row['without_contact']} of {row['touches']} touches have no contact "
+                "(too light or too short for the sensation settings)"
+            )
         if row["time_cap"]:
             notes.append(f"class {row['class']!r}: {row['time_cap']} touch window(s) ended at the time cap")
     missing = [c for c in TOUCH_CLASSES if c not in labels]
@@ -106,8 +139,14 @@ def collection_summary(records: Sequence[dict]) -> dict[str, Any]:
     return {"classes": classes, "touches": touch_rows(records), "participants": participants, "notes": notes}
 
 
-def write_collection(out: Path, title: str, records: Sequence[dict], sessions: Sequence[dict],
-                     formats: Sequence[str], plots_enabled: bool = True) -> list[str]:
+def write_collection(
+    out: Path,
+    title: str,
+    records: Sequence[dict],
+    sessions: Sequence[dict],
+    formats: Sequence[str],
+    plots_enabled: bool = True,
+) -> list[str]:
     """Write the collection summary of ``records`` into ``out`` in ``formats``; returns the files.
 
     ``sessions``: the export's session blocks (``export.session_info``), for the provenance.
@@ -115,8 +154,12 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
     summary = collection_summary(records)
     written: list[Path] = []
     if "json" in formats:
-        written.append(write_json(out / "summary.json", {"provenance": provenance_of(sessions), "kind": "collect",
-                                                          "sessions": list(sessions), **summary}))
+        written.append(
+            write_json(
+                out / "summary.json",
+                {"provenance": provenance_of(sessions), "kind": "collect", "sessions": list(sessions), **summary},
+            )
+        )
     if "csv" in formats:
         written.append(write_csv(out / "collection.csv", summary["classes"], CLASS_COLUMNS))
         written.append(write_csv(out / "touches.csv", summary["touches"], TOUCH_COLUMNS))
@@ -127,17 +170,25 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
     if "md" in formats or "html" in formats:
         rep = Report(title)
         add_provenance(rep, provenance_of(sessions))
-        rep.para("Collection sessions record labelled touches and decide nothing: no accuracy here. Train a model "
-                 "on them with `touch-emotion train --from`, estimate its accuracy with `touch-emotion evaluate "
-                 "--from`, or see how a model would decide these touches with `touch-emotion replay --model`.")
+        rep.para(
+            "Collection sessions record labelled touches and decide nothing: no accuracy here. Train a model "
+            "on them with `touch-emotion train --from`, estimate its accuracy with `touch-emotion evaluate "
+            "--from`, or see how a model would decide these touches with `touch-emotion replay --model`."
+        )
         for n in summary["notes"]:
             rep.warn(n)
-        rep.table("Sessions", [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")}
-                               for s in sessions])
+        rep.table(
+            "Sessions",
+            [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")} for s in sessions],
+        )
         rep.heading("Collected per class")
-        rep.table("Touches, contacts and feature ranges per instructed class", summary["classes"], CLASS_COLUMNS,
-                  note="features of the contacts as the live sensation recorded them (train --from segments the "
-                       "raw frames again with its own settings); window: the touch's labelled window, s")
+        rep.table(
+            "Touches, contacts and feature ranges per instructed class",
+            summary["classes"],
+            CLASS_COLUMNS,
+            note="features of the contacts as the live sensation recorded them (train --from segments the "
+            "raw frames again with its own settings); window: the touch's labelled window, s",
+        )
         if len({r["participant"] for r in summary["participants"]}) > 1:
             rep.heading("Participants")
             rep.table("Per participant and class", summary["participants"], PARTICIPANT_COLUMNS)
@@ -150,8 +201,11 @@ def write_collection(out: Path, title: str, records: Sequence[dict], sessions: S
                     ins.append(TOUCH_CLASSES.index(r["instructed"]) if r.get("instructed") in TOUCH_CLASSES else -1)
         if plots_enabled and pr:
             rep.heading("Feature space")
-            rep.image("Collected contacts in feature space",
-                      plots.feature_space_png(np.array(pr), np.array(du), np.array(ins)), "feature_space.png")
+            rep.image(
+                "Collected contacts in feature space",
+                plots.feature_space_png(np.array(pr), np.array(du), np.array(ins)),
+                "feature_space.png",
+            )
         rep.heading("Every touch")
         rep.table("Touches", summary["touches"], TOUCH_COLUMNS)
         written += rep.save(out, formats)

@@ -13,6 +13,7 @@ collected instead of accuracy (``sessions.analysis.collection``: touches and con
 windows, feature ranges); its trials stay out of the pooled accuracy and of the Parquet trial data
 set, and several of them are pooled in ``<out>/pooled-collection/``.
 """
+
 from __future__ import annotations
 
 import time
@@ -40,13 +41,52 @@ from .reports.writers import Report, relative_path, write_csv, write_json, write
 
 FORMATS = ("csv", "json", "md", "html", "parquet")
 #: Metadata keys copied into a summary's ``session`` block when present.
-METADATA_KEYS = ("protocol", "thresholds", "model_hash", "model", "features", "source", "seed", "seeds",
-                 "software", "versions", "started", "ended", "segments", "t_start_wall", "t_end_wall", "sensation")
+METADATA_KEYS = (
+    "protocol",
+    "thresholds",
+    "model_hash",
+    "model",
+    "features",
+    "source",
+    "seed",
+    "seeds",
+    "software",
+    "versions",
+    "started",
+    "ended",
+    "segments",
+    "t_start_wall",
+    "t_end_wall",
+    "sensation",
+)
 
-ACCURACY_COLUMNS = ["threshold", "trials", "correct", "accuracy", "ci_low", "ci_high", "decided", "forced",
-                    "accuracy_decided", "paper_accuracy", "difference_vs_paper"]
-DECISION_COLUMNS = ["threshold", "class", "trials", "decided", "forced", "contacts_mean", "contacts_median",
-                    "contacts_max", "seconds_mean", "seconds_sd", "seconds_median", "seconds_max"]
+ACCURACY_COLUMNS = [
+    "threshold",
+    "trials",
+    "correct",
+    "accuracy",
+    "ci_low",
+    "ci_high",
+    "decided",
+    "forced",
+    "accuracy_decided",
+    "paper_accuracy",
+    "difference_vs_paper",
+]
+DECISION_COLUMNS = [
+    "threshold",
+    "class",
+    "trials",
+    "decided",
+    "forced",
+    "contacts_mean",
+    "contacts_median",
+    "contacts_max",
+    "seconds_mean",
+    "seconds_sd",
+    "seconds_median",
+    "seconds_max",
+]
 
 
 def parse_formats(spec: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -86,9 +126,11 @@ def session_info(s: SessionData, base: str | Path | None = None) -> dict[str, An
 def _status_warning(status: str, n: int) -> str | None:
     if status == "completed":
         return None
-    what = {"interrupted": "was interrupted (the recorder did not close it)",
-            "aborted": "was aborted by the operator",
-            "running": "is still open (or its recorder died without closing it)"}.get(status, f"has status {status!r}")
+    what = {
+        "interrupted": "was interrupted (the recorder did not close it)",
+        "aborted": "was aborted by the operator",
+        "running": "is still open (or its recorder died without closing it)",
+    }.get(status, f"has status {status!r}")
     return f"This session {what}; the figures cover the {n} trials it holds."
 
 
@@ -107,8 +149,18 @@ def _model_ellipses(model) -> tuple[np.ndarray | None, np.ndarray | None]:
     return means, cov
 
 
-TRIAL_COLUMNS = ["trial", "threshold", "instructed", "decided", "emotion", "outcome", "confidence", "contacts_used",
-                 "seconds", "causes"]
+TRIAL_COLUMNS = [
+    "trial",
+    "threshold",
+    "instructed",
+    "decided",
+    "emotion",
+    "outcome",
+    "confidence",
+    "contacts_used",
+    "seconds",
+    "causes",
+]
 
 
 def trial_rows(records: Sequence[dict], causes: dict[int, tuple[str, str]] | None = None) -> list[dict]:
@@ -123,12 +175,21 @@ def trial_rows(records: Sequence[dict], causes: dict[int, tuple[str, str]] | Non
         else:
             outcome = "correct" if r.get("instructed") is not None else "decided (no ground truth)"
         why = (causes or {}).get(int(r["trial"]), ("", ""))[1] if kind else ""
-        rows.append({"trial": r.get("trial"), "threshold": r.get("threshold"), "instructed": r.get("instructed"),
-                     "decided": r.get("decided") or "undecided", "emotion": r.get("emotion"), "outcome": outcome,
-                     "confidence": r.get("confidence"), "contacts_used": r.get("contacts_used"),
-                     "seconds": float(r["t"]) - float(r["t_start"]) if r.get("t") is not None else None,
-                     "causes": why or ("-" if not kind else "no cause identified from the data"),
-                     "_class": kind or ""})
+        rows.append(
+            {
+                "trial": r.get("trial"),
+                "threshold": r.get("threshold"),
+                "instructed": r.get("instructed"),
+                "decided": r.get("decided") or "undecided",
+                "emotion": r.get("emotion"),
+                "outcome": outcome,
+                "confidence": r.get("confidence"),
+                "contacts_used": r.get("contacts_used"),
+                "seconds": float(r["t"]) - float(r["t_start"]) if r.get("t") is not None else None,
+                "causes": why or ("-" if not kind else "no cause identified from the data"),
+                "_class": kind or "",
+            }
+        )
     return rows
 
 
@@ -148,9 +209,17 @@ def confusion_cell(count: int, fraction: float) -> str:
     return f"{count} ({100 * fraction:.0f} %)" if np.isfinite(fraction) else str(count)
 
 
-def build_report(title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
-                 model=None, plots_enabled: bool = True, causes: dict[int, tuple[str, str]] | None = None,
-                 per_trial: bool = False, first: Sequence[tuple[str, str, list[dict], list[str], str]] = ()) -> Report:
+def build_report(
+    title: str,
+    summary: dict,
+    records: Sequence[dict],
+    sessions: Sequence[dict],
+    model=None,
+    plots_enabled: bool = True,
+    causes: dict[int, tuple[str, str]] | None = None,
+    per_trial: bool = False,
+    first: Sequence[tuple[str, str, list[dict], list[str], str]] = (),
+) -> Report:
     """The document shared by the Markdown and HTML writers (``per_trial``: the per-trial table;
     ``first``: ``(heading, title, rows, columns, note)`` tables placed right after the provenance)."""
     rep = Report(title)
@@ -165,16 +234,25 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
         for n in s.get("notes", []):
             rep.warn(f"{s['session_id']}: {n}")
     c = summary["counts"]
-    rep.para(f"{c['trials']} trials ({c['instructed']} instructed, {c['decided']} decided, {c['forced']} forced "
-             f"to end undecided, {c['correct']} correct) from {len(sessions)} session(s). Accuracy counts a forced "
-             "trial as incorrect; intervals are 95 % Wilson score intervals. Paper (real iCub, real participants, "
-             "both features): " + ", ".join(f"{100 * v:.1f} % at {k:g}" for k, v in sorted(PAPER_ROBOT_ACCURACY.items()))
-             + "; differences from it are in percentage points (pp).")
-    rep.table("Sessions", [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")}
-                           for s in sessions])
+    rep.para(
+        f"{c['trials']} trials ({c['instructed']} instructed, {c['decided']} decided, {c['forced']} forced "
+        f"to end undecided, {c['correct']} correct) from {len(sessions)} session(s). Accuracy counts a forced "
+        "trial as incorrect; intervals are 95 % Wilson score intervals. Paper (real iCub, real participants, "
+        "both features): "
+        + ", ".join(f"{100 * v:.1f} % at {k:g}" for k, v in sorted(PAPER_ROBOT_ACCURACY.items()))
+        + "; differences from it are in percentage points (pp)."
+    )
+    rep.table(
+        "Sessions",
+        [{k: s.get(k) for k in ("session_id", "participant", "status", "trials_in_journal")} for s in sessions],
+    )
     rep.heading("Accuracy per belief threshold")
-    rep.table("Accuracy", summary["accuracy"], ACCURACY_COLUMNS,
-              note="ours − paper: our accuracy minus the paper's real-robot figure, in percentage points")
+    rep.table(
+        "Accuracy",
+        summary["accuracy"],
+        ACCURACY_COLUMNS,
+        note="ours − paper: our accuracy minus the paper's real-robot figure, in percentage points",
+    )
     tr = TrialArrays.from_records(records)
     if plots_enabled and len(tr):
         rep.image("Accuracy vs belief threshold", plots.accuracy_png(summary["accuracy"]), "accuracy.png")
@@ -187,25 +265,36 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
             for j, col in enumerate(m["columns"]):
                 row[col] = confusion_cell(int(counts[i, j]), frac[i, j])
             rows.append(row)
-        rep.table(f"Threshold {key}: trials (share of the instructed row); columns: decided", rows,
-                  ["instructed"] + m["columns"], raw_headers=True)
+        rep.table(
+            f"Threshold {key}: trials (share of the instructed row); columns: decided",
+            rows,
+            ["instructed"] + m["columns"],
+            raw_headers=True,
+        )
         if plots_enabled:
-            rep.image(f"Confusion matrix at threshold {key}",
-                      plots.confusion_png(counts, 100.0 * frac, m["threshold"]), f"confusion_{key}.png")
+            rep.image(
+                f"Confusion matrix at threshold {key}",
+                plots.confusion_png(counts, 100.0 * frac, m["threshold"]),
+                f"confusion_{key}.png",
+            )
     rep.heading("Precision and recall per class")
     rep.table("Per class", summary["per_class"])
     rep.heading("Decision time")
     rep.table("Decision time (decided trials)", summary["decision_time"], DECISION_COLUMNS)
     if plots_enabled and len(tr):
-        rep.image("Decision-time distributions",
-                  plots.decision_time_png(tr.threshold, tr.instructed, tr.forced,
-                                          tr.contacts_used.astype(float), tr.seconds), "decision_time.png")
+        rep.image(
+            "Decision-time distributions",
+            plots.decision_time_png(tr.threshold, tr.instructed, tr.forced, tr.contacts_used.astype(float), tr.seconds),
+            "decision_time.png",
+        )
     rep.heading("Participants")
     rep.table("Per participant", summary["participants"])
     if per_trial:
         rep.heading("Every trial")
-        rep.para("Misclassified trials are highlighted red, forced (undecided) ones yellow, each with the likely "
-                 "causes `touch-emotion audit` finds in the data.")
+        rep.para(
+            "Misclassified trials are highlighted red, forced (undecided) ones yellow, each with the likely "
+            "causes `touch-emotion audit` finds in the data."
+        )
         rep.table("Trials", trial_rows(records, causes), TRIAL_COLUMNS)
     add_speed_accuracy(rep, summary.get("speed_accuracy") or [], summary.get("target"), plots_enabled)
     if plots_enabled:
@@ -220,16 +309,28 @@ def build_report(title: str, summary: dict, records: Sequence[dict], sessions: S
         if pr:
             means, cov = _model_ellipses(model)
             rep.heading("Feature space")
-            rep.image("Contacts in feature space", plots.feature_space_png(
-                np.array(pr), np.array(du), np.array(ins), means, cov), "feature_space.png")
+            rep.image(
+                "Contacts in feature space",
+                plots.feature_space_png(np.array(pr), np.array(du), np.array(ins), means, cov),
+                "feature_space.png",
+            )
     return rep
 
 
-def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict], sessions: Sequence[dict],
-                  formats: Sequence[str], model=None, plots_enabled: bool = True,
-                  causes: dict[int, tuple[str, str]] | None = None, per_trial: bool = False,
-                  first: Sequence[tuple[str, str, list[dict], list[str], str]] = (),
-                  target_accuracy: float | None = None) -> list[str]:
+def write_outputs(
+    out: Path,
+    title: str,
+    summary: dict,
+    records: Sequence[dict],
+    sessions: Sequence[dict],
+    formats: Sequence[str],
+    model=None,
+    plots_enabled: bool = True,
+    causes: dict[int, tuple[str, str]] | None = None,
+    per_trial: bool = False,
+    first: Sequence[tuple[str, str, list[dict], list[str], str]] = (),
+    target_accuracy: float | None = None,
+) -> list[str]:
     """Write one summary in the requested formats into ``out``; returns the files written.
     ``target_accuracy`` (0..1) adds, per participant and pooled, the threshold reaching it at the
     least expected seconds (``summary["target"]``)."""
@@ -237,8 +338,11 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
     if target_accuracy is not None:
         summary = {**summary, "target": target_thresholds(summary.get("speed_accuracy") or [], target_accuracy)}
     if "json" in formats:
-        written.append(write_json(out / "summary.json", {"provenance": provenance_of(sessions),
-                                                          "sessions": list(sessions), **summary}))
+        written.append(
+            write_json(
+                out / "summary.json", {"provenance": provenance_of(sessions), "sessions": list(sessions), **summary}
+            )
+        )
     if "csv" in formats:
         written.append(write_csv(out / "accuracy.csv", summary["accuracy"], ACCURACY_COLUMNS))
         written.append(write_csv(out / "confusion.csv", summary["confusion"]))
@@ -248,8 +352,12 @@ def write_outputs(out: Path, title: str, summary: dict, records: Sequence[dict],
         written.append(write_csv(out / "speed_accuracy.csv", summary["speed_accuracy"], SPEED_COLUMNS))
         if summary.get("target"):
             written.append(write_csv(out / "target_threshold.csv", summary["target"]))
-        written.append(write_csv(out / "sessions.csv", [{k: v for k, v in s.items() if not isinstance(v, (dict, list))}
-                                                       for s in sessions]))
+        written.append(
+            write_csv(
+                out / "sessions.csv",
+                [{k: v for k, v in s.items() if not isinstance(v, (dict, list))} for s in sessions],
+            )
+        )
     if "md" in formats or "html" in formats:
         rep = build_report(title, summary, records, sessions, model, plots_enabled, causes, per_trial, first)
         written += rep.save(out, formats)
@@ -266,8 +374,13 @@ class SessionExport:
     seconds: float
 
 
-def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = FORMATS,
-               plots_enabled: bool = True, target_accuracy: float | None = None) -> SessionExport:
+def export_one(
+    path: str | Path,
+    out_dir: str | Path,
+    formats: Sequence[str] = FORMATS,
+    plots_enabled: bool = True,
+    target_accuracy: float | None = None,
+) -> SessionExport:
     """Export one session into ``out_dir`` (created); safe to run in a worker process."""
     t0 = time.perf_counter()
     s = load_session(path)
@@ -283,15 +396,38 @@ def export_one(path: str | Path, out_dir: str | Path, formats: Sequence[str] = F
     recorded = s.reader.model(missing_ok=True) if plots_enabled and reports and s.reader is not None else None
     model = None if recorded is None else recorded.model
     causes = audit_causes(s) if reports else None
-    files = write_outputs(out, f"Session {s.session_id}", summary, records, [info], formats, model, plots_enabled,
-                          causes, per_trial=True, target_accuracy=target_accuracy)
+    files = write_outputs(
+        out,
+        f"Session {s.session_id}",
+        summary,
+        records,
+        [info],
+        formats,
+        model,
+        plots_enabled,
+        causes,
+        per_trial=True,
+        target_accuracy=target_accuracy,
+    )
     if "parquet" in formats:
         root = out.parent / "parquet"
         prov = provenance_of([info])
-        files.append(str(write_parquet(root / "trials" / f"{out.name}.parquet",
-                                       with_metadata(trials_table(records, s.status), TRIAL_UNITS, prov))))
-        files.append(str(write_parquet(root / "contacts" / f"{out.name}.parquet",
-                                       with_metadata(contacts_table(records), CONTACT_UNITS, prov))))
+        files.append(
+            str(
+                write_parquet(
+                    root / "trials" / f"{out.name}.parquet",
+                    with_metadata(trials_table(records, s.status), TRIAL_UNITS, prov),
+                )
+            )
+        )
+        files.append(
+            str(
+                write_parquet(
+                    root / "contacts" / f"{out.name}.parquet",
+                    with_metadata(contacts_table(records), CONTACT_UNITS, prov),
+                )
+            )
+        )
     return SessionExport(info, records, files, time.perf_counter() - t0)
 
 
@@ -318,9 +454,15 @@ def _size(d: Path) -> float:
     return float(j.stat().st_size) if j.is_file() else 1.0
 
 
-def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Sequence[str] = FORMATS,
-                    engine: Engine | None = None, pooled: bool | None = None, plots: str = "all",
-                    target_accuracy: float | None = None) -> dict[str, Any]:
+def export_sessions(
+    paths: Sequence[str | Path],
+    out: str | Path,
+    formats: Sequence[str] = FORMATS,
+    engine: Engine | None = None,
+    pooled: bool | None = None,
+    plots: str = "all",
+    target_accuracy: float | None = None,
+) -> dict[str, Any]:
     """Export many sessions (one task each on ``engine``, default this process) plus a pooled summary.
 
     Every path is checked before any work starts (a bad one stops the export with a one-line
@@ -358,28 +500,58 @@ def export_sessions(paths: Sequence[str | Path], out: str | Path, formats: Seque
                 stale.append(relative_path(f, out))
     pooled = len(dirs) > 1 if pooled is None else pooled
     # paths relative to the manifest's own folder (the export moves as one folder)
-    manifest: dict[str, Any] = {"out": out.name, "formats": list(formats), "workers": engine.workers(),
-                                "engine": engine.describe(), "plots": plots, "sessions": []}
+    manifest: dict[str, Any] = {
+        "out": out.name,
+        "formats": list(formats),
+        "workers": engine.workers(),
+        "engine": engine.describe(),
+        "plots": plots,
+        "sessions": [],
+    }
     for r, n, d in zip(results, names, dirs):
-        manifest["sessions"].append({**{k: r.info[k] for k in ("session_id", "participant", "status",
-                                                                  "complete", "trials_in_journal", "kind")},
-                                     "path": relative_path(d, out),
-                                     "warnings": list(r.info["reconciliation"].get("warnings", [])),
-                                     "folder": n, "files": [relative_path(f, out) for f in r.files],
-                                     "seconds": r.seconds})
+        manifest["sessions"].append(
+            {
+                **{
+                    k: r.info[k]
+                    for k in ("session_id", "participant", "status", "complete", "trials_in_journal", "kind")
+                },
+                "path": relative_path(d, out),
+                "warnings": list(r.info["reconciliation"].get("warnings", [])),
+                "folder": n,
+                "files": [relative_path(f, out) for f in r.files],
+                "seconds": r.seconds,
+            }
+        )
     runs = [r for r in results if r.info["kind"] != COLLECT]
     collections = [r for r in results if r.info["kind"] == COLLECT]
     if pooled and len(runs) > (0 if not collections else 1):  # one run beside collections: its own export says it
         records = [rec for r in runs for rec in r.records]
         summary = summarise(records)
-        manifest["pooled"] = [relative_path(f, out) for f in write_outputs(
-            out / "pooled", f"Pooled summary of {len(runs)} sessions", summary, records, [r.info for r in runs],
-            formats, plots_enabled=plots != "none", target_accuracy=target_accuracy)]
+        manifest["pooled"] = [
+            relative_path(f, out)
+            for f in write_outputs(
+                out / "pooled",
+                f"Pooled summary of {len(runs)} sessions",
+                summary,
+                records,
+                [r.info for r in runs],
+                formats,
+                plots_enabled=plots != "none",
+                target_accuracy=target_accuracy,
+            )
+        ]
     if pooled and len(collections) > 1:
-        manifest["pooled_collection"] = [relative_path(f, out) for f in write_collection(
-            out / "pooled-collection", f"Pooled summary of {len(collections)} collection sessions",
-            [rec for r in collections for rec in r.records], [r.info for r in collections], formats,
-            plots_enabled=plots != "none")]
+        manifest["pooled_collection"] = [
+            relative_path(f, out)
+            for f in write_collection(
+                out / "pooled-collection",
+                f"Pooled summary of {len(collections)} collection sessions",
+                [rec for r in collections for rec in r.records],
+                [r.info for r in collections],
+                formats,
+                plots_enabled=plots != "none",
+            )
+        ]
     if stale:
         manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0

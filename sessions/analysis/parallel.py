@@ -20,6 +20,7 @@ Data read once per worker: ``worker_cache`` keeps what a task loaded (a session'
 contacts) in the worker process for the next task that needs it, at most ``WORKER_CACHE_ENTRIES``
 entries (least recently used out first), so a worker's memory is bounded by a few sessions.
 """
+
 from __future__ import annotations
 
 import os
@@ -86,8 +87,14 @@ class TaskResult:
     attempts: int = 1
 
     def stats(self) -> dict[str, Any]:
-        return {"key": self.key, "seconds": self.seconds, "cpu_seconds": self.cpu_seconds,
-                "peak_rss_mb": self.peak_rss_mb, "worker": self.worker, "attempts": self.attempts}
+        return {
+            "key": self.key,
+            "seconds": self.seconds,
+            "cpu_seconds": self.cpu_seconds,
+            "peak_rss_mb": self.peak_rss_mb,
+            "worker": self.worker,
+            "attempts": self.attempts,
+        }
 
 
 def peak_rss_mb() -> float:
@@ -99,8 +106,14 @@ def _execute(fn: Callable[..., Any], args: tuple, key: str) -> TaskResult:
     """Run one task and measure it (in the worker)."""
     t0, c0 = time.perf_counter(), time.process_time()
     value = fn(*args)
-    return TaskResult(key, value, time.perf_counter() - t0, time.process_time() - c0, peak_rss_mb(),
-                      f"{socket.gethostname()}:{os.getpid()}")
+    return TaskResult(
+        key,
+        value,
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        peak_rss_mb(),
+        f"{socket.gethostname()}:{os.getpid()}",
+    )
 
 
 def _execute_shared(fn: Callable[..., Any], shared: Any, args: tuple, key: str) -> TaskResult:
@@ -178,8 +191,10 @@ class Engine:
         elif self.backend == "dask":
             import distributed
 
-            out.update(scheduler=self.dask if isinstance(self.dask, str) else self.dask.scheduler.address,
-                       distributed=distributed.__version__)
+            out.update(
+                scheduler=self.dask if isinstance(self.dask, str) else self.dask.scheduler.address,
+                distributed=distributed.__version__,
+            )
         return out
 
     def workers(self) -> int:
@@ -199,8 +214,10 @@ class Engine:
         try:
             client = Client(self.dask, timeout=DASK_CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError) as exc:
-            raise ParallelError(f"--dask {self.dask}: no Dask scheduler answered ({type(exc).__name__}: "
-                                f"{str(exc).splitlines()[0] if str(exc) else 'timeout'})") from None
+            raise ParallelError(
+                f"--dask {self.dask}: no Dask scheduler answered ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0] if str(exc) else 'timeout'})"
+            ) from None
         try:
             yield client, True
         finally:
@@ -267,9 +284,11 @@ class Engine:
             if broken is not None:
                 over = [t.key for t in pending if attempts[t.key] > self.retries]
                 if over:
-                    raise ParallelError(f"a worker process died {attempts[over[0]]} times while running task "
-                                        f"{over[0]} (and {len(over) - 1} other(s)); last: "
-                                        f"{str(broken).splitlines()[0]}") from None
+                    raise ParallelError(
+                        f"a worker process died {attempts[over[0]]} times while running task "
+                        f"{over[0]} (and {len(over) - 1} other(s)); last: "
+                        f"{str(broken).splitlines()[0]}"
+                    ) from None
                 self.last_run["worker_deaths"] = self.last_run.get("worker_deaths", 0) + 1
 
     def _dask(self, tasks: list[Task], shared: Any = None) -> Iterator[TaskResult]:
@@ -280,10 +299,23 @@ class Engine:
             data = client.scatter(shared, broadcast=True, hash=False) if shared is not None else None
             # pure=False: a task's result is never shared with an equal-looking one; priority: cost first
             stamp = f"{os.getpid()}-{time.monotonic_ns()}"
-            futures = [client.submit(_execute, t.fn, t.args, t.key, key=f"touch-emotion-{t.key}-{stamp}",
-                                     pure=False, priority=t.cost) if data is None else
-                       client.submit(_execute_shared, t.fn, data, t.args, t.key, key=f"touch-emotion-{t.key}-{stamp}",
-                                     pure=False, priority=t.cost) for t in tasks]
+            futures = [
+                client.submit(
+                    _execute, t.fn, t.args, t.key, key=f"touch-emotion-{t.key}-{stamp}", pure=False, priority=t.cost
+                )
+                if data is None
+                else client.submit(
+                    _execute_shared,
+                    t.fn,
+                    data,
+                    t.args,
+                    t.key,
+                    key=f"touch-emotion-{t.key}-{stamp}",
+                    pure=False,
+                    priority=t.cost,
+                )
+                for t in tasks
+            ]
             for fut in as_completed(futures):
                 yield fut.result()
 
@@ -297,7 +329,15 @@ def engine_from_args(args) -> Engine:
 def add_engine_arguments(parser, default_jobs: int = 1) -> None:
     """``--jobs N`` and ``--dask tcp://HOST:PORT`` (mutually exclusive)."""
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--jobs", default=default_jobs, metavar="N",
-                   help=f"local worker processes (joblib/loky; -1: every core; default {default_jobs})")
-    g.add_argument("--dask", default=None, metavar="tcp://HOST:PORT",
-                   help="run the tasks on this Dask scheduler's workers instead (dask.distributed)")
+    g.add_argument(
+        "--jobs",
+        default=default_jobs,
+        metavar="N",
+        help=f"local worker processes (joblib/loky; -1: every core; default {default_jobs})",
+    )
+    g.add_argument(
+        "--dask",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the tasks on this Dask scheduler's workers instead (dask.distributed)",
+    )

@@ -38,6 +38,7 @@ Results go to a new folder (never the session folder) in the export formats, wit
 ``replay.json`` (what was replayed, with which model) and ``comparison.csv`` (recorded vs replayed
 outcome per trial and threshold).
 """
+
 from __future__ import annotations
 
 import time
@@ -74,8 +75,10 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
         elif it in FEATURES:
             out += [it] if it not in out else []
         else:
-            raise ConfigError(f"unknown feature {it!r} (choose feature sets from {', '.join(FEATURE_SETS)} "
-                              f"or features from {', '.join(FEATURES)})")
+            raise ConfigError(
+                f"unknown feature {it!r} (choose feature sets from {', '.join(FEATURE_SETS)} "
+                f"or features from {', '.join(FEATURES)})"
+            )
     return tuple(f for f in FEATURES if f in out)
 
 
@@ -91,8 +94,9 @@ def sensation_for(s: SessionData, params=None):
     # the recorded skin: iCub parts and any array its session.json describes (registered by the reader)
     parts = tuple(getattr(s.reader, "parts", ()) or (src.get("parts") if isinstance(src, dict) else ()) or ())
     parts = tuple(p for p in parts if part_size(p) is not None) or tuple(SKIN_PART_SIZES)
-    rate = ((getattr(s.reader, "skin", None) or {}).get("rate_hz")
-            or (src.get("rate_hz") if isinstance(src, dict) else None))
+    rate = (getattr(s.reader, "skin", None) or {}).get("rate_hz") or (
+        src.get("rate_hz") if isinstance(src, dict) else None
+    )
     return Sensation(parts, params or sensation_settings(s.metadata), rate_hz=rate)
 
 
@@ -117,15 +121,17 @@ def segment_frames(s: SessionData, params=None) -> tuple[list[EmittedContact], i
     except TouchEmotionError:
         raise
     except (OSError, ValueError, KeyError, TypeError) as exc:  # a recording this reader cannot decode
-        raise BadInputError(f"{s.path}: cannot read the recorded frames after {n} frame(s) "
-                            f"({type(exc).__name__}: {exc})") from None
+        raise BadInputError(
+            f"{s.path}: cannot read the recorded frames after {n} frame(s) ({type(exc).__name__}: {exc})"
+        ) from None
     if n == 0:
         raise BadInputError(f"{s.path}: the recording holds no skin frames to replay")
     return out, n, bad
 
 
-def contacts_for_trials(records: list[dict], emitted: list[EmittedContact],
-                        window_ends: dict[int, float] | None = None) -> list[list[EmittedContact]]:
+def contacts_for_trials(
+    records: list[dict], emitted: list[EmittedContact], window_ends: dict[int, float] | None = None
+) -> list[list[EmittedContact]]:
     """Per trial record, the contacts that ended inside its window, in order (which of them the
     trial observes is the runner's rule, ``sessions.session.trial.Trial.accepts``): its recorded frame window
     ``seq_start..seq_end``, or from ``seq_start`` to the end of its labelled window where
@@ -146,8 +152,15 @@ def contacts_for_trials(records: list[dict], emitted: list[EmittedContact],
     return out
 
 
-def replay_trial(r: dict, window: list[EmittedContact], score, belief, controller,
-                 model_version: int | None = None, window_end: float | None = None) -> tuple[Any, dict]:
+def replay_trial(
+    r: dict,
+    window: list[EmittedContact],
+    score,
+    belief,
+    controller,
+    model_version: int | None = None,
+    window_end: float | None = None,
+) -> tuple[Any, dict]:
     """One recorded trial replayed through the live pieces: a ``sessions.session.trial.Trial`` over the
     contacts of its window, the face picked by the ``EmotionController`` as live.
 
@@ -181,16 +194,28 @@ def replay_trial(r: dict, window: list[EmittedContact], score, belief, controlle
     else:
         ended_by = "evidence_exhausted" if window_end is None else "ran_out_of_recording"
     return trial.end(controller.emotion, seq_end, model_version=model_version), {
-        "ended_by": ended_by, "contacts_available": len(offered), "participant": r.get("participant"),
-        "recorded_threshold": float(r["threshold"]), "recorded_decided": r.get("decided"),
-        "recorded_forced": bool(r.get("forced")), "recorded_contacts_used": int(r.get("contacts_used", 0)),
+        "ended_by": ended_by,
+        "contacts_available": len(offered),
+        "participant": r.get("participant"),
+        "recorded_threshold": float(r["threshold"]),
+        "recorded_decided": r.get("decided"),
+        "recorded_forced": bool(r.get("forced")),
+        "recorded_contacts_used": int(r.get("contacts_used", 0)),
         "recorded_confidence": float(r.get("confidence", float("nan"))),
     }
 
 
-def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model, threshold: float | None,
-                 max_contacts: int, mapping: dict[str, str] | None, session_id: str,
-                 adaptation=None, window_ends: dict[int, float] | None = None) -> list[dict]:
+def replay_block(
+    trials: list[dict],
+    windows: list[list[EmittedContact]],
+    model,
+    threshold: float | None,
+    max_contacts: int,
+    mapping: dict[str, str] | None,
+    session_id: str,
+    adaptation=None,
+    window_ends: dict[int, float] | None = None,
+) -> list[dict]:
     """Every recorded trial replayed in session order at ``threshold`` (None: each trial's recorded
     one), with the face starting neutral as in a live session; journal records plus replay fields.
 
@@ -210,9 +235,15 @@ def replay_block(trials: list[dict], windows: list[list[EmittedContact]], model,
     for r, window in zip(trials, windows):
         th = float(r["threshold"]) if threshold is None else float(threshold)
         belief = beliefs.setdefault(th, TrialBelief(th, max_contacts))
-        end, extra = replay_trial(r, window, score, belief, controller,
-                                  model_version=adaptation.version if adaptation is not None else None,
-                                  window_end=(window_ends or {}).get(int(r["trial"])))
+        end, extra = replay_trial(
+            r,
+            window,
+            score,
+            belief,
+            controller,
+            model_version=adaptation.version if adaptation is not None else None,
+            window_end=(window_ends or {}).get(int(r["trial"])),
+        )
         if adaptation is not None:  # the runner's after-trial hook: the next trial decides with what it learnt
             adaptation.after_trial(end)
         # t_wall: the recorded trial's own (a replay is a function of the recording: the same replay
@@ -230,8 +261,18 @@ def _session_adaptation(entry, model):
     return SessionAdaptation.from_metadata(entry, model)
 
 
-WHATIF_COLUMNS = ["threshold", "trials", "recorded_thresholds", "recorded_accuracy", "recorded_forced",
-                  "replayed_accuracy", "ci_low", "ci_high", "replayed_forced", "difference"]
+WHATIF_COLUMNS = [
+    "threshold",
+    "trials",
+    "recorded_thresholds",
+    "recorded_accuracy",
+    "recorded_forced",
+    "replayed_accuracy",
+    "ci_low",
+    "ci_high",
+    "replayed_forced",
+    "difference",
+]
 
 
 def whatif_rows(records: list[dict], recorded_decisions: bool = True) -> list[dict]:
@@ -249,14 +290,24 @@ def whatif_rows(records: list[dict], recorded_decisions: bool = True) -> list[di
         lo, hi = wilson_interval(replayed, n)
         rec_acc = recorded / n if n and recorded_decisions else None
         rep_acc = replayed / n if n else None
-        rows.append({"threshold": th, "trials": n,
-                     "recorded_thresholds": ", ".join(f"{t:g}" for t in sorted({float(r["recorded_threshold"])
-                                                                                 for r in sel}))
-                     if recorded_decisions else "collected: none decided",
-                     "recorded_accuracy": rec_acc, "recorded_forced": sum(bool(r["recorded_forced"]) for r in sel),
-                     "replayed_accuracy": rep_acc, "ci_low": lo if n else None, "ci_high": hi if n else None,
-                     "replayed_forced": sum(bool(r["forced"]) for r in sel),
-                     "difference": None if not n or rec_acc is None else rep_acc - rec_acc})
+        rows.append(
+            {
+                "threshold": th,
+                "trials": n,
+                "recorded_thresholds": ", ".join(
+                    f"{t:g}" for t in sorted({float(r["recorded_threshold"]) for r in sel})
+                )
+                if recorded_decisions
+                else "collected: none decided",
+                "recorded_accuracy": rec_acc,
+                "recorded_forced": sum(bool(r["recorded_forced"]) for r in sel),
+                "replayed_accuracy": rep_acc,
+                "ci_low": lo if n else None,
+                "ci_high": hi if n else None,
+                "replayed_forced": sum(bool(r["forced"]) for r in sel),
+                "difference": None if not n or rec_acc is None else rep_acc - rec_acc,
+            }
+        )
     return rows
 
 
@@ -293,8 +344,11 @@ def replay_inputs(s: SessionData, sensation=None) -> ReplayInputs:
     if not s.trials:
         raise BadInputError(f"{s.path}: the journal holds no completed trial to replay")
     protocol = s.metadata.get("protocol") or {}
-    max_contacts = int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL)) if isinstance(protocol, dict) \
+    max_contacts = (
+        int(protocol.get("max_contacts", DEFAULT_MAX_CONTACTS_PER_TRIAL))
+        if isinstance(protocol, dict)
         else DEFAULT_MAX_CONTACTS_PER_TRIAL
+    )
     emitted, n_frames, n_bad = segment_frames(s, sensation)
     window_ends = labelled_windows(s.metadata)
     per_trial = contacts_for_trials(s.trials, emitted, window_ends)
@@ -303,8 +357,7 @@ def replay_inputs(s: SessionData, sensation=None) -> ReplayInputs:
     return ReplayInputs(s, emitted, n_frames, n_bad, per_trial, window_ends, mapping, max_contacts)
 
 
-def configured_model(s: SessionData, model_path: str | Path | None = None,
-                     features: tuple[str, ...] | None = None):
+def configured_model(s: SessionData, model_path: str | Path | None = None, features: tuple[str, ...] | None = None):
     """The model a replay decides with (``model_path`` or the session's own, ``features`` its
     marginal) and its description."""
     model, info = session_model(s, model_path)
@@ -313,9 +366,13 @@ def configured_model(s: SessionData, model_path: str | Path | None = None,
     return model, info
 
 
-def replay_records(inputs: ReplayInputs, model, thresholds: list[float] | None = None,
-                   adapt: dict[str, Any] | None = None, own_model: bool = True
-                   ) -> tuple[list[dict], list[float | None], dict | None]:
+def replay_records(
+    inputs: ReplayInputs,
+    model,
+    thresholds: list[float] | None = None,
+    adapt: dict[str, Any] | None = None,
+    own_model: bool = True,
+) -> tuple[list[dict], list[float | None], dict | None]:
     """Every recorded trial replayed with ``model`` at each of ``thresholds`` (None: the recorded
     ones; a collection session: the robot's), each threshold from a fresh face, belief and
     adaptation hook; ``adapt`` as ``replay_session``'s, ``own_model`` False when ``model`` is not
@@ -336,12 +393,22 @@ def replay_records(inputs: ReplayInputs, model, thresholds: list[float] | None =
     adapt_meta = None
     for th in runs:
         if adapt is not None and adapt.get("mode") is not None:  # replay --adapt: these settings
-            hook = SessionAdaptation.from_options(model, adapt["mode"], adapt.get("min_confidence"),
-                                                  adapt.get("strength"))
+            hook = SessionAdaptation.from_options(
+                model, adapt["mode"], adapt.get("min_confidence"), adapt.get("strength")
+            )
         else:
             hook = _session_adaptation(adapted, model)
-        records += replay_block(s.trials, inputs.per_trial, model, th, inputs.max_contacts, inputs.mapping, sid,
-                                adaptation=hook, window_ends=inputs.window_ends)
+        records += replay_block(
+            s.trials,
+            inputs.per_trial,
+            model,
+            th,
+            inputs.max_contacts,
+            inputs.mapping,
+            sid,
+            adaptation=hook,
+            window_ends=inputs.window_ends,
+        )
         if hook is not None:
             adapt_meta = {**hook.metadata(), "final_model_version": hook.version}
     return records, runs, adapt_meta
@@ -357,9 +424,16 @@ def default_out(session_dir: Path) -> Path:
     return p
 
 
-def replay_session(session_dir: str | Path, thresholds: list[float] | None = None, model_path: str | Path | None = None,
-                   features: tuple[str, ...] | None = None, out: str | Path | None = None,
-                   formats=None, sensation=None, adapt: dict[str, Any] | None = None) -> dict[str, Any]:
+def replay_session(
+    session_dir: str | Path,
+    thresholds: list[float] | None = None,
+    model_path: str | Path | None = None,
+    features: tuple[str, ...] | None = None,
+    out: str | Path | None = None,
+    formats=None,
+    sensation=None,
+    adapt: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Replay a session and write the results; returns the ``replay.json`` manifest.
 
     Args:
@@ -402,18 +476,30 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     max_contacts, mapping, sid = inputs.max_contacts, inputs.mapping, f"{s.session_id}-replay"
     formats = tuple(formats or FORMATS)
     same = [r for r in records if r["threshold"] == r["recorded_threshold"]]
-    reproduced = sum(r["decided"] == r["recorded_decided"] and r["forced"] == r["recorded_forced"]
-                     and r["contacts_used"] == r["recorded_contacts_used"] for r in same)
+    reproduced = sum(
+        r["decided"] == r["recorded_decided"]
+        and r["forced"] == r["recorded_forced"]
+        and r["contacts_used"] == r["recorded_contacts_used"]
+        for r in same
+    )
     manifest: dict[str, Any] = {
         # paths relative to replay.json's own folder (never absolute: docs/RELIABILITY.md)
-        "replay_of": relative_path(src, out_dir), "session_id": s.session_id, "status": s.status,
-        "participant": s.participant, "out": out_dir.name,
+        "replay_of": relative_path(src, out_dir),
+        "session_id": s.session_id,
+        "status": s.status,
+        "participant": s.participant,
+        "out": out_dir.name,
         "thresholds": runs if runs != [None] else "recorded",
         "model": {**model_info, "features": list(model.features)},
         "max_contacts": max_contacts,
-        "emotion_mapping": mapping, "sensation": sensation_for(s, sensation).params.to_dict(),
-        "frames": n_frames, "bad_frames": n_bad, "contacts_segmented": len(emitted),
-        "trials": len(s.trials), "replayed_trials": len(records), "adaptation": adapt_meta,
+        "emotion_mapping": mapping,
+        "sensation": sensation_for(s, sensation).params.to_dict(),
+        "frames": n_frames,
+        "bad_frames": n_bad,
+        "contacts_segmented": len(emitted),
+        "trials": len(s.trials),
+        "replayed_trials": len(records),
+        "adaptation": adapt_meta,
         "at_recorded_threshold": {"trials": len(same), "same_outcome": reproduced},
         "kind": s.kind,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
@@ -426,32 +512,82 @@ def replay_session(session_dir: str | Path, thresholds: list[float] | None = Non
     notes = list(s.notes)
     for th, counts in ended.items():
         if counts.get("evidence_exhausted"):
-            notes.append(f"replay at {th}: {counts['evidence_exhausted']} trial(s) ran out of recorded contacts "
-                         "before crossing the threshold (the live trial would have needed more touches); they "
-                         "count as undecided")
+            notes.append(
+                f"replay at {th}: {counts['evidence_exhausted']} trial(s) ran out of recorded contacts "
+                "before crossing the threshold (the live trial would have needed more touches); they "
+                "count as undecided"
+            )
         if counts.get("ran_out_of_recording"):
-            notes.append(f"replay at {th}: {counts['ran_out_of_recording']} trial(s) ran out of recording: their whole "
-                         "labelled window ended before the threshold was crossed; they count as undecided")
-    info = {"session_id": sid, "path": relative_path(src, out_dir), "participant": s.participant, "status": s.status,
-            "complete": s.complete, "trials_in_journal": len(s.trials), "notes": notes,
-            "replay": True}
+            notes.append(
+                f"replay at {th}: {counts['ran_out_of_recording']} trial(s) ran out of recording: their whole "
+                "labelled window ended before the threshold was crossed; they count as undecided"
+            )
+    info = {
+        "session_id": sid,
+        "path": relative_path(src, out_dir),
+        "participant": s.participant,
+        "status": s.status,
+        "complete": s.complete,
+        "trials_in_journal": len(s.trials),
+        "notes": notes,
+        "replay": True,
+    }
     summary = summarise(records)
     manifest["accuracy"] = whatif_rows(records, recorded_decisions=not s.collection)
-    note = ("recorded: the same trials as the session recorded them (each at its own recorded threshold); "
-            "replayed: perception run again over their raw frames at this threshold; forced trials count as "
-            "incorrect in both; the difference is in percentage points")
+    note = (
+        "recorded: the same trials as the session recorded them (each at its own recorded threshold); "
+        "replayed: perception run again over their raw frames at this threshold; forced trials count as "
+        "incorrect in both; the difference is in percentage points"
+    )
     if s.collection:
-        note = ("a collection session decided nothing: each collected touch (its labelled window) replayed as a "
-                "trial at this threshold, forced (undecided) trials counted as incorrect")
-    files = write_outputs(out_dir, f"Replay of session {s.session_id}", summary, records, [info], formats, model,
-                          first=[("What-if vs recorded", "Accuracy per threshold: replayed beside recorded",
-                                  manifest["accuracy"], WHATIF_COLUMNS, note)])
-    comparison = [{k: r[k] for k in ("trial", "threshold", "instructed", "recorded_threshold", "recorded_decided",
-                                     "recorded_forced", "recorded_contacts_used", "decided", "forced", "ended_by",
-                                     "contacts_used", "contacts_available", "confidence")}
-                  | {"changed": None if s.collection  # nothing was decided to change
-                     else r["decided"] != r["recorded_decided"] or r["forced"] != r["recorded_forced"]}
-                  for r in records]
+        note = (
+            "a collection session decided nothing: each collected touch (its labelled window) replayed as a "
+            "trial at this threshold, forced (undecided) trials counted as incorrect"
+        )
+    files = write_outputs(
+        out_dir,
+        f"Replay of session {s.session_id}",
+        summary,
+        records,
+        [info],
+        formats,
+        model,
+        first=[
+            (
+                "What-if vs recorded",
+                "Accuracy per threshold: replayed beside recorded",
+                manifest["accuracy"],
+                WHATIF_COLUMNS,
+                note,
+            )
+        ],
+    )
+    comparison = [
+        {
+            k: r[k]
+            for k in (
+                "trial",
+                "threshold",
+                "instructed",
+                "recorded_threshold",
+                "recorded_decided",
+                "recorded_forced",
+                "recorded_contacts_used",
+                "decided",
+                "forced",
+                "ended_by",
+                "contacts_used",
+                "contacts_available",
+                "confidence",
+            )
+        }
+        | {
+            "changed": None
+            if s.collection  # nothing was decided to change
+            else r["decided"] != r["recorded_decided"] or r["forced"] != r["recorded_forced"]
+        }
+        for r in records
+    ]
     files.append(str(write_csv(out_dir / "comparison.csv", comparison)))
     journal = TrialJournal(out_dir / JOURNAL)  # the live session's journal writer
     try:

@@ -18,6 +18,7 @@ Headless screenshots need a Vulkan driver; on Debian/Ubuntu the software one is
 ``apt-get install -y mesa-vulkan-drivers`` (lavapipe). Without it Rerun fails with
 "Failed to get render context".
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -52,13 +53,16 @@ def _holds_data(rrd: Path) -> bool:
 def alternatives(session_dir: Path, files: list[Path]) -> str:
     """What to run instead when no viewer can start here."""
     names = " ".join(str(f) for f in files)
-    return (f"on a machine with a display run `cat {names} | rerun -`; here run `touch-emotion review {session_dir} --web` "
-            f"(open the printed URL, over ssh with -L for both ports) or `touch-emotion review {session_dir} "
-            f"--screenshot shot.png` (needs `{MESA_HINT}`)")
+    return (
+        f"on a machine with a display run `cat {names} | rerun -`; here run `touch-emotion review {session_dir} --web` "
+        f"(open the printed URL, over ssh with -L for both ports) or `touch-emotion review {session_dir} "
+        f"--screenshot shot.png` (needs `{MESA_HINT}`)"
+    )
 
 
-def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2.0,
-                 at: float | None = None) -> tuple[subprocess.Popen, int]:
+def spawn_viewer(
+    session_dir: str | Path, audit: bool = False, wait_s: float = 2.0, at: float | None = None
+) -> tuple[subprocess.Popen, int]:
     """Start the native viewer on the session's recordings, detached; returns its process and its
     gRPC control port on 127.0.0.1. With ``at``, the time cursor is put there over that port once
     the recording has loaded."""
@@ -75,17 +79,23 @@ def spawn_viewer(session_dir: str | Path, audit: bool = False, wait_s: float = 2
         try:
             drive(port, at, 60.0, files)
         except Exception:  # the window is up; only the cursor could not be placed
-            print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end",
-                  file=sys.stderr)
+            print(f"note: could not move the time cursor to {at:g} s; the viewer opened at the end", file=sys.stderr)
     return proc, port
 
 
-def start_web(session_dir: str | Path, grpc_port: int | None = None, web_port: int | None = None,
-              audit: bool = False, timeout_s: float = 30.0, at: float | None = None) -> tuple[subprocess.Popen, str]:
+def start_web(
+    session_dir: str | Path,
+    grpc_port: int | None = None,
+    web_port: int | None = None,
+    audit: bool = False,
+    timeout_s: float = 30.0,
+    at: float | None = None,
+) -> tuple[subprocess.Popen, str]:
     """Serve the web viewer and the session's recordings on 127.0.0.1 (``recorder.viewer.serve_web``);
     returns the server process and the URL. Stop it with ``recorder.viewer.stop``."""
-    return viewer.serve_web(session_recordings(check_session_dir(session_dir), audit), grpc_port, web_port,
-                            seconds=at, timeout_s=timeout_s)
+    return viewer.serve_web(
+        session_recordings(check_session_dir(session_dir), audit), grpc_port, web_port, seconds=at, timeout_s=timeout_s
+    )
 
 
 # --- where the time cursor goes ------------------------------------------------------------------
@@ -99,8 +109,9 @@ def session_end(session_dir: str | Path) -> float | None:
     return float(last) - float(origin)
 
 
-def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | None = None,
-                first_flagged: bool = False) -> tuple[float, str] | None:
+def cursor_time(
+    session_dir: str | Path, at: float | None = None, trial: int | None = None, first_flagged: bool = False
+) -> tuple[float, str] | None:
     """The ``session_time`` (s) to open at, and what it is: ``at`` as given, the end (decision and
     face) of trial ``trial``, or the end of the first flagged trial (misclassified or forced, as
     ``audit`` lists them). None when nothing was asked.
@@ -113,8 +124,9 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
             raise ViewerError(f"--at must be a time >= 0 s on the session_time timeline, not {at!r}")
         end = session_end(session_dir)
         if end is not None and at > end:
-            raise ViewerError(f"--at {at:g} s is past the end of {Path(session_dir).name} (its session_time runs "
-                              f"0..{end:.1f} s)")
+            raise ViewerError(
+                f"--at {at:g} s is past the end of {Path(session_dir).name} (its session_time runs 0..{end:.1f} s)"
+            )
         return float(at), f"session_time {float(at):g} s"
     if trial is None and not first_flagged:
         return None
@@ -138,8 +150,14 @@ def cursor_time(session_dir: str | Path, at: float | None = None, trial: int | N
     return float(r["t"]) - t_origin, f"end of {what}, session_time {float(r['t']) - t_origin:.2f} s"
 
 
-def screenshot(session_dir: str | Path, out: str | Path, size: str = "1600x900", audit: bool = False,
-               at: float | None = None, timeout_s: float = 180.0) -> Path:
+def screenshot(
+    session_dir: str | Path,
+    out: str | Path,
+    size: str = "1600x900",
+    audit: bool = False,
+    at: float | None = None,
+    timeout_s: float = 180.0,
+) -> Path:
     """Render the session's recordings with the stored blueprint headless into a PNG of ``size``
     pixels, with the time cursor at session time ``at`` s (None: the end of the data); prints
     where the viewer's cursor ended up. See ``recorder.screenshot.headless_screenshot``."""

@@ -1,5 +1,6 @@
 """The labelled-data steps ``train --from``, ``calibrate`` and ``evaluate --from`` share: the label ->
 touch mapping, the segmentation check, the one model fit and the calibration search with its progress."""
+
 from __future__ import annotations
 
 
@@ -18,8 +19,10 @@ def label_mapping(text, classes, dataset):
     if text is None:
         unknown = [c for c in classes if c not in TOUCH_CLASSES]
         if unknown:
-            raise ConfigError(f"labels {', '.join(unknown)} are not touch types ({', '.join(TOUCH_CLASSES)}); "
-                              "give --label-mapping label:touch,...")
+            raise ConfigError(
+                f"labels {', '.join(unknown)} are not touch types ({', '.join(TOUCH_CLASSES)}); "
+                "give --label-mapping label:touch,..."
+            )
         return {c: c for c in classes}
     return parse_mapping(text, classes, presets)
 
@@ -30,12 +33,18 @@ def print_check(data, mapping, log) -> dict:
 
     check = data.segmentation_check()
     counts = data.counts(mapping)
-    print(f"{check['labelled_touches']} labelled touches from {len(data.sources)} source(s), "
-          f"{check['contacts_in_stream']} contacts in the streams ({check['contacts_per_labelled_touch']:.2f} per labelled "
-          f"touch), {check['contacts_assigned']} inside labelled touches; sensation: {data.sensation.describe()}", file=log)
+    print(
+        f"{check['labelled_touches']} labelled touches from {len(data.sources)} source(s), "
+        f"{check['contacts_in_stream']} contacts in the streams ({check['contacts_per_labelled_touch']:.2f} per labelled "
+        f"touch), {check['contacts_assigned']} inside labelled touches; sensation: {data.sensation.describe()}",
+        file=log,
+    )
     for c, r in counts.items():
-        print(f"  {c:<8} {r['touches']:>5} touches  {r['contacts']:>6} contacts  "
-              f"{r['touches_without_contact']:>4} without contact", file=log)
+        print(
+            f"  {c:<8} {r['touches']:>5} touches  {r['contacts']:>6} contacts  "
+            f"{r['touches_without_contact']:>4} without contact",
+            file=log,
+        )
     for w in check["warnings"]:
         print(f"touch-emotion: warning: {w}", file=sys.stderr)
     return check
@@ -72,8 +81,10 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     keep = np.isin(labels, TOUCH_CLASSES)
     missing = [c for c in TOUCH_CLASSES if c not in set(labels[keep])]
     if missing:
-        raise BadInputError(f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
-                            f"{', '.join(TOUCH_CLASSES)}); check --label-mapping and the sensation warnings above")
+        raise BadInputError(
+            f"no training contacts for touch type(s) {', '.join(missing)} (a model holds all four: "
+            f"{', '.join(TOUCH_CLASSES)}); check --label-mapping and the sensation warnings above"
+        )
     features = resolve_features(feature_set)
     cols = [FEATURES.index(f) for f in features]
     kw = {} if covariance is None else {"covariance": covariance}
@@ -86,8 +97,10 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
         "sources": data.sources,
         "mapping": mapping,
         "feature_set": model.feature_set,
-        "per_class": {c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
-                      for k, c in enumerate(TOUCH_CLASSES)},
+        "per_class": {
+            c: {**data.counts(mapping).get(c, {}), "contacts_trained": int(np.sum(y == k))}
+            for k, c in enumerate(TOUCH_CLASSES)
+        },
         "feature_ranges": feature_ranges(X[keep], y, TOUCH_CLASSES),
         "segmentation": {k: v for k, v in check.items() if k != "warnings"},
         "warnings": check["warnings"],
@@ -101,8 +114,15 @@ def progress_bars(console):
     and the ``Progress`` to run it in."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    prog = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    console=console, transient=False, disable=not console.is_terminal)
+    prog = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=False,
+        disable=not console.is_terminal,
+    )
 
     def factory(label: str, total: int):
         task = prog.add_task(label, total=total)
@@ -142,12 +162,25 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
     cache = StreamCache(streams)
     prog, factory = progress_bars(Console(stderr=True))
     with prog:
-        result = calibrate(cache.streams, mapping=mapping, n_trials=args.trials, seed=args.seed,
-                           thresholds=tuple(args.thresholds or DEFAULT_THRESHOLDS), max_contacts=args.max_contacts,
-                           n_folds=args.folds, tolerance=args.tolerance, feature_sets=args.features,
-                           nested=nested, final=final, progress=factory, cache=cache, engine=engine,
-                           source=StreamSource(tuple(args.sources), args.dataset, args.segments, args.group_by)
-                           if engine is not None else None)
+        result = calibrate(
+            cache.streams,
+            mapping=mapping,
+            n_trials=args.trials,
+            seed=args.seed,
+            thresholds=tuple(args.thresholds or DEFAULT_THRESHOLDS),
+            max_contacts=args.max_contacts,
+            n_folds=args.folds,
+            tolerance=args.tolerance,
+            feature_sets=args.features,
+            nested=nested,
+            final=final,
+            progress=factory,
+            cache=cache,
+            engine=engine,
+            source=StreamSource(tuple(args.sources), args.dataset, args.segments, args.group_by)
+            if engine is not None
+            else None,
+        )
     return result, cache
 
 
@@ -156,8 +189,10 @@ def estimate_lines(result) -> list[str]:
     lines = []
     for v in result.nested.values():
         lo, hi = v["ci_wilson"]
-        lines.append(f"  @{v['threshold']:g}: {100 * v['accuracy']:.1f} % [{100 * lo:.1f}-{100 * hi:.1f}] of "
-                     f"{v['trials']} trials (class-balanced {100 * v['balanced_accuracy']:.1f} %), "
-                     f"{v['contacts_per_decision']:.2f} contacts / {v['touches_per_decision']:.2f} touches per decision, "
-                     f"{v['forced']} forced")
+        lines.append(
+            f"  @{v['threshold']:g}: {100 * v['accuracy']:.1f} % [{100 * lo:.1f}-{100 * hi:.1f}] of "
+            f"{v['trials']} trials (class-balanced {100 * v['balanced_accuracy']:.1f} %), "
+            f"{v['contacts_per_decision']:.2f} contacts / {v['touches_per_decision']:.2f} touches per decision, "
+            f"{v['forced']} forced"
+        )
     return lines

@@ -1,5 +1,6 @@
 """A new session assembled from the command-line options (``run``, ``collect``, ``resume``, ``study init``):
 its protocol, pseudonym, source plan, marker stream and face, then the session itself."""
+
 from __future__ import annotations
 
 import sys
@@ -12,8 +13,12 @@ def adaptation_from_args(args, model):
     """The session's adaptation hook from the options (None for --adapt off)."""
     from sessions.session.adaptation import SessionAdaptation
 
-    return SessionAdaptation.from_options(model, args.adapt, number(args.adapt_confidence, "--adapt-confidence"),
-                                          number(args.adapt_strength, "--adapt-strength"))
+    return SessionAdaptation.from_options(
+        model,
+        args.adapt,
+        number(args.adapt_confidence, "--adapt-confidence"),
+        number(args.adapt_strength, "--adapt-strength"),
+    )
 
 
 def build_protocol(args, base: dict | None = None):
@@ -23,9 +28,17 @@ def build_protocol(args, base: dict | None = None):
     kw = dict(base or {})
     if args.threshold:
         kw["thresholds"] = tuple(number(t, "--threshold") for t in args.threshold)
-    kw.update(protocol_options(args, (("trials_per_touch", "trials_per_touch", int),
-                                      ("pause", "inter_trial_pause_s", float), ("max_contacts", "max_contacts", int),
-                                      ("max_trial_s", "max_trial_s", float))))
+    kw.update(
+        protocol_options(
+            args,
+            (
+                ("trials_per_touch", "trials_per_touch", int),
+                ("pause", "inter_trial_pause_s", float),
+                ("max_contacts", "max_contacts", int),
+                ("max_trial_s", "max_trial_s", float),
+            ),
+        )
+    )
     return Protocol.from_dict(kw) if base else Protocol(**kw)
 
 
@@ -83,8 +96,11 @@ def threshold_assignment(labelled, args, source) -> dict:
     for lt in labelled:
         row = counts.setdefault(str(lt.instructed), {})
         row[f"{lt.threshold:g}"] = row.get(f"{lt.threshold:g}", 0) + 1
-    recorded = (not getattr(args, "threshold", None) and getattr(source, "recorded_trials", None) is not None
-                and not getattr(source, "collection", False))
+    recorded = (
+        not getattr(args, "threshold", None)
+        and getattr(source, "recorded_trials", None) is not None
+        and not getattr(source, "collection", False)
+    )
     return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, "trials_per_class": counts}
 
 
@@ -96,9 +112,12 @@ def warn_shared_participant_seed(study: str, label: str, seed: int) -> None:
     for entry in load_study(study).sessions:
         seeds = entry.metadata.get("seeds") or {}
         if entry.participant != label and seeds.get("participant") == seed:
-            print(f"touch-emotion: warning: participant seed {seed} is also that of {entry.participant} "
-                  f"({entry.path.name} of sub-{entry.participant}): the two simulated participants are the same "
-                  "person; give another --participant-seed", file=sys.stderr)
+            print(
+                f"touch-emotion: warning: participant seed {seed} is also that of {entry.participant} "
+                f"({entry.path.name} of sub-{entry.participant}): the two simulated participants are the same "
+                "person; give another --participant-seed",
+                file=sys.stderr,
+            )
             return
 
 
@@ -107,8 +126,11 @@ def warn_rate(model, source) -> None:
     trained = getattr(getattr(model, "sensation", None), "rate_hz", None)
     rate = getattr(source, "rate_hz", None)
     if trained and rate and abs(float(rate) - float(trained)) > 0.02 * float(trained):
-        print(f"touch-emotion: warning: the source runs at {float(rate):.3g} Hz but the model was trained on "
-              f"{float(trained):.3g} Hz data; contact durations count frames at the source's rate", file=sys.stderr)
+        print(
+            f"touch-emotion: warning: the source runs at {float(rate):.3g} Hz but the model was trained on "
+            f"{float(trained):.3g} Hz data; contact durations count frames at the source's rate",
+            file=sys.stderr,
+        )
 
 
 def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None):
@@ -118,9 +140,13 @@ def open_markers(args, session_id: str, pseudonym: str, source_kind: str | None)
         return None
     from sessions.session.assembly import open_marker_outlet
 
-    return open_marker_outlet(args.lsl_markers, session_id=session_id, participant=pseudonym,
-                              wait_s=number(args.lsl_markers_wait, "--lsl-markers-wait"),
-                              event_clock=source_kind == "lsl")
+    return open_marker_outlet(
+        args.lsl_markers,
+        session_id=session_id,
+        participant=pseudonym,
+        wait_s=number(args.lsl_markers_wait, "--lsl-markers-wait"),
+        event_clock=source_kind == "lsl",
+    )
 
 
 def launch(args, protocol, *, touches_per_instruction: int = 0) -> int:
@@ -157,7 +183,9 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     uses_lsl = bool(getattr(args, "lsl_markers", None)) or str(args.source).startswith("lsl:")
     configure_liblsl(quiet=uses_lsl and (args.quiet or args.json))
     placement = None
-    if getattr(args, "study", None):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
+    if getattr(
+        args, "study", None
+    ):  # the study fixes the protocol and the counterbalancing index, and where the folder goes
         from sessions.session.study_sessions import placement_for_run
 
         placement = claimed["placement"] = placement_for_run(args.study, pseudonym, args.group, args.participant_index)
@@ -182,26 +210,40 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         raise ConfigError("--participant-seed must be >= 0")
     if participant_seed is None:
         participant_seed = session_ids.derive_participant_seed(
-            protocol.seed, participant=placement.participant.label if placement is not None else None)
+            protocol.seed, participant=placement.participant.label if placement is not None else None
+        )
     if placement is not None and str(args.source).split(":", 1)[0] == "simulated":
         warn_shared_participant_seed(args.study, placement.participant.label, participant_seed)
-    src_cfg = source_config(args.source, participant_seed=participant_seed,
-                            realtime=args.pace == "realtime", wrong_rate=wrong_rate, parts=comma_list(args.parts),
-                            yarp_server=args.yarp_server, simulated_participants=args.simulated_participants,
-                            touches_per_instruction=touches_per_instruction, layout=getattr(args, "layout", None))
+    src_cfg = source_config(
+        args.source,
+        participant_seed=participant_seed,
+        realtime=args.pace == "realtime",
+        wrong_rate=wrong_rate,
+        parts=comma_list(args.parts),
+        yarp_server=args.yarp_server,
+        simulated_participants=args.simulated_participants,
+        touches_per_instruction=touches_per_instruction,
+        layout=getattr(args, "layout", None),
+    )
     if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):
         # a YARP port announces no frame rate; contact length limits are counted in frames of it
         if getattr(args, "rate", None):
             src_cfg["nominal_rate_hz"] = float(args.rate)  # kept by resume (the recorded "rate_hz" is not)
         else:
-            print(f"touch-emotion: warning: YARP does not announce the frame rate of {', '.join(src_cfg['arrays'])}; "
-                  "assuming 50 Hz (give --rate HZ)", file=sys.stderr)
+            print(
+                f"touch-emotion: warning: YARP does not announce the frame rate of {', '.join(src_cfg['arrays'])}; "
+                "assuming 50 Hz (give --rate HZ)",
+                file=sys.stderr,
+            )
     # before the session folder exists: a refused --sensation auto leaves nothing behind
     from ._options import sensation_for_recording
 
-    sensation_params = sensation_for_recording(args, src_cfg["path"] if src_cfg.get("kind") == "recorded" else None,
-                                               "run" if protocol.decides else "collect",
-                                               base=getattr(model, "sensation", None))
+    sensation_params = sensation_for_recording(
+        args,
+        src_cfg["path"] if src_cfg.get("kind") == "recorded" else None,
+        "run" if protocol.decides else "collect",
+        base=getattr(model, "sensation", None),
+    )
     viewer = args.viewer
     if viewer == "spawn" and not has_display():
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
@@ -216,15 +258,18 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         session_dir = placement.session_dir
     markers = open_markers(args, session_id, pseudonym, src_cfg.get("kind"))
     source = open_source(src_cfg)
-    if getattr(source, "recorded_protocol", None) and protocol.decides:  # a replay: the recorded plan, unless overridden
+    if (
+        getattr(source, "recorded_protocol", None) and protocol.decides
+    ):  # a replay: the recorded plan, unless overridden
         protocol = build_protocol(args, base=source.recorded_protocol).resolved()
     seed = protocol.seed
     warn_rate(model, source)
     for text in getattr(source, "reconciliation_warnings", ()):  # a replayed session's records disagree
         print(f"touch-emotion: warning: {src_cfg.get('path')}: {text}", file=sys.stderr)
     try:
-        metadata = session_metadata.new_metadata(pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg,
-                                          source=source, model_info=model_info)
+        metadata = session_metadata.new_metadata(
+            pseudonym=pseudonym, protocol=protocol, seed=seed, source_cfg=src_cfg, source=source, model_info=model_info
+        )
         if placement is not None:
             # the study by name: recordings keep no paths of this machine (docs/RELIABILITY.md)
             metadata["study"] = {**placement.study, "root": Path(str(placement.study.get("root", ""))).name}
@@ -247,15 +292,31 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
             metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
             # each trial's whole labelled window: a replay at another threshold goes on past the live decision
             metadata["labelled_windows"] = [[int(lt.trial), float(lt.t_start), float(lt.t_end)] for lt in labelled]
-        outcome = assembly.execute(session_dir=session_dir, session_id=session_id, metadata=metadata, protocol=protocol,
-                                    remaining=remaining, n_done=0, model=model, model_info=model_info,
-                                    source=source, resumed=False, segment=0, ui=ui, viewer=viewer,
-                                    mapping=getattr(args, "mapping", None), face_sink=face_sink,
-                                    sensation_params=sensation_params, labelled=labelled, scored=scored,
-                                    adaptation=adaptation, foxglove=getattr(args, "foxglove", None),
-                                    stream_timeout_s=getattr(args, "stream_timeout", None),
-                                    min_free_bytes=getattr(args, "min_free", None),
-                                    markers=markers)
+        outcome = assembly.execute(
+            session_dir=session_dir,
+            session_id=session_id,
+            metadata=metadata,
+            protocol=protocol,
+            remaining=remaining,
+            n_done=0,
+            model=model,
+            model_info=model_info,
+            source=source,
+            resumed=False,
+            segment=0,
+            ui=ui,
+            viewer=viewer,
+            mapping=getattr(args, "mapping", None),
+            face_sink=face_sink,
+            sensation_params=sensation_params,
+            labelled=labelled,
+            scored=scored,
+            adaptation=adaptation,
+            foxglove=getattr(args, "foxglove", None),
+            stream_timeout_s=getattr(args, "stream_timeout", None),
+            min_free_bytes=getattr(args, "min_free", None),
+            markers=markers,
+        )
     except BaseException:
         source.close()
         raise

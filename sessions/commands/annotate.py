@@ -3,30 +3,49 @@ a start,end,label CSV) stored beside it as ``annotations/<name>.json`` with thei
 recorded files are never touched. An annotated session is a labelled recording for ``train /
 evaluate / calibrate --from`` (its windows are the annotations). docs/ANNOTATE.md.
 """
+
 from __future__ import annotations
 
 NAME = "annotate"
-HELP = ("add touch labels coded after a session (ELAN .eaf, BORIS tabular export, start,end,label CSV) beside "
-        "its recording, with their provenance; an annotated session trains and evaluates as a labelled recording")
+HELP = (
+    "add touch labels coded after a session (ELAN .eaf, BORIS tabular export, start,end,label CSV) beside "
+    "its recording, with their provenance; an annotated session trains and evaluates as a labelled recording"
+)
 
 
 def add_arguments(parser) -> None:
     from ._options import add_label_mapping_argument
 
     parser.add_argument("session", metavar="SESSION", help="the recorded session folder (or its .mcap)")
-    parser.add_argument("--from", dest="source", required=True, metavar="FILE",
-                        help="the annotation file: an ELAN .eaf, a BORIS tabular export (.tsv/.csv), a start,end,label CSV")
-    parser.add_argument("--format", choices=("elan", "boris", "csv"),
-                        help="the file's format (default: from its name and header)")
-    parser.add_argument("--tier", metavar="NAME",
-                        help="the ELAN tier (or BORIS subject) holding the touches (default: the only one)")
-    parser.add_argument("--offset", type=float, default=0.0, metavar="S",
-                        help="seconds added to the file's times to put them on the session clock (default 0: "
-                             "the video starts with the recording)")
-    add_label_mapping_argument(parser, "coded label -> touch type, 'press:hard,pat:soft,...' (default: the labels "
-                                       "are touch types); a label not mapped is refused")
-    parser.add_argument("--name", metavar="NAME",
-                        help="the annotation set's name, annotations/NAME.json (default: the file's stem)")
+    parser.add_argument(
+        "--from",
+        dest="source",
+        required=True,
+        metavar="FILE",
+        help="the annotation file: an ELAN .eaf, a BORIS tabular export (.tsv/.csv), a start,end,label CSV",
+    )
+    parser.add_argument(
+        "--format", choices=("elan", "boris", "csv"), help="the file's format (default: from its name and header)"
+    )
+    parser.add_argument(
+        "--tier", metavar="NAME", help="the ELAN tier (or BORIS subject) holding the touches (default: the only one)"
+    )
+    parser.add_argument(
+        "--offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="seconds added to the file's times to put them on the session clock (default 0: "
+        "the video starts with the recording)",
+    )
+    add_label_mapping_argument(
+        parser,
+        "coded label -> touch type, 'press:hard,pat:soft,...' (default: the labels "
+        "are touch types); a label not mapped is refused",
+    )
+    parser.add_argument(
+        "--name", metavar="NAME", help="the annotation set's name, annotations/NAME.json (default: the file's stem)"
+    )
     parser.add_argument("--replace", action="store_true", help="replace an existing annotation set of that name")
     parser.add_argument("--json", action="store_true", help="print the stored set's summary as JSON on stdout")
 
@@ -41,8 +60,10 @@ def _mapping(args, labels: list[str]) -> dict[str, str]:
     if args.mapping is None:
         unknown = [c for c in labels if c not in TOUCH_CLASSES]
         if unknown:
-            raise ConfigError(f"{args.source}: labels {', '.join(unknown)} are not touch types "
-                              f"({', '.join(TOUCH_CLASSES)}); give --label-mapping label:touch,...")
+            raise ConfigError(
+                f"{args.source}: labels {', '.join(unknown)} are not touch types "
+                f"({', '.join(TOUCH_CLASSES)}); give --label-mapping label:touch,..."
+            )
     mapping = label_mapping(args.mapping, labels, None)
     missing = [c for c in labels if c not in mapping]
     if missing:
@@ -60,8 +81,13 @@ def run(args) -> int:
     from perception.version import package_version
     from recorder import SessionReader
     from recorder.folder import file_sha256, writer_alive
-    from sessions.sources.formats.annotations import (annotation_name, annotations_path, check_annotations,
-                                                      read_annotations, write_annotation_set)
+    from sessions.sources.formats.annotations import (
+        annotation_name,
+        annotations_path,
+        check_annotations,
+        read_annotations,
+        write_annotation_set,
+    )
     from sessions.sources.kinds import SESSION, recording_kind, session_folder
     from sessions.sources.recorded import session_span
 
@@ -80,12 +106,19 @@ def run(args) -> int:
     reader = SessionReader(folder)
     span = session_span(reader)
     checked = check_annotations(segments, span, source, args.offset)
-    stored = [{"start": s.start, "end": s.end, "label": mapping[s.label], "source_label": s.label,
-               "source_index": s.trial} for s in checked]
+    stored = [
+        {"start": s.start, "end": s.end, "label": mapping[s.label], "source_label": s.label, "source_index": s.trial}
+        for s in checked
+    ]
     provenance = {
-        "file": source.name, "sha256": file_sha256(source), "format": fmt, "tier": tier,
-        "offset_s": args.offset, "label_mapping": mapping if args.mapping is not None else None,
-        "recording_span_s": list(span), "session_id": reader.session_id,
+        "file": source.name,
+        "sha256": file_sha256(source),
+        "format": fmt,
+        "tier": tier,
+        "offset_s": args.offset,
+        "label_mapping": mapping if args.mapping is not None else None,
+        "recording_span_s": list(span),
+        "session_id": reader.session_id,
         "annotated_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "touch_emotion_version": package_version(),
     }
@@ -95,6 +128,8 @@ def run(args) -> int:
         print(json.dumps({"annotations": str(path), "count": len(stored), "counts": counts, **provenance}, indent=1))
     else:
         where = f"{fmt}" + (f" tier {tier}" if tier else "") + f", offset {args.offset:g} s"
-        print(f"wrote {path}: {len(stored)} annotations ({', '.join(f'{k} {v}' for k, v in counts.items())}) "
-              f"from {source.name} ({where})")
+        print(
+            f"wrote {path}: {len(stored)} annotations ({', '.join(f'{k} {v}' for k, v in counts.items())}) "
+            f"from {source.name} ({where})"
+        )
     return 0

@@ -1,10 +1,13 @@
 """``touch-emotion audit``: every misclassified and forced trial of a session, explained."""
+
 from __future__ import annotations
 
 NAME = "audit"
-HELP = ("List every misclassified and forced/undecided trial: instructed vs decided, emotion, confidence, "
-        "contacts and features, posterior trajectory, timeline position, likely causes; writes an audit .rrd "
-        "for the viewer and, with --out / --format, CSV/JSON/Markdown tables.")
+HELP = (
+    "List every misclassified and forced/undecided trial: instructed vs decided, emotion, confidence, "
+    "contacts and features, posterior trajectory, timeline position, likely causes; writes an audit .rrd "
+    "for the viewer and, with --out / --format, CSV/JSON/Markdown tables."
+)
 
 #: audit table formats -> file name in --out
 FORMATS = {"csv": "audit.csv", "json": "audit.json", "md": "audit.md"}
@@ -14,20 +17,42 @@ def add_arguments(parser) -> None:
     from ._options import DeprecatedAlias, names
 
     parser.add_argument("session", metavar="SESSION_DIR", help="session folder")
-    parser.add_argument("--out", metavar="DIR",
-                        help="write the audit tables here: audit.csv (flagged trials) + audit_contacts.csv, audit.json, "
-                             "audit.md (default with --format: <session_dir>-audit beside it)")
-    parser.add_argument("--format", type=names(tuple(FORMATS), "audit format"), action="extend", metavar="LIST",
-                        help=f"comma-separated subset of {','.join(FORMATS)} (default with --out: all)")
-    parser.add_argument("--json", nargs="?", const=True, default=False, metavar="",
-                        help="print the full audit as JSON on stdout (the listing goes to stderr)")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write the audit tables here: audit.csv (flagged trials) + audit_contacts.csv, audit.json, "
+        "audit.md (default with --format: <session_dir>-audit beside it)",
+    )
+    parser.add_argument(
+        "--format",
+        type=names(tuple(FORMATS), "audit format"),
+        action="extend",
+        metavar="LIST",
+        help=f"comma-separated subset of {','.join(FORMATS)} (default with --out: all)",
+    )
+    parser.add_argument(
+        "--json",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="",
+        help="print the full audit as JSON on stdout (the listing goes to stderr)",
+    )
     for old, dest in (("--csv", "csv_file"), ("--markdown", "markdown_file")):
-        parser.add_argument(old, dest=dest, action=DeprecatedAlias, new="--out DIR --format " + old[2:].replace("markdown", "md"),
-                            metavar="FILE")
+        parser.add_argument(
+            old,
+            dest=dest,
+            action=DeprecatedAlias,
+            new="--out DIR --format " + old[2:].replace("markdown", "md"),
+            metavar="FILE",
+        )
     parser.add_argument("--rrd", metavar="FILE", help="audit recording (default: <session_dir>/audit.rrd)")
     parser.add_argument("--no-rrd", action="store_true", help="do not write the audit recording")
-    parser.add_argument("--annotations-only", action="store_true",
-                        help="audit recording without a copy of the session's data (open it with the session)")
+    parser.add_argument(
+        "--annotations-only",
+        action="store_true",
+        help="audit recording without a copy of the session's data (open it with the session)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no listing")
 
 

@@ -1,19 +1,27 @@
 """``touch-emotion export``: per-session and pooled summaries of recorded sessions."""
+
 from __future__ import annotations
 
 NAME = "export"
-HELP = ("Export recorded sessions: accuracy (Wilson CI) per threshold vs the paper, confusion matrices, "
-        "precision/recall, decision time, forced trials, per-participant tables, as CSV, JSON, Markdown, "
-        "HTML with plots and Parquet; a collection session (touch-emotion collect): what was collected "
-        "(touches and contacts per class, windows, feature ranges).")
+HELP = (
+    "Export recorded sessions: accuracy (Wilson CI) per threshold vs the paper, confusion matrices, "
+    "precision/recall, decision time, forced trials, per-participant tables, as CSV, JSON, Markdown, "
+    "HTML with plots and Parquet; a collection session (touch-emotion collect): what was collected "
+    "(touches and contacts per class, windows, feature ranges)."
+)
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("sessions", nargs="+", metavar="SESSION_DIR", help="session folder(s)")
-    parser.add_argument("--out", metavar="DIR",
-                        help="output folder (default with one session: <session_dir>-export beside it)")
-    parser.add_argument("--format", action="append", metavar="LIST",
-                        help="comma-separated subset of csv,json,md,html,parquet (default: all)")
+    parser.add_argument(
+        "--out", metavar="DIR", help="output folder (default with one session: <session_dir>-export beside it)"
+    )
+    parser.add_argument(
+        "--format",
+        action="append",
+        metavar="LIST",
+        help="comma-separated subset of csv,json,md,html,parquet (default: all)",
+    )
     from sessions.analysis.parallel import add_engine_arguments
 
     add_engine_arguments(parser)
@@ -23,15 +31,36 @@ def add_arguments(parser) -> None:
     add_deprecated(parser, "--workers", "--jobs N", "jobs", metavar="N")
 
     plots = parser.add_mutually_exclusive_group()
-    plots.add_argument("--no-plots", dest="plots", action="store_const", const="none", default="all",
-                       help="no PNG plots in the reports (default: in every report)")
-    plots.add_argument("--no-session-plots", dest="plots", action="store_const", const="pooled",
-                       help="PNG plots in the pooled report only")
-    plots.add_argument("--plots", dest="plots", action=DeprecatedAlias, new="--no-plots or --no-session-plots",
-                       choices=("all", "pooled", "none"))
-    parser.add_argument("--target-accuracy", type=float, default=None, metavar="A",
-                        help="also give, pooled and per participant, the belief threshold reaching accuracy A "
-                             "(0..1, e.g. 0.85) at the least expected seconds per trial (speed_accuracy section)")
+    plots.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_const",
+        const="none",
+        default="all",
+        help="no PNG plots in the reports (default: in every report)",
+    )
+    plots.add_argument(
+        "--no-session-plots",
+        dest="plots",
+        action="store_const",
+        const="pooled",
+        help="PNG plots in the pooled report only",
+    )
+    plots.add_argument(
+        "--plots",
+        dest="plots",
+        action=DeprecatedAlias,
+        new="--no-plots or --no-session-plots",
+        choices=("all", "pooled", "none"),
+    )
+    parser.add_argument(
+        "--target-accuracy",
+        type=float,
+        default=None,
+        metavar="A",
+        help="also give, pooled and per participant, the belief threshold reaching accuracy A "
+        "(0..1, e.g. 0.85) at the least expected seconds per trial (speed_accuracy section)",
+    )
 
 
 def run(args) -> int:
@@ -51,9 +80,15 @@ def run(args) -> int:
 
     from sessions.analysis.parallel import engine_from_args
 
-    manifest = export_sessions(args.sessions, out, parse_formats(args.format), engine=engine_from_args(args),
-                               pooled=False if args.no_pooled else None, plots=args.plots,
-                               target_accuracy=args.target_accuracy)
+    manifest = export_sessions(
+        args.sessions,
+        out,
+        parse_formats(args.format),
+        engine=engine_from_args(args),
+        pooled=False if args.no_pooled else None,
+        plots=args.plots,
+        target_accuracy=args.target_accuracy,
+    )
 
     for s in manifest["sessions"]:
         if s["complete"]:

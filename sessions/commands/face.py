@@ -1,4 +1,5 @@
 """``touch-emotion face``: render an iCub LED face (or a contact sheet of every expression) to PNG."""
+
 from __future__ import annotations
 
 import argparse
@@ -15,14 +16,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--expression", help="expression name from the table, e.g. hap, dis")
     parser.add_argument("--code", help="raw LED codes, e.g. leb=04,reb=01,mou=38,eli=38 or L04,R01,M38,S38")
     parser.add_argument("--touch", help="a touch class (hard, soft, caress, pinch): the face it maps to")
-    add_renamed(parser, "--emotion-mapping", "--mapping", "mapping", default=None,
-                help="touch -> emotion mapping for --touch: a JSON file or "
-                     "hard=happiness,soft=shyness,caress=disgust,pinch=anger (default the paper's)")
+    add_renamed(
+        parser,
+        "--emotion-mapping",
+        "--mapping",
+        "mapping",
+        default=None,
+        help="touch -> emotion mapping for --touch: a JSON file or "
+        "hard=happiness,soft=shyness,caress=disgust,pinch=anger (default the paper's)",
+    )
     parser.add_argument("--all", action="store_true", help="a labelled contact sheet of every expression")
     parser.add_argument("--size", default="256", help="face size in px (64..4096, default 256)")
     parser.add_argument("--columns", default="3", help="faces per row of the contact sheet (default 3)")
-    add_renamed(parser, "--out", "-o/--output", "output", default=None, metavar="FILE",
-                help="PNG file to write (default face.png / face_contact_sheet.png)")
+    add_renamed(
+        parser,
+        "--out",
+        "-o/--output",
+        "output",
+        default=None,
+        metavar="FILE",
+        help="PNG file to write (default face.png / face_contact_sheet.png)",
+    )
 
 
 def _int(text: str, what: str) -> int:
@@ -44,11 +58,9 @@ def run(args: argparse.Namespace) -> int:
     if args.all and chosen:
         raise ConfigError(f"--all draws every expression; do not combine it with --{chosen[0]}")
     if len(chosen) > 1:
-        raise ConfigError(
-            f"give only one of --emotion, --expression, --code, --touch (got {', '.join(chosen)})")
+        raise ConfigError(f"give only one of --emotion, --expression, --code, --touch (got {', '.join(chosen)})")
     if not args.all and not chosen:
-        raise ConfigError(
-            "say which face: --emotion NAME, --expression NAME, --code CODES, --touch CLASS or --all")
+        raise ConfigError("say which face: --emotion NAME, --expression NAME, --code CODES, --touch CLASS or --all")
     if args.mapping and not args.touch:
         raise ConfigError("--emotion-mapping applies to --touch; give --touch CLASS too")
     size = check_size(_int(args.size, "--size"))
@@ -73,9 +85,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.expression:
         name = args.expression.strip().lower()
         if name not in ex.EXPRESSIONS:
-            raise ConfigError(
-                f"unknown expression {args.expression!r}; known: {', '.join(ex.EXPRESSIONS)}"
-            )
+            raise ConfigError(f"unknown expression {args.expression!r}; known: {', '.join(ex.EXPRESSIONS)}")
         expr = ex.EXPRESSIONS[name]
         code = expr.code
     else:

@@ -1,25 +1,48 @@
 """``touch-emotion fit-participant``: a simulated-participants file fitted from a lab's own recordings."""
+
 from __future__ import annotations
 
 import argparse
 
 NAME = "fit-participant"
-HELP = ("fit simulated participants (how hard / long / varied each touch class is, split and too-soft rates) "
-        "from labelled session folders (collect or run) or import files: a simulated-participants file for "
-        "run / collect / simulate-skin --simulated-participants")
+HELP = (
+    "fit simulated participants (how hard / long / varied each touch class is, split and too-soft rates) "
+    "from labelled session folders (collect or run) or import files: a simulated-participants file for "
+    "run / collect / simulate-skin --simulated-participants"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from ._options import add_renamed, one_line_errors, one_part
 
     one_line_errors(p)
-    p.add_argument("--from", dest="paths", nargs="+", action="extend", required=True, metavar="PATH",
-                   help="a session folder (touch-emotion collect or run; label = the instructed touch of each "
-                        "completed trial), a folder holding session folders, or a labelled import file "
-                        "(docs/formats.md) of an iCub part; several after one --from, or --from repeated (all are pooled)")
-    p.add_argument("--out", required=True, metavar="FILE", help="simulated-participants file to write (JSON, format touch-emotion/simulated-participants)")
-    add_renamed(p, "--parts", "--part", "part", type=one_part, default=None, metavar="PART",
-                   help="skin part the fit simulates on (default: the part most touched in the recordings)")
+    p.add_argument(
+        "--from",
+        dest="paths",
+        nargs="+",
+        action="extend",
+        required=True,
+        metavar="PATH",
+        help="a session folder (touch-emotion collect or run; label = the instructed touch of each "
+        "completed trial), a folder holding session folders, or a labelled import file "
+        "(docs/formats.md) of an iCub part; several after one --from, or --from repeated (all are pooled)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="simulated-participants file to write (JSON, format touch-emotion/simulated-participants)",
+    )
+    add_renamed(
+        p,
+        "--parts",
+        "--part",
+        "part",
+        type=one_part,
+        default=None,
+        metavar="PART",
+        help="skin part the fit simulates on (default: the part most touched in the recordings)",
+    )
     p.add_argument("--seed", default="0", metavar="S", help="seed of the fit's simulations (default 0)")
     p.add_argument("--json", action="store_true", help="print the fit report as JSON on stdout")
 
@@ -33,8 +56,10 @@ def _import_contacts(rec, path, k: int):
     from perception.sensation import segment
 
     if rec.info.get("part") not in SKIN_PART_SIZES:
-        raise BadInputError(f"{path}: part {rec.info.get('part')!r} is not an iCub skin part; a simulated participant "
-                            "touches the iCub skin")
+        raise BadInputError(
+            f"{path}: part {rec.info.get('part')!r} is not an iCub skin part; a simulated participant "
+            "touches the iCub skin"
+        )
     who = str(rec.metadata.get("participant") or path.stem)
     contacts = segment(rec.frames, rec.t, rec.part, seq=rec.seq)
     rows = []
@@ -51,9 +76,19 @@ def _session_contacts(rec, path, k: int):
     """The recorded contacts of a session's completed, instructed trials (``Recording`` of a session
     folder): per contact its trial's instructed touch, features, a touch id, the pseudonym, the part."""
     who = str(rec.metadata.get("participant", path.name))
-    return [(str(r["instructed"]), float(c["pressure"]), float(c["duration"]), k * 1_000_000 + int(r["trial"]), who,
-             str(c["part"]))
-            for r in rec.reader.trials() if r.get("instructed") for c in r.get("contacts") or []]
+    return [
+        (
+            str(r["instructed"]),
+            float(c["pressure"]),
+            float(c["duration"]),
+            k * 1_000_000 + int(r["trial"]),
+            who,
+            str(c["part"]),
+        )
+        for r in rec.reader.trials()
+        if r.get("instructed")
+        for c in r.get("contacts") or []
+    ]
 
 
 def _recordings(paths) -> list:
@@ -62,7 +97,15 @@ def _recordings(paths) -> list:
 
     from perception.errors import BadInputError, ConfigError
     from recorder.folder import SESSION_JSON
-    from sessions.sources.kinds import IMPORT, MISSING, SESSION, SESSION_SET, recording_kind, session_folder, session_folders
+    from sessions.sources.kinds import (
+        IMPORT,
+        MISSING,
+        SESSION,
+        SESSION_SET,
+        recording_kind,
+        session_folder,
+        session_folders,
+    )
 
     out = []
     for p in map(Path, paths):
@@ -112,8 +155,7 @@ def read_labelled_contacts(paths):
     if not rows:
         raise BadInputError("no contact in any completed, instructed trial of the recordings")
     labels, pressure, duration, touch, group, parts = zip(*rows)
-    return (np.array(labels), np.array(pressure), np.array(duration), np.array(touch), np.array(group),
-            np.array(parts))
+    return (np.array(labels), np.array(pressure), np.array(duration), np.array(touch), np.array(group), np.array(parts))
 
 
 def run(args) -> int:
@@ -145,25 +187,43 @@ def run(args) -> int:
     groups = {}
     for g in sorted(set(group.tolist())):
         m = group == g
-        groups[g] = {c: (float(np.mean(np.log(p[m & (labels == c)]))), float(np.mean(np.log(d[m & (labels == c)]))))
-                     for c in TOUCH_CLASSES if np.any(m & (labels == c))}
+        groups[g] = {
+            c: (float(np.mean(np.log(p[m & (labels == c)]))), float(np.mean(np.log(d[m & (labels == c)]))))
+            for c in TOUCH_CLASSES
+            if np.any(m & (labels == c))
+        }
     pop, report = fit_population(stats, part=part, groups=groups, seed=seed)
-    fitted_from = [{"file": f.name, "sha256": file_sha256(f)} if f.is_file() else
-                   {"folder": f.name, "participant": str(json.loads((f / "session.json").read_text()).get("participant")),
-                    "trials.jsonl sha256": file_sha256(f / "trials.jsonl")} for f in folders]
+    fitted_from = [
+        {"file": f.name, "sha256": file_sha256(f)}
+        if f.is_file()
+        else {
+            "folder": f.name,
+            "participant": str(json.loads((f / "session.json").read_text()).get("participant")),
+            "trials.jsonl sha256": file_sha256(f / "trials.jsonl"),
+        }
+        for f in folders
+    ]
     save_population(pop, out, fitted_from=fitted_from, fit=report)
     if args.json:
-        print(json.dumps({"out": str(out), "part": part, "contacts": int(len(labels)),
-                          "participants": len(groups), **report}, indent=2))
+        print(
+            json.dumps(
+                {"out": str(out), "part": part, "contacts": int(len(labels)), "participants": len(groups), **report},
+                indent=2,
+            )
+        )
     else:
-        print(f"simulated participants {out}: fitted from {len(labels)} contacts of {len(set(touch.tolist()))} touches "
-              f"in {len(folders)} session folder(s), {len(groups)} participant(s), simulated on {part}")
+        print(
+            f"simulated participants {out}: fitted from {len(labels)} contacts of {len(set(touch.tolist()))} touches "
+            f"in {len(folders)} session folder(s), {len(groups)} participant(s), simulated on {part}"
+        )
         for c in TOUCH_CLASSES:
             s, b = stats[c], pop.behaviour[c]
-            print(f"  {c:6s} pressure median {s['median_pressure']:.3f} (log-sigma {s['log_sigma_pressure']:.2f})  "
-                  f"duration median {s['median_duration']:.2f} s (log-sigma {s['log_sigma_duration']:.2f})  "
-                  f"split {100 * s['split_share']:.0f} %  -> amplitude x{b.amplitude_scale:.2f}, "
-                  f"press time x{b.press_scale:.2f}")
+            print(
+                f"  {c:6s} pressure median {s['median_pressure']:.3f} (log-sigma {s['log_sigma_pressure']:.2f})  "
+                f"duration median {s['median_duration']:.2f} s (log-sigma {s['log_sigma_duration']:.2f})  "
+                f"split {100 * s['split_share']:.0f} %  -> amplitude x{b.amplitude_scale:.2f}, "
+                f"press time x{b.press_scale:.2f}"
+            )
         for note in report["notes"]:
             print(f"  note: {note}")
     return 0

@@ -1,4 +1,5 @@
 """``touch-emotion import``: check an import file, or convert a yarpdatadumper folder to one."""
+
 from __future__ import annotations
 
 import argparse
@@ -7,20 +8,40 @@ import sys
 from ._options import add_renamed, one_part
 
 NAME = "import"
-HELP = ("check a labelled touch recording (--check FILE; .npz/.csv import format or a yarpdatadumper "
-        "folder), or convert a yarpdatadumper folder to the import format")
+HELP = (
+    "check a labelled touch recording (--check FILE; .npz/.csv import format or a yarpdatadumper "
+    "folder), or convert a yarpdatadumper folder to the import format"
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", metavar="FILE", help="validate an import file (or a dumper folder) and exit")
     parser.add_argument("dumper", nargs="?", help="yarpdatadumper folder to convert")
-    add_renamed(parser, "--out", "-o/--output", "output", default=None, metavar="FILE",
-                help="import file to write (.npz or .csv)")
-    add_renamed(parser, "--parts", "--part", "part", type=one_part, default=None, metavar="PART",
-                help="skin part of the dumper folder (default: from its info.log)")
-    parser.add_argument("--segments", metavar="CSV", help="labelled segments start,end,label[,trial] (s from the first frame)")
-    parser.add_argument("--allow-unknown-labels", action="store_true",
-                        help="accept segment labels other than the four touch classes")
+    add_renamed(
+        parser,
+        "--out",
+        "-o/--output",
+        "output",
+        default=None,
+        metavar="FILE",
+        help="import file to write (.npz or .csv)",
+    )
+    add_renamed(
+        parser,
+        "--parts",
+        "--part",
+        "part",
+        type=one_part,
+        default=None,
+        metavar="PART",
+        help="skin part of the dumper folder (default: from its info.log)",
+    )
+    parser.add_argument(
+        "--segments", metavar="CSV", help="labelled segments start,end,label[,trial] (s from the first frame)"
+    )
+    parser.add_argument(
+        "--allow-unknown-labels", action="store_true", help="accept segment labels other than the four touch classes"
+    )
     from ._options import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
@@ -54,8 +75,10 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
         params = learn_floor(read_recordings([path]), params)
     rec, warnings = quality.check_recording(path, params, allow_unknown_labels=allow_unknown, recording=rec)
     where = rec.part or f"custom layout of {rec.n_taxels} taxels"
-    print(f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "
-          f"{len(rec.segments)} labelled segments, {rec.rate_hz:.1f} Hz")
+    print(
+        f"{path}: valid, {len(rec.t)} frames of {rec.n_taxels} values ({where}), "
+        f"{len(rec.segments)} labelled segments, {rec.rate_hz:.1f} Hz"
+    )
     for w in warnings:
         print(f"{path}: warning: {w}")
     return 0
@@ -83,11 +106,15 @@ def _check_dumper(path: str) -> int:
         print(f"malformed: {issue}")
     if dump.issue_count > MAX_ISSUES:
         print(f"malformed: ... and {dump.issue_count - MAX_ISSUES} more lines")
-    print(f"{path}: yarpdatadumper folder, part {dump.part}, {frames} frames of {dump.n_values} values, "
-          f"{'envelope' if envelope else 'no envelope (seq -1)'}, {dump.issue_count} malformed lines")
+    print(
+        f"{path}: yarpdatadumper folder, part {dump.part}, {frames} frames of {dump.n_values} values, "
+        f"{'envelope' if envelope else 'no envelope (seq -1)'}, {dump.issue_count} malformed lines"
+    )
     if low < 0 or high > COMP_FULL_SCALE:
-        print(f"{path}: warning: values range {low:g}..{high:g}, outside 0..{COMP_FULL_SCALE:g}: not a *_comp skin port "
-              "(train/evaluate --from refuse it)")
+        print(
+            f"{path}: warning: values range {low:g}..{high:g}, outside 0..{COMP_FULL_SCALE:g}: not a *_comp skin port "
+            "(train/evaluate --from refuse it)"
+        )
     return 1 if dump.issue_count else 0
 
 
@@ -115,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         writers.save_csv(rec, out)
     else:
         raise ConfigError(f"output must end in .npz or .csv: {out}")
-    print(f"wrote {out}: {len(rec.t)} frames of {rec.part}, {len(rec.segments)} segments, "
-          f"{len(dump.issues)} malformed dumper lines skipped")
+    print(
+        f"wrote {out}: {len(rec.t)} frames of {rec.part}, {len(rec.segments)} segments, "
+        f"{len(dump.issues)} malformed dumper lines skipped"
+    )
     return 0

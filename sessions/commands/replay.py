@@ -1,11 +1,14 @@
 """``touch-emotion replay``: what-if re-analysis of a recorded session."""
+
 from __future__ import annotations
 
 NAME = "replay"
-HELP = ("What-if: run sensation + perception again over a session's recorded raw frames with the recorded "
-        "trial boundaries and instructed touches, at other thresholds / with another model or features; "
-        "results to a new folder in the export formats. A collection session: how a model would have decided "
-        "its collected touches (default thresholds 0.3 and 0.9).")
+HELP = (
+    "What-if: run sensation + perception again over a session's recorded raw frames with the recorded "
+    "trial boundaries and instructed touches, at other thresholds / with another model or features; "
+    "results to a new folder in the export formats. A collection session: how a model would have decided "
+    "its collected touches (default thresholds 0.3 and 0.9)."
+)
 
 
 def add_arguments(parser) -> None:
@@ -14,14 +17,21 @@ def add_arguments(parser) -> None:
 
     add_threshold_argument(parser, "default: each trial's recorded threshold", dest="threshold")
     parser.add_argument("--model", metavar="FILE", help="touch model file (default: the session's model)")
-    parser.add_argument("--features", metavar="LIST",
-                        help="feature subset of the model: pressure, duration or both (default: the model's)")
+    parser.add_argument(
+        "--features",
+        metavar="LIST",
+        help="feature subset of the model: pressure, duration or both (default: the model's)",
+    )
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
     from ._options import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
-    parser.add_argument("--format", action="append", metavar="LIST",
-                        help="comma-separated subset of csv,json,md,html,parquet (default: all)")
+    parser.add_argument(
+        "--format",
+        action="append",
+        metavar="LIST",
+        help="comma-separated subset of csv,json,md,html,parquet (default: all)",
+    )
     from ._options import add_adapt_arguments
 
     add_adapt_arguments(parser, default=None, default_text="as recorded (an adapted session adapts as it did)")
@@ -29,6 +39,7 @@ def add_arguments(parser) -> None:
 
 def format_whatif(rows: list[dict]) -> str:
     """The what-if accuracy per threshold beside the recorded one, as a text table."""
+
     def pct(x):
         return "-" if x is None else f"{100 * x:.1f} %"
 
@@ -37,8 +48,9 @@ def format_whatif(rows: list[dict]) -> str:
         rec = f"{pct(r['recorded_accuracy'])} ({r['recorded_thresholds']})"
         ci = "" if r["ci_low"] is None else f" [{100 * r['ci_low']:.1f}-{100 * r['ci_high']:.1f}]"
         change = "-" if r["difference"] is None else f"{100 * r['difference']:+.1f} pp"
-        lines.append(f"{r['threshold']:>9g}  {r['trials']:>6}  {rec:>20}  {pct(r['replayed_accuracy']) + ci:>26}  "
-                     f"{change:>9}")
+        lines.append(
+            f"{r['threshold']:>9g}  {r['trials']:>6}  {rec:>20}  {pct(r['replayed_accuracy']) + ci:>26}  {change:>9}"
+        )
     return "\n".join(lines)
 
 
@@ -66,8 +78,9 @@ def run(args) -> int:
             meta = json.loads((Path(args.session) / "session.json").read_text())
         except (OSError, ValueError):
             meta = {}
-        sensation = sensation_for_recording(args, args.session, NAME,
-                                            base=sensation_settings(meta if isinstance(meta, dict) else {}))
+        sensation = sensation_for_recording(
+            args, args.session, NAME, base=sensation_settings(meta if isinstance(meta, dict) else {})
+        )
         if getattr(sensation, "needs_floor", False) and sensation.taxel_floor is None:
             # a new floor: learnt on the session's own idle frames (between its trials)
             from sessions.analysis.evaluation.labelled import learn_floor
@@ -76,24 +89,41 @@ def run(args) -> int:
             sensation = learn_floor(read_recordings([args.session]), sensation)
     from ._options import number
 
-    adapt = {"mode": args.adapt, "min_confidence": number(args.adapt_confidence, "--adapt-confidence"),
-             "strength": number(args.adapt_strength, "--adapt-strength")}
-    m = replay_session(args.session, thresholds, args.model, parse_features(args.features), args.out,
-                       parse_formats(args.format), sensation=sensation, adapt=adapt)
+    adapt = {
+        "mode": args.adapt,
+        "min_confidence": number(args.adapt_confidence, "--adapt-confidence"),
+        "strength": number(args.adapt_strength, "--adapt-strength"),
+    }
+    m = replay_session(
+        args.session,
+        thresholds,
+        args.model,
+        parse_features(args.features),
+        args.out,
+        parse_formats(args.format),
+        sensation=sensation,
+        adapt=adapt,
+    )
     same = m["at_recorded_threshold"]
-    print(f"replayed {m['trials']} trials of {m['session_id']} at {m['thresholds']} with "
-          f"{m['model']['file']} ({', '.join(m['model']['features'])}): {m['contacts_segmented']} contacts from "
-          f"{m['frames']} frames")
+    print(
+        f"replayed {m['trials']} trials of {m['session_id']} at {m['thresholds']} with "
+        f"{m['model']['file']} ({', '.join(m['model']['features'])}): {m['contacts_segmented']} contacts from "
+        f"{m['frames']} frames"
+    )
     if m["kind"] == "collect":
-        print("a collection session decided nothing: each collected touch replayed as a trial (what-if only, "
-              "no recorded accuracy)")
+        print(
+            "a collection session decided nothing: each collected touch replayed as a trial (what-if only, "
+            "no recorded accuracy)"
+        )
     if same["trials"]:
         print(f"at the recorded threshold: {same['same_outcome']} of {same['trials']} trials end as recorded")
     print(format_whatif(m["accuracy"]))
     if m.get("adaptation"):
         a = m["adaptation"]
         strength = "infinite" if a["kappa0"] is None else f"{a['kappa0']:g}"
-        print(f"adapted ({a['mode']}, prior strength {strength} pseudo-contacts): "
-              f"model version {a['final_model_version']} after the last trial")
+        print(
+            f"adapted ({a['mode']}, prior strength {strength} pseudo-contacts): "
+            f"model version {a['final_model_version']} after the last trial"
+        )
     print(f"results: {m['out']}")
     return 0

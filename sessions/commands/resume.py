@@ -1,12 +1,15 @@
 """``touch-emotion resume <session-dir>``: continue an interrupted or aborted session."""
+
 from __future__ import annotations
 
 import argparse
 import sys
 
 NAME = "resume"
-HELP = ("continue an interrupted or aborted session with its remaining trials (same protocol, seeds and "
-        "model), appending a continuation segment to the same session folder")
+HELP = (
+    "continue an interrupted or aborted session with its remaining trials (same protocol, seeds and "
+    "model), appending a continuation segment to the same session folder"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,12 +18,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.error = one_line_error
     p.add_argument("session_dir", metavar="SESSION_DIR", help="the session folder (holds session.json)")
-    p.add_argument("--pace", choices=("recorded", "realtime", "fast"), default="recorded",
-                   help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible")
+    p.add_argument(
+        "--pace",
+        choices=("recorded", "realtime", "fast"),
+        default="recorded",
+        help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--viewer", nargs="?", const="spawn", default=None, metavar="URL",
-                   help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
-                        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)")
+    p.add_argument(
+        "--viewer",
+        nargs="?",
+        const="spawn",
+        default=None,
+        metavar="URL",
+        help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     from ._options import add_lsl_markers_argument
 
@@ -52,29 +65,50 @@ def run(args) -> int:
         print("touch-emotion: no display, running headless (the session is recorded as usual)", file=sys.stderr)
         viewer = None
     if not args.quiet and not args.json:
-        print(f"resuming {plan['session_id']} ({plan['previous_status']}): {plan['n_done']} of "
-              f"{plan['protocol'].n_trials} trials done, {len(plan['remaining'])} to go", file=sys.stderr)
+        print(
+            f"resuming {plan['session_id']} ({plan['previous_status']}): {plan['n_done']} of "
+            f"{plan['protocol'].n_trials} trials done, {len(plan['remaining'])} to go",
+            file=sys.stderr,
+        )
     src_cfg = dict(plan["source_cfg"])
     if args.pace != "recorded":
         src_cfg["realtime"] = args.pace == "realtime"
-    markers = open_markers(args, plan["session_id"], str(plan["metadata"].get("participant", "")),
-                           plan["source_cfg"].get("kind"))
+    markers = open_markers(
+        args, plan["session_id"], str(plan["metadata"].get("participant", "")), plan["source_cfg"].get("kind")
+    )
     source = open_source(src_cfg, t0=plan["t0"], seq0=plan["seq0"])
     try:
         metadata = dict(plan["metadata"])
         metadata["source"] = {**metadata.get("source", {}), "description": source.description}
-        ui = TerminalUI(quiet=args.quiet or args.json,
-                        title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)")
+        ui = TerminalUI(
+            quiet=args.quiet or args.json,
+            title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)",
+        )
         from ._launch import open_face_sink
 
         stored = metadata.get("face_sink") or {}
         face_sink = open_face_sink(stored.get("port"), stored.get("yarp_server"))
-        outcome = execute(session_dir=plan["session_dir"], session_id=plan["session_id"], metadata=metadata,
-                          protocol=plan["protocol"], remaining=plan["remaining"], n_done=plan["n_done"],
-                          model=plan["model"], model_info=plan["model_info"], source=source, resumed=True,
-                          segment=plan["segment"], ui=ui, viewer=viewer, mapping=plan["mapping"],
-                          face_sink=face_sink, adaptation=plan["adaptation"], stream_timeout_s=args.stream_timeout,
-                          min_free_bytes=args.min_free, markers=markers)
+        outcome = execute(
+            session_dir=plan["session_dir"],
+            session_id=plan["session_id"],
+            metadata=metadata,
+            protocol=plan["protocol"],
+            remaining=plan["remaining"],
+            n_done=plan["n_done"],
+            model=plan["model"],
+            model_info=plan["model_info"],
+            source=source,
+            resumed=True,
+            segment=plan["segment"],
+            ui=ui,
+            viewer=viewer,
+            mapping=plan["mapping"],
+            face_sink=face_sink,
+            adaptation=plan["adaptation"],
+            stream_timeout_s=args.stream_timeout,
+            min_free_bytes=args.min_free,
+            markers=markers,
+        )
     except BaseException:
         source.close()
         raise

@@ -1,9 +1,12 @@
 """``touch-emotion review``: open a recorded session in the Rerun viewer."""
+
 from __future__ import annotations
 
 NAME = "review"
-HELP = ("Open a session's recording in the Rerun viewer (stored blueprint); --web serves the web viewer on "
-        "127.0.0.1; --screenshot renders headless (needs apt package mesa-vulkan-drivers).")
+HELP = (
+    "Open a session's recording in the Rerun viewer (stored blueprint); --web serves the web viewer on "
+    "127.0.0.1; --screenshot renders headless (needs apt package mesa-vulkan-drivers)."
+)
 
 
 def add_arguments(parser) -> None:
@@ -11,21 +14,36 @@ def add_arguments(parser) -> None:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL")
     mode.add_argument("--screenshot", metavar="PNG", help="render headless into this PNG and exit")
-    parser.add_argument("--audit", nargs="?", const=True, default=False, metavar="RRD",
-                        help="also open the audit recording made by `touch-emotion audit` "
-                             "(default <session_dir>/audit.rrd)")
+    parser.add_argument(
+        "--audit",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="RRD",
+        help="also open the audit recording made by `touch-emotion audit` (default <session_dir>/audit.rrd)",
+    )
     from ._options import add_renamed
 
-    add_renamed(parser, "--grpc-port", "--port", "port", type=int, default=None, metavar="PORT",
-                help="gRPC port of the recording server for --web (default: a free one)")
+    add_renamed(
+        parser,
+        "--grpc-port",
+        "--port",
+        "port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="gRPC port of the recording server for --web (default: a free one)",
+    )
     parser.add_argument("--web-port", type=int, help="HTTP port of the web viewer (default: a free one)")
     parser.add_argument("--size", default="1600x900", help="screenshot size WxH in pixels (default 1600x900)")
     when = parser.add_mutually_exclusive_group()
-    when.add_argument("--at", type=float, metavar="SECONDS",
-                      help="open with the time cursor at this session_time, s")
+    when.add_argument("--at", type=float, metavar="SECONDS", help="open with the time cursor at this session_time, s")
     when.add_argument("--trial", type=int, metavar="N", help="open at the end (decision, face) of trial N")
-    when.add_argument("--first-flagged", action="store_true",
-                      help="open at the end of the first misclassified or forced trial (the default with --audit)")
+    when.add_argument(
+        "--first-flagged",
+        action="store_true",
+        help="open at the end of the first misclassified or forced trial (the default with --audit)",
+    )
 
 
 def run(args) -> int:

@@ -1,15 +1,26 @@
 """``touch-emotion run``: a participant session (default: the paper's 160 trials, simulated participant)."""
+
 from __future__ import annotations
 
 import argparse
 
-from ._options import (add_adapt_arguments, add_output_arguments, add_participant_arguments, add_order_arguments,
-                       add_renamed, add_sensation_arguments, add_simulated_arguments, add_threshold_argument,
-                       one_line_errors)
+from ._options import (
+    add_adapt_arguments,
+    add_output_arguments,
+    add_participant_arguments,
+    add_order_arguments,
+    add_renamed,
+    add_sensation_arguments,
+    add_simulated_arguments,
+    add_threshold_argument,
+    one_line_errors,
+)
 
 NAME = "run"
-HELP = ("run a participant session: instructed touches, Bayesian perception, the robot's face; "
-        "recorded to <out>/<session>/ (default: the paper's 160-trial protocol on a simulated participant)")
+HELP = (
+    "run a participant session: instructed touches, Bayesian perception, the robot's face; "
+    "recorded to <out>/<session>/ (default: the paper's 160-trial protocol on a simulated participant)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -17,23 +28,42 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("session")
     add_participant_arguments(g)
     add_threshold_argument(g, "default: the paper's 0.3 and 0.9", dest="threshold")
-    g.add_argument("--trials-per-touch", default=None, metavar="N",
-                   help="trials per touch type and threshold (default 20, the paper's)")
+    g.add_argument(
+        "--trials-per-touch",
+        default=None,
+        metavar="N",
+        help="trials per touch type and threshold (default 20, the paper's)",
+    )
     add_order_arguments(g, touches="instructed touch set", order="trial order within each threshold block")
     g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
     g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
     g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
-    add_renamed(g, "--emotion-mapping", "--mapping", "mapping", default=None, metavar="FILE",
-                help="touch -> emotion mapping JSON file (default: the paper's)")
+    add_renamed(
+        g,
+        "--emotion-mapping",
+        "--mapping",
+        "mapping",
+        default=None,
+        metavar="FILE",
+        help="touch -> emotion mapping JSON file (default: the paper's)",
+    )
     add_adapt_arguments(p)
     add_simulated_arguments(p)
     f = p.add_argument_group("robot face")
-    f.add_argument("--face-port", default=None, metavar="PORT",
-                   help="also show each face on the robot: the emotionInterface RPC port "
-                        "(e.g. /icub/face/emotions/in, /icubSim/face/emotions/in); default: rendered image only")
-    f.add_argument("--yarp-server", default=None, metavar="HOST:PORT",
-                   help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)")
+    f.add_argument(
+        "--face-port",
+        default=None,
+        metavar="PORT",
+        help="also show each face on the robot: the emotionInterface RPC port "
+        "(e.g. /icub/face/emotions/in, /icubSim/face/emotions/in); default: rendered image only",
+    )
+    f.add_argument(
+        "--yarp-server",
+        default=None,
+        metavar="HOST:PORT",
+        help="YARP name server for yarp: sources and --face-port (default: from yarp.conf)",
+    )
     add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 

@@ -14,6 +14,7 @@ The publisher cannot see the session's instructions (another process), so the pa
 its own plan: ``--touch CLASS`` again and again, or by default the four touch classes in turn,
 ``--every`` seconds each.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,15 +28,27 @@ HELP = "publish the simulated participant's skin frames live over LSL (--lsl NAM
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     out = parser.add_mutually_exclusive_group(required=True)
     out.add_argument("--lsl", metavar="NAME", help="publish one LSL stream of this name (type Tactile)")
-    out.add_argument("--yarp", metavar="PORTS", help="publish YARP Vector ports, e.g. /icub/skin/left_arm_comp[,...] "
-                     "(one per part; needs the official yarp bindings and a running yarpserver)")
+    out.add_argument(
+        "--yarp",
+        metavar="PORTS",
+        help="publish YARP Vector ports, e.g. /icub/skin/left_arm_comp[,...] "
+        "(one per part; needs the official yarp bindings and a running yarpserver)",
+    )
     parser.add_argument("--yarp-server", metavar="HOST:PORT", help="YARP name server (default: from yarp.conf)")
     parser.add_argument("--parts", help="skin parts for --lsl, comma-separated (default the whole upper body)")
-    parser.add_argument("--layout", metavar="FILE",
-                        help="publish a tactile array of your own instead of iCub parts: its taxel positions (x,y CSV, "
-                             "(n, 2) .npy or layout JSON, docs/formats.md); with --yarp, the one port given carries it")
-    parser.add_argument("--rate", type=float, default=None, metavar="HZ",
-                        help="frames per second of every part (default 50, the iCub skin's)")
+    parser.add_argument(
+        "--layout",
+        metavar="FILE",
+        help="publish a tactile array of your own instead of iCub parts: its taxel positions (x,y CSV, "
+        "(n, 2) .npy or layout JSON, docs/formats.md); with --yarp, the one port given carries it",
+    )
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="frames per second of every part (default 50, the iCub skin's)",
+    )
     parser.add_argument("--touch", help="always play this touch (hard, soft, caress, pinch)")
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
@@ -155,7 +168,9 @@ def run(args: argparse.Namespace) -> int:
     if args.lsl:
         from sessions.sources.lsl_source import SkinOutlet
 
-        parts = (array,) if array else (tuple(p.strip() for p in args.parts.split(",")) if args.parts else DEFAULT_PARTS)
+        parts = (
+            (array,) if array else (tuple(p.strip() for p in args.parts.split(",")) if args.parts else DEFAULT_PARTS)
+        )
         outlet = SkinOutlet(args.lsl, parts, rate)
         where = f"LSL stream {args.lsl!r} ({sum(part_size(p) or 0 for p in parts)} float32 channels)"
     else:
@@ -164,10 +179,14 @@ def run(args: argparse.Namespace) -> int:
         outlet = _YarpOutlet(args.yarp, args.yarp_server, array)
         parts = outlet.parts
         where = f"YARP ports {args.yarp}"
-    participant = SimulatedParticipant(parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True,
-                                       population=population, rate_hz=rate)
-    print(f"simulate-skin: publishing {', '.join(parts)} as {where} at {participant.rate_hz:g} Hz; Ctrl-C to stop",
-          file=sys.stderr, flush=True)
+    participant = SimulatedParticipant(
+        parts=parts, seed=args.seed, wrong_rate=args.wrong_rate, realtime=True, population=population, rate_hz=rate
+    )
+    print(
+        f"simulate-skin: publishing {', '.join(parts)} as {where} at {participant.rate_hz:g} Hz; Ctrl-C to stop",
+        file=sys.stderr,
+        flush=True,
+    )
     if args.wait:
         while not outlet.have_consumers():
             time.sleep(0.05)

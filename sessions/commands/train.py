@@ -4,32 +4,57 @@ Without ``--from`` the model is fitted on the synthetic training sets (the shipp
 ``--from`` on the lab's own labelled recordings (``sessions.analysis.evaluation.labelled``), with the chosen
 sensation settings stored in the model file together with the provenance of every source.
 """
+
 from __future__ import annotations
 
 NAME = "train"
-HELP = ("fit a touch model (one Gaussian per class) from the synthetic training sets, or from labelled "
-        "recordings (--from: session folders, import files, dumper folders with --segments, the Epi folder), "
-        "and write it as JSON")
+HELP = (
+    "fit a touch model (one Gaussian per class) from the synthetic training sets, or from labelled "
+    "recordings (--from: session folders, import files, dumper folders with --segments, the Epi folder), "
+    "and write it as JSON"
+)
 
 
 def add_arguments(parser) -> None:
     from ._options import add_label_mapping_argument, add_model_arguments, add_sensation_arguments
 
-    add_model_arguments(parser, "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
-                                "--sensation FILE chose, else both = pressure + duration; the synthetic sets hold "
-                                "only those two)")
+    add_model_arguments(
+        parser,
+        "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
+        "--sensation FILE chose, else both = pressure + duration; the synthetic sets hold "
+        "only those two)",
+    )
     parser.add_argument("--out", required=True, help="model file to write (JSON)")
-    parser.add_argument("--regularisation", type=float, default=1e-3,
-                        help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)")
-    parser.add_argument("--from", dest="sources", nargs="+", action="extend", metavar="PATH",
-                        help="labelled recordings to train on: session folders, import files (.npz/.csv), "
-                             "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled")
+    parser.add_argument(
+        "--regularisation",
+        type=float,
+        default=1e-3,
+        help="covariance regularisation, fraction of the pooled feature variance (default 1e-3)",
+    )
+    parser.add_argument(
+        "--from",
+        dest="sources",
+        nargs="+",
+        action="extend",
+        metavar="PATH",
+        help="labelled recordings to train on: session folders, import files (.npz/.csv), "
+        "yarpdatadumper folders (with --segments), or the Epi folder (with --dataset epi-touch); several after one --from, or --from repeated: all are pooled",
+    )
     parser.add_argument("--dataset", choices=("epi-touch",), help="read the --from folder as this data set")
-    parser.add_argument("--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder (start,end,label[,trial])")
-    add_label_mapping_argument(parser, "recorded label -> touch type, 'press:hard,pat:soft,...' (Epi presets: default, "
-                                       "readme); default: the labels are touch types")
-    parser.add_argument("--classes", choices=("mapped",), default="mapped",
-                        help="the model's classes: the mapped touch types (a model file holds the four touch types)")
+    parser.add_argument(
+        "--segments", metavar="CSV", help="labelled segments of a yarpdatadumper folder (start,end,label[,trial])"
+    )
+    add_label_mapping_argument(
+        parser,
+        "recorded label -> touch type, 'press:hard,pat:soft,...' (Epi presets: default, "
+        "readme); default: the labels are touch types",
+    )
+    parser.add_argument(
+        "--classes",
+        choices=("mapped",),
+        default="mapped",
+        help="the model's classes: the mapped touch types (a model file holds the four touch types)",
+    )
     add_sensation_arguments(parser, auto=True)
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
@@ -49,10 +74,13 @@ def _synthetic(args) -> int:
     features = resolve_features(features_of(args))
     beyond = [f for f in features if f not in PAPER_FEATURES]
     if beyond:
-        raise ConfigError(f"--features {', '.join(beyond)}: the synthetic training sets hold the paper's features "
-                          f"({', '.join(PAPER_FEATURES)}) only; train on recordings (--from) for the others")
+        raise ConfigError(
+            f"--features {', '.join(beyond)}: the synthetic training sets hold the paper's features "
+            f"({', '.join(PAPER_FEATURES)}) only; train on recordings (--from) for the others"
+        )
     model = TouchModel(features, args.regularisation, covariance=args.covariance or "ml").fit(
-        data.features(features), data.labels)
+        data.features(features), data.labels
+    )
     path = model.save(args.out)
     summary = {
         "model": str(path),
@@ -67,9 +95,11 @@ def _synthetic(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
-        print(f"wrote {path}: features {', '.join(model.features)}, "
-              f"{sum(summary['counts'].values())} contacts from {len(TRAINING_SETS)} synthetic training sets "
-              f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...")
+        print(
+            f"wrote {path}: features {', '.join(model.features)}, "
+            f"{sum(summary['counts'].values())} contacts from {len(TRAINING_SETS)} synthetic training sets "
+            f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}..."
+        )
     return 0
 
 
@@ -125,8 +155,13 @@ def _from_recordings(args) -> int:
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None
     # flags go on top of the sources' default or of auto (a FILE has them applied already)
-    data = load_labelled(args.sources, sensation=spec, dataset=args.dataset, segments=args.segments,
-                         overrides=sensation_overrides(args) if not args.sensation or spec == "auto" else None)
+    data = load_labelled(
+        args.sources,
+        sensation=spec,
+        dataset=args.dataset,
+        segments=args.segments,
+        overrides=sensation_overrides(args) if not args.sensation or spec == "auto" else None,
+    )
     if data.sensation_report:
         for line in report_lines(data.sensation_report):
             print(line, file=log)
@@ -134,18 +169,32 @@ def _from_recordings(args) -> int:
     check = print_check(data, mapping, log)
     model = fit_labelled_model(data, mapping, features_of(args), args.regularisation, check, covariance_of(args))
     path = model.save(args.out)
-    summary = {"model": str(path), "features": list(model.features), "feature_set": model.feature_set,
-               "covariance": model.covariance, "units": {f: FEATURE_UNITS[f] for f in model.features},
-               "synthetic_data": False,
-               "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))), "training_hash": model.training_hash,
-               "sensation": data.sensation.to_dict(), "segmentation": model.provenance["segmentation"],
-               "warnings": check["warnings"], "sources": [{"name": s["name"], "sha256": s["sha256"]} for s in data.sources]}
-    shrink = "" if model.covariance == "ml" else (
-        f", shrinkage {', '.join(f'{c} {s:.2f}' for c, s in zip(TOUCH_CLASSES, model.shrinkage_))}")
-    print(f"wrote {path}: features ({model.feature_set}, {model.covariance} covariance{shrink}) "
-          + ", ".join(f"{f} [{FEATURE_UNITS[f].split(' (')[0]}]" for f in model.features)
-          + f"; {int(model.counts_.sum())} contacts "
-          f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...", file=log)
+    summary = {
+        "model": str(path),
+        "features": list(model.features),
+        "feature_set": model.feature_set,
+        "covariance": model.covariance,
+        "units": {f: FEATURE_UNITS[f] for f in model.features},
+        "synthetic_data": False,
+        "counts": dict(zip(TOUCH_CLASSES, map(int, model.counts_))),
+        "training_hash": model.training_hash,
+        "sensation": data.sensation.to_dict(),
+        "segmentation": model.provenance["segmentation"],
+        "warnings": check["warnings"],
+        "sources": [{"name": s["name"], "sha256": s["sha256"]} for s in data.sources],
+    }
+    shrink = (
+        ""
+        if model.covariance == "ml"
+        else (f", shrinkage {', '.join(f'{c} {s:.2f}' for c, s in zip(TOUCH_CLASSES, model.shrinkage_))}")
+    )
+    print(
+        f"wrote {path}: features ({model.feature_set}, {model.covariance} covariance{shrink}) "
+        + ", ".join(f"{f} [{FEATURE_UNITS[f].split(' (')[0]}]" for f in model.features)
+        + f"; {int(model.counts_.sum())} contacts "
+        f"({', '.join(f'{c} {n}' for c, n in summary['counts'].items())}), {model.training_hash[:19]}...",
+        file=log,
+    )
     if args.json:
         print(json.dumps(summary, indent=1))
     return 0
@@ -157,6 +206,8 @@ def run(args) -> int:
     if not args.sources:
         given = [f for f in ("dataset", "segments", "mapping", "sensation") if getattr(args, f, None)]
         if given:
-            raise ConfigError(f"--{given[0].replace('mapping', 'label-mapping')} needs --from PATH (without --from, train fits the synthetic sets)")
+            raise ConfigError(
+                f"--{given[0].replace('mapping', 'label-mapping')} needs --from PATH (without --from, train fits the synthetic sets)"
+            )
         return _synthetic(args)
     return _from_recordings(args)

@@ -12,6 +12,7 @@ the same updates, so the continuation starts from exactly the state the first se
 (the journal is the commit point: a trial in the journal has been learnt, even if the process died
 before its ``ModelUpdate`` reached the recordings).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,8 +20,13 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from perception.adaptation import (ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH,
-                                   AdaptiveTouchModel, adaptation_label)
+from perception.adaptation import (
+    ADAPT_MODES,
+    DEFAULT_ADAPT_CONFIDENCE,
+    DEFAULT_PRIOR_STRENGTH,
+    AdaptiveTouchModel,
+    adaptation_label,
+)
 from perception.errors import ConfigError
 from perception.events import ModelUpdate
 
@@ -47,8 +53,9 @@ class SessionAdaptation:
         self.min_confidence = float(min_confidence)
 
     @classmethod
-    def from_options(cls, prior, mode: str | None, min_confidence: float | None = None,
-                     strength: float | None = None) -> "SessionAdaptation | None":
+    def from_options(
+        cls, prior, mode: str | None, min_confidence: float | None = None, strength: float | None = None
+    ) -> "SessionAdaptation | None":
         """The hook for ``--adapt MODE [--adapt-confidence C] [--adapt-strength S]``; None for ``off``."""
         mode = mode or "off"
         if mode not in ADAPT_MODES:
@@ -59,22 +66,31 @@ class SessionAdaptation:
             return None
         strength = DEFAULT_PRIOR_STRENGTH if strength is None else float(strength)
         if np.isinf(strength):  # it would be recorded as null, and resume would adapt at the default
-            raise ConfigError(f"--adapt-strength must be a finite number of pseudo-contacts, not {strength:g} "
-                              "(to never adapt: --adapt off)")
+            raise ConfigError(
+                f"--adapt-strength must be a finite number of pseudo-contacts, not {strength:g} "
+                "(to never adapt: --adapt off)"
+            )
         model = AdaptiveTouchModel(prior, kappa0=strength)
         return cls(model, mode, DEFAULT_ADAPT_CONFIDENCE if min_confidence is None else min_confidence)
 
     def metadata(self) -> dict[str, Any]:
         """The session metadata entry ``"adaptation"`` (enough to rebuild the hook on resume)."""
+
         def num(v: float):
             return None if np.isinf(v) else float(v)
 
-        return {"mode": self.mode, "min_confidence": self.min_confidence, "kappa0": num(self.model.kappa0),
-                "nu0": num(self.model.nu0), "participant_model": PARTICIPANT_MODEL_FILE}
+        return {
+            "mode": self.mode,
+            "min_confidence": self.min_confidence,
+            "kappa0": num(self.model.kappa0),
+            "nu0": num(self.model.nu0),
+            "participant_model": PARTICIPANT_MODEL_FILE,
+        }
 
     @classmethod
-    def from_metadata(cls, entry: dict[str, Any] | None, prior, trials: Iterable[dict[str, Any]] = ()
-                      ) -> "SessionAdaptation | None":
+    def from_metadata(
+        cls, entry: dict[str, Any] | None, prior, trials: Iterable[dict[str, Any]] = ()
+    ) -> "SessionAdaptation | None":
         """Rebuild the hook of a recorded session and learn its journal ``trials`` in order (resume)."""
         if not entry:
             return None
@@ -85,8 +101,14 @@ class SessionAdaptation:
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"the session's adaptation metadata is malformed ({type(exc).__name__}: {exc})") from None
         for r in trials:
-            hook.learn(int(r["trial"]), float(r["t"]), r.get("instructed"), r.get("decided"),
-                       float(r["confidence"]), r.get("contacts") or ())
+            hook.learn(
+                int(r["trial"]),
+                float(r["t"]),
+                r.get("instructed"),
+                r.get("decided"),
+                float(r["confidence"]),
+                r.get("contacts") or (),
+            )
         return hook
 
     @property
@@ -94,8 +116,9 @@ class SessionAdaptation:
         """The model version that will decide the next trial (0 = the trained model)."""
         return int(self.model.version_)
 
-    def learn(self, trial: int, t: float, instructed: str | None, decided: str | None, confidence: float,
-              contacts) -> ModelUpdate | None:
+    def learn(
+        self, trial: int, t: float, instructed: str | None, decided: str | None, confidence: float, contacts
+    ) -> ModelUpdate | None:
         """Learn one ended trial (``contacts``: ``Contact`` events, their dicts, or an ``(n, d)``
         feature array in the model's order); returns its ``ModelUpdate``, or None when nothing was learnt
         (no label for this mode, or no contacts)."""
@@ -104,15 +127,28 @@ class SessionAdaptation:
         if isinstance(contacts, np.ndarray):  # already features, shape (n, d) in the model's order
             X = np.asarray(contacts, dtype=np.float64).reshape(-1, len(feats))
         else:  # Contact events (live) or their journal dicts (resume): the same float64 values either way
-            X = np.array([c.features(feats) if hasattr(c, "features") else [float(c[f]) for f in feats]
-                          for c in contacts], dtype=np.float64).reshape(-1, len(feats))
+            X = np.array(
+                [c.features(feats) if hasattr(c, "features") else [float(c[f]) for f in feats] for c in contacts],
+                dtype=np.float64,
+            ).reshape(-1, len(feats))
         if label is None or label not in self.model.classes or len(X) == 0:
             return None
         m = self.model.update(X, [label] * len(X))
-        return ModelUpdate(trial=int(trial), t=float(t), version=m.version_, mode=self.mode, label=label,
-                           contacts_learnt=len(X), features=m.features, classes=m.classes,
-                           means=m.means_.copy(), covariances=m.covariances_, kappa=m.kappa_.copy(),
-                           nu=m.nu_.copy(), n_adapted=m.n_adapted_.copy())
+        return ModelUpdate(
+            trial=int(trial),
+            t=float(t),
+            version=m.version_,
+            mode=self.mode,
+            label=label,
+            contacts_learnt=len(X),
+            features=m.features,
+            classes=m.classes,
+            means=m.means_.copy(),
+            covariances=m.covariances_,
+            kappa=m.kappa_.copy(),
+            nu=m.nu_.copy(),
+            n_adapted=m.n_adapted_.copy(),
+        )
 
     def after_trial(self, end) -> ModelUpdate | None:
         """The runner's hook: learn a ``TrialEnd`` (its observed contacts)."""

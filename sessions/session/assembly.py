@@ -5,6 +5,7 @@ The commands stay thin: they choose the options; ``execute`` runs the session to
 returns its ``Outcome`` (``sessions.session.outcome``). What the session records about itself is
 ``sessions.session.metadata``; ``sessions.session.resume`` prepares a continuation.
 """
+
 from __future__ import annotations
 
 import sys
@@ -63,15 +64,34 @@ def load_model(path: str | Path | None):
     return model, info
 
 
-def _open_recorder(session_dir: Path, metadata: dict[str, Any], model, model_info: dict[str, Any], *,
-                   session_id: str, parts: tuple[str, ...], resume: bool, viewer: str | None,
-                   foxglove: int | None = None, min_free_bytes: int | None = None, source=None):
-    return SessionRecorder(session_dir, {**metadata, "session_id": session_id}, model=model, viewer=viewer,
-                           session_id=session_id, parts=tuple(parts), resume=resume,
-                           min_free_bytes=DEFAULT_MIN_FREE_BYTES if min_free_bytes is None else int(min_free_bytes),
-                           model_file=model_info.get("attach") or model_info["path"], foxglove=foxglove,
-                           # a live clock with its own zero (LSL) says how it maps to the wall clock
-                           clock_offset=getattr(source, "wall_clock_offset", lambda: None)())
+def _open_recorder(
+    session_dir: Path,
+    metadata: dict[str, Any],
+    model,
+    model_info: dict[str, Any],
+    *,
+    session_id: str,
+    parts: tuple[str, ...],
+    resume: bool,
+    viewer: str | None,
+    foxglove: int | None = None,
+    min_free_bytes: int | None = None,
+    source=None,
+):
+    return SessionRecorder(
+        session_dir,
+        {**metadata, "session_id": session_id},
+        model=model,
+        viewer=viewer,
+        session_id=session_id,
+        parts=tuple(parts),
+        resume=resume,
+        min_free_bytes=DEFAULT_MIN_FREE_BYTES if min_free_bytes is None else int(min_free_bytes),
+        model_file=model_info.get("attach") or model_info["path"],
+        foxglove=foxglove,
+        # a live clock with its own zero (LSL) says how it maps to the wall clock
+        clock_offset=getattr(source, "wall_clock_offset", lambda: None)(),
+    )
 
 
 def start_viewer() -> str | None:
@@ -85,17 +105,40 @@ def start_viewer() -> str | None:
     proc = viewer.spawn(["--port", port, "--bind", "127.0.0.1"])
     if proc.up_after(1.5):
         return viewer.grpc_url(port)  # still running: the window is up
-    print(f"touch-emotion: the Rerun viewer could not start ({proc.reason()[:160]}); running headless "
-          "(the session is recorded as usual)", file=sys.stderr)
+    print(
+        f"touch-emotion: the Rerun viewer could not start ({proc.reason()[:160]}); running headless "
+        "(the session is recorded as usual)",
+        file=sys.stderr,
+    )
     return None
 
 
-def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], protocol: Protocol,
-            remaining: list[TrialSpec], n_done: int, model, model_info: dict[str, Any], source,
-            resumed: bool, segment: int, ui=None, viewer: str | None = None, mapping=None,
-            face_sink=None, adaptation=None, foxglove: int | None = None, sensation_params=None,
-            labelled=None, scored: bool = True, stream_timeout_s: float | None = None,
-            min_free_bytes: int | None = None, markers=None) -> Outcome:
+def execute(
+    *,
+    session_dir: Path,
+    session_id: str,
+    metadata: dict[str, Any],
+    protocol: Protocol,
+    remaining: list[TrialSpec],
+    n_done: int,
+    model,
+    model_info: dict[str, Any],
+    source,
+    resumed: bool,
+    segment: int,
+    ui=None,
+    viewer: str | None = None,
+    mapping=None,
+    face_sink=None,
+    adaptation=None,
+    foxglove: int | None = None,
+    sensation_params=None,
+    labelled=None,
+    scored: bool = True,
+    stream_timeout_s: float | None = None,
+    min_free_bytes: int | None = None,
+    markers=None,
+) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
     ``viewer``: None (headless), ``"spawn"`` or a running viewer's gRPC URL.
@@ -120,8 +163,15 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     kind = source_cfg.get("kind")
     # explicit settings, else those the session recorded (resume), else the model's, else the defaults;
     # the rate, when not set, is the source's
-    params = sensation_params or (sensation_settings(metadata) if isinstance(metadata.get("sensation"), dict)
-                                  else getattr(model, "sensation", None)) or sensation_settings({})
+    params = (
+        sensation_params
+        or (
+            sensation_settings(metadata)
+            if isinstance(metadata.get("sensation"), dict)
+            else getattr(model, "sensation", None)
+        )
+        or sensation_settings({})
+    )
     sensation = Sensation(source.parts, params, rate_hz=getattr(source, "rate_hz", None))
     metadata = {**metadata, "emotion_mapping": dict(controller.mapping), "sensation": sensation.params.to_dict()}
     decider = adaptation.model if adaptation is not None else model
@@ -133,24 +183,49 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     try:
         # signals first: from the moment the folder exists, SIGINT/SIGTERM end the session in order
         with control.signals():
-            recorder = _open_recorder(session_dir, metadata, model, model_info, session_id=session_id,
-                                      parts=source.parts, resume=resumed, viewer=viewer_url, foxglove=foxglove,
-                                      min_free_bytes=min_free_bytes, source=source)
+            recorder = _open_recorder(
+                session_dir,
+                metadata,
+                model,
+                model_info,
+                session_id=session_id,
+                parts=source.parts,
+                resume=resumed,
+                viewer=viewer_url,
+                foxglove=foxglove,
+                min_free_bytes=min_free_bytes,
+                source=source,
+            )
             if recorder.foxglove is not None:
-                print(f"foxglove: ws://127.0.0.1:{recorder.foxglove.port} (Foxglove: Open connection -> "
-                      f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)", file=sys.stderr,
-                      flush=True)
+                print(
+                    f"foxglove: ws://127.0.0.1:{recorder.foxglove.port} (Foxglove: Open connection -> "
+                    f"Foxglove WebSocket; layout docs/foxglove/touch_emotion_layout.json)",
+                    file=sys.stderr,
+                    flush=True,
+                )
             segment = int(getattr(recorder, "segment", segment))
             if markers is not None:
                 recorder = EventFanout(recorder, [markers])
-            runner = SessionRunner(source, remaining, protocol, recorder, model=decider, controller=controller,
-                                   belief=TrialBelief, sensation=sensation, session_start=start, control=control,
-                                   ui=ui, n_total=len(labelled) if labelled else protocol.n_trials, n_done=n_done,
-                                   face_relay=FaceRelay(face_sink) if face_sink is not None else None,
-                                   adaptation=adaptation, labelled=labelled,
-                                   stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None
-                                   else stream_timeout_s,
-                                   ends_with_source=kind == "recorded")
+            runner = SessionRunner(
+                source,
+                remaining,
+                protocol,
+                recorder,
+                model=decider,
+                controller=controller,
+                belief=TrialBelief,
+                sensation=sensation,
+                session_start=start,
+                control=control,
+                ui=ui,
+                n_total=len(labelled) if labelled else protocol.n_trials,
+                n_done=n_done,
+                face_relay=FaceRelay(face_sink) if face_sink is not None else None,
+                adaptation=adaptation,
+                labelled=labelled,
+                stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None else stream_timeout_s,
+                ends_with_source=kind == "recorded",
+            )
             with KeyboardControl(control):
                 try:
                     stats = runner.run()
@@ -162,17 +237,30 @@ def execute(*, session_dir: Path, session_id: str, metadata: dict[str, Any], pro
     trials = read_journal(Path(session_dir) / JOURNAL)[0]  # a line cut by a crash is skipped
     thresholds = tuple(sorted({float(lt.threshold) for lt in labelled})) if labelled else protocol.thresholds
     icub = all(p in SKIN_PART_SIZES for p in source.parts)
-    return Outcome(session_dir=session_dir, session_id=session_id, status=stats.status, stats=stats,
-                   trials=trials, thresholds=thresholds,
-                   # an unlabelled recording has no plan of its own: it gives as many trials as it holds
-                   n_planned=len(labelled) if labelled else (len(trials) if kind == "recorded" and protocol.decides
-                                                             and stats.status == "completed" else protocol.n_trials),
-                   segment=segment,
-                   summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
-                   collect=not protocol.decides, scored=scored,
-                   resumable=kind != "recorded", paper=scored and icub and protocol.decides,
-                   realtime=bool(getattr(source, "realtime", source_cfg.get("realtime", False))),
-                   rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ))
+    return Outcome(
+        session_dir=session_dir,
+        session_id=session_id,
+        status=stats.status,
+        stats=stats,
+        trials=trials,
+        thresholds=thresholds,
+        # an unlabelled recording has no plan of its own: it gives as many trials as it holds
+        n_planned=len(labelled)
+        if labelled
+        else (
+            len(trials)
+            if kind == "recorded" and protocol.decides and stats.status == "completed"
+            else protocol.n_trials
+        ),
+        segment=segment,
+        summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
+        collect=not protocol.decides,
+        scored=scored,
+        resumable=kind != "recorded",
+        paper=scored and icub and protocol.decides,
+        realtime=bool(getattr(source, "realtime", source_cfg.get("realtime", False))),
+        rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ),
+    )
 
 
 def open_marker_outlet(name: str, *, session_id: str, participant: str, wait_s: float, event_clock: bool = False):
@@ -181,12 +269,20 @@ def open_marker_outlet(name: str, *, session_id: str, participant: str, wait_s: 
     stream's frames do not pile up meanwhile (the markers are stamped when the session handles
     an event: a backlog would put them late), and a stream that cannot open leaves no folder.
     ``event_clock``: the source runs on the LSL clock (``lsl:``): markers carry the events' own times."""
-    markers = MarkerOutlet(name, session_id=session_id, participant=participant,
-                           software=package_version(), event_clock=event_clock)
-    print(f"lsl: session events published as marker stream {name!r} (type Markers)"
-          + (f"; waiting up to {wait_s:g} s for a consumer (LabRecorder)" if wait_s > 0 else ""),
-          file=sys.stderr, flush=True)
+    markers = MarkerOutlet(
+        name, session_id=session_id, participant=participant, software=package_version(), event_clock=event_clock
+    )
+    print(
+        f"lsl: session events published as marker stream {name!r} (type Markers)"
+        + (f"; waiting up to {wait_s:g} s for a consumer (LabRecorder)" if wait_s > 0 else ""),
+        file=sys.stderr,
+        flush=True,
+    )
     if not markers.wait_for_consumer(wait_s) and wait_s > 0:
-        print(f"lsl: no consumer of {name!r} after {wait_s:g} s; starting (a consumer connecting later gets the "
-              "events from then on)", file=sys.stderr, flush=True)
+        print(
+            f"lsl: no consumer of {name!r} after {wait_s:g} s; starting (a consumer connecting later gets the "
+            "events from then on)",
+            file=sys.stderr,
+            flush=True,
+        )
     return markers

@@ -1,5 +1,6 @@
 """What a data-collection session's trials hold, counted per instructed class: the counts the
 session's own summary prints and ``export`` reports in full (``sessions.analysis.collection``)."""
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -22,11 +23,19 @@ def ordered_classes(labels: Iterable[str]) -> list[str]:
 def touch_counts(records: Sequence[dict]) -> dict[str, Any]:
     """Touches (trials), touches without a contact, windows cut at the time cap, contacts."""
     per_touch = [len(trial_contacts(r)) for r in records]
-    return {"touches": len(records), "without_contact": sum(n == 0 for n in per_touch),
-            "time_cap": sum(bool(r.get("forced")) for r in records), "contacts": sum(per_touch)}
+    return {
+        "touches": len(records),
+        "without_contact": sum(n == 0 for n in per_touch),
+        "time_cap": sum(bool(r.get("forced")) for r in records),
+        "contacts": sum(per_touch),
+    }
 
 
 def summarise_collection(trials: list[dict[str, Any]]) -> dict[str, Any]:
     """Per instructed class of a collection session: ``touch_counts`` of its trials."""
-    return {"collected": {c: touch_counts([r for r in trials if str(r["instructed"]) == c])
-                          for c in ordered_classes(str(r["instructed"]) for r in trials)}}
+    return {
+        "collected": {
+            c: touch_counts([r for r in trials if str(r["instructed"]) == c])
+            for c in ordered_classes(str(r["instructed"]) for r in trials)
+        }
+    }

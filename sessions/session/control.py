@@ -1,4 +1,5 @@
 """Pause / resume / abort requests to a running session, from the keyboard thread or a signal."""
+
 from __future__ import annotations
 
 import contextlib

@@ -1,4 +1,5 @@
 """Showing faces on the robot without ever stalling the skin processing (a worker thread)."""
+
 from __future__ import annotations
 
 import threading

@@ -6,6 +6,7 @@ as one RPC over the text carrier with acknowledgements (``CONNACK``) and must be
 server each time, since a restarted ``emotionInterface`` listens on a new port); when it stays
 missing the error says so in one line.
 """
+
 from __future__ import annotations
 
 import sys
@@ -39,9 +40,15 @@ class FaceSink:
     the replies (``["[ok]"]``) or raises ``FaceSinkError``.
     """
 
-    def __init__(self, port: str = DEFAULT_FACE_PORT, yarp_server: str | None = None, attempts: int = 3,
-                 retry_delay: float = 0.5, timeout: float = 2.0,
-                 on_status: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        port: str = DEFAULT_FACE_PORT,
+        yarp_server: str | None = None,
+        attempts: int = 3,
+        retry_delay: float = 0.5,
+        timeout: float = 2.0,
+        on_status: Callable[[str], None] | None = None,
+    ) -> None:
         if attempts < 1:
             raise ValueError("attempts must be >= 1")
         self.port = port

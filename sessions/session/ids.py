@@ -4,6 +4,7 @@ Ids are ``<pseudonym>-<UTC time to the second><suffix>``; a plain run's folder h
 is claimed with ``mkdir`` (the atomic claim), so two runs in the same second get distinct folders
 and ids. A study session's folder and suffix come from ``study_sessions.place_session``.
 """
+
 from __future__ import annotations
 
 import zlib

@@ -5,6 +5,7 @@ file and its SHA-256 (never this machine's paths), software versions, the source
 (``sessions.sources.config``), the scrubbed command line; and the sensation settings it recorded,
 which ``execute`` writes and resume and replay read back.
 """
+
 from __future__ import annotations
 
 import sys
@@ -36,8 +37,12 @@ def _path_free(text: str, paths: list[str]) -> str:
     """``text`` with each of ``paths`` (and its folder) reduced to the file name: recordings keep
     names and SHA-256, not a machine's paths (which can carry a user's name)."""
     for raw in sorted({p for p in paths if p}, key=len, reverse=True):
-        for form in {raw, str(Path(raw).resolve()), str(Path(raw).resolve().parent) + "/",
-                     str(Path(raw).parent) + "/" if Path(raw).parent != Path(".") else ""}:
+        for form in {
+            raw,
+            str(Path(raw).resolve()),
+            str(Path(raw).resolve().parent) + "/",
+            str(Path(raw).parent) + "/" if Path(raw).parent != Path(".") else "",
+        }:
             if form and form not in ("/", "./"):
                 text = text.replace(form, Path(raw).name if not form.endswith("/") else "")
     return text
@@ -55,8 +60,16 @@ def scrubbed_command(argv: list[str]) -> str:
     return " ".join(out)
 
 
-def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: dict[str, Any], source,
-                 model_info: dict[str, Any], argv: list[str] | None = None) -> dict[str, Any]:
+def new_metadata(
+    *,
+    pseudonym: str,
+    protocol: Protocol,
+    seed: int,
+    source_cfg: dict[str, Any],
+    source,
+    model_info: dict[str, Any],
+    argv: list[str] | None = None,
+) -> dict[str, Any]:
     source_meta = dict(source_cfg)
     paths = [str(model_info.get("path") or "")]
     if "path" in source_meta:  # a recording: its name (and SHA-256 of a file), not where it lies here
@@ -72,12 +85,15 @@ def new_metadata(*, pseudonym: str, protocol: Protocol, seed: int, source_cfg: d
         "protocol": protocol.to_dict(),
         "n_trials": protocol.n_trials,
         "thresholds": list(protocol.thresholds),
-        "seeds": {"session": int(seed), "protocol": protocol.seed,
-                  "participant": source_cfg.get("participant_seed")},
+        "seeds": {"session": int(seed), "protocol": protocol.seed, "participant": source_cfg.get("participant_seed")},
         "model": {k: v for k, v in model_info.items() if k not in LOCAL_MODEL_KEYS},
         "software": software_versions(),
-        "source": {**source_meta, "description": description,
-                   "parts": list(source.parts), "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ))},
+        "source": {
+            **source_meta,
+            "description": description,
+            "parts": list(source.parts),
+            "rate_hz": float(getattr(source, "rate_hz", SKIN_RATE_HZ)),
+        },
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command": scrubbed_command(list(argv if argv is not None else sys.argv)),
     }

@@ -3,6 +3,7 @@
 ``execute`` (``sessions.session.assembly``) returns an ``Outcome``; ``print_outcome`` prints it (a table, or
 JSON) and gives the command's exit code.
 """
+
 from __future__ import annotations
 
 import json
@@ -40,8 +41,13 @@ def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str,
         acc[key] = correct / n if n else None
         acc_decided[key] = correct / (n - nf) if n - nf else None
         contacts[key] = float(np.mean([r["contacts_used"] for r in rows])) if rows else None
-    return {"trials_per_threshold": counts, "accuracy": acc, "accuracy_decided": acc_decided,
-            "forced": forced, "mean_contacts": contacts}
+    return {
+        "trials_per_threshold": counts,
+        "accuracy": acc,
+        "accuracy_decided": acc_decided,
+        "forced": forced,
+        "mean_contacts": contacts,
+    }
 
 
 @dataclass
@@ -72,16 +78,31 @@ class Outcome:
     def as_json(self) -> dict[str, Any]:
         s = self.summary
         st = self.stats
-        scores = {"protocol": "collect", "collected": s["collected"]} if self.collect else {
-            "accuracy": s["accuracy"], "accuracy_decided": s["accuracy_decided"], "forced": s["forced"],
-            "mean_contacts": s["mean_contacts"], "scored": self.scored,
-            **({"paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()}} if self.paper else {})}
+        scores = (
+            {"protocol": "collect", "collected": s["collected"]}
+            if self.collect
+            else {
+                "accuracy": s["accuracy"],
+                "accuracy_decided": s["accuracy_decided"],
+                "forced": s["forced"],
+                "mean_contacts": s["mean_contacts"],
+                "scored": self.scored,
+                **({"paper_accuracy": {f"{k:g}": v for k, v in PAPER_ROBOT_ACCURACY.items()}} if self.paper else {}),
+            }
+        )
         out = {
-            "session_dir": str(self.session_dir), "session_id": self.session_id, "status": self.status,
-            "segment": self.segment, "trials": len(self.trials), "trials_planned": self.n_planned,
+            "session_dir": str(self.session_dir),
+            "session_id": self.session_id,
+            "status": self.status,
+            "segment": self.segment,
+            "trials": len(self.trials),
+            "trials_planned": self.n_planned,
             **scores,
-            "frames": st.frames, "bad_frames": st.bad_frames, "stream_gaps": st.gaps,
-            "source_s": round(st.source_s, 3), "wall_s": round(st.wall_s, 3),
+            "frames": st.frames,
+            "bad_frames": st.bad_frames,
+            "stream_gaps": st.gaps,
+            "source_s": round(st.source_s, 3),
+            "wall_s": round(st.wall_s, 3),
             "files": sorted(p.name for p in self.session_dir.iterdir() if p.is_file() and not p.name.startswith(".")),
         }
         out["speed_x_realtime"] = round(st.source_s / st.wall_s, 3) if st.wall_s and st.source_s else None
@@ -90,8 +111,6 @@ class Outcome:
         if st.abort_reason:
             out["abort_reason"] = st.abort_reason
         return out
-
-
 
 
 #: Exit codes of an aborted session (its folder is valid and resumable): SIGINT, SIGTERM, other.
@@ -115,28 +134,44 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
 
         con = Console(highlight=False, soft_wrap=True)
         speed = f", {st.source_s / st.wall_s:.1f}x real time" if st.wall_s > 0 and st.source_s > 0 else ""
-        con.print(f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
-                  f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
-                  f"in {st.wall_s:.1f} s wall{speed}")
+        con.print(
+            f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
+            f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
+            f"in {st.wall_s:.1f} s wall{speed}"
+        )
         scored, paper = outcome.scored, outcome.paper
         s = outcome.summary
         if outcome.collect:
             table = Table("instructed touch", "touches", "contacts", "without contact", "ended at the time cap")
             for touch, row in s["collected"].items():
-                table.add_row(touch, str(row["touches"]), str(row["contacts"]), str(row["without_contact"]),
-                              str(row["time_cap"]))
+                table.add_row(
+                    touch, str(row["touches"]), str(row["contacts"]), str(row["without_contact"]), str(row["time_cap"])
+                )
         else:
-            cols = ["threshold", "trials"] + (["accuracy"] if scored else []) + (["paper (iCub)"] if paper else []) + \
-                   ["forced"] + (["accuracy of decided"] if scored else []) + ["mean contacts"]
+            cols = (
+                ["threshold", "trials"]
+                + (["accuracy"] if scored else [])
+                + (["paper (iCub)"] if paper else [])
+                + ["forced"]
+                + (["accuracy of decided"] if scored else [])
+                + ["mean contacts"]
+            )
             table = Table(*cols)
         for th in () if outcome.collect else outcome.thresholds:
             k = f"{float(th):g}"
             acc, dec, paper_acc = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
             pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
             mc = s["mean_contacts"][k]
-            table.add_row(*([k, str(s["trials_per_threshold"][k])] + ([pct(acc)] if scored else [])
-                            + ([pct(paper_acc)] if paper else []) + [str(s["forced"][k])]
-                            + ([pct(dec)] if scored else []) + ["-" if mc is None else f"{mc:.2f}"]))
+            table.add_row(
+                *(
+                    [k, str(s["trials_per_threshold"][k])]
+                    + ([pct(acc)] if scored else [])
+                    + ([pct(paper_acc)] if paper else [])
+                    + [str(s["forced"][k])]
+                    + ([pct(dec)] if scored else [])
+                    + ["-" if mc is None else f"{mc:.2f}"]
+                )
+            )
         con.print(table)
         if not scored:
             con.print("unscored: the recording has no labels (no instructed touch to compare with)")
@@ -144,26 +179,40 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")
         lag = st.lag_summary()
         if lag and outcome.realtime:
-            con.print(f"real-time lag (frame due -> taken by the pipeline, per {outcome.rate_hz:g} Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
-                      f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
-                      f"(frame period {1e3 / outcome.rate_hz:.3g} ms)")
-        files = ", ".join(f"{p.name} ({_size(p)})" for p in sorted(outcome.session_dir.iterdir())
-                          if p.is_file() and not p.name.startswith("."))
+            con.print(
+                f"real-time lag (frame due -> taken by the pipeline, per {outcome.rate_hz:g} Hz tick): p50 {lag['p50_ms']:.2f} ms, p99 {lag['p99_ms']:.2f} ms, "
+                f"max {lag['max_ms']:.2f} ms, mean of the last 10 % {lag['last_10pct_mean_ms']:.2f} ms "
+                f"(frame period {1e3 / outcome.rate_hz:.3g} ms)"
+            )
+        files = ", ".join(
+            f"{p.name} ({_size(p)})"
+            for p in sorted(outcome.session_dir.iterdir())
+            if p.is_file() and not p.name.startswith(".")
+        )
         con.print(f"files: {outcome.session_dir}/  {files}")
         if (outcome.session_dir / SESSION_RRD).exists():
             # the review command streams the recording (with its blueprint) into the viewer
-            con.print(f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); " + (
-                f"check: touch-emotion export {outcome.session_dir}; train: touch-emotion train --from "
-                f"{outcome.session_dir} --out model.json" if outcome.collect
-                else f"audit: touch-emotion audit {outcome.session_dir}"))
+            con.print(
+                f"review: touch-emotion review {outcome.session_dir}  (--web, --screenshot out.png); "
+                + (
+                    f"check: touch-emotion export {outcome.session_dir}; train: touch-emotion train --from "
+                    f"{outcome.session_dir} --out model.json"
+                    if outcome.collect
+                    else f"audit: touch-emotion audit {outcome.session_dir}"
+                )
+            )
     if outcome.status == "completed":
         return 0
     if not outcome.resumable:
-        print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); a replayed recording "
-              "cannot resume: run it again", file=sys.stderr)
+        print(
+            f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); a replayed recording "
+            "cannot resume: run it again",
+            file=sys.stderr,
+        )
     else:
-        print(f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
-              f"resume with: touch-emotion resume {outcome.session_dir}", file=sys.stderr)
+        print(
+            f"touch-emotion: session {outcome.status} ({st.abort_reason or 'unfinished'}); "
+            f"resume with: touch-emotion resume {outcome.session_dir}",
+            file=sys.stderr,
+        )
     return EXIT_ABORTED.get(st.abort_signal, EXIT_ABORTED_OTHER)
-
-

@@ -24,6 +24,7 @@ robot never decides): ``trials_per_touch`` touches of each class, each trial one
 whose window ends at the operator's "done" key, after ``quiet_s`` seconds without contact once a
 contact has ended, or at ``max_trial_s`` (``sessions.session.trial.CollectTrial``).
 """
+
 from __future__ import annotations
 
 import re
@@ -251,9 +252,11 @@ _EMAIL = re.compile(r"[^@\s]+@[^@\s]+")
 _PLAIN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$")
 _NAME_PART = re.compile(r"^[^\W\d_]{2,}$")
 #: A calendar date (a birth date identifies): 1985-03-12, 12.03.1985, 12-3-85, 19850312.
-_DATE = re.compile(r"(?<!\d)(?:(?:19|20)\d{2}[-_.](?:0?[1-9]|1[0-2])[-_.](?:0?[1-9]|[12]\d|3[01])"
-                   r"|(?:0?[1-9]|[12]\d|3[01])[-_.](?:0?[1-9]|1[0-2])[-_.](?:\d{4}|\d{2})"
-                   r"|(?:19|20)\d{2}(?:0[1-9]|1[0-2])(?:0[1-9]|[12]\d|3[01]))(?!\d)")
+_DATE = re.compile(
+    r"(?<!\d)(?:(?:19|20)\d{2}[-_.](?:0?[1-9]|1[0-2])[-_.](?:0?[1-9]|[12]\d|3[01])"
+    r"|(?:0?[1-9]|[12]\d|3[01])[-_.](?:0?[1-9]|1[0-2])[-_.](?:\d{4}|\d{2})"
+    r"|(?:19|20)\d{2}(?:0[1-9]|1[0-2])(?:0[1-9]|[12]\d|3[01]))(?!\d)"
+)
 #: Six or more digits in a row: the shape of national insurance, social security, patient, phone
 #: and passport numbers (e.g. AB123456C); a study's own codes are short (P07, S012).
 _ID_DIGITS = re.compile(r"\d{6,}")

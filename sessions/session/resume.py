@@ -1,4 +1,5 @@
 """Resuming an interrupted or aborted session: what is left to run, and where its clock continues."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -77,17 +78,30 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     model, model_info = recorded.model, {**meta["model"], "attach": (recorded.name, recorded.data)}
     src_cfg = {k: v for k, v in meta["source"].items() if k not in ("description", "rate_hz")}
     if src_cfg.get("kind") == "recorded":
-        raise SessionError(f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a session over a "
-                           "recording cannot continue where it stopped: run it again")
+        raise SessionError(
+            f"session {session_dir} replays a recording ({src_cfg.get('kind')}); a session over a "
+            "recording cannot continue where it stopped: run it again"
+        )
     if src_cfg.get("kind") == "simulated":
         src_cfg["parts"] = list(meta["source"]["parts"])
     t0, seq0 = _resume_clock(session_dir, trials, float(meta["source"].get("rate_hz", SKIN_RATE_HZ)))
-    segments = int(meta.get("segments", 1)) if isinstance(meta.get("segments"), int) else len(meta.get("segments") or [0])
+    segments = (
+        int(meta.get("segments", 1)) if isinstance(meta.get("segments"), int) else len(meta.get("segments") or [0])
+    )
     return {
-        "session_dir": session_dir, "session_id": str(meta.get("session_id") or session_dir.name),
-        "metadata": {k: v for k, v in meta.items() if k not in ("status",)}, "protocol": protocol,
-        "remaining": remaining, "n_done": len(done), "model": model, "model_info": model_info,
-        "source_cfg": src_cfg, "t0": t0, "seq0": seq0, "segment": max(1, segments), "previous_status": status,
+        "session_dir": session_dir,
+        "session_id": str(meta.get("session_id") or session_dir.name),
+        "metadata": {k: v for k, v in meta.items() if k not in ("status",)},
+        "protocol": protocol,
+        "remaining": remaining,
+        "n_done": len(done),
+        "model": model,
+        "model_info": model_info,
+        "source_cfg": src_cfg,
+        "t0": t0,
+        "seq0": seq0,
+        "segment": max(1, segments),
+        "previous_status": status,
         "mapping": meta.get("emotion_mapping"),
         "adaptation": _resume_adaptation(meta.get("adaptation"), model, trials),
     }
@@ -98,4 +112,3 @@ def _resume_adaptation(entry, model, trials):
     from sessions.session.adaptation import SessionAdaptation
 
     return SessionAdaptation.from_metadata(entry, model, trials)
-

@@ -32,6 +32,7 @@ Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGT
 ends the session at once, discards the trial in progress (it is replayed by ``resume``), and
 closes the recorder with status ``aborted`` so the folder stays valid and resumable.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,8 +46,20 @@ import numpy as np
 
 from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError
-from perception.events import (BadFrame, Contact, Decision, FaceChange, OperatorNote, PosteriorUpdate, SessionEnd,
-                               SessionStart, SkinFrame, StreamGap, TrialEnd, TrialStart)
+from perception.events import (
+    BadFrame,
+    Contact,
+    Decision,
+    FaceChange,
+    OperatorNote,
+    PosteriorUpdate,
+    SessionEnd,
+    SessionStart,
+    SkinFrame,
+    StreamGap,
+    TrialEnd,
+    TrialStart,
+)
 from sessions.session.control import SessionControl
 from sessions.session.face_relay import FaceRelay
 from sessions.session.protocol import Protocol, TrialSpec
@@ -81,10 +94,15 @@ class CollectPolicy:
         runner.control.take_done()  # a "done" pressed between trials does not end the next one
         # a labelled recording: the label's window alone ends the trial (no cap, no quiet period)
         labelled = runner.labelled is not None
-        return CollectTrial(spec, t, seq, math.inf if labelled else runner.protocol.max_trial_s,
-                            0.0 if labelled else runner.protocol.quiet_s,
-                            busy=lambda: any(sens.in_contact(p) for p in runner.source.parts),
-                            done=runner.control.take_done)
+        return CollectTrial(
+            spec,
+            t,
+            seq,
+            math.inf if labelled else runner.protocol.max_trial_s,
+            0.0 if labelled else runner.protocol.quiet_s,
+            busy=lambda: any(sens.in_contact(p) for p in runner.source.parts),
+            done=runner.control.take_done,
+        )
 
 
 def trial_policy(protocol: Protocol):
@@ -119,7 +137,6 @@ def _float_or(value, default: float) -> float:
     except (TypeError, ValueError):
         return default
     return v if math.isfinite(v) else default
-
 
 
 @dataclass
@@ -170,9 +187,13 @@ class RunStats:
             return {}
         lag = np.frombuffer(self.lag_s, dtype=np.float64) if len(self.lag_s) else np.zeros(0)
         # backlog: lag still growing at the end means frames pile up faster than they are processed
-        tail = lag[-max(1, len(lag) // 10):]
-        return {"p50_ms": float(np.percentile(lag, 50) * 1e3), "p99_ms": float(np.percentile(lag, 99) * 1e3),
-                "max_ms": float(lag.max() * 1e3), "last_10pct_mean_ms": float(tail.mean() * 1e3)}
+        tail = lag[-max(1, len(lag) // 10) :]
+        return {
+            "p50_ms": float(np.percentile(lag, 50) * 1e3),
+            "p99_ms": float(np.percentile(lag, 99) * 1e3),
+            "max_ms": float(lag.max() * 1e3),
+            "last_10pct_mean_ms": float(tail.mean() * 1e3),
+        }
 
 
 class SessionRunner:
@@ -200,11 +221,29 @@ class SessionRunner:
             collect labelled touches).
     """
 
-    def __init__(self, source, trials: list[TrialSpec], protocol: Protocol, recorder, *, model, controller,
-                 belief, sensation, session_start: SessionStart, control: SessionControl | None = None,
-                 ui=None, n_total: int | None = None, n_done: int = 0, face_relay: FaceRelay | None = None,
-                 adaptation=None, labelled=None, policy=None,
-                 stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S, ends_with_source: bool = False):
+    def __init__(
+        self,
+        source,
+        trials: list[TrialSpec],
+        protocol: Protocol,
+        recorder,
+        *,
+        model,
+        controller,
+        belief,
+        sensation,
+        session_start: SessionStart,
+        control: SessionControl | None = None,
+        ui=None,
+        n_total: int | None = None,
+        n_done: int = 0,
+        face_relay: FaceRelay | None = None,
+        adaptation=None,
+        labelled=None,
+        policy=None,
+        stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S,
+        ends_with_source: bool = False,
+    ):
         self.source = source
         #: a replayed recording: its end is the session's natural end (completed), not an interruption
         self.ends_with_source = ends_with_source
@@ -282,8 +321,12 @@ class SessionRunner:
                     self.ui.paused(False)
                 item = next(it, None)
                 if item is None:
-                    if (trial is not None and self.labelled is not None and st.t_last is not None
-                            and st.t_last >= self.labelled[trial.spec.trial].t_end):
+                    if (
+                        trial is not None
+                        and self.labelled is not None
+                        and st.t_last is not None
+                        and st.t_last >= self.labelled[trial.spec.trial].t_end
+                    ):
                         # the recording ends with the last labelled window: that trial is over, as it
                         # would be at the next frame (undecided unless it decided already)
                         t_take = time.perf_counter()
@@ -310,8 +353,14 @@ class SessionRunner:
                     # the reason, and it moves no clock
                     st.bad_frames += 1
                     rec.record(frame)
-                    rec.record(BadFrame(part=str(frame.part), seq=_int_or(frame.seq, -1),
-                                        t=_float_or(frame.t, float("nan")), reason=str(exc)))
+                    rec.record(
+                        BadFrame(
+                            part=str(frame.part),
+                            seq=_int_or(frame.seq, -1),
+                            t=_float_or(frame.t, float("nan")),
+                            reason=str(exc),
+                        )
+                    )
                     continue
                 t, seq = float(frame.t), _int_or(frame.seq, seq)
                 if seq != st.last_seq:
@@ -332,16 +381,18 @@ class SessionRunner:
                 decision = None
                 for contact in contacts:
                     st.contacts += 1
-                    if (trial is None or not trial.accepts(contact)
-                            or (self.labelled is not None and contact.t_end > self.labelled[trial.spec.trial].t_end)):
+                    if (
+                        trial is None
+                        or not trial.accepts(contact)
+                        or (self.labelled is not None and contact.t_end > self.labelled[trial.spec.trial].t_end)
+                    ):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
                     update, decision = trial.observe(contact, self._score.one(contact) if self.policy.decides else None)
                     observed.append((contact, update))
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
-                    if (decision is None and self.labelled is not None
-                            and t > self.labelled[trial.spec.trial].t_end):
+                    if decision is None and self.labelled is not None and t > self.labelled[trial.spec.trial].t_end:
                         decision = trial.force_end(t)  # the labelled window is over: undecided
                 face = self._act(decision, t_take) if decision is not None else None
                 rec.record(frame)
@@ -375,8 +426,10 @@ class SessionRunner:
         silent = time.monotonic() - self._silent_since
         if silent < self.stream_timeout_s or self.control.paused:
             return
-        text = (f"no frames from the source for {silent:.0f} s (--stream-timeout {self.stream_timeout_s:g} s): "
-                "session paused; press p to keep waiting, q to abort (or Ctrl-C / SIGTERM)")
+        text = (
+            f"no frames from the source for {silent:.0f} s (--stream-timeout {self.stream_timeout_s:g} s): "
+            "session paused; press p to keep waiting, q to abort (or Ctrl-C / SIGTERM)"
+        )
         self.stats.stream_timeouts += 1
         self.recorder.record(OperatorNote(t=t, text=text, author="system"))
         print(f"touch-emotion: {text}", file=sys.stderr, flush=True)
@@ -414,8 +467,9 @@ class SessionRunner:
             rec.record(decision)
             self.stats.decision_latency_s.append(time.perf_counter() - t_take)
         else:  # a collection trial: why its window ended
-            rec.record(OperatorNote(t=decision.t, text=f"trial {trial.spec.trial} ended: {trial.end_reason}",
-                                    author="system"))
+            rec.record(
+                OperatorNote(t=decision.t, text=f"trial {trial.spec.trial} ended: {trial.end_reason}", author="system")
+            )
         if face is not None:
             rec.record(face)
             self.stats.face_latency_s.append(time.perf_counter() - t_take)
@@ -461,8 +515,9 @@ class SessionRunner:
                     rec.record(OperatorNote(t=t, text=text, author="system"))
                     status = "completed"
                 elif trial is not None or unfinished:
-                    st.abort_reason = (f"the source ended after {st.trials_completed} of {len(self.trials)} "
-                                       "trials of this run")
+                    st.abort_reason = (
+                        f"the source ended after {st.trials_completed} of {len(self.trials)} trials of this run"
+                    )
                     rec.record(OperatorNote(t=t, text=st.abort_reason, author="system"))
                     status = "aborted"  # unfinished plan: leave it resumable
                 else:
@@ -473,8 +528,9 @@ class SessionRunner:
                 for contact in self.sensation.flush():
                     st.contacts += 1
                     rec.record(contact)
-            rec.record(SessionEnd(t=t, t_wall=time.time(), status=status,
-                                  trials_completed=self.n_done + st.trials_completed))
+            rec.record(
+                SessionEnd(t=t, t_wall=time.time(), status=status, trials_completed=self.n_done + st.trials_completed)
+            )
         finally:
             st.status = status
             try:

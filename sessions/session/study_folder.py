@@ -18,6 +18,7 @@ A plain folder holding session folders (at any depth, e.g. ``recordings/``) is a
 every session found is in it, its participant taken from the session's metadata; it has no
 protocol of its own. Every problem is one ``StudyError`` line naming the file and the entry.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,14 @@ from perception.errors import ConfigError, StudyError
 from perception.jsonfile import check_file_header
 from recorder.folder import SESSION_JSON  # the recorder names the session files
 from sessions.session.protocol import Protocol, balanced_latin_square
-from sessions.session.study_participants import (PARTICIPANTS_TSV, SUB, Participant, merge_participants,
-                                                 participant_entry, read_participants_tsv)
+from sessions.session.study_participants import (
+    PARTICIPANTS_TSV,
+    SUB,
+    Participant,
+    merge_participants,
+    participant_entry,
+    read_participants_tsv,
+)
 
 STUDY_JSON = "study.json"
 DESCRIPTION_JSON = "dataset_description.json"
@@ -67,8 +74,11 @@ class SessionEntry:
     def rrd_files(self) -> list[Path]:
         """``session.rrd`` then its continuation segments ``session.resume-<n>.rrd``, in order."""
         files = [self.path / "session.rrd"] if (self.path / "session.rrd").is_file() else []
-        cont = [(int(m.group(1)), p) for p in self.path.glob("session.resume-*.rrd")
-                if (m := re.fullmatch(r"session\.resume-(\d+)\.rrd", p.name))]
+        cont = [
+            (int(m.group(1)), p)
+            for p in self.path.glob("session.resume-*.rrd")
+            if (m := re.fullmatch(r"session\.resume-(\d+)\.rrd", p.name))
+        ]
         return files + [p for _, p in sorted(cont)]
 
 
@@ -109,15 +119,22 @@ def _read_json(path: Path) -> Any:
 def check_protocol(protocol: Any, where: str) -> dict[str, Any]:
     """The study's protocol fields, validated by ``Protocol`` itself (one line on error)."""
     if not isinstance(protocol, dict):
-        raise StudyError.at(where, f"protocol must be an object (thresholds, touches, trials_per_touch, order, ...), not {protocol!r}")
+        raise StudyError.at(
+            where, f"protocol must be an object (thresholds, touches, trials_per_touch, order, ...), not {protocol!r}"
+        )
     fixed = [k for k in _PER_SESSION if k in protocol]
     if fixed:
-        raise StudyError.at(where, f"{fixed[0]!r} is set per session by the study (seed drawn and recorded, index from "
-                          "participants.tsv); remove it")
+        raise StudyError.at(
+            where,
+            f"{fixed[0]!r} is set per session by the study (seed drawn and recorded, index from "
+            "participants.tsv); remove it",
+        )
     known = set(Protocol.__dataclass_fields__)
     unknown = sorted(set(protocol) - known)
     if unknown:
-        raise StudyError.at(where, f"unknown protocol field {unknown[0]!r} (known: {', '.join(sorted(known - set(_PER_SESSION)))})")
+        raise StudyError.at(
+            where, f"unknown protocol field {unknown[0]!r} (known: {', '.join(sorted(known - set(_PER_SESSION)))})"
+        )
     try:
         p = Protocol(**{**protocol, "seed": 0})
     except ConfigError as exc:
@@ -149,8 +166,11 @@ def read_study_json(root: Path) -> tuple[str, dict[str, Any], list[Participant]]
     protocol = check_protocol(doc.get("protocol"), f"{where}: protocol")
     plan = doc.get("order_plan", {"rule": ORDER_RULE})
     if not isinstance(plan, dict) or plan.get("rule") != ORDER_RULE:
-        raise StudyError.at(where, f"order_plan must be {{\"rule\": \"{ORDER_RULE}\"}} (each new participant gets the next "
-                          f"counterbalancing index), not {plan!r}")
+        raise StudyError.at(
+            where,
+            f'order_plan must be {{"rule": "{ORDER_RULE}"}} (each new participant gets the next '
+            f"counterbalancing index), not {plan!r}",
+        )
     planned = doc.get("participants", [])
     if not isinstance(planned, list):
         raise StudyError.at(where, "participants must be a list of {participant_id, group, counterbalance_index}")
@@ -195,8 +215,9 @@ def _session_entry(root: Path, d: Path, bids: bool) -> SessionEntry:
             raise StudyError.at(where, f"holds a session of participant {pseudonym!r}, not of {parts[0]}")
     elif bids and parts and SUB.match(parts[0]):
         raise StudyError.at(str(rel), "a session folder under sub-<label>/ must be sub-<label>/ses-<label>/")
-    return SessionEntry(path=d, participant=label, session=ses,
-                        session_id=str(meta.get("session_id") or d.name), metadata=meta)
+    return SessionEntry(
+        path=d, participant=label, session=ses, session_id=str(meta.get("session_id") or d.name), metadata=meta
+    )
 
 
 def load_study(root: str | Path) -> Study:
@@ -211,7 +232,9 @@ def load_study(root: str | Path) -> Study:
     if bids:
         name, protocol, planned = read_study_json(root)
         if not (root / DESCRIPTION_JSON).is_file():
-            raise StudyError.at(DESCRIPTION_JSON, "missing (BIDS: every dataset has one; `touch-emotion study init` writes it)")
+            raise StudyError.at(
+                DESCRIPTION_JSON, "missing (BIDS: every dataset has one; `touch-emotion study init` writes it)"
+            )
         desc = _read_json(root / DESCRIPTION_JSON)
         if not isinstance(desc, dict) or not isinstance(desc.get("Name"), str):
             raise StudyError.at(DESCRIPTION_JSON, "must be a JSON object with a Name")
@@ -223,17 +246,29 @@ def load_study(root: str | Path) -> Study:
     ids: dict[str, Path] = {}
     for e in entries:
         if e.session_id in ids:
-            raise StudyError.at(str(e.path.relative_to(root)), f"session id {e.session_id} is also the id of "
-                                                      f"{ids[e.session_id].relative_to(root)}; a copy?")
+            raise StudyError.at(
+                str(e.path.relative_to(root)),
+                f"session id {e.session_id} is also the id of {ids[e.session_id].relative_to(root)}; a copy?",
+            )
         ids[e.session_id] = e.path
     if bids:
         for e in entries:
             if e.participant not in people:
-                raise StudyError.at(str(e.path.relative_to(root)), f"participant sub-{e.participant} is not in {PARTICIPANTS_TSV}")
+                raise StudyError.at(
+                    str(e.path.relative_to(root)), f"participant sub-{e.participant} is not in {PARTICIPANTS_TSV}"
+                )
     else:
         people = {e.participant: Participant(e.participant) for e in entries if e.participant}
         if not entries:
-            raise StudyError(f"{root} is neither a study folder ({STUDY_JSON}) nor a folder of session folders "
-                             f"(no {SESSION_JSON} below it)")
-    return Study(root=root, layout="bids" if bids else "flat", name=name, protocol=protocol,
-                 participants=people, sessions=tuple(entries))
+            raise StudyError(
+                f"{root} is neither a study folder ({STUDY_JSON}) nor a folder of session folders "
+                f"(no {SESSION_JSON} below it)"
+            )
+    return Study(
+        root=root,
+        layout="bids" if bids else "flat",
+        name=name,
+        protocol=protocol,
+        participants=people,
+        sessions=tuple(entries),
+    )

@@ -3,6 +3,7 @@
 Read (tab-separated, header first, ``n/a`` for a missing value, UTF-8), merged with study.json's
 planned participants, and written back (columns this tool does not know are kept as they are).
 """
+
 from __future__ import annotations
 
 import csv
@@ -53,7 +54,9 @@ def participant_label(value: Any, where: str) -> str:
     m = SUB.match(v)
     if m:
         return m.group(1)
-    raise StudyError.at(where, f"participant_id {v!r} is not sub-<label> with an alphanumeric label (BIDS), e.g. sub-P01")
+    raise StudyError.at(
+        where, f"participant_id {v!r} is not sub-<label> with an alphanumeric label (BIDS), e.g. sub-P01"
+    )
 
 
 def _index(value: Any, where: str) -> int | None:
@@ -85,8 +88,11 @@ def participant_entry(entry: Any, where: str) -> Participant:
     unknown = sorted(set(entry) - set(PARTICIPANT_COLUMNS))
     if unknown:
         raise StudyError.at(where, f"unknown key {unknown[0]!r} (known: {', '.join(PARTICIPANT_COLUMNS)})")
-    return Participant(participant_label(entry.get("participant_id"), where), _group(entry.get("group"), where),
-                       _index(entry.get("counterbalance_index"), where))
+    return Participant(
+        participant_label(entry.get("participant_id"), where),
+        _group(entry.get("group"), where),
+        _index(entry.get("counterbalance_index"), where),
+    )
 
 
 def read_participants_tsv(path: Path) -> list[Participant]:
@@ -96,8 +102,9 @@ def read_participants_tsv(path: Path) -> list[Participant]:
     except OSError as exc:
         raise StudyError.at(str(path), exc.strerror or str(exc)) from None
     except UnicodeDecodeError as exc:  # BIDS text files are UTF-8 (a spreadsheet's Latin-1 export is not)
-        raise StudyError.at(str(path), f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); "
-                              "save it as UTF-8") from None
+        raise StudyError.at(
+            str(path), f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}); save it as UTF-8"
+        ) from None
     rows = list(csv.reader(io.StringIO(text), delimiter="\t"))
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows or rows[0][:1] != ["participant_id"]:
@@ -109,9 +116,12 @@ def read_participants_tsv(path: Path) -> list[Participant]:
         if len(r) != len(header):
             raise StudyError.at(where, f"{len(r)} tab-separated values for {len(header)} columns")
         d = dict(zip(header, (c.strip() for c in r)))
-        p = Participant(participant_label(d["participant_id"], where), _group(d.get("group"), where),
-                        _index(d.get("counterbalance_index"), where),
-                        {k: v for k, v in d.items() if k not in PARTICIPANT_COLUMNS})
+        p = Participant(
+            participant_label(d["participant_id"], where),
+            _group(d.get("group"), where),
+            _index(d.get("counterbalance_index"), where),
+            {k: v for k, v in d.items() if k not in PARTICIPANT_COLUMNS},
+        )
         if p.label in seen:
             raise StudyError.at(where, f"{p.participant_id} is listed twice")
         seen.add(p.label)
@@ -126,12 +136,21 @@ def merge_participants(planned: list[Participant], enrolled: list[Participant]) 
         q = out.get(p.label)
         if q is not None:
             for attr in ("group", "counterbalance_index"):
-                if getattr(q, attr) is not None and getattr(p, attr) is not None and getattr(q, attr) != getattr(p, attr):
-                    raise StudyError.at(PARTICIPANTS_TSV, f"{p.participant_id} has {attr} {getattr(p, attr)!r} but study.json "
-                                                 f"plans {getattr(q, attr)!r}")
-            p = Participant(p.label, p.group if p.group is not None else q.group,
-                            p.counterbalance_index if p.counterbalance_index is not None else q.counterbalance_index,
-                            p.extra)
+                if (
+                    getattr(q, attr) is not None
+                    and getattr(p, attr) is not None
+                    and getattr(q, attr) != getattr(p, attr)
+                ):
+                    raise StudyError.at(
+                        PARTICIPANTS_TSV,
+                        f"{p.participant_id} has {attr} {getattr(p, attr)!r} but study.json plans {getattr(q, attr)!r}",
+                    )
+            p = Participant(
+                p.label,
+                p.group if p.group is not None else q.group,
+                p.counterbalance_index if p.counterbalance_index is not None else q.counterbalance_index,
+                p.extra,
+            )
         out[p.label] = p
     return out
 

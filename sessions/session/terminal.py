@@ -7,6 +7,7 @@ line per trial; ``quiet`` prints nothing. ``KeyboardControl`` reads single keys 
 stdin: ``p`` or space pauses / resumes, ``q`` aborts (SIGINT/SIGTERM abort too, see the runner),
 ``d`` or Enter ends a data-collection trial ("done").
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -50,8 +51,14 @@ class TerminalUI:
         title: shown in the panel header (session id, participant).
     """
 
-    def __init__(self, console: Console | None = None, quiet: bool = False, live: bool | None = None,
-                 refresh_hz: float = 8.0, title: str = ""):
+    def __init__(
+        self,
+        console: Console | None = None,
+        quiet: bool = False,
+        live: bool | None = None,
+        refresh_hz: float = 8.0,
+        title: str = "",
+    ):
         self.console = console or Console(stderr=True)
         self.quiet = quiet
         self.live_mode = (self.console.is_terminal if live is None else live) and not quiet
@@ -104,7 +111,8 @@ class TerminalUI:
                 f"trial {self.index}/{self.n_total}  threshold {end.threshold:g}  instructed {end.instructed}"
                 f"  decided {end.decided or '-'}  ({mark}, {end.contacts_used} contacts, "
                 f"confidence {end.confidence:.2f})  face {end.emotion}",
-                highlight=False, soft_wrap=True,
+                highlight=False,
+                soft_wrap=True,
             )
         self._draw(force=True)
 

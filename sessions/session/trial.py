@@ -3,6 +3,7 @@
 Shared by the live runner (``sessions.session.runner``) and the what-if replay (``sessions.analysis.replay``),
 so both assign contacts, score them, decide and pick the face the same way.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -93,8 +94,13 @@ class Trial:
         self.contacts.append(contact)
         self.posteriors.append(posterior)
         update = PosteriorUpdate(
-            trial=self.spec.trial, step=self.steps, contact_index=contact.index, t=contact.t_end,
-            log_likelihood=ll, prior=self.prior, posterior=posterior,
+            trial=self.spec.trial,
+            step=self.steps,
+            contact_index=contact.index,
+            t=contact.t_end,
+            log_likelihood=ll,
+            prior=self.prior,
+            posterior=posterior,
         )
         self.prior = posterior
         if self.belief.done:  # decided (eq. 5) or forced at the contact cap
@@ -117,20 +123,36 @@ class Trial:
         post = self.prior  # the latest posterior (uniform when no contact came)
         touch = None if forced else TOUCH_CLASSES[int(np.argmax(post))]
         return Decision(
-            trial=self.spec.trial, t=float(t), touch=touch, confidence=float(np.max(post)),
-            contacts_used=self.steps, threshold=self.spec.threshold, forced=forced, posterior=post,
+            trial=self.spec.trial,
+            t=float(t),
+            touch=touch,
+            confidence=float(np.max(post)),
+            contacts_used=self.steps,
+            threshold=self.spec.threshold,
+            forced=forced,
+            posterior=post,
         )
 
     def end(self, emotion: str, seq_end: int, model_version: int | None = None) -> TrialEnd:
         d = self.decision
         assert d is not None
         return TrialEnd(
-            trial=self.spec.trial, instructed=self.spec.instructed, decided=d.touch, emotion=emotion,
+            trial=self.spec.trial,
+            instructed=self.spec.instructed,
+            decided=d.touch,
+            emotion=emotion,
             correct=is_correct(self.spec.instructed, d.touch, d.forced),
-            forced=d.forced, confidence=d.confidence, contacts_used=self.steps, threshold=self.spec.threshold,
-            t_start=self.t_start, t=d.t, seq_start=self.seq_start, seq_end=int(seq_end),
+            forced=d.forced,
+            confidence=d.confidence,
+            contacts_used=self.steps,
+            threshold=self.spec.threshold,
+            t_start=self.t_start,
+            t=d.t,
+            seq_start=self.seq_start,
+            seq_end=int(seq_end),
             posteriors=np.array(self.posteriors, dtype=np.float64).reshape(-1, _K),
-            contacts=tuple(self.contacts), model_version=model_version,
+            contacts=tuple(self.contacts),
+            model_version=model_version,
         )
 
 
@@ -152,8 +174,7 @@ class CollectTrial(Trial):
         done: ``() -> bool``, the operator pressed "done" since the last call.
     """
 
-    def __init__(self, spec: TrialSpec, t_start: float, seq_start: int, max_trial_s: float, quiet_s: float,
-                 busy, done):
+    def __init__(self, spec: TrialSpec, t_start: float, seq_start: int, max_trial_s: float, quiet_s: float, busy, done):
         self.spec = spec
         self.belief = None
         self.t_start, self.seq_start = float(t_start), int(seq_start)
@@ -176,25 +197,38 @@ class CollectTrial(Trial):
             return None
         if self._done():
             reason = "operator done"
-        elif (self.quiet_s > 0 and self.contacts and not self._busy()
-              and t - self.contacts[-1].t_end >= self.quiet_s):
+        elif self.quiet_s > 0 and self.contacts and not self._busy() and t - self.contacts[-1].t_end >= self.quiet_s:
             reason = f"quiet for {self.quiet_s:g} s"
         elif t - self.t_start >= self.max_trial_s:
             reason = f"time cap {self.max_trial_s:g} s"
         else:
             return None
         self.end_reason = reason
-        self.decision = Decision(trial=self.spec.trial, t=float(t), touch=None, confidence=float(np.max(self.prior)),
-                                 contacts_used=self.steps, threshold=self.spec.threshold,
-                                 forced=reason.startswith("time cap"), posterior=self.prior)
+        self.decision = Decision(
+            trial=self.spec.trial,
+            t=float(t),
+            touch=None,
+            confidence=float(np.max(self.prior)),
+            contacts_used=self.steps,
+            threshold=self.spec.threshold,
+            forced=reason.startswith("time cap"),
+            posterior=self.prior,
+        )
         return self.decision
 
     def force_end(self, t: float) -> Decision:
         """End the trial now: its labelled window is over (a labelled recording collected)."""
         self.end_reason = "labelled window over"
-        self.decision = Decision(trial=self.spec.trial, t=float(t), touch=None, confidence=float(np.max(self.prior)),
-                                 contacts_used=self.steps, threshold=self.spec.threshold, forced=False,
-                                 posterior=self.prior)
+        self.decision = Decision(
+            trial=self.spec.trial,
+            t=float(t),
+            touch=None,
+            confidence=float(np.max(self.prior)),
+            contacts_used=self.steps,
+            threshold=self.spec.threshold,
+            forced=False,
+            posterior=self.prior,
+        )
         return self.decision
 
     def end(self, emotion: str, seq_end: int, **kw) -> TrialEnd:

@@ -1,5 +1,6 @@
 """Warming a session up: every first-call cost (lazy imports, caches, face renders) paid before
 it starts, never at a decision."""
+
 from __future__ import annotations
 
 import numpy as np

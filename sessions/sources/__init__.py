@@ -6,6 +6,7 @@
 ``kinds`` tells the kinds of recording apart from a path (the one place); ``recorded`` reads any
 recording into one ``Recording`` type (``read_recording``; the labelled-data reader ``read_recordings``).
 """
+
 from .base import SkinSource
 
 __all__ = ["SkinSource"]

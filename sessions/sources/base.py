@@ -1,4 +1,5 @@
 """The one small interface every skin source implements."""
+
 from __future__ import annotations
 
 import time

@@ -1,4 +1,5 @@
 """A skin source as session metadata: the JSON description ``run`` records and ``resume`` reopens."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,10 +8,18 @@ from typing import Any
 from perception.errors import ConfigError, SessionError
 
 
-def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rate: float,
-                  parts: tuple[str, ...] | None, yarp_server: str | None = None,
-                  simulated_participants: str | None = None, touches_per_instruction: int = 0,
-                  layout: str | None = None) -> dict[str, Any]:
+def source_config(
+    spec: str,
+    *,
+    participant_seed: int,
+    realtime: bool,
+    wrong_rate: float,
+    parts: tuple[str, ...] | None,
+    yarp_server: str | None = None,
+    simulated_participants: str | None = None,
+    touches_per_instruction: int = 0,
+    layout: str | None = None,
+) -> dict[str, Any]:
     """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it).
 
     Simulated only: ``simulated_participants`` (a ``perception.population`` file, recorded under
@@ -32,9 +41,16 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
 
             cfg = live_source_config(spec, yarp_server=yarp_server, arrays=(array["name"],))
         else:
-            cfg = source_config(spec, participant_seed=participant_seed, realtime=realtime, wrong_rate=wrong_rate,
-                                parts=(array["name"],), yarp_server=yarp_server, simulated_participants=simulated_participants,
-                                touches_per_instruction=touches_per_instruction)
+            cfg = source_config(
+                spec,
+                participant_seed=participant_seed,
+                realtime=realtime,
+                wrong_rate=wrong_rate,
+                parts=(array["name"],),
+                yarp_server=yarp_server,
+                simulated_participants=simulated_participants,
+                touches_per_instruction=touches_per_instruction,
+            )
             if cfg["kind"] == "lsl":
                 cfg["parts"] = [array["name"]]
         cfg["layout"] = array
@@ -44,8 +60,13 @@ def source_config(spec: str, *, participant_seed: int, realtime: bool, wrong_rat
 
         if not 0.0 <= wrong_rate <= 1.0:
             raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
-        cfg = {"kind": "simulated", "participant_seed": int(participant_seed), "realtime": bool(realtime),
-               "wrong_rate": float(wrong_rate), "parts": list(parts or DEFAULT_PARTS)}
+        cfg = {
+            "kind": "simulated",
+            "participant_seed": int(participant_seed),
+            "realtime": bool(realtime),
+            "wrong_rate": float(wrong_rate),
+            "parts": list(parts or DEFAULT_PARTS),
+        }
         if touches_per_instruction:
             cfg["touches_per_instruction"] = int(touches_per_instruction)
         if simulated_participants:
@@ -90,12 +111,20 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
             if not path.is_file():
                 raise ConfigError(f"the session's simulated-participants file is gone: {path}")
             if file_sha256(path) != pm.get("sha256"):
-                raise ConfigError(f"the simulated-participants file {path} changed since the session started (SHA-256 differs)")
+                raise ConfigError(
+                    f"the simulated-participants file {path} changed since the session started (SHA-256 differs)"
+                )
             population = load_population(path)
-        return SimulatedParticipant(parts=tuple(config["parts"]), seed=config["participant_seed"],
-                                    wrong_rate=config["wrong_rate"], realtime=config["realtime"],
-                                    t0=t0, seq0=seq0, population=population,
-                                    touches_per_instruction=int(config.get("touches_per_instruction", 0)))
+        return SimulatedParticipant(
+            parts=tuple(config["parts"]),
+            seed=config["participant_seed"],
+            wrong_rate=config["wrong_rate"],
+            realtime=config["realtime"],
+            t0=t0,
+            seq0=seq0,
+            population=population,
+            touches_per_instruction=int(config.get("touches_per_instruction", 0)),
+        )
     if kind == "recorded":
         from sessions.sources.recorded_source import open_recorded
 
@@ -105,5 +134,3 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
 
         return open_live_source(config)
     raise SessionError(f"unknown source kind {kind!r} in the session metadata")
-
-

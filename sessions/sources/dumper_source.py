@@ -1,5 +1,6 @@
 """yarpdatadumper folders' replay (``recorded_source.RecordedSource``; ``run --source recorded:DIR``,
 ``collect``): each folder's ``data.log`` streamed a chunk at a time (``formats.dumper.DumperLog``)."""
+
 from __future__ import annotations
 
 import heapq
@@ -26,8 +27,18 @@ def _frames_of(dump: DumperLog, t0: float) -> Iterator[tuple[float, int, tuple |
             if envelope and previous is not None and seq != previous + 1:
                 # lost or reordered messages: say so, never glue the two sides together
                 missing = seq - previous - 1
-                yield t, 0, StreamGap(dump.part, previous, seq, max(missing, 0), t,
-                                      "sequence gap" if missing > 0 else "sequence went backwards")
+                yield (
+                    t,
+                    0,
+                    StreamGap(
+                        dump.part,
+                        previous,
+                        seq,
+                        max(missing, 0),
+                        t,
+                        "sequence gap" if missing > 0 else "sequence went backwards",
+                    ),
+                )
             previous = seq
             yield t, 1, (dump.part, seq, t, float(t_rx[i]), values[i])
 
@@ -47,8 +58,9 @@ class DumperReplay:
         parts: optional part names, one per folder (default: from each ``info.log``).
     """
 
-    def __init__(self, paths: str | os.PathLike | Sequence[str | os.PathLike],
-                 parts: Sequence[str | None] | None = None) -> None:
+    def __init__(
+        self, paths: str | os.PathLike | Sequence[str | os.PathLike], parts: Sequence[str | None] | None = None
+    ) -> None:
         if isinstance(paths, (str, os.PathLike)):
             paths = [paths]
         parts = list(parts) if parts is not None else [None] * len(paths)
@@ -65,8 +77,10 @@ class DumperReplay:
     def describe(self, realtime: bool) -> str:
         """The source's one-line description (session metadata)."""
         size = sum(d.size_bytes for d in self.logs)
-        return (f"yarpdatadumper replay of {', '.join(str(d.path) for d in self.logs)} "
-                f"({size / 1e6:.1f} MB of data.log, streamed; malformed lines are logged as they are met)")
+        return (
+            f"yarpdatadumper replay of {', '.join(str(d.path) for d in self.logs)} "
+            f"({size / 1e6:.1f} MB of data.log, streamed; malformed lines are logged as they are met)"
+        )
 
     @property
     def issues(self) -> tuple[DumperIssue, ...]:

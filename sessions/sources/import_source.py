@@ -1,5 +1,6 @@
 """An import file's (or a ``LabelledRecording``'s) replay as one part (``recorded_source.RecordedSource``;
 ``run --source recorded:FILE``, ``collect``), its frames read chunk by chunk."""
+
 from __future__ import annotations
 
 import os
@@ -31,8 +32,7 @@ class ImportReplay:
             part = array_layout_name(rec)
         elif part not in SKIN_PART_SIZES or SKIN_PART_SIZES[part] != rec.n_taxels:
             raise ConfigError(
-                f"cannot replay {rec.n_taxels} taxels as part {part!r} "
-                f"({SKIN_PART_SIZES.get(part, 'unknown')} values)"
+                f"cannot replay {rec.n_taxels} taxels as part {part!r} ({SKIN_PART_SIZES.get(part, 'unknown')} values)"
             )
         self.recording = rec
         self.parts = (part,)
@@ -43,8 +43,10 @@ class ImportReplay:
     def describe(self, realtime: bool) -> str:
         """The source's one-line description (session metadata)."""
         rec = self.recording
-        return (f"import replay of {rec.source or 'an in-memory recording'} "
-                f"({len(rec.t)} frames, {len(rec.segments)} labelled segments)")
+        return (
+            f"import replay of {rec.source or 'an in-memory recording'} "
+            f"({len(rec.t)} frames, {len(rec.segments)} labelled segments)"
+        )
 
     def items(self) -> Iterator[tuple]:
         """``(part, seq, t, None, values)`` per frame, ``t`` from the first frame, read chunk by chunk."""
@@ -72,5 +74,7 @@ class ImportReplay:
             windows.append(w)
             if s.trial >= 0:
                 by_trial[s.trial] = w
-        return [LabelledTrial(k + 1, label, th, float(a - self.t0), float(b - self.t0))
-                for k, (label, th, a, b) in enumerate(balanced_thresholds(windows, ths))]
+        return [
+            LabelledTrial(k + 1, label, th, float(a - self.t0), float(b - self.t0))
+            for k, (label, th, a, b) in enumerate(balanced_thresholds(windows, ths))
+        ]

@@ -9,6 +9,7 @@ recorded path asks ``recording_kind``: the replay source, the labelled-data read
 - ``IMPORT``: a file (an import file by its suffix, ``formats.reader``);
 - ``OTHER_FOLDER``: a folder that is none of these; ``MISSING``: nothing there.
 """
+
 from __future__ import annotations
 
 import os

@@ -4,6 +4,7 @@ For the session runner: ``live_source_config(spec)`` gives the JSON description 
 session metadata (so ``resume`` can reopen the same stream) and ``open_live_source(config)``
 opens it. ``is_live_spec(spec)`` says whether a spec is one of these.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -15,8 +16,14 @@ def is_live_spec(spec: str) -> bool:
     return spec.startswith(("lsl:", "yarp:"))
 
 
-def live_source_config(spec: str, *, yarp_server: str | None = None, lsl_parts: tuple[str, ...] | None = None,
-                       yarp_backend: str = "auto", arrays: tuple[str, ...] = ()) -> dict[str, Any]:
+def live_source_config(
+    spec: str,
+    *,
+    yarp_server: str | None = None,
+    lsl_parts: tuple[str, ...] | None = None,
+    yarp_backend: str = "auto",
+    arrays: tuple[str, ...] = (),
+) -> dict[str, Any]:
     """``"lsl:sim-skin"`` -> ``{"kind": "lsl", "name": "sim-skin", ...}``; ``"yarp:/icub/skin/..."`` likewise.
 
     ``arrays``: registered arrays (``perception.layout``) that the YARP ports which are not iCub skin
@@ -50,7 +57,12 @@ def open_live_source(config: dict[str, Any], idle_ticks: bool = True):
         from perception.constants import SKIN_RATE_HZ
 
         # YARP announces no rate: the iCub ports' 50 Hz unless the session was told (--rate, an array's)
-        return YarpSource(config["ports"], yarp_server=config.get("yarp_server"), backend=config.get("backend", "auto"),
-                          idle_ticks=idle_ticks, arrays=config.get("arrays"),
-                          rate_hz=float(config.get("nominal_rate_hz") or SKIN_RATE_HZ))
+        return YarpSource(
+            config["ports"],
+            yarp_server=config.get("yarp_server"),
+            backend=config.get("backend", "auto"),
+            idle_ticks=idle_ticks,
+            arrays=config.get("arrays"),
+            rate_hz=float(config.get("nominal_rate_hz") or SKIN_RATE_HZ),
+        )
     raise ConfigError(f"not a live source config: {config!r}")

@@ -16,6 +16,7 @@ the stamps jump by more than 1.5 periods, and a ``StreamGap`` is emitted there. 
 arrives for ``stall_s`` the source says so (``on_status``) and the inlet keeps trying to recover
 the stream (pylsl ``recover=True``); the gap is reported when samples come back.
 """
+
 from __future__ import annotations
 
 import json
@@ -45,8 +46,10 @@ def _check_parts(parts: Sequence[str]) -> tuple[str, ...]:
         raise ConfigError("an LSL skin stream needs at least one part")
     for p in parts:
         if part_size(p) is None:
-            raise ConfigError(f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
-                              "(another array: give its taxel positions with --layout FILE)")
+            raise ConfigError(
+                f"unknown skin part {p!r}; known parts: {', '.join(SKIN_PART_SIZES)} "
+                "(another array: give its taxel positions with --layout FILE)"
+            )
     if len(set(parts)) != len(parts):
         raise ConfigError(f"a part appears twice: {parts}")
     return parts
@@ -119,8 +122,10 @@ def parts_of(info) -> tuple[str, ...] | None:
             except ValueError:  # BadInputError is one; so is a JSON error
                 raise BadInputError(f"{where} describes part {p!r} with a layout that cannot be read") from None
         if part_size(p) is None or size != str(part_size(p)):
-            raise BadInputError(f"{where} describes part {p!r} of size {size}, unknown here "
-                                "(an array of your own: give its taxel positions with --layout FILE)")
+            raise BadInputError(
+                f"{where} describes part {p!r} of size {size}, unknown here "
+                "(an array of your own: give its taxel positions with --layout FILE)"
+            )
         parts.append(p)
         child = child.next_sibling("part")
     return tuple(parts)
@@ -168,10 +173,18 @@ class LslSource:
             (the session uses them to act on an abort while the stream is down).
     """
 
-    def __init__(self, name: str | None = None, type: str | None = None, parts: Sequence[str] | None = None,
-                 resolve_timeout: float = 10.0, stall_s: float = 1.0, clock_update_s: float = 5.0,
-                 on_status: Callable[[str], None] | None = None, gap_periods: float = 1.5,
-                 idle_ticks: bool = False) -> None:
+    def __init__(
+        self,
+        name: str | None = None,
+        type: str | None = None,
+        parts: Sequence[str] | None = None,
+        resolve_timeout: float = 10.0,
+        stall_s: float = 1.0,
+        clock_update_s: float = 5.0,
+        on_status: Callable[[str], None] | None = None,
+        gap_periods: float = 1.5,
+        idle_ticks: bool = False,
+    ) -> None:
         import pylsl
 
         if name is None and type is None:
@@ -185,27 +198,35 @@ class LslSource:
         what = " and ".join(preds)
         found = pylsl.resolve_bypred(" and ".join(preds), 1, resolve_timeout)
         if not found:
-            raise LslError(f"no LSL stream with {what} found within {resolve_timeout:g} s "
-                           "(is the publisher running, e.g. 'touch-emotion simulate-skin --lsl <name>'?)")
+            raise LslError(
+                f"no LSL stream with {what} found within {resolve_timeout:g} s "
+                "(is the publisher running, e.g. 'touch-emotion simulate-skin --lsl <name>'?)"
+            )
         self._inlet = pylsl.StreamInlet(found[0], max_buflen=60, recover=True)
         try:
             info = self._inlet.info(timeout=resolve_timeout)  # the full info, with the description
         except Exception as exc:
             raise LslError(f"LSL stream with {what} found but its description could not be read: {exc}") from None
         if info.channel_format() != pylsl.cf_float32:
-            raise BadInputError(f"LSL stream {info.name()!r} sends channel format {info.channel_format()}, "
-                                "expected float32 (cf_float32)")
+            raise BadInputError(
+                f"LSL stream {info.name()!r} sends channel format {info.channel_format()}, "
+                "expected float32 (cf_float32)"
+            )
         described = parts_of(info)
         if described is not None and parts is not None and tuple(parts) != described:
             raise ConfigError(f"LSL stream {info.name()!r} carries {described}, not {tuple(parts)}")
         if described is None and parts is None:
-            raise ConfigError(f"LSL stream {info.name()!r} ({info.channel_count()} channels) does not name its "
-                              "skin parts; give the array's taxel positions with --layout FILE")
+            raise ConfigError(
+                f"LSL stream {info.name()!r} ({info.channel_count()} channels) does not name its "
+                "skin parts; give the array's taxel positions with --layout FILE"
+            )
         self.parts: tuple[str, ...] = _check_parts(described or parts)
         sizes = [part_size(p) for p in self.parts]
         if sum(sizes) != info.channel_count():
-            raise BadInputError(f"LSL stream {info.name()!r} has {info.channel_count()} channels; parts "
-                                f"{', '.join(self.parts)} need {sum(sizes)}")
+            raise BadInputError(
+                f"LSL stream {info.name()!r} has {info.channel_count()} channels; parts "
+                f"{', '.join(self.parts)} need {sum(sizes)}"
+            )
         self._bounds = np.cumsum([0] + sizes)
         self.stream_name = info.name()
         self.rate_hz = float(info.nominal_srate()) or SKIN_RATE_HZ
@@ -279,8 +300,10 @@ class LslSource:
                 if not stamps:
                     if not stalled and now - last_sample > self.stall_s:
                         stalled = True
-                        self.on_status(f"no samples from LSL stream {self.stream_name!r} for {self.stall_s:g} s "
-                                       "(publisher stopped?); paused, waiting for it to come back")
+                        self.on_status(
+                            f"no samples from LSL stream {self.stream_name!r} for {self.stall_s:g} s "
+                            "(publisher stopped?); paused, waiting for it to come back"
+                        )
                     if self.idle_ticks:
                         yield SourceIdle(now - last_sample)
                     continue
@@ -306,7 +329,7 @@ class LslSource:
                             seq += missing
                     stalled = False
                     for i, part in enumerate(self.parts):
-                        values = buf[k, self._bounds[i]:self._bounds[i + 1]].copy()
+                        values = buf[k, self._bounds[i] : self._bounds[i + 1]].copy()
                         yield SkinFrame(part, seq, t, t_receive, values)
                     last_t = t
                     seq += 1

@@ -11,6 +11,7 @@ import file (``.npz`` / ``.csv`` / ``.xdf``, its labelled segments), a yarpdatad
 recording (for grouped cross-validation) is the session's participant pseudonym, an import file's
 ``metadata["participant"]``, or the metadata key given by ``group_by``; else its file name.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -81,14 +82,19 @@ class Recording:
         (a session: its good frames, as ``Sensation`` is fed them). For searches that segment one
         recording many times (``calibrate``) with the batch ``segment``."""
         if self.reader is None:
-            return {self.part: (np.asarray(self.frames, np.float32), np.asarray(self.t, np.float64),
-                                np.arange(len(self.t)) if self.seq is None else np.asarray(self.seq))}
+            return {
+                self.part: (
+                    np.asarray(self.frames, np.float32),
+                    np.asarray(self.t, np.float64),
+                    np.arange(len(self.t)) if self.seq is None else np.asarray(self.seq),
+                )
+            }
         out = {}
         for part in self.parts:
             if self.kind == SESSION:
                 seq, t, v = self.reader.frame_arrays(part)
             else:
-                seq, t, v = self.reader.frame_arrays(part, limit=len(self.t) if self.t is not None else 2 ** 62)
+                seq, t, v = self.reader.frame_arrays(part, limit=len(self.t) if self.t is not None else 2**62)
             out[part] = (np.asarray(v, np.float32), np.asarray(t, np.float64), np.asarray(seq))
         return out
 
@@ -156,26 +162,44 @@ class _RecordingFrames:
         for i, rows in frame_rows(self.rec.frames):
             if i >= n:
                 break
-            values[i:i + len(rows)] = rows[:n - i]
+            values[i : i + len(rows)] = rows[: n - i]
         return self.rec.seq[:n], self.rec.t[:n], values
 
 
-def from_labelled_recording(rec: LabelledRecording, name: str, kind: str, sha: str, group_by: str | None,
-                            default: SensationParams | None = None) -> Recording:
+def from_labelled_recording(
+    rec: LabelledRecording, name: str, kind: str, sha: str, group_by: str | None, default: SensationParams | None = None
+) -> Recording:
     """A ``LabelledRecording`` (an import file's, Epi's) as a ``Recording``; its frames an array,
     or read lazily (``FrameChunks``: then segmented as a stream, in bounded memory)."""
     part = _array_part(rec, name)
     windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
     meta = rec.metadata or {}
-    info = {"sensor": meta.get("sensor"), "part": rec.part, "layout": None if rec.part else part,
-            "n_taxels": rec.n_taxels, "full_scale": rec.full_scale}
+    info = {
+        "sensor": meta.get("sensor"),
+        "part": rec.part,
+        "layout": None if rec.part else part,
+        "n_taxels": rec.n_taxels,
+        "full_scale": rec.full_scale,
+    }
     lazy = isinstance(rec.frames, FrameChunks)
     if lazy:
         info["rate_hz"] = estimate_rate(rec.t) if len(rec.t) > 1 else None  # what segment() takes from t
-    return Recording(name=name, kind=kind, sha256=sha, part=part, frames=None if lazy else rec.frames, t=rec.t,
-                     seq=rec.seq, windows=windows, group=_group(meta, group_by, name), info=info,
-                     reader=_RecordingFrames(rec, part) if lazy else None, parts=(part,) if lazy else (),
-                     default_sensation=default, metadata=dict(meta))
+    return Recording(
+        name=name,
+        kind=kind,
+        sha256=sha,
+        part=part,
+        frames=None if lazy else rec.frames,
+        t=rec.t,
+        seq=rec.seq,
+        windows=windows,
+        group=_group(meta, group_by, name),
+        info=info,
+        reader=_RecordingFrames(rec, part) if lazy else None,
+        parts=(part,) if lazy else (),
+        default_sensation=default,
+        metadata=dict(meta),
+    )
 
 
 def session_span(reader: SessionReader) -> tuple[float, float]:
@@ -195,8 +219,10 @@ def _annotated_windows(path: Path) -> tuple[list[tuple[float, float, str, int]],
     if not sets:
         return None
     if len(sets) > 1:
-        raise ConfigError(f"{path}: several annotation sets ({', '.join(p.stem for p in sets)}); a session is "
-                          "labelled by one: move the others out of its annotations/ folder")
+        raise ConfigError(
+            f"{path}: several annotation sets ({', '.join(p.stem for p in sets)}); a session is "
+            "labelled by one: move the others out of its annotations/ folder"
+        )
     doc = read_annotation_set(sets[0])
     windows = [(a["start"], a["end"], a["label"], k) for k, a in enumerate(doc["annotations"])]
     return windows, {"name": doc.get("name", sets[0].stem), **(doc.get("provenance") or {})}
@@ -217,12 +243,28 @@ def _from_session(path: Path, group_by: str | None) -> Recording:
         raise BadInputError(f"{path}: session.json lists no skin parts")
     recorded = meta.get("sensation")
     default = SensationParams.from_dict(recorded, source=f"{path} sensation") if isinstance(recorded, dict) else None
-    return Recording(name=path.name, kind=SESSION, sha256=_session_sha(path), part=parts[0], frames=None, t=None,
-                     seq=None, windows=windows, group=_group(meta, group_by, path.name),
-                     info={"sensor": "iCub skin (*_comp)", "parts": list(parts), "session_kind": session_kind(meta),
-                           "rate_hz": src.get("rate_hz"),
-                           "annotations": None if annotated is None else annotated[1]},
-                     reader=reader, parts=parts, default_sensation=default, metadata=dict(meta))
+    return Recording(
+        name=path.name,
+        kind=SESSION,
+        sha256=_session_sha(path),
+        part=parts[0],
+        frames=None,
+        t=None,
+        seq=None,
+        windows=windows,
+        group=_group(meta, group_by, path.name),
+        info={
+            "sensor": "iCub skin (*_comp)",
+            "parts": list(parts),
+            "session_kind": session_kind(meta),
+            "rate_hz": src.get("rate_hz"),
+            "annotations": None if annotated is None else annotated[1],
+        },
+        reader=reader,
+        parts=parts,
+        default_sensation=default,
+        metadata=dict(meta),
+    )
 
 
 class _DumperFrames:
@@ -257,21 +299,52 @@ def _from_dumper(path: Path, segments: list[Segment], group_by: str | None) -> R
     # the segments are checked as an import file's are (order, labels, inside the recording) on a
     # two-frame stand-in from the first to the last stamp: the frames themselves are only streamed
     last = dump.last_stamp()
-    span = last - dump.first_stamp if last is not None and last > dump.first_stamp else max([s.end for s in segments] + [1.0])
-    make_recording(np.zeros((2, dump.n_values), np.float32), np.array([0.0, span]), part=dump.part, segments=segments,
-                   allow_unknown_labels=True)
+    span = (
+        last - dump.first_stamp
+        if last is not None and last > dump.first_stamp
+        else max([s.end for s in segments] + [1.0])
+    )
+    make_recording(
+        np.zeros((2, dump.n_values), np.float32),
+        np.array([0.0, span]),
+        part=dump.part,
+        segments=segments,
+        allow_unknown_labels=True,
+    )
     windows = [(s.start, s.end, s.label, k) for k, s in enumerate(segments)]
-    meta = {"source": "yarpdatadumper", "folder": str(dump.path), "port": dump.info.port, "stamp": dump.info.stamp,
-            "t0_unix": dump.first_stamp}
-    return Recording(name=path.name, kind=DUMPER, sha256=source_sha256(dump.data), part=dump.part, frames=None,
-                     t=None, seq=None, windows=windows, group=_group(meta, group_by, path.name),
-                     info={"part": dump.part, "n_taxels": dump.n_values, "full_scale": COMP_FULL_SCALE,
-                           "rate_hz": dump.rate_hz},
-                     reader=_DumperFrames(dump), parts=(dump.part,), metadata=meta)
+    meta = {
+        "source": "yarpdatadumper",
+        "folder": str(dump.path),
+        "port": dump.info.port,
+        "stamp": dump.info.stamp,
+        "t0_unix": dump.first_stamp,
+    }
+    return Recording(
+        name=path.name,
+        kind=DUMPER,
+        sha256=source_sha256(dump.data),
+        part=dump.part,
+        frames=None,
+        t=None,
+        seq=None,
+        windows=windows,
+        group=_group(meta, group_by, path.name),
+        info={"part": dump.part, "n_taxels": dump.n_values, "full_scale": COMP_FULL_SCALE, "rate_hz": dump.rate_hz},
+        reader=_DumperFrames(dump),
+        parts=(dump.part,),
+        metadata=meta,
+    )
 
 
-def read_recording(path: str | os.PathLike, *, dataset: str | None = None, segments: str | None = None,
-                   group_by: str | None = None, allow_unknown_labels: bool = True, lazy: bool = True) -> Recording:
+def read_recording(
+    path: str | os.PathLike,
+    *,
+    dataset: str | None = None,
+    segments: str | None = None,
+    group_by: str | None = None,
+    allow_unknown_labels: bool = True,
+    lazy: bool = True,
+) -> Recording:
     """Read the recording at ``path``, whatever its kind (module docstring; one-line errors).
 
     Args:
@@ -283,8 +356,9 @@ def read_recording(path: str | os.PathLike, *, dataset: str | None = None, segme
     p = Path(path)
     if dataset == EPI_TOUCH:
         rec = epi_touch.load_epi_touch(p)
-        return from_labelled_recording(rec, p.name, EPI_TOUCH, source_sha256(p), group_by,
-                                       default=epi_touch.EPI_SENSATION)
+        return from_labelled_recording(
+            rec, p.name, EPI_TOUCH, source_sha256(p), group_by, default=epi_touch.EPI_SENSATION
+        )
     kind = recording_kind(p)
     if kind == SESSION:
         return _from_session(session_folder(p), group_by)
@@ -302,8 +376,14 @@ def read_recording(path: str | os.PathLike, *, dataset: str | None = None, segme
     raise ConfigError(f"{p} is neither a session folder (session.json) nor a yarpdatadumper folder (data.log)")
 
 
-def read_recordings(paths, *, dataset: str | None = None, segments: str | None = None,
-                    allow_unknown_labels: bool = True, group_by: str | None = None) -> list[Recording]:
+def read_recordings(
+    paths,
+    *,
+    dataset: str | None = None,
+    segments: str | None = None,
+    allow_unknown_labels: bool = True,
+    group_by: str | None = None,
+) -> list[Recording]:
     """The labelled recordings at ``paths`` (``train / evaluate / calibrate --from``): each read by
     ``read_recording``, each path once, each with labelled windows (with ``allow_unknown_labels``
     False: only touch types); one-line ``BadInputError`` / ``ConfigError`` for a bad one."""
@@ -316,8 +396,10 @@ def read_recordings(paths, *, dataset: str | None = None, segments: str | None =
         if not p.exists():
             raise BadInputError(f"--from: not found: {p}")
         if p.resolve() in seen:  # every --from adds its paths; one given twice would count twice
-            raise ConfigError(f"--from lists {p} twice (also as {seen[p.resolve()]}): its touches would count twice "
-                              "and cross-validation would test on touches it trained on")
+            raise ConfigError(
+                f"--from lists {p} twice (also as {seen[p.resolve()]}): its touches would count twice "
+                "and cross-validation would test on touches it trained on"
+            )
         seen[p.resolve()] = str(raw)
         rec = read_recording(p, dataset=dataset, segments=segments, group_by=group_by)
         if not rec.windows and rec.kind == SESSION:

@@ -8,6 +8,7 @@ the labelled trials): ``session_replay.SessionReplay`` (a session folder's MCAP)
 ``dumper_source.DumperReplay`` (yarpdatadumper folders); ``RecordedSource`` paces (``RecordedPace``),
 keeps the clock and stops when closed, the same for all of them.
 """
+
 from __future__ import annotations
 
 import os

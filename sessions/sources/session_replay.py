@@ -8,6 +8,7 @@ recorded order through ``recorder.SessionReader.frames()``, which reads every se
 session and recovers what it can of a truncated file. ``RecordedSource(realtime=True)`` replays at the recorded
 pace (source-time differences, on the wall clock), otherwise as fast as possible.
 """
+
 from __future__ import annotations
 
 import math
@@ -56,21 +57,28 @@ class SessionReplay:
             raise ConfigError(f"{folder}: the session metadata does not list its skin parts")
         unknown = [p for p in parts if part_size(p) is None]
         if unknown:
-            raise ConfigError(f"{folder}: the session streamed {', '.join(unknown)}, which is no iCub part, and it "
-                              "was recorded without the array's layout (session.json 'skin'); it cannot be replayed")
+            raise ConfigError(
+                f"{folder}: the session streamed {', '.join(unknown)}, which is no iCub part, and it "
+                "was recorded without the array's layout (session.json 'skin'); it cannot be replayed"
+            )
         self.parts = tuple(parts)
         rate = (self.reader.skin or {}).get("rate_hz") or src.get("rate_hz")
         self.rate_hz = float(rate if rate is not None else SKIN_RATE_HZ)
         self.folder = folder
         if next(iter(self.reader.frame_blocks()), None) is None:
-            why = "session.mcap is missing" if not (folder / "session.mcap").is_file() else \
-                "its MCAP holds no readable frame (empty, cut before the first frame, or not an MCAP file)"
+            why = (
+                "session.mcap is missing"
+                if not (folder / "session.mcap").is_file()
+                else "its MCAP holds no readable frame (empty, cut before the first frame, or not an MCAP file)"
+            )
             raise ConfigError(f"recorded session {folder} cannot be replayed: {why}")
 
     def describe(self, realtime: bool) -> str:
         """The source's one-line description (session metadata)."""
-        return (f"replay of recorded session {self.recorded_metadata.get('session_id', self.folder.name)} "
-                f"({self.folder}), {'recorded pace' if realtime else 'as fast as possible'}")
+        return (
+            f"replay of recorded session {self.recorded_metadata.get('session_id', self.folder.name)} "
+            f"({self.folder}), {'recorded pace' if realtime else 'as fast as possible'}"
+        )
 
     @property
     def collection(self) -> bool:
@@ -100,13 +108,16 @@ class SessionReplay:
         whole = labelled_windows(self.recorded_metadata)
         ends = [whole.get(int(r["trial"]), _window_end(r, self.rate_hz)) for r in rows]
         if thresholds:  # every recorded trial is one window (one instructed touch): thresholds turn within its class
-            given = balanced_thresholds([(str(r["instructed"]), [(float(r["t_start"]), e)]) for r, e in zip(rows, ends)],
-                                        thresholds)
+            given = balanced_thresholds(
+                [(str(r["instructed"]), [(float(r["t_start"]), e)]) for r, e in zip(rows, ends)], thresholds
+            )
             ths = [th for _label, th, _a, _b in given]  # in time order, as rows
         else:
             ths = [float(r["threshold"]) for r in rows]
-        return [LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
-                for r, th, e in zip(rows, ths, ends)]
+        return [
+            LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
+            for r, th, e in zip(rows, ths, ends)
+        ]
 
     def items(self) -> Iterator[tuple]:
         """``(part, seq, t, None, values)`` per recorded frame (delivered now: no receive time kept)."""

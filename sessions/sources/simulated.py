@@ -38,6 +38,7 @@ scheduled wall time, so a consumer's lag is ``time.time() - t_receive``); a cons
 for longer than ``STALL_S`` (a paused session) re-bases the schedule instead of getting a burst.
 Otherwise frames come as fast as they are taken.
 """
+
 from __future__ import annotations
 
 import time
@@ -90,10 +91,19 @@ class SimulatedParticipant:
             touch again and again until told to stop, as in a deciding session; 1: data collection).
     """
 
-    def __init__(self, parts: tuple[str, ...] = DEFAULT_PARTS, seed: int = 0, wrong_rate: float = 0.0,
-                 realtime: bool = False, t0: float = 0.0, seq0: int = 0,
-                 profile: ParticipantProfile | None = None, rate_hz: float = SKIN_RATE_HZ,
-                 population: PopulationParameters | None = None, touches_per_instruction: int = 0):
+    def __init__(
+        self,
+        parts: tuple[str, ...] = DEFAULT_PARTS,
+        seed: int = 0,
+        wrong_rate: float = 0.0,
+        realtime: bool = False,
+        t0: float = 0.0,
+        seq0: int = 0,
+        profile: ParticipantProfile | None = None,
+        rate_hz: float = SKIN_RATE_HZ,
+        population: PopulationParameters | None = None,
+        touches_per_instruction: int = 0,
+    ):
         parts = tuple(parts)
         if not parts:
             raise ConfigError("the simulated participant needs at least one skin part")
@@ -115,8 +125,10 @@ class SimulatedParticipant:
         self._now = self.profile  # the profile at the current trial (drifted)
         # touches drawn at the stream's own rate (frames per press time, drift clock)
         params = PARAMETERS if self.rate_hz == PARAMETERS.rate_hz else replace(PARAMETERS, rate_hz=self.rate_hz)
-        self._skins = {p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile, params)
-                       for i, p in enumerate(parts)}
+        self._skins = {
+            p: SyntheticSkin(p, np.random.default_rng([self.seed, 1, i]), self.profile, params)
+            for i, p in enumerate(parts)
+        }
         for skin in self._skins.values():
             skin.frames_emitted = int(seq0)  # drift continues where an interrupted session left it
         self._tick = int(seq0)

@@ -21,6 +21,7 @@ Times: ``SkinFrame.t`` is the sender's envelope time (s since the Unix epoch on 
 the receive time when the sender sets no envelope (skinManager's ``_comp`` ports);
 ``t_receive`` is ``time.time()`` at receipt. ``seq`` is the envelope count, else a local count.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -86,8 +87,10 @@ def resolve_ports(spec: str | Sequence[str], robot: str = "icub", arrays: Sequen
     if arrays:
         others = [p for p in ports if not is_skin_port(p)]
         if len(others) != len(arrays):
-            raise ConfigError(f"--layout gives {len(arrays)} array(s) for {len(others)} port(s) that are not iCub "
-                              f"skin ports ({', '.join(others) or 'none'}); give one port per array")
+            raise ConfigError(
+                f"--layout gives {len(arrays)} array(s) for {len(others)} port(s) that are not iCub "
+                f"skin ports ({', '.join(others) or 'none'}); give one port per array"
+            )
         for p in others:
             if not p.startswith("/") or any(c.isspace() for c in p):
                 raise ConfigError(f"not a YARP port name: {p!r} (e.g. /myrobot/tactile)")
@@ -225,11 +228,15 @@ class _BindingsReader(_Reader):
     def connect(self):
         yarp = self._yarp
         if not yarp.Network.exists(self.port, True):
-            raise PortNotFound(f"YARP port {self.port} is not registered on the name server at {self.source.name_server}")
+            raise PortNotFound(
+                f"YARP port {self.port} is not registered on the name server at {self.source.name_server}"
+            )
         p = yarp.BufferedPortVector()
         p.setStrict(True)  # queue every message; the default keeps only the newest and drops the rest
         if not open_port(p, self.local):
-            raise YarpError(f"cannot open local port {self.local} (is the name server at {self.source.name_server} up?)")
+            raise YarpError(
+                f"cannot open local port {self.local} (is the name server at {self.source.name_server} up?)"
+            )
         if not yarp.Network.connect(self.port, self.local, "tcp", True):
             p.close()
             raise ConnectionLost(f"cannot connect {self.port} -> {self.local}")
@@ -330,8 +337,10 @@ class YarpSource:
         self.read_timeout = read_timeout
         self.reconnect_initial, self.reconnect_max = reconnect_initial, reconnect_max
         self.on_status = on_status or (lambda text: print(f"yarp: {text}", file=sys.stderr, flush=True))
-        self.description = (f"live YARP {', '.join(self.ports)} via {self.name_server} "
-                            f"({'official bindings' if backend == 'bindings' else 'pure-Python tcp carrier'})")
+        self.description = (
+            f"live YARP {', '.join(self.ports)} via {self.name_server} "
+            f"({'official bindings' if backend == 'bindings' else 'pure-Python tcp carrier'})"
+        )
         self.realtime = True  # a live stream: frames come at the sender's pace
         self.idle_ticks = bool(idle_ticks)
         self.status: str = "connecting"

@@ -6,6 +6,7 @@ into the YARP config folder (``~/.config/yarp`` by default), which would change 
 every later YARP program on the machine uses. With an explicit ``host:port`` we therefore point
 ``YARP_CONFIG_HOME`` of this process at a private temporary folder first (removed at exit).
 """
+
 from __future__ import annotations
 
 import atexit
@@ -66,4 +67,3 @@ def open_port(port, name: str, attempts: int = 5) -> bool:
         if port.open(contact, True):
             return True
     return False
-

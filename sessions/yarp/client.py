@@ -14,6 +14,7 @@ Wire facts are the ones checked against real YARP 3.5.0 (docs/icub.md 5.0):
 * RPC (the face): ``CONNACK <name>\\n`` -> ``Welcome``; ``d\\n<command>\\n`` -> reply lines such as
   ``[ok]`` then ``<ACK>``.
 """
+
 from __future__ import annotations
 
 import math
@@ -79,7 +80,9 @@ def query_port(name: str, server: NameServer, timeout: float = 3.0) -> PortAddre
     try:
         sock = socket.create_connection((server.host, server.port), timeout=timeout)
     except OSError as exc:
-        raise YarpError(f"cannot reach the YARP name server at {server} ({server.origin}): {exc.strerror or exc}") from None
+        raise YarpError(
+            f"cannot reach the YARP name server at {server} ({server.origin}): {exc.strerror or exc}"
+        ) from None
     with sock:
         try:
             sock.sendall(b"CONNECT touch-emotion\n")
@@ -130,7 +133,9 @@ class VectorReader:
         try:
             self._sock = socket.create_connection((address.host, address.port), timeout=timeout)
         except OSError as exc:
-            raise ConnectionLost(f"cannot connect to {address.name} at {address.host}:{address.port}: {exc.strerror or exc}") from None
+            raise ConnectionLost(
+                f"cannot connect to {address.name} at {address.host}:{address.port}: {exc.strerror or exc}"
+            ) from None
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._buf = bytearray(1 << 17)
         self._pos = self._end = 0  # unread bytes are self._buf[_pos:_end]
@@ -142,8 +147,9 @@ class VectorReader:
                 raise YarpError(f"{address.name} did not answer the tcp carrier handshake (got {bytes(reply)!r})")
             # one message holding the port command "r": reverse the connection, the port streams to us
             command = b"\0\0\0\0~r\0\x01"
-            self._sock.sendall(MESSAGE_MAGIC + bytes([1, 1]) + b"\xff" * 8 + struct.pack("<i", len(command))
-                               + b"\0\0\0\0" + command)
+            self._sock.sendall(
+                MESSAGE_MAGIC + bytes([1, 1]) + b"\xff" * 8 + struct.pack("<i", len(command)) + b"\0\0\0\0" + command
+            )
         except BaseException:
             self._sock.close()
             raise
@@ -156,7 +162,7 @@ class VectorReader:
         """
         if self._end - self._pos < n:
             self._fill(n)
-        view = memoryview(self._buf)[self._pos:self._pos + n]
+        view = memoryview(self._buf)[self._pos : self._pos + n]
         self._pos += n
         return view
 
@@ -166,15 +172,15 @@ class VectorReader:
             raise YarpError(f"{self.address.name}: message of {n} bytes is not a skin vector")
         if len(self._buf) < max(n, 1 << 16) * 2:
             grown = bytearray(max(n, 1 << 16) * 2)
-            grown[:pending] = self._buf[self._pos:self._end]
+            grown[:pending] = self._buf[self._pos : self._end]
             self._buf = grown
         elif self._pos:
-            self._buf[:pending] = self._buf[self._pos:self._end]  # keep the unread tail at the front
+            self._buf[:pending] = self._buf[self._pos : self._end]  # keep the unread tail at the front
         self._pos, self._end = 0, pending
         view = memoryview(self._buf)
         while self._end < n:
             try:
-                k = self._sock.recv_into(view[self._end:])
+                k = self._sock.recv_into(view[self._end :])
             except TimeoutError:
                 if self._end:
                     raise ConnectionLost(f"{self.address.name}: stalled in the middle of a message") from None
@@ -224,7 +230,7 @@ class VectorReader:
         seq = stamp = None
         offset = 8
         if kind == 0:  # a string command: "D <seq> <time>" / "d <seq> <time>" with an envelope, or q, ...
-            text = bytes(body[8:8 + length]).split(b"\0", 1)[0].decode(errors="replace").split()
+            text = bytes(body[8 : 8 + length]).split(b"\0", 1)[0].decode(errors="replace").split()
             offset = 8 + length
             if not text or text[0] not in ("d", "D", "do"):
                 if text and text[0] == "q":
@@ -243,9 +249,7 @@ class VectorReader:
             raise YarpError(f"{self.address.name}: data message without a Bottle")
         tag, count = struct.unpack_from("<ii", body, offset)
         if tag not in FLOAT64_LIST_TAGS:
-            raise YarpError(
-                f"{self.address.name}: not a Vector of float64 (Bottle tag {tag}; expected 266 or 276)"
-            )
+            raise YarpError(f"{self.address.name}: not a Vector of float64 (Bottle tag {tag}; expected 266 or 276)")
         offset += 8
         if count < 0 or len(body) < offset + 8 * count:
             raise YarpError(f"{self.address.name}: Vector of {count} values but only {len(body) - offset} bytes")
@@ -273,7 +277,9 @@ class RpcClient:
         try:
             self._sock = socket.create_connection((address.host, address.port), timeout=timeout)
         except OSError as exc:
-            raise ConnectionLost(f"cannot connect to {address.name} at {address.host}:{address.port}: {exc.strerror or exc}") from None
+            raise ConnectionLost(
+                f"cannot connect to {address.name} at {address.host}:{address.port}: {exc.strerror or exc}"
+            ) from None
         try:
             self._sock.sendall(f"CONNACK {name}\n".encode())
             welcome = _recv_line(self._sock)

@@ -5,6 +5,7 @@
 or the first line of ``yarp_namespace.conf``) has its own file, the namespace with every
 non-alphanumeric character replaced by ``_`` plus ``.conf``.
 """
+
 from __future__ import annotations
 
 import os

@@ -1,4 +1,5 @@
 """iCub skin port names <-> our skin part names (docs/icub.md 1.1)."""
+
 from __future__ import annotations
 
 import re

@@ -44,20 +44,59 @@ grouped cross-validation of learning the participant, through ``in_order.in_orde
 recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``, with the
 ``--sensation auto`` search).
 """
-from .baselines import (AUTHORS_RAW_SVM_ACCURACY, BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn,
-                        sklearn_feature_model)
+
+from .baselines import (
+    AUTHORS_RAW_SVM_ACCURACY,
+    BASELINES,
+    SKLEARN_BASELINES,
+    raw_svm_predictions,
+    require_sklearn,
+    sklearn_feature_model,
+)
 from .classes import parse_mapping, resolve_classes
 from .cross_validation import evaluate
 from .folds import FoldSplit, fold_splits, grouped_folds, stratified_folds
 from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
-from .report import (IN_ORDER_COLUMNS, SUMMARY_COLUMNS, build_report, feature_rows, in_order_rows, summary_text,
-                     write_evaluation)
+from .report import (
+    IN_ORDER_COLUMNS,
+    SUMMARY_COLUMNS,
+    build_report,
+    feature_rows,
+    in_order_rows,
+    summary_text,
+    write_evaluation,
+)
 from .results import EvaluationResult, SingleResult
 from .scores import balanced_accuracy, feature_ranges, fold_interval
 
-__all__ = ["AUTHORS_RAW_SVM_ACCURACY", "BASELINES", "IN_ORDER_COLUMNS", "SKLEARN_BASELINES", "SUMMARY_COLUMNS",
-           "EvaluationResult", "FoldSplit", "feature_rows", "InOrderResults", "RepeatedInOrderResults", "SingleResult",
-           "balanced_accuracy", "build_report", "evaluate", "feature_ranges", "fold_interval", "fold_splits",
-           "grouped_folds", "in_order_rows", "in_order_trials", "parse_mapping", "raw_svm_predictions",
-           "repeated_in_order_trials", "require_sklearn", "resolve_classes", "sklearn_feature_model",
-           "stratified_folds", "summary_text", "write_evaluation"]
+__all__ = [
+    "AUTHORS_RAW_SVM_ACCURACY",
+    "BASELINES",
+    "IN_ORDER_COLUMNS",
+    "SKLEARN_BASELINES",
+    "SUMMARY_COLUMNS",
+    "EvaluationResult",
+    "FoldSplit",
+    "feature_rows",
+    "InOrderResults",
+    "RepeatedInOrderResults",
+    "SingleResult",
+    "balanced_accuracy",
+    "build_report",
+    "evaluate",
+    "feature_ranges",
+    "fold_interval",
+    "fold_splits",
+    "grouped_folds",
+    "in_order_rows",
+    "in_order_trials",
+    "parse_mapping",
+    "raw_svm_predictions",
+    "repeated_in_order_trials",
+    "require_sklearn",
+    "resolve_classes",
+    "sklearn_feature_model",
+    "stratified_folds",
+    "summary_text",
+    "write_evaluation",
+]

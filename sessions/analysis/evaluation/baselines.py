@@ -2,6 +2,7 @@
 
 scikit-learn (a runtime dependency since the shrinkage class covariances) is imported lazily.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,8 +20,10 @@ def require_sklearn():
     try:
         import sklearn  # noqa: F401
     except ImportError:
-        raise ConfigError("the svm, logreg and raw-svm baselines need scikit-learn (a test/benchmark dependency: "
-                          "pip install -e '.[test]'), or choose --baselines gaussian") from None
+        raise ConfigError(
+            "the svm, logreg and raw-svm baselines need scikit-learn (a test/benchmark dependency: "
+            "pip install -e '.[test]'), or choose --baselines gaussian"
+        ) from None
 
 
 def sklearn_feature_model(kind: str):

@@ -32,6 +32,7 @@ trials. A last search on all groups gives the settings written out.
 Modules: ``calibration_space`` (the space, from the data), ``calibration_streams`` (streams as arrays,
 contacts per settings: the cost), ``calibration_scores`` (scores, selection), this one (the searches).
 """
+
 from __future__ import annotations
 
 import math
@@ -46,14 +47,22 @@ from perception.errors import BadInputError, ConfigError
 from perception.sensation_settings import SensationParams
 
 from .folds import stratified_folds
-from .calibration_scores import (DEFAULT_TOLERANCE, SELECTION_RULE, Candidate, choose, inner_folds, live_summary,
-                                 match_scores, pool, split_trials)
+from .calibration_scores import (
+    DEFAULT_TOLERANCE,
+    SELECTION_RULE,
+    Candidate,
+    choose,
+    inner_folds,
+    live_summary,
+    match_scores,
+    pool,
+    split_trials,
+)
 from .calibration_space import SearchSpace
 from .calibration_streams import StreamCache, Touches, fitted, segmented
 
 #: Default belief thresholds of the search and of the estimate (``--threshold``).
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.9,)
-
 
 
 @dataclass(eq=False)
@@ -65,9 +74,21 @@ class SearchResult:
     folds: str
 
 
-def search(cache: StreamCache, touches: Touches, space: SearchSpace, units: np.ndarray, *, label: str,
-           n_trials: int, seed: int, thresholds, max_contacts: int, n_folds: int = 5,
-           tolerance: float = DEFAULT_TOLERANCE, progress: Callable[[], None] | None = None) -> SearchResult:
+def search(
+    cache: StreamCache,
+    touches: Touches,
+    space: SearchSpace,
+    units: np.ndarray,
+    *,
+    label: str,
+    n_trials: int,
+    seed: int,
+    thresholds,
+    max_contacts: int,
+    n_folds: int = 5,
+    tolerance: float = DEFAULT_TOLERANCE,
+    progress: Callable[[], None] | None = None,
+) -> SearchResult:
     """One search (Optuna, multi-objective TPE, ``seed``) scored on the touches ``units`` only (bool (N,)):
     their streams are segmented, the fitted state learnt from those streams' idle frames, and the live
     accuracy measured by ``inner_folds`` over those touches."""
@@ -86,12 +107,27 @@ def search(cache: StreamCache, touches: Touches, space: SearchSpace, units: np.n
             sens, fs, cov = space.candidate(params)
             X, owner, counts, outside = segmented(cache, touches, streams, fitted(sens, cache, streams))
             match = match_scores(counts, outside, touches, units)
-            silent = [touches.classes[k] for k in np.unique(touches.cls[units & (touches.cls >= 0)])
-                      if not np.any(counts[units & (touches.cls == k)] > 0)]
+            silent = [
+                touches.classes[k]
+                for k in np.unique(touches.cls[units & (touches.cls >= 0)])
+                if not np.any(counts[units & (touches.cls == k)] > 0)
+            ]
             if silent:  # no model of every class can be trained on these settings
                 raise ConfigError(f"no contact for any touch of {', '.join(silent)}")
-            parts = [split_trials(X, owner, touches, units & (folds != f) & (folds >= 0), folds == f, fs, cov,
-                                  thresholds, max_contacts) for f in np.unique(folds[folds >= 0])]
+            parts = [
+                split_trials(
+                    X,
+                    owner,
+                    touches,
+                    units & (folds != f) & (folds >= 0),
+                    folds == f,
+                    fs,
+                    cov,
+                    thresholds,
+                    max_contacts,
+                )
+                for f in np.unique(folds[folds >= 0])
+            ]
             live = live_summary(pool(parts), thresholds)
             error = ""
         except (ConfigError, BadInputError, np.linalg.LinAlgError) as exc:
@@ -126,8 +162,12 @@ class StreamSource:
 
         from ..parallel import worker_cache
 
-        return worker_cache(("calibrate-streams", self), lambda: StreamCache(read_recordings(
-            list(self.paths), dataset=self.dataset, segments=self.segments, group_by=self.group_by)))
+        return worker_cache(
+            ("calibrate-streams", self),
+            lambda: StreamCache(
+                read_recordings(list(self.paths), dataset=self.dataset, segments=self.segments, group_by=self.group_by)
+            ),
+        )
 
 
 def _search_task(shared, units: np.ndarray, label: str, seed: int, opts: dict, progress=None):
@@ -167,24 +207,55 @@ class CalibrationResult:
         if self.final is None:
             return None
         c = self.final.chosen
-        return {"sensation": c.sensation.to_dict(), "feature_set": c.feature_set,
-                "features": list(FEATURE_SETS[c.feature_set]), "covariance": c.covariance, "params": c.params,
-                "match": c.match, "live": c.live, "candidate": c.number}
+        return {
+            "sensation": c.sensation.to_dict(),
+            "feature_set": c.feature_set,
+            "features": list(FEATURE_SETS[c.feature_set]),
+            "covariance": c.covariance,
+            "params": c.params,
+            "match": c.match,
+            "live": c.live,
+            "candidate": c.number,
+        }
 
     def to_dict(self, candidates: bool = True) -> dict:
-        out = {"format": "touch-emotion/calibration", "thresholds": list(self.thresholds), "classes": list(self.classes),
-               "chosen": self.chosen_dict(), "nested": self.nested, "outer_folds": self.outer,
-               "selection": SELECTION_RULE, "space": self.space.to_dict(), "settings": self.settings, "info": self.info}
+        out = {
+            "format": "touch-emotion/calibration",
+            "thresholds": list(self.thresholds),
+            "classes": list(self.classes),
+            "chosen": self.chosen_dict(),
+            "nested": self.nested,
+            "outer_folds": self.outer,
+            "selection": SELECTION_RULE,
+            "space": self.space.to_dict(),
+            "settings": self.settings,
+            "info": self.info,
+        }
         if candidates:
             out["candidates"] = [c.to_dict() for c in self.candidates]
         return out
 
 
-def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int = 50, seed: int = 0,
-              thresholds=DEFAULT_THRESHOLDS, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, n_folds: int = 5,
-              tolerance: float = DEFAULT_TOLERANCE, feature_sets=None, covariances=None, base: SensationParams | None = None,
-              nested: bool = True, final: bool = True, progress=None, cache: StreamCache | None = None,
-              engine=None, source: StreamSource | None = None) -> CalibrationResult:
+def calibrate(
+    streams,
+    *,
+    mapping: dict[str, str] | None = None,
+    n_trials: int = 50,
+    seed: int = 0,
+    thresholds=DEFAULT_THRESHOLDS,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    n_folds: int = 5,
+    tolerance: float = DEFAULT_TOLERANCE,
+    feature_sets=None,
+    covariances=None,
+    base: SensationParams | None = None,
+    nested: bool = True,
+    final: bool = True,
+    progress=None,
+    cache: StreamCache | None = None,
+    engine=None,
+    source: StreamSource | None = None,
+) -> CalibrationResult:
     """The nested calibration (module docstring) of labelled streams (``sessions.sources.recorded.read_recordings``).
 
     Args:
@@ -244,10 +315,19 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
     local = engine.backend == "serial"
     if not local and source is None:
         raise ConfigError("calibrate on parallel workers needs the streams' source (StreamSource) to read them there")
-    opts = {"n_trials": n_trials, "thresholds": thresholds, "max_contacts": max_contacts, "n_folds": n_folds,
-            "tolerance": tolerance}
-    tasks = [Task(f"search-{i}", _search_task, (units, label, sd, opts, progress if local else None), cost=float(
-        units.sum())) for i, (label, units, sd) in enumerate(specs)]
+    opts = {
+        "n_trials": n_trials,
+        "thresholds": thresholds,
+        "max_contacts": max_contacts,
+        "n_folds": n_folds,
+        "tolerance": tolerance,
+    }
+    tasks = [
+        Task(
+            f"search-{i}", _search_task, (units, label, sd, opts, progress if local else None), cost=float(units.sum())
+        )
+        for i, (label, units, sd) in enumerate(specs)
+    ]
     done = [r.value for r in engine.map(tasks, shared=(cache if local else source, touches, space))]
     if not local:  # the workers' own copies of the cache did these segmentations
         cache.misses += sum(d[1] for d in done)
@@ -271,22 +351,44 @@ def calibrate(streams, *, mapping: dict[str, str] | None = None, n_trials: int =
         rep = split_trials(X, owner, touches, train, test, c.feature_set, c.covariance, thresholds, max_contacts)
         parts.append(rep)
         test_streams = sorted(set(touches.stream[test].tolist()))
-        outer.append({"fold": int(f), "held_out": held, "search": label, "inner_folds": res.folds,
-                      "candidate": c.number, "sensation": c.sensation.to_dict(), "feature_set": c.feature_set,
-                      "covariance": c.covariance, "inner_match": c.match, "inner_live": c.live,
-                      "test_match": match_scores(counts, {i: outside[i] for i in test_streams}, touches, test),
-                      "test_live": live_summary(rep, thresholds)})
+        outer.append(
+            {
+                "fold": int(f),
+                "held_out": held,
+                "search": label,
+                "inner_folds": res.folds,
+                "candidate": c.number,
+                "sensation": c.sensation.to_dict(),
+                "feature_set": c.feature_set,
+                "covariance": c.covariance,
+                "inner_match": c.match,
+                "inner_live": c.live,
+                "test_match": match_scores(counts, {i: outside[i] for i in test_streams}, touches, test),
+                "test_live": live_summary(rep, thresholds),
+            }
+        )
     estimate = live_summary(pool(parts), thresholds) if nested else {}
-    settings = {"trials_per_search": int(n_trials), "seed": int(seed), "sampler": "optuna TPESampler (multi-objective)",
-                "outer": outer_kind, "tolerance": float(tolerance), "max_contacts": int(max_contacts),
-                "folds_without_groups": int(n_folds), "groups": groups, "selection": SELECTION_RULE}
-    info = {"timing": {"space_s": t_space, "total_s": time.perf_counter() - t0},
-            "segmentations": cache.misses, "cache_hits": cache.hits, "touches": int(len(touches.stream)),
-            "touches_used": int(used.sum())}
+    settings = {
+        "trials_per_search": int(n_trials),
+        "seed": int(seed),
+        "sampler": "optuna TPESampler (multi-objective)",
+        "outer": outer_kind,
+        "tolerance": float(tolerance),
+        "max_contacts": int(max_contacts),
+        "folds_without_groups": int(n_folds),
+        "groups": groups,
+        "selection": SELECTION_RULE,
+    }
+    info = {
+        "timing": {"space_s": t_space, "total_s": time.perf_counter() - t0},
+        "segmentations": cache.misses,
+        "cache_hits": cache.hits,
+        "touches": int(len(touches.stream)),
+        "touches_used": int(used.sum()),
+    }
     return CalibrationResult(thresholds, touches.classes, estimate, outer, searches, final_res, space, settings, info)
 
 
 def final_sensation(result: CalibrationResult, cache: StreamCache) -> SensationParams:
     """The final search's settings with any fitted state learnt on every stream."""
     return fitted(result.final.chosen.sensation, cache, range(len(cache.streams)))
-

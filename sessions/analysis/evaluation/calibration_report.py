@@ -1,6 +1,7 @@
 """The calibration's report (``calibrate --report DIR``): ``calibration.json`` / ``.md`` / ``.html``,
 ``candidates.csv`` (every candidate tried and its scores), ``nested.csv`` (the estimate per threshold,
 and per outer fold) and ``candidates.png`` (match against live accuracy, per search)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,10 +12,26 @@ from ..reports.writers import Report, write_csv, write_html, write_json, write_m
 from .calibration import CalibrationResult
 from .calibration_scores import SELECTION_RULE
 
-NESTED_COLUMNS = ["held_out", "threshold", "trials", "accuracy", "ci_low", "ci_high", "balanced_accuracy",
-                  "contacts_per_decision", "touches_per_decision", "forced"]
-NESTED_FORMATS = {"accuracy": ".4f", "ci_low": ".4f", "ci_high": ".4f", "balanced_accuracy": ".4f",
-                  "contacts_per_decision": ".3f", "touches_per_decision": ".3f"}
+NESTED_COLUMNS = [
+    "held_out",
+    "threshold",
+    "trials",
+    "accuracy",
+    "ci_low",
+    "ci_high",
+    "balanced_accuracy",
+    "contacts_per_decision",
+    "touches_per_decision",
+    "forced",
+]
+NESTED_FORMATS = {
+    "accuracy": ".4f",
+    "ci_low": ".4f",
+    "ci_high": ".4f",
+    "balanced_accuracy": ".4f",
+    "contacts_per_decision": ".3f",
+    "touches_per_decision": ".3f",
+}
 
 
 def nested_rows(result: CalibrationResult) -> list[dict]:
@@ -23,10 +40,20 @@ def nested_rows(result: CalibrationResult) -> list[dict]:
 
     def add(name: str, live: dict) -> None:
         for v in live.values():
-            rows.append({"held_out": name, "threshold": v["threshold"], "trials": v["trials"],
-                         "accuracy": v["accuracy"], "ci_low": v["ci_wilson"][0], "ci_high": v["ci_wilson"][1],
-                         "balanced_accuracy": v["balanced_accuracy"], "contacts_per_decision": v["contacts_per_decision"],
-                         "touches_per_decision": v["touches_per_decision"], "forced": v["forced"]})
+            rows.append(
+                {
+                    "held_out": name,
+                    "threshold": v["threshold"],
+                    "trials": v["trials"],
+                    "accuracy": v["accuracy"],
+                    "ci_low": v["ci_wilson"][0],
+                    "ci_high": v["ci_wilson"][1],
+                    "balanced_accuracy": v["balanced_accuracy"],
+                    "contacts_per_decision": v["contacts_per_decision"],
+                    "touches_per_decision": v["touches_per_decision"],
+                    "forced": v["forced"],
+                }
+            )
 
     add("all outer folds (nested estimate)", result.nested)
     for o in result.outer:
@@ -56,8 +83,14 @@ def candidates_png(result: CalibrationResult) -> bytes:
         ax.scatter(x, y, s=14, alpha=0.6, color=cmap(k % 10), label=s.label)
         ch = s.chosen
         if np.isfinite(ch.accuracy):
-            ax.scatter([max(ch.match["match"], -1.0)], [100 * ch.accuracy], s=120, facecolors="none",
-                       edgecolors=cmap(k % 10), linewidths=2)
+            ax.scatter(
+                [max(ch.match["match"], -1.0)],
+                [100 * ch.accuracy],
+                s=120,
+                facecolors="none",
+                edgecolors=cmap(k % 10),
+                linewidths=2,
+            )
     ax.set_xlabel("contact match (one - missed - outside), clipped at -1")
     th = ", ".join(f"{t:g}" for t in result.thresholds)
     ax.set_ylabel(f"inner live accuracy at {th} (%)")
@@ -70,26 +103,42 @@ def candidates_png(result: CalibrationResult) -> bytes:
 def build_report(result: CalibrationResult, images=()) -> Report:
     rep = Report("Calibration: nested grouped search of sensation settings and feature set")
     s = result.settings
-    rep.para(f"Outer loop: {s['outer']}; {s['trials_per_search']} candidates per search (Optuna, seed {s['seed']}); "
-             f"thresholds {', '.join(f'{t:g}' for t in result.thresholds)}; classes {', '.join(result.classes)}.")
+    rep.para(
+        f"Outer loop: {s['outer']}; {s['trials_per_search']} candidates per search (Optuna, seed {s['seed']}); "
+        f"thresholds {', '.join(f'{t:g}' for t in result.thresholds)}; classes {', '.join(result.classes)}."
+    )
     rep.para(f"Selection: {SELECTION_RULE} (tolerance {s['tolerance']:g}).")
     rep.heading("Nested estimate (no setting chosen on the group it is tested on)")
     if not result.nested:
         rep.para("Not run (--no-nested): the final search's inner scores below are optimistic, not an estimate.")
-    rep.table("Live protocol in order, pooled over the outer folds and per held-out group", nested_rows(result),
-              NESTED_COLUMNS, raw_headers=True, formats={"accuracy": "percent", "ci_low": "percent", "ci_high": "percent",
-                                                          "balanced_accuracy": "percent", "contacts_per_decision": ".2f",
-                                                          "touches_per_decision": ".2f"})
+    rep.table(
+        "Live protocol in order, pooled over the outer folds and per held-out group",
+        nested_rows(result),
+        NESTED_COLUMNS,
+        raw_headers=True,
+        formats={
+            "accuracy": "percent",
+            "ci_low": "percent",
+            "ci_high": "percent",
+            "balanced_accuracy": "percent",
+            "contacts_per_decision": ".2f",
+            "touches_per_decision": ".2f",
+        },
+    )
     chosen = result.chosen_dict()
     if chosen:
         rep.heading("Chosen settings (final search on all groups)")
         sens = chosen["sensation"]
-        rep.items([f"feature set: {chosen['feature_set']} ({', '.join(chosen['features'])})",
-                   f"covariance: {chosen['covariance'] or 'ml (the model has no other)'}",
-                   "sensation: " + ", ".join(f"{k} {v}" for k, v in sens.items()
-                                             if k not in ("format", "version", "taxel_floor")),
-                   f"match {chosen['match']['match']:.3f} (one {chosen['match']['one']:.3f}, missed "
-                   f"{chosen['match']['missed']:.3f}, outside {chosen['match']['outside']:.3f})"])
+        rep.items(
+            [
+                f"feature set: {chosen['feature_set']} ({', '.join(chosen['features'])})",
+                f"covariance: {chosen['covariance'] or 'ml (the model has no other)'}",
+                "sensation: "
+                + ", ".join(f"{k} {v}" for k, v in sens.items() if k not in ("format", "version", "taxel_floor")),
+                f"match {chosen['match']['match']:.3f} (one {chosen['match']['one']:.3f}, missed "
+                f"{chosen['match']['missed']:.3f}, outside {chosen['match']['outside']:.3f})",
+            ]
+        )
     for o in result.outer:
         rep.para(f"{o['search']}: candidate {o['candidate']} ({o['feature_set']}; inner folds {o['inner_folds']})")
     for title, png, name in images:
@@ -108,9 +157,11 @@ def write_calibration(result: CalibrationResult, out_dir, plots: bool = True) ->
     images = [("candidates.png", "Candidates: contact match vs live accuracy", candidates_png(result))] if plots else []
     rep = build_report(result, [(t, png, n) for n, t, png in images])
     rows = candidate_rows(result)
-    written = [write_json(out / "calibration.json", result.to_dict()),
-               write_markdown(out / "calibration.md", rep, image_dir="."),
-               write_html(out / "calibration.html", rep),
-               write_csv(out / "candidates.csv", rows, list(rows[0].keys()) if rows else None),
-               write_csv(out / "nested.csv", nested_rows(result), NESTED_COLUMNS, NESTED_FORMATS)]
+    written = [
+        write_json(out / "calibration.json", result.to_dict()),
+        write_markdown(out / "calibration.md", rep, image_dir="."),
+        write_html(out / "calibration.html", rep),
+        write_csv(out / "candidates.csv", rows, list(rows[0].keys()) if rows else None),
+        write_csv(out / "nested.csv", nested_rows(result), NESTED_COLUMNS, NESTED_FORMATS),
+    ]
     return written + [out / name for name, _, _ in images]  # the PNGs: written beside calibration.md

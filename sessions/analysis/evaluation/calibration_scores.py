@@ -1,6 +1,7 @@
 """Scores of a calibration candidate (contact match, live accuracy over inner folds) and the selection
 rule (``choose``); definitions in ``sessions.analysis.evaluation.calibration``'s docstring and
 docs/CALIBRATION.md."""
+
 from __future__ import annotations
 
 
@@ -19,16 +20,16 @@ from .calibration_streams import Touches
 from .in_order import RepeatedInOrderResults, repeated_in_order_trials
 
 
-
 #: Default match tolerance of the selection rule (fraction of touches).
 DEFAULT_TOLERANCE = 0.1
 #: What the selection rule is, for reports and the model file.
-SELECTION_RULE = ("candidates whose contact match (one - missed - outside) is within the tolerance of the best "
-                  "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
-                  "within one standard error of the best (one-standard-error rule); among those the fewest "
-                  "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
-                  "higher match, earlier candidate")
-
+SELECTION_RULE = (
+    "candidates whose contact match (one - missed - outside) is within the tolerance of the best "
+    "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
+    "within one standard error of the best (one-standard-error rule); among those the fewest "
+    "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
+    "higher match, earlier candidate"
+)
 
 
 def match_scores(counts: np.ndarray, outside: dict, touches: Touches, units: np.ndarray) -> dict:
@@ -60,8 +61,17 @@ def _model(feature_set: str, covariance: str | None, classes) -> TouchModel:
     return TouchModel(FEATURE_SETS[feature_set], 1e-3, tuple(classes), **kw)
 
 
-def split_trials(X, owner, touches: Touches, train: np.ndarray, test: np.ndarray, feature_set: str,
-                 covariance: str | None, thresholds, max_contacts: int) -> RepeatedInOrderResults | None:
+def split_trials(
+    X,
+    owner,
+    touches: Touches,
+    train: np.ndarray,
+    test: np.ndarray,
+    feature_set: str,
+    covariance: str | None,
+    thresholds,
+    max_contacts: int,
+) -> RepeatedInOrderResults | None:
     """The live protocol in order on the ``test`` touches (bool (N,)) of a model fitted on the ``train``
     touches' contacts; None when fewer than two classes have training contacts."""
     k = len(touches.classes)
@@ -84,8 +94,9 @@ def split_trials(X, owner, touches: Touches, train: np.ndarray, test: np.ndarray
     for j, r in enumerate(rows):
         by_touch.setdefault(int(owner[r]), []).append(j)
     touch_ll = [ll[by_touch.get(int(u), [])] for u in test_touches]
-    return repeated_in_order_trials(touch_ll, touches.cls[test_touches], thresholds, int(max_contacts), k,
-                                    touches.group[test_touches])
+    return repeated_in_order_trials(
+        touch_ll, touches.cls[test_touches], thresholds, int(max_contacts), k, touches.group[test_touches]
+    )
 
 
 def pool(results: list[RepeatedInOrderResults]) -> RepeatedInOrderResults | None:
@@ -94,9 +105,15 @@ def pool(results: list[RepeatedInOrderResults]) -> RepeatedInOrderResults | None
     if not results:
         return None
     r0 = results[0]
-    return RepeatedInOrderResults(thresholds=r0.thresholds, true=np.concatenate([r.true for r in results]), k=r0.k,
-                                  **{a: np.concatenate([getattr(r, a) for r in results], axis=1)
-                                     for a in ("started", "decided", "contacts", "touches", "ran_out")})
+    return RepeatedInOrderResults(
+        thresholds=r0.thresholds,
+        true=np.concatenate([r.true for r in results]),
+        k=r0.k,
+        **{
+            a: np.concatenate([getattr(r, a) for r in results], axis=1)
+            for a in ("started", "decided", "contacts", "touches", "ran_out")
+        },
+    )
 
 
 def live_summary(rep: RepeatedInOrderResults | None, thresholds) -> dict[str, dict]:
@@ -108,20 +125,34 @@ def live_summary(rep: RepeatedInOrderResults | None, thresholds) -> dict[str, di
     out = {}
     for h, thr in enumerate(thresholds):
         if rep is None or rep.trials[h] == 0:
-            out[threshold_key(thr)] = {"threshold": float(thr), "trials": 0, "accuracy": float("nan"),
-                                       "balanced_accuracy": float("nan"), "ci_wilson": [float("nan")] * 2,
-                                       "contacts_per_decision": float("nan"), "touches_per_decision": float("nan"),
-                                       "forced": 0, "forced_fraction": float("nan")}
+            out[threshold_key(thr)] = {
+                "threshold": float(thr),
+                "trials": 0,
+                "accuracy": float("nan"),
+                "balanced_accuracy": float("nan"),
+                "ci_wilson": [float("nan")] * 2,
+                "contacts_per_decision": float("nan"),
+                "touches_per_decision": float("nan"),
+                "forced": 0,
+                "forced_fraction": float("nan"),
+            }
             continue
         s = rep.started[h]
         n = int(s.sum())
         ok = int(np.sum(rep.decided[h][s] == rep.true[s]))
         lo, hi = wilson_interval(ok, n)
         out[threshold_key(thr)] = {
-            "threshold": float(thr), "trials": n, "correct": ok, "accuracy": ok / n, "ci_wilson": [lo, hi],
-            "balanced_accuracy": float(rep.accuracy[h]), "contacts_per_decision": float(rep.mean_contacts[h]),
-            "touches_per_decision": float(rep.mean_touches[h]), "forced": int(rep.forced[h]),
-            "forced_fraction": int(rep.forced[h]) / n}
+            "threshold": float(thr),
+            "trials": n,
+            "correct": ok,
+            "accuracy": ok / n,
+            "ci_wilson": [lo, hi],
+            "balanced_accuracy": float(rep.accuracy[h]),
+            "contacts_per_decision": float(rep.mean_contacts[h]),
+            "touches_per_decision": float(rep.mean_touches[h]),
+            "forced": int(rep.forced[h]),
+            "forced_fraction": int(rep.forced[h]) / n,
+        }
     return out
 
 
@@ -180,23 +211,42 @@ class Candidate:
 
     def sort_key(self) -> tuple:
         """Larger is better, after the match filter (``choose``)."""
-        return (self.accuracy, -self._mean("contacts_per_decision"), -self._mean("forced_fraction"),
-                self.match.get("match", -math.inf), -self.number)
+        return (
+            self.accuracy,
+            -self._mean("contacts_per_decision"),
+            -self._mean("forced_fraction"),
+            self.match.get("match", -math.inf),
+            -self.number,
+        )
 
     def row(self) -> dict:
         """A flat row for the candidates table / CSV."""
-        r = {"search": self.search, "candidate": self.number, "chosen": self.chosen, "eligible": self.eligible,
-             "feature_set": self.feature_set, "covariance": self.covariance or "",
-             "one": self.match.get("one"), "missed": self.match.get("missed"), "outside": self.match.get("outside"),
-             "match": self.match.get("match")}
+        r = {
+            "search": self.search,
+            "candidate": self.number,
+            "chosen": self.chosen,
+            "eligible": self.eligible,
+            "feature_set": self.feature_set,
+            "covariance": self.covariance or "",
+            "one": self.match.get("one"),
+            "missed": self.match.get("missed"),
+            "outside": self.match.get("outside"),
+            "match": self.match.get("match"),
+        }
         for key, v in self.live.items():
             r[f"accuracy@{key}"] = v["balanced_accuracy"]
             r[f"contacts@{key}"] = v["contacts_per_decision"]
             r[f"forced@{key}"] = v["forced_fraction"]
         s = self.sensation
         if s is not None:
-            r.update(deadband=s.deadband, onset=s.onset, offset=s.offset, min_frames=s.min_frames,
-                     spike_filter=s.spike_filter, baseline_tau_s=s.baseline_tau_s)
+            r.update(
+                deadband=s.deadband,
+                onset=s.onset,
+                offset=s.offset,
+                min_frames=s.min_frames,
+                spike_filter=s.spike_filter,
+                baseline_tau_s=s.baseline_tau_s,
+            )
             for name in ("min_taxels", "floor_quantile", "hot_fraction"):
                 if hasattr(s, name):
                     r[name] = getattr(s, name)
@@ -205,11 +255,20 @@ class Candidate:
         return r
 
     def to_dict(self) -> dict:
-        return {"search": self.search, "number": self.number, "params": self.params,
-                "sensation": None if self.sensation is None else self.sensation.to_dict(),
-                "feature_set": self.feature_set, "covariance": self.covariance, "match": self.match,
-                "live": self.live, "seconds": self.seconds, "error": self.error, "chosen": self.chosen,
-                "eligible": self.eligible}
+        return {
+            "search": self.search,
+            "number": self.number,
+            "params": self.params,
+            "sensation": None if self.sensation is None else self.sensation.to_dict(),
+            "feature_set": self.feature_set,
+            "covariance": self.covariance,
+            "match": self.match,
+            "live": self.live,
+            "seconds": self.seconds,
+            "error": self.error,
+            "chosen": self.chosen,
+            "eligible": self.eligible,
+        }
 
 
 def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) -> Candidate:
@@ -217,7 +276,9 @@ def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) ->
     ok = [c for c in candidates if not c.error and np.isfinite(c.match.get("match", -math.inf))]
     if not ok:
         reasons = sorted({c.error for c in candidates if c.error})
-        raise ConfigError("calibrate: no candidate could be scored" + (f" ({'; '.join(reasons[:3])})" if reasons else ""))
+        raise ConfigError(
+            "calibrate: no candidate could be scored" + (f" ({'; '.join(reasons[:3])})" if reasons else "")
+        )
     best = max(c.match["match"] for c in ok)
     eligible = [c for c in ok if c.match["match"] >= best - tolerance]
     top = max(eligible, key=Candidate.sort_key)
@@ -229,4 +290,3 @@ def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) ->
     winner = max(close, key=lambda c: (-len(FEATURE_SETS.get(c.feature_set, FEATURES)), *c.sort_key()))
     winner.chosen = True
     return winner
-

@@ -1,6 +1,7 @@
 """The calibration search space (``SearchSpace.from_data``): each searched setting's range taken from
 the labelled recordings (idle frames, touches, their lengths), never from constants that suit one
 data set; ``docs/CALIBRATION.md`` lists each range and where it comes from."""
+
 from __future__ import annotations
 
 
@@ -15,8 +16,6 @@ from perception.constants import FEATURE_SETS
 from perception.errors import BadInputError, ConfigError
 from perception.model import TouchModel
 from perception.sensation_settings import SensationParams
-
-
 
 
 def _model_covariances() -> tuple[str, ...]:
@@ -86,8 +85,9 @@ class SearchSpace:
     stats: dict = field(default_factory=dict)
 
     @classmethod
-    def from_data(cls, frames: list[dict], windows: list[list[tuple]], base: SensationParams,
-                  feature_sets=None, covariances=None) -> "SearchSpace":
+    def from_data(
+        cls, frames: list[dict], windows: list[list[tuple]], base: SensationParams, feature_sets=None, covariances=None
+    ) -> "SearchSpace":
         """The space of one data set.
 
         Args:
@@ -129,14 +129,14 @@ class SearchSpace:
                         peaks.append(float(top.max()))
                         touch_frames.append(j - i)
                         areas.append(seg[int(np.argmax(top))])
-                sample = v[::max(1, len(v) // 2000)].ravel()
+                sample = v[:: max(1, len(v) // 2000)].ravel()
                 u = np.unique(sample)
                 if len(u) > 1:
                     resolution = min(resolution, float(np.min(np.diff(u))))
                 if (~inside).sum():
                     iv = v[~inside]
                     n_idle += len(iv)
-                    idle_vals.append(iv[::max(1, len(iv) // 5000)].ravel())
+                    idle_vals.append(iv[:: max(1, len(iv) // 5000)].ravel())
         if not peaks:
             raise BadInputError("calibrate: no frames inside the labelled touches")
         idle = np.concatenate(idle_vals) if idle_vals else np.zeros(1)
@@ -152,8 +152,14 @@ class SearchSpace:
         rate_frames_hi = max(1, int(round(med_frames / 2)))
         dims = [
             Dimension("deadband", "float", 0.0, max(dead_hi, resolution), source="0 .. idle taxel value p99.9 (raw)"),
-            Dimension("onset_raw", "float", onset_lo, onset_hi, log=True,
-                      source="value resolution .. median labelled-touch peak minus the dead band (raw)"),
+            Dimension(
+                "onset_raw",
+                "float",
+                onset_lo,
+                onset_hi,
+                log=True,
+                source="value resolution .. median labelled-touch peak minus the dead band (raw)",
+            ),
             Dimension("offset_fraction", "float", 0.1, 0.9, source="fraction of the onset"),
             Dimension("min_frames", "int", 1, rate_frames_hi, source="1 .. half the median labelled touch (frames)"),
             Dimension("spike_filter", "categorical", choices=tuple(SPIKE_FILTERS), source="SPIKE_FILTERS"),
@@ -161,24 +167,52 @@ class SearchSpace:
         rate = base.rate_hz or _median_rate(frames)
         touch_s = med_frames / rate if rate else 0.0
         if touch_s > 0 and span / 4 > 10 * touch_s:
-            dims += [Dimension("baseline", "categorical", choices=("off", "on"), source="tracker off / on"),
-                     Dimension("baseline_tau_s", "float", 10 * touch_s, span / 4, log=True, when=("baseline", "on"),
-                               source="10 median touches .. a quarter of the longest recording (s)")]
+            dims += [
+                Dimension("baseline", "categorical", choices=("off", "on"), source="tracker off / on"),
+                Dimension(
+                    "baseline_tau_s",
+                    "float",
+                    10 * touch_s,
+                    span / 4,
+                    log=True,
+                    when=("baseline", "on"),
+                    source="10 median touches .. a quarter of the longest recording (s)",
+                ),
+            ]
         names = _sensation_fields()
         if "min_taxels" in names:
             area = [int(np.sum(a > dead_hi + onset_lo)) for a in areas]
             hi = max(1, int(np.median(area))) if area else 1
             if hi > 1:
-                dims.append(Dimension("min_taxels", "int", 1, hi, source="1 .. median active taxels at a touch's peak frame"))
+                dims.append(
+                    Dimension("min_taxels", "int", 1, hi, source="1 .. median active taxels at a touch's peak frame")
+                )
         if n_idle >= 10:
             if "floor_quantile" in names:
-                dims += [Dimension("floor", "categorical", choices=("off", "on"), source="per-taxel noise floor off / on"),
-                         Dimension("floor_quantile", "float", 0.5, 1.0 - 1.0 / n_idle, when=("floor", "on"),
-                                   source="0.5 .. 1 - 1 / idle frames")]
+                dims += [
+                    Dimension("floor", "categorical", choices=("off", "on"), source="per-taxel noise floor off / on"),
+                    Dimension(
+                        "floor_quantile",
+                        "float",
+                        0.5,
+                        1.0 - 1.0 / n_idle,
+                        when=("floor", "on"),
+                        source="0.5 .. 1 - 1 / idle frames",
+                    ),
+                ]
             if "hot_fraction" in names:
-                dims += [Dimension("hot", "categorical", choices=("off", "on"), source="hot-taxel mask off / on"),
-                         Dimension("hot_fraction", "float", 1.0 / n_idle, 0.5, log=True, when=("hot", "on"),
-                                   source="1 / idle frames .. 0.5")]
+                dims += [
+                    Dimension("hot", "categorical", choices=("off", "on"), source="hot-taxel mask off / on"),
+                    Dimension(
+                        "hot_fraction",
+                        "float",
+                        1.0 / n_idle,
+                        0.5,
+                        log=True,
+                        when=("hot", "on"),
+                        source="1 / idle frames .. 0.5",
+                    ),
+                ]
         sets = tuple(feature_sets or FEATURE_SETS)
         unknown = [s for s in sets if s not in FEATURE_SETS]
         if unknown:
@@ -187,9 +221,16 @@ class SearchSpace:
         covs = tuple(covariances if covariances is not None else _model_covariances())
         if len(covs) > 1:
             dims.append(Dimension("covariance", "categorical", choices=covs, source="TouchModel covariance"))
-        stats = {"idle_frames": n_idle, "idle_p999_raw": dead_hi, "median_touch_peak_raw": peak_med,
-                 "value_resolution_raw": resolution, "median_touch_frames": med_frames, "rate_hz": rate,
-                 "longest_recording_s": span, "full_scale": fs}
+        stats = {
+            "idle_frames": n_idle,
+            "idle_p999_raw": dead_hi,
+            "median_touch_peak_raw": peak_med,
+            "value_resolution_raw": resolution,
+            "median_touch_frames": med_frames,
+            "rate_hz": rate,
+            "longest_recording_s": span,
+            "full_scale": fs,
+        }
         return cls(tuple(dims), base, stats)
 
     def suggest(self, trial) -> dict:
@@ -212,8 +253,11 @@ class SearchSpace:
         deadband = float(p.get("deadband", self.base.deadband))
         scale = self.base.full_scale - deadband
         onset = min(float(p["onset_raw"]) / scale, 0.999) if "onset_raw" in p else self.base.onset
-        kw: dict[str, Any] = {"deadband": deadband, "onset": onset,
-                              "offset": onset * float(p.get("offset_fraction", self.base.offset / self.base.onset))}
+        kw: dict[str, Any] = {
+            "deadband": deadband,
+            "onset": onset,
+            "offset": onset * float(p.get("offset_fraction", self.base.offset / self.base.onset)),
+        }
         if "min_frames" in p:
             kw["min_frames"] = int(p["min_frames"])
             if self.base.max_frames is not None:
@@ -243,4 +287,3 @@ def _median_rate(frames: list[dict]) -> float | None:
 
     rates = [estimate_rate(t) for fr in frames for (_, t, _) in fr.values() if len(t) > 1]
     return float(np.median(rates)) if rates else None
-

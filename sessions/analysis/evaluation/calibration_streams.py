@@ -6,6 +6,7 @@ search; the spatial median, which depends only on the layout, is computed once p
 ``Touches`` are the labelled touches of every stream, ``segmented`` their contacts under one set of
 settings, ``fitted`` the settings with their fitted state (the taxel floor) learnt on given streams.
 """
+
 from __future__ import annotations
 
 
@@ -18,8 +19,6 @@ from perception.constants import FEATURES
 from perception.errors import BadInputError
 from perception.sensation import segment
 from perception.sensation_settings import SensationParams
-
-
 
 
 # ================================================================================================
@@ -40,7 +39,9 @@ def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndar
     what it does frame by frame)."""
     from perception.frame_filters import FramePrefilter
 
-    return FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale)).apply_block(np.asarray(values))
+    return FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale)).apply_block(
+        np.asarray(values)
+    )
 
 
 class StreamCache:
@@ -80,7 +81,7 @@ class StreamCache:
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
             if i not in self._idle:
-                self._idle[i] = idle_frames([self.streams[i]], limit=2 ** 62)
+                self._idle[i] = idle_frames([self.streams[i]], limit=2**62)
             for part, v in self._idle[i].items():
                 out.setdefault(part, []).append(v)
         return {p: np.concatenate(v) for p, v in out.items()}
@@ -146,8 +147,15 @@ class Touches:
         seconds = np.concatenate([[w[1] - w[0] for w in s.windows] for s in streams]).astype(np.float64)
         native = tuple(dict.fromkeys(label.tolist()))
         classes, table = resolve_classes(native, mapping)
-        return cls(stream, group, label, table[[native.index(x) for x in label]].astype(np.int64), tuple(classes),
-                   seconds, None if idle_s is None else np.asarray(idle_s, np.float64))
+        return cls(
+            stream,
+            group,
+            label,
+            table[[native.index(x) for x in label]].astype(np.int64),
+            tuple(classes),
+            seconds,
+            None if idle_s is None else np.asarray(idle_s, np.float64),
+        )
 
 
 def segmented(cache: StreamCache, touches: Touches, indices, params: SensationParams):
@@ -168,8 +176,6 @@ def segmented(cache: StreamCache, touches: Touches, indices, params: SensationPa
     return X, owner, counts, outside
 
 
-
-
 def fitted(params: SensationParams, cache: StreamCache, indices) -> SensationParams:
     """``params`` with its fitted state learnt from the idle frames of the streams ``indices`` only
     (the per-taxel floor, when the settings ask for one)."""
@@ -181,4 +187,3 @@ def fitted(params: SensationParams, cache: StreamCache, indices) -> SensationPar
     if not idle:
         raise BadInputError("the taxel floor is learnt from idle frames, and these streams have none")
     return fit_taxel_floor(replace(params, taxel_floor=None), idle)
-

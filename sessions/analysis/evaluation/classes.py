@@ -1,4 +1,5 @@
 """Which classes are evaluated: a native label -> touch type mapping, and the index table it gives."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +8,9 @@ from perception.constants import TOUCH_CLASSES
 from perception.errors import ConfigError
 
 
-def parse_mapping(text: str, native_classes, presets: dict[str, dict[str, str]] | None = None,
-                  targets=TOUCH_CLASSES) -> dict[str, str]:
+def parse_mapping(
+    text: str, native_classes, presets: dict[str, dict[str, str]] | None = None, targets=TOUCH_CLASSES
+) -> dict[str, str]:
     """``"press:hard,pat:soft"`` (or a preset name) -> ``{native: target}``, validated."""
     presets = presets or {}
     if text in presets:
@@ -20,8 +22,10 @@ def parse_mapping(text: str, native_classes, presets: dict[str, dict[str, str]] 
                 continue
             native, sep, target = (s.strip() for s in item.partition(":"))
             if not sep:
-                raise ConfigError(f"mapping item {item!r} must be native:target (e.g. press:hard)"
-                                  + (f", or a preset: {', '.join(presets)}" if presets else ""))
+                raise ConfigError(
+                    f"mapping item {item!r} must be native:target (e.g. press:hard)"
+                    + (f", or a preset: {', '.join(presets)}" if presets else "")
+                )
             if native in mapping:
                 raise ConfigError(f"class {native!r} is mapped twice")
             mapping[native] = target

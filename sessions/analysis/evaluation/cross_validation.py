@@ -1,13 +1,20 @@
 """The cross-validated evaluation (the package docstring's protocol): one set of folds for the
 sequential trials of every feature set, the in-order replay and the single-decision baselines."""
+
 from __future__ import annotations
 
 import time
 
 import numpy as np
 
-from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, PAPER_FEATURE_SETS,
-                                  PAPER_FEATURES, PAPER_THRESHOLDS)
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    FEATURE_SETS,
+    FEATURES,
+    PAPER_FEATURE_SETS,
+    PAPER_FEATURES,
+    PAPER_THRESHOLDS,
+)
 from perception.decision import TrialResults, check_threshold, draw_trials, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel, _canonical_features, check_covariance
@@ -47,12 +54,29 @@ def named_feature_sets(feature_sets) -> dict[str, tuple[str, ...]]:
     return out
 
 
-def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feature_sets=PAPER_FEATURE_SETS,
-             thresholds=PAPER_THRESHOLDS, trials: int = 5000, seed: int = 0,
-             max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, baselines=BASELINES, regularisation: float = 1e-3,
-             confusion_thresholds=(0.0, 0.99), raw=None, raw_references=(), settings: dict | None = None,
-             touch_group=None, fold_contacts: dict | None = None,
-             raw_description: str = "RBF SVM on raw values of one touch", covariance: str = "ml") -> EvaluationResult:
+def evaluate(
+    contact_X,
+    contact_touch,
+    touch_class,
+    touch_fold,
+    classes,
+    *,
+    feature_sets=PAPER_FEATURE_SETS,
+    thresholds=PAPER_THRESHOLDS,
+    trials: int = 5000,
+    seed: int = 0,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    baselines=BASELINES,
+    regularisation: float = 1e-3,
+    confusion_thresholds=(0.0, 0.99),
+    raw=None,
+    raw_references=(),
+    settings: dict | None = None,
+    touch_group=None,
+    fold_contacts: dict | None = None,
+    raw_description: str = "RBF SVM on raw values of one touch",
+    covariance: str = "ml",
+) -> EvaluationResult:
     """Cross-validated evaluation (the protocol of the package docstring) on segmented contacts.
 
     Args:
@@ -122,8 +146,14 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         io = in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k)
         in_parts[fs].append(io)
         in_fold_acc[fs].append(io.accuracy)
-        rep = repeated_in_order_trials(touch_ll, touch_class[fold_touches], thresholds, int(max_contacts), k,
-                                       None if touch_group is None else touch_group[fold_touches])
+        rep = repeated_in_order_trials(
+            touch_ll,
+            touch_class[fold_touches],
+            thresholds,
+            int(max_contacts),
+            k,
+            None if touch_group is None else touch_group[fold_touches],
+        )
         rep_parts[fs].append(rep)
         rep_fold_acc[fs].append(rep.accuracy)
 
@@ -152,8 +182,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     y_true, y_fold = [], []
     timing = {"fit_s": 0.0, "trials_s": 0.0, "sklearn_s": 0.0}
     for f in folds:
-        X, touch_rows, c_class, c_fold, c_used, c_touch = (all_contacts if fold_contacts is None
-                                                           else contact_index(*fold_contacts[int(f)]))
+        X, touch_rows, c_class, c_fold, c_used, c_touch = (
+            all_contacts if fold_contacts is None else contact_index(*fold_contacts[int(f)])
+        )
         tr, te = c_used & (c_fold != f), c_used & (c_fold == f)
         ytr, yte = c_class[tr], c_class[te]
         # a fold that lacks a class is reported and handled: a class without training contacts
@@ -173,8 +204,10 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         if len(present_te) == 0:
             # its touches are there but segmentation found no contact in them (e.g. settings chosen on
             # the other groups): the live protocols count them undecided instead of leaving the fold out
-            fold_notes.append(f"fold {f}: none of its {len(fold_touches)} test touches has a contact: undecided in "
-                              "the in-order protocols; no paper-protocol trials or single-contact predictions")
+            fold_notes.append(
+                f"fold {f}: none of its {len(fold_touches)} test touches has a contact: undecided in "
+                "the in-order protocols; no paper-protocol trials or single-contact predictions"
+            )
             empty = [np.zeros((0, k)) for _ in fold_touches]
             for fs in feature_sets:
                 add_in_order(fs, empty, fold_touches)
@@ -184,8 +217,9 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         y_fold.append(np.full(len(yte), f))
         rng = np.random.default_rng([int(seed), int(f)])
         te_index = {c: i for i, c in enumerate(present_te)}
-        true_sub, draws = draw_trials(np.array([te_index[c] for c in yte]), len(thresholds), per_fold, rng,
-                                      int(max_contacts), len(present_te))
+        true_sub, draws = draw_trials(
+            np.array([te_index[c] for c in yte]), len(thresholds), per_fold, rng, int(max_contacts), len(present_te)
+        )
         true = present_te[true_sub]
         tr_index = {c: i for i, c in enumerate(present_tr)}
         te_rows = np.flatnonzero(te)
@@ -194,14 +228,22 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
             t0 = time.perf_counter()
             fs_features, fs_cols, fs_cov = sets[fs], cols[fs], covariance
             if fs == AUTO:  # chosen on this fold's training contacts only
-                chosen, fs_cov, scores = choose_model(X[tr], ytr, c_touch[tr], k, regularisation=regularisation,
-                                                      seed=seed)
+                chosen, fs_cov, scores = choose_model(
+                    X[tr], ytr, c_touch[tr], k, regularisation=regularisation, seed=seed
+                )
                 fs_features = FEATURE_SETS[chosen]
                 fs_cols = [FEATURES.index(x) for x in fs_features]
-                auto_choice.append({"fold": int(f), "feature_set": chosen, "covariance": fs_cov,
-                                    "inner_balanced_accuracy": scores[f"{chosen}/{fs_cov}"]})
+                auto_choice.append(
+                    {
+                        "fold": int(f),
+                        "feature_set": chosen,
+                        "covariance": fs_cov,
+                        "inner_balanced_accuracy": scores[f"{chosen}/{fs_cov}"],
+                    }
+                )
             model = TouchModel(fs_features, regularisation, tuple(classes[i] for i in present_tr), fs_cov).fit(
-                X[tr][:, fs_cols], np.array([tr_index[c] for c in ytr]))
+                X[tr][:, fs_cols], np.array([tr_index[c] for c in ytr])
+            )
             ll = np.full((len(te_rows), k), -np.inf)
             ll[:, present_tr] = model.log_likelihood(X[te][:, fs_cols])
             timing["fit_s"] += time.perf_counter() - t0
@@ -223,21 +265,37 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
 
     if not folds_run:
         raise ConfigError("no fold could be evaluated: " + "; ".join(fold_notes))
-    in_order = {fs: InOrderResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs]),
-                                   decided=np.concatenate([r.decided for r in rs], axis=1),
-                                   contacts=np.concatenate([r.contacts for r in rs], axis=1), k=k)
-                for fs, rs in in_parts.items()}
-    in_order_repeated = {fs: RepeatedInOrderResults(
-        thresholds=thresholds, true=np.concatenate([r.true for r in rs]), k=k,
-        **{a: np.concatenate([getattr(r, a) for r in rs], axis=1)
-           for a in ("started", "decided", "contacts", "touches", "ran_out")})
-        for fs, rs in rep_parts.items()}
+    in_order = {
+        fs: InOrderResults(
+            thresholds=thresholds,
+            true=np.concatenate([r.true for r in rs]),
+            decided=np.concatenate([r.decided for r in rs], axis=1),
+            contacts=np.concatenate([r.contacts for r in rs], axis=1),
+            k=k,
+        )
+        for fs, rs in in_parts.items()
+    }
+    in_order_repeated = {
+        fs: RepeatedInOrderResults(
+            thresholds=thresholds,
+            true=np.concatenate([r.true for r in rs]),
+            k=k,
+            **{
+                a: np.concatenate([getattr(r, a) for r in rs], axis=1)
+                for a in ("started", "decided", "contacts", "touches", "ran_out")
+            },
+        )
+        for fs, rs in rep_parts.items()
+    }
     sequential = {}
     for fs, rs in parts.items():
-        sequential[fs] = TrialResults(thresholds=thresholds, true=np.concatenate([r.true for r in rs], axis=1),
-                                      decided=np.concatenate([r.decided for r in rs], axis=1),
-                                      contacts=np.concatenate([r.contacts for r in rs], axis=1),
-                                      max_contacts=int(max_contacts))
+        sequential[fs] = TrialResults(
+            thresholds=thresholds,
+            true=np.concatenate([r.true for r in rs], axis=1),
+            decided=np.concatenate([r.decided for r in rs], axis=1),
+            contacts=np.concatenate([r.contacts for r in rs], axis=1),
+            max_contacts=int(max_contacts),
+        )
     yt, yf = np.concatenate(y_true), np.concatenate(y_fold)
     descriptions = {"svm": "SVM (RBF) on one contact", "logreg": "logistic regression on one contact"}
     auto_features = tuple(x for x in FEATURES if any(x in FEATURE_SETS[c["feature_set"]] for c in auto_choice))
@@ -245,12 +303,20 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
     for key, preds in single_pred.items():
         if key.startswith("gaussian-"):
             fs = key.removeprefix("gaussian-")
-            single[key] = SingleResult(key, "Gaussian on one contact (every test contact)",
-                                       sets[fs] if fs != AUTO else auto_features,
-                                       "contact", classes, yt, np.concatenate(preds), yf)
+            single[key] = SingleResult(
+                key,
+                "Gaussian on one contact (every test contact)",
+                sets[fs] if fs != AUTO else auto_features,
+                "contact",
+                classes,
+                yt,
+                np.concatenate(preds),
+                yf,
+            )
         else:
-            single[key] = SingleResult(key, descriptions[key], PAPER_FEATURES, "contact", classes, yt,
-                                       np.concatenate(preds), yf)
+            single[key] = SingleResult(
+                key, descriptions[key], PAPER_FEATURES, "contact", classes, yt, np.concatenate(preds), yf
+            )
     if "raw-svm" in baselines:
         if raw is None:
             raise ConfigError("the raw-svm baseline needs the raw values of the touches")
@@ -265,23 +331,40 @@ def evaluate(contact_X, contact_touch, touch_class, touch_fold, classes, *, feat
         timing["raw_svm_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
     run_settings = {
-        "folds": int(len(folds)), "seed": int(seed), "trials_per_threshold": per_fold * len(folds),
-        "trials_per_fold": per_fold, "max_contacts": int(max_contacts), "feature_sets": list(feature_sets),
+        "folds": int(len(folds)),
+        "seed": int(seed),
+        "trials_per_threshold": per_fold * len(folds),
+        "trials_per_fold": per_fold,
+        "max_contacts": int(max_contacts),
+        "feature_sets": list(feature_sets),
         "feature_set_features": {fs: list(f if fs != AUTO else auto_features) for fs, f in sets.items()},
-        "covariance": covariance, **({"auto_choice": auto_choice} if auto_choice else {}),
-        "baselines": list(baselines), "regularisation": regularisation,
-        "contacts_used": int(used.sum()), "touches_used": int(np.sum(touch_class >= 0)),
-        "protocols": ["paper: contacts drawn at random from the test pool of the class, with replacement",
-                      "in-order: each test touch's own contacts in recorded order, without replacement",
-                      "in-order repeated: the live protocol on the recording; a trial takes the test touches of "
-                      "its class and group in recorded order until the threshold or the cap; trials do not overlap"],
-        "fold_notes": fold_notes, "cv": "stratified",
+        "covariance": covariance,
+        **({"auto_choice": auto_choice} if auto_choice else {}),
+        "baselines": list(baselines),
+        "regularisation": regularisation,
+        "contacts_used": int(used.sum()),
+        "touches_used": int(np.sum(touch_class >= 0)),
+        "protocols": [
+            "paper: contacts drawn at random from the test pool of the class, with replacement",
+            "in-order: each test touch's own contacts in recorded order, without replacement",
+            "in-order repeated: the live protocol on the recording; a trial takes the test touches of "
+            "its class and group in recorded order until the threshold or the cap; trials do not overlap",
+        ],
+        "fold_notes": fold_notes,
+        "cv": "stratified",
     }
     run_settings.update(settings or {})
-    return EvaluationResult(classes=classes, thresholds=thresholds, sequential=sequential,
-                            fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()}, single=single,
-                            settings=run_settings, confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
-                            info={"timing": timing}, in_order=in_order,
-                            in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()},
-                            in_order_repeated=in_order_repeated,
-                            in_order_repeated_fold_accuracy={fs: np.array(v) for fs, v in rep_fold_acc.items()})
+    return EvaluationResult(
+        classes=classes,
+        thresholds=thresholds,
+        sequential=sequential,
+        fold_accuracy={fs: np.array(v) for fs, v in fold_acc.items()},
+        single=single,
+        settings=run_settings,
+        confusion_thresholds=tuple(float(t) for t in confusion_thresholds),
+        info={"timing": timing},
+        in_order=in_order,
+        in_order_fold_accuracy={fs: np.array(v) for fs, v in in_fold_acc.items()},
+        in_order_repeated=in_order_repeated,
+        in_order_repeated_fold_accuracy={fs: np.array(v) for fs, v in rep_fold_acc.items()},
+    )

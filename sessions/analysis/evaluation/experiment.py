@@ -7,6 +7,7 @@ is reached (forced, counted as not correct). The three feature sets see exactly 
 contacts (common random numbers), so their differences come from the features alone. Its files and
 report are ``experiment_report``'s job.
 """
+
 from __future__ import annotations
 
 import time
@@ -14,8 +15,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.constants import (DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_FEATURE_SETS, PAPER_FEATURES,
-                                  PAPER_SIMULATED_ACCURACY_AT_099, PAPER_SIMULATED_ITERATIONS, PAPER_THRESHOLDS, TOUCH_CLASSES)
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    FEATURE_SETS,
+    PAPER_FEATURE_SETS,
+    PAPER_FEATURES,
+    PAPER_SIMULATED_ACCURACY_AT_099,
+    PAPER_SIMULATED_ITERATIONS,
+    PAPER_THRESHOLDS,
+    TOUCH_CLASSES,
+)
 from perception.decision import TrialDraws, TrialResults, run_trials
 from perception.errors import ConfigError
 from perception.model import TouchModel
@@ -61,16 +70,24 @@ class ExperimentResult:
             "max_contacts": self.max_contacts,
             "thresholds": [float(t) for t in self.thresholds],
             "classes": list(TOUCH_CLASSES),
-            "accuracy": {}, "accuracy_decided": {}, "contacts_per_decision": {}, "forced": {},
-            "contacts_distribution": {}, "confusion": {},
+            "accuracy": {},
+            "accuracy_decided": {},
+            "contacts_per_decision": {},
+            "forced": {},
+            "contacts_distribution": {},
+            "confusion": {},
             "paper_accuracy_at_0.99": dict(PAPER_SIMULATED_ACCURACY_AT_099),
-            "models": {fs: {"features": list(m.features), "training_hash": m.training_hash,
-                            "counts": m.counts_.tolist()} for fs, m in self.models.items()},
+            "models": {
+                fs: {"features": list(m.features), "training_hash": m.training_hash, "counts": m.counts_.tolist()}
+                for fs, m in self.models.items()
+            },
             "info": self.info,
         }
         for fs, r in self.results.items():
             out["accuracy"][fs] = dict(zip(keys, map(float, r.accuracy)))
-            out["accuracy_decided"][fs] = {k: (None if np.isnan(v) else float(v)) for k, v in zip(keys, r.accuracy_decided)}
+            out["accuracy_decided"][fs] = {
+                k: (None if np.isnan(v) else float(v)) for k, v in zip(keys, r.accuracy_decided)
+            }
             out["contacts_per_decision"][fs] = dict(zip(keys, map(float, r.mean_contacts)))
             out["forced"][fs] = dict(zip(keys, map(int, r.forced)))
             out["contacts_distribution"][fs] = {k: h.tolist() for k, h in zip(keys, r.contacts_histogram())}
@@ -86,11 +103,19 @@ class ExperimentResult:
         return out
 
 
-def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray, test_y: np.ndarray,
-                   feature_sets=PAPER_FEATURE_SETS, thresholds=PAPER_THRESHOLDS,
-                   iterations: int = PAPER_SIMULATED_ITERATIONS, seed: int = 0,
-                   max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, confusion_thresholds=(0.99,),
-                   regularisation: float = 1e-3) -> ExperimentResult:
+def run_experiment(
+    train_X: np.ndarray,
+    train_y: np.ndarray,
+    test_X: np.ndarray,
+    test_y: np.ndarray,
+    feature_sets=PAPER_FEATURE_SETS,
+    thresholds=PAPER_THRESHOLDS,
+    iterations: int = PAPER_SIMULATED_ITERATIONS,
+    seed: int = 0,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    confusion_thresholds=(0.99,),
+    regularisation: float = 1e-3,
+) -> ExperimentResult:
     """Run the simulated experiment on given contacts.
 
     Args:
@@ -104,7 +129,9 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
     """
     unknown = [fs for fs in feature_sets if fs not in PAPER_FEATURE_SETS]
     if unknown or not feature_sets:
-        raise ConfigError(f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(PAPER_FEATURE_SETS)}")
+        raise ConfigError(
+            f"unknown feature set(s) {', '.join(unknown) or 'none'}; known: {', '.join(PAPER_FEATURE_SETS)}"
+        )
     if int(iterations) < 1:
         raise ConfigError(f"iterations must be >= 1, got {iterations}")
     thresholds = np.asarray(sorted({round(float(t), 6) for t in thresholds}))
@@ -123,8 +150,16 @@ def run_experiment(train_X: np.ndarray, train_y: np.ndarray, test_X: np.ndarray,
         results[fs] = run_trials(ll, test_y, thresholds, int(iterations), rng, max_contacts, draws=draws)
         models[fs] = model
     timing["trials_s"] = time.perf_counter() - t0
-    return ExperimentResult(thresholds, results, models, int(iterations), int(seed), int(max_contacts),
-                            tuple(float(t) for t in confusion_thresholds), info={"timing": timing})
+    return ExperimentResult(
+        thresholds,
+        results,
+        models,
+        int(iterations),
+        int(seed),
+        int(max_contacts),
+        tuple(float(t) for t in confusion_thresholds),
+        info={"timing": timing},
+    )
 
 
 def synthetic_experiment(**kwargs) -> ExperimentResult:
@@ -133,10 +168,13 @@ def synthetic_experiment(**kwargs) -> ExperimentResult:
     train, test = training_set(), testing_set()
     t_data = time.perf_counter() - t0
     result = run_experiment(train.X, train.y(), test.X, test.y(), **kwargs)
-    result.info.update({
-        "data": "synthetic (perception.synthetic); five training sets from the left upper arm, five test sets from other parts",
-        "n_train": int(len(train.labels)), "n_test": int(len(test.labels)),
-        "missed_touches": {"train": train.missed, "test": test.missed},
-    })
+    result.info.update(
+        {
+            "data": "synthetic (perception.synthetic); five training sets from the left upper arm, five test sets from other parts",
+            "n_train": int(len(train.labels)),
+            "n_test": int(len(test.labels)),
+            "missed_touches": {"train": train.missed, "test": test.missed},
+        }
+    )
     result.info["timing"]["data_s"] = t_data
     return result

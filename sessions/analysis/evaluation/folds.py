@@ -1,5 +1,6 @@
 """Cross-validation folds: seeded stratified k-fold, stratified k-fold in recorded order (blocked) and
 leave-one-group-out, and the splits they give."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -82,8 +83,10 @@ def grouped_folds(groups) -> np.ndarray:
     groups = np.asarray(groups)
     names, folds = np.unique(groups, return_inverse=True)
     if len(names) < 2:
-        raise ConfigError(f"grouped cross-validation needs at least two groups, got {len(names)} "
-                          f"({', '.join(map(str, names)) or 'none'}); use stratified folds")
+        raise ConfigError(
+            f"grouped cross-validation needs at least two groups, got {len(names)} "
+            f"({', '.join(map(str, names)) or 'none'}); use stratified folds"
+        )
     return folds.astype(np.int64)
 
 

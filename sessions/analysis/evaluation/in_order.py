@@ -1,4 +1,5 @@
 """The in-order protocol: each recorded touch replayed once, its contacts in the order they happened."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -48,8 +49,9 @@ class InOrderResults:
         return confusion_counts(self.true, self.decided[i], self.k if k is None else k)
 
 
-def in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-                    k: int | None = None) -> InOrderResults:
+def in_order_trials(
+    touch_log_likelihoods, true, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, k: int | None = None
+) -> InOrderResults:
     """Run one trial per recorded touch over its own contacts in recorded order (uniform prior,
     the posterior after one contact is the prior of the next, decision when the max posterior
     exceeds the threshold, paper eq. 1-5).
@@ -72,13 +74,15 @@ def in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int =
     decided = np.full((len(thresholds), n), -1, dtype=np.int64)
     used = np.zeros((len(thresholds), n), dtype=np.int64)
     for i, ll in enumerate(touch_log_likelihoods):
-        decided[:, i], used[:, i], _ = in_order_trial(np.asarray(ll, dtype=np.float64).reshape(-1, k), thresholds,
-                                                      max_contacts)
+        decided[:, i], used[:, i], _ = in_order_trial(
+            np.asarray(ll, dtype=np.float64).reshape(-1, k), thresholds, max_contacts
+        )
     return InOrderResults(thresholds=thresholds, true=true, decided=decided, contacts=used, k=int(k))
 
 
-def in_order_trial(log_likelihoods: np.ndarray, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def in_order_trial(
+    log_likelihoods: np.ndarray, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One trial over its contacts in the order they happened, at every threshold at once: the
     in-order trial loop of the evaluation (``in_order_trials``) and of the adaptation protocol
     (``online_adaptation.run_in_order``). Uniform prior, the posterior after one contact is the
@@ -192,8 +196,14 @@ class RepeatedInOrderResults:
         return confusion_counts(self.true[s], self.decided[i][s], self.k if k is None else k)
 
 
-def repeated_in_order_trials(touch_log_likelihoods, true, thresholds, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-                             k: int | None = None, groups=None) -> RepeatedInOrderResults:
+def repeated_in_order_trials(
+    touch_log_likelihoods,
+    true,
+    thresholds,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    k: int | None = None,
+    groups=None,
+) -> RepeatedInOrderResults:
     """Replay the live protocol over recorded touches (``RepeatedInOrderResults``): per stream of
     touches of one class and group, in list order (= recorded order), a trial starts at the first
     touch and accumulates contacts across the following touches of the stream (uniform prior, the
@@ -254,5 +264,13 @@ def repeated_in_order_trials(touch_log_likelihoods, true, thresholds, max_contac
                 started[j, i], decided[j, i], used[j, i] = True, out[j, s], n_used[j, s]
                 spanned[j, i], ran_out[j, i] = last_touch[j, s] - s + 1, short[j, s]
                 s = int(last_touch[j, s]) + 1
-    return RepeatedInOrderResults(thresholds=thresholds, true=true, started=started, decided=decided, contacts=used,
-                                  touches=spanned, ran_out=ran_out, k=int(k))
+    return RepeatedInOrderResults(
+        thresholds=thresholds,
+        true=true,
+        started=started,
+        decided=decided,
+        contacts=used,
+        touches=spanned,
+        ran_out=ran_out,
+        k=int(k),
+    )

@@ -14,6 +14,7 @@ belongs to the labelled segment it overlaps longest in time (a session's: the tr
 ends in, as the runner counts it). Contacts overlapping no segment are counted as *idle contacts*
 (spikes, the participant moving, unlabelled touching), never trained on.
 """
+
 from __future__ import annotations
 
 import math
@@ -142,36 +143,63 @@ class LabelledData:
         auto = "" if self.sensation_report is not None else ", or --sensation auto"
         warnings = []
         if few and stream and med > 2 * seg_len:
-            fix = "; ".join(causes) if causes else (
-                f"no idle spikes or resting level measured: a higher --offset (now {p.offset:g}) ends contacts sooner"
-                + auto)
+            fix = (
+                "; ".join(causes)
+                if causes
+                else (
+                    f"no idle spikes or resting level measured: a higher --offset (now {p.offset:g}) ends contacts sooner"
+                    + auto
+                )
+            )
             warnings.append(
                 f"segmentation found far fewer contacts ({stream}) than labelled touches ({n_touch}), median contact "
-                f"{med:.2f} s long (labelled touches {seg_len:.2f} s): contacts run across several touches; {fix}")
+                f"{med:.2f} s long (labelled touches {seg_len:.2f} s): contacts run across several touches; {fix}"
+            )
         elif few:
-            warnings.append(f"segmentation found far fewer contacts ({stream}) than labelled touches ({n_touch}): most "
-                            "touches make no contact (why: below)")
+            warnings.append(
+                f"segmentation found far fewer contacts ({stream}) than labelled touches ({n_touch}): most "
+                "touches make no contact (why: below)"
+            )
         elif many:
-            fix = "; ".join(causes) if causes else (
-                f"touches split into pieces: a lower --offset (now {p.offset:g}) or a higher --min-frames "
-                f"(now {m['min_frames'] if m else p.min_frames})" + auto)
-            warnings.append(f"segmentation found far more contacts ({stream}) than labelled touches ({n_touch}, "
-                            f"{ratio:.1f} per touch): {fix}")
+            fix = (
+                "; ".join(causes)
+                if causes
+                else (
+                    f"touches split into pieces: a lower --offset (now {p.offset:g}) or a higher --min-frames "
+                    f"(now {m['min_frames'] if m else p.min_frames})" + auto
+                )
+            )
+            warnings.append(
+                f"segmentation found far more contacts ({stream}) than labelled touches ({n_touch}, "
+                f"{ratio:.1f} per touch): {fix}"
+            )
         if empty:
             from perception.segmentation_hints import empty_touch_cause
 
-            why = empty_touch_cause(m["empty_peaks"], m["empty_above"], p, m["min_frames"], m["empty_held"]) \
-                if m and len(m["empty_peaks"]) \
+            why = (
+                empty_touch_cause(m["empty_peaks"], m["empty_above"], p, m["min_frames"], m["empty_held"])
+                if m and len(m["empty_peaks"])
                 else "their frames were not read"
+            )
             warnings.append(f"{empty} of {n_touch} labelled touches have no contact: {why}")
         if spiky_idle:
             spikes = f": {causes[0]}" if causes and not few and not many else ""
-            warnings.append(f"{idle} contacts start outside every labelled touch (idle spikes or unlabelled touching); "
-                            f"they are not trained on{spikes}")
-        return {"labelled_touches": n_touch, "contacts_in_stream": stream, "contacts_assigned": n_contacts,
-                "contacts_per_labelled_touch": ratio, "touches_without_contact": empty, "idle_contacts": idle,
-                "median_contact_s": med, "median_touch_s": seg_len, "warnings": warnings,
-                **({"measured": {k: v for k, v in m.items() if not k.startswith("empty_")}} if m else {})}
+            warnings.append(
+                f"{idle} contacts start outside every labelled touch (idle spikes or unlabelled touching); "
+                f"they are not trained on{spikes}"
+            )
+        return {
+            "labelled_touches": n_touch,
+            "contacts_in_stream": stream,
+            "contacts_assigned": n_contacts,
+            "contacts_per_labelled_touch": ratio,
+            "touches_without_contact": empty,
+            "idle_contacts": idle,
+            "median_contact_s": med,
+            "median_touch_s": seg_len,
+            "warnings": warnings,
+            **({"measured": {k: v for k, v in m.items() if not k.startswith("empty_")}} if m else {}),
+        }
 
     def _measures(self, budget_bytes: int = 64 << 20) -> dict[str, Any] | None:
         """What the hints cite, from each stream's first frames (at most ``budget_bytes`` of them):
@@ -216,15 +244,26 @@ class LabelledData:
                     above.append(int(np.sum(w.max(axis=1) > level)))
                     held.append(bool(np.any((c_start < a) & (c_end >= a))))
         rate = next((x.get("rate_hz") for x in self.sources if x.get("rate_hz")), None)
-        min_frames = p.min_frames if p.min_frames is not None else (
-            p.with_frame_limits(rate).min_frames if rate or p.rate_hz else None)
+        min_frames = (
+            p.min_frames
+            if p.min_frames is not None
+            else (p.with_frame_limits(rate).min_frames if rate or p.rate_hz else None)
+        )
         noise = IdleNoise.merge(noises)
         touch_taxels = float(np.median(taxels)) if taxels else None
-        return {"idle_causes": idle_causes(noise, p, touch_taxels) if noise is not None else [],
-                "idle_frames": noise.frames if noise else 0, "idle_spiky_share": noise.spiky_share if noise else 0.0,
-                "idle_peak_raw": noise.peak if noise else None, "hot_taxels": noise.hot_taxels if noise else 0,
-                "resting_taxels": noise.resting_taxels if noise else 0, "touch_taxels_median": touch_taxels,
-                "min_frames": min_frames, "empty_peaks": peaks, "empty_above": above, "empty_held": held}
+        return {
+            "idle_causes": idle_causes(noise, p, touch_taxels) if noise is not None else [],
+            "idle_frames": noise.frames if noise else 0,
+            "idle_spiky_share": noise.spiky_share if noise else 0.0,
+            "idle_peak_raw": noise.peak if noise else None,
+            "hot_taxels": noise.hot_taxels if noise else 0,
+            "resting_taxels": noise.resting_taxels if noise else 0,
+            "touch_taxels_median": touch_taxels,
+            "min_frames": min_frames,
+            "empty_peaks": peaks,
+            "empty_above": above,
+            "empty_held": held,
+        }
 
 
 # ================================================================================================
@@ -252,7 +291,7 @@ class _WindowMeans:
         if k < 0 or t > self.ends[k] or part not in self.offset:
             return
         o = self.offset[part]
-        self.sums[k, o:o + self.size[part]] += values
+        self.sums[k, o : o + self.size[part]] += values
         self.counts[k, self.column[part]] += 1
 
     def add_array(self, frames: np.ndarray, t: np.ndarray) -> None:
@@ -273,7 +312,7 @@ def _segment_stream(s: Recording, params: SensationParams, means: _WindowMeans |
         return segment(s.frames, s.t, s.part, params, seq=s.seq)
     from perception.sensation import Sensation
 
-    rate = (s.info.get("rate_hz") or None)
+    rate = s.info.get("rate_hz") or None
     sens = Sensation(s.parts, params, rate_hz=rate)
     out: list[Contact] = []
     frames = 0
@@ -322,8 +361,13 @@ def _assign(s: Recording, contacts: list[Contact]) -> tuple[list[list[Contact]],
     return per, idle, cut
 
 
-def build(streams: list[Recording], params: SensationParams, report: dict | None = None,
-          contacts: list[list[Contact]] | None = None, means: bool = False) -> LabelledData:
+def build(
+    streams: list[Recording],
+    params: SensationParams,
+    report: dict | None = None,
+    contacts: list[list[Contact]] | None = None,
+    means: bool = False,
+) -> LabelledData:
     """Segment every stream with ``params`` and assign the contacts to the labelled touches.
 
     ``contacts``: the streams' contacts already segmented with ``params`` (one list per stream, in
@@ -344,26 +388,56 @@ def build(streams: list[Recording], params: SensationParams, report: dict | None
         rate = params.rate_hz or (estimate_rate(s.t) if s.t is not None and len(s.t) > 1 else s.info.get("rate_hz"))
         rates.add(rate)
         for (a, b, label, idx), cs, tr in zip(s.windows, per, cut):
-            touches.append(LabelledTouch(label=label, group=s.group, source=s.name, index=idx, t_start=a, t_end=b,
-                                         contacts=tuple(cs), truncated_window=tr))
+            touches.append(
+                LabelledTouch(
+                    label=label,
+                    group=s.group,
+                    source=s.name,
+                    index=idx,
+                    t_start=a,
+                    t_end=b,
+                    contacts=tuple(cs),
+                    truncated_window=tr,
+                )
+            )
         stream_contacts.append(found)
         frames = int(len(s.t)) if s.t is not None else s.info.get("frames")
-        sources.append({"name": s.name, "kind": s.kind, "sha256": s.sha256, **{k: v for k, v in s.info.items() if v is not None},
-                        "rate_hz": rate, "frames": frames, "touches": len(s.windows), "contacts": len(found),
-                        "idle_contacts": idle, "group": s.group})
+        sources.append(
+            {
+                "name": s.name,
+                "kind": s.kind,
+                "sha256": s.sha256,
+                **{k: v for k, v in s.info.items() if v is not None},
+                "rate_hz": rate,
+                "frames": frames,
+                "touches": len(s.windows),
+                "contacts": len(found),
+                "idle_contacts": idle,
+                "group": s.group,
+            }
+        )
     classes = tuple(dict.fromkeys(t.label for t in touches))
     if streams and streams[0].kind == EPI_TOUCH:
         classes = tuple(c for c in EPI_CLASSES if c in classes)
     used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())
-    data = LabelledData(touches=touches, sources=sources, sensation=used, sensation_report=report, classes=classes,
-                        stream_contacts=stream_contacts, streams=list(streams))
+    data = LabelledData(
+        touches=touches,
+        sources=sources,
+        sensation=used,
+        sensation_report=report,
+        classes=classes,
+        stream_contacts=stream_contacts,
+        streams=list(streams),
+    )
     if means and streams:
         widths = {m.sums.shape[1] for m in window_means}
         if len(widths) == 1:
             data.touch_means = np.concatenate([m.means() for m in window_means])
         else:
-            data.touch_means_note = (f"the sources have frames of different sizes ({', '.join(map(str, sorted(widths)))} "
-                                     "values): no raw-frame baseline across them")
+            data.touch_means_note = (
+                f"the sources have frames of different sizes ({', '.join(map(str, sorted(widths)))} "
+                "values): no raw-frame baseline across them"
+            )
     return data
 
 
@@ -373,9 +447,16 @@ def default_sensation(streams: list[Recording]) -> SensationParams:
     return given.pop() if len(given) == 1 else SensationParams()
 
 
-def load_labelled(paths, *, sensation: SensationParams | str | None = None, dataset: str | None = None,
-                  segments: str | None = None, group_by: str | None = None, overrides: dict | None = None,
-                  means: bool = False) -> LabelledData:
+def load_labelled(
+    paths,
+    *,
+    sensation: SensationParams | str | None = None,
+    dataset: str | None = None,
+    segments: str | None = None,
+    group_by: str | None = None,
+    overrides: dict | None = None,
+    means: bool = False,
+) -> LabelledData:
     """Read, segment and label every source: the one entry point of ``train --from`` / ``evaluate --from``.
 
     Args:
@@ -405,7 +486,7 @@ def _idle_mask(t: np.ndarray, windows) -> np.ndarray:
     """Shape ``(T,)`` bool: the frames at times ``t`` outside every labelled window ``(start, end, ...)``."""
     inside = np.zeros(len(t), bool)
     for a, b, *_ in windows:
-        inside[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right")] = True
+        inside[np.searchsorted(t, a, "left") : np.searchsorted(t, b, "right")] = True
     return ~inside
 
 
@@ -414,7 +495,7 @@ def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.
     of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
     out: dict[str, list[np.ndarray]] = {}
     for s in streams:
-        for part in (s.parts or (s.part,)):
+        for part in s.parts or (s.part,):
             if s.reader is not None:
                 _, t, v = s.reader.frame_arrays(part)
             else:
@@ -438,8 +519,10 @@ def learn_floor(streams: list[Recording], params: SensationParams) -> SensationP
     parts = {p for s in streams for p in (s.parts or (s.part,))}
     missing = sorted(parts - set(idle))
     if missing:
-        raise BadInputError(f"the taxel floor (--floor-quantile / --hot-fraction) is learnt from idle frames, and "
-                            f"{', '.join(missing)} has none outside the labelled touches")
+        raise BadInputError(
+            f"the taxel floor (--floor-quantile / --hot-fraction) is learnt from idle frames, and "
+            f"{', '.join(missing)} has none outside the labelled touches"
+        )
     return fit_taxel_floor(params, idle)
 
 
@@ -460,15 +543,18 @@ def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tupl
     try:
         streams = read_recordings([path])
     except (BadInputError, ConfigError) as exc:
-        raise ConfigError(f"{command} --sensation auto chooses from a labelled recording's touches and idle frames, "
-                          f"and {path.name} gives none ({exc}); choose them where the labels are "
-                          "(train --from REC --sensation auto writes them into the model file) or give --sensation FILE"
-                          ) from None
+        raise ConfigError(
+            f"{command} --sensation auto chooses from a labelled recording's touches and idle frames, "
+            f"and {path.name} gives none ({exc}); choose them where the labels are "
+            "(train --from REC --sensation auto writes them into the model file) or give --sensation FILE"
+        ) from None
     idle = sum(int(_stream_arrays(s)[2].sum()) for s in streams)
     if idle < AUTO_MIN_IDLE_FRAMES:
-        raise ConfigError(f"{command} --sensation auto: {path.name} has {idle} idle frame(s) outside its labelled touches, "
-                          f"fewer than the {AUTO_MIN_IDLE_FRAMES} that measure the noise; give --sensation FILE (e.g. a "
-                          "model file trained with --sensation auto on a recording with idle time)")
+        raise ConfigError(
+            f"{command} --sensation auto: {path.name} has {idle} idle frame(s) outside its labelled touches, "
+            f"fewer than the {AUTO_MIN_IDLE_FRAMES} that measure the noise; give --sensation FILE (e.g. a "
+            "model file trained with --sensation auto on a recording with idle time)"
+        )
     params, report = choose_sensation(streams)
     if overrides:
         try:
@@ -510,7 +596,7 @@ def training_streams(streams: list[Recording], train_touch: np.ndarray) -> list[
 
     out, n = [], 0
     for s in streams:
-        keep = np.asarray(train_touch[n:n + len(s.windows)], dtype=bool)
+        keep = np.asarray(train_touch[n : n + len(s.windows)], dtype=bool)
         n += len(s.windows)
         if not keep.any():
             continue  # a held-out group's stream: nothing of it is seen
@@ -520,8 +606,15 @@ def training_streams(streams: list[Recording], train_touch: np.ndarray) -> list[
             out.append(s)
         elif s.reader is None:
             cut = _WithoutWindows(None, held)._keep(s.t)
-            out.append(replace(s, frames=np.asarray(s.frames)[cut], t=np.asarray(s.t)[cut],
-                               seq=None if s.seq is None else np.asarray(s.seq)[cut], windows=windows))
+            out.append(
+                replace(
+                    s,
+                    frames=np.asarray(s.frames)[cut],
+                    t=np.asarray(s.t)[cut],
+                    seq=None if s.seq is None else np.asarray(s.seq)[cut],
+                    windows=windows,
+                )
+            )
         else:
             out.append(replace(s, reader=_WithoutWindows(s.reader, held), windows=windows))
     return out
@@ -653,13 +746,18 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     n_idle = int(sum(idle.sum() for _, _, idle in arrays))
     enough = all(idle.sum() >= 10 for _, _, idle in arrays) and n_idle >= 10
     report: dict[str, Any] = {"idle_frames": n_idle}
+
     # 1. floor (on every stream's idle frames)
     def idle_of(part):
         return np.concatenate([v[idle] for (v, _, idle), s in zip(arrays, streams) if s.part == part])
 
     def floored_frames(params):
-        return [FramePrefilter(s.part, params).apply_block(v)[:, idx_of[s.part]] if params.filtered
-                else np.asarray(v, np.float32)[:, idx_of[s.part]] for (v, _, _), s in zip(arrays, streams)]
+        return [
+            FramePrefilter(s.part, params).apply_block(v)[:, idx_of[s.part]]
+            if params.filtered
+            else np.asarray(v, np.float32)[:, idx_of[s.part]]
+            for (v, _, _), s in zip(arrays, streams)
+        ]
 
     base = SensationParams()
     if enough:
@@ -673,41 +771,73 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
             iv = v[idle][:, idx_of[s.part]]
             tenth = max(1, len(iv) // 10)
             drift = max(drift, abs(float(np.median(iv[-tenth:])) - float(np.median(iv[:tenth]))))
-    windows = [[(i, j) for a, b, *_ in s.windows
-                for i, j in [(np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right"))] if j > i]
-               for (_, t, _), s in zip(arrays, streams)]
+    windows = [
+        [
+            (i, j)
+            for a, b, *_ in s.windows
+            for i, j in [(np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right"))]
+            if j > i
+        ]
+        for (_, t, _), s in zip(arrays, streams)
+    ]
     if not any(windows):
         raise BadInputError("--sensation auto: no frames inside the labelled touches")
     # 2. dead band: robust noise above the floor
     # residuals v - floor, signed (the floored values are clipped at 0: half of them would be 0)
     floor_of = {pf.part: np.asarray(pf.floor)[idx_of[pf.part]] for pf in base.taxel_floor.parts} if enough else {}
-    idle_vals = (np.concatenate([(v[idle][:, idx_of[s.part]] - floor_of.get(s.part, 0.0)).ravel()
-                                 for (v, _, idle), s in zip(arrays, streams)]) if n_idle else np.zeros(1))
+    idle_vals = (
+        np.concatenate(
+            [
+                (v[idle][:, idx_of[s.part]] - floor_of.get(s.part, 0.0)).ravel()
+                for (v, _, idle), s in zip(arrays, streams)
+            ]
+        )
+        if n_idle
+        else np.zeros(1)
+    )
     med = float(np.median(idle_vals))
     mad_sigma = 1.4826 * float(np.median(np.abs(idle_vals - med)))
     deadband = float(max(0.0, math.ceil(med + AUTO_NOISE_SIGMAS * mad_sigma))) if n_idle else 0.0
-    report.update(noise_median_raw=med, noise_mad_sigma_raw=mad_sigma,
-                  idle_p99_raw=float(np.percentile(idle_vals, 99)) if n_idle else None)
+    report.update(
+        noise_median_raw=med,
+        noise_mad_sigma_raw=mad_sigma,
+        idle_p99_raw=float(np.percentile(idle_vals, 99)) if n_idle else None,
+    )
     if deadband >= COMP_FULL_SCALE:
-        raise BadInputError(f"--sensation auto: the idle noise ({deadband:g} raw) reaches full scale: no touch can be told "
-                            "from it; check that the frames outside the labelled touches are idle")
+        raise BadInputError(
+            f"--sensation auto: the idle noise ({deadband:g} raw) reaches full scale: no touch can be told "
+            "from it; check that the frames outside the labelled touches are idle"
+        )
     scale = COMP_FULL_SCALE - deadband
     default_onset_raw = SensationParams().onset * scale
     # 3. hot taxels: far outliers of the taxels' firing shares (above the default onset after the floor)
     hot_fraction = None
     if enough:
-        shares = np.concatenate([np.mean(np.concatenate([f[idle] for f, (_, _, idle), s in zip(floored, arrays, streams)
-                                                         if s.part == part]) > deadband + default_onset_raw, axis=0)
-                                 for part in idx_of])
+        shares = np.concatenate(
+            [
+                np.mean(
+                    np.concatenate([f[idle] for f, (_, _, idle), s in zip(floored, arrays, streams) if s.part == part])
+                    > deadband + default_onset_raw,
+                    axis=0,
+                )
+                for part in idx_of
+            ]
+        )
         q1, q3 = np.percentile(shares, [25, 75])
         fence = float(q3 + 3 * (q3 - q1))
         if fence < 1 and np.any(shares > fence):
             hot_fraction = fence
-            base = fit_taxel_floor(SensationParams(deadband=deadband, floor_quantile=0.5, hot_fraction=fence),
-                                   {p: idle_of(p) for p in idx_of})
+            base = fit_taxel_floor(
+                SensationParams(deadband=deadband, floor_quantile=0.5, hot_fraction=fence),
+                {p: idle_of(p) for p in idx_of},
+            )
             floored = floored_frames(base)
-        report.update(taxel_firing_share_q1=float(q1), taxel_firing_share_q3=float(q3), hot_fence=fence,
-                      hot_taxels=sum(sum(pf.hot) for pf in base.taxel_floor.parts) if hot_fraction is not None else 0)
+        report.update(
+            taxel_firing_share_q1=float(q1),
+            taxel_firing_share_q3=float(q3),
+            hot_fence=fence,
+            hot_taxels=sum(sum(pf.hot) for pf in base.taxel_floor.parts) if hot_fraction is not None else 0,
+        )
 
     def activation(k: int) -> list[np.ndarray]:
         """Per stream, each frame's max floored value above the dead band, over the taxels a gate of k keeps."""
@@ -741,9 +871,12 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
         noise = float(np.percentile(np.maximum(idle_act, 0), 99.9)) / scale if enough else 0.0
         lo, hi = 0.01, max(0.01, 0.5 * peak_med)
         onset = min(max(2 * noise, lo), hi, 0.9)
-        why = ("2 x idle activation p99.9" if lo < 2 * noise < hi else
-               f"bounded by {'half the median touch peak' if 2 * noise >= hi else 'the minimum 0.01'} "
-               f"(2 x idle activation p99.9 = {2 * noise:.3g})")
+        why = (
+            "2 x idle activation p99.9"
+            if lo < 2 * noise < hi
+            else f"bounded by {'half the median touch peak' if 2 * noise >= hi else 'the minimum 0.01'} "
+            f"(2 x idle activation p99.9 = {2 * noise:.3g})"
+        )
         above = [int(np.sum(a[i:j] > onset * scale)) for a, w in zip(acts, windows) for i, j in w]
         return round(onset, 4), why, noise, peak_med, above
 
@@ -752,9 +885,18 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     tau = 30.0 if drift > max(deadband, 1.0) else 0.0
 
     def settings(k: int, onset: float, min_frames: int) -> SensationParams:
-        return SensationParams(onset=onset, offset=round(onset / 2, 4), deadband=deadband, min_frames=min_frames,
-                               max_frames=max_frames, baseline_tau_s=tau, min_taxels=k, hot_fraction=hot_fraction,
-                               floor_quantile=0.5 if enough else None, taxel_floor=base.taxel_floor)
+        return SensationParams(
+            onset=onset,
+            offset=round(onset / 2, 4),
+            deadband=deadband,
+            min_frames=min_frames,
+            max_frames=max_frames,
+            baseline_tau_s=tau,
+            min_taxels=k,
+            hot_fraction=hot_fraction,
+            floor_quantile=0.5 if enough else None,
+            taxel_floor=base.taxel_floor,
+        )
 
     # 5. gate and onset, K by the segmentation match
     if spikes:
@@ -765,23 +907,55 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
         k_max, candidates = 1, [1]
     tried = []
     for k in candidates:
-        if len(tried) >= 3 and max(r["touches_one_contact"] for r in tried[-2:]) < max(r["touches_one_contact"] for r in tried[:-2]):
+        if len(tried) >= 3 and max(r["touches_one_contact"] for r in tried[-2:]) < max(
+            r["touches_one_contact"] for r in tried[:-2]
+        ):
             break  # the match fell on the last two gates: larger ones only lose touches
         onset, why, noise, peak_med, above = onset_for(k)
         short = float(np.mean(np.asarray(above) < 3))
         mf = 2 if spikes and short < 0.1 else 1  # a one-frame contact is a spike where the idle stream has spikes
         score = segmentation_score(build(streams, settings(k, onset, mf))) if len(candidates) > 1 else None
-        tried.append({"min_taxels": k, "onset": onset, "onset_rule": why, "idle_activation_p999": noise,
-                      "median_touch_peak": peak_med, "min_frames": mf, "touches_shorter_than_3_frames": short,
-                      **({} if score is None else {"touches_one_contact": score[0], "touches_without_contact": -score[1],
-                                                   "contacts_outside_touches": -score[2]})})
-    best = max(tried, key=lambda r: (r.get("touches_one_contact", 0), -r.get("touches_without_contact", 0),
-                                     -r.get("contacts_outside_touches", 0), -r["min_taxels"]))
+        tried.append(
+            {
+                "min_taxels": k,
+                "onset": onset,
+                "onset_rule": why,
+                "idle_activation_p999": noise,
+                "median_touch_peak": peak_med,
+                "min_frames": mf,
+                "touches_shorter_than_3_frames": short,
+                **(
+                    {}
+                    if score is None
+                    else {
+                        "touches_one_contact": score[0],
+                        "touches_without_contact": -score[1],
+                        "contacts_outside_touches": -score[2],
+                    }
+                ),
+            }
+        )
+    best = max(
+        tried,
+        key=lambda r: (
+            r.get("touches_one_contact", 0),
+            -r.get("touches_without_contact", 0),
+            -r.get("contacts_outside_touches", 0),
+            -r["min_taxels"],
+        ),
+    )
     params = settings(best["min_taxels"], best["onset"], best["min_frames"])
-    report.update(spikes=bool(spikes), gate_candidates=tried, gate_max=k_max, chosen_gate=best,
-                  median_touch_peak=best["median_touch_peak"],
-                  touches_shorter_than_3_frames=best["touches_shorter_than_3_frames"],
-                  longest_touch_frames=max(n_frames), idle_drift_raw=drift, chosen=params.to_dict())
+    report.update(
+        spikes=bool(spikes),
+        gate_candidates=tried,
+        gate_max=k_max,
+        chosen_gate=best,
+        median_touch_peak=best["median_touch_peak"],
+        touches_shorter_than_3_frames=best["touches_shorter_than_3_frames"],
+        longest_touch_frames=max(n_frames),
+        idle_drift_raw=drift,
+        chosen=params.to_dict(),
+    )
     return params, report
 
 
@@ -792,31 +966,45 @@ def report_lines(report: dict) -> list[str]:
     g = report["chosen_gate"]
     lines = [f"sensation auto: {p.describe()}"]
     if p.floor_quantile is not None:
-        lines.append(f"  taxel floor: each taxel's median over {report['idle_frames']} idle frames (median floor "
-                     f"{fmt(report.get('floor_median_raw'))} raw, largest {fmt(report.get('floor_max_raw'))})")
+        lines.append(
+            f"  taxel floor: each taxel's median over {report['idle_frames']} idle frames (median floor "
+            f"{fmt(report.get('floor_median_raw'))} raw, largest {fmt(report.get('floor_max_raw'))})"
+        )
     else:
         lines.append(f"  taxel floor off: {report['idle_frames']} idle frames are too few to learn it")
     lines += [
         f"  dead band {p.deadband:g}: idle noise above the floor, median {fmt(report['noise_median_raw'])} + "
         f"{AUTO_NOISE_SIGMAS:g} MAD-sigmas ({fmt(report['noise_mad_sigma_raw'])}) raw"
-        + (f" (idle 99th percentile {fmt(report['idle_p99_raw'])} raw: spikes or unlabelled touching, not noise)"
-           if (report["idle_p99_raw"] or 0) > p.deadband else ""),
+        + (
+            f" (idle 99th percentile {fmt(report['idle_p99_raw'])} raw: spikes or unlabelled touching, not noise)"
+            if (report["idle_p99_raw"] or 0) > p.deadband
+            else ""
+        ),
         f"  spikes: {100 * report['idle_frames_with_isolated_spike']:.2f} % of idle frames have an isolated taxel above "
         f"the default onset ({'spikes' if report['spikes'] else 'no spikes'}: above {100 * AUTO_SPIKE_SHARE:g} % they count)",
     ]
     if len(report["gate_candidates"]) > 1:
-        lines.append("  spatial gate " + str(p.min_taxels) + ": best match with the labelled touches of " + ", ".join(
-            f"K={r['min_taxels']} ({r['touches_one_contact']} one contact / {r['touches_without_contact']} none / "
-            f"{r['contacts_outside_touches']} outside)" for r in report["gate_candidates"]))
+        lines.append(
+            "  spatial gate "
+            + str(p.min_taxels)
+            + ": best match with the labelled touches of "
+            + ", ".join(
+                f"K={r['min_taxels']} ({r['touches_one_contact']} one contact / {r['touches_without_contact']} none / "
+                f"{r['contacts_outside_touches']} outside)"
+                for r in report["gate_candidates"]
+            )
+        )
     else:
         lines.append("  spatial gate off (no spikes in the idle frames)")
     lines += [
         f"  onset {p.onset:g}: {g['onset_rule']} (idle activation p99.9 {fmt(g['idle_activation_p999'])}, median "
         f"touch peak {fmt(report['median_touch_peak'])}); offset = onset / 2",
-        (f"  hot taxels: {report['hot_taxels']} fire on more than {p.hot_fraction:.3g} of the idle frames (Tukey far "
-         f"outliers of the taxels' shares above the default onset, Q3 {fmt(report['taxel_firing_share_q3'])})"
-         if p.hot_fraction is not None
-         else "  hot taxels: none (no taxel's firing share is a far outlier)"),
+        (
+            f"  hot taxels: {report['hot_taxels']} fire on more than {p.hot_fraction:.3g} of the idle frames (Tukey far "
+            f"outliers of the taxels' shares above the default onset, Q3 {fmt(report['taxel_firing_share_q3'])})"
+            if p.hot_fraction is not None
+            else "  hot taxels: none (no taxel's firing share is a far outlier)"
+        ),
         f"  min frames {p.min_frames}: {100 * report['touches_shorter_than_3_frames']:.0f} % of labelled touches shorter than "
         f"3 frames above the onset; max frames {p.max_frames} (longest touch {report['longest_touch_frames']} frames)",
         f"  baseline tracker {'tau %g s' % p.baseline_tau_s if p.baseline_tau_s else 'off'}: idle level drift "

@@ -23,6 +23,7 @@ trial. Pooled figures are means over participants (a participant is a fold) with
 t-interval over the folds (``evaluation.fold_interval``); adaptation's gain is the paired
 per-participant difference, with its t-interval, median and worst participant.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -72,9 +73,17 @@ class InOrderTrial:
     t_end: np.ndarray
 
 
-def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: float, *, mode: str = "off",
-                 min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, strength: float = DEFAULT_PRIOR_STRENGTH,
-                 max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL, features=PAPER_FEATURES) -> list[dict]:
+def run_in_order(
+    prior: TouchModel,
+    trials: Sequence[InOrderTrial],
+    threshold: float,
+    *,
+    mode: str = "off",
+    min_confidence: float = DEFAULT_ADAPT_CONFIDENCE,
+    strength: float = DEFAULT_PRIOR_STRENGTH,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    features=PAPER_FEATURES,
+) -> list[dict]:
     """One participant's trials, in the given order, at one threshold, adapting per ``mode``.
 
     Returns one record per trial in the ``trials.jsonl`` format (``instructed``, ``decided``,
@@ -97,11 +106,23 @@ def run_in_order(prior: TouchModel, trials: Sequence[InOrderTrial], threshold: f
         decided = prior.classes[int(best[0])] if best[0] >= 0 else None
         ended_by = "decision" if decided is not None else ("cap" if used >= max_contacts else "evidence_exhausted")
         seconds = float(tr.t_end[used - 1]) if used else 0.0
-        out.append({"trial": i + 1, "participant": tr.participant, "threshold": float(threshold),
-                    "instructed": tr.label, "decided": decided, "forced": decided is None,
-                    "correct": decided == tr.label, "confidence": confidence, "contacts_used": used,
-                    "t_start": 0.0, "t": seconds, "ended_by": ended_by,
-                    "model_version": None if hook is None else hook.version})
+        out.append(
+            {
+                "trial": i + 1,
+                "participant": tr.participant,
+                "threshold": float(threshold),
+                "instructed": tr.label,
+                "decided": decided,
+                "forced": decided is None,
+                "correct": decided == tr.label,
+                "confidence": confidence,
+                "contacts_used": used,
+                "t_start": 0.0,
+                "t": seconds,
+                "ended_by": ended_by,
+                "model_version": None if hook is None else hook.version,
+            }
+        )
         if hook is not None:
             hook.learn(i + 1, seconds, tr.label, decided, confidence, X[:used])
     return out
@@ -114,14 +135,22 @@ def _fit(trials: Sequence[InOrderTrial], features, regularisation: float, classe
     return TouchModel(features, regularisation, classes).fit(X, y)
 
 
-def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRESHOLDS, *,
-                       modes: Sequence[str] = ("supervised",), strength: float = DEFAULT_PRIOR_STRENGTH,
-                       min_confidence: float = DEFAULT_ADAPT_CONFIDENCE, features=PAPER_FEATURES,
-                       regularisation: float = 1e-3, max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
-                       stratified_k: int = 5, seed: int = 0, classes=TOUCH_CLASSES,
-                       target_accuracy: float | None = None,
-                       refit_trials: Callable[[np.ndarray], Sequence[InOrderTrial]] | None = None
-                       ) -> tuple[dict[str, Any], list[dict]]:
+def grouped_adaptation(
+    trials: Sequence[InOrderTrial],
+    thresholds=HEADLINE_THRESHOLDS,
+    *,
+    modes: Sequence[str] = ("supervised",),
+    strength: float = DEFAULT_PRIOR_STRENGTH,
+    min_confidence: float = DEFAULT_ADAPT_CONFIDENCE,
+    features=PAPER_FEATURES,
+    regularisation: float = 1e-3,
+    max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    stratified_k: int = 5,
+    seed: int = 0,
+    classes=TOUCH_CLASSES,
+    target_accuracy: float | None = None,
+    refit_trials: Callable[[np.ndarray], Sequence[InOrderTrial]] | None = None,
+) -> tuple[dict[str, Any], list[dict]]:
     """The protocol of the module docstring; returns ``(result, records)``: the JSON-ready result
     (``headline``, ``gains``, ``per_participant``, ``speed_accuracy``, ``target``, ``settings``; see
     ``summarise_adaptation``) and one record per trial, series (``grouped/<mode>``,
@@ -150,6 +179,7 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
     groups = np.array([t.participant for t in trials])
     folds, names = grouped_folds(groups), tuple(str(n) for n in np.unique(groups))  # folds in sorted group order
     records: list[dict] = []
+
     def fold_trials(train: np.ndarray) -> list[InOrderTrial]:
         return trials if refit_trials is None else list(refit_trials(train))
 
@@ -159,8 +189,16 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
         prior = _fit([t for t, g in zip(seen, folds) if g != f], features, regularisation, classes)
         for mode in ("off", *modes):
             for th in thresholds:
-                for r in run_in_order(prior, test, th, mode=mode, min_confidence=min_confidence,
-                                      strength=strength, max_contacts=max_contacts, features=features):
+                for r in run_in_order(
+                    prior,
+                    test,
+                    th,
+                    mode=mode,
+                    min_confidence=min_confidence,
+                    strength=strength,
+                    max_contacts=max_contacts,
+                    features=features,
+                ):
                     records.append({**r, "series": f"grouped/{mode}"})
     labels = np.array([t.label for t in trials])
     sfold = stratified_folds(labels, stratified_k, seed, strict=False)
@@ -174,15 +212,30 @@ def grouped_adaptation(trials: Sequence[InOrderTrial], thresholds=HEADLINE_THRES
             for th in thresholds:
                 for r in run_in_order(prior, test, th, max_contacts=max_contacts, features=features):
                     records.append({**r, "series": "stratified/off"})
-    return summarise_adaptation(records, names, thresholds, modes, target_accuracy,
-                                settings={"participants": len(names), "trials": len(trials),
-                                          "contacts": int(sum(len(t.X) for t in trials)),
-                                          "features": list(features), "modes": ["off", *modes],
-                                          "prior_strength": strength, "adapt_confidence": min_confidence,
-                                          "max_contacts": max_contacts, "stratified_folds": stratified_k,
-                                          "seed": seed, "thresholds": thresholds, "regularisation": regularisation,
-                                          "settings_chosen_per_fold": refit_trials is not None,
-                                          "seconds": time.perf_counter() - t0}, classes=classes), records
+    return summarise_adaptation(
+        records,
+        names,
+        thresholds,
+        modes,
+        target_accuracy,
+        settings={
+            "participants": len(names),
+            "trials": len(trials),
+            "contacts": int(sum(len(t.X) for t in trials)),
+            "features": list(features),
+            "modes": ["off", *modes],
+            "prior_strength": strength,
+            "adapt_confidence": min_confidence,
+            "max_contacts": max_contacts,
+            "stratified_folds": stratified_k,
+            "seed": seed,
+            "thresholds": thresholds,
+            "regularisation": regularisation,
+            "settings_chosen_per_fold": refit_trials is not None,
+            "seconds": time.perf_counter() - t0,
+        },
+        classes=classes,
+    ), records
 
 
 def _accuracy_by_participant(records: list[dict], series: str, th: float, names) -> np.ndarray:
@@ -193,8 +246,15 @@ def _accuracy_by_participant(records: list[dict], series: str, th: float, names)
     return np.array(out, dtype=np.float64)
 
 
-def summarise_adaptation(records: list[dict], names, thresholds, modes, target_accuracy=None,
-                         settings: dict | None = None, classes=TOUCH_CLASSES) -> dict[str, Any]:
+def summarise_adaptation(
+    records: list[dict],
+    names,
+    thresholds,
+    modes,
+    target_accuracy=None,
+    settings: dict | None = None,
+    classes=TOUCH_CLASSES,
+) -> dict[str, Any]:
     """Headline rows, per-participant rows, gains, gap recovery and speed-accuracy rows (over the
     trials of ``classes``, the evaluated labels)."""
     series_all = ["grouped/off", *[f"grouped/{m}" for m in modes], "stratified/off"]
@@ -204,14 +264,21 @@ def summarise_adaptation(records: list[dict], names, thresholds, modes, target_a
         for s in series_all:
             rs = [r for r in records if r["series"] == s and r["threshold"] == th]
             lo, hi = fold_interval(acc[s])
-            headline.append({"series": s, "threshold": th, "accuracy": float(np.nanmean(acc[s])),
-                             "ci_low": lo, "ci_high": hi, "trials": len(rs),
-                             "forced": int(sum(r["forced"] for r in rs)),
-                             "contacts_mean": float(np.mean([r["contacts_used"] for r in rs])),
-                             "seconds_mean": float(np.mean([r["t"] for r in rs]))})
+            headline.append(
+                {
+                    "series": s,
+                    "threshold": th,
+                    "accuracy": float(np.nanmean(acc[s])),
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "trials": len(rs),
+                    "forced": int(sum(r["forced"] for r in rs)),
+                    "contacts_mean": float(np.mean([r["contacts_used"] for r in rs])),
+                    "seconds_mean": float(np.mean([r["t"] for r in rs])),
+                }
+            )
         for i, n in enumerate(names):
-            per_participant.append({"participant": n, "threshold": th,
-                                    **{s: float(acc[s][i]) for s in series_all}})
+            per_participant.append({"participant": n, "threshold": th, **{s: float(acc[s][i]) for s in series_all}})
         fixed, strat = acc["grouped/off"], acc["stratified/off"]
         for m in modes:
             d = acc[f"grouped/{m}"] - fixed
@@ -219,20 +286,39 @@ def summarise_adaptation(records: list[dict], names, thresholds, modes, target_a
             gap = float(np.nanmean(strat) - np.nanmean(fixed))
             gain = float(np.nanmean(d))
             worst = int(np.nanargmin(d))
-            gains.append({"mode": m, "threshold": th, "gain_mean": gain, "gain_ci_low": lo, "gain_ci_high": hi,
-                          "gain_median": float(np.nanmedian(d)), "worst_participant": names[worst],
-                          "worst_gain": float(d[worst]), "participants_losing_over_2pt": int(np.sum(d < -0.02)),
-                          "participants": len(names), "grouped_vs_stratified_gap": gap,
-                          "gap_recovered": gain / gap if gap > 1e-9 else None})
+            gains.append(
+                {
+                    "mode": m,
+                    "threshold": th,
+                    "gain_mean": gain,
+                    "gain_ci_low": lo,
+                    "gain_ci_high": hi,
+                    "gain_median": float(np.nanmedian(d)),
+                    "worst_participant": names[worst],
+                    "worst_gain": float(d[worst]),
+                    "participants_losing_over_2pt": int(np.sum(d < -0.02)),
+                    "participants": len(names),
+                    "grouped_vs_stratified_gap": gap,
+                    "gap_recovered": gain / gap if gap > 1e-9 else None,
+                }
+            )
     speed = []
     for s in series_all:
         rows = speed_accuracy_rows(TrialArrays.from_records([r for r in records if r["series"] == s], classes))
         speed += [{"series": s, **r} for r in rows]
-    result: dict[str, Any] = {"settings": settings or {}, "headline": headline, "gains": gains,
-                              "per_participant": per_participant, "speed_accuracy": speed}
+    result: dict[str, Any] = {
+        "settings": settings or {},
+        "headline": headline,
+        "gains": gains,
+        "per_participant": per_participant,
+        "speed_accuracy": speed,
+    }
     if target_accuracy is not None:
-        result["target"] = [{"series": s, **t} for s in series_all
-                            for t in target_thresholds([r for r in speed if r["series"] == s], target_accuracy)]
+        result["target"] = [
+            {"series": s, **t}
+            for s in series_all
+            for t in target_thresholds([r for r in speed if r["series"] == s], target_accuracy)
+        ]
     return result
 
 
@@ -250,8 +336,13 @@ def _mean_interval(d: np.ndarray, level: float = 0.95) -> tuple[float, float]:
 # ================================================================================================
 # the simulated population
 # ================================================================================================
-def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, contacts_per_trial: int = 8,
-                         seed: int = 0, participant_spread: float | None = None) -> list[InOrderTrial]:
+def simulated_population(
+    n_participants: int = 12,
+    trials_per_touch: int = 10,
+    contacts_per_trial: int = 8,
+    seed: int = 0,
+    participant_spread: float | None = None,
+) -> list[InOrderTrial]:
     """Simulated participants' trials, played by the session simulator itself
     (``sessions.sources.simulated.SimulatedParticipant`` over the touchable parts, drawn from
     ``perception.synthetic_parameters.POPULATION``: gain, tempo, footprint, preferred part, drift, per-class
@@ -265,8 +356,13 @@ def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, c
     """
     if n_participants < 2 or trials_per_touch < 1 or contacts_per_trial < 1:
         raise ConfigError("a population needs >= 2 participants, >= 1 trial per touch and >= 1 contact per trial")
-    pop = POPULATION if participant_spread is None else dataclasses.replace(
-        POPULATION, gain_spread=float(participant_spread), tempo_spread=float(participant_spread))
+    pop = (
+        POPULATION
+        if participant_spread is None
+        else dataclasses.replace(
+            POPULATION, gain_spread=float(participant_spread), tempo_spread=float(participant_spread)
+        )
+    )
     out: list[InOrderTrial] = []
     for p in range(int(n_participants)):
         rng = np.random.default_rng([int(seed), p])
@@ -297,8 +393,17 @@ def simulated_population(n_participants: int = 12, trials_per_touch: int = 10, c
 # ================================================================================================
 # writing
 # ================================================================================================
-HEADLINE_COLUMNS = ["series", "threshold", "accuracy", "ci_low", "ci_high", "contacts_mean", "seconds_mean",
-                    "trials", "forced"]
+HEADLINE_COLUMNS = [
+    "series",
+    "threshold",
+    "accuracy",
+    "ci_low",
+    "ci_high",
+    "contacts_mean",
+    "seconds_mean",
+    "trials",
+    "forced",
+]
 
 
 def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> str:
@@ -310,32 +415,43 @@ def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> st
         for s in series:
             r = next((x for x in result["headline"] if x["series"] == s and abs(x["threshold"] - th) < 1e-9), None)
             # one cell says accuracy, its interval and the evidence used; None (no such row) shows "-"
-            row[s] = None if r is None else (f"{100 * r['accuracy']:.1f} % [{100 * r['ci_low']:.1f}-"
-                                             f"{100 * r['ci_high']:.1f}], {r['contacts_mean']:.2f} c")
+            row[s] = (
+                None
+                if r is None
+                else (
+                    f"{100 * r['accuracy']:.1f} % [{100 * r['ci_low']:.1f}-"
+                    f"{100 * r['ci_high']:.1f}], {r['contacts_mean']:.2f} c"
+                )
+            )
         rows.append(row)
     return markdown_grid(Table("Headline by threshold", rows, ["threshold", *series], raw_headers=True))
 
 
-def write_adaptation(result: dict[str, Any], records: list[dict], out: str | Path, title: str,
-                     plots_enabled: bool = True) -> list[str]:
+def write_adaptation(
+    result: dict[str, Any], records: list[dict], out: str | Path, title: str, plots_enabled: bool = True
+) -> list[str]:
     """``adaptation.json``, ``adaptation.md``, CSV tables, ``trials.csv`` and the speed-accuracy plot."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [write_json(out / "adaptation.json", result),
-             write_csv(out / "headline.csv", result["headline"], HEADLINE_COLUMNS),
-             write_csv(out / "gains.csv", result["gains"]),
-             write_csv(out / "per_participant.csv", result["per_participant"]),
-             write_csv(out / "speed_accuracy.csv", result["speed_accuracy"]),
-             write_csv(out / "trials.csv", records)]
+    files = [
+        write_json(out / "adaptation.json", result),
+        write_csv(out / "headline.csv", result["headline"], HEADLINE_COLUMNS),
+        write_csv(out / "gains.csv", result["gains"]),
+        write_csv(out / "per_participant.csv", result["per_participant"]),
+        write_csv(out / "speed_accuracy.csv", result["speed_accuracy"]),
+        write_csv(out / "trials.csv", records),
+    ]
     if result.get("target"):
         files.append(write_csv(out / "target_threshold.csv", result["target"]))
     rep = Report(title)
     st = result["settings"]
-    rep.para(f"{st.get('participants')} participants, {st.get('trials')} trials, in-order protocol; grouped = "
-             "leave-one-participant-out (train on the others), stratified = trials of every participant in "
-             f"training ({st.get('stratified_folds')} folds). Prior strength {st.get('prior_strength'):g} "
-             "pseudo-contacts per class. Accuracy: mean over participants with a 95 % t-interval over them; "
-             "forced trials count as incorrect.")
+    rep.para(
+        f"{st.get('participants')} participants, {st.get('trials')} trials, in-order protocol; grouped = "
+        "leave-one-participant-out (train on the others), stratified = trials of every participant in "
+        f"training ({st.get('stratified_folds')} folds). Prior strength {st.get('prior_strength'):g} "
+        "pseudo-contacts per class. Accuracy: mean over participants with a 95 % t-interval over them; "
+        "forced trials count as incorrect."
+    )
     rep.heading("Accuracy with and without adaptation")
     rep.table("Headline", result["headline"], HEADLINE_COLUMNS)
     rep.heading("Adaptation's gain per participant")

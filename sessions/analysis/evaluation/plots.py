@@ -1,5 +1,6 @@
 """The evaluation's figures as PNG bytes: accuracy and evidence against the threshold, sequential and
 baseline confusion matrices, and the contact features per class."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -51,8 +52,9 @@ def evaluation_plots(result: EvaluationResult, data: dict) -> list[tuple[str, st
     ax.set_xlabel("belief threshold")
     ax.set_ylabel("class-balanced accuracy (%)")
     ax.set_ylim(0, 100)
-    ax.set_title(f"{name}: {len(classes)} classes, {result.settings['folds']}-fold CV\n(bands: 95 % CI over folds)",
-                 fontsize=10)
+    ax.set_title(
+        f"{name}: {len(classes)} classes, {result.settings['folds']}-fold CV\n(bands: 95 % CI over folds)", fontsize=10
+    )
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=7)
     ax2.set_xlabel("belief threshold")
@@ -76,19 +78,29 @@ def evaluation_plots(result: EvaluationResult, data: dict) -> list[tuple[str, st
         ncol = min(4, len(result.single))
         nrow = -(-len(result.single) // ncol)
         fig, axes = plt.subplots(nrow, ncol, figsize=(size * ncol, (size + 0.5) * nrow), dpi=100, squeeze=False)
-        for ax in axes.ravel()[len(result.single):]:
+        for ax in axes.ravel()[len(result.single) :]:
             ax.axis("off")
         for ax, s in zip(axes.ravel(), result.single.values()):
             m = confusion_counts(s.y_true, s.y_pred, len(s.classes))[:, :-1]
             units = {"touch": "touches", "contact": "contacts"}.get(s.unit, s.unit)
-            rate_heatmap(ax, m / np.maximum(m.sum(axis=1, keepdims=True), 1), s.classes, s.classes,
-                         f"{s.description}\n[{'+'.join(s.features)}] {100 * s.accuracy:.1f} % of {len(s.y_true)} {units}",
-                         fontsize=6)
+            rate_heatmap(
+                ax,
+                m / np.maximum(m.sum(axis=1, keepdims=True), 1),
+                s.classes,
+                s.classes,
+                f"{s.description}\n[{'+'.join(s.features)}] {100 * s.accuracy:.1f} % of {len(s.y_true)} {units}",
+                fontsize=6,
+            )
         fig.suptitle(f"{name}: single-decision baselines (% of test units)", fontsize=10)
         out.append(("confusion_baselines.png", "Single-decision baselines' confusion", _done(plt, fig)))
     if result.scatter is not None:
-        out.append(("features.png", "Contact features per class",
-                    features_png(result.scatter, result.info.get("synthetic_ranges"), name)))
+        out.append(
+            (
+                "features.png",
+                "Contact features per class",
+                features_png(result.scatter, result.info.get("synthetic_ranges"), name),
+            )
+        )
     return out
 
 
@@ -107,10 +119,21 @@ def features_png(scatter: dict, synthetic: dict | None, name: str) -> bytes:
     if synthetic:
         for c, r in synthetic.items():
             p, d = r["pressure"], r["duration"]
-            ax.errorbar([d["p50"]], [p["p50"]], xerr=[[d["p50"] - d["p10"]], [d["p90"] - d["p50"]]],
-                        yerr=[[p["p50"] - p["p10"]], [p["p90"] - p["p50"]]], fmt="s", ms=7, mfc="none",
-                        color="black", lw=1, capsize=2)
-            ax.annotate(f"iCub synthetic {c}", (d["p50"], p["p50"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+            ax.errorbar(
+                [d["p50"]],
+                [p["p50"]],
+                xerr=[[d["p50"] - d["p10"]], [d["p90"] - d["p50"]]],
+                yerr=[[p["p50"] - p["p10"]], [p["p90"] - p["p50"]]],
+                fmt="s",
+                ms=7,
+                mfc="none",
+                color="black",
+                lw=1,
+                capsize=2,
+            )
+            ax.annotate(
+                f"iCub synthetic {c}", (d["p50"], p["p50"]), fontsize=7, xytext=(4, 4), textcoords="offset points"
+            )
     ax.set_xscale("log")
     ax.set_xlabel("contact duration (s, log)")
     ax.set_ylabel("contact pressure (fraction of sensor full scale)")

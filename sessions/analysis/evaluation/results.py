@@ -1,5 +1,6 @@
 """What an evaluation measured: the single-decision methods' predictions and the sequential trials,
 pooled over the folds, with their JSON form and the headline rows (the reports are ``report``'s job)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -49,19 +50,28 @@ class SingleResult:
     @property
     def fold_accuracies(self) -> np.ndarray:
         k = len(self.classes)
-        return np.array([balanced_accuracy(self.y_true[self.fold == f], self.y_pred[self.fold == f], k)
-                         for f in np.unique(self.fold)])
+        return np.array(
+            [
+                balanced_accuracy(self.y_true[self.fold == f], self.y_pred[self.fold == f], k)
+                for f in np.unique(self.fold)
+            ]
+        )
 
     def to_dict(self) -> dict:
         m = confusion_counts(self.y_true, self.y_pred, len(self.classes))[:, :-1]
         lo, hi = fold_interval(self.fold_accuracies)
         n_ok = int(np.sum(self.y_true == self.y_pred))
         return {
-            "description": self.description, "features": list(self.features), "unit": self.unit,
-            "classes": list(self.classes), "n_test": int(len(self.y_true)),
-            "accuracy": self.accuracy, "ci_folds": [lo, hi],
+            "description": self.description,
+            "features": list(self.features),
+            "unit": self.unit,
+            "classes": list(self.classes),
+            "n_test": int(len(self.y_true)),
+            "accuracy": self.accuracy,
+            "ci_folds": [lo, hi],
             "fold_accuracies": self.fold_accuracies.tolist(),
-            "plain_accuracy": self.plain_accuracy, "ci_wilson_plain": list(wilson_interval(n_ok, len(self.y_true))),
+            "plain_accuracy": self.plain_accuracy,
+            "ci_wilson_plain": list(wilson_interval(n_ok, len(self.y_true))),
             "recall": dict(zip(self.classes, (np.diagonal(m) / np.maximum(m.sum(axis=1), 1)).round(6).tolist())),
             "confusion": {"rows": "true class", "columns": list(self.classes), "counts": m.tolist()},
         }
@@ -122,16 +132,27 @@ class EvaluationResult:
             for t in shown:
                 i = self._index(t)
                 lo, hi = fold_interval(self.fold_accuracy[fs][:, i])
-                rows.append({
-                    "method": f"sequential Gaussian @{threshold_key(t)}" if t > 0 else "single contact (trials @0.0)",
-                    "features": fs, "unit": "trial", "classes": len(self.classes), "n_test": int(r.true.shape[1]),
-                    "accuracy": float(r.accuracy[i]), "ci_low": lo, "ci_high": hi,
-                    "contacts_per_decision": float(r.mean_contacts[i]), "forced": int(r.forced[i]),
-                })
+                rows.append(
+                    {
+                        "method": f"sequential Gaussian @{threshold_key(t)}"
+                        if t > 0
+                        else "single contact (trials @0.0)",
+                        "features": fs,
+                        "unit": "trial",
+                        "classes": len(self.classes),
+                        "n_test": int(r.true.shape[1]),
+                        "accuracy": float(r.accuracy[i]),
+                        "ci_low": lo,
+                        "ci_high": hi,
+                        "contacts_per_decision": float(r.mean_contacts[i]),
+                        "forced": int(r.forced[i]),
+                    }
+                )
         # the in-order protocols: single touch (a trial is a touch), then repeated (trials span touches)
-        for name, unit, results, folds in (("in-order", "touch", self.in_order, self.in_order_fold_accuracy),
-                                           ("in-order repeated", "trial", self.in_order_repeated,
-                                            self.in_order_repeated_fold_accuracy)):
+        for name, unit, results, folds in (
+            ("in-order", "touch", self.in_order, self.in_order_fold_accuracy),
+            ("in-order repeated", "trial", self.in_order_repeated, self.in_order_repeated_fold_accuracy),
+        ):
             for fs, r in results.items():
                 for t in shown:
                     if t == 0:
@@ -139,20 +160,38 @@ class EvaluationResult:
                     i = self._index(t)
                     lo, hi = fold_interval(folds[fs][:, i])
                     n = int(r.true.shape[0]) if unit == "touch" else int(r.trials[i])
-                    rows.append({
-                        "method": f"{name} Gaussian @{threshold_key(t)}", "features": fs, "unit": unit,
-                        "classes": len(self.classes), "n_test": n, "accuracy": float(r.accuracy[i]),
-                        "ci_low": lo, "ci_high": hi, "contacts_per_decision": float(r.mean_contacts[i]),
-                        "forced": int(r.forced[i]),
-                    })
+                    rows.append(
+                        {
+                            "method": f"{name} Gaussian @{threshold_key(t)}",
+                            "features": fs,
+                            "unit": unit,
+                            "classes": len(self.classes),
+                            "n_test": n,
+                            "accuracy": float(r.accuracy[i]),
+                            "ci_low": lo,
+                            "ci_high": hi,
+                            "contacts_per_decision": float(r.mean_contacts[i]),
+                            "forced": int(r.forced[i]),
+                        }
+                    )
         for key, s in self.single.items():
             lo, hi = fold_interval(s.fold_accuracies)
             # a Gaussian row names its feature set (its features are listed with units in the report)
             shown = key.removeprefix("gaussian-") if key.startswith("gaussian-") else "+".join(s.features)
-            rows.append({"method": s.description, "features": shown, "unit": s.unit,
-                         "classes": len(s.classes), "n_test": int(len(s.y_true)), "accuracy": s.accuracy,
-                         "ci_low": lo, "ci_high": hi, "contacts_per_decision": 1.0 if s.unit == "contact" else float("nan"),
-                         "forced": 0})
+            rows.append(
+                {
+                    "method": s.description,
+                    "features": shown,
+                    "unit": s.unit,
+                    "classes": len(s.classes),
+                    "n_test": int(len(s.y_true)),
+                    "accuracy": s.accuracy,
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "contacts_per_decision": 1.0 if s.unit == "contact" else float("nan"),
+                    "forced": 0,
+                }
+            )
         return rows
 
     def raw_gap(self, live_threshold: float = 0.9) -> dict | None:
@@ -171,8 +210,12 @@ class EvaluationResult:
             i = self._index(t)
             fs = max(results, key=lambda f: float(results[f].accuracy[i]))
             acc = float(results[fs].accuracy[i])
-            out[key] = {"features": fs, "threshold": float(t), "accuracy": acc,
-                        "gap_points": 100.0 * (acc - raw.accuracy)}
+            out[key] = {
+                "features": fs,
+                "threshold": float(t),
+                "accuracy": acc,
+                "gap_points": 100.0 * (acc - raw.accuracy),
+            }
         return out
 
     def raw_gap_text(self) -> str | None:
@@ -182,22 +225,31 @@ class EvaluationResult:
             return None
         r = g["raw_frame"]
         parts = [f"Raw-frame classifier ({r['description']}): {100 * r['accuracy']:.1f} % over {r['touches']} touches."]
-        names = {"one_touch": "Bayesian perception on one touch (its first contact, best features {features})",
-                 "live": "Bayesian perception in the live protocol at {threshold:g} (best features {features})"}
+        names = {
+            "one_touch": "Bayesian perception on one touch (its first contact, best features {features})",
+            "live": "Bayesian perception in the live protocol at {threshold:g} (best features {features})",
+        }
         for key in ("one_touch", "live"):
             if key in g:
                 d = g[key]
-                parts.append(f"{names[key].format(**d)}: {100 * d['accuracy']:.1f} %, "
-                             f"{d['gap_points']:+.1f} points from the raw-frame classifier.")
+                parts.append(
+                    f"{names[key].format(**d)}: {100 * d['accuracy']:.1f} %, "
+                    f"{d['gap_points']:+.1f} points from the raw-frame classifier."
+                )
         return " ".join(parts)
 
     def to_dict(self) -> dict:
         keys = [threshold_key(t) for t in self.thresholds]
         out: dict = {
-            "real_data": True, "settings": self.settings, "classes": list(self.classes),
-            "thresholds": [float(t) for t in self.thresholds], "summary": self.summary_rows(),
-            "sequential": {}, "baselines": {k: s.to_dict() for k, s in self.single.items()},
-            "authors_reported_raw_svm_accuracy_11_classes": AUTHORS_RAW_SVM_ACCURACY, "info": self.info,
+            "real_data": True,
+            "settings": self.settings,
+            "classes": list(self.classes),
+            "thresholds": [float(t) for t in self.thresholds],
+            "summary": self.summary_rows(),
+            "sequential": {},
+            "baselines": {k: s.to_dict() for k, s in self.single.items()},
+            "authors_reported_raw_svm_accuracy_11_classes": AUTHORS_RAW_SVM_ACCURACY,
+            "info": self.info,
             "raw_baseline_gap": self.raw_gap(),
         }
         k = len(self.classes)
@@ -210,7 +262,9 @@ class EvaluationResult:
                 "ci_folds": {kk: list(c) for kk, c in zip(keys, ci)},
                 "ci_wilson_trials": {kk: list(wilson_interval(round(a * n), n)) for kk, a in zip(keys, r.accuracy)},
                 "fold_accuracy": {kk: self.fold_accuracy[fs][:, i].tolist() for i, kk in enumerate(keys)},
-                "accuracy_decided": {kk: (None if np.isnan(v) else float(v)) for kk, v in zip(keys, r.accuracy_decided)},
+                "accuracy_decided": {
+                    kk: (None if np.isnan(v) else float(v)) for kk, v in zip(keys, r.accuracy_decided)
+                },
                 "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
                 "forced": dict(zip(keys, map(int, r.forced))),
                 "trials": int(n),
@@ -220,19 +274,27 @@ class EvaluationResult:
             for t in self.confusion_thresholds:
                 m = r.confusion(self._index(t), k)
                 d["confusion"][threshold_key(t)] = {
-                    "rows": "trial's true class, classes order", "columns": list(self.classes) + ["forced"],
-                    "counts": m.tolist(), "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
+                    "rows": "trial's true class, classes order",
+                    "columns": list(self.classes) + ["forced"],
+                    "counts": m.tolist(),
+                    "rate": (m / np.maximum(m.sum(axis=1, keepdims=True), 1)).round(6).tolist(),
                 }
             out["sequential"][fs] = d
-        out["in_order"] = {fs: self._in_order_dict(fs, r, self.in_order_fold_accuracy[fs], "touch's true class")
-                           for fs, r in self.in_order.items()}
+        out["in_order"] = {
+            fs: self._in_order_dict(fs, r, self.in_order_fold_accuracy[fs], "touch's true class")
+            for fs, r in self.in_order.items()
+        }
         out["in_order_repeated"] = {}
         for fs, r in self.in_order_repeated.items():
             d = self._in_order_dict(fs, r, self.in_order_repeated_fold_accuracy[fs], "trial's true class")
-            d.update({"trials": dict(zip(keys, map(int, r.trials))),
-                      "touches_per_decision": dict(zip(keys, map(float, r.mean_touches))),
-                      "ran_out": dict(zip(keys, map(int, r.ran_out_count))),
-                      "accuracy_complete": dict(zip(keys, map(float, r.accuracy_complete)))})
+            d.update(
+                {
+                    "trials": dict(zip(keys, map(int, r.trials))),
+                    "touches_per_decision": dict(zip(keys, map(float, r.mean_touches))),
+                    "ran_out": dict(zip(keys, map(int, r.ran_out_count))),
+                    "accuracy_complete": dict(zip(keys, map(float, r.accuracy_complete))),
+                }
+            )
             out["in_order_repeated"][fs] = d
         return out
 
@@ -240,13 +302,19 @@ class EvaluationResult:
         """The JSON of one in-order protocol's results (``InOrderResults`` or ``RepeatedInOrderResults``)."""
         keys = [threshold_key(t) for t in self.thresholds]
         return {
-            "features": self.features_of(fs), "touches": int(r.true.shape[0]),
+            "features": self.features_of(fs),
+            "touches": int(r.true.shape[0]),
             "accuracy": dict(zip(keys, map(float, r.accuracy))),
             "ci_folds": {kk: list(fold_interval(fold_accuracy[:, i])) for i, kk in enumerate(keys)},
             "fold_accuracy": {kk: fold_accuracy[:, i].tolist() for i, kk in enumerate(keys)},
             "contacts_per_decision": dict(zip(keys, map(float, r.mean_contacts))),
             "forced": dict(zip(keys, map(int, r.forced))),
-            "confusion": {threshold_key(t): {"rows": rows, "columns": list(self.classes) + ["undecided"],
-                                             "counts": r.confusion(self._index(t)).tolist()}
-                          for t in self.confusion_thresholds},
+            "confusion": {
+                threshold_key(t): {
+                    "rows": rows,
+                    "columns": list(self.classes) + ["undecided"],
+                    "counts": r.confusion(self._index(t)).tolist(),
+                }
+                for t in self.confusion_thresholds
+            },
         }

@@ -1,4 +1,5 @@
 """Scores of a cross-validation: class-balanced accuracy, the interval over folds, feature percentiles."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -7,6 +7,7 @@ touch): the class-balanced accuracy of the one-contact Gaussian decision on the 
 contacts. The best score wins; ties go to the earlier candidate (fewer features first, then ml),
 so the choice is deterministic.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,9 @@ def candidates() -> list[tuple[str, str]]:
     return [(fs, cov) for fs in sets for cov in COVARIANCES]
 
 
-def choose_model(X, y, touch, k: int, *, regularisation: float = 1e-3, seed: int = 0,
-                 n_folds: int = INNER_FOLDS) -> tuple[str, str, dict[str, float]]:
+def choose_model(
+    X, y, touch, k: int, *, regularisation: float = 1e-3, seed: int = 0, n_folds: int = INNER_FOLDS
+) -> tuple[str, str, dict[str, float]]:
     """The best (feature set, covariance) on training contacts by inner cross-validation.
 
     Args:
@@ -55,7 +57,8 @@ def choose_model(X, y, touch, k: int, *, regularisation: float = 1e-3, seed: int
                 continue
             index = {c: i for i, c in enumerate(present)}
             model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(map(str, present)), cov).fit(
-                X[tr][:, cols], np.array([index[c] for c in y[tr]]))
+                X[tr][:, cols], np.array([index[c] for c in y[tr]])
+            )
             pred[te] = present[np.argmax(model.log_likelihood(X[te][:, cols]), axis=1)]
         scores[f"{fs}/{cov}"] = balanced_accuracy(y, pred, k)
     best = max(scores, key=lambda key: scores[key])  # the first of equal scores: candidates() order

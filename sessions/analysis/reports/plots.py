@@ -2,6 +2,7 @@
 
 Each function returns PNG bytes. Colours per class are fixed so every plot of a report agrees.
 """
+
 from __future__ import annotations
 
 import io
@@ -18,8 +19,15 @@ DPI = 90
 FEATURE_SET_COLOURS = {"duration": "tab:red", "pressure": "tab:purple", "both": "tab:green"}
 
 
-def _figure(w: float, h: float, left: float = 0.14, bottom: float = 0.15, right: float = 0.97,
-            top: float = 0.9, wspace: float = 0.3):
+def _figure(
+    w: float,
+    h: float,
+    left: float = 0.14,
+    bottom: float = 0.15,
+    right: float = 0.97,
+    top: float = 0.9,
+    wspace: float = 0.3,
+):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -51,8 +59,15 @@ def confusion_png(counts: np.ndarray, percent: np.ndarray, threshold: float, tit
         for j in range(pct.shape[1]):
             if counts[i, j] == 0:  # empty cells stay empty, so the mistakes stand out
                 continue
-            ax.text(j, i, f"{pct[i, j]:.0f}%\n({counts[i, j]})", ha="center", va="center", fontsize=7,
-                    color="white" if pct[i, j] > 60 else "black")
+            ax.text(
+                j,
+                i,
+                f"{pct[i, j]:.0f}%\n({counts[i, j]})",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if pct[i, j] > 60 else "black",
+            )
     ax.set_title(title or f"Confusion at threshold {threshold:g}", fontsize=9)
     return _png(fig)
 
@@ -80,8 +95,9 @@ def accuracy_png(accuracy_rows: Sequence[dict], title: str = "Accuracy vs belief
     return _png(fig)
 
 
-def decision_time_png(thresholds: np.ndarray, instructed: np.ndarray, forced: np.ndarray,
-                      contacts: np.ndarray, seconds: np.ndarray) -> bytes:
+def decision_time_png(
+    thresholds: np.ndarray, instructed: np.ndarray, forced: np.ndarray, contacts: np.ndarray, seconds: np.ndarray
+) -> bytes:
     """Distributions of decision time over decided trials: contacts (histogram) and seconds per class.
 
     All inputs shape (N,): threshold, instructed class index (-1 none), forced flag, contacts used, s.
@@ -93,8 +109,7 @@ def decision_time_png(thresholds: np.ndarray, instructed: np.ndarray, forced: np
     if ths:
         top = int(max(1, np.max(contacts[dec])))
         bins = np.arange(0.5, top + 1.5)
-        ax_c.hist([contacts[dec & (thresholds == t)] for t in ths], bins=bins,
-                  label=[f"θ={t:g}" for t in ths])
+        ax_c.hist([contacts[dec & (thresholds == t)] for t in ths], bins=bins, label=[f"θ={t:g}" for t in ths])
         ax_c.legend(fontsize=7)
         ax_c.xaxis.get_major_locator().set_params(integer=True)
         # seconds per class and threshold as jittered points with the median marked (a strip
@@ -124,13 +139,27 @@ def _ellipse(ax, mean: np.ndarray, cov: np.ndarray, colour: str, n_sd: float = 2
     vals, vecs = np.linalg.eigh(np.asarray(cov, dtype=float))
     vals = np.clip(vals, 1e-12, None)
     angle = np.degrees(np.arctan2(vecs[1, -1], vecs[0, -1]))
-    ax.add_patch(Ellipse(mean, 2 * n_sd * np.sqrt(vals[-1]), 2 * n_sd * np.sqrt(vals[0]), angle=angle,
-                         fill=False, edgecolor=colour, linewidth=1.5))
+    ax.add_patch(
+        Ellipse(
+            mean,
+            2 * n_sd * np.sqrt(vals[-1]),
+            2 * n_sd * np.sqrt(vals[0]),
+            angle=angle,
+            fill=False,
+            edgecolor=colour,
+            linewidth=1.5,
+        )
+    )
 
 
-def feature_space_png(pressure: np.ndarray, duration: np.ndarray, instructed: np.ndarray,
-                      means: np.ndarray | None = None, covariances: np.ndarray | None = None,
-                      title: str = "Contacts in feature space") -> bytes:
+def feature_space_png(
+    pressure: np.ndarray,
+    duration: np.ndarray,
+    instructed: np.ndarray,
+    means: np.ndarray | None = None,
+    covariances: np.ndarray | None = None,
+    title: str = "Contacts in feature space",
+) -> bytes:
     """Scatter of contacts (pressure, duration) coloured by instructed class, with 2-sd class ellipses.
 
     Args:
@@ -147,8 +176,9 @@ def feature_space_png(pressure: np.ndarray, duration: np.ndarray, instructed: np
         if means is not None and covariances is not None:
             _ellipse(ax, means[k], covariances[k], c)
         elif m.sum() >= 3:
-            _ellipse(ax, np.array([pressure[m].mean(), duration[m].mean()]),
-                     np.cov(np.vstack([pressure[m], duration[m]])), c)
+            _ellipse(
+                ax, np.array([pressure[m].mean(), duration[m].mean()]), np.cov(np.vstack([pressure[m], duration[m]])), c
+            )
     other = instructed < 0
     if other.any():
         ax.scatter(pressure[other], duration[other], s=10, color="grey", alpha=0.5, label="not instructed")
@@ -161,8 +191,9 @@ def feature_space_png(pressure: np.ndarray, duration: np.ndarray, instructed: np
     return _png(fig)
 
 
-def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-off of the belief threshold",
-                       series_key: str | None = None) -> bytes:
+def speed_accuracy_png(
+    rows: Sequence[dict], title: str = "Speed-accuracy trade-off of the belief threshold", series_key: str | None = None
+) -> bytes:
     """Accuracy against expected contacts and seconds per trial, one point per threshold.
 
     ``rows``: ``stats.speed_accuracy_rows`` (optionally with a ``series_key`` column, e.g. with vs
@@ -172,28 +203,52 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
     fig = _figure(8.4, 3.5, left=0.08, bottom=0.15, wspace=0.22)
     axes = fig.subplots(1, 2)
     series = list(dict.fromkeys(r.get(series_key) if series_key else None for r in rows))
-    palette = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
-               "#17becf"]  # the first five as before; ten series (a sweep's configurations) stay apart
+    palette = [
+        "#1f77b4",
+        "#d62728",
+        "#2ca02c",
+        "#9467bd",
+        "#ff7f0e",
+        "#8c564b",
+        "#e377c2",
+        "#7f7f7f",
+        "#bcbd22",
+        "#17becf",
+    ]  # the first five as before; ten series (a sweep's configurations) stay apart
     for si, name in enumerate(series):
         colour = palette[si % len(palette)]
         mine = [r for r in rows if (r.get(series_key) if series_key else None) == name and r["accuracy"] is not None]
         people = list(dict.fromkeys(r["participant"] for r in mine))
         for ax, key in zip(axes, ("contacts_mean", "seconds_mean")):
             for p in people:
-                pr = sorted((r for r in mine if r["participant"] == p and r.get(key) is not None),
-                            key=lambda r: r["threshold"])
+                pr = sorted(
+                    (r for r in mine if r["participant"] == p and r.get(key) is not None), key=lambda r: r["threshold"]
+                )
                 if not pr:
                     continue
                 x = np.array([r[key] for r in pr])
                 y = 100 * np.array([r["accuracy"] for r in pr])
                 if p == "all":
-                    ax.plot(x, y, "o-", color=colour, linewidth=2.2, label=str(name) if name is not None else "pooled",
-                            zorder=3)
+                    ax.plot(
+                        x,
+                        y,
+                        "o-",
+                        color=colour,
+                        linewidth=2.2,
+                        label=str(name) if name is not None else "pooled",
+                        zorder=3,
+                    )
                     for r, xi, yi in zip(pr, x, y):  # the rightmost label to the left: it stays in the axes
                         right = len(x) > 1 and xi == x.max()
-                        ax.annotate(f"{r['threshold']:g}", (xi, yi), textcoords="offset points",
-                                    xytext=(-3, -9) if right else (3, -9), ha="right" if right else "left",
-                                    fontsize=6, color=colour)
+                        ax.annotate(
+                            f"{r['threshold']:g}",
+                            (xi, yi),
+                            textcoords="offset points",
+                            xytext=(-3, -9) if right else (3, -9),
+                            ha="right" if right else "left",
+                            fontsize=6,
+                            color=colour,
+                        )
                 else:
                     ax.plot(x, y, "-", color=colour, linewidth=0.6, alpha=0.35)
     accs = [100 * r["accuracy"] for r in rows if r["accuracy"] is not None]
@@ -208,17 +263,35 @@ def speed_accuracy_png(rows: Sequence[dict], title: str = "Speed-accuracy trade-
     return _png(fig)
 
 
-def rate_heatmap(ax, rate: np.ndarray, columns: Sequence[str], rows: Sequence[str], title: str, digits: int = 0,
-                 fontsize: float = 7, tick_fontsize: float | None = 7, rotation: float = 60, max_annotated: int = 12,
-                 xlabel: str = "decided", ylabel: str = "true") -> None:
+def rate_heatmap(
+    ax,
+    rate: np.ndarray,
+    columns: Sequence[str],
+    rows: Sequence[str],
+    title: str,
+    digits: int = 0,
+    fontsize: float = 7,
+    tick_fontsize: float | None = 7,
+    rotation: float = 60,
+    max_annotated: int = 12,
+    xlabel: str = "decided",
+    ylabel: str = "true",
+) -> None:
     """A row-normalised confusion (fractions 0..1, shape (R, C)) on ``ax`` as a blue heat map, each
     cell written as % with ``digits`` decimals (up to ``max_annotated`` rows)."""
     ax.imshow(rate, vmin=0, vmax=1, cmap="Blues")
     if rate.shape[0] <= max_annotated:
         for i in range(rate.shape[0]):
             for j in range(rate.shape[1]):
-                ax.text(j, i, f"{100 * rate[i, j]:.{digits}f}", ha="center", va="center", fontsize=fontsize,
-                        color="white" if rate[i, j] > 0.6 else "black")
+                ax.text(
+                    j,
+                    i,
+                    f"{100 * rate[i, j]:.{digits}f}",
+                    ha="center",
+                    va="center",
+                    fontsize=fontsize,
+                    color="white" if rate[i, j] > 0.6 else "black",
+                )
     ax.set_xticks(range(len(columns)), columns, rotation=rotation, fontsize=tick_fontsize)
     ax.set_yticks(range(len(rows)), rows, fontsize=tick_fontsize)
     ax.set_xlabel(xlabel)

@@ -5,6 +5,7 @@ replayed recording, live stream), seeds, the touch model file and its SHA-256, t
 settings, the software versions, the date, and the participant's pseudonym. A report on
 simulated data says so at the top, before any comparison with the paper's real-robot figures.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -53,11 +54,14 @@ def session_provenance(metadata: dict[str, Any], session_id: str | None = None) 
     started = metadata.get("started")
     if not started and metadata.get("t_start_wall"):
         started = _dt.datetime.fromtimestamp(float(metadata["t_start_wall"]), _dt.timezone.utc).isoformat(
-            timespec="seconds")
+            timespec="seconds"
+        )
     source = SOURCE_KINDS.get(kind, kind or "not recorded")
     if kind == "simulated":
-        extra = [f"wrong rate {src['wrong_rate']:g}" if isinstance(src.get("wrong_rate"), (int, float)) else "",
-                 f"paced at {float(src.get('rate_hz') or 50):g} Hz" if src.get("realtime") else "run as fast as possible"]
+        extra = [
+            f"wrong rate {src['wrong_rate']:g}" if isinstance(src.get("wrong_rate"), (int, float)) else "",
+            f"paced at {float(src.get('rate_hz') or 50):g} Hz" if src.get("realtime") else "run as fast as possible",
+        ]
         source += " (" + ", ".join(x for x in extra if x) + ")"
     elif src.get("path") or src.get("name") or src.get("ports"):
         source += f": {src.get('path') or src.get('name') or src.get('ports')}"
@@ -70,8 +74,9 @@ def session_provenance(metadata: dict[str, Any], session_id: str | None = None) 
         "pseudonym": metadata.get("participant") or metadata.get("pseudonym"),
         "model file": model.get("file"),
         "model SHA-256": model.get("sha256"),
-        "sensation settings": json.dumps(sensation, sort_keys=True) if sensation else
-                              "not recorded in session.json (this version's defaults)",
+        "sensation settings": json.dumps(sensation, sort_keys=True)
+        if sensation
+        else "not recorded in session.json (this version's defaults)",
         "recorded with": ", ".join(f"{k} {v}" for k, v in software.items() if k != "platform") or "not recorded",
         "recorded on": started,
     }
@@ -94,11 +99,15 @@ def simulated_warning(prov: dict[str, Any]) -> str | None:
     if SIMULATED not in kinds:
         return None
     if kinds == {SIMULATED}:
-        return ("SIMULATED DATA: every trial below comes from a simulated participant on the synthetic iCub "
-                "skin, not from people on a robot. The paper's figures it is compared with are from real "
-                "participants on the real iCub.")
-    return ("PARTLY SIMULATED DATA: some sessions below come from a simulated participant (see Provenance); "
-            "the paper's figures are from real participants on the real iCub.")
+        return (
+            "SIMULATED DATA: every trial below comes from a simulated participant on the synthetic iCub "
+            "skin, not from people on a robot. The paper's figures it is compared with are from real "
+            "participants on the real iCub."
+        )
+    return (
+        "PARTLY SIMULATED DATA: some sessions below come from a simulated participant (see Provenance); "
+        "the paper's figures are from real participants on the real iCub."
+    )
 
 
 def provenance_of(sessions: Sequence[dict]) -> dict[str, Any]:
@@ -119,5 +128,10 @@ def add_provenance(rep: Report, prov: dict[str, Any]) -> None:
         rows.append({"field": "exported", "value": f"{prov['exported with']} on {prov['exported on']}"})
         rep.table("Provenance of the session", rows, ["field", "value"], raw_headers=True)
     else:
-        rep.table("Provenance (one row per session)", entries, ["session"] + fields, raw_headers=True,
-                  note=f"exported with {prov['exported with']} on {prov['exported on']}")
+        rep.table(
+            "Provenance (one row per session)",
+            entries,
+            ["session"] + fields,
+            raw_headers=True,
+            note=f"exported with {prov['exported with']} on {prov['exported on']}",
+        )

@@ -4,6 +4,7 @@ belief threshold), shared by the simulated experiment and the real-data evaluati
 Thresholds are keyed by ``threshold_key`` (``"0.0"``, ``"0.05"``, ..., ``"0.99"``) in every JSON and
 CSV file, so a file's threshold column reads back as the key of the JSON.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -14,11 +15,25 @@ from perception.decision import TrialResults
 from perception.errors import ConfigError
 
 #: Column order of the accuracy-per-threshold CSV (``ci_low`` / ``ci_high`` only where intervals exist).
-THRESHOLD_COLUMNS = ["feature_set", "threshold", "accuracy", "ci_low", "ci_high", "accuracy_decided",
-                     "mean_contacts", "forced", "trials"]
+THRESHOLD_COLUMNS = [
+    "feature_set",
+    "threshold",
+    "accuracy",
+    "ci_low",
+    "ci_high",
+    "accuracy_decided",
+    "mean_contacts",
+    "forced",
+    "trials",
+]
 #: The CSV's number formats (fractions to 6 decimals, mean contacts to 4): the files' historic cells.
-THRESHOLD_CSV_FORMATS = {"accuracy": ".6f", "ci_low": ".6f", "ci_high": ".6f", "accuracy_decided": ".6f",
-                         "mean_contacts": ".4f"}
+THRESHOLD_CSV_FORMATS = {
+    "accuracy": ".6f",
+    "ci_low": ".6f",
+    "ci_high": ".6f",
+    "accuracy_decided": ".6f",
+    "mean_contacts": ".4f",
+}
 
 
 def threshold_index(thresholds, threshold: float) -> int:
@@ -34,8 +49,9 @@ def threshold_key(threshold: float) -> str:
     return repr(round(float(threshold), 6))
 
 
-def threshold_rows(results: dict[str, TrialResults], thresholds,
-                   ci: dict[str, Sequence[tuple[float, float]]] | None = None) -> list[dict]:
+def threshold_rows(
+    results: dict[str, TrialResults], thresholds, ci: dict[str, Sequence[tuple[float, float]]] | None = None
+) -> list[dict]:
     """One row per (feature set, threshold): accuracy (forced = wrong), its interval (``ci``: feature
     set -> one ``(low, high)`` per threshold, optional), accuracy of the decided trials (None when
     none was), mean contacts per trial, forced trials and trials."""
@@ -47,9 +63,14 @@ def threshold_rows(results: dict[str, TrialResults], thresholds,
             if ci is not None:
                 row["ci_low"], row["ci_high"] = (float(v) for v in ci[fs][i])
             decided = float(r.accuracy_decided[i])
-            row.update({"accuracy_decided": None if np.isnan(decided) else decided,
-                        "mean_contacts": float(r.mean_contacts[i]), "forced": int(r.forced[i]),
-                        "trials": int(r.true.shape[1])})
+            row.update(
+                {
+                    "accuracy_decided": None if np.isnan(decided) else decided,
+                    "mean_contacts": float(r.mean_contacts[i]),
+                    "forced": int(r.forced[i]),
+                    "trials": int(r.true.shape[1]),
+                }
+            )
             rows.append(row)
     return rows
 
@@ -68,8 +89,7 @@ def contacts_distribution_rows(results: dict[str, TrialResults], thresholds) -> 
     rows = []
     for fs, r in results.items():
         for key, hist in zip(keys, r.contacts_histogram()):
-            rows.append({"feature_set": fs, "threshold": key,
-                         **{f"n{i}": int(c) for i, c in enumerate(hist, start=1)}})
+            rows.append({"feature_set": fs, "threshold": key, **{f"n{i}": int(c) for i, c in enumerate(hist, start=1)}})
     return rows
 
 

@@ -5,6 +5,7 @@ Everything downstream reads a session through ``load_session``, which goes throu
 source and on interrupted ones. Folder problems (missing path, empty or foreign folder) raise
 ``BadInputError`` with a one-line message.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -16,8 +17,17 @@ from rerun.chunk import RrdReader
 from perception.errors import BadInputError, ModelFileError, TouchEmotionError
 from perception.model import TouchModel
 from recorder import SessionReader  # the recorder owns the file formats
-from recorder.folder import (COLLECT, JOURNAL, SESSION_JSON, SESSION_MCAP, SESSION_RRD, file_sha256, list_segments,
-                             read_session_json, session_kind)
+from recorder.folder import (
+    COLLECT,
+    JOURNAL,
+    SESSION_JSON,
+    SESSION_MCAP,
+    SESSION_RRD,
+    file_sha256,
+    list_segments,
+    read_session_json,
+    session_kind,
+)
 from recorder.viewer import ViewerError
 
 #: Files that make a folder a touch-emotion session (docs/ARCHITECTURE.md, "Session folder").
@@ -90,9 +100,11 @@ def refuse_collection(path: str | Path, kind: str, what: str) -> None:
     (``what``: why it has nothing to do, e.g. ``"nothing to audit"``); the message names what a
     collection is for."""
     if kind == COLLECT:
-        raise BadInputError(f"{path} is a collection session (labelled touches, nothing decided): {what}; "
-                            "export summarises what was collected, train --from / evaluate --from use it, "
-                            "replay decides its touches with a model")
+        raise BadInputError(
+            f"{path} is a collection session (labelled touches, nothing decided): {what}; "
+            "export summarises what was collected, train --from / evaluate --from use it, "
+            "replay decides its touches with a model"
+        )
 
 
 def participant_of(metadata: dict[str, Any]) -> str | None:
@@ -164,8 +176,10 @@ def session_model(s: SessionData, model_path: str | Path | None = None):
         recorded = (s.reader or SessionReader(s.path)).model()
     except ModelFileError as e:
         raise ModelFileError(f"{e}; pass --model FILE") from None
-    where = {"attached": f"{recorded.name} (attached to {s.path.name}/session.mcap)",
-             "default": f"{recorded.name} (the shipped default model)"}.get(recorded.origin, recorded.name)
+    where = {
+        "attached": f"{recorded.name} (attached to {s.path.name}/session.mcap)",
+        "default": f"{recorded.name} (the shipped default model)",
+    }.get(recorded.origin, recorded.name)
     return recorded.model, {"file": where, "sha256": recorded.sha256, "recorded": True}
 
 
@@ -188,8 +202,10 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
     d = check_session_dir(session_dir)
     files = [p for _, p in list_segments(d, "rrd")]  # the recorder's segment order
     if not files:
-        raise ViewerError(f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
-                          f"`rerun {d / SESSION_MCAP}` or in Foxglove")
+        raise ViewerError(
+            f"no Rerun recording ({SESSION_RRD}) in {d}; the MCAP copy opens with "
+            f"`rerun {d / SESSION_MCAP}` or in Foxglove"
+        )
     if audit:
         refuse_collection(d, session_kind(read_session_json(d)), NOTHING_FLAGGED)
         a = d / "audit.rrd" if audit is True else Path(audit)

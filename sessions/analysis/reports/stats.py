@@ -13,6 +13,7 @@ Conventions, stated once:
 - speed-accuracy: accuracy against the expected cost of a trial (contacts and seconds over every
   instructed trial, forced ones included) per threshold, pooled and per participant.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -98,8 +99,7 @@ class TrialArrays:
             session_id=np.array([r.get("session_id") for r in rows], dtype=object),
             participant=np.array([r.get("participant") for r in rows], dtype=object),
             trial=np.array([int(r["trial"]) for r in rows], dtype=np.int64),
-            threshold=np.round(np.array([float(r["threshold"]) for r in rows], dtype=np.float64),
-                               THRESHOLD_DECIMALS),
+            threshold=np.round(np.array([float(r["threshold"]) for r in rows], dtype=np.float64), THRESHOLD_DECIMALS),
             instructed=instructed,
             decided=decided,
             forced=forced,
@@ -133,21 +133,23 @@ def accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
         lo, hi = wilson_interval(k, n, confidence)
         paper = PAPER_ROBOT_ACCURACY.get(th)
         acc = k / n if n else float("nan")
-        rows.append({
-            "threshold": th,
-            "trials": n,
-            "correct": k,
-            "accuracy": _nan_to_none(acc),
-            "ci_low": _nan_to_none(lo),
-            "ci_high": _nan_to_none(hi),
-            "ci_level": confidence,
-            "decided": n_dec,
-            "forced": n - n_dec,
-            "accuracy_decided": _nan_to_none(k / n_dec if n_dec else float("nan")),
-            "paper_accuracy": paper,
-            "paper_trials": PAPER_TRIALS_PER_TOUCH * N_CLASSES if paper is not None else None,
-            "difference_vs_paper": _nan_to_none(acc - paper) if paper is not None and n else None,
-        })
+        rows.append(
+            {
+                "threshold": th,
+                "trials": n,
+                "correct": k,
+                "accuracy": _nan_to_none(acc),
+                "ci_low": _nan_to_none(lo),
+                "ci_high": _nan_to_none(hi),
+                "ci_level": confidence,
+                "decided": n_dec,
+                "forced": n - n_dec,
+                "accuracy_decided": _nan_to_none(k / n_dec if n_dec else float("nan")),
+                "paper_accuracy": paper,
+                "paper_trials": PAPER_TRIALS_PER_TOUCH * N_CLASSES if paper is not None else None,
+                "difference_vs_paper": _nan_to_none(acc - paper) if paper is not None and n else None,
+            }
+        )
     return rows
 
 
@@ -174,8 +176,15 @@ def confusion_rows(tr: TrialArrays) -> list[dict]:
         frac = confusion_fraction(counts)
         for i, ins in enumerate(TOUCH_CLASSES):
             for j, dec in enumerate(cols):
-                rows.append({"threshold": th, "instructed": ins, "decided": dec,
-                             "count": int(counts[i, j]), "fraction": _nan_to_none(frac[i, j])})
+                rows.append(
+                    {
+                        "threshold": th,
+                        "instructed": ins,
+                        "decided": dec,
+                        "count": int(counts[i, j]),
+                        "fraction": _nan_to_none(frac[i, j]),
+                    }
+                )
     return rows
 
 
@@ -188,12 +197,18 @@ def per_class_rows(tr: TrialArrays) -> list[dict]:
             tp = int(counts[i, i])
             instructed = int(counts[i].sum())
             decided_as = int(counts[:, i].sum())
-            rows.append({
-                "threshold": th, "class": cls, "instructed": instructed, "decided_as": decided_as,
-                "true_positive": tp, "forced": int(counts[i, N_CLASSES]),
-                "precision": tp / decided_as if decided_as else None,
-                "recall": tp / instructed if instructed else None,
-            })
+            rows.append(
+                {
+                    "threshold": th,
+                    "class": cls,
+                    "instructed": instructed,
+                    "decided_as": decided_as,
+                    "true_positive": tp,
+                    "forced": int(counts[i, N_CLASSES]),
+                    "precision": tp / decided_as if decided_as else None,
+                    "recall": tp / instructed if instructed else None,
+                }
+            )
     return rows
 
 
@@ -219,8 +234,7 @@ def decision_time_rows(tr: TrialArrays) -> list[dict]:
         for name, mask in groups:
             g = at.subset(mask)
             dec = g.subset(~g.forced)
-            row = {"threshold": th, "class": name, "trials": len(g), "decided": len(dec),
-                   "forced": int(g.forced.sum())}
+            row = {"threshold": th, "class": name, "trials": len(g), "decided": len(dec), "forced": int(g.forced.sum())}
             row.update(_describe(dec.contacts_used.astype(np.float64), "contacts"))
             row.update(_describe(dec.seconds, "seconds"))
             rows.append(row)
@@ -230,7 +244,9 @@ def decision_time_rows(tr: TrialArrays) -> list[dict]:
 def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
     """Accuracy, forced trials and decision time per participant and threshold."""
     rows = []
-    names = sorted({p for p in tr.participant if p is not None}) + ([None] if any(p is None for p in tr.participant) else [])
+    names = sorted({p for p in tr.participant if p is not None}) + (
+        [None] if any(p is None for p in tr.participant) else []
+    )
     for p in names:
         mine = tr.subset(np.array([q == p for q in tr.participant], dtype=bool))
         for th in mine.thresholds():
@@ -238,17 +254,21 @@ def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
             n, k = len(g), int(g.correct.sum())
             lo, hi = wilson_interval(k, n, confidence)
             dec = g.subset(~g.forced)
-            rows.append({
-                "participant": p if p is not None else "(unknown)",
-                "threshold": th,
-                "sessions": len(set(g.session_id)),
-                "trials": n, "correct": k,
-                "accuracy": k / n if n else None,
-                "ci_low": _nan_to_none(lo), "ci_high": _nan_to_none(hi),
-                "forced": int(g.forced.sum()),
-                "contacts_mean": float(dec.contacts_used.mean()) if len(dec) else None,
-                "seconds_mean": float(dec.seconds.mean()) if len(dec) else None,
-            })
+            rows.append(
+                {
+                    "participant": p if p is not None else "(unknown)",
+                    "threshold": th,
+                    "sessions": len(set(g.session_id)),
+                    "trials": n,
+                    "correct": k,
+                    "accuracy": k / n if n else None,
+                    "ci_low": _nan_to_none(lo),
+                    "ci_high": _nan_to_none(hi),
+                    "forced": int(g.forced.sum()),
+                    "contacts_mean": float(dec.contacts_used.mean()) if len(dec) else None,
+                    "seconds_mean": float(dec.seconds.mean()) if len(dec) else None,
+                }
+            )
     return rows
 
 
@@ -271,10 +291,20 @@ def speed_accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]
             g = mine.subset(mine.threshold == th)
             n, k = len(g), int(g.correct.sum())
             lo, hi = wilson_interval(k, n, confidence)
-            rows.append({"participant": name, "threshold": th, "trials": n, "correct": k,
-                         "accuracy": k / n if n else None, "ci_low": _nan_to_none(lo), "ci_high": _nan_to_none(hi),
-                         "forced": int(g.forced.sum()), "contacts_mean": float(g.contacts_used.mean()),
-                         "seconds_mean": _nan_to_none(float(np.nanmean(g.seconds))) if n else None})
+            rows.append(
+                {
+                    "participant": name,
+                    "threshold": th,
+                    "trials": n,
+                    "correct": k,
+                    "accuracy": k / n if n else None,
+                    "ci_low": _nan_to_none(lo),
+                    "ci_high": _nan_to_none(hi),
+                    "forced": int(g.forced.sum()),
+                    "contacts_mean": float(g.contacts_used.mean()),
+                    "seconds_mean": _nan_to_none(float(np.nanmean(g.seconds))) if n else None,
+                }
+            )
     return rows
 
 
@@ -288,14 +318,31 @@ def target_thresholds(rows: Sequence[dict], target: float, key: str = "seconds_m
         ok = [r for r in mine if r["accuracy"] >= target and r.get(key) is not None]
         if ok:
             best = min(ok, key=lambda r: (r[key], r["threshold"]))
-            out.append({"participant": name, "target_accuracy": target, "threshold": best["threshold"],
-                        "accuracy": best["accuracy"], "contacts_mean": best["contacts_mean"],
-                        "seconds_mean": best["seconds_mean"], "reached": True})
+            out.append(
+                {
+                    "participant": name,
+                    "target_accuracy": target,
+                    "threshold": best["threshold"],
+                    "accuracy": best["accuracy"],
+                    "contacts_mean": best["contacts_mean"],
+                    "seconds_mean": best["seconds_mean"],
+                    "reached": True,
+                }
+            )
         elif mine:
             best = max(mine, key=lambda r: r["accuracy"])
-            out.append({"participant": name, "target_accuracy": target, "threshold": None,
-                        "accuracy": best["accuracy"], "contacts_mean": None, "seconds_mean": None,
-                        "reached": False, "best_threshold": best["threshold"]})
+            out.append(
+                {
+                    "participant": name,
+                    "target_accuracy": target,
+                    "threshold": None,
+                    "accuracy": best["accuracy"],
+                    "contacts_mean": None,
+                    "seconds_mean": None,
+                    "reached": False,
+                    "best_threshold": best["threshold"],
+                }
+            )
     return out
 
 
@@ -312,10 +359,13 @@ def summarise(records: Sequence[dict], confidence: float = 0.95) -> dict:
     matrices = {}
     for th in tr.thresholds():
         counts = confusion_matrix(tr, th)
-        matrices[f"{th:g}"] = {"threshold": th, "rows": list(TOUCH_CLASSES),
-                               "columns": list(TOUCH_CLASSES) + [UNDECIDED],
-                               "counts": counts.tolist(),
-                               "fraction": [[_nan_to_none(v) for v in r] for r in confusion_fraction(counts)]}
+        matrices[f"{th:g}"] = {
+            "threshold": th,
+            "rows": list(TOUCH_CLASSES),
+            "columns": list(TOUCH_CLASSES) + [UNDECIDED],
+            "counts": counts.tolist(),
+            "fraction": [[_nan_to_none(v) for v in r] for r in confusion_fraction(counts)],
+        }
     return {
         "counts": {
             "trials": len(tr),

@@ -3,6 +3,7 @@
 A report is a small document model (``Report`` with a list of blocks) so that Markdown and HTML
 say exactly the same thing: headings, paragraphs, warnings, tables and images.
 """
+
 from __future__ import annotations
 
 import base64
@@ -72,14 +73,23 @@ class Report:
         """A bulleted list."""
         self.blocks.append(("ul", list(items)))
 
-    def table(self, title: str, rows: list[dict], columns: list[str] | None = None, note: str = "",
-              raw_headers: bool = False, formats: dict[str, str] | None = None) -> None:
+    def table(
+        self,
+        title: str,
+        rows: list[dict],
+        columns: list[str] | None = None,
+        note: str = "",
+        raw_headers: bool = False,
+        formats: dict[str, str] | None = None,
+    ) -> None:
         self.blocks.append(Table(title, rows, columns, note, raw_headers, dict(formats or {})))
 
     def image(self, title: str, png: bytes, name: str) -> None:
         self.blocks.append(Image(title, png, name))
 
-    def save(self, out: str | Path, formats: Sequence[str], name: str = "report", image_dir: str = "plots") -> list[Path]:
+    def save(
+        self, out: str | Path, formats: Sequence[str], name: str = "report", image_dir: str = "plots"
+    ) -> list[Path]:
         """Write the report into the folder ``out`` in those of ``formats`` that are documents:
         ``md`` (``<name>.md``, its images as PNG files in ``image_dir`` beside it) and ``html``
         (``<name>.html``, self-contained); other formats are the caller's tables. Returns the files
@@ -180,8 +190,9 @@ def _csv_cell(value: Any, spec: str | None) -> Any:
     return value
 
 
-def write_csv(path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None,
-              formats: dict[str, str] | None = None) -> Path:
+def write_csv(
+    path: str | Path, rows: Sequence[dict], columns: Sequence[str] | None = None, formats: dict[str, str] | None = None
+) -> Path:
     """Rows as CSV with a header; numbers at full precision (``repr``) unless ``formats`` gives the
     column a format spec (e.g. ``{"accuracy": ".6f"}``), None as an empty cell."""
     p = Path(path)
@@ -224,8 +235,10 @@ def markdown_grid(table: Table) -> str:
     if not table.rows:
         return "(none)"
     cols = _columns(table)
-    out = ["| " + " | ".join(_md_escape(_header(table, c)) for c in cols) + " |",
-           "|" + "|".join("---" for _ in cols) + "|"]
+    out = [
+        "| " + " | ".join(_md_escape(_header(table, c)) for c in cols) + " |",
+        "|" + "|".join("---" for _ in cols) + "|",
+    ]
     for r in table.rows:
         out.append("| " + " | ".join(_md_escape(fmt(r.get(c), c, table.formats.get(c))) for c in cols) + " |")
     return "\n".join(out)
@@ -283,10 +296,13 @@ img{max-width:100%}
 def to_html(report: Report) -> str:
     """A self-contained HTML page: inline CSS, images as ``data:image/png;base64`` URIs, no scripts."""
     e = html.escape
-    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-           '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>{e(report.title)}</title><style>{_CSS}</style></head><body>",
-           f"<h1>{e(report.title)}</h1>"]
+    out = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{e(report.title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{e(report.title)}</h1>",
+    ]
     for b in report.blocks:
         if isinstance(b, Table):
             out.append(f"<h3>{e(b.title)}</h3>")
@@ -297,19 +313,27 @@ def to_html(report: Report) -> str:
                 continue
             cols = _columns(b)
             kind = ' class="provenance"' if b.title.lower().startswith("provenance") else ""
-            out.append(f'<div class="scroll"><table{kind}><thead><tr>' +
-                       "".join(f"<th>{e(_header(b, c))}</th>" for c in cols) + "</tr></thead><tbody>")
+            out.append(
+                f'<div class="scroll"><table{kind}><thead><tr>'
+                + "".join(f"<th>{e(_header(b, c))}</th>" for c in cols)
+                + "</tr></thead><tbody>"
+            )
             for r in b.rows:
                 cls = f' class="{e(str(r[ROW_CLASS]))}"' if r.get(ROW_CLASS) else ""
-                cells = [('<td class="wrap">' if c in WRAP_COLUMNS else "<td>") + e(fmt(r.get(c), c, b.formats.get(c)))
-                         + "</td>"
-                         for c in cols]
+                cells = [
+                    ('<td class="wrap">' if c in WRAP_COLUMNS else "<td>")
+                    + e(fmt(r.get(c), c, b.formats.get(c)))
+                    + "</td>"
+                    for c in cols
+                ]
                 out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
             out.append("</tbody></table></div>")
         elif isinstance(b, Image):
             data = base64.b64encode(b.png).decode("ascii")
-            out.append(f'<figure><img alt="{e(b.title)}" src="data:image/png;base64,{data}">'
-                       f"<figcaption>{e(b.title)}</figcaption></figure>")
+            out.append(
+                f'<figure><img alt="{e(b.title)}" src="data:image/png;base64,{data}">'
+                f"<figcaption>{e(b.title)}</figcaption></figure>"
+            )
         elif b[0] == "h2":
             out.append(f"<h2>{e(b[1])}</h2>")
         elif b[0] == "ul":

@@ -13,6 +13,7 @@ catalog: decisions (``/action/decision``) joined with their trial start and end
 (``/protocol/trial``) and the session's participant (segment table property), one row per
 trial that ended, as in the journal. Verified with rerun-sdk 0.41.0 (docs/STUDY.md).
 """
+
 from __future__ import annotations
 
 import time
@@ -26,8 +27,19 @@ from sessions.session.study_folder import Study
 
 DATASET = "study"
 #: Columns of ``trial_rows`` (the journal's names; ``seconds`` = decision time - trial start, s).
-TRIAL_COLUMNS = ("session_id", "participant", "trial", "threshold", "instructed", "decided", "forced",
-                 "correct", "confidence", "contacts_used", "seconds")
+TRIAL_COLUMNS = (
+    "session_id",
+    "participant",
+    "trial",
+    "threshold",
+    "instructed",
+    "decided",
+    "forced",
+    "correct",
+    "confidence",
+    "contacts_used",
+    "seconds",
+)
 
 
 class CatalogError(TouchEmotionError):
@@ -60,8 +72,9 @@ class CatalogServer:
             except Exception:  # noqa: BLE001 - not listening yet
                 if time.monotonic() > deadline:
                     self.stop()
-                    raise CatalogError(f"the Rerun catalog server on 127.0.0.1:{self.port} did not answer "
-                                       f"within {timeout_s:.0f} s") from None
+                    raise CatalogError(
+                        f"the Rerun catalog server on 127.0.0.1:{self.port} did not answer within {timeout_s:.0f} s"
+                    ) from None
                 time.sleep(0.1)
 
     def stop(self, timeout_s: float = 10.0) -> None:
@@ -95,8 +108,9 @@ class Registered:
     missing: tuple[str, ...]
 
 
-def register_study(client, study: Study, name: str = DATASET, extra: dict[str, list[tuple[Path, str]]] | None = None
-                   ) -> Registered:
+def register_study(
+    client, study: Study, name: str = DATASET, extra: dict[str, list[tuple[Path, str]]] | None = None
+) -> Registered:
     """One dataset with every session of ``study`` (continuations as extra layers of their segment).
 
     ``extra``: session id -> more (file, layer) pairs to register to that segment (the review's
@@ -127,8 +141,10 @@ def register_study(client, study: Study, name: str = DATASET, extra: dict[str, l
     got = set(result.segment_ids)
     lost = sorted(set(segments) - got)
     if lost:
-        raise CatalogError(f"the catalog did not take the recording of session {lost[0]} "
-                           f"({', '.join(map(str, segments[lost[0]]))}); its session id differs from the recording id?")
+        raise CatalogError(
+            f"the catalog did not take the recording of session {lost[0]} "
+            f"({', '.join(map(str, segments[lost[0]]))}); its session id differs from the recording id?"
+        )
     return Registered(ds, segments, tuple(missing))
 
 

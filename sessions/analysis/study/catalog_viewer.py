@@ -11,6 +11,7 @@ and a row opens that session's recording with its own stored blueprint.
 (``recorder.screenshot.headless_screenshot`` on the dataset's URL; needs ``mesa-vulkan-drivers``). The server started here is stopped when the viewer closes,
 on Ctrl-C, or after the screenshot.
 """
+
 from __future__ import annotations
 
 import re
@@ -39,15 +40,28 @@ def _segment_rows(study: Study, catalog_rows: list[dict]) -> dict[str, dict]:
     for e in study.sessions:
         s = load_session(e.path, with_reader=False)
         p = study.participant_of(e)
-        infos.append({"session_id": e.session_id, "participant": e.participant, "session": e.session,
-                      "group": p.group if p else None, "protocol": e.metadata.get("protocol") or {},
-                      "status": s.status})
+        infos.append(
+            {
+                "session_id": e.session_id,
+                "participant": e.participant,
+                "session": e.session,
+                "group": p.group if p else None,
+                "protocol": e.metadata.get("protocol") or {},
+                "status": s.status,
+            }
+        )
     table = sessions_table(infos, catalog_rows)
     out = {}
     for row in table:
-        vals = {"pseudonym": row["participant"] or "-", "session": row["session"] or "-",
-                "group": row["group"] or "-", "protocol": row["protocol"], "status": row["status"],
-                "trials": int(row["trials"]), "forced": int(row["forced"])}
+        vals = {
+            "pseudonym": row["participant"] or "-",
+            "session": row["session"] or "-",
+            "group": row["group"] or "-",
+            "protocol": row["protocol"],
+            "status": row["status"],
+            "trials": int(row["trials"]),
+            "forced": int(row["forced"]),
+        }
         for k, v in row.items():
             if k.startswith("accuracy "):  # a number (%, NaN when none), so the table sorts by it
                 vals[k] = float("nan") if v is None else round(100.0 * float(v), 1)
@@ -80,7 +94,9 @@ def _table_blueprint(rows: dict[str, dict], path: Path) -> Path:
     order = ["pseudonym", "session", "group", "status", "trials", *acc, "forced", "protocol"]
     cols = [T.Column("rerun_segment_id", name="session id")]
     cols += [T.Column(_column(n), name=f"{n} (%)" if n in acc else n) for n in order if n in names]
-    T.TableBlueprint(table_layout=T.TableLayout(columns=cols), sort_by="rerun_segment_id").save(APPLICATION_ID, str(path))
+    T.TableBlueprint(table_layout=T.TableLayout(columns=cols), sort_by="rerun_segment_id").save(
+        APPLICATION_ID, str(path)
+    )
     return path
 
 
@@ -135,8 +151,10 @@ def run_review(args) -> int:
         print(f"screenshot: {screenshot(args.study_dir, args.screenshot, args.size)}")
         return 0
     if not args.web and not viewer.has_display():
-        raise viewer.ViewerError(f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
-                                 f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png")
+        raise viewer.ViewerError(
+            f"no display (DISPLAY/WAYLAND_DISPLAY unset): run `touch-emotion study review "
+            f"{args.study_dir} --web` (over ssh with -L for both ports) or --screenshot shot.png"
+        )
     with StudyCatalog(args.study_dir, args.port) as cat:
         n = len(cat.study.sessions)
         if args.web:

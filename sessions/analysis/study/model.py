@@ -13,6 +13,7 @@ prior keeps the posterior finite and honest (wide). A beta-binomial would captur
 participant spread too, but only one proportion at a time, not the threshold effect within
 participants.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,17 +63,26 @@ class ParticipantAccuracyModel:
         exog_vc = np.zeros((len(y), len(self.participants_)))
         exog_vc[np.arange(len(y)), p_ix] = 1.0
         names = ["intercept"] + [f"threshold {t:g} vs {self.thresholds_[0]:g}" for t in self.thresholds_[1:]]
-        model = BinomialBayesMixedGLM(y, exog, exog_vc, np.zeros(len(self.participants_), dtype=int),
-                                      vcp_p=self.vc_prior_sd, fe_p=self.fe_prior_sd, fep_names=names,
-                                      vcp_names=["participant"])
+        model = BinomialBayesMixedGLM(
+            y,
+            exog,
+            exog_vc,
+            np.zeros(len(self.participants_), dtype=int),
+            vcp_p=self.vc_prior_sd,
+            fe_p=self.fe_prior_sd,
+            fep_names=names,
+            vcp_names=["participant"],
+        )
         res = model.fit_vb()
         self.names_ = names
         self.coef_ = np.asarray(res.fe_mean, dtype=float)
         self.coef_sd_ = np.asarray(res.fe_sd, dtype=float)
         log_sd, log_sd_sd = float(res.vcp_mean[0]), float(res.vcp_sd[0])
         self.participant_sd_ = float(np.exp(log_sd))
-        self.participant_sd_interval_ = (float(np.exp(log_sd - self.z * log_sd_sd)),
-                                         float(np.exp(log_sd + self.z * log_sd_sd)))
+        self.participant_sd_interval_ = (
+            float(np.exp(log_sd - self.z * log_sd_sd)),
+            float(np.exp(log_sd + self.z * log_sd_sd)),
+        )
         self.random_effects_ = np.asarray(res.vc_mean, dtype=float)
         self.n_trials_ = len(y)
         return self
@@ -92,28 +102,45 @@ class ParticipantAccuracyModel:
         z = self.z
         fixed = []
         for name, b, s in zip(self.names_, self.coef_, self.coef_sd_):
-            row = {"term": name, "log_odds": float(b), "sd": float(s), "low": float(b - z * s), "high": float(b + z * s)}
+            row = {
+                "term": name,
+                "log_odds": float(b),
+                "sd": float(s),
+                "low": float(b - z * s),
+                "high": float(b + z * s),
+            }
             if name != "intercept":
-                row.update(odds_ratio=float(np.exp(b)), odds_ratio_low=float(np.exp(b - z * s)),
-                           odds_ratio_high=float(np.exp(b + z * s)))
+                row.update(
+                    odds_ratio=float(np.exp(b)),
+                    odds_ratio_low=float(np.exp(b - z * s)),
+                    odds_ratio_high=float(np.exp(b + z * s)),
+                )
             fixed.append(row)
         acc = []
         for k, t in enumerate(self.thresholds_):
             b = self.coef_[0] + (self.coef_[k] if k else 0.0)
             # the mean-field VB posterior treats the intercept and a difference as independent
             s = float(np.hypot(self.coef_sd_[0], self.coef_sd_[k] if k else 0.0))
-            acc.append({"threshold": float(t), "accuracy": float(_expit(b)), "low": float(_expit(b - z * s)),
-                        "high": float(_expit(b + z * s))})
+            acc.append(
+                {
+                    "threshold": float(t),
+                    "accuracy": float(_expit(b)),
+                    "low": float(_expit(b - z * s)),
+                    "high": float(_expit(b + z * s)),
+                }
+            )
         return {
             "model": "mixed-effects logistic regression: correct ~ threshold + (1 | participant)",
             "fit": "statsmodels BinomialBayesMixedGLM, variational Bayes (fit_vb)",
             "priors": {"fixed_effects_sd": self.fe_prior_sd, "log_participant_sd_sd": self.vc_prior_sd},
             "interval": f"posterior mean +- {z:g} posterior SD (normal approximation)",
-            "trials": int(self.n_trials_), "participants": int(len(self.participants_)),
+            "trials": int(self.n_trials_),
+            "participants": int(len(self.participants_)),
             "fixed_effects": fixed,
             "participant_sd_log_odds": self.participant_sd_,
             "participant_sd_interval": list(self.participant_sd_interval_),
             "accuracy_typical_participant": acc,
-            "participant_effects": [{"participant": str(p), "log_odds": float(u)}
-                                    for p, u in zip(self.participants_, self.random_effects_)],
+            "participant_effects": [
+                {"participant": str(p), "log_odds": float(u)} for p, u in zip(self.participants_, self.random_effects_)
+            ],
         }

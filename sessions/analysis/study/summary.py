@@ -12,6 +12,7 @@ compared with the catalog trial by trial (threshold, instructed, decided, forced
 confidence, contacts, decision time to 1 us) and per session and threshold (counts from a second
 SQL query); each disagreement is one line in the report and in ``cross_check.disagreements``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -39,15 +40,26 @@ SECONDS_TOLERANCE = 1e-6
 COMPARED = ("threshold", "instructed", "decided", "forced", "correct", "confidence", "contacts_used")
 
 
-def journal_block(path: str, root: str, participant: str | None, session: str | None, group: str | None,
-                  counterbalance_index: int | None) -> tuple[dict, list[dict]]:
+def journal_block(
+    path: str,
+    root: str,
+    participant: str | None,
+    session: str | None,
+    group: str | None,
+    counterbalance_index: int | None,
+) -> tuple[dict, list[dict]]:
     """One session's export block and journal lines (a task of ``journal_records``)."""
     s = load_session(path)
     info = session_info(s, root)  # path relative to the study's root
-    info.update(participant=participant or s.participant, session=session, group=group,
-                counterbalance_index=counterbalance_index)
-    records = [dict(r, participant=participant or s.participant, status=s.status, session_id=s.session_id)
-               for r in s.trials]
+    info.update(
+        participant=participant or s.participant,
+        session=session,
+        group=group,
+        counterbalance_index=counterbalance_index,
+    )
+    records = [
+        dict(r, participant=participant or s.participant, status=s.status, session_id=s.session_id) for r in s.trials
+    ]
     return info, records
 
 
@@ -57,11 +69,21 @@ def journal_records(study: Study, engine=None) -> tuple[list[dict], list[dict]]:
     tasks = []
     for e in study.sessions:
         p = study.participant_of(e)
-        tasks.append(Task(e.session_id, journal_block, (str(e.path), str(study.root), e.participant, e.session,
-                                                         p.group if p else None,
-                                                         p.counterbalance_index if p else None),
-                          cost=float((e.path / "trials.jsonl").stat().st_size) if (e.path / "trials.jsonl").is_file()
-                          else 1.0))
+        tasks.append(
+            Task(
+                e.session_id,
+                journal_block,
+                (
+                    str(e.path),
+                    str(study.root),
+                    e.participant,
+                    e.session,
+                    p.group if p else None,
+                    p.counterbalance_index if p else None,
+                ),
+                cost=float((e.path / "trials.jsonl").stat().st_size) if (e.path / "trials.jsonl").is_file() else 1.0,
+            )
+        )
     records, infos = [], []
     for r in (engine or Engine()).map(tasks):
         infos.append(r.value[0])
@@ -93,24 +115,33 @@ def cross_check(catalog: list[dict], counts: list[dict], journal: list[dict], mi
             if f == "threshold":
                 jv = float(jv)
             if not _same(c.get(f), jv):
-                out.append(f"session {key[0]} trial {key[1]}: {f} is {c.get(f)!r} in the catalog, {jv!r} in the journal")
+                out.append(
+                    f"session {key[0]} trial {key[1]}: {f} is {c.get(f)!r} in the catalog, {jv!r} in the journal"
+                )
         js = float(j["t"]) - float(j["t_start"])
         if abs(c["seconds"] - js) > SECONDS_TOLERANCE:
-            out.append(f"session {key[0]} trial {key[1]}: decision time {c['seconds']:.6f} s in the catalog, "
-                       f"{js:.6f} s in the journal")
+            out.append(
+                f"session {key[0]} trial {key[1]}: decision time {c['seconds']:.6f} s in the catalog, "
+                f"{js:.6f} s in the journal"
+            )
     # the aggregate the SQL computed, against the same aggregate of the journals
     tr = TrialArrays.from_records(journal)
     for c in counts:
         sel = (tr.session_id == c["session_id"]) & (tr.threshold == round(float(c["threshold"]), 6))
         mine = tr.subset(sel)
-        j = {"trials": len(mine), "correct": int(mine.correct.sum()), "forced": int(mine.forced.sum()),
-             "contacts": int(mine.contacts_used.sum())}
+        j = {
+            "trials": len(mine),
+            "correct": int(mine.correct.sum()),
+            "forced": int(mine.forced.sum()),
+            "contacts": int(mine.contacts_used.sum()),
+        }
         for k, v in j.items():
             if int(c[k]) != v:
-                out.append(f"session {c['session_id']} threshold {c['threshold']:g}: {k} {c[k]} in the catalog "
-                           f"query, {v} in the journal")
-    return {"agrees": not out, "trials_catalog": len(catalog), "trials_journal": len(journal),
-            "disagreements": out}
+                out.append(
+                    f"session {c['session_id']} threshold {c['threshold']:g}: {k} {c[k]} in the catalog "
+                    f"query, {v} in the journal"
+                )
+    return {"agrees": not out, "trials_catalog": len(catalog), "trials_journal": len(journal), "disagreements": out}
 
 
 def fit_model(records: list[dict]) -> dict:
@@ -120,8 +151,11 @@ def fit_model(records: list[dict]) -> dict:
     if len(set(tr.participant)) < 2:
         return {"fitted": False, "reason": "needs at least two participants"}
     if tr.correct.all() or not tr.correct.any():
-        return {"fitted": False, "reason": f"{'every' if tr.correct.all() else 'no'} trial is correct: no variation "
-                                           "for a model to explain (the Wilson intervals stand)"}
+        return {
+            "fitted": False,
+            "reason": f"{'every' if tr.correct.all() else 'no'} trial is correct: no variation "
+            "for a model to explain (the Wilson intervals stand)",
+        }
     m = ParticipantAccuracyModel().fit(tr.threshold, tr.participant.astype(str), tr.correct)
     return {"fitted": True, **m.summary()}
 
@@ -129,15 +163,22 @@ def fit_model(records: list[dict]) -> dict:
 def _model_sentence(model: dict) -> str:
     if not model.get("fitted"):
         return f"Not fitted: {model.get('reason')}."
-    acc = ", ".join(f"{100 * a['accuracy']:.1f} % ({100 * a['low']:.1f}-{100 * a['high']:.1f}) at {a['threshold']:g}"
-                    for a in model["accuracy_typical_participant"])
+    acc = ", ".join(
+        f"{100 * a['accuracy']:.1f} % ({100 * a['low']:.1f}-{100 * a['high']:.1f}) at {a['threshold']:g}"
+        for a in model["accuracy_typical_participant"]
+    )
     lo, hi = model["participant_sd_interval"]
-    eff = "; ".join(f"{f['term']}: odds ratio {f['odds_ratio']:.2f} ({f['odds_ratio_low']:.2f}-{f['odds_ratio_high']:.2f})"
-                    for f in model["fixed_effects"] if f["term"] != "intercept")
-    return (f"{model['model']} ({model['fit']}; {model['trials']} trials, {model['participants']} participants). "
-            f"Accuracy of a typical participant: {acc}. {eff or 'One threshold: no threshold effect.'} "
-            f"Between-participant SD {model['participant_sd_log_odds']:.2f} log-odds ({lo:.2f}-{hi:.2f}). "
-            f"Intervals: {model['interval']}.")
+    eff = "; ".join(
+        f"{f['term']}: odds ratio {f['odds_ratio']:.2f} ({f['odds_ratio_low']:.2f}-{f['odds_ratio_high']:.2f})"
+        for f in model["fixed_effects"]
+        if f["term"] != "intercept"
+    )
+    return (
+        f"{model['model']} ({model['fit']}; {model['trials']} trials, {model['participants']} participants). "
+        f"Accuracy of a typical participant: {acc}. {eff or 'One threshold: no threshold effect.'} "
+        f"Between-participant SD {model['participant_sd_log_odds']:.2f} log-odds ({lo:.2f}-{hi:.2f}). "
+        f"Intervals: {model['interval']}."
+    )
 
 
 def sessions_table(infos: list[dict], summary_rows: list[dict]) -> list[dict]:
@@ -147,10 +188,16 @@ def sessions_table(infos: list[dict], summary_rows: list[dict]) -> list[dict]:
         mine = [r for r in summary_rows if r["session_id"] == info["session_id"]]
         acc = accuracy_rows(TrialArrays.from_records(mine)) if mine else []
         proto = info.get("protocol") or {}
-        row = {"session_id": info["session_id"], "participant": info.get("participant"),
-               "session": info.get("session"), "group": info.get("group"),
-               "protocol": protocol_label(proto), "status": info["status"], "trials": len(mine),
-               "forced": sum(a["forced"] for a in acc)}
+        row = {
+            "session_id": info["session_id"],
+            "participant": info.get("participant"),
+            "session": info.get("session"),
+            "group": info.get("group"),
+            "protocol": protocol_label(proto),
+            "status": info["status"],
+            "trials": len(mine),
+            "forced": sum(a["forced"] for a in acc),
+        }
         for a in acc:
             row[f"accuracy {a['threshold']:g}"] = a["accuracy"]
         rows.append(row)
@@ -186,26 +233,42 @@ def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
     records = [dict(r, status=status.get(r["session_id"])) for r in catalog]
     summary = summarise(records)
     check = cross_check(catalog, counts, journal, reg.missing)
-    return {"study": {"name": study.name, "root": study.root.name, "layout": study.layout,
-                      "protocol": study.protocol, "participants": len({i["participant"] for i in infos}),
-                      "sessions": len(infos), "collection_sessions_left_out": [e.session_id for e in collected],
-                      "catalog_segments": len(reg.segments),
-                      "catalog_layers": sum(len(f) for f in reg.segments.values())},
-            "source": "Rerun catalog (rerun server on 127.0.0.1), DataFusion SQL (sessions/analysis/study/catalog.py)",
-            "records": records, "sessions": infos, "summary": summary, "cross_check": check,
-            "session_table": sessions_table(infos, records),
-            "seconds": {"journals": t1 - t0, "catalog_start_register": t2 - t1, "catalog_query": t3 - t2}}
+    return {
+        "study": {
+            "name": study.name,
+            "root": study.root.name,
+            "layout": study.layout,
+            "protocol": study.protocol,
+            "participants": len({i["participant"] for i in infos}),
+            "sessions": len(infos),
+            "collection_sessions_left_out": [e.session_id for e in collected],
+            "catalog_segments": len(reg.segments),
+            "catalog_layers": sum(len(f) for f in reg.segments.values()),
+        },
+        "source": "Rerun catalog (rerun server on 127.0.0.1), DataFusion SQL (sessions/analysis/study/catalog.py)",
+        "records": records,
+        "sessions": infos,
+        "summary": summary,
+        "cross_check": check,
+        "session_table": sessions_table(infos, records),
+        "seconds": {"journals": t1 - t0, "catalog_start_register": t2 - t1, "catalog_query": t3 - t2},
+    }
 
 
 def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) -> list[str]:
     """The study summary in every format, through the export's writers."""
     out.mkdir(parents=True, exist_ok=True)
     summary, records, sessions = result["summary"], result["records"], result["sessions"]
-    title = f"Study {result['study']['name']}: {result['study']['sessions']} sessions, " \
-            f"{result['study']['participants']} participants"
-    files = write_outputs(out, title, summary, records, sessions, [f for f in formats if f in ("csv",)],
-                          plots_enabled=plots_enabled)
-    extra = {k: result[k] for k in ("study", "source", "cross_check", "model", "session_table", "seconds") if k in result}
+    title = (
+        f"Study {result['study']['name']}: {result['study']['sessions']} sessions, "
+        f"{result['study']['participants']} participants"
+    )
+    files = write_outputs(
+        out, title, summary, records, sessions, [f for f in formats if f in ("csv",)], plots_enabled=plots_enabled
+    )
+    extra = {
+        k: result[k] for k in ("study", "source", "cross_check", "model", "session_table", "seconds") if k in result
+    }
     if "json" in formats:
         files.append(str(write_json(out / "summary.json", {**extra, "sessions": sessions, **summary})))
     if "csv" in formats:
@@ -218,14 +281,18 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
         rep = build_report(title, summary, records, sessions, plots_enabled=plots_enabled)
         check = result["cross_check"]
         rep.heading("Source and cross-check")
-        rep.para(f"Computed by DataFusion SQL on the study's Rerun catalog ({result['study']['catalog_segments']} "
-                 f"segments, {result['study']['catalog_layers']} layers incl. continuation segments), checked trial "
-                 f"by trial against the journals: " + ("they agree." if check["agrees"] else
-                                                        f"{len(check['disagreements'])} disagreement(s)."))
+        rep.para(
+            f"Computed by DataFusion SQL on the study's Rerun catalog ({result['study']['catalog_segments']} "
+            f"segments, {result['study']['catalog_layers']} layers incl. continuation segments), checked trial "
+            f"by trial against the journals: "
+            + ("they agree." if check["agrees"] else f"{len(check['disagreements'])} disagreement(s).")
+        )
         for line in check["disagreements"][:50]:
             rep.warn(line)
-        pct = [{k: (f"{100 * v:.1f} %" if k.startswith("accuracy ") and v is not None else v) for k, v in row.items()}
-               for row in result["session_table"]]
+        pct = [
+            {k: (f"{100 * v:.1f} %" if k.startswith("accuracy ") and v is not None else v) for k, v in row.items()}
+            for row in result["session_table"]
+        ]
         rep.table("Segment table (one row per session)", pct)
         if "model" in result:
             rep.heading("Participant-level model")
@@ -254,23 +321,34 @@ def run_summary(args) -> int:
         result["seconds"]["model"] = time.perf_counter() - t
     files = write_study(result, out, formats, plots_enabled=not args.no_plots)
     check = result["cross_check"]
-    head = {"out": str(out), "sessions": result["study"]["sessions"], "participants": result["study"]["participants"],
-            "trials": len(result["records"]), "accuracy": {f"{a['threshold']:g}": a["accuracy"]
-                                                           for a in result["summary"]["accuracy"]},
-            "cross_check_agrees": check["agrees"], "disagreements": len(check["disagreements"]), "files": files}
+    head = {
+        "out": str(out),
+        "sessions": result["study"]["sessions"],
+        "participants": result["study"]["participants"],
+        "trials": len(result["records"]),
+        "accuracy": {f"{a['threshold']:g}": a["accuracy"] for a in result["summary"]["accuracy"]},
+        "cross_check_agrees": check["agrees"],
+        "disagreements": len(check["disagreements"]),
+        "files": files,
+    }
     if args.json:
         print(json.dumps(head, indent=2))
     else:
         acc = ", ".join(f"{100 * v:.1f} % at {k}" for k, v in head["accuracy"].items() if v is not None)
-        print(f"study {result['study']['name']}: {head['sessions']} sessions, {head['participants']} participants, "
-              f"{head['trials']} trials; accuracy {acc}")
+        print(
+            f"study {result['study']['name']}: {head['sessions']} sessions, {head['participants']} participants, "
+            f"{head['trials']} trials; accuracy {acc}"
+        )
         if "model" in result:
             print("model: " + _model_sentence(result["model"]))
         print(f"-> {out}")
     if not check["agrees"]:
         for line in check["disagreements"][:10]:
             print(f"touch-emotion: catalog and journals disagree: {line}", file=sys.stderr)
-        print(f"touch-emotion: {len(check['disagreements'])} disagreement(s) between the catalog and the journals "
-              f"(all in {out / 'summary.json'})", file=sys.stderr)
+        print(
+            f"touch-emotion: {len(check['disagreements'])} disagreement(s) between the catalog and the journals "
+            f"(all in {out / 'summary.json'})",
+            file=sys.stderr,
+        )
         return 1
     return 0

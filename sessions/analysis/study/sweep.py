@@ -24,6 +24,7 @@ participant x session x threshold: accuracy with its 95 % Wilson interval, conta
 forced trials, decision time), ``configurations.csv`` and ``report.html`` (the speed-accuracy plot
 per configuration and per participant).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -44,8 +45,24 @@ VERSION = 1
 #: Formats ``study sweep --format`` writes.
 FORMATS = ("csv", "parquet", "html")
 #: The tidy table's columns.
-COLUMNS = ["configuration", "model", "adapt", "features", "participant", "session", "session_id", "threshold",
-           "trials", "correct", "accuracy", "ci_low", "ci_high", "forced", "contacts_mean", "seconds_mean"]
+COLUMNS = [
+    "configuration",
+    "model",
+    "adapt",
+    "features",
+    "participant",
+    "session",
+    "session_id",
+    "threshold",
+    "trials",
+    "correct",
+    "accuracy",
+    "ci_low",
+    "ci_high",
+    "forced",
+    "contacts_mean",
+    "seconds_mean",
+]
 #: Tasks per worker the configurations are split into (when sessions alone do not fill the workers).
 TASKS_PER_WORKER = 2
 
@@ -68,8 +85,11 @@ class Configuration:
         return cls(d.get("model"), d.get("adapt"), tuple(d["features"]) if d.get("features") else None)
 
     def labels(self) -> dict[str, str]:
-        return {"model": Path(self.model).name if self.model else "recorded",
-                "adapt": self.adapt or "as recorded", "features": ",".join(self.features) if self.features else "model's"}
+        return {
+            "model": Path(self.model).name if self.model else "recorded",
+            "adapt": self.adapt or "as recorded",
+            "features": ",".join(self.features) if self.features else "model's",
+        }
 
     def label(self) -> str:
         lab = self.labels()
@@ -109,7 +129,9 @@ def config_ids(configs: list[Configuration]) -> list[str]:
 
 def session_key(root: Path, path: Path) -> str:
     """A file-name safe key of a session folder, from its path in the study (``sub-P01_ses-01``)."""
-    rel = path.resolve().relative_to(root.resolve()) if path.resolve().is_relative_to(root.resolve()) else Path(path.name)
+    rel = (
+        path.resolve().relative_to(root.resolve()) if path.resolve().is_relative_to(root.resolve()) else Path(path.name)
+    )
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in "_".join(rel.parts)) or "session"
 
 
@@ -129,8 +151,9 @@ def task_file(store: Path, cid: str, skey: str) -> Path:
     return Path(store) / cid / f"{skey}.json"
 
 
-def sweep_task(session_path: str, skey: str, configs: list[tuple[str, dict]], thresholds: list[float] | None,
-               store: str) -> dict[str, Any]:
+def sweep_task(
+    session_path: str, skey: str, configs: list[tuple[str, dict]], thresholds: list[float] | None, store: str
+) -> dict[str, Any]:
     """One work unit: a session's contacts (segmented once per worker) replayed under each of
     ``configs`` ((id, ``Configuration.to_dict()``)); each result written atomically to
     ``task_file(store, id, skey)`` unless it is already there. Returns what it did."""
@@ -139,8 +162,13 @@ def sweep_task(session_path: str, skey: str, configs: list[tuple[str, dict]], th
     t0 = time.perf_counter()
     todo = [(cid, c) for cid, c in configs if not task_file(Path(store), cid, skey).is_file()]
     waiting = {cid for cid, _ in todo}
-    out: dict[str, Any] = {"session": skey, "written": [], "skipped": [cid for cid, _ in configs if cid not in waiting],
-                           "segment_seconds": 0.0, "replay_seconds": {}}
+    out: dict[str, Any] = {
+        "session": skey,
+        "written": [],
+        "skipped": [cid for cid, _ in configs if cid not in waiting],
+        "segment_seconds": 0.0,
+        "replay_seconds": {},
+    }
     if not todo:
         return out
     t_seg = time.perf_counter()
@@ -153,11 +181,21 @@ def sweep_task(session_path: str, skey: str, configs: list[tuple[str, dict]], th
         model, info = configured_model(s, c.model, c.features)
         adapt = {"mode": c.adapt, "min_confidence": None, "strength": None} if c.adapt else None
         records, runs, adapt_meta = replay_records(inputs, model, thresholds, adapt, own_model=c.model is None)
-        write_json_atomic(task_file(Path(store), cid, skey), {
-            "format": TASK_FORMAT, "version": VERSION, "configuration": cid, "session": skey,
-            "session_id": s.session_id, "participant": s.participant,
-            "model": {**info, "features": list(model.features)}, "adaptation": adapt_meta,
-            "thresholds": runs, "records": records})
+        write_json_atomic(
+            task_file(Path(store), cid, skey),
+            {
+                "format": TASK_FORMAT,
+                "version": VERSION,
+                "configuration": cid,
+                "session": skey,
+                "session_id": s.session_id,
+                "participant": s.participant,
+                "model": {**info, "features": list(model.features)},
+                "adaptation": adapt_meta,
+                "thresholds": runs,
+                "records": records,
+            },
+        )
         out["written"].append(cid)
         out["replay_seconds"][cid] = time.perf_counter() - t1
     out["seconds"] = time.perf_counter() - t0
@@ -186,11 +224,17 @@ class SweepPlan:
         return [session_key(self.study.root, e.path) for e in self.study.sessions]
 
     def header(self) -> dict[str, Any]:
-        return {"format": SWEEP_FORMAT, "version": VERSION, "study": self.study.name,
-                "thresholds": self.thresholds if self.thresholds else "recorded",
-                "configurations": [{"id": i, **c.to_dict()} for i, c in zip(self.ids, self.configs)],
-                "sessions": [{"key": k, "session_id": e.session_id, "participant": e.participant,
-                              "session": e.session} for k, e in zip(self.keys(), self.study.sessions)]}
+        return {
+            "format": SWEEP_FORMAT,
+            "version": VERSION,
+            "study": self.study.name,
+            "thresholds": self.thresholds if self.thresholds else "recorded",
+            "configurations": [{"id": i, **c.to_dict()} for i, c in zip(self.ids, self.configs)],
+            "sessions": [
+                {"key": k, "session_id": e.session_id, "participant": e.participant, "session": e.session}
+                for k, e in zip(self.keys(), self.study.sessions)
+            ],
+        }
 
     def missing(self) -> dict[str, list[str]]:
         """session key -> ids of the configurations whose result is not on disk yet."""
@@ -219,17 +263,28 @@ class SweepPlan:
             mcap = e.path / "session.mcap"
             frames_cost = mcap.stat().st_size if mcap.is_file() else 1.0
             for j in range(0, len(todo), size):
-                part = todo[j:j + size]
+                part = todo[j : j + size]
                 # the segmentation (~ recording size) once, plus each configuration's replay
-                tasks.append(Task(f"{k}-{part[0]}", sweep_task,
-                                  (str(e.path.resolve()), k, [(i, cfg[i].to_dict()) for i in part],
-                                   self.thresholds, str(self.store)),
-                                  cost=frames_cost * (1.0 + len(part) / max(1, len(self.ids)))))
+                tasks.append(
+                    Task(
+                        f"{k}-{part[0]}",
+                        sweep_task,
+                        (
+                            str(e.path.resolve()),
+                            k,
+                            [(i, cfg[i].to_dict()) for i in part],
+                            self.thresholds,
+                            str(self.store),
+                        ),
+                        cost=frames_cost * (1.0 + len(part) / max(1, len(self.ids))),
+                    )
+                )
         return tasks
 
 
-def plan_sweep(study_dir: str | Path, thresholds=None, models=None, adapts=None, features=None,
-               out: str | Path | None = None) -> SweepPlan:
+def plan_sweep(
+    study_dir: str | Path, thresholds=None, models=None, adapts=None, features=None, out: str | Path | None = None
+) -> SweepPlan:
     """Check the options and the study and lay out the sweep (nothing run yet). An ``out`` that
     holds another sweep (other sessions, configurations or thresholds) is refused, not overwritten."""
     import dataclasses
@@ -262,10 +317,13 @@ def plan_sweep(study_dir: str | Path, thresholds=None, models=None, adapts=None,
     if head.is_file():
         old = read_json_file(head, "sweep manifest", ConfigError)
         mine = plan.header()
-        if not isinstance(old, dict) or any(old.get(k) != mine[k] for k in ("format", "version", "thresholds",
-                                                                             "configurations", "sessions")):
-            raise ConfigError(f"--out {out_dir} holds another sweep (other sessions, configurations or thresholds); "
-                              "choose a new folder, or run the same sweep to resume it")
+        if not isinstance(old, dict) or any(
+            old.get(k) != mine[k] for k in ("format", "version", "thresholds", "configurations", "sessions")
+        ):
+            raise ConfigError(
+                f"--out {out_dir} holds another sweep (other sessions, configurations or thresholds); "
+                "choose a new folder, or run the same sweep to resume it"
+            )
     elif out_dir.exists() and any(out_dir.iterdir()):
         raise ConfigError(f"--out {out_dir} exists, is not empty and holds no sweep.json; choose a new folder")
     return plan
@@ -285,9 +343,17 @@ def table_rows(plan: SweepPlan) -> tuple[list[dict], list[dict]]:
             for r in speed_accuracy_rows(TrialArrays.from_records(res["records"])):
                 if r["participant"] != "all":
                     continue
-                rows.append({"configuration": cid, **lab, "participant": participant, "session": e.session or k,
-                             "session_id": e.session_id, **{x: r[x] for x in COLUMNS[8:]},
-                             "threshold": r["threshold"]})
+                rows.append(
+                    {
+                        "configuration": cid,
+                        **lab,
+                        "participant": participant,
+                        "session": e.session or k,
+                        "session_id": e.session_id,
+                        **{x: r[x] for x in COLUMNS[8:]},
+                        "threshold": r["threshold"],
+                    }
+                )
     return [{c: r.get(c) for c in COLUMNS} for r in rows], results
 
 
@@ -320,8 +386,12 @@ def pooled_rows(plan: SweepPlan, results: list[dict]) -> list[dict]:
     participant = {k: e.participant for e, k in zip(plan.study.sessions, plan.keys())}
     rows = []
     for cid in plan.ids:
-        recs = [dict(r, participant=participant.get(res["session"]) or r.get("participant"))
-                for res in results if res["configuration"] == cid for r in res["records"]]
+        recs = [
+            dict(r, participant=participant.get(res["session"]) or r.get("participant"))
+            for res in results
+            if res["configuration"] == cid
+            for r in res["records"]
+        ]
         for r in speed_accuracy_rows(TrialArrays.from_records(recs)):
             rows.append({"configuration": labels[cid], **r})
     return rows
@@ -337,30 +407,46 @@ def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest
     n_s, n_c = len(plan.study.sessions), len(plan.configs)
     rep = Report(f"Sweep of study {plan.study.name}: {n_s} sessions x {n_c} configurations")
     th = "each trial's recorded threshold" if not plan.thresholds else ", ".join(f"{t:g}" for t in plan.thresholds)
-    rep.para(f"Every session replayed over its recorded raw frames (the recorded trial boundaries and instructed "
-             f"touches) under each configuration at {th}, exactly as `touch-emotion replay` does (each "
-             "configuration x session's journal is in replays/). Accuracy counts a forced (undecided) trial as "
-             "incorrect; intervals are 95 % Wilson score intervals; contacts and seconds are the expected cost "
-             "of a trial over every instructed trial, forced ones included.")
+    rep.para(
+        f"Every session replayed over its recorded raw frames (the recorded trial boundaries and instructed "
+        f"touches) under each configuration at {th}, exactly as `touch-emotion replay` does (each "
+        "configuration x session's journal is in replays/). Accuracy counts a forced (undecided) trial as "
+        "incorrect; intervals are 95 % Wilson score intervals; contacts and seconds are the expected cost "
+        "of a trial over every instructed trial, forced ones included."
+    )
     if plan.left_out:
         rep.warn(f"collection sessions left out (they decide nothing): {', '.join(plan.left_out)}")
-    rep.table("Configurations", [{"configuration": i, **c.labels(), "replay options": " ".join(
-        Path(o).name if o == c.model else o for o in c.replay_options()) or "(none)"}
-        for i, c in zip(plan.ids, plan.configs)], raw_headers=True)
+    rep.table(
+        "Configurations",
+        [
+            {
+                "configuration": i,
+                **c.labels(),
+                "replay options": " ".join(Path(o).name if o == c.model else o for o in c.replay_options()) or "(none)",
+            }
+            for i, c in zip(plan.ids, plan.configs)
+        ],
+        raw_headers=True,
+    )
     eng = manifest["engine"]
-    rep.para(f"Run by {eng['backend']}"
-             + (f" ({eng.get('jobs') or eng.get('workers')} workers)" if eng["backend"] != "serial" else "")
-             + f": {manifest['tasks']['run']} task(s) this time, {manifest['tasks']['pairs_reused']} configuration x "
-             f"session result(s) reused from an earlier run; {manifest['seconds']:.1f} s.")
+    rep.para(
+        f"Run by {eng['backend']}"
+        + (f" ({eng.get('jobs') or eng.get('workers')} workers)" if eng["backend"] != "serial" else "")
+        + f": {manifest['tasks']['run']} task(s) this time, {manifest['tasks']['pairs_reused']} configuration x "
+        f"session result(s) reused from an earlier run; {manifest['seconds']:.1f} s."
+    )
     rep.heading("Speed-accuracy per configuration")
     all_rows = [r for r in pooled if r["participant"] == "all"]
     rep.table("Pooled over the sessions, per configuration and threshold", all_rows, ["configuration"] + SPEED_COLUMNS)
+
     def short(rows):  # the plots' legends name a configuration by its id (the table above has the rest)
         return [dict(r, configuration=r["configuration"].split(":")[0]) for r in rows]
 
-    rep.image("Every configuration, pooled", plots.speed_accuracy_png(short(all_rows), series_key="configuration",
-                                                                       title="Speed-accuracy, pooled"),
-              "speed_accuracy_all.png")
+    rep.image(
+        "Every configuration, pooled",
+        plots.speed_accuracy_png(short(all_rows), series_key="configuration", title="Speed-accuracy, pooled"),
+        "speed_accuracy_all.png",
+    )
     for cid, c in zip(plan.ids, plan.configs):
         mine = [r for r in pooled if r["configuration"].startswith(f"{cid}:")]
         rep.image(f"{cid}: {c.label()}", plots.speed_accuracy_png(mine, title=f"{cid}"), f"speed_accuracy_{cid}.png")
@@ -369,10 +455,14 @@ def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest
     if not people:  # one participant: the pooled rows are theirs
         people = sorted({str(r["participant"]) for r in rows}, key=str)
     for p in people:
-        mine = [dict(r, participant="all") for r in pooled if r["participant"] == p] or \
-            [dict(r, participant="all") for r in pooled if r["participant"] == "all"]
-        rep.image(f"Participant {p}: every configuration", plots.speed_accuracy_png(
-            short(mine), series_key="configuration", title=f"Participant {p}"), f"speed_accuracy_{p}.png")
+        mine = [dict(r, participant="all") for r in pooled if r["participant"] == p] or [
+            dict(r, participant="all") for r in pooled if r["participant"] == "all"
+        ]
+        rep.image(
+            f"Participant {p}: every configuration",
+            plots.speed_accuracy_png(short(mine), series_key="configuration", title=f"Participant {p}"),
+            f"speed_accuracy_{p}.png",
+        )
     rep.table("Every configuration x participant x session x threshold", rows, COLUMNS)
     return rep
 
@@ -399,14 +489,34 @@ def run_sweep(plan: SweepPlan, engine: Engine | None = None, formats=FORMATS) ->
     tasks = plan.tasks(engine.workers())
     results = engine.map(tasks)
     if plan.missing():
-        raise BadInputError(f"{plan.out}: {sum(len(v) for v in plan.missing().values())} configuration x session "
-                            "result(s) missing after the run")
-    manifest = {**head, "status": "complete", "engine": {**engine.describe(), **{
-        k: v for k, v in engine.last_run.items() if k in ("workers", "worker_deaths")}},
-        "tasks": {"run": len(tasks), "pairs": total, "pairs_run": before, "pairs_reused": total - before,
-                  "per_task": [{**r.stats(), "written": r.value["written"], "segment_seconds": r.value["segment_seconds"],
-                                "replay_seconds": r.value["replay_seconds"]} for r in results]},
-        "left_out_collection_sessions": plan.left_out}
+        raise BadInputError(
+            f"{plan.out}: {sum(len(v) for v in plan.missing().values())} configuration x session "
+            "result(s) missing after the run"
+        )
+    manifest = {
+        **head,
+        "status": "complete",
+        "engine": {
+            **engine.describe(),
+            **{k: v for k, v in engine.last_run.items() if k in ("workers", "worker_deaths")},
+        },
+        "tasks": {
+            "run": len(tasks),
+            "pairs": total,
+            "pairs_run": before,
+            "pairs_reused": total - before,
+            "per_task": [
+                {
+                    **r.stats(),
+                    "written": r.value["written"],
+                    "segment_seconds": r.value["segment_seconds"],
+                    "replay_seconds": r.value["replay_seconds"],
+                }
+                for r in results
+            ],
+        },
+        "left_out_collection_sessions": plan.left_out,
+    }
     return finish(plan, manifest, formats, t0)
 
 
@@ -417,8 +527,10 @@ def finish(plan: SweepPlan, manifest: dict, formats, t0: float) -> dict[str, Any
     rows, results = table_rows(plan)
     journals = write_journals(plan, results)
     files: list[Path] = []
-    write_csv(plan.out / "configurations.csv", [{"configuration": i, **c.to_dict(), "label": c.label()}
-                                                 for i, c in zip(plan.ids, plan.configs)])
+    write_csv(
+        plan.out / "configurations.csv",
+        [{"configuration": i, **c.to_dict(), "label": c.label()} for i, c in zip(plan.ids, plan.configs)],
+    )
     files.append(plan.out / "configurations.csv")
     if "csv" in formats:
         files.append(write_csv(plan.out / "sweep.csv", rows, COLUMNS))
@@ -428,8 +540,9 @@ def finish(plan: SweepPlan, manifest: dict, formats, t0: float) -> dict[str, Any
         files.append(write_parquet(plan.out / "sweep.parquet", pa.Table.from_pylist(rows)))
     manifest["seconds"] = time.perf_counter() - t0
     if "html" in formats:
-        files.append(write_html(plan.out / "report.html", build_report(plan, rows, pooled_rows(plan, results),
-                                                                       manifest)))
+        files.append(
+            write_html(plan.out / "report.html", build_report(plan, rows, pooled_rows(plan, results), manifest))
+        )
     manifest["files"] = [relative_path(f, plan.out) for f in files] + ["replays/", "tasks/"]
     manifest["journals"] = len(journals)
     manifest["rows"] = len(rows)

@@ -7,6 +7,7 @@ Every reader returns ``Segment`` s in the file's own time (s); ``annotate`` adds
 them against the recording and stores them. The stored set is what ``read_recording`` takes as a
 session's labelled windows (docs/ANNOTATE.md).
 """
+
 from __future__ import annotations
 
 import csv
@@ -50,6 +51,7 @@ def _read_text(path: Path) -> str:
 
 # --- ELAN ---------------------------------------------------------------------------------------
 
+
 def read_elan(path: str | os.PathLike, tier: str | None = None) -> tuple[list[Segment], str]:
     """The annotations of one ELAN tier: ``(segments, tier)``; times ms -> s. Without ``tier`` the
     file's one tier holding annotations (several: the error lists them)."""
@@ -64,8 +66,10 @@ def read_elan(path: str | os.PathLike, tier: str | None = None) -> tuple[list[Se
     if tier is None:
         filled = [name for name, rows in tiers.items() if rows]
         if len(filled) != 1:
-            raise ConfigError(f"{p}: {'no tier holds annotations' if not filled else 'several tiers hold annotations: ' + ', '.join(filled)}; "
-                              "give --tier NAME")
+            raise ConfigError(
+                f"{p}: {'no tier holds annotations' if not filled else 'several tiers hold annotations: ' + ', '.join(filled)}; "
+                "give --tier NAME"
+            )
         tier = filled[0]
     if tier not in tiers:
         raise ConfigError(f"{p}: no tier {tier!r} (tiers: {', '.join(tiers) or 'none'})")
@@ -118,7 +122,7 @@ def read_boris(path: str | os.PathLike, subject: str | None = None) -> tuple[lis
         raise BadInputError(f"{p}: not a BORIS export (no header row with a Behavior column)")
     first, delim, cols = found
     low = [c.lower() for c in cols]
-    rows = list(csv.reader(io.StringIO("\n".join(text.splitlines()[first + 1:])), delimiter=delim))
+    rows = list(csv.reader(io.StringIO("\n".join(text.splitlines()[first + 1 :])), delimiter=delim))
 
     def column(*names: str) -> int | None:
         return next((low.index(n) for n in names if n in low), None)
@@ -165,20 +169,29 @@ def read_boris(path: str | os.PathLike, subject: str | None = None) -> tuple[lis
     return sorted(out, key=lambda s: (s.start, s.end)), subject or (subjects[0] if subjects else None)
 
 
-def write_boris(path: str | os.PathLike, segments, subject: str = "participant", aggregated: bool = False,
-                observation: str = "session") -> Path:
+def write_boris(
+    path: str | os.PathLike,
+    segments,
+    subject: str = "participant",
+    aggregated: bool = False,
+    observation: str = "session",
+) -> Path:
     """``segments`` as a BORIS tabular export (TSV for ``.tsv``, else CSV): events (START/STOP rows
     in time order) or ``aggregated`` bouts (Start (s) / Stop (s)); ``read_boris`` reads them back."""
     delim = "\t" if str(path).endswith(".tsv") else ","
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh, delimiter=delim)
         if aggregated:
-            w.writerow(["Observation id", "Subject", "Behavior", "Behavior type", "Start (s)", "Stop (s)", "Duration (s)"])
+            w.writerow(
+                ["Observation id", "Subject", "Behavior", "Behavior type", "Start (s)", "Stop (s)", "Duration (s)"]
+            )
             for s in segments:
                 w.writerow([observation, subject, s.label, "STATE", repr(s.start), repr(s.end), repr(s.end - s.start)])
         else:
             w.writerow(["Observation id", "Media file", "Subject", "Behavior", "Behavior type", "Time", "Status"])
-            events = sorted([(s.start, 1, s.label, "START") for s in segments] + [(s.end, 0, s.label, "STOP") for s in segments])
+            events = sorted(
+                [(s.start, 1, s.label, "START") for s in segments] + [(s.end, 0, s.label, "STOP") for s in segments]
+            )
             for t, _, label, status in events:
                 w.writerow([observation, "", subject, label, "STATE", repr(t), status])
     return Path(path)
@@ -186,8 +199,10 @@ def write_boris(path: str | os.PathLike, segments, subject: str = "participant",
 
 # --- any format ---------------------------------------------------------------------------------
 
-def read_annotations(path: str | os.PathLike, fmt: str | None = None,
-                     tier: str | None = None) -> tuple[list[Segment], str, str | None]:
+
+def read_annotations(
+    path: str | os.PathLike, fmt: str | None = None, tier: str | None = None
+) -> tuple[list[Segment], str, str | None]:
     """``(segments, format, tier)`` of an annotation file: an ELAN tier, a BORIS subject (``tier``),
     or a ``start,end,label`` CSV (no tier). One-line errors name the file."""
     p = Path(path)
@@ -212,25 +227,36 @@ def read_annotations(path: str | os.PathLike, fmt: str | None = None,
     return segments, fmt, tier
 
 
-def check_annotations(segments: list[Segment], span: tuple[float, float], source: str | os.PathLike,
-                      offset: float = 0.0, tol: float = 1e-6) -> list[Segment]:
+def check_annotations(
+    segments: list[Segment],
+    span: tuple[float, float],
+    source: str | os.PathLike,
+    offset: float = 0.0,
+    tol: float = 1e-6,
+) -> list[Segment]:
     """The segments on the session clock (``+ offset``), checked: each of positive length, inside
     the recording's ``span`` (first..last frame, s), none overlapping the next; one-line errors name
     ``source`` and the first bad annotation."""
-    out = sorted((Segment(s.start + offset, s.end + offset, s.label, k) for k, s in enumerate(segments)),
-                 key=lambda s: (s.start, s.end))
+    out = sorted(
+        (Segment(s.start + offset, s.end + offset, s.label, k) for k, s in enumerate(segments)),
+        key=lambda s: (s.start, s.end),
+    )
     lo, hi = span
     for s in out:
         raw = f"{s.label} {s.start - offset:g}-{s.end - offset:g} s"
         if not s.end > s.start:
             raise BadInputError(f"{source}: annotation {raw} does not end after it starts")
         if s.start < lo - tol or s.end > hi + tol:
-            raise BadInputError(f"{source}: annotation {raw} (with offset {offset:g} s: {s.start:g}-{s.end:g} s) "
-                                f"falls outside the recording ({lo:g}-{hi:g} s); check --offset")
+            raise BadInputError(
+                f"{source}: annotation {raw} (with offset {offset:g} s: {s.start:g}-{s.end:g} s) "
+                f"falls outside the recording ({lo:g}-{hi:g} s); check --offset"
+            )
     for a, b in zip(out, out[1:]):
         if b.start < a.end - tol:
-            raise BadInputError(f"{source}: annotations {a.label} {a.start - offset:g}-{a.end - offset:g} s and "
-                                f"{b.label} {b.start - offset:g}-{b.end - offset:g} s overlap")
+            raise BadInputError(
+                f"{source}: annotations {a.label} {a.start - offset:g}-{a.end - offset:g} s and "
+                f"{b.label} {b.start - offset:g}-{b.end - offset:g} s overlap"
+            )
     return out
 
 
@@ -241,6 +267,7 @@ def write_csv_annotations(path: str | os.PathLike, segments) -> Path:
 
 
 # --- the annotation set beside a session ---------------------------------------------------------
+
 
 def annotation_name(text: str) -> str:
     """A set's name: letters, digits, ``.``, ``_``, ``-`` (it names a file)."""
@@ -253,15 +280,25 @@ def annotations_path(session_dir: str | os.PathLike, name: str) -> Path:
     return Path(session_dir) / ANNOTATIONS_DIR / f"{annotation_name(name)}.json"
 
 
-def write_annotation_set(session_dir: str | os.PathLike, name: str, labels: list[dict[str, Any]],
-                         provenance: dict[str, Any], replace: bool = False) -> Path:
+def write_annotation_set(
+    session_dir: str | os.PathLike,
+    name: str,
+    labels: list[dict[str, Any]],
+    provenance: dict[str, Any],
+    replace: bool = False,
+) -> Path:
     """Store ``labels`` (``{start, end, label, source_label}`` on the session clock, s) as
     ``<session>/annotations/<name>.json``, written atomically; an existing set only with ``replace``."""
     path = annotations_path(session_dir, name)
     if path.exists() and not replace:
         raise ConfigError(f"{path} exists: give --replace to replace it, or --name another")
-    doc = {"format": ANNOTATION_FORMAT, "version": ANNOTATION_VERSION, "name": name,
-           "provenance": provenance, "annotations": labels}
+    doc = {
+        "format": ANNOTATION_FORMAT,
+        "version": ANNOTATION_VERSION,
+        "name": name,
+        "provenance": provenance,
+        "annotations": labels,
+    }
     return write_json_atomic(path, doc)
 
 
@@ -269,12 +306,26 @@ def read_annotation_set(path: str | os.PathLike) -> dict[str, Any]:
     """One stored annotation set (header checked; its labels in time order)."""
     p = Path(path)
     doc = read_json_file(p, "annotation set", BadInputError)
-    check_file_header(doc, ANNOTATION_FORMAT, ANNOTATION_VERSION, "touch-emotion annotation set",
-                      lambda msg: BadInputError(f"{p}: {msg}"))
+    check_file_header(
+        doc,
+        ANNOTATION_FORMAT,
+        ANNOTATION_VERSION,
+        "touch-emotion annotation set",
+        lambda msg: BadInputError(f"{p}: {msg}"),
+    )
     try:
-        doc["annotations"] = sorted(({"start": float(a["start"]), "end": float(a["end"]), "label": str(a["label"]),
-                                      **{k: v for k, v in a.items() if k not in ("start", "end", "label")}}
-                                     for a in doc["annotations"]), key=lambda a: (a["start"], a["end"]))
+        doc["annotations"] = sorted(
+            (
+                {
+                    "start": float(a["start"]),
+                    "end": float(a["end"]),
+                    "label": str(a["label"]),
+                    **{k: v for k, v in a.items() if k not in ("start", "end", "label")},
+                }
+                for a in doc["annotations"]
+            ),
+            key=lambda a: (a["start"], a["end"]),
+        )
     except (KeyError, TypeError, ValueError) as exc:
         raise BadInputError(f"{p}: bad annotation ({type(exc).__name__}: {exc})") from None
     return doc

@@ -1,6 +1,7 @@
 """The ``.csv`` container of the import format, read: the ``#`` header and column header at open,
 the body parsed a chunk of lines at a time (first pass: structure, times and value checks; the
 frames themselves again, chunk by chunk, when needed), the sidecars (segments, positions) beside it."""
+
 from __future__ import annotations
 
 import csv
@@ -31,7 +32,11 @@ def _csv_rows(lines: list[str], first: int, n_columns: int, has_seq: bool, heade
             a = np.loadtxt(lines, dtype=np.float64, delimiter=",", ndmin=2, comments=None)
         except ValueError:
             a = None
-        if a is not None and a.shape[1:] == (n_columns,) and (not has_seq or np.array_equal(a[:, 1], np.trunc(a[:, 1]))):
+        if (
+            a is not None
+            and a.shape[1:] == (n_columns,)
+            and (not has_seq or np.array_equal(a[:, 1], np.trunc(a[:, 1])))
+        ):
             return a
     rows = []
     for k, line in enumerate(lines):
@@ -85,7 +90,9 @@ class _CsvFile:
                     self.body_offset = fh.tell()
                     break
 
-    def chunks(self, lines_per_chunk: int, problems: list | None = None, n_columns: int | None = None, has_seq: bool = False):
+    def chunks(
+        self, lines_per_chunk: int, problems: list | None = None, n_columns: int | None = None, has_seq: bool = False
+    ):
         """``(first_row, rows (k, n_columns) float64)`` over the body (see ``_csv_rows``)."""
         n_columns = n_columns or len(self.columns)
         with open(self.path, "r", errors="replace", newline="") as fh:
@@ -112,7 +119,7 @@ def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
         probs.add(f"line {csv_file.column_line}: the column header must start with 't' (got {columns[0]!r})")
         return None
     has_seq = len(columns) > 1 and columns[1] == "seq"
-    value_cols = columns[2 if has_seq else 1:]
+    value_cols = columns[2 if has_seq else 1 :]
     expected = [f"v{i}" for i in range(len(value_cols))]
     if value_cols != expected:
         _csv_header_problems(header, probs)
@@ -130,7 +137,7 @@ def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
         ts.append(rows[:, 0].copy())
         if has_seq:
             seqs.append(rows[:, 1].astype(np.int64))
-        stats.add(i, rows[:, len(columns) - n:])
+        stats.add(i, rows[:, len(columns) - n :])
         T += len(rows)
         if len(line_problems) > _MAX_LINE_PROBLEMS:
             break
@@ -153,7 +160,7 @@ def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
             if i + len(rows) > T:
                 break
             done = i + len(rows)
-            yield i, rows[:, len(columns) - n:]
+            yield i, rows[:, len(columns) - n :]
         if done != T:
             raise BadInputError(f"{path}: the file changed while it was read ({done} of {T} frames)")
 
@@ -191,8 +198,18 @@ def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
                         probs.add(f"{seg_path.name}: line {k}: {exc}")
                 seg = [np.asarray(s0, float), np.asarray(s1, float), np.asarray(lab, str), np.asarray(tr, np.int64)]
     return check_and_build(
-        probs, frames, t, seq, part,
-        positions, header.get("full_scale"), *seg, header.get("metadata"), str(path), allow_unknown_labels, build,
+        probs,
+        frames,
+        t,
+        seq,
+        part,
+        positions,
+        header.get("full_scale"),
+        *seg,
+        header.get("metadata"),
+        str(path),
+        allow_unknown_labels,
+        build,
     )
 
 
@@ -201,4 +218,3 @@ def _csv_header_problems(header: dict, probs: Problems) -> None:
         probs.add(f"first lines must include '# format: {FORMAT_NAME}' (got {header.get('format')!r})")
     if header.get("version") != str(FORMAT_VERSION):
         probs.add(f"'# version: {FORMAT_VERSION}' missing or different (got {header.get('version')!r})")
-

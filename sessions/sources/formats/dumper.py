@@ -13,6 +13,7 @@ exact per-line parser on a chunk with a bad line), and ``sessions.sources.dumper
 --segments`` stream those chunks. ``read_dumper`` (the whole log as arrays) is for small folders and for the
 conversion to an import file.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -156,8 +157,7 @@ def _part_for_size(n: int, info: DumperInfo, path: Path) -> str:
         raise BadInputError(f"{path}: {n} values a line match no skin part ({SKIN_PART_SIZES})")
     if len(candidates) > 1:
         raise ConfigError(
-            f"{path}: {n} values a line could be {', '.join(candidates)}; say which part "
-            "(info.log names no port)"
+            f"{path}: {n} values a line could be {', '.join(candidates)}; say which part (info.log names no port)"
         )
     return candidates[0]
 
@@ -192,9 +192,13 @@ class _Parser:
                 a = np.loadtxt(lines, dtype=np.float64, ndmin=2, comments=None)
             except ValueError:
                 a = None
-            if (a is not None and a.shape == (len(numbers), 1 + self.stamps + self.n_values)
-                    and np.isfinite(a).all() and np.array_equal(a[:, 0], np.round(a[:, 0]))):
-                self._add(a[:, 0].astype(np.int64), a[:, 1], a[:, self.stamps], a[:, 1 + self.stamps:], numbers)
+            if (
+                a is not None
+                and a.shape == (len(numbers), 1 + self.stamps + self.n_values)
+                and np.isfinite(a).all()
+                and np.array_equal(a[:, 0], np.round(a[:, 0]))
+            ):
+                self._add(a[:, 0].astype(np.int64), a[:, 1], a[:, self.stamps], a[:, 1 + self.stamps :], numbers)
                 return
         for i, raw in enumerate(lines):
             self.line(raw, first + i)
@@ -228,26 +232,31 @@ class _Parser:
         stamps, n_values = self.stamps, self.n_values
         expected = 1 + stamps + n_values
         if len(fields) != expected:
-            return self._issue(number, f"expected {expected} fields (seq, {stamps} stamp(s), {n_values} values), "
-                                       f"got {len(fields)}")
+            return self._issue(
+                number, f"expected {expected} fields (seq, {stamps} stamp(s), {n_values} values), got {len(fields)}"
+            )
         try:
             seq = int(fields[0])
-            ts = [float(x) for x in fields[1:1 + stamps]]
-            row = np.array(fields[1 + stamps:], dtype=np.float64)
+            ts = [float(x) for x in fields[1 : 1 + stamps]]
+            row = np.array(fields[1 + stamps :], dtype=np.float64)
         except ValueError as exc:
             return self._issue(number, f"not a number: {exc}")
         if not all(math.isfinite(x) for x in ts) or not np.all(np.isfinite(row)):
             return self._issue(number, "NaN or infinite value")
         self._add([seq], [ts[0]], [ts[-1]], row[None, :], [number])
 
-
     def take(self) -> "DumperChunk | None":
         """The frames parsed since the last ``take`` (None when there are none), and forget them."""
         if not self.seq:
             return None
         join = (lambda xs: xs[0]) if len(self.seq) == 1 else np.concatenate
-        out = DumperChunk(seq=join(self.seq), stamp=join(self.t1), stamp_rx=join(self.t2) if self.stamps == 2 else None,
-                          values=join(self.values), line=join(self.lines))
+        out = DumperChunk(
+            seq=join(self.seq),
+            stamp=join(self.t1),
+            stamp_rx=join(self.t2) if self.stamps == 2 else None,
+            values=join(self.values),
+            line=join(self.lines),
+        )
         self.seq, self.t1, self.t2, self.values, self.lines = [], [], [], [], []
         return out
 
@@ -418,8 +427,10 @@ class DumperLog:
                 bad = (chunk.values < 0) | (chunk.values > COMP_FULL_SCALE)
                 if bad.any():
                     r, c = np.argwhere(bad)[0]
-                    raise BadInputError(f"{self.data}:{int(chunk.line[r])}: value {float(chunk.values[r, c]):g} at index "
-                                        f"{int(c)} is outside 0..{COMP_FULL_SCALE:g} (not a *_comp skin port)")
+                    raise BadInputError(
+                        f"{self.data}:{int(chunk.line[r])}: value {float(chunk.values[r, c]):g} at index "
+                        f"{int(c)} is outside 0..{COMP_FULL_SCALE:g} (not a *_comp skin port)"
+                    )
             t, t_rx = chunk.stamp - t0, chunk.t_receive
             for i in range(len(chunk)):
                 yield SkinFrame(self.part, int(seq[i]), float(t[i]), float(t_rx[i]), chunk.values[i])
@@ -427,11 +438,17 @@ class DumperLog:
     def read(self) -> "DumperRecording":
         """The whole log as arrays (memory: the whole log; for small folders and conversion)."""
         parts = list(self.chunks())
-        cat = (lambda name: np.concatenate([getattr(c, name) for c in parts]))
+        cat = lambda name: np.concatenate([getattr(c, name) for c in parts])
         return DumperRecording(
-            path=self.path, part=self.part, seq=cat("seq"), stamp=cat("stamp"),
-            stamp_rx=cat("stamp_rx") if self.stamps == 2 else None, values=cat("values"), line=cat("line"),
-            info=self.info, issues=self.issues,
+            path=self.path,
+            part=self.part,
+            seq=cat("seq"),
+            stamp=cat("stamp"),
+            stamp_rx=cat("stamp_rx") if self.stamps == 2 else None,
+            values=cat("values"),
+            line=cat("line"),
+            info=self.info,
+            issues=self.issues,
         )
 
 

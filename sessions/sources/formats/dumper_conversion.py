@@ -1,4 +1,5 @@
 """A yarpdatadumper folder converted to the import format (``touch-emotion import DIR -o FILE``)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,12 +18,19 @@ def from_dumper(dump: DumperRecording, segments=(), allow_unknown_labels: bool =
     """
     seq = dump.seq if dump.has_envelope else np.arange(len(dump), dtype=np.int64)
     meta = {
-        "source": "yarpdatadumper", "folder": str(dump.path), "port": dump.info.port,
-        "stamp": dump.info.stamp, "t0_unix": float(dump.stamp[0]),
+        "source": "yarpdatadumper",
+        "folder": str(dump.path),
+        "port": dump.info.port,
+        "stamp": dump.info.stamp,
+        "t0_unix": float(dump.stamp[0]),
         "malformed_lines": [str(i) for i in dump.issues],
     }
     return make_recording(
-        dump.values, dump.stamp - dump.stamp[0], part=dump.part, seq=seq, segments=segments,
-        metadata=meta, allow_unknown_labels=allow_unknown_labels,
+        dump.values,
+        dump.stamp - dump.stamp[0],
+        part=dump.part,
+        seq=seq,
+        segments=segments,
+        metadata=meta,
+        allow_unknown_labels=allow_unknown_labels,
     )
-

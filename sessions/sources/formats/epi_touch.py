@@ -33,6 +33,7 @@ Scale and sensation parameters for this sensor (why):
 The electrode placement on the shell is not published: ``EPI_POSITIONS`` is a schematic 3 x 4 grid
 (40 mm pitch) that only serves drawing and the contact centroid; no feature depends on it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,8 +52,19 @@ from .segments import Segment
 from .validation import make_recording
 
 #: Native classes, in label order (training_data_y.csv values 0..10).
-EPI_CLASSES: tuple[str, ...] = ("hold", "rub", "pat", "pick", "poke", "press", "scratch", "slap",
-                                "stroke", "tap", "tickle")
+EPI_CLASSES: tuple[str, ...] = (
+    "hold",
+    "rub",
+    "pat",
+    "pick",
+    "poke",
+    "press",
+    "scratch",
+    "slap",
+    "stroke",
+    "tap",
+    "tickle",
+)
 N_ELECTRODES: int = 12
 N_SAMPLES: int = 100
 WINDOW_S: float = 3.5
@@ -67,8 +79,15 @@ EPI_PART: str = "epi_head"
 #: Schematic electrode positions, mm: a 3 x 4 grid at 40 mm pitch (the real placement is not published).
 EPI_POSITIONS: np.ndarray = np.stack(np.meshgrid(np.arange(4) * 40.0, np.arange(3) * 40.0), -1).reshape(-1, 2)
 #: Sensation parameters for this sensor (module docstring says why).
-EPI_SENSATION = SensationParams(onset=0.015, offset=0.0, deadband=0.0, min_frames=1, max_frames=N_SAMPLES,
-                                rate_hz=EPI_RATE_HZ, full_scale=COMP_FULL_SCALE)
+EPI_SENSATION = SensationParams(
+    onset=0.015,
+    offset=0.0,
+    deadband=0.0,
+    min_frames=1,
+    max_frames=N_SAMPLES,
+    rate_hz=EPI_RATE_HZ,
+    full_scale=COMP_FULL_SCALE,
+)
 #: The default mapping onto the paper's four touch types (a stated choice, not a fact).
 DEFAULT_MAPPING: dict[str, str] = {"press": "hard", "pat": "soft", "stroke": "caress", "pick": "pinch"}
 #: Named mappings for ``--label-mapping``.
@@ -183,8 +202,10 @@ def read_epi_touch(path) -> EpiTouchSet:
         raise BadInputError(f"epi-touch: {y_path}:{k + 1}: label {y[k]} outside 0..{len(EPI_CLASSES) - 1}")
     if raw.min() < 0:
         r, c = np.argwhere(raw < 0)[0]
-        raise BadInputError(f"epi-touch: {x_path}:{r + 1}: negative value {raw[r, c]} (electrode {c // N_SAMPLES}, "
-                            f"sample {c % N_SAMPLES}); values are capacitance deltas >= 0")
+        raise BadInputError(
+            f"epi-touch: {x_path}:{r + 1}: negative value {raw[r, c]} (electrode {c // N_SAMPLES}, "
+            f"sample {c % N_SAMPLES}); values are capacitance deltas >= 0"
+        )
     return EpiTouchSet(raw=raw, labels=y, path=str(folder))
 
 
@@ -204,19 +225,35 @@ def to_recording(data: EpiTouchSet, gap_frames: int = GAP_FRAMES) -> LabelledRec
     np.minimum(frames, EPI_FULL_SCALE, out=frames)
     t = np.arange(n * stride) / EPI_RATE_HZ
     starts = np.arange(n) * stride / EPI_RATE_HZ
-    segments = [Segment(float(s), float(s + (N_SAMPLES - 1) / EPI_RATE_HZ), EPI_CLASSES[int(c)], i)
-                for i, (s, c) in enumerate(zip(starts, data.labels))]
+    segments = [
+        Segment(float(s), float(s + (N_SAMPLES - 1) / EPI_RATE_HZ), EPI_CLASSES[int(c)], i)
+        for i, (s, c) in enumerate(zip(starts, data.labels))
+    ]
     meta = {
         "sensor": "Epi humanoid head: conductive paint + MPR121-based touch board, 12 electrodes, "
-                  "capacitance delta (baseline - filtered)",
+        "capacitance delta (baseline - filtered)",
         "source": "axelholmqvist/humanoid-touch-classification @ 06004d3142383a82684464c029c6c71d8821e567",
-        "folder": data.path, "rate_hz": EPI_RATE_HZ, "rate_nominal": True, "window_s": WINDOW_S,
-        "samples_per_touch": N_SAMPLES, "gap_frames": gap_frames, "sensor_full_scale": EPI_FULL_SCALE,
-        "clipped_values": clipped, "classes": list(EPI_CLASSES), "layout": EPI_PART,
+        "folder": data.path,
+        "rate_hz": EPI_RATE_HZ,
+        "rate_nominal": True,
+        "window_s": WINDOW_S,
+        "samples_per_touch": N_SAMPLES,
+        "gap_frames": gap_frames,
+        "sensor_full_scale": EPI_FULL_SCALE,
+        "clipped_values": clipped,
+        "classes": list(EPI_CLASSES),
+        "layout": EPI_PART,
         "layout_note": "schematic 3 x 4 grid, 40 mm pitch (placement not published)",
     }
-    return make_recording(frames.reshape(-1, N_ELECTRODES), t, positions=EPI_POSITIONS, segments=segments,
-                          full_scale=EPI_FULL_SCALE, metadata=meta, allow_unknown_labels=True)
+    return make_recording(
+        frames.reshape(-1, N_ELECTRODES),
+        t,
+        positions=EPI_POSITIONS,
+        segments=segments,
+        full_scale=EPI_FULL_SCALE,
+        metadata=meta,
+        allow_unknown_labels=True,
+    )
 
 
 def load_epi_touch(path) -> LabelledRecording:
@@ -264,6 +301,11 @@ def touch_contacts(rec: LabelledRecording, params: SensationParams = EPI_SENSATI
     n = len(rec.segments)
     labels = np.array([EPI_CLASSES.index(s.label) for s in rec.segments], dtype=np.int64)
     last = np.array([rec.frames[rec.segment_slice(s)][-1].max() > 0 for s in rec.segments], dtype=bool)
-    return EpiContacts(contacts=tuple(contacts), touch=touch.astype(np.int64), labels=labels,
-                       contacts_per_touch=np.bincount(touch, minlength=n).astype(np.int64),
-                       window_full=last, params=params)
+    return EpiContacts(
+        contacts=tuple(contacts),
+        touch=touch.astype(np.int64),
+        labels=labels,
+        contacts_per_touch=np.bincount(touch, minlength=n).astype(np.int64),
+        window_full=last,
+        params=params,
+    )

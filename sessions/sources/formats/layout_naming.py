@@ -1,5 +1,6 @@
 """A recording of an array that is not an iCub part, named: its taxel positions registered as a
 layout (``perception.layout``) under the name its metadata gives, so sensation can segment it."""
+
 from __future__ import annotations
 
 import re

@@ -1,5 +1,6 @@
 """The ``.npz`` container of the import format, read: each member's header checked against the
 bytes the archive holds before anything is read, ``frames`` streamed in chunks."""
+
 from __future__ import annotations
 
 import zipfile
@@ -43,8 +44,10 @@ class NpzArchive:
         declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
         held = info.file_size - f.tell()
         if declared != held:
-            raise ValueError(f"'{key}' header claims shape {shape} of {dtype} ({declared:,} bytes) but the archive "
-                             f"holds {held:,} bytes for it (truncated or corrupt file)")
+            raise ValueError(
+                f"'{key}' header claims shape {shape} of {dtype} ({declared:,} bytes) but the archive "
+                f"holds {held:,} bytes for it (truncated or corrupt file)"
+            )
         return f, shape, fortran, dtype
 
     def array(self, key) -> np.ndarray:
@@ -75,10 +78,13 @@ class NpzArchive:
                     try:
                         data = g.read(k * row_bytes)
                     except (OSError, EOFError, ValueError, zlib.error, zipfile.BadZipFile) as exc:
-                        raise BadInputError(f"{self.path}: 'frames' unreadable after {done} rows "
-                                            f"({type(exc).__name__}: {exc})") from None
+                        raise BadInputError(
+                            f"{self.path}: 'frames' unreadable after {done} rows ({type(exc).__name__}: {exc})"
+                        ) from None
                     if len(data) != k * row_bytes:
-                        raise BadInputError(f"{self.path}: 'frames' ends after {done} of {shape[0]} rows (truncated file)")
+                        raise BadInputError(
+                            f"{self.path}: 'frames' ends after {done} of {shape[0]} rows (truncated file)"
+                        )
                     yield done, np.frombuffer(data, dtype=dtype).reshape(k, shape[1])
                     done += k
 
@@ -124,10 +130,19 @@ def _npz_build(path: Path, probs: Problems, arrays: dict, allow_unknown_labels: 
     if "part" not in arrays and "positions" not in arrays:
         probs.add("give 'part' (an iCub skin part) or 'positions' (n, 2) taxel layout")
     return check_and_build(
-        probs, arrays.get("frames"), arrays.get("t"), arrays.get("seq"),
-        None if "part" not in arrays else str(arrays["part"]), arrays.get("positions"),
-        arrays.get("full_scale"), arrays.get("segment_start"), arrays.get("segment_end"),
-        arrays.get("segment_label"), arrays.get("segment_trial"), arrays.get("metadata"),
-        str(path), allow_unknown_labels, build,
+        probs,
+        arrays.get("frames"),
+        arrays.get("t"),
+        arrays.get("seq"),
+        None if "part" not in arrays else str(arrays["part"]),
+        arrays.get("positions"),
+        arrays.get("full_scale"),
+        arrays.get("segment_start"),
+        arrays.get("segment_end"),
+        arrays.get("segment_label"),
+        arrays.get("segment_trial"),
+        arrays.get("metadata"),
+        str(path),
+        allow_unknown_labels,
+        build,
     )
-

@@ -1,5 +1,6 @@
 """The quality check of a valid recording (``import --check``'s warnings): its clock, its idle
 frames and how its labelled segments segment under given sensation settings."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +14,9 @@ from .reader import load_recording
 from .recording import LabelledRecording, frame_rows
 
 
-def check_recording(path, params=None, allow_unknown_labels: bool = False,
-                    recording: LabelledRecording | None = None) -> tuple[LabelledRecording, list[str]]:
+def check_recording(
+    path, params=None, allow_unknown_labels: bool = False, recording: LabelledRecording | None = None
+) -> tuple[LabelledRecording, list[str]]:
     """The warnings of ``import --check`` for a valid import file (one line each), frames read in
     chunks (memory: a few chunks, whatever the recording's length):
 
@@ -32,13 +34,19 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
         d = np.diff(t)
         med = float(np.median(d))
         if med >= 1.0:
-            warn.append(f"timestamps look like milliseconds or frame counts (median interval {med:g} 's'); 't' must be seconds")
+            warn.append(
+                f"timestamps look like milliseconds or frame counts (median interval {med:g} 's'); 't' must be seconds"
+            )
         elif med > 0.2:
-            warn.append(f"frame rate {1 / med:.3g} Hz is below 5 Hz: contacts shorter than {2 * med:.2g} s cannot be segmented")
+            warn.append(
+                f"frame rate {1 / med:.3g} Hz is below 5 Hz: contacts shorter than {2 * med:.2g} s cannot be segmented"
+            )
         irregular = float(np.mean(np.abs(d - med) > 0.5 * med))
         if irregular > 0.05:
-            warn.append(f"irregular frame rate: {100 * irregular:.1f} % of intervals differ from the median "
-                        f"({med * 1e3:.3g} ms) by more than half (dropped frames or a jittery clock)")
+            warn.append(
+                f"irregular frame rate: {100 * irregular:.1f} % of intervals differ from the median "
+                f"({med * 1e3:.3g} ms) by more than half (dropped frames or a jittery clock)"
+            )
     params = params or SensationParams()
     part = rec.part or array_layout_name(rec)
     sens = Sensation([part], params, rate_hz=rec.rate_hz)
@@ -48,7 +56,7 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
     onset_level = params.deadband + params.onset_raw
 
     # what segmentation takes off each taxel: the learnt floor (hot taxels masked), else nothing
-    seen = (params.taxel_floor.effective_floor(part, rec.n_taxels) if params.taxel_floor is not None else 0.0)
+    seen = params.taxel_floor.effective_floor(part, rec.n_taxels) if params.taxel_floor is not None else 0.0
     meter = None  # spikes counted above each taxel's resting level, the first chunk's idle median
     seg_peak = np.full(len(rec.segments), -np.inf)
     seg_above = np.zeros(len(rec.segments), np.int64)
@@ -57,12 +65,13 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
     contacts = []
     seq = rec.seq
     for i, rows in frame_rows(rec.frames):
-        tt = t[i:i + len(rows)]
+        tt = t[i : i + len(rows)]
         k = np.searchsorted(starts, tt, side="right") - 1
         idle = (k < 0) | (tt > ends[np.maximum(k, 0)]) if len(starts) else np.ones(len(tt), bool)
         if meter is None and idle.sum() >= 10:
-            meter = IdleNoiseMeter(params, rec.n_taxels, rest=(seen if params.taxel_floor is not None
-                                                                else np.median(rows[idle], axis=0)))
+            meter = IdleNoiseMeter(
+                params, rec.n_taxels, rest=(seen if params.taxel_floor is not None else np.median(rows[idle], axis=0))
+            )
         if meter is not None:
             meter.add(rows[idle])
         inside = ~idle
@@ -90,32 +99,51 @@ def check_recording(path, params=None, allow_unknown_labels: bool = False,
             idle_contacts += 1
         held |= (c.t_start < starts) & (c.t_end >= starts)
     touched = np.isfinite(seg_strength)
-    causes = (idle_causes(meter.result(), params, float(np.median(seg_taxels[touched])) if touched.any() else None)
-              if meter is not None else [])
+    causes = (
+        idle_causes(meter.result(), params, float(np.median(seg_taxels[touched])) if touched.any() else None)
+        if meter is not None
+        else []
+    )
     harm = idle_contacts > 0.2 * max(1, len(rec.segments)) or held.any()  # the idle frames made contacts
     if causes and harm:
-        warn.append(f"{idle_contacts} contacts start outside the labelled segments"
-                    + (f" and {int(held.sum())} segments fall inside a contact begun before them" if held.any() else "")
-                    + ": " + "; ".join(c.replace("idle frames have", "idle frames (outside the labelled segments) have", 1)
-                                       for c in causes))
+        warn.append(
+            f"{idle_contacts} contacts start outside the labelled segments"
+            + (f" and {int(held.sum())} segments fall inside a contact begun before them" if held.any() else "")
+            + ": "
+            + "; ".join(
+                c.replace("idle frames have", "idle frames (outside the labelled segments) have", 1) for c in causes
+            )
+        )
     elif meter is not None and meter.spiky:
         noise = meter.result()
-        warn.append(f"{noise.spiky} of {noise.frames} idle frames (outside the labelled segments) have a taxel above the "
-                    f"onset level ({onset_level:.3g} raw; up to {noise.peak:.3g} raw above the resting level, median "
-                    f"{int(np.median(noise.active_counts))} taxel(s)): spikes or unlabelled touching; "
-                    f"{idle_contacts} contact(s) start there under these settings")
+        warn.append(
+            f"{noise.spiky} of {noise.frames} idle frames (outside the labelled segments) have a taxel above the "
+            f"onset level ({onset_level:.3g} raw; up to {noise.peak:.3g} raw above the resting level, median "
+            f"{int(np.median(noise.active_counts))} taxel(s)): spikes or unlabelled touching; "
+            f"{idle_contacts} contact(s) start there under these settings"
+        )
     if len(rec.segments):
         empty, many = per_segment == 0, int(np.sum(per_segment > 3))
         if empty.any():
-            lo = params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames
-            warn.append(f"{int(empty.sum())} of {len(rec.segments)} labelled segments have no contact under these sensation "
-                        f"settings ({params.describe()}): "
-                        + empty_touch_cause(seg_peak[empty], seg_above[empty], params, lo, held[empty]))
+            lo = (
+                params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames
+            )
+            warn.append(
+                f"{int(empty.sum())} of {len(rec.segments)} labelled segments have no contact under these sensation "
+                f"settings ({params.describe()}): "
+                + empty_touch_cause(seg_peak[empty], seg_above[empty], params, lo, held[empty])
+            )
         if many:
-            fix = "; ".join(causes) if causes else (
-                f"touches split into pieces: a lower --offset (now {params.offset:g}) or a higher --min-frames "
-                f"(now {params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames})")
-            warn.append(f"{many} of {len(rec.segments)} labelled segments have more than 3 contacts (max "
-                        f"{int(per_segment.max())}): {fix}")
+            fix = (
+                "; ".join(causes)
+                if causes
+                else (
+                    f"touches split into pieces: a lower --offset (now {params.offset:g}) or a higher --min-frames "
+                    f"(now {params.min_frames if params.min_frames is not None else params.with_frame_limits(rec.rate_hz).min_frames})"
+                )
+            )
+            warn.append(
+                f"{many} of {len(rec.segments)} labelled segments have more than 3 contacts (max "
+                f"{int(per_segment.max())}): {fix}"
+            )
     return rec, warn
-

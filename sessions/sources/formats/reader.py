@@ -1,6 +1,7 @@
 """Any import file opened by its suffix (``.npz``, ``.csv``, ``.xdf``) and checked into a
 ``LabelledRecording``: ``load_recording`` (the first problem raised), ``load_checked`` /
 ``validate`` (every problem, one line each)."""
+
 from __future__ import annotations
 
 import os
@@ -37,7 +38,9 @@ def _load(path, allow_unknown_labels, build: bool | str = True):
     return read(p, probs, allow_unknown_labels, build), probs.items
 
 
-def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False, lazy: bool = False) -> LabelledRecording:
+def load_recording(
+    path: str | os.PathLike, allow_unknown_labels: bool = False, lazy: bool = False
+) -> LabelledRecording:
     """Load and validate an import file (``lazy``: ``frames`` is a ``FrameChunks`` read from the
     file on demand, float32 on the ``*_comp`` scale, instead of an array; ``.npz`` and ``.csv``).
 
@@ -46,13 +49,17 @@ def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False, 
     """
     rec, problems = _load(path, allow_unknown_labels, build="lazy" if lazy else True)
     if problems:
-        more = f" (and {len(problems) - 1} more problems; run 'touch-emotion import --check')" if len(problems) > 1 else ""
+        more = (
+            f" (and {len(problems) - 1} more problems; run 'touch-emotion import --check')" if len(problems) > 1 else ""
+        )
         raise BadInputError(problems[0] + more)
     assert rec is not None
     return rec
 
 
-def load_checked(path: str | os.PathLike, allow_unknown_labels: bool = False) -> tuple[LabelledRecording | None, list[str]]:
+def load_checked(
+    path: str | os.PathLike, allow_unknown_labels: bool = False
+) -> tuple[LabelledRecording | None, list[str]]:
     """``(recording, problems)`` in one pass of validation: the recording (frames read lazily, as
     ``load_recording(lazy=True)``) when there is no problem, else None with every problem."""
     return _load(path, allow_unknown_labels, build="lazy")

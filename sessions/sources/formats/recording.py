@@ -15,6 +15,7 @@ Two containers hold the same content (readers: ``npz_reader``, ``csv_reader``; w
 ``reader.load_recording`` validates and returns a ``LabelledRecording`` with values rescaled to the
 ``*_comp`` scale (0 = no touch, 255 = ``full_scale``), so the iCub thresholds apply unchanged.
 """
+
 from __future__ import annotations
 
 import os
@@ -32,8 +33,19 @@ from .segments import Segment
 FORMAT_NAME = "touch-emotion-import"
 FORMAT_VERSION = 1
 NPZ_KEYS = {
-    "format", "version", "frames", "t", "seq", "part", "positions", "full_scale",
-    "segment_start", "segment_end", "segment_label", "segment_trial", "metadata",
+    "format",
+    "version",
+    "frames",
+    "t",
+    "seq",
+    "part",
+    "positions",
+    "full_scale",
+    "segment_start",
+    "segment_end",
+    "segment_label",
+    "segment_trial",
+    "metadata",
 }
 
 
@@ -127,7 +139,7 @@ class FrameChunks:
 
         def read(rows):
             for i in range(0, len(a), rows):
-                yield i, a[i:i + rows]
+                yield i, a[i : i + rows]
 
         return cls(a.shape, a.dtype, read)
 
@@ -155,4 +167,3 @@ def sidecar(path: str | os.PathLike, kind: str) -> Path:
     """``<stem>.segments.csv`` / ``<stem>.positions.csv`` beside a CSV recording."""
     p = Path(path)
     return p.with_name(f"{p.stem}.{kind}.csv")
-

@@ -1,5 +1,6 @@
 """Labelled segments of a recording: the ``Segment`` type and its CSV (``start,end,label[,trial]``;
 the CSV import file's sidecar, ``import --segments`` and ``--from DIR --segments``)."""
+
 from __future__ import annotations
 
 import csv

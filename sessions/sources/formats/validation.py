@@ -1,5 +1,6 @@
 """Raw arrays checked into a ``LabelledRecording`` (every reader of the import format and of the
 files read into it ends here): each problem one line naming the file, all of them collected."""
+
 from __future__ import annotations
 
 import json
@@ -68,13 +69,26 @@ def _scaled_frames(chunks: FrameChunks, full_scale: float) -> np.ndarray:
     out = np.empty(chunks.shape, np.float32)
     k = COMP_FULL_SCALE / full_scale
     for i, rows in chunks:
-        out[i:i + len(rows)] = rows.astype(np.float64) * k
+        out[i : i + len(rows)] = rows.astype(np.float64) * k
     return out
 
 
 def check_and_build(
-    probs: Problems, frames, t, seq, part, positions, full_scale, seg_start, seg_end, seg_label,
-    seg_trial, metadata, source, allow_unknown_labels: bool, build: bool = True,
+    probs: Problems,
+    frames,
+    t,
+    seq,
+    part,
+    positions,
+    full_scale,
+    seg_start,
+    seg_end,
+    seg_label,
+    seg_trial,
+    metadata,
+    source,
+    allow_unknown_labels: bool,
+    build: bool = True,
 ) -> LabelledRecording | None:
     """Validate the raw arrays (``frames`` an array or ``FrameChunks``); return the recording when
     there is no problem (and ``build``; ``import --check`` validates without keeping the frames)."""
@@ -95,8 +109,7 @@ def check_and_build(
         probs.add(f"'frames' has {stats['bad']} NaN/inf values (first at frame {r}, taxel {c})")
     if stats["first_negative"] is not None:
         r, c, v = stats["first_negative"]
-        probs.add(f"'frames' has negative values (first at frame {r}, taxel {c}: {v}); "
-                  "0 must mean no touch")
+        probs.add(f"'frames' has negative values (first at frame {r}, taxel {c}: {v}); 0 must mean no touch")
     if t is None:
         probs.add("missing 't' (T,) timestamps in s")
     else:
@@ -120,15 +133,19 @@ def check_and_build(
     if part is not None:
         part = str(part)
         if part not in SKIN_PART_SIZES:
-            probs.add(f"unknown part {part!r} (known: {', '.join(SKIN_PART_SIZES)}); "
-                      "give 'positions' instead for a non-iCub array")
+            probs.add(
+                f"unknown part {part!r} (known: {', '.join(SKIN_PART_SIZES)}); "
+                "give 'positions' instead for a non-iCub array"
+            )
             part = None
         elif SKIN_PART_SIZES[part] != n:
             probs.add(f"part {part} has {SKIN_PART_SIZES[part]} values a frame, 'frames' has {n}")
     if positions is not None:
         positions = np.asarray(positions)
         if positions.shape != (n, 2) or positions.dtype.kind not in "fiu":
-            probs.add(f"'positions' must be ({n}, 2) numbers (one x, y per taxel), got {positions.dtype} {positions.shape}")
+            probs.add(
+                f"'positions' must be ({n}, 2) numbers (one x, y per taxel), got {positions.dtype} {positions.shape}"
+            )
             positions = None
         elif not np.all(np.isfinite(positions)):
             probs.add("'positions' has NaN/inf")
@@ -155,8 +172,9 @@ def check_and_build(
         lab = [str(x) for x in np.asarray(seg_label).reshape(-1)]
         tr = np.full(len(lab), -1, dtype=np.int64) if seg_trial is None else np.asarray(seg_trial).reshape(-1)
         if not (len(s0) == len(s1) == len(lab) == len(tr)):
-            probs.add(f"segment arrays differ in length: start {len(s0)}, end {len(s1)}, "
-                      f"label {len(lab)}, trial {len(tr)}")
+            probs.add(
+                f"segment arrays differ in length: start {len(s0)}, end {len(s1)}, label {len(lab)}, trial {len(tr)}"
+            )
         elif s0.dtype.kind not in "fiu" or s1.dtype.kind not in "fiu" or tr.dtype.kind not in "iu":
             probs.add("'segment_start'/'segment_end' must be numbers (s), 'segment_trial' integers")
         else:
@@ -177,9 +195,11 @@ def check_and_build(
                     probs.add(f"{where}: segments must be in time order")
                 segments.append(Segment(float(a), float(b), name, int(trial)))
             for name, count in unknown.items():
-                probs.add(f"label {name!r} ({count} segment{'s' if count > 1 else ''}) is not one of "
-                          f"{', '.join(TOUCH_CLASSES)}; pass --allow-unknown-labels to keep other labels "
-                          "(and map them with --label-mapping when training)")
+                probs.add(
+                    f"label {name!r} ({count} segment{'s' if count > 1 else ''}) is not one of "
+                    f"{', '.join(TOUCH_CLASSES)}; pass --allow-unknown-labels to keep other labels "
+                    "(and map them with --label-mapping when training)"
+                )
     if isinstance(metadata, (bytes, np.ndarray, str)):
         try:
             text = metadata.item() if isinstance(metadata, np.ndarray) else metadata
@@ -206,15 +226,29 @@ def check_and_build(
     else:
         values = _scaled_frames(chunks, full_scale)
     return LabelledRecording(
-        frames=values, t=t, seq=seq, part=part,
+        frames=values,
+        t=t,
+        seq=seq,
+        part=part,
         positions=None if positions is None else positions.astype(np.float32),
-        segments=tuple(segments), full_scale=full_scale, metadata=metadata, source=source,
+        segments=tuple(segments),
+        full_scale=full_scale,
+        metadata=metadata,
+        source=source,
     )
 
 
 def make_recording(
-    frames, t, *, part: str | None = None, positions=None, seq=None, segments=(),
-    full_scale: float = COMP_FULL_SCALE, metadata: dict | None = None, allow_unknown_labels: bool = False,
+    frames,
+    t,
+    *,
+    part: str | None = None,
+    positions=None,
+    seq=None,
+    segments=(),
+    full_scale: float = COMP_FULL_SCALE,
+    metadata: dict | None = None,
+    allow_unknown_labels: bool = False,
 ) -> LabelledRecording:
     """Build a validated ``LabelledRecording`` in memory (``segments``: ``Segment`` or tuples)."""
     segs = [s if isinstance(s, Segment) else Segment(*s) for s in segments]
@@ -222,14 +256,21 @@ def make_recording(
     if part is None and positions is None:
         probs.add("give 'part' (an iCub skin part) or 'positions' (n, 2) taxel layout")
     rec = check_and_build(
-        probs, frames, t, seq, part, positions, full_scale,
+        probs,
+        frames,
+        t,
+        seq,
+        part,
+        positions,
+        full_scale,
         np.array([s.start for s in segs], float) if segs else None,
         np.array([s.end for s in segs], float) if segs else None,
         np.array([s.label for s in segs], str) if segs else None,
         np.array([s.trial for s in segs], np.int64) if segs else None,
-        metadata or {}, None, allow_unknown_labels,
+        metadata or {},
+        None,
+        allow_unknown_labels,
     )
     if probs.items:
         raise BadInputError("; ".join(probs.items))
     return rec
-

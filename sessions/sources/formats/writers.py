@@ -1,5 +1,6 @@
 """A ``LabelledRecording`` written as an import file: the ``.npz`` or the ``.csv`` container (with
 its sidecars), read back by ``npz_reader`` / ``csv_reader`` to the same recording."""
+
 from __future__ import annotations
 
 import io
@@ -18,8 +19,13 @@ from .segments import write_segments_csv
 def save_npz(rec: LabelledRecording, path: str | os.PathLike) -> Path:
     """Write ``rec`` as an import ``.npz`` (values stay on the 0..255 scale, ``full_scale`` 255)."""
     arrays: dict[str, Any] = dict(
-        format=np.array(FORMAT_NAME), version=np.array(FORMAT_VERSION), frames=rec.frames,
-        t=rec.t, seq=rec.seq, full_scale=np.array(COMP_FULL_SCALE), metadata=np.array(json.dumps(rec.metadata)),
+        format=np.array(FORMAT_NAME),
+        version=np.array(FORMAT_VERSION),
+        frames=rec.frames,
+        t=rec.t,
+        seq=rec.seq,
+        full_scale=np.array(COMP_FULL_SCALE),
+        metadata=np.array(json.dumps(rec.metadata)),
     )
     if rec.part is not None:
         arrays["part"] = np.array(rec.part)
@@ -55,4 +61,3 @@ def save_csv(rec: LabelledRecording, path: str | os.PathLike) -> Path:
     if rec.positions is not None:
         np.savetxt(sidecar(p, "positions"), rec.positions, fmt="%.6g", delimiter=",", header="x,y", comments="")
     return p
-

@@ -16,6 +16,7 @@ dispatches ``.xdf`` here), so every reader of an import file takes it: ``run --s
   or plain markers ``touch:<label>`` (opens) and ``touch:end`` (closes), e.g. from an operator's keys.
   A segment runs from its opening marker's stamp to its closing one's; other markers are ignored.
 """
+
 from __future__ import annotations
 
 import json
@@ -59,8 +60,10 @@ def _layout(stream: dict, where: str, probs) -> tuple[str | None, np.ndarray | N
     if parts:
         if len(parts) > 1:
             names = ", ".join(_text(_first(p, "name")) for p in parts)
-            probs.add(f"{where} carries {len(parts)} parts ({names}); a recording holds one array: record one part "
-                      "per stream (simulate-skin --lsl NAME --parts PART)")
+            probs.add(
+                f"{where} carries {len(parts)} parts ({names}); a recording holds one array: record one part "
+                "per stream (simulate-skin --lsl NAME --parts PART)"
+            )
             return None, None, None
         name, layout = _text(_first(parts[0], "name")), _text(_first(parts[0], "layout"))
         if name in SKIN_PART_SIZES:
@@ -80,8 +83,10 @@ def _layout(stream: dict, where: str, probs) -> tuple[str | None, np.ndarray | N
             break
     if len(channels) == n and len(xy) == n:
         return None, np.asarray(xy, np.float32), re.sub(r"[^A-Za-z0-9_\-]", "_", _text(_first(info, "name")))[:64]
-    probs.add(f"{where} ({n} channels) names no skin part (touch_emotion/parts) and gives no location X, Y per "
-              "channel (channels/channel/location): its taxel layout is unknown")
+    probs.add(
+        f"{where} ({n} channels) names no skin part (touch_emotion/parts) and gives no location X, Y per "
+        "channel (channels/channel/location): its taxel layout is unknown"
+    )
     return None, None, None
 
 
@@ -105,7 +110,7 @@ def _marker_events(stream: dict) -> list[tuple[float, str, str | None, int | Non
         elif text == PLAIN_END:
             out.append((float(stamp), "close", None, None))
         elif text.startswith(PLAIN_PREFIX) and len(text) > len(PLAIN_PREFIX):
-            out.append((float(stamp), "open", text[len(PLAIN_PREFIX):].strip(), None))
+            out.append((float(stamp), "open", text[len(PLAIN_PREFIX) :].strip(), None))
     return out
 
 
@@ -116,8 +121,10 @@ def _segments(events, where: str, probs) -> list[tuple[float, float, str, int]]:
     for stamp, what, label, trial in sorted(events, key=lambda e: e[0]):
         if what == "open":
             if open_ is not None:
-                probs.add(f"{where}: touch {label!r} opened at {stamp:.3f} s while {open_[1]!r} "
-                          f"(opened at {open_[0]:.3f} s) is not closed")
+                probs.add(
+                    f"{where}: touch {label!r} opened at {stamp:.3f} s while {open_[1]!r} "
+                    f"(opened at {open_[0]:.3f} s) is not closed"
+                )
                 return []
             open_ = (stamp, label, trial if trial is not None else len(segs) + 1)
         elif open_ is not None:
@@ -144,17 +151,24 @@ def read_xdf(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
         probs.add(f"no tactile stream (type {LSL_TACTILE_TYPE}) in the file; streams: {found}")
         return None
     if len(tactile) > 1:
-        probs.add(f"{len(tactile)} tactile streams ({', '.join(repr(s.get('name')) for s in tactile)}); "
-                  "a recording holds one array")
+        probs.add(
+            f"{len(tactile)} tactile streams ({', '.join(repr(s.get('name')) for s in tactile)}); "
+            "a recording holds one array"
+        )
         return None
     rate = float(tactile[0].get("nominal_srate") or 0)
     if rate <= 0:
         probs.add(f"tactile stream {tactile[0].get('name')!r} has no nominal rate (an irregular stream)")
         return None
     try:
-        streams, _ = pyxdf.load_xdf(str(path), synchronize_clocks=True, dejitter_timestamps=True,
-                                    jitter_break_threshold_seconds=GAP_PERIODS / rate,
-                                    jitter_break_threshold_samples=GAP_PERIODS, verbose=False)
+        streams, _ = pyxdf.load_xdf(
+            str(path),
+            synchronize_clocks=True,
+            dejitter_timestamps=True,
+            jitter_break_threshold_seconds=GAP_PERIODS / rate,
+            jitter_break_threshold_samples=GAP_PERIODS,
+            verbose=False,
+        )
     except Exception as exc:
         probs.add(f"not a readable XDF file ({type(exc).__name__}: {exc})")
         return None
@@ -175,8 +189,13 @@ def read_xdf(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
                 markers.append(_text(_first(s["info"], "name")))
             events += found
     segs = _segments(events, "markers", probs)
-    meta: dict[str, Any] = {"source": "xdf", "tactile_stream": name, "marker_streams": markers,
-                            "rate_hz": rate, "clock_offsets": int(len(skin.get("clock_times") or []))}
+    meta: dict[str, Any] = {
+        "source": "xdf",
+        "tactile_stream": name,
+        "marker_streams": markers,
+        "rate_hz": rate,
+        "clock_offsets": int(len(skin.get("clock_times") or [])),
+    }
     if layout:
         meta["layout"] = layout
     ours = next((s for s in streams if _first(s["info"], "desc", "touch_emotion", "session_id") is not None), None)
@@ -187,10 +206,19 @@ def read_xdf(path: Path, probs: Problems, allow_unknown_labels: bool, build=True
     if probs.items:
         return None
     return check_and_build(
-        probs, frames, np.asarray(skin["time_stamps"], np.float64), None, part, positions, None,
+        probs,
+        frames,
+        np.asarray(skin["time_stamps"], np.float64),
+        None,
+        part,
+        positions,
+        None,
         np.array([s[0] for s in segs], float) if segs else None,
         np.array([s[1] for s in segs], float) if segs else None,
         np.array([s[2] for s in segs], str) if segs else None,
         np.array([s[3] for s in segs], np.int64) if segs else None,
-        meta, str(path), allow_unknown_labels, build,
+        meta,
+        str(path),
+        allow_unknown_labels,
+        build,
     )
