@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 
@@ -15,15 +14,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 pytest.importorskip("pylsl")
 from tests.test_lsl import lsl_config  # noqa: E402
+from fixtures.live_clock import assert_session_on_the_wall_clock, run_short_live_session  # noqa: E402
 
 os.environ.setdefault("LSLAPICFG", lsl_config())
 
 
 def test_live_lsl_session_end_to_end(tmp_path):
     from recorder import SessionReader
-    from sessions.session import assembly, ids, metadata as session_metadata
-    from sessions.session.protocol import Protocol
-    from sessions.sources.live import live_source_config, open_live_source
+    from sessions.sources.live import live_source_config
 
     name = f"e2e-{uuid.uuid4().hex[:8]}"
     env = dict(os.environ)
@@ -49,51 +47,14 @@ def test_live_lsl_session_end_to_end(tmp_path):
         start_new_session=True,
     )
     try:
-        wall_start = time.time()
         cfg = live_source_config(f"lsl:{name}")
-        source = open_live_source(cfg)
-        protocol = Protocol(
-            touches=("hard",),
-            thresholds=(0.3,),
-            trials_per_touch=2,
-            order="blocked",
-            seed=1,
-            inter_trial_pause_s=0.2,
-            max_trial_s=15.0,
-        ).resolved()
-        model, model_info = assembly.load_model(None)
-        session_id, session_dir = ids.new_session_dir(tmp_path, "lsl01")
-        metadata = session_metadata.new_metadata(
-            pseudonym="lsl01",
-            protocol=protocol,
-            seed=protocol.seed,
-            source_cfg=cfg,
-            source=source,
-            model_info=model_info,
-            argv=["test"],
-        )
-        outcome = assembly.execute(
-            session_dir=session_dir,
-            session_id=session_id,
-            metadata=metadata,
-            protocol=protocol,
-            remaining=protocol.trials(),
-            n_done=0,
-            model=model,
-            model_info=model_info,
-            source=source,
-            resumed=False,
-            segment=0,
-        )
-        wall_end = time.time()
+        outcome, session_dir, wall_start, wall_end = run_short_live_session(cfg, tmp_path, "lsl01")
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
         pub.wait(10)
     assert outcome.status == "completed" and len(outcome.trials) == 2
     # LSL's clock counts from the machine's start: the MCAP on the wall clock all the same, and
     # session_time from 0 (not the machine's uptime)
-    from fixtures.live_clock import assert_session_on_the_wall_clock
-
     assert_session_on_the_wall_clock(session_dir, wall_start, wall_end)
     meta = json.loads((session_dir / "session.json").read_text())
     assert meta["source"]["kind"] == "lsl" and "live LSL stream" in meta["source"]["description"]
