@@ -300,3 +300,48 @@ def test_cycle_finder_finds_a_cycle():
     }
     assert _cycles(edges) == [["a", "b", "c"]]
     assert _cycles({("a", "b"): [imp("a", "b")]}) == []
+
+
+def _named_imports(path: Path, module: str | None) -> list[tuple[int, str, str | None]]:
+    """Every project import in a file, module- or function-level: (line, module, name or None)."""
+    out: list[tuple[int, str, str | None]] = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name, None) for a in node.names if a.name.split(".")[0] in PACKAGES]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                if module is None:
+                    continue
+                here = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+                here = here[: len(here) - (node.level - 1)]
+                base = ".".join(here + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            if base.split(".")[0] in PACKAGES:
+                out += [(node.lineno, base, a.name) for a in node.names]
+    return out
+
+
+def test_every_project_import_resolves():
+    """An import inside a function runs only when that function does: a module renamed by a
+    restructure and missed there fails late, on a user's machine. Every project import in the
+    packages, benchmarks/ and scripts/ must name a module (and a name in it) that exists."""
+    import importlib
+
+    files = [(path, name) for name, path in project_modules().items()]
+    files += [(p, None) for d in ("benchmarks", "scripts") for p in sorted((ROOT / d).rglob("*.py"))]
+    broken = []
+    for path, module in files:
+        for line, base, name in _named_imports(path, module):
+            where = f"{path.relative_to(ROOT)}:{line}"
+            try:
+                mod = importlib.import_module(base)
+            except ImportError as e:
+                broken.append(f"{where} {base}: {e}")
+                continue
+            if name is not None and name != "*" and not hasattr(mod, name):
+                try:
+                    importlib.import_module(f"{base}.{name}")
+                except ImportError:
+                    broken.append(f"{where} {base} has no {name}")
+    assert not broken, "imports that do not resolve:\n" + "\n".join(broken)

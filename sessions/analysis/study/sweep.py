@@ -142,7 +142,7 @@ def _stamp(path: Path) -> tuple:
 
 def _inputs(path: str):
     from ..replay import replay_inputs
-    from ..reports.source import load_session
+    from ..reports.session_loader import load_session
 
     return replay_inputs(load_session(path))
 
