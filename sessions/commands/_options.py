@@ -452,6 +452,19 @@ def add_lsl_markers_argument(g) -> None:
     )
 
 
+def add_viewer_argument(parser) -> None:
+    """``--viewer [URL]``: stream a session live to a Rerun viewer (run, collect, resume)."""
+    parser.add_argument(
+        "--viewer",
+        nargs="?",
+        const="spawn",
+        default=None,
+        metavar="URL",
+        help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
+        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)",
+    )
+
+
 def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> None:
     o = p.add_argument_group("output")
     o.add_argument(
@@ -469,15 +482,7 @@ def add_output_arguments(p: argparse.ArgumentParser, study: bool = False) -> Non
             "--group", default=None, metavar="NAME", help="with --study: the group / condition of a new participant"
         )
     o.add_argument("--quiet", action="store_true", help="no progress display")
-    o.add_argument(
-        "--viewer",
-        nargs="?",
-        const="spawn",
-        default=None,
-        metavar="URL",
-        help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
-        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)",
-    )
+    add_viewer_argument(o)
     o.add_argument(
         "--foxglove",
         nargs="?",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._options import add_lsl_markers_argument, add_viewer_argument, one_line_errors
+
 NAME = "resume"
 HELP = (
     "continue an interrupted or aborted session with its remaining trials (same protocol, seeds and "
@@ -13,10 +15,7 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    def one_line_error(message: str):  # a usage error is one line, not the whole usage text
-        p.exit(2, f"touch-emotion: error: {message} (see {p.prog} --help)\n")
-
-    p.error = one_line_error
+    one_line_errors(p)
     p.add_argument("session_dir", metavar="SESSION_DIR", help="the session folder (holds session.json)")
     p.add_argument(
         "--pace",
@@ -25,18 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="simulated source pace: as recorded (default), 50 Hz wall clock, or as fast as possible",
     )
     p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument(
-        "--viewer",
-        nargs="?",
-        const="spawn",
-        default=None,
-        metavar="URL",
-        help="also stream live to a Rerun viewer: spawn one (needs a display), or connect to a running "
-        "one at URL (e.g. rerun+http://127.0.0.1:9876/proxy)",
-    )
+    add_viewer_argument(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    from ._options import add_lsl_markers_argument
-
     add_lsl_markers_argument(p)
     from ._options import add_fault_options
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._options import add_renamed, add_threshold_argument
+from ._options import add_renamed, add_threshold_argument, one_line_errors
 
 NAME = "study"
 HELP = (
@@ -16,18 +16,12 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    def one_line_error(parser):
-        def error(message: str):  # a usage error is one line, not the whole usage text
-            parser.exit(2, f"touch-emotion: error: {message} (see {parser.prog} --help)\n")
-
-        return error
-
-    p.error = one_line_error(p)
+    one_line_errors(p)
     sub = p.add_subparsers(dest="study_command", metavar="{init,review,summary,sweep}")
     sub.required = True
 
     i = sub.add_parser("init", help="write a new study folder: dataset_description.json, participants.tsv, study.json")
-    i.error = one_line_error(i)
+    one_line_errors(i)
     i.add_argument("study_dir", metavar="DIR", help="the new study folder")
     i.add_argument("--name", default=None, help="the study's name (default: the folder name)")
     add_threshold_argument(i, "default 0.3 and 0.9", dest="threshold")
@@ -63,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="serve the study's recordings as a local Rerun catalog on 127.0.0.1 and open "
         "the viewer on it (segment table: one row per session)",
     )
-    r.error = one_line_error(r)
+    one_line_errors(r)
     r.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
     mode = r.add_mutually_exclusive_group()
     mode.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 and print its URL")
@@ -88,7 +82,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "decision time and a mixed-effects model, from catalog queries checked "
         "against the journals",
     )
-    s.error = one_line_error(s)
+    one_line_errors(s)
     s.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
     s.add_argument(
         "--out", default=None, metavar="DIR", help="output folder (default <study>/derivatives/touch-emotion/summary)"
@@ -113,7 +107,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "adaptation modes and feature subsets, in parallel (--jobs N or --dask); one "
         "tidy table and a speed-accuracy report; resumable",
     )
-    w.error = one_line_error(w)
+    one_line_errors(w)
     w.add_argument("study_dir", metavar="DIR", help="study folder (or a folder of session folders)")
     w.add_argument(
         "--threshold",
