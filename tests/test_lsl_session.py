@@ -5,18 +5,34 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import uuid
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
 pytest.importorskip("pylsl")
 from tests.test_lsl import lsl_config  # noqa: E402
+from fixtures.cli import cli, start  # noqa: E402
 from fixtures.live_clock import assert_session_on_the_wall_clock, run_short_live_session  # noqa: E402
 
 os.environ.setdefault("LSLAPICFG", lsl_config())
+
+
+def _publisher(name: str):
+    """``simulate-skin --lsl NAME``: hard touches on the left upper arm for 60 s, in its own group."""
+    return start(
+        "simulate-skin",
+        "--lsl",
+        name,
+        "--parts",
+        "left_upper_arm",
+        "--touch",
+        "hard",
+        "--duration",
+        60,
+        stdout=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def test_live_lsl_session_end_to_end(tmp_path):
@@ -24,28 +40,7 @@ def test_live_lsl_session_end_to_end(tmp_path):
     from sessions.sources.live import live_source_config
 
     name = f"e2e-{uuid.uuid4().hex[:8]}"
-    env = dict(os.environ)
-    pub = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "simulate-skin",
-            "--lsl",
-            name,
-            "--parts",
-            "left_upper_arm",
-            "--touch",
-            "hard",
-            "--duration",
-            "60",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
+    pub = _publisher(name)
     try:
         cfg = live_source_config(f"lsl:{name}")
         outcome, session_dir, wall_start, wall_end = run_short_live_session(cfg, tmp_path, "lsl01")
@@ -70,54 +65,26 @@ def test_live_lsl_session_end_to_end(tmp_path):
 def test_collect_over_a_live_lsl_stream(tmp_path):
     """``touch-emotion collect --source lsl:NAME`` records labelled windows of a live stream."""
     name = f"col-{uuid.uuid4().hex[:8]}"
-    pub = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "simulate-skin",
-            "--lsl",
-            name,
-            "--parts",
-            "left_upper_arm",
-            "--touch",
-            "hard",
-            "--duration",
-            "60",
-        ],
-        cwd=ROOT,
-        env=dict(os.environ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
+    pub = _publisher(name)
     try:
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sessions",
-                "collect",
-                "--source",
-                f"lsl:{name}",
-                "--touches",
-                "hard",
-                "--touches-per-class",
-                "2",
-                "--quiet-s",
-                "0.2",
-                "--max-trial-s",
-                "8",
-                "--pause",
-                "0.2",
-                "--out",
-                str(tmp_path),
-                "--json",
-                "--quiet",
-            ],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
+        r = cli(
+            "collect",
+            "--source",
+            f"lsl:{name}",
+            "--touches",
+            "hard",
+            "--touches-per-class",
+            2,
+            "--quiet-s",
+            0.2,
+            "--max-trial-s",
+            8,
+            "--pause",
+            0.2,
+            "--out",
+            tmp_path,
+            "--json",
+            "--quiet",
             timeout=120,
         )
     finally:
