@@ -24,6 +24,7 @@ import numpy as np
 
 from perception.errors import TouchEmotionError
 from perception.jsonfile import atomic_path
+from perception.version import package_version
 
 from .tables import columns_of, fmt, header
 
@@ -168,8 +169,6 @@ def versioned(obj: Any) -> Any:
     (perception.version), first, unless it names one; anything else as it is. What ``write_json``
     writes and a command's ``--json`` prints, so the two stay the same document."""
     if isinstance(obj, dict) and "touch_emotion_version" not in obj:
-        from perception.version import package_version
-
         return {"touch_emotion_version": package_version(), **obj}
     return obj
 
