@@ -266,8 +266,8 @@ class Bench:
             self.covariances = tuple(COVARIANCES)
 
     def build(self, params):
-        """``labelled.build`` of every stream (contacts from the cache when there is one)."""
-        from sessions.analysis.evaluation.labelled import build
+        """``labelled_touches.build`` of every stream (contacts from the cache when there is one)."""
+        from sessions.analysis.evaluation.labelled_touches import build
 
         if self.cache is None:
             return build(self.streams, params)
@@ -275,7 +275,7 @@ class Bench:
 
     def fit_floor(self, params, train_groups):
         """``params`` with the taxel floor learnt on the idle frames of the training groups only."""
-        from sessions.analysis.evaluation.labelled import learn_floor
+        from sessions.analysis.evaluation.sensation_search import learn_floor
 
         idx = [i for i, s in enumerate(self.streams) if s.group in train_groups]
         if self.cache is not None and hasattr(self.cache, "idle"):
@@ -371,7 +371,7 @@ def _with_floor(params):
 
 def _auto(bench, group, train):
     """``--sensation auto`` chosen on the training groups only (its floor, if any, learnt on them)."""
-    from sessions.analysis.evaluation.labelled import choose_sensation
+    from sessions.analysis.evaluation.sensation_search import choose_sensation
 
     return choose_sensation(train)[0]
 
@@ -430,11 +430,11 @@ def raw_baseline(bench: Bench) -> dict:
     """RBF SVM on each labelled touch's mean frame (the project's raw-svm setting), leave one group out."""
     from sessions.analysis.evaluation.baselines import raw_svm_predictions
     from sessions.analysis.evaluation.scores import balanced_accuracy
-    from sessions.analysis.evaluation.labelled import _stream_arrays
+    from sessions.analysis.evaluation.sensation_search import stream_arrays
 
     X, y, g = [], [], []
     for s in bench.streams:
-        v, t, _ = _stream_arrays(s)
+        v, t, _ = stream_arrays(s)
         for a, b, label, _i in s.windows:
             i, j = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
             if j > i and label in bench.classes:
@@ -528,7 +528,7 @@ def main(argv=None) -> int:
     if bad:
         p.error(f"--configs: unknown {', '.join(bad)}")
     t0 = time.perf_counter()
-    from sessions.analysis.evaluation.labelled import default_sensation
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
 
     bench = Bench(a.paths, a.group_by, a.threshold, a.trials, a.max_contacts, a.seed)
     out = {

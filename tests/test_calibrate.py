@@ -207,7 +207,7 @@ def test_the_nested_estimate_never_uses_the_held_out_group(recordings, tmp_path,
 def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recordings):
     from perception.sensation_settings import SensationParams
     from sessions.analysis.evaluation.calibration_streams import StreamCache
-    from sessions.analysis.evaluation.labelled import build
+    from sessions.analysis.evaluation.labelled_touches import build
 
     streams = _streams(recordings[:1])
     cache = StreamCache(streams)

@@ -134,7 +134,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
 
 
 def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
-    from sessions.analysis.evaluation import labelled
+    from sessions.analysis.evaluation import labelled, labelled_touches
     from sessions.sources.formats.dumper_conversion import from_dumper
     from sessions.sources.recorded import from_labelled_recording
     from sessions.sources.formats.segments import read_segments_csv
@@ -145,7 +145,7 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
     rec = from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    whole = labelled.build(
+    whole = labelled_touches.build(
         [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)], streamed.sensation, means=True
     )
     assert streamed.touch_means.shape == (5, 768)
@@ -157,18 +157,18 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     stratified) on that fold's training touches only, never on all data (the held-out participant
     would leak into them); the held-out participant's contacts come from that fold's settings."""
     from sessions import cli
-    from sessions.analysis.evaluation import labelled
+    from sessions.analysis.evaluation import labelled, sensation_search
     from sessions.sources.recorded import read_recordings
 
     a, b = pair
     seen = []
-    real = labelled.choose_sensation
+    real = sensation_search.choose_sensation
 
     def spy(streams):
         seen.append((sorted({s.group for s in streams}), sum(len(s.windows) for s in streams)))
         return real(streams)
 
-    monkeypatch.setattr(labelled, "choose_sensation", spy)
+    monkeypatch.setattr(sensation_search, "choose_sensation", spy)
     out = tmp_path / "ad"
     code = cli.main(
         [
@@ -202,7 +202,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     with open(out / "trials.csv") as f:
         rows = [r for r in csv.DictReader(f) if r["series"] == "grouped/off" and r["participant"] == "B"]
     alone_a = labelled.load_labelled(
-        [a, b], sensation=labelled.learn_floor(read_recordings([a]), real(read_recordings([a]))[0])
+        [a, b], sensation=sensation_search.learn_floor(read_recordings([a]), real(read_recordings([a]))[0])
     )
     every = labelled.load_labelled([a, b], sensation="auto")
     b_without = lambda d: sum(1 for t in d.touches if t.group == "B" and not t.contacts)  # noqa: E731

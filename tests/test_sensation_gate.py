@@ -295,7 +295,8 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
 
 
 def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp_path):
-    from sessions.analysis.evaluation.labelled import load_labelled, report_lines
+    from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation.sensation_search import report_lines
 
     path, n = grid_recording(tmp_path)
     data = load_labelled([path], sensation="auto")

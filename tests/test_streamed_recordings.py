@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from perception.events import SkinFrame
-from sessions.analysis.evaluation import labelled
+from sessions.analysis.evaluation import labelled, labelled_touches, sensation_search
 from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
 from sessions.sources.import_source import ImportReplay
 from sessions.sources.formats import (
@@ -104,7 +104,7 @@ def test_train_from_a_streamed_dumper_equals_the_whole_recording_path(tmp_path, 
     streamed = labelled.load_labelled([folder], segments=str(seg_csv))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     whole_stream = from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)
-    whole = labelled.build([whole_stream], streamed.sensation)
+    whole = labelled_touches.build([whole_stream], streamed.sensation)
     assert len(streamed.touches) == 5 and [len(t.contacts) for t in streamed.touches] == [1] * 5
     for a, b in zip(streamed.touches, whole.touches):
         assert (a.label, a.t_start, a.t_end, a.truncated_window) == (b.label, b.t_start, b.t_end, b.truncated_window)
@@ -208,7 +208,9 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     streamed = labelled.load_labelled([path])
     whole_rec = reader.load_recording(path, allow_unknown_labels=True)
     assert isinstance(whole_rec.frames, np.ndarray)
-    whole = labelled.build([from_labelled_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation)
+    whole = labelled_touches.build(
+        [from_labelled_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation
+    )
     assert len(streamed.touches) == len(rec.segments) == 7
     assert [len(t.contacts) for t in streamed.touches] == [1] * 7
     for a, b in zip(streamed.touches, whole.touches):
@@ -217,8 +219,8 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     assert (
         streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
     )
-    auto_streamed = labelled.choose_sensation(read_recordings([path]))
-    auto_whole = labelled.choose_sensation([from_labelled_recording(whole_rec, path.name, "import", "x", None)])
+    auto_streamed = sensation_search.choose_sensation(read_recordings([path]))
+    auto_whole = sensation_search.choose_sensation([from_labelled_recording(whole_rec, path.name, "import", "x", None)])
     assert auto_streamed == auto_whole
 
 
@@ -226,8 +228,8 @@ def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
     monkeypatch.setattr(dumper, "_CHUNK_LINES", 128)
     folder, segments = touched_dump(tmp_path / "lab")
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
-    params, report = labelled.choose_sensation(read_recordings([folder], segments=str(seg_csv)))
+    params, report = sensation_search.choose_sensation(read_recordings([folder], segments=str(seg_csv)))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    assert (params, report) == labelled.choose_sensation(
+    assert (params, report) == sensation_search.choose_sensation(
         [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)]
     )

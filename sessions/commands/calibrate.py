@@ -68,7 +68,7 @@ def run(args) -> int:
     from sessions.analysis.evaluation.calibration import final_sensation
     from sessions.analysis.evaluation.calibration_scores import SELECTION_RULE
     from sessions.analysis.evaluation.calibration_report import write_calibration
-    from sessions.analysis.evaluation.labelled import build
+    from sessions.analysis.evaluation.labelled_touches import build
     from sessions.sources.recorded import read_recordings
     from sessions.analysis.reports.writers import json_text, versioned
     from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search

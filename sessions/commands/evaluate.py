@@ -221,7 +221,8 @@ def _from_recordings(args) -> int:
         stratified_folds,
         write_evaluation,
     )
-    from sessions.analysis.evaluation.labelled import load_labelled, report_lines
+    from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation.sensation_search import report_lines
     from ._options import sensation_from_args, sensation_overrides
     from ._labelled import label_mapping, print_check
 
@@ -267,7 +268,7 @@ def _from_recordings(args) -> int:
     X, owner = data.contact_arrays()
     fold_contacts, fold_sensation_rows = None, []
     if spec == "auto":  # chosen inside each fold on its training touches only (on all data it saw the test touches)
-        from sessions.analysis.evaluation.labelled import fold_sensation
+        from sessions.analysis.evaluation.sensation_search import fold_sensation
 
         fold_contacts = {}
         for f, params, _report, fold_data in fold_sensation(data, folds, overrides):
@@ -614,13 +615,9 @@ def _recorded_trials(args):
     from sessions.analysis.evaluation import resolve_classes
     from dataclasses import replace
 
-    from sessions.analysis.evaluation.labelled import (
-        build,
-        choose_sensation,
-        learn_floor,
-        load_labelled,
-        training_streams,
-    )
+    from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation.labelled_touches import build
+    from sessions.analysis.evaluation.sensation_search import choose_sensation, learn_floor, training_streams
 
     from ._labelled import label_mapping
     from ._options import sensation_from_args, sensation_overrides

@@ -148,7 +148,8 @@ def _from_recordings(args) -> int:
     import sys
 
     from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
-    from sessions.analysis.evaluation.labelled import load_labelled, report_lines
+    from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation.sensation_search import report_lines
     from ._labelled import fit_labelled_model, label_mapping, print_check
     from ._options import sensation_from_args, sensation_overrides
 

@@ -40,9 +40,10 @@ test/benchmark-only dependency, imported lazily), ``cross_validation`` (``evalua
 ``reports.writers``) and ``plots`` (the figures). Beside the cross-validation: ``experiment`` and
 ``experiment_report`` (the paper's simulated experiment), ``online_adaptation`` (``evaluate --adapt``:
 grouped cross-validation of learning the participant, through ``in_order.in_order_trial``) and the
-``calibration*`` modules (``calibrate``). The data they all read: ``labelled`` (labelled touches of
-recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``, with the
-``--sensation auto`` search).
+``calibration*`` modules (``calibrate``). The data they all read: ``labelled_touches`` (labelled touches of
+recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``),
+``sensation_search`` (the ``--sensation auto`` search and the taxel floor) and above both
+``labelled`` (``load_labelled``: read, choose, segment and label in one call).
 """
 
 from .baselines import (

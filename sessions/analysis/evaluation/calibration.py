@@ -274,7 +274,7 @@ def calibrate(
             final one, independent given their seeds) as parallel tasks; default this process, in order.
         source: where worker processes read ``streams`` from (required by a parallel ``engine``).
     """
-    from sessions.analysis.evaluation.labelled import default_sensation
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
 
     t0 = time.perf_counter()
     thresholds = tuple(float(t) for t in thresholds)

@@ -64,19 +64,19 @@ class StreamCache:
     def idle_seconds(self) -> np.ndarray:
         """``(S,)`` each stream's unlabelled time, s: its frames outside every labelled window (of its
         first part) times the median frame interval."""
-        from sessions.analysis.evaluation.labelled import _idle_mask
+        from sessions.analysis.evaluation.labelled_touches import idle_mask
 
         out = []
         for s, fr in zip(self.streams, self.frames):
             _, t, _ = next(iter(fr.values()))
             dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-            out.append(float(_idle_mask(t, s.windows).sum()) * dt)
+            out.append(float(idle_mask(t, s.windows).sum()) * dt)
         return np.array(out)
 
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
-        (what ``fit_taxel_floor`` learns from, as ``labelled.idle_frames`` gives them)."""
-        from sessions.analysis.evaluation.labelled import idle_frames
+        (what ``fit_taxel_floor`` learns from, as ``sensation_search.idle_frames`` gives them)."""
+        from sessions.analysis.evaluation.sensation_search import idle_frames
 
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
@@ -87,8 +87,8 @@ class StreamCache:
         return {p: np.concatenate(v) for p, v in out.items()}
 
     def contacts(self, i: int, params: SensationParams):
-        """Contacts of stream ``i`` with ``params`` (as ``labelled.build`` would find them)."""
-        from sessions.analysis.evaluation.labelled import _segment_stream
+        """Contacts of stream ``i`` with ``params`` (as ``labelled_touches.build`` would find them)."""
+        from sessions.analysis.evaluation.labelled_touches import segment_stream
 
         key = (i, params)
         if key in self._contacts:
@@ -109,7 +109,7 @@ class StreamCache:
                 else:
                     found += segment(v, t, part, p, seq=seq)
         except BadInputError:
-            found = _segment_stream(s, params)  # frames the live path skips one by one
+            found = segment_stream(s, params)  # frames the live path skips one by one
         found.sort(key=lambda c: (c.t_start, c.part))
         self._contacts[key] = found
         if len(self._contacts) > self.max_entries:
@@ -122,7 +122,7 @@ class StreamCache:
 # ================================================================================================
 @dataclass(eq=False)
 class Touches:
-    """The labelled touches of every stream, in ``labelled.build`` order.
+    """The labelled touches of every stream, in ``labelled_touches.build`` order.
 
     Attributes: ``stream`` (N,) int, ``group`` (N,) str, ``label`` (N,) native label, ``cls`` (N,) int
     evaluated class (-1 left out), ``classes`` the evaluated class names, ``seconds`` (N,) each
@@ -161,7 +161,7 @@ class Touches:
 def segmented(cache: StreamCache, touches: Touches, indices, params: SensationParams):
     """Contacts of the streams ``indices``: ``(X (M, len(FEATURES)), owner (M,) global touch index,
     per-touch contact counts (N,) (0 outside ``indices``), outside contacts per stream {i: n})``."""
-    from sessions.analysis.evaluation.labelled import build
+    from sessions.analysis.evaluation.labelled_touches import build
 
     indices = sorted(indices)
     sub = [cache.streams[i] for i in indices]

@@ -1,0 +1,529 @@
+"""``--sensation auto``: sensation settings chosen from a labelled recording's idle frames and touches
+(docs/CALIBRATION.md, "--sensation auto"), and the taxel floor learnt from the idle frames.
+
+``choose_sensation`` measures the idle noise, the hot taxels and the spikes, and picks the spatial
+gate whose contacts match the labelled touches best (``segmentation_score`` over
+``labelled_touches.build``); ``fold_sensation`` does it inside each fold of a cross-validation on the
+training side only (``training_streams``); ``auto_sensation`` for the commands that read one
+recording. ``learn_floor`` / ``idle_frames``: the per-taxel floor the settings ask for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception.constants import COMP_FULL_SCALE
+from perception.errors import BadInputError, ConfigError
+from perception.sensation_settings import SensationParams
+from sessions.sources.kinds import SESSION, recording_kind, session_folder
+from sessions.sources.recorded import Recording, read_recordings
+
+from .labelled_touches import LabelledData, build, idle_mask
+
+
+def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
+    """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
+    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
+    out: dict[str, list[np.ndarray]] = {}
+    for s in streams:
+        for part in s.parts or (s.part,):
+            if s.reader is not None:
+                _, t, v = s.reader.frame_arrays(part)
+            else:
+                t, v = s.t, s.frames
+            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
+            idle = idle_mask(t, s.windows)
+            if idle.any():
+                out.setdefault(part, []).append(v[idle])
+    return {p: np.concatenate(v) for p, v in out.items()}
+
+
+def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:
+    """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
+    when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
+    In cross-validation give the training groups' streams only."""
+    from perception.frame_filters import fit_taxel_floor
+
+    if not params.needs_floor or params.taxel_floor is not None:
+        return params
+    idle = idle_frames(streams)
+    parts = {p for s in streams for p in (s.parts or (s.part,))}
+    missing = sorted(parts - set(idle))
+    if missing:
+        raise BadInputError(
+            f"the taxel floor (--floor-quantile / --hot-fraction) is learnt from idle frames, and "
+            f"{', '.join(missing)} has none outside the labelled touches"
+        )
+    return fit_taxel_floor(params, idle)
+
+
+def auto_sensation(path, *, command: str, overrides: dict | None = None) -> tuple[SensationParams, dict]:
+    """``--sensation auto`` for a command that reads one recording (``import --check``, ``run --source
+    recorded:``, ``replay``): ``choose_sensation`` on that recording's labelled touches and idle frames,
+    then the flags given (``overrides``) on top, as ``train --from`` does.
+
+    Raises a one-line ``ConfigError`` when the recording cannot tell: no labelled touches (an
+    unlabelled recording, a dumper folder) or too few idle frames to measure the noise.
+    """
+    path = Path(path)
+    if recording_kind(path) == SESSION:
+        path = session_folder(path)  # a session's .mcap: its folder
+    try:
+        streams = read_recordings([path])
+    except (BadInputError, ConfigError) as exc:
+        raise ConfigError(
+            f"{command} --sensation auto chooses from a labelled recording's touches and idle frames, "
+            f"and {path.name} gives none ({exc}); choose them where the labels are "
+            "(train --from REC --sensation auto writes them into the model file) or give --sensation FILE"
+        ) from None
+    idle = sum(int(stream_arrays(s)[2].sum()) for s in streams)
+    if idle < AUTO_MIN_IDLE_FRAMES:
+        raise ConfigError(
+            f"{command} --sensation auto: {path.name} has {idle} idle frame(s) outside its labelled touches, "
+            f"fewer than the {AUTO_MIN_IDLE_FRAMES} that measure the noise; give --sensation FILE (e.g. a "
+            "model file trained with --sensation auto on a recording with idle time)"
+        )
+    params, report = choose_sensation(streams)
+    if overrides:
+        try:
+            params = params.updated(**overrides)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"bad sensation setting: {exc}") from None
+        report = {**report, "overrides": dict(overrides)}
+    return learn_floor(streams, params), report
+
+
+class _WithoutWindows:
+    """A stream's frame reader with the frames of some labelled windows cut out (``held_out``:
+    ``(start, end)`` s): what a fold's training side may look at."""
+
+    def __init__(self, reader, held_out) -> None:
+        self.reader = reader
+        self.starts = np.array([a for a, _ in held_out], dtype=np.float64)
+        self.ends = np.array([b for _, b in held_out], dtype=np.float64)
+
+    def _keep(self, t) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        k = np.searchsorted(self.starts, t, side="right") - 1
+        return ~((k >= 0) & (t <= self.ends[np.maximum(k, 0)]))
+
+    def frames(self, flagged: bool = False):
+        return (f for f in self.reader.frames(flagged=flagged) if self._keep(f.t)[0])
+
+    def frame_arrays(self, part: str, *args, **kwargs):
+        seq, t, values = self.reader.frame_arrays(part, *args, **kwargs)
+        keep = self._keep(t)
+        return np.asarray(seq)[keep], np.asarray(t)[keep], np.asarray(values)[keep]
+
+
+def training_streams(streams: list[Recording], train_touch: np.ndarray) -> list[Recording]:
+    """The streams as a fold's training side sees them: only the training touches' windows, and the
+    frames of the held-out touches cut out (neither counted as touch nor as idle).
+
+    ``train_touch``: shape ``(N,)`` bool over the touches in ``build`` order (stream, then window)."""
+
+    out, n = [], 0
+    for s in streams:
+        keep = np.asarray(train_touch[n : n + len(s.windows)], dtype=bool)
+        n += len(s.windows)
+        if not keep.any():
+            continue  # a held-out group's stream: nothing of it is seen
+        held = sorted((w[0], w[1]) for w, k in zip(s.windows, keep) if not k)
+        windows = [w for w, k in zip(s.windows, keep) if k]
+        if not held:
+            out.append(s)
+        elif s.reader is None:
+            cut = _WithoutWindows(None, held)._keep(s.t)
+            out.append(
+                replace(
+                    s,
+                    frames=np.asarray(s.frames)[cut],
+                    t=np.asarray(s.t)[cut],
+                    seq=None if s.seq is None else np.asarray(s.seq)[cut],
+                    windows=windows,
+                )
+            )
+        else:
+            out.append(replace(s, reader=_WithoutWindows(s.reader, held), windows=windows))
+    return out
+
+
+def fold_sensation(data: LabelledData, touch_fold: np.ndarray, overrides: dict | None = None):
+    """``--sensation auto`` chosen inside each fold of a cross-validation, on its training touches
+    only (``training_streams``; chosen on all data, the held-out touches would leak into the settings),
+    then every stream segmented with that fold's settings (a test fold's contacts come from its
+    stream segmented so).
+
+    A taxel floor the settings ask for is learnt on the training side's idle frames too.
+
+    Yields ``(fold, params, report, LabelledData)`` per fold of ``touch_fold`` (shape ``(N,)`` int)."""
+    touch_fold = np.asarray(touch_fold)
+    for f in np.unique(touch_fold):
+        train = training_streams(data.streams, touch_fold != f)
+        params, report = choose_sensation(train)
+        if overrides:
+            params = params.updated(**overrides)
+        params = learn_floor(train, params)
+        yield int(f), params, report, build(data.streams, params, report)
+
+
+#: Idle frames (outside every labelled touch) ``auto_sensation`` needs to measure a recording's noise
+#: (``choose_sensation`` ignores a stream with fewer).
+AUTO_MIN_IDLE_FRAMES = 10
+
+
+def _full_arrays(s: Recording, limit: int = 200_000):
+    """(frames (T, n) of every port value, t, idle mask) of a stream's first part, first ``limit`` frames."""
+    if s.reader is not None:
+        _, t, v = s.reader.frame_arrays(s.part)
+    else:
+        t, v = s.t, s.frames
+    v, t = np.asarray(v[:limit]), np.asarray(t[:limit])
+    return v, t, idle_mask(t, s.windows)
+
+
+def stream_arrays(s: Recording, limit: int = 200_000):
+    """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
+    from perception.layout import taxel_layout
+
+    v, t, idle = _full_arrays(s, limit)
+    return v[:, np.flatnonzero(taxel_layout(s.part).taxel)], t, idle
+
+
+#: ``choose_sensation``: the share of idle frames with an isolated taxel above the onset that counts
+#: as "the idle stream has spikes" (the rule of version 1, kept), and the spread of the robust
+#: noise estimate (median + 3 MAD-sigmas: 99.9 % of Gaussian noise).
+AUTO_SPIKE_SHARE = 0.005
+AUTO_NOISE_SIGMAS = 3.0
+
+
+def _gate_candidates(k_max: int) -> list[int]:
+    """1, then 2, 3, 4, 6, 8, 11, 16, ... (about sqrt 2 apart) up to ``k_max``."""
+    out = [1]
+    k = 2.0
+    while round(k) <= k_max:
+        if round(k) not in out:
+            out.append(int(round(k)))
+        k *= math.sqrt(2)
+    return out
+
+
+def segmentation_score(data: LabelledData) -> tuple[int, int, int]:
+    """How well contacts match the labelled touches, best first when sorted descending: (touches with
+    exactly one contact, - touches without contact, - contacts outside every touch)."""
+    per = data.contacts_per_touch
+    idle = sum(int(s.get("idle_contacts", 0)) for s in data.sources)
+    return int(np.sum(per == 1)), -int(np.sum(per == 0)), -idle
+
+
+def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
+    """Settings from the idle frames and the labelled touches of the data (``--sensation auto``).
+
+    *Idle frames* are the frames outside every labelled touch; they may hold unlabelled touching,
+    so every idle statistic is robust to a minority of such frames. In order:
+
+    1. taxel floor: each taxel's median idle value (``floor_quantile`` 0.5: its resting level, right
+       however the idle frames are touched as long as it is not touched in half of them);
+    2. dead band: the noise above the floor, median + 3 MAD-sigmas of the idle values minus their floor
+       (``AUTO_NOISE_SIGMAS``; robust to spikes and to unlabelled touching), rounded up;
+    3. hot taxels: a taxel is hot when it fires (above the default onset after its floor) on a
+       share of the idle frames that is a far outlier among the taxels' shares (above Q3 + 3 IQR,
+       Tukey); then ``hot_fraction`` is that fence and the floor is learnt with the mask, else no mask;
+    4. spikes: the share of idle frames with an *isolated* taxel (no neighbour on the layout above
+       the dead band) above the default onset; above ``AUTO_SPIKE_SHARE`` the idle stream has spikes;
+       spatial gate and onset: without spikes no gate (1); with spikes each candidate gate K in
+       1, 2, 3, 4, 6, 8, ... up to the median number of taxels above the dead band at the labelled
+       touches' fullest frames (``_gate_candidates``) gets an onset (below), the whole data are segmented with
+       it and the K whose contacts match the labelled touches best (``segmentation_score``: most
+       touches with exactly one contact, then fewest without, then fewest outside) is kept (the
+       candidates stop once two in a row match fewer touches than the best before them);
+    5. onset (per K): twice the 99.9th percentile of the idle activation after floor, mask and
+       gate, within [0.01, half the median labelled-touch peak after them] (the report says when a
+       bound decided); offset = onset / 2;
+    6. min frames: 2 when the idle stream has spikes and fewer than a tenth of the labelled touches
+       are shorter than 3 frames above the onset, else 1; max frames: the longest labelled touch
+       (at least 500); baseline tracker (tau 30 s) when the idle level drifts by more than the dead band.
+
+    With too few idle frames (< 10) there is no floor, mask or gate.
+    Returns ``(params, report)``: ``params`` with the taxel floor learnt on these streams' idle
+    frames (in cross-validation: the training streams'); the report gives the numbers each choice
+    came from.
+    """
+    from perception.layout import taxel_layout
+    from perception.frame_filters import fit_taxel_floor, FramePrefilter
+
+    arrays = [_full_arrays(s) for s in streams]
+    idx_of = {s.part: np.flatnonzero(taxel_layout(s.part).taxel) for s in streams}
+    n_idle = int(sum(idle.sum() for _, _, idle in arrays))
+    enough = all(idle.sum() >= 10 for _, _, idle in arrays) and n_idle >= 10
+    report: dict[str, Any] = {"idle_frames": n_idle}
+
+    # 1. floor (on every stream's idle frames)
+    def idle_of(part):
+        return np.concatenate([v[idle] for (v, _, idle), s in zip(arrays, streams) if s.part == part])
+
+    def floored_frames(params):
+        return [
+            FramePrefilter(s.part, params).apply_block(v)[:, idx_of[s.part]]
+            if params.filtered
+            else np.asarray(v, np.float32)[:, idx_of[s.part]]
+            for (v, _, _), s in zip(arrays, streams)
+        ]
+
+    base = SensationParams()
+    if enough:
+        base = fit_taxel_floor(SensationParams(floor_quantile=0.5), {p: idle_of(p) for p in idx_of})
+        floors = np.concatenate([np.asarray(pf.floor)[idx_of[pf.part]] for pf in base.taxel_floor.parts])
+        report["floor_median_raw"], report["floor_max_raw"] = float(np.median(floors)), float(np.max(floors))
+    floored = floored_frames(base)
+    drift = 0.0
+    for (v, t, idle), s in zip(arrays, streams):
+        if idle.sum() >= 10:
+            iv = v[idle][:, idx_of[s.part]]
+            tenth = max(1, len(iv) // 10)
+            drift = max(drift, abs(float(np.median(iv[-tenth:])) - float(np.median(iv[:tenth]))))
+    windows = [
+        [
+            (i, j)
+            for a, b, *_ in s.windows
+            for i, j in [(np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right"))]
+            if j > i
+        ]
+        for (_, t, _), s in zip(arrays, streams)
+    ]
+    if not any(windows):
+        raise BadInputError("--sensation auto: no frames inside the labelled touches")
+    # 2. dead band: robust noise above the floor
+    # residuals v - floor, signed (the floored values are clipped at 0: half of them would be 0)
+    floor_of = {pf.part: np.asarray(pf.floor)[idx_of[pf.part]] for pf in base.taxel_floor.parts} if enough else {}
+    idle_vals = (
+        np.concatenate(
+            [
+                (v[idle][:, idx_of[s.part]] - floor_of.get(s.part, 0.0)).ravel()
+                for (v, _, idle), s in zip(arrays, streams)
+            ]
+        )
+        if n_idle
+        else np.zeros(1)
+    )
+    med = float(np.median(idle_vals))
+    mad_sigma = 1.4826 * float(np.median(np.abs(idle_vals - med)))
+    deadband = float(max(0.0, math.ceil(med + AUTO_NOISE_SIGMAS * mad_sigma))) if n_idle else 0.0
+    report.update(
+        noise_median_raw=med,
+        noise_mad_sigma_raw=mad_sigma,
+        idle_p99_raw=float(np.percentile(idle_vals, 99)) if n_idle else None,
+    )
+    if deadband >= COMP_FULL_SCALE:
+        raise BadInputError(
+            f"--sensation auto: the idle noise ({deadband:g} raw) reaches full scale: no touch can be told "
+            "from it; check that the frames outside the labelled touches are idle"
+        )
+    scale = COMP_FULL_SCALE - deadband
+    default_onset_raw = SensationParams().onset * scale
+    # 3. hot taxels: far outliers of the taxels' firing shares (above the default onset after the floor)
+    hot_fraction = None
+    if enough:
+        shares = np.concatenate(
+            [
+                np.mean(
+                    np.concatenate([f[idle] for f, (_, _, idle), s in zip(floored, arrays, streams) if s.part == part])
+                    > deadband + default_onset_raw,
+                    axis=0,
+                )
+                for part in idx_of
+            ]
+        )
+        q1, q3 = np.percentile(shares, [25, 75])
+        fence = float(q3 + 3 * (q3 - q1))
+        if fence < 1 and np.any(shares > fence):
+            hot_fraction = fence
+            base = fit_taxel_floor(
+                SensationParams(deadband=deadband, floor_quantile=0.5, hot_fraction=fence),
+                {p: idle_of(p) for p in idx_of},
+            )
+            floored = floored_frames(base)
+        report.update(
+            taxel_firing_share_q1=float(q1),
+            taxel_firing_share_q3=float(q3),
+            hot_fence=fence,
+            hot_taxels=sum(sum(pf.hot) for pf in base.taxel_floor.parts) if hot_fraction is not None else 0,
+        )
+
+    def activation(k: int) -> list[np.ndarray]:
+        """Per stream, each frame's max floored value above the dead band, over the taxels a gate of k keeps."""
+        out = []
+        for f, s in zip(floored, streams):
+            x = f
+            if k > 1:
+                pre = FramePrefilter(s.part, SensationParams(deadband=deadband, onset=0.5, offset=0.0, min_taxels=k))
+                x = np.where(pre.gate(f > np.float32(deadband)), f, 0.0)
+            out.append(x.max(axis=1).astype(np.float64) - deadband)
+        return out
+
+    # 4. spikes: idle frames with an isolated taxel above the default onset
+    spike_share = 0.0
+    if enough:
+        isolated = []
+        for f, (_, _, idle), s in zip(floored, arrays, streams):
+            x = f[idle]
+            pre = FramePrefilter(s.part, SensationParams(deadband=deadband, onset=0.5, offset=0.0, min_taxels=2))
+            paired = pre.gate(x > np.float32(deadband))
+            isolated.append(((x > deadband + default_onset_raw) & ~paired).any(axis=1))
+        spike_share = float(np.mean(np.concatenate(isolated)))
+    spikes = enough and spike_share > AUTO_SPIKE_SHARE
+    report.update(idle_frames_with_isolated_spike=spike_share)
+
+    def onset_for(k: int) -> tuple[float, str, float, float, list]:
+        acts = activation(k)
+        idle_act = np.concatenate([a[idle] for a, (_, _, idle) in zip(acts, arrays)]) if n_idle else np.zeros(1)
+        peaks = np.array([a[i:j].max() for a, w in zip(acts, windows) for i, j in w])
+        peak_med = float(np.median(peaks)) / scale
+        noise = float(np.percentile(np.maximum(idle_act, 0), 99.9)) / scale if enough else 0.0
+        lo, hi = 0.01, max(0.01, 0.5 * peak_med)
+        onset = min(max(2 * noise, lo), hi, 0.9)
+        why = (
+            "2 x idle activation p99.9"
+            if lo < 2 * noise < hi
+            else f"bounded by {'half the median touch peak' if 2 * noise >= hi else 'the minimum 0.01'} "
+            f"(2 x idle activation p99.9 = {2 * noise:.3g})"
+        )
+        above = [int(np.sum(a[i:j] > onset * scale)) for a, w in zip(acts, windows) for i, j in w]
+        return round(onset, 4), why, noise, peak_med, above
+
+    n_frames = [int(j - i) for w in windows for i, j in w]
+    max_frames = int(max(500, max(n_frames)))
+    tau = 30.0 if drift > max(deadband, 1.0) else 0.0
+
+    def settings(k: int, onset: float, min_frames: int) -> SensationParams:
+        return SensationParams(
+            onset=onset,
+            offset=round(onset / 2, 4),
+            deadband=deadband,
+            min_frames=min_frames,
+            max_frames=max_frames,
+            baseline_tau_s=tau,
+            min_taxels=k,
+            hot_fraction=hot_fraction,
+            floor_quantile=0.5 if enough else None,
+            taxel_floor=base.taxel_floor,
+        )
+
+    # 5. gate and onset, K by the segmentation match
+    if spikes:
+        areas = [int(np.max((f[i:j] > deadband).sum(axis=1))) for f, w in zip(floored, windows) for i, j in w]
+        k_max = max(1, int(np.median(areas)))
+        candidates = _gate_candidates(k_max)
+    else:
+        k_max, candidates = 1, [1]
+    tried = []
+    for k in candidates:
+        if len(tried) >= 3 and max(r["touches_one_contact"] for r in tried[-2:]) < max(
+            r["touches_one_contact"] for r in tried[:-2]
+        ):
+            break  # the match fell on the last two gates: larger ones only lose touches
+        onset, why, noise, peak_med, above = onset_for(k)
+        short = float(np.mean(np.asarray(above) < 3))
+        mf = 2 if spikes and short < 0.1 else 1  # a one-frame contact is a spike where the idle stream has spikes
+        score = segmentation_score(build(streams, settings(k, onset, mf))) if len(candidates) > 1 else None
+        tried.append(
+            {
+                "min_taxels": k,
+                "onset": onset,
+                "onset_rule": why,
+                "idle_activation_p999": noise,
+                "median_touch_peak": peak_med,
+                "min_frames": mf,
+                "touches_shorter_than_3_frames": short,
+                **(
+                    {}
+                    if score is None
+                    else {
+                        "touches_one_contact": score[0],
+                        "touches_without_contact": -score[1],
+                        "contacts_outside_touches": -score[2],
+                    }
+                ),
+            }
+        )
+    best = max(
+        tried,
+        key=lambda r: (
+            r.get("touches_one_contact", 0),
+            -r.get("touches_without_contact", 0),
+            -r.get("contacts_outside_touches", 0),
+            -r["min_taxels"],
+        ),
+    )
+    params = settings(best["min_taxels"], best["onset"], best["min_frames"])
+    report.update(
+        spikes=bool(spikes),
+        gate_candidates=tried,
+        gate_max=k_max,
+        chosen_gate=best,
+        median_touch_peak=best["median_touch_peak"],
+        touches_shorter_than_3_frames=best["touches_shorter_than_3_frames"],
+        longest_touch_frames=max(n_frames),
+        idle_drift_raw=drift,
+        chosen=params.to_dict(),
+    )
+    return params, report
+
+
+def report_lines(report: dict) -> list[str]:
+    """``choose_sensation``'s report as lines for the terminal (what it chose and why)."""
+    p = SensationParams.from_dict(report["chosen"])
+    fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
+    g = report["chosen_gate"]
+    lines = [f"sensation auto: {p.describe()}"]
+    if p.floor_quantile is not None:
+        lines.append(
+            f"  taxel floor: each taxel's median over {report['idle_frames']} idle frames (median floor "
+            f"{fmt(report.get('floor_median_raw'))} raw, largest {fmt(report.get('floor_max_raw'))})"
+        )
+    else:
+        lines.append(f"  taxel floor off: {report['idle_frames']} idle frames are too few to learn it")
+    lines += [
+        f"  dead band {p.deadband:g}: idle noise above the floor, median {fmt(report['noise_median_raw'])} + "
+        f"{AUTO_NOISE_SIGMAS:g} MAD-sigmas ({fmt(report['noise_mad_sigma_raw'])}) raw"
+        + (
+            f" (idle 99th percentile {fmt(report['idle_p99_raw'])} raw: spikes or unlabelled touching, not noise)"
+            if (report["idle_p99_raw"] or 0) > p.deadband
+            else ""
+        ),
+        f"  spikes: {100 * report['idle_frames_with_isolated_spike']:.2f} % of idle frames have an isolated taxel above "
+        f"the default onset ({'spikes' if report['spikes'] else 'no spikes'}: above {100 * AUTO_SPIKE_SHARE:g} % they count)",
+    ]
+    if len(report["gate_candidates"]) > 1:
+        lines.append(
+            "  spatial gate "
+            + str(p.min_taxels)
+            + ": best match with the labelled touches of "
+            + ", ".join(
+                f"K={r['min_taxels']} ({r['touches_one_contact']} one contact / {r['touches_without_contact']} none / "
+                f"{r['contacts_outside_touches']} outside)"
+                for r in report["gate_candidates"]
+            )
+        )
+    else:
+        lines.append("  spatial gate off (no spikes in the idle frames)")
+    lines += [
+        f"  onset {p.onset:g}: {g['onset_rule']} (idle activation p99.9 {fmt(g['idle_activation_p999'])}, median "
+        f"touch peak {fmt(report['median_touch_peak'])}); offset = onset / 2",
+        (
+            f"  hot taxels: {report['hot_taxels']} fire on more than {p.hot_fraction:.3g} of the idle frames (Tukey far "
+            f"outliers of the taxels' shares above the default onset, Q3 {fmt(report['taxel_firing_share_q3'])})"
+            if p.hot_fraction is not None
+            else "  hot taxels: none (no taxel's firing share is a far outlier)"
+        ),
+        f"  min frames {p.min_frames}: {100 * report['touches_shorter_than_3_frames']:.0f} % of labelled touches shorter than "
+        f"3 frames above the onset; max frames {p.max_frames} (longest touch {report['longest_touch_frames']} frames)",
+        f"  baseline tracker {'tau %g s' % p.baseline_tau_s if p.baseline_tau_s else 'off'}: idle level drift "
+        f"{fmt(report['idle_drift_raw'])} raw",
+    ]
+    return lines
