@@ -4,7 +4,9 @@
 ``SessionReader(session_dir)`` reads it back (metadata, status, trials, typed events, recovery).
 The folder layout, topics, schemas and entity tree are documented in docs/recording.md.
 
-Owns: the session folder and its files (``folder``, ``journal``), the Rerun and MCAP writers
+Owns: the session folder and its files (``folder``, ``journal``, ``session_json``), the recorder
+(``session_recorder`` composing ``event_writer``, ``frame_writer``, ``frame_check``, ``session_clock``,
+``segment_recovery``, ``model_attachment``, ``compaction``), the Rerun and MCAP writers
 (``rerun_sink``, ``mcap_sink``, ``schemas``), the readers (``reader``: the folder; ``mcap_read``: one MCAP
 segment; ``rrd_read``: a cut .rrd; ``recovery``: what the records say about each other) and the viewer
 tooling (``viewer``, ``screenshot``).

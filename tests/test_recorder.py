@@ -520,7 +520,7 @@ def _rows(path: Path) -> int:
 def test_an_aborted_close_leaves_the_rrd_streamed_and_the_completing_segment_compacts_it(tmp_path, monkeypatch):
     """Ctrl-C must end at once: an aborted segment is not compacted (it takes ~50 s for a 20-minute
     session); the segment that completes the session compacts it and itself, same data."""
-    import recorder.session_recorder as SR
+    import recorder.compaction as SR
 
     folder = tmp_path / "s"
     rec = SessionRecorder(folder, {"participant": "P07"}, model=DemoModel(), parts=PARTS)
