@@ -610,7 +610,6 @@ def _recorded_trials(args):
     (its contacts in time order, times from the labelled start), grouped by participant."""
     import numpy as np
 
-    from perception.constants import FEATURES
     from sessions.analysis.evaluation.online_adaptation import InOrderTrial
     from sessions.analysis.evaluation import resolve_classes
     from dataclasses import replace
@@ -638,18 +637,9 @@ def _recorded_trials(args):
     kept = np.array([int(table[native.index(t.label)]) >= 0 for t in data.touches], bool)  # labels the mapping keeps
 
     def trials_of(d):
-        out = []
-        for t in (t for t, k in zip(d.touches, kept) if k):
-            X = np.array([c.features(FEATURES) for c in t.contacts]).reshape(-1, len(FEATURES))
-            out.append(
-                InOrderTrial(
-                    str(t.group),
-                    classes[int(table[native.index(t.label)])],
-                    X,
-                    np.array([c.t_end - t.t_start for c in t.contacts]),
-                )
-            )
-        return out
+        return [
+            InOrderTrial.from_touch(t, classes[int(table[native.index(t.label)])]) for t, k in zip(d.touches, kept) if k
+        ]
 
     refit = None
     if spec == "auto" or data.sensation.needs_floor:

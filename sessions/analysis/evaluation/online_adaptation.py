@@ -72,6 +72,14 @@ class InOrderTrial:
     X: np.ndarray
     t_end: np.ndarray
 
+    @classmethod
+    def from_touch(cls, touch, label: str) -> "InOrderTrial":
+        """A recorded labelled touch (``labelled_touches.LabelledTouch``) as a trial: its group the
+        participant, ``label`` its evaluated class, its contacts' ``constants.FEATURES`` in time order
+        and their ends in s from the labelled start."""
+        X = np.array([c.features(FEATURES) for c in touch.contacts]).reshape(-1, len(FEATURES))
+        return cls(str(touch.group), label, X, np.array([c.t_end - touch.t_start for c in touch.contacts]))
+
 
 def run_in_order(
     prior: TouchModel,
