@@ -2,8 +2,10 @@
 
 Each subcommand is a module in ``sessions/commands/`` that defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``. Modules import their heavy dependencies inside
-``run`` so that ``--help`` and light commands start fast. Errors meant for the user
-(``TouchEmotionError``, missing files) are printed as one line, never as a traceback.
+``run`` so that ``--help`` and light commands start fast, and a command line that names a command
+imports and builds only that command's module and options (the others' options can cost a few
+hundred ms of imports: calibrate's defaults come from the evaluation package). Errors meant for the
+user (``TouchEmotionError``, missing files) are printed as one line, never as a traceback.
 """
 
 from __future__ import annotations
@@ -22,10 +24,29 @@ from . import commands as _commands
 PROG = "touch-emotion"
 
 
-def _command_modules():
-    for info in sorted(pkgutil.iter_modules(_commands.__path__), key=lambda m: m.name):
-        if not info.name.startswith("_"):
-            yield importlib.import_module(f"{_commands.__name__}.{info.name}")
+def _command_modules(argv: list[str] | None = None):
+    """Every command module, in name order; only the one ``argv`` names when it names one (its first
+    word that is not an option: the top-level options take no value) and does not ask for the
+    top-level help first. The module of command ``a-b`` is ``a_b.py`` or ``a_b_cmd.py`` (``import``
+    is a keyword); its ``NAME`` must say so."""
+    names = sorted(m.name for m in pkgutil.iter_modules(_commands.__path__) if not m.name.startswith("_"))
+    word = None
+    for arg in argv or ():
+        if arg in ("-h", "--help"):
+            break
+        if not arg.startswith("-"):
+            word = arg
+            break
+    if word is not None:
+        stem = word.replace("-", "_")
+        for name in (stem, f"{stem}_cmd"):
+            if name in names:
+                module = importlib.import_module(f"{_commands.__name__}.{name}")
+                if module.NAME == word:
+                    yield module
+                    return
+    for name in names:
+        yield importlib.import_module(f"{_commands.__name__}.{name}")
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -36,23 +57,30 @@ class _OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _VersionAction(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from perception.version import package_version
+
+        print(f"{PROG} {package_version()}")
+        parser.exit()
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or only of the command ``argv`` names (``_command_modules``)."""
     parser = _OneLineParser(
         prog=PROG,
         description="Bayesian perception of touch on the iCub skin controlling robot emotion; "
         "every session recorded for Rerun/MCAP review.",
     )
-    from perception.version import package_version
-
-    parser.add_argument(
-        "--version",
-        action="version",
-        version=f"{PROG} {package_version()}",
-        help="print the installed version and exit",
-    )
+    parser.add_argument("--version", action=_VersionAction, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in _command_modules():
+    for module in _command_modules(argv):
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
@@ -65,7 +93,8 @@ def error(message: str, code: int = 2) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except TouchEmotionError as exc:
