@@ -6,7 +6,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._options import comma_list, number, protocol_options
+from ._options import protocol_options
+from ._types import comma_list, number
 
 
 def adaptation_from_args(args, model):
@@ -236,7 +237,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
                 file=sys.stderr,
             )
     # before the session folder exists: a refused --sensation auto leaves nothing behind
-    from ._options import sensation_for_recording
+    from ._sensation import sensation_for_recording
 
     sensation_params = sensation_for_recording(
         args,

@@ -14,7 +14,8 @@ FORMATS = {"csv": "audit.csv", "json": "audit.json", "md": "audit.md"}
 
 
 def add_arguments(parser) -> None:
-    from ._options import DeprecatedAlias, names
+    from ._deprecation import DeprecatedAlias
+    from ._types import names
 
     parser.add_argument("session", metavar="SESSION_DIR", help="session folder")
     parser.add_argument(
@@ -67,7 +68,7 @@ def run(args) -> int:
     from sessions.analysis.audit_report import format_listing, write_audit
     from sessions.analysis.reports.writers import json_text, versioned
 
-    from ._options import warn_deprecated
+    from ._deprecation import warn_deprecated
 
     json_file = args.json if isinstance(args.json, str) else None
     if json_file is not None:  # the old --json FILE

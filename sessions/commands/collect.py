@@ -45,14 +45,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="YARP name server for yarp: sources (default: from yarp.conf)",
     )
     add_simulated_arguments(p)
-    from ._options import add_sensation_arguments
+    from ._sensation import add_sensation_arguments
 
     add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 
 
 def build_protocol(args):
-    from ._options import number, protocol_options
+    from ._options import protocol_options
+    from ._types import number
     from sessions.session.protocol import Protocol
 
     kw = protocol_options(

@@ -2,16 +2,9 @@
 
 from __future__ import annotations
 
-from ._options import (
-    DeprecatedAlias,
-    add_label_mapping_argument,
-    add_renamed,
-    add_threshold_argument,
-    at_least,
-    fraction,
-    names,
-    non_negative,
-)
+from ._deprecation import DeprecatedAlias, add_renamed
+from ._options import add_label_mapping_argument, add_threshold_argument
+from ._types import at_least, fraction, names, non_negative
 
 NAME = "evaluate"
 HELP = (
@@ -29,7 +22,7 @@ DATASETS = ("epi-touch", "simulated-population")
 def add_arguments(parser) -> None:
     from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
 
-    from ._options import add_sensation_arguments
+    from ._sensation import add_sensation_arguments
 
     parser.add_argument(
         "--dataset",
@@ -223,7 +216,7 @@ def _from_recordings(args) -> int:
     )
     from sessions.analysis.evaluation.labelled import load_labelled
     from sessions.analysis.evaluation.sensation_search import report_lines
-    from ._options import sensation_from_args, sensation_overrides
+    from ._sensation import sensation_from_args, sensation_overrides
     from ._labelled import label_mapping, print_check
 
     t0 = time.perf_counter()
@@ -516,7 +509,7 @@ def _run_adaptation(args) -> int:
     from perception.constants import FEATURE_SETS
     from perception.errors import ConfigError
     from sessions.analysis.evaluation import online_adaptation as A
-    from ._options import number
+    from ._types import number
 
     if args.dataset == "epi-touch":
         raise ConfigError(
@@ -619,7 +612,7 @@ def _recorded_trials(args):
     from sessions.analysis.evaluation.sensation_search import choose_sensation, learn_floor, training_streams
 
     from ._labelled import label_mapping
-    from ._options import sensation_from_args, sensation_overrides
+    from ._sensation import sensation_from_args, sensation_overrides
 
     spec = sensation_from_args(args) if args.sensation else None
     overrides = sensation_overrides(args) if not args.sensation else None

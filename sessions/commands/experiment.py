@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from ._options import add_renamed, add_threshold_argument, at_least, names, thresholds
+from ._deprecation import add_renamed
+from ._options import add_threshold_argument
+from ._types import at_least, names, thresholds
 
 NAME = "experiment"
 HELP = (

@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 
     add_engine_arguments(parser)
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
-    from ._options import DeprecatedAlias, add_deprecated
+    from ._deprecation import DeprecatedAlias, add_deprecated
 
     add_deprecated(parser, "--workers", "--jobs N", "jobs", metavar="N")
 

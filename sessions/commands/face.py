@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._options import add_renamed
+from ._deprecation import add_renamed
 
 NAME = "face"
 HELP = "render the iCub LED face of an emotion, expression, raw code or touch to a PNG file"

@@ -13,7 +13,9 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ._options import add_renamed, one_line_errors, one_part
+    from ._deprecation import add_renamed
+    from ._options import one_line_errors
+    from ._types import one_part
 
     one_line_errors(p)
     p.add_argument(
@@ -169,7 +171,7 @@ def run(args) -> int:
     from perception.errors import ConfigError
     from perception.population import fit_population, save_population, touch_statistics
     from recorder.folder import file_sha256
-    from ._options import number
+    from ._types import number
 
     seed = number(args.seed, "--seed", int)
     out = Path(args.out)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._options import add_renamed, one_part
+from ._deprecation import add_renamed
+from ._types import one_part
 
 NAME = "import"
 HELP = (
@@ -42,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--allow-unknown-labels", action="store_true", help="accept segment labels other than the four touch classes"
     )
-    from ._options import add_sensation_arguments
+    from ._sensation import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
 
@@ -64,7 +65,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
             print(p, file=sys.stderr)
         print(f"{path}: INVALID ({len(problems)} problems)", file=sys.stderr)
         return 1
-    from ._options import sensation_for_recording
+    from ._sensation import sensation_for_recording
 
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
     if getattr(params, "needs_floor", False) and params.taxel_floor is None:

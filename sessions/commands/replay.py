@@ -23,7 +23,7 @@ def add_arguments(parser) -> None:
         help="feature subset of the model: pressure, duration or both (default: the model's)",
     )
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
-    from ._options import add_sensation_arguments
+    from ._sensation import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
     parser.add_argument(
@@ -66,7 +66,7 @@ def run(args) -> int:
         except ValueError:
             raise ConfigError(f"--threshold must be numbers, got {args.threshold}") from None
     sensation = None
-    from ._options import sensation_for_recording, sensation_overrides
+    from ._sensation import sensation_for_recording, sensation_overrides
 
     if args.sensation or sensation_overrides(args):
         import json
@@ -87,7 +87,7 @@ def run(args) -> int:
             from sessions.sources.recorded import read_recordings
 
             sensation = learn_floor(read_recordings([args.session]), sensation)
-    from ._options import number
+    from ._types import number
 
     adapt = {
         "mode": args.adapt,

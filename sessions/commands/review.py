@@ -22,7 +22,7 @@ def add_arguments(parser) -> None:
         metavar="RRD",
         help="also open the audit recording made by `touch-emotion audit` (default <session_dir>/audit.rrd)",
     )
-    from ._options import add_renamed
+    from ._deprecation import add_renamed
 
     add_renamed(
         parser,

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import argparse
 
+from ._deprecation import add_renamed
 from ._options import (
     add_adapt_arguments,
+    add_order_arguments,
     add_output_arguments,
     add_participant_arguments,
-    add_order_arguments,
-    add_renamed,
-    add_sensation_arguments,
     add_simulated_arguments,
     add_threshold_argument,
     one_line_errors,
 )
+from ._sensation import add_sensation_arguments
 
 NAME = "run"
 HELP = (

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._options import add_renamed, add_threshold_argument, one_line_errors
+from ._deprecation import add_renamed
+from ._options import add_threshold_argument, one_line_errors
 
 NAME = "study"
 HELP = (
@@ -162,7 +163,7 @@ def _init(args) -> int:
     from pathlib import Path
 
     from ._launch import build_protocol
-    from ._options import comma_list
+    from ._types import comma_list
     from sessions.session.study_init import init_study
     from sessions.session.study_participants import Participant, participant_label
 

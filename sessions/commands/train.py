@@ -16,7 +16,8 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_label_mapping_argument, add_model_arguments, add_sensation_arguments
+    from ._options import add_label_mapping_argument, add_model_arguments
+    from ._sensation import add_sensation_arguments
 
     add_model_arguments(
         parser,
@@ -151,7 +152,7 @@ def _from_recordings(args) -> int:
     from sessions.analysis.evaluation.labelled import load_labelled
     from sessions.analysis.evaluation.sensation_search import report_lines
     from ._labelled import fit_labelled_model, label_mapping, print_check
-    from ._options import sensation_from_args, sensation_overrides
+    from ._sensation import sensation_from_args, sensation_overrides
 
     log = sys.stderr if args.json else sys.stdout
     spec = sensation_from_args(args) if args.sensation else None
