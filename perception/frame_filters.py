@@ -155,8 +155,11 @@ class FramePrefilter:
             else:
                 dt = max(0.0, float(t) - float(self.last_t))
                 alpha = 1.0 - math.exp(-dt / p.baseline_tau_s)
-                quiet = x <= self.baseline + (p.deadband + p.onset_raw)
-                self.baseline = np.where(quiet, self.baseline + alpha * (x - self.baseline), self.baseline)
+                step = self.baseline + alpha * (x - self.baseline)
+                if p.baseline_mode == "highpass":  # every taxel: a pressure held still fades
+                    self.baseline = step
+                else:  # only taxels not pressed: a touch never raises its own baseline
+                    self.baseline = np.where(x <= self.baseline + (p.deadband + p.onset_raw), step, self.baseline)
             self.last_t = float(t)
             x = np.maximum(x - self.baseline, 0.0)
         return x

@@ -89,10 +89,11 @@ class _Accumulator:
     #: frames reduced together (a vectorised block costs about what 2-3 single frames would)
     BLOCK = 25
 
-    __slots__ = ("count", "done", "pending", "t", "seq", "a", "q")
+    __slots__ = ("count", "done", "quiet", "pending", "t", "seq", "a", "q")
 
     def __init__(self, capacity: int) -> None:
-        self.count = 0  # frames in the contact
+        self.count = 0  # frames in the contact (with the trailing frames below the offset)
+        self.quiet = 0  # trailing frames at or below the offset (fewer than ``release_frames``)
         self.done = 0  # frames reduced
         self.pending: list[np.ndarray] = []
         self.t = np.zeros(capacity, np.float64)
@@ -207,6 +208,7 @@ class Sensation:
         self.parts = parts
         self.params = params = resolve_rate(params, parts, rate_hz)
         _, self._min_frames, self._max_frames = params.resolved()
+        self._release = int(params.release_frames)
         self._state = {p: _PartState(p, params) for p in parts}
         self._next_index = 0
         # hot-path constants (properties cost a call per frame)
@@ -282,10 +284,15 @@ class Sensation:
             if st.buffer is None:
                 st.buffer = _Accumulator(self._max_frames)
             acc = st.acc = st.buffer
-            acc.count = acc.done = 0
+            acc.count = acc.done = acc.quiet = 0
             acc.pending.clear()
         elif a <= params.offset_raw:
-            return self._close(st, truncated=False)
+            if acc.quiet + 1 >= self._release:
+                return self._close(st, truncated=False)
+            acc.quiet += 1  # held: the frames appended since the last one above the offset
+            a = max(a, 0.0)  # a dip the contact goes on through (release_frames > 1)
+        else:
+            acc.quiet = 0
         i = acc.count
         acc.t[i] = float(t)
         acc.seq[i] = int(frame.seq)
@@ -312,10 +319,10 @@ class Sensation:
 
     def _close(self, st: _PartState, truncated: bool) -> list[Contact]:
         acc, st.acc = st.acc, None
-        if acc is None or acc.count < self._min_frames:
+        if acc is None or acc.count - acc.quiet < self._min_frames:
             return []
         acc.reduce(st.pos, self.params)
-        k = acc.count
+        k = acc.count - acc.quiet  # ends at its last frame above the offset
         contact = _make_contact(
             st.part, self._next_index, acc.t[:k], acc.seq[:k], acc.a[:k], acc.q[:k], truncated, self.params, st.pitch
         )
@@ -368,29 +375,49 @@ def segment(
         pre = FramePrefilter(part, params)
         values = pre.apply_block(values, t)
     idx = np.flatnonzero(layout.taxel)
-    pos = layout.positions[idx].astype(np.float64)
+    pos_xy = layout.positions[idx].astype(np.float64)
     # activation from the raw dtype (float32 -> float64 is exact, so this equals update()'s test)
     taxel_values = values[:, idx]
     a = taxel_values.max(axis=1).astype(np.float64) - params.deadband
-    starts, ends = _runs(a > params.offset_raw)
+    active = a > params.offset_raw
+    starts, ends = _runs(active)
     above_onset = a > params.onset_raw
     _, min_frames, max_frames = params.resolved()
+    release, n = int(params.release_frames), len(a)
+    if release > 1 and len(starts) > 1:
+        # runs of activity separated by fewer than ``release`` quiet frames are one stretch of a
+        # contact (Sensation goes on through such a dip)
+        cut = np.flatnonzero(starts[1:] - ends[:-1] >= release)
+        starts, ends = starts[np.concatenate(([0], cut + 1))], ends[np.concatenate((cut, [len(ends) - 1]))]
     contacts: list[Contact] = []
     index = first_index
-    for s0, e in zip(starts, ends):
-        # a contact starts at the first onset frame of a run of activity (no onset: noise)
-        cand = np.flatnonzero(above_onset[s0:e])
-        if len(cand) == 0:
-            continue
-        s = s0 + int(cand[0])
-        truncated = False
-        if e - s >= max_frames:
-            e, truncated = s + max_frames, True
-        elif e == len(a):
-            truncated = True  # cut by the end of the data (flush)
-        if e - s < min_frames:
-            continue
-        q = _frame_quantities(taxel_values[s:e], pos, params)
-        contacts.append(_make_contact(part, index, t[s:e], seq[s:e], a[s:e], q, truncated, params, layout.pitch))
-        index += 1
+    for g0, g1 in zip(starts, ends):
+        pos = g0
+        while pos < g1:
+            # a contact starts at the first onset frame of a stretch of activity (no onset: noise)
+            cand = np.flatnonzero(above_onset[pos:g1])
+            if len(cand) == 0:
+                break
+            s = pos + int(cand[0])
+            # Sensation also holds up to release - 1 quiet frames after the stretch: max_frames is
+            # reached when its last frame comes before the contact is released or the data end
+            truncated, pos = False, g1
+            if s + max_frames - 1 <= min(g1 + release - 2, n - 1):
+                lit = np.flatnonzero(active[s : s + max_frames])
+                e, truncated = s + int(lit[-1]) + 1, True
+                # then it waits for a frame at or below the offset before a new onset
+                quiet = np.flatnonzero(~active[s + max_frames : g1])
+                pos = s + max_frames + int(quiet[0]) + 1 if len(quiet) else g1
+            else:
+                e = g1
+                truncated = n - g1 < release  # cut by the end of the data (flush)
+            if e - s < min_frames:
+                continue
+            q = _frame_quantities(taxel_values[s:e], pos_xy, params)
+            contacts.append(
+                _make_contact(
+                    part, index, t[s:e], seq[s:e], np.maximum(a[s:e], 0.0), q, truncated, params, layout.pitch
+                )
+            )
+            index += 1
     return contacts

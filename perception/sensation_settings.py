@@ -28,9 +28,10 @@ from .taxel_floor import TaxelFloor
 
 #: Format name and version of a sensation settings file / dict (``SensationParams.to_dict``).
 SENSATION_FORMAT = "touch-emotion/sensation"
-SENSATION_VERSION = 2
-#: Settings versions this software reads (version 1: no spatial gate, no taxel floor).
-SENSATION_READS = (1, 2)
+SENSATION_VERSION = 3
+#: Settings versions this software reads (version 1: no spatial gate, no taxel floor; version 2:
+#: no ``baseline_mode`` / ``release_frames``, i.e. ``"idle"`` / 1).
+SENSATION_READS = (1, 2, 3)
 #: Default contact length limits, s (``SensationParams.min_frames`` / ``max_frames`` None): a
 #: contact shorter than 60 ms is a spike (3 frames at the iCub's 50 Hz), one is cut at 10 s.
 MIN_CONTACT_S = 0.06
@@ -38,6 +39,11 @@ MAX_CONTACT_S = 10.0
 #: Spatial filters: none, or the median of each taxel and its layout neighbours (removes
 #: isolated single-taxel spikes of arrays that are not compensated like skinManager's ports).
 SPIKE_FILTERS: tuple[str, ...] = ("none", "median")
+#: What the baseline tracker follows: ``"idle"`` only taxels that are not pressed (a touch never
+#: raises its own baseline: the resting level of an array that drifts), ``"highpass"`` every taxel,
+#: pressed or not (a pressure held still fades with the time constant: a contact is a change of
+#: pressure, for arrays people lean on or hold while they touch).
+BASELINE_MODES: tuple[str, ...] = ("idle", "highpass")
 
 
 def estimate_rate(t) -> float:
@@ -88,6 +94,17 @@ class SensationParams:
             (a touch does not raise its own baseline), output ``max(0, v - b)``; for arrays whose
             resting level drifts (not compensated like ``*_comp``). The baseline starts at the
             first frame.
+        baseline_mode: ``"idle"`` (default, the tracker above) or ``"highpass"``: the tracker
+            follows every taxel, ``b += (1 - exp(-dt / tau)) * (v - b)`` on every frame, so a
+            pressure held still fades with ``tau`` (a first-order high-pass filter per taxel: a
+            contact is a change of pressure). For arrays that people hold or lean on while they
+            touch (the held pressure would otherwise keep one contact open across many touches).
+            Ignored while ``baseline_tau_s`` is 0.
+        release_frames: how many frames in a row at or below the offset end a contact (hysteresis
+            in time; default 1, the first such frame). With R > 1 a dip of fewer than R frames
+            inside a touch (a sensor that flickers between frames, a stroke passing between
+            taxels) does not split it: the contact goes on through the dip and ends at its last
+            frame above the offset, emitted R - 1 frames later than with R = 1.
     """
 
     onset: float = 0.05
@@ -99,6 +116,8 @@ class SensationParams:
     full_scale: float = COMP_FULL_SCALE
     spike_filter: str = "none"
     baseline_tau_s: float = 0.0
+    baseline_mode: str = "idle"
+    release_frames: int = 1
     min_taxels: int = 1
     floor_quantile: float | None = None
     hot_fraction: float | None = None
@@ -127,6 +146,19 @@ class SensationParams:
             )
         if not (math.isfinite(self.baseline_tau_s) and self.baseline_tau_s >= 0):
             raise ConfigError(f"sensation baseline_tau_s must be >= 0 (0 = off), got {self.baseline_tau_s}")
+        if (
+            isinstance(self.release_frames, bool)
+            or not isinstance(self.release_frames, (int, np.integer))
+            or self.release_frames < 1
+        ):
+            raise ConfigError(
+                f"sensation release_frames must be a whole number >= 1 (1 = end at the first frame below "
+                f"the offset), got {self.release_frames!r}"
+            )
+        if self.baseline_mode not in BASELINE_MODES:
+            raise ConfigError(
+                f"sensation baseline_mode must be one of {', '.join(BASELINE_MODES)}, got {self.baseline_mode!r}"
+            )
         if (
             isinstance(self.min_taxels, bool)
             or not isinstance(self.min_taxels, (int, np.integer))
@@ -251,21 +283,24 @@ class SensationParams:
         data = dict(data)
         data.pop("format", None)
         version = data.pop("version", None)
-        names = set(_V1_FIELDS) if version == 1 else {f.name for f in fields(cls)}
+        names = {f.name for f in fields(cls)}
+        names = (
+            set(_V1_FIELDS) if version == 1 else names - {"baseline_mode", "release_frames"} if version == 2 else names
+        )
         unknown = sorted(set(data) - names)
         if unknown:
             raise ConfigError(
                 f"{source}: unknown sensation setting(s) {', '.join(unknown)}"
-                f"{' for version 1' if version == 1 else ''}; known: {', '.join(sorted(names))}"
+                f"{f' for version {version}' if version in (1, 2) else ''}; known: {', '.join(sorted(names))}"
             )
         ints, optional = (
-            ("min_frames", "max_frames", "min_taxels"),
+            ("min_frames", "max_frames", "min_taxels", "release_frames"),
             ("min_frames", "max_frames", "rate_hz", "floor_quantile", "hot_fraction"),
         )
         try:
             kw = {}
             for k, v in data.items():
-                if k == "spike_filter":
+                if k in ("spike_filter", "baseline_mode"):
                     kw[k] = v
                 elif k == "taxel_floor":
                     kw[k] = None if v is None else TaxelFloor.from_dict(v, source)
@@ -306,7 +341,8 @@ class SensationParams:
         if self.spike_filter != "none":
             extra.append(f"spike filter {self.spike_filter}")
         if self.baseline_tau_s > 0:
-            extra.append(f"baseline tracker tau {self.baseline_tau_s:g} s")
+            mode = ", high-pass: follows pressed taxels too" if self.baseline_mode == "highpass" else ""
+            extra.append(f"baseline tracker tau {self.baseline_tau_s:g} s{mode}")
         if self.needs_floor:
             what = []
             if self.floor_quantile is not None:
@@ -317,6 +353,8 @@ class SensationParams:
             extra.append(f"taxel floor ({', '.join(what)}; {learnt})")
         if self.min_taxels > 1:
             extra.append(f"spatial gate {self.min_taxels} neighbouring taxels")
+        if self.release_frames > 1:
+            extra.append(f"released after {self.release_frames} frames below the offset")
         lo = f"{self.min_frames}" if self.min_frames is not None else f"{MIN_CONTACT_S * 1e3:g} ms"
         hi = f"{self.max_frames}" if self.max_frames is not None else f"{MAX_CONTACT_S:g} s"
         limits = f"min {lo} / max {hi}" + (
@@ -331,7 +369,8 @@ class SensationParams:
         )
 
 
-#: The fields of a version-1 settings file (version 2 added the gate and the taxel floor).
+#: The fields of a version-1 settings file (version 2 added the gate and the taxel floor, version 3
+#: ``baseline_mode`` and ``release_frames``).
 _V1_FIELDS = (
     "onset",
     "offset",

@@ -156,8 +156,8 @@ def test_a_fixed_seed_gives_identical_results(recordings):
     from sessions.analysis.evaluation.calibration import calibrate
 
     streams = _streams(recordings)
-    a = calibrate(streams, n_trials=3, seed=4)
-    b = calibrate(_streams(recordings), n_trials=3, seed=4)
+    a = calibrate(streams, n_trials=3, seed=1)
+    b = calibrate(_streams(recordings), n_trials=3, seed=1)
     da, db = a.to_dict(), b.to_dict()
     for d in (da, db):
         for c in d["candidates"]:

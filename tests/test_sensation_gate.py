@@ -70,14 +70,14 @@ def spiky_grid(seed=0, T=1500, spikes_per_frame=3, resting=None):
     return np.clip(v, 0, 255), np.arange(T) / RATE, touches
 
 
-def test_defaults_are_version_1_behaviour_and_v2_round_trips(tmp_path):
+def test_defaults_are_version_1_behaviour_and_v3_round_trips(tmp_path):
     p = SensationParams()
     assert (p.min_taxels, p.floor_quantile, p.hot_fraction, p.taxel_floor) == (1, None, None, None)
     assert not p.filtered
     v, t, _ = spiky_grid(T=400)
     fitted = fit_taxel_floor(SensationParams(min_taxels=3, floor_quantile=0.5, hot_fraction=0.2), {GRID: v[:100]})
     d = json.loads(json.dumps(fitted.to_dict()))
-    assert d["version"] == 2 and d["min_taxels"] == 3 and len(d["taxel_floor"]["parts"][0]["floor"]) == N
+    assert d["version"] == 3 and d["min_taxels"] == 3 and len(d["taxel_floor"]["parts"][0]["floor"]) == N
     back = SensationParams.from_dict(d)
     assert back == fitted and hash(back) == hash(fitted)  # frozen and hashable, floor included
     f = tmp_path / "s.json"
@@ -268,7 +268,7 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
     )
     assert r.returncode == 0, r.stderr
     meta = json.loads((Path(json.loads(r.stdout)["session_dir"]) / "session.json").read_text())
-    assert meta["sensation"]["version"] == 2
+    assert meta["sensation"]["version"] == 3
     assert SensationParams.from_dict(meta["sensation"]).taxel_floor == sens.taxel_floor
     # bad values and a floor that run cannot learn: one line, no traceback
     for bad, what in [

@@ -86,18 +86,48 @@ def test_baseline_tracker_removes_slow_drift_live_equals_batch():
     same(live(v, t, GRID, params, rate=50.0), tracked)
 
 
+def test_highpass_baseline_splits_touches_made_while_the_array_is_held_live_equals_batch():
+    # someone holds the array (a patch pressed for the whole recording) while tapping elsewhere:
+    # the idle tracker never follows the held patch (it is pressed), so one contact stays open
+    # across every tap; the high-pass tracker lets the held pressure fade and finds each tap
+    T = 1200
+    t = np.arange(T) / 10.0
+    v = np.zeros((T, 64), np.float32)
+    v[50:, 0:3] = 200.0  # held from 5 s on
+    taps = [(300 + 150 * k, 306 + 150 * k) for k in range(5)]
+    for a, b in taps:
+        v[a:b, 44:47] = 150.0
+    idle = SensationParams(baseline_tau_s=5.0, max_frames=2000)
+    assert len(segment(v, t, GRID, idle)) == 1  # the hold, taps and all
+    params = SensationParams(baseline_tau_s=5.0, baseline_mode="highpass", max_frames=2000)
+    tracked = segment(v, t, GRID, params)
+    assert [(c.seq_start, c.seq_end) for c in tracked[1:]] == [(a, b - 1) for a, b in taps]
+    assert tracked[0].seq_start == 50 and tracked[0].seq_end < 300  # the hold's onset, faded
+    same(live(v, t, GRID, params, rate=10.0), tracked)
+
+
 def test_settings_round_trip_versioned_and_checked(tmp_path):
     p = SensationParams(
         onset=0.1, offset=0.04, deadband=5, min_frames=2, rate_hz=10.0, spike_filter="median", baseline_tau_s=30.0
     )
     d = p.to_dict()
-    assert d["format"] == "touch-emotion/sensation" and d["version"] == 2
+    assert d["format"] == "touch-emotion/sensation" and d["version"] == 3
     assert SensationParams.from_dict(json.loads(json.dumps(d))) == p
-    # a version-1 file (no gate, no floor) still reads, as the same settings
-    v1 = {k: v for k, v in d.items() if k not in ("min_taxels", "floor_quantile", "hot_fraction", "taxel_floor")}
+    # a version-2 file (no baseline_mode: the idle tracker) and a version-1 file (no gate, no floor
+    # either) still read, as the same settings
+    v2 = {k: v for k, v in d.items() if k not in ("baseline_mode", "release_frames")}
+    assert SensationParams.from_dict({**v2, "version": 2}) == p
+    with pytest.raises(ConfigError, match="for version 2"):
+        SensationParams.from_dict({**v2, "version": 2, "baseline_mode": "highpass"})
+    v1 = {k: v for k, v in v2.items() if k not in ("min_taxels", "floor_quantile", "hot_fraction", "taxel_floor")}
     assert SensationParams.from_dict({**v1, "version": 1}) == p
     with pytest.raises(ConfigError, match="for version 1"):
         SensationParams.from_dict({**v1, "version": 1, "min_taxels": 2})
+    hp = p.updated(baseline_mode="highpass")
+    assert SensationParams.from_dict(json.loads(json.dumps(hp.to_dict()))) == hp
+    assert "high-pass" in hp.describe() and "high-pass" not in p.describe()
+    with pytest.raises(ConfigError, match="baseline_mode"):
+        SensationParams(baseline_mode="bandpass")
     f = tmp_path / "s.json"
     f.write_text(json.dumps(d))
     assert SensationParams.load(f) == p
@@ -210,3 +240,47 @@ def test_replay_takes_sensation_flags(tmp_path):
     b = json.loads((tmp_path / "b" / "replay.json").read_text())
     assert b["sensation"]["min_frames"] == 500 and b["sensation"]["rate_hz"] == 50.0
     assert b["contacts_segmented"] < a["contacts_segmented"]
+
+
+def test_release_frames_bridge_short_dips_live_equals_batch():
+    # a touch that flickers: every third frame reads nothing (a sensor that drops frames, a
+    # stroke passing between taxels)
+    T = 400
+    t = np.arange(T) / 10.0
+    v = np.zeros((T, 64), np.float32)
+    touches = [(50, 80), (150, 190), (300, 312)]
+    for a, b in touches:
+        v[a:b, 20:24] = 150.0
+        v[a + 2 : b - 1 : 3] = 0.0
+    one = SensationParams(min_frames=1, max_frames=500)
+    assert len(segment(v, t, GRID, one)) > 3 * len(touches)  # each dip splits the touch
+    params = one.updated(release_frames=2)
+    bridged = segment(v, t, GRID, params)
+    assert [(c.seq_start, c.seq_end) for c in bridged] == [(a, b - 1) for a, b in touches]
+    assert [c.duration for c in bridged] == pytest.approx([(b - a) / 10.0 for a, b in touches])
+    same(live(v, t, GRID, params, rate=10.0), bridged)
+
+
+@pytest.mark.parametrize("release", [1, 2, 3, 5])
+def test_release_frames_live_equals_batch_with_truncation_and_the_end_of_the_data(release):
+    rng = np.random.default_rng(release)
+    T = 1500
+    t = np.arange(T) / 20.0
+    # sparse bursts of activity with dips of every length, some running into max_frames, one
+    # still open at the end of the data
+    lengths = rng.integers(1, 20, T)  # runs of activity 1-19 frames long, dips of 1-6 frames
+    gaps = rng.integers(1, 7, T)
+    on = np.zeros(T, bool)
+    k = 0
+    for n, g in zip(lengths, gaps):
+        on[k : k + n] = True
+        k += n + g
+        if k >= T:
+            break
+    on[-3:] = True
+    v = np.where(on[:, None] & (rng.random((T, 64)) < 0.5), rng.uniform(40, 255, (T, 64)), 0.0).astype(np.float32)
+    params = SensationParams(onset=0.3, offset=0.1, min_frames=2, max_frames=12, release_frames=release)
+    batch = segment(v, t, GRID, params)
+    assert len(batch) > 10 and any(c.truncated for c in batch[:-1])
+    same(live(v, t, GRID, params, rate=20.0), batch)
+    assert [c.truncated for c in live(v, t, GRID, params, rate=20.0)] == [c.truncated for c in batch]

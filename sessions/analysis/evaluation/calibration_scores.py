@@ -247,7 +247,7 @@ class Candidate:
                 spike_filter=s.spike_filter,
                 baseline_tau_s=s.baseline_tau_s,
             )
-            for name in ("min_taxels", "floor_quantile", "hot_fraction"):
+            for name in ("baseline_mode", "release_frames", "min_taxels", "floor_quantile", "hot_fraction"):
                 if hasattr(s, name):
                     r[name] = getattr(s, name)
         r["seconds"] = self.seconds

@@ -213,12 +213,26 @@ def _gate_candidates(k_max: int) -> list[int]:
     return out
 
 
-def segmentation_score(data: LabelledData) -> tuple[int, int, int]:
-    """How well contacts match the labelled touches, best first when sorted descending: (touches with
-    exactly one contact, - touches without contact, - contacts outside every touch)."""
+def segmentation_score(data: LabelledData, idle_s) -> dict:
+    """How well contacts match the labelled touches: calibrate's contact match
+    (``calibration_scores.match_scores``: ``one`` - ``missed`` - ``outside``, the false contacts a
+    touch's window would hold at each stream's rate of contacts in its unlabelled time ``idle_s``
+    (S,) s), with the counts behind it (``touches_one_contact``, ``touches_without_contact``,
+    ``contacts_outside_touches``). One score for both searches: ranked by touches with one contact
+    first, a gate that won one more touch with twice the contacts outside (a real grid's unlabelled
+    hugs and grabs) beat one that matched the touches as well without them."""
+    from .calibration_scores import match_scores
+    from .calibration_streams import Touches
+
     per = data.contacts_per_touch
-    idle = sum(int(s.get("idle_contacts", 0)) for s in data.sources)
-    return int(np.sum(per == 1)), -int(np.sum(per == 0)), -idle
+    outside = {i: int(src.get("idle_contacts", 0)) for i, src in enumerate(data.sources)}
+    touches = Touches.of(data.streams, None, idle_s=idle_s)
+    return {
+        **match_scores(per, outside, touches, np.ones(len(per), bool)),
+        "touches_one_contact": int(np.sum(per == 1)),
+        "touches_without_contact": int(np.sum(per == 0)),
+        "contacts_outside_touches": int(sum(outside.values())),
+    }
 
 
 def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
@@ -239,9 +253,10 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
        spatial gate and onset: without spikes no gate (1); with spikes each candidate gate K in
        1, 2, 3, 4, 6, 8, ... up to the median number of taxels above the dead band at the labelled
        touches' fullest frames (``_gate_candidates``) gets an onset (below), the whole data are segmented with
-       it and the K whose contacts match the labelled touches best (``segmentation_score``: most
-       touches with exactly one contact, then fewest without, then fewest outside) is kept (the
-       candidates stop once two in a row match fewer touches than the best before them);
+       it and the K whose contacts match the labelled touches best (``segmentation_score``: calibrate's
+       contact match, touches with one contact - touches without - the false contacts a touch's
+       window would hold; ties: the smaller K) is kept (the candidates stop once two in a row match
+       worse than the best before them);
     5. onset (per K): twice the 99.9th percentile of the idle activation after floor, mask and
        gate, within [0.01, half the median labelled-touch peak after them] (the report says when a
        bound decided); offset = onset / 2;
@@ -258,6 +273,7 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     from perception.frame_filters import fit_taxel_floor, FramePrefilter
 
     arrays = [_full_arrays(s) for s in streams]
+    idle_s = [float(idle.sum()) * (float(np.median(np.diff(t))) if len(t) > 1 else 0.0) for _, t, idle in arrays]
     idx_of = {s.part: np.flatnonzero(taxel_layout(s.part).taxel) for s in streams}
     n_idle = int(sum(idle.sum() for _, _, idle in arrays))
     enough = all(idle.sum() >= 10 for _, _, idle in arrays) and n_idle >= 10
@@ -423,14 +439,12 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
         k_max, candidates = 1, [1]
     tried = []
     for k in candidates:
-        if len(tried) >= 3 and max(r["touches_one_contact"] for r in tried[-2:]) < max(
-            r["touches_one_contact"] for r in tried[:-2]
-        ):
+        if len(tried) >= 3 and max(r["match"] for r in tried[-2:]) < max(r["match"] for r in tried[:-2]):
             break  # the match fell on the last two gates: larger ones only lose touches
         onset, why, noise, peak_med, above = onset_for(k)
         short = float(np.mean(np.asarray(above) < 3))
         mf = 2 if spikes and short < 0.1 else 1  # a one-frame contact is a spike where the idle stream has spikes
-        score = segmentation_score(build(streams, settings(k, onset, mf))) if len(candidates) > 1 else None
+        score = segmentation_score(build(streams, settings(k, onset, mf)), idle_s) if len(candidates) > 1 else None
         tried.append(
             {
                 "min_taxels": k,
@@ -440,25 +454,12 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
                 "median_touch_peak": peak_med,
                 "min_frames": mf,
                 "touches_shorter_than_3_frames": short,
-                **(
-                    {}
-                    if score is None
-                    else {
-                        "touches_one_contact": score[0],
-                        "touches_without_contact": -score[1],
-                        "contacts_outside_touches": -score[2],
-                    }
-                ),
+                **({} if score is None else score),
             }
         )
     best = max(
         tried,
-        key=lambda r: (
-            r.get("touches_one_contact", 0),
-            -r.get("touches_without_contact", 0),
-            -r.get("contacts_outside_touches", 0),
-            -r["min_taxels"],
-        ),
+        key=lambda r: (r.get("match", 0.0), -r["min_taxels"]),
     )
     params = settings(best["min_taxels"], best["onset"], best["min_frames"])
     report.update(
@@ -505,8 +506,8 @@ def report_lines(report: dict) -> list[str]:
             + str(p.min_taxels)
             + ": best match with the labelled touches of "
             + ", ".join(
-                f"K={r['min_taxels']} ({r['touches_one_contact']} one contact / {r['touches_without_contact']} none / "
-                f"{r['contacts_outside_touches']} outside)"
+                f"K={r['min_taxels']} (match {r['match']:.2f}: {r['touches_one_contact']} one contact / "
+                f"{r['touches_without_contact']} none / {r['contacts_outside_touches']} outside)"
                 for r in report["gate_candidates"]
             )
         )
