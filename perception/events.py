@@ -3,7 +3,7 @@
 Small frozen dataclasses holding numpy arrays, one per thing that happens, in the paper's layer
 order: sensation (``SkinFrame``, ``StreamGap``, ``BadFrame``, ``Contact``), perception
 (``PosteriorUpdate``, ``ModelUpdate`` when a session adapts), action (``Decision``, ``FaceChange``) and the protocol around them
-(``SessionStart``, ``TrialStart``, ``TrialEnd``, ``OperatorNote``, ``SessionEnd``). This module
+(``SessionStart``, ``TrialStart``, ``TrialEnd``, ``OperatorNote``, ``OperatorLabel``, ``SessionEnd``). This module
 imports nothing of the project but the constants, so every package can import it without a cycle.
 
 Times are seconds. ``t`` is the source clock (the skin stream's own time base, starting near 0 for a
@@ -430,6 +430,34 @@ class OperatorNote(_Event):
     t: float
     text: str
     author: str = "operator"
+
+
+#: What an operator's live label can say (``OperatorLabel.label``): a touch class, ``"other"`` (the
+#: participant does something that is none of them) or ``"none"`` (nothing: the labelled touch is over).
+OTHER_LABEL, NO_LABEL = "other", "none"
+LIVE_LABELS: tuple[str, ...] = (*TOUCH_CLASSES, OTHER_LABEL, NO_LABEL)
+
+
+@dataclass(frozen=True)
+class OperatorLabel(_Event):
+    """The operator's live label of what the participant does, from source time ``t`` until the
+    next label (``LIVE_LABELS``: a touch class, ``"other"``, or ``"none"`` when the touch is over).
+
+    Attributes:
+        t: source time of the key press, s (the last frame's time when it was taken).
+        label: one of ``LIVE_LABELS``.
+        key: the key pressed (for the record; ``""`` when not from a keyboard).
+        author: who labelled (``"operator"``).
+    """
+
+    t: float
+    label: str
+    key: str = ""
+    author: str = "operator"
+
+    def __post_init__(self):
+        if self.label not in LIVE_LABELS:
+            raise ValueError(f"unknown live label {self.label!r}; known: {', '.join(LIVE_LABELS)}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,7 +10,11 @@ tables, ``audit_recording`` the .rrd).
 
 Which trials are listed: ``forced`` (or undecided) ones, and instructed ones with
 ``decided != instructed``. A trial without an instructed touch has no ground truth and is only
-listed when forced.
+listed when forced, unless the session is labelled (a free session annotated from video, or
+labelled live by the operator): then every decision is scored against the label it overlaps
+(``sessions.analysis.agreement``), a decision against another touch's label is listed as
+misclassified (its label standing for the instruction), and the report's ``agreement`` lists the
+false alarms (decisions on no touch label) and the misses (labelled touches without a decision).
 """
 
 from __future__ import annotations
@@ -97,6 +101,10 @@ class AuditReport:
     notes: list[str] = field(default_factory=list)
     #: source time at session_time 0 (``session.json["t_origin"]``); session_time = t - t_origin
     t_origin: float = 0.0
+    #: a labelled free session's agreement (``sessions.analysis.agreement.agreement_document``), else None
+    agreement: dict[str, Any] | None = None
+    #: the same as ``sessions.analysis.agreement.Agreement`` (the listing's lines)
+    agreement_detail: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -108,6 +116,7 @@ class AuditReport:
             "classes": list(TOUCH_CLASSES),
             "notes": self.notes,
             "trials": [asdict(a) for a in self.audited],
+            **({"agreement": self.agreement} if self.agreement is not None else {}),
         }
 
 
@@ -315,10 +324,29 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
     }
     last = max((int(r["trial"]) for r in s.trials), default=None)
     audited = []
+    labelled = None
+    if not any(r.get("instructed") for r in s.trials):  # nothing instructed: labels may say what was done
+        from .agreement import agreement_document, session_agreement
+
+        labelled = session_agreement(s.path, s.trials, s.reader)
+    scored = {} if labelled is None else {d.trial: d for d in labelled[0].decisions if d.outcome != "false_alarm"}
     for r in s.trials:
+        d = scored.get(int(r["trial"]))
+        if d is not None:  # the label stands for the instruction
+            r = {**r, "instructed": d.label, "correct": d.outcome == "correct"}
         kind = is_flagged(r)
         if kind:
             audited.append(
                 audit_trial(r, kind, s.reader, model, margin, origin, {**limits, "last": int(r["trial"]) == last})
             )
-    return AuditReport(s.session_id, str(s.path), s.status, len(s.trials), audited, list(s.notes), origin)
+    return AuditReport(
+        s.session_id,
+        str(s.path),
+        s.status,
+        len(s.trials),
+        audited,
+        list(s.notes),
+        origin,
+        agreement=None if labelled is None else agreement_document(*labelled),
+        agreement_detail=None if labelled is None else labelled[0],
+    )

@@ -38,6 +38,13 @@ def to_report(rep: AuditReport) -> Report:
         f"`touch-emotion review {rep.path} --audit`."
     )
     r.table("Flagged trials", [a.row() for a in rep.audited])
+    if rep.agreement is not None:
+        from .agreement import agreement_lines
+
+        r.heading("Agreement with the labels")
+        r.para(agreement_lines(rep.agreement_detail)[0])
+        r.table("Every decision against its label", rep.agreement["scored_decisions"])
+        r.table("Labelled touches without a decision (misses)", rep.agreement["missed_windows"])
     for a in rep.audited:
         r.heading(f"Trial {a.trial}: {a.kind}, instructed {a.instructed}, decided {a.decided or 'undecided'}")
         r.para(
@@ -73,6 +80,10 @@ def write_audit(
 def format_listing(rep: AuditReport) -> str:
     """The terminal listing: one block per flagged trial."""
     lines = [f"session {rep.session_id} ({rep.status}): {len(rep.audited)} of {rep.trials_total} trials flagged"]
+    if rep.agreement_detail is not None:
+        from .agreement import agreement_lines
+
+        lines += agreement_lines(rep.agreement_detail)
     for a in rep.audited:
         lines.append(
             f"trial {a.trial:>4} [{a.kind}] threshold {a.threshold:g}: instructed {a.instructed}, "

@@ -28,6 +28,7 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError, RecordingError
 from recorder.folder import COLLECT, JOURNAL, read_session_json
 
+from .agreement import agreement_tables, session_agreement, write_agreement
 from .audit import audit_session
 from .collection import write_collection
 from .parallel import Engine, Task
@@ -392,6 +393,11 @@ def export_one(
         return SessionExport(info, records, files, time.perf_counter() - t0)
     summary = summarise(records)
     reports = "md" in formats or "html" in formats
+    labelled = session_agreement(s.path, s.trials, s.reader)  # a free session's labels (annotated or live)
+    first = []
+    if labelled is not None:
+        info["agreement"] = labelled[0].summary()
+        first = agreement_tables(*labelled)
     # the session's own model to draw (recorder.SessionReader.model), None when it is nowhere
     recorded = s.reader.model(missing_ok=True) if plots_enabled and reports and s.reader is not None else None
     model = None if recorded is None else recorded.model
@@ -407,8 +413,11 @@ def export_one(
         plots_enabled,
         causes,
         per_trial=True,
+        first=first,
         target_accuracy=target_accuracy,
     )
+    if labelled is not None:
+        files += write_agreement(out, *labelled, formats)
     if "parquet" in formats:
         root = out.parent / "parquet"
         prov = provenance_of([info])

@@ -27,6 +27,16 @@ def build_protocol(args, base: dict | None = None):
     from sessions.session.protocol import Protocol
 
     kw = dict(base or {})
+    if getattr(args, "free", False):
+        return free_protocol(args, kw)
+    if (
+        getattr(args, "duration", None) is not None
+        or getattr(args, "session_contacts", None) is not None
+        or getattr(args, "keep_posterior", False)
+    ):
+        from perception.errors import ConfigError
+
+        raise ConfigError("--duration, --session-contacts and --keep-posterior need --free")
     if args.threshold:
         kw["thresholds"] = tuple(number(t, "--threshold") for t in args.threshold)
     kw.update(
@@ -41,6 +51,39 @@ def build_protocol(args, base: dict | None = None):
         )
     )
     return Protocol.from_dict(kw) if base else Protocol(**kw)
+
+
+#: A free session's belief threshold without --threshold: the paper's higher one (fewer wrong faces).
+FREE_DEFAULT_THRESHOLD = 0.9
+
+
+def free_protocol(args, base: dict):
+    """The free-interaction protocol from the options (``run --free``)."""
+    from perception.errors import ConfigError
+    from sessions.session.protocol import Protocol
+
+    if args.threshold and len(args.threshold) != 1:
+        raise ConfigError("--free decides at one belief threshold: give --threshold once")
+    if getattr(args, "trials_per_touch", None) is not None or args.touches is not None or args.order is not None:
+        raise ConfigError("--free instructs nothing: --trials-per-touch, --touches and --order do not apply")
+    if getattr(args, "adapt", "off") not in (None, "off"):
+        raise ConfigError("--adapt is not supported in a free session (nothing instructed to learn from)")
+    threshold = number(args.threshold[0], "--threshold") if args.threshold else FREE_DEFAULT_THRESHOLD
+    kw = {k: v for k, v in base.items() if k not in ("name", "thresholds")}
+    kw.update(
+        protocol_options(
+            args,
+            (
+                ("pause", "inter_trial_pause_s", float),
+                ("max_contacts", "max_contacts", int),
+                ("max_trial_s", "max_trial_s", float),
+                ("duration", "duration_s", float),
+                ("session_contacts", "session_contacts", int),
+            ),
+        )
+    )
+    kw["keep_posterior"] = bool(getattr(args, "keep_posterior", False))
+    return Protocol.free(threshold, **kw)
 
 
 def open_face_sink(port: str | None, yarp_server: str | None):
@@ -225,6 +268,8 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         simulated_participants=args.simulated_participants,
         touches_per_instruction=touches_per_instruction,
         layout=getattr(args, "layout", None),
+        free=protocol.is_free,
+        ambiguous_rate=number(getattr(args, "ambiguous_rate", None), "--ambiguous-rate") or 0.0,
     )
     if src_cfg.get("kind") == "yarp" and src_cfg.get("arrays"):
         # a YARP port announces no frame rate; contact length limits are counted in frames of it

@@ -97,6 +97,7 @@ def run(args) -> int:
             stream_timeout_s=args.stream_timeout,
             min_free_bytes=args.min_free,
             markers=markers,
+            free_limits=plan["free_limits"],
         )
     except BaseException:
         source.close()

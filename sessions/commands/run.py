@@ -48,6 +48,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="touch -> emotion mapping JSON file (default: the paper's)",
     )
+    fr = p.add_argument_group("free interaction (docs/SESSIONS.md)")
+    fr.add_argument(
+        "--free",
+        action="store_true",
+        help="no instructed touches: the participant touches freely, each decision shows its emotion and "
+        "starts a new belief; one --threshold (default 0.9); the session ends by --duration, "
+        "--session-contacts or the operator (e)",
+    )
+    fr.add_argument("--duration", default=None, metavar="S", help="free session length, s of source time")
+    fr.add_argument(
+        "--session-contacts", default=None, metavar="N", help="free session: end after N contacts (default: no cap)"
+    )
+    fr.add_argument(
+        "--keep-posterior",
+        action="store_true",
+        help="free session: a decision's posterior is the prior of the next (default: each starts from the uniform prior)",
+    )
+    fr.add_argument(
+        "--ambiguous-rate",
+        default="0.15",
+        metavar="P",
+        help="free session, simulated participant: share of ambiguous touches (default 0.15)",
+    )
     add_adapt_arguments(p)
     add_simulated_arguments(p)
     f = p.add_argument_group("robot face")

@@ -30,9 +30,9 @@ from sessions.session.control import SessionControl
 from sessions.session.face_relay import FaceRelay
 from sessions.session.metadata import sensation_settings
 from sessions.session.collection_counts import summarise_collection
-from sessions.session.outcome import Outcome, accuracy_by_threshold
+from sessions.session.outcome import Outcome, accuracy_by_threshold, summarise_free
 from sessions.session.protocol import Protocol, TrialSpec
-from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S, SessionRunner
+from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S, FreeLimits, SessionRunner
 from sessions.session.terminal import KeyboardControl
 from sessions.session.warmup import warm_pipeline
 
@@ -138,6 +138,7 @@ def execute(
     stream_timeout_s: float | None = None,
     min_free_bytes: int | None = None,
     markers=None,
+    free_limits: FreeLimits | None = None,
 ) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
@@ -157,7 +158,11 @@ def execute(
     ``labelled``: the recording's labelled trials (``sessions.sources.base.LabelledTrial``): each trial
     then starts and ends with its labelled window instead of the protocol's timing. ``scored``:
     False for an unlabelled recording (no instruction to compare with).
+    ``free_limits``: what is left of a free session (``FreeLimits``; default: the whole protocol's,
+    for a new free session; ``prepare_resume`` gives a resumed one's).
     """
+    if protocol.is_free and free_limits is None:
+        free_limits = FreeLimits.of(protocol)
     controller = EmotionController(mapping)
     source_cfg = metadata.get("source") or {}
     kind = source_cfg.get("kind")
@@ -204,6 +209,9 @@ def execute(
                     flush=True,
                 )
             segment = int(getattr(recorder, "segment", segment))
+            keep_truth = getattr(source, "keep_truth_in", None)
+            if keep_truth is not None:  # a simulated free participant's ground truth, beside the session
+                keep_truth(session_dir)
             if markers is not None:
                 recorder = EventFanout(recorder, [markers])
             runner = SessionRunner(
@@ -225,6 +233,7 @@ def execute(
                 labelled=labelled,
                 stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None else stream_timeout_s,
                 ends_with_source=kind == "recorded",
+                free=free_limits if protocol.is_free else None,
             )
             with KeyboardControl(control):
                 try:
@@ -253,11 +262,18 @@ def execute(
             else protocol.n_trials
         ),
         segment=segment,
-        summary=accuracy_by_threshold(trials, thresholds) if protocol.decides else summarise_collection(trials),
+        summary=(
+            summarise_free(trials, stats)
+            if protocol.is_free
+            else accuracy_by_threshold(trials, thresholds)
+            if protocol.decides
+            else summarise_collection(trials)
+        ),
         collect=not protocol.decides,
-        scored=scored,
+        free=protocol.is_free,
+        scored=scored and not protocol.is_free,
         resumable=kind != "recorded",
-        paper=scored and icub and protocol.decides,
+        paper=scored and icub and protocol.decides and not protocol.is_free,
         realtime=bool(getattr(source, "realtime", source_cfg.get("realtime", False))),
         rate_hz=float(getattr(source, "rate_hz", None) or SKIN_RATE_HZ),
     )

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ
+from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
 from recorder.folder import SESSION_RRD
 from sessions.session.runner import RunStats
 
@@ -50,6 +50,20 @@ def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str,
     }
 
 
+def summarise_free(trials: list[dict[str, Any]], stats: RunStats | None = None) -> dict[str, Any]:
+    """What ``run --free`` prints: decisions per touch (the robot's, nothing instructed), windows that
+    ended undecided, mean contacts per decision and why the session ended."""
+    decided = [r for r in trials if not r.get("forced") and r.get("decided") is not None]
+    by_touch = {c: sum(r["decided"] == c for r in decided) for c in TOUCH_CLASSES}
+    return {
+        "decisions": len(decided),
+        "decided": by_touch,
+        "undecided_windows": len(trials) - len(decided),
+        "mean_contacts": float(np.mean([r["contacts_used"] for r in decided])) if decided else None,
+        "end_reason": getattr(stats, "end_reason", None),
+    }
+
+
 @dataclass
 class Outcome:
     """What ``run_session`` returns to the command (the session folder holds the record)."""
@@ -72,6 +86,8 @@ class Outcome:
     paper: bool = True
     #: a data-collection session (``summary`` is ``summarise_collection``'s: no accuracy)
     collect: bool = False
+    #: a free-interaction session (``summary`` is ``summarise_free``'s: decisions, nothing instructed)
+    free: bool = False
     #: the source's frame rate, Hz (the real-time lag is measured per frame period)
     rate_hz: float = SKIN_RATE_HZ
 
@@ -81,6 +97,8 @@ class Outcome:
         scores = (
             {"protocol": "collect", "collected": s["collected"]}
             if self.collect
+            else {"protocol": "free", **s}
+            if self.free
             else {
                 "accuracy": s["accuracy"],
                 "accuracy_decided": s["accuracy_decided"],
@@ -141,7 +159,17 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
         )
         scored, paper = outcome.scored, outcome.paper
         s = outcome.summary
-        if outcome.collect:
+        if outcome.free:
+            table = Table("decided touch", "decisions")
+            for touch, n in s["decided"].items():
+                table.add_row(touch, str(n))
+            mc = s["mean_contacts"]
+            table.add_row(
+                "all",
+                f"{s['decisions']} ({s['undecided_windows']} windows undecided, "
+                f"{'-' if mc is None else f'{mc:.2f}'} contacts a decision)",
+            )
+        elif outcome.collect:
             table = Table("instructed touch", "touches", "contacts", "without contact", "ended at the time cap")
             for touch, row in s["collected"].items():
                 table.add_row(
@@ -157,7 +185,7 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
                 + ["mean contacts"]
             )
             table = Table(*cols)
-        for th in () if outcome.collect else outcome.thresholds:
+        for th in () if outcome.collect or outcome.free else outcome.thresholds:
             k = f"{float(th):g}"
             acc, dec, paper_acc = s["accuracy"][k], s["accuracy_decided"][k], PAPER_ROBOT_ACCURACY.get(float(th))
             pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
@@ -173,7 +201,12 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
                 )
             )
         con.print(table)
-        if not scored:
+        if outcome.free:
+            con.print(
+                f"free session at threshold {outcome.thresholds[0]:g}: {s['end_reason'] or 'ended'}; label it "
+                f"(touch-emotion annotate {outcome.session_dir} --from FILE) for its agreement (export, audit)"
+            )
+        elif not scored:
             con.print("unscored: the recording has no labels (no instructed touch to compare with)")
         if st.bad_frames or st.gaps:
             con.print(f"bad frames recorded: {st.bad_frames}; stream gaps: {st.gaps}")

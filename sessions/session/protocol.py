@@ -23,6 +23,13 @@ the same plan with one block at ``COLLECT_THRESHOLD`` (1.0: the posterior can ne
 robot never decides): ``trials_per_touch`` touches of each class, each trial one instructed touch
 whose window ends at the operator's "done" key, after ``quiet_s`` seconds without contact once a
 contact has ended, or at ``max_trial_s`` (``sessions.session.trial.CollectTrial``).
+
+The free-interaction protocol (``name="free"``, ``touch-emotion run --free``) instructs nothing:
+the participant touches as they like and the robot perceives continuously at one threshold. Each
+decision (or a belief forced at ``max_contacts`` / ``max_trial_s``) ends one uninstructed "trial"
+(a decision window) and the next starts at once from the uniform prior, or from the last posterior
+with ``keep_posterior`` (the paper's accumulation, carried across touches). The session ends after
+``duration_s`` seconds of source time, after ``session_contacts`` contacts, or by the operator.
 """
 
 from __future__ import annotations
@@ -47,8 +54,11 @@ ORDERS: tuple[str, ...] = ("randomised", "blocked", "counterbalanced")
 DEFAULT_MAX_TRIAL_S: float = 60.0
 #: Pause between the end of a trial and the next instruction (source time, s).
 DEFAULT_INTER_TRIAL_PAUSE_S: float = 0.5
-#: Protocol names: the paper's real-robot protocol (III-B) and data collection (II-B).
-PROTOCOL_NAMES: tuple[str, ...] = ("robot", "collect")
+#: Protocol names: the paper's real-robot protocol (III-B), data collection (II-B) and free interaction.
+PROTOCOL_NAMES: tuple[str, ...] = ("robot", "collect", "free")
+#: The fields only a free session has (``to_dict`` writes them for it alone, so the paper's
+#: protocols record exactly what they did before free sessions existed).
+FREE_FIELDS: tuple[str, ...] = ("duration_s", "session_contacts", "keep_posterior")
 #: The one "threshold" of a collection session: never exceeded (eq. 5 is strict), so no decision.
 COLLECT_THRESHOLD: float = 1.0
 #: A collection trial ends this long (source time, s) after its last contact ended, with none open.
@@ -107,8 +117,14 @@ class Protocol:
         inter_trial_pause_s: pause between trials, s of source time.
         max_contacts: contact cap of a trial.
         max_trial_s: time cap of a trial, s of source time.
-        name: ``"robot"`` (decisions) or ``"collect"`` (labelled touches, no decisions).
+        name: ``"robot"`` (decisions), ``"collect"`` (labelled touches, no decisions) or ``"free"``
+            (no instruction, continuous decisions at ``thresholds[0]``; see module docstring).
         quiet_s: collection only: quiet period that ends a trial, s (0: only "done" or the cap).
+        duration_s: free only: the session's length, s of source time (None: until the operator
+            ends it or the contact cap).
+        session_contacts: free only: the session ends after this many contacts (None: no cap).
+        keep_posterior: free only: a decision's posterior is the prior of the next decision window
+            (default False: each decision starts a new belief from the uniform prior).
     """
 
     trials_per_touch: int = PAPER_TRIALS_PER_TOUCH
@@ -122,6 +138,18 @@ class Protocol:
     max_trial_s: float = DEFAULT_MAX_TRIAL_S
     name: str = "robot"
     quiet_s: float = DEFAULT_QUIET_S
+    duration_s: float | None = None
+    session_contacts: int | None = None
+    keep_posterior: bool = False
+
+    @classmethod
+    def free(cls, threshold: float, **kw) -> Protocol:
+        """The free-interaction protocol at one belief threshold (no instructed touches)."""
+        return cls(thresholds=(threshold,), name="free", inter_trial_pause_s=kw.pop("inter_trial_pause_s", 0.0), **kw)
+
+    @property
+    def is_free(self) -> bool:
+        return self.name == "free"
 
     @classmethod
     def collect(cls, touches_per_class: int = PAPER_TRIALS_PER_TOUCH, **kw) -> Protocol:
@@ -149,7 +177,11 @@ class Protocol:
         recorded = metadata.get("protocol") if isinstance(metadata, dict) else None
         if not isinstance(recorded, dict):
             raise ConfigError("session.json holds no protocol")
-        return cls.from_dict({**recorded, "name": "collect" if session_kind(metadata) == COLLECT else "robot"})
+        if session_kind(metadata) == COLLECT:
+            name = "collect"
+        else:  # a run: the paper's protocol, or free interaction (also a run: the robot decides)
+            name = "free" if recorded.get("name") == "free" else "robot"
+        return cls.from_dict({**recorded, "name": name})
 
     def __post_init__(self):
         object.__setattr__(self, "touches", tuple(self.touches))
@@ -175,6 +207,19 @@ class Protocol:
         else:
             for th in self.thresholds:
                 check_threshold(th)
+        if self.name == "free":
+            if len(self.thresholds) != 1:
+                raise ConfigError("a free session decides at one belief threshold (give one --threshold)")
+            if self.duration_s is not None and not (float(self.duration_s) > 0):
+                raise ConfigError(f"the free session's duration must be > 0 s, not {self.duration_s!r}")
+            if self.session_contacts is not None and (
+                int(self.session_contacts) != self.session_contacts or self.session_contacts < 1
+            ):
+                raise ConfigError(
+                    f"the session's contact cap must be a positive integer, not {self.session_contacts!r}"
+                )
+        elif self.duration_s is not None or self.session_contacts is not None or self.keep_posterior:
+            raise ConfigError("a duration, a session contact cap and keep-posterior are for free sessions only")
         if len(set(self.thresholds)) != len(self.thresholds):
             raise ConfigError("a belief threshold is listed twice")
         if self.order not in ORDERS:
@@ -192,6 +237,8 @@ class Protocol:
 
     @property
     def n_trials(self) -> int:
+        if self.is_free:
+            return 0  # nothing is planned: a decision window per decision
         return self.trials_per_touch * len(self.touches) * len(self.thresholds)
 
     def resolved(self) -> Protocol:
@@ -223,8 +270,11 @@ class Protocol:
         return [touches[i] for i in rng.permutation(plan)]
 
     def trials(self) -> list[TrialSpec]:
-        """The whole plan, trial numbers 1..n_trials, deterministic from the fields."""
+        """The whole plan, trial numbers 1..n_trials, deterministic from the fields (a free session
+        plans none: its decision windows come as the participant touches)."""
         out: list[TrialSpec] = []
+        if self.is_free:
+            return out
         for block, th in enumerate(self.threshold_order()):
             block_index = self.thresholds.index(th)
             for touch in self._block(block_index):
@@ -235,6 +285,9 @@ class Protocol:
         d = asdict(self)
         d["touches"] = list(self.touches)
         d["thresholds"] = list(self.thresholds)
+        if not self.is_free:
+            for k in FREE_FIELDS:
+                del d[k]
         return d
 
     @classmethod

@@ -68,9 +68,10 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
     done = {int(r["trial"]) for r in trials}
     plan = protocol.trials()
     unknown = done - {s.trial for s in plan}
-    if unknown:
+    if unknown and not protocol.is_free:  # a free session plans nothing: its windows are numbered on
         raise SessionError(f"the journal holds trials {sorted(unknown)} that the recorded protocol does not plan")
     remaining = [s for s in plan if s.trial not in done]
+    free = _free_limits(session_dir, protocol, done) if protocol.is_free else None
     try:  # the session's own model, by its recorded SHA-256 (attached, the shipped default, or its file)
         recorded = SessionReader(session_dir).model()
     except ModelFileError as e:
@@ -104,7 +105,23 @@ def prepare_resume(session_dir: Path) -> dict[str, Any]:
         "previous_status": status,
         "mapping": meta.get("emotion_mapping"),
         "adaptation": _resume_adaptation(meta.get("adaptation"), model, trials),
+        "free_limits": free,
     }
+
+
+def _free_limits(session_dir: Path, protocol: Protocol, done: set[int]):
+    """What a free session has left: its duration less the source time its segments ran (each
+    from its first to its last message), its contact cap less the contacts recorded; the
+    decision windows numbered on from the last journalled one."""
+    from recorder import SessionReader
+    from recorder.schemas import TOPIC_CONTACT
+    from sessions.session.runner import FreeLimits
+
+    rep = SessionReader(session_dir).recovery
+    rep = rep() if callable(rep) else rep
+    elapsed = sum(s.t_last - s.t_first for s in rep.segments if s.t_first is not None and s.t_last is not None)
+    contacts = sum(int(s.topics.get(TOPIC_CONTACT, 0)) for s in rep.segments)
+    return FreeLimits.of(protocol, first_trial=max(done, default=0) + 1, elapsed_s=elapsed, contacts=contacts)
 
 
 def _resume_adaptation(entry, model, trials):

@@ -28,6 +28,14 @@ instructed label (no likelihood, posterior, decision or face change) and a trial
 the operator's "done", a quiet period or the time cap (``sessions.session.trial.CollectTrial``), recorded
 as an operator note.
 
+A free session (``Protocol.name == "free"``, ``run --free``) has no plan: ``FreePlan`` gives one
+uninstructed trial (a decision window) after another, each starting at the first frame after the
+previous one ended (its belief from the uniform prior, or from the last posterior with
+``keep_posterior``), until ``FreeLimits`` says the session is over (duration of source time, contact
+cap) or the operator ends it (``SessionControl.request_end``): then the window in progress ends
+undecided (recorded when it saw a contact) and the session completes. The operator's live labels
+(``SessionControl.label``, any session) are recorded as ``OperatorLabel`` events at the current frame's time.
+
 Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGTERM): an abort
 ends the session at once, discards the trial in progress (it is replayed by ``resume``), and
 closes the recorder with status ``aborted`` so the folder stays valid and resumable.
@@ -51,6 +59,7 @@ from perception.events import (
     Contact,
     Decision,
     FaceChange,
+    OperatorLabel,
     OperatorNote,
     PosteriorUpdate,
     SessionEnd,
@@ -110,6 +119,49 @@ def trial_policy(protocol: Protocol):
     return DecidePolicy() if protocol.decides else CollectPolicy()
 
 
+@dataclass(frozen=True)
+class FreeLimits:
+    """What ends one segment of a free session (a resumed segment gets what the earlier ones left).
+
+    Attributes:
+        first_trial: number of the first decision window of this segment (1 for a new session).
+        remaining_s: source time this segment may still run, s, from its first frame (None: no limit).
+        contacts_left: contacts this segment may still find (None: no cap).
+        keep_posterior: a window's last posterior is the prior of the next (``Protocol.keep_posterior``).
+    """
+
+    first_trial: int = 1
+    remaining_s: float | None = None
+    contacts_left: int | None = None
+    keep_posterior: bool = False
+
+    @classmethod
+    def of(cls, protocol: Protocol, first_trial: int = 1, elapsed_s: float = 0.0, contacts: int = 0) -> FreeLimits:
+        """The limits of a free protocol after ``elapsed_s`` seconds and ``contacts`` contacts recorded."""
+        dur, cap = protocol.duration_s, protocol.session_contacts
+        return cls(
+            first_trial=int(first_trial),
+            remaining_s=None if dur is None else max(0.0, float(dur) - float(elapsed_s)),
+            contacts_left=None if cap is None else max(0, int(cap) - int(contacts)),
+            keep_posterior=bool(protocol.keep_posterior),
+        )
+
+
+class FreePlan:
+    """The endless plan of a free session: uninstructed trials (decision windows) numbered on."""
+
+    def __init__(self, threshold: float, first_trial: int = 1):
+        self.threshold, self.next = float(threshold), int(first_trial)
+
+    def __bool__(self) -> bool:
+        return True  # never exhausted: the limits or the operator end a free session
+
+    def pop(self, _index: int = 0) -> TrialSpec:
+        spec = TrialSpec(trial=self.next, threshold=self.threshold, instructed=None)
+        self.next += 1
+        return spec
+
+
 class NullUI:
     """The runner's view hooks; ``sessions.session.terminal.TerminalUI`` draws them, this one does nothing."""
 
@@ -122,6 +174,7 @@ class NullUI:
     def tick(self, t: float) -> None: ...
     def close(self) -> None: ...
     def note(self, text: str) -> None: ...
+    def label(self, label: OperatorLabel) -> None: ...
 
 
 def _int_or(value, default: int) -> int:
@@ -165,6 +218,8 @@ class RunStats:
     #: times a silent live stream paused the session (``--stream-timeout``)
     stream_timeouts: int = 0
     status: str = "running"
+    #: why a free session completed (duration, contact cap, operator)
+    end_reason: str | None = None
     abort_reason: str | None = None
     abort_signal: int | None = None
 
@@ -219,6 +274,8 @@ class SessionRunner:
             trials then follow the recording's labelled windows instead of the protocol's timing.
         policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
             collect labelled touches).
+        free: the ``FreeLimits`` of a free session's segment (``trials`` is then ignored: a
+            ``FreePlan`` gives the decision windows).
     """
 
     def __init__(
@@ -243,8 +300,11 @@ class SessionRunner:
         policy=None,
         stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S,
         ends_with_source: bool = False,
+        free: FreeLimits | None = None,
     ):
         self.source = source
+        self.free = free
+        self._last_posterior: np.ndarray | None = None  # carried across windows with keep_posterior
         #: a replayed recording: its end is the session's natural end (completed), not an interruption
         self.ends_with_source = ends_with_source
         self.stream_timeout_s = stream_timeout_s if stream_timeout_s and stream_timeout_s > 0 else None
@@ -291,7 +351,8 @@ class SessionRunner:
         wall0 = time.perf_counter()
         rec.record(self.session_start)
         self.ui.session_started(self.n_total, self.n_done, self.protocol)
-        pending = list(self.trials)
+        pending = FreePlan(self.protocol.thresholds[0], self.free.first_trial) if self.free else list(self.trials)
+        t_end: float | None = None  # a free session's end, s of source time (set at the first frame)
         trial: Trial | None = None
         next_start_t: float | None = None  # None: start the next trial at the next frame
         status = "completed"
@@ -306,6 +367,9 @@ class SessionRunner:
             while pending or trial is not None:
                 if self.control.aborted:
                     status = "aborted"
+                    break
+                if self.free is not None and self.control.end_requested:
+                    status, st.end_reason = "completed", "ended by the operator"
                     break
                 if self.control.paused:
                     if not was_paused:
@@ -345,6 +409,13 @@ class SessionRunner:
                     rec.record(item)
                     continue
                 frame: SkinFrame = item
+                if self.free is not None:
+                    if t_end is None and self.free.remaining_s is not None:
+                        t_end = _float_or(frame.t, 0.0) + self.free.remaining_s
+                    over = self._free_over(_float_or(frame.t, -math.inf), t_end)
+                    if over is not None:  # this frame is past the session: not recorded
+                        status, st.end_reason = "completed", over
+                        break
                 st.frames += 1
                 try:
                     contacts = self.sensation.update(frame)
@@ -396,6 +467,10 @@ class SessionRunner:
                         decision = trial.force_end(t)  # the labelled window is over: undecided
                 face = self._act(decision, t_take) if decision is not None else None
                 rec.record(frame)
+                for label, key in self.control.take_labels():
+                    mark = OperatorLabel(t=t, label=label, key=key)
+                    rec.record(mark)
+                    self.ui.label(mark)
                 if started is not None:
                     self._face_notes(t)
                     rec.record(started)
@@ -417,6 +492,15 @@ class SessionRunner:
             st.wall_s = time.perf_counter() - wall0
             self._finish(status, trial, bool(pending), t, seq)
         return st
+
+    def _free_over(self, t: float, t_end: float | None) -> str | None:
+        """Why a free session is over at a frame of source time ``t`` (None: it goes on)."""
+        lim = self.free
+        if t_end is not None and t >= t_end:
+            return f"duration {self.protocol.duration_s:g} s reached"
+        if lim.contacts_left is not None and self.stats.contacts >= lim.contacts_left:
+            return f"contact cap {self.protocol.session_contacts} reached"
+        return None
 
     def _on_silence(self, t: float) -> None:
         """No frame for ``stream_timeout_s``: pause the session with a message and a note in the
@@ -447,6 +531,8 @@ class SessionRunner:
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
         """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""
         trial = self.policy.new_trial(self, spec, t, seq)
+        if self.free is not None and self.free.keep_posterior and self._last_posterior is not None:
+            trial.carry(self._last_posterior)
         self._instruct(spec.instructed, spec.trial)
         self.ui.trial_started(spec, self.n_done + self.stats.trials_completed + 1)
         return trial, TrialStart(trial=spec.trial, instructed=spec.instructed, threshold=spec.threshold, t=t, seq=seq)
@@ -477,6 +563,7 @@ class SessionRunner:
         adapt = self.adaptation
         end = trial.end(self.controller.emotion, seq, model_version=adapt.version if adapt is not None else None)
         rec.record(end)
+        self._last_posterior = np.asarray(decision.posterior, dtype=np.float64)
         if adapt is not None:  # after the face and the journal line: learning never delays the robot
             update = adapt.after_trial(end)
             if update is not None:
@@ -484,6 +571,18 @@ class SessionRunner:
         self.stats.trials_completed += 1
         self._instruct(None, None)
         self.ui.trial_ended(end)
+
+    def _end_free(self, trial: Trial | None, t: float, seq: int) -> None:
+        """A free session's end: the window in progress ends undecided (recorded when it saw a
+        contact; an empty one is dropped), and a note says why the session ended."""
+        st = self.stats
+        text = f"free session ended: {st.end_reason or 'the source ended'}"
+        if trial is not None and trial.steps:
+            t_take = time.perf_counter()
+            decision = trial.force_end(t)
+            self._end_trial(trial, decision, self._act(decision, t_take), seq, t_take)
+            text += f"; the window in progress (trial {trial.spec.trial}, {trial.steps} contacts) ended undecided"
+        self.recorder.record(OperatorNote(t=t, text=text, author="system"))
 
     def _finish(self, status: str, trial: Trial | None, unfinished: bool, t: float, seq: int) -> None:
         st, rec = self.stats, self.recorder
@@ -524,6 +623,8 @@ class SessionRunner:
                     status = "completed"
             elif status != "completed":
                 status = "aborted"
+            if status == "completed" and self.free is not None:
+                self._end_free(trial, t, seq)
             if status != "aborted":
                 for contact in self.sensation.flush():
                     st.contacts += 1

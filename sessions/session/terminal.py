@@ -5,7 +5,10 @@ draws a ``rich`` live panel, redrawn at most ``refresh_hz`` times a second so th
 as-fast-as-possible session is not slowed by drawing; elsewhere (a pipe, a log file) it prints one
 line per trial; ``quiet`` prints nothing. ``KeyboardControl`` reads single keys from a terminal's
 stdin: ``p`` or space pauses / resumes, ``q`` aborts (SIGINT/SIGTERM abort too, see the runner),
-``d`` or Enter ends a data-collection trial ("done").
+``d`` or Enter ends a data-collection trial ("done"), ``e`` ends a free session (completed), and
+the label keys (``LABEL_KEYS``: 1-4 the touches in ``TOUCH_CLASSES`` order, 5 other, 0 none) record
+the operator's live label of what the participant does. A free session's panel shows the running
+decisions (the last ``RECENT`` of them, the counts per touch) and the live label instead of a trial plan.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import select
 import sys
 import threading
 import time
+from collections import deque
 
 from rich.console import Console, Group
 from rich.live import Live
@@ -24,8 +28,17 @@ from rich.table import Table
 from rich.text import Text
 
 from perception.constants import TOUCH_CLASSES
+from perception.events import NO_LABEL, OTHER_LABEL
 
 _BAR = 28
+#: The operator's live label keys: the four touches, other, none (the touch is over).
+LABEL_KEYS: dict[str, str] = {
+    **{str(i + 1): c for i, c in enumerate(TOUCH_CLASSES)},
+    "5": OTHER_LABEL,
+    "0": NO_LABEL,
+}
+#: Decisions listed in a free session's panel.
+RECENT = 8
 
 
 def _bar(p: float, threshold: float) -> Text:
@@ -73,6 +86,12 @@ class TerminalUI:
         self.is_paused = False
         self.scores: dict[float, list[int]] = {}  # threshold -> [correct, done, forced]
         self.last = None
+        self.free = False
+        self.duration_s = None
+        self.t = None
+        self.recent: deque = deque(maxlen=RECENT)
+        self.decided = {c: 0 for c in TOUCH_CLASSES}
+        self.live_label = None
         self._live: Live | None = None
         self._drawn = 0.0
 
@@ -80,6 +99,8 @@ class TerminalUI:
     def session_started(self, n_total, n_done, protocol) -> None:
         self.n_total, self.index = n_total, n_done
         self.collecting = not getattr(protocol, "decides", True)
+        self.free = bool(getattr(protocol, "is_free", False))
+        self.duration_s = getattr(protocol, "duration_s", None)
         if self.live_mode:
             self._live = Live(self._render(), console=self.console, auto_refresh=False, transient=False)
             self._live.start()
@@ -103,9 +124,21 @@ class TerminalUI:
         score[1] += 1
         score[2] += bool(end.forced)
         self.last = end
+        if self.free:
+            self.recent.append(end)
+            if end.decided is not None:
+                self.decided[end.decided] = self.decided.get(end.decided, 0) + 1
         if self.quiet:
             return
-        if self._live is None:
+        if self._live is None and self.free:
+            what = f"decided {end.decided}" if end.decided else "undecided"
+            self.console.print(
+                f"decision {end.trial} at {end.t:.1f} s: {what} (confidence {end.confidence:.2f}, "
+                f"{end.contacts_used} contacts)  face {end.emotion}",
+                highlight=False,
+                soft_wrap=True,
+            )
+        elif self._live is None:
             mark = "forced" if end.forced else ("ok" if end.correct else "wrong")
             self.console.print(
                 f"trial {self.index}/{self.n_total}  threshold {end.threshold:g}  instructed {end.instructed}"
@@ -123,7 +156,15 @@ class TerminalUI:
         self._draw(force=True)
 
     def tick(self, t) -> None:
+        self.t = t
         self._draw()
+
+    def label(self, mark) -> None:
+        """The operator's live label (``OperatorLabel``)."""
+        self.live_label = mark
+        if not self.quiet and self._live is None:
+            self.console.print(f"label at {mark.t:.1f} s: {mark.label}", highlight=False)
+        self._draw(force=True)
 
     def note(self, text: str) -> None:
         """One line for the operator outside the progress panel (e.g. what closing is waiting for)."""
@@ -145,7 +186,45 @@ class TerminalUI:
             self._drawn = now
             self._live.update(self._render(), refresh=True)
 
+    def _render_free(self):
+        spec = self.spec
+        clock = "-" if self.t is None else f"{self.t:.1f}"
+        head = Text(
+            f"free session   t {clock}" + (f" / {self.duration_s:g} s" if self.duration_s else " s"), style="bold"
+        )
+        head.append(f"   decisions {sum(self.decided.values())}   contacts in the belief {self.step}")
+        if self.is_paused:
+            head.append("   PAUSED", style="bold yellow")
+        bars = Table.grid(padding=(0, 1))
+        th = spec.threshold if spec else 1.0
+        for name, p in zip(TOUCH_CLASSES, self.probs):
+            bars.add_row(f"{name:>6}", _bar(p, th), f"{p:5.2f}", f"{self.decided.get(name, 0)} decided")
+        recent = Table("window", "t (s)", "decided", "confidence", "contacts", "face", box=None, padding=(0, 1))
+        for end in self.recent:
+            recent.add_row(
+                str(end.trial),
+                f"{end.t:.1f}",
+                end.decided or "-",
+                f"{end.confidence:.2f}",
+                str(end.contacts_used),
+                end.emotion,
+            )
+        face = Text("face: ")
+        face.append(self.emotion, style="bold")
+        mark = self.live_label
+        face.append("   live label: ")
+        face.append("-" if mark is None else f"{mark.label} (since {mark.t:.1f} s)", style="bold magenta")
+        keys = Text(
+            "labels: "
+            + "  ".join(f"{k} {v}" for k, v in LABEL_KEYS.items())
+            + "   e: end session   p / space: pause-resume   q or Ctrl-C: abort (resumable)",
+            style="dim",
+        )
+        return Panel(Group(head, bars, recent, face, keys), title=self.title or "touch-emotion free session")
+
     def _render(self):
+        if self.free:
+            return self._render_free()
         spec = self.spec
         head = Text(f"trial {self.index} of {self.n_total}", style="bold")
         if spec is not None:
@@ -206,6 +285,10 @@ class KeyboardControl:
                 self.control.abort("aborted from the keyboard")
             elif ch in ("d", "\r", "\n"):
                 self.control.request_done()  # a collection trial's "done" (ignored when deciding)
+            elif ch == "e":
+                self.control.request_end()  # a free session's end (ignored by a protocol session)
+            elif ch in LABEL_KEYS:
+                self.control.label(LABEL_KEYS[ch], ch)
 
     def __exit__(self, *exc):
         self._stop.set()

@@ -80,6 +80,14 @@ class Trial:
     def steps(self) -> int:
         return len(self.contacts)
 
+    def carry(self, prior) -> None:
+        """Start from ``prior`` (shape ``(K,)``, a previous window's last posterior) instead of the
+        uniform prior: a free session's ``keep_posterior``, the paper's accumulation across touches."""
+        p = np.asarray(prior, dtype=np.float64)
+        self.prior = p
+        with np.errstate(divide="ignore"):
+            self.belief.log_posterior = np.log(p)
+
     def accepts(self, contact: Contact) -> bool:
         """A contact counts for the trial while it is undecided and only if it began inside it
         (a touch begun in the inter-trial pause is recorded but not observed)."""

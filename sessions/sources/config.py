@@ -18,6 +18,8 @@ def source_config(
     yarp_server: str | None = None,
     simulated_participants: str | None = None,
     touches_per_instruction: int = 0,
+    free: bool = False,
+    ambiguous_rate: float = 0.15,
     layout: str | None = None,
 ) -> dict[str, Any]:
     """The JSON description of a source (kept in the metadata, so ``resume`` can reopen it).
@@ -69,6 +71,9 @@ def source_config(
         }
         if touches_per_instruction:
             cfg["touches_per_instruction"] = int(touches_per_instruction)
+        if free:  # a free session's participant touches unprompted (sessions.sources.simulated_free)
+            cfg["free"] = {"ambiguous_rate": float(ambiguous_rate)}
+            del cfg["wrong_rate"]
         if simulated_participants:
             from perception.population import load_population
             from recorder.folder import file_sha256
@@ -115,6 +120,18 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
                     f"the simulated-participants file {path} changed since the session started (SHA-256 differs)"
                 )
             population = load_population(path)
+        if isinstance(config.get("free"), dict):
+            from sessions.sources.simulated_free import FreeParticipant
+
+            return FreeParticipant(
+                parts=tuple(config["parts"]),
+                seed=config["participant_seed"],
+                realtime=config["realtime"],
+                t0=t0,
+                seq0=seq0,
+                population=population,
+                ambiguous_rate=float(config["free"].get("ambiguous_rate", 0.0)),
+            )
         return SimulatedParticipant(
             parts=tuple(config["parts"]),
             seed=config["participant_seed"],

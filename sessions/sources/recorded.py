@@ -29,7 +29,7 @@ from perception.sensation_settings import SensationParams, estimate_rate
 from recorder import SessionReader
 from recorder.folder import JOURNAL, file_sha256, session_kind
 from .formats import epi_touch
-from .formats.annotations import read_annotation_set, session_annotation_sets
+from .session_labels import annotated_windows, recorded_live_windows, touch_windows
 from .formats.dumper import DumperLog
 from .formats.layout_naming import array_layout_name
 from .formats.reader import load_recording
@@ -213,30 +213,17 @@ def session_span(reader: SessionReader) -> tuple[float, float]:
     return lo, hi
 
 
-def _annotated_windows(path: Path) -> tuple[list[tuple[float, float, str, int]], dict[str, Any]] | None:
-    """A session's stored annotation set as labelled windows, with its provenance; None without one."""
-    sets = session_annotation_sets(path)
-    if not sets:
-        return None
-    if len(sets) > 1:
-        raise ConfigError(
-            f"{path}: several annotation sets ({', '.join(p.stem for p in sets)}); a session is "
-            "labelled by one: move the others out of its annotations/ folder"
-        )
-    doc = read_annotation_set(sets[0])
-    windows = [(a["start"], a["end"], a["label"], k) for k, a in enumerate(doc["annotations"])]
-    return windows, {"name": doc.get("name", sets[0].stem), **(doc.get("provenance") or {})}
-
-
 def _from_session(path: Path, group_by: str | None) -> Recording:
     reader = SessionReader(path)
     meta = reader.metadata
-    annotated = _annotated_windows(path)
+    annotated = annotated_windows(path)
+    trials = [r for r in reader.trials() if r.get("instructed")] if annotated is None else []
+    if annotated is None and not trials:  # nothing instructed (a free session): the operator's live labels
+        annotated = recorded_live_windows(reader)
     if annotated is None:
-        trials = [r for r in reader.trials() if r.get("instructed")]
         windows = sorted((float(r["t_start"]), float(r["t"]), str(r["instructed"]), int(r["trial"])) for r in trials)
     else:
-        windows = annotated[0]
+        windows = touch_windows(annotated[0])  # "other" windows teach no class
     src = meta.get("source") or {}
     parts = tuple(src.get("parts") or ())
     if not parts:

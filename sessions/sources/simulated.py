@@ -221,6 +221,16 @@ class SimulatedParticipant:
         played = self._touch
         if self.wrong_rate > 0 and rng.random() < self.wrong_rate:
             played = str(rng.choice([c for c in TOUCH_CLASSES if c != self._touch]))
+        out = self._touch_chunk(played, rng)
+        self.played.append((self._trial, self._touch, played))
+        self._touches_now += 1
+        self._gap_due = True  # always a gap after a touch: the instruction may change in it
+        return out
+
+    def _touch_chunk(self, played: str, rng, **extra) -> dict[str, np.ndarray]:
+        """One touch of ``played`` on one part (the participant's behaviour: too hard or soft, partial,
+        split; their preferred part), every other part idle meanwhile; ``extra`` scales amplitude /
+        press time on top (``amplitude_factor``, ``press_factor``: an ambiguous touch)."""
         who = self._now
         kwargs = {}
         b = who.behaviour.get(played) if who.behaviour else None
@@ -239,10 +249,9 @@ class SimulatedParticipant:
             part = who.preferred_part
         else:
             part = self.touchable[int(rng.integers(len(self.touchable)))]
+        for key, factor in extra.items():
+            kwargs[key] = kwargs.get(key, 1.0) * factor
         skin = self._skins[part]
         frames = skin.touch(played, lead_in_s=0.0, lead_out_s=0.0, **kwargs)
-        out = {p: (frames if p == part else s.idle(len(frames))) for p, s in self._skins.items()}
-        self.played.append((self._trial, self._touch, played))
-        self._touches_now += 1
-        self._gap_due = True  # always a gap after a touch: the instruction may change in it
-        return out
+        self.last_part = part
+        return {p: (frames if p == part else s.idle(len(frames))) for p, s in self._skins.items()}
