@@ -23,6 +23,7 @@ from perception.events import (
     Decision,
     FaceChange,
     ModelUpdate,
+    OperatorLabel,
     OperatorNote,
     PosteriorUpdate,
     SessionEnd,
@@ -57,6 +58,7 @@ for _cls, _names in {
     StreamGap: ("gap", "gaps", "stream_gap"),
     BadFrame: ("bad_frame", "bad_frames"),
     ModelUpdate: ("model_update", "model_updates"),
+    OperatorLabel: ("label", "labels", "operator_label"),
 }.items():
     KIND_NAMES[_cls.__name__.lower()] = _cls
     for _n in _names:

@@ -35,6 +35,7 @@ from perception.events import (
     Decision,
     FaceChange,
     ModelUpdate,
+    OperatorLabel,
     OperatorNote,
     PosteriorUpdate,
     SessionEnd,
@@ -64,6 +65,8 @@ TOPIC_TRIAL_END = "/protocol/trial_end"
 TOPIC_SESSION_START = "/protocol/session_start"
 TOPIC_SESSION_END = "/protocol/session_end"
 TOPIC_NOTE = "/annotations/notes"
+#: The operator's live labels of what the participant does (perception.events.OperatorLabel).
+TOPIC_LABEL = "/annotations/labels"
 TOPIC_GAP = "/diagnostics/stream_gaps"
 TOPIC_BAD_FRAME = "/diagnostics/bad_frames"
 TOPIC_MODEL_UPDATE = "/perception/model_update"
@@ -518,6 +521,12 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     "OperatorNote": _obj(
         "touch_emotion.OperatorNote", "A note by the operator or the system", {"t": _NUM, "text": _STR, "author": _STR}
     ),
+    "OperatorLabel": _obj(
+        "touch_emotion.OperatorLabel",
+        "The operator's live label of what the participant does, from t until the next label "
+        "(a touch class, 'other', or 'none' when the touch is over)",
+        {"t": _NUM, "label": _STR, "key": _STR, "author": _STR},
+    ),
     "StreamGap": _obj(
         "touch_emotion.StreamGap",
         "Frames lost in a live stream",
@@ -570,10 +579,11 @@ JSON_TOPICS: dict[type, tuple[str, str]] = {
     StreamGap: (TOPIC_GAP, "StreamGap"),
     BadFrame: (TOPIC_BAD_FRAME, "BadFrame"),
     ModelUpdate: (TOPIC_MODEL_UPDATE, "ModelUpdate"),
+    OperatorLabel: (TOPIC_LABEL, "OperatorLabel"),
 }
-#: Channels registered at their first message only (a session that does not adapt has none, so its
-#: MCAP file is what it was before adaptation existed).
-LAZY_TOPICS: frozenset[type] = frozenset({ModelUpdate})
+#: Channels registered at their first message only (a session that does not adapt, or that nobody
+#: labelled live, has none, so its MCAP file is what it was before adaptation and live labels existed).
+LAZY_TOPICS: frozenset[type] = frozenset({ModelUpdate, OperatorLabel})
 TOPIC_TO_CLASS: dict[str, type] = {topic: cls for cls, (topic, _) in JSON_TOPICS.items()}
 
 

@@ -4,7 +4,7 @@ operator's live labels (``perception.events.OperatorLabel`` in its MCAP).
 
 A live label runs from its key press to the next label: a touch key starts a touch's label, the same
 key again or ``none`` ends it, another key switches to that label; the last one ends with the
-recording (its last frame). ``other`` windows are kept (a decision in one is no touch of the four:
+recording (its last message). ``other`` windows are kept (a decision in one is no touch of the four:
 audit and export count it as a false alarm); training leaves them out (``TOUCH_CLASSES`` only).
 Windows are ``(start, end, label, index)`` on the session clock, s, in time order.
 """
@@ -62,9 +62,9 @@ def recorded_live_windows(reader) -> tuple[list[tuple[float, float, str, int]], 
     marks = list(reader.events(kinds=[OperatorLabel]))
     if not marks:
         return None
-    from .recorded import session_span
-
-    t_end = session_span(reader)[1]
+    rep = reader.recovery
+    rep = rep() if callable(rep) else rep
+    t_end = max((s.t_last for s in rep.segments if s.t_last is not None), default=max(m.t for m in marks))
     windows = live_windows(marks, t_end)
     return windows, {"kind": LIVE, "marks": len(marks), "session_id": reader.metadata.get("session_id")}
 
