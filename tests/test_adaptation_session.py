@@ -130,7 +130,9 @@ def test_bad_adaptation_options_are_one_line_errors(tmp_path):
     one_line_error(
         cli("run", "--adapt", "confident", "--adapt-confidence", "1.5", "--out", tmp_path, *SMALL), "--adapt-confidence"
     )
-    one_line_error(cli("run", "--adapt", "supervised", "--adapt-strength", "0", "--out", tmp_path, *SMALL), "kappa0")
+    one_line_error(
+        cli("run", "--adapt", "supervised", "--adapt-strength", "0", "--out", tmp_path, *SMALL), "--adapt-strength"
+    )
     one_line_error(cli("run", "--adapt-strength", "4", "--out", tmp_path, *SMALL), "need --adapt")
 
 

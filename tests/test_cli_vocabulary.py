@@ -101,6 +101,8 @@ RENAMES = [
     ("epi_path", ["evaluate", "--path", "epi"], None, "epi"),  # read as --from epi --dataset epi-touch
     ("csv_file", ["audit", "s", "--csv", "a.csv"], None, "a.csv"),
     ("markdown_file", ["audit", "s", "--markdown", "a.md"], None, "a.md"),
+    ("trials_per_touch", ["collect", "--touches-per-class", "3"], ["collect", "--trials-per-touch", "3"], 3),
+    ("quiet_s", ["collect", "--quiet-s", "0.5"], ["collect", "--idle-s", "0.5"], 0.5),
     (
         "simulated_participants",
         ["run", "--participant-model", "p.json"],
@@ -157,6 +159,22 @@ def test_threshold_is_repeatable_and_takes_a_comma_list_everywhere(dest, argv, v
         (["evaluate", "--target-accuracy", "1.5"], "--target-accuracy"),
         (["experiment", "--threshold", "1.2"], "--threshold"),
         (["import", "d", "--parts", "left_hand,torso"], "one skin part"),
+        (["collect", "--touches-per-class", "2", "--trials-per-touch", "2"], "not allowed with"),
+        # run's numbers are argument types: refused by the parser, naming the option, nothing run
+        (["run", "--trials-per-touch", "0"], "argument --trials-per-touch: must be >= 1"),
+        (["run", "--pause", "-0.5"], "argument --pause: must be >= 0"),
+        (["run", "--pause", "nan"], "argument --pause: expected a finite number"),
+        (["run", "--max-contacts", "two"], "argument --max-contacts: expected an integer"),
+        (["run", "--max-trial-s", "inf"], "argument --max-trial-s: expected a finite number"),
+        (["run", "--participant-index", "-1"], "argument --participant-index: must be >= 0"),
+        (["run", "--seed", "-2"], "argument --seed: must be >= 0"),
+        (["run", "--wrong-rate", "1.5"], "argument --wrong-rate: must be in [0, 1]"),
+        (["run", "--adapt", "confident", "--adapt-confidence", "1"], "argument --adapt-confidence: must be in [0, 1)"),
+        (["run", "--adapt", "supervised", "--adapt-strength", "0"], "argument --adapt-strength: must be > 0"),
+        (["run", "--lsl-markers", "--lsl-markers-wait", "x"], "argument --lsl-markers-wait"),
+        (["collect", "--trials-per-touch", "0"], "argument --trials-per-touch: must be >= 1"),
+        (["collect", "--idle-s", "-1"], "argument --idle-s: must be >= 0"),
+        (["study", "init", "d", "--max-contacts", "0"], "argument --max-contacts: must be >= 1"),
     ],
 )
 def test_conflicting_or_bad_options_are_refused_in_one_line(argv, needle):

@@ -27,7 +27,7 @@ def one_line_error(r, pattern):
 
 def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_path):
     r = cli(
-        "collect", "--touches-per-class", 2, "--seed", 5, "--order", "randomised", "--out", tmp_path, "--json", *SMALL
+        "collect", "--trials-per-touch", 2, "--seed", 5, "--order", "randomised", "--out", tmp_path, "--json", *SMALL
     )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -56,7 +56,7 @@ def test_collect_writes_a_session_folder_whose_labels_are_the_instructions(tmp_p
 
 
 def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp_path):
-    args = ["--touches-per-class", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
+    args = ["--trials-per-touch", 2, "--seed", 9, "--pause", 0, "--order", "blocked", *SMALL]
     proc = subprocess.Popen(
         [sys.executable, "-m", "sessions", "collect", *map(str, args), "--pace", "realtime", "--out", str(tmp_path)],
         cwd=ROOT,
@@ -83,9 +83,9 @@ def test_sigkill_mid_collect_then_resume_gives_exactly_the_remaining_touches(tmp
 @pytest.mark.parametrize(
     "args, pattern",
     [
-        (["--touches-per-class", "0"], "--touches-per-class must be at least 1"),
-        (["--touches-per-class", "many"], "--touches-per-class must be an integer"),
-        (["--quiet-s", "-1"], "quiet period must be >= 0"),
+        (["--trials-per-touch", "0"], "argument --trials-per-touch: must be >= 1"),
+        (["--trials-per-touch", "many"], "argument --trials-per-touch: expected an integer"),
+        (["--idle-s", "-1"], "argument --idle-s: must be >= 0"),
         (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
         (["--participant", "Jane Doe"], "looks like a full name"),
         (["--simulated-participants", "/nonexistent/p.json"], "simulated-participants file not found"),
@@ -193,7 +193,7 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
 
     r = cli(
         "collect",
-        "--touches-per-class",
+        "--trials-per-touch",
         6,
         "--seed",
         21,

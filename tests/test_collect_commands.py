@@ -28,7 +28,7 @@ def folders(tmp_path_factory):
     root = tmp_path_factory.mktemp("sessions")
     out = {}
     for name, args in (
-        ("collect", ["collect", "--touches-per-class", 2, "--seed", 3]),
+        ("collect", ["collect", "--trials-per-touch", 2, "--seed", 3]),
         ("run", ["run", "--trials-per-touch", 1, "--threshold", 0.5, "--seed", 4]),
     ):
         r = cli(*args, *SMALL, "--out", root / name)

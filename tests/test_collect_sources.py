@@ -15,7 +15,7 @@ from tests.fixtures.cli import cli, journal
 ROOT = Path(__file__).resolve().parents[1]
 PART = "left_upper_arm"
 PORT = "/icub/skin/left_arm_comp"
-FAST = ["--quiet-s", "0.3", "--pause", "0.2", "--seed", "7", "--quiet", "--json"]
+FAST = ["--idle-s", "0.3", "--pause", "0.2", "--seed", "7", "--quiet", "--json"]
 
 
 def simulated_frames(seconds=16.0, every=2.5, seed=4):
@@ -65,7 +65,7 @@ def npz_collection(recordings, tmp_path_factory):
     return collect(
         f"recorded:{recordings['npz']}",
         tmp_path_factory.mktemp("npz"),
-        "--touches-per-class",
+        "--trials-per-touch",
         1,
         "--participant",
         "P09",
@@ -79,7 +79,7 @@ def test_collect_from_a_recorded_import_file_and_the_same_frames_as_a_dumper_fol
     from recorder.folder import file_sha256
 
     a = npz_collection
-    b = collect(f"recorded:{recordings['dump']}", tmp_path / "dump", "--touches-per-class", 1, "--participant", "P09")
+    b = collect(f"recorded:{recordings['dump']}", tmp_path / "dump", "--trials-per-touch", 1, "--participant", "P09")
     meta = json.loads((a / "session.json").read_text())
     assert meta["kind"] == "collect" and meta["status"] == "completed"
     assert meta["source"]["kind"] == "recorded" and meta["source"]["name"] == "P09.npz"
@@ -121,7 +121,7 @@ def test_collect_over_a_real_yarp_port_then_train_from_the_pooled_folders(npz_co
                 server.address,
                 "--touches",
                 "hard",
-                "--touches-per-class",
+                "--trials-per-touch",
                 2,
                 "--max-trial-s",
                 8,

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_collect_writes_a_folder_that_train_from_fits(tmp_path):
     r = cli(
         "collect",
-        "--touches-per-class",
+        "--trials-per-touch",
         4,
         "--seed",
         31,

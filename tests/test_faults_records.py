@@ -163,7 +163,7 @@ def test_audit_prints_the_records_disagreements(session, tmp_path):
 
 
 def test_option_errors_name_the_right_option_and_thing(tmp_path):
-    one_line_error(cli("collect", "--touches-per-class", 0, "--out", tmp_path / "c", *SMALL), "--touches-per-class")
+    one_line_error(cli("collect", "--trials-per-touch", 0, "--out", tmp_path / "c", *SMALL), "--trials-per-touch")
     (tmp_path / "empty").mkdir()
     line = one_line_error(
         cli("train", "--from", tmp_path / "empty", "--out", tmp_path / "m.json"), str(tmp_path / "empty")

@@ -95,20 +95,20 @@ def test_run_prints_accuracy_beside_the_paper_and_runs_headless_without_a_displa
 @pytest.mark.parametrize(
     "args, pattern",
     [
-        (["--trials-per-touch", "x"], "--trials-per-touch must be an integer"),
+        (["--trials-per-touch", "x"], "argument --trials-per-touch: expected an integer"),
         (["--order", "sideways"], "unknown order"),
         (["--threshold", "1.5"], "threshold must be in [0, 1)"),
         (["--touches", "hard,tickle"], "unknown touch 'tickle'"),
         (["--participant", "Jane Doe"], "looks like a full name"),
         (["--participant", "jane.doe@example.org"], "e-mail"),
         (["--source", "robot"], "unknown source"),
-        (["--wrong-rate", "2"], "wrong-touch rate"),
+        (["--wrong-rate", "2"], "argument --wrong-rate: must be in [0, 1]"),
         (["--parts", "left_tail"], "unknown skin part"),
         (["--model", "no-such-model.json"], "not found"),
         (["--seed"], "expected one argument"),
-        (["--seed", "1.5"], "--seed must be an integer"),
-        (["--max-trial-s", "0"], "time cap"),
-        (["--participant-seed", "-3"], "--participant-seed must be >= 0"),
+        (["--seed", "1.5"], "argument --seed: expected an integer"),
+        (["--max-trial-s", "0"], "argument --max-trial-s: must be > 0"),
+        (["--participant-seed", "-3"], "argument --participant-seed: must be >= 0"),
     ],
 )
 def test_bad_options_are_one_line_errors(tmp_path, args, pattern):

@@ -262,7 +262,7 @@ def test_collect_study_files_a_collection_session_that_the_summary_leaves_out(tm
         root,
         "--participant",
         "P01",
-        "--touches-per-class",
+        "--trials-per-touch",
         1,
         "--parts",
         "left_upper_arm",

@@ -248,10 +248,6 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     model, model_info = assembly.load_model(getattr(args, "model", None))
     adaptation = adaptation_from_args(args, model) if hasattr(args, "adapt") else None
     participant_seed = number(args.participant_seed, "--participant-seed", int)
-    if participant_seed is not None and participant_seed < 0:
-        from perception.errors import ConfigError
-
-        raise ConfigError("--participant-seed must be >= 0")
     if participant_seed is None:
         participant_seed = session_ids.derive_participant_seed(
             protocol.seed, participant=placement.participant.label if placement is not None else None

@@ -10,7 +10,18 @@ from __future__ import annotations
 import argparse
 
 from ._deprecation import add_deprecated, add_renamed
-from ._types import at_least, feature_set, feature_sets, megabytes, names, number, comma_list, seconds, thresholds
+from ._types import (
+    at_least,
+    bounded,
+    comma_list,
+    feature_set,
+    feature_sets,
+    megabytes,
+    names,
+    number,
+    seconds,
+    thresholds,
+)
 
 
 def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
@@ -142,6 +153,7 @@ def add_simulated_arguments(p: argparse.ArgumentParser):
     )
     s.add_argument(
         "--participant-seed",
+        type=at_least(0),
         default=None,
         metavar="S",
         help="seed of the simulated participant (how hard / how long they touch, their choices); "
@@ -150,6 +162,7 @@ def add_simulated_arguments(p: argparse.ArgumentParser):
     add_simulated_participants_argument(s)
     s.add_argument(
         "--wrong-rate",
+        type=bounded(0.0, 1.0),
         default="0",
         metavar="P",
         help="probability that a simulated touch is not the instructed one (default 0)",
@@ -179,6 +192,7 @@ def add_lsl_markers_argument(g) -> None:
     )
     g.add_argument(
         "--lsl-markers-wait",
+        type=seconds,
         default="10",
         metavar="S",
         help="with --lsl-markers: wait up to S s for a consumer (LabRecorder) before the session starts, "
@@ -243,16 +257,43 @@ def add_order_arguments(g, touches: str, order: str) -> None:
     )
     g.add_argument(
         "--participant-index",
+        type=at_least(0),
         default=None,
         metavar="I",
         help="participant index for --order counterbalanced (default 0)",
     )
     g.add_argument(
         "--seed",
+        type=at_least(0),
         default=None,
         metavar="S",
         help="session seed: trial order and simulated participant (default: random, recorded)",
     )
+
+
+def add_trial_arguments(
+    g,
+    *,
+    per_touch: str = "trials per touch type and threshold (default 20, the paper's)",
+    pause: str = "inter-trial pause, s (default 0.5)",
+    trial_s: str = "time cap of a trial, s (default 60)",
+    contacts: bool = True,
+    default_per_touch: str | None = None,
+    old_per_touch: str | None = None,
+) -> None:
+    """``--trials-per-touch``, ``--pause``, ``--max-contacts`` (``contacts``) and ``--max-trial-s``
+    (run, collect, study init) as typed numbers; ``old_per_touch``: a deprecated spelling of the first."""
+    kw = dict(type=at_least(1), default=default_per_touch, metavar="N", help=per_touch)
+    if old_per_touch:
+        add_renamed(g, "--trials-per-touch", old_per_touch, "trials_per_touch", **kw)
+    else:
+        g.add_argument("--trials-per-touch", **kw)
+    g.add_argument("--pause", type=bounded(0.0), default=None, metavar="S", help=pause)
+    if contacts:
+        g.add_argument(
+            "--max-contacts", type=at_least(1), default=None, metavar="N", help="contact cap of a trial (default 20)"
+        )
+    g.add_argument("--max-trial-s", type=bounded(0.0, low_open=True), default=None, metavar="S", help=trial_s)
 
 
 def add_adapt_arguments(
@@ -270,12 +311,14 @@ def add_adapt_arguments(
     )
     a.add_argument(
         "--adapt-confidence",
+        type=bounded(0.0, 1.0, high_open=True),
         default=None,
         metavar="P",
         help="--adapt confident learns from decisions with confidence above P (default 0.9)",
     )
     a.add_argument(
         "--adapt-strength",
+        type=bounded(0.0, low_open=True),
         default=None,
         metavar="N",
         help="prior strength: pseudo-contacts per class behind the trained mean and covariance "

@@ -13,31 +13,43 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ._deprecation import add_renamed
     from ._options import (
         add_order_arguments,
         add_output_arguments,
         add_participant_arguments,
         add_simulated_arguments,
+        add_trial_arguments,
         one_line_errors,
     )
+    from ._types import bounded
     from sessions.session.protocol import DEFAULT_QUIET_S
 
     one_line_errors(p)
     g = p.add_argument_group("collection")
     add_participant_arguments(g)
-    g.add_argument(
-        "--touches-per-class", default="20", metavar="N", help="instructed touches of each class (default %(default)s)"
+    add_trial_arguments(
+        g,
+        per_touch="trials (instructed touches) of each class (default %(default)s)",
+        pause="pause between touches, s (default 0.5)",
+        trial_s="time cap of one touch's window, s (default 60)",
+        contacts=False,
+        default_per_touch="20",
+        old_per_touch="--touches-per-class",
     )
     add_order_arguments(g, touches="classes to collect", order="order of the instructed touches")
-    g.add_argument("--pause", default=None, metavar="S", help="pause between touches, s (default 0.5)")
-    g.add_argument(
+    add_renamed(
+        g,
+        "--idle-s",
         "--quiet-s",
+        "quiet_s",
+        type=bounded(0.0),
         default=str(DEFAULT_QUIET_S),
         metavar="S",
-        help="a touch's window ends this long after its last contact ended, with no contact open "
+        help="a touch's window ends after S s idle (no contact open) following its last contact "
         "(default %(default)s; 0: only the operator's 'd'/Enter or the time cap end it)",
+        old_kw={"type": bounded(0.0), "why": "--quiet is the progress display's"},
     )
-    g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of one touch's window, s (default 60)")
     g.add_argument(
         "--yarp-server",
         default=None,
@@ -53,19 +65,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def build_protocol(args):
     from ._options import protocol_options
-    from ._types import number
     from sessions.session.protocol import Protocol
 
     kw = protocol_options(
         args,
         (("pause", "inter_trial_pause_s", float), ("max_trial_s", "max_trial_s", float), ("quiet_s", "quiet_s", float)),
     )
-    n = number(args.touches_per_class, "--touches-per-class", int)
-    if n < 1:  # checked here: the protocol would name its own field (trials_per_touch)
-        from perception.errors import ConfigError
-
-        raise ConfigError(f"--touches-per-class must be at least 1, not {n}")
-    return Protocol.collect(n, **kw)
+    return Protocol.collect(args.trials_per_touch, **kw)
 
 
 def run(args) -> int:

@@ -12,6 +12,7 @@ from ._options import (
     add_participant_arguments,
     add_simulated_arguments,
     add_threshold_argument,
+    add_trial_arguments,
     one_line_errors,
 )
 from ._sensation import add_sensation_arguments
@@ -28,16 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("session")
     add_participant_arguments(g)
     add_threshold_argument(g, "default: the paper's 0.3 and 0.9", dest="threshold")
-    g.add_argument(
-        "--trials-per-touch",
-        default=None,
-        metavar="N",
-        help="trials per touch type and threshold (default 20, the paper's)",
-    )
+    add_trial_arguments(g)
     add_order_arguments(g, touches="instructed touch set", order="trial order within each threshold block")
-    g.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
-    g.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
-    g.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
     add_renamed(
         g,

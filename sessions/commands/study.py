@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ._deprecation import add_renamed
-from ._options import add_threshold_argument, one_line_errors
+from ._options import add_threshold_argument, add_trial_arguments, one_line_errors
 
 NAME = "study"
 HELP = (
@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     i.add_argument("study_dir", metavar="DIR", help="the new study folder")
     i.add_argument("--name", default=None, help="the study's name (default: the folder name)")
     add_threshold_argument(i, "default 0.3 and 0.9", dest="threshold")
-    i.add_argument("--trials-per-touch", default=None, metavar="N", help="trials per touch and threshold (default 20)")
+    add_trial_arguments(i)
     i.add_argument(
         "--touches", default=None, metavar="LIST", help="instructed touches (default hard,soft,caress,pinch)"
     )
@@ -36,9 +36,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="randomised|blocked|counterbalanced",
         help="trial order (default counterbalanced: each participant a row of the plan)",
     )
-    i.add_argument("--pause", default=None, metavar="S", help="inter-trial pause, s (default 0.5)")
-    i.add_argument("--max-contacts", default=None, metavar="N", help="contact cap of a trial (default 20)")
-    i.add_argument("--max-trial-s", default=None, metavar="S", help="time cap of a trial, s (default 60)")
     i.add_argument(
         "--participants",
         default=None,
