@@ -16,6 +16,7 @@ from ._options import (
     one_line_errors,
 )
 from ._sensation import add_sensation_arguments
+from ._types import at_least, bounded
 
 NAME = "run"
 HELP = (
@@ -49,9 +50,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "starts a new belief; one --threshold (default 0.9); the session ends by --duration, "
         "--session-contacts or the operator (e)",
     )
-    fr.add_argument("--duration", default=None, metavar="S", help="free session length, s of source time")
     fr.add_argument(
-        "--session-contacts", default=None, metavar="N", help="free session: end after N contacts (default: no cap)"
+        "--duration",
+        type=bounded(0.0, low_open=True),
+        default=None,
+        metavar="S",
+        help="free session length, s of source time",
+    )
+    fr.add_argument(
+        "--session-contacts",
+        type=at_least(1),
+        default=None,
+        metavar="N",
+        help="free session: end after N contacts (default: no cap)",
     )
     fr.add_argument(
         "--keep-posterior",
@@ -60,6 +71,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     fr.add_argument(
         "--ambiguous-rate",
+        type=bounded(0.0, 1.0),
         default="0.15",
         metavar="P",
         help="free session, simulated participant: share of ambiguous touches (default 0.15)",
