@@ -344,3 +344,37 @@ def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold
         0.2
     )
     assert match_scores(counts, {0: 30}, Touches(**base), half)["outside"] == pytest.approx(3.0)
+
+
+def test_the_chosen_segmentation_gets_the_model_with_the_best_inner_one_contact_accuracy(recordings):
+    """After the selection rule, the winner's segmentation keeps its settings and its model is chosen
+    again over every (feature set, covariance) the space holds, by the inner folds' one-contact
+    accuracy: the chosen model is the best-scored one (ties: the earlier pair), it appears among the
+    search's candidates with live scores of its own, and only the search's touches are looked at."""
+    from sessions.analysis.evaluation.calibration import search, space_models
+    from sessions.analysis.evaluation.calibration_space import SearchSpace
+    from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
+
+    cache = StreamCache(_streams(recordings))
+    touches = Touches.of(cache.streams, None, idle_s=cache.idle_seconds())
+    frames, windows = cache.frames, [s.windows for s in cache.streams]
+    space = SearchSpace.from_data(
+        frames, windows, default_sensation(cache.streams), ("duration", "both", "all"), ("ml", "oas")
+    )
+    assert space_models(space) == [(fs, cov) for fs in ("duration", "both", "all") for cov in ("ml", "oas")]
+    units = touches.group != "p3"
+    kw = dict(label="t", n_trials=3, seed=0, thresholds=(0.9,), max_contacts=20)
+    res = search(cache, touches, space, units, **kw)
+    c = res.chosen
+    scores = c.model_scores
+    assert sorted(scores) == sorted(f"{fs}/{cov}" for fs, cov in space_models(space))
+    assert all(0.0 <= v <= 1.0 for v in scores.values())
+    best = max(scores.values())
+    assert f"{c.feature_set}/{c.covariance}" == next(k for k, v in scores.items() if v == best)
+    assert c in res.candidates and c.chosen and sum(x.chosen for x in res.candidates) == 1
+    assert c.live["0.9"]["trials"] > 0
+    # the held-out participant's labels do not move the choice: p3's touches relabelled, same result
+    shuffled = Touches(**{**touches.__dict__, "cls": np.where(units, touches.cls, (touches.cls + 1) % 4)})
+    again = search(cache, shuffled, space, units, **kw).chosen
+    assert (again.feature_set, again.covariance, again.model_scores) == (c.feature_set, c.covariance, scores)

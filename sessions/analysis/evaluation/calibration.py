@@ -21,7 +21,13 @@ best inner score is mostly luck, measured: all seven feature sets scored 76.6 % 
 52.4 % held out on two sittings), and among those the simplest model (fewest features), then the
 highest live accuracy; ties go to fewer contacts per decision, then fewer forced trials, then the
 higher match, then the earlier candidate. Optuna's multi-objective TPE sampler (fixed seed) proposes the candidates, maximising
-(match, accuracy) together; the rule above picks from everything it tried.
+(match, accuracy) together; the rule above picks from everything it tried. The winner's segmentation
+then keeps its settings, and its model (feature set x covariance) is chosen again among every pair
+the space holds, on that one segmentation, by the one-contact class-balanced accuracy over every inner
+held-out contact (``rechoose_model``, ``selection.choose_model``): each candidate carries one model
+drawn with its settings, so the models were compared across segmentations and by a few dozen trials
+each (measured on the realistic arrays: the outer folds' picks ranged over five feature sets and
+lost 8.6 points to the best model set by hand).
 
 **Nesting**: the outer loop leaves one group out (stratified folds without groups); for each outer
 fold a whole search runs on the remaining groups only (any fitted state, e.g. the per-taxel noise
@@ -59,6 +65,7 @@ from .calibration_scores import (
     split_trials,
 )
 from .calibration_space import SearchSpace
+from .selection import candidates as model_candidates, choose_model
 from .calibration_streams import StreamCache, Touches, fitted, segmented
 
 #: Default belief thresholds of the search and of the estimate (``--threshold``).
@@ -143,7 +150,71 @@ def search(
     study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
     study.optimize(objective, n_trials=int(n_trials), catch=())
     chosen = choose(candidates, tolerance)
+    chosen = rechoose_model(chosen, cache, touches, space, units, streams, folds, thresholds, max_contacts)
+    if chosen not in candidates:
+        candidates.append(chosen)
     return SearchResult(label, units, candidates, chosen, fold_kind)
+
+
+def space_models(space: SearchSpace) -> list[tuple[str, str | None]]:
+    """The (feature set, covariance) pairs the space searches, in ``selection.candidates`` order."""
+    dims = {d.name: d.choices for d in space.dims}
+    return model_candidates(dims.get("feature_set", ("both",)), dims.get("covariance", (None,)))
+
+
+def rechoose_model(
+    chosen: Candidate,
+    cache: StreamCache,
+    touches: Touches,
+    space: SearchSpace,
+    units: np.ndarray,
+    streams: list[int],
+    folds: np.ndarray,
+    thresholds,
+    max_contacts: int,
+) -> Candidate:
+    """The chosen candidate's segmentation with its model (feature set x covariance) chosen again over
+    every pair the space holds, by ``selection.choose_model`` on the search's inner folds (one-contact
+    class-balanced accuracy over every inner held-out contact). A candidate carries one model drawn
+    with its settings, so the models were compared across different segmentations and by a few dozen
+    trials each; on one segmentation and every contact the choice is far less noisy. Returns
+    ``chosen`` itself (its ``model_scores`` filled) when it keeps its model, else a new ``Candidate``
+    (``model_from``: the candidate it came from) with its live scores measured on the same folds."""
+    t0 = time.perf_counter()
+    X, owner, _, _ = segmented(cache, touches, streams, fitted(chosen.sensation, cache, streams))
+    c_cls = touches.cls[owner] if len(owner) else np.zeros(0, np.int64)
+    keep = units[owner] & (c_cls >= 0) & (folds[owner] >= 0) if len(owner) else np.zeros(0, bool)
+    if len(set(c_cls[keep].tolist())) < 2 or len(np.unique(folds[owner][keep])) < 2:
+        return chosen
+    fs, cov, scores = choose_model(
+        X[keep], c_cls[keep], owner[keep], len(touches.classes), folds=folds[owner][keep], models=space_models(space)
+    )
+    chosen.model_scores = scores
+    if (fs, cov) == (chosen.feature_set, chosen.covariance):
+        return chosen
+    parts = [
+        split_trials(
+            X, owner, touches, units & (folds != f) & (folds >= 0), folds == f, fs, cov, thresholds, max_contacts
+        )
+        for f in np.unique(folds[folds >= 0])
+    ]
+    chosen.chosen = False
+    params = {**chosen.params, "feature_set": fs, **({"covariance": cov} if cov is not None else {})}
+    return Candidate(
+        chosen.search,
+        chosen.number,
+        params,
+        chosen.sensation,
+        fs,
+        cov,
+        chosen.match,
+        live_summary(pool(parts), thresholds),
+        time.perf_counter() - t0,
+        chosen=True,
+        eligible=True,
+        model_scores=scores,
+        model_from=chosen.number,
+    )
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,9 @@ SELECTION_RULE = (
     "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
     "within one standard error of the best (one-standard-error rule); among those the fewest "
     "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
-    "higher match, earlier candidate"
+    "higher match, earlier candidate; then, on that candidate's segmentation, the model (feature set x "
+    "covariance) chosen again among all the space holds by the one-contact class-balanced accuracy over "
+    "every inner held-out contact (ties: fewer features, then ml)"
 )
 
 
@@ -192,6 +194,11 @@ class Candidate:
     error: str = ""
     chosen: bool = False
     eligible: bool = False
+    #: ``calibration.rechoose_model``: the inner one-contact accuracy of every model on this candidate's
+    #: segmentation ({"<set>/<cov>": accuracy}); ``model_from``: the candidate whose settings it took
+    #: with the model chosen again (None: a candidate the sampler proposed)
+    model_scores: dict | None = None
+    model_from: int | None = None
 
     @property
     def accuracy(self) -> float:
@@ -226,6 +233,7 @@ class Candidate:
             "candidate": self.number,
             "chosen": self.chosen,
             "eligible": self.eligible,
+            "model_from": "" if self.model_from is None else self.model_from,
             "feature_set": self.feature_set,
             "covariance": self.covariance or "",
             "one": self.match.get("one"),
@@ -268,6 +276,8 @@ class Candidate:
             "error": self.error,
             "chosen": self.chosen,
             "eligible": self.eligible,
+            "model_scores": self.model_scores,
+            "model_from": self.model_from,
         }
 
 

@@ -1,11 +1,14 @@
-"""Choosing a feature set and covariance estimator inside a training fold (``evaluate --features
-auto``): the outer test touches are never seen by the choice.
+"""Choosing a feature set and covariance estimator on training contacts only: inside each training
+fold of ``evaluate --features auto``, and inside each search of ``calibrate`` (the model of the chosen
+segmentation); the test touches are never seen by the choice.
 
-The candidates are every ``constants.FEATURE_SETS`` entry x ``perception.model.COVARIANCES``. Each
-is scored by an inner stratified k-fold over the *training* touches (every contact goes with its
-touch): the class-balanced accuracy of the one-contact Gaussian decision on the inner held-out
-contacts. The best score wins; ties go to the earlier candidate (fewer features first, then ml),
-so the choice is deterministic.
+The candidates are every ``constants.FEATURE_SETS`` entry x ``perception.model.COVARIANCES`` (or the
+ones given). Each is scored by inner folds over the *training* touches (every contact goes with its
+touch; ``evaluate``: stratified k-fold, ``calibrate``: its search's inner folds): the class-balanced
+accuracy of the one-contact Gaussian decision on the inner held-out contacts. Every held-out contact
+counts (many more units than the trials of a threshold protocol, so the least noisy of the
+accuracies at hand). The best score wins; ties go to the earlier candidate (fewer features first,
+then ml), so the choice is deterministic.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from perception.constants import FEATURE_SETS, FEATURES
+from perception.errors import BadInputError, ConfigError
 from perception.model import COVARIANCES, TouchModel
 
 from .folds import stratified_folds
@@ -22,15 +26,27 @@ from .scores import balanced_accuracy
 INNER_FOLDS = 3
 
 
-def candidates() -> list[tuple[str, str]]:
-    """(feature set, covariance) pairs in tie-break order: fewer features first, then ``COVARIANCES`` order."""
-    sets = sorted(FEATURE_SETS, key=lambda fs: (len(FEATURE_SETS[fs]), list(FEATURE_SETS).index(fs)))
-    return [(fs, cov) for fs in sets for cov in COVARIANCES]
+def candidates(feature_sets=None, covariances=None) -> list[tuple[str, str | None]]:
+    """(feature set, covariance) pairs in tie-break order: fewer features first, then ``COVARIANCES``
+    order (``feature_sets`` / ``covariances``: restrict them; a covariance None is the model's default)."""
+    names = list(FEATURE_SETS) if feature_sets is None else list(feature_sets)
+    sets = sorted(names, key=lambda fs: (len(FEATURE_SETS[fs]), list(FEATURE_SETS).index(fs)))
+    covs = tuple(COVARIANCES) if covariances is None else tuple(covariances)
+    return [(fs, cov) for fs in sets for cov in covs]
 
 
 def choose_model(
-    X, y, touch, k: int, *, regularisation: float = 1e-3, seed: int = 0, n_folds: int = INNER_FOLDS
-) -> tuple[str, str, dict[str, float]]:
+    X,
+    y,
+    touch,
+    k: int,
+    *,
+    regularisation: float = 1e-3,
+    seed: int = 0,
+    n_folds: int = INNER_FOLDS,
+    folds=None,
+    models=None,
+) -> tuple[str, str | None, dict[str, float]]:
     """The best (feature set, covariance) on training contacts by inner cross-validation.
 
     Args:
@@ -38,29 +54,39 @@ def choose_model(
         y: shape ``(M,)`` int class of each contact (0..k-1).
         touch: shape ``(M,)`` the touch each contact belongs to (inner folds split touches).
         k: number of classes.
+        folds: shape ``(M,)`` int inner fold of each contact (all contacts of a touch in one fold);
+            default ``n_folds`` stratified folds over the touches (``seed``).
+        models: the (feature set, covariance) pairs to score, in tie-break order (default ``candidates()``).
 
     Returns ``(feature_set, covariance, scores)`` with ``scores["<set>/<cov>"]`` the inner
     balanced accuracy of every candidate.
     """
     X, y, touch = np.asarray(X, float), np.asarray(y, np.int64), np.asarray(touch)
-    units, first = np.unique(touch, return_index=True)
-    unit_fold = stratified_folds(y[first], n_folds, seed, strict=False)
-    fold = unit_fold[np.searchsorted(units, touch)]
+    if folds is None:
+        units, first = np.unique(touch, return_index=True)
+        unit_fold = stratified_folds(y[first], n_folds, seed, strict=False)
+        fold = unit_fold[np.searchsorted(units, touch)]
+    else:
+        fold = np.asarray(folds, np.int64)
     scores: dict[str, float] = {}
-    for fs, cov in candidates():
+    pairs = list(models) if models is not None else candidates()
+    for fs, cov in pairs:
         cols = [FEATURES.index(f) for f in FEATURE_SETS[fs]]
         pred = np.full(len(y), -1)
-        for f in range(n_folds):
+        for f in np.unique(fold):
             tr, te = fold != f, fold == f
             present = np.flatnonzero(np.bincount(y[tr], minlength=k) > 0)
             if len(present) < 2 or not te.any():
                 continue
             index = {c: i for i, c in enumerate(present)}
-            model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(map(str, present)), cov).fit(
-                X[tr][:, cols], np.array([index[c] for c in y[tr]])
-            )
+            kw = {} if cov is None else {"covariance": cov}
+            try:
+                model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(map(str, present)), **kw).fit(
+                    X[tr][:, cols], np.array([index[c] for c in y[tr]])
+                )
+            except (BadInputError, ConfigError, np.linalg.LinAlgError):
+                continue  # no model on this fold: its contacts stay unpredicted (wrong)
             pred[te] = present[np.argmax(model.log_likelihood(X[te][:, cols]), axis=1)]
         scores[f"{fs}/{cov}"] = balanced_accuracy(y, pred, k)
     best = max(scores, key=lambda key: scores[key])  # the first of equal scores: candidates() order
-    fs, cov = best.split("/")
-    return fs, cov, scores
+    return (*pairs[list(scores).index(best)], scores)
