@@ -283,34 +283,46 @@ def test_batch_filtering_with_the_baseline_tracker_is_the_frame_by_frame_filter(
     np.testing.assert_array_equal(FramePrefilter("calib5x5", p).apply_block(v, t, chunk=64), frame_by_frame)
 
 
-def test_selection_takes_the_simplest_model_within_one_standard_error_of_the_best():
-    """The one-standard-error rule: a 16-feature model 4 points ahead on 40 trials (SE 6.3 points)
-    loses to the 2-feature one; a 2-feature model 10 points behind is not within reach; a candidate
-    outside the match tolerance never competes."""
+def test_selection_takes_the_best_segmentation_and_model_pair_by_one_contact_accuracy():
+    """The rule: candidates outside the match tolerance never compete; on each eligible segmentation
+    (distinct settings) every model is scored once, and the best (segmentation, model) pair wins,
+    whatever model the sampler drew with those settings and whatever its live accuracy; equal scores
+    go to the earlier candidate, then to the earlier model (fewer features)."""
+    from perception.sensation_settings import SensationParams
     from sessions.analysis.evaluation.calibration_scores import Candidate, choose
 
-    def cand(number, feature_set, accuracy, match=0.8, trials=40):
+    def cand(number, sens, feature_set, accuracy, match=0.8):
         live = {
-            "0.9": {
-                "balanced_accuracy": accuracy,
-                "trials": trials,
-                "contacts_per_decision": 1.5,
-                "forced_fraction": 0.0,
-            }
+            "0.9": {"balanced_accuracy": accuracy, "trials": 40, "contacts_per_decision": 1.5, "forced_fraction": 0.0}
         }
-        return Candidate("final", number, {}, None, feature_set, "ml", {"match": match}, live, 0.0)
+        return Candidate("final", number, {}, sens, feature_set, "ml", {"match": match}, live, 0.0)
 
-    rich, simple, weak, unmatched = (
-        cand(0, "all", 0.80),
-        cand(1, "both", 0.76),
-        cand(2, "pressure", 0.70),
-        cand(3, "duration", 0.79, match=0.5),
-    )
-    assert choose([rich, simple, weak, unmatched], tolerance=0.1) is simple
-    assert simple.chosen and rich.eligible and not weak.eligible and not unmatched.eligible
-    # with many trials the SE shrinks to 2 points: the 4-point lead of the rich model is real
-    many = [cand(0, "all", 0.80, trials=400), cand(1, "both", 0.76, trials=400)]
-    assert choose(many, tolerance=0.1) is many[0]
+    a, b, c = SensationParams(onset=0.1), SensationParams(onset=0.2), SensationParams(onset=0.3)
+    table = {
+        a: [(("both", "ml"), 0.70), (("all", "ml"), 0.74)],
+        b: [(("both", "ml"), 0.72), (("all", "oas"), 0.81)],
+        c: [(("both", "ml"), 0.99), (("all", "ml"), 0.99)],
+    }
+    calls = []
+
+    def scores(sens):
+        calls.append(sens)
+        return table[sens]
+
+    cands = [
+        cand(0, a, "all", 0.95),
+        cand(1, b, "both", 0.60),
+        cand(2, b, "all", 0.50),
+        cand(3, c, "both", 0.9, match=0.5),
+    ]
+    winner, fs, cov = choose(cands, tolerance=0.1, model_scores=scores)
+    assert (winner, fs, cov) == (cands[1], "all", "oas")  # b's segmentation with all/oas, drawn by no candidate
+    assert calls == [a, b]  # each eligible segmentation scored once; c is outside the match tolerance
+    assert [x.eligible for x in cands] == [True, True, True, False]
+    assert cands[2].model_scores == {"both/ml": 0.72, "all/oas": 0.81} and cands[3].model_scores is None
+    table[a] = [(("both", "ml"), 0.81), (("all", "ml"), 0.81)]  # a tie: the earlier candidate, the earlier model
+    assert choose(cands, tolerance=0.1, model_scores=scores)[1:] == ("both", "ml")
+    assert choose(cands, tolerance=0.1, model_scores=scores)[0] is cands[0]
 
 
 def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold():
@@ -347,10 +359,10 @@ def test_outside_contacts_count_as_the_false_contacts_a_touchs_window_would_hold
 
 
 def test_the_chosen_segmentation_gets_the_model_with_the_best_inner_one_contact_accuracy(recordings):
-    """After the selection rule, the winner's segmentation keeps its settings and its model is chosen
-    again over every (feature set, covariance) the space holds, by the inner folds' one-contact
-    accuracy: the chosen model is the best-scored one (ties: the earlier pair), it appears among the
-    search's candidates with live scores of its own, and only the search's touches are looked at."""
+    """A real search: every eligible segmentation has every (feature set, covariance) of the space
+    scored by the inner folds' one-contact accuracy; the chosen pair is the best-scored one, it
+    appears among the search's candidates with live scores of its own, and only the search's touches
+    are looked at (the held-out participant's labels do not move the choice)."""
     from sessions.analysis.evaluation.calibration import search, space_models
     from sessions.analysis.evaluation.calibration_space import SearchSpace
     from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
@@ -370,8 +382,8 @@ def test_the_chosen_segmentation_gets_the_model_with_the_best_inner_one_contact_
     scores = c.model_scores
     assert sorted(scores) == sorted(f"{fs}/{cov}" for fs, cov in space_models(space))
     assert all(0.0 <= v <= 1.0 for v in scores.values())
-    best = max(scores.values())
-    assert f"{c.feature_set}/{c.covariance}" == next(k for k, v in scores.items() if v == best)
+    best = max(v for x in res.candidates if x.eligible for v in x.model_scores.values())
+    assert scores[f"{c.feature_set}/{c.covariance}"] == best
     assert c in res.candidates and c.chosen and sum(x.chosen for x in res.candidates) == 1
     assert c.live["0.9"]["trials"] > 0
     # the held-out participant's labels do not move the choice: p3's touches relabelled, same result

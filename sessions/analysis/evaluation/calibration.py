@@ -14,20 +14,17 @@ Its *scores* on a set of labelled touches:
   recorded order, ``blocked_folds``, when the touches come from a single group), class-balanced, at
   each belief threshold, with the contacts per decision and the forced (undecided) trials.
 
-**Selection** (one rule, ``choose``): among the candidates whose match is within ``tolerance`` of the
-best match of the search, those whose live accuracy (mean over the thresholds) is within one standard
-error of the best one's (the one-standard-error rule of Breiman et al., 1984: with few groups the
-best inner score is mostly luck, measured: all seven feature sets scored 76.6 % inside a search and
-52.4 % held out on two sittings), and among those the simplest model (fewest features), then the
-highest live accuracy; ties go to fewer contacts per decision, then fewer forced trials, then the
-higher match, then the earlier candidate. Optuna's multi-objective TPE sampler (fixed seed) proposes the candidates, maximising
-(match, accuracy) together; the rule above picks from everything it tried. The winner's segmentation
-then keeps its settings, and its model (feature set x covariance) is chosen again among every pair
-the space holds, on that one segmentation, by the one-contact class-balanced accuracy over every inner
-held-out contact (``rechoose_model``, ``selection.choose_model``): each candidate carries one model
-drawn with its settings, so the models were compared across segmentations and by a few dozen trials
-each (measured on the realistic arrays: the outer folds' picks ranged over five feature sets and
-lost 8.6 points to the best model set by hand).
+**Selection** (one rule, ``choose``): the candidates whose match is within ``tolerance`` of the best
+match of the search are eligible; on each of their segmentations every model the space holds
+(feature set x covariance, ``space_models``) is scored by the one-contact class-balanced accuracy
+over every contact of the inner held-out touches (``model_scores``, ``selection.choose_model`` on the
+search's inner folds), and the best (segmentation, model) pair wins (ties: the earlier candidate,
+then fewer features, then ml). Optuna's multi-objective TPE sampler (fixed seed) proposes the
+candidates, maximising (match, live accuracy) together. A candidate carries one model drawn with
+its settings and its live accuracy rests on a few dozen trials: chosen by it, the outer folds'
+picks on the realistic arrays ranged over five feature sets and the nested estimate lost 8.6 points
+to the best setting set by hand; every model on the same segmentations, scored on every contact,
+halves that gap (docs/CALIBRATION.md). The live protocol stays the reported estimate.
 
 **Nesting**: the outer loop leaves one group out (stratified folds without groups); for each outer
 fold a whole search runs on the remaining groups only (any fitted state, e.g. the per-taxel noise
@@ -149,8 +146,10 @@ def search(
     sampler = optuna.samplers.TPESampler(seed=int(seed))
     study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
     study.optimize(objective, n_trials=int(n_trials), catch=())
-    chosen = choose(candidates, tolerance)
-    chosen = rechoose_model(chosen, cache, touches, space, units, streams, folds, thresholds, max_contacts)
+    scored = lambda sens: model_scores(cache, touches, space, units, streams, folds, sens)  # noqa: E731
+    source, fs, cov = choose(candidates, tolerance, scored)
+    chosen = with_model(source, fs, cov, cache, touches, units, streams, folds, thresholds, max_contacts)
+    chosen.chosen = True
     if chosen not in candidates:
         candidates.append(chosen)
     return SearchResult(label, units, candidates, chosen, fold_kind)
@@ -162,58 +161,77 @@ def space_models(space: SearchSpace) -> list[tuple[str, str | None]]:
     return model_candidates(dims.get("feature_set", ("both",)), dims.get("covariance", (None,)))
 
 
-def rechoose_model(
-    chosen: Candidate,
+def model_scores(
     cache: StreamCache,
     touches: Touches,
     space: SearchSpace,
     units: np.ndarray,
     streams: list[int],
     folds: np.ndarray,
-    thresholds,
-    max_contacts: int,
-) -> Candidate:
-    """The chosen candidate's segmentation with its model (feature set x covariance) chosen again over
-    every pair the space holds, by ``selection.choose_model`` on the search's inner folds (one-contact
-    class-balanced accuracy over every inner held-out contact). A candidate carries one model drawn
-    with its settings, so the models were compared across different segmentations and by a few dozen
-    trials each; on one segmentation and every contact the choice is far less noisy. Returns
-    ``chosen`` itself (its ``model_scores`` filled) when it keeps its model, else a new ``Candidate``
-    (``model_from``: the candidate it came from) with its live scores measured on the same folds."""
-    t0 = time.perf_counter()
-    X, owner, _, _ = segmented(cache, touches, streams, fitted(chosen.sensation, cache, streams))
+    sens: SensationParams,
+) -> list[tuple[tuple[str, str | None], float]]:
+    """Every model of the space on the segmentation of ``sens``: its one-contact class-balanced
+    accuracy over every contact of the inner held-out touches (``selection.choose_model`` on the
+    search's inner folds), in tie-break order. A candidate carries one model drawn with its
+    settings, scored by a few dozen live trials; compared on one segmentation and every contact the
+    models are told apart far less noisily (docs/CALIBRATION.md, "Selection")."""
+    pairs = space_models(space)
+    X, owner, _, _ = segmented(cache, touches, streams, fitted(sens, cache, streams))
     c_cls = touches.cls[owner] if len(owner) else np.zeros(0, np.int64)
     keep = units[owner] & (c_cls >= 0) & (folds[owner] >= 0) if len(owner) else np.zeros(0, bool)
     if len(set(c_cls[keep].tolist())) < 2 or len(np.unique(folds[owner][keep])) < 2:
-        return chosen
-    fs, cov, scores = choose_model(
-        X[keep], c_cls[keep], owner[keep], len(touches.classes), folds=folds[owner][keep], models=space_models(space)
-    )
-    chosen.model_scores = scores
-    if (fs, cov) == (chosen.feature_set, chosen.covariance):
-        return chosen
+        return []
+    f = folds[owner][keep]
+    _, _, scores = choose_model(X[keep], c_cls[keep], owner[keep], len(touches.classes), folds=f, models=pairs)
+    return [(pair, scores[f"{pair[0]}/{pair[1]}"]) for pair in pairs]
+
+
+def with_model(
+    source: Candidate,
+    feature_set: str,
+    covariance: str | None,
+    cache: StreamCache,
+    touches: Touches,
+    units: np.ndarray,
+    streams: list[int],
+    folds: np.ndarray,
+    thresholds,
+    max_contacts: int,
+) -> Candidate:
+    """``source`` itself when it has that model, else a new ``Candidate`` with its settings and that
+    model (``model_from``: ``source``'s number), its live scores measured on the same inner folds."""
+    if (feature_set, covariance) == (source.feature_set, source.covariance):
+        return source
+    t0 = time.perf_counter()
+    X, owner, _, _ = segmented(cache, touches, streams, fitted(source.sensation, cache, streams))
     parts = [
         split_trials(
-            X, owner, touches, units & (folds != f) & (folds >= 0), folds == f, fs, cov, thresholds, max_contacts
+            X,
+            owner,
+            touches,
+            units & (folds != f) & (folds >= 0),
+            folds == f,
+            feature_set,
+            covariance,
+            thresholds,
+            max_contacts,
         )
         for f in np.unique(folds[folds >= 0])
     ]
-    chosen.chosen = False
-    params = {**chosen.params, "feature_set": fs, **({"covariance": cov} if cov is not None else {})}
+    params = {**source.params, "feature_set": feature_set, **({"covariance": covariance} if covariance else {})}
     return Candidate(
-        chosen.search,
-        chosen.number,
+        source.search,
+        source.number,
         params,
-        chosen.sensation,
-        fs,
-        cov,
-        chosen.match,
+        source.sensation,
+        feature_set,
+        covariance,
+        source.match,
         live_summary(pool(parts), thresholds),
         time.perf_counter() - t0,
-        chosen=True,
         eligible=True,
-        model_scores=scores,
-        model_from=chosen.number,
+        model_scores=source.model_scores,
+        model_from=source.number,
     )
 
 

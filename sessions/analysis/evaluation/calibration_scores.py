@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -25,12 +26,10 @@ DEFAULT_TOLERANCE = 0.1
 #: What the selection rule is, for reports and the model file.
 SELECTION_RULE = (
     "candidates whose contact match (one - missed - outside) is within the tolerance of the best "
-    "match of the search; among them those whose live in-order accuracy (mean over the thresholds) is "
-    "within one standard error of the best (one-standard-error rule); among those the fewest "
-    "features, then the highest accuracy; ties: fewer contacts per decision, fewer forced trials, "
-    "higher match, earlier candidate; then, on that candidate's segmentation, the model (feature set x "
-    "covariance) chosen again among all the space holds by the one-contact class-balanced accuracy over "
-    "every inner held-out contact (ties: fewer features, then ml)"
+    "match of the search; on each of their segmentations every model (feature set x covariance) the "
+    "space holds is scored by the one-contact class-balanced accuracy over every inner held-out "
+    "contact; the best (segmentation, model) pair wins (ties: the earlier candidate, then fewer "
+    "features, then ml)"
 )
 
 
@@ -194,9 +193,9 @@ class Candidate:
     error: str = ""
     chosen: bool = False
     eligible: bool = False
-    #: ``calibration.rechoose_model``: the inner one-contact accuracy of every model on this candidate's
-    #: segmentation ({"<set>/<cov>": accuracy}); ``model_from``: the candidate whose settings it took
-    #: with the model chosen again (None: a candidate the sampler proposed)
+    #: ``choose``: the inner one-contact accuracy of every model on this candidate's segmentation
+    #: ({"<set>/<cov>": accuracy}; eligible candidates only); ``model_from``: the candidate whose
+    #: settings it took with another model (``calibration.with_model``; None: proposed by the sampler)
     model_scores: dict | None = None
     model_from: int | None = None
 
@@ -281,8 +280,23 @@ class Candidate:
         }
 
 
-def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) -> Candidate:
-    """The selection rule (module docstring) over one search's candidates; marks ``eligible``/``chosen``."""
+def choose(
+    candidates: list[Candidate],
+    tolerance: float = DEFAULT_TOLERANCE,
+    model_scores: Callable[[SensationParams], list[tuple[tuple[str, str | None], float]]] | None = None,
+) -> tuple[Candidate, str, str | None]:
+    """The selection rule (module docstring) over one search's candidates; marks ``eligible`` and
+    fills each eligible candidate's ``model_scores``.
+
+    1. the match filter: the candidates whose match is within ``tolerance`` of the best match;
+    2. on each of their segmentations (distinct settings, in candidate order) every model scored by
+       ``model_scores(settings)``: ``((feature set, covariance), inner one-contact accuracy)`` pairs
+       in tie-break order (fewer features first); the best (segmentation, model) pair wins, ties to
+       the earlier candidate, then the earlier model. Without ``model_scores`` each candidate's own
+       model is its only one, scored by its live accuracy.
+
+    Returns ``(candidate whose settings win, feature set, covariance)``.
+    """
     ok = [c for c in candidates if not c.error and np.isfinite(c.match.get("match", -math.inf))]
     if not ok:
         reasons = sorted({c.error for c in candidates if c.error})
@@ -291,12 +305,20 @@ def choose(candidates: list[Candidate], tolerance: float = DEFAULT_TOLERANCE) ->
         )
     best = max(c.match["match"] for c in ok)
     eligible = [c for c in ok if c.match["match"] >= best - tolerance]
-    top = max(eligible, key=Candidate.sort_key)
-    # one-standard-error rule: the simplest model whose accuracy is within one SE of the best
-    floor = top.accuracy - top.accuracy_se if np.isfinite(top.accuracy) else -math.inf
-    close = [c for c in eligible if c.accuracy >= floor]
-    for c in eligible:
-        c.eligible = c in close
-    winner = max(close, key=lambda c: (-len(FEATURE_SETS.get(c.feature_set, FEATURES)), *c.sort_key()))
-    winner.chosen = True
-    return winner
+    seen: dict = {}
+    options = []  # (score, -candidate order, -model order, candidate, feature set, covariance)
+    for i, c in enumerate(eligible):
+        c.eligible = True
+        if model_scores is None:
+            options.append((c.accuracy, -i, 0, c, c.feature_set, c.covariance))
+            continue
+        if c.sensation not in seen:
+            seen[c.sensation] = (c, model_scores(c.sensation))
+        first, scored = seen[c.sensation]
+        c.model_scores = {f"{fs}/{cov}": v for (fs, cov), v in scored}
+        if first is c:
+            options += [(v, -i, -j, c, fs, cov) for j, ((fs, cov), v) in enumerate(scored)]
+    if not options:
+        options = [(c.accuracy, -i, 0, c, c.feature_set, c.covariance) for i, c in enumerate(eligible)]
+    _, _, _, winner, fs, cov = max(options, key=lambda o: o[:3])
+    return winner, fs, cov
