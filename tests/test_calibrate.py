@@ -79,9 +79,17 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
     assert [o["held_out"] for o in out["outer_folds"]] == [[p] for p in PARTICIPANTS]
     # progress goes to stderr, never into the JSON
     assert "final" in r.stderr
-    # the report: every candidate tried (3 per search: 3 outer + 1 final), the estimate, the plot
-    rows = (report / "candidates.csv").read_text().splitlines()
-    assert len(rows) == 1 + 4 * 3
+    # the report: every candidate tried (3 per search: 3 outer + 1 final) and, where a search's winning
+    # model was drawn by no candidate with those settings, that pair (chosen, model_from set), the
+    # estimate, the plot
+    import csv
+
+    with open(report / "candidates.csv") as f:
+        rows = list(csv.DictReader(f))
+    derived = [r for r in rows if r["model_from"] != ""]
+    assert len(rows) == 4 * 3 + len(derived) and len(derived) <= 4
+    assert all(r["chosen"] == "True" for r in derived)
+    assert sum(r["chosen"] == "True" for r in rows) == 4
     assert (report / "candidates.png").stat().st_size > 0 and (report / "nested.csv").exists()
     assert "Every candidate tried" in (report / "calibration.md").read_text()
     # the model file: chosen settings, feature set, scores and provenance
