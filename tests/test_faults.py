@@ -19,10 +19,9 @@ import pytest
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import HANG_S, PATIENCE_S, cli
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start
 
 ROOT = Path(__file__).resolve().parents[1]
-TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet")
 
 
@@ -378,34 +377,39 @@ def test_viewer_url_with_nothing_listening_is_one_warning(tmp_path):
 
 
 def _live_run(spec: str, out: Path, *extra, env=None, trials: int = 3) -> subprocess.Popen:
-    return subprocess.Popen(
-        [
-            *TE,
+    """The session in the background, its stderr to ``<out>.stderr`` (read while it runs: ``_said``)."""
+    with _stderr_file(out).open("w") as err:
+        return start(
             "run",
             "--source",
             spec,
             "--touches",
             "hard",
             "--threshold",
-            "0.3",
+            0.3,
             "--trials-per-touch",
-            str(trials),
+            trials,
             "--pause",
-            "0.2",
+            0.2,
             "--max-trial-s",
-            "15",
+            15,
             "--out",
-            str(out),
+            out,
             "--quiet",
             *extra,
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )
+
+
+def _stderr_file(out: Path) -> Path:
+    return out.with_name(out.name + ".stderr")
+
+
+def _said(out: Path, text: str) -> bool:
+    return text in _stderr_file(out).read_text()
 
 
 def _wait_for(cond, timeout: float, what: str):
@@ -435,17 +439,15 @@ def _gaps(folder: Path) -> list:
     return list(SessionReader(folder).events(kinds=["StreamGap"]))
 
 
-def _stop_pauses_then_aborts(session: subprocess.Popen, out: Path, kill_publisher, restart_publisher=None):
+def _stop_pauses_then_aborts(session: subprocess.Popen, out: Path, kill_publisher):
     """The publisher dies: after --stream-timeout the session pauses with a message; SIGTERM then
-    ends it (aborted, resumable) whether or not the stream came back."""
+    ends it (aborted, resumable). SIGTERM is sent once the session has said it paused (waited for,
+    not slept on: a loaded machine notices the silence late)."""
     kill_publisher()
-    _wait_for(lambda: out.glob("*/session.json"), PATIENCE_S, "the session folder")
-    time.sleep(2.5)  # past the 1 s stream timeout
-    if restart_publisher is not None:
-        restart_publisher()
-        time.sleep(1.0)
+    _wait_for(lambda: _said(out, "session paused") or session.poll() is not None, PATIENCE_S, "the pause")
     session.send_signal(signal.SIGTERM)
-    _, err = session.communicate(timeout=PATIENCE_S)  # before the fix: never (LSL) or when the stream came back (YARP)
+    session.wait(timeout=PATIENCE_S)  # before the fix: never (LSL) or when the stream came back (YARP)
+    err = _stderr_file(out).read_text()
     assert session.returncode == 143, err
     assert "no frames from the source for 1 s" in err and "session paused" in err
     folder = next(out.iterdir())
@@ -463,9 +465,16 @@ def lsl_env():
 
 
 def _lsl_publisher(name: str, env) -> subprocess.Popen:
-    return subprocess.Popen(
-        [*TE, "simulate-skin", "--lsl", name, "--parts", "left_upper_arm", "--touch", "hard", "--duration", "120"],
-        cwd=ROOT,
+    return start(
+        "simulate-skin",
+        "--lsl",
+        name,
+        "--parts",
+        "left_upper_arm",
+        "--touch",
+        "hard",
+        "--duration",
+        120,
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -482,10 +491,11 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGKILL) -> None:
 def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
     name = f"faults-{uuid.uuid4().hex[:8]}"
     pub = _lsl_publisher(name, lsl_env)
-    session = _live_run(f"lsl:{name}", tmp_path, "--stream-timeout", "1", env=lsl_env, trials=50)
+    out = tmp_path / "out"
+    session = _live_run(f"lsl:{name}", out, "--stream-timeout", "1", env=lsl_env, trials=50)
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
-        _stop_pauses_then_aborts(session, tmp_path, lambda: _stop(pub))
+        _wait_for(lambda: _journal_lines(out) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
+        _stop_pauses_then_aborts(session, out, lambda: _stop(pub))
     finally:
         _stop(pub)
         _stop(session)
@@ -494,27 +504,28 @@ def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
 DIES_AND_RETURNS_TRIALS = 8
 
 
-def _publisher_dies_and_returns(session, pub, restart, tmp_path):
-    """After the first trial, stop the publisher, start another 2 s later (``restart()``); the
+def _publisher_dies_and_returns(session, pub, restart, out, lost: str):
+    """After the first trial, stop the publisher; once the session's source has said the stream is
+    gone (``lost`` on its stderr: waited for, not slept on), start another (``restart()``); the
     session must complete (exit 0). Returns the session folder. The session has trials left when
     the publisher stops (``DIES_AND_RETURNS_TRIALS``: the stream is gone mid-session however slowly
     this test reacts to the first trial on a loaded machine)."""
     pubs = [pub]
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
+        _wait_for(lambda: _journal_lines(out) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         _stop(pub)
-        assert session.poll() is None and _journal_lines(tmp_path) < DIES_AND_RETURNS_TRIALS, (
+        assert session.poll() is None and _journal_lines(out) < DIES_AND_RETURNS_TRIALS, (
             "the session ended before its stream died: nothing tested"
         )
-        time.sleep(2.0)
+        _wait_for(lambda: _said(out, lost) or session.poll() is not None, PATIENCE_S, "the stream's loss noticed")
         pubs.append(restart())
-        _, err = session.communicate(timeout=HANG_S)
-        assert session.returncode == 0, err
+        session.wait(timeout=HANG_S)
+        assert session.returncode == 0, _stderr_file(out).read_text()
     finally:
         for p in pubs:
             _stop(p)
         _stop(session)
-    folder = next(tmp_path.iterdir())
+    folder = next(out.iterdir())
     assert json.loads((folder / "session.json").read_text())["status"] == "completed"
     return folder
 
@@ -522,8 +533,10 @@ def _publisher_dies_and_returns(session, pub, restart, tmp_path):
 def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
     name = f"faults-{uuid.uuid4().hex[:8]}"
     pub = _lsl_publisher(name, lsl_env)
-    session = _live_run(f"lsl:{name}", tmp_path, env=lsl_env, trials=DIES_AND_RETURNS_TRIALS)
-    folder = _publisher_dies_and_returns(session, pub, lambda: _lsl_publisher(name, lsl_env), tmp_path)
+    out = tmp_path / "out"
+    session = _live_run(f"lsl:{name}", out, env=lsl_env, trials=DIES_AND_RETURNS_TRIALS)
+    restart = lambda: _lsl_publisher(name, lsl_env)  # noqa: E731
+    folder = _publisher_dies_and_returns(session, pub, restart, out, f"no samples from LSL stream {name!r}")
     assert any(g.reason == "connection lost" for g in _gaps(folder))
 
 
@@ -543,9 +556,14 @@ YARP_PORT = "/icub/skin/left_arm_comp"
 
 
 def _yarp_publisher(server) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [*TE, "simulate-skin", "--yarp", YARP_PORT, "--touch", "hard", "--duration", "120"],
-        cwd=ROOT,
+    proc = start(
+        "simulate-skin",
+        "--yarp",
+        YARP_PORT,
+        "--touch",
+        "hard",
+        "--duration",
+        120,
         env=server.env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -557,9 +575,10 @@ def _yarp_publisher(server) -> subprocess.Popen:
 
 def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
+    out = tmp_path / "out"
     session = _live_run(
         f"yarp:{YARP_PORT}",
-        tmp_path,
+        out,
         "--stream-timeout",
         "1",
         "--yarp-server",
@@ -569,9 +588,9 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
     )
     pubs = [pub]
     try:
-        _wait_for(lambda: _journal_lines(tmp_path) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
+        _wait_for(lambda: _journal_lines(out) >= 1 or session.poll() is not None, PATIENCE_S, "a first trial")
         # YARP before the fix: SIGTERM took effect only when the publisher came back
-        _stop_pauses_then_aborts(session, tmp_path, lambda: _stop(pub))
+        _stop_pauses_then_aborts(session, out, lambda: _stop(pub))
     finally:
         for p in pubs:
             _stop(p)
@@ -580,13 +599,15 @@ def test_yarp_stream_dies_session_pauses_and_sigterm_aborts(yarp_server, tmp_pat
 
 def test_yarp_stream_dies_and_returns_and_the_session_goes_on(yarp_server, tmp_path):
     pub = _yarp_publisher(yarp_server)
+    out = tmp_path / "out"
     session = _live_run(
         f"yarp:{YARP_PORT}",
-        tmp_path,
+        out,
         "--yarp-server",
         yarp_server.address,
         env=yarp_server.env,
         trials=DIES_AND_RETURNS_TRIALS,
     )
-    folder = _publisher_dies_and_returns(session, pub, lambda: _yarp_publisher(yarp_server), tmp_path)
+    restart = lambda: _yarp_publisher(yarp_server)  # noqa: E731
+    folder = _publisher_dies_and_returns(session, pub, restart, out, f"yarp: lost {YARP_PORT}")
     assert _gaps(folder)
