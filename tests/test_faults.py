@@ -215,10 +215,11 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     from recorder.reader import SessionReader
     from recorder.rrd_read import open_rrd
 
+    # 16 trials of three parts: the 3 MB disk is full after about 6 (~0.5 MB of recordings a trial)
     r = cli(
         "run",
         "--trials-per-touch",
-        4,
+        2,
         "--seed",
         4,
         "--min-free",
@@ -253,7 +254,7 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     r = cli("resume", moved, "--pace", "fast", "--quiet", "--json", timeout=300)
     assert r.returncode == 0, r.stderr
     rec = SessionReader(moved).reconcile()
-    assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 33))
+    assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 17))
 
 
 def test_start_check_leaves_no_empty_session_folder(small_disk):
