@@ -23,12 +23,15 @@ import os as _os
 # never overrides a RUST_LOG the user set.
 _os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
 
-from .session_recorder import SessionRecorder  # noqa: E402
-
 __all__ = ["SessionRecorder", "SessionReader", "RecoveryReport"]
 
 
-def __getattr__(name):  # the reader imports lazily so writing a session does not pay for it
+# imported when first used: reading a session does not pay for the Rerun SDK, nor writing for the reader
+def __getattr__(name):
+    if name == "SessionRecorder":
+        from .session_recorder import SessionRecorder
+
+        return SessionRecorder
     if name == "SessionReader":
         from .reader import SessionReader
 

@@ -12,8 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rerun.chunk import RrdReader
-
 from perception.errors import BadInputError, ModelFileError, TouchEmotionError
 from perception.model import TouchModel
 from recorder import SessionReader  # the recorder owns the file formats
@@ -219,6 +217,8 @@ def session_recordings(session_dir: str | Path, audit: bool | str | Path = False
 
 def _holds_session_data(audit_rrd: Path) -> bool:
     """Whether an audit .rrd was written with the session's data inside (the default)."""
+    from rerun.chunk import RrdReader  # here: loading a session for export or replay needs no Rerun SDK
+
     try:
         paths = RrdReader(str(audit_rrd)).store().schema().entity_paths()
         return any(not str(p).startswith("/audit") and not str(p).startswith("/__") for p in paths)
