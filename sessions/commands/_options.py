@@ -388,7 +388,7 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
         type=float,
         default=DEFAULT_TOLERANCE,
         help="contact-match tolerance of the selection: candidates within this of the best match "
-        f"compete on live accuracy (default {DEFAULT_TOLERANCE:g})",
+        f"compete: every model scored on their segmentations (default {DEFAULT_TOLERANCE:g})",
     )
 
 

@@ -204,27 +204,6 @@ class Candidate:
         vals = [v["balanced_accuracy"] for v in self.live.values()]
         return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else -math.inf
 
-    @property
-    def accuracy_se(self) -> float:
-        """Binomial standard error of ``accuracy`` over the trials it was measured on (0 without trials)."""
-        n = sum(int(v.get("trials", 0)) for v in self.live.values()) / max(1, len(self.live))
-        a = self.accuracy
-        return float(math.sqrt(a * (1 - a) / n)) if n > 0 and np.isfinite(a) else 0.0
-
-    def _mean(self, key: str) -> float:
-        vals = [v[key] for v in self.live.values()]
-        return float(np.mean(vals)) if vals and all(np.isfinite(vals)) else math.inf
-
-    def sort_key(self) -> tuple:
-        """Larger is better, after the match filter (``choose``)."""
-        return (
-            self.accuracy,
-            -self._mean("contacts_per_decision"),
-            -self._mean("forced_fraction"),
-            self.match.get("match", -math.inf),
-            -self.number,
-        )
-
     def row(self) -> dict:
         """A flat row for the candidates table / CSV."""
         r = {
