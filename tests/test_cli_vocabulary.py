@@ -226,3 +226,37 @@ def test_face_old_and_new_output_spellings_write_the_same_png(tmp_path):
     assert old.returncode == 0 and new.returncode == 0, old.stderr + new.stderr
     assert len(notices(old.stderr)) == 2 and not notices(new.stderr)
     assert (tmp_path / "old.png").read_bytes() == (tmp_path / "new.png").read_bytes()
+
+
+def test_markdown_and_html_reports_name_the_version_that_wrote_them(small_session, tmp_path):
+    """Every MD/HTML report ends with the version (as every JSON report carries it)."""
+    line = f"Written by touch-emotion {metadata.version('touch-emotion')}."
+    r = cli(
+        "experiment",
+        "--trials",
+        "2",
+        "--features",
+        "duration",
+        "--max-contacts",
+        "5",
+        "--no-plots",
+        "--out",
+        tmp_path / "e",
+    )
+    assert r.returncode == 0, r.stderr
+    r = cli("export", small_session, "--out", tmp_path / "x", "--format", "md,html", "--no-plots")
+    assert r.returncode == 0, r.stderr
+    reports = [
+        tmp_path / "e" / "experiment.md",
+        tmp_path / "e" / "experiment.html",
+        *sorted((tmp_path / "x").rglob("*.md")),
+    ]
+    reports += sorted((tmp_path / "x").rglob("*.html"))
+    assert len(reports) >= 4
+    for path in reports:
+        text = path.read_text()
+        assert line in text, path
+        if path.suffix == ".md":
+            assert text.rstrip().endswith(line), path
+        else:
+            assert f'<footer><p class="version">{line}</p></footer>' in text, path

@@ -243,6 +243,12 @@ def markdown_grid(table: Table) -> str:
     return "\n".join(out)
 
 
+def written_by() -> str:
+    """The last line of every Markdown and HTML report: the software version that wrote it (the JSON
+    reports carry it as ``touch_emotion_version``, ``write_json``)."""
+    return f"Written by touch-emotion {package_version()}."
+
+
 def to_markdown(report: Report, image_dir: str = "plots") -> str:
     out = [f"# {report.title}", ""]
     for b in report.blocks:
@@ -261,6 +267,7 @@ def to_markdown(report: Report, image_dir: str = "plots") -> str:
             out += [f"> **Warning:** {b[1]}", ""]
         else:
             out += [b[1], ""]
+    out += ["---", "", written_by(), ""]
     return "\n".join(out)
 
 
@@ -289,6 +296,7 @@ tr.misclassified td{background:#fde0dc}tr.forced td{background:#fff0c2}
 .warn{background:#fff3cd;border:1px solid #e0b000;padding:0.6em 1em;border-radius:4px}
 figure{display:inline-block;margin:0.5em 1em 1em 0}figcaption{font-size:0.85em;color:#555}
 img{max-width:100%}
+footer{margin-top:2em;border-top:1px solid #ccc;font-size:0.85em;color:#555}
 """
 
 
@@ -341,6 +349,7 @@ def to_html(report: Report) -> str:
             out.append(f'<p class="warn"><strong>Warning:</strong> {e(b[1])}</p>')
         else:
             out.append(f"<p>{e(b[1])}</p>")
+    out.append(f'<footer><p class="version">{e(written_by())}</p></footer>')
     out.append("</body></html>")
     return "\n".join(out)
 
