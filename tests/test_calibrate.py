@@ -146,7 +146,7 @@ def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings
         (("--from", "missing.npz", "--out", "m.json"), "missing.npz"),
         (("--from", "{rec}", "--out", "m.json", "--candidates", "0"), "--candidates"),
         (("--from", "{rec}", "--out", "m.json", "--threshold", "1.5"), "--threshold"),
-        (("--from", "{rec}", "--out", "m.json", "--features", "nonsense"), "--features"),
+        (("--from", "{rec}", "--out", "m.json", "--feature-sets", "nonsense"), "--feature-sets"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(args, needle, recordings, tmp_path):

@@ -103,6 +103,19 @@ RENAMES = [
     ("markdown_file", ["audit", "s", "--markdown", "a.md"], None, "a.md"),
     ("trials_per_touch", ["collect", "--touches-per-class", "3"], ["collect", "--trials-per-touch", "3"], 3),
     ("quiet_s", ["collect", "--quiet-s", "0.5"], ["collect", "--idle-s", "0.5"], 0.5),
+    ("features", ["experiment", "--features", "both"], ["experiment", "--feature-sets", "both"], ["both"]),
+    (
+        "features",
+        ["evaluate", "--features", "both,pressure+duration"],
+        ["evaluate", "--feature-sets", "both,pressure+duration"],
+        {"both": ["pressure", "duration"], "pressure+duration": ["pressure", "duration"]},
+    ),
+    (
+        "features",
+        ["calibrate", "--from", "x", "--out", "m", "--features", "both,all"],
+        ["calibrate", "--from", "x", "--out", "m", "--feature-sets", "both,all"],
+        ["both", "all"],
+    ),
     (
         "simulated_participants",
         ["run", "--participant-model", "p.json"],
@@ -189,7 +202,7 @@ def test_conflicting_or_bad_options_are_refused_in_one_line(argv, needle):
 
 
 def test_old_and_new_experiment_spellings_give_the_same_report(tmp_path):
-    common = ["experiment", "--seed", "2", "--features", "duration", "--max-contacts", "5", "--no-plots", "--json"]
+    common = ["experiment", "--seed", "2", "--feature-sets", "duration", "--max-contacts", "5", "--no-plots", "--json"]
     old = cli(*common, "--iterations", "40", "--thresholds", "0.5,0.9", "--out", tmp_path / "old")
     new = cli(*common, "--trials", "40", "--threshold", "0.5", "--threshold", "0.9", "--out", tmp_path / "new")
     assert old.returncode == 0 and new.returncode == 0, old.stderr + new.stderr
@@ -235,7 +248,7 @@ def test_markdown_and_html_reports_name_the_version_that_wrote_them(small_sessio
         "experiment",
         "--trials",
         "2",
-        "--features",
+        "--feature-sets",
         "duration",
         "--max-contacts",
         "5",

@@ -90,7 +90,7 @@ def test_experiment_writes_csv_json_and_png(experiment):
 def test_experiment_bad_arguments_are_one_line_errors(tmp_path):
     p = cli("experiment", "--threshold", "0.5,1.5", "--out", str(tmp_path), check=False)
     assert p.returncode != 0 and "Traceback" not in p.stderr and "threshold must be in [0, 1)" in p.stderr
-    p = cli("experiment", "--features", "colour", "--out", str(tmp_path), check=False)
+    p = cli("experiment", "--feature-sets", "colour", "--out", str(tmp_path), check=False)
     assert p.returncode != 0 and "Traceback" not in p.stderr and "unknown feature set" in p.stderr
 
 

@@ -89,7 +89,7 @@ def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_pa
         *map(str, recordings),
         "--cv",
         "grouped",
-        "--features",
+        "--feature-sets",
         "both,spatial,pressure+spread",
         "--covariance",
         "oas",
@@ -109,5 +109,7 @@ def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_pa
     md = (out / "evaluation.md").read_text()
     assert FEATURE_UNITS["spread"] in md and "mm^2" in md
     assert "spread [mm]" in r.stdout
-    bad = cli("evaluate", "--from", str(recordings[0]), "--features", "pressure+colour", "--out", str(tmp_path / "x"))
+    bad = cli(
+        "evaluate", "--from", str(recordings[0]), "--feature-sets", "pressure+colour", "--out", str(tmp_path / "x")
+    )
     assert bad.returncode == 2 and "unknown feature set" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

@@ -24,18 +24,36 @@ from ._types import (
 )
 
 
+def add_feature_sets_argument(parser, type, help: str) -> None:
+    """``--feature-sets LIST``: the feature sets a command compares or searches (evaluate,
+    experiment, calibrate; dest ``features``), and its old spelling ``--features``, which now means
+    one model's features everywhere (train, replay, study sweep)."""
+    why = "--features names one model's features: train, replay, study sweep"
+    add_renamed(
+        parser,
+        "--feature-sets",
+        "--features",
+        "features",
+        type=type,
+        default=None,
+        metavar="LIST",
+        help=help,
+        old_kw={"type": type, "why": why},
+    )
+
+
 def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
-    """``--features`` (one set for train, several for evaluate) and ``--covariance``."""
+    """``--features`` (train: one model's features) or, ``many``, ``--feature-sets`` (evaluate:
+    several sets side by side), and ``--covariance``."""
     from perception.constants import FEATURES, FEATURE_SETS
     from perception.model import COVARIANCES
 
     sets = ", ".join(f"{k} ({'+'.join(v)})" for k, v in FEATURE_SETS.items())
-    parser.add_argument(
-        "--features",
-        type=feature_sets if many else feature_set,
-        default=None,
-        help=f"{features_help}; sets: {sets}; features: {', '.join(FEATURES)} (units: docs/PERCEPTION.md)",
-    )
+    help = f"{features_help}; sets: {sets}; features: {', '.join(FEATURES)} (units: docs/PERCEPTION.md)"
+    if many:
+        add_feature_sets_argument(parser, feature_sets, help)
+    else:
+        parser.add_argument("--features", type=feature_set, default=None, help=help)
     parser.add_argument(
         "--covariance",
         choices=COVARIANCES,
@@ -376,11 +394,8 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
         )
         from perception.constants import FEATURE_SETS
 
-        parser.add_argument(
-            "--features",
-            type=names(tuple(FEATURE_SETS), "feature set"),
-            default=None,
-            help="comma-separated feature sets to search (default: all)",
+        add_feature_sets_argument(
+            parser, names(tuple(FEATURE_SETS), "feature set"), "comma-separated feature sets to search (default: all)"
         )
     parser.add_argument(
         f"--{prefix}tolerance",

@@ -124,7 +124,7 @@ def add_arguments(parser) -> None:
         default=None,
         metavar="N",
         help="also give calibrate's nested estimate of the live protocol in order with N candidates per "
-        "search (at --threshold, default 0.9; --seed, --folds, --features, --max-contacts as given)",
+        "search (at --threshold, default 0.9; --seed, --folds, --feature-sets, --max-contacts as given)",
     )
     from ._options import add_calibration_arguments
 
@@ -527,7 +527,7 @@ def _run_adaptation(args) -> int:
     strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
     feature_sets = args.features or {"both": FEATURE_SETS["both"]}
     if len(feature_sets) != 1:
-        raise ConfigError("--adapt evaluates one feature set at a time (--features both, spatial, ... or a+b+c)")
+        raise ConfigError("--adapt evaluates one feature set at a time (--feature-sets both, spatial, ... or a+b+c)")
     spread = args.participant_spread
     if args.sources:  # labelled recordings: one trial per labelled touch, grouped by participant
         trials, refit, source_text = _recorded_trials(args)

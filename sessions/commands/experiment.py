@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ._deprecation import add_renamed
-from ._options import add_threshold_argument
+from ._options import add_feature_sets_argument, add_threshold_argument
 from ._types import at_least, names, thresholds
 
 NAME = "experiment"
@@ -28,11 +28,10 @@ def add_arguments(parser) -> None:
         help=f"trials per threshold and feature set (default {PAPER_SIMULATED_ITERATIONS}, as in the paper)",
     )
     add_threshold_argument(parser, "default: the paper's 0.0, 0.05, ..., 0.95, 0.99", old="--thresholds")
-    parser.add_argument(
-        "--features",
-        type=names(PAPER_FEATURE_SETS, "feature set"),
-        default=None,
-        help="comma-separated feature sets from duration, pressure, both (default: all three)",
+    add_feature_sets_argument(
+        parser,
+        names(PAPER_FEATURE_SETS, "feature set"),
+        "comma-separated feature sets from duration, pressure, both (default: all three)",
     )
     parser.add_argument(
         "--confusion-at",
