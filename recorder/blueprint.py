@@ -107,7 +107,7 @@ def default_blueprint(parts: tuple[str, ...] = UPPER_BODY_PARTS, model: Any = No
     right = rrb.Vertical(
         rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
         rrb.TextLogView(
-            name="Log: decisions, trials, notes, warnings",
+            name="Log: decisions, live labels, trials, notes, warnings",
             origin="/",
             contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**"]
             + [f"+ /skin/{p}/bad_frames" for p in parts],

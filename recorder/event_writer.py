@@ -13,6 +13,7 @@ from perception.events import (
     Decision,
     FaceChange,
     ModelUpdate,
+    OperatorLabel,
     OperatorNote,
     PosteriorUpdate,
     SessionEnd,
@@ -137,6 +138,13 @@ class EventWriter:
         self.mcap.log(e.text, "info", e.author, t)  # Foxglove's Log has its own author field
         self.rerun.annotation(*texts.note(e), self.clock.times(t))
 
+    def _on_label(self, e: OperatorLabel) -> None:
+        t = self.clock.source_time(e.t)
+        self.mcap.event(e, t)
+        text, level = texts.label(e)
+        self.mcap.log(text, level, e.author, t)
+        self.rerun.label(e, self.clock.times(t), text, level)
+
     def _on_gap(self, e: StreamGap) -> None:
         t = self.clock.source_time(e.t)
         self.mcap.event(e, t)
@@ -164,6 +172,7 @@ HANDLERS: dict[type, Callable[[EventWriter, Any], None]] = {
     SessionStart: EventWriter._on_session_start,
     SessionEnd: EventWriter._on_session_end,
     OperatorNote: EventWriter._on_note,
+    OperatorLabel: EventWriter._on_label,
     StreamGap: EventWriter._on_gap,
     BadFrame: EventWriter._on_bad_frame,
     ModelUpdate: EventWriter._on_model_update,

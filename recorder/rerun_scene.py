@@ -58,6 +58,26 @@ def posterior_series() -> list[Entity]:
     return out
 
 
+#: What a label or decision is drawn as on the labels plot: the touches 1..4 (``TOUCH_CLASSES``
+#: order), other 5, none (no label) 0.
+LABEL_CODES: dict[str, int] = {**{c: i + 1 for i, c in enumerate(TOUCH_CLASSES)}, "other": len(TOUCH_CLASSES) + 1}
+#: The labels plot's key (its view name says it).
+LABEL_KEY = " ".join(f"{v} {k}" for k, v in LABEL_CODES.items()) + " 0 none"
+
+
+def label_code(label: str | None) -> int:
+    """A label's (or decided touch's) value on the labels plot (``LABEL_CODES``; 0: none)."""
+    return LABEL_CODES.get(str(label), 0)
+
+
+def label_series(path: str, name: str, color: tuple[int, int, int]) -> Entity:
+    """A label track: a step line (held until the next label), never averaged when zoomed out."""
+    return (
+        path,
+        rr.SeriesLines(names=name, colors=color, widths=2.5, interpolation_mode="StepAfter", aggregation_policy="Off"),
+    )
+
+
 def part_entities(part: str, place: style.Placement) -> list[Entity]:
     """The static drawing of a skin part on the body map at ``place``: its frame, taxels, outline,
     label and activation series."""

@@ -51,7 +51,17 @@ from perception.layout import part_size, taxel_layout
 from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
-from .rerun_scene import Entity, FeatureFrame, class_strips, feature_space, part_entities, posterior_series, safe_name
+from .rerun_scene import (
+    Entity,
+    FeatureFrame,
+    class_strips,
+    feature_space,
+    label_code,
+    label_series,
+    part_entities,
+    posterior_series,
+    safe_name,
+)
 from .rerun_stream import (
     APPLICATION_ID,
     WRITE_FOOTER,
@@ -119,6 +129,7 @@ class RerunSink:
         self._feature_frame = FeatureFrame(1.0, 1.0, 1.0)  # set by _setup_static
         self.bad_frames = 0
         self._threshold: float | None = None
+        self._labels_styled = False  # the live-label track's style, logged at the first label
         self._emit(lambda rec: rec.send_recording_name(recording_name or recording_id))
         self.properties(metadata)
         self._setup_static(parts, model)
@@ -464,6 +475,24 @@ class RerunSink:
                 ),
                 ("/action/decision", R.any_values(emotion=e.emotion)),
                 ("/perception/posterior/threshold", R.scalars(float(e.threshold))),
+            ],
+        )
+
+    def label(self, e, times: Times, text: str, level: str) -> None:
+        """The operator's live label: a log line beside the decisions (``/annotations/labels``) and
+        ``/labels/live``, the label's code (``label_code``) as a step from this time on (its style
+        logged at the first label: a session nobody labelled has no such entity)."""
+        if not self._labels_styled:
+            self._labels_styled = True
+            self._static([label_series("/labels/live", "live label", (240, 200, 80))])
+        self._log_event(
+            times,
+            [
+                (
+                    "/annotations/labels",
+                    R.text_log(text, _LEVELS[level]) + R.any_values(label=e.label, key=e.key or "none"),
+                ),
+                ("/labels/live", R.scalars(float(label_code(e.label)))),
             ],
         )
 

@@ -6,7 +6,17 @@ Each function returns ``(text, level)`` with level one of ``debug | info | warni
 
 from __future__ import annotations
 
-from perception.events import BadFrame, Decision, ModelUpdate, OperatorNote, SessionEnd, StreamGap, TrialEnd, TrialStart
+from perception.events import (
+    BadFrame,
+    Decision,
+    ModelUpdate,
+    OperatorLabel,
+    OperatorNote,
+    SessionEnd,
+    StreamGap,
+    TrialEnd,
+    TrialStart,
+)
 
 
 def _verdict(correct: bool | None) -> str:
@@ -52,6 +62,11 @@ def session_end(e: SessionEnd) -> tuple[str, str]:
 
 def note(e: OperatorNote) -> tuple[str, str]:
     return f"[{e.author}] {e.text}", "info"
+
+
+def label(e: OperatorLabel) -> tuple[str, str]:
+    what = "the touch is over" if e.label == "none" else f"the participant does: {e.label}"
+    return f"[{e.author} label] {what}" + (f" (key {e.key})" if e.key else ""), "info"
 
 
 def stream_gap(e: StreamGap) -> tuple[str, str]:

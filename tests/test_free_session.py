@@ -168,6 +168,12 @@ def test_annotated_free_session_reports_the_simulated_truths_agreement(tmp_path)
     assert audit["agreement"]["accuracy"] == expected["accuracy"]
     assert len(audit["agreement"]["scored_decisions"]) == expected["decisions"]
 
+    r = cli("replay", folder, "--out", tmp_path / "replay", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    replayed = json.loads((tmp_path / "replay" / "replay.json").read_text())["agreement"]
+    assert {k: replayed["recorded"][k] for k in expected} == expected
+    assert replayed["replayed"]["0.9"]["accuracy"] == expected["accuracy"]  # the same decisions again
+
     r = cli("train", "--from", folder, "--out", tmp_path / "model.json")
     assert r.returncode == 0, r.stderr
     model = json.loads((tmp_path / "model.json").read_text())
@@ -216,3 +222,133 @@ def test_free_session_resumes_after_sigkill(tmp_path):
     truth = read_elan(folder / TRUTH_EAF)[0]
     assert truth[: len(truth_before)] == truth_before and len(truth) > len(truth_before)
     assert json.loads((folder / "session.json").read_text())["status"] == "completed"
+
+
+def test_free_session_over_a_live_lsl_stream(tmp_path):
+    """``run --free --source lsl:NAME``: a real pylsl outlet (``simulate-skin --lsl``) feeds a free
+    session in another process; it decides without instructions and ends at its duration."""
+    pytest.importorskip("pylsl")
+    import os
+    import subprocess
+    import uuid
+    from pathlib import Path
+
+    from tests.test_lsl import lsl_config
+
+    env = {**os.environ, "LSLAPICFG": os.environ.get("LSLAPICFG") or lsl_config()}
+    name = f"free-{uuid.uuid4().hex[:8]}"
+    pub = start(
+        "simulate-skin",
+        "--lsl",
+        name,
+        "--parts",
+        "left_upper_arm",
+        "--touch",
+        "hard",
+        "--duration",
+        120,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        r = cli(
+            "run",
+            "--free",
+            "--source",
+            f"lsl:{name}",
+            "--duration",
+            8,
+            "--participant",
+            "P01",
+            "--out",
+            tmp_path,
+            "--json",
+            "--quiet",
+            env=env,
+            timeout=300,
+        )
+    finally:
+        os.killpg(pub.pid, signal.SIGTERM)
+        pub.wait(10)
+    assert r.returncode == 0, r.stderr
+    o = json.loads(r.stdout)
+    assert o["protocol"] == "free" and o["end_reason"] == "duration 8 s reached"
+    folder = Path(o["session_dir"])
+    meta = json.loads((folder / "session.json").read_text())
+    assert meta["source"]["kind"] == "lsl" and meta["protocol"]["name"] == "free"
+    rows = journal(folder)
+    assert o["decisions"] >= 1 and all(x["instructed"] is None for x in rows)
+    assert {x["decided"] for x in rows if not x["forced"]} <= set(TOUCH_CLASSES)
+
+
+def test_pooled_agreement_of_one_session_is_that_session():
+    truth = [(0.0, 1.0, "hard"), (2.0, 3.0, "soft"), (4.0, 5.0, "caress"), (6.0, 7.0, "pinch"), (8.0, 9.0, "soft")]
+    rows = [
+        {"trial": k + 1, "t": b, "decided": d, "forced": False, "contacts": [{"t_start": a + 0.1, "t_end": b - 0.1}]}
+        for k, ((a, b, _), d) in enumerate(zip(truth, ["hard", "soft", "soft", "pinch", "caress"]))
+    ]
+    rows.append({"trial": 6, "t": 11.0, "decided": "hard", "forced": False, "contacts": [{"t_start": 10, "t_end": 11}]})
+    a = agreement(rows, truth)
+    assert (a.scored, a.correct, len(a.false_alarms), len(a.misses)) == (5, 3, 1, 0)
+    from sklearn.metrics import cohen_kappa_score
+
+    assert a.kappa == pytest.approx(
+        cohen_kappa_score(["hard", "soft", "caress", "pinch", "soft"], ["hard", "soft", "soft", "pinch", "caress"])
+    )
+    from sessions.analysis.agreement import pool_agreement
+
+    pooled = pool_agreement([a.summary()])
+    assert pooled["accuracy"] == a.accuracy and pooled["kappa"] == pytest.approx(a.kappa)
+
+
+def test_live_labels_are_recorded_and_label_the_session(tmp_path):
+    """The operator's keys through the real recorder: OperatorLabel in the MCAP (read back), a log
+    line beside the decisions in the .rrd, and the live windows as the session's labels."""
+    from recorder import SessionRecorder, SessionReader
+    from sessions.analysis.agreement import session_agreement
+    from sessions.sources.session_labels import session_labels
+
+    control = SessionControl()
+    frames = {"n": 0}
+    presses = {50: ("pinch", "4"), 400: ("none", "0"), 450: ("soft", "2"), 700: ("soft", "2")}
+
+    def on_frame(e):
+        if type(e).__name__ == "SkinFrame":
+            frames["n"] += 1
+            if frames["n"] in presses:
+                control.label(*presses[frames["n"]])
+
+    protocol = Protocol.free(0.9, duration_s=16.0, seed=1)
+    folder = tmp_path / "s"
+    with SessionRecorder(
+        folder,
+        {"session_id": "lab", "protocol": protocol.to_dict(), "kind": "run", "source": {"parts": list(PART)}},
+        parts=PART,
+    ) as rec:
+        source = FreeParticipant(parts=PART, seed=4)
+        real = rec.record
+        rec.record = lambda e: (real(e), on_frame(e))
+        SessionRunner(
+            source,
+            [],
+            protocol,
+            rec,
+            model=default_model(),
+            controller=EmotionController(),
+            belief=TrialBelief,
+            sensation=Sensation(PART),
+            session_start=SessionStart(session_id="lab", t_wall=0.0, metadata={}),
+            control=control,
+            free=FreeLimits.of(protocol),
+        ).run()
+    marks = list(SessionReader(folder).events(kinds="label"))
+    assert [(m.label, m.key) for m in marks] == [("pinch", "4"), ("none", "0"), ("soft", "2"), ("soft", "2")]
+    windows, provenance = session_labels(folder)
+    assert provenance["kind"] == "live" and [w[2] for w in windows] == ["pinch", "soft"]
+    assert windows[0][:2] == pytest.approx((marks[0].t, marks[1].t))
+    a, _ = session_agreement(folder, journal(folder))
+    assert a.n_windows == 2
+    from sessions.sources.recorded import read_recording
+
+    assert [w[2] for w in read_recording(folder).windows] == ["pinch", "soft"]  # train/evaluate --from

@@ -60,6 +60,7 @@ class Agreement:
         confusion: shape ``(K, K)`` int, rows the label, columns the decision.
         kappa: Cohen's kappa of the scored decisions (None when fewer than two scored or undefined).
         latency_s: per window with a decision, its first decision's latency, s, in window order.
+        windows: the labelled windows ``(start, end, label)`` scored against, in time order.
     """
 
     decisions: tuple[ScoredDecision, ...]
@@ -68,6 +69,7 @@ class Agreement:
     confusion: np.ndarray
     kappa: float | None
     latency_s: tuple[float, ...] = field(default_factory=tuple)
+    windows: tuple[tuple[float, float, str], ...] = ()
 
     @property
     def scored(self) -> int:
@@ -162,6 +164,7 @@ def agreement(decisions, windows) -> Agreement:
         confusion=confusion,
         kappa=_kappa(y_true, y_pred),
         latency_s=tuple(first[k] for k in sorted(first)),
+        windows=tuple(wins),
     )
 
 
@@ -285,3 +288,37 @@ def write_agreement(out, a: Agreement, provenance: dict[str, Any], formats) -> l
         files.append(write_csv(out / "agreement.csv", decision_rows(a), DECISION_COLUMNS))
         files.append(write_csv(out / "agreement_misses.csv", miss_rows(a), ("start", "end", "label")))
     return [str(p) for p in files]
+
+
+def replay_agreement(labelled: tuple[Agreement, dict[str, Any]], records) -> dict[str, Any]:
+    """A replay's agreement with the labels: the recorded decisions' and, per replayed threshold,
+    the replayed ones' (``replay.json`` ``agreement``)."""
+    recorded, provenance = labelled
+    windows = recorded.windows
+    replayed = {}
+    for th in sorted({float(r["threshold"]) for r in records}):
+        replayed[f"{th:g}"] = agreement([r for r in records if float(r["threshold"]) == th], windows).summary()
+    return {"labels": provenance, "recorded": recorded.summary(), "replayed": replayed}
+
+
+def pool_agreement(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Several sessions' ``Agreement.summary()`` pooled: counts and confusion summed, accuracy and
+    Cohen's kappa from the pooled confusion, latency as the decision-weighted mean of the sessions' means."""
+    confusion = np.sum([np.asarray(s["confusion"], dtype=np.int64) for s in summaries], axis=0)
+    true = np.repeat(np.arange(len(TOUCH_CLASSES)), confusion.sum(axis=1))
+    pred = np.concatenate([np.repeat(np.arange(len(TOUCH_CLASSES)), row) for row in confusion])
+    names = np.asarray(TOUCH_CLASSES)
+    n = [s["latency_s"]["n"] for s in summaries]
+    means = [s["latency_s"]["mean"] or 0.0 for s in summaries]
+    total = {
+        k: int(sum(s[k] for s in summaries))
+        for k in ("decisions", "scored", "correct", "false_alarms", "touch_windows", "misses")
+    }
+    return {
+        "sessions": len(summaries),
+        **total,
+        "accuracy": total["correct"] / total["scored"] if total["scored"] else None,
+        "kappa": _kappa(list(names[true]), list(names[pred])),
+        "latency_mean_s": float(np.average(means, weights=n)) if sum(n) else None,
+        "confusion": confusion.tolist(),
+    }

@@ -52,6 +52,7 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, SKIN_PART_SIZES
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 
+from .agreement import replay_agreement, session_agreement
 from .reports.session_loader import SessionData, load_session, session_model
 
 
@@ -534,6 +535,9 @@ def replay_session(
     }
     summary = summarise(records)
     manifest["accuracy"] = whatif_rows(records, recorded_decisions=not s.collection)
+    labelled = None if s.collection else session_agreement(s.path, s.trials, s.reader)
+    if labelled is not None:  # a labelled free session: its decisions, recorded and replayed, against its labels
+        manifest["agreement"] = replay_agreement(labelled, records)
     note = (
         "recorded: the same trials as the session recorded them (each at its own recorded threshold); "
         "replayed: perception run again over their raw frames at this threshold; forced trials count as "

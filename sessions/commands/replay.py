@@ -118,6 +118,20 @@ def run(args) -> int:
     if same["trials"]:
         print(f"at the recorded threshold: {same['same_outcome']} of {same['trials']} trials end as recorded")
     print(format_whatif(m["accuracy"]))
+    if m.get("agreement"):  # a labelled free session
+        g = m["agreement"]
+        pct = lambda v: "-" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+        kap = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
+        rec = g["recorded"]
+        print(
+            f"agreement with the labels ({g['labels'].get('file') or g['labels'].get('kind')}): recorded "
+            f"{pct(rec['accuracy'])}, kappa {kap(rec['kappa'])}, {rec['misses']} missed, {rec['false_alarms']} false alarms"
+        )
+        for th, a in g["replayed"].items():
+            print(
+                f"  replayed at {th}: {pct(a['accuracy'])}, kappa {kap(a['kappa'])}, {a['misses']} missed, "
+                f"{a['false_alarms']} false alarms"
+            )
     if m.get("adaptation"):
         a = m["adaptation"]
         strength = "infinite" if a["kappa0"] is None else f"{a['kappa0']:g}"

@@ -243,7 +243,10 @@ class TerminalUI:
         for t, (ok, n, forced) in sorted(self.scores.items()):
             score.append(f"{t:g}: {ok}/{n} correct, {forced} forced   ")
         done = "   d / Enter: touch done" if getattr(self, "collecting", False) else ""
-        keys = Text(f"p / space: pause-resume   q or Ctrl-C: abort (resumable){done}", style="dim")
+        keys = Text(
+            f"p / space: pause-resume   q or Ctrl-C: abort (resumable){done}   live labels: 1-4 touch, 5 other, 0 none",
+            style="dim",
+        )
         return Panel(Group(head, touch, bars, face, score, keys), title=self.title or "touch-emotion session")
 
 

@@ -180,9 +180,11 @@ ORDER BY dec.seg, dec.trial
 """
 
 #: Counts per session and threshold straight from the catalog, for the cross-check.
+#: (``correct`` compared as text: a trial without an instruction logs it as "unknown", and a study
+#: of uninstructed sessions alone then has a text column, not a boolean one)
 COUNT_SQL = """
 SELECT session_id, threshold, COUNT(*) AS trials,
-       SUM(CASE WHEN correct AND NOT forced THEN 1 ELSE 0 END) AS correct,
+       SUM(CASE WHEN CAST(correct AS VARCHAR) = 'true' AND NOT forced THEN 1 ELSE 0 END) AS correct,
        SUM(CASE WHEN forced THEN 1 ELSE 0 END) AS forced, SUM(contacts_used) AS contacts
 FROM trials GROUP BY session_id, threshold ORDER BY session_id, threshold
 """

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from recorder.folder import COLLECT, session_kind
+from sessions.analysis.agreement import pool_agreement, session_agreement
 from sessions.analysis.export import build_report, parse_formats, session_info, write_outputs
 from sessions.analysis.parallel import Engine, Task, engine_from_args
 from sessions.analysis.reports.session_loader import load_session
@@ -60,6 +61,9 @@ def journal_block(
     records = [
         dict(r, participant=participant or s.participant, status=s.status, session_id=s.session_id) for r in s.trials
     ]
+    labelled = session_agreement(s.path, s.trials, s.reader) if not any(r.get("instructed") for r in s.trials) else None
+    if labelled is not None:  # a labelled free session: its decisions against its labels
+        info["agreement"] = labelled[0].summary()
     return info, records
 
 
@@ -200,6 +204,9 @@ def sessions_table(infos: list[dict], summary_rows: list[dict]) -> list[dict]:
         }
         for a in acc:
             row[f"accuracy {a['threshold']:g}"] = a["accuracy"]
+        if info.get("agreement"):  # a labelled free session: agreement with its labels
+            row["agreement accuracy"] = info["agreement"]["accuracy"]
+            row["kappa"] = info["agreement"]["kappa"]
         rows.append(row)
     return rows
 
@@ -208,6 +215,8 @@ def protocol_label(proto: dict) -> str:
     if not proto:
         return "-"
     th = "/".join(f"{t:g}" for t in proto.get("thresholds", []))
+    if proto.get("name") == "free":
+        return f"free at {th}" + (f", {proto['duration_s']:g} s" if proto.get("duration_s") else "")
     order = proto.get("order", "?")
     if order == "counterbalanced":
         order += f" #{proto.get('participant_index', 0)}"
@@ -233,7 +242,9 @@ def summarise_study(study_dir: str | Path, engine=None) -> dict[str, Any]:
     records = [dict(r, status=status.get(r["session_id"])) for r in catalog]
     summary = summarise(records)
     check = cross_check(catalog, counts, journal, reg.missing)
+    labelled = [i["agreement"] for i in infos if i.get("agreement")]
     return {
+        **({"agreement": pool_agreement(labelled)} if labelled else {}),
         "study": {
             "name": study.name,
             "root": study.root.name,
@@ -267,7 +278,9 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
         out, title, summary, records, sessions, [f for f in formats if f in ("csv",)], plots_enabled=plots_enabled
     )
     extra = {
-        k: result[k] for k in ("study", "source", "cross_check", "model", "session_table", "seconds") if k in result
+        k: result[k]
+        for k in ("study", "source", "cross_check", "model", "session_table", "seconds", "agreement")
+        if k in result
     }
     if "json" in formats:
         files.append(str(write_json(out / "summary.json", {**extra, "sessions": sessions, **summary})))
@@ -294,6 +307,10 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
             for row in result["session_table"]
         ]
         rep.table("Segment table (one row per session)", pct)
+        if "agreement" in result:
+            g = result["agreement"]
+            rep.heading("Free sessions: agreement with the labels")
+            rep.table("Pooled over the labelled free sessions", [{k: v for k, v in g.items() if k != "confusion"}])
         if "model" in result:
             rep.heading("Participant-level model")
             rep.para(_model_sentence(result["model"]))
