@@ -162,9 +162,13 @@ def test_annotated_free_session_reports_the_simulated_truths_agreement(tmp_path)
     assert {k: got[k] for k in expected} == expected
     assert got["labels"]["file"] == TRUTH_EAF and got["labels"]["format"] == "elan"
 
-    r = cli("audit", folder, "--no-rrd", "--json")
+    r = cli("audit", folder, "--json", "--annotations-only", "--rrd", tmp_path / "audit.rrd")
     assert r.returncode == 0, r.stderr
     audit = json.loads(r.stdout)
+    from rerun.chunk import RrdReader
+
+    paths = {str(p) for p in RrdReader(str(tmp_path / "audit.rrd")).store().schema().entity_paths()}
+    assert {"/audit/labels/track", "/audit/labels/log", "/audit/labels/correct"} <= paths  # side by side
     assert audit["agreement"]["accuracy"] == expected["accuracy"]
     assert len(audit["agreement"]["scored_decisions"]) == expected["decisions"]
 

@@ -1,5 +1,8 @@
 """The audit recording: an .rrd that, opened in the Rerun viewer, lists the flagged trials
-(``audit.audit_session``) beside the session's own views, click one to jump to it."""
+(``audit.audit_session``) beside the session's own views, click one to jump to it. For a labelled
+free session it also draws the labels and the decisions side by side (``/audit/labels``): the
+labels as a step track, each decision as a point at its time (correct, wrong, false alarm), both
+on one axis (``recorder.rerun_scene.LABEL_CODES``), and a log of both in time order."""
 
 from __future__ import annotations
 
@@ -40,12 +43,23 @@ def _recording_identity(session_dir: Path, fallback_id: str) -> tuple[str, str]:
     return "touch_emotion", fallback_id
 
 
-def audit_blueprint(first: AuditedTrial | None, model=None):
+LABELS_ROOT = f"{AUDIT_ROOT}/labels"
+#: decision outcome -> (series name, colour) on the labels plot
+OUTCOME_STYLE = {
+    "correct": ("decision: agrees", (90, 200, 110)),
+    "wrong": ("decision: another touch", (230, 70, 70)),
+    "false_alarm": ("decision: no touch labelled", (245, 160, 60)),
+}
+
+
+def audit_blueprint(first: AuditedTrial | None, model=None, labelled: bool = False):
     """The audit layout, readable at 1600x900: the flagged-trial list and its flag over the
     summary on the left; the feature space (large) over the posterior in the middle; the face over
     the session log on the right. The time panel selects the first flagged trial (``review
     --audit`` also puts the time cursor at its end)."""
     columns = session_blueprint.text_log_columns()
+    if labelled:  # a labelled free session: labels and decisions side by side
+        return _labels_blueprint(model, columns)
     left = rrb.Vertical(
         rrb.TextLogView(
             name="Flagged trials (click one to jump to it)", origin=f"{AUDIT_ROOT}/trials", columns=columns
@@ -81,6 +95,87 @@ def audit_blueprint(first: AuditedTrial | None, model=None):
     )
 
 
+def _labels_blueprint(model, columns):
+    """The labelled free session's layout: labels beside decisions (plot and log) over the audit
+    summary on the left; the perception column in the middle; the face over the session log."""
+    from recorder.rerun_scene import LABEL_KEY
+
+    left = rrb.Vertical(
+        rrb.TimeSeriesView(
+            name=f"Labels (line) and decisions (points): {LABEL_KEY}",
+            origin=LABELS_ROOT,
+            contents=[f"+ {LABELS_ROOT}/track", *(f"+ {LABELS_ROOT}/{k}" for k in OUTCOME_STYLE)],
+            axis_y=rrb.ScalarAxis(range=(-0.3, 6.2)),
+            plot_legend=rrb.Corner2D.LeftTop,
+        ),
+        rrb.TextLogView(name="Labels and decisions, in time order", origin=f"{LABELS_ROOT}/log", columns=columns),
+        rrb.TextDocumentView(name="Audit summary (agreement)", origin=f"{AUDIT_ROOT}/summary"),
+        row_shares=[2.0, 2.0, 1.6],
+    )
+    middle = session_blueprint.perception_column(model, row_shares=(2.4, 1.5, 1.5))
+    right = rrb.Vertical(
+        rrb.Spatial2DView(name="Robot face", origin="/environment/face"),
+        rrb.TextLogView(
+            name="Session log",
+            origin="/",
+            contents=["+ /action/**", "+ /protocol/**", "+ /annotations/**"],
+            columns=columns,
+        ),
+        row_shares=[1, 1.6],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(left, middle, right, column_shares=[1.5, 1.5, 1.0]),
+        rrb.TimePanel(timeline="session_time", state="collapsed", play_state="paused"),
+        collapse_panels=True,
+    )
+
+
+def _log_labels(rec, rep: AuditReport) -> None:
+    """``/audit/labels``: the labels as a step track and log entries, the decisions as points (by outcome)."""
+    from recorder.rerun_scene import label_code, label_series
+
+    a, origin = rep.agreement_detail, rep.t_origin
+    path, style = label_series(f"{LABELS_ROOT}/track", "label", (200, 200, 200))
+    rec.log(path, style, static=True)
+    for key, (name, color) in OUTCOME_STYLE.items():
+        rec.log(
+            f"{LABELS_ROOT}/{key}",
+            rr.SeriesPoints(names=name, colors=color, markers="circle", marker_sizes=6.0),
+            static=True,
+        )
+    source = (rep.agreement or {}).get("labels", {})
+    source = source.get("file") or source.get("kind") or "labels"
+    rec.set_time("session_time", duration=0.0)
+    rec.log(f"{LABELS_ROOT}/track", rr.Scalars(0.0))
+    for start, end, label in a.windows:
+        rec.set_time("session_time", duration=max(start - origin, 0.0))
+        rec.log(f"{LABELS_ROOT}/track", rr.Scalars(float(label_code(label))))
+        rec.log(
+            f"{LABELS_ROOT}/log",
+            rr.TextLog(f"label {label} {start:.2f}-{end:.2f} s ({source})", level=rr.TextLogLevel.INFO),
+        )
+        rec.set_time("session_time", duration=max(end - origin, 0.0))
+        rec.log(f"{LABELS_ROOT}/track", rr.Scalars(0.0))
+    for d in a.decisions:
+        rec.set_time("trial", sequence=d.trial)
+        rec.set_time("session_time", duration=max(d.t - origin, 0.0))
+        rec.log(f"{LABELS_ROOT}/{d.outcome}", rr.Scalars(float(label_code(d.decided))))
+        against = f"label {d.label}" if d.label else "no label"
+        latency = "" if d.latency_s is None else f", {d.latency_s:.2f} s after the label's start"
+        level = rr.TextLogLevel.INFO if d.outcome == "correct" else rr.TextLogLevel.WARN
+        rec.log(
+            f"{LABELS_ROOT}/log",
+            rr.TextLog(f"decision {d.trial}: {d.decided} against {against} [{d.outcome}]{latency}", level=level),
+        )
+    for start, end, label in a.misses:
+        rec.set_time("session_time", duration=max(end - origin, 0.0))
+        rec.log(
+            f"{LABELS_ROOT}/log",
+            rr.TextLog(f"missed: {label} {start:.2f}-{end:.2f} s, no decision", level=rr.TextLogLevel.WARN),
+        )
+    rec.reset_time()
+
+
 def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = True) -> Path:
     """An .rrd focused on the flagged trials, with the session's application and recording id.
 
@@ -97,8 +192,12 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
     app_id, rec_id = _recording_identity(Path(rep.path), rep.session_id)
     tmp = temporary_name(p)  # perception.jsonfile's atomic write, in two steps around the recording stream
     rec = rr.RecordingStream(app_id, recording_id=rec_id, send_properties=False)
+    labelled = rep.agreement_detail is not None
     rec.save(
-        str(tmp), default_blueprint=audit_blueprint(rep.audited[0] if rep.audited else None, load_model_for(rep.path))
+        str(tmp),
+        default_blueprint=audit_blueprint(
+            rep.audited[0] if rep.audited else None, load_model_for(rep.path), labelled=labelled
+        ),
     )
     rec.set_log_time_enabled(False)
     rec.log(
@@ -116,6 +215,8 @@ def write_audit_rrd(rep: AuditReport, path: str | Path, include_session: bool = 
         ),
         static=True,
     )
+    if labelled:
+        _log_labels(rec, rep)
     for a in rep.audited:
         t0, t1 = a.session_time_start, a.session_time_end
         rec.set_time("trial", sequence=a.trial)
