@@ -87,6 +87,15 @@ _AFTER_CLEAR_S = 1e-3
 
 
 # --- the sink -----------------------------------------------------------------------------------
+#: "not scored" (nothing instructed): a boolean null, so ``correct`` keeps one type (rerun fixes an
+#: AnyValues field's type at its first use in a process: a text "unknown" and a later bool clashed).
+_NOT_SCORED = pa.array([None], type=pa.bool_())
+
+
+def _correct(correct: bool | None):
+    return _NOT_SCORED if correct is None else bool(correct)
+
+
 class RerunSink:
     """Writes one segment's ``.rrd`` (and optionally streams to a live viewer).
 
@@ -405,7 +414,7 @@ class RerunSink:
                         threshold=float(d.threshold),
                         forced=bool(d.forced),
                         instructed=instructed or "none",
-                        correct="unknown" if correct is None else bool(correct),
+                        correct=_correct(correct),
                     ),
                 )
             ],
@@ -469,7 +478,7 @@ class RerunSink:
                         phase="end",
                         decided=e.decided or "undecided",
                         emotion=e.emotion,
-                        correct="unknown" if e.correct is None else bool(e.correct),
+                        correct=_correct(e.correct),
                         forced=bool(e.forced),
                     ),
                 ),

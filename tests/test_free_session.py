@@ -356,3 +356,33 @@ def test_live_labels_are_recorded_and_label_the_session(tmp_path):
     from sessions.sources.recorded import read_recording
 
     assert [w[2] for w in read_recording(folder).windows] == ["pinch", "soft"]  # train/evaluate --from
+
+
+def test_study_summary_of_a_labelled_free_session(tmp_path):
+    study = tmp_path / "study"
+    assert cli("study", "init", study, "--name", "free").returncode == 0
+    r = cli(
+        "run",
+        "--free",
+        "--duration",
+        20,
+        "--parts",
+        "torso",
+        "--study",
+        study,
+        "--participant",
+        "P01",
+        "--json",
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    folder = json.loads(r.stdout)["session_dir"]
+    assert cli("annotate", folder, "--from", f"{folder}/{TRUTH_EAF}").returncode == 0
+    expected = agreement(journal(folder), [(s.start, s.end, s.label) for s in read_elan(f"{folder}/{TRUTH_EAF}")[0]])
+    r = cli("study", "summary", study, "--out", tmp_path / "sum", "--format", "json,csv")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "sum" / "summary.json").read_text())
+    assert s["cross_check"]["agrees"]  # the catalog (uninstructed trials: correct a boolean null) and the journal
+    assert s["agreement"]["accuracy"] == expected.accuracy and s["agreement"]["sessions"] == 1
+    (row,) = s["session_table"]
+    assert row["protocol"] == "free at 0.9, 20 s" and row["agreement accuracy"] == expected.accuracy

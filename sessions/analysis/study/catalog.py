@@ -180,8 +180,8 @@ ORDER BY dec.seg, dec.trial
 """
 
 #: Counts per session and threshold straight from the catalog, for the cross-check.
-#: (``correct`` compared as text: a trial without an instruction logs it as "unknown", and a study
-#: of uninstructed sessions alone then has a text column, not a boolean one)
+#: (``correct`` compared as text: recordings before 2026-12-22 logged an uninstructed trial's as
+#: "unknown", so a study of such sessions alone has a text column, not a boolean one)
 COUNT_SQL = """
 SELECT session_id, threshold, COUNT(*) AS trials,
        SUM(CASE WHEN CAST(correct AS VARCHAR) = 'true' AND NOT forced THEN 1 ELSE 0 END) AS correct,
