@@ -263,6 +263,24 @@ def session_record(path: Path) -> dict[str, Any]:
     return {}
 
 
+def clock_record(path: Path) -> dict[str, float] | None:
+    """The ``clock`` metadata record of an MCAP segment (``offset_s``, ``t_origin``: the clock the
+    recorder fixed at the session's first frame, ``mcap_sink.set_clock``), read record by record up
+    to a cut; None when absent or unreadable. For a session.json that lacks the clock: a session
+    killed when session.json was not yet rewritten at the first frame (builds of 8053e8f..98d0197)."""
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with open(path, "rb") as fh:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if isinstance(record, Metadata) and record.name == "clock":
+                    return {k: float(record.metadata[k]) for k in ("offset_s", "t_origin")}
+    except Exception:  # a cut or damaged file: what was read before the cut counts
+        return None
+    return None
+
+
 def attachments(path: Path, complete: bool) -> list[tuple[str, str, bytes]]:
     """``(name, media type, bytes)`` of the files attached to the segment. The recorder attaches
     them at open, before any message, so a segment cut by a crash still has them: a whole file is

@@ -95,8 +95,12 @@ class SessionReader:
         self._reconciliation: Reconciliation | None = None
         self._complete: dict[Path, bool] = {}
         # MCAP log time = source time + this offset (the session's wall-clock start; 0 for files
-        # written before log times were anchored, and for live epoch clocks)
-        self._offset_ns = to_ns(float((self._json or {}).get("mcap_log_time_offset_s") or 0.0))
+        # written before log times were anchored, and for live epoch clocks); from the first
+        # segment's clock record when session.json lacks it (a session killed before it was rewritten)
+        offset = (self._json or {}).get("mcap_log_time_offset_s")
+        if offset is None and self._segments:
+            offset = (M.clock_record(self._segments[0][1]) or {}).get("offset_s")
+        self._offset_ns = to_ns(float(offset or 0.0))
         self.skin = self._register_skin()
 
     def _register_skin(self) -> dict[str, Any] | None:

@@ -93,6 +93,14 @@ class SessionJson:
             if seg.get("status") == "running":  # its writer died (we hold the lock now)
                 seg["status"] = "interrupted"
         segment = max(segs | {len(existing.get("segments", [])) - 1}) + 1
+        if existing.get("t_origin") is None and 0 in segs:
+            # killed before session.json was rewritten at the first frame: the clock from segment 0's
+            # MCAP, so the new segment continues that clock (else it would fix another one)
+            from .mcap_read import clock_record
+
+            clock = clock_record(folder / F.segment_name(0, "mcap"))
+            if clock is not None:
+                existing.update(t_origin=clock["t_origin"], mcap_log_time_offset_s=clock["offset_s"])
         merged = {**{k: v for k, v in existing.items() if k not in RESERVED}, **metadata}
         doc = cls(folder, existing, segment, merged)
         doc.previous_status = "interrupted" if prev_status == "running" else str(prev_status)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ from perception.sensation import Sensation
 from perception.synthetic_parameters import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
 from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 from tests.fixtures.shared_data import shared_data
-from tests.fixtures.cli import cli, journal, wait_for_trials
+from tests.fixtures.cli import cli, journal, start, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 EPI = shared_data("epi-touch")
@@ -128,19 +129,13 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     r = cli("run", *args, "--out", tmp_path / "whole", "--json")
     assert r.returncode == 0, r.stderr
     whole = journal(json.loads(r.stdout)["session_dir"])
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "run",
-            *map(str, args),
-            "--pace",
-            "realtime",
-            "--out",
-            str(tmp_path / "cut"),
-        ],
-        cwd=ROOT,
+    proc = start(
+        "run",
+        *args,
+        "--pace",
+        "realtime",
+        "--out",
+        tmp_path / "cut",
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -149,8 +144,23 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
     finally:
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-    r = cli("resume", folder, "--pace", "fast", "--json", "--quiet")
-    assert r.returncode == 0, r.stderr
+    # the same session as a build of 8053e8f..98d0197 left it when killed: its session.json not yet
+    # rewritten at the first frame, so without the clock (t_origin, the MCAP log-time offset); resume
+    # and the reader take that clock from the MCAP's clock record
+    old = tmp_path / "old-build"
+    shutil.copytree(folder, old, ignore=shutil.ignore_patterns(".session.lock"))
+    meta = json.loads((old / "session.json").read_text())
+    assert meta.pop("t_origin") is not None and meta.pop("mcap_log_time_offset_s") is not None
+    (old / "session.json").write_text(json.dumps(meta))
+    from recorder.reader import SessionReader
+
+    def span(f):  # the MCAP's source times, where resume continues from
+        return [(s.t_first, s.t_last) for s in SessionReader(f).recovery.segments]
+
+    assert span(old) == span(folder) and span(folder)[0][1] < 1e6
+    for f in (folder, old):
+        r = cli("resume", f, "--pace", "fast", "--json", "--quiet")
+        assert r.returncode == 0, r.stderr
     resumed = journal(folder)
     assert len(resumed) == len(whole) == 8 and {x["segment"] for x in resumed} == {0, 1}
 
@@ -164,18 +174,19 @@ def test_resumed_session_reproduces_the_uninterrupted_sessions_trials(tmp_path):
             [(c["part"], c["pressure"], c["peak"], c["area"], c["seq_end"] - c["seq_start"]) for c in row["contacts"]],
         )
 
-    assert [content(x) for x in resumed] == [content(x) for x in whole]
+    assert [content(x) for x in resumed] == [content(x) for x in whole] == [content(x) for x in journal(old)]
     # the resumed clock continues the session clock (the killed session's session.json holds the
     # MCAP clock offset from its first frame on; without it resume read wall-clock log times as
     # source times and went on at ~1.8e9 s, where durations round by ~1e-7 s)
-    assert all(x["t"] < 1e6 for x in resumed), [x["t"] for x in resumed]
-    # durations (differences of source times) and the posteriors computed from them: equal up to
-    # the rounding of the resumed clock's offset (docs/SESSIONS.md)
-    for a, b in zip(resumed, whole):
-        np.testing.assert_allclose(
-            [c["duration"] for c in a["contacts"]], [c["duration"] for c in b["contacts"]], rtol=0, atol=1e-9
-        )
-        np.testing.assert_allclose(a["posteriors"], b["posteriors"], rtol=1e-6, atol=1e-12)
+    for rows in (resumed, journal(old)):
+        assert all(x["t"] < 1e6 for x in rows), [x["t"] for x in rows]
+        # durations (differences of source times) and the posteriors computed from them: equal up
+        # to the rounding of the resumed clock's offset (docs/SESSIONS.md)
+        for a, b in zip(rows, whole):
+            np.testing.assert_allclose(
+                [c["duration"] for c in a["contacts"]], [c["duration"] for c in b["contacts"]], rtol=0, atol=1e-9
+            )
+            np.testing.assert_allclose(a["posteriors"], b["posteriors"], rtol=1e-6, atol=1e-12)
 
 
 def test_a_participant_model_fitted_from_touches_simulates_within_the_fitted_spread(tmp_path):
