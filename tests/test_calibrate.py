@@ -164,8 +164,8 @@ def test_a_fixed_seed_gives_identical_results(recordings):
     from sessions.analysis.evaluation.calibration import calibrate
 
     streams = _streams(recordings)
-    a = calibrate(streams, n_trials=3, seed=1)
-    b = calibrate(_streams(recordings), n_trials=3, seed=1)
+    a = calibrate(streams, n_trials=3, seed=4)
+    b = calibrate(_streams(recordings), n_trials=3, seed=4)
     da, db = a.to_dict(), b.to_dict()
     for d in (da, db):
         for c in d["candidates"]:
@@ -228,6 +228,9 @@ def test_cached_batch_segmentation_gives_the_contacts_of_the_live_path(recording
     ]
     if "min_taxels" in {f.name for f in fields(SensationParams)}:  # the spatial gate after the cached median
         cases.append(SensationParams(onset=0.04, offset=0.02, spike_filter="median", min_taxels=2))
+    # version 3: release frames after the cached median, the high-pass tracker
+    cases.append(SensationParams(onset=0.04, offset=0.02, spike_filter="median", release_frames=3))
+    cases.append(SensationParams(onset=0.04, offset=0.02, baseline_tau_s=5.0, baseline_mode="highpass"))
     for params in cases:
         live = build(streams, params).stream_contacts[0]  # the stream read lazily, through Sensation
         batch = cache.contacts(0, params)

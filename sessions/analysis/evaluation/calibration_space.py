@@ -99,10 +99,9 @@ class SearchSpace:
 
         Ranges (raw units are the frames' own): dead band 0 .. the 99.9th percentile of idle taxel
         values; onset (raw, above the dead band) from the data's value resolution to the median
-        labelled-touch peak, log scale; offset a fraction 0.1-0.9 of the onset; min frames and release
-        frames 1 .. half the median labelled touch in frames (the rate's); spike filter none / median; baseline
-        tracker off, or tau from 10 median touches to a quarter of the longest recording, log scale, or
-        the high-pass tracker (``baseline_mode`` "highpass") with tau from 2 median touches;
+        labelled-touch peak, log scale; offset a fraction 0.1-0.9 of the onset; min frames 1 .. half
+        the median labelled touch in frames (the rate's); spike filter none / median; baseline
+        tracker off, or tau from 10 median touches to a quarter of the longest recording, log scale;
         and, when the sensation stage has them, the spatial gate (1 .. the median active taxels at
         a touch's peak frame), the per-taxel floor quantile and hot-taxel fraction (from the number
         of idle frames).
@@ -165,27 +164,11 @@ class SearchSpace:
             Dimension("min_frames", "int", 1, rate_frames_hi, source="1 .. half the median labelled touch (frames)"),
             Dimension("spike_filter", "categorical", choices=tuple(SPIKE_FILTERS), source="SPIKE_FILTERS"),
         ]
-        if "release_frames" in _sensation_fields() and rate_frames_hi > 1:
-            dims.append(
-                Dimension(
-                    "release_frames",
-                    "int",
-                    1,
-                    rate_frames_hi,
-                    source="1 .. half the median labelled touch (frames below the offset that end a contact)",
-                )
-            )
         rate = base.rate_hz or _median_rate(frames)
         touch_s = med_frames / rate if rate else 0.0
         if touch_s > 0 and span / 4 > 10 * touch_s:
-            highpass = "baseline_mode" in _sensation_fields()
             dims += [
-                Dimension(
-                    "baseline",
-                    "categorical",
-                    choices=("off", "on", "highpass") if highpass else ("off", "on"),
-                    source="tracker off / on (idle taxels only) / high-pass (every taxel)",
-                ),
+                Dimension("baseline", "categorical", choices=("off", "on"), source="tracker off / on"),
                 Dimension(
                     "baseline_tau_s",
                     "float",
@@ -196,20 +179,6 @@ class SearchSpace:
                     source="10 median touches .. a quarter of the longest recording (s)",
                 ),
             ]
-            if highpass:
-                # a held touch of the median length keeps >= 60 % of its level (exp(-1/2)) at the
-                # shortest; the longest is the idle tracker's
-                dims.append(
-                    Dimension(
-                        "highpass_tau_s",
-                        "float",
-                        2 * touch_s,
-                        span / 4,
-                        log=True,
-                        when=("baseline", "highpass"),
-                        source="2 median touches .. a quarter of the longest recording (s)",
-                    )
-                )
         names = _sensation_fields()
         if "min_taxels" in names:
             area = [int(np.sum(a > dead_hi + onset_lo)) for a in areas]
@@ -296,13 +265,7 @@ class SearchSpace:
         if "spike_filter" in p:
             kw["spike_filter"] = p["spike_filter"]
         if "baseline" in p:
-            kw["baseline_tau_s"] = float(
-                {"on": p.get("baseline_tau_s"), "highpass": p.get("highpass_tau_s")}.get(p["baseline"]) or 0.0
-            )
-            if p["baseline"] == "highpass":
-                kw["baseline_mode"] = "highpass"
-        if "release_frames" in p:
-            kw["release_frames"] = int(p["release_frames"])
+            kw["baseline_tau_s"] = float(p["baseline_tau_s"]) if p["baseline"] == "on" else 0.0
         if "min_taxels" in p:
             kw["min_taxels"] = int(p["min_taxels"])
         if p.get("floor") == "on":
