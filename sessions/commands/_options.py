@@ -16,6 +16,7 @@ from ._types import (
     comma_list,
     feature_set,
     feature_sets,
+    formats,
     megabytes,
     names,
     number,
@@ -61,6 +62,31 @@ def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
         help="class covariance estimator: ml (default, the paper's maximum likelihood), ledoit-wolf "
         "or oas (scikit-learn's shrinkage, chosen by the data: for many features)",
     )
+
+
+def add_format_argument(parser, what: str = "report") -> None:
+    """``--format LIST`` (dest ``formats``): which of the report's files to write, comma separated or
+    repeated, from ``writers.REPORT_FORMATS`` (csv, json, md, html; default all); a bad name is
+    refused by the parser. The PNG plots go with ``md`` (beside it); ``html`` embeds them."""
+    from sessions.analysis.reports.writers import REPORT_FORMATS
+
+    parser.add_argument(
+        "--format",
+        dest="formats",
+        type=formats(REPORT_FORMATS),
+        action="extend",
+        default=None,
+        metavar="LIST",
+        help=f"the {what}'s files to write: comma-separated subset of {','.join(REPORT_FORMATS)}, repeatable "
+        "(default: all; the PNG plots go beside the md)",
+    )
+
+
+def report_formats(args) -> tuple[str, ...]:
+    """The formats ``--format`` asked for (``add_format_argument``), in order, each once; default all."""
+    from sessions.analysis.reports.writers import REPORT_FORMATS
+
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else REPORT_FORMATS
 
 
 def add_threshold_argument(parser, help: str, dest: str = "thresholds", old: str | None = None) -> None:

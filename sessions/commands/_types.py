@@ -198,3 +198,20 @@ def bounded(low: float, high: float = math.inf, *, low_open: bool = False, high_
 
     parse.__name__ = "number"
     return parse
+
+
+def formats(choices: Sequence[str]) -> Callable[[str], list[str]]:
+    """An argument type for ``--format``: a comma-separated list of file formats, each one of
+    ``choices`` (``markdown`` is ``md``), lower case."""
+
+    def parse(text: str) -> list[str]:
+        given = ["md" if v == "markdown" else v for v in text.replace(" ", "").lower().split(",") if v]
+        bad = [v for v in given if v not in choices]
+        if bad or not given:
+            raise argparse.ArgumentTypeError(
+                f"unknown format(s) {', '.join(bad) or 'none'}; choose from {', '.join(choices)}"
+            )
+        return given
+
+    parse.__name__ = "format list"
+    return parse

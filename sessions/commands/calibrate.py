@@ -13,7 +13,7 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_calibration_arguments, add_label_mapping_argument
+    from ._options import add_calibration_arguments, add_format_argument, add_label_mapping_argument
 
     parser.add_argument(
         "--from",
@@ -49,6 +49,7 @@ def add_arguments(parser) -> None:
         action="store_true",
         help="only the final search on all groups (the settings, no held-out estimate; faster)",
     )
+    add_format_argument(parser, "--report folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
     from sessions.analysis.parallel import add_engine_arguments
 
@@ -72,6 +73,7 @@ def run(args) -> int:
     from sessions.sources.recorded import read_recordings
     from sessions.analysis.reports.writers import json_text, versioned
     from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
+    from ._options import report_formats
 
     log = sys.stderr if args.json else sys.stdout
     out = Path(args.out)
@@ -105,7 +107,7 @@ def run(args) -> int:
         "report": str(args.report),
     }
     path = model.save(out)
-    written = write_calibration(result, args.report, plots=not args.no_plots)
+    written = write_calibration(result, args.report, plots=not args.no_plots, formats=report_formats(args))
     n_search = len(result.searches) + 1
     print(
         f"calibrate: {len(result.candidates)} candidates in {n_search} search{'es' if n_search > 1 else ''} "

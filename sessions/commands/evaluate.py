@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ._deprecation import DeprecatedAlias, add_renamed
-from ._options import add_label_mapping_argument, add_threshold_argument
+from ._options import add_format_argument, add_label_mapping_argument, add_threshold_argument, report_formats
 from ._types import at_least, fraction, names, non_negative
 
 NAME = "evaluate"
@@ -107,6 +107,7 @@ def add_arguments(parser) -> None:
         default="evaluation-results",
         help="folder for evaluation.json/.md/.html, CSV files and PNG plots (default ./evaluation-results)",
     )
+    add_format_argument(parser, "evaluation")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--no-synthetic",
@@ -349,7 +350,7 @@ def _from_recordings(args) -> int:
     calibration = _nested_calibration(args, mapping, log) if args.calibrate is not None else None
     if calibration is not None:
         result.info["calibration"] = calibration[0]
-    written = write_evaluation(result, args.out, plots=not args.no_plots)
+    written = write_evaluation(result, args.out, plots=not args.no_plots, formats=report_formats(args))
     if calibration is not None:
         written += calibration[1]
     out = result.to_dict()
@@ -447,7 +448,9 @@ def _nested_calibration(args, mapping, log):
         features=args.features,
     )
     cal, _ = run_search(opts, streams, mapping, log, nested=True, final=False)
-    files = write_calibration(cal, Path(args.out) / "calibration", plots=not args.no_plots)
+    files = write_calibration(
+        cal, Path(args.out) / "calibration", plots=not args.no_plots, formats=report_formats(args)
+    )
     summary = {
         "nested": cal.nested,
         "outer_folds": [
@@ -563,7 +566,12 @@ def _run_adaptation(args) -> int:
         contacts_per_trial=args.contacts_per_trial,
     )
     files = A.write_adaptation(
-        result, records, args.out, "Online adaptation: grouped in-order evaluation", plots_enabled=not args.no_plots
+        result,
+        records,
+        args.out,
+        "Online adaptation: grouped in-order evaluation",
+        plots_enabled=not args.no_plots,
+        formats=report_formats(args),
     )
     log = sys.stderr if args.json else sys.stdout
     st = result["settings"]

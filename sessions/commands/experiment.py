@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ._deprecation import add_renamed
-from ._options import add_feature_sets_argument, add_threshold_argument
+from ._options import add_feature_sets_argument, add_format_argument, add_threshold_argument, report_formats
 from ._types import at_least, names, thresholds
 
 NAME = "experiment"
@@ -53,6 +53,7 @@ def add_arguments(parser) -> None:
         default="experiment-results",
         help="folder for experiment.json/.md/.html, CSV files and PNG plots (default ./experiment-results)",
     )
+    add_format_argument(parser, "experiment")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)"
@@ -78,7 +79,7 @@ def run(args) -> int:
         max_contacts=args.max_contacts,
         confusion_thresholds=tuple(confusion_at),
     )
-    written = write_experiment(result, args.out, plots=not args.no_plots)
+    written = write_experiment(result, args.out, plots=not args.no_plots, formats=report_formats(args))
     data = result.to_dict()
     data["outputs"] = [str(p) for p in written]
 

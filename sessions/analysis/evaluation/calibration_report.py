@@ -4,11 +4,12 @@ and per outer fold) and ``candidates.png`` (match against live accuracy, per sea
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..reports.writers import Report, write_csv, write_html, write_json, write_markdown
+from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
 from .calibration import CalibrationResult
 from .calibration_scores import SELECTION_RULE
 
@@ -150,18 +151,24 @@ def build_report(result: CalibrationResult, images=()) -> Report:
     return rep
 
 
-def write_calibration(result: CalibrationResult, out_dir, plots: bool = True) -> list[Path]:
-    """Write the report files into ``out_dir``; returns their paths."""
+def write_calibration(
+    result: CalibrationResult, out_dir, plots: bool = True, formats: Sequence[str] = REPORT_FORMATS
+) -> list[Path]:
+    """Write the report files into ``out_dir``, those of ``formats`` (``calibration.json``,
+    ``calibration.md`` with the plot beside it, ``calibration.html``, ``candidates.csv`` +
+    ``nested.csv``); returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    images = [("candidates.png", "Candidates: contact match vs live accuracy", candidates_png(result))] if plots else []
+    images = []
+    if plots and documents(formats):
+        images = [("candidates.png", "Candidates: contact match vs live accuracy", candidates_png(result))]
     rep = build_report(result, [(t, png, n) for n, t, png in images])
-    rows = candidate_rows(result)
-    written = [
-        write_json(out / "calibration.json", result.to_dict()),
-        write_markdown(out / "calibration.md", rep, image_dir="."),
-        write_html(out / "calibration.html", rep),
-        write_csv(out / "candidates.csv", rows, list(rows[0].keys()) if rows else None),
-        write_csv(out / "nested.csv", nested_rows(result), NESTED_COLUMNS, NESTED_FORMATS),
-    ]
-    return written + [out / name for name, _, _ in images]  # the PNGs: written beside calibration.md
+    written = [write_json(out / "calibration.json", result.to_dict())] if "json" in formats else []
+    written += rep.save(out, formats, "calibration", image_dir=".")
+    if "csv" in formats:
+        rows = candidate_rows(result)
+        written += [
+            write_csv(out / "candidates.csv", rows, list(rows[0].keys()) if rows else None),
+            write_csv(out / "nested.csv", nested_rows(result), NESTED_COLUMNS, NESTED_FORMATS),
+        ]
+    return written + ([out / name for name, _, _ in images] if "md" in formats else [])  # PNGs beside the .md

@@ -4,6 +4,7 @@ the CSV tables and the PNG figures."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from ..reports.sequential import (
     threshold_key,
     threshold_rows,
 )
-from ..reports.writers import Report, write_csv, write_json
+from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
 
 ACCURACY_COLUMNS = [c for c in THRESHOLD_COLUMNS if c not in ("ci_low", "ci_high")]
 CONFUSION_COLUMNS = ["feature_set", "threshold", "instructed", *TOUCH_CLASSES, "forced"]
@@ -157,29 +158,33 @@ def experiment_plots(result: ExperimentResult, data: dict) -> list[tuple[str, st
     return out
 
 
-def write_experiment(result: ExperimentResult, out_dir, plots: bool = True) -> list[Path]:
+def write_experiment(
+    result: ExperimentResult, out_dir, plots: bool = True, formats: Sequence[str] = REPORT_FORMATS
+) -> list[Path]:
     """Write ``experiment.json``, ``experiment.md``, ``experiment.html``, ``accuracy.csv``,
     ``confusion.csv``, ``contacts_distribution.csv`` and (with ``plots``) ``accuracy_vs_threshold.png``
-    and ``confusion_<threshold>.png`` into ``out_dir``; returns the paths."""
+    and ``confusion_<threshold>.png`` into ``out_dir``, those of ``formats`` (json, md with the PNGs,
+    html, csv); returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_dict()
-    images = experiment_plots(result, data) if plots else []
+    images = experiment_plots(result, data) if plots and documents(formats) else []
     rep = build_report(result, data, images)
-    written = [
-        write_json(out / "experiment.json", data),
-        *rep.save(out, ("md", "html"), "experiment", image_dir="."),
-        write_csv(
-            out / "accuracy.csv",
-            threshold_rows(result.results, result.thresholds),
-            ACCURACY_COLUMNS,
-            THRESHOLD_CSV_FORMATS,
-        ),
-        write_csv(out / "confusion.csv", confusion_rows(data), CONFUSION_COLUMNS),
-        write_csv(
-            out / "contacts_distribution.csv",
-            contacts_distribution_rows(result.results, result.thresholds),
-            contacts_distribution_columns(result.max_contacts),
-        ),
-    ]
-    return written + [out / name for name, _, _ in images]
+    written = [write_json(out / "experiment.json", data)] if "json" in formats else []
+    written += rep.save(out, formats, "experiment", image_dir=".")
+    if "csv" in formats:
+        written += [
+            write_csv(
+                out / "accuracy.csv",
+                threshold_rows(result.results, result.thresholds),
+                ACCURACY_COLUMNS,
+                THRESHOLD_CSV_FORMATS,
+            ),
+            write_csv(out / "confusion.csv", confusion_rows(data), CONFUSION_COLUMNS),
+            write_csv(
+                out / "contacts_distribution.csv",
+                contacts_distribution_rows(result.results, result.thresholds),
+                contacts_distribution_columns(result.max_contacts),
+            ),
+        ]
+    return written + ([out / name for name, _, _ in images] if "md" in formats else [])

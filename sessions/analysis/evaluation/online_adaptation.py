@@ -46,7 +46,7 @@ from sessions.sources.simulated import SimulatedParticipant, TOUCHABLE_PARTS
 
 from ..reports.sections import add_speed_accuracy
 from ..reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
-from ..reports.writers import Report, Table, markdown_grid, write_csv, write_json
+from ..reports.writers import REPORT_FORMATS, Report, Table, documents, markdown_grid, write_csv, write_json
 from .folds import grouped_folds, stratified_folds
 from .in_order import in_order_trial
 from .scores import fold_interval
@@ -436,21 +436,28 @@ def markdown_table(result: dict[str, Any], thresholds=HEADLINE_THRESHOLDS) -> st
 
 
 def write_adaptation(
-    result: dict[str, Any], records: list[dict], out: str | Path, title: str, plots_enabled: bool = True
+    result: dict[str, Any],
+    records: list[dict],
+    out: str | Path,
+    title: str,
+    plots_enabled: bool = True,
+    formats: Sequence[str] = REPORT_FORMATS,
 ) -> list[str]:
-    """``adaptation.json``, ``adaptation.md``, CSV tables, ``trials.csv`` and the speed-accuracy plot."""
+    """``adaptation.json``, ``adaptation.md`` / ``.html``, CSV tables, ``trials.csv`` and the
+    speed-accuracy plot: those of ``formats``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [
-        write_json(out / "adaptation.json", result),
-        write_csv(out / "headline.csv", result["headline"], HEADLINE_COLUMNS),
-        write_csv(out / "gains.csv", result["gains"]),
-        write_csv(out / "per_participant.csv", result["per_participant"]),
-        write_csv(out / "speed_accuracy.csv", result["speed_accuracy"]),
-        write_csv(out / "trials.csv", records),
-    ]
-    if result.get("target"):
-        files.append(write_csv(out / "target_threshold.csv", result["target"]))
+    files = [write_json(out / "adaptation.json", result)] if "json" in formats else []
+    if "csv" in formats:
+        files += [
+            write_csv(out / "headline.csv", result["headline"], HEADLINE_COLUMNS),
+            write_csv(out / "gains.csv", result["gains"]),
+            write_csv(out / "per_participant.csv", result["per_participant"]),
+            write_csv(out / "speed_accuracy.csv", result["speed_accuracy"]),
+            write_csv(out / "trials.csv", records),
+        ]
+        if result.get("target"):
+            files.append(write_csv(out / "target_threshold.csv", result["target"]))
     rep = Report(title)
     st = result["settings"]
     rep.para(
@@ -465,6 +472,12 @@ def write_adaptation(
     rep.heading("Adaptation's gain per participant")
     rep.table("Gains (paired over participants)", result["gains"])
     rep.table("Per participant accuracy", result["per_participant"])
-    add_speed_accuracy(rep, result["speed_accuracy"], result.get("target"), plots_enabled, series_key="series")
-    files += rep.save(out, ("md",), "adaptation")
+    add_speed_accuracy(
+        rep,
+        result["speed_accuracy"],
+        result.get("target"),
+        plots_enabled and bool(documents(formats)),
+        series_key="series",
+    )
+    files += rep.save(out, formats, "adaptation")
     return [str(f) for f in files]

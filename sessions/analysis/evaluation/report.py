@@ -5,6 +5,7 @@ terminal's headline table."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from ..reports.sequential import (
     threshold_key,
     threshold_rows,
 )
-from ..reports.writers import Report, write_csv, write_json
+from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
 from .plots import evaluation_plots
 from .results import EvaluationResult
 from .scores import fold_interval
@@ -347,37 +348,41 @@ def summary_text(result: EvaluationResult) -> str:
     return "\n".join(lines)
 
 
-def write_evaluation(result: EvaluationResult, out_dir, plots: bool = True) -> list[Path]:
+def write_evaluation(
+    result: EvaluationResult, out_dir, plots: bool = True, formats: Sequence[str] = REPORT_FORMATS
+) -> list[Path]:
     """Write ``evaluation.json``, ``evaluation.md``, ``evaluation.html``, ``summary.csv``,
     ``accuracy.csv``, ``baselines.csv``, ``confusion.csv``, ``contacts_distribution.csv``, ``in_order.csv`` and (with
-    ``plots``) the PNG figures of ``plots.evaluation_plots`` into ``out_dir``; returns the paths."""
+    ``plots``) the PNG figures of ``plots.evaluation_plots`` into ``out_dir``, those of ``formats``
+    (json, md with the PNGs, html, csv); returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_dict()
     images = []
-    if plots:
+    if plots and documents(formats):
         images = evaluation_plots(result, data)
     rep = build_report(result, data, images)
     ci = {
         fs: [fold_interval(fa[:, i]) for i in range(len(result.thresholds))] for fs, fa in result.fold_accuracy.items()
     }
-    written = [
-        write_json(out / "evaluation.json", data),
-        *rep.save(out, ("md", "html"), "evaluation", image_dir="."),
-        write_csv(out / "summary.csv", result.summary_rows(), SUMMARY_COLUMNS),
-        write_csv(
-            out / "accuracy.csv",
-            threshold_rows(result.sequential, result.thresholds, ci),
-            THRESHOLD_COLUMNS,
-            THRESHOLD_CSV_FORMATS,
-        ),
-        write_csv(out / "baselines.csv", baseline_rows(data), BASELINE_COLUMNS, BASELINE_CSV_FORMATS),
-        write_csv(out / "confusion.csv", confusion_rows(result, data), CONFUSION_COLUMNS),
-        write_csv(
-            out / "contacts_distribution.csv",
-            contacts_distribution_rows(result.sequential, result.thresholds),
-            contacts_distribution_columns(int(result.settings["max_contacts"])),
-        ),
-        write_csv(out / "in_order.csv", in_order_rows(result), IN_ORDER_COLUMNS, IN_ORDER_CSV_FORMATS),
-    ]
-    return written + [out / name for name, _, _ in images]
+    written = [write_json(out / "evaluation.json", data)] if "json" in formats else []
+    written += rep.save(out, formats, "evaluation", image_dir=".")
+    if "csv" in formats:
+        written += [
+            write_csv(out / "summary.csv", result.summary_rows(), SUMMARY_COLUMNS),
+            write_csv(
+                out / "accuracy.csv",
+                threshold_rows(result.sequential, result.thresholds, ci),
+                THRESHOLD_COLUMNS,
+                THRESHOLD_CSV_FORMATS,
+            ),
+            write_csv(out / "baselines.csv", baseline_rows(data), BASELINE_COLUMNS, BASELINE_CSV_FORMATS),
+            write_csv(out / "confusion.csv", confusion_rows(result, data), CONFUSION_COLUMNS),
+            write_csv(
+                out / "contacts_distribution.csv",
+                contacts_distribution_rows(result.sequential, result.thresholds),
+                contacts_distribution_columns(int(result.settings["max_contacts"])),
+            ),
+            write_csv(out / "in_order.csv", in_order_rows(result), IN_ORDER_COLUMNS, IN_ORDER_CSV_FORMATS),
+        ]
+    return written + ([out / name for name, _, _ in images] if "md" in formats else [])

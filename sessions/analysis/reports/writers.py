@@ -28,6 +28,10 @@ from perception.version import package_version
 
 from .tables import columns_of, fmt, header
 
+#: The files an analysis report is written as (``--format`` of experiment, evaluate, calibrate):
+#: its CSV tables, its JSON document, Markdown (with its PNG plots beside it) and self-contained HTML.
+REPORT_FORMATS = ("csv", "json", "md", "html")
+
 #: Row key naming the row's highlight (``misclassified`` / ``forced``); never shown as a column.
 ROW_CLASS = "_class"
 #: Columns whose text wraps (long prose) instead of widening the table.
@@ -102,6 +106,12 @@ class Report:
         if "html" in formats:
             written.append(write_html(out / f"{name}.html", self))
         return written
+
+
+def documents(formats: Sequence[str]) -> tuple[str, ...]:
+    """The document formats among ``formats`` (``md``, ``html``): what ``Report.save`` writes, and
+    whether plots are worth drawing at all."""
+    return tuple(f for f in ("md", "html") if f in formats)
 
 
 class ReportWriteError(TouchEmotionError):
