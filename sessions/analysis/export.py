@@ -28,7 +28,7 @@ from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from perception.errors import ConfigError, RecordingError
 from recorder.folder import COLLECT, JOURNAL, read_session_json
 
-from .agreement import agreement_tables, session_agreement, write_agreement
+from .agreement import agreement_tables, pool_agreement, session_agreement, write_agreement
 from .audit import audit_session
 from .collection import write_collection
 from .parallel import Engine, Task
@@ -561,6 +561,11 @@ def export_sessions(
                 plots_enabled=plots != "none",
             )
         ]
+    labelled = [r.info["agreement"] for r in runs if r.info.get("agreement")]
+    if pooled and len(labelled) > 1:  # labelled free sessions: their agreement pooled
+        manifest["pooled_agreement"] = pool_agreement(labelled)
+        if "json" in formats:
+            write_json(out / "pooled" / "agreement.json", manifest["pooled_agreement"])
     if stale:
         manifest["removed_stale_parquet"] = stale
     manifest["seconds"] = time.perf_counter() - t0
