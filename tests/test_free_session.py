@@ -24,7 +24,7 @@ from sessions.session.runner import FreeLimits, SessionRunner
 from sessions.sources.formats.annotations import read_boris, read_elan
 from sessions.sources.session_labels import live_windows
 from sessions.sources.simulated_free import TRUTH_BORIS, TRUTH_EAF, FreeParticipant
-from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.fixtures.cli import PATIENCE_S, cli, journal, start, wait_for_trials
 
 PART = ("torso",)
 
@@ -177,6 +177,12 @@ def test_annotated_free_session_reports_the_simulated_truths_agreement(tmp_path)
     replayed = json.loads((tmp_path / "replay" / "replay.json").read_text())["agreement"]
     assert {k: replayed["recorded"][k] for k in expected} == expected
     assert replayed["replayed"]["0.9"]["accuracy"] == expected["accuracy"]  # the same decisions again
+
+    # a free session over the recording itself: the same frames, the same decisions
+    r = cli("run", "--free", "--source", f"recorded:{folder}", "--out", tmp_path / "again", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    again = json.loads(r.stdout)
+    assert again["status"] == "completed" and again["decided"] == o["decided"]
 
     r = cli("train", "--from", folder, "--out", tmp_path / "model.json")
     assert r.returncode == 0, r.stderr
@@ -386,3 +392,44 @@ def test_study_summary_of_a_labelled_free_session(tmp_path):
     assert s["agreement"]["accuracy"] == expected.accuracy and s["agreement"]["sessions"] == 1
     (row,) = s["session_table"]
     assert row["protocol"] == "free at 0.9, 20 s" and row["agreement accuracy"] == expected.accuracy
+
+
+def test_the_terminal_shows_running_decisions_and_the_keys_label(tmp_path):
+    """The operator's view of a free session (drawn, not only printed) and the keyboard thread's
+    label / end keys, through a real pseudo-terminal."""
+    import io
+    import os
+    import pty
+    import time
+
+    from rich.console import Console
+
+    from sessions.session.terminal import LABEL_KEYS, KeyboardControl, TerminalUI
+
+    protocol = Protocol.free(0.9, duration_s=10.0, seed=1)
+    out = io.StringIO()
+    ui = TerminalUI(console=Console(file=out, width=160, force_terminal=False), live=False)
+    stats, rec, _ = run_free(protocol)
+    ui.session_started(0, 0, protocol)
+    for e in rec.of(TrialEnd):
+        ui.trial_ended(e)
+    ui.label(OperatorLabel(t=1.0, label="soft", key="2"))
+    ui.tick(9.5)
+    Console(file=out, width=160).print(ui._render())
+    text = out.getvalue()
+    assert "free session" in text and "t 9.5 / 10 s" in text and "live label: soft" in text
+    assert f"decisions {sum(e.decided is not None for e in rec.of(TrialEnd))}" in text
+    assert "decision 1 at" in text  # one line per decision when not drawn live
+
+    control = SessionControl()
+    master, slave = pty.openpty()
+    try:
+        with KeyboardControl(control, stream=os.fdopen(slave, "r", closefd=False)):
+            os.write(master, b"20e")
+            deadline = time.monotonic() + PATIENCE_S  # a hang guard only: the thread reads keys at once
+            while not control.end_requested and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert control.take_labels() == [(LABEL_KEYS["2"], "2"), ("none", "0")] and control.end_requested

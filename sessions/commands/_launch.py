@@ -324,7 +324,10 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
             metadata["face_sink"] = {"port": face_port, "yarp_server": args.yarp_server}
         if adaptation is not None:
             metadata["adaptation"] = adaptation.metadata()
-        remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
+        if protocol.is_free:  # nothing planned, whatever the source: decisions as the touches come
+            remaining, labelled, scored = [], None, True
+        else:
+            remaining, labelled, scored = recorded_plan(args, source, src_cfg, protocol)
         if not protocol.decides and not labelled:
             # a collection instructs its own plan, unless a labelled recording says what each touch was
             remaining, scored = protocol.trials(), True
