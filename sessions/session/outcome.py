@@ -152,9 +152,13 @@ def print_outcome(outcome: Outcome, as_json: bool = False) -> int:
 
         con = Console(highlight=False, soft_wrap=True)
         speed = f", {st.source_s / st.wall_s:.1f}x real time" if st.wall_s > 0 and st.source_s > 0 else ""
+        done = (
+            f"{len(outcome.trials)} decision windows"
+            if outcome.free
+            else f"{len(outcome.trials)} of {outcome.n_planned} trials"
+        )
         con.print(
-            f"session {outcome.session_id}: {outcome.status}, {len(outcome.trials)} of {outcome.n_planned} "
-            f"trials; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
+            f"session {outcome.session_id}: {outcome.status}, {done}; this run {st.trials_completed} trials, {st.frames} frames, {st.source_s:.1f} s of skin "
             f"in {st.wall_s:.1f} s wall{speed}"
         )
         scored, paper = outcome.scored, outcome.paper
