@@ -2,8 +2,6 @@
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +18,8 @@ from sessions.analysis.evaluation.online_adaptation import (
 from sessions.analysis.evaluation import grouped_folds
 from sessions.analysis.reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
 from perception.model import TouchModel
+from tests.fixtures.cli import cli
 
-ROOT = Path(__file__).resolve().parents[1]
 MEANS = np.array([[0.5, 1.0], [0.2, 1.0], [0.15, 2.5], [0.8, 0.3]])
 SD = np.array([[0.08, 0.25], [0.05, 0.25], [0.05, 0.5], [0.08, 0.08]])
 
@@ -120,38 +118,29 @@ def test_grouped_adaptation_result_on_a_population():
 
 def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
     out = tmp_path / "eval"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "evaluate",
-            "--dataset",
-            "simulated-population",
-            "--population-size",
-            "3",
-            "--trials-per-touch",
-            "1",
-            "--contacts-per-trial",
-            "3",
-            "--folds",
-            "2",
-            "--adapt",
-            "supervised",
-            "--adapt-strength",
-            "5",
-            "--threshold",
-            "0.3,0.9",
-            "--target-accuracy",
-            "0.5",
-            "--out",
-            str(out),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
+    r = cli(
+        "evaluate",
+        "--dataset",
+        "simulated-population",
+        "--population-size",
+        3,
+        "--trials-per-touch",
+        1,
+        "--contacts-per-trial",
+        3,
+        "--folds",
+        2,
+        "--adapt",
+        "supervised",
+        "--adapt-strength",
+        5,
+        "--threshold",
+        "0.3,0.9",
+        "--target-accuracy",
+        0.5,
+        "--out",
+        out,
+        "--json",
     )
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)["result"]
@@ -178,30 +167,13 @@ def test_evaluate_adapt_cli_on_simulated_participants(tmp_path):
 
 
 def test_evaluate_adapt_on_a_set_without_participants_is_one_line(tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "evaluate",
-            "--dataset",
-            "epi-touch",
-            "--from",
-            str(tmp_path),
-            "--adapt",
-            "supervised",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=60,
-    )
+    r = cli("evaluate", "--dataset", "epi-touch", "--from", tmp_path, "--adapt", "supervised")
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode != 0 and len(lines) == 1 and "no participant groups" in lines[0], r.stderr
 
 
 def test_export_tabulates_and_plots_speed_accuracy_with_a_target(tmp_path):
-    from tests.test_session_cli import SMALL, cli, journal
+    from tests.test_session_cli import SMALL, journal
 
     r = cli(
         "run",
@@ -251,7 +223,7 @@ def test_export_tabulates_and_plots_speed_accuracy_with_a_target(tmp_path):
 def test_evaluate_from_recorded_sessions_with_adaptation(tmp_path):
     """Labelled recordings of three participants (session folders): one in-order trial per recorded
     trial, grouped by pseudonym; the trials' contacts are the recorded ones."""
-    from tests.test_session_cli import cli, journal
+    from tests.test_session_cli import journal
 
     sessions = []
     for k, who in enumerate(("p01", "p02", "p03")):

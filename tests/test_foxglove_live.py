@@ -5,11 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import socket
 import struct
-import subprocess
-import sys
 import time
 
 import pytest
@@ -17,6 +14,7 @@ import pytest
 websockets = pytest.importorskip("websockets")
 
 from recorder import schemas as S  # noqa: E402
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
@@ -71,35 +69,31 @@ async def _client(port: int, want: set[str], timeout_s: float) -> tuple[dict, di
 
 def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_client(tmp_path):
     port = _free_port()
-    cmd = [
-        sys.executable,
-        "-m",
-        "sessions",
+    proc = start(
         "run",
         "--out",
-        str(tmp_path),
+        tmp_path,
         "--quiet",
         "--seed",
-        "4",
+        4,
         "--pace",
         "realtime",
         "--trials-per-touch",
-        "2",
+        2,
         "--touches",
         "hard,caress",
         "--threshold",
-        "0.3",
+        0.3,
         "--parts",
         "left_forearm",
         "--foxglove",
-        str(port),
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+        port,
+    )
     try:
         want = {"/skin/left_forearm/raw", S.TOPIC_HEATMAP, S.TOPIC_DECISION, S.TOPIC_PLOT_DECISION}
-        channels, got, proto = asyncio.run(_client(port, want, timeout_s=90.0))
+        channels, got, proto = asyncio.run(_client(port, want, timeout_s=PATIENCE_S))
     finally:
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=HANG_S)
     assert proc.returncode == 0, err[-2000:]
     assert f"ws://127.0.0.1:{port}" in err
     assert proto in SUBPROTOCOLS
@@ -133,27 +127,19 @@ def test_a_port_in_use_is_a_one_line_error_before_the_session_starts(tmp_path):
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sessions",
-                "run",
-                "--out",
-                str(tmp_path),
-                "--quiet",
-                "--trials-per-touch",
-                "1",
-                "--touches",
-                "hard",
-                "--threshold",
-                "0.3",
-                "--foxglove",
-                str(port),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
+        r = cli(
+            "run",
+            "--out",
+            tmp_path,
+            "--quiet",
+            "--trials-per-touch",
+            1,
+            "--touches",
+            "hard",
+            "--threshold",
+            0.3,
+            "--foxglove",
+            port,
         )
     assert r.returncode != 0
     assert "cannot serve Foxglove on 127.0.0.1" in r.stderr and "Traceback" not in r.stderr

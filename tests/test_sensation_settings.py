@@ -10,6 +10,7 @@ from perception.events import SkinFrame
 from perception.layout import register_layout
 from perception.sensation import segment, Sensation
 from perception.sensation_settings import estimate_rate, SensationParams
+from tests.fixtures.cli import cli
 
 GRID = "test_grid_8x8"
 POS = np.stack(np.meshgrid(np.arange(8) * 10.0, np.arange(8) * 10.0), -1).reshape(-1, 2)
@@ -141,80 +142,39 @@ def test_settings_round_trip_versioned_and_checked(tmp_path):
 
 
 def test_run_records_its_sensation_settings_and_takes_flags(tmp_path):
-    import subprocess
-    import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
     settings = tmp_path / "sens.json"
     settings.write_text(json.dumps(SensationParams(onset=0.06, offset=0.03).to_dict()))
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "run",
-            "--trials-per-touch",
-            "1",
-            "--threshold",
-            "0.9",
-            "--seed",
-            "2",
-            "--parts",
-            "left_upper_arm",
-            "--quiet",
-            "--json",
-            "--out",
-            str(tmp_path),
-            "--sensation",
-            str(settings),
-            "--min-frames",
-            "4",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=root,
-        timeout=120,
+    r = cli(
+        "run",
+        "--trials-per-touch",
+        1,
+        "--threshold",
+        0.9,
+        "--seed",
+        2,
+        "--parts",
+        "left_upper_arm",
+        "--quiet",
+        "--json",
+        "--out",
+        tmp_path,
+        "--sensation",
+        settings,
+        "--min-frames",
+        4,
     )
     assert r.returncode == 0, r.stderr
     meta = json.loads((Path(json.loads(r.stdout)["session_dir"]) / "session.json").read_text())
     got = SensationParams.from_dict(meta["sensation"])
     assert (got.onset, got.offset, got.min_frames, got.rate_hz) == (0.06, 0.03, 4, 50.0)  # rate: the source's
-    bad = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "run",
-            "--quiet",
-            "--out",
-            str(tmp_path),
-            "--onset",
-            "0.01",
-            "--offset",
-            "0.02",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=root,
-        timeout=60,
-    )
+    bad = cli("run", "--quiet", "--out", tmp_path, "--onset", 0.01, "--offset", 0.02)
     assert bad.returncode != 0 and "Traceback" not in bad.stderr
     assert bad.stderr.strip().startswith("touch-emotion: error:") and "offset" in bad.stderr
 
 
 def test_replay_takes_sensation_flags(tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-
-    def cli(*a):
-        return subprocess.run(
-            [sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True, cwd=root, timeout=120
-        )
-
     r = cli(
         "run",
         "--trials-per-touch",
