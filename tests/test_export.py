@@ -12,14 +12,13 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from fixtures.constructed_sessions import recorded_session
-from tests.fixtures.cli import cli, journal, wait_for_trials
+from tests.fixtures.cli import cli, journal, start, wait_for_trials
 
 CLASSES = list(TOUCH_CLASSES)
 
@@ -140,30 +139,24 @@ def test_parallel_pooled_export_equals_serial(small_session, session_b, tmp_path
 
 def _kill_mid_session(parent: Path) -> Path:
     """Start a real-time session, SIGKILL it once a trial is journalled; returns its folder."""
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "run",
-            "--out",
-            str(parent),
-            "--quiet",
-            "--seed",
-            "2",
-            "--participant",
-            "p10",
-            "--trials-per-touch",
-            "2",
-            "--pace",
-            "realtime",
-            "--pause",
-            "0.2",
-            "--parts",
-            "left_forearm",
-        ],
+    proc = start(
+        "run",
+        "--out",
+        parent,
+        "--quiet",
+        "--seed",
+        2,
+        "--participant",
+        "p10",
+        "--trials-per-touch",
+        2,
+        "--pace",
+        "realtime",
+        "--pause",
+        0.2,
+        "--parts",
+        "left_forearm",
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
         start_new_session=True,
     )
     try:
