@@ -15,6 +15,7 @@ import pytest
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import SkinSource
+from tests.fixtures.cli import PATIENCE_S, start
 
 ROOT = Path(__file__).resolve().parents[1]
 pylsl = pytest.importorskip("pylsl")
@@ -107,28 +108,26 @@ def test_simulate_skin_publisher_feeds_lsl_source(lsl_env):
     from sessions.sources.lsl_source import LslSource
 
     name = f"sim-{uuid.uuid4().hex[:8]}"
-    pub = _spawn(
-        lsl_env,
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "simulate-skin",
-            "--lsl",
-            name,
-            "--parts",
-            "left_upper_arm,torso",
-            "--touch",
-            "hard",
-            "--duration",
-            "20",
-        ],
+    # publishes until stopped below (its --duration only bounds a leaked process); the waits are
+    # bounded by PATIENCE_S, not by how fast a loaded machine starts the publisher
+    pub = start(
+        "simulate-skin",
+        "--lsl",
+        name,
+        "--parts",
+        "left_upper_arm,torso",
+        "--touch",
+        "hard",
+        "--duration",
+        600,
+        env=lsl_env,
+        start_new_session=True,
     )
     try:
-        src = LslSource(name=name, resolve_timeout=10)
+        src = LslSource(name=name, resolve_timeout=PATIENCE_S)
         assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm", "torso") and src.rate_hz == 50.0
         assert len(src.clock_offsets) == 1 and abs(src.clock_offset) < 0.05 and "clock offset" in src.description
-        events = _take(src, 2 * 150)
+        events = _take(src, 2 * 150, timeout=PATIENCE_S)
     finally:
         _stop(pub)
     frames = [e for e in events if isinstance(e, SkinFrame)]
