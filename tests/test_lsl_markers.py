@@ -21,7 +21,7 @@ pylsl = pytest.importorskip("pylsl")
 pyxdf = pytest.importorskip("pyxdf")
 from tests.fixtures.labrecorder import LabRecorder, lab_env, labrecorder_cli  # noqa: E402
 from tests.test_lsl import lsl_config  # noqa: E402
-from tests.fixtures.cli import cli  # noqa: E402
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
 
 os.environ.setdefault("LSLAPICFG", lsl_config())
 needs_labrecorder = pytest.mark.skipif(
@@ -50,22 +50,18 @@ def test_session_markers_and_skin_recorded_by_labrecorder_read_back(tmp_path):
     tag = uuid.uuid4().hex[:8]
     skin, mk = f"skin{tag}", f"markers{tag}"  # LabRecorderCLI found no "skin-<tag>" here (a "-" after "skin")
     xdf = tmp_path / "session.xdf"
-    pub = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "simulate-skin",
-            "--lsl",
-            skin,
-            "--parts",
-            "left_upper_arm",
-            "--touch",
-            "hard",
-            "--duration",
-            "120",
-        ],
-        cwd=ROOT,
+    # the publisher runs until stopped below (--duration only bounds a leaked process); every wait
+    # is bounded by PATIENCE_S / HANG_S, not by how fast a loaded machine gets there
+    pub = start(
+        "simulate-skin",
+        "--lsl",
+        skin,
+        "--parts",
+        "left_upper_arm",
+        "--touch",
+        "hard",
+        "--duration",
+        600,
         env=lab_env(),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -73,46 +69,39 @@ def test_session_markers_and_skin_recorded_by_labrecorder_read_back(tmp_path):
     )
     ses = None
     try:
-        ses = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "sessions",
-                "run",
-                "--source",
-                f"lsl:{skin}",
-                "--lsl-markers",
-                mk,
-                "--lsl-markers-wait",
-                "60",
-                "--touches",
-                "hard",
-                "--threshold",
-                "0.3",
-                "--trials-per-touch",
-                "3",
-                "--pause",
-                "0.3",
-                "--max-trial-s",
-                "15",
-                "--participant",
-                "p07",
-                "--out",
-                str(tmp_path / "rec"),
-                "--json",
-                "--quiet",
-            ],
-            cwd=ROOT,
+        ses = start(
+            "run",
+            "--source",
+            f"lsl:{skin}",
+            "--lsl-markers",
+            mk,
+            "--lsl-markers-wait",
+            PATIENCE_S,
+            "--touches",
+            "hard",
+            "--threshold",
+            0.3,
+            "--trials-per-touch",
+            3,
+            "--pause",
+            0.3,
+            "--max-trial-s",
+            15,
+            "--participant",
+            "p07",
+            "--out",
+            tmp_path / "rec",
+            "--json",
+            "--quiet",
             env=lab_env(),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
             start_new_session=True,
         )
         # LabRecorderCLI resolves once: both streams must be up (the session waits for it before starting)
-        assert pylsl.resolve_bypred(f"name='{mk}'", 1, 60) and pylsl.resolve_bypred(f"name='{skin}'", 1, 60)
+        assert pylsl.resolve_bypred(f"name='{mk}'", 1, PATIENCE_S) and pylsl.resolve_bypred(
+            f"name='{skin}'", 1, PATIENCE_S
+        )
         with LabRecorder(xdf, [f"name='{mk}'", f"name='{skin}'"]) as lab:
-            out, err = ses.communicate(timeout=180)
+            out, err = ses.communicate(timeout=HANG_S)
             # the last marker reached the file (XDF keeps strings as they are)
             assert lab.wait_for(lambda data: b'"event":"SessionEnd"' in data), lab.lines[-10:]
     finally:
