@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from tests.fixtures.cli import cli, journal
+from tests.fixtures.cli import cli, journal, start
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
@@ -185,60 +185,46 @@ def test_live_lsl_grid_at_20_hz_carries_its_layout(grid, tmp_path, lsl_env):
     path = grid[0]
     positions = path.with_name("grid.positions.csv")
     name = f"grid-{uuid.uuid4().hex[:8]}"
-    pub = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "simulate-skin",
-            "--lsl",
-            name,
-            "--layout",
-            str(positions),
-            "--rate",
-            "20",
-            "--touch",
-            "hard",
-            "--duration",
-            "60",
-        ],
-        cwd=ROOT,
+    # the publisher runs until stopped below (--duration only bounds a leaked process: a loaded
+    # machine may take long to start the session)
+    pub = start(
+        "simulate-skin",
+        "--lsl",
+        name,
+        "--layout",
+        positions,
+        "--rate",
+        20,
+        "--touch",
+        "hard",
+        "--duration",
+        600,
         env=lsl_env,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
         start_new_session=True,
     )
     try:
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sessions",
-                "run",
-                "--source",
-                f"lsl:{name}",
-                "--model",
-                str(grid[1]),
-                "--touches",
-                "hard",
-                "--threshold",
-                "0.3",
-                "--trials-per-touch",
-                "1",
-                "--max-trial-s",
-                "10",
-                "--out",
-                str(tmp_path),
-                "--participant",
-                "grid03",
-                "--quiet",
-                "--json",
-            ],
-            cwd=ROOT,
+        r = cli(
+            "run",
+            "--source",
+            f"lsl:{name}",
+            "--model",
+            grid[1],
+            "--touches",
+            "hard",
+            "--threshold",
+            0.3,
+            "--trials-per-touch",
+            1,
+            "--max-trial-s",
+            10,
+            "--out",
+            tmp_path,
+            "--participant",
+            "grid03",
+            "--quiet",
+            "--json",
             env=lsl_env,
-            capture_output=True,
-            text=True,
-            timeout=120,
         )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
@@ -314,43 +300,34 @@ def test_live_yarp_port_of_the_grid_with_a_layout_file(grid, tmp_path):
     positions = str(grid[0].with_name("grid.positions.csv"))
     with YarpServer() as server:
         with simulated_skin_on_yarp(
-            server, "/lab/grid", "--layout", positions, "--rate", 20, "--touch", "hard", "--duration", 60
+            server, "/lab/grid", "--layout", positions, "--rate", 20, "--touch", "hard", "--duration", 600
         ):
-            r = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "sessions",
-                    "run",
-                    "--source",
-                    "yarp:/lab/grid",
-                    "--layout",
-                    positions,
-                    "--yarp-server",
-                    server.address,
-                    "--touches",
-                    "hard",
-                    "--threshold",
-                    "0.3",
-                    "--trials-per-touch",
-                    "1",
-                    "--max-trial-s",
-                    "10",
-                    "--model",
-                    str(grid[1]),
-                    "--rate",
-                    "20",
-                    "--out",
-                    str(tmp_path),
-                    "--participant",
-                    "grid05",
-                    "--quiet",
-                ],
-                cwd=ROOT,
+            r = cli(
+                "run",
+                "--source",
+                "yarp:/lab/grid",
+                "--layout",
+                positions,
+                "--yarp-server",
+                server.address,
+                "--touches",
+                "hard",
+                "--threshold",
+                0.3,
+                "--trials-per-touch",
+                1,
+                "--max-trial-s",
+                10,
+                "--model",
+                grid[1],
+                "--rate",
+                20,
+                "--out",
+                tmp_path,
+                "--participant",
+                "grid05",
+                "--quiet",
                 env=server.env,
-                capture_output=True,
-                text=True,
-                timeout=120,
             )
     assert r.returncode == 0, r.stderr
     (folder,) = [p for p in tmp_path.iterdir() if p.is_dir()]
