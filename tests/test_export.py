@@ -223,7 +223,7 @@ def test_bad_folders_give_one_line_errors(tmp_path, small_session):
     r = cli("export", str(small_session), "--out", str(small_session / "inside"))
     assert r.returncode == 2 and "inside the session folder" in r.stderr
     r = cli("export", str(small_session), str(small_session), "--format", "pdf", "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "unknown export format" in r.stderr
+    assert r.returncode == 2 and "argument --format: unknown format(s) pdf" in r.stderr
 
 
 def _chromium() -> str | None:

@@ -16,6 +16,7 @@ import cloudpickle
 import pytest
 
 from sessions.analysis.parallel import Engine, Task
+from sessions.analysis.reports.formats import SWEEP_FORMATS
 from sessions.analysis.study import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,7 +222,7 @@ def test_a_worker_killed_mid_sweep_costs_only_unfinished_work(study, serial, clu
     m = sweep.finish(
         plan,
         {**plan.header(), "engine": engine.describe(), "tasks": {"run": len(tasks), "pairs_reused": 0}},
-        sweep.FORMATS,
+        SWEEP_FORMATS,
         0.0,
     )
     assert m["rows"] == 8

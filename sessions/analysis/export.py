@@ -33,6 +33,7 @@ from .audit import audit_session
 from .collection import write_collection
 from .parallel import Engine, Task
 from .reports import plots
+from .reports.formats import EXPORT_FORMATS
 from .reports.provenance import add_provenance, provenance_of
 from .reports.sections import SPEED_COLUMNS, add_speed_accuracy
 from .reports.session_loader import SessionData, check_session_dir, load_session
@@ -40,7 +41,6 @@ from .reports.stats import TrialArrays, is_flagged, summarise, target_thresholds
 from .reports.tables import CONTACT_UNITS, TRIAL_UNITS, contacts_table, trials_table, with_metadata
 from .reports.writers import Report, relative_path, write_csv, write_json, write_parquet
 
-FORMATS = ("csv", "json", "md", "html", "parquet")
 #: Metadata keys copied into a summary's ``session`` block when present.
 METADATA_KEYS = (
     "protocol",
@@ -88,18 +88,6 @@ DECISION_COLUMNS = [
     "seconds_median",
     "seconds_max",
 ]
-
-
-def parse_formats(spec: str | Sequence[str] | None) -> tuple[str, ...]:
-    if spec is None:
-        return FORMATS
-    items = spec.split(",") if isinstance(spec, str) else [s for x in spec for s in x.split(",")]
-    items = [s.strip().lower() for s in items if s.strip()]
-    items = ["md" if s == "markdown" else s for s in items]
-    bad = [s for s in items if s not in FORMATS]
-    if bad:
-        raise ConfigError(f"unknown export format {bad[0]!r} (choose from {', '.join(FORMATS)})")
-    return tuple(dict.fromkeys(items))
 
 
 def session_info(s: SessionData, base: str | Path | None = None) -> dict[str, Any]:
@@ -378,7 +366,7 @@ class SessionExport:
 def export_one(
     path: str | Path,
     out_dir: str | Path,
-    formats: Sequence[str] = FORMATS,
+    formats: Sequence[str] = EXPORT_FORMATS,
     plots_enabled: bool = True,
     target_accuracy: float | None = None,
 ) -> SessionExport:
@@ -466,7 +454,7 @@ def _size(d: Path) -> float:
 def export_sessions(
     paths: Sequence[str | Path],
     out: str | Path,
-    formats: Sequence[str] = FORMATS,
+    formats: Sequence[str] = EXPORT_FORMATS,
     engine: Engine | None = None,
     pooled: bool | None = None,
     plots: str = "all",

@@ -53,6 +53,7 @@ from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, F
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
 
 from .agreement import replay_agreement, session_agreement
+from .reports.formats import EXPORT_FORMATS
 from .reports.session_loader import SessionData, load_session, session_model
 
 
@@ -451,7 +452,7 @@ def replay_session(
     from recorder.folder import JOURNAL
     from recorder.journal import TrialJournal
 
-    from .export import FORMATS, write_outputs
+    from .export import write_outputs
     from .reports.stats import summarise
     from .reports.tables import contacts_table, trials_table
     from .reports.writers import relative_path, write_csv, write_json, write_parquet
@@ -475,7 +476,7 @@ def replay_session(
     records, runs, adapt_meta = replay_records(inputs, model, thresholds, adapt, own_model=model_path is None)
     emitted, n_frames, n_bad = inputs.emitted, inputs.frames, inputs.bad_frames
     max_contacts, mapping, sid = inputs.max_contacts, inputs.mapping, f"{s.session_id}-replay"
-    formats = tuple(formats or FORMATS)
+    formats = tuple(formats or EXPORT_FORMATS)
     same = [r for r in records if r["threshold"] == r["recorded_threshold"]]
     reproduced = sum(
         r["decided"] == r["recorded_decided"]

@@ -8,6 +8,9 @@ skips these ``_`` modules."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
+
+from sessions.analysis.reports.formats import REPORT_FORMATS
 
 from ._deprecation import add_deprecated, add_renamed
 from ._types import (
@@ -64,29 +67,27 @@ def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
     )
 
 
-def add_format_argument(parser, what: str = "report") -> None:
+def add_format_argument(
+    parser, what: str, choices: Sequence[str] = REPORT_FORMATS, note: str = "the PNG plots go with the md"
+) -> None:
     """``--format LIST`` (dest ``formats``): which of the report's files to write, comma separated or
-    repeated, from ``writers.REPORT_FORMATS`` (csv, json, md, html; default all); a bad name is
-    refused by the parser. The PNG plots go with ``md`` (beside it); ``html`` embeds them."""
-    from sessions.analysis.reports.writers import REPORT_FORMATS
-
+    repeated, from ``choices`` (``sessions.analysis.reports.formats``; default all); a bad name is
+    refused by the parser."""
     parser.add_argument(
         "--format",
         dest="formats",
-        type=formats(REPORT_FORMATS),
+        type=formats(choices),
         action="extend",
         default=None,
         metavar="LIST",
-        help=f"the {what}'s files to write: comma-separated subset of {','.join(REPORT_FORMATS)}, repeatable "
-        "(default: all; the PNG plots go beside the md)",
+        help=f"the {what}'s files to write: comma-separated subset of {','.join(choices)}, repeatable "
+        f"(default: all; {note})",
     )
 
 
-def report_formats(args) -> tuple[str, ...]:
-    """The formats ``--format`` asked for (``add_format_argument``), in order, each once; default all."""
-    from sessions.analysis.reports.writers import REPORT_FORMATS
-
-    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else REPORT_FORMATS
+def report_formats(args, choices: Sequence[str] = REPORT_FORMATS) -> tuple[str, ...]:
+    """The formats ``--format`` asked for (``add_format_argument``), in order, each once; default all of ``choices``."""
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else tuple(choices)
 
 
 def add_threshold_argument(parser, help: str, dest: str = "thresholds", old: str | None = None) -> None:

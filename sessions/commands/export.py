@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from sessions.analysis.reports.formats import EXPORT_FORMATS
+
+from ._options import add_format_argument, report_formats
+
 NAME = "export"
 HELP = (
     "Export recorded sessions: accuracy (Wilson CI) per threshold vs the paper, confusion matrices, "
@@ -16,12 +20,7 @@ def add_arguments(parser) -> None:
     parser.add_argument(
         "--out", metavar="DIR", help="output folder (default with one session: <session_dir>-export beside it)"
     )
-    parser.add_argument(
-        "--format",
-        action="append",
-        metavar="LIST",
-        help="comma-separated subset of csv,json,md,html,parquet (default: all)",
-    )
+    add_format_argument(parser, "export", EXPORT_FORMATS)
     from sessions.analysis.parallel import add_engine_arguments
 
     add_engine_arguments(parser)
@@ -67,7 +66,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from perception.errors import ConfigError
-    from sessions.analysis.export import export_sessions, parse_formats
+    from sessions.analysis.export import export_sessions
 
     if args.out is None:
         if len(args.sessions) > 1:
@@ -83,7 +82,7 @@ def run(args) -> int:
     manifest = export_sessions(
         args.sessions,
         out,
-        parse_formats(args.format),
+        report_formats(args, EXPORT_FORMATS),
         engine=engine_from_args(args),
         pooled=False if args.no_pooled else None,
         plots=args.plots,

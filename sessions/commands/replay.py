@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from sessions.analysis.reports.formats import EXPORT_FORMATS
+
+from ._options import add_format_argument, report_formats
+
 NAME = "replay"
 HELP = (
     "What-if: run sensation + perception again over a session's recorded raw frames with the recorded "
@@ -26,12 +30,7 @@ def add_arguments(parser) -> None:
     from ._sensation import add_sensation_arguments
 
     add_sensation_arguments(parser, auto=True)
-    parser.add_argument(
-        "--format",
-        action="append",
-        metavar="LIST",
-        help="comma-separated subset of csv,json,md,html,parquet (default: all)",
-    )
+    add_format_argument(parser, "replay", EXPORT_FORMATS)
     from ._options import add_adapt_arguments
 
     add_adapt_arguments(parser, default=None, default_text="as recorded (an adapted session adapts as it did)")
@@ -56,7 +55,6 @@ def format_whatif(rows: list[dict]) -> str:
 
 def run(args) -> int:
     from perception.errors import ConfigError
-    from sessions.analysis.export import parse_formats
     from sessions.analysis.replay import parse_features, replay_session
 
     thresholds = None
@@ -100,7 +98,7 @@ def run(args) -> int:
         args.model,
         parse_features(args.features),
         args.out,
-        parse_formats(args.format),
+        report_formats(args, EXPORT_FORMATS),
         sensation=sensation,
         adapt=adapt,
     )

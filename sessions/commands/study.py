@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import argparse
 
+from sessions.analysis.reports.formats import EXPORT_FORMATS, SWEEP_FORMATS
+
 from ._deprecation import add_renamed
-from ._options import add_threshold_argument, add_trial_arguments, one_line_errors
+from ._options import (
+    add_format_argument,
+    add_threshold_argument,
+    add_trial_arguments,
+    one_line_errors,
+    report_formats,
+)
 
 NAME = "study"
 HELP = (
@@ -85,12 +93,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--out", default=None, metavar="DIR", help="output folder (default <study>/derivatives/touch-emotion/summary)"
     )
-    s.add_argument(
-        "--format",
-        action="append",
-        metavar="LIST",
-        help="comma-separated subset of csv,json,md,html,parquet (default: all)",
-    )
+    add_format_argument(s, "summary", EXPORT_FORMATS)
     s.add_argument("--no-plots", action="store_true", help="no PNG plots in the Markdown / HTML reports")
     s.add_argument("--no-model", action="store_true", help="skip the mixed-effects model")
     s.add_argument("--json", action="store_true", help="print the summary's headline figures as JSON on stdout")
@@ -139,12 +142,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="output folder (default <study>/derivatives/touch-emotion/sweep); the same sweep "
         "into the same folder resumes it",
     )
-    w.add_argument(
-        "--format",
-        action="append",
-        metavar="LIST",
-        help="comma-separated subset of csv,parquet,html (default: all; sweep.json always)",
-    )
+    add_format_argument(w, "sweep", SWEEP_FORMATS, note="sweep.json always")
     from sessions.analysis.parallel import add_engine_arguments
 
     add_engine_arguments(w)
@@ -197,7 +195,7 @@ def _review(args) -> int:
 def _summary(args) -> int:
     from sessions.analysis.study import summary
 
-    return summary.run_summary(args)
+    return summary.run_summary(args, report_formats(args, EXPORT_FORMATS))
 
 
 def _sweep(args) -> int:
@@ -206,7 +204,7 @@ def _sweep(args) -> int:
     from sessions.analysis.parallel import engine_from_args
     from sessions.analysis.study import sweep
 
-    formats = sweep.parse_formats(args.format)
+    formats = report_formats(args, SWEEP_FORMATS)
     engine = engine_from_args(args)
     plan = sweep.plan_sweep(args.study_dir, args.threshold, args.model, args.adapt, args.features, args.out)
     m = sweep.run_sweep(plan, engine, formats)

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
+from ..reports.formats import REPORT_FORMATS
+from ..reports.writers import Report, documents, write_csv, write_json
 from .calibration import CalibrationResult
 from .calibration_scores import SELECTION_RULE
 

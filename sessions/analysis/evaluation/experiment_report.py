@@ -22,7 +22,8 @@ from ..reports.sequential import (
     threshold_key,
     threshold_rows,
 )
-from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
+from ..reports.formats import REPORT_FORMATS
+from ..reports.writers import Report, documents, write_csv, write_json
 
 ACCURACY_COLUMNS = [c for c in THRESHOLD_COLUMNS if c not in ("ci_low", "ci_high")]
 CONFUSION_COLUMNS = ["feature_set", "threshold", "instructed", *TOUCH_CLASSES, "forced"]

@@ -46,7 +46,8 @@ from sessions.sources.simulated import SimulatedParticipant, TOUCHABLE_PARTS
 
 from ..reports.sections import add_speed_accuracy
 from ..reports.stats import TrialArrays, speed_accuracy_rows, target_thresholds
-from ..reports.writers import REPORT_FORMATS, Report, Table, documents, markdown_grid, write_csv, write_json
+from ..reports.formats import REPORT_FORMATS
+from ..reports.writers import Report, Table, documents, markdown_grid, write_csv, write_json
 from .folds import grouped_folds, stratified_folds
 from .in_order import in_order_trial
 from .scores import fold_interval

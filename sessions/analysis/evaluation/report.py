@@ -22,7 +22,8 @@ from ..reports.sequential import (
     threshold_key,
     threshold_rows,
 )
-from ..reports.writers import REPORT_FORMATS, Report, documents, write_csv, write_json
+from ..reports.formats import REPORT_FORMATS
+from ..reports.writers import Report, documents, write_csv, write_json
 from .plots import evaluation_plots
 from .results import EvaluationResult
 from .scores import fold_interval

@@ -28,10 +28,6 @@ from perception.version import package_version
 
 from .tables import columns_of, fmt, header
 
-#: The files an analysis report is written as (``--format`` of experiment, evaluate, calibrate):
-#: its CSV tables, its JSON document, Markdown (with its PNG plots beside it) and self-contained HTML.
-REPORT_FORMATS = ("csv", "json", "md", "html")
-
 #: Row key naming the row's highlight (``misclassified`` / ``forced``); never shown as a column.
 ROW_CLASS = "_class"
 #: Columns whose text wraps (long prose) instead of widening the table.

@@ -19,13 +19,15 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from recorder.folder import COLLECT, session_kind
 from sessions.analysis.agreement import pool_agreement, session_agreement
-from sessions.analysis.export import build_report, parse_formats, session_info, write_outputs
+from sessions.analysis.export import build_report, session_info, write_outputs
 from sessions.analysis.parallel import Engine, Task, engine_from_args
+from sessions.analysis.reports.formats import EXPORT_FORMATS
 from sessions.analysis.reports.session_loader import load_session
 from sessions.analysis.reports.stats import TrialArrays, accuracy_rows, summarise
 from sessions.analysis.reports.tables import trials_table
@@ -321,8 +323,8 @@ def write_study(result: dict, out: Path, formats, plots_enabled: bool = True) ->
     return files
 
 
-def run_summary(args) -> int:
-    formats = parse_formats(args.format)
+def run_summary(args, formats: Sequence[str] = EXPORT_FORMATS) -> int:
+    """``study summary`` with ``args`` (its options), writing ``formats``."""
     study = load_study(args.study_dir)
     if args.out:
         out = Path(args.out)

@@ -38,31 +38,18 @@ from perception.errors import BadInputError, ConfigError
 from perception.jsonfile import read_json_file, write_json_atomic
 
 from ..parallel import Engine, Task, worker_cache
+from ..reports.formats import SWEEP_FORMATS
+from ..reports.sections import SPEED_COLUMNS
 
 SWEEP_FORMAT = "touch-emotion/sweep"
 TASK_FORMAT = "touch-emotion/sweep-task"
 VERSION = 1
 #: Formats ``study sweep --format`` writes.
-FORMATS = ("csv", "parquet", "html")
-#: The tidy table's columns.
-COLUMNS = [
-    "configuration",
-    "model",
-    "adapt",
-    "features",
-    "participant",
-    "session",
-    "session_id",
-    "threshold",
-    "trials",
-    "correct",
-    "accuracy",
-    "ci_low",
-    "ci_high",
-    "forced",
-    "contacts_mean",
-    "seconds_mean",
-]
+#: The tidy table's columns: the configuration and the session, then a speed-accuracy row's
+#: (``reports.sections.SPEED_COLUMNS``: threshold, then its measures).
+COLUMNS = ["configuration", "model", "adapt", "features", "participant", "session", "session_id", *SPEED_COLUMNS[1:]]
+#: The measures of a speed-accuracy row, copied into a tidy row.
+MEASURES = SPEED_COLUMNS[2:]
 #: Tasks per worker the configurations are split into (when sessions alone do not fill the workers).
 TASKS_PER_WORKER = 2
 
@@ -350,7 +337,7 @@ def table_rows(plan: SweepPlan) -> tuple[list[dict], list[dict]]:
                         "participant": participant,
                         "session": e.session or k,
                         "session_id": e.session_id,
-                        **{x: r[x] for x in COLUMNS[8:]},
+                        **{x: r[x] for x in MEASURES},
                         "threshold": r["threshold"],
                     }
                 )
@@ -400,7 +387,6 @@ def pooled_rows(plan: SweepPlan, results: list[dict]) -> list[dict]:
 def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest: dict):
     """The HTML report: configurations, the pooled table, the speed-accuracy plot per configuration
     and per participant (``reports.plots.speed_accuracy_png``)."""
-    from ..export import SPEED_COLUMNS
     from ..reports import plots
     from ..reports.writers import Report
 
@@ -467,17 +453,7 @@ def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest
     return rep
 
 
-def parse_formats(spec) -> tuple[str, ...]:
-    if spec is None:
-        return FORMATS
-    items = [s.strip().lower() for x in ([spec] if isinstance(spec, str) else spec) for s in x.split(",") if s.strip()]
-    bad = [s for s in items if s not in FORMATS]
-    if bad:
-        raise ConfigError(f"--format: unknown format {bad[0]!r} for study sweep (choose from {', '.join(FORMATS)})")
-    return tuple(dict.fromkeys(items))
-
-
-def run_sweep(plan: SweepPlan, engine: Engine | None = None, formats=FORMATS) -> dict[str, Any]:
+def run_sweep(plan: SweepPlan, engine: Engine | None = None, formats=SWEEP_FORMATS) -> dict[str, Any]:
     """Run the unfinished tasks of ``plan`` on ``engine`` and write the table, report and manifest."""
     t0 = time.perf_counter()
     engine = engine or Engine()
