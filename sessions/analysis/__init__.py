@@ -2,7 +2,8 @@
 
 Owns: ``session_viewer`` (``review``: the Rerun viewer on a session), ``audit`` (misclassified /
 forced trials and their likely causes; ``audit_report`` writes them, ``audit_recording`` the audit
-.rrd), ``export`` (summaries across sessions; ``collection`` for collection sessions), ``replay``
+.rrd), ``export`` (summaries across sessions; ``collection`` for collection sessions;
+``summary_report`` the summary report export, replay and study summary write), ``replay``
 (what-if perception over recorded frames, through the session runner's own pieces), ``evaluation``
 (cross-validation on labelled real touches and the ``labelled`` data itself, the paper's simulated
 ``experiment``, the ``online_adaptation`` protocol, calibration), ``study`` (a study's recordings through a local Rerun
@@ -10,7 +11,7 @@ catalog: summary, catalog viewer) and ``reports`` (what the features share: sess
 its recordings, statistics, provenance, tables, plots and the report writers).
 
 Imports inside it run one way: features (audit, export, replay, session_viewer, study, evaluation)
--> ``reports``; ``export`` -> ``audit``, ``collection``; no cycle, no import inside a function to
+-> ``reports``; ``export`` -> ``summary_report`` -> ``audit``; ``export`` -> ``collection``; no cycle, no import inside a function to
 dodge one (function-level imports left are heavy third-party modules needed by one output:
 matplotlib, scipy, pyarrow, scikit-learn, statsmodels, optuna).
 

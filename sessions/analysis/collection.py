@@ -149,7 +149,7 @@ def write_collection(
 ) -> list[str]:
     """Write the collection summary of ``records`` into ``out`` in ``formats``; returns the files.
 
-    ``sessions``: the export's session blocks (``export.session_info``), for the provenance.
+    ``sessions``: the export's session blocks (``summary_report.session_info``), for the provenance.
     """
     summary = collection_summary(records)
     written: list[Path] = []

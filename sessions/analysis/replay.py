@@ -452,7 +452,7 @@ def replay_session(
     from recorder.folder import JOURNAL
     from recorder.journal import TrialJournal
 
-    from .export import write_outputs
+    from .summary_report import write_outputs
     from .reports.stats import summarise
     from .reports.tables import contacts_table, trials_table
     from .reports.writers import relative_path, write_csv, write_json, write_parquet

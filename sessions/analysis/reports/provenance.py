@@ -111,7 +111,7 @@ def simulated_warning(prov: dict[str, Any]) -> str | None:
 
 
 def provenance_of(sessions: Sequence[dict]) -> dict[str, Any]:
-    """``report_provenance`` of a report's session blocks (``export.session_info``)."""
+    """``report_provenance`` of a report's session blocks (``summary_report.session_info``)."""
     return report_provenance([(s["session_id"], s) for s in sessions])
 
 

@@ -4,7 +4,7 @@ The trial table comes from one DataFusion SQL query on the study's Rerun catalog
 (``sessions.analysis.study.catalog.trial_rows``); accuracy with Wilson intervals, confusion, precision /
 recall, decision time and the per-participant rows are then computed from it by the same
 functions ``export`` uses (``sessions.analysis.reports.stats.summarise``), and written by the same writers
-(``sessions.analysis.export.write_outputs``, ``build_report``, ``sessions.analysis.reports.writers``), so a study
+(``sessions.analysis.summary_report.write_outputs``, ``build_report``, ``sessions.analysis.reports.writers``), so a study
 summary and a pooled ``export`` of the same sessions say the same thing when the files agree.
 
 Cross-check: every session's journal (``trials.jsonl``, read through the recorder's reader) is
@@ -25,7 +25,7 @@ from typing import Any
 
 from recorder.folder import COLLECT, session_kind
 from sessions.analysis.agreement import pool_agreement, session_agreement
-from sessions.analysis.export import build_report, session_info, write_outputs
+from sessions.analysis.summary_report import build_report, session_info, write_outputs
 from sessions.analysis.parallel import Engine, Task, engine_from_args
 from sessions.analysis.reports.formats import EXPORT_FORMATS
 from sessions.analysis.reports.session_loader import load_session
