@@ -46,8 +46,10 @@ def add_deprecated(parser, old: str, new: str, dest: str, **kw) -> None:
 def add_renamed(parser, new: str, old: str, dest: str, old_kw: dict | None = None, **kw) -> None:
     """Option ``new`` (``kw``: its ``add_argument`` keywords) and its deprecated spelling ``old``
     ("-o/--output" for several), exclusive: both given is refused in one line. ``old_kw``: the
-    old spelling's ``DeprecatedAlias`` keywords (default: the new one's type, nargs and choices)."""
-    x = parser.add_mutually_exclusive_group()
+    old spelling's ``DeprecatedAlias`` keywords (default: the new one's type, nargs and choices).
+    Given a mutually exclusive group, both join it (nesting groups is deprecated in argparse; the
+    two spellings exclude each other either way)."""
+    x = parser if isinstance(parser, argparse._MutuallyExclusiveGroup) else parser.add_mutually_exclusive_group()
     x.add_argument(new, dest=dest, **kw)
     if old_kw is None:
         old_kw = {k: kw[k] for k in ("type", "nargs", "const", "choices") if k in kw}
