@@ -75,8 +75,8 @@ class StreamCache:
 
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
-        (what ``fit_taxel_floor`` learns from, as ``sensation_search.idle_frames`` gives them)."""
-        from sessions.analysis.evaluation.sensation_search import idle_frames
+        (what ``fit_taxel_floor`` learns from, as ``labelled_touches.idle_frames`` gives them)."""
+        from sessions.analysis.evaluation.labelled_touches import idle_frames
 
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:

@@ -456,6 +456,23 @@ def idle_mask(t: np.ndarray, windows) -> np.ndarray:
     return ~inside
 
 
+def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
+    """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
+    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
+    out: dict[str, list[np.ndarray]] = {}
+    for s in streams:
+        for part in s.parts or (s.part,):
+            if s.reader is not None:
+                _, t, v = s.reader.frame_arrays(part)
+            else:
+                t, v = s.t, s.frames
+            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
+            idle = idle_mask(t, s.windows)
+            if idle.any():
+                out.setdefault(part, []).append(v[idle])
+    return {p: np.concatenate(v) for p, v in out.items()}
+
+
 def _first_frames(s: Recording, budget_bytes: int):
     """Like ``sensation_search.stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
     at most ``budget_bytes`` of them (a lazily read file reads no more)."""

@@ -5,7 +5,7 @@
 gate whose contacts match the labelled touches best (``segmentation_score`` over
 ``labelled_touches.build``); ``fold_sensation`` does it inside each fold of a cross-validation on the
 training side only (``training_streams``); ``auto_sensation`` for the commands that read one
-recording. ``learn_floor`` / ``idle_frames``: the per-taxel floor the settings ask for.
+recording. ``learn_floor``: the per-taxel floor the settings ask for (from ``labelled_touches.idle_frames``).
 """
 
 from __future__ import annotations
@@ -23,24 +23,7 @@ from perception.sensation_settings import SensationParams
 from sessions.sources.kinds import SESSION, recording_kind, session_folder
 from sessions.sources.recorded import Recording, read_recordings
 
-from .labelled_touches import LabelledData, build, idle_mask
-
-
-def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
-    """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
-    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
-    out: dict[str, list[np.ndarray]] = {}
-    for s in streams:
-        for part in s.parts or (s.part,):
-            if s.reader is not None:
-                _, t, v = s.reader.frame_arrays(part)
-            else:
-                t, v = s.t, s.frames
-            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
-            idle = idle_mask(t, s.windows)
-            if idle.any():
-                out.setdefault(part, []).append(v[idle])
-    return {p: np.concatenate(v) for p, v in out.items()}
+from .labelled_touches import LabelledData, build, idle_frames, idle_mask
 
 
 def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:
