@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .constants import PAPER_FEATURES, TOUCH_CLASSES
+from .constants import FEATURES, PAPER_FEATURES, TOUCH_CLASSES
 from .errors import ConfigError
 from .events import Contact
 from .jsonfile import atomic_path
@@ -119,27 +119,8 @@ def label_contacts(contacts: list[Contact], touches: list, name: str = "") -> La
     return LabelledContacts(kept, np.array(labels), X, np.array([name] * len(kept)), len(touches) - len(seen), extra)
 
 
-_CONTACT_FIELDS = (
-    "index",
-    "t_start",
-    "t_end",
-    "seq_start",
-    "seq_end",
-    "pressure",
-    "duration",
-    "peak",
-    "area",
-    "truncated",
-    "area_mm2",
-    "mean_area_mm2",
-    "travel",
-    "speed",
-    "spread",
-    "peaks",
-    "rise_time",
-    "fall_time",
-    "sustain",
-)
+#: The ``Contact`` fields kept in the dataset cache (by name, so their order does not matter).
+_CONTACT_FIELDS = ("index", "t_start", "t_end", "seq_start", "seq_end", "truncated", *FEATURES)
 
 
 def cache_dir() -> Path:

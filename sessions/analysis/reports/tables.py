@@ -122,26 +122,8 @@ def with_metadata(table, units: dict[str, str], provenance: dict[str, Any] | Non
     return table.replace_schema_metadata(meta)
 
 
-CONTACT_FIELDS = (
-    "index",
-    "part",
-    "pressure",
-    "duration",
-    "peak",
-    "sustain",
-    "area",
-    "area_mm2",
-    "mean_area_mm2",
-    "travel",
-    "speed",
-    "spread",
-    "peaks",
-    "rise_time",
-    "fall_time",
-    "t_start",
-    "t_end",
-    "truncated",
-)
+#: A contact's columns: its index and part, every feature (``perception.constants.FEATURES``, in order), its span.
+CONTACT_FIELDS = ("index", "part", *FEATURES, "t_start", "t_end", "truncated")
 
 
 def contacts_table(records: Iterable[dict]):
