@@ -211,6 +211,14 @@ class CollectTrial(Trial):
             reason = f"time cap {self.max_trial_s:g} s"
         else:
             return None
+        return self._end(t, reason, forced=reason.startswith("time cap"))
+
+    def force_end(self, t: float) -> Decision:
+        """End the trial now: its labelled window is over (a labelled recording collected)."""
+        return self._end(t, "labelled window over", forced=False)
+
+    def _end(self, t: float, reason: str, forced: bool) -> Decision:
+        """The trial's decision: no touch (nothing is inferred), at the flat prior."""
         self.end_reason = reason
         self.decision = Decision(
             trial=self.spec.trial,
@@ -219,22 +227,7 @@ class CollectTrial(Trial):
             confidence=float(np.max(self.prior)),
             contacts_used=self.steps,
             threshold=self.spec.threshold,
-            forced=reason.startswith("time cap"),
-            posterior=self.prior,
-        )
-        return self.decision
-
-    def force_end(self, t: float) -> Decision:
-        """End the trial now: its labelled window is over (a labelled recording collected)."""
-        self.end_reason = "labelled window over"
-        self.decision = Decision(
-            trial=self.spec.trial,
-            t=float(t),
-            touch=None,
-            confidence=float(np.max(self.prior)),
-            contacts_used=self.steps,
-            threshold=self.spec.threshold,
-            forced=False,
+            forced=forced,
             posterior=self.prior,
         )
         return self.decision
