@@ -118,21 +118,7 @@ def search(
             ]
             if silent:  # no model of every class can be trained on these settings
                 raise ConfigError(f"no contact for any touch of {', '.join(silent)}")
-            parts = [
-                split_trials(
-                    X,
-                    owner,
-                    touches,
-                    units & (folds != f) & (folds >= 0),
-                    folds == f,
-                    fs,
-                    cov,
-                    thresholds,
-                    max_contacts,
-                )
-                for f in np.unique(folds[folds >= 0])
-            ]
-            live = live_summary(pool(parts), thresholds)
+            live = _inner_live(X, owner, touches, units, folds, fs, cov, thresholds, max_contacts)
             error = ""
         except (ConfigError, BadInputError, np.linalg.LinAlgError) as exc:
             match, live, error = {"match": -math.inf}, {}, str(exc).splitlines()[0]
@@ -186,6 +172,25 @@ def model_scores(
     return [(pair, scores[f"{pair[0]}/{pair[1]}"]) for pair in pairs]
 
 
+def _inner_live(X, owner, touches: Touches, units, folds, feature_set, covariance, thresholds, max_contacts) -> dict:
+    """Live in-order scores per threshold of one model on one segmentation, over the inner folds of ``units``."""
+    parts = [
+        split_trials(
+            X,
+            owner,
+            touches,
+            units & (folds != f) & (folds >= 0),
+            folds == f,
+            feature_set,
+            covariance,
+            thresholds,
+            max_contacts,
+        )
+        for f in np.unique(folds[folds >= 0])
+    ]
+    return live_summary(pool(parts), thresholds)
+
+
 def with_model(
     source: Candidate,
     feature_set: str,
@@ -204,20 +209,6 @@ def with_model(
         return source
     t0 = time.perf_counter()
     X, owner, _, _ = segmented(cache, touches, streams, fitted(source.sensation, cache, streams))
-    parts = [
-        split_trials(
-            X,
-            owner,
-            touches,
-            units & (folds != f) & (folds >= 0),
-            folds == f,
-            feature_set,
-            covariance,
-            thresholds,
-            max_contacts,
-        )
-        for f in np.unique(folds[folds >= 0])
-    ]
     params = {**source.params, "feature_set": feature_set, **({"covariance": covariance} if covariance else {})}
     return Candidate(
         source.search,
@@ -227,7 +218,7 @@ def with_model(
         feature_set,
         covariance,
         source.match,
-        live_summary(pool(parts), thresholds),
+        _inner_live(X, owner, touches, units, folds, feature_set, covariance, thresholds, max_contacts),
         time.perf_counter() - t0,
         eligible=True,
         model_scores=source.model_scores,
