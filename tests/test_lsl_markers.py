@@ -19,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 pylsl = pytest.importorskip("pylsl")
 pyxdf = pytest.importorskip("pyxdf")
-from tests.fixtures.labrecorder import LabRecorder, lab_env, labrecorder_cli  # noqa: E402
+from tests.fixtures.labrecorder import LabRecorder, chunks_after, lab_env, labrecorder_cli  # noqa: E402
 from tests.test_lsl import lsl_config  # noqa: E402
 from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
 
@@ -102,8 +102,12 @@ def test_session_markers_and_skin_recorded_by_labrecorder_read_back(tmp_path):
         )
         with LabRecorder(xdf, [f"name='{mk}'", f"name='{skin}'"]) as lab:
             out, err = ses.communicate(timeout=HANG_S)
-            # the last marker reached the file (XDF keeps strings as they are)
-            assert lab.wait_for(lambda data: b'"event":"SessionEnd"' in data), lab.lines[-10:]
+            # the last marker reached the file (XDF keeps strings as they are), and so did the skin frames up
+            # to it: two skin chunks written after it (the publisher goes on), or the last trial's end could lie
+            # beyond the file's skin stream on a loaded machine
+            assert lab.wait_for(
+                lambda data: chunks_after(data, b'"event":"SessionEnd"', skin) >= 2, timeout_s=PATIENCE_S
+            ), lab.lines[-10:]
     finally:
         if ses is not None:
             _stop(ses)
