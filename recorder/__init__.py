@@ -7,7 +7,8 @@ The folder layout, topics, schemas and entity tree are documented in docs/record
 Owns: the session folder and its files (``folder``, ``journal``, ``session_json``), the recorder
 (``session_recorder`` composing ``event_writer``, ``frame_writer``, ``frame_check``, ``session_clock``,
 ``segment_recovery``, ``model_attachment``, ``compaction``), the Rerun and MCAP writers
-(``rerun_sink``, ``mcap_sink``, ``schemas``), the readers (``reader``: the folder; ``mcap_read``: one MCAP
+(``rerun_sink``, ``mcap_sink``), the MCAP wire format (``topics``, ``skin_frames``, ``plot_messages``,
+``schemas``, ``json_encoding``: one module an encoding, its writer and reader together), the readers (``reader``: the folder; ``mcap_read``: one MCAP
 segment; ``rrd_read``: a cut .rrd; ``recovery``: what the records say about each other) and the viewer
 tooling (``viewer``, ``screenshot``).
 

@@ -24,7 +24,8 @@ from perception.events import (
     TrialStart,
 )
 
-from . import schemas as S
+from .plot_messages import plot_decision, plot_posterior, plot_trial_end, plot_trial_start
+from .topics import TOPIC_PLOT_DECISION, TOPIC_PLOT_POSTERIOR, TOPIC_PLOT_TRIAL
 from . import texts
 from .frame_writer import FrameWriter
 from .mcap_sink import McapSink
@@ -72,7 +73,7 @@ class EventWriter:
     def _on_posterior(self, u: PosteriorUpdate) -> None:
         t = self.clock.source_time(u.t)
         self.mcap.event(u, t)
-        self.mcap.plot(S.TOPIC_PLOT_POSTERIOR, S.plot_posterior(u, self._threshold), t)
+        self.mcap.plot(TOPIC_PLOT_POSTERIOR, plot_posterior(u, self._threshold), t)
         self.rerun.posterior(u, self.clock.times(t, contact=u.contact_index))
 
     def _on_decision(self, d: Decision) -> None:
@@ -80,7 +81,7 @@ class EventWriter:
         instructed = self._instructed if d.trial == self.clock.trial else None
         correct = is_correct(instructed, d.touch, d.forced)
         self.mcap.event(d, t, extra={"instructed": instructed, "correct": correct})
-        self.mcap.plot(S.TOPIC_PLOT_DECISION, S.plot_decision(d, instructed, correct), t)
+        self.mcap.plot(TOPIC_PLOT_DECISION, plot_decision(d, instructed, correct), t)
         text, level = texts.decision(d, instructed, correct)
         self.mcap.log(text, level, "decision", t)
         self.rerun.decision(d, self.clock.times(t), instructed, correct, text, level)
@@ -96,7 +97,7 @@ class EventWriter:
         t = self.clock.source_time(e.t)
         self.clock.trial, self._instructed, self._threshold = int(e.trial), e.instructed, float(e.threshold)
         self.mcap.event(e, t)
-        self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_start(e), t)
+        self.mcap.plot(TOPIC_PLOT_TRIAL, plot_trial_start(e), t)
         text, level = texts.trial_start(e)
         self.mcap.log(text, level, "protocol", t)
         self.rerun.trial_start(e, self.clock.times(t), text, level)
@@ -104,7 +105,7 @@ class EventWriter:
     def _on_trial_end(self, e: TrialEnd) -> None:
         t = self.clock.source_time(e.t)
         self.mcap.event(e, t)
-        self.mcap.plot(S.TOPIC_PLOT_TRIAL, S.plot_trial_end(e), t)
+        self.mcap.plot(TOPIC_PLOT_TRIAL, plot_trial_end(e), t)
         if self._face_png is not None:  # the face shown as the trial ended: one per trial, lined up with it
             self.mcap.face_image(self._face_png, t, 0, at_trial_end=True)
         text, level = texts.trial_end(e)

@@ -21,7 +21,14 @@ from typing import Any
 
 from perception.constants import TOUCH_CLASSES, class_hex
 
-from . import schemas as S
+from .topics import (
+    TOPIC_FACE_IMAGE,
+    TOPIC_HEATMAP,
+    TOPIC_LOG,
+    TOPIC_PLOT_DECISION,
+    TOPIC_PLOT_POSTERIOR,
+    TOPIC_PLOT_TRIAL,
+)
 
 
 def _split(direction: str, first: Any, second: Any, percent: float) -> dict[str, Any]:
@@ -40,8 +47,8 @@ def _series(topic: str, field: str, colour: str, label: str) -> dict[str, Any]:
 
 def layout() -> dict[str, Any]:
     """The layout as Foxglove's layout JSON (``configById`` + the split tree)."""
-    posterior = [_series(S.TOPIC_PLOT_POSTERIOR, c, class_hex(c), c) for c in TOUCH_CLASSES]
-    posterior.append(_series(S.TOPIC_PLOT_POSTERIOR, "threshold", "#969696", "threshold"))
+    posterior = [_series(TOPIC_PLOT_POSTERIOR, c, class_hex(c), c) for c in TOUCH_CLASSES]
+    posterior.append(_series(TOPIC_PLOT_POSTERIOR, "threshold", "#969696", "threshold"))
     plot_common = {
         "showLegend": True,
         "legendDisplay": "top",
@@ -53,25 +60,25 @@ def layout() -> dict[str, Any]:
         "maxYValue": 1.05,
     }
     config = {
-        "Image!skin": {"imageMode": {"imageTopic": S.TOPIC_HEATMAP}, "topic": S.TOPIC_HEATMAP},
-        "Image!face": {"imageMode": {"imageTopic": S.TOPIC_FACE_IMAGE}, "topic": S.TOPIC_FACE_IMAGE},
+        "Image!skin": {"imageMode": {"imageTopic": TOPIC_HEATMAP}, "topic": TOPIC_HEATMAP},
+        "Image!face": {"imageMode": {"imageTopic": TOPIC_FACE_IMAGE}, "topic": TOPIC_FACE_IMAGE},
         "Plot!posterior": {"title": "Posterior per class", "paths": posterior, **plot_common},
         "Plot!decision": {
             "title": "Decision confidence (1 = correct, 0 = wrong, -1 = no ground truth)",
             "paths": [
-                _series(S.TOPIC_PLOT_DECISION, "confidence", "#e6e6e6", "confidence"),
-                _series(S.TOPIC_PLOT_DECISION, "correct", "#56b4e9", "correct"),
+                _series(TOPIC_PLOT_DECISION, "confidence", "#e6e6e6", "confidence"),
+                _series(TOPIC_PLOT_DECISION, "correct", "#56b4e9", "correct"),
             ],
             **{**plot_common, "minYValue": -1.05},
         },
         "StateTransitions!decided": {
             "paths": [
-                {"value": f"{S.TOPIC_PLOT_TRIAL}.decided", "timestampMethod": "receiveTime", "label": "decided"},
-                {"value": f"{S.TOPIC_PLOT_TRIAL}.instructed", "timestampMethod": "receiveTime", "label": "instructed"},
+                {"value": f"{TOPIC_PLOT_TRIAL}.decided", "timestampMethod": "receiveTime", "label": "decided"},
+                {"value": f"{TOPIC_PLOT_TRIAL}.instructed", "timestampMethod": "receiveTime", "label": "instructed"},
             ],
             "isSynced": True,
         },
-        "RosOut!log": {"searchTerms": [], "minLogLevel": 1, "topicToRender": S.TOPIC_LOG},
+        "RosOut!log": {"searchTerms": [], "minLogLevel": 1, "topicToRender": TOPIC_LOG},
     }
     tree = _split(
         "row",

@@ -19,7 +19,7 @@ from .frame_check import check_frame, finite, float_or_nan
 from .heatmap import HEATMAP_HZ, IDLE_HZ, BodyHeatMap
 from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
-from .schemas import BLOCK_MAX_SPAN_S
+from .skin_frames import BLOCK_MAX_SPAN_S
 from .session_clock import SessionClock
 
 

@@ -9,7 +9,7 @@ from typing import Any
 
 from perception.events import TrialEnd, unfloat
 
-from .schemas import jsonable
+from .json_encoding import jsonable
 
 
 def trial_record(event: TrialEnd, session_id: str, segment: int, t_wall: float) -> dict[str, Any]:

@@ -3,7 +3,7 @@
 A consumer beside the recorder (``recorder.fanout.EventFanout`` hands it every event the recorder
 gets): each event but the raw skin frames becomes one sample of an irregular-rate string stream,
 the event's JSON object (``{"event": "<class>", **event.to_dict()}``, the journal's and the MCAP's
-vocabulary, encoded by ``recorder.schemas.dumps``), stamped on this machine's LSL clock: with
+vocabulary, encoded by ``recorder.json_encoding.dumps``), stamped on this machine's LSL clock: with
 ``pylsl.local_clock()`` at the moment the event is handed on, or, when the session's own clock is
 the LSL clock (an ``lsl:`` source: a frame's ``t`` is its LSL stamp plus the clock offset), with the
 event's own time, so a marker sits exactly where the session's files put the event, however
@@ -106,7 +106,7 @@ class MarkerOutlet:
     ) -> None:
         import pylsl
 
-        from recorder.schemas import dumps
+        from recorder.json_encoding import dumps
 
         self._dumps, self._local_clock = dumps, pylsl.local_clock
         self.name = str(name)

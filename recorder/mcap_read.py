@@ -37,6 +37,8 @@ from perception.events import (
 from perception.errors import BadInputError, RecordingError
 
 from . import schemas as S
+from .skin_frames import decode_frames, frames_of_block
+from .topics import TOPIC_FACE_IMAGE, TOPIC_FACE_INFO, TOPIC_TRIAL_END, frame_topic
 from .mcap_sink import to_ns
 from .recovery import SegmentReport
 
@@ -91,12 +93,12 @@ def topics_for(kinds: Iterable[type | str] | type | str | None, parts: Iterable[
                 classes.add(cls)
     topics = {S.JSON_TOPICS[c][0] for c in classes if c in S.JSON_TOPICS}
     if FaceChange in classes:
-        topics.add(S.TOPIC_FACE_IMAGE)
+        topics.add(TOPIC_FACE_IMAGE)
     if SkinFrame in classes:
         if parts is None:
             topics.add(ALL_FRAMES)
         else:
-            topics |= {S.frame_topic(p) for p in parts}
+            topics |= {frame_topic(p) for p in parts}
     return topics
 
 
@@ -169,11 +171,11 @@ def segment_events(
         topic = channel.topic
         new: list[tuple[int, Any]] = []
         if topic.startswith("/skin/"):
-            part, seq, t, t_rec, values, _ = S.decode_frames(message.data)
-            new = [(to_ns(f.t), f) for f in S.frames_of_block(part, seq, t, t_rec, values)]
-        elif topic == S.TOPIC_FACE_INFO or topic == S.TOPIC_FACE_IMAGE:
+            part, seq, t, t_rec, values, _ = decode_frames(message.data)
+            new = [(to_ns(f.t), f) for f in frames_of_block(part, seq, t, t_rec, values)]
+        elif topic == TOPIC_FACE_INFO or topic == TOPIC_FACE_IMAGE:
             seq = message.sequence
-            if topic == S.TOPIC_FACE_INFO:
+            if topic == TOPIC_FACE_INFO:
                 faces[seq] = json.loads(message.data)
             else:
                 images[seq] = _face_png(message.data)
@@ -233,7 +235,7 @@ def segment_report(index: int, path: Path, rrd: Path | None, offset_ns: int, com
         t_last = None if last_ns is None else (last_ns - offset_ns) / 1e9
     rep.topics = dict(counts)
     rep.messages = sum(counts.values())
-    rep.trials = counts.get(S.TOPIC_TRIAL_END, 0)
+    rep.trials = counts.get(TOPIC_TRIAL_END, 0)
     rep.t_first, rep.t_last = t_first, t_last
     return rep
 

@@ -29,7 +29,20 @@ from mcap_protobuf.schema import build_file_descriptor_set
 from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
 from perception.layout import layout_to_dict, part_size
 
+from .json_encoding import dumps, jsonable
+from .plot_messages import plot_descriptor_set
 from . import schemas as S
+from .skin_frames import SKIN_FRAMES_SCHEMA_NAME, encode_frames, skin_frames_descriptor_set
+from .topics import (
+    TOPIC_FACE_AT_TRIAL_END,
+    TOPIC_FACE_IMAGE,
+    TOPIC_HEATMAP,
+    TOPIC_LOG,
+    TOPIC_PLOT_DECISION,
+    TOPIC_PLOT_POSTERIOR,
+    TOPIC_PLOT_TRIAL,
+    frame_topic,
+)
 from .heatmap import ENCODING as HEATMAP_ENCODING
 from .heatmap import HEATMAP_HZ, IDLE_HZ
 
@@ -83,7 +96,7 @@ class McapSink:
         self._early_close = (3 * chunk_size) // 4
         self._w.start(profile=PROFILE, library=f"touch-emotion recorder (schema v{S.SCHEMA_VERSION})")
         self._frame_schema = self._schema(
-            S.SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf, S.skin_frames_descriptor_set()
+            SKIN_FRAMES_SCHEMA_NAME, SchemaEncoding.Protobuf, skin_frames_descriptor_set()
         )
         self._frame_channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
@@ -94,24 +107,24 @@ class McapSink:
             if cls not in S.LAZY_TOPICS:
                 self._json_channel(cls)
         face_schema = self._proto_schema(CompressedImage)
-        self._face_channel = self._channel(S.TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
-        self._face_end_channel = self._channel(S.TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf, face_schema)
+        self._face_channel = self._channel(TOPIC_FACE_IMAGE, MessageEncoding.Protobuf, face_schema)
+        self._face_end_channel = self._channel(TOPIC_FACE_AT_TRIAL_END, MessageEncoding.Protobuf, face_schema)
         self._heatmap_channel = self._channel(
-            S.TOPIC_HEATMAP,
+            TOPIC_HEATMAP,
             MessageEncoding.Protobuf,
             self._proto_schema(RawImage),
             {"encoding": HEATMAP_ENCODING, "rate_hz": f"{HEATMAP_HZ:g} (idle: {IDLE_HZ:g})"},
         )
-        plot_data = S.plot_descriptor_set()
+        plot_data = plot_descriptor_set()
         self._plot_channels = {}
         for topic, name in (
-            (S.TOPIC_PLOT_POSTERIOR, "Posterior"),
-            (S.TOPIC_PLOT_DECISION, "Decision"),
-            (S.TOPIC_PLOT_TRIAL, "Trial"),
+            (TOPIC_PLOT_POSTERIOR, "Posterior"),
+            (TOPIC_PLOT_DECISION, "Decision"),
+            (TOPIC_PLOT_TRIAL, "Trial"),
         ):
             sid = self._schema(f"touch_emotion.plot.{name}", SchemaEncoding.Protobuf, plot_data)
             self._plot_channels[topic] = self._channel(topic, MessageEncoding.Protobuf, sid)
-        self._log_channel = self._channel(S.TOPIC_LOG, MessageEncoding.Protobuf, self._proto_schema(Log))
+        self._log_channel = self._channel(TOPIC_LOG, MessageEncoding.Protobuf, self._proto_schema(Log))
         now = time.time_ns()
         self.metadata("session", metadata)
         self._w.add_metadata("recorder", {k: str(v) for k, v in recorder_info.items()})
@@ -158,7 +171,7 @@ class McapSink:
     def metadata(self, name: str, data: dict[str, Any]) -> None:
         """A metadata record (values as text; non-strings as JSON)."""
         self._w.add_metadata(
-            name, {str(k): v if isinstance(v, str) else json.dumps(S.jsonable(v)) for k, v in data.items()}
+            name, {str(k): v if isinstance(v, str) else json.dumps(jsonable(v)) for k, v in data.items()}
         )
 
     # -- channels ---------------------------------------------------------------------------------
@@ -189,7 +202,7 @@ class McapSink:
             meta = {"part": part, "port_length": str(part_size(part) or "unknown")}
             if part_size(part) is not None and part not in SKIN_PART_SIZES:
                 meta["layout"] = json.dumps(layout_to_dict(part))  # the array's taxel positions travel with its topic
-            ch = self._channel(S.frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
+            ch = self._channel(frame_topic(part), MessageEncoding.Protobuf, self._frame_schema, meta)
             self._frame_channels[part] = ch
         return ch
 
@@ -224,7 +237,7 @@ class McapSink:
             ch,
             self._ns(float(t[0]) if log_t is None else log_t),
             self._next_seq(ch),
-            S.encode_frames(part, seq, t, t_receive, values, flag),
+            encode_frames(part, seq, t, t_receive, values, flag),
         )
 
     def event(self, event: Any, t: float, extra: dict[str, Any] | None = None) -> int:
@@ -234,7 +247,7 @@ class McapSink:
         if extra:
             d.update(extra)
         seq = self._next_seq(ch)
-        self._add(ch, self._ns(t), seq, S.dumps(d))
+        self._add(ch, self._ns(t), seq, dumps(d))
         return seq
 
     def face_image(self, png: bytes, t: float, sequence: int, at_trial_end: bool = False) -> None:
@@ -252,7 +265,7 @@ class McapSink:
         self._add(self._heatmap_channel, self._ns(t), self._next_seq(self._heatmap_channel), msg.SerializeToString())
 
     def plot(self, topic: str, data: bytes, t: float) -> None:
-        """A plot message (``schemas.plot_*``) on one of the ``/plot/*`` topics."""
+        """A plot message (``plot_messages.plot_*``) on one of the ``/plot/*`` topics."""
         ch = self._plot_channels[topic]
         self._add(ch, self._ns(t), self._next_seq(ch), data)
 

@@ -34,6 +34,8 @@ from perception.errors import BadInputError, ModelFileError, RecordingError
 from . import folder as F
 from . import mcap_read as M
 from . import schemas as S
+from .skin_frames import BLOCK_MAX_SPAN_S, decode_frames, frames_of_block
+from .topics import TOPIC_TRIAL_END
 from .journal import normalise_record, read_journal, trial_record
 from .mcap_read import ALL_FRAMES, ALL_KINDS, KIND_NAMES
 from .mcap_sink import to_ns
@@ -246,7 +248,7 @@ class SessionReader:
             in_mcap: set[int] = set()
             recovered: list[dict[str, Any]] = []
             for index, path, _ in self._segments:
-                for _, _, message in M.iter_messages(path, {S.TOPIC_TRIAL_END}, None, None, self._is_complete(path)):
+                for _, _, message in M.iter_messages(path, {TOPIC_TRIAL_END}, None, None, self._is_complete(path)):
                     try:
                         event = S.event_from_dict(TrialEnd, json.loads(message.data))
                     except (ValueError, TypeError, KeyError):
@@ -354,9 +356,9 @@ class SessionReader:
             # order) starts at most one block span before this one: older frames are final
             first = float(t[0])
             if first == first:  # not NaN
-                while pending and pending[0][0] < first - S.BLOCK_MAX_SPAN_S:
+                while pending and pending[0][0] < first - BLOCK_MAX_SPAN_S:
                     yield heapq.heappop(pending)[3]
-            for frame in S.frames_of_block(part, seq, t, t_rec, values):
+            for frame in frames_of_block(part, seq, t, t_rec, values):
                 last_t, last_rec = latest.get(part, (-np.inf, -np.inf))
                 key = (
                     frame.t if frame.t > last_t else last_t,  # ties across parts: the order received
@@ -380,7 +382,7 @@ class SessionReader:
                 path, selected, self._log_ns(t0), self._log_ns(t1), self._is_complete(path)
             ):
                 with M.corrupt_as_error(path):
-                    part, seq, t, t_rec, values, flag = S.decode_frames(message.data)
+                    part, seq, t, t_rec, values, flag = decode_frames(message.data)
                 if start is not None or end is not None:
                     keep = np.ones(len(t), bool)
                     if start is not None:
@@ -416,7 +418,7 @@ class SessionReader:
     def _window(start: float | None, end: float | None, frames: bool = False) -> tuple[int | None, int | None]:
         """MCAP log-time bounds (ns) of a source-time window; a frame block is logged at its first
         frame, so frame reads start one block span earlier and are trimmed per frame."""
-        margin = S.BLOCK_MAX_SPAN_S if frames else 0.0
+        margin = BLOCK_MAX_SPAN_S if frames else 0.0
         return (None if start is None else to_ns(start - margin)), (None if end is None else to_ns(end))
 
     # -- recovery -----------------------------------------------------------------------------------

@@ -71,7 +71,7 @@ from .rerun_stream import (
     probe_fast_log,
     tensor_column,
 )
-from .schemas import jsonable
+from .json_encoding import jsonable
 
 Times = tuple[tuple[str, str, float], ...]
 _LEVELS = {

@@ -1,14 +1,15 @@
-"""MCAP topics, their schemas, and the conversion of every event to and from its message.
+"""The JSON events on MCAP: each low-rate event's topic, its JSON Schema (``touch_emotion.<Event>``)
+and its conversion to and from its JSON object.
 
-One module owns the wire format so the writer (``mcap_sink``) and the reader (``reader``) cannot
-drift apart. Three encodings are used (see docs/recording.md):
+The wire format is shared by the writer (``mcap_sink``) and the reader (``mcap_read``) so they cannot
+drift apart; each encoding has one module that writes and reads it (see docs/recording.md):
 
-* raw skin frames: protobuf ``touch_emotion.SkinFrames`` (compact binary, schema published in the
-  MCAP schema record as a FileDescriptorSet), blocks of up to 50 consecutive frames (1 s) of one
-  part, values as uint8 when that is lossless, else float32 LE; a flagged frame is a block of one;
+* the topic names: ``topics``;
+* raw skin frames: protobuf ``touch_emotion.SkinFrames``, ``skin_frames``;
+* the flat ``/plot/*`` views: protobuf ``touch_emotion.plot.*``, ``plot_messages``;
 * the face image and the human-readable log: Foxglove well-known protobuf schemas
   (``foxglove.CompressedImage``, ``foxglove.Log``) so Foxglove and ``rerun mcap convert`` show them;
-* every low-rate event: JSON with a JSON Schema (``touch_emotion.<Event>``).
+* every low-rate event: JSON with a JSON Schema, here (values as ``json_encoding`` writes them).
 
 MCAP ``log_time`` (= ``publish_time``) is on the wall clock of the session's start: an event at
 source time ``t`` is logged at ``t + offset`` (ns), where ``offset`` is the wall time the session
@@ -21,14 +22,10 @@ message keeps its source time ``t`` as a field. Files written before (no offset 
 
 from __future__ import annotations
 
-import json
-import math
 from typing import Any
 
 import numpy as np
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from perception.constants import TOUCH_CLASSES
 from perception.events import (
     BadFrame,
     Contact,
@@ -40,350 +37,28 @@ from perception.events import (
     PosteriorUpdate,
     SessionEnd,
     SessionStart,
-    SkinFrame,
     StreamGap,
     TrialEnd,
     TrialStart,
 )
 
+from .topics import (
+    TOPIC_BAD_FRAME,
+    TOPIC_CONTACT,
+    TOPIC_DECISION,
+    TOPIC_FACE_INFO,
+    TOPIC_GAP,
+    TOPIC_LABEL,
+    TOPIC_MODEL_UPDATE,
+    TOPIC_NOTE,
+    TOPIC_POSTERIOR,
+    TOPIC_SESSION_END,
+    TOPIC_SESSION_START,
+    TOPIC_TRIAL_END,
+    TOPIC_TRIAL_START,
+)
+
 SCHEMA_VERSION = 1
-
-
-# --- topics -------------------------------------------------------------------------------------
-def frame_topic(part: str) -> str:
-    """Topic of the raw frames of one skin part."""
-    return f"/skin/{part}/raw"
-
-
-TOPIC_CONTACT = "/perception/contacts"
-TOPIC_POSTERIOR = "/perception/posterior"
-TOPIC_DECISION = "/action/decision"
-TOPIC_FACE_IMAGE = "/environment/face"
-TOPIC_FACE_INFO = "/environment/face/info"
-TOPIC_TRIAL_START = "/protocol/trial_start"
-TOPIC_TRIAL_END = "/protocol/trial_end"
-TOPIC_SESSION_START = "/protocol/session_start"
-TOPIC_SESSION_END = "/protocol/session_end"
-TOPIC_NOTE = "/annotations/notes"
-#: The operator's live labels of what the participant does (perception.events.OperatorLabel).
-TOPIC_LABEL = "/annotations/labels"
-TOPIC_GAP = "/diagnostics/stream_gaps"
-TOPIC_BAD_FRAME = "/diagnostics/bad_frames"
-TOPIC_MODEL_UPDATE = "/perception/model_update"
-TOPIC_LOG = "/log"
-#: The skin as a heat-map image (foxglove.RawImage mono8, recorder.heatmap), HEATMAP_HZ of source time.
-TOPIC_HEATMAP = "/skin/heatmap"
-#: The face shown at each trial end (foxglove.CompressedImage), besides the changes on TOPIC_FACE_IMAGE.
-TOPIC_FACE_AT_TRIAL_END = "/environment/face/trial_end"
-#: Flat protobuf views of the posterior, decision and trial events, one numeric field per value, for
-#: plotting by field in Foxglove and as decoded fields after ``rerun mcap convert`` (the JSON topics
-#: above stay the events' record, read back by the recorder's reader).
-TOPIC_PLOT_POSTERIOR = "/plot/posterior"
-TOPIC_PLOT_DECISION = "/plot/decision"
-TOPIC_PLOT_TRIAL = "/plot/trial"
-
-# --- raw frames: protobuf touch_emotion.SkinFrames ---------------------------------------------
-ENCODING_FLOAT32_LE = 0
-ENCODING_UINT8 = 1
-#: A block holds at most this many consecutive frames of one part, spanning at most BLOCK_MAX_SPAN_S.
-BLOCK_MAX_FRAMES = 50
-BLOCK_MAX_SPAN_S = 1.0
-
-SKIN_FRAMES_PROTO = """\
-syntax = "proto3";
-package touch_emotion;
-// A block of consecutive frames of one iCub skin part, as received (*_comp port vectors).
-// MCAP log_time = t of the first frame (ns); a block spans at most 50 frames and 1 s.
-message SkinFrames {
-  enum Encoding { FLOAT32_LE = 0; UINT8 = 1; }
-  string part = 1;                // skin part name, e.g. "left_upper_arm"
-  repeated int64 seq = 2;         // per frame: source sequence number (Rerun `frame` timeline)
-  repeated double t = 3;          // per frame: source time, s
-  repeated double t_receive = 4;  // per frame: receive time, s since the Unix epoch
-  Encoding encoding = 5;          // UINT8 when every value is an integer in 0..255 (lossless), else FLOAT32_LE
-  uint32 count = 6;               // values per frame (as received)
-  bytes values = 7;               // frames x count values, row-major, little-endian
-  string flag = 8;                // empty for good frames; else the block is one frame the recorder flagged, and why
-}
-"""
-
-
-def _skin_frames_file() -> descriptor_pb2.FileDescriptorProto:
-    f = descriptor_pb2.FileDescriptorProto(
-        name="touch_emotion/skin_frames.proto", package="touch_emotion", syntax="proto3"
-    )
-    m = f.message_type.add(name="SkinFrames")
-    enum = m.enum_type.add(name="Encoding")
-    enum.value.add(name="FLOAT32_LE", number=ENCODING_FLOAT32_LE)
-    enum.value.add(name="UINT8", number=ENCODING_UINT8)
-    F = descriptor_pb2.FieldDescriptorProto
-    spec = [
-        ("part", 1, F.TYPE_STRING, F.LABEL_OPTIONAL, None),
-        ("seq", 2, F.TYPE_INT64, F.LABEL_REPEATED, None),
-        ("t", 3, F.TYPE_DOUBLE, F.LABEL_REPEATED, None),
-        ("t_receive", 4, F.TYPE_DOUBLE, F.LABEL_REPEATED, None),
-        ("encoding", 5, F.TYPE_ENUM, F.LABEL_OPTIONAL, ".touch_emotion.SkinFrames.Encoding"),
-        ("count", 6, F.TYPE_UINT32, F.LABEL_OPTIONAL, None),
-        ("values", 7, F.TYPE_BYTES, F.LABEL_OPTIONAL, None),
-        ("flag", 8, F.TYPE_STRING, F.LABEL_OPTIONAL, None),
-    ]
-    for name, number, typ, label, type_name in spec:
-        fld = m.field.add(name=name, number=number, type=typ, label=label)
-        if type_name:
-            fld.type_name = type_name
-    return f
-
-
-_POOL = descriptor_pool.DescriptorPool()
-_POOL.Add(_skin_frames_file())
-SkinFramesMessage = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("touch_emotion.SkinFrames"))
-SKIN_FRAMES_SCHEMA_NAME = "touch_emotion.SkinFrames"
-
-
-def skin_frames_descriptor_set() -> bytes:
-    """The FileDescriptorSet of ``touch_emotion.SkinFrames`` (the MCAP schema data)."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    fds.file.append(_skin_frames_file())
-    return fds.SerializeToString()
-
-
-# --- plot messages: protobuf touch_emotion.plot.{Posterior,Decision,Trial} ---------------------
-#: Outcome codes of the plot messages' ``correct`` field (a plot needs a number, not a null).
-CORRECT_CODE = {True: 1, False: 0, None: -1}
-
-
-def _plot_file() -> descriptor_pb2.FileDescriptorProto:
-    F = descriptor_pb2.FieldDescriptorProto
-    f = descriptor_pb2.FileDescriptorProto(
-        name="touch_emotion/plot.proto", package="touch_emotion.plot", syntax="proto3"
-    )
-    specs = {
-        "Posterior": [("trial", F.TYPE_INT32), ("contact_index", F.TYPE_INT32), ("step", F.TYPE_INT32)]
-        + [(c, F.TYPE_DOUBLE) for c in TOUCH_CLASSES]
-        + [("max", F.TYPE_DOUBLE), ("threshold", F.TYPE_DOUBLE), ("t", F.TYPE_DOUBLE)],
-        "Decision": [
-            ("trial", F.TYPE_INT32),
-            ("touch", F.TYPE_STRING),
-            ("confidence", F.TYPE_DOUBLE),
-            ("contacts_used", F.TYPE_INT32),
-            ("threshold", F.TYPE_DOUBLE),
-            ("forced", F.TYPE_BOOL),
-            ("instructed", F.TYPE_STRING),
-            ("correct", F.TYPE_INT32),
-            ("t", F.TYPE_DOUBLE),
-        ],
-        "Trial": [
-            ("trial", F.TYPE_INT32),
-            ("phase", F.TYPE_STRING),
-            ("instructed", F.TYPE_STRING),
-            ("decided", F.TYPE_STRING),
-            ("emotion", F.TYPE_STRING),
-            ("threshold", F.TYPE_DOUBLE),
-            ("correct", F.TYPE_INT32),
-            ("forced", F.TYPE_BOOL),
-            ("contacts_used", F.TYPE_INT32),
-            ("duration_s", F.TYPE_DOUBLE),
-            ("t", F.TYPE_DOUBLE),
-        ],
-    }
-    for name, fields in specs.items():
-        m = f.message_type.add(name=name)
-        for number, (field, typ) in enumerate(fields, start=1):
-            m.field.add(name=field, number=number, type=typ, label=F.LABEL_OPTIONAL)
-    return f
-
-
-_POOL.Add(_plot_file())
-PlotPosterior = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("touch_emotion.plot.Posterior"))
-PlotDecision = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("touch_emotion.plot.Decision"))
-PlotTrial = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("touch_emotion.plot.Trial"))
-
-
-def plot_descriptor_set() -> bytes:
-    """The FileDescriptorSet of the plot messages (the MCAP schema data of each plot topic)."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    fds.file.append(_plot_file())
-    return fds.SerializeToString()
-
-
-def _f(x: Any) -> float:
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def plot_posterior(u: PosteriorUpdate, threshold: float | None) -> bytes:
-    post = np.asarray(u.posterior, dtype=float).reshape(-1)
-    values = {c: float(p) for c, p in zip(TOUCH_CLASSES, post)}
-    return PlotPosterior(
-        trial=int(u.trial),
-        contact_index=int(u.contact_index),
-        step=int(u.step),
-        max=float(post.max()) if post.size else math.nan,
-        threshold=math.nan if threshold is None else float(threshold),
-        t=_f(u.t),
-        **values,
-    ).SerializeToString()
-
-
-def plot_decision(d: Decision, instructed: str | None, correct: bool | None) -> bytes:
-    return PlotDecision(
-        trial=int(d.trial),
-        touch=d.touch or "undecided",
-        confidence=_f(d.confidence),
-        contacts_used=int(d.contacts_used),
-        threshold=_f(d.threshold),
-        forced=bool(d.forced),
-        instructed=instructed or "none",
-        correct=CORRECT_CODE[correct],
-        t=_f(d.t),
-    ).SerializeToString()
-
-
-def plot_trial_start(e: TrialStart) -> bytes:
-    return PlotTrial(
-        trial=int(e.trial),
-        phase="start",
-        instructed=e.instructed or "none",
-        threshold=_f(e.threshold),
-        correct=-1,
-        t=_f(e.t),
-    ).SerializeToString()
-
-
-def plot_trial_end(e: TrialEnd) -> bytes:
-    return PlotTrial(
-        trial=int(e.trial),
-        phase="end",
-        instructed=e.instructed or "none",
-        decided=e.decided or "undecided",
-        emotion=e.emotion or "",
-        threshold=_f(e.threshold),
-        correct=CORRECT_CODE[e.correct],
-        forced=bool(e.forced),
-        contacts_used=int(e.contacts_used),
-        duration_s=_f(e.t) - _f(e.t_start),
-        t=_f(e.t),
-    ).SerializeToString()
-
-
-def encode_frames(
-    part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray, flag: str = ""
-) -> bytes:
-    """Serialise a block: ``values`` (frames, count) float32 as received, per-frame ``seq``/``t``/``t_receive``."""
-    with np.errstate(invalid="ignore"):  # NaN/inf/out-of-range frames are kept as float32 below
-        u8 = values.astype(np.uint8)
-    if values.size and np.equal(u8, values).all():
-        enc, payload = ENCODING_UINT8, u8.tobytes()
-    else:
-        enc, payload = ENCODING_FLOAT32_LE, values.astype("<f4", copy=False).tobytes()
-    msg = SkinFramesMessage(
-        part=str(part),
-        seq=seq.tolist(),
-        t=t.tolist(),
-        t_receive=t_receive.tolist(),
-        encoding=enc,
-        count=int(values.shape[1]) if values.ndim == 2 else 0,
-        values=payload,
-        flag=flag,
-    )
-    return msg.SerializeToString()
-
-
-def decode_frames(data: bytes) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]:
-    """Inverse of :func:`encode_frames`: part, seq (N,), t (N,), t_receive (N,), values (N, count) float32, flag."""
-    msg = SkinFramesMessage.FromString(data)
-    n = len(msg.seq)
-    dtype = np.uint8 if msg.encoding == ENCODING_UINT8 else np.dtype("<f4")
-    values = np.frombuffer(msg.values, dtype).astype(np.float32).reshape(n, msg.count)
-    values.setflags(write=False)
-    return (
-        msg.part,
-        np.array(msg.seq, np.int64),
-        np.array(msg.t, np.float64),
-        np.array(msg.t_receive, np.float64),
-        values,
-        msg.flag,
-    )
-
-
-def frames_of_block(
-    part: str, seq: np.ndarray, t: np.ndarray, t_receive: np.ndarray, values: np.ndarray
-) -> list[SkinFrame]:
-    """The SkinFrames of a decoded block (values are read-only views of the block)."""
-    return [
-        SkinFrame(part=part, seq=int(seq[i]), t=float(t[i]), t_receive=float(t_receive[i]), values=values[i])
-        for i in range(len(seq))
-    ]
-
-
-def _int(x: Any) -> int:
-    try:
-        return int(x)
-    except (TypeError, ValueError, OverflowError):
-        return -1
-
-
-# --- JSON helpers -------------------------------------------------------------------------------
-def jsonable(x: Any) -> Any:
-    """``x`` as plain JSON types; non-finite floats become the strings "NaN", "Infinity", "-Infinity"."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        f = float(x)
-        if math.isfinite(f):
-            return f
-        return "NaN" if math.isnan(f) else ("Infinity" if f > 0 else "-Infinity")
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
-
-
-def _json_default(x: Any) -> Any:
-    """What ``jsonable`` makes of a value the json module cannot encode itself (numpy types, others)."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    return str(x)
-
-
-def dumps(obj: dict[str, Any]) -> bytes:
-    """``obj`` as compact JSON text, as ``jsonable`` maps it (non-finite numbers as strings)."""
-    if _flat(obj):
-        try:  # one pass in the C encoder (the per-event path); the mapping below for a non-finite number
-            return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
-        except (ValueError, TypeError):
-            pass
-    return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False).encode()
-
-
-def _flat(obj: Any) -> bool:
-    """A dict with text keys and no dict inside (where the json module's key handling and
-    ``jsonable``'s could differ)."""
-    if not isinstance(obj, dict):
-        return False
-    for k, v in obj.items():
-        if (
-            not isinstance(k, str)
-            or isinstance(v, dict)
-            or (isinstance(v, (list, tuple)) and any(isinstance(x, (dict, list, tuple)) for x in v))
-        ):
-            return False
-    return True
 
 
 # --- JSON Schemas -------------------------------------------------------------------------------

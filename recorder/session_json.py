@@ -13,7 +13,8 @@ from perception.errors import RecordingError
 from perception.version import software_versions
 
 from . import folder as F
-from .schemas import SCHEMA_VERSION, jsonable
+from .json_encoding import jsonable
+from .schemas import SCHEMA_VERSION
 from .session_clock import CLOCK_RULE
 
 #: The statuses a session (and each segment) ends with.

@@ -42,7 +42,7 @@ from .journal import TrialJournal, trial_record
 from .mcap_sink import McapSink
 from .model_attachment import load_model, model_attachment
 from .rerun_sink import RerunSink
-from .schemas import BLOCK_MAX_FRAMES
+from .skin_frames import BLOCK_MAX_FRAMES
 from .segment_recovery import EarlierSegments, read_earlier_segments
 from .session_clock import SessionClock
 from .session_json import STATUSES, SessionJson

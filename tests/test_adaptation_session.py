@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from perception.adaptation import AdaptiveTouchModel
 from perception.decision import TrialBelief
 from perception.model import default_model
-from recorder import schemas as S
+from recorder.topics import TOPIC_MODEL_UPDATE
 from recorder.reader import SessionReader
 from sessions.session.adaptation import PARTICIPANT_MODEL_FILE, SessionAdaptation
 from tests.test_recorder import _check_json_schema, rrd_rows
@@ -76,9 +76,9 @@ def test_supervised_adaptation_decides_with_each_trials_model_and_records_it(tmp
     assert saved.version_ == 8 and saved.n_adapted_.sum() == sum(r["contacts_used"] for r in rows)
     np.testing.assert_array_equal(saved.psi_, hook.model.psi_)
     # MCAP: one model update per trial, decoding with its JSON Schema, the last equal to the file
-    assert mcap_topics(folder / "session.mcap")[S.TOPIC_MODEL_UPDATE] == 8
+    assert mcap_topics(folder / "session.mcap")[TOPIC_MODEL_UPDATE] == 8
     with open(folder / "session.mcap", "rb") as f:
-        msgs = list(make_reader(f).iter_messages(topics=[S.TOPIC_MODEL_UPDATE]))
+        msgs = list(make_reader(f).iter_messages(topics=[TOPIC_MODEL_UPDATE]))
     for schema, _, message in msgs:
         _check_json_schema(json.loads(schema.data), json.loads(message.data))
     updates = list(SessionReader(folder).events(kinds=["model_update"]))
@@ -120,7 +120,7 @@ def test_adapt_off_is_the_fixed_model_and_leaves_the_recording_as_before(tmp_pat
     fixed = default_model()
     for row in rows["off"]:  # bit for bit the fixed model's posteriors
         np.testing.assert_array_equal(replayed_posteriors(fixed, row), row["posteriors"])
-    assert S.TOPIC_MODEL_UPDATE not in mcap_topics(runs["off"] / "session.mcap")
+    assert TOPIC_MODEL_UPDATE not in mcap_topics(runs["off"] / "session.mcap")
     assert not (runs["off"] / PARTICIPANT_MODEL_FILE).exists()
     assert "adaptation" not in json.loads((runs["off"] / "session.json").read_text())
 

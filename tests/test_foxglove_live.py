@@ -13,7 +13,8 @@ import pytest
 
 websockets = pytest.importorskip("websockets")
 
-from recorder import schemas as S  # noqa: E402
+from recorder.skin_frames import SKIN_FRAMES_SCHEMA_NAME, decode_frames  # noqa: E402
+from recorder.topics import TOPIC_DECISION, TOPIC_HEATMAP, TOPIC_PLOT_DECISION  # noqa: E402
 from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
@@ -90,7 +91,7 @@ def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_clie
         port,
     )
     try:
-        want = {"/skin/left_forearm/raw", S.TOPIC_HEATMAP, S.TOPIC_DECISION, S.TOPIC_PLOT_DECISION}
+        want = {"/skin/left_forearm/raw", TOPIC_HEATMAP, TOPIC_DECISION, TOPIC_PLOT_DECISION}
         channels, got, proto = asyncio.run(_client(port, want, timeout_s=PATIENCE_S))
     finally:
         out, err = proc.communicate(timeout=HANG_S)
@@ -98,14 +99,14 @@ def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_clie
     assert f"ws://127.0.0.1:{port}" in err
     assert proto in SUBPROTOCOLS
     # the same topics and schemas as the MCAP
-    assert channels["/skin/left_forearm/raw"]["schemaName"] == S.SKIN_FRAMES_SCHEMA_NAME
-    assert channels[S.TOPIC_HEATMAP]["schemaName"] == "foxglove.RawImage"
-    assert channels[S.TOPIC_DECISION]["encoding"] == "json"
+    assert channels["/skin/left_forearm/raw"]["schemaName"] == SKIN_FRAMES_SCHEMA_NAME
+    assert channels[TOPIC_HEATMAP]["schemaName"] == "foxglove.RawImage"
+    assert channels[TOPIC_DECISION]["encoding"] == "json"
     for topic, messages in got.items():
         assert messages, f"no message on {topic}"
-    part, seq, t, t_rec, values, flag = S.decode_frames(got["/skin/left_forearm/raw"][0][1])
+    part, seq, t, t_rec, values, flag = decode_frames(got["/skin/left_forearm/raw"][0][1])
     assert part == "left_forearm" and values.shape[1] == 384 and len(seq) >= 1
-    log_time, data = got[S.TOPIC_DECISION][0]
+    log_time, data = got[TOPIC_DECISION][0]
     decision = json.loads(data)
     assert decision["trial"] >= 1 and decision["instructed"] in ("hard", "caress")
     # what was served is what was recorded: the same bytes at the same log time as that trial's MCAP decision
@@ -113,9 +114,7 @@ def test_the_live_server_delivers_skin_and_decision_messages_to_a_websocket_clie
 
     session = next(tmp_path.iterdir())
     with open(session / "session.mcap", "rb") as f:
-        recorded = {
-            json.loads(m.data)["trial"]: m for _, _, m in make_reader(f).iter_messages(topics=[S.TOPIC_DECISION])
-        }
+        recorded = {json.loads(m.data)["trial"]: m for _, _, m in make_reader(f).iter_messages(topics=[TOPIC_DECISION])}
     assert recorded[decision["trial"]].data == data and recorded[decision["trial"]].log_time == log_time
     # and the server is gone with the session
     with pytest.raises(OSError):

@@ -17,7 +17,21 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from recorder import schemas as S
+from recorder.plot_messages import CORRECT_CODE
+from recorder.topics import (
+    TOPIC_CONTACT,
+    TOPIC_DECISION,
+    TOPIC_FACE_AT_TRIAL_END,
+    TOPIC_HEATMAP,
+    TOPIC_LOG,
+    TOPIC_NOTE,
+    TOPIC_PLOT_DECISION,
+    TOPIC_PLOT_POSTERIOR,
+    TOPIC_PLOT_TRIAL,
+    TOPIC_POSTERIOR,
+    TOPIC_TRIAL_END,
+    TOPIC_TRIAL_START,
+)
 from recorder.heatmap import HEATMAP_HZ, IDLE_HZ
 from tests.fixtures.cli import journal
 
@@ -37,11 +51,11 @@ def test_every_json_message_is_valid_against_its_json_schema(small_session):
             jsonschema.validate(json.loads(message.data), spec, cls=jsonschema.Draft202012Validator)
             seen[channel.topic] += 1
     trials = len(journal(small_session))
-    assert seen[S.TOPIC_TRIAL_END] == trials and seen[S.TOPIC_TRIAL_START] == trials
-    assert seen[S.TOPIC_POSTERIOR] > 0 and seen[S.TOPIC_DECISION] == trials and seen[S.TOPIC_CONTACT] > 0
+    assert seen[TOPIC_TRIAL_END] == trials and seen[TOPIC_TRIAL_START] == trials
+    assert seen[TOPIC_POSTERIOR] > 0 and seen[TOPIC_DECISION] == trials and seen[TOPIC_CONTACT] > 0
     # and a message that breaks its schema is caught (the check can fail)
     with open(small_session / "session.mcap", "rb") as f:
-        schema, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_TRIAL_END]))
+        schema, _, message = next(make_reader(f).iter_messages(topics=[TOPIC_TRIAL_END]))
     bad = json.loads(message.data)
     bad["contacts"][0]["pressure"] = [1, 2]
     with pytest.raises(jsonschema.ValidationError):
@@ -62,10 +76,10 @@ def test_log_times_are_on_the_wall_clock_of_the_session_start_with_the_source_ti
 
         n = 0
         for _, channel, message in reader.iter_messages(
-            topics=[S.TOPIC_TRIAL_END, S.TOPIC_POSTERIOR, S.TOPIC_DECISION, S.TOPIC_CONTACT]
+            topics=[TOPIC_TRIAL_END, TOPIC_POSTERIOR, TOPIC_DECISION, TOPIC_CONTACT]
         ):
             d = json.loads(message.data)
-            t = d["t_end"] if channel.topic == S.TOPIC_CONTACT else d["t"]  # the sample clock stays a field
+            t = d["t_end"] if channel.topic == TOPIC_CONTACT else d["t"]  # the sample clock stays a field
             # exactly, in integer ns: the reader maps log times back to the source clock by subtraction
             assert message.log_time == to_ns(t) + to_ns(offset), (channel.topic, t)
             assert message.publish_time == message.log_time
@@ -111,27 +125,27 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
         names = {
             summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name for c in summary.channels
         }
-        assert names[S.TOPIC_HEATMAP] == "foxglove.RawImage"
-        assert names[S.TOPIC_FACE_AT_TRIAL_END] == "foxglove.CompressedImage"
-        assert names[S.TOPIC_PLOT_POSTERIOR] == "touch_emotion.plot.Posterior"
+        assert names[TOPIC_HEATMAP] == "foxglove.RawImage"
+        assert names[TOPIC_FACE_AT_TRIAL_END] == "foxglove.CompressedImage"
+        assert names[TOPIC_PLOT_POSTERIOR] == "touch_emotion.plot.Posterior"
         images, stamps, faces, decisions, posts = [], [], 0, [], []
         for _, channel, _, m in reader.iter_decoded_messages(
-            topics=[S.TOPIC_HEATMAP, S.TOPIC_FACE_AT_TRIAL_END, S.TOPIC_PLOT_DECISION, S.TOPIC_PLOT_POSTERIOR]
+            topics=[TOPIC_HEATMAP, TOPIC_FACE_AT_TRIAL_END, TOPIC_PLOT_DECISION, TOPIC_PLOT_POSTERIOR]
         ):
-            if channel.topic == S.TOPIC_HEATMAP:
+            if channel.topic == TOPIC_HEATMAP:
                 assert m.encoding == "mono8" and len(m.data) == m.height * m.step == m.height * m.width
                 images.append(np.frombuffer(m.data, np.uint8).reshape(m.height, m.width))
                 stamps.append(m.timestamp.seconds + m.timestamp.nanos / 1e9)
-            elif channel.topic == S.TOPIC_FACE_AT_TRIAL_END:
+            elif channel.topic == TOPIC_FACE_AT_TRIAL_END:
                 assert m.format == "png" and m.data[:4] == b"\x89PNG"
                 faces += 1
-            elif channel.topic == S.TOPIC_PLOT_DECISION:
+            elif channel.topic == TOPIC_PLOT_DECISION:
                 decisions.append(m)
             else:
                 posts.append(m)
     assert faces == len(trials)  # one face per trial end, lined up with the trials
     assert [d.trial for d in decisions] == [t["trial"] for t in trials]
-    assert [d.correct for d in decisions] == [S.CORRECT_CODE[t["correct"]] for t in trials]
+    assert [d.correct for d in decisions] == [CORRECT_CODE[t["correct"]] for t in trials]
     assert all(abs(p.hard + p.soft + p.caress + p.pinch - 1.0) < 1e-9 for p in posts)
     # the heat map: HEATMAP_HZ of source time while it changes, never less than IDLE_HZ; touched
     # taxels are drawn brighter than idle skin
@@ -163,15 +177,15 @@ def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(smal
                 if name.endswith(":message"):
                     values.setdefault(c.entity_path, []).extend(v[0] for v in rb.column(name).to_pylist() if v)
     trials = len(journal(small_session))
-    assert any(n.startswith("Image:") for n in columns[S.TOPIC_HEATMAP])  # the skin as an image
-    assert any(n.startswith("TextLog:") for n in columns[S.TOPIC_LOG])  # decisions and trial marks as text
-    assert any(n.startswith("EncodedImage:") for n in columns[S.TOPIC_FACE_AT_TRIAL_END])
+    assert any(n.startswith("Image:") for n in columns[TOPIC_HEATMAP])  # the skin as an image
+    assert any(n.startswith("TextLog:") for n in columns[TOPIC_LOG])  # decisions and trial marks as text
+    assert any(n.startswith("EncodedImage:") for n in columns[TOPIC_FACE_AT_TRIAL_END])
     # posteriors and decisions as decoded numeric fields, not opaque blobs
-    post = values[S.TOPIC_PLOT_POSTERIOR]
+    post = values[TOPIC_PLOT_POSTERIOR]
     assert post and all(isinstance(p["hard"], float) and 0.0 <= p["max"] <= 1.0 for p in post)
-    dec = values[S.TOPIC_PLOT_DECISION]
+    dec = values[TOPIC_PLOT_DECISION]
     assert len(dec) == trials and all(isinstance(d["confidence"], float) for d in dec)
-    assert len(values[S.TOPIC_PLOT_TRIAL]) == 2 * trials
+    assert len(values[TOPIC_PLOT_TRIAL]) == 2 * trials
 
 
 def test_the_shipped_foxglove_layout_is_current_and_names_only_recorded_topics(small_session):
@@ -200,5 +214,5 @@ def test_log_times_are_exact_in_ns_for_an_offset_where_a_float_sum_rounds(tmp_pa
     sink.event(OperatorNote(t=t, text="x", author="test"), t)
     sink.close()
     with open(tmp_path / "s.mcap", "rb") as f:
-        _, _, message = next(make_reader(f).iter_messages(topics=[S.TOPIC_NOTE]))
+        _, _, message = next(make_reader(f).iter_messages(topics=[TOPIC_NOTE]))
     assert message.log_time - to_ns(offset) == to_ns(t)

@@ -31,7 +31,21 @@ from perception.events import (
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import BadInputError, RecordingError
 from recorder import SessionReader, SessionRecorder
-from recorder import schemas as S
+from recorder.topics import (
+    TOPIC_BAD_FRAME,
+    TOPIC_CONTACT,
+    TOPIC_DECISION,
+    TOPIC_FACE_IMAGE,
+    TOPIC_FACE_INFO,
+    TOPIC_GAP,
+    TOPIC_LOG,
+    TOPIC_NOTE,
+    TOPIC_POSTERIOR,
+    TOPIC_SESSION_END,
+    TOPIC_SESSION_START,
+    TOPIC_TRIAL_END,
+    TOPIC_TRIAL_START,
+)
 from fixtures.demo_session import DemoModel, demo_session
 
 PARTS = ("left_upper_arm", "torso")
@@ -237,38 +251,38 @@ def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its
         summary = reader.get_summary()
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
         expected = {
-            S.TOPIC_CONTACT: k["Contact"],
-            S.TOPIC_POSTERIOR: k["PosteriorUpdate"],
-            S.TOPIC_DECISION: k["Decision"],
-            S.TOPIC_FACE_INFO: k["FaceChange"],
-            S.TOPIC_FACE_IMAGE: k["FaceChange"],
-            S.TOPIC_TRIAL_START: k["TrialStart"],
-            S.TOPIC_TRIAL_END: k["TrialEnd"],
-            S.TOPIC_SESSION_START: 1,
-            S.TOPIC_SESSION_END: 1,
-            S.TOPIC_NOTE: k["OperatorNote"],
-            S.TOPIC_GAP: 1,
-            S.TOPIC_BAD_FRAME: 1,
+            TOPIC_CONTACT: k["Contact"],
+            TOPIC_POSTERIOR: k["PosteriorUpdate"],
+            TOPIC_DECISION: k["Decision"],
+            TOPIC_FACE_INFO: k["FaceChange"],
+            TOPIC_FACE_IMAGE: k["FaceChange"],
+            TOPIC_TRIAL_START: k["TrialStart"],
+            TOPIC_TRIAL_END: k["TrialEnd"],
+            TOPIC_SESSION_START: 1,
+            TOPIC_SESSION_END: 1,
+            TOPIC_NOTE: k["OperatorNote"],
+            TOPIC_GAP: 1,
+            TOPIC_BAD_FRAME: 1,
         }
         for topic, n in expected.items():
             assert counts[topic] == n, topic
         # one log line per session mark, trial mark, decision, note, gap, flagged frame and rejected frame
-        assert counts[S.TOPIC_LOG] == (2 + 2 * k["TrialStart"] + k["Decision"] + k["OperatorNote"] + 1 + 4 + 1)
+        assert counts[TOPIC_LOG] == (2 + 2 * k["TrialStart"] + k["Decision"] + k["OperatorNote"] + 1 + 4 + 1)
         schemas = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id] for c in summary.channels}
-        assert schemas[S.TOPIC_FACE_IMAGE].name == "foxglove.CompressedImage"
-        assert schemas[S.TOPIC_LOG].name == "foxglove.Log"
+        assert schemas[TOPIC_FACE_IMAGE].name == "foxglove.CompressedImage"
+        assert schemas[TOPIC_LOG].name == "foxglove.Log"
         assert schemas["/skin/torso/raw"].name == "touch_emotion.SkinFrames"
         assert schemas["/skin/torso/raw"].encoding == "protobuf"
         # protobuf messages decoded with the schemas stored in the file (not our classes)
         frames: dict[str, int] = Counter()
         pngs = []
         for schema, channel, message, decoded in reader.iter_decoded_messages(
-            topics=[S.TOPIC_FACE_IMAGE, S.TOPIC_LOG, "/skin/torso/raw", "/skin/left_upper_arm/raw"]
+            topics=[TOPIC_FACE_IMAGE, TOPIC_LOG, "/skin/torso/raw", "/skin/left_upper_arm/raw"]
         ):
             if channel.topic.startswith("/skin/"):
                 frames[decoded.part] += len(decoded.seq)
                 assert len(decoded.values) == len(decoded.seq) * decoded.count * (1 if decoded.encoding == 1 else 4)
-            elif channel.topic == S.TOPIC_FACE_IMAGE:
+            elif channel.topic == TOPIC_FACE_IMAGE:
                 assert decoded.format == "png"
                 pngs.append(bytes(decoded.data))
         assert frames["left_upper_arm"] == sum(1 for e in events if good(e) and e.part == "left_upper_arm")
@@ -301,9 +315,9 @@ def test_foxglove_face_image_converts_into_a_rerun_image(session, tmp_path):
     log_rows = 0
     for c in RrdReader(str(out)).stream().to_chunks():
         names = c.to_record_batch().schema.names
-        if c.entity_path == S.TOPIC_FACE_IMAGE and any(n.startswith("EncodedImage:") for n in names):
+        if c.entity_path == TOPIC_FACE_IMAGE and any(n.startswith("EncodedImage:") for n in names):
             face_rows += c.num_rows
-        if c.entity_path == S.TOPIC_LOG and any(n.startswith("TextLog:") for n in names):
+        if c.entity_path == TOPIC_LOG and any(n.startswith("TextLog:") for n in names):
             log_rows += c.num_rows
     assert face_rows == kinds(events)["FaceChange"]
     assert log_rows > 0

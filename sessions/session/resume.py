@@ -114,7 +114,7 @@ def _free_limits(session_dir: Path, protocol: Protocol, done: set[int]):
     from its first to its last message), its contact cap less the contacts recorded; the
     decision windows numbered on from the last journalled one."""
     from recorder import SessionReader
-    from recorder.schemas import TOPIC_CONTACT
+    from recorder.topics import TOPIC_CONTACT
     from sessions.session.runner import FreeLimits
 
     rep = SessionReader(session_dir).recovery
