@@ -78,7 +78,8 @@ def test_what_if_thresholds_and_features_write_a_new_folder(small_session, tmp_p
 
 def test_replay_refuses_to_overwrite_and_checks_its_input(small_session, tmp_path):
     from perception.errors import TouchEmotionError
-    from sessions.analysis.replay import parse_features, replay_session
+    from sessions.analysis.replay import parse_features
+    from sessions.analysis.replay_report import replay_session
 
     busy = tmp_path / "busy"
     busy.mkdir()

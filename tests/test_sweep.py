@@ -97,7 +97,7 @@ def test_each_configuration_is_the_plain_replay_byte_for_byte(study, serial, tmp
     html = (serial / "report.html").read_text()
     assert html.count("data:image/png;base64") >= 1 + 2 + 2  # pooled, per configuration, per participant
     # each configuration x session equals `touch-emotion replay` of it (one through the CLI, the rest its code)
-    from sessions.analysis.replay import replay_session
+    from sessions.analysis.replay_report import replay_session
 
     for cid, adapt in (("c01", "off"), ("c02", "supervised")):
         for s in m["sessions"]:

@@ -4,7 +4,8 @@ Owns: ``session_viewer`` (``review``: the Rerun viewer on a session), ``audit`` 
 forced trials and their likely causes; ``audit_report`` writes them, ``audit_recording`` the audit
 .rrd), ``export`` (summaries across sessions; ``collection`` for collection sessions;
 ``summary_report`` the summary report export, replay and study summary write), ``replay``
-(what-if perception over recorded frames, through the session runner's own pieces), ``evaluation``
+(what-if perception over recorded frames, through the session runner's own pieces; ``replay_report``
+writes its results), ``evaluation``
 (cross-validation on labelled real touches and the ``labelled`` data itself, the paper's simulated
 ``experiment``, the ``online_adaptation`` protocol, calibration), ``study`` (a study's recordings through a local Rerun
 catalog: summary, catalog viewer) and ``reports`` (what the features share: session loading and

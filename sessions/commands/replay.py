@@ -55,7 +55,8 @@ def format_whatif(rows: list[dict]) -> str:
 
 def run(args) -> int:
     from perception.errors import ConfigError
-    from sessions.analysis.replay import parse_features, replay_session
+    from sessions.analysis.replay import parse_features
+    from sessions.analysis.replay_report import replay_session
 
     thresholds = None
     if args.threshold:
