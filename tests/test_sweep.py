@@ -17,7 +17,7 @@ import pytest
 
 from sessions.analysis.parallel import Engine, Task
 from sessions.analysis.reports.formats import SWEEP_FORMATS
-from sessions.analysis.study import sweep
+from sessions.analysis.study import sweep, sweep_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--threshold", "0.9"]
@@ -219,7 +219,7 @@ def test_a_worker_killed_mid_sweep_costs_only_unfinished_work(study, serial, clu
     # loses the other worker's running task), but no configuration x session is replayed twice
     assert wrote == {t.key: 1 for t in tasks}, (runs, wrote)
     assert {r.key for r in results} == {t.key for t in tasks}
-    m = sweep.finish(
+    m = sweep_report.finish(
         plan,
         {**plan.header(), "engine": engine.describe(), "tasks": {"run": len(tasks), "pairs_reused": 0}},
         SWEEP_FORMATS,

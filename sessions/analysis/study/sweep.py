@@ -8,21 +8,8 @@ would make, through the same functions (``sessions.analysis.replay``: ``replay_i
 ``configured_model``, ``replay_records``): its journal (``replays/<configuration>/<session>/
 trials.jsonl``) is byte for byte the one of that plain replay.
 
-Work units (``sweep_task``, run by ``sessions.analysis.parallel.Engine``): one session with a
-chunk of the configurations. Segmenting the recorded frames is most of a replay's cost and does
-not depend on the configuration, so a task segments its session once (``worker_cache``: a worker
-that gets another chunk of the same session does not segment it again) and replays each of its
-configurations on those contacts. The configurations are split into as many chunks as keep every
-worker busy (about two tasks per worker); each configuration x session result is written as soon
-as it is done, atomically (``perception.jsonfile.write_json_atomic``) to ``tasks/<configuration>/
-<session>.json``, and a task skips the ones already there: a crash (or a killed worker) costs only
-the configuration x session pairs that had not finished, and running the same sweep again resumes.
-
-Outputs (``--out``, default ``<study>/derivatives/touch-emotion/sweep``): ``sweep.json`` (the
-plan, the engine, per-task costs), ``sweep.csv`` / ``sweep.parquet`` (one row per configuration x
-participant x session x threshold: accuracy with its 95 % Wilson interval, contacts per decision,
-forced trials, decision time), ``configurations.csv`` and ``report.html`` (the speed-accuracy plot
-per configuration and per participant).
+A work unit (one session, a chunk of configurations): ``sweep_task``; the outputs from the task
+results: ``sweep_report``.
 """
 
 from __future__ import annotations
@@ -37,57 +24,14 @@ from typing import Any
 from perception.errors import BadInputError, ConfigError
 from perception.jsonfile import read_json_file, write_json_atomic
 
-from ..parallel import Engine, Task, worker_cache
+from ..parallel import Engine, Task
 from ..reports.formats import SWEEP_FORMATS
-from ..reports.sections import SPEED_COLUMNS
+from .sweep_report import finish
+from .sweep_task import VERSION, Configuration, sweep_task, task_file
 
 SWEEP_FORMAT = "touch-emotion/sweep"
-TASK_FORMAT = "touch-emotion/sweep-task"
-VERSION = 1
-#: Formats ``study sweep --format`` writes.
-#: The tidy table's columns: the configuration and the session, then a speed-accuracy row's
-#: (``reports.sections.SPEED_COLUMNS``: threshold, then its measures).
-COLUMNS = ["configuration", "model", "adapt", "features", "participant", "session", "session_id", *SPEED_COLUMNS[1:]]
-#: The measures of a speed-accuracy row, copied into a tidy row.
-MEASURES = SPEED_COLUMNS[2:]
 #: Tasks per worker the configurations are split into (when sessions alone do not fill the workers).
 TASKS_PER_WORKER = 2
-
-
-@dataclass(frozen=True)
-class Configuration:
-    """One replay setting of the sweep. ``model``: a model file (absolute), None = each session's own;
-    ``adapt``: an adaptation mode (``perception.adaptation.ADAPT_MODES``), None = as recorded;
-    ``features``: a feature subset (canonical order), None = the model's."""
-
-    model: str | None = None
-    adapt: str | None = None
-    features: tuple[str, ...] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"model": self.model, "adapt": self.adapt, "features": list(self.features) if self.features else None}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Configuration":
-        return cls(d.get("model"), d.get("adapt"), tuple(d["features"]) if d.get("features") else None)
-
-    def labels(self) -> dict[str, str]:
-        return {
-            "model": Path(self.model).name if self.model else "recorded",
-            "adapt": self.adapt or "as recorded",
-            "features": ",".join(self.features) if self.features else "model's",
-        }
-
-    def label(self) -> str:
-        lab = self.labels()
-        return f"{lab['model']} / adapt {lab['adapt']} / {lab['features']}"
-
-    def replay_options(self) -> list[str]:
-        """The ``touch-emotion replay`` options that make the same replay."""
-        out = ["--model", self.model] if self.model else []
-        out += ["--adapt", self.adapt] if self.adapt else []
-        out += ["--features", ",".join(self.features)] if self.features else []
-        return out
 
 
 def configurations(models=None, adapts=None, features=None) -> list[Configuration]:
@@ -120,73 +64,6 @@ def session_key(root: Path, path: Path) -> str:
         path.resolve().relative_to(root.resolve()) if path.resolve().is_relative_to(root.resolve()) else Path(path.name)
     )
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in "_".join(rel.parts)) or "session"
-
-
-def _stamp(path: Path) -> tuple:
-    """What invalidates a session's cached contacts: its files' sizes and modification times."""
-    return tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(path.iterdir()) if p.is_file())
-
-
-def _inputs(path: str):
-    from ..replay import replay_inputs
-    from ..reports.session_loader import load_session
-
-    return replay_inputs(load_session(path))
-
-
-def task_file(store: Path, cid: str, skey: str) -> Path:
-    return Path(store) / cid / f"{skey}.json"
-
-
-def sweep_task(
-    session_path: str, skey: str, configs: list[tuple[str, dict]], thresholds: list[float] | None, store: str
-) -> dict[str, Any]:
-    """One work unit: a session's contacts (segmented once per worker) replayed under each of
-    ``configs`` ((id, ``Configuration.to_dict()``)); each result written atomically to
-    ``task_file(store, id, skey)`` unless it is already there. Returns what it did."""
-    from ..replay import configured_model, replay_records
-
-    t0 = time.perf_counter()
-    todo = [(cid, c) for cid, c in configs if not task_file(Path(store), cid, skey).is_file()]
-    waiting = {cid for cid, _ in todo}
-    out: dict[str, Any] = {
-        "session": skey,
-        "written": [],
-        "skipped": [cid for cid, _ in configs if cid not in waiting],
-        "segment_seconds": 0.0,
-        "replay_seconds": {},
-    }
-    if not todo:
-        return out
-    t_seg = time.perf_counter()
-    inputs = worker_cache(("replay_inputs", session_path, _stamp(Path(session_path))), lambda: _inputs(session_path))
-    out["segment_seconds"] = time.perf_counter() - t_seg
-    s = inputs.session
-    for cid, cd in todo:
-        t1 = time.perf_counter()
-        c = Configuration.from_dict(cd)
-        model, info = configured_model(s, c.model, c.features)
-        adapt = {"mode": c.adapt, "min_confidence": None, "strength": None} if c.adapt else None
-        records, runs, adapt_meta = replay_records(inputs, model, thresholds, adapt, own_model=c.model is None)
-        write_json_atomic(
-            task_file(Path(store), cid, skey),
-            {
-                "format": TASK_FORMAT,
-                "version": VERSION,
-                "configuration": cid,
-                "session": skey,
-                "session_id": s.session_id,
-                "participant": s.participant,
-                "model": {**info, "features": list(model.features)},
-                "adaptation": adapt_meta,
-                "thresholds": runs,
-                "records": records,
-            },
-        )
-        out["written"].append(cid)
-        out["replay_seconds"][cid] = time.perf_counter() - t1
-    out["seconds"] = time.perf_counter() - t0
-    return out
 
 
 @dataclass
@@ -316,143 +193,6 @@ def plan_sweep(
     return plan
 
 
-def table_rows(plan: SweepPlan) -> tuple[list[dict], list[dict]]:
-    """(tidy rows: configuration x participant x session x threshold, every task file read back)."""
-    from ..reports.stats import TrialArrays, speed_accuracy_rows
-
-    rows, results = [], []
-    for cid, c in zip(plan.ids, plan.configs):
-        lab = c.labels()
-        for e, k in zip(plan.study.sessions, plan.keys()):
-            res = read_json_file(task_file(plan.store, cid, k), "sweep task result", BadInputError)
-            results.append(res)
-            participant = e.participant or res.get("participant")
-            for r in speed_accuracy_rows(TrialArrays.from_records(res["records"])):
-                if r["participant"] != "all":
-                    continue
-                rows.append(
-                    {
-                        "configuration": cid,
-                        **lab,
-                        "participant": participant,
-                        "session": e.session or k,
-                        "session_id": e.session_id,
-                        **{x: r[x] for x in MEASURES},
-                        "threshold": r["threshold"],
-                    }
-                )
-    return [{c: r.get(c) for c in COLUMNS} for r in rows], results
-
-
-def write_journals(plan: SweepPlan, results: list[dict]) -> list[Path]:
-    """Each configuration x session's journal, by the live session's writer (as ``replay`` writes it)."""
-    from recorder.folder import JOURNAL
-    from recorder.journal import TrialJournal
-
-    files = []
-    for res in results:
-        path = plan.out / "replays" / res["configuration"] / res["session"] / JOURNAL
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.unlink(missing_ok=True)  # rebuilt from the task result, never appended twice
-        journal = TrialJournal(path)
-        try:
-            for r in res["records"]:
-                journal.append(r)
-        finally:
-            journal.close()
-        files.append(path)
-    return files
-
-
-def pooled_rows(plan: SweepPlan, results: list[dict]) -> list[dict]:
-    """``stats.speed_accuracy_rows`` per configuration over every session (pooled + per participant),
-    with the configuration's id and label."""
-    from ..reports.stats import TrialArrays, speed_accuracy_rows
-
-    labels = {i: f"{i}: {c.label()}" for i, c in zip(plan.ids, plan.configs)}
-    participant = {k: e.participant for e, k in zip(plan.study.sessions, plan.keys())}
-    rows = []
-    for cid in plan.ids:
-        recs = [
-            dict(r, participant=participant.get(res["session"]) or r.get("participant"))
-            for res in results
-            if res["configuration"] == cid
-            for r in res["records"]
-        ]
-        for r in speed_accuracy_rows(TrialArrays.from_records(recs)):
-            rows.append({"configuration": labels[cid], **r})
-    return rows
-
-
-def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest: dict):
-    """The HTML report: configurations, the pooled table, the speed-accuracy plot per configuration
-    and per participant (``reports.plots.speed_accuracy_png``)."""
-    from ..reports import plots
-    from ..reports.writers import Report
-
-    n_s, n_c = len(plan.study.sessions), len(plan.configs)
-    rep = Report(f"Sweep of study {plan.study.name}: {n_s} sessions x {n_c} configurations")
-    th = "each trial's recorded threshold" if not plan.thresholds else ", ".join(f"{t:g}" for t in plan.thresholds)
-    rep.para(
-        f"Every session replayed over its recorded raw frames (the recorded trial boundaries and instructed "
-        f"touches) under each configuration at {th}, exactly as `touch-emotion replay` does (each "
-        "configuration x session's journal is in replays/). Accuracy counts a forced (undecided) trial as "
-        "incorrect; intervals are 95 % Wilson score intervals; contacts and seconds are the expected cost "
-        "of a trial over every instructed trial, forced ones included."
-    )
-    if plan.left_out:
-        rep.warn(f"collection sessions left out (they decide nothing): {', '.join(plan.left_out)}")
-    rep.table(
-        "Configurations",
-        [
-            {
-                "configuration": i,
-                **c.labels(),
-                "replay options": " ".join(Path(o).name if o == c.model else o for o in c.replay_options()) or "(none)",
-            }
-            for i, c in zip(plan.ids, plan.configs)
-        ],
-        raw_headers=True,
-    )
-    eng = manifest["engine"]
-    rep.para(
-        f"Run by {eng['backend']}"
-        + (f" ({eng.get('jobs') or eng.get('workers')} workers)" if eng["backend"] != "serial" else "")
-        + f": {manifest['tasks']['run']} task(s) this time, {manifest['tasks']['pairs_reused']} configuration x "
-        f"session result(s) reused from an earlier run; {manifest['seconds']:.1f} s."
-    )
-    rep.heading("Speed-accuracy per configuration")
-    all_rows = [r for r in pooled if r["participant"] == "all"]
-    rep.table("Pooled over the sessions, per configuration and threshold", all_rows, ["configuration"] + SPEED_COLUMNS)
-
-    def short(rows):  # the plots' legends name a configuration by its id (the table above has the rest)
-        return [dict(r, configuration=r["configuration"].split(":")[0]) for r in rows]
-
-    rep.image(
-        "Every configuration, pooled",
-        plots.speed_accuracy_png(short(all_rows), series_key="configuration", title="Speed-accuracy, pooled"),
-        "speed_accuracy_all.png",
-    )
-    for cid, c in zip(plan.ids, plan.configs):
-        mine = [r for r in pooled if r["configuration"].startswith(f"{cid}:")]
-        rep.image(f"{cid}: {c.label()}", plots.speed_accuracy_png(mine, title=f"{cid}"), f"speed_accuracy_{cid}.png")
-    rep.heading("Speed-accuracy per participant")
-    people = sorted({r["participant"] for r in pooled if r["participant"] != "all"}, key=str)
-    if not people:  # one participant: the pooled rows are theirs
-        people = sorted({str(r["participant"]) for r in rows}, key=str)
-    for p in people:
-        mine = [dict(r, participant="all") for r in pooled if r["participant"] == p] or [
-            dict(r, participant="all") for r in pooled if r["participant"] == "all"
-        ]
-        rep.image(
-            f"Participant {p}: every configuration",
-            plots.speed_accuracy_png(short(mine), series_key="configuration", title=f"Participant {p}"),
-            f"speed_accuracy_{p}.png",
-        )
-    rep.table("Every configuration x participant x session x threshold", rows, COLUMNS)
-    return rep
-
-
 def run_sweep(plan: SweepPlan, engine: Engine | None = None, formats=SWEEP_FORMATS) -> dict[str, Any]:
     """Run the unfinished tasks of ``plan`` on ``engine`` and write the table, report and manifest."""
     t0 = time.perf_counter()
@@ -494,33 +234,3 @@ def run_sweep(plan: SweepPlan, engine: Engine | None = None, formats=SWEEP_FORMA
         "left_out_collection_sessions": plan.left_out,
     }
     return finish(plan, manifest, formats, t0)
-
-
-def finish(plan: SweepPlan, manifest: dict, formats, t0: float) -> dict[str, Any]:
-    """The outputs from the task files on disk (whoever wrote them)."""
-    from ..reports.writers import relative_path, write_csv, write_html, write_parquet
-
-    rows, results = table_rows(plan)
-    journals = write_journals(plan, results)
-    files: list[Path] = []
-    write_csv(
-        plan.out / "configurations.csv",
-        [{"configuration": i, **c.to_dict(), "label": c.label()} for i, c in zip(plan.ids, plan.configs)],
-    )
-    files.append(plan.out / "configurations.csv")
-    if "csv" in formats:
-        files.append(write_csv(plan.out / "sweep.csv", rows, COLUMNS))
-    if "parquet" in formats:
-        import pyarrow as pa
-
-        files.append(write_parquet(plan.out / "sweep.parquet", pa.Table.from_pylist(rows)))
-    manifest["seconds"] = time.perf_counter() - t0
-    if "html" in formats:
-        files.append(
-            write_html(plan.out / "report.html", build_report(plan, rows, pooled_rows(plan, results), manifest))
-        )
-    manifest["files"] = [relative_path(f, plan.out) for f in files] + ["replays/", "tasks/"]
-    manifest["journals"] = len(journals)
-    manifest["rows"] = len(rows)
-    write_json_atomic(plan.out / "sweep.json", manifest)
-    return manifest
