@@ -19,7 +19,7 @@ knows the stages only through the events they emit.
 
 import os as _os
 
-# The .rrd is streamed without a footer on purpose (see rerun_sink.WRITE_FOOTER); keep the SDK's
+# The .rrd is streamed without a footer on purpose (see rerun_stream.WRITE_FOOTER); keep the SDK's
 # one-line warning about it off the terminal. Only takes effect if rerun is not imported yet, and
 # never overrides a RUST_LOG the user set.
 _os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")

@@ -21,7 +21,7 @@ _TIMELINES = ("session_time", "frame", "wall_time", "trial", "contact")
 
 
 def posterior_now_bounds() -> rrb.VisualBounds2D:
-    """The frame of the "posterior now" bars (``rerun_sink.posterior_bars``): bars at x = 0..K-1,
+    """The frame of the "posterior now" bars (``rerun_scene.posterior_bars``): bars at x = 0..K-1,
     their labels under them, the threshold's label to their right."""
     k = len(TOUCH_CLASSES)
     return rrb.VisualBounds2D(x_range=[-0.6, k + 0.9], y_range=[-1.06, 0.16])

@@ -1,7 +1,8 @@
-"""The static scene of a session's .rrd, drawn once at the start of each segment: the body map's
-skin parts, the posterior series, and the feature space with the model's class Gaussians
-(``RerunSink`` logs these entities static; ``class_strips`` also draws the adapted Gaussians of
-``run --adapt`` on the trial timeline). Layout and colours: ``style``.
+"""The drawings of a session's .rrd. The static scene, drawn once at the start of each segment: the
+body map's skin parts, the posterior series, and the feature space with the model's class Gaussians
+(``RerunSink`` logs these entities static). On the timelines: the adapted Gaussians of ``run
+--adapt`` (``adapted_gaussians``, through ``class_strips`` like the trained ones) and the
+"posterior now" bars (``posterior_bars``). Layout and colours: ``style``.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -18,6 +20,7 @@ from numpy.typing import ArrayLike
 from perception.constants import TOUCH_CLASSES
 from perception.layout import taxel_layout
 
+from . import rerun_rows as R
 from . import style
 
 #: An entity to log static: ``(entity path, archetype)``.
@@ -224,6 +227,40 @@ def class_strips(
     return strips, centre
 
 
+def adapted_gaussians(frame: FeatureFrame, e: Any) -> list[Entity]:
+    """The adapted class Gaussians of a ``ModelUpdate`` (``run --adapt``) in the feature space:
+    1 and 2 sigma ellipses under ``/perception/feature_space/adapted/<class>`` and their mean
+    (``/mean``), logged on the trial timeline beside the trained ones (static); none when the
+    model has neither pressure nor duration."""
+    feats = tuple(e.features)
+    pi = feats.index("pressure") if "pressure" in feats else None
+    di = feats.index("duration") if "duration" in feats else None
+    out: list[Entity] = []
+    if pi is not None or di is not None:
+        dmax = frame.dmax
+        for k, cls in enumerate(e.classes):
+            strips, centre = class_strips(frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di)
+            color = style.class_color(cls)
+            out.append(
+                (
+                    f"/perception/feature_space/adapted/{safe_name(cls)}",
+                    rr.LineStrips2D(
+                        strips,
+                        colors=color,
+                        radii=0.004 * dmax,
+                        labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1),
+                    ),
+                )
+            )
+            out.append(
+                (
+                    f"/perception/feature_space/adapted/{safe_name(cls)}/mean",
+                    rr.Points2D(centre, colors=color, radii=0.008 * dmax),
+                )
+            )
+    return out
+
+
 def _nice_ticks(vmax: float) -> np.ndarray:
     step = 10 ** math.floor(math.log10(vmax / 4)) if vmax > 0 else 1.0
     for m in (1, 2, 2.5, 5, 10):
@@ -231,3 +268,49 @@ def _nice_ticks(vmax: float) -> np.ndarray:
             step *= m
             break
     return np.arange(step, vmax + 1e-9, step)
+
+
+#: Posterior-now bars: half width of a bar (x units; bars at x = 0..K-1, height = p).
+_BAR_HALF_WIDTH = 0.32
+
+
+def posterior_bars(post: np.ndarray, threshold: float | None) -> list[Any]:
+    """The "posterior now" drawing: a bar per class (x = class index, height = probability) in the
+    class colour, labelled ``class p``, and a grey line at the threshold. Drawn in a 2D view since
+    Rerun's BarChart has one colour and numbered bars only; each bar is a comb of thin vertical
+    strips (a strip's round caps would add its radius to a single thick strip's height)."""
+    k = len(TOUCH_CLASSES)
+    p = np.clip(np.nan_to_num(np.asarray(post, dtype=float).reshape(-1)[:k]), 0.0, 1.0)
+    tpl = _bar_template(k, threshold)
+    points = tpl["x"].copy()
+    points[: k * _BAR_STRIPS, 1, 1] = -np.repeat(np.maximum(p, 0.004), _BAR_STRIPS)  # a 2D view's y axis points down
+    labels = [""] * len(points)
+    first = k * _BAR_STRIPS  # then one label strip per class under its bar, then the threshold's
+    for i, (c, v) in enumerate(zip(TOUCH_CLASSES, p)):
+        labels[first + i] = f"{c} {v:.2f}"
+    if threshold is not None:
+        labels[-1] = f"threshold {threshold:g}"
+    return R.line_strips(points, tpl["colors"], tpl["radii"], tuple(labels), True)
+
+
+_BAR_STRIPS = 9
+
+
+@lru_cache(maxsize=16)
+def _bar_template(k: int, threshold: float | None) -> dict[str, Any]:
+    offsets = np.linspace(-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH, _BAR_STRIPS)
+    n = k * _BAR_STRIPS
+    x = np.zeros((n + k + 2 * (threshold is not None), 2, 2))
+    x[:n, :, 0] = (np.arange(k)[:, None] + offsets[None, :]).reshape(-1)[:, None]
+    # label strips: a hairline under each bar (y down: +0.07 is below the axis), carrying its label
+    x[n : n + k, :, 0] = np.arange(k)[:, None] + np.array([-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH])[None, :]
+    x[n : n + k, :, 1] = 0.07
+    colors = [tuple(style.class_color(c)) for c in TOUCH_CLASSES for _ in range(_BAR_STRIPS)]
+    colors += [tuple(style.class_color(c)) for c in TOUCH_CLASSES]
+    radii = [_BAR_HALF_WIDTH / (_BAR_STRIPS - 1)] * n + [0.004] * k
+    if threshold is not None:  # a line across the bars, then a short strip right of them with the label
+        x[-2] = [[-0.5, -threshold], [k - 0.5, -threshold]]
+        x[-1] = [[k - 0.45, -threshold], [k + 0.75, -threshold]]
+        colors += [tuple(style.THRESHOLD_COLOR)] * 2
+        radii += [0.006, 0.006]
+    return {"x": x, "colors": tuple(colors), "radii": tuple(radii)}

@@ -1,34 +1,14 @@
 """The Rerun side of the recorder: one ``session[.resume-n].rrd`` per segment, plus an optional live viewer.
 
-Entity tree (docs/recording.md)::
+The entity tree, every entity with its archetypes and rows: docs/recording.md ("Rerun entity tree").
 
-    /skin/<part>/taxels        Points2D on the part's layout: positions static, colours + radii per frame
-    /skin/<part>/outline       triangle outlines (static);  /skin/<part>/label  part name (static)
-    /skin/<part>/raw           Tensor (triangle x offset) of the raw port vector, every frame
-    /skin/<part>/activation    Scalars: peak normalised taxel value per frame (0..1)
-    /skin/<part>/bad_frames    TextLog + AnyValues of frames the recorder flagged (values as received)
-    /perception/contacts       AnyValues per contact (Contact.to_dict: every feature, times, part, index)
-    /perception/feature_space  contacts as points (x = pressure * scale, y = -duration) over the
-                               class Gaussians (1 and 2 sigma ellipses, static)
-    /perception/posterior/<class>, /perception/posterior/threshold   series, cleared at each trial
-                               start (a trial's curve starts at the uniform prior, never joined to
-                               the previous trial's); /perception/posterior/trial_start   a marker
-                               per trial start (the trial boundaries)
-    /perception/posterior_now  the posterior as labelled bars in the class colours, with values
-                               (LineStrips2D: one thick vertical strip per class) and the threshold
-    /perception/feature_space/adapted/<class>   the adapted class Gaussians after each trial (run --adapt)
-    /perception/model_update   TextLog + AnyValues per adaptation step (version, label, contacts learnt)
-    /action/decision           TextLog + AnyValues (touch, confidence, contacts_used, instructed, correct, emotion)
-    /environment/face          EncodedImage (PNG) + AnyValues (emotion, LED codes, commands)
-    /protocol/trial            TextLog + AnyValues at trial start and end
-    /annotations               TextLog: operator notes, session start/end, stream gaps, bad frames
-
-This module decides what each event looks like (entities, archetypes, colours; the static scene
-drawn once, body map and feature space, is ``rerun_scene``); how the rows
-travel (the probed fast log path, batched tensor columns, the live-viewer relay, compaction at
-close) is ``rerun_stream``. Frames arrive in blocks per part (``blocks.FrameBlock``) and are sent
-with ``send_columns`` (one chunk per block and entity; ``frame_pieces`` lets the recorder spread a
-block's three sends over the following frames); low-rate events are logged as prebuilt Arrow rows
+This module decides what each event looks like (entities, archetypes, colours; the drawings, the
+static scene drawn once (body map and feature space), the adapted Gaussians and the posterior-now
+bars, are ``rerun_scene``); how the rows travel (the probed fast log path, batched tensor columns,
+the live-viewer relay, compaction at close) is ``rerun_stream``. Frames arrive in blocks per part
+(``blocks.FrameBlock``) and are sent with ``send_columns`` (``rerun_frames``: one chunk per block
+and entity; ``frame_pieces`` lets the recorder spread a block's three sends over the following
+frames); low-rate events are logged as prebuilt Arrow rows
 (``rerun_rows``: the SDK's own descriptors and types, checked against it), the timelines set once
 per event. Log texts come from the recorder (``texts``), the same words as the MCAP ``/log``.
 """
@@ -36,7 +16,6 @@ per event. Log texts come from the recorder (``texts``), the same words as the M
 from __future__ import annotations
 
 from datetime import timedelta
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
@@ -45,31 +24,31 @@ import pyarrow as pa
 import rerun as rr
 
 from perception.events import Contact, Decision, FaceChange, ModelUpdate, PosteriorUpdate, TrialEnd, TrialStart
-from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRIANGLE_SIZE
-from perception.layout import part_size, taxel_layout
+from perception.constants import TOUCH_CLASSES
+from perception.layout import part_size
 
 from . import rerun_rows as R
 from . import style
 from .blocks import FrameBlock
+from .rerun_frames import block_sends
 from .rerun_scene import (
+    adapted_gaussians,
     Entity,
     FeatureFrame,
-    class_strips,
     feature_space,
     label_code,
     label_series,
     part_entities,
+    posterior_bars,
     posterior_series,
     safe_name,
 )
 from .rerun_stream import (
     APPLICATION_ID,
     WRITE_FOOTER,
-    ArrowBatch,
     RowLogger,
     ViewerRelay,
     probe_fast_log,
-    tensor_column,
 )
 from .json_encoding import jsonable
 
@@ -80,8 +59,6 @@ _LEVELS = {
     "error": rr.TextLogLevel.ERROR,
     "debug": rr.TextLogLevel.DEBUG,
 }
-#: Posterior-now bars: half width of a bar (x units; bars at x = 0..K-1, height = p).
-_BAR_HALF_WIDTH = 0.32
 #: Shift of a trial's first posterior point after the clear at its start (so the clear cannot hide it), s.
 _AFTER_CLEAR_S = 1e-3
 
@@ -234,9 +211,6 @@ class RerunSink:
     def model_update(self, e: ModelUpdate, times: Times, text: str, level: str) -> None:
         """The adapted class Gaussians after a trial: ellipses under ``/perception/feature_space/adapted``
         on the trial timeline (the trained ones stay drawn, static, beside them), plus the figures."""
-        feats = tuple(e.features)
-        pi = feats.index("pressure") if "pressure" in feats else None
-        di = feats.index("duration") if "duration" in feats else None
         entries: list[tuple[str, list[Any]]] = [
             (
                 "/perception/model_update",
@@ -250,32 +224,7 @@ class RerunSink:
                 ),
             )
         ]
-        if pi is not None or di is not None:
-            dmax = self._feature_frame.dmax
-            for k, cls in enumerate(e.classes):
-                strips, centre = class_strips(
-                    self._feature_frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di
-                )
-                color = style.class_color(cls)
-                entries.append(
-                    (
-                        f"/perception/feature_space/adapted/{safe_name(cls)}",
-                        R.sdk_rows(
-                            rr.LineStrips2D(
-                                strips,
-                                colors=color,
-                                radii=0.004 * dmax,
-                                labels=[f"{cls} (adapted)"] + [""] * (len(strips) - 1),
-                            )
-                        ),
-                    )
-                )
-                entries.append(
-                    (
-                        f"/perception/feature_space/adapted/{safe_name(cls)}/mean",
-                        R.sdk_rows(rr.Points2D(centre, colors=color, radii=0.008 * dmax)),
-                    )
-                )
+        entries += [(path, R.sdk_rows(a)) for path, a in adapted_gaussians(self._feature_frame, e)]
         self._log_event(times, entries)
 
     # -- frames -----------------------------------------------------------------------------------
@@ -288,58 +237,10 @@ class RerunSink:
         """The sends of one block (heat map, raw tensor, activation) as three separate calls, on a
         copy of the block's rows: the recorder spreads them over the next frames, so that no
         single frame pays for the whole block (~1.4 ms) and the block can be reused at once."""
-        k = block.count
-        if k == 0:
+        if block.count == 0:
             return []
-        part = block.part
-        self._draw_part(part)
-        layout = taxel_layout(part)
-        vals = block.values[:k].copy()
-        idx = [
-            rr.TimeColumn("frame", sequence=block.seq[:k].copy()),
-            rr.TimeColumn("session_time", duration=block.session_time[:k].copy()),
-            rr.TimeColumn("wall_time", timestamp=block.t_receive[:k].copy()),
-            rr.TimeColumn("trial", sequence=block.trial[:k].copy()),
-        ]
-        base = f"/skin/{part}"
-        taxel_idx = np.flatnonzero(layout.taxel)
-
-        def taxels() -> None:
-            tax = vals.take(taxel_idx, axis=1)
-            level = np.clip(np.rint(tax), 0, 255).astype(np.uint8)
-            lengths = np.full(k, tax.shape[1], np.int32)
-            # prebuilt Arrow columns: Points2D.columns(colors=..., radii=...) is ~100x slower on 20k points
-            colors = rr.ComponentColumn(
-                rr.Points2D.descriptor_colors(), ArrowBatch(pa.array(style.VALUE_RGBA[level].reshape(-1), pa.uint32()))
-            )
-            radii = rr.ComponentColumn(
-                rr.Points2D.descriptor_radii(),
-                ArrowBatch(pa.array(style.VALUE_RADIUS[level].reshape(-1), pa.float32())),
-            )
-            self._columns(f"{base}/taxels", idx, [colors.partition(lengths), radii.partition(lengths)])
-
-        # the iCub port as triangle slot x offset; another array as its values in order
-        icub = part in SKIN_PART_SIZES
-
-        def raw() -> None:
-            with np.errstate(invalid="ignore"):
-                u8 = vals.astype(np.uint8)
-            data = u8 if np.equal(u8, vals).all() else vals
-            tensor = (
-                tensor_column(data.reshape(k, -1, TRIANGLE_SIZE), ("triangle", "offset"))
-                if icub
-                else tensor_column(data.reshape(k, -1), ("taxel",))
-            )
-            self._columns(f"{base}/raw", idx, [tensor])
-
-        def activation() -> None:
-            peak = vals.take(taxel_idx, axis=1).max(axis=1)
-            col = rr.ComponentColumn(
-                rr.Scalars.descriptor_scalars(), ArrowBatch(pa.array(peak.astype(np.float64) / style.FULL_SCALE))
-            )
-            self._columns(f"{base}/activation", idx, [col])
-
-        return [taxels, raw, activation]
+        self._draw_part(block.part)
+        return block_sends(block, self._columns)
 
     def bad_frame(self, part: str, seq: int, times: Times, values: np.ndarray, reason: str) -> None:
         """A frame the recorder flagged: logged as text plus its values as received (never dropped)."""
@@ -553,48 +454,6 @@ def _clear_rows() -> list[Any]:
     if not _CLEAR:
         _CLEAR.extend(R.sdk_rows(rr.Clear(recursive=False)))
     return _CLEAR
-
-
-def posterior_bars(post: np.ndarray, threshold: float | None) -> list[Any]:
-    """The "posterior now" drawing: a bar per class (x = class index, height = probability) in the
-    class colour, labelled ``class p``, and a grey line at the threshold. Drawn in a 2D view since
-    Rerun's BarChart has one colour and numbered bars only; each bar is a comb of thin vertical
-    strips (a strip's round caps would add its radius to a single thick strip's height)."""
-    k = len(TOUCH_CLASSES)
-    p = np.clip(np.nan_to_num(np.asarray(post, dtype=float).reshape(-1)[:k]), 0.0, 1.0)
-    tpl = _bar_template(k, threshold)
-    points = tpl["x"].copy()
-    points[: k * _BAR_STRIPS, 1, 1] = -np.repeat(np.maximum(p, 0.004), _BAR_STRIPS)  # a 2D view's y axis points down
-    labels = [""] * len(points)
-    first = k * _BAR_STRIPS  # then one label strip per class under its bar, then the threshold's
-    for i, (c, v) in enumerate(zip(TOUCH_CLASSES, p)):
-        labels[first + i] = f"{c} {v:.2f}"
-    if threshold is not None:
-        labels[-1] = f"threshold {threshold:g}"
-    return R.line_strips(points, tpl["colors"], tpl["radii"], tuple(labels), True)
-
-
-_BAR_STRIPS = 9
-
-
-@lru_cache(maxsize=16)
-def _bar_template(k: int, threshold: float | None) -> dict[str, Any]:
-    offsets = np.linspace(-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH, _BAR_STRIPS)
-    n = k * _BAR_STRIPS
-    x = np.zeros((n + k + 2 * (threshold is not None), 2, 2))
-    x[:n, :, 0] = (np.arange(k)[:, None] + offsets[None, :]).reshape(-1)[:, None]
-    # label strips: a hairline under each bar (y down: +0.07 is below the axis), carrying its label
-    x[n : n + k, :, 0] = np.arange(k)[:, None] + np.array([-_BAR_HALF_WIDTH, _BAR_HALF_WIDTH])[None, :]
-    x[n : n + k, :, 1] = 0.07
-    colors = [tuple(style.class_color(c)) for c in TOUCH_CLASSES for _ in range(_BAR_STRIPS)]
-    colors += [tuple(style.class_color(c)) for c in TOUCH_CLASSES]
-    radii = [_BAR_HALF_WIDTH / (_BAR_STRIPS - 1)] * n + [0.004] * k
-    if threshold is not None:  # a line across the bars, then a short strip right of them with the label
-        x[-2] = [[-0.5, -threshold], [k - 0.5, -threshold]]
-        x[-1] = [[k - 0.45, -threshold], [k + 0.75, -threshold]]
-        colors += [tuple(style.THRESHOLD_COLOR)] * 2
-        radii += [0.006, 0.006]
-    return {"x": x, "colors": tuple(colors), "radii": tuple(radii)}
 
 
 def _flat_properties(metadata: dict[str, Any]) -> dict[str, Any]:

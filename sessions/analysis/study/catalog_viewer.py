@@ -23,7 +23,7 @@ import rerun as rr
 import rerun.blueprint.table as T
 
 from recorder import viewer
-from recorder.rerun_sink import APPLICATION_ID
+from recorder.rerun_stream import APPLICATION_ID
 from recorder.screenshot import headless_screenshot
 from sessions.analysis.reports.session_loader import load_session
 from sessions.session.study_folder import Study, load_study
