@@ -12,8 +12,8 @@ simulated or replayed session); wall-clock time is kept only where stated.
 Every event has a symmetric ``to_dict()`` / ``from_dict(d)``: ``to_dict`` gives plain Python values
 (lists for arrays; non-finite floats stay floats), ``from_dict`` accepts what ``to_dict`` gave or
 what a JSON reader gave back (non-finite numbers as the strings ``"NaN"``, ``"Infinity"``,
-``"-Infinity"``, see ``unfloat``) and ignores unknown keys. The JSON encoding itself (and its JSON
-Schemas) belongs to ``recorder.schemas``.
+``"-Infinity"``, see ``unfloat``) and ignores unknown keys. The JSON encoding itself belongs to
+``recorder.json_encoding``, the events' JSON Schemas and MCAP topics to ``recorder.schemas``.
 """
 
 from __future__ import annotations

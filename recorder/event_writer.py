@@ -119,19 +119,19 @@ class EventWriter:
         self.mcap.log(text, level, "adaptation", t)
         self.rerun.model_update(e, self.clock.times(t), text, level)
 
-    def _on_session_start(self, e: SessionStart) -> None:
-        t = self.clock.source_time(self.clock.last_t)
+    def _annotated(self, e: Any, t: float, text: str, level: str, author: str) -> None:
+        """An event whose Rerun side is its log line only: the MCAP message, the ``/log`` line by
+        ``author`` and the ``/annotations`` text, at source time ``t``."""
         self.mcap.event(e, t)
-        text, level = texts.session_start(self.session_id, bool(e.resumed or self.segment))
-        self.mcap.log(text, level, "protocol", t)
+        self.mcap.log(text, level, author, t)
         self.rerun.annotation(text, level, self.clock.times(t))
 
+    def _on_session_start(self, e: SessionStart) -> None:
+        text, level = texts.session_start(self.session_id, bool(e.resumed or self.segment))
+        self._annotated(e, self.clock.source_time(self.clock.last_t), text, level, "protocol")
+
     def _on_session_end(self, e: SessionEnd) -> None:
-        t = self.clock.source_time(e.t)
-        self.mcap.event(e, t)
-        text, level = texts.session_end(e)
-        self.mcap.log(text, level, "protocol", t)
-        self.rerun.annotation(text, level, self.clock.times(t))
+        self._annotated(e, self.clock.source_time(e.t), *texts.session_end(e), "protocol")
 
     def _on_note(self, e: OperatorNote) -> None:
         t = self.clock.source_time(e.t)
@@ -147,18 +147,10 @@ class EventWriter:
         self.rerun.label(e, self.clock.times(t), text, level)
 
     def _on_gap(self, e: StreamGap) -> None:
-        t = self.clock.source_time(e.t)
-        self.mcap.event(e, t)
-        text, level = texts.stream_gap(e)
-        self.mcap.log(text, level, "stream", t)
-        self.rerun.annotation(text, level, self.clock.times(t))
+        self._annotated(e, self.clock.source_time(e.t), *texts.stream_gap(e), "stream")
 
     def _on_bad_frame(self, e: BadFrame) -> None:
-        t = self.clock.source_time(e.t)
-        self.mcap.event(e, t)
-        text, level = texts.rejected_frame(e)
-        self.mcap.log(text, level, "sensation", t)
-        self.rerun.annotation(text, level, self.clock.times(t))
+        self._annotated(e, self.clock.source_time(e.t), *texts.rejected_frame(e), "sensation")
 
 
 #: The event types a session records, each with its writer.
