@@ -5,8 +5,6 @@ JSON messages valid against their JSON Schemas, and `rerun mcap check` without a
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -33,9 +31,7 @@ from recorder.topics import (
     TOPIC_TRIAL_START,
 )
 from recorder.heatmap import HEATMAP_HZ, IDLE_HZ
-from tests.fixtures.cli import journal
-
-RERUN = Path(sys.executable).with_name("rerun")
+from tests.fixtures.cli import journal, rerun
 
 
 def test_every_json_message_is_valid_against_its_json_schema(small_session):
@@ -108,9 +104,7 @@ def test_the_reader_gives_source_times_and_exact_windows_on_the_anchored_log_tim
 
 
 def test_rerun_mcap_check_reports_no_problem(small_session):
-    out = subprocess.run(
-        [str(RERUN), "mcap", "check", str(small_session / "session.mcap")], capture_output=True, text=True, timeout=120
-    )
+    out = rerun("mcap", "check", small_session / "session.mcap")
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-2000:]
     assert "PROBLEM" not in text, [l for l in text.splitlines() if "PROBLEM" in l]
@@ -158,12 +152,7 @@ def test_heatmap_face_per_trial_and_plot_topics_decode_with_the_files_own_schema
 
 def test_rerun_mcap_convert_gives_skin_posterior_decision_and_text_entities(small_session, tmp_path):
     out = tmp_path / "converted.rrd"
-    res = subprocess.run(
-        [str(RERUN), "mcap", "convert", str(small_session / "session.mcap"), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    res = rerun("mcap", "convert", small_session / "session.mcap", "-o", out)
     assert res.returncode == 0, res.stderr[-2000:]
     columns: dict[str, set[str]] = {}
     rows: Counter = Counter()

@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import signal
 import socket
-import subprocess
-import sys
 from collections import Counter, defaultdict
 from pathlib import Path
 
@@ -47,9 +45,9 @@ from recorder.topics import (
     TOPIC_TRIAL_START,
 )
 from fixtures.demo_session import DemoModel, demo_session
+from tests.fixtures.cli import rerun
 
 PARTS = ("left_upper_arm", "torso")
-RERUN = Path(sys.executable).with_name("rerun")
 
 
 @pytest.fixture(autouse=True)
@@ -217,7 +215,7 @@ def test_rrd_reads_back_with_the_catalog_reader_and_verifies(session):
     assert props.column("property:session:protocol").to_pylist() == [['{"trials_per_touch": 1}']]
     idx = {c.name for c in reader.store().schema().index_columns()}
     assert {"frame", "session_time", "wall_time", "trial", "contact"} <= idx
-    out = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    out = rerun("rrd", "verify", path)
     assert out.returncode == 0, out.stderr[-2000:]
 
 
@@ -304,12 +302,7 @@ def test_mcap_summary_has_every_topic_with_the_right_counts_and_decodes_with_its
 def test_foxglove_face_image_converts_into_a_rerun_image(session, tmp_path):
     folder, events, _ = session
     out = tmp_path / "from_mcap.rrd"
-    res = subprocess.run(
-        [str(RERUN), "mcap", "convert", str(folder / "session.mcap"), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    res = rerun("mcap", "convert", folder / "session.mcap", "-o", out)
     assert res.returncode == 0, res.stderr[-2000:]
     face_rows = 0
     log_rows = 0

@@ -45,11 +45,9 @@ def study(tmp_path_factory):
     return root
 
 
-@pytest.fixture(scope="module")
-def serial(study, tmp_path_factory):
-    """The reference: the sweep run serially through the CLI."""
-    out = tmp_path_factory.mktemp("serial") / "sw"
-    r = cli(
+def sweep_cli(study: Path, out: Path):
+    """``study sweep`` through the CLI at ``THRESHOLDS``, adapt off and supervised, ``--json``."""
+    return cli(
         "study",
         "sweep",
         study,
@@ -60,6 +58,13 @@ def serial(study, tmp_path_factory):
         out,
         "--json",
     )
+
+
+@pytest.fixture(scope="module")
+def serial(study, tmp_path_factory):
+    """The reference: the sweep run serially through the CLI."""
+    out = tmp_path_factory.mktemp("serial") / "sw"
+    r = sweep_cli(study, out)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -237,17 +242,7 @@ def test_resume_redoes_only_what_is_missing(study, serial, tmp_path):
     lost = sorted(done)[1]
     lost.unlink()  # as if the run had died before this pair finished
     (out / "sweep.csv").unlink()
-    r = cli(
-        "study",
-        "sweep",
-        study,
-        *[x for t in THRESHOLDS for x in ("--threshold", t)],
-        "--adapt",
-        "off,supervised",
-        "--out",
-        out,
-        "--json",
-    )
+    r = sweep_cli(study, out)
     assert r.returncode == 0, r.stderr
     head = json.loads(r.stdout)
     assert head["tasks_run"] == 1 and head["pairs_reused"] == 3
