@@ -241,6 +241,21 @@ def decision_time_rows(tr: TrialArrays) -> list[dict]:
     return rows
 
 
+def _accuracy_cells(g: TrialArrays, confidence: float) -> dict:
+    """A group of instructed trials' ``trials``, ``correct``, ``accuracy`` (forced = incorrect; None
+    for no trial) with its Wilson interval ``ci_low`` / ``ci_high``, and ``forced``."""
+    n, k = len(g), int(g.correct.sum())
+    lo, hi = wilson_interval(k, n, confidence)
+    return {
+        "trials": n,
+        "correct": k,
+        "accuracy": k / n if n else None,
+        "ci_low": _nan_to_none(lo),
+        "ci_high": _nan_to_none(hi),
+        "forced": int(g.forced.sum()),
+    }
+
+
 def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
     """Accuracy, forced trials and decision time per participant and threshold."""
     rows = []
@@ -251,20 +266,13 @@ def participant_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]:
         mine = tr.subset(np.array([q == p for q in tr.participant], dtype=bool))
         for th in mine.thresholds():
             g = mine.subset((mine.threshold == th) & (mine.instructed >= 0))
-            n, k = len(g), int(g.correct.sum())
-            lo, hi = wilson_interval(k, n, confidence)
             dec = g.subset(~g.forced)
             rows.append(
                 {
                     "participant": p if p is not None else "(unknown)",
                     "threshold": th,
                     "sessions": len(set(g.session_id)),
-                    "trials": n,
-                    "correct": k,
-                    "accuracy": k / n if n else None,
-                    "ci_low": _nan_to_none(lo),
-                    "ci_high": _nan_to_none(hi),
-                    "forced": int(g.forced.sum()),
+                    **_accuracy_cells(g, confidence),
                     "contacts_mean": float(dec.contacts_used.mean()) if len(dec) else None,
                     "seconds_mean": float(dec.seconds.mean()) if len(dec) else None,
                 }
@@ -289,20 +297,13 @@ def speed_accuracy_rows(tr: TrialArrays, confidence: float = 0.95) -> list[dict]
         mine = tr.subset(mask & (tr.instructed >= 0))
         for th in mine.thresholds():
             g = mine.subset(mine.threshold == th)
-            n, k = len(g), int(g.correct.sum())
-            lo, hi = wilson_interval(k, n, confidence)
             rows.append(
                 {
                     "participant": name,
                     "threshold": th,
-                    "trials": n,
-                    "correct": k,
-                    "accuracy": k / n if n else None,
-                    "ci_low": _nan_to_none(lo),
-                    "ci_high": _nan_to_none(hi),
-                    "forced": int(g.forced.sum()),
+                    **_accuracy_cells(g, confidence),
                     "contacts_mean": float(g.contacts_used.mean()),
-                    "seconds_mean": _nan_to_none(float(np.nanmean(g.seconds))) if n else None,
+                    "seconds_mean": _nan_to_none(float(np.nanmean(g.seconds))) if len(g) else None,
                 }
             )
     return rows
