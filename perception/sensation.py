@@ -229,6 +229,12 @@ class Sensation:
         """True while a contact is open on ``part``."""
         return self._state[part].acc is not None
 
+    def open_since(self, part: str) -> float | None:
+        """Time (s) of the first frame of the contact open on ``part`` (its ``t_start`` should it be
+        emitted), or None when none is open."""
+        acc = self._state[part].acc
+        return float(acc.t[0]) if acc is not None and acc.count else None
+
     def update(self, frame: SkinFrame) -> list[Contact]:
         """Process one frame; returns the contacts that ended with it."""
         st = self._state.get(frame.part)

@@ -1,7 +1,8 @@
 """``run --source recorded:<labelled recording>`` (issue 21 item 6): the thresholds are balanced within
 each class (handed out in file order, a recording of one class per trial gave each class one
 threshold, with no warning), and session.json says so; a replayed trial keeps its whole labelled
-window (it ended at the live decision, so a higher threshold ran out of evidence)."""
+window (it ended at the live decision, so a higher threshold ran out of evidence). Windows repeated
+until they end (the default for an import file, ``--trials-per-window``): tests/test_recorded_windows_repeated.py."""
 
 from __future__ import annotations
 
@@ -46,6 +47,13 @@ def one_recording_per_class(path: Path, touches_per_class: int = 4) -> Path:
     return save_npz(out, path)
 
 
+def run_over(recording: Path, out: Path, *options) -> Path:
+    """``run --source recorded:<recording> <options>`` to its end; the session folder."""
+    r = cli("run", "--source", f"recorded:{recording}", *options, "--out", out, "--quiet", "--json")
+    assert r.returncode == 0, r.stderr
+    return Path(json.loads(r.stdout)["session_dir"])
+
+
 @pytest.fixture(scope="module")
 def per_class(tmp_path_factory) -> Path:
     return one_recording_per_class(tmp_path_factory.mktemp("perclass") / "perclass.npz")
@@ -63,6 +71,13 @@ def test_each_class_gets_every_threshold(per_class, tmp_path):
         assert by[(c, 0.3)] >= 1 and by[(c, 0.9)] >= 1, by
     meta = json.loads((folder / "session.json").read_text())
     assert meta["threshold_assignment"]["rule"] == "balanced within classes"
+    # the windows, each repeated until it ends (its trials all at its threshold): one block a threshold
+    assert meta["trials_per_window"] == "until-window-ends"
+    assert meta["threshold_assignment"]["windows_per_class"] == {c: {"0.3": 1, "0.9": 1} for c in classes}
+    folder = run_over(per_class, tmp_path / "one", "--trials-per-window", "one")
+    rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
+    by = Counter((x["instructed"], x["threshold"]) for x in rows)
+    meta = json.loads((folder / "session.json").read_text())
     assert meta["threshold_assignment"]["trials_per_class"] == {
         c: {k: v for k, v in (("0.3", by[(c, 0.3)]), ("0.9", by[(c, 0.9)]))} for c in classes
     }
@@ -82,20 +97,9 @@ def test_balanced_thresholds_split_and_turn():
 
 
 def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
-    r = cli(
-        "run",
-        "--source",
-        f"recorded:{per_class}",
-        "--threshold",
-        "0.3",
-        "--out",
-        str(tmp_path / "s"),
-        "--quiet",
-        "--json",
-    )
-    assert r.returncode == 0, r.stderr
-    folder = Path(json.loads(r.stdout)["session_dir"])
+    folder = run_over(per_class, tmp_path / "s", "--threshold", "0.3", "--trials-per-window", "one")
     meta = json.loads((folder / "session.json").read_text())
+    assert meta["trials_per_window"] == "one"
     rows = [json.loads(x) for x in (folder / "trials.jsonl").read_text().splitlines()]
     windows = {w[0]: w for w in meta["labelled_windows"]}
     assert set(windows) == {x["trial"] for x in rows}
@@ -109,20 +113,9 @@ def test_a_replayed_trial_keeps_its_whole_labelled_window(per_class, tmp_path):
     high = {x["trial"]: x for x in replayed if x["threshold"] == 0.99}
     # the rest of the labelled touch was there to decide on: more contacts than the live trial used
     assert any(x["contacts_available"] > x["recorded_contacts_used"] for x in high.values())
-    # run --source recorded:<that run folder> reads the same whole windows: the same decisions
-    r = cli(
-        "run",
-        "--source",
-        f"recorded:{folder}",
-        "--threshold",
-        "0.99",
-        "--out",
-        str(tmp_path / "again"),
-        "--quiet",
-        "--json",
-    )
-    assert r.returncode == 0, r.stderr
-    again = Path(json.loads(r.stdout)["session_dir"])
+    # run --source recorded:<that run folder> reads the same whole windows: the same decisions (its
+    # trials one for one: the default for a run's folder made so)
+    again = run_over(folder, tmp_path / "again", "--threshold", "0.99")
     rerun = {x["trial"]: x for x in map(json.loads, (again / "trials.jsonl").read_text().splitlines())}
     assert {t: (x["decided"], x["contacts_used"]) for t, x in rerun.items()} == {
         t: (x["decided"], x["contacts_used"]) for t, x in high.items()

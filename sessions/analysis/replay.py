@@ -296,7 +296,7 @@ def replay_inputs(s: SessionData, sensation=None) -> ReplayInputs:
         else DEFAULT_MAX_CONTACTS_PER_TRIAL
     )
     emitted, n_frames, n_bad = segment_frames(s, sensation)
-    window_ends = labelled_windows(s.metadata)
+    window_ends = labelled_windows(s.metadata, s.trials)
     per_trial = contacts_for_trials(s.trials, emitted, window_ends)
     # the session's own touch -> emotion mapping (the paper's for a session that recorded none)
     mapping = load_mapping(s.metadata.get("emotion_mapping"))

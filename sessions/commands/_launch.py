@@ -131,9 +131,32 @@ def recorded_plan(args, source, src_cfg, protocol):
     return [TrialSpec(s.trial, s.threshold, None) for s in protocol.trials()], None, False
 
 
-def threshold_assignment(labelled, args, source) -> dict:
+def trials_per_window(args, source, protocol) -> str:
+    """How many trials a labelled window gives (``run --trials-per-window``; session.json
+    ``trials_per_window``). Default: the live protocol, ``until-window-ends``, for an import file:
+    its windows hold a participant's touches of one class in a row (the grid files: a recording
+    each), and one trial per window scores one decision per recording; for a session folder as it
+    was made: a run's or a collection's trials were one instructed touch each (ended at the live
+    decision, or the collected touch), so they stay one for one, as ``replay`` decides them; a run
+    made ``until-window-ends`` gives its windows again. A collection decides nothing: one a window."""
+    from sessions.sources.base import ONE_PER_WINDOW, UNTIL_WINDOW_ENDS
+
+    if not protocol.decides:
+        return ONE_PER_WINDOW
+    given = getattr(args, "trials_per_window", None)
+    if given:
+        return str(given)
+    meta = getattr(source, "recorded_metadata", None)
+    if meta is None:
+        return UNTIL_WINDOW_ENDS
+    return UNTIL_WINDOW_ENDS if meta.get("trials_per_window") == UNTIL_WINDOW_ENDS else ONE_PER_WINDOW
+
+
+def threshold_assignment(labelled, args, source, until: bool = False) -> dict:
     """What session.json says about the thresholds of a labelled recording's trials: as recorded
-    (a run folder replayed at its own thresholds), or balanced within classes, with the counts."""
+    (a run folder replayed at its own thresholds), or balanced within classes, with the counts:
+    ``trials_per_class``, or ``windows_per_class`` when the windows are repeated until they end
+    (each window's trials all at its threshold; their number is the journal's)."""
     from sessions.sources.base import BALANCED_WITHIN_CLASSES
 
     counts: dict[str, dict[str, int]] = {}
@@ -145,7 +168,8 @@ def threshold_assignment(labelled, args, source) -> dict:
         and getattr(source, "recorded_trials", None) is not None
         and not getattr(source, "collection", False)
     )
-    return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, "trials_per_class": counts}
+    key = "windows_per_class" if until else "trials_per_class"
+    return {"rule": "as recorded" if recorded else BALANCED_WITHIN_CLASSES, key: counts}
 
 
 def warn_shared_participant_seed(study: str, label: str, seed: int) -> None:
@@ -331,12 +355,26 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         if not protocol.decides and not labelled:
             # a collection instructs its own plan, unless a labelled recording says what each touch was
             remaining, scored = protocol.trials(), True
+        until = False
         if labelled:
-            metadata["n_trials"] = len(labelled)
+            from sessions.sources.base import UNTIL_WINDOW_ENDS
+
+            per_window = trials_per_window(args, source, protocol)
+            until = per_window == UNTIL_WINDOW_ENDS
+            # repeated until each window ends: as many trials as decisions, known at the end (the journal)
+            metadata["n_trials"] = None if until else len(labelled)
             metadata["labelled_trials"] = True
-            metadata["threshold_assignment"] = threshold_assignment(labelled, args, source)
-            # each trial's whole labelled window: a replay at another threshold goes on past the live decision
+            metadata["trials_per_window"] = per_window
+            metadata["threshold_assignment"] = threshold_assignment(labelled, args, source, until)
+            # each trial's whole labelled window: a replay at another threshold goes on past the live
+            # decision; until-window-ends: the windows, each trial's the last one begun by its start
             metadata["labelled_windows"] = [[int(lt.trial), float(lt.t_start), float(lt.t_end)] for lt in labelled]
+        elif getattr(args, "trials_per_window", None) and protocol.decides:
+            print(
+                "touch-emotion: warning: --trials-per-window applies to a labelled recording only; "
+                f"{src_cfg.get('path') or args.source} gives no labelled window",
+                file=sys.stderr,
+            )
         outcome = assembly.execute(
             session_dir=session_dir,
             session_id=session_id,
@@ -361,6 +399,7 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
             stream_timeout_s=getattr(args, "stream_timeout", None),
             min_free_bytes=getattr(args, "min_free", None),
             markers=markers,
+            until_window_ends=until,
         )
     except BaseException:
         source.close()

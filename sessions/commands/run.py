@@ -17,6 +17,7 @@ from ._options import (
 )
 from ._sensation import add_sensation_arguments
 from ._types import at_least, bounded
+from sessions.sources.base import TRIALS_PER_WINDOW
 
 NAME = "run"
 HELP = (
@@ -33,6 +34,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_trial_arguments(g)
     add_order_arguments(g, touches="instructed touch set", order="trial order within each threshold block")
     g.add_argument("--model", default=None, metavar="FILE", help="touch model file (default: the shipped model)")
+    g.add_argument(
+        "--trials-per-window",
+        choices=TRIALS_PER_WINDOW,
+        default=None,
+        help="--source recorded: of a labelled recording: until-window-ends (the live protocol: after a "
+        "decision the next trial of the labelled window begins at its next contact, as many trials as "
+        "decisions; default for an import file) or one trial per window (default for a session folder: "
+        "its trials again, one for one, unless it was run until-window-ends)",
+    )
     add_renamed(
         g,
         "--emotion-mapping",

@@ -139,6 +139,7 @@ def execute(
     min_free_bytes: int | None = None,
     markers=None,
     free_limits: FreeLimits | None = None,
+    until_window_ends: bool = False,
 ) -> Outcome:
     """Run (or continue) a session to its end and return its outcome. Signals abort it cleanly.
 
@@ -156,7 +157,9 @@ def execute(
     ``sensation_params``: the ``SensationParams`` (default: the model's, else the iCub defaults);
     the rate, when not set, is the source's. The settings used are recorded in session.json.
     ``labelled``: the recording's labelled trials (``sessions.sources.base.LabelledTrial``): each trial
-    then starts and ends with its labelled window instead of the protocol's timing. ``scored``:
+    then starts and ends with its labelled window instead of the protocol's timing; with
+    ``until_window_ends`` each window gives as many trials as decisions it holds (the live protocol:
+    ``SessionRunner``'s ``until_window_ends``). ``scored``:
     False for an unlabelled recording (no instruction to compare with).
     ``free_limits``: what is left of a free session (``FreeLimits``; default: the whole protocol's,
     for a new free session; ``prepare_resume`` gives a resumed one's).
@@ -226,7 +229,8 @@ def execute(
                 session_start=start,
                 control=control,
                 ui=ui,
-                n_total=len(labelled) if labelled else protocol.n_trials,
+                # windows repeated until they end: as many trials as decisions, not known before
+                n_total=(0 if until_window_ends else len(labelled)) if labelled else protocol.n_trials,
                 n_done=n_done,
                 face_relay=FaceRelay(face_sink) if face_sink is not None else None,
                 adaptation=adaptation,
@@ -234,6 +238,7 @@ def execute(
                 stream_timeout_s=DEFAULT_STREAM_TIMEOUT_S if stream_timeout_s is None else stream_timeout_s,
                 ends_with_source=kind == "recorded",
                 free=free_limits if protocol.is_free else None,
+                until_window_ends=until_window_ends,
             )
             with KeyboardControl(control):
                 try:
@@ -254,7 +259,7 @@ def execute(
         trials=trials,
         thresholds=thresholds,
         # an unlabelled recording has no plan of its own: it gives as many trials as it holds
-        n_planned=len(labelled)
+        n_planned=(len(trials) if until_window_ends and protocol.decides else len(labelled))
         if labelled
         else (
             len(trials)

@@ -272,6 +272,12 @@ class SessionRunner:
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
         labelled: optional ``sessions.sources.base.LabelledTrial`` list, one per entry of ``trials``: the
             trials then follow the recording's labelled windows instead of the protocol's timing.
+        until_window_ends: with ``labelled`` (a deciding policy): each window gives as many trials as
+            decisions it holds (``sessions.sources.base.UNTIL_WINDOW_ENDS``): after a trial ends at a
+            contact (decided, or forced at the contact cap) the next trial of the window begins at
+            the frame where the next contact begins (a contact begun before that ending does not
+            count), and the window's last trial ends with the window; trials are numbered 1.. in
+            time order (``trials`` then give the windows, numbered as ``labelled``).
         policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
             collect labelled touches).
         free: the ``FreeLimits`` of a free session's segment (``trials`` is then ignored: a
@@ -301,6 +307,7 @@ class SessionRunner:
         stream_timeout_s: float | None = DEFAULT_STREAM_TIMEOUT_S,
         ends_with_source: bool = False,
         free: FreeLimits | None = None,
+        until_window_ends: bool = False,
     ):
         self.source = source
         self.free = free
@@ -330,6 +337,11 @@ class SessionRunner:
         self._score = TouchScorer(model)
         self.policy = policy or trial_policy(protocol)
         self._beliefs: dict[float, Any] = {}
+        #: each window repeated until it ends (trials numbered on), else one trial per window
+        self.repeat = bool(until_window_ends) and self.labelled is not None and self.policy.decides
+        self._window_of: dict[int, Any] = {}  # trial number -> its labelled window
+        self._again: tuple[Any, float] | None = None  # (window, end of its last trial): the next trial's
+        self._number = n_done + 1  # the next trial's number (repeat)
 
     # -- helpers ------------------------------------------------------------------------------
     def _belief(self, threshold: float):
@@ -364,7 +376,7 @@ class SessionRunner:
         was_paused = False
         try:
             it = iter(self.source)
-            while pending or trial is not None:
+            while pending or trial is not None or self._again is not None:
                 if self.control.aborted:
                     status = "aborted"
                     break
@@ -389,7 +401,7 @@ class SessionRunner:
                         trial is not None
                         and self.labelled is not None
                         and st.t_last is not None
-                        and st.t_last >= self.labelled[trial.spec.trial].t_end
+                        and st.t_last >= self._window_of[trial.spec.trial].t_end
                     ):
                         # the recording ends with the last labelled window: that trial is over, as it
                         # would be at the next frame (undecided unless it decided already)
@@ -442,28 +454,33 @@ class SessionRunner:
                 st.t_last = t
                 started = None
                 if self.labelled is not None:
+                    if trial is None and self._again is not None:
+                        trial, started = self._start_again(t, seq)
                     if trial is None and pending and t >= self.labelled[pending[0].trial].t_start:
-                        trial, started = self._start_trial(pending.pop(0), t, seq)
+                        self._again = None
+                        trial, started = self._start_labelled(pending.pop(0), t, seq)
                 elif trial is None and pending and (next_start_t is None or t >= next_start_t):
                     trial, started = self._start_trial(pending.pop(0), t, seq)
                 # perceive and act first (pure computation, well under a millisecond), so the robot's
                 # face is commanded before the recorder spends its time; then record in causal order
                 observed: list[tuple[Contact, PosteriorUpdate | None]] = []
                 decision = None
+                at_contact = False  # the trial ended at a contact (decided or the contact cap)
                 for contact in contacts:
                     st.contacts += 1
                     if (
                         trial is None
                         or not trial.accepts(contact)
-                        or (self.labelled is not None and contact.t_end > self.labelled[trial.spec.trial].t_end)
+                        or (self.labelled is not None and contact.t_end > self._window_of[trial.spec.trial].t_end)
                     ):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
                     update, decision = trial.observe(contact, self._score.one(contact) if self.policy.decides else None)
                     observed.append((contact, update))
+                    at_contact = decision is not None
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
-                    if decision is None and self.labelled is not None and t > self.labelled[trial.spec.trial].t_end:
+                    if decision is None and self.labelled is not None and t > self._window_of[trial.spec.trial].t_end:
                         decision = trial.force_end(t)  # the labelled window is over: undecided
                 face = self._act(decision, t_take) if decision is not None else None
                 rec.record(frame)
@@ -481,6 +498,8 @@ class SessionRunner:
                         self.ui.posterior(update)
                 if decision is not None:
                     self._end_trial(trial, decision, face, seq, t_take)
+                    if self.repeat and at_contact:  # the window goes on: its next trial at its next contact
+                        self._again = (self._window_of[trial.spec.trial], t)
                     trial = None
                     next_start_t = t + self.protocol.inter_trial_pause_s
                 self.ui.tick(t)
@@ -527,6 +546,31 @@ class SessionRunner:
         if self.face_relay is not None:
             for text in self.face_relay.problems():
                 self.recorder.record(OperatorNote(t=t, text=text, author="face"))
+
+    def _start_labelled(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
+        """The first trial of a labelled window (numbered on when windows repeat)."""
+        window = self.labelled[spec.trial]
+        if self.repeat:
+            spec = TrialSpec(trial=self._number, threshold=spec.threshold, instructed=spec.instructed)
+            self._number += 1
+        self._window_of[spec.trial] = window
+        return self._start_trial(spec, t, seq)
+
+    def _start_again(self, t: float, seq: int) -> tuple[Trial | None, TrialStart | None]:
+        """The next trial of a window that goes on (``until_window_ends``): started at this frame if a
+        contact began in it after the window's last trial ended; none once the window is over."""
+        window, t_after = self._again
+        if t > window.t_end:
+            self._again = None
+            return None, None
+        began = (self.sensation.open_since(p) for p in self.source.parts)
+        if not any(b is not None and t_after < b <= t for b in began):
+            return None, None
+        self._again = None
+        spec = TrialSpec(trial=self._number, threshold=window.threshold, instructed=window.instructed)
+        self._number += 1
+        self._window_of[spec.trial] = window
+        return self._start_trial(spec, t, seq)
 
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
         """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""

@@ -141,7 +141,7 @@ class TerminalUI:
         elif self._live is None:
             mark = "forced" if end.forced else ("ok" if end.correct else "wrong")
             self.console.print(
-                f"trial {self.index}/{self.n_total}  threshold {end.threshold:g}  instructed {end.instructed}"
+                f"trial {self.index}{f'/{self.n_total}' if self.n_total else ''}  threshold {end.threshold:g}  instructed {end.instructed}"
                 f"  decided {end.decided or '-'}  ({mark}, {end.contacts_used} contacts, "
                 f"confidence {end.confidence:.2f})  face {end.emotion}",
                 highlight=False,
@@ -226,7 +226,7 @@ class TerminalUI:
         if self.free:
             return self._render_free()
         spec = self.spec
-        head = Text(f"trial {self.index} of {self.n_total}", style="bold")
+        head = Text(f"trial {self.index}" + (f" of {self.n_total}" if self.n_total else ""), style="bold")
         if spec is not None:
             head.append(f"   threshold {spec.threshold:g}   contacts {self.step}")
         if self.is_paused:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -147,14 +148,60 @@ def balanced_thresholds(windows, thresholds) -> list[tuple[str, float, float, fl
     return out
 
 
-def labelled_windows(metadata: dict) -> dict[int, float]:
+#: How many trials a labelled window of a recording gives in ``run --source recorded:`` (session.json
+#: ``trials_per_window``): ``one`` trial per window (it decides once, or ends undecided with its
+#: window), or the live protocol ``until-window-ends``: after a decision (or the contact cap) the next
+#: trial of the window begins at the next contact that starts in it, as a participant repeats the
+#: instructed touch until the robot answers, until the window ends.
+ONE_PER_WINDOW = "one"
+UNTIL_WINDOW_ENDS = "until-window-ends"
+TRIALS_PER_WINDOW: tuple[str, ...] = (ONE_PER_WINDOW, UNTIL_WINDOW_ENDS)
+
+
+def labelled_windows(metadata: dict, trials=None) -> dict[int, float]:
     """Trial -> end of its labelled window (source s), for a run over a labelled recording
-    (``session.json`` ``labelled_windows``: ``[trial, t_start, t_end]`` rows); empty otherwise."""
+    (``session.json`` ``labelled_windows``: ``[trial, t_start, t_end]`` rows); empty otherwise.
+
+    With ``trials_per_window`` ``until-window-ends`` the rows are the recording's windows
+    (``[window, t_start, t_end]``, numbered 1.. in time order) and a trial belongs to the last window
+    that starts at or before the trial's start: ``trials`` (journal records with ``trial`` and
+    ``t_start``) are then needed to say which (without them: empty)."""
     rows = metadata.get("labelled_windows")
-    out = {}
+    windows = []
     for row in rows if isinstance(rows, list) else []:
         try:
-            out[int(row[0])] = float(row[2])
+            windows.append((int(row[0]), float(row[1]), float(row[2])))
         except (TypeError, ValueError, IndexError):
             raise BadInputError(f"session.json labelled_windows: bad row {row!r}") from None
+    if metadata.get("trials_per_window") != UNTIL_WINDOW_ENDS:
+        return {n: b for n, _a, b in windows}
+    windows.sort(key=lambda w: w[1])
+    of = window_of([(a, b) for _n, a, b in windows], trials or ())
+    return {n: windows[i][2] for n, i in of.items()}
+
+
+def window_of(windows, trials) -> dict[int, int]:
+    """Trial -> index of its window in ``windows`` (``(t_start, t_end)`` in time order): the last
+    window that starts at or before the trial's ``t_start`` (trials before every window: none)."""
+    starts = [float(a) for a, _b in windows]
+    out = {}
+    for r in trials:
+        i = bisect.bisect_right(starts, float(r["t_start"]) + 1e-9) - 1
+        if i >= 0:
+            out[int(r["trial"])] = i
     return out
+
+
+def window_rows(metadata: dict) -> list[tuple[float, float]]:
+    """The recording's labelled windows ``(t_start, t_end)`` (s) of a run made ``until-window-ends``
+    (``session.json`` ``labelled_windows``), in time order; empty for any other session."""
+    if metadata.get("trials_per_window") != UNTIL_WINDOW_ENDS:
+        return []
+    rows = metadata.get("labelled_windows")
+    out = []
+    for row in rows if isinstance(rows, list) else []:
+        try:
+            out.append((float(row[1]), float(row[2])))
+        except (TypeError, ValueError, IndexError):
+            raise BadInputError(f"session.json labelled_windows: bad row {row!r}") from None
+    return sorted(out)

@@ -20,7 +20,7 @@ from perception.errors import ConfigError
 from perception.layout import part_size
 from recorder import SessionReader
 from recorder.folder import COLLECT, session_kind
-from .base import LabelledTrial, balanced_thresholds, labelled_windows
+from .base import LabelledTrial, balanced_thresholds, labelled_windows, window_of, window_rows
 from .kinds import session_folder
 
 
@@ -99,11 +99,16 @@ class SessionReplay:
         trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
         (``run --threshold``; balanced within each class, ``sessions.sources.base.balanced_thresholds``).
         A collection's touches were never decided: without ``thresholds`` they take
-        ``default_thresholds`` (the run's), balanced so. Trials without an instructed touch are left out."""
+        ``default_thresholds`` (the run's), balanced so. Trials without an instructed touch are left out.
+        A run made ``until-window-ends`` gives its labelled windows again (each window's label and
+        threshold those of its trials), not one window per trial."""
         if not thresholds and self.collection:
             thresholds = default_thresholds
 
         rows = sorted((r for r in self.recorded_trials if r.get("instructed")), key=lambda r: float(r["t_start"]))
+        windows = window_rows(self.recorded_metadata)
+        if windows:
+            return self._recorded_windows(windows, rows, thresholds)
         # a run over a labelled recording: each trial's whole labelled window, not the stretch to its decision
         whole = labelled_windows(self.recorded_metadata)
         ends = [whole.get(int(r["trial"]), _window_end(r, self.rate_hz)) for r in rows]
@@ -117,6 +122,25 @@ class SessionReplay:
         return [
             LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
             for r, th, e in zip(rows, ths, ends)
+        ]
+
+    def _recorded_windows(self, windows, rows, thresholds):
+        """The labelled windows of a run made ``until-window-ends`` (``window_rows``), each with the
+        label and threshold of its first trial (a trial is the last window's begun by its start);
+        a window without a trial (the recording ended first) is left out."""
+        first: dict[int, dict] = {}
+        of = window_of(windows, rows)
+        for r in rows:  # in time order: the window's first trial first
+            if int(r["trial"]) in of:
+                first.setdefault(of[int(r["trial"])], r)
+        kept = [(windows[i], first[i]) for i in sorted(first)]
+        if thresholds:
+            given = balanced_thresholds([(str(r["instructed"]), [w]) for w, r in kept], thresholds)
+            ths = [th for _label, th, _a, _b in given]
+        else:
+            ths = [float(r["threshold"]) for _w, r in kept]
+        return [
+            LabelledTrial(k + 1, str(r["instructed"]), th, a, b) for k, (((a, b), r), th) in enumerate(zip(kept, ths))
         ]
 
     def items(self) -> Iterator[tuple]:
