@@ -122,8 +122,14 @@ def test_the_calibrated_model_runs_live_over_a_recording(calibrated, recordings,
     session = Path(json.loads(run.stdout)["session_dir"])
     meta = json.loads((session / "session.json").read_text())
     assert meta["sensation"]["onset"] == pytest.approx(json.loads(model.read_text())["sensation"]["onset"])
-    lines = (session / "trials.jsonl").read_text().splitlines()
-    assert len(lines) == 24  # one trial per labelled touch
+    rows = [json.loads(x) for x in (session / "trials.jsonl").read_text().splitlines()]
+    from sessions.sources.base import window_of, window_rows
+
+    # every labelled touch a window, each starting a trial; the live protocol (the default for an
+    # import file) goes on in a touch of several contacts after a decision: a trial per decision
+    windows = window_rows(meta)
+    assert len(windows) == 24 and len(rows) >= 24
+    assert set(window_of(windows, rows).values()) == set(range(24))
 
 
 def test_train_takes_the_feature_set_of_a_calibrated_file(calibrated, recordings, tmp_path):
