@@ -131,3 +131,26 @@ def test_labelled_windows_of_a_repeated_run():
     meta = {"labelled_windows": rows, "trials_per_window": "until-window-ends"}
     assert labelled_windows(meta, trials) == {1: 2.0, 2: 2.0, 3: 6.0}
     assert labelled_windows(meta) == {}
+
+
+def test_a_trial_ended_at_the_contact_cap_is_followed_by_the_next(per_class, tmp_path):
+    # one contact a trial: each trial ends at its first contact (decided, or forced at the cap), so
+    # every contact of a window begun after the previous trial's end is a trial of its own
+    folder = run_over(per_class, tmp_path, "--threshold", 0.99, "--max-contacts", 1)
+    rows = journal(folder)
+    _meta, windows, of = _windows(folder)
+    assert any(r["forced"] and r["contacts_used"] == 1 for r in rows)  # the cap, not the window
+    for w in range(len(windows)):
+        trials = [r for r in rows if of[r["trial"]] == w]
+        assert all(r["contacts_used"] == 1 for r in trials[:-1]) and trials[-1]["contacts_used"] <= 1
+        assert len(trials) >= 2
+    # every contact the recording held inside a window (one part: each begins after the one before
+    # ended) is some trial's, in order: none skipped between two trials
+    from recorder import SessionReader
+
+    contacts = list(SessionReader(folder).events(kinds=["Contact"]))
+    first = [min(r["t_start"] for r in rows if of[r["trial"]] == w) for w in range(len(windows))]
+    inside = [
+        c.index for c in contacts if any(t0 <= c.t_start and c.t_end <= b for t0, (_a, b) in zip(first, windows))
+    ]
+    assert [c["index"] for r in rows for c in r["contacts"]] == inside
