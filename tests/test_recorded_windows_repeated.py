@@ -150,7 +150,5 @@ def test_a_trial_ended_at_the_contact_cap_is_followed_by_the_next(per_class, tmp
 
     contacts = list(SessionReader(folder).events(kinds=["Contact"]))
     first = [min(r["t_start"] for r in rows if of[r["trial"]] == w) for w in range(len(windows))]
-    inside = [
-        c.index for c in contacts if any(t0 <= c.t_start and c.t_end <= b for t0, (_a, b) in zip(first, windows))
-    ]
+    inside = [c.index for c in contacts if any(t0 <= c.t_start and c.t_end <= b for t0, (_a, b) in zip(first, windows))]
     assert [c["index"] for r in rows for c in r["contacts"]] == inside
