@@ -183,6 +183,8 @@ def stream_arrays(s: Recording, limit: int = 200_000):
 #: noise estimate (median + 3 MAD-sigmas: 99.9 % of Gaussian noise).
 AUTO_SPIKE_SHARE = 0.005
 AUTO_NOISE_SIGMAS = 3.0
+#: ``choose_sensation``: the lowest onset it sets or tries (fraction of the scale above the dead band).
+AUTO_MIN_ONSET = 0.01
 
 
 def _gate_candidates(k_max: int) -> list[int]:
@@ -242,7 +244,12 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
        worse than the best before them);
     5. onset (per K): twice the 99.9th percentile of the idle activation after floor, mask and
        gate, within [0.01, half the median labelled-touch peak after them] (the report says when a
-       bound decided); offset = onset / 2;
+       bound decided); offset = onset / 2. When the idle activation reaches the touches' own level
+       (the onset bounded by half the median touch peak: spikes, hot taxels, touch tails or
+       unlabelled touching outside the labels), the idle frames do not measure the onset: it is
+       halved down to 0.01 as long as each halving leaves fewer labelled touches without contact
+       (a lower onset is taken only for touches a higher one missed), and the contact match
+       decides among the onsets so taken, with the gates (ties: the smaller K, then the higher onset);
     6. min frames: 2 when the idle stream has spikes and fewer than a tenth of the labelled touches
        are shorter than 3 frames above the onset, else 1; max frames: the longest labelled touch
        (at least 500); baseline tracker (tau 30 s) when the idle level drifts by more than the dead band.
@@ -378,22 +385,34 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     spikes = enough and spike_share > AUTO_SPIKE_SHARE
     report.update(idle_frames_with_isolated_spike=spike_share)
 
-    def onset_for(k: int) -> tuple[float, str, float, float, list]:
+    def onset_for(k: int) -> tuple[list[tuple[float, str]], float, float, list]:
+        """The onsets tried with a gate of k, each with its rule, (idle noise, median touch peak),
+        and the per-touch activations (for the frames above each onset)."""
         acts = activation(k)
         idle_act = np.concatenate([a[idle] for a, (_, _, idle) in zip(acts, arrays)]) if n_idle else np.zeros(1)
         peaks = np.array([a[i:j].max() for a, w in zip(acts, windows) for i, j in w])
         peak_med = float(np.median(peaks)) / scale
         noise = float(np.percentile(np.maximum(idle_act, 0), 99.9)) / scale if enough else 0.0
-        lo, hi = 0.01, max(0.01, 0.5 * peak_med)
+        lo, hi = AUTO_MIN_ONSET, max(AUTO_MIN_ONSET, 0.5 * peak_med)
         onset = min(max(2 * noise, lo), hi, 0.9)
+        if lo < 2 * noise < hi:
+            return [(round(onset, 4), "2 x idle activation p99.9")], noise, peak_med, acts
         why = (
-            "2 x idle activation p99.9"
-            if lo < 2 * noise < hi
-            else f"bounded by {'half the median touch peak' if 2 * noise >= hi else 'the minimum 0.01'} "
+            f"bounded by {'half the median touch peak' if 2 * noise >= hi else 'the minimum 0.01'} "
             f"(2 x idle activation p99.9 = {2 * noise:.3g})"
         )
-        above = [int(np.sum(a[i:j] > onset * scale)) for a, w in zip(acts, windows) for i, j in w]
-        return round(onset, 4), why, noise, peak_med, above
+        ladder = [(round(onset, 4), why)]
+        if 2 * noise >= hi:
+            # the idle frames reach the touches' own level (unlabelled touching, touch tails): they do
+            # not measure the onset, so the labelled touches decide among onsets halving down to the minimum
+            o = onset / 2
+            while o >= lo:
+                ladder.append((round(o, 4), f"{why}, halved: the contact match decides"))
+                o /= 2
+        return ladder, noise, peak_med, acts
+
+    def frames_above(acts, onset: float) -> list[int]:
+        return [int(np.sum(a[i:j] > onset * scale)) for a, w in zip(acts, windows) for i, j in w]
 
     n_frames = [int(j - i) for w in windows for i, j in w]
     max_frames = int(max(500, max(n_frames)))
@@ -420,30 +439,46 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
         candidates = _gate_candidates(k_max)
     else:
         k_max, candidates = 1, [1]
-    tried = []
+    tried: list[dict] = []
+
+    def fell(rows: list[dict]) -> bool:
+        """The match fell on the last two rows below the best before them."""
+        return len(rows) >= 3 and max(r["match"] for r in rows[-2:]) < max(r["match"] for r in rows[:-2])
+
+    per_gate: list[dict] = []
     for k in candidates:
-        if len(tried) >= 3 and max(r["match"] for r in tried[-2:]) < max(r["match"] for r in tried[:-2]):
+        if fell(per_gate):
             break  # the match fell on the last two gates: larger ones only lose touches
-        onset, why, noise, peak_med, above = onset_for(k)
-        short = float(np.mean(np.asarray(above) < 3))
-        mf = 2 if spikes and short < 0.1 else 1  # a one-frame contact is a spike where the idle stream has spikes
-        score = segmentation_score(build(streams, settings(k, onset, mf)), idle_s) if len(candidates) > 1 else None
-        tried.append(
-            {
+        ladder, noise, peak_med, acts = onset_for(k)
+        rows: list[dict] = []
+        rejected: list[dict] = []
+        for halvings, (onset, why) in enumerate(ladder):
+            short = float(np.mean(np.asarray(frames_above(acts, onset)) < 3))
+            mf = 2 if spikes and short < 0.1 else 1  # a one-frame contact is a spike where the idle stream has spikes
+            several = len(candidates) > 1 or len(ladder) > 1
+            score = segmentation_score(build(streams, settings(k, onset, mf)), idle_s) if several else None
+            row = {
                 "min_taxels": k,
                 "onset": onset,
                 "onset_rule": why,
+                "onset_halvings": halvings,
                 "idle_activation_p999": noise,
                 "median_touch_peak": peak_med,
                 "min_frames": mf,
                 "touches_shorter_than_3_frames": short,
-                **({} if score is None else score),
+                **({"match": 0.0} if score is None else score),
             }
-        )
-    best = max(
-        tried,
-        key=lambda r: (r.get("match", 0.0), -r["min_taxels"]),
-    )
+            if rows and row["touches_without_contact"] >= rows[-1]["touches_without_contact"]:
+                # a lower onset is taken only for the touches the higher one missed: once halving finds
+                # no more of them it only splits, merges or adds contacts, which a search on these
+                # touches can rank but not carry to other sittings (docs/CALIBRATION.md)
+                rejected.append({**row, "eligible": False})
+                break
+            rows.append({**row, "eligible": True})
+        tried += rows + rejected
+        per_gate.append(max(rows, key=lambda r: (r["match"], r["onset"])))
+    # ties: the smaller gate, then the higher onset (the rule's own, before any halving)
+    best = max((r for r in tried if r["eligible"]), key=lambda r: (r["match"], -r["min_taxels"], r["onset"]))
     params = settings(best["min_taxels"], best["onset"], best["min_frames"])
     report.update(
         spikes=bool(spikes),
@@ -485,12 +520,15 @@ def report_lines(report: dict) -> list[str]:
     ]
     if len(report["gate_candidates"]) > 1:
         lines.append(
-            "  spatial gate "
-            + str(p.min_taxels)
-            + ": best match with the labelled touches of "
+            (
+                f"  spatial gate {p.min_taxels}"
+                if report["spikes"]
+                else "  spatial gate off (no spikes in the idle frames)"
+            )
+            + f", onset {p.onset:g}: best match with the labelled touches of "
             + ", ".join(
-                f"K={r['min_taxels']} (match {r['match']:.2f}: {r['touches_one_contact']} one contact / "
-                f"{r['touches_without_contact']} none / {r['contacts_outside_touches']} outside)"
+                f"K={r['min_taxels']} onset {r['onset']:g} (match {r['match']:.2f}: {r['touches_one_contact']} one "
+                f"contact / {r['touches_without_contact']} none / {r['contacts_outside_touches']} outside)"
                 for r in report["gate_candidates"]
             )
         )
