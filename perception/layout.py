@@ -106,11 +106,56 @@ class TaxelLayout:
         pos = np.asarray(self.positions, dtype=np.float64)[self.taxel]
         if len(pos) < 2:
             return float(self.neighbour_distance)
-        from scipy.spatial import cKDTree
-
-        dist, _ = cKDTree(pos).query(pos, k=min(len(pos), 8))
+        dist = _nearest_distances(pos, min(len(pos), 8))
         nearest = [row[row > 0][0] for row in dist if np.any(row > 0)]  # the first other position
         return float(np.median(nearest)) if nearest else float(self.neighbour_distance)
+
+
+#: Rows of the distance matrix computed at once by the neighbour searches below (a 3,456-taxel
+#: array: 512 x 3,456 float64 is 14 MB, never the whole (n, n) matrix of 95 MB).
+_DISTANCE_ROWS = 512
+
+
+def _squared_distances(pos: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """Squared distances from positions ``start:stop`` to all of ``pos`` (shape ``(stop - start, n)``),
+    each ``dx * dx + dy * dy`` as a k-d tree computes it (so comparisons and square roots agree
+    with scipy's ``cKDTree`` to the bit; tests/test_layout.py checks that)."""
+    dx = pos[start:stop, None, 0] - pos[None, :, 0]
+    dy = pos[start:stop, None, 1] - pos[None, :, 1]
+    return dx * dx + dy * dy
+
+
+def _nearest_distances(pos: np.ndarray, k: int) -> np.ndarray:
+    """Shape ``(n, k)``: the ``k`` smallest distances from each position to all of them (itself
+    included, at 0), ascending; what ``cKDTree(pos).query(pos, k)[0]`` gives, without importing
+    scipy.spatial (~0.5 s of CPU in every process that builds a segmenter)."""
+    n = len(pos)
+    out = np.empty((n, k))
+    for start in range(0, n, _DISTANCE_ROWS):
+        d2 = _squared_distances(pos, start, min(n, start + _DISTANCE_ROWS))
+        smallest = np.partition(d2, k - 1, axis=1)[:, :k] if k < n else d2
+        out[start : start + len(d2)] = np.sqrt(np.sort(smallest, axis=1))
+    return out
+
+
+def _pairs_closer_than(pos: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``(i, j)``, ``i < j``, of positions closer than ``distance`` (strictly), sorted by
+    ``i`` then ``j``: what ``cKDTree(pos).query_pairs(np.nextafter(distance, 0.0))`` finds (squared
+    distance at most that bound squared), without the (n, n) matrix at once."""
+    bound = np.nextafter(distance, 0.0)
+    bound2 = bound * bound
+    n = len(pos)
+    rows, cols = [], []
+    for start in range(0, n, _DISTANCE_ROWS):
+        d2 = _squared_distances(pos, start, min(n, start + _DISTANCE_ROWS))
+        close = d2 <= bound2
+        close &= np.arange(n)[None, :] > np.arange(start, start + len(d2))[:, None]
+        i, j = np.nonzero(close)
+        rows.append(i + start)
+        cols.append(j)
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64)
 
 
 def _part_kind(part: str) -> str:
@@ -159,12 +204,7 @@ def register_layout(part: str, positions, neighbour_distance: float = NEIGHBOUR_
     if pos.ndim != 2 or pos.shape[1] != 2 or len(pos) < 1 or not np.all(np.isfinite(pos)):
         raise ConfigError(f"layout positions for {part!r} must be a finite (n, 2) array, got shape {pos.shape}")
     n = len(pos)
-    from scipy.spatial import cKDTree
-
-    # pairs closer than the distance, without the (n, n) distance matrix (3,456 taxels: 190 MB)
-    pairs = cKDTree(pos).query_pairs(np.nextafter(neighbour_distance, 0.0), output_type="ndarray")
-    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else np.zeros((0, 2), np.int64)
-    i, j = pairs[:, 0], pairs[:, 1]
+    i, j = _pairs_closer_than(pos, float(neighbour_distance))
     layout = TaxelLayout(
         part=part,
         positions=pos.astype(np.float32),
@@ -191,12 +231,10 @@ def grid_positions(rows: int, cols: int, pitch: float = 5.0) -> np.ndarray:
 
 def taxel_pitch(positions) -> float:
     """Median distance from a taxel to its nearest neighbour, layout units (1.0 for one taxel)."""
-    from scipy.spatial import cKDTree
-
     pos = np.asarray(positions, dtype=np.float64)
     if len(pos) < 2:
         return 1.0
-    d, _ = cKDTree(pos).query(pos, k=2)
+    d = _nearest_distances(pos, 2)
     spacing = float(np.median(d[:, 1]))
     return spacing if spacing > 0 else 1.0
 
