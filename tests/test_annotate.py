@@ -111,7 +111,8 @@ def test_boris_metadata_rows_subjects_and_unpaired_events(tmp_path):
 
 def test_annotate_from_elan_then_train_counts_the_labels(session, trial_windows, tmp_path):
     """Trial windows coded in ELAN with shifted labels: the stored set is the file's labels with its
-    provenance, the recorded files are untouched, and ``train --from`` trains on the annotations."""
+    provenance, the recorded files are untouched, and ``train``, ``evaluate`` and ``calibrate --from``
+    take the annotations."""
     before = _recorded(session)
     coding = [Segment(s.start, s.end, SHIFT[s.label]) for s in trial_windows]
     eaf = write_elan(tmp_path / "coding.eaf", coding, tier="touches")
@@ -144,6 +145,16 @@ def test_annotate_from_elan_then_train_counts_the_labels(session, trial_windows,
     evaluation = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
     assert evaluation["info"]["n_contacts"] == sum(_coded_counts(session, coding).values())
     assert _sha(eaf) in json.dumps(evaluation)
+
+    # calibrate searches on the annotations too (a short search without nesting: the settings)
+    r = cli(
+        "calibrate", "--from", session, "--no-nested", "--candidates", "12", "--folds", "2",
+        "--out", tmp_path / "cal.json", "--report", tmp_path / "cal", "--json",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    chosen = json.loads(r.stdout)["chosen"]
+    assert chosen["live"]["0.9"]["trials"] > 0 and 0.0 <= chosen["match"]["one"] <= 1.0
+    assert _sha(eaf) in (tmp_path / "cal.json").read_text()  # the model's provenance names the coding file
 
 
 def test_annotate_boris_and_csv_with_offset_and_mapping(session, trial_windows, tmp_path):

@@ -407,3 +407,29 @@ def test_the_chosen_segmentation_gets_the_model_with_the_best_inner_one_contact_
     shuffled = Touches(**{**touches.__dict__, "cls": np.where(units, touches.cls, (touches.cls + 1) % 4)})
     again = search(cache, shuffled, space, units, **kw).chosen
     assert (again.feature_set, again.covariance, again.model_scores) == (c.feature_set, c.covariance, scores)
+
+
+@pytest.mark.parametrize("n_trials, hint", [(3, True), (11, False)])
+def test_a_search_whose_candidates_all_fail_says_why_and_when_more_would_help(recordings, n_trials, hint):
+    """Every candidate fails (no touch can be as long as the searched minimum): the error names the
+    candidates' reasons, and when the search held only Optuna's random start-up draws it says to give
+    calibrate more candidates (a short search on a new robot's data failed this way, with no hint)."""
+    from dataclasses import replace
+
+    from perception.errors import ConfigError
+    from sessions.analysis.evaluation.calibration import TPE_STARTUP, search
+    from sessions.analysis.evaluation.calibration_space import Dimension, SearchSpace
+    from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
+
+    cache = StreamCache(_streams(recordings))
+    touches = Touches.of(cache.streams, None, idle_s=cache.idle_seconds())
+    base = replace(default_sensation(cache.streams), max_frames=None)
+    space = SearchSpace((Dimension("min_frames", "int", 10**6, 10**6 + 1),), base)
+    units = touches.group != "p3"
+    with pytest.raises(ConfigError) as err:
+        search(cache, touches, space, units, label="t", n_trials=n_trials, seed=0, thresholds=(0.9,), max_contacts=20)
+    message = str(err.value)
+    assert "no candidate could be scored" in message and "no contact for any touch" in message
+    assert ("--candidates 20 or more" in message) is hint and (f"first {TPE_STARTUP}" in message) is hint
+    assert n_trials <= TPE_STARTUP if hint else n_trials > TPE_STARTUP

@@ -67,6 +67,8 @@ from .calibration_streams import StreamCache, Touches, fitted, segmented
 
 #: Default belief thresholds of the search and of the estimate (``--threshold``).
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.9,)
+#: Candidates Optuna's TPE sampler draws at random before it models the scores (Optuna's default).
+TPE_STARTUP = 10
 
 
 @dataclass(eq=False)
@@ -129,11 +131,20 @@ def search(
         acc = c.accuracy
         return (c.match["match"] if np.isfinite(c.match["match"]) else -10.0, acc if np.isfinite(acc) else 0.0)
 
-    sampler = optuna.samplers.TPESampler(seed=int(seed))
+    sampler = optuna.samplers.TPESampler(seed=int(seed), n_startup_trials=TPE_STARTUP)
     study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
     study.optimize(objective, n_trials=int(n_trials), catch=())
     scored = lambda sens: model_scores(cache, touches, space, units, streams, folds, sens)  # noqa: E731
-    source, fs, cov = choose(candidates, tolerance, scored)
+    try:
+        source, fs, cov = choose(candidates, tolerance, scored)
+    except ConfigError as exc:
+        if n_trials > TPE_STARTUP:
+            raise
+        raise ConfigError(
+            f"{exc}; {label}: all {n_trials} candidates were drawn at random over the data's ranges "
+            f"(Optuna TPE's first {TPE_STARTUP} are its random start-up), so give calibrate more than "
+            f"{TPE_STARTUP} (--candidates 20 or more)"
+        ) from None
     chosen = with_model(source, fs, cov, cache, touches, units, streams, folds, thresholds, max_contacts)
     chosen.chosen = True
     if chosen not in candidates:
