@@ -223,7 +223,8 @@ def test_experiment_report_and_csv_read_back(tmp_path):
 def test_speed_accuracy_covers_any_class_set(tmp_path):
     """A data set's own labels (``evaluate --classes all``): the speed-accuracy rows are there and
     agree with the trial records (they were empty for labels outside the four touch types)."""
-    from sessions.analysis.evaluation.online_adaptation import InOrderTrial, grouped_adaptation, write_adaptation
+    from sessions.analysis.evaluation.adaptation_report import write_adaptation
+    from sessions.analysis.evaluation.online_adaptation import InOrderTrial, grouped_adaptation
 
     labels = ("press", "pat", "stroke", "pick", "slap")
     centres = np.array([[0.6, 0.3], [0.2, 0.4], [0.1, 2.0], [0.4, 0.8], [0.9, 0.1]])

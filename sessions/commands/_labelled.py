@@ -27,6 +27,26 @@ def label_mapping(text, classes, dataset):
     return parse_mapping(text, classes, presets)
 
 
+def read_labelled(args, *, means: bool = False):
+    """``--from``'s labelled recordings read, segmented and labelled with the sensation options
+    (``load_labelled``; train, evaluate): ``(data, spec, overrides)`` (``sensation_request``)."""
+    from sessions.analysis.evaluation.labelled import load_labelled
+
+    from ._sensation import sensation_request
+
+    spec, overrides = sensation_request(args)
+    data = load_labelled(
+        args.sources,
+        sensation=spec,
+        dataset=args.dataset,
+        segments=args.segments,
+        group_by=getattr(args, "group_by", None),
+        overrides=overrides,
+        means=means,
+    )
+    return data, spec, overrides
+
+
 def print_check(data, mapping, log) -> dict:
     """Per-class contact counts and the segmentation warnings; returns the check."""
     import sys

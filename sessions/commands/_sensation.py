@@ -109,6 +109,15 @@ def sensation_from_args(args, base=None):
         raise ConfigError(f"bad sensation setting: {exc}") from None
 
 
+def sensation_request(args):
+    """``(spec, overrides)`` of a command reading labelled recordings (train, evaluate): the settings
+    ``--sensation`` asks for (``sensation_from_args``; None without it: the sources' default) and
+    the setting flags to put on top of the sources' default or of auto (None when a FILE has them
+    applied already)."""
+    spec = sensation_from_args(args) if args.sensation else None
+    return spec, (sensation_overrides(args) if not args.sensation or spec == "auto" else None)
+
+
 def sensation_for_recording(args, recording, command: str, base=None):
     """``sensation_from_args`` for a command that reads one recording (``import --check``, ``run``,
     ``replay``): ``--sensation auto`` is chosen from ``recording``'s labelled touches and idle

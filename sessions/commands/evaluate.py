@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 from ._deprecation import DeprecatedAlias, add_renamed
-from ._options import add_format_argument, add_label_mapping_argument, add_threshold_argument, report_formats
+from ._options import (
+    add_adapt_arguments,
+    add_calibration_arguments,
+    add_format_argument,
+    add_label_mapping_argument,
+    add_model_arguments,
+    add_threshold_argument,
+    report_formats,
+)
 from ._types import at_least, fraction, names, non_negative
 
 NAME = "evaluate"
@@ -72,8 +80,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--folds", type=at_least(2), default=5, help="stratified cross-validation folds (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the folds and the trial draws (default 0)")
     add_threshold_argument(parser, "default: the paper's 0.0, 0.05, ..., 0.95, 0.99", old="--thresholds")
-    from ._options import add_model_arguments
-
     add_model_arguments(
         parser,
         "comma-separated feature sets to evaluate (default: the paper's duration, pressure, "
@@ -127,11 +133,7 @@ def add_arguments(parser) -> None:
         help="also give calibrate's nested estimate of the live protocol in order with N candidates per "
         "search (at --threshold, default 0.9; --seed, --folds, --feature-sets, --max-contacts as given)",
     )
-    from ._options import add_calibration_arguments
-
     add_calibration_arguments(c, prefix="calibrate-")
-    from ._options import add_adapt_arguments
-
     add_adapt_arguments(parser)
     a = parser.add_argument_group("grouped adaptation evaluation (--adapt; docs/PERCEPTION.md)")
     add_renamed(
@@ -196,44 +198,33 @@ def run(args) -> int:
     return _from_recordings(args)
 
 
+def _mapping(args, native) -> tuple[dict | None, str]:
+    """``--classes`` / ``--label-mapping`` against the recorded labels: the mapping (None: every
+    native class) and its text."""
+    from ._labelled import label_mapping
+
+    if args.classes == "all":
+        return None, f"none (all {len(native)} recorded labels)"
+    mapping = label_mapping(args.mapping, native, args.dataset)
+    return mapping, ", ".join(f"{n} -> {t}" for n, t in mapping.items())
+
+
 def _from_recordings(args) -> int:
-    """``evaluate --from``: any labelled recordings, through ``sessions.analysis.evaluation.labelled``."""
-    from sessions.analysis.reports.writers import json_text, versioned
+    """``evaluate --from``: any labelled recordings (``sessions.analysis.evaluation.labelled_evaluation``)."""
     import sys
     import time
 
-    import numpy as np
-
-    from perception.constants import PAPER_FEATURE_SETS, PAPER_THRESHOLDS
-    from perception.errors import ConfigError
-    from sessions.analysis.evaluation import (
-        BASELINES,
-        evaluate,
-        feature_ranges,
-        grouped_folds,
-        resolve_classes,
-        stratified_folds,
-        write_evaluation,
-    )
-    from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation import write_evaluation
+    from sessions.analysis.evaluation.labelled_evaluation import evaluate_labelled
+    from sessions.analysis.evaluation.report import console_lines
     from sessions.analysis.evaluation.sensation_search import report_lines
-    from ._sensation import sensation_from_args, sensation_overrides
-    from ._labelled import label_mapping, print_check
+    from sessions.analysis.reports.writers import json_text, versioned
+
+    from ._labelled import estimate_lines, print_check, read_labelled
 
     t0 = time.perf_counter()
     log = sys.stderr if args.json else sys.stdout
-    spec = sensation_from_args(args) if args.sensation else None
-    # flags go on top of the sources' default or of auto (a FILE has them applied already)
-    overrides = sensation_overrides(args) if not args.sensation or spec == "auto" else None
-    data = load_labelled(
-        args.sources,
-        sensation=spec,
-        dataset=args.dataset,
-        segments=args.segments,
-        group_by=args.group_by,
-        overrides=overrides,
-        means=args.dataset != "epi-touch",
-    )
+    data, spec, overrides = read_labelled(args, means=args.dataset != "epi-touch")
     if data.sensation_report:
         print(
             "chosen on all the data (what train --from would use; the cross-validation chooses again inside "
@@ -242,111 +233,33 @@ def _from_recordings(args) -> int:
         )
         for line in report_lines(data.sensation_report):
             print(line, file=log)
-    native = data.classes
-    if args.classes == "all":
-        mapping, mapping_text = None, f"none (all {len(native)} recorded labels)"
-    else:
-        mapping = label_mapping(args.mapping, native, args.dataset)
-        mapping_text = ", ".join(f"{n} -> {t}" for n, t in mapping.items())
-    check = print_check(data, mapping or {c: c for c in native}, log)
-    classes, table = resolve_classes(native, mapping)
-    labels = np.array([native.index(t.label) for t in data.touches])
-    touch_class = table[labels]
-    if args.cv == "grouped":
-        folds = grouped_folds(data.groups)
-        groups = sorted(set(data.groups))
-        cv_text = f"leave-one-group-out over {len(groups)} groups ({', '.join(groups[:8])}{', ...' if len(groups) > 8 else ''})"
-    else:
-        folds = stratified_folds(labels, args.folds, args.seed, strict=False)
-        cv_text = f"{args.folds}-fold stratified"
-    X, owner = data.contact_arrays()
-    fold_contacts, fold_sensation_rows = None, []
-    if spec == "auto":  # chosen inside each fold on its training touches only (on all data it saw the test touches)
-        from sessions.analysis.evaluation.sensation_search import fold_sensation
-
-        fold_contacts = {}
-        for f, params, _report, fold_data in fold_sensation(data, folds, overrides):
-            fold_contacts[f] = fold_data.contact_arrays()
-            check_f = fold_data.segmentation_check()
-            fold_sensation_rows.append(
-                {
-                    "fold": f,
-                    "sensation": params.to_dict(),
-                    "describe": params.describe(),
-                    "contacts_in_stream": check_f["contacts_in_stream"],
-                    "touches_without_contact": check_f["touches_without_contact"],
-                    "idle_contacts": check_f["idle_contacts"],
-                }
-            )
-            print(
-                f"fold {f}: sensation auto on its training touches: {params.describe()}; "
-                f"{check_f['contacts_in_stream']} contacts, {check_f['touches_without_contact']} touches without "
-                f"contact, {check_f['idle_contacts']} idle",
-                file=log,
-            )
-    t_data = time.perf_counter() - t0
-    # each touch's mean frame over its labelled window, standardised on the training folds (raw_svm_predictions)
-    raw, raw_description, raw_refs = data.touch_means, "RBF SVM on each touch's mean frame", []
-    if args.dataset == "epi-touch":
-        from sessions.sources.formats import epi_touch as epi
-
-        raw, raw_description = epi.read_epi_touch(args.sources[0]).raw, "RBF SVM on raw values of one touch"
-        if mapping is not None:  # the authors' own setting beside the mapped classes: every native class
-            raw_refs.append(
-                (
-                    "raw-svm-11",
-                    f"RBF SVM on raw values, {len(native)} classes (authors' setting)",
-                    labels,
-                    tuple(native),
-                )
-            )
-    default_baselines = BASELINES if raw is not None else tuple(b for b in BASELINES if b != "raw-svm")
-    baselines = tuple(args.baselines or default_baselines)
-    if "raw-svm" in baselines and raw is None:
-        raise ConfigError(f"the raw-svm baseline needs each touch's frames: {data.touch_means_note}")
-    if raw is None and data.touch_means_note:
-        print(f"touch-emotion: note: {data.touch_means_note}", file=sys.stderr)
-    result = evaluate(
-        X,
-        owner,
-        touch_class,
-        folds,
-        classes,
-        feature_sets=args.features or PAPER_FEATURE_SETS,
-        covariance=args.covariance or "ml",
-        thresholds=args.thresholds or PAPER_THRESHOLDS,
-        trials=args.trials,
+    mapping, mapping_text = _mapping(args, data.classes)
+    check = print_check(data, mapping or {c: c for c in data.classes}, log)
+    result, notes = evaluate_labelled(
+        data,
+        args.sources,
+        mapping=mapping,
+        mapping_text=mapping_text,
+        check=check,
+        dataset=args.dataset,
+        cv=args.cv,
+        n_folds=args.folds,
         seed=args.seed,
+        group_by=args.group_by,
+        auto=spec == "auto",
+        overrides=overrides,
+        feature_sets=args.features,
+        covariance=args.covariance,
+        thresholds=args.thresholds,
+        trials=args.trials,
         max_contacts=args.max_contacts,
-        baselines=baselines,
-        raw=raw,
-        raw_references=raw_refs,
-        settings={
-            "dataset": ", ".join(s["name"] for s in data.sources),
-            "sources": data.sources,
-            "mapping": mapping,
-            "mapping_text": mapping_text,
-            "sensation": data.sensation.to_dict(),
-            "cv_text": cv_text,
-            "group_by": args.group_by,
-            **({"sensation_per_fold": fold_sensation_rows} if fold_sensation_rows else {}),
-        },
-        touch_group=data.groups,
-        fold_contacts=fold_contacts,
-        raw_description=raw_description,
+        baselines=args.baselines,
+        synthetic=not args.no_synthetic,
+        log=log,
+        t0=t0,
     )
-    result.settings["cv"] = "grouped (leave one group out)" if args.cv == "grouped" else "stratified"
-    used = touch_class[owner] >= 0 if len(owner) else np.zeros(0, bool)
-    result.info = {
-        "n_touches": len(data.touches),
-        "n_contacts": int(len(owner)),
-        "segmentation": check,
-        "evaluated_ranges": feature_ranges(X[used], touch_class[owner][used], classes),
-        "timing": {"data_s": t_data, **result.info["timing"]},
-    }
-    result.scatter = {"X": X[used], "y": touch_class[owner][used], "classes": classes, "labels": list(classes)}
-    if args.dataset == "epi-touch" and not args.no_synthetic:
-        _synthetic_comparison(result, X, touch_class[owner], folds[owner], classes)
+    for note in notes:
+        print(f"touch-emotion: note: {note}", file=sys.stderr)
     calibration = _nested_calibration(args, mapping, log) if args.calibrate is not None else None
     if calibration is not None:
         result.info["calibration"] = calibration[0]
@@ -355,24 +268,23 @@ def _from_recordings(args) -> int:
         written += calibration[1]
     out = result.to_dict()
     out["outputs"] = [str(p) for p in written]
-    s = result.settings
+    s, info = result.settings, result.info
     print(
-        f"Evaluation on labelled recordings: {len(data.touches)} touches, {len(owner)} contacts in them; "
-        f"classes ({len(classes)}): {', '.join(classes)}; mapping: {mapping_text}",
+        f"Evaluation on labelled recordings: {info['n_touches']} touches, {info['n_contacts']} contacts in them; "
+        f"classes ({len(result.classes)}): {', '.join(result.classes)}; mapping: {mapping_text}",
         file=log,
     )
     print(
-        f"{cv_text} CV, seed {s['seed']}; {s['trials_per_threshold']} trials per threshold and feature set (paper "
-        f"protocol), every test touch once in order (in-order protocol); cap {s['max_contacts']}; accuracy "
+        f"{s['cv_text']} CV, seed {s['seed']}; {s['trials_per_threshold']} trials per threshold and feature set "
+        f"(paper protocol), every test touch once in order (in-order protocol); cap {s['max_contacts']}; accuracy "
         "class-balanced, 95% CI over folds",
         file=log,
     )
     for note in s["fold_notes"]:
         print(f"touch-emotion: note: {note}", file=sys.stderr)
-    _print_result(result, log)
+    for line in console_lines(result):
+        print(line, file=log)
     if calibration is not None:
-        from ._labelled import estimate_lines
-
         cal = calibration[2]
         print(
             f"calibrate's nested estimate ({cal.settings['outer']}, {cal.settings['trials_per_search']} candidates per "
@@ -381,7 +293,7 @@ def _from_recordings(args) -> int:
         )
         for line in estimate_lines(cal):
             print(line, file=log)
-    tm = result.info["timing"]
+    tm = info["timing"]
     print(
         f"data {tm['data_s']:.2f} s, evaluation {tm['total_s']:.2f} s; wrote {len(written)} files to {args.out}",
         file=log,
@@ -389,42 +301,6 @@ def _from_recordings(args) -> int:
     if args.json:
         print(json_text(versioned(out)))
     return 0
-
-
-def _synthetic_comparison(result, X, contact_class, contact_fold, classes) -> None:
-    """The synthetic iCub sets' feature ranges beside the data's and, on the four touch types, the
-    shipped model (trained on them) applied as is: how far real touches are from the simulated skin."""
-    import time
-
-    import numpy as np
-
-    from perception.constants import FEATURES, PAPER_FEATURES, TOUCH_CLASSES
-    from perception.model import default_model
-    from perception.synthetic_datasets import testing_set, training_set
-    from sessions.analysis.evaluation import SingleResult, feature_ranges
-
-    t1 = time.perf_counter()
-    syn_X = np.concatenate([training_set().X, testing_set().X])  # (n, 2): the sets' own features
-    syn_y = np.concatenate([training_set().y(), testing_set().y()])
-    result.info["synthetic_ranges"] = feature_ranges(syn_X, syn_y, TOUCH_CLASSES, features=PAPER_FEATURES)
-    result.info["synthetic_note"] = (
-        "perception.synthetic training + test sets (iCub *_comp, pressure = fraction of 255)"
-    )
-    if tuple(classes) == tuple(TOUCH_CLASSES):
-        model = default_model()
-        keep = contact_class >= 0
-        pred = np.argmax(model.log_likelihood(X[keep][:, [FEATURES.index(f) for f in model.features]]), axis=1)
-        result.single["shipped-model"] = SingleResult(
-            "shipped-model",
-            "shipped model (synthetic iCub), not retrained",
-            model.features,
-            "contact",
-            classes,
-            contact_class[keep],
-            pred,
-            contact_fold[keep],
-        )
-    result.info["timing"]["synthetic_s"] = time.perf_counter() - t1
 
 
 def _nested_calibration(args, mapping, log):
@@ -435,6 +311,7 @@ def _nested_calibration(args, mapping, log):
 
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.sources.recorded import read_recordings
+
     from ._labelled import run_search
 
     streams = read_recordings(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
@@ -461,58 +338,22 @@ def _nested_calibration(args, mapping, log):
     return summary, files, cal
 
 
-def _print_result(result, log) -> None:
-    from sessions.analysis.evaluation import feature_rows, summary_text
-
-    cov = result.settings.get("covariance", "ml")
-    print(
-        f"features ({cov} class covariances): "
-        + "; ".join(
-            f"{r['feature']} [{r['unit'].split(' (')[0]}] in {r['feature sets']}" for r in feature_rows(result)
-        ),
-        file=log,
-    )
-    for c in result.settings.get("auto_choice", []):
-        print(
-            f"auto, fold {c['fold']}: {c['feature_set']} with {c['covariance']} covariances (inner balanced accuracy "
-            f"{100 * c['inner_balanced_accuracy']:.1f} % on the training touches)",
-            file=log,
-        )
-    print(summary_text(result), file=log)
-    print("sequential accuracy vs threshold (%), paper protocol:", file=log)
-    for fs, r in result.sequential.items():
-        print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
-    print("in-order protocol (each test touch's contacts as recorded):", file=log)
-    for fs, r in result.in_order.items():
-        print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
-    print(
-        "in-order repeated (live protocol: the class's next test touches in recorded order until decided; "
-        "accuracy %, contacts / touches per trial, undecided of trials):",
-        file=log,
-    )
-    for fs, r in result.in_order_repeated.items():
-        print(f"  {fs:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(result.thresholds, r.accuracy)), file=log)
-        print(
-            f"  {'':<10}"
-            + " ".join(
-                f"{t:g}:{c:.2f}c/{u:.2f}t/{f}of{n}"
-                for t, c, u, f, n in zip(result.thresholds, r.mean_contacts, r.mean_touches, r.forced, r.trials)
-                if t in (0.0, 0.5, 0.9, 0.99)
-            ),
-            file=log,
-        )
-
-
 def _run_adaptation(args) -> int:
-    """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation."""
-    from sessions.analysis.reports.writers import json_text, versioned
+    """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation
+    (``sessions.analysis.evaluation.online_adaptation``)."""
     import sys
 
     from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
     from perception.constants import FEATURE_SETS
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation import online_adaptation as A
-    from ._types import number
+    from sessions.analysis.evaluation.adaptation_report import summary_lines, write_adaptation
+    from sessions.analysis.evaluation.adaptation_trials import trial_classes
+    from sessions.analysis.evaluation.online_adaptation import (
+        HEADLINE_THRESHOLDS,
+        grouped_adaptation,
+        simulated_population,
+    )
+    from sessions.analysis.reports.writers import json_text, versioned
 
     if args.dataset == "epi-touch":
         raise ConfigError(
@@ -524,48 +365,44 @@ def _run_adaptation(args) -> int:
     bad = [m for m in modes if m not in ADAPT_MODES]
     if bad or not modes:
         raise ConfigError(f"--adapt must be one or more of {', '.join(ADAPT_MODES)}, got {args.adapt!r}")
-    confidence = number(args.adapt_confidence, "--adapt-confidence")
-    strength = number(args.adapt_strength, "--adapt-strength")
-    confidence = DEFAULT_ADAPT_CONFIDENCE if confidence is None else confidence
-    strength = DEFAULT_PRIOR_STRENGTH if strength is None else strength
     feature_sets = args.features or {"both": FEATURE_SETS["both"]}
     if len(feature_sets) != 1:
         raise ConfigError("--adapt evaluates one feature set at a time (--feature-sets both, spatial, ... or a+b+c)")
-    spread = args.participant_spread
     if args.sources:  # labelled recordings: one trial per labelled touch, grouped by participant
         trials, refit, source_text = _recorded_trials(args)
     else:
         refit = None
-        trials = A.simulated_population(
-            args.participants, args.trials_per_touch, args.contacts_per_trial, args.seed, participant_spread=spread
+        trials = simulated_population(
+            args.participants,
+            args.trials_per_touch,
+            args.contacts_per_trial,
+            args.seed,
+            participant_spread=args.participant_spread,
         )
         source_text = f"{args.participants} simulated participants"
-    classes = tuple(dict.fromkeys(t.label for t in trials))
-    from perception.constants import TOUCH_CLASSES
-
-    classes = TOUCH_CLASSES if set(classes) <= set(TOUCH_CLASSES) else classes
-    result, records = A.grouped_adaptation(
+    thresholds = args.thresholds or HEADLINE_THRESHOLDS
+    result, records = grouped_adaptation(
         trials,
-        args.thresholds or A.HEADLINE_THRESHOLDS,
+        thresholds,
         modes=modes,
-        strength=strength,
-        min_confidence=confidence,
+        strength=DEFAULT_PRIOR_STRENGTH if args.adapt_strength is None else args.adapt_strength,
+        min_confidence=DEFAULT_ADAPT_CONFIDENCE if args.adapt_confidence is None else args.adapt_confidence,
         features=next(iter(feature_sets.values())),
         max_contacts=args.max_contacts,
         stratified_k=args.folds,
         seed=args.seed,
         target_accuracy=args.target_accuracy,
-        classes=classes,
+        classes=trial_classes(trials),
         refit_trials=refit,
     )
     result["settings"].update(
         dataset=args.dataset or ("recordings" if args.sources else "simulated-population"),
         sources=list(args.sources or []),
-        participant_spread=spread,
+        participant_spread=args.participant_spread,
         trials_per_touch=args.trials_per_touch,
         contacts_per_trial=args.contacts_per_trial,
     )
-    files = A.write_adaptation(
+    files = write_adaptation(
         result,
         records,
         args.out,
@@ -574,32 +411,8 @@ def _run_adaptation(args) -> int:
         formats=report_formats(args),
     )
     log = sys.stderr if args.json else sys.stdout
-    st = result["settings"]
-    print(
-        f"{source_text}: {st['participants']} participants, {st['trials']} trials in order; grouped = leave one "
-        f"participant out, stratified = {st['stratified_folds']} folds over every participant's trials; "
-        f"prior strength {strength:g} pseudo-contacts; accuracy = mean over participants [95 % CI], "
-        "mean contacts per trial",
-        file=log,
-    )
-    print(A.markdown_table(result, [float(t) for t in (args.thresholds or A.HEADLINE_THRESHOLDS)]), file=log)
-    for g in result["gains"]:
-        rec = "n/a (no gap)" if g["gap_recovered"] is None else f"{100 * g['gap_recovered']:.0f} %"
-        print(
-            f"{g['mode']} at {g['threshold']:g}: gain {100 * g['gain_mean']:+.1f} pt "
-            f"[{100 * g['gain_ci_low']:+.1f}, {100 * g['gain_ci_high']:+.1f}], median {100 * g['gain_median']:+.1f}, "
-            f"worst {g['worst_participant']} {100 * g['worst_gain']:+.1f}; grouped-vs-stratified gap "
-            f"{100 * g['grouped_vs_stratified_gap']:+.1f} pt, recovered {rec}",
-            file=log,
-        )
-    for t in result.get("target", []):
-        if t["participant"] == "all":
-            what = (
-                f"threshold {t['threshold']:g} ({100 * t['accuracy']:.1f} %, {t['seconds_mean']:.2f} s)"
-                if t["reached"]
-                else f"not reached (best {100 * t['accuracy']:.1f} %)"
-            )
-            print(f"target {100 * t['target_accuracy']:.0f} % for {t['series']}: {what}", file=log)
+    for line in summary_lines(result, thresholds, source_text):
+        print(line, file=log)
     print(f"wrote {len(files)} files to {args.out}", file=log)
     if args.json:
         print(json_text(versioned({"result": result, "outputs": files})))
@@ -607,53 +420,26 @@ def _run_adaptation(args) -> int:
 
 
 def _recorded_trials(args):
-    """``evaluate --from ... --adapt``: each labelled touch of the recordings as an in-order trial
-    (its contacts in time order, times from the labelled start), grouped by participant."""
-    import numpy as np
-
-    from sessions.analysis.evaluation.online_adaptation import InOrderTrial
-    from sessions.analysis.evaluation import resolve_classes
-    from dataclasses import replace
-
+    """``evaluate --from ... --adapt``: the labelled touches as in-order trials
+    (``sessions.analysis.evaluation.adaptation_trials``), the per-fold refit and the source in words."""
+    from sessions.analysis.evaluation.adaptation_trials import recorded_trials
     from sessions.analysis.evaluation.labelled import load_labelled
-    from sessions.analysis.evaluation.labelled_touches import build
-    from sessions.analysis.evaluation.sensation_search import choose_sensation, learn_floor, training_streams
 
-    from ._labelled import label_mapping
-    from ._sensation import sensation_from_args, sensation_overrides
+    from ._sensation import sensation_request
 
-    spec = sensation_from_args(args) if args.sensation else None
-    overrides = sensation_overrides(args) if not args.sensation else None
+    spec, overrides = sensation_request(args)
+    auto = spec == "auto"
+    if auto:  # chosen inside each fold (recorded_trials); the flags are not put on top here
+        spec = overrides = None
     data = load_labelled(
         args.sources,
-        sensation=None if spec == "auto" else spec,
+        sensation=spec,
         dataset=args.dataset,
         segments=args.segments,
         group_by=args.group_by,
         overrides=overrides,
     )
-    native = data.classes
-    mapping = None if args.classes == "all" else label_mapping(args.mapping, native, args.dataset)
-    classes, table = resolve_classes(native, mapping)
-    kept = np.array([int(table[native.index(t.label)]) >= 0 for t in data.touches], bool)  # labels the mapping keeps
-
-    def trials_of(d):
-        return [
-            InOrderTrial.from_touch(t, classes[int(table[native.index(t.label)])]) for t, k in zip(d.touches, kept) if k
-        ]
-
-    refit = None
-    if spec == "auto" or data.sensation.needs_floor:
-        # settings learnt from the data (auto, a taxel floor) are learnt inside each fold, on its training
-        # trials' streams only: chosen on all data, the held-out participant's touches would leak into them
-        def refit(train):
-            touch_train = np.zeros(len(data.touches), bool)
-            touch_train[np.flatnonzero(kept)[np.asarray(train, bool)]] = True
-            side = training_streams(data.streams, touch_train)
-            params = choose_sensation(side)[0] if spec == "auto" else replace(data.sensation, taxel_floor=None)
-            return trials_of(build(data.streams, learn_floor(side, params.updated(**(overrides or {})))))
-
-    trials = trials_of(data)
+    trials, refit = recorded_trials(data, _mapping(args, data.classes)[0], auto=auto, overrides=overrides)
     groups = sorted({t.participant for t in trials})
     return (
         trials,

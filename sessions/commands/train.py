@@ -149,21 +149,11 @@ def _from_recordings(args) -> int:
     import sys
 
     from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
-    from sessions.analysis.evaluation.labelled import load_labelled
     from sessions.analysis.evaluation.sensation_search import report_lines
-    from ._labelled import fit_labelled_model, label_mapping, print_check
-    from ._sensation import sensation_from_args, sensation_overrides
+    from ._labelled import fit_labelled_model, label_mapping, print_check, read_labelled
 
     log = sys.stderr if args.json else sys.stdout
-    spec = sensation_from_args(args) if args.sensation else None
-    # flags go on top of the sources' default or of auto (a FILE has them applied already)
-    data = load_labelled(
-        args.sources,
-        sensation=spec,
-        dataset=args.dataset,
-        segments=args.segments,
-        overrides=sensation_overrides(args) if not args.sensation or spec == "auto" else None,
-    )
+    data, _, _ = read_labelled(args)
     if data.sensation_report:
         for line in report_lines(data.sensation_report):
             print(line, file=log)

@@ -37,10 +37,13 @@ the evaluated classes), ``scores`` (balanced accuracy, fold intervals, feature p
 ``in_order`` (the in-order protocols, single touch and repeated), ``baselines`` (scikit-learn and the authors' raw SVM; a
 test/benchmark-only dependency, imported lazily), ``cross_validation`` (``evaluate``, the driver),
 ``results`` (what was measured, its JSON), ``report`` (the Markdown / HTML / CSV outputs through
-``reports.writers``) and ``plots`` (the figures). Beside the cross-validation: ``experiment`` and
+``reports.writers``, and the terminal's lines) and ``plots`` (the figures); ``labelled_evaluation``
+(``evaluate_labelled``: ``evaluate --from``, labelled data through the folds, fold sensation, baselines
+and cross-validation to one result). Beside the cross-validation: ``experiment`` and
 ``experiment_report`` (the paper's simulated experiment), ``online_adaptation`` (``evaluate --adapt``:
-grouped cross-validation of learning the participant, through ``in_order.in_order_trial``) and the
-``calibration*`` modules (``calibrate``). The data they all read: ``labelled_touches`` (labelled touches of
+grouped cross-validation of learning the participant, through ``in_order.in_order_trial``) with
+``adaptation_trials`` (labelled recordings as its trials, refit per fold) and ``adaptation_report``
+(its files and terminal lines), and the ``calibration*`` modules (``calibrate``). The data they all read: ``labelled_touches`` (labelled touches of
 recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``),
 ``sensation_search`` (the ``--sensation auto`` search and the taxel floor) and above both
 ``labelled`` (``load_labelled``: read, choose, segment and label in one call).

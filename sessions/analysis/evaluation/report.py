@@ -349,6 +349,46 @@ def summary_text(result: EvaluationResult) -> str:
     return "\n".join(lines)
 
 
+def _by_threshold(name: str, thresholds, values) -> str:
+    return f"  {name:<10}" + " ".join(f"{t:g}:{100 * a:.1f}" for t, a in zip(thresholds, values))
+
+
+def console_lines(result: EvaluationResult) -> list[str]:
+    """What ``evaluate`` prints after its settings: the features, the ``auto`` choices, the headline
+    table (``summary_text``) and accuracy by threshold for each protocol (the live one with its
+    contacts and touches per trial)."""
+    cov = result.settings.get("covariance", "ml")
+    features = "; ".join(
+        f"{r['feature']} [{r['unit'].split(' (')[0]}] in {r['feature sets']}" for r in feature_rows(result)
+    )
+    lines = [f"features ({cov} class covariances): {features}"]
+    for c in result.settings.get("auto_choice", []):
+        lines.append(
+            f"auto, fold {c['fold']}: {c['feature_set']} with {c['covariance']} covariances (inner balanced accuracy "
+            f"{100 * c['inner_balanced_accuracy']:.1f} % on the training touches)"
+        )
+    th = result.thresholds
+    lines += [summary_text(result), "sequential accuracy vs threshold (%), paper protocol:"]
+    lines += [_by_threshold(fs, th, r.accuracy) for fs, r in result.sequential.items()]
+    lines.append("in-order protocol (each test touch's contacts as recorded):")
+    lines += [_by_threshold(fs, th, r.accuracy) for fs, r in result.in_order.items()]
+    lines.append(
+        "in-order repeated (live protocol: the class's next test touches in recorded order until decided; "
+        "accuracy %, contacts / touches per trial, undecided of trials):"
+    )
+    for fs, r in result.in_order_repeated.items():
+        lines.append(_by_threshold(fs, th, r.accuracy))
+        lines.append(
+            f"  {'':<10}"
+            + " ".join(
+                f"{t:g}:{c:.2f}c/{u:.2f}t/{f}of{n}"
+                for t, c, u, f, n in zip(th, r.mean_contacts, r.mean_touches, r.forced, r.trials)
+                if t in (0.0, 0.5, 0.9, 0.99)
+            )
+        )
+    return lines
+
+
 def write_evaluation(
     result: EvaluationResult, out_dir, plots: bool = True, formats: Sequence[str] = REPORT_FORMATS
 ) -> list[Path]:
