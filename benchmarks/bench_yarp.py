@@ -42,8 +42,10 @@ PORT = "/icub/skin/left_arm_comp"
 def _take(source, n: int, timeout_s: float = 60.0) -> tuple[int, float]:
     """Frames read and seconds taken, timed from the first frame (connection set-up excluded).
 
-    A live source waits for its stream to come back forever; a benchmark must not: after
-    ``timeout_s`` it stops with an error (the publisher died or the reader reached a stale port)."""
+    A live source waits for its stream to come back forever; a benchmark must not: the source is
+    opened with ``idle_ticks`` (a ``SourceIdle`` event every poll while nothing arrives), so after
+    ``timeout_s`` it stops with an error even when no frame comes at all (the publisher died or
+    the reader reached a stale port)."""
     got, t_first = 0, None
     deadline = time.monotonic() + timeout_s
     for ev in source:
@@ -89,13 +91,11 @@ def bench_yarp(server, backend: str, n: int) -> dict:
         "--strict",
         "--wait-reader",
         "--count",
-        str(n + 50),
-        "--linger",
-        "2",
+        "0",  # until stopped: a burst of n frames and a linger could end before a loaded reader read one
     )
     server.wait_registered(port)
     try:
-        src = YarpSource(port, yarp_server=server.address, backend=backend, on_status=lambda s: None)
+        src = YarpSource(port, yarp_server=server.address, backend=backend, on_status=lambda s: None, idle_ticks=True)
         frames, elapsed = _take(src, n)
     finally:
         server.stop(pub)
@@ -145,7 +145,9 @@ time.sleep(0.5)
 chunk = np.tile(np.arange(768, dtype=np.float32), (50, 1))
 for _ in range(int(sys.argv[2]) // 50 + 2):
     out.push_chunk(chunk)
-time.sleep(3)
+while True:  # then on until stopped: a burst and a sleep could end before a loaded reader read it
+    out.push_chunk(chunk)
+    time.sleep(0.1)
 """
 
 
@@ -160,7 +162,7 @@ def bench_lsl(n: int) -> dict:
         stderr=subprocess.DEVNULL,
     )
     try:
-        src = LslSource(name=name, on_status=lambda s: None)
+        src = LslSource(name=name, on_status=lambda s: None, idle_ticks=True)
         frames, elapsed = _take(src, n)
     finally:
         if proc.poll() is None:
