@@ -20,7 +20,8 @@ from perception.sensation import Sensation
 from sessions.analysis.agreement import agreement
 from sessions.session.control import SessionControl
 from sessions.session.protocol import Protocol
-from sessions.session.runner import FreeLimits, SessionRunner
+from sessions.session.free_plan import FreeLimits
+from sessions.session.runner import SessionRunner
 from sessions.sources.formats.annotations import read_boris, read_elan
 from sessions.sources.session_labels import live_windows
 from sessions.sources.simulated_free import TRUTH_BORIS, TRUTH_EAF, FreeParticipant

@@ -32,7 +32,8 @@ from sessions.session.metadata import sensation_settings
 from sessions.session.collection_counts import summarise_collection
 from sessions.session.outcome import Outcome, accuracy_by_threshold, summarise_free
 from sessions.session.protocol import Protocol, TrialSpec
-from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S, FreeLimits, SessionRunner
+from sessions.session.free_plan import FreeLimits
+from sessions.session.runner import DEFAULT_STREAM_TIMEOUT_S, SessionRunner
 from sessions.session.terminal import KeyboardControl
 from sessions.session.warmup import warm_pipeline
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from perception.constants import PAPER_ROBOT_ACCURACY, SKIN_RATE_HZ, TOUCH_CLASSES
 from recorder.folder import SESSION_RRD
-from sessions.session.runner import RunStats
+from sessions.session.run_stats import RunStats
 
 
 def accuracy_by_threshold(trials: list[dict[str, Any]], thresholds) -> dict[str, Any]:

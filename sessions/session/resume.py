@@ -9,6 +9,7 @@ from perception.constants import SKIN_RATE_HZ
 from perception.errors import ModelFileError, SessionError
 from recorder.folder import SESSION_JSON as METADATA
 from recorder.folder import read_session_json
+from sessions.session.free_plan import FreeLimits
 from sessions.session.protocol import Protocol
 
 
@@ -115,7 +116,6 @@ def _free_limits(session_dir: Path, protocol: Protocol, done: set[int]):
     decision windows numbered on from the last journalled one."""
     from recorder import SessionReader
     from recorder.topics import TOPIC_CONTACT
-    from sessions.session.runner import FreeLimits
 
     rep = SessionReader(session_dir).recovery
     rep = rep() if callable(rep) else rep

@@ -1,44 +1,13 @@
-"""The session runner: source -> sensation -> touch model -> trial belief -> emotion controller -> face.
+"""The session runner: source -> sensation -> touch model -> trial belief -> emotion controller -> face,
+every event handed to the recorder (``recorder.record(event)``) in the order it happens.
 
-Every event of every stage is handed to the recorder (``recorder.record(event)``) in the order it
-happens. The live protocol is the paper's (III-B):
-
-- the robot starts neutral (``EmotionController.start``) with flat knowledge (uniform prior);
-- within a trial the posterior after one contact is the prior of the next (``TrialBelief``);
-- while the max posterior stays at or below the threshold the face is unchanged;
-- above it a decision (MAP) selects the emotion, the trial ends, and the next trial starts from a
-  uniform prior after the protocol's inter-trial pause;
-- a trial that reaches the contact cap (``Protocol.max_contacts``) or the time cap
-  (``Protocol.max_trial_s`` of source time) ends forced/undecided and is recorded as such.
-
-Within one frame, perception and action are computed first (sensation, likelihood, belief,
-decision, emotion) and a changed face is handed at once to the robot's face sink
-(``sessions.session.face_relay.FaceRelay``, non-blocking); then the frame and its events are recorded in
-causal order (frame, trial start, contact, posterior update, decision, face change, trial end), so
-the robot's face never waits for the recorder. One trial's state is a ``sessions.session.trial.Trial``.
-
-Contacts are counted for a trial only when they start and end inside it; contacts during the
-inter-trial pause (the participant finishing a touch) are recorded but not observed. A frame that
-sensation rejects becomes a ``BadFrame`` event and the session goes on.
-
-What a trial does with its contacts is its *policy* (``trial_policy(protocol)``): ``DecidePolicy``
-(the above) or ``CollectPolicy`` for the data-collection protocol (``touch-emotion collect``): the
-same loop, source, recording, pause / abort / resume, but contacts are only recorded with the
-instructed label (no likelihood, posterior, decision or face change) and a trial's window ends at
-the operator's "done", a quiet period or the time cap (``sessions.session.trial.CollectTrial``), recorded
-as an operator note.
-
-A free session (``Protocol.name == "free"``, ``run --free``) has no plan: ``FreePlan`` gives one
-uninstructed trial (a decision window) after another, each starting at the first frame after the
-previous one ended (its belief from the uniform prior, or from the last posterior with
-``keep_posterior``), until ``FreeLimits`` says the session is over (duration of source time, contact
-cap) or the operator ends it (``SessionControl.request_end``): then the window in progress ends
-undecided (recorded when it saw a contact) and the session completes. The operator's live labels
-(``SessionControl.label``, any session) are recorded as ``OperatorLabel`` events at the current frame's time.
-
-Pause / resume / abort come through a ``SessionControl`` (keyboard, SIGINT, SIGTERM): an abort
-ends the session at once, discards the trial in progress (it is replayed by ``resume``), and
-closes the recorder with status ``aborted`` so the folder stays valid and resumable.
+``SessionRunner.run()`` is the one loop of every session (a first run or a resume; deciding or
+collecting, ``sessions.session.trial_policy``; planned, labelled windows or free,
+``sessions.session.free_plan``) and returns its ``sessions.session.run_stats.RunStats``. Within one
+frame it perceives and acts first (a changed face goes to the robot at once through
+``sessions.session.face_relay.FaceRelay``), then records the frame and its events in causal order.
+The protocol it runs (trials, caps, pauses, aborts, free sessions): docs/SESSIONS.md, "The live
+protocol".
 """
 
 from __future__ import annotations
@@ -46,13 +15,10 @@ from __future__ import annotations
 import math
 import sys
 import time
-from array import array
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from perception.constants import TOUCH_CLASSES
 from perception.errors import BadInputError
 from perception.events import (
     BadFrame,
@@ -73,93 +39,14 @@ from sessions.session.control import SessionControl
 from sessions.session.face_relay import FaceRelay
 from sessions.session.protocol import Protocol, TrialSpec
 from sessions.sources.base import SourceIdle
-from sessions.session.trial import CollectTrial, Trial, TouchScorer, face_for
+from sessions.session.free_plan import FreeLimits, FreePlan
+from sessions.session.labelled_windows import LabelledWindows
+from sessions.session.run_stats import RunStats
+from sessions.session.trial import Trial, TouchScorer, face_for
+from sessions.session.trial_policy import trial_policy
 
-_K = len(TOUCH_CLASSES)
 #: A live stream silent for this long pauses the session for the operator (``--stream-timeout``), s.
 DEFAULT_STREAM_TIMEOUT_S = 30.0
-
-
-class DecidePolicy:
-    """The paper's trials: each contact updates the belief, the robot decides and shows the emotion."""
-
-    decides = True
-
-    def new_trial(self, runner: "SessionRunner", spec: TrialSpec, t: float, seq: int) -> Trial:
-        cap = math.inf if runner.labelled is not None else runner.protocol.max_trial_s  # the window is the cap
-        return Trial(spec, runner._belief(spec.threshold), t, seq, cap)
-
-
-class CollectPolicy:
-    """Data-collection trials (``Protocol.collect``): contacts recorded with the instructed label,
-    no likelihood, no decision, the face stays neutral; a trial ends at the operator's "done", a
-    quiet period or the time cap (``sessions.session.trial.CollectTrial``), or with its label's window when a
-    labelled recording is collected; noted in the recording."""
-
-    decides = False
-
-    def new_trial(self, runner: "SessionRunner", spec: TrialSpec, t: float, seq: int) -> CollectTrial:
-        sens = runner.sensation
-        runner.control.take_done()  # a "done" pressed between trials does not end the next one
-        # a labelled recording: the label's window alone ends the trial (no cap, no quiet period)
-        labelled = runner.labelled is not None
-        return CollectTrial(
-            spec,
-            t,
-            seq,
-            math.inf if labelled else runner.protocol.max_trial_s,
-            0.0 if labelled else runner.protocol.quiet_s,
-            busy=lambda: any(sens.in_contact(p) for p in runner.source.parts),
-            done=runner.control.take_done,
-        )
-
-
-def trial_policy(protocol: Protocol):
-    """The trial policy a protocol asks for (``Protocol.decides``)."""
-    return DecidePolicy() if protocol.decides else CollectPolicy()
-
-
-@dataclass(frozen=True)
-class FreeLimits:
-    """What ends one segment of a free session (a resumed segment gets what the earlier ones left).
-
-    Attributes:
-        first_trial: number of the first decision window of this segment (1 for a new session).
-        remaining_s: source time this segment may still run, s, from its first frame (None: no limit).
-        contacts_left: contacts this segment may still find (None: no cap).
-        keep_posterior: a window's last posterior is the prior of the next (``Protocol.keep_posterior``).
-    """
-
-    first_trial: int = 1
-    remaining_s: float | None = None
-    contacts_left: int | None = None
-    keep_posterior: bool = False
-
-    @classmethod
-    def of(cls, protocol: Protocol, first_trial: int = 1, elapsed_s: float = 0.0, contacts: int = 0) -> FreeLimits:
-        """The limits of a free protocol after ``elapsed_s`` seconds and ``contacts`` contacts recorded."""
-        dur, cap = protocol.duration_s, protocol.session_contacts
-        return cls(
-            first_trial=int(first_trial),
-            remaining_s=None if dur is None else max(0.0, float(dur) - float(elapsed_s)),
-            contacts_left=None if cap is None else max(0, int(cap) - int(contacts)),
-            keep_posterior=bool(protocol.keep_posterior),
-        )
-
-
-class FreePlan:
-    """The endless plan of a free session: uninstructed trials (decision windows) numbered on."""
-
-    def __init__(self, threshold: float, first_trial: int = 1):
-        self.threshold, self.next = float(threshold), int(first_trial)
-
-    def __bool__(self) -> bool:
-        return True  # never exhausted: the limits or the operator end a free session
-
-    def pop(self, _index: int = 0) -> TrialSpec:
-        spec = TrialSpec(trial=self.next, threshold=self.threshold, instructed=None)
-        self.next += 1
-        return spec
 
 
 class NullUI:
@@ -192,65 +79,6 @@ def _float_or(value, default: float) -> float:
     return v if math.isfinite(v) else default
 
 
-@dataclass
-class RunStats:
-    """What one run of the runner measured (wall-clock figures, not part of the recording)."""
-
-    frames: int = 0
-    bad_frames: int = 0
-    gaps: int = 0
-    contacts: int = 0
-    wall_s: float = 0.0
-    t_first: float | None = None
-    t_last: float | None = None
-    last_seq: int = -1
-    #: seconds from taking the frame that ended a deciding contact to the face event being recorded
-    face_latency_s: list[float] = field(default_factory=list)
-    #: seconds from taking that frame to the FaceChange being computed and handed to the robot's face
-    #: sink (before any event of the frame is recorded)
-    face_ready_latency_s: list[float] = field(default_factory=list)
-    #: seconds from taking that frame to the Decision being recorded (also for unchanged faces)
-    decision_latency_s: list[float] = field(default_factory=list)
-    #: per frame tick (one sequence number), wall time when its first frame was taken minus its
-    #: receive/emit time (realtime lag); 8 bytes a tick, about 1.4 MB per hour at 50 Hz
-    lag_s: array = field(default_factory=lambda: array("d"))
-    trials_completed: int = 0
-    #: times a silent live stream paused the session (``--stream-timeout``)
-    stream_timeouts: int = 0
-    status: str = "running"
-    #: why a free session completed (duration, contact cap, operator)
-    end_reason: str | None = None
-    abort_reason: str | None = None
-    abort_signal: int | None = None
-
-    def tick_lag(self, t_receive) -> None:
-        try:
-            lag = time.time() - float(t_receive)
-        except (TypeError, ValueError):
-            return
-        if np.isfinite(lag):
-            self.lag_s.append(lag)
-
-    @property
-    def source_s(self) -> float:
-        if self.t_first is None or self.t_last is None:
-            return 0.0
-        return self.t_last - self.t_first
-
-    def lag_summary(self) -> dict[str, float]:
-        if not self.lag_s:
-            return {}
-        lag = np.frombuffer(self.lag_s, dtype=np.float64) if len(self.lag_s) else np.zeros(0)
-        # backlog: lag still growing at the end means frames pile up faster than they are processed
-        tail = lag[-max(1, len(lag) // 10) :]
-        return {
-            "p50_ms": float(np.percentile(lag, 50) * 1e3),
-            "p99_ms": float(np.percentile(lag, 99) * 1e3),
-            "max_ms": float(lag.max() * 1e3),
-            "last_10pct_mean_ms": float(tail.mean() * 1e3),
-        }
-
-
 class SessionRunner:
     """Drives one segment of a session (a first run or a resume) to its end.
 
@@ -273,11 +101,8 @@ class SessionRunner:
         labelled: optional ``sessions.sources.base.LabelledTrial`` list, one per entry of ``trials``: the
             trials then follow the recording's labelled windows instead of the protocol's timing.
         until_window_ends: with ``labelled`` (a deciding policy): each window gives as many trials as
-            decisions it holds (``sessions.sources.base.UNTIL_WINDOW_ENDS``): after a trial ends at a
-            contact (decided, or forced at the contact cap) the next trial of the window begins at
-            the frame where the next contact begins (a contact begun before that ending does not
-            count), and the window's last trial ends with the window; trials are numbered 1.. in
-            time order (``trials`` then give the windows, numbered as ``labelled``).
+            decisions it holds (``sessions.sources.base.UNTIL_WINDOW_ENDS``,
+            ``sessions.session.labelled_windows``); ``trials`` then give the windows.
         policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
             collect labelled touches).
         free: the ``FreeLimits`` of a free session's segment (``trials`` is then ignored: a
@@ -317,9 +142,6 @@ class SessionRunner:
         self.stream_timeout_s = stream_timeout_s if stream_timeout_s and stream_timeout_s > 0 else None
         self._silent_since = time.monotonic()  # last frame, or the operator's choice to keep waiting
         self.trials = list(trials)
-        self.labelled = {lt.trial: lt for lt in labelled} if labelled else None
-        if self.labelled is not None and set(self.labelled) != {t.trial for t in self.trials}:
-            raise ValueError("labelled trials must match the planned trials one to one")
         self.protocol = protocol
         self.recorder = recorder
         self.model = model
@@ -337,14 +159,19 @@ class SessionRunner:
         self._score = TouchScorer(model)
         self.policy = policy or trial_policy(protocol)
         self._beliefs: dict[float, Any] = {}
-        #: each window repeated until it ends (trials numbered on), else one trial per window
-        self.repeat = bool(until_window_ends) and self.labelled is not None and self.policy.decides
-        self._window_of: dict[int, Any] = {}  # trial number -> its labelled window
-        self._again: tuple[Any, float] | None = None  # (window, end of its last trial): the next trial's
-        self._number = n_done + 1  # the next trial's number (repeat)
+        #: the trials follow a labelled recording's windows (each repeated until it ends, trials numbered
+        #: on, or one trial a window); None: the protocol's timing
+        self.labelled = (
+            LabelledWindows(
+                labelled, self.trials, repeat=bool(until_window_ends) and self.policy.decides, first_number=n_done + 1
+            )
+            if labelled
+            else None
+        )
 
     # -- helpers ------------------------------------------------------------------------------
-    def _belief(self, threshold: float):
+    def belief_for(self, threshold: float):
+        """The trial belief of a threshold (one a threshold, reset by each trial)."""
         if threshold not in self._beliefs:
             self._beliefs[threshold] = self.make_belief(threshold, self.protocol.max_contacts)
         return self._beliefs[threshold]
@@ -374,9 +201,10 @@ class SessionRunner:
         rec.record(face)
         self.ui.face(face.emotion)
         was_paused = False
+        lw = self.labelled
         try:
             it = iter(self.source)
-            while pending or trial is not None or self._again is not None:
+            while pending or trial is not None or (lw is not None and lw.again is not None):
                 if self.control.aborted:
                     status = "aborted"
                     break
@@ -399,9 +227,9 @@ class SessionRunner:
                 if item is None:
                     if (
                         trial is not None
-                        and self.labelled is not None
+                        and lw is not None
                         and st.t_last is not None
-                        and st.t_last >= self._window_of[trial.spec.trial].t_end
+                        and st.t_last >= lw.window(trial.spec.trial).t_end
                     ):
                         # the recording ends with the last labelled window: that trial is over, as it
                         # would be at the next frame (undecided unless it decided already)
@@ -424,7 +252,7 @@ class SessionRunner:
                 if self.free is not None:
                     if t_end is None and self.free.remaining_s is not None:
                         t_end = _float_or(frame.t, 0.0) + self.free.remaining_s
-                    over = self._free_over(_float_or(frame.t, -math.inf), t_end)
+                    over = self.free.end_reason(_float_or(frame.t, -math.inf), t_end, st.contacts, self.protocol)
                     if over is not None:  # this frame is past the session: not recorded
                         status, st.end_reason = "completed", over
                         break
@@ -453,12 +281,13 @@ class SessionRunner:
                     st.t_first = t
                 st.t_last = t
                 started = None
-                if self.labelled is not None:
-                    if trial is None and self._again is not None:
-                        trial, started = self._start_again(t, seq)
-                    if trial is None and pending and t >= self.labelled[pending[0].trial].t_start:
-                        self._again = None
-                        trial, started = self._start_labelled(pending.pop(0), t, seq)
+                if lw is not None:
+                    if trial is None and lw.again is not None:
+                        spec = lw.next_in_window(t, (self.sensation.open_since(p) for p in self.source.parts))
+                        if spec is not None:
+                            trial, started = self._start_trial(spec, t, seq)
+                    if trial is None and pending and lw.due(pending[0], t):
+                        trial, started = self._start_trial(lw.first(pending.pop(0)), t, seq)
                 elif trial is None and pending and (next_start_t is None or t >= next_start_t):
                     trial, started = self._start_trial(pending.pop(0), t, seq)
                 # perceive and act first (pure computation, well under a millisecond), so the robot's
@@ -471,7 +300,7 @@ class SessionRunner:
                     if (
                         trial is None
                         or not trial.accepts(contact)
-                        or (self.labelled is not None and contact.t_end > self._window_of[trial.spec.trial].t_end)
+                        or (lw is not None and contact.t_end > lw.window(trial.spec.trial).t_end)
                     ):
                         observed.append((contact, None))  # finished in the pause, or begun before the trial
                         continue
@@ -480,7 +309,7 @@ class SessionRunner:
                     at_contact = decision is not None
                 if trial is not None and decision is None:
                     decision = trial.check_time(t)
-                    if decision is None and self.labelled is not None and t > self._window_of[trial.spec.trial].t_end:
+                    if decision is None and lw is not None and t > lw.window(trial.spec.trial).t_end:
                         decision = trial.force_end(t)  # the labelled window is over: undecided
                 face = self._act(decision, t_take) if decision is not None else None
                 rec.record(frame)
@@ -498,8 +327,8 @@ class SessionRunner:
                         self.ui.posterior(update)
                 if decision is not None:
                     self._end_trial(trial, decision, face, seq, t_take)
-                    if self.repeat and at_contact:  # the window goes on: its next trial at its next contact
-                        self._again = (self._window_of[trial.spec.trial], t)
+                    if lw is not None:  # repeated windows: ended at a contact, the window goes on
+                        lw.trial_ended(trial.spec.trial, t, at_contact)
                     trial = None
                     next_start_t = t + self.protocol.inter_trial_pause_s
                 self.ui.tick(t)
@@ -511,15 +340,6 @@ class SessionRunner:
             st.wall_s = time.perf_counter() - wall0
             self._finish(status, trial, bool(pending), t, seq)
         return st
-
-    def _free_over(self, t: float, t_end: float | None) -> str | None:
-        """Why a free session is over at a frame of source time ``t`` (None: it goes on)."""
-        lim = self.free
-        if t_end is not None and t >= t_end:
-            return f"duration {self.protocol.duration_s:g} s reached"
-        if lim.contacts_left is not None and self.stats.contacts >= lim.contacts_left:
-            return f"contact cap {self.protocol.session_contacts} reached"
-        return None
 
     def _on_silence(self, t: float) -> None:
         """No frame for ``stream_timeout_s``: pause the session with a message and a note in the
@@ -546,31 +366,6 @@ class SessionRunner:
         if self.face_relay is not None:
             for text in self.face_relay.problems():
                 self.recorder.record(OperatorNote(t=t, text=text, author="face"))
-
-    def _start_labelled(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
-        """The first trial of a labelled window (numbered on when windows repeat)."""
-        window = self.labelled[spec.trial]
-        if self.repeat:
-            spec = TrialSpec(trial=self._number, threshold=spec.threshold, instructed=spec.instructed)
-            self._number += 1
-        self._window_of[spec.trial] = window
-        return self._start_trial(spec, t, seq)
-
-    def _start_again(self, t: float, seq: int) -> tuple[Trial | None, TrialStart | None]:
-        """The next trial of a window that goes on (``until_window_ends``): started at this frame if a
-        contact began in it after the window's last trial ended; none once the window is over."""
-        window, t_after = self._again
-        if t > window.t_end:
-            self._again = None
-            return None, None
-        began = (self.sensation.open_since(p) for p in self.source.parts)
-        if not any(b is not None and t_after < b <= t for b in began):
-            return None, None
-        self._again = None
-        spec = TrialSpec(trial=self._number, threshold=window.threshold, instructed=window.instructed)
-        self._number += 1
-        self._window_of[spec.trial] = window
-        return self._start_trial(spec, t, seq)
 
     def _start_trial(self, spec: TrialSpec, t: float, seq: int) -> tuple[Trial, TrialStart]:
         """A new trial (uniform prior) and its start event (recorded by the caller after the frame)."""
