@@ -11,6 +11,9 @@ fast and finds imports that never run in the suite).
   another; their shared helpers live in ``sessions/commands/_*.py`` or outside commands.
 - The packages' directions: perception imports none of the others, face_renderer and recorder only
   perception, sessions any of them; nothing imports sessions.
+- Inside sessions, the layers import downwards only (``SESSIONS_LAYERS``): yarp <- sources <- session
+  <- analysis <- commands <- cli; so nothing outside analysis and commands imports analysis, and
+  nothing but cli imports commands (function-level imports count).
 
 Imports under ``if TYPE_CHECKING:`` never run: they count for the directions, not for cycles.
 """
@@ -34,6 +37,16 @@ ALLOWED = {
     "sessions": {"perception", "face_renderer", "recorder"},
 }
 COMMANDS = "sessions.commands"
+#: sessions' sub-packages and modules from the bottom up: each may import only those before it
+SESSIONS_LAYERS = (
+    "sessions.yarp",
+    "sessions.sources",
+    "sessions.session",
+    "sessions.analysis",
+    "sessions.commands",
+    "sessions.cli",
+    "sessions.__main__",
+)
 
 
 @dataclass(frozen=True)
@@ -284,6 +297,28 @@ def test_packages_import_in_their_direction():
         if a != b and b not in ALLOWED[a]:
             bad.append(f"{imp.where()} ({a} may import only {sorted(ALLOWED[a]) or 'none of the others'})")
     assert not bad, "\n".join(bad)
+
+
+def test_sessions_layers_import_downwards():
+    """``sessions/__init__.py``, ``sessions/analysis/__init__.py`` and ``sessions/session/__init__.py``
+    state the directions: the session never imports analysis or commands, only commands (and
+    analysis itself) import analysis, only cli imports commands."""
+
+    def layer(module: str) -> int | None:
+        for k, name in enumerate(SESSIONS_LAYERS):
+            if module == name or module.startswith(name + "."):
+                return k
+        return None
+
+    assert {layer(m) for m in project_modules() if m.startswith("sessions.")} == set(range(len(SESSIONS_LAYERS)))
+    bad = []
+    for imp in all_imports():
+        a, b = layer(imp.source), layer(imp.target)
+        if a is not None and b is not None and b > a:
+            bad.append(
+                f"{imp.where()} ({SESSIONS_LAYERS[a]} may import only {', '.join(SESSIONS_LAYERS[:a]) or 'none'})"
+            )
+    assert not bad, "imports running up the sessions layers:\n" + "\n".join(bad)
 
 
 def test_cycle_finder_finds_a_cycle():
