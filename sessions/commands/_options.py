@@ -67,6 +67,21 @@ def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
     )
 
 
+def add_report_arguments(parser, name: str) -> None:
+    """``--out DIR`` (default ``./<name>-results``), ``--format LIST``, ``--no-plots`` and ``--json``
+    of a command writing one report folder, ``<name>.json/.md/.html`` (evaluate, experiment)."""
+    parser.add_argument(
+        "--out",
+        default=f"{name}-results",
+        help=f"folder for {name}.json/.md/.html, CSV files and PNG plots (default ./{name}-results)",
+    )
+    add_format_argument(parser, name)
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument(
+        "--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)"
+    )
+
+
 def add_format_argument(
     parser, what: str, choices: Sequence[str] = REPORT_FORMATS, note: str = "the PNG plots go with the md"
 ) -> None:

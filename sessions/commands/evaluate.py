@@ -6,9 +6,9 @@ from ._deprecation import DeprecatedAlias, add_renamed
 from ._options import (
     add_adapt_arguments,
     add_calibration_arguments,
-    add_format_argument,
     add_label_mapping_argument,
     add_model_arguments,
+    add_report_arguments,
     add_threshold_argument,
     report_formats,
 )
@@ -108,21 +108,12 @@ def add_arguments(parser) -> None:
         metavar="N",
         help=f"cap on contacts per trial (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})",
     )
-    parser.add_argument(
-        "--out",
-        default="evaluation-results",
-        help="folder for evaluation.json/.md/.html, CSV files and PNG plots (default ./evaluation-results)",
-    )
-    add_format_argument(parser, "evaluation")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_report_arguments(parser, "evaluation")
     parser.add_argument(
         "--no-synthetic",
         action="store_true",
         help="epi-touch: skip the comparison with the synthetic iCub sets' feature ranges and the "
         "shipped model (saves about 6 s)",
-    )
-    parser.add_argument(
-        "--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)"
     )
     c = parser.add_argument_group("nested calibration estimate (--from; touch-emotion calibrate, docs/CALIBRATION.md)")
     c.add_argument(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ._deprecation import add_renamed
-from ._options import add_feature_sets_argument, add_format_argument, add_threshold_argument, report_formats
+from ._options import add_feature_sets_argument, add_report_arguments, add_threshold_argument, report_formats
 from ._types import at_least, names, thresholds
 
 NAME = "experiment"
@@ -48,16 +48,7 @@ def add_arguments(parser) -> None:
         default=DEFAULT_MAX_CONTACTS_PER_TRIAL,
         help=f"cap on contacts per trial; a trial reaching it undecided is forced (default {DEFAULT_MAX_CONTACTS_PER_TRIAL})",
     )
-    parser.add_argument(
-        "--out",
-        default="experiment-results",
-        help="folder for experiment.json/.md/.html, CSV files and PNG plots (default ./experiment-results)",
-    )
-    add_format_argument(parser, "experiment")
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    parser.add_argument(
-        "--json", action="store_true", help="print the full result as JSON on stdout (the table goes to stderr)"
-    )
+    add_report_arguments(parser, "experiment")
 
 
 def run(args) -> int:
