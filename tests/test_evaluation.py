@@ -198,3 +198,19 @@ def test_statistics():
     assert 0.82 < lo < 0.9 < hi < 0.95
     lo, hi = fold_interval([0.8, 0.9, 0.85])
     assert lo < 0.85 < hi and np.isnan(fold_interval([0.5])[0])
+
+
+def test_wilson_interval_is_scipys_bit_for_bit():
+    """``wilson_interval`` computes what ``scipy.stats.binomtest(k, n).proportion_ci(confidence,
+    method="wilson")`` returns (without importing scipy.stats), float for float."""
+    from scipy.stats import binomtest
+
+    for n in [*range(1, 13), 37, 160, 1000]:
+        for k in sorted({*range(0, n + 1, max(1, n // 8)), 1, n - 1, n}):
+            for confidence in (0.95, 0.9, 0.99, 0.683):
+                ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+                assert wilson_interval(k, n, confidence) == (float(ci.low), float(ci.high)), (k, n, confidence)
+    assert all(np.isnan(wilson_interval(0, 0)))
+    assert wilson_interval(np.int64(3), np.int64(10)) == wilson_interval(3, 10)
+    with pytest.raises(ValueError):
+        wilson_interval(11, 10)

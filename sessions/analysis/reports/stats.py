@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -42,10 +43,24 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     """Wilson score interval of a binomial proportion ``k / n``; ``(nan, nan)`` when n == 0."""
     if n == 0:
         return float("nan"), float("nan")
-    from scipy.stats import binomtest
+    # scipy.stats.binomtest(k, n).proportion_ci(confidence, method="wilson"), its arithmetic step by
+    # step (scipy.stats._binomtest._binom_wilson_conf_int, two-sided, no correction): importing
+    # scipy.stats cost every report, export and evaluation ~0.8 s of CPU; scipy.special is ~0.2 s.
+    from scipy.special import ndtri
 
-    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
-    return float(ci.low), float(ci.high)
+    k, n = int(k), int(n)
+    if n < 0 or k < 0 or k > n:
+        raise ValueError(f"k ({k}) must be in 0..n ({n})")
+    if not (0 <= confidence <= 1):
+        raise ValueError(f"confidence_level ({confidence}) must be in the interval [0, 1].")
+    p = k / n
+    z = ndtri(0.5 + 0.5 * confidence)
+    denom = 2 * (n + z**2)
+    center = (2 * n * p + z**2) / denom
+    delta = z / denom * math.sqrt(4 * n * p * (1 - p) + z**2)
+    lo = 0.0 if k == 0 else center - delta
+    hi = 1.0 if k == n else center + delta
+    return float(lo), float(hi)
 
 
 def _class_index(name: str | None, classes: Sequence[str] = TOUCH_CLASSES) -> int:
