@@ -152,6 +152,25 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
     np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)
 
 
+def test_adapt_puts_the_setting_flags_on_top_of_each_folds_auto_choice(pair, tmp_path, monkeypatch):
+    """``evaluate --adapt --sensation auto --max-frames N``: every fold's chosen settings carry the
+    flag, as ``evaluate --from --sensation auto`` puts flags on top of its choice (they were dropped)."""
+    from sessions import cli
+    from sessions.analysis.evaluation import sensation_search
+
+    used = []
+    real = sensation_search.learn_floor
+
+    def spy(streams, params):
+        used.append(params.max_frames)
+        return real(streams, params)
+
+    monkeypatch.setattr(sensation_search, "learn_floor", spy)
+    args = ["evaluate", "--from", *map(str, pair), "--adapt", "supervised", "--sensation", "auto", "--max-frames", "77"]
+    assert cli.main([*args, "--folds", "2", "--threshold", "0.9", "--no-plots", "--out", str(tmp_path / "ad")]) == 0
+    assert used[-4:] == [77] * 4, used  # each of two grouped and two stratified folds
+
+
 def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     """``evaluate --adapt --sensation auto``: the settings are chosen once per fold (grouped and
     stratified) on that fold's training touches only, never on all data (the held-out participant

@@ -420,15 +420,15 @@ def _recorded_trials(args):
 
     spec, overrides = sensation_request(args)
     auto = spec == "auto"
-    if auto:  # chosen inside each fold (recorded_trials); the flags are not put on top here
-        spec = overrides = None
+    # auto: chosen inside each fold (recorded_trials), the flags put on top of each fold's choice
+    # as evaluate --from does on top of its own; the whole data is read with the sources' default
     data = load_labelled(
         args.sources,
-        sensation=spec,
+        sensation=None if auto else spec,
         dataset=args.dataset,
         segments=args.segments,
         group_by=args.group_by,
-        overrides=overrides,
+        overrides=None if auto else overrides,
     )
     trials, refit = recorded_trials(data, _mapping(args, data.classes)[0], auto=auto, overrides=overrides)
     groups = sorted({t.participant for t in trials})
