@@ -41,7 +41,9 @@ def decision(d: Decision, instructed: str | None, correct: bool | None) -> tuple
 
 
 def trial_start(e: TrialStart) -> tuple[str, str]:
-    return f"trial {e.trial} start: instructed {e.instructed or '-'}, threshold {e.threshold:g}", "info"
+    """``trial 3 start: instructed soft, threshold 0.9``; ``not instructed`` in a free session."""
+    asked = f"instructed {e.instructed}" if e.instructed else "not instructed"
+    return f"trial {e.trial} start: {asked}, threshold {e.threshold:g}", "info"
 
 
 def trial_end(e: TrialEnd) -> tuple[str, str]:

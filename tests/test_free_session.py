@@ -434,3 +434,17 @@ def test_the_terminal_shows_running_decisions_and_the_keys_label(tmp_path):
         os.close(master)
         os.close(slave)
     assert control.take_labels() == [(LABEL_KEYS["2"], "2"), ("none", "0")] and control.end_requested
+
+
+def test_a_free_trials_log_line_says_it_was_not_instructed():
+    """The session log (MCAP /log, the .rrd's text log) of a free session's trial start."""
+    from perception.events import TrialStart
+    from recorder import texts
+
+    assert texts.trial_start(TrialStart(5, None, 0.9, 23.68, 1184)) == (
+        "trial 5 start: not instructed, threshold 0.9",
+        "info",
+    )
+    assert (
+        texts.trial_start(TrialStart(5, "soft", 0.9, 23.68, 1184))[0] == "trial 5 start: instructed soft, threshold 0.9"
+    )
