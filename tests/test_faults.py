@@ -257,6 +257,45 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
     assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 17))
 
 
+_RRD_WRITER_FIRST = """
+import errno, os, sys
+import numpy as np
+import rerun as rr
+from pathlib import Path
+from recorder.rerun_sink import RerunSink
+
+sink = RerunSink(Path(sys.argv[1]) / "session.rrd", "full", ("left_forearm",), {})
+rng = np.random.default_rng(0)
+for i in range(8):  # 8 x 0.5 MB of incompressible tensors on a 3 MB disk: the SDK's file writer stops
+    sink.rec.set_time("frame", sequence=i)
+    sink.rec.log("/noise", rr.Tensor(rng.random((256, 256))))
+try:
+    sink.checkpoint()
+    print("flushed")
+except OSError as e:
+    print("ENOSPC" if e.errno == errno.ENOSPC else f"OSError {e}")
+except Exception as e:
+    print(f"{type(e).__name__}: {e}")
+sys.stdout.flush()
+os._exit(0)  # the SDK's exit hook would flush the dead sink again
+"""
+
+
+def test_a_disk_filled_by_the_rerun_writer_is_a_full_disk_at_the_next_checkpoint(small_disk):
+    # only the .rrd is written, so the SDK's writer thread is the one that reaches the end of the
+    # disk (as on a loaded machine in a session): its flush reports the full disk (before: a bare
+    # RuntimeError "Flush timed out" after 30 s, and 60 s more at close)
+    r = subprocess.run(
+        [sys.executable, "-c", _RRD_WRITER_FIRST, str(small_disk)],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).resolve().parents[1],
+        timeout=HANG_S,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "ENOSPC", r.stdout + r.stderr[-2000:]
+
+
 def test_start_check_leaves_no_empty_session_folder(small_disk):
     r = cli("run", "--trials-per-touch", 1, "--out", small_disk / "out", *SMALL)
     one_line_error(r, "not enough free space")
