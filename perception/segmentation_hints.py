@@ -1,5 +1,5 @@
 """Why segmentation goes wrong on a recording, measured, and what to change: the hints of
-``import --check``, ``train --from`` and ``evaluate --from`` (``sessions.analysis.evaluation.labelled_touches``'s
+``import --check``, ``train --from`` and ``evaluate --from`` (``sessions.analysis.evaluation.segmentation_check``'s
 ``segmentation_check``, ``sessions.sources.formats.quality.check_recording``).
 
 A hint names the measured cause (idle frames with isolated spikes, hot taxels, a resting level,

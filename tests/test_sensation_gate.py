@@ -296,6 +296,7 @@ def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_se
 
 def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp_path):
     from sessions.analysis.evaluation.labelled import load_labelled
+    from sessions.analysis.evaluation.segmentation_check import segmentation_check
     from sessions.analysis.evaluation.sensation_search import report_lines
 
     path, n = grid_recording(tmp_path)
@@ -305,7 +306,7 @@ def test_auto_uses_floor_and_gate_where_the_idle_frames_show_isolated_spikes(tmp
     assert p.taxel_floor.get(p.taxel_floor.parts[0].part).hot[33]  # the hot taxel, a far outlier
     assert p.deadband < 10  # the noise above the floor, not the spikes' full scale
     per = data.contacts_per_touch
-    assert (per == 1).all() and data.segmentation_check()["idle_contacts"] == 0
+    assert (per == 1).all() and segmentation_check(data)["idle_contacts"] == 0
     lines = report_lines(rep)
     assert any("spatial gate" in line and "K=1" in line for line in lines)
     # without spikes: no gate (the same touches, the spikes and the hot taxel removed)

@@ -51,7 +51,9 @@ def print_check(data, mapping, log) -> dict:
     """Per-class contact counts and the segmentation warnings; returns the check."""
     import sys
 
-    check = data.segmentation_check()
+    from sessions.analysis.evaluation.segmentation_check import segmentation_check
+
+    check = segmentation_check(data)
     counts = data.counts(mapping)
     print(
         f"{check['labelled_touches']} labelled touches from {len(data.sources)} source(s), "

@@ -45,6 +45,8 @@ grouped cross-validation of learning the participant, through ``in_order.in_orde
 ``adaptation_trials`` (labelled recordings as its trials, refit per fold) and ``adaptation_report``
 (its files and terminal lines), and the ``calibration*`` modules (``calibrate``). The data they all read: ``labelled_touches`` (labelled touches of
 recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``),
+``segmentation_check`` (contacts per touch and the warnings of bad segmentation), ``idle`` (the
+frames outside the labelled touches),
 ``sensation_search`` (the ``--sensation auto`` search and the taxel floor) and above both
 ``labelled`` (``load_labelled``: read, choose, segment and label in one call).
 """

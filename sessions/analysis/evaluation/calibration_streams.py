@@ -64,7 +64,7 @@ class StreamCache:
     def idle_seconds(self) -> np.ndarray:
         """``(S,)`` each stream's unlabelled time, s: its frames outside every labelled window (of its
         first part) times the median frame interval."""
-        from sessions.analysis.evaluation.labelled_touches import idle_mask
+        from sessions.analysis.evaluation.idle import idle_mask
 
         out = []
         for s, fr in zip(self.streams, self.frames):
@@ -75,8 +75,8 @@ class StreamCache:
 
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
-        (what ``fit_taxel_floor`` learns from, as ``labelled_touches.idle_frames`` gives them)."""
-        from sessions.analysis.evaluation.labelled_touches import idle_frames
+        (what ``fit_taxel_floor`` learns from, as ``idle.idle_frames`` gives them)."""
+        from sessions.analysis.evaluation.idle import idle_frames
 
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:

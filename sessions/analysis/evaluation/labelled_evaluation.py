@@ -22,6 +22,7 @@ from .folds import grouped_folds, stratified_folds
 from .labelled_touches import LabelledData
 from .results import EvaluationResult, SingleResult
 from .scores import feature_ranges
+from .segmentation_check import segmentation_check
 from .sensation_search import fold_sensation
 
 EPI = "epi-touch"
@@ -45,7 +46,7 @@ def _fold_sensations(data: LabelledData, folds: np.ndarray, overrides, log) -> t
     fold_contacts, rows = {}, []
     for f, params, _report, fold_data in fold_sensation(data, folds, overrides):
         fold_contacts[f] = fold_data.contact_arrays()
-        check = fold_data.segmentation_check()
+        check = segmentation_check(fold_data)
         rows.append(
             {
                 "fold": f,
@@ -95,7 +96,7 @@ def evaluate_labelled(
 
     Args:
         mapping: native label -> evaluated class (None: every native class); ``mapping_text`` says it.
-        check: ``data.segmentation_check()`` (kept in ``result.info``).
+        check: ``segmentation_check(data)`` (kept in ``result.info``).
         dataset: ``"epi-touch"``: the raw-value baselines and the synthetic comparison (``synthetic``).
         cv, n_folds, seed, group_by: the folds (``cv_folds``).
         auto: ``--sensation auto``: chosen again inside each fold (``overrides`` on top), each

@@ -5,7 +5,7 @@
 gate whose contacts match the labelled touches best (``segmentation_score`` over
 ``labelled_touches.build``); ``fold_sensation`` does it inside each fold of a cross-validation on the
 training side only (``training_streams``); ``auto_sensation`` for the commands that read one
-recording. ``learn_floor``: the per-taxel floor the settings ask for (from ``labelled_touches.idle_frames``).
+recording. ``learn_floor``: the per-taxel floor the settings ask for (from ``idle.idle_frames``).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from perception.sensation_settings import SensationParams
 from sessions.sources.kinds import SESSION, recording_kind, session_folder
 from sessions.sources.recorded import Recording, read_recordings
 
-from .labelled_touches import LabelledData, build, idle_frames, idle_mask
+from .idle import idle_frames, idle_mask
+from .labelled_touches import LabelledData, build
 
 
 def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:

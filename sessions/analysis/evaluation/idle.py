@@ -1,0 +1,52 @@
+"""The idle frames of labelled recordings: the frames outside every labelled touch (``idle_mask``),
+read per part (``idle_frames``, what ``fit_taxel_floor`` learns from) or a stream's first frames with
+their idle mask (``first_frames``, what the segmentation check measures)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sessions.sources.kinds import SESSION
+from sessions.sources.recorded import Recording
+
+
+def idle_mask(t: np.ndarray, windows) -> np.ndarray:
+    """Shape ``(T,)`` bool: the frames at times ``t`` outside every labelled window ``(start, end, ...)``."""
+    inside = np.zeros(len(t), bool)
+    for a, b, *_ in windows:
+        inside[np.searchsorted(t, a, "left") : np.searchsorted(t, b, "right")] = True
+    return ~inside
+
+
+def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
+    """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
+    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
+    out: dict[str, list[np.ndarray]] = {}
+    for s in streams:
+        for part in s.parts or (s.part,):
+            if s.reader is not None:
+                _, t, v = s.reader.frame_arrays(part)
+            else:
+                t, v = s.t, s.frames
+            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
+            idle = idle_mask(t, s.windows)
+            if idle.any():
+                out.setdefault(part, []).append(v[idle])
+    return {p: np.concatenate(v) for p, v in out.items()}
+
+
+def first_frames(s: Recording, budget_bytes: int):
+    """Like ``sensation_search.stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
+    at most ``budget_bytes`` of them (a lazily read file reads no more)."""
+    from perception.layout import taxel_layout
+
+    idx = np.flatnonzero(taxel_layout(s.part).taxel)
+    limit = max(1000, budget_bytes // (4 * max(1, len(idx))))
+    if s.reader is None:
+        t, v = s.t[:limit], s.frames[:limit]
+    elif s.kind == SESSION:  # a session's reader reads a part whole
+        _, t, v = s.reader.frame_arrays(s.part)
+    else:
+        _, t, v = s.reader.frame_arrays(s.part, limit)
+    v, t = np.asarray(v[:limit])[:, idx], np.asarray(t[:limit])
+    return v, t, idle_mask(t, s.windows)
