@@ -275,7 +275,7 @@ class Bench:
 
     def fit_floor(self, params, train_groups):
         """``params`` with the taxel floor learnt on the idle frames of the training groups only."""
-        from sessions.analysis.evaluation.sensation_search import learn_floor
+        from sessions.analysis.evaluation.idle import learn_floor
 
         idx = [i for i, s in enumerate(self.streams) if s.group in train_groups]
         if self.cache is not None and hasattr(self.cache, "idle"):
@@ -430,7 +430,7 @@ def raw_baseline(bench: Bench) -> dict:
     """RBF SVM on each labelled touch's mean frame (the project's raw-svm setting), leave one group out."""
     from sessions.analysis.evaluation.baselines import raw_svm_predictions
     from sessions.analysis.evaluation.scores import balanced_accuracy
-    from sessions.analysis.evaluation.sensation_search import stream_arrays
+    from sessions.analysis.evaluation.idle import stream_arrays
 
     X, y, g = [], [], []
     for s in bench.streams:

@@ -156,16 +156,16 @@ def test_adapt_puts_the_setting_flags_on_top_of_each_folds_auto_choice(pair, tmp
     """``evaluate --adapt --sensation auto --max-frames N``: every fold's chosen settings carry the
     flag, as ``evaluate --from --sensation auto`` puts flags on top of its choice (they were dropped)."""
     from sessions import cli
-    from sessions.analysis.evaluation import sensation_search
+    from sessions.analysis.evaluation import idle
 
     used = []
-    real = sensation_search.learn_floor
+    real = idle.learn_floor
 
     def spy(streams, params):
         used.append(params.max_frames)
         return real(streams, params)
 
-    monkeypatch.setattr(sensation_search, "learn_floor", spy)
+    monkeypatch.setattr(idle, "learn_floor", spy)
     args = ["evaluate", "--from", *map(str, pair), "--adapt", "supervised", "--sensation", "auto", "--max-frames", "77"]
     assert cli.main([*args, "--folds", "2", "--threshold", "0.9", "--no-plots", "--out", str(tmp_path / "ad")]) == 0
     assert used[-4:] == [77] * 4, used  # each of two grouped and two stratified folds
@@ -176,7 +176,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     stratified) on that fold's training touches only, never on all data (the held-out participant
     would leak into them); the held-out participant's contacts come from that fold's settings."""
     from sessions import cli
-    from sessions.analysis.evaluation import labelled, sensation_search
+    from sessions.analysis.evaluation import idle, labelled, sensation_search
     from sessions.sources.recorded import read_recordings
 
     a, b = pair
@@ -221,7 +221,7 @@ def test_adapt_chooses_auto_inside_each_fold(pair, tmp_path, monkeypatch):
     with open(out / "trials.csv") as f:
         rows = [r for r in csv.DictReader(f) if r["series"] == "grouped/off" and r["participant"] == "B"]
     alone_a = labelled.load_labelled(
-        [a, b], sensation=sensation_search.learn_floor(read_recordings([a]), real(read_recordings([a]))[0])
+        [a, b], sensation=idle.learn_floor(read_recordings([a]), real(read_recordings([a]))[0])
     )
     every = labelled.load_labelled([a, b], sensation="auto")
     b_without = lambda d: sum(1 for t in d.touches if t.group == "B" and not t.contacts)  # noqa: E731

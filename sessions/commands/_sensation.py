@@ -121,7 +121,7 @@ def sensation_request(args):
 def sensation_for_recording(args, recording, command: str, base=None):
     """``sensation_from_args`` for a command that reads one recording (``import --check``, ``run``,
     ``replay``): ``--sensation auto`` is chosen from ``recording``'s labelled touches and idle
-    frames (``sessions.analysis.evaluation.sensation_search.auto_sensation``; flags on top), with its report lines on
+    frames (``sessions.analysis.evaluation.auto_sensation.auto_sensation``; flags on top), with its report lines on
     stderr; ``recording`` None (a live or simulated source) refuses auto in one line."""
     import sys
 
@@ -136,7 +136,8 @@ def sensation_for_recording(args, recording, command: str, base=None):
             "choose the settings on labelled recordings (train --from REC --sensation auto writes them "
             "into the model file; run --model FILE uses them) or give --sensation FILE"
         )
-    from sessions.analysis.evaluation.sensation_search import auto_sensation, report_lines
+    from sessions.analysis.evaluation.auto_sensation import auto_sensation
+    from sessions.analysis.evaluation.sensation_search import report_lines
 
     params, report = auto_sensation(recording, command=command, overrides=sensation_overrides(args))
     for line in report_lines(report):

@@ -70,7 +70,7 @@ def _check(path: str, allow_unknown: bool, args=None) -> int:
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
     if getattr(params, "needs_floor", False) and params.taxel_floor is None:
         # learnt on the file's idle frames (outside every labelled segment)
-        from sessions.analysis.evaluation.sensation_search import learn_floor
+        from sessions.analysis.evaluation.idle import learn_floor
         from sessions.sources.recorded import read_recordings
 
         params = learn_floor(read_recordings([path]), params)

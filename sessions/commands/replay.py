@@ -82,7 +82,7 @@ def run(args) -> int:
         )
         if getattr(sensation, "needs_floor", False) and sensation.taxel_floor is None:
             # a new floor: learnt on the session's own idle frames (between its trials)
-            from sessions.analysis.evaluation.sensation_search import learn_floor
+            from sessions.analysis.evaluation.idle import learn_floor
             from sessions.sources.recorded import read_recordings
 
             sensation = learn_floor(read_recordings([args.session]), sensation)

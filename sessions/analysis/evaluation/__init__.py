@@ -46,8 +46,9 @@ grouped cross-validation of learning the participant, through ``in_order.in_orde
 (its files and terminal lines), and the ``calibration*`` modules (``calibrate``). The data they all read: ``labelled_touches`` (labelled touches of
 recordings and the contacts assigned to them, for train / evaluate / calibrate ``--from``),
 ``segmentation_check`` (contacts per touch and the warnings of bad segmentation), ``idle`` (the
-frames outside the labelled touches),
-``sensation_search`` (the ``--sensation auto`` search and the taxel floor) and above both
+frames outside the labelled touches and the taxel floor learnt from them),
+``sensation_search`` (the ``--sensation auto`` search and its report lines), ``auto_sensation``
+(the search on one recording, or on a fold's training side only) and above them
 ``labelled`` (``load_labelled``: read, choose, segment and label in one call).
 """
 

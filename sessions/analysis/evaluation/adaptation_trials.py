@@ -11,10 +11,11 @@ import numpy as np
 
 from perception.constants import TOUCH_CLASSES
 
+from .auto_sensation import training_streams
 from .classes import resolve_classes
 from .labelled_touches import LabelledData, build
 from .online_adaptation import InOrderTrial
-from . import sensation_search  # through the module: its choices can be spied on (test_evaluate_folds_raw)
+from . import idle, sensation_search  # through the modules: their choices can be spied on (test_evaluate_folds_raw)
 
 
 def recorded_trials(data: LabelledData, mapping: dict[str, str] | None, *, auto: bool = False, overrides=None):
@@ -40,11 +41,9 @@ def recorded_trials(data: LabelledData, mapping: dict[str, str] | None, *, auto:
         def refit(train):
             touch_train = np.zeros(len(data.touches), bool)
             touch_train[np.flatnonzero(kept)[np.asarray(train, bool)]] = True
-            side = sensation_search.training_streams(data.streams, touch_train)
+            side = training_streams(data.streams, touch_train)
             params = sensation_search.choose_sensation(side)[0] if auto else replace(data.sensation, taxel_floor=None)
-            return trials_of(
-                build(data.streams, sensation_search.learn_floor(side, params.updated(**(overrides or {}))))
-            )
+            return trials_of(build(data.streams, idle.learn_floor(side, params.updated(**(overrides or {})))))
 
     return trials_of(data), refit
 

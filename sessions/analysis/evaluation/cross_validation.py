@@ -101,7 +101,7 @@ def evaluate(
         touch_group: shape ``(N,)`` group (participant) of each touch, for the repeated in-order
             protocol's streams (default: one group). Touches are in recorded order (index order).
         fold_contacts: fold -> ``(contact_X, contact_touch)`` segmented with that fold's own settings
-            (``--sensation auto`` chosen on its training touches, ``sensation_search.fold_sensation``); that fold
+            (``--sensation auto`` chosen on its training touches, ``auto_sensation.fold_sensation``); that fold
             trains and tests on them instead of ``contact_X`` / ``contact_touch``.
         raw_description: the ``raw-svm`` row's description (what one raw unit is).
         covariance: the class covariance estimator of every Gaussian (``perception.model.COVARIANCES``);

@@ -1,11 +1,14 @@
 """The idle frames of labelled recordings: the frames outside every labelled touch (``idle_mask``),
-read per part (``idle_frames``, what ``fit_taxel_floor`` learns from) or a stream's first frames with
-their idle mask (``first_frames``, what the segmentation check measures)."""
+read per part (``idle_frames``) and the taxel floor learnt from them (``learn_floor``), or a
+stream's first frames with their idle mask (``full_arrays`` / ``stream_arrays``, what ``--sensation
+auto`` measures; ``first_frames``, what the segmentation check measures)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from perception.errors import BadInputError
+from perception.sensation_settings import SensationParams
 from sessions.sources.kinds import SESSION
 from sessions.sources.recorded import Recording
 
@@ -36,7 +39,7 @@ def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.
 
 
 def first_frames(s: Recording, budget_bytes: int):
-    """Like ``sensation_search.stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
+    """Like ``stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
     at most ``budget_bytes`` of them (a lazily read file reads no more)."""
     from perception.layout import taxel_layout
 
@@ -50,3 +53,40 @@ def first_frames(s: Recording, budget_bytes: int):
         _, t, v = s.reader.frame_arrays(s.part, limit)
     v, t = np.asarray(v[:limit])[:, idx], np.asarray(t[:limit])
     return v, t, idle_mask(t, s.windows)
+
+
+def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:
+    """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
+    when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
+    In cross-validation give the training groups' streams only."""
+    from perception.frame_filters import fit_taxel_floor
+
+    if not params.needs_floor or params.taxel_floor is not None:
+        return params
+    idle = idle_frames(streams)
+    parts = {p for s in streams for p in (s.parts or (s.part,))}
+    missing = sorted(parts - set(idle))
+    if missing:
+        raise BadInputError(
+            f"the taxel floor (--floor-quantile / --hot-fraction) is learnt from idle frames, and "
+            f"{', '.join(missing)} has none outside the labelled touches"
+        )
+    return fit_taxel_floor(params, idle)
+
+
+def full_arrays(s: Recording, limit: int = 200_000):
+    """(frames (T, n) of every port value, t, idle mask) of a stream's first part, first ``limit`` frames."""
+    if s.reader is not None:
+        _, t, v = s.reader.frame_arrays(s.part)
+    else:
+        t, v = s.t, s.frames
+    v, t = np.asarray(v[:limit]), np.asarray(t[:limit])
+    return v, t, idle_mask(t, s.windows)
+
+
+def stream_arrays(s: Recording, limit: int = 200_000):
+    """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
+    from perception.layout import taxel_layout
+
+    v, t, idle = full_arrays(s, limit)
+    return v[:, np.flatnonzero(taxel_layout(s.part).taxel)], t, idle

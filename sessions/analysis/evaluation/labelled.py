@@ -1,6 +1,6 @@
 """Reading, segmenting and labelling recordings in one call: the entry point of ``train --from`` and
 ``evaluate --from`` (docs/CALIBRATION.md). Above both of its halves: ``labelled_touches`` (touches
-and their contacts) and ``sensation_search`` (``--sensation auto`` and the taxel floor).
+and their contacts), ``sensation_search`` (``--sensation auto``) and ``idle`` (the taxel floor).
 """
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ from perception.sensation_settings import SensationParams
 from sessions.sources.recorded import read_recordings
 
 from .labelled_touches import LabelledData, build, default_sensation
-from .sensation_search import choose_sensation, learn_floor
+from .idle import learn_floor
+from .sensation_search import choose_sensation
 
 
 def load_labelled(

@@ -15,6 +15,7 @@ from perception.constants import FEATURES, PAPER_FEATURE_SETS, PAPER_FEATURES, P
 from perception.errors import ConfigError
 from sessions.sources.formats import epi_touch as epi
 
+from .auto_sensation import fold_sensation
 from .baselines import BASELINES
 from .classes import resolve_classes
 from .cross_validation import evaluate
@@ -23,7 +24,6 @@ from .labelled_touches import LabelledData
 from .results import EvaluationResult, SingleResult
 from .scores import feature_ranges
 from .segmentation_check import segmentation_check
-from .sensation_search import fold_sensation
 
 EPI = "epi-touch"
 
