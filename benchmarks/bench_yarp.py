@@ -181,7 +181,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3000)
     args = ap.parse_args()
-    from sessions.sources.yarp_source import bindings_available
+    from sessions.yarp.bindings import bindings_available
     from tests.fixtures.yarp_server import YarpServer
 
     out: dict = {"values_per_frame": 768, "skin_rate_hz": SKIN_RATE_HZ}

@@ -583,7 +583,7 @@ def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
 @pytest.fixture
 def yarp_server():
     from fixtures.yarp_server import YarpServer, yarp_bin
-    from sessions.sources.yarp_source import bindings_available
+    from sessions.yarp.bindings import bindings_available
 
     ok, why = bindings_available()
     if not ok or yarp_bin("yarpserver") is None:

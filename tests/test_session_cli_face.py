@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def server():
-    from sessions.sources.yarp_source import bindings_available
+    from sessions.yarp.bindings import bindings_available
 
     ok, why = bindings_available()
     if not (ok and yarp_bin("yarpserver")):

@@ -23,7 +23,7 @@ TORSO = "/icub/skin/torso_comp"
 
 
 def _yarp_missing_reason():
-    from sessions.sources.yarp_source import bindings_available
+    from sessions.yarp.bindings import bindings_available
 
     ok, why = bindings_available()
     if not ok:

@@ -12,7 +12,7 @@ from tests.fixtures.cli import PATIENCE_S
 
 @pytest.fixture(scope="module")
 def server():
-    from sessions.sources.yarp_source import bindings_available
+    from sessions.yarp.bindings import bindings_available
 
     ok, why = bindings_available()
     reason = None if ok and yarp_bin("yarpserver") else f"real YARP not available ({why})"

@@ -93,10 +93,10 @@ class _YarpOutlet:
 
     def __init__(self, spec: str, yarp_server: str | None = None, array: str | None = None) -> None:
         from perception.errors import ConfigError
-        from sessions.sources.yarp_source import bindings_available, is_skin_port, resolve_ports
+        from sessions.yarp.bindings import bindings_available
         from sessions.yarp.client import query_port
         from sessions.yarp.config import find_name_server
-        from sessions.yarp.ports import part_from_port
+        from sessions.yarp.ports import is_skin_port, part_from_port, resolve_ports
 
         ok, why = bindings_available()
         if not ok:

@@ -34,7 +34,7 @@ def live_source_config(
             raise ConfigError("--source lsl:<name> needs the LSL stream name")
         return {"kind": "lsl", "name": rest, "parts": list(lsl_parts) if lsl_parts else None, "realtime": True}
     if kind == "yarp":
-        from sessions.sources.yarp_source import is_skin_port, resolve_ports
+        from sessions.yarp.ports import is_skin_port, resolve_ports
 
         ports = resolve_ports(rest, arrays=arrays)
         cfg = {"kind": "yarp", "ports": ports, "yarp_server": yarp_server, "backend": yarp_backend, "realtime": True}

@@ -36,65 +36,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.constants import SKIN_PART_SIZES, SKIN_RATE_HZ
+from perception.constants import SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
 from perception.layout import part_size
 from sessions.sources.base import IDLE_POLL_S, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import NameServer, find_name_server
-from sessions.yarp.ports import part_from_port, skin_port
-from sessions.yarp.bindings import open_port
+from sessions.yarp.ports import part_from_port, resolve_ports
+from sessions.yarp.bindings import bindings_available, open_port
 
 _instance = itertools.count()
-
-
-def bindings_available() -> tuple[bool, str]:
-    """``(True, version)`` when the official YARP bindings import, else ``(False, reason)``."""
-    from sessions.yarp.bindings import import_yarp
-
-    try:
-        yarp = import_yarp()
-    except Exception as exc:  # ImportError, or an OSError for a missing libACE
-        return False, f"{type(exc).__name__}: {exc}"
-    return True, str(getattr(yarp, "__version__", "")) or "yarp"
-
-
-def is_skin_port(port: str) -> bool:
-    """True for an iCub skin port (or bare part name) ``part_from_port`` knows."""
-    try:
-        part_from_port(port)
-    except ConfigError:
-        return False
-    return True
-
-
-def resolve_ports(spec: str | Sequence[str], robot: str = "icub", arrays: Sequence[str] = ()) -> list[str]:
-    """``"/icub/skin/left_arm_comp,torso"`` -> full port names (a bare part name -> its ``_comp`` port).
-
-    ``arrays``: the registered arrays (``perception.layout``) carried by the ports that are not iCub
-    skin ports, one each, in order; without them every port must be an iCub skin port."""
-    items = spec.split(",") if isinstance(spec, str) else list(spec)
-    ports = []
-    for item in (s.strip() for s in items):
-        if not item:
-            continue
-        ports.append(skin_port(item, robot) if item in SKIN_PART_SIZES else item)
-        if not arrays:
-            part_from_port(ports[-1])  # validates
-    if not ports:
-        raise ConfigError("no YARP skin port given (e.g. yarp:/icub/skin/left_arm_comp)")
-    if arrays:
-        others = [p for p in ports if not is_skin_port(p)]
-        if len(others) != len(arrays):
-            raise ConfigError(
-                f"--layout gives {len(arrays)} array(s) for {len(others)} port(s) that are not iCub "
-                f"skin ports ({', '.join(others) or 'none'}); give one port per array"
-            )
-        for p in others:
-            if not p.startswith("/") or any(c.isspace() for c in p):
-                raise ConfigError(f"not a YARP port name: {p!r} (e.g. /myrobot/tactile)")
-    return ports
 
 
 @dataclass

@@ -67,3 +67,12 @@ def open_port(port, name: str, attempts: int = 5) -> bool:
         if port.open(contact, True):
             return True
     return False
+
+
+def bindings_available() -> tuple[bool, str]:
+    """``(True, version)`` when the official YARP bindings import, else ``(False, reason)``."""
+    try:
+        yarp = import_yarp()
+    except Exception as exc:  # ImportError, or an OSError for a missing libACE
+        return False, f"{type(exc).__name__}: {exc}"
+    return True, str(getattr(yarp, "__version__", "")) or "yarp"
