@@ -15,8 +15,6 @@ per event. Log texts come from the recorder (``texts``), the same words as the M
 
 from __future__ import annotations
 
-import errno
-import os
 from datetime import timedelta
 from pathlib import Path
 from typing import Any, Callable
@@ -50,6 +48,7 @@ from .rerun_stream import (
     WRITE_FOOTER,
     RowLogger,
     ViewerRelay,
+    flush_file,
     probe_fast_log,
 )
 from .json_encoding import jsonable
@@ -63,22 +62,6 @@ _LEVELS = {
 }
 #: Shift of a trial's first posterior point after the clear at its start (so the clear cannot hide it), s.
 _AFTER_CLEAR_S = 1e-3
-
-
-#: A flush of the .rrd waits in slices of this many seconds, looking between them whether the file's
-#: disk is full (``_flush``); only how soon a full disk is seen depends on it, never the outcome.
-_FLUSH_SLICE_S = 0.5
-
-
-def _disk_full(path: Path) -> bool:
-    """True when the file system holding ``path`` has not one free block left (for this user: root
-    may use the blocks reserved for it). A write that runs out of space fills it to the last block
-    before failing, so a writer stopped by a full disk leaves it at zero."""
-    try:
-        st = os.statvfs(path.parent)
-    except OSError:
-        return False
-    return (st.f_bfree if os.geteuid() == 0 else st.f_bavail) == 0
 
 
 # --- the sink -----------------------------------------------------------------------------------
@@ -428,34 +411,14 @@ class RerunSink:
         self._log_event(times, [("/annotations", R.text_log(text, _LEVELS[level]))])
 
     # -- lifecycle ------------------------------------------------------------------------------
-    def _flush(self, timeout_s: float) -> None:
-        """``rec.flush`` waiting at most ``timeout_s`` in all; ``OSError(ENOSPC)`` as soon as the
-        .rrd's disk is found full while it waits. The SDK's file writer stops at a full disk, and a
-        flush of its sink then waits out its whole timeout (rerun-sdk 0.41) and raises a bare
-        ``RuntimeError``: 30 s at the next trial's checkpoint and 60 s more at close, before the
-        MCAP side reported the full disk (a loaded machine, where the SDK's writer thread is the
-        first to reach the end of the disk)."""
-        waited = 0.0
-        while True:
-            step = min(_FLUSH_SLICE_S, timeout_s - waited)
-            try:
-                self.rec.flush(timeout_sec=step)
-                return
-            except RuntimeError:
-                waited += step
-                if _disk_full(self.path):
-                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path)) from None
-                if waited >= timeout_s:
-                    raise
-
     def checkpoint(self) -> None:
         """Wait until the file has everything sent so far (a trial boundary)."""
-        self._flush(30.0)
+        flush_file(self.rec, self.path, 30.0)
         if self._viewer is not None:
             self._viewer.submit(lambda rec: rec.flush(timeout_sec=0.0))
 
     def close(self) -> None:
-        self._flush(60.0)
+        flush_file(self.rec, self.path, 60.0)
         self.rec.disconnect()
         if self._viewer is not None:
             self._viewer.close()

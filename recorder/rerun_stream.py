@@ -14,6 +14,8 @@ owns *how* it is sent:
   (``rr.Tensor.columns`` cannot batch).
 * ``ViewerRelay``: a second stream (same recording id) to a live viewer, fed by a worker thread
   through a bounded queue that drops (and counts) when the viewer is down or slow.
+* ``flush_file``: a flush of the file that sees a full disk (``OSError(ENOSPC)``) within half a
+  second instead of waiting out the SDK's timeout.
 * ``finalize_rrd``: compaction of the closed file (``rerun rrd optimize``), which adds the footer
   the stream is written without (``WRITE_FOOTER``).
 
@@ -24,6 +26,8 @@ here, spread over the following frames by the recorder (``SessionRecorder._run_d
 
 from __future__ import annotations
 
+import errno
+import os
 import queue
 import threading
 import time
@@ -188,6 +192,43 @@ def tensor_column(batch: np.ndarray, dim_names: tuple[str, ...]) -> rr.Component
     buf = pa.Array.from_buffers(ut, n, [None, type_ids, value_offsets], children=children)
     data = pa.StructArray.from_arrays([shape_arr, names_arr, buf], fields=list(st))
     return rr.ComponentColumn(rr.Tensor.descriptor_data(), ArrowBatch(data))
+
+
+#: A flush of the .rrd waits in slices of this many seconds, looking between them whether the file's
+#: disk is full (``flush_file``); only how soon a full disk is seen depends on it, never the outcome.
+_FLUSH_SLICE_S = 0.5
+
+
+def _disk_full(path: Path) -> bool:
+    """True when the file system holding ``path`` has not one free block left (for this user: root
+    may use the blocks reserved for it). A write that runs out of space fills it to the last block
+    before failing, so a writer stopped by a full disk leaves it at zero."""
+    try:
+        st = os.statvfs(path.parent)
+    except OSError:
+        return False
+    return (st.f_bfree if os.geteuid() == 0 else st.f_bavail) == 0
+
+
+def flush_file(rec: rr.RecordingStream, path: Path, timeout_s: float) -> None:
+    """``rec.flush`` waiting at most ``timeout_s`` in all; ``OSError(ENOSPC)`` as soon as the
+    .rrd's disk (``path``) is found full while it waits. The SDK's file writer stops at a full disk, and a
+    flush of its sink then waits out its whole timeout (rerun-sdk 0.41) and raises a bare
+    ``RuntimeError``: 30 s at the next trial's checkpoint and 60 s more at close, before the
+    MCAP side reported the full disk (a loaded machine, where the SDK's writer thread is the
+    first to reach the end of the disk)."""
+    waited = 0.0
+    while True:
+        step = min(_FLUSH_SLICE_S, timeout_s - waited)
+        try:
+            rec.flush(timeout_sec=step)
+            return
+        except RuntimeError:
+            waited += step
+            if _disk_full(path):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from None
+            if waited >= timeout_s:
+                raise
 
 
 class ViewerRelay:
