@@ -79,7 +79,7 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
     assert [o["held_out"] for o in out["outer_folds"]] == [[p] for p in PARTICIPANTS]
     # progress goes to stderr, never into the JSON
     assert "final" in r.stderr
-    # the report: every candidate tried (3 per search: 3 outer + 1 final) and, where a search's winning
+    # the report: every candidate tried (3 per study, 2 studies pooled per search: 3 outer + 1 final) and, where a search's winning
     # model was drawn by no candidate with those settings, that pair (chosen, model_from set), the
     # estimate, the plot
     import csv
@@ -87,7 +87,7 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
     with open(report / "candidates.csv") as f:
         rows = list(csv.DictReader(f))
     derived = [r for r in rows if r["model_from"] != ""]
-    assert len(rows) == 4 * 3 + len(derived) and len(derived) <= 4
+    assert len(rows) == 4 * 3 * 2 + len(derived) and len(derived) <= 4
     assert all(r["chosen"] == "True" for r in derived)
     assert sum(r["chosen"] == "True" for r in rows) == 4
     assert (report / "candidates.png").stat().st_size > 0 and (report / "nested.csv").exists()
@@ -433,3 +433,54 @@ def test_a_search_whose_candidates_all_fail_says_why_and_when_more_would_help(re
     assert "no candidate could be scored" in message and "no contact for any touch" in message
     assert ("--candidates 20 or more" in message) is hint and (f"first {TPE_STARTUP}" in message) is hint
     assert n_trials <= TPE_STARTUP if hint else n_trials > TPE_STARTUP
+
+
+def test_a_search_pools_independent_studies_before_the_choice(recordings):
+    """A search pools ``SEARCH_RESTARTS`` TPE studies: the first is the single study of its seed
+    (the same candidates), the second the study seeded ``seed + RESTART_SEED_STEP``, numbered after
+    the first; the selection rule chooses over the pooled candidates (one study's proposals moved
+    grid-touch-dev's nested estimate by 15 points from seed to seed; docs/CALIBRATION.md)."""
+    from sessions.analysis.evaluation.calibration import (
+        RESTART_SEED_STEP,
+        SEARCH_RESTARTS,
+        calibrate,
+        model_scores,
+        search,
+    )
+    from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE, choose, inner_folds
+    from sessions.analysis.evaluation.calibration_space import SearchSpace
+    from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
+
+    assert SEARCH_RESTARTS == 2
+    cache = StreamCache(_streams(recordings))
+    touches = Touches.of(cache.streams, None, idle_s=cache.idle_seconds())
+    space = SearchSpace.from_data(
+        cache.frames, [s.windows for s in cache.streams], default_sensation(cache.streams), None, None
+    )
+    units = touches.group != "p3"
+    kw = dict(label="t", n_trials=4, thresholds=(0.9,), max_contacts=20)
+    one = search(cache, touches, space, units, seed=5, restarts=1, **kw)
+    other = search(cache, touches, space, units, seed=5 + RESTART_SEED_STEP, restarts=1, **kw)
+    both = search(cache, touches, space, units, seed=5, **kw)
+
+    def drawn(res):
+        return [c for c in res.candidates if c.model_from is None]
+
+    assert [c.number for c in drawn(both)] == list(range(8))
+    assert [c.params for c in drawn(both)] == [c.params for c in drawn(one) + drawn(other)]
+    assert [c.match for c in drawn(both)] == [c.match for c in drawn(one) + drawn(other)]
+    pooled = drawn(one) + drawn(other)
+    for c in pooled:
+        c.eligible, c.model_scores = False, None
+    folds, _ = inner_folds(touches, units, 5, 5)
+    streams = sorted(set(touches.stream[units].tolist()))
+    src, fs, cov = choose(
+        pooled, DEFAULT_TOLERANCE, lambda s: model_scores(cache, touches, space, units, streams, folds, s)
+    )
+    c = both.chosen
+    assert (c.sensation, c.feature_set, c.covariance) == (src.sensation, fs, cov)
+    # calibrate's searches are such searches: 2 x --candidates drawn in each, the setting reported
+    result = calibrate(cache.streams, n_trials=3, seed=1, cache=cache)
+    assert result.settings["restarts"] == 2
+    assert all(len(drawn(s)) == 6 for s in result.searches + [result.final])

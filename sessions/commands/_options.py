@@ -416,7 +416,7 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
             type=at_least(1),
             default=50,
             metavar="N",
-            help="candidates per search (each outer fold's and the final one; default 50)",
+            help="candidates per study: each search (each outer fold's and the final one) pools 2 studies (default 50 each)",
         )
         add_threshold_argument(parser, "of the live protocol (default 0.9)")
         parser.add_argument(

@@ -69,6 +69,14 @@ from .calibration_streams import StreamCache, Touches, fitted, segmented
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.9,)
 #: Candidates Optuna's TPE sampler draws at random before it models the scores (Optuna's default).
 TPE_STARTUP = 10
+#: Independent TPE studies (restart r seeded ``seed + RESTART_SEED_STEP * r``) of ``n_trials`` each
+#: that one search pools before the selection rule. The choice is the best of many noisy inner
+#: scores, so which candidates one study happens to propose moves the nested estimate by 15 points
+#: from seed to seed; two studies pooled raised grid-touch-dev's mean over calibrate seeds 0-9 and
+#: kept the realistic arrays', where one study of twice the candidates did not (docs/CALIBRATION.md,
+#: "Search restarts"). Restart 0 is the single study of before (same seed, same candidates).
+SEARCH_RESTARTS = 2
+RESTART_SEED_STEP = 1000
 
 
 @dataclass(eq=False)
@@ -93,11 +101,15 @@ def search(
     max_contacts: int,
     n_folds: int = 5,
     tolerance: float = DEFAULT_TOLERANCE,
+    restarts: int = SEARCH_RESTARTS,
     progress: Callable[[], None] | None = None,
 ) -> SearchResult:
-    """One search (Optuna, multi-objective TPE, ``seed``) scored on the touches ``units`` only (bool (N,)):
-    their streams are segmented, the fitted state learnt from those streams' idle frames, and the live
-    accuracy measured by ``inner_folds`` over those touches."""
+    """One search scored on the touches ``units`` only (bool (N,)): their streams are segmented, the
+    fitted state learnt from those streams' idle frames, and the live accuracy measured by
+    ``inner_folds`` over those touches. ``restarts`` Optuna studies (multi-objective TPE; restart r
+    seeded ``seed + RESTART_SEED_STEP * r``) of ``n_trials`` candidates each are pooled (restart r's
+    candidates numbered from ``r * n_trials``, in that order) before ``choose`` (``SEARCH_RESTARTS``
+    says why)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -105,7 +117,7 @@ def search(
     folds, fold_kind = inner_folds(touches, units, n_folds, seed)
     candidates: list[Candidate] = []
 
-    def objective(trial) -> tuple[float, float]:
+    def objective(trial, first: int) -> tuple[float, float]:
         t0 = time.perf_counter()
         params = space.suggest(trial)
         sens, fs, cov = None, str(params.get("feature_set", "both")), params.get("covariance")
@@ -124,16 +136,22 @@ def search(
             error = ""
         except (ConfigError, BadInputError, np.linalg.LinAlgError) as exc:
             match, live, error = {"match": -math.inf}, {}, str(exc).splitlines()[0]
-        c = Candidate(label, trial.number, dict(params), sens, fs, cov, match, live, time.perf_counter() - t0, error)
+        c = Candidate(
+            label, first + trial.number, dict(params), sens, fs, cov, match, live, time.perf_counter() - t0, error
+        )
         candidates.append(c)
         if progress:
             progress()
         acc = c.accuracy
         return (c.match["match"] if np.isfinite(c.match["match"]) else -10.0, acc if np.isfinite(acc) else 0.0)
 
-    sampler = optuna.samplers.TPESampler(seed=int(seed), n_startup_trials=TPE_STARTUP)
-    study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
-    study.optimize(objective, n_trials=int(n_trials), catch=())
+    if int(restarts) < 1:
+        raise ConfigError(f"calibrate: restarts must be >= 1, got {restarts}")
+    for r in range(int(restarts)):
+        sampler = optuna.samplers.TPESampler(seed=int(seed) + RESTART_SEED_STEP * r, n_startup_trials=TPE_STARTUP)
+        study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
+        first = r * int(n_trials)
+        study.optimize(lambda trial, first=first: objective(trial, first), n_trials=int(n_trials), catch=())
     scored = lambda sens: model_scores(cache, touches, space, units, streams, folds, sens)  # noqa: E731
     try:
         source, fs, cov = choose(candidates, tolerance, scored)
@@ -267,7 +285,8 @@ def _search_task(shared, units: np.ndarray, label: str, seed: int, opts: dict, p
     cache, touches, space = shared
     cache = cache.cache() if isinstance(cache, StreamSource) else cache
     m0, h0 = cache.misses, cache.hits
-    cb = progress(label if label != "final" else "final: all groups", opts["n_trials"]) if progress else None
+    total = opts["n_trials"] * opts.get("restarts", SEARCH_RESTARTS)
+    cb = progress(label if label != "final" else "final: all groups", total) if progress else None
     res = search(cache, touches, space, units, label=label, seed=seed, progress=cb, **opts)
     return res, cache.misses - m0, cache.hits - h0
 
@@ -337,6 +356,7 @@ def calibrate(
     max_contacts: int = DEFAULT_MAX_CONTACTS_PER_TRIAL,
     n_folds: int = 5,
     tolerance: float = DEFAULT_TOLERANCE,
+    restarts: int = SEARCH_RESTARTS,
     feature_sets=None,
     covariances=None,
     base: SensationParams | None = None,
@@ -351,7 +371,8 @@ def calibrate(
 
     Args:
         mapping: native label -> touch class (None: the labels are the classes).
-        n_trials: candidates per search (each outer fold's and the final one).
+        n_trials: candidates per study; a search (each outer fold's and the final one) pools
+            ``restarts`` studies (``SEARCH_RESTARTS``), so ``restarts * n_trials`` candidates.
         seed: seed of the samplers (outer fold f: ``seed + 1 + f``; final: ``seed``) and stratified folds.
         thresholds: belief thresholds of the live protocol (scores and estimate).
         n_folds: stratified folds where there are no groups (outer and inner).
@@ -412,6 +433,7 @@ def calibrate(
         "max_contacts": max_contacts,
         "n_folds": n_folds,
         "tolerance": tolerance,
+        "restarts": int(restarts),
     }
     tasks = [
         Task(
@@ -463,6 +485,7 @@ def calibrate(
         "trials_per_search": int(n_trials),
         "seed": int(seed),
         "sampler": "optuna TPESampler (multi-objective)",
+        "restarts": int(restarts),
         "outer": outer_kind,
         "tolerance": float(tolerance),
         "max_contacts": int(max_contacts),
