@@ -20,7 +20,9 @@ match of the search are eligible; on each of their segmentations every model the
 over every contact of the inner held-out touches (``model_scores``, ``selection.choose_model`` on the
 search's inner folds), and the best (segmentation, model) pair wins (ties: the earlier candidate,
 then fewer features, then ml). Optuna's multi-objective TPE sampler (fixed seed) proposes the
-candidates, maximising (match, live accuracy) together. A candidate carries one model drawn with
+candidates, maximising (match, live accuracy) together; a search pools ``SEARCH_RESTARTS``
+independent studies (different seeds) before the choice, which one study's proposals made swing
+from seed to seed. A candidate carries one model drawn with
 its settings and its live accuracy rests on a few dozen trials: chosen by it, the outer folds'
 picks on the realistic arrays ranged over five feature sets and the nested estimate lost 8.6 points
 to the best setting set by hand; every model on the same segmentations, scored on every contact,
