@@ -4,12 +4,15 @@ Optuna's TPE sampler proposes trial n from the trials before it only, so the fir
 search of M > N candidates are the candidates of a search of N (same seed): one long search per
 outer fold gives every shorter budget. This runs, for each outer fold (leave one group out, as
 ``calibrate``), one search of ``--max`` candidates with calibrate's seed (``--seed`` + 1 + fold) and
-``--restarts`` more searches of ``--candidates`` each with other seeds (+ 1000 r), then applies the
+``--restarts`` more studies of ``--candidates`` each with other seeds (+ 1000 r; every search here
+one study, ``restarts=1``, pooled by this script), then applies the
 selection rule (``calibration_scores.choose``; the models' inner scores computed once per
 segmentation and shared) to:
 
 - ``cN``: the first N candidates of calibrate's search (N in ``--budgets``; ``c<candidates>`` is
-  calibrate's own choice, checked against ``calibrate`` by ``--check``);
+  one-study calibrate's choice; with ``--restarts 1``, ``r2x<candidates>`` is calibrate's current
+  choice (``SEARCH_RESTARTS`` = 2; grid-touch-dev at 40, seed 0: 81.7 and 73.7 %, calibrate's
+  estimates before and after the restarts);
 - ``rKxN``: K independent searches of N = ``--candidates`` pooled before the choice (cost K x);
   ``rKx(N/K)``: their first N / K candidates each, pooled (the cost of one search of N);
 - ``cN@tT``: the first N with the match tolerance T (``--tolerances``);
@@ -142,7 +145,7 @@ def main(argv=None) -> int:
         for r in range(a.restarts + 1):
             n = a.max if r == 0 else a.candidates
             res = cal.search(cache, touches, space, units, label=f"outer {f} r{r}", n_trials=n,
-                             seed=a.seed + 1 + int(f) + 1000 * r, **opts)  # fmt: skip
+                             seed=a.seed + 1 + int(f) + cal.RESTART_SEED_STEP * r, restarts=1, **opts)  # fmt: skip
             runs.append([c for c in res.candidates if c.model_from is None])
             print(f"fold {f} search {r}: {n} candidates, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         memo: dict = {}
