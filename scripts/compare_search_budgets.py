@@ -46,11 +46,10 @@ from sessions.analysis.evaluation.calibration_scores import (
     inner_folds,
     live_summary,
     pool,
-    split_trials,
 )
 from sessions.analysis.evaluation.calibration_scores import choose as pair_rule
 from sessions.analysis.evaluation.calibration_space import SearchSpace
-from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches, fitted, segmented
+from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
 from sessions.analysis.evaluation.labelled_touches import default_sensation
 from sessions.commands._labelled import label_mapping
 from sessions.sources.recorded import read_recordings
@@ -175,15 +174,14 @@ def main(argv=None) -> int:
             pooled = [c for run in [runs[0]] + runs[1:k] for c in run[:part]]
             picks.setdefault(f"r{k}x{part}", []).append(pick(pooled, DEFAULT_TOLERANCE))
     out: dict = {"sources": a.sources, "candidates": a.candidates, "max": a.max, "seed": a.seed, "variants": {}}
-    every = sorted(set(touches.stream.tolist()))
     for name, chosen in picks.items():
         parts, folds = [], []
         for f, (src, fs, cov) in zip(np.unique(outer_fold), chosen):
             test = outer_fold == f
-            train = ~test
-            sens = fitted(src.sensation, cache, sorted(set(touches.stream[train].tolist())))
-            X, owner, _, _ = segmented(cache, touches, every, sens)
-            parts.append(split_trials(X, owner, touches, train, test, fs, cov, THRESHOLDS, opts["max_contacts"]))
+            rep, _, _ = cal.held_out_trials(
+                cache, touches, ~test, test, src.sensation, fs, cov, THRESHOLDS, opts["max_contacts"]
+            )
+            parts.append(rep)
             folds.append({"candidate": src.number, "search": src.search, "model": f"{fs}/{cov}"})
         out["variants"][name] = {"nested": live_summary(pool(parts), THRESHOLDS), "outer_folds": folds}
     out["seconds"] = time.perf_counter() - t0

@@ -32,8 +32,8 @@ import numpy as np
 
 import sessions.analysis.evaluation.calibration as cal
 from sessions.analysis.evaluation.calibration_scores import choose as pair_rule
-from sessions.analysis.evaluation.calibration_scores import live_summary, pool, split_trials
-from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches, fitted, segmented
+from sessions.analysis.evaluation.calibration_scores import live_summary, pool
+from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
 from sessions.commands._labelled import label_mapping
 from sessions.sources.recorded import read_recordings
 
@@ -102,11 +102,8 @@ def main(argv=None) -> int:
         for f, res in zip(np.unique(outer_fold), result.searches):
             src, fs, cov = _records[res.label]["picks"][name]
             test = outer_fold == f
-            train = ~test
-            sens = fitted(src.sensation, cache, sorted(set(touches.stream[train].tolist())))
-            X, owner, _, _ = segmented(cache, touches, sorted(set(touches.stream.tolist())), sens)
-            rep = split_trials(
-                X, owner, touches, train, test, fs, cov, result.thresholds, result.settings["max_contacts"]
+            rep, _, _ = cal.held_out_trials(
+                cache, touches, ~test, test, src.sensation, fs, cov, result.thresholds, result.settings["max_contacts"]
             )
             parts.append(rep)
             inner = dict(_records[res.label]["scores"].get(src.sensation, []))

@@ -222,6 +222,28 @@ def _inner_live(X, owner, touches: Touches, units, folds, feature_set, covarianc
     return live_summary(pool(parts), thresholds)
 
 
+def held_out_trials(
+    cache: StreamCache,
+    touches: Touches,
+    train: np.ndarray,
+    test: np.ndarray,
+    sensation: SensationParams,
+    feature_set: str,
+    covariance: str | None,
+    thresholds,
+    max_contacts: int,
+):
+    """One choice tested as the outer loop tests it: ``sensation``'s fitted state (the taxel floor)
+    learnt on the streams of the ``train`` touches only, the streams of ``train | test`` segmented
+    with it, the model fitted on ``train`` and run live in order on ``test`` (bool (N,) each).
+    Returns ``(split_trials report, per-touch contact counts (N,), outside contacts per stream)``."""
+    sens = fitted(sensation, cache, sorted(set(touches.stream[train].tolist())))
+    every = sorted(set(touches.stream[train | test].tolist()))
+    X, owner, counts, outside = segmented(cache, touches, every, sens)
+    rep = split_trials(X, owner, touches, train, test, feature_set, covariance, thresholds, max_contacts)
+    return rep, counts, outside
+
+
 def with_model(
     source: Candidate,
     feature_set: str,
@@ -459,11 +481,9 @@ def calibrate(
         label = res.label
         searches.append(res)
         c = res.chosen
-        train_streams = sorted(set(touches.stream[train].tolist()))
-        sens = fitted(c.sensation, cache, train_streams)  # learnt on the training groups only
-        every = sorted(set(touches.stream[train | test].tolist()))
-        X, owner, counts, outside = segmented(cache, touches, every, sens)
-        rep = split_trials(X, owner, touches, train, test, c.feature_set, c.covariance, thresholds, max_contacts)
+        rep, counts, outside = held_out_trials(
+            cache, touches, train, test, c.sensation, c.feature_set, c.covariance, thresholds, max_contacts
+        )
         parts.append(rep)
         test_streams = sorted(set(touches.stream[test].tolist()))
         outer.append(
