@@ -161,9 +161,9 @@ def search(
         if n_trials > TPE_STARTUP:
             raise
         raise ConfigError(
-            f"{exc}; {label}: all {n_trials} candidates were drawn at random over the data's ranges "
-            f"(Optuna TPE's first {TPE_STARTUP} are its random start-up), so give calibrate more than "
-            f"{TPE_STARTUP} (--candidates 20 or more)"
+            f"{exc}; {label}: all {len(candidates)} candidates ({restarts} studies of {n_trials}) were drawn "
+            f"at random over the data's ranges (each Optuna TPE study's first {TPE_STARTUP} are its random "
+            f"start-up), so give calibrate more than {TPE_STARTUP} (--candidates 20 or more)"
         ) from None
     chosen = with_model(source, fs, cov, cache, touches, units, streams, folds, thresholds, max_contacts)
     chosen.chosen = True
