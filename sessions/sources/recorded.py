@@ -39,6 +39,8 @@ from .formats.validation import make_recording
 from .kinds import DUMPER, DUMPER_SET, IMPORT, MISSING, SESSION, recording_kind, session_folder
 
 EPI_TOUCH = "epi-touch"
+#: The frames a lazily read recording's ``frame_arrays`` gives unless asked for another number
+READ_LIMIT = 200_000
 
 
 @dataclass(eq=False)
@@ -98,6 +100,18 @@ class Recording:
             out[part] = (np.asarray(v, np.float32), np.asarray(t, np.float64), np.asarray(seq))
         return out
 
+    def first_frames(self, part: str, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(t (m,) s, values (m, n))``: one part's first ``limit`` frames (every value of the port;
+        a session's good frames). A session's reader reads the part whole; a lazily read file (an
+        import file's ``FrameChunks``, a dumper log) reads no more than ``limit``."""
+        if self.reader is None:
+            t, v = self.t, self.frames
+        elif self.kind == SESSION:
+            _, t, v = self.reader.frame_arrays(part)
+        else:
+            _, t, v = self.reader.frame_arrays(part, limit)
+        return np.asarray(t[:limit]), np.asarray(v[:limit])
+
     def sensation_params(self, params: SensationParams) -> SensationParams:
         """The settings a recording is segmented with: a streamed recording's known rate filled in
         (``Sensation`` is given it), so the batch ``segment`` of ``frame_table`` gives the same contacts."""
@@ -155,7 +169,7 @@ class _RecordingFrames:
             for j, values in enumerate(rows):
                 yield SkinFrame(self.part, int(seq[i + j]), float(t[i + j]), 0.0, values)
 
-    def frame_arrays(self, part: str, limit: int = 200_000):
+    def frame_arrays(self, part: str, limit: int = READ_LIMIT):
         """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those)."""
         n = min(limit, len(self.rec.t))
         values = np.empty((n, self.rec.n_taxels), np.float32)
@@ -264,7 +278,7 @@ class _DumperFrames:
     def frames(self, flagged: bool = False):
         return self.dump.skin_frames(check_range=True)
 
-    def frame_arrays(self, part: str, limit: int = 200_000):
+    def frame_arrays(self, part: str, limit: int = READ_LIMIT):
         """``(seq, t, values)`` of the first ``limit`` frames (``--sensation auto`` looks at those),
         filled chunk by chunk into arrays of at most ``limit`` rows."""
         seq, t, values = [], [], []

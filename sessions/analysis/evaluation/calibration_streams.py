@@ -19,6 +19,8 @@ from perception.constants import FEATURES
 from perception.errors import BadInputError
 from perception.sensation import segment
 from perception.sensation_settings import SensationParams
+from sessions.sources.kinds import SESSION
+from sessions.sources.recorded import READ_LIMIT
 
 
 # ================================================================================================
@@ -81,7 +83,10 @@ class StreamCache:
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
             if i not in self._idle:
-                self._idle[i] = idle_frames([self.streams[i]], limit=2**62)
+                s = self.streams[i]
+                # all frames, but of a lazily read file (import, dumper) its reader's first READ_LIMIT
+                lazy = s.reader is not None and s.kind != SESSION
+                self._idle[i] = idle_frames([s], limit=READ_LIMIT if lazy else 2**62)
             for part, v in self._idle[i].items():
                 out.setdefault(part, []).append(v)
         return {p: np.concatenate(v) for p, v in out.items()}

@@ -1,7 +1,7 @@
 """The idle frames of labelled recordings: the frames outside every labelled touch (``idle_mask``),
 read per part (``idle_frames``) and the taxel floor learnt from them (``learn_floor``), or a
 stream's first frames with their idle mask (``full_arrays`` / ``stream_arrays``, what ``--sensation
-auto`` measures; ``first_frames``, what the segmentation check measures)."""
+auto`` and the segmentation check measure)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import numpy as np
 
 from perception.errors import BadInputError
 from perception.sensation_settings import SensationParams
-from sessions.sources.kinds import SESSION
 from sessions.sources.recorded import Recording
 
 
@@ -23,36 +22,16 @@ def idle_mask(t: np.ndarray, windows) -> np.ndarray:
 
 def idle_frames(streams: list[Recording], limit: int = 200_000) -> dict[str, np.ndarray]:
     """Per part, the raw frames ``(T, n)`` (every value of the port) outside every labelled window
-    of ``streams`` (the first ``limit`` frames of each stream): what ``fit_taxel_floor`` learns from."""
+    of ``streams`` (the first ``limit`` frames of each stream, ``Recording.first_frames``): what
+    ``fit_taxel_floor`` learns from."""
     out: dict[str, list[np.ndarray]] = {}
     for s in streams:
         for part in s.parts or (s.part,):
-            if s.reader is not None:
-                _, t, v = s.reader.frame_arrays(part)
-            else:
-                t, v = s.t, s.frames
-            t, v = np.asarray(t[:limit]), np.asarray(v[:limit])
+            t, v = s.first_frames(part, limit)
             idle = idle_mask(t, s.windows)
             if idle.any():
                 out.setdefault(part, []).append(v[idle])
     return {p: np.concatenate(v) for p, v in out.items()}
-
-
-def first_frames(s: Recording, budget_bytes: int):
-    """Like ``stream_arrays``: (pressure-taxel frames, t, idle mask) of a stream's first frames,
-    at most ``budget_bytes`` of them (a lazily read file reads no more)."""
-    from perception.layout import taxel_layout
-
-    idx = np.flatnonzero(taxel_layout(s.part).taxel)
-    limit = max(1000, budget_bytes // (4 * max(1, len(idx))))
-    if s.reader is None:
-        t, v = s.t[:limit], s.frames[:limit]
-    elif s.kind == SESSION:  # a session's reader reads a part whole
-        _, t, v = s.reader.frame_arrays(s.part)
-    else:
-        _, t, v = s.reader.frame_arrays(s.part, limit)
-    v, t = np.asarray(v[:limit])[:, idx], np.asarray(t[:limit])
-    return v, t, idle_mask(t, s.windows)
 
 
 def learn_floor(streams: list[Recording], params: SensationParams) -> SensationParams:
@@ -75,17 +54,15 @@ def learn_floor(streams: list[Recording], params: SensationParams) -> SensationP
 
 
 def full_arrays(s: Recording, limit: int = 200_000):
-    """(frames (T, n) of every port value, t, idle mask) of a stream's first part, first ``limit`` frames."""
-    if s.reader is not None:
-        _, t, v = s.reader.frame_arrays(s.part)
-    else:
-        t, v = s.t, s.frames
-    v, t = np.asarray(v[:limit]), np.asarray(t[:limit])
+    """(frames (T, n) of every port value, t, idle mask) of a stream's first part, first ``limit``
+    frames (``Recording.first_frames``)."""
+    t, v = s.first_frames(s.part, limit)
     return v, t, idle_mask(t, s.windows)
 
 
 def stream_arrays(s: Recording, limit: int = 200_000):
-    """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only)."""
+    """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only),
+    first ``limit`` frames."""
     from perception.layout import taxel_layout
 
     v, t, idle = full_arrays(s, limit)

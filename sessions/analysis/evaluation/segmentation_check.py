@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .idle import first_frames
+from .idle import stream_arrays
 from .labelled_touches import LabelledData
 
 
@@ -94,6 +94,15 @@ def segmentation_check(data: LabelledData) -> dict[str, Any]:
     }
 
 
+def _frames_within(part: str, budget_bytes: int) -> int:
+    """How many of a stream's first frames the check reads: ``budget_bytes`` of its pressure taxels
+    as float32, at least 1000."""
+    from perception.layout import taxel_layout
+
+    n = int(np.count_nonzero(taxel_layout(part).taxel))
+    return max(1000, budget_bytes // (4 * max(1, n)))
+
+
 def _measures(data: LabelledData, budget_bytes: int = 64 << 20) -> dict[str, Any] | None:
     """What the hints cite, from each stream's first frames (at most ``budget_bytes`` of them):
     the idle frames' noise (``IdleNoiseMeter``), the taxels a touch lights at its strongest
@@ -107,7 +116,7 @@ def _measures(data: LabelledData, budget_bytes: int = 64 << 20) -> dict[str, Any
     noises, taxels, peaks, above, held = [], [], [], [], []
     empty = {(t.source, t.index) for t in data.touches if not t.contacts}
     for k, s in enumerate(data.streams):
-        v, t, idle = first_frames(s, budget_bytes)
+        v, t, idle = stream_arrays(s, _frames_within(s.part, budget_bytes))
         # spikes are counted above each taxel's resting level: the learnt floor (hot taxels masked) the
         # settings take off, else the idle median (a resting level is a cause of its own)
         if p.taxel_floor is not None:
