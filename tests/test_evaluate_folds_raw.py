@@ -136,7 +136,7 @@ def test_touch_means_are_each_labelled_windows_mean_frame(pair, tmp_path):
 def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_path):
     from sessions.analysis.evaluation import labelled, labelled_touches
     from sessions.sources.formats.dumper_conversion import from_dumper
-    from sessions.sources.recorded import from_labelled_recording
+    from sessions.sources.recorded import from_import_recording
     from sessions.sources.formats.segments import read_segments_csv
     from sessions.sources.formats.dumper import read_dumper
     from test_streamed_recordings import touched_dump, write_segments
@@ -146,7 +146,7 @@ def test_touch_means_of_a_streamed_dumper_folder_equal_the_whole_recording(tmp_p
     streamed = labelled.load_labelled([folder], segments=str(seg_csv), means=True)
     rec = from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     whole = labelled_touches.build(
-        [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)], streamed.sensation, means=True
+        [from_import_recording(rec, folder.name, "yarpdatadumper", "x", None)], streamed.sensation, means=True
     )
     assert streamed.touch_means.shape == (5, 768)
     np.testing.assert_allclose(streamed.touch_means, whole.touch_means, rtol=1e-6)

@@ -9,7 +9,7 @@ from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame
 from sessions.sources.base import SkinSource
 from sessions.sources.formats.reader import load_recording, validate
-from sessions.sources.formats.recording import FORMAT_NAME, LabelledRecording
+from sessions.sources.formats.recording import FORMAT_NAME, ImportRecording
 from sessions.sources.formats.segments import Segment
 from sessions.sources.formats.validation import make_recording
 from sessions.sources.formats.writers import save_csv, save_npz
@@ -53,7 +53,7 @@ def test_round_trip_keeps_frames_times_segments(tmp_path, save):
     path = save(rec, tmp_path / ("r.npz" if save is save_npz else "r.csv"))
     assert validate(path) == []
     back = load_recording(path)
-    assert isinstance(back, LabelledRecording) and back.part == "left_upper_arm"
+    assert isinstance(back, ImportRecording) and back.part == "left_upper_arm"
     assert back.frames.dtype == np.float32 and back.frames.shape == (50, 768)
     np.testing.assert_allclose(back.frames, rec.frames, rtol=1e-6)
     np.testing.assert_allclose(back.t, rec.t, atol=1e-6)

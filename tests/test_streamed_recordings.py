@@ -11,7 +11,7 @@ import pytest
 
 from perception.events import SkinFrame
 from sessions.analysis.evaluation import labelled, labelled_touches, sensation_search
-from sessions.sources.recorded import from_labelled_recording, read_recordings, source_sha256
+from sessions.sources.recorded import from_import_recording, read_recordings, source_sha256
 from sessions.sources.import_source import ImportReplay
 from sessions.sources.formats import (
     csv_reader,
@@ -103,7 +103,7 @@ def test_train_from_a_streamed_dumper_equals_the_whole_recording_path(tmp_path, 
     seg_csv = write_segments(tmp_path / "labels.csv", segments)
     streamed = labelled.load_labelled([folder], segments=str(seg_csv))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
-    whole_stream = from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)
+    whole_stream = from_import_recording(rec, folder.name, "yarpdatadumper", "x", None)
     whole = labelled_touches.build([whole_stream], streamed.sensation)
     assert len(streamed.touches) == 5 and [len(t.contacts) for t in streamed.touches] == [1] * 5
     for a, b in zip(streamed.touches, whole.touches):
@@ -209,7 +209,7 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
     whole_rec = reader.load_recording(path, allow_unknown_labels=True)
     assert isinstance(whole_rec.frames, np.ndarray)
     whole = labelled_touches.build(
-        [from_labelled_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation
+        [from_import_recording(whole_rec, path.name, "import", "x", None)], streamed.sensation
     )
     assert len(streamed.touches) == len(rec.segments) == 7
     assert [len(t.contacts) for t in streamed.touches] == [1] * 7
@@ -220,7 +220,7 @@ def test_train_from_an_import_file_is_streamed_with_the_same_touches(tmp_path, m
         streamed.sources[0]["frames"] == 2000 and streamed.sources[0]["rate_hz"] == whole.sources[0]["rate_hz"] == 50.0
     )
     auto_streamed = sensation_search.choose_sensation(read_recordings([path]))
-    auto_whole = sensation_search.choose_sensation([from_labelled_recording(whole_rec, path.name, "import", "x", None)])
+    auto_whole = sensation_search.choose_sensation([from_import_recording(whole_rec, path.name, "import", "x", None)])
     assert auto_streamed == auto_whole
 
 
@@ -231,5 +231,5 @@ def test_sensation_auto_on_a_streamed_dumper(tmp_path, monkeypatch):
     params, report = sensation_search.choose_sensation(read_recordings([folder], segments=str(seg_csv)))
     rec = dumper_conversion.from_dumper(read_dumper(folder), read_segments_csv(seg_csv), allow_unknown_labels=True)
     assert (params, report) == sensation_search.choose_sensation(
-        [from_labelled_recording(rec, folder.name, "yarpdatadumper", "x", None)]
+        [from_import_recording(rec, folder.name, "yarpdatadumper", "x", None)]
     )

@@ -2,7 +2,7 @@
 
 Owns the participant protocol (``protocol``), the runner that drives source -> sensation -> model
 -> belief -> controller and feeds every event to the recorder (``runner``, with ``trial``, ``trial_policy``
-(decide or collect), ``labelled_windows`` and ``free_plan`` (which trials run), ``run_stats``,
+(decide or collect), ``trial_windows`` and ``free_plan`` (which trials run), ``run_stats``,
 ``control`` and ``face_relay``), the after-trial adaptation hook (``adaptation``), a session
 assembled from its options and run (``assembly``, warmed up by ``warmup``), its id and folder
 (``ids``), its session.json metadata (``metadata``), continuing one (``resume``), its summary and

@@ -157,7 +157,7 @@ def execute(
     the end of the segment (whatever the status).
     ``sensation_params``: the ``SensationParams`` (default: the model's, else the iCub defaults);
     the rate, when not set, is the source's. The settings used are recorded in session.json.
-    ``labelled``: the recording's labelled trials (``sessions.sources.base.LabelledTrial``): each trial
+    ``labelled``: the recording's labelled trials (``sessions.sources.base.TrialWindow``): each trial
     then starts and ends with its labelled window instead of the protocol's timing; with
     ``until_window_ends`` each window gives as many trials as decisions it holds (the live protocol:
     ``SessionRunner``'s ``until_window_ends``). ``scored``:

@@ -40,7 +40,7 @@ from sessions.session.face_relay import FaceRelay
 from sessions.session.protocol import Protocol, TrialSpec
 from sessions.sources.base import SourceIdle
 from sessions.session.free_plan import FreeLimits, FreePlan
-from sessions.session.labelled_windows import LabelledWindows
+from sessions.session.trial_windows import TrialWindows
 from sessions.session.run_stats import RunStats
 from sessions.session.trial import Trial, TouchScorer, face_for
 from sessions.session.trial_policy import trial_policy
@@ -98,11 +98,11 @@ class SessionRunner:
         adaptation: optional after-trial hook (``sessions.session.adaptation.SessionAdaptation``): its
             ``model`` decides (pass it as ``model`` too), ``version`` is recorded with each trial and
             ``after_trial(end)`` learns the ended trial, returning a ``ModelUpdate`` to record (or None).
-        labelled: optional ``sessions.sources.base.LabelledTrial`` list, one per entry of ``trials``: the
+        labelled: optional ``sessions.sources.base.TrialWindow`` list, one per entry of ``trials``: the
             trials then follow the recording's labelled windows instead of the protocol's timing.
         until_window_ends: with ``labelled`` (a deciding policy): each window gives as many trials as
             decisions it holds (``sessions.sources.base.UNTIL_WINDOW_ENDS``,
-            ``sessions.session.labelled_windows``); ``trials`` then give the windows.
+            ``sessions.session.trial_windows``); ``trials`` then give the windows.
         policy: what a trial does with its contacts (default ``trial_policy(protocol)``: decide, or
             collect labelled touches).
         free: the ``FreeLimits`` of a free session's segment (``trials`` is then ignored: a
@@ -162,7 +162,7 @@ class SessionRunner:
         #: the trials follow a labelled recording's windows (each repeated until it ends, trials numbered
         #: on, or one trial a window); None: the protocol's timing
         self.labelled = (
-            LabelledWindows(
+            TrialWindows(
                 labelled, self.trials, repeat=bool(until_window_ends) and self.policy.decides, first_number=n_done + 1
             )
             if labelled

@@ -77,8 +77,10 @@ class RecordedPace:
 
 
 @dataclass(frozen=True)
-class LabelledTrial:
-    """One labelled trial of a recording replayed as a session (``run --source recorded:``).
+class TrialWindow:
+    """The window of one labelled trial of a recording replayed as a session (``run --source
+    recorded:``): its number, label, threshold and time span (``sessions.session.trial_windows``
+    runs a session's trials on these).
 
     The trial starts at the first frame at or after ``t_start``; a contact counts for it when it
     starts and ends inside ``t_start .. t_end``; at the first frame after ``t_end`` it ends

@@ -1,4 +1,4 @@
-"""An import file's (or a ``LabelledRecording``'s) replay as one part (``recorded_source.RecordedSource``;
+"""An import file's (or an ``ImportRecording``'s) replay as one part (``recorded_source.RecordedSource``;
 ``run --source recorded:FILE``, ``collect``), its frames read chunk by chunk."""
 
 from __future__ import annotations
@@ -8,24 +8,24 @@ from collections.abc import Iterator
 
 from perception.constants import SKIN_PART_SIZES
 from perception.errors import ConfigError
-from .base import LabelledTrial, balanced_thresholds
+from .base import TrialWindow, balanced_thresholds
 from .formats.layout_naming import array_layout_name
 from .formats.reader import load_recording
-from .formats.recording import LabelledRecording, frame_rows
+from .formats.recording import ImportRecording, frame_rows
 
 
 class ImportReplay:
-    """The frames of an import file (or a ``LabelledRecording``) as one part (replayed by ``RecordedSource``).
+    """The frames of an import file (or an ``ImportRecording``) as one part (replayed by ``RecordedSource``).
 
     Args:
-        recording: path of an import file, or a loaded ``LabelledRecording``.
+        recording: path of an import file, or a loaded ``ImportRecording``.
         part: the iCub part to present the frames as (default: the recording's ``part``). A
             non-iCub array can only be replayed as a part with the same number of values.
     """
 
-    def __init__(self, recording: LabelledRecording | str | os.PathLike, part: str | None = None) -> None:
+    def __init__(self, recording: ImportRecording | str | os.PathLike, part: str | None = None) -> None:
         # from a file: frames read chunk by chunk while replaying (bounded memory)
-        rec = recording if isinstance(recording, LabelledRecording) else load_recording(recording, lazy=True)
+        rec = recording if isinstance(recording, ImportRecording) else load_recording(recording, lazy=True)
         part = part or rec.part
         if part is None:
             # a non-iCub array runs as itself: its taxel positions registered as a layout
@@ -57,7 +57,7 @@ class ImportReplay:
                 yield part, int(rec.seq[i]), float(rec.t[i] - t0), None, values
 
     def labelled_trials(self, thresholds=None, default_thresholds=(0.9,)):
-        """One ``LabelledTrial`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
+        """One ``TrialWindow`` per labelled trial (segments sharing a ``trial`` number >= 0 form one
         window, from the first start to the last end) or per segment, numbered 1.. in time order, on
         this source's clock (``t - t0``); thresholds (``thresholds`` or ``default_thresholds``)
         balanced within each class (``sessions.sources.base.balanced_thresholds``: a class with
@@ -75,6 +75,6 @@ class ImportReplay:
             if s.trial >= 0:
                 by_trial[s.trial] = w
         return [
-            LabelledTrial(k + 1, label, th, float(a - self.t0), float(b - self.t0))
+            TrialWindow(k + 1, label, th, float(a - self.t0), float(b - self.t0))
             for k, (label, th, a, b) in enumerate(balanced_thresholds(windows, ths))
         ]

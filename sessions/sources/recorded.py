@@ -33,7 +33,7 @@ from .session_labels import annotated_windows, recorded_live_windows, touch_wind
 from .formats.dumper import DumperLog
 from .formats.layout_naming import array_layout_name
 from .formats.reader import load_recording
-from .formats.recording import FrameChunks, LabelledRecording, frame_rows
+from .formats.recording import FrameChunks, ImportRecording, frame_rows
 from .formats.segments import Segment, read_segments_csv
 from .formats.validation import make_recording
 from .kinds import DUMPER, DUMPER_SET, IMPORT, MISSING, SESSION, recording_kind, session_folder
@@ -147,7 +147,7 @@ def _group(meta: dict, group_by: str | None, fallback: str) -> str:
     return str(meta.get("participant") or fallback)
 
 
-def _array_part(rec: LabelledRecording, name: str) -> str:
+def _array_part(rec: ImportRecording, name: str) -> str:
     """The part to segment a recording as: its iCub part, else its positions registered as a layout."""
     if rec.part is not None:
         return rec.part
@@ -160,7 +160,7 @@ class _RecordingFrames:
     """An import file's frames read lazily (``FrameChunks``) as a session's frames are (``frames`` /
     ``frame_arrays``): segmented chunk by chunk, never held whole."""
 
-    def __init__(self, rec: LabelledRecording, part: str) -> None:
+    def __init__(self, rec: ImportRecording, part: str) -> None:
         self.rec, self.part = rec, part
 
     def frames(self, flagged: bool = False):
@@ -180,10 +180,10 @@ class _RecordingFrames:
         return self.rec.seq[:n], self.rec.t[:n], values
 
 
-def from_labelled_recording(
-    rec: LabelledRecording, name: str, kind: str, sha: str, group_by: str | None, default: SensationParams | None = None
+def from_import_recording(
+    rec: ImportRecording, name: str, kind: str, sha: str, group_by: str | None, default: SensationParams | None = None
 ) -> Recording:
-    """A ``LabelledRecording`` (an import file's, Epi's) as a ``Recording``; its frames an array,
+    """An ``ImportRecording`` (an import file's, Epi's) as a ``Recording``; its frames an array,
     or read lazily (``FrameChunks``: then segmented as a stream, in bounded memory)."""
     part = _array_part(rec, name)
     windows = [(s.start, s.end, s.label, k) for k, s in enumerate(rec.segments)]
@@ -357,7 +357,7 @@ def read_recording(
     p = Path(path)
     if dataset == EPI_TOUCH:
         rec = epi_touch.load_epi_touch(p)
-        return from_labelled_recording(
+        return from_import_recording(
             rec, p.name, EPI_TOUCH, source_sha256(p), group_by, default=epi_touch.EPI_SENSATION
         )
     kind = recording_kind(p)
@@ -371,7 +371,7 @@ def read_recording(
         return out
     if kind == IMPORT:
         rec = load_recording(p, allow_unknown_labels=allow_unknown_labels, lazy=lazy)
-        return from_labelled_recording(rec, p.name, IMPORT, source_sha256(p), group_by)
+        return from_import_recording(rec, p.name, IMPORT, source_sha256(p), group_by)
     if kind == MISSING:
         raise BadInputError(f"not found: {p}")
     raise ConfigError(f"{p} is neither a session folder (session.json) nor a yarpdatadumper folder (data.log)")

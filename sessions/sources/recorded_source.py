@@ -4,7 +4,7 @@
 
 What differs between the kinds is a *replay* (the frames in recorded order, the parts, the rate,
 the labelled trials): ``session_replay.SessionReplay`` (a session folder's MCAP),
-``import_source.ImportReplay`` (an import file or a ``LabelledRecording``) and
+``import_source.ImportReplay`` (an import file or an ``ImportRecording``) and
 ``dumper_source.DumperReplay`` (yarpdatadumper folders); ``RecordedSource`` paces (``RecordedPace``),
 keeps the clock and stops when closed, the same for all of them.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 from perception.errors import ConfigError
 from perception.events import SkinFrame, StreamGap
 from recorder.folder import SESSION_JSON
-from .base import LabelledTrial, RecordedPace
+from .base import TrialWindow, RecordedPace
 from .dumper_source import DumperReplay
 from .import_source import ImportReplay
 from .kinds import DUMPER, DUMPER_SET, FOLDER_KINDS, SESSION, dumper_folders, recording_kind
@@ -78,8 +78,8 @@ class RecordedSource:
     def collection(self) -> bool:
         return bool(getattr(self.replay, "collection", False))
 
-    def labelled_trials(self, thresholds=None, default_thresholds=None) -> list[LabelledTrial]:
-        """The recording's labelled trials as ``LabelledTrial`` windows on this source's clock, in
+    def labelled_trials(self, thresholds=None, default_thresholds=None) -> list[TrialWindow]:
+        """The recording's labelled trials as ``TrialWindow`` windows on this source's clock, in
         time order (empty for an unlabelled recording), at ``thresholds`` (``run --threshold``) or,
         where the recording does not say, ``default_thresholds``; see each replay's ``labelled_trials``."""
         if default_thresholds is None:  # each replay's own default

@@ -20,7 +20,7 @@ from perception.errors import ConfigError
 from perception.layout import part_size
 from recorder import SessionReader
 from recorder.folder import COLLECT, session_kind
-from .base import LabelledTrial, balanced_thresholds, labelled_windows, window_of, window_rows
+from .base import TrialWindow, balanced_thresholds, labelled_windows, window_of, window_rows
 from .kinds import session_folder
 
 
@@ -95,7 +95,7 @@ class SessionReplay:
         return protocol
 
     def labelled_trials(self, thresholds=None, default_thresholds=None):
-        """The recorded completed trials as ``LabelledTrial`` windows (instructed, trial start ..
+        """The recorded completed trials as ``TrialWindow`` windows (instructed, trial start ..
         trial end), in time order; each at its recorded threshold unless ``thresholds`` is given
         (``run --threshold``; balanced within each class, ``sessions.sources.base.balanced_thresholds``).
         A collection's touches were never decided: without ``thresholds`` they take
@@ -120,7 +120,7 @@ class SessionReplay:
         else:
             ths = [float(r["threshold"]) for r in rows]
         return [
-            LabelledTrial(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
+            TrialWindow(int(r["trial"]), str(r["instructed"]), th, float(r["t_start"]), e)
             for r, th, e in zip(rows, ths, ends)
         ]
 
@@ -140,7 +140,7 @@ class SessionReplay:
         else:
             ths = [float(r["threshold"]) for _w, r in kept]
         return [
-            LabelledTrial(k + 1, str(r["instructed"]), th, a, b) for k, (((a, b), r), th) in enumerate(zip(kept, ths))
+            TrialWindow(k + 1, str(r["instructed"]), th, a, b) for k, (((a, b), r), th) in enumerate(zip(kept, ths))
         ]
 
     def items(self) -> Iterator[tuple]:

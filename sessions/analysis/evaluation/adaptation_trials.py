@@ -13,12 +13,12 @@ from perception.constants import TOUCH_CLASSES
 
 from .auto_sensation import training_streams
 from .classes import resolve_classes
-from .labelled_touches import LabelledData, build
+from .labelled_touches import TouchSet, build
 from .online_adaptation import InOrderTrial
 from . import idle, sensation_search  # through the modules: their choices can be spied on (test_evaluate_folds_raw)
 
 
-def recorded_trials(data: LabelledData, mapping: dict[str, str] | None, *, auto: bool = False, overrides=None):
+def recorded_trials(data: TouchSet, mapping: dict[str, str] | None, *, auto: bool = False, overrides=None):
     """``(trials, refit)``: one ``InOrderTrial`` per labelled touch whose label ``mapping`` keeps (None:
     every label), and ``refit(train) -> trials`` (``grouped_adaptation``'s ``refit_trials``) when the
     settings are learnt from the data, else None.
@@ -30,7 +30,7 @@ def recorded_trials(data: LabelledData, mapping: dict[str, str] | None, *, auto:
     classes, table = resolve_classes(native, mapping)
     kept = np.array([int(table[native.index(t.label)]) >= 0 for t in data.touches], bool)  # labels the mapping keeps
 
-    def trials_of(d: LabelledData) -> list[InOrderTrial]:
+    def trials_of(d: TouchSet) -> list[InOrderTrial]:
         return [
             InOrderTrial.from_touch(t, classes[int(table[native.index(t.label)])]) for t, k in zip(d.touches, kept) if k
         ]

@@ -17,7 +17,7 @@ from sessions.sources.kinds import SESSION, recording_kind, session_folder
 from sessions.sources.recorded import Recording, read_recordings
 
 from .idle import learn_floor, stream_arrays
-from .labelled_touches import LabelledData, build
+from .labelled_touches import TouchSet, build
 from .sensation_search import choose_sensation
 
 
@@ -117,7 +117,7 @@ def training_streams(streams: list[Recording], train_touch: np.ndarray) -> list[
     return out
 
 
-def fold_sensation(data: LabelledData, touch_fold: np.ndarray, overrides: dict | None = None):
+def fold_sensation(data: TouchSet, touch_fold: np.ndarray, overrides: dict | None = None):
     """``--sensation auto`` chosen inside each fold of a cross-validation, on its training touches
     only (``training_streams``; chosen on all data, the held-out touches would leak into the settings),
     then every stream segmented with that fold's settings (a test fold's contacts come from its
@@ -125,7 +125,7 @@ def fold_sensation(data: LabelledData, touch_fold: np.ndarray, overrides: dict |
 
     A taxel floor the settings ask for is learnt on the training side's idle frames too.
 
-    Yields ``(fold, params, report, LabelledData)`` per fold of ``touch_fold`` (shape ``(N,)`` int)."""
+    Yields ``(fold, params, report, TouchSet)`` per fold of ``touch_fold`` (shape ``(N,)`` int)."""
     touch_fold = np.asarray(touch_fold)
     for f in np.unique(touch_fold):
         train = training_streams(data.streams, touch_fold != f)

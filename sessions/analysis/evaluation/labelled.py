@@ -9,7 +9,7 @@ from perception.errors import ConfigError
 from perception.sensation_settings import SensationParams
 from sessions.sources.recorded import read_recordings
 
-from .labelled_touches import LabelledData, build, default_sensation
+from .labelled_touches import TouchSet, build, default_sensation
 from .idle import learn_floor
 from .sensation_search import choose_sensation
 
@@ -23,14 +23,14 @@ def load_labelled(
     group_by: str | None = None,
     overrides: dict | None = None,
     means: bool = False,
-) -> LabelledData:
+) -> TouchSet:
     """Read, segment and label every source: the one entry point of ``train --from`` / ``evaluate --from``.
 
     Args:
         paths: session folders, import files, dumper folders (with ``segments``), or the Epi folder.
         sensation: settings, ``"auto"`` (``choose_sensation``), or None (the sources' default).
         overrides: sensation fields given as flags (applied on top, also after ``auto``).
-        means: also each touch's mean raw frame (``LabelledData.touch_means``; ``evaluate``'s raw-frame baseline).
+        means: also each touch's mean raw frame (``TouchSet.touch_means``; ``evaluate``'s raw-frame baseline).
 
     A taxel floor the settings ask for (``floor_quantile`` / ``hot_fraction``) is learnt on the
     sources' idle frames (``learn_floor``).

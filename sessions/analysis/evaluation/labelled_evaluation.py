@@ -20,7 +20,7 @@ from .baselines import BASELINES
 from .classes import resolve_classes
 from .cross_validation import evaluate
 from .folds import grouped_folds, stratified_folds
-from .labelled_touches import LabelledData
+from .labelled_touches import TouchSet
 from .results import EvaluationResult, SingleResult
 from .scores import feature_ranges
 from .segmentation_check import segmentation_check
@@ -28,7 +28,7 @@ from .segmentation_check import segmentation_check
 EPI = "epi-touch"
 
 
-def cv_folds(data: LabelledData, labels: np.ndarray, cv: str, n_folds: int, seed: int) -> tuple[np.ndarray, str]:
+def cv_folds(data: TouchSet, labels: np.ndarray, cv: str, n_folds: int, seed: int) -> tuple[np.ndarray, str]:
     """Each touch's fold and the folds in words: ``grouped`` leaves one group (``data.groups``) out,
     else ``n_folds`` stratified by native label."""
     if cv == "grouped":
@@ -40,7 +40,7 @@ def cv_folds(data: LabelledData, labels: np.ndarray, cv: str, n_folds: int, seed
     return stratified_folds(labels, n_folds, seed, strict=False), f"{n_folds}-fold stratified"
 
 
-def _fold_sensations(data: LabelledData, folds: np.ndarray, overrides, log) -> tuple[dict, list[dict]]:
+def _fold_sensations(data: TouchSet, folds: np.ndarray, overrides, log) -> tuple[dict, list[dict]]:
     """``--sensation auto`` chosen inside each fold on its training touches only (on all data it saw
     the test touches): each fold's contacts, and a row per fold for the settings (one line to ``log``)."""
     fold_contacts, rows = {}, []
@@ -68,7 +68,7 @@ def _fold_sensations(data: LabelledData, folds: np.ndarray, overrides, log) -> t
 
 
 def evaluate_labelled(
-    data: LabelledData,
+    data: TouchSet,
     sources,
     *,
     mapping: dict[str, str] | None,

@@ -61,8 +61,9 @@ class LabelledTouch:
 
 
 @dataclass(eq=False)
-class LabelledData:
-    """Labelled touches from one or more sources, segmented with one set of sensation settings.
+class TouchSet:
+    """The training and evaluation data of ``--from``: every ``LabelledTouch`` of one or more
+    recordings, segmented with one set of sensation settings, with what each source holds.
 
     Attributes:
         touches: every labelled touch, in source then time order.
@@ -225,12 +226,12 @@ def build(
     report: dict | None = None,
     contacts: list[list[Contact]] | None = None,
     means: bool = False,
-) -> LabelledData:
+) -> TouchSet:
     """Segment every stream with ``params`` and assign the contacts to the labelled touches.
 
     ``contacts``: the streams' contacts already segmented with ``params`` (one list per stream, in
     time order), e.g. from a cache; then nothing is segmented here. ``means``: also each touch's
-    mean raw frame (``LabelledData.touch_means``), accumulated in the same pass over the frames."""
+    mean raw frame (``TouchSet.touch_means``), accumulated in the same pass over the frames."""
     touches, sources, stream_contacts = [], [], []
     rates = set()
     window_means = [_WindowMeans(s) for s in streams] if means else [None] * len(streams)
@@ -278,7 +279,7 @@ def build(
     if streams and streams[0].kind == EPI_TOUCH:
         classes = tuple(c for c in EPI_CLASSES if c in classes)
     used = params if params.rate_hz is not None or len(rates) != 1 or None in rates else params.with_rate(rates.pop())
-    data = LabelledData(
+    data = TouchSet(
         touches=touches,
         sources=sources,
         sensation=used,

@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 
 from .idle import stream_arrays
-from .labelled_touches import LabelledData
+from .labelled_touches import TouchSet
 
 
-def segmentation_check(data: LabelledData) -> dict[str, Any]:
+def segmentation_check(data: TouchSet) -> dict[str, Any]:
     """Contacts per labelled touch and the warnings that go with bad segmentation (one line each):
     each names the cause measured on the frames (``perception.segmentation_hints``) and only
     remedies the settings do not use yet."""
@@ -103,7 +103,7 @@ def _frames_within(part: str, budget_bytes: int) -> int:
     return max(1000, budget_bytes // (4 * max(1, n)))
 
 
-def _measures(data: LabelledData, budget_bytes: int = 64 << 20) -> dict[str, Any] | None:
+def _measures(data: TouchSet, budget_bytes: int = 64 << 20) -> dict[str, Any] | None:
     """What the hints cite, from each stream's first frames (at most ``budget_bytes`` of them):
     the idle frames' noise (``IdleNoiseMeter``), the taxels a touch lights at its strongest
     frame, and the peak and frames above the onset of every touch without contact."""

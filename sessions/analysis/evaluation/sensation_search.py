@@ -21,7 +21,7 @@ from perception.sensation_settings import SensationParams
 from sessions.sources.recorded import Recording
 
 from .idle import full_arrays
-from .labelled_touches import LabelledData, build
+from .labelled_touches import TouchSet, build
 
 
 #: ``choose_sensation``: the share of idle frames with an isolated taxel above the onset that counts
@@ -44,7 +44,7 @@ def _gate_candidates(k_max: int) -> list[int]:
     return out
 
 
-def segmentation_score(data: LabelledData, idle_s) -> dict:
+def segmentation_score(data: TouchSet, idle_s) -> dict:
     """How well contacts match the labelled touches: calibrate's contact match
     (``calibration_scores.match_scores``: ``one`` - ``missed`` - ``outside``, the false contacts a
     touch's window would hold at each stream's rate of contacts in its unlabelled time ``idle_s``

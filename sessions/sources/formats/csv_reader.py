@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.errors import BadInputError
-from .recording import FORMAT_NAME, FORMAT_VERSION, FrameChunks, LabelledRecording, rows_per_chunk, sidecar
+from .recording import FORMAT_NAME, FORMAT_VERSION, FrameChunks, ImportRecording, rows_per_chunk, sidecar
 from .validation import FrameStats, Problems, check_and_build
 
 
@@ -106,7 +106,7 @@ class _CsvFile:
                     done += len(rows)
 
 
-def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True) -> LabelledRecording | None:
+def read_csv(path: Path, probs: Problems, allow_unknown_labels: bool, build=True) -> ImportRecording | None:
     csv_file = _CsvFile(path)
     header = csv_file.header
     columns = csv_file.columns

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from .dumper import DumperRecording
-from .recording import LabelledRecording
+from .recording import ImportRecording
 from .validation import make_recording
 
 
-def from_dumper(dump: DumperRecording, segments=(), allow_unknown_labels: bool = False) -> LabelledRecording:
-    """A ``LabelledRecording`` from a ``dumper.DumperRecording``.
+def from_dumper(dump: DumperRecording, segments=(), allow_unknown_labels: bool = False) -> ImportRecording:
+    """An ``ImportRecording`` from a ``dumper.DumperRecording``.
 
     Times become ``stamp - stamp[0]`` (the first stamp is kept as ``metadata["t0_unix"]``); the
     sender's sequence numbers are kept when logged (a local count where the log has -1).

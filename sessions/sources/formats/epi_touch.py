@@ -9,7 +9,7 @@ electrode 1, ...). The recorder starts a row when it detects a touch; after 10 e
 of the row is zero, so the zero padding marks the end of the touch.
 
 ``to_recording`` turns the set into the project's generic labelled-recording form
-(``sessions.sources.formats.recording.LabelledRecording``): each touch becomes 100 skin frames of 12
+(``sessions.sources.formats.recording.ImportRecording``): each touch becomes 100 skin frames of 12
 taxels at ``EPI_RATE_HZ`` (100 samples / 3.5 s = 28.57 Hz, nominal), followed by ``GAP_FRAMES``
 idle (all-zero) frames so that touches that fill their whole window stay apart; one labelled
 ``Segment`` per touch (label = the native class name, ``trial`` = the row number). The frames are
@@ -47,7 +47,7 @@ from perception.events import Contact
 from perception.layout import register_layout
 from perception.sensation import segment
 from perception.sensation_settings import SensationParams
-from .recording import LabelledRecording
+from .recording import ImportRecording
 from .segments import Segment
 from .validation import make_recording
 
@@ -209,8 +209,8 @@ def read_epi_touch(path) -> EpiTouchSet:
     return EpiTouchSet(raw=raw, labels=y, path=str(folder))
 
 
-def to_recording(data: EpiTouchSet, gap_frames: int = GAP_FRAMES) -> LabelledRecording:
-    """The set as one ``LabelledRecording`` of the 12-electrode array (module docstring).
+def to_recording(data: EpiTouchSet, gap_frames: int = GAP_FRAMES) -> ImportRecording:
+    """The set as one ``ImportRecording`` of the 12-electrode array (module docstring).
 
     Touch ``i`` occupies frames ``i * (100 + gap_frames) ...`` + 100; its segment spans its 100
     samples (``start`` = first sample, ``end`` = last sample time), label = native class name,
@@ -256,7 +256,7 @@ def to_recording(data: EpiTouchSet, gap_frames: int = GAP_FRAMES) -> LabelledRec
     )
 
 
-def load_epi_touch(path) -> LabelledRecording:
+def load_epi_touch(path) -> ImportRecording:
     """``to_recording(read_epi_touch(path))``."""
     return to_recording(read_epi_touch(path))
 
@@ -287,7 +287,7 @@ class EpiContacts:
         return np.array([c.features(tuple(names)) for c in self.contacts]).reshape(len(self.contacts), len(names))
 
 
-def touch_contacts(rec: LabelledRecording, params: SensationParams = EPI_SENSATION) -> EpiContacts:
+def touch_contacts(rec: ImportRecording, params: SensationParams = EPI_SENSATION) -> EpiContacts:
     """Segment a recording made by ``to_recording`` and assign each contact to its touch."""
     contacts = segment(rec.frames, rec.t, EPI_PART, params, seq=rec.seq)
     seg_start = np.array([s.start for s in rec.segments])

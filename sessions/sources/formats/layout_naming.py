@@ -9,10 +9,10 @@ import numpy as np
 
 from perception.constants import SKIN_PART_SIZES
 from perception.layout import ARRAY_NAME, register_layout, taxel_pitch
-from .recording import LabelledRecording
+from .recording import ImportRecording
 
 
-def array_layout_name(rec: LabelledRecording) -> str:
+def array_layout_name(rec: ImportRecording) -> str:
     """Register a non-iCub recording's taxel positions as a layout (``perception.layout``) and
     return its name: the metadata's ``layout`` (characters other than letters, digits, '_' and '-'
     as '_') when it names no iCub part, else ``array_<n>``

@@ -11,7 +11,7 @@ import numpy as np
 from numpy.lib import format as npy
 
 from perception.errors import BadInputError
-from .recording import FORMAT_NAME, FORMAT_VERSION, NPZ_KEYS, FrameChunks, LabelledRecording
+from .recording import FORMAT_NAME, FORMAT_VERSION, NPZ_KEYS, FrameChunks, ImportRecording
 from .validation import Problems, check_and_build
 
 
@@ -95,7 +95,7 @@ def _npz_error(path: Path, exc: Exception) -> str:
     return f"not a readable .npz file ({type(exc).__name__}: {exc})"
 
 
-def read_npz(path: Path, probs: Problems, allow_unknown_labels: bool, build: bool = True) -> LabelledRecording | None:
+def read_npz(path: Path, probs: Problems, allow_unknown_labels: bool, build: bool = True) -> ImportRecording | None:
     readable = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error, MemoryError)
     try:
         z = NpzArchive(path)

@@ -11,12 +11,12 @@ from perception.sensation import Sensation
 from perception.sensation_settings import SensationParams
 from .layout_naming import array_layout_name
 from .reader import load_recording
-from .recording import LabelledRecording, frame_rows
+from .recording import ImportRecording, frame_rows
 
 
 def check_recording(
-    path, params=None, allow_unknown_labels: bool = False, recording: LabelledRecording | None = None
-) -> tuple[LabelledRecording, list[str]]:
+    path, params=None, allow_unknown_labels: bool = False, recording: ImportRecording | None = None
+) -> tuple[ImportRecording, list[str]]:
     """The warnings of ``import --check`` for a valid import file (one line each), frames read in
     chunks (memory: a few chunks, whatever the recording's length):
 

@@ -1,5 +1,5 @@
 """Any import file opened by its suffix (``.npz``, ``.csv``, ``.xdf``) and checked into a
-``LabelledRecording``: ``load_recording`` (the first problem raised), ``load_checked`` /
+``ImportRecording``: ``load_recording`` (the first problem raised), ``load_checked`` /
 ``validate`` (every problem, one line each)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 from perception.errors import BadInputError
 from .csv_reader import read_csv
 from .npz_reader import read_npz
-from .recording import LabelledRecording
+from .recording import ImportRecording
 from .validation import Problems
 from .xdf_reader import read_xdf
 
@@ -38,9 +38,7 @@ def _load(path, allow_unknown_labels, build: bool | str = True):
     return read(p, probs, allow_unknown_labels, build), probs.items
 
 
-def load_recording(
-    path: str | os.PathLike, allow_unknown_labels: bool = False, lazy: bool = False
-) -> LabelledRecording:
+def load_recording(path: str | os.PathLike, allow_unknown_labels: bool = False, lazy: bool = False) -> ImportRecording:
     """Load and validate an import file (``lazy``: ``frames`` is a ``FrameChunks`` read from the
     file on demand, float32 on the ``*_comp`` scale, instead of an array; ``.npz`` and ``.csv``).
 
@@ -59,7 +57,7 @@ def load_recording(
 
 def load_checked(
     path: str | os.PathLike, allow_unknown_labels: bool = False
-) -> tuple[LabelledRecording | None, list[str]]:
+) -> tuple[ImportRecording | None, list[str]]:
     """``(recording, problems)`` in one pass of validation: the recording (frames read lazily, as
     ``load_recording(lazy=True)``) when there is no problem, else None with every problem."""
     return _load(path, allow_unknown_labels, build="lazy")

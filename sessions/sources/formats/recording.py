@@ -1,5 +1,5 @@
 """The generic import format for labelled touch recordings from any tactile array (docs/formats.md):
-what a recording holds (``LabelledRecording``) and how its frames are read in chunks.
+what a recording holds (``ImportRecording``) and how its frames are read in chunks.
 
 Two containers hold the same content (readers: ``npz_reader``, ``csv_reader``; writers: ``writers``):
 
@@ -12,7 +12,7 @@ Two containers hold the same content (readers: ``npz_reader``, ``csv_reader``; w
   labelled segments in a sidecar ``<stem>.segments.csv`` (``start,end,label[,trial]``), the taxel
   layout (if any) in a sidecar ``<stem>.positions.csv`` (``x,y``, n rows).
 
-``reader.load_recording`` validates and returns a ``LabelledRecording`` with values rescaled to the
+``reader.load_recording`` validates and returns an ``ImportRecording`` with values rescaled to the
 ``*_comp`` scale (0 = no touch, 255 = ``full_scale``), so the iCub thresholds apply unchanged.
 """
 
@@ -50,8 +50,11 @@ NPZ_KEYS = {
 
 
 @dataclass(frozen=True, eq=False)
-class LabelledRecording:
-    """A touch recording with labelled segments, from any tactile array.
+class ImportRecording:
+    """What an import-format file holds (an ``.npz`` / ``.csv`` / ``.xdf``, also what the Epi reader
+    and the dumper conversion build): a touch recording with labelled segments, from any tactile
+    array. ``sessions.sources.recorded.Recording`` is the one type every recording kind is read
+    into for training and evaluation (``from_import_recording`` makes one of this).
 
     Attributes:
         frames: shape ``(T, n)`` float32, taxel values on the ``*_comp`` scale (0 = no touch,

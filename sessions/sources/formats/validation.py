@@ -1,4 +1,4 @@
-"""Raw arrays checked into a ``LabelledRecording`` (every reader of the import format and of the
+"""Raw arrays checked into an ``ImportRecording`` (every reader of the import format and of the
 files read into it ends here): each problem one line naming the file, all of them collected."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 
 from perception.constants import COMP_FULL_SCALE, SKIN_PART_SIZES, TOUCH_CLASSES
 from perception.errors import BadInputError
-from .recording import FrameChunks, LabelledRecording
+from .recording import FrameChunks, ImportRecording
 from .segments import Segment
 
 
@@ -89,7 +89,7 @@ def check_and_build(
     source,
     allow_unknown_labels: bool,
     build: bool = True,
-) -> LabelledRecording | None:
+) -> ImportRecording | None:
     """Validate the raw arrays (``frames`` an array or ``FrameChunks``); return the recording when
     there is no problem (and ``build``; ``import --check`` validates without keeping the frames)."""
     if frames is None:
@@ -225,7 +225,7 @@ def check_and_build(
         values = FrameChunks(chunks.shape, np.float32, scaled)
     else:
         values = _scaled_frames(chunks, full_scale)
-    return LabelledRecording(
+    return ImportRecording(
         frames=values,
         t=t,
         seq=seq,
@@ -249,8 +249,8 @@ def make_recording(
     full_scale: float = COMP_FULL_SCALE,
     metadata: dict | None = None,
     allow_unknown_labels: bool = False,
-) -> LabelledRecording:
-    """Build a validated ``LabelledRecording`` in memory (``segments``: ``Segment`` or tuples)."""
+) -> ImportRecording:
+    """Build a validated ``ImportRecording`` in memory (``segments``: ``Segment`` or tuples)."""
     segs = [s if isinstance(s, Segment) else Segment(*s) for s in segments]
     probs = Problems("recording")
     if part is None and positions is None:

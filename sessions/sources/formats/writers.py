@@ -1,4 +1,4 @@
-"""A ``LabelledRecording`` written as an import file: the ``.npz`` or the ``.csv`` container (with
+"""An ``ImportRecording`` written as an import file: the ``.npz`` or the ``.csv`` container (with
 its sidecars), read back by ``npz_reader`` / ``csv_reader`` to the same recording."""
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 
 from perception.constants import COMP_FULL_SCALE
-from .recording import FORMAT_NAME, FORMAT_VERSION, LabelledRecording, sidecar
+from .recording import FORMAT_NAME, FORMAT_VERSION, ImportRecording, sidecar
 from .segments import write_segments_csv
 
 
-def save_npz(rec: LabelledRecording, path: str | os.PathLike) -> Path:
+def save_npz(rec: ImportRecording, path: str | os.PathLike) -> Path:
     """Write ``rec`` as an import ``.npz`` (values stay on the 0..255 scale, ``full_scale`` 255)."""
     arrays: dict[str, Any] = dict(
         format=np.array(FORMAT_NAME),
@@ -42,7 +42,7 @@ def save_npz(rec: LabelledRecording, path: str | os.PathLike) -> Path:
     return p
 
 
-def save_csv(rec: LabelledRecording, path: str | os.PathLike) -> Path:
+def save_csv(rec: ImportRecording, path: str | os.PathLike) -> Path:
     """Write ``rec`` as an import ``.csv`` plus its sidecars (segments, positions when present)."""
     p = Path(path)
     buf = io.StringIO()

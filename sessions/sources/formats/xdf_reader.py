@@ -1,7 +1,7 @@
 """XDF files (LabRecorder's recordings of Lab Streaming Layer streams) as labelled touch recordings.
 
 An ``.xdf`` file holding one tactile stream (type ``Tactile``) and marker streams that label the
-touches is read into the import format's ``LabelledRecording`` (``sessions.sources.formats.reader``
+touches is read into the import format's ``ImportRecording`` (``sessions.sources.formats.reader``
 dispatches ``.xdf`` here), so every reader of an import file takes it: ``run --source recorded:``,
 ``collect``, ``import --check``, ``train/evaluate/calibrate --from`` (docs/formats.md section 3).
 
@@ -136,7 +136,7 @@ def _segments(events, where: str, probs) -> list[tuple[float, float, str, int]]:
 
 
 def read_xdf(path: Path, probs: Problems, allow_unknown_labels: bool, build=True):
-    """The ``LabelledRecording`` of an XDF file (None with problems added to ``probs``, the
+    """The ``ImportRecording`` of an XDF file (None with problems added to ``probs``, the
     import format's ``Problems``); ``build`` as in ``validation.check_and_build``."""
     import pyxdf  # imported when an XDF file is read (slow to import, rarely needed)
 

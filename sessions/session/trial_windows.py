@@ -15,9 +15,10 @@ from typing import Any, Iterable
 from sessions.session.protocol import TrialSpec
 
 
-class LabelledWindows:
-    """The windows (``sessions.sources.base.LabelledTrial``, one per planned trial, by trial number),
-    the window of every trial started, and the window that goes on (``again``)."""
+class TrialWindows:
+    """The runner's state over a recording's trial windows: the windows
+    (``sessions.sources.base.TrialWindow``, one per planned trial, by trial number), the window of
+    every trial started, and the window that goes on (``again``)."""
 
     def __init__(self, labelled, planned: Iterable[TrialSpec], *, repeat: bool = False, first_number: int = 1):
         self.windows = {lt.trial: lt for lt in labelled}
