@@ -22,6 +22,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -343,8 +344,6 @@ def load_layout(path, name: str | None = None) -> str:
     named ``name`` or after the file (``grid16.positions.csv`` -> ``grid16``; other characters than
     letters, digits, '_' and '-' as '_'). Raises ``BadInputError`` (one line, naming the file).
     """
-    from pathlib import Path
-
     p = Path(path)
     if not p.is_file():
         raise BadInputError(f"layout file not found: {p}")

@@ -16,16 +16,13 @@ from __future__ import annotations
 import hashlib
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .constants import FEATURE_SETS, FEATURE_UNITS, FEATURES, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
-
-if TYPE_CHECKING:
-    from .sensation_settings import SensationParams
+from .sensation_settings import SensationParams
 
 MODEL_FORMAT = "touch-emotion/touch-model"
 MODEL_VERSION = 2
@@ -304,8 +301,6 @@ class TouchModel:
         except ModelFileError as exc:
             raise bad(str(exc)) from None
         if data.get("sensation") is not None:
-            from .sensation_settings import SensationParams
-
             try:
                 model.sensation = SensationParams.from_dict(data["sensation"], source=f"{source} sensation")
             except ConfigError as exc:

@@ -38,7 +38,8 @@ from .constants import TOUCH_CLASSES, TRAINING_PART
 from .errors import ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
 from .synthetic import SyntheticSkin
-from .synthetic_parameters import POPULATION, PopulationParameters, TouchBehaviour
+from .synthetic_parameters import POPULATION, PopulationParameters, TouchBehaviour, ParticipantProfile
+from .sensation import segment
 
 FORMAT = "touch-emotion/simulated-participants"
 VERSION = 1
@@ -199,9 +200,6 @@ def simulate_touches(
     ``with_variants``: also play the split / too hard / too soft / partial touches at their rates
     (as a session does); otherwise every touch is one plain press (what the fit calibrates).
     """
-    from .sensation import segment
-    from .synthetic_parameters import ParticipantProfile
-
     rng = np.random.default_rng([seed, TOUCH_CLASSES.index(touch)])
     who = ParticipantProfile(behaviour=dict(pop.behaviour))
     skin = SyntheticSkin(part, rng, who)

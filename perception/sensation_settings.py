@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -321,8 +322,6 @@ class SensationParams:
     @classmethod
     def load(cls, path) -> "SensationParams":
         """Settings from a JSON file (``to_dict`` format); one-line ``ConfigError`` otherwise."""
-        from pathlib import Path
-
         p = Path(path)
         data = read_json_file(p, "sensation settings file", ConfigError)
         if (

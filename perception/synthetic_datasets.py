@@ -32,6 +32,7 @@ from .synthetic_parameters import (
     ParticipantProfile,
     SyntheticParameters,
 )
+from .sensation import segment
 
 
 # ================================================================================================
@@ -202,8 +203,6 @@ def dataset_contacts(name: str) -> SyntheticContacts:
     Generating and segmenting a set takes a fraction of a second; the result is cached in memory
     and on disk (``cache_dir()``, keyed by a hash of the generating code, so it never goes stale).
     """
-    from .sensation import segment
-
     if name not in DATASETS:
         raise ConfigError(f"unknown synthetic data set {name!r}; known: {', '.join(DATASETS)}")
     path = cache_dir() / f"{name}-{_cache_key(name)}.npz"

@@ -27,6 +27,7 @@ from typing import Any
 from perception.constants import LSL_MARKER_NAME, LSL_MARKER_TYPE
 from perception.errors import RecordingError
 from perception.events import SkinFrame
+from recorder.json_encoding import dumps
 
 MARKER_TYPE, DEFAULT_MARKER_NAME = LSL_MARKER_TYPE, LSL_MARKER_NAME
 #: The JSON key naming the event class in a marker (the rest are the event's ``to_dict()`` fields).
@@ -105,8 +106,6 @@ class MarkerOutlet:
         self, name: str, *, session_id: str, participant: str, software: str, event_clock: bool = False
     ) -> None:
         import pylsl
-
-        from recorder.json_encoding import dumps
 
         self._dumps, self._local_clock = dumps, pylsl.local_clock
         self.name = str(name)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader, make_reader
 
 from perception.events import (
     BadFrame,
@@ -35,6 +35,11 @@ from perception.events import (
     unfloat,
 )
 from perception.errors import BadInputError, RecordingError
+
+import cv2
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from mcap.records import Attachment, Chunk, Message, Metadata
+from mcap.stream_reader import StreamReader
 
 from . import schemas as S
 from .skin_frames import decode_frames, frames_of_block
@@ -244,9 +249,6 @@ def session_record(path: Path) -> dict[str, Any]:
     """The ``session`` metadata record of an MCAP segment (values JSON-decoded where they parse),
     read from the start of the file (the recorder writes it before any message), so a cut file
     still has it; {} when absent or unreadable."""
-    from mcap.records import Chunk, Message, Metadata
-    from mcap.stream_reader import StreamReader
-
     try:
         with open(path, "rb") as fh:
             for record in StreamReader(fh, skip_magic=False).records:
@@ -270,9 +272,6 @@ def clock_record(path: Path) -> dict[str, float] | None:
     recorder fixed at the session's first frame, ``mcap_sink.set_clock``), read record by record up
     to a cut; None when absent or unreadable. For a session.json that lacks the clock: a session
     killed when session.json was not yet rewritten at the first frame (builds of 8053e8f..98d0197)."""
-    from mcap.records import Metadata
-    from mcap.stream_reader import StreamReader
-
     try:
         with open(path, "rb") as fh:
             for record in StreamReader(fh, skip_magic=False).records:
@@ -287,10 +286,6 @@ def attachments(path: Path, complete: bool) -> list[tuple[str, str, bytes]]:
     """``(name, media type, bytes)`` of the files attached to the segment. The recorder attaches
     them at open, before any message, so a segment cut by a crash still has them: a whole file is
     read through its summary, a cut one from its start up to the first chunk. [] when unreadable."""
-    from mcap.reader import make_reader
-    from mcap.records import Attachment, Chunk, Message
-    from mcap.stream_reader import StreamReader
-
     out: list[tuple[str, str, bytes]] = []
     try:
         with open(path, "rb") as fh:
@@ -335,13 +330,9 @@ def short_error(e: BaseException) -> str:
 
 
 def _face_png(data: bytes) -> bytes:
-    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-
     return bytes(CompressedImage.FromString(data).data)
 
 
 def _decode_png(png: bytes) -> np.ndarray:
-    import cv2
-
     img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
     return np.zeros((0, 0, 3), np.uint8) if img is None else img[:, :, ::-1].copy()

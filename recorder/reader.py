@@ -30,6 +30,7 @@ import numpy as np
 from perception.events import SkinFrame, TrialEnd
 from perception.layout import part_size, register_skin_info
 from perception.errors import BadInputError, ModelFileError, RecordingError
+from perception.model import DEFAULT_MODEL_PATH, TouchModel
 
 from . import folder as F
 from . import mcap_read as M
@@ -192,8 +193,6 @@ class SessionReader:
             ModelFileError: none of them holds the recorded model (one line saying why: the shipped
                 model or the named file changed since, or the model is nowhere).
         """
-        from perception.model import DEFAULT_MODEL_PATH, TouchModel
-
         info = (self._json or {}).get("model")
         info = info if isinstance(info, dict) else {}
         want = info.get("sha256") or None

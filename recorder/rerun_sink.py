@@ -18,6 +18,7 @@ from __future__ import annotations
 from datetime import timedelta
 from pathlib import Path
 from typing import Any, Callable
+import json
 
 import numpy as np
 import pyarrow as pa
@@ -459,8 +460,6 @@ def _clear_rows() -> list[Any]:
 
 def _flat_properties(metadata: dict[str, Any]) -> dict[str, Any]:
     """Metadata as AnyValues-friendly values: scalars and flat lists as is, anything nested as JSON text."""
-    import json
-
     out: dict[str, Any] = {}
     for k, v in jsonable(metadata).items():
         key = safe_name(k)

@@ -34,6 +34,10 @@ import time
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
+import functools
+import signal
+import subprocess
+import tempfile
 
 import numpy as np
 import pyarrow as pa
@@ -43,6 +47,10 @@ import rerun.encodings as rre
 import rerun_bindings
 
 from perception.jsonfile import replace_atomic, temporary_name
+
+from rerun.chunk import RrdReader
+
+from . import rerun_rows as R
 
 APPLICATION_ID = "touch_emotion"
 #: The file sink keeps a manifest entry per chunk in memory for the footer (measured ~12 KB per
@@ -70,13 +78,6 @@ def probe_fast_log() -> tuple[str, str]:
     """
     if _LOG_ARROW_MSG is None:
         return SDK_PATH, "rerun_bindings has no log_arrow_msg"
-    import os
-    import tempfile
-
-    from rerun.chunk import RrdReader
-
-    from . import rerun_rows as R
-
     try:
         rec = rr.RecordingStream(APPLICATION_ID + "_probe", recording_id="probe", send_properties=False)
         mem = rec.memory_recording()
@@ -287,8 +288,6 @@ class ViewerRelay:
 
 def _die_with_parent(parent: int) -> None:
     """In a child before exec: SIGKILL it when the parent dies (Linux prctl PR_SET_PDEATHSIG)."""
-    import os
-
     try:
         import ctypes
         import signal
@@ -314,11 +313,6 @@ def finalize_rrd(
     replaced; on any failure (too large, tool error, timeout, full disk, cancelled) the streamed
     file stays as it is, which every reader and the viewer still open.
     """
-    import functools
-    import os
-    import signal
-    import subprocess
-
     try:
         if not path.exists() or path.stat().st_size > max_bytes:
             return False

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from typing import Any
+import tempfile
+import warnings
 
 from perception.errors import RecordingError
 
@@ -62,9 +64,6 @@ class open_rrd:
         self._tmp: Any = None
 
     def __enter__(self):
-        import tempfile
-        import warnings
-
         from rerun.chunk import RrdReader
 
         try:

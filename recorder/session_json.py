@@ -97,7 +97,7 @@ class SessionJson:
         if existing.get("t_origin") is None and 0 in segs:
             # killed before session.json was rewritten at the first frame: the clock from segment 0's
             # MCAP, so the new segment continues that clock (else it would fix another one)
-            from .mcap_read import clock_record
+            from .mcap_read import clock_record  # the MCAP reader (mcap, protobuf) only here
 
             clock = clock_record(folder / F.segment_name(0, "mcap"))
             if clock is not None:

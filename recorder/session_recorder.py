@@ -32,6 +32,8 @@ from perception.constants import SKIN_PART_SIZES, UPPER_BODY_PARTS
 from perception.layout import part_size, skin_info
 from perception.errors import BadInputError, ConfigError, RecordingError
 
+import rerun
+
 from . import folder as F
 from .blueprint import default_blueprint
 from .compaction import compact_segments
@@ -46,6 +48,7 @@ from .skin_frames import BLOCK_MAX_FRAMES
 from .segment_recovery import EarlierSegments, read_earlier_segments
 from .session_clock import SessionClock
 from .session_json import STATUSES, SessionJson
+from .viewer import viewer_listening
 
 #: Events held until the segment's first frame places them on its clock (see ``record``): what a
 #: session records before any skin data, stamped with whatever the source's clock said then.
@@ -123,8 +126,6 @@ class SessionRecorder:
             viewer = None
         self.viewer_problem = ""
         if viewer and not str(viewer).startswith("serve:"):
-            from .viewer import viewer_listening
-
             # the SDK would retry for seconds at exit and print an ERROR line per flush: check once
             if not viewer_listening(str(viewer)):
                 self.viewer_problem = f"no Rerun viewer listening at {viewer}; recording without the live view"
@@ -383,8 +384,6 @@ class SessionRecorder:
         # the .rrd stays as far as its writer got (readers stop at the cut). Flushing a Rerun file
         # sink whose writer died can wait forever (rerun-sdk 0.41, also in its exit hook), so the
         # stream is not flushed again and the exit hook is dropped
-        import rerun
-
         rerun.unregister_shutdown()
         self._failure.exit_without_cleanup = True  # for a CLI: see sessions.cli.main
         F.release_space(folder)

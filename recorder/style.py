@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from perception.constants import CLASS_COLORS, COMP_FULL_SCALE, NO_CLASS_COLOR
+from perception.constants import CLASS_COLORS, COMP_FULL_SCALE, NO_CLASS_COLOR, SKIN_PART_SIZES
+from perception.layout import taxel_layout, taxel_pitch
 
 UNKNOWN_COLOR = NO_CLASS_COLOR
 THRESHOLD_COLOR = (150, 150, 150)
@@ -112,9 +113,6 @@ def placements(parts) -> dict[str, Placement]:
     (``BODY_MAP_OFFSETS``, scale 1), any other array (``perception.layout.register_layout``)
     scaled to the iCub taxel pitch and laid out left to right, top-aligned, to the right of the
     body map when one is drawn."""
-    from perception.constants import SKIN_PART_SIZES
-    from perception.layout import taxel_layout, taxel_pitch
-
     out: dict[str, Placement] = {
         p: Placement(1.0, BODY_MAP_OFFSETS.get(p, (0.0, 0.0))) for p in parts if p in SKIN_PART_SIZES
     }
@@ -136,8 +134,6 @@ def placements(parts) -> dict[str, Placement]:
 def screen_positions(part: str, placement: Placement) -> np.ndarray:
     """``(m, 2)`` layout positions of ``part``'s pressure taxels, scaled (still y up, before the
     offset: what ``/skin/<part>/taxels`` holds under its transform)."""
-    from perception.layout import taxel_layout
-
     lay = taxel_layout(part)
     return (lay.positions[lay.taxel].astype(np.float64) * placement.scale).astype(np.float32)
 

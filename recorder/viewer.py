@@ -24,7 +24,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from urllib.parse import quote
+from urllib.parse import quote, urlsplit
 
 from perception.errors import TouchEmotionError
 
@@ -77,8 +77,6 @@ def viewer_listening(url: str, timeout_s: float = 0.5) -> bool:
     """Whether something accepts TCP connections at a viewer URL's host and port
     (``rerun+http://127.0.0.1:9876/proxy``). A URL that does not parse counts as listening, so
     that the SDK reports what is wrong with it."""
-    from urllib.parse import urlsplit
-
     try:
         parts = urlsplit(url.split("+", 1)[1] if url.startswith("rerun+") else url)
         host, port = parts.hostname, parts.port or (443 if parts.scheme == "https" else 80)

@@ -64,7 +64,7 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from perception.version import package_version
+        from perception.version import package_version  # (numpy, through perception) for --version only
 
         print(f"{PROG} {package_version()}")
         parser.exit()

@@ -7,6 +7,8 @@ fast and finds imports that never run in the suite).
 - No import inside a function that dodges a cycle: a function-level import counts as an edge like
   a module-level one, so one that would close a circle if it were at the top of the file fails
   (heavy libraries imported inside ``run`` stay fine: they form no circle).
+- No function-level import of a project module its importer loads anyway (at module level,
+  itself or through its imports): a function-level import is there to defer a heavy one.
 - No subcommand module (``sessions/commands/<name>.py``, discovered by ``sessions.cli``) imports
   another; their shared helpers live in ``sessions/commands/_*.py`` or outside commands.
 - The packages' directions: perception imports none of the others, face_renderer and recorder only
@@ -279,6 +281,45 @@ def test_no_function_level_import_dodges_a_cycle():
 
     dodges = [i.where() for i in all_imports() if i.in_function and not i.type_only and reaches(i.target, i.source)]
     assert not dodges, "function-level imports closing a circle:\n" + "\n".join(dodges)
+
+
+def _loaded_at_import(module: str, graph: dict[str, set[str]]) -> set[str]:
+    """The project modules importing ``module`` loads (its module-level imports, transitively)."""
+    seen, todo = set(), [module]
+    while todo:
+        for w in graph.get(todo.pop(), ()):
+            if w not in seen:
+                seen.add(w)
+                todo.append(w)
+    return seen
+
+
+def _defines_getattr(path: Path) -> bool:
+    """A module whose names are loaded when first used (a module-level ``__getattr__``, PEP 562)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in tree.body)
+
+
+def test_no_function_level_import_of_a_module_already_loaded():
+    """A function-level import of a project module defers a heavy import (Rerun, MCAP, pandas,
+    optuna, Dask...) until it is needed; one of a module that its importer already loads at module
+    level (itself or through its imports) defers nothing and belongs at the top of the file."""
+    graph: dict[str, set[str]] = {}
+    for a, b in _edges(None, function_level=False):
+        graph.setdefault(a, set()).add(b)
+    lazy = {m for m, path in project_modules().items() if _defines_getattr(path)}  # recorder: SessionReader...
+    statements: dict[tuple[str, int], list[Import]] = {}  # a statement loads its module and its packages
+    for imp in all_imports():
+        if imp.in_function and not imp.type_only and imp.target not in lazy:
+            statements.setdefault((imp.source, imp.line), []).append(imp)
+    loaded: dict[str, set[str]] = {}
+    bad = []
+    for (source, _), imps in sorted(statements.items()):
+        if source not in loaded:
+            loaded[source] = _loaded_at_import(source, graph)
+        if all(i.target in loaded[source] for i in imps):
+            bad.append(imps[-1].where())
+    assert not bad, "function-level imports of modules their importer loads anyway:\n" + "\n".join(bad)
 
 
 def test_no_command_imports_another():

@@ -20,10 +20,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any
+from pathlib import Path
 
 import numpy as np
 
 from perception.constants import TOUCH_CLASSES
+from sessions.sources.session_labels import session_labels
+
+from .reports.writers import write_csv, write_json
 
 
 @dataclass(frozen=True)
@@ -183,8 +187,6 @@ def _kappa(y_true: list[str], y_pred: list[str]) -> float | None:
 def session_agreement(session_dir, trials, reader=None) -> tuple[Agreement, dict[str, Any]] | None:
     """The agreement of a session's journal ``trials`` with its labels (its annotation set, else its
     live labels: ``sessions.sources.session_labels``) and the labels' provenance; None unlabelled."""
-    from sessions.sources.session_labels import session_labels
-
     labels = session_labels(session_dir, reader)
     if labels is None:
         return None
@@ -276,10 +278,6 @@ def agreement_tables(a: Agreement, provenance: dict[str, Any]) -> list[tuple[str
 
 def write_agreement(out, a: Agreement, provenance: dict[str, Any], formats) -> list[str]:
     """``agreement.json`` / ``agreement.csv`` (per decision) / ``agreement_misses.csv`` in ``out``."""
-    from pathlib import Path
-
-    from .reports.writers import write_csv, write_json
-
     out = Path(out)
     files = []
     if "json" in formats:

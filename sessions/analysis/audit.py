@@ -326,7 +326,7 @@ def audit_session(session: str | Path | SessionData, model=None, margin: float =
     audited = []
     labelled = None
     if not any(r.get("instructed") for r in s.trials):  # nothing instructed: labels may say what was done
-        from .agreement import agreement_document, session_agreement
+        from .agreement import agreement_document, session_agreement  # labels' readers: free sessions only
 
         labelled = session_agreement(s.path, s.trials, s.reader)
     scored = {} if labelled is None else {d.trial: d for d in labelled[0].decisions if d.outcome != "false_alarm"}

@@ -98,7 +98,7 @@ def audit_blueprint(first: AuditedTrial | None, model=None, labelled: bool = Fal
 def _labels_blueprint(model, columns):
     """The labelled free session's layout: labels beside decisions (plot and log) over the audit
     summary on the left; the perception column in the middle; the face over the session log."""
-    from recorder.rerun_scene import LABEL_KEY
+    from recorder.rerun_scene import LABEL_KEY  # a labelled free session's only
 
     left = rrb.Vertical(
         rrb.TimeSeriesView(
@@ -132,7 +132,7 @@ def _labels_blueprint(model, columns):
 
 def _log_labels(rec, rep: AuditReport) -> None:
     """``/audit/labels``: the labels as a step track and log entries, the decisions as points (by outcome)."""
-    from recorder.rerun_scene import label_code, label_series
+    from recorder.rerun_scene import label_code, label_series  # a labelled free session's only
 
     a, origin = rep.agreement_detail, rep.t_origin
     path, style = label_series(f"{LABELS_ROOT}/track", "label", (200, 200, 200))

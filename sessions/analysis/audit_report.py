@@ -39,7 +39,7 @@ def to_report(rep: AuditReport) -> Report:
     )
     r.table("Flagged trials", [a.row() for a in rep.audited])
     if rep.agreement is not None:
-        from .agreement import agreement_lines
+        from .agreement import agreement_lines  # with the labels' readers: free sessions only
 
         r.heading("Agreement with the labels")
         r.para(agreement_lines(rep.agreement_detail)[0])
@@ -81,7 +81,7 @@ def format_listing(rep: AuditReport) -> str:
     """The terminal listing: one block per flagged trial."""
     lines = [f"session {rep.session_id} ({rep.status}): {len(rep.audited)} of {rep.trials_total} trials flagged"]
     if rep.agreement_detail is not None:
-        from .agreement import agreement_lines
+        from .agreement import agreement_lines  # with the labels' readers: free sessions only
 
         lines += agreement_lines(rep.agreement_detail)
     for a in rep.audited:

@@ -32,6 +32,7 @@ from contextlib import contextmanager
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+from concurrent.futures import as_completed
 
 from perception.errors import ConfigError, TouchEmotionError
 
@@ -255,8 +256,6 @@ class Engine:
         self.last_run["seconds"] = time.perf_counter() - t0
 
     def _loky(self, tasks: list[Task]) -> Iterator[TaskResult]:
-        from concurrent.futures import as_completed
-
         from joblib.externals.loky import get_reusable_executor
         from joblib.externals.loky.process_executor import BrokenProcessPool
 

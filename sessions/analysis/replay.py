@@ -45,8 +45,24 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, SKIN_PART_SIZES
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    FEATURE_SETS,
+    FEATURES,
+    SKIN_PART_SIZES,
+    ROBOT_THRESHOLDS,
+)
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
+from face_renderer.controller import EmotionController, load_mapping
+from perception.decision import TrialBelief
+from perception.layout import part_size
+from perception.sensation import Sensation
+from recorder.journal import trial_record
+from sessions.session.adaptation import SessionAdaptation
+from sessions.session.metadata import sensation_settings
+from sessions.session.protocol import TrialSpec
+from sessions.session.trial import face_for, TouchScorer, Trial
+from sessions.sources.base import labelled_windows
 
 from .reports.session_loader import SessionData, session_model
 
@@ -81,11 +97,6 @@ def parse_features(spec: str | list[str] | None) -> tuple[str, ...] | None:
 def sensation_for(s: SessionData, params=None):
     """The live run's sensation: the session's skin parts and its recorded sensation settings
     (or ``params``, ``replay --sensation`` / flags), at the recorded source rate."""
-    from perception.sensation import Sensation
-    from sessions.session.metadata import sensation_settings
-
-    from perception.layout import part_size
-
     src = s.metadata.get("source") or {}
     # the recorded skin: iCub parts and any array its session.json describes (registered by the reader)
     parts = tuple(getattr(s.reader, "parts", ()) or (src.get("parts") if isinstance(src, dict) else ()) or ())
@@ -164,9 +175,6 @@ def replay_trial(
     window up to ``window_end`` (a run over a labelled recording); a trial still undecided when its
     contacts run out ends forced at the window's end. Returns the ``TrialEnd`` and the replay's own fields.
     """
-    from sessions.session.protocol import TrialSpec
-    from sessions.session.trial import Trial, face_for
-
     spec = TrialSpec(trial=int(r["trial"]), instructed=r.get("instructed"), threshold=float(belief.threshold))
     t_start, t_end = float(r["t_start"]), float(r["t"]) if window_end is None else max(float(r["t"]), window_end)
     trial = Trial(spec, belief, t_start, int(r["seq_start"]), max_trial_s=t_end - t_start)
@@ -218,11 +226,6 @@ def replay_block(
     ``adaptation`` (a fresh ``sessions.session.adaptation.SessionAdaptation``, the runner's after-trial
     hook): its model decides, and learns each replayed trial as live; None decides with ``model``.
     """
-    from face_renderer.controller import EmotionController
-    from perception.decision import TrialBelief
-    from recorder.journal import trial_record
-    from sessions.session.trial import TouchScorer
-
     score = TouchScorer(adaptation.model if adaptation is not None else model)
     controller = EmotionController(mapping)
     controller.start(float(trials[0]["t_start"]) if trials else 0.0)
@@ -252,8 +255,6 @@ def _session_adaptation(entry, model):
     """A fresh after-trial hook of an adapted session (from the trained model), or None."""
     if not entry:
         return None
-    from sessions.session.adaptation import SessionAdaptation
-
     return SessionAdaptation.from_metadata(entry, model)
 
 
@@ -284,9 +285,6 @@ class ReplayInputs:
 
 def replay_inputs(s: SessionData, sensation=None) -> ReplayInputs:
     """Segment a session's recorded frames once (``segment_frames``) and cut the contacts per trial."""
-    from face_renderer.controller import load_mapping
-    from sessions.sources.base import labelled_windows
-
     if not s.trials:
         raise BadInputError(f"{s.path}: the journal holds no completed trial to replay")
     protocol = s.metadata.get("protocol") or {}
@@ -325,12 +323,8 @@ def replay_records(
     the session's (an adapted session then does not adapt unless ``adapt`` says so).
 
     Returns (journal records with the replay fields, the thresholds run, the adaptation metadata)."""
-    from sessions.session.adaptation import SessionAdaptation
-
     s = inputs.session
     if s.collection and not thresholds:  # never decided (threshold 1.0): decide every touch at the robot's
-        from perception.constants import ROBOT_THRESHOLDS
-
         thresholds = list(ROBOT_THRESHOLDS)
     sid = f"{s.session_id}-replay"
     records: list[dict] = []

@@ -13,11 +13,18 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import BadInputError, ConfigError
+from perception.decision import check_threshold
+from recorder.folder import JOURNAL
+from recorder.journal import TrialJournal
 
 from .agreement import replay_agreement, session_agreement
 from .replay import configured_model, replay_inputs, replay_records, sensation_for
 from .reports.formats import EXPORT_FORMATS
 from .reports.session_loader import load_session
+from .reports.stats import summarise, wilson_interval
+from .reports.tables import contacts_table, trials_table
+from .reports.writers import relative_path, write_csv, write_json, write_parquet
+from .summary_report import write_outputs
 
 WHATIF_COLUMNS = [
     "threshold",
@@ -37,8 +44,6 @@ def whatif_rows(records: list[dict], recorded_decisions: bool = True) -> list[di
     """Per replayed threshold: the replayed accuracy (Wilson CI) beside the recorded accuracy of the
     same instructed trials, and the difference (a fraction; shown in percentage points).
     ``recorded_decisions`` False (a collection session): no recorded accuracy, no difference."""
-    from .reports.stats import wilson_interval
-
     rows = []
     for th in sorted({float(r["threshold"]) for r in records}):
         sel = [r for r in records if float(r["threshold"]) == th and r.get("instructed") is not None]
@@ -102,14 +107,6 @@ def replay_session(
             ``off``: the fixed model). None: as recorded (an adapted session adapts as it did live,
             unless ``model_path`` replaces its model).
     """
-    from recorder.folder import JOURNAL
-    from recorder.journal import TrialJournal
-
-    from .summary_report import write_outputs
-    from .reports.stats import summarise
-    from .reports.tables import contacts_table, trials_table
-    from .reports.writers import relative_path, write_csv, write_json, write_parquet
-
     t0 = time.perf_counter()
     s = load_session(session_dir)
     if not s.trials:
@@ -120,8 +117,6 @@ def replay_session(
         raise ConfigError(f"replay results must go outside the session folder {src}")
     if out_dir.exists() and any(out_dir.iterdir()):
         raise ConfigError(f"{out_dir} already exists and is not empty; replay writes to a new folder")
-    from perception.decision import check_threshold
-
     for th in thresholds or []:
         check_threshold(th)
     model, model_info = configured_model(s, model_path, features)

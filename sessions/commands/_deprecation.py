@@ -4,12 +4,11 @@ new option (docs/CLI.md lists them; CHANGELOG.md says when each goes)."""
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def warn_deprecated(old: str, new: str, why: str = "") -> None:
     """The one-line notice of an old spelling (docs/CLI.md lists them; CHANGELOG.md says when each goes)."""
-    import sys
-
     print(
         f"touch-emotion: warning: {old} is deprecated{f' ({why})' if why else ''} and will be removed in the "
         f"next release; use {new}",

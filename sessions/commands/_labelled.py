@@ -3,11 +3,18 @@ touch mapping, the segmentation check, the one model fit and the calibration sea
 
 from __future__ import annotations
 
+import sys
+from datetime import datetime, timezone
+
+from perception.constants import FEATURES, TOUCH_CLASSES
+from perception.errors import BadInputError, ConfigError
+from sessions.analysis.parallel import engine_from_args
+
+from ._sensation import sensation_request
+
 
 def label_mapping(text, classes, dataset):
     """``--label-mapping`` against the recorded labels: None when the labels already are touch types."""
-    from perception.constants import TOUCH_CLASSES
-    from perception.errors import ConfigError
     from sessions.analysis.evaluation import parse_mapping
 
     presets = {}
@@ -32,8 +39,6 @@ def read_labelled(args, *, means: bool = False):
     (``load_labelled``; train, evaluate): ``(data, spec, overrides)`` (``sensation_request``)."""
     from sessions.analysis.evaluation.labelled import load_labelled
 
-    from ._sensation import sensation_request
-
     spec, overrides = sensation_request(args)
     data = load_labelled(
         args.sources,
@@ -49,8 +54,6 @@ def read_labelled(args, *, means: bool = False):
 
 def print_check(data, mapping, log) -> dict:
     """Per-class contact counts and the segmentation warnings; returns the check."""
-    import sys
-
     from sessions.analysis.evaluation.segmentation_check import segmentation_check
 
     check = segmentation_check(data)
@@ -88,12 +91,8 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     the one fit of ``train --from`` and ``calibrate``. ``feature_set``: a ``FEATURE_SETS`` name or
     features (``resolve_features``); ``covariance``: ``perception.model.COVARIANCES`` (None: ml).
     ``BadInputError`` when a touch type has no training contact."""
-    from datetime import datetime, timezone
-
     import numpy as np
 
-    from perception.constants import FEATURES, TOUCH_CLASSES
-    from perception.errors import BadInputError
     from perception.model import TouchModel
     from sessions.analysis.evaluation import feature_ranges
     from perception.version import package_version
@@ -166,10 +165,8 @@ def run_search(args, streams, mapping, log, nested: bool = True, final: bool = T
     """Run the calibration with the options of ``args``, with progress bars on stderr."""
     from rich.console import Console
 
-    from perception.errors import ConfigError
     from sessions.analysis.evaluation.calibration import DEFAULT_THRESHOLDS, StreamSource, calibrate
     from sessions.analysis.evaluation.calibration_streams import StreamCache
-    from sessions.analysis.parallel import engine_from_args
 
     if args.trials < 1:
         raise ConfigError(f"--candidates must be >= 1, got {args.trials}")

@@ -5,9 +5,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from dataclasses import replace
+
+from perception.errors import ConfigError
+from recorder.viewer import has_display
 
 from ._options import protocol_options
 from ._types import comma_list, number
+from ._sensation import sensation_for_recording
 
 
 def adaptation_from_args(args, model):
@@ -34,8 +39,6 @@ def build_protocol(args, base: dict | None = None):
         or getattr(args, "session_contacts", None) is not None
         or getattr(args, "keep_posterior", False)
     ):
-        from perception.errors import ConfigError
-
         raise ConfigError("--duration, --session-contacts and --keep-posterior need --free")
     if args.threshold:
         kw["thresholds"] = tuple(number(t, "--threshold") for t in args.threshold)
@@ -59,7 +62,6 @@ FREE_DEFAULT_THRESHOLD = 0.9
 
 def free_protocol(args, base: dict):
     """The free-interaction protocol from the options (``run --free``)."""
-    from perception.errors import ConfigError
     from sessions.session.protocol import Protocol
 
     if args.threshold and len(args.threshold) != 1:
@@ -105,8 +107,6 @@ def default_pseudonym(args) -> str:
     if args.participant is not None:
         return args.participant
     if getattr(args, "study", None):
-        from perception.errors import ConfigError
-
         raise ConfigError("a study session needs --participant PSEUDONYM (its sub-<pseudonym> folder)")
     kind = str(args.source).split(":", 1)[0]
     name = DEFAULT_PSEUDONYMS.get(kind, "sim01")
@@ -242,7 +242,6 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
     from sessions.session import assembly, ids as session_ids, metadata as session_metadata
     from sessions.session.outcome import print_outcome
     from sessions.sources.config import open_source, source_config
-    from recorder.viewer import has_display
 
     pseudonym = check_pseudonym(default_pseudonym(args), force=args.force_pseudonym)
     from recorder.lsl_markers import configure_liblsl
@@ -260,12 +259,8 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
         if protocol.decides:
             protocol = build_protocol(args, base=placement.protocol)
         else:  # a collection keeps its own plan; the study gives the participant's counterbalancing row
-            from dataclasses import replace
-
             protocol = replace(protocol, participant_index=placement.participant.counterbalance_index)
     elif getattr(args, "group", None) is not None:
-        from perception.errors import ConfigError
-
         raise ConfigError("--group needs --study")
     protocol = protocol.resolved()  # a drawn seed is recorded like a given one
     wrong_rate = number(args.wrong_rate, "--wrong-rate")
@@ -302,8 +297,6 @@ def _launch(args, protocol, touches_per_instruction: int, claimed: dict) -> int:
                 file=sys.stderr,
             )
     # before the session folder exists: a refused --sensation auto leaves nothing behind
-    from ._sensation import sensation_for_recording
-
     sensation_params = sensation_for_recording(
         args,
         src_cfg["path"] if src_cfg.get("kind") == "recorded" else None,

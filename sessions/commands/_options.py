@@ -11,6 +11,7 @@ import argparse
 from collections.abc import Sequence
 
 from sessions.analysis.reports.formats import REPORT_FORMATS
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, LSL_MARKER_NAME
 
 from ._deprecation import add_deprecated, add_renamed
 from ._types import (
@@ -49,7 +50,6 @@ def add_feature_sets_argument(parser, type, help: str) -> None:
 def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
     """``--features`` (train: one model's features) or, ``many``, ``--feature-sets`` (evaluate:
     several sets side by side), and ``--covariance``."""
-    from perception.constants import FEATURES, FEATURE_SETS
     from perception.model import COVARIANCES
 
     sets = ", ".join(f"{k} ({'+'.join(v)})" for k, v in FEATURE_SETS.items())
@@ -238,8 +238,6 @@ def add_simulated_arguments(p: argparse.ArgumentParser):
 
 def add_lsl_markers_argument(g) -> None:
     """``--lsl-markers [NAME]`` (run, collect, resume): the session's events as an LSL marker stream."""
-    from perception.constants import LSL_MARKER_NAME
-
     g.add_argument(
         "--lsl-markers",
         nargs="?",
@@ -403,8 +401,6 @@ def protocol_options(args, numbers) -> dict:
 
 def add_calibration_arguments(parser, prefix: str = "") -> None:
     """The search options shared by ``calibrate`` and ``evaluate --calibrate``."""
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
-
     from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE
 
     if not prefix:
@@ -434,8 +430,6 @@ def add_calibration_arguments(parser, prefix: str = "") -> None:
             default=5,
             help="stratified folds where the touches come from one group (default 5)",
         )
-        from perception.constants import FEATURE_SETS
-
         add_feature_sets_argument(
             parser, names(tuple(FEATURE_SETS), "feature set"), "comma-separated feature sets to search (default: all)"
         )

@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import sys
+
+from perception.errors import ConfigError
+
 
 #: Sensation flags -> ``perception.sensation_settings.SensationParams`` field and type.
 _SENSATION_FLAGS = {
@@ -93,7 +97,6 @@ def sensation_from_args(args, base=None):
     ``base``: the settings to start from when no ``--sensation FILE`` is given (None: the defaults).
     Raises ``ConfigError`` (one line) for a bad file or value.
     """
-    from perception.errors import ConfigError
     from perception.sensation_settings import SensationParams
 
     spec = getattr(args, "sensation", None)
@@ -123,10 +126,6 @@ def sensation_for_recording(args, recording, command: str, base=None):
     ``replay``): ``--sensation auto`` is chosen from ``recording``'s labelled touches and idle
     frames (``sessions.analysis.evaluation.auto_sensation.auto_sensation``; flags on top), with its report lines on
     stderr; ``recording`` None (a live or simulated source) refuses auto in one line."""
-    import sys
-
-    from perception.errors import ConfigError
-
     params = sensation_from_args(args, base=base)
     if params != "auto":
         return params

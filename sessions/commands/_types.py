@@ -8,11 +8,13 @@ import argparse
 import math
 from collections.abc import Callable, Sequence
 
+from perception.constants import FEATURE_SETS, FEATURES
+from perception.errors import ConfigError
+
 
 def thresholds(text: str) -> list[float]:
     """``"0.3,0.9"`` -> ``[0.3, 0.9]``; every belief threshold in [0, 1)."""
     from perception.decision import check_threshold
-    from perception.errors import ConfigError
 
     try:
         values = [float(v) for v in text.replace(" ", "").split(",") if v]
@@ -44,7 +46,6 @@ def names(choices: Sequence[str], what: str = "name") -> Callable[[str], list[st
 def feature_set(text: str) -> tuple[str, tuple[str, ...]]:
     """``NAME`` (a ``constants.FEATURE_SETS`` name) or ``a,b,c`` (feature names) -> ``(name, features)``;
     a custom list is named by its features joined with ``+``."""
-    from perception.errors import ConfigError
     from perception.model import feature_set_name, parse_features
 
     try:
@@ -60,14 +61,11 @@ def feature_set(text: str) -> tuple[str, tuple[str, ...]]:
 def feature_sets(text: str) -> dict[str, tuple[str, ...]]:
     """``NAME,NAME,...`` (``constants.FEATURE_SETS`` names) with ``a+b+c`` for a set of your own ->
     ``{name: features}`` in the order given."""
-    from perception.errors import ConfigError
     from perception.model import parse_features
 
     out: dict[str, tuple[str, ...]] = {}
     for item in (v for v in text.replace(" ", "").split(",") if v):
         if item == "auto":  # chosen inside each training fold (evaluation.selection)
-            from perception.constants import FEATURES
-
             out[item] = FEATURES
             continue
         try:
@@ -83,8 +81,6 @@ def feature_sets(text: str) -> dict[str, tuple[str, ...]]:
 
 
 def _feature_sets() -> dict:
-    from perception.constants import FEATURE_SETS
-
     return FEATURE_SETS
 
 
@@ -111,8 +107,6 @@ def megabytes(text: str) -> int:
 
 
 def number(value, name: str, kind=float):
-    from perception.errors import ConfigError
-
     if value is None:
         return None
     try:

@@ -6,6 +6,18 @@ evaluate / calibrate --from`` (its windows are the annotations). docs/ANNOTATE.m
 
 from __future__ import annotations
 
+import datetime as dt
+import json
+from collections import Counter
+from pathlib import Path
+
+from perception.constants import TOUCH_CLASSES
+from perception.errors import BadInputError, ConfigError
+from recorder.folder import file_sha256, writer_alive
+
+from ._labelled import label_mapping
+from ._options import add_label_mapping_argument
+
 NAME = "annotate"
 HELP = (
     "add touch labels coded after a session (ELAN .eaf, BORIS tabular export, start,end,label CSV) beside "
@@ -14,8 +26,6 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_label_mapping_argument
-
     parser.add_argument("session", metavar="SESSION", help="the recorded session folder (or its .mcap)")
     parser.add_argument(
         "--from",
@@ -52,11 +62,6 @@ def add_arguments(parser) -> None:
 
 def _mapping(args, labels: list[str]) -> dict[str, str]:
     """Coded label -> touch type (``--label-mapping`` as train/evaluate read it); every label covered."""
-    from perception.constants import TOUCH_CLASSES
-    from perception.errors import ConfigError
-
-    from ._labelled import label_mapping
-
     if args.mapping is None:
         unknown = [c for c in labels if c not in TOUCH_CLASSES]
         if unknown:
@@ -72,15 +77,8 @@ def _mapping(args, labels: list[str]) -> dict[str, str]:
 
 
 def run(args) -> int:
-    import datetime as dt
-    import json
-    from collections import Counter
-    from pathlib import Path
-
-    from perception.errors import BadInputError, ConfigError
     from perception.version import package_version
     from recorder import SessionReader
-    from recorder.folder import file_sha256, writer_alive
     from sessions.sources.formats.annotations import (
         annotation_name,
         annotations_path,

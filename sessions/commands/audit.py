@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import sys
+from pathlib import Path
+
+from perception.errors import ConfigError
+
+from ._deprecation import DeprecatedAlias, warn_deprecated
+from ._types import names
+
 NAME = "audit"
 HELP = (
     "List every misclassified and forced/undecided trial: instructed vs decided, emotion, confidence, "
@@ -14,9 +23,6 @@ FORMATS = {"csv": "audit.csv", "json": "audit.json", "md": "audit.md"}
 
 
 def add_arguments(parser) -> None:
-    from ._deprecation import DeprecatedAlias
-    from ._types import names
-
     parser.add_argument("session", metavar="SESSION_DIR", help="session folder")
     parser.add_argument(
         "--out",
@@ -58,17 +64,10 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import os
-    import sys
-    from pathlib import Path
-
-    from perception.errors import ConfigError
     from sessions.analysis.audit import audit_session
     from sessions.analysis.audit_recording import write_audit_rrd
     from sessions.analysis.audit_report import format_listing, write_audit
     from sessions.analysis.reports.writers import json_text, versioned
-
-    from ._deprecation import warn_deprecated
 
     json_file = args.json if isinstance(args.json, str) else None
     if json_file is not None:  # the old --json FILE

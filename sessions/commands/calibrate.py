@@ -3,6 +3,15 @@ nested and grouped (``sessions.analysis.evaluation.calibration``; docs/CALIBRATI
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+from perception.errors import ConfigError
+from sessions.analysis.parallel import add_engine_arguments
+
+from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
+from ._options import add_calibration_arguments, add_format_argument, add_label_mapping_argument, report_formats
+
 NAME = "calibrate"
 HELP = (
     "search the sensation settings and the feature set on labelled recordings (--from, as train/evaluate): "
@@ -13,8 +22,6 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_calibration_arguments, add_format_argument, add_label_mapping_argument
-
     parser.add_argument(
         "--from",
         dest="sources",
@@ -51,8 +58,6 @@ def add_arguments(parser) -> None:
     )
     add_format_argument(parser, "--report folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
-    from sessions.analysis.parallel import add_engine_arguments
-
     add_engine_arguments(parser)
     parser.add_argument(
         "--json",
@@ -62,18 +67,12 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import sys
-    from pathlib import Path
-
-    from perception.errors import ConfigError
     from sessions.analysis.evaluation.calibration import final_sensation
     from sessions.analysis.evaluation.calibration_scores import SELECTION_RULE
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.analysis.evaluation.labelled_touches import build
     from sessions.sources.recorded import read_recordings
     from sessions.analysis.reports.writers import json_text, versioned
-    from ._labelled import estimate_lines, fit_labelled_model, label_mapping, print_check, run_search
-    from ._options import report_formats
 
     log = sys.stderr if args.json else sys.stdout
     out = Path(args.out)

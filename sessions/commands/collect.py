@@ -4,6 +4,20 @@ from __future__ import annotations
 
 import argparse
 
+from ._deprecation import add_renamed
+from ._launch import launch
+from ._options import (
+    add_order_arguments,
+    add_output_arguments,
+    add_participant_arguments,
+    add_simulated_arguments,
+    add_trial_arguments,
+    one_line_errors,
+    protocol_options,
+)
+from ._sensation import add_sensation_arguments
+from ._types import bounded
+
 NAME = "collect"
 HELP = (
     "collect labelled training touches: N instructed touches per class, raw frames and each trial's "
@@ -13,16 +27,6 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ._deprecation import add_renamed
-    from ._options import (
-        add_order_arguments,
-        add_output_arguments,
-        add_participant_arguments,
-        add_simulated_arguments,
-        add_trial_arguments,
-        one_line_errors,
-    )
-    from ._types import bounded
     from sessions.session.protocol import DEFAULT_QUIET_S
 
     one_line_errors(p)
@@ -57,14 +61,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="YARP name server for yarp: sources (default: from yarp.conf)",
     )
     add_simulated_arguments(p)
-    from ._sensation import add_sensation_arguments
-
     add_sensation_arguments(p, auto=True)
     add_output_arguments(p, study=True)
 
 
 def build_protocol(args):
-    from ._options import protocol_options
     from sessions.session.protocol import Protocol
 
     kw = protocol_options(
@@ -75,7 +76,5 @@ def build_protocol(args):
 
 
 def run(args) -> int:
-    from ._launch import launch
-
     # the simulated participant plays one touch per instruction, as a collection participant does
     return launch(args, build_protocol(args), touches_per_instruction=1)

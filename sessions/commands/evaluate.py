@@ -2,6 +2,14 @@
 
 from __future__ import annotations
 
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
+from perception.errors import ConfigError
+
 from ._deprecation import DeprecatedAlias, add_renamed
 from ._options import (
     add_adapt_arguments,
@@ -13,6 +21,8 @@ from ._options import (
     report_formats,
 )
 from ._types import at_least, fraction, names, non_negative
+from ._labelled import estimate_lines, label_mapping, print_check, read_labelled, run_search
+from ._sensation import add_sensation_arguments, sensation_request
 
 NAME = "evaluate"
 HELP = (
@@ -28,10 +38,6 @@ DATASETS = ("epi-touch", "simulated-population")
 
 
 def add_arguments(parser) -> None:
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_SIMULATED_ITERATIONS
-
-    from ._sensation import add_sensation_arguments
-
     parser.add_argument(
         "--dataset",
         choices=DATASETS,
@@ -169,8 +175,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from perception.errors import ConfigError
-
     if args.epi_path is not None:  # the old spelling of --from DIR --dataset epi-touch
         if args.dataset not in (None, "epi-touch"):
             raise ConfigError(f"--path reads the epi-touch set; it cannot be combined with --dataset {args.dataset}")
@@ -192,8 +196,6 @@ def run(args) -> int:
 def _mapping(args, native) -> tuple[dict | None, str]:
     """``--classes`` / ``--label-mapping`` against the recorded labels: the mapping (None: every
     native class) and its text."""
-    from ._labelled import label_mapping
-
     if args.classes == "all":
         return None, f"none (all {len(native)} recorded labels)"
     mapping = label_mapping(args.mapping, native, args.dataset)
@@ -202,16 +204,11 @@ def _mapping(args, native) -> tuple[dict | None, str]:
 
 def _from_recordings(args) -> int:
     """``evaluate --from``: any labelled recordings (``sessions.analysis.evaluation.labelled_evaluation``)."""
-    import sys
-    import time
-
     from sessions.analysis.evaluation import write_evaluation
     from sessions.analysis.evaluation.labelled_evaluation import evaluate_labelled
     from sessions.analysis.evaluation.report import console_lines
     from sessions.analysis.evaluation.sensation_search import report_lines
     from sessions.analysis.reports.writers import json_text, versioned
-
-    from ._labelled import estimate_lines, print_check, read_labelled
 
     t0 = time.perf_counter()
     log = sys.stderr if args.json else sys.stdout
@@ -297,13 +294,8 @@ def _from_recordings(args) -> int:
 def _nested_calibration(args, mapping, log):
     """``evaluate --from --calibrate N``: calibrate's nested estimate on the same recordings
     (``(summary dict, report files, CalibrationResult)``; the report in ``<out>/calibration``)."""
-    from pathlib import Path
-    from types import SimpleNamespace
-
     from sessions.analysis.evaluation.calibration_report import write_calibration
     from sessions.sources.recorded import read_recordings
-
-    from ._labelled import run_search
 
     streams = read_recordings(args.sources, dataset=args.dataset, segments=args.segments, group_by=args.group_by)
     opts = SimpleNamespace(
@@ -332,11 +324,7 @@ def _nested_calibration(args, mapping, log):
 def _run_adaptation(args) -> int:
     """``evaluate --adapt MODE[,MODE]``: grouped (leave-one-participant-out) in-order evaluation
     (``sessions.analysis.evaluation.online_adaptation``)."""
-    import sys
-
     from perception.adaptation import ADAPT_MODES, DEFAULT_ADAPT_CONFIDENCE, DEFAULT_PRIOR_STRENGTH
-    from perception.constants import FEATURE_SETS
-    from perception.errors import ConfigError
     from sessions.analysis.evaluation.adaptation_report import summary_lines, write_adaptation
     from sessions.analysis.evaluation.adaptation_trials import trial_classes
     from sessions.analysis.evaluation.online_adaptation import (
@@ -415,8 +403,6 @@ def _recorded_trials(args):
     (``sessions.analysis.evaluation.adaptation_trials``), the per-fold refit and the source in words."""
     from sessions.analysis.evaluation.adaptation_trials import recorded_trials
     from sessions.analysis.evaluation.labelled import load_labelled
-
-    from ._sensation import sensation_request
 
     spec, overrides = sensation_request(args)
     auto = spec == "auto"

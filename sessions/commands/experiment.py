@@ -2,6 +2,17 @@
 
 from __future__ import annotations
 
+import json
+import sys
+
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    PAPER_FEATURE_SETS,
+    PAPER_SIMULATED_ACCURACY_AT_099,
+    PAPER_SIMULATED_ITERATIONS,
+    PAPER_THRESHOLDS,
+)
+
 from ._deprecation import add_renamed
 from ._options import add_feature_sets_argument, add_report_arguments, add_threshold_argument, report_formats
 from ._types import at_least, names, thresholds
@@ -14,8 +25,6 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, PAPER_FEATURE_SETS, PAPER_SIMULATED_ITERATIONS
-
     parser.add_argument("--seed", type=int, default=0, help="seed of the trial draws (default 0)")
     add_renamed(
         parser,
@@ -52,10 +61,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import json
-    import sys
-
-    from perception.constants import PAPER_FEATURE_SETS, PAPER_SIMULATED_ACCURACY_AT_099, PAPER_THRESHOLDS
     from sessions.analysis.evaluation.experiment import synthetic_experiment
     from sessions.analysis.evaluation.experiment_report import write_experiment
     from sessions.analysis.reports.sequential import threshold_key

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 from sessions.analysis.reports.formats import EXPORT_FORMATS
+from perception.errors import ConfigError
+from sessions.analysis.parallel import add_engine_arguments, engine_from_args
 
 from ._options import add_format_argument, report_formats
+from ._deprecation import add_deprecated, DeprecatedAlias
 
 NAME = "export"
 HELP = (
@@ -21,12 +27,8 @@ def add_arguments(parser) -> None:
         "--out", metavar="DIR", help="output folder (default with one session: <session_dir>-export beside it)"
     )
     add_format_argument(parser, "export", EXPORT_FORMATS)
-    from sessions.analysis.parallel import add_engine_arguments
-
     add_engine_arguments(parser)
     parser.add_argument("--no-pooled", action="store_true", help="skip the pooled summary of several sessions")
-    from ._deprecation import DeprecatedAlias, add_deprecated
-
     add_deprecated(parser, "--workers", "--jobs N", "jobs", metavar="N")
 
     plots = parser.add_mutually_exclusive_group()
@@ -63,9 +65,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
-    from perception.errors import ConfigError
     from sessions.analysis.export import export_sessions
 
     if args.out is None:
@@ -75,10 +74,6 @@ def run(args) -> int:
         out = src.with_name(src.name + "-export")
     else:
         out = Path(args.out)
-    import sys
-
-    from sessions.analysis.parallel import engine_from_args
-
     manifest = export_sessions(
         args.sessions,
         out,

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from face_renderer import expressions as ex
+from perception.errors import ConfigError
+
 from ._deprecation import add_renamed
 
 NAME = "face"
@@ -40,8 +43,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _int(text: str, what: str) -> int:
-    from perception.errors import ConfigError
-
     try:
         return int(text)
     except (TypeError, ValueError):
@@ -49,10 +50,8 @@ def _int(text: str, what: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from face_renderer import expressions as ex
     from face_renderer.controller import EmotionController, face_commands, raw_commands
     from face_renderer.render import check_size, contact_sheet, encode_png, render_png
-    from perception.errors import ConfigError
 
     chosen = [o for o in ("emotion", "expression", "code", "touch") if getattr(args, o)]
     if args.all and chosen:

@@ -3,6 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRAINING_PART
+from perception.errors import BadInputError, ConfigError
+from recorder.folder import file_sha256, SESSION_JSON
+
+from ._deprecation import add_renamed
+from ._options import one_line_errors
+from ._types import number, one_part
 
 NAME = "fit-participant"
 HELP = (
@@ -13,10 +24,6 @@ HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ._deprecation import add_renamed
-    from ._options import one_line_errors
-    from ._types import one_part
-
     one_line_errors(p)
     p.add_argument(
         "--from",
@@ -53,8 +60,6 @@ def _import_contacts(rec, path, k: int):
     """Contacts of a labelled import file (``Recording``; generic import format, an iCub part): per
     contact its segment's label, features, a touch id (one per segment) and the part; the group is
     the file's ``participant`` metadata, else its name."""
-    from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES
-    from perception.errors import BadInputError
     from perception.sensation import segment
 
     if rec.info.get("part") not in SKIN_PART_SIZES:
@@ -95,10 +100,6 @@ def _session_contacts(rec, path, k: int):
 
 def _recordings(paths) -> list:
     """The recordings ``--from`` names: session folders (each one of a folder of them) and import files."""
-    from pathlib import Path
-
-    from perception.errors import BadInputError, ConfigError
-    from recorder.folder import SESSION_JSON
     from sessions.sources.kinds import (
         IMPORT,
         MISSING,
@@ -140,7 +141,6 @@ def read_labelled_contacts(paths):
     """
     import numpy as np
 
-    from perception.errors import BadInputError
     from sessions.sources.kinds import SESSION, recording_kind
     from sessions.sources.recorded import read_recording
 
@@ -161,17 +161,9 @@ def read_labelled_contacts(paths):
 
 
 def run(args) -> int:
-    import json
-    from collections import Counter
-    from pathlib import Path
-
     import numpy as np
 
-    from perception.constants import SKIN_PART_SIZES, TOUCH_CLASSES, TRAINING_PART
-    from perception.errors import ConfigError
     from perception.population import fit_population, save_population, touch_statistics
-    from recorder.folder import file_sha256
-    from ._types import number
 
     seed = number(args.seed, "--seed", int)
     out = Path(args.out)

@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+from perception.constants import COMP_FULL_SCALE
+from perception.errors import BadInputError, ConfigError
 
 from ._deprecation import add_renamed
 from ._types import one_part
+from ._sensation import add_sensation_arguments, sensation_for_recording
 
 NAME = "import"
 HELP = (
@@ -43,30 +48,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--allow-unknown-labels", action="store_true", help="accept segment labels other than the four touch classes"
     )
-    from ._sensation import add_sensation_arguments
-
     add_sensation_arguments(parser, auto=True)
 
 
 def _check(path: str, allow_unknown: bool, args=None) -> int:
-    from pathlib import Path
-
     from sessions.sources.formats import quality, reader
 
     if Path(path).is_dir():  # a yarpdatadumper folder (DumperLog says so when it is not one)
         return _check_dumper(path)
     rec, problems = reader.load_checked(path, allow_unknown_labels=allow_unknown)
     if len(problems) == 1 and "not a readable .npz file" in problems[0]:
-        from perception.errors import BadInputError
-
         raise BadInputError(problems[0])  # nothing else can be said about it: one line
     if problems:
         for p in problems:
             print(p, file=sys.stderr)
         print(f"{path}: INVALID ({len(problems)} problems)", file=sys.stderr)
         return 1
-    from ._sensation import sensation_for_recording
-
     params = sensation_for_recording(args, path, "import --check") if args is not None else None
     if getattr(params, "needs_floor", False) and params.taxel_floor is None:
         # learnt on the file's idle frames (outside every labelled segment)
@@ -90,7 +87,6 @@ def _check_dumper(path: str) -> int:
     line (up to MAX_ISSUES, then a count), frames, values per line, envelope, value range."""
     import numpy as np
 
-    from perception.constants import COMP_FULL_SCALE
     from sessions.sources.formats.dumper import DumperLog, MAX_ISSUES
 
     dump = DumperLog(path)
@@ -120,8 +116,6 @@ def _check_dumper(path: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception.errors import ConfigError
-
     if args.check:
         if args.dumper or args.output:
             raise ConfigError("--check takes one file and nothing else")

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
-from sessions.analysis.reports.formats import EXPORT_FORMATS
+import json
+from pathlib import Path
 
-from ._options import add_format_argument, report_formats
+from sessions.analysis.reports.formats import EXPORT_FORMATS
+from perception.errors import ConfigError
+
+from ._options import add_format_argument, report_formats, add_adapt_arguments, add_threshold_argument
+from ._sensation import add_sensation_arguments, sensation_for_recording, sensation_overrides
+from ._types import number
 
 NAME = "replay"
 HELP = (
@@ -17,8 +23,6 @@ HELP = (
 
 def add_arguments(parser) -> None:
     parser.add_argument("session", metavar="SESSION_DIR", help="session folder")
-    from ._options import add_threshold_argument
-
     add_threshold_argument(parser, "default: each trial's recorded threshold", dest="threshold")
     parser.add_argument("--model", metavar="FILE", help="touch model file (default: the session's model)")
     parser.add_argument(
@@ -27,12 +31,8 @@ def add_arguments(parser) -> None:
         help="feature subset of the model: pressure, duration or both (default: the model's)",
     )
     parser.add_argument("--out", metavar="DIR", help="new results folder (default: <session>-replay-<UTC time>)")
-    from ._sensation import add_sensation_arguments
-
     add_sensation_arguments(parser, auto=True)
     add_format_argument(parser, "replay", EXPORT_FORMATS)
-    from ._options import add_adapt_arguments
-
     add_adapt_arguments(parser, default=None, default_text="as recorded (an adapted session adapts as it did)")
 
 
@@ -54,7 +54,6 @@ def format_whatif(rows: list[dict]) -> str:
 
 
 def run(args) -> int:
-    from perception.errors import ConfigError
     from sessions.analysis.replay import parse_features
     from sessions.analysis.replay_report import replay_session
 
@@ -65,12 +64,7 @@ def run(args) -> int:
         except ValueError:
             raise ConfigError(f"--threshold must be numbers, got {args.threshold}") from None
     sensation = None
-    from ._sensation import sensation_for_recording, sensation_overrides
-
     if args.sensation or sensation_overrides(args):
-        import json
-        from pathlib import Path
-
         from sessions.session.metadata import sensation_settings
 
         try:
@@ -86,8 +80,6 @@ def run(args) -> int:
             from sessions.sources.recorded import read_recordings
 
             sensation = learn_floor(read_recordings([args.session]), sensation)
-    from ._types import number
-
     adapt = {
         "mode": args.adapt,
         "min_confidence": number(args.adapt_confidence, "--adapt-confidence"),

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from ._options import add_lsl_markers_argument, add_viewer_argument, one_line_errors
+from recorder.viewer import has_display
+
+from ._options import add_lsl_markers_argument, add_viewer_argument, one_line_errors, add_fault_options
+from ._launch import open_face_sink, open_markers
 
 NAME = "resume"
 HELP = (
@@ -27,21 +31,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_viewer_argument(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     add_lsl_markers_argument(p)
-    from ._options import add_fault_options
-
     add_fault_options(p)
 
 
 def run(args) -> int:
-    from pathlib import Path
-
     from sessions.session.assembly import execute
     from sessions.session.outcome import print_outcome
     from sessions.session.resume import prepare_resume
     from sessions.sources.config import open_source
-    from recorder.viewer import has_display
 
-    from ._launch import open_markers
     from sessions.session.terminal import TerminalUI
 
     plan = prepare_resume(Path(args.session_dir))
@@ -73,8 +71,6 @@ def run(args) -> int:
             quiet=args.quiet or args.json,
             title=f"{plan['session_id']}  participant {metadata.get('participant')}  (resumed)",
         )
-        from ._launch import open_face_sink
-
         stored = metadata.get("face_sink") or {}
         face_sink = open_face_sink(stored.get("port"), stored.get("yarp_server"))
         outcome = execute(

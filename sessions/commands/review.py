@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from recorder import viewer
+
+from ._deprecation import add_renamed
+
 NAME = "review"
 HELP = (
     "Open a session's recording in the Rerun viewer (stored blueprint); --web serves the web viewer on "
@@ -22,8 +26,6 @@ def add_arguments(parser) -> None:
         metavar="RRD",
         help="also open the audit recording made by `touch-emotion audit` (default <session_dir>/audit.rrd)",
     )
-    from ._deprecation import add_renamed
-
     add_renamed(
         parser,
         "--grpc-port",
@@ -48,7 +50,6 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
 
-    from recorder import viewer
     from sessions.analysis import session_viewer
 
     first_flagged = args.first_flagged

@@ -19,6 +19,8 @@ from ._sensation import add_sensation_arguments
 from ._types import at_least, bounded
 from sessions.sources.base import TRIALS_PER_WINDOW
 
+from ._launch import build_protocol, launch
+
 NAME = "run"
 HELP = (
     "run a participant session: instructed touches, Bayesian perception, the robot's face; "
@@ -107,6 +109,4 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from ._launch import build_protocol, launch
-
     return launch(args, build_protocol(args))

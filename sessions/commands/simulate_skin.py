@@ -20,6 +20,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import math
+import signal
+
+from perception.constants import SKIN_RATE_HZ, TOUCH_CLASSES
+from perception.errors import ConfigError
+from sessions.yarp.bindings import bindings_available, init_bindings, open_port
+from sessions.yarp.config import find_name_server
+from sessions.yarp.ports import is_skin_port, part_from_port, resolve_ports
+
+from ._options import add_simulated_participants_argument
 
 NAME = "simulate-skin"
 HELP = "publish the simulated participant's skin frames live over LSL (--lsl NAME) or YARP (--yarp PORTS)"
@@ -53,8 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=float, default=10.0, help="s per touch class when cycling (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="participant seed (default 0)")
     parser.add_argument("--wrong-rate", type=float, default=0.0, help="probability of a wrong touch (default 0)")
-    from ._options import add_simulated_participants_argument
-
     add_simulated_participants_argument(parser)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many s (default: until Ctrl-C)")
     parser.add_argument("--wait", action="store_true", help="start playing once a reader is connected")
@@ -62,9 +70,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _plan(args):
     """touch at source time t: a fixed class, or the classes in turn."""
-    from perception.constants import TOUCH_CLASSES
-    from perception.errors import ConfigError
-
     if args.touch is not None and args.touch not in TOUCH_CLASSES:
         raise ConfigError(f"unknown touch {args.touch!r}; known touches: {', '.join(TOUCH_CLASSES)}")
     if args.every <= 0:
@@ -92,11 +97,7 @@ class _YarpOutlet:
     """One BufferedPortVector per part (official bindings), with an envelope (seq, time)."""
 
     def __init__(self, spec: str, yarp_server: str | None = None, array: str | None = None) -> None:
-        from perception.errors import ConfigError
-        from sessions.yarp.bindings import bindings_available
         from sessions.yarp.client import query_port
-        from sessions.yarp.config import find_name_server
-        from sessions.yarp.ports import is_skin_port, part_from_port, resolve_ports
 
         ok, why = bindings_available()
         if not ok:
@@ -104,8 +105,6 @@ class _YarpOutlet:
         # without a reachable name server YARP opens "anonymous" ports nobody can find: refuse
         ns = find_name_server(yarp_server)
         query_port("/root", ns)
-        from sessions.yarp.bindings import init_bindings, open_port
-
         self.yarp = yarp = init_bindings(yarp_server)
         self.ports = {}
         for name in resolve_ports(spec, arrays=(array,) if array else ()):
@@ -136,10 +135,6 @@ class _YarpOutlet:
 
 
 def run(args: argparse.Namespace) -> int:
-    import math
-
-    from perception.constants import SKIN_RATE_HZ
-    from perception.errors import ConfigError
     from perception.layout import part_size
     from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
 
@@ -159,7 +154,6 @@ def run(args: argparse.Namespace) -> int:
         from perception.population import load_population
 
         population = load_population(args.simulated_participants)  # a bad file: one line, before any port opens
-    import signal
 
     def _terminate(*_):  # SIGTERM ends the stream like Ctrl-C: ports closed (and unregistered) cleanly
         raise KeyboardInterrupt

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 from sessions.analysis.reports.formats import EXPORT_FORMATS, SWEEP_FORMATS
+from sessions.analysis.parallel import add_engine_arguments, engine_from_args
+from sessions.session.study_participants import Participant, participant_label
 
 from ._deprecation import add_renamed
 from ._options import (
@@ -14,6 +18,8 @@ from ._options import (
     one_line_errors,
     report_formats,
 )
+from ._launch import build_protocol
+from ._types import comma_list
 
 NAME = "study"
 HELP = (
@@ -97,8 +103,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s.add_argument("--no-plots", action="store_true", help="no PNG plots in the Markdown / HTML reports")
     s.add_argument("--no-model", action="store_true", help="skip the mixed-effects model")
     s.add_argument("--json", action="store_true", help="print the summary's headline figures as JSON on stdout")
-    from sessions.analysis.parallel import add_engine_arguments
-
     add_engine_arguments(s)
     s.set_defaults(_study=_summary)
 
@@ -143,8 +147,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "into the same folder resumes it",
     )
     add_format_argument(w, "sweep", SWEEP_FORMATS, note="sweep.json always")
-    from sessions.analysis.parallel import add_engine_arguments
-
     add_engine_arguments(w)
     w.add_argument("--json", action="store_true", help="print the sweep's headline figures as JSON on stdout")
     w.set_defaults(_study=_sweep)
@@ -155,12 +157,7 @@ def run(args) -> int:
 
 
 def _init(args) -> int:
-    from pathlib import Path
-
-    from ._launch import build_protocol
-    from ._types import comma_list
     from sessions.session.study_init import init_study
-    from sessions.session.study_participants import Participant, participant_label
 
     for k in ("seed", "participant_index"):
         setattr(args, k, None)  # set per session by the study
@@ -199,9 +196,6 @@ def _summary(args) -> int:
 
 
 def _sweep(args) -> int:
-    import json
-
-    from sessions.analysis.parallel import engine_from_args
     from sessions.analysis.study import sweep
 
     formats = report_formats(args, SWEEP_FORMATS)

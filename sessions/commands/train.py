@@ -7,6 +7,17 @@ sensation settings stored in the model file together with the provenance of ever
 
 from __future__ import annotations
 
+import json
+import sys
+
+from perception.constants import FEATURE_SETS, FEATURE_UNITS, PAPER_FEATURES, TOUCH_CLASSES
+from perception.errors import ConfigError
+from perception.jsonfile import read_json_file
+
+from ._labelled import fit_labelled_model, label_mapping, print_check, read_labelled, resolve_features
+from ._options import add_label_mapping_argument, add_model_arguments
+from ._sensation import add_sensation_arguments
+
 NAME = "train"
 HELP = (
     "fit a touch model (one Gaussian per class) from the synthetic training sets, or from labelled "
@@ -16,9 +27,6 @@ HELP = (
 
 
 def add_arguments(parser) -> None:
-    from ._options import add_label_mapping_argument, add_model_arguments
-    from ._sensation import add_sensation_arguments
-
     add_model_arguments(
         parser,
         "the model's features: a set NAME or features a,b,c (default: the one a calibrated "
@@ -61,15 +69,9 @@ def add_arguments(parser) -> None:
 
 
 def _synthetic(args) -> int:
-    import json
-
-    from perception.constants import PAPER_FEATURES, TOUCH_CLASSES
-    from perception.errors import ConfigError
     from perception.model import TouchModel
     from perception.synthetic_datasets import training_set
     from perception.synthetic_parameters import TRAINING_SETS
-
-    from ._labelled import resolve_features
 
     data = training_set()
     features = resolve_features(features_of(args))
@@ -107,9 +109,6 @@ def _synthetic(args) -> int:
 def calibrated_choice(path) -> dict:
     """The feature set (and covariance) a calibrated model file chose (``calibrate --out``: its
     ``provenance.calibration``); {} for other settings or model files (their settings only)."""
-    from perception.errors import ConfigError
-    from perception.jsonfile import read_json_file
-
     data = read_json_file(path, "sensation settings file", ConfigError)
     if not isinstance(data, dict):
         return {}
@@ -121,8 +120,6 @@ def calibrated_choice(path) -> dict:
 def features_of(args):
     """The feature set to train: ``--features`` (its features), else the one a calibrated
     ``--sensation FILE`` chose (a name), else both."""
-    from perception.constants import FEATURE_SETS
-
     if args.features:
         return args.features[1] if isinstance(args.features, tuple) else args.features
     spec = getattr(args, "sensation", None)
@@ -145,12 +142,7 @@ def covariance_of(args) -> str | None:
 
 
 def _from_recordings(args) -> int:
-    import json
-    import sys
-
-    from perception.constants import FEATURE_UNITS, TOUCH_CLASSES
     from sessions.analysis.evaluation.sensation_search import report_lines
-    from ._labelled import fit_labelled_model, label_mapping, print_check, read_labelled
 
     log = sys.stderr if args.json else sys.stdout
     data, _, _ = read_labelled(args)
@@ -193,8 +185,6 @@ def _from_recordings(args) -> int:
 
 
 def run(args) -> int:
-    from perception.errors import ConfigError
-
     if not args.sources:
         given = [f for f in ("dataset", "segments", "mapping", "sensation") if getattr(args, f, None)]
         if given:

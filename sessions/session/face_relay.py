@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import queue
 
 from perception.events import FaceChange
 
@@ -21,8 +22,6 @@ class FaceRelay:
     """
 
     def __init__(self, sink, max_pending: int = 4):
-        import queue
-
         self.sink = sink
         self._q: queue.Queue = queue.Queue(maxsize=max_pending)
         self._problems: list[str] = []
@@ -33,8 +32,6 @@ class FaceRelay:
         self._thread.start()
 
     def show(self, face: FaceChange) -> None:
-        import queue
-
         while True:
             try:
                 self._q.put_nowait(tuple(face.commands))

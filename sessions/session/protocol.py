@@ -48,6 +48,7 @@ from perception.constants import (
 )
 from perception.decision import check_threshold
 from perception.errors import ConfigError
+from recorder.folder import COLLECT, RUN, session_kind
 
 ORDERS: tuple[str, ...] = ("randomised", "blocked", "counterbalanced")
 #: Documented time cap of a trial (source time, s): a participant who stops touching does not hang it.
@@ -163,8 +164,6 @@ class Protocol:
     @property
     def kind(self) -> str:
         """The session kind this protocol makes (``recorder.folder.SESSION_KINDS``; ``session.json`` ``"kind"``)."""
-        from recorder.folder import COLLECT, RUN
-
         return RUN if self.decides else COLLECT
 
     @classmethod
@@ -172,8 +171,6 @@ class Protocol:
         """The protocol a session recorded, its name following the session's kind
         (``recorder.folder.session_kind``: the one source of truth; a folder without ``"kind"``
         falls back to the protocol's own name). Raises ``ConfigError`` (one line)."""
-        from recorder.folder import COLLECT, session_kind
-
         recorded = metadata.get("protocol") if isinstance(metadata, dict) else None
         if not isinstance(recorded, dict):
             raise ConfigError("session.json holds no protocol")

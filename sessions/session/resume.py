@@ -11,10 +11,13 @@ from recorder.folder import SESSION_JSON as METADATA
 from recorder.folder import read_session_json
 from sessions.session.free_plan import FreeLimits
 from sessions.session.protocol import Protocol
+from recorder.topics import TOPIC_CONTACT
+from sessions.session.adaptation import SessionAdaptation
 
 
 def _session_status(session_dir: Path) -> str:
     """completed / aborted / running / interrupted (the reader knows "interrupted": running, writer gone)."""
+    # the session reader (MCAP, protobuf) here and below: only when a session is resumed, not when one is run
     from recorder import SessionReader
 
     return str(SessionReader(session_dir).status)
@@ -115,7 +118,6 @@ def _free_limits(session_dir: Path, protocol: Protocol, done: set[int]):
     from its first to its last message), its contact cap less the contacts recorded; the
     decision windows numbered on from the last journalled one."""
     from recorder import SessionReader
-    from recorder.topics import TOPIC_CONTACT
 
     rep = SessionReader(session_dir).recovery
     rep = rep() if callable(rep) else rep
@@ -126,6 +128,4 @@ def _free_limits(session_dir: Path, protocol: Protocol, done: set[int]):
 
 def _resume_adaptation(entry, model, trials):
     """The adapted session's hook, having learnt the journal's trials in their recorded order."""
-    from sessions.session.adaptation import SessionAdaptation
-
     return SessionAdaptation.from_metadata(entry, model, trials)

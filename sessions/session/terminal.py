@@ -265,7 +265,7 @@ class KeyboardControl:
             fd = self.stream.fileno()
             if not os.isatty(fd):
                 return self
-            import termios
+            import termios  # POSIX only
             import tty
 
             self._saved = termios.tcgetattr(fd)

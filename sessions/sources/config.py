@@ -6,6 +6,9 @@ from pathlib import Path
 from typing import Any
 
 from perception.errors import ConfigError, SessionError
+from perception.layout import layout_from_dict, layout_to_dict, load_layout
+from recorder.folder import file_sha256
+from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
 
 
 def source_config(
@@ -33,13 +36,11 @@ def source_config(
     the description itself (name, positions) goes into the config, not the file's path.
     """
     if layout is not None:
-        from perception.layout import layout_to_dict, load_layout
-
         if spec.startswith("recorded:"):
             raise ConfigError("--layout is for live and simulated sources; a recording carries its own layout")
         array = layout_to_dict(load_layout(layout))
         if spec.startswith("yarp:"):  # the one port that is not an iCub skin port carries the array
-            from sessions.sources.live import live_source_config
+            from sessions.sources.live import live_source_config  # each source kind's modules only when asked for
 
             cfg = live_source_config(spec, yarp_server=yarp_server, arrays=(array["name"],))
         else:
@@ -58,8 +59,6 @@ def source_config(
         cfg["layout"] = array
         return cfg
     if spec == "simulated":
-        from sessions.sources.simulated import DEFAULT_PARTS
-
         if not 0.0 <= wrong_rate <= 1.0:
             raise ConfigError(f"wrong-touch rate must be in [0, 1], not {wrong_rate}")
         cfg = {
@@ -76,7 +75,6 @@ def source_config(
             del cfg["wrong_rate"]
         if simulated_participants:
             from perception.population import load_population
-            from recorder.folder import file_sha256
 
             load_population(simulated_participants)  # a bad file is a one-line error before anything starts
             path = Path(simulated_participants).resolve()
@@ -100,17 +98,12 @@ def open_source(config: dict[str, Any], *, t0: float = 0.0, seq0: int = 0):
     """Open the source a ``source_config`` describes, starting at source time ``t0``."""
     kind = config.get("kind")
     if config.get("layout") is not None:  # an array of the lab's own, described in the config
-        from perception.layout import layout_from_dict
-
         layout_from_dict(config["layout"], "the session's source layout")
     if kind == "simulated":
-        from sessions.sources.simulated import SimulatedParticipant
-
         population = None
         pm = config.get("simulated_participants") or config.get("participant_model")  # the key before the rename
         if pm:
             from perception.population import load_population
-            from recorder.folder import file_sha256
 
             path = Path(pm["file"])
             if not path.is_file():

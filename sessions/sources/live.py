@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from perception.errors import ConfigError
+from perception.constants import SKIN_RATE_HZ
 
 
 def is_live_spec(spec: str) -> bool:
@@ -34,6 +35,7 @@ def live_source_config(
             raise ConfigError("--source lsl:<name> needs the LSL stream name")
         return {"kind": "lsl", "name": rest, "parts": list(lsl_parts) if lsl_parts else None, "realtime": True}
     if kind == "yarp":
+        # each live source's modules only when asked for (a YARP source: threads, sockets)
         from sessions.yarp.ports import is_skin_port, resolve_ports
 
         ports = resolve_ports(rest, arrays=arrays)
@@ -53,8 +55,6 @@ def open_live_source(config: dict[str, Any], idle_ticks: bool = True):
         return LslSource(name=config["name"], parts=config.get("parts"), idle_ticks=idle_ticks)
     if config.get("kind") == "yarp":
         from sessions.sources.yarp_source import YarpSource
-
-        from perception.constants import SKIN_RATE_HZ
 
         # YARP announces no rate: the iCub ports' 50 Hz unless the session was told (--rate, an array's)
         return YarpSource(

@@ -28,7 +28,7 @@ import numpy as np
 
 from perception.constants import LSL_TACTILE_TYPE, SKIN_PART_SIZES, SKIN_RATE_HZ
 from perception.errors import BadInputError, ConfigError, TouchEmotionError
-from perception.layout import layout_from_dict, layout_to_dict, part_size
+from perception.layout import layout_from_dict, layout_to_dict, part_size, taxel_layout
 from perception.events import SkinFrame, StreamGap
 from sessions.sources.base import IDLE_POLL_S, SourceIdle
 
@@ -86,8 +86,6 @@ def describe_channels(info, parts: Sequence[str]) -> None:
     pressure taxel, ``Thermal`` for a thermal pad, ``Unused`` for an absent slot), ``part`` and
     ``location`` (``X``, ``Y``, ``Z`` in mm, the part's layout; Z = 0: the layout is the skin
     unrolled flat)."""
-    from perception.layout import taxel_layout
-
     channels = info.desc().append_child("channels")
     for part in parts:
         lay = taxel_layout(part)

@@ -76,7 +76,7 @@ def session_labels(path: str | Path, reader=None) -> tuple[list[tuple[float, flo
     if annotated is not None:
         return annotated
     if reader is None:
-        from recorder import SessionReader
+        from recorder import SessionReader  # the MCAP reader, only when the caller has none
 
         reader = SessionReader(path)
     return recorded_live_windows(reader)

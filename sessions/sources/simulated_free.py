@@ -33,6 +33,8 @@ from perception.jsonfile import atomic_path
 from perception.synthetic_parameters import PARAMETERS
 from sessions.sources.formats.segments import Segment
 from sessions.sources.simulated import SimulatedParticipant
+from perception.errors import ConfigError
+from sessions.sources.formats.annotations import read_elan, write_boris, write_elan
 
 #: Idle time between the end of one free touch and the start of the next, s (uniform, x tempo).
 FREE_GAP_S: tuple[float, float] = (0.8, 4.0)
@@ -63,8 +65,6 @@ class FreeParticipant(SimulatedParticipant):
         kw.pop("wrong_rate", None)
         super().__init__(**kw)
         if not 0.0 <= float(ambiguous_rate) <= 1.0:
-            from perception.errors import ConfigError
-
             raise ConfigError(f"ambiguous-touch rate must be in [0, 1], not {ambiguous_rate}")
         self.ambiguous_rate = float(ambiguous_rate)
         self._free_rng = np.random.default_rng([self.seed, 5, self._tick])
@@ -84,8 +84,6 @@ class FreeParticipant(SimulatedParticipant):
 
     def keep_truth_in(self, folder) -> None:
         """Write the truth files into ``folder`` from now on (appending to what is there)."""
-        from sessions.sources.formats.annotations import read_elan
-
         self.truth_dir = Path(folder)
         eaf = self.truth_dir / TRUTH_EAF
         self._kept = read_elan(eaf, TRUTH_TIER)[0] if eaf.is_file() else []
@@ -104,8 +102,6 @@ class FreeParticipant(SimulatedParticipant):
 
     def write_truth(self, folder) -> tuple[Path, Path]:
         """The truth so far as ``simulated_truth.eaf`` and ``simulated_truth.tsv`` in ``folder``."""
-        from sessions.sources.formats.annotations import write_boris, write_elan
-
         folder = Path(folder)
         segments = self._kept + truth_segments(self.truth)
         eaf, tsv = folder / TRUTH_EAF, folder / TRUTH_BORIS

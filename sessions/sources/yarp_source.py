@@ -44,7 +44,7 @@ from sessions.sources.base import IDLE_POLL_S, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import NameServer, find_name_server
 from sessions.yarp.ports import part_from_port, resolve_ports
-from sessions.yarp.bindings import bindings_available, open_port
+from sessions.yarp.bindings import bindings_available, open_port, import_yarp, init_bindings
 
 _instance = itertools.count()
 
@@ -172,8 +172,6 @@ class _BindingsReader(_Reader):
 
     def __init__(self, source: YarpSource, port: str) -> None:
         super().__init__(source, port)
-        from sessions.yarp.bindings import import_yarp
-
         self._yarp = import_yarp()
         self.local = f"/touch-emotion/{os.getpid()}-{next(_instance)}{port}:i"
 
@@ -282,8 +280,6 @@ class YarpSource:
         self.backend = backend
         self.name_server: NameServer = find_name_server(yarp_server)
         if backend == "bindings":
-            from sessions.yarp.bindings import init_bindings
-
             init_bindings(yarp_server)  # the bindings read yarp.conf by themselves unless told otherwise
         self.rate_hz = float(rate_hz)
         self.read_timeout = read_timeout

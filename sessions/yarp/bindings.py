@@ -14,6 +14,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+import socket
 
 from .config import parse_host_port
 
@@ -55,8 +56,6 @@ def open_port(port, name: str, attempts: int = 5) -> bool:
     numbers one by one above its own, and on a busy machine another program may hold the next one
     (the open then fails with "address conflict", retried with the same result). A lost race for
     the chosen port is tried again on another. True when open."""
-    import socket
-
     yarp = import_yarp()
     for _ in range(attempts):
         with socket.socket() as s:

@@ -50,6 +50,9 @@ import numpy as np
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS
 from perception.errors import BadInputError, ConfigError
 from perception.sensation_settings import SensationParams
+from perception.decision import check_threshold
+from sessions.analysis.evaluation.labelled_touches import default_sensation
+from sessions.sources.recorded import read_recordings
 
 from .folds import stratified_folds
 from .calibration_scores import (
@@ -66,6 +69,7 @@ from .calibration_scores import (
 from .calibration_space import SearchSpace
 from .selection import candidates as model_candidates, choose_model
 from .calibration_streams import StreamCache, Touches, fitted, segmented
+from ..parallel import Engine, Task, worker_cache
 
 #: Default belief thresholds of the search and of the estimate (``--threshold``).
 DEFAULT_THRESHOLDS: tuple[float, ...] = (0.9,)
@@ -291,10 +295,6 @@ class StreamSource:
     group_by: str | None = None
 
     def cache(self) -> "StreamCache":
-        from sessions.sources.recorded import read_recordings
-
-        from ..parallel import worker_cache
-
         return worker_cache(
             ("calibrate-streams", self),
             lambda: StreamCache(
@@ -410,13 +410,9 @@ def calibrate(
             final one, independent given their seeds) as parallel tasks; default this process, in order.
         source: where worker processes read ``streams`` from (required by a parallel ``engine``).
     """
-    from sessions.analysis.evaluation.labelled_touches import default_sensation
-
     t0 = time.perf_counter()
     thresholds = tuple(float(t) for t in thresholds)
     for th in thresholds:
-        from perception.decision import check_threshold
-
         check_threshold(th)
     if int(n_trials) < 1:
         raise ConfigError(f"--trials must be >= 1, got {n_trials}")
@@ -445,8 +441,6 @@ def calibrate(
             specs.append((label, outer_fold != f, seed + 1 + int(f)))
     if final:
         specs.append(("final", np.ones(len(touches.stream), bool), seed))
-    from ..parallel import Engine, Task
-
     engine = engine or Engine()
     local = engine.backend == "serial"
     if not local and source is None:

@@ -13,6 +13,7 @@ from ..reports.formats import REPORT_FORMATS
 from ..reports.writers import Report, documents, write_csv, write_json
 from .calibration import CalibrationResult
 from .calibration_scores import SELECTION_RULE
+from .plots import _done, _pyplot
 
 NESTED_COLUMNS = [
     "held_out",
@@ -70,8 +71,6 @@ def candidate_rows(result: CalibrationResult) -> list[dict]:
 def candidates_png(result: CalibrationResult) -> bytes:
     """Every candidate: contact match (x) against inner live accuracy (y), one colour per search, the
     chosen ones ringed."""
-    from .plots import _done, _pyplot
-
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=100)
     searches = result.searches + ([result.final] if result.final else [])

@@ -19,6 +19,8 @@ from perception.sensation_settings import SensationParams
 from .folds import blocked_folds, grouped_folds
 from .calibration_streams import Touches
 from .in_order import RepeatedInOrderResults, repeated_in_order_trials
+from ..reports.sequential import threshold_key
+from ..reports.stats import wilson_interval
 
 
 #: Default match tolerance of the selection rule (fraction of touches).
@@ -120,9 +122,6 @@ def pool(results: list[RepeatedInOrderResults]) -> RepeatedInOrderResults | None
 def live_summary(rep: RepeatedInOrderResults | None, thresholds) -> dict[str, dict]:
     """Per threshold (``threshold_key``): class-balanced accuracy, plain accuracy with its Wilson
     interval, trials, contacts and touches per decision, forced trials (count and fraction)."""
-    from ..reports.sequential import threshold_key
-    from ..reports.stats import wilson_interval
-
     out = {}
     for h, thr in enumerate(thresholds):
         if rep is None or rep.trials[h] == 0:

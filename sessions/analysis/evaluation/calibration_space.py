@@ -15,15 +15,15 @@ import numpy as np
 from perception.constants import FEATURE_SETS
 from perception.errors import BadInputError, ConfigError
 from perception.model import TouchModel
-from perception.sensation_settings import SensationParams
+from perception.sensation_settings import SensationParams, SPIKE_FILTERS, estimate_rate
+import perception.model as m
+from perception.layout import taxel_layout
 
 
 def _model_covariances() -> tuple[str, ...]:
     """The covariance estimators ``TouchModel`` offers (none to choose from before it has the option)."""
     if "covariance" not in inspect.signature(TouchModel.__init__).parameters:
         return ()
-    import perception.model as m
-
     for name in ("COVARIANCES", "COVARIANCE_ESTIMATORS"):
         if hasattr(m, name):
             return tuple(getattr(m, name))
@@ -106,9 +106,6 @@ class SearchSpace:
         a touch's peak frame), the per-taxel floor quantile and hot-taxel fraction (from the number
         of idle frames).
         """
-        from perception.layout import taxel_layout
-        from perception.sensation_settings import SPIKE_FILTERS
-
         idle_vals, peaks, touch_frames, areas, spans = [], [], [], [], []
         resolution = math.inf
         n_idle = 0
@@ -283,7 +280,5 @@ class SearchSpace:
 
 
 def _median_rate(frames: list[dict]) -> float | None:
-    from perception.sensation_settings import estimate_rate
-
     rates = [estimate_rate(t) for fr in frames for (_, t, _) in fr.values() if len(t) > 1]
     return float(np.median(rates)) if rates else None

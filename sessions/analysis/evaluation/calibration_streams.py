@@ -21,6 +21,11 @@ from perception.sensation import segment
 from perception.sensation_settings import SensationParams
 from sessions.sources.kinds import SESSION
 from sessions.sources.recorded import READ_LIMIT
+from perception.frame_filters import fit_taxel_floor, FramePrefilter
+from sessions.analysis.evaluation.idle import idle_frames, idle_mask
+from sessions.analysis.evaluation.labelled_touches import build, segment_stream
+
+from .classes import resolve_classes
 
 
 # ================================================================================================
@@ -39,8 +44,6 @@ def _median_first(params: SensationParams) -> bool:
 def median_filtered(values: np.ndarray, part: str, full_scale: float) -> np.ndarray:
     """``FramePrefilter``'s spatial median alone over a whole stream (``apply_block``: row for row
     what it does frame by frame)."""
-    from perception.frame_filters import FramePrefilter
-
     return FramePrefilter(part, SensationParams(spike_filter="median", full_scale=full_scale)).apply_block(
         np.asarray(values)
     )
@@ -66,8 +69,6 @@ class StreamCache:
     def idle_seconds(self) -> np.ndarray:
         """``(S,)`` each stream's unlabelled time, s: its frames outside every labelled window (of its
         first part) times the median frame interval."""
-        from sessions.analysis.evaluation.idle import idle_mask
-
         out = []
         for s, fr in zip(self.streams, self.frames):
             _, t, _ = next(iter(fr.values()))
@@ -78,8 +79,6 @@ class StreamCache:
     def idle(self, indices) -> dict[str, np.ndarray]:
         """Raw frames outside every labelled window of the streams ``indices``, per part: ``(T, n)``
         (what ``fit_taxel_floor`` learns from, as ``idle.idle_frames`` gives them)."""
-        from sessions.analysis.evaluation.idle import idle_frames
-
         out: dict[str, list[np.ndarray]] = {}
         for i in indices:
             if i not in self._idle:
@@ -93,8 +92,6 @@ class StreamCache:
 
     def contacts(self, i: int, params: SensationParams):
         """Contacts of stream ``i`` with ``params`` (as ``labelled_touches.build`` would find them)."""
-        from sessions.analysis.evaluation.labelled_touches import segment_stream
-
         key = (i, params)
         if key in self._contacts:
             self._contacts.move_to_end(key)
@@ -144,8 +141,6 @@ class Touches:
 
     @classmethod
     def of(cls, streams, mapping: dict[str, str] | None, idle_s=None) -> "Touches":
-        from .classes import resolve_classes
-
         stream = np.concatenate([np.full(len(s.windows), i) for i, s in enumerate(streams)]).astype(np.int64)
         group = np.concatenate([[s.group] * len(s.windows) for s in streams]).astype(str)
         label = np.concatenate([[w[2] for w in s.windows] for s in streams]).astype(str)
@@ -166,8 +161,6 @@ class Touches:
 def segmented(cache: StreamCache, touches: Touches, indices, params: SensationParams):
     """Contacts of the streams ``indices``: ``(X (M, len(FEATURES)), owner (M,) global touch index,
     per-touch contact counts (N,) (0 outside ``indices``), outside contacts per stream {i: n})``."""
-    from sessions.analysis.evaluation.labelled_touches import build
-
     indices = sorted(indices)
     sub = [cache.streams[i] for i in indices]
     data = build(sub, params, contacts=[cache.contacts(i, params) for i in indices])
@@ -186,8 +179,6 @@ def fitted(params: SensationParams, cache: StreamCache, indices) -> SensationPar
     (the per-taxel floor, when the settings ask for one)."""
     if not getattr(params, "needs_floor", False):
         return params
-    from perception.frame_filters import fit_taxel_floor
-
     idle = cache.idle(indices)
     if not idle:
         raise BadInputError("the taxel floor is learnt from idle frames, and these streams have none")

@@ -10,6 +10,8 @@ import numpy as np
 from perception.errors import BadInputError
 from perception.sensation_settings import SensationParams
 from sessions.sources.recorded import Recording
+from perception.frame_filters import fit_taxel_floor
+from perception.layout import taxel_layout
 
 
 def idle_mask(t: np.ndarray, windows) -> np.ndarray:
@@ -38,8 +40,6 @@ def learn_floor(streams: list[Recording], params: SensationParams) -> SensationP
     """``params`` with its taxel floor learnt on the idle frames of ``streams`` (``idle_frames``)
     when it asks for one (``floor_quantile`` / ``hot_fraction``) and has none yet; else ``params``.
     In cross-validation give the training groups' streams only."""
-    from perception.frame_filters import fit_taxel_floor
-
     if not params.needs_floor or params.taxel_floor is not None:
         return params
     idle = idle_frames(streams)
@@ -63,7 +63,5 @@ def full_arrays(s: Recording, limit: int = 200_000):
 def stream_arrays(s: Recording, limit: int = 200_000):
     """(frames (T, n) of the pressure taxels, t, idle mask) of a stream (sessions: first part only),
     first ``limit`` frames."""
-    from perception.layout import taxel_layout
-
     v, t, idle = full_arrays(s, limit)
     return v[:, np.flatnonzero(taxel_layout(s.part).taxel)], t, idle

@@ -14,6 +14,8 @@ import numpy as np
 from perception.constants import FEATURES, PAPER_FEATURE_SETS, PAPER_FEATURES, PAPER_THRESHOLDS, TOUCH_CLASSES
 from perception.errors import ConfigError
 from sessions.sources.formats import epi_touch as epi
+from perception.model import default_model
+from perception.synthetic_datasets import testing_set, training_set
 
 from .auto_sensation import fold_sensation
 from .baselines import BASELINES
@@ -183,9 +185,6 @@ def synthetic_comparison(result: EvaluationResult, X, contact_class, contact_fol
     """The synthetic iCub sets' feature ranges beside the data's and, on the four touch types, the
     shipped model (trained on them) applied as is: how far real touches are from the simulated skin
     (into ``result.info`` and ``result.single["shipped-model"]``)."""
-    from perception.model import default_model
-    from perception.synthetic_datasets import testing_set, training_set
-
     t1 = time.perf_counter()
     syn_X = np.concatenate([training_set().X, testing_set().X])  # (n, 2): the sets' own features
     syn_y = np.concatenate([training_set().y(), testing_set().y()])

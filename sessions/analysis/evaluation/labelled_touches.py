@@ -29,11 +29,12 @@ import numpy as np
 from perception.constants import FEATURES
 from perception.errors import BadInputError
 from perception.events import Contact
-from perception.sensation import segment
+from perception.sensation import segment, Sensation
 from perception.sensation_settings import SensationParams, estimate_rate
 from sessions.sources.formats.epi_touch import EPI_CLASSES
 from sessions.sources.kinds import SESSION
 from sessions.sources.recorded import EPI_TOUCH, Recording
+from perception.layout import part_size
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,8 +134,6 @@ class _WindowMeans:
     parts side by side), so a long recording's frames are never held: memory (windows x values)."""
 
     def __init__(self, s: Recording) -> None:
-        from perception.layout import part_size
-
         parts = s.parts or (s.part,)
         sizes = [int(s.frames.shape[1])] if s.frames is not None else [int(part_size(p) or 0) for p in parts]
         self.offset = dict(zip(parts, np.cumsum([0, *sizes[:-1]]).tolist()))
@@ -169,8 +168,6 @@ def segment_stream(s: Recording, params: SensationParams, means: _WindowMeans | 
         if means is not None:
             means.add_array(s.frames, s.t)
         return segment(s.frames, s.t, s.part, params, seq=s.seq)
-    from perception.sensation import Sensation
-
     rate = s.info.get("rate_hz") or None
     sens = Sensation(s.parts, params, rate_hz=rate)
     out: list[Contact] = []

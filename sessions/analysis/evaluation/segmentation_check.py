@@ -9,6 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from perception.layout import taxel_layout
+from perception.segmentation_hints import empty_touch_cause, idle_causes, IdleNoise, IdleNoiseMeter
+
 from .idle import stream_arrays
 from .labelled_touches import TouchSet
 
@@ -66,8 +69,6 @@ def segmentation_check(data: TouchSet) -> dict[str, Any]:
             f"{ratio:.1f} per touch): {fix}"
         )
     if empty:
-        from perception.segmentation_hints import empty_touch_cause
-
         why = (
             empty_touch_cause(m["empty_peaks"], m["empty_above"], p, m["min_frames"], m["empty_held"])
             if m and len(m["empty_peaks"])
@@ -97,8 +98,6 @@ def segmentation_check(data: TouchSet) -> dict[str, Any]:
 def _frames_within(part: str, budget_bytes: int) -> int:
     """How many of a stream's first frames the check reads: ``budget_bytes`` of its pressure taxels
     as float32, at least 1000."""
-    from perception.layout import taxel_layout
-
     n = int(np.count_nonzero(taxel_layout(part).taxel))
     return max(1000, budget_bytes // (4 * max(1, n)))
 
@@ -107,8 +106,6 @@ def _measures(data: TouchSet, budget_bytes: int = 64 << 20) -> dict[str, Any] | 
     """What the hints cite, from each stream's first frames (at most ``budget_bytes`` of them):
     the idle frames' noise (``IdleNoiseMeter``), the taxels a touch lights at its strongest
     frame, and the peak and frames above the onset of every touch without contact."""
-    from perception.segmentation_hints import IdleNoise, IdleNoiseMeter, idle_causes
-
     if not data.streams:
         return None
     p = data.sensation
@@ -120,8 +117,6 @@ def _measures(data: TouchSet, budget_bytes: int = 64 << 20) -> dict[str, Any] | 
         # spikes are counted above each taxel's resting level: the learnt floor (hot taxels masked) the
         # settings take off, else the idle median (a resting level is a cause of its own)
         if p.taxel_floor is not None:
-            from perception.layout import taxel_layout
-
             lay = taxel_layout(s.part)
             rest = p.taxel_floor.effective_floor(s.part, lay.size)[np.flatnonzero(lay.taxel)]
             seen = rest  # what segmentation takes off

@@ -19,9 +19,13 @@ from perception.constants import COMP_FULL_SCALE
 from perception.errors import BadInputError
 from perception.sensation_settings import SensationParams
 from sessions.sources.recorded import Recording
+from perception.frame_filters import fit_taxel_floor, FramePrefilter
+from perception.layout import taxel_layout
 
 from .idle import full_arrays
 from .labelled_touches import TouchSet, build
+from .calibration_scores import match_scores
+from .calibration_streams import Touches
 
 
 #: ``choose_sensation``: the share of idle frames with an isolated taxel above the onset that counts
@@ -52,9 +56,6 @@ def segmentation_score(data: TouchSet, idle_s) -> dict:
     ``contacts_outside_touches``). One score for both searches: ranked by touches with one contact
     first, a gate that won one more touch with twice the contacts outside (a real grid's unlabelled
     hugs and grabs) beat one that matched the touches as well without them."""
-    from .calibration_scores import match_scores
-    from .calibration_streams import Touches
-
     per = data.contacts_per_touch
     outside = {i: int(src.get("idle_contacts", 0)) for i, src in enumerate(data.sources)}
     touches = Touches.of(data.streams, None, idle_s=idle_s)
@@ -105,9 +106,6 @@ def choose_sensation(streams: list[Recording]) -> tuple[SensationParams, dict]:
     frames (in cross-validation: the training streams'); the report gives the numbers each choice
     came from.
     """
-    from perception.layout import taxel_layout
-    from perception.frame_filters import fit_taxel_floor, FramePrefilter
-
     arrays = [full_arrays(s) for s in streams]
     idle_s = [float(idle.sum()) * (float(np.median(np.diff(t))) if len(t) > 1 else 0.0) for _, t, idle in arrays]
     idx_of = {s.part: np.flatnonzero(taxel_layout(s.part).taxel) for s in streams}

@@ -20,9 +20,15 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+import dataclasses
 
 from perception.errors import BadInputError, ConfigError
 from perception.jsonfile import read_json_file, write_json_atomic
+from perception.adaptation import ADAPT_MODES
+from perception.decision import check_threshold
+from recorder.folder import COLLECT, session_kind
+from sessions.session.study_folder import load_study
+from sessions.session.study_init import DERIVATIVES
 
 from ..parallel import Engine, Task
 from ..reports.formats import SWEEP_FORMATS
@@ -36,9 +42,7 @@ TASKS_PER_WORKER = 2
 
 def configurations(models=None, adapts=None, features=None) -> list[Configuration]:
     """The product of the options (each a list; empty or None = the one default)."""
-    from perception.adaptation import ADAPT_MODES
-
-    from ..replay import parse_features
+    from ..replay import parse_features  # the replay pulls in the session reader (MCAP); planning does not
 
     ms = [str(Path(m).resolve()) for m in models] if models else [None]
     for m in ms:
@@ -151,13 +155,6 @@ def plan_sweep(
 ) -> SweepPlan:
     """Check the options and the study and lay out the sweep (nothing run yet). An ``out`` that
     holds another sweep (other sessions, configurations or thresholds) is refused, not overwritten."""
-    import dataclasses
-
-    from perception.decision import check_threshold
-    from recorder.folder import COLLECT, session_kind
-    from sessions.session.study_folder import load_study
-    from sessions.session.study_init import DERIVATIVES
-
     ths = None
     if thresholds:
         try:

@@ -15,9 +15,14 @@ from typing import TYPE_CHECKING, Any
 
 from perception.errors import BadInputError
 from perception.jsonfile import read_json_file, write_json_atomic
+from recorder.folder import JOURNAL
+from recorder.journal import TrialJournal
 
 from ..reports.sections import SPEED_COLUMNS
 from .sweep_task import task_file
+from ..reports import plots
+from ..reports.stats import speed_accuracy_rows, TrialArrays
+from ..reports.writers import relative_path, Report, write_csv, write_html, write_parquet
 
 if TYPE_CHECKING:
     from .sweep import SweepPlan
@@ -31,8 +36,6 @@ MEASURES = SPEED_COLUMNS[2:]
 
 def table_rows(plan: SweepPlan) -> tuple[list[dict], list[dict]]:
     """(tidy rows: configuration x participant x session x threshold, every task file read back)."""
-    from ..reports.stats import TrialArrays, speed_accuracy_rows
-
     rows, results = [], []
     for cid, c in zip(plan.ids, plan.configs):
         lab = c.labels()
@@ -59,9 +62,6 @@ def table_rows(plan: SweepPlan) -> tuple[list[dict], list[dict]]:
 
 def write_journals(plan: SweepPlan, results: list[dict]) -> list[Path]:
     """Each configuration x session's journal, by the live session's writer (as ``replay`` writes it)."""
-    from recorder.folder import JOURNAL
-    from recorder.journal import TrialJournal
-
     files = []
     for res in results:
         path = plan.out / "replays" / res["configuration"] / res["session"] / JOURNAL
@@ -80,8 +80,6 @@ def write_journals(plan: SweepPlan, results: list[dict]) -> list[Path]:
 def pooled_rows(plan: SweepPlan, results: list[dict]) -> list[dict]:
     """``stats.speed_accuracy_rows`` per configuration over every session (pooled + per participant),
     with the configuration's id and label."""
-    from ..reports.stats import TrialArrays, speed_accuracy_rows
-
     labels = {i: f"{i}: {c.label()}" for i, c in zip(plan.ids, plan.configs)}
     participant = {k: e.participant for e, k in zip(plan.study.sessions, plan.keys())}
     rows = []
@@ -100,9 +98,6 @@ def pooled_rows(plan: SweepPlan, results: list[dict]) -> list[dict]:
 def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest: dict):
     """The HTML report: configurations, the pooled table, the speed-accuracy plot per configuration
     and per participant (``reports.plots.speed_accuracy_png``)."""
-    from ..reports import plots
-    from ..reports.writers import Report
-
     n_s, n_c = len(plan.study.sessions), len(plan.configs)
     rep = Report(f"Sweep of study {plan.study.name}: {n_s} sessions x {n_c} configurations")
     th = "each trial's recorded threshold" if not plan.thresholds else ", ".join(f"{t:g}" for t in plan.thresholds)
@@ -168,8 +163,6 @@ def build_report(plan: SweepPlan, rows: list[dict], pooled: list[dict], manifest
 
 def finish(plan: SweepPlan, manifest: dict, formats, t0: float) -> dict[str, Any]:
     """The outputs from the task files on disk (whoever wrote them)."""
-    from ..reports.writers import relative_path, write_csv, write_html, write_parquet
-
     rows, results = table_rows(plan)
     journals = write_journals(plan, results)
     files: list[Path] = []

@@ -68,6 +68,7 @@ def _stamp(path: Path) -> tuple:
 
 
 def _inputs(path: str):
+    # the replay and the session reader (MCAP) in the worker that runs a task, not in the planner
     from ..replay import replay_inputs
     from ..reports.session_loader import load_session
 
@@ -84,7 +85,7 @@ def sweep_task(
     """One work unit: a session's contacts (segmented once per worker) replayed under each of
     ``configs`` ((id, ``Configuration.to_dict()``)); each result written atomically to
     ``task_file(store, id, skey)`` unless it is already there. Returns what it did."""
-    from ..replay import configured_model, replay_records
+    from ..replay import configured_model, replay_records  # in the worker only (as _inputs)
 
     t0 = time.perf_counter()
     todo = [(cid, c) for cid, c in configs if not task_file(Path(store), cid, skey).is_file()]
