@@ -40,6 +40,7 @@ import time
 import numpy as np
 
 import sessions.analysis.evaluation.calibration as cal
+import sessions.analysis.evaluation.calibration_search as one_search
 from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL
 from sessions.analysis.evaluation.calibration_scores import (
     DEFAULT_TOLERANCE,
@@ -96,7 +97,7 @@ def _phase_scorer(cache, touches, space, units, phases: int):
 
     def scored(sens):
         if sens not in memo:
-            runs = [dict(cal.model_scores(cache, touches, space, units, streams, f, sens)) for f in parts]
+            runs = [dict(one_search.model_scores(cache, touches, space, units, streams, f, sens)) for f in parts]
             runs = [r for r in runs if r]
             memo[sens] = [(pair, float(np.mean([r[pair] for r in runs]))) for pair in runs[0]] if runs else []
         return memo[sens]
@@ -139,12 +140,12 @@ def main(argv=None) -> int:
     for f in np.unique(outer_fold):
         units = outer_fold != f
         scorers: list = []
-        cal.choose = _capture(scorers)
+        one_search.choose = _capture(scorers)
         runs = []
         for r in range(a.restarts + 1):
             n = a.max if r == 0 else a.candidates
-            res = cal.search(cache, touches, space, units, label=f"outer {f} r{r}", n_trials=n,
-                             seed=a.seed + 1 + int(f) + cal.RESTART_SEED_STEP * r, restarts=1, **opts)  # fmt: skip
+            res = one_search.search(cache, touches, space, units, label=f"outer {f} r{r}", n_trials=n,
+                             seed=a.seed + 1 + int(f) + one_search.RESTART_SEED_STEP * r, restarts=1, **opts)  # fmt: skip
             runs.append([c for c in res.candidates if c.model_from is None])
             print(f"fold {f} search {r}: {n} candidates, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
         memo: dict = {}

@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 import sessions.analysis.evaluation.calibration as cal
+import sessions.analysis.evaluation.calibration_search as one_search
 from sessions.analysis.evaluation.calibration_scores import choose as pair_rule
 from sessions.analysis.evaluation.calibration_scores import live_summary, pool
 from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
     mapping = label_mapping(None, native, None)
     cache = StreamCache(streams)
-    cal.choose = _every_rule  # the searches' own choice stays the current rule's
+    one_search.choose = _every_rule  # the searches' own choice stays the current rule's
     result = cal.calibrate(cache.streams, mapping=mapping, n_trials=a.candidates, seed=a.seed, final=False, cache=cache)
     touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
     groups = sorted(set(touches.group.tolist()))

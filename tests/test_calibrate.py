@@ -380,7 +380,7 @@ def test_the_chosen_segmentation_gets_the_model_with_the_best_inner_one_contact_
     scored by the inner folds' one-contact accuracy; the chosen pair is the best-scored one, it
     appears among the search's candidates with live scores of its own, and only the search's touches
     are looked at (the held-out participant's labels do not move the choice)."""
-    from sessions.analysis.evaluation.calibration import search, space_models
+    from sessions.analysis.evaluation.calibration_search import search, space_models
     from sessions.analysis.evaluation.calibration_space import SearchSpace
     from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
     from sessions.analysis.evaluation.labelled_touches import default_sensation
@@ -417,7 +417,7 @@ def test_a_search_whose_candidates_all_fail_says_why_and_when_more_would_help(re
     from dataclasses import replace
 
     from perception.errors import ConfigError
-    from sessions.analysis.evaluation.calibration import TPE_STARTUP, search
+    from sessions.analysis.evaluation.calibration_search import TPE_STARTUP, search
     from sessions.analysis.evaluation.calibration_space import Dimension, SearchSpace
     from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
     from sessions.analysis.evaluation.labelled_touches import default_sensation
@@ -440,13 +440,8 @@ def test_a_search_pools_independent_studies_before_the_choice(recordings):
     (the same candidates), the second the study seeded ``seed + RESTART_SEED_STEP``, numbered after
     the first; the selection rule chooses over the pooled candidates (one study's proposals moved
     grid-touch-dev's nested estimate by 15 points from seed to seed; docs/CALIBRATION.md)."""
-    from sessions.analysis.evaluation.calibration import (
-        RESTART_SEED_STEP,
-        SEARCH_RESTARTS,
-        calibrate,
-        model_scores,
-        search,
-    )
+    from sessions.analysis.evaluation.calibration import calibrate
+    from sessions.analysis.evaluation.calibration_search import RESTART_SEED_STEP, SEARCH_RESTARTS, model_scores, search
     from sessions.analysis.evaluation.calibration_scores import DEFAULT_TOLERANCE, choose, inner_folds
     from sessions.analysis.evaluation.calibration_space import SearchSpace
     from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
