@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fixtures.array_recording import ArraySpec, write_array_recording, write_realistic_recordings  # noqa: E402
+from perception.layout import taxel_layout
 
 
 def _positive(kind):
@@ -106,8 +107,6 @@ def main() -> int:
         seed=a.seed,
         name=name,
     )
-    from perception.layout import taxel_layout
-
     positions = out.with_name(out.name.split(".")[0] + ".positions.csv")
     if out.suffix != ".csv":
         import numpy as np

@@ -40,6 +40,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# the project's modules are imported where they are used: the script also measures other checkouts,
+# and takes what they have (calibrate's stream cache, the covariance estimators) when they have it
 
 #: grid levels per SensationParams field (only the fields the installed SensationParams has are used;
 #: ``offset`` follows ``onset`` / 2; a tuple key sets several fields together). Raw units on the

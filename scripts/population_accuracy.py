@@ -23,6 +23,18 @@ import time
 
 import numpy as np
 
+from face_renderer.controller import EmotionController
+from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
+from perception.decision import TrialBelief
+from perception.events import SessionStart, TrialEnd
+from perception.model import default_model
+from perception.population import load_population
+from perception.sensation import Sensation
+from sessions.session.ids import derive_participant_seed
+from sessions.session.protocol import Protocol
+from sessions.session.runner import SessionRunner
+from sessions.sources.simulated import DEFAULT_PARTS, SimulatedParticipant
+
 
 class _Keep:
     """A recorder that keeps what the figures need (trial ends) and writes nothing."""
@@ -31,8 +43,6 @@ class _Keep:
         self.ends = []
 
     def record(self, event) -> None:
-        from perception.events import TrialEnd
-
         if isinstance(event, TrialEnd):
             self.ends.append(event)
 
@@ -41,16 +51,6 @@ class _Keep:
 
 
 def one_participant(seed: int, parts, population=None) -> dict:
-    from face_renderer.controller import EmotionController
-    from perception.decision import TrialBelief
-    from perception.events import SessionStart
-    from perception.model import default_model
-    from perception.sensation import Sensation
-    from sessions.session.protocol import Protocol
-    from sessions.session.runner import SessionRunner
-    from sessions.session.ids import derive_participant_seed
-    from sessions.sources.simulated import SimulatedParticipant
-
     protocol = Protocol(seed=seed)
     source = SimulatedParticipant(parts=parts, seed=derive_participant_seed(seed), population=population)
     keep = _Keep()
@@ -87,9 +87,6 @@ def _summary(values) -> dict:
 
 
 def main(argv=None) -> int:
-    from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
-    from sessions.sources.simulated import DEFAULT_PARTS
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--participants", type=int, default=20, help="number of participants (session seeds 1..N)")
     ap.add_argument("--parts", default=",".join(DEFAULT_PARTS), help="skin parts streamed (default all 7)")
@@ -99,8 +96,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     population = None
     if args.simulated_participants:
-        from perception.population import load_population
-
         population = load_population(args.simulated_participants)
     wall0 = time.perf_counter()
     runs = [one_participant(s, tuple(args.parts.split(",")), population) for s in range(1, args.participants + 1)]

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.constants import PAPER_ROBOT_ACCURACY
+
 
 def cli(*args) -> dict:
     r = subprocess.run([sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True)
@@ -34,8 +36,6 @@ def cli(*args) -> dict:
 
 
 def main(argv=None) -> int:
-    from perception.constants import PAPER_ROBOT_ACCURACY
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--participants", type=int, default=5)
     ap.add_argument("--touches-per-class", type=int, default=20)
