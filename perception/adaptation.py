@@ -85,8 +85,9 @@ class AdaptiveTouchModel:
         classes, features: as the prior's (K classes, d features).
         kappa_: shape ``(K,)``, posterior kappa per class (pseudo-contacts + contacts seen).
         nu_: shape ``(K,)``, posterior degrees of freedom per class.
-        means_: shape ``(K, d)``, posterior mean of each class mean (feature units).
-        psi_: shape ``(K, d, d)``, posterior inverse-Wishart scale (feature units squared).
+        means_: shape ``(K, d)``, posterior mean of each class mean (feature units, or the prior's
+            log scale for a ``transform="log"`` prior).
+        psi_: shape ``(K, d, d)``, posterior inverse-Wishart scale (the same units squared).
         n_adapted_: shape ``(K,)`` int, participant contacts learnt per class.
         version_: int, number of updates that learnt at least one contact (0 = the trained model).
     """
@@ -110,6 +111,15 @@ class AdaptiveTouchModel:
             raise ConfigError("an infinite prior strength needs both kappa0 and nu0 infinite")
         self.kappa0, self.nu0 = kappa0, nu0
         self.reset()
+
+    @property
+    def transform(self) -> str:
+        """The prior's feature scale (``perception.model.TRANSFORMS``): the NIW lives on it."""
+        return self.prior.transform
+
+    def to_feature_units(self, Z, features) -> np.ndarray:
+        """Points on the model's scale back in feature units (``TouchModel.to_feature_units``)."""
+        return self.prior.to_feature_units(Z, features)
 
     @property
     def infinite(self) -> bool:
@@ -139,7 +149,7 @@ class AdaptiveTouchModel:
         """
         if np.size(X) == 0 and np.size(y) == 0:
             return self  # a trial with nothing to learn: the version does not move
-        X = self.prior._check_X(X)
+        X = self.prior.model_scale(X)  # the NIW lives on the prior's scale (perception.model)
         y = self.prior._labels(y, len(X))
         for k in np.unique(y):
             Xk = X[y == k]
@@ -185,9 +195,9 @@ class AdaptiveTouchModel:
         exactly the trained model's ``log_likelihood`` (eq. 3). Same units as eq. 3 (log density
         over the feature units).
         """
-        X = self.prior._check_X(X)
         if self.infinite:
             return self.prior.log_likelihood(X)
+        X = self.prior.model_scale(X)
         diff = X[:, None, :] - self.means_[None, :, :]
         z = np.linalg.solve(self._chol[None, :, :, :], diff[..., None])[..., 0]
         maha = np.einsum("nkd,nkd->nk", z, z)

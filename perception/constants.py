@@ -69,7 +69,9 @@ FEATURE_UNITS: dict[str, str] = {
 #: sets beyond the paper: ``intensity`` (how hard and how it builds up), ``spatial`` (where and how
 #: the pressure moves), ``temporal`` (rhythm), ``all``. ``all`` leaves out ``area`` (taxels): on one
 #: array it is ``area_mm2`` divided by a constant, so it adds nothing but a singular direction.
-FEATURE_SETS: dict[str, tuple[str, ...]] = {
+#: Each also exists as ``log-<name>``: the same features with the class Gaussians on their log scale
+#: (``perception.model``, transform ``"log"``), a model the searches choose beside the plain one.
+_MEASURED_SCALE_SETS: dict[str, tuple[str, ...]] = {
     "duration": ("duration",),
     "pressure": ("pressure",),
     "both": PAPER_FEATURES,
@@ -78,6 +80,17 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "temporal": ("pressure", "duration", "peak", "sustain", "peaks", "rise_time", "fall_time"),
     "all": tuple(f for f in FEATURES if f != "area"),
 }
+#: Prefix of a feature set whose class Gaussians live on the features' log scale.
+LOG_SCALE_PREFIX = "log-"
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    **_MEASURED_SCALE_SETS,
+    **{LOG_SCALE_PREFIX + name: fs for name, fs in _MEASURED_SCALE_SETS.items()},
+}
+#: The models ``calibrate`` and ``evaluate --feature-sets auto`` choose among by default: every set on
+#: the log scale. Offering both scales doubles the models one noisy inner score picks from and lost
+#: more than the log scale gains (docs/CALIBRATION.md, "The log scale"); each search takes
+#: ``--feature-sets`` to change it.
+SEARCHED_FEATURE_SETS: tuple[str, ...] = tuple(LOG_SCALE_PREFIX + name for name in _MEASURED_SCALE_SETS)
 #: The feature sets of the paper (``experiment``, the synthetic sets, the default evaluation).
 PAPER_FEATURE_SETS: tuple[str, ...] = ("duration", "pressure", "both")
 

@@ -479,6 +479,9 @@ class ModelUpdate(_Event):
         kappa: shape ``(K,)``, posterior NIW kappa (pseudo-contacts + contacts learnt).
         nu: shape ``(K,)``, posterior NIW degrees of freedom.
         n_adapted: shape ``(K,)`` int, participant contacts learnt per class so far.
+        transform: the scale ``means`` and ``covariances`` are on (``perception.model.TRANSFORMS``;
+            ``"none"``: feature units).
+        transform_scale: the ``"log"`` transform's per-feature scale, d numbers (empty for ``"none"``).
     """
 
     trial: int
@@ -494,6 +497,8 @@ class ModelUpdate(_Event):
     kappa: np.ndarray
     nu: np.ndarray
     n_adapted: np.ndarray
+    transform: str = "none"
+    transform_scale: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """Plain Python values; an infinite kappa/nu (a prior of infinite strength) as None."""
@@ -515,6 +520,11 @@ class ModelUpdate(_Event):
             "kappa": nums(self.kappa),
             "nu": nums(self.nu),
             "n_adapted": [int(v) for v in np.asarray(self.n_adapted).reshape(-1)],
+            **(
+                {"transform": self.transform, "transform_scale": [float(v) for v in self.transform_scale]}
+                if self.transform != "none"
+                else {}
+            ),
         }
 
     @classmethod
@@ -532,4 +542,5 @@ class ModelUpdate(_Event):
             "kappa": nums(d["kappa"]),
             "nu": nums(d["nu"]),
             "n_adapted": np.asarray(d["n_adapted"], dtype=np.int64),
+            "transform_scale": tuple(float(v) for v in d.get("transform_scale", ())),
         }

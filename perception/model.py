@@ -8,7 +8,16 @@ estimate (``covariance="ml"``, the paper's) or a shrinkage estimate chosen by th
 thirty contacts per class well-conditioned. The model is saved as a versioned JSON file holding the
 feature names, set and units, the covariance estimator, per-class mean / covariance / count, the
 regularisation and a SHA-256 of the training data, so a recording can name exactly which model
-perceived it (version 2; version-1 files, before feature sets and estimators, still read).
+perceived it (version 3; version-1 files, before feature sets and estimators, and version-2 files,
+before feature transforms, still read).
+
+The Gaussians live on the features as measured (``transform="none"``, the paper's eq. 3) or on
+their log scale (``"log"``: each feature ``x`` becomes ``log1p(x / s)``, ``s`` the feature's median
+over the training contacts, kept in ``scale_``): the contact features are positive and skewed, and
+people differ in them by factors (one person's caress lasts twice another's), which a Gaussian on
+the log scale treats as a shift of the same size at any length. The choice is the data's (the
+model candidates of ``calibrate`` and ``evaluate --feature-sets auto``); means and covariances are
+on the model's scale, ``to_feature_units`` maps points back for drawing.
 """
 
 from __future__ import annotations
@@ -19,17 +28,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import FEATURE_SETS, FEATURE_UNITS, FEATURES, TOUCH_CLASSES
+from .constants import FEATURE_SETS, FEATURE_UNITS, FEATURES, LOG_SCALE_PREFIX, TOUCH_CLASSES
 from .errors import BadInputError, ConfigError, ModelFileError
 from .jsonfile import check_file_header, read_json_file, write_json_atomic
 from .sensation_settings import SensationParams
 
 MODEL_FORMAT = "touch-emotion/touch-model"
-MODEL_VERSION = 2
-#: Model file versions this software reads (1: before ``feature_set`` and ``covariance``; read as "ml").
-MODEL_VERSIONS_READ: tuple[int, ...] = (1, 2)
+MODEL_VERSION = 3
+#: Model file versions this software reads (1: before ``feature_set`` and ``covariance``, read as "ml";
+#: 2: before ``transform``, read as "none").
+MODEL_VERSIONS_READ: tuple[int, ...] = (1, 2, 3)
 #: Class covariance estimators: maximum likelihood (the paper's), Ledoit-Wolf and OAS shrinkage.
 COVARIANCES: tuple[str, ...] = ("ml", "ledoit-wolf", "oas")
+#: Feature scales the class Gaussians live on: as measured (the paper's) or ``log1p(x / median)``.
+TRANSFORMS: tuple[str, ...] = ("none", "log")
 DEFAULT_MODEL_PATH = Path(__file__).with_name("data") / "default_model.json"
 _LOG_2PI = float(np.log(2 * np.pi))
 
@@ -47,7 +59,9 @@ def _canonical_features(features) -> tuple[str, ...]:
 def feature_set_name(features) -> str:
     """The ``constants.FEATURE_SETS`` name of these features (canonical order), else ``"custom"``."""
     features = tuple(features)
-    return next((name for name, fs in FEATURE_SETS.items() if fs == features), "custom")
+    return next(
+        (n for n, fs in FEATURE_SETS.items() if fs == features and feature_set_transform(n) == "none"), "custom"
+    )
 
 
 def parse_features(text: str) -> tuple[str, ...]:
@@ -70,6 +84,35 @@ def check_covariance(covariance: str) -> str:
     if covariance not in COVARIANCES:
         raise ConfigError(f"covariance must be one of {', '.join(COVARIANCES)}, got {covariance!r}")
     return covariance
+
+
+def check_transform(transform: str) -> str:
+    if transform not in TRANSFORMS:
+        raise ConfigError(f"transform must be one of {', '.join(TRANSFORMS)}, got {transform!r}")
+    return transform
+
+
+def feature_set_transform(feature_set) -> str:
+    """The transform a feature set's name asks for: ``"log"`` for ``log-<set>``, else ``"none"``
+    (also for a tuple of feature names)."""
+    return "log" if isinstance(feature_set, str) and feature_set.startswith(LOG_SCALE_PREFIX) else "none"
+
+
+def feature_units(Z, transform: str, scale) -> np.ndarray:
+    """Points ``Z`` (..., d) on a model's scale back in feature units: the inverse of ``transform``
+    (``"log"``: ``expm1(z) * scale``, ``scale`` shape ``(d,)``; ``"none"``: ``Z`` itself)."""
+    Z = np.asarray(Z, float)
+    return Z if transform == "none" else np.expm1(Z) * np.asarray(scale, float)
+
+
+def log_scale(X: np.ndarray) -> np.ndarray:
+    """Per-feature scale of the ``"log"`` transform, shape ``(d,)``: the median of each column's
+    positive values (1 where a column has none), so ``x / scale`` is unit-free."""
+    X = np.asarray(X, float)
+    pos = np.where(X > 0, X, np.nan)
+    with np.errstate(all="ignore"):
+        med = np.nanmedian(pos, axis=0) if len(X) else np.full(X.shape[1], np.nan)
+    return np.where(np.isfinite(med) & (med > 0), med, 1.0)
 
 
 def _shrunk_covariance(Xs: np.ndarray, covariance: str) -> tuple[np.ndarray, float]:
@@ -107,6 +150,8 @@ class TouchModel:
         covariance: class covariance estimator, one of ``COVARIANCES``: ``"ml"`` (default, the
             paper's maximum-likelihood covariance), ``"ledoit-wolf"`` or ``"oas"`` (shrinkage towards a
             scaled identity with the amount chosen from the data, ``sklearn.covariance``).
+        transform: the scale the Gaussians live on, one of ``TRANSFORMS``: ``"none"`` (default, the
+            paper's) or ``"log"`` (``log1p(x / scale_)``, module docstring).
 
     Attributes (after ``fit`` or ``load``):
         classes: ``constants.TOUCH_CLASSES`` (K = 4) unless other ``classes`` were given (e.g. the
@@ -115,8 +160,11 @@ class TouchModel:
         feature_set: the ``constants.FEATURE_SETS`` name of ``features`` (``"custom"`` for another subset).
         shrinkage_: shape ``(K,)``, the shrinkage each class covariance got (0 for ``"ml"``; None after
             loading a file).
-        means_: shape ``(K, d)``, per-class mean (units of ``constants.FEATURE_UNITS``).
-        covariances_: shape ``(K, d, d)``, regularised per-class covariance.
+        means_: shape ``(K, d)``, per-class mean (units of ``constants.FEATURE_UNITS``; on the log
+            scale for ``transform="log"``).
+        covariances_: shape ``(K, d, d)``, regularised per-class covariance (same scale).
+        scale_: shape ``(d,)``, the ``"log"`` transform's per-feature scale (feature units; None for
+            ``"none"``).
         counts_: shape ``(K,)``, training contacts per class.
         training_hash: ``"sha256:<hex>"`` of the training data (see ``training_hash``).
         sensation: the ``SensationParams`` the training contacts were segmented with (None: not
@@ -131,9 +179,11 @@ class TouchModel:
         regularisation: float = 1e-3,
         classes: tuple[str, ...] = TOUCH_CLASSES,
         covariance: str = "ml",
+        transform: str = "none",
     ) -> None:
         self.features = _canonical_features(features)
         self.covariance = check_covariance(covariance)
+        self.transform = check_transform(transform)
         if not (np.isfinite(regularisation) and regularisation >= 0):
             raise ConfigError(f"regularisation must be >= 0, got {regularisation}")
         self.regularisation = float(regularisation)
@@ -144,6 +194,7 @@ class TouchModel:
         self.covariances_: np.ndarray | None = None
         self.counts_: np.ndarray | None = None
         self.shrinkage_: np.ndarray | None = None
+        self.scale_: np.ndarray | None = None
         self.training_hash: str | None = None
         self.sensation: SensationParams | None = None
         self.provenance: dict | None = None
@@ -160,6 +211,9 @@ class TouchModel:
         """
         X = self._check_X(X)
         y = self._labels(y, len(X))
+        thash = training_hash(X, [self.classes[i] for i in y], self.features)
+        self.scale_ = log_scale(X) if self.transform == "log" else None
+        X = self._to_model_scale(X)
         counts = np.bincount(y, minlength=len(self.classes))
         empty = [c for c, n in zip(self.classes, counts) if n == 0]
         if empty:
@@ -185,7 +239,7 @@ class TouchModel:
             else:
                 s, shrinkage[k] = _shrunk_covariance(diff / sd, self.covariance)
                 covs[k] = s * np.outer(sd, sd) + np.diag(ridge)
-        self._set(means, covs, counts, training_hash(X, [self.classes[i] for i in y], self.features))
+        self._set(means, covs, counts, thash)
         self.shrinkage_ = shrinkage
         return self
 
@@ -204,12 +258,30 @@ class TouchModel:
     def log_likelihood(self, X) -> np.ndarray:
         """log P(x | c_k) (paper eq. 3), shape ``(N, K)`` for ``X`` of shape ``(N, d)``."""
         means, _, _, chol, logdet = self._fitted()
-        X = self._check_X(X)
+        X = self.model_scale(X)
         diff = X[:, None, :] - means[None, :, :]  # (N, K, d)
         # solve L z = diff per class: Mahalanobis distance = |z|^2
         z = np.linalg.solve(chol[None, :, :, :], diff[..., None])[..., 0]
         maha = np.einsum("nkd,nkd->nk", z, z)
         return -0.5 * (len(self.features) * _LOG_2PI + logdet[None, :] + maha)
+
+    def model_scale(self, X) -> np.ndarray:
+        """Contacts' features ``(N, d)`` (feature units, checked) on the scale the Gaussians live on."""
+        return self._to_model_scale(self._check_X(X))
+
+    def _to_model_scale(self, X: np.ndarray) -> np.ndarray:
+        if self.transform == "none":
+            return X
+        if self.scale_ is None:
+            raise ConfigError("touch model is not fitted; call fit() or TouchModel.load()")
+        return np.log1p(np.maximum(X, 0.0) / self.scale_)
+
+    def to_feature_units(self, Z, features) -> np.ndarray:
+        """Points ``Z`` (..., len(features)) on the model's scale, of the model features ``features``,
+        back in feature units (the inverse of ``model_scale``; drawing a class Gaussian)."""
+        if self.transform == "none" or self.scale_ is None:
+            return np.asarray(Z, float)
+        return feature_units(Z, self.transform, self.scale_[[self.features.index(f) for f in features]])
 
     def predict_proba(self, X) -> np.ndarray:
         """Posterior under a uniform prior (one contact), shape ``(N, K)``, rows sum to 1."""
@@ -230,7 +302,8 @@ class TouchModel:
         if missing:
             raise ConfigError(f"model has no feature(s) {', '.join(missing)} (it has {', '.join(self.features)})")
         sel = [self.features.index(f) for f in features]
-        m = TouchModel(features, self.regularisation, self.classes, self.covariance)
+        m = TouchModel(features, self.regularisation, self.classes, self.covariance, self.transform)
+        m.scale_ = None if self.scale_ is None else self.scale_[sel]
         m._set(means[:, sel], covs[:, sel][:, :, sel], counts, self.training_hash)
         m.sensation, m.provenance = self.sensation, self.provenance
         return m
@@ -244,6 +317,8 @@ class TouchModel:
             "features": list(self.features),
             "feature_set": self.feature_set,
             "covariance": self.covariance,
+            "transform": self.transform,
+            **({"transform_scale": self.scale_.tolist()} if self.scale_ is not None else {}),
             "units": {f: FEATURE_UNITS[f] for f in self.features},
             "classes": list(self.classes),
             "regularisation": self.regularisation,
@@ -270,13 +345,14 @@ class TouchModel:
         try:
             features = tuple(data["features"])
             covariance = data.get("covariance", "ml") if version >= 2 else "ml"
+            transform = data.get("transform", "none") if version >= 3 else "none"
             classes = tuple(data["classes"])
             per_class = data["per_class"]
             reg = float(data.get("regularisation", 1e-3))
             thash = data.get("training_hash")
             if classes != TOUCH_CLASSES:
                 raise bad(f"classes {list(classes)} differ from {list(TOUCH_CLASSES)}")
-            model = cls(features, reg, covariance=covariance)
+            model = cls(features, reg, covariance=covariance, transform=transform)
             if model.features != features:
                 raise bad(f"features {list(features)} are not in canonical order {list(FEATURES)}")
             named = data.get("feature_set", model.feature_set) if version >= 2 else model.feature_set
@@ -286,6 +362,10 @@ class TouchModel:
             means = np.array([per_class[c]["mean"] for c in classes], dtype=float)
             covs = np.array([per_class[c]["covariance"] for c in classes], dtype=float)
             counts = np.array([per_class[c]["count"] for c in classes], dtype=np.int64)
+            if transform != "none":
+                model.scale_ = np.array(data["transform_scale"], dtype=float)
+                if model.scale_.shape != (d,) or not np.all(np.isfinite(model.scale_) & (model.scale_ > 0)):
+                    raise bad(f"transform_scale must be {d} positive finite numbers")
         except ModelFileError:
             raise
         except (KeyError, TypeError, ValueError, ConfigError) as exc:
@@ -318,8 +398,10 @@ class TouchModel:
     # --- helpers ----------------------------------------------------------------------------------
     @property
     def feature_set(self) -> str:
-        """The ``constants.FEATURE_SETS`` name of ``features``, else ``"custom"``."""
-        return feature_set_name(self.features)
+        """The ``constants.FEATURE_SETS`` name of ``features`` and ``transform`` (``log-<set>`` on the
+        log scale), else ``"custom"``."""
+        name = feature_set_name(self.features)
+        return LOG_SCALE_PREFIX + name if self.transform == "log" and name != "custom" else name
 
     def _fitted(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(means_, covariances_, counts_, Cholesky factors, log-determinants)`` of a fitted model."""
@@ -362,7 +444,7 @@ class TouchModel:
         state = f"counts={self.counts_.tolist()}" if self.counts_ is not None else "unfitted"
         return (
             f"TouchModel(features={self.features}, regularisation={self.regularisation}, "
-            f"covariance={self.covariance!r}, {state})"
+            f"covariance={self.covariance!r}, transform={self.transform!r}, {state})"
         )
 
 

@@ -11,7 +11,7 @@ import math
 import re
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import rerun as rr
@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike
 
 from perception.constants import TOUCH_CLASSES
 from perception.layout import taxel_layout
+from perception.model import feature_units
 
 from . import rerun_rows as R
 from . import style
@@ -176,8 +177,16 @@ def feature_space(model: Any) -> tuple[FeatureFrame, list[Entity]]:
     out.append((root, rr.AnyValues(x_scale=scale, x_feature="pressure", y_feature="duration (negated)")))
     if means is None or covs is None or (pi is None and di is None):
         return frame, out
+    to_units = getattr(model, "to_feature_units", None)
     for k, cls in enumerate(classes):
-        strips, centre = class_strips(frame, means[k], covs[k], pi, di)
+        strips, centre = class_strips(
+            frame,
+            means[k],
+            covs[k],
+            pi,
+            di,
+            None if to_units is None else lambda z, f: to_units(z, [feats[i] for i in f]),
+        )
         color = style.class_color(cls)
         out.append(
             (
@@ -195,11 +204,19 @@ def feature_space(model: Any) -> tuple[FeatureFrame, list[Entity]]:
 
 
 def class_strips(
-    frame: FeatureFrame, mean: np.ndarray, cov: np.ndarray, pi: int | None, di: int | None
+    frame: FeatureFrame,
+    mean: np.ndarray,
+    cov: np.ndarray,
+    pi: int | None,
+    di: int | None,
+    to_units: Callable[[np.ndarray, list[int]], np.ndarray] | None = None,
 ) -> tuple[list[np.ndarray], np.ndarray]:
     """One class Gaussian in feature-space coordinates: its 1 and 2 sigma ellipses (or bands
-    for a one-feature model) and its centre."""
+    for a one-feature model) and its centre. ``to_units(points, columns)`` maps points on the
+    model's scale (the columns ``columns`` of its features) back to feature units (a model on the
+    log scale, ``perception.model``); None: the model's scale is the features' own."""
     scale, pmax, dmax = frame.scale, frame.pmax, frame.dmax
+    back = to_units or (lambda z, cols: np.asarray(z, float))
 
     def xy(p: ArrayLike, d: ArrayLike) -> np.ndarray:
         return np.stack([np.asarray(p) * scale, -np.asarray(d)], -1)
@@ -211,19 +228,23 @@ def class_strips(
         ang = np.linspace(0, 2 * np.pi, 73)
         circle = np.stack([np.cos(ang), np.sin(ang)], -1)
         for n_sd in (1.0, 2.0):
-            pts = mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T
+            pts = back(mean[[pi, di]] + n_sd * (circle * np.sqrt(np.maximum(w, 0))) @ v.T, [pi, di])
             strips.append(xy(pts[:, 0], pts[:, 1]))
+        centre_pd = back(mean[[pi, di]][None, :], [pi, di])[0]
+        centre = xy([centre_pd[0]], [centre_pd[1]])
     elif pi is not None:  # pressure only: vertical bands at mean +- 1, 2 sd
         s = math.sqrt(max(float(cov[pi, pi]), 0.0))
         for n_sd in (-2, -1, 1, 2):
-            p = mean[pi] + n_sd * s
+            p = float(back(np.array([[mean[pi] + n_sd * s]]), [pi])[0, 0])
             strips.append(xy([p, p], [0, dmax]))
+        centre = xy([float(back(np.array([[mean[pi]]]), [pi])[0, 0])], [0.0])
     else:  # duration only: horizontal bands
+        assert di is not None  # one of the two is there (the callers check)
         s = math.sqrt(max(float(cov[di, di]), 0.0))
         for n_sd in (-2, -1, 1, 2):
-            d = mean[di] + n_sd * s
+            d = float(back(np.array([[mean[di] + n_sd * s]]), [di])[0, 0])
             strips.append(xy([0, pmax], [d, d]))
-    centre = xy([mean[pi] if pi is not None else 0.0], [mean[di] if di is not None else 0.0])
+        centre = xy([0.0], [float(back(np.array([[mean[di]]]), [di])[0, 0])])
     return strips, centre
 
 
@@ -238,8 +259,10 @@ def adapted_gaussians(frame: FeatureFrame, e: Any) -> list[Entity]:
     out: list[Entity] = []
     if pi is not None or di is not None:
         dmax = frame.dmax
+        scale = np.asarray(e.transform_scale, float)
+        to_units = None if e.transform == "none" else lambda z, cols: feature_units(z, e.transform, scale[cols])
         for k, cls in enumerate(e.classes):
-            strips, centre = class_strips(frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di)
+            strips, centre = class_strips(frame, np.asarray(e.means[k]), np.asarray(e.covariances[k]), pi, di, to_units)
             color = style.class_color(cls)
             out.append(
                 (

@@ -240,6 +240,13 @@ JSON_SCHEMAS["TrialEnd"]["properties"]["model_version"] = {
     "description": "version of the adapted participant model that decided the trial (0 = trained)",
 }
 
+# optional: only a model on the log scale (perception.model TRANSFORMS) writes them
+JSON_SCHEMAS["ModelUpdate"]["properties"]["transform"] = {
+    "type": "string",
+    "description": "scale of means/covariances: 'log' = log1p(x / transform_scale) per feature",
+}
+JSON_SCHEMAS["ModelUpdate"]["properties"]["transform_scale"] = {"type": "array", "items": _NUM}
+
 #: event class -> (topic, JSON schema key) for the JSON-encoded events
 JSON_TOPICS: dict[type, tuple[str, str]] = {
     Contact: (TOPIC_CONTACT, "Contact"),

@@ -82,12 +82,14 @@ def feature_extent(model) -> tuple[float, float, float]:
         means = np.asarray(model.means_, dtype=float).reshape(-1, len(feats))
         covs = np.asarray(model.covariances_, dtype=float).reshape(len(means), len(feats), len(feats))
         sd = np.sqrt(np.maximum(np.einsum("kii->ki", covs), 0))
+        top = means + 2.5 * sd  # on the model's scale; a log-scale model maps it back (monotone)
+        to_units = getattr(model, "to_feature_units", None)
+        if to_units is not None:
+            top = np.asarray(to_units(top, feats), dtype=float)
         if "pressure" in feats:
-            i = feats.index("pressure")
-            pmax = max(0.2, float(np.max(means[:, i] + 2.5 * sd[:, i])))
+            pmax = max(0.2, float(np.max(top[:, feats.index("pressure")])))
         if "duration" in feats:
-            i = feats.index("duration")
-            dmax = max(0.2, float(np.max(means[:, i] + 2.5 * sd[:, i])))
+            dmax = max(0.2, float(np.max(top[:, feats.index("duration")])))
     except (AttributeError, TypeError, ValueError):
         pass
     return pmax, dmax, dmax / pmax

@@ -1,5 +1,5 @@
 """A model over many features through the whole chain, as real subprocesses: train --from
---features all --covariance ledoit-wolf (model file v2), a run over a labelled recording with
+--features all --covariance ledoit-wolf (model file v3), a run over a labelled recording with
 online adaptation, its replay at another threshold, and evaluate over several feature sets."""
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def model(recordings, tmp_path_factory):
     assert summary["feature_set"] == "all" and summary["covariance"] == "ledoit-wolf"
     assert summary["units"]["area_mm2"] == FEATURE_UNITS["area_mm2"]
     data = json.loads(path.read_text())
-    assert (data["version"], data["feature_set"], data["features"]) == (2, "all", list(FEATURE_SETS["all"]))
+    assert (data["version"], data["feature_set"], data["features"]) == (3, "all", list(FEATURE_SETS["all"]))
     return path
 
 
@@ -113,3 +113,47 @@ def test_evaluate_over_feature_sets_lists_features_with_units(recordings, tmp_pa
         "evaluate", "--from", str(recordings[0]), "--feature-sets", "pressure+colour", "--out", str(tmp_path / "x")
     )
     assert bad.returncode == 2 and "unknown feature set" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_log_scale_model_through_train_run_adapt_and_replay(recordings, tmp_path):
+    """``train --features log-all``: the file says its scale; a session with it adapts on that scale
+    (its ModelUpdate messages carry the scale into the MCAP), and replay reads it back."""
+    from mcap.reader import make_reader
+
+    path = tmp_path / "log.json"
+    r = cli("train", "--from", recordings[0], "--features", "log-all", "--out", path, "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(path.read_text())
+    assert (data["feature_set"], data["transform"], len(data["transform_scale"])) == (
+        "log-all",
+        "log",
+        len(FEATURE_SETS["all"]),
+    )
+    assert json.loads(r.stdout)["feature_set"] == "log-all"
+    out = tmp_path / "run"
+    r = cli(
+        "run",
+        "--model",
+        path,
+        "--source",
+        f"recorded:{recordings[1]}",
+        "--adapt",
+        "supervised",
+        "--trials-per-touch",
+        "1",
+        "--threshold",
+        "0.5",
+        "--out",
+        out,
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    (session,) = [p for p in out.iterdir() if p.is_dir()]
+    participant = json.loads((session / "participant_model.json").read_text())
+    assert participant["prior"]["transform"] == "log"
+    with open(session / "session.mcap", "rb") as f:
+        updates = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/perception/model_update"])]
+    assert updates and all(u["transform"] == "log" for u in updates)
+    assert updates[-1]["transform_scale"] == data["transform_scale"]
+    r = cli("replay", session, "--threshold", "0.9", "--out", tmp_path / "replay")
+    assert r.returncode == 0, r.stderr

@@ -86,8 +86,8 @@ def test_model_file_v2_names_set_and_estimator_and_v1_still_reads(tmp_path):
     X, y = many_features(np.random.default_rng(3), 30)
     m = TouchModel(ALL, covariance="ledoit-wolf").fit(X, y)
     data = json.loads(m.save(tmp_path / "m.json").read_text())
-    assert data["version"] == MODEL_VERSION == 2
-    assert (data["feature_set"], data["covariance"]) == ("all", "ledoit-wolf")
+    assert data["version"] == MODEL_VERSION == 3
+    assert (data["feature_set"], data["covariance"], data["transform"]) == ("all", "ledoit-wolf", "none")
     assert set(data["units"]) == set(ALL)
     back = TouchModel.load(tmp_path / "m.json")
     assert (back.feature_set, back.covariance, back.features) == ("all", "ledoit-wolf", ALL)
@@ -145,8 +145,8 @@ def test_auto_chooses_set_and_covariance_inside_each_training_fold(monkeypatch):
     n_touch = 80
     touch_class = np.repeat(np.arange(4), n_touch // 4)
     touch_fold = np.tile(np.arange(4), n_touch // 4)
-    X = (
-        rng.normal(size=(n_touch, len(FEATURES)))
+    X = np.exp(  # positive, as contact features are; only travel tells the classes apart
+        0.5 * rng.normal(size=(n_touch, len(FEATURES)))
         + touch_class[:, None] * (np.arange(len(FEATURES)) == FEATURES.index("travel"))[None]
     )
     seen = []

@@ -106,8 +106,10 @@ def _status_warning(status: str, n: int) -> str | None:
 
 
 def _model_ellipses(model) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Class means (K, 2) and covariances (K, 2, 2) over (pressure, duration), if the model has both."""
-    if model is None:
+    """Class means (K, 2) and covariances (K, 2, 2) over (pressure, duration), if the model has both
+    and its Gaussians are on the features' own scale (a log-scale model's are not ellipses there:
+    the plot then draws the contacts' own)."""
+    if model is None or getattr(model, "transform", "none") != "none":
         return None, None
     try:
         feats = list(model.features)

@@ -93,7 +93,7 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     ``BadInputError`` when a touch type has no training contact."""
     import numpy as np
 
-    from perception.model import TouchModel
+    from perception.model import TouchModel, feature_set_transform
     from sessions.analysis.evaluation import feature_ranges
     from perception.version import package_version
 
@@ -109,7 +109,9 @@ def fit_labelled_model(data, mapping, feature_set, regularisation: float, check:
     features = resolve_features(feature_set)
     cols = [FEATURES.index(f) for f in features]
     kw = {} if covariance is None else {"covariance": covariance}
-    model = TouchModel(features, regularisation, **kw).fit(X[keep][:, cols], labels[keep])
+    model = TouchModel(features, regularisation, transform=feature_set_transform(feature_set), **kw).fit(
+        X[keep][:, cols], labels[keep]
+    )
     model.sensation = data.sensation
     y = np.array([TOUCH_CLASSES.index(c) for c in labels[keep]])
     model.provenance = {

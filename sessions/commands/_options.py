@@ -11,7 +11,13 @@ import argparse
 from collections.abc import Sequence
 
 from sessions.analysis.reports.formats import REPORT_FORMATS
-from perception.constants import DEFAULT_MAX_CONTACTS_PER_TRIAL, FEATURE_SETS, FEATURES, LSL_MARKER_NAME
+from perception.constants import (
+    DEFAULT_MAX_CONTACTS_PER_TRIAL,
+    FEATURE_SETS,
+    FEATURES,
+    LOG_SCALE_PREFIX,
+    LSL_MARKER_NAME,
+)
 
 from ._deprecation import add_deprecated, add_renamed
 from ._types import (
@@ -52,8 +58,11 @@ def add_model_arguments(parser, features_help: str, many: bool = False) -> None:
     several sets side by side), and ``--covariance``."""
     from perception.model import COVARIANCES
 
-    sets = ", ".join(f"{k} ({'+'.join(v)})" for k, v in FEATURE_SETS.items())
-    help = f"{features_help}; sets: {sets}; features: {', '.join(FEATURES)} (units: docs/PERCEPTION.md)"
+    sets = ", ".join(f"{k} ({'+'.join(v)})" for k, v in FEATURE_SETS.items() if not k.startswith(LOG_SCALE_PREFIX))
+    help = (
+        f"{features_help}; sets: {sets}, each also as {LOG_SCALE_PREFIX}<set> (the class Gaussians on the "
+        f"features' log scale); features: {', '.join(FEATURES)} (units: docs/PERCEPTION.md)"
+    )
     if many:
         add_feature_sets_argument(parser, feature_sets, help)
     else:

@@ -69,7 +69,7 @@ def add_arguments(parser) -> None:
 
 
 def _synthetic(args) -> int:
-    from perception.model import TouchModel
+    from perception.model import TouchModel, feature_set_transform
     from perception.synthetic_datasets import training_set
     from perception.synthetic_parameters import TRAINING_SETS
 
@@ -81,9 +81,12 @@ def _synthetic(args) -> int:
             f"--features {', '.join(beyond)}: the synthetic training sets hold the paper's features "
             f"({', '.join(PAPER_FEATURES)}) only; train on recordings (--from) for the others"
         )
-    model = TouchModel(features, args.regularisation, covariance=args.covariance or "ml").fit(
-        data.features(features), data.labels
-    )
+    model = TouchModel(
+        features,
+        args.regularisation,
+        covariance=args.covariance or "ml",
+        transform=feature_set_transform(features_of(args)),
+    ).fit(data.features(features), data.labels)
     path = model.save(args.out)
     summary = {
         "model": str(path),
@@ -121,7 +124,10 @@ def features_of(args):
     """The feature set to train: ``--features`` (its features), else the one a calibrated
     ``--sensation FILE`` chose (a name), else both."""
     if args.features:
-        return args.features[1] if isinstance(args.features, tuple) else args.features
+        if not isinstance(args.features, tuple):
+            return args.features
+        name, features = args.features
+        return name if name in FEATURE_SETS else features  # a set's name keeps its scale (log-<set>)
     spec = getattr(args, "sensation", None)
     if spec and spec != "auto":
         chosen = calibrated_choice(spec).get("feature_set")

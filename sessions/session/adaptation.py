@@ -148,6 +148,8 @@ class SessionAdaptation:
             kappa=m.kappa_.copy(),
             nu=m.nu_.copy(),
             n_adapted=m.n_adapted_.copy(),
+            transform=m.transform,
+            transform_scale=() if m.prior.scale_ is None else tuple(map(float, m.prior.scale_)),
         )
 
     def after_trial(self, end) -> ModelUpdate | None:

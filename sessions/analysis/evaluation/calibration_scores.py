@@ -13,7 +13,7 @@ import numpy as np
 
 from perception.constants import FEATURE_SETS, FEATURES
 from perception.errors import ConfigError
-from perception.model import TouchModel
+from perception.model import TouchModel, feature_set_transform
 from perception.sensation_settings import SensationParams
 
 from .folds import blocked_folds, grouped_folds
@@ -61,7 +61,9 @@ def match_scores(counts: np.ndarray, outside: dict, touches: Touches, units: np.
 
 def _model(feature_set: str, covariance: str | None, classes) -> TouchModel:
     kw = {} if covariance is None else {"covariance": covariance}
-    return TouchModel(FEATURE_SETS[feature_set], 1e-3, tuple(classes), **kw)
+    return TouchModel(
+        FEATURE_SETS[feature_set], 1e-3, tuple(classes), transform=feature_set_transform(feature_set), **kw
+    )
 
 
 def split_trials(

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from perception.constants import FEATURE_SETS
+from perception.constants import FEATURE_SETS, SEARCHED_FEATURE_SETS
 from perception.errors import BadInputError, ConfigError
 from perception.model import TouchModel
 from perception.sensation_settings import SensationParams, SPIKE_FILTERS, estimate_rate
@@ -210,11 +210,18 @@ class SearchSpace:
                         source="1 / idle frames .. 0.5",
                     ),
                 ]
-        sets = tuple(feature_sets or FEATURE_SETS)
+        sets = tuple(feature_sets or SEARCHED_FEATURE_SETS)
         unknown = [s for s in sets if s not in FEATURE_SETS]
         if unknown:
             raise ConfigError(f"unknown feature set(s) {', '.join(unknown)}; known: {', '.join(FEATURE_SETS)}")
-        dims.append(Dimension("feature_set", "categorical", choices=sets, source="FEATURE_SETS"))
+        dims.append(
+            Dimension(
+                "feature_set",
+                "categorical",
+                choices=sets,
+                source="SEARCHED_FEATURE_SETS" if sets == SEARCHED_FEATURE_SETS else "--feature-sets",
+            )
+        )
         covs = tuple(covariances if covariances is not None else _model_covariances())
         if len(covs) > 1:
             dims.append(Dimension("covariance", "categorical", choices=covs, source="TouchModel covariance"))

@@ -17,7 +17,7 @@ from perception.constants import (
 )
 from perception.decision import TrialResults, check_threshold, draw_trials, run_trials
 from perception.errors import ConfigError
-from perception.model import TouchModel, _canonical_features, check_covariance
+from perception.model import TouchModel, _canonical_features, check_covariance, feature_set_transform
 
 from .baselines import BASELINES, SKLEARN_BASELINES, raw_svm_predictions, require_sklearn, sklearn_feature_model
 from .in_order import InOrderResults, RepeatedInOrderResults, in_order_trials, repeated_in_order_trials
@@ -241,9 +241,13 @@ def evaluate(
                         "inner_balanced_accuracy": scores[f"{chosen}/{fs_cov}"],
                     }
                 )
-            model = TouchModel(fs_features, regularisation, tuple(classes[i] for i in present_tr), fs_cov).fit(
-                X[tr][:, fs_cols], np.array([tr_index[c] for c in ytr])
-            )
+            model = TouchModel(
+                fs_features,
+                regularisation,
+                tuple(classes[i] for i in present_tr),
+                fs_cov,
+                feature_set_transform(chosen if fs == AUTO else fs),
+            ).fit(X[tr][:, fs_cols], np.array([tr_index[c] for c in ytr]))
             ll = np.full((len(te_rows), k), -np.inf)
             ll[:, present_tr] = model.log_likelihood(X[te][:, fs_cols])
             timing["fit_s"] += time.perf_counter() - t0

@@ -2,8 +2,8 @@
 fold of ``evaluate --features auto``, and inside each search of ``calibrate`` (the model of the chosen
 segmentation); the test touches are never seen by the choice.
 
-The candidates are every ``constants.FEATURE_SETS`` entry x ``perception.model.COVARIANCES`` (or the
-ones given). Each is scored by inner folds over the *training* touches (every contact goes with its
+The candidates are every ``constants.SEARCHED_FEATURE_SETS`` entry (each set on the log scale) x
+``perception.model.COVARIANCES`` (or the ones given). Each is scored by inner folds over the *training* touches (every contact goes with its
 touch; ``evaluate``: stratified k-fold, ``calibrate``: its search's inner folds): the class-balanced
 accuracy of the one-contact Gaussian decision on the inner held-out contacts. Every held-out contact
 counts (many more units than the trials of a threshold protocol, so the least noisy of the
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.constants import FEATURE_SETS, FEATURES
+from perception.constants import FEATURE_SETS, FEATURES, SEARCHED_FEATURE_SETS
 from perception.errors import BadInputError, ConfigError
-from perception.model import COVARIANCES, TouchModel
+from perception.model import COVARIANCES, TouchModel, feature_set_transform
 
 from .folds import stratified_folds
 from .scores import balanced_accuracy
@@ -29,7 +29,7 @@ INNER_FOLDS = 3
 def candidates(feature_sets=None, covariances=None) -> list[tuple[str, str | None]]:
     """(feature set, covariance) pairs in tie-break order: fewer features first, then ``COVARIANCES``
     order (``feature_sets`` / ``covariances``: restrict them; a covariance None is the model's default)."""
-    names = list(FEATURE_SETS) if feature_sets is None else list(feature_sets)
+    names = list(SEARCHED_FEATURE_SETS) if feature_sets is None else list(feature_sets)
     sets = sorted(names, key=lambda fs: (len(FEATURE_SETS[fs]), list(FEATURE_SETS).index(fs)))
     covs = tuple(COVARIANCES) if covariances is None else tuple(covariances)
     return [(fs, cov) for fs in sets for cov in covs]
@@ -81,9 +81,13 @@ def choose_model(
             index = {c: i for i, c in enumerate(present)}
             kw = {} if cov is None else {"covariance": cov}
             try:
-                model = TouchModel(FEATURE_SETS[fs], regularisation, tuple(map(str, present)), **kw).fit(
-                    X[tr][:, cols], np.array([index[c] for c in y[tr]])
-                )
+                model = TouchModel(
+                    FEATURE_SETS[fs],
+                    regularisation,
+                    tuple(map(str, present)),
+                    transform=feature_set_transform(fs),
+                    **kw,
+                ).fit(X[tr][:, cols], np.array([index[c] for c in y[tr]]))
             except (BadInputError, ConfigError, np.linalg.LinAlgError):
                 continue  # no model on this fold: its contacts stay unpredicted (wrong)
             pred[te] = present[np.argmax(model.log_likelihood(X[te][:, cols]), axis=1)]
