@@ -13,8 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.fixtures.cli import cli
+
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+#: for ``parsed``: this checkout's code (the CLI itself runs through tests/fixtures/cli.py)
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 #: what the parser stores for argv: one real process per case, nothing run
 PARSE = (
@@ -26,17 +29,6 @@ PARSE = (
 def parsed(dest: str, *argv: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=120
-    )
-
-
-def cli(*argv, cwd=ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "sessions", *map(str, argv)],
-        capture_output=True,
-        text=True,
-        env=ENV,
-        cwd=cwd,
-        timeout=300,
     )
 
 

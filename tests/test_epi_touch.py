@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -153,7 +152,7 @@ def test_malformed_data_gives_one_line_error(tmp_path, problem, expected):
 
 
 def _evaluate(*args):
-    return cli("evaluate", *args, env={**os.environ, "MPLBACKEND": "Agg"})
+    return cli("evaluate", *args)  # the plots are drawn with Agg whatever the display (evaluation/plots.py)
 
 
 def test_cli_on_generated_data_writes_outputs_and_table(tmp_path):

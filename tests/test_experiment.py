@@ -1,9 +1,6 @@
 import csv
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +10,7 @@ from sessions.analysis.evaluation.experiment import run_experiment
 from sessions.analysis.reports.sequential import threshold_key
 from perception.model import TouchModel
 
-EXE = Path(sys.executable).with_name("touch-emotion")
+from tests.fixtures.cli import cli as run_cli
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -24,8 +21,7 @@ def cache(tmp_path_factory):
 
 
 def cli(*args, check=True):
-    env = {**os.environ, "TOUCH_EMOTION_CACHE_DIR": CACHE}
-    p = subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=120, env=env)
+    p = run_cli(*args, env={**os.environ, "TOUCH_EMOTION_CACHE_DIR": CACHE})
     if check:
         assert p.returncode == 0, p.stderr
     return p

@@ -3,6 +3,7 @@ spatial gate on the layout's neighbours, settings version 2; live (``Sensation.u
 batch (``segment``) bit for bit with each of them."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from perception.sensation import segment, Sensation
 from perception.sensation_settings import SensationParams
 from perception.synthetic import SyntheticSkin
 from perception.synthetic_parameters import ParticipantProfile
+
+from tests.fixtures.cli import cli
 
 GRID = "test_gate_grid_10x10"
 register_layout(
@@ -220,18 +223,7 @@ def grid_recording(tmp_path):
 
 
 def test_cli_flags_learn_the_floor_from_idle_frames_and_carry_it_to_model_and_session(tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
-
     from perception.model import TouchModel
-
-    root = Path(__file__).resolve().parents[1]
-
-    def cli(*a):
-        return subprocess.run(
-            [sys.executable, "-m", "sessions", *map(str, a)], capture_output=True, text=True, cwd=root, timeout=300
-        )
 
     path, n = grid_recording(tmp_path)
     flags = ["--min-frames", 1, "--min-taxels", 3, "--floor-quantile", 0.5, "--hot-fraction", 0.2]

@@ -8,7 +8,6 @@ import csv
 import json
 import os
 import signal
-import subprocess
 import sys
 from pathlib import Path
 
@@ -19,18 +18,14 @@ from sessions.analysis.parallel import Engine, Task
 from sessions.analysis.reports.formats import SWEEP_FORMATS
 from sessions.analysis.study import sweep, sweep_report
 
+from tests.fixtures.cli import cli
+
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--threshold", "0.9"]
 THRESHOLDS = ["0.5", "0.9"]
 
 # the fault-injecting wrapper below travels to the workers by value (they cannot import this file)
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
-
-
-def cli(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "sessions", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=timeout
-    )
 
 
 @pytest.fixture(scope="module")
