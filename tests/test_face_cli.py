@@ -1,5 +1,3 @@
-import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -9,13 +7,13 @@ import pytest
 from face_renderer.expressions import EXPRESSIONS
 from face_renderer.render import render_face
 
+from tests.fixtures.cli import cli
+
 ROOT = Path(__file__).resolve().parents[1]
-EXE = ROOT / ".venv" / "bin" / "touch-emotion"
 
 
 def run(*args, cwd):
-    cmd = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "sessions"]
-    return subprocess.run([*cmd, "face", *args], cwd=cwd, capture_output=True, text=True, timeout=60)
+    return cli("face", *args, cwd=cwd)
 
 
 def read_rgb(path):

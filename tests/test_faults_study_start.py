@@ -7,13 +7,11 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
 from pathlib import Path
 from tests.fixtures.faults import one_line_error
 from tests.fixtures.cli import cli, start
 
 ROOT = Path(__file__).resolve().parents[1]
-TE = [sys.executable, "-m", "sessions"]
 SMALL = ("--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--touches", "hard")
 
 

@@ -110,9 +110,13 @@ def _ppid(pid: str) -> int | None:
         return None
 
 
-def test_an_environment_a_preimported_library_reads_at_import_runs_a_real_process():
+def test_an_environment_a_preimported_library_reads_at_import_runs_a_real_process(server):
     base = dict(os.environ)
-    assert launcher.served_env_differs({**base, "COLUMNS": "50", "YARP_IP": "127.0.0.1"}, base) == []
+    # the worker's own environment (whatever its imports set meanwhile) is served: cli() uses the launcher
+    assert server.serves(base) and _Launcher.get().serves(base)
+    assert server.serves({**base, "COLUMNS": "50", "YARP_IP": "127.0.0.1", "TOUCH_EMOTION_CACHE_DIR": "/x"})
+    assert server.serves({k: v for k, v in base.items() if k not in server.set_by_imports})  # set again by imports
+    assert "RUST_LOG" in server.set_by_imports and not server.serves({**base, "RUST_LOG": "debug"})
     assert launcher.served_env_differs({**base, "MPLBACKEND": "svg"}, {**base, "MPLBACKEND": "Agg"}) == ["MPLBACKEND"]
     assert launcher.served_env_differs({**base, "PYTHONHASHSEED": "1"}, base) == ["PYTHONHASHSEED"]
     r = cli("--version", env={**base, "PYTHONHASHSEED": "1"})  # served by a real exec

@@ -200,13 +200,7 @@ def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display
 
     env = {**os.environ, "DISPLAY": x_display}
     env.pop("WAYLAND_DISPLAY", None)
-    r = subprocess.run(
-        [sys.executable, "-m", "sessions", "review", str(session_with_mistakes), "--trial", "3"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=180,
-    )
+    r = cli("review", session_with_mistakes, "--trial", 3, env=env)
     assert r.returncode == 0, r.stderr
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("viewer started"))
     pid = int(line.split("pid ")[1].split(",")[0])
@@ -223,13 +217,7 @@ def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display
 
 def test_without_a_display_it_says_what_to_run(session_with_mistakes):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    r = subprocess.run(
-        [sys.executable, "-m", "sessions", "review", str(session_with_mistakes)],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=60,
-    )
+    r = cli("review", session_with_mistakes, env=env)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr

@@ -1,8 +1,6 @@
 """``touch-emotion run --face-port``: each face also goes to a real YARP RPC server (official bindings)."""
 
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -10,7 +8,7 @@ import pytest
 
 from sessions.session.face_sink import DEFAULT_FACE_PORT
 from fixtures.yarp_server import YarpServer, yarp_bin
-from tests.fixtures.cli import PATIENCE_S
+from tests.fixtures.cli import PATIENCE_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,33 +32,24 @@ def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path)
     proc = server.helper("rpc-server", "--port", DEFAULT_FACE_PORT, "--log", str(log))
     server.wait_registered(DEFAULT_FACE_PORT)
     try:
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sessions",
-                "run",
-                "--face-port",
-                DEFAULT_FACE_PORT,
-                "--yarp-server",
-                server.address,
-                "--trials-per-touch",
-                "1",
-                "--threshold",
-                "0.5",
-                "--seed",
-                "3",
-                "--parts",
-                "left_upper_arm",
-                "--out",
-                str(tmp_path / "rec"),
-                "--json",
-                "--quiet",
-            ],
-            capture_output=True,
-            text=True,
-            cwd=ROOT,
-            timeout=120,
+        r = cli(
+            "run",
+            "--face-port",
+            DEFAULT_FACE_PORT,
+            "--yarp-server",
+            server.address,
+            "--trials-per-touch",
+            "1",
+            "--threshold",
+            "0.5",
+            "--seed",
+            "3",
+            "--parts",
+            "left_upper_arm",
+            "--out",
+            str(tmp_path / "rec"),
+            "--json",
+            "--quiet",
         )
         assert r.returncode == 0, r.stderr
         folder = Path(json.loads(r.stdout)["session_dir"])
@@ -76,33 +65,24 @@ def test_every_face_of_the_session_reaches_the_robot_face_port(server, tmp_path)
 
 
 def test_a_missing_robot_face_is_noted_and_the_session_goes_on(server, tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sessions",
-            "run",
-            "--face-port",
-            "/nobody/face/in",
-            "--yarp-server",
-            server.address,
-            "--trials-per-touch",
-            "1",
-            "--threshold",
-            "0.5",
-            "--seed",
-            "3",
-            "--parts",
-            "left_upper_arm",
-            "--out",
-            str(tmp_path),
-            "--json",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
+    r = cli(
+        "run",
+        "--face-port",
+        "/nobody/face/in",
+        "--yarp-server",
+        server.address,
+        "--trials-per-touch",
+        "1",
+        "--threshold",
+        "0.5",
+        "--seed",
+        "3",
+        "--parts",
+        "left_upper_arm",
+        "--out",
+        str(tmp_path),
+        "--json",
+        "--quiet",
     )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
