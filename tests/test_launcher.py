@@ -97,7 +97,7 @@ def test_the_launcher_stops_with_its_worker_and_leaves_no_process():
     assert launched(one, "report").returncode == 0
     pid = one.proc.pid
     one.close()  # what the worker's exit does (its end of the lifeline pipe closes)
-    assert one.proc.returncode == 0
+    assert one.proc.returncode == 0 and not os.path.exists(one.folder)
     children = [p for p in os.listdir("/proc") if p.isdigit() and _ppid(p) == pid]
     assert children == []
 
