@@ -15,6 +15,27 @@ from tests.fixtures.cli import cli
 SIZE = dict(rows=6, cols=6, rate_hz=20.0, touches_per_class=4)
 
 
+def run_adapting(model, recording, out, *extra):
+    """``run`` with ``model`` over the labelled ``recording``, adapting (supervised), one trial per touch at 0.5."""
+    return cli(
+        "run",
+        "--model",
+        model,
+        "--source",
+        f"recorded:{recording}",
+        "--adapt",
+        "supervised",
+        "--trials-per-touch",
+        "1",
+        "--threshold",
+        "0.5",
+        "--out",
+        out,
+        "--quiet",
+        *extra,
+    )
+
+
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
     base = tmp_path_factory.mktemp("many")
@@ -48,23 +69,7 @@ def model(recordings, tmp_path_factory):
 
 
 def test_run_with_adaptation_and_replay_over_many_features(model, recordings, tmp_path):
-    r = cli(
-        "run",
-        "--model",
-        str(model),
-        "--source",
-        f"recorded:{recordings[1]}",
-        "--adapt",
-        "supervised",
-        "--trials-per-touch",
-        "1",
-        "--threshold",
-        "0.5",
-        "--out",
-        str(tmp_path),
-        "--quiet",
-        "--json",
-    )
+    r = run_adapting(model, recordings[1], tmp_path, "--json")
     assert r.returncode == 0, r.stderr
     (session,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     lines = [json.loads(line) for line in (session / "trials.jsonl").read_text().splitlines()]
@@ -131,22 +136,7 @@ def test_log_scale_model_through_train_run_adapt_and_replay(recordings, tmp_path
     )
     assert json.loads(r.stdout)["feature_set"] == "log-all"
     out = tmp_path / "run"
-    r = cli(
-        "run",
-        "--model",
-        path,
-        "--source",
-        f"recorded:{recordings[1]}",
-        "--adapt",
-        "supervised",
-        "--trials-per-touch",
-        "1",
-        "--threshold",
-        "0.5",
-        "--out",
-        out,
-        "--quiet",
-    )
+    r = run_adapting(path, recordings[1], out)
     assert r.returncode == 0, r.stderr
     (session,) = [p for p in out.iterdir() if p.is_dir()]
     participant = json.loads((session / "participant_model.json").read_text())
