@@ -21,7 +21,7 @@ def _write(path: Path, participant: str, noise: float, seed: int) -> Path:
     from sessions.sources.formats.validation import make_recording
     from sessions.sources.formats.writers import save_npz
 
-    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=seed, name="grid8folds")
+    rec = array_recording(rows=8, cols=8, rate_hz=25.0, touches_per_class=4, seed=seed, name="grid8folds")
     frames = np.asarray(rec.frames, np.float32)
     if noise:
         frames = np.clip(frames + np.random.default_rng(seed).uniform(0, noise, frames.shape), 0, 255).astype(
