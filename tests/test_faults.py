@@ -229,7 +229,7 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
         "--parts",
         "left_upper_arm,torso,left_forearm",
         "--quiet",
-        timeout=120,
+        timeout=HANG_S,
     )
     folder = next(small_disk.iterdir())
     line = one_line_error(
@@ -251,7 +251,7 @@ def test_disk_full_mid_session_stops_with_the_resume_hint(small_disk, tmp_path):
         assert rrd.recordings()
     # space freed (the folder moved to a roomy disk): resume completes the session
     moved = copy_of(folder, tmp_path / "moved")
-    r = cli("resume", moved, "--pace", "fast", "--quiet", "--json", timeout=300)
+    r = cli("resume", moved, "--pace", "fast", "--quiet", "--json")
     assert r.returncode == 0, r.stderr
     rec = SessionReader(moved).reconcile()
     assert rec.agree and sorted(t["trial"] for t in rec.trials) == list(range(1, 17))
@@ -344,13 +344,14 @@ def test_sigkill_during_rrd_compaction_leaves_no_orphan_and_no_stale_file(demo, 
         s / "session.rrd.optimizing",
         s / "session.json.tmp",
     ]
-    deadline = time.monotonic() + 60
+    # the bounds only catch a hang: the child starts, and dies with its parent, as fast as the machine allows
+    deadline = time.monotonic() + PATIENCE_S
     while not _children_running(f"optimize {big}") and time.monotonic() < deadline:
         time.sleep(0.01)
     assert _children_running(f"optimize {big}"), "rerun rrd optimize did not start"
     proc.send_signal(signal.SIGKILL)
-    proc.wait(10)
-    deadline = time.monotonic() + 10
+    proc.wait(PATIENCE_S)
+    deadline = time.monotonic() + PATIENCE_S
     while _children_running(f"optimize {big}") and time.monotonic() < deadline:
         time.sleep(0.05)
     assert _children_running(f"optimize {big}") == []  # died with its parent
@@ -525,7 +526,7 @@ def _lsl_publisher(name: str, env) -> subprocess.Popen:
 def _stop(proc: subprocess.Popen, sig=signal.SIGKILL) -> None:
     if proc.poll() is None:
         os.killpg(proc.pid, sig)
-        proc.wait(10)
+        proc.wait(PATIENCE_S)
 
 
 def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):

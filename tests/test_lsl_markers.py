@@ -33,10 +33,10 @@ def _stop(proc):
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGTERM)
         try:
-            proc.wait(10)
+            proc.wait(PATIENCE_S)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
+            proc.wait(PATIENCE_S)
 
 
 def _stream(streams, type_):
@@ -160,17 +160,24 @@ def test_session_markers_and_skin_recorded_by_labrecorder_read_back(tmp_path):
         assert {k: v for k, v in end.items() if k != "event"} == {
             k: v for k, v in line.items() if k not in ("session_id", "segment", "t_wall")
         }
+
     # on the LSL clock: the source is the LSL stream, so the session's own times are LSL times and each
-    # marker carries its event's; LabRecorder's clock offsets, applied by pyxdf, move them by microseconds here
-    lag = np.array(
-        [
-            s - e.get("t", e.get("t_end"))
-            for s, e in zip(stamps, events)
-            if e["event"] in ("TrialStart", "Decision", "TrialEnd", "Contact")
-        ]
+    # marker carries its event's, exactly, as the file holds it (read without pyxdf's clock sync). With
+    # it, LabRecorder's clock offsets move them by their measurement error, half a probe's round trip:
+    # microseconds on an idle machine, more on a loaded one (not the session's doing, so not bounded here)
+    def lag_of(stamps):
+        timed = ("TrialStart", "Decision", "TrialEnd", "Contact")
+        return np.array([s - e.get("t", e.get("t_end")) for s, e in zip(stamps, events) if e["event"] in timed])
+
+    raw, _ = pyxdf.load_xdf(str(xdf), synchronize_clocks=False, dejitter_timestamps=False)
+    raw_markers = _stream(raw, "Markers")
+    assert [json.loads(x[0]) for x in raw_markers["time_series"]] == events
+    lag = lag_of(np.asarray(raw_markers["time_stamps"]))
+    assert len(lag) >= 9 and np.abs(lag).max() < 1e-6, lag
+    synced = lag_of(stamps)
+    print(
+        f"marker stamp - the session's time of the event, after pyxdf's clock sync: max {np.abs(synced).max() * 1e6:.0f} us"
     )
-    assert len(lag) >= 9 and np.abs(lag).max() < 0.003, lag
-    print(f"marker stamp - the session's time of the event: max {np.abs(lag).max() * 1e6:.0f} us")
     # and the same trial's events in the tactile stream's time range, on the same clock
     assert tactile["time_stamps"][0] <= stamps[2] and all(
         tactile["time_stamps"][0] <= e["t"] <= tactile["time_stamps"][-1] for e in events if e["event"] == "TrialEnd"
@@ -266,7 +273,9 @@ def test_train_from_an_xdf_with_touch_markers_gives_the_model_of_the_import_file
         start_new_session=True,
     )
     try:
-        assert pylsl.resolve_bypred(f"name='keys{tag}'", 1, 60) and pylsl.resolve_bypred(f"name='skin{tag}'", 1, 60)
+        assert pylsl.resolve_bypred(f"name='keys{tag}'", 1, PATIENCE_S) and pylsl.resolve_bypred(
+            f"name='skin{tag}'", 1, PATIENCE_S
+        )
         with LabRecorder(xdf, [f"name='keys{tag}'", f"name='skin{tag}'"]) as lab:
             n_bytes = rec.frames.size * 4
             done = lab.wait_for(lambda data: len(data) > n_bytes and b"recording done" in data, timeout_s=150)
@@ -325,7 +334,7 @@ def test_quiet_liblsl_keeps_the_users_configuration(tmp_path, monkeypatch):
             cwd=tmp_path,
             capture_output=True,
             text=True,
-            timeout=60,
+            timeout=HANG_S,
             env=dict(os.environ, LSLAPICFG=str(cfg)),
         )
         assert r.returncode == 0, r.stderr

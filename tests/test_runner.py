@@ -29,6 +29,7 @@ from sessions.session.control import SessionControl
 from sessions.session.runner import SessionRunner
 from sessions.session.trial import Trial
 from sessions.sources.simulated import SimulatedParticipant
+from tests.fixtures.cli import PATIENCE_S
 
 K = len(TOUCH_CLASSES)
 PART = ("left_upper_arm",)
@@ -243,6 +244,11 @@ def test_pause_stops_the_session_until_resumed():
     frames_while_paused: list[int] = []
 
     def unpause():  # no assert in the thread (it would not fail the test): it reports, the test checks
+        # once the runner has seen the pause (not after a guess at how long it takes to get there on a
+        # loaded machine; PATIENCE_S only bounds a runner that never starts), then 0.3 s more of it
+        deadline = time.monotonic() + PATIENCE_S
+        while "session paused" not in [n.text for n in rec.of(OperatorNote)] and time.monotonic() < deadline:
+            time.sleep(0.01)
         time.sleep(0.3)
         frames_while_paused.append(len(rec.of(SkinFrame)))
         control.set_paused(False)

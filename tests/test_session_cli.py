@@ -300,7 +300,7 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
     os.close(slave)
     seen = b""
 
-    def read_until(token, timeout=30):
+    def read_until(token, timeout=PATIENCE_S):  # returns at the token: the bound only catches a hang
         nonlocal seen
         deadline = time.time() + timeout
         while token not in seen and time.time() < deadline:
@@ -320,11 +320,11 @@ def test_keyboard_pause_and_abort_on_a_terminal(tmp_path):
         time.sleep(0.3)
         os.write(master, b"q")
         # keep draining the terminal while waiting: a full pty buffer would block the child's last writes
-        deadline = time.time() + 30
+        deadline = time.time() + PATIENCE_S  # a prompt exit after q; the bound only catches a hang
         while proc.poll() is None and time.time() < deadline:
-            read_until(b"\0never", timeout=0.2)
-        assert proc.wait(timeout=1) == 3
-        read_until(b"resume with", timeout=5)
+            read_until(b"\0never", timeout=0.2)  # one look at the terminal (not a wait for anything)
+        assert proc.wait(timeout=PATIENCE_S) == 3
+        read_until(b"resume with")
     finally:
         if proc.poll() is None:
             proc.kill()

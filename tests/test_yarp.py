@@ -14,7 +14,7 @@ from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, Yar
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
 from fixtures.yarp_server import YarpServer, expected_values, yarp_bin
-from tests.fixtures.cli import PATIENCE_S
+from tests.fixtures.cli import HANG_S, PATIENCE_S
 
 os.environ.setdefault("YARP_IP", "127.0.0.1")  # ports the bindings open in this process: loopback only
 
@@ -50,8 +50,9 @@ def _publisher(server, *args, port=ARM):
     return proc
 
 
-def _collect(source, n_frames, timeout=15.0):
-    """Iterate until n_frames frames (gaps kept), closing the source afterwards."""
+def _collect(source, n_frames, timeout=PATIENCE_S):
+    """Iterate until n_frames frames (gaps kept), closing the source afterwards. ``timeout`` only
+    bounds a stream that died (checked as events come: a slow machine only makes it longer)."""
     events, frames = [], 0
     deadline = time.monotonic() + timeout
     for ev in source:
@@ -108,6 +109,7 @@ def test_name_server_query_and_raw_reader(server):
     ns = parse_host_port(server.address)
     with pytest.raises(PortNotFound, match="not registered"):
         query_port("/no/such/port", ns)
+    before = time.time()  # the publisher stamps its envelopes with the wall clock as it sends
     pub = _publisher(server, "--count", "0", "--rate", "200")
     try:
         # the name server may still hold the previous test's publisher of this port for a moment
@@ -125,8 +127,10 @@ def test_name_server_query_and_raw_reader(server):
         assert addr.host == "127.0.0.1" and addr.carrier == "tcp"
         with reader:
             msgs = [reader.read() for _ in range(5)]
+        after = time.time()
         for m in msgs:
-            assert m.values.shape == (768,) and m.seq is not None and m.time == pytest.approx(time.time(), abs=5)
+            # the envelope time is the sender's wall clock: sent after we started it, before we read it
+            assert m.values.shape == (768,) and m.seq is not None and before <= m.time <= after, (m.time, before, after)
             np.testing.assert_array_equal(m.values, expected_values(m.seq, 768))
         # a non-strict BufferedPort may drop a frame while a connection starts: increasing, not contiguous
         assert all(b.seq > a.seq for a, b in zip(msgs, msgs[1:]))
@@ -157,11 +161,13 @@ def _source(server, ports, backend, **kw):
 
 
 def test_reads_frames_with_values_and_envelopes(server, backend):
+    before = time.time()
     pub = _publisher(server, "--count", "0", "--rate", "100", "--start", "1000")
     try:
         src = _source(server, ARM, backend)
         assert isinstance(src, SkinSource) and src.parts == ("left_upper_arm",)
         events = _collect(src, 30)
+        after = time.time()
     finally:
         server.stop(pub)
     frames = [e for e in events if isinstance(e, SkinFrame)]
@@ -171,8 +177,8 @@ def test_reads_frames_with_values_and_envelopes(server, backend):
     for f in frames:
         assert f.part == "left_upper_arm" and f.values.dtype == np.float32 and f.values.shape == (768,)
         np.testing.assert_array_equal(f.values, expected_values(f.seq, 768).astype(np.float32))
-        # envelope time (sender clock) kept beside the receive time
-        assert f.t != f.t_receive and abs(f.t_receive - f.t) < 1.0
+        # envelope time (the sender's wall clock as it sent) kept beside the receive time (ours, later)
+        assert before <= f.t < f.t_receive <= after, (f.t - before, f.t_receive - f.t, after - f.t_receive)
     assert all(b.t > a.t for a, b in zip(frames, frames[1:]))
     assert any("connected" in s for s in src.statuses)
 
@@ -303,7 +309,7 @@ def test_simulate_skin_publishes_yarp_vector_ports(server):
             "--yarp-server",
             server.address,
             "--duration",
-            "20",
+            str(HANG_S),  # only bounds a leaked process: stopped below
         ],
         cwd=Path(__file__).resolve().parents[1],
         env=env,
