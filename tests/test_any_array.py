@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 from rerun.chunk import RrdReader
 
-from tests.fixtures.cli import cli, journal, start
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, journal, start
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 100.0
@@ -51,7 +51,7 @@ def grid(tmp_path_factory):
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
     )
     assert made.returncode == 0, made.stderr
     path = base / "grid.npz"
@@ -228,7 +228,7 @@ def test_live_lsl_grid_at_20_hz_carries_its_layout(grid, tmp_path, lsl_env):
         )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
-        pub.wait(10)
+        pub.wait(PATIENCE_S)
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     meta = json.loads((folder / "session.json").read_text())

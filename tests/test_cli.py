@@ -5,12 +5,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from tests.fixtures.cli import HANG_S
 
 EXE = Path(sys.executable).with_name("touch-emotion")
 
 
 def run(*args):
-    return subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=60)
+    return subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=HANG_S)
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import HANG_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 #: for ``parsed``: this checkout's code (the CLI itself runs through tests/fixtures/cli.py)
@@ -28,7 +28,7 @@ PARSE = (
 
 def parsed(dest: str, *argv: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=120
+        [sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=HANG_S
     )
 
 

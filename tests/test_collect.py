@@ -207,7 +207,7 @@ def test_fit_participant_from_a_collection_then_run_and_collect_with_it(tmp_path
     assert r.returncode == 0, r.stderr
     folder = Path(json.loads(r.stdout)["session_dir"])
     model = tmp_path / "participants.json"
-    r = cli("fit-participant", "--from", tmp_path / "c", "--out", model, "--json", timeout=300)
+    r = cli("fit-participant", "--from", tmp_path / "c", "--out", model, "--json")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["part"] == "left_upper_arm" and rep["contacts"] >= 24 and rep["participants"] == 1
@@ -262,7 +262,7 @@ def test_fit_participant_from_an_import_file(tmp_path):
         frames, np.arange(len(frames)) / 50, part="left_forearm", segments=segments, metadata={"participant": "L07"}
     )
     path = save_npz(rec, tmp_path / "lab.npz")
-    r = cli("fit-participant", "--from", path, "--out", tmp_path / "p.json", "--json", timeout=300)
+    r = cli("fit-participant", "--from", path, "--out", tmp_path / "p.json", "--json")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["part"] == "left_forearm" and rep["contacts"] == 24 and rep["participants"] == 1

@@ -18,7 +18,7 @@ import pytest
 
 from perception.constants import PAPER_ROBOT_ACCURACY, TOUCH_CLASSES
 from fixtures.constructed_sessions import recorded_session
-from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.fixtures.cli import HANG_S, cli, journal, start, wait_for_trials
 
 CLASSES = list(TOUCH_CLASSES)
 
@@ -280,7 +280,7 @@ def test_html_report_opens_in_headless_chromium_with_its_images(small_session, t
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
     )
     assert r.returncode == 0, r.stderr[-1000:]
     marker = '<pre id="__check">'

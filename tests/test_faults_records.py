@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import cli, journal, wait_for_trials
+from tests.fixtures.cli import PATIENCE_S, cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
@@ -105,7 +105,7 @@ def test_a_killed_session_replays_with_the_shipped_model(tmp_path):
         wait_for_trials(out, 1, proc)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(30)
+        proc.wait(PATIENCE_S)
     folder = next(out.glob("*"))
     r = cli("replay", folder, "--out", tmp_path / "replay", "--format", "json")
     assert r.returncode == 0, r.stderr

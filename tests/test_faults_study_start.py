@@ -9,7 +9,7 @@ import json
 import socket
 from pathlib import Path
 from tests.fixtures.faults import one_line_error
-from tests.fixtures.cli import cli, start
+from tests.fixtures.cli import HANG_S, cli, start
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ("--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--touches", "hard")
@@ -45,7 +45,7 @@ def test_one_participant_started_twice_at_once_gets_two_sessions_with_distinct_i
     assert cli("study", "init", root, "--name", "pilot", "--trials-per-touch", 1).returncode == 0
     procs = [start("run", "--study", root, "--participant", "P01", "--seed", s, *SMALL) for s in (1, 2)]
     for p in procs:
-        _, err = p.communicate(timeout=300)
+        _, err = p.communicate(timeout=HANG_S)
         assert p.returncode == 0, err
     sessions = sorted((root / "sub-P01").iterdir())
     assert [d.name for d in sessions] == ["ses-01", "ses-02"]
@@ -59,7 +59,7 @@ def test_one_participant_started_twice_at_once_gets_two_sessions_with_distinct_i
 def test_two_plain_runs_of_one_pseudonym_in_the_same_second_both_record(tmp_path):
     procs = [start("run", "--participant", "P09", "--seed", s, "--out", tmp_path, *SMALL) for s in (1, 2)]
     for p in procs:
-        _, err = p.communicate(timeout=300)
+        _, err = p.communicate(timeout=HANG_S)
         assert p.returncode == 0, err
     folders = sorted(tmp_path.iterdir())
     ids = {json.loads((d / "session.json").read_text())["session_id"] for d in folders}

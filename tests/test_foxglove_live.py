@@ -155,8 +155,10 @@ def test_which_websocket_subprotocols_the_live_server_accepts():
 
     async def attempt(protocols):
         try:
-            async with websockets.connect(f"ws://127.0.0.1:{live.port}", subprotocols=protocols, open_timeout=20) as ws:
-                first = json.loads(await asyncio.wait_for(ws.recv(), 20))
+            async with websockets.connect(
+                f"ws://127.0.0.1:{live.port}", subprotocols=protocols, open_timeout=PATIENCE_S
+            ) as ws:
+                first = json.loads(await asyncio.wait_for(ws.recv(), PATIENCE_S))
                 return ws.subprotocol, first["op"]
         except websockets.exceptions.InvalidStatus as exc:
             return exc.response.status_code, bytes(exc.response.body or b"").decode()

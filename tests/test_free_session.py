@@ -25,7 +25,7 @@ from sessions.session.runner import SessionRunner
 from sessions.sources.formats.annotations import read_boris, read_elan
 from sessions.sources.session_labels import live_windows
 from sessions.sources.simulated_free import TRUTH_BORIS, TRUTH_EAF, FreeParticipant
-from tests.fixtures.cli import PATIENCE_S, cli, journal, start, wait_for_trials
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, journal, start, wait_for_trials
 
 PART = ("torso",)
 
@@ -277,11 +277,11 @@ def test_free_session_over_a_live_lsl_stream(tmp_path):
             "--json",
             "--quiet",
             env=env,
-            timeout=300,
+            timeout=HANG_S,
         )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
-        pub.wait(10)
+        pub.wait(PATIENCE_S)
     assert r.returncode == 0, r.stderr
     o = json.loads(r.stdout)
     assert o["protocol"] == "free" and o["end_reason"] == "duration 8 s reached"

@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("pylsl")
 from tests.test_lsl import lsl_config  # noqa: E402
-from fixtures.cli import cli, start  # noqa: E402
+from fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
 from fixtures.live_clock import assert_session_on_the_wall_clock, run_short_live_session  # noqa: E402
 
 os.environ.setdefault("LSLAPICFG", lsl_config())
@@ -46,7 +46,7 @@ def test_live_lsl_session_end_to_end(tmp_path):
         outcome, session_dir, wall_start, wall_end = run_short_live_session(cfg, tmp_path, "lsl01")
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
-        pub.wait(10)
+        pub.wait(PATIENCE_S)
     assert outcome.status == "completed" and len(outcome.trials) == 2
     # LSL's clock counts from the machine's start: the MCAP on the wall clock all the same, and
     # session_time from 0 (not the machine's uptime)
@@ -85,11 +85,11 @@ def test_collect_over_a_live_lsl_stream(tmp_path):
             tmp_path,
             "--json",
             "--quiet",
-            timeout=120,
+            timeout=HANG_S,
         )
     finally:
         os.killpg(pub.pid, signal.SIGTERM)
-        pub.wait(10)
+        pub.wait(PATIENCE_S)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     folder = Path(out["session_dir"])

@@ -16,7 +16,7 @@ from perception.sensation import Sensation
 from perception.synthetic_parameters import EPI_DRIFT_HALF_BLOCK, EPI_TOUCH_SPREADS, POPULATION
 from sessions.sources.simulated import TOUCHABLE_PARTS, SimulatedParticipant
 from tests.fixtures.shared_data import shared_data
-from tests.fixtures.cli import cli, journal, start, wait_for_trials
+from tests.fixtures.cli import HANG_S, cli, journal, start, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 EPI = shared_data("epi-touch")
@@ -40,7 +40,7 @@ def test_population_figures_are_the_ones_measured_on_the_epi_set():
         [sys.executable, str(ROOT / "scripts" / "epi_touch_spreads.py"), "--path", str(EPI)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
         cwd=ROOT,
     )
     assert r.returncode == 0, r.stderr

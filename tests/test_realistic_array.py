@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fixtures.realistic_array import ArraySpec, realistic_recording
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import HANG_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ArraySpec(rows=16, cols=24, pitch_mm=10.0, rate_hz=20.0, name="grid_test")
@@ -171,7 +171,7 @@ def test_the_script_writes_files_that_import_check_accepts(tmp_path):
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
     )
     assert r.returncode == 0, r.stderr
     made = json.loads(r.stdout)
@@ -187,7 +187,7 @@ def test_the_script_writes_files_that_import_check_accepts(tmp_path):
         [sys.executable, str(ROOT / "scripts" / "make_array_recording.py"), str(out / "P01-S1.npz"), "--realistic"],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=HANG_S,
     )
     assert bad.returncode != 0 and "Traceback" not in bad.stderr and "folder" in bad.stderr
 
@@ -214,7 +214,7 @@ def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tm
         ],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=HANG_S,
     )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)

@@ -45,7 +45,7 @@ from recorder.topics import (
     TOPIC_TRIAL_START,
 )
 from fixtures.demo_session import DemoModel, demo_session
-from tests.fixtures.cli import rerun
+from tests.fixtures.cli import PATIENCE_S, rerun
 
 PARTS = ("left_upper_arm", "torso")
 
@@ -458,7 +458,7 @@ def test_a_served_viewer_endpoint_listens_on_localhost_while_recording(tmp_path)
         port = s.getsockname()[1]
     rec = SessionRecorder(tmp_path / "s", {}, parts=PARTS, viewer=f"serve:{port}")
     try:
-        with socket.create_connection(("127.0.0.1", port), timeout=10):
+        with socket.create_connection(("127.0.0.1", port), timeout=PATIENCE_S):
             pass
         for e in demo_session(n_trials=1, parts=PARTS, seed=5):
             rec.record(e)

@@ -20,6 +20,7 @@ from perception.errors import RecordingError
 from recorder import SessionReader, SessionRecorder
 from fixtures.demo_session import demo_session
 from perception.events import SessionEnd, TrialEnd, TrialStart
+from tests.fixtures.cli import PATIENCE_S
 
 PARTS = ("left_upper_arm", "torso")
 
@@ -63,7 +64,7 @@ def crashed(tmp_path_factory):
                 break
     finally:
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+        proc.wait(timeout=PATIENCE_S)
     assert lines == ["ended 1", "ended 2", "ended 3", "mid-trial"], lines
     return folder
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.fixtures.cli import PATIENCE_S, cli
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli
 
 
 def _listening(port: int) -> list[str]:
@@ -115,7 +115,7 @@ def _served_recording_renders(grpc_url: str, tmp_path: Path) -> None:
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_S,
     )
     if r.returncode != 0 and "render context" in r.stdout + r.stderr:
         return  # no Vulkan driver here: the HTTP and port checks above still ran
@@ -145,7 +145,7 @@ def test_web_viewer_is_served_on_localhost_and_stops_on_sigterm(session_with_mis
         assert url.startswith("http://127.0.0.1:")
         web_port = int(url.split(":")[2].split("/")[0])
         grpc_port = int(url.rsplit("%3A", 1)[1].split("%2F")[0])
-        with urllib.request.urlopen(url, timeout=10) as resp:
+        with urllib.request.urlopen(url, timeout=PATIENCE_S) as resp:
             assert resp.status == 200
             assert b"rerun" in resp.read().lower()
         for port in (web_port, grpc_port):
@@ -187,7 +187,7 @@ def x_display():
         yield f":{number}"
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        proc.wait(timeout=PATIENCE_S)
 
 
 def test_native_viewer_opens_at_the_asked_trial(session_with_mistakes, x_display):

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from tests.fixtures.cli import PATIENCE_S, cli, journal, wait_for_trials
+from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1"]
@@ -289,7 +289,9 @@ def bids_validator() -> str | None:
 
 def validate_bids(folder):
     """``(errors, warnings)`` of the real validator on ``folder``: lists of (code, location)."""
-    r = subprocess.run([bids_validator(), "--format", "json", str(folder)], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [bids_validator(), "--format", "json", str(folder)], capture_output=True, text=True, timeout=HANG_S
+    )
     try:
         issues = json.loads(r.stdout)["issues"]["issues"]
     except (ValueError, KeyError):

@@ -12,6 +12,7 @@ from sessions.session.study_folder import load_study
 from sessions.session.study_init import init_study
 from sessions.session.study_participants import read_participants_tsv
 from sessions.session.study_sessions import place_session
+from tests.fixtures.cli import HANG_S, PATIENCE_S
 
 N = 6
 
@@ -20,7 +21,7 @@ def _at_once(fn, n=N):
     barrier, out, errors = threading.Barrier(n), [None] * n, []
 
     def work(i):
-        barrier.wait(timeout=30)
+        barrier.wait(timeout=PATIENCE_S)
         try:
             out[i] = fn(i)
         except Exception as e:  # reported below, with the thread's index
@@ -30,7 +31,7 @@ def _at_once(fn, n=N):
     for t in threads:
         t.start()
     for t in threads:
-        t.join(timeout=60)
+        t.join(timeout=HANG_S)
     assert not errors, errors
     return out
 

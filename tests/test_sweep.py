@@ -18,7 +18,7 @@ from sessions.analysis.parallel import Engine, Task
 from sessions.analysis.reports.formats import SWEEP_FORMATS
 from sessions.analysis.study import sweep, sweep_report
 
-from tests.fixtures.cli import cli
+from tests.fixtures.cli import PATIENCE_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ["--parts", "left_upper_arm", "--quiet", "--trials-per-touch", "1", "--threshold", "0.9"]
@@ -150,7 +150,7 @@ def cluster():
     try:
         yield c
     finally:
-        c.close(timeout=60)
+        c.close(timeout=PATIENCE_S)
 
 
 def test_dask_local_cluster_equals_local(study, serial, cluster, tmp_path):
