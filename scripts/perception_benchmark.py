@@ -114,16 +114,20 @@ def _classes(labels):
 # scoring
 # ------------------------------------------------------------------------------------------------
 def _run_folds(contact_touch, touch_class, touch_fold, k):
-    """The folds ``evaluation.evaluate`` runs (it skips a fold with < 2 trained classes or no test
-    contacts), in its order, with the touches of each: [(fold, touch indices)]."""
+    """The folds ``evaluation.evaluate`` runs the in-order protocols on, in its order, with the
+    touches of each: [(fold, touch indices)]. It skips a fold with < 2 trained classes or no
+    evaluated test touch; a fold whose test touches have no contact at all (settings that leave a
+    group unsegmented) is run, its trials undecided. ``_score_data`` checks the slices against
+    evaluate's own per-fold accuracies."""
     c_class, c_fold = touch_class[contact_touch], touch_fold[contact_touch]
     used = c_class >= 0
     out = []
     for f in np.unique(touch_fold):
-        tr, te = used & (c_fold != f), used & (c_fold == f)
-        if len(np.unique(c_class[tr])) < 2 or not te.any():
+        tr = used & (c_fold != f)
+        touches = np.flatnonzero((touch_fold == f) & (touch_class >= 0))
+        if len(np.unique(c_class[tr])) < 2 or not len(touches):
             continue
-        out.append((int(f), np.flatnonzero((touch_fold == f) & (touch_class >= 0))))
+        out.append((int(f), touches))
     return out
 
 
@@ -173,16 +177,18 @@ def _score_data(
     runs = _run_folds(owner, touch_class, touch_fold, k)
     for fs in feature_sets:
         rep = res.in_order_repeated[fs]
+        # the slices are evaluate's folds: as many, each with evaluate's accuracy, covering its trials
+        assert len(runs) == len(res.in_order_repeated_fold_accuracy[fs]), (len(runs), res.settings["fold_notes"])
         start = 0
         for j, (f, touches) in enumerate(runs):
             sl = slice(start, start + len(touches))
             start += len(touches)
-            if f not in wanted_folds:
-                continue
             s = rep.started[h, sl]
             acc = balanced_accuracy(rep.true[sl][s], rep.decided[h, sl][s], k)
             check = float(res.in_order_repeated_fold_accuracy[fs][j][h])
-            assert np.isclose(acc, check, equal_nan=True), (acc, check)  # the slices are evaluate's folds
+            assert np.isclose(acc, check, equal_nan=True), (f, acc, check)
+            if f not in wanted_folds:
+                continue
             n = int(s.sum())
             out[fs][wanted_folds[f]] = {
                 "accuracy": acc,
@@ -194,7 +200,7 @@ def _score_data(
                 "_true": rep.true[sl][s].tolist(),
                 "_decided": rep.decided[h, sl][s].tolist(),
             }
-        assert start == rep.started.shape[1]
+        assert start == rep.started.shape[1], (start, rep.started.shape[1])
     return out
 
 

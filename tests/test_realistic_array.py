@@ -12,7 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fixtures.array_recording import array_recording
 from fixtures.realistic_array import ArraySpec, realistic_recording
+from sessions.sources.formats.validation import make_recording
+from sessions.sources.formats.writers import save_npz
 from tests.fixtures.cli import HANG_S, cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -229,3 +232,59 @@ def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tm
     assert out["configs"]["grid"]["candidates"] == 2 * len(out["feature_sets"]) * len(out["covariances"])
     assert 0 <= out["configs"]["raw"]["pooled"]["accuracy"] <= 1
     assert set(out["summary"]) >= {"default", "auto", "raw"}
+
+
+def _bench_recording(path: Path, participant: str, scale: float, seed: int) -> Path:
+    """An 8 x 8 grid recording of one participant, its frames times ``scale`` (a weak sensor: at 0.1
+    no frame reaches the tiny grid's onset, so none of its touches gets a contact)."""
+    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=seed, name="grid8bench")
+    frames = np.asarray(rec.frames, np.float32) * scale
+    meta = {**rec.metadata, "participant": participant}
+    return save_npz(
+        make_recording(frames, np.asarray(rec.t), positions=rec.taxel_positions, segments=rec.segments, metadata=meta),
+        path,
+    )
+
+
+def test_perception_benchmark_grid_scores_a_group_left_without_contact_as_evaluate_does(tmp_path):
+    """The grid (a real subprocess) when a candidate leaves a whole group unsegmented: evaluate runs
+    that fold (its trials undecided) and the script's per-fold figures are evaluate's own (it
+    asserts each against evaluate's per-fold accuracy; it failed here when it left the fold out)."""
+    files = [
+        _bench_recording(tmp_path / "a.npz", "A", 1.0, 3),
+        _bench_recording(tmp_path / "b.npz", "B", 1.0, 4),
+        _bench_recording(tmp_path / "w.npz", "W", 0.1, 5),
+    ]
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "perception_benchmark.py"),
+            "--from",
+            *map(str, files),
+            "--configs",
+            "grid",
+            "--grid",
+            "tiny",
+            "--trials",
+            "20",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=HANG_S,
+    )
+    assert r.returncode == 0, r.stderr
+    g = json.loads(r.stdout)["configs"]["grid"]
+    assert g["segmentation"]["per_group"]["W"] == {
+        "touches": 16,
+        "exactly_one_contact": 0,
+        "no_contact": 16,
+        "several_contacts": 0,
+        "idle_contacts": 0,
+        "exactly_one_share": 0.0,
+    }
+    per = g["figures"]["per_group"]
+    assert per["W"]["trials"] == per["W"]["undecided"] == 4 and per["W"]["accuracy"] == 0.0  # one trial a class
+    assert per["A"]["trials"] > 0 and per["B"]["trials"] > 0
+    pooled = g["figures"]["pooled"]
+    assert pooled["groups_scored"] == 3 and pooled["trials"] == sum(per[x]["trials"] for x in "ABW")
+    assert 0 < g["best"]["accuracy"] < 1
