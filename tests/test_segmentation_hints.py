@@ -21,7 +21,7 @@ def spiky(tmp_path_factory) -> Path:
     from sessions.sources.formats.validation import make_recording
     from sessions.sources.formats.writers import save_npz
 
-    rec = array_recording(rows=8, cols=8, rate_hz=50.0, touches_per_class=4, seed=3, name="grid8spikes")
+    rec = array_recording(rows=8, cols=8, rate_hz=25.0, touches_per_class=4, seed=3, name="grid8spikes")
     frames, t = np.asarray(rec.frames, np.float32).copy(), np.asarray(rec.t)
     inside = np.zeros(len(t), bool)
     for s in rec.segments:
