@@ -110,11 +110,14 @@ class _Reader(threading.Thread):
         src = self.source
         delay = src.reconnect_initial
         connected_once = False
+        attempts = 0
         while not self.stop.is_set():
             try:
+                attempts += 1
                 conn = self.connect()
             except (PortNotFound, ConnectionLost, YarpError) as exc:
-                if not connected_once and time.monotonic() > src._deadline:
+                # give up at start only after a retry: on a loaded machine one attempt may outlast the deadline
+                if not connected_once and attempts > 1 and time.monotonic() > src._deadline:
                     self._put(_Item(self.port, error=exc))
                     return
                 self._put(_Item(self.port, status=f"{exc}; retrying in {delay:.2g} s", lost=connected_once))
@@ -234,7 +237,8 @@ class YarpSource:
             names, as a list or a comma-separated string.
         yarp_server: ``"host:port"`` of the name server; default from ``yarp.conf``.
         backend: ``"auto"``, ``"python"`` or ``"bindings"``.
-        connect_timeout: give up (raise from iteration) if a port is not reachable this long at start, s.
+        connect_timeout: give up (raise from iteration) if a port is not reachable this long at start, s
+            (after at least one retry, so a "retrying" status always comes first).
         reconnect_initial, reconnect_max: back-off between reconnection attempts, s.
         read_timeout: socket timeout of the pure-Python reader, s (a stall longer than this is not
             an error by itself; only a closed connection is).
