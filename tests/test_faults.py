@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -18,11 +17,11 @@ import pytest
 
 from perception.errors import RecordingError
 from tests.fixtures.demo_session import DemoModel, demo_session
-from tests.fixtures.faults import one_line_error
+from tests.fixtures.faults import SMALL, copy_of, one_line_error, small_session
+from tests.fixtures.lsl_skin import lsl_skin_publisher
 from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, start
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ("--parts", "left_upper_arm", "--quiet")
 
 
 def record_demo(folder: Path, n_trials: int = 6, **kw) -> Path:
@@ -49,15 +48,7 @@ def demo(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def cli_session(tmp_path_factory) -> Path:
     """A small session recorded by ``run``, under a folder named like a user's home."""
-    out = tmp_path_factory.mktemp("jane-doe-home")
-    r = cli("run", "--trials-per-touch", 1, "--seed", 3, "--out", out, "--json", *SMALL)
-    assert r.returncode == 0, r.stderr
-    return Path(json.loads(r.stdout)["session_dir"])
-
-
-def copy_of(src: Path, dst: Path) -> Path:
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".session.lock"))
-    return dst
+    return small_session(tmp_path_factory.mktemp("jane-doe-home"))
 
 
 # --- the three records: session.json, trials.jsonl, MCAP trial ends ------------------------------
@@ -505,24 +496,6 @@ def lsl_env():
     return dict(os.environ, LSLAPICFG=os.environ.get("LSLAPICFG") or lsl_config())
 
 
-def _lsl_publisher(name: str, env) -> subprocess.Popen:
-    return start(
-        "simulate-skin",
-        "--lsl",
-        name,
-        "--parts",
-        "left_upper_arm",
-        "--touch",
-        "hard",
-        "--duration",
-        120,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-
-
 def _stop(proc: subprocess.Popen, sig=signal.SIGKILL) -> None:
     if proc.poll() is None:
         os.killpg(proc.pid, sig)
@@ -531,7 +504,7 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGKILL) -> None:
 
 def test_lsl_stream_dies_session_pauses_and_sigterm_aborts(lsl_env, tmp_path):
     name = f"faults-{uuid.uuid4().hex[:8]}"
-    pub = _lsl_publisher(name, lsl_env)
+    pub = lsl_skin_publisher(name, env=lsl_env)
     out = tmp_path / "out"
     session = _live_run(f"lsl:{name}", out, "--stream-timeout", "1", env=lsl_env, trials=50)
     try:
@@ -573,10 +546,10 @@ def _publisher_dies_and_returns(session, pub, restart, out, lost: str):
 
 def test_lsl_stream_dies_and_returns_and_the_session_goes_on(lsl_env, tmp_path):
     name = f"faults-{uuid.uuid4().hex[:8]}"
-    pub = _lsl_publisher(name, lsl_env)
+    pub = lsl_skin_publisher(name, env=lsl_env)
     out = tmp_path / "out"
     session = _live_run(f"lsl:{name}", out, env=lsl_env, trials=DIES_AND_RETURNS_TRIALS)
-    restart = lambda: _lsl_publisher(name, lsl_env)  # noqa: E731
+    restart = lambda: lsl_skin_publisher(name, env=lsl_env)  # noqa: E731
     folder = _publisher_dies_and_returns(session, pub, restart, out, f"no samples from LSL stream {name!r}")
     assert any(g.reason == "connection lost" for g in _gaps(folder))
 

@@ -8,33 +8,23 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from tests.fixtures.faults import one_line_error
+from tests.fixtures.faults import SMALL, copy_of, one_line_error, small_session
 from tests.fixtures.cli import PATIENCE_S, cli, journal, wait_for_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 TE = [sys.executable, "-m", "sessions"]
-SMALL = ("--parts", "left_upper_arm", "--quiet")
 
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory) -> Path:
     """A small completed session recorded by ``run`` with the shipped default model."""
-    out = tmp_path_factory.mktemp("runs")
-    r = cli("run", "--trials-per-touch", 1, "--seed", 3, "--out", out, "--json", *SMALL)
-    assert r.returncode == 0, r.stderr
-    return Path(json.loads(r.stdout)["session_dir"])
-
-
-def copy_of(src: Path, dst: Path) -> Path:
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".session.lock"))
-    return dst
+    return small_session(tmp_path_factory.mktemp("runs"))
 
 
 def test_a_deleted_mcap_is_a_disagreement_not_an_agreement(session, tmp_path):

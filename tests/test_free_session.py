@@ -26,6 +26,7 @@ from sessions.sources.formats.annotations import read_boris, read_elan
 from sessions.sources.session_labels import live_windows
 from sessions.sources.simulated_free import TRUTH_BORIS, TRUTH_EAF, FreeParticipant
 from tests.fixtures.cli import HANG_S, PATIENCE_S, cli, journal, start, wait_for_trials
+from tests.fixtures.lsl_skin import lsl_skin_publisher
 
 PART = ("torso",)
 
@@ -240,7 +241,6 @@ def test_free_session_over_a_live_lsl_stream(tmp_path):
     session in another process; it decides without instructions and ends at its duration."""
     pytest.importorskip("pylsl")
     import os
-    import subprocess
     import uuid
     from pathlib import Path
 
@@ -248,20 +248,7 @@ def test_free_session_over_a_live_lsl_stream(tmp_path):
 
     env = {**os.environ, "LSLAPICFG": os.environ.get("LSLAPICFG") or lsl_config()}
     name = f"free-{uuid.uuid4().hex[:8]}"
-    pub = start(
-        "simulate-skin",
-        "--lsl",
-        name,
-        "--parts",
-        "left_upper_arm",
-        "--touch",
-        "hard",
-        "--duration",
-        120,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    pub = lsl_skin_publisher(name, env=env)
     try:
         r = cli(
             "run",

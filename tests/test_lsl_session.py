@@ -4,7 +4,6 @@ session (sensation -> model -> belief -> face -> recorder) through the ``lsl`` s
 import json
 import os
 import signal
-import subprocess
 import uuid
 from pathlib import Path
 
@@ -12,27 +11,11 @@ import pytest
 
 pytest.importorskip("pylsl")
 from tests.test_lsl import lsl_config  # noqa: E402
-from fixtures.cli import HANG_S, PATIENCE_S, cli, start  # noqa: E402
+from fixtures.cli import HANG_S, PATIENCE_S, cli  # noqa: E402
+from fixtures.lsl_skin import lsl_skin_publisher  # noqa: E402
 from fixtures.live_clock import assert_session_on_the_wall_clock, run_short_live_session  # noqa: E402
 
 os.environ.setdefault("LSLAPICFG", lsl_config())
-
-
-def _publisher(name: str):
-    """``simulate-skin --lsl NAME``: hard touches on the left upper arm for 60 s, in its own group."""
-    return start(
-        "simulate-skin",
-        "--lsl",
-        name,
-        "--parts",
-        "left_upper_arm",
-        "--touch",
-        "hard",
-        "--duration",
-        60,
-        stdout=subprocess.DEVNULL,
-        start_new_session=True,
-    )
 
 
 def test_live_lsl_session_end_to_end(tmp_path):
@@ -40,7 +23,7 @@ def test_live_lsl_session_end_to_end(tmp_path):
     from sessions.sources.live import live_source_config
 
     name = f"e2e-{uuid.uuid4().hex[:8]}"
-    pub = _publisher(name)
+    pub = lsl_skin_publisher(name, duration=60)
     try:
         cfg = live_source_config(f"lsl:{name}")
         outcome, session_dir, wall_start, wall_end = run_short_live_session(cfg, tmp_path, "lsl01")
@@ -65,7 +48,7 @@ def test_live_lsl_session_end_to_end(tmp_path):
 def test_collect_over_a_live_lsl_stream(tmp_path):
     """``touch-emotion collect --source lsl:NAME`` records labelled windows of a live stream."""
     name = f"col-{uuid.uuid4().hex[:8]}"
-    pub = _publisher(name)
+    pub = lsl_skin_publisher(name, duration=60)
     try:
         r = cli(
             "collect",
