@@ -61,7 +61,10 @@ def test_a_launched_process_is_what_a_real_exec_is(server, tmp_path):
     for key in ("name", "argv", "orig_argv", "cwd", "path0", "stdin", "signals"):
         assert got[key] == want[key], key
     assert got["name"] == "__main__" and got["path0"] == str(tmp_path) and got["stdin"] == "line one\nline two\n"
-    assert got["signals"]["SIGINT"] == "default_int_handler" and got["signals"]["SIGTERM"] == str(int(signal.SIG_DFL))
+    # SIGINT as a real exec from here has it: Python's handler, or ignored when this process was started
+    # with it ignored (a background job of a non-interactive shell: exec keeps an ignored signal)
+    sigint = str(int(signal.SIG_IGN)) if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else "default_int_handler"
+    assert got["signals"]["SIGINT"] == sigint and got["signals"]["SIGTERM"] == str(int(signal.SIG_DFL))
     # none of the launcher's descriptors is open in the child: its socket (listening or connected, by
     # inode in /proc/net/unix), its pipes (lifeline, readiness); the sockets left are the Rerun SDK's
     ours_inodes = {line.split()[6] for line in open("/proc/net/unix") if line.rstrip().endswith(server.path)}

@@ -189,6 +189,8 @@ class KillOnce:
         out = self.fn(*args)
         for cid in out["written"]:
             (self.log / f"wrote.{out['session']}-{cid}.{runs}").touch()
+        for cid in out["skipped"]:  # found already written (by an earlier run of this task)
+            (self.log / f"reused.{out['session']}-{cid}.{runs}").touch()
         return out
 
 
@@ -213,11 +215,15 @@ def test_a_worker_killed_mid_sweep_costs_only_unfinished_work(study, serial, clu
     victim = sorted(tasks, key=lambda t: -t.cost)[1].key
     plan.out.mkdir(parents=True)
     results = engine.map(killing(tasks, victim, tmp_path / "log"))
-    runs, wrote = count(tmp_path / "log", "run"), count(tmp_path / "log", "wrote")
+    log = tmp_path / "log"
+    runs, wrote, reused = count(log, "run"), count(log, "wrote"), count(log, "reused")
     assert runs[victim] == 2  # killed, then run again
     # other tasks may run again (Dask recomputes results held by the dead worker, a broken loky pool
-    # loses the other worker's running task), but no configuration x session is replayed twice
-    assert wrote == {t.key: 1 for t in tasks}, (runs, wrote)
+    # loses the other worker's running task), but no configuration x session is replayed twice: each
+    # is written by one run that returned, or by a run killed just after its write (a broken loky pool
+    # takes the other worker with it), which the task's next run then finds and reuses
+    assert all(n == 1 for n in wrote.values()), (runs, wrote, reused)
+    assert all(wrote.get(t.key) == 1 or reused.get(t.key, 0) >= 1 for t in tasks), (runs, wrote, reused)
     assert {r.key for r in results} == {t.key for t in tasks}
     m = sweep_report.finish(
         plan,
