@@ -9,7 +9,7 @@ import pytest
 
 from perception.errors import BadInputError, ConfigError
 from perception.events import SkinFrame, StreamGap
-from sessions.sources.base import SkinSource
+from sessions.sources.base import SkinSource, SourceIdle
 from sessions.yarp.client import ConnectionLost, PortNotFound, VectorReader, YarpError, query_port
 from sessions.yarp.config import find_name_server, parse_host_port
 from sessions.yarp.ports import part_from_port, skin_port
@@ -55,7 +55,12 @@ def _collect(source, n_frames, timeout=PATIENCE_S):
     bounds a stream that died (checked as events come: a slow machine only makes it longer)."""
     events, frames = [], 0
     deadline = time.monotonic() + timeout
+    source.idle_ticks = True  # a SourceIdle while no frame comes: the bound holds if the stream ends early
     for ev in source:
+        if isinstance(ev, SourceIdle):  # no frame for a while (the stream ended early): only the bound
+            if time.monotonic() > deadline:
+                break
+            continue
         events.append(ev)
         frames += isinstance(ev, SkinFrame)
         if frames >= n_frames or time.monotonic() > deadline:
