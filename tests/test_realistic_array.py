@@ -202,23 +202,7 @@ def test_perception_benchmark_prints_per_group_figures_for_each_configuration(tm
 
     spec = ArraySpec(rows=8, cols=8, pitch_mm=10.0, rate_hz=10.0, name="grid_bench")
     files = write_realistic_recordings(tmp_path, 2, 1, spec=spec, touches_per_class=4, seed=2)
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "perception_benchmark.py"),
-            "--from",
-            *map(str, files),
-            "--configs",
-            "default,auto,grid,raw",
-            "--grid",
-            "tiny",
-            "--trials",
-            "20",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=HANG_S,
-    )
+    r = perception_benchmark(files, "default,auto,grid,raw")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["groups"] == ["P01", "P02"] and out["touches"] == 32
@@ -255,23 +239,7 @@ def test_perception_benchmark_grid_scores_a_group_left_without_contact_as_evalua
         _bench_recording(tmp_path / "b.npz", "B", 1.0, 4),
         _bench_recording(tmp_path / "w.npz", "W", 0.1, 5),
     ]
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "perception_benchmark.py"),
-            "--from",
-            *map(str, files),
-            "--configs",
-            "grid",
-            "--grid",
-            "tiny",
-            "--trials",
-            "20",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=HANG_S,
-    )
+    r = perception_benchmark(files, "grid")
     assert r.returncode == 0, r.stderr
     g = json.loads(r.stdout)["configs"]["grid"]
     assert g["segmentation"]["per_group"]["W"] == {
@@ -288,3 +256,10 @@ def test_perception_benchmark_grid_scores_a_group_left_without_contact_as_evalua
     pooled = g["figures"]["pooled"]
     assert pooled["groups_scored"] == 3 and pooled["trials"] == sum(per[x]["trials"] for x in "ABW")
     assert 0 < g["best"]["accuracy"] < 1
+
+
+def perception_benchmark(files, configs: str) -> subprocess.CompletedProcess:
+    """``scripts/perception_benchmark.py --from FILES --configs CONFIGS --grid tiny --trials 20``, run to its end."""
+    cmd = [sys.executable, str(ROOT / "scripts" / "perception_benchmark.py"), "--from", *map(str, files)]
+    cmd += ["--configs", configs, "--grid", "tiny", "--trials", "20"]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_S)
