@@ -7,12 +7,16 @@ fixtures alike; the recorded sessions below are fixtures (made once per worker).
 
 from __future__ import annotations
 
+import json
 import os
+import resource
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
 
+from tests.fixtures.cli import _Launcher
 from tests.fixtures.constructed_sessions import SMALL_RUN_ARGS, recorded_session
 
 
@@ -111,3 +115,50 @@ def pytest_collection_modifyitems(config, items):
         return min((rank[k] for k in keys if k in rank), default=len(rank))
 
     items.sort(key=cost_rank)  # stable: the rest keeps collection order
+
+
+#: ``TE_TESTS_CPU=<prefix>``: each worker appends one JSON line per test phase to
+#: ``<prefix>.<worker>.jsonl``: wall seconds and CPU seconds (user + system) of the worker itself,
+#: of the processes it reaped (``subprocess``), and of the commands its launcher ran (reported by the
+#: launcher); ``python -m tests.fixtures.cpu_table <prefix>`` sums them per file. Off by default.
+_CPU_LOG = os.environ.get("TE_TESTS_CPU")
+
+
+def _cpu_now() -> tuple[float, float, float, float]:
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (
+        time.perf_counter(),
+        own.ru_utime + own.ru_stime,
+        kids.ru_utime + kids.ru_stime,
+        _Launcher.cpu_s,
+    )
+
+
+def _cpu_wrap(item, phase: str):
+    before = _cpu_now()
+    yield
+    after = _cpu_now()
+    wall, own, kids, launched = (a - b for a, b in zip(after, before))
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    with open(f"{_CPU_LOG}.{worker}.jsonl", "a") as f:
+        f.write(
+            json.dumps(
+                {"id": item.nodeid, "phase": phase, "wall": wall, "own": own, "children": kids, "launched": launched}
+            )
+            + "\n"
+        )
+
+
+if _CPU_LOG:
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_setup(item):
+        yield from _cpu_wrap(item, "setup")
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_call(item):
+        yield from _cpu_wrap(item, "call")
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_teardown(item):
+        yield from _cpu_wrap(item, "teardown")
