@@ -134,11 +134,21 @@ def test_jobs_two_equals_serial(study, serial, tmp_path):
     assert len({t["worker"] for t in m["tasks"]["per_task"]}) >= 1
 
 
+def _restore_environment(saved: dict[str, str]) -> None:
+    """Dask's nanny sets its pre-spawn variables (``OMP_NUM_THREADS=1``, ``MALLOC_TRIM_THRESHOLD_``,
+    ``PYTHONHASHSEED``, ...) in this process's ``os.environ`` each time it starts a worker process and
+    never takes them back: every later command of this pytest worker would get them (and, as they
+    differ from the launcher's, run as a fresh interpreter). They are put back as they were."""
+    os.environ.clear()
+    os.environ.update(saved)
+
+
 @pytest.fixture(scope="module")
 def cluster():
     """A real dask.distributed LocalCluster: scheduler on 127.0.0.1, two worker processes."""
     from distributed import LocalCluster
 
+    saved = dict(os.environ)
     c = LocalCluster(
         n_workers=2,
         threads_per_worker=1,
@@ -147,10 +157,20 @@ def cluster():
         dashboard_address="127.0.0.1:0",
         memory_limit="1GiB",
     )
+    _restore_environment(saved)
     try:
         yield c
     finally:
         c.close(timeout=PATIENCE_S)
+        _restore_environment(saved)
+
+
+@pytest.fixture(autouse=True)
+def _environment_kept():
+    """A worker the nanny restarts during a test (the killed-worker test) sets its variables again."""
+    saved = dict(os.environ)
+    yield
+    _restore_environment(saved)
 
 
 def test_dask_local_cluster_equals_local(study, serial, cluster, tmp_path):
