@@ -5,31 +5,18 @@ a new spelling of one option given together are refused in one line."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import sys
 from importlib import metadata
-from pathlib import Path
 
 import pytest
 
-from tests.fixtures.cli import HANG_S, cli
-
-ROOT = Path(__file__).resolve().parents[1]
-#: for ``parsed``: this checkout's code (the CLI itself runs through tests/fixtures/cli.py)
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-#: what the parser stores for argv: one real process per case, nothing run
-PARSE = (
-    "import json, sys\nfrom sessions.cli import build_parser\n"
-    "args = build_parser().parse_args(sys.argv[2:])\nprint(json.dumps(getattr(args, sys.argv[1])))"
-)
+from tests.fixtures.cli import cli, python_module
 
 
 def parsed(dest: str, *argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-c", PARSE, dest, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=HANG_S
-    )
+    """What the parser stores for argv as ``dest``: one real process per case (``tests/fixtures/parse_probe.py``,
+    through the launcher like ``cli()``), nothing run."""
+    return python_module("tests.fixtures.parse_probe", dest, *argv)
 
 
 def notices(stderr: str) -> list[str]:

@@ -83,11 +83,32 @@ def launcher_rust_log() -> str:
 
 
 def test_exit_status_output_at_exit_and_errors_are_those_of_a_process(server):
-    r = launched(server, "atexit")
-    assert (r.returncode, r.stdout) == (0, "no newline at the endatexit handler ran\n")
+    # the exit of a launched process (tests/fixtures/launcher.py _exit_as_python_does) is an exec'd one's:
+    # its non-daemon thread joined, then the atexit handlers (last registered first), the unreachable
+    # object finalised, the buffered output flushed, the code
+    for code in (0, 3):
+        r, real = launched(server, "atexit", code), execed("atexit", code)
+        assert (r.returncode, r.stdout, r.stderr) == (real.returncode, real.stdout, real.stderr), (r, real)
+        assert r.returncode == code and r.stdout.splitlines() == [
+            "no newline at the endnon-daemon thread joined",
+            "atexit handler ran",
+            "weakref.finalize ran",
+            "unreachable object finalised",
+        ]
     r = launched(server, "raise")
     assert r.returncode == 1 and "Traceback" in r.stderr and "RuntimeError: an uncaught error" in r.stderr
     assert launched(server, "signal").returncode == -15 == execed("signal").returncode  # as subprocess says
+
+
+def test_opencv_starts_its_own_thread_pool_in_a_launched_process_as_in_a_real_exec(server):
+    """OpenCV is pre-imported, but its thread pool starts at its first parallel call, which nothing in
+    the launcher makes: a launched process starts the pool itself (its threads, the same result), as an
+    exec'd one does. (Had the launcher started the pool, a child would have none of its threads.)"""
+    ours, real = launched(server, "opencv"), execed("opencv")
+    assert ours.returncode == real.returncode == 0, ours.stderr + real.stderr
+    got, want = json.loads(ours.stdout), json.loads(real.stdout)
+    assert got == want
+    assert got["pool_threads_started"] == got["threads"] - 1 >= 0  # the calling thread is the pool's other one
 
 
 def test_a_hang_is_killed_at_the_timeout(server):
