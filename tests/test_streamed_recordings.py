@@ -174,6 +174,11 @@ def test_csv_import_is_streamed_with_the_same_recording(tmp_path, monkeypatch):
         finally:
             tracemalloc.stop()
 
+    # the first check in a process allocates ~5 MB once (first use of the reading code: 9.0 MB peak
+    # run alone, 2.4 MB after any earlier check), so the test failed alone and passed only after another
+    # test had read a CSV: a check of another, smaller file first, untraced, leaves only this file's peak
+    _csv_recording(tmp_path / "warm.csv", frames=400)
+    quality.check_recording(tmp_path / "warm.csv")
     (checked, warnings), peak = peak_of(lambda: quality.check_recording(tmp_path / "r.csv"))
     _, whole_peak = peak_of(lambda: reader.load_recording(tmp_path / "r.csv"))  # the frames kept: 9.2 MB
     assert warnings == [] and sum(len(rows) for _, rows in recording.frame_rows(checked.frames)) == 3000
