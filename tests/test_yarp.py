@@ -202,6 +202,120 @@ def test_sequence_gap_counted_never_glued(server, backend):
     i = events.index(g)
     assert events[i - 1].seq == 14 and events[i + 1].seq == 22
     assert src.gaps == 1 and src.frames_lost == 7
+    # a status is handed over in order with the frames: a 'lost' before the 33rd frame was a
+    # reconnect mid-stream, which a live connection never has (the publisher's own end comes later)
+    assert not [s for s in src.statuses if s.startswith("lost")], src.statuses
+
+
+class _LaggingCount:
+    """The bindings' local port, with the input count YARP caches still at 0 at its first reading
+    (as right after Network.connect on a loaded machine: issue 23); everything else the real port."""
+
+    def __init__(self, port, on_stale_read):
+        self._port, self._on_stale_read, self._read = port, on_stale_read, False
+
+    def getInputCount(self):
+        if not self._read:
+            self._read = True
+            self._on_stale_read()
+            return 0
+        return self._port.getInputCount()
+
+    def __getattr__(self, name):
+        return getattr(self._port, name)
+
+
+def test_bindings_input_count_lagging_after_connect_is_not_a_drop(server, tmp_path, monkeypatch):
+    """Issue 23: under load the bindings reader took the input count's stale 0 just after connecting
+    for a drop, closed the live connection, and the strict publisher's frames were lost (22 of 33).
+    Planted here: the count reads 0 once, and only then does the publisher start sending."""
+    from sessions.sources import yarp_source
+
+    go = tmp_path / "go"
+    connect = yarp_source._BindingsReader.connect
+
+    def lagging(self):  # the first connection's count lags (a later one would not end the old reader's loop)
+        p, stamp, t = connect(self)
+        return (p if go.exists() else _LaggingCount(p, go.touch), stamp, t)
+
+    monkeypatch.setattr(yarp_source._BindingsReader, "connect", lagging)
+    pub = _publisher(server, "--count", "40", "--rate", "100", "--skip", "15:22", "--wait-reader", "--go-file", str(go))
+    try:
+        src = _source(server, ARM, "bindings")
+        src.idle_ticks = True
+        events, frames = [], 0
+        deadline = time.monotonic() + PATIENCE_S  # a hang bound only
+        for ev in src:
+            if not isinstance(ev, SourceIdle):
+                events.append(ev)
+                frames += isinstance(ev, SkinFrame)
+            # the old reader said 'lost' before any frame (and some frames never came): stop there
+            if frames >= 33 or any(s.startswith("lost") for s in src.statuses) or time.monotonic() > deadline:
+                break
+        src.close()
+    finally:
+        server.stop(pub)
+    assert go.exists()  # the stale count was read (the publisher started only then)
+    assert [s for s in src.statuses] == [f"connected to {ARM} (bindings)"]
+    seqs = [e.seq for e in events if isinstance(e, SkinFrame)]
+    assert seqs == list(range(0, 15)) + list(range(22, 40))
+    gaps = [e for e in events if isinstance(e, StreamGap)]
+    assert [(g.seq_before, g.seq_after, g.missing, g.reason) for g in gaps] == [(14, 22, 7, "sequence gap")]
+
+
+class _LateFrames:
+    """The bindings' local port, whose first read finds nothing until the sender has gone and the
+    input count says so: frames that came just after the reader looked, before the connection ended."""
+
+    def __init__(self, port, sender):
+        self._port, self._sender, self._read = port, sender, False
+
+    def read(self, block):
+        if not self._read:
+            self._read = True
+            self._sender.wait(timeout=PATIENCE_S)
+            deadline = time.monotonic() + PATIENCE_S  # a hang bound only (YARP refreshes the count)
+            while self._port.getInputCount() > 0 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            return None
+        return self._port.read(block)
+
+    def __getattr__(self, name):
+        return getattr(self._port, name)
+
+
+def test_bindings_frames_queued_before_a_drop_are_delivered(server, monkeypatch):
+    """The frames already in the local port when the connection ends are handed over before the
+    'lost' status: the reader used to close the port at once, discarding them (its drain)."""
+    from sessions.sources import yarp_source
+
+    pub = _publisher(server, "--count", "10", "--rate", "0", "--wait-reader", "--linger", "0")
+    connect = yarp_source._BindingsReader.connect
+
+    def late(self):
+        p, stamp, t = connect(self)
+        return (_LateFrames(p, pub), stamp, t)
+
+    monkeypatch.setattr(yarp_source._BindingsReader, "connect", late)
+    try:
+        src = _source(server, ARM, "bindings")
+        src.idle_ticks = True
+        events = []
+        deadline = time.monotonic() + PATIENCE_S  # a hang bound only
+        for ev in src:
+            if not isinstance(ev, SourceIdle):
+                events.append(ev)
+            if any(s.startswith("lost") for s in src.statuses) or time.monotonic() > deadline:
+                break
+        src.close()
+    finally:
+        server.stop(pub)
+    assert pub.returncode == 0  # the publisher sent its 10 frames and closed its port
+    assert src.statuses[:2] == [f"connected to {ARM} (bindings)", f"lost {ARM}: {ARM} disconnected; reconnecting"]
+    frames = [e for e in events if isinstance(e, SkinFrame)]
+    assert [f.seq for f in frames] == list(range(10)) and len(events) == 10
+    for f in frames:
+        np.testing.assert_array_equal(f.values, expected_values(f.seq, 768).astype(np.float32))
 
 
 def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend):

@@ -195,7 +195,8 @@ class _BindingsReader(_Reader):
             raise ConnectionLost(f"cannot connect {self.port} -> {self.local}")
         return (p, yarp.Stamp(), time.monotonic())
 
-    def read(self, conn):
+    def _take(self, conn) -> list[tuple[np.ndarray, int | None, float | None]]:
+        """The messages queued in the local port now (at most 64), copied out."""
         p, stamp, _ = conn
         out = []
         while len(out) < 64:
@@ -208,11 +209,29 @@ class _BindingsReader(_Reader):
             p.getEnvelope(stamp)
             ok = stamp.isValid()
             out.append((values, int(stamp.getCount()) if ok else None, float(stamp.getTime()) if ok else None))
-        if not out:
-            # BufferedPort has no read timeout: poll, and treat "no input connection" as a drop
-            if p.getInputCount() == 0:
+        return out
+
+    def read(self, conn):
+        out = self._take(conn)
+        if out:
+            return out
+        # BufferedPort has no read timeout: poll, and treat "no input connection" as a drop. But
+        # getInputCount() is a count YARP caches (PortCore::cleanUnits refreshes it, and
+        # getInputCount only when it gets the port's lock at once): right after Network.connect, on
+        # a loaded machine, it can still read 0 for a live connection (issue 23: the reader then
+        # closed it, the strict publisher's frames went nowhere, and those before the first one read
+        # again could not even be counted). So a 0 is only a drop once the sending port, asked
+        # itself, has no connection to ours either (no timeout: a starved sender answers late).
+        if conn[0].getInputCount() == 0:
+            if not self._yarp.Network.isConnected(self.port, self.local, True):
+                # nothing can arrive after the connection ended: hand over what came before it
+                out = self._take(conn)
+                if out:
+                    return out
                 raise ConnectionLost(f"{self.port} disconnected")
-            self.stop.wait(0.002)
+            self.stop.wait(0.02)  # connected (the count lags): ask the sender again less often
+            return out
+        self.stop.wait(0.002)
         return out
 
     # A strict input port holds its connection's thread until each message is read, so closing it
