@@ -107,6 +107,79 @@ def test_name_server_unreachable_is_a_clear_error():
         query_port(ARM, parse_host_port(f"127.0.0.1:{free_port()}"))
 
 
+def _vector_message(seq: int, t: float, values) -> bytes:
+    """One Vector message as YARP 3.5's BufferedPortVector sends it over tcp (docs/icub.md 5.0)."""
+    import struct
+
+    from sessions.yarp.client import MESSAGE_MAGIC
+
+    command = struct.pack("<i", 24) + b"~\0\0\x01" + f"D {seq} {t!r}".encode().ljust(24, b"\0")
+    data = np.asarray(values, dtype="<f8").tobytes()
+    blocks = [command, struct.pack("<ii", 266, len(values)), data]
+    index = bytes([len(blocks), 1]) + b"\xff" * 8
+    return MESSAGE_MAGIC + index + struct.pack(f"<{len(blocks)}i", *map(len, blocks)) + b"\0" * 4 + b"".join(blocks)
+
+
+def test_raw_reader_reads_a_message_split_by_a_stall():
+    """A sender starved in the middle of a message (its second half comes after the reader's
+    timeout) is a timeout, and the message is read whole afterwards: the reader used to call it a
+    lost connection ('stalled in the middle of a message'), reconnect, and lose frames. The sender
+    is scripted here (real YARP cannot be paused mid-message on demand; the wire bytes are YARP
+    3.5's, as read back in test_name_server_query_and_raw_reader)."""
+    import socket
+    import threading
+
+    from sessions.yarp.client import PortAddress, TCP_MAGIC
+
+    first, second = _vector_message(7, 1.5, expected_values(7, 768)), _vector_message(8, 1.51, expected_values(8, 768))
+    half_sent, go_on = threading.Event(), threading.Event()
+    listener = socket.create_server(("127.0.0.1", 0))
+    failures = []
+
+    def sender():
+        try:
+            conn, _ = listener.accept()
+            with conn:
+                assert conn.recv(8, socket.MSG_WAITALL) == TCP_MAGIC
+                n = int.from_bytes(conn.recv(4, socket.MSG_WAITALL), "little")
+                conn.recv(n, socket.MSG_WAITALL)  # the reader's name
+                conn.sendall(TCP_MAGIC)  # the header reply
+                conn.recv(8 + 10 + 4 + 4 + 8, socket.MSG_WAITALL)  # the port command "r"
+                conn.sendall(first[:1000])
+                half_sent.set()
+                go_on.wait(PATIENCE_S)
+                conn.sendall(first[1000:] + second)
+                go_on.wait(PATIENCE_S)  # keep the connection open until the reader is done
+        except Exception as exc:  # reported by the test thread
+            failures.append(exc)
+            half_sent.set()
+
+    thread = threading.Thread(target=sender, daemon=True)
+    thread.start()
+    try:
+        address = PortAddress("/scripted", "127.0.0.1", listener.getsockname()[1], "tcp")
+        with VectorReader(address, timeout=0.2) as reader:
+            assert half_sent.wait(PATIENCE_S) and not failures, failures
+            with pytest.raises(TimeoutError):
+                reader.read()  # a third of the first message, then nothing for the timeout
+            go_on.set()
+            msgs = []
+            deadline = time.monotonic() + PATIENCE_S  # a hang bound only
+            while len(msgs) < 2 and time.monotonic() < deadline:
+                try:
+                    msgs.append(reader.read())
+                except TimeoutError:
+                    continue  # the scripted sender not scheduled yet
+    finally:
+        go_on.set()
+        listener.close()
+        thread.join(PATIENCE_S)
+    assert not failures, failures
+    assert [(m.seq, m.time) for m in msgs] == [(7, 1.5), (8, 1.51)]
+    for m in msgs:
+        np.testing.assert_array_equal(m.values, expected_values(m.seq, 768))
+
+
 # --- real YARP ------------------------------------------------------------------------------------
 
 
@@ -348,6 +421,38 @@ def test_reconnects_after_publisher_restart_and_counts_the_loss(server, backend)
     assert after and after[0].seq == g.seq_after
     np.testing.assert_array_equal(after[0].values, expected_values(after[0].seq, 768).astype(np.float32))
     assert any(s.startswith("lost " + ARM) or "disconnected" in s for s in src.statuses), src.statuses
+
+
+def test_python_reader_retries_a_handshake_answered_late(server):
+    """A publisher that answers the tcp carrier handshake later than ``read_timeout`` (starved;
+    here stopped with SIGSTOP until the reader has retried) is retried: the TimeoutError used to
+    escape the reader thread, which died without a word, and the source never got a frame."""
+    import signal
+
+    pub = _publisher(server, "--count", "0", "--rate", "100")
+    os.killpg(pub.pid, signal.SIGSTOP)
+    try:
+        src = _source(server, ARM, "python", read_timeout=0.2, connect_timeout=PATIENCE_S)  # a hang bound only
+        src.idle_ticks = True
+        frames, resumed = [], False
+        deadline = time.monotonic() + PATIENCE_S  # a hang bound only
+        for ev in src:
+            if not resumed and any("retrying" in s for s in src.statuses):
+                os.killpg(pub.pid, signal.SIGCONT)
+                resumed = True
+            if isinstance(ev, SkinFrame):
+                frames.append(ev)
+            if len(frames) >= 10 or not src._readers[0].is_alive() or time.monotonic() > deadline:
+                break
+        src.close()
+    finally:
+        os.killpg(pub.pid, signal.SIGCONT)
+        server.stop(pub)
+    assert resumed, src.statuses
+    assert src.statuses[0] == f"{ARM} did not answer the tcp carrier handshake within 0.2 s; retrying in 0.1 s"
+    assert f"connected to {ARM} (python)" in src.statuses
+    seqs = [f.seq for f in frames]
+    assert seqs == list(range(seqs[0], seqs[0] + 10)), seqs
 
 
 def test_two_ports_interleaved(server, backend):

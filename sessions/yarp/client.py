@@ -150,6 +150,13 @@ class VectorReader:
             self._sock.sendall(
                 MESSAGE_MAGIC + bytes([1, 1]) + b"\xff" * 8 + struct.pack("<i", len(command)) + b"\0\0\0\0" + command
             )
+        except TimeoutError:
+            # a starved sender may answer late: a retry, not a dead reader thread (TimeoutError is
+            # neither a ConnectionLost nor a YarpError, so it used to end the reader silently)
+            self._sock.close()
+            raise ConnectionLost(
+                f"{address.name} did not answer the tcp carrier handshake within {timeout:g} s"
+            ) from None
         except BaseException:
             self._sock.close()
             raise
@@ -182,9 +189,7 @@ class VectorReader:
             try:
                 k = self._sock.recv_into(view[self._end :])
             except TimeoutError:
-                if self._end:
-                    raise ConnectionLost(f"{self.address.name}: stalled in the middle of a message") from None
-                raise
+                raise  # what came so far stays buffered: the next read goes on from there
             except OSError as exc:
                 raise ConnectionLost(f"{self.address.name}: {exc.strerror or exc}") from None
             if k == 0:
@@ -202,22 +207,33 @@ class VectorReader:
             return False
         return avail >= need + sum(struct.unpack_from(f"<{nblocks}i", self._buf, self._pos + 18))
 
+    def _peek(self, n: int) -> memoryview:
+        """The next ``n`` bytes, received but not consumed (valid until the next call)."""
+        if self._end - self._pos < n:
+            self._fill(n)
+        return memoryview(self._buf)[self._pos : self._pos + n]
+
     def read(self) -> VectorMessage:
         """The next Vector message (blocks up to ``timeout``).
 
+        A message is consumed only once it is here whole, so a sender that stalls in the middle
+        of one (starved on a loaded machine) is a timeout like any other, not a broken stream.
+
         Raises:
-            TimeoutError: nothing arrived within the timeout (the connection is still usable).
+            TimeoutError: no whole message arrived within the timeout (the connection is still
+                usable: the next ``read`` goes on with what came so far).
             ConnectionLost: the sender closed or broke the connection.
             YarpError: a message that is not a float64 Vector.
         """
         while True:
-            head = bytes(self._exact(18))  # magic (8) + index (10)
+            head = bytes(self._peek(18))  # magic (8) + index (10)
             if head[:8] != MESSAGE_MAGIC:
                 raise YarpError(f"{self.address.name}: bad message header {head[:8]!r}")
             nblocks = head[8]
-            sizes = struct.unpack(f"<{nblocks}ii", self._exact(4 * nblocks + 4))[:nblocks]
-            total = sum(sizes)
-            body = self._exact(total)
+            start = 18 + 4 * nblocks + 4  # the block lengths and the reply length, then the blocks
+            sizes = struct.unpack_from(f"<{nblocks}i", self._peek(start), 18)
+            body = self._peek(start + sum(sizes))[start:]
+            self._pos += start + sum(sizes)
             msg = self._parse(body)
             if msg is not None:
                 return msg
