@@ -329,7 +329,9 @@ def test_bindings_input_count_lagging_after_connect_is_not_a_drop(server, tmp_pa
     finally:
         server.stop(pub)
     assert go.exists()  # the stale count was read (the publisher started only then)
-    assert [s for s in src.statuses] == [f"connected to {ARM} (bindings)"]
+    # a retry before the first connection is no loss (the publisher waits for its reader); seen once
+    # in 3 runs: the first Network.exists of a publisher that had just registered said no
+    assert [s for s in src.statuses if "; retrying in" not in s] == [f"connected to {ARM} (bindings)"]
     seqs = [e.seq for e in events if isinstance(e, SkinFrame)]
     assert seqs == list(range(0, 15)) + list(range(22, 40))
     gaps = [e for e in events if isinstance(e, StreamGap)]
@@ -384,7 +386,8 @@ def test_bindings_frames_queued_before_a_drop_are_delivered(server, monkeypatch)
     finally:
         server.stop(pub)
     assert pub.returncode == 0  # the publisher sent its 10 frames and closed its port
-    assert src.statuses[:2] == [f"connected to {ARM} (bindings)", f"lost {ARM}: {ARM} disconnected; reconnecting"]
+    statuses = [s for s in src.statuses if "; retrying in" not in s]  # before the first connection: no loss
+    assert statuses[:2] == [f"connected to {ARM} (bindings)", f"lost {ARM}: {ARM} disconnected; reconnecting"]
     frames = [e for e in events if isinstance(e, SkinFrame)]
     assert [f.seq for f in frames] == list(range(10)) and len(events) == 10
     for f in frames:
@@ -429,6 +432,7 @@ def test_python_reader_retries_a_handshake_answered_late(server):
     escape the reader thread, which died without a word, and the source never got a frame."""
     import signal
 
+    late = f"{ARM} did not answer the tcp carrier handshake within 0.2 s; retrying in"
     pub = _publisher(server, "--count", "0", "--rate", "100")
     os.killpg(pub.pid, signal.SIGSTOP)
     try:
@@ -437,7 +441,7 @@ def test_python_reader_retries_a_handshake_answered_late(server):
         frames, resumed = [], False
         deadline = time.monotonic() + PATIENCE_S  # a hang bound only
         for ev in src:
-            if not resumed and any("retrying" in s for s in src.statuses):
+            if not resumed and any(late in s for s in src.statuses):
                 os.killpg(pub.pid, signal.SIGCONT)
                 resumed = True
             if isinstance(ev, SkinFrame):
@@ -448,9 +452,10 @@ def test_python_reader_retries_a_handshake_answered_late(server):
     finally:
         os.killpg(pub.pid, signal.SIGCONT)
         server.stop(pub)
+    # (another retry before it, e.g. a publisher registered but not yet listening, is no loss either)
     assert resumed, src.statuses
-    assert src.statuses[0] == f"{ARM} did not answer the tcp carrier handshake within 0.2 s; retrying in 0.1 s"
     assert f"connected to {ARM} (python)" in src.statuses
+    assert min(i for i, s in enumerate(src.statuses) if late in s) < src.statuses.index(f"connected to {ARM} (python)")
     seqs = [f.seq for f in frames]
     assert seqs == list(range(seqs[0], seqs[0] + 10)), seqs
 
