@@ -479,3 +479,72 @@ def test_a_search_pools_independent_studies_before_the_choice(recordings):
     result = calibrate(cache.streams, n_trials=3, seed=1, cache=cache)
     assert result.settings["restarts"] == 2
     assert all(len(drawn(s)) == 6 for s in result.searches + [result.final])
+
+
+def test_a_search_can_also_score_the_default_settings_with_the_gate_and_the_tracker_on(recordings):
+    """``SearchSpace.start_points`` (``search(start_points=True)``; off by default, measured and not
+    taken): the sources' default settings (dead band, onset, offset
+    fraction, minimum frames, spike filter; no floor, no hot mask) with the spatial gate at the top
+    of its range and the baseline tracker at the geometric middle of its tau range, every value
+    inside its dimension. Asked to, a search scores it as one more candidate after its TPE studies (numbered
+    after them, with the space's first model), and the studies propose what they proposed without
+    it; a space searching neither the gate nor the tracker has none (docs/CALIBRATION.md, "Start
+    points": on the ``--seed 8`` realistic arrays that corner held out better than the choice in
+    four of five outer folds and was never proposed)."""
+    import math
+
+    from sessions.analysis.evaluation.calibration_search import search, space_models
+    from sessions.analysis.evaluation.calibration_space import SearchSpace
+    from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
+    from sessions.analysis.evaluation.labelled_touches import default_sensation
+
+    cache = StreamCache(_streams(recordings))
+    touches = Touches.of(cache.streams, None, idle_s=cache.idle_seconds())
+    base = default_sensation(cache.streams)
+    space = SearchSpace.from_data(cache.frames, [s.windows for s in cache.streams], base, None, None)
+    dims = {d.name: d for d in space.dims}
+    assert {"min_taxels", "baseline", "floor", "hot"} <= set(dims)
+    (point,) = space.start_points()
+    tau = dims["baseline_tau_s"]
+    assert point["min_taxels"] == dims["min_taxels"].high > 1
+    assert point["baseline"] == "on" and math.isclose(point["baseline_tau_s"], math.sqrt(tau.low * tau.high))
+    assert point["floor"] == point["hot"] == "off" and point["spike_filter"] == base.spike_filter
+    for name in ("deadband", "onset_raw", "offset_fraction", "min_frames", "baseline_tau_s", "min_taxels"):
+        assert dims[name].low <= point[name] <= dims[name].high, name
+    sens, _, _ = space.candidate(point)
+    assert (sens.deadband, sens.onset, sens.offset) == (base.deadband, base.onset, base.offset)
+    assert sens.floor_quantile is None and sens.hot_fraction is None and sens.min_taxels == point["min_taxels"]
+    units = touches.group != "p3"
+    kw = dict(label="t", n_trials=3, seed=3, thresholds=(0.9,), max_contacts=20)
+    res = search(cache, touches, space, units, start_points=True, **kw)
+    plain = search(cache, touches, space, units, **kw)  # the default: the studies alone
+    drawn = [c for c in res.candidates if c.model_from is None]
+    studies = [c for c in plain.candidates if c.model_from is None]
+    assert [c.number for c in drawn] == list(range(7))
+    assert [(c.params, c.match, c.live) for c in drawn[:6]] == [(c.params, c.match, c.live) for c in studies]
+    extra = drawn[6]
+    assert {k: extra.params[k] for k in point} == point and extra.sensation == sens
+    assert (extra.feature_set, extra.covariance) == space_models(space)[0]
+    # a candidate like any other: on this 6 x 6 grid a gate of the median footprint leaves the
+    # pinches (two fingertips) without contacts, which it records, and the studies' choice stands
+    assert extra.error == "no contact for any touch of pinch" and not extra.eligible
+    assert res.chosen.sensation == plain.chosen.sensation
+    assert all(c.sensation != sens for c in studies)
+    # with a gate the pinches reach (2 taxels) it is scored: live trials of its own, and the rule
+    # weighs it with the studies' candidates (every model on its segmentation when eligible)
+    from dataclasses import replace
+
+    narrow = SearchSpace(tuple(replace(d, high=2) if d.name == "min_taxels" else d for d in space.dims), base)
+    got = search(cache, touches, narrow, units, start_points=True, **kw)
+    extra = [c for c in got.candidates if c.model_from is None][6]
+    assert extra.params["min_taxels"] == 2 and not extra.error and extra.live["0.9"]["trials"] > 0
+    assert extra.eligible == (extra.model_scores is not None)
+    # a space without the gate and the tracker: no start point, the studies' candidates only
+    bare = SearchSpace(tuple(d for d in space.dims if d.name not in ("min_taxels", "baseline", "baseline_tau_s")), base)
+    assert bare.start_points() == []
+    assert (
+        len(
+            [c for c in search(cache, touches, bare, units, start_points=True, **kw).candidates if c.model_from is None]
+        )
+        == 6
+    )

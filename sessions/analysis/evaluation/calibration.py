@@ -121,6 +121,7 @@ def _search_task(shared, units: np.ndarray, label: str, seed: int, opts: dict, p
     cache = cache.cache() if isinstance(cache, StreamSource) else cache
     m0, h0 = cache.misses, cache.hits
     total = opts["n_trials"] * opts.get("restarts", SEARCH_RESTARTS)
+    total += len(space.start_points()) if opts.get("start_points") else 0
     cb = progress(label if label != "final" else "final: all groups", total) if progress else None
     res = search(cache, touches, space, units, label=label, seed=seed, progress=cb, **opts)
     return res, cache.misses - m0, cache.hits - h0
@@ -192,6 +193,7 @@ def calibrate(
     n_folds: int = 5,
     tolerance: float = DEFAULT_TOLERANCE,
     restarts: int = SEARCH_RESTARTS,
+    start_points: bool = False,
     feature_sets=None,
     covariances=None,
     base: SensationParams | None = None,
@@ -212,6 +214,8 @@ def calibrate(
         thresholds: belief thresholds of the live protocol (scores and estimate).
         n_folds: stratified folds where there are no groups (outer and inner).
         tolerance: the match tolerance of the selection rule.
+        start_points: each search also scores the space's start points (``SearchSpace.start_points``;
+            off: measured and not taken, docs/CALIBRATION.md "Start points").
         feature_sets, covariances: restrict the searched ones.
         base: settings the candidates start from (default: the sources' own).
         nested, final: run the nested estimate / the final search.
@@ -263,6 +267,7 @@ def calibrate(
         "n_folds": n_folds,
         "tolerance": tolerance,
         "restarts": int(restarts),
+        "start_points": bool(start_points),
     }
     tasks = [
         Task(

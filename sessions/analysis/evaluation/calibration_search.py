@@ -67,6 +67,7 @@ def search(
     n_folds: int = 5,
     tolerance: float = DEFAULT_TOLERANCE,
     restarts: int = SEARCH_RESTARTS,
+    start_points: bool = False,
     progress: Callable[[], None] | None = None,
 ) -> SearchResult:
     """One search scored on the touches ``units`` only (bool (N,)): their streams are segmented, the
@@ -74,7 +75,10 @@ def search(
     ``inner_folds`` over those touches. ``restarts`` Optuna studies (multi-objective TPE; restart r
     seeded ``seed + RESTART_SEED_STEP * r``) of ``n_trials`` candidates each are pooled (restart r's
     candidates numbered from ``r * n_trials``, in that order) before ``choose`` (``SEARCH_RESTARTS``
-    says why)."""
+    says why). With ``start_points`` the space's start points (``SearchSpace.start_points``) are scored as candidates
+    too, after the studies (numbered from ``restarts * n_trials``; the studies' proposals are the
+    same with or without them; off by default: measured and not taken, docs/CALIBRATION.md "Start
+    points")."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -117,6 +121,12 @@ def search(
         study = optuna.create_study(directions=["maximize", "maximize"], sampler=sampler)
         first = r * int(n_trials)
         study.optimize(lambda trial, first=first: objective(trial, first), n_trials=int(n_trials), catch=())
+    # the space's start points, scored as candidates beside the studies (numbered after them; the
+    # studies' own proposals unchanged); their own model the space's first, the rule scores every one
+    model0 = space_models(space)[0]
+    for i, point in enumerate(space.start_points() if start_points else []):
+        fixed = {**point, "feature_set": model0[0], **({"covariance": model0[1]} if model0[1] else {})}
+        objective(optuna.trial.FixedTrial(fixed, number=i), int(restarts) * int(n_trials))
     scored = lambda sens: model_scores(cache, touches, space, units, streams, folds, sens)  # noqa: E731
     try:
         source, fs, cov = choose(candidates, tolerance, scored)

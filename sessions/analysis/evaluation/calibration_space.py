@@ -237,6 +237,51 @@ class SearchSpace:
         }
         return cls(tuple(dims), base, stats)
 
+    def start_points(self) -> list[dict]:
+        """Candidates a search can score beside its TPE studies (``calibration_search.search``
+        ``start_points=True``; off by default, measured and not taken):
+        the sources' default settings (``base``: its dead band, onset,
+        offset fraction, minimum frames and spike filter, no floor, no hot mask) with the two
+        remedies whose ranges the space derived from the touches switched on: the spatial gate at
+        the top of its range (a touch's median footprint: spikes and hot taxels light one taxel) and
+        the baseline tracker at the geometric middle of its tau range (the resting level and its
+        drift). Only the searched settings are given (the feature set and covariance are left to the
+        selection rule), each clipped to its range; none when the space searches neither remedy.
+
+        Why (docs/CALIBRATION.md, "Start points"): with 10 random start-up draws over a dozen
+        dimensions a study rarely proposes the default settings with both remedies on at once, a
+        corner of the space (no floor, low dead band, gate and tracker on); on the ``--seed 8``
+        realistic arrays it held out better than the choice in four of five outer folds and was
+        never proposed."""
+        dims = {d.name: d for d in self.dims}
+        if "min_taxels" not in dims and "baseline" not in dims:
+            return []
+        b = self.base
+        clip = lambda d, v: min(max(v, d.low), d.high)  # noqa: E731
+        p: dict[str, Any] = {}
+        if "deadband" in dims:
+            p["deadband"] = clip(dims["deadband"], float(b.deadband))
+        if "onset_raw" in dims:
+            p["onset_raw"] = clip(dims["onset_raw"], float(b.onset) * (b.full_scale - p.get("deadband", b.deadband)))
+        if "offset_fraction" in dims and b.onset > 0:
+            p["offset_fraction"] = clip(dims["offset_fraction"], float(b.offset / b.onset))
+        if "min_frames" in dims:
+            rate = self.stats.get("rate_hz") or b.rate_hz
+            lo = b.with_frame_limits(rate).min_frames if rate else 1
+            p["min_frames"] = int(clip(dims["min_frames"], int(lo or 1)))
+        if "spike_filter" in dims and b.spike_filter in dims["spike_filter"].choices:
+            p["spike_filter"] = b.spike_filter
+        if "baseline" in dims:
+            tau = dims["baseline_tau_s"]
+            p["baseline"] = "on"
+            p["baseline_tau_s"] = float(math.sqrt(tau.low * tau.high))
+        if "min_taxels" in dims:
+            p["min_taxels"] = int(dims["min_taxels"].high)
+        for name in ("floor", "hot"):
+            if name in dims:
+                p[name] = "off"
+        return [p]
+
     def suggest(self, trial) -> dict:
         """The parameters of one Optuna trial (conditional dimensions only when active)."""
         params: dict[str, Any] = {}
