@@ -222,6 +222,8 @@ def _labelled_skin_recording():
     return make_recording(frames, t, part="left_upper_arm", segments=segs, metadata={"sensor": "synthetic"})
 
 
+#: Characters of each padding marker: more than LabRecorder's file buffer (libstdc++'s 8 KiB).
+PAD_CHARS = 16384
 #: The recording's frames as a tactile stream (our SkinOutlet description) and its labelled segments
 #: as plain touch markers, each stamped with the recording's own times, pushed once both streams
 #: have a consumer (LabRecorder), as fast as LSL takes them.
@@ -231,7 +233,7 @@ sys.path.insert(0, sys.argv[1])
 import pylsl
 from sessions.sources.formats.reader import load_recording
 from sessions.sources.lsl_source import stream_info
-rec, tag = load_recording(sys.argv[2]), sys.argv[3]
+rec, tag, PAD = load_recording(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 skin = pylsl.StreamOutlet(stream_info("skin" + tag, [rec.part]), chunk_size=1, max_buffered=3600)
 keys = pylsl.StreamOutlet(pylsl.StreamInfo("keys" + tag, "Markers", 1, 0, pylsl.cf_string, "keys" + tag),
                           chunk_size=1, max_buffered=3600)
@@ -247,7 +249,14 @@ for i in range(len(rec.t)):
 for when, text in events[k:]:
     keys.push_sample([text], base + when)
 keys.push_sample(["recording done"], base + rec.t[-1] + 1)
-time.sleep(120)
+# LabRecorder writes through a buffered file: a small last chunk (the marker above) reaches the disk
+# only when more is written after it. Markers the reader ignores, each larger than the buffer, keep it
+# writing until the test stops this process.
+end, n = time.monotonic() + 300, 0
+while time.monotonic() < end:
+    n += 1
+    keys.push_sample(["pad:" + "." * PAD], base + rec.t[-1] + 1 + 1e-3 * n)
+    time.sleep(0.2)
 """
 
 
@@ -263,7 +272,7 @@ def test_train_from_an_xdf_with_touch_markers_gives_the_model_of_the_import_file
     tag = uuid.uuid4().hex[:8]
     xdf = tmp_path / "touches.xdf"
     pub = subprocess.Popen(
-        [sys.executable, "-c", PUBLISH, str(ROOT), str(npz), tag],
+        [sys.executable, "-c", PUBLISH, str(ROOT), str(npz), tag, str(PAD_CHARS)],
         cwd=ROOT,
         env=lab_env(),
         stdin=subprocess.PIPE,
@@ -277,8 +286,12 @@ def test_train_from_an_xdf_with_touch_markers_gives_the_model_of_the_import_file
             f"name='skin{tag}'", 1, PATIENCE_S
         )
         with LabRecorder(xdf, [f"name='keys{tag}'", f"name='skin{tag}'"]) as lab:
-            n_bytes = rec.frames.size * 4
-            done = lab.wait_for(lambda data: len(data) > n_bytes and b"recording done" in data, timeout_s=150)
+            n_bytes = rec.frames.size * 4  # the skin samples' values alone (their stamps aside)
+
+            def recorded_all(data: bytes) -> bool:
+                return len(data) - data.count(b"pad:") * PAD_CHARS > n_bytes and b"recording done" in data
+
+            done = lab.wait_for(recorded_all, timeout_s=150)
             assert done, (xdf.stat().st_size if xdf.exists() else None, n_bytes, pub.poll(), lab.lines[-10:])
     finally:
         _stop(pub)
