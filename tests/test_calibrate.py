@@ -87,7 +87,9 @@ def test_calibrate_json_is_strict_and_gives_the_nested_estimate_per_threshold(ca
     with open(report / "candidates.csv") as f:
         rows = list(csv.DictReader(f))
     derived = [r for r in rows if r["model_from"] != ""]
-    assert len(rows) == 4 * 3 * 2 + len(derived) and len(derived) <= 4
+    # (and each search's one start point, numbered after the studies' 6: SearchSpace.start_points)
+    assert len(rows) == 4 * (3 * 2 + 1) + len(derived) and len(derived) <= 4
+    assert sum(r["candidate"] == "6" and r["model_from"] == "" for r in rows) == 4
     assert all(r["chosen"] == "True" for r in derived)
     assert sum(r["chosen"] == "True" for r in rows) == 4
     assert (report / "candidates.png").stat().st_size > 0 and (report / "nested.csv").exists()
@@ -477,13 +479,14 @@ def test_a_search_pools_independent_studies_before_the_choice(recordings):
     assert (c.sensation, c.feature_set, c.covariance) == (src.sensation, fs, cov)
     # calibrate's searches are such searches: 2 x --candidates drawn in each, the setting reported
     result = calibrate(cache.streams, n_trials=3, seed=1, cache=cache)
-    assert result.settings["restarts"] == 2
-    assert all(len(drawn(s)) == 6 for s in result.searches + [result.final])
+    assert result.settings["restarts"] == 2 and result.settings["start_points"] is True
+    # 2 x 3 drawn by the studies, numbered 0-5, then the space's one start point, 6
+    assert all([c.number for c in drawn(s)] == list(range(7)) for s in result.searches + [result.final])
 
 
 def test_a_search_can_also_score_the_default_settings_with_the_gate_and_the_tracker_on(recordings):
-    """``SearchSpace.start_points`` (``search(start_points=True)``; off by default, measured and not
-    taken): the sources' default settings (dead band, onset, offset
+    """``SearchSpace.start_points`` (``search(start_points=True)``; ``calibrate`` asks for it by
+    default): the sources' default settings (dead band, onset, offset
     fraction, minimum frames, spike filter; no floor, no hot mask) with the spatial gate at the top
     of its range and the baseline tracker at the geometric middle of its tau range, every value
     inside its dimension. Asked to, a search scores it as one more candidate after its TPE studies (numbered

@@ -193,7 +193,7 @@ def calibrate(
     n_folds: int = 5,
     tolerance: float = DEFAULT_TOLERANCE,
     restarts: int = SEARCH_RESTARTS,
-    start_points: bool = False,
+    start_points: bool = True,
     feature_sets=None,
     covariances=None,
     base: SensationParams | None = None,
@@ -215,7 +215,7 @@ def calibrate(
         n_folds: stratified folds where there are no groups (outer and inner).
         tolerance: the match tolerance of the selection rule.
         start_points: each search also scores the space's start points (``SearchSpace.start_points``;
-            off: measured and not taken, docs/CALIBRATION.md "Start points").
+            on by default, docs/CALIBRATION.md "Start points").
         feature_sets, covariances: restrict the searched ones.
         base: settings the candidates start from (default: the sources' own).
         nested, final: run the nested estimate / the final search.
@@ -318,6 +318,7 @@ def calibrate(
         "seed": int(seed),
         "sampler": "optuna TPESampler (multi-objective)",
         "restarts": int(restarts),
+        "start_points": bool(start_points),
         "outer": outer_kind,
         "tolerance": float(tolerance),
         "max_contacts": int(max_contacts),

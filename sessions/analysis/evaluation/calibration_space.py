@@ -239,7 +239,7 @@ class SearchSpace:
 
     def start_points(self) -> list[dict]:
         """Candidates a search can score beside its TPE studies (``calibration_search.search``
-        ``start_points=True``; off by default, measured and not taken):
+        ``start_points=True``; ``calibrate`` does by default):
         the sources' default settings (``base``: its dead band, onset,
         offset fraction, minimum frames and spike filter, no floor, no hot mask) with the two
         remedies whose ranges the space derived from the touches switched on: the spatial gate at
