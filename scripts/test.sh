@@ -39,13 +39,16 @@ fi
 .venv/bin/python -m mypy || { echo "mypy failed (see above)" >&2; exit 1; }
 
 set +e
-# One worker per core (pytest-xdist), --dist loadgroup with the groups of tests/conftest.py: a test
+# One worker per core and one more (pytest-xdist): with one per core a quarter of the cores' time went
+# unused while tests waited on real-time streams, servers and subprocesses (2 cores, idle: 2 workers
+# 6 min 10 s at 152 % CPU, 3 workers 5 min 42 s at 182 %; README Performance), --dist loadgroup with the groups of tests/conftest.py: a test
 # using a module-scoped fixture (a recorded session, a study) runs on one worker with the rest of its
 # file, so the fixture is made once; every other test is scheduled alone, so slow independent tests
 # spread over the workers; --no-loadscope-reorder keeps the costliest first (conftest COSTLY_FIRST).
 # Every test is xdist-safe: its own tmp_path, free ports, its own yarpserver and LSL stream names.
-# TEST_WORKERS=0 runs serially.
-.venv/bin/python -m pytest -n "${TEST_WORKERS:-auto}" --dist loadgroup --no-loadscope-reorder --durations=15 "$@"
+# TEST_WORKERS=N sets the workers (0 runs serially).
+WORKERS=${TEST_WORKERS:-$(( $(nproc) + 1 ))}
+.venv/bin/python -m pytest -n "$WORKERS" --dist loadgroup --no-loadscope-reorder --durations=15 "$@"
 rc=$?
 set -e
 [ "$rc" = 5 ] && { echo "pytest collected no tests" >&2; exit 1; }
