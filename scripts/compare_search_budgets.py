@@ -49,9 +49,7 @@ from sessions.analysis.evaluation.calibration_scores import (
     pool,
 )
 from sessions.analysis.evaluation.calibration_scores import choose as pair_rule
-from sessions.analysis.evaluation.calibration_space import SearchSpace
-from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches
-from sessions.analysis.evaluation.labelled_touches import default_sensation
+from sessions.analysis.evaluation.calibration_streams import Touches
 from sessions.commands._labelled import label_mapping
 from sessions.sources.recorded import read_recordings
 
@@ -122,11 +120,7 @@ def main(argv=None) -> int:
     streams = read_recordings(a.sources, group_by=a.group_by)
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
     mapping = label_mapping(None, native, None)
-    cache = StreamCache(streams)
-    touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
-    space = SearchSpace.from_data(
-        cache.frames, [s.windows for s in cache.streams], default_sensation(cache.streams), None, None
-    )
+    cache, touches, _, space = cal.search_inputs(streams, mapping)
     groups = sorted(set(touches.group.tolist()))
     if len(groups) < 2:
         raise SystemExit("compare_search_budgets: needs two or more groups (leave one group out)")

@@ -32,9 +32,6 @@ from sessions.analysis.evaluation.calibration_scores import (  # noqa: E402
     pool,
 )
 from sessions.analysis.evaluation.calibration_search import SEARCH_RESTARTS, model_scores  # noqa: E402
-from sessions.analysis.evaluation.calibration_space import SearchSpace  # noqa: E402
-from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches  # noqa: E402
-from sessions.analysis.evaluation.labelled_touches import default_sensation  # noqa: E402
 from sessions.commands._labelled import label_mapping  # noqa: E402
 from sessions.sources.recorded import read_recordings  # noqa: E402
 
@@ -52,11 +49,7 @@ def main(argv=None) -> int:
     streams = read_recordings(a.sources, group_by=a.group_by)
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
     mapping = label_mapping(None, native, None)
-    cache = StreamCache(streams)
-    touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
-    space = SearchSpace.from_data(
-        cache.frames, [s.windows for s in cache.streams], default_sensation(cache.streams), None, None
-    )
+    cache, touches, _, space = cal.search_inputs(streams, mapping)
     print(f"start points: {space.start_points()}", file=sys.stderr)
     studies = SEARCH_RESTARTS * a.candidates
     mc = cal.DEFAULT_MAX_CONTACTS_PER_TRIAL

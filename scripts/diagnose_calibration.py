@@ -49,9 +49,7 @@ from sessions.analysis.evaluation.calibration_scores import (  # noqa: E402
     live_summary,
     match_scores,
 )
-from sessions.analysis.evaluation.calibration_space import SearchSpace  # noqa: E402
-from sessions.analysis.evaluation.calibration_streams import StreamCache, Touches, fitted, segmented  # noqa: E402
-from sessions.analysis.evaluation.labelled_touches import default_sensation  # noqa: E402
+from sessions.analysis.evaluation.calibration_streams import fitted, segmented  # noqa: E402
 from sessions.commands._labelled import label_mapping  # noqa: E402
 from sessions.sources.recorded import read_recordings  # noqa: E402
 
@@ -140,10 +138,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     streams = read_recordings(a.sources, group_by=a.group_by)
     native = tuple(dict.fromkeys(w[2] for s in streams for w in s.windows))
-    cache = StreamCache(streams)
-    touches = Touches.of(cache.streams, label_mapping(None, native, None), idle_s=cache.idle_seconds())
-    base = default_sensation(cache.streams)
-    space = SearchSpace.from_data(cache.frames, [s.windows for s in cache.streams], base, None, None)
+    cache, touches, base, space = cal.search_inputs(streams, label_mapping(None, native, None))
     ref_sens = {k: replace(base, **v) for k, v in refs.items()}
     groups = sorted(set(touches.group.tolist()))
     outer_fold = np.searchsorted(groups, touches.group)

@@ -182,6 +182,19 @@ class CalibrationResult:
         return out
 
 
+def search_inputs(
+    streams, mapping, *, cache: StreamCache | None = None, base=None, feature_sets=None, covariances=None
+) -> tuple[StreamCache, Touches, SensationParams, SearchSpace]:
+    """What every search over ``streams`` starts from (``calibrate`` and the scripts that study it):
+    the stream cache, the labelled touches under ``mapping``, the base settings (the sources'
+    default unless given) and the search space measured on the data."""
+    cache = cache or StreamCache(streams)
+    touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
+    base = base or default_sensation(cache.streams)
+    space = SearchSpace.from_data(cache.frames, [s.windows for s in cache.streams], base, feature_sets, covariances)
+    return cache, touches, base, space
+
+
 def calibrate(
     streams,
     *,
@@ -231,12 +244,11 @@ def calibrate(
         check_threshold(th)
     if int(n_trials) < 1:
         raise ConfigError(f"--trials must be >= 1, got {n_trials}")
-    cache = cache or StreamCache(streams)
-    touches = Touches.of(cache.streams, mapping, idle_s=cache.idle_seconds())
+    cache, touches, base, space = search_inputs(
+        streams, mapping, cache=cache, base=base, feature_sets=feature_sets, covariances=covariances
+    )
     if int(np.sum(touches.cls >= 0)) == 0:
         raise ConfigError("calibrate: no labelled touch of an evaluated class (check --label-mapping)")
-    base = base or default_sensation(cache.streams)
-    space = SearchSpace.from_data(cache.frames, [s.windows for s in cache.streams], base, feature_sets, covariances)
     t_space = time.perf_counter() - t0
     groups = sorted(set(touches.group.tolist()))
     used = touches.cls >= 0
