@@ -167,9 +167,7 @@ class VectorReader:
         Reads go through one receive buffer, filled with as much as the socket has (one system
         call per burst of messages rather than three per message).
         """
-        if self._end - self._pos < n:
-            self._fill(n)
-        view = memoryview(self._buf)[self._pos : self._pos + n]
+        view = self._peek(n)
         self._pos += n
         return view
 
@@ -232,8 +230,9 @@ class VectorReader:
             nblocks = head[8]
             start = 18 + 4 * nblocks + 4  # the block lengths and the reply length, then the blocks
             sizes = struct.unpack_from(f"<{nblocks}i", self._peek(start), 18)
-            body = self._peek(start + sum(sizes))[start:]
-            self._pos += start + sum(sizes)
+            end = start + sum(sizes)
+            body = self._peek(end)[start:]
+            self._pos += end
             msg = self._parse(body)
             if msg is not None:
                 return msg

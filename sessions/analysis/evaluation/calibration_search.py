@@ -77,8 +77,7 @@ def search(
     candidates numbered from ``r * n_trials``, in that order) before ``choose`` (``SEARCH_RESTARTS``
     says why). With ``start_points`` the space's start points (``SearchSpace.start_points``) are scored as candidates
     too, after the studies (numbered from ``restarts * n_trials``; the studies' proposals are the
-    same with or without them; off by default: measured and not taken, docs/CALIBRATION.md "Start
-    points")."""
+    same with or without them; ``calibrate`` asks for them, docs/CALIBRATION.md "Start points")."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
